@@ -1,0 +1,157 @@
+"""Control bases: truncated orthogonal expansions ``u(t) = P(t) lambda`` on ``[0, T]`` (Section 5)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from numpy.typing import NDArray
+
+from . import _validate as v
+from .errors import InvalidInputError, ModelError
+
+__all__ = ["Basis"]
+
+_t = sp.Symbol("t", real=True)
+
+
+@dataclass(frozen=True, eq=False)
+class Basis:
+    """A family of b scalar functions on ``[0, T]``, shared by each of the m controls.
+
+    Coefficients are ordered control-major: ``(lambda_u1[0..b), lambda_u2[0..b), ...)``, so
+    ``u_i(t) = sum_j lambda[i*b + j] * phi_j(t)``. Use the constructors :meth:`from_functions`,
+    :meth:`fourier`, :meth:`legendre` and :meth:`piecewise_constant`.
+    """
+
+    kind: str
+    T: float
+    size: int
+    functions: tuple[sp.Expr, ...] = ()
+    order: int = 0
+    _numeric: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = field(
+        default=None, repr=False)
+
+    # --- constructors -------------------------------------------------------------------
+    @classmethod
+    def from_functions(cls, functions: Sequence[Any], *, t: sp.Symbol, T: float) -> Basis:
+        """Basis of SymPy expressions in ``t``, e.g. the paper's ``[1, sin(t)]`` with T = 2*pi."""
+        T = v.real("T", float(T) if isinstance(T, sp.Expr) else T, low=0.0, low_open=True)
+        if not isinstance(t, sp.Symbol):
+            raise InvalidInputError("t", t, "a SymPy symbol")
+        funcs = []
+        for i, f in enumerate(functions):
+            try:
+                e = sp.sympify(f)
+            except (sp.SympifyError, TypeError) as exc:
+                raise ModelError(f"functions[{i}]: expected a SymPy expression, got {f!r}") from exc
+            extra = e.free_symbols - {t}
+            if extra:
+                raise ModelError(f"functions[{i}]: depends on {sorted(map(str, extra))}; "
+                                 f"only the time symbol {t} is allowed")
+            funcs.append(e.subs(t, _t))
+        if not funcs:
+            raise InvalidInputError("functions", functions, "at least one basis function")
+        lam = sp.lambdify(_t, funcs, modules="numpy")
+
+        def numeric(ts: NDArray[np.float64]) -> NDArray[np.float64]:
+            vals = lam(ts)
+            return np.stack([np.broadcast_to(np.asarray(c, dtype=np.float64), ts.shape)
+                             for c in vals], axis=-1)
+
+        return cls("functions", T, len(funcs), tuple(funcs), 0, numeric)
+
+    @classmethod
+    def fourier(cls, order: int, *, T: float) -> Basis:
+        """``{1, sin(w t), cos(w t), ..., sin(K w t), cos(K w t)}``, ``w = 2 pi / T``; size 2K+1."""
+        order = v.integer("order", order, low=0)
+        T = v.real("T", T, low=0.0, low_open=True)
+        w = 2 * sp.pi / sp.Float(T)
+        funcs: list[sp.Expr] = [sp.Integer(1)]
+        for kk in range(1, order + 1):
+            funcs += [sp.sin(kk * w * _t), sp.cos(kk * w * _t)]
+        b = cls.from_functions(funcs, t=_t, T=T)
+        return cls("fourier", T, b.size, b.functions, order, b._numeric)
+
+    @classmethod
+    def legendre(cls, degree: int, *, T: float) -> Basis:
+        """Shifted Legendre polynomials ``P_0 .. P_degree`` of ``2t/T - 1``; size degree+1."""
+        degree = v.integer("degree", degree, low=0)
+        T = v.real("T", T, low=0.0, low_open=True)
+        funcs = [sp.legendre(kk, 2 * _t / sp.Float(T) - 1) for kk in range(degree + 1)]
+        b = cls.from_functions(funcs, t=_t, T=T)
+        return cls("legendre", T, b.size, b.functions, degree, b._numeric)
+
+    @classmethod
+    def piecewise_constant(cls, pieces: int, *, T: float) -> Basis:
+        """Indicator functions of ``pieces`` equal sub-intervals of ``[0, T]``."""
+        pieces = v.integer("pieces", pieces, low=1)
+        T = v.real("T", T, low=0.0, low_open=True)
+        return cls("piecewise_constant", T, pieces, (), pieces, None)
+
+    # --- evaluation -----------------------------------------------------------------------
+    def values(self, t: Any, *, side: str = "right") -> NDArray[np.float64]:
+        """Basis values at times ``t``, shape (len(t), b).
+
+        ``side`` matters only at the jumps of a piecewise-constant basis: ``"right"`` takes the
+        limit from the right, ``"left"`` from the left.
+        """
+        ts = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        if self.kind == "piecewise_constant":
+            width = self.T / self.size
+            pos = ts / width
+            idx = np.floor(pos) if side == "right" else np.ceil(pos) - 1
+            idx = np.clip(idx, 0, self.size - 1).astype(np.int64)
+            out = np.zeros((ts.size, self.size))
+            out[np.arange(ts.size), idx] = 1.0
+            out[(ts < 0) | (ts > self.T)] = 0.0
+            return out
+        assert self._numeric is not None
+        return np.asarray(self._numeric(ts), dtype=np.float64).reshape(ts.size, self.size)
+
+    def controls(self, lam: Any, t: Any, m: int) -> NDArray[np.float64]:
+        """Controls ``u(t) = P(t) lambda`` at times ``t``, shape (len(t), m)."""
+        lam = v.vector("lam", lam, m * self.size)
+        return self.values(t) @ lam.reshape(m, self.size).T
+
+    def quadrature(self, panels: int = 256, nodes: int = 6) -> tuple[NDArray, NDArray]:
+        """Composite Gauss-Legendre nodes and weights on ``[0, T]``, aligned with any jumps."""
+        if self.kind == "piecewise_constant":
+            panels = self.size * max(1, -(-panels // self.size))
+        x, w = np.polynomial.legendre.leggauss(nodes)
+        edges = np.linspace(0.0, self.T, panels + 1)
+        half = 0.5 * np.diff(edges)
+        mid = 0.5 * (edges[1:] + edges[:-1])
+        return (mid[:, None] + half[:, None] * x).ravel(), (half[:, None] * w).ravel()
+
+    def gram(self, m: int, R: Any = None) -> NDArray[np.float64]:
+        """Gram matrix ``Q = int_0^T P(t)' R(t) P(t) dt``, eq. (3), shape (m b, m b).
+
+        ``R`` is None (identity), an (m, m) matrix, or a callable ``R(t) -> (m, m)``.
+        """
+        ts, ws = self.quadrature()
+        phi = self.values(ts)  # (N, b)
+        if R is None:
+            Rt = np.broadcast_to(np.eye(m), (ts.size, m, m))
+        elif callable(R):
+            Rt = np.array([v.spd("R(t)", R(float(tt)), m) for tt in ts])
+        else:
+            Rt = np.broadcast_to(v.spd("R", R, m), (ts.size, m, m))
+        # Q[(i,a),(j,c)] = sum_k w_k R_ij(t_k) phi_a(t_k) phi_c(t_k)
+        Q = np.einsum("k,kij,ka,kc->iajc", ws, Rt, phi, phi).reshape(m * self.size, m * self.size)
+        return 0.5 * (Q + Q.T)
+
+    def describe(self) -> dict[str, Any]:
+        """A JSON-ready description (kind, size, T, and the functions when symbolic)."""
+        out: dict[str, Any] = {"kind": self.kind, "size": self.size, "T": self.T}
+        if self.kind in ("fourier", "legendre", "piecewise_constant"):
+            out["order"] = self.order
+        if self.kind == "functions":
+            out["functions"] = [str(f) for f in self.functions]
+        return out
+
+    def __repr__(self) -> str:
+        return f"Basis({self.kind!r}, size={self.size}, T={self.T:g})"

@@ -1,0 +1,367 @@
+"""Compiled engine: RK4 with forward sensitivities, and the iteration (17), in Numba.
+
+This file is a template. :mod:`endoik.codegen` appends it, verbatim, to the scalar model
+functions it generates (``model_fAG``, ``model_f``, ``model_kCD``, ``model_k``), and the whole is
+imported as one module so that Numba caches it on disk. It is not meant to be called directly.
+
+Status codes of the solve loop: 0 running, 1 converged, 2 iteration limit, 3 diverged,
+4 non-finite, 5 singular (pseudo-inverse at a singular configuration), 6 step underflow.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+INV_SRI = 0
+INV_PINV = 1
+INV_TRANSPOSE = 2
+
+
+@njit(cache=True)
+def _stage(Y, dY, phi, lam, m, b, prm, want_J, u, f, A, G, kq, dk):
+    """One RK4 stage: ``kq = G(Y) P(t) lam`` and, if wanted, ``dk = A dY + G P(t)``, eq. (6)."""
+    n = Y.shape[0]
+    mb = m * b
+    for i in range(m):
+        acc = 0.0
+        for j in range(b):
+            acc += lam[i * b + j] * phi[j]
+        u[i] = acc
+    if want_J:
+        model_fAG(Y, u, prm, f, A, G)
+    else:
+        model_f(Y, u, prm, f)
+    for a in range(n):
+        kq[a] = f[a]
+    if want_J:
+        for a in range(n):
+            for col in range(mb):
+                acc = 0.0
+                for cc in range(n):
+                    acc += A[a, cc] * dY[cc, col]
+                dk[a, col] = acc
+            for i in range(m):
+                g = G[a, i]
+                for j in range(b):
+                    dk[a, i * b + j] += g * phi[j]
+
+
+@njit(cache=True)
+def forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J):
+    """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (r,), and if wanted the Jacobian (5)
+    into ``J`` (r, s), exact for the RK4 map. Returns False if a value was not finite."""
+    n = q0.shape[0]
+    mb = m * b
+    p = c.shape[0] - mb
+    N = tab1.shape[0]
+    lam = c[:mb]
+    x = c[mb:]
+    q = q0.copy()
+    S = np.zeros((n, mb))
+    Y = np.empty(n)
+    dY = np.empty((n, mb))
+    kq = np.empty(n)
+    dk = np.empty((n, mb))
+    accq = np.empty(n)
+    accS = np.empty((n, mb))
+    u = np.empty(m)
+    f = np.empty(n)
+    A = np.empty((n, n))
+    G = np.empty((n, m))
+    C = np.empty((r, n))
+    D = np.empty((r, p))
+    h2 = 0.5 * ht
+    h6 = ht / 6.0
+    for k in range(N if n > 0 else 0):
+        # stage 1
+        _stage(q, S, tab1[k], lam, m, b, prm, want_J, u, f, A, G, kq, dk)
+        for a in range(n):
+            accq[a] = kq[a]
+            Y[a] = q[a] + h2 * kq[a]
+            if want_J:
+                for col in range(mb):
+                    accS[a, col] = dk[a, col]
+                    dY[a, col] = S[a, col] + h2 * dk[a, col]
+        # stage 2
+        _stage(Y, dY, tab2[k], lam, m, b, prm, want_J, u, f, A, G, kq, dk)
+        for a in range(n):
+            accq[a] += 2.0 * kq[a]
+            Y[a] = q[a] + h2 * kq[a]
+            if want_J:
+                for col in range(mb):
+                    accS[a, col] += 2.0 * dk[a, col]
+                    dY[a, col] = S[a, col] + h2 * dk[a, col]
+        # stage 3
+        _stage(Y, dY, tab2[k], lam, m, b, prm, want_J, u, f, A, G, kq, dk)
+        for a in range(n):
+            accq[a] += 2.0 * kq[a]
+            Y[a] = q[a] + ht * kq[a]
+            if want_J:
+                for col in range(mb):
+                    accS[a, col] += 2.0 * dk[a, col]
+                    dY[a, col] = S[a, col] + ht * dk[a, col]
+        # stage 4
+        _stage(Y, dY, tab4[k], lam, m, b, prm, want_J, u, f, A, G, kq, dk)
+        for a in range(n):
+            q[a] += h6 * (accq[a] + kq[a])
+            if want_J:
+                for col in range(mb):
+                    S[a, col] += h6 * (accS[a, col] + dk[a, col])
+    if want_J:
+        model_kCD(q, x, prm, y, C, D)
+        for i in range(r):
+            for col in range(mb):
+                acc = 0.0
+                for a in range(n):
+                    acc += C[i, a] * S[a, col]
+                J[i, col] = acc
+            for j in range(p):
+                J[i, mb + j] = D[i, j]
+    else:
+        model_k(q, x, prm, y)
+    ok = True
+    for i in range(r):
+        if not math.isfinite(y[i]):
+            ok = False
+        if want_J:
+            for col in range(mb + p):
+                if not math.isfinite(J[i, col]):
+                    ok = False
+    return ok
+
+
+@njit(cache=True)
+def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
+    """Platform posture ``qs`` (N+1, n) and end-effector position ``ys`` (N+1, r) on the grid."""
+    n = q0.shape[0]
+    mb = m * b
+    N = tab1.shape[0]
+    lam = c[:mb]
+    x = c[mb:]
+    q = q0.copy()
+    dummy = np.zeros((n, mb))
+    Y = np.empty(n)
+    kq = np.empty(n)
+    accq = np.empty(n)
+    u = np.empty(m)
+    f = np.empty(n)
+    A = np.empty((n, n))
+    G = np.empty((n, m))
+    dk = np.empty((n, mb))
+    yk = np.empty(r)
+    h2 = 0.5 * ht
+    h6 = ht / 6.0
+    for a in range(n):
+        qs[0, a] = q[a]
+    model_k(q, x, prm, yk)
+    ys[0, :] = yk
+    for k in range(N):
+        if n > 0:
+            _stage(q, dummy, tab1[k], lam, m, b, prm, False, u, f, A, G, kq, dk)
+            for a in range(n):
+                accq[a] = kq[a]
+                Y[a] = q[a] + h2 * kq[a]
+            _stage(Y, dummy, tab2[k], lam, m, b, prm, False, u, f, A, G, kq, dk)
+            for a in range(n):
+                accq[a] += 2.0 * kq[a]
+                Y[a] = q[a] + h2 * kq[a]
+            _stage(Y, dummy, tab2[k], lam, m, b, prm, False, u, f, A, G, kq, dk)
+            for a in range(n):
+                accq[a] += 2.0 * kq[a]
+                Y[a] = q[a] + ht * kq[a]
+            _stage(Y, dummy, tab4[k], lam, m, b, prm, False, u, f, A, G, kq, dk)
+            for a in range(n):
+                q[a] += h6 * (accq[a] + kq[a])
+                qs[k + 1, a] = q[a]
+        model_k(q, x, prm, yk)
+        ys[k + 1, :] = yk
+
+
+@njit(cache=True)
+def _chol_solve(Dk, e, z, rcond):
+    """Solve ``Dk z = e`` for a small symmetric positive semi-definite ``Dk`` by Cholesky.
+
+    Returns False when a pivot falls below ``rcond`` times the largest diagonal entry."""
+    r = e.shape[0]
+    L = np.zeros((r, r))
+    dmax = 0.0
+    for i in range(r):
+        dmax = max(dmax, abs(Dk[i, i]))
+    if dmax == 0.0:
+        return False
+    for j in range(r):
+        s = Dk[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not (s > rcond * dmax):
+            return False
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, r):
+            s = Dk[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    for i in range(r):
+        s = e[i]
+        for k in range(i):
+            s -= L[i, k] * z[k]
+        z[i] = s / L[i, i]
+    for i in range(r - 1, -1, -1):
+        s = z[i]
+        for k in range(i + 1, r):
+            s -= L[k, i] * z[k]
+        z[i] = s / L[i, i]
+    return True
+
+
+@njit(cache=True)
+def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
+    """Step direction ``d = J^#(c) e`` for the chosen inverse, eqs. (8), (9), (13).
+
+    SRI: ``M^-1 J' (kappa I + J M^-1 J')^-1 e``; pseudo-inverse: the same with kappa = 0;
+    transpose: ``M^-1 J' e``. Returns False if the inverse does not exist."""
+    r, s = J.shape
+    if euclid:
+        JM = J
+    else:
+        JM = J @ Minv
+    if inverse == INV_TRANSPOSE:
+        for col in range(s):
+            acc = 0.0
+            for i in range(r):
+                acc += JM[i, col] * e[i]
+            d[col] = acc
+        return True
+    Dk = np.empty((r, r))
+    for i in range(r):
+        for j in range(i + 1):
+            acc = 0.0
+            for col in range(s):
+                acc += JM[i, col] * J[j, col]
+            Dk[i, j] = acc
+            Dk[j, i] = acc
+    kap = kappa if inverse == INV_SRI else 0.0
+    for i in range(r):
+        Dk[i, i] += kap
+    z = np.empty(r)
+    if not _chol_solve(Dk, e, z, rcond if inverse == INV_PINV else 0.0):
+        return False
+    for col in range(s):
+        acc = 0.0
+        for i in range(r):
+            acc += JM[i, col] * z[i]
+        d[col] = acc
+    return True
+
+
+@njit(cache=True)
+def _norm(e):
+    acc = 0.0
+    for i in range(e.shape[0]):
+        acc += e[i] * e[i]
+    return math.sqrt(acc)
+
+
+@njit(cache=True)
+def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, inverse,
+               kappa, h, tol, it0, it_end, max_iter, div_bound, adaptive, h_max, grow, shrink,
+               h_min, rcond, errors, record, stats):
+    """Iteration (17) ``c <- c - h J^#(c) e`` from iteration ``it0`` up to ``it_end``, in place.
+
+    ``errors[k]`` receives ``||e_k||`` when ``record``. ``stats`` (4,) holds on return: the
+    current step h, the iteration count, the number of kinematics evaluations (added to), and
+    the final error norm. Returns a status code (0 when ``it_end`` is reached first)."""
+    r = target.shape[0]
+    s = c.shape[0]
+    y = np.empty(r)
+    J = np.empty((r, s))
+    e = np.empty(r)
+    d = np.empty(s)
+    ct = np.empty(s)
+    yt = np.empty(r)
+    Jt = np.empty((r, s))
+    evals = 0
+    ok = forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, y, J)
+    evals += 1
+    for i in range(r):
+        e[i] = y[i] - target[i]
+    err = _norm(e)
+    if record and it0 == 0:
+        errors[0] = err
+    status = 0
+    it = it0
+    while True:
+        if not ok or not math.isfinite(err):
+            status = 4
+            break
+        if err <= tol:
+            status = 1
+            break
+        if err > div_bound:
+            status = 3
+            break
+        if it >= max_iter:
+            status = 2
+            break
+        if it >= it_end:
+            break
+        if not direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
+            status = 5
+            break
+        accepted = False
+        while not accepted:
+            for col in range(s):
+                ct[col] = c[col] - h * d[col]
+            okt = forward(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, yt, Jt)
+            evals += 1
+            errt = 0.0
+            for i in range(r):
+                errt += (yt[i] - target[i]) ** 2
+            errt = math.sqrt(errt)
+            if not adaptive:
+                accepted = True
+            elif okt and errt < err:
+                accepted = True
+            else:
+                h *= shrink
+                if h < h_min:
+                    break
+        if not accepted:
+            status = 6
+            break
+        for col in range(s):
+            c[col] = ct[col]
+        for i in range(r):
+            y[i] = yt[i]
+            e[i] = yt[i] - target[i]
+            for col in range(s):
+                J[i, col] = Jt[i, col]
+        ok = okt
+        err = errt
+        it += 1
+        if record:
+            errors[it] = err
+        if adaptive:
+            h = min(h * grow, h_max)
+    stats[0] = h
+    stats[1] = it
+    stats[2] += evals
+    stats[3] = err
+    return status
+
+
+@njit(cache=True, parallel=True)
+def solve_batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, inverse,
+                kappa, h, tol, max_iter, div_bound, adaptive, h_max, grow, shrink, h_min, rcond,
+                errors, record, statuses, stats):
+    """Many independent solves (rows of ``C`` and ``targets``) on all cores, each as
+    :func:`solve_loop` from iteration 0 to the limit; ``C`` is updated in place."""
+    P = C.shape[0]
+    for i in prange(P):
+        stats[i, 0] = h
+        stats[i, 2] = 0.0
+        statuses[i] = solve_loop(C[i], targets[i], q0, prm, tab1, tab2, tab4, ht, m, b, Minv,
+                                 euclid, inverse, kappa, h, tol, 0, max_iter, max_iter,
+                                 div_bound[i], adaptive, h_max, grow, shrink, h_min, rcond,
+                                 errors[i], record, stats[i])

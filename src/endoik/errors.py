@@ -1,0 +1,62 @@
+"""Exceptions raised by endoik: one root, each subclass says what went wrong."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+__all__ = [
+    "ChoiceError",
+    "EndoikError",
+    "ExpressionError",
+    "InvalidInputError",
+    "ModelError",
+    "NonFiniteError",
+    "ShapeError",
+]
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+class EndoikError(Exception):
+    """Root of every exception endoik raises on purpose."""
+
+
+class InvalidInputError(EndoikError, ValueError):
+    """A parameter has a value outside what is accepted.
+
+    Carries ``parameter`` (its name), ``value`` and ``expected`` (what is accepted).
+    """
+
+    def __init__(self, parameter: str, value: Any, expected: str) -> None:
+        self.parameter = parameter
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{parameter}: expected {expected}, got {_short(value)}")
+
+
+class ShapeError(InvalidInputError):
+    """An array has the wrong shape for the model or problem."""
+
+
+class NonFiniteError(InvalidInputError):
+    """An input holds NaN or infinity."""
+
+
+class ChoiceError(InvalidInputError):
+    """A named option is not one of the valid choices (listed in ``choices``)."""
+
+    def __init__(self, parameter: str, value: Any, choices: Iterable[str]) -> None:
+        self.choices = tuple(choices)
+        super().__init__(parameter, value, "one of " + ", ".join(repr(c) for c in self.choices))
+
+
+class ModelError(EndoikError, ValueError):
+    """A model is ill-formed: undeclared symbols, wrong matrix shapes, bad parameters."""
+
+
+class ExpressionError(ModelError):
+    """A model expression given as text is refused by the restricted parser."""

@@ -1,0 +1,209 @@
+"""Kinematics of a mobile manipulator as a driftless control system with outputs, eq. (1)."""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from .errors import ModelError
+
+__all__ = ["Model"]
+
+
+def _symbols(name: str, value: Any) -> tuple[sp.Symbol, ...]:
+    if value is None:
+        return ()
+    if isinstance(value, sp.Symbol):
+        value = [value]
+    if isinstance(value, sp.MatrixBase):
+        value = list(value)
+    try:
+        items = tuple(value)
+    except TypeError as exc:
+        raise ModelError(f"{name}: expected a sequence of SymPy symbols, got {value!r}") from exc
+    for s in items:
+        if not isinstance(s, sp.Symbol):
+            raise ModelError(f"{name}: expected SymPy symbols, got {s!r} of type {type(s).__name__}")
+    if len(set(items)) != len(items):
+        raise ModelError(f"{name}: symbols must be distinct, got {items}")
+    return items
+
+
+def _matrix(name: str, value: Any, rows: int | None, cols: int | None) -> sp.Matrix:
+    try:
+        mat = sp.Matrix(value) if value is not None else sp.zeros(rows or 0, cols or 0)
+    except (TypeError, ValueError, sp.SympifyError) as exc:
+        raise ModelError(f"{name}: expected a SymPy matrix, got {value!r}") from exc
+    if mat.shape == (0, 0) and rows is not None and cols is not None:
+        mat = sp.zeros(rows, cols)
+    if cols == 1 and mat.shape[0] == 1 and mat.shape[1] != 1 and rows != 1:
+        mat = mat.T
+    if (rows is not None and mat.shape[0] != rows) or (cols is not None and mat.shape[1] != cols):
+        raise ModelError(
+            f"{name}: expected shape ({rows if rows is not None else 'r'}, "
+            f"{cols if cols is not None else '?'}), got {mat.shape}"
+        )
+    return mat
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """Mobile manipulator kinematics ``q' = G(q) u``, ``y = k(q, x)``, eq. (1).
+
+    ``q`` (n platform posture symbols), ``u`` (m controls), ``x`` (p arm joints), ``G`` an
+    (n, m) SymPy matrix in ``q``, ``k`` an (r, 1) SymPy matrix in ``(q, x)``; ``params`` gives
+    numeric values of any other symbols (link lengths). n = 0 is a stationary arm, p = 0 a bare
+    platform. The linearisation matrices A, B, C, D of eq. (6) are derived by SymPy.
+    """
+
+    q: Sequence[sp.Symbol]
+    u: Sequence[sp.Symbol]
+    x: Sequence[sp.Symbol]
+    G: Any
+    k: Any
+    params: Mapping[Any, float] = field(default_factory=dict)
+    name: str = "model"
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        q = _symbols("q", self.q)
+        u = _symbols("u", self.u)
+        x = _symbols("x", self.x)
+        set_ = object.__setattr__
+        set_(self, "q", q)
+        set_(self, "u", u)
+        set_(self, "x", x)
+        if not isinstance(self.name, str) or not self.name:
+            raise ModelError(f"name: expected a non-empty string, got {self.name!r}")
+        declared = set(q) | set(u) | set(x)
+        if len(declared) != len(q) + len(u) + len(x):
+            raise ModelError("q, u, x: a symbol appears in more than one of them")
+        params: dict[sp.Symbol, float] = {}
+        for key, val in dict(self.params).items():
+            sym = sp.Symbol(key) if isinstance(key, str) else key
+            if not isinstance(sym, sp.Symbol):
+                raise ModelError(f"params: keys must be symbols or names, got {key!r}")
+            if sym in declared:
+                raise ModelError(f"params: {sym} is already a posture, control or joint symbol")
+            try:
+                v = float(val)
+            except (TypeError, ValueError) as exc:
+                raise ModelError(f"params[{sym}]: expected a real number, got {val!r}") from exc
+            if not np.isfinite(v):
+                raise ModelError(f"params[{sym}]: expected a finite number, got {val!r}")
+            params[sym] = v
+        set_(self, "params", params)
+        n, m = len(q), len(u)
+        if n == 0 and m != 0:
+            raise ModelError("u: a stationary arm (no q) has no controls; pass u=[]")
+        if n > 0 and m == 0:
+            raise ModelError("u: a platform (q given) needs at least one control")
+        G = _matrix("G", self.G if n else None, n, m)
+        k = _matrix("k", self.k, None, 1)
+        if k.shape[0] == 0:
+            raise ModelError("k: expected at least one task coordinate, got an empty matrix")
+        if n + len(x) == 0:
+            raise ModelError("q, x: a model needs a platform posture or arm joints")
+        allowed = set(q) | set(params)
+        extra = G.free_symbols - allowed
+        if extra:
+            raise ModelError(
+                f"G: uses undeclared symbols {sorted(map(str, extra))}; "
+                f"G may depend on q {list(map(str, q))} and params {sorted(map(str, params))}"
+            )
+        extra = k.free_symbols - (allowed | set(x))
+        if extra:
+            raise ModelError(
+                f"k: uses undeclared symbols {sorted(map(str, extra))}; k may depend on q, x "
+                f"{list(map(str, x))} and params {sorted(map(str, params))}"
+            )
+        for label, mat in (("G", G), ("k", k)):
+            if any(e.has(sp.zoo, sp.oo, -sp.oo, sp.nan) for e in mat):
+                raise ModelError(f"{label}: contains infinity or NaN")
+        set_(self, "G", G)
+        set_(self, "k", k)
+
+    @property
+    def n(self) -> int:
+        """Platform posture dimension."""
+        return len(self.q)
+
+    @property
+    def m(self) -> int:
+        """Number of platform controls."""
+        return len(self.u)
+
+    @property
+    def p(self) -> int:
+        """Number of arm joints."""
+        return len(self.x)
+
+    @property
+    def r(self) -> int:
+        """Task-space dimension."""
+        return int(self.k.shape[0])
+
+    @cached_property
+    def f(self) -> sp.Matrix:
+        """Drift-free vector field ``G(q) u``, shape (n, 1)."""
+        return self.G * sp.Matrix(self.u) if self.n else sp.zeros(0, 1)
+
+    @cached_property
+    def A(self) -> sp.Matrix:
+        """``d(G(q) u)/dq``, eq. (6), shape (n, n)."""
+        return self.f.jacobian(self.q) if self.n else sp.zeros(0, 0)
+
+    @property
+    def B(self) -> sp.Matrix:
+        """``G(q)``, eq. (6), shape (n, m)."""
+        return self.G
+
+    @cached_property
+    def C(self) -> sp.Matrix:
+        """``dk/dq``, eq. (6), shape (r, n)."""
+        return self.k.jacobian(self.q) if self.n else sp.zeros(self.r, 0)
+
+    @cached_property
+    def D(self) -> sp.Matrix:
+        """``dk/dx``, eq. (6), shape (r, p)."""
+        return self.k.jacobian(self.x) if self.p else sp.zeros(self.r, 0)
+
+    @property
+    def param_symbols(self) -> tuple[sp.Symbol, ...]:
+        """Parameter symbols in a fixed (sorted by name) order."""
+        return tuple(sorted(self.params, key=str))
+
+    @property
+    def param_values(self) -> np.ndarray:
+        """Parameter values in the order of :attr:`param_symbols`."""
+        return np.array([self.params[s] for s in self.param_symbols], dtype=np.float64)
+
+    @cached_property
+    def structure_hash(self) -> str:
+        """Hash of the symbolic structure (not parameter values): keys the kernel cache."""
+        text = "|".join([
+            ",".join(map(sp.srepr, self.q)), ",".join(map(sp.srepr, self.u)),
+            ",".join(map(sp.srepr, self.x)), ",".join(map(sp.srepr, self.param_symbols)),
+            sp.srepr(self.G), sp.srepr(self.k),
+        ])
+        return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+    def with_params(self, **values: float) -> Model:
+        """A copy with some parameter values changed (same compiled kernels)."""
+        new = {str(s): v for s, v in self.params.items()}
+        for key, val in values.items():
+            if key not in new:
+                raise ModelError(f"params: {key!r} is not a parameter; choose from {sorted(new)}")
+            new[key] = val
+        return Model(self.q, self.u, self.x, self.G, self.k, params=new, name=self.name,
+                     description=self.description)
+
+    def __repr__(self) -> str:
+        return (f"Model({self.name!r}, n={self.n}, m={self.m}, p={self.p}, r={self.r}, "
+                f"params={ {str(s): v for s, v in self.params.items()} })")

@@ -1,0 +1,47 @@
+"""The built-in catalogue: stationary arms, bare platforms, mobile manipulators."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from ..errors import ChoiceError
+from ..model import Model
+from .arms import planar_arm
+from .mobile import unicycle_2r, unicycle_3r
+from .platforms import chained_form, kinematic_car, unicycle
+
+__all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "get", "kinematic_car", "planar_arm",
+           "unicycle", "unicycle_2r", "unicycle_3r"]
+
+
+@dataclass(frozen=True)
+class CatalogueEntry:
+    """A built-in model: its command-line name, factory and a one-line description."""
+
+    name: str
+    factory: Callable[..., Model]
+    kind: str
+    summary: str
+
+
+CATALOGUE: dict[str, CatalogueEntry] = {e.name: e for e in [
+    CatalogueEntry("planar-arm", planar_arm, "stationary arm",
+                   "planar nR arm (default 3R, unit links), task (x, y); paper Section 5.1"),
+    CatalogueEntry("chained-form", chained_form, "platform",
+                   "chained form q1'=u1, q2'=u2, q3'=u1 q2, y = q; paper Section 5.2"),
+    CatalogueEntry("unicycle", unicycle, "platform", "unicycle, task (x, y, heading)"),
+    CatalogueEntry("kinematic-car", kinematic_car, "platform",
+                   "kinematic car with steering, task (x, y, heading)"),
+    CatalogueEntry("unicycle-2r", unicycle_2r, "mobile manipulator",
+                   "unicycle + planar 2R arm, task end effector (x, y)"),
+    CatalogueEntry("unicycle-3r", unicycle_3r, "mobile manipulator",
+                   "unicycle + spatial 3R arm, task end effector (x, y, z)"),
+]}
+
+
+def get(name: str, **kwargs: object) -> Model:
+    """Build a catalogue model by its kebab-case name, e.g. ``get("chained-form")``."""
+    if name not in CATALOGUE:
+        raise ChoiceError("model", name, sorted(CATALOGUE))
+    return CATALOGUE[name].factory(**kwargs)

@@ -1,0 +1,36 @@
+"""Stationary arms (n = 0): the planar arm of Section 5.1 with any number of links."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import sympy as sp
+
+from ..errors import InvalidInputError
+from ..model import Model
+
+
+def planar_arm(lengths: Sequence[float] = (1.0, 1.0, 1.0)) -> Model:
+    """Planar arm with revolute joints, Section 5.1.
+
+    ``k(x) = (sum_i l_i cos(x_1 + ... + x_i), sum_i l_i sin(x_1 + ... + x_i))``; with three unit
+    links this is the paper's 3R arm. Joints ``x1..xp``, parameters ``l1..lp``; r = 2.
+    """
+    try:
+        values = [float(v) for v in lengths]
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError("lengths", lengths, "a sequence of positive numbers") from exc
+    if not values or any(not (v > 0) or v != v or v == float("inf") for v in values):
+        raise InvalidInputError("lengths", lengths, "at least one positive, finite link length")
+    p = len(values)
+    x = sp.symbols(f"x1:{p + 1}", real=True)
+    ls = sp.symbols(f"l1:{p + 1}", positive=True)
+    angle = sp.Integer(0)
+    px = py = sp.Integer(0)
+    for xi, li in zip(x, ls, strict=True):
+        angle = angle + xi
+        px += li * sp.cos(angle)
+        py += li * sp.sin(angle)
+    return Model(q=[], u=[], x=x, G=None, k=sp.Matrix([px, py]),
+                 params=dict(zip(ls, values, strict=True)), name=f"planar-arm-{p}r",
+                 description=f"planar {p}R arm, task (x, y) of the end effector (Section 5.1)")

@@ -1,0 +1,50 @@
+"""Bare nonholonomic platforms (p = 0): chained form (Section 5.2), unicycle, kinematic car."""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from .. import _validate as v
+from ..model import Model
+
+
+def chained_form(n: int = 3) -> Model:
+    """Chained-form system, Section 5.2: ``q1' = u1``, ``q2' = u2``, ``qi' = u1 q(i-1)`` (i >= 3).
+
+    Output ``y = q``; for n = 3 this is the paper's example with ``q3' = u1 q2``.
+    """
+    n = v.integer("n", n, low=2)
+    q = sp.symbols(f"q1:{n + 1}", real=True)
+    u = sp.symbols("u1:3", real=True)
+    G = sp.zeros(n, 2)
+    G[0, 0] = 1
+    G[1, 1] = 1
+    for i in range(2, n):
+        G[i, 0] = q[i - 1]
+    return Model(q=q, u=u, x=[], G=G, k=sp.Matrix(q), name="chained-form",
+                 description=f"{n}-state chained form q1'=u1, q2'=u2, qi'=u1 q(i-1); y = q")
+
+
+def unicycle() -> Model:
+    """Unicycle: ``x' = v cos(theta)``, ``y' = v sin(theta)``, ``theta' = w``; y = (x, y, theta)."""
+    px, py, th = sp.symbols("px py theta", real=True)
+    vv, w = sp.symbols("v w", real=True)
+    G = sp.Matrix([[sp.cos(th), 0], [sp.sin(th), 0], [0, 1]])
+    return Model(q=[px, py, th], u=[vv, w], x=[], G=G, k=sp.Matrix([px, py, th]),
+                 name="unicycle", description="unicycle platform; task (x, y, heading)")
+
+
+def kinematic_car(wheelbase: float = 1.0) -> Model:
+    """Kinematic car (rear-axle reference point), posture ``(x, y, theta, phi)``.
+
+    ``x' = v cos(theta)``, ``y' = v sin(theta)``, ``theta' = v tan(phi) / L``, ``phi' = w``;
+    task ``(x, y, theta)``; parameter ``L`` (wheelbase).
+    """
+    L_val = v.real("wheelbase", wheelbase, low=0.0, low_open=True)
+    px, py, th, ph = sp.symbols("px py theta phi", real=True)
+    vv, w = sp.symbols("v w", real=True)
+    L = sp.Symbol("L", positive=True)
+    G = sp.Matrix([[sp.cos(th), 0], [sp.sin(th), 0], [sp.tan(ph) / L, 0], [0, 1]])
+    return Model(q=[px, py, th, ph], u=[vv, w], x=[], G=G, k=sp.Matrix([px, py, th]),
+                 params={L: L_val}, name="kinematic-car",
+                 description="kinematic car with steering angle; task (x, y, heading)")
