@@ -1,0 +1,45 @@
+"""Shared fixtures: the paper's problems, built once per session."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import matplotlib
+import numpy as np
+import pytest
+import sympy as sp
+
+matplotlib.use("Agg")
+os.environ.setdefault("ENDOIK_CACHE_DIR", os.path.join(tempfile.gettempdir(), "endoik-test-cache"))
+
+import endoik as ek  # noqa: E402
+from endoik.models import chained_form, planar_arm  # noqa: E402
+
+PAPER_TARGETS = [(1.0, 1.0, 1.0), (-1.0, 1.0, -1.0), (2.0, 3.0, 4.0)]
+PAPER_E0 = [0.959413, 2.055071, 4.686812]
+PAPER_LAMBDA0 = (0.1, 0.1, 0.1, 0.1)
+
+
+@pytest.fixture(autouse=True)
+def _strict_numerics():
+    """Floating-point faults in NumPy code raise instead of passing silently."""
+    with np.errstate(invalid="raise", divide="raise", over="raise"):
+        yield
+
+
+def paper_basis() -> ek.Basis:
+    t = sp.Symbol("t")
+    return ek.Basis.from_functions([1, sp.sin(t)], t=t, T=2 * sp.pi)
+
+
+@pytest.fixture(scope="session")
+def chained() -> ek.Problem:
+    """Section 5.2: chained form, basis {1, sin t}, T = 2 pi, q0 = 0, 200 RK4 steps, M = I."""
+    return ek.Problem(chained_form(), paper_basis())
+
+
+@pytest.fixture(scope="session")
+def arm3r() -> ek.Problem:
+    """Section 5.1: planar 3R arm with unit links."""
+    return ek.Problem(planar_arm([1, 1, 1]))
