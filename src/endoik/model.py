@@ -85,8 +85,12 @@ class Model:
         if len(declared) != len(q) + len(u) + len(x):
             raise ModelError("q, u, x: a symbol appears in more than one of them")
         params: dict[sp.Symbol, float] = {}
+        by_name = {}
+        for mat in (self.G, self.k):
+            if isinstance(mat, sp.MatrixBase | sp.Expr):
+                by_name.update({str(s): s for s in mat.free_symbols})
         for key, val in dict(self.params).items():
-            sym = sp.Symbol(key) if isinstance(key, str) else key
+            sym = by_name.get(key, sp.Symbol(key)) if isinstance(key, str) else key
             if not isinstance(sym, sp.Symbol):
                 raise ModelError(f"params: keys must be symbols or names, got {key!r}")
             if sym in declared:
