@@ -10,6 +10,8 @@ __all__ = [
     "EndoikError",
     "ExpressionError",
     "InvalidInputError",
+    "InvalidTypeError",
+    "KernelCacheWarning",
     "ModelError",
     "NonFiniteError",
     "ShapeError",
@@ -38,6 +40,13 @@ class InvalidInputError(EndoikError, ValueError):
         super().__init__(f"{parameter}: expected {expected}, got {_short(value)}")
 
 
+class InvalidTypeError(InvalidInputError, TypeError):
+    """A parameter has the wrong type (a string where a number belongs, a list for a Model).
+
+    Both a :class:`ValueError` (through :class:`InvalidInputError`) and a :class:`TypeError`.
+    """
+
+
 class ShapeError(InvalidInputError):
     """An array has the wrong shape for the model or problem."""
 
@@ -59,4 +68,16 @@ class ModelError(EndoikError, ValueError):
 
 
 class ExpressionError(ModelError):
-    """A model expression given as text is refused by the restricted parser."""
+    """A model expression given as text is refused by the restricted parser.
+
+    Carries ``text`` (the whole expression, when known) and ``part`` (the refused piece).
+    """
+
+    def __init__(self, message: str, *, text: str | None = None, part: str | None = None) -> None:
+        self.text = text
+        self.part = part
+        super().__init__(message)
+
+
+class KernelCacheWarning(UserWarning):
+    """The kernel cache folder cannot be used; kernels are compiled in a private folder."""

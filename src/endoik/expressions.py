@@ -1,0 +1,277 @@
+"""Model expressions from text by a restricted grammar: data, never code.
+
+SymPy's own string parsing (``sympify``, ``parse_expr``) evaluates Python, so a model file could
+run anything. :func:`parse_expression` instead parses the text with :mod:`ast` and builds the
+SymPy expression itself from an allow-list of node types: numbers, declared names, the
+operators ``+ - * / **`` (and unary ``+ -``), calls of the functions in :data:`FUNCTIONS`, and
+the constants in :data:`CONSTANTS`. Everything else is refused with an
+:class:`~endoik.errors.ExpressionError` naming the offending part; nothing in the text is run.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+from collections.abc import Callable, Mapping
+
+import sympy as sp
+
+from .errors import ExpressionError
+
+__all__ = [
+    "CONSTANTS",
+    "FUNCTIONS",
+    "MAX_DEPTH",
+    "MAX_DIGITS",
+    "MAX_LENGTH",
+    "MAX_NODES",
+    "parse_expression",
+]
+
+#: Functions an expression may call, with their number of arguments.
+FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
+    "sin": (sp.sin, 1), "cos": (sp.cos, 1), "tan": (sp.tan, 1),
+    "asin": (sp.asin, 1), "acos": (sp.acos, 1), "atan": (sp.atan, 1), "atan2": (sp.atan2, 2),
+    "sinh": (sp.sinh, 1), "cosh": (sp.cosh, 1), "tanh": (sp.tanh, 1),
+    "exp": (sp.exp, 1), "log": (sp.log, 1), "sqrt": (sp.sqrt, 1), "abs": (sp.Abs, 1),
+}
+#: Named constants.
+CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
+#: Longest accepted text, in characters.
+MAX_LENGTH = 10_000
+#: Deepest accepted nesting of operations.
+MAX_DEPTH = 64
+#: Most syntax nodes in one expression.
+MAX_NODES = 10_000
+#: Most decimal digits of any exact number met while building (bounds ``2**2**2**99``).
+MAX_DIGITS = 400
+
+_BINARY = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
+_NAMES = {
+    ast.BitXor: "'^' (use ** for powers)", ast.FloorDiv: "'//'", ast.Mod: "'%'",
+    ast.MatMult: "'@'", ast.LShift: "'<<'", ast.RShift: "'>>'", ast.BitOr: "'|'",
+    ast.BitAnd: "'&'", ast.Invert: "'~'", ast.Not: "'not'",
+    ast.Attribute: "attribute access", ast.Subscript: "subscripts", ast.Lambda: "lambdas",
+    ast.ListComp: "comprehensions", ast.SetComp: "comprehensions",
+    ast.DictComp: "comprehensions", ast.GeneratorExp: "comprehensions",
+    ast.Compare: "comparisons", ast.BoolOp: "'and'/'or'", ast.IfExp: "conditional expressions",
+    ast.NamedExpr: "assignments", ast.Starred: "starred arguments", ast.JoinedStr: "strings",
+    ast.List: "lists", ast.Tuple: "tuples", ast.Set: "sets", ast.Dict: "dictionaries",
+    ast.Await: "'await'", ast.Yield: "'yield'", ast.YieldFrom: "'yield'", ast.Slice: "slices",
+}
+
+
+def _digits(value: sp.Expr) -> int:
+    """Decimal digits of an exact number (numerator or denominator, whichever is longer)."""
+    if isinstance(value, sp.Rational):
+        p, q = abs(int(value.p)), int(value.q)
+        return max(len(str(p)) if p < 10**MAX_DIGITS else MAX_DIGITS + 1,
+                   len(str(q)) if q < 10**MAX_DIGITS else MAX_DIGITS + 1)
+    return 0
+
+
+class _Builder:
+    """Walks the syntax tree, building SymPy objects node by node."""
+
+    def __init__(self, text: str, symbols: Mapping[str, sp.Symbol]) -> None:
+        self.text = text
+        self.symbols = symbols
+        self.nodes = 0
+
+    def part(self, node: ast.AST) -> str:
+        seg = ast.get_source_segment(self.text, node) or ast.dump(node)[:60]
+        seg = " ".join(seg.split())
+        return repr(seg if len(seg) <= 60 else seg[:57] + "...")
+
+    def fail(self, node: ast.AST, why: str) -> ExpressionError:
+        return ExpressionError(f"expression {_clip(self.text)}: {why} in {self.part(node)}",
+                               text=self.text, part=ast.get_source_segment(self.text, node))
+
+    def checked(self, node: ast.AST, value: sp.Expr) -> sp.Expr:
+        if _digits(value) > MAX_DIGITS:
+            raise self.fail(node, f"a number with more than {MAX_DIGITS} digits")
+        if value.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
+            raise self.fail(node, "an infinite or undefined value (division by zero?)")
+        if value.has(sp.I):
+            raise self.fail(node, "a complex value")
+        return value
+
+    def build(self, node: ast.AST, depth: int) -> sp.Expr:
+        self.nodes += 1
+        if self.nodes > MAX_NODES:
+            raise self.fail(node, f"more than {MAX_NODES} terms")
+        if depth > MAX_DEPTH:
+            raise self.fail(node, f"nesting deeper than {MAX_DEPTH}")
+        if isinstance(node, ast.Constant):
+            return self.constant(node)
+        if isinstance(node, ast.Name):
+            return self.name(node)
+        if isinstance(node, ast.UnaryOp):
+            if isinstance(node.op, (ast.USub, ast.UAdd)):
+                operand = self.build(node.operand, depth + 1)
+                return self.checked(node, -operand if isinstance(node.op, ast.USub) else operand)
+            raise self.fail(node, f"the operator {_NAMES.get(type(node.op), 'unknown')} "
+                                  "is not allowed")
+        if isinstance(node, ast.BinOp):
+            return self.binary(node, depth)
+        if isinstance(node, ast.Call):
+            return self.call(node, depth)
+        what = _NAMES.get(type(node), f"'{type(node).__name__}' syntax")
+        raise self.fail(node, f"{what} not allowed")
+
+    def constant(self, node: ast.Constant) -> sp.Expr:
+        value = node.value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            kind = ("strings" if isinstance(value, (str, bytes))
+                    else f"{type(value).__name__} values")
+            raise self.fail(node, f"{kind} not allowed")
+        if isinstance(value, int):
+            if value.bit_length() > MAX_DIGITS * 3.33:
+                raise self.fail(node, f"a number with more than {MAX_DIGITS} digits")
+            return sp.Integer(value)
+        if not math.isfinite(value):
+            raise self.fail(node, "a number too large to be finite")
+        return sp.Float(value)
+
+    def name(self, node: ast.Name) -> sp.Expr:
+        if node.id in self.symbols:
+            return self.symbols[node.id]
+        if node.id in CONSTANTS:
+            return CONSTANTS[node.id]
+        if node.id in FUNCTIONS:
+            raise self.fail(node, f"the function {node.id!r} used without arguments")
+        declared = sorted(self.symbols) + sorted(CONSTANTS)
+        raise self.fail(node, f"the undeclared name {node.id!r} (declared: "
+                              f"{', '.join(declared) if declared else 'none'})")
+
+    def binary(self, node: ast.BinOp, depth: int) -> sp.Expr:
+        op = _BINARY.get(type(node.op))
+        if op is None:
+            raise self.fail(node, f"the operator {_NAMES.get(type(node.op), 'unknown')} "
+                                  "is not allowed")
+        if op == "**":
+            a = self.build(node.left, depth + 1)
+            b = self.build(node.right, depth + 1)
+            self.power_guard(node, a, b)
+            return self.checked(node, sp.Pow(a, b))
+        # a chain ``t1 + t2 - t3 ...`` (or ``f1 * f2 / f3 ...``) is one level, however long:
+        # walk its left spine in a loop rather than by recursion.
+        family = ("+", "-") if op in ("+", "-") else ("*", "/")
+        chain: list[tuple[str, ast.BinOp]] = []
+        left: ast.AST = node
+        while isinstance(left, ast.BinOp) and _BINARY.get(type(left.op)) in family:
+            chain.append((_BINARY[type(left.op)], left))
+            left = left.left
+            self.nodes += 1
+            if self.nodes > MAX_NODES:
+                raise self.fail(node, f"more than {MAX_NODES} terms")
+        value = self.build(left, depth + 1)
+        for sym, part in reversed(chain):
+            b = self.build(part.right, depth + 1)
+            if sym == "+":
+                value = sp.Add(value, b)
+            elif sym == "-":
+                value = sp.Add(value, -b)
+            elif sym == "*":
+                value = sp.Mul(value, b)
+            else:
+                if b.is_zero:
+                    raise self.fail(part, "a division by zero")
+                value = sp.Mul(value, sp.Pow(b, -1))
+            value = self.checked(part, value)
+        return value
+
+    def power_guard(self, node: ast.BinOp, base: sp.Expr, exponent: sp.Expr) -> None:
+        """Refuse powers SymPy would evaluate to enormous numbers before any work is done."""
+        if not exponent.is_Number:
+            return
+        e = abs(float(exponent)) if _digits(exponent) <= 20 else math.inf
+        if base.is_Number:
+            size = abs(float(base)) if _digits(base) <= 300 else math.inf
+            if isinstance(base, sp.Rational):
+                size = max(abs(int(base.p)), int(base.q), 1)
+            scale = math.log10(size) if size and size > 1 else 0.0
+            if isinstance(base, sp.Float) and size and size < 1:
+                scale = -math.log10(size) if size > 0 else 0.0
+            if e * scale > MAX_DIGITS:
+                raise self.fail(node, f"a power whose value has more than {MAX_DIGITS} digits")
+        elif e > 1000:
+            raise self.fail(node, "an exponent larger than 1000")
+
+    def call(self, node: ast.Call, depth: int) -> sp.Expr:
+        if not isinstance(node.func, ast.Name):
+            what = _NAMES.get(type(node.func), "computed functions")
+            raise self.fail(node, f"{what} not allowed; call one of {', '.join(FUNCTIONS)}")
+        fname = node.func.id
+        if fname not in FUNCTIONS or fname in self.symbols:
+            raise self.fail(node, f"the function {fname!r} is not allowed; choose from "
+                                  f"{', '.join(FUNCTIONS)}")
+        if node.keywords:
+            raise self.fail(node, f"keyword arguments not allowed ({fname} takes positional "
+                                  "arguments)")
+        func, arity = FUNCTIONS[fname]
+        if len(node.args) != arity:
+            raise self.fail(node, f"{fname} with {len(node.args)} arguments (expected {arity})")
+        args = [self.build(a, depth + 1) for a in node.args]
+        return self.checked(node, func(*args))
+
+
+def _clip(text: str) -> str:
+    one = " ".join(text.split())
+    return repr(one if len(one) <= 80 else one[:77] + "...")
+
+
+def parse_expression(text: str, symbols: Mapping[str, sp.Symbol]) -> sp.Expr:
+    """A SymPy expression from ``text``, using only the declared ``symbols`` (name -> Symbol).
+
+    The grammar: numbers, declared names, ``pi``, ``E``, ``+ - * / **``, unary minus, and calls
+    ``sin cos tan asin acos atan atan2 sinh cosh tanh exp log sqrt abs``. Attribute access,
+    subscripts, lambdas, comprehensions, keyword arguments, strings, undeclared names, powers
+    with enormous values, text longer than :data:`MAX_LENGTH` characters and nesting deeper
+    than :data:`MAX_DEPTH` raise :class:`~endoik.errors.ExpressionError`. The text is never
+    evaluated: nothing in it runs.
+    """
+    if not isinstance(text, str):
+        raise ExpressionError(f"expression: expected a string, got {type(text).__name__} "
+                              f"{_clip(repr(text))}", text=None, part=None)
+    for key, sym in symbols.items():
+        if not isinstance(key, str) or not key.isidentifier():
+            raise ExpressionError(f"symbols: names must be identifiers, got {key!r}")
+        if not isinstance(sym, sp.Symbol):
+            raise ExpressionError(f"symbols[{key!r}]: expected a SymPy Symbol, got {sym!r}")
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(f"expression {_clip(text)}: longer than {MAX_LENGTH} characters "
+                              f"({len(text)})", text=text)
+    if not text.strip():
+        raise ExpressionError("expression: empty text", text=text)
+    # Python's own parser fails badly on very deep brackets: refuse them before parsing.
+    if _bracket_depth(text) > MAX_DEPTH:
+        raise ExpressionError(f"expression {_clip(text)}: brackets nested deeper than "
+                              f"{MAX_DEPTH}", text=text)
+    flat = " ".join(text.split())  # line breaks (multi-line TOML strings) are plain spaces
+    try:
+        tree = ast.parse(flat, mode="eval")
+    except SyntaxError as exc:
+        where = f" at column {exc.offset}" if exc.offset else ""
+        raise ExpressionError(f"expression {_clip(text)}: not valid syntax{where} "
+                              f"({exc.msg})", text=text) from None
+    except (ValueError, RecursionError, MemoryError) as exc:
+        raise ExpressionError(f"expression {_clip(text)}: cannot be read ({exc})",
+                              text=text) from None
+    builder = _Builder(flat, symbols)
+    try:
+        return builder.build(tree.body, 0)
+    except RecursionError:
+        raise ExpressionError(f"expression {_clip(text)}: nested too deeply", text=text) from None
+
+
+def _bracket_depth(text: str) -> int:
+    depth = deepest = 0
+    for ch in text:
+        if ch in "([{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in ")]}":
+            depth -= 1
+    return deepest
+
