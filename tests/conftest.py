@@ -13,8 +13,8 @@ import sympy as sp
 matplotlib.use("Agg")
 os.environ.setdefault("ENDOIK_CACHE_DIR", os.path.join(tempfile.gettempdir(), "endoik-test-cache"))
 
-import endoik as ek  # noqa: E402
-from endoik.models import chained_form, planar_arm  # noqa: E402
+import endoik as ek
+from endoik.models import chained_form, planar_arm
 
 PAPER_TARGETS = [(1.0, 1.0, 1.0), (-1.0, 1.0, -1.0), (2.0, 3.0, 4.0)]
 PAPER_E0 = [0.959413, 2.055071, 4.686812]

@@ -13,7 +13,8 @@ import endoik as ek
 def test_paper_basis_values_and_order():
     t = sp.Symbol("t")
     b = ek.Basis.from_functions([1, sp.sin(t)], t=t, T=2 * sp.pi)
-    assert b.size == 2 and b.T == pytest.approx(2 * np.pi)
+    assert b.size == 2
+    assert pytest.approx(2 * np.pi) == b.T
     ts = np.array([0.0, 1.0, 2.5])
     np.testing.assert_allclose(b.values(ts), np.c_[np.ones(3), np.sin(ts)])
     # control-major order: (l1, l2) for u1, (l3, l4) for u2

@@ -1,4 +1,4 @@
-"""Control bases: truncated orthogonal expansions ``u(t) = P(t) lambda`` on ``[0, T]`` (Section 5)."""
+"""Control bases: truncated orthogonal expansions ``u(t) = P(t) lambda`` on ``[0, T]``, Sec. 5."""
 
 from __future__ import annotations
 

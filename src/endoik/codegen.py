@@ -53,7 +53,8 @@ def _renamed(model: Model) -> tuple[dict[sp.Symbol, sp.Symbol], list[str]]:
     return mapping, lines
 
 
-def _function(name: str, args: str, doc: str, model: Model, outputs: list[tuple[str, sp.Matrix]]) -> str:
+def _function(name: str, args: str, doc: str, model: Model,
+              outputs: list[tuple[str, sp.Matrix]]) -> str:
     mapping, unpack = _renamed(model)
     exprs: list[sp.Expr] = []
     slots: list[str] = []

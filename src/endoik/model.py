@@ -29,7 +29,8 @@ def _symbols(name: str, value: Any) -> tuple[sp.Symbol, ...]:
         raise ModelError(f"{name}: expected a sequence of SymPy symbols, got {value!r}") from exc
     for s in items:
         if not isinstance(s, sp.Symbol):
-            raise ModelError(f"{name}: expected SymPy symbols, got {s!r} of type {type(s).__name__}")
+            raise ModelError(f"{name}: expected SymPy symbols, got {s!r} "
+                             f"of type {type(s).__name__}")
     if len(set(items)) != len(items):
         raise ModelError(f"{name}: symbols must be distinct, got {items}")
     return items

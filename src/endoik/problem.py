@@ -188,7 +188,7 @@ class Problem:
         return self.basis.controls(lam, ts, self.m)
 
     def trajectory(self, c: Any) -> Trajectory:
-        """Platform and end-effector trajectories on the RK4 grid (same map as :meth:`kinematics`)."""
+        """Platform and end-effector trajectories on the RK4 grid, as in :meth:`kinematics`."""
         c = self.config(c)
         N = self.steps if self.n else 0
         qs = np.zeros((N + 1, self.n))

@@ -271,7 +271,8 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *, kappa: float = 
         return -gamma * d
 
     def reached(_theta: float, c: NDArray[np.float64]) -> float:
-        return float(np.linalg.norm(problem.kinematics(c) - yd)) - tol
+        # fire at half the tolerance so that the root finder's overshoot stays below tol
+        return float(np.linalg.norm(problem.kinematics(c) - yd)) - 0.5 * tol
 
     reached.terminal = True  # type: ignore[attr-defined]
     t0 = time.perf_counter()
@@ -282,8 +283,6 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *, kappa: float = 
     err = float(np.linalg.norm(e))
     if not np.isfinite(err):
         status = "non_finite"
-    elif err <= tol * (1 + 1e-9) and sol.status == 1:
-        status = "converged" if err <= tol else "horizon"
     else:
         status = "converged" if err <= tol else "horizon"
     errs = np.array([np.linalg.norm(problem.kinematics(sol.y[:, i]) - yd)

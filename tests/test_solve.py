@@ -1,0 +1,117 @@
+"""The iteration (17) and the flow (16) on the paper's problems and the catalogue."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import PAPER_E0, PAPER_LAMBDA0, PAPER_TARGETS
+
+import endoik as ek
+from endoik.models import unicycle_2r, unicycle_3r
+
+
+@pytest.mark.parametrize(("target", "e0"), list(zip(PAPER_TARGETS, PAPER_E0, strict=True)))
+def test_paper_problems(chained, target, e0):
+    res = ek.solve(chained, target, PAPER_LAMBDA0, kappa=0.5, h=0.1)
+    assert round(res.errors[0], 6) == e0
+    assert res.converged and res.status == "converged"
+    assert res.final_error <= 1e-6
+    assert np.linalg.norm(chained.kinematics(res.c) - np.array(target)) <= 1e-6
+    # the fixed-h SRI iteration contracts the error at every step on these problems
+    assert np.all(np.diff(res.errors) < 0)
+    assert res.errors.shape == (res.iterations + 1,)
+    assert 100 < res.iterations < 300
+
+
+def test_iteration_is_equation_17(chained):
+    """Replay the first steps in NumPy: c <- c - h J*(kappa I + D)^-1 e."""
+    res = ek.solve(chained, (2, 3, 4), PAPER_LAMBDA0, max_iter=3)
+    c = np.array(PAPER_LAMBDA0)
+    for _ in range(3):
+        y, J = chained.kinematics_and_jacobian(c)
+        c = c - 0.1 * ek.inverses.sri(J, 0.5) @ (y - [2, 3, 4])
+    np.testing.assert_allclose(res.c, c, rtol=1e-13)
+    assert res.status == "max_iter" and not res.converged and "raise `max_iter`" in res.message
+
+
+@pytest.mark.parametrize("target", PAPER_TARGETS)
+def test_singular_start_converges_with_sri(chained, target):
+    """Remark 1: lambda0 = 0 is singular (rank J = 2), yet the SRI iteration converges."""
+    assert np.linalg.matrix_rank(chained.jacobian(np.zeros(4))) == 2
+    res = ek.solve(chained, target, np.zeros(4))
+    assert res.converged
+    pinv = ek.solve(chained, target, np.zeros(4), inverse="pinv")
+    assert pinv.status == "singular" and "inverse='sri'" in pinv.message
+
+
+@pytest.mark.parametrize("factory", [unicycle_2r, unicycle_3r])
+def test_mobile_manipulators_reach_random_targets(factory):
+    pr = ek.Problem(factory(), ek.Basis.fourier(1, T=1.0), steps=100)
+    rng = np.random.default_rng(7)
+    c0 = pr.default_start()
+    for _ in range(50):
+        target = pr.kinematics(rng.uniform(-1, 1, pr.s))
+        res = ek.solve(pr, target, c0, h=0.5, max_iter=5000)
+        assert res.converged, res.message
+        assert np.linalg.norm(pr.kinematics(res.c) - target) <= 1e-6
+
+
+def test_stationary_arm(arm3r):
+    res = ek.solve(arm3r, (1.5, 1.2), [0.3, 0.4, 0.5], h=0.5)
+    assert res.converged
+    x1, x12, x123 = np.cumsum(res.c)
+    np.testing.assert_allclose([np.cos(x1) + np.cos(x12) + np.cos(x123),
+                                np.sin(x1) + np.sin(x12) + np.sin(x123)], [1.5, 1.2], atol=1e-6)
+
+
+def test_unreachable_target_does_not_claim_success(arm3r):
+    res = ek.solve(arm3r, (5.0, 0.0), [0.3, 0.4, 0.5], max_iter=500)
+    assert not res.converged and res.status == "max_iter"
+    assert res.final_error > 1.9
+
+
+def test_divergence_is_reported(chained):
+    res = ek.solve(chained, (2, 3, 4), PAPER_LAMBDA0, inverse="transpose", h=5.0, max_iter=1000)
+    assert res.status == "diverged" and "lower `h`" in res.message
+
+
+def test_transpose_and_pinv_converge(chained):
+    assert ek.solve(chained, (1, 1, 1), PAPER_LAMBDA0, inverse="pinv", h=0.5).converged
+    assert ek.solve(chained, (1, 1, 1), PAPER_LAMBDA0, inverse="transpose", h=0.01,
+                    max_iter=50_000).converged
+
+
+def test_flow_16_converges_to_a_solution(chained):
+    res = ek.solve_flow(chained, (2, 3, 4), PAPER_LAMBDA0, kappa=0.5)
+    assert res.converged and res.final_error <= 1e-6
+    short = ek.solve_flow(chained, (2, 3, 4), PAPER_LAMBDA0, theta_max=0.5)
+    assert short.status == "horizon" and not short.converged
+
+
+def test_result_json_round_trip(chained, tmp_path):
+    res = ek.solve(chained, (1, 1, 1), PAPER_LAMBDA0)
+    path = tmp_path / "r.json"
+    res.save(path)
+    data = json.loads(path.read_text())
+    assert data["status"] == "converged" and data["iterations"] == res.iterations
+    np.testing.assert_array_equal(data["c"], res.c)
+    assert data["settings"]["kappa"] == 0.5 and data["problem"]["metric"] == "coefficients"
+    assert len(data["trajectory"]["t"]) == 201 and len(data["errors"]) == res.iterations + 1
+    assert str(res).startswith("SolveResult(status='converged'")
+
+
+def test_solver_settings_are_checked(chained):
+    with pytest.raises(ek.InvalidInputError, match="h: expected a number in \\(0.0, inf\\]"):
+        ek.solve(chained, (1, 1, 1), h=0.0)
+    with pytest.raises(ek.InvalidInputError, match="kappa: expected 0 or None"):
+        ek.solve(chained, (1, 1, 1), inverse="pinv", kappa=0.5)
+    with pytest.raises(ek.ChoiceError, match="inverse: expected one of"):
+        ek.solve(chained, (1, 1, 1), inverse="newton")
+    with pytest.raises(ek.ShapeError, match="target: expected length 3"):
+        ek.solve(chained, (1, 1))
+    with pytest.raises(ek.InvalidInputError, match="tol: expected"):
+        ek.solve(chained, (1, 1, 1), tol=-1.0)
+    with pytest.raises(TypeError):
+        ek.solve(chained, (1, 1, 1), kapa=0.5)
