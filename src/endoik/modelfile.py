@@ -308,7 +308,13 @@ def resolve_model(spec: str, *, lengths: Sequence[float] | None = None,
     if lengths is not None and spec not in CATALOGUE:
         raise InvalidInputError("lengths", list(lengths), "no --lengths except with planar-arm")
     if params:
-        model = model.with_params(**{k: float(v) for k, v in params.items()})
+        names = sorted(str(s) for s in model.params)
+        for key in params:
+            if key not in names:
+                raise InvalidInputError("params", key, f"a parameter of {model.name}: "
+                                        + (", ".join(names) if names else "it has none"))
+        values = {k: parse_number(f"params.{k}", v) for k, v in params.items()}
+        model = model.with_params(**values)
     return model
 
 

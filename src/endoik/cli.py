@@ -1,0 +1,631 @@
+"""The ``endoik`` command line: it parses, calls the library, and prints.
+
+Exit status: 0 converged (or the command succeeded), 1 a solve did not converge, 2 invalid
+input (the message names the option), 3 an unexpected internal error. ``--debug`` shows the
+traceback of any error.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import re
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import click
+
+EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INVALID, EXIT_INTERNAL = 0, 1, 2, 3
+
+# Options that take several numbers: ``--target 2 3 4`` is read as ``--target 2,3,4``.
+_VARIADIC = ("--target", "--c0", "--q0", "--lengths")
+_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^[-+]?(pi|\d*\.?\d*\*?pi)$")
+
+# Library parameter names -> the option that sets them.
+_OPTION = {
+    "model": "MODEL", "target": "--target", "c0": "--c0", "q0": "--q0",
+    "lengths": "--lengths", "params": "--param", "basis": "--basis",
+    "basis_size": "--basis-size", "order": "--basis-size", "degree": "--basis-size",
+    "pieces": "--basis-size", "T": "-T/--horizon", "steps": "--steps", "metric": "--metric",
+    "kappa": "--kappa", "h": "--h", "tol": "--tol", "max_iter": "--max-iter",
+    "inverse": "--inverse", "step": "--step", "frames": "--frames", "fps": "--fps",
+    "path": "--animate", "problem": "--problem",
+}
+
+
+def _gather(args: Sequence[str]) -> list[str]:
+    """Join the numbers after a variadic option into one comma-separated value."""
+    out: list[str] = []
+    i = 0
+    args = list(args)
+    while i < len(args):
+        tok = args[i]
+        out.append(tok)
+        i += 1
+        if tok in _VARIADIC:
+            nums = []
+            while i < len(args) and _NUMBER.match(args[i]):
+                nums.append(args[i])
+                i += 1
+            if nums:
+                out.append(",".join(nums))
+    return out
+
+
+class _Numbers(click.ParamType):
+    """Numbers separated by spaces or commas; ``pi`` expressions such as ``2*pi`` allowed."""
+
+    name = "NUMBERS"
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> list[float]:
+        if isinstance(value, list):
+            return value
+        from .modelfile import parse_number
+
+        parts = [p for p in re.split(r"[,\s]+", str(value).strip()) if p]
+        if not parts:
+            self.fail("expected one or more numbers", param, ctx)
+        try:
+            return [parse_number("value", p) for p in parts]
+        except ValueError:
+            self.fail(f"expected numbers separated by spaces or commas, got {value!r}", param,
+                      ctx)
+
+
+class _Horizon(click.ParamType):
+    """A positive number or a constant expression such as ``2*pi``."""
+
+    name = "T"
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> float:
+        from .modelfile import parse_number
+
+        try:
+            return parse_number("T", value)
+        except ValueError:
+            self.fail(f"expected a number or an expression such as 2*pi, got {value!r}",
+                      param, ctx)
+
+
+NUMBERS = _Numbers()
+HORIZON = _Horizon()
+
+
+# --- error handling ---------------------------------------------------------------------------
+def _label(parameter: str, sources: dict[str, str]) -> str:
+    src = sources.get(parameter)
+    if src and src != "option":
+        return f"{parameter} ({src})"
+    return _OPTION.get(parameter, "--" + parameter.replace("_", "-"))
+
+
+def _fail(message: str, code: int = EXIT_INVALID) -> None:
+    click.echo(f"Error: {message}", err=True)
+    sys.exit(code)
+
+
+@contextlib.contextmanager
+def _guard(ctx: click.Context, sources: dict[str, str] | None = None) -> Iterator[None]:
+    """Turn library errors into a message naming the option, and exit status 2."""
+    from .errors import EndoikError, InvalidInputError
+
+    debug = bool(ctx.find_root().meta.get("endoik.debug"))
+    try:
+        yield
+    except (click.exceptions.Exit, click.ClickException, SystemExit, KeyboardInterrupt):
+        raise
+    except EndoikError as exc:
+        if debug:
+            raise
+        if isinstance(exc, InvalidInputError):
+            text = str(exc)
+            prefix = f"{exc.parameter}: "
+            body = text[len(prefix):] if text.startswith(prefix) else text
+            _fail(f"{_label(exc.parameter, sources or {})}: {body}")
+        _fail(str(exc))
+    except Exception as exc:
+        if debug:
+            raise
+        _fail(f"internal error ({type(exc).__name__}: {exc}); rerun with --debug for the "
+              f"traceback", EXIT_INTERNAL)
+
+
+def _debug_option(f: Callable[..., Any]) -> Callable[..., Any]:
+    def set_debug(ctx: click.Context, _param: Any, value: bool) -> bool:
+        if value:
+            ctx.find_root().meta["endoik.debug"] = True
+        return value
+
+    return click.option("--debug", is_flag=True, expose_value=False, callback=set_debug,
+                        is_eager=True, help="Show the traceback of any error.")(f)
+
+
+class _Progress:
+    """Stage-by-stage progress on stderr, shown only when stderr is a terminal."""
+
+    def __init__(self, stages: int, enabled: bool | None = None) -> None:
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.bar: Any = None
+        if self.enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=stages, file=sys.stderr, leave=False,
+                            bar_format="{desc} [{n_fmt}/{total_fmt}] {elapsed}")
+
+    def stage(self, text: str) -> None:
+        if self.bar is not None:
+            if self.bar.desc:
+                self.bar.update(1)
+            self.bar.set_description_str(text)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+# --- the group --------------------------------------------------------------------------------
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+             epilog="""\b
+Examples:
+  endoik models
+  endoik solve chained-form --target 2 3 4
+  endoik solve planar-arm --lengths 1 1 1 --target 1.5 1 --plot figs
+  endoik solve --help""")
+@click.version_option(package_name="endoik", prog_name="endoik")
+@_debug_option
+def cli() -> None:
+    """endoik: inverse kinematics of mobile manipulators in the endogenous configuration space.
+
+    Solve K(c) = y_d for a built-in model, a TOML model file or a Python factory with the
+    singularity-robust Jacobian inverse, and draw the result. Exit status: 0 converged,
+    1 not converged, 2 invalid input, 3 internal error.
+    """
+
+
+# --- models -----------------------------------------------------------------------------------
+@cli.command("models", epilog="""\b
+Examples:
+  endoik models
+  endoik models --json
+  endoik models unicycle-2r --toml > my-robot.toml""")
+@click.argument("name", required=False)
+@click.option("--json", "as_json", is_flag=True, help="Print the catalogue as JSON.")
+@click.option("--toml", "as_toml", is_flag=True,
+              help="Print the TOML model file of NAME (a starting point for your own model).")
+@_debug_option
+@click.pass_context
+def models_cmd(ctx: click.Context, name: str | None, as_json: bool, as_toml: bool) -> None:
+    """List the built-in models: name, n, m, p, r and a description.
+
+    n is the platform posture dimension, m the number of controls, p the number of arm
+    joints, r the task dimension. With NAME, show that model's symbols and equations.
+    """
+    with _guard(ctx):
+        from .models import CATALOGUE, get
+
+        if as_toml and name is None:
+            _fail("--toml: needs a model NAME, e.g. endoik models unicycle-2r --toml")
+        if name is not None:
+            model = get(name)
+            if as_toml:
+                from .modelfile import model_to_toml
+
+                click.echo(model_to_toml(model), nl=False)
+                return
+            info = _model_info(model, CATALOGUE[name].summary)
+            if as_json:
+                click.echo(json.dumps(info, indent=1))
+                return
+            for key in ("name", "kind", "description"):
+                click.echo(f"{key:12s} {info[key]}")
+            click.echo(f"{'dimensions':12s} n={info['n']} m={info['m']} p={info['p']} "
+                       f"r={info['r']}")
+            for key in ("q", "u", "x"):
+                click.echo(f"{key:12s} {', '.join(info[key]) or '-'}")
+            click.echo(f"{'params':12s} {info['params'] or '-'}")
+            if info["G"]:
+                click.echo(f"{'G':12s} {info['G']}")
+            click.echo(f"{'k':12s} {info['k']}")
+            return
+        rows = []
+        for key, entry in CATALOGUE.items():
+            info = _model_info(get(key), entry.summary)
+            info["kind"] = entry.kind
+            rows.append(info)
+        if as_json:
+            click.echo(json.dumps(rows, indent=1))
+            return
+        width = max(len(r["name"]) for r in rows)
+        click.echo(f"{'name':{width}s}   n   m   p   r  description")
+        for r in rows:
+            click.echo(f"{r['name']:{width}s} {r['n']:3d} {r['m']:3d} {r['p']:3d} {r['r']:3d}  "
+                       f"{r['description']}")
+
+
+def _model_info(model: Any, summary: str) -> dict[str, Any]:
+    from .models import CATALOGUE
+
+    name = next((k for k, e in CATALOGUE.items() if e.summary == summary), model.name)
+    return {
+        "name": name, "kind": CATALOGUE[name].kind if name in CATALOGUE else "model",
+        "description": summary, "n": model.n, "m": model.m, "p": model.p, "r": model.r,
+        "q": [str(s) for s in model.q], "u": [str(s) for s in model.u],
+        "x": [str(s) for s in model.x],
+        "params": {str(s): v for s, v in model.params.items()},
+        "G": [[str(e) for e in model.G.row(i)] for i in range(model.n)],
+        "k": [str(e) for e in model.k],
+    }
+
+
+# --- solve ------------------------------------------------------------------------------------
+def _param_pairs(_ctx: Any, _param: Any, values: tuple[str, ...]) -> dict[str, str] | None:
+    out: dict[str, str] = {}
+    for item in values:
+        key, sep, val = item.partition("=")
+        if not sep or not key.strip() or not val.strip():
+            raise click.BadParameter(f"expected NAME=VALUE, got {item!r}")
+        out[key.strip()] = val.strip()
+    return out or None
+
+
+_SOLVE_EPILOG = """\b
+Model:
+  MODEL is a built-in model in kebab case (see `endoik models`), a TOML model
+  file (robot.toml), or a Python factory returning an endoik.Model
+  (path/to/file.py:factory). It may instead come from --problem.
+\b
+Defaults:
+  basis   chained-form: the paper's {1, sin t} on T = 2*pi (--basis paper);
+          other platforms: fourier of order 1, {1, sin wt, cos wt}, w = 2*pi/T,
+          on T = 1; a stationary arm (planar-arm) takes no basis.
+          --basis-size is the fourier order K (2K+1 functions), the legendre
+          degree (degree+1 functions) or the number of pieces (default 4).
+  c0      every coefficient and joint 0.1 (the paper's lambda0), s numbers.
+  q0      the origin; steps 200; metric coefficients (M = I, the paper's);
+          kappa 0.5; h 0.1; tol 1e-6; max-iter 10000; inverse sri; step fixed.
+\b
+Problem file (--problem problem.toml): any option as a top-level key, with
+  dashes or underscores (max_iter = 500); options on the command line win.
+  model = "chained-form"
+  target = [2, 3, 4]
+  kappa = 0.5
+\b
+Examples:
+  endoik solve chained-form --target 2 3 4
+  endoik solve chained-form --target 2 3 4 --json out.json --plot figs
+  endoik solve planar-arm --lengths 1 1 1 --target 1.5 1 --animate arm.gif
+  endoik solve unicycle-2r --target 1 1.5 --basis legendre --basis-size 2 -T 2
+  endoik solve robot.toml --target 1 1.5
+  endoik solve my_robot.py:build --target 1 1.5 --param l1=0.8
+  endoik solve --problem problem.toml --kappa 0.2"""
+
+
+@cli.command("solve", epilog=_SOLVE_EPILOG)
+@click.argument("model", required=False)
+@click.option("--problem", "problem_file", type=click.Path(dir_okay=False),
+              help="A problem file (TOML) with any of these options; the command line wins.")
+@click.option("--target", type=NUMBERS, help="Task-space target y_d: r numbers, e.g. 2 3 4.")
+@click.option("--c0", type=NUMBERS, help="Start c0 = (lambda, x): s numbers [0.1 each].")
+@click.option("--q0", type=NUMBERS, help="Initial platform posture: n numbers [0 each].")
+@click.option("--lengths", type=NUMBERS, help="Link lengths of planar-arm [1 1 1].")
+@click.option("--param", "params", multiple=True, callback=_param_pairs, metavar="NAME=VALUE",
+              help="Set a model parameter (repeatable), e.g. --param l1=0.8.")
+@click.option("--basis", type=click.Choice(["paper", "fourier", "legendre", "piecewise"]),
+              help="Control basis kind [see Defaults].")
+@click.option("--basis-size", type=click.IntRange(min=0),
+              help="Fourier order, Legendre degree or number of pieces.")
+@click.option("-T", "--horizon", "T", type=HORIZON, help="Horizon T, e.g. 2*pi [see Defaults].")
+@click.option("--steps", type=click.IntRange(min=1), help="RK4 time steps on [0, T] [200].")
+@click.option("--metric", type=click.Choice(["coefficients", "L2"]),
+              help="Inner product of c: M = I, or the L2 form (3) [coefficients].")
+@click.option("--kappa", type=float, help="Regularisation kappa of the SRI inverse (13) [0.5].")
+@click.option("--h", type=float, help="Step size h of iteration (17) [0.1].")
+@click.option("--tol", type=float, help="Stop when ||e|| <= tol [1e-6].")
+@click.option("--max-iter", type=int, help="Iteration limit [10000].")
+@click.option("--inverse", type=click.Choice(["sri", "pinv", "transpose"]),
+              help="Jacobian inverse [sri].")
+@click.option("--step", type=click.Choice(["fixed", "adaptive"]),
+              help="Fixed step h (the paper's), or adaptive [fixed].")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False),
+              help="Write the result (settings, c, controls, trajectory, errors) as JSON.")
+@click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
+              help="Write the figures (PNG) into this folder.")
+@click.option("--animate", "gif_path", type=click.Path(dir_okay=False),
+              help="Write an animation of the motion over [0, T] (GIF).")
+@click.option("--frames", type=click.IntRange(min=2, max=1000), default=40, show_default=True,
+              help="Frames of the animation.")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing on success.")
+@_debug_option
+@click.pass_context
+def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, quiet: bool,
+              json_path: str | None, plot_dir: str | None, gif_path: str | None, frames: int,
+              **options: Any) -> None:
+    """Solve the inverse kinematics K(c) = y_d and print a summary.
+
+    Runs the singularity-robust Jacobian inverse kinematics algorithm, iteration (17):
+    c <- c - h J^SRI(c) (K(c) - y_d). Exit status 0 when it converged, 1 when it did not
+    (the summary says why), 2 on invalid input.
+    """
+    sources: dict[str, str] = {}
+    with _guard(ctx, sources):
+        opts: dict[str, Any] = {}
+        base: Path | None = None
+        if problem_file is not None:
+            from .modelfile import load_problem_file
+
+            for key, val in load_problem_file(problem_file).items():
+                opts[key] = val
+                sources[key] = f"in {problem_file}"
+            base = Path(problem_file).parent
+        cli_values = dict(options, model=model)
+        for key, val in cli_values.items():
+            if val is not None:
+                opts[key] = val
+                sources[key] = "option"
+        if gif_path is not None and not gif_path.lower().endswith(".gif"):
+            _fail(f"--animate: expected a file name ending in .gif, got {gif_path!r}")
+        result, _problem, spec = _solve(opts, sources, base, quiet)
+        if not quiet:
+            _summary(result, spec)
+        _outputs(result, opts, json_path, plot_dir, gif_path, frames, quiet)
+    sys.exit(EXIT_OK if result.converged else EXIT_NOT_CONVERGED)
+
+
+def _numbers(key: str, value: Any) -> list[float] | None:
+    from .errors import InvalidInputError
+    from .modelfile import parse_number
+
+    if value is None:
+        return None
+    if isinstance(value, int | float | str) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, list):
+        raise InvalidInputError(key, value, "a list of numbers")
+    return [parse_number(key, x) for x in value]
+
+
+def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
+           quiet: bool) -> tuple[Any, Any, str]:
+    from .errors import InvalidInputError
+    from .modelfile import default_basis, make_basis, parse_number, resolve_model
+    from .problem import Problem
+    from .solve import solve
+
+    spec = opts.get("model")
+    if spec is None:
+        raise click.UsageError("MODEL: missing; give a built-in name (see `endoik models`), "
+                               "file.toml or file.py:factory, or 'model' in --problem")
+    params = opts.get("params")
+    if params is not None and not isinstance(params, dict):
+        raise InvalidInputError("params", params, "a table of NAME = number")
+    progress = _Progress(3, enabled=None if not quiet else False)
+    try:
+        progress.stage("building the model")
+        model = resolve_model(str(spec), lengths=_numbers("lengths", opts.get("lengths")),
+                              params=params,
+                              base=base if sources.get("model", "option") != "option" else None)
+        if model.n == 0:
+            for key in ("basis", "basis_size", "T", "q0"):
+                if opts.get(key) is not None:
+                    raise InvalidInputError(key, opts[key], f"nothing: {model.name} is a "
+                                            "stationary arm (n = 0) without a platform")
+            basis = None
+        else:
+            kind, size, T = default_basis(model)
+            if opts.get("basis") is not None:
+                kind, size = opts["basis"], None
+            if opts.get("basis_size") is not None:
+                size = opts["basis_size"]
+            if opts.get("T") is not None:
+                T = parse_number("T", opts["T"])
+            basis = make_basis(kind, size, T)
+        problem = Problem(model, basis, q0=_numbers("q0", opts.get("q0")),
+                          steps=opts.get("steps", 200),
+                          metric=opts.get("metric", "coefficients"))
+        target = _numbers("target", opts.get("target"))
+        if target is None:
+            raise click.UsageError(f"--target: missing; give {problem.r} numbers (the "
+                                   f"task-space point of {model.name}), e.g. --target "
+                                   + " ".join(["1"] * problem.r))
+        problem.task(target)
+        c0 = _numbers("c0", opts.get("c0"))
+        if c0 is not None:
+            problem.config(c0, "c0")
+        progress.stage("compiling kernels (cached after the first run)")
+        _ = problem.kernels
+        progress.stage("solving")
+        kw = {k: opts[k] for k in ("kappa", "h", "tol", "max_iter", "inverse", "step")
+              if opts.get(k) is not None}
+        result = solve(problem, target, c0, **kw)
+    finally:
+        progress.close()
+    return result, problem, str(spec)
+
+
+def _summary(result: Any, spec: str) -> None:
+    pr = result.problem
+    basis = pr.basis.describe() if pr.basis is not None else None
+    if basis is None:
+        where = "stationary arm"
+    elif basis["kind"] == "functions":
+        where = f"basis {{{', '.join(basis['functions'])}}} on T = {pr.T:g}"
+    else:
+        where = f"basis {basis['kind']} (size {basis['size']}) on T = {pr.T:g}"
+    st = result.settings
+    inv = st.get("inverse", "sri")
+    inv_text = f"{inv}, kappa = {st['kappa']:g}" if inv == "sri" else inv
+    lines = [
+        ("status", result.status),
+        ("", result.message),
+        ("model", f"{spec} (n={pr.n}, m={pr.m}, p={pr.p}, r={pr.r}, s={pr.s}), {where}, "
+                  f"{pr.steps} steps, metric {pr.metric}"),
+        ("solver", f"{inv_text}, h = {st['h']:g}, step {st.get('step', 'fixed')}"),
+        ("target", _fmt(result.target)),
+        ("iterations", str(result.iterations)),
+        ("final error", f"{result.final_error:.3e}"),
+        ("time", f"{1e3 * result.time_s:.1f} ms"),
+        ("c", _fmt(result.c)),
+    ]
+    for key, val in lines:
+        click.echo(f"{key:12s} {val}")
+
+
+def _fmt(a: Any) -> str:
+    return "[" + ", ".join(f"{float(v):.6g}" for v in a) + "]"
+
+
+def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
+    """The effective options, as a problem file would hold them."""
+    pr = result.problem
+    out: dict[str, Any] = {"model": str(opts.get("model"))}
+    if opts.get("lengths") is not None:
+        out["lengths"] = _numbers("lengths", opts["lengths"])
+    if opts.get("params"):
+        out["params"] = {k: float(v) for k, v in opts["params"].items()}
+    out["target"] = result.target.tolist()
+    out["c0"] = result.c0.tolist()
+    if pr.n:
+        out["q0"] = pr.q0.tolist()
+        kind = opts.get("basis")
+        if kind is None:
+            from .modelfile import default_basis
+
+            kind = default_basis(pr.model)[0]
+        out["basis"] = kind
+        if kind != "paper":
+            out["basis_size"] = int(pr.basis.order)
+        out["T"] = pr.T
+        out["steps"] = pr.steps
+    out["metric"] = pr.metric
+    st = result.settings
+    for key in ("h", "tol", "max_iter", "inverse", "step"):
+        out[key] = st[key]
+    if st["inverse"] == "sri":
+        out["kappa"] = st["kappa"]
+    return out
+
+
+def _outputs(result: Any, opts: dict[str, Any], json_path: str | None, plot_dir: str | None,
+             gif_path: str | None, frames: int, quiet: bool) -> None:
+    from .errors import InvalidInputError
+
+    written: list[str] = []
+    progress = _Progress(2, enabled=None if (plot_dir or gif_path) and not quiet else False)
+    try:
+        if json_path is not None:
+            data = result.to_dict()
+            data["rerun"] = _rerun(opts, result)
+            try:
+                Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+                Path(json_path).write_text(json.dumps(data, indent=1, default=_jsonable))
+            except OSError as exc:
+                raise InvalidInputError("json", json_path, f"a writable file ({exc.strerror})"
+                                        ) from None
+            written.append(json_path)
+        if plot_dir is not None:
+            progress.stage("drawing figures")
+            try:
+                written += write_figures(result, plot_dir)
+            except OSError as exc:
+                raise InvalidInputError("plot", plot_dir, f"a writable folder ({exc.strerror})"
+                                        ) from None
+        if gif_path is not None:
+            progress.stage("animating")
+            from .animation import animate
+
+            try:
+                animate(result, gif_path, frames=frames)
+            except OSError as exc:
+                raise InvalidInputError("animate", gif_path, f"a writable file "
+                                        f"({exc.strerror})") from None
+            written.append(gif_path)
+    finally:
+        progress.close()
+    if written and not quiet:
+        click.echo(f"{'wrote':12s} {', '.join(written)}")
+
+
+def _jsonable(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return str(value)
+
+
+def write_figures(result: Any, folder: str | Path, *, dpi: int = 100) -> list[str]:
+    """Write every figure that applies to ``result`` into ``folder``; returns the file names.
+
+    ``errors.png``, ``error_components.png`` (fixed-step solves), ``controls.png``
+    (platforms), ``path.png`` (r >= 2) and ``path_3d.png`` (spatial tasks, r = 3, with an arm).
+    """
+    from . import plotting
+
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    pr = result.problem
+    figures: list[tuple[str, Callable[[Any], Any]]] = [("errors.png", plotting.plot_errors)]
+    if result.settings.get("step", "fixed") == "fixed" and not result.settings.get("flow"):
+        figures.append(("error_components.png", plotting.plot_error_components))
+    if pr.n:
+        figures.append(("controls.png", plotting.plot_controls))
+    if pr.r >= 2:
+        figures.append(("path.png", plotting.plot_path))
+    if pr.r == 3 and pr.p:
+        figures.append(("path_3d.png", plotting.plot_path_3d))
+    names = []
+    for name, func in figures:
+        fig = func(result)
+        fig.savefig(out / name, dpi=dpi)
+        names.append(str(out / name))
+    return names
+
+
+# --- commands implemented in other modules ----------------------------------------------------
+def _optional(module: str, attr: str) -> Any:
+    """``module.attr`` of endoik, or an invalid-input error saying it is not available."""
+    import importlib
+
+    try:
+        mod = importlib.import_module(f"endoik.{module}")
+    except ImportError:
+        mod = None
+    func = getattr(mod, attr, None)
+    if func is None:
+        _fail(f"endoik.{module}.{attr} is not available in this installation")
+    return func
+
+
+@cli.command("reproduce", epilog="""\b
+Examples:
+  endoik reproduce --out out
+  endoik reproduce --out out --quiet""")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="out",
+              show_default=True, help="Folder for the report, numbers and figures.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress display.")
+@_debug_option
+@click.pass_context
+def reproduce_cmd(ctx: click.Context, out_dir: str, quiet: bool) -> None:
+    """Reproduce the paper's Section 5: every number and figure, into --out."""
+    with _guard(ctx):
+        run = _optional("reproduce", "run")
+        t0 = time.perf_counter()
+        outcome = run(out_dir, progress=(not quiet) and sys.stderr.isatty())
+        if not quiet:
+            click.echo(f"wrote {out_dir} in {time.perf_counter() - t0:.1f} s")
+        if outcome is False:
+            sys.exit(EXIT_NOT_CONVERGED)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Entry point of the ``endoik`` console script."""
+    args = _gather(sys.argv[1:] if argv is None else argv)
+    cli.main(args=args, prog_name="endoik")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
