@@ -1,9 +1,12 @@
 """SymPy -> Numba kernels for a :class:`~endoik.model.Model`, cached on disk by a hash.
 
 The generated module holds scalar functions (with common-subexpression elimination) for
-``f = G(q) u``, ``A = df/dq``, ``G``, ``k``, ``C = dk/dq`` and ``D = dk/dx`` (eq. 6), followed by
-the engine of :mod:`endoik.engine`. It is written to the cache folder and imported by name, so
-that Numba's own on-disk cache (``cache=True``) makes a second process start in about a second.
+``f = G(q) u``, ``A = df/dq``, ``G``, ``k``, ``C = dk/dq`` and ``D = dk/dx`` (eq. 6): one RK4
+stage of the posture and its sensitivity (``model_stage``, which touches only the symbolically
+non-zero entries of A and G), and the output with the Jacobian (``model_out``, sparse in C),
+followed by the engine of :mod:`endoik.engine`. It is written to the cache folder and imported by
+name, so that Numba's own on-disk cache (``cache=True``) makes a second process start in about a
+second.
 """
 
 from __future__ import annotations
@@ -78,6 +81,132 @@ def _function(name: str, args: str, doc: str, model: Model,
     return "\n".join(text) + "\n"
 
 
+def _is_zero(e: sp.Expr) -> bool:
+    return sp.sympify(e) == 0
+
+
+def _scalar(name: str, expr: sp.Expr, printer: _Printer, body: list[str]) -> str:
+    """Text standing for ``expr``: a number or symbol inline, anything else bound to ``name``."""
+    if expr.is_Number or expr.is_Symbol:
+        return printer.doprint(expr)
+    body.append(f"{name} = {printer.doprint(expr)}")
+    return name
+
+
+def _product(coef: str, factor: str) -> str:
+    if coef in ("1", "1.0"):
+        return factor
+    if coef in ("-1", "-1.0"):
+        return f"-{factor}"
+    return f"{coef} * {factor}"
+
+
+def _cse(model: Model, exprs: list[sp.Expr]) -> tuple[list[tuple[sp.Symbol, sp.Expr]],
+                                                      list[sp.Expr], list[str]]:
+    """CSE of ``exprs`` with the model's symbols renamed: replacements, reduced, unpack lines."""
+    mapping, unpack = _renamed(model)
+    renamed = [sp.sympify(e).xreplace(mapping) for e in exprs]
+    replacements, reduced = sp.cse(renamed, symbols=sp.numbered_symbols("_c"),
+                                   optimizations="basic")
+    return list(replacements), list(reduced), unpack
+
+
+def _needed(replacements: list[tuple[sp.Symbol, sp.Expr]], unpack: list[str],
+            outputs: list[sp.Expr], printer: _Printer) -> list[str]:
+    """Unpack and CSE lines that ``outputs`` depend on, in order (the rest is left out)."""
+    need: set[sp.Symbol] = set().union(*(sp.sympify(e).free_symbols for e in outputs)) \
+        if outputs else set()
+    keep: list[tuple[sp.Symbol, sp.Expr]] = []
+    for sym, expr in reversed(replacements):
+        if sym in need:
+            keep.append((sym, expr))
+            need |= expr.free_symbols
+    names = {str(sym) for sym in need}
+    body = [line for line in unpack if line.split(" = ")[0] in names]
+    return body + [f"{sym} = {printer.doprint(expr)}" for sym, expr in reversed(keep)]
+
+
+def stage_functions(model: Model) -> str:
+    """Source of ``model_stage`` and ``model_f``: one RK4 stage of eq. (6) using only the
+    symbolically non-zero entries of ``A`` and ``G``.
+
+    ``model_stage(q, dq, u, tab, k, b, prm, kq, dk)``: ``kq = G(q) u`` (n,) and
+    ``dk = A(q, u) dq + G(q) P(t)`` (n, m b), with ``dq`` (n, m b) the sensitivity at the stage
+    and ``tab[k]`` (b,) the tabulated basis values at the stage time. ``model_f(q, u, prm, kq)``
+    writes ``kq`` alone, from the same common subexpressions, so that both give bit-identical
+    postures.
+    """
+    n, m = model.n, model.m
+    f, A, G = model.f, model.A, model.G
+    a_nz = [(a, c) for a in range(n) for c in range(n) if not _is_zero(A[a, c])]
+    g_nz = [(a, i) for a in range(n) for i in range(m) if not _is_zero(G[a, i])]
+    exprs = [f[a, 0] for a in range(n)] + [A[a, c] for a, c in a_nz] + [G[a, i] for a, i in g_nz]
+    replacements, reduced, unpack = _cse(model, exprs)
+    printer = _Printer()
+    kq = [f"kq[{a}] = {printer.doprint(reduced[a])}" for a in range(n)]
+    f_body = _needed(replacements, unpack, reduced[:n], printer) + kq
+    body = _needed(replacements, unpack, reduced, printer) + kq
+    a_txt = {ac: _scalar(f"_A{ac[0]}_{ac[1]}", reduced[n + k], printer, body)
+             for k, ac in enumerate(a_nz)}
+    g_txt = {ai: _scalar(f"_G{ai[0]}_{ai[1]}", reduced[n + len(a_nz) + k], printer, body)
+             for k, ai in enumerate(g_nz)}
+    if n:
+        body.append("for col in range(dk.shape[1]):")
+        for a in range(n):
+            terms = [_product(a_txt[(a, c)], f"dq[{c}, col]") for c in range(n) if (a, c) in a_txt]
+            body.append(f"    dk[{a}, col] = {' + '.join(terms) if terms else '0.0'}")
+        if g_nz:
+            body.append("for j in range(b):")
+            body.append("    pj = tab[k, j]")
+            for a, i in g_nz:
+                col = "j" if i == 0 else f"{i} * b + j"
+                body.append(f"    dk[{a}, {col}] += {_product(g_txt[(a, i)], 'pj')}")
+    doc = (f"One RK4 stage of eq. (6), sparse: kq = G(q) u (n,), dk = A dq + G P(t) (n, m b); "
+           f"n={n}, m={m}; {len(a_nz)} non-zero entries of A, {len(g_nz)} of G.")
+    return (_emit("model_stage", "q, dq, u, tab, k, b, prm, kq, dk", doc, body) + "\n"
+            + _emit("model_f", "q, u, prm, kq", f"kq = G(q) u (n,); n={n}.", f_body))
+
+
+def output_functions(model: Model) -> str:
+    """Source of ``model_out`` and ``model_k``: ``y = k(q(T), x)`` and the Jacobian (5)
+    ``J = [C(T) S(T), D(T)]`` using only the non-zero entries of ``C``.
+
+    ``model_out(q, x, S, prm, mb, y, J)`` with ``S`` (n, m b) the sensitivity at T writes ``y``
+    (r,) and ``J`` (r, m b + p); ``model_k(q, x, prm, y)`` writes ``y`` alone, bit-identical.
+    """
+    n, p, r = model.n, model.p, model.r
+    k, C, D = model.k, model.C, model.D
+    c_nz = [(i, a) for i in range(r) for a in range(n) if not _is_zero(C[i, a])]
+    exprs = [k[i, 0] for i in range(r)] + [C[i, a] for i, a in c_nz] + \
+        [D[i, j] for i in range(r) for j in range(p)]
+    replacements, reduced, unpack = _cse(model, exprs)
+    printer = _Printer()
+    ys = [f"y[{i}] = {printer.doprint(reduced[i])}" for i in range(r)]
+    k_body = _needed(replacements, unpack, reduced[:r], printer) + ys
+    body = _needed(replacements, unpack, reduced, printer) + ys
+    c_txt = {ia: _scalar(f"_C{ia[0]}_{ia[1]}", reduced[r + kk], printer, body)
+             for kk, ia in enumerate(c_nz)}
+    off = r + len(c_nz)
+    for i in range(r):
+        for j in range(p):
+            body.append(f"J[{i}, mb + {j}] = {printer.doprint(reduced[off + i * p + j])}")
+    if n:
+        body.append("for col in range(mb):")
+        for i in range(r):
+            terms = [_product(c_txt[(i, a)], f"S[{a}, col]") for a in range(n) if (i, a) in c_txt]
+            body.append(f"    J[{i}, col] = {' + '.join(terms) if terms else '0.0'}")
+    doc = (f"y = k(q, x) (r,) and J = [C S, D] (r, m b + p), eq. (5), sparse in C; r={r}, "
+           f"n={n}, p={p}; {len(c_nz)} non-zero entries of C.")
+    return (_emit("model_out", "q, x, S, prm, mb, y, J", doc, body) + "\n"
+            + _emit("model_k", "q, x, prm, y", f"y = k(q, x) (r,); r={r}.", k_body))
+
+
+def _emit(name: str, args: str, doc: str, body: list[str]) -> str:
+    text = ["@njit(cache=True, inline='always')", f"def {name}({args}):", f'    """{doc}"""']
+    text += ["    " + line for line in (body or ["pass"])]
+    return "\n".join(text) + "\n"
+
+
 def kernel_source(model: Model) -> str:
     """Full source of the kernel module for ``model`` (model functions, then the engine)."""
     G, f, A = model.G, model.f, model.A
@@ -94,11 +223,11 @@ def kernel_source(model: Model) -> str:
         _function("model_fAG", "q, u, prm, f, A, G",
                   f"f = G(q) u (n,), A = df/dq (n, n), G (n, m); n={n}, m={m}.", model,
                   [("f", f), ("A", A), ("G", G)]),
-        _function("model_f", "q, u, prm, f", f"f = G(q) u (n,); n={n}.", model, [("f", f)]),
         _function("model_kCD", "q, x, prm, y, C, D",
                   f"y = k(q, x) (r,), C = dk/dq (r, n), D = dk/dx (r, p); r={r}, p={p}.", model,
                   [("y", k), ("C", C), ("D", D)]),
-        _function("model_k", "q, x, prm, y", f"y = k(q, x) (r,); r={r}.", model, [("y", k)]),
+        stage_functions(model),
+        output_functions(model),
         "",
         _ENGINE.read_text(),
     ]

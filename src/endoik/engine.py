@@ -1,8 +1,13 @@
 """Compiled engine: RK4 with forward sensitivities, and the iteration (17), in Numba.
 
 This file is a template. :mod:`endoik.codegen` appends it, verbatim, to the scalar model
-functions it generates (``model_fAG``, ``model_f``, ``model_kCD``, ``model_k``), and the whole is
-imported as one module so that Numba caches it on disk. It is not meant to be called directly.
+functions it generates (``model_stage`` and ``model_f`` for one RK4 stage, ``model_out`` and
+``model_k`` for the output and the Jacobian, all sparse in A, G and C), and the whole is imported
+as one module so that Numba caches it on disk. It is not meant to be called directly.
+
+Cost: the basis values at the stage times are tabulated once per problem (``tab1``, ``tab2``,
+``tab4``: t_k, t_k + h/2, t_k + h); the buffers of one RK4 pass come from :func:`workspace`,
+allocated once per solve; the small model functions are inlined into the RK4 loop.
 
 Status codes of the solve loop: 0 running, 1 converged, 2 iteration limit, 3 diverged,
 4 non-finite, 5 singular (pseudo-inverse at a singular configuration), 6 step underflow.
@@ -18,117 +23,140 @@ INV_PINV = 1
 INV_TRANSPOSE = 2
 
 
-@njit(cache=True)
-def _stage(Y, dY, phi, lam, m, b, prm, want_J, u, f, A, G, kq, dk):
-    """One RK4 stage: ``kq = G(Y) P(t) lam`` and, if wanted, ``dk = A dY + G P(t)``, eq. (6)."""
-    n = Y.shape[0]
-    mb = m * b
+@njit(cache=True, inline='always')
+def _controls(lam, tab, k, m, b, u):
+    """Controls at one stage time: ``u = P(t) lam`` with ``tab[k]`` the tabulated basis values."""
     for i in range(m):
         acc = 0.0
         for j in range(b):
-            acc += lam[i * b + j] * phi[j]
+            acc += lam[i * b + j] * tab[k, j]
         u[i] = acc
-    if want_J:
-        model_fAG(Y, u, prm, f, A, G)
-    else:
-        model_f(Y, u, prm, f)
+
+
+@njit(cache=True)
+def workspace(n, m, b):
+    """Buffers of :func:`forward_ws`, allocated once per solve: ``V`` (4, n) for
+    ``q, Y, k, acc``; ``W`` (4, n, m b) for ``S, dY, dk, accS``; ``u`` (m,)."""
+    return np.empty((4, n)), np.empty((4, n, m * b)), np.empty(m)
+
+
+@njit(cache=True)
+def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, u):
+    """RK4 of ``q' = G(q) P(t) lam`` over the grid; the final posture is left in ``V[0]``."""
+    n = q0.shape[0]
+    N = tab1.shape[0]
+    q = V[0]
+    Y = V[1]
+    kq = V[2]
+    acc = V[3]
+    h2 = 0.5 * ht
+    h6 = ht / 6.0
     for a in range(n):
-        kq[a] = f[a]
-    if want_J:
+        q[a] = q0[a]
+    for k in range(N if n > 0 else 0):
+        _controls(lam, tab1, k, m, b, u)
+        model_f(q, u, prm, kq)
         for a in range(n):
+            acc[a] = kq[a]
+            Y[a] = q[a] + h2 * kq[a]
+        _controls(lam, tab2, k, m, b, u)
+        model_f(Y, u, prm, kq)
+        for a in range(n):
+            acc[a] += 2.0 * kq[a]
+            Y[a] = q[a] + h2 * kq[a]
+        model_f(Y, u, prm, kq)
+        for a in range(n):
+            acc[a] += 2.0 * kq[a]
+            Y[a] = q[a] + ht * kq[a]
+        _controls(lam, tab4, k, m, b, u)
+        model_f(Y, u, prm, kq)
+        for a in range(n):
+            q[a] += h6 * (acc[a] + kq[a])
+
+
+@njit(cache=True)
+def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
+    """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
+    ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
+    The final posture is left in ``V[0]``, ``S(T)`` (n, m b) in ``W[0]``."""
+    n = q0.shape[0]
+    mb = m * b
+    N = tab1.shape[0]
+    q = V[0]
+    Y = V[1]
+    kq = V[2]
+    acc = V[3]
+    S = W[0]
+    dY = W[1]
+    dk = W[2]
+    accS = W[3]
+    h2 = 0.5 * ht
+    h6 = ht / 6.0
+    for a in range(n):
+        q[a] = q0[a]
+        for col in range(mb):
+            S[a, col] = 0.0
+    for k in range(N if n > 0 else 0):
+        _controls(lam, tab1, k, m, b, u)
+        model_stage(q, S, u, tab1, k, b, prm, kq, dk)
+        for a in range(n):
+            acc[a] = kq[a]
+            Y[a] = q[a] + h2 * kq[a]
             for col in range(mb):
-                acc = 0.0
-                for cc in range(n):
-                    acc += A[a, cc] * dY[cc, col]
-                dk[a, col] = acc
-            for i in range(m):
-                g = G[a, i]
-                for j in range(b):
-                    dk[a, i * b + j] += g * phi[j]
+                accS[a, col] = dk[a, col]
+                dY[a, col] = S[a, col] + h2 * dk[a, col]
+        _controls(lam, tab2, k, m, b, u)
+        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
+        for a in range(n):
+            acc[a] += 2.0 * kq[a]
+            Y[a] = q[a] + h2 * kq[a]
+            for col in range(mb):
+                accS[a, col] += 2.0 * dk[a, col]
+                dY[a, col] = S[a, col] + h2 * dk[a, col]
+        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
+        for a in range(n):
+            acc[a] += 2.0 * kq[a]
+            Y[a] = q[a] + ht * kq[a]
+            for col in range(mb):
+                accS[a, col] += 2.0 * dk[a, col]
+                dY[a, col] = S[a, col] + ht * dk[a, col]
+        _controls(lam, tab4, k, m, b, u)
+        model_stage(Y, dY, u, tab4, k, b, prm, kq, dk)
+        for a in range(n):
+            q[a] += h6 * (acc[a] + kq[a])
+            for col in range(mb):
+                S[a, col] += h6 * (accS[a, col] + dk[a, col])
+
+
+@njit(cache=True)
+def forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J, V, W, u):
+    """:func:`forward` with caller-owned buffers from :func:`workspace` (no allocation)."""
+    mb = m * b
+    lam = c[:mb]
+    x = c[mb:]
+    if want_J:
+        _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u)
+        model_out(V[0], x, W[0], prm, mb, y, J)
+    else:
+        _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, u)
+        model_k(V[0], x, prm, y)
+    ok = True
+    for i in range(r):
+        if not math.isfinite(y[i]):
+            ok = False
+        if want_J:
+            for col in range(J.shape[1]):
+                if not math.isfinite(J[i, col]):
+                    ok = False
+    return ok
 
 
 @njit(cache=True)
 def forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (r,), and if wanted the Jacobian (5)
     into ``J`` (r, s), exact for the RK4 map. Returns False if a value was not finite."""
-    n = q0.shape[0]
-    mb = m * b
-    p = c.shape[0] - mb
-    N = tab1.shape[0]
-    lam = c[:mb]
-    x = c[mb:]
-    q = q0.copy()
-    S = np.zeros((n, mb))
-    Y = np.empty(n)
-    dY = np.empty((n, mb))
-    kq = np.empty(n)
-    dk = np.empty((n, mb))
-    accq = np.empty(n)
-    accS = np.empty((n, mb))
-    u = np.empty(m)
-    f = np.empty(n)
-    A = np.empty((n, n))
-    G = np.empty((n, m))
-    C = np.empty((r, n))
-    D = np.empty((r, p))
-    h2 = 0.5 * ht
-    h6 = ht / 6.0
-    for k in range(N if n > 0 else 0):
-        # stage 1
-        _stage(q, S, tab1[k], lam, m, b, prm, want_J, u, f, A, G, kq, dk)
-        for a in range(n):
-            accq[a] = kq[a]
-            Y[a] = q[a] + h2 * kq[a]
-            if want_J:
-                for col in range(mb):
-                    accS[a, col] = dk[a, col]
-                    dY[a, col] = S[a, col] + h2 * dk[a, col]
-        # stage 2
-        _stage(Y, dY, tab2[k], lam, m, b, prm, want_J, u, f, A, G, kq, dk)
-        for a in range(n):
-            accq[a] += 2.0 * kq[a]
-            Y[a] = q[a] + h2 * kq[a]
-            if want_J:
-                for col in range(mb):
-                    accS[a, col] += 2.0 * dk[a, col]
-                    dY[a, col] = S[a, col] + h2 * dk[a, col]
-        # stage 3
-        _stage(Y, dY, tab2[k], lam, m, b, prm, want_J, u, f, A, G, kq, dk)
-        for a in range(n):
-            accq[a] += 2.0 * kq[a]
-            Y[a] = q[a] + ht * kq[a]
-            if want_J:
-                for col in range(mb):
-                    accS[a, col] += 2.0 * dk[a, col]
-                    dY[a, col] = S[a, col] + ht * dk[a, col]
-        # stage 4
-        _stage(Y, dY, tab4[k], lam, m, b, prm, want_J, u, f, A, G, kq, dk)
-        for a in range(n):
-            q[a] += h6 * (accq[a] + kq[a])
-            if want_J:
-                for col in range(mb):
-                    S[a, col] += h6 * (accS[a, col] + dk[a, col])
-    if want_J:
-        model_kCD(q, x, prm, y, C, D)
-        for i in range(r):
-            for col in range(mb):
-                acc = 0.0
-                for a in range(n):
-                    acc += C[i, a] * S[a, col]
-                J[i, col] = acc
-            for j in range(p):
-                J[i, mb + j] = D[i, j]
-    else:
-        model_k(q, x, prm, y)
-    ok = True
-    for i in range(r):
-        if not math.isfinite(y[i]):
-            ok = False
-        if want_J:
-            for col in range(mb + p):
-                if not math.isfinite(J[i, col]):
-                    ok = False
-    return ok
+    V, W, u = workspace(q0.shape[0], m, b)
+    return forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J, V, W, u)
 
 
 @njit(cache=True)
@@ -140,15 +168,10 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
     lam = c[:mb]
     x = c[mb:]
     q = q0.copy()
-    dummy = np.zeros((n, mb))
     Y = np.empty(n)
     kq = np.empty(n)
     accq = np.empty(n)
     u = np.empty(m)
-    f = np.empty(n)
-    A = np.empty((n, n))
-    G = np.empty((n, m))
-    dk = np.empty((n, mb))
     yk = np.empty(r)
     h2 = 0.5 * ht
     h6 = ht / 6.0
@@ -158,19 +181,22 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
     ys[0, :] = yk
     for k in range(N):
         if n > 0:
-            _stage(q, dummy, tab1[k], lam, m, b, prm, False, u, f, A, G, kq, dk)
+            _controls(lam, tab1, k, m, b, u)
+            model_f(q, u, prm, kq)
             for a in range(n):
                 accq[a] = kq[a]
                 Y[a] = q[a] + h2 * kq[a]
-            _stage(Y, dummy, tab2[k], lam, m, b, prm, False, u, f, A, G, kq, dk)
+            _controls(lam, tab2, k, m, b, u)
+            model_f(Y, u, prm, kq)
             for a in range(n):
                 accq[a] += 2.0 * kq[a]
                 Y[a] = q[a] + h2 * kq[a]
-            _stage(Y, dummy, tab2[k], lam, m, b, prm, False, u, f, A, G, kq, dk)
+            model_f(Y, u, prm, kq)
             for a in range(n):
                 accq[a] += 2.0 * kq[a]
                 Y[a] = q[a] + ht * kq[a]
-            _stage(Y, dummy, tab4[k], lam, m, b, prm, False, u, f, A, G, kq, dk)
+            _controls(lam, tab4, k, m, b, u)
+            model_f(Y, u, prm, kq)
             for a in range(n):
                 q[a] += h6 * (accq[a] + kq[a])
                 qs[k + 1, a] = q[a]
@@ -222,10 +248,7 @@ def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
     SRI: ``M^-1 J' (kappa I + J M^-1 J')^-1 e``; pseudo-inverse: the same with kappa = 0;
     transpose: ``M^-1 J' e``. Returns False if the inverse does not exist."""
     r, s = J.shape
-    if euclid:
-        JM = J
-    else:
-        JM = J @ Minv
+    JM = J if euclid else J @ Minv
     if inverse == INV_TRANSPOSE:
         for col in range(s):
             acc = 0.0
@@ -281,8 +304,9 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, inv
     ct = np.empty(s)
     yt = np.empty(r)
     Jt = np.empty((r, s))
+    V, W, u = workspace(q0.shape[0], m, b)
     evals = 0
-    ok = forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, y, J)
+    ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, y, J, V, W, u)
     evals += 1
     for i in range(r):
         e[i] = y[i] - target[i]
@@ -313,15 +337,13 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, inv
         while not accepted:
             for col in range(s):
                 ct[col] = c[col] - h * d[col]
-            okt = forward(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, yt, Jt)
+            okt = forward_ws(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, yt, Jt, V, W, u)
             evals += 1
             errt = 0.0
             for i in range(r):
                 errt += (yt[i] - target[i]) ** 2
             errt = math.sqrt(errt)
-            if not adaptive:
-                accepted = True
-            elif okt and errt < err:
+            if not adaptive or (okt and errt < err):
                 accepted = True
             else:
                 h *= shrink

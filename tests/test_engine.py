@@ -1,0 +1,119 @@
+"""The generated kernels against the NumPy reference, finite differences and closed forms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import endoik as ek
+from endoik.codegen import kernel_source, output_functions, stage_functions
+from endoik.models import CATALOGUE
+from endoik.reference import ReferenceKernels
+
+
+def _problem(name: str, *, size: int = 3, steps: int = 40) -> ek.Problem:
+    model = CATALOGUE[name].factory()
+    if model.n == 0:
+        return ek.Problem(model)
+    return ek.Problem(model, ek.Basis.fourier((size - 1) // 2, T=2.0), steps=steps,
+                      q0=np.linspace(0.1, 0.3, model.n))
+
+
+@pytest.mark.parametrize("name", sorted(CATALOGUE))
+def test_kernels_match_numpy_reference(name: str) -> None:
+    """K and J of the sparse generated kernels equal the dense NumPy reference (random c)."""
+    pr = _problem(name)
+    ref = ReferenceKernels(pr)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        c = rng.uniform(-0.8, 0.8, pr.s)
+        y, J = pr.kinematics_and_jacobian(c)
+        yr, Jr = ref.kinematics_and_jacobian(c)
+        np.testing.assert_allclose(y, yr, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(J, Jr, rtol=1e-11, atol=1e-12)
+        np.testing.assert_array_equal(pr.kinematics(c), y)
+
+
+@pytest.mark.parametrize("name", sorted(CATALOGUE))
+def test_trajectory_matches_reference(name: str) -> None:
+    pr = _problem(name)
+    c = np.random.default_rng(3).uniform(-0.5, 0.5, pr.s)
+    tr = pr.trajectory(c)
+    Q, Y = ReferenceKernels(pr).trajectory(c)
+    np.testing.assert_allclose(tr.q, Q, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(tr.y, Y, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(tr.y[-1], pr.kinematics(c), rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("name", sorted(CATALOGUE))
+def test_jacobian_is_derivative_of_rk4_map(name: str) -> None:
+    """J is the derivative of the discrete map itself: central differences agree to ~1e-8."""
+    pr = _problem(name)
+    c = np.random.default_rng(11).uniform(-0.6, 0.6, pr.s)
+    J = pr.jacobian(c)
+    eps = 1e-6
+    Jfd = np.column_stack([(pr.kinematics(c + eps * e) - pr.kinematics(c - eps * e)) / (2 * eps)
+                           for e in np.eye(pr.s)])
+    np.testing.assert_allclose(J, Jfd, rtol=1e-7, atol=1e-7)
+
+
+def test_chained_form_closed_form(chained: ek.Problem) -> None:
+    """Section 5.2: K = 2 pi (l1, l3, pi l1 l3 - l2 l3 + l1 l4) and its Jacobian (RK4 error)."""
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        l1, l2, l3, l4 = lam = rng.uniform(-1.5, 1.5, 4)
+        y, J = chained.kinematics_and_jacobian(lam)
+        K = 2 * math.pi * np.array([l1, l3, math.pi * l1 * l3 - l2 * l3 + l1 * l4])
+        Jc = 2 * math.pi * np.array([[1, 0, 0, 0], [0, 0, 1, 0],
+                                     [math.pi * l3 + l4, -l3, math.pi * l1 - l2, l1]])
+        np.testing.assert_allclose(y, K, atol=1e-7)
+        np.testing.assert_allclose(J, Jc, atol=1e-7)
+    # the singular start lambda = 0: the third row vanishes
+    J0 = chained.jacobian(np.zeros(4))
+    np.testing.assert_allclose(J0[2], 0.0, atol=1e-14)
+
+
+def test_planar_arm_closed_form(arm3r: ek.Problem) -> None:
+    x = np.array([0.3, -0.7, 1.1])
+    s = np.cumsum(x)
+    y, J = arm3r.kinematics_and_jacobian(x)
+    np.testing.assert_allclose(y, [np.cos(s).sum(), np.sin(s).sum()], rtol=1e-14)
+    Jc = np.array([[-np.sin(s[i:]).sum() for i in range(3)],
+                   [np.cos(s[i:]).sum() for i in range(3)]])
+    np.testing.assert_allclose(J, Jc, rtol=1e-14, atol=1e-15)
+
+
+def test_stage_kernel_uses_only_nonzero_entries() -> None:
+    """The chained form's A has one non-zero entry (u1 at (3, 2)); no dense product remains."""
+    model = CATALOGUE["chained-form"].factory()
+    src = stage_functions(model)
+    assert "1 non-zero entries of A" in src
+    assert "dk[2, col] = _u0 * dq[1, col]" in src
+    assert "dk[0, col] = 0.0" in src
+    out = output_functions(model)
+    assert "J[0, col] = S[0, col]" in out
+    full = kernel_source(model)
+    assert "def model_stage(" in full and "def model_out(" in full
+
+
+def test_larger_basis_and_piecewise_constant() -> None:
+    """Wider bases and a piecewise-constant basis (jumps on the grid) against the reference."""
+    model = CATALOGUE["unicycle-2r"].factory()
+    for basis in (ek.Basis.legendre(5, T=1.5), ek.Basis.piecewise_constant(4, T=2.0)):
+        pr = ek.Problem(model, basis, steps=24)
+        c = np.random.default_rng(1).uniform(-1, 1, pr.s)
+        y, J = pr.kinematics_and_jacobian(c)
+        yr, Jr = ReferenceKernels(pr).kinematics_and_jacobian(c)
+        np.testing.assert_allclose(y, yr, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(J, Jr, rtol=1e-11, atol=1e-12)
+
+
+def test_paper_basis_chained_matches_reference(chained: ek.Problem) -> None:
+    assert chained.basis is not None and chained.basis.size == 2
+    c = np.array([0.4, -0.3, 0.2, 0.9])
+    y, J = chained.kinematics_and_jacobian(c)
+    yr, Jr = ReferenceKernels(chained).kinematics_and_jacobian(c)
+    np.testing.assert_allclose(y, yr, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(J, Jr, rtol=1e-11, atol=1e-13)
