@@ -364,9 +364,17 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *, kappa: float 
         st.h, st.tol, st.max_iter, div, st.step == "adaptive", st.h_max, st.grow, st.shrink,
         st.h_min, st.rcond, errors, record, statuses, stats)
     elapsed = time.perf_counter() - t0
-    names = np.array(STATUSES, dtype=object)[statuses].astype(str)
-    return BatchResult(status=names, iterations=stats[:, 1].astype(np.int64),
-                       final_error=stats[:, 3].copy(), c=C,
+    names = np.array(STATUSES, dtype=object)[statuses]
+    # the final error exactly as solve computes it (and its re-check of convergence)
+    final = np.empty(P)
+    for i in range(P):
+        ok = bool(np.all(np.isfinite(C[i])))
+        y = problem.kinematics(C[i]) if ok else np.full(problem.r, np.nan)
+        final[i] = float(np.linalg.norm(y - Y[i]))
+        if names[i] == "converged" and not final[i] <= st.tol:
+            names[i] = "max_iter"
+    return BatchResult(status=names.astype(str), iterations=stats[:, 1].astype(np.int64),
+                       final_error=final, c=C,
                        evaluations=stats[:, 2].astype(np.int64),
                        errors=errors if record else None,
                        settings=st.as_dict(), time_s=elapsed)
