@@ -151,9 +151,13 @@ class _Progress:
         self.enabled = sys.stderr.isatty() if enabled is None else enabled
         self.bar: Any = None
         if self.enabled:
+            import shutil
+
             from tqdm import tqdm
 
+            size = shutil.get_terminal_size((80, 24))
             self.bar = tqdm(total=stages, file=sys.stderr, leave=False,
+                            ncols=size.columns or 80, nrows=size.lines or 24,
                             bar_format="{desc} [{n_fmt}/{total_fmt}] {elapsed}")
 
     def stage(self, text: str) -> None:
@@ -519,12 +523,7 @@ def _outputs(result: Any, opts: dict[str, Any], json_path: str | None, plot_dir:
         if json_path is not None:
             data = result.to_dict()
             data["rerun"] = _rerun(opts, result)
-            try:
-                Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-                Path(json_path).write_text(json.dumps(data, indent=1, default=_jsonable))
-            except OSError as exc:
-                raise InvalidInputError("json", json_path, f"a writable file ({exc.strerror})"
-                                        ) from None
+            _write_json(json_path, data)
             written.append(json_path)
         if plot_dir is not None:
             progress.stage("drawing figures")
@@ -547,6 +546,16 @@ def _outputs(result: Any, opts: dict[str, Any], json_path: str | None, plot_dir:
         progress.close()
     if written and not quiet:
         click.echo(f"{'wrote':12s} {', '.join(written)}")
+
+
+def _write_json(path: str, data: Any) -> None:
+    from .errors import InvalidInputError
+
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(data, indent=1, default=_jsonable))
+    except OSError as exc:
+        raise InvalidInputError("json", path, f"a writable file ({exc.strerror})") from None
 
 
 def _jsonable(value: Any) -> Any:
@@ -603,22 +612,130 @@ def _optional(module: str, attr: str) -> Any:
 @cli.command("reproduce", epilog="""\b
 Examples:
   endoik reproduce --out out
-  endoik reproduce --out out --quiet""")
+  endoik reproduce --out out --quick --quiet""")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="out",
-              show_default=True, help="Folder for the report, numbers and figures.")
-@click.option("--quiet", "-q", is_flag=True, help="No progress display.")
+              show_default=True, help="Folder for the report (report.md, report.json) and "
+              "the figures.")
+@click.option("--quick", is_flag=True, help="Small sample sizes (the report says which).")
+@click.option("--seed", type=int, help="Seed of the random sampling.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress display and no summary.")
 @_debug_option
 @click.pass_context
-def reproduce_cmd(ctx: click.Context, out_dir: str, quiet: bool) -> None:
-    """Reproduce the paper's Section 5: every number and figure, into --out."""
+def reproduce_cmd(ctx: click.Context, out_dir: str, quick: bool, seed: int | None,
+                  quiet: bool) -> None:
+    """Reproduce the paper's Section 5: every number and figure, into --out.
+
+    Writes report.md (each number of the paper beside the computed one), report.json and the
+    figures. Exit status 0 when it ran, whether or not every number agrees (the report says).
+    """
     with _guard(ctx):
         run = _optional("reproduce", "run")
+        kw: dict[str, Any] = {"progress": (not quiet) and sys.stderr.isatty(), "quick": quick}
+        if seed is not None:
+            kw["seed"] = seed
         t0 = time.perf_counter()
-        outcome = run(out_dir, progress=(not quiet) and sys.stderr.isatty())
+        report = run(out_dir, **kw)
         if not quiet:
-            click.echo(f"wrote {out_dir} in {time.perf_counter() - t0:.1f} s")
-        if outcome is False:
+            rows = report.get("rows", []) if isinstance(report, dict) else []
+            agree = sum(1 for r in rows if r.get("agrees"))
+            click.echo(f"wrote {Path(out_dir) / 'report.md'} in {time.perf_counter() - t0:.1f} s"
+                       + (f"; {agree} of {len(rows)} numbers agree with the paper" if rows
+                          else ""))
+
+
+@cli.command("sweep", epilog="""\b
+Examples:
+  endoik sweep sweep.toml --out results
+  endoik sweep sweep.toml --out results --workers 4
+  endoik sweep sweep.toml --out results --scheduler tcp://10.0.0.5:8786""")
+@click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(dir_okay=False))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
+              help="Folder for the Parquet chunks (a rerun skips the chunks already there).")
+@click.option("--scheduler", help="Address of a running Dask scheduler; default: a local "
+              "cluster.")
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Processes of the local cluster.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress display and no summary.")
+@_debug_option
+@click.pass_context
+def sweep_cmd(ctx: click.Context, sweep_file: str, out_dir: str, scheduler: str | None,
+              workers: int, quiet: bool) -> None:
+    """Run many solves (a grid or a seeded random sample) from a sweep file, on Dask.
+
+    The sweep file format is described in the endoik.sweep module. Exit status 0 when every
+    chunk is written.
+    """
+    with _guard(ctx):
+        run_sweep = _optional("sweep", "run_sweep")
+        summary = run_sweep(sweep_file, out_dir, scheduler=scheduler, workers=workers,
+                            progress=(not quiet) and sys.stderr.isatty())
+        if not quiet:
+            click.echo(str(summary))
+        if not getattr(summary, "complete", True):
             sys.exit(EXIT_NOT_CONVERGED)
+
+
+@cli.command("radius", epilog="""\b
+Examples:
+  endoik radius chained-form
+  endoik radius chained-form --h 0.1 --kappa 0.5 --eps 1e-3 --eta 1
+  endoik radius planar-arm --lengths 1 1 1 --eps 1e-3 --json radius.json
+  endoik radius chained-form --estimate --samples 100 --seed 1""")
+@click.argument("model", type=click.Choice(["chained-form", "planar-arm"]), metavar="MODEL")
+@click.option("--h", type=float, default=0.1, show_default=True, help="Step size h of (17).")
+@click.option("--kappa", type=float, default=0.5, show_default=True,
+              help="Regularisation kappa of (13).")
+@click.option("--eps", type=float, default=1e-3, show_default=True,
+              help="Distance from singularities: |s3| >= eps (arm), l1^2 + l3^2 >= eps^2.")
+@click.option("--eta", type=float, default=1.0, show_default=True,
+              help="Bound l2^2 + l4^2 <= eta^2 (chained form).")
+@click.option("--lengths", type=NUMBERS, help="Link lengths of the planar 3R arm [1 1 1].")
+@click.option("--estimate", is_flag=True,
+              help="Also estimate omega, delta and lambda* numerically over the region.")
+@click.option("--samples", type=click.IntRange(min=1), default=200, show_default=True,
+              help="Samples of the numeric estimates.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the numeric estimates.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False),
+              help="Also write the numbers as JSON.")
+@_debug_option
+@click.pass_context
+def radius_cmd(ctx: click.Context, model: str, h: float, kappa: float, eps: float, eta: float,
+               lengths: list[float] | None, estimate: bool, samples: int, seed: int,
+               json_path: str | None) -> None:
+    """Radius of guaranteed convergence, eq. (19), for the paper's two examples.
+
+    Prints omega (18), lambda*, alpha (24), beta (25), the radius (19) and the tighter
+    radii, computed with the paper's analytic constants (metric M = I).
+    """
+    with _guard(ctx):
+        report = _optional("convergence", "radius_report")
+        kw: dict[str, Any] = {"h": h, "kappa": kappa, "eps": eps, "eta": eta,
+                              "estimate": estimate, "samples": samples, "seed": seed}
+        if lengths is not None:
+            if model != "planar-arm":
+                _fail("--lengths: only with planar-arm")
+            kw["lengths"] = lengths
+        out = report(model, **kw)
+        for key, val in out.items():
+            if isinstance(val, dict):
+                click.echo(f"{key}:")
+                for k2, v2 in val.items():
+                    click.echo(f"  {k2:20s} {_short_value(v2)}")
+            else:
+                click.echo(f"{key:22s} {_short_value(val)}")
+        if json_path is not None:
+            _write_json(json_path, out)
+
+
+def _short_value(val: Any) -> str:
+    if isinstance(val, float):
+        return f"{val:.6g}"
+    if isinstance(val, dict):
+        return ", ".join(f"{k} = {_short_value(v)}" for k, v in val.items())
+    if isinstance(val, list | tuple):
+        return "[" + ", ".join(_short_value(v) for v in val) + "]"
+    return str(val)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
