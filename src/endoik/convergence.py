@@ -599,6 +599,22 @@ def _check_region(problem: Problem, region: Region) -> None:
                                 f"a region in R^{problem.s} (the problem's s)")
 
 
+def _pull_back(region: Region, x: Array, z: Array) -> Array:
+    """``z`` if it lies in the region, else the last point of the segment from the feasible
+    ``x`` towards ``z`` that does (bisection): a local optimiser's answer just outside an
+    active constraint is pulled back inside."""
+    if region.contains(z, 0.0):
+        return z
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if region.contains(x + mid * (z - x), 0.0):
+            lo = mid
+        else:
+            hi = mid
+    return x + lo * (z - x)
+
+
 def _extremum(f: Callable[[Array], float], region: Region, *, maximise: bool, samples: int,
               refine: int, seed: int, quantity: str, transform: Callable[[float], float]
               | None = None, passes: int = 3) -> Estimate:
@@ -624,9 +640,7 @@ def _extremum(f: Callable[[Array], float], region: Region, *, maximise: bool, sa
                                constraints=cons, options={"maxiter": 200, "ftol": 1e-14})
             except (ValueError, FloatingPointError, np.linalg.LinAlgError):
                 break
-            z = np.clip(res.x, region.lower, region.upper)
-            if not region.contains(z, 1e-12):
-                break
+            z = _pull_back(region, x, np.clip(res.x, region.lower, region.upper))
             val = sign * obj(f(z))
             if not (np.isfinite(val) and val < sign * obj(f(x))):
                 break
