@@ -8,15 +8,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InvalidInputError, NonFiniteError, ShapeError
+from .errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 
 
 def vector(name: str, value: Any, size: int | None = None) -> NDArray[np.float64]:
     """A finite float vector, optionally of a given size."""
+    if isinstance(value, (str, bytes)):
+        raise InvalidTypeError(name, value, "a sequence of real numbers")
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(name, value, "a sequence of real numbers") from exc
+        raise InvalidTypeError(name, value, "a sequence of real numbers") from exc
     if arr.ndim == 0 and size == 1:
         arr = arr.reshape(1)
     if arr.ndim != 1:
@@ -29,12 +31,27 @@ def vector(name: str, value: Any, size: int | None = None) -> NDArray[np.float64
     return np.ascontiguousarray(arr)
 
 
+def times(name: str, value: Any) -> NDArray[np.float64]:
+    """Finite times as a flat float array (a scalar is one time)."""
+    if isinstance(value, (str, bytes)):
+        raise InvalidTypeError(name, value, "real times")
+    try:
+        arr = np.atleast_1d(np.asarray(value, dtype=np.float64)).ravel()
+    except (TypeError, ValueError) as exc:
+        raise InvalidTypeError(name, value, "real times") from exc
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(name, value, "finite times (no NaN or infinity)")
+    return arr
+
+
 def matrix(name: str, value: Any, shape: tuple[int, int]) -> NDArray[np.float64]:
     """A finite float matrix of a given shape."""
+    if isinstance(value, (str, bytes)):
+        raise InvalidTypeError(name, value, "a matrix of real numbers")
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(name, value, "a matrix of real numbers") from exc
+        raise InvalidTypeError(name, value, "a matrix of real numbers") from exc
     if arr.shape != shape:
         raise ShapeError(name, value, f"shape {shape}, not {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -44,10 +61,10 @@ def matrix(name: str, value: Any, shape: tuple[int, int]) -> NDArray[np.float64]
 
 def spd(name: str, value: Any, size: int) -> NDArray[np.float64]:
     """A symmetric positive definite matrix (a scalar means that multiple of the identity)."""
-    arr = np.asarray(value, dtype=np.float64) if not np.isscalar(value) else None
-    if arr is None:
+    if np.isscalar(value) or value is None:
         arr = float(real(name, value)) * np.eye(size)
-    arr = matrix(name, arr, (size, size))
+    else:
+        arr = matrix(name, value, (size, size))
     if not np.allclose(arr, arr.T, rtol=1e-12, atol=1e-12):
         raise InvalidInputError(name, value, "a symmetric matrix")
     if size and np.linalg.eigvalsh(arr).min() <= 0:
@@ -59,7 +76,7 @@ def real(name: str, value: Any, *, low: float | None = None, high: float | None 
          low_open: bool = False, high_open: bool = False) -> float:
     """A finite real number in an interval; the message states the interval."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidInputError(name, value, "a real number")
+        raise InvalidTypeError(name, value, "a real number")
     v = float(value)
     if not math.isfinite(v):
         raise NonFiniteError(name, value, "a finite number")
@@ -76,8 +93,9 @@ def real(name: str, value: Any, *, low: float | None = None, high: float | None 
 def integer(name: str, value: Any, *, low: int | None = None, high: int | None = None) -> int:
     """An integer in a closed interval."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise InvalidInputError(name, value, "an integer")
+        raise InvalidTypeError(name, value, "an integer")
     v = int(value)
     if (low is not None and v < low) or (high is not None and v > high):
-        raise InvalidInputError(name, value, f"an integer in [{low}, {high if high is not None else 'inf'}]")
+        top = high if high is not None else "inf"
+        raise InvalidInputError(name, value, f"an integer in [{low}, {top}]")
     return v

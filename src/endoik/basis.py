@@ -11,11 +11,26 @@ import sympy as sp
 from numpy.typing import NDArray
 
 from . import _validate as v
-from .errors import InvalidInputError, ModelError
+from .errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
+from .expressions import parse_expression
 
-__all__ = ["Basis"]
+__all__ = ["MAX_DEGREE", "MAX_SIZE", "Basis"]
+
+#: Most functions in one basis (Fourier order up to 1000, piecewise constant up to 2001 pieces).
+MAX_SIZE = 2001
+#: Highest Legendre degree (symbolic polynomials of higher degree take long to build).
+MAX_DEGREE = 60
 
 _t = sp.Symbol("t", real=True)
+
+
+def _call(R: Callable[[float], Any], t: float) -> Any:
+    """``R(t)`` of a user's metric callable; its failure is reported as a bad ``R``."""
+    try:
+        return R(t)
+    except Exception as exc:
+        raise InvalidInputError("R", R, f"a callable R(t) returning an (m, m) matrix; R({t:g}) "
+                                f"raised {type(exc).__name__}: {exc}") from exc
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,22 +54,45 @@ class Basis:
     @classmethod
     def from_functions(cls, functions: Sequence[Any], *, t: sp.Symbol, T: float) -> Basis:
         """Basis of SymPy expressions in ``t``, e.g. the paper's ``[1, sin(t)]`` with T = 2*pi."""
-        T = v.real("T", float(T) if isinstance(T, sp.Expr) else T, low=0.0, low_open=True)
+        if isinstance(T, sp.Expr):
+            if T.free_symbols or not T.is_real:
+                raise InvalidTypeError("T", T, "a real number (a SymPy expression without symbols)")
+            T = float(T)
+        T = v.real("T", T, low=0.0, low_open=True)
         if not isinstance(t, sp.Symbol):
-            raise InvalidInputError("t", t, "a SymPy symbol")
+            raise InvalidTypeError("t", t, "a SymPy symbol")
+        if isinstance(functions, (str, bytes)) or not isinstance(functions, Sequence):
+            raise InvalidTypeError("functions", functions, "a sequence of SymPy expressions")
+        if len(functions) > MAX_SIZE:
+            raise InvalidInputError("functions", f"{len(functions)} functions",
+                                    f"at most {MAX_SIZE} basis functions")
         funcs = []
         for i, f in enumerate(functions):
             try:
-                e = sp.sympify(f)
-            except (sp.SympifyError, TypeError) as exc:
-                raise ModelError(f"functions[{i}]: expected a SymPy expression, got {f!r}") from exc
+                # strings are data: parsed by the restricted grammar, never by sympify
+                e = (parse_expression(f, {t.name: t}) if isinstance(f, str)
+                     else sp.sympify(f, strict=True))
+            except (sp.SympifyError, TypeError, ValueError) as exc:
+                raise ModelError(f"functions[{i}]: expected a SymPy expression, got {f!r}"
+                                 f" ({exc})") from exc
+            if not isinstance(e, sp.Expr):
+                raise ModelError(f"functions[{i}]: expected a scalar SymPy expression, got {f!r}")
             extra = e.free_symbols - {t}
             if extra:
                 raise ModelError(f"functions[{i}]: depends on {sorted(map(str, extra))}; "
                                  f"only the time symbol {t} is allowed")
+            if e.has(sp.zoo, sp.oo, -sp.oo, sp.nan) or e.has(sp.I):
+                raise ModelError(f"functions[{i}]: {e} is not a finite real function")
             funcs.append(e.subs(t, _t))
         if not funcs:
             raise InvalidInputError("functions", functions, "at least one basis function")
+        probe = np.linspace(0.0, T, 65)
+        with np.errstate(all="ignore"):
+            vals = sp.lambdify(_t, funcs, modules="numpy")(probe)
+        for i, c in enumerate(vals):
+            if not np.all(np.isfinite(np.asarray(c, dtype=np.float64))):
+                raise ModelError(f"functions[{i}]: {funcs[i]} is not finite everywhere on "
+                                 f"[0, {T:g}] (checked at 65 points)")
         lam = sp.lambdify(_t, funcs, modules="numpy")
 
         def numeric(ts: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -67,7 +105,7 @@ class Basis:
     @classmethod
     def fourier(cls, order: int, *, T: float) -> Basis:
         """``{1, sin(w t), cos(w t), ..., sin(K w t), cos(K w t)}``, ``w = 2 pi / T``; size 2K+1."""
-        order = v.integer("order", order, low=0)
+        order = v.integer("order", order, low=0, high=(MAX_SIZE - 1) // 2)
         T = v.real("T", T, low=0.0, low_open=True)
         w = 2 * sp.pi / sp.Float(T)
         funcs: list[sp.Expr] = [sp.Integer(1)]
@@ -79,7 +117,7 @@ class Basis:
     @classmethod
     def legendre(cls, degree: int, *, T: float) -> Basis:
         """Shifted Legendre polynomials ``P_0 .. P_degree`` of ``2t/T - 1``; size degree+1."""
-        degree = v.integer("degree", degree, low=0)
+        degree = v.integer("degree", degree, low=0, high=MAX_DEGREE)
         T = v.real("T", T, low=0.0, low_open=True)
         funcs = [sp.legendre(kk, 2 * _t / sp.Float(T) - 1) for kk in range(degree + 1)]
         b = cls.from_functions(funcs, t=_t, T=T)
@@ -88,7 +126,7 @@ class Basis:
     @classmethod
     def piecewise_constant(cls, pieces: int, *, T: float) -> Basis:
         """Indicator functions of ``pieces`` equal sub-intervals of ``[0, T]``."""
-        pieces = v.integer("pieces", pieces, low=1)
+        pieces = v.integer("pieces", pieces, low=1, high=MAX_SIZE)
         T = v.real("T", T, low=0.0, low_open=True)
         return cls("piecewise_constant", T, pieces, (), pieces, None)
 
@@ -99,7 +137,9 @@ class Basis:
         ``side`` matters only at the jumps of a piecewise-constant basis: ``"right"`` takes the
         limit from the right, ``"left"`` from the left.
         """
-        ts = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        if side not in ("right", "left"):
+            raise ChoiceError("side", side, ("right", "left"))
+        ts = v.times("t", t)
         if self.kind == "piecewise_constant":
             width = self.T / self.size
             pos = ts / width
@@ -114,6 +154,7 @@ class Basis:
 
     def controls(self, lam: Any, t: Any, m: int) -> NDArray[np.float64]:
         """Controls ``u(t) = P(t) lambda`` at times ``t``, shape (len(t), m)."""
+        m = v.integer("m", m, low=1)
         lam = v.vector("lam", lam, m * self.size)
         return self.values(t) @ lam.reshape(m, self.size).T
 
@@ -132,12 +173,13 @@ class Basis:
 
         ``R`` is None (identity), an (m, m) matrix, or a callable ``R(t) -> (m, m)``.
         """
+        m = v.integer("m", m, low=1)
         ts, ws = self.quadrature()
         phi = self.values(ts)  # (N, b)
         if R is None:
             Rt = np.broadcast_to(np.eye(m), (ts.size, m, m))
         elif callable(R):
-            Rt = np.array([v.spd("R(t)", R(float(tt)), m) for tt in ts])
+            Rt = np.array([v.spd("R(t)", _call(R, float(tt)), m) for tt in ts])
         else:
             Rt = np.broadcast_to(v.spd("R", R, m), (ts.size, m, m))
         # Q[(i,a),(j,c)] = sum_k w_k R_ij(t_k) phi_a(t_k) phi_c(t_k)

@@ -24,14 +24,29 @@ class SingularConfigurationError(InvalidInputError):
     """The pseudo-inverse was asked for at a singular configuration (rank J < r)."""
 
 
+def _jacobian(J: Array) -> Array:
+    """``J`` checked: a finite 2-D (r, s) array."""
+    try:
+        arr = np.asarray(J, dtype=np.float64) if not isinstance(J, (str, bytes)) else None
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.ndim != 2:
+        raise InvalidInputError("J", J, "a 2-D (r, s) array of real numbers")
+    return v.matrix("J", arr, arr.shape)
+
+
 def _adjoint(J: Array, Minv: Array | None) -> Array:
-    """Adjoint Jacobian ``J* = M^-1 J'``, eq. (8), (s, r)."""
-    return J.T if Minv is None else Minv @ J.T
+    """Adjoint Jacobian ``J* = M^-1 J'``, eq. (8), (s, r); checks ``Minv``."""
+    if Minv is None:
+        return J.T
+    Minv = v.matrix("Minv", Minv, (J.shape[1], J.shape[1]))
+    return Minv @ J.T
 
 
 def sri(J: Array, kappa: float, Minv: Array | None = None) -> Array:
     """Singularity-robust inverse ``J* (kappa I + D)^-1``, ``D = J J*``, eq. (13)."""
     kappa = v.real("kappa", kappa, low=0.0, low_open=True)
+    J = _jacobian(J)
     Js = _adjoint(J, Minv)
     D = J @ Js
     return np.linalg.solve(kappa * np.eye(J.shape[0]) + D, Js.T).T
@@ -39,6 +54,8 @@ def sri(J: Array, kappa: float, Minv: Array | None = None) -> Array:
 
 def pseudo_inverse(J: Array, Minv: Array | None = None, rcond: float = 1e-12) -> Array:
     """Jacobian pseudo-inverse ``J* D^-1`` (eq. 13 with kappa = 0); refuses singular J."""
+    rcond = v.real("rcond", rcond, low=0.0, high=1.0)
+    J = _jacobian(J)
     Js = _adjoint(J, Minv)
     D = J @ Js
     w = np.linalg.eigvalsh(0.5 * (D + D.T))
@@ -50,7 +67,7 @@ def pseudo_inverse(J: Array, Minv: Array | None = None, rcond: float = 1e-12) ->
 
 def transpose(J: Array, Minv: Array | None = None) -> Array:
     """Jacobian transpose (adjoint) ``J* = M^-1 J'``, eq. (8)."""
-    return _adjoint(J, Minv)
+    return _adjoint(_jacobian(J), Minv)
 
 
 INVERSES: dict[str, Callable[..., Array]] = {"sri": sri, "pinv": pseudo_inverse,
@@ -60,6 +77,6 @@ CODES = {"sri": 0, "pinv": 1, "transpose": 2}
 
 def check_inverse(name: str) -> int:
     """Engine code of an inverse by name; refuses unknown names listing the choices."""
-    if name not in CODES:
+    if not isinstance(name, str) or name not in CODES:
         raise ChoiceError("inverse", name, sorted(CODES))
     return CODES[name]

@@ -12,8 +12,27 @@ import numpy as np
 import sympy as sp
 
 from .errors import ModelError
+from .expressions import parse_expression
 
 __all__ = ["Model"]
+
+_UNEVALUATED = (sp.Derivative, sp.Integral, sp.Sum, sp.Product, sp.Limit)
+
+
+def _entries(name: str, value: Any, names: Mapping[str, sp.Symbol]) -> Any:
+    """``value`` with every string parsed by the restricted grammar (never by ``sympify``) and
+    every other leaf converted strictly, so that no text is ever evaluated as Python."""
+    if isinstance(value, str):
+        return parse_expression(value, names)
+    if isinstance(value, (sp.MatrixBase, sp.Basic, np.ndarray)) or value is None:
+        return value
+    if isinstance(value, (list, tuple)):
+        return [_entries(name, item, names) for item in value]
+    try:
+        return sp.sympify(value, strict=True)
+    except (sp.SympifyError, TypeError, ValueError) as exc:
+        raise ModelError(f"{name}: expected SymPy expressions, numbers or expression text, "
+                         f"got {value!r} of type {type(value).__name__}") from exc
 
 
 def _symbols(name: str, value: Any) -> tuple[sp.Symbol, ...]:
@@ -36,11 +55,27 @@ def _symbols(name: str, value: Any) -> tuple[sp.Symbol, ...]:
     return items
 
 
-def _matrix(name: str, value: Any, rows: int | None, cols: int | None) -> sp.Matrix:
+def _matrix(name: str, value: Any, rows: int | None, cols: int | None,
+            names: Mapping[str, sp.Symbol] | None = None) -> sp.Matrix:
+    value = _entries(name, value, names or {})
+    if isinstance(value, sp.Basic) and not isinstance(value, sp.MatrixBase):
+        value = [value]
     try:
         mat = sp.Matrix(value) if value is not None else sp.zeros(rows or 0, cols or 0)
     except (TypeError, ValueError, sp.SympifyError) as exc:
         raise ModelError(f"{name}: expected a SymPy matrix, got {value!r}") from exc
+    for e in mat:
+        if not isinstance(e, sp.Expr):
+            raise ModelError(f"{name}: entries must be scalar expressions, got {e!r}")
+        undef = sorted(str(f.func) for f in e.atoms(sp.core.function.AppliedUndef))
+        if undef:
+            raise ModelError(f"{name}: uses undefined functions {undef}; write them out "
+                             "with the model's symbols")
+        if e.has(*_UNEVALUATED):
+            raise ModelError(f"{name}: {e} holds an unevaluated derivative, integral, sum, "
+                             "product or limit; call .doit() first")
+        if e.has(sp.I):
+            raise ModelError(f"{name}: {e} is complex; entries must be real expressions")
     if mat.shape == (0, 0) and rows is not None and cols is not None:
         mat = sp.zeros(rows, cols)
     if cols == 1 and mat.shape[0] == 1 and mat.shape[1] != 1 and rows != 1:
@@ -86,6 +121,9 @@ class Model:
         if len(declared) != len(q) + len(u) + len(x):
             raise ModelError("q, u, x: a symbol appears in more than one of them")
         params: dict[sp.Symbol, float] = {}
+        if not isinstance(self.params, Mapping):
+            raise ModelError(f"params: expected a mapping of names to numbers, got "
+                             f"{self.params!r}")
         by_name = {}
         for mat in (self.G, self.k):
             if isinstance(mat, sp.MatrixBase | sp.Expr):
@@ -96,6 +134,8 @@ class Model:
                 raise ModelError(f"params: keys must be symbols or names, got {key!r}")
             if sym in declared:
                 raise ModelError(f"params: {sym} is already a posture, control or joint symbol")
+            if isinstance(val, (str, bytes, bool)):
+                raise ModelError(f"params[{sym}]: expected a real number, got {val!r}")
             try:
                 v = float(val)
             except (TypeError, ValueError) as exc:
@@ -109,8 +149,9 @@ class Model:
             raise ModelError("u: a stationary arm (no q) has no controls; pass u=[]")
         if n > 0 and m == 0:
             raise ModelError("u: a platform (q given) needs at least one control")
-        G = _matrix("G", self.G if n else None, n, m)
-        k = _matrix("k", self.k, None, 1)
+        names = {str(s): s for s in (*q, *u, *x, *params)}
+        G = _matrix("G", self.G if n else None, n, m, names)
+        k = _matrix("k", self.k, None, 1, names)
         if k.shape[0] == 0:
             raise ModelError("k: expected at least one task coordinate, got an empty matrix")
         if n + len(x) == 0:

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from . import _validate as v
 from .basis import Basis
 from .codegen import load_kernels
-from .errors import ChoiceError, InvalidInputError
+from .errors import ChoiceError, InvalidInputError, InvalidTypeError
 from .model import Model
 
 __all__ = ["METRICS", "Problem", "Trajectory"]
@@ -47,18 +47,18 @@ class Problem:
                  steps: int = 200, metric: str = "coefficients", R: Any = None,
                  W: Any = None) -> None:
         if not isinstance(model, Model):
-            raise InvalidInputError("model", model, "an endoik.Model")
+            raise InvalidTypeError("model", model, "an endoik.Model")
         self.model = model
         n, m, p = model.n, model.m, model.p
         if n == 0:
             if basis is not None:
                 raise InvalidInputError("basis", basis, "None for a stationary arm (n = 0)")
         elif not isinstance(basis, Basis):
-            raise InvalidInputError("basis", basis, "an endoik.Basis for a platform (n > 0)")
+            raise InvalidTypeError("basis", basis, "an endoik.Basis for a platform (n > 0)")
         self.basis = basis
         self.steps = v.integer("steps", steps, low=1, high=10_000_000)
         self.q0 = np.zeros(n) if q0 is None else v.vector("q0", q0, n)
-        if metric not in METRICS:
+        if not isinstance(metric, str) or metric not in METRICS:
             raise ChoiceError("metric", metric, METRICS)
         self.metric = metric
         b = basis.size if basis is not None else 0
@@ -182,7 +182,7 @@ class Problem:
     def controls(self, c: Any, t: Any) -> NDArray[np.float64]:
         """Controls ``u(t) = P(t) lambda`` at times ``t``, shape (len(t), m)."""
         lam, _ = self.split(c)
-        ts = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        ts = v.times("t", t)
         if self.basis is None:
             return np.zeros((ts.size, 0))
         return self.basis.controls(lam, ts, self.m)

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from scipy.integrate import solve_ivp
 
 from . import _validate as v
-from .errors import ChoiceError, InvalidInputError
+from .errors import ChoiceError, InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 from .inverses import check_inverse
 from .problem import Problem, Trajectory
 
@@ -24,6 +24,9 @@ STATUSES = ("running", "converged", "max_iter", "diverged", "non_finite", "singu
             "step_underflow", "time_limit", "horizon")
 STEPS = ("fixed", "adaptive")
 _CHUNK = 2000
+#: Largest accepted ``max_iter`` (the error history alone then takes 80 MB).
+MAX_ITER = 10_000_000
+FLOW_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 
 _MESSAGES = {
     "converged": "converged: ||e|| = {err:.3g} <= tol = {tol:g} after {it} iterations",
@@ -167,7 +170,7 @@ def _settings(kappa: float | None, h: float, tol: float, max_iter: int, inverse:
         raise InvalidInputError("h", h, f"at most h_max = {h_max} with step='adaptive'")
     return Settings(
         kappa=float(kappa), h=h, tol=v.real("tol", tol, low=0.0, low_open=True),
-        max_iter=v.integer("max_iter", max_iter, low=0, high=100_000_000), inverse=inverse,
+        max_iter=v.integer("max_iter", max_iter, low=0, high=MAX_ITER), inverse=inverse,
         step=step, h_max=h_max, grow=v.real("grow", grow, low=1.0),
         shrink=v.real("shrink", shrink, low=0.0, high=1.0, low_open=True, high_open=True),
         h_min=v.real("h_min", h_min, low=0.0, low_open=True),
@@ -200,7 +203,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, kappa: float | None 
     a non-finite value, or ``time_limit`` seconds of wall time.
     """
     if not isinstance(problem, Problem):
-        raise InvalidInputError("problem", problem, "an endoik.Problem")
+        raise InvalidTypeError("problem", problem, "an endoik.Problem")
     st = _settings(kappa, h, tol, max_iter, inverse, step, h_max, grow, shrink, h_min,
                    div_bound, rcond, time_limit)
     yd = problem.task(target)
@@ -252,11 +255,15 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *, kappa: float = 
     solver's steps.
     """
     if not isinstance(problem, Problem):
-        raise InvalidInputError("problem", problem, "an endoik.Problem")
+        raise InvalidTypeError("problem", problem, "an endoik.Problem")
     kappa = v.real("kappa", kappa, low=0.0, low_open=True)
     gamma = v.real("gamma", gamma, low=0.0, low_open=True)
     tol = v.real("tol", tol, low=0.0, low_open=True)
     theta_max = v.real("theta_max", theta_max, low=0.0, low_open=True)
+    rtol = v.real("rtol", rtol, low=1e-13, high=1.0)
+    atol = v.real("atol", atol, low=0.0, low_open=True)
+    if not isinstance(method, str) or method not in FLOW_METHODS:
+        raise ChoiceError("method", method, FLOW_METHODS)
     yd = problem.task(target)
     c_start = problem.default_start() if c0 is None else problem.config(c0, "c0")
     kern = problem.kernels
@@ -329,26 +336,39 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *, kappa: float 
     With ``record=True`` the error histories come back as ``errors`` (P, max_iter+1), padded
     with NaN after each solve's end.
     """
+    if not isinstance(problem, Problem):
+        raise InvalidTypeError("problem", problem, "an endoik.Problem")
     st = _settings(kappa, h, tol, max_iter, inverse, step, h_max, grow, shrink, h_min,
                    div_bound, rcond, None)
-    Y = np.asarray(targets, dtype=np.float64)
+    try:
+        Y = np.asarray(targets, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidTypeError("targets", targets, f"an array of shape (P, {problem.r}) of real "
+                               "numbers") from exc
     if Y.ndim != 2 or Y.shape[1] != problem.r or Y.shape[0] < 1:
-        raise InvalidInputError("targets", f"array of shape {Y.shape}",
-                                f"shape (P, {problem.r}) with P >= 1")
+        raise ShapeError("targets", f"array of shape {Y.shape}",
+                         f"shape (P, {problem.r}) with P >= 1")
     if not np.all(np.isfinite(Y)):
-        raise InvalidInputError("targets", "array with NaN or infinity", "finite numbers")
+        raise NonFiniteError("targets", "array with NaN or infinity", "finite numbers")
     P = Y.shape[0]
+    if record and P * (st.max_iter + 1) > 50_000_000:
+        raise InvalidInputError("record", record, f"False for {P} solves of up to {st.max_iter} "
+                                "iterations (the histories would exceed 400 MB)")
     if c0s is None:
         C = np.tile(problem.default_start(), (P, 1))
     else:
-        C0 = np.asarray(c0s, dtype=np.float64)
+        try:
+            C0 = np.asarray(c0s, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InvalidTypeError("c0s", c0s, f"an array of shape ({P}, {problem.s}) or "
+                                   f"({problem.s},) of real numbers") from exc
         if C0.ndim == 1:
             C0 = np.tile(problem.config(C0, "c0s"), (P, 1))
         if C0.shape != (P, problem.s):
-            raise InvalidInputError("c0s", f"array of shape {C0.shape}",
-                                    f"shape ({P}, {problem.s}) or ({problem.s},)")
+            raise ShapeError("c0s", f"array of shape {C0.shape}",
+                             f"shape ({P}, {problem.s}) or ({problem.s},)")
         if not np.all(np.isfinite(C0)):
-            raise InvalidInputError("c0s", "array with NaN or infinity", "finite numbers")
+            raise NonFiniteError("c0s", "array with NaN or infinity", "finite numbers")
         C = np.ascontiguousarray(C0.copy())
     Y = np.ascontiguousarray(Y)
     err0 = np.array([np.linalg.norm(problem.kinematics(C[i]) - Y[i]) for i in range(P)]) \

@@ -16,10 +16,14 @@ def planar_arm(lengths: Sequence[float] = (1.0, 1.0, 1.0)) -> Model:
     ``k(x) = (sum_i l_i cos(x_1 + ... + x_i), sum_i l_i sin(x_1 + ... + x_i))``; with three unit
     links this is the paper's 3R arm. Joints ``x1..xp``, parameters ``l1..lp``; r = 2.
     """
+    if isinstance(lengths, (str, bytes)):
+        raise InvalidInputError("lengths", lengths, "a sequence of positive numbers")
     try:
         values = [float(v) for v in lengths]
     except (TypeError, ValueError) as exc:
         raise InvalidInputError("lengths", lengths, "a sequence of positive numbers") from exc
+    if len(values) > 50:
+        raise InvalidInputError("lengths", f"{len(values)} links", "at most 50 links")
     if not values or any(not (v > 0) or v != v or v == float("inf") for v in values):
         raise InvalidInputError("lengths", lengths, "at least one positive, finite link length")
     p = len(values)

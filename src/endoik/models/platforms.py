@@ -13,7 +13,7 @@ def chained_form(n: int = 3) -> Model:
 
     Output ``y = q``; for n = 3 this is the paper's example with ``q3' = u1 q2``.
     """
-    n = v.integer("n", n, low=2)
+    n = v.integer("n", n, low=2, high=50)
     q = sp.symbols(f"q1:{n + 1}", real=True)
     u = sp.symbols("u1:3", real=True)
     G = sp.zeros(n, 2)
