@@ -1,0 +1,41 @@
+"""Every script in examples/ runs and writes what it says."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+OUTPUTS = {
+    "paper_chained_form.py": ["chained_errors.png", "chained_controls.png"],
+    "mobile_manipulator.py": ["unicycle_2r_path.png", "unicycle_2r.gif"],
+    "planar_arm.py": [],
+    "custom_robot.py": ["car_2r_path.png"],
+    "car_2r.py": [],
+}
+EXPECT = {
+    "paper_chained_form.py": "y_d = (2, 3, 4): ||e0|| = 4.686812, converged after 155",
+    "mobile_manipulator.py": "status='converged'",
+    "planar_arm.py": "pinv : singular",
+    "custom_robot.py": "status='converged'",
+    "car_2r.py": "",
+}
+
+
+def test_every_example_is_listed() -> None:
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(OUTPUTS)
+
+
+@pytest.mark.parametrize("name", sorted(OUTPUTS))
+def test_example_runs(name: str, tmp_path: Path) -> None:
+    res = subprocess.run([sys.executable, str(EXAMPLES / name), str(tmp_path)], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300,
+                         env=os.environ | {"MPLBACKEND": "Agg"})
+    assert res.returncode == 0, res.stderr
+    assert EXPECT[name] in res.stdout
+    for out in OUTPUTS[name]:
+        assert (tmp_path / out).stat().st_size > 1000
