@@ -8,6 +8,7 @@ import numpy as np
 import sympy as sp
 
 import endoik as ek
+from endoik.plotting import register_arm
 
 
 def build(wheelbase: float = 1.0, l1: float = 0.6, l2: float = 0.4) -> ek.Model:
@@ -35,3 +36,7 @@ def arm_points(model: ek.Model, q: np.ndarray, x: np.ndarray) -> np.ndarray:
     tip = (elbow[0] + p["l2"] * np.cos(theta + x[0] + x[1]),
            elbow[1] + p["l2"] * np.sin(theta + x[0] + x[1]))
     return np.array([(px, py), elbow, tip])
+
+
+# Figures (also those of `endoik solve examples/car_2r.py:build --plot DIR`) draw the links.
+register_arm("car-2r", arm_points)

@@ -10,17 +10,16 @@ import numpy as np
 
 import endoik as ek
 from endoik.modelfile import load_model
-from endoik.plotting import plot_path, register_arm
+from endoik.plotting import plot_path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from car_2r import arm_points, build
+from car_2r import build  # importing car_2r also registers its arm geometry for figures
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
 model = build()
 from_file = load_model(Path(__file__).with_name("car_2r.toml"))
 assert model.structure_hash == from_file.structure_hash  # the same robot, one compiled kernel
 
-register_arm("car-2r", arm_points)  # so that figures draw the links, not just the tip
 problem = ek.Problem(model, ek.Basis.fourier(1, T=1.0))
 result = ek.solve(problem, target=(2.0, 1.0))
 print(result)

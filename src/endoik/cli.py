@@ -116,7 +116,8 @@ def _guard(ctx: click.Context, sources: dict[str, str] | None = None) -> Iterato
     debug = bool(ctx.find_root().meta.get("endoik.debug"))
     try:
         yield
-    except (click.exceptions.Exit, click.ClickException, SystemExit, KeyboardInterrupt):
+    except (click.exceptions.Exit, click.ClickException, SystemExit, KeyboardInterrupt,
+            BrokenPipeError):
         raise
     except EndoikError as exc:
         if debug:
@@ -741,7 +742,13 @@ def _short_value(val: Any) -> str:
 def main(argv: Sequence[str] | None = None) -> None:
     """Entry point of the ``endoik`` console script."""
     args = _gather(sys.argv[1:] if argv is None else argv)
-    cli.main(args=args, prog_name="endoik")
+    try:
+        cli.main(args=args, prog_name="endoik")
+    except BrokenPipeError:  # output piped into a command that stopped reading (head)
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(EXIT_OK)
 
 
 if __name__ == "__main__":  # pragma: no cover
