@@ -343,7 +343,7 @@ Examples:
               help="Write an animation of the motion over [0, T] (GIF).")
 @click.option("--frames", type=click.IntRange(min=2, max=1000), default=40, show_default=True,
               help="Frames of the animation.")
-@click.option("--quiet", "-q", is_flag=True, help="Print nothing on success.")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing on success (only why, when it did not converge).")
 @_debug_option
 @click.pass_context
 def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, quiet: bool,
@@ -376,6 +376,8 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
         result, _problem, spec = _solve(opts, sources, base, quiet)
         if not quiet:
             _summary(result, spec)
+        elif not result.converged:
+            click.echo(result.message, err=True)
         _outputs(result, opts, json_path, plot_dir, gif_path, frames, quiet)
     sys.exit(EXIT_OK if result.converged else EXIT_NOT_CONVERGED)
 
