@@ -343,7 +343,8 @@ Examples:
               help="Write an animation of the motion over [0, T] (GIF).")
 @click.option("--frames", type=click.IntRange(min=2, max=1000), default=40, show_default=True,
               help="Frames of the animation.")
-@click.option("--quiet", "-q", is_flag=True, help="Print nothing on success (only why, when it did not converge).")
+@click.option("--quiet", "-q", is_flag=True,
+              help="Print nothing on success (only why, when it did not converge).")
 @_debug_option
 @click.pass_context
 def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, quiet: bool,
