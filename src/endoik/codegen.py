@@ -11,9 +11,14 @@ second.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import hashlib
 import importlib
 import os
+import pickle
+import pickletools
+import shutil
 import sys
 import tempfile
 import threading
@@ -26,6 +31,7 @@ import numba
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from .errors import KernelCacheWarning, ModelError
 from .model import Model
 
 __all__ = ["cache_dir", "kernel_source", "load_kernels"]
@@ -34,6 +40,7 @@ _ENGINE = Path(__file__).with_name("engine.py")
 _LOADED: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
 _WARNED_FALLBACK = False
+_FALLBACK: Path | None = None
 
 
 class _Printer(PythonCodePrinter):
@@ -245,6 +252,7 @@ def cache_dir() -> Path:
 
 
 def _writable(folder: Path) -> bool:
+    """Whether files can be created in ``folder`` (made if missing)."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
         probe = folder / f".probe-{os.getpid()}-{threading.get_ident()}"
@@ -256,55 +264,164 @@ def _writable(folder: Path) -> bool:
 
 
 def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename: readers in other
+    processes see the old file or the new one, never a part."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
 
 
+def _complete_pickle(data: bytes) -> bool:
+    """Whether ``data`` is one whole pickle stream, checked opcode by opcode without
+    unpickling anything (unpickling a Numba data file would import the kernel module)."""
+    try:
+        last = None
+        for op, _arg, pos in pickletools.genops(data):
+            last = (op.name, pos)
+        return last is not None and last[0] == "STOP" and last[1] == len(data) - 1
+    except Exception:
+        return False
+
+
+def _numba_entry_ok(index: Path) -> bool:
+    """Whether a Numba cache index (``.nbi``) and the data files (``.nbc``) it names can be
+    read back the way Numba reads them (a truncated or garbled file makes Numba raise)."""
+    try:
+        with open(index, "rb") as fh:
+            version = pickle.load(fh)
+            data = fh.read()
+        if version != numba.__version__:
+            return True  # Numba ignores another version's index and overwrites it
+        _stamp, overloads = pickle.loads(data)
+        for data_name in dict(overloads).values():
+            path = index.parent / str(data_name)
+            if path.exists() and not _complete_pickle(path.read_bytes()):
+                return False
+        return True
+    except Exception:
+        return False
+
+
+def _purge_numba(folder: Path, name: str, *, everything: bool = False) -> int:
+    """Remove unreadable Numba cache files of module ``name`` (all of them with
+    ``everything``); returns how many index files were removed."""
+    cache = folder / "__pycache__"
+    removed = 0
+    if not cache.is_dir():
+        return 0
+    for index in sorted(cache.glob(f"{name}.*.nbi")):
+        if everything or not _numba_entry_ok(index):
+            prefix = index.name[: -len(".nbi")]
+            for stale in cache.glob(f"{prefix}.*"):
+                with contextlib.suppress(OSError):
+                    stale.unlink()
+            removed += 1
+    if everything:
+        for stale in cache.glob(f"{name}.*"):
+            with contextlib.suppress(OSError):
+                stale.unlink()
+    return removed
+
+
 def _import(folder: Path, name: str) -> ModuleType:
+    """Import the generated module ``name`` from ``folder`` by its name (so that Numba's
+    on-disk cache works across processes)."""
     if str(folder) not in sys.path:
         sys.path.insert(0, str(folder))
     importlib.invalidate_caches()
     return importlib.import_module(name)
 
 
+def _in_memory(name: str, source: str) -> ModuleType:
+    """The kernel module compiled from ``source`` without any file (Numba's cache off)."""
+    module = ModuleType(name)
+    module.__file__ = f"<endoik kernels {name}>"
+    sys.modules[name] = module
+    code = compile(source.replace("cache=True", "cache=False"), module.__file__, "exec")
+    exec(code, module.__dict__)  # our own generated source, not user text
+    return module
+
+
+def _fallback_folder() -> Path | None:
+    """A private temporary folder for this process's kernels, or None if none can be made."""
+    global _FALLBACK
+    if _FALLBACK is None:
+        try:
+            _FALLBACK = Path(tempfile.mkdtemp(prefix=f"endoik-{os.getpid()}-"))
+            atexit.register(shutil.rmtree, _FALLBACK, ignore_errors=True)
+        except OSError:
+            return None
+    return _FALLBACK
+
+
+def _warn_once(text: str) -> None:
+    global _WARNED_FALLBACK
+    if not _WARNED_FALLBACK:
+        _WARNED_FALLBACK = True
+        warnings.warn(text, KernelCacheWarning, stacklevel=4)
+
+
 def load_kernels(model: Model) -> ModuleType:
     """Compiled kernel module for ``model``, generated and written to the cache on first use.
 
-    A cache entry whose text does not match what would be generated is rewritten; an
-    unwritable cache folder falls back to a private temporary folder with one warning.
+    A cache entry whose text does not match what would be generated (truncated, edited) is
+    rewritten; unreadable Numba cache files (``__pycache__/*.nbi``, ``*.nbc``) are removed so
+    that Numba compiles afresh; an entry that still fails to import is rebuilt once from
+    scratch. Files are replaced atomically, so processes compiling the same model at once all
+    succeed. An unwritable cache folder falls back to a private temporary folder (or, failing
+    that, to compiling in memory) with one :class:`~endoik.errors.KernelCacheWarning` per
+    process.
     """
-    global _WARNED_FALLBACK
-    source = kernel_source(model)
+    try:
+        source = kernel_source(model)
+    except Exception as exc:  # SymPy cannot print some expression as plain Python
+        raise ModelError(f"model {model.name!r}: cannot generate kernels "
+                         f"({type(exc).__name__}: {exc})") from exc
     digest = hashlib.sha256((source + numba.__version__ + sys.version).encode()).hexdigest()[:16]
     name = f"endoik_kernels_{digest}"
     with _LOCK:
         if name in _LOADED:
             return _LOADED[name]
-        folder = cache_dir()
+        folder: Path | None = cache_dir()
         if not _writable(folder):
-            fallback = Path(tempfile.gettempdir()) / f"endoik-{os.getuid()}-{os.getpid()}"
-            if not _WARNED_FALLBACK:
-                warnings.warn(f"kernel cache folder {folder} is not writable; compiled kernels "
-                              f"go to {fallback} for this process only", stacklevel=2)
-                _WARNED_FALLBACK = True
-            folder = fallback
-            folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"{name}.py"
-        try:
-            current = path.read_text() if path.exists() else None
-        except (OSError, UnicodeDecodeError):
-            current = None
-        if current != source:
-            _write_atomic(path, source)
-        module = _import(folder, name)
+            bad = folder
+            folder = _fallback_folder()
+            where = f"go to {folder} for this process only" if folder else "are compiled in memory"
+            _warn_once(f"kernel cache folder {bad} is not writable; compiled kernels {where} "
+                       "(set ENDOIK_CACHE_DIR to a writable folder)")
+        if folder is None:
+            module = _in_memory(name, source)
+        else:
+            module = _load_entry(folder, name, source)
         _LOADED[name] = module
         return module
+
+
+def _load_entry(folder: Path, name: str, source: str) -> ModuleType:
+    """Check, (re)write and import the cache entry ``name`` in ``folder``."""
+    path = folder / f"{name}.py"
+    try:
+        current = path.read_text() if path.exists() else None
+    except (OSError, UnicodeDecodeError):
+        current = None
+    if current != source:
+        _write_atomic(path, source)  # Numba then sees a new source stamp and recompiles
+    _purge_numba(folder, name)
+    try:
+        return _import(folder, name)
+    except Exception:
+        # a corrupt byte-code file or similar: rebuild the entry once from scratch
+        sys.modules.pop(name, None)
+        _purge_numba(folder, name, everything=True)
+        _write_atomic(path, source)
+        return _import(folder, name)
 
 
 def kernel_info(model: Model) -> dict[str, Any]:
