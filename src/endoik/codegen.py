@@ -18,6 +18,7 @@ import importlib
 import os
 import pickle
 import pickletools
+import re
 import shutil
 import sys
 import tempfile
@@ -48,6 +49,14 @@ class _Printer(PythonCodePrinter):
 
     def __init__(self) -> None:
         super().__init__({"fully_qualified_modules": True, "strict": True})
+
+    def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
+        # Numba raises ZeroDivisionError for ``0.0 ** -2`` even with error_model="numpy";
+        # ``1.0/(x**2)`` gives infinity instead, which the solver reports as non_finite.
+        base, ex = expr.as_base_exp()
+        if ex.is_Integer and ex < 0 and ex != -1:
+            return f"1.0/({self._print(sp.Pow(base, -ex, evaluate=False))})"
+        return super()._print_Pow(expr, rational=rational)
 
 
 def _renamed(model: Model) -> tuple[dict[sp.Symbol, sp.Symbol], list[str]]:
@@ -251,6 +260,13 @@ def cache_dir() -> Path:
     return Path(base) / "endoik"
 
 
+def _numpy_errors(source: str) -> str:
+    """Kernels follow IEEE arithmetic (``error_model="numpy"``): a division by zero in a model
+    gives infinity or NaN, which ends a solve with status ``non_finite``, instead of raising
+    ``ZeroDivisionError`` from inside compiled code."""
+    return re.sub(r"@njit\((?![^)]*error_model)", '@njit(error_model="numpy", ', source)
+
+
 def _writable(folder: Path) -> bool:
     """Whether files can be created in ``folder`` (made if missing)."""
     try:
@@ -384,6 +400,7 @@ def load_kernels(model: Model) -> ModuleType:
     except Exception as exc:  # SymPy cannot print some expression as plain Python
         raise ModelError(f"model {model.name!r}: cannot generate kernels "
                          f"({type(exc).__name__}: {exc})") from exc
+    source = _numpy_errors(source)
     digest = hashlib.sha256((source + numba.__version__ + sys.version).encode()).hexdigest()[:16]
     name = f"endoik_kernels_{digest}"
     with _LOCK:

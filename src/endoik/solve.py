@@ -73,7 +73,7 @@ class SolveResult:
 
     @property
     def final_error(self) -> float:
-        return float(np.linalg.norm(self.error))
+        return float(_enorm(self.error))
 
     @property
     def lam(self) -> NDArray[np.float64]:
@@ -182,6 +182,12 @@ def _settings(kappa: float | None, h: float, tol: float, max_iter: int, inverse:
     )
 
 
+def _enorm(e: Any) -> float:
+    """``||e||`` without floating-point warnings: NaN or infinity is a status, not a fault."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(np.linalg.norm(np.asarray(e, dtype=np.float64)))
+
+
 def _div_bound(st: Settings, err0: float) -> float:
     if st.div_bound is not None:
         return st.div_bound
@@ -213,7 +219,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, kappa: float | None 
     c = c_start.copy()
     errors = np.zeros(st.max_iter + 1)
     stats = np.array([st.h, 0.0, 0.0, 0.0])
-    err0 = float(np.linalg.norm(problem.kinematics(c) - yd))
+    err0 = float(_enorm(problem.kinematics(c) - yd))
     div = _div_bound(st, err0)
     it = 0
     hk = st.h
@@ -234,7 +240,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, kappa: float | None 
             break
     y = problem.kinematics(c) if np.all(np.isfinite(c)) else np.full(problem.r, np.nan)
     e = y - yd
-    err = float(np.linalg.norm(e))
+    err = float(_enorm(e))
     if status == "converged" and not err <= st.tol:
         status = "max_iter"
     elapsed = time.perf_counter() - t_start
@@ -270,34 +276,64 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *, kappa: float = 
     d = np.empty(problem.s)
     evals = [0]
 
+    last = {"c": c_start.copy(), "theta": 0.0}
+    history: list[float] = []
+
+    class _NonFiniteError(Exception):
+        """The model produced NaN or infinity: the flow cannot go on."""
+
     def rhs(_theta: float, c: NDArray[np.float64]) -> NDArray[np.float64]:
         evals[0] += 1
+        if not np.all(np.isfinite(c)):
+            raise _NonFiniteError
         y, J = problem.kinematics_and_jacobian(c)
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(J))):
+            raise _NonFiniteError
         if not kern.direction(J, y - yd, problem.Minv, problem.euclid, 0, kappa, 0.0, d):
-            return np.full_like(c, np.nan)
+            raise _NonFiniteError
         return -gamma * d
 
-    def reached(_theta: float, c: NDArray[np.float64]) -> float:
+    def reached(theta: float, c: NDArray[np.float64]) -> float:
+        if not np.all(np.isfinite(c)):
+            raise _NonFiniteError
+        err_c = float(_enorm(problem.kinematics(c) - yd))
+        if not math.isfinite(err_c):
+            raise _NonFiniteError
+        if theta >= last["theta"]:
+            last["c"], last["theta"] = c.copy(), float(theta)
+            history.append(err_c)
         # fire at half the tolerance so that the root finder's overshoot stays below tol
-        return float(np.linalg.norm(problem.kinematics(c) - yd)) - 0.5 * tol
+        return err_c - 0.5 * tol
 
     reached.terminal = True  # type: ignore[attr-defined]
     t0 = time.perf_counter()
-    sol = solve_ivp(rhs, (0.0, theta_max), c_start, method=method, rtol=rtol, atol=atol,
-                    events=reached)
-    c = sol.y[:, -1].copy()
-    e = problem.kinematics(c) - yd if np.all(np.isfinite(c)) else np.full(problem.r, np.nan)
-    err = float(np.linalg.norm(e))
-    if not np.isfinite(err):
+    try:
+        sol = solve_ivp(rhs, (0.0, theta_max), c_start, method=method, rtol=rtol, atol=atol,
+                        events=reached)
+    except _NonFiniteError:
+        sol = None
+    if sol is None or not np.all(np.isfinite(sol.y)):
+        # stopped where the model produced NaN or infinity; return the last finite point
         status = "non_finite"
+        c = last["c"]
+        theta_final = last["theta"]
+        e = problem.kinematics(c) - yd
+        err = float(_enorm(e))
+        errs = np.array([*history, math.nan])
     else:
-        status = "converged" if err <= tol else "horizon"
-    errs = np.array([np.linalg.norm(problem.kinematics(sol.y[:, i]) - yd)
-                     for i in range(sol.y.shape[1])])
-    msg = _MESSAGES[status].format(err=err, tol=tol, it=evals[0], div=0.0,
-                                   theta=float(sol.t[-1]))
+        c = sol.y[:, -1].copy()
+        theta_final = float(sol.t[-1])
+        e = problem.kinematics(c) - yd
+        err = float(_enorm(e))
+        if not np.isfinite(err):
+            status = "non_finite"
+        else:
+            status = "converged" if err <= tol else "horizon"
+        errs = np.array([_enorm(problem.kinematics(sol.y[:, i]) - yd)
+                         for i in range(sol.y.shape[1])])
+    msg = _MESSAGES[status].format(err=err, tol=tol, it=evals[0], div=0.0, theta=theta_final)
     settings = {"kappa": kappa, "gamma": gamma, "tol": tol, "theta_max": theta_max,
-                "rtol": rtol, "atol": atol, "method": method, "theta_final": float(sol.t[-1]),
+                "rtol": rtol, "atol": atol, "method": method, "theta_final": theta_final,
                 "inverse": "sri", "flow": True}
     return SolveResult(status=status, c=c, iterations=evals[0], errors=errs, error=e, target=yd,
                        c0=c_start, settings=settings, time_s=time.perf_counter() - t0,
@@ -371,7 +407,7 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *, kappa: float 
             raise NonFiniteError("c0s", "array with NaN or infinity", "finite numbers")
         C = np.ascontiguousarray(C0.copy())
     Y = np.ascontiguousarray(Y)
-    err0 = np.array([np.linalg.norm(problem.kinematics(C[i]) - Y[i]) for i in range(P)]) \
+    err0 = np.array([_enorm(problem.kinematics(C[i]) - Y[i]) for i in range(P)]) \
         if st.div_bound is None else np.zeros(P)
     div = np.array([_div_bound(st, float(e0)) for e0 in err0])
     errors = np.full((P, st.max_iter + 1) if record else (P, 1), np.nan)
@@ -390,7 +426,7 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *, kappa: float 
     for i in range(P):
         ok = bool(np.all(np.isfinite(C[i])))
         y = problem.kinematics(C[i]) if ok else np.full(problem.r, np.nan)
-        final[i] = float(np.linalg.norm(y - Y[i]))
+        final[i] = float(_enorm(y - Y[i]))
         if names[i] == "converged" and not final[i] <= st.tol:
             names[i] = "max_iter"
     return BatchResult(status=names.astype(str), iterations=stats[:, 1].astype(np.int64),

@@ -1,0 +1,163 @@
+"""Numerical faults: NaN, infinity, divergence and endless solves all end with a status."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import endoik as ek
+
+q1, q2, u1, u2, a, b, c = sp.symbols("q1 q2 u1 u2 a b c", real=True)
+# One structure holds three faults, each switched on by a parameter (same compiled kernels):
+# a pole at q1 = a, a square root that is NaN past q1 = b, and exp(c q1) that overflows.
+G = sp.Matrix([[1, 0], [0, 1 + 1 / (a - q1) + sp.sqrt(b - q1) + sp.exp(c * q1)]])
+FAULTY = ek.Model(q=[q1, q2], u=[u1, u2], x=[], G=G, k=sp.Matrix([q1, q2]),
+                  params={"a": 1e6, "b": 1e6, "c": 0.0}, name="faulty-platform")
+TARGET = (2.0, 1.0)
+_t = sp.Symbol("t")
+BASIS = ek.Basis.from_functions([1, sp.sin(_t)], t=_t, T=2 * sp.pi)
+
+# name -> (parameters, solve options, statuses allowed, error at the start is finite)
+SCENARIOS: dict[str, tuple[dict[str, float], dict[str, Any], tuple[str, ...], bool]] = {
+    "sqrt of a negative part-way": ({"b": 1.5}, {"h": 0.5}, ("non_finite",), True),
+    "division by zero at the start": ({"a": 0.0}, {}, ("non_finite",), False),
+    "overflow past the divergence bound": ({"c": 400.0}, {"h": 0.5}, ("diverged",), True),
+    "overflow to infinity": ({"c": 400.0}, {"h": 0.5, "div_bound": 1e300}, ("non_finite",),
+                             True),
+    "near a pole": ({"a": 1.2}, {"h": 0.5}, ("converged", "non_finite", "diverged"), True),
+    "adaptive step at the sqrt domain edge": (
+        {"b": 1.5}, {"step": "adaptive", "max_iter": 300},
+        ("step_underflow", "max_iter", "non_finite"), True),
+}
+
+
+def _problem(params: dict[str, float]) -> ek.Problem:
+    return ek.Problem(FAULTY.with_params(**params), BASIS)
+
+
+def _check_result(r: ek.SolveResult, allowed: tuple[str, ...]) -> None:
+    assert r.status in allowed, r.message
+    assert r.status in ek.solve.__globals__["STATUSES"]
+    assert isinstance(r.message, str) and r.message
+    assert np.all(np.isfinite(r.c))  # the returned configuration is the last finite one
+    if r.status == "converged":
+        assert np.linalg.norm(r.problem.kinematics(r.c) - r.target) <= r.settings["tol"]
+    else:
+        assert not r.converged
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_solve_ends_with_a_status(name: str) -> None:
+    params, options, allowed, finite_start = SCENARIOS[name]
+    r = ek.solve(_problem(params), TARGET, **options)
+    _check_result(r, allowed)
+    if r.status == "non_finite":
+        assert f"at iteration {r.iterations}" in r.message
+        assert (r.iterations > 0) == finite_start
+        assert not np.isfinite(r.errors[-1]) or not np.isfinite(r.final_error) or finite_start
+    if r.status == "diverged":
+        assert "grew past div_bound" in r.message and r.iterations > 0
+
+
+def test_non_finite_names_the_iteration() -> None:
+    r = ek.solve(_problem({"b": 1.5}), TARGET, h=0.5)
+    assert r.status == "non_finite"
+    assert r.iterations == 2
+    assert r.message.startswith("non-finite: the model produced NaN or infinity at iteration 2")
+    assert np.all(np.isfinite(r.errors[:-1])) and not np.isfinite(r.errors[-1])
+
+
+@pytest.mark.parametrize("name", [n for n in SCENARIOS if "adaptive" not in n])
+def test_solve_many_ends_with_a_status_per_row(name: str) -> None:
+    params, options, allowed, _ = SCENARIOS[name]
+    P = _problem(params)
+    batch = ek.solve_many(P, [TARGET, (0.5, 0.5)], **options)
+    assert batch.status[0] in allowed
+    assert set(batch.status) <= set(ek.solve.__globals__["STATUSES"])
+    for i in np.flatnonzero(batch.converged):
+        assert np.linalg.norm(P.kinematics(batch.c[i]) - np.array([TARGET, (0.5, 0.5)][i])) \
+            <= 1e-6
+    # row by row the same ending as solve
+    single = ek.solve(P, TARGET, **options)
+    assert batch.status[0] == single.status and batch.iterations[0] == single.iterations
+
+
+@pytest.mark.parametrize("params", [{"b": 1.5}, {"a": 0.0}, {"c": 400.0}])
+def test_solve_flow_ends_non_finite(params: dict[str, float]) -> None:
+    r = ek.solve_flow(_problem(params), TARGET, theta_max=50.0)
+    assert r.status == "non_finite"
+    assert "non-finite" in r.message and f"at iteration {r.iterations}" in r.message
+    assert np.all(np.isfinite(r.c))
+    assert not r.converged
+
+
+def test_flow_without_faults_still_converges() -> None:
+    r = ek.solve_flow(_problem({}), TARGET, theta_max=50.0)
+    assert r.status == "converged"
+    _check_result(r, ("converged",))
+
+
+def test_kinematics_reports_nan_instead_of_raising() -> None:
+    P = _problem({"a": 0.0})
+    y = P.kinematics(np.zeros(P.s))
+    assert not np.all(np.isfinite(y))
+
+
+def test_iteration_limit_ends_an_unreachable_solve() -> None:
+    r = ek.solve(_problem({"b": 1.5}), TARGET, h=1e-3, max_iter=5)
+    assert r.status == "max_iter" and r.iterations == 5
+    assert "raise `max_iter`" in r.message
+
+
+def test_time_limit_ends_a_long_solve() -> None:
+    P = _problem({})
+    r = ek.solve(P, TARGET, h=1e-9, max_iter=10_000_000, time_limit=0.05)
+    assert r.status == "time_limit"
+    assert 0 < r.iterations < 10_000_000
+    assert r.time_s < 5.0
+    assert "raise `time_limit`" in r.message
+
+
+def test_zero_iterations_allowed() -> None:
+    r = ek.solve(_problem({}), TARGET, max_iter=0)
+    assert r.status == "max_iter" and r.iterations == 0 and r.errors.shape == (1,)
+
+
+def test_singular_start_with_pseudo_inverse(chained: ek.Problem) -> None:
+    r = ek.solve(chained, (1.0, 1.0, 1.0), np.zeros(4), inverse="pinv")
+    assert r.status == "singular" and "pseudo-inverse does not exist" in r.message
+
+
+class _LyingKernels(SimpleNamespace):
+    """Kernels whose solve loop claims convergence without moving."""
+
+    def solve_loop(self, *args: Any) -> int:
+        stats = args[-1]
+        stats[1] = 0
+        return 1  # "converged"
+
+
+def test_converged_is_rechecked_at_the_returned_c() -> None:
+    P = _problem({})
+    real = P.kernels
+    P.__dict__["kernels"] = _LyingKernels(forward=real.forward, trajectory=real.trajectory)
+    try:
+        r = ek.solve(P, TARGET)
+    finally:
+        P.__dict__["kernels"] = real
+    assert r.status != "converged" and not r.converged
+    assert r.final_error > 1e-6
+
+
+@pytest.mark.parametrize("target", [(1.0, 1.0, 1.0), (-1.0, 1.0, -1.0), (2.0, 3.0, 4.0)])
+def test_every_converged_result_reaches_its_target(chained: ek.Problem,
+                                                   target: tuple[float, ...]) -> None:
+    for options in ({}, {"step": "adaptive"}, {"inverse": "transpose", "h": 0.05}):
+        r = ek.solve(chained, target, max_iter=3000, **options)
+        if r.converged:
+            assert np.linalg.norm(chained.kinematics(r.c) - np.array(target)) <= 1e-6
+            assert r.final_error <= 1e-6
