@@ -13,7 +13,7 @@ from .errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeEr
 
 def vector(name: str, value: Any, size: int | None = None) -> NDArray[np.float64]:
     """A finite float vector, optionally of a given size."""
-    if isinstance(value, (str, bytes)):
+    if value is None or isinstance(value, (str, bytes)):
         raise InvalidTypeError(name, value, "a sequence of real numbers")
     try:
         arr = np.asarray(value, dtype=np.float64)
