@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
 import sympy as sp
 
@@ -161,3 +163,73 @@ def test_every_converged_result_reaches_its_target(chained: ek.Problem,
         if r.converged:
             assert np.linalg.norm(chained.kinematics(r.c) - np.array(target)) <= 1e-6
             assert r.final_error <= 1e-6
+
+
+# --- sweeps under faults: finished chunks are kept, no row claims false success -------------
+FACTORY = '''
+import sympy as sp
+import endoik as ek
+q1, q2, u1, u2, a, b, c = sp.symbols("q1 q2 u1 u2 a b c", real=True)
+
+def faulty():
+    G = sp.Matrix([[1, 0], [0, 1 + 1 / (a - q1) + sp.sqrt(b - q1) + sp.exp(c * q1)]])
+    return ek.Model(q=[q1, q2], u=[u1, u2], x=[], G=G, k=sp.Matrix([q1, q2]),
+                    params={"a": 1e6, "b": 1.5, "c": 0.0}, name="faulty-platform")
+'''
+SWEEP = '''
+[problem]
+model = "{model}"
+basis = "paper"
+[solver]
+max_iter = 200
+[sweep]
+kind = "grid"
+chunk = 2
+target = {{ values = [[2.0, 1.0], [0.5, 0.5], [1.0, 0.2], [3.0, 0.0], [0.2, 0.1], [1.4, 1.0]] }}
+h = 0.5
+'''
+
+
+def test_sweep_keeps_finished_chunks_through_faults(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    sweep_mod = pytest.importorskip("endoik.sweep")
+    (tmp_path / "faulty.py").write_text(FACTORY)
+    path = tmp_path / "sweep.toml"
+    path.write_text(SWEEP.format(model=str(tmp_path / "faulty.py") + ":faulty"))
+    sw = sweep_mod.load_sweep(path)
+    out = tmp_path / "out"
+    out.mkdir()
+    assert sw.chunks == 3
+    sweep_mod._run_chunk(sw, 0, str(out), None)
+    done = sorted(out.glob("chunk-*.parquet"))
+    assert len(done) == 1
+    before = done[0].read_bytes()
+
+    # a crash while chunk 1 is being written leaves neither a partial file nor a lost chunk 0
+    import pyarrow.parquet as pq
+
+    real_write = pq.write_table
+
+    def crash(table: Any, where: Any, *args: Any, **kwargs: Any) -> None:
+        Path(where).write_bytes(b"PAR1 partial")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pq, "write_table", crash)
+    with pytest.raises(KeyboardInterrupt):
+        sweep_mod._run_chunk(sw, 1, str(out), None)
+    monkeypatch.setattr(pq, "write_table", real_write)
+    assert sorted(p.name for p in out.iterdir()) == ["chunk-00000.parquet"]
+    assert done[0].read_bytes() == before
+
+    for i in (1, 2):
+        sweep_mod._run_chunk(sw, i, str(out), None)
+    frame = pd.concat([pd.read_parquet(p) for p in sorted(out.glob("chunk-*.parquet"))])
+    assert len(frame) == sw.rows == 6
+    assert "non_finite" in set(frame["status"])  # targets past q1 = 1.5 hit the sqrt domain
+    P = sw.problem()
+    for _, row in frame.iterrows():
+        assert row["status"] in ek.solve.__globals__["STATUSES"]
+        if row["status"] == "converged":
+            c_row = np.array([row[f"c_{j}"] for j in range(P.s)])
+            y = np.array([row["target_0"], row["target_1"]])
+            assert np.linalg.norm(P.kinematics(c_row) - y) <= 1e-6
