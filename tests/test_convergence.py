@@ -227,3 +227,13 @@ def test_radius_report():
     assert arm["omega"] == pytest.approx(10.5)
     with pytest.raises(ek.ChoiceError, match="model"):
         cv.radius_report("unicycle")
+
+
+def test_regions_refuse_eps_zero_and_estimators_refuse_non_problems():
+    with pytest.raises(ek.InvalidInputError, match=r"eps: expected a number in \(0.0, 1.0\]"):
+        cv.planar_arm_region(0.0)
+    with pytest.raises(ek.InvalidInputError, match=r"eps: expected a number in \(0.0, inf\]"):
+        cv.chained_form_region(0.0, 1.0)
+    for fn in (cv.delta_at, cv.curvature_at, cv.lambda_min, cv.second_derivatives):
+        with pytest.raises(TypeError, match="problem: expected an endoik.Problem"):
+            fn([[1.0]], [0.1, 0.2])

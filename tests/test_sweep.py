@@ -142,3 +142,8 @@ def test_invalid_sweep_files(tmp_path: Path, edit: tuple[str, str], match: str) 
     assert text != GRID
     with pytest.raises((InvalidInputError, ChoiceError), match=match):
         load_sweep(_write(tmp_path, text))
+
+
+def test_missing_sweep_file_is_invalid_input(tmp_path: Path) -> None:
+    with pytest.raises(InvalidInputError, match="sweep: expected a readable sweep file"):
+        load_sweep(tmp_path / "missing.toml")

@@ -72,31 +72,6 @@ def _renamed(model: Model) -> tuple[dict[sp.Symbol, sp.Symbol], list[str]]:
     return mapping, lines
 
 
-def _function(name: str, args: str, doc: str, model: Model,
-              outputs: list[tuple[str, sp.Matrix]]) -> str:
-    mapping, unpack = _renamed(model)
-    exprs: list[sp.Expr] = []
-    slots: list[str] = []
-    for array, mat in outputs:
-        rows, cols = mat.shape
-        for i in range(rows):
-            for j in range(cols):
-                exprs.append(sp.sympify(mat[i, j]).xreplace(mapping))
-                slots.append(f"{array}[{i}]" if array in ("f", "y") else f"{array}[{i}, {j}]")
-    used = set().union(*(e.free_symbols for e in exprs)) if exprs else set()
-    replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_c"), optimizations="basic")
-    printer = _Printer()
-    names = {str(s) for s in used}
-    body = [line for line in unpack if line.split(" = ")[0] in names]
-    body += [f"{sym} = {printer.doprint(expr)}" for sym, expr in replacements]
-    body += [f"{slot} = {printer.doprint(expr)}" for slot, expr in zip(slots, reduced, strict=True)]
-    if not body:
-        body = ["pass"]
-    text = ["@njit(cache=True)", f"def {name}({args}):", f'    """{doc}"""']
-    text += ["    " + line for line in body]
-    return "\n".join(text) + "\n"
-
-
 def _is_zero(e: sp.Expr) -> bool:
     return sp.sympify(e) == 0
 
@@ -225,8 +200,6 @@ def _emit(name: str, args: str, doc: str, body: list[str]) -> str:
 
 def kernel_source(model: Model) -> str:
     """Full source of the kernel module for ``model`` (model functions, then the engine)."""
-    G, f, A = model.G, model.f, model.A
-    k, C, D = model.k, model.C, model.D
     n, m, p, r = model.n, model.m, model.p, model.r
     parts = [
         f"# endoik kernels for model {model.name!r}: n={n} m={m} p={p} r={r}",
@@ -236,12 +209,6 @@ def kernel_source(model: Model) -> str:
         "import numpy as np",
         "from numba import njit, prange",
         "",
-        _function("model_fAG", "q, u, prm, f, A, G",
-                  f"f = G(q) u (n,), A = df/dq (n, n), G (n, m); n={n}, m={m}.", model,
-                  [("f", f), ("A", A), ("G", G)]),
-        _function("model_kCD", "q, x, prm, y, C, D",
-                  f"y = k(q, x) (r,), C = dk/dq (r, n), D = dk/dx (r, p); r={r}, p={p}.", model,
-                  [("y", k), ("C", C), ("D", D)]),
         stage_functions(model),
         output_functions(model),
         "",

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 
 from . import _validate as v
-from .errors import ChoiceError, InvalidInputError
+from .errors import ChoiceError, InvalidInputError, InvalidTypeError
 from .problem import Problem
 
 __all__ = [
@@ -422,7 +422,7 @@ def _fmt(x: Array) -> str:
 
 def planar_arm_region(eps: float, p: int = 3) -> Region:
     """Section 5.1's region for the nR arm: joints in ``[-pi, pi]`` and ``|sin x3| >= eps``."""
-    eps = v.real("eps", eps, low=0.0, high=1.0)
+    eps = v.real("eps", eps, low=0.0, high=1.0, low_open=True)
     p = v.integer("p", p, low=3)
     return Region(np.full(p, -math.pi), np.full(p, math.pi),
                   (lambda c: math.sin(c[2]) ** 2 - eps**2,),
@@ -433,7 +433,7 @@ def chained_form_region(eps: float, eta: float, bound: float = 3.0) -> Region:
     """Section 5.2's region, ``l1^2 + l3^2 >= eps^2`` and ``l2^2 + l4^2 <= eta^2``, within the
     box ``|l1|, |l3| <= bound`` (the paper's region is unbounded in ``l1``, ``l3``; the smallest
     eigenvalue grows with ``l1^2 + l3^2``, see :func:`lambda_min_chained_form`)."""
-    eps = v.real("eps", eps, low=0.0)
+    eps = v.real("eps", eps, low=0.0, low_open=True)
     eta = v.real("eta", eta, low=0.0, low_open=True)
     bound = v.real("bound", bound, low=0.0, low_open=True)
     return Region(np.array([-bound, -eta, -bound, -eta]), np.array([bound, eta, bound, eta]),
@@ -483,10 +483,16 @@ def second_derivatives(problem: Problem, c: ArrayLike, *, step: float | None = N
     |c_j|)`` unless given), symmetrised in ``(i, j)``. Exact up to round-off when ``K`` is
     quadratic (the chained form).
     """
-    cc = problem.config(c)
+    cc = _problem(problem).config(c)
     if step is not None:
         step = v.real("step", step, low=0.0, low_open=True)
     return _second(_Jac(problem), cc, step)
+
+
+def _problem(problem: Any) -> Problem:
+    if not isinstance(problem, Problem):
+        raise InvalidTypeError("problem", problem, "an endoik.Problem")
+    return problem
 
 
 def _delta(H: Array) -> float:
@@ -556,7 +562,7 @@ def curvature_at(problem: Problem, c: ArrayLike) -> float:
 
 def lambda_min(problem: Problem, c: ArrayLike) -> float:
     """Smallest eigenvalue of the dexterity matrix ``D(c)``, eq. (9)."""
-    return float(np.linalg.eigvalsh(problem.dexterity(c))[0])
+    return float(np.linalg.eigvalsh(_problem(problem).dexterity(c))[0])
 
 
 # --------------------------------------------------------------------------------------------

@@ -185,7 +185,11 @@ def _alternatives(name: str, spec: Any, vector: bool, kind: str) -> tuple[str, A
 
 def load_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep file (format in the module docstring)."""
-    text = Path(path).read_bytes()
+    try:
+        text = Path(path).read_bytes()
+    except OSError as exc:
+        raise InvalidInputError("sweep", str(path), f"a readable sweep file ({exc.strerror})") \
+            from exc
     try:
         data = tomllib.loads(text.decode())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
