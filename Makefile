@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce test bench lint clean
+.PHONY: reproduce test bench lint docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -28,3 +28,11 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out bench-out
+
+# Regenerate the checked-in reproduction page and its figures.
+docs: $(STAMP)
+	$(BIN)/endoik reproduce --out out
+	cp out/fig*.png docs/figures/
+	{ head -n 1 out/report.md; echo; \
+	  echo 'This page is the output of the reproduction, checked in: `report.md` of `make docs` (that is, `make reproduce` plus this copy) with the figures copied to `docs/figures/`. The machine-readable rows are in `report.json` of the same run. The proofs of the tighter radii are in [convergence.md](convergence.md).'; \
+	  tail -n +2 out/report.md; } | sed 's/](fig\([0-9]\)/](figures\/fig\1/' > docs/reproduction.md

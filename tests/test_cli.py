@@ -182,7 +182,7 @@ def test_radius() -> None:
 def test_reproduce(tmp_path: Path) -> None:
     res = run("reproduce", "--out", str(tmp_path / "out"), "--quick", timeout=600)
     assert res.returncode == 0, res.stderr
-    assert "numbers agree with the paper" in res.stdout
+    assert "rows compared with the paper agree" in res.stdout
     assert (tmp_path / "out" / "report.md").is_file()
 
 

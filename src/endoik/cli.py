@@ -641,10 +641,11 @@ def reproduce_cmd(ctx: click.Context, out_dir: str, quick: bool, seed: int | Non
         report = run(out_dir, **kw)
         if not quiet:
             rows = report.get("rows", []) if isinstance(report, dict) else []
-            agree = sum(1 for r in rows if r.get("agrees"))
+            compared = [r for r in rows if r.get("agrees") is not None]
+            agree = sum(1 for r in compared if r["agrees"])
             click.echo(f"wrote {Path(out_dir) / 'report.md'} in {time.perf_counter() - t0:.1f} s"
-                       + (f"; {agree} of {len(rows)} numbers agree with the paper" if rows
-                          else ""))
+                       + (f"; {agree} of {len(compared)} rows compared with the paper agree "
+                          "(the report says why the others do not)" if compared else ""))
 
 
 @cli.command("sweep", epilog="""\b

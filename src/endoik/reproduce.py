@@ -187,9 +187,15 @@ def _error_history(problem: Problem, result: SolveResult) -> NDArray[np.float64]
 # --------------------------------------------------------------------------------------------
 # Rows of the report
 # --------------------------------------------------------------------------------------------
-def _row(quantity: str, paper: Any, computed: Any, agrees: bool, note: str = "") -> dict[str, Any]:
+def _row(quantity: str, paper: Any, computed: Any, agrees: bool | None,
+         note: str = "") -> dict[str, Any]:
+    """One report row; ``agrees`` is None (shown as n/a) where the paper prints no value."""
     return {"quantity": quantity, "paper": paper, "computed": computed,
-            "agrees": bool(agrees), "note": note}
+            "agrees": None if paper is None or agrees is None else bool(agrees), "note": note}
+
+
+def _agreement(agrees: bool | None) -> str:
+    return "n/a" if agrees is None else "yes" if agrees else "no"
 
 
 def _same_printed(paper: float, computed: float, decimals: int = 6) -> bool:
@@ -287,8 +293,9 @@ def _run(out: Path, bar: _Progress, quick: bool, seed: int) -> dict[str, Any]:
              _rel(3 * d_arm.value, om_arm) < 1e-6, "Lemma 5.1 with the estimated delta"),
         _row("3R: omega from the curvature of K (beyond the paper)", None, w_arm.value, True,
              "max ||d2K[v,v]|| over unit v: a valid, smaller omega for (18)"),
-        _row("3R: lambda* bound, |s3| >= eps = 1e-3", lam_arm, lam_arm, True,
-             "the paper's formula l2^2 l3^2 eps^2 / ((l1+l2+l3)^2 + (l2+l3)^2 + l3^2)"),
+        _row("3R: lambda* bound, |s3| >= eps = 1e-3",
+             "l2^2 l3^2 eps^2 / ((l1+l2+l3)^2 + (l2+l3)^2 + l3^2)", lam_arm, None,
+             "the paper prints the formula, not its value; its validity is the next row"),
         _row("3R: true min of lambda_min(D) over |s3| >= eps (estimate)",
              f">= {lam_arm:.6e} (bound)", l_arm.value, l_arm.value >= lam_arm,
              f"bound valid: estimate / bound = {l_arm.value / lam_arm:.3f}; "
@@ -313,8 +320,9 @@ def _run(out: Path, bar: _Progress, quick: bool, seed: int) -> dict[str, Any]:
              _rel(4 * d_ch.value, om_ch) < 1e-6, "8 pi^2 = 78.956835"),
         _row("chained form: omega from the curvature of K (beyond the paper)", None,
              w_ch.value, True, "constant Hessian of K; a valid, smaller omega for (18)"),
-        _row("chained form: lambda* bound, eps = 1e-3, eta = 1", lam_ch, lam_ch, True,
-             "the paper's formula eps^2 / (eps^2 (pi^2+pi+1) + eta^2 (pi+1) + 1)"),
+        _row("chained form: lambda* bound, eps = 1e-3, eta = 1",
+             "eps^2 / (eps^2 (pi^2+pi+1) + eta^2 (pi+1) + 1)", lam_ch, None,
+             "the paper prints the formula, not its value; its validity is checked below"),
         _row("chained form: exact min of lambda_min(D) (closed form, beyond the paper)",
              f">= {lam_ch:.6e} (bound)", lam_exact, lam_exact >= lam_ch,
              f"bound valid but {lam_exact / lam_ch:.1f} times below the true minimum"),
@@ -514,7 +522,7 @@ def _markdown(rep: dict[str, Any]) -> str:
          "| quantity | paper | computed | agrees | note |", "|---|---|---|---|---|"]
     for r in rep["rows"]:
         L.append(f"| {_cell(r['quantity'])} | {_cell(r['paper'])} | {_cell(r['computed'])} | "
-                 f"{'yes' if r['agrees'] else 'no'} | {_cell(r['note'])} |")
+                 f"{_agreement(r['agrees'])} | {_cell(r['note'])} |")
     f1, f2 = rep["figures"]["fig1"], rep["figures"]["fig2"]
     L += ["", "## Finding: the radius 5.065060 is not eq. (19)", "",
           "Eq. (19) as printed, `r = 8 kappa (1 - sqrt(1 - lambda* h/(kappa + lambda*))) / "
