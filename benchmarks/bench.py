@@ -120,9 +120,9 @@ def scipy_ivp_solver(pr: ek.Problem) -> Callable[[np.ndarray], tuple[int, float]
     return run
 
 
-def casadi_solver(pr: ek.Problem) -> tuple[Callable[[np.ndarray], tuple[int, float]], float]:
-    """Iteration (17) in a Python loop over a CasADi SX function of the RK4 map and its
-    Jacobian (same grid and stages as endoik's)."""
+def casadi_map(pr: ek.Problem) -> tuple[Any, Any, float]:
+    """The chained form's RK4 map (same grid and stages as endoik's) as a CasADi SX graph:
+    the symbol lambda, the end point q(T), and the build time in seconds."""
     import casadi as ca
 
     t0 = time.perf_counter()
@@ -141,6 +141,16 @@ def casadi_solver(pr: ek.Problem) -> tuple[Callable[[np.ndarray], tuple[int, flo
         k3 = f(q + 0.5 * ht * k2, pr.tab2, k)
         k4 = f(q + ht * k3, pr.tab4, k)
         q = q + ht / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return lam, q, time.perf_counter() - t0
+
+
+def casadi_solver(pr: ek.Problem) -> tuple[Callable[[np.ndarray], tuple[int, float]], float]:
+    """Iteration (17) in a Python loop over a CasADi SX function of the RK4 map and its
+    Jacobian."""
+    import casadi as ca
+
+    t0 = time.perf_counter()
+    lam, q, _ = casadi_map(pr)
     F = ca.Function("KJ", [lam], [q, ca.jacobian(q, lam)])
     build = time.perf_counter() - t0
 
@@ -154,6 +164,29 @@ def casadi_solver(pr: ek.Problem) -> tuple[Callable[[np.ndarray], tuple[int, flo
                 return it, err
             c = c - H * sri_step(np.asarray(J), e)
         return 10_000, err
+
+    return run, build
+
+
+def ipopt_solver(pr: ek.Problem) -> tuple[Callable[[np.ndarray], tuple[int, float]], float]:
+    """CasADi + IPOPT on the inverse kinematics NLP ``min ||lambda - lambda0||^2`` subject to
+    ``K(lambda) = y_d``, with the same SX graph of the RK4 map (exact derivatives by CasADi);
+    the target enters as a parameter, so one solver object serves every problem."""
+    import casadi as ca
+
+    t0 = time.perf_counter()
+    lam, q, _ = casadi_map(pr)
+    yd = ca.SX.sym("yd", 3)
+    nlp = {"x": lam, "p": yd, "f": ca.sumsqr(lam - LAMBDA0), "g": q - yd}
+    opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-10,
+                                           "constr_viol_tol": 1e-8}}
+    S = ca.nlpsol("ik", "ipopt", nlp, opts)
+    build = time.perf_counter() - t0
+
+    def run(target: np.ndarray) -> tuple[int, float]:
+        sol = S(x0=LAMBDA0, p=target, lbg=0, ubg=0)
+        c = np.asarray(sol["x"]).ravel()
+        return int(S.stats()["iter_count"]), float(np.linalg.norm(pr.kinematics(c) - target))
 
     return run, build
 
@@ -183,8 +216,10 @@ def bench_paper(rep: int, slow_rep: int) -> dict[str, Any]:
     try:
         run, build = casadi_solver(pr)
         peers[f"casadi SX RK4 map + Python loop (build {build:.2f} s)"] = run
+        run, build = ipopt_solver(pr)
+        peers[f"casadi + IPOPT, min ||c - c0|| s.t. K = y_d (build {build:.2f} s)"] = run
     except ImportError:
-        skipped.append("casadi not installed: CasADi peer skipped")
+        skipped.append("casadi not installed: CasADi peers skipped")
     peers["scipy least_squares LM (endoik map)"] = lm_solver(pr, LAMBDA0)
     rows, records = [], []
     for i, yd in enumerate(PAPER_TARGETS):
@@ -214,6 +249,41 @@ def bench_paper(rep: int, slow_rep: int) -> dict[str, Any]:
 
 
 # --- 3R arm --------------------------------------------------------------------------------
+def pink_solver(c0: np.ndarray, max_iter: int = 500) -> Callable[[np.ndarray], np.ndarray]:
+    """pink's differential IK on a Pinocchio model of the planar 3R arm (unit links): a
+    position-only ``FrameTask``, integrated with ``dt = 1`` (a damped Gauss-Newton step) until
+    ``||e|| <= TOL``. Raises ImportError when pink, Pinocchio or daqp is missing."""
+    import pink
+    import pinocchio as pin
+    import qpsolvers
+    from pink.tasks import FrameTask
+
+    if "daqp" not in qpsolvers.available_solvers:
+        raise ImportError("daqp")
+    model = pin.Model()
+    parent = 0
+    for i in range(3):
+        placement = pin.SE3(np.eye(3), np.array([1.0 if i else 0.0, 0.0, 0.0]))
+        parent = model.addJoint(parent, pin.JointModelRZ(), placement, f"x{i + 1}")
+        model.appendBodyToJoint(parent, pin.Inertia.FromSphere(1.0, 0.1), pin.SE3.Identity())
+    model.addFrame(pin.Frame("ee", parent, pin.SE3(np.eye(3), np.array([1.0, 0.0, 0.0])),
+                             pin.FrameType.OP_FRAME))
+    data = model.createData()
+    task = FrameTask("ee", position_cost=1.0, orientation_cost=0.0)
+
+    def one(y: np.ndarray) -> np.ndarray:
+        conf = pink.Configuration(model, data, c0.copy())
+        task.set_target(pin.SE3(np.eye(3), np.array([y[0], y[1], 0.0])))
+        for _ in range(max_iter):
+            if np.linalg.norm(conf.get_transform_frame_to_world("ee").translation[:2] - y) <= TOL:
+                break
+            conf.integrate_inplace(pink.solve_ik(conf, [task], 1.0, solver="daqp",
+                                                 damping=1e-12), 1.0)
+        return np.asarray(conf.q, dtype=float)
+
+    return one
+
+
 def bench_arm(P: int, seed: int) -> dict[str, Any]:
     pr = ek.Problem(planar_arm([1, 1, 1]))
     rng = np.random.default_rng(seed)
@@ -264,6 +334,13 @@ def bench_arm(P: int, seed: int) -> dict[str, Any]:
         run_all("roboticstoolbox ikine_LM (position mask)", rtb_one)
     except ImportError:
         skipped.append("roboticstoolbox-python not installed: ikine_LM peer skipped")
+        print(skipped[-1])
+    try:
+        pink_one = pink_solver(c0)
+        run_all("pink FrameTask (position only, daqp), dt = 1", pink_one)
+    except ImportError:
+        skipped.append("pin-pink (with a QP solver such as daqp) not installed: pink peer "
+                       "skipped")
         print(skipped[-1])
     text = table(f"Table 2. Planar 3R arm, {P} random reachable targets (seed {seed}), "
                  "success = ||e|| <= 1e-6 from c0 = 0.1", ["solver", "success rate",
