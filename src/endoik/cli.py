@@ -470,7 +470,7 @@ def _summary(result: Any, spec: str) -> None:
         ("status", result.status),
         ("", result.message),
         ("model", f"{spec} (n={pr.n}, m={pr.m}, p={pr.p}, r={pr.r}, s={pr.s}), {where}, "
-                  f"{pr.steps} steps, metric {pr.metric}"),
+                  + (f"{pr.steps} RK4 steps, " if pr.n else "") + f"metric {pr.metric}"),
         ("solver", f"{inv_text}, h = {st['h']:g}, step {st.get('step', 'fixed')}"),
         ("target", _fmt(result.target)),
         ("iterations", str(result.iterations)),

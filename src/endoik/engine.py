@@ -40,38 +40,41 @@ def workspace(n, m, b):
     return np.empty((4, n)), np.empty((4, n, m * b)), np.empty(m)
 
 
+@njit(cache=True, inline="always")
+def _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u):
+    """Step k of RK4 for ``q' = G(q) P(t) lam``, in place on ``q`` (Y, kq, acc, u: buffers)."""
+    n = q.shape[0]
+    h2 = 0.5 * ht
+    _controls(lam, tab1, k, m, b, u)
+    model_f(q, u, prm, kq)
+    for a in range(n):
+        acc[a] = kq[a]
+        Y[a] = q[a] + h2 * kq[a]
+    _controls(lam, tab2, k, m, b, u)
+    model_f(Y, u, prm, kq)
+    for a in range(n):
+        acc[a] += 2.0 * kq[a]
+        Y[a] = q[a] + h2 * kq[a]
+    model_f(Y, u, prm, kq)
+    for a in range(n):
+        acc[a] += 2.0 * kq[a]
+        Y[a] = q[a] + ht * kq[a]
+    _controls(lam, tab4, k, m, b, u)
+    model_f(Y, u, prm, kq)
+    h6 = ht / 6.0
+    for a in range(n):
+        q[a] += h6 * (acc[a] + kq[a])
+
+
 @njit(cache=True)
 def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, u):
     """RK4 of ``q' = G(q) P(t) lam`` over the grid; the final posture is left in ``V[0]``."""
     n = q0.shape[0]
-    N = tab1.shape[0]
-    q = V[0]
-    Y = V[1]
-    kq = V[2]
-    acc = V[3]
-    h2 = 0.5 * ht
-    h6 = ht / 6.0
+    q, Y, kq, acc = V[0], V[1], V[2], V[3]
     for a in range(n):
         q[a] = q0[a]
-    for k in range(N if n > 0 else 0):
-        _controls(lam, tab1, k, m, b, u)
-        model_f(q, u, prm, kq)
-        for a in range(n):
-            acc[a] = kq[a]
-            Y[a] = q[a] + h2 * kq[a]
-        _controls(lam, tab2, k, m, b, u)
-        model_f(Y, u, prm, kq)
-        for a in range(n):
-            acc[a] += 2.0 * kq[a]
-            Y[a] = q[a] + h2 * kq[a]
-        model_f(Y, u, prm, kq)
-        for a in range(n):
-            acc[a] += 2.0 * kq[a]
-            Y[a] = q[a] + ht * kq[a]
-        _controls(lam, tab4, k, m, b, u)
-        model_f(Y, u, prm, kq)
-        for a in range(n):
-            q[a] += h6 * (acc[a] + kq[a])
+    for k in range(tab1.shape[0] if n > 0 else 0):
+        _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u)
 
 
 @njit(cache=True)
@@ -164,41 +167,20 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
     """Platform posture ``qs`` (N+1, n) and end-effector position ``ys`` (N+1, r) on the grid."""
     n = q0.shape[0]
     mb = m * b
-    N = tab1.shape[0]
     lam = c[:mb]
     x = c[mb:]
-    q = q0.copy()
-    Y = np.empty(n)
-    kq = np.empty(n)
-    accq = np.empty(n)
-    u = np.empty(m)
+    V, _W, u = workspace(n, m, b)
+    q, Y, kq, acc = V[0], V[1], V[2], V[3]
     yk = np.empty(r)
-    h2 = 0.5 * ht
-    h6 = ht / 6.0
     for a in range(n):
+        q[a] = q0[a]
         qs[0, a] = q[a]
     model_k(q, x, prm, yk)
     ys[0, :] = yk
-    for k in range(N):
+    for k in range(tab1.shape[0]):
         if n > 0:
-            _controls(lam, tab1, k, m, b, u)
-            model_f(q, u, prm, kq)
+            _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u)
             for a in range(n):
-                accq[a] = kq[a]
-                Y[a] = q[a] + h2 * kq[a]
-            _controls(lam, tab2, k, m, b, u)
-            model_f(Y, u, prm, kq)
-            for a in range(n):
-                accq[a] += 2.0 * kq[a]
-                Y[a] = q[a] + h2 * kq[a]
-            model_f(Y, u, prm, kq)
-            for a in range(n):
-                accq[a] += 2.0 * kq[a]
-                Y[a] = q[a] + ht * kq[a]
-            _controls(lam, tab4, k, m, b, u)
-            model_f(Y, u, prm, kq)
-            for a in range(n):
-                q[a] += h6 * (accq[a] + kq[a])
                 qs[k + 1, a] = q[a]
         model_k(q, x, prm, yk)
         ys[k + 1, :] = yk
