@@ -39,3 +39,22 @@ def test_example_runs(name: str, tmp_path: Path) -> None:
     assert EXPECT[name] in res.stdout
     for out in OUTPUTS[name]:
         assert (tmp_path / out).stat().st_size > 1000
+
+
+def test_convergence_map_sweep_example() -> None:
+    """The sweep example parses, and its first chunk equals one-by-one solves."""
+    import numpy as np
+
+    import endoik as ek
+    from endoik.sweep import load_sweep, solve_chunk
+
+    sweep = load_sweep(EXAMPLES / "convergence_map.toml")
+    assert sweep.targets.shape == (1000, 3) and sweep.chunks == 10
+    assert set(np.unique(sweep.kappas)) <= {0.1, 0.5, 2.0}
+    pr = sweep.problem()
+    rows = solve_chunk(sweep, 0, pr)
+    assert len(rows) == 100 and (rows["status"] == "converged").mean() > 0.8
+    for i in (0, 57):
+        one = ek.solve(pr, sweep.targets[i], sweep.c0s[i], kappa=float(sweep.kappas[i]),
+                       h=float(sweep.hs[i]), tol=1e-6, max_iter=1000)
+        assert one.status == rows["status"][i] and one.iterations == rows["iterations"][i]
