@@ -93,12 +93,16 @@ def _out(x: Array) -> Scalar:
     return float(x) if np.ndim(x) == 0 else x
 
 
-def _mu_max(mu_max: ArrayLike | None) -> Array:
+def _mu_max(mu_max: ArrayLike | None, lambda_star: Array) -> Array:
+    """The upper bound of the dexterity eigenvalues (infinity for None), checked against
+    ``lambda_star``."""
     if mu_max is None:
         return np.asarray(np.inf)
     arr = np.asarray(mu_max, dtype=np.float64)
     if np.any(np.isnan(arr)) or np.any(arr <= 0):
         raise InvalidInputError("mu_max", mu_max, "a number > 0 (or None for no upper bound)")
+    if np.any(arr < lambda_star):
+        raise InvalidInputError("mu_max", mu_max, "a number >= lambda_star")
     return arr
 
 
@@ -201,9 +205,7 @@ def alpha_tight(h: ArrayLike, kappa: ArrayLike, lambda_star: ArrayLike,
     h = _positive("h", h)
     kappa = _positive("kappa", kappa)
     lambda_star = _positive("lambda_star", lambda_star)
-    mu = _mu_max(mu_max)
-    if np.any(mu < lambda_star):
-        raise InvalidInputError("mu_max", mu_max, "a number >= lambda_star")
+    mu = _mu_max(mu_max, lambda_star)
     return _out(np.maximum(1.0 - h * _ratio(lambda_star, kappa), h * _ratio(mu, kappa) - 1.0))
 
 
@@ -219,9 +221,7 @@ def beta_tight(h: ArrayLike, kappa: ArrayLike, omega: ArrayLike, lambda_star: Ar
     kappa = _positive("kappa", kappa)
     omega = _positive("omega", omega)
     lambda_star = _positive("lambda_star", lambda_star)
-    mu = _mu_max(mu_max)
-    if np.any(mu < lambda_star):
-        raise InvalidInputError("mu_max", mu_max, "a number >= lambda_star")
+    mu = _mu_max(mu_max, lambda_star)
     muc = np.clip(kappa, lambda_star, mu)  # the maximiser of mu/(kappa+mu)^2 on the interval
     phi = muc / (kappa + muc) ** 2
     return _out(0.5 * omega * h**2 * phi)
