@@ -399,7 +399,7 @@ def _numbers(key: str, value: Any) -> list[float] | None:
 def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
            quiet: bool) -> tuple[Any, Any, str]:
     from .errors import InvalidInputError
-    from .modelfile import default_basis, make_basis, parse_number, resolve_model
+    from .modelfile import parse_number, platform_basis, resolve_model
     from .problem import Problem
     from .solve import solve
 
@@ -421,16 +421,8 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
                 if opts.get(key) is not None:
                     raise InvalidInputError(key, opts[key], f"nothing: {model.name} is a "
                                             "stationary arm (n = 0) without a platform")
-            basis = None
-        else:
-            kind, size, T = default_basis(model)
-            if opts.get("basis") is not None:
-                kind, size = opts["basis"], None
-            if opts.get("basis_size") is not None:
-                size = opts["basis_size"]
-            if opts.get("T") is not None:
-                T = parse_number("T", opts["T"])
-            basis = make_basis(kind, size, T)
+        T = parse_number("T", opts["T"]) if opts.get("T") is not None else None
+        basis = platform_basis(model, opts.get("basis"), opts.get("basis_size"), T)
         problem = Problem(model, basis, q0=_numbers("q0", opts.get("q0")),
                           steps=opts.get("steps", 200),
                           metric=opts.get("metric", "coefficients"))

@@ -328,6 +328,19 @@ def default_basis(model: Model) -> tuple[str, int | None, float]:
     return "fourier", 1, 1.0
 
 
+def platform_basis(model: Model, kind: str | None = None, size: int | None = None,
+                   T: float | None = None) -> Basis | None:
+    """The basis of a problem for ``model``: :func:`default_basis` with any of ``kind``,
+    ``size`` and ``T`` overriding it (a new ``kind`` drops the default size); None for a
+    stationary arm."""
+    if model.n == 0:
+        return None
+    kind0, size0, T0 = default_basis(model)
+    if kind is not None:
+        kind0, size0 = kind, None
+    return make_basis(kind0, size0 if size is None else size, T0 if T is None else T)
+
+
 def make_basis(kind: str, size: int | None, T: float) -> Basis:
     """A control basis by kind name (one of :data:`BASIS_KINDS`), size and horizon ``T``."""
     if kind not in BASIS_KINDS:

@@ -275,7 +275,7 @@ _PROBLEMS: dict[str, Problem] = {}
 
 def _build_problem(opts: Mapping[str, Any]) -> Problem:
     """A Problem from ``[problem]`` options, built once per process (Dask workers reuse it)."""
-    from .modelfile import default_basis, make_basis, resolve_model
+    from .modelfile import platform_basis, resolve_model
 
     key = json.dumps(dict(opts), sort_keys=True, default=str)
     if key in _PROBLEMS:
@@ -283,14 +283,8 @@ def _build_problem(opts: Mapping[str, Any]) -> Problem:
     base = Path(opts["base"]) if "base" in opts else None
     lengths = _vector("problem.lengths", opts["lengths"]) if "lengths" in opts else None
     model = resolve_model(opts["model"], lengths=lengths, params=opts.get("params"), base=base)
-    basis = None
-    if model.n:
-        kind, size, T = default_basis(model)
-        if "basis" in opts:
-            kind, size = opts["basis"], None
-        size = opts.get("basis_size", size)
-        T = _number("problem.T", opts["T"]) if "T" in opts else T
-        basis = make_basis(kind, size, T)
+    T = _number("problem.T", opts["T"]) if "T" in opts and model.n else None
+    basis = platform_basis(model, opts.get("basis"), opts.get("basis_size"), T)
     q0 = _vector("problem.q0", opts["q0"]) if "q0" in opts else None
     pr = Problem(model, basis, q0=q0, steps=opts.get("steps", 200),
                  metric=opts.get("metric", "coefficients"))
