@@ -369,3 +369,62 @@ def solve_batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, i
                                  euclid, inverse, kappa, h, tol, 0, max_iter, max_iter,
                                  div_bound[i], adaptive, h_max, grow, shrink, h_min, rcond,
                                  errors[i], record, stats[i])
+
+
+@njit(cache=True)
+def trajectory_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, Ss):
+    """Postures ``qs`` (N+1, n) and sensitivities ``Ss`` (N+1, n, m b), ``S_k = dq_k/dlambda``,
+    at every grid point, from the RK4 pass of :func:`forward` (the same stages, so ``Ss[k]`` is
+    the exact derivative of the discrete ``q_k``); linearises constraints along the motion."""
+    n = q0.shape[0]
+    mb = m * b
+    lam = c[:mb]
+    V, W, u = workspace(n, m, b)
+    q = V[0]
+    Y = V[1]
+    kq = V[2]
+    acc = V[3]
+    S = W[0]
+    dY = W[1]
+    dk = W[2]
+    accS = W[3]
+    h2 = 0.5 * ht
+    h6 = ht / 6.0
+    for a in range(n):
+        q[a] = q0[a]
+        qs[0, a] = q0[a]
+        for col in range(mb):
+            S[a, col] = 0.0
+            Ss[0, a, col] = 0.0
+    for k in range(tab1.shape[0] if n > 0 else 0):
+        _controls(lam, tab1, k, m, b, u)
+        model_stage(q, S, u, tab1, k, b, prm, kq, dk)
+        for a in range(n):
+            acc[a] = kq[a]
+            Y[a] = q[a] + h2 * kq[a]
+            for col in range(mb):
+                accS[a, col] = dk[a, col]
+                dY[a, col] = S[a, col] + h2 * dk[a, col]
+        _controls(lam, tab2, k, m, b, u)
+        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
+        for a in range(n):
+            acc[a] += 2.0 * kq[a]
+            Y[a] = q[a] + h2 * kq[a]
+            for col in range(mb):
+                accS[a, col] += 2.0 * dk[a, col]
+                dY[a, col] = S[a, col] + h2 * dk[a, col]
+        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
+        for a in range(n):
+            acc[a] += 2.0 * kq[a]
+            Y[a] = q[a] + ht * kq[a]
+            for col in range(mb):
+                accS[a, col] += 2.0 * dk[a, col]
+                dY[a, col] = S[a, col] + ht * dk[a, col]
+        _controls(lam, tab4, k, m, b, u)
+        model_stage(Y, dY, u, tab4, k, b, prm, kq, dk)
+        for a in range(n):
+            q[a] += h6 * (acc[a] + kq[a])
+            qs[k + 1, a] = q[a]
+            for col in range(mb):
+                S[a, col] += h6 * (accS[a, col] + dk[a, col])
+                Ss[k + 1, a, col] = S[a, col]

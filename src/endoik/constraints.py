@@ -1,0 +1,911 @@
+"""Constraints along the motion: joint limits, control bounds, state bounds and obstacles.
+
+A constraint is a small frozen object a user puts in a list; :func:`bind` turns the list into
+the rows ``g(c) <= 0`` that the constrained step of :mod:`endoik.constrained` linearises at the
+points of a check grid, ``g(c + dc) ~ g(c) + dg/dc dc``, with the gradient of a state
+``q(t_j)`` taken from the trajectory sensitivities ``S_j = dq_j/dlambda`` of eq. (6).
+
+Where each kind is checked:
+
+* :class:`JointLimits` on static arm joints ``x`` are rows in ``c`` itself (exact); on driven
+  joints (postures ``q`` of the model) they are :class:`StateBounds`.
+* :class:`ControlBounds` ``u(t) = P(t) lambda`` are linear in ``c``; they are imposed at the
+  check times ``t_j`` with the margin ``M2 dt^2 / 8`` (``M2 = sum_j |lambda_ij| max|phi_j''|``),
+  which bounds how far ``u`` can rise between two samples: the bound then holds for every
+  ``t`` in ``[0, T]``, not only at the samples (exact for a piecewise-constant basis, whose
+  pieces are checked once each).
+* :class:`StateBounds` and :class:`Obstacle` act on the motion ``q(t)``; they are imposed on a
+  grid ``factor`` times finer than the RK4 grid (a separate RK4 pass on that grid), with a margin
+  of one eighth of the local second difference, the estimate of the rise between samples.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from numpy.typing import NDArray
+
+from . import _validate as v
+from .errors import ChoiceError, InvalidInputError, InvalidTypeError, ShapeError
+
+__all__ = [
+    "CONSTRAINT_KINDS",
+    "POINTS",
+    "BoundConstraints",
+    "Constraint",
+    "ControlBounds",
+    "JointLimits",
+    "Obstacle",
+    "StateBounds",
+    "bind",
+    "constraint_from_text",
+    "constraints_from_dict",
+    "model_limits",
+]
+
+Array = NDArray[np.float64]
+
+#: The points an :class:`Obstacle` may act on besides the names in ``Model.points``.
+POINTS = ("platform", "end_effector")
+
+
+def _bound(name: str, value: Any, *, default: float) -> float | tuple[float, ...]:
+    """A bound: None (no bound), a real number (for every component) or a sequence of them;
+    infinities are allowed (no bound on that component), NaN is not."""
+    if value is None:
+        return default
+    if isinstance(value, (str, bytes)):
+        raise InvalidTypeError(name, value, "a real number, a sequence of them, or None")
+    if np.isscalar(value):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer,
+                                                              np.floating)):
+            raise InvalidTypeError(name, value, "a real number, a sequence of them, or None")
+        if math.isnan(float(value)):
+            raise InvalidInputError(name, value, "a number or +-inf, not NaN")
+        return float(value)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidTypeError(name, value, "a real number, a sequence of them, or None") \
+            from exc
+    if arr.ndim != 1 or arr.size == 0:
+        raise ShapeError(name, value, "a number or a non-empty 1-D sequence")
+    if np.any(np.isnan(arr)):
+        raise InvalidInputError(name, value, "numbers or +-inf, not NaN")
+    return tuple(float(a) for a in arr)
+
+
+def _sized(name: str, value: float | tuple[float, ...], size: int, what: str) -> Array:
+    """A bound broadcast to ``size`` components, refusing another length."""
+    if isinstance(value, tuple):
+        if len(value) != size:
+            raise ShapeError(name, list(value), f"{size} values, one per {what}")
+        return np.array(value)
+    return np.full(size, float(value))
+
+
+def _ordered(label: str, lo: Array, hi: Array) -> None:
+    bad = np.nonzero(~(lo <= hi))[0]
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidInputError(f"{label}.lower", lo.tolist(),
+                                f"lower <= upper for every component (component {i}: "
+                                f"{lo[i]} > {hi[i]})")
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.6g}"
+
+
+class Constraint:
+    """Root of the constraint kinds; a constraint is bound to a problem by :func:`bind`."""
+
+    kind: str = "constraint"
+
+    def describe(self) -> dict[str, Any]:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class JointLimits(Constraint):
+    """Joint limits ``lower <= x <= upper`` on the arm joints.
+
+    ``joints`` names the joints (symbols of ``Model.x``, or of ``Model.q`` for a driven arm whose
+    joints are states, bounded along the whole motion); None means every static joint ``x`` in
+    order. ``lower`` and ``upper`` are numbers (the same for each joint) or one per joint;
+    None or an infinity leaves that side free.
+    """
+
+    lower: Any = None
+    upper: Any = None
+    joints: Sequence[str] | None = None
+    kind: str = field(default="joint_limits", init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "lower", _bound("JointLimits.lower", self.lower,
+                                                 default=-math.inf))
+        object.__setattr__(self, "upper", _bound("JointLimits.upper", self.upper,
+                                                 default=math.inf))
+        if self.joints is not None:
+            if isinstance(self.joints, str):
+                object.__setattr__(self, "joints", (self.joints,))
+            names = tuple(self.joints)  # type: ignore[arg-type]
+            if not names or not all(isinstance(n, str) and n for n in names):
+                raise InvalidInputError("JointLimits.joints", self.joints,
+                                        "a non-empty sequence of joint names")
+            if len(set(names)) != len(names):
+                raise InvalidInputError("JointLimits.joints", names, "distinct joint names")
+            object.__setattr__(self, "joints", names)
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": self.kind, "lower": self.lower, "upper": self.upper,
+                "joints": None if self.joints is None else list(self.joints)}
+
+
+@dataclass(frozen=True)
+class ControlBounds(Constraint):
+    """Bounds ``lower <= u_i(t) <= upper`` on every control for all ``t`` in ``[0, T]``.
+
+    ``lower`` and ``upper`` are numbers (the same for each control) or one per control; None
+    or an infinity leaves that side free.
+    """
+
+    lower: Any = None
+    upper: Any = None
+    kind: str = field(default="control_bounds", init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "lower", _bound("ControlBounds.lower", self.lower,
+                                                 default=-math.inf))
+        object.__setattr__(self, "upper", _bound("ControlBounds.upper", self.upper,
+                                                 default=math.inf))
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": self.kind, "lower": self.lower, "upper": self.upper}
+
+
+@dataclass(frozen=True)
+class StateBounds(Constraint):
+    """Bounds ``lower <= q_i(t) <= upper`` on one posture component along the whole motion,
+    for example the steering angle of the kinematic car, ``|phi| <= phi_max``.
+
+    ``state`` is the component's index in ``Model.q`` or its symbol's name.
+    """
+
+    state: int | str = 0
+    lower: float | None = None
+    upper: float | None = None
+    kind: str = field(default="state_bounds", init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.state, bool) or not isinstance(self.state, (int, np.integer, str)):
+            raise InvalidTypeError("StateBounds.state", self.state,
+                                   "a posture index or a posture symbol's name")
+        if not isinstance(self.state, str):
+            object.__setattr__(self, "state", int(self.state))
+        for side, default in (("lower", -math.inf), ("upper", math.inf)):
+            val = _bound(f"StateBounds.{side}", getattr(self, side), default=default)
+            if isinstance(val, tuple):
+                raise ShapeError(f"StateBounds.{side}", list(val), "one number")
+            object.__setattr__(self, side, val)
+        if not self.lower <= self.upper:  # type: ignore[operator]
+            raise InvalidInputError("StateBounds.lower", self.lower,
+                                    f"at most upper = {self.upper}")
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": self.kind, "state": self.state, "lower": self.lower,
+                "upper": self.upper}
+
+
+@dataclass(frozen=True)
+class Obstacle(Constraint):
+    """A keep-out disc (2-D ``center``) or ball (3-D) of ``radius``: ``||p(t) - center|| >=
+    radius`` along the whole motion for the point ``p`` named by ``on``: ``"platform"`` (its
+    reference point), ``"end_effector"``, or a name of ``Model.points``.
+
+    Without ``Model.points``, the platform's point is the first ``d`` posture components and
+    the end effector the first ``d`` task coordinates (``d`` = 2 or 3, the length of ``center``).
+    """
+
+    center: Any = (0.0, 0.0)
+    radius: float = 1.0
+    on: str = "platform"
+    kind: str = field(default="obstacle", init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        center = v.vector("Obstacle.center", self.center)
+        if center.size not in (2, 3):
+            raise ShapeError("Obstacle.center", self.center, "2 (a disc) or 3 (a ball) numbers")
+        object.__setattr__(self, "center", tuple(float(a) for a in center))
+        object.__setattr__(self, "radius", v.real("Obstacle.radius", self.radius, low=0.0,
+                                                  low_open=True))
+        if not isinstance(self.on, str) or not self.on:
+            raise InvalidTypeError("Obstacle.on", self.on,
+                                   "'platform', 'end_effector' or a name of Model.points")
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": self.kind, "center": list(self.center), "radius": self.radius,
+                "on": self.on}
+
+
+CONSTRAINT_KINDS: dict[str, type[Constraint]] = {
+    "joint_limits": JointLimits, "control_bounds": ControlBounds,
+    "state_bounds": StateBounds, "obstacles": Obstacle,
+}
+
+
+def model_limits(model: Any) -> list[Constraint]:
+    """The joint limits a model carries (``Model.limits``, e.g. from a URDF) as constraints:
+    one :class:`JointLimits` over the named joints, or an empty list."""
+    limits = dict(getattr(model, "limits", None) or {})
+    if not limits:
+        return []
+    names = list(limits)
+    lo = [float(limits[n][0]) for n in names]
+    hi = [float(limits[n][1]) for n in names]
+    return [JointLimits(lo, hi, joints=names)]
+
+
+# --------------------------------------------------------------------------------------------
+# Bound constraints: rows g <= 0 of one problem
+# --------------------------------------------------------------------------------------------
+@dataclass
+class Rows:
+    """Constraint rows at one configuration: ``g`` (R,) with ``g <= 0`` satisfied, gradients
+    ``G`` (R, s), back-off ``margin`` (R,) (the step asks ``g + G dc <= -margin``), the
+    component ``comp`` (R,) (index into :attr:`BoundConstraints.labels`) and the time ``t``
+    (R,) of each row (NaN for a static row)."""
+
+    g: Array
+    G: Array
+    margin: Array
+    comp: NDArray[np.int64]
+    t: Array
+
+
+@dataclass
+class Motion:
+    """The motion at ``c`` on the check grid: times ``t`` (N+1,), postures ``q`` (N+1, n),
+    sensitivities ``S`` (N+1, n, m b) (None when no state constraint needs them)."""
+
+    c: Array
+    lam: Array
+    x: Array
+    t: Array
+    q: Array
+    S: Array | None
+    cache: dict[int, Any] = field(default_factory=dict)
+
+
+class _Family:
+    """One group of rows of one constraint."""
+
+    needs_motion = False
+    labels: list[str]
+    owner: int
+
+    def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:  # pragma: no cover
+        """The rows that a step of length at most ``radius`` could violate: ``g + margin >
+        -radius ||dg/dc||`` (every row for an infinite radius)."""
+        raise NotImplementedError
+
+    def values(self, mo: Motion) -> tuple[Array, Array]:
+        """Per component: the largest value of ``g`` along the motion (a certified bound for
+        controls) and the time where it is attained."""
+        raise NotImplementedError  # pragma: no cover
+
+
+def _empty(s: int) -> Rows:
+    return Rows(np.zeros(0), np.zeros((0, s)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0))
+
+
+class _StaticJoints(_Family):
+    """Rows ``+-(x_j - bound) <= 0`` on static joints, exact (linear in c)."""
+
+    def __init__(self, owner: int, s: int, cols: list[int], names: list[str], lo: Array,
+                 hi: Array) -> None:
+        self.owner = owner
+        self.s = s
+        self.items: list[tuple[int, float, float]] = []  # (column, sign, bound)
+        self.labels = []
+        for col, name, a, b in zip(cols, names, lo, hi, strict=True):
+            if math.isfinite(b):
+                self.items.append((col, 1.0, float(b)))
+                self.labels.append(f"JointLimits: {name} <= {_fmt(b)}")
+            if math.isfinite(a):
+                self.items.append((col, -1.0, float(a)))
+                self.labels.append(f"JointLimits: {name} >= {_fmt(a)}")
+
+    def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
+        R = len(self.items)
+        G = np.zeros((R, self.s))
+        g = np.empty(R)
+        for i, (col, sign, bound) in enumerate(self.items):
+            G[i, col] = sign
+            g[i] = sign * (mo.c[col] - bound)
+        keep = np.nonzero(g > -radius - 1e-12)[0]
+        return Rows(g[keep], G[keep], np.zeros(keep.size), comp0 + keep, np.full(keep.size,
+                                                                                   np.nan))
+
+    def values(self, mo: Motion) -> tuple[Array, Array]:
+        g = np.array([sign * (mo.c[col] - bound) for col, sign, bound in self.items])
+        return g, np.full(len(self.items), np.nan)
+
+
+def _second_derivative_bounds(basis: Any, samples: int = 20001) -> Array:
+    """``max_t |phi_j''(t)|`` for each basis function: exact for Fourier ((k w)^2) and
+    Legendre (attained at the ends: ``n(n-1)(n+1)(n+2)/8 (2/T)^2``); for other bases the
+    largest of ``samples`` values, raised by 1 %."""
+    b = basis.size
+    if basis.kind == "fourier":
+        w = 2 * math.pi / basis.T
+        out = np.zeros(b)
+        for kk in range(1, basis.order + 1):
+            out[2 * kk - 1] = out[2 * kk] = (kk * w) ** 2
+        return out
+    if basis.kind == "legendre":
+        return np.array([(n - 1) * n * (n + 1) * (n + 2) / 8.0 * (2.0 / basis.T) ** 2
+                         for n in range(b)])
+    t = sp.Symbol("t", real=True)
+    out = np.zeros(b)
+    ts = np.linspace(0.0, basis.T, samples)
+    for j, f in enumerate(basis.functions):
+        free = f.free_symbols
+        tt = next(iter(free)) if free else t
+        d2 = sp.diff(f, tt, 2)
+        if d2 == 0:
+            continue
+        vals = np.broadcast_to(np.asarray(sp.lambdify(tt, d2, "numpy")(ts), dtype=float),
+                               ts.shape)
+        out[j] = 1.01 * float(np.max(np.abs(vals)))
+    return out
+
+
+class _Controls(_Family):
+    """Rows ``+-(u_i(t_j) - bound) <= 0`` at the check times, with the between-sample
+    margin ``M2 dt^2 / 8``; a piecewise-constant basis is checked once per piece, exactly."""
+
+    def __init__(self, owner: int, problem: Any, lo: Array, hi: Array, factor: int) -> None:
+        self.owner = owner
+        basis = problem.basis
+        self.m, self.b, self.s = problem.m, basis.size, problem.s
+        if basis.kind == "piecewise_constant":
+            width = basis.T / basis.size
+            self.t = (np.arange(basis.size) + 0.5) * width
+            self.dt = 0.0
+            self.d2 = np.zeros(basis.size)
+        else:
+            Nt = factor * problem.steps
+            self.t = np.linspace(0.0, basis.T, Nt + 1)
+            self.dt = basis.T / Nt
+            self.d2 = _second_derivative_bounds(basis)
+        self.P = basis.values(self.t)
+        self.Pn = np.linalg.norm(self.P, axis=1)
+        names = [str(u) for u in problem.model.u]
+        self.items: list[tuple[int, float, float]] = []  # (control, sign, bound)
+        self.labels = []
+        for i in range(self.m):
+            if math.isfinite(hi[i]):
+                self.items.append((i, 1.0, float(hi[i])))
+                self.labels.append(f"ControlBounds: {names[i]}(t) <= {_fmt(hi[i])}")
+            if math.isfinite(lo[i]):
+                self.items.append((i, -1.0, float(lo[i])))
+                self.labels.append(f"ControlBounds: {names[i]}(t) >= {_fmt(lo[i])}")
+
+    def _margin(self, lam: Array, i: int) -> float:
+        coef = lam[i * self.b:(i + 1) * self.b]
+        return float(np.abs(coef) @ self.d2) * self.dt ** 2 / 8.0
+
+    def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
+        parts_g, parts_G, parts_m, parts_c, parts_t = [], [], [], [], []
+        for k, (i, sign, bound) in enumerate(self.items):
+            block = slice(i * self.b, (i + 1) * self.b)
+            g = sign * (self.P @ mo.lam[block] - bound)
+            margin = 1.05 * self._margin(mo.lam, i)
+            keep = np.nonzero(g + margin > -radius * self.Pn - 1e-12)[0]
+            G = np.zeros((keep.size, self.s))
+            G[:, block] = sign * self.P[keep]
+            parts_g.append(g[keep])
+            parts_G.append(G)
+            parts_m.append(np.full(keep.size, margin))
+            parts_c.append(np.full(keep.size, comp0 + k))
+            parts_t.append(self.t[keep])
+        if not parts_g:
+            return _empty(self.s)
+        return Rows(np.concatenate(parts_g), np.vstack(parts_G), np.concatenate(parts_m),
+                    np.concatenate(parts_c).astype(np.int64), np.concatenate(parts_t))
+
+    def values(self, mo: Motion) -> tuple[Array, Array]:
+        out = np.empty(len(self.items))
+        at = np.empty(len(self.items))
+        for k, (i, sign, bound) in enumerate(self.items):
+            g = sign * (self.P @ mo.lam[i * self.b:(i + 1) * self.b] - bound)
+            j = int(np.argmax(g))
+            out[k] = g[j] + self._margin(mo.lam, i)
+            at[k] = self.t[j]
+        return out, at
+
+
+class _PointFunctions:
+    """A SymPy point ``p(q, x)`` (d,) made numeric, with ``dp/dq`` (d, n) and ``dp/dx``
+    (d, p), evaluated on many postures at once."""
+
+    def __init__(self, model: Any, expr: sp.Matrix) -> None:
+        expr = sp.Matrix(expr).subs(model.params)
+        self.d = expr.shape[0]
+        self.n, self.p = model.n, model.p
+        args = [*model.q, *model.x]
+        self._f = sp.lambdify(args, list(expr), "numpy")
+        self._dq = sp.lambdify(args, list(expr.jacobian(model.q)) if model.n else [], "numpy")
+        self._dx = sp.lambdify(args, list(expr.jacobian(model.x)) if model.p else [], "numpy")
+
+    @staticmethod
+    def _stack(vals: list[Any], N: int, shape: tuple[int, ...]) -> Array:
+        out = np.empty((N, len(vals)))
+        for i, val in enumerate(vals):
+            out[:, i] = np.broadcast_to(np.asarray(val, dtype=np.float64), (N,))
+        return out.reshape((N, *shape))
+
+    def __call__(self, q: Array, x: Array) -> tuple[Array, Array, Array]:
+        N = q.shape[0]
+        args = [q[:, a] for a in range(self.n)] + [np.full(N, xi) for xi in x]
+        if not args:
+            args = []
+        P = self._stack(self._f(*args), N, (self.d,))
+        Dq = self._stack(self._dq(*args), N, (self.d, self.n)) if self.n else \
+            np.zeros((N, self.d, 0))
+        Dx = self._stack(self._dx(*args), N, (self.d, self.p)) if self.p else \
+            np.zeros((N, self.d, 0))
+        return P, Dq, Dx
+
+
+class _States(_Family):
+    """Rows of functions of the motion ``phi(q(t_j), x) <= 0`` on the fine check grid, with
+    gradients ``[dphi/dq S_j, dphi/dx]`` and the second-difference margin."""
+
+    needs_motion = True
+
+    def __init__(self, owner: int, s: int, mb: int, items: list[tuple[str, Any]]) -> None:
+        # items: (label, evaluator(q (N, n), x) -> (phi (N,), dphi/dq (N, n), dphi/dx (N, p)))
+        self.owner = owner
+        self.s, self.mb = s, mb
+        self.items = items
+        self.labels = [label for label, _ in items]
+
+    def _eval(self, mo: Motion) -> list[tuple[Array, Array, Array]]:
+        return [fn(mo.q, mo.x) for _, fn in self.items]
+
+    def _full(self, mo: Motion) -> list[tuple[Array, Array, Array, Array]]:
+        """Per item ``(phi, G, margin, ||G||)`` on the whole check grid, kept with ``mo``."""
+        key = id(self)
+        if key in mo.cache:
+            return mo.cache[key]
+        N = mo.t.size
+        out = []
+        for phi, dq, dx in self._eval(mo):
+            G = np.empty((N, self.s))
+            if mo.S is not None and self.mb:
+                G[:, :self.mb] = np.einsum("ja,jac->jc", dq, mo.S)
+            else:
+                G[:, :self.mb] = 0.0
+            G[:, self.mb:] = dx
+            margin = np.zeros(N)
+            if N >= 3:
+                d2 = np.abs(phi[2:] - 2.0 * phi[1:-1] + phi[:-2]) / 8.0
+                margin[1:-1] = d2
+                margin[:-1] = np.maximum(margin[:-1], margin[1:])
+                margin[2:] = np.maximum(margin[2:], d2)
+            out.append((phi, G, margin, np.sqrt(np.einsum("jc,jc->j", G, G))))
+        mo.cache[key] = out
+        return out
+
+    def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
+        parts_g, parts_G, parts_m, parts_c, parts_t = [], [], [], [], []
+        for k, (phi, G, margin, norm) in enumerate(self._full(mo)):
+            keep = np.nonzero(phi + margin > -radius * norm - 1e-12)[0]
+            parts_g.append(phi[keep])
+            parts_G.append(G[keep])
+            parts_m.append(margin[keep])
+            parts_c.append(np.full(keep.size, comp0 + k))
+            parts_t.append(mo.t[keep])
+        return Rows(np.concatenate(parts_g), np.vstack(parts_G), np.concatenate(parts_m),
+                    np.concatenate(parts_c).astype(np.int64), np.concatenate(parts_t))
+
+    def values(self, mo: Motion) -> tuple[Array, Array]:
+        out, at = [], []
+        for phi, _, _ in self._eval(mo):
+            j = int(np.argmax(phi))
+            out.append(phi[j])
+            at.append(mo.t[j])
+        return np.array(out), np.array(at)
+
+
+def _state_item(index: int, sign: float, bound: float, n: int, p: int) -> Any:
+    def fn(q: Array, x: Array) -> tuple[Array, Array, Array]:
+        N = q.shape[0]
+        dq = np.zeros((N, n))
+        dq[:, index] = sign
+        return sign * (q[:, index] - bound), dq, np.zeros((N, p))
+    return fn
+
+
+def _point_item(points: _PointFunctions, center: Array, radius: float) -> Any:
+    def fn(q: Array, x: Array) -> tuple[Array, Array, Array]:
+        P, Dq, Dx = points(q, x)
+        diff = P - center
+        dist = np.sqrt(np.sum(diff * diff, axis=1))
+        unit = diff / np.maximum(dist, 1e-12)[:, None]
+        return radius - dist, -np.einsum("jd,jda->ja", unit, Dq), \
+            -np.einsum("jd,jda->ja", unit, Dx)
+    return fn
+
+
+def _point_expr(model: Any, on: str, d: int) -> sp.Matrix:
+    """The SymPy point an obstacle acts on (see :class:`Obstacle`)."""
+    points = dict(getattr(model, "points", None) or {})
+    if on not in POINTS and on not in points:
+        raise ChoiceError("Obstacle.on", on, [*POINTS, *points])
+    if on in points:
+        expr = sp.Matrix(points[on])
+    elif points:
+        expr = sp.Matrix(list(points.values())[0 if on == "platform" else -1])
+    elif on == "platform":
+        if model.n < d:
+            raise InvalidInputError("Obstacle.on", on, f"a point of a model with at least {d} "
+                                    f"posture components (this one has n = {model.n})")
+        expr = sp.Matrix(model.q[:d])
+    else:
+        if model.r < d:
+            raise InvalidInputError("Obstacle.center", d, f"at most r = {model.r} coordinates "
+                                    "for the end effector")
+        expr = sp.Matrix(model.k[:d, 0])
+    expr = expr.reshape(expr.shape[0] * expr.shape[1], 1)
+    if expr.shape[0] != d:
+        raise ShapeError("Obstacle.center", d, f"{expr.shape[0]} coordinates, those of the "
+                         f"point {on!r}")
+    return expr
+
+
+class BoundConstraints:
+    """A list of constraints bound to one problem: the rows of :class:`Rows` at any ``c``
+    and the check of every constraint along the motion.
+
+    ``factor`` is how many times finer than the RK4 grid the motion is checked (>= 1).
+    """
+
+    def __init__(self, problem: Any, constraints: Sequence[Constraint], *,
+                 factor: int = 10) -> None:
+        self.problem = problem
+        self.constraints = tuple(constraints)
+        self.factor = v.integer("factor", factor, low=1, high=1000)
+        model = problem.model
+        s, mb = problem.s, problem.m * problem.b
+        qnames = [str(a) for a in model.q]
+        xnames = [str(a) for a in model.x]
+        self.families: list[_Family] = []
+        for owner, con in enumerate(self.constraints):
+            label = type(con).__name__
+            if isinstance(con, JointLimits):
+                names = list(con.joints) if con.joints is not None else xnames
+                if not names:
+                    raise InvalidInputError("JointLimits.joints", con.joints,
+                                            f"joint names: model {model.name!r} has no static "
+                                            "arm joints x; name its driven joints in q")
+                lo = _sized(f"{label}.lower", con.lower, len(names), "joint")
+                hi = _sized(f"{label}.upper", con.upper, len(names), "joint")
+                _ordered(label, lo, hi)
+                cols, stat_names, states = [], [], []
+                for name, a, b in zip(names, lo, hi, strict=True):
+                    if name in xnames:
+                        cols.append(mb + xnames.index(name))
+                        stat_names.append(name)
+                    elif name in qnames:
+                        states.append((name, a, b))
+                    else:
+                        raise ChoiceError("JointLimits.joints", name, xnames + qnames)
+                if cols:
+                    sel = [names.index(nm) for nm in stat_names]
+                    self.families.append(_StaticJoints(owner, s, cols, stat_names, lo[sel],
+                                                       hi[sel]))
+                items = []
+                for name, a, b in states:
+                    i = qnames.index(name)
+                    if math.isfinite(b):
+                        items.append((f"JointLimits: {name}(t) <= {_fmt(b)}",
+                                      _state_item(i, 1.0, b, model.n, model.p)))
+                    if math.isfinite(a):
+                        items.append((f"JointLimits: {name}(t) >= {_fmt(a)}",
+                                      _state_item(i, -1.0, a, model.n, model.p)))
+                if items:
+                    self.families.append(_States(owner, s, mb, items))
+            elif isinstance(con, ControlBounds):
+                if problem.n == 0:
+                    raise InvalidInputError("constraints", con, "no ControlBounds on a "
+                                            "stationary arm (it has no controls)")
+                lo = _sized(f"{label}.lower", con.lower, problem.m, "control")
+                hi = _sized(f"{label}.upper", con.upper, problem.m, "control")
+                _ordered(label, lo, hi)
+                self.families.append(_Controls(owner, problem, lo, hi, self.factor))
+            elif isinstance(con, StateBounds):
+                if isinstance(con.state, str):
+                    if con.state not in qnames:
+                        raise ChoiceError("StateBounds.state", con.state, qnames)
+                    i = qnames.index(con.state)
+                else:
+                    if not 0 <= con.state < model.n:
+                        raise InvalidInputError("StateBounds.state", con.state,
+                                                f"an index in [0, {model.n - 1}] or a name "
+                                                f"among {qnames}")
+                    i = con.state
+                items = []
+                if math.isfinite(con.upper):  # type: ignore[arg-type]
+                    items.append((f"StateBounds: {qnames[i]}(t) <= {_fmt(con.upper)}",
+                                  _state_item(i, 1.0, con.upper, model.n, model.p)))
+                if math.isfinite(con.lower):  # type: ignore[arg-type]
+                    items.append((f"StateBounds: {qnames[i]}(t) >= {_fmt(con.lower)}",
+                                  _state_item(i, -1.0, con.lower, model.n, model.p)))
+                if items:
+                    self.families.append(_States(owner, s, mb, items))
+            elif isinstance(con, Obstacle):
+                center = np.array(con.center)
+                pts = _PointFunctions(model, _point_expr(model, con.on, center.size))
+                text = ", ".join(_fmt(a) for a in center)
+                self.families.append(_States(owner, s, mb, [(
+                    f"Obstacle: ||{con.on}(t) - ({text})|| >= {_fmt(con.radius)}",
+                    _point_item(pts, center, con.radius))]))
+            else:
+                raise InvalidTypeError("constraints", con, "endoik constraints (JointLimits, "
+                                       "ControlBounds, StateBounds, Obstacle)")
+        self.labels: list[str] = []
+        self.owner: list[int] = []
+        self._offsets: list[int] = []
+        for fam in self.families:
+            self._offsets.append(len(self.labels))
+            self.labels += fam.labels
+            self.owner += [fam.owner] * len(fam.labels)
+        self.needs_motion = any(f.needs_motion for f in self.families) and problem.n > 0
+        self._static_motion = any(f.needs_motion for f in self.families) and problem.n == 0
+        self._fine: Any = None
+        self._last: tuple[bytes, Motion] | None = None
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    @property
+    def fine(self) -> Any:
+        """The problem on the check grid (``factor`` times the RK4 steps)."""
+        if self._fine is None:
+            pr = self.problem
+            if self.factor == 1:
+                self._fine = pr
+            elif hasattr(pr, "refined"):
+                self._fine = pr.refined(self.factor * pr.steps)
+            else:
+                from .problem import Problem
+
+                self._fine = Problem(pr.model, pr.basis, q0=pr.q0, steps=self.factor * pr.steps)
+        return self._fine
+
+    def motion(self, c: Array, *, sensitivities: bool = True) -> Motion:
+        """The motion at ``c`` on the check grid (with ``S`` when ``sensitivities``)."""
+        pr = self.problem
+        mb = pr.m * pr.b
+        lam, x = c[:mb], c[mb:]
+        if not (self.needs_motion or self._static_motion):
+            return Motion(c, lam, x, np.zeros(0), np.zeros((0, pr.n)), None)
+        if pr.n == 0:
+            return Motion(c, lam, x, np.zeros(1), np.zeros((1, 0)), None)
+        fine = self.fine
+        N = fine.steps
+        qs = np.empty((N + 1, pr.n))
+        if sensitivities:
+            Ss = np.empty((N + 1, pr.n, mb))
+            _sensitivities(fine, c, qs, Ss)
+        else:
+            Ss = None
+            qs = fine.trajectory(c).q
+        return Motion(c, lam, x, np.linspace(0.0, fine.T, N + 1), qs, Ss)
+
+    def rows(self, c: Array, radius: float = math.inf) -> Rows:
+        """The rows at ``c`` that a step ``dc`` with ``||dc|| <= radius`` could violate (every
+        row for an infinite radius); the motion at ``c`` is computed once and kept."""
+        key = c.tobytes()
+        if self._last is None or self._last[0] != key:
+            self._last = (key, self.motion(c))
+        mo = self._last[1]
+        parts = [fam.rows(mo, off, radius) for fam, off in zip(self.families, self._offsets,
+                                                              strict=True)]
+        if not parts:
+            return _empty(self.problem.s)
+        return Rows(np.concatenate([p.g for p in parts]), np.vstack([p.G for p in parts]),
+                    np.concatenate([p.margin for p in parts]),
+                    np.concatenate([p.comp for p in parts]),
+                    np.concatenate([p.t for p in parts]))
+
+    def check(self, c: Array) -> tuple[Array, Array]:
+        """Per component (:attr:`labels`): the largest value of ``g`` along the motion on the
+        check grid (> 0 means violated; for controls a bound that holds between samples) and
+        the time where it occurs (NaN for static joints)."""
+        mo = self.motion(c, sensitivities=False)
+        vals, ats = [], []
+        for fam in self.families:
+            g, t = fam.values(mo)
+            vals.append(g)
+            ats.append(t)
+        if not vals:
+            return np.zeros(0), np.zeros(0)
+        return np.concatenate(vals), np.concatenate(ats)
+
+    def describe(self) -> list[dict[str, Any]]:
+        return [con.describe() for con in self.constraints]
+
+
+def _sensitivities(problem: Any, c: Array, qs: Array, Ss: Array) -> None:
+    """``q_k`` and ``S_k = dq_k/dlambda`` at every grid point of ``problem``."""
+    if hasattr(problem, "sensitivities"):
+        _t, q, S = problem.sensitivities(c)
+        qs[...] = q
+        Ss[...] = S
+        return
+    problem.kernels.trajectory_sens(np.ascontiguousarray(c), *problem._args(), qs, Ss)
+
+
+def bind(problem: Any, constraints: Sequence[Constraint] | None, *,
+         factor: int = 10) -> BoundConstraints:
+    """``constraints`` (a list, or None for none) bound to ``problem``: validated against the
+    model (names, lengths, dimensions), ready to give rows and checks."""
+    if constraints is None:
+        constraints = ()
+    if isinstance(constraints, Constraint):
+        constraints = [constraints]
+    if isinstance(constraints, (str, bytes, Mapping)) or not isinstance(constraints, Sequence):
+        raise InvalidTypeError("constraints", constraints,
+                               "a list of endoik constraints (JointLimits, ControlBounds, "
+                               "StateBounds, Obstacle)")
+    for con in constraints:
+        if not isinstance(con, Constraint):
+            raise InvalidTypeError("constraints", con, "endoik constraints (JointLimits, "
+                                   "ControlBounds, StateBounds, Obstacle)")
+    return BoundConstraints(problem, constraints, factor=factor)
+
+
+# --------------------------------------------------------------------------------------------
+# Problem files and the command line
+# --------------------------------------------------------------------------------------------
+_FIELDS: dict[str, tuple[str, ...]] = {
+    "joint_limits": ("lower", "upper", "joints"),
+    "control_bounds": ("lower", "upper"),
+    "state_bounds": ("state", "lower", "upper"),
+    "obstacles": ("center", "radius", "on"),
+}
+_ALIASES = {"joint_limits": "joint_limits", "joint-limits": "joint_limits",
+            "control_bounds": "control_bounds", "control-bounds": "control_bounds",
+            "controls": "control_bounds", "state_bounds": "state_bounds",
+            "state-bounds": "state_bounds", "state": "state_bounds",
+            "obstacles": "obstacles", "obstacle": "obstacles"}
+
+
+def _one(kind: str, entry: Any, where: str) -> Constraint:
+    if not isinstance(entry, Mapping):
+        raise InvalidTypeError(where, entry, "a table of " + ", ".join(_FIELDS[kind]))
+    norm = {str(k).replace("-", "_"): val for k, val in entry.items()}
+    unknown = sorted(set(norm) - set(_FIELDS[kind]))
+    if unknown:
+        raise InvalidInputError(where, f"key {unknown[0]!r}",
+                                "keys among " + ", ".join(_FIELDS[kind]))
+    if kind == "obstacles" and ("center" not in norm or "radius" not in norm):
+        raise InvalidInputError(where, entry, "a table with center and radius")
+    if kind == "state_bounds" and "state" not in norm:
+        raise InvalidInputError(where, entry, "a table with state (index or name)")
+    try:
+        return CONSTRAINT_KINDS[kind](**norm)
+    except TypeError as exc:  # a wrong type that the dataclass itself refused
+        raise InvalidTypeError(where, entry, str(exc)) from exc
+
+
+def constraints_from_dict(data: Mapping[str, Any] | None, *,
+                          source: str = "constraints") -> list[Constraint]:
+    """Constraints from a problem file's ``[constraints]`` table (or the same as a dict).
+
+    Keys (dashes or underscores): ``control_bounds = {lower, upper}``,
+    ``joint_limits = {lower, upper, joints}`` (``joint_limits = "model"`` takes the model's own
+    limits, see :func:`model_limits`, resolved when bound), ``state_bounds = [{state, lower,
+    upper}, ...]`` and ``obstacles = [{center, radius, on}, ...]``; each value a table or a list
+    of tables. Unknown keys are refused naming the valid ones; ``source`` prefixes messages.
+    """
+    if data is None:
+        return []
+    if not isinstance(data, Mapping):
+        raise InvalidTypeError(source, data, "a table of constraints")
+    out: list[Constraint] = []
+    for key, val in data.items():
+        kind = _ALIASES.get(str(key))
+        if kind is None:
+            raise InvalidInputError(source, f"key {key!r}",
+                                    "keys among " + ", ".join(sorted(_FIELDS)))
+        where = f"{source}.{key}"
+        if kind == "joint_limits" and val == "model":
+            out.append(_ModelLimits())
+            continue
+        entries = val if isinstance(val, (list, tuple)) else [val]
+        for i, entry in enumerate(entries):
+            out.append(_one(kind, entry, where if len(entries) == 1 else f"{where}[{i}]"))
+    return out
+
+
+@dataclass(frozen=True)
+class _ModelLimits(Constraint):
+    """Placeholder of a problem file's ``joint_limits = "model"``: replaced by
+    :func:`resolve` with the model's own limits."""
+
+    kind: str = field(default="model_limits", init=False, repr=False)
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": self.kind}
+
+
+def resolve(constraints: Sequence[Constraint], model: Any) -> list[Constraint]:
+    """``constraints`` with any ``joint_limits = "model"`` entry replaced by the model's own
+    limits (refused when the model carries none)."""
+    out: list[Constraint] = []
+    for con in constraints:
+        if isinstance(con, _ModelLimits):
+            lim = model_limits(model)
+            if not lim:
+                raise InvalidInputError("constraints.joint_limits", "model",
+                                        f"limits carried by the model; {model.name!r} has none")
+            out += lim
+        else:
+            out.append(con)
+    return out
+
+
+def _value(text: str) -> Any:
+    """A command-line value: a number, a comma-separated list of numbers, or a word."""
+    parts = [p.strip() for p in text.split(",")]
+    nums: list[float] = []
+    for p in parts:
+        try:
+            nums.append(float(p))
+        except ValueError:
+            if len(parts) == 1:
+                return p
+            raise InvalidInputError("constraint", text, "numbers separated by commas") from None
+    return nums[0] if len(nums) == 1 and "," not in text else nums
+
+
+def constraint_from_text(text: str) -> Constraint:
+    """One constraint from its command-line form: a kind followed by ``key=value`` pairs,
+    lists comma-separated, e.g. ``"control-bounds lower=-1 upper=1"``,
+    ``"joint-limits lower=-1,-1 upper=1,1"``, ``"state-bounds state=phi lower=-0.5
+    upper=0.5"``, ``"obstacle center=1,0 radius=0.3 on=platform"``."""
+    if not isinstance(text, str) or not text.strip():
+        raise InvalidInputError("constraint", text, "KIND key=value ... (kinds: "
+                                "control-bounds, joint-limits, state-bounds, obstacle)")
+    head, *pairs = text.split()
+    kind = _ALIASES.get(head)
+    if kind is None:
+        raise ChoiceError("constraint", head, ["control-bounds", "joint-limits", "state-bounds",
+                                               "obstacle"])
+    entry: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, val = pair.partition("=")
+        if not sep or not key or not val:
+            raise InvalidInputError("constraint", pair, "key=value")
+        parsed = _value(val)
+        if key == "joints" and isinstance(parsed, str):
+            parsed = [p.strip() for p in val.split(",")]
+        if kind in ("joint_limits", "control_bounds") and isinstance(parsed, float) and \
+                "," in val:
+            parsed = [parsed]
+        if kind == "state_bounds" and key == "state" and isinstance(parsed, float):
+            if not parsed.is_integer():
+                raise InvalidInputError("constraint", pair, "state=INDEX or state=NAME")
+            parsed = int(parsed)
+        entry[key] = parsed
+    return _one(kind, entry, "constraint")
