@@ -193,7 +193,6 @@ class _Stepper:
         if obj is not None:
             self.W = obj.W
             self.Winv = np.linalg.inv(obj.W)
-            self.a = obj.spec.rate
 
     # the unconstrained steps, in closed form
     def _sri(self, J: Array, rhs: Array, kappa: float) -> Array:
@@ -228,13 +227,20 @@ class _Stepper:
         (``a`` the objective's rate, scaled down with an adaptive step's h)."""
         assert self.obj is not None
         z = c - self.obj.ref
-        d0 = -self.a * min(1.0, h / self.st.h) * z
+        d0 = -self.rate(h) * z
         JWi = J @ self.Winv
         D = JWi @ J.T
         dc = d0 - JWi.T @ np.linalg.solve(D, J @ d0 + h * e)
         H = 2.0 * self.W
         f = -2.0 * (self.W @ d0)
         return dc, H, f
+
+    def rate(self, h: float) -> float:
+        """The objective's fraction per step: ``MinNorm.rate`` (or ``min(h0, 1)``) scaled
+        down with an adaptive step's h."""
+        assert self.obj is not None
+        a = self.obj.spec.rate if self.obj.spec.rate is not None else min(self.st.h, 1.0)
+        return a * min(1.0, h / self.st.h)
 
     def _regular(self, J: Array, err: float) -> bool:
         """Whether the task may be an equality of the step: the smallest eigenvalue of
@@ -511,8 +517,8 @@ def solve_constrained(problem: Any, target: Any, c0: Any = None, *,
         last = stepper.step(c, J, e, hk, rows_for)
         if rows_for is not None:
             rows = rows_for.last
-        opt = float(np.sqrt(max(last.dc @ (obj.W @ last.dc), 0.0))) / \
-            (obj.spec.rate * min(1.0, hk / st.h)) if obj is not None else 0.0
+        opt = float(np.sqrt(max(last.dc @ (obj.W @ last.dc), 0.0))) / stepper.rate(hk) \
+            if obj is not None else 0.0
         if obj is not None and last.mode != "task-equality":
             opt = math.inf
         near = rows is None or float(np.max(rows.g, initial=-math.inf)) <= st.ctol

@@ -10,13 +10,13 @@ Where each kind is checked:
 * :class:`JointLimits` on static arm joints ``x`` are rows in ``c`` itself (exact); on driven
   joints (postures ``q`` of the model) they are :class:`StateBounds`.
 * :class:`ControlBounds` ``u(t) = P(t) lambda`` are linear in ``c``; they are imposed at the
-  check times ``t_j`` with the margin ``M2 dt^2 / 8`` (``M2 = sum_j |lambda_ij| max|phi_j''|``),
-  which bounds how far ``u`` can rise between two samples: the bound then holds for every
-  ``t`` in ``[0, T]``, not only at the samples (exact for a piecewise-constant basis, whose
-  pieces are checked once each).
+  check times ``t_j`` with a margin that bounds how far ``u`` can rise between two samples
+  (:func:`rise` with ``|u''| <= M2 = sum_j |lambda_ij| max|phi_j''|``, at most ``M2 dt^2 / 8``):
+  the bound then holds for every ``t`` in ``[0, T]``, not only at the samples (exact for a
+  piecewise-constant basis, whose pieces are checked once each).
 * :class:`StateBounds` and :class:`Obstacle` act on the motion ``q(t)``; they are imposed on a
-  grid ``factor`` times finer than the RK4 grid (a separate RK4 pass on that grid), with a margin
-  of one eighth of the local second difference, the estimate of the rise between samples.
+  grid ``factor`` times finer than the RK4 grid (a separate RK4 pass on that grid), with the
+  margin :func:`rise` for the curvature estimated by the local second differences.
 """
 
 from __future__ import annotations
@@ -366,9 +366,29 @@ def _second_derivative_bounds(basis: Any, samples: int = 20001) -> Array:
     return out
 
 
+def rise(g: Array, curvature: Array | float) -> Array:
+    """Per sample, how far ``g`` can rise above its samples on the two neighbouring
+    intervals, given ``|g''| dt^2 <= curvature`` on each interval (``curvature`` per interval,
+    (N-1,), or one number): on ``[a, b]`` with the slope ``s = (g_b - g_a)/dt`` the excess of
+    ``max g`` over ``max(g_a, g_b)`` is at most ``(max(0, c/2 - |g_b - g_a|))^2 / (2 c)``
+    (``c = M2 dt^2``; ``c / 8`` for a flat interval, 0 once the slope is steep enough that the
+    maximum sits at an end)."""
+    N = g.size
+    out = np.zeros(N)
+    if N < 2:
+        return out
+    c = np.broadcast_to(np.asarray(curvature, dtype=np.float64), (N - 1,))
+    slack = np.maximum(0.0, 0.5 * c - np.abs(np.diff(g)))
+    per = np.where(c > 0, slack * slack / (2.0 * np.where(c > 0, c, 1.0)), 0.0)
+    out[:-1] = per
+    out[1:] = np.maximum(out[1:], per)
+    return out
+
+
 class _Controls(_Family):
-    """Rows ``+-(u_i(t_j) - bound) <= 0`` at the check times, with the between-sample
-    margin ``M2 dt^2 / 8``; a piecewise-constant basis is checked once per piece, exactly."""
+    """Rows ``+-(u_i(t_j) - bound) <= 0`` at the check times, with the certified
+    between-sample margin :func:`rise` for ``|u''| <= M2 = sum_j |lambda_ij| max|phi_j''|``; a
+    piecewise-constant basis is checked once per piece, exactly."""
 
     def __init__(self, owner: int, problem: Any, lo: Array, hi: Array, factor: int) -> None:
         self.owner = owner
@@ -397,22 +417,23 @@ class _Controls(_Family):
                 self.items.append((i, -1.0, float(lo[i])))
                 self.labels.append(f"ControlBounds: {names[i]}(t) >= {_fmt(lo[i])}")
 
-    def _margin(self, lam: Array, i: int) -> float:
+    def _margin(self, lam: Array, i: int, g: Array) -> Array:
+        """The certified rise of ``g`` between samples, per sample (see :func:`rise`)."""
         coef = lam[i * self.b:(i + 1) * self.b]
-        return float(np.abs(coef) @ self.d2) * self.dt ** 2 / 8.0
+        return rise(g, float(np.abs(coef) @ self.d2) * self.dt ** 2)
 
     def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
         parts_g, parts_G, parts_m, parts_c, parts_t = [], [], [], [], []
         for k, (i, sign, bound) in enumerate(self.items):
             block = slice(i * self.b, (i + 1) * self.b)
             g = sign * (self.P @ mo.lam[block] - bound)
-            margin = 1.05 * self._margin(mo.lam, i)
+            margin = 1.05 * self._margin(mo.lam, i, g) + 1e-13
             keep = np.nonzero(g + margin > -radius * self.Pn - 1e-12)[0]
             G = np.zeros((keep.size, self.s))
             G[:, block] = sign * self.P[keep]
             parts_g.append(g[keep])
             parts_G.append(G)
-            parts_m.append(np.full(keep.size, margin))
+            parts_m.append(margin[keep])
             parts_c.append(np.full(keep.size, comp0 + k))
             parts_t.append(self.t[keep])
         if not parts_g:
@@ -425,8 +446,9 @@ class _Controls(_Family):
         at = np.empty(len(self.items))
         for k, (i, sign, bound) in enumerate(self.items):
             g = sign * (self.P @ mo.lam[i * self.b:(i + 1) * self.b] - bound)
-            j = int(np.argmax(g))
-            out[k] = g[j] + self._margin(mo.lam, i)
+            bound_g = g + self._margin(mo.lam, i, g)
+            j = int(np.argmax(bound_g))
+            out[k] = bound_g[j]
             at[k] = self.t[j]
         return out, at
 
@@ -496,10 +518,13 @@ class _States(_Family):
             G[:, self.mb:] = dx
             margin = np.zeros(N)
             if N >= 3:
-                d2 = np.abs(phi[2:] - 2.0 * phi[1:-1] + phi[:-2]) / 8.0
-                margin[1:-1] = d2
-                margin[:-1] = np.maximum(margin[:-1], margin[1:])
-                margin[2:] = np.maximum(margin[2:], d2)
+                # |phi''| dt^2 on each interval, estimated by the second differences beside it
+                d2 = np.abs(phi[2:] - 2.0 * phi[1:-1] + phi[:-2])
+                curv = np.empty(N - 1)
+                curv[:-1] = d2
+                curv[-1] = d2[-1]
+                curv[1:] = np.maximum(curv[1:], d2)
+                margin = rise(phi, 1.1 * curv)
             out.append((phi, G, margin, np.sqrt(np.einsum("jc,jc->j", G, G))))
         mo.cache[key] = out
         return out

@@ -31,13 +31,14 @@ class MinNorm:
     ``ref`` is ``c_ref`` (s,), default 0 (the minimum-norm motion); ``weight`` is ``W`` (s, s)
     symmetric positive definite, a positive number (that multiple of I) or None for the
     problem's metric ``M`` (eq. (3) in coefficients). ``rate`` in (0, 1] is the fraction of the
-    projected distance to ``c_ref`` removed per iteration; ``tol`` the optimality tolerance
+    projected distance to ``c_ref`` removed per iteration (None: the step size ``h``, so that
+    the task and the objective advance alike); ``tol`` the optimality tolerance
     (the ``W``-norm of the projected gradient of the objective), default the solve's ``tol``.
     """
 
     ref: Any = None
     weight: Any = None
-    rate: float = 0.5
+    rate: float | None = None
     tol: float | None = None
 
     def __post_init__(self) -> None:
@@ -56,8 +57,9 @@ class MinNorm:
             object.__setattr__(self, "weight", tuple(map(tuple, W.tolist())))
         elif self.weight is not None:
             v.real("MinNorm.weight", self.weight, low=0.0, low_open=True)
-        object.__setattr__(self, "rate", v.real("MinNorm.rate", self.rate, low=0.0, high=1.0,
-                                                low_open=True))
+        if self.rate is not None:
+            object.__setattr__(self, "rate", v.real("MinNorm.rate", self.rate, low=0.0,
+                                                    high=1.0, low_open=True))
         if self.tol is not None:
             object.__setattr__(self, "tol", v.real("MinNorm.tol", self.tol, low=0.0,
                                                    low_open=True))
