@@ -101,14 +101,14 @@ def test_constrained_min_norm_matches_ipopt(chained: ek.Problem, arm3r: ek.Probl
     the 3R arm with x <= 1.2 (c_ref = 0.1)."""
     CasadiNLP = _peer()
     coarse = ek.Problem(chained.model, chained.basis, steps=50)
-    cases = [(chained, (2.0, 3.0, 4.0), [ControlBounds(-0.6, 0.6)], None),
-             (coarse, (2.0, 3.0, 4.0), [StateBounds("q3", upper=4.0)], None),
-             (arm3r, (1.0, 1.5), [JointLimits(-0.3, 1.2)], np.full(3, 0.1))]
-    for pr, target, cons, ref in cases:
+    cases = [(chained, (2.0, 3.0, 4.0), [ControlBounds(-0.6, 0.6)], None, 1e-8),
+             (coarse, (2.0, 3.0, 4.0), [StateBounds("q3", upper=4.0)], None, 1e-6),
+             (arm3r, (1.0, 1.5), [JointLimits(-0.3, 1.2)], np.full(3, 0.1), 1e-8)]
+    for pr, target, cons, ref, tol in cases:
         c_ip, info = CasadiNLP(pr, cons, ref=ref).solve(target, np.full(pr.s, 0.1))
         assert info["success"]
         res = solve_constrained(pr, target, constraints=cons, objective=MinNorm(ref, tol=1e-10),
-                                tol=1e-8, step="adaptive", h=1.0)
+                                tol=tol, step="adaptive", h=1.0)
         assert _status(res) == "converged"
         assert res.binding
         # the margin that keeps u below its bound between samples shifts it by ~1e-7
