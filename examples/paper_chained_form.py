@@ -18,7 +18,7 @@ basis = ek.Basis.from_functions([1, sp.sin(t)], t=t, T=2 * sp.pi)  # u = lambda_
 problem = ek.Problem(chained_form(), basis, steps=200)
 for target in [(1, 1, 1), (-1, 1, -1), (2, 3, 4)]:
     result = ek.solve(problem, target, (0.1, 0.1, 0.1, 0.1), kappa=0.5, h=0.1)
-    print(f"y_d = {target}: ||e0|| = {result.errors[0]:.6f}, {result.status} after "
+    print(f"y_d = {target}: ||e0|| = {result.error_norms[0]:.6f}, {result.status} after "
           f"{result.iterations} iterations")
 plot_errors(result).savefig(out / "chained_errors.png")
 plot_controls(result).savefig(out / "chained_controls.png")

@@ -17,8 +17,8 @@ def _check_pair(fixed: ek.SolveResult, adaptive: ek.SolveResult, fraction: float
     assert adaptive.final_error <= max(fixed.final_error, TOL)
     assert adaptive.iterations <= fraction * fixed.iterations
     # every accepted step lowers the error norm, and h stays within (0, h_max]
-    assert np.all(np.diff(adaptive.errors) < 0)
-    assert 0 < adaptive.settings["h_final"] <= adaptive.settings["h_max"]
+    assert np.all(np.diff(adaptive.error_norms) < 0)
+    assert 0 < adaptive.details["h_final"] <= adaptive.settings.step.h_max
 
 
 @pytest.mark.parametrize("target", PAPER_TARGETS)
@@ -35,7 +35,7 @@ def test_paper_problems(chained: ek.Problem, target: tuple[float, float, float])
 def test_fixed_step_is_the_default(chained: ek.Problem) -> None:
     """Without options the iteration is the paper's (17) with h = 0.1: e_{k+1} from e_k exactly."""
     res = ek.solve(chained, PAPER_TARGETS[2], PAPER_LAMBDA0)
-    assert res.settings["step"] == "fixed" and res.settings["h"] == 0.1
+    assert res.settings.step == ek.FixedStep(0.1) and res.settings.inverse == ek.SRI(0.5)
     c = np.array(PAPER_LAMBDA0)
     for _ in range(3):
         y, J = chained.kinematics_and_jacobian(c)
@@ -81,4 +81,4 @@ def test_adaptive_backtracks_from_a_too_large_step(chained: ek.Problem) -> None:
     res = ek.solve(chained, (1.0, 1.0, 10.0), PAPER_LAMBDA0, h=1.0, step="adaptive")
     assert res.converged
     assert res.evaluations > res.iterations + 1
-    assert np.all(np.diff(res.errors) < 0)
+    assert np.all(np.diff(res.error_norms) < 0)

@@ -34,7 +34,7 @@ def test_gram_matches_scipy_quad(basis):
     b = basis.size
     for (i, a), (j, c) in [((0, 0), (0, 0)), ((0, 1), (1, 1)), ((1, b - 1), (1, b - 1)),
                            ((0, b - 1), (1, 0))]:
-        pts = np.linspace(0, basis.T, basis.size + 1) if basis.kind == "piecewise_constant" \
+        pts = np.linspace(0, basis.T, basis.size + 1) if basis.kind == "piecewise" \
             else None
         val = quad(lambda t, i=i, a=a, j=j, c=c: R(t)[i, j] * basis.values(t)[0, a]
                    * basis.values(t)[0, c], 0, basis.T, points=pts, limit=200)[0]

@@ -106,7 +106,7 @@ def test_solve_paper_problem_json_and_figures(tmp_path: Path) -> None:
     assert res.stderr == ""  # no progress display when output is piped
     data = json.loads((tmp_path / "r.json").read_text())
     assert data["status"] == "converged" and data["iterations"] == 155
-    assert data["errors"][0] == pytest.approx(4.686812, abs=1e-6)
+    assert data["error_norms"][0] == pytest.approx(4.686812, abs=1e-6)
     assert data["problem"]["basis"]["functions"] == ["1", "sin(t)"]
     assert data["problem"]["T"] == pytest.approx(2 * np.pi)
     assert len(data["trajectory"]["u"]) == 201 and len(data["trajectory"]["u"][0]) == 2

@@ -123,9 +123,9 @@ def test_errors_never_grow_inside_the_tight_radius(chained):
         E = rng.normal(size=(P, 3))
         E *= 0.999 * r / np.linalg.norm(E, axis=1, keepdims=True)
         Y = np.array([chained.kinematics(c) for c in C0]) + E
-        b = ek.solve_many(chained, Y, C0, kappa=kappa, h=h, tol=1e-9, max_iter=150,
+        b = ek.solve_many(chained, Y, C0, kappa=kappa, h=h, tol=1e-9, max_iter=150, verify=False,
                           record=True)
-        d = np.diff(b.errors, axis=1)
+        d = np.diff(b.error_norms, axis=1)
         assert np.nanmax(d) <= 1e-12
 
 

@@ -33,13 +33,13 @@ out = []
 for options in json.loads(sys.argv[1]):
     for y in json.loads(sys.argv[2]):
         r = ek.solve(P, y, **options)
-        out.append([r.status, r.iterations, r.c.tobytes().hex(), r.errors.tobytes().hex()])
+        out.append([r.status, r.iterations, r.c.tobytes().hex(), r.error_norms.tobytes().hex()])
 print("RESULT " + json.dumps(out))
 """
 
 
 def _fingerprint(r: ek.SolveResult) -> list[object]:
-    return [r.status, r.iterations, r.c.tobytes().hex(), r.errors.tobytes().hex()]
+    return [r.status, r.iterations, r.c.tobytes().hex(), r.error_norms.tobytes().hex()]
 
 
 @pytest.mark.parametrize("options", SETTINGS, ids=lambda o: ",".join(o) or "default")
@@ -75,8 +75,8 @@ def test_solve_many_equals_solve_bit_for_bit(chained: ek.Problem, options: dict)
         assert batch.iterations[i] == r.iterations
         assert batch.c[i].tobytes() == r.c.tobytes()
         n = r.iterations + 1
-        assert batch.errors is not None
-        assert batch.errors[i, :n].tobytes() == r.errors.tobytes()
+        assert batch.error_norms is not None
+        assert batch.error_norms[i, :n].tobytes() == r.error_norms.tobytes()
 
 
 def test_arm_is_deterministic(arm3r: ek.Problem) -> None:

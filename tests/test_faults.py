@@ -30,7 +30,8 @@ SCENARIOS: dict[str, tuple[dict[str, float], dict[str, Any], tuple[str, ...], bo
     "overflow past the divergence bound": ({"c": 400.0}, {"h": 0.5}, ("diverged",), True),
     "overflow to infinity": ({"c": 400.0}, {"h": 0.5, "div_bound": 1e300}, ("non_finite",),
                              True),
-    "near a pole": ({"a": 1.2}, {"h": 0.5}, ("converged", "non_finite", "diverged"), True),
+    "near a pole": ({"a": 1.2}, {"h": 0.5},
+                    ("converged", "non_finite", "diverged", "discretisation"), True),
     "adaptive step at the sqrt domain edge": (
         {"b": 1.5}, {"step": "adaptive", "max_iter": 300},
         ("step_underflow", "max_iter", "non_finite"), True),
@@ -43,11 +44,11 @@ def _problem(params: dict[str, float]) -> ek.Problem:
 
 def _check_result(r: ek.SolveResult, allowed: tuple[str, ...]) -> None:
     assert r.status in allowed, r.message
-    assert r.status in ek.solve.__globals__["STATUSES"]
+    assert r.status in tuple(ek.Status)
     assert isinstance(r.message, str) and r.message
     assert np.all(np.isfinite(r.c))  # the returned configuration is the last finite one
     if r.status == "converged":
-        assert np.linalg.norm(r.problem.kinematics(r.c) - r.target) <= r.settings["tol"]
+        assert np.linalg.norm(r.problem.kinematics(r.c) - r.target) <= r.settings.tol
     else:
         assert not r.converged
 
@@ -60,7 +61,7 @@ def test_solve_ends_with_a_status(name: str) -> None:
     if r.status == "non_finite":
         assert f"at iteration {r.iterations}" in r.message
         assert (r.iterations > 0) == finite_start
-        assert not np.isfinite(r.errors[-1]) or not np.isfinite(r.final_error) or finite_start
+        assert not np.isfinite(r.error_norms[-1]) or not np.isfinite(r.final_error) or finite_start
     if r.status == "diverged":
         assert "grew past div_bound" in r.message and r.iterations > 0
 
@@ -70,7 +71,7 @@ def test_non_finite_names_the_iteration() -> None:
     assert r.status == "non_finite"
     assert r.iterations == 2
     assert r.message.startswith("non-finite: the model produced NaN or infinity at iteration 2")
-    assert np.all(np.isfinite(r.errors[:-1])) and not np.isfinite(r.errors[-1])
+    assert np.all(np.isfinite(r.error_norms[:-1])) and not np.isfinite(r.error_norms[-1])
 
 
 @pytest.mark.parametrize("name", [n for n in SCENARIOS if "adaptive" not in n])
@@ -79,7 +80,7 @@ def test_solve_many_ends_with_a_status_per_row(name: str) -> None:
     P = _problem(params)
     batch = ek.solve_many(P, [TARGET, (0.5, 0.5)], **options)
     assert batch.status[0] in allowed
-    assert set(batch.status) <= set(ek.solve.__globals__["STATUSES"])
+    assert set(batch.status) <= set(tuple(ek.Status))
     for i in np.flatnonzero(batch.converged):
         assert np.linalg.norm(P.kinematics(batch.c[i]) - np.array([TARGET, (0.5, 0.5)][i])) \
             <= 1e-6
@@ -126,7 +127,7 @@ def test_time_limit_ends_a_long_solve() -> None:
 
 def test_zero_iterations_allowed() -> None:
     r = ek.solve(_problem({}), TARGET, max_iter=0)
-    assert r.status == "max_iter" and r.iterations == 0 and r.errors.shape == (1,)
+    assert r.status == "max_iter" and r.iterations == 0 and r.error_norms.shape == (1,)
 
 
 def test_singular_start_with_pseudo_inverse(chained: ek.Problem) -> None:
@@ -135,24 +136,26 @@ def test_singular_start_with_pseudo_inverse(chained: ek.Problem) -> None:
 
 
 class _LyingKernels(SimpleNamespace):
-    """Kernels whose solve loop claims convergence without moving."""
+    """Kernels whose solve loop claims convergence, with a zero error, without moving."""
 
     def solve_loop(self, *args: Any) -> int:
-        stats = args[-1]
+        stats, e_out = args[-2], args[-1]
         stats[1] = 0
-        return 1  # "converged"
+        e_out[:] = 0.0
+        return ek.Status.CONVERGED.code
 
 
 def test_converged_is_rechecked_at_the_returned_c() -> None:
+    """A loop that lies is caught by the verification against the grid twice as fine."""
     P = _problem({})
     real = P.kernels
-    P.__dict__["kernels"] = _LyingKernels(forward=real.forward, trajectory=real.trajectory)
+    P.engine._module = _LyingKernels(forward=real.forward, trajectory=real.trajectory)
     try:
-        r = ek.solve(P, TARGET)
+        r = ek.solve(P, TARGET, max_refinements=1)
     finally:
-        P.__dict__["kernels"] = real
-    assert r.status != "converged" and not r.converged
-    assert r.final_error > 1e-6
+        P.engine._module = real
+    assert r.status == "discretisation" and not r.converged
+    assert r.discretisation_error > 1e-3
 
 
 @pytest.mark.parametrize("target", [(1.0, 1.0, 1.0), (-1.0, 1.0, -1.0), (2.0, 3.0, 4.0)])
@@ -228,7 +231,7 @@ def test_sweep_keeps_finished_chunks_through_faults(tmp_path: Path,
     assert "non_finite" in set(frame["status"])  # targets past q1 = 1.5 hit the sqrt domain
     P = sw.problem()
     for _, row in frame.iterrows():
-        assert row["status"] in ek.solve.__globals__["STATUSES"]
+        assert row["status"] in tuple(ek.Status)
         if row["status"] == "converged":
             c_row = np.array([row[f"c_{j}"] for j in range(P.s)])
             y = np.array([row["target_0"], row["target_1"]])

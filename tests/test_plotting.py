@@ -51,12 +51,19 @@ def spatial() -> ek.SolveResult:
 def test_error_history_replays_the_iteration(paper3: ek.SolveResult) -> None:
     E = plotting.error_history(paper3)
     assert E.shape == (paper3.iterations + 1, 3)
-    np.testing.assert_allclose(np.linalg.norm(E, axis=1), paper3.errors, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(E, axis=1), paper3.error_norms, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(E[-1], paper3.error, atol=1e-12)
 
 
-def test_error_history_refuses_adaptive(chained: ek.Problem) -> None:
+def test_error_history_of_an_adaptive_solve(chained: ek.Problem) -> None:
+    """The replay follows the adaptive step rule too: its norms are the solve's."""
     res = ek.solve(chained, (1, 1, 1), step="adaptive")
+    E = plotting.error_history(res)
+    np.testing.assert_allclose(np.linalg.norm(E, axis=1), res.error_norms, rtol=1e-12)
+
+
+def test_error_history_refuses_the_flow(chained: ek.Problem) -> None:
+    res = ek.solve_flow(chained, (1, 1, 1), theta_max=5.0)
     with pytest.raises(ek.InvalidInputError, match="result"):
         plotting.error_history(res)
 
@@ -78,7 +85,7 @@ def test_errors_figure_is_log_scale_and_draws_into_given_axes(paper3: ek.SolveRe
     assert plotting.plot_errors(paper3, ax=ax) is fig
     assert ax.get_yscale() == "log"
     line = ax.get_lines()[0]
-    np.testing.assert_allclose(line.get_ydata(), paper3.errors)
+    np.testing.assert_allclose(line.get_ydata(), paper3.error_norms)
     assert ax.get_legend() is not None
 
 

@@ -18,8 +18,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import endoik as ek
+from endoik import Status
 from endoik.errors import EndoikError
-from endoik.solve import STATUSES
+
+STATUSES = tuple(Status)
 
 FAST = settings(max_examples=25, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
@@ -72,10 +74,10 @@ def problems(draw: st.DrawFn) -> ek.Problem:
     values = {str(s): draw(st.floats(-0.6, 0.6, allow_nan=False)) for s in model.params}
     model = model.with_params(**values)
     T = draw(st.floats(0.5, 6.0))
-    kind = draw(st.sampled_from(["fourier", "legendre", "piecewise_constant"]))
-    size = draw(st.integers(0, 2)) if kind != "piecewise_constant" else draw(st.integers(1, 3))
+    kind = draw(st.sampled_from(["fourier", "legendre", "piecewise"]))
+    size = draw(st.integers(0, 2)) if kind != "piecewise" else draw(st.integers(1, 3))
     basis = {"fourier": ek.Basis.fourier, "legendre": ek.Basis.legendre,
-             "piecewise_constant": ek.Basis.piecewise_constant}[kind](size, T=T)
+             "piecewise": ek.Basis.piecewise_constant}[kind](size, T=T)
     q0 = draw(st.lists(st.floats(-1.0, 1.0), min_size=model.n, max_size=model.n))
     metric = draw(st.sampled_from(["coefficients", "L2"]))
     return ek.Problem(model, basis, q0=q0, steps=draw(st.integers(1, 40)), metric=metric)
@@ -97,7 +99,7 @@ def _documented(r: ek.SolveResult, target: np.ndarray) -> None:
     assert r.status in STATUSES and r.status != "running"
     assert r.message
     if r.converged:  # a converged result really reaches its target
-        assert np.linalg.norm(r.problem.kinematics(r.c) - target) <= r.settings["tol"]
+        assert np.linalg.norm(r.problem.kinematics(r.c) - target) <= r.settings.tol
 
 
 @FAST
@@ -122,9 +124,11 @@ def test_random_batches_match_their_rows(P: ek.Problem, data: st.DataObject) -> 
                                              max_size=P.r), min_size=1, max_size=3)))
     batch = ek.solve_many(P, Y, max_iter=100, h=0.3)
     for i in range(len(Y)):
-        assert batch.status[i] in STATUSES
-        if batch.converged[i]:
-            assert np.linalg.norm(P.kinematics(batch.c[i]) - Y[i]) <= 1e-6
+        one = ek.solve(P, Y[i], max_iter=100, h=0.3)
+        assert batch.status[i] == one.status and batch.status[i] in STATUSES
+        assert batch.c[i].tobytes() == one.c.tobytes()
+        assert batch.converged[i] == one.converged
+        assert batch.converged[i] == (one.final_error + one.discretisation_error <= 1e-6)
 
 
 # --- fuzzing the readers -------------------------------------------------------------------------

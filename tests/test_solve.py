@@ -15,13 +15,13 @@ from endoik.models import unicycle_2r, unicycle_3r
 @pytest.mark.parametrize(("target", "e0"), list(zip(PAPER_TARGETS, PAPER_E0, strict=True)))
 def test_paper_problems(chained, target, e0):
     res = ek.solve(chained, target, PAPER_LAMBDA0, kappa=0.5, h=0.1)
-    assert round(res.errors[0], 6) == e0
+    assert round(res.error_norms[0], 6) == e0
     assert res.converged and res.status == "converged"
     assert res.final_error <= 1e-6
     assert np.linalg.norm(chained.kinematics(res.c) - np.array(target)) <= 1e-6
     # the fixed-h SRI iteration contracts the error at every step on these problems
-    assert np.all(np.diff(res.errors) < 0)
-    assert res.errors.shape == (res.iterations + 1,)
+    assert np.all(np.diff(res.error_norms) < 0)
+    assert res.error_norms.shape == (res.iterations + 1,)
     assert 100 < res.iterations < 300
 
 
@@ -43,7 +43,7 @@ def test_singular_start_converges_with_sri(chained, target):
     res = ek.solve(chained, target, np.zeros(4))
     assert res.converged
     pinv = ek.solve(chained, target, np.zeros(4), inverse="pinv")
-    assert pinv.status == "singular" and "inverse='sri'" in pinv.message
+    assert pinv.status == "singular" and "SRI(kappa)" in pinv.message
 
 
 @pytest.mark.parametrize("factory", [unicycle_2r, unicycle_3r])
@@ -66,10 +66,30 @@ def test_stationary_arm(arm3r):
                                 np.sin(x1) + np.sin(x12) + np.sin(x123)], [1.5, 1.2], atol=1e-6)
 
 
-def test_unreachable_target_does_not_claim_success(arm3r):
-    res = ek.solve(arm3r, (5.0, 0.0), [0.3, 0.4, 0.5], max_iter=500)
-    assert not res.converged and res.status == "max_iter"
-    assert res.final_error > 1.9
+def test_unreachable_target_stalls_within_bounded_iterations(arm3r):
+    """The 3R arm stretched toward a target at distance 5 (reach 3): a stationary point of
+    ||e||^2, reported as stalled long before max_iter, with the closest point reached."""
+    res = ek.solve(arm3r, (5.0, 0.0), [0.3, 0.4, 0.5], max_iter=20_000)
+    assert not res.converged and res.status == "stalled"
+    assert res.iterations < 500
+    assert res.final_error == pytest.approx(2.0, abs=1e-6)
+    assert "out of reach" in res.message and "closest point reached" in res.message
+    assert "max_iter" not in res.message
+    adaptive = ek.solve(arm3r, (5.0, 0.0), [0.3, 0.4, 0.5], step="adaptive", max_iter=20_000)
+    assert adaptive.status == "stalled" and "stationary point" in adaptive.message
+
+
+def test_singular_start_in_the_null_space_stalls_at_once(chained):
+    """lambda = 0 with e in the null space of J': J* e = 0, the SRI step is 0."""
+    res = ek.solve(chained, (0.0, 0.0, 1.0), np.zeros(4))
+    assert res.status == "stalled" and res.iterations == 0
+    assert "stationary point" in res.message
+
+
+def test_cycling_fixed_step_is_reported_not_run_to_max_iter(arm3r):
+    res = ek.solve(arm3r, (5.0, 0.0), [0.3, 0.4, 0.5], h=1.0, max_iter=20_000)
+    assert res.status == "stalled" and res.iterations < 500
+    assert "lower `h`" in res.message
 
 
 def test_divergence_is_reported(chained):
@@ -97,8 +117,11 @@ def test_result_json_round_trip(chained, tmp_path):
     data = json.loads(path.read_text())
     assert data["status"] == "converged" and data["iterations"] == res.iterations
     np.testing.assert_array_equal(data["c"], res.c)
-    assert data["settings"]["kappa"] == 0.5 and data["problem"]["metric"] == "coefficients"
-    assert len(data["trajectory"]["t"]) == 201 and len(data["errors"]) == res.iterations + 1
+    assert data["settings"]["inverse"] == {"name": "sri", "kappa": 0.5}
+    assert data["problem"]["metric"] == "coefficients"
+    assert len(data["trajectory"]["t"]) == 201
+    assert len(data["error_norms"]) == res.iterations + 1
+    assert data["discretisation_error"] == res.discretisation_error < 1e-8
     assert str(res).startswith("SolveResult(status='converged'")
 
 

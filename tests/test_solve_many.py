@@ -25,7 +25,7 @@ def _targets(P: int, seed: int) -> np.ndarray:
 
 def _same_as_solve(pr: ek.Problem, Y: np.ndarray, C0: np.ndarray, **kw: object) -> None:
     batch = ek.solve_many(pr, Y, C0, record=True, **kw)
-    assert len(batch) == Y.shape[0] and batch.errors is not None
+    assert len(batch) == Y.shape[0] and batch.error_norms is not None
     for i in range(Y.shape[0]):
         one = ek.solve(pr, Y[i], C0[i], **kw)
         assert batch.status[i] == one.status
@@ -34,8 +34,8 @@ def _same_as_solve(pr: ek.Problem, Y: np.ndarray, C0: np.ndarray, **kw: object) 
         np.testing.assert_array_equal(batch.c[i], one.c)
         assert batch.final_error[i] == one.final_error
         it = one.iterations
-        np.testing.assert_array_equal(batch.errors[i, : it + 1], one.errors)
-        assert np.all(np.isnan(batch.errors[i, it + 1:]))
+        np.testing.assert_array_equal(batch.error_norms[i, : it + 1], one.error_norms)
+        assert np.all(np.isnan(batch.error_norms[i, it + 1:]))
 
 
 @pytest.mark.parametrize("step", ["fixed", "adaptive"])

@@ -1,6 +1,6 @@
 """endoik: inverse kinematics of mobile manipulators in the endogenous configuration space."""
 
-from . import inverses, models
+from . import inverses, models, strategies
 from .basis import Basis
 from .errors import (
     ChoiceError,
@@ -13,18 +13,26 @@ from .errors import (
     NonFiniteError,
     ShapeError,
 )
+from .inverses import SingularConfigurationError
 from .model import Model
 from .problem import Problem, Trajectory
-from .solve import BatchResult, SolveResult, solve, solve_flow, solve_many
+from .result import BatchResult, FlowSettings, Settings, SolveResult
+from .solver import Replay, replay, solve, solve_flow, solve_many
+from .status import Status
+from .strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "SRI",
+    "AdaptiveStep",
     "Basis",
     "BatchResult",
     "ChoiceError",
     "EndoikError",
     "ExpressionError",
+    "FixedStep",
+    "FlowSettings",
     "InvalidInputError",
     "InvalidTypeError",
     "KernelCacheWarning",
@@ -32,13 +40,21 @@ __all__ = [
     "ModelError",
     "NonFiniteError",
     "Problem",
+    "PseudoInverse",
+    "Replay",
+    "Settings",
     "ShapeError",
+    "SingularConfigurationError",
     "SolveResult",
+    "Status",
     "Trajectory",
+    "Transpose",
     "__version__",
     "inverses",
     "models",
+    "replay",
     "solve",
     "solve_flow",
     "solve_many",
+    "strategies",
 ]

@@ -99,3 +99,24 @@ def integer(name: str, value: Any, *, low: int | None = None, high: int | None =
         top = high if high is not None else "inf"
         raise InvalidInputError(name, value, f"an integer in [{low}, {top}]")
     return v
+
+
+def array(name: str, value: Any) -> NDArray[np.float64]:
+    """A real float array of any shape: strings, bools, complex numbers and masked arrays are
+    refused rather than converted (a mask or an imaginary part would be lost silently)."""
+    if value is None or isinstance(value, (str, bytes, bool, np.bool_)):
+        raise InvalidTypeError(name, value, "an array of real numbers")
+    if isinstance(value, np.ma.MaskedArray):
+        raise InvalidTypeError(name, value, "a plain array of real numbers (not a masked "
+                                            "array: fill or drop the masked entries first)")
+    try:
+        raw = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    except (TypeError, ValueError) as exc:
+        raise InvalidTypeError(name, value, "a rectangular array of real numbers") from exc
+    if raw.dtype.kind not in "iuf" and raw.dtype != object:
+        raise InvalidTypeError(name, value, f"an array of real numbers, not dtype {raw.dtype}")
+    try:
+        arr = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidTypeError(name, value, "an array of real numbers") from exc
+    return arr

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from . import _validate as v
 from .errors import InvalidInputError
 from .plotting import _plane, _pose, _pose_size, _result, arm_points, end_effector
-from .solve import SolveResult
+from .result import SolveResult
 
 __all__ = ["animate", "motion_frames"]
 

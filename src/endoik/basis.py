@@ -9,12 +9,16 @@ from typing import Any
 import numpy as np
 import sympy as sp
 from numpy.typing import NDArray
+from sympy.calculus.util import continuous_domain
 
 from . import _validate as v
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
 from .expressions import parse_expression
 
-__all__ = ["MAX_DEGREE", "MAX_SIZE", "Basis"]
+__all__ = ["KINDS", "MAX_DEGREE", "MAX_SIZE", "Basis"]
+
+#: The basis kinds, one name each everywhere (the command line, problem files, JSON).
+KINDS = ("fourier", "legendre", "piecewise", "functions")
 
 #: Most functions in one basis (Fourier order up to 1000, piecewise constant up to 2001 pieces).
 MAX_SIZE = 2001
@@ -31,6 +35,21 @@ def _call(R: Callable[[float], Any], t: float) -> Any:
     except Exception as exc:
         raise InvalidInputError("R", R, f"a callable R(t) returning an (m, m) matrix; R({t:g}) "
                                 f"raised {type(exc).__name__}: {exc}") from exc
+
+
+def _check_continuous(i: int, f: sp.Expr, T: float) -> None:
+    """Refuse a basis function with a pole or jump in ``[0, T]`` (found symbolically)."""
+    if f.is_polynomial(_t):
+        return
+    try:
+        domain = continuous_domain(f, _t, sp.Interval(0, sp.Float(T)))
+    except (NotImplementedError, ValueError, TypeError):
+        return  # SymPy cannot decide: the 65-point probe above stands
+    if domain != sp.Interval(0, sp.Float(T)) and not sp.Interval(0, sp.Float(T)).is_subset(
+            domain):
+        gaps = sp.Interval(0, sp.Float(T)) - domain
+        raise ModelError(f"functions[{i}]: {f} is not continuous on [0, {T:g}] "
+                         f"(not defined or not finite at {gaps})")
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,10 +69,37 @@ class Basis:
     _numeric: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = field(
         default=None, repr=False)
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, str) or self.kind not in KINDS:
+            raise ChoiceError("kind", self.kind, KINDS)
+        v.real("T", self.T, low=0.0, low_open=True)
+        v.integer("size", self.size, low=1, high=MAX_SIZE)
+        if self.kind != "piecewise" and (self._numeric is None
+                                         or len(self.functions) != self.size):
+            raise InvalidInputError(
+                "Basis", f"Basis({self.kind!r}, ...)", "a basis made by Basis.fourier, "
+                "Basis.legendre, Basis.piecewise_constant or Basis.from_functions")
+
     # --- constructors -------------------------------------------------------------------
     @classmethod
-    def from_functions(cls, functions: Sequence[Any], *, t: sp.Symbol, T: float) -> Basis:
-        """Basis of SymPy expressions in ``t``, e.g. the paper's ``[1, sin(t)]`` with T = 2*pi."""
+    def from_functions(cls, functions: Sequence[Any], *, t: sp.Symbol, T: float,
+                       _smooth: bool = False) -> Basis:
+        """Basis of SymPy expressions in ``t``, e.g. the paper's ``[1, sin(t)]`` with T = 2*pi.
+
+        Parameters
+        ----------
+        functions : sequence of SymPy expressions or expression text
+            The b basis functions of ``t``; each must be finite and continuous on ``[0, T]``.
+        t : sympy.Symbol
+            The time symbol the functions use.
+        T : float
+            The horizon, T > 0.
+
+        Raises
+        ------
+        ModelError
+            A function uses other symbols, is complex, or has a pole or jump in ``[0, T]``.
+        """
         if isinstance(T, sp.Expr):
             if T.free_symbols or not T.is_real:
                 raise InvalidTypeError("T", T, "a real number (a SymPy expression without symbols)")
@@ -93,6 +139,9 @@ class Basis:
             if not np.all(np.isfinite(np.asarray(c, dtype=np.float64))):
                 raise ModelError(f"functions[{i}]: {funcs[i]} is not finite everywhere on "
                                  f"[0, {T:g}] (checked at 65 points)")
+        if not _smooth:
+            for i, f in enumerate(funcs):
+                _check_continuous(i, f, T)
         lam = sp.lambdify(_t, funcs, modules="numpy")
 
         def numeric(ts: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -111,7 +160,7 @@ class Basis:
         funcs: list[sp.Expr] = [sp.Integer(1)]
         for kk in range(1, order + 1):
             funcs += [sp.sin(kk * w * _t), sp.cos(kk * w * _t)]
-        b = cls.from_functions(funcs, t=_t, T=T)
+        b = cls.from_functions(funcs, t=_t, T=T, _smooth=True)
         return cls("fourier", T, b.size, b.functions, order, b._numeric)
 
     @classmethod
@@ -120,7 +169,7 @@ class Basis:
         degree = v.integer("degree", degree, low=0, high=MAX_DEGREE)
         T = v.real("T", T, low=0.0, low_open=True)
         funcs = [sp.legendre(kk, 2 * _t / sp.Float(T) - 1) for kk in range(degree + 1)]
-        b = cls.from_functions(funcs, t=_t, T=T)
+        b = cls.from_functions(funcs, t=_t, T=T, _smooth=True)
         return cls("legendre", T, b.size, b.functions, degree, b._numeric)
 
     @classmethod
@@ -128,7 +177,7 @@ class Basis:
         """Indicator functions of ``pieces`` equal sub-intervals of ``[0, T]``."""
         pieces = v.integer("pieces", pieces, low=1, high=MAX_SIZE)
         T = v.real("T", T, low=0.0, low_open=True)
-        return cls("piecewise_constant", T, pieces, (), pieces, None)
+        return cls("piecewise", T, pieces, (), pieces, None)
 
     # --- evaluation -----------------------------------------------------------------------
     def values(self, t: Any, *, side: str = "right") -> NDArray[np.float64]:
@@ -140,9 +189,11 @@ class Basis:
         if side not in ("right", "left"):
             raise ChoiceError("side", side, ("right", "left"))
         ts = v.times("t", t)
-        if self.kind == "piecewise_constant":
-            width = self.T / self.size
-            pos = ts / width
+        if self.kind == "piecewise":
+            pos = ts * (self.size / self.T)
+            # a time within round-off of a jump sits exactly on it
+            near = np.rint(pos)
+            pos = np.where(np.abs(pos - near) <= 1e-9 * np.maximum(1.0, np.abs(near)), near, pos)
             idx = np.floor(pos) if side == "right" else np.ceil(pos) - 1
             idx = np.clip(idx, 0, self.size - 1).astype(np.int64)
             out = np.zeros((ts.size, self.size))
@@ -160,7 +211,7 @@ class Basis:
 
     def quadrature(self, panels: int = 256, nodes: int = 6) -> tuple[NDArray, NDArray]:
         """Composite Gauss-Legendre nodes and weights on ``[0, T]``, aligned with any jumps."""
-        if self.kind == "piecewise_constant":
+        if self.kind == "piecewise":
             panels = self.size * max(1, -(-panels // self.size))
         x, w = np.polynomial.legendre.leggauss(nodes)
         edges = np.linspace(0.0, self.T, panels + 1)
@@ -189,7 +240,7 @@ class Basis:
     def describe(self) -> dict[str, Any]:
         """A JSON-ready description (kind, size, T, and the functions when symbolic)."""
         out: dict[str, Any] = {"kind": self.kind, "size": self.size, "T": self.T}
-        if self.kind in ("fourier", "legendre", "piecewise_constant"):
+        if self.kind in ("fourier", "legendre", "piecewise"):
             out["order"] = self.order
         if self.kind == "functions":
             out["functions"] = [str(f) for f in self.functions]

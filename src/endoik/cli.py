@@ -401,7 +401,7 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
     from .errors import InvalidInputError
     from .modelfile import parse_number, platform_basis, resolve_model
     from .problem import Problem
-    from .solve import solve
+    from .solver import solve
 
     spec = opts.get("model")
     if spec is None:
@@ -431,7 +431,7 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
             raise click.UsageError(f"--target: missing; give {problem.r} numbers (the "
                                    f"task-space point of {model.name}), e.g. --target "
                                    + " ".join(["1"] * problem.r))
-        problem.task(target)
+        problem.target(target)
         c0 = _numbers("c0", opts.get("c0"))
         if c0 is not None:
             problem.config(c0, "c0")
@@ -456,18 +456,21 @@ def _summary(result: Any, spec: str) -> None:
     else:
         where = f"basis {basis['kind']} (size {basis['size']}) on T = {pr.T:g}"
     st = result.settings
-    inv = st.get("inverse", "sri")
-    inv_text = f"{inv}, kappa = {st['kappa']:g}" if inv == "sri" else inv
+    inv = st.inverse.name
+    inv_text = f"{inv}, kappa = {st.inverse.kappa:g}" if inv == "sri" else inv
     lines = [
         ("status", result.status),
         ("", result.message),
         ("model", f"{spec} (n={pr.n}, m={pr.m}, p={pr.p}, r={pr.r}, s={pr.s}), {where}, "
                   + (f"{pr.steps} RK4 steps, " if pr.n else "") + f"metric {pr.metric}"),
-        ("solver", f"{inv_text}, h = {st['h']:g}, step {st.get('step', 'fixed')}"),
+        ("solver", f"{inv_text}, h = {st.step.h0:g}, step {st.step.name}"),
         ("target", _fmt(result.target)),
         ("iterations", str(result.iterations)),
-        ("final error", f"{result.final_error:.3e}"),
-        ("time", f"{1e3 * result.time_s:.1f} ms"),
+        ("final error", f"{result.final_error:.3e}"
+                        + (f" (discretisation estimate {result.discretisation_error:.1e})"
+                           if pr.n else "")),
+        ("time", f"{1e3 * result.time_s:.1f} ms solving, {1e3 * result.compile_s:.0f} ms "
+                 "loading or compiling kernels"),
         ("c", _fmt(result.c)),
     ]
     for key, val in lines:
@@ -502,10 +505,13 @@ def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
         out["steps"] = pr.steps
     out["metric"] = pr.metric
     st = result.settings
-    for key in ("h", "tol", "max_iter", "inverse", "step"):
-        out[key] = st[key]
-    if st["inverse"] == "sri":
-        out["kappa"] = st["kappa"]
+    out["h"] = st.step.h0
+    out["tol"] = st.tol
+    out["max_iter"] = st.max_iter
+    out["inverse"] = st.inverse.name
+    out["step"] = st.step.name
+    if st.inverse.name == "sri":
+        out["kappa"] = st.inverse.kappa
     return out
 
 
@@ -574,7 +580,7 @@ def write_figures(result: Any, folder: str | Path, *, dpi: int = 100) -> list[st
     out.mkdir(parents=True, exist_ok=True)
     pr = result.problem
     figures: list[tuple[str, Callable[[Any], Any]]] = [("errors.png", plotting.plot_errors)]
-    if result.settings.get("step", "fixed") == "fixed" and not result.settings.get("flow"):
+    if not getattr(result.settings, "step", None) or not result.settings.step.adaptive:
         figures.append(("error_components.png", plotting.plot_error_components))
     if pr.n:
         figures.append(("controls.png", plotting.plot_controls))

@@ -34,6 +34,7 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from .errors import KernelCacheWarning, ModelError
 from .model import Model
+from .status import engine_constants
 
 __all__ = ["cache_dir", "kernel_source", "load_kernels"]
 
@@ -212,6 +213,7 @@ def kernel_source(model: Model) -> str:
         stage_functions(model),
         output_functions(model),
         "",
+        engine_constants(),
         _ENGINE.read_text(),
     ]
     return "\n".join(parts)

@@ -452,14 +452,10 @@ class _Jac:
         if not isinstance(problem, Problem):
             raise InvalidInputError("problem", problem, "an endoik.Problem")
         self.pr = problem
-        self.kern = problem.kernels
-        self.args = problem._args()
-        self.y = np.empty(problem.r)
+        self.engine = problem.engine
 
     def __call__(self, c: Array) -> Array:
-        J = np.empty((self.pr.r, self.pr.s))
-        self.kern.forward(np.ascontiguousarray(c, dtype=np.float64), *self.args, True, self.y, J)
-        return J
+        return self.engine.forward(np.ascontiguousarray(c, dtype=np.float64), True)[2]
 
 
 def _second(jac: _Jac, c: Array, step: float | None) -> Array:
@@ -774,31 +770,13 @@ class LocalEstimate:
 def _path(problem: Problem, target: Array, c0: Array, h: float, kappa: float, tol: float,
           max_iter: int) -> tuple[Array, Array, str]:
     """Iterates of (17) with the engine's own step direction; (K+1, s) and errors (K+1,)."""
-    kern = problem.kernels
-    d = np.empty(problem.s)
-    c = c0.copy()
-    cs = [c.copy()]
-    y, J = problem.kinematics_and_jacobian(c)
-    errs = [float(np.linalg.norm(y - target))]
-    status = "max_iter"
-    for _ in range(max_iter):
-        if errs[-1] <= tol:
-            status = "converged"
-            break
-        if not kern.direction(J, y - target, problem.Minv, problem.euclid, 0, kappa, 0.0, d):
-            status = "singular"
-            break
-        c = c - h * d
-        y, J = problem.kinematics_and_jacobian(c)
-        cs.append(c.copy())
-        errs.append(float(np.linalg.norm(y - target)))
-        if not math.isfinite(errs[-1]):
-            status = "non_finite"
-            break
-    else:
-        if errs[-1] <= tol:
-            status = "converged"
-    return np.array(cs), np.array(errs), status
+    from .solver import replay
+
+    rep = replay(problem, target, c0, iterations=max_iter, kappa=kappa, h=h, tol=tol)
+    status = "max_iter" if rep.status is None else str(rep.status)
+    if rep.status is None and rep.norms[-1] <= tol:
+        status = "converged"
+    return rep.c, rep.norms, status
 
 
 def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
@@ -812,7 +790,7 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
     The estimate is a posteriori: it explains the convergence of this path by Theorem 4.1 with
     local constants (the path did stay in the region), it does not predict other paths.
     """
-    tgt = problem.task(target)
+    tgt = problem.target(target)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
     h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
     kappa = v.real("kappa", kappa, low=0.0, low_open=True)

@@ -9,18 +9,15 @@ Cost: the basis values at the stage times are tabulated once per problem (``tab1
 ``tab4``: t_k, t_k + h/2, t_k + h); the buffers of one RK4 pass come from :func:`workspace`,
 allocated once per solve; the small model functions are inlined into the RK4 loop.
 
-Status codes of the solve loop: 0 running, 1 converged, 2 iteration limit, 3 diverged,
-4 non-finite, 5 singular (pseudo-inverse at a singular configuration), 6 step underflow.
+Status codes (``STATUS_*``) and inverse codes (``INV_*``) are defined once, by
+:class:`endoik.Status` and :mod:`endoik.strategies`; :mod:`endoik.codegen` writes them at the
+top of the generated module.
 """
 
 import math
 
 import numpy as np
 from numba import njit, prange
-
-INV_SRI = 0
-INV_PINV = 1
-INV_TRANSPOSE = 2
 
 
 @njit(cache=True, inline='always')
@@ -261,6 +258,40 @@ def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
 
 
 @njit(cache=True)
+def stationarity(J, e, Minv, euclid):
+    """``sigma = ||J* e||_M / (sqrt(tr D) ||e||)`` with ``D = J M^-1 J'``, eqs. (8), (9).
+
+    sigma is 0 exactly at a stationary point of ``||e||^2`` with e != 0 (the gradient
+    ``2 J' e`` vanishes) and is bounded below by ``sqrt(lambda_min(D) / tr D)`` otherwise."""
+    r, s = J.shape
+    num = 0.0
+    tr = 0.0
+    ee = 0.0
+    for i in range(r):
+        ee += e[i] * e[i]
+    for col in range(s):
+        g = 0.0
+        gm = 0.0
+        for i in range(r):
+            g += J[i, col] * e[i]
+            if euclid:
+                tr += J[i, col] * J[i, col]
+        if euclid:
+            gm = g
+        else:
+            for i in range(r):
+                acc = 0.0
+                for k in range(s):
+                    acc += J[i, k] * Minv[k, col]
+                gm += acc * e[i]
+                tr += acc * J[i, col]
+        num += g * gm
+    if not (tr > 0.0) or not (ee > 0.0):
+        return 0.0
+    return math.sqrt(max(num, 0.0) / (tr * ee))
+
+
+@njit(cache=True)
 def _norm(e):
     acc = 0.0
     for i in range(e.shape[0]):
@@ -269,16 +300,45 @@ def _norm(e):
 
 
 @njit(cache=True)
-def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, inverse,
-               kappa, h, tol, it0, it_end, max_iter, div_bound, adaptive, h_max, grow, shrink,
-               h_min, rcond, errors, record, stats):
-    """Iteration (17) ``c <- c - h J^#(c) e`` from iteration ``it0`` up to ``it_end``, in place.
+def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+               errors, stats, e_out):
+    """Iteration (17) ``c <- c - h J^#(c) e`` in place, from iteration ``iopt[2]`` up to
+    ``iopt[3]``.
 
-    ``errors[k]`` receives ``||e_k||`` when ``record``. ``stats`` (4,) holds on return: the
-    current step h, the iteration count, the number of kinematics evaluations (added to), and
-    the final error norm. Returns a status code (0 when ``it_end`` is reached first)."""
+    ``iopt`` (int64): inverse code, adaptive (0/1), first iteration, last iteration of this
+    call, max_iter, record (0/1), stall window W. ``fopt`` (float64): kappa, h, tol, div_bound
+    (< 0: ``1e8 max(1, ||e0||)``), h_max, grow, shrink, h_min, rcond, stall sigma, stall
+    progress. ``errors[k]`` receives ``||e_k||`` when recording; ``e_out`` (r,) the final error
+    ``K(c) - y_d``. ``stats`` (6,) holds on return: the current step h, the iteration count, the
+    kinematics evaluations (added to), the final error norm, the divergence bound used, the
+    stationarity of the last iterate. Returns a ``STATUS_*`` code (``STATUS_RUNNING`` when the
+    last iteration of this call is reached first).
+
+    Stalled: ``||e||`` stopped decreasing: the stationarity (see :func:`stationarity`) is
+    exactly 0 (a stationary point of ``||e||^2``), or ``||e||`` fell by less than
+    ``fopt[10] ||e||`` over the last W iterations (a stationary point approached, or a cycle;
+    the caller tells them apart by the stationarity left in ``stats[5]`` against
+    ``fopt[9]``)."""
     r = target.shape[0]
     s = c.shape[0]
+    inverse = iopt[0]
+    adaptive = iopt[1] != 0
+    it0 = iopt[2]
+    it_end = iopt[3]
+    max_iter = iopt[4]
+    record = iopt[5] != 0
+    W = iopt[6]
+    kappa = fopt[0]
+    h = fopt[1]
+    tol = fopt[2]
+    div_bound = fopt[3]
+    h_max = fopt[4]
+    grow = fopt[5]
+    shrink = fopt[6]
+    h_min = fopt[7]
+    rcond = fopt[8]
+    stall_sigma = fopt[9]
+    stall_progress = fopt[10]
     y = np.empty(r)
     J = np.empty((r, s))
     e = np.empty(r)
@@ -286,40 +346,54 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, inv
     ct = np.empty(s)
     yt = np.empty(r)
     Jt = np.empty((r, s))
-    V, W, u = workspace(q0.shape[0], m, b)
+    ring = np.empty(max(W, 1))
+    V, Wk, u = workspace(q0.shape[0], m, b)
     evals = 0
-    ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, y, J, V, W, u)
+    ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, y, J, V, Wk, u)
     evals += 1
     for i in range(r):
         e[i] = y[i] - target[i]
     err = _norm(e)
     if record and it0 == 0:
         errors[0] = err
-    status = 0
+    if div_bound < 0.0:
+        div_bound = 1e8 * max(1.0, err) if math.isfinite(err) else math.inf
+    status = STATUS_RUNNING
     it = it0
+    sigma = 1.0
     while True:
         if not ok or not math.isfinite(err):
-            status = 4
+            status = STATUS_NON_FINITE
             break
         if err <= tol:
-            status = 1
+            status = STATUS_CONVERGED
             break
         if err > div_bound:
-            status = 3
+            status = STATUS_DIVERGED
             break
+        if W > 0:
+            sigma = stationarity(J, e, Minv, euclid)
+            ring[it % W] = err
+            if sigma == 0.0:
+                status = STATUS_STALLED
+                break
+            if it - it0 >= W and ring[(it + 1) % W] - err <= stall_progress * err:
+                status = STATUS_STALLED
+                break
         if it >= max_iter:
-            status = 2
+            status = STATUS_MAX_ITER
             break
         if it >= it_end:
             break
         if not direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
-            status = 5
+            status = STATUS_SINGULAR
             break
         accepted = False
         while not accepted:
             for col in range(s):
                 ct[col] = c[col] - h * d[col]
-            okt = forward_ws(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, yt, Jt, V, W, u)
+            okt = forward_ws(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, yt, Jt, V, Wk,
+                             u)
             evals += 1
             errt = 0.0
             for i in range(r):
@@ -332,7 +406,8 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, inv
                 if h < h_min:
                     break
         if not accepted:
-            status = 6
+            # no step lowers ||e||: at a stationary point that is a stall, not an underflow
+            status = STATUS_STALLED if W > 0 and sigma < stall_sigma else STATUS_STEP_UNDERFLOW
             break
         for col in range(s):
             c[col] = ct[col]
@@ -348,24 +423,39 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, inv
             errors[it] = err
         if adaptive:
             h = min(h * grow, h_max)
+    for i in range(r):
+        e_out[i] = e[i]
     stats[0] = h
     stats[1] = it
     stats[2] += evals
     stats[3] = err
+    stats[4] = div_bound
+    stats[5] = sigma
     return status
 
 
 @njit(cache=True, parallel=True)
-def solve_batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, inverse,
-                kappa, h, tol, max_iter, div_bound, adaptive, h_max, grow, shrink, h_min, rcond,
-                errors, record, statuses, stats):
+def solve_batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+                div_bounds, errors, statuses, stats, E):
     """Many independent solves (rows of ``C`` and ``targets``) on all cores, each as
-    :func:`solve_loop` from iteration 0 to the limit; ``C`` is updated in place."""
+    :func:`solve_loop` from iteration 0 to the limit with the divergence bound
+    ``div_bounds[i]``; ``C`` is updated in place, ``E`` (P, r) receives the final errors."""
     P = C.shape[0]
     for i in prange(P):
-        stats[i, 0] = h
+        fo = fopt.copy()
+        fo[3] = div_bounds[i]
+        stats[i, 0] = fopt[1]
         stats[i, 2] = 0.0
         statuses[i] = solve_loop(C[i], targets[i], q0, prm, tab1, tab2, tab4, ht, m, b, Minv,
-                                 euclid, inverse, kappa, h, tol, 0, max_iter, max_iter,
-                                 div_bound[i], adaptive, h_max, grow, shrink, h_min, rcond,
-                                 errors[i], record, stats[i])
+                                 euclid, iopt, fo, errors[i], stats[i], E[i])
+
+
+@njit(cache=True, parallel=True)
+def kinematics_batch(C, q0, prm, tab1, tab2, tab4, ht, m, b, Y):
+    """Kinematics (2) of every row of ``C`` into the rows of ``Y`` (P, r), on all cores."""
+    P = C.shape[0]
+    r = Y.shape[1]
+    for i in prange(P):
+        V, W, u = workspace(q0.shape[0], m, b)
+        J = np.empty((r, 0))
+        forward_ws(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, r, False, Y[i], J, V, W, u)

@@ -1,21 +1,20 @@
 """Jacobian inverses in coefficient space with metric ``M``: eqs. (8), (9), (13).
 
 Each function takes the Jacobian ``J`` (r, s) and ``Minv = M^-1`` (s, s; None for M = I) and
-returns the (s, r) matrix ``J^#`` of the step ``c <- c - h J^# e``. The compiled solve loop
-computes the same directions in :func:`endoik.engine.direction`.
+returns the (s, r) matrix ``J^#`` of the step ``c <- c - h J^# e``; the strategies of
+:mod:`endoik.strategies` wrap them behind one signature. The compiled solve loop computes the
+same directions in :func:`endoik.engine.direction`.
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
-from .errors import ChoiceError, InvalidInputError
+from .errors import InvalidInputError
 
-__all__ = ["INVERSES", "SingularConfigurationError", "pseudo_inverse", "sri", "transpose"]
+__all__ = ["SingularConfigurationError", "pseudo_inverse", "sri", "transpose"]
 
 Array = NDArray[np.float64]
 
@@ -44,12 +43,26 @@ def _adjoint(J: Array, Minv: Array | None) -> Array:
 
 
 def sri(J: Array, kappa: float, Minv: Array | None = None) -> Array:
-    """Singularity-robust inverse ``J* (kappa I + D)^-1``, ``D = J J*``, eq. (13)."""
+    """Singularity-robust inverse ``J* (kappa I + D)^-1``, ``D = J J*``, eq. (13).
+
+    Parameters
+    ----------
+    J : ndarray, shape (r, s)
+        The Jacobian (5) in coefficients.
+    kappa : float
+        The regularisation kappa > 0.
+    Minv : ndarray, shape (s, s), optional
+        ``M^-1`` of the inner product (3); None for M = I.
+
+    Returns
+    -------
+    ndarray, shape (s, r)
+    """
     kappa = v.real("kappa", kappa, low=0.0, low_open=True)
     J = _jacobian(J)
     Js = _adjoint(J, Minv)
     D = J @ Js
-    return np.linalg.solve(kappa * np.eye(J.shape[0]) + D, Js.T).T
+    return np.asarray(np.linalg.solve(kappa * np.eye(J.shape[0]) + D, Js.T).T, dtype=np.float64)
 
 
 def pseudo_inverse(J: Array, Minv: Array | None = None, rcond: float = 1e-12) -> Array:
@@ -62,21 +75,9 @@ def pseudo_inverse(J: Array, Minv: Array | None = None, rcond: float = 1e-12) ->
     if w.size and (w[-1] <= 0 or w[0] <= rcond * w[-1]):
         raise SingularConfigurationError(
             "J", f"dexterity eigenvalues {w}", f"a regular configuration (rank {J.shape[0]})")
-    return np.linalg.solve(D, Js.T).T
+    return np.asarray(np.linalg.solve(D, Js.T).T, dtype=np.float64)
 
 
 def transpose(J: Array, Minv: Array | None = None) -> Array:
     """Jacobian transpose (adjoint) ``J* = M^-1 J'``, eq. (8)."""
     return _adjoint(_jacobian(J), Minv)
-
-
-INVERSES: dict[str, Callable[..., Array]] = {"sri": sri, "pinv": pseudo_inverse,
-                                             "transpose": transpose}
-CODES = {"sri": 0, "pinv": 1, "transpose": 2}
-
-
-def check_inverse(name: str) -> int:
-    """Engine code of an inverse by name; refuses unknown names listing the choices."""
-    if not isinstance(name, str) or name not in CODES:
-        raise ChoiceError("inverse", name, sorted(CODES))
-    return CODES[name]

@@ -16,8 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InvalidInputError
-from .inverses import INVERSES
-from .solve import SolveResult
+from .result import FlowSettings, SolveResult
 
 __all__ = [
     "ARM_GEOMETRY",
@@ -55,38 +54,20 @@ def error_history(result: SolveResult) -> NDArray[np.float64]:
     """Error vectors ``e_k = K(c_k) - y_d``, eq. (10), along the iteration (17), shape (k+1, r).
 
     A :class:`~endoik.SolveResult` stores only the norms ``||e_k||``; this replays the
-    fixed-step iteration in Python from ``result.c0`` with
-    :meth:`~endoik.Problem.kinematics_and_jacobian` and the inverse named in the result's
-    settings (:func:`endoik.inverses.sri`, ``pseudo_inverse`` or ``transpose``), for
-    ``result.iterations`` steps. It costs one Jacobian per iteration in Python, so it is meant
-    for figures, not for long solves. Results of ``step="adaptive"`` or of the flow (16) are
-    refused: their step sequence is not replayed here.
+    iteration with :func:`endoik.replay` from ``result.c0`` with the result's inverse and step
+    rule, for ``result.iterations`` steps, on the grid the result was verified on. It costs
+    one Jacobian per iteration in Python, so it is meant for figures, not for long solves.
+    Results of the flow (16) are refused: their steps are the integrator's.
     """
+    from .solver import replay
+
     result = _result(result)
     st = result.settings
-    if st.get("flow") or st.get("step", "fixed") != "fixed":
-        raise InvalidInputError("result", "an adaptive-step or flow result",
-                                "a result of solve(..., step='fixed')")
-    pr = result.problem
-    inverse = INVERSES[st.get("inverse", "sri")]
-    Minv = None if pr.euclid else pr.Minv
-    c = np.array(result.c0, dtype=np.float64)
-    h = float(st["h"])
-    es = []
-    for k in range(result.iterations + 1):
-        y, J = pr.kinematics_and_jacobian(c)
-        e = y - result.target
-        es.append(e)
-        if k == result.iterations or not np.all(np.isfinite(e)):
-            break
-        if st.get("inverse", "sri") == "sri":
-            Jinv = inverse(J, st["kappa"], Minv)
-        elif st.get("inverse") == "pinv":
-            Jinv = inverse(J, Minv, st.get("rcond", 1e-12))
-        else:
-            Jinv = inverse(J, Minv)
-        c = c - h * (Jinv @ e)
-    return np.array(es)
+    if isinstance(st, FlowSettings):
+        raise InvalidInputError("result", "a flow result", "a result of endoik.solve")
+    rep = replay(result.problem, result.target, result.c0, iterations=result.iterations,
+                 inverse=st.inverse, step=st.step)
+    return rep.e
 
 
 def _task_labels(result: SolveResult) -> list[str]:
@@ -98,14 +79,14 @@ def plot_errors(result: SolveResult, ax: Any = None) -> Any:
     """Error norm ``||e_k||`` (eq. 10) per iteration k of (17), log scale."""
     result = _result(result)
     fig, ax = _axes(ax)
-    errs = np.asarray(result.errors, dtype=np.float64)
+    errs = np.asarray(result.error_norms, dtype=np.float64)
     k = np.arange(errs.size)
     pos = np.where(errs > 0, errs, np.nan)
     ax.semilogy(k, pos, lw=1.5, label=r"$\|e_k\|$")
-    tol = result.settings.get("tol")
+    tol = result.settings.tol
     if tol:
         ax.axhline(float(tol), color="0.5", ls="--", lw=1, label=f"tol = {float(tol):g}")
-    ax.set_xlabel("iteration $k$" if not result.settings.get("flow") else "solver step")
+    ax.set_xlabel("solver step" if isinstance(result.settings, FlowSettings) else "iteration $k$")
     ax.set_ylabel(r"error norm $\|e_k\|$")
     ax.set_title(f"{result.problem.model.name}: {result.status}, {result.iterations} iterations")
     ax.grid(True, which="both", alpha=0.3)
@@ -132,7 +113,7 @@ def plot_error_components(result: SolveResult, ax: Any = None, *,
     ax.axhline(0.0, color="0.5", lw=0.8)
     big = np.nanmax(np.abs(E)) if E.size else 1.0
     if np.isfinite(big) and big > 0:
-        ax.set_yscale("symlog", linthresh=max(float(result.settings.get("tol", 1e-6)),
+        ax.set_yscale("symlog", linthresh=max(float(result.settings.tol),
                                               1e-12 * big))
     ax.set_xlabel("iteration $k$")
     ax.set_ylabel(r"error component $e_{k,i}$")

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
-from functools import cached_property
 from types import ModuleType
 from typing import Any
 
@@ -11,8 +11,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
+from ._adapter import Engine
 from .basis import Basis
-from .codegen import load_kernels
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError
 from .model import Model
 
@@ -34,18 +34,45 @@ class Trajectory:
 
 
 class Problem:
-    """A model with a control basis, horizon T (from the basis), start posture and metric.
+    """The inverse kinematics problem: a model, a control basis, horizon T, start and metric.
 
     ``c = (lambda, x)`` in R^s, s = m b + p, lambda control-major (see :class:`Basis`).
-    ``metric="coefficients"`` uses ``M = I`` (the paper's Section 5); ``metric="L2"`` uses the
-    inner product (3), ``M = blockdiag(Q, W)`` with ``Q = int P' R P dt`` (``R`` an (m, m) matrix
-    or a callable of t, default I) and ``W`` (p, p), default I. RK4 runs on ``steps`` equal steps.
-    A stationary arm (n = 0) takes no basis, and then ``c = x``.
+
+    Parameters
+    ----------
+    model : Model
+        The kinematics (1).
+    basis : Basis, optional
+        The control basis on ``[0, T]`` (T comes from it); None for a stationary arm (n = 0),
+        where ``c = x``.
+    q0 : array_like, optional
+        Start posture (n,), default 0.
+    steps : int
+        RK4 steps on ``[0, T]``. With a piecewise-constant basis the grid must hold every jump:
+        ``steps`` is rounded up to a multiple of the number of pieces.
+    metric : {"coefficients", "L2"}
+        ``"coefficients"`` uses ``M = I`` (the paper's Section 5); ``"L2"`` the inner product
+        (3), ``M = blockdiag(Q, W)`` with ``Q = int P' R P dt``.
+    R : array_like or callable, optional
+        (m, m) matrix or a callable of t, the metric of the controls (L2 only), default I.
+    W : array_like, optional
+        (p, p) metric of the arm joints (L2 only), default I.
+    constraints : sequence, optional
+        Constraints along the motion (see :mod:`endoik.constraints`).
+
+    Raises
+    ------
+    InvalidInputError
+        A parameter of the wrong type, shape or range, or an L2 metric whose Gram matrix is
+        singular or ill-conditioned (a degenerate basis).
     """
+
+    #: Largest accepted condition number of the metric M.
+    MAX_CONDITION = 1e12
 
     def __init__(self, model: Model, basis: Basis | None = None, *, q0: Any = None,
                  steps: int = 200, metric: str = "coefficients", R: Any = None,
-                 W: Any = None) -> None:
+                 W: Any = None, constraints: Any = ()) -> None:
         if not isinstance(model, Model):
             raise InvalidTypeError("model", model, "an endoik.Model")
         self.model = model
@@ -56,7 +83,10 @@ class Problem:
         elif not isinstance(basis, Basis):
             raise InvalidTypeError("basis", basis, "an endoik.Basis for a platform (n > 0)")
         self.basis = basis
-        self.steps = v.integer("steps", steps, low=1, high=10_000_000)
+        steps = v.integer("steps", steps, low=1, high=10_000_000)
+        if basis is not None and basis.kind == "piecewise" and steps % basis.size:
+            steps = basis.size * -(-steps // basis.size)
+        self.steps = steps
         self.q0 = np.zeros(n) if q0 is None else v.vector("q0", q0, n)
         if not isinstance(metric, str) or metric not in METRICS:
             raise ChoiceError("metric", metric, METRICS)
@@ -70,49 +100,97 @@ class Problem:
                 raise InvalidInputError("metric", metric,
                                         "'L2' when R or W is given (coefficients uses M = I)")
             self.M = np.eye(self.s)
+            self.Minv = np.eye(self.s)
         else:
             Q = basis.gram(m, R) if basis is not None else np.zeros((0, 0))
             Wm = np.eye(p) if W is None else v.spd("W", W, p)
             self.M = np.zeros((self.s, self.s))
             self.M[: m * b, : m * b] = Q
             self.M[m * b :, m * b :] = Wm
+            cond = float(np.linalg.cond(self.M)) if self.s else 1.0
+            if not cond <= self.MAX_CONDITION:
+                raise InvalidInputError(
+                    "basis", basis, f"linearly independent functions for metric='L2': the "
+                    f"Gram matrix M has condition number {cond:.3g} (at most "
+                    f"{self.MAX_CONDITION:g}); remove duplicate or near-duplicate functions")
+            Minv = np.linalg.inv(self.M)
+            self.Minv = 0.5 * (Minv + Minv.T)
         self.R = R
         self.W = W
-        self.Minv = np.linalg.inv(self.M) if self.s else self.M.copy()
-        self.Minv = 0.5 * (self.Minv + self.Minv.T)
         self.euclid = metric == "coefficients"
-        N = self.steps if n > 0 else 0
-        self.ht = self.T / self.steps if n > 0 else 0.0
-        grid = np.arange(N) * self.ht
-        if basis is not None:
-            self.tab1 = basis.values(grid, side="right")
-            self.tab2 = basis.values(grid + 0.5 * self.ht)
-            self.tab4 = basis.values(grid + self.ht, side="left")
-        else:
-            self.tab1 = self.tab2 = self.tab4 = np.zeros((0, 0))
+        self.constraints = tuple(constraints) if constraints is not None else ()
         self.prm = model.param_values
+        self._tabulate()
+        self._engine = Engine(self)
+        self._refined: dict[int, Problem] = {}
+
+    def _tabulate(self) -> None:
+        """Basis values at the RK4 stage times ``t_k``, ``t_k + h/2``, ``t_k + h``."""
+        basis = self.basis
+        self.ht = self.T / self.steps if self.n > 0 else 0.0
+        if basis is None:
+            self.tab1 = self.tab2 = self.tab4 = np.zeros((0, 0))
+            return
+        N = self.steps
+        if basis.kind == "piecewise":
+            # jumps lie on grid points: step k lies inside piece (k P) // N, in integers
+            tab = np.zeros((N, basis.size))
+            tab[np.arange(N), (np.arange(N) * basis.size) // N] = 1.0
+            self.tab1 = self.tab2 = self.tab4 = tab
+            return
+        grid = np.arange(N) * self.ht
+        self.tab1 = basis.values(grid, side="right")
+        self.tab2 = basis.values(grid + 0.5 * self.ht)
+        self.tab4 = basis.values(grid + self.ht, side="left")
+
+    def refined(self, steps: int) -> Problem:
+        """The same problem on a grid of ``steps`` RK4 steps (sharing the compiled kernels)."""
+        steps = v.integer("steps", steps, low=1, high=10_000_000)
+        if steps == self.steps:
+            return self
+        if steps not in self._refined:
+            new = copy.copy(self)
+            new.steps = steps
+            if self.basis is not None and self.basis.kind == "piecewise" and \
+                    steps % self.basis.size:
+                new.steps = self.basis.size * -(-steps // self.basis.size)
+            new._tabulate()
+            new._engine = Engine(new)
+            new._engine._module = self._engine.module
+            new._refined = {}
+            self._refined[steps] = new
+        return self._refined[steps]
 
     # --- sizes and kernels ------------------------------------------------------------------
     @property
     def n(self) -> int:
+        """Platform posture dimension."""
         return self.model.n
 
     @property
     def m(self) -> int:
+        """Number of platform controls."""
         return self.model.m
 
     @property
     def p(self) -> int:
+        """Number of arm joints."""
         return self.model.p
 
     @property
     def r(self) -> int:
+        """Task-space dimension."""
         return self.model.r
 
-    @cached_property
+    @property
+    def engine(self) -> Engine:
+        """The adapter to the compiled kernels (compiled on first use)."""
+        return self._engine
+
+    @property
     def kernels(self) -> ModuleType:
         """The compiled kernel module of the model (generated and cached on first use)."""
-        return load_kernels(self.model)
+        return self._engine.module
 
     @property
     def grid(self) -> NDArray[np.float64]:
@@ -123,7 +201,7 @@ class Problem:
         """``c`` checked: a finite vector of length s."""
         return v.vector(name, c, self.s)
 
-    def task(self, y: Any, name: str = "target") -> NDArray[np.float64]:
+    def target(self, y: Any, name: str = "target") -> NDArray[np.float64]:
         """A task-space point checked: a finite vector of length r."""
         return v.vector(name, y, self.r)
 
@@ -133,24 +211,14 @@ class Problem:
         mb = self.m * self.b
         return c[:mb], c[mb:]
 
-    def _args(self) -> tuple[Any, ...]:
-        return (self.q0, self.prm, self.tab1, self.tab2, self.tab4, self.ht, self.m, self.b,
-                self.r)
-
     # --- eqs. (2), (5), (8), (9) ------------------------------------------------------------
     def kinematics(self, c: Any) -> NDArray[np.float64]:
-        """Kinematics ``K(c) = k(q(T), x)``, eq. (2), shape (r,)."""
-        c = self.config(c)
-        y = np.empty(self.r)
-        self.kernels.forward(c, *self._args(), False, y, np.empty((self.r, self.s)))
-        return y
+        """Kinematics ``K(c) = k(q(T), x)``, eq. (2), shape (r,), on the RK4 grid."""
+        return self._engine.forward(self.config(c), False)[1]
 
     def kinematics_and_jacobian(self, c: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``K(c)`` (r,) and the Jacobian (5), (r, s), from one sensitivity integration."""
-        c = self.config(c)
-        y = np.empty(self.r)
-        J = np.empty((self.r, self.s))
-        self.kernels.forward(c, *self._args(), True, y, J)
+        _ok, y, J = self._engine.forward(self.config(c), True)
         return y, J
 
     def jacobian(self, c: Any) -> NDArray[np.float64]:
@@ -162,7 +230,11 @@ class Problem:
         return self.Minv @ self.jacobian(c).T
 
     def dexterity(self, c: Any) -> NDArray[np.float64]:
-        """Dexterity matrix ``D(c) = J M^-1 J'``, eq. (9), shape (r, r)."""
+        """Dexterity matrix ``D(c) = J M^-1 J'``, eq. (9), shape (r, r).
+
+        With ``metric="L2"`` this is the dexterity matrix (9) restricted to the basis: the
+        operator ``J J*`` of the finite-dimensional configuration space.
+        """
         J = self.jacobian(c)
         D = J @ self.Minv @ J.T
         return 0.5 * (D + D.T)
@@ -177,7 +249,7 @@ class Problem:
 
     def error(self, c: Any, target: Any) -> NDArray[np.float64]:
         """Task-space error ``e = K(c) - y_d``, eq. (10)."""
-        return self.kinematics(c) - self.task(target)
+        return self.kinematics(c) - self.target(target)
 
     def controls(self, c: Any, t: Any) -> NDArray[np.float64]:
         """Controls ``u(t) = P(t) lambda`` at times ``t``, shape (len(t), m)."""
@@ -190,11 +262,7 @@ class Problem:
     def trajectory(self, c: Any) -> Trajectory:
         """Platform and end-effector trajectories on the RK4 grid, as in :meth:`kinematics`."""
         c = self.config(c)
-        N = self.steps if self.n else 0
-        qs = np.zeros((N + 1, self.n))
-        ys = np.zeros((N + 1, self.r))
-        self.kernels.trajectory(c, self.q0, self.prm, self.tab1, self.tab2, self.tab4, self.ht,
-                                self.m, self.b, self.r, qs, ys)
+        qs, ys = self._engine.trajectory(c)
         t = self.grid
         return Trajectory(t=t, q=qs, y=ys, u=self.controls(c, t), x=self.split(c)[1].copy())
 
@@ -207,12 +275,22 @@ class Problem:
         return np.full(self.s, 0.1)
 
     def describe(self) -> dict[str, Any]:
-        """Settings as a JSON-ready dictionary."""
+        """Settings as a JSON-ready dictionary (enough to rebuild the problem)."""
+        def matrix(value: Any) -> Any:
+            if value is None:
+                return None
+            if callable(value):
+                return "callable"
+            return np.asarray(value, dtype=np.float64).tolist()
+
         return {
             "model": self.model.name, "n": self.n, "m": self.m, "p": self.p, "r": self.r,
             "s": self.s, "basis": self.basis.describe() if self.basis else None,
             "T": self.T, "steps": self.steps, "q0": self.q0.tolist(), "metric": self.metric,
+            "R": matrix(self.R), "W": matrix(self.W),
             "params": {str(k): val for k, val in self.model.params.items()},
+            "constraints": [getattr(cn, "describe", lambda cn=cn: repr(cn))()
+                            for cn in self.constraints],
         }
 
     def __repr__(self) -> str:

@@ -32,7 +32,8 @@ from . import convergence as cv
 from .basis import Basis
 from .models import chained_form, planar_arm
 from .problem import Problem
-from .solve import SolveResult, solve, solve_many
+from .result import SolveResult
+from .solver import replay, solve, solve_many
 
 __all__ = ["FILES", "PAPER", "paper_problems", "plot_convergence_map", "plot_radius_surface",
            "run"]
@@ -169,19 +170,9 @@ def _fig_hk(hs: Sequence[float], ks: Sequence[float], frac: NDArray[np.float64],
 
 def _error_history(problem: Problem, result: SolveResult) -> NDArray[np.float64]:
     """Error vectors along the iteration, replayed with the engine's own step direction."""
-    kern = problem.kernels
-    c = result.c0.copy()
-    d = np.empty(problem.s)
-    es = []
-    kappa = float(result.settings["kappa"])
-    h = float(result.settings["h"])
-    for k in range(result.iterations + 1):
-        y, J = problem.kinematics_and_jacobian(c)
-        es.append(y - result.target)
-        if k < result.iterations:
-            kern.direction(J, y - result.target, problem.Minv, problem.euclid, 0, kappa, 0.0, d)
-            c = c - h * d
-    return np.array(es)
+    st = result.settings
+    return replay(problem, result.target, result.c0, iterations=result.iterations,
+                  inverse=st.inverse, step=st.step).e
 
 
 # --------------------------------------------------------------------------------------------
@@ -388,7 +379,7 @@ def _run(out: Path, bar: _Progress, quick: bool, seed: int) -> dict[str, Any]:
         hist = _error_history(chained, res)
         fig = _fig_problem(res, i + 1, hist)
         fig.savefig(out / f"fig{i + 3}.png", dpi=90)
-        e0 = float(res.errors[0])
+        e0 = float(res.error_norms[0])
         problems.append({"target": list(yd), "e0": e0, "status": res.status,
                          "iterations": res.iterations, "final_error": res.final_error,
                          "lambda": res.c.tolist()})

@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 
 from .errors import ChoiceError, InvalidInputError
 from .problem import Problem
-from .solve import solve_many
+from .solver import solve_many
 
 __all__ = ["Sweep", "SweepSummary", "load_results", "load_sweep", "run_sweep", "solve_chunk"]
 

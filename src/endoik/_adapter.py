@@ -1,0 +1,118 @@
+"""The one adapter to the compiled engine: only this module knows the kernels' argument order.
+
+A :class:`~endoik.problem.Problem` owns one :class:`Engine`; every other module calls the
+problem's methods (or this adapter's), never a kernel by position.
+"""
+
+from __future__ import annotations
+
+from types import ModuleType
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .codegen import load_kernels
+
+if TYPE_CHECKING:
+    from .problem import Problem
+
+__all__ = ["Engine", "LoopOptions"]
+
+Array = NDArray[np.float64]
+
+#: Field order of the compiled loop's integer and float option arrays (see engine.solve_loop).
+_IOPT = ("inverse", "adaptive", "it0", "it_end", "max_iter", "record", "stall_window")
+_FOPT = ("kappa", "h", "tol", "div_bound", "h_max", "grow", "shrink", "h_min", "rcond",
+         "stall_sigma", "stall_progress")
+
+
+class LoopOptions:
+    """The compiled loop's options as two arrays, filled by name."""
+
+    def __init__(self, **values: float) -> None:
+        self.iopt = np.zeros(len(_IOPT), dtype=np.int64)
+        self.fopt = np.zeros(len(_FOPT), dtype=np.float64)
+        for key, val in values.items():
+            self[key] = val
+
+    def __setitem__(self, key: str, value: float) -> None:
+        if key in _IOPT:
+            self.iopt[_IOPT.index(key)] = int(value)
+        else:
+            self.fopt[_FOPT.index(key)] = float(value)
+
+    def __getitem__(self, key: str) -> float:
+        if key in _IOPT:
+            return int(self.iopt[_IOPT.index(key)])
+        return float(self.fopt[_FOPT.index(key)])
+
+
+class Engine:
+    """Compiled kernels of one problem (its model, basis tables, grid and metric)."""
+
+    def __init__(self, problem: Problem) -> None:
+        self.problem = problem
+        self._module: ModuleType | None = None
+
+    @property
+    def module(self) -> ModuleType:
+        """The compiled kernel module (generated and cached on first use)."""
+        if self._module is None:
+            self._module = load_kernels(self.problem.model)
+        return self._module
+
+    def _grid(self) -> tuple:
+        p = self.problem
+        return (p.q0, p.prm, p.tab1, p.tab2, p.tab4, p.ht, p.m, p.b)
+
+    def forward(self, c: Array, want_J: bool) -> tuple[bool, Array, Array]:
+        """``(finite, K(c), J(c))``, eqs. (2) and (5); ``J`` is (r, 0) unless wanted."""
+        p = self.problem
+        y = np.empty(p.r)
+        J = np.empty((p.r, p.s if want_J else 0))
+        ok = self.module.forward(c, *self._grid(), p.r, want_J, y, J)
+        return bool(ok), y, J
+
+    def kinematics_batch(self, C: Array) -> Array:
+        """``K`` of every row of ``C`` (P, s), shape (P, r), on all cores."""
+        p = self.problem
+        Y = np.empty((C.shape[0], p.r))
+        self.module.kinematics_batch(np.ascontiguousarray(C), *self._grid(), Y)
+        return Y
+
+    def trajectory(self, c: Array) -> tuple[Array, Array]:
+        """Postures (N+1, n) and outputs (N+1, r) on the RK4 grid."""
+        p = self.problem
+        N = p.steps if p.n else 0
+        qs = np.zeros((N + 1, p.n))
+        ys = np.zeros((N + 1, p.r))
+        self.module.trajectory(c, *self._grid(), p.r, qs, ys)
+        return qs, ys
+
+    def direction(self, J: Array, e: Array, code: int, kappa: float, rcond: float
+                  ) -> Array | None:
+        """``J^# e`` for the inverse ``code`` (eqs. (8), (13)), or None if it does not exist."""
+        p = self.problem
+        d = np.empty(p.s)
+        ok = self.module.direction(J, e, p.Minv, p.euclid, code, kappa, rcond, d)
+        return d if ok else None
+
+    def stationarity(self, J: Array, e: Array) -> float:
+        """``||J* e||_M / (sqrt(tr D) ||e||)``, 0 at a stationary point of ``||e||^2``."""
+        p = self.problem
+        return float(self.module.stationarity(J, e, p.Minv, p.euclid))
+
+    def solve_loop(self, c: Array, target: Array, opts: LoopOptions, errors: Array,
+                   stats: Array, e_out: Array) -> int:
+        """Run the compiled iteration (17) in place on ``c``; returns the status code."""
+        p = self.problem
+        return int(self.module.solve_loop(c, target, *self._grid(), p.Minv, p.euclid,
+                                          opts.iopt, opts.fopt, errors, stats, e_out))
+
+    def solve_batch(self, C: Array, Y: Array, opts: LoopOptions, div_bounds: Array,
+                    errors: Array, statuses: NDArray[np.int64], stats: Array, E: Array) -> None:
+        """Run :meth:`solve_loop` on every row of ``C`` and ``Y`` on all cores, in place."""
+        p = self.problem
+        self.module.solve_batch(C, Y, *self._grid(), p.Minv, p.euclid, opts.iopt, opts.fopt,
+                                div_bounds, errors, statuses, stats, E)

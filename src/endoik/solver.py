@@ -1,0 +1,630 @@
+"""The singularity-robust Jacobian inverse kinematics algorithm: iteration (17) and flow (16).
+
+Every solve ends with a verification of the motion: the returned ``c`` is evaluated on a grid
+twice as fine, and ``converged`` requires that the grid's error plus that discretisation
+estimate is within ``tol``. When the grid is too coarse it is refined and the iteration goes on
+from the current ``c`` (a few iterations), up to ``max_refinements`` times.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _validate as v
+from ._adapter import LoopOptions
+from .errors import ChoiceError, InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
+from .problem import Problem
+from .result import BatchResult, FlowSettings, Settings, SolveResult, norm
+from .status import RUNNING, Status
+from .strategies import SRI, Inverse, PseudoInverse, StepRule, resolve
+
+__all__ = ["MAX_ITER", "Replay", "replay", "solve", "solve_flow", "solve_many"]
+
+#: Largest accepted ``max_iter`` (the error history alone then takes 80 MB).
+MAX_ITER = 10_000_000
+#: Largest RK4 grid verification refines to.
+MAX_VERIFY_STEPS = 1 << 20
+FLOW_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
+#: Stalled test (see engine.solve_loop): window, stationarity bound, relative progress bound.
+STALL_WINDOW = 100
+STALL_SIGMA = 1e-4
+STALL_PROGRESS = 1e-6
+#: Richardson factor of RK4: ``K_N - K = (16/15) (K_N - K_2N)`` to leading order.
+_RICHARDSON = 16.0 / 15.0
+
+
+def _settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: Any,
+              max_iter: Any, div_bound: Any, time_limit: Any, verify: Any,
+              max_refinements: Any, **adaptive: Any) -> Settings:
+    inv, rule = resolve(inverse, step, kappa=kappa, h=h, rcond=rcond, **adaptive)
+    if not isinstance(verify, bool):
+        raise InvalidTypeError("verify", verify, "True or False")
+    return Settings(
+        inverse=inv, step=rule, tol=v.real("tol", tol, low=0.0, low_open=True),
+        max_iter=v.integer("max_iter", max_iter, low=0, high=MAX_ITER),
+        div_bound=None if div_bound is None else v.real("div_bound", div_bound, low=0.0,
+                                                         low_open=True),
+        time_limit=None if time_limit is None else v.real("time_limit", time_limit, low=0.0,
+                                                           low_open=True),
+        verify=verify,
+        max_refinements=v.integer("max_refinements", max_refinements, low=0, high=20))
+
+
+def _options(st: Settings, *, it0: int, it_end: int, h: float, div: float,
+             record: bool) -> LoopOptions:
+    h_max, grow, shrink, h_min = st.step.engine()
+    return LoopOptions(
+        inverse=st.inverse.code, adaptive=st.step.adaptive, it0=it0, it_end=it_end,
+        max_iter=st.max_iter, record=record, stall_window=STALL_WINDOW, kappa=st.inverse.kappa,
+        h=h, tol=st.tol, div_bound=div, h_max=h_max, grow=grow, shrink=shrink, h_min=h_min,
+        rcond=st.inverse.rcond, stall_sigma=STALL_SIGMA, stall_progress=STALL_PROGRESS)
+
+
+def _check_problem(problem: Any) -> Problem:
+    if not isinstance(problem, Problem):
+        raise InvalidTypeError("problem", problem, "an endoik.Problem")
+    return problem
+
+
+def _start(problem: Problem, c0: Any) -> NDArray[np.float64]:
+    return problem.default_start() if c0 is None else problem.config(c0, "c0")
+
+
+def discretisation_error(problem: Problem, c: NDArray[np.float64],
+                         y: NDArray[np.float64]) -> float:
+    """Estimate of ``||K(c) - K_grid(c)||`` from ``y = K_grid(c)`` and the grid twice as fine.
+
+    RK4 is of order 4, so ``K_N - K = (16/15) (K_N - K_2N)`` to leading order. Infinity when
+    the finer grid's value is not finite. 0 for a stationary arm (no motion to integrate).
+    """
+    if problem.n == 0:
+        return 0.0
+    ok, y2, _J = problem.refined(2 * problem.steps).engine.forward(c, False)
+    if not ok or not np.all(np.isfinite(y)):
+        return math.inf
+    return _RICHARDSON * norm(y - y2)
+
+
+def _finer(problem: Problem, delta: float, tol: float, base: int) -> int | None:
+    """A grid whose discretisation error should be about tol / 10, or None past the limit."""
+    ratio = delta / (0.1 * tol) if math.isfinite(delta) else 16.0 ** 4
+    factor = min(16.0, max(2.0, ratio ** 0.25))
+    steps = math.ceil(problem.steps * factor)
+    if steps > min(MAX_VERIFY_STEPS, 64 * base):
+        return None
+    return steps
+
+
+@dataclass
+class _Run:
+    """The state of one solve across its loop calls and verification passes."""
+
+    problem: Problem
+    c: NDArray[np.float64]
+    target: NDArray[np.float64]
+    st: Settings
+    errors: NDArray[np.float64]
+    stats: NDArray[np.float64]
+    e: NDArray[np.float64]
+    h: float
+    it: int = 0
+    div: float = -1.0
+    status: Status | None = None
+    delta: float = math.nan
+    refinements: int = 0
+    t_start: float = 0.0
+
+    def loop(self, tol: float) -> None:
+        """Iterate on the current grid to ``tol`` (chunked when a time limit is set)."""
+        st = self.st
+        chunk = st.max_iter if st.time_limit is None else 8
+        while True:
+            it_end = min(st.max_iter, self.it + chunk)
+            opts = _options(st, it0=self.it, it_end=it_end, h=self.h, div=self.div,
+                            record=True)
+            opts["tol"] = tol
+            t0 = time.perf_counter()
+            code = self.problem.engine.solve_loop(self.c, self.target, opts, self.errors,
+                                                  self.stats, self.e)
+            spent = time.perf_counter() - t0
+            done = int(self.stats[1]) - self.it
+            self.h, self.it, self.div = float(self.stats[0]), int(self.stats[1]), \
+                float(self.stats[4])
+            if code != RUNNING:
+                self.status = Status.from_code(code)
+                return
+            if st.time_limit is not None:
+                if time.perf_counter() - self.t_start > st.time_limit:
+                    self.status = Status.TIME_LIMIT
+                    return
+                # size the next chunk to about a twentieth of the limit
+                per = spent / max(done, 1)
+                chunk = int(min(max(1, 0.05 * st.time_limit / max(per, 1e-9)), 1 << 20))
+
+    def verify(self) -> None:
+        """Verify a converged grid solution against a finer grid; refine and go on if needed."""
+        st = self.st
+        base = self.problem.steps
+        while True:
+            y = self.e + self.target
+            self.delta = discretisation_error(self.problem, self.c, y)
+            if self.status != Status.CONVERGED or not st.verify or self.problem.n == 0:
+                return
+            err = norm(self.e)
+            if err + self.delta <= st.tol:
+                return
+            if self.refinements >= st.max_refinements:
+                self.status = Status.DISCRETISATION
+                return
+            self.refinements += 1
+            if self.delta <= 0.25 * st.tol:
+                tol = st.tol - 2.0 * self.delta  # the grid is fine: iterate a little further
+            else:
+                steps = _finer(self.problem, self.delta, st.tol, base)
+                if steps is None:
+                    self.status = Status.DISCRETISATION
+                    return
+                self.problem = self.problem.refined(steps)
+                tol = 0.5 * st.tol
+            self.loop(tol)
+
+
+def _message(status: Status, *, err: float, tol: float, it: int, div: float = 0.0,
+             delta: float = 0.0, steps: int = 0, inverse: Inverse | None = None,
+             y: NDArray[np.float64] | None = None, sigma: float = 1.0, theta: float = 0.0,
+             flow: bool = False) -> str:
+    """The status in words, with facts that do not contradict the settings."""
+    what = "integrator steps" if flow else "iterations"
+    if status == Status.CONVERGED:
+        return (f"converged: ||e|| = {err:.3g} on {steps} RK4 steps, discretisation estimate "
+                f"{delta:.2g}, within tol = {tol:g} after {it} {what}")
+    if status == Status.MAX_ITER:
+        return (f"iteration limit reached ({it} iterations, ||e|| = {err:.3g}); "
+                f"{status.fix}")
+    if status == Status.DIVERGED:
+        return f"diverged: ||e|| = {err:.3g} grew past div_bound = {div:g}; {status.fix}"
+    if status == Status.NON_FINITE:
+        return (f"non-finite: the model produced NaN or infinity at iteration {it}; "
+                f"{status.fix}")
+    if status == Status.SINGULAR:
+        if isinstance(inverse, PseudoInverse):
+            return (f"singular configuration at iteration {it}: the dexterity matrix D has "
+                    f"rank below r, so the pseudo-inverse does not exist; {status.fix}")
+        kappa = inverse.kappa if isinstance(inverse, SRI) else 0.0
+        return (f"numerically singular at iteration {it}: kappa I + D (kappa = {kappa:g}) "
+                "could not be factorised, so the Jacobian's entries are too large to be "
+                "represented (the configuration is near a pole of the model, such as tan at "
+                "pi/2); check the model's domain or start elsewhere")
+    if status == Status.STEP_UNDERFLOW:
+        return (f"no step size reduced ||e|| = {err:.3g} at iteration {it} (the step fell "
+                f"below h_min); {status.fix}")
+    if status == Status.STALLED:
+        if sigma >= STALL_SIGMA:
+            return (f"stalled at iteration {it}: ||e|| = {err:.3g} stopped decreasing though "
+                    f"the point is not stationary (||J* e|| / (|J| ||e||) = {sigma:.2g}): the "
+                    "iteration cycles; lower `h` or use step=AdaptiveStep()")
+        point = "" if y is None else f"; the closest point reached is K(c) = {np.round(y, 6)}"
+        return (f"stalled at iteration {it}: ||e|| = {err:.3g} stopped decreasing at a "
+                f"stationary point of ||e||^2 (||J* e|| / (|J| ||e||) = {sigma:.1e}); the "
+                f"target may be out of reach from this start{point}")
+    if status == Status.TIME_LIMIT:
+        return (f"wall-time limit reached after {it} iterations (||e|| = {err:.3g}); "
+                f"{status.fix}")
+    if status == Status.HORIZON:
+        return (f"flow horizon reached (theta = {theta:g}, ||e|| = {err:.3g}); {status.fix}")
+    if status == Status.DISCRETISATION:
+        return (f"discretisation: ||e|| = {err:.3g} on the RK4 grid of {steps} steps, but the "
+                f"motion's error estimate {delta:.2g} keeps ||e|| + estimate above tol = "
+                f"{tol:g} after refining; {status.fix}")
+    return f"{status}: {status.fix}"
+
+
+def _result(run: _Run, c_start: NDArray[np.float64], compile_s: float) -> SolveResult:
+    assert run.status is not None
+    st = run.st
+    status = run.status
+    err = norm(run.e)
+    # a converged status is only ever returned once verified (or for a stationary arm)
+    if status == Status.CONVERGED and not (err <= st.tol and (
+            not st.verify or err + run.delta <= st.tol)):
+        status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
+    y = run.e + run.target
+    msg = _message(status, err=err, tol=st.tol, it=run.it, div=run.div, delta=run.delta,
+                   steps=run.problem.steps, inverse=st.inverse, y=y,
+                   sigma=float(run.stats[5]))
+    return SolveResult(
+        status=status, c=run.c, iterations=run.it, error_norms=run.errors[: run.it + 1].copy(),
+        error=run.e.copy(), target=run.target, c0=c_start, settings=st,
+        time_s=time.perf_counter() - run.t_start, evaluations=int(run.stats[2]), message=msg,
+        problem=run.problem, discretisation_error=float(run.delta),
+        refinements=run.refinements, compile_s=compile_s,
+        details={"div_bound": run.div, "h_final": run.h, "stationarity": float(run.stats[5])})
+
+
+def _constrained(problem: Problem, objective: Any) -> bool:
+    return bool(problem.constraints) or objective is not None
+
+
+def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | str | None = None,
+          step: StepRule | str | None = None, tol: float = 1e-6, max_iter: int = 10_000,
+          div_bound: float | None = None, time_limit: float | None = None,
+          objective: Any = None, verify: bool = True, max_refinements: int = 4,
+          kappa: float | None = None, h: float | None = None, rcond: float | None = None,
+          h_max: float | None = None, grow: float | None = None, shrink: float | None = None,
+          h_min: float | None = None) -> SolveResult:
+    """Solve ``K(c) = y_d`` by iteration (17): ``c <- c - h J^#(c) (K(c) - y_d)``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The inverse kinematics problem.
+    target : array_like, shape (r,)
+        The task-space point ``y_d``.
+    c0 : array_like, shape (s,), optional
+        The start, default :meth:`Problem.default_start`.
+    inverse : Inverse or str, optional
+        ``SRI(kappa)`` (default, eq. (13)), ``PseudoInverse(rcond)`` or ``Transpose()``, or
+        the names ``"sri"``, ``"pinv"``, ``"transpose"``.
+    step : StepRule or str, optional
+        ``FixedStep(h)`` (default, the paper's iteration) or ``AdaptiveStep(...)``, or the
+        names ``"fixed"``, ``"adaptive"``.
+    tol : float
+        The motion must reach the target within ``tol`` (Euclidean norm of e).
+    max_iter : int
+        Iteration limit, all grids together.
+    div_bound : float, optional
+        ``||e||`` past which the solve has diverged, default ``1e8 max(1, ||e0||)``.
+    time_limit : float, optional
+        Wall-time limit in seconds, honoured within a few percent.
+    objective : optional
+        An objective among the solutions, e.g. ``MinNorm()`` (see :mod:`endoik.objectives`).
+    verify : bool
+        Verify the motion beyond the RK4 grid (default True); without it, ``converged`` means
+        only that the grid's map is within ``tol``.
+    max_refinements : int
+        How often verification may refine the grid or tighten the tolerance.
+    kappa, h, rcond, h_max, grow, shrink, h_min : float, optional
+        The paper's shorthand: ``kappa=0.5, h=0.1`` is exactly ``inverse=SRI(0.5),
+        step=FixedStep(0.1)``; the adaptive settings go with ``step="adaptive"``. A shorthand
+        that conflicts with an explicit strategy is refused.
+
+    Returns
+    -------
+    SolveResult
+        Its ``status`` says how the solve ended and ``message`` what to change.
+
+    Raises
+    ------
+    InvalidInputError
+        A parameter of the wrong type, shape or range (the exception names it).
+    """
+    problem = _check_problem(problem)
+    st = _settings(inverse, step, kappa=kappa, h=h, rcond=rcond, tol=tol, max_iter=max_iter,
+                   div_bound=div_bound, time_limit=time_limit, verify=verify,
+                   max_refinements=max_refinements, h_max=h_max, grow=grow, shrink=shrink,
+                   h_min=h_min)
+    yd = problem.target(target)
+    c_start = _start(problem, c0)
+    if _constrained(problem, objective):
+        from .constrained import solve_constrained
+
+        return solve_constrained(problem, yd, c_start, settings=st, objective=objective)
+    t0 = time.perf_counter()
+    problem.kernels  # noqa: B018 (load or compile the kernels outside the solve's time)
+    compile_s = time.perf_counter() - t0
+    run = _Run(problem=problem, c=c_start.copy(), target=yd, st=st,
+               errors=np.zeros(st.max_iter + 1), stats=np.array([st.step.h0, 0, 0, 0, 0, 1.0]),
+               e=np.empty(problem.r), h=st.step.h0,
+               div=-1.0 if st.div_bound is None else st.div_bound,
+               t_start=time.perf_counter())
+    run.loop(st.tol)
+    run.verify()
+    return _result(run, c_start, compile_s)
+
+
+def _matrix_rows(name: str, value: Any, cols: int, rows: int | None = None
+                 ) -> NDArray[np.float64]:
+    """A finite (P, cols) float array (one row of length cols is taken as P rows when given)."""
+    arr = v.array(name, value)
+    if arr.ndim == 1 and rows is not None:
+        arr = np.tile(v.vector(name, arr, cols), (rows, 1))
+    want = f"shape ({rows if rows is not None else 'P'}, {cols})" + \
+        (f" or ({cols},)" if rows is not None else " with P >= 1")
+    if arr.ndim != 2 or arr.shape[1] != cols or arr.shape[0] < 1 or \
+            (rows is not None and arr.shape[0] != rows):
+        raise ShapeError(name, f"array of shape {arr.shape}", want)
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(name, "array with NaN or infinity", "finite numbers")
+    return np.ascontiguousarray(arr)
+
+
+def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
+               inverse: Inverse | str | None = None, step: StepRule | str | None = None,
+               tol: float = 1e-6, max_iter: int = 10_000, div_bound: float | None = None,
+               verify: bool = True, max_refinements: int = 4, record: bool = False,
+               kappa: float | None = None, h: float | None = None, rcond: float | None = None,
+               h_max: float | None = None, grow: float | None = None,
+               shrink: float | None = None, h_min: float | None = None) -> BatchResult:
+    """Many independent solves of iteration (17) for one problem, on all cores.
+
+    Row ``i`` equals :func:`solve` of ``(targets[i], c0s[i])`` with the same settings, bit
+    for bit, verification included (rows whose grid proves too coarse are refined exactly as
+    :func:`solve` refines them).
+
+    Parameters
+    ----------
+    problem : Problem
+        The inverse kinematics problem.
+    targets : array_like, shape (P, r)
+        One target per solve.
+    c0s : array_like, shape (P, s) or (s,), optional
+        One start per solve, one start for all, or None (the default start).
+    record : bool
+        Return the error histories as ``error_norms`` (P, max_iter + 1), NaN-padded.
+    **settings
+        As for :func:`solve` (no ``time_limit`` or ``objective``).
+
+    Returns
+    -------
+    BatchResult
+    """
+    problem = _check_problem(problem)
+    st = _settings(inverse, step, kappa=kappa, h=h, rcond=rcond, tol=tol, max_iter=max_iter,
+                   div_bound=div_bound, time_limit=None, verify=verify,
+                   max_refinements=max_refinements, h_max=h_max, grow=grow, shrink=shrink,
+                   h_min=h_min)
+    if not isinstance(record, bool):
+        raise InvalidTypeError("record", record, "True or False")
+    if problem.constraints:
+        raise InvalidInputError("problem", problem, "a problem without constraints (solve "
+                                "constrained problems one by one with endoik.solve)")
+    Y = _matrix_rows("targets", targets, problem.r)
+    P = Y.shape[0]
+    C0 = np.tile(problem.default_start(), (P, 1)) if c0s is None else \
+        _matrix_rows("c0s", c0s, problem.s, P)
+    if record and P * (st.max_iter + 1) > 50_000_000:
+        raise InvalidInputError("record", record, f"False for {P} solves of up to {st.max_iter} "
+                                "iterations (the histories would exceed 400 MB)")
+    t0 = time.perf_counter()
+    problem.kernels  # noqa: B018
+    compile_s = time.perf_counter() - t0
+    C = C0.copy()
+    errors = np.full((P, st.max_iter + 1) if record else (P, 1), np.nan)
+    statuses = np.zeros(P, dtype=np.int64)
+    stats = np.zeros((P, 6))
+    E = np.empty((P, problem.r))
+    div = np.full(P, -1.0 if st.div_bound is None else st.div_bound)
+    opts = _options(st, it0=0, it_end=st.max_iter, h=st.step.h0, div=-1.0, record=record)
+    t0 = time.perf_counter()
+    problem.engine.solve_batch(C, Y, opts, div, errors, statuses, stats, E)
+    finite = np.all(np.isfinite(C), axis=1) & np.all(np.isfinite(E), axis=1)
+    delta = np.zeros(P)
+    if problem.n:
+        Y2 = problem.refined(2 * problem.steps).engine.kinematics_batch(
+            np.where(finite[:, None], C, 0.0))
+        with np.errstate(over="ignore", invalid="ignore"):
+            delta = _RICHARDSON * np.linalg.norm((E + Y) - Y2, axis=1)
+        delta[~finite | ~np.all(np.isfinite(Y2), axis=1)] = math.inf
+    names = [Status.from_code(int(code)) for code in statuses]
+    final = np.array([norm(E[i]) for i in range(P)])
+    messages: list[str] = []
+    for i in range(P):
+        redo = names[i] == Status.CONVERGED and st.verify and problem.n and \
+            not final[i] + delta[i] <= st.tol
+        if redo:  # the grid is too coarse for this row: exactly what solve does
+            res = solve(problem, Y[i], C0[i], inverse=st.inverse, step=st.step, tol=st.tol,
+                        max_iter=st.max_iter, div_bound=st.div_bound, verify=True,
+                        max_refinements=st.max_refinements)
+            names[i], C[i], final[i], delta[i] = res.status, res.c, res.final_error, \
+                res.discretisation_error
+            stats[i, 1], stats[i, 2] = res.iterations, res.evaluations
+            if record:
+                errors[i, :] = np.nan
+                errors[i, : res.iterations + 1] = res.error_norms
+            messages.append(res.message)
+            continue
+        messages.append(_message(names[i], err=final[i], tol=st.tol, it=int(stats[i, 1]),
+                                 div=float(stats[i, 4]), delta=float(delta[i]),
+                                 steps=problem.steps, inverse=st.inverse, y=E[i] + Y[i],
+                                 sigma=float(stats[i, 5])))
+    elapsed = time.perf_counter() - t0
+    return BatchResult(status=np.array([str(s) for s in names]),
+                       iterations=stats[:, 1].astype(np.int64), final_error=final, c=C,
+                       evaluations=stats[:, 2].astype(np.int64),
+                       error_norms=errors if record else None, settings=st, time_s=elapsed,
+                       targets=Y, c0=C0, discretisation_error=delta, messages=tuple(messages),
+                       compile_s=compile_s)
+
+
+@dataclass(frozen=True)
+class Replay:
+    """Iterates of (17) replayed in Python: ``c`` (k+1, s), ``e`` (k+1, r), ``norms`` (k+1,),
+    ``h`` (k,) the step length of each accepted step, and how the replay ended."""
+
+    c: NDArray[np.float64]
+    e: NDArray[np.float64]
+    norms: NDArray[np.float64]
+    h: NDArray[np.float64]
+    status: Status | None
+
+
+def replay(problem: Problem, target: Any, c0: Any = None, *, iterations: int,
+           inverse: Inverse | str | None = None, step: StepRule | str | None = None,
+           tol: float | None = None, kappa: float | None = None, h: float | None = None,
+           **adaptive: float | None) -> Replay:
+    """Iteration (17) step by step, keeping every iterate: the one replay for figures and analysis.
+
+    It uses the compiled kinematics, Jacobian and direction, so its iterates equal those of
+    :func:`solve` with the same settings. It ends after ``iterations`` steps, when ``||e|| <=
+    tol`` (if given), or with a status (non-finite, singular, step underflow).
+    """
+    problem = _check_problem(problem)
+    inv, rule = resolve(inverse, step, kappa=kappa, h=h, **adaptive)
+    n_it = v.integer("iterations", iterations, low=0, high=MAX_ITER)
+    tol_ = None if tol is None else v.real("tol", tol, low=0.0, low_open=True)
+    yd = problem.target(target)
+    c = _start(problem, c0).copy()
+    h_max, grow, shrink, h_min = rule.engine()
+    eng = problem.engine
+    ok, y, J = eng.forward(c, True)
+    cs, es, hs = [c.copy()], [y - yd], []
+    hk = rule.h0
+    status: Status | None = None
+    for _ in range(n_it):
+        e = es[-1]
+        if not ok or not np.all(np.isfinite(e)):
+            status = Status.NON_FINITE
+            break
+        if tol_ is not None and norm(e) <= tol_:
+            status = Status.CONVERGED
+            break
+        d = eng.direction(J, e, inv.code, inv.kappa, inv.rcond)
+        if d is None:
+            status = Status.SINGULAR
+            break
+        while True:
+            ct = c - hk * d
+            okt, yt, Jt = eng.forward(ct, True)
+            if not rule.adaptive or (okt and norm(yt - yd) < norm(e)):
+                break
+            hk *= shrink
+            if hk < h_min:
+                status = Status.STEP_UNDERFLOW
+                break
+        if status is not None:
+            break
+        hs.append(hk)
+        c, ok, y, J = ct, okt, yt, Jt
+        cs.append(c.copy())
+        es.append(y - yd)
+        if rule.adaptive:
+            hk = min(hk * grow, h_max)
+    E = np.array(es)
+    return Replay(c=np.array(cs), e=E, norms=np.array([norm(e) for e in E]), h=np.array(hs),
+                  status=status)
+
+
+def solve_flow(problem: Problem, target: Any, c0: Any = None, *,
+               inverse: SRI | None = None, kappa: float | None = None, gamma: float = 1.0,
+               tol: float = 1e-6, theta_max: float = 200.0, rtol: float = 1e-8,
+               atol: float = 1e-10, method: str = "LSODA", verify: bool = True) -> SolveResult:
+    """Integrate the flow (16) ``dc/dtheta = -gamma J^SRI(c) (K(c) - y_d)`` with SciPy.
+
+    Parameters
+    ----------
+    problem : Problem
+    target : array_like, shape (r,)
+    c0 : array_like, shape (s,), optional
+    inverse : SRI, optional
+        The inverse of the flow; ``kappa=`` is its shorthand (default 0.5).
+    gamma : float
+        The gain gamma > 0 of (16).
+    tol : float
+        Stop when ``||e|| <= tol``; ``converged`` also requires the motion's verification.
+    theta_max : float
+        Flow horizon (status ``horizon`` when reached).
+    rtol, atol, method
+        SciPy ``solve_ivp`` settings.
+    verify : bool
+        Verify the motion beyond the RK4 grid (no refinement: a grid too coarse ends with
+        status ``discretisation``).
+
+    Returns
+    -------
+    SolveResult
+        ``iterations`` counts the integrator's accepted steps, ``evaluations`` its
+        right-hand-side evaluations, ``error_norms`` holds ``||e||`` at the accepted steps.
+    """
+    from scipy.integrate import solve_ivp
+
+    problem = _check_problem(problem)
+    inv, _rule = resolve(inverse, None, kappa=kappa)
+    if not isinstance(inv, SRI):
+        raise InvalidInputError("inverse", inverse, "SRI(kappa): the flow (16) uses the "
+                                "singularity-robust inverse")
+    gamma = v.real("gamma", gamma, low=0.0, low_open=True)
+    tol = v.real("tol", tol, low=0.0, low_open=True)
+    theta_max = v.real("theta_max", theta_max, low=0.0, low_open=True)
+    rtol = v.real("rtol", rtol, low=1e-13, high=1.0)
+    atol = v.real("atol", atol, low=0.0, low_open=True)
+    if not isinstance(method, str) or method not in FLOW_METHODS:
+        raise ChoiceError("method", method, FLOW_METHODS)
+    if not isinstance(verify, bool):
+        raise InvalidTypeError("verify", verify, "True or False")
+    st = FlowSettings(inverse=inv, gamma=gamma, tol=tol, theta_max=theta_max, rtol=rtol,
+                      atol=atol, method=method, verify=verify)
+    yd = problem.target(target)
+    c_start = _start(problem, c0)
+    t0 = time.perf_counter()
+    problem.kernels  # noqa: B018
+    compile_s = time.perf_counter() - t0
+    eng = problem.engine
+    evals = [0]
+    last: dict[str, Any] = {"c": c_start.copy(), "theta": 0.0}
+
+    class _NonFiniteFlowError(Exception):
+        """The model produced NaN or infinity: the flow cannot go on."""
+
+    def rhs(_theta: float, c: NDArray[np.float64]) -> NDArray[np.float64]:
+        evals[0] += 1
+        if not np.all(np.isfinite(c)):
+            raise _NonFiniteFlowError
+        ok, y, J = eng.forward(c, True)
+        d = eng.direction(J, y - yd, inv.code, inv.kappa, 0.0) if ok else None
+        if d is None:
+            raise _NonFiniteFlowError
+        return -gamma * d
+
+    def reached(theta: float, c: NDArray[np.float64]) -> float:
+        if not np.all(np.isfinite(c)):
+            raise _NonFiniteFlowError
+        ok, y, _J = eng.forward(c, False)
+        err_c = norm(y - yd)
+        if not ok or not math.isfinite(err_c):
+            raise _NonFiniteFlowError
+        if theta >= last["theta"]:
+            last["c"], last["theta"] = c.copy(), float(theta)
+        # fire at half the tolerance so that the root finder's overshoot stays below tol
+        return err_c - 0.5 * tol
+
+    reached.terminal = True  # type: ignore[attr-defined]
+    t_run = time.perf_counter()
+    try:
+        sol = solve_ivp(rhs, (0.0, theta_max), c_start, method=method, rtol=rtol, atol=atol,
+                        events=reached)
+    except _NonFiniteFlowError:
+        sol = None
+    if sol is None or not np.all(np.isfinite(sol.y)):
+        status = Status.NON_FINITE
+        c = np.asarray(last["c"])
+        theta_final = float(last["theta"])
+        norms = np.array([norm(problem.kinematics(c) - yd), math.nan])
+        steps_taken = 0
+    else:
+        c = sol.y[:, -1].copy()
+        theta_final = float(sol.t[-1])
+        norms = np.array([norm(eng.forward(sol.y[:, i].copy(), False)[1] - yd)
+                          for i in range(sol.y.shape[1])])
+        steps_taken = sol.y.shape[1] - 1
+        status = Status.CONVERGED if norms[-1] <= tol else Status.HORIZON
+        if not np.isfinite(norms[-1]):
+            status = Status.NON_FINITE
+    _ok, y, _J = eng.forward(c, False)
+    e = y - yd
+    err = norm(e)
+    delta = discretisation_error(problem, c, y)
+    if status == Status.CONVERGED and verify and not err + delta <= tol:
+        status = Status.DISCRETISATION
+    msg = _message(status, err=err, tol=tol, it=steps_taken, delta=delta, steps=problem.steps,
+                   inverse=inv, y=y, theta=theta_final, flow=True)
+    return SolveResult(status=status, c=c, iterations=steps_taken, error_norms=norms, error=e,
+                       target=yd, c0=c_start, settings=st,
+                       time_s=time.perf_counter() - t_run, evaluations=evals[0], message=msg,
+                       problem=problem, discretisation_error=delta, compile_s=compile_s,
+                       details={"theta_final": theta_final})

@@ -1,0 +1,79 @@
+"""How a solve ended: one :class:`Status` enumeration, shared with the compiled engine."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+__all__ = ["Status"]
+
+
+class Status(StrEnum):
+    """How a solve of iteration (17) or the flow (16) ended.
+
+    A member is its own string (``Status.CONVERGED == "converged"``); :attr:`code` is the
+    integer the compiled engine returns for it and :attr:`fix` says what to change.
+    ``CONVERGED`` is a promise about the motion: the motion the result describes, not only its
+    RK4 grid, reaches the target within ``tol`` and every constraint holds along it.
+    """
+
+    CONVERGED = "converged"
+    MAX_ITER = "max_iter"
+    DIVERGED = "diverged"
+    NON_FINITE = "non_finite"
+    SINGULAR = "singular"
+    STEP_UNDERFLOW = "step_underflow"
+    STALLED = "stalled"
+    TIME_LIMIT = "time_limit"
+    HORIZON = "horizon"
+    DISCRETISATION = "discretisation"
+    INFEASIBLE = "infeasible"
+
+    @property
+    def code(self) -> int:
+        """The engine's integer code (0 means "still running" and is never returned)."""
+        return _CODES[self]
+
+    @property
+    def fix(self) -> str:
+        """What to change when a solve ends with this status."""
+        return _FIXES[self]
+
+    @classmethod
+    def from_code(cls, code: int) -> Status:
+        """The member for an engine code."""
+        return _BY_CODE[int(code)]
+
+
+#: Engine code of a loop that has not ended yet (the iteration chunk ran out).
+RUNNING = 0
+
+_CODES: dict[Status, int] = {s: i + 1 for i, s in enumerate(Status)}
+_BY_CODE: dict[int, Status] = {i: s for s, i in _CODES.items()}
+_FIXES: dict[Status, str] = {
+    Status.CONVERGED: "",
+    Status.MAX_ITER: "raise `max_iter` or `h`, or use step=AdaptiveStep()",
+    Status.DIVERGED: "lower `h` or raise `kappa`",
+    Status.NON_FINITE: "check the model's domain (division by zero, a pole such as tan at "
+                       "pi/2, sqrt of a negative, overflow) or start elsewhere",
+    Status.SINGULAR: "use inverse=SRI(kappa) with kappa > 0, or start away from the singular "
+                     "configuration",
+    Status.STEP_UNDERFLOW: "start elsewhere, raise `kappa`, or use a fixed step",
+    Status.STALLED: "the target may be out of reach from this start: start elsewhere or "
+                    "move the target",
+    Status.TIME_LIMIT: "raise `time_limit`",
+    Status.HORIZON: "raise `theta_max`",
+    Status.DISCRETISATION: "raise `steps` (a finer RK4 grid) or `tol`; if the estimate does "
+                           "not shrink with the grid, the motion may not exist (a pole of the "
+                           "vector field inside the horizon)",
+    Status.INFEASIBLE: "relax the binding constraints or move the target",
+}
+
+
+def engine_constants() -> str:
+    """Python source binding ``STATUS_<NAME>`` to each code, for the compiled engine."""
+    from .strategies import INVERSES
+
+    lines = [f"STATUS_RUNNING = {RUNNING}"]
+    lines += [f"STATUS_{s.name} = {s.code}" for s in Status]
+    lines += [f"INV_{name.upper()} = {cls.code}" for name, cls in INVERSES.items()]
+    return "\n".join(lines) + "\n"
