@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -35,45 +35,45 @@ from numpy.typing import NDArray
 
 from . import _validate as v
 from .constraints import BoundConstraints, Constraint, Rows, bind, resolve
-from .errors import ChoiceError, InvalidInputError, InvalidTypeError
+from .errors import InvalidTypeError
 from .objectives import BoundMinNorm, MinNorm
-from .solve import SolveResult
+from .result import Settings, SolveResult
+from .status import Status
 
-__all__ = ["ConstrainedResult", "solve_constrained"]
+__all__ = ["ACTIVE_TOL", "ConstrainedResult", "solve_constrained"]
 
 Array = NDArray[np.float64]
-INVERSE_NAMES = ("sri", "pinv", "transpose")
 #: A constraint component counts as active (binding) within this distance of its bound.
 ACTIVE_TOL = 1e-4
 
 
-def _status(name: str) -> Any:
-    """The status ``name`` as ``endoik.Status`` where it exists, else the string."""
-    try:
-        from .status import Status  # type: ignore[import-not-found]
-    except ImportError:
-        return name
-    return Status(name)
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class ConstrainedResult(SolveResult):
-    """A :class:`~endoik.SolveResult` with the constraints' account: ``binding`` (labels of
-    the constraints active at the returned ``c``, or those that stopped the solve) and
-    ``report``, one entry per constraint component: its label, the largest value of ``g``
-    along the motion (``<= 0`` holds; for controls a bound valid between samples), where it
-    occurs, and whether the component is active."""
+    """A :class:`~endoik.SolveResult` with the constraints' account.
+
+    Attributes
+    ----------
+    binding : tuple of str
+        Labels of the constraint components active at the returned ``c`` (within
+        :data:`ACTIVE_TOL`), or of those that stopped the solve (status ``infeasible``), with
+        the times where they bind.
+    report : tuple of dict
+        One entry per constraint component: ``label``, ``constraint`` (index in the list),
+        ``max`` (the largest value of ``g`` along the motion; ``<= 0`` holds; for controls a
+        bound valid between samples), ``at`` (its time) and ``active``.
+    objective_value : float or None
+        ``||c - c_ref||_W^2`` at ``c`` for a :class:`~endoik.objectives.MinNorm` objective.
+    """
 
     binding: tuple[str, ...] = ()
-    report: tuple[dict[str, Any], ...] = ()
+    report: tuple[dict[str, Any], ...] = field(default=(), compare=False)
     objective_value: float | None = None
 
 
-# --------------------------------------------------------------------------------------------
-# strategies (strings, or the strategy objects of endoik.strategies)
-# --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class _Settings:
+class _Opts:
+    """The numbers the constrained iteration runs on (from :class:`~endoik.Settings`)."""
+
     inverse: str
     kappa: float
     rcond: float
@@ -91,66 +91,18 @@ class _Settings:
     stall_rtol: float
     time_limit: float | None
 
-    def as_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
 
-
-def _inverse(inverse: Any, kappa: float | None) -> tuple[str, float, float]:
-    """``(name, kappa, rcond)`` from a name or a strategy object (SRI, PseudoInverse,
-    Transpose)."""
-    rcond = 1e-12
-    if isinstance(inverse, str):
-        if inverse not in INVERSE_NAMES:
-            raise ChoiceError("inverse", inverse, INVERSE_NAMES)
-        name = inverse
-    else:
-        cls = type(inverse).__name__
-        table = {"SRI": "sri", "PseudoInverse": "pinv", "Transpose": "transpose"}
-        if cls not in table:
-            raise InvalidTypeError("inverse", inverse, "'sri', 'pinv', 'transpose' or an "
-                                   "endoik inverse (SRI, PseudoInverse, Transpose)")
-        name = table[cls]
-        if name == "sri":
-            if kappa is not None:
-                raise InvalidInputError("kappa", kappa, "None when inverse=SRI(kappa) is given")
-            kappa = float(inverse.kappa)
-        if name == "pinv":
-            rcond = float(getattr(inverse, "rcond", rcond))
-    if name == "sri":
-        kappa = 0.5 if kappa is None else v.real("kappa", kappa, low=0.0, low_open=True)
-    elif kappa not in (None, 0, 0.0):
-        raise InvalidInputError("kappa", kappa, f"None with inverse={name!r}")
-    else:
-        kappa = 0.0
-    return name, float(kappa), rcond
-
-
-def _step(step: Any, h: float | None) -> tuple[bool, float, float, float, float, float]:
-    """``(adaptive, h, h_max, grow, shrink, h_min)`` from a name or a step object."""
-    if isinstance(step, str):
-        if step not in ("fixed", "adaptive"):
-            raise ChoiceError("step", step, ("fixed", "adaptive"))
-        adaptive = step == "adaptive"
-        h_val = 0.1 if h is None else h
-        out = (adaptive, h_val, 1.0, 2.0, 0.5, 1e-8)
-    else:
-        cls = type(step).__name__
-        if cls == "FixedStep":
-            out = (False, float(step.h), 1.0, 2.0, 0.5, 1e-8)
-        elif cls == "AdaptiveStep":
-            out = (True, float(step.h0), float(step.h_max), float(step.grow),
-                   float(step.shrink), float(step.h_min))
-        else:
-            raise InvalidTypeError("step", step, "'fixed', 'adaptive' or an endoik step "
-                                   "(FixedStep, AdaptiveStep)")
-        if h is not None:
-            raise InvalidInputError("h", h, "None when a step object is given")
-    adaptive, hv, h_max, grow, shrink, h_min = out
-    hv = v.real("h", hv, low=0.0, low_open=True)
-    return adaptive, hv, v.real("h_max", h_max, low=0.0, low_open=True), \
-        v.real("grow", grow, low=1.0), \
-        v.real("shrink", shrink, low=0.0, high=1.0, low_open=True, high_open=True), \
-        v.real("h_min", h_min, low=0.0, low_open=True)
+def _opts(st: Settings, *, ctol: float, factor: int, window: int,
+          stall_rtol: float) -> _Opts:
+    h_max, grow, shrink, h_min = st.step.engine()
+    return _Opts(inverse=st.inverse.name, kappa=float(st.inverse.kappa),
+                 rcond=float(st.inverse.rcond), adaptive=bool(st.step.adaptive),
+                 h=float(st.step.h0), h_max=h_max, grow=grow, shrink=shrink, h_min=h_min,
+                 tol=st.tol, ctol=v.real("ctol", ctol, low=0.0),
+                 max_iter=st.max_iter, factor=v.integer("factor", factor, low=1, high=1000),
+                 window=v.integer("window", window, low=2, high=1_000_000),
+                 stall_rtol=v.real("stall_rtol", stall_rtol, low=0.0),
+                 time_limit=st.time_limit)
 
 
 # --------------------------------------------------------------------------------------------
@@ -185,7 +137,7 @@ def _qp(H: Array, f: Array, G: Array | None, hb: Array | None, A: Array | None =
 class _Stepper:
     """Builds and solves the step's QP for one problem, inverse and objective."""
 
-    def __init__(self, problem: Any, st: _Settings, obj: BoundMinNorm | None) -> None:
+    def __init__(self, problem: Any, st: _Opts, obj: BoundMinNorm | None) -> None:
         self.M = np.asarray(problem.M, dtype=np.float64)
         self.Minv = np.asarray(problem.Minv, dtype=np.float64)
         self.st = st
@@ -370,29 +322,6 @@ def _pred(J: Array, e: Array, dc: Array, h: float, err: float) -> float:
 # --------------------------------------------------------------------------------------------
 # the solve
 # --------------------------------------------------------------------------------------------
-_MESSAGES = {
-    "converged": "converged: ||e|| = {err:.3g} <= tol = {tol:g} after {it} iterations; every "
-                 "constraint holds along the motion (checked on a grid {factor}x finer than "
-                 "the RK4 grid){extra}",
-    "infeasible": "infeasible: the constraints cannot all hold{why}; binding: {names}; relax "
-                  "them, move the target or start elsewhere",
-    "max_iter": "iteration limit reached ({it} iterations, ||e|| = {err:.3g}){extra}; raise "
-                "`max_iter` or `h`",
-    "stalled": "stalled: ||e|| = {err:.3g} stopped decreasing at iteration {it} although the "
-               "constraints do not block the step (steps too long for the model's curvature, a "
-               "local minimum of the error or a singular configuration){extra}; lower `h`, use "
-               "step='adaptive' or start elsewhere",
-    "non_finite": "non-finite: the model produced NaN or infinity at iteration {it}; check the "
-                  "model's domain",
-    "step_underflow": "no step size reduced ||e|| = {err:.3g} at iteration {it} (step fell "
-                      "below h_min)",
-    "time_limit": "wall-time limit reached after {it} iterations (||e|| = {err:.3g}); raise "
-                  "`time_limit`",
-    "discretisation": "the RK4 grid is too coarse: on a grid {factor}x finer the motion ends "
-                      "{fine:.3g} from the target (tol = {tol:g}); raise `steps`",
-}
-
-
 def _summary(bc: BoundConstraints, comps: Sequence[int], rows: Rows | None,
              active_rows: Array | None = None) -> list[str]:
     """Labels of ``comps`` with the time span of their active rows."""
@@ -412,204 +341,299 @@ def _summary(bc: BoundConstraints, comps: Sequence[int], rows: Rows | None,
 
 def solve_constrained(problem: Any, target: Any, c0: Any = None, *,
                       constraints: Sequence[Constraint] | None = None,
-                      objective: MinNorm | None = None, inverse: Any = "sri",
-                      step: Any = "fixed", tol: float = 1e-6, max_iter: int = 10_000,
-                      kappa: float | None = None, h: float | None = None, ctol: float = 1e-9,
-                      factor: int = 10, window: int = 30, stall_rtol: float = 1e-5,
-                      time_limit: float | None = None) -> ConstrainedResult:
+                      objective: MinNorm | None = None, settings: Settings | None = None,
+                      inverse: Any = None, step: Any = None, tol: float = 1e-6,
+                      max_iter: int = 10_000, time_limit: float | None = None,
+                      verify: bool = True, max_refinements: int = 4,
+                      kappa: float | None = None, h: float | None = None,
+                      rcond: float | None = None, ctol: float = 1e-9, factor: int = 10,
+                      window: int = 30, stall_rtol: float = 1e-5,
+                      **adaptive: Any) -> ConstrainedResult:
     """Iteration (17) with each step the minimiser of (12) under the linearised constraints.
 
     Parameters
     ----------
     problem, target, c0
         As for :func:`endoik.solve` (``c0`` None: ``problem.default_start()``).
-    constraints
-        A list of :class:`~endoik.constraints.JointLimits`, ``ControlBounds``,
-        ``StateBounds``, ``Obstacle``; None takes ``problem.constraints`` where the problem
-        carries them.
-    objective
-        None (any solution: the constrained SRI iteration) or
-        :class:`~endoik.objectives.MinNorm` (the solution nearest to ``c_ref``).
-    inverse, step, kappa, h
-        ``"sri"`` (``kappa``, default 0.5), ``"pinv"`` or ``"transpose"``, or the strategy
-        objects ``SRI``, ``PseudoInverse``, ``Transpose``; ``"fixed"`` (``h``, default 0.1) or
-        ``"adaptive"``, or ``FixedStep``, ``AdaptiveStep``.
-    tol, max_iter, time_limit
-        ``||K(c) - y_d|| <= tol`` ends the solve (with the objective's optimality too).
-    ctol
+    constraints : sequence, optional
+        :class:`~endoik.JointLimits`, :class:`~endoik.ControlBounds`,
+        :class:`~endoik.StateBounds`, :class:`~endoik.Obstacle`; None takes
+        ``problem.constraints``.
+    objective : MinNorm, optional
+        None (any solution: the constrained SRI iteration) or :class:`~endoik.MinNorm` (the
+        solution nearest to ``c_ref``, see :mod:`endoik.objectives`).
+    settings : Settings, optional
+        The validated settings of :func:`endoik.solve` (which passes them); otherwise they are
+        built from ``inverse``, ``step``, ``tol``, ``max_iter``, ``time_limit``, ``verify``,
+        ``max_refinements`` and the paper's shorthand ``kappa``, ``h``, ``rcond`` and the
+        adaptive step's settings, exactly as :func:`endoik.solve` builds them.
+    ctol : float
         Largest accepted value of any constraint ``g <= 0`` along the motion.
-    factor
-        The motion is checked on a grid ``factor`` (>= 10 recommended) times finer than
-        the RK4 grid.
-    window, stall_rtol
-        ``infeasible`` (or ``stalled`` with no constraint binding) when ``||e||`` fell by less
-        than ``stall_rtol ||e||`` over the last ``window`` iterations.
+    factor : int
+        The motion is checked on a grid ``factor`` (10 by default) times finer than the RK4
+        grid.
+    window, stall_rtol : int, float
+        ``infeasible`` when ``||e||`` fell by less than ``stall_rtol ||e||`` over the last
+        ``window`` iterations while the constraints block the step (``stalled`` when they do
+        not).
 
     Returns
     -------
     ConstrainedResult
-        ``status`` ``converged`` only when the target is reached within ``tol`` and every
+        ``status`` is ``converged`` only when the motion reaches the target within ``tol``
+        (``final_error + discretisation_error <= tol``, as for :func:`endoik.solve`) and every
         constraint holds along the motion; ``infeasible`` names the binding constraints in
         ``binding`` and ``message``.
     """
     from .problem import Problem
+    from .solver import _settings
 
     if not isinstance(problem, Problem):
         raise InvalidTypeError("problem", problem, "an endoik.Problem")
-    inv, kap, rcond = _inverse(inverse, kappa)
-    adaptive, h0, h_max, grow, shrink, h_min = _step(step, h)
-    st = _Settings(
-        inverse=inv, kappa=kap, rcond=rcond, adaptive=adaptive, h=h0, h_max=h_max, grow=grow,
-        shrink=shrink, h_min=h_min, tol=v.real("tol", tol, low=0.0, low_open=True),
-        ctol=v.real("ctol", ctol, low=0.0), max_iter=v.integer("max_iter", max_iter, low=0,
-                                                              high=10_000_000),
-        factor=v.integer("factor", factor, low=1, high=1000),
-        window=v.integer("window", window, low=2, high=1_000_000),
-        stall_rtol=v.real("stall_rtol", stall_rtol, low=0.0),
-        time_limit=None if time_limit is None else v.real("time_limit", time_limit, low=0.0,
-                                                          low_open=True))
+    if settings is None:
+        settings = _settings(inverse, step, kappa=kappa, h=h, rcond=rcond, tol=tol,
+                             max_iter=max_iter, div_bound=None, time_limit=time_limit,
+                             verify=verify, max_refinements=max_refinements, **adaptive)
+    elif not isinstance(settings, Settings):
+        raise InvalidTypeError("settings", settings, "an endoik.Settings")
+    st = _opts(settings, ctol=ctol, factor=factor, window=window, stall_rtol=stall_rtol)
     if objective is not None and not isinstance(objective, MinNorm):
         raise InvalidTypeError("objective", objective, "None or endoik.MinNorm(...)")
     if constraints is None:
-        constraints = tuple(getattr(problem, "constraints", ()) or ())
-    bc = bind(problem, resolve(list(constraints) if not isinstance(constraints, Constraint)
-                               else [constraints], problem.model), factor=st.factor)
+        constraints = tuple(problem.constraints)
+    if isinstance(constraints, Constraint):
+        constraints = [constraints]
+    cons = resolve(list(constraints), problem.model)
     obj = objective.bind(problem) if objective is not None else None
-    opt_tol = st.tol if obj is None or obj.spec.tol is None else obj.spec.tol
-    target_fn = getattr(problem, "target", None)
-    yd = target_fn(target) if callable(target_fn) else problem.task(target)
+    yd = problem.target(target)
     c_start = problem.default_start() if c0 is None else problem.config(c0, "c0")
-    stepper = _Stepper(problem, st, obj)
-
     t0 = time.perf_counter()
-    c = c_start.copy()
-    hk = st.h
-    hist: list[float] = []
-    evals = 0
-    status = ""
-    binding: list[str] = []
-    why = ""
-    rows: Rows | None = None
-    last: _Step | None = None
-    slack_run = 0
-    blocked: list[bool] = []
-    it = 0
-    y, J = problem.kinematics_and_jacobian(c)
-    evals += 1
-    while True:
-        e = y - yd
-        err = _norm(e)
-        hist.append(err)
-        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(J)) and math.isfinite(err)):
-            status = "non_finite"
-            break
-        rows = bc.rows(c, 0.0) if len(bc) else None
-        if rows is not None and not np.all(np.isfinite(rows.g)):
-            status = "non_finite"
-            break
-        fixed = _fixed_violations(rows, st.ctol)
-        if fixed.size:
-            status = "infeasible"
-            why = " (no choice of c changes them: the start posture q0 violates them)"
-            binding = _summary(bc, rows.comp[fixed], rows, fixed)  # type: ignore[union-attr]
-            break
-        rows_for = _RowsAt(bc, c) if len(bc) else None
-        last = stepper.step(c, J, e, hk, rows_for)
-        if rows_for is not None:
-            rows = rows_for.last
-        opt = float(np.sqrt(max(last.dc @ (obj.W @ last.dc), 0.0))) / stepper.rate(hk) \
-            if obj is not None else 0.0
-        if obj is not None and last.mode != "task-equality":
-            opt = math.inf
-        near = rows is None or float(np.max(rows.g, initial=-math.inf)) <= st.ctol
-        if err <= st.tol and opt <= opt_tol and near and last.slack <= st.ctol:
-            vals, _ = bc.check(c)
-            if np.all(vals <= st.ctol):
-                status = "converged"
-                break
-        if it >= st.max_iter:
-            status = "max_iter"
-            break
-        if st.time_limit is not None and time.perf_counter() - t0 > st.time_limit:
-            status = "time_limit"
-            break
-        slack_run = slack_run + 1 if last.slack > st.ctol else 0
-        if slack_run >= st.window:
-            status = "infeasible"
-            why = (f" (the linearised constraints needed a relaxation of {last.slack:.3g} for "
-                   f"{slack_run} iterations)")
-            break
-        blocked.append(last.slack > st.ctol or last.pred <= 0.01 * max(last.pred_free, 0.0))
-        stuck = len(hist) > st.window and err > st.tol and \
-            hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300)
-        if stuck:
-            if all(blocked[-5:]) and (last.active.size or last.slack > st.ctol):
-                status = "infeasible"
-                why = (f" with the target reached: ||e|| = {err:.3g} stopped decreasing above "
-                       f"tol = {st.tol:g} while the constraints block every step that would "
-                       "lower it (a minimum of ||e|| within the constraints, from this start)")
-            else:
-                status = "stalled"
-            break
-        # take the step (the adaptive step halves h until ||e|| falls)
-        while True:
-            ct = c + last.dc
-            yt, Jt = problem.kinematics_and_jacobian(ct)
-            evals += 1
-            errt = _norm(yt - yd)
-            step_blocked = last.slack > st.ctol or last.pred <= 0.01 * max(last.pred_free, 0.0)
-            if not st.adaptive or (math.isfinite(errt) and (
-                    errt < err or step_blocked or (obj is not None and errt <= 2.0 * st.tol))):
-                break
-            hk *= st.shrink
-            if hk < st.h_min:
-                status = "step_underflow"
-                break
-            last = stepper.step(c, J, e, hk, rows_for)
-            if rows_for is not None:
-                rows = rows_for.last
-        if status:
-            break
-        c, y, J = ct, yt, Jt
-        it += 1
-        if st.adaptive:
-            hk = min(hk * st.grow, st.h_max)
+    problem.kernels  # noqa: B018 (load or compile the kernels outside the solve's time)
+    compile_s = time.perf_counter() - t0
 
-    elapsed = time.perf_counter() - t0
-    e = y - yd
-    err = _norm(e)
-    vals, ats = bc.check(c) if len(bc) and np.all(np.isfinite(c)) else (np.zeros(0),
-                                                                         np.zeros(0))
-    active_comps = [] if last is None or rows is None else list(rows.comp[last.active])
-    near = [k for k in range(len(vals)) if vals[k] > -ACTIVE_TOL]
-    if status == "converged":
-        binding = _summary(bc, sorted(set(active_comps) | set(near)), rows,
-                           last.active if last else None)
-        fine_err = _fine_error(bc, problem, c, yd)
-        if fine_err is not None and fine_err > st.tol:
-            status = "discretisation"
-    elif status == "infeasible" and not binding:
-        comps = active_comps or near
-        binding = _summary(bc, comps, rows, last.active if last else None)
-    report = tuple({"label": bc.labels[k], "constraint": bc.owner[k], "max": float(vals[k]),
-                    "at": None if not math.isfinite(ats[k]) else float(ats[k]),
-                    "active": bool(vals[k] > -ACTIVE_TOL)} for k in range(len(vals)))
-    violated = [bc.labels[k] for k in range(len(vals)) if vals[k] > st.ctol]
+    t_start = time.perf_counter()
+    run = _Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
+    run.iterate(st.max_iter)
+    # verification: the motion beyond the RK4 grid (the discretisation estimate of solve);
+    # a grid too coarse for tol is refined and the iteration goes on from the current c
+    from .solver import _finer, discretisation_error
+
+    refinements = 0
+    delta = 0.0
+    while True:
+        pr = run.problem
+        delta = discretisation_error(pr, run.c, run.y) if settings.verify else 0.0
+        if run.status != Status.CONVERGED or run.err + delta <= st.tol:
+            break
+        finer = _finer(pr, delta, st.tol, problem.steps) if pr.n else None
+        if refinements >= settings.max_refinements or finer is None:
+            run.status = Status.DISCRETISATION
+            break
+        refinements += 1
+        fine = problem.refined(finer)
+        run.rebase(fine, bind(fine, cons, factor=st.factor))
+        run.iterate(st.max_iter)
+    return run.result(settings, c_start, time.perf_counter() - t_start, compile_s, delta,
+                      refinements, objective)
+
+
+class _Iteration:
+    """The state of one constrained solve on one grid (rebased onto a finer one)."""
+
+    def __init__(self, problem: Any, bc: BoundConstraints, obj: BoundMinNorm | None,
+                 st: _Opts, yd: Array, c: Array) -> None:
+        self.st, self.obj, self.yd = st, obj, yd
+        self.c = c.copy()
+        self.hk = st.h
+        self.hist: list[float] = []
+        self.evals = 0
+        self.it = 0
+        self.status: Status | None = None
+        self.binding: list[str] = []
+        self.why = ""
+        self.rows: Rows | None = None
+        self.last: _Step | None = None
+        self.t0 = time.perf_counter()
+        self.rebase(problem, bc)
+
+    def rebase(self, problem: Any, bc: BoundConstraints) -> None:
+        """Go on from the current ``c`` on ``problem`` (a finer grid of the same problem)."""
+        self.problem, self.bc = problem, bc
+        self.stepper = _Stepper(problem, self.st, self.obj)
+        self.y, self.J = problem.kinematics_and_jacobian(self.c)
+        self.evals += 1
+        self.status = None
+        self.slack_run = 0
+        self.blocked: list[bool] = []
+        self.start = len(self.hist)
+
+    @property
+    def err(self) -> float:
+        return _norm(self.y - self.yd)
+
+    def iterate(self, max_iter: int) -> None:
+        st, obj, bc, pr = self.st, self.obj, self.bc, self.problem
+        opt_tol = st.tol if obj is None or obj.spec.tol is None else obj.spec.tol
+        while True:
+            e = self.y - self.yd
+            err = _norm(e)
+            self.hist.append(err)
+            if not (np.all(np.isfinite(self.y)) and np.all(np.isfinite(self.J))
+                    and math.isfinite(err)):
+                self.status = Status.NON_FINITE
+                return
+            rows = bc.rows(self.c, 0.0) if len(bc) else None
+            self.rows = rows
+            if rows is not None and not np.all(np.isfinite(rows.g)):
+                self.status = Status.NON_FINITE
+                return
+            fixed = _fixed_violations(rows, st.ctol)
+            if fixed.size:
+                assert rows is not None
+                self.status = Status.INFEASIBLE
+                self.why = " (no choice of c changes them: the start posture q0 violates them)"
+                self.binding = _summary(bc, rows.comp[fixed], rows, fixed)
+                return
+            rows_for = _RowsAt(bc, self.c) if len(bc) else None
+            last = self.stepper.step(self.c, self.J, e, self.hk, rows_for)
+            if rows_for is not None:
+                self.rows = rows_for.last
+            self.last = last
+            opt = 0.0
+            if obj is not None:
+                opt = math.inf if last.mode != "task-equality" else float(
+                    np.sqrt(max(last.dc @ (obj.W @ last.dc), 0.0))) / self.stepper.rate(self.hk)
+            feasible = rows is None or float(np.max(rows.g, initial=-math.inf)) <= st.ctol
+            if err <= st.tol and opt <= opt_tol and feasible and last.slack <= st.ctol:
+                vals, _ = bc.check(self.c)
+                if np.all(vals <= st.ctol):
+                    self.status = Status.CONVERGED
+                    return
+            if self.it >= max_iter:
+                self.status = Status.MAX_ITER
+                return
+            if st.time_limit is not None and time.perf_counter() - self.t0 > st.time_limit:
+                self.status = Status.TIME_LIMIT
+                return
+            self.slack_run = self.slack_run + 1 if last.slack > st.ctol else 0
+            if self.slack_run >= st.window:
+                self.status = Status.INFEASIBLE
+                self.why = (f" (the linearised constraints needed a relaxation of "
+                            f"{last.slack:.3g} for {self.slack_run} iterations)")
+                return
+            self.blocked.append(last.slack > st.ctol or
+                                last.pred <= 0.01 * max(last.pred_free, 0.0))
+            hist = self.hist[self.start:]
+            if len(hist) > st.window and err > st.tol and \
+                    hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300):
+                if all(self.blocked[-5:]) and (last.active.size or last.slack > st.ctol):
+                    self.status = Status.INFEASIBLE
+                    self.why = (f" with the target reached: ||e|| = {err:.3g} stopped "
+                                f"decreasing above tol = {st.tol:g} while the constraints "
+                                "block every step that would lower it (a minimum of ||e|| "
+                                "within the constraints, from this start)")
+                else:
+                    self.status = Status.STALLED
+                return
+            # take the step (the adaptive step halves h until ||e|| falls)
+            while True:
+                ct = self.c + last.dc
+                yt, Jt = pr.kinematics_and_jacobian(ct)
+                self.evals += 1
+                errt = _norm(yt - self.yd)
+                blocked = last.slack > st.ctol or last.pred <= 0.01 * max(last.pred_free, 0.0)
+                if not st.adaptive or (math.isfinite(errt) and (
+                        errt < err or blocked or (obj is not None and errt <= 2.0 * st.tol))):
+                    break
+                self.hk *= st.shrink
+                if self.hk < st.h_min:
+                    if all(self.blocked[-5:]) and last.active.size:
+                        self.status = Status.INFEASIBLE
+                        self.why = (f" with the target reached: no step lowers ||e|| = "
+                                    f"{err:.3g} within the constraints")
+                    else:
+                        self.status = Status.STEP_UNDERFLOW
+                    return
+                last = self.stepper.step(self.c, self.J, e, self.hk, rows_for)
+                self.last = last
+                if rows_for is not None:
+                    self.rows = rows_for.last
+            self.c, self.y, self.J = ct, yt, Jt
+            self.it += 1
+            if st.adaptive:
+                self.hk = min(self.hk * st.grow, st.h_max)
+
+    def result(self, settings: Settings, c_start: Array, elapsed: float, compile_s: float,
+               delta: float, refinements: int, objective: MinNorm | None) -> ConstrainedResult:
+        st, bc, c = self.st, self.bc, self.c
+        assert self.status is not None
+        status = self.status
+        e = self.y - self.yd
+        err = _norm(e)
+        finite = bool(np.all(np.isfinite(c)))
+        vals, ats = bc.check(c) if len(bc) and finite else (np.zeros(0), np.zeros(0))
+        rows, last = self.rows, self.last
+        active_comps = [] if last is None or rows is None else list(rows.comp[last.active])
+        near = [k for k in range(len(vals)) if vals[k] > -ACTIVE_TOL]
+        binding = self.binding
+        active_rows = last.active if last is not None else None
+        if status == Status.CONVERGED:
+            binding = _summary(bc, sorted(set(active_comps) | set(near)), rows, active_rows)
+        elif status == Status.INFEASIBLE and not binding:
+            binding = _summary(bc, active_comps or near, rows, active_rows)
+        report = tuple({"label": bc.labels[k], "constraint": bc.owner[k],
+                        "max": float(vals[k]),
+                        "at": None if not math.isfinite(ats[k]) else float(ats[k]),
+                        "active": bool(vals[k] > -ACTIVE_TOL)} for k in range(len(vals)))
+        violated = [bc.labels[k] for k in range(len(vals)) if vals[k] > st.ctol]
+        msg = _message(status, err=err, tol=st.tol, it=self.it, factor=st.factor,
+                       binding=binding, violated=violated, why=self.why, delta=delta,
+                       steps=self.problem.steps)
+        details = {"h_final": self.hk, "ctol": st.ctol, "factor": st.factor,
+                   "constraints": bc.describe(), "binding": list(binding),
+                   "objective": None if objective is None else objective.describe(),
+                   "window": st.window, "stall_rtol": st.stall_rtol}
+        return ConstrainedResult(
+            status=status, c=c, iterations=self.it, error_norms=np.array(self.hist), error=e,
+            target=self.yd, c0=c_start, settings=settings, time_s=elapsed,
+            evaluations=self.evals, message=msg, problem=self.problem,
+            discretisation_error=float(delta), refinements=refinements, compile_s=compile_s,
+            details=details, binding=tuple(binding), report=report,
+            objective_value=None if self.obj is None or not finite else self.obj.value(c))
+
+
+def _message(status: Status, *, err: float, tol: float, it: int, factor: int,
+             binding: Sequence[str], violated: Sequence[str], why: str, delta: float,
+             steps: int) -> str:
+    """The status in words, with what to change."""
+    names = "; ".join(binding) or "(none identified)"
     extra = ""
-    if status == "converged" and binding:
+    if status == Status.CONVERGED and binding:
         extra = "; active: " + "; ".join(binding)
-    elif violated:
+    elif status != Status.CONVERGED and violated:
         extra = "; violated: " + "; ".join(violated)
-    msg = _MESSAGES[status].format(err=err, tol=st.tol, it=it, factor=st.factor, extra=extra,
-                                   names="; ".join(binding) or "(none identified)", why=why,
-                                   fine=_fine_error(bc, problem, c, yd) or 0.0)
-    settings = st.as_dict() | {"h_final": hk, "constraints": bc.describe(),
-                               "objective": None if objective is None else objective.describe(),
-                               "kappa": st.kappa, "step": "adaptive" if st.adaptive else "fixed"}
-    return _result(problem, status=status, c=c, iterations=it, history=np.array(hist), e=e,
-                   yd=yd, c0=c_start, settings=settings, elapsed=elapsed, evals=evals,
-                   message=msg, binding=tuple(binding), report=report,
-                   objective_value=None if obj is None else obj.value(c))
+    if status == Status.CONVERGED:
+        return (f"converged: ||e|| = {err:.3g} <= tol = {tol:g} after {it} iterations; every "
+                f"constraint holds along the motion (checked on a grid {factor}x finer than "
+                f"the RK4 grid){extra}")
+    if status == Status.INFEASIBLE:
+        return (f"infeasible: the constraints cannot all hold{why}; binding: {names}; "
+                f"{status.fix}, or start elsewhere (a smaller kappa lets the step slide "
+                "further along a bound)")
+    if status == Status.STALLED:
+        return (f"stalled: ||e|| = {err:.3g} stopped decreasing at iteration {it} although "
+                f"the constraints do not block the step{extra}; lower `h`, use "
+                "step='adaptive' or start elsewhere")
+    if status == Status.DISCRETISATION:
+        return (f"the RK4 grid ({steps} steps) is too coarse: ||e|| = {err:.3g} on the grid, "
+                f"about {delta:.3g} more for the motion (tol = {tol:g}); {status.fix}")
+    what = {Status.MAX_ITER: f"iteration limit reached ({it} iterations, ||e|| = {err:.3g})",
+            Status.NON_FINITE: f"non-finite: the model produced NaN or infinity at "
+                               f"iteration {it}",
+            Status.STEP_UNDERFLOW: f"no step size reduced ||e|| = {err:.3g} at iteration {it}",
+            Status.TIME_LIMIT: f"wall-time limit reached after {it} iterations "
+                               f"(||e|| = {err:.3g})"}.get(status, str(status))
+    return f"{what}{extra}; {status.fix}"
 
 
 class _RowsAt:
@@ -639,26 +663,3 @@ def _fixed_violations(rows: Rows | None, ctol: float) -> Array:
         return np.zeros(0, np.int64)
     still = np.all(rows.G == 0.0, axis=1)
     return np.nonzero(still & (rows.g > ctol))[0]
-
-
-def _fine_error(bc: BoundConstraints, problem: Any, c: Array, yd: Array) -> float | None:
-    """``||K(c) - y_d||`` of the motion on the check grid (None without a platform)."""
-    if problem.n == 0 or bc.factor == 1 or not np.all(np.isfinite(c)):
-        return None
-    return _norm(bc.fine.kinematics(c) - yd)
-
-
-def _result(problem: Any, *, status: str, c: Array, iterations: int, history: Array, e: Array,
-            yd: Array, c0: Array, settings: dict[str, Any], elapsed: float, evals: int,
-            message: str, binding: tuple[str, ...], report: tuple[dict[str, Any], ...],
-            objective_value: float | None) -> ConstrainedResult:
-    """A :class:`ConstrainedResult` filled by field name (so that it follows SolveResult)."""
-    values: dict[str, Any] = {
-        "status": _status(status), "c": c, "iterations": iterations, "errors": history,
-        "error_norms": history, "error": e, "target": yd, "c0": c0, "settings": settings,
-        "time_s": elapsed, "evaluations": evals, "message": message, "problem": problem,
-        "binding": binding, "report": report, "objective_value": objective_value,
-        "discretisation_error": None,
-    }
-    names = {f.name for f in fields(ConstrainedResult) if f.init}
-    return ConstrainedResult(**{k: values.get(k) for k in names})

@@ -394,7 +394,7 @@ class _Controls(_Family):
         self.owner = owner
         basis = problem.basis
         self.m, self.b, self.s = problem.m, basis.size, problem.s
-        if basis.kind == "piecewise_constant":
+        if basis.kind == "piecewise":
             width = basis.T / basis.size
             self.t = (np.arange(basis.size) + 0.5) * width
             self.dt = 0.0
@@ -708,12 +708,8 @@ class BoundConstraints:
             pr = self.problem
             if self.factor == 1:
                 self._fine = pr
-            elif hasattr(pr, "refined"):
-                self._fine = pr.refined(self.factor * pr.steps)
             else:
-                from .problem import Problem
-
-                self._fine = Problem(pr.model, pr.basis, q0=pr.q0, steps=self.factor * pr.steps)
+                self._fine = pr.refined(self.factor * pr.steps)
         return self._fine
 
     def motion(self, c: Array, *, sensitivities: bool = True) -> Motion:
@@ -772,12 +768,9 @@ class BoundConstraints:
 
 def _sensitivities(problem: Any, c: Array, qs: Array, Ss: Array) -> None:
     """``q_k`` and ``S_k = dq_k/dlambda`` at every grid point of ``problem``."""
-    if hasattr(problem, "sensitivities"):
-        _t, q, S = problem.sensitivities(c)
-        qs[...] = q
-        Ss[...] = S
-        return
-    problem.kernels.trajectory_sens(np.ascontiguousarray(c), *problem._args(), qs, Ss)
+    q, S = problem.engine.trajectory_sensitivities(c)
+    qs[...] = q
+    Ss[...] = S
 
 
 def bind(problem: Any, constraints: Sequence[Constraint] | None, *,
