@@ -2,6 +2,7 @@
 
 from . import inverses, models, strategies
 from .basis import Basis
+from .constraints import ControlBounds, JointLimits, Obstacle, StateBounds
 from .errors import (
     ChoiceError,
     EndoikError,
@@ -15,6 +16,7 @@ from .errors import (
 )
 from .inverses import SingularConfigurationError
 from .model import Model
+from .objectives import MinNorm
 from .problem import Problem, Trajectory
 from .result import BatchResult, FlowSettings, Settings, SolveResult
 from .solver import Replay, replay, solve, solve_flow, solve_many
@@ -29,16 +31,20 @@ __all__ = [
     "Basis",
     "BatchResult",
     "ChoiceError",
+    "ControlBounds",
     "EndoikError",
     "ExpressionError",
     "FixedStep",
     "FlowSettings",
     "InvalidInputError",
     "InvalidTypeError",
+    "JointLimits",
     "KernelCacheWarning",
+    "MinNorm",
     "Model",
     "ModelError",
     "NonFiniteError",
+    "Obstacle",
     "Problem",
     "PseudoInverse",
     "Replay",
@@ -46,6 +52,7 @@ __all__ = [
     "ShapeError",
     "SingularConfigurationError",
     "SolveResult",
+    "StateBounds",
     "Status",
     "Trajectory",
     "Transpose",
