@@ -1,4 +1,5 @@
-"""An independent peer for the constrained solves: the same NLP in CasADi, solved by IPOPT.
+"""Independent peers for the constrained solves: the true motion by SciPy, and the same NLP in
+CasADi solved by IPOPT.
 
 ``min ||c - c_ref||_W^2`` s.t. ``K(c) = y_d`` (the problem's RK4 map, rebuilt in CasADi from the
 model's SymPy ``G`` and ``k``: no endoik kernel is used) and the constraints on a check grid
@@ -14,9 +15,42 @@ from typing import Any
 
 import numpy as np
 import sympy as sp
+from scipy.integrate import solve_ivp
 
 import endoik as ek
 from endoik.constraints import ControlBounds, JointLimits, Obstacle, StateBounds
+
+
+class TrueMotion:
+    """The motion of ``c`` by ``solve_ivp`` (DOP853, rtol 1e-11) on a grid ``finer`` times
+    finer than the RK4 grid: ``t``, ``q``, ``u``, ``x`` and the end point ``y_T``; G, k and the
+    basis functions are lambdified from SymPy (no endoik kernel)."""
+
+    def __init__(self, pr: ek.Problem, c: np.ndarray, finer: int = 20) -> None:
+        model = pr.model
+        prm = dict(model.params)
+        lam, self.x = pr.split(c)
+        self.t = np.linspace(0.0, pr.T, finer * pr.steps + 1) if pr.n else np.zeros(1)
+        tt = sp.Symbol("t", real=True)
+        if pr.n:
+            funcs = [f.subs({f.free_symbols.pop(): tt}) if f.free_symbols else f
+                     for f in pr.basis.functions]
+            phi = sp.lambdify(tt, funcs, "numpy")
+            Gf = sp.lambdify(list(model.q), model.G.subs(prm), "numpy")
+            L = lam.reshape(pr.m, pr.b)
+            self.u_of = lambda t: L @ np.array(phi(t), dtype=float).reshape(-1)
+            sol = solve_ivp(lambda t, q: np.asarray(Gf(*q), dtype=float) @ self.u_of(t),
+                            (0.0, pr.T), pr.q0, t_eval=self.t, rtol=1e-11, atol=1e-12,
+                            method="DOP853")
+            assert sol.success
+            self.q = sol.y.T
+            self.u = np.array([self.u_of(t) for t in self.t])
+        else:
+            self.q = np.zeros((1, 0))
+            self.u = np.zeros((1, 0))
+        kf = sp.lambdify([*model.q, *model.x], list(model.k.subs(prm)), "numpy")
+        self.y_T = np.array(kf(*self.q[-1], *self.x), dtype=float)
+        self.k_of = kf
 
 
 def _casadi_fn(ca: Any, args: list[sp.Symbol], exprs: list[sp.Expr]) -> Any:

@@ -11,8 +11,7 @@ import math
 
 import numpy as np
 import pytest
-import sympy as sp
-from scipy.integrate import solve_ivp
+from nlp_peer import TrueMotion as Motion
 
 import endoik as ek
 from endoik.constrained import solve_constrained
@@ -29,41 +28,9 @@ from endoik.constraints import (
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ShapeError
 from endoik.models import chained_form, kinematic_car, planar_arm, unicycle_2r
 
-FINER = 20  # the independent check grid is this many times finer than the RK4 grid
-
 
 def _status(res: object) -> str:
     return str(getattr(res.status, "value", res.status))  # type: ignore[attr-defined]
-
-
-class Motion:
-    """The motion of ``c`` by ``solve_ivp`` (rtol 1e-11), on a grid FINER x the RK4 grid."""
-
-    def __init__(self, pr: ek.Problem, c: np.ndarray) -> None:
-        model = pr.model
-        prm = dict(model.params)
-        lam, self.x = pr.split(c)
-        self.t = np.linspace(0.0, pr.T, FINER * pr.steps + 1) if pr.n else np.zeros(1)
-        tt = sp.Symbol("t", real=True)
-        if pr.n:
-            funcs = [f.subs({f.free_symbols.pop(): tt}) if f.free_symbols else f
-                     for f in pr.basis.functions]
-            phi = sp.lambdify(tt, funcs, "numpy")
-            Gf = sp.lambdify(list(model.q), model.G.subs(prm), "numpy")
-            L = lam.reshape(pr.m, pr.b)
-            self.u_of = lambda t: L @ np.array(phi(t), dtype=float).reshape(-1)
-            sol = solve_ivp(lambda t, q: np.asarray(Gf(*q), dtype=float) @ self.u_of(t),
-                            (0.0, pr.T), pr.q0, t_eval=self.t, rtol=1e-11, atol=1e-12,
-                            method="DOP853")
-            assert sol.success
-            self.q = sol.y.T
-            self.u = np.array([self.u_of(t) for t in self.t])
-        else:
-            self.q = np.zeros((1, 0))
-            self.u = np.zeros((1, 0))
-        kf = sp.lambdify([*model.q, *model.x], list(model.k.subs(prm)), "numpy")
-        self.y_T = np.array(kf(*self.q[-1], *self.x), dtype=float)
-        self.k_of = kf
 
 
 def test_sensitivities_at_every_grid_point_are_derivatives(chained: ek.Problem) -> None:
