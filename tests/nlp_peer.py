@@ -194,3 +194,33 @@ class CasadiNLP:
         return np.array(sol["x"]).ravel(), {"success": bool(st["success"]),
                                             "iterations": int(st["iter_count"]),
                                             "status": st["return_status"]}
+
+
+def max_violation(pr: ek.Problem, constraints: list[Any], mo: TrueMotion) -> float:
+    """The largest ``g`` (> 0: violated) of ``constraints`` along the true motion ``mo``."""
+    model = pr.model
+    qs, xs = [str(a) for a in model.q], [str(a) for a in model.x]
+    worst = -math.inf
+    for cn in constraints:
+        if isinstance(cn, ControlBounds):
+            lo = np.broadcast_to(np.array(cn.lower, dtype=float), (pr.m,))
+            hi = np.broadcast_to(np.array(cn.upper, dtype=float), (pr.m,))
+            worst = max(worst, float(np.max(mo.u - hi)), float(np.max(lo - mo.u)))
+        elif isinstance(cn, (JointLimits, StateBounds)):
+            if isinstance(cn, StateBounds):
+                names = [cn.state if isinstance(cn.state, str) else qs[cn.state]]
+            else:
+                names = list(cn.joints) if cn.joints is not None else xs
+            lo = np.broadcast_to(np.array(cn.lower, dtype=float), (len(names),))
+            hi = np.broadcast_to(np.array(cn.upper, dtype=float), (len(names),))
+            for j, name in enumerate(names):
+                val = mo.x[xs.index(name)] if name in xs else mo.q[:, qs.index(name)]
+                worst = max(worst, float(np.max(val - hi[j])), float(np.max(lo[j] - val)))
+        elif isinstance(cn, Obstacle):
+            center = np.array(cn.center)
+            pt = _point(model, cn.on, center.size).subs(dict(model.params))
+            f = sp.lambdify([*model.q, *model.x], list(pt), "numpy")
+            P = np.array([np.broadcast_to(np.asarray(val, dtype=float), (mo.q.shape[0],))
+                          for val in f(*mo.q.T, *mo.x)]).T
+            worst = max(worst, float(cn.radius - np.min(np.linalg.norm(P - center, axis=1))))
+    return worst

@@ -219,7 +219,7 @@ class _Stepper:
                 # the task cannot be an equality of the step here: the plain SRI step (a pull
                 # toward c_ref would compete with the task and stop it short of the target)
                 dc, H, f = self._soft(J, e, h, None)
-                A = b = None
+                A, b = None, None
             if not pred_free:
                 pred_free = _pred(J, e, dc, h, err)
             out, rows = self._constrained(dc, H, f, A, b, rows_for, J, e, h, err, mode)
@@ -322,8 +322,8 @@ def _pred(J: Array, e: Array, dc: Array, h: float, err: float) -> float:
 # --------------------------------------------------------------------------------------------
 # the solve
 # --------------------------------------------------------------------------------------------
-def _summary(bc: BoundConstraints, comps: Sequence[int], rows: Rows | None,
-             active_rows: Array | None = None) -> list[str]:
+def _summary(bc: BoundConstraints, comps: Sequence[int] | NDArray[np.int64], rows: Rows | None,
+             active_rows: NDArray[np.int64] | None = None) -> list[str]:
     """Labels of ``comps`` with the time span of their active rows."""
     out = []
     for comp in sorted(set(int(k) for k in comps)):
@@ -501,8 +501,8 @@ class _Iteration:
             self.last = last
             opt = 0.0
             if obj is not None:
-                opt = math.inf if last.mode != "task-equality" else float(
-                    np.sqrt(max(last.dc @ (obj.W @ last.dc), 0.0))) / self.stepper.rate(self.hk)
+                opt = math.inf if last.mode != "task-equality" else math.sqrt(
+                    max(float(last.dc @ (obj.W @ last.dc)), 0.0)) / self.stepper.rate(self.hk)
             feasible = rows is None or float(np.max(rows.g, initial=-math.inf)) <= st.ctol
             if err <= st.tol and opt <= opt_tol and feasible and last.slack <= st.ctol:
                 vals, _ = bc.check(self.c)
@@ -657,7 +657,7 @@ def _norm(e: Array) -> float:
         return float(np.linalg.norm(e))
 
 
-def _fixed_violations(rows: Rows | None, ctol: float) -> Array:
+def _fixed_violations(rows: Rows | None, ctol: float) -> NDArray[np.int64]:
     """Rows violated that no step can change (zero gradient, e.g. at t = 0)."""
     if rows is None or rows.g.size == 0:
         return np.zeros(0, np.int64)

@@ -668,12 +668,13 @@ class BoundConstraints:
                                                 f"among {qnames}")
                     i = con.state
                 items = []
-                if math.isfinite(con.upper):  # type: ignore[arg-type]
-                    items.append((f"StateBounds: {qnames[i]}(t) <= {_fmt(con.upper)}",
-                                  _state_item(i, 1.0, con.upper, model.n, model.p)))
-                if math.isfinite(con.lower):  # type: ignore[arg-type]
-                    items.append((f"StateBounds: {qnames[i]}(t) >= {_fmt(con.lower)}",
-                                  _state_item(i, -1.0, con.lower, model.n, model.p)))
+                up, lo_s = float(con.upper), float(con.lower)  # type: ignore[arg-type]
+                if math.isfinite(up):
+                    items.append((f"StateBounds: {qnames[i]}(t) <= {_fmt(up)}",
+                                  _state_item(i, 1.0, up, model.n, model.p)))
+                if math.isfinite(lo_s):
+                    items.append((f"StateBounds: {qnames[i]}(t) >= {_fmt(lo_s)}",
+                                  _state_item(i, -1.0, lo_s, model.n, model.p)))
                 if items:
                     self.families.append(_States(owner, s, mb, items))
             elif isinstance(con, Obstacle):
