@@ -254,3 +254,21 @@ def test_model_limits_become_joint_limits() -> None:
     assert model_limits(WithLimits()) == [JointLimits([-1.0, -0.5], [1.0, 2.0],
                                                       joints=["a1", "a2"])]
     assert model_limits(planar_arm()) == []
+
+
+def test_solve_takes_the_problems_constraints(chained: ek.Problem) -> None:
+    """ek.solve on a Problem with constraints runs the constrained step (same result as
+    solve_constrained), with the strategies and shorthand of ek.solve; the flow and the batch
+    refuse constrained problems."""
+    pr = ek.Problem(chained.model, chained.basis, constraints=[ek.ControlBounds(-0.6, 0.6)])
+    res = ek.solve(pr, (2.0, 3.0, 4.0), inverse=ek.SRI(0.1), step=ek.AdaptiveStep(h0=0.5))
+    same = solve_constrained(chained, (2.0, 3.0, 4.0), constraints=[ControlBounds(-0.6, 0.6)],
+                             kappa=0.1, step="adaptive", h=0.5)
+    assert res.status == ek.Status.CONVERGED
+    np.testing.assert_array_equal(res.c, same.c)
+    assert res.settings.inverse == ek.SRI(0.1)
+    assert res.discretisation_error < 1e-8
+    with pytest.raises(InvalidInputError, match="without constraints"):
+        ek.solve_flow(pr, (2.0, 3.0, 4.0))
+    with pytest.raises(InvalidInputError, match="without constraints"):
+        ek.solve_many(pr, [(2.0, 3.0, 4.0)])

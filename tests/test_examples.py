@@ -16,6 +16,7 @@ OUTPUTS = {
     "planar_arm.py": [],
     "custom_robot.py": ["car_2r_path.png"],
     "car_2r.py": [],
+    "constrained_motions.py": ["constrained-motions.png"],
 }
 EXPECT = {
     "paper_chained_form.py": "y_d = (2, 3, 4): ||e0|| = 4.686812, converged after 155",
@@ -23,6 +24,7 @@ EXPECT = {
     "planar_arm.py": "pinv : singular",
     "custom_robot.py": "status='converged'",
     "car_2r.py": "",
+    "constrained_motions.py": "steering bounded converged",
 }
 
 

@@ -482,7 +482,11 @@ class _Iteration:
                     and math.isfinite(err)):
                 self.status = Status.NON_FINITE
                 return
-            rows = bc.rows(self.c, 0.0) if len(bc) else None
+            # the rows a step about as long as the last one could violate (a superset of the
+            # violated rows, which the checks below need), fetched once per iteration
+            guess = 4.0 * float(np.linalg.norm(self.last.dc)) if self.last is not None else 0.0
+            rows_for = _RowsAt(bc, self.c, guess) if len(bc) else None
+            rows = rows_for(0.0) if rows_for is not None else None
             self.rows = rows
             if rows is not None and not np.all(np.isfinite(rows.g)):
                 self.status = Status.NON_FINITE
@@ -494,7 +498,6 @@ class _Iteration:
                 self.why = " (no choice of c changes them: the start posture q0 violates them)"
                 self.binding = _summary(bc, rows.comp[fixed], rows, fixed)
                 return
-            rows_for = _RowsAt(bc, self.c) if len(bc) else None
             last = self.stepper.step(self.c, self.J, e, self.hk, rows_for)
             if rows_for is not None:
                 self.rows = rows_for.last
@@ -640,15 +643,17 @@ class _RowsAt:
     """``rows_for(radius)`` at one ``c``: the rows of ``bc`` a step of that length could
     violate, remembering the widest set fetched (``last``)."""
 
-    def __init__(self, bc: BoundConstraints, c: Array) -> None:
+    def __init__(self, bc: BoundConstraints, c: Array, guess: float = 0.0) -> None:
         self.bc, self.c = bc, c
+        self.guess = guess
         self.radius = -1.0
         self.last: Rows | None = None
 
     def __call__(self, radius: float) -> Rows:
+        """Rows for steps up to ``radius`` (possibly more: those fetched for a longer one)."""
         if self.last is None or radius > self.radius:
-            self.radius = radius
-            self.last = self.bc.rows(self.c, radius)
+            self.radius = max(radius, self.guess)
+            self.last = self.bc.rows(self.c, self.radius)
         return self.last
 
 

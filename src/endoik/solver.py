@@ -544,6 +544,9 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *,
     from scipy.integrate import solve_ivp
 
     problem = _check_problem(problem)
+    if problem.constraints:
+        raise InvalidInputError("problem", problem, "a problem without constraints (solve "
+                                "it with endoik.solve; the flow does not keep constraints)")
     inv, _rule = resolve(inverse, None, kappa=kappa)
     if not isinstance(inv, SRI):
         raise InvalidInputError("inverse", inverse, "SRI(kappa): the flow (16) uses the "
