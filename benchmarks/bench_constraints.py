@@ -40,7 +40,7 @@ def problems() -> list[dict[str, Any]]:
     t = sp.Symbol("t")
     paper = ek.Basis.from_functions([1, sp.sin(t)], t=t, T=2 * sp.pi)
     return [
-        {"name": "chained form, |u| <= 0.6", "problem": ek.Problem(chained_form(), paper),
+        {"name": "chained form, -0.6 <= u <= 0.6", "problem": ek.Problem(chained_form(), paper),
          "target": (2.0, 3.0, 4.0), "constraints": [ek.ControlBounds(-0.6, 0.6)]},
         {"name": "3R arm, -0.3 <= x <= 1.2", "problem": ek.Problem(planar_arm([1, 1, 1])),
          "target": (1.0, 1.5), "constraints": [ek.JointLimits(-0.3, 1.2)]},
@@ -104,7 +104,7 @@ def run(repeats: int) -> dict[str, Any]:
 
 def table(rows: list[dict[str, Any]]) -> str:
     header = ["problem", "solver", "status", "time [ms]", "iter", "viol (fine grid)",
-              "||y(T) - y_d||", "||c - c0||^2", "|c - c_MinNorm|"]
+              "error of y(T)", "objective", "max dist. to MinNorm"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         dist = r.get("distance_to_minnorm")
