@@ -272,3 +272,20 @@ def test_solve_takes_the_problems_constraints(chained: ek.Problem) -> None:
         ek.solve_flow(pr, (2.0, 3.0, 4.0))
     with pytest.raises(InvalidInputError, match="without constraints"):
         ek.solve_many(pr, [(2.0, 3.0, 4.0)])
+
+
+def test_result_saves_the_constraints_account(chained: ek.Problem, tmp_path: object) -> None:
+    import json
+    from pathlib import Path
+
+    res = solve_constrained(chained, (2.0, 3.0, 4.0), constraints=[ControlBounds(None, 0.6)],
+                            step="adaptive", h=0.5, kappa=0.1)
+    path = Path(str(tmp_path)) / "r.json"
+    res.save(path)
+    data = json.loads(path.read_text())
+    assert data["status"] == "converged"
+    labels = [entry["label"] for entry in data["report"]]
+    assert labels == ["ControlBounds: u1(t) <= 0.6", "ControlBounds: u2(t) <= 0.6"]
+    assert all(entry["max"] <= 1e-9 for entry in data["report"])
+    assert data["details"]["constraints"] == [{"kind": "control_bounds", "lower": None,
+                                               "upper": 0.6}]

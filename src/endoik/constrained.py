@@ -69,6 +69,14 @@ class ConstrainedResult(SolveResult):
     report: tuple[dict[str, Any], ...] = field(default=(), compare=False)
     objective_value: float | None = None
 
+    def to_dict(self, *, with_trajectory: bool = True) -> dict[str, Any]:
+        """:meth:`SolveResult.to_dict` with ``binding``, ``report`` and ``objective_value``."""
+        out = super().to_dict(with_trajectory=with_trajectory)
+        out["binding"] = list(self.binding)
+        out["report"] = [dict(entry) for entry in self.report]
+        out["objective_value"] = self.objective_value
+        return out
+
 
 @dataclass(frozen=True)
 class _Opts:
