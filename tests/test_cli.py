@@ -274,7 +274,7 @@ INVALID = {
                         "MODEL: expected a function 'nothing' defined in"),
     "factory type": (["solve", "{d}/robot.py:not_a_model", "--target", "1", "1"],
                      "MODEL: expected not_a_model() to return an endoik.Model"),
-    "radius model": (["radius", "unicycle"], "Invalid value for 'MODEL'"),
+    "radius model": (["radius", "frobnicate"], "MODEL: expected one of 'chained-form'"),
     "unknown command": (["frobnicate"], "No such command 'frobnicate'"),
 }
 

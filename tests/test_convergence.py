@@ -218,15 +218,19 @@ def test_local_estimate_problem_3(chained):
 
 
 def test_radius_report():
-    rep = cv.radius_report("chained-form", h=0.1, kappa=0.5, eps=1e-3, eta=1.0)
+    from endoik.cli import radius_report
+
+    assert cv.radius_report is radius_report  # still importable from endoik.convergence
+    rep = radius_report("chained-form", h=0.1, kappa=0.5, eps=1e-3, eta=1.0)
     lam = cv.lambda_star_chained_form(1e-3, 1.0)
     assert rep["radius_19"] == pytest.approx(cv.radius(0.1, 0.5, 8 * PI**2, lam))
     assert rep["radius_tight"] == pytest.approx(cv.radius_tight(0.1, 0.5, 8 * PI**2, lam))
     assert rep["metric"].startswith("coefficients")
-    arm = cv.radius_report("planar-arm", lengths=[1, 2, 0.5])
+    assert rep["condition"] == cv.CONDITION and "conditional on" in rep["condition"]
+    arm = radius_report("planar-arm", lengths=[1, 2, 0.5])
     assert arm["omega"] == pytest.approx(10.5)
     with pytest.raises(ek.ChoiceError, match="model"):
-        cv.radius_report("unicycle")
+        radius_report("unicycle")
 
 
 def test_regions_refuse_eps_zero_and_estimators_refuse_non_problems():
@@ -237,3 +241,80 @@ def test_regions_refuse_eps_zero_and_estimators_refuse_non_problems():
     for fn in (cv.delta_at, cv.curvature_at, cv.lambda_min, cv.second_derivatives):
         with pytest.raises(TypeError, match="problem: expected an endoik.Problem"):
             fn([[1.0]], [0.1, 0.2])
+
+
+@pytest.mark.parametrize("name", ["estimate_delta", "estimate_omega", "estimate_lambda_star"])
+def test_estimators_refuse_non_problems_with_a_type_error(name):
+    with pytest.raises(ek.InvalidTypeError, match="problem: expected an endoik.Problem"):
+        getattr(cv, name)("chained-form", cv.chained_form_region(1e-3, 1.0))
+    with pytest.raises(ek.InvalidTypeError, match="problem: expected an endoik.Problem"):
+        cv.local_estimate(object(), [1, 1, 1])
+
+
+def test_estimators_refuse_a_region_of_another_type(chained):
+    with pytest.raises(ek.InvalidTypeError, match="region"):
+        cv.estimate_delta(chained, [[0, 1]] * 4)
+
+
+def test_tight_radius_survives_a_tiny_lambda_star():
+    """1 - alpha_tight rounds to 0 for lambda* ~ 1e-18; the radius is still the spectral one."""
+    r = cv.radius_tight(0.1, 0.5, 9.0, 1e-18)
+    assert r == pytest.approx(1.0 / 0.9, rel=1e-12)
+    assert cv.radius_exact_norms(0.1, 0.5, 9.0, 1e-18) == pytest.approx(
+        8 * 0.5 * 1e-18 / (0.5 * 9.0 * 0.1), rel=1e-9)
+
+
+# --- the radii are worded as conditional wherever they are shown ------------------------------
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def _radius_cli(*args):
+    from click.testing import CliRunner
+
+    from endoik.cli import _gather, cli
+
+    return CliRunner().invoke(cli, _gather(["radius", *args]), prog_name="endoik")
+
+
+def test_radius_wording_is_conditional_everywhere():
+    texts = {"README.md": (ROOT / "README.md").read_text(),
+             "docs/theory.md": (ROOT / "docs" / "theory.md").read_text(),
+             "radius --help": _radius_cli("--help").output,
+             "radius output": _radius_cli("chained-form").output}
+    for where, text in texts.items():
+        assert "guaranteed" not in text.lower(), where
+        assert "global convergence" not in text.lower(), where
+        assert "conditional" in text.lower(), where
+    assert "lambda_min(D(c_k)) >= lambda*" in texts["radius output"]
+
+
+def test_radius_command_estimates_any_model(tmp_path):
+    res = _radius_cli("planar-arm", "--c0", "0.3", "0.4", "0.5", "--ball", "0.1",
+                      "--samples", "20", "--json", str(tmp_path / "r.json"))
+    assert res.exit_code == 0, res.output
+    assert "lambda_star            " in res.output and "(estimate: sampled minimum of 20" in \
+        res.output
+    data = __import__("json").loads((tmp_path / "r.json").read_text())
+    assert data["lambda_star"]["kind"] == "estimate" and data["radius_tight"] > 0
+    # the estimate is the true minimum over the ball, at least as small as at its centre
+    assert data["lambda_star"]["value"] <= cv.lambda_min(
+        ek.Problem(planar_arm([1, 1, 1])), [0.3, 0.4, 0.5]) * (1 + 1e-12)
+
+
+def test_radius_command_reads_a_model_file(tmp_path):
+    from endoik.modelfile import model_to_toml
+
+    (tmp_path / "arm.toml").write_text(model_to_toml(planar_arm([1.0, 1.0, 1.0])))
+    res = _radius_cli(str(tmp_path / "arm.toml"), "--samples", "10")
+    assert res.exit_code == 0, res.output
+    assert "estimate: sampled" in res.output and "condition" in res.output
+    res = _radius_cli(str(tmp_path / "arm.toml"), "--c0", "0.1", "0.6", "0.6", "--target",
+                      "2.0", "1.3", "--samples", "10")
+    assert res.exit_code == 0, res.output
+    assert "holds " in res.output and "reason" in res.output and "kind" in res.output
+
+
+def test_radius_command_refuses_unknown_models():
+    res = _radius_cli("frobnicate")
+    assert res.exit_code == 2
+    assert "MODEL: expected one of" in res.stderr

@@ -672,23 +672,145 @@ def sweep_cmd(ctx: click.Context, sweep_file: str, out_dir: str, scheduler: str 
             sys.exit(EXIT_NOT_CONVERGED)
 
 
-@cli.command("radius", epilog="""\b
+# --- radius -----------------------------------------------------------------------------------
+def radius_report(model: str, *, h: float = 0.1, kappa: float = 0.5, eps: float = 1e-3,
+                  eta: float = 1.0, lengths: Sequence[float] = (1.0, 1.0, 1.0),
+                  estimate: bool = False, samples: int = 200, seed: int = 0) -> dict[str, Any]:
+    """Radii of convergence (19) and the tighter ones for a model of Section 5, as a dictionary.
+
+    Every radius is conditional on ``lambda_min(D(c_k)) >= lambda*`` at every iterate (key
+    ``condition``). ``model`` is ``"planar-arm"`` (3R, ``lengths``, region ``|s3| >= eps``) or
+    ``"chained-form"`` (basis {1, sin t}, T = 2 pi, q0 = 0, region ``l1^2 + l3^2 >= eps^2``,
+    ``l2^2 + l4^2 <= eta^2``). Uses the paper's analytic omega and lambda*, metric M = I.
+    Keys: ``model``, ``h``, ``kappa``, ``eps``, ``eta`` (chained form), ``omega``,
+    ``lambda_star``, ``alpha`` (24), ``beta`` (25), ``radius_19``, ``radius_tight``,
+    ``radius_spectral``, ``radius_exact_norms``, ``radius_misprint`` (diagnostic), ``metric``,
+    ``condition``; with ``estimate=True`` also ``estimates`` (sampled omega, delta and lambda*
+    over the region with ``samples`` samples and ``seed``) and the tight radius from them.
+    """
+    from . import _validate as v
+    from . import convergence as cv
+    from .errors import ChoiceError, InvalidInputError
+
+    if model not in cv.PAPER_MODELS:
+        raise ChoiceError("model", model, cv.PAPER_MODELS)
+    h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
+    kappa = v.real("kappa", kappa, low=0.0, low_open=True)
+    out: dict[str, Any] = {"model": model, "h": h, "kappa": kappa, "eps": eps}
+    if model == "planar-arm":
+        ls = [float(x) for x in v.vector("lengths", lengths)]
+        omega = cv.omega_planar_arm(ls)
+        lam = cv.lambda_star_planar_arm_3r(eps, ls)
+        out["lengths"] = ls
+    else:
+        omega = cv.omega_chained_form()
+        lam = cv.lambda_star_chained_form(eps, eta)
+        out["eta"] = eta
+    out.update({"omega": omega, "lambda_star": lam, "metric": "coefficients (M = I)"})
+    try:
+        out["alpha"] = cv.alpha(h, kappa, lam)
+        out["radius_19"] = cv.radius(h, kappa, omega, lam)
+    except InvalidInputError as exc:
+        out["alpha"] = None
+        out["radius_19"] = None
+        out["radius_19_note"] = str(exc)
+    out["beta"] = cv.beta(h, kappa, omega)
+    out["radius_exact_norms"] = cv.radius_exact_norms(h, kappa, omega, lam)
+    out["radius_spectral"] = cv.radius_spectral(h, kappa, omega, lam)
+    out["radius_tight"] = cv.radius_tight(h, kappa, omega, lam)
+    out["radius_misprint"] = cv.radius_misprint(h, kappa, omega, lam)
+    if estimate:
+        problem, region = cv.paper_problem(model, eps=eps, eta=eta, lengths=lengths)
+        om = cv.estimate_omega(problem, region, method="curvature", samples=samples, seed=seed)
+        dl = cv.estimate_delta(problem, region, samples=samples, seed=seed)
+        ls_est = cv.estimate_lambda_star(problem, region, samples=samples, seed=seed)
+        out["estimates"] = {"omega_curvature": om.to_dict(), "delta": dl.to_dict(),
+                            "lambda_star": ls_est.to_dict()}
+        out["radius_tight_estimated"] = cv.radius_tight(h, kappa, om.value, ls_est.value)
+    out["condition"] = cv.CONDITION
+    return out
+
+
+def _radius_estimates(problem: Any, spec: str, c0: Any, ball: float, *, h: float, kappa: float,
+                      samples: int, seed: int) -> dict[str, Any]:
+    """Sampled lambda* and omega (curvature) over the ball ``||c - c0|| <= ball`` of any
+    problem, and the radii they give (conditional, as every radius)."""
+    from . import _validate as v
+    from . import convergence as cv
+    from .errors import InvalidInputError
+
+    h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
+    kappa = v.real("kappa", kappa, low=0.0, low_open=True)
+    ball = v.real("ball", ball, low=0.0, low_open=True)
+    start = problem.default_start() if c0 is None else problem.config(c0, "c0")
+    region = cv.Region.ball(start, ball)
+    om = cv.estimate_omega(problem, region, method="curvature", samples=samples, seed=seed)
+    lam = cv.estimate_lambda_star(problem, region, samples=samples, seed=seed)
+    out: dict[str, Any] = {"model": spec, "s": problem.s, "r": problem.r, "h": h,
+                           "kappa": kappa, "metric": problem.metric, "region": region.description,
+                           "omega": om.to_dict(), "lambda_star": lam.to_dict()}
+    if lam.value > 0 and om.value > 0:
+        try:
+            out["radius_19"] = cv.radius(h, kappa, om.value, lam.value)
+        except InvalidInputError as exc:
+            out["radius_19"] = None
+            out["radius_19_note"] = str(exc)
+        out["radius_tight"] = cv.radius_tight(h, kappa, om.value, lam.value)
+    else:
+        out["radius_19"] = out["radius_tight"] = None
+        out["radius_note"] = (f"lambda_min(D) reaches {lam.value:.3g} in the ball: a singular "
+                              "configuration, so no radius")
+    out["condition"] = cv.CONDITION
+    return out
+
+
+_RADIUS_EPILOG = """\b
+Every radius is conditional: ||e0|| < r implies convergence only if
+lambda_min(D(c_k)) >= lambda* at every iterate c_k (and (18) holds along every
+step). A start inside the region where lambda* was derived does not ensure it;
+--target checks it on the ball the iteration can reach from c0.
+\b
+Constants:
+  planar-arm and chained-form (the paper's Section 5): the paper's analytic omega
+  and lambda* over its regions (--eps, --eta); --estimate adds sampled ones.
+  Any other MODEL (catalogue name, model.toml, file.py:factory), or --c0/--ball:
+  sampled lambda* and omega over the ball ||c - c0|| <= --ball (estimates, seeded).
+\b
 Examples:
   endoik radius chained-form
   endoik radius chained-form --h 0.1 --kappa 0.5 --eps 1e-3 --eta 1
   endoik radius planar-arm --lengths 1 1 1 --eps 1e-3 --json radius.json
-  endoik radius chained-form --estimate --samples 100 --seed 1""")
-@click.argument("model", type=click.Choice(["chained-form", "planar-arm"]), metavar="MODEL")
+  endoik radius chained-form --estimate --samples 100 --seed 1
+  endoik radius unicycle-2r --c0 0.1 0.1 0.1 0.1 0.1 0.1 0.3 0.3 --ball 0.2
+  endoik radius robot.toml --target 1 1.5 --samples 50"""
+
+
+@cli.command("radius", epilog=_RADIUS_EPILOG)
+@click.argument("model", metavar="MODEL")
 @click.option("--h", type=float, default=0.1, show_default=True, help="Step size h of (17).")
 @click.option("--kappa", type=float, default=0.5, show_default=True,
               help="Regularisation kappa of (13).")
 @click.option("--eps", type=float, default=1e-3, show_default=True,
-              help="Distance from singularities: |s3| >= eps (arm), l1^2 + l3^2 >= eps^2.")
+              help="Paper's models: |s3| >= eps (arm), l1^2 + l3^2 >= eps^2 (chained form).")
 @click.option("--eta", type=float, default=1.0, show_default=True,
-              help="Bound l2^2 + l4^2 <= eta^2 (chained form).")
-@click.option("--lengths", type=NUMBERS, help="Link lengths of the planar 3R arm [1 1 1].")
+              help="Paper's chained form: l2^2 + l4^2 <= eta^2.")
+@click.option("--lengths", type=NUMBERS, help="Link lengths of planar-arm [1 1 1].")
+@click.option("--param", "params", multiple=True, callback=_param_pairs, metavar="NAME=VALUE",
+              help="Set a model parameter (repeatable).")
+@click.option("--basis", help="Control basis kind, as for `endoik solve` [the model's default].")
+@click.option("--basis-size", type=click.IntRange(min=0), help="Size of the basis.")
+@click.option("-T", "--horizon", "T", type=HORIZON, help="Horizon T, e.g. 2*pi.")
+@click.option("--steps", type=click.IntRange(min=1), default=200, show_default=True,
+              help="RK4 time steps on [0, T].")
+@click.option("--metric", type=click.Choice(["coefficients", "L2"]), default="coefficients",
+              show_default=True, help="Inner product of the configurations.")
+@click.option("--c0", type=NUMBERS, help="Centre of the ball (the start) [0.1 each].")
+@click.option("--ball", type=float, help="Radius of the ball about c0 for the sampled "
+              "constants [0.5].")
+@click.option("--target", type=NUMBERS, help="Check Theorem 4.1's conditions for this target "
+              "on the ball the iteration can reach from c0 (endoik.convergence.certify).")
 @click.option("--estimate", is_flag=True,
-              help="Also estimate omega, delta and lambda* numerically over the region.")
+              help="Paper's models: also estimate omega, delta and lambda* over the region.")
 @click.option("--samples", type=click.IntRange(min=1), default=200, show_default=True,
               help="Samples of the numeric estimates.")
 @click.option("--seed", type=int, default=0, show_default=True,
@@ -698,31 +820,87 @@ Examples:
 @_debug_option
 @click.pass_context
 def radius_cmd(ctx: click.Context, model: str, h: float, kappa: float, eps: float, eta: float,
-               lengths: list[float] | None, estimate: bool, samples: int, seed: int,
-               json_path: str | None) -> None:
-    """Radius of guaranteed convergence, eq. (19), for the paper's two examples.
+               lengths: list[float] | None, params: dict[str, str] | None, basis: str | None,
+               basis_size: int | None, T: float | None, steps: int, metric: str,
+               c0: list[float] | None, ball: float | None, target: list[float] | None,
+               estimate: bool, samples: int, seed: int, json_path: str | None) -> None:
+    """Radii of convergence, eq. (19) and tighter, conditional on lambda_min(D) >= lambda*.
 
-    Prints omega (18), lambda*, alpha (24), beta (25), the radius (19) and the tighter
-    radii, computed with the paper's analytic constants (metric M = I).
+    For the paper's two examples prints omega (18), lambda*, alpha (24), beta (25), the radius
+    (19) and the tighter radii with the paper's analytic constants (metric M = I). For any
+    model, sampled estimates of lambda* and omega over a ball about c0, labelled as estimates;
+    with --target, whether the theorem's conditions hold on the ball the iteration can reach.
+    Each radius holds only while lambda_min(D(c_k)) >= lambda* at every iterate.
     """
     with _guard(ctx):
-        report = _optional("convergence", "radius_report")
-        kw: dict[str, Any] = {"h": h, "kappa": kappa, "eps": eps, "eta": eta,
-                              "estimate": estimate, "samples": samples, "seed": seed}
-        if lengths is not None:
-            if model != "planar-arm":
-                _fail("--lengths: only with planar-arm")
-            kw["lengths"] = lengths
-        out = report(model, **kw)
-        for key, val in out.items():
-            if isinstance(val, dict):
-                click.echo(f"{key}:")
-                for k2, v2 in val.items():
-                    click.echo(f"  {k2:20s} {_short_value(v2)}")
+        from . import convergence as cv
+
+        general = (model not in cv.PAPER_MODELS or params or basis or basis_size is not None
+                   or T is not None or metric != "coefficients" or c0 is not None
+                   or ball is not None or target is not None)
+        if not general:
+            kw: dict[str, Any] = {"h": h, "kappa": kappa, "eps": eps, "eta": eta,
+                                  "estimate": estimate, "samples": samples, "seed": seed}
+            if lengths is not None:
+                if model != "planar-arm":
+                    _fail("--lengths: only with planar-arm")
+                kw["lengths"] = lengths
+            out = radius_report(model, **kw)
+        else:
+            problem = _radius_problem(model, lengths, params, basis, basis_size, T, steps,
+                                      metric)
+            if target is not None:
+                cert = cv.certify(problem, target, c0, h=h, kappa=kappa, samples=samples,
+                                  seed=seed)
+                out = {"model": model, **cert.to_dict()}
+                out.pop("rounds")
             else:
-                click.echo(f"{key:22s} {_short_value(val)}")
+                out = _radius_estimates(problem, model, c0, 0.5 if ball is None else ball,
+                                        h=h, kappa=kappa, samples=samples, seed=seed)
+        for line in _radius_lines(out):
+            click.echo(line)
         if json_path is not None:
             _write_json(json_path, out)
+
+
+def _radius_problem(spec: str, lengths: list[float] | None, params: dict[str, str] | None,
+                    basis: str | None, basis_size: int | None, T: float | None, steps: int,
+                    metric: str) -> Any:
+    """The problem ``endoik radius`` estimates on: the model spec resolved as for ``solve``."""
+    from .errors import InvalidInputError
+    from .modelfile import platform_basis, resolve_model
+    from .problem import Problem
+
+    model = resolve_model(spec, lengths=lengths, params=params)
+    if model.n == 0:
+        for key, val in (("basis", basis), ("basis_size", basis_size), ("T", T)):
+            if val is not None:
+                raise InvalidInputError(key, val, f"nothing: {model.name} is a stationary arm "
+                                        "(n = 0) without a platform")
+    return Problem(model, platform_basis(model, basis, basis_size, T), steps=steps,
+                   metric=metric)
+
+
+def _radius_lines(out: dict[str, Any]) -> list[str]:
+    """``key value`` lines; a sampled estimate is printed with its sample count and seed."""
+    lines = []
+    for key, val in out.items():
+        if isinstance(val, dict) and val.get("kind") == "estimate":
+            lines.append(f"{key:22s} {_estimate_text(val)}")
+        elif isinstance(val, dict):
+            lines.append(f"{key}:")
+            for k2, v2 in val.items():
+                text = _estimate_text(v2) if isinstance(v2, dict) and "value" in v2 else \
+                    _short_value(v2)
+                lines.append(f"  {k2:20s} {text}")
+        else:
+            lines.append(f"{key:22s} {_short_value(val)}")
+    return lines
+
+
+def _estimate_text(est: dict[str, Any]) -> str:
+    return (f"{est['value']:.6g} (estimate: sampled {est.get('sense', 'extremum')} of "
+            f"{est.get('samples')} samples, {est.get('refined')} refined, seed {est.get('seed')})")
 
 
 def _short_value(val: Any) -> str:

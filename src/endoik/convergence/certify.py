@@ -1,0 +1,271 @@
+"""Whether Theorem 4.1's conditions hold where the iteration (17) can go from one start.
+
+The radii of :mod:`endoik.convergence.radii` assume ``lambda_min(D(c_k)) >= lambda*`` at every
+iterate and the Lipschitz condition (18) along every step. :func:`certify` estimates both
+constants over a ball about ``c0`` and checks that the iteration cannot leave that ball:
+
+* each step of (17) is ``||dc||_M <= h ||J^SRI|| ||e|| <= h sqrt(phi_max) ||e||``, with
+  ``phi_max = max mu/(kappa + mu)^2 <= 1/(4 kappa)`` over the eigenvalues (Lemma 2 of
+  docs/convergence.md), so ``h/(2 sqrt(kappa)) ||e||`` at most;
+* inside the radius, ``||e_k|| <= q^k ||e0||`` with the contraction factor ``q`` of
+  :func:`~endoik.convergence.contraction`, so the whole path stays within
+  ``reach = h sqrt(phi_max) ||e0|| / (1 - q)`` of ``c0``.
+
+Starting from the ball of one step, the ball is enlarged to the reach of its own constants
+until the two agree (``reach <= ball``) or the reach runs away. The constants are *sampled*
+estimates (seeded): a sampled minimum of ``lambda_min`` can lie above the true minimum, so a
+positive answer is evidence that the conditions hold, not a proof.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import _validate as v
+from ..problem import Problem
+from .estimators import Estimate, _curvature, _extremum, _Jac, _msqrt_inv, _problem, _second
+from .radii import CONDITION, contraction, radius, radius_tight
+from .region import Region
+
+__all__ = ["Certificate", "certify"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The outcome of :func:`certify`: the theorem's conditions checked on a ball about ``c0``.
+
+    ``ball`` is the radius (in the metric's norm ``||.||_M``) of the last ball examined,
+    ``lambda_star`` and ``omega`` the sampled estimates over it (:class:`Estimate`), ``radius``
+    the tight radius with them (0 when ``lambda_star <= 0``), ``contraction`` the factor ``q``
+    (1 when none is implied), ``reach`` the bound on how far the iterates can get from ``c0``.
+    ``holds`` is True when, with these estimates, ``lambda_star > 0``, ``e0 < radius`` and
+    ``reach <= ball``; ``conditions`` gives each of the three, ``reason`` says in words what
+    decided. ``rounds`` records every ball tried.
+    """
+
+    target: Array
+    c0: Array
+    h: float
+    kappa: float
+    e0: float
+    ball: float
+    reach: float
+    lambda_star: Estimate | None
+    omega: Estimate | None
+    radius: float
+    radius_19: float | None
+    contraction: float
+    holds: bool
+    conditions: dict[str, bool]
+    reason: str
+    samples: int
+    seed: int
+    rounds: list[dict[str, float]] = field(default_factory=list, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dictionary; ``kind`` says the constants are sampled estimates."""
+        return {"target": self.target.tolist(), "c0": self.c0.tolist(), "h": self.h,
+                "kappa": self.kappa, "e0": self.e0, "ball": self.ball, "reach": self.reach,
+                "lambda_star": None if self.lambda_star is None else self.lambda_star.to_dict(),
+                "omega": None if self.omega is None else self.omega.to_dict(),
+                "radius": self.radius, "radius_19": self.radius_19,
+                "contraction": self.contraction, "holds": self.holds,
+                "conditions": dict(self.conditions), "reason": self.reason,
+                "samples": self.samples, "seed": self.seed, "rounds": list(self.rounds),
+                "kind": "estimate", "condition": CONDITION}
+
+    def __str__(self) -> str:
+        verdict = "hold" if self.holds else "are not shown to hold"
+        lines = [f"Theorem 4.1's conditions {verdict} on the ball ||c - c0||_M <= "
+                 f"{self.ball:.4g} (sampled estimates, seed {self.seed}): {self.reason}"]
+        lam = "-" if self.lambda_star is None else f"{self.lambda_star.value:.4g}"
+        om = "-" if self.omega is None else f"{self.omega.value:.4g}"
+        lines.append(f"  ||e0|| = {self.e0:.4g}, lambda* ~ {lam}, omega ~ {om}, tight radius "
+                     f"{self.radius:.4g}, contraction {self.contraction:.6g}, reach "
+                     f"{self.reach:.4g}")
+        return "\n".join(lines)
+
+
+def _target(problem: Problem, y: ArrayLike) -> Array:
+    check = getattr(problem, "target", None)
+    return check(y) if callable(check) else problem.task(y)
+
+
+def _phi_max(kappa: float, lam: float) -> float:
+    """``max mu/(kappa + mu)^2`` over ``mu >= lam``: ``1/(4 kappa)`` unless ``lam > kappa``."""
+    return lam / (kappa + lam) ** 2 if lam > kappa else 1.0 / (4.0 * kappa)
+
+
+def _ball_constants(problem: Problem, c0: Array, ball: float, *, samples: int, refine: int,
+                    seed: int) -> tuple[Estimate, Estimate]:
+    """Sampled min of ``lambda_min(D)`` and max of the curvature of ``K`` over the ball
+    ``||c - c0||_M <= ball`` (sampled in coordinates ``w = M^(1/2) (c - c0)``), the centre
+    included."""
+    jac = _Jac(problem)
+    Mih = None if problem.euclid else _msqrt_inv(problem.M)
+
+    def at(w: Array) -> Array:
+        return c0 + (w if Mih is None else Mih @ w)
+
+    def lam(w: Array) -> float:
+        J = jac(at(w))
+        D = J @ problem.Minv @ J.T
+        return float(np.linalg.eigvalsh(0.5 * (D + D.T))[0])
+
+    def log_pos(val: float) -> float:
+        return math.log(val) if val > 0 else -1e3 + val
+
+    def curv(w: Array) -> float:
+        return _curvature(_second(jac, at(w), None), Mih, False)
+
+    region = Region.ball(np.zeros(problem.s), ball,
+                         f"||c - c0||_M <= {ball:.4g} about c0 = [{_fmt(c0)}]")
+    zero = np.zeros(problem.s)
+    with np.errstate(all="ignore"):
+        le = _extremum(lam, region, maximise=False, samples=samples, refine=refine, seed=seed,
+                       quantity="lambda_star", transform=log_pos)
+        if lam(zero) < le.value:
+            le = Estimate("lambda_star", lam(zero), zero, le.region, le.samples, le.refined,
+                          seed, "minimum")
+        # the curvature varies slowly: refining its best sample is enough
+        oe = _extremum(curv, region, maximise=True, samples=samples, refine=min(refine, 1),
+                       seed=seed, quantity="omega")
+        arg = oe.argument if curv(oe.argument) >= curv(zero) else zero
+        value = _curvature(_second(jac, at(arg), None), Mih, True)
+    lam_e = Estimate("lambda_star", le.value, at(le.argument), le.region, le.samples,
+                     le.refined, seed, "minimum", {"method": "sampled lambda_min(D)"})
+    om_e = Estimate("omega", max(value, oe.value), at(arg), oe.region, oe.samples, oe.refined,
+                    seed, "maximum", {"method": "curvature"})
+    return lam_e, om_e
+
+
+def _fmt(x: Array) -> str:
+    return ", ".join(f"{val:.4g}" for val in x)
+
+
+def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
+            h: float = 0.1, kappa: float = 0.5, samples: int = 100, refine: int = 2,
+            seed: int = 0, rounds: int = 8, growth: float = 1.25,
+            max_ball: float | None = None) -> Certificate:
+    """Check Theorem 4.1's conditions on the ball about ``c0`` that iteration (17) can reach.
+
+    Estimates ``lambda*`` (the minimum of ``lambda_min(D)``, eq. (9)) and ``omega`` (the
+    curvature of ``K``, a constant of (18)) over ``||c - c0||_M <= ball`` by seeded sampling
+    (``samples`` points, the best ``refine`` refined), starting with the ball one step can
+    reach, ``h/(2 sqrt(kappa)) ||e0||``. With those constants it computes the tight radius, the
+    contraction factor ``q`` and the reach ``h sqrt(phi_max) ||e0|| / (1 - q)``; when the reach
+    exceeds the ball, the ball becomes ``growth`` times the reach (at most ``max_ball``,
+    default 1000 times the first ball), for at most ``rounds`` rounds.
+
+    Parameters
+    ----------
+    problem, target, c0
+        The problem, its task-space target ``y_d`` (r,) and the start (s,) (default
+        :meth:`~endoik.Problem.default_start`).
+    h, kappa
+        Step size (``0 < h < 2``) and SRI regularisation (``kappa > 0``) of (17).
+
+    Returns
+    -------
+    Certificate
+        ``holds`` says whether the conditions hold with the sampled estimates; the estimates
+        are labelled as such (``kind = "estimate"`` in :meth:`Certificate.to_dict`).
+
+    Raises
+    ------
+    InvalidTypeError
+        ``problem`` is not an :class:`~endoik.Problem`.
+    InvalidInputError
+        A setting is out of range, or ``target``/``c0`` has the wrong length.
+    """
+    problem = _problem(problem)
+    tgt = _target(problem, target)
+    start = problem.default_start() if c0 is None else problem.config(c0, "c0")
+    h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
+    kappa = v.real("kappa", kappa, low=0.0, low_open=True)
+    samples = v.integer("samples", samples, low=1)
+    refine = v.integer("refine", refine, low=0)
+    rounds = v.integer("rounds", rounds, low=1)
+    growth = v.real("growth", growth, low=1.0, low_open=True)
+    e0 = float(np.linalg.norm(problem.kinematics(start) - tgt))
+    if not math.isfinite(e0):
+        return _certificate(tgt, start, h, kappa, e0, 0.0, math.inf, None, None, False, {},
+                            "the kinematics at c0 is not finite", samples, seed, [])
+    first = h / (2.0 * math.sqrt(kappa)) * e0
+    if e0 == 0.0:
+        return _certificate(tgt, start, h, kappa, e0, 0.0, 0.0, None, None, True,
+                            {"e0 is zero": True}, "c0 already reaches the target", samples,
+                            seed, [])
+    cap = 1e3 * first if max_ball is None else v.real("max_ball", max_ball, low=0.0,
+                                                      low_open=True)
+    ball = first
+    history: list[dict[str, float]] = []
+    lam_e = om_e = None
+    reach = math.inf
+    for _ in range(rounds):
+        lam_e, om_e = _ball_constants(problem, start, ball, samples=samples, refine=refine,
+                                      seed=seed)
+        lam, om = lam_e.value, max(om_e.value, 1e-300)
+        r = float(radius_tight(h, kappa, om, lam)) if lam > 0 else 0.0
+        q = contraction(h, kappa, om, lam, e0) if lam > 0 else 1.0
+        reach = (h * math.sqrt(_phi_max(kappa, lam)) * e0 / (1.0 - q)) if q < 1.0 else math.inf
+        history.append({"ball": ball, "lambda_star": lam, "omega": om, "radius": r,
+                        "contraction": q, "reach": reach})
+        conds = {"lambda_min(D) >= lambda* > 0 on the ball (sampled)": lam > 0,
+                 "||e0|| < tight radius with the ball's constants": e0 < r,
+                 "the iterates stay in the ball (reach <= ball)": reach <= ball}
+        if lam <= 0:
+            why = (f"lambda_min(D) reaches {lam:.3g} within the ball: a singular configuration "
+                   "is within reach, so no lambda* > 0 holds there")
+            return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, False,
+                                conds, why, samples, seed, history)
+        if e0 >= r:
+            why = (f"||e0|| = {e0:.4g} is not below the tight radius {r:.4g} of the constants "
+                   f"lambda* ~ {lam:.4g}, omega ~ {om:.4g} estimated on the ball")
+            return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, False,
+                                conds, why, samples, seed, history)
+        if reach <= ball:
+            why = (f"with lambda* ~ {lam:.4g} and omega ~ {om:.4g} on the ball, ||e0|| = "
+                   f"{e0:.4g} < {r:.4g} and the iterates cannot get farther than {reach:.4g} "
+                   "from c0")
+            return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, True,
+                                conds, why, samples, seed, history)
+        if ball >= cap:
+            break
+        ball = min(growth * reach, cap)
+    conds = {"lambda_min(D) >= lambda* > 0 on the ball (sampled)": bool(lam_e and
+                                                                         lam_e.value > 0),
+             "||e0|| < tight radius with the ball's constants": True,
+             "the iterates stay in the ball (reach <= ball)": False}
+    last = history[-1]
+    why = (f"the iterates may leave every ball tried: on the ball of radius {ball:.4g}, "
+           f"lambda* ~ {last['lambda_star']:.4g} gives the contraction "
+           f"{last['contraction']:.6g}, which lets them go {reach:.4g} from c0")
+    return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, False, conds, why,
+                        samples, seed, history)
+
+
+def _certificate(tgt: Array, start: Array, h: float, kappa: float, e0: float, ball: float,
+                 reach: float, lam_e: Estimate | None, om_e: Estimate | None, holds: bool,
+                 conds: dict[str, bool], why: str, samples: int, seed: int,
+                 history: list[dict[str, float]]) -> Certificate:
+    r = r19 = None
+    q = 1.0
+    if lam_e is not None and om_e is not None and lam_e.value > 0 and om_e.value > 0:
+        r = float(radius_tight(h, kappa, om_e.value, lam_e.value))
+        q = contraction(h, kappa, om_e.value, lam_e.value, e0) if math.isfinite(e0) else 1.0
+        try:
+            r19 = float(radius(h, kappa, om_e.value, lam_e.value))
+        except ValueError:
+            r19 = None
+    return Certificate(target=tgt, c0=start, h=h, kappa=kappa, e0=e0, ball=ball, reach=reach,
+                       lambda_star=lam_e, omega=om_e, radius=0.0 if r is None else r,
+                       radius_19=r19, contraction=q, holds=holds, conditions=conds, reason=why,
+                       samples=samples, seed=seed, rounds=history)

@@ -1,0 +1,322 @@
+"""Estimates of the constants of Theorem 4.1 over a region: delta of Lemma 5.1 (27), the
+Lipschitz constant omega of (18), and the smallest dexterity eigenvalue lambda* of (9).
+
+Pointwise quantities (:func:`second_derivatives`, :func:`delta_at`, :func:`curvature_at`,
+:func:`lambda_min`) are exact up to the differencing of the exact Jacobian. Extrema over a
+:class:`~endoik.convergence.Region` sample it with an explicit seed and refine the best samples
+with :func:`scipy.optimize.minimize`; the result is an :class:`Estimate`, never a bound: a
+sampled maximum is at most the supremum, a sampled minimum at least the infimum.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize
+
+from .. import _validate as v
+from ..errors import ChoiceError, InvalidInputError, InvalidTypeError
+from ..problem import Problem
+from .region import Region
+
+__all__ = [
+    "Estimate",
+    "curvature_at",
+    "delta_at",
+    "estimate_delta",
+    "estimate_lambda_star",
+    "estimate_omega",
+    "lambda_min",
+    "second_derivatives",
+]
+
+Array = NDArray[np.float64]
+
+
+# --------------------------------------------------------------------------------------------
+# Pointwise quantities: second derivatives, delta (27), curvature, smallest eigenvalue
+# --------------------------------------------------------------------------------------------
+def _problem(problem: Any) -> Problem:
+    if not isinstance(problem, Problem):
+        raise InvalidTypeError("problem", problem, "an endoik.Problem")
+    return problem
+
+
+class _Jac:
+    """The exact Jacobian (5) of a problem as a function of ``c`` (NaN where ``c`` is not
+    finite), for the inner loops of the estimators."""
+
+    def __init__(self, problem: Problem) -> None:
+        self.pr = _problem(problem)
+        self.nan = np.full((problem.r, problem.s), np.nan)
+
+    def __call__(self, c: Array) -> Array:
+        if not np.all(np.isfinite(c)):
+            return self.nan.copy()
+        return self.pr.jacobian(c)
+
+
+def _second(jac: _Jac, c: Array, step: float | None) -> Array:
+    s = c.size
+    r = jac.pr.r
+    H = np.empty((r, s, s))
+    for j in range(s):
+        hj = step if step is not None else 1e-4 * max(1.0, abs(c[j]))
+        cp = c.copy()
+        cm = c.copy()
+        cp[j] += hj
+        cm[j] -= hj
+        H[:, :, j] = (jac(cp) - jac(cm)) / (2.0 * hj)
+    return 0.5 * (H + H.transpose(0, 2, 1))
+
+
+def second_derivatives(problem: Problem, c: ArrayLike, *, step: float | None = None) -> Array:
+    """Second derivatives ``H[:, i, j] = d J_i / d c_j = d^2 K / dc_i dc_j`` at ``c``, (r, s, s).
+
+    Central differences of the exact Jacobian :meth:`Problem.jacobian` (step ``1e-4 max(1,
+    |c_j|)`` unless given), symmetrised in ``(i, j)``. Exact up to round-off when ``K`` is
+    quadratic (the chained form).
+    """
+    cc = _problem(problem).config(c)
+    if step is not None:
+        step = v.real("step", step, low=0.0, low_open=True)
+    return _second(_Jac(problem), cc, step)
+
+
+def _delta(H: Array) -> float:
+    return float(np.sqrt((H**2).sum(axis=0)).max())
+
+
+def _msqrt_inv(M: Array) -> Array:
+    w, V = np.linalg.eigh(M)
+    return (V / np.sqrt(w)) @ V.T
+
+
+def _directions(r: int) -> Array:
+    """A fixed, quasi-uniform set of unit vectors of R^r (one of each pair +-w)."""
+    if r == 2:
+        a = np.linspace(0.0, math.pi, 181)[:-1]
+        return np.stack([np.cos(a), np.sin(a)], axis=1)
+    if r == 3:
+        k = np.arange(800) + 0.5
+        z = k / 800.0
+        phi = math.pi * (1 + 5**0.5) * k
+        rr = np.sqrt(1 - z**2)
+        return np.stack([rr * np.cos(phi), rr * np.sin(phi), z], axis=1)
+    W = np.random.default_rng(12345).normal(size=(400 * r, r))
+    return np.vstack([np.eye(r), W / np.linalg.norm(W, axis=1, keepdims=True)])
+
+
+def _curvature(H: Array, Mih: Array | None, fine: bool = True) -> float:
+    """``max ||H[v, v]||`` over ``||v||_M = 1`` = ``max_{|w|=1} rho(sum_k w_k H_k)``.
+
+    The maximum over ``w`` is taken on a fixed set of directions, then (``fine``) refined by
+    Nelder-Mead from the best one.
+    """
+    if Mih is not None:
+        H = np.einsum("ab,kbc,cd->kad", Mih, H, Mih)
+    r = H.shape[0]
+    if r == 1:
+        return float(np.abs(np.linalg.eigvalsh(H[0])).max())
+    W = _directions(r)
+    ev = np.linalg.eigvalsh(np.tensordot(W, H, axes=1))
+    vals = np.abs(ev).max(axis=1)
+    best = float(vals.max())
+    if not fine:
+        return best
+
+    def rho(w: Array) -> float:
+        w = w / np.linalg.norm(w)
+        return float(np.abs(np.linalg.eigvalsh(np.tensordot(w, H, axes=1))).max())
+
+    res = minimize(lambda w: -rho(w), W[int(np.argmax(vals))], method="Nelder-Mead",
+                   options={"xatol": 1e-10, "fatol": 1e-13, "maxiter": 600})
+    return max(best, -float(res.fun))
+
+
+def delta_at(problem: Problem, c: ArrayLike) -> float:
+    """``max_{i,j} ||d J_i(c) / d c_j||`` at one configuration, the quantity bounded in eq. (27)."""
+    return _delta(second_derivatives(problem, c))
+
+
+def curvature_at(problem: Problem, c: ArrayLike) -> float:
+    """``max ||d^2 K(c)[v, v]||`` over ``||v||_M = 1``: a Lipschitz constant (18) at ``c``.
+
+    Never larger than ``s * delta_at(c) / lambda_min(M)`` (Lemma 5.1), often much smaller.
+    """
+    H = second_derivatives(problem, c)
+    return _curvature(H, None if problem.euclid else _msqrt_inv(problem.M), True)
+
+
+def lambda_min(problem: Problem, c: ArrayLike) -> float:
+    """Smallest eigenvalue of the dexterity matrix ``D(c) = J M^-1 J'``, eq. (9) (with the L2
+    metric, the dexterity restricted to the span of the basis)."""
+    return float(np.linalg.eigvalsh(_problem(problem).dexterity(c))[0])
+
+
+# --------------------------------------------------------------------------------------------
+# Estimators over a region
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Estimate:
+    """A sampled-and-refined extremum of a quantity over a region; an *estimate*, not a bound.
+
+    A sampled maximum is at most the true supremum (a sampled minimum at least the true
+    infimum). ``argument`` is where the extremum was found.
+    """
+
+    quantity: str
+    value: float
+    argument: Array
+    region: str
+    samples: int
+    refined: int
+    seed: int
+    sense: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"quantity": self.quantity, "value": self.value,
+                "argument": self.argument.tolist(), "region": self.region,
+                "samples": self.samples, "refined": self.refined, "seed": self.seed,
+                "sense": self.sense, "kind": "estimate", **self.extra}
+
+    def __str__(self) -> str:
+        return (f"{self.quantity} ~ {self.value:.6g} (estimate: {self.sense} of {self.samples} "
+                f"samples, {self.refined} refined; region {self.region}; seed {self.seed})")
+
+
+def _check_region(problem: Any, region: Any) -> Problem:
+    problem = _problem(problem)
+    if not isinstance(region, Region):
+        raise InvalidTypeError("region", region, "an endoik.convergence.Region")
+    if region.dim != problem.s:
+        raise InvalidInputError("region", region.description,
+                                f"a region in R^{problem.s} (the problem's s)")
+    return problem
+
+
+def _pull_back(region: Region, x: Array, z: Array) -> Array:
+    """``z`` if it lies in the region, else the last point of the segment from the feasible
+    ``x`` towards ``z`` that does (bisection): a local optimiser's answer just outside an
+    active constraint is pulled back inside."""
+    if region.contains(z, 0.0):
+        return z
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if region.contains(x + mid * (z - x), 0.0):
+            lo = mid
+        else:
+            hi = mid
+    return x + lo * (z - x)
+
+
+def _extremum(f: Callable[[Array], float], region: Region, *, maximise: bool, samples: int,
+              refine: int, seed: int, quantity: str, transform: Callable[[float], float]
+              | None = None, passes: int = 3) -> Estimate:
+    """Seeded sampling, then local refinement of the best ``refine`` samples: up to ``passes``
+    SLSQP runs within the region, each restarted from the last feasible improvement."""
+    samples = v.integer("samples", samples, low=1)
+    refine = v.integer("refine", refine, low=0)
+    rng = np.random.default_rng(seed)
+    X = region.sample(samples, rng)
+    sign = -1.0 if maximise else 1.0
+    obj = transform if transform is not None else (lambda val: val)
+    vals = np.array([sign * obj(f(x)) for x in X])
+    order = np.argsort(vals)
+    best_x = X[order[0]].copy()
+    best_v = float(vals[order[0]])
+    cons = [{"type": "ineq", "fun": g} for g in region.all_constraints()]
+    bounds = list(zip(region.lower, region.upper, strict=True))
+    for idx in order[:refine]:
+        x = X[idx]
+        for _ in range(passes):
+            try:
+                res = minimize(lambda z: sign * obj(f(z)), x, method="SLSQP", bounds=bounds,
+                               constraints=cons, options={"maxiter": 200, "ftol": 1e-14})
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+                break
+            z = _pull_back(region, x, np.clip(res.x, region.lower, region.upper))
+            val = sign * obj(f(z))
+            if not (np.isfinite(val) and val < sign * obj(f(x))):
+                break
+            x = z
+            if val < best_v:
+                best_v, best_x = float(val), z
+    value = f(best_x)
+    return Estimate(quantity=quantity, value=float(value), argument=best_x,
+                    region=region.description, samples=samples, refined=min(refine, samples),
+                    seed=seed, sense="maximum" if maximise else "minimum")
+
+
+def estimate_delta(problem: Problem, region: Region, *, samples: int = 200, refine: int = 4,
+                   seed: int = 0) -> Estimate:
+    """Estimate delta of Lemma 5.1, eq. (27): ``max ||d J_i / d c_j||`` over ``region``."""
+    problem = _check_region(problem, region)
+    jac = _Jac(problem)
+    with np.errstate(all="ignore"):
+        return _extremum(lambda c: _delta(_second(jac, c, None)), region, maximise=True,
+                         samples=samples, refine=refine, seed=seed, quantity="delta")
+
+
+def estimate_omega(problem: Problem, region: Region, *, method: str = "lemma",
+                   samples: int = 200, refine: int = 4, seed: int = 0) -> Estimate:
+    """Estimate the Lipschitz constant omega of (18) over ``region``.
+
+    ``method="lemma"``: Lemma 5.1, ``omega = s delta / lambda_min(M)`` (``s delta`` for M = I).
+    ``method="curvature"``: ``max ||d^2 K(c)[v, v]||`` over ``||v||_M = 1`` and ``c`` in the
+    region, a valid omega for (18) when the region is convex (docs/convergence.md); never larger
+    than the lemma's value.
+    """
+    problem = _check_region(problem, region)
+    methods = ("lemma", "curvature")
+    if method not in methods:
+        raise ChoiceError("method", method, methods)
+    if method == "lemma":
+        est = estimate_delta(problem, region, samples=samples, refine=refine, seed=seed)
+        mmin = 1.0 if problem.euclid else float(np.linalg.eigvalsh(problem.M)[0])
+        return Estimate("omega", problem.s * est.value / mmin, est.argument, est.region,
+                        est.samples, est.refined, seed, "maximum",
+                        {"method": "lemma 5.1", "delta": est.value, "s": problem.s})
+    jac = _Jac(problem)
+    Mih = None if problem.euclid else _msqrt_inv(problem.M)
+    with np.errstate(all="ignore"):
+        est = _extremum(lambda c: _curvature(_second(jac, c, None), Mih, False), region,
+                        maximise=True, samples=samples, refine=refine, seed=seed,
+                        quantity="omega")
+        value = _curvature(_second(jac, est.argument, None), Mih, True)
+    return Estimate("omega", value, est.argument, est.region, est.samples, est.refined,
+                    seed, "maximum", {"method": "curvature"})
+
+
+def estimate_lambda_star(problem: Problem, region: Region, *, samples: int = 400,
+                         refine: int = 12, seed: int = 0) -> Estimate:
+    """Estimate the true minimum over ``region`` of the smallest dexterity eigenvalue (9).
+
+    The minimisation runs on ``log lambda_min`` (the values span many decades near
+    singularities). A sampled minimum is at least the true infimum, so a valid lower bound such
+    as the paper's must never exceed it.
+    """
+    problem = _check_region(problem, region)
+    jac = _Jac(problem)
+    Minv = problem.Minv
+
+    def lam(c: Array) -> float:
+        J = jac(c)
+        D = J @ Minv @ J.T
+        return float(np.linalg.eigvalsh(0.5 * (D + D.T))[0])
+
+    def log_pos(val: float) -> float:
+        return math.log(val) if val > 0 else -1e3 + val
+
+    with np.errstate(all="ignore"):
+        return _extremum(lam, region, maximise=False, samples=samples, refine=refine, seed=seed,
+                         quantity="lambda_star", transform=log_pos)
+
+
