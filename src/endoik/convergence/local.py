@@ -28,7 +28,9 @@ class LocalEstimate:
     about the iterates (and the midpoints of the steps); ``radius`` is :func:`radius_tight` with
     them, ``radius_19`` is eq. (19) with them. ``guarantee_from`` is the first iteration N with
     ``||e_N||`` below the tight radius computed from the constants of the path from N on
-    (Remark 1: the theorem's condition need only hold from some N on); None if never.
+    (Remark 1: the theorem's conditions need only hold from some N on); None if never. Since
+    the constants are those of the path actually taken, the conditions of the radius hold
+    there by construction (up to sampling): an explanation after the fact, not a prediction.
     """
 
     target: Array
@@ -73,8 +75,29 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
     midpoint (``samples`` random points per ball, plus the points themselves).
 
     The estimate is a posteriori: it explains the convergence of this path by Theorem 4.1 with
-    local constants (the path did stay in the region), it does not predict other paths.
-    Sampled estimates, seeded by ``seed``.
+    local constants (the path did stay in the region), it does not predict other paths; for a
+    prediction from ``c0`` alone see :func:`~endoik.convergence.certify`.
+
+    Parameters
+    ----------
+    problem, target, c0
+        The problem, the task-space target ``y_d`` (r,) and the start (s,) (default
+        :meth:`~endoik.Problem.default_start`).
+    h, kappa, tol, max_iter
+        Settings of the solve of (17) whose path is examined.
+    margin, samples, seed
+        Radius of the ball about each iterate and midpoint, random points per ball, and the
+        seed of the sampling.
+
+    Returns
+    -------
+    LocalEstimate
+        Sampled estimates (``kind = "estimate"`` in :meth:`LocalEstimate.to_dict`).
+
+    Raises
+    ------
+    InvalidTypeError
+        ``problem`` is not an :class:`~endoik.Problem`.
     """
     from ..solve import solve
 
