@@ -9,7 +9,6 @@ import pytest
 
 import endoik as ek
 from endoik import convergence as cv
-from endoik.convergence._replay import SRI, FixedStep, replay
 
 PI = math.pi
 H, KAPPA = 0.1, 0.5
@@ -110,8 +109,8 @@ def test_certificate_holds_and_the_path_respects_it(chained, certified):
     assert cert.seed == 3 and cert.samples == 20
     res = ek.solve(chained, target, c0, kappa=KAPPA, h=H, tol=1e-10)
     assert res.converged
-    path = replay(chained, target, c0, inverse=SRI(KAPPA), step=FixedStep(H),
-                  iterations=res.iterations)
+    path = ek.replay(chained, target, c0, iterations=res.iterations, inverse=ek.SRI(KAPPA),
+                     step=ek.FixedStep(H))
     dist = np.linalg.norm(path.c - c0, axis=1)
     assert dist.max() <= cert.reach  # the iterates never leave the certified ball
     ratios = path.norms[1:] / path.norms[:-1]
@@ -144,8 +143,8 @@ def test_certify_with_the_l2_metric_measures_the_ball_in_m(chained):
     cert = cv.certify(problem, target, c0, samples=15, refine=1)
     assert cert.holds, cert.reason
     res = ek.solve(problem, target, c0, kappa=KAPPA, h=H, tol=1e-10)
-    path = replay(problem, target, c0, inverse=SRI(KAPPA), step=FixedStep(H),
-                  iterations=res.iterations)
+    path = ek.replay(problem, target, c0, iterations=res.iterations, inverse=ek.SRI(KAPPA),
+                     step=ek.FixedStep(H))
     dM = np.sqrt(np.einsum("ki,ij,kj->k", path.c - c0, problem.M, path.c - c0))
     assert res.converged and dM.max() <= cert.reach
 

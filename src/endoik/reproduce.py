@@ -31,9 +31,9 @@ from numpy.typing import NDArray
 
 from . import convergence as cv
 from .convergence import PAPER, figures, paper_problems
-from .convergence._replay import SRI, FixedStep, replay
 from .problem import Problem
-from .solve import SolveResult, solve, solve_many
+from .result import SolveResult
+from .solver import replay, solve, solve_many
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -212,7 +212,7 @@ def figures_1_2(out: Path, arm: _Constants, ch: _Constants) -> tuple[list[Row], 
         Hm, Km = np.meshgrid(np.linspace(hr[0], hr[1], 41), np.linspace(1e-3, 1.0, 41),
                              indexing="ij")
         zmax = PAPER[f"fig{num}_zmax"]
-        f = {"h_range": list(hr), "kappa_range": [1e-3, 1.0],
+        f: dict[str, Any] = {"h_range": list(hr), "kappa_range": [1e-3, 1.0],
              "max_misprint": float(np.max(cv.radius_misprint(Hm, Km, om, lam))),
              "max_19": float(np.max(cv.radius(Hm, Km, om, lam))),
              "max_tight": float(np.max(cv.radius_tight(Hm, Km, om, lam))),
@@ -257,8 +257,8 @@ def figures_3_5(out: Path, chained: Problem, radii: dict[str, float]
     r19, r_curv = radii["r19"], radii["curvature"]
     for i, yd in enumerate(PAPER["targets"]):
         res = solve(chained, yd, PAPER["lambda0"], kappa=kappa, h=h, tol=TOL)
-        hist = replay(chained, yd, PAPER["lambda0"], inverse=SRI(kappa), step=FixedStep(h),
-                      iterations=res.iterations).e
+        hist = replay(res.problem, yd, PAPER["lambda0"], iterations=res.iterations,
+                      kappa=kappa, h=h).e
         _problem_figure(res, i + 1, hist).savefig(out / f"fig{i + 3}.png", dpi=90)
         e0 = float(np.linalg.norm(hist[0]))
         problems.append({"target": list(yd), "e0": e0, "status": str(res.status),

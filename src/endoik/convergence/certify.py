@@ -93,11 +93,6 @@ class Certificate:
         return "\n".join(lines)
 
 
-def _target(problem: Problem, y: ArrayLike) -> Array:
-    check = getattr(problem, "target", None)
-    return check(y) if callable(check) else problem.task(y)
-
-
 def _phi_max(kappa: float, lam: float) -> float:
     """``max mu/(kappa + mu)^2`` over ``mu >= lam``: ``1/(4 kappa)`` unless ``lam > kappa``."""
     return lam / (kappa + lam) ** 2 if lam > kappa else 1.0 / (4.0 * kappa)
@@ -186,7 +181,7 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
         A setting is out of range, or ``target``/``c0`` has the wrong length.
     """
     problem = _problem(problem)
-    tgt = _target(problem, target)
+    tgt = problem.target(target)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
     h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
     kappa = v.real("kappa", kappa, low=0.0, low_open=True)

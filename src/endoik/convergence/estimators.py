@@ -53,12 +53,13 @@ class _Jac:
 
     def __init__(self, problem: Problem) -> None:
         self.pr = _problem(problem)
+        self.engine = problem.engine
         self.nan = np.full((problem.r, problem.s), np.nan)
 
     def __call__(self, c: Array) -> Array:
         if not np.all(np.isfinite(c)):
             return self.nan.copy()
-        return self.pr.jacobian(c)
+        return self.engine.forward(np.ascontiguousarray(c, dtype=np.float64), True)[2]
 
 
 def _second(jac: _Jac, c: Array, step: float | None) -> Array:

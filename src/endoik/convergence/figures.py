@@ -6,7 +6,7 @@ returns the figure without showing it."""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -28,16 +28,21 @@ def _new(figsize: tuple[float, float]) -> Figure:
     return Figure(figsize=figsize, layout="constrained")
 
 
+def _figure_of(ax: Axes) -> Figure:
+    """The top-level figure an axes belongs to."""
+    return cast("Figure", ax.get_figure(root=True))
+
+
 def plot_radius_surface(func: Callable[..., Any], omega: float, lambda_star: float, *,
                         h_range: tuple[float, float], kappa_range: tuple[float, float] = (0, 1),
-                        title: str = "", ax: Axes | None = None, n: int = 41) -> Figure:
+                        title: str = "", ax: Any = None, n: int = 41) -> Figure:
     """Surface ``r(h, kappa)`` of a radius function such as :func:`endoik.convergence.radius`
     (eq. 19) over the given ranges (kappa from just above 0). Returns the figure."""
     if ax is None:
         fig = _new((5.5, 4.5))
         ax = fig.add_subplot(projection="3d")
     else:
-        fig = ax.figure
+        fig = _figure_of(ax)
     hs = np.linspace(h_range[0], h_range[1], n)
     ks = np.linspace(max(kappa_range[0], 1e-3), kappa_range[1], n)
     Hm, Km = np.meshgrid(hs, ks, indexing="ij")
@@ -91,7 +96,7 @@ def plot_convergence_map(e0: ArrayLike, converged: ArrayLike, *,
         fig = _new((7.5, 4.0))
         ax = fig.add_subplot()
     else:
-        fig = ax.figure
+        fig = _figure_of(ax)
     edges = np.linspace(0.0, float(e.max()) * 1.0001, bins + 1)
     idx = np.clip(np.digitize(e, edges) - 1, 0, bins - 1)
 
@@ -133,14 +138,14 @@ def plot_flow_times(iterations: ArrayLike, h: float, *, converged: ArrayLike,
         fig = _new((6.5, 4.0))
         ax = fig.add_subplot()
     else:
-        fig = ax.figure
+        fig = _figure_of(ax)
     theta = np.maximum(k, 1.0) * h
     edges = np.geomspace(max(theta.min(), h) * 0.9, theta.max() * 1.1, 31)
     groups = [(conv & (k <= cap), "C0", "converged within the cap"),
               (conv & (k > cap), "C1", "slow: converged past the cap"),
               (~conv, "C3", "not converged (last iteration)")]
     data = [theta[m] for m, _, _ in groups]
-    ax.hist(data, bins=edges, stacked=True, color=[c for _, c, _ in groups],
+    ax.hist(data, bins=list(edges), stacked=True, color=[c for _, c, _ in groups],
             label=[f"{lab} ({int(m.sum())})" for m, _, lab in groups], alpha=0.8)
     ax.axvline(cap * h, color="k", ls="--", lw=1.0, label=f"cap theta = {cap * h:g}")
     ax.set_xscale("log")
@@ -169,7 +174,7 @@ def plot_step_map(hs: Sequence[float], kappas: Sequence[float], fraction: ArrayL
         fig = _new((7, 4.5))
         ax = fig.add_subplot()
     else:
-        fig = ax.figure
+        fig = _figure_of(ax)
     im = ax.imshow(frac.T, origin="lower", cmap="viridis", vmin=0, vmax=1, aspect="auto")
     for i in range(len(hs)):
         for j in range(len(kappas)):

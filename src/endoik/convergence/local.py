@@ -11,7 +11,6 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _validate as v
 from ..errors import InvalidInputError
 from ..problem import Problem
-from ._replay import SRI, FixedStep, replay
 from .estimators import _curvature, _delta, _Jac, _msqrt_inv, _problem, _second
 from .radii import radius, radius_tight
 
@@ -99,19 +98,18 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
     InvalidTypeError
         ``problem`` is not an :class:`~endoik.Problem`.
     """
-    from ..solve import solve
+    from ..solver import replay
 
     problem = _problem(problem)
-    tgt = problem.task(target)
+    tgt = problem.target(target)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
     h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
     kappa = v.real("kappa", kappa, low=0.0, low_open=True)
     margin = v.real("margin", margin, low=0.0)
     samples = v.integer("samples", samples, low=0)
-    res = solve(problem, tgt, start, kappa=kappa, h=h, tol=tol, max_iter=max_iter)
-    path = replay(problem, tgt, start, inverse=SRI(kappa), step=FixedStep(h),
-                  iterations=res.iterations)
-    cs, errs, status = path.c, path.norms, str(res.status)
+    path = replay(problem, tgt, start, iterations=max_iter, kappa=kappa, h=h, tol=tol)
+    cs, errs = path.c, path.norms
+    status = "max_iter" if path.status is None else str(path.status)
     rng = np.random.default_rng(seed)
     mids = 0.5 * (cs[1:] + cs[:-1])
     anchors = np.vstack([cs, mids]) if len(cs) > 1 else cs

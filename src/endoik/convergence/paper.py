@@ -164,5 +164,5 @@ def paper_problem(model: str, *, eps: float = 1e-3, eta: float = 1.0,
         raise ChoiceError("model", model, PAPER_MODELS)
     if model == "planar-arm":
         ls = _lengths(lengths)
-        return _arm(ls), planar_arm_region(eps, ls.size)
+        return _arm([float(x) for x in ls]), planar_arm_region(eps, ls.size)
     return _chained(), chained_form_region(eps, eta)

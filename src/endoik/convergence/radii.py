@@ -148,8 +148,8 @@ def radius(h: ArrayLike, kappa: ArrayLike, omega: ArrayLike, lambda_star: ArrayL
     a = np.asarray(alpha(h, kappa, lambda_star))
     b = np.asarray(beta(h, kappa, omega))
     # 1 - sqrt(1 - x) written without cancellation: x / (1 + sqrt(1 - x)) = x / (1 + alpha).
-    x = np.asarray(h, dtype=np.float64) * lambda_star / (np.asarray(kappa, dtype=np.float64)
-                                                         + lambda_star)
+    lam = np.asarray(lambda_star, dtype=np.float64)
+    x = np.asarray(h, dtype=np.float64) * lam / (np.asarray(kappa, dtype=np.float64) + lam)
     return _out(x / (1.0 + a) / b)
 
 
