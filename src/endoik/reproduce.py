@@ -81,7 +81,8 @@ def _rel(a: float, b: float) -> float:
 def _sizes(quick: bool) -> dict[str, Any]:
     """Sample counts of the estimates and the maps (smaller with ``quick``)."""
     return {"estimate_samples": 60 if quick else 300, "refine": 2 if quick else 4,
-            "local_margin": 0.05, "local_samples": 1 if quick else 2,
+            "lambda_samples": 120 if quick else 600, "lambda_refine": 2 if quick else 12,
+            "local_margin": 0.05, "local_samples": 0 if quick else 2,
             "map_e0_runs": 48 if quick else 240, "map_hk_runs": 8 if quick else 40}
 
 
@@ -108,7 +109,8 @@ def constants_3r(arm: Problem, sizes: dict[str, Any], seed: int) -> tuple[list[R
     reg = cv.planar_arm_region(eps)
     d = cv.estimate_delta(arm, reg, samples=ns, refine=nr, seed=seed)
     w = cv.estimate_omega(arm, reg, method="curvature", samples=ns, refine=nr, seed=seed)
-    lam_est = cv.estimate_lambda_star(arm, reg, samples=2 * ns, refine=3 * nr, seed=seed)
+    lam_est = cv.estimate_lambda_star(arm, reg, samples=sizes["lambda_samples"],
+                                      refine=sizes["lambda_refine"], seed=seed)
     k = _Constants(cv.omega_planar_arm(ls), cv.lambda_star_planar_arm_3r(eps, ls), d, w,
                    lam_est)
     delta = float(sum(ls))
@@ -142,7 +144,8 @@ def constants_chained(chained: Problem, sizes: dict[str, Any], seed: int
     reg = cv.chained_form_region(eps, eta)
     d = cv.estimate_delta(chained, reg, samples=ns, refine=nr, seed=seed)
     w = cv.estimate_omega(chained, reg, method="curvature", samples=ns, refine=nr, seed=seed)
-    lam_est = cv.estimate_lambda_star(chained, reg, samples=2 * ns, refine=3 * nr, seed=seed)
+    lam_est = cv.estimate_lambda_star(chained, reg, samples=sizes["lambda_samples"],
+                                      refine=sizes["lambda_refine"], seed=seed)
     k = _Constants(cv.omega_chained_form(), cv.lambda_star_chained_form(eps, eta), d, w,
                    lam_est)
     exact = cv.lambda_min_chained_form(eps, eta)
