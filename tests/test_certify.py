@@ -161,6 +161,22 @@ def test_certify_trivial_and_invalid_inputs(chained):
         cv.certify(chained, [1, 1])
     with pytest.raises(ek.InvalidInputError, match="samples"):
         cv.certify(chained, [1, 1, 1], samples=0)
+    with pytest.raises(ek.InvalidInputError, match="inverse: expected endoik.SRI"):
+        cv.certify(chained, [1, 1, 1], inverse=ek.Transpose())
+    with pytest.raises(ek.InvalidInputError, match="step: expected endoik.FixedStep"):
+        cv.certify(chained, [1, 1, 1], step=ek.AdaptiveStep())
+    with pytest.raises(ek.InvalidInputError, match="kappa"):
+        cv.certify(chained, [1, 1, 1], inverse=ek.SRI(0.5), kappa=0.2)
+
+
+def test_certify_strategies_are_the_shorthand(chained):
+    c0 = np.array([1.0, 0.1, 1.0, 0.1])
+    target = chained.kinematics(c0) + np.array([0.05, 0.0, 0.0])
+    a = cv.certify(chained, target, c0, kappa=0.3, h=0.2, samples=5, refine=0)
+    b = cv.certify(chained, target, c0, inverse=ek.SRI(0.3), step=ek.FixedStep(0.2),
+                   samples=5, refine=0)
+    assert (a.kappa, a.h) == (b.kappa, b.h) == (0.3, 0.2)
+    assert a.to_dict() == b.to_dict()
 
 
 def test_contraction_factor_is_a_valid_rate():

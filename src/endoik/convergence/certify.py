@@ -27,7 +27,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _validate as v
+from ..errors import InvalidInputError
 from ..problem import Problem
+from ..strategies import SRI, FixedStep, resolve
 from .estimators import Estimate, _curvature, _extremum, _Jac, _msqrt_inv, _problem, _second
 from .radii import CONDITION, contraction, radius, radius_tight
 from .region import Region
@@ -146,8 +148,9 @@ def _fmt(x: Array) -> str:
 
 
 def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
-            h: float = 0.1, kappa: float = 0.5, samples: int = 100, refine: int = 2,
-            seed: int = 0, rounds: int = 8, growth: float = 1.25,
+            inverse: SRI | None = None, step: FixedStep | None = None,
+            kappa: float | None = None, h: float | None = None, samples: int = 100,
+            refine: int = 2, seed: int = 0, rounds: int = 8, growth: float = 1.25,
             max_ball: float | None = None) -> Certificate:
     """Check Theorem 4.1's conditions on the ball about ``c0`` that iteration (17) can reach.
 
@@ -164,8 +167,10 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
     problem, target, c0
         The problem, its task-space target ``y_d`` (r,) and the start (s,) (default
         :meth:`~endoik.Problem.default_start`).
-    h, kappa
-        Step size (``0 < h < 2``) and SRI regularisation (``kappa > 0``) of (17).
+    inverse, step, kappa, h
+        The SRI inverse (13) and the fixed step of (17), as for :func:`endoik.solve`:
+        ``kappa=0.5, h=0.1`` (the defaults) is ``SRI(0.5), FixedStep(0.1)``. Theorem 4.1 is
+        about this pair only, with ``0 < h < 2``.
 
     Returns
     -------
@@ -183,8 +188,15 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
     problem = _problem(problem)
     tgt = problem.target(target)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
-    h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
-    kappa = v.real("kappa", kappa, low=0.0, low_open=True)
+    inv, rule = resolve(inverse, step, kappa=kappa, h=h)
+    if not isinstance(inv, SRI):
+        raise InvalidInputError("inverse", inverse, "endoik.SRI(kappa): Theorem 4.1 is about "
+                                "the singularity-robust inverse")
+    if not isinstance(rule, FixedStep):
+        raise InvalidInputError("step", step, "endoik.FixedStep(h): Theorem 4.1 is about the "
+                                "fixed step of (17)")
+    h = v.real("h", rule.h, low=0.0, high=2.0, low_open=True, high_open=True)
+    kappa = float(inv.kappa)
     samples = v.integer("samples", samples, low=1)
     refine = v.integer("refine", refine, low=0)
     rounds = v.integer("rounds", rounds, low=1)
