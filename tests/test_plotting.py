@@ -66,7 +66,7 @@ def test_error_history_refuses_adaptive(chained: ek.Problem) -> None:
 def test_figures_of_the_paper_problem(paper3: ek.SolveResult, name: str) -> None:
     fig = getattr(plotting, name)(paper3)
     assert isinstance(fig, Figure)
-    size = (600, 500) if name == "plot_path" else (600, 400)
+    size = (1100, 480) if name == "plot_path" else (600, 400)
     assert_drawn(png(fig), size)
     ax = fig.axes[0]
     assert ax.get_xlabel() and ax.get_ylabel()
@@ -92,7 +92,7 @@ def test_controls_match_the_solution(paper3: ek.SolveResult) -> None:
 
 def test_path_draws_the_arm_at_T_and_the_target(mobile: ek.SolveResult) -> None:
     fig = plotting.plot_path(mobile)
-    assert_drawn(png(fig), (600, 500))
+    assert_drawn(png(fig), (1100, 480))
     ax = fig.axes[0]
     arm = next(ln for ln in ax.get_lines() if ln.get_label() == "arm at $T$")
     pts = np.column_stack([arm.get_xdata(), arm.get_ydata()])
@@ -139,7 +139,7 @@ def test_unknown_models_fall_back_to_the_end_effector(mobile: ek.SolveResult) ->
 def test_3d_view(spatial: ek.SolveResult, mobile: ek.SolveResult) -> None:
     fig = plotting.plot_path_3d(spatial)
     assert fig.axes[0].name == "3d"
-    assert_drawn(png(fig), (600, 500))
+    assert_drawn(png(fig), (650, 550))
     with pytest.raises(ek.InvalidInputError, match="r = 3"):
         plotting.plot_path_3d(mobile)
 
@@ -150,13 +150,91 @@ def test_stationary_arm_figures(arm3r: ek.Problem) -> None:
     assert isinstance(plotting.plot_controls(res), Figure)
 
 
-def test_motion_frames_run_from_c0_to_the_solution(mobile: ek.SolveResult) -> None:
+def test_motion_frames_are_samples_of_the_motion(mobile: ek.SolveResult) -> None:
     mo = motion_frames(mobile, 7)
-    assert mo["t"].shape == (7,) and mo["t"][-1] == pytest.approx(mobile.problem.T)
-    np.testing.assert_allclose(mo["x"][0], mobile.problem.split(mobile.c0)[1])
-    np.testing.assert_allclose(mo["x"][-1], mobile.x)
-    np.testing.assert_allclose(mo["q"][0], mobile.problem.q0)
-    np.testing.assert_allclose(mo["y"][-1], mobile.target, atol=1e-5)
+    assert mo.t.shape == (7,) and mo.t[-1] == pytest.approx(mobile.problem.T)
+    tr = mobile.trajectory
+    idx = np.searchsorted(tr.t, mo.t)
+    np.testing.assert_array_equal(mo.q, tr.q[idx])        # grid samples, not interpolated
+    np.testing.assert_array_equal(mo.x, np.tile(mobile.x, (7, 1)))  # the static arm holds x
+    np.testing.assert_allclose(mo.y[-1], mobile.target, atol=1e-5)
+    many = motion_frames(mobile, 2 * tr.t.size)            # more frames than grid points
+    assert len(many) == 2 * tr.t.size and many.t[-1] == pytest.approx(mobile.problem.T)
+    np.testing.assert_allclose(many.q[-1], tr.q[-1], atol=1e-6)
+
+
+def test_stationary_arm_frames_move_the_joints_from_c0(arm3r: ek.Problem) -> None:
+    res = ek.solve(arm3r, (1.5, 1.0))
+    mo = motion_frames(res, 5)
+    np.testing.assert_allclose(mo.x[0], res.c0)
+    np.testing.assert_allclose(mo.x[-1], res.x)
+    np.testing.assert_allclose(mo.y[-1], res.target, atol=1e-5)
+
+
+def with_points(model: ek.Model, points: dict) -> ek.Model:
+    """A copy of the model (the same kernels) that declares its chain's points."""
+    new = ek.Model(model.q, model.u, model.x, model.G, model.k,
+                   {str(k): v for k, v in model.params.items()}, name=model.name)
+    object.__setattr__(new, "points", points)
+    return new
+
+
+def test_chain_is_drawn_from_the_model_points(mobile: ek.SolveResult) -> None:
+    import sympy as sp
+
+    base = unicycle_2r()
+    px, py, th = base.q
+    a1, a2 = base.x
+    l1, l2 = sp.symbols("l1 l2", positive=True)
+    elbow = sp.Matrix([px + l1 * sp.cos(th + a1), py + l1 * sp.sin(th + a1)])
+    mid = sp.Matrix([px + l1 / 2 * sp.cos(th + a1), py + l1 / 2 * sp.sin(th + a1)])
+    model = with_points(base, {"base": sp.Matrix([px, py]), "mid": mid, "elbow": elbow,
+                               "tool": elbow + l2 * sp.Matrix([sp.cos(th + a1 + a2),
+                                                               sp.sin(th + a1 + a2)])})
+    q, x = np.array([0.3, -0.2, 0.7]), np.array([0.4, -1.1])
+    names, P = plotting.chain_path(model, q[None, :], x[None, :])
+    assert names == ("base", "mid", "elbow", "tool") and P.shape == (1, 4, 2)  # not 3 points
+    np.testing.assert_allclose(P[0, [0, 2, 3]], plotting.arm_points(base, q, x), atol=1e-12)
+    np.testing.assert_allclose(P[0, -1], plotting.end_effector(base, q, x), atol=1e-12)
+    res = ek.solve(ek.Problem(model, ek.Basis.fourier(1, T=1.0)), (1.0, 1.5))
+    ax = plotting.plot_path(res).axes[0]
+    arm = next(ln for ln in ax.get_lines() if ln.get_label() == "arm at $T$")
+    np.testing.assert_allclose(arm.get_xydata()[-1], res.target, atol=1e-5)
+
+
+def test_chained_form_shows_every_coordinate(paper3: ek.SolveResult) -> None:
+    fig = plotting.plot_path(paper3)
+    task = fig.axes[1]
+    ends = sorted(round(float(ln.get_ydata()[-1]), 4) for ln in task.get_lines()
+                  if len(ln.get_ydata()) > 1)
+    assert ends == [2.0, 3.0, 4.0]                        # q3 = 4 is shown
+    assert [n for n, _ in plotting.figures(paper3)][-1] == "path_3d.png"
+    ax = plotting.plot_path_3d(paper3).axes[0]
+    assert ax.get_zlabel() == "$q_{3}$"
+    assert_drawn(png(ax.figure), (650, 550))
+
+
+def test_obstacles_and_active_bounds_are_marked(mobile: ek.SolveResult) -> None:
+    from types import SimpleNamespace
+
+    model = with_points(unicycle_2r(), {})
+    x = mobile.x
+    object.__setattr__(model, "limits", {"a1": (-1.0, float(x[0])), "a2": (-3.0, 3.0)})
+    pr = ek.Problem(model, ek.Basis.fourier(1, T=1.0))
+    pr.constraints = (SimpleNamespace(center=(0.6, 0.8), radius=0.2, on="platform"),)
+    res = ek.solve(pr, mobile.target, mobile.c0)
+    np.testing.assert_array_equal(res.c, mobile.c)
+    assert plotting.active_bounds(res) == [{"name": "a1", "side": "upper",
+                                            "bound": float(x[0]), "t": 0.0}]
+    assert plotting.obstacles(pr)[0]["radius"] == 0.2
+    ax = plotting.plot_path(res).axes[0]
+    assert len(ax.patches) >= 1 and any("a1 upper" in t.get_text() for t in ax.texts)
+
+
+def test_spatial_gif(spatial: ek.SolveResult, tmp_path: Path) -> None:
+    path = animate(spatial, tmp_path / "s.gif", frames=3, size=(200, 160))
+    with Image.open(path) as im:
+        assert im.n_frames == 3 and np.asarray(im.convert("RGB")).std() > 5
 
 
 def test_gif_has_the_frames_and_size(mobile: ek.SolveResult, tmp_path: Path) -> None:

@@ -343,6 +343,11 @@ Examples:
               help="Write an animation of the motion over [0, T] (GIF).")
 @click.option("--frames", type=click.IntRange(min=2, max=1000), default=40, show_default=True,
               help="Frames of the animation.")
+@click.option("--export", "export_paths", multiple=True, type=click.Path(dir_okay=False),
+              help="Write the motion for a robot (repeatable): traj.csv or traj.parquet (a "
+              "table with named columns), traj.ros.json (Twist commands, JointTrajectory).")
+@click.option("--html", "html_path", type=click.Path(dir_okay=False),
+              help="Write an interactive view of the motion: one HTML page that opens offline.")
 @click.option("--quiet", "-q", is_flag=True,
               help="Print nothing on success (only why, when it did not converge).")
 @_debug_option
@@ -374,13 +379,51 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
                 sources[key] = "option"
         if gif_path is not None and not gif_path.lower().endswith(".gif"):
             _fail(f"--animate: expected a file name ending in .gif, got {gif_path!r}")
+        export_paths, html_path = options.pop("export_paths"), options.pop("html_path")
+        _check_exports(export_paths, html_path)
         result, _problem, spec = _solve(opts, sources, base, quiet)
         if not quiet:
             _summary(result, spec)
         elif not result.converged:
             click.echo(result.message, err=True)
         _outputs(result, opts, json_path, plot_dir, gif_path, frames, quiet)
+        _exports(result, export_paths, html_path, quiet)
     sys.exit(EXIT_OK if result.converged else EXIT_NOT_CONVERGED)
+
+
+def _check_exports(export_paths: Sequence[str], html_path: str | None) -> None:
+    from .export import FORMATS, _suffix
+
+    for path in export_paths:
+        if _suffix(Path(path)) not in FORMATS:
+            _fail(f"--export: expected a file name ending in {', '.join(FORMATS)}, got "
+                  f"{path!r}")
+    if html_path is not None and Path(html_path).suffix.lower() not in (".html", ".htm"):
+        _fail(f"--html: expected a file name ending in .html, got {html_path!r}")
+
+
+def _exports(result: Any, export_paths: Sequence[str], html_path: str | None,
+             quiet: bool) -> None:
+    """``--export`` and ``--html``: the motion for a robot and the interactive view."""
+    from .errors import InvalidInputError
+    from .export import export
+
+    written = []
+    for option, path in [*(("export", p) for p in export_paths), ("html", html_path)]:
+        if path is None:
+            continue
+        try:
+            if option == "export":
+                export(result, path)
+            else:
+                from .viewer import write_html
+
+                write_html(result, path)
+        except InvalidInputError as exc:
+            raise InvalidInputError(option, path, exc.expected) from None
+        written.append(path)
+    if written and not quiet:
+        click.echo(f"{'wrote':12s} {', '.join(written)}")
 
 
 def _numbers(key: str, value: Any) -> list[float] | None:
@@ -603,6 +646,44 @@ def _optional(module: str, attr: str) -> Any:
     if func is None:
         _fail(f"endoik.{module}.{attr} is not available in this installation")
     return func
+
+
+@cli.command("view", epilog="""\b
+Examples:
+  endoik solve unicycle-2r --target 1 1.5 --json result.json
+  endoik view result.json
+  endoik view result.json --out motion.html""")
+@click.argument("result_file", metavar="RESULT.json", type=click.Path(dir_okay=False,
+                                                                      exists=True))
+@click.option("--out", "out_path", type=click.Path(dir_okay=False),
+              help="The page to write [RESULT.html beside RESULT.json].")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing.")
+@_debug_option
+@click.pass_context
+def view_cmd(ctx: click.Context, result_file: str, out_path: str | None, quiet: bool) -> None:
+    """Write the interactive view (one offline HTML page) of a saved result.
+
+    RESULT.json is the file of `endoik solve --json`: the page shows the platform's path,
+    posture and arm over time (slider and play button), the target, obstacles and the error
+    history.
+    """
+    with _guard(ctx):
+        from .errors import InvalidInputError
+        from .viewer import read_result, write_html
+
+        out = out_path or str(Path(result_file).with_suffix(".html"))
+        if Path(out).suffix.lower() not in (".html", ".htm"):
+            _fail(f"--out: expected a file name ending in .html, got {out!r}")
+        try:
+            sc = read_result(result_file)
+        except InvalidInputError as exc:
+            _fail(f"{result_file}: expected {exc.expected}")
+        try:
+            write_html(sc, out)
+        except InvalidInputError as exc:
+            raise InvalidInputError("out", out, exc.expected) from None
+        if not quiet:
+            click.echo(f"{'wrote':12s} {out}")
 
 
 @cli.command("reproduce", epilog="""\b

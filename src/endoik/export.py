@@ -253,7 +253,7 @@ def _meta(result: Any, mo: Motion, rate: float | None) -> dict[str, Any]:
         "samples": "rk4-grid" if rate is None else f"integrated at {float(rate):g} Hz",
         "rate_hz": None if rate is None else float(rate), "rows": len(mo),
         "target": [float(a) for a in result.target],
-        "solve_s": float(result.time_s),
+        "time_s": float(result.time_s),
         "compile_s": None if compile_s is None else float(compile_s),
     }
 
