@@ -306,7 +306,7 @@ def _suffix(path: Path) -> str:
 def write_csv(result: Any, path: str | Path, rate: float | None = None) -> Path:
     """Write :func:`to_dataframe` as CSV (full float precision, a header row); returns the path."""
     df = to_dataframe(result, rate)
-    return _atomic(Path(path), lambda p: df.to_csv(p, index=False, float_format="%.17g"))
+    return _atomic(Path(path), lambda p: df.to_csv(p, index=False))
 
 
 def write_parquet(result: Any, path: str | Path, rate: float | None = None) -> Path:

@@ -192,8 +192,7 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
         fig.add_trace(go.Scatter3d(x=effector[:, 0], y=effector[:, 1], z=effector[:, 2],
                                    mode="lines", name="end-effector path" if world
                                    else "path y(t)",
-                                   line={"color": "#ff7f0e", "width": 3,
-                                         "dash": "dash" if world else "solid"}), 1, 1)
+                                   line={"color": "#ff7f0e", "width": 5}), 1, 1)
     if sc["target"] is not None:
         g = _xyz(sc["target"])[0]
         fig.add_trace(go.Scatter3d(x=[g[0]], y=[g[1]], z=[g[2]], mode="markers",
