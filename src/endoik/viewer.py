@@ -181,8 +181,8 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
                         horizontal_spacing=0.07, vertical_spacing=0.08,
                         specs=[[{"type": "scene", "rowspan": 2}, {"type": "xy"}],
                                [None, None]],
-                        subplot_titles=("motion over [0, T]", "error norm ||e_k|| per "
-                                        "iteration"))
+                        subplot_titles=("motion over [0, T]" if N > 1 else "the arm",
+                                        "error norm ||e_k|| per iteration"))
     if platform is not None:
         fig.add_trace(go.Scatter3d(x=platform[:, 0], y=platform[:, 1], z=platform[:, 2],
                                    mode="lines", name="platform path",
@@ -288,7 +288,8 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
     fig.update_layout(
         title={"text": title, "x": 0.01}, height=720, margin={"l": 10, "r": 10, "t": 70,
                                                               "b": 110},
-        sliders=[slider], updatemenus=[play], scene=axes,
+        sliders=[slider] if len(idx) > 1 else [], updatemenus=[play] if len(idx) > 1 else [],
+        scene=axes,
         legend={"x": 0.68, "y": 0.36, "xanchor": "left", "yanchor": "top"},
     )
     return fig
