@@ -84,6 +84,8 @@ def test_piecewise_constant_controls_are_integrated_piece_by_piece() -> None:
     t = np.linspace(0.0, 1.0, 13)
     np.testing.assert_allclose(export.integrate_motion(pr, res.c, t),
                                unicycle_motion(res, t), atol=1e-8)
+    np.testing.assert_allclose(export.integrate_motion(res.problem, res.c, res.problem.grid),
+                               res.trajectory.q, atol=1e-8)   # the RK4 grid's motion, too
 
 
 def test_csv_and_parquet_read_back(mobile: ek.SolveResult, tmp_path: Path) -> None:

@@ -28,10 +28,13 @@ def mobile() -> ek.SolveResult:
 @pytest.fixture(scope="module")
 def spatial() -> ek.SolveResult:
     pr = ek.Problem(unicycle_3r(), ek.Basis.fourier(1, T=1.0), steps=50)
-    # a keep-out ball, as the constraints of a problem carry it
-    pr.constraints = (SimpleNamespace(center=(0.6, 0.2, 0.2), radius=0.15, on="end_effector"),
-                      SimpleNamespace(lower=-1.0, upper=1.0))   # no center: not an obstacle
-    return ek.solve(pr, (1.0, 1.0, 0.6))
+    res = ek.solve(pr, (1.0, 1.0, 0.6))
+    # a keep-out ball, as the constraints of a problem carry it (set after the solve: only
+    # the drawing is tested here)
+    res.problem.constraints = (
+        SimpleNamespace(center=(0.6, 0.2, 0.2), radius=0.15, on="end_effector"),
+        SimpleNamespace(lower=-1.0, upper=1.0))                   # no center: not an obstacle
+    return res
 
 
 def test_scene_holds_the_motion(mobile: ek.SolveResult) -> None:
@@ -45,7 +48,7 @@ def test_scene_holds_the_motion(mobile: ek.SolveResult) -> None:
     np.testing.assert_allclose(chain[:, 0], tr.q[:, :2], atol=1e-12)   # base on the platform
     np.testing.assert_allclose(chain[:, -1], tr.y, atol=1e-12)         # tip = k(q, x)
     np.testing.assert_array_equal(sc["target"], mobile.target)
-    np.testing.assert_array_equal(sc["error_norms"], mobile.errors)
+    np.testing.assert_array_equal(sc["error_norms"], mobile.error_norms)
     assert sc["obstacles"] == [] and json.loads(json.dumps(sc)) == sc
 
 

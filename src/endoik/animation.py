@@ -29,7 +29,7 @@ from .plotting import (
     drawing,
     obstacles,
 )
-from .solve import SolveResult
+from .result import SolveResult
 
 __all__ = ["animate", "motion_frames"]
 

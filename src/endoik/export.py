@@ -98,7 +98,7 @@ class Motion:
 
 
 def _result(result: Any) -> Any:
-    from .solve import SolveResult
+    from .result import SolveResult
 
     if not isinstance(result, SolveResult):
         raise InvalidTypeError("result", result, "an endoik.SolveResult")
@@ -186,7 +186,7 @@ def integrate_motion(problem: Any, c: Any, t: Any, *, rtol: float = 1e-10,
                                 f"increasing times in [0, T = {problem.T:g}]")
     f = _numeric(problem.model, "f")
     basis = problem.basis
-    if basis.kind == "piecewise_constant":
+    if basis.kind in ("piecewise", "piecewise_constant"):
         edges = np.linspace(0.0, problem.T, basis.size + 1)
     else:
         edges = np.array([0.0, problem.T])
@@ -194,7 +194,7 @@ def integrate_motion(problem: Any, c: Any, t: Any, *, rtol: float = 1e-10,
     q = np.array(problem.q0, dtype=np.float64)
     for a, b in itertools.pairwise(edges):
         inside = (ts >= a) & ((ts < b) | (b == edges[-1]))
-        if basis.kind == "piecewise_constant":
+        if basis.kind in ("piecewise", "piecewise_constant"):
             u_piece = problem.controls(c, [0.5 * (a + b)])[0]
 
             def rhs(_t: float, qq: NDArray[np.float64], u_piece: Any = u_piece) -> Any:

@@ -60,7 +60,7 @@ def _tol(settings: Any) -> float | None:
 def scene(result: Any) -> dict[str, Any]:
     """Everything the page draws, JSON-ready: the :func:`endoik.plotting.drawing` of the
     motion (on the RK4 grid), the target, obstacles, active bounds and the error history."""
-    from .solve import SolveResult
+    from .result import SolveResult
 
     if not isinstance(result, SolveResult):
         raise InvalidTypeError("result", result, "an endoik.SolveResult")
