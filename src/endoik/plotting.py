@@ -497,7 +497,13 @@ def make_drawing(t: Any, q_names: Sequence[str], q: Any, y: Any, target: Any,
             goal = _pad(target[:k], d)
             break
     labels = ("x", "y", "z")[:d]
-    if pose is not None and P is None:
+    if P is None and goal is None and r <= 3:
+        # no chain, and the task is not the platform's position: read it as the end
+        # effector's position in the platform's world (the case of a saved result)
+        d = max(2, r)
+        platform = _pad(q[:, [pose[0], pose[1]]], d)
+        effector, goal, labels = _pad(y, d), _pad(target, d), ("x", "y", "z")[:d]
+    elif pose is not None and P is None:
         labels = (q_names[pose[0]], q_names[pose[1]])
     return Drawing("world", labels, t, platform, heading, P, tuple(chain_names), effector, goal)
 

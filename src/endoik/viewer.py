@@ -82,8 +82,9 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
 
     A saved ``view`` (a scene) is used as it is; otherwise the scene is rebuilt from the
     result's ``trajectory`` (``t``, ``q`` with ``q_names``, ``y``, and the chain's ``points``
-    where saved), ``target``, error history (``error_norms`` or ``errors``) and any saved
-    ``obstacles``. ``source`` names the file in error messages.
+    where saved), ``target``, error history (``error_norms`` or ``errors``) and the
+    obstacles saved among ``obstacles`` or the problem's ``constraints`` (entries with a
+    ``center`` and a ``radius``). ``source`` names the file in error messages.
     """
     if not isinstance(data, dict):
         raise InvalidInputError(source, type(data).__name__, "a JSON object of a saved result")
@@ -109,8 +110,11 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
         q_names = tr.get("q_names") or [f"q{i + 1}" for i in range(q.shape[1])]
         dr = make_drawing(t, q_names, q, y, target, tr.get("y_names") or (), chain,
                           list(pts), tr.get("y_exprs") or ())
-        obs = [{"center": np.asarray(o["center"], dtype=np.float64), "radius": o["radius"],
-                "on": o.get("on", "")} for o in data.get("obstacles") or ()]
+        saved = list(data.get("obstacles") or ()) + [
+            c for c in problem.get("constraints") or () if isinstance(c, dict)
+            and "center" in c and "radius" in c]
+        obs = [{"center": np.asarray(o["center"], dtype=np.float64).ravel(),
+                "radius": float(o["radius"]), "on": str(o.get("on", ""))} for o in saved]
         settings = data.get("settings") or {}
         return _scene(dr, model=str(problem.get("model", "model")),
                       status=str(data.get("status", "")), message=str(data.get("message", "")),
