@@ -112,10 +112,12 @@ def test_solve_paper_problem_json_and_figures(tmp_path: Path) -> None:
     assert len(data["trajectory"]["u"]) == 201 and len(data["trajectory"]["u"][0]) == 2
     assert data["rerun"]["basis"] == "paper" and data["rerun"]["target"] == [2, 3, 4]
     names = sorted(p.name for p in (tmp_path / "figs").iterdir())
-    assert names == ["controls.png", "error_components.png", "errors.png", "path.png"]
+    assert names == ["controls.png", "error_components.png", "errors.png", "path.png",
+                     "path_3d.png"]
+    sizes = {"path.png": (1100, 480), "path_3d.png": (650, 550)}
     for name in names:
         with Image.open(tmp_path / "figs" / name) as im:
-            assert im.size == ((600, 400) if name != "path.png" else (600, 500))
+            assert im.size == sizes.get(name, (600, 400))
             arr = np.asarray(im.convert("L"), dtype=float)
             assert arr.std() > 5  # not blank
 

@@ -612,31 +612,11 @@ def _jsonable(value: Any) -> Any:
 
 
 def write_figures(result: Any, folder: str | Path, *, dpi: int = 100) -> list[str]:
-    """Write every figure that applies to ``result`` into ``folder``; returns the file names.
-
-    ``errors.png``, ``error_components.png`` (fixed-step solves), ``controls.png``
-    (platforms), ``path.png`` (r >= 2) and ``path_3d.png`` (spatial tasks, r = 3, with an arm).
-    """
+    """Write every figure that applies to ``result`` into ``folder``; returns the file names
+    (see :func:`endoik.plotting.write_figures`)."""
     from . import plotting
 
-    out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
-    pr = result.problem
-    figures: list[tuple[str, Callable[[Any], Any]]] = [("errors.png", plotting.plot_errors)]
-    if not getattr(result.settings, "step", None) or not result.settings.step.adaptive:
-        figures.append(("error_components.png", plotting.plot_error_components))
-    if pr.n:
-        figures.append(("controls.png", plotting.plot_controls))
-    if pr.r >= 2:
-        figures.append(("path.png", plotting.plot_path))
-    if pr.r == 3 and pr.p:
-        figures.append(("path_3d.png", plotting.plot_path_3d))
-    names = []
-    for name, func in figures:
-        fig = func(result)
-        fig.savefig(out / name, dpi=dpi)
-        names.append(str(out / name))
-    return names
+    return plotting.write_figures(result, folder, dpi=dpi)
 
 
 # --- commands implemented in other modules ----------------------------------------------------

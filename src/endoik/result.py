@@ -199,13 +199,23 @@ class SolveResult:
             "details": self.details, "problem": self.problem.describe(),
         }
         if with_trajectory:
-            tr = self.trajectory
-            out["trajectory"] = {"t": tr.t.tolist(), "q": tr.q.tolist(), "y": tr.y.tolist(),
-                                 "u": tr.u.tolist(), "x": tr.x.tolist(),
-                                 "q_names": [str(s) for s in self.problem.model.q],
-                                 "u_names": [str(s) for s in self.problem.model.u],
-                                 "x_names": [str(s) for s in self.problem.model.x]}
+            from .export import trajectory_record
+
+            out["trajectory"] = trajectory_record(self)
         return out
+
+    def to_dataframe(self, rate: float | None = None) -> pd.DataFrame:
+        """The motion as a time series with named columns, see :func:`endoik.export.to_dataframe`.
+
+        Parameters
+        ----------
+        rate : float, optional
+            Samples per second on a uniform grid (the motion integrated again); None gives the
+            RK4 grid, the samples of the figures and the animation.
+        """
+        from .export import to_dataframe
+
+        return to_dataframe(self, rate)
 
     def save(self, path: str | Path) -> None:
         """Write :meth:`to_dict` as JSON (non-finite numbers as null)."""
