@@ -609,7 +609,7 @@ def _md_map(rep: dict[str, Any]) -> list[str]:
          f"flow time theta = k h = {mp['theta_cap']:g} (max_iter = {mp['max_iter']}); "
          f"{mp['fraction_converged']:.3f} of the runs converge by then. The runs that do not "
          f"are continued to theta = {mp['theta_long']:g} (max_iter = {mp['long_max_iter']}): "
-         f"{mp['slow']} of them are slow (they converge later) and {mp['failed']} fail, so "
+         f"{mp['slow']} of them are slow (they converge later), {mp['failed']} failed, so "
          f"{mp['fraction_converged_long']:.3f} converge in all.", ""]
     if q.get("runs"):
         L.append(f"Iterations of the converged runs: median {q['median']:g}, 90th percentile "
