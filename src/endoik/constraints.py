@@ -142,6 +142,11 @@ class JointLimits(Constraint):
                 raise InvalidInputError("JointLimits.joints", names, "distinct joint names")
             object.__setattr__(self, "joints", names)
 
+    @property
+    def names(self) -> tuple[str, ...] | None:
+        """The bounded joints' names (None: every static joint x, in order)."""
+        return None if self.joints is None else tuple(self.joints)
+
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "lower": self.lower, "upper": self.upper,
                 "joints": None if self.joints is None else list(self.joints)}
@@ -196,6 +201,11 @@ class StateBounds(Constraint):
         if not self.lower <= self.upper:  # type: ignore[operator]
             raise InvalidInputError("StateBounds.lower", self.lower,
                                     f"at most upper = {self.upper}")
+
+    @property
+    def names(self) -> tuple[str, ...] | None:
+        """The bounded posture's name (None when given by index)."""
+        return (self.state,) if isinstance(self.state, str) else None
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "state": self.state, "lower": self.lower,
