@@ -118,11 +118,15 @@ class Problem:
         self.R = R
         self.W = W
         self.euclid = metric == "coefficients"
-        self.constraints = tuple(constraints) if constraints is not None else ()
         self.prm = model.param_values
         self._tabulate()
         self._engine = Engine(self)
         self._refined: dict[int, Problem] = {}
+        from .constraints import bind
+
+        self.constraints = tuple(constraints) if constraints is not None else ()
+        if self.constraints:
+            bind(self, self.constraints)  # refuse what does not fit the model now
 
     def _tabulate(self) -> None:
         """Basis values at the RK4 stage times ``t_k``, ``t_k + h/2``, ``t_k + h``."""
