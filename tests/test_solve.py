@@ -79,6 +79,15 @@ def test_unreachable_target_stalls_within_bounded_iterations(arm3r):
     assert adaptive.status == "stalled" and "stationary point" in adaptive.message
 
 
+def test_a_transient_rise_is_not_a_stall():
+    """Transpose with a large fixed step: ||e|| falls to 0.024, rises to 0.066 over a hundred
+    iterations and then converges; the best error improves, so this is no stall."""
+    arm = ek.Problem(ek.models.planar_arm([1.062, 0.667, 1.092]))
+    res = ek.solve(arm, [0.4253078716608135, 0.7021335623622877], [0.3428, 0.222, -0.3799],
+                   inverse=ek.Transpose(), step=ek.FixedStep(h=0.5), tol=1e-10, max_iter=2000)
+    assert res.converged, res.message
+
+
 def test_singular_start_in_the_null_space_stalls_at_once(chained):
     """lambda = 0 with e in the null space of J': J* e = 0, the SRI step is 0."""
     res = ek.solve(chained, (0.0, 0.0, 1.0), np.zeros(4))
@@ -88,7 +97,7 @@ def test_singular_start_in_the_null_space_stalls_at_once(chained):
 
 def test_cycling_fixed_step_is_reported_not_run_to_max_iter(arm3r):
     res = ek.solve(arm3r, (5.0, 0.0), [0.3, 0.4, 0.5], h=1.0, max_iter=20_000)
-    assert res.status == "stalled" and res.iterations < 500
+    assert res.status == "stalled" and res.iterations < 3000
     assert "lower `h`" in res.message
 
 

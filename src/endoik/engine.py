@@ -314,11 +314,12 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     stationarity of the last iterate. Returns a ``STATUS_*`` code (``STATUS_RUNNING`` when the
     last iteration of this call is reached first).
 
-    Stalled: ``||e||`` stopped decreasing: the stationarity (see :func:`stationarity`) is
-    exactly 0 (a stationary point of ``||e||^2``), or ``||e||`` fell by less than
-    ``fopt[10] ||e||`` over the last W iterations (a stationary point approached, or a cycle;
-    the caller tells them apart by the stationarity left in ``stats[5]`` against
-    ``fopt[9]``)."""
+    Stalled: ``||e||`` stopped decreasing. Either the stationarity (see
+    :func:`stationarity`) is exactly 0 (a stationary point of ``||e||^2``); or it is below
+    ``fopt[9]`` and the best ``||e||`` has not improved by the relative margin ``fopt[10]``
+    for W iterations (a stationary point approached); or the best ``||e||`` has not improved
+    at all (relative 1e-12) for 20 W iterations (a cycle). The caller tells them apart by the
+    stationarity left in ``stats[5]``."""
     r = target.shape[0]
     s = c.shape[0]
     inverse = iopt[0]
@@ -346,7 +347,6 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     ct = np.empty(s)
     yt = np.empty(r)
     Jt = np.empty((r, s))
-    ring = np.empty(max(W, 1))
     V, Wk, u = workspace(q0.shape[0], m, b)
     evals = 0
     ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, y, J, V, Wk, u)
@@ -361,6 +361,10 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     status = STATUS_RUNNING
     it = it0
     sigma = 1.0
+    best = math.inf
+    it_best = it0
+    best_any = math.inf
+    it_best_any = it0
     while True:
         if not ok or not math.isfinite(err):
             status = STATUS_NON_FINITE
@@ -373,11 +377,19 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             break
         if W > 0:
             sigma = stationarity(J, e, Minv, euclid)
-            ring[it % W] = err
             if sigma == 0.0:
                 status = STATUS_STALLED
                 break
-            if it - it0 >= W and ring[(it + 1) % W] - err <= stall_progress * err:
+            if err < best * (1.0 - stall_progress):
+                best = err
+                it_best = it
+            if err < best_any * (1.0 - 1e-12):
+                best_any = err
+                it_best_any = it
+            if sigma < stall_sigma and it - it_best >= W:
+                status = STATUS_STALLED
+                break
+            if it - it_best_any >= 20 * W:
                 status = STATUS_STALLED
                 break
         if it >= max_iter:
