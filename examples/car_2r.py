@@ -40,3 +40,8 @@ def arm_points(model: ek.Model, q: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 # Figures (also those of `endoik solve examples/car_2r.py:build --plot DIR`) draw the links.
 register_arm("car-2r", arm_points)
+
+if __name__ == "__main__":  # python examples/car_2r.py: the model, and the solve of the docstring
+    model = build()
+    print(model)
+    print(ek.solve(ek.Problem(model, ek.Basis.fourier(1, T=1.0)), target=(2.0, 1.0)))

@@ -19,6 +19,11 @@ from endoik.models import chained_form, planar_arm
 PAPER_TARGETS = [(1.0, 1.0, 1.0), (-1.0, 1.0, -1.0), (2.0, 3.0, 4.0)]
 PAPER_E0 = [0.959413, 2.055071, 4.686812]
 PAPER_LAMBDA0 = (0.1, 0.1, 0.1, 0.1)
+#: Iterations of SRI (kappa = 0.5, h = 0.1) from PAPER_LAMBDA0 to ||e|| <= 1e-6 on the paper's
+#: three problems (Section 5.2: chained form, basis {1, sin t}, T = 2 pi, 200 RK4 steps).
+#: Measured with endoik, not quoted: the paper plots the errors (its Figs. 3-5) but states no
+#: tolerance and no iteration count; tol = 1e-6 is endoik's default.
+PAPER_ITERATIONS = (185, 176, 155)
 
 
 @pytest.fixture(autouse=True)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import PAPER_ITERATIONS
 from PIL import Image
 
 from endoik.cli import _gather, cli
@@ -102,10 +103,10 @@ def test_solve_paper_problem_json_and_figures(tmp_path: Path) -> None:
               str(tmp_path / "r.json"), "--plot", str(tmp_path / "figs"))
     assert res.returncode == 0, res.stderr
     assert res.stdout.startswith("status       converged")
-    assert "iterations   155" in res.stdout
+    assert f"iterations   {PAPER_ITERATIONS[2]}" in res.stdout
     assert res.stderr == ""  # no progress display when output is piped
     data = json.loads((tmp_path / "r.json").read_text())
-    assert data["status"] == "converged" and data["iterations"] == 155
+    assert data["status"] == "converged" and data["iterations"] == PAPER_ITERATIONS[2]
     assert data["errors"][0] == pytest.approx(4.686812, abs=1e-6)
     assert data["problem"]["basis"]["functions"] == ["1", "sin(t)"]
     assert data["problem"]["T"] == pytest.approx(2 * np.pi)
@@ -146,7 +147,7 @@ def test_problem_file_and_override(files: Path) -> None:
     """The problem file names a TOML model relative to itself; the command line wins."""
     res = run("solve", "--problem", str(files / "problem.toml"))
     assert res.returncode == 0, res.stderr
-    assert "iterations   155" in res.stdout
+    assert f"iterations   {PAPER_ITERATIONS[2]}" in res.stdout
     res = run("solve", "--problem", str(files / "problem.toml"), "--max-iter", "20")
     assert res.returncode == 1
     assert "iterations   20" in res.stdout

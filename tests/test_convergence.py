@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PAPER_ITERATIONS
 
 import endoik as ek
 from endoik import convergence as cv
@@ -205,7 +206,7 @@ def test_region_sampling_and_validation(chained):
 def test_local_estimate_problem_3(chained):
     le = cv.local_estimate(chained, (2, 3, 4), (0.1,) * 4, h=0.1, kappa=0.5, margin=0.05,
                            samples=1, seed=0)
-    assert le.status == "converged" and le.iterations == 155
+    assert le.status == "converged" and le.iterations == PAPER_ITERATIONS[2]
     assert le.e0 == pytest.approx(4.686812, abs=5e-7)
     # lambda*_loc is below the smallest eigenvalue seen on the path, omega_loc is the
     # constant curvature of the chained form

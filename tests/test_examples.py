@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import PAPER_ITERATIONS
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 OUTPUTS = {
@@ -18,11 +19,13 @@ OUTPUTS = {
     "car_2r.py": [],
 }
 EXPECT = {
-    "paper_chained_form.py": "y_d = (2, 3, 4): ||e0|| = 4.686812, converged after 155",
+    "paper_chained_form.py": "y_d = (2, 3, 4): ||e0|| = 4.686812, converged after "
+                             f"{PAPER_ITERATIONS[2]}",
     "mobile_manipulator.py": "status='converged'",
     "planar_arm.py": "pinv : singular",
     "custom_robot.py": "status='converged'",
-    "car_2r.py": "",
+    "car_2r.py": "Model('car-2r', n=4, m=2, p=2, r=2, params={'L': 1.0, 'l1': 0.6, "
+                 "'l2': 0.4})\nSolveResult(status='converged'",
 }
 
 

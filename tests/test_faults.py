@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import sympy as sp
+from motion import motion
 
 import endoik as ek
 
@@ -158,11 +159,16 @@ def test_converged_is_rechecked_at_the_returned_c() -> None:
 @pytest.mark.parametrize("target", [(1.0, 1.0, 1.0), (-1.0, 1.0, -1.0), (2.0, 3.0, 4.0)])
 def test_every_converged_result_reaches_its_target(chained: ek.Problem,
                                                    target: tuple[float, ...]) -> None:
-    for options in ({}, {"step": "adaptive"}, {"inverse": "transpose", "h": 0.05}):
+    statuses = []
+    for options in ({}, {"step": "adaptive"}, {"inverse": "transpose", "step": "adaptive",
+                                               "h": 0.05}):
         r = ek.solve(chained, target, max_iter=3000, **options)
-        if r.converged:
+        statuses.append(r.status)
+        if r.converged:  # on the RK4 grid, and for the robot (the reference motion)
             assert np.linalg.norm(chained.kinematics(r.c) - np.array(target)) <= 1e-6
             assert r.final_error <= 1e-6
+            assert np.linalg.norm(motion(chained, r.c).y - np.array(target)) <= 1e-6
+    assert statuses == ["converged"] * 3
 
 
 # --- sweeps under faults: finished chunks are kept, no row claims false success -------------

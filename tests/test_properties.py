@@ -8,6 +8,8 @@ import contextlib
 import json
 import math
 import random
+import tomllib
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +18,7 @@ import pytest
 import sympy as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from motion import motion
 
 import endoik as ek
 from endoik.errors import EndoikError
@@ -96,22 +99,31 @@ def options(draw: st.DrawFn) -> dict[str, Any]:
 def _documented(r: ek.SolveResult, target: np.ndarray) -> None:
     assert r.status in STATUSES and r.status != "running"
     assert r.message
-    if r.converged:  # a converged result really reaches its target
+    if r.converged:  # a converged result really reaches its target, and so does the robot
         assert np.linalg.norm(r.problem.kinematics(r.c) - target) <= r.settings["tol"]
+        mo = motion(r.problem, r.c)
+        assert mo.exists and np.linalg.norm(mo.y - target) <= r.settings["tol"], mo
+
+
+OUTCOMES: Counter[str] = Counter()
 
 
 @FAST
 @given(P=problems(), opts=options(), data=st.data())
-def test_random_models_give_documented_outcomes(P: ek.Problem, opts: dict[str, Any],
-                                                data: st.DataObject) -> None:
+def _random_solve(P: ek.Problem, opts: dict[str, Any], data: st.DataObject) -> None:
     y = np.array(data.draw(st.lists(st.floats(-2.0, 2.0), min_size=P.r, max_size=P.r)))
     c0 = data.draw(st.one_of(st.none(), st.lists(st.floats(-1.0, 1.0), min_size=P.s,
                                                  max_size=P.s)))
-    try:
-        r = ek.solve(P, y, c0, **opts)
-    except EndoikError:
-        return
+    r = ek.solve(P, y, c0, **opts)  # every drawn setting is valid: no refusal is allowed
     _documented(r, y)
+    OUTCOMES[str(r.status)] += 1
+
+
+def test_random_models_give_documented_outcomes() -> None:
+    OUTCOMES.clear()
+    _random_solve()
+    assert sum(OUTCOMES.values()) >= 20, OUTCOMES  # (25 examples drawn)
+    assert OUTCOMES["converged"] >= 8, OUTCOMES  # the check of converged results ran
 
 
 @settings(max_examples=6, deadline=None, derandomize=True,
@@ -193,8 +205,20 @@ def test_fuzzed_problem_files_are_refused_cleanly(modelfile: Any, tmp_path: Path
                                                   table: dict[str, Any]) -> None:
     path = tmp_path / "p.toml"
     path.write_text(_toml_table(table))
-    with contextlib.suppress(EndoikError):
-        modelfile.load_problem_file(path)
+    try:  # tomllib is the oracle: what parses is returned key for key, or its bad key named
+        parsed: dict[str, Any] | None = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError:
+        parsed = None
+    bad = [k for k in parsed or {} if k.replace("-", "_") not in modelfile.PROBLEM_KEYS]
+    try:
+        out = modelfile.load_problem_file(path)
+    except EndoikError as exc:
+        assert parsed is None or bad, exc
+        assert str(path) in str(exc) and ("TOML" in str(exc) if parsed is None
+                                          else repr(bad[0]) in str(exc)), exc
+        return
+    assert parsed is not None and not bad
+    assert repr(out) == repr({k.replace("-", "_"): v for k, v in parsed.items()})
 
 
 @FAST
@@ -211,8 +235,20 @@ def test_fuzzed_sweep_files_are_refused_cleanly(tmp_path: Path, problem: dict, s
     path = tmp_path / "s.toml"
     path.write_text("[problem]\n" + _toml_table(problem) + "[solver]\n" + _toml_table(solver)
                     + "[sweep]\n" + _toml_table(sweep))
-    with contextlib.suppress(EndoikError):
-        sweep_mod.load_sweep(path)
+    tables = {"problem": problem, "solver": solver, "sweep": sweep}
+    try:
+        loaded = sweep_mod.load_sweep(path)
+    except EndoikError as exc:  # names the file, or the table.key at fault
+        where = getattr(exc, "parameter", "")
+        head, _, key = where.partition(".")
+        if not key:
+            assert where == "sweep" and str(path) in str(exc), exc
+        else:
+            key = key.split(".")[0].split("[")[0]
+            assert head in tables and key in {*tables[head], "model", "target"}, exc
+        assert str(exc).startswith(f"{where}: "), exc
+        return
+    assert isinstance(loaded, sweep_mod.Sweep) and "model" in problem and "target" in sweep
 
 
 @settings(max_examples=15, deadline=None, derandomize=True,

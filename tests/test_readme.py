@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import PAPER_ITERATIONS
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -28,8 +29,8 @@ def test_python_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     monkeypatch.chdir(tmp_path)
     scope: dict = {}
     exec(compile(code, "README.md", "exec"), scope)
-    assert scope["result"].converged and scope["result"].iterations == 155
-    assert "status='converged', iterations=155" in capsys.readouterr().out
+    assert scope["result"].converged and scope["result"].iterations == PAPER_ITERATIONS[2]
+    assert f"status='converged', iterations={PAPER_ITERATIONS[2]}" in capsys.readouterr().out
     assert (tmp_path / "errors.png").stat().st_size > 1000
 
 

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import PAPER_ITERATIONS
 from PIL import Image
 
 from endoik import reproduce
@@ -55,6 +56,6 @@ def test_report_rows(outdir):
     for q in ("3R: true min of lambda_min(D) over |s3| >= eps (estimate)",
               "chained form: true min of lambda_min(D) (estimate)"):
         assert by[q]["agrees"] is True  # the paper's bounds are valid
-    assert rep["problems"][2]["iterations"] == 155
+    assert [p["iterations"] for p in rep["problems"]] == list(PAPER_ITERATIONS)
     md = (outdir / "report.md").read_text()
     assert "| quantity | paper | computed | agrees |" in md and "fig1.png" in md

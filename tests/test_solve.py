@@ -6,14 +6,15 @@ import json
 
 import numpy as np
 import pytest
-from conftest import PAPER_E0, PAPER_LAMBDA0, PAPER_TARGETS
+from conftest import PAPER_E0, PAPER_ITERATIONS, PAPER_LAMBDA0, PAPER_TARGETS
 
 import endoik as ek
 from endoik.models import unicycle_2r, unicycle_3r
 
 
-@pytest.mark.parametrize(("target", "e0"), list(zip(PAPER_TARGETS, PAPER_E0, strict=True)))
-def test_paper_problems(chained, target, e0):
+@pytest.mark.parametrize(("target", "e0", "iterations"),
+                         list(zip(PAPER_TARGETS, PAPER_E0, PAPER_ITERATIONS, strict=True)))
+def test_paper_problems(chained, target, e0, iterations):
     res = ek.solve(chained, target, PAPER_LAMBDA0, kappa=0.5, h=0.1)
     assert round(res.errors[0], 6) == e0
     assert res.converged and res.status == "converged"
@@ -22,7 +23,7 @@ def test_paper_problems(chained, target, e0):
     # the fixed-h SRI iteration contracts the error at every step on these problems
     assert np.all(np.diff(res.errors) < 0)
     assert res.errors.shape == (res.iterations + 1,)
-    assert 100 < res.iterations < 300
+    assert res.iterations == iterations
 
 
 def test_iteration_is_equation_17(chained):
