@@ -351,9 +351,14 @@ def _car_crosses_pole(case: Case, c: np.ndarray) -> bool:
     """Independent of the reference: does phi(t) = phi0 + int w dt reach +-pi/2 (mod pi)?"""
     ref = _reference_problem(_model(case.model, case.params), str(case.basis), case.size,
                              case.T, case.q0)
-    ts = np.linspace(0.0, ref.T, 20001)
-    w = ref.controls(c, ts)[:, 1]
-    phi = case.q0[3] + np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * np.diff(ts))])
+    if case.basis == "piecewise":  # phi is linear on each piece: its values at the jumps
+        w = ref.split(c)[0][case.size:]
+        phi = case.q0[3] + np.concatenate([[0.0], np.cumsum(w * (ref.T / case.size))])
+    else:  # the trapezoid rule on 20000 panels, accurate to ~1e-9 for these smooth controls
+        ts = np.linspace(0.0, ref.T, 20001)
+        w = ref.controls(c, ts)[:, 1]
+        phi = case.q0[3] + np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1])
+                                                            * np.diff(ts))])
     k = np.floor((phi - np.pi / 2) / np.pi)
     return bool(np.any(k != k[0]))
 
