@@ -28,8 +28,8 @@ from scipy.integrate import solve_ivp
 
 import endoik as ek
 
-__all__ = ["FIELD_BOUND", "MAX_EVALUATIONS", "RTOL", "STATE_BOUND", "ModelFunctions", "Motion",
-           "functions", "integrate", "jumps", "motion"]
+__all__ = ["FIELD_BOUND", "MAX_EVALUATIONS", "PIECEWISE", "RTOL", "STATE_BOUND",
+           "ModelFunctions", "Motion", "functions", "integrate", "jumps", "motion"]
 
 #: Tolerances of the reference integration (relative and absolute).
 RTOL = 1e-12
@@ -39,6 +39,8 @@ RTOL = 1e-12
 FIELD_BOUND = 1e8
 #: A posture of norm above this means the motion blows up.
 STATE_BOUND = 1e10
+#: Names of the piecewise-constant basis kind (renamed from the first to the second).
+PIECEWISE = ("piecewise_constant", "piecewise")
 #: Vector-field evaluations after which the reference gives up (``Motion.decided`` False).
 MAX_EVALUATIONS = 2_000_000
 
@@ -187,7 +189,7 @@ def integrate(model: ek.Model, q0: Sequence[float], x: Sequence[float],
 def jumps(basis: ek.Basis) -> NDArray[np.float64]:
     """Break points of the controls on ``[0, T]``: the pieces' ends for a piecewise-constant
     basis (``i T / pieces``, each computed exactly once), else just ``(0, T)``."""
-    if basis.kind == "piecewise_constant":
+    if basis.kind in PIECEWISE:
         return np.array([i * basis.T / basis.size for i in range(basis.size)] + [basis.T])
     return np.array([0.0, basis.T])
 
@@ -206,7 +208,7 @@ def motion(problem: ek.Problem, c: Any, *, rtol: float = RTOL, atol: float = RTO
     m, b = model.m, basis.size
     Lam = lam.reshape(m, b)
     br = jumps(basis)
-    if basis.kind == "piecewise_constant":
+    if basis.kind in PIECEWISE:
         mids = 0.5 * (br[:-1] + br[1:])
         U = basis.values(mids) @ Lam.T  # (pieces, m), one constant control per piece
         pieces = [(br[i], br[i + 1], lambda _t, ui=U[i]: ui) for i in range(b)]

@@ -107,16 +107,18 @@ def test_solve_paper_problem_json_and_figures(tmp_path: Path) -> None:
     assert res.stderr == ""  # no progress display when output is piped
     data = json.loads((tmp_path / "r.json").read_text())
     assert data["status"] == "converged" and data["iterations"] == PAPER_ITERATIONS[2]
-    assert data["errors"][0] == pytest.approx(4.686812, abs=1e-6)
+    assert data["error_norms"][0] == pytest.approx(4.686812, abs=1e-6)
     assert data["problem"]["basis"]["functions"] == ["1", "sin(t)"]
     assert data["problem"]["T"] == pytest.approx(2 * np.pi)
     assert len(data["trajectory"]["u"]) == 201 and len(data["trajectory"]["u"][0]) == 2
     assert data["rerun"]["basis"] == "paper" and data["rerun"]["target"] == [2, 3, 4]
     names = sorted(p.name for p in (tmp_path / "figs").iterdir())
-    assert names == ["controls.png", "error_components.png", "errors.png", "path.png"]
+    assert names == ["controls.png", "error_components.png", "errors.png", "path.png",
+                     "path_3d.png"]
+    sizes = {"path.png": (1100, 480), "path_3d.png": (650, 550)}
     for name in names:
         with Image.open(tmp_path / "figs" / name) as im:
-            assert im.size == ((600, 400) if name != "path.png" else (600, 500))
+            assert im.size == sizes.get(name, (600, 400))
             arr = np.asarray(im.convert("L"), dtype=float)
             assert arr.std() > 5  # not blank
 
