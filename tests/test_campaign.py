@@ -20,6 +20,7 @@ def rows() -> list[dict]:
     return run_cases(seed=1, solves=SOLVES, quick=True)
 
 
+@pytest.mark.slow  # the 240 solves, about 20 s
 def test_no_converged_result_misses_its_target(rows: list[dict]) -> None:
     s = summarize(rows)
     assert s["crashes"] == 0, [r["crash"] for r in rows if r["status"] == "crash"]
@@ -28,6 +29,7 @@ def test_no_converged_result_misses_its_target(rows: list[dict]) -> None:
     assert s["converged_wrong"] == 0, [r["reproduction"] for r in rows if r.get("miss")]
 
 
+@pytest.mark.slow  # the 240 solves, about 20 s
 def test_refusals_are_only_documented_ones(rows: list[dict]) -> None:
     """The campaign draws valid settings only: a refusal may only be of a piecewise-constant
     basis whose jumps are not grid points."""
@@ -36,6 +38,7 @@ def test_refusals_are_only_documented_ones(rows: list[dict]) -> None:
             assert r["basis"] == "piecewise" and r["divides"] is False, r["refusal"]
 
 
+@pytest.mark.slow  # the 240 solves, about 20 s
 def test_the_campaign_covers_what_it_claims(rows: list[dict]) -> None:
     seen = {key: {r[key] for r in rows} for key in rows[0] if key in (
         "model", "basis", "grid", "divides", "tol", "target_kind", "c0_kind", "inverse",
