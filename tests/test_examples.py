@@ -17,6 +17,7 @@ OUTPUTS = {
     "planar_arm.py": [],
     "custom_robot.py": ["car_2r_path.png"],
     "car_2r.py": [],
+    "constrained_motions.py": ["constrained-motions.png"],
 }
 EXPECT = {
     "paper_chained_form.py": "y_d = (2, 3, 4): ||e0|| = 4.686812, converged after "
@@ -26,6 +27,7 @@ EXPECT = {
     "custom_robot.py": "status='converged'",
     "car_2r.py": "Model('car-2r', n=4, m=2, p=2, r=2, params={'L': 1.0, 'l1': 0.6, "
                  "'l2': 0.4})\nSolveResult(status='converged'",
+    "constrained_motions.py": "steering bounded converged",
 }
 
 
