@@ -6,13 +6,24 @@ SymPy expression itself from an allow-list of node types: numbers, declared name
 operators ``+ - * / **`` (and unary ``+ -``), calls of the functions in :data:`FUNCTIONS`, and
 the constants in :data:`CONSTANTS`. Everything else is refused with an
 :class:`~endoik.errors.ExpressionError` naming the offending part; nothing in the text is run.
+
+Work is bounded before SymPy sees a number: every constant part is first evaluated in double
+precision by :func:`magnitude` (a walk over the tree with :mod:`math`, never SymPy's
+arbitrary-precision ``evalf``), and a constant beyond :data:`MAX_MAGNITUDE` (an exponent
+tower such as ``exp(exp(100))``) or without a real value (``asin(2)``) is refused; SymPy
+would otherwise spend minutes in ``mpmath`` printing or comparing it. Text whose Unicode
+compatibility form differs from itself (``ｓｉｎ``, the ligature ``ﬁ``) is refused, because
+Python's parser would silently fold it into another name. :func:`check_tree` bounds the size
+and depth of expressions given as SymPy objects in the same way.
 """
 
 from __future__ import annotations
 
 import ast
 import math
-from collections.abc import Callable, Mapping
+import unicodedata
+from collections.abc import Callable, Iterable, Mapping
+from functools import lru_cache
 
 import sympy as sp
 
@@ -24,7 +35,13 @@ __all__ = [
     "MAX_DEPTH",
     "MAX_DIGITS",
     "MAX_LENGTH",
+    "MAX_MAGNITUDE",
     "MAX_NODES",
+    "MAX_TREE_DEPTH",
+    "MAX_TREE_NODES",
+    "check_name",
+    "check_tree",
+    "magnitude",
     "parse_expression",
 ]
 
@@ -45,6 +62,12 @@ MAX_DEPTH = 64
 MAX_NODES = 10_000
 #: Most decimal digits of any exact number met while building (bounds ``2**2**2**99``).
 MAX_DIGITS = 400
+#: Largest magnitude of any constant part of an expression (double precision ends at 1.8e308).
+MAX_MAGNITUDE = 1e300
+#: Most nodes of the expressions of one model given as SymPy objects (all entries together).
+MAX_TREE_NODES = 200_000
+#: Deepest nesting of one expression given as a SymPy object.
+MAX_TREE_DEPTH = 200
 
 _BINARY = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 _NAMES = {
@@ -94,6 +117,11 @@ class _Builder:
             raise self.fail(node, "an infinite or undefined value (division by zero?)")
         if value.has(sp.I):
             raise self.fail(node, "a complex value")
+        for part in (value, *value.args):
+            if isinstance(part, sp.Expr) and not part.free_symbols:
+                why = _unbounded(part)
+                if why:
+                    raise self.fail(node, why)
         return value
 
     def build(self, node: ast.AST, depth: int) -> sp.Expr:
@@ -237,6 +265,7 @@ def parse_expression(text: str, symbols: Mapping[str, sp.Symbol]) -> sp.Expr:
     for key, sym in symbols.items():
         if not isinstance(key, str) or not key.isidentifier():
             raise ExpressionError(f"symbols: names must be identifiers, got {key!r}")
+        check_name(f"symbols[{key!r}]", key)
         if not isinstance(sym, sp.Symbol):
             raise ExpressionError(f"symbols[{key!r}]: expected a SymPy Symbol, got {sym!r}")
     if len(text) > MAX_LENGTH:
@@ -244,6 +273,9 @@ def parse_expression(text: str, symbols: Mapping[str, sp.Symbol]) -> sp.Expr:
                               f"({len(text)})", text=text)
     if not text.strip():
         raise ExpressionError("expression: empty text", text=text)
+    folded = _folding(text)
+    if folded:
+        raise ExpressionError(f"expression {_clip(text)}: {folded}", text=text, part=folded)
     # Python's own parser fails badly on very deep brackets: refuse them before parsing.
     if _bracket_depth(text) > MAX_DEPTH:
         raise ExpressionError(f"expression {_clip(text)}: brackets nested deeper than "
@@ -275,3 +307,125 @@ def _bracket_depth(text: str) -> int:
             depth -= 1
     return deepest
 
+
+
+# --- bounds on numbers, names and trees -------------------------------------------------------
+def _folding(text: str) -> str:
+    """Why ``text`` is not its own Unicode compatibility (NFKC) form, or ``""``."""
+    if text.isascii() or unicodedata.normalize("NFKC", text) == text:
+        return ""
+    for ch in text:
+        folded = unicodedata.normalize("NFKC", ch)
+        if folded != ch:
+            return (f"the character {ch!r} (U+{ord(ch):04X}), which Python reads as "
+                    f"{folded!r}; write {folded!r} itself")
+    return "text that Python reads differently after Unicode normalisation (NFKC)"
+
+
+def check_name(where: str, name: str) -> None:
+    """Refuse a symbol name that Python's parser would fold into another (``ﬁ`` -> ``fi``)."""
+    why = _folding(name)
+    if why:
+        raise ExpressionError(f"{where}: the name {name!r} cannot be written in an expression: "
+                              f"{why}", text=name, part=name)
+
+
+_MATH1: dict[type, Callable[[float], float]] = {
+    sp.sin: math.sin, sp.cos: math.cos, sp.tan: math.tan, sp.asin: math.asin,
+    sp.acos: math.acos, sp.atan: math.atan, sp.sinh: math.sinh, sp.cosh: math.cosh,
+    sp.tanh: math.tanh, sp.exp: math.exp, sp.log: math.log, sp.Abs: abs,
+}
+
+
+def _approx(e: sp.Basic) -> float | None:
+    """``e`` (no free symbols) in double precision by :mod:`math`, or None for a node type
+    this walk does not know; raises OverflowError, ValueError or ZeroDivisionError."""
+    stack: list[tuple[sp.Basic, bool]] = [(e, False)]
+    values: dict[sp.Basic, float | None] = {}
+    while stack:
+        node, ready = stack.pop()
+        if node in values:
+            continue
+        if not ready:
+            stack.append((node, True))
+            stack.extend((a, False) for a in node.args if a not in values)
+            continue
+        if isinstance(node, sp.Rational):
+            p, q = int(node.p), int(node.q)
+            if max(abs(p), q).bit_length() > 1100:
+                raise OverflowError("too many digits")
+            values[node] = p / q
+        elif isinstance(node, (sp.Float, sp.NumberSymbol)):
+            values[node] = float(node)
+        else:
+            args = [values.get(a) for a in node.args]
+            if any(a is None for a in args):
+                values[node] = None
+            elif isinstance(node, sp.Add):
+                values[node] = math.fsum(args)  # type: ignore[arg-type]
+            elif isinstance(node, sp.Mul):
+                values[node] = math.prod(args)  # type: ignore[arg-type]
+            elif isinstance(node, sp.Pow):
+                values[node] = math.pow(args[0], args[1])  # type: ignore[arg-type]
+            elif isinstance(node, sp.atan2):
+                values[node] = math.atan2(args[0], args[1])  # type: ignore[arg-type]
+            elif type(node) in _MATH1 and len(args) == 1:
+                values[node] = _MATH1[type(node)](args[0])  # type: ignore[arg-type]
+            else:
+                values[node] = None
+        v = values[node]
+        if v is not None and not math.isfinite(v):
+            raise OverflowError("not finite")
+    return values[e]
+
+
+@lru_cache(maxsize=4096)
+def _unbounded(e: sp.Expr) -> str:
+    """Why the constant ``e`` may not be used, or ``""`` (see :func:`magnitude`)."""
+    try:
+        v = _approx(e)
+    except OverflowError:
+        return f"a number too large (beyond {MAX_MAGNITUDE:g} in magnitude)"
+    except (ValueError, ZeroDivisionError):
+        return "a complex or undefined value"
+    if v is not None and abs(v) > MAX_MAGNITUDE:
+        return f"a number too large (beyond {MAX_MAGNITUDE:g} in magnitude)"
+    return ""
+
+
+def magnitude(e: sp.Expr) -> float | None:
+    """The value of the constant expression ``e`` in double precision, evaluated by
+    :mod:`math` node by node (so in microseconds, whatever ``e`` is), or None when ``e``
+    holds a function this walk does not know. Raises
+    :class:`~endoik.errors.ExpressionError` for a constant beyond :data:`MAX_MAGNITUDE` or
+    without a real value."""
+    why = _unbounded(e)
+    if why:
+        raise ExpressionError(f"constant {_clip(sp.srepr(e))}: {why}")
+    return _approx(e)
+
+
+def check_tree(where: str, exprs: Iterable[sp.Basic]) -> None:
+    """Refuse SymPy expressions too large or too deep to generate kernels from, or holding a
+    constant beyond :data:`MAX_MAGNITUDE`, before any SymPy algorithm (CSE, printing) runs.
+
+    The limits are :data:`MAX_TREE_NODES` nodes over all of ``exprs`` and
+    :data:`MAX_TREE_DEPTH` levels; the walk is iterative, so it costs at most that many steps.
+    """
+    nodes = 0
+    for i, expr in enumerate(exprs):
+        stack: list[tuple[sp.Basic, int]] = [(expr, 1)]
+        while stack:
+            node, depth = stack.pop()
+            nodes += 1
+            if nodes > MAX_TREE_NODES:
+                raise ExpressionError(f"{where}: more than {MAX_TREE_NODES} terms in all; "
+                                      "simplify the model or split it")
+            if depth > MAX_TREE_DEPTH:
+                raise ExpressionError(f"{where}[{i}]: nested deeper than {MAX_TREE_DEPTH}")
+            if isinstance(node, sp.Expr) and node.args and not node.free_symbols:
+                why = _unbounded(node)
+                if why:
+                    raise ExpressionError(f"{where}[{i}]: {why}")
+                continue
+            stack.extend((a, depth + 1) for a in node.args)
