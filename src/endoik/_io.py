@@ -1,0 +1,224 @@
+"""Output files and progress: one atomic write, one JSON encoding, one progress display.
+
+Every file endoik writes goes through a temporary file in the same folder and a rename, so a
+reader (or a crash) sees the old file or the new one, never a part. JSON is strict: NaN and
+infinity, which are not JSON, are written as ``null`` (see ``docs/errors.md``), so that every
+JSON reader accepts the file. :class:`Outputs` checks a set of output paths before any work
+and commits them together, leaving nothing behind when one of them fails.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+import sys
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from .errors import InvalidInputError
+
+__all__ = ["Outputs", "Progress", "atomic_path", "check_output", "jsonable", "to_json",
+           "write_atomic", "write_json"]
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with NumPy arrays and scalars as lists and numbers, tuples as lists, and
+    every non-finite float (NaN, infinity) as None, ready for strict JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if hasattr(value, "tolist"):  # NumPy arrays and scalars
+        return jsonable(value.tolist())
+    if isinstance(value, Path):
+        return str(value)
+    if hasattr(value, "to_dict"):
+        return jsonable(value.to_dict())
+    return str(value)
+
+
+def to_json(data: Any, *, indent: int | None = 1) -> str:
+    """Strict JSON text of ``data`` (see :func:`jsonable`): any JSON reader accepts it."""
+    return json.dumps(jsonable(data), indent=indent, allow_nan=False)
+
+
+def _tmp(path: Path) -> Path:
+    """A hidden temporary name beside ``path`` that keeps its suffix (writers that choose a
+    format by the suffix, such as figures, still see it)."""
+    return path.with_name(f".{path.stem}.{os.getpid()}.{threading.get_ident()}.tmp"
+                          f"{path.suffix}")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` to write to; renamed onto ``path`` when the block
+    ends without an exception, removed otherwise."""
+    target = Path(path)
+    tmp = _tmp(target)
+    try:
+        yield tmp
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def write_atomic(path: str | Path, data: str | bytes, *, mode: int = 0o666) -> None:
+    """Write ``data`` to ``path`` through a temporary file (created with ``mode``, less the
+    umask), an fsync and a rename."""
+    with atomic_path(path) as tmp:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, mode)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode() if isinstance(data, str) else data)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    """Write ``data`` as strict JSON (:func:`to_json`), atomically."""
+    write_atomic(path, to_json(data) + "\n")
+
+
+def _existing_ancestor(path: Path) -> Path:
+    p = path
+    while not p.exists() and not p.is_symlink() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_output(option: str, path: str | Path, *, folder: bool = False,
+                 suffix: str | None = None) -> Path:
+    """Check, before any work, that ``path`` can be written (a file, or a folder with
+    ``folder``): it is not the other kind of thing, and its nearest existing parent is a
+    writable folder. Nothing is created. Raises InvalidInputError naming ``option``."""
+    p = Path(path)
+    kind = "folder" if folder else "file"
+    if suffix is not None and p.suffix.lower() != suffix:
+        raise InvalidInputError(option, str(path), f"a file name ending in {suffix}")
+    if str(path) == "" or (not folder and str(path).endswith(("/", os.sep))):
+        raise InvalidInputError(option, str(path), f"a {kind} name")
+    if p.exists():
+        if folder and not p.is_dir():
+            raise InvalidInputError(option, str(path), "a folder (it is a file)")
+        if not folder and p.is_dir():
+            raise InvalidInputError(option, str(path), "a file name (it is a folder)")
+        if not os.access(p if folder else p.parent, os.W_OK):
+            raise InvalidInputError(option, str(path), f"a writable {kind} (permission denied)")
+        return p
+    base = _existing_ancestor(p.parent if not folder else p)
+    if not base.is_dir():
+        raise InvalidInputError(option, str(path), f"a {kind} whose parent is a folder ({base} "
+                                "is a file)")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise InvalidInputError(option, str(path), f"a writable {kind} ({base} is not "
+                                "writable)")
+    return p
+
+
+class Outputs:
+    """Output files of one command, written to temporary names and committed together.
+
+    ``stage(path)`` gives the temporary path to write ``path`` to (its folder is created
+    and remembered); ``commit()`` renames every staged file onto its name; ``discard()``
+    (also on leaving a ``with`` block by an exception) removes the staged files and the
+    folders this object created, so that a refusal leaves nothing behind.
+    """
+
+    def __init__(self) -> None:
+        self._staged: list[tuple[Path, Path]] = []
+        self._made: list[Path] = []
+
+    def folder(self, path: str | Path) -> Path:
+        """Create ``path`` (and missing parents), remembering what was created."""
+        p = Path(path)
+        missing = []
+        q = p
+        while not q.exists() and q != q.parent:
+            missing.append(q)
+            q = q.parent
+        p.mkdir(parents=True, exist_ok=True)
+        self._made += reversed(missing)
+        return p
+
+    def stage(self, path: str | Path) -> Path:
+        target = Path(path)
+        self.folder(target.parent)
+        tmp = _tmp(target)
+        self._staged.append((tmp, target))
+        return tmp
+
+    def commit(self) -> list[str]:
+        done = []
+        for tmp, target in self._staged:
+            os.replace(tmp, target)
+            done.append(str(target))
+        self._staged = []
+        self._made = []
+        return done
+
+    def discard(self) -> None:
+        for tmp, _ in self._staged:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+        for folder in reversed(self._made):
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only if still empty
+        self._staged = []
+        self._made = []
+
+    def __enter__(self) -> Outputs:
+        return self
+
+    def __exit__(self, exc_type: Any, *_: Any) -> None:
+        if exc_type is not None:
+            self.discard()
+
+
+class Progress:
+    """A progress display on stderr, shown only when stderr is a terminal: named stages
+    (``stage(text)``) or a count (``update(n)`` after ``Progress(total, unit=...)``)."""
+
+    def __init__(self, total: int, *, enabled: bool | None = None, unit: str = "",
+                 desc: str = "", initial: int = 0) -> None:
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.bar: Any = None
+        self.stages = not unit
+        if self.enabled:
+            from tqdm import tqdm
+
+            size = shutil.get_terminal_size((80, 24))
+            fmt = "{desc} [{n_fmt}/{total_fmt}] {elapsed}" if self.stages else None
+            self.bar = tqdm(total=total, file=sys.stderr, leave=False, initial=initial,
+                            ncols=size.columns or 80, nrows=size.lines or 24, desc=desc,
+                            unit=unit or "it", **({"bar_format": fmt} if fmt else {}))
+
+    def stage(self, text: str) -> None:
+        if self.bar is not None:
+            if self.bar.desc:
+                self.bar.update(1)
+            self.bar.set_description_str(text)
+
+    def update(self, n: int = 1) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, *_: Any) -> None:
+        self.close()
