@@ -4,22 +4,40 @@ The generated module holds scalar functions (with common-subexpression eliminati
 ``f = G(q) u``, ``A = df/dq``, ``G``, ``k``, ``C = dk/dq`` and ``D = dk/dx`` (eq. 6): one RK4
 stage of the posture and its sensitivity (``model_stage``, which touches only the symbolically
 non-zero entries of A and G), and the output with the Jacobian (``model_out``, sparse in C),
-followed by the engine of :mod:`endoik.engine`. It is written to the cache folder and imported by
-name, so that Numba's own on-disk cache (``cache=True``) makes a second process start in about a
-second.
+followed by the engine of :mod:`endoik.engine`. It is written to the cache folder, so that
+Numba's own on-disk cache (``cache=True``) makes a second process start in about a second.
+
+The cache's trust model (see ``docs/reliability.md``):
+
+- The cache folder (:func:`cache_dir`) is used only if it is a folder owned by this user and
+  not writable by others; otherwise it is ignored with one
+  :class:`~endoik.errors.KernelCacheWarning` and kernels go to a private temporary folder.
+  endoik creates its folders 0700 and its files 0600.
+- A generated module is never imported through ``sys.path`` (nothing in the cache folder can
+  shadow another module) and never from byte code: its file is compared with the source
+  generated now, rewritten if it differs, and the generated text itself is compiled and run.
+- Numba's cache files for endoik's modules live in ``numba/`` inside the cache folder (never
+  under ``~/.cache/numba`` or ``NUMBA_CACHE_DIR``) and carry an HMAC-SHA256 written by endoik
+  with a per-user key (:func:`key_file`, created 0600). A file whose HMAC does not verify is
+  treated as absent (compiled afresh and overwritten) *before* anything in it is unpickled.
+- A cache that cannot be written (read-only, full, a folder where an entry file belongs) is
+  still read when it holds valid entries; otherwise kernels go to a private temporary folder,
+  or are compiled in memory, with one :class:`~endoik.errors.KernelCacheWarning`.
 """
 
 from __future__ import annotations
 
 import atexit
 import contextlib
+import errno
 import hashlib
-import importlib
+import hmac
+import io
 import os
 import pickle
-import pickletools
 import re
 import shutil
+import stat
 import sys
 import tempfile
 import threading
@@ -32,16 +50,27 @@ import numba
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
+from . import _validate
+from ._io import write_atomic
 from .errors import KernelCacheWarning, ModelError
+from .expressions import check_tree
 from .model import Model
 
-__all__ = ["cache_dir", "kernel_source", "load_kernels"]
+__all__ = ["cache_dir", "kernel_source", "key_file", "load_kernels"]
 
 _ENGINE = Path(__file__).with_name("engine.py")
 _LOADED: dict[str, ModuleType] = {}
-_LOCK = threading.Lock()
+_BY_MODEL: dict[tuple[str, str], ModuleType] = {}
+_LOCK = threading.RLock()
 _WARNED_FALLBACK = False
 _FALLBACK: Path | None = None
+#: Subfolder of the cache folder holding Numba's (signed) cache files.
+NUMBA_FOLDER = "numba"
+_MAGIC = b"endoik-hmac-sha256\n"
+_ENTRY = re.compile(r"^endoik_kernels_[0-9a-f]{16}\.py$")
+#: Folders whose generated modules endoik loads (the cache folder, the private fallback).
+_ROOTS: set[str] = set()
+_READ_ONLY: set[str] = set()
 
 
 class _Printer(PythonCodePrinter):
@@ -227,6 +256,17 @@ def cache_dir() -> Path:
     return Path(base) / "endoik"
 
 
+def key_file() -> Path:
+    """The per-user key of the cache's HMACs: ``$ENDOIK_CACHE_KEY`` (a file path), else
+    ``$XDG_CONFIG_HOME/endoik/cache-key``, else ``~/.config/endoik/cache-key``. Outside the
+    cache folder, so that whoever can copy files into a cache cannot also sign them."""
+    env = os.environ.get("ENDOIK_CACHE_KEY")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "endoik" / "cache-key"
+
+
 def _numpy_errors(source: str) -> str:
     """Kernels follow IEEE arithmetic (``error_model="numpy"``): a division by zero in a model
     gives infinity or NaN, which ends a solve with status ``non_finite``, instead of raising
@@ -234,102 +274,253 @@ def _numpy_errors(source: str) -> str:
     return re.sub(r"@njit\((?![^)]*error_model)", '@njit(error_model="numpy", ', source)
 
 
-def _writable(folder: Path) -> bool:
-    """Whether files can be created in ``folder`` (made if missing)."""
+def _warn_once(text: str) -> None:
+    global _WARNED_FALLBACK
+    if not _WARNED_FALLBACK:
+        _WARNED_FALLBACK = True
+        warnings.warn(text, KernelCacheWarning, stacklevel=4)
+
+
+# --- the key and the HMAC ---------------------------------------------------------------------
+_KEY: bytes | None = None
+
+
+def _private(st: os.stat_result, *, readable_by_others: bool = True) -> bool:
+    """Owned by this user and not writable (nor, for a key, readable) by anyone else."""
+    mask = 0o022 if readable_by_others else 0o077
+    return st.st_uid == os.getuid() and not st.st_mode & mask
+
+
+def _read_key(path: Path) -> bytes | None:
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        st = os.stat(path)
+        if not stat.S_ISREG(st.st_mode) or not _private(st, readable_by_others=False):
+            return None
+        data = path.read_bytes()
+    except OSError:
+        return None
+    return data if len(data) >= 32 else None
+
+
+def _key() -> bytes:
+    """The HMAC key: read from :func:`key_file`, created there (0600) on first use; a key
+    file that cannot be read or made gives a key for this process only (then Numba's files
+    are compiled afresh in every process) with one warning."""
+    global _KEY
+    if _KEY is not None:
+        return _KEY
+    path = key_file()
+    key = _read_key(path)
+    if key is None and not path.exists():
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(os.urandom(32))
+            try:
+                os.link(tmp, path)  # atomic: the first process to get here makes the key
+            except FileExistsError:
+                pass
+            finally:
+                tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        key = _read_key(path)
+    if key is None:
+        _warn_once(f"kernel cache key {path} cannot be read or created (it must be a file of "
+                   "this user readable by no one else); compiled kernels are not reused "
+                   "across processes (set ENDOIK_CACHE_KEY to a private file)")
+        key = os.urandom(32)
+    _KEY = key
+    return key
+
+
+def _mac(path: str | Path, payload: bytes) -> bytes:
+    return hmac.new(_key(), os.path.basename(path).encode() + b"\0" + payload,
+                    hashlib.sha256).digest()
+
+
+def _signed(path: str | Path, payload: bytes) -> bytes:
+    return _MAGIC + _mac(path, payload) + payload
+
+
+def _verified(path: str | Path) -> bytes | None:
+    """The payload of a signed file, or None when it is missing or its HMAC does not verify
+    (nothing in it is unpickled or otherwise read first)."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError:
+        return None
+    head = len(_MAGIC) + 32
+    if len(data) < head or not data.startswith(_MAGIC):
+        return None
+    payload = data[head:]
+    if not hmac.compare_digest(data[len(_MAGIC):head], _mac(path, payload)):
+        return None
+    return payload
+
+
+def _write_private(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically, 0600 (readers see the old file or the new)."""
+    write_atomic(path, data, mode=0o600)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically, 0600."""
+    _write_private(path, text.encode())
+
+
+def _numba_entry_ok(path: Path) -> bool:
+    """Whether a Numba cache file (``.nbi`` index or ``.nbc`` data) carries a valid HMAC;
+    only the signature is read, nothing is unpickled."""
+    return _verified(path) is not None
+
+
+# --- Numba: where endoik's cache files go, and how they are signed ----------------------------
+def _root_of(path: str | Path) -> str | None:
+    parent = os.path.realpath(os.path.dirname(os.fspath(path)))
+    return parent if parent in _ROOTS else None
+
+
+def _hooks() -> bool:
+    """Teach Numba where endoik's kernels are cached and to sign those files. Returns False
+    (then kernels are compiled without Numba's disk cache) if this Numba lacks the hooks."""
+    try:
+        from numba.core import caching
+        from numba.core import config as numba_config
+
+        base = caching.IndexDataCacheFile
+        mixin, locator = caching._SourceFileBackedLocatorMixin, caching._CacheLocator
+        classes = caching.CacheImpl._locator_classes
+        if getattr(numba_config, "CACHE_LOCATOR_CLASSES", None):
+            return False  # the user chose the locators; endoik's files would escape them
+        for attr in ("_load_index", "_save_index", "_load_data", "_save_data", "_data_path",
+                     "_index_path", "_dump"):
+            if not hasattr(base, attr) and attr not in ("_index_path",):
+                return False
+    except (ImportError, AttributeError):
+        return False
+    if getattr(caching, "_endoik_hooked", False):
+        return True
+
+    class Locator(mixin, locator):  # type: ignore[misc, valid-type]
+        """Numba's files of an endoik module: ``numba/`` beside it, whatever happens."""
+
+        def __init__(self, py_func: Any, py_file: str) -> None:
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            self._cache_path = os.path.join(os.path.dirname(py_file), NUMBA_FOLDER)
+
+        def ensure_cache_path(self) -> None:
+            # a cache that cannot be written is still read; saving then fails quietly
+            with contextlib.suppress(OSError):
+                os.makedirs(self._cache_path, mode=0o700, exist_ok=True)
+
+        def get_cache_path(self) -> str:
+            return self._cache_path
+
+        @classmethod
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
+            if not _ENTRY.match(os.path.basename(py_file)) or _root_of(py_file) is None:
+                return None
+            return cls(py_func, py_file)
+
+    class SignedFiles(base):  # type: ignore[misc, valid-type]
+        """Numba's index and data files with endoik's HMAC in front, checked before
+        unpickling; a file that fails is treated as absent."""
+
+        def _load_index(self) -> dict:
+            payload = _verified(self._index_path)
+            if payload is None:
+                return {}
+            fh = io.BytesIO(payload)
+            if pickle.load(fh) != self._version:
+                return {}
+            stamp, overloads = pickle.loads(fh.read())
+            return overloads if stamp == self._source_stamp else {}
+
+        def _save_index(self, overloads: dict) -> None:
+            fh = io.BytesIO()
+            pickle.dump(self._version, fh, protocol=-1)
+            fh.write(self._dump((self._source_stamp, overloads)))
+            self._store(self._index_path, fh.getvalue())
+
+        def _load_data(self, name: str) -> Any:
+            payload = _verified(self._data_path(name))
+            if payload is None:
+                raise OSError(errno.ENOENT, "no verified cache file", name)
+            return pickle.loads(payload)
+
+        def _save_data(self, name: str, data: Any) -> None:
+            self._store(self._data_path(name), self._dump(data))
+
+        def _store(self, path: str, payload: bytes) -> None:
+            try:
+                _write_private(Path(path), _signed(path, payload))
+            except OSError as exc:
+                folder = os.path.dirname(os.path.dirname(path))
+                if os.path.realpath(folder) not in _READ_ONLY:
+                    _warn_once(f"kernel cache folder {folder} cannot be written "
+                               f"({exc.strerror or exc}); compiled kernels are kept in "
+                               "memory for this process")
+
+    def files(cache_path: str, filename_base: str, source_stamp: Any) -> Any:
+        kind = SignedFiles if os.path.basename(cache_path) == NUMBA_FOLDER and \
+            _root_of(cache_path) is not None else base
+        return kind(cache_path=cache_path, filename_base=filename_base,
+                    source_stamp=source_stamp)
+
+    caching.IndexDataCacheFile = files
+    classes.insert(0, Locator)
+    caching._endoik_hooked = True
+    return True
+
+
+# --- folders ------------------------------------------------------------------------------------
+class _UnusableError(Exception):
+    """This cache folder cannot hold this entry (the reason is the message)."""
+
+
+def _folder_state(folder: Path) -> tuple[str, bool]:
+    """``(problem, writable)``: why ``folder`` cannot be trusted ("" if it can) and whether
+    files can be created in it. Made (0700) if missing."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+        st = os.stat(folder)
+    except OSError as exc:
+        return f"cannot be created ({exc.strerror or exc})", False
+    if not stat.S_ISDIR(st.st_mode):
+        return "is not a folder", False
+    if st.st_uid != os.getuid():
+        return "belongs to another user", False
+    if st.st_mode & 0o022:
+        return (f"is writable by other users (mode {stat.filemode(st.st_mode)}; "
+                f"chmod go-w {folder} to use it)"), False
+    sub = folder / NUMBA_FOLDER
+    if sub.exists() or sub.is_symlink():
+        try:
+            sst = os.lstat(sub)
+        except OSError as exc:
+            return f"has an unreadable {NUMBA_FOLDER}/ ({exc.strerror or exc})", False
+        if not stat.S_ISDIR(sst.st_mode):
+            return f"holds {sub}, which is not a folder", False
+        if not _private(sst):
+            return f"holds {sub}, which is writable by others or not this user's", False
+    return "", _writable(folder)
+
+
+def _writable(folder: Path) -> bool:
+    """Whether files can be created in ``folder``."""
+    try:
         probe = folder / f".probe-{os.getpid()}-{threading.get_ident()}"
-        probe.write_text("")
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        os.close(fd)
         probe.unlink()
         return True
     except OSError:
         return False
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename: readers in other
-    processes see the old file or the new one, never a part."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _complete_pickle(data: bytes) -> bool:
-    """Whether ``data`` is one whole pickle stream, checked opcode by opcode without
-    unpickling anything (unpickling a Numba data file would import the kernel module)."""
-    try:
-        last = None
-        for op, _arg, pos in pickletools.genops(data):
-            last = (op.name, pos)
-        return last is not None and last[0] == "STOP" and last[1] == len(data) - 1
-    except Exception:
-        return False
-
-
-def _numba_entry_ok(index: Path) -> bool:
-    """Whether a Numba cache index (``.nbi``) and the data files (``.nbc``) it names can be
-    read back the way Numba reads them (a truncated or garbled file makes Numba raise)."""
-    try:
-        with open(index, "rb") as fh:
-            version = pickle.load(fh)
-            data = fh.read()
-        if version != numba.__version__:
-            return True  # Numba ignores another version's index and overwrites it
-        _stamp, overloads = pickle.loads(data)
-        for data_name in dict(overloads).values():
-            path = index.parent / str(data_name)
-            if path.exists() and not _complete_pickle(path.read_bytes()):
-                return False
-        return True
-    except Exception:
-        return False
-
-
-def _purge_numba(folder: Path, name: str, *, everything: bool = False) -> int:
-    """Remove unreadable Numba cache files of module ``name`` (all of them with
-    ``everything``); returns how many index files were removed."""
-    cache = folder / "__pycache__"
-    removed = 0
-    if not cache.is_dir():
-        return 0
-    for index in sorted(cache.glob(f"{name}.*.nbi")):
-        if everything or not _numba_entry_ok(index):
-            prefix = index.name[: -len(".nbi")]
-            for stale in cache.glob(f"{prefix}.*"):
-                with contextlib.suppress(OSError):
-                    stale.unlink()
-            removed += 1
-    if everything:
-        for stale in cache.glob(f"{name}.*"):
-            with contextlib.suppress(OSError):
-                stale.unlink()
-    return removed
-
-
-def _import(folder: Path, name: str) -> ModuleType:
-    """Import the generated module ``name`` from ``folder`` by its name (so that Numba's
-    on-disk cache works across processes)."""
-    if str(folder) not in sys.path:
-        sys.path.insert(0, str(folder))
-    importlib.invalidate_caches()
-    return importlib.import_module(name)
-
-
-def _in_memory(name: str, source: str) -> ModuleType:
-    """The kernel module compiled from ``source`` without any file (Numba's cache off)."""
-    module = ModuleType(name)
-    module.__file__ = f"<endoik kernels {name}>"
-    sys.modules[name] = module
-    code = compile(source.replace("cache=True", "cache=False"), module.__file__, "exec")
-    exec(code, module.__dict__)  # our own generated source, not user text
-    return module
 
 
 def _fallback_folder() -> Path | None:
@@ -344,24 +535,100 @@ def _fallback_folder() -> Path | None:
     return _FALLBACK
 
 
-def _warn_once(text: str) -> None:
-    global _WARNED_FALLBACK
-    if not _WARNED_FALLBACK:
-        _WARNED_FALLBACK = True
-        warnings.warn(text, KernelCacheWarning, stacklevel=4)
+def _purge_numba(folder: Path, name: str, *, everything: bool = False) -> int:
+    """Remove Numba cache files of module ``name`` whose HMAC does not verify (all of them
+    with ``everything``); returns how many files were removed."""
+    cache = folder / NUMBA_FOLDER
+    removed = 0
+    if not cache.is_dir():
+        return 0
+    for path in sorted(cache.glob(f"{name}.*")):
+        if path.suffix in (".nbi", ".nbc") and (everything or not _numba_entry_ok(path)):
+            with contextlib.suppress(OSError):
+                path.unlink()
+                removed += 1
+    return removed
+
+
+# --- modules ------------------------------------------------------------------------------------
+def _exec_module(name: str, path: Path, source: str) -> ModuleType:
+    """The module ``name`` from the generated ``source``, with ``__file__ = path`` (so that
+    Numba can cache it): compiled from the text itself, never from byte code, and never
+    looked up through ``sys.path``."""
+    module = ModuleType(name)
+    module.__file__ = str(path)
+    sys.modules[name] = module  # Numba rebuilds cached functions by module name
+    try:
+        exec(compile(source, str(path), "exec"), module.__dict__)  # our own generated text
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    return module
+
+
+def _in_memory(name: str, source: str) -> ModuleType:
+    """The kernel module compiled from ``source`` without any file (Numba's cache off)."""
+    module = ModuleType(name)
+    module.__file__ = f"<endoik kernels {name}>"
+    sys.modules[name] = module
+    code = compile(source.replace("cache=True", "cache=False"), module.__file__, "exec")
+    exec(code, module.__dict__)  # our own generated source, not user text
+    return module
+
+
+def _load_entry(folder: Path, name: str, source: str, writable: bool = True) -> ModuleType:
+    """Check, (re)write and load the cache entry ``name`` in ``folder``; raises
+    :class:`_UnusableError` when the folder cannot hold it."""
+    path = folder / f"{name}.py"
+    try:
+        current = path.read_text() if path.exists() or path.is_symlink() else None
+    except (OSError, UnicodeDecodeError) as exc:
+        if isinstance(exc, IsADirectoryError) or path.is_dir():
+            raise _UnusableError(f"holds a folder where the file {path.name} belongs") from None
+        current = None
+    if current != source:
+        if not writable:
+            raise _UnusableError("cannot be written and holds no valid entry for this model")
+        try:
+            _write_atomic(path, source)  # Numba then sees a new source stamp and recompiles
+        except OSError as exc:
+            raise _UnusableError(f"cannot be written ({exc.strerror or exc})") from None
+    root = os.path.realpath(folder)
+    _ROOTS.add(root)
+    (_READ_ONLY.add if not writable else _READ_ONLY.discard)(root)
+    if writable:
+        _purge_numba(folder, name)
+    try:
+        return _exec_module(name, path, source)
+    except Exception:
+        if not writable:
+            raise
+        # a Numba cache file that cannot be used: rebuild the entry once from scratch
+        _purge_numba(folder, name, everything=True)
+        return _exec_module(name, path, source)
 
 
 def load_kernels(model: Model) -> ModuleType:
     """Compiled kernel module for ``model``, generated and written to the cache on first use.
 
-    A cache entry whose text does not match what would be generated (truncated, edited) is
-    rewritten; unreadable Numba cache files (``__pycache__/*.nbi``, ``*.nbc``) are removed so
-    that Numba compiles afresh; an entry that still fails to import is rebuilt once from
-    scratch. Files are replaced atomically, so processes compiling the same model at once all
-    succeed. An unwritable cache folder falls back to a private temporary folder (or, failing
-    that, to compiling in memory) with one :class:`~endoik.errors.KernelCacheWarning` per
-    process.
+    The model's size is checked first (at most :data:`endoik._validate.MAX_DIM` in each
+    dimension, expressions bounded by :func:`endoik.expressions.check_tree`), so that no
+    request spends minutes in SymPy or Numba. The cache follows the trust model of this
+    module's docstring: an entry whose text does not match what would be generated is
+    rewritten; Numba's cache files are loaded only when their HMAC verifies. Files are
+    replaced atomically, so processes compiling the same model at once all succeed. A cache
+    folder that cannot be trusted or used falls back to a private temporary folder (or,
+    failing that, to compiling in memory) with one
+    :class:`~endoik.errors.KernelCacheWarning` per process.
     """
+    if not isinstance(model, Model):
+        raise ModelError(f"load_kernels: expected an endoik.Model, got {type(model).__name__}")
+    memo = (model.structure_hash, model.name)
+    with _LOCK:
+        if memo in _BY_MODEL:
+            return _BY_MODEL[memo]
+    _validate.model_size(model)
+    check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
     try:
         source = kernel_source(model)
     except Exception as exc:  # SymPy cannot print some expression as plain Python
@@ -371,41 +638,34 @@ def load_kernels(model: Model) -> ModuleType:
     digest = hashlib.sha256((source + numba.__version__ + sys.version).encode()).hexdigest()[:16]
     name = f"endoik_kernels_{digest}"
     with _LOCK:
-        if name in _LOADED:
-            return _LOADED[name]
-        folder: Path | None = cache_dir()
-        if not _writable(folder):
-            bad = folder
-            folder = _fallback_folder()
-            where = f"go to {folder} for this process only" if folder else "are compiled in memory"
-            _warn_once(f"kernel cache folder {bad} is not writable; compiled kernels {where} "
-                       "(set ENDOIK_CACHE_DIR to a writable folder)")
-        if folder is None:
-            module = _in_memory(name, source)
-        else:
-            module = _load_entry(folder, name, source)
-        _LOADED[name] = module
-        return module
+        if name not in _LOADED:
+            _LOADED[name] = _load(name, source)
+        _BY_MODEL[memo] = _LOADED[name]
+        return _LOADED[name]
 
 
-def _load_entry(folder: Path, name: str, source: str) -> ModuleType:
-    """Check, (re)write and import the cache entry ``name`` in ``folder``."""
-    path = folder / f"{name}.py"
-    try:
-        current = path.read_text() if path.exists() else None
-    except (OSError, UnicodeDecodeError):
-        current = None
-    if current != source:
-        _write_atomic(path, source)  # Numba then sees a new source stamp and recompiles
-    _purge_numba(folder, name)
-    try:
-        return _import(folder, name)
-    except Exception:
-        # a corrupt byte-code file or similar: rebuild the entry once from scratch
-        sys.modules.pop(name, None)
-        _purge_numba(folder, name, everything=True)
-        _write_atomic(path, source)
-        return _import(folder, name)
+def _load(name: str, source: str) -> ModuleType:
+    if not _hooks():
+        _warn_once("this Numba version offers no cache hooks endoik can sign; kernels are "
+                   "compiled in memory for this process")
+        return _in_memory(name, source)
+    folder = cache_dir()
+    problem, writable = _folder_state(folder)
+    if not problem:
+        try:
+            return _load_entry(folder, name, source, writable)
+        except _UnusableError as exc:
+            problem = str(exc)
+    fallback = _fallback_folder()
+    where = f"go to {fallback} for this process only" if fallback else "are compiled in memory"
+    _warn_once(f"kernel cache folder {folder} {problem}; compiled kernels {where} "
+               "(set ENDOIK_CACHE_DIR to a folder of your own)")
+    if fallback is not None:
+        try:
+            return _load_entry(fallback, name, source, True)
+        except _UnusableError:
+            pass
+    return _in_memory(name, source)
 
 
 def kernel_info(model: Model) -> dict[str, Any]:
