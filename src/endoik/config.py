@@ -1,4 +1,4 @@
-"""Models and problems as files: the TOML model format, problem files, and model specs.
+"""Configuration: model files, model specs, bases by name, problem files, one problem builder.
 
 A model file is data. Its expressions are read by :func:`endoik.expressions.parse_expression`
 (a restricted grammar), never by SymPy's ``sympify``, which would run Python::
@@ -16,12 +16,21 @@ A model file is data. Its expressions are read by :func:`endoik.expressions.pars
 A stationary arm leaves ``q``, ``u`` and ``G`` out (or empty). A *problem file* holds the
 options of ``endoik solve`` as top-level keys (see :data:`PROBLEM_KEYS`). A *model spec*
 names a model: a catalogue name (``chained-form``), a TOML model file (``robot.toml``) or a
-Python factory (``path/to/file.py:factory``).
+Python factory (``path/to/file.py:factory``). A factory spec **runs the Python file** (it is
+imported, as ``python file.py`` would run it): name only files you trust.
+
+:func:`build_problem` turns the problem options (``model``, ``lengths``, ``params``,
+``basis``, ``basis_size``, ``T``, ``steps``, ``q0``, ``metric``) into a
+:class:`~endoik.Problem`; the command line and sweeps both use it, so a key means the same
+everywhere. ``basis_size`` is always the number of basis functions per control, ``b``.
 """
 
 from __future__ import annotations
 
+import copy
+import hashlib
 import importlib.util
+import inspect
 import math
 import sys
 import tomllib
@@ -31,29 +40,44 @@ from typing import Any
 
 import sympy as sp
 
+from . import _validate as v
 from .basis import Basis
-from .errors import ChoiceError, EndoikError, InvalidInputError, ModelError
-from .expressions import CONSTANTS, FUNCTIONS, parse_expression
+from .errors import ChoiceError, EndoikError, InvalidInputError, InvalidTypeError, ModelError
+from .expressions import CONSTANTS, FUNCTIONS, check_name, parse_expression
 from .model import Model
-from .models import CATALOGUE
+from .models import CATALOGUE, CatalogueEntry
 
 __all__ = [
     "BASIS_KINDS",
+    "DEFAULT_BASIS",
     "PROBLEM_KEYS",
+    "SOLVER_KEYS",
+    "basis_name",
+    "build_problem",
+    "check_solver",
     "default_basis",
     "load_model",
     "load_problem_file",
     "make_basis",
     "model_from_dict",
+    "model_sources",
     "model_to_toml",
     "parse_number",
+    "platform_basis",
+    "relabel",
     "resolve_model",
 ]
 
-#: Basis kinds by name; ``size`` is the order K (fourier, 2K+1 functions), the degree
-#: (legendre, degree+1 functions) or the number of pieces (piecewise); ``paper`` is the paper's
-#: ``{1, sin t}`` (Section 5.2) and takes no size.
-BASIS_KINDS = ("paper", "fourier", "legendre", "piecewise")
+#: Basis kinds by name, the names of :attr:`endoik.Basis.kind` (``paper`` is the paper's
+#: ``{1, sin t}`` of Section 5.2, a :meth:`~endoik.Basis.from_functions` basis of 2 functions).
+#: Every size is the number of functions per control ``b``: ``fourier`` takes an odd size
+#: ``2K+1`` (order K), ``legendre`` size ``degree+1``, ``piecewise_constant`` one per piece.
+BASIS_KINDS = ("paper", "fourier", "legendre", "piecewise_constant")
+#: The basis of a platform whose catalogue entry names none: ``(kind, size, T)``, a
+#: first-order Fourier basis ``{1, sin wt, cos wt}`` on ``T = 1``.
+DEFAULT_BASIS: tuple[str, int, float] = ("fourier", 3, 1.0)
+#: Size of each kind when a kind is given without one.
+_DEFAULT_SIZE = {"paper": 2, "fourier": 3, "legendre": 2, "piecewise_constant": 4}
 
 #: Keys of a problem file, with the kind of value each takes.
 PROBLEM_KEYS: dict[str, str] = {
@@ -64,7 +88,7 @@ PROBLEM_KEYS: dict[str, str] = {
     "c0": "a list of s numbers",
     "q0": "a list of n numbers",
     "basis": "one of " + ", ".join(BASIS_KINDS),
-    "basis_size": "an integer",
+    "basis_size": "an integer: basis functions per control",
     "T": "a positive number (or text such as '2*pi')",
     "steps": "an integer",
     "metric": "'coefficients' or 'L2'",
@@ -75,30 +99,64 @@ PROBLEM_KEYS: dict[str, str] = {
     "inverse": "'sri', 'pinv' or 'transpose'",
     "step": "'fixed' or 'adaptive'",
 }
+#: Keys that describe the problem (what :func:`build_problem` reads).
+BUILD_KEYS = ("model", "lengths", "params", "basis", "basis_size", "T", "steps", "q0", "metric")
+#: Solver settings shared by problem files and sweeps, checked by :func:`check_solver`.
+SOLVER_KEYS = ("kappa", "h", "tol", "max_iter", "inverse", "step", "h_max", "grow", "shrink",
+               "h_min", "rcond", "div_bound", "time_limit")
+INVERSES = ("sri", "pinv", "transpose")
+STEPS = ("fixed", "adaptive")
+#: Largest accepted ``max_iter`` (as :func:`endoik.solve`).
+MAX_ITER = 10_000_000
 _T_PAPER = 2 * math.pi
 _t = sp.Symbol("t", real=True)
 _RESERVED = set(FUNCTIONS) | set(CONSTANTS)
 
 
+def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
+    """A copy of ``exc`` (same class) naming ``parameter`` instead of ``exc.parameter``."""
+    new = copy.copy(exc)
+    new.parameter = parameter
+    text = str(exc)
+    prefix = f"{exc.parameter}: "
+    new.args = (parameter + ": " + (text[len(prefix):] if text.startswith(prefix) else text),)
+    new.__cause__ = exc.__cause__
+    return new
+
+
 # --- numbers ----------------------------------------------------------------------------------
 def parse_number(name: str, value: Any) -> float:
-    """A finite real number from a number or a constant expression text such as ``"2*pi"``."""
+    """A finite real number from a number or a constant expression text such as ``"2*pi"``.
+
+    Text is read by the restricted grammar, whose constants are bounded before SymPy
+    evaluates them (``exp(exp(100))`` is refused at once instead of running for minutes).
+    """
     if isinstance(value, bool):
-        raise InvalidInputError(name, value, "a real number")
+        raise InvalidTypeError(name, value, "a real number")
     if isinstance(value, int | float):
+        if isinstance(value, int) and value.bit_length() > 1024:
+            raise InvalidInputError(name, value, "a finite real number")
         out = float(value)
     elif isinstance(value, str):
         try:
             expr = parse_expression(value, {})
             out = float(expr)
-        except (EndoikError, TypeError, ValueError) as exc:
+        except (EndoikError, TypeError, ValueError, OverflowError) as exc:
             raise InvalidInputError(name, value, "a real number or a constant expression "
-                                    "such as '2*pi'") from exc
+                                    f"such as '2*pi' ({exc})") from exc
     else:
-        raise InvalidInputError(name, value, "a real number")
+        raise InvalidTypeError(name, value, "a real number")
     if not math.isfinite(out):
         raise InvalidInputError(name, value, "a finite real number")
     return out
+
+
+def _numbers(name: str, value: Any) -> list[float]:
+    if isinstance(value, int | float | str) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, list | tuple) or not value:
+        raise InvalidTypeError(name, value, "a list of numbers")
+    return [parse_number(name, x) for x in value]
 
 
 # --- TOML model files -------------------------------------------------------------------------
@@ -107,11 +165,14 @@ def _names(where: str, value: Any) -> list[str]:
         return []
     if not isinstance(value, list) or not all(isinstance(s, str) for s in value):
         raise ModelError(f"{where}: expected a list of symbol names (strings), got {value!r}")
+    if len(value) > v.MAX_DIM:
+        raise ModelError(f"{where}: {len(value)} symbols; at most {v.MAX_DIM}")
     for s in value:
         if not s.isidentifier() or s.startswith("_"):
             raise ModelError(f"{where}: {s!r} is not a valid symbol name (letters, digits, _)")
         if s in _RESERVED:
             raise ModelError(f"{where}: {s!r} is a function or constant name; choose another")
+        check_name(where, s)
     return list(value)
 
 
@@ -177,6 +238,9 @@ def model_from_dict(data: Mapping[str, Any], *, source: str = "model") -> Model:
     if not isinstance(k_raw, list) or not k_raw:
         raise ModelError(f"{source}: [model].k: expected a non-empty list of expression "
                          f"strings, got {k_raw!r}")
+    if len(k_raw) > v.MAX_DIM:
+        raise ModelError(f"{source}: [model].k: {len(k_raw)} task coordinates; at most "
+                         f"{v.MAX_DIM}")
     k = sp.Matrix([expr(f"k[{i}]", e, allowed_k) for i, e in enumerate(k_raw)])
     G_raw = data.get("G")
     if qn:
@@ -215,12 +279,22 @@ def _read_toml(path: str | Path, what: str) -> dict[str, Any]:
         raise InvalidInputError(what, str(p), f"a readable TOML file ({exc})") from None
 
 
+def _kind_of(data: Mapping[str, Any]) -> str:
+    """What a parsed TOML file looks like: a model, sweep or problem file."""
+    if set(data) == {"model"} and isinstance(data["model"], Mapping):
+        return "a model file (one [model] table)"
+    if set(data) & {"problem", "solver", "sweep"} and all(isinstance(v_, Mapping)
+                                                          for v_ in data.values()):
+        return "a sweep file (tables [problem], [solver], [sweep]; run it with endoik sweep)"
+    return "a problem file (top-level keys such as model = ..., target = [...])"
+
+
 def load_model(path: str | Path) -> Model:
     """Read a TOML model file (format in the module docstring) into a :class:`~endoik.Model`."""
     data = _read_toml(path, "model file")
     if set(data) != {"model"}:
-        raise ModelError(f"{path}: expected exactly one table [model], got keys "
-                         f"{sorted(data)}")
+        raise ModelError(f"{path}: expected a model file with exactly one table [model], got "
+                         f"keys {sorted(data)}: this looks like {_kind_of(data)}")
     return model_from_dict(data["model"], source=str(path))
 
 
@@ -231,7 +305,7 @@ def _toml_str(text: str) -> str:
 def model_to_toml(model: Model) -> str:
     """The TOML model file text of ``model`` (readable back by :func:`load_model`)."""
     if not isinstance(model, Model):
-        raise InvalidInputError("model", model, "an endoik.Model")
+        raise InvalidTypeError("model", model, "an endoik.Model")
 
     def names(seq: Sequence[sp.Symbol]) -> str:
         return "[" + ", ".join(_toml_str(str(s)) for s in seq) + "]"
@@ -252,15 +326,24 @@ def model_to_toml(model: Model) -> str:
 
 
 # --- model specs ------------------------------------------------------------------------------
-def _load_factory(spec: str) -> Model:
-    file, _, func = spec.rpartition(":")
+def _spec_path(spec: str, base: Path | None) -> tuple[Path, str]:
+    """``(file, factory)`` of a file spec (factory empty for TOML), relative to ``base``."""
+    file, func = (spec.rpartition(":")[0], spec.rpartition(":")[2]) if ".py:" in spec \
+        else (spec, "")
     path = Path(file)
+    if base is not None and not path.is_absolute():
+        path = base / path
+    return path, func
+
+
+def _load_factory(spec: str, path: Path, func: str) -> Model:
+    """Import ``path`` (this runs its code) and call ``func()``."""
     if not path.is_file():
         raise InvalidInputError("model", spec, f"file.py:factory with an existing file "
-                                f"({file} not found)")
+                                f"({path} not found)")
     if not func.isidentifier():
         raise InvalidInputError("model", spec, "file.py:factory with a function name after ':'")
-    name = f"_endoik_user_{abs(hash(str(path.resolve())))}"
+    name = f"_endoik_user_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:16]}"
     loader = importlib.util.spec_from_file_location(name, path)
     if loader is None or loader.loader is None:
         raise InvalidInputError("model", spec, "a Python file that can be imported")
@@ -269,7 +352,7 @@ def _load_factory(spec: str) -> Model:
     loader.loader.exec_module(module)
     factory = getattr(module, func, None)
     if not callable(factory):
-        raise InvalidInputError("model", spec, f"a function {func!r} defined in {file}")
+        raise InvalidInputError("model", spec, f"a function {func!r} defined in {path}")
     model = factory()
     if not isinstance(model, Model):
         raise InvalidInputError("model", spec, f"{func}() to return an endoik.Model, it returned "
@@ -277,85 +360,249 @@ def _load_factory(spec: str) -> Model:
     return model
 
 
+def model_sources(spec: str, base: Path | None = None) -> list[Path]:
+    """The files a model spec reads (the TOML file or the Python file), for digests."""
+    if not isinstance(spec, str) or spec in CATALOGUE:
+        return []
+    if spec.endswith(".toml") or ".py:" in spec:
+        return [_spec_path(spec, base)[0]]
+    return []
+
+
+def _check_spec(spec: Any) -> str:
+    if isinstance(spec, Mapping):
+        raise InvalidTypeError("model", "a [model] table", "a model spec (name, file.toml or "
+                               "file.py:factory); a [model] table belongs in a model file, "
+                               "given to endoik solve as MODEL")
+    if not isinstance(spec, str) or not spec:
+        raise InvalidTypeError("model", spec, "a model name, file.toml or file.py:factory")
+    return spec
+
+
+def _with_params(model: Model, entry: CatalogueEntry | None, lengths: list[float] | None,
+                 params: Mapping[str, Any]) -> Model:
+    names = sorted(str(s) for s in model.params)
+    values: dict[str, float] = {}
+    for key, val in params.items():
+        if key not in names:
+            raise InvalidInputError("params", key, f"a parameter of {model.name}: "
+                                    + (", ".join(names) if names else "it has none"))
+        values[key] = parse_number(f"params.{key}", val)
+    if entry is not None:
+        # the factory checks its own arguments (l1 > 0, ...): build through it where it takes
+        # the parameters by name, so that --param l1=-1 is refused as the factory refuses it
+        accepted = inspect.signature(entry.factory).parameters
+        kwargs = {k: val for k, val in values.items() if k in accepted}
+        if lengths is not None:
+            kwargs["lengths"] = lengths
+        if kwargs:
+            try:
+                model = entry.factory(**kwargs)
+            except InvalidInputError as exc:
+                raise relabel(exc, f"params.{exc.parameter}" if exc.parameter in values
+                              else exc.parameter) from None
+    try:
+        return model.with_params(**values)
+    except ModelError as exc:
+        raise InvalidInputError("params", dict(values), str(exc)) from None
+
+
+def _resolve(spec: Any, lengths: Any, params: Any, base: Path | None
+             ) -> tuple[Model, CatalogueEntry | None]:
+    spec = _check_spec(spec)
+    lens = None if lengths is None else _numbers("lengths", lengths)
+    if params is not None and not isinstance(params, Mapping):
+        raise InvalidTypeError("params", params, "a table of NAME = number")
+    entry = CATALOGUE.get(spec)
+    if spec.endswith(".toml"):
+        model = load_model(_spec_path(spec, base)[0])
+    elif ".py:" in spec:
+        model = _load_factory(spec, *_spec_path(spec, base))
+    elif entry is not None:
+        if lens is not None and spec != "planar-arm":
+            raise InvalidInputError("lengths", lens, "no --lengths except with planar-arm")
+        model = entry.factory(**({"lengths": lens} if lens is not None else {}))
+    else:
+        raise ChoiceError("model", spec, [*sorted(CATALOGUE), "FILE.toml", "FILE.py:FACTORY"])
+    if lens is not None and entry is None:
+        raise InvalidInputError("lengths", lens, "no --lengths except with planar-arm")
+    if params:
+        model = _with_params(model, entry, lens, params)
+    return model, entry
+
+
 def resolve_model(spec: str, *, lengths: Sequence[float] | None = None,
-                  params: Mapping[str, float] | None = None, base: Path | None = None) -> Model:
+                  params: Mapping[str, Any] | None = None, base: Path | None = None) -> Model:
     """The model named by ``spec``: a catalogue name, ``file.toml`` or ``file.py:factory``.
 
     ``lengths`` builds the planar arm with those links (planar-arm only); ``params`` sets
-    parameter values (:meth:`~endoik.Model.with_params`). Relative file names are taken
-    relative to ``base`` (for example the folder of a problem file).
+    parameter values, checked as the catalogue factory checks them (``l1 > 0``) and against
+    the parameter symbols' assumptions (a positive symbol takes a positive value). Relative
+    file names are taken relative to ``base`` (for example the folder of a problem file). A
+    ``file.py:factory`` spec imports, hence runs, that file.
     """
-    if not isinstance(spec, str) or not spec:
-        raise InvalidInputError("model", spec, "a model name, file.toml or file.py:factory")
-
-    def rel(p: str) -> str:
-        return str(base / p) if base is not None and not Path(p).is_absolute() else p
-
-    if spec.endswith(".toml"):
-        model = load_model(rel(spec))
-    elif ".py:" in spec:
-        model = _load_factory(rel(spec))
-    elif spec in CATALOGUE:
-        kwargs: dict[str, Any] = {}
-        if lengths is not None:
-            kwargs["lengths"] = list(lengths)
-        if lengths is not None and spec != "planar-arm":
-            raise InvalidInputError("lengths", list(lengths), "no --lengths except with "
-                                    "planar-arm")
-        model = CATALOGUE[spec].factory(**kwargs)
-    else:
-        raise ChoiceError("model", spec, [*sorted(CATALOGUE), "FILE.toml", "FILE.py:FACTORY"])
-    if lengths is not None and spec not in CATALOGUE:
-        raise InvalidInputError("lengths", list(lengths), "no --lengths except with planar-arm")
-    if params:
-        names = sorted(str(s) for s in model.params)
-        for key in params:
-            if key not in names:
-                raise InvalidInputError("params", key, f"a parameter of {model.name}: "
-                                        + (", ".join(names) if names else "it has none"))
-        values = {k: parse_number(f"params.{k}", v) for k, v in params.items()}
-        model = model.with_params(**values)
-    return model
+    return _resolve(spec, lengths, params, base)[0]
 
 
 # --- bases ------------------------------------------------------------------------------------
-def default_basis(model: Model) -> tuple[str, int | None, float]:
-    """``(kind, size, T)`` used when none is given: the paper's ``{1, sin t}`` on ``T = 2 pi``
-    for ``chained-form``, a first-order Fourier basis (``{1, sin wt, cos wt}``) on ``T = 1``
-    for every other platform."""
-    if model.name == "chained-form":
-        return "paper", None, _T_PAPER
-    return "fourier", 1, 1.0
+def default_basis(entry: CatalogueEntry | str | None) -> tuple[str, int, float]:
+    """``(kind, size, T)`` used when none is given: the catalogue entry's own basis (the
+    paper's ``{1, sin t}`` on ``T = 2 pi`` for ``chained-form``), else
+    :data:`DEFAULT_BASIS` (also for every model that is not from the catalogue, whatever its
+    name). ``entry`` is a catalogue entry, a catalogue name, or None."""
+    if isinstance(entry, str):
+        entry = CATALOGUE.get(entry)
+    if isinstance(entry, CatalogueEntry) and entry.basis is not None:
+        return entry.basis
+    return DEFAULT_BASIS
 
 
-def platform_basis(model: Model, kind: str | None = None, size: int | None = None,
-                   T: float | None = None) -> Basis | None:
-    """The basis of a problem for ``model``: :func:`default_basis` with any of ``kind``,
-    ``size`` and ``T`` overriding it (a new ``kind`` drops the default size); None for a
-    stationary arm."""
-    if model.n == 0:
-        return None
-    kind0, size0, T0 = default_basis(model)
-    if kind is not None:
-        kind0, size0 = kind, None
-    return make_basis(kind0, size0 if size is None else size, T0 if T is None else T)
+def _size(size: Any, kind: str) -> int:
+    if isinstance(size, bool) or not isinstance(size, int):
+        raise InvalidTypeError("basis_size", size, "an integer: basis functions per control")
+    if kind == "paper":
+        if size != 2:
+            raise InvalidInputError("basis_size", size, "2 with basis 'paper' ({1, sin t}) or "
+                                    "no size")
+        return 2
+    if kind == "fourier" and (size < 1 or size % 2 == 0):
+        raise InvalidInputError("basis_size", size, "an odd number of functions 2K+1 >= 1 "
+                                "with basis 'fourier' ({1, sin wt, cos wt, ...})")
+    return v.integer("basis_size", size, low=1, high=v.MAX_BASIS)
 
 
 def make_basis(kind: str, size: int | None, T: float) -> Basis:
-    """A control basis by kind name (one of :data:`BASIS_KINDS`), size and horizon ``T``."""
-    if kind not in BASIS_KINDS:
+    """A control basis by kind name (one of :data:`BASIS_KINDS`), size (functions per
+    control; None for the kind's default) and horizon ``T``."""
+    if not isinstance(kind, str) or kind not in BASIS_KINDS:
         raise ChoiceError("basis", kind, BASIS_KINDS)
+    b = _DEFAULT_SIZE[kind] if size is None else _size(size, kind)
+    T = v.real("T", T, low=0.0, low_open=True)
     if kind == "paper":
-        if size is not None:
-            raise InvalidInputError("basis_size", size, "no size with basis 'paper' ({1, sin t})")
         return Basis.from_functions([sp.Integer(1), sp.sin(_t)], t=_t, T=T)
-    if size is None:
-        size = 1 if kind != "piecewise" else 4
     if kind == "fourier":
-        return Basis.fourier(size, T=T)
+        return Basis.fourier((b - 1) // 2, T=T)
     if kind == "legendre":
-        return Basis.legendre(size, T=T)
-    return Basis.piecewise_constant(size, T=T)
+        return Basis.legendre(b - 1, T=T)
+    return Basis.piecewise_constant(b, T=T)
+
+
+def basis_name(basis: Basis | None) -> str | None:
+    """The :data:`BASIS_KINDS` name of ``basis`` (``paper`` for the paper's functions), or
+    None when it has none (other functions, or no basis)."""
+    if basis is None:
+        return None
+    if basis.kind == "functions":
+        funcs = [str(f) for f in basis.functions]
+        return "paper" if funcs == ["1", "sin(t)"] else None
+    return basis.kind if basis.kind in BASIS_KINDS else None
+
+
+def _choose(model: Model, entry: CatalogueEntry | None, kind: Any, size: Any, T: Any
+            ) -> tuple[str, int, float]:
+    """``(kind, b, T)``: the default basis of ``model`` with the given values overriding it."""
+    kind0, size0, T0 = default_basis(entry)
+    if kind is not None:
+        if not isinstance(kind, str) or kind not in BASIS_KINDS:
+            raise ChoiceError("basis", kind, BASIS_KINDS)
+        if kind != kind0:
+            kind0, size0 = kind, _DEFAULT_SIZE[kind]
+    b = _size(size0 if size is None else size, kind0)
+    T = T0 if T is None else v.real("T", T, low=0.0, low_open=True)
+    return kind0, b, T
+
+
+def platform_basis(model: Model, kind: str | None = None, size: int | None = None,
+                   T: float | None = None, *, entry: CatalogueEntry | None = None
+                   ) -> Basis | None:
+    """The basis of a problem for ``model``: :func:`default_basis` with any of ``kind``,
+    ``size`` (functions per control) and ``T`` overriding it (a new ``kind`` takes that
+    kind's default size); None for a stationary arm."""
+    if model.n == 0:
+        return None
+    return make_basis(*_choose(model, entry, kind, size, T))
+
+
+# --- one problem builder ----------------------------------------------------------------------
+def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> Any:
+    """The :class:`~endoik.Problem` described by ``options`` (keys of :data:`BUILD_KEYS`).
+
+    ``model`` (required) is a model spec, ``lengths`` and ``params`` adjust it, ``basis``,
+    ``basis_size`` (functions per control) and ``T`` override the catalogue entry's default
+    basis (:func:`default_basis`), ``steps``, ``q0`` and ``metric`` go to the Problem. Keys
+    that mean nothing for a stationary arm (``basis``, ``basis_size``, ``T``, ``q0``,
+    ``steps``, ``metric``) are refused for one. Numbers may be constant texts such as
+    ``"2*pi"``. Errors name the key; relative file names are taken relative to ``base``.
+    The memory the problem's tables need is checked before they are made.
+    """
+    from .problem import Problem
+
+    extra = sorted(set(options) - set(BUILD_KEYS))
+    if extra:
+        raise ChoiceError("problem key", extra[0], BUILD_KEYS)
+    if options.get("model") is None:
+        raise InvalidInputError("model", None, "a model name, file.toml or file.py:factory")
+    model, entry = _resolve(options["model"], options.get("lengths"), options.get("params"),
+                            base)
+    given = {k: options[k] for k in ("basis", "basis_size", "T", "q0", "steps", "metric")
+             if options.get(k) is not None}
+    if model.n == 0:
+        for key, val in given.items():
+            raise InvalidInputError(key, val, f"nothing: {model.name} is a stationary arm "
+                                    "(n = 0) without a platform, so it has no basis, horizon, "
+                                    "start posture, RK4 steps or metric to choose")
+        return Problem(model)
+    T = None if "T" not in given else parse_number("T", given["T"])
+    steps = v.integer("steps", given.get("steps", 200), low=1, high=v.MAX_STEPS)
+    kind, b, T = _choose(model, entry, given.get("basis"), given.get("basis_size"), T)
+    v.check_problem_memory(steps=steps, b=b, model=model, names="steps and basis_size")
+    basis = make_basis(kind, b, T)
+    q0 = None if "q0" not in given else v.vector("q0", _numbers("q0", given["q0"]), model.n)
+    return Problem(model, basis, q0=q0, steps=steps, metric=given.get("metric", "coefficients"))
+
+
+def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
+    """Solver settings (keys of :data:`SOLVER_KEYS`) checked as :func:`endoik.solve` checks
+    them, before any solve: returns them with numbers parsed. Errors name the key."""
+    extra = sorted(set(options) - set(SOLVER_KEYS))
+    if extra:
+        raise ChoiceError("solver key", extra[0], SOLVER_KEYS)
+    out: dict[str, Any] = {}
+    inverse = options.get("inverse", "sri")
+    if not isinstance(inverse, str) or inverse not in INVERSES:
+        raise ChoiceError("inverse", inverse, INVERSES)
+    step = options.get("step", "fixed")
+    if not isinstance(step, str) or step not in STEPS:
+        raise ChoiceError("step", step, STEPS)
+    out |= {"inverse": inverse, "step": step}
+
+    def num(key: str, **bounds: Any) -> None:
+        if options.get(key) is not None:
+            out[key] = v.real(key, _number(key, options[key]), **bounds)
+
+    kappa = options.get("kappa")
+    if kappa is not None:
+        if inverse == "sri":
+            num("kappa", low=0.0, low_open=True)
+        elif inverse == "pinv":
+            if isinstance(kappa, bool) or kappa not in (0, 0.0):
+                raise InvalidInputError("kappa", kappa, "0 or None with inverse='pinv'")
+        else:
+            raise InvalidInputError("kappa", kappa, "None with inverse='transpose'")
+    for key in ("h", "tol", "h_max", "h_min", "div_bound", "time_limit"):
+        num(key, low=0.0, low_open=True)
+    num("grow", low=1.0)
+    num("shrink", low=0.0, high=1.0, low_open=True, high_open=True)
+    num("rcond", low=0.0, high=1.0)
+    if options.get("max_iter") is not None:
+        out["max_iter"] = v.integer("max_iter", options["max_iter"], low=0, high=MAX_ITER)
+    v.step_bounds(h=out.get("h"), h_min=out.get("h_min"), h_max=out.get("h_max"),
+                  adaptive=step == "adaptive")
+    return out
+
+
+def _number(key: str, value: Any) -> float:
+    return parse_number(key, value) if isinstance(value, str) else value
 
 
 # --- problem files ----------------------------------------------------------------------------
@@ -363,15 +610,19 @@ def load_problem_file(path: str | Path) -> dict[str, Any]:
     """The options of a problem file (TOML, keys of :data:`PROBLEM_KEYS`) as a dictionary.
 
     Keys may be written with dashes or underscores (``max-iter`` or ``max_iter``); unknown
-    keys are refused, naming the valid ones. A relative model file name is resolved against
-    the problem file's folder (see ``resolve_model(base=...)``).
+    keys are refused, naming the file, the key and the valid ones. A relative model file name
+    is resolved against the problem file's folder (see ``build_problem(base=...)``).
     """
     data = _read_toml(path, "problem")
     out: dict[str, Any] = {}
+    tables = [k for k, val in data.items() if isinstance(val, Mapping) and k != "params"]
+    if tables:
+        raise InvalidInputError("problem", str(path), f"a problem file of top-level keys; it "
+                                f"holds the table [{tables[0]}], so it looks like "
+                                f"{_kind_of(data)}")
     for key, val in data.items():
         norm = key.replace("-", "_")
         if norm not in PROBLEM_KEYS:
-            raise InvalidInputError("problem", f"{path}: key {key!r}",
-                                    "keys among " + ", ".join(sorted(PROBLEM_KEYS)))
+            raise ChoiceError(f"{path}: key", key, sorted(PROBLEM_KEYS))
         out[norm] = val
     return out

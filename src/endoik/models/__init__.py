@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -17,19 +18,23 @@ __all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "get", "kinematic_car"
 
 @dataclass(frozen=True)
 class CatalogueEntry:
-    """A built-in model: its command-line name, factory and a one-line description."""
+    """A built-in model: its command-line name, factory, a one-line description and, for a
+    platform, its default control basis ``(kind, functions per control, T)`` (None: the
+    general default of :data:`endoik.config.DEFAULT_BASIS`)."""
 
     name: str
     factory: Callable[..., Model]
     kind: str
     summary: str
+    basis: tuple[str, int, float] | None = None
 
 
 CATALOGUE: dict[str, CatalogueEntry] = {e.name: e for e in [
     CatalogueEntry("planar-arm", planar_arm, "stationary arm",
                    "planar nR arm (default 3R, unit links), task (x, y); paper Section 5.1"),
     CatalogueEntry("chained-form", chained_form, "platform",
-                   "chained form q1'=u1, q2'=u2, q3'=u1 q2, y = q; paper Section 5.2"),
+                   "chained form q1'=u1, q2'=u2, q3'=u1 q2, y = q; paper Section 5.2",
+                   basis=("paper", 2, 2 * math.pi)),
     CatalogueEntry("unicycle", unicycle, "platform", "unicycle, task (x, y, heading)"),
     CatalogueEntry("kinematic-car", kinematic_car, "platform",
                    "kinematic car with steering, task (x, y, heading)"),
@@ -42,6 +47,6 @@ CATALOGUE: dict[str, CatalogueEntry] = {e.name: e for e in [
 
 def get(name: str, **kwargs: object) -> Model:
     """Build a catalogue model by its kebab-case name, e.g. ``get("chained-form")``."""
-    if name not in CATALOGUE:
+    if not isinstance(name, str) or name not in CATALOGUE:
         raise ChoiceError("model", name, sorted(CATALOGUE))
     return CATALOGUE[name].factory(**kwargs)
