@@ -1,15 +1,16 @@
 """The ``endoik`` command line: it parses, calls the library, and prints.
 
 Exit status: 0 converged (or the command succeeded), 1 a solve did not converge, 2 invalid
-input (the message names the option), 3 an unexpected internal error. ``--debug`` shows the
-traceback of any error.
+input (the message names the option, or the file, table and key), 3 an unexpected internal
+error. ``--debug`` shows the traceback of any error. Every output path is checked before any
+work; outputs are written atomically, and a command that fails leaves none of them behind.
+JSON output is strict: NaN and infinity are written as ``null``.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
-import math
 import re
 import sys
 import time
@@ -19,21 +20,24 @@ from typing import Any
 
 import click
 
+from .config import BASIS_KINDS
+
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INVALID, EXIT_INTERNAL = 0, 1, 2, 3
 
 # Options that take several numbers: ``--target 2 3 4`` is read as ``--target 2,3,4``.
 _VARIADIC = ("--target", "--c0", "--q0", "--lengths")
 _NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^[-+]?(pi|\d*\.?\d*\*?pi)$")
 
-# Library parameter names -> the option that sets them.
+# Library parameter names -> the option that sets them. Any other name (a file, table and
+# key such as "sweep.toml: [solver] tol") is printed as it is, never as an invented option.
 _OPTION = {
     "model": "MODEL", "target": "--target", "c0": "--c0", "q0": "--q0",
     "lengths": "--lengths", "params": "--param", "basis": "--basis",
-    "basis_size": "--basis-size", "order": "--basis-size", "degree": "--basis-size",
-    "pieces": "--basis-size", "T": "-T/--horizon", "steps": "--steps", "metric": "--metric",
+    "basis_size": "--basis-size", "T": "-T/--horizon", "steps": "--steps", "metric": "--metric",
     "kappa": "--kappa", "h": "--h", "tol": "--tol", "max_iter": "--max-iter",
-    "inverse": "--inverse", "step": "--step", "frames": "--frames", "fps": "--fps",
-    "path": "--animate", "problem": "--problem",
+    "inverse": "--inverse", "step": "--step", "frames": "--frames",
+    "problem": "--problem", "json": "--json", "plot": "--plot", "animate": "--animate",
+    "out": "--out", "scheduler": "--scheduler", "workers": "--workers", "sweep": "SWEEP.toml",
 }
 
 
@@ -64,16 +68,16 @@ class _Numbers(click.ParamType):
     def convert(self, value: Any, param: Any, ctx: Any) -> list[float]:
         if isinstance(value, list):
             return value
-        from .modelfile import parse_number
+        from .config import parse_number
 
         parts = [p for p in re.split(r"[,\s]+", str(value).strip()) if p]
         if not parts:
             self.fail("expected one or more numbers", param, ctx)
         try:
             return [parse_number("value", p) for p in parts]
-        except ValueError:
-            self.fail(f"expected numbers separated by spaces or commas, got {value!r}", param,
-                      ctx)
+        except ValueError as exc:
+            self.fail(f"expected numbers separated by spaces or commas, got {value!r}"
+                      f"{_why(exc)}", param, ctx)
 
 
 class _Horizon(click.ParamType):
@@ -82,13 +86,19 @@ class _Horizon(click.ParamType):
     name = "T"
 
     def convert(self, value: Any, param: Any, ctx: Any) -> float:
-        from .modelfile import parse_number
+        from .config import parse_number
 
         try:
             return parse_number("T", value)
-        except ValueError:
-            self.fail(f"expected a number or an expression such as 2*pi, got {value!r}",
-                      param, ctx)
+        except ValueError as exc:
+            self.fail(f"expected a number or an expression such as 2*pi, got {value!r}"
+                      f"{_why(exc)}", param, ctx)
+
+
+def _why(exc: Exception) -> str:
+    """`` (the reason)`` of a refused number text, when there is one."""
+    cause = exc.__cause__
+    return f" ({cause})" if cause is not None and str(cause) else ""
 
 
 NUMBERS = _Numbers()
@@ -97,10 +107,14 @@ HORIZON = _Horizon()
 
 # --- error handling ---------------------------------------------------------------------------
 def _label(parameter: str, sources: dict[str, str]) -> str:
-    src = sources.get(parameter)
+    """The option (or file key) that set the library parameter ``parameter``."""
+    key = parameter.split(".", 1)[0] if parameter.startswith("params.") else parameter
+    src = sources.get(key)
     if src and src != "option":
         return f"{parameter} ({src})"
-    return _OPTION.get(parameter, "--" + parameter.replace("_", "-"))
+    if key == "params" and parameter != "params":
+        return f"--param {parameter.split('.', 1)[1]}"
+    return _OPTION.get(parameter, parameter)
 
 
 def _fail(message: str, code: int = EXIT_INVALID) -> None:
@@ -143,33 +157,6 @@ def _debug_option(f: Callable[..., Any]) -> Callable[..., Any]:
 
     return click.option("--debug", is_flag=True, expose_value=False, callback=set_debug,
                         is_eager=True, help="Show the traceback of any error.")(f)
-
-
-class _Progress:
-    """Stage-by-stage progress on stderr, shown only when stderr is a terminal."""
-
-    def __init__(self, stages: int, enabled: bool | None = None) -> None:
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-        self.bar: Any = None
-        if self.enabled:
-            import shutil
-
-            from tqdm import tqdm
-
-            size = shutil.get_terminal_size((80, 24))
-            self.bar = tqdm(total=stages, file=sys.stderr, leave=False,
-                            ncols=size.columns or 80, nrows=size.lines or 24,
-                            bar_format="{desc} [{n_fmt}/{total_fmt}] {elapsed}")
-
-    def stage(self, text: str) -> None:
-        if self.bar is not None:
-            if self.bar.desc:
-                self.bar.update(1)
-            self.bar.set_description_str(text)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 # --- the group --------------------------------------------------------------------------------
@@ -217,7 +204,7 @@ def models_cmd(ctx: click.Context, name: str | None, as_json: bool, as_toml: boo
         if name is not None:
             model = get(name)
             if as_toml:
-                from .modelfile import model_to_toml
+                from .config import model_to_toml
 
                 click.echo(model_to_toml(model), nl=False)
                 return
@@ -281,14 +268,17 @@ _SOLVE_EPILOG = """\b
 Model:
   MODEL is a built-in model in kebab case (see `endoik models`), a TOML model
   file (robot.toml), or a Python factory returning an endoik.Model
-  (path/to/file.py:factory). It may instead come from --problem.
+  (path/to/file.py:factory; this imports, hence runs, that file). It may
+  instead come from --problem.
 \b
 Defaults:
   basis   chained-form: the paper's {1, sin t} on T = 2*pi (--basis paper);
-          other platforms: fourier of order 1, {1, sin wt, cos wt}, w = 2*pi/T,
-          on T = 1; a stationary arm (planar-arm) takes no basis.
-          --basis-size is the fourier order K (2K+1 functions), the legendre
-          degree (degree+1 functions) or the number of pieces (default 4).
+          other platforms: fourier with 3 functions, {1, sin wt, cos wt},
+          w = 2*pi/T, on T = 1; a stationary arm (planar-arm) takes no basis,
+          horizon, q0, steps or metric.
+          --basis-size is the number of basis functions per control, b: odd
+          (2K+1) for fourier, degree+1 for legendre, the pieces of
+          piecewise_constant (default 4), 2 for paper.
   c0      every coefficient and joint 0.1 (the paper's lambda0), s numbers.
   q0      the origin; steps 200; metric coefficients (M = I, the paper's);
           kappa 0.5; h 0.1; tol 1e-6; max-iter 10000; inverse sri; step fixed.
@@ -299,11 +289,15 @@ Problem file (--problem problem.toml): any option as a top-level key, with
   target = [2, 3, 4]
   kappa = 0.5
 \b
+Output: --json, --plot and --animate are checked before the solve and written
+  atomically; on an error none of them is left behind. The JSON is strict:
+  NaN and infinity are written as null.
+\b
 Examples:
   endoik solve chained-form --target 2 3 4
   endoik solve chained-form --target 2 3 4 --json out.json --plot figs
   endoik solve planar-arm --lengths 1 1 1 --target 1.5 1 --animate arm.gif
-  endoik solve unicycle-2r --target 1 1.5 --basis legendre --basis-size 2 -T 2
+  endoik solve unicycle-2r --target 1 1.5 --basis legendre --basis-size 3 -T 2
   endoik solve robot.toml --target 1 1.5
   endoik solve my_robot.py:build --target 1 1.5 --param l1=0.8
   endoik solve --problem problem.toml --kappa 0.2"""
@@ -319,10 +313,10 @@ Examples:
 @click.option("--lengths", type=NUMBERS, help="Link lengths of planar-arm [1 1 1].")
 @click.option("--param", "params", multiple=True, callback=_param_pairs, metavar="NAME=VALUE",
               help="Set a model parameter (repeatable), e.g. --param l1=0.8.")
-@click.option("--basis", type=click.Choice(["paper", "fourier", "legendre", "piecewise"]),
+@click.option("--basis", type=click.Choice(list(BASIS_KINDS)),
               help="Control basis kind [see Defaults].")
-@click.option("--basis-size", type=click.IntRange(min=0),
-              help="Fourier order, Legendre degree or number of pieces.")
+@click.option("--basis-size", type=click.IntRange(min=1),
+              help="Basis functions per control, b [see Defaults].")
 @click.option("-T", "--horizon", "T", type=HORIZON, help="Horizon T, e.g. 2*pi [see Defaults].")
 @click.option("--steps", type=click.IntRange(min=1), help="RK4 time steps on [0, T] [200].")
 @click.option("--metric", type=click.Choice(["coefficients", "L2"]),
@@ -358,10 +352,12 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
     """
     sources: dict[str, str] = {}
     with _guard(ctx, sources):
+        from ._io import check_output
+
         opts: dict[str, Any] = {}
         base: Path | None = None
         if problem_file is not None:
-            from .modelfile import load_problem_file
+            from .config import load_problem_file
 
             for key, val in load_problem_file(problem_file).items():
                 opts[key] = val
@@ -372,8 +368,13 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
             if val is not None:
                 opts[key] = val
                 sources[key] = "option"
-        if gif_path is not None and not gif_path.lower().endswith(".gif"):
-            _fail(f"--animate: expected a file name ending in .gif, got {gif_path!r}")
+        # every output path is checked before any work
+        if json_path is not None:
+            check_output("json", json_path)
+        if plot_dir is not None:
+            check_output("plot", plot_dir, folder=True)
+        if gif_path is not None:
+            check_output("animate", gif_path, suffix=".gif")
         result, _problem, spec = _solve(opts, sources, base, quiet)
         if not quiet:
             _summary(result, spec)
@@ -384,65 +385,44 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
 
 
 def _numbers(key: str, value: Any) -> list[float] | None:
-    from .errors import InvalidInputError
-    from .modelfile import parse_number
+    from .config import _numbers as numbers
 
-    if value is None:
-        return None
-    if isinstance(value, int | float | str) and not isinstance(value, bool):
-        value = [value]
-    if not isinstance(value, list):
-        raise InvalidInputError(key, value, "a list of numbers")
-    return [parse_number(key, x) for x in value]
+    return None if value is None else numbers(key, value)
 
 
 def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
            quiet: bool) -> tuple[Any, Any, str]:
-    from .errors import InvalidInputError
-    from .modelfile import parse_number, platform_basis, resolve_model
-    from .problem import Problem
+    from . import _validate as v
+    from ._io import Progress
+    from .config import BUILD_KEYS, build_problem, check_solver
     from .solve import solve
 
     spec = opts.get("model")
     if spec is None:
         raise click.UsageError("MODEL: missing; give a built-in name (see `endoik models`), "
                                "file.toml or file.py:factory, or 'model' in --problem")
-    params = opts.get("params")
-    if params is not None and not isinstance(params, dict):
-        raise InvalidInputError("params", params, "a table of NAME = number")
-    progress = _Progress(3, enabled=None if not quiet else False)
-    try:
+    solver = {k: opts[k] for k in ("kappa", "h", "tol", "max_iter", "inverse", "step")
+              if opts.get(k) is not None}
+    check_solver(solver)  # before the model is built and compiled
+    with Progress(3, enabled=None if not quiet else False) as progress:
         progress.stage("building the model")
-        model = resolve_model(str(spec), lengths=_numbers("lengths", opts.get("lengths")),
-                              params=params,
-                              base=base if sources.get("model", "option") != "option" else None)
-        if model.n == 0:
-            for key in ("basis", "basis_size", "T", "q0"):
-                if opts.get(key) is not None:
-                    raise InvalidInputError(key, opts[key], f"nothing: {model.name} is a "
-                                            "stationary arm (n = 0) without a platform")
-        T = parse_number("T", opts["T"]) if opts.get("T") is not None else None
-        basis = platform_basis(model, opts.get("basis"), opts.get("basis_size"), T)
-        problem = Problem(model, basis, q0=_numbers("q0", opts.get("q0")),
-                          steps=opts.get("steps", 200),
-                          metric=opts.get("metric", "coefficients"))
+        problem = build_problem({k: opts[k] for k in BUILD_KEYS if opts.get(k) is not None},
+                                base=base if sources.get("model", "option") != "option"
+                                else None)
         target = _numbers("target", opts.get("target"))
         if target is None:
             raise click.UsageError(f"--target: missing; give {problem.r} numbers (the "
-                                   f"task-space point of {model.name}), e.g. --target "
+                                   f"task-space point of {problem.model.name}), e.g. --target "
                                    + " ".join(["1"] * problem.r))
-        problem.task(target)
+        target = v.vector("target", target, problem.r)
         c0 = _numbers("c0", opts.get("c0"))
         if c0 is not None:
-            problem.config(c0, "c0")
-        progress.stage("compiling kernels (cached after the first run)")
+            c0 = v.vector("c0", c0, problem.s)
+        progress.stage("compiling kernels (cached after the first run; a new model takes "
+                       "up to a minute)")
         _ = problem.kernels
         progress.stage("solving")
-        kw = {k: opts[k] for k in ("kappa", "h", "tol", "max_iter", "inverse", "step")
-              if opts.get(k) is not None}
-        result = solve(problem, target, c0, **kw)
-    finally:
-        progress.close()
+        result = solve(problem, target, c0, **solver)
     return result, problem, str(spec)
 
 
@@ -454,8 +434,10 @@ def _summary(result: Any, spec: str) -> None:
     elif basis["kind"] == "functions":
         where = f"basis {{{', '.join(basis['functions'])}}} on T = {pr.T:g}"
     else:
-        where = f"basis {basis['kind']} (size {basis['size']}) on T = {pr.T:g}"
+        where = (f"basis {basis['kind']} ({basis['size']} functions per control) on "
+                 f"T = {pr.T:g}")
     st = result.settings
+    st = st if isinstance(st, dict) else st.to_dict() if hasattr(st, "to_dict") else vars(st)
     inv = st.get("inverse", "sri")
     inv_text = f"{inv}, kappa = {st['kappa']:g}" if inv == "sri" else inv
     lines = [
@@ -479,7 +461,10 @@ def _fmt(a: Any) -> str:
 
 
 def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
-    """The effective options, as a problem file would hold them."""
+    """The effective options, as a problem file would hold them (``basis_size`` is the
+    number of functions per control, as everywhere)."""
+    from .config import basis_name
+
     pr = result.problem
     out: dict[str, Any] = {"model": str(opts.get("model"))}
     if opts.get("lengths") is not None:
@@ -490,91 +475,89 @@ def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
     out["c0"] = result.c0.tolist()
     if pr.n:
         out["q0"] = pr.q0.tolist()
-        kind = opts.get("basis")
-        if kind is None:
-            from .modelfile import default_basis
-
-            kind = default_basis(pr.model)[0]
-        out["basis"] = kind
-        if kind != "paper":
-            out["basis_size"] = int(pr.basis.order)
+        kind = basis_name(pr.basis)
+        if kind is not None:
+            out["basis"] = kind
+            out["basis_size"] = int(pr.basis.size)
         out["T"] = pr.T
         out["steps"] = pr.steps
-    out["metric"] = pr.metric
+        out["metric"] = pr.metric
     st = result.settings
+    st = st if isinstance(st, dict) else st.to_dict() if hasattr(st, "to_dict") else vars(st)
     for key in ("h", "tol", "max_iter", "inverse", "step"):
-        out[key] = st[key]
-    if st["inverse"] == "sri":
+        if key in st:
+            out[key] = st[key]
+    if st.get("inverse") == "sri":
         out["kappa"] = st["kappa"]
     return out
 
 
 def _outputs(result: Any, opts: dict[str, Any], json_path: str | None, plot_dir: str | None,
              gif_path: str | None, frames: int, quiet: bool) -> None:
+    """Write the requested outputs to temporary names, then rename them all at once; on any
+    error nothing is left (not even a folder this command made)."""
+    from ._io import Outputs, Progress, to_json
     from .errors import InvalidInputError
 
-    written: list[str] = []
-    progress = _Progress(2, enabled=None if (plot_dir or gif_path) and not quiet else False)
-    try:
-        if json_path is not None:
-            data = result.to_dict()
-            data["rerun"] = _rerun(opts, result)
-            _write_json(json_path, data)
-            written.append(json_path)
-        if plot_dir is not None:
-            progress.stage("drawing figures")
-            try:
-                written += write_figures(result, plot_dir)
-            except OSError as exc:
-                raise InvalidInputError("plot", plot_dir, f"a writable folder ({exc.strerror})"
-                                        ) from None
-        if gif_path is not None:
-            progress.stage("animating")
-            from .animation import animate
+    show = None if (plot_dir or gif_path) and not quiet else False
+    with Progress(2, enabled=show) as progress, Outputs() as out:
+        option, where = "json", json_path
+        try:
+            if json_path is not None:
+                data = result.to_dict()
+                data["rerun"] = _rerun(opts, result)
+                Path(out.stage(json_path)).write_text(to_json(data) + "\n")
+            if plot_dir is not None:
+                option, where = "plot", plot_dir
+                progress.stage("drawing figures")
+                out.folder(plot_dir)
+                write_figures(result, plot_dir, stage=out.stage)
+            if gif_path is not None:
+                option, where = "animate", gif_path
+                progress.stage("animating")
+                from .animation import animate
 
-            try:
-                animate(result, gif_path, frames=frames)
-            except OSError as exc:
-                raise InvalidInputError("animate", gif_path, f"a writable file "
-                                        f"({exc.strerror})") from None
-            written.append(gif_path)
-    finally:
-        progress.close()
+                animate(result, out.stage(gif_path), frames=frames)
+            written = out.commit()
+        except OSError as exc:
+            raise InvalidInputError(option, where, f"a writable path ({exc.strerror or exc})"
+                                    ) from None
     if written and not quiet:
         click.echo(f"{'wrote':12s} {', '.join(written)}")
 
 
 def _write_json(path: str, data: Any) -> None:
+    """Write ``data`` as strict JSON (NaN and infinity as null), atomically."""
+    from ._io import check_output, write_json
     from .errors import InvalidInputError
 
+    check_output("json", path)
     try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(data, indent=1, default=_jsonable))
+        write_json(path, data)
     except OSError as exc:
         raise InvalidInputError("json", path, f"a writable file ({exc.strerror})") from None
 
 
-def _jsonable(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    return str(value)
-
-
-def write_figures(result: Any, folder: str | Path, *, dpi: int = 100) -> list[str]:
+def write_figures(result: Any, folder: str | Path, *, dpi: int = 100,
+                  stage: Callable[[Path], Path] | None = None) -> list[str]:
     """Write every figure that applies to ``result`` into ``folder``; returns the file names.
 
     ``errors.png``, ``error_components.png`` (fixed-step solves), ``controls.png``
     (platforms), ``path.png`` (r >= 2) and ``path_3d.png`` (spatial tasks, r = 3, with an arm).
+    ``stage`` maps each file name to the name to write it to (see :class:`endoik._io.Outputs`).
     """
+    import matplotlib.pyplot as plt
+
     from . import plotting
 
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     pr = result.problem
+    st = result.settings
+    st = st if isinstance(st, dict) else st.to_dict() if hasattr(st, "to_dict") else vars(st)
     figures: list[tuple[str, Callable[[Any], Any]]] = [("errors.png", plotting.plot_errors)]
-    if result.settings.get("step", "fixed") == "fixed" and not result.settings.get("flow"):
+    if st.get("step", "fixed") == "fixed" and not st.get("flow"):
         figures.append(("error_components.png", plotting.plot_error_components))
     if pr.n:
         figures.append(("controls.png", plotting.plot_controls))
@@ -585,12 +568,28 @@ def write_figures(result: Any, folder: str | Path, *, dpi: int = 100) -> list[st
     names = []
     for name, func in figures:
         fig = func(result)
-        fig.savefig(out / name, dpi=dpi)
+        try:
+            target = out / name
+            fig.savefig(stage(target) if stage is not None else target, dpi=dpi, format="png")
+        finally:
+            plt.close(fig)
         names.append(str(out / name))
     return names
 
 
 # --- commands implemented in other modules ----------------------------------------------------
+def _writable_folder(value: str) -> str:
+    """An option callback: ``value`` can be written as a folder (checked before any work)."""
+    from ._io import check_output
+    from .errors import InvalidInputError
+
+    try:
+        check_output("out", value, folder=True)
+    except InvalidInputError as exc:
+        raise click.BadParameter(exc.expected + f", got {value!r}") from None
+    return value
+
+
 def _optional(module: str, attr: str) -> Any:
     """``module.attr`` of endoik, or an invalid-input error saying it is not available."""
     import importlib
@@ -610,8 +609,8 @@ Examples:
   endoik reproduce --out out
   endoik reproduce --out out --quick --quiet""")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="out",
-              show_default=True, help="Folder for the report (report.md, report.json) and "
-              "the figures.")
+              show_default=True, callback=lambda _c, _p, val: _writable_folder(val),
+              help="Folder for the report (report.md, report.json) and the figures.")
 @click.option("--quick", is_flag=True, help="Small sample sizes (the report says which).")
 @click.option("--seed", type=int, help="Seed of the random sampling.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress display and no summary.")
@@ -641,30 +640,42 @@ def reproduce_cmd(ctx: click.Context, out_dir: str, quick: bool, seed: int | Non
 
 
 @cli.command("sweep", epilog="""\b
+Output: OUT holds chunk-NNNNN.parquet files (readable as one table with
+  pandas.read_parquet(OUT)), a record _chunk-NNNNN.json of each (row count and
+  SHA-256) and _sweep.json (the sweep's digest, which covers the sweep file and
+  the model file it names). A rerun skips the chunks whose record verifies.
+  model = "file.py:factory" in [problem] imports, hence runs, that file.
+\b
 Examples:
   endoik sweep sweep.toml --out results
   endoik sweep sweep.toml --out results --workers 4
   endoik sweep sweep.toml --out results --scheduler tcp://10.0.0.5:8786""")
-@click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(dir_okay=False))
+@click.argument("sweep_files", metavar="SWEEP.toml", nargs=-1,
+                type=click.Path(dir_okay=False))
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True,
               help="Folder for the Parquet chunks (a rerun skips the chunks already there).")
 @click.option("--scheduler", help="Address of a running Dask scheduler; default: a local "
               "cluster.")
-@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+@click.option("--workers", type=click.IntRange(min=1, max=256), default=2, show_default=True,
               help="Processes of the local cluster.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress display and no summary.")
 @_debug_option
 @click.pass_context
-def sweep_cmd(ctx: click.Context, sweep_file: str, out_dir: str, scheduler: str | None,
-              workers: int, quiet: bool) -> None:
+def sweep_cmd(ctx: click.Context, sweep_files: tuple[str, ...], out_dir: str,
+              scheduler: str | None, workers: int, quiet: bool) -> None:
     """Run many solves (a grid or a seeded random sample) from a sweep file, on Dask.
 
-    The sweep file format is described in the endoik.sweep module. Exit status 0 when every
+    The sweep file format is described in the endoik.sweep module. Everything is checked
+    before a cluster starts; a refused sweep leaves OUT as it was. Exit status 0 when every
     chunk is written.
     """
+    if len(sweep_files) != 1:
+        got = "none" if not sweep_files else f"{len(sweep_files)}: {', '.join(sweep_files)}"
+        raise click.UsageError(f"SWEEP.toml: expected one sweep file, got {got}; run "
+                               "endoik sweep once per file, each with its own --out")
     with _guard(ctx):
         run_sweep = _optional("sweep", "run_sweep")
-        summary = run_sweep(sweep_file, out_dir, scheduler=scheduler, workers=workers,
+        summary = run_sweep(sweep_files[0], out_dir, scheduler=scheduler, workers=workers,
                             progress=(not quiet) and sys.stderr.isatty())
         if not quiet:
             click.echo(str(summary))

@@ -1,16 +1,16 @@
-"""Sweeps: many solves of one problem over a grid or a seeded random sample, on Dask.
+"""Sweeps: many solves over a grid or a seeded random sample, on Dask, into a Parquet folder.
 
 A sweep file is TOML, read as data (``tomllib``; numbers may be written as constant
-expressions such as ``"2*pi"``, read by :func:`endoik.modelfile.parse_number`, never by
+expressions such as ``"2*pi"``, read by :func:`endoik.config.parse_number`, never by
 ``eval``)::
 
-    [problem]                       # as in a problem file: model, basis, basis_size, T, steps,
-    model = "chained-form"          # q0, metric, params, lengths
-    steps = 200
+    [problem]                       # as in a problem file (see endoik.config.build_problem):
+    model = "chained-form"          # model, basis, basis_size, T, steps, q0, metric, params,
+    steps = 200                     # lengths
 
     [solver]                        # fixed settings of iteration (17): tol, max_iter,
-    tol = 1e-6                      # inverse, step, h_max, grow, shrink, h_min
-    max_iter = 2000
+    tol = 1e-6                      # inverse, step, h_max, grow, shrink, h_min, rcond,
+    max_iter = 2000                 # div_bound
 
     [sweep]
     kind = "grid"                   # "grid" (cartesian product) or "random" (seeded sample)
@@ -20,16 +20,30 @@ expressions such as ``"2*pi"``, read by :func:`endoik.modelfile.parse_number`, n
     c0 = [0.1, 0.1, 0.1, 0.1]       # a plain value: the same for every row
     kappa = { values = [0.1, 0.5] }
     h = 0.1
+    basis_size = { values = [3, 5] }    # functions per control (the model's basis kind)
+    params = { l1 = { values = [0.8, 1.0] } }   # model parameters
 
-Each of ``target``, ``c0``, ``kappa``, ``h`` is a plain value (fixed), ``{ values = [...] }``
-(alternatives: a grid axis, or drawn uniformly among them), ``{ axes = [[...], ...] }`` (a
-vector's components on a cartesian grid) or ``{ low = ..., high = ... }`` (uniform; random
-only). ``c0`` may be left out (the default start), ``kappa`` and ``h`` too (0.5 and 0.1).
+Each of ``target``, ``c0``, ``kappa``, ``h``, ``basis_size`` and each entry of ``params`` is a
+plain value (fixed), ``{ values = [...] }`` (alternatives: a grid axis, or drawn uniformly
+among them), ``{ axes = [[...], ...] }`` (a vector's components on a cartesian grid) or
+``{ low = ..., high = ... }`` (uniform; random only; not for ``basis_size``). ``c0`` may be left
+out (the default start of each problem; it must be left out when ``basis_size`` varies, since
+the length of ``c0`` depends on it), ``kappa`` and ``h`` too (0.5 and 0.1).
 
-Rows are split into chunks; each chunk runs :func:`endoik.solve_many` (one call per distinct
-``(kappa, h)``) on a Dask worker and is written at once, atomically, to
-``OUT/chunk-NNNNN.parquet``. A rerun skips the chunks already there; ``OUT/sweep.json`` holds
-a digest of the sweep, so a changed sweep file is refused rather than mixed in.
+A ``model = "file.py:factory"`` spec **imports and runs that Python file**, in this process
+and on every Dask worker: name only files you trust. TOML model files are data.
+
+Everything is checked before a cluster starts (every problem is built, every solver setting
+checked as :func:`endoik.solve` checks it, the output folder tested), so a refused sweep
+leaves nothing behind. Rows are split into chunks; each chunk runs
+:func:`endoik.solve_many` (one call for each distinct problem, ``kappa`` and ``h``) on a Dask
+worker and is written atomically to ``OUT/chunk-NNNNN.parquet`` with a record
+``OUT/_chunk-NNNNN.json`` (its row count and SHA-256). ``OUT/_sweep.json`` holds the sweep's
+digest, which covers the sweep file's tables and the contents of the model file it names, so
+a changed sweep or an edited model is refused rather than mixed in. A rerun skips the chunks
+whose record verifies and redoes the others (a truncated chunk is redone). The folder is a
+Parquet dataset as it is: ``pandas.read_parquet(OUT)`` and ``dask.dataframe.read_parquet(OUT)``
+read the chunks and skip the ``_`` records.
 """
 
 from __future__ import annotations
@@ -37,6 +51,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import os
 import tomllib
 from collections.abc import Iterable, Mapping
@@ -48,26 +63,46 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from .errors import ChoiceError, InvalidInputError
+from . import _validate as v
+from ._io import Progress, check_output, jsonable, write_atomic
+from .config import (
+    BUILD_KEYS,
+    build_problem,
+    check_solver,
+    model_sources,
+    parse_number,
+    relabel,
+)
+from .errors import ChoiceError, InvalidInputError, InvalidTypeError
 from .problem import Problem
 from .solve import solve_many
 
-__all__ = ["Sweep", "SweepSummary", "load_results", "load_sweep", "run_sweep", "solve_chunk"]
+__all__ = ["Sweep", "SweepSummary", "load_results", "load_sweep", "run_sweep", "solve_chunk",
+           "sweep_from_dict"]
 
 KINDS = ("grid", "random")
-PROBLEM_KEYS = ("model", "basis", "basis_size", "T", "steps", "q0", "metric", "params",
-                "lengths")
+PROBLEM_KEYS = tuple(k for k in BUILD_KEYS)
 SOLVER_KEYS = ("tol", "max_iter", "inverse", "step", "h_max", "grow", "shrink", "h_min",
                "rcond", "div_bound")
-SWEEP_KEYS = ("kind", "chunk", "seed", "samples", "target", "c0", "kappa", "h")
+SWEEP_KEYS = ("kind", "chunk", "seed", "samples", "target", "c0", "kappa", "h", "basis_size",
+              "params")
+MANIFEST = "_sweep.json"
 _DEFAULTS = {"kappa": 0.5, "h": 0.1}
+_FORMAT = 2
+
+
+def _where(source: str, table: str, key: str) -> str:
+    return f"{source}: [{table}] {key}"
 
 
 @dataclass(frozen=True)
 class Sweep:
     """A parsed sweep: the problem options, the solver settings and every row's inputs.
 
-    ``targets`` (P, r), ``c0s`` (P, s), ``kappas`` (P,), ``hs`` (P,); ``chunk`` rows per chunk.
+    ``targets`` (P, r), ``c0s`` (P, s) (padded with NaN where a row's problem has fewer
+    coefficients), ``kappas`` (P,), ``hs`` (P,); ``variants`` holds the problem options of
+    each distinct problem and ``variant`` (P,) the index of each row's; ``chunk`` rows per
+    chunk.
     """
 
     problem_options: dict[str, Any]
@@ -79,6 +114,9 @@ class Sweep:
     chunk: int
     digest: str
     source: str = ""
+    variants: tuple[dict[str, Any], ...] = ()
+    variant: NDArray[np.int64] | None = None
+    varied: tuple[str, ...] = ()
 
     @property
     def rows(self) -> int:
@@ -92,20 +130,27 @@ class Sweep:
         """Row indices of chunk ``index``."""
         return range(index * self.chunk, min(self.rows, (index + 1) * self.chunk))
 
-    def problem(self) -> Problem:
-        """The :class:`~endoik.Problem` named by the ``[problem]`` table."""
-        return _build_problem(self.problem_options)
+    def options(self, variant: int = 0) -> dict[str, Any]:
+        """The problem options of problem ``variant``."""
+        return dict(self.problem_options) | (self.variants[variant] if self.variants else {})
+
+    def problem(self, variant: int = 0) -> Problem:
+        """The :class:`~endoik.Problem` of ``variant`` (the only one unless the sweep varies
+        ``basis_size`` or ``params``)."""
+        return _build_problem(self.options(variant))
+
+    def row_variants(self) -> NDArray[np.int64]:
+        return self.variant if self.variant is not None else np.zeros(self.rows, np.int64)
 
     def solve_serial(self) -> pd.DataFrame:
         """All rows solved in this process, chunk by chunk: the reference for a Dask run."""
-        pr = self.problem()
-        return pd.concat([solve_chunk(self, i, pr) for i in range(self.chunks)],
-                         ignore_index=True)
+        return pd.concat([solve_chunk(self, i) for i in range(self.chunks)], ignore_index=True)
 
 
 @dataclass(frozen=True)
 class SweepSummary:
-    """What :func:`run_sweep` did: chunks in all, skipped (already written) and run now."""
+    """What :func:`run_sweep` did: chunks in all, skipped (already written) and run now, and
+    over every row written so far the converged count and the iteration quantiles."""
 
     out_dir: Path
     rows: int
@@ -114,52 +159,73 @@ class SweepSummary:
     ran: list[int] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
     scheduler: str = ""
+    written: int = 0
+    converged: int = 0
+    iterations: dict[str, float] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
         return len(self.skipped) + len(self.ran) == self.chunks
 
+    @property
+    def converged_fraction(self) -> float:
+        return self.converged / self.written if self.written else math.nan
+
     def to_dict(self) -> dict[str, Any]:
-        return {"out_dir": str(self.out_dir), "rows": self.rows, "chunks": self.chunks,
-                "skipped": self.skipped, "ran": self.ran, "complete": self.complete,
-                "files": [str(f) for f in self.files], "scheduler": self.scheduler}
+        return jsonable({"out_dir": str(self.out_dir), "rows": self.rows,
+                         "chunks": self.chunks, "skipped": self.skipped, "ran": self.ran,
+                         "complete": self.complete, "files": [str(f) for f in self.files],
+                         "scheduler": self.scheduler, "written": self.written,
+                         "converged": self.converged,
+                         "converged_fraction": self.converged_fraction,
+                         "iterations": self.iterations})
 
     def __str__(self) -> str:
-        return (f"sweep: {self.rows} rows in {self.chunks} chunks -> {self.out_dir}; "
+        head = (f"sweep: {self.rows} rows in {self.chunks} chunks -> {self.out_dir}; "
                 f"{len(self.ran)} run now, {len(self.skipped)} already written"
                 + ("" if self.complete else " (incomplete)"))
+        if not self.written:
+            return head
+        q = self.iterations
+        return (head + f"\nconverged {self.converged} of {self.written} rows "
+                f"({100 * self.converged_fraction:.1f} %); iterations: median {q['50%']:g}, "
+                f"90% {q['90%']:g}, max {q['max']:g}")
 
 
 # --- parsing ------------------------------------------------------------------------------
 def _number(name: str, value: Any) -> float:
-    from .modelfile import parse_number
-
     return parse_number(name, value)
 
 
 def _vector(name: str, value: Any) -> list[float]:
     if not isinstance(value, list | tuple) or not value:
         raise InvalidInputError(name, value, "a non-empty list of numbers")
-    return [_number(f"{name}[{i}]", x) for i, x in enumerate(value)]
+    return [_number(name, x) for x in value]
 
 
-def _table(data: Mapping[str, Any], key: str, allowed: Iterable[str], where: str) -> dict:
+def _integer(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise InvalidTypeError(name, value, "an integer")
+    return value
+
+
+def _table(data: Mapping[str, Any], key: str, allowed: Iterable[str], source: str) -> dict:
     table = data.get(key, {})
     if not isinstance(table, dict):
-        raise InvalidInputError(key, table, f"a table [{key}] in {where}")
+        raise InvalidInputError(f"{source}: [{key}]", table, f"a table [{key}]")
     allowed = tuple(allowed)
     out: dict[str, Any] = {}
-    for k, v in table.items():
+    for k, val in table.items():
         norm = k.replace("-", "_")
         if norm not in allowed:
-            raise InvalidInputError(f"{key}.{k}", v, "keys among " + ", ".join(allowed))
-        out[norm] = v
+            raise ChoiceError(f"{source}: [{key}] key", k, allowed)
+        out[norm] = val
     return out
 
 
-def _alternatives(name: str, spec: Any, vector: bool, kind: str) -> tuple[str, Any]:
+def _alternatives(name: str, spec: Any, one: Any, kind: str, *, vector: bool = False,
+                  uniform: bool = True) -> tuple[str, Any]:
     """``("fixed", v)``, ``("values", [v...])`` or ``("uniform", (low, high))``."""
-    one = _vector if vector else _number
     if not isinstance(spec, dict):
         return "fixed", one(name, spec)
     keys = set(spec)
@@ -167,20 +233,42 @@ def _alternatives(name: str, spec: Any, vector: bool, kind: str) -> tuple[str, A
         vals = spec["values"]
         if not isinstance(vals, list) or not vals:
             raise InvalidInputError(f"{name}.values", vals, "a non-empty list")
+        if len(vals) > v.MAX_ROWS:
+            raise InvalidInputError(f"{name}.values", f"{len(vals)} values",
+                                    f"at most {v.MAX_ROWS} values")
         return "values", [one(f"{name}.values[{i}]", x) for i, x in enumerate(vals)]
     if keys == {"axes"} and vector:
         axes = spec["axes"]
         if not isinstance(axes, list) or not axes:
             raise InvalidInputError(f"{name}.axes", axes, "a list of lists of numbers")
         grid = [_vector(f"{name}.axes[{i}]", a) for i, a in enumerate(axes)]
+        count = math.prod(len(g) for g in grid)
+        if count > v.MAX_ROWS:
+            raise InvalidInputError(f"{name}.axes", f"{count} points",
+                                    f"at most {v.MAX_ROWS} grid points")
         return "values", [list(p) for p in itertools.product(*grid)]
-    if keys == {"low", "high"}:
+    if keys == {"low", "high"} and uniform:
         if kind != "random":
             raise InvalidInputError(name, spec, "values or axes in a grid sweep (low/high "
                                     "needs kind = 'random')")
-        return "uniform", (one(f"{name}.low", spec["low"]), one(f"{name}.high", spec["high"]))
-    raise InvalidInputError(name, spec, "a value, { values = [...] }, { axes = [...] } or "
-                            "{ low = ..., high = ... }")
+        lo, hi = one(f"{name}.low", spec["low"]), one(f"{name}.high", spec["high"])
+        if np.shape(lo) != np.shape(hi):
+            raise InvalidInputError(name, spec, "low and high of the same length")
+        if np.any(np.asarray(lo) > np.asarray(hi)):
+            raise InvalidInputError(name, spec, "low <= high")
+        return "uniform", (lo, hi)
+    allowed = "a value, { values = [...] }" + (", { axes = [...] }" if vector else "") + \
+        (" or { low = ..., high = ... }" if uniform else "")
+    raise InvalidInputError(name, spec, allowed)
+
+
+def _kind_of_file(data: Mapping[str, Any]) -> str:
+    if set(data) == {"model"}:
+        return ("a model file (one [model] table); name it in a sweep file's [problem] "
+                "table, model = \"FILE.toml\"")
+    if not any(isinstance(val, Mapping) for val in data.values()):
+        return "a problem file (top-level keys); run it with endoik solve --problem FILE"
+    return "not a sweep file"
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -197,77 +285,185 @@ def load_sweep(path: str | Path) -> Sweep:
     return sweep_from_dict(data, source=str(path), base=Path(path).parent)
 
 
+def _variant_specs(sw: Mapping[str, Any], source: str, kind: str
+                   ) -> dict[str, tuple[str, Any]]:
+    """``basis_size`` and ``params.NAME`` alternatives of the ``[sweep]`` table."""
+    specs: dict[str, tuple[str, Any]] = {}
+    if "basis_size" in sw:
+        specs["basis_size"] = _alternatives(_where(source, "sweep", "basis_size"),
+                                            sw["basis_size"], _integer, kind, uniform=False)
+    params = sw.get("params", {})
+    if not isinstance(params, Mapping):
+        raise InvalidInputError(_where(source, "sweep", "params"), params,
+                                "a table of parameter names, e.g. { l1 = { values = [...] } }")
+    for name, spec in params.items():
+        specs[f"params.{name}"] = _alternatives(_where(source, "sweep", f"params.{name}"),
+                                                spec, _number, kind)
+    return specs
+
+
+def _check_rows(source: str, rows: int, width: int) -> None:
+    if rows > v.MAX_ROWS:
+        raise InvalidInputError(_where(source, "sweep", "samples/values"), f"{rows} rows",
+                                f"at most {v.MAX_ROWS} rows (split the sweep)")
+    v.check_memory(_where(source, "sweep", "samples/values"), 8.0 * rows * (width + 8) * 4,
+                   f"a sweep of {rows} rows")
+
+
 def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
                     base: Path | None = None) -> Sweep:
-    """A :class:`Sweep` from the parsed tables ``problem``, ``solver`` and ``sweep``."""
-    extra = set(data) - {"problem", "solver", "sweep"}
-    if extra:
-        raise InvalidInputError("sweep", sorted(extra), "tables among problem, solver, sweep")
+    """A :class:`Sweep` from the parsed tables ``problem``, ``solver`` and ``sweep``; every
+    problem is built and every solver setting checked here, before any solve."""
+    extra = sorted(set(data) - {"problem", "solver", "sweep"})
+    if extra or not data:
+        raise InvalidInputError(source, f"tables {sorted(data)}",
+                                "a sweep file with the tables [problem], [solver] and [sweep]; "
+                                f"this is {_kind_of_file(data)}")
     popts = _table(data, "problem", PROBLEM_KEYS, source)
     if "model" not in popts:
-        raise InvalidInputError("problem.model", None, "a model name, file.toml or file.py:f")
-    if base is not None:
-        popts["base"] = str(base)
+        raise InvalidInputError(_where(source, "problem", "model"), None,
+                                "a model name, file.toml or file.py:factory")
     solver = _table(data, "solver", SOLVER_KEYS, source)
     sw = _table(data, "sweep", SWEEP_KEYS, source)
     kind = sw.get("kind", "grid")
     if kind not in KINDS:
-        raise ChoiceError("sweep.kind", kind, KINDS)
+        raise ChoiceError(_where(source, "sweep", "kind"), kind, KINDS)
     chunk = sw.get("chunk", 64)
-    if not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1:
-        raise InvalidInputError("sweep.chunk", chunk, "a positive integer")
+    if not isinstance(chunk, int) or isinstance(chunk, bool) or not 1 <= chunk <= v.MAX_ROWS:
+        raise InvalidInputError(_where(source, "sweep", "chunk"), chunk,
+                                f"an integer in [1, {v.MAX_ROWS}]")
     if "target" not in sw:
-        raise InvalidInputError("sweep.target", None, "targets: a value, values, axes or "
-                                "low/high")
-    pr = _build_problem(popts)
+        raise InvalidInputError(_where(source, "sweep", "target"), None,
+                                "targets: a value, values, axes or low/high")
+    try:
+        solver = check_solver(solver)
+    except InvalidInputError as exc:
+        raise relabel(exc, _where(source, "solver", exc.parameter)) from None
+    variant_specs = _variant_specs(sw, source, kind)
     specs = {
-        "target": _alternatives("sweep.target", sw["target"], True, kind),
-        "c0": _alternatives("sweep.c0", sw["c0"], True, kind) if "c0" in sw
-        else ("fixed", list(pr.default_start())),
-        "kappa": _alternatives("sweep.kappa", sw.get("kappa", _DEFAULTS["kappa"]), False, kind),
-        "h": _alternatives("sweep.h", sw.get("h", _DEFAULTS["h"]), False, kind),
+        "target": _alternatives(_where(source, "sweep", "target"), sw["target"], _vector,
+                                kind, vector=True),
+        "c0": _alternatives(_where(source, "sweep", "c0"), sw["c0"], _vector, kind,
+                            vector=True) if "c0" in sw else ("default", None),
+        "kappa": _alternatives(_where(source, "sweep", "kappa"),
+                               sw.get("kappa", _DEFAULTS["kappa"]), _number, kind),
+        "h": _alternatives(_where(source, "sweep", "h"), sw.get("h", _DEFAULTS["h"]),
+                           _number, kind),
     }
+    if "basis_size" in variant_specs and variant_specs["basis_size"][0] != "fixed" and \
+            "c0" in sw:
+        raise InvalidInputError(_where(source, "sweep", "c0"), sw["c0"],
+                                "no c0 when basis_size varies (the length of c0 depends on "
+                                "it; each problem starts from its default)")
+    names = [*variant_specs, *specs]
+    all_specs = {**variant_specs, **specs}
     if kind == "grid":
-        axes = [v if how == "values" else [v] for how, v in specs.values()]
-        rows = list(itertools.product(*axes))
-        targets = np.array([r[0] for r in rows], dtype=np.float64)
-        c0s = np.array([r[1] for r in rows], dtype=np.float64)
-        kappas = np.array([r[2] for r in rows], dtype=np.float64)
-        hs = np.array([r[3] for r in rows], dtype=np.float64)
+        axes = [val if how == "values" else [val] for how, val in all_specs.values()]
+        count = math.prod(len(a) for a in axes)
+        _check_rows(source, count, 16)
+        columns = list(zip(*itertools.product(*axes), strict=True)) if count else \
+            [[] for _ in axes]
+        cols: dict[str, list[Any]] = {n: list(c) for n, c in zip(names, columns, strict=True)}
+        rows = count
     else:
         seed = sw.get("seed")
         if not isinstance(seed, int) or isinstance(seed, bool):
-            raise InvalidInputError("sweep.seed", seed, "an integer (random sweeps are seeded)")
-        P = sw.get("samples")
-        if not isinstance(P, int) or isinstance(P, bool) or P < 1:
-            raise InvalidInputError("sweep.samples", P, "a positive integer")
+            raise InvalidInputError(_where(source, "sweep", "seed"), seed,
+                                    "an integer (random sweeps are seeded)")
+        rows = sw.get("samples")
+        if not isinstance(rows, int) or isinstance(rows, bool) or rows < 1:
+            raise InvalidInputError(_where(source, "sweep", "samples"), rows,
+                                    "a positive integer")
+        _check_rows(source, rows, 16)
         rng = np.random.default_rng(seed)
         cols = {}
-        for name, (how, v) in specs.items():
-            if how == "fixed":
-                cols[name] = np.tile(np.asarray(v, dtype=np.float64), (P, 1))
+        for name, (how, val) in all_specs.items():
+            if how in ("fixed", "default"):
+                cols[name] = [val] * rows
             elif how == "values":
-                vals = np.asarray(v, dtype=np.float64)
-                cols[name] = vals[rng.integers(0, len(vals), P)].reshape(P, -1)
+                cols[name] = [val[i] for i in rng.integers(0, len(val), rows)]
             else:
-                lo, hi = (np.atleast_1d(np.asarray(x, dtype=np.float64)) for x in v)
-                if lo.shape != hi.shape:
-                    raise InvalidInputError(f"sweep.{name}", {"low": v[0], "high": v[1]},
-                                            "low and high of the same length")
-                cols[name] = rng.uniform(lo, hi, (P, lo.size))
-        targets, c0s = cols["target"], cols["c0"]
-        kappas, hs = cols["kappa"][:, 0], cols["h"][:, 0]
-    if targets.ndim != 2 or targets.shape[1] != pr.r:
-        raise InvalidInputError("sweep.target", targets.shape, f"points of {pr.r} numbers")
-    if c0s.ndim != 2 or c0s.shape[1] != pr.s:
-        raise InvalidInputError("sweep.c0", c0s.shape, f"starts of {pr.s} numbers")
-    canon = json.dumps({"problem": {k: v for k, v in popts.items() if k != "base"},
-                        "solver": solver, "chunk": chunk,
-                        "rows": [targets.tolist(), c0s.tolist(), kappas.tolist(), hs.tolist()]},
+                lo, hi = (np.atleast_1d(np.asarray(x, dtype=np.float64)) for x in val)
+                drawn = rng.uniform(lo, hi, (rows, lo.size))
+                cols[name] = [list(d) if isinstance(val[0], list) else float(d[0])
+                              for d in drawn]
+    # the distinct problems, each built (and so checked) now
+    variant_keys = [k for k in variant_specs]
+    combos = list(zip(*(cols[k] for k in variant_keys), strict=True)) if variant_keys else \
+        [()] * rows
+    index: dict[tuple, int] = {}
+    variant = np.empty(rows, dtype=np.int64)
+    for i, combo in enumerate(combos):
+        variant[i] = index.setdefault(tuple(combo), len(index))
+    variants: list[dict[str, Any]] = []
+    problems: list[Problem] = []
+    for combo in index:
+        over: dict[str, Any] = {}
+        given = popts.get("params")
+        params = dict(given or {}) if given is None or isinstance(given, Mapping) else None
+        for key, val in zip(variant_keys, combo, strict=True):
+            if key == "basis_size":
+                over["basis_size"] = int(val)
+            else:
+                if params is None:
+                    raise InvalidInputError(_where(source, "problem", "params"),
+                                            popts.get("params"), "a table of numbers")
+                params[key.split(".", 1)[1]] = float(val)
+        if params is not None and any(k.startswith("params.") for k in variant_keys):
+            over["params"] = params
+        opts = dict(popts) | over
+        try:
+            problems.append(_build_problem(opts | {"base": str(base)} if base else opts))
+        except InvalidInputError as exc:
+            varied = exc.parameter in over or (exc.parameter.startswith("params")
+                                               and "params" in over)
+            raise relabel(exc, _where(source, "sweep" if varied else "problem",
+                                      exc.parameter)) from None
+        variants.append(over)
+    r = problems[0].r
+    s_max = max(p.s for p in problems)
+    targets = np.array(cols["target"], dtype=np.float64).reshape(rows, -1)
+    if targets.shape[1] != r:
+        raise InvalidInputError(_where(source, "sweep", "target"), f"points of "
+                                f"{targets.shape[1]} numbers", f"points of {r} numbers")
+    c0s = np.full((rows, s_max), np.nan)
+    if specs["c0"][0] == "default":
+        for j, pr in enumerate(problems):
+            c0s[np.ix_(variant == j, np.arange(pr.s))] = pr.default_start()
+    else:
+        given = np.array(cols["c0"], dtype=np.float64).reshape(rows, -1)
+        if given.shape[1] != problems[0].s or s_max != problems[0].s:
+            raise InvalidInputError(_where(source, "sweep", "c0"), f"starts of "
+                                    f"{given.shape[1]} numbers",
+                                    f"starts of {problems[0].s} numbers (s = m b + p)")
+        c0s[:] = given
+    kappas = np.array(cols["kappa"], dtype=np.float64)
+    hs = np.array(cols["h"], dtype=np.float64)
+    for key, values in (("kappa", kappas), ("h", hs)):
+        for val in np.unique(values):
+            try:
+                check_solver(solver | {key: float(val)})
+            except InvalidInputError as exc:
+                raise relabel(exc, _where(source, "sweep", exc.parameter)) from None
+    digest_files = {str(p): _file_digest(p) for p in model_sources(popts["model"], base)}
+    canon = json.dumps({"problem": popts, "solver": solver, "chunk": chunk,
+                        "variants": variants, "model_files": digest_files,
+                        "rows": [targets.tolist(), np.nan_to_num(c0s, nan=1e308).tolist(),
+                                 kappas.tolist(), hs.tolist(), variant.tolist()]},
                        sort_keys=True, default=str)
     digest = hashlib.sha256(canon.encode()).hexdigest()[:16]
+    if base is not None:
+        popts = popts | {"base": str(base)}
+    varied = tuple(k for k in variant_keys if variant_specs[k][0] != "fixed")
     return Sweep(popts, solver, np.ascontiguousarray(targets), np.ascontiguousarray(c0s),
-                 kappas, hs, chunk, digest, source)
+                 kappas, hs, chunk, digest, source, tuple(variants), variant, varied)
+
+
+def _file_digest(path: Path) -> str:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return "unreadable"
 
 
 _PROBLEMS: dict[str, Problem] = {}
@@ -275,58 +471,81 @@ _PROBLEMS: dict[str, Problem] = {}
 
 def _build_problem(opts: Mapping[str, Any]) -> Problem:
     """A Problem from ``[problem]`` options, built once per process (Dask workers reuse it)."""
-    from .modelfile import platform_basis, resolve_model
-
     key = json.dumps(dict(opts), sort_keys=True, default=str)
     if key in _PROBLEMS:
         return _PROBLEMS[key]
-    base = Path(opts["base"]) if "base" in opts else None
-    lengths = _vector("problem.lengths", opts["lengths"]) if "lengths" in opts else None
-    model = resolve_model(opts["model"], lengths=lengths, params=opts.get("params"), base=base)
-    T = _number("problem.T", opts["T"]) if "T" in opts and model.n else None
-    basis = platform_basis(model, opts.get("basis"), opts.get("basis_size"), T)
-    q0 = _vector("problem.q0", opts["q0"]) if "q0" in opts else None
-    pr = Problem(model, basis, q0=q0, steps=opts.get("steps", 200),
-                 metric=opts.get("metric", "coefficients"))
+    opts = dict(opts)
+    base = Path(opts.pop("base")) if "base" in opts else None
+    pr = build_problem(opts, base=base)
     _PROBLEMS[key] = pr
     return pr
 
 
 # --- running ------------------------------------------------------------------------------
+def _solver_kwargs(solver: Mapping[str, Any], kappa: float, h: float) -> dict[str, Any]:
+    """Keyword arguments of :func:`endoik.solve_many` for these settings."""
+    kw = dict(solver)
+    if kw.get("inverse", "sri") == "sri":
+        kw["kappa"] = kappa
+    kw["h"] = h
+    return kw
+
+
 def solve_chunk(sweep: Sweep, index: int, problem: Problem | None = None) -> pd.DataFrame:
     """Solve the rows of chunk ``index`` with :func:`~endoik.solve_many` (one call for each
-    distinct ``(kappa, h)``) and return one table row per sweep row."""
-    pr = sweep.problem() if problem is None else problem
+    distinct problem, ``kappa`` and ``h``) and return one table row per sweep row.
+    ``problem`` may be given for a sweep of one problem (it is then used as is)."""
     rows = np.arange(sweep.chunk_rows(index).start, sweep.chunk_rows(index).stop)
-    P, s, r = rows.size, pr.s, pr.r
+    variant = sweep.row_variants()[rows]
+    P, s_max = rows.size, sweep.c0s.shape[1]
     status = np.empty(P, dtype=object)
     its = np.zeros(P, dtype=np.int64)
     evals = np.zeros(P, dtype=np.int64)
     err = np.zeros(P)
-    C = np.zeros((P, s))
-    pairs = np.c_[sweep.kappas[rows], sweep.hs[rows]]
-    for kap, h in dict.fromkeys(map(tuple, pairs.tolist())):
-        sel = np.flatnonzero((pairs[:, 0] == kap) & (pairs[:, 1] == h))
-        kw = dict(sweep.solver)
-        if kw.get("inverse", "sri") == "sri":
-            kw["kappa"] = kap
-        res = solve_many(pr, sweep.targets[rows[sel]], sweep.c0s[rows[sel]], h=h, **kw)
-        status[sel] = res.status
+    C = np.full((P, s_max), np.nan)
+    keys = np.c_[variant, sweep.kappas[rows], sweep.hs[rows]]
+    for var, kap, h in dict.fromkeys(map(tuple, keys.tolist())):
+        j = int(var)
+        pr = problem if problem is not None and len(sweep.variants) <= 1 else sweep.problem(j)
+        sel = np.flatnonzero((variant == j) & (keys[:, 1] == kap) & (keys[:, 2] == h))
+        res = solve_many(pr, sweep.targets[rows[sel]], sweep.c0s[rows[sel], : pr.s],
+                         **_solver_kwargs(sweep.solver, kap, h))
+        status[sel] = np.asarray(res.status).astype(str)
         its[sel] = res.iterations
-        evals[sel] = res.evaluations
+        evals[sel] = getattr(res, "evaluations", res.iterations)
         err[sel] = res.final_error
-        C[sel] = res.c
-    cols: dict[str, Any] = {"row": rows.astype(np.int64), "chunk": np.full(P, index)}
+        C[np.ix_(sel, np.arange(pr.s))] = res.c
+    r = sweep.targets.shape[1]
+    cols: dict[str, Any] = {"row": rows.astype(np.int64),
+                            "chunk": np.full(P, index, dtype=np.int64)}
     cols |= {f"target_{j}": sweep.targets[rows, j] for j in range(r)}
-    cols |= {f"c0_{j}": sweep.c0s[rows, j] for j in range(s)}
-    cols |= {"kappa": sweep.kappas[rows], "h": sweep.hs[rows], "status": status.astype(str),
-             "iterations": its, "evaluations": evals, "final_error": err}
-    cols |= {f"c_{j}": C[:, j] for j in range(s)}
+    cols |= {f"c0_{j}": sweep.c0s[rows, j] for j in range(s_max)}
+    cols |= {"kappa": sweep.kappas[rows], "h": sweep.hs[rows]}
+    for key in sweep.varied:
+        col = "basis_size" if key == "basis_size" else "param_" + key.split(".", 1)[1]
+        cols[col] = np.array([sweep.variants[int(j)][key] if key == "basis_size"
+                              else sweep.variants[int(j)]["params"][key.split(".", 1)[1]]
+                              for j in variant])
+    cols |= {"status": status.astype(str), "iterations": its, "evaluations": evals,
+             "final_error": err}
+    cols |= {f"c_{j}": C[:, j] for j in range(s_max)}
     return pd.DataFrame(cols)
 
 
 def _chunk_path(out_dir: Path, index: int) -> Path:
     return out_dir / f"chunk-{index:05d}.parquet"
+
+
+def _record_path(out_dir: Path, index: int) -> Path:
+    return out_dir / f"_chunk-{index:05d}.json"
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def _write_parquet_atomic(frame: pd.DataFrame, path: Path) -> None:
@@ -343,30 +562,90 @@ def _write_parquet_atomic(frame: pd.DataFrame, path: Path) -> None:
 
 
 def _run_chunk(sweep: Sweep, index: int, out_dir: str, threads: int | None) -> int:
-    """Dask task: solve chunk ``index`` and write it atomically; returns the index."""
+    """Dask task: solve chunk ``index``, write it atomically, then its record (row count and
+    SHA-256); returns the index."""
     if threads is not None:
         import numba
 
         numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    frame = solve_chunk(sweep, index, _build_problem(sweep.problem_options))
-    _write_parquet_atomic(frame, _chunk_path(Path(out_dir), index))
+    frame = solve_chunk(sweep, index)
+    out = Path(out_dir)
+    path = _chunk_path(out, index)
+    _write_parquet_atomic(frame, path)
+    record = {"digest": sweep.digest, "chunk": index, "rows": len(frame),
+              "sha256": _sha256(path)}
+    write_atomic(_record_path(out, index), json.dumps(record) + "\n")
     return index
 
 
-def _manifest(sweep: Sweep, out_dir: Path) -> None:
-    path = out_dir / "sweep.json"
-    info = {"digest": sweep.digest, "rows": sweep.rows, "chunks": sweep.chunks,
-            "chunk": sweep.chunk, "source": sweep.source}
-    if path.exists():
+def chunk_ok(sweep: Sweep, out_dir: str | Path, index: int) -> bool:
+    """Whether chunk ``index`` in ``out_dir`` is complete: its file and its record exist, and
+    the record's digest, row count and SHA-256 match this sweep and the file."""
+    out = Path(out_dir)
+    path, rec = _chunk_path(out, index), _record_path(out, index)
+    try:
+        record = json.loads(rec.read_text())
+        return (isinstance(record, dict) and record.get("digest") == sweep.digest
+                and record.get("rows") == len(sweep.chunk_rows(index))
+                and record.get("sha256") == _sha256(path))
+    except (OSError, ValueError):
+        return False
+
+
+def _manifest_info(sweep: Sweep) -> dict[str, Any]:
+    return {"format": _FORMAT, "digest": sweep.digest, "rows": sweep.rows,
+            "chunks": sweep.chunks, "chunk": sweep.chunk, "source": sweep.source}
+
+
+def _check_out(sweep: Sweep, out: Path) -> bool:
+    """Check ``out`` before any work: a writable folder, empty or holding this sweep.
+    Returns whether the manifest must be (re)written."""
+    check_output("out", out, folder=True)
+    if not out.exists():
+        return True
+    chunks = sorted(out.glob("chunk-*.parquet"))
+    path = out / MANIFEST
+    if not path.exists():
+        if chunks:
+            raise InvalidInputError("out", str(out), "an empty folder or one holding this same "
+                                    f"sweep (it holds {len(chunks)} chunk files but no "
+                                    f"{MANIFEST}; choose another folder)")
+        return True
+    try:
         old = json.loads(path.read_text())
-        if old.get("digest") != sweep.digest:
-            raise InvalidInputError("out_dir", str(out_dir), "an empty folder or one holding "
-                                    "this same sweep (it holds chunks of a different sweep, "
-                                    f"digest {old.get('digest')})")
-        return
-    tmp = path.with_name(f".sweep.json.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(info, indent=1))
-    os.replace(tmp, path)
+        digest = old.get("digest") if isinstance(old, dict) else None
+    except (OSError, ValueError) as exc:
+        if chunks:
+            raise InvalidInputError("out", str(out), f"a folder whose {MANIFEST} can be read "
+                                    f"({exc}); remove the folder or choose another") from None
+        return True
+    if digest == sweep.digest:
+        return False
+    if chunks:
+        raise InvalidInputError("out", str(out), "an empty folder or one holding this same "
+                                f"sweep (it holds {len(chunks)} chunks of a different sweep, "
+                                f"digest {digest}, not {sweep.digest}: the sweep file or its "
+                                "model changed; choose another folder)")
+    return True  # a manifest without results: replace it
+
+
+def _connect(scheduler: str | None, workers: int) -> tuple[Any, Any, int | None, str]:
+    """A Dask client: to ``scheduler``, or to a new local cluster of ``workers`` processes."""
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0")
+        return Client(cluster), cluster, max(1, (os.cpu_count() or 1) // workers), \
+            f"local cluster ({workers} processes)"
+    if not isinstance(scheduler, str) or not scheduler.strip():
+        raise InvalidInputError("scheduler", scheduler, "a Dask scheduler address such as "
+                                "tcp://host:8786")
+    try:
+        return Client(scheduler, timeout="10s"), None, None, scheduler
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise InvalidInputError("scheduler", scheduler, f"a reachable Dask scheduler "
+                                f"({type(exc).__name__}: {exc})") from None
 
 
 def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str | None = None,
@@ -376,61 +655,104 @@ def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str |
 
     ``scheduler`` is the address of a running Dask scheduler (``tcp://host:8786``); None
     starts a local cluster of ``workers`` processes (one thread each) for this call.
-    Chunks already in ``out_dir`` are skipped, so rerunning an interrupted sweep finishes it;
-    ``chunks`` restricts the run to some chunk indices. ``progress`` shows a bar of chunks.
+    Chunks already in ``out_dir`` whose record verifies are skipped, so rerunning an
+    interrupted sweep finishes it; ``chunks`` restricts the run to some chunk indices.
+    ``progress`` shows a bar of chunks. Everything is checked before the cluster starts;
+    a refusal leaves ``out_dir`` as it was.
     """
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
 
     sweep = path if isinstance(path, Sweep) else load_sweep(path)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    _manifest(sweep, out)
     wanted = list(range(sweep.chunks)) if chunks is None else sorted(set(chunks))
     for i in wanted:
-        if not 0 <= i < sweep.chunks:
+        if isinstance(i, bool) or not isinstance(i, int | np.integer) or \
+                not 0 <= i < sweep.chunks:
             raise InvalidInputError("chunks", i, f"chunk indices in [0, {sweep.chunks})")
-    skipped = [i for i in wanted if _chunk_path(out, i).exists()]
+    fresh = _check_out(sweep, out)
+    skipped = [i for i in wanted if out.is_dir() and chunk_ok(sweep, out, i)]
     todo = [i for i in wanted if i not in skipped]
     ran: list[int] = []
     label = scheduler or f"local cluster ({workers} processes)"
+    client = cluster = None
     if todo:
-        cluster = None
-        if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0")
-            client = Client(cluster)
-            threads: int | None = max(1, (os.cpu_count() or 1) // workers)
-        else:
-            client = Client(scheduler)
-            threads = None
+        client, cluster, threads, label = _connect(scheduler, workers)
+    try:
         try:
+            out.mkdir(parents=True, exist_ok=True)
+            if fresh:
+                write_atomic(out / MANIFEST, json.dumps(_manifest_info(sweep), indent=1) + "\n")
+            for i in todo:  # a chunk that does not verify is redone from scratch
+                _chunk_path(out, i).unlink(missing_ok=True)
+                _record_path(out, i).unlink(missing_ok=True)
+        except OSError as exc:
+            raise InvalidInputError("out", str(out), f"a writable folder ({exc.strerror or exc})"
+                                    ) from None
+        if todo:
             remote = client.scatter(sweep, broadcast=True)
             futures = [client.submit(_run_chunk, remote, i, str(out), threads, pure=False,
                                      key=f"endoik-chunk-{sweep.digest}-{i}") for i in todo]
-            bar = None
-            if progress:
-                from tqdm import tqdm
-
-                bar = tqdm(total=len(wanted), initial=len(skipped), unit="chunk",
-                           desc="sweep")
-            for fut in as_completed(futures):
-                ran.append(int(fut.result()))
-                if bar is not None:
+            with Progress(len(wanted), enabled=progress, unit="chunk", desc="sweep",
+                          initial=len(skipped)) as bar:
+                for fut in as_completed(futures):
+                    try:
+                        ran.append(int(fut.result()))
+                    except OSError as exc:
+                        raise InvalidInputError("out", str(out), "a writable folder with free "
+                                                f"space ({exc.strerror or exc})") from None
                     bar.update(1)
-            if bar is not None:
-                bar.close()
-        finally:
+    finally:
+        if client is not None:
             client.close()
-            if cluster is not None:
-                cluster.close()
+        if cluster is not None:
+            cluster.close()
     files = [_chunk_path(out, i) for i in range(sweep.chunks) if _chunk_path(out, i).exists()]
-    return SweepSummary(out, sweep.rows, sweep.chunks, skipped, sorted(ran), files, label)
+    frame = load_results(out, sweep)
+    stats: dict[str, Any] = {}
+    if len(frame):
+        q = frame["iterations"].quantile([0.5, 0.9]).to_numpy()
+        stats = {"written": len(frame), "converged": int((frame["status"] == "converged").sum()),
+                 "iterations": {"50%": float(q[0]), "90%": float(q[1]),
+                                "max": float(frame["iterations"].max())}}
+    return SweepSummary(out, sweep.rows, sweep.chunks, skipped, sorted(ran), files, label,
+                        **stats)
 
 
-def load_results(out_dir: str | Path) -> pd.DataFrame:
-    """All chunks written so far in ``out_dir``, one row per sweep row, ordered by row."""
-    files = sorted(Path(out_dir).glob("chunk-*.parquet"))
-    if not files:
-        return pd.DataFrame()
-    frame = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
-    return frame.sort_values("row", kind="stable").reset_index(drop=True)
+def load_results(out_dir: str | Path, sweep: Sweep | None = None) -> pd.DataFrame:
+    """All complete chunks in ``out_dir``, one row per sweep row, ordered by row.
+
+    A chunk counts when its record verifies (row count and SHA-256; against ``sweep`` when
+    given, else against the folder's ``_sweep.json``); the indices of chunks left out are in
+    ``frame.attrs["missing_chunks"]``. ``pandas.read_parquet(out_dir)`` reads the same files
+    without these checks.
+    """
+    out = Path(out_dir)
+    digest = sweep.digest if sweep is not None else None
+    if digest is None:
+        try:
+            info = json.loads((out / MANIFEST).read_text())
+            digest = info.get("digest") if isinstance(info, dict) else None
+        except (OSError, ValueError):
+            digest = None
+    frames, missing = [], []
+    for path in sorted(out.glob("chunk-*.parquet")):
+        try:
+            index = int(path.stem.split("-")[1])
+            record = json.loads(_record_path(out, index).read_text())
+            ok = (isinstance(record, dict) and record.get("digest") == digest
+                  and record.get("sha256") == _sha256(path)
+                  and (sweep is None or record.get("rows") == len(sweep.chunk_rows(index))))
+        except (OSError, ValueError, IndexError):
+            ok, index = False, -1
+        if ok:
+            frames.append(pd.read_parquet(path))
+        else:
+            missing.append(index)
+    if not frames:
+        frame = pd.DataFrame()
+    else:
+        frame = pd.concat(frames, ignore_index=True)
+        frame = frame.sort_values("row", kind="stable").reset_index(drop=True)
+    frame.attrs["missing_chunks"] = missing
+    return frame
+
