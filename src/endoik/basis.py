@@ -75,7 +75,7 @@ class Basis:
             except (sp.SympifyError, TypeError, ValueError) as exc:
                 raise ModelError(f"functions[{i}]: expected a SymPy expression, got {f!r}"
                                  f" ({exc})") from exc
-            if not isinstance(e, sp.Expr):
+            if not isinstance(e, sp.Expr) or getattr(e, "is_Matrix", False):
                 raise ModelError(f"functions[{i}]: expected a scalar SymPy expression, got {f!r}")
             extra = e.free_symbols - {t}
             if extra:

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from . import _validate
 from .errors import ModelError
 from .expressions import parse_expression
 
@@ -124,6 +125,7 @@ class Model:
         if not isinstance(self.params, Mapping):
             raise ModelError(f"params: expected a mapping of names to numbers, got "
                              f"{self.params!r}")
+        declared_names = {str(s) for s in declared}
         by_name = {}
         for mat in (self.G, self.k):
             if isinstance(mat, sp.MatrixBase | sp.Expr):
@@ -132,7 +134,7 @@ class Model:
             sym = by_name.get(key, sp.Symbol(key)) if isinstance(key, str) else key
             if not isinstance(sym, sp.Symbol):
                 raise ModelError(f"params: keys must be symbols or names, got {key!r}")
-            if sym in declared:
+            if sym in declared or str(sym) in declared_names:
                 raise ModelError(f"params: {sym} is already a posture, control or joint symbol")
             if isinstance(val, (str, bytes, bool)):
                 raise ModelError(f"params[{sym}]: expected a real number, got {val!r}")
@@ -142,6 +144,7 @@ class Model:
                 raise ModelError(f"params[{sym}]: expected a real number, got {val!r}") from exc
             if not np.isfinite(v):
                 raise ModelError(f"params[{sym}]: expected a finite number, got {val!r}")
+            _validate.assumed(sym, v)
             params[sym] = v
         set_(self, "params", params)
         n, m = len(q), len(u)

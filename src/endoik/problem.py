@@ -62,6 +62,8 @@ class Problem:
             raise ChoiceError("metric", metric, METRICS)
         self.metric = metric
         b = basis.size if basis is not None else 0
+        v.check_problem_memory(steps=self.steps if n else 0, b=b, model=model,
+                               names="steps and basis")
         self.b = b
         self.s = m * b + p
         self.T = basis.T if basis is not None else 0.0
@@ -76,6 +78,7 @@ class Problem:
             self.M = np.zeros((self.s, self.s))
             self.M[: m * b, : m * b] = Q
             self.M[m * b :, m * b :] = Wm
+            v.gram_condition("basis", Q)
         self.R = R
         self.W = W
         self.Minv = np.linalg.inv(self.M) if self.s else self.M.copy()

@@ -157,7 +157,7 @@ def _settings(kappa: float | None, h: float, tol: float, max_iter: int, inverse:
     if inverse == "sri":
         kappa = 0.5 if kappa is None else v.real("kappa", kappa, low=0.0, low_open=True)
     elif inverse == "pinv":
-        if kappa not in (None, 0, 0.0):
+        if isinstance(kappa, bool) or kappa not in (None, 0, 0.0):
             raise InvalidInputError("kappa", kappa, "0 or None with inverse='pinv'")
         kappa = 0.0
     else:
@@ -166,8 +166,8 @@ def _settings(kappa: float | None, h: float, tol: float, max_iter: int, inverse:
         kappa = 0.0
     h = v.real("h", h, low=0.0, low_open=True)
     h_max = v.real("h_max", h_max, low=0.0, low_open=True)
-    if step == "adaptive" and h > h_max:
-        raise InvalidInputError("h", h, f"at most h_max = {h_max} with step='adaptive'")
+    v.step_bounds(h=h, h_min=v.real("h_min", h_min, low=0.0, low_open=True), h_max=h_max,
+                  adaptive=step == "adaptive")
     return Settings(
         kappa=float(kappa), h=h, tol=v.real("tol", tol, low=0.0, low_open=True),
         max_iter=v.integer("max_iter", max_iter, low=0, high=MAX_ITER), inverse=inverse,
@@ -223,9 +223,12 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, kappa: float | None 
     div = _div_bound(st, err0)
     it = 0
     hk = st.h
-    chunk = _CHUNK if st.time_limit is not None else st.max_iter
+    # with a time limit, run in chunks sized from the measured cost of an iteration, so that
+    # the limit is checked about every tenth of the time left (one iteration at first)
+    chunk = 1 if st.time_limit is not None else st.max_iter
     while True:
         it_end = min(st.max_iter, it + chunk)
+        t_chunk, it_before = time.perf_counter(), it
         code = kern.solve_loop(c, yd, problem.q0, problem.prm, problem.tab1, problem.tab2,
                                problem.tab4, problem.ht, problem.m, problem.b, problem.Minv,
                                problem.euclid, check_inverse(st.inverse), st.kappa, hk, st.tol,
@@ -235,9 +238,14 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, kappa: float | None 
         if code != 0:
             status = STATUSES[code]
             break
-        if st.time_limit is not None and time.perf_counter() - t_start > st.time_limit:
-            status = "time_limit"
-            break
+        if st.time_limit is not None:
+            now = time.perf_counter()
+            if now - t_start > st.time_limit:
+                status = "time_limit"
+                break
+            per_it = (now - t_chunk) / max(1, it - it_before)
+            left = st.time_limit - (now - t_start)
+            chunk = int(max(1, min(2 * chunk, _CHUNK, 0.1 * left / max(per_it, 1e-9))))
     y = problem.kinematics(c) if np.all(np.isfinite(c)) else np.full(problem.r, np.nan)
     e = y - yd
     err = float(_enorm(e))
@@ -376,11 +384,8 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *, kappa: float 
         raise InvalidTypeError("problem", problem, "an endoik.Problem")
     st = _settings(kappa, h, tol, max_iter, inverse, step, h_max, grow, shrink, h_min,
                    div_bound, rcond, None)
-    try:
-        Y = np.asarray(targets, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidTypeError("targets", targets, f"an array of shape (P, {problem.r}) of real "
-                               "numbers") from exc
+    Y = v.real_array("targets", targets, f"an array of shape (P, {problem.r}) of real "
+                     "numbers")
     if Y.ndim != 2 or Y.shape[1] != problem.r or Y.shape[0] < 1:
         raise ShapeError("targets", f"array of shape {Y.shape}",
                          f"shape (P, {problem.r}) with P >= 1")
@@ -393,11 +398,8 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *, kappa: float 
     if c0s is None:
         C = np.tile(problem.default_start(), (P, 1))
     else:
-        try:
-            C0 = np.asarray(c0s, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InvalidTypeError("c0s", c0s, f"an array of shape ({P}, {problem.s}) or "
-                                   f"({problem.s},) of real numbers") from exc
+        C0 = v.real_array("c0s", c0s, f"an array of shape ({P}, {problem.s}) or "
+                          f"({problem.s},) of real numbers")
         if C0.ndim == 1:
             C0 = np.tile(problem.config(C0, "c0s"), (P, 1))
         if C0.shape != (P, problem.s):

@@ -43,7 +43,8 @@ def unicycle_3r(h: float = 0.4, l2: float = 0.5, l3: float = 0.4) -> Model:
     v.real("l3", l3, low=0.0, low_open=True)
     (px, py, th), u, G = _unicycle()
     a1, a2, a3 = sp.symbols("a1 a2 a3", real=True)
-    H, L2, L3 = sp.symbols("h l2 l3", positive=True)
+    H = sp.Symbol("h", nonnegative=True)  # the factory accepts h = 0
+    L2, L3 = sp.symbols("l2 l3", positive=True)
     rho = L2 * sp.cos(a2) + L3 * sp.cos(a2 + a3)
     k = sp.Matrix([px + rho * sp.cos(th + a1), py + rho * sp.sin(th + a1),
                    H + L2 * sp.sin(a2) + L3 * sp.sin(a2 + a3)])
