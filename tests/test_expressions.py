@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -9,7 +10,17 @@ import pytest
 import sympy as sp
 
 from endoik.errors import ExpressionError, ModelError
-from endoik.expressions import FUNCTIONS, MAX_DEPTH, MAX_LENGTH, parse_expression
+from endoik.expressions import (
+    FUNCTIONS,
+    MAX_DEPTH,
+    MAX_LENGTH,
+    MAX_TREE_DEPTH,
+    MAX_TREE_NODES,
+    check_name,
+    check_tree,
+    magnitude,
+    parse_expression,
+)
 
 q1, q2, l1 = sp.symbols("q1 q2 l1", real=True)
 SYMS = {"q1": q1, "q2": q2, "l1": l1}
@@ -181,3 +192,81 @@ def test_hostile_powers_are_refused_quickly() -> None:
         with pytest.raises(ExpressionError):
             parse_expression(text, SYMS)
     assert time.perf_counter() - start < 2.0
+
+
+# --- bounded numbers: refused within a second, never minutes in mpmath or CSE ----------------
+TOWERS = [
+    ("exp(exp(exp(100)))", "number too large"),
+    ("sin(exp(exp(100)))", "number too large"),
+    ("q1 + sin(exp(exp(100)))", "number too large .* in 'exp\\(exp\\(100\\)\\)'"),
+    ("cos(q1) * exp(exp(7))", "number too large"),
+    ("exp(700) * exp(700) * q1", "number too large"),
+    ("exp(1000) - exp(1000) + q1", "number too large"),
+    ("10**350 * q1", "number too large"),
+    ("1e300 * 1e10 + q1", "number too large"),
+    ("sinh(1000)", "number too large"),
+    ("asin(2) + q1", "complex or undefined value"),
+    ("acos(-3)", "complex or undefined value"),
+    ("log(-1e-300)", "complex value|complex or undefined"),
+    ("tan(exp(exp(50)))", "number too large"),
+    ("atan2(exp(exp(60)), 1)", "number too large"),
+]
+
+
+@pytest.mark.parametrize(("text", "match"), TOWERS)
+def test_unbounded_constants_are_refused_at_once(text: str, match: str) -> None:
+    start = time.perf_counter()
+    with pytest.raises(ExpressionError, match=match):
+        parse_expression(text, SYMS)
+    assert time.perf_counter() - start < 1.0
+
+
+@pytest.mark.parametrize(("text", "value"), [
+    ("exp(690) / exp(690)", 1.0), ("sin(1e300)", -0.8178819121159085), ("exp(-1e300)", 0.0),
+    ("log(1e-300)", -690.7755278982137), ("2*pi", 2 * math.pi), ("sqrt(2)**2", 2.0),
+])
+def test_large_but_bounded_constants_are_fine(text: str, value: float) -> None:
+    start = time.perf_counter()
+    expr = parse_expression(text, {})
+    assert float(expr) == pytest.approx(value, rel=1e-15, abs=1e-300)
+    assert magnitude(expr) == pytest.approx(value, rel=1e-12, abs=1e-300)
+    assert time.perf_counter() - start < 1.0
+
+
+# --- Unicode: nothing is folded silently into another name -----------------------------------
+@pytest.mark.parametrize(("text", "match"), [
+    ("\uff53\uff49\uff4e(q1)", "U\\+FF53.*reads as 's'"),  # full-width "sin"
+    ("q\u2081 + 1", "U\\+2081"),  # subscript one: q1 after folding
+    ("\u2460 + q1", "U\\+2460"),  # circled digit one
+    ("q1\u00b2", "U\\+00B2|not valid syntax"),
+])
+def test_text_that_unicode_folds_is_refused(text: str, match: str) -> None:
+    with pytest.raises(ExpressionError, match=match):
+        parse_expression(text, SYMS)
+
+
+def test_names_that_unicode_folds_are_refused() -> None:
+    fi = sp.Symbol("\ufb01")
+    with pytest.raises(ExpressionError, match="reads as 'fi'"):
+        parse_expression("1", {"\ufb01": fi})
+    with pytest.raises(ExpressionError, match="reads as 'fi'"):
+        check_name("x", "\ufb01")
+    theta = sp.Symbol("\u03b8")  # Greek letters are their own normal form: accepted
+    assert parse_expression("\u03b8 + 1", {"\u03b8": theta}) == theta + 1
+
+
+# --- SymPy objects: size, depth and constants checked before code generation -----------------
+def test_check_tree_bounds_sympy_input() -> None:
+    check_tree("k", [q1 + sp.cos(q2), sp.exp(sp.Integer(690))])
+    deep = q1
+    for _ in range(MAX_TREE_DEPTH + 1):
+        deep = sp.sin(deep)
+    wide = sp.Add(*sp.symbols(f"z0:{MAX_TREE_NODES // 3 + 10}"), evaluate=False)
+    start = time.perf_counter()
+    with pytest.raises(ExpressionError, match="nested deeper"):
+        check_tree("k", [deep])
+    with pytest.raises(ExpressionError, match="number too large"):
+        check_tree("k", [q1 + sp.sin(sp.exp(sp.exp(100)))])
+    with pytest.raises(ExpressionError, match=f"more than {MAX_TREE_NODES} terms"):
+        check_tree("k", [wide, wide, wide])
+    assert time.perf_counter() - start < 5.0

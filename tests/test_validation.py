@@ -296,6 +296,91 @@ CASES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
     ("transpose J str", lambda: inverses.transpose("a"), InvalidInputError, "J"),
 ]
 
+_q1r, _u1r = sp.symbols("q1 u1", real=True)
+_t2 = sp.Symbol("t", real=True)
+_Lpos = sp.Symbol("L", positive=True)
+# Loose types and silent changes: values NumPy or SymPy would convert (losing something) are
+# refused, the same way at every entry point (the checks live in endoik._validate).
+LOOSE: list[tuple[str, Callable[[], object], type[Exception], str]] = [
+    ("solve target strings", lambda: ek.solve(P, ["2", "3", "4"]), InvalidTypeError,
+     "target: expected a sequence of real numbers, not text"),
+    ("solve target numpy strings", lambda: ek.solve(P, np.array(["2", "3", "4"])),
+     InvalidTypeError, "target: expected .*not text"),
+    ("solve target complex", lambda: ek.solve(P, np.array([1 + 2j, 3, 4])), InvalidTypeError,
+     "target: expected .*not complex numbers"),
+    ("solve target masked", lambda: ek.solve(P, np.ma.masked_array([1.0, 2, 3], [0, 1, 0])),
+     InvalidTypeError, "target: expected .*not a masked array"),
+    ("solve target bools", lambda: ek.solve(P, [True, False, True]), InvalidTypeError,
+     "target: expected .*not booleans"),
+    ("solve target bool mixed", lambda: ek.solve(P, [1.0, True, 3.0]), InvalidTypeError,
+     "target: expected .*not booleans"),
+    ("solve target objects", lambda: ek.solve(P, np.array([1.0, None, 3.0], dtype=object)),
+     InvalidTypeError, "target: expected .*got an entry None"),
+    ("solve c0 strings", lambda: ek.solve(P, Y, ["0.1"] * 4), InvalidTypeError,
+     "c0: expected .*not text"),
+    ("solve c0 complex", lambda: ek.solve(P, Y, np.full(4, 0.1 + 0j)), InvalidTypeError,
+     "c0: expected .*not complex"),
+    ("solve kappa bool with pinv", lambda: ek.solve(P, Y, kappa=False, inverse="pinv"),
+     InvalidInputError, "kappa: expected 0 or None"),
+    ("solve kappa bool", lambda: ek.solve(P, Y, kappa=True), InvalidTypeError,
+     "kappa: expected a real number"),
+    ("solve kappa complex", lambda: ek.solve(P, Y, kappa=0.5 + 0j), InvalidTypeError, "kappa"),
+    ("solve h numpy bool", lambda: ek.solve(P, Y, h=np.True_), InvalidTypeError, "h"),
+    ("solve tol huge int", lambda: ek.solve(P, Y, tol=10**400), NonFiniteError, "tol"),
+    ("solve h_min above h_max", lambda: ek.solve(P, Y, h_min=2.0, h_max=1.0),
+     InvalidInputError, "h_min: expected at most h_max = 1.0"),
+    ("solve h below h_min adaptive", lambda: ek.solve(P, Y, h=1e-9, step="adaptive",
+                                                      h_min=1e-6),
+     InvalidInputError, "h: expected at least h_min"),
+    ("many targets strings", lambda: ek.solve_many(P, [["1", "2", "3"]]), InvalidTypeError,
+     "targets: expected .*not text"),
+    ("many targets complex", lambda: ek.solve_many(P, np.ones((2, 3)) * 1j), InvalidTypeError,
+     "targets: expected .*not complex"),
+    ("many targets masked", lambda: ek.solve_many(P, np.ma.masked_array(np.ones((1, 3)))),
+     InvalidTypeError, "targets: expected .*masked"),
+    ("many c0s bools", lambda: ek.solve_many(P, [Y], [[True] * 4]), InvalidTypeError,
+     "c0s: expected .*not booleans"),
+    ("kinematics c strings", lambda: P.kinematics(["1"] * 4), InvalidTypeError, "c: expected"),
+    ("controls t complex", lambda: P.controls([0.1] * 4, [1j]), InvalidTypeError, "t"),
+    ("problem q0 bools", lambda: ek.Problem(CF, B, q0=[True, False, True]), InvalidTypeError,
+     "q0"),
+    ("problem W bool", lambda: ek.Problem(ARM, metric="L2", W=True), InvalidTypeError, "W"),
+    ("problem huge tables", lambda: ek.Problem(CF, ek.Basis.piecewise_constant(2001, T=1.0),
+                                               steps=10_000_000),
+     InvalidInputError, "steps and basis: expected a size that fits in memory"),
+    ("problem L2 degenerate basis",
+     lambda: ek.Problem(CF, ek.Basis.from_functions([1, 1], t=t, T=1.0), metric="L2"),
+     InvalidInputError, "basis: expected linearly independent basis functions"),
+    ("problem L2 near-duplicate basis",
+     lambda: ek.Problem(CF, ek.Basis.from_functions([1, sp.sin(t), sp.sin(t) + 1e-8 * t],
+                                                    t=t, T=2.0), metric="L2"),
+     InvalidInputError, r"basis: expected linearly independent .*got 'condition number"),
+    ("model param named like a posture symbol, text",
+     lambda: ek.Model(q=[_q1r], u=[_u1r], x=[], G=[["1"]], k=["q1"], params={"q1": 1.0}),
+     ModelError, "q1 is already a posture, control or joint symbol"),
+    ("model param named like a joint, text",
+     lambda: _model(k=["a"], params={"a": 2.0}), ModelError, "already a posture"),
+    ("model positive param negative",
+     lambda: ek.Model(q=[], u=[], x=[a], G=None, k=[_Lpos * a], params={_Lpos: -1.0}),
+     ModelError, "declared positive"),
+    ("with_params contradicts the factory", lambda: unicycle_2r().with_params(l1=-1),
+     ModelError, r"params\[l1\]: expected a positive number"),
+    ("with_params zero length", lambda: ARM.with_params(l2=0.0), ModelError,
+     "expected a positive number"),
+    ("catalogue name a list", lambda: get(["x"]), ChoiceError, "model: expected one of"),
+    ("catalogue name None", lambda: get(None), ChoiceError, "model: expected one of"),
+    ("functions a matrix", lambda: ek.Basis.from_functions([sp.Matrix([1, t])], t=t, T=1.0),
+     ModelError, r"functions\[0\]: expected a scalar SymPy expression"),
+    ("model k unicode folding", lambda: _model(k=["\uff53\uff49\uff4e(a)"]), ModelError,
+     "U\\+FF53"),
+    ("model k exponent tower", lambda: _model(k=["a + sin(exp(exp(100)))"]), ModelError,
+     "a number too large"),
+    ("basis text exponent tower", lambda: ek.Basis.from_functions(["exp(exp(exp(100)))*t"],
+                                                                  t=_t2, T=1.0),
+     ModelError, "a number too large"),
+]
+CASES += LOOSE
+
 
 @pytest.mark.parametrize(("label", "call", "exc", "match"), CASES, ids=[c[0] for c in CASES])
 def test_refused(label: str, call: Callable[[], object], exc: type[Exception],
@@ -308,6 +393,33 @@ def test_refused(label: str, call: Callable[[], object], exc: type[Exception],
 
 def test_labels_are_distinct() -> None:
     assert len({c[0] for c in CASES}) == len(CASES)
+
+
+def test_refusals_are_quick() -> None:
+    """The size refusals come before any large allocation or symbolic work."""
+    import time
+
+    for label, call, exc, _match in LOOSE:
+        if "huge" in label or "tower" in label:
+            t0 = time.perf_counter()
+            with pytest.raises(exc):
+                call()
+            assert time.perf_counter() - t0 < 3.0, label
+
+
+def test_model_of_sympy_objects_too_large_is_refused_before_code_generation() -> None:
+    from endoik.codegen import load_kernels
+    from endoik.expressions import MAX_TREE_DEPTH
+
+    deep = a
+    for _ in range(MAX_TREE_DEPTH + 5):
+        deep = sp.sin(deep)
+    for k, match in (([a + sp.sin(sp.exp(sp.exp(100)))], "number too large"),
+                     ([deep], "nested deeper than"),
+                     ([a] * 65, "r \\(task coordinates, k\\) = 65; at most 64")):
+        model = _model(k=k)
+        with pytest.raises(ModelError, match=match):
+            load_kernels(model)
 
 
 def test_type_errors_are_type_errors() -> None:

@@ -391,19 +391,18 @@ def _hooks() -> bool:
         from numba.core import caching
         from numba.core import config as numba_config
 
+        if getattr(caching, "_endoik_hooked", False):
+            return True
         base = caching.IndexDataCacheFile
         mixin, locator = caching._SourceFileBackedLocatorMixin, caching._CacheLocator
         classes = caching.CacheImpl._locator_classes
         if getattr(numba_config, "CACHE_LOCATOR_CLASSES", None):
             return False  # the user chose the locators; endoik's files would escape them
-        for attr in ("_load_index", "_save_index", "_load_data", "_save_data", "_data_path",
-                     "_index_path", "_dump"):
-            if not hasattr(base, attr) and attr not in ("_index_path",):
-                return False
+        if not all(hasattr(base, attr) for attr in ("_load_index", "_save_index", "_load_data",
+                                                     "_save_data", "_data_path", "_dump")):
+            return False
     except (ImportError, AttributeError):
         return False
-    if getattr(caching, "_endoik_hooked", False):
-        return True
 
     class Locator(mixin, locator):  # type: ignore[misc, valid-type]
         """Numba's files of an endoik module: ``numba/`` beside it, whatever happens."""
@@ -623,12 +622,13 @@ def load_kernels(model: Model) -> ModuleType:
     """
     if not isinstance(model, Model):
         raise ModelError(f"load_kernels: expected an endoik.Model, got {type(model).__name__}")
+    _validate.model_size(model)
+    # before anything prints or hashes the expressions (SymPy orders terms numerically)
+    check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
     memo = (model.structure_hash, model.name)
     with _LOCK:
         if memo in _BY_MODEL:
             return _BY_MODEL[memo]
-    _validate.model_size(model)
-    check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
     try:
         source = kernel_source(model)
     except Exception as exc:  # SymPy cannot print some expression as plain Python

@@ -27,7 +27,6 @@ everywhere. ``basis_size`` is always the number of basis functions per control, 
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import importlib.util
 import inspect
@@ -115,7 +114,8 @@ _RESERVED = set(FUNCTIONS) | set(CONSTANTS)
 
 def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
     """A copy of ``exc`` (same class) naming ``parameter`` instead of ``exc.parameter``."""
-    new = copy.copy(exc)
+    new = type(exc).__new__(type(exc))
+    new.__dict__.update(exc.__dict__)
     new.parameter = parameter
     text = str(exc)
     prefix = f"{exc.parameter}: "
@@ -596,8 +596,8 @@ def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
     num("rcond", low=0.0, high=1.0)
     if options.get("max_iter") is not None:
         out["max_iter"] = v.integer("max_iter", options["max_iter"], low=0, high=MAX_ITER)
-    v.step_bounds(h=out.get("h"), h_min=out.get("h_min"), h_max=out.get("h_max"),
-                  adaptive=step == "adaptive")
+    v.step_bounds(h=out.get("h", 0.1), h_min=out.get("h_min", 1e-8),
+                  h_max=out.get("h_max", 1.0), adaptive=step == "adaptive")
     return out
 
 
