@@ -1,15 +1,23 @@
-"""Sweeps: TOML as data, seeded samples, Dask equals serial, interrupted sweeps resume."""
+"""Sweeps: TOML as data, seeded samples, Dask equals serial, interrupted sweeps resume, chunks
+verified, everything checked before a cluster starts, messages naming file, table and key."""
 
 from __future__ import annotations
 
+import errno
+import json
+import os
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+import endoik as ek
+from endoik import sweep as sweep_mod
 from endoik.errors import ChoiceError, InvalidInputError
-from endoik.sweep import load_results, load_sweep, run_sweep
+from endoik.sweep import MANIFEST, chunk_ok, load_results, load_sweep, run_sweep
 
 GRID = """
 [problem]
@@ -34,7 +42,7 @@ RANDOM = """
 [problem]
 model = "unicycle-2r"
 basis = "fourier"
-basis_size = 1
+basis_size = 3
 T = 1.0
 steps = 30
 
@@ -98,50 +106,253 @@ def test_serial_rows_equal_single_solves(tmp_path: Path) -> None:
     assert (frame["status"] == "converged").all()
 
 
-def test_dask_equals_serial_and_resume(tmp_path: Path) -> None:
-    """A sweep on a local Dask cluster equals the serial result; a sweep stopped after one
-    chunk (and leaving a half-written temporary file) resumes without redoing that chunk."""
+@pytest.fixture(scope="module")
+def scheduler() -> Iterator[str]:
+    """A Dask cluster in this process (threads, no worker processes to start)."""
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster:
+        yield cluster.scheduler_address
+
+
+def test_dask_equals_serial_and_resume(tmp_path: Path, scheduler: str) -> None:
+    """A sweep on Dask equals the serial result; a sweep stopped after one chunk (and leaving
+    a half-written temporary file) resumes without redoing that chunk; a truncated chunk is
+    redone; the folder reads as one table with pandas; the summary counts convergence."""
     path = _write(tmp_path, GRID)
     serial = load_sweep(path).solve_serial()
 
     out = tmp_path / "out"
-    first = run_sweep(path, out, chunks=[1])
+    first = run_sweep(path, out, chunks=[1], scheduler=scheduler)
     assert first.ran == [1] and first.skipped == [] and not first.complete
     done = out / "chunk-00001.parquet"
     stamp = done.stat().st_mtime_ns
     (out / ".chunk-00002.parquet.999.tmp").write_bytes(b"partial")  # a killed writer's leftover
 
-    second = run_sweep(path, out)
+    second = run_sweep(path, out, scheduler=scheduler)
     assert second.skipped == [1] and second.ran == [0, 2] and second.complete
     assert done.stat().st_mtime_ns == stamp
     pd.testing.assert_frame_equal(load_results(out), serial)
+    assert second.written == 12 and second.converged == 12 and second.converged_fraction == 1.0
+    assert second.iterations["50%"] == serial["iterations"].median()
+    assert "converged 12 of 12 rows (100.0 %); iterations: median" in str(second)
 
-    third = run_sweep(path, out, progress=True)
-    assert third.ran == [] and third.skipped == [0, 1, 2]
+    # the folder is a Parquet dataset as it is (the records start with "_", skipped)
+    assert (out / MANIFEST).is_file() and not (out / "sweep.json").exists()
+    frame = pd.read_parquet(out).sort_values("row").reset_index(drop=True)
+    pd.testing.assert_frame_equal(frame, serial, check_dtype=False)
+
+    # a truncated chunk does not count as done: it is redone
+    chunk0 = out / "chunk-00000.parquet"
+    good = chunk0.read_bytes()
+    chunk0.write_bytes(good[: len(good) // 2])
+    sw = load_sweep(path)
+    assert not chunk_ok(sw, out, 0) and chunk_ok(sw, out, 1)
+    assert load_results(out).attrs["missing_chunks"] == [0]
+    third = run_sweep(path, out, progress=True, scheduler=scheduler)
+    assert third.ran == [0] and third.skipped == [1, 2]
+    assert chunk0.read_bytes() == good  # the same bytes again: rows are deterministic
     pd.testing.assert_frame_equal(load_results(out), serial)
+
+
+def test_a_changed_model_file_is_detected(tmp_path: Path) -> None:
+    """The digest covers the model file a sweep names: after an edit of the model, results of
+    the old model are not mixed with the new."""
+    model = tmp_path / "robot.toml"
+    model.write_text(ek.config.model_to_toml(ek.models.unicycle()))
+    text = GRID.replace('model = "chained-form"', 'model = "robot.toml"').replace(
+        "target = { values = [[1, 1, 1], [-1, 1, -1], [2, 3, 4]] }",
+        "target = { values = [[1, 1, 1], [-1, 1, -1], [2, 3, 4]] }").replace(
+        "c0 = [0.1, 0.1, 0.1, 0.1]\n", "")
+    path = _write(tmp_path, text)
+    before = load_sweep(path)
+    out = tmp_path / "out"
+    run_sweep(path, out, chunks=[])  # writes the manifest, runs nothing
+    (out / "chunk-00000.parquet").write_bytes(b"PAR1")  # results of this model
+    model.write_text(model.read_text().replace('name = "unicycle"', 'name = "unicycle-v2"'))
+    after = load_sweep(path)
+    assert after.digest != before.digest
+    with pytest.raises(InvalidInputError, match="out: expected an empty folder or one holding "
+                       "this same sweep .*the sweep file or its model changed"):
+        run_sweep(path, out, chunks=[])
+
+
+def test_a_refused_sweep_leaves_nothing_behind(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    for edit, match in [
+        (("tol = 1e-6", "tol = -1"), r"\[solver\] tol: expected a number in \(0.0, inf\]"),
+        (("max_iter = 400", 'max_iter = "abc"'), r"\[solver\] max_iter: expected an integer"),
+        (("kappa = { values = [0.2, 0.5] }", "kappa = -1"),
+         r"\[sweep\] kappa: expected a number in \(0.0, inf\]"),
+        (('h = { values = [0.1, "1/2"] }', "h = 0"), r"\[sweep\] h: expected a number in"),
+        (('h = { values = [0.1, "1/2"] }', "h = 2"), r"\[sweep\] h: expected at most h_max"),
+        (("steps = 40", 'steps = 40\nbasis_size = "3"'),
+         r"\[problem\] basis_size: expected an integer"),
+        (("tol = 1e-6", "tol = 1e-6\ntime_limit = 1"), r"\[solver\] key: expected one of"),
+    ]:
+        path = _write(tmp_path, GRID.replace(*edit))
+        with pytest.raises(InvalidInputError, match=f"{path}: {match}"):
+            run_sweep(path, out)
+        assert not out.exists()
+
+
+def test_a_manifest_without_results_does_not_block(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / MANIFEST).write_text('{"digest": "0000"}')  # left by some other sweep, no chunks
+    summary = run_sweep(_write(tmp_path, GRID), out, chunks=[])
+    assert summary.ran == [] and json.loads((out / MANIFEST).read_text())["digest"] != "0000"
+    (out / MANIFEST).write_text("{not json")
+    run_sweep(_write(tmp_path, GRID), out, chunks=[])  # replaced: the folder held no results
+    assert json.loads((out / MANIFEST).read_text())["rows"] == 12
+    (out / "chunk-00000.parquet").write_bytes(b"x")
+    (out / MANIFEST).write_text("{not json")
+    with pytest.raises(InvalidInputError, match=f"out: expected a folder whose {MANIFEST} can "
+                       "be read"):
+        run_sweep(_write(tmp_path, GRID), out, chunks=[])
+
+
+def test_output_folder_checked_before_any_work(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    path = _write(tmp_path, GRID)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    with pytest.raises(InvalidInputError, match="out: expected a folder"):
+        run_sweep(path, blocker)
+    with pytest.raises(InvalidInputError, match="out: expected a folder whose parent"):
+        run_sweep(path, blocker / "sub")
+
+    def full(*_a: object, **_k: object) -> None:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(sweep_mod, "write_atomic", full)
+    with pytest.raises(InvalidInputError, match="out: expected a writable folder .*No space"):
+        run_sweep(path, tmp_path / "out", chunks=[])
+
+
+def test_an_unreachable_scheduler_is_invalid_input(tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sweep_mod, "SCHEDULER_TIMEOUT", "1s")
+    t0 = time.perf_counter()
+    with pytest.raises(InvalidInputError, match="scheduler: expected a reachable Dask"):
+        run_sweep(_write(tmp_path, GRID), tmp_path / "out", scheduler="tcp://127.0.0.1:9")
+    assert time.perf_counter() - t0 < 20
+    assert not (tmp_path / "out").exists()
+
+
+VARY = """
+[problem]
+model = "unicycle-2r"
+basis = "fourier"
+T = 1.0
+steps = 20
+
+[solver]
+max_iter = 200
+
+[sweep]
+kind = "grid"
+chunk = 3
+target = { values = [[1.0, 1.5], [0.5, 0.8]] }
+basis_size = { values = [1, 3] }
+params = { l1 = { values = [0.8, 1.0] }, l2 = 0.4 }
+h = 0.5
+"""
+
+
+def test_a_sweep_varies_model_parameters_and_basis_size(tmp_path: Path) -> None:
+    sw = load_sweep(_write(tmp_path, VARY))
+    assert sw.rows == 8 and len(sw.variants) == 4 and sw.varied == ("basis_size", "params.l1")
+    frame = sw.solve_serial()
+    assert list(frame["basis_size"]) == [1, 1, 1, 1, 3, 3, 3, 3]
+    assert list(frame["param_l1"]) == [0.8, 0.8, 1.0, 1.0] * 2
+    for i in range(sw.rows):
+        row = frame.iloc[i]
+        b = int(row["basis_size"])
+        P = ek.Problem(ek.models.unicycle_2r(l1=float(row["param_l1"]), l2=0.4),
+                       ek.Basis.fourier((b - 1) // 2, T=1.0), steps=20)
+        y = [row["target_0"], row["target_1"]]
+        one = ek.solve(P, y, max_iter=200, h=0.5, kappa=0.5)
+        assert row["status"] == one.status and row["iterations"] == one.iterations
+        c = row[[f"c_{j}" for j in range(P.s)]].to_numpy(float)
+        np.testing.assert_array_equal(c, one.c)
+        assert np.isnan(row[[f"c_{j}" for j in range(P.s, 8)]].to_numpy(float)).all()
+    with pytest.raises(InvalidInputError, match=r"\[sweep\] c0: expected no c0 when "
+                       "basis_size varies"):
+        load_sweep(_write(tmp_path, VARY + "c0 = [0.1, 0.1]\n"))
+    with pytest.raises(InvalidInputError, match=r"\[sweep\] params.l1: expected a number in "
+                       r"\(0.0, inf\]"):
+        load_sweep(_write(tmp_path, VARY.replace("[0.8, 1.0]", "[0.8, -1.0]")))
+    with pytest.raises(InvalidInputError, match=r"\[sweep\] basis_size: expected an odd"):
+        load_sweep(_write(tmp_path, VARY.replace("[1, 3]", "[1, 2]")))
+
+
+@pytest.mark.parametrize(("edit", "match"), [
+    (('kind = "grid"', 'kind = "random"\nseed = 1\nsamples = 1000000000000'),
+     r"\[sweep\] samples/values: expected at most 10000000 rows"),
+    (("target = { values = [[1, 1, 1], [-1, 1, -1], [2, 3, 4]] }",
+      "target = { axes = [" + ", ".join(["[" + ", ".join(["1"] * 1000) + "]"] * 3) + "] }"),
+     r"\[sweep\] target.axes: expected at most 10000000 grid points"),
+    (("kappa = { values = [0.2, 0.5] }", "kappa = { values = [" + ", ".join(["0.5"] * 5000)
+      + "] }\nh = { values = [" + ", ".join(["0.1"] * 5000) + "] }"),
+     r"\[sweep\] samples/values: expected at most 10000000 rows"),
+])
+def test_too_many_rows_are_refused_at_once(tmp_path: Path, edit: tuple[str, str],
+                                           match: str) -> None:
+    text = GRID.replace(*edit)
+    if "h = { values" in edit[1]:
+        text = text.replace('h = { values = [0.1, "1/2"] }\n', "")
+    t0 = time.perf_counter()
+    with pytest.raises(InvalidInputError, match=match):
+        load_sweep(_write(tmp_path, text))
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_other_files_given_as_a_sweep_are_named(tmp_path: Path) -> None:
+    model = _write(tmp_path, ek.config.model_to_toml(ek.models.unicycle()), "m.toml")
+    with pytest.raises(InvalidInputError, match="this is a model file"):
+        load_sweep(model)
+    problem = _write(tmp_path, 'model = "unicycle"\ntarget = [1, 1, 1]\n', "p.toml")
+    with pytest.raises(InvalidInputError, match="this is a problem file"):
+        load_sweep(problem)
 
 
 def test_other_sweep_in_same_folder_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "out"
     out.mkdir()
-    (out / "sweep.json").write_text('{"digest": "0000"}')
-    with pytest.raises(InvalidInputError, match="out_dir"):
+    (out / MANIFEST).write_text('{"digest": "0000"}')
+    (out / "chunk-00000.parquet").write_bytes(b"PAR1")
+    with pytest.raises(InvalidInputError, match="out: expected an empty folder .*digest 0000"):
         run_sweep(_write(tmp_path, GRID), out)
 
 
 @pytest.mark.parametrize(("edit", "match"), [
-    (('kind = "grid"', 'kind = "lattice"'), "sweep.kind"),
-    (("kappa = { values = [0.2, 0.5] }", "kappa = { low = 0.1, high = 1 }"), "sweep.kappa"),
-    (("chunk = 4", "chunk = 0"), "sweep.chunk"),
-    (("steps = 40", "steps = 40\nstep = 3"), "problem.step"),
-    (("c0 = [0.1, 0.1, 0.1, 0.1]", "c0 = [0.1, 0.1]"), "sweep.c0"),
-    (("h = { values = [0.1, \"1/2\"] }", 'h = "__import__(1)"'), "sweep.h"),
+    (('kind = "grid"', 'kind = "lattice"'), r"\[sweep\] kind: expected one of 'grid'"),
+    (("kappa = { values = [0.2, 0.5] }", "kappa = { low = 0.1, high = 1 }"),
+     r"\[sweep\] kappa: expected values or axes in a grid sweep"),
+    (("chunk = 4", "chunk = 0"), r"\[sweep\] chunk: expected an integer in \[1"),
+    (("steps = 40", "steps = 40\nstep = 3"), r"\[problem\] key: expected one of .*got 'step'"),
+    (("c0 = [0.1, 0.1, 0.1, 0.1]", "c0 = [0.1, 0.1]"), r"\[sweep\] c0: expected starts of 4"),
+    (("h = { values = [0.1, \"1/2\"] }", 'h = "__import__(1)"'), r"\[sweep\] h: expected a "
+     "real number or a constant expression"),
+    (("target = { values = [[1, 1, 1], [-1, 1, -1], [2, 3, 4]] }", "target = [1, 2]"),
+     r"\[sweep\] target: expected points of 3 numbers"),
+    (('model = "chained-form"', 'model = "nope"'), r"\[problem\] model: expected one of"),
+    (('model = "chained-form"', 'model = "chained-form"\nbasis = "piecewise"'),
+     r"\[problem\] basis: expected one of 'paper', 'fourier', 'legendre', "
+     "'piecewise_constant'"),
+    (('step = "adaptive"', 'step = "adaptive"\nh_min = 2.0'),
+     r"\[solver\] h_min: expected at most h_max"),
 ])
 def test_invalid_sweep_files(tmp_path: Path, edit: tuple[str, str], match: str) -> None:
     text = GRID.replace(*edit)
     assert text != GRID
-    with pytest.raises((InvalidInputError, ChoiceError), match=match):
-        load_sweep(_write(tmp_path, text))
+    path = _write(tmp_path, text)
+    with pytest.raises((InvalidInputError, ChoiceError), match=match) as info:
+        load_sweep(path)
+    assert str(info.value).startswith(f"{path}: [")  # the file, the table and the key
+    assert "--" not in str(info.value)  # no option that does not exist
 
 
 def test_missing_sweep_file_is_invalid_input(tmp_path: Path) -> None:

@@ -87,6 +87,8 @@ SOLVER_KEYS = ("tol", "max_iter", "inverse", "step", "h_max", "grow", "shrink", 
 SWEEP_KEYS = ("kind", "chunk", "seed", "samples", "target", "c0", "kappa", "h", "basis_size",
               "params")
 MANIFEST = "_sweep.json"
+#: How long to wait for a Dask scheduler given by address before refusing it.
+SCHEDULER_TIMEOUT = "10s"
 _DEFAULTS = {"kappa": 0.5, "h": 0.1}
 _FORMAT = 2
 
@@ -642,7 +644,7 @@ def _connect(scheduler: str | None, workers: int) -> tuple[Any, Any, int | None,
         raise InvalidInputError("scheduler", scheduler, "a Dask scheduler address such as "
                                 "tcp://host:8786")
     try:
-        return Client(scheduler, timeout="10s"), None, None, scheduler
+        return Client(scheduler, timeout=SCHEDULER_TIMEOUT), None, None, scheduler
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
         raise InvalidInputError("scheduler", scheduler, f"a reachable Dask scheduler "
                                 f"({type(exc).__name__}: {exc})") from None
