@@ -124,6 +124,17 @@ def test_time_limit_ends_a_long_solve() -> None:
     assert "raise `time_limit`" in r.message
 
 
+def test_time_limit_is_honoured_when_iterations_are_expensive() -> None:
+    """With a fine RK4 grid each iteration takes milliseconds; the limit is still checked
+    within a small multiple of itself (it used to be checked every 2000 iterations)."""
+    P = ek.Problem(FAULTY, BASIS, steps=100_000)
+    P.kinematics(np.full(P.s, 0.1))  # the kernels are loaded before the clock starts
+    limit = 0.25
+    r = ek.solve(P, TARGET, h=1e-9, max_iter=100_000, time_limit=limit)
+    assert r.status == "time_limit" and 0 < r.iterations < 2000
+    assert r.time_s < 4 * limit + 0.5, (r.time_s, r.iterations)
+
+
 def test_zero_iterations_allowed() -> None:
     r = ek.solve(_problem({}), TARGET, max_iter=0)
     assert r.status == "max_iter" and r.iterations == 0 and r.errors.shape == (1,)
@@ -218,8 +229,9 @@ def test_sweep_keeps_finished_chunks_through_faults(tmp_path: Path,
     with pytest.raises(KeyboardInterrupt):
         sweep_mod._run_chunk(sw, 1, str(out), None)
     monkeypatch.setattr(pq, "write_table", real_write)
-    assert sorted(p.name for p in out.iterdir()) == ["chunk-00000.parquet"]
+    assert sorted(p.name for p in out.iterdir()) == ["_chunk-00000.json", "chunk-00000.parquet"]
     assert done[0].read_bytes() == before
+    assert sweep_mod.chunk_ok(sw, out, 0) and not sweep_mod.chunk_ok(sw, out, 1)
 
     for i in (1, 2):
         sweep_mod._run_chunk(sw, i, str(out), None)
