@@ -129,7 +129,10 @@ def test_random_batches_match_their_rows(P: ek.Problem, data: st.DataObject) -> 
 
 # --- fuzzing the readers -------------------------------------------------------------------------
 HOSTILE = ["__import__('os').system('touch SENTINEL')", "open('SENTINEL', 'w')",
-           "(lambda: 1)()", "q1.__class__", "2**2**2**99", "x[0]", "'", "", "nan", "1e999"]
+           "(lambda: 1)()", "q1.__class__", "2**2**2**99", "x[0]", "'", "", "nan", "1e999",
+           "exp(exp(exp(100)))", "q1 + sin(exp(exp(100)))", "asin(2)", "10**400",
+           "\uff53\uff49\uff4e(q1)", "\ufb01", "sin(" * 70 + "1" + ")" * 70, "-1", "0", "1e12",
+           "exp(700) * exp(700)"]
 EXPRS = ["q1", "cos(theta)", "sin(q1)*l1", "0", "1", "l1*cos(a1) + l2", "sqrt(q1)", "2*pi"]
 scalars = st.one_of(st.integers(-10**20, 10**20), st.floats(allow_nan=True),
                     st.booleans(), st.sampled_from(HOSTILE + EXPRS), st.text(max_size=12))
@@ -240,3 +243,60 @@ def test_cli_gives_exit_2_and_no_traceback_on_malformed_files(tmp_path: Path, ta
     assert res.exit_code in (0, 1, 2), res.output
     if res.exit_code == 2:
         assert res.output.strip()
+
+
+# --- hostile numbers and loose types: refused quickly, never a stray exception ---------------
+def _text(draw: st.DrawFn, depth: int = 0) -> str:
+    if depth > 3 or draw(st.booleans()):
+        return draw(st.sampled_from(["1", "2", "100", "1e300", "pi", "E", "0.5", "700",
+                                     "10**300", "-3"]))
+    kind = draw(st.sampled_from(["exp", "sin", "log", "sqrt", "asin", "cosh", "**", "*", "+",
+                                 "/"]))
+    a = _text(draw, depth + 1)
+    if kind in ("**", "*", "+", "/"):
+        return f"({a}) {kind} ({_text(draw, depth + 1)})"
+    return f"{kind}({a})"
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(data=st.data())
+def test_constant_texts_are_evaluated_or_refused_within_a_second(data: st.DataObject) -> None:
+    import time
+
+    from endoik.config import parse_number
+
+    text = _text(data.draw)
+    t0 = time.perf_counter()
+    try:
+        value = parse_number("T", text)
+    except EndoikError:
+        value = None
+    assert time.perf_counter() - t0 < 1.0, text
+    assert value is None or math.isfinite(value)
+
+
+loose = st.one_of(
+    st.lists(st.text(max_size=3), min_size=1, max_size=3),
+    st.lists(st.booleans(), min_size=1, max_size=3),
+    st.lists(st.complex_numbers(allow_nan=False, allow_infinity=False, max_magnitude=10),
+             min_size=1, max_size=3).map(np.array),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(
+        lambda v: np.ma.masked_array(v, [0, 1, 0])),
+    st.lists(st.sampled_from([None, "1", 1j, True, object()]), min_size=3, max_size=3),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(lambda v: [str(x) for x in v]),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(lambda v: np.array(v).astype(str)),
+    st.sampled_from(["1,2,3", b"123", None, 3.0, {"a": 1}]),
+)
+
+
+@FAST
+@given(value=loose, where=st.sampled_from(["target", "c0", "many"]))
+def test_loose_types_are_refused_at_every_entry_point(chained: ek.Problem, value: Any,
+                                                      where: str) -> None:
+    with pytest.raises(EndoikError):
+        if where == "target":
+            ek.solve(chained, value)
+        elif where == "c0":
+            ek.solve(chained, (1.0, 1.0, 1.0), value)
+        else:
+            ek.solve_many(chained, [value])

@@ -42,7 +42,7 @@ def real_array(name: str, value: Any, what: str) -> NDArray[np.float64]:
     except (TypeError, ValueError) as exc:
         raise InvalidTypeError(name, value, what) from exc
     if isinstance(value, (list, tuple)) and raw.dtype.kind in "iuf":
-        # NumPy turns [True, 2] into [1, 2]: look at the items themselves
+        # NumPy turns [True, 2] into [1, 2] and drops masks: look at the items themselves
         stack: list[Any] = [value]
         while stack:
             item = stack.pop()
@@ -50,6 +50,9 @@ def real_array(name: str, value: Any, what: str) -> NDArray[np.float64]:
                 stack.extend(item)
             elif isinstance(item, (bool, np.bool_)):
                 raise InvalidTypeError(name, value, f"{what}, not booleans")
+            elif isinstance(item, np.ma.MaskedArray):
+                raise InvalidTypeError(name, value, f"{what}, not a masked array (fill or "
+                                       "drop the masked entries first)")
     kind = raw.dtype.kind
     if kind in "US":
         raise InvalidTypeError(name, value, f"{what}, not text")
