@@ -292,8 +292,8 @@ INVALID = {
                 "-T/--horizon: expected a number in (0.0, inf]"),
     "horizon tower": (["solve", "chained-form", "--target", "2", "3", "4", "-T",
                        "exp(exp(exp(100)))"], "a number too large"),
-    "basis old name": (["solve", "unicycle", "--target", "1", "1", "1", "--basis",
-                        "piecewise"], "Invalid value for '--basis'"),
+    "basis kind unknown": (["solve", "unicycle", "--target", "1", "1", "1", "--basis",
+                            "piecewise_constant"], "Invalid value for '--basis'"),
     "fourier even size": (["solve", "unicycle", "--target", "1", "1", "1", "--basis-size",
                            "4"], "--basis-size: expected an odd number of functions"),
     "gif name": (["solve", "chained-form", "--target", "1", "1", "1", "--animate", "a.png"],
@@ -323,7 +323,7 @@ INVALID = {
                         "MODEL: expected a function 'nothing' defined in"),
     "factory type": (["solve", "{d}/robot.py:not_a_model", "--target", "1", "1"],
                      "MODEL: expected not_a_model() to return an endoik.Model"),
-    "radius model": (["radius", "unicycle"], "Invalid value for 'MODEL'"),
+    "radius model": (["radius", "frobnicate"], "MODEL: expected one of 'chained-form'"),
     "unknown command": (["frobnicate"], "No such command 'frobnicate'"),
     "two sweep files": (["sweep", "{d}/good_sweep.toml", "{d}/bad_sweep.toml", "--out",
                          "{d}/o2"], "SWEEP.toml: expected one sweep file, got 2"),
@@ -428,10 +428,12 @@ def test_solve_paper_problem_json_and_figures(tmp_path: Path, warm: None) -> Non
     assert data["rerun"]["basis"] == "paper" and data["rerun"]["target"] == [2, 3, 4]
     assert data["rerun"]["basis_size"] == 2
     names = sorted(p.name for p in (tmp_path / "figs").iterdir())
-    assert names == ["controls.png", "error_components.png", "errors.png", "path.png"]
+    assert names == ["controls.png", "error_components.png", "errors.png", "path.png",
+                     "path_3d.png"]
+    sizes = {"path.png": (1100, 480), "path_3d.png": (650, 550)}
     for name in names:
         with Image.open(tmp_path / "figs" / name) as im:
-            assert im.size == ((600, 400) if name != "path.png" else (600, 500))
+            assert im.size == sizes.get(name, (600, 400))
             arr = np.asarray(im.convert("L"), dtype=float)
             assert arr.std() > 5  # not blank
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figs", "r.json"]

@@ -153,14 +153,14 @@ def test_bases_by_name_and_size_is_functions_per_control() -> None:
     np.testing.assert_allclose(b.values([math.pi / 2])[0], [1.0, 1.0])
     assert mf.make_basis("paper", 2, 1.0).size == 2
     for kind, size in (("fourier", 1), ("fourier", 5), ("legendre", 1), ("legendre", 4),
-                       ("piecewise_constant", 6)):
+                       ("piecewise", 6)):
         basis = mf.make_basis(kind, size, 1.0)
         assert basis.size == size and basis.kind == kind  # one set of kind names
     assert mf.make_basis("fourier", 5, 1.0).order == 2
     with pytest.raises(ek.ChoiceError, match="basis"):
         mf.make_basis("wavelet", 1, 1.0)
-    with pytest.raises(ek.ChoiceError, match="piecewise_constant"):
-        mf.make_basis("piecewise", 4, 1.0)  # the old command-line name is not a second name
+    with pytest.raises(ek.ChoiceError, match="'piecewise'"):
+        mf.make_basis("piecewise_constant", 4, 1.0)  # one set of names: Basis.kind's
     with pytest.raises(ek.InvalidInputError, match="basis_size: expected an odd number"):
         mf.make_basis("fourier", 2, 1.0)
     with pytest.raises(ek.InvalidInputError, match="basis_size"):
@@ -204,7 +204,8 @@ def test_build_problem_is_the_papers_problem(chained: ek.Problem) -> None:
     ({"model": "unicycle", "basis_size": "3"}, ek.InvalidTypeError, "basis_size: expected an "
      "integer"),
     ({"model": "unicycle", "basis_size": 4}, ek.InvalidInputError, "basis_size: expected an odd"),
-    ({"model": "unicycle", "basis": "piecewise"}, ek.ChoiceError, "basis: expected one of"),
+    ({"model": "unicycle", "basis": "piecewise_constant"}, ek.ChoiceError,
+     "basis: expected one of"),
     ({"model": "unicycle", "T": "exp(exp(exp(100)))"}, ek.InvalidInputError, "T: expected"),
     ({"model": "unicycle", "T": -1}, ek.InvalidInputError, r"T: expected a number in \(0.0"),
     ({"model": "unicycle-2r", "params": {"l1": -1}}, ek.InvalidInputError,
@@ -214,7 +215,7 @@ def test_build_problem_is_the_papers_problem(chained: ek.Problem) -> None:
     ({"model": "planar-arm", "params": {"l2": -3}}, ek.InvalidInputError,
      "params: expected.*declared positive"),
     ({"model": "unicycle", "steps": 10**8}, ek.InvalidInputError, "steps: expected an integer"),
-    ({"model": "unicycle", "steps": 10**7, "basis": "piecewise_constant", "basis_size": 2001},
+    ({"model": "unicycle", "steps": 10**7, "basis": "piecewise", "basis_size": 2001},
      ek.InvalidInputError, "steps and basis_size: expected a size that fits in memory"),
     ({"model": {"name": "x"}}, ek.InvalidTypeError, r"model: expected a model spec.*\[model\] "
      "table belongs in a model file"),

@@ -339,9 +339,8 @@ def test_other_sweep_in_same_folder_is_refused(tmp_path: Path) -> None:
     (("target = { values = [[1, 1, 1], [-1, 1, -1], [2, 3, 4]] }", "target = [1, 2]"),
      r"\[sweep\] target: expected points of 3 numbers"),
     (('model = "chained-form"', 'model = "nope"'), r"\[problem\] model: expected one of"),
-    (('model = "chained-form"', 'model = "chained-form"\nbasis = "piecewise"'),
-     r"\[problem\] basis: expected one of 'paper', 'fourier', 'legendre', "
-     "'piecewise_constant'"),
+    (('model = "chained-form"', 'model = "chained-form"\nbasis = "wavelet"'),
+     r"\[problem\] basis: expected one of 'paper', 'fourier', 'legendre', 'piecewise'"),
     (('step = "adaptive"', 'step = "adaptive"\nh_min = 2.0'),
      r"\[solver\] h_min: expected at most h_max"),
 ])

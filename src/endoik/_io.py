@@ -52,10 +52,10 @@ def to_json(data: Any, *, indent: int | None = 1) -> str:
 
 
 def _tmp(path: Path) -> Path:
-    """A hidden temporary name beside ``path`` that keeps its suffix (writers that choose a
-    format by the suffix, such as figures, still see it)."""
-    return path.with_name(f".{path.stem}.{os.getpid()}.{threading.get_ident()}.tmp"
-                          f"{path.suffix}")
+    """A hidden temporary name beside ``path`` that keeps its suffixes (writers that choose a
+    format by the suffix, such as figures or ``.ros.json`` exports, still see it)."""
+    base, dot, rest = path.name.partition(".")
+    return path.with_name(f".{base}.{os.getpid()}.{threading.get_ident()}.tmp{dot}{rest}")
 
 
 @contextlib.contextmanager

@@ -151,6 +151,12 @@ def integer(name: str, value: Any, *, low: int | None = None, high: int | None =
     return v
 
 
+def array(name: str, value: Any) -> NDArray[np.float64]:
+    """A real float array of any shape: strings, bools, complex numbers and masked arrays are
+    refused rather than converted (a mask or an imaginary part would be lost silently)."""
+    return real_array(name, value, "an array of real numbers")
+
+
 # --- cross-checks -------------------------------------------------------------------------------
 def step_bounds(*, h: float | None, h_min: float | None, h_max: float | None,
                 adaptive: bool) -> None:
@@ -161,24 +167,6 @@ def step_bounds(*, h: float | None, h_min: float | None, h_max: float | None,
         raise InvalidInputError("h", h, f"at most h_max = {h_max} with step='adaptive'")
     if adaptive and h is not None and h_min is not None and h < h_min:
         raise InvalidInputError("h", h, f"at least h_min = {h_min} with step='adaptive'")
-
-
-def gram_condition(name: str, M: NDArray[np.float64], *, limit: float = 1e12) -> float:
-    """The condition number of the symmetric metric matrix ``M`` (eq. (3)), refusing a
-    singular or nearly singular one: linearly dependent basis functions (a repeated or
-    near-duplicate function) make ``M^-1`` meaningless and the solve stall."""
-    if M.size == 0:
-        return 1.0
-    w = np.linalg.eigvalsh(0.5 * (M + M.T))
-    lo, hi = float(w.min()), float(w.max())
-    cond = math.inf if lo <= 0 else hi / lo
-    if not cond <= limit:
-        shown = "infinite" if not math.isfinite(cond) else f"{cond:.3g}"
-        raise InvalidInputError(name, f"condition number {shown}",
-                                f"linearly independent basis functions under the L2 metric "
-                                f"(the Gram matrix M of eq. (3) needs a condition number at "
-                                f"most {limit:g}; drop repeated or near-duplicate functions)")
-    return cond
 
 
 # --- sizes ----------------------------------------------------------------------------------------

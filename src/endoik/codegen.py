@@ -55,6 +55,7 @@ from ._io import write_atomic
 from .errors import KernelCacheWarning, ModelError
 from .expressions import check_tree
 from .model import Model
+from .status import engine_constants
 
 __all__ = ["cache_dir", "kernel_source", "key_file", "load_kernels"]
 
@@ -241,6 +242,7 @@ def kernel_source(model: Model) -> str:
         stage_functions(model),
         output_functions(model),
         "",
+        engine_constants(),
         _ENGINE.read_text(),
     ]
     return "\n".join(parts)

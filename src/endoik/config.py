@@ -70,13 +70,13 @@ __all__ = [
 #: Basis kinds by name, the names of :attr:`endoik.Basis.kind` (``paper`` is the paper's
 #: ``{1, sin t}`` of Section 5.2, a :meth:`~endoik.Basis.from_functions` basis of 2 functions).
 #: Every size is the number of functions per control ``b``: ``fourier`` takes an odd size
-#: ``2K+1`` (order K), ``legendre`` size ``degree+1``, ``piecewise_constant`` one per piece.
-BASIS_KINDS = ("paper", "fourier", "legendre", "piecewise_constant")
+#: ``2K+1`` (order K), ``legendre`` size ``degree+1``, ``piecewise`` one per piece.
+BASIS_KINDS = ("paper", "fourier", "legendre", "piecewise")
 #: The basis of a platform whose catalogue entry names none: ``(kind, size, T)``, a
 #: first-order Fourier basis ``{1, sin wt, cos wt}`` on ``T = 1``.
 DEFAULT_BASIS: tuple[str, int, float] = ("fourier", 3, 1.0)
 #: Size of each kind when a kind is given without one.
-_DEFAULT_SIZE = {"paper": 2, "fourier": 3, "legendre": 2, "piecewise_constant": 4}
+_DEFAULT_SIZE = {"paper": 2, "fourier": 3, "legendre": 2, "piecewise": 4}
 
 #: Keys of a problem file, with the kind of value each takes.
 PROBLEM_KEYS: dict[str, str] = {
@@ -102,7 +102,7 @@ PROBLEM_KEYS: dict[str, str] = {
 BUILD_KEYS = ("model", "lengths", "params", "basis", "basis_size", "T", "steps", "q0", "metric")
 #: Solver settings shared by problem files and sweeps, checked by :func:`check_solver`.
 SOLVER_KEYS = ("kappa", "h", "tol", "max_iter", "inverse", "step", "h_max", "grow", "shrink",
-               "h_min", "rcond", "div_bound", "time_limit")
+               "h_min", "rcond", "div_bound", "time_limit", "verify", "max_refinements")
 INVERSES = ("sri", "pinv", "transpose")
 STEPS = ("fixed", "adaptive")
 #: Largest accepted ``max_iter`` (as :func:`endoik.solve`).
@@ -562,46 +562,28 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
 
 
 def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
-    """Solver settings (keys of :data:`SOLVER_KEYS`) checked as :func:`endoik.solve` checks
-    them, before any solve: returns them with numbers parsed. Errors name the key."""
+    """Solver settings (keys of :data:`SOLVER_KEYS`) checked by the very checks of
+    :func:`endoik.solve` (the strategies and the solver's own), before any solve; returns
+    them with constant texts such as ``"1/2"`` read as numbers. Errors name the key."""
+    from .solver import _settings
+
     extra = sorted(set(options) - set(SOLVER_KEYS))
     if extra:
         raise ChoiceError("solver key", extra[0], SOLVER_KEYS)
-    out: dict[str, Any] = {}
-    inverse = options.get("inverse", "sri")
-    if not isinstance(inverse, str) or inverse not in INVERSES:
-        raise ChoiceError("inverse", inverse, INVERSES)
-    step = options.get("step", "fixed")
-    if not isinstance(step, str) or step not in STEPS:
-        raise ChoiceError("step", step, STEPS)
-    out |= {"inverse": inverse, "step": step}
-
-    def num(key: str, **bounds: Any) -> None:
-        if options.get(key) is not None:
-            out[key] = v.real(key, _number(key, options[key]), **bounds)
-
-    kappa = options.get("kappa")
-    if kappa is not None:
-        if inverse == "sri":
-            num("kappa", low=0.0, low_open=True)
-        elif inverse == "pinv":
-            if isinstance(kappa, bool) or kappa not in (0, 0.0):
-                raise InvalidInputError("kappa", kappa, "0 or None with inverse='pinv'")
-        else:
-            raise InvalidInputError("kappa", kappa, "None with inverse='transpose'")
-    for key in ("h", "tol", "h_max", "h_min", "div_bound", "time_limit"):
-        num(key, low=0.0, low_open=True)
-    num("grow", low=1.0)
-    num("shrink", low=0.0, high=1.0, low_open=True, high_open=True)
-    num("rcond", low=0.0, high=1.0)
-    if options.get("max_iter") is not None:
-        out["max_iter"] = v.integer("max_iter", options["max_iter"], low=0, high=MAX_ITER)
-    v.step_bounds(h=out.get("h", 0.1), h_min=out.get("h_min", 1e-8),
-                  h_max=out.get("h_max", 1.0), adaptive=step == "adaptive")
+    out = {k: (_number(k, val) if k not in ("inverse", "step", "verify") else val)
+           for k, val in options.items() if val is not None}
+    given = {k: out.get(k) for k in ("kappa", "h", "rcond", "h_max", "grow", "shrink",
+                                     "h_min")}
+    settings = _settings(out.get("inverse"), out.get("step"), tol=out.get("tol", 1e-6),
+                         max_iter=out.get("max_iter", 10_000), div_bound=out.get("div_bound"),
+                         time_limit=out.get("time_limit"), verify=out.get("verify", True),
+                         max_refinements=out.get("max_refinements", 4), **given)
+    out["inverse"], out["step"] = settings.inverse.name, settings.step.name
     return out
 
 
-def _number(key: str, value: Any) -> float:
+def _number(key: str, value: Any) -> Any:
+    """A constant text (``"1/2"``) as a number; anything else as it is, for the checks."""
     return parse_number(key, value) if isinstance(value, str) else value
 
 

@@ -10,7 +10,7 @@ expressions such as ``"2*pi"``, read by :func:`endoik.config.parse_number`, neve
 
     [solver]                        # fixed settings of iteration (17): tol, max_iter,
     tol = 1e-6                      # inverse, step, h_max, grow, shrink, h_min, rcond,
-    max_iter = 2000                 # div_bound
+    max_iter = 2000                 # div_bound, verify, max_refinements
 
     [sweep]
     kind = "grid"                   # "grid" (cartesian product) or "random" (seeded sample)
@@ -75,7 +75,7 @@ from .config import (
 )
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError
 from .problem import Problem
-from .solve import solve_many
+from .solver import solve_many
 
 __all__ = ["Sweep", "SweepSummary", "load_results", "load_sweep", "run_sweep", "solve_chunk",
            "sweep_from_dict"]
@@ -83,7 +83,7 @@ __all__ = ["Sweep", "SweepSummary", "load_results", "load_sweep", "run_sweep", "
 KINDS = ("grid", "random")
 PROBLEM_KEYS = tuple(k for k in BUILD_KEYS)
 SOLVER_KEYS = ("tol", "max_iter", "inverse", "step", "h_max", "grow", "shrink", "h_min",
-               "rcond", "div_bound")
+               "rcond", "div_bound", "verify", "max_refinements")
 SWEEP_KEYS = ("kind", "chunk", "seed", "samples", "target", "c0", "kappa", "h", "basis_size",
               "params")
 MANIFEST = "_sweep.json"
@@ -442,6 +442,8 @@ def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
     kappas = np.array(cols["kappa"], dtype=np.float64)
     hs = np.array(cols["h"], dtype=np.float64)
     for key, values in (("kappa", kappas), ("h", hs)):
+        if key == "kappa" and solver.get("inverse", "sri") != "sri" and "kappa" not in sw:
+            continue  # the default kappa belongs to the SRI inverse only
         for val in np.unique(values):
             try:
                 check_solver(solver | {key: float(val)})
@@ -485,7 +487,8 @@ def _build_problem(opts: Mapping[str, Any]) -> Problem:
 
 # --- running ------------------------------------------------------------------------------
 def _solver_kwargs(solver: Mapping[str, Any], kappa: float, h: float) -> dict[str, Any]:
-    """Keyword arguments of :func:`endoik.solve_many` for these settings."""
+    """Keyword arguments of :func:`endoik.solve_many` for these settings (``kappa`` only for
+    the SRI inverse, whose parameter it is)."""
     kw = dict(solver)
     if kw.get("inverse", "sri") == "sri":
         kw["kappa"] = kappa
