@@ -118,7 +118,7 @@ def test_iteration_limit_ends_an_unreachable_solve() -> None:
 
 def test_time_limit_ends_a_long_solve() -> None:
     P = _problem({})
-    r = ek.solve(P, TARGET, h=1e-9, max_iter=10_000_000, time_limit=0.05)
+    r = ek.solve(P, TARGET, h=1e-6, max_iter=10_000_000, time_limit=0.05)  # never stalls
     assert r.status == "time_limit"
     assert 0 < r.iterations < 10_000_000
     assert r.time_s < 5.0
@@ -131,7 +131,7 @@ def test_time_limit_is_honoured_when_iterations_are_expensive() -> None:
     P = ek.Problem(FAULTY, BASIS, steps=100_000)
     P.kinematics(np.full(P.s, 0.1))  # the kernels are loaded before the clock starts
     limit = 0.25
-    r = ek.solve(P, TARGET, h=1e-9, max_iter=100_000, time_limit=limit)
+    r = ek.solve(P, TARGET, h=1e-6, max_iter=100_000, time_limit=limit)
     assert r.status == "time_limit" and 0 < r.iterations < 2000
     assert r.time_s < 4 * limit + 0.5, (r.time_s, r.iterations)
 

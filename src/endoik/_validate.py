@@ -157,18 +157,6 @@ def array(name: str, value: Any) -> NDArray[np.float64]:
     return real_array(name, value, "an array of real numbers")
 
 
-# --- cross-checks -------------------------------------------------------------------------------
-def step_bounds(*, h: float | None, h_min: float | None, h_max: float | None,
-                adaptive: bool) -> None:
-    """``h_min <= h <= h_max`` for an adaptive step (``h_min <= h_max`` always)."""
-    if h_min is not None and h_max is not None and h_min > h_max:
-        raise InvalidInputError("h_min", h_min, f"at most h_max = {h_max}")
-    if adaptive and h is not None and h_max is not None and h > h_max:
-        raise InvalidInputError("h", h, f"at most h_max = {h_max} with step='adaptive'")
-    if adaptive and h is not None and h_min is not None and h < h_min:
-        raise InvalidInputError("h", h, f"at least h_min = {h_min} with step='adaptive'")
-
-
 # --- sizes ----------------------------------------------------------------------------------------
 @cache
 def memory_budget() -> int:

@@ -570,8 +570,8 @@ def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
     extra = sorted(set(options) - set(SOLVER_KEYS))
     if extra:
         raise ChoiceError("solver key", extra[0], SOLVER_KEYS)
-    out = {k: (_number(k, val) if k not in ("inverse", "step", "verify") else val)
-           for k, val in options.items() if val is not None}
+    out = {k: (val if k in ("inverse", "step", "verify", "max_iter", "max_refinements")
+               else _number(k, val)) for k, val in options.items() if val is not None}
     given = {k: out.get(k) for k in ("kappa", "h", "rcond", "h_max", "grow", "shrink",
                                      "h_min")}
     settings = _settings(out.get("inverse"), out.get("step"), tol=out.get("tol", 1e-6),
