@@ -37,6 +37,7 @@ _OPTION = {
     "kappa": "--kappa", "h": "--h", "tol": "--tol", "max_iter": "--max-iter",
     "inverse": "--inverse", "step": "--step", "frames": "--frames",
     "problem": "--problem", "json": "--json", "plot": "--plot", "animate": "--animate",
+    "export": "--export", "html": "--html", "ball": "--ball", "eps": "--eps", "eta": "--eta",
     "out": "--out", "scheduler": "--scheduler", "workers": "--workers", "sweep": "SWEEP.toml",
 }
 
