@@ -86,7 +86,11 @@ def invoke(*args: str) -> Result:
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    d = tmp_path_factory.mktemp("cli")
+    return make_files(tmp_path_factory.mktemp("cli"))
+
+
+def make_files(d: Path) -> Path:
+    """The model, problem and sweep files the cases below use, written into ``d``."""
     (d / "chained.toml").write_text(CHAINED_TOML)
     (d / "robot.py").write_text(FACTORY)
     (d / "problem.toml").write_text(
