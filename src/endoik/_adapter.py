@@ -90,6 +90,16 @@ class Engine:
         self.module.trajectory(c, *self._grid(), p.r, qs, ys)
         return qs, ys
 
+    def trajectory_sensitivities(self, c: Array) -> tuple[Array, Array]:
+        """Postures (N+1, n) and sensitivities ``S_k = dq_k/dlambda`` (N+1, n, m b) at every
+        grid point, from the RK4 pass of :meth:`forward` (for constraints along the motion)."""
+        p = self.problem
+        N = p.steps if p.n else 0
+        qs = np.zeros((N + 1, p.n))
+        Ss = np.zeros((N + 1, p.n, p.m * p.b))
+        self.module.trajectory_sens(np.ascontiguousarray(c), *self._grid(), p.r, qs, Ss)
+        return qs, Ss
+
     def direction(self, J: Array, e: Array, code: int, kappa: float, rcond: float
                   ) -> Array | None:
         """``J^# e`` for the inverse ``code`` (eqs. (8), (13)), or None if it does not exist."""
