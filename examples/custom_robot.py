@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 import endoik as ek
-from endoik.modelfile import load_model
+from endoik.config import load_model
 from endoik.plotting import plot_path
 
 sys.path.insert(0, str(Path(__file__).parent))
