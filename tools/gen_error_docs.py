@@ -43,7 +43,7 @@ def validation_rows() -> tuple[str, int]:
     for label, call, _exc, _match in tv.CASES:
         try:
             call()
-        except Exception as err:  # noqa: BLE001 - every case raises; the table shows what
+        except Exception as err:  # every case raises; the table shows what
             param = err.parameter if isinstance(err, InvalidInputError) else \
                 str(err).split(":", 1)[0]
             rows.append(f"| `{type(err).__name__}` | `{clip(param, 40)}` | {label} | "
@@ -54,9 +54,9 @@ def validation_rows() -> tuple[str, int]:
 
 
 def cli_rows() -> tuple[str, int]:
+    import test_cli as tc
     from click.testing import CliRunner
 
-    import test_cli as tc
     from endoik.cli import _gather, cli
 
     with tempfile.TemporaryDirectory() as tmp:
