@@ -8,6 +8,7 @@ import contextlib
 import json
 import math
 import random
+import re
 import tomllib
 from collections import Counter
 from pathlib import Path
@@ -145,7 +146,10 @@ def test_random_batches_match_their_rows(P: ek.Problem, data: st.DataObject) -> 
 
 # --- fuzzing the readers -------------------------------------------------------------------------
 HOSTILE = ["__import__('os').system('touch SENTINEL')", "open('SENTINEL', 'w')",
-           "(lambda: 1)()", "q1.__class__", "2**2**2**99", "x[0]", "'", "", "nan", "1e999"]
+           "(lambda: 1)()", "q1.__class__", "2**2**2**99", "x[0]", "'", "", "nan", "1e999",
+           "exp(exp(exp(100)))", "q1 + sin(exp(exp(100)))", "asin(2)", "10**400",
+           "\uff53\uff49\uff4e(q1)", "\ufb01", "sin(" * 70 + "1" + ")" * 70, "-1", "0", "1e12",
+           "exp(700) * exp(700)"]
 EXPRS = ["q1", "cos(theta)", "sin(q1)*l1", "0", "1", "l1*cos(a1) + l2", "sqrt(q1)", "2*pi"]
 scalars = st.one_of(st.integers(-10**20, 10**20), st.floats(allow_nan=True),
                     st.booleans(), st.sampled_from(HOSTILE + EXPRS), st.text(max_size=12))
@@ -213,13 +217,17 @@ def test_fuzzed_problem_files_are_refused_cleanly(modelfile: Any, tmp_path: Path
         parsed: dict[str, Any] | None = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError:
         parsed = None
-    bad = [k for k in parsed or {} if k.replace("-", "_") not in modelfile.PROBLEM_KEYS]
+    # a table where a problem file holds values (a model file's [model]) is named first, then
+    # an unknown key
+    tables = [k for k, val in (parsed or {}).items() if isinstance(val, dict) and k != "params"]
+    bad = tables + [k for k in parsed or {} if k.replace("-", "_") not in modelfile.PROBLEM_KEYS
+                    and k not in tables]
     try:
         out = modelfile.load_problem_file(path)
     except EndoikError as exc:
         assert parsed is None or bad, exc
-        assert str(path) in str(exc) and ("TOML" in str(exc) if parsed is None
-                                          else repr(bad[0]) in str(exc)), exc
+        named = parsed is not None and (repr(bad[0]) in str(exc) or f"[{bad[0]}]" in str(exc))
+        assert str(path) in str(exc) and ("TOML" in str(exc) if parsed is None else named), exc
         return
     assert parsed is not None and not bad
     assert repr(out) == repr({k.replace("-", "_"): v for k, v in parsed.items()})
@@ -244,7 +252,8 @@ def test_fuzzed_sweep_files_are_refused_cleanly(tmp_path: Path, problem: dict, s
         loaded = sweep_mod.load_sweep(path)
     except EndoikError as exc:  # names the file, or the table.key at fault
         where = getattr(exc, "parameter", "")
-        head, _, key = where.partition(".")
+        named = re.fullmatch(rf"{re.escape(str(path))}: \[(\w+)\] (\S+)", where)
+        head, _, key = where.partition(".") if named is None else (named[1], "", named[2])
         if not key:
             assert where == "sweep" and str(path) in str(exc), exc
         else:
@@ -280,3 +289,60 @@ def test_cli_gives_exit_2_and_no_traceback_on_malformed_files(tmp_path: Path, ta
     assert res.exit_code in (0, 1, 2), res.output
     if res.exit_code == 2:
         assert res.output.strip()
+
+
+# --- hostile numbers and loose types: refused quickly, never a stray exception ---------------
+def _text(draw: st.DrawFn, depth: int = 0) -> str:
+    if depth > 3 or draw(st.booleans()):
+        return draw(st.sampled_from(["1", "2", "100", "1e300", "pi", "E", "0.5", "700",
+                                     "10**300", "-3"]))
+    kind = draw(st.sampled_from(["exp", "sin", "log", "sqrt", "asin", "cosh", "**", "*", "+",
+                                 "/"]))
+    a = _text(draw, depth + 1)
+    if kind in ("**", "*", "+", "/"):
+        return f"({a}) {kind} ({_text(draw, depth + 1)})"
+    return f"{kind}({a})"
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(data=st.data())
+def test_constant_texts_are_evaluated_or_refused_within_a_second(data: st.DataObject) -> None:
+    import time
+
+    from endoik.config import parse_number
+
+    text = _text(data.draw)
+    t0 = time.perf_counter()
+    try:
+        value = parse_number("T", text)
+    except EndoikError:
+        value = None
+    assert time.perf_counter() - t0 < 1.0, text
+    assert value is None or math.isfinite(value)
+
+
+loose = st.one_of(
+    st.lists(st.text(max_size=3), min_size=1, max_size=3),
+    st.lists(st.booleans(), min_size=1, max_size=3),
+    st.lists(st.complex_numbers(allow_nan=False, allow_infinity=False, max_magnitude=10),
+             min_size=1, max_size=3).map(np.array),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(
+        lambda v: np.ma.masked_array(v, [0, 1, 0])),
+    st.lists(st.sampled_from([None, "1", 1j, True, object()]), min_size=3, max_size=3),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(lambda v: [str(x) for x in v]),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(lambda v: np.array(v).astype(str)),
+    st.sampled_from(["1,2,3", b"123", None, 3.0, {"a": 1}]),
+)
+
+
+@FAST
+@given(value=loose, where=st.sampled_from(["target", "c0", "many"]))
+def test_loose_types_are_refused_at_every_entry_point(chained: ek.Problem, value: Any,
+                                                      where: str) -> None:
+    with pytest.raises(EndoikError):
+        if where == "target":
+            ek.solve(chained, value)
+        elif where == "c0":
+            ek.solve(chained, (1.0, 1.0, 1.0), value)
+        else:
+            ek.solve_many(chained, [value])

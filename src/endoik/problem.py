@@ -92,6 +92,8 @@ class Problem:
             raise ChoiceError("metric", metric, METRICS)
         self.metric = metric
         b = basis.size if basis is not None else 0
+        v.check_problem_memory(steps=self.steps if n else 0, b=b, model=model,
+                               names="steps and basis")
         self.b = b
         self.s = m * b + p
         self.T = basis.T if basis is not None else 0.0
