@@ -96,6 +96,14 @@ class Model:
     (n, m) SymPy matrix in ``q``, ``k`` an (r, 1) SymPy matrix in ``(q, x)``; ``params`` gives
     numeric values of any other symbols (link lengths). n = 0 is a stationary arm, p = 0 a bare
     platform. The linearisation matrices A, B, C, D of eq. (6) are derived by SymPy.
+
+    Optional, for drawing and constraints (none of them changes the kernels or
+    :attr:`structure_hash`): ``points``, an ordered mapping name -> SymPy (d, 1) matrix (d = 2
+    planar or 3 spatial) of named points of the chain in world coordinates as functions of
+    ``(q, x, params)``, from the platform's reference point to the end effector; ``limits``, a
+    mapping joint-symbol name -> ``(lower, upper)`` for arm joints (static ``x``, or driven
+    joints that are postures ``q``); ``task``, the :class:`~endoik.tasks.Task` that compares
+    the raw output ``k`` with a target (None: ``e = k - y_d``).
     """
 
     q: Sequence[sp.Symbol]
@@ -106,6 +114,9 @@ class Model:
     params: Mapping[Any, float] = field(default_factory=dict)
     name: str = "model"
     description: str = ""
+    points: Mapping[str, Any] = field(default_factory=dict)
+    limits: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    task: Any = None
 
     def __post_init__(self) -> None:
         q = _symbols("q", self.q)
@@ -174,6 +185,63 @@ class Model:
                 raise ModelError(f"{label}: contains infinity or NaN")
         set_(self, "G", G)
         set_(self, "k", k)
+        set_(self, "points", self._points(names, allowed | set(x)))
+        set_(self, "limits", self._limits(q, x))
+        if self.task is not None:
+            from .tasks import Task
+
+            if not isinstance(self.task, Task):
+                raise ModelError(f"task: expected an endoik.tasks.Task or None, got "
+                                 f"{self.task!r}")
+            if self.task.r != k.shape[0]:
+                raise ModelError(f"task: reads {self.task.r} raw outputs, but k has "
+                                 f"{k.shape[0]} rows")
+
+    def _points(self, names: Mapping[str, sp.Symbol], allowed: set[sp.Symbol]
+                ) -> dict[str, sp.Matrix]:
+        if not isinstance(self.points, Mapping):
+            raise ModelError(f"points: expected a mapping of names to (d, 1) matrices, got "
+                             f"{self.points!r}")
+        out: dict[str, sp.Matrix] = {}
+        dims = set()
+        for key, val in self.points.items():
+            if not isinstance(key, str) or not key:
+                raise ModelError(f"points: names must be non-empty strings, got {key!r}")
+            mat = _matrix(f"points[{key!r}]", val, None, 1, names)
+            if mat.shape[0] not in (2, 3):
+                raise ModelError(f"points[{key!r}]: expected 2 (planar) or 3 (spatial) rows, "
+                                 f"got {mat.shape[0]}")
+            extra = mat.free_symbols - allowed
+            if extra:
+                raise ModelError(f"points[{key!r}]: uses undeclared symbols "
+                                 f"{sorted(map(str, extra))}")
+            dims.add(mat.shape[0])
+            out[key] = mat
+        if len(dims) > 1:
+            raise ModelError("points: all points must have the same dimension (2 or 3)")
+        return out
+
+    def _limits(self, q: tuple[sp.Symbol, ...], x: tuple[sp.Symbol, ...]
+                ) -> dict[str, tuple[float, float]]:
+        if not isinstance(self.limits, Mapping):
+            raise ModelError(f"limits: expected a mapping of joint names to (lower, upper), "
+                             f"got {self.limits!r}")
+        joints = {str(s) for s in (*q, *x)}
+        out: dict[str, tuple[float, float]] = {}
+        for key, val in self.limits.items():
+            name = str(key)
+            if name not in joints:
+                raise ModelError(f"limits: {name!r} is not a joint or posture symbol; choose "
+                                 f"from {sorted(joints)}")
+            try:
+                lo, hi = (float(b) for b in val)
+            except (TypeError, ValueError) as exc:
+                raise ModelError(f"limits[{name!r}]: expected (lower, upper), got "
+                                 f"{val!r}") from exc
+            if np.isnan(lo) or np.isnan(hi) or not lo <= hi:
+                raise ModelError(f"limits[{name!r}]: expected lower <= upper, got {val!r}")
+            out[name] = (lo, hi)
+        return out
 
     @property
     def n(self) -> int:
@@ -248,7 +316,8 @@ class Model:
                 raise ModelError(f"params: {key!r} is not a parameter; choose from {sorted(new)}")
             new[key] = val
         return Model(self.q, self.u, self.x, self.G, self.k, params=new, name=self.name,
-                     description=self.description)
+                     description=self.description, points=self.points, limits=self.limits,
+                     task=self.task)
 
     def __repr__(self) -> str:
         return (f"Model({self.name!r}, n={self.n}, m={self.m}, p={self.p}, r={self.r}, "

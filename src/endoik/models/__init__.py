@@ -8,11 +8,16 @@ from dataclasses import dataclass
 from ..errors import ChoiceError
 from ..model import Model
 from .arms import planar_arm
+from .dh import from_dh
 from .mobile import unicycle_2r, unicycle_3r
+from .mounting import mount_chain, start_posture
 from .platforms import chained_form, kinematic_car, unicycle
+from .robots import tiago, ur5_car
+from .urdf import from_urdf
 
-__all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "get", "kinematic_car", "planar_arm",
-           "unicycle", "unicycle_2r", "unicycle_3r"]
+__all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "from_dh", "from_urdf", "get",
+           "kinematic_car", "mount_chain", "planar_arm", "start_posture", "tiago",
+           "unicycle", "unicycle_2r", "unicycle_3r", "ur5_car"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +42,10 @@ CATALOGUE: dict[str, CatalogueEntry] = {e.name: e for e in [
                    "unicycle + planar 2R arm, task end effector (x, y)"),
     CatalogueEntry("unicycle-3r", unicycle_3r, "mobile manipulator",
                    "unicycle + spatial 3R arm, task end effector (x, y, z)"),
+    CatalogueEntry("tiago", tiago, "mobile manipulator",
+                   "TIAGo: differential drive + torso lift + 7-DOF arm (URDF), 6-D pose task"),
+    CatalogueEntry("ur5-car", ur5_car, "mobile manipulator",
+                   "UR5 arm (URDF) on a kinematic car, 6-D pose task"),
 ]}
 
 

@@ -1,0 +1,207 @@
+"""An arm (a :class:`~endoik.models.spatial.Chain`) mounted on a platform: one model, eq. (1).
+
+The platform is a model with ``n > 0`` postures, no joints (p = 0) and an output ``k`` that is
+the planar pose ``(x, y, heading)`` of its reference point in the world (the catalogue's
+``unicycle`` and ``kinematic-car``). The arm's base sits at ``mount`` relative to that point,
+so the end-effector frame in the world is
+
+``T(q, x) = Trans(x, y, 0) Rz(heading) mount T_arm(x)``,
+
+and the model's output is the raw output of the task (for ``"pose"``: the position and the
+rotation matrix row-major). With ``arm="static"`` the joints are the paper's constant ``x``;
+with ``arm="driven"`` they are postures ``q`` with velocity controls (``G`` extended by an
+identity block), so the joints move over [0, T] and ``p = 0``; their start values belong in
+the problem's ``q0`` (see :func:`start_posture`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from numpy.typing import NDArray
+
+from ..errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
+from ..model import Model
+from ..tasks import Task, validate_pose
+from .spatial import Chain, rpy_matrix, sym_matrix, transform
+
+__all__ = ["ARMS", "SPATIAL_PLATFORMS", "mount_chain", "mount_transform", "start_posture"]
+
+ARMS = ("static", "driven")
+#: Catalogue platforms whose output is a planar pose (x, y, heading).
+SPATIAL_PLATFORMS = ("unicycle", "kinematic-car")
+
+
+def mount_transform(mount: Any) -> NDArray[np.float64]:
+    """The 4x4 mounting transform from a 4x4 matrix, ``(xyz, rpy)`` or None (identity)."""
+    if mount is None:
+        return np.eye(4)
+    arr = None
+    try:
+        arr = np.asarray(mount, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is not None and arr.shape == (4, 4):
+        return validate_pose(arr, "mount")
+    if isinstance(mount, (tuple, list)) and len(mount) == 2:
+        try:
+            xyz = np.asarray(mount[0], dtype=np.float64)
+            rpy = np.asarray(mount[1], dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InvalidTypeError("mount", mount, "a 4x4 transform or (xyz, rpy)") from exc
+        if xyz.shape == (3,) and rpy.shape == (3,) and np.all(np.isfinite(xyz)) \
+                and np.all(np.isfinite(rpy)):
+            return transform(rpy_matrix(rpy), xyz)
+    raise InvalidInputError("mount", mount, "a 4x4 homogeneous transform or (xyz, rpy) with "
+                            "three finite numbers each")
+
+
+def _platform(platform: Any) -> Model | None:
+    if platform is None:
+        return None
+    if isinstance(platform, str):
+        from . import CATALOGUE, get
+
+        if platform in CATALOGUE and platform not in SPATIAL_PLATFORMS:
+            if CATALOGUE[platform].kind == "platform":
+                raise InvalidInputError(
+                    "platform", platform, f"a platform whose output is a planar pose "
+                    f"(x, y, heading), one of {', '.join(SPATIAL_PLATFORMS)}; {platform!r} "
+                    "has no pose to mount an arm on")
+            raise ChoiceError("platform", platform, SPATIAL_PLATFORMS)
+        if platform not in CATALOGUE:
+            raise ChoiceError("platform", platform, SPATIAL_PLATFORMS)
+        return get(platform)
+    if not isinstance(platform, Model):
+        raise InvalidTypeError("platform", platform, "a catalogue name, a platform Model or "
+                               "None")
+    if platform.n == 0 or platform.p != 0 or platform.r != 3:
+        raise InvalidInputError("platform", platform, "a platform Model with n > 0, p = 0 and "
+                                "an output k = (x, y, heading) of 3 rows")
+    return platform
+
+
+def _task(task: Any) -> Task:
+    if isinstance(task, Task):
+        return task
+    return Task.of(task)
+
+
+def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
+                task: Any = "pose", arm: str = "static", name: str = "arm",
+                description: str = "") -> Model:
+    """The model (eq. 1) of ``chain`` mounted at ``mount`` on ``platform``, for ``task``.
+
+    Joint symbols are named after the chain's joints; ``Model.limits`` holds their limits,
+    ``Model.points`` the platform's reference point, the arm's base and each joint's origin in
+    world coordinates (for drawing), and ``Model.task`` the :class:`~endoik.tasks.Task` whose
+    raw outputs ``k`` is.
+    """
+    if not isinstance(chain, Chain):
+        raise InvalidTypeError("chain", chain, "an endoik.models.spatial.Chain")
+    if arm not in ARMS:
+        raise ChoiceError("arm", arm, ARMS)
+    plat = _platform(platform)
+    M = mount_transform(mount)
+    tk = _task(task)
+    taken = {str(s) for s in ((*plat.q, *plat.u, *plat.params) if plat else ())}
+    names = [j.name for j in chain.joints]
+    if len(set(names)) != len(names):
+        raise ModelError(f"{chain.source}: joint names repeat in the chain {names}")
+    clash = sorted(set(names) & taken)
+    if clash:
+        raise ModelError(f"{chain.source}: joint names {clash} are symbols of the platform "
+                         f"{plat.name if plat else ''!r}")
+    xs = [sp.Symbol(nm, real=True) for nm in names]
+    tip, points = chain.forward(xs)
+    Rm = sym_matrix(M[:3, :3])
+    pm = sym_matrix(M[:3, 3:4])
+    if plat is not None:
+        px, py, th = (plat.k[i, 0] for i in range(3))
+        c, s = sp.cos(th), sp.sin(th)
+        Rp = sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        pp = sp.Matrix([px, py, 0])
+    else:
+        Rp, pp = sp.eye(3), sp.zeros(3, 1)
+    Rb = Rp * Rm
+    pb = pp + Rp * pm
+
+    def world(p: sp.Matrix) -> sp.Matrix:
+        return pb + Rb * p
+
+    R_world = Rb * tip.R
+    p_world = world(tip.p)
+    k = tk.raw_outputs(R_world, p_world)
+    pts: dict[str, sp.Matrix] = {}
+    if plat is not None:
+        pts["platform"] = pp
+    pts["mount"] = pb
+    for link, p in points:
+        pts[link] = world(p)
+    pts[chain.tip] = p_world
+    limits = {nm: j.limits for nm, j in zip(names, chain.joints, strict=True)
+              if j.limits is not None}
+    if arm == "static":
+        q = list(plat.q) if plat else []
+        u = list(plat.u) if plat else []
+        G = plat.G if plat else None
+        x = xs
+    else:
+        rates = [sp.Symbol(f"{nm}_rate", real=True) for nm in names]
+        clash = sorted({str(r) for r in rates} & (taken | set(names)))
+        if clash:
+            raise ModelError(f"{chain.source}: joint-rate symbols {clash} clash with other "
+                             "symbols")
+        q = (list(plat.q) if plat else []) + xs
+        u = (list(plat.u) if plat else []) + rates
+        n0, m0, p = (plat.n, plat.m, len(xs)) if plat else (0, 0, len(xs))
+        G = sp.zeros(n0 + p, m0 + p)
+        if plat is not None:
+            G[:n0, :m0] = plat.G
+        G[n0:, m0:] = sp.eye(p)
+        x = []
+    kind = f"on {plat.name}" if plat else "stationary"
+    return Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
+                 name=f"{name}-{arm}" if arm == "driven" else name,
+                 description=f"{description} ({kind}, {arm} arm, task {tk.name})",
+                 points=pts, limits=limits, task=tk)
+
+
+def start_posture(model: Model, platform: Sequence[float] | None = None,
+                  joints: Mapping[str, float] | Sequence[float] | None = None
+                  ) -> NDArray[np.float64]:
+    """``q0`` for a model: the platform's start (default zeros) followed, for a driven arm,
+    by its joints' start values (default: 0 clipped into each joint's limits).
+
+    ``joints`` is a mapping joint name -> value or a sequence in the order of the model's
+    driven joints.
+    """
+    if not isinstance(model, Model):
+        raise InvalidTypeError("model", model, "an endoik.Model")
+    driven = [s for s in model.q if f"{s}_rate" in {str(u) for u in model.u}]
+    n_plat = model.n - len(driven)
+    base = np.zeros(n_plat) if platform is None else np.asarray(platform, dtype=np.float64)
+    if base.shape != (n_plat,) or not np.all(np.isfinite(base)):
+        raise InvalidInputError("platform", platform, f"{n_plat} finite start values of the "
+                                "platform posture")
+    vals = []
+    names = [str(s) for s in driven]
+    if isinstance(joints, Mapping):
+        unknown = sorted(set(joints) - set(names))
+        if unknown:
+            raise ChoiceError("joints", unknown[0], names)
+    elif joints is not None:
+        seq = np.asarray(joints, dtype=np.float64)
+        if seq.shape != (len(names),):
+            raise InvalidInputError("joints", joints, f"{len(names)} joint values")
+        joints = dict(zip(names, seq.tolist(), strict=True))
+    for nm in names:
+        lo, hi = model.limits.get(nm, (-np.inf, np.inf))
+        val = float(joints[nm]) if joints and nm in joints else float(np.clip(0.0, lo, hi))
+        if not np.isfinite(val):
+            raise InvalidInputError(f"joints[{nm}]", val, "a finite number")
+        vals.append(val)
+    return np.concatenate([base, np.array(vals)])

@@ -1,0 +1,175 @@
+"""Arms from URDF: the serial chain from a base link to a tip link, parsed with yourdfpy.
+
+The file is read by :mod:`yourdfpy` (no meshes are loaded); the chain of joints from
+``base_link`` to ``tip`` becomes a :class:`~endoik.models.spatial.Chain` (revolute,
+continuous, prismatic and fixed joints; origins with xyz and rpy; joint axes, normalised), and
+:func:`from_urdf` mounts it on a platform with :func:`~endoik.models.mounting.mount_chain`.
+Joint names become the model's ``x`` symbols (or posture symbols for ``arm="driven"``); the
+joint limits of revolute and prismatic joints are carried as ``Model.limits``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import InvalidTypeError, ModelError
+from ..model import Model
+from .spatial import Chain, Joint
+
+__all__ = ["SUPPORTED_JOINTS", "from_urdf", "load_chain"]
+
+#: Joint types a chain may hold; ``continuous`` is a revolute joint without limits.
+SUPPORTED_JOINTS = ("revolute", "continuous", "prismatic", "fixed")
+
+
+class _Collect(logging.Handler):
+    """Collects what yourdfpy logs while it reads a file (it logs, and then recovers, when
+    the XML is not well formed)."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+def _read(path: Path) -> Any:
+    """The yourdfpy model of ``path``; ModelError naming the file when it cannot be read."""
+    import yourdfpy
+
+    logger = logging.getLogger("yourdfpy.urdf")
+    handler = _Collect()
+    logger.addHandler(handler)
+    propagate = logger.propagate
+    logger.propagate = False
+    try:
+        urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False,
+                                  build_collision_scene_graph=False, load_meshes=False,
+                                  load_collision_meshes=False)
+    except Exception as exc:  # yourdfpy raises many kinds on malformed files
+        detail = handler.messages[0] if handler.messages else f"{type(exc).__name__}: {exc}"
+        raise ModelError(f"URDF file {str(path)!r} cannot be read: {detail}") from exc
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+    errors = [m for m in handler.messages if "different parsing approach" not in m]
+    if handler.messages:
+        raise ModelError(f"URDF file {str(path)!r} is not well-formed XML: "
+                         f"{errors[0] if errors else handler.messages[0]}")
+    if not urdf.robot.links:
+        raise ModelError(f"URDF file {str(path)!r} has no <link>")
+    return urdf
+
+
+def _link_error(path: Path, role: str, name: str, links: list[str]) -> ModelError:
+    close = difflib.get_close_matches(name, links, n=3)
+    hint = f"; did you mean {', '.join(map(repr, close))}?" if close else \
+        f"; its links are {', '.join(map(repr, sorted(links)[:8]))}" + \
+        (", ..." if len(links) > 8 else "")
+    return ModelError(f"URDF file {str(path)!r}: {role} {name!r} is not a link{hint}")
+
+
+def load_chain(path: str | os.PathLike[str], *, tip: str, base_link: str | None = None
+               ) -> Chain:
+    """The serial chain from ``base_link`` (default: the root of ``tip``'s tree) to ``tip``.
+
+    Raises :class:`~endoik.errors.ModelError` naming the file and the link when the file
+    cannot be read, a link does not exist, ``tip`` does not descend from ``base_link``, or
+    the chain holds a mimic joint or a joint type other than revolute, continuous, prismatic
+    and fixed.
+    """
+    if not isinstance(path, (str, os.PathLike)):
+        raise InvalidTypeError("path", path, "a URDF file path")
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"URDF file {str(path)!r} does not exist")
+    if not isinstance(tip, str) or not tip:
+        raise InvalidTypeError("tip", tip, "a link name")
+    if base_link is not None and (not isinstance(base_link, str) or not base_link):
+        raise InvalidTypeError("base_link", base_link, "a link name or None")
+    urdf = _read(path)
+    links = [link.name for link in urdf.robot.links]
+    if tip not in links:
+        raise _link_error(path, "tip", tip, links)
+    if base_link is not None and base_link not in links:
+        raise _link_error(path, "base_link", base_link, links)
+    parent_joint = {j.child: j for j in urdf.robot.joints}
+    chain = []
+    link = tip
+    seen = {tip}
+    while link != base_link and link in parent_joint:
+        joint = parent_joint[link]
+        chain.append(joint)
+        link = joint.parent
+        if link in seen:
+            raise ModelError(f"URDF file {str(path)!r}: the joints above link {tip!r} form "
+                             f"a loop at link {link!r}")
+        seen.add(link)
+    if base_link is not None and link != base_link:
+        raise ModelError(f"URDF file {str(path)!r}: tip {tip!r} is not connected to "
+                         f"base_link {base_link!r} (the chain above {tip!r} ends at its root "
+                         f"{link!r})")
+    root = link
+    chain.reverse()
+    joints: list[Joint] = []
+    constants: list[np.ndarray] = [np.eye(4)]
+    for j in chain:
+        origin = np.eye(4) if j.origin is None else np.asarray(j.origin, dtype=np.float64)
+        constants[-1] = constants[-1] @ origin
+        if j.mimic is not None:
+            raise ModelError(f"URDF file {str(path)!r}: joint {j.name!r} (above link "
+                             f"{j.child!r}) mimics joint {j.mimic.joint!r}; mimic joints are "
+                             "not supported")
+        if j.type not in SUPPORTED_JOINTS:
+            raise ModelError(f"URDF file {str(path)!r}: joint {j.name!r} (above link "
+                             f"{j.child!r}) has type {j.type!r}; supported types are "
+                             f"{', '.join(SUPPORTED_JOINTS)}")
+        if j.type == "fixed":
+            continue
+        axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), dtype=np.float64)
+        norm = float(np.linalg.norm(axis))
+        if axis.shape != (3,) or not np.isfinite(norm) or norm < 1e-12:
+            raise ModelError(f"URDF file {str(path)!r}: joint {j.name!r} has axis "
+                             f"{axis.tolist()}; expected a non-zero 3-vector")
+        limits = None
+        if j.type != "continuous" and j.limit is not None and j.limit.lower is not None \
+                and j.limit.upper is not None:
+            lo, hi = float(j.limit.lower), float(j.limit.upper)
+            if not lo <= hi:
+                raise ModelError(f"URDF file {str(path)!r}: joint {j.name!r} has lower limit "
+                                 f"{lo} above upper limit {hi}")
+            limits = (lo, hi)
+        joints.append(Joint(j.name, "prismatic" if j.type == "prismatic" else "revolute",
+                            tuple(float(a) for a in axis / norm), limits, j.child))
+        constants.append(np.eye(4))
+    return Chain(tuple(joints), tuple(constants), source=str(path), base=root, tip=tip)
+
+
+def from_urdf(path: str | os.PathLike[str], *, tip: str, platform: Any = "unicycle",
+              base_link: str | None = None, mount: Any = None, task: Any = "pose",
+              arm: str = "static") -> Model:
+    """A mobile manipulator (eq. 1) whose arm is the URDF chain from ``base_link`` to ``tip``.
+
+    ``platform``: a catalogue name (``"unicycle"``, ``"kinematic-car"``), a platform
+    :class:`~endoik.Model` whose output ``k`` is the planar pose ``(x, y, heading)`` of the
+    point the arm is mounted on, or None for a stationary arm. ``mount``: where ``base_link``
+    sits on the platform, a 4x4 transform or ``(xyz, rpy)`` (default: at the reference
+    point). ``task``: ``"pose"`` (output ``k`` = position (3) and rotation matrix row-major
+    (9)), ``"position"``, ``"position+yaw"``, a tuple of components, or a
+    :class:`~endoik.tasks.Task`. ``arm``: ``"static"`` (the paper's constant joints ``x``) or
+    ``"driven"`` (joints are postures driven by velocity controls). See
+    :func:`~endoik.models.mounting.mount_chain`.
+    """
+    from .mounting import mount_chain
+
+    chain = load_chain(path, tip=tip, base_link=base_link)
+    name = f"{Path(chain.source).stem}-{tip}"
+    return mount_chain(chain, platform=platform, mount=mount, task=task, arm=arm, name=name,
+                       description=f"{chain.base} -> {tip} of {Path(chain.source).name}")
