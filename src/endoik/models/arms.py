@@ -31,10 +31,12 @@ def planar_arm(lengths: Sequence[float] = (1.0, 1.0, 1.0)) -> Model:
     ls = sp.symbols(f"l1:{p + 1}", positive=True)
     angle = sp.Integer(0)
     px = py = sp.Integer(0)
-    for xi, li in zip(x, ls, strict=True):
+    points = {"base": sp.Matrix([0, 0])}
+    for i, (xi, li) in enumerate(zip(x, ls, strict=True)):
         angle = angle + xi
         px += li * sp.cos(angle)
         py += li * sp.sin(angle)
-    return Model(q=[], u=[], x=x, G=None, k=sp.Matrix([px, py]),
+        points["tip" if i == p - 1 else f"joint{i + 2}"] = sp.Matrix([px, py])
+    return Model(q=[], u=[], x=x, G=None, k=sp.Matrix([px, py]), points=points,
                  params=dict(zip(ls, values, strict=True)), name=f"planar-arm-{p}r",
                  description=f"planar {p}R arm, task (x, y) of the end effector (Section 5.1)")

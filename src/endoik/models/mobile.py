@@ -27,7 +27,10 @@ def unicycle_2r(l1: float = 1.0, l2: float = 0.5) -> Model:
     L1, L2 = sp.symbols("l1 l2", positive=True)
     k = sp.Matrix([px + L1 * sp.cos(th + a1) + L2 * sp.cos(th + a1 + a2),
                    py + L1 * sp.sin(th + a1) + L2 * sp.sin(th + a1 + a2)])
+    elbow = sp.Matrix([px + L1 * sp.cos(th + a1), py + L1 * sp.sin(th + a1)])
+    points = {"platform": sp.Matrix([px, py]), "elbow": elbow, "tip": k}
     return Model(q=[px, py, th], u=u, x=[a1, a2], G=G, k=k, params={L1: l1, L2: l2},
+                 points=points,
                  name="unicycle-2r", description="unicycle + planar 2R arm; task (x, y)")
 
 
@@ -47,5 +50,10 @@ def unicycle_3r(h: float = 0.4, l2: float = 0.5, l3: float = 0.4) -> Model:
     rho = L2 * sp.cos(a2) + L3 * sp.cos(a2 + a3)
     k = sp.Matrix([px + rho * sp.cos(th + a1), py + rho * sp.sin(th + a1),
                    H + L2 * sp.sin(a2) + L3 * sp.sin(a2 + a3)])
+    r2 = L2 * sp.cos(a2)
+    points = {"platform": sp.Matrix([px, py, 0]), "shoulder": sp.Matrix([px, py, H]),
+              "elbow": sp.Matrix([px + r2 * sp.cos(th + a1), py + r2 * sp.sin(th + a1),
+                                  H + L2 * sp.sin(a2)]), "tip": k}
     return Model(q=[px, py, th], u=u, x=[a1, a2, a3], G=G, k=k, params={H: h, L2: l2, L3: l3},
+                 points=points,
                  name="unicycle-3r", description="unicycle + spatial 3R arm; task (x, y, z)")

@@ -31,7 +31,7 @@ def unicycle() -> Model:
     vv, w = sp.symbols("v w", real=True)
     G = sp.Matrix([[sp.cos(th), 0], [sp.sin(th), 0], [0, 1]])
     return Model(q=[px, py, th], u=[vv, w], x=[], G=G, k=sp.Matrix([px, py, th]),
-                 name="unicycle", description="unicycle platform; task (x, y, heading)")
+                 points={"platform": sp.Matrix([px, py])}, name="unicycle", description="unicycle platform; task (x, y, heading)")
 
 
 def kinematic_car(wheelbase: float = 1.0) -> Model:
@@ -45,6 +45,8 @@ def kinematic_car(wheelbase: float = 1.0) -> Model:
     vv, w = sp.symbols("v w", real=True)
     L = sp.Symbol("L", positive=True)
     G = sp.Matrix([[sp.cos(th), 0], [sp.sin(th), 0], [sp.tan(ph) / L, 0], [0, 1]])
+    points = {"rear axle": sp.Matrix([px, py]),
+              "front axle": sp.Matrix([px + L * sp.cos(th), py + L * sp.sin(th)])}
     return Model(q=[px, py, th, ph], u=[vv, w], x=[], G=G, k=sp.Matrix([px, py, th]),
-                 params={L: L_val}, name="kinematic-car",
+                 params={L: L_val}, points=points, name="kinematic-car",
                  description="kinematic car with steering angle; task (x, y, heading)")

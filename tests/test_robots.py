@@ -1,0 +1,148 @@
+"""Shipped robots, driven arms and the optional Model fields (points, limits, task)."""
+
+from __future__ import annotations
+
+import importlib.metadata
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+from scipy.integrate import solve_ivp
+
+import endoik as ek
+from endoik.models import from_urdf, start_posture
+from endoik.models.robots import TIAGO_ARM, example_robot_data
+from endoik.tasks import Task
+
+pin = pytest.importorskip("pinocchio")
+
+TWO_LINKS = """<robot name="two">
+  <link name="base"/><link name="a"/><link name="b"/><link name="tool"/>
+  <joint name="lift" type="prismatic"><parent link="base"/><child link="a"/>
+    <origin xyz="0.1 0 0.3"/><axis xyz="0 0 1"/>
+    <limit lower="0.05" upper="0.5" effort="1" velocity="1"/></joint>
+  <joint name="swing" type="revolute"><parent link="a"/><child link="b"/>
+    <origin xyz="0 0 0.1" rpy="0.2 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+  <joint name="tool_joint" type="fixed"><parent link="b"/><child link="tool"/>
+    <origin xyz="0.4 0 0"/></joint>
+</robot>"""
+
+
+def test_tiago_catalogue_entry() -> None:
+    model = ek.models.get("tiago")
+    assert (model.n, model.m, model.p, model.r) == (3, 2, 8, 12)
+    assert [str(s) for s in model.x] == ["torso_lift_joint", *TIAGO_ARM]
+    assert model.limits["torso_lift_joint"] == (0.0, 0.35)
+    assert model.limits["arm_1_joint"] == pytest.approx((0.0, 2.74889357189))
+    assert isinstance(model.task, Task) and model.task.name == "pose"
+    assert list(model.points)[0] == "platform" and list(model.points)[-1] == "arm_tool_link"
+    assert all(p.shape == (3, 1) for p in model.points.values())
+
+
+def test_ur5_car_catalogue_entry() -> None:
+    model = ek.models.get("ur5-car")
+    assert (model.n, model.m, model.p, model.r) == (4, 2, 6, 12)
+    assert [str(s) for s in model.q] == ["px", "py", "theta", "phi"]
+    mount = sp.lambdify(model.q, model.points["mount"])(1.0, 2.0, np.pi / 2, 0.0)
+    np.testing.assert_allclose(np.ravel(mount), [1.0, 2.5, 0.6], atol=1e-12)
+
+
+def test_missing_robot_data_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    def missing(name: str):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(importlib.metadata, "distribution", missing)
+    with pytest.raises(ek.ModelError, match=r"pip install 'endoik\[robots\]'"):
+        ek.models.get("tiago")
+
+
+def test_driven_arm_structure_and_start(tmp_path: Path) -> None:
+    path = tmp_path / "two.urdf"
+    path.write_text(TWO_LINKS)
+    model = from_urdf(path, tip="tool", arm="driven", task="position")
+    assert [str(s) for s in model.q] == ["px", "py", "theta", "lift", "swing"]
+    assert [str(s) for s in model.u] == ["v", "w", "lift_rate", "swing_rate"]
+    assert model.p == 0 and model.r == 3
+    assert model.G[3:, 2:] == sp.eye(2) and model.G[3:, :2] == sp.zeros(2, 2)
+    np.testing.assert_allclose(start_posture(model), [0, 0, 0, 0.05, 0.0])
+    np.testing.assert_allclose(start_posture(model, [1, 2, 3], {"swing": 0.4}),
+                               [1, 2, 3, 0.05, 0.4])
+    with pytest.raises(ek.ChoiceError, match="joints"):
+        start_posture(model, joints={"elbow": 1.0})
+    with pytest.raises(ek.InvalidInputError, match="platform"):
+        start_posture(model, [1.0])
+
+
+@pytest.mark.slow
+def test_driven_arm_motion_matches_independent_integration(tmp_path: Path) -> None:
+    """K(c) of a driven arm = FK (Pinocchio) at the joints integrated with the platform
+    (SciPy) under the same controls u(t) = P(t) lambda."""
+    path = tmp_path / "two.urdf"
+    path.write_text(TWO_LINKS)
+    model = from_urdf(path, tip="tool", arm="driven", task="pose")
+    q0 = start_posture(model, [0.3, -0.2, 0.4], {"swing": 0.1})
+    pr = ek.Problem(model, ek.Basis.fourier(1, T=2.0), q0=q0, steps=400)
+    c = np.random.default_rng(8).uniform(-0.4, 0.4, pr.s)
+
+    def rhs(t, z):
+        v, w, r1, r2 = pr.controls(c, t)[0]
+        return [v * np.cos(z[2]), v * np.sin(z[2]), w, r1, r2]
+
+    sol = solve_ivp(rhs, (0.0, 2.0), q0, rtol=1e-11, atol=1e-12, method="DOP853")
+    zT = sol.y[:, -1]
+    pm = pin.buildModelFromUrdf(str(path))
+    data = pm.createData()
+    qp = pin.neutral(pm)
+    for name, val in (("lift", zT[3]), ("swing", zT[4])):
+        qp[pm.joints[pm.getJointId(name)].idx_q] = val
+    pin.framesForwardKinematics(pm, data, qp)
+    T = data.oMf[pm.getFrameId("tool")].homogeneous
+    cth, sth = np.cos(zT[2]), np.sin(zT[2])
+    W = np.array([[cth, -sth, 0, zT[0]], [sth, cth, 0, zT[1]], [0, 0, 1, 0], [0, 0, 0, 1]]) @ T
+    y = pr.kinematics(c)
+    np.testing.assert_allclose(y[:3], W[:3, 3], atol=1e-8)
+    np.testing.assert_allclose(y[3:].reshape(3, 3), W[:3, :3], atol=1e-8)
+    tr = pr.trajectory(c)
+    assert tr.q.shape == (401, 5)
+    np.testing.assert_allclose(tr.q[-1], zT, atol=1e-8)
+
+
+def test_model_optional_fields_are_checked() -> None:
+    a = sp.Symbol("a")
+    base = {"q": [], "u": [], "x": [a], "G": None, "k": sp.Matrix([sp.cos(a), sp.sin(a)])}
+    m = ek.Model(**base, points={"tip": sp.Matrix([sp.cos(a), sp.sin(a)])},
+                 limits={"a": (-1, 1)})
+    assert m.limits == {"a": (-1.0, 1.0)} and list(m.points) == ["tip"]
+    assert m.structure_hash == ek.Model(**base).structure_hash
+    with pytest.raises(ek.ModelError, match=r"points\['tip'\]: expected 2 \(planar\) or 3"):
+        ek.Model(**base, points={"tip": sp.Matrix([a, a, a, a])})
+    with pytest.raises(ek.ModelError, match=r"points\['tip'\]: uses undeclared symbols \['b'\]"):
+        ek.Model(**base, points={"tip": sp.Matrix([sp.Symbol("b"), a])})
+    with pytest.raises(ek.ModelError, match="same dimension"):
+        ek.Model(**base, points={"p": sp.Matrix([a, a]), "q": sp.Matrix([a, a, a])})
+    with pytest.raises(ek.ModelError, match=r"limits: 'b' is not a joint"):
+        ek.Model(**base, limits={"b": (0, 1)})
+    with pytest.raises(ek.ModelError, match=r"limits\['a'\]: expected lower <= upper"):
+        ek.Model(**base, limits={"a": (1, 0)})
+    with pytest.raises(ek.ModelError, match="task: reads 12 raw outputs, but k has 2"):
+        ek.Model(**base, task=Task.pose())
+    with pytest.raises(ek.ModelError, match="task: expected an endoik.tasks.Task"):
+        ek.Model(**base, task="pose")
+    kept = m.with_params()
+    assert kept.limits == m.limits and list(kept.points) == ["tip"]
+
+
+def test_catalogue_models_declare_points() -> None:
+    for name in ("planar-arm", "unicycle", "kinematic-car", "unicycle-2r", "unicycle-3r"):
+        model = ek.models.get(name)
+        assert model.points, name
+        last = list(model.points.values())[-1]
+        if model.p:  # the last point is the end effector
+            assert sp.simplify(last - model.k[: last.shape[0], :]) == sp.zeros(*last.shape)
+
+
+def test_example_robot_data_names_missing_files() -> None:
+    with pytest.raises(ek.ModelError, match="has no 'nothing/here.urdf'"):
+        example_robot_data("nothing/here.urdf")
