@@ -37,7 +37,7 @@ def test_tiago_catalogue_entry() -> None:
     assert model.limits["torso_lift_joint"] == (0.0, 0.35)
     assert model.limits["arm_1_joint"] == pytest.approx((0.0, 2.74889357189))
     assert isinstance(model.task, Task) and model.task.name == "pose"
-    assert list(model.points)[0] == "platform" and list(model.points)[-1] == "arm_tool_link"
+    assert next(iter(model.points)) == "platform" and list(model.points)[-1] == "arm_tool_link"
     assert all(p.shape == (3, 1) for p in model.points.values())
 
 

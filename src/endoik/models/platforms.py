@@ -31,7 +31,8 @@ def unicycle() -> Model:
     vv, w = sp.symbols("v w", real=True)
     G = sp.Matrix([[sp.cos(th), 0], [sp.sin(th), 0], [0, 1]])
     return Model(q=[px, py, th], u=[vv, w], x=[], G=G, k=sp.Matrix([px, py, th]),
-                 points={"platform": sp.Matrix([px, py])}, name="unicycle", description="unicycle platform; task (x, y, heading)")
+                 points={"platform": sp.Matrix([px, py])}, name="unicycle",
+                 description="unicycle platform; task (x, y, heading)")
 
 
 def kinematic_car(wheelbase: float = 1.0) -> Model:
