@@ -66,9 +66,9 @@ def test_driven_arm_structure_and_start(tmp_path: Path) -> None:
     assert [str(s) for s in model.u] == ["v", "w", "lift_rate", "swing_rate"]
     assert model.p == 0 and model.r == 3
     assert model.G[3:, 2:] == sp.eye(2) and model.G[3:, :2] == sp.zeros(2, 2)
-    np.testing.assert_allclose(start_posture(model), [0, 0, 0, 0.05, 0.0])
+    np.testing.assert_allclose(start_posture(model), [0, 0, 0, 0.275, 0.0])
     np.testing.assert_allclose(start_posture(model, [1, 2, 3], {"swing": 0.4}),
-                               [1, 2, 3, 0.05, 0.4])
+                               [1, 2, 3, 0.275, 0.4])
     with pytest.raises(ek.ChoiceError, match="joints"):
         start_posture(model, joints={"elbow": 1.0})
     with pytest.raises(ek.InvalidInputError, match="platform"):

@@ -10,13 +10,13 @@ from ..model import Model
 from .arms import planar_arm
 from .dh import from_dh
 from .mobile import unicycle_2r, unicycle_3r
-from .mounting import mount_chain, start_posture
+from .mounting import mount_chain, start_configuration, start_posture
 from .platforms import chained_form, kinematic_car, unicycle
 from .robots import tiago, ur5_car
 from .urdf import from_urdf
 
 __all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "from_dh", "from_urdf", "get",
-           "kinematic_car", "mount_chain", "planar_arm", "start_posture", "tiago",
+           "kinematic_car", "mount_chain", "planar_arm", "start_configuration", "start_posture", "tiago",
            "unicycle", "unicycle_2r", "unicycle_3r", "ur5_car"]
 
 

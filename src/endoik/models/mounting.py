@@ -28,7 +28,8 @@ from ..model import Model
 from ..tasks import Task, validate_pose
 from .spatial import Chain, rpy_matrix, sym_matrix, transform
 
-__all__ = ["ARMS", "SPATIAL_PLATFORMS", "mount_chain", "mount_transform", "start_posture"]
+__all__ = ["ARMS", "SPATIAL_PLATFORMS", "home", "mount_chain", "mount_transform",
+           "start_configuration", "start_posture"]
 
 ARMS = ("static", "driven")
 #: Catalogue platforms whose output is a planar pose (x, y, heading).
@@ -174,7 +175,7 @@ def start_posture(model: Model, platform: Sequence[float] | None = None,
                   joints: Mapping[str, float] | Sequence[float] | None = None
                   ) -> NDArray[np.float64]:
     """``q0`` for a model: the platform's start (default zeros) followed, for a driven arm,
-    by its joints' start values (default: 0 clipped into each joint's limits).
+    by its joints' start values (default: :func:`home`, the middle of each joint's limits).
 
     ``joints`` is a mapping joint name -> value or a sequence in the order of the model's
     driven joints.
@@ -200,8 +201,25 @@ def start_posture(model: Model, platform: Sequence[float] | None = None,
         joints = dict(zip(names, seq.tolist(), strict=True))
     for nm in names:
         lo, hi = model.limits.get(nm, (-np.inf, np.inf))
-        val = float(joints[nm]) if joints and nm in joints else float(np.clip(0.0, lo, hi))
+        val = float(joints[nm]) if joints and nm in joints else home(lo, hi)
         if not np.isfinite(val):
             raise InvalidInputError(f"joints[{nm}]", val, "a finite number")
         vals.append(val)
     return np.concatenate([base, np.array(vals)])
+
+
+def home(lower: float = -np.inf, upper: float = np.inf) -> float:
+    """A joint's documented start value: the middle of its limits, 0 without limits (or
+    0 clipped into a one-sided range)."""
+    if np.isfinite(lower) and np.isfinite(upper):
+        return 0.5 * (lower + upper)
+    return float(np.clip(0.0, lower, upper))
+
+
+def start_configuration(problem: Any) -> NDArray[np.float64]:
+    """A documented start ``c0 = (lambda, x)`` for a problem on a mounted arm: every control
+    coefficient 0 (the platform at rest at ``q0``) and every static joint at :func:`home`
+    (the middle of its limits)."""
+    model = problem.model
+    x = [home(*model.limits.get(str(s), (-np.inf, np.inf))) for s in model.x]
+    return np.concatenate([np.zeros(problem.s - model.p), np.array(x, dtype=np.float64)])
