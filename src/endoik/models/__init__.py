@@ -16,8 +16,8 @@ from .robots import tiago, ur5_car
 from .urdf import from_urdf
 
 __all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "from_dh", "from_urdf", "get",
-           "kinematic_car", "mount_chain", "planar_arm", "start_configuration", "start_posture", "tiago",
-           "unicycle", "unicycle_2r", "unicycle_3r", "ur5_car"]
+           "kinematic_car", "mount_chain", "planar_arm", "start_configuration", "start_posture",
+           "tiago", "unicycle", "unicycle_2r", "unicycle_3r", "ur5_car"]
 
 
 @dataclass(frozen=True)
