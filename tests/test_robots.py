@@ -134,6 +134,13 @@ def test_model_optional_fields_are_checked() -> None:
     assert kept.limits == m.limits and list(kept.points) == ["tip"]
 
 
+def test_points_at_evaluates_every_point() -> None:
+    model = ek.models.get("unicycle-2r", l1=1.0, l2=0.5)
+    pts = model.points_at([1.0, 2.0, 0.0], [0.0, np.pi / 2])
+    np.testing.assert_allclose(pts, [[1.0, 2.0], [2.0, 2.0], [2.0, 2.5]], atol=1e-15)
+    assert ek.models.get("chained-form").points_at([0, 0, 0], []).shape == (0, 0)
+
+
 def test_catalogue_models_declare_points() -> None:
     for name in ("planar-arm", "unicycle", "kinematic-car", "unicycle-2r", "unicycle-3r"):
         model = ek.models.get(name)

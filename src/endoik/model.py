@@ -308,6 +308,23 @@ class Model:
         ])
         return hashlib.sha256(text.encode()).hexdigest()[:20]
 
+    @cached_property
+    def _points_function(self) -> Any:
+        args = [*self.q, *self.x, *self.param_symbols]
+        mats = list(self.points.values())
+        return sp.lambdify(args, sp.Matrix.hstack(*mats).T if mats else sp.zeros(0, 0),
+                           "numpy", cse=True)
+
+    def points_at(self, q: Any, x: Any) -> np.ndarray:
+        """The named :attr:`points` at posture ``q`` (n,) and joints ``x`` (p,), in their
+        order: an array (number of points, d); (0, 0) when the model declares none."""
+        if not self.points:
+            return np.zeros((0, 0))
+        q = np.asarray(q, dtype=np.float64).reshape(self.n)
+        x = np.asarray(x, dtype=np.float64).reshape(self.p)
+        out = self._points_function(*q, *x, *self.param_values)
+        return np.asarray(out, dtype=np.float64).reshape(len(self.points), -1)
+
     def with_params(self, **values: float) -> Model:
         """A copy with some parameter values changed (same compiled kernels)."""
         new = {str(s): v for s, v in self.params.items()}
