@@ -103,16 +103,28 @@ class Engine:
         p = self.problem
         return float(self.module.stationarity(J, e, p.Minv, p.euclid))
 
+    def _task(self) -> tuple:
+        p = self.problem
+        task = p.task
+        if task is None:
+            return np.zeros((0, 4), dtype=np.int64), np.zeros(0), False
+        return task.spec, task.weights, True
+
     def solve_loop(self, c: Array, target: Array, opts: LoopOptions, errors: Array,
-                   stats: Array, e_out: Array) -> int:
-        """Run the compiled iteration (17) in place on ``c``; returns the status code."""
+                   stats: Array, e_out: Array, y_out: Array) -> int:
+        """Run the compiled iteration (17) in place on ``c``; returns the status code.
+
+        ``target`` is the problem's flat target (see :meth:`Problem.target`); ``e_out`` (dim,)
+        receives the final task error and ``y_out`` (r,) the final raw output."""
         p = self.problem
         return int(self.module.solve_loop(c, target, *self._grid(), p.Minv, p.euclid,
-                                          opts.iopt, opts.fopt, errors, stats, e_out))
+                                          opts.iopt, opts.fopt, errors, stats, e_out,
+                                          *self._task(), y_out))
 
     def solve_batch(self, C: Array, Y: Array, opts: LoopOptions, div_bounds: Array,
-                    errors: Array, statuses: NDArray[np.int64], stats: Array, E: Array) -> None:
+                    errors: Array, statuses: NDArray[np.int64], stats: Array, E: Array,
+                    Yout: Array) -> None:
         """Run :meth:`solve_loop` on every row of ``C`` and ``Y`` on all cores, in place."""
         p = self.problem
         self.module.solve_batch(C, Y, *self._grid(), p.Minv, p.euclid, opts.iopt, opts.fopt,
-                                div_bounds, errors, statuses, stats, E)
+                                div_bounds, errors, statuses, stats, E, *self._task(), Yout)

@@ -39,6 +39,7 @@ from .status import engine_constants
 __all__ = ["cache_dir", "kernel_source", "load_kernels"]
 
 _ENGINE = Path(__file__).with_name("engine.py")
+_TASKS = Path(__file__).with_name("task_engine.py")
 _LOADED: dict[str, ModuleType] = {}
 _LOCK = threading.Lock()
 _WARNED_FALLBACK = False
@@ -214,6 +215,7 @@ def kernel_source(model: Model) -> str:
         output_functions(model),
         "",
         engine_constants(),
+        _TASKS.read_text(),
         _ENGINE.read_text(),
     ]
     return "\n".join(parts)

@@ -3,7 +3,8 @@
 This file is a template. :mod:`endoik.codegen` appends it, verbatim, to the scalar model
 functions it generates (``model_stage`` and ``model_f`` for one RK4 stage, ``model_out`` and
 ``model_k`` for the output and the Jacobian, all sparse in A, G and C), and the whole is imported
-as one module so that Numba caches it on disk. It is not meant to be called directly.
+as one module so that Numba caches it on disk, together with the task errors of
+:mod:`endoik.task_engine` (``task_error``). It is not meant to be called directly.
 
 Cost: the basis values at the stage times are tabulated once per problem (``tab1``, ``tab2``,
 ``tab4``: t_k, t_k + h/2, t_k + h); the buffers of one RK4 pass come from :func:`workspace`,
@@ -300,26 +301,51 @@ def _norm(e):
 
 
 @njit(cache=True)
+def _residual(y, target, spec, weights, use_task, e, Ey):
+    """Task error ``e`` of the raw output ``y`` (eq. 10) and ``Ey = de/dy`` (with a task, see
+    ``task_error``); without one ``e = y - y_d`` and ``Ey`` is left alone."""
+    if use_task:
+        task_error(spec, y, target, weights, e, Ey)
+    else:
+        for i in range(y.shape[0]):
+            e[i] = y[i] - target[i]
+
+
+@njit(cache=True)
+def _chain(Ey, J, Je):
+    """``Je = Ey J``: the Jacobian of the task error, (dim, s)."""
+    for i in range(Je.shape[0]):
+        for col in range(Je.shape[1]):
+            acc = 0.0
+            for k in range(J.shape[0]):
+                acc += Ey[i, k] * J[k, col]
+            Je[i, col] = acc
+
+
+@njit(cache=True)
 def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-               errors, stats, e_out):
+               errors, stats, e_out, spec, weights, use_task, y_out):
     """Iteration (17) ``c <- c - h J^#(c) e`` in place, from iteration ``iopt[2]`` up to
     ``iopt[3]``.
 
     ``iopt`` (int64): inverse code, adaptive (0/1), first iteration, last iteration of this
     call, max_iter, record (0/1), stall window W. ``fopt`` (float64): kappa, h, tol, div_bound
     (< 0: ``1e8 max(1, ||e0||)``), h_max, grow, shrink, h_min, rcond, stall sigma, stall
-    progress. ``errors[k]`` receives ``||e_k||`` when recording; ``e_out`` (r,) the final error
-    ``K(c) - y_d``. ``stats`` (6,) holds on return: the current step h, the iteration count, the
-    kinematics evaluations (added to), the final error norm, the divergence bound used, the
-    stationarity of the last iterate. Returns a ``STATUS_*`` code (``STATUS_RUNNING`` when the
-    last iteration of this call is reached first).
+    progress. ``errors[k]`` receives ``||e_k||`` when recording; ``e_out`` (dim,) the final error
+    and ``y_out`` (r,) the final raw output ``K(c)``. With ``use_task`` the error is the task's
+    (``spec``, ``weights``: see ``task_error``) and the iteration uses its Jacobian ``Ey J``;
+    otherwise ``e = K(c) - y_d`` (dim = r). ``stats`` (6,) holds on return: the current step
+    h, the iteration count, the kinematics evaluations (added to), the final error norm, the
+    divergence bound used, the stationarity of the last iterate. Returns a ``STATUS_*`` code
+    (``STATUS_RUNNING`` when the last iteration of this call is reached first).
 
     Stalled: ``||e||`` stopped decreasing: the stationarity (see :func:`stationarity`) is
     exactly 0 (a stationary point of ``||e||^2``), or ``||e||`` fell by less than
     ``fopt[10] ||e||`` over the last W iterations (a stationary point approached, or a cycle;
     the caller tells them apart by the stationarity left in ``stats[5]`` against
     ``fopt[9]``)."""
-    r = target.shape[0]
+    r = y_out.shape[0]
+    dim = e_out.shape[0]
     s = c.shape[0]
     inverse = iopt[0]
     adaptive = iopt[1] != 0
@@ -341,18 +367,23 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     stall_progress = fopt[10]
     y = np.empty(r)
     J = np.empty((r, s))
-    e = np.empty(r)
+    e = np.empty(dim)
     d = np.empty(s)
     ct = np.empty(s)
     yt = np.empty(r)
     Jt = np.empty((r, s))
+    et = np.empty(dim)
+    Ey = np.zeros((dim, r))
+    Eyt = np.zeros((dim, r))
+    Je = np.empty((dim, s)) if use_task else J
     ring = np.empty(max(W, 1))
     V, Wk, u = workspace(q0.shape[0], m, b)
     evals = 0
     ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, y, J, V, Wk, u)
     evals += 1
-    for i in range(r):
-        e[i] = y[i] - target[i]
+    _residual(y, target, spec, weights, use_task, e, Ey)
+    if use_task:
+        _chain(Ey, J, Je)
     err = _norm(e)
     if record and it0 == 0:
         errors[0] = err
@@ -372,7 +403,7 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             status = STATUS_DIVERGED
             break
         if W > 0:
-            sigma = stationarity(J, e, Minv, euclid)
+            sigma = stationarity(Je, e, Minv, euclid)
             ring[it % W] = err
             if sigma == 0.0:
                 status = STATUS_STALLED
@@ -385,7 +416,7 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             break
         if it >= it_end:
             break
-        if not direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
+        if not direction(Je, e, Minv, euclid, inverse, kappa, rcond, d):
             status = STATUS_SINGULAR
             break
         accepted = False
@@ -395,10 +426,8 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             okt = forward_ws(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, yt, Jt, V, Wk,
                              u)
             evals += 1
-            errt = 0.0
-            for i in range(r):
-                errt += (yt[i] - target[i]) ** 2
-            errt = math.sqrt(errt)
+            _residual(yt, target, spec, weights, use_task, et, Eyt)
+            errt = _norm(et)
             if not adaptive or (okt and errt < err):
                 accepted = True
             else:
@@ -413,9 +442,12 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             c[col] = ct[col]
         for i in range(r):
             y[i] = yt[i]
-            e[i] = yt[i] - target[i]
             for col in range(s):
                 J[i, col] = Jt[i, col]
+        for i in range(dim):
+            e[i] = et[i]
+        if use_task:
+            _chain(Eyt, J, Je)
         ok = okt
         err = errt
         it += 1
@@ -423,8 +455,10 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             errors[it] = err
         if adaptive:
             h = min(h * grow, h_max)
-    for i in range(r):
+    for i in range(dim):
         e_out[i] = e[i]
+    for i in range(r):
+        y_out[i] = y[i]
     stats[0] = h
     stats[1] = it
     stats[2] += evals
@@ -436,10 +470,11 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
 
 @njit(cache=True, parallel=True)
 def solve_batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-                div_bounds, errors, statuses, stats, E):
+                div_bounds, errors, statuses, stats, E, spec, weights, use_task, Yout):
     """Many independent solves (rows of ``C`` and ``targets``) on all cores, each as
     :func:`solve_loop` from iteration 0 to the limit with the divergence bound
-    ``div_bounds[i]``; ``C`` is updated in place, ``E`` (P, r) receives the final errors."""
+    ``div_bounds[i]``; ``C`` is updated in place, ``E`` (P, dim) receives the final errors and
+    ``Yout`` (P, r) the final raw outputs."""
     P = C.shape[0]
     for i in prange(P):
         fo = fopt.copy()
@@ -447,7 +482,8 @@ def solve_batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, i
         stats[i, 0] = fopt[1]
         stats[i, 2] = 0.0
         statuses[i] = solve_loop(C[i], targets[i], q0, prm, tab1, tab2, tab4, ht, m, b, Minv,
-                                 euclid, iopt, fo, errors[i], stats[i], E[i])
+                                 euclid, iopt, fo, errors[i], stats[i], E[i], spec, weights,
+                                 use_task, Yout[i])
 
 
 @njit(cache=True, parallel=True)

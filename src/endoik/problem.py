@@ -15,6 +15,7 @@ from ._adapter import Engine
 from .basis import Basis
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError
 from .model import Model
+from .tasks import Task
 
 __all__ = ["METRICS", "Problem", "Trajectory"]
 
@@ -59,6 +60,10 @@ class Problem:
         (p, p) metric of the arm joints (L2 only), default I.
     constraints : sequence, optional
         Constraints along the motion (see :mod:`endoik.constraints`).
+    task : Task, optional
+        What of the raw output ``K(c)`` (r,) is compared with the target (see
+        :mod:`endoik.tasks`): default the model's own ``Model.task``, and without one the
+        paper's ``e = K(c) - y_d``. A pose task takes 4x4 targets and has a 6-D error.
 
     Raises
     ------
@@ -72,10 +77,19 @@ class Problem:
 
     def __init__(self, model: Model, basis: Basis | None = None, *, q0: Any = None,
                  steps: int = 200, metric: str = "coefficients", R: Any = None,
-                 W: Any = None, constraints: Any = ()) -> None:
+                 W: Any = None, constraints: Any = (), task: Any = None) -> None:
         if not isinstance(model, Model):
             raise InvalidTypeError("model", model, "an endoik.Model")
         self.model = model
+        task = model.task if task is None else task
+        if task is not None:
+            if not isinstance(task, Task):
+                raise InvalidTypeError("task", task, "an endoik.tasks.Task or None")
+            if task.r != model.r:
+                raise InvalidInputError("task", task, f"a task reading the model's r = "
+                                        f"{model.r} raw outputs, not {task.r}")
+        #: The task, or None for ``e = K(c) - y_d`` (an identity task is the same).
+        self.task: Task | None = None if task is None or task.identity else task
         n, m, p = model.n, model.m, model.p
         if n == 0:
             if basis is not None:
@@ -183,6 +197,11 @@ class Problem:
         return self.model.r
 
     @property
+    def dim(self) -> int:
+        """Size of the task error e (r without a task; 6 for a pose task)."""
+        return self.task.dim if self.task is not None else self.model.r
+
+    @property
     def engine(self) -> Engine:
         """The adapter to the compiled kernels (compiled on first use)."""
         return self._engine
@@ -202,8 +221,35 @@ class Problem:
         return v.vector(name, c, self.s)
 
     def target(self, y: Any, name: str = "target") -> NDArray[np.float64]:
-        """A task-space point checked: a finite vector of length r."""
+        """A target checked, as the flat vector the solver compares with: a finite vector of
+        length r, or with a task what :meth:`Task.target` accepts (a 4x4 pose for a pose
+        task)."""
+        if self.task is not None:
+            return self.task.target(y, name)
         return v.vector(name, y, self.r)
+
+    def task_error(self, y: Any, target: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The error (10) of a raw output ``y`` (r,) against a checked ``target``, (dim,)."""
+        if self.task is not None:
+            return self.task.error(y, target)
+        return np.asarray(y, dtype=np.float64) - target
+
+    def error_and_jacobian(self, c: Any, target: Any) -> tuple[NDArray[np.float64],
+                                                               NDArray[np.float64]]:
+        """The error (10) (dim,) at ``c`` and its Jacobian ``Ey J`` (dim, s)."""
+        yd = self.target(target)
+        y, J = self.kinematics_and_jacobian(c)
+        if self.task is None:
+            return y - yd, J
+        e, Ey = self.task.error_and_jacobian(y, yd)
+        return e, Ey @ J
+
+    def pose(self, c: Any) -> NDArray[np.float64]:
+        """The end-effector pose at T as a 4x4 matrix (for a task with position and rotation,
+        such as ``"pose"``)."""
+        from .tasks import pose
+
+        return pose(self, c)
 
     def split(self, c: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(lambda, x)`` from ``c``."""
@@ -248,8 +294,8 @@ class Problem:
         return float(np.sqrt(self.inner(c, c)))
 
     def error(self, c: Any, target: Any) -> NDArray[np.float64]:
-        """Task-space error ``e = K(c) - y_d``, eq. (10)."""
-        return self.kinematics(c) - self.target(target)
+        """Task-space error ``e = K(c) - y_d``, eq. (10) (the task's error with a task)."""
+        return self.task_error(self.kinematics(c), self.target(target))
 
     def controls(self, c: Any, t: Any) -> NDArray[np.float64]:
         """Controls ``u(t) = P(t) lambda`` at times ``t``, shape (len(t), m)."""
@@ -291,6 +337,7 @@ class Problem:
             "params": {str(k): val for k, val in self.model.params.items()},
             "constraints": [getattr(cn, "describe", lambda cn=cn: repr(cn))()
                             for cn in self.constraints],
+            "task": self.task.describe() if self.task is not None else None,
         }
 
     def __repr__(self) -> str:

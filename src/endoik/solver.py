@@ -77,17 +77,22 @@ def _start(problem: Problem, c0: Any) -> NDArray[np.float64]:
 
 
 def discretisation_error(problem: Problem, c: NDArray[np.float64],
-                         y: NDArray[np.float64]) -> float:
+                         y: NDArray[np.float64], target: NDArray[np.float64] | None = None
+                         ) -> float:
     """Estimate of ``||K(c) - K_grid(c)||`` from ``y = K_grid(c)`` and the grid twice as fine.
 
     RK4 is of order 4, so ``K_N - K = (16/15) (K_N - K_2N)`` to leading order. Infinity when
     the finer grid's value is not finite. 0 for a stationary arm (no motion to integrate).
+    With a task and its ``target`` the estimate is of the task error instead:
+    ``(16/15) ||e(K_N) - e(K_2N)||``.
     """
     if problem.n == 0:
         return 0.0
     ok, y2, _J = problem.refined(2 * problem.steps).engine.forward(c, False)
-    if not ok or not np.all(np.isfinite(y)):
+    if not ok or not np.all(np.isfinite(y)) or not np.all(np.isfinite(y2)):
         return math.inf
+    if problem.task is not None and target is not None:
+        return _RICHARDSON * norm(problem.task_error(y, target) - problem.task_error(y2, target))
     return _RICHARDSON * norm(y - y2)
 
 
@@ -112,6 +117,7 @@ class _Run:
     errors: NDArray[np.float64]
     stats: NDArray[np.float64]
     e: NDArray[np.float64]
+    y: NDArray[np.float64]
     h: float
     it: int = 0
     div: float = -1.0
@@ -131,7 +137,7 @@ class _Run:
             opts["tol"] = tol
             t0 = time.perf_counter()
             code = self.problem.engine.solve_loop(self.c, self.target, opts, self.errors,
-                                                  self.stats, self.e)
+                                                  self.stats, self.e, self.y)
             spent = time.perf_counter() - t0
             done = int(self.stats[1]) - self.it
             self.h, self.it, self.div = float(self.stats[0]), int(self.stats[1]), \
@@ -152,8 +158,7 @@ class _Run:
         st = self.st
         base = self.problem.steps
         while True:
-            y = self.e + self.target
-            self.delta = discretisation_error(self.problem, self.c, y)
+            self.delta = discretisation_error(self.problem, self.c, self.y, self.target)
             if self.status != Status.CONVERGED or not st.verify or self.problem.n == 0:
                 return
             err = norm(self.e)
@@ -234,7 +239,7 @@ def _result(run: _Run, c_start: NDArray[np.float64], compile_s: float) -> SolveR
     if status == Status.CONVERGED and not (err <= st.tol and (
             not st.verify or err + run.delta <= st.tol)):
         status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
-    y = run.e + run.target
+    y = run.y
     msg = _message(status, err=err, tol=st.tol, it=run.it, div=run.div, delta=run.delta,
                    steps=run.problem.steps, inverse=st.inverse, y=y,
                    sigma=float(run.stats[5]))
@@ -320,7 +325,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     compile_s = time.perf_counter() - t0
     run = _Run(problem=problem, c=c_start.copy(), target=yd, st=st,
                errors=np.zeros(st.max_iter + 1), stats=np.array([st.step.h0, 0, 0, 0, 0, 1.0]),
-               e=np.empty(problem.r), h=st.step.h0,
+               e=np.empty(problem.dim), y=np.empty(problem.r), h=st.step.h0,
                div=-1.0 if st.div_bound is None else st.div_bound,
                t_start=time.perf_counter())
     run.loop(st.tol)
@@ -384,7 +389,10 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
     if problem.constraints:
         raise InvalidInputError("problem", problem, "a problem without constraints (solve "
                                 "constrained problems one by one with endoik.solve)")
-    Y = _matrix_rows("targets", targets, problem.r)
+    if problem.task is not None:
+        Y = _task_targets(problem, targets)
+    else:
+        Y = _matrix_rows("targets", targets, problem.r)
     P = Y.shape[0]
     C0 = np.tile(problem.default_start(), (P, 1)) if c0s is None else \
         _matrix_rows("c0s", c0s, problem.s, P)
@@ -398,18 +406,25 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
     errors = np.full((P, st.max_iter + 1) if record else (P, 1), np.nan)
     statuses = np.zeros(P, dtype=np.int64)
     stats = np.zeros((P, 6))
-    E = np.empty((P, problem.r))
+    E = np.empty((P, problem.dim))
+    Yout = np.empty((P, problem.r))
     div = np.full(P, -1.0 if st.div_bound is None else st.div_bound)
     opts = _options(st, it0=0, it_end=st.max_iter, h=st.step.h0, div=-1.0, record=record)
     t0 = time.perf_counter()
-    problem.engine.solve_batch(C, Y, opts, div, errors, statuses, stats, E)
+    problem.engine.solve_batch(C, Y, opts, div, errors, statuses, stats, E, Yout)
     finite = np.all(np.isfinite(C), axis=1) & np.all(np.isfinite(E), axis=1)
     delta = np.zeros(P)
     if problem.n:
         Y2 = problem.refined(2 * problem.steps).engine.kinematics_batch(
             np.where(finite[:, None], C, 0.0))
         with np.errstate(over="ignore", invalid="ignore"):
-            delta = _RICHARDSON * np.linalg.norm((E + Y) - Y2, axis=1)
+            if problem.task is None:
+                delta = _RICHARDSON * np.linalg.norm(Yout - Y2, axis=1)
+            else:
+                delta = np.array([
+                    _RICHARDSON * norm(E[i] - problem.task_error(Y2[i], Y[i]))
+                    if finite[i] and np.all(np.isfinite(Y2[i])) else math.inf
+                    for i in range(P)])
         delta[~finite | ~np.all(np.isfinite(Y2), axis=1)] = math.inf
     names = [Status.from_code(int(code)) for code in statuses]
     final = np.array([norm(E[i]) for i in range(P)])
@@ -431,7 +446,7 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
             continue
         messages.append(_message(names[i], err=final[i], tol=st.tol, it=int(stats[i, 1]),
                                  div=float(stats[i, 4]), delta=float(delta[i]),
-                                 steps=problem.steps, inverse=st.inverse, y=E[i] + Y[i],
+                                 steps=problem.steps, inverse=st.inverse, y=Yout[i],
                                  sigma=float(stats[i, 5])))
     elapsed = time.perf_counter() - t0
     return BatchResult(status=np.array([str(s) for s in names]),
@@ -442,9 +457,24 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
                        compile_s=compile_s)
 
 
+def _task_targets(problem: Problem, targets: Any) -> NDArray[np.float64]:
+    """Rows of flat targets for a problem with a task: a sequence of what
+    :meth:`Problem.target` accepts (4x4 poses for a pose task), or rows already flat."""
+    if isinstance(targets, (str, bytes)):
+        raise InvalidTypeError("targets", targets, "a sequence of targets")
+    try:
+        arr = np.asarray(targets, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidTypeError("targets", targets, "a sequence of targets") from exc
+    if arr.ndim < 2 or arr.shape[0] < 1:
+        raise ShapeError("targets", f"array of shape {arr.shape}", "a sequence of targets")
+    rows = [problem.target(row, f"targets[{i}]") for i, row in enumerate(arr)]
+    return np.ascontiguousarray(np.array(rows, dtype=np.float64))
+
+
 @dataclass(frozen=True)
 class Replay:
-    """Iterates of (17) replayed in Python: ``c`` (k+1, s), ``e`` (k+1, r), ``norms`` (k+1,),
+    """Iterates of (17) replayed in Python: ``c`` (k+1, s), ``e`` (k+1, dim), ``norms`` (k+1,),
     ``h`` (k,) the step length of each accepted step, and how the replay ended."""
 
     c: NDArray[np.float64]
@@ -472,8 +502,17 @@ def replay(problem: Problem, target: Any, c0: Any = None, *, iterations: int,
     c = _start(problem, c0).copy()
     h_max, grow, shrink, h_min = rule.engine()
     eng = problem.engine
+
+    def task(ok: bool, y: NDArray[np.float64], J: NDArray[np.float64]
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        if problem.task is None or not ok:
+            return y - yd if problem.task is None else np.full(problem.dim, np.nan), J
+        e, Ey = problem.task.error_and_jacobian(y, yd)
+        return e, Ey @ J
+
     ok, y, J = eng.forward(c, True)
-    cs, es, hs = [c.copy()], [y - yd], []
+    e0, J = task(ok, y, J)
+    cs, es, hs = [c.copy()], [e0], []
     hk = rule.h0
     status: Status | None = None
     for _ in range(n_it):
@@ -491,7 +530,8 @@ def replay(problem: Problem, target: Any, c0: Any = None, *, iterations: int,
         while True:
             ct = c - hk * d
             okt, yt, Jt = eng.forward(ct, True)
-            if not rule.adaptive or (okt and norm(yt - yd) < norm(e)):
+            et, Jt = task(okt, yt, Jt)
+            if not rule.adaptive or (okt and norm(et) < norm(e)):
                 break
             hk *= shrink
             if hk < h_min:
@@ -502,7 +542,7 @@ def replay(problem: Problem, target: Any, c0: Any = None, *, iterations: int,
         hs.append(hk)
         c, ok, y, J = ct, okt, yt, Jt
         cs.append(c.copy())
-        es.append(y - yd)
+        es.append(et)
         if rule.adaptive:
             hk = min(hk * grow, h_max)
     E = np.array(es)
@@ -576,7 +616,12 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *,
         if not np.all(np.isfinite(c)):
             raise _NonFiniteFlowError
         ok, y, J = eng.forward(c, True)
-        d = eng.direction(J, y - yd, inv.code, inv.kappa, 0.0) if ok else None
+        if ok and problem.task is not None:
+            e, Ey = problem.task.error_and_jacobian(y, yd)
+            J = Ey @ J
+        else:
+            e = y - yd
+        d = eng.direction(J, e, inv.code, inv.kappa, 0.0) if ok else None
         if d is None:
             raise _NonFiniteFlowError
         return -gamma * d
@@ -585,7 +630,7 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *,
         if not np.all(np.isfinite(c)):
             raise _NonFiniteFlowError
         ok, y, _J = eng.forward(c, False)
-        err_c = norm(y - yd)
+        err_c = norm(problem.task_error(y, yd))
         if not ok or not math.isfinite(err_c):
             raise _NonFiniteFlowError
         if theta >= last["theta"]:
@@ -604,21 +649,22 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *,
         status = Status.NON_FINITE
         c = np.asarray(last["c"])
         theta_final = float(last["theta"])
-        norms = np.array([norm(problem.kinematics(c) - yd), math.nan])
+        norms = np.array([norm(problem.task_error(problem.kinematics(c), yd)), math.nan])
         steps_taken = 0
     else:
         c = sol.y[:, -1].copy()
         theta_final = float(sol.t[-1])
-        norms = np.array([norm(eng.forward(sol.y[:, i].copy(), False)[1] - yd)
-                          for i in range(sol.y.shape[1])])
+        norms = np.array([
+            norm(problem.task_error(eng.forward(sol.y[:, i].copy(), False)[1], yd))
+            for i in range(sol.y.shape[1])])
         steps_taken = sol.y.shape[1] - 1
         status = Status.CONVERGED if norms[-1] <= tol else Status.HORIZON
         if not np.isfinite(norms[-1]):
             status = Status.NON_FINITE
     _ok, y, _J = eng.forward(c, False)
-    e = y - yd
+    e = problem.task_error(y, yd)
     err = norm(e)
-    delta = discretisation_error(problem, c, y)
+    delta = discretisation_error(problem, c, y, yd)
     if status == Status.CONVERGED and verify and not err + delta <= tol:
         status = Status.DISCRETISATION
     msg = _message(status, err=err, tol=tol, it=steps_taken, delta=delta, steps=problem.steps,

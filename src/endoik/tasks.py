@@ -423,7 +423,7 @@ class Task:
 def pose(problem: Any, c: Any) -> NDArray[np.float64]:
     """End-effector pose at T as a 4x4 matrix, for a problem whose task has a position and a
     rotation (``Problem.pose``)."""
-    task = getattr(problem, "task", None) or getattr(problem.model, "task", None)
+    task = getattr(problem, "task", None)
     if not isinstance(task, Task):
         raise InvalidInputError("problem", problem, "a problem with a spatial pose task")
     return task.pose_of(problem.kinematics(c))
