@@ -153,3 +153,56 @@ def test_catalogue_models_declare_points() -> None:
 def test_example_robot_data_names_missing_files() -> None:
     with pytest.raises(ek.ModelError, match="has no 'nothing/here.urdf'"):
         example_robot_data("nothing/here.urdf")
+
+
+def _independent_pose(problem: ek.Problem, c: np.ndarray, path: Path) -> np.ndarray:
+    """World pose of TIAGo's arm_tool_link at T, without endoik's kernels: the unicycle
+    integrated by SciPy under u(t) = P(t) lambda, composed with Pinocchio's arm FK at x."""
+    x = problem.split(c)[1]
+
+    def rhs(t, z):
+        v, w = problem.controls(c, t)[0]
+        return [v * np.cos(z[2]), v * np.sin(z[2]), w]
+
+    sol = solve_ivp(rhs, (0.0, problem.T), problem.q0, rtol=1e-12, atol=1e-12,
+                    method="DOP853")
+    px, py, th = sol.y[:, -1]
+    pm = pin.buildModelFromUrdf(str(path))
+    data = pm.createData()
+    qp = pin.neutral(pm)
+    for name, val in zip(map(str, problem.model.x), x, strict=True):
+        qp[pm.joints[pm.getJointId(name)].idx_q] = val
+    pin.framesForwardKinematics(pm, data, qp)
+    arm = data.oMf[pm.getFrameId("arm_tool_link")].homogeneous
+    ct, st = np.cos(th), np.sin(th)
+    base = np.array([[ct, -st, 0, px], [st, ct, 0, py], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    return base @ arm
+
+
+@pytest.mark.slow
+def test_tiago_reaches_random_poses_checked_independently() -> None:
+    """Random reachable 6-D poses (the pose of a random configuration with joints inside
+    their limits, computed by SciPy + Pinocchio) are solved from the documented start
+    (platform at rest, joints mid-range); each solution's true motion reaches the target
+    within tol in position and orientation together."""
+    from scipy.spatial.transform import Rotation
+
+    model = ek.models.get("tiago")
+    path = example_robot_data("tiago_description/robots/tiago.urdf")
+    problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100)
+    c0 = ek.models.start_configuration(problem)
+    lim = np.array([model.limits[str(s)] for s in model.x])
+    rng = np.random.default_rng(2024)
+    tol = 1e-6
+    for _ in range(6):
+        c_true = np.concatenate([rng.uniform(-1, 1, problem.s - model.p),
+                                 rng.uniform(lim[:, 0], lim[:, 1])])
+        target = _independent_pose(problem, c_true, path)
+        res = ek.solve(problem, target, c0, inverse=ek.SRI(1e-3),
+                       step=ek.AdaptiveStep(h0=1.0, h_max=1.0), tol=tol, max_iter=200)
+        assert res.status == ek.Status.CONVERGED, res.message
+        W = _independent_pose(problem, res.c, path)
+        dp = W[:3, 3] - target[:3, 3]
+        dr = Rotation.from_matrix(target[:3, :3].T @ W[:3, :3]).as_rotvec()
+        assert np.sqrt(dp @ dp + dr @ dr) <= tol
+        np.testing.assert_allclose(problem.pose(res.c), W, atol=2 * tol)
