@@ -16,6 +16,8 @@ OUTPUTS = {
     "planar_arm.py": [],
     "custom_robot.py": ["car_2r_path.png"],
     "car_2r.py": [],
+    "tiago.py": ["tiago_pose.png"],
+    "ur5_car.py": ["ur5_car_pose.png"],
 }
 EXPECT = {
     "paper_chained_form.py": "y_d = (2, 3, 4): ||e0|| = 4.686812, converged after 155",
@@ -23,6 +25,8 @@ EXPECT = {
     "planar_arm.py": "pinv : singular",
     "custom_robot.py": "status='converged'",
     "car_2r.py": "",
+    "tiago.py": "status='converged'",
+    "ur5_car.py": "status='converged'",
 }
 
 
