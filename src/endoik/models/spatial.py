@@ -38,7 +38,7 @@ CHOP = 1e-10
 JOINT_KINDS = ("revolute", "prismatic")
 
 
-def rpy_matrix(rpy: Sequence[float]) -> NDArray[np.float64]:
+def rpy_matrix(rpy: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
     """URDF rotation of roll-pitch-yaw angles: ``Rz(yaw) Ry(pitch) Rx(roll)``, shape (3, 3)."""
     r, p, y = (float(a) for a in rpy)
     cr, sr, cp, sp_, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
@@ -50,7 +50,7 @@ def rpy_matrix(rpy: Sequence[float]) -> NDArray[np.float64]:
 
 
 def transform(R: NDArray[np.float64] | None = None,
-              p: Sequence[float] | None = None) -> NDArray[np.float64]:
+              p: Sequence[float] | NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """Homogeneous 4x4 transform of a rotation ``R`` (3, 3) and a translation ``p`` (3,)."""
     T = np.eye(4)
     if R is not None:

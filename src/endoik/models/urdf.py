@@ -146,8 +146,9 @@ def load_chain(path: str | os.PathLike[str], *, tip: str, base_link: str | None 
                 raise ModelError(f"URDF file {str(path)!r}: joint {j.name!r} has lower limit "
                                  f"{lo} above upper limit {hi}")
             limits = (lo, hi)
+        unit = axis / norm
         joints.append(Joint(j.name, "prismatic" if j.type == "prismatic" else "revolute",
-                            tuple(float(a) for a in axis / norm), limits, j.child))
+                            (float(unit[0]), float(unit[1]), float(unit[2])), limits, j.child))
         constants.append(np.eye(4))
     return Chain(tuple(joints), tuple(constants), source=str(path), base=root, tip=tip)
 
