@@ -139,9 +139,11 @@ class _LyingKernels(SimpleNamespace):
     """Kernels whose solve loop claims convergence, with a zero error, without moving."""
 
     def solve_loop(self, *args: Any) -> int:
-        stats, e_out = args[-2], args[-1]
+        # (..., errors, stats, e_out, spec, weights, use_task, y_out): see engine.solve_loop
+        target, stats, e_out, y_out = args[1], args[-6], args[-5], args[-1]
         stats[1] = 0
         e_out[:] = 0.0
+        y_out[:] = target
         return ek.Status.CONVERGED.code
 
 

@@ -1,6 +1,6 @@
 """endoik: inverse kinematics of mobile manipulators in the endogenous configuration space."""
 
-from . import inverses, models, strategies
+from . import inverses, models, strategies, tasks
 from .basis import Basis
 from .errors import (
     ChoiceError,
@@ -20,6 +20,7 @@ from .result import BatchResult, FlowSettings, Settings, SolveResult
 from .solver import Replay, replay, solve, solve_flow, solve_many
 from .status import Status
 from .strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
+from .tasks import Task
 
 __version__ = "0.1.0"
 
@@ -47,6 +48,7 @@ __all__ = [
     "SingularConfigurationError",
     "SolveResult",
     "Status",
+    "Task",
     "Trajectory",
     "Transpose",
     "__version__",
@@ -57,4 +59,5 @@ __all__ = [
     "solve_flow",
     "solve_many",
     "strategies",
+    "tasks",
 ]
