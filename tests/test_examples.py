@@ -18,6 +18,7 @@ OUTPUTS = {
     "car_2r.py": [],
     "tiago.py": ["tiago_pose.png"],
     "ur5_car.py": ["ur5_car_pose.png"],
+    "constrained_motions.py": ["constrained-motions.png"],
 }
 EXPECT = {
     "paper_chained_form.py": "y_d = (2, 3, 4): ||e0|| = 4.686812, converged after 155",
@@ -27,6 +28,7 @@ EXPECT = {
     "car_2r.py": "",
     "tiago.py": "status='converged'",
     "ur5_car.py": "status='converged'",
+    "constrained_motions.py": "steering bounded converged",
 }
 
 
