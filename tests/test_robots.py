@@ -206,3 +206,21 @@ def test_tiago_reaches_random_poses_checked_independently() -> None:
         dr = Rotation.from_matrix(target[:3, :3].T @ W[:3, :3]).as_rotvec()
         assert np.sqrt(dp @ dp + dr @ dr) <= tol
         np.testing.assert_allclose(problem.pose(res.c), W, atol=2 * tol)
+
+
+@pytest.mark.slow
+def test_tiago_pose_within_its_joint_limits() -> None:
+    """The constrained solve takes the pose task too: the URDF limits hold at the solution."""
+    from endoik.constraints import model_limits
+
+    model = ek.models.get("tiago")
+    problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100,
+                         constraints=model_limits(model))
+    target = np.array([[0, 0, 1.0, 0.3], [0, 1, 0, -0.5], [-1, 0, 0, 0.5], [0, 0, 0, 1]])
+    res = ek.solve(problem, target, ek.models.start_configuration(problem),
+                   inverse=ek.SRI(1e-3), step=ek.AdaptiveStep(h0=1.0, h_max=1.0))
+    assert res.status == ek.Status.CONVERGED, res.message
+    assert res.error.shape == (6,) and np.linalg.norm(res.error) <= 1e-6
+    lim = np.array([model.limits[str(s)] for s in model.x])
+    assert np.all(res.x >= lim[:, 0] - 1e-9) and np.all(res.x <= lim[:, 1] + 1e-9)
+    np.testing.assert_allclose(problem.pose(res.c), target, atol=1e-6)

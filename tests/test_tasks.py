@@ -149,6 +149,10 @@ def test_pose_targets_are_checked() -> None:
         task.target(bad)
     with pytest.raises(ek.InvalidTypeError, match="target"):
         task.target("eye")
+    flat = task.target(good)
+    np.testing.assert_array_equal(task.target(flat), flat)  # a flat target is taken as is
+    with pytest.raises(ek.InvalidInputError, match="orthonormal"):
+        task.target(np.r_[0, 0, 0, 2 * np.eye(3).ravel()])
     near = good.copy()
     near[:3, :3] = rot([1e-8, 0, 0]) + 1e-8
     validate_pose(near)  # within the 1e-6 tolerance

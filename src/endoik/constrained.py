@@ -430,7 +430,7 @@ def solve_constrained(problem: Any, target: Any, c0: Any = None, *,
     delta = 0.0
     while True:
         pr = run.problem
-        delta = discretisation_error(pr, run.c, run.y) if settings.verify else 0.0
+        delta = discretisation_error(pr, run.c, run.raw, run.yd) if settings.verify else 0.0
         if run.status != Status.CONVERGED or run.err + delta <= st.tol:
             break
         finer = _finer(pr, delta, st.tol, problem.steps) if pr.n else None
@@ -468,22 +468,38 @@ class _Iteration:
         """Go on from the current ``c`` on ``problem`` (a finer grid of the same problem)."""
         self.problem, self.bc = problem, bc
         self.stepper = _Stepper(problem, self.st, self.obj)
-        self.y, self.J = problem.kinematics_and_jacobian(self.c)
+        self.y, self.J = self._task(*problem.kinematics_and_jacobian(self.c))
         self.evals += 1
         self.status = None
         self.slack_run = 0
         self.blocked: list[bool] = []
         self.start = len(self.hist)
 
+    def _task(self, y: Array, J: Array) -> tuple[Array, Array]:
+        """``(y, J)`` as the iteration uses them: with a task (see :mod:`endoik.tasks`) the
+        raw output is kept in ``self.raw`` and ``y - y_d`` is the task error, ``J`` its
+        Jacobian ``Ey J``; without one both are returned as they are."""
+        task = self.problem.task
+        self.raw = y
+        if task is None or not np.all(np.isfinite(y)):
+            return y, J
+        e, Ey = task.error_and_jacobian(y, self.yd)
+        return e + self.yd_task, Ey @ J
+
+    @property
+    def yd_task(self) -> Array:
+        """The target in the iteration's coordinates (zero error at ``y = yd_task``)."""
+        return np.zeros(self.problem.dim) if self.problem.task is not None else self.yd
+
     @property
     def err(self) -> float:
-        return _norm(self.y - self.yd)
+        return _norm(self.y - self.yd_task)
 
     def iterate(self, max_iter: int) -> None:
         st, obj, bc, pr = self.st, self.obj, self.bc, self.problem
         opt_tol = st.tol if obj is None or obj.spec.tol is None else obj.spec.tol
         while True:
-            e = self.y - self.yd
+            e = self.y - self.yd_task
             err = _norm(e)
             self.hist.append(err)
             if not (np.all(np.isfinite(self.y)) and np.all(np.isfinite(self.J))
@@ -549,14 +565,16 @@ class _Iteration:
             # take the step (the adaptive step halves h until ||e|| falls)
             while True:
                 ct = self.c + last.dc
-                yt, Jt = pr.kinematics_and_jacobian(ct)
+                raw = self.raw
+                yt, Jt = self._task(*pr.kinematics_and_jacobian(ct))
                 self.evals += 1
-                errt = _norm(yt - self.yd)
+                errt = _norm(yt - self.yd_task)
                 blocked = last.slack > st.ctol or last.pred <= 0.01 * max(last.pred_free, 0.0)
                 if not st.adaptive or (math.isfinite(errt) and (
                         errt < err or blocked or (obj is not None and errt <= 2.0 * st.tol))):
                     break
                 self.hk *= st.shrink
+                self.raw = raw
                 if self.hk < st.h_min:
                     if all(self.blocked[-5:]) and last.active.size:
                         self.status = Status.INFEASIBLE
@@ -579,7 +597,7 @@ class _Iteration:
         st, bc, c = self.st, self.bc, self.c
         assert self.status is not None
         status = self.status
-        e = self.y - self.yd
+        e = self.y - self.yd_task
         err = _norm(e)
         finite = bool(np.all(np.isfinite(c)))
         vals, ats = bc.check(c) if len(bc) and finite else (np.zeros(0), np.zeros(0))

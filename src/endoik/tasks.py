@@ -322,12 +322,19 @@ class Task:
         """The flat target vector (target_size,) of a target.
 
         A task with a rotation component takes a 4x4 homogeneous transform (checked by
-        :func:`validate_pose`). Other tasks take a vector of ``dim`` values in component
+        :func:`validate_pose`), or the flat vector itself (its rotation blocks checked the
+        same way). Other tasks take a vector of ``dim`` values in component
         order (angles in radians, any value: they are wrapped), or, for spatial tasks, a 4x4
         transform whose x, y, z and yaw are read.
         """
-        arr = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bytes)) \
-            and value is not None else None
+        try:
+            arr = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bytes)) \
+                and value is not None else None
+        except (TypeError, ValueError):
+            arr = None
+        if self.has_rotation and arr is not None and arr.shape == (self.target_size,) \
+                and self.target_size != 16:
+            return self._flat(arr, name)
         if self.has_rotation or (arr is not None and arr.shape == (4, 4)):
             if not self.has_rotation and not all(c.name in COMPONENTS
                                                  for c in self.components):
@@ -343,6 +350,17 @@ class Task:
                     out.append(T["xyz".index(c.name), 3])
             return np.array(out)
         return v.vector(name, value, self.dim)
+
+    def _flat(self, arr: NDArray[np.float64], name: str) -> NDArray[np.float64]:
+        """A flat target vector checked: finite, each rotation block a proper rotation."""
+        if not np.all(np.isfinite(arr)):
+            raise NonFiniteError(name, arr, "finite numbers")
+        for (code, _ri, ti, _ei) in self.spec:
+            if code == KIND_CODES["rotation"]:
+                T = np.eye(4)
+                T[:3, :3] = arr[ti:ti + 9].reshape(3, 3)
+                validate_pose(T, name)
+        return np.ascontiguousarray(arr)
 
     def error(self, y: Any, target: Any) -> NDArray[np.float64]:
         """Error ``e`` (dim,) of raw outputs ``y`` (r,) against a flat target, eq. (10)."""
