@@ -17,6 +17,8 @@ OUTPUTS = {
     "planar_arm.py": [],
     "custom_robot.py": ["car_2r_path.png"],
     "car_2r.py": [],
+    "tiago.py": ["tiago_pose.png"],
+    "ur5_car.py": ["ur5_car_pose.png"],
     "constrained_motions.py": ["constrained-motions.png"],
 }
 EXPECT = {
@@ -27,6 +29,8 @@ EXPECT = {
     "custom_robot.py": "status='converged'",
     "car_2r.py": "Model('car-2r', n=4, m=2, p=2, r=2, params={'L': 1.0, 'l1': 0.6, "
                  "'l2': 0.4})\nSolveResult(status='converged'",
+    "tiago.py": "status='converged'",
+    "ur5_car.py": "status='converged'",
     "constrained_motions.py": "steering bounded converged",
 }
 
