@@ -520,3 +520,20 @@ def test_gather_joins_numbers() -> None:
         ["solve", "m", "--target", "-1,2.5,3e-1", "--kappa", "1"]
     assert _gather(["--lengths", "1", "1", "planar-arm"]) == ["--lengths", "1,1", "planar-arm"]
     assert _gather(["--c0", "2*pi", "pi"]) == ["--c0", "2*pi,pi"]
+
+
+def test_constraints_and_objective_on_the_command_line(tmp_path: Path) -> None:
+    """--constraint and --objective, and the same as a problem file's [constraints] table."""
+    res = invoke("solve", "planar-arm", "--target", "1.5", "1.2", "--constraint",
+                 "joint-limits lower=-1,-1,-1 upper=1,1,1", "--json", str(tmp_path / "a.json"))
+    assert res.exit_code == 1 and "infeasible" in res.output and "JointLimits" in res.output
+    (tmp_path / "p.toml").write_text(
+        'model = "chained-form"\ntarget = [1, 1, 1]\nobjective = "min-norm"\n'
+        "[constraints]\ncontrol_bounds = {lower = [-0.6, -0.6], upper = [0.6, 0.6]}\n")
+    res = invoke("solve", "--problem", str(tmp_path / "p.toml"), "--json",
+                 str(tmp_path / "b.json"))
+    assert res.exit_code == 0, res.output
+    data = json.loads((tmp_path / "b.json").read_text())
+    assert data["status"] == "converged" and data["problem"]["constraints"]
+    res = invoke("solve", "planar-arm", "--target", "1", "1", "--constraint", "wall x=1")
+    assert res.exit_code == 2 and "--constraint" in res.output

@@ -39,6 +39,7 @@ _OPTION = {
     "problem": "--problem", "json": "--json", "plot": "--plot", "animate": "--animate",
     "export": "--export", "html": "--html", "ball": "--ball", "eps": "--eps", "eta": "--eta",
     "out": "--out", "scheduler": "--scheduler", "workers": "--workers", "sweep": "SWEEP.toml",
+    "constraint": "--constraint", "constraints": "--constraint", "objective": "--objective",
 }
 
 
@@ -330,6 +331,12 @@ Examples:
               help="Jacobian inverse [sri].")
 @click.option("--step", type=click.Choice(["fixed", "adaptive"]),
               help="Fixed step h (the paper's), or adaptive [fixed].")
+@click.option("--constraint", "constraints", multiple=True, metavar="TEXT",
+              help="A constraint along the motion (repeatable), e.g. 'control-bounds "
+              "lower=-1 upper=1', 'joint-limits lower=-1,-1 upper=1,1', 'state-bounds "
+              "state=phi lower=-0.5 upper=0.5', 'obstacle center=1,0 radius=0.3 on=platform'.")
+@click.option("--objective", type=click.Choice(["min-norm", "none"]),
+              help="Among the solutions, the one of least ||c - c_ref||_M [none].")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False),
               help="Write the result (settings, c, controls, trajectory, errors) as JSON.")
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
@@ -371,6 +378,7 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
                 sources[key] = f"in {problem_file}"
             base = Path(problem_file).parent
         cli_values = dict(options, model=model)
+        cli_values["constraints"] = list(cli_values["constraints"]) or None
         for key, val in cli_values.items():
             if val is not None:
                 opts[key] = val
@@ -448,7 +456,10 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
                        "up to a minute)")
         _ = problem.kernels
         progress.stage("solving")
-        result = solve(problem, target, c0, **solver)
+        from .objectives import objective_from_dict
+
+        objective = objective_from_dict(opts.get("objective"))
+        result = solve(problem, target, c0, objective=objective, **solver)
     return result, problem, str(spec)
 
 

@@ -97,9 +97,13 @@ PROBLEM_KEYS: dict[str, str] = {
     "max_iter": "an integer",
     "inverse": "'sri', 'pinv' or 'transpose'",
     "step": "'fixed' or 'adaptive'",
+    "constraints": "a table of constraints along the motion: control_bounds, joint_limits, "
+                   "state_bounds, obstacles (see docs/constraints.md)",
+    "objective": "'min-norm' or a table { kind = 'min-norm', ref = [...], weight = ... }",
 }
 #: Keys that describe the problem (what :func:`build_problem` reads).
-BUILD_KEYS = ("model", "lengths", "params", "basis", "basis_size", "T", "steps", "q0", "metric")
+BUILD_KEYS = ("model", "lengths", "params", "basis", "basis_size", "T", "steps", "q0", "metric",
+              "constraints")
 #: Solver settings shared by problem files and sweeps, checked by :func:`check_solver`.
 SOLVER_KEYS = ("kappa", "h", "tol", "max_iter", "inverse", "step", "h_max", "grow", "shrink",
                "h_min", "rcond", "div_bound", "time_limit", "verify", "max_refinements")
@@ -546,19 +550,37 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
                             base)
     given = {k: options[k] for k in ("basis", "basis_size", "T", "q0", "steps", "metric")
              if options.get(k) is not None}
+    cons = _constraints(options.get("constraints"), model)
     if model.n == 0:
         for key, val in given.items():
             raise InvalidInputError(key, val, f"nothing: {model.name} is a stationary arm "
                                     "(n = 0) without a platform, so it has no basis, horizon, "
                                     "start posture, RK4 steps or metric to choose")
-        return Problem(model)
+        return Problem(model, constraints=cons)
     T = None if "T" not in given else parse_number("T", given["T"])
     steps = v.integer("steps", given.get("steps", 200), low=1, high=v.MAX_STEPS)
     kind, b, T = _choose(model, entry, given.get("basis"), given.get("basis_size"), T)
     v.check_problem_memory(steps=steps, b=b, model=model, names="steps and basis_size")
     basis = make_basis(kind, b, T)
     q0 = None if "q0" not in given else v.vector("q0", _numbers("q0", given["q0"]), model.n)
-    return Problem(model, basis, q0=q0, steps=steps, metric=given.get("metric", "coefficients"))
+    return Problem(model, basis, q0=q0, steps=steps, metric=given.get("metric", "coefficients"),
+                   constraints=cons)
+
+
+def _constraints(value: Any, model: Any) -> list[Any]:
+    """Constraints from a problem file's ``[constraints]`` table or the command line's texts."""
+    from . import constraints as cn
+
+    if value is None:
+        return []
+    if isinstance(value, Mapping):
+        found = cn.constraints_from_dict(value, source="constraints")
+    elif isinstance(value, (list, tuple)):
+        found = [cn.constraint_from_text(t) if isinstance(t, str) else t for t in value]
+    else:
+        raise InvalidTypeError("constraints", value, "a table of constraints or a list of "
+                               "constraint texts")
+    return cn.resolve(found, model)
 
 
 def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
@@ -597,7 +619,8 @@ def load_problem_file(path: str | Path) -> dict[str, Any]:
     """
     data = _read_toml(path, "problem")
     out: dict[str, Any] = {}
-    tables = [k for k, val in data.items() if isinstance(val, Mapping) and k != "params"]
+    tables = [k for k, val in data.items() if isinstance(val, Mapping)
+              and k not in ("params", "constraints", "objective")]
     if tables:
         raise InvalidInputError("problem", str(path), f"a problem file of top-level keys; it "
                                 f"holds the table [{tables[0]}], so it looks like "
