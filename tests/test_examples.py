@@ -17,7 +17,7 @@ OUTPUTS = {
     "planar_arm.py": [],
     "custom_robot.py": ["car_2r_path.png"],
     "car_2r.py": [],
-    "tiago.py": ["tiago_pose.png"],
+    "tiago.py": ["tiago-pose.png"],
     "ur5_car.py": ["ur5_car_pose.png"],
     "constrained_motions.py": ["constrained-motions.png"],
 }
