@@ -167,20 +167,22 @@ def animate(result: SolveResult, path: str | Path, *, frames: int = 40, fps: int
     canvas.draw()  # everything that does not move, once; each frame draws only what moves
     background = canvas.copy_from_bbox(fig.bbox)
 
-    images = []
+    images: list[Image.Image] = []
     for i in range(len(mo)):
-        if trail is not None:
+        # trail and pose are drawn exactly when dr.platform is, eff with dr.effector and arm
+        # with dr.chain (see above)
+        if trail is not None and pose is not None and dr.platform is not None:
             _set(trail, whole.platform[: int(np.searchsorted(whole.t, mo.t[i], "right"))]
-                 if model.n else dr.platform[: i + 1], dim)
+                 if model.n and whole.platform is not None else dr.platform[: i + 1], dim)
             tri = dr.platform[i][None, :] if dr.heading is None else \
                 _triangle(dr.platform[i], dr.heading[i], marker)
             if dr.heading is not None and dim == 3:
                 tri = np.column_stack([tri, np.full(len(tri), dr.platform[i][2])])
             _set(pose, tri, dim)
             pose.set_marker("o" if dr.heading is None else "None")
-        if eff is not None:
+        if eff is not None and dr.effector is not None:
             _set(eff, dr.effector[: i + 1], dim)
-        if arm is not None:
+        if arm is not None and dr.chain is not None:
             _set(arm, dr.chain[i], dim)
         title.set_text(f"{model.name}: t = {mo.t[i]:.2f} s of T = {pr.T:.2f} s" if model.n
                        else f"{model.name}: joints {100 * mo.t[i]:.0f}% of the way from c0")

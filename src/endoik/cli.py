@@ -435,15 +435,14 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
         problem = build_problem({k: opts[k] for k in BUILD_KEYS if opts.get(k) is not None},
                                 base=base if sources.get("model", "option") != "option"
                                 else None)
-        target = _numbers("target", opts.get("target"))
-        if target is None:
+        target_in = _numbers("target", opts.get("target"))
+        if target_in is None:
             raise click.UsageError(f"--target: missing; give {problem.r} numbers (the "
                                    f"task-space point of {problem.model.name}), e.g. --target "
                                    + " ".join(["1"] * problem.r))
-        target = v.vector("target", target, problem.r)
-        c0 = _numbers("c0", opts.get("c0"))
-        if c0 is not None:
-            c0 = v.vector("c0", c0, problem.s)
+        target = v.vector("target", target_in, problem.r)
+        c0_in = _numbers("c0", opts.get("c0"))
+        c0 = None if c0_in is None else v.vector("c0", c0_in, problem.s)
         progress.stage("compiling kernels (cached after the first run; a new model takes "
                        "up to a minute)")
         _ = problem.kernels

@@ -392,7 +392,7 @@ def _with_params(model: Model, entry: CatalogueEntry | None, lengths: list[float
         # the factory checks its own arguments (l1 > 0, ...): build through it where it takes
         # the parameters by name, so that --param l1=-1 is refused as the factory refuses it
         accepted = inspect.signature(entry.factory).parameters
-        kwargs = {k: val for k, val in values.items() if k in accepted}
+        kwargs: dict[str, Any] = {k: val for k, val in values.items() if k in accepted}
         if lengths is not None:
             kwargs["lengths"] = lengths
         if kwargs:

@@ -192,17 +192,22 @@ def integrate_motion(problem: Any, c: Any, t: Any, *, rtol: float = 1e-10,
         edges = np.array([0.0, problem.T])
     out = np.empty((ts.size, n))
     q = np.array(problem.q0, dtype=np.float64)
+    rhs: Callable[[float, NDArray[np.float64]], Any]
     for a, b in itertools.pairwise(edges):
         inside = (ts >= a) & ((ts < b) | (b == edges[-1]))
         if basis.kind in ("piecewise", "piecewise_constant"):
             u_piece = problem.controls(c, [0.5 * (a + b)])[0]
 
-            def rhs(_t: float, qq: NDArray[np.float64], u_piece: Any = u_piece) -> Any:
+            def rhs_piece(_t: float, qq: NDArray[np.float64], u_piece: Any = u_piece) -> Any:
                 return np.asarray(f(list(qq), list(u_piece)), dtype=np.float64)
+
+            rhs = rhs_piece
         else:
-            def rhs(tt: float, qq: NDArray[np.float64]) -> Any:
+            def rhs_time(tt: float, qq: NDArray[np.float64]) -> Any:
                 return np.asarray(f(list(qq), list(problem.controls(c, [tt])[0])),
                                   dtype=np.float64)
+
+            rhs = rhs_time
         t_seg = np.unique(np.append(ts[inside], b))
         sol = solve_ivp(rhs, (a, b), q, method="DOP853", rtol=rtol, atol=atol, t_eval=t_seg)
         if not sol.success or sol.y.shape[1] != t_seg.size:
@@ -274,7 +279,7 @@ def to_dataframe(result: Any, rate: float | None = None) -> Any:
     return df
 
 
-def _atomic(path: Path, write: Callable[[Path], None], parameter: str = "path") -> Path:
+def _atomic(path: Path, write: Callable[[Path], object], parameter: str = "path") -> Path:
     """Write through a temporary file beside ``path``, so that no half-written file is left."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

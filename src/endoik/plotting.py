@@ -390,11 +390,11 @@ def active_bounds(result: SolveResult, mo: Motion | None = None, *, rtol: float 
         for i, name in enumerate(names):
             bounds.append((name, _entry(lo, i), _entry(hi, i)))
     out = []
-    for name, lo, hi in bounds:
+    for name, lower, upper in bounds:
         col = columns.get(name)
         if col is None:
             continue
-        for side, b in (("lower", lo), ("upper", hi)):
+        for side, b in (("lower", lower), ("upper", upper)):
             if not math.isfinite(b):
                 continue
             hits = np.flatnonzero(np.abs(col - b) <= rtol * max(1.0, abs(b)))
@@ -490,14 +490,19 @@ def make_drawing(t: Any, q_names: Sequence[str], q: Any, y: Any, target: Any,
         platform = P[:, 0].copy()
     effector = P[:, -1].copy() if P is not None and (P.shape[1] > 1 or platform is None) \
         else None
-    tip = P[-1, -1] if P is not None else platform[-1]
+    if P is not None:
+        tip = P[-1, -1]
+    else:
+        # no chain: pose is not None (else the task drawing was returned), so the platform is
+        assert platform is not None
+        tip = platform[-1]
     goal = None
     for k in (d, 2):
         if r >= k and _matches(y[-1, :k], tip[:k]):
             goal = _pad(target[:k], d)
             break
     labels = ("x", "y", "z")[:d]
-    if P is None and goal is None and r <= 3:
+    if P is None and pose is not None and goal is None and r <= 3:
         # no chain, and the task is not the platform's position: read it as the end
         # effector's position in the platform's world (the case of a saved result)
         d = max(2, r)

@@ -342,7 +342,7 @@ def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
     except InvalidInputError as exc:
         raise relabel(exc, _where(source, "solver", exc.parameter)) from None
     variant_specs = _variant_specs(sw, source, kind)
-    specs = {
+    specs: dict[str, tuple[str, Any]] = {
         "target": _alternatives(_where(source, "sweep", "target"), sw["target"], _vector,
                                 kind, vector=True),
         "c0": _alternatives(_where(source, "sweep", "c0"), sw["c0"], _vector, kind,
@@ -363,8 +363,8 @@ def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
         axes = [val if how == "values" else [val] for how, val in all_specs.values()]
         count = math.prod(len(a) for a in axes)
         _check_rows(source, count, 16)
-        columns = list(zip(*itertools.product(*axes), strict=True)) if count else \
-            [[] for _ in axes]
+        columns: list[Iterable[Any]] = \
+            list(zip(*itertools.product(*axes), strict=True)) if count else [[] for _ in axes]
         cols: dict[str, list[Any]] = {n: list(c) for n, c in zip(names, columns, strict=True)}
         rows = count
     else:
@@ -372,10 +372,11 @@ def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
         if not isinstance(seed, int) or isinstance(seed, bool):
             raise InvalidInputError(_where(source, "sweep", "seed"), seed,
                                     "an integer (random sweeps are seeded)")
-        rows = sw.get("samples")
-        if not isinstance(rows, int) or isinstance(rows, bool) or rows < 1:
-            raise InvalidInputError(_where(source, "sweep", "samples"), rows,
+        samples = sw.get("samples")
+        if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+            raise InvalidInputError(_where(source, "sweep", "samples"), samples,
                                     "a positive integer")
+        rows = samples
         _check_rows(source, rows, 16)
         rng = np.random.default_rng(seed)
         cols = {}
@@ -417,9 +418,9 @@ def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
         try:
             problems.append(_build_problem(opts | {"base": str(base)} if base else opts))
         except InvalidInputError as exc:
-            varied = exc.parameter in over or (exc.parameter.startswith("params")
-                                               and "params" in over)
-            raise relabel(exc, _where(source, "sweep" if varied else "problem",
+            in_sweep = exc.parameter in over or (exc.parameter.startswith("params")
+                                                 and "params" in over)
+            raise relabel(exc, _where(source, "sweep" if in_sweep else "problem",
                                       exc.parameter)) from None
         variants.append(over)
     r = problems[0].r
@@ -572,7 +573,10 @@ def _run_chunk(sweep: Sweep, index: int, out_dir: str, threads: int | None) -> i
     if threads is not None:
         import numba
 
-        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+        # numba.config sets NUMBA_NUM_THREADS at import time (from the environment), so
+        # the type checker cannot see it
+        numba_threads = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+        numba.set_num_threads(max(1, min(threads, numba_threads)))
     frame = solve_chunk(sweep, index)
     out = Path(out_dir)
     path = _chunk_path(out, index)
@@ -693,7 +697,7 @@ def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str |
         except OSError as exc:
             raise InvalidInputError("out", str(out), f"a writable folder ({exc.strerror or exc})"
                                     ) from None
-        if todo:
+        if client is not None:  # connected (by _connect) exactly when there is work to do
             remote = client.scatter(sweep, broadcast=True)
             futures = [client.submit(_run_chunk, remote, i, str(out), threads, pure=False,
                                      key=f"endoik-chunk-{sweep.digest}-{i}") for i in todo]

@@ -104,8 +104,9 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
         pts = tr.get("points") or {}
         chain = np.stack([np.asarray(p, dtype=np.float64) for p in pts.values()], axis=1) \
             if pts else None
-        norms = data.get("error_norms", data.get("errors", []))
-        norms = [math.nan if e is None or isinstance(e, str) else float(e) for e in norms]
+        saved_norms: Any = data.get("error_norms", data.get("errors", []))
+        norms = [math.nan if e is None or isinstance(e, str) else float(e)
+                 for e in saved_norms]
         problem = data.get("problem") or {}
         q_names = tr.get("q_names") or [f"q{i + 1}" for i in range(q.shape[1])]
         dr = make_drawing(t, q_names, q, y, target, tr.get("y_names") or (), chain,
@@ -276,8 +277,9 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
     fig.add_annotation(text="<br>".join(n for n in notes if n), xref="paper", yref="paper",
                        x=1.0, y=0.0, showarrow=False, align="left", xanchor="right",
                        yanchor="bottom", font={"size": 11, "color": "#444"})
-    axes = {"xaxis": {"title": {"text": labels[0]}}, "yaxis": {"title": {"text": labels[1]}},
-            "zaxis": {"title": {"text": labels[2]}}}
+    axes: dict[str, Any] = {"xaxis": {"title": {"text": labels[0]}},
+                            "yaxis": {"title": {"text": labels[1]}},
+                            "zaxis": {"title": {"text": labels[2]}}}
     if planar:  # the plane z = 0 seen from above and a little from the side
         ex, ey = np.maximum(np.ptp(P[:, :2], axis=0), 1e-9)
         m = max(ex, ey)
