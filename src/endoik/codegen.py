@@ -475,9 +475,12 @@ def _hooks() -> bool:
         return kind(cache_path=cache_path, filename_base=filename_base,
                     source_stamp=source_stamp)
 
-    caching.IndexDataCacheFile = files
+    # Numba looks the class up by this name when it makes a cache's index and data files:
+    # a factory in its place routes endoik's folder to the signed files (a hook
+    # Numba does not offer; its module has no type stubs, hence the setattr)
+    setattr(caching, "IndexDataCacheFile", files)  # noqa: B010
     classes.insert(0, Locator)
-    caching._endoik_hooked = True
+    setattr(caching, "_endoik_hooked", True)  # noqa: B010
     return True
 
 
