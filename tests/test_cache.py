@@ -376,6 +376,7 @@ def _permissions_apply() -> list[str]:
     return [tool, "--bounding-set=-all", "--inh-caps=-all", "--"]
 
 
+@pytest.mark.slow
 def test_separate_processes_concurrent_then_read_only() -> None:
     """Two processes compile the same model at once into a fresh cache folder that also holds
     a planted ``matplotlib.py`` (which they import); then the folder is made read-only and a

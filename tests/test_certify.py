@@ -80,6 +80,7 @@ def test_chained_form_inside_the_tight_radius_has_no_solution(chained):
 
 
 @pytest.mark.parametrize("case", ["arm", "chained"])
+@pytest.mark.slow
 def test_certify_refuses_the_counterexamples(arm3r, chained, case):
     if case == "arm":
         cert = cv.certify(arm3r, _pushed(arm3r, 0.556), X0_ARM, samples=20, refine=1)
@@ -102,6 +103,7 @@ def certified(chained):
     return c0, target, cv.certify(chained, target, c0, samples=20, refine=1, seed=3)
 
 
+@pytest.mark.slow
 def test_certificate_holds_and_the_path_respects_it(chained, certified):
     c0, target, cert = certified
     assert cert.holds and all(cert.conditions.values()), cert.reason
@@ -136,6 +138,7 @@ def test_certificate_estimates_against_closed_forms(certified):
     assert d["lambda_star"]["kind"] == "estimate" and d["condition"] == cv.CONDITION
 
 
+@pytest.mark.slow
 def test_certify_with_the_l2_metric_measures_the_ball_in_m(chained):
     problem = ek.Problem(chained.model, chained.basis, metric="L2")
     c0 = np.array([1.0, 0.1, 1.0, 0.1])

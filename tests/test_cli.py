@@ -126,6 +126,7 @@ def warm() -> None:
 
 
 # --- success paths (in this process) ------------------------------------------------------------
+@pytest.mark.slow
 def test_models_lists_the_catalogue() -> None:
     from endoik.models import CATALOGUE
 
@@ -241,6 +242,7 @@ def test_output_paths_are_checked_before_any_work(tmp_path: Path) -> None:
     assert time.perf_counter() - t0 < 5  # refused before building or solving anything
 
 
+@pytest.mark.slow
 def test_a_failed_output_leaves_nothing_behind(tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
     import endoik.animation
@@ -379,6 +381,7 @@ def invalid_runs(files: Path, warm: None) -> dict[str, subprocess.CompletedProce
 
 
 @pytest.mark.parametrize("case", SUBPROCESS)
+@pytest.mark.slow
 def test_invalid_input_exit_2(case: str, invalid_runs: dict, files: Path) -> None:
     res = invalid_runs[case]
     expected = INVALID[case][1].format(d=files)
@@ -394,6 +397,7 @@ def test_no_code_runs_from_a_model_file(invalid_runs: dict, files: Path) -> None
     assert not (files / "PWNED").exists()
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_exit_2(files: Path, tmp_path: Path,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
     import endoik.sweep
@@ -415,6 +419,7 @@ def test_debug_shows_the_traceback() -> None:
 
 
 # --- through the installed command ------------------------------------------------------------
+@pytest.mark.slow
 def test_solve_paper_problem_json_and_figures(tmp_path: Path, warm: None) -> None:
     """The paper's problem 3 on the command line: basis {1, sin t}, T = 2 pi by default."""
     res = run("solve", "chained-form", "--target", "2", "3", "4", "--json",
@@ -443,6 +448,7 @@ def test_solve_paper_problem_json_and_figures(tmp_path: Path, warm: None) -> Non
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figs", "r.json"]
 
 
+@pytest.mark.slow
 def test_progress_only_on_a_terminal(warm: None) -> None:
     """With stderr a terminal the stages are shown; piped, stderr stays empty (see above)."""
     master, slave = pty.openpty()

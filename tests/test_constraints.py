@@ -62,6 +62,7 @@ def test_control_bounds_on_the_paper_problem(chained: ek.Problem) -> None:
     assert any("u2(t) <= 0.6" in b for b in res.binding)
 
 
+@pytest.mark.slow
 def test_certified_control_bound_holds_between_samples() -> None:
     """On a coarse check grid the reported bound on max u(t) is never below the true maximum
     (dense sampling), for Fourier and Legendre bases."""

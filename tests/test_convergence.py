@@ -302,6 +302,7 @@ def test_radius_command_estimates_any_model(tmp_path):
         ek.Problem(planar_arm([1, 1, 1])), [0.3, 0.4, 0.5]) * (1 + 1e-12)
 
 
+@pytest.mark.slow
 def test_radius_command_reads_a_model_file(tmp_path):
     from endoik.modelfile import model_to_toml
 

@@ -51,6 +51,7 @@ def test_repeated_solves_are_bit_identical(chained: ek.Problem, options: dict) -
         assert first.error.tobytes() == again.error.tobytes()
 
 
+@pytest.mark.slow
 def test_separate_processes_are_bit_identical(chained: ek.Problem) -> None:
     here = [_fingerprint(ek.solve(chained, y, **o)) for o in SETTINGS for y in TARGETS]
     proc = subprocess.run([sys.executable, "-c", SCRIPT, json.dumps(SETTINGS),

@@ -22,6 +22,7 @@ def _problem(name: str, *, size: int = 3, steps: int = 40) -> ek.Problem:
 
 
 @pytest.mark.parametrize("name", sorted(CATALOGUE))
+@pytest.mark.slow
 def test_kernels_match_numpy_reference(name: str) -> None:
     """K and J of the sparse generated kernels equal the dense NumPy reference (random c)."""
     pr = _problem(name)
@@ -37,6 +38,7 @@ def test_kernels_match_numpy_reference(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(CATALOGUE))
+@pytest.mark.slow
 def test_trajectory_matches_reference(name: str) -> None:
     pr = _problem(name)
     c = np.random.default_rng(3).uniform(-0.5, 0.5, pr.s)

@@ -40,6 +40,7 @@ def test_every_example_is_listed() -> None:
 
 
 @pytest.mark.parametrize("name", sorted(OUTPUTS))
+@pytest.mark.slow
 def test_example_runs(name: str, tmp_path: Path) -> None:
     res = subprocess.run([sys.executable, str(EXAMPLES / name), str(tmp_path)], cwd=tmp_path,
                          capture_output=True, text=True, timeout=300,

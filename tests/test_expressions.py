@@ -56,6 +56,7 @@ def test_every_listed_function_is_accepted() -> None:
         assert parse_expression(text, SYMS).has(q1)
 
 
+@pytest.mark.slow
 def test_long_sums_and_products_are_fine() -> None:
     text = " + ".join(f"{i}*q1**{i % 4}*cos({i}*q2)" for i in range(300))
     expr = parse_expression(text, SYMS)
@@ -256,6 +257,7 @@ def test_names_that_unicode_folds_are_refused() -> None:
 
 
 # --- SymPy objects: size, depth and constants checked before code generation -----------------
+@pytest.mark.slow
 def test_check_tree_bounds_sympy_input() -> None:
     check_tree("k", [q1 + sp.cos(q2), sp.exp(sp.Integer(690))])
     deep = q1

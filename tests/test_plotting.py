@@ -97,6 +97,7 @@ def test_controls_match_the_solution(paper3: ek.SolveResult) -> None:
     np.testing.assert_allclose(lines[1].get_ydata(), paper3.controls(t)[:, 1])
 
 
+@pytest.mark.slow
 def test_path_draws_the_arm_at_T_and_the_target(mobile: ek.SolveResult) -> None:
     fig = plotting.plot_path(mobile)
     assert_drawn(png(fig), (1100, 480))

@@ -122,6 +122,7 @@ def _random_solve(P: ek.Problem, opts: dict[str, Any], data: st.DataObject) -> N
     OUTCOMES[str(r.status)] += 1
 
 
+@pytest.mark.slow
 def test_random_models_give_documented_outcomes() -> None:
     OUTCOMES.clear()
     _random_solve()

@@ -34,6 +34,7 @@ def test_python_example(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     assert (tmp_path / "errors.png").stat().st_size > 1000
 
 
+@pytest.mark.slow
 def test_cli_example(tmp_path: Path) -> None:
     line = block("readme-cli", "sh").strip()
     args = shlex.split(line)

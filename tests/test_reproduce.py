@@ -21,6 +21,7 @@ def outdir(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_every_file_is_written(outdir):
     for name in reproduce.FILES:
         assert (outdir / name).is_file(), name
@@ -110,6 +111,7 @@ def chained_module():
     return paper_problems()[1]
 
 
+@pytest.mark.slow
 def test_slow_runs_are_told_from_failed_ones(small_map, chained_module):
     out, mp = small_map
     assert mp["max_iter"] == 100 and mp["long_max_iter"] == 400

@@ -231,6 +231,7 @@ def test_output_folder_checked_before_any_work(tmp_path: Path,
         run_sweep(path, tmp_path / "out", chunks=[])
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_invalid_input(tmp_path: Path,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(sweep_mod, "SCHEDULER_TIMEOUT", "1s")
