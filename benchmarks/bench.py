@@ -1,9 +1,12 @@
-"""endoik benchmarks: the paper's problems, a 3R arm, a mobile manipulator, scaling, cold start.
+"""endoik benchmarks: every timing beside its peer or limit, ratios from the same run.
 
-Run ``python benchmarks/bench.py --out bench-out`` (``make bench``). It prints five tables and
-writes ``bench-out/bench.json``. Peers (SciPy, CasADi, Robotics Toolbox) solve the same
-problems to the same tolerance; a missing optional peer is skipped with a line saying so.
-Times are medians over repeats; ``ratio`` is a peer's median time over endoik's (fixed h).
+Run ``python benchmarks/bench.py --out bench-out`` (``make bench``). It prints the tables and a
+summary (each goal row: endoik, its peer, the ratio, the goal) and writes
+``bench-out/bench.json``. Wall times are given for what a user waits for; CPU-time medians
+(``time.process_time``, all threads of this process, or ``getrusage`` of a child) decide the
+ratios, so that a verdict does not flip with the load of this shared machine, whose 1-minute
+load average (``os.getloadavg``) is printed with every table. A missing optional peer is
+skipped with a line saying so.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import json
 import math
 import os
 import platform
+import resource
 import shutil
 import statistics
 import subprocess
@@ -32,6 +36,9 @@ from scipy.optimize import least_squares
 import endoik as ek
 from endoik.models import chained_form, planar_arm, unicycle_2r
 
+sys.path.insert(0, str(Path(__file__).parent))
+import peers
+
 TOL = 1e-6
 KAPPA = 0.5
 H = 0.1
@@ -39,33 +46,59 @@ PAPER_TARGETS = [(1.0, 1.0, 1.0), (-1.0, 1.0, -1.0), (2.0, 3.0, 4.0)]
 LAMBDA0 = np.full(4, 0.1)
 
 
+def load() -> float:
+    """The machine's 1-minute load average."""
+    return os.getloadavg()[0]
+
+
 def median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
     """Median wall time of ``fn()`` over ``repeats`` calls, and the last result."""
-    times = []
+    t = timed(fn, repeats)
+    return t["wall"], t["out"]
+
+
+def timed(fn: Callable[[], Any], repeats: int) -> dict[str, Any]:
+    """Medians of the wall time and the CPU time (this process, all threads) of ``fn()``."""
+    wall, cpu = [], []
     out = None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return {"wall": statistics.median(wall), "cpu": statistics.median(cpu), "out": out}
 
 
 def table(title: str, header: list[str], rows: list[list[Any]]) -> str:
     def fmt(v: Any) -> str:
+        if isinstance(v, bool):
+            return "yes" if v else "NO"
         if isinstance(v, float):
             return f"{v:.3g}" if abs(v) < 1e4 else f"{v:.3e}"
         return str(v)
 
+    title = f"{title} [load {load():.2f} on {os.cpu_count()} CPUs]"
     cells = [[fmt(v) for v in r] for r in rows]
     widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(header)]
     lines = [f"\n{title}", "| " + " | ".join(h.ljust(w) for h, w in zip(header, widths,
-                                                                    strict=True)) + " |",
+                                                                     strict=True)) + " |",
              "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
     lines += ["| " + " | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) + " |"
               for r in cells]
     text = "\n".join(lines)
     print(text, flush=True)
     return text
+
+
+#: The summary's rows: (work, endoik, peer, ratio endoik/peer, goal, met), filled by the tables.
+SUMMARY: list[dict[str, Any]] = []
+
+
+def summarise(work: str, ours: str, peer: str, ratio: float, goal: float, how: str) -> None:
+    """One summary row: ``ratio`` is endoik's cost over the peer's (lower is better), met when
+    ``ratio <= goal``."""
+    SUMMARY.append({"work": work, "endoik": ours, "peer": peer, "ratio": ratio, "goal": goal,
+                    "met": bool(ratio <= goal), "measure": how, "load": load()})
 
 
 def paper_problem(steps: int = 200) -> ek.Problem:
@@ -210,45 +243,60 @@ def bench_paper(rep: int, slow_rep: int) -> dict[str, Any]:
     pr = paper_problem()
     ek.solve(pr, PAPER_TARGETS[0], LAMBDA0)
     ek.solve(pr, PAPER_TARGETS[0], LAMBDA0, step="adaptive")
-    peers: dict[str, Callable[[np.ndarray], tuple[int, float]]] = {}
+    peers_: dict[str, Callable[[np.ndarray], tuple[int, float]]] = {}
     skipped: list[str] = []
-    peers["scipy solve_ivp (same algorithm)"] = scipy_ivp_solver(pr)
+
+    def tuned(target: np.ndarray) -> tuple[int, float]:
+        _lam, it, err = peers.chained_tuned(LAMBDA0, target, pr.tab1, pr.tab2, pr.tab4, pr.ht,
+                                            KAPPA, H, TOL, 10_000)
+        return it, err
+
+    tuned(np.array(PAPER_TARGETS[0]))
+    peers_["hand-written Numba kernel (sizes fixed, basis tabulated)"] = tuned
+    peers_["scipy solve_ivp (same algorithm)"] = scipy_ivp_solver(pr)
     try:
         run, build = casadi_solver(pr)
-        peers[f"casadi SX RK4 map + Python loop (build {build:.2f} s)"] = run
+        peers_[f"casadi SX RK4 map + Python loop (build {build:.2f} s)"] = run
         run, build = ipopt_solver(pr)
-        peers[f"casadi + IPOPT, min ||c - c0|| s.t. K = y_d (build {build:.2f} s)"] = run
+        peers_[f"casadi + IPOPT, min ||c - c0|| s.t. K = y_d (build {build:.2f} s)"] = run
     except ImportError:
         skipped.append("casadi not installed: CasADi peers skipped")
-    peers["scipy least_squares LM (endoik map)"] = lm_solver(pr, LAMBDA0)
+    peers_["scipy least_squares LM (endoik map)"] = lm_solver(pr, LAMBDA0)
     rows, records = [], []
     for i, yd in enumerate(PAPER_TARGETS):
         target = np.array(yd)
-        tf, rf = median_time(lambda t=target: ek.solve(pr, t, LAMBDA0, kappa=KAPPA, h=H,
-                                                       tol=TOL), rep)
-        ta, ra = median_time(lambda t=target: ek.solve(pr, t, LAMBDA0, kappa=KAPPA, h=H,
-                                                       tol=TOL, step="adaptive"), rep)
+        tf = timed(lambda t=target: ek.solve(pr, t, LAMBDA0, kappa=KAPPA, h=H, tol=TOL), rep)
+        ta = timed(lambda t=target: ek.solve(pr, t, LAMBDA0, kappa=KAPPA, h=H, tol=TOL,
+                                             step="adaptive"), rep)
+        rf, ra = tf["out"], ta["out"]
         entries = [("endoik fixed h=0.1", tf, rf.iterations, rf.final_error),
                    ("endoik adaptive", ta, ra.iterations, ra.final_error)]
-        for name, fn in peers.items():
-            # the plain solve_ivp loop takes seconds: repeated on problem 3 (the issue-2 pair)
+        for name, fn in peers_.items():
+            # the plain solve_ivp loop takes seconds: repeated on problem 3 only
             reps = (slow_rep if i == 2 else 1) if "solve_ivp" in name else rep
-            tp, (itp, errp) = median_time(lambda f=fn, t=target: f(t), reps)
-            entries.append((name, tp, itp, errp))
+            tp = timed(lambda f=fn, t=target: f(t), reps)
+            entries.append((name, tp, tp["out"][0], tp["out"][1]))
         for name, t, it, err in entries:
-            rows.append([f"problem {i + 1}", name, t * 1e3, it, err, t / tf])
+            rows.append([f"problem {i + 1}", name, t["wall"] * 1e3, t["cpu"] * 1e3, it, err,
+                         t["cpu"] / tf["cpu"]])
             records.append({"problem": i + 1, "target": list(yd), "solver": name,
-                            "time_s": t, "iterations": it, "final_error": err,
-                            "ratio_to_endoik": t / tf})
+                            "time_s": t["wall"], "cpu_s": t["cpu"], "iterations": it,
+                            "final_error": err, "ratio_to_endoik": t["cpu"] / tf["cpu"]})
+        if i == 2:
+            tt = next(e[1] for e in entries if e[0].startswith("hand-written"))
+            summarise("paper problem 3, fixed h = 0.1, 155 iterations (CPU ms)",
+                      f"{tf['cpu'] * 1e3:.2f}", f"{tt['cpu'] * 1e3:.2f} hand-written kernel",
+                      tf["cpu"] / tt["cpu"], 1.1, "CPU median")
     for line in skipped:
         print(line)
-    text = table("Table 1. Paper's chained-form problems (200 RK4 steps, kappa 0.5, tol 1e-6)",
-                 ["problem", "solver", "ms/solve", "iterations", "final error",
+    text = table("Table 1. Paper's chained-form problems (200 RK4 steps, kappa 0.5, tol 1e-6); "
+                 "ratio = CPU time over endoik fixed h",
+                 ["problem", "solver", "wall ms", "CPU ms", "iterations", "final error",
                   "ratio to endoik"], rows)
     return {"rows": records, "skipped": skipped, "text": text}
 
 
-# --- 3R arm --------------------------------------------------------------------------------
+# --- 3R arm ---------------------------------------------------------------------------------
 def pink_solver(c0: np.ndarray, max_iter: int = 500) -> Callable[[np.ndarray], np.ndarray]:
     """pink's differential IK on a Pinocchio model of the planar 3R arm (unit links): a
     position-only ``FrameTask``, integrated with ``dt = 1`` (a damped Gauss-Newton step) until
@@ -284,72 +332,118 @@ def pink_solver(c0: np.ndarray, max_iter: int = 500) -> Callable[[np.ndarray], n
     return one
 
 
-def bench_arm(P: int, seed: int) -> dict[str, Any]:
+ARM_TOL = 1e-10
+#: Robotics Toolbox's ``tol`` bounds ``0.5 e' W e`` (a squared error): ||e|| < 1e-10.
+RTB_TOL = 5e-21
+
+
+def _per_call(fn: Callable[[np.ndarray], Any], Y: np.ndarray) -> dict[str, Any]:
+    """Median wall and CPU time of ``fn(y)`` over the rows of ``Y``, and the outputs."""
+    wall, cpu, outs = [], [], []
+    for y in Y:
+        c0, t0 = time.process_time(), time.perf_counter()
+        outs.append(fn(y))
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return {"wall": statistics.median(wall), "cpu": statistics.median(cpu), "out": outs}
+
+
+def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
+    """The planar 3R arm: SRI kappa 0.5, h = 1, ||e|| <= 1e-10, against RTB's C++ ``ik_LM``
+    and a closed-form Numba loop of the same iteration."""
     pr = ek.Problem(planar_arm([1, 1, 1]))
     rng = np.random.default_rng(seed)
     X = rng.uniform(-math.pi, math.pi, (P, 3))
     Y = np.array([pr.kinematics(x) for x in X])
     c0 = np.full(3, 0.1)
+    opts = {"kappa": KAPPA, "h": 1.0, "tol": ARM_TOL, "max_iter": 1000}
     rows, records, skipped = [], [], []
 
-    def run_all(name: str, one: Callable[[np.ndarray], np.ndarray]) -> None:
-        times, ok = [], 0
-        for y in Y:
-            t0 = time.perf_counter()
-            x = one(y)
-            times.append(time.perf_counter() - t0)
-            ok += bool(np.linalg.norm(pr.kinematics(x) - y) <= TOL)
-        t = statistics.median(times)
-        rows.append([name, ok / P, t * 1e6])
-        records.append({"solver": name, "success_rate": ok / P, "median_time_s": t})
+    def ok_rate(xs: Any) -> float:
+        return float(np.mean([np.linalg.norm(pr.kinematics(x) - y) <= ARM_TOL
+                              for x, y in zip(xs, Y, strict=True)]))
 
-    ek.solve(pr, Y[0], c0, step="adaptive")
-    run_all("endoik fixed h=0.1", lambda y: ek.solve(pr, y, c0, max_iter=2000).c)
-    run_all("endoik adaptive", lambda y: ek.solve(pr, y, c0, step="adaptive").c)
-    ek.solve_many(pr, Y[:2], c0, step="adaptive")
-    batch = ek.solve_many(pr, Y, c0, step="adaptive")
-    rows.append(["endoik solve_many adaptive (per solve)", float(np.mean(batch.converged)),
-                 batch.time_s / P * 1e6])
-    records.append({"solver": "endoik solve_many adaptive", "success_rate":
-                    float(np.mean(batch.converged)), "median_time_s": batch.time_s / P})
+    def add(name: str, t: dict[str, Any], xs: Any, per: float = 1.0, its: Any = None) -> None:
+        rows.append([name, ok_rate(xs), t["wall"] / per * 1e6, t["cpu"] / per * 1e6,
+                     "" if its is None else float(np.median(its))])
+        records.append({"solver": name, "success_rate": ok_rate(xs),
+                        "median_time_s": t["wall"] / per, "median_cpu_s": t["cpu"] / per})
+
+    ek.solve(pr, Y[0], c0, **opts)
+    one = _per_call(lambda y: ek.solve(pr, y, c0, **opts), Y)
+    add("endoik solve, one call per target", one, [r.c for r in one["out"]],
+        its=[r.iterations for r in one["out"]])
+    sol_start = _per_call(lambda y: ek.solve(pr, y[:2], y[2:], **opts),
+                          np.column_stack([Y, X]))
+    add("endoik solve, c0 = an exact solution (Python layer only)", sol_start, X, its=[0])
+    ek.solve_many(pr, Y[:2], c0, **opts)
+    many = timed(lambda: ek.solve_many(pr, Y, c0, **opts), rep)
+    add(f"endoik solve_many, {P} targets (per target, {numba.get_num_threads()} threads)",
+        many, many["out"].c, per=P, its=many["out"].iterations)
+    out = np.empty((P, 3))
+    its = np.empty(P, dtype=np.int64)
+    X0 = np.tile(c0, (P, 1))
+    peers.arm3r_many(X0[:2], Y[:2], KAPPA, 1.0, ARM_TOL, 1000, out[:2], its[:2])
+    loop = timed(lambda: peers.arm3r_many(X0, Y, KAPPA, 1.0, ARM_TOL, 1000, out, its), rep)
+    add("closed-form Numba loop, same iteration (per target, 1 thread)", loop, out, per=P,
+        its=its)
+    rtb_t = None
+    try:
+        import roboticstoolbox as rtb
+
+        E = rtb.ET
+        ets = E.Rz() * E.tx(1.0) * E.Rz() * E.tx(1.0) * E.Rz() * E.tx(1.0)
+        mask = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+        poses = []
+        for y in Y:
+            T = np.eye(4)
+            T[:2, 3] = y
+            poses.append(T)
+
+        def rtb_one(T: np.ndarray) -> Any:
+            return ets.ik_LM(T, q0=c0, ilimit=1000, slimit=1, tol=RTB_TOL, mask=mask, k=1e-3,
+                             method="wampler")
+
+        rtb_one(poses[0])
+        rtb_t = _per_call(rtb_one, np.array(poses))
+        add("Robotics Toolbox C++ ets.ik_LM (Wampler, k = 1e-3, tol 5e-21, 4x4 ndarray)", rtb_t,
+            [np.asarray(s.q, dtype=float) for s in rtb_t["out"]],
+            its=[s.iterations for s in rtb_t["out"]])
+    except ImportError:
+        skipped.append("roboticstoolbox-python not installed: ik_LM peer skipped")
+        print(skipped[-1])
     lm = lm_solver(pr, c0)
 
     def lm_one(y: np.ndarray) -> np.ndarray:
         lm(y)
         return lm_solver.last_x  # type: ignore[attr-defined]
 
-    run_all("scipy least_squares LM", lm_one)
-    try:
-        import roboticstoolbox as rtb
-
-        E = rtb.ET
-        robot = rtb.Robot(E.Rz() * E.tx(1.0) * E.Rz() * E.tx(1.0) * E.Rz() * E.tx(1.0))
-        import spatialmath as sm
-
-        def rtb_one(y: np.ndarray) -> np.ndarray:
-            sol = robot.ikine_LM(sm.SE3(y[0], y[1], 0.0), q0=c0, mask=[1, 1, 0, 0, 0, 0],
-                                 tol=1e-13, ilimit=100, slimit=1)
-            return np.asarray(sol.q, dtype=float)
-
-        run_all("roboticstoolbox ikine_LM (position mask)", rtb_one)
-    except ImportError:
-        skipped.append("roboticstoolbox-python not installed: ikine_LM peer skipped")
-        print(skipped[-1])
+    lm_t = _per_call(lm_one, Y[: min(P, 200)])
+    rows.append(["scipy least_squares LM (endoik's K and J; 200 targets)", "", lm_t["wall"] * 1e6,
+                 lm_t["cpu"] * 1e6, ""])
     try:
         pink_one = pink_solver(c0)
-        run_all("pink FrameTask (position only, daqp), dt = 1", pink_one)
+        pt = _per_call(pink_one, Y[: min(P, 200)])
+        rows.append(["pink FrameTask (position only, daqp), dt = 1, tol 1e-6; 200 targets", "",
+                     pt["wall"] * 1e6, pt["cpu"] * 1e6, ""])
     except ImportError:
-        skipped.append("pin-pink (with a QP solver such as daqp) not installed: pink peer "
-                       "skipped")
+        skipped.append("pin-pink (with a QP solver such as daqp) not installed: pink skipped")
         print(skipped[-1])
-    text = table(f"Table 2. Planar 3R arm, {P} random reachable targets (seed {seed}), "
-                 "success = ||e|| <= 1e-6 from c0 = 0.1", ["solver", "success rate",
-                                                          "median us/solve"], rows)
+    if rtb_t is not None:
+        summarise("3R arm, one `solve` per target (CPU us, median)", f"{one['cpu'] * 1e6:.1f}",
+                  f"{rtb_t['cpu'] * 1e6:.1f} RTB C++ ik_LM", one["cpu"] / rtb_t["cpu"], 0.5,
+                  "CPU median per call")
+    summarise(f"3R arm, `solve_many` of {P} targets (wall us per target)",
+              f"{many['wall'] / P * 1e6:.2f}", f"{loop['wall'] / P * 1e6:.2f} closed-form loop",
+              many["wall"] / loop["wall"], 1.5, "wall median")
+    text = table(f"Table 2. Planar 3R arm, {P} random reachable targets (seed {seed}), SRI "
+                 "kappa 0.5, h = 1, success = ||e|| <= 1e-10 from c0 = 0.1",
+                 ["solver", "success rate", "wall us", "CPU us", "median iterations"], rows)
     return {"rows": records, "skipped": skipped, "text": text}
 
 
 # --- mobile manipulator --------------------------------------------------------------------
-def bench_mobile(P: int, seed: int, timed: int) -> dict[str, Any]:
+def bench_mobile(P: int, seed: int, timed_n: int) -> dict[str, Any]:
     pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=100)
     rng = np.random.default_rng(seed)
     C = rng.uniform(-1.0, 1.0, (P, pr.s))
@@ -357,46 +451,85 @@ def bench_mobile(P: int, seed: int, timed: int) -> dict[str, Any]:
     rows, records = [], []
     for step in ("fixed", "adaptive"):
         ek.solve(pr, Y[0], step=step)
-        times = []
-        for y in Y[:timed]:
-            t0 = time.perf_counter()
-            ek.solve(pr, y, step=step)
-            times.append(time.perf_counter() - t0)
-        t = statistics.median(times)
+        t = _per_call(lambda y, s=step: ek.solve(pr, y, step=s), Y[:timed_n])
         ek.solve_many(pr, Y[:4], step=step)
+        c0, w0 = time.process_time(), time.perf_counter()
         full = ek.solve_many(pr, Y, step=step)
-        before = numba.get_num_threads()
-        numba.set_num_threads(1)
-        try:
-            one = ek.solve_many(pr, Y, step=step)
-        finally:
-            numba.set_num_threads(before)
+        cpu_all, wall_all = time.process_time() - c0, time.perf_counter() - w0
         its = float(np.sum(full.iterations))
-        assert np.array_equal(one.c, full.c)
-        thr_all, thr_one = its / full.time_s, its / one.time_s
-        rows.append([step, float(np.mean(full.converged)), t * 1e3,
-                     float(np.median(full.iterations)), thr_all, thr_one, thr_all / thr_one])
+        rows.append([step, float(np.mean(full.converged)), t["wall"] * 1e3, t["cpu"] * 1e3,
+                     float(np.median(full.iterations)), its / wall_all, its / cpu_all])
         records.append({"step": step, "success_rate": float(np.mean(full.converged)),
-                        "median_time_s": t, "median_iterations": float(
-                            np.median(full.iterations)),
-                        "throughput_all_cores": thr_all, "throughput_one_core": thr_one,
-                        "threads": before})
+                        "median_time_s": t["wall"], "median_cpu_s": t["cpu"],
+                        "median_iterations": float(np.median(full.iterations)),
+                        "iterations_per_wall_s": its / wall_all,
+                        "iterations_per_cpu_s": its / cpu_all})
     text = table(f"Table 3. Unicycle + 2R arm (Fourier order 1, 100 RK4 steps), {P} random "
-                 f"reachable targets (seed {seed}); solve timed on {timed}; throughput in "
-                 f"problem-iterations/s, solve_many on {numba.get_num_threads()} threads vs 1",
-                 ["step", "success rate", "ms/solve", "median iterations", "it/s all cores",
-                  "it/s one core", "speed-up"], rows)
+                 f"reachable targets (seed {seed}); solve timed on {timed_n}; solve_many "
+                 f"throughput in problem-iterations per wall second ({numba.get_num_threads()} "
+                 "threads) and per CPU second", ["step", "success rate", "wall ms/solve",
+                                                 "CPU ms/solve", "median iterations",
+                                                 "it/s wall", "it/s per core"], rows)
     return {"rows": records, "text": text}
 
 
+# --- batch throughput against JAX ----------------------------------------------------------
+def bench_batch(P: int, iters: int, rep: int, seed: int) -> dict[str, Any]:
+    """Fixed-h SRI on the chained form (200 steps), ``iters`` iterations for each of ``P``
+    problems, endoik ``solve_many`` against ``jax.jit(jax.vmap(...))`` on the CPU."""
+    pr = paper_problem()
+    rng = np.random.default_rng(seed)
+    Y = np.array([pr.kinematics(c) for c in rng.uniform(-1.0, 1.0, (P, pr.s))])
+    C0 = np.tile(LAMBDA0, (P, 1))
+    opts = {"kappa": KAPPA, "h": H, "tol": 1e-300, "max_iter": iters, "div_bound": 1e300}
+    ek.solve_many(pr, Y[:2], C0[:2], **opts)
+    rows, out = [], {}
+    t = timed(lambda: ek.solve_many(pr, Y, C0, **opts), rep)
+    assert int(np.sum(t["out"].iterations)) == P * iters
+    work = P * iters
+    rows.append([f"endoik solve_many ({numba.get_num_threads()} threads)", work / t["wall"],
+                 work / t["cpu"]])
+    out["endoik"] = {"wall_s": t["wall"], "cpu_s": t["cpu"]}
+    try:
+        fn = peers.jax_chained_batch(pr.tab1, pr.tab2, pr.tab4, pr.ht, KAPPA, H, iters)
+        import jax
+
+        fn(C0, Y).block_until_ready()
+        tj = timed(lambda: fn(C0, Y).block_until_ready(), rep)
+        Cj = np.asarray(tj["out"])
+        dev = float(np.max(np.abs(Cj - t["out"].c)))
+        rows.append([f"JAX {jax.__version__} jit(vmap) on CPU (max |c - endoik's c| = "
+                     f"{dev:.1e})", work / tj["wall"], work / tj["cpu"]])
+        out["jax"] = {"wall_s": tj["wall"], "cpu_s": tj["cpu"], "max_abs_diff": dev}
+        summarise("batch, chained form, 200 steps (problem-iterations per CPU second)",
+                  f"{work / t['cpu']:.3g}", f"{work / tj['cpu']:.3g} JAX vmap",
+                  t["cpu"] / tj["cpu"], 0.5, "CPU median")
+    except ImportError:
+        print("jax not installed: the vmap peer skipped")
+    text = table(f"Table 4. Batch throughput: chained form, 200 RK4 steps, {P} problems x "
+                 f"{iters} fixed-h SRI iterations; problem-iterations per second",
+                 ["solver", "per wall second", "per CPU second (per core)"], rows)
+    return out | {"text": text}
+
+
 # --- scaling -------------------------------------------------------------------------------
+def _theil_sen(x: np.ndarray, y: np.ndarray) -> float:
+    """Median of the pairwise slopes: unmoved by one disturbed point."""
+    return float(np.median([(y[j] - y[i]) / (x[j] - x[i]) for i in range(len(x))
+                            for j in range(i + 1, len(x))]))
+
+
 def _linear(xs: list[float], ts: list[float]) -> dict[str, Any]:
+    """Verdict on the medians ``ts``: linear when a robust line (Theil-Sen) fits every point
+    within 25 % and the marginal cost of each step stays within [0.5, 2] times its slope."""
     X, T = np.array(xs, float), np.array(ts, float)
-    a, b0 = np.polyfit(X, T, 1)
+    a = _theil_sen(X, T)
+    b0 = float(np.median(T - a * X))
     resid = float(np.max(np.abs(a * X + b0 - T) / T))
-    tail = float(np.log(T[-1] / T[-2]) / np.log(X[-1] / X[-2]))
-    return {"slope": float(a), "intercept": float(b0), "max_rel_residual": resid,
-            "loglog_slope_last": tail, "linear": bool(resid < 0.25 and 0.6 < tail < 1.3)}
+    marginal = np.diff(T) / np.diff(X) / a if a > 0 else np.full(len(X) - 1, np.inf)
+    ok = bool(resid < 0.25 and np.all((marginal > 0.5) & (marginal < 2.0)))
+    return {"slope": a, "intercept": b0, "max_rel_residual": resid,
+            "marginal_over_slope": marginal.tolist(), "linear": ok}
 
 
 def _run_n(pr: ek.Problem, target: tuple[float, ...], its: int) -> Callable[[], Any]:
@@ -409,77 +542,161 @@ def _run_n(pr: ek.Problem, target: tuple[float, ...], its: int) -> Callable[[], 
 
 
 def _interleaved(fns: list[Callable[[], Any]], rep: int) -> list[float]:
-    """Median time of each function, timed round-robin so that load spikes from other
+    """Median CPU time of each function, timed round-robin so that load spikes from other
     processes hit every point alike."""
     times: list[list[float]] = [[] for _ in fns]
     for _ in range(rep):
         for i, fn in enumerate(fns):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             fn()
-            times[i].append(time.perf_counter() - t0)
+            times[i].append(time.process_time() - t0)
     return [statistics.median(t) for t in times]
 
 
 def bench_scaling(rep: int) -> dict[str, Any]:
     rows, out = [], {}
-    its = 20
+    its = 10
     steps_list = [50, 100, 200, 400, 800, 1600, 3200]
     fns = [_run_n(paper_problem(steps), (2.0, 3.0, 4.0), its) for steps in steps_list]
     ts = [t / its for t in _interleaved(fns, max(rep, 5))]
-    rows += [["RK4 steps", x, t * 1e6] for x, t in zip(steps_list, ts, strict=True)]
+    rows += [["RK4 steps", x, t * 1e6, ""] for x, t in zip(steps_list, ts, strict=True)]
     out["steps"] = {"x": steps_list, "time_per_iteration_s": ts} | _linear(steps_list, ts)
-    sizes = [2, 4, 8, 16, 32, 64]
+    sizes = [4, 8, 16, 32, 64, 128, 256, 512]
     model = unicycle_2r()
     fns = [_run_n(ek.Problem(model, ek.Basis.piecewise_constant(b, T=1.0), steps=200),
                   (1.0, 0.5), its) for b in sizes]
     ts = [t / its for t in _interleaved(fns, max(rep, 5))]
-    rows += [["coefficients per control", x, t * 1e6] for x, t in zip(sizes, ts, strict=True)]
+    rows += [["coefficients per control b (m b columns)", f"{x} ({2 * x})", t * 1e6,
+              t / (2 * x) * 1e9] for x, t in zip(sizes, ts, strict=True)]
     out["basis"] = {"x": sizes, "time_per_iteration_s": ts} | _linear(sizes, ts)
-    text = table("Table 4. Time per iteration (fixed h; chained form for steps, unicycle + 2R "
-                 "with 200 steps and a piecewise-constant basis for size)",
-                 ["varied", "value", "us/iteration"], rows)
+    l2 = []
+    for b in (64, 256):
+        for metric in ("coefficients", "L2"):
+            fn = _run_n(ek.Problem(model, ek.Basis.legendre(b - 1, T=1.0), steps=200,
+                                   metric=metric), (1.0, 0.5), its)
+            l2.append((b, metric, _interleaved([fn], max(rep, 5))[0] / its))
+    rows += [[f"metric {metric}, Legendre b = {b}", f"{b} ({2 * b})", t * 1e6,
+              t / (2 * b) * 1e9] for b, metric, t in l2]
+    out["metric"] = [{"b": b, "metric": m, "time_per_iteration_s": t} for b, m, t in l2]
+    text = table("Table 5. CPU time per iteration, median of interleaved repeats (fixed h; "
+                 "chained form for steps, unicycle + 2R with 200 steps for the basis)",
+                 ["varied", "value", "CPU us/iteration", "CPU ns per column"], rows)
     verdict = []
     for key, label in (("steps", "RK4 steps"), ("basis", "basis size")):
         d = out[key]
+        worst = max(d["marginal_over_slope"], key=lambda v: abs(math.log(max(v, 1e-9))))
         verdict.append(f"cost vs {label}: {'grows linearly' if d['linear'] else 'NOT linear'} "
-                       f"(max relative residual of a line {d['max_rel_residual']:.2f}, "
-                       f"log-log slope over the last doubling {d['loglog_slope_last']:.2f})")
+                       f"(robust line within {d['max_rel_residual']:.2f} of every median; "
+                       f"marginal cost of a step vs its slope: worst {worst:.2f}, band 0.5-2)")
+    for b in (64, 256):
+        tc = next(t for bb, m, t in l2 if bb == b and m == "coefficients")
+        tl = next(t for bb, m, t in l2 if bb == b and m == "L2")
+        verdict.append(f"L2 metric at b = {b}: {tl / tc:.2f} x the coefficients metric")
     print("\n".join(verdict))
     return out | {"text": text + "\n" + "\n".join(verdict), "verdict": verdict}
 
 
-# --- cold start ----------------------------------------------------------------------------
-def bench_cold(rep: int) -> dict[str, Any]:
+# --- start-up ------------------------------------------------------------------------------
+def _child(cmd: list[str], env: dict[str, str]) -> tuple[float, float, str]:
+    """Wall and CPU seconds (user + system, from ``getrusage`` of the child) of ``cmd``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, proc.stdout
+
+
+def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
     exe = Path(sys.executable).with_name("endoik")
-    if exe.exists():
-        cmd = [str(exe), "solve", "chained-form", "--target", "2", "3", "4", "--quiet"]
-        how = "endoik solve chained-form --target 2 3 4 --quiet"
-    else:
-        code = ("import endoik as ek, sympy as sp; from endoik.models import chained_form; "
-                "t = sp.Symbol('t'); pr = ek.Problem(chained_form(), ek.Basis.from_functions("
-                "[1, sp.sin(t)], t=t, T=2*sp.pi)); ek.solve(pr, (2, 3, 4))")
-        cmd = [sys.executable, "-c", code]
-        how = "python -c (endoik CLI not installed): the same solve"
+    cmd = [str(exe), "solve", "chained-form", "--target", "2", "3", "4"]
+    how = "endoik solve chained-form --target 2 3 4"
     folder = Path(tempfile.mkdtemp(prefix="endoik-bench-cache-"))
     env = os.environ | {"ENDOIK_CACHE_DIR": str(folder)}
     cold, warm = [], []
     try:
-        for _ in range(max(1, rep)):
+        for _ in range(max(1, cold_rep)):
             shutil.rmtree(folder, ignore_errors=True)
             folder.mkdir()
-            t0 = time.perf_counter()
-            subprocess.run(cmd, env=env, check=True, capture_output=True)
-            cold.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            subprocess.run(cmd, env=env, check=True, capture_output=True)
-            warm.append(time.perf_counter() - t0)
+            cold.append(_child(cmd, env)[:2])
+        for _ in range(max(1, rep)):
+            warm.append(_child(cmd, env)[:2])
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-    rows = [["empty kernel cache", statistics.median(cold)],
-            ["cache filled", statistics.median(warm)]]
-    text = table(f"Table 5. Cold start: wall time of `{how}` in a fresh process",
-                 ["cache", "seconds"], rows)
-    return {"command": how, "cold_s": cold, "warm_s": warm, "text": text}
+    probe = ("import sys, time; c = time.process_time(); w = time.perf_counter(); "
+             "import endoik; print(time.process_time() - c, time.perf_counter() - w, "
+             "'scipy.integrate' in sys.modules)")
+    imp = []
+    for _ in range(max(1, rep)):
+        out = _child([sys.executable, "-c", probe], dict(os.environ))[2].split()
+        imp.append((float(out[0]), float(out[1]), out[2] == "True"))
+    med = statistics.median
+    rows = [[f"`{how}`, empty ENDOIK_CACHE_DIR", med(w for w, _ in cold),
+             med(c for _, c in cold), f"{len(cold)} runs"],
+            [f"`{how}`, cache filled", med(w for w, _ in warm), med(c for _, c in warm),
+             f"{len(warm)} runs"],
+            ["`import endoik` (in-process clocks)", med(w for _, w, _ in imp),
+             med(c for c, _, _ in imp),
+             "scipy.integrate imported" if imp[0][2] else "scipy.integrate not imported"]]
+    cold_cpu, warm_cpu = med(c for _, c in cold), med(c for _, c in warm)
+    summarise("cold start, empty kernel cache (CPU s)", f"{cold_cpu:.2f}", "goal 5 s",
+              cold_cpu / 5.0, 1.0, "getrusage of the child")
+    summarise("warm start, `endoik solve` (CPU s)", f"{warm_cpu:.2f}", "goal 0.8 s",
+              warm_cpu / 0.8, 1.0, "getrusage of the child")
+    text = table("Table 6. Start-up in a fresh process (medians)",
+                 ["what", "wall s", "CPU s", "note"], rows)
+    return {"command": how, "cold": cold, "warm": warm, "import": imp, "text": text}
+
+
+# --- a larger model ------------------------------------------------------------------------
+def bench_large(rep: int) -> dict[str, Any] | None:
+    """TIAGo (7-DOF arm and torso on a differential drive), a 6-D pose task: code generation,
+    compile (a fresh process, empty cache) and solve times; skipped when the model is absent."""
+    try:
+        model = ek.models.get("tiago")
+    except Exception as exc:
+        print(f"tiago model not available ({type(exc).__name__}): large-model table skipped")
+        return None
+    from endoik.codegen import kernel_source
+
+    t0 = time.process_time()
+    kernel_source(model)
+    gen = time.process_time() - t0
+    code = ("import time, numpy as np, endoik as ek; m = ek.models.get('tiago'); "
+            "pr = ek.Problem(m, ek.Basis.fourier(1, T=1.0), steps=100); "
+            "c = np.full(pr.s, 0.1); t = time.process_time(); pr.kinematics(c); "
+            "ek.solve(pr, pr.kinematics(c + 0.05), c, step='adaptive'); "
+            "print(time.process_time() - t)")
+    folder = Path(tempfile.mkdtemp(prefix="endoik-bench-cache-"))
+    try:
+        env = os.environ | {"ENDOIK_CACHE_DIR": str(folder)}
+        _wall, cpu, text_out = _child([sys.executable, "-c", code], env)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    pr = ek.Problem(model, ek.Basis.fourier(1, T=1.0), steps=100)
+    c = np.full(pr.s, 0.1)
+    target = pr.kinematics(c + 0.05)
+    ek.solve(pr, target, c, step="adaptive")
+    ts = timed(lambda: ek.solve(pr, target, c, step="adaptive"), rep)
+    rows = [["code generation (SymPy, CSE, printing)", gen],
+            ["fresh process: import, generate, compile, first solve (CPU)", cpu],
+            ["of which compile + first solve (CPU, in the child)", float(text_out.split()[-1])],
+            [f"solve, adaptive, {ts['out'].iterations} iterations (CPU)", ts["cpu"]]]
+    summarise("TIAGo, compile in a fresh process (CPU s)", f"{cpu:.1f}", "goal 20 s",
+              cpu / 20.0, 1.0, "getrusage of the child")
+    text = table(f"Table 7. TIAGo: n={model.n}, m={model.m}, p={model.p}, r={model.r}, "
+                 f"s={pr.s} (Fourier order 1, 100 RK4 steps)", ["what", "CPU s"], rows)
+    return {"rows": rows, "text": text}
+
+
+def summary_table() -> str:
+    rows = [[r["work"], r["endoik"], r["peer"], r["ratio"], r["goal"], r["met"], r["measure"]]
+            for r in SUMMARY]
+    return table("Summary: endoik beside its peer or goal (ratio = endoik's cost / peer's; "
+                 "met when ratio <= goal)",
+                 ["work", "endoik", "peer or limit", "ratio", "goal", "met", "measured by"],
+                 rows)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -489,31 +706,39 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--targets", type=int, default=1000, help="random targets [1000]")
     ap.add_argument("--quick", action="store_true", help="fewer repeats and targets")
     ap.add_argument("--only", nargs="*", default=None,
-                    help="tables to run: paper arm mobile scaling cold")
+                    help="tables to run: paper arm mobile batch scaling start large")
     args = ap.parse_args(argv)
     rep = 3 if args.quick else args.repeats
     P = 100 if args.quick else args.targets
-    only = set(args.only or ["paper", "arm", "mobile", "scaling", "cold"])
+    only = set(args.only or ["paper", "arm", "mobile", "batch", "scaling", "start", "large"])
     t_all = time.perf_counter()
     result: dict[str, Any] = {
         "machine": {"platform": platform.platform(), "processor": platform.processor(),
                     "cpus": os.cpu_count(), "numba_threads": numba.get_num_threads(),
                     "python": sys.version.split()[0], "numpy": np.__version__,
-                    "numba": numba.__version__, "endoik": ek.__version__},
+                    "numba": numba.__version__, "endoik": ek.__version__,
+                    "load_at_start": os.getloadavg()},
         "settings": {"tol": TOL, "kappa": KAPPA, "h": H, "repeats": rep, "targets": P},
     }
     print(f"endoik benchmarks on {os.cpu_count()} CPUs ({platform.processor() or 'cpu'}), "
-          f"medians over {rep} repeats", flush=True)
+          f"medians over {rep} repeats, load {load():.2f}", flush=True)
     if "paper" in only:
         result["paper"] = bench_paper(rep, 1 if args.quick else 3)
     if "arm" in only:
-        result["arm"] = bench_arm(P, seed=1)
+        result["arm"] = bench_arm(P, seed=1, rep=rep)
     if "mobile" in only:
-        result["mobile"] = bench_mobile(P, seed=2, timed=min(P, 200))
+        result["mobile"] = bench_mobile(P, seed=2, timed_n=min(P, 200))
+    if "batch" in only:
+        result["batch"] = bench_batch(64 if args.quick else 256, 50, rep, seed=3)
     if "scaling" in only:
         result["scaling"] = bench_scaling(rep)
-    if "cold" in only:
-        result["cold_start"] = bench_cold(1 if args.quick else 3)
+    if "start" in only:
+        result["start"] = bench_start(rep if not args.quick else 2, 1 if args.quick else 3)
+    if "large" in only:
+        result["large"] = bench_large(rep)
+    result["summary"] = SUMMARY
+    result["summary_text"] = summary_table()
+    result["load_at_end"] = os.getloadavg()
     result["total_s"] = time.perf_counter() - t_all
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
