@@ -117,13 +117,32 @@ def _needed(replacements: list[tuple[sp.Symbol, sp.Expr]], unpack: list[str],
     return body + [f"{sym} = {printer.doprint(expr)}" for sym, expr in reversed(keep)]
 
 
-def stage_functions(model: Model) -> str:
+#: Bytes of the four sensitivity buffers (S, dY, dk, accS) of one column block, meant to stay
+#: in the L1 cache (32-48 KB here) together with what the stage reads.
+BLOCK_BYTES = 16384
+#: The buffers are split into blocks only above this size: measured here, blocks cost more
+#: than they save until the buffers reach about twice the L1 cache.
+BLOCK_ABOVE = 65536
+
+
+def block_columns(n: int, mb: int) -> int:
+    """Sensitivity columns integrated together: all ``mb`` while the four (n, mb) buffers take
+    at most :data:`BLOCK_ABOVE` bytes, else blocks of a multiple of 8 columns whose buffers
+    take at most :data:`BLOCK_BYTES` (at least 8 columns)."""
+    if n == 0 or 32 * n * mb <= BLOCK_ABOVE:
+        return max(mb, 1)
+    return max(8, BLOCK_BYTES // (32 * n) // 8 * 8)
+
+
+def stage_functions(model: Model, b: int | None = None) -> str:
     """Source of ``model_stage`` and ``model_f``: one RK4 stage of eq. (6) using only the
     symbolically non-zero entries of ``A`` and ``G``.
 
-    ``model_stage(q, dq, u, tab, k, b, prm, kq, dk)``: ``kq = G(q) u`` (n,) and
-    ``dk = A(q, u) dq + G(q) P(t)`` (n, m b), with ``dq`` (n, m b) the sensitivity at the stage
-    and ``tab[k]`` (b,) the tabulated basis values at the stage time. ``model_f(q, u, prm, kq)``
+    ``model_stage(q, dq, u, tab, k, b, prm, kq, dk, c0, c1)``: ``kq = G(q) u`` (n,) and columns
+    ``c0:c1`` of ``dk = A(q, u) dq + G(q) P(t)`` (n, m b), with ``dq`` (n, m b) the sensitivity
+    at the stage and ``tab[k]`` (b,) the tabulated basis values at the stage time. With ``b``
+    given, the basis size is a literal of the generated code (``b`` is then ignored at run
+    time), so that Numba unrolls and vectorises the column loops. ``model_f(q, u, prm, kq)``
     writes ``kq`` alone, from the same common subexpressions, so that both give bit-identical
     postures.
     """
@@ -141,29 +160,35 @@ def stage_functions(model: Model) -> str:
              for k, ac in enumerate(a_nz)}
     g_txt = {ai: _scalar(f"_G{ai[0]}_{ai[1]}", reduced[n + len(a_nz) + k], printer, body)
              for k, ai in enumerate(g_nz)}
+    bb = "b" if b is None else str(b)
     if n:
-        body.append("for col in range(dk.shape[1]):")
+        body.append("for col in range(c0, c1):")
         for a in range(n):
             terms = [_product(a_txt[(a, c)], f"dq[{c}, col]") for c in range(n) if (a, c) in a_txt]
             body.append(f"    dk[{a}, col] = {' + '.join(terms) if terms else '0.0'}")
-        if g_nz:
-            body.append("for j in range(b):")
-            body.append("    pj = tab[k, j]")
-            for a, i in g_nz:
-                col = "j" if i == 0 else f"{i} * b + j"
-                body.append(f"    dk[{a}, {col}] += {_product(g_txt[(a, i)], 'pj')}")
-    doc = (f"One RK4 stage of eq. (6), sparse: kq = G(q) u (n,), dk = A dq + G P(t) (n, m b); "
-           f"n={n}, m={m}; {len(a_nz)} non-zero entries of A, {len(g_nz)} of G.")
-    return (_emit("model_stage", "q, dq, u, tab, k, b, prm, kq, dk", doc, body) + "\n"
+        for i in sorted({i for _a, i in g_nz}):
+            # columns i b .. (i + 1) b - 1 of control i, within the block c0:c1
+            lo = "c0" if i == 0 else f"max(c0, {i} * {bb})"
+            hi = f"min(c1, {bb})" if i == 0 else f"min(c1, {i + 1} * {bb})"
+            body.append(f"for col in range({lo}, {hi}):")
+            body.append(f"    pj = tab[k, col]" if i == 0 else f"    pj = tab[k, col - {i} * {bb}]")
+            for a, ii in g_nz:
+                if ii == i:
+                    body.append(f"    dk[{a}, col] += {_product(g_txt[(a, i)], 'pj')}")
+    doc = (f"One RK4 stage of eq. (6), sparse: kq = G(q) u (n,), dk[:, c0:c1] = (A dq + G P(t))"
+           f"[:, c0:c1] (n, m b); n={n}, m={m}, b={bb}; {len(a_nz)} non-zero entries of A, "
+           f"{len(g_nz)} of G.")
+    return (_emit("model_stage", "q, dq, u, tab, k, b, prm, kq, dk, c0, c1", doc, body) + "\n"
             + _emit("model_f", "q, u, prm, kq", f"kq = G(q) u (n,); n={n}.", f_body))
 
 
-def output_functions(model: Model) -> str:
+def output_functions(model: Model, b: int | None = None) -> str:
     """Source of ``model_out`` and ``model_k``: ``y = k(q(T), x)`` and the Jacobian (5)
     ``J = [C(T) S(T), D(T)]`` using only the non-zero entries of ``C``.
 
     ``model_out(q, x, S, prm, mb, y, J)`` with ``S`` (n, m b) the sensitivity at T writes ``y``
-    (r,) and ``J`` (r, m b + p); ``model_k(q, x, prm, y)`` writes ``y`` alone, bit-identical.
+    (r,) and ``J`` (r, m b + p) (``mb`` a literal when ``b`` is given); ``model_k(q, x, prm, y)``
+    writes ``y`` alone, bit-identical.
     """
     n, p, r = model.n, model.p, model.r
     k, C, D = model.k, model.C, model.D
@@ -177,17 +202,19 @@ def output_functions(model: Model) -> str:
     body = _needed(replacements, unpack, reduced, printer) + ys
     c_txt = {ia: _scalar(f"_C{ia[0]}_{ia[1]}", reduced[r + kk], printer, body)
              for kk, ia in enumerate(c_nz)}
+    mb = "mb" if b is None else str(model.m * b)
     off = r + len(c_nz)
     for i in range(r):
         for j in range(p):
-            body.append(f"J[{i}, mb + {j}] = {printer.doprint(reduced[off + i * p + j])}")
+            col = str(int(mb) + j) if b is not None else f"mb + {j}"
+            body.append(f"J[{i}, {col}] = {printer.doprint(reduced[off + i * p + j])}")
     if n:
-        body.append("for col in range(mb):")
+        body.append(f"for col in range({mb}):")
         for i in range(r):
             terms = [_product(c_txt[(i, a)], f"S[{a}, col]") for a in range(n) if (i, a) in c_txt]
             body.append(f"    J[{i}, col] = {' + '.join(terms) if terms else '0.0'}")
     doc = (f"y = k(q, x) (r,) and J = [C S, D] (r, m b + p), eq. (5), sparse in C; r={r}, "
-           f"n={n}, p={p}; {len(c_nz)} non-zero entries of C.")
+           f"n={n}, p={p}, m b={mb}; {len(c_nz)} non-zero entries of C.")
     return (_emit("model_out", "q, x, S, prm, mb, y, J", doc, body) + "\n"
             + _emit("model_k", "q, x, prm, y", f"y = k(q, x) (r,); r={r}.", k_body))
 
@@ -198,19 +225,32 @@ def _emit(name: str, args: str, doc: str, body: list[str]) -> str:
     return "\n".join(text) + "\n"
 
 
-def kernel_source(model: Model) -> str:
-    """Full source of the kernel module for ``model`` (model functions, then the engine)."""
+def sizes_source(model: Model, b: int | None) -> str:
+    """Module constants of the sizes the engine is specialised on (``-1``: known only at run
+    time): ``_N, _M, _P, _R`` of the model, ``_B`` basis functions per control, ``_BLK``
+    sensitivity columns per block (:func:`block_columns`)."""
+    n, m, p, r = model.n, model.m, model.p, model.r
+    blk = block_columns(n, m * b) if b is not None else -1
+    return (f"_N = {n}\n_M = {m}\n_P = {p}\n_R = {r}\n_B = {-1 if b is None else b}\n"
+            f"_BLK = {blk}\n")
+
+
+def kernel_source(model: Model, b: int | None = None) -> str:
+    """Full source of the kernel module for ``model`` (sizes, model functions, then the
+    engine); with ``b`` (basis functions per control) every size is a literal of the code."""
     n, m, p, r = model.n, model.m, model.p, model.r
     parts = [
-        f"# endoik kernels for model {model.name!r}: n={n} m={m} p={p} r={r}",
+        f"# endoik kernels for model {model.name!r}: n={n} m={m} p={p} r={r} "
+        f"b={'any' if b is None else b}",
         f"# parameters (prm order): {[str(s) for s in model.param_symbols]}",
         "import math",
         "",
         "import numpy as np",
         "from numba import njit, prange",
         "",
-        stage_functions(model),
-        output_functions(model),
+        sizes_source(model, b),
+        stage_functions(model, b),
+        output_functions(model, b),
         "",
         _ENGINE.read_text(),
     ]
@@ -351,8 +391,9 @@ def _warn_once(text: str) -> None:
         warnings.warn(text, KernelCacheWarning, stacklevel=4)
 
 
-def load_kernels(model: Model) -> ModuleType:
-    """Compiled kernel module for ``model``, generated and written to the cache on first use.
+def load_kernels(model: Model, b: int | None = None) -> ModuleType:
+    """Compiled kernel module for ``model`` specialised on ``b`` basis functions per control
+    (any ``b`` when None), generated and written to the cache on first use.
 
     A cache entry whose text does not match what would be generated (truncated, edited) is
     rewritten; unreadable Numba cache files (``__pycache__/*.nbi``, ``*.nbc``) are removed so
@@ -363,7 +404,7 @@ def load_kernels(model: Model) -> ModuleType:
     process.
     """
     try:
-        source = kernel_source(model)
+        source = kernel_source(model, b)
     except Exception as exc:  # SymPy cannot print some expression as plain Python
         raise ModelError(f"model {model.name!r}: cannot generate kernels "
                          f"({type(exc).__name__}: {exc})") from exc

@@ -2,12 +2,16 @@
 
 This file is a template. :mod:`endoik.codegen` appends it, verbatim, to the scalar model
 functions it generates (``model_stage`` and ``model_f`` for one RK4 stage, ``model_out`` and
-``model_k`` for the output and the Jacobian, all sparse in A, G and C), and the whole is imported
+``model_k`` for the output and the Jacobian, all sparse in A, G and C) and to the sizes the
+module is specialised on (``_N``, ``_M``, ``_P``, ``_R``, ``_B`` and ``_BLK``, literals; ``_B``
+and ``_BLK`` are -1 when the basis size is known only at run time), and the whole is imported
 as one module so that Numba caches it on disk. It is not meant to be called directly.
 
 Cost: the basis values at the stage times are tabulated once per problem (``tab1``, ``tab2``,
 ``tab4``: t_k, t_k + h/2, t_k + h); the buffers of one RK4 pass come from :func:`workspace`,
-allocated once per solve; the small model functions are inlined into the RK4 loop.
+allocated once per solve; the small model functions are inlined into the RK4 loop. The
+sensitivity columns are integrated in blocks of ``_BLK`` that keep the buffers in the L1 cache
+(one block unless ``m b`` is large); the posture is recomputed, identically, for each block.
 
 Status codes of the solve loop: 0 running, 1 converged, 2 iteration limit, 3 diverged,
 4 non-finite, 5 singular (pseudo-inverse at a singular configuration), 6 step underflow.
@@ -24,9 +28,26 @@ INV_TRANSPOSE = 2
 
 
 @njit(cache=True, inline='always')
+def _basis_size(b):
+    """``b`` basis functions per control: the module's literal when it has one."""
+    return _B if _B >= 0 else b
+
+
+@njit(cache=True, inline='always')
+def _block(mb):
+    """Sensitivity columns per block: the module's literal when it has one."""
+    if _BLK >= 0:
+        return _BLK
+    if _N == 0 or 32 * _N * mb <= 65536:
+        return max(mb, 1)
+    return max(8, 16384 // (32 * _N) // 8 * 8)
+
+
+@njit(cache=True, inline='always')
 def _controls(lam, tab, k, m, b, u):
     """Controls at one stage time: ``u = P(t) lam`` with ``tab[k]`` the tabulated basis values."""
-    for i in range(m):
+    b = _basis_size(b)
+    for i in range(_M):
         acc = 0.0
         for j in range(b):
             acc += lam[i * b + j] * tab[k, j]
@@ -36,14 +57,17 @@ def _controls(lam, tab, k, m, b, u):
 @njit(cache=True)
 def workspace(n, m, b):
     """Buffers of :func:`forward_ws`, allocated once per solve: ``V`` (4, n) for
-    ``q, Y, k, acc``; ``W`` (4, n, m b) for ``S, dY, dk, accS``; ``u`` (m,)."""
-    return np.empty((4, n)), np.empty((4, n, m * b)), np.empty(m)
+    ``q, Y, k, acc``; ``W`` (4, n, m b rounded up to whole blocks) for ``S, dY, dk, accS``;
+    ``u`` (m,)."""
+    mb = m * _basis_size(b)
+    blk = _block(mb)
+    return np.empty((4, n)), np.empty((4, n, (mb + blk - 1) // blk * blk)), np.empty(m)
 
 
 @njit(cache=True, inline="always")
 def _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u):
     """Step k of RK4 for ``q' = G(q) P(t) lam``, in place on ``q`` (Y, kq, acc, u: buffers)."""
-    n = q.shape[0]
+    n = _N
     h2 = 0.5 * ht
     _controls(lam, tab1, k, m, b, u)
     model_f(q, u, prm, kq)
@@ -69,7 +93,7 @@ def _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u):
 @njit(cache=True)
 def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, u):
     """RK4 of ``q' = G(q) P(t) lam`` over the grid; the final posture is left in ``V[0]``."""
-    n = q0.shape[0]
+    n = _N
     q, Y, kq, acc = V[0], V[1], V[2], V[3]
     for a in range(n):
         q[a] = q0[a]
@@ -78,12 +102,35 @@ def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, u):
 
 
 @njit(cache=True)
+def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
+    """Controls at every stage time, ``U[k] = (u(t_k), u(t_k + h/2), u(t_k + h))`` (N, 3, m):
+    each the same sum as :func:`_controls`, in the same order, three of them at once."""
+    b = _basis_size(b)
+    for k in range(tab1.shape[0]):
+        for i in range(_M):
+            a1 = 0.0
+            a2 = 0.0
+            a4 = 0.0
+            for j in range(b):
+                lj = lam[i * b + j]
+                a1 += lj * tab1[k, j]
+                a2 += lj * tab2[k, j]
+                a4 += lj * tab4[k, j]
+            U[k, 0, i] = a1
+            U[k, 1, i] = a2
+            U[k, 2, i] = a4
+
+
+@njit(cache=True)
 def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
     """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
     ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
-    The final posture is left in ``V[0]``, ``S(T)`` (n, m b) in ``W[0]``."""
-    n = q0.shape[0]
-    mb = m * b
+    The final posture is left in ``V[0]``, ``S(T)`` (n, m b) in ``W[0]``. The columns go in
+    blocks of :func:`_block` (each column's arithmetic is the same in any block); the columns
+    that pad the last block stay zero (no basis function drives them)."""
+    n = _N
+    b = _basis_size(b)
+    mb = _M * b
     N = tab1.shape[0]
     q = V[0]
     Y = V[1]
@@ -95,46 +142,51 @@ def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
     accS = W[3]
     h2 = 0.5 * ht
     h6 = ht / 6.0
-    for a in range(n):
-        q[a] = q0[a]
-        for col in range(mb):
-            S[a, col] = 0.0
-    for k in range(N if n > 0 else 0):
-        _controls(lam, tab1, k, m, b, u)
-        model_stage(q, S, u, tab1, k, b, prm, kq, dk)
+    blk = _block(mb)
+    U = np.empty((N if n > 0 else 0, 3, _M))
+    _stage_controls(lam, tab1, tab2, tab4, m, b, U)
+    for c0 in range(0, max(mb, 1), blk):
+        c1 = c0 + blk
         for a in range(n):
-            acc[a] = kq[a]
-            Y[a] = q[a] + h2 * kq[a]
-            for col in range(mb):
-                accS[a, col] = dk[a, col]
-                dY[a, col] = S[a, col] + h2 * dk[a, col]
-        _controls(lam, tab2, k, m, b, u)
-        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
-        for a in range(n):
-            acc[a] += 2.0 * kq[a]
-            Y[a] = q[a] + h2 * kq[a]
-            for col in range(mb):
-                accS[a, col] += 2.0 * dk[a, col]
-                dY[a, col] = S[a, col] + h2 * dk[a, col]
-        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
-        for a in range(n):
-            acc[a] += 2.0 * kq[a]
-            Y[a] = q[a] + ht * kq[a]
-            for col in range(mb):
-                accS[a, col] += 2.0 * dk[a, col]
-                dY[a, col] = S[a, col] + ht * dk[a, col]
-        _controls(lam, tab4, k, m, b, u)
-        model_stage(Y, dY, u, tab4, k, b, prm, kq, dk)
-        for a in range(n):
-            q[a] += h6 * (acc[a] + kq[a])
-            for col in range(mb):
-                S[a, col] += h6 * (accS[a, col] + dk[a, col])
+            q[a] = q0[a]
+            for col in range(c0, c1):
+                S[a, col] = 0.0
+        for k in range(N if n > 0 else 0):
+            uk = U[k, 0]
+            model_stage(q, S, uk, tab1, k, b, prm, kq, dk, c0, c1)
+            for a in range(n):
+                acc[a] = kq[a]
+                Y[a] = q[a] + h2 * kq[a]
+                for col in range(c0, c1):
+                    accS[a, col] = dk[a, col]
+                    dY[a, col] = S[a, col] + h2 * dk[a, col]
+            uk = U[k, 1]
+            model_stage(Y, dY, uk, tab2, k, b, prm, kq, dk, c0, c1)
+            for a in range(n):
+                acc[a] += 2.0 * kq[a]
+                Y[a] = q[a] + h2 * kq[a]
+                for col in range(c0, c1):
+                    accS[a, col] += 2.0 * dk[a, col]
+                    dY[a, col] = S[a, col] + h2 * dk[a, col]
+            model_stage(Y, dY, uk, tab2, k, b, prm, kq, dk, c0, c1)
+            for a in range(n):
+                acc[a] += 2.0 * kq[a]
+                Y[a] = q[a] + ht * kq[a]
+                for col in range(c0, c1):
+                    accS[a, col] += 2.0 * dk[a, col]
+                    dY[a, col] = S[a, col] + ht * dk[a, col]
+            uk = U[k, 2]
+            model_stage(Y, dY, uk, tab4, k, b, prm, kq, dk, c0, c1)
+            for a in range(n):
+                q[a] += h6 * (acc[a] + kq[a])
+                for col in range(c0, c1):
+                    S[a, col] += h6 * (accS[a, col] + dk[a, col])
 
 
 @njit(cache=True)
 def forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J, V, W, u):
     """:func:`forward` with caller-owned buffers from :func:`workspace` (no allocation)."""
-    mb = m * b
+    mb = _M * _basis_size(b)
     lam = c[:mb]
     x = c[mb:]
     if want_J:

@@ -111,8 +111,9 @@ class Problem:
 
     @cached_property
     def kernels(self) -> ModuleType:
-        """The compiled kernel module of the model (generated and cached on first use)."""
-        return load_kernels(self.model)
+        """The compiled kernel module of the model, specialised on the basis size (generated
+        and cached on first use)."""
+        return load_kernels(self.model, self.b)
 
     @property
     def grid(self) -> NDArray[np.float64]:
