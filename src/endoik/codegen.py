@@ -34,6 +34,7 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from .errors import KernelCacheWarning, ModelError
 from .model import Model
+from .status import engine_constants
 
 __all__ = ["cache_dir", "kernel_source", "load_kernels"]
 
@@ -252,6 +253,7 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         stage_functions(model, b),
         output_functions(model, b),
         "",
+        engine_constants(),
         _ENGINE.read_text(),
     ]
     return "\n".join(parts)
