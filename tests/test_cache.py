@@ -39,7 +39,7 @@ with warnings.catch_warnings(record=True) as caught:
         y, J = P.kinematics_and_jacobian([0.3, -0.2, 0.5, 0.1])
         out = {"status": "ok", "c": y.tobytes().hex() + J.tobytes().hex()}
 out["warnings"] = [f"{w.category.__name__}: {w.message}" for w in caught]
-out["file"] = load_kernels(chained_form()).__file__
+out["file"] = P.kernels.__file__
 print("RESULT " + json.dumps(out))
 """
 

@@ -172,7 +172,7 @@ def stage_functions(model: Model, b: int | None = None) -> str:
             lo = "c0" if i == 0 else f"max(c0, {i} * {bb})"
             hi = f"min(c1, {bb})" if i == 0 else f"min(c1, {i + 1} * {bb})"
             body.append(f"for col in range({lo}, {hi}):")
-            body.append(f"    pj = tab[k, col]" if i == 0 else f"    pj = tab[k, col - {i} * {bb}]")
+            body.append("    pj = tab[k, col]" if i == 0 else f"    pj = tab[k, col - {i} * {bb}]")
             for a, ii in g_nz:
                 if ii == i:
                     body.append(f"    dk[{a}, col] += {_product(g_txt[(a, i)], 'pj')}")

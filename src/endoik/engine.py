@@ -51,7 +51,7 @@ def _controls(lam, tab, k, m, b, u):
         u[i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def workspace(n, m, b):
     """Buffers of :func:`forward_ws`, allocated once per solve: ``V`` (4, n) for
     ``q, Y, k, acc``; ``W`` (4, n, m b rounded up to whole blocks) for ``S, dY, dk, accS``;
@@ -63,42 +63,46 @@ def workspace(n, m, b):
 
 @njit(cache=True, inline="always")
 def _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u):
-    """Step k of RK4 for ``q' = G(q) P(t) lam``, in place on ``q`` (Y, kq, acc, u: buffers)."""
+    """Step k of RK4 for ``q' = G(q) P(t) lam``, in place on ``q`` (Y, kq, acc, u: buffers).
+
+    The four stages are one loop around one call of ``model_f``, so that the model's code is
+    compiled once rather than four times."""
     n = _N
     h2 = 0.5 * ht
-    _controls(lam, tab1, k, m, b, u)
-    model_f(q, u, prm, kq)
-    for a in range(n):
-        acc[a] = kq[a]
-        Y[a] = q[a] + h2 * kq[a]
-    _controls(lam, tab2, k, m, b, u)
-    model_f(Y, u, prm, kq)
-    for a in range(n):
-        acc[a] += 2.0 * kq[a]
-        Y[a] = q[a] + h2 * kq[a]
-    model_f(Y, u, prm, kq)
-    for a in range(n):
-        acc[a] += 2.0 * kq[a]
-        Y[a] = q[a] + ht * kq[a]
-    _controls(lam, tab4, k, m, b, u)
-    model_f(Y, u, prm, kq)
-    h6 = ht / 6.0
-    for a in range(n):
-        q[a] += h6 * (acc[a] + kq[a])
+    for st in range(4):
+        if st == 0:
+            _controls(lam, tab1, k, m, b, u)
+        elif st == 1:
+            _controls(lam, tab2, k, m, b, u)
+        elif st == 3:
+            _controls(lam, tab4, k, m, b, u)
+        model_f(q if st == 0 else Y, u, prm, kq)
+        if st == 0:
+            for a in range(n):
+                acc[a] = kq[a]
+                Y[a] = q[a] + h2 * kq[a]
+        elif st < 3:
+            hs = h2 if st == 1 else ht
+            for a in range(n):
+                acc[a] += 2.0 * kq[a]
+                Y[a] = q[a] + hs * kq[a]
+        else:
+            h6 = ht / 6.0
+            for a in range(n):
+                q[a] += h6 * (acc[a] + kq[a])
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, u):
     """RK4 of ``q' = G(q) P(t) lam`` over the grid; the final posture is left in ``V[0]``."""
-    n = _N
     q, Y, kq, acc = V[0], V[1], V[2], V[3]
-    for a in range(n):
+    for a in range(_N):
         q[a] = q0[a]
-    for k in range(tab1.shape[0] if n > 0 else 0):
+    for k in range(tab1.shape[0] if _N > 0 else 0):
         _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
     """Controls at every stage time, ``U[k] = (u(t_k), u(t_k + h/2), u(t_k + h))`` (N, 3, m):
     each the same sum as :func:`_controls`, in the same order, three of them at once."""
@@ -118,7 +122,7 @@ def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
             U[k, 2, i] = a4
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
     """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
     ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
@@ -143,37 +147,34 @@ def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
     U = np.empty((N if n > 0 else 0, 3, _M))
     _stage_controls(lam, tab1, tab2, tab4, m, b, U)
     for c0 in range(0, max(mb, 1), blk):
-        c1 = c0 + blk
+        c1 = c0 + blk  # a literal block: the column loops unroll and vectorise
         for a in range(n):
             q[a] = q0[a]
             for col in range(c0, c1):
                 S[a, col] = 0.0
         for k in range(N if n > 0 else 0):
-            uk = U[k, 0]
-            model_stage(q, S, uk, tab1, k, b, prm, kq, dk, c0, c1)
+            model_stage(q, S, U[k, 0], tab1, k, b, prm, kq, dk, c0, c1)
             for a in range(n):
                 acc[a] = kq[a]
                 Y[a] = q[a] + h2 * kq[a]
                 for col in range(c0, c1):
                     accS[a, col] = dk[a, col]
                     dY[a, col] = S[a, col] + h2 * dk[a, col]
-            uk = U[k, 1]
-            model_stage(Y, dY, uk, tab2, k, b, prm, kq, dk, c0, c1)
+            model_stage(Y, dY, U[k, 1], tab2, k, b, prm, kq, dk, c0, c1)
             for a in range(n):
                 acc[a] += 2.0 * kq[a]
                 Y[a] = q[a] + h2 * kq[a]
                 for col in range(c0, c1):
                     accS[a, col] += 2.0 * dk[a, col]
                     dY[a, col] = S[a, col] + h2 * dk[a, col]
-            model_stage(Y, dY, uk, tab2, k, b, prm, kq, dk, c0, c1)
+            model_stage(Y, dY, U[k, 1], tab2, k, b, prm, kq, dk, c0, c1)
             for a in range(n):
                 acc[a] += 2.0 * kq[a]
                 Y[a] = q[a] + ht * kq[a]
                 for col in range(c0, c1):
                     accS[a, col] += 2.0 * dk[a, col]
                     dY[a, col] = S[a, col] + ht * dk[a, col]
-            uk = U[k, 2]
-            model_stage(Y, dY, uk, tab4, k, b, prm, kq, dk, c0, c1)
+            model_stage(Y, dY, U[k, 2], tab4, k, b, prm, kq, dk, c0, c1)
             for a in range(n):
                 q[a] += h6 * (acc[a] + kq[a])
                 for col in range(c0, c1):
@@ -235,7 +236,7 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
         ys[k + 1, :] = yk
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _chol_solve(Dk, e, z, rcond):
     """Solve ``Dk z = e`` for a small symmetric positive semi-definite ``Dk`` by Cholesky.
 
@@ -272,14 +273,33 @@ def _chol_solve(Dk, e, z, rcond):
     return True
 
 
+@njit(cache=True, inline='always')
+def _times(J, Minv):
+    """``J M^-1`` (r, s) by plain loops (no BLAS call to compile)."""
+    r, s = J.shape
+    JM = np.zeros((r, s))
+    for i in range(r):
+        for k in range(s):
+            jik = J[i, k]
+            for col in range(s):
+                JM[i, col] += jik * Minv[k, col]
+    return JM
+
+
 @njit(cache=True)
 def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
+    """:func:`_direction`, for callers outside the compiled loop."""
+    return _direction(J, e, Minv, euclid, inverse, kappa, rcond, d)
+
+
+@njit(cache=True, inline='always')
+def _direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
     """Step direction ``d = J^#(c) e`` for the chosen inverse, eqs. (8), (9), (13).
 
     SRI: ``M^-1 J' (kappa I + J M^-1 J')^-1 e``; pseudo-inverse: the same with kappa = 0;
     transpose: ``M^-1 J' e``. Returns False if the inverse does not exist."""
     r, s = J.shape
-    JM = J if euclid else J @ Minv
+    JM = J if euclid else _times(J, Minv)
     if inverse == INV_TRANSPOSE:
         for col in range(s):
             acc = 0.0
@@ -311,6 +331,12 @@ def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
 
 @njit(cache=True)
 def stationarity(J, e, Minv, euclid):
+    """:func:`_stationarity`, for callers outside the compiled loop."""
+    return _stationarity(J, e, Minv, euclid)
+
+
+@njit(cache=True, inline='always')
+def _stationarity(J, e, Minv, euclid):
     """``sigma = ||J* e||_M / (sqrt(tr D) ||e||)`` with ``D = J M^-1 J'``, eqs. (8), (9).
 
     sigma is 0 exactly at a stationary point of ``||e||^2`` with e != 0 (the gradient
@@ -343,7 +369,7 @@ def stationarity(J, e, Minv, euclid):
     return math.sqrt(max(num, 0.0) / (tr * ee))
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _norm(e):
     acc = 0.0
     for i in range(e.shape[0]):
@@ -400,8 +426,10 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     Jt = np.empty((r, s))
     ring = np.empty(max(W, 1))
     V, Wk, u = workspace(q0.shape[0], m, b)
+    # a run-time True: a literal would compile a second forward_ws beside forward's
+    with_J = s >= 0
     evals = 0
-    ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, y, J, V, Wk, u)
+    ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, with_J, y, J, V, Wk, u)
     evals += 1
     for i in range(r):
         e[i] = y[i] - target[i]
@@ -424,7 +452,7 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             status = STATUS_DIVERGED
             break
         if W > 0:
-            sigma = stationarity(J, e, Minv, euclid)
+            sigma = _stationarity(J, e, Minv, euclid)
             ring[it % W] = err
             if sigma == 0.0:
                 status = STATUS_STALLED
@@ -437,14 +465,14 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             break
         if it >= it_end:
             break
-        if not direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
+        if not _direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
             status = STATUS_SINGULAR
             break
         accepted = False
         while not accepted:
             for col in range(s):
                 ct[col] = c[col] - h * d[col]
-            okt = forward_ws(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, yt, Jt, V, Wk,
+            okt = forward_ws(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, with_J, yt, Jt, V, Wk,
                              u)
             evals += 1
             errt = 0.0
@@ -510,4 +538,5 @@ def kinematics_batch(C, q0, prm, tab1, tab2, tab4, ht, m, b, Y):
     for i in prange(P):
         V, W, u = workspace(q0.shape[0], m, b)
         J = np.empty((r, 0))
-        forward_ws(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, r, False, Y[i], J, V, W, u)
+        # a run-time False: a literal would compile a second forward_ws beside forward's
+        forward_ws(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, r, r < 0, Y[i], J, V, W, u)
