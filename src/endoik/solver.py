@@ -39,9 +39,43 @@ STALL_PROGRESS = 1e-6
 _RICHARDSON = 16.0 / 15.0
 
 
+#: Validated settings and loop options of recent solves, by their (typed) arguments: a small
+#: solve's Python layer is then a few dictionary look-ups (at most _MEMO_SIZE entries each).
+_SETTINGS_MEMO: dict[tuple, Settings] = {}
+_OPTIONS_MEMO: dict[tuple, tuple[NDArray[np.int64], NDArray[np.float64]]] = {}
+_MEMO_SIZE = 64
+
+
+def _typed_key(*values: Any) -> tuple | None:
+    """A dictionary key of ``values`` that tells 1, 1.0 and True apart; None if unhashable."""
+    key = tuple((type(x), x) for x in values)
+    try:
+        hash(key)
+    except TypeError:
+        return None
+    return key
+
+
 def _settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: Any,
               max_iter: Any, div_bound: Any, time_limit: Any, verify: Any,
               max_refinements: Any, **adaptive: Any) -> Settings:
+    key = _typed_key(inverse, step, kappa, h, rcond, tol, max_iter, div_bound, time_limit,
+                     verify, max_refinements, *sorted(adaptive.items()))
+    if key is not None and key in _SETTINGS_MEMO:
+        return _SETTINGS_MEMO[key]
+    st = _validated_settings(inverse, step, kappa=kappa, h=h, rcond=rcond, tol=tol,
+                             max_iter=max_iter, div_bound=div_bound, time_limit=time_limit,
+                             verify=verify, max_refinements=max_refinements, **adaptive)
+    if key is not None:
+        if len(_SETTINGS_MEMO) >= _MEMO_SIZE:
+            _SETTINGS_MEMO.clear()
+        _SETTINGS_MEMO[key] = st
+    return st
+
+
+def _validated_settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: Any,
+                        max_iter: Any, div_bound: Any, time_limit: Any, verify: Any,
+                        max_refinements: Any, **adaptive: Any) -> Settings:
     inv, rule = resolve(inverse, step, kappa=kappa, h=h, rcond=rcond, **adaptive)
     if not isinstance(verify, bool):
         raise InvalidTypeError("verify", verify, "True or False")
@@ -58,6 +92,22 @@ def _settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: A
 
 def _options(st: Settings, *, it0: int, it_end: int, h: float, div: float,
              record: bool) -> LoopOptions:
+    key = _typed_key(st, it0, it_end, h, div, record)
+    if key is not None and key in _OPTIONS_MEMO:
+        iopt, fopt = _OPTIONS_MEMO[key]
+        opts = LoopOptions()
+        opts.iopt, opts.fopt = iopt.copy(), fopt.copy()  # the caller may change them
+        return opts
+    opts = _built_options(st, it0=it0, it_end=it_end, h=h, div=div, record=record)
+    if key is not None:
+        if len(_OPTIONS_MEMO) >= _MEMO_SIZE:
+            _OPTIONS_MEMO.clear()
+        _OPTIONS_MEMO[key] = (opts.iopt.copy(), opts.fopt.copy())
+    return opts
+
+
+def _built_options(st: Settings, *, it0: int, it_end: int, h: float, div: float,
+                   record: bool) -> LoopOptions:
     h_max, grow, shrink, h_min = st.step.engine()
     return LoopOptions(
         inverse=st.inverse.code, adaptive=st.step.adaptive, it0=it0, it_end=it_end,
