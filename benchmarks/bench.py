@@ -3,10 +3,10 @@
 Run ``python benchmarks/bench.py --out bench-out`` (``make bench``). It prints the tables and a
 summary (each goal row: endoik, its peer, the ratio, the goal) and writes
 ``bench-out/bench.json``. Wall times are given for what a user waits for; CPU-time medians
-(``time.process_time``, all threads of this process, or ``getrusage`` of a child) decide the
-ratios, so that a verdict does not flip with the load of this shared machine, whose 1-minute
-load average (``os.getloadavg``) is printed with every table. A missing optional peer is
-skipped with a line saying so.
+(``time.thread_time`` for one-thread work, ``time.process_time`` for all threads of a batch,
+``getrusage`` of a child process) decide the ratios, so that a verdict does not flip with the
+load of this shared machine, whose 1-minute load average (``os.getloadavg``) is printed with
+every table. A missing optional peer is skipped with a line saying so.
 """
 
 from __future__ import annotations
@@ -57,15 +57,18 @@ def median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
     return t["wall"], t["out"]
 
 
-def timed(fn: Callable[[], Any], repeats: int) -> dict[str, Any]:
-    """Medians of the wall time and the CPU time (this process, all threads) of ``fn()``."""
+def timed(fn: Callable[[], Any], repeats: int, threads: bool = False) -> dict[str, Any]:
+    """Medians of the wall time and the CPU time of ``fn()``: of this thread, or with
+    ``threads`` of the whole process (BLAS threads that spin after a call would otherwise count
+    against a single-threaded solve)."""
+    clock = time.process_time if threads else time.thread_time
     wall, cpu = [], []
     out = None
     for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
+        c0, t0 = clock(), time.perf_counter()
         out = fn()
         wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
+        cpu.append(clock() - c0)
     return {"wall": statistics.median(wall), "cpu": statistics.median(cpu), "out": out}
 
 
@@ -338,13 +341,14 @@ RTB_TOL = 5e-21
 
 
 def _per_call(fn: Callable[[np.ndarray], Any], Y: np.ndarray) -> dict[str, Any]:
-    """Median wall and CPU time of ``fn(y)`` over the rows of ``Y``, and the outputs."""
+    """Median wall and CPU time (this thread) of ``fn(y)`` over the rows of ``Y``, and the
+    outputs."""
     wall, cpu, outs = [], [], []
     for y in Y:
-        c0, t0 = time.process_time(), time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         outs.append(fn(y))
         wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
+        cpu.append(time.thread_time() - c0)
     return {"wall": statistics.median(wall), "cpu": statistics.median(cpu), "out": outs}
 
 
@@ -377,7 +381,7 @@ def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
                           np.column_stack([Y, X]))
     add("endoik solve, c0 = an exact solution (Python layer only)", sol_start, X, its=[0])
     ek.solve_many(pr, Y[:2], c0, **opts)
-    many = timed(lambda: ek.solve_many(pr, Y, c0, **opts), rep)
+    many = timed(lambda: ek.solve_many(pr, Y, c0, **opts), rep, threads=True)
     add(f"endoik solve_many, {P} targets (per target, {numba.get_num_threads()} threads)",
         many, many["out"].c, per=P, its=many["out"].iterations)
     out = np.empty((P, 3))
@@ -453,7 +457,7 @@ def bench_mobile(P: int, seed: int, timed_n: int) -> dict[str, Any]:
         ek.solve(pr, Y[0], step=step)
         t = _per_call(lambda y, s=step: ek.solve(pr, y, step=s), Y[:timed_n])
         ek.solve_many(pr, Y[:4], step=step)
-        c0, w0 = time.process_time(), time.perf_counter()
+        c0, w0 = time.process_time(), time.perf_counter()  # all threads of solve_many
         full = ek.solve_many(pr, Y, step=step)
         cpu_all, wall_all = time.process_time() - c0, time.perf_counter() - w0
         its = float(np.sum(full.iterations))
@@ -484,7 +488,7 @@ def bench_batch(P: int, iters: int, rep: int, seed: int) -> dict[str, Any]:
     opts = {"kappa": KAPPA, "h": H, "tol": 1e-300, "max_iter": iters, "div_bound": 1e300}
     ek.solve_many(pr, Y[:2], C0[:2], **opts)
     rows, out = [], {}
-    t = timed(lambda: ek.solve_many(pr, Y, C0, **opts), rep)
+    t = timed(lambda: ek.solve_many(pr, Y, C0, **opts), rep, threads=True)
     assert int(np.sum(t["out"].iterations)) == P * iters
     work = P * iters
     rows.append([f"endoik solve_many ({numba.get_num_threads()} threads)", work / t["wall"],
@@ -495,7 +499,7 @@ def bench_batch(P: int, iters: int, rep: int, seed: int) -> dict[str, Any]:
         import jax
 
         fn(C0, Y).block_until_ready()
-        tj = timed(lambda: fn(C0, Y).block_until_ready(), rep)
+        tj = timed(lambda: fn(C0, Y).block_until_ready(), rep, threads=True)
         Cj = np.asarray(tj["out"])
         dev = float(np.max(np.abs(Cj - t["out"].c)))
         rows.append([f"JAX {jax.__version__} jit(vmap) on CPU (max |c - endoik's c| = "
@@ -547,14 +551,14 @@ def _run_n(pr: ek.Problem, target: tuple[float, ...], its: int) -> Callable[[], 
 
 
 def _interleaved(fns: list[Callable[[], Any]], rep: int) -> list[float]:
-    """Median CPU time of each function, timed round-robin so that load spikes from other
-    processes hit every point alike."""
+    """Median CPU time (this thread) of each function, timed round-robin so that load spikes
+    from other processes hit every point alike."""
     times: list[list[float]] = [[] for _ in fns]
     for _ in range(rep):
         for i, fn in enumerate(fns):
-            t0 = time.process_time()
+            t0 = time.thread_time()
             fn()
-            times[i].append(time.process_time() - t0)
+            times[i].append(time.thread_time() - t0)
     return [statistics.median(t) for t in times]
 
 
