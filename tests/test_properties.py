@@ -8,6 +8,9 @@ import contextlib
 import json
 import math
 import random
+import re
+import tomllib
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +19,7 @@ import pytest
 import sympy as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from motion import motion
 
 import endoik as ek
 from endoik import Status
@@ -98,22 +102,31 @@ def options(draw: st.DrawFn) -> dict[str, Any]:
 def _documented(r: ek.SolveResult, target: np.ndarray) -> None:
     assert r.status in STATUSES and r.status != "running"
     assert r.message
-    if r.converged:  # a converged result really reaches its target
+    if r.converged:  # a converged result really reaches its target, and so does the robot
         assert np.linalg.norm(r.problem.kinematics(r.c) - target) <= r.settings.tol
+        mo = motion(r.problem, r.c)
+        assert mo.exists and np.linalg.norm(mo.y - target) <= r.settings.tol, mo
+
+
+OUTCOMES: Counter[str] = Counter()
 
 
 @FAST
 @given(P=problems(), opts=options(), data=st.data())
-def test_random_models_give_documented_outcomes(P: ek.Problem, opts: dict[str, Any],
-                                                data: st.DataObject) -> None:
+def _random_solve(P: ek.Problem, opts: dict[str, Any], data: st.DataObject) -> None:
     y = np.array(data.draw(st.lists(st.floats(-2.0, 2.0), min_size=P.r, max_size=P.r)))
     c0 = data.draw(st.one_of(st.none(), st.lists(st.floats(-1.0, 1.0), min_size=P.s,
                                                  max_size=P.s)))
-    try:
-        r = ek.solve(P, y, c0, **opts)
-    except EndoikError:
-        return
+    r = ek.solve(P, y, c0, **opts)  # every drawn setting is valid: no refusal is allowed
     _documented(r, y)
+    OUTCOMES[str(r.status)] += 1
+
+
+def test_random_models_give_documented_outcomes() -> None:
+    OUTCOMES.clear()
+    _random_solve()
+    assert sum(OUTCOMES.values()) >= 20, OUTCOMES  # (25 examples drawn)
+    assert OUTCOMES["converged"] >= 8, OUTCOMES  # the check of converged results ran
 
 
 @settings(max_examples=6, deadline=None, derandomize=True,
@@ -133,7 +146,10 @@ def test_random_batches_match_their_rows(P: ek.Problem, data: st.DataObject) -> 
 
 # --- fuzzing the readers -------------------------------------------------------------------------
 HOSTILE = ["__import__('os').system('touch SENTINEL')", "open('SENTINEL', 'w')",
-           "(lambda: 1)()", "q1.__class__", "2**2**2**99", "x[0]", "'", "", "nan", "1e999"]
+           "(lambda: 1)()", "q1.__class__", "2**2**2**99", "x[0]", "'", "", "nan", "1e999",
+           "exp(exp(exp(100)))", "q1 + sin(exp(exp(100)))", "asin(2)", "10**400",
+           "\uff53\uff49\uff4e(q1)", "\ufb01", "sin(" * 70 + "1" + ")" * 70, "-1", "0", "1e12",
+           "exp(700) * exp(700)"]
 EXPRS = ["q1", "cos(theta)", "sin(q1)*l1", "0", "1", "l1*cos(a1) + l2", "sqrt(q1)", "2*pi"]
 scalars = st.one_of(st.integers(-10**20, 10**20), st.floats(allow_nan=True),
                     st.booleans(), st.sampled_from(HOSTILE + EXPRS), st.text(max_size=12))
@@ -197,8 +213,24 @@ def test_fuzzed_problem_files_are_refused_cleanly(modelfile: Any, tmp_path: Path
                                                   table: dict[str, Any]) -> None:
     path = tmp_path / "p.toml"
     path.write_text(_toml_table(table))
-    with contextlib.suppress(EndoikError):
-        modelfile.load_problem_file(path)
+    try:  # tomllib is the oracle: what parses is returned key for key, or its bad key named
+        parsed: dict[str, Any] | None = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError:
+        parsed = None
+    # a table where a problem file holds values (a model file's [model]) is named first, then
+    # an unknown key
+    tables = [k for k, val in (parsed or {}).items() if isinstance(val, dict) and k != "params"]
+    bad = tables + [k for k in parsed or {} if k.replace("-", "_") not in modelfile.PROBLEM_KEYS
+                    and k not in tables]
+    try:
+        out = modelfile.load_problem_file(path)
+    except EndoikError as exc:
+        assert parsed is None or bad, exc
+        named = parsed is not None and (repr(bad[0]) in str(exc) or f"[{bad[0]}]" in str(exc))
+        assert str(path) in str(exc) and ("TOML" in str(exc) if parsed is None else named), exc
+        return
+    assert parsed is not None and not bad
+    assert repr(out) == repr({k.replace("-", "_"): v for k, v in parsed.items()})
 
 
 @FAST
@@ -215,8 +247,21 @@ def test_fuzzed_sweep_files_are_refused_cleanly(tmp_path: Path, problem: dict, s
     path = tmp_path / "s.toml"
     path.write_text("[problem]\n" + _toml_table(problem) + "[solver]\n" + _toml_table(solver)
                     + "[sweep]\n" + _toml_table(sweep))
-    with contextlib.suppress(EndoikError):
-        sweep_mod.load_sweep(path)
+    tables = {"problem": problem, "solver": solver, "sweep": sweep}
+    try:
+        loaded = sweep_mod.load_sweep(path)
+    except EndoikError as exc:  # names the file, or the table.key at fault
+        where = getattr(exc, "parameter", "")
+        named = re.fullmatch(rf"{re.escape(str(path))}: \[(\w+)\] (\S+)", where)
+        head, _, key = where.partition(".") if named is None else (named[1], "", named[2])
+        if not key:
+            assert where == "sweep" and str(path) in str(exc), exc
+        else:
+            key = key.split(".")[0].split("[")[0]
+            assert head in tables and key in {*tables[head], "model", "target"}, exc
+        assert str(exc).startswith(f"{where}: "), exc
+        return
+    assert isinstance(loaded, sweep_mod.Sweep) and "model" in problem and "target" in sweep
 
 
 @settings(max_examples=15, deadline=None, derandomize=True,
@@ -244,3 +289,60 @@ def test_cli_gives_exit_2_and_no_traceback_on_malformed_files(tmp_path: Path, ta
     assert res.exit_code in (0, 1, 2), res.output
     if res.exit_code == 2:
         assert res.output.strip()
+
+
+# --- hostile numbers and loose types: refused quickly, never a stray exception ---------------
+def _text(draw: st.DrawFn, depth: int = 0) -> str:
+    if depth > 3 or draw(st.booleans()):
+        return draw(st.sampled_from(["1", "2", "100", "1e300", "pi", "E", "0.5", "700",
+                                     "10**300", "-3"]))
+    kind = draw(st.sampled_from(["exp", "sin", "log", "sqrt", "asin", "cosh", "**", "*", "+",
+                                 "/"]))
+    a = _text(draw, depth + 1)
+    if kind in ("**", "*", "+", "/"):
+        return f"({a}) {kind} ({_text(draw, depth + 1)})"
+    return f"{kind}({a})"
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(data=st.data())
+def test_constant_texts_are_evaluated_or_refused_within_a_second(data: st.DataObject) -> None:
+    import time
+
+    from endoik.config import parse_number
+
+    text = _text(data.draw)
+    t0 = time.perf_counter()
+    try:
+        value = parse_number("T", text)
+    except EndoikError:
+        value = None
+    assert time.perf_counter() - t0 < 1.0, text
+    assert value is None or math.isfinite(value)
+
+
+loose = st.one_of(
+    st.lists(st.text(max_size=3), min_size=1, max_size=3),
+    st.lists(st.booleans(), min_size=1, max_size=3),
+    st.lists(st.complex_numbers(allow_nan=False, allow_infinity=False, max_magnitude=10),
+             min_size=1, max_size=3).map(np.array),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(
+        lambda v: np.ma.masked_array(v, [0, 1, 0])),
+    st.lists(st.sampled_from([None, "1", 1j, True, object()]), min_size=3, max_size=3),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(lambda v: [str(x) for x in v]),
+    st.lists(st.floats(-2, 2), min_size=3, max_size=3).map(lambda v: np.array(v).astype(str)),
+    st.sampled_from(["1,2,3", b"123", None, 3.0, {"a": 1}]),
+)
+
+
+@FAST
+@given(value=loose, where=st.sampled_from(["target", "c0", "many"]))
+def test_loose_types_are_refused_at_every_entry_point(chained: ek.Problem, value: Any,
+                                                      where: str) -> None:
+    with pytest.raises(EndoikError):
+        if where == "target":
+            ek.solve(chained, value)
+        elif where == "c0":
+            ek.solve(chained, (1.0, 1.0, 1.0), value)
+        else:
+            ek.solve_many(chained, [value])

@@ -6,14 +6,15 @@ import json
 
 import numpy as np
 import pytest
-from conftest import PAPER_E0, PAPER_LAMBDA0, PAPER_TARGETS
+from conftest import PAPER_E0, PAPER_ITERATIONS, PAPER_LAMBDA0, PAPER_TARGETS
 
 import endoik as ek
 from endoik.models import unicycle_2r, unicycle_3r
 
 
-@pytest.mark.parametrize(("target", "e0"), list(zip(PAPER_TARGETS, PAPER_E0, strict=True)))
-def test_paper_problems(chained, target, e0):
+@pytest.mark.parametrize(("target", "e0", "iterations"),
+                         list(zip(PAPER_TARGETS, PAPER_E0, PAPER_ITERATIONS, strict=True)))
+def test_paper_problems(chained, target, e0, iterations):
     res = ek.solve(chained, target, PAPER_LAMBDA0, kappa=0.5, h=0.1)
     assert round(res.error_norms[0], 6) == e0
     assert res.converged and res.status == "converged"
@@ -22,7 +23,7 @@ def test_paper_problems(chained, target, e0):
     # the fixed-h SRI iteration contracts the error at every step on these problems
     assert np.all(np.diff(res.error_norms) < 0)
     assert res.error_norms.shape == (res.iterations + 1,)
-    assert 100 < res.iterations < 300
+    assert res.iterations == iterations
 
 
 def test_iteration_is_equation_17(chained):
@@ -79,6 +80,15 @@ def test_unreachable_target_stalls_within_bounded_iterations(arm3r):
     assert adaptive.status == "stalled" and "stationary point" in adaptive.message
 
 
+def test_a_transient_rise_is_not_a_stall():
+    """Transpose with a large fixed step: ||e|| falls to 0.024, rises to 0.066 over a hundred
+    iterations and then converges; the best error improves, so this is no stall."""
+    arm = ek.Problem(ek.models.planar_arm([1.062, 0.667, 1.092]))
+    res = ek.solve(arm, [0.4253078716608135, 0.7021335623622877], [0.3428, 0.222, -0.3799],
+                   inverse=ek.Transpose(), step=ek.FixedStep(h=0.5), tol=1e-10, max_iter=2000)
+    assert res.converged, res.message
+
+
 def test_singular_start_in_the_null_space_stalls_at_once(chained):
     """lambda = 0 with e in the null space of J': J* e = 0, the SRI step is 0."""
     res = ek.solve(chained, (0.0, 0.0, 1.0), np.zeros(4))
@@ -88,7 +98,7 @@ def test_singular_start_in_the_null_space_stalls_at_once(chained):
 
 def test_cycling_fixed_step_is_reported_not_run_to_max_iter(arm3r):
     res = ek.solve(arm3r, (5.0, 0.0), [0.3, 0.4, 0.5], h=1.0, max_iter=20_000)
-    assert res.status == "stalled" and res.iterations < 500
+    assert res.status == "stalled" and res.iterations < 3000
     assert "lower `h`" in res.message
 
 

@@ -1,6 +1,6 @@
 """endoik: inverse kinematics of mobile manipulators in the endogenous configuration space."""
 
-from . import inverses, models, strategies
+from . import inverses, models, strategies, tasks
 from .basis import Basis
 from .constraints import ControlBounds, JointLimits, Obstacle, StateBounds
 from .errors import (
@@ -22,6 +22,7 @@ from .result import BatchResult, FlowSettings, Settings, SolveResult
 from .solver import Replay, replay, solve, solve_flow, solve_many
 from .status import Status
 from .strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
+from .tasks import Task
 
 __version__ = "0.1.0"
 
@@ -54,6 +55,7 @@ __all__ = [
     "SolveResult",
     "StateBounds",
     "Status",
+    "Task",
     "Trajectory",
     "Transpose",
     "__version__",
@@ -64,4 +66,5 @@ __all__ = [
     "solve_flow",
     "solve_many",
     "strategies",
+    "tasks",
 ]

@@ -2,34 +2,44 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from ..errors import ChoiceError
 from ..model import Model
 from .arms import planar_arm
+from .dh import from_dh
 from .mobile import unicycle_2r, unicycle_3r
+from .mounting import mount_chain, start_configuration, start_posture
 from .platforms import chained_form, kinematic_car, unicycle
+from .robots import tiago, ur5_car
+from .urdf import from_urdf
 
-__all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "get", "kinematic_car", "planar_arm",
-           "unicycle", "unicycle_2r", "unicycle_3r"]
+__all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "from_dh", "from_urdf", "get",
+           "kinematic_car", "mount_chain", "planar_arm", "start_configuration", "start_posture",
+           "tiago", "unicycle", "unicycle_2r", "unicycle_3r", "ur5_car"]
 
 
 @dataclass(frozen=True)
 class CatalogueEntry:
-    """A built-in model: its command-line name, factory and a one-line description."""
+    """A built-in model: its command-line name, factory, a one-line description and, for a
+    platform, its default control basis ``(kind, functions per control, T)`` (None: the
+    general default of :data:`endoik.config.DEFAULT_BASIS`)."""
 
     name: str
     factory: Callable[..., Model]
     kind: str
     summary: str
+    basis: tuple[str, int, float] | None = None
 
 
 CATALOGUE: dict[str, CatalogueEntry] = {e.name: e for e in [
     CatalogueEntry("planar-arm", planar_arm, "stationary arm",
                    "planar nR arm (default 3R, unit links), task (x, y); paper Section 5.1"),
     CatalogueEntry("chained-form", chained_form, "platform",
-                   "chained form q1'=u1, q2'=u2, q3'=u1 q2, y = q; paper Section 5.2"),
+                   "chained form q1'=u1, q2'=u2, q3'=u1 q2, y = q; paper Section 5.2",
+                   basis=("paper", 2, 2 * math.pi)),
     CatalogueEntry("unicycle", unicycle, "platform", "unicycle, task (x, y, heading)"),
     CatalogueEntry("kinematic-car", kinematic_car, "platform",
                    "kinematic car with steering, task (x, y, heading)"),
@@ -37,11 +47,15 @@ CATALOGUE: dict[str, CatalogueEntry] = {e.name: e for e in [
                    "unicycle + planar 2R arm, task end effector (x, y)"),
     CatalogueEntry("unicycle-3r", unicycle_3r, "mobile manipulator",
                    "unicycle + spatial 3R arm, task end effector (x, y, z)"),
+    CatalogueEntry("tiago", tiago, "mobile manipulator",
+                   "TIAGo: differential drive + torso lift + 7-DOF arm (URDF), 6-D pose task"),
+    CatalogueEntry("ur5-car", ur5_car, "mobile manipulator",
+                   "UR5 arm (URDF) on a kinematic car, 6-D pose task"),
 ]}
 
 
 def get(name: str, **kwargs: object) -> Model:
     """Build a catalogue model by its kebab-case name, e.g. ``get("chained-form")``."""
-    if name not in CATALOGUE:
+    if not isinstance(name, str) or name not in CATALOGUE:
         raise ChoiceError("model", name, sorted(CATALOGUE))
     return CATALOGUE[name].factory(**kwargs)

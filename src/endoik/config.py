@@ -1,0 +1,633 @@
+"""Configuration: model files, model specs, bases by name, problem files, one problem builder.
+
+A model file is data. Its expressions are read by :func:`endoik.expressions.parse_expression`
+(a restricted grammar), never by SymPy's ``sympify``, which would run Python::
+
+    [model]
+    name = "unicycle-2r"
+    q = ["px", "py", "theta"]        # platform posture
+    u = ["v", "w"]                   # controls
+    x = ["a1", "a2"]                 # arm joints (may be empty)
+    params = { l1 = 1.0, l2 = 0.5 }  # numeric values of other symbols
+    G = [["cos(theta)", "0"], ["sin(theta)", "0"], ["0", "1"]]
+    k = ["px + l1*cos(theta + a1) + l2*cos(theta + a1 + a2)",
+         "py + l1*sin(theta + a1) + l2*sin(theta + a1 + a2)"]
+
+A stationary arm leaves ``q``, ``u`` and ``G`` out (or empty). A *problem file* holds the
+options of ``endoik solve`` as top-level keys (see :data:`PROBLEM_KEYS`). A *model spec*
+names a model: a catalogue name (``chained-form``), a TOML model file (``robot.toml``) or a
+Python factory (``path/to/file.py:factory``). A factory spec **runs the Python file** (it is
+imported, as ``python file.py`` would run it): name only files you trust.
+
+:func:`build_problem` turns the problem options (``model``, ``lengths``, ``params``,
+``basis``, ``basis_size``, ``T``, ``steps``, ``q0``, ``metric``) into a
+:class:`~endoik.Problem`; the command line and sweeps both use it, so a key means the same
+everywhere. ``basis_size`` is always the number of basis functions per control, ``b``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import inspect
+import math
+import sys
+import tomllib
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import sympy as sp
+
+from . import _validate as v
+from .basis import Basis
+from .errors import ChoiceError, EndoikError, InvalidInputError, InvalidTypeError, ModelError
+from .expressions import CONSTANTS, FUNCTIONS, check_name, parse_expression
+from .model import Model
+from .models import CATALOGUE, CatalogueEntry
+
+__all__ = [
+    "BASIS_KINDS",
+    "DEFAULT_BASIS",
+    "PROBLEM_KEYS",
+    "SOLVER_KEYS",
+    "basis_name",
+    "build_problem",
+    "check_solver",
+    "default_basis",
+    "load_model",
+    "load_problem_file",
+    "make_basis",
+    "model_from_dict",
+    "model_sources",
+    "model_to_toml",
+    "parse_number",
+    "platform_basis",
+    "relabel",
+    "resolve_model",
+]
+
+#: Basis kinds by name, the names of :attr:`endoik.Basis.kind` (``paper`` is the paper's
+#: ``{1, sin t}`` of Section 5.2, a :meth:`~endoik.Basis.from_functions` basis of 2 functions).
+#: Every size is the number of functions per control ``b``: ``fourier`` takes an odd size
+#: ``2K+1`` (order K), ``legendre`` size ``degree+1``, ``piecewise`` one per piece.
+BASIS_KINDS = ("paper", "fourier", "legendre", "piecewise")
+#: The basis of a platform whose catalogue entry names none: ``(kind, size, T)``, a
+#: first-order Fourier basis ``{1, sin wt, cos wt}`` on ``T = 1``.
+DEFAULT_BASIS: tuple[str, int, float] = ("fourier", 3, 1.0)
+#: Size of each kind when a kind is given without one.
+_DEFAULT_SIZE = {"paper": 2, "fourier": 3, "legendre": 2, "piecewise": 4}
+
+#: Keys of a problem file, with the kind of value each takes.
+PROBLEM_KEYS: dict[str, str] = {
+    "model": "a model spec: catalogue name, file.toml or file.py:factory",
+    "lengths": "a list of link lengths (planar-arm)",
+    "params": "a table of model parameter values, e.g. { l1 = 1.0 }",
+    "target": "a list of r numbers",
+    "c0": "a list of s numbers",
+    "q0": "a list of n numbers",
+    "basis": "one of " + ", ".join(BASIS_KINDS),
+    "basis_size": "an integer: basis functions per control",
+    "T": "a positive number (or text such as '2*pi')",
+    "steps": "an integer",
+    "metric": "'coefficients' or 'L2'",
+    "kappa": "a positive number",
+    "h": "a positive number",
+    "tol": "a positive number",
+    "max_iter": "an integer",
+    "inverse": "'sri', 'pinv' or 'transpose'",
+    "step": "'fixed' or 'adaptive'",
+    "constraints": "a table of constraints along the motion: control_bounds, joint_limits, "
+                   "state_bounds, obstacles (see docs/constraints.md)",
+    "objective": "'min-norm' or a table { kind = 'min-norm', ref = [...], weight = ... }",
+}
+#: Keys that describe the problem (what :func:`build_problem` reads).
+BUILD_KEYS = ("model", "lengths", "params", "basis", "basis_size", "T", "steps", "q0", "metric",
+              "constraints")
+#: Solver settings shared by problem files and sweeps, checked by :func:`check_solver`.
+SOLVER_KEYS = ("kappa", "h", "tol", "max_iter", "inverse", "step", "h_max", "grow", "shrink",
+               "h_min", "rcond", "div_bound", "time_limit", "verify", "max_refinements")
+INVERSES = ("sri", "pinv", "transpose")
+STEPS = ("fixed", "adaptive")
+#: Largest accepted ``max_iter`` (as :func:`endoik.solve`).
+MAX_ITER = 10_000_000
+_T_PAPER = 2 * math.pi
+_t = sp.Symbol("t", real=True)
+_RESERVED = set(FUNCTIONS) | set(CONSTANTS)
+
+
+def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
+    """A copy of ``exc`` (same class) naming ``parameter`` instead of ``exc.parameter``."""
+    new = type(exc).__new__(type(exc))
+    new.__dict__.update(exc.__dict__)
+    new.parameter = parameter
+    text = str(exc)
+    prefix = f"{exc.parameter}: "
+    new.args = (parameter + ": " + (text[len(prefix):] if text.startswith(prefix) else text),)
+    new.__cause__ = exc.__cause__
+    return new
+
+
+# --- numbers ----------------------------------------------------------------------------------
+def parse_number(name: str, value: Any) -> float:
+    """A finite real number from a number or a constant expression text such as ``"2*pi"``.
+
+    Text is read by the restricted grammar, whose constants are bounded before SymPy
+    evaluates them (``exp(exp(100))`` is refused at once instead of running for minutes).
+    """
+    if isinstance(value, bool):
+        raise InvalidTypeError(name, value, "a real number")
+    if isinstance(value, int | float):
+        if isinstance(value, int) and value.bit_length() > 1024:
+            raise InvalidInputError(name, value, "a finite real number")
+        out = float(value)
+    elif isinstance(value, str):
+        try:
+            expr = parse_expression(value, {})
+            out = float(expr)
+        except (EndoikError, TypeError, ValueError, OverflowError) as exc:
+            raise InvalidInputError(name, value, "a real number or a constant expression "
+                                    f"such as '2*pi' ({exc})") from exc
+    else:
+        raise InvalidTypeError(name, value, "a real number")
+    if not math.isfinite(out):
+        raise InvalidInputError(name, value, "a finite real number")
+    return out
+
+
+def _numbers(name: str, value: Any) -> list[float]:
+    if isinstance(value, int | float | str) and not isinstance(value, bool):
+        value = [value]
+    if not isinstance(value, list | tuple) or not value:
+        raise InvalidTypeError(name, value, "a list of numbers")
+    return [parse_number(name, x) for x in value]
+
+
+# --- TOML model files -------------------------------------------------------------------------
+def _names(where: str, value: Any) -> list[str]:
+    if value is None:
+        return []
+    if not isinstance(value, list) or not all(isinstance(s, str) for s in value):
+        raise ModelError(f"{where}: expected a list of symbol names (strings), got {value!r}")
+    if len(value) > v.MAX_DIM:
+        raise ModelError(f"{where}: {len(value)} symbols; at most {v.MAX_DIM}")
+    for s in value:
+        if not s.isidentifier() or s.startswith("_"):
+            raise ModelError(f"{where}: {s!r} is not a valid symbol name (letters, digits, _)")
+        if s in _RESERVED:
+            raise ModelError(f"{where}: {s!r} is a function or constant name; choose another")
+        check_name(where, s)
+    return list(value)
+
+
+def model_from_dict(data: Mapping[str, Any], *, source: str = "model") -> Model:
+    """A :class:`~endoik.Model` from the ``[model]`` table of a model file (already parsed).
+
+    Every error names ``source`` and the offending key (``G[1][0]``, ``params.l1``, ...).
+    """
+    if not isinstance(data, Mapping):
+        raise ModelError(f"{source}: expected a [model] table, got {data!r}")
+    known = {"name", "description", "q", "u", "x", "params", "G", "k"}
+    extra = sorted(set(data) - known)
+    if extra:
+        raise ModelError(f"{source}: unknown key(s) {extra} in [model]; valid keys are "
+                         f"{sorted(known)}")
+    for key in ("name", "k"):
+        if key not in data:
+            raise ModelError(f"{source}: [model] needs the key {key!r}")
+    name = data["name"]
+    if not isinstance(name, str) or not name:
+        raise ModelError(f"{source}: [model].name: expected a non-empty string, got {name!r}")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ModelError(f"{source}: [model].description: expected a string")
+    qn = _names(f"{source}: [model].q", data.get("q"))
+    un = _names(f"{source}: [model].u", data.get("u"))
+    xn = _names(f"{source}: [model].x", data.get("x"))
+    params = data.get("params", {})
+    if not isinstance(params, Mapping):
+        raise ModelError(f"{source}: [model].params: expected a table of numbers, got "
+                         f"{params!r}")
+    pn = _names(f"{source}: [model].params", list(params))
+    seen: dict[str, str] = {}
+    for label, group in (("q", qn), ("u", un), ("x", xn), ("params", pn)):
+        for s in group:
+            if s in seen:
+                raise ModelError(f"{source}: symbol {s!r} appears in both {seen[s]} and {label}")
+            seen[s] = label
+    syms = {s: sp.Symbol(s, real=True) for s in (*qn, *un, *xn, *pn)}
+    values: dict[sp.Symbol, float] = {}
+    for s in pn:
+        val = params[s]
+        if isinstance(val, bool) or not isinstance(val, int | float) or not math.isfinite(val):
+            raise ModelError(f"{source}: [model].params.{s}: expected a finite number, got "
+                             f"{val!r}")
+        values[syms[s]] = float(val)
+    allowed_G = {s: syms[s] for s in (*qn, *pn)}
+    allowed_k = {s: syms[s] for s in (*qn, *xn, *pn)}
+
+    def expr(where: str, text: Any, allowed: Mapping[str, sp.Symbol]) -> sp.Expr:
+        if isinstance(text, bool):
+            raise ModelError(f"{source}: {where}: expected an expression string, got {text!r}")
+        if isinstance(text, int | float):
+            text = repr(text)
+        if not isinstance(text, str):
+            raise ModelError(f"{source}: {where}: expected an expression string, got {text!r}")
+        try:
+            return parse_expression(text, allowed)
+        except ModelError as exc:
+            raise type(exc)(f"{source}: {where}: {exc}") from None
+
+    k_raw = data["k"]
+    if not isinstance(k_raw, list) or not k_raw:
+        raise ModelError(f"{source}: [model].k: expected a non-empty list of expression "
+                         f"strings, got {k_raw!r}")
+    if len(k_raw) > v.MAX_DIM:
+        raise ModelError(f"{source}: [model].k: {len(k_raw)} task coordinates; at most "
+                         f"{v.MAX_DIM}")
+    k = sp.Matrix([expr(f"k[{i}]", e, allowed_k) for i, e in enumerate(k_raw)])
+    G_raw = data.get("G")
+    if qn:
+        if not isinstance(G_raw, list) or len(G_raw) != len(qn):
+            raise ModelError(f"{source}: [model].G: expected {len(qn)} rows (one per q), got "
+                             f"{G_raw!r}")
+        rows = []
+        for i, row in enumerate(G_raw):
+            if not isinstance(row, list) or len(row) != len(un):
+                raise ModelError(f"{source}: [model].G[{i}]: expected {len(un)} entries (one "
+                                 f"per u), got {row!r}")
+            rows.append([expr(f"G[{i}][{j}]", e, allowed_G) for j, e in enumerate(row)])
+        G: Any = sp.Matrix(rows)
+    else:
+        if G_raw not in (None, []):
+            raise ModelError(f"{source}: [model].G: a stationary arm (q empty) has no G")
+        G = None
+    try:
+        return Model(q=[syms[s] for s in qn], u=[syms[s] for s in un],
+                     x=[syms[s] for s in xn], G=G, k=k, params=values, name=name,
+                     description=description)
+    except ModelError as exc:
+        raise ModelError(f"{source}: {exc}") from None
+
+
+def _read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    p = Path(path)
+    if not p.is_file():
+        raise InvalidInputError(what, str(p), "an existing TOML file")
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidInputError(what, str(p), f"valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidInputError(what, str(p), f"a readable TOML file ({exc})") from None
+
+
+def _kind_of(data: Mapping[str, Any]) -> str:
+    """What a parsed TOML file looks like: a model, sweep or problem file."""
+    if set(data) == {"model"} and isinstance(data["model"], Mapping):
+        return "a model file (one [model] table)"
+    if set(data) & {"problem", "solver", "sweep"} and all(isinstance(v_, Mapping)
+                                                          for v_ in data.values()):
+        return "a sweep file (tables [problem], [solver], [sweep]; run it with endoik sweep)"
+    return "a problem file (top-level keys such as model = ..., target = [...])"
+
+
+def load_model(path: str | Path) -> Model:
+    """Read a TOML model file (format in the module docstring) into a :class:`~endoik.Model`."""
+    data = _read_toml(path, "model file")
+    if set(data) != {"model"}:
+        raise ModelError(f"{path}: expected a model file with exactly one table [model], got "
+                         f"keys {sorted(data)}: this looks like {_kind_of(data)}")
+    return model_from_dict(data["model"], source=str(path))
+
+
+def _toml_str(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def model_to_toml(model: Model) -> str:
+    """The TOML model file text of ``model`` (readable back by :func:`load_model`)."""
+    if not isinstance(model, Model):
+        raise InvalidTypeError("model", model, "an endoik.Model")
+
+    def names(seq: Sequence[sp.Symbol]) -> str:
+        return "[" + ", ".join(_toml_str(str(s)) for s in seq) + "]"
+
+    lines = ["[model]", f"name = {_toml_str(model.name)}"]
+    if model.description:
+        lines.append(f"description = {_toml_str(model.description)}")
+    lines += [f"q = {names(model.q)}", f"u = {names(model.u)}", f"x = {names(model.x)}"]
+    params = ", ".join(f"{s} = {model.params[s]!r}" for s in model.param_symbols)
+    lines.append(f"params = {{ {params} }}" if params else "params = {}")
+    if model.n:
+        rows = ", ".join("[" + ", ".join(_toml_str(sp.sstr(model.G[i, j]))
+                                         for j in range(model.m)) + "]"
+                         for i in range(model.n))
+        lines.append(f"G = [{rows}]")
+    lines.append("k = [" + ", ".join(_toml_str(sp.sstr(e)) for e in model.k) + "]")
+    return "\n".join(lines) + "\n"
+
+
+# --- model specs ------------------------------------------------------------------------------
+def _spec_path(spec: str, base: Path | None) -> tuple[Path, str]:
+    """``(file, factory)`` of a file spec (factory empty for TOML), relative to ``base``."""
+    file, func = (spec.rpartition(":")[0], spec.rpartition(":")[2]) if ".py:" in spec \
+        else (spec, "")
+    path = Path(file)
+    if base is not None and not path.is_absolute():
+        path = base / path
+    return path, func
+
+
+def _load_factory(spec: str, path: Path, func: str) -> Model:
+    """Import ``path`` (this runs its code) and call ``func()``."""
+    if not path.is_file():
+        raise InvalidInputError("model", spec, f"file.py:factory with an existing file "
+                                f"({path} not found)")
+    if not func.isidentifier():
+        raise InvalidInputError("model", spec, "file.py:factory with a function name after ':'")
+    name = f"_endoik_user_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:16]}"
+    loader = importlib.util.spec_from_file_location(name, path)
+    if loader is None or loader.loader is None:
+        raise InvalidInputError("model", spec, "a Python file that can be imported")
+    module = importlib.util.module_from_spec(loader)
+    sys.modules[name] = module
+    loader.loader.exec_module(module)
+    factory = getattr(module, func, None)
+    if not callable(factory):
+        raise InvalidInputError("model", spec, f"a function {func!r} defined in {path}")
+    model = factory()
+    if not isinstance(model, Model):
+        raise InvalidInputError("model", spec, f"{func}() to return an endoik.Model, it returned "
+                                f"{type(model).__name__}")
+    return model
+
+
+def model_sources(spec: str, base: Path | None = None) -> list[Path]:
+    """The files a model spec reads (the TOML file or the Python file), for digests."""
+    if not isinstance(spec, str) or spec in CATALOGUE:
+        return []
+    if spec.endswith(".toml") or ".py:" in spec:
+        return [_spec_path(spec, base)[0]]
+    return []
+
+
+def _check_spec(spec: Any) -> str:
+    if isinstance(spec, Mapping):
+        raise InvalidTypeError("model", "a [model] table", "a model spec (name, file.toml or "
+                               "file.py:factory); a [model] table belongs in a model file, "
+                               "given to endoik solve as MODEL")
+    if not isinstance(spec, str) or not spec:
+        raise InvalidTypeError("model", spec, "a model name, file.toml or file.py:factory")
+    return spec
+
+
+def _with_params(model: Model, entry: CatalogueEntry | None, lengths: list[float] | None,
+                 params: Mapping[str, Any]) -> Model:
+    names = sorted(str(s) for s in model.params)
+    values: dict[str, float] = {}
+    for key, val in params.items():
+        if key not in names:
+            raise InvalidInputError("params", key, f"a parameter of {model.name}: "
+                                    + (", ".join(names) if names else "it has none"))
+        values[key] = parse_number(f"params.{key}", val)
+    if entry is not None:
+        # the factory checks its own arguments (l1 > 0, ...): build through it where it takes
+        # the parameters by name, so that --param l1=-1 is refused as the factory refuses it
+        accepted = inspect.signature(entry.factory).parameters
+        kwargs = {k: val for k, val in values.items() if k in accepted}
+        if lengths is not None:
+            kwargs["lengths"] = lengths
+        if kwargs:
+            try:
+                model = entry.factory(**kwargs)
+            except InvalidInputError as exc:
+                raise relabel(exc, f"params.{exc.parameter}" if exc.parameter in values
+                              else exc.parameter) from None
+    try:
+        return model.with_params(**values)
+    except ModelError as exc:
+        raise InvalidInputError("params", dict(values), str(exc)) from None
+
+
+def _resolve(spec: Any, lengths: Any, params: Any, base: Path | None
+             ) -> tuple[Model, CatalogueEntry | None]:
+    spec = _check_spec(spec)
+    lens = None if lengths is None else _numbers("lengths", lengths)
+    if params is not None and not isinstance(params, Mapping):
+        raise InvalidTypeError("params", params, "a table of NAME = number")
+    entry = CATALOGUE.get(spec)
+    if spec.endswith(".toml"):
+        model = load_model(_spec_path(spec, base)[0])
+    elif ".py:" in spec:
+        model = _load_factory(spec, *_spec_path(spec, base))
+    elif entry is not None:
+        if lens is not None and spec != "planar-arm":
+            raise InvalidInputError("lengths", lens, "no --lengths except with planar-arm")
+        model = entry.factory(**({"lengths": lens} if lens is not None else {}))
+    else:
+        raise ChoiceError("model", spec, [*sorted(CATALOGUE), "FILE.toml", "FILE.py:FACTORY"])
+    if lens is not None and entry is None:
+        raise InvalidInputError("lengths", lens, "no --lengths except with planar-arm")
+    if params:
+        model = _with_params(model, entry, lens, params)
+    return model, entry
+
+
+def resolve_model(spec: str, *, lengths: Sequence[float] | None = None,
+                  params: Mapping[str, Any] | None = None, base: Path | None = None) -> Model:
+    """The model named by ``spec``: a catalogue name, ``file.toml`` or ``file.py:factory``.
+
+    ``lengths`` builds the planar arm with those links (planar-arm only); ``params`` sets
+    parameter values, checked as the catalogue factory checks them (``l1 > 0``) and against
+    the parameter symbols' assumptions (a positive symbol takes a positive value). Relative
+    file names are taken relative to ``base`` (for example the folder of a problem file). A
+    ``file.py:factory`` spec imports, hence runs, that file.
+    """
+    return _resolve(spec, lengths, params, base)[0]
+
+
+# --- bases ------------------------------------------------------------------------------------
+def default_basis(entry: CatalogueEntry | str | None) -> tuple[str, int, float]:
+    """``(kind, size, T)`` used when none is given: the catalogue entry's own basis (the
+    paper's ``{1, sin t}`` on ``T = 2 pi`` for ``chained-form``), else
+    :data:`DEFAULT_BASIS` (also for every model that is not from the catalogue, whatever its
+    name). ``entry`` is a catalogue entry, a catalogue name, or None."""
+    if isinstance(entry, str):
+        entry = CATALOGUE.get(entry)
+    if isinstance(entry, CatalogueEntry) and entry.basis is not None:
+        return entry.basis
+    return DEFAULT_BASIS
+
+
+def _size(size: Any, kind: str) -> int:
+    if isinstance(size, bool) or not isinstance(size, int):
+        raise InvalidTypeError("basis_size", size, "an integer: basis functions per control")
+    if kind == "paper":
+        if size != 2:
+            raise InvalidInputError("basis_size", size, "2 with basis 'paper' ({1, sin t}) or "
+                                    "no size")
+        return 2
+    if kind == "fourier" and (size < 1 or size % 2 == 0):
+        raise InvalidInputError("basis_size", size, "an odd number of functions 2K+1 >= 1 "
+                                "with basis 'fourier' ({1, sin wt, cos wt, ...})")
+    return v.integer("basis_size", size, low=1, high=v.MAX_BASIS)
+
+
+def make_basis(kind: str, size: int | None, T: float) -> Basis:
+    """A control basis by kind name (one of :data:`BASIS_KINDS`), size (functions per
+    control; None for the kind's default) and horizon ``T``."""
+    if not isinstance(kind, str) or kind not in BASIS_KINDS:
+        raise ChoiceError("basis", kind, BASIS_KINDS)
+    b = _DEFAULT_SIZE[kind] if size is None else _size(size, kind)
+    T = v.real("T", T, low=0.0, low_open=True)
+    if kind == "paper":
+        return Basis.from_functions([sp.Integer(1), sp.sin(_t)], t=_t, T=T)
+    if kind == "fourier":
+        return Basis.fourier((b - 1) // 2, T=T)
+    if kind == "legendre":
+        return Basis.legendre(b - 1, T=T)
+    return Basis.piecewise_constant(b, T=T)
+
+
+def basis_name(basis: Basis | None) -> str | None:
+    """The :data:`BASIS_KINDS` name of ``basis`` (``paper`` for the paper's functions), or
+    None when it has none (other functions, or no basis)."""
+    if basis is None:
+        return None
+    if basis.kind == "functions":
+        funcs = [str(f) for f in basis.functions]
+        return "paper" if funcs == ["1", "sin(t)"] else None
+    return basis.kind if basis.kind in BASIS_KINDS else None
+
+
+def _choose(model: Model, entry: CatalogueEntry | None, kind: Any, size: Any, T: Any
+            ) -> tuple[str, int, float]:
+    """``(kind, b, T)``: the default basis of ``model`` with the given values overriding it."""
+    kind0, size0, T0 = default_basis(entry)
+    if kind is not None:
+        if not isinstance(kind, str) or kind not in BASIS_KINDS:
+            raise ChoiceError("basis", kind, BASIS_KINDS)
+        if kind != kind0:
+            kind0, size0 = kind, _DEFAULT_SIZE[kind]
+    b = _size(size0 if size is None else size, kind0)
+    T = T0 if T is None else v.real("T", T, low=0.0, low_open=True)
+    return kind0, b, T
+
+
+def platform_basis(model: Model, kind: str | None = None, size: int | None = None,
+                   T: float | None = None, *, entry: CatalogueEntry | None = None
+                   ) -> Basis | None:
+    """The basis of a problem for ``model``: :func:`default_basis` with any of ``kind``,
+    ``size`` (functions per control) and ``T`` overriding it (a new ``kind`` takes that
+    kind's default size); None for a stationary arm."""
+    if model.n == 0:
+        return None
+    return make_basis(*_choose(model, entry, kind, size, T))
+
+
+# --- one problem builder ----------------------------------------------------------------------
+def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> Any:
+    """The :class:`~endoik.Problem` described by ``options`` (keys of :data:`BUILD_KEYS`).
+
+    ``model`` (required) is a model spec, ``lengths`` and ``params`` adjust it, ``basis``,
+    ``basis_size`` (functions per control) and ``T`` override the catalogue entry's default
+    basis (:func:`default_basis`), ``steps``, ``q0`` and ``metric`` go to the Problem. Keys
+    that mean nothing for a stationary arm (``basis``, ``basis_size``, ``T``, ``q0``,
+    ``steps``, ``metric``) are refused for one. Numbers may be constant texts such as
+    ``"2*pi"``. Errors name the key; relative file names are taken relative to ``base``.
+    The memory the problem's tables need is checked before they are made.
+    """
+    from .problem import Problem
+
+    extra = sorted(set(options) - set(BUILD_KEYS))
+    if extra:
+        raise ChoiceError("problem key", extra[0], BUILD_KEYS)
+    if options.get("model") is None:
+        raise InvalidInputError("model", None, "a model name, file.toml or file.py:factory")
+    model, entry = _resolve(options["model"], options.get("lengths"), options.get("params"),
+                            base)
+    given = {k: options[k] for k in ("basis", "basis_size", "T", "q0", "steps", "metric")
+             if options.get(k) is not None}
+    cons = _constraints(options.get("constraints"), model)
+    if model.n == 0:
+        for key, val in given.items():
+            raise InvalidInputError(key, val, f"nothing: {model.name} is a stationary arm "
+                                    "(n = 0) without a platform, so it has no basis, horizon, "
+                                    "start posture, RK4 steps or metric to choose")
+        return Problem(model, constraints=cons)
+    T = None if "T" not in given else parse_number("T", given["T"])
+    steps = v.integer("steps", given.get("steps", 200), low=1, high=v.MAX_STEPS)
+    kind, b, T = _choose(model, entry, given.get("basis"), given.get("basis_size"), T)
+    v.check_problem_memory(steps=steps, b=b, model=model, names="steps and basis_size")
+    basis = make_basis(kind, b, T)
+    q0 = None if "q0" not in given else v.vector("q0", _numbers("q0", given["q0"]), model.n)
+    return Problem(model, basis, q0=q0, steps=steps, metric=given.get("metric", "coefficients"),
+                   constraints=cons)
+
+
+def _constraints(value: Any, model: Any) -> list[Any]:
+    """Constraints from a problem file's ``[constraints]`` table or the command line's texts."""
+    from . import constraints as cn
+
+    if value is None:
+        return []
+    if isinstance(value, Mapping):
+        found = cn.constraints_from_dict(value, source="constraints")
+    elif isinstance(value, (list, tuple)):
+        found = [cn.constraint_from_text(t) if isinstance(t, str) else t for t in value]
+    else:
+        raise InvalidTypeError("constraints", value, "a table of constraints or a list of "
+                               "constraint texts")
+    return cn.resolve(found, model)
+
+
+def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
+    """Solver settings (keys of :data:`SOLVER_KEYS`) checked by the very checks of
+    :func:`endoik.solve` (the strategies and the solver's own), before any solve; returns
+    them with constant texts such as ``"1/2"`` read as numbers. Errors name the key."""
+    from .solver import _settings
+
+    extra = sorted(set(options) - set(SOLVER_KEYS))
+    if extra:
+        raise ChoiceError("solver key", extra[0], SOLVER_KEYS)
+    out = {k: (val if k in ("inverse", "step", "verify", "max_iter", "max_refinements")
+               else _number(k, val)) for k, val in options.items() if val is not None}
+    given = {k: out.get(k) for k in ("kappa", "h", "rcond", "h_max", "grow", "shrink",
+                                     "h_min")}
+    settings = _settings(out.get("inverse"), out.get("step"), tol=out.get("tol", 1e-6),
+                         max_iter=out.get("max_iter", 10_000), div_bound=out.get("div_bound"),
+                         time_limit=out.get("time_limit"), verify=out.get("verify", True),
+                         max_refinements=out.get("max_refinements", 4), **given)
+    out["inverse"], out["step"] = settings.inverse.name, settings.step.name
+    return out
+
+
+def _number(key: str, value: Any) -> Any:
+    """A constant text (``"1/2"``) as a number; anything else as it is, for the checks."""
+    return parse_number(key, value) if isinstance(value, str) else value
+
+
+# --- problem files ----------------------------------------------------------------------------
+def load_problem_file(path: str | Path) -> dict[str, Any]:
+    """The options of a problem file (TOML, keys of :data:`PROBLEM_KEYS`) as a dictionary.
+
+    Keys may be written with dashes or underscores (``max-iter`` or ``max_iter``); unknown
+    keys are refused, naming the file, the key and the valid ones. A relative model file name
+    is resolved against the problem file's folder (see ``build_problem(base=...)``).
+    """
+    data = _read_toml(path, "problem")
+    out: dict[str, Any] = {}
+    tables = [k for k, val in data.items() if isinstance(val, Mapping)
+              and k not in ("params", "constraints", "objective")]
+    if tables:
+        raise InvalidInputError("problem", str(path), f"a problem file of top-level keys; it "
+                                f"holds the table [{tables[0]}], so it looks like "
+                                f"{_kind_of(data)}")
+    for key, val in data.items():
+        norm = key.replace("-", "_")
+        if norm not in PROBLEM_KEYS:
+            raise ChoiceError(f"{path}: key", key, sorted(PROBLEM_KEYS))
+        out[norm] = val
+    return out
