@@ -117,3 +117,21 @@ def test_paper_basis_chained_matches_reference(chained: ek.Problem) -> None:
     yr, Jr = ReferenceKernels(chained).kinematics_and_jacobian(c)
     np.testing.assert_allclose(y, yr, rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(J, Jr, rtol=1e-11, atol=1e-13)
+
+
+def test_kernels_specialised_on_basis_size() -> None:
+    """The generated module carries the sizes as literals, so each basis size has its own
+    source (hence its own cache key) and two sizes of one model can be used side by side."""
+    model = CATALOGUE["unicycle-2r"].factory()
+    s2, s3 = kernel_source(model, 2), kernel_source(model, 3)
+    assert "_B = 2\n" in s2 and "_B = 3\n" in s3 and s2 != s3
+    assert "for col in range(c0, min(c1, 2)):" in stage_functions(model, 2)
+    problems = [ek.Problem(model, basis, steps=12) for basis in
+                (ek.Basis.fourier(1, T=1.0), ek.Basis.fourier(2, T=1.0))]
+    assert problems[0].kernels is not problems[1].kernels
+    for pr in problems:
+        c = np.linspace(-0.4, 0.5, pr.s)
+        y, J = pr.kinematics_and_jacobian(c)
+        yr, Jr = ReferenceKernels(pr).kinematics_and_jacobian(c)
+        np.testing.assert_allclose(y, yr, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(J, Jr, rtol=1e-11, atol=1e-12)

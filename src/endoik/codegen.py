@@ -670,7 +670,7 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     _validate.model_size(model)
     # before anything prints or hashes the expressions (SymPy orders terms numerically)
     check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
-    memo = (model.structure_hash, model.name)
+    memo = (model.structure_hash, model.name, b)  # one module per basis size
     with _LOCK:
         if memo in _BY_MODEL:
             return _BY_MODEL[memo]
