@@ -659,9 +659,18 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
 
 
 # --- a larger model ------------------------------------------------------------------------
+_TIAGO = ("import numpy as np, endoik as ek; "
+          "pr = ek.Problem(ek.models.get('tiago'), ek.Basis.fourier(1, T=2.0), steps=100); "
+          "target = np.array([[1.0, 0, 0, 1.2], [0, 1.0, 0, 0.6], [0, 0, 1.0, 0.8], "
+          "[0, 0, 0, 1.0]]); c0 = ek.models.start_configuration(pr); "
+          "solve = lambda: ek.solve(pr, target, c0, inverse=ek.SRI(1e-3), "
+          "step=ek.AdaptiveStep(h0=1.0, h_max=1.0))")
+
+
 def bench_large(rep: int) -> dict[str, Any] | None:
-    """TIAGo (7-DOF arm and torso on a differential drive), a 6-D pose task: code generation,
-    compile (a fresh process, empty cache) and solve times; skipped when the model is absent."""
+    """TIAGo (differential drive, torso lift, 7-DOF arm) with its 6-D pose task: code
+    generation, the first solve in a fresh process with an empty kernel cache (compile), and
+    a warm solve; skipped when the model (the ``robots`` extra) is absent."""
     try:
         model = ek.models.get("tiago")
     except Exception as exc:
@@ -670,32 +679,33 @@ def bench_large(rep: int) -> dict[str, Any] | None:
     from endoik.codegen import kernel_source
 
     t0 = time.process_time()
-    kernel_source(model)
+    kernel_source(model, 3)
     gen = time.process_time() - t0
-    code = ("import time, numpy as np, endoik as ek; m = ek.models.get('tiago'); "
-            "pr = ek.Problem(m, ek.Basis.fourier(1, T=1.0), steps=100); "
-            "c = np.full(pr.s, 0.1); t = time.process_time(); pr.kinematics(c); "
-            "ek.solve(pr, pr.kinematics(c + 0.05), c, step='adaptive'); "
-            "print(time.process_time() - t)")
+    code = ("import time; c = time.process_time(); " + _TIAGO.replace("; ", "\n") +
+            "\nr = solve(); print(time.process_time() - c, r.status, r.iterations)")
     folder = Path(tempfile.mkdtemp(prefix="endoik-bench-cache-"))
     try:
         env = os.environ | {"ENDOIK_CACHE_DIR": str(folder)}
         _wall, cpu, text_out = _child([sys.executable, "-c", code], env)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-    pr = ek.Problem(model, ek.Basis.fourier(1, T=1.0), steps=100)
-    c = np.full(pr.s, 0.1)
-    target = pr.kinematics(c + 0.05)
-    ek.solve(pr, target, c, step="adaptive")
-    ts = timed(lambda: ek.solve(pr, target, c, step="adaptive"), rep)
-    rows = [["code generation (SymPy, CSE, printing)", gen],
-            ["fresh process: import, generate, compile, first solve (CPU)", cpu],
-            ["of which compile + first solve (CPU, in the child)", float(text_out.split()[-1])],
-            [f"solve, adaptive, {ts['out'].iterations} iterations (CPU)", ts["cpu"]]]
-    summarise("TIAGo, compile in a fresh process (CPU s)", f"{cpu:.1f}", "goal 20 s",
-              cpu / 20.0, 1.0, "getrusage of the child")
-    text = table(f"Table 7. TIAGo: n={model.n}, m={model.m}, p={model.p}, r={model.r}, "
-                 f"s={pr.s} (Fourier order 1, 100 RK4 steps)", ["what", "CPU s"], rows)
+    first, status, its = text_out.split()[-3:]
+    scope: dict[str, Any] = {}
+    exec(_TIAGO, scope)  # the same solve, here (the kernels from this process's cache)
+    scope["solve"]()
+    ts = timed(scope["solve"], rep)
+    pr = scope["pr"]
+    rows = [["code generation (SymPy, CSE, printing), CPU s", gen],
+            ["fresh process, empty cache: import, model, compile, first solve, CPU s", cpu],
+            ["the same by the child's own clock (from its first line), CPU s", float(first)],
+            [f"warm solve: {ts['out'].status}, {ts['out'].iterations} iterations, CPU ms",
+             ts["cpu"] * 1e3]]
+    summarise("TIAGo pose, fresh process with an empty cache (CPU s)", f"{cpu:.1f}",
+              "goal 20 s", cpu / 20.0, 1.0, "getrusage of the child")
+    text = table(f"Table 7. TIAGo, 6-D pose task: n={model.n}, m={model.m}, p={model.p}, "
+                 f"s={pr.s}, Fourier order 1 on T = 2, 100 RK4 steps, SRI(1e-3), adaptive "
+                 f"(first solve in the child: {status}, {its} iterations)", ["what", "value"],
+                 rows)
     return {"rows": rows, "text": text}
 
 
