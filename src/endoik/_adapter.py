@@ -57,9 +57,10 @@ class Engine:
 
     @property
     def module(self) -> ModuleType:
-        """The compiled kernel module (generated and cached on first use)."""
+        """The compiled kernel module, specialised on the basis size (generated and cached on
+        first use)."""
         if self._module is None:
-            self._module = load_kernels(self.problem.model)
+            self._module = load_kernels(self.problem.model, self.problem.b)
         return self._module
 
     def _grid(self) -> tuple:

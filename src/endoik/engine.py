@@ -2,13 +2,17 @@
 
 This file is a template. :mod:`endoik.codegen` appends it, verbatim, to the scalar model
 functions it generates (``model_stage`` and ``model_f`` for one RK4 stage, ``model_out`` and
-``model_k`` for the output and the Jacobian, all sparse in A, G and C), and the whole is imported
+``model_k`` for the output and the Jacobian, all sparse in A, G and C) and to the sizes the
+module is specialised on (``_N``, ``_M``, ``_P``, ``_R``, ``_B`` and ``_BLK``, literals; ``_B``
+and ``_BLK`` are -1 when the basis size is known only at run time), and the whole is imported
 as one module so that Numba caches it on disk, together with the task errors of
 :mod:`endoik.task_engine` (``task_error``). It is not meant to be called directly.
 
 Cost: the basis values at the stage times are tabulated once per problem (``tab1``, ``tab2``,
 ``tab4``: t_k, t_k + h/2, t_k + h); the buffers of one RK4 pass come from :func:`workspace`,
-allocated once per solve; the small model functions are inlined into the RK4 loop.
+allocated once per solve; the small model functions are inlined into the RK4 loop. The
+sensitivity columns are integrated in blocks of ``_BLK`` that keep the buffers in the L1 cache
+(one block unless ``m b`` is large); the posture is recomputed, identically, for each block.
 
 Status codes (``STATUS_*``) and inverse codes (``INV_*``) are defined once, by
 :class:`endoik.Status` and :mod:`endoik.strategies`; :mod:`endoik.codegen` writes them at the
@@ -22,66 +26,113 @@ from numba import njit, prange
 
 
 @njit(cache=True, inline='always')
+def _basis_size(b):
+    """``b`` basis functions per control: the module's literal when it has one."""
+    return _B if _B >= 0 else b
+
+
+@njit(cache=True, inline='always')
+def _block(mb):
+    """Sensitivity columns per block: the module's literal when it has one."""
+    if _BLK >= 0:
+        return _BLK
+    if _N == 0 or 32 * _N * mb <= 65536:
+        return max(mb, 1)
+    return max(8, 16384 // (32 * _N) // 8 * 8)
+
+
+@njit(cache=True, inline='always')
 def _controls(lam, tab, k, m, b, u):
     """Controls at one stage time: ``u = P(t) lam`` with ``tab[k]`` the tabulated basis values."""
-    for i in range(m):
+    b = _basis_size(b)
+    for i in range(_M):
         acc = 0.0
         for j in range(b):
             acc += lam[i * b + j] * tab[k, j]
         u[i] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def workspace(n, m, b):
     """Buffers of :func:`forward_ws`, allocated once per solve: ``V`` (4, n) for
-    ``q, Y, k, acc``; ``W`` (4, n, m b) for ``S, dY, dk, accS``; ``u`` (m,)."""
-    return np.empty((4, n)), np.empty((4, n, m * b)), np.empty(m)
+    ``q, Y, k, acc``; ``W`` (4, n, m b rounded up to whole blocks) for ``S, dY, dk, accS``;
+    ``u`` (m,)."""
+    mb = m * _basis_size(b)
+    blk = _block(mb)
+    return np.empty((4, n)), np.empty((4, n, (mb + blk - 1) // blk * blk)), np.empty(m)
 
 
 @njit(cache=True, inline="always")
 def _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u):
-    """Step k of RK4 for ``q' = G(q) P(t) lam``, in place on ``q`` (Y, kq, acc, u: buffers)."""
-    n = q.shape[0]
+    """Step k of RK4 for ``q' = G(q) P(t) lam``, in place on ``q`` (Y, kq, acc, u: buffers).
+
+    The four stages are one loop around one call of ``model_f``, so that the model's code is
+    compiled once rather than four times."""
+    n = _N
     h2 = 0.5 * ht
-    _controls(lam, tab1, k, m, b, u)
-    model_f(q, u, prm, kq)
-    for a in range(n):
-        acc[a] = kq[a]
-        Y[a] = q[a] + h2 * kq[a]
-    _controls(lam, tab2, k, m, b, u)
-    model_f(Y, u, prm, kq)
-    for a in range(n):
-        acc[a] += 2.0 * kq[a]
-        Y[a] = q[a] + h2 * kq[a]
-    model_f(Y, u, prm, kq)
-    for a in range(n):
-        acc[a] += 2.0 * kq[a]
-        Y[a] = q[a] + ht * kq[a]
-    _controls(lam, tab4, k, m, b, u)
-    model_f(Y, u, prm, kq)
-    h6 = ht / 6.0
-    for a in range(n):
-        q[a] += h6 * (acc[a] + kq[a])
+    for st in range(4):
+        if st == 0:
+            _controls(lam, tab1, k, m, b, u)
+        elif st == 1:
+            _controls(lam, tab2, k, m, b, u)
+        elif st == 3:
+            _controls(lam, tab4, k, m, b, u)
+        model_f(q if st == 0 else Y, u, prm, kq)
+        if st == 0:
+            for a in range(n):
+                acc[a] = kq[a]
+                Y[a] = q[a] + h2 * kq[a]
+        elif st < 3:
+            hs = h2 if st == 1 else ht
+            for a in range(n):
+                acc[a] += 2.0 * kq[a]
+                Y[a] = q[a] + hs * kq[a]
+        else:
+            h6 = ht / 6.0
+            for a in range(n):
+                q[a] += h6 * (acc[a] + kq[a])
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, u):
     """RK4 of ``q' = G(q) P(t) lam`` over the grid; the final posture is left in ``V[0]``."""
-    n = q0.shape[0]
     q, Y, kq, acc = V[0], V[1], V[2], V[3]
-    for a in range(n):
+    for a in range(_N):
         q[a] = q0[a]
-    for k in range(tab1.shape[0] if n > 0 else 0):
+    for k in range(tab1.shape[0] if _N > 0 else 0):
         _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
+def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
+    """Controls at every stage time, ``U[k] = (u(t_k), u(t_k + h/2), u(t_k + h))`` (N, 3, m):
+    each the same sum as :func:`_controls`, in the same order, three of them at once."""
+    b = _basis_size(b)
+    for k in range(tab1.shape[0]):
+        for i in range(_M):
+            a1 = 0.0
+            a2 = 0.0
+            a4 = 0.0
+            for j in range(b):
+                lj = lam[i * b + j]
+                a1 += lj * tab1[k, j]
+                a2 += lj * tab2[k, j]
+                a4 += lj * tab4[k, j]
+            U[k, 0, i] = a1
+            U[k, 1, i] = a2
+            U[k, 2, i] = a4
+
+
+@njit(cache=True, inline='always')
 def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
     """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
     ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
-    The final posture is left in ``V[0]``, ``S(T)`` (n, m b) in ``W[0]``."""
-    n = q0.shape[0]
-    mb = m * b
+    The final posture is left in ``V[0]``, ``S(T)`` (n, m b) in ``W[0]``. The columns go in
+    blocks of :func:`_block` (each column's arithmetic is the same in any block); the columns
+    that pad the last block stay zero (no basis function drives them)."""
+    n = _N
+    b = _basis_size(b)
+    mb = _M * b
     N = tab1.shape[0]
     q = V[0]
     Y = V[1]
@@ -93,46 +144,48 @@ def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
     accS = W[3]
     h2 = 0.5 * ht
     h6 = ht / 6.0
-    for a in range(n):
-        q[a] = q0[a]
-        for col in range(mb):
-            S[a, col] = 0.0
-    for k in range(N if n > 0 else 0):
-        _controls(lam, tab1, k, m, b, u)
-        model_stage(q, S, u, tab1, k, b, prm, kq, dk)
+    blk = _block(mb)
+    U = np.empty((N if n > 0 else 0, 3, _M))
+    _stage_controls(lam, tab1, tab2, tab4, m, b, U)
+    for c0 in range(0, max(mb, 1), blk):
+        c1 = c0 + blk  # a literal block: the column loops unroll and vectorise
         for a in range(n):
-            acc[a] = kq[a]
-            Y[a] = q[a] + h2 * kq[a]
-            for col in range(mb):
-                accS[a, col] = dk[a, col]
-                dY[a, col] = S[a, col] + h2 * dk[a, col]
-        _controls(lam, tab2, k, m, b, u)
-        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
-        for a in range(n):
-            acc[a] += 2.0 * kq[a]
-            Y[a] = q[a] + h2 * kq[a]
-            for col in range(mb):
-                accS[a, col] += 2.0 * dk[a, col]
-                dY[a, col] = S[a, col] + h2 * dk[a, col]
-        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
-        for a in range(n):
-            acc[a] += 2.0 * kq[a]
-            Y[a] = q[a] + ht * kq[a]
-            for col in range(mb):
-                accS[a, col] += 2.0 * dk[a, col]
-                dY[a, col] = S[a, col] + ht * dk[a, col]
-        _controls(lam, tab4, k, m, b, u)
-        model_stage(Y, dY, u, tab4, k, b, prm, kq, dk)
-        for a in range(n):
-            q[a] += h6 * (acc[a] + kq[a])
-            for col in range(mb):
-                S[a, col] += h6 * (accS[a, col] + dk[a, col])
+            q[a] = q0[a]
+            for col in range(c0, c1):
+                S[a, col] = 0.0
+        for k in range(N if n > 0 else 0):
+            model_stage(q, S, U[k, 0], tab1, k, b, prm, kq, dk, c0, c1)
+            for a in range(n):
+                acc[a] = kq[a]
+                Y[a] = q[a] + h2 * kq[a]
+                for col in range(c0, c1):
+                    accS[a, col] = dk[a, col]
+                    dY[a, col] = S[a, col] + h2 * dk[a, col]
+            model_stage(Y, dY, U[k, 1], tab2, k, b, prm, kq, dk, c0, c1)
+            for a in range(n):
+                acc[a] += 2.0 * kq[a]
+                Y[a] = q[a] + h2 * kq[a]
+                for col in range(c0, c1):
+                    accS[a, col] += 2.0 * dk[a, col]
+                    dY[a, col] = S[a, col] + h2 * dk[a, col]
+            model_stage(Y, dY, U[k, 1], tab2, k, b, prm, kq, dk, c0, c1)
+            for a in range(n):
+                acc[a] += 2.0 * kq[a]
+                Y[a] = q[a] + ht * kq[a]
+                for col in range(c0, c1):
+                    accS[a, col] += 2.0 * dk[a, col]
+                    dY[a, col] = S[a, col] + ht * dk[a, col]
+            model_stage(Y, dY, U[k, 2], tab4, k, b, prm, kq, dk, c0, c1)
+            for a in range(n):
+                q[a] += h6 * (acc[a] + kq[a])
+                for col in range(c0, c1):
+                    S[a, col] += h6 * (accS[a, col] + dk[a, col])
 
 
 @njit(cache=True)
 def forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J, V, W, u):
     """:func:`forward` with caller-owned buffers from :func:`workspace` (no allocation)."""
-    mb = m * b
+    mb = _M * _basis_size(b)
     lam = c[:mb]
     x = c[mb:]
     if want_J:
@@ -184,7 +237,7 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
         ys[k + 1, :] = yk
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _chol_solve(Dk, e, z, rcond):
     """Solve ``Dk z = e`` for a small symmetric positive semi-definite ``Dk`` by Cholesky.
 
@@ -221,14 +274,33 @@ def _chol_solve(Dk, e, z, rcond):
     return True
 
 
+@njit(cache=True, inline='always')
+def _times(J, Minv):
+    """``J M^-1`` (r, s) by plain loops (no BLAS call to compile)."""
+    r, s = J.shape
+    JM = np.zeros((r, s))
+    for i in range(r):
+        for k in range(s):
+            jik = J[i, k]
+            for col in range(s):
+                JM[i, col] += jik * Minv[k, col]
+    return JM
+
+
 @njit(cache=True)
 def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
+    """:func:`_direction`, for callers outside the compiled loop."""
+    return _direction(J, e, Minv, euclid, inverse, kappa, rcond, d)
+
+
+@njit(cache=True, inline='always')
+def _direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
     """Step direction ``d = J^#(c) e`` for the chosen inverse, eqs. (8), (9), (13).
 
     SRI: ``M^-1 J' (kappa I + J M^-1 J')^-1 e``; pseudo-inverse: the same with kappa = 0;
     transpose: ``M^-1 J' e``. Returns False if the inverse does not exist."""
     r, s = J.shape
-    JM = J if euclid else J @ Minv
+    JM = J if euclid else _times(J, Minv)
     if inverse == INV_TRANSPOSE:
         for col in range(s):
             acc = 0.0
@@ -260,6 +332,12 @@ def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
 
 @njit(cache=True)
 def stationarity(J, e, Minv, euclid):
+    """:func:`_stationarity`, for callers outside the compiled loop."""
+    return _stationarity(J, e, Minv, euclid)
+
+
+@njit(cache=True, inline='always')
+def _stationarity(J, e, Minv, euclid):
     """``sigma = ||J* e||_M / (sqrt(tr D) ||e||)`` with ``D = J M^-1 J'``, eqs. (8), (9).
 
     sigma is 0 exactly at a stationary point of ``||e||^2`` with e != 0 (the gradient
@@ -292,7 +370,7 @@ def stationarity(J, e, Minv, euclid):
     return math.sqrt(max(num, 0.0) / (tr * ee))
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _norm(e):
     acc = 0.0
     for i in range(e.shape[0]):
@@ -378,8 +456,10 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     Eyt = np.zeros((dim, r))
     Je = np.empty((dim, s)) if use_task else J
     V, Wk, u = workspace(q0.shape[0], m, b)
+    # a run-time True: a literal would compile a second forward_ws beside forward's
+    with_J = s >= 0
     evals = 0
-    ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, y, J, V, Wk, u)
+    ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, with_J, y, J, V, Wk, u)
     evals += 1
     _residual(y, target, spec, weights, use_task, e, Ey)
     if use_task:
@@ -407,7 +487,7 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             status = STATUS_DIVERGED
             break
         if W > 0:
-            sigma = stationarity(Je, e, Minv, euclid)
+            sigma = _stationarity(Je, e, Minv, euclid)
             if sigma == 0.0:
                 status = STATUS_STALLED
                 break
@@ -428,14 +508,14 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             break
         if it >= it_end:
             break
-        if not direction(Je, e, Minv, euclid, inverse, kappa, rcond, d):
+        if not _direction(Je, e, Minv, euclid, inverse, kappa, rcond, d):
             status = STATUS_SINGULAR
             break
         accepted = False
         while not accepted:
             for col in range(s):
                 ct[col] = c[col] - h * d[col]
-            okt = forward_ws(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, True, yt, Jt, V, Wk,
+            okt = forward_ws(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, with_J, yt, Jt, V, Wk,
                              u)
             evals += 1
             _residual(yt, target, spec, weights, use_task, et, Eyt)
@@ -506,7 +586,8 @@ def kinematics_batch(C, q0, prm, tab1, tab2, tab4, ht, m, b, Y):
     for i in prange(P):
         V, W, u = workspace(q0.shape[0], m, b)
         J = np.empty((r, 0))
-        forward_ws(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, r, False, Y[i], J, V, W, u)
+        # a run-time False: a literal would compile a second forward_ws beside forward's
+        forward_ws(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, r, r < 0, Y[i], J, V, W, u)
 
 
 @njit(cache=True)
@@ -536,7 +617,7 @@ def trajectory_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, Ss):
             Ss[0, a, col] = 0.0
     for k in range(tab1.shape[0] if n > 0 else 0):
         _controls(lam, tab1, k, m, b, u)
-        model_stage(q, S, u, tab1, k, b, prm, kq, dk)
+        model_stage(q, S, u, tab1, k, b, prm, kq, dk, 0, mb)
         for a in range(n):
             acc[a] = kq[a]
             Y[a] = q[a] + h2 * kq[a]
@@ -544,14 +625,14 @@ def trajectory_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, Ss):
                 accS[a, col] = dk[a, col]
                 dY[a, col] = S[a, col] + h2 * dk[a, col]
         _controls(lam, tab2, k, m, b, u)
-        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
+        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk, 0, mb)
         for a in range(n):
             acc[a] += 2.0 * kq[a]
             Y[a] = q[a] + h2 * kq[a]
             for col in range(mb):
                 accS[a, col] += 2.0 * dk[a, col]
                 dY[a, col] = S[a, col] + h2 * dk[a, col]
-        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk)
+        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk, 0, mb)
         for a in range(n):
             acc[a] += 2.0 * kq[a]
             Y[a] = q[a] + ht * kq[a]
@@ -559,7 +640,7 @@ def trajectory_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, Ss):
                 accS[a, col] += 2.0 * dk[a, col]
                 dY[a, col] = S[a, col] + ht * dk[a, col]
         _controls(lam, tab4, k, m, b, u)
-        model_stage(Y, dY, u, tab4, k, b, prm, kq, dk)
+        model_stage(Y, dY, u, tab4, k, b, prm, kq, dk, 0, mb)
         for a in range(n):
             q[a] += h6 * (acc[a] + kq[a])
             qs[k + 1, a] = q[a]
