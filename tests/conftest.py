@@ -12,6 +12,10 @@ import sympy as sp
 
 matplotlib.use("Agg")
 os.environ.setdefault("ENDOIK_CACHE_DIR", os.path.join(tempfile.gettempdir(), "endoik-test-cache"))
+# one kernel module per model, not per model and basis size: the suite builds problems with
+# many basis sizes, and each specialised module is a compile of its own (the specialised
+# kernels are tested explicitly in test_engine)
+os.environ.setdefault("ENDOIK_SPECIALISE", "0")
 
 import endoik as ek
 from endoik.models import chained_form, planar_arm

@@ -119,9 +119,11 @@ def test_paper_basis_chained_matches_reference(chained: ek.Problem) -> None:
     np.testing.assert_allclose(J, Jr, rtol=1e-11, atol=1e-13)
 
 
-def test_kernels_specialised_on_basis_size() -> None:
+def test_kernels_specialised_on_basis_size(monkeypatch: pytest.MonkeyPatch) -> None:
     """The generated module carries the sizes as literals, so each basis size has its own
-    source (hence its own cache key) and two sizes of one model can be used side by side."""
+    source (hence its own cache key) and two sizes of one model can be used side by side,
+    giving the generic module's results bit for bit."""
+    monkeypatch.setenv("ENDOIK_SPECIALISE", "1")
     model = CATALOGUE["unicycle-2r"].factory()
     s2, s3 = kernel_source(model, 2), kernel_source(model, 3)
     assert "_B = 2\n" in s2 and "_B = 3\n" in s3 and s2 != s3
@@ -135,3 +137,11 @@ def test_kernels_specialised_on_basis_size() -> None:
         yr, Jr = ReferenceKernels(pr).kinematics_and_jacobian(c)
         np.testing.assert_allclose(y, yr, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(J, Jr, rtol=1e-11, atol=1e-12)
+        monkeypatch.setenv("ENDOIK_SPECIALISE", "0")
+        generic = ek.Problem(model, pr.basis, steps=12)
+        with open(generic.kernels.__file__) as fh:  # loaded while generic
+            assert "_B = -1\n" in fh.read()
+        monkeypatch.setenv("ENDOIK_SPECIALISE", "1")
+        yg, Jg = generic.kinematics_and_jacobian(c)
+        np.testing.assert_array_equal(y, yg)
+        np.testing.assert_array_equal(J, Jg)

@@ -653,7 +653,9 @@ def _load_entry(folder: Path, name: str, source: str, writable: bool = True) -> 
 
 def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     """Compiled kernel module for ``model`` specialised on ``b`` basis functions per control
-    (any ``b`` when None), generated and written to the cache on first use.
+    (any ``b`` when None, or when the environment sets ``ENDOIK_SPECIALISE=0``: one compile
+    then serves every basis size, with kernels about 1.5x slower), generated and written to
+    the cache on first use.
 
     The model's size is checked first (at most :data:`endoik._validate.MAX_DIM` in each
     dimension, expressions bounded by :func:`endoik.expressions.check_tree`), so that no
@@ -667,6 +669,8 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     """
     if not isinstance(model, Model):
         raise ModelError(f"load_kernels: expected an endoik.Model, got {type(model).__name__}")
+    if os.environ.get("ENDOIK_SPECIALISE", "1") == "0":
+        b = None  # kernels generic in the basis size: one compile serves every basis
     _validate.model_size(model)
     # before anything prints or hashes the expressions (SymPy orders terms numerically)
     check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
