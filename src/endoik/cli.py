@@ -486,8 +486,8 @@ def _summary(result: Any, spec: str) -> None:
         ("final error", f"{result.final_error:.3e}"
                         + (f" (discretisation estimate {result.discretisation_error:.1e})"
                            if pr.n else "")),
-        ("time", f"{1e3 * result.time_s:.1f} ms solving, {1e3 * result.compile_s:.0f} ms "
-                 "loading or compiling kernels"),
+        ("time", f"{1e3 * result.time_s:.1f} ms solving (with Numba's compile on a first "
+                 f"use), {1e3 * result.compile_s:.0f} ms generating or loading kernels"),
         ("c", _fmt(result.c)),
     ]
     for key, val in lines:

@@ -117,7 +117,8 @@ class SolveResult:
     settings : Settings or FlowSettings
         What was asked for.
     time_s, compile_s : float
-        Seconds spent solving, and loading or compiling the kernels before it.
+        Seconds spent solving, and generating or loading the kernel module before it
+        (Numba compiles a kernel at its first call, so a first solve's ``time_s`` holds that).
     evaluations : int
         Kinematics evaluations (for the flow: right-hand-side evaluations).
     message : str
