@@ -34,6 +34,14 @@ class Trajectory:
     x: NDArray[np.float64]
 
 
+def _grid_steps(basis: Basis | None, steps: int) -> int:
+    """``steps`` rounded up to a multiple of the pieces of a piecewise-constant basis, so that
+    every jump lies on a grid point."""
+    if basis is not None and basis.kind == "piecewise" and steps % basis.size:
+        return basis.size * -(-steps // basis.size)
+    return steps
+
+
 class Problem:
     """The inverse kinematics problem: a model, a control basis, horizon T, start and metric.
 
@@ -97,10 +105,7 @@ class Problem:
         elif not isinstance(basis, Basis):
             raise InvalidTypeError("basis", basis, "an endoik.Basis for a platform (n > 0)")
         self.basis = basis
-        steps = v.integer("steps", steps, low=1, high=10_000_000)
-        if basis is not None and basis.kind == "piecewise" and steps % basis.size:
-            steps = basis.size * -(-steps // basis.size)
-        self.steps = steps
+        self.steps = _grid_steps(basis, v.integer("steps", steps, low=1, high=10_000_000))
         self.q0 = np.zeros(n) if q0 is None else v.vector("q0", q0, n)
         if not isinstance(metric, str) or metric not in METRICS:
             raise ChoiceError("metric", metric, METRICS)
@@ -170,10 +175,7 @@ class Problem:
             return self
         if steps not in self._refined:
             new = copy.copy(self)
-            new.steps = steps
-            if self.basis is not None and self.basis.kind == "piecewise" and \
-                    steps % self.basis.size:
-                new.steps = self.basis.size * -(-steps // self.basis.size)
+            new.steps = _grid_steps(self.basis, steps)
             new._tabulate()
             new._engine = Engine(new)
             new._engine._module = self._engine.module

@@ -122,6 +122,13 @@ def _check_problem(problem: Any) -> Problem:
     return problem
 
 
+def _load(problem: Problem) -> float:
+    """Generate or load the problem's kernel module outside a solve's time; its seconds."""
+    t0 = time.perf_counter()
+    problem.kernels  # noqa: B018
+    return time.perf_counter() - t0
+
+
 def _start(problem: Problem, c0: Any) -> NDArray[np.float64]:
     return problem.default_start() if c0 is None else problem.config(c0, "c0")
 
@@ -370,9 +377,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
         from .constrained import solve_constrained
 
         return solve_constrained(problem, yd, c_start, settings=st, objective=objective)
-    t0 = time.perf_counter()
-    problem.kernels  # noqa: B018 (load or compile the kernels outside the solve's time)
-    compile_s = time.perf_counter() - t0
+    compile_s = _load(problem)
     run = _Run(problem=problem, c=c_start.copy(), target=yd, st=st,
                errors=np.zeros(st.max_iter + 1), stats=np.array([st.step.h0, 0, 0, 0, 0, 1.0]),
                e=np.empty(problem.dim), y=np.empty(problem.r), h=st.step.h0,
@@ -449,9 +454,7 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
     if record and P * (st.max_iter + 1) > 50_000_000:
         raise InvalidInputError("record", record, f"False for {P} solves of up to {st.max_iter} "
                                 "iterations (the histories would exceed 400 MB)")
-    t0 = time.perf_counter()
-    problem.kernels  # noqa: B018
-    compile_s = time.perf_counter() - t0
+    compile_s = _load(problem)
     C = C0.copy()
     errors = np.full((P, st.max_iter + 1) if record else (P, 1), np.nan)
     statuses = np.zeros(P, dtype=np.int64)
@@ -654,9 +657,7 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *,
                       atol=atol, method=method, verify=verify)
     yd = problem.target(target)
     c_start = _start(problem, c0)
-    t0 = time.perf_counter()
-    problem.kernels  # noqa: B018
-    compile_s = time.perf_counter() - t0
+    compile_s = _load(problem)
     eng = problem.engine
     evals = [0]
     last: dict[str, Any] = {"c": c_start.copy(), "theta": 0.0}
