@@ -110,7 +110,8 @@ HORIZON = _Horizon()
 # --- error handling ---------------------------------------------------------------------------
 def _label(parameter: str, sources: dict[str, str]) -> str:
     """The option (or file key) that set the library parameter ``parameter``."""
-    key = parameter.split(".", 1)[0] if parameter.startswith("params.") else parameter
+    key = parameter.split(".", 1)[0] if parameter.startswith(("params.", "target.")) \
+        else parameter.split("[", 1)[0]
     src = sources.get(key)
     if src and src != "option":
         return f"{parameter} ({src})"
@@ -291,6 +292,14 @@ Problem file (--problem problem.toml): any option as a top-level key, with
   target = [2, 3, 4]
   kappa = 0.5
 \b
+Pose targets (a pose task: tiago, ur5-car, from_urdf(..., task="pose")):
+  --target takes 16 numbers, a 4x4 homogeneous pose row-major, or 6 numbers
+  x y z roll pitch yaw (metres, radians; URDF's fixed-axis rpy, R = Rz(yaw)
+  Ry(pitch) Rx(roll)); a problem file takes target = [[...], ...] (4 rows)
+  or target = { xyz = [1.2, 0.6, 0.8], rpy = [0, 0, 0] }. A matrix that is
+  not a rigid transform is refused (exit 2). --json adds "pose" (the pose
+  at T) and "target_pose", both 4x4.
+\b
 Output: --json, --plot and --animate are checked before the solve and written
   atomically; on an error none of them is left behind. The JSON is strict:
   NaN and infinity are written as null.
@@ -302,6 +311,7 @@ Examples:
   endoik solve unicycle-2r --target 1 1.5 --basis legendre --basis-size 3 -T 2
   endoik solve robot.toml --target 1 1.5
   endoik solve my_robot.py:build --target 1 1.5 --param l1=0.8
+  endoik solve tiago --target 1.2 0.6 0.8 0 0 0 --json pose.json
   endoik solve --problem problem.toml --kappa 0.2"""
 
 
@@ -309,7 +319,10 @@ Examples:
 @click.argument("model", required=False)
 @click.option("--problem", "problem_file", type=click.Path(dir_okay=False),
               help="A problem file (TOML) with any of these options; the command line wins.")
-@click.option("--target", type=NUMBERS, help="Task-space target y_d: r numbers, e.g. 2 3 4.")
+@click.option("--target", type=NUMBERS,
+              help="Task-space target y_d: r numbers, e.g. 2 3 4. A pose task (tiago, "
+              "ur5-car) takes 16 numbers (a 4x4 pose, row-major) or 6: x y z roll pitch yaw "
+              "(URDF's fixed-axis rpy, radians).")
 @click.option("--c0", type=NUMBERS, help="Start c0 = (lambda, x): s numbers [0.1 each].")
 @click.option("--q0", type=NUMBERS, help="Initial platform posture: n numbers [0 each].")
 @click.option("--lengths", type=NUMBERS, help="Link lengths of planar-arm [1 1 1].")
@@ -428,7 +441,7 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
            quiet: bool) -> tuple[Any, Any, str]:
     from . import _validate as v
     from ._io import Progress
-    from .config import BUILD_KEYS, build_problem, check_solver
+    from .config import BUILD_KEYS, POSE_FORMS, build_problem, check_solver, parse_target
     from .solver import solve
 
     spec = opts.get("model")
@@ -443,12 +456,16 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
         problem = build_problem({k: opts[k] for k in BUILD_KEYS if opts.get(k) is not None},
                                 base=base if sources.get("model", "option") != "option"
                                 else None)
-        target_in = _numbers("target", opts.get("target"))
-        if target_in is None:
-            raise click.UsageError(f"--target: missing; give {problem.r} numbers (the "
+        if opts.get("target") is None:
+            task = problem.task
+            if task is not None and task.is_pose:
+                raise click.UsageError(f"--target: missing; give the pose of "
+                                       f"{problem.model.name}'s end effector: {POSE_FORMS}; "
+                                       "e.g. --target 1.2 0.6 0.8 0 0 0")
+            raise click.UsageError(f"--target: missing; give {problem.dim} numbers (the "
                                    f"task-space point of {problem.model.name}), e.g. --target "
-                                   + " ".join(["1"] * problem.r))
-        target = v.vector("target", target_in, problem.r)
+                                   + " ".join(["1"] * problem.dim))
+        target = parse_target(problem, opts["target"])
         c0_in = _numbers("c0", opts.get("c0"))
         c0 = None if c0_in is None else v.vector("c0", c0_in, problem.s)
         progress.stage("compiling kernels (cached after the first run; a new model takes "
@@ -481,7 +498,9 @@ def _summary(result: Any, spec: str) -> None:
         ("model", f"{spec} (n={pr.n}, m={pr.m}, p={pr.p}, r={pr.r}, s={pr.s}), {where}, "
                   + (f"{pr.steps} RK4 steps, " if pr.n else "") + f"metric {pr.metric}"),
         ("solver", f"{inv_text}, h = {st.step.h0:g}, step {st.step.name}"),
-        ("target", _fmt(result.target)),
+        ("target", _fmt(result.target) if not _is_pose(pr) else
+         _fmt_pose(pr.task.pose_of(result.target))),
+        *([("pose at T", _fmt_pose(pr.pose(result.c)))] if _is_pose(pr) else []),
         ("iterations", str(result.iterations)),
         ("final error", f"{result.final_error:.3e}"
                         + (f" (discretisation estimate {result.discretisation_error:.1e})"
@@ -498,6 +517,18 @@ def _fmt(a: Any) -> str:
     return "[" + ", ".join(f"{float(v):.6g}" for v in a) + "]"
 
 
+def _is_pose(problem: Any) -> bool:
+    """Whether the problem's task is a pose (targets and results are 4x4 poses)."""
+    return problem.task is not None and problem.task.is_pose
+
+
+def _fmt_pose(T: Any) -> str:
+    """A 4x4 pose as ``xyz [...] rpy [...]`` (URDF's roll-pitch-yaw, radians)."""
+    from .tasks import rpy_of
+
+    return f"xyz {_fmt(T[:3, 3])} rpy {_fmt(rpy_of(T[:3, :3]))}"
+
+
 def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
     """The effective options, as a problem file would hold them (``basis_size`` is the
     number of functions per control, as everywhere)."""
@@ -509,7 +540,8 @@ def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
         out["lengths"] = _numbers("lengths", opts["lengths"])
     if opts.get("params"):
         out["params"] = {k: float(v) for k, v in opts["params"].items()}
-    out["target"] = result.target.tolist()
+    out["target"] = pr.task.pose_of(result.target).tolist() if _is_pose(pr) else \
+        result.target.tolist()
     out["c0"] = result.c0.tolist()
     if pr.n:
         out["q0"] = pr.q0.tolist()
@@ -545,6 +577,9 @@ def _outputs(result: Any, opts: dict[str, Any], json_path: str | None, plot_dir:
         try:
             if json_path is not None:
                 data = result.to_dict()
+                if _is_pose(result.problem):
+                    data["target_pose"] = result.problem.task.pose_of(result.target).tolist()
+                    data["pose"] = result.problem.pose(result.c).tolist()
                 data["rerun"] = _rerun(opts, result)
                 Path(out.stage(json_path)).write_text(to_json(data) + "\n")
             if plot_dir is not None:

@@ -62,6 +62,7 @@ __all__ = [
     "model_sources",
     "model_to_toml",
     "parse_number",
+    "parse_target",
     "platform_basis",
     "relabel",
     "resolve_model",
@@ -83,7 +84,9 @@ PROBLEM_KEYS: dict[str, str] = {
     "model": "a model spec: catalogue name, file.toml or file.py:factory",
     "lengths": "a list of link lengths (planar-arm)",
     "params": "a table of model parameter values, e.g. { l1 = 1.0 }",
-    "target": "a list of r numbers",
+    "target": "a list of r numbers; for a pose task a 4x4 pose ([[...], ...], 4 rows), 16 "
+              "numbers (row-major), 6 numbers x y z roll pitch yaw, or { xyz = [...], "
+              "rpy = [...] }",
     "c0": "a list of s numbers",
     "q0": "a list of n numbers",
     "basis": "one of " + ", ".join(BASIS_KINDS),
@@ -161,6 +164,61 @@ def _numbers(name: str, value: Any) -> list[float]:
     if not isinstance(value, list | tuple) or not value:
         raise InvalidTypeError(name, value, "a list of numbers")
     return [parse_number(name, x) for x in value]
+
+
+#: How a pose target may be written (on the command line and in problem files).
+POSE_FORMS = ("16 numbers (a 4x4 homogeneous pose, row-major), 6 numbers x y z roll pitch yaw "
+              "(metres, radians; URDF's fixed-axis rpy: R = Rz(yaw) Ry(pitch) Rx(roll)), or "
+              "the 4x4 matrix as 4 rows")
+
+
+def parse_target(problem: Any, value: Any, name: str = "target") -> Any:
+    """The flat target of ``problem`` (checked by :meth:`~endoik.Problem.target`) from what a
+    command line or a problem file gives.
+
+    Any task takes its flat vector (``problem.dim`` numbers; for a pose task the 12 values
+    ``(p, R row-major)`` that a result's ``target`` holds). A pose task (x, y, z and a
+    rotation, such as TIAGo's) also takes 16 numbers, a 4x4 homogeneous pose row-major; 4
+    rows of 4 numbers; 6 numbers ``x y z roll pitch yaw``; or a table ``{xyz = [...], rpy =
+    [...]}``, with URDF's fixed-axis roll-pitch-yaw angles in radians (``R = Rz(yaw)
+    Ry(pitch) Rx(roll)``, :func:`endoik.tasks.pose_from_xyz_rpy`). A matrix that is not a
+    rigid transform is refused by :func:`endoik.tasks.validate_pose`.
+    """
+    import numpy as np
+
+    from .errors import ShapeError
+    from .tasks import pose_from_xyz_rpy
+
+    task = getattr(problem, "task", None)
+    pose = task is not None and task.is_pose
+    size = task.target_size if task is not None else problem.r
+    if isinstance(value, Mapping):
+        if not pose:
+            raise InvalidTypeError(name, dict(value), f"a list of {problem.dim} numbers (a "
+                                   "table {xyz, rpy} is a pose, and this task has none)")
+        extra = sorted(set(value) - {"xyz", "rpy"})
+        if extra or "xyz" not in value:
+            raise InvalidInputError(name, dict(value), "a table { xyz = [x, y, z], rpy = "
+                                    "[roll, pitch, yaw] } (rpy optional, default 0 0 0)")
+        return problem.target(pose_from_xyz_rpy(_numbers(f"{name}.xyz", value["xyz"]),
+                                                _numbers(f"{name}.rpy",
+                                                         value.get("rpy", [0, 0, 0])), name),
+                              name)
+    if isinstance(value, list | tuple) and value and all(isinstance(r, list | tuple)
+                                                         for r in value):
+        rows = [_numbers(f"{name}[{i}]", r) for i, r in enumerate(value)]
+        if len({len(r) for r in rows}) != 1:
+            raise ShapeError(name, value, "rows of equal length (a 4x4 pose: 4 rows of 4)")
+        return problem.target(np.array(rows), name)
+    nums = _numbers(name, value)
+    if pose and len(nums) == 16 and size != 16:
+        return problem.target(np.array(nums).reshape(4, 4), name)
+    if pose and len(nums) == 6 and size != 6:
+        return problem.target(pose_from_xyz_rpy(nums[:3], nums[3:], name), name)
+    if pose and len(nums) != size:
+        raise ShapeError(name, nums, f"a pose: {POSE_FORMS}; or the flat target of {size} "
+                         f"numbers (p, R row-major)")
+    return problem.target(np.array(nums), name)
 
 
 # --- TOML model files -------------------------------------------------------------------------
@@ -620,7 +678,7 @@ def load_problem_file(path: str | Path) -> dict[str, Any]:
     data = _read_toml(path, "problem")
     out: dict[str, Any] = {}
     tables = [k for k, val in data.items() if isinstance(val, Mapping)
-              and k not in ("params", "constraints", "objective")]
+              and k not in ("params", "constraints", "objective", "target")]
     if tables:
         raise InvalidInputError("problem", str(path), f"a problem file of top-level keys; it "
                                 f"holds the table [{tables[0]}], so it looks like "

@@ -47,7 +47,9 @@ __all__ = [
     "Component",
     "Task",
     "pose",
+    "pose_from_xyz_rpy",
     "rotation_vector",
+    "rpy_of",
     "validate_pose",
     "wrap",
 ]
@@ -151,6 +153,35 @@ def rotation_vector(R: Any, Rd: Any = None) -> tuple[NDArray[np.float64], NDArra
     # M_ad = sum_c Rd_ca R_cd, so d/dR_cd = sum_a dM_ad Rd_ca
     dR = np.einsum("kad,ca->kcd", dM.reshape(3, 3, 3), Rd).reshape(3, 9)
     return om, dR
+
+
+def pose_from_xyz_rpy(xyz: Any, rpy: Any, name: str = "target") -> NDArray[np.float64]:
+    """The 4x4 pose of a position ``xyz`` and URDF's roll-pitch-yaw angles ``rpy`` (radians).
+
+    The angles are fixed-axis X-Y-Z, as in a URDF origin: ``R = Rz(yaw) Ry(pitch) Rx(roll)``
+    (roll about the world x axis first, then pitch about y, then yaw about z).
+    """
+    p = v.vector(f"{name}.xyz", xyz, 3)
+    r, pt, y = v.vector(f"{name}.rpy", rpy, 3)
+    cr, sr, cp, sp_, cy, sy = (math.cos(r), math.sin(r), math.cos(pt), math.sin(pt),
+                               math.cos(y), math.sin(y))
+    T = np.eye(4)
+    T[:3, :3] = [[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
+                 [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
+                 [-sp_, cp * sr, cp * cr]]
+    T[:3, 3] = p
+    return T
+
+
+def rpy_of(R: Any) -> NDArray[np.float64]:
+    """URDF's roll-pitch-yaw angles ``(roll, pitch, yaw)`` of a rotation matrix (the inverse
+    of :func:`pose_from_xyz_rpy`; pitch in [-pi/2, pi/2], and at pitch = +-pi/2, where only
+    roll -+ yaw is defined, roll = 0)."""
+    R = np.asarray(R, dtype=np.float64).reshape(3, 3)
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    if math.hypot(R[0, 0], R[1, 0]) < 1e-12:
+        return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
+    return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
 
 
 @dataclass(frozen=True)
@@ -317,6 +348,13 @@ class Task:
     @property
     def has_rotation(self) -> bool:
         return any(c.kind == "rotation" for c in self.components)
+
+    @property
+    def is_pose(self) -> bool:
+        """Whether the task has x, y, z and a rotation (a target is then a 4x4 pose, and
+        :meth:`pose_of` gives one)."""
+        names = {c.name for c in self.components}
+        return {"x", "y", "z", "rotation"} <= names
 
     def target(self, value: Any, name: str = "target") -> NDArray[np.float64]:
         """The flat target vector (target_size,) of a target.
