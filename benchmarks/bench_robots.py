@@ -70,13 +70,14 @@ def tiago_problem() -> tuple[ek.Problem, np.ndarray]:
     return problem, ek.models.start_configuration(problem)
 
 
-def random_configurations(pr: ek.Problem, P: int, seed: int) -> np.ndarray:
+def random_configurations(pr: ek.Problem, P: int, seed: int,
+                          scale: float = CONTROL_SCALE) -> np.ndarray:
     """``P`` random configurations (P, s): control coefficients normal with standard deviation
-    :data:`CONTROL_SCALE`, each joint uniform within its limits less :data:`LIMIT_MARGIN`."""
+    ``scale``, each joint uniform within its limits less :data:`LIMIT_MARGIN`."""
     rng = np.random.default_rng(seed)
     mb = pr.m * pr.b
     C = np.zeros((P, pr.s))
-    C[:, :mb] = CONTROL_SCALE * rng.standard_normal((P, mb))
+    C[:, :mb] = scale * rng.standard_normal((P, mb))
     for j, sym in enumerate(pr.model.x):
         lo, hi = pr.model.limits[str(sym)]
         d = LIMIT_MARGIN * (hi - lo)
@@ -88,6 +89,39 @@ def pose_error(T: np.ndarray, target: np.ndarray) -> float:
     """The 6-D error norm ``||(p - p_d, log(R_d' R))||`` of a pose T against a target pose."""
     om, _ = rotation_vector(T[:3, :3], target[:3, :3])
     return float(np.linalg.norm(np.concatenate([T[:3, 3] - target[:3, 3], om])))
+
+
+class TruePose:
+    """The pose at T of the *true* motion of ``c``: ``q' = G(q) P(t) lambda`` integrated by
+    SciPy's ``solve_ivp`` (DOP853, rtol 1e-11), then the arm's forward kinematics, both
+    lambdified from the model's SymPy ``G`` and ``k`` (no endoik kernel): what "converged"
+    promises, independent of the RK4 grid."""
+
+    def __init__(self, pr: ek.Problem) -> None:
+        from scipy.integrate import solve_ivp
+
+        model = pr.model
+        prm = dict(model.params)
+        self.pr = pr
+        self.solve_ivp = solve_ivp
+        self.G = sp.lambdify(list(model.q), model.G.subs(prm), "numpy")
+        self.k = sp.lambdify([*model.q, *model.x], list(model.k.subs(prm)), "numpy")
+
+    def __call__(self, c: np.ndarray) -> np.ndarray:
+        pr = self.pr
+        lam, x = pr.split(c)
+        L = lam.reshape(pr.m, pr.b)
+        basis = pr.basis
+        assert basis is not None
+
+        def rhs(t: float, q: np.ndarray) -> np.ndarray:
+            return np.asarray(self.G(*q), float) @ (L @ basis.values(np.array([t]))[0])
+
+        sol = self.solve_ivp(rhs, (0.0, pr.T), pr.q0, method="DOP853", rtol=1e-11,
+                             atol=1e-12)
+        assert sol.success, sol.message
+        assert pr.task is not None
+        return pr.task.pose_of(np.array(self.k(*sol.y[:, -1], *x), dtype=float))
 
 
 def within_limits(pr: ek.Problem, x: np.ndarray) -> bool:
@@ -259,11 +293,12 @@ def _med(values: list[float]) -> float:
     return statistics.median(values) if values else float("nan")
 
 
-def bench_robots(P: int, seed: int) -> dict[str, Any]:
+def bench_robots(P: int, seed: int, scale: float = CONTROL_SCALE) -> dict[str, Any]:
     pr, c0 = tiago_problem()
-    C = random_configurations(pr, P, seed)
+    C = random_configurations(pr, P, seed, scale)
     targets = [pr.pose(c) for c in C]
-    out: dict[str, Any] = {"poses": P, "seed": seed, "solvers": {}, "skipped": []}
+    out: dict[str, Any] = {"poses": P, "seed": seed, "control_scale": scale, "solvers": {},
+                           "skipped": []}
     rows = []
 
     solve = endoik_solver(pr, c0)
@@ -273,16 +308,24 @@ def bench_robots(P: int, seed: int) -> dict[str, Any]:
         t = timed(lambda T=T: solve(T), 1)
         res.append(t["out"])
         times.append(t)
-    ok = [r.converged and float(np.linalg.norm(pr.error(r.c, T))) <= TOL
-          for r, T in zip(res, targets, strict=True)]
+    true_pose = TruePose(pr)
+    on_map = [float(np.linalg.norm(pr.error(r.c, T))) <= TOL
+              for r, T in zip(res, targets, strict=True)]
+    ok = [pose_error(true_pose(r.c), T) <= TOL for r, T in zip(res, targets, strict=True)]
     lim = sum(within_limits(pr, r.x) for r, o in zip(res, ok, strict=True) if o)
-    rec = {"success": int(sum(ok)), "cpu_ms": _med([t["cpu"] * 1e3 for t in times]),
+    rec = {"success": int(sum(ok)), "success_on_map": int(sum(on_map)),
+           "converged": int(sum(r.converged for r in res)),
+           "refined": int(sum(r.problem.steps != pr.steps for r in res)),
+           "cpu_ms": _med([t["cpu"] * 1e3 for t in times]),
            "wall_ms": _med([t["wall"] * 1e3 for t in times]),
            "iterations": _med([r.iterations for r in res]),
            "within_limits": int(lim), "status": [str(r.status) for r in res]}
     out["solvers"]["endoik"] = rec
     rows.append(["endoik, SRI(1e-3), adaptive step", "unicycle (nonholonomic)",
-                 f"{sum(ok)}/{P}", rec["cpu_ms"], rec["wall_ms"], rec["iterations"],
+                 f"{sum(ok)}/{P}", f"{sum(on_map)}/{P}" + (f" ({rec['refined']} solved on "
+                                                          "a refined grid)" if rec["refined"]
+                                                          else ""),
+                 rec["cpu_ms"], rec["wall_ms"], rec["iterations"],
                  f"{lim}/{sum(ok)}", "drivable: the unicycle's own path"])
 
     try:
@@ -297,20 +340,23 @@ def bench_robots(P: int, seed: int) -> dict[str, Any]:
             times_i.append(t)
         errs = [float(np.linalg.norm(pr.error(r["c"], T)))
                 for r, T in zip(res_i, targets, strict=True)]
-        ok_i = [e <= TOL for e in errs]
+        true_errs = [pose_error(true_pose(r["c"]), T) for r, T in zip(res_i, targets,
+                                                                       strict=True)]
+        ok_i = [e <= TOL for e in true_errs]
         lim_i = sum(within_limits(pr, r["c"][pr.m * pr.b:])
                     for r, o in zip(res_i, ok_i, strict=True) if o)
-        rec = {"success": int(sum(ok_i)), "ipopt_success": int(sum(r["success"]
-                                                                    for r in res_i)),
+        rec = {"success": int(sum(ok_i)), "success_on_map": int(sum(e <= TOL for e in errs)),
+               "ipopt_success": int(sum(r["success"] for r in res_i)),
                "cpu_ms": _med([t["cpu"] * 1e3 for t in times_i]),
                "wall_ms": _med([t["wall"] * 1e3 for t in times_i]),
                "iterations": _med([r["iterations"] for r in res_i]),
                "within_limits": int(lim_i), "map_build_s": t_map, "ipopt_setup_s": t_set,
-               "max_map_deviation": dev, "errors": errs}
+               "max_map_deviation": dev, "errors": errs, "true_errors": true_errs}
         out["solvers"]["ipopt"] = rec
-        rows.append([f"CasADi + IPOPT, min ||c - c0||^2 s.t. pose (SX map {t_map:.1f} s, "
+        rows.append([f"CasADi + IPOPT, min-norm s.t. pose (SX map {t_map:.1f} s, "
                      f"IPOPT set-up {t_set:.1f} s)", "unicycle (nonholonomic)",
-                     f"{sum(ok_i)}/{P}", rec["cpu_ms"], rec["wall_ms"], rec["iterations"],
+                     f"{sum(ok_i)}/{P}", f"{rec['success_on_map']}/{P}", rec["cpu_ms"],
+                     rec["wall_ms"], rec["iterations"],
                      f"{lim_i}/{sum(ok_i)}", "drivable: the unicycle's own path"])
     except ImportError as exc:
         out["skipped"].append(f"casadi not installed ({exc}): IPOPT skipped")
@@ -337,7 +383,8 @@ def bench_robots(P: int, seed: int) -> dict[str, Any]:
                "bases": [r["base"] for r in res_p]}
         out["solvers"]["pink"] = rec
         rows.append([f"pink {_version('pin-pink')} FrameTask, daqp, damping 1e-3",
-                     "planar joint (holonomic)", f"{sum(ok_p)}/{P}", rec["cpu_ms"],
+                     "planar joint (holonomic)", f"{sum(ok_p)}/{P}", "(no motion)",
+                     rec["cpu_ms"],
                      rec["wall_ms"], rec["iterations"], f"{lim_p}/{sum(ok_p)}",
                      f"base moves sideways by {_med(side):.2f} m median ({max(side, default=0):.2f}"
                      f" max; {sideways}/{sum(ok_p)} over 1 cm), turns {_med(yaw):.2f} rad "
@@ -348,11 +395,13 @@ def bench_robots(P: int, seed: int) -> dict[str, Any]:
     for line in out["skipped"]:
         print(line)
     out["text"] = table(
-        f"Table R1. TIAGo, 6-D pose task, {P} random reachable poses (seed {seed}): "
+        f"Table R1. TIAGo, 6-D pose task, {P} random reachable poses (seed {seed}, controls "
+        f"of scale {scale:g}): "
         f"Fourier order 1 on T = 2, 100 RK4 steps, tol {TOL:g} on ||(p - p_d, log(R_d' R))||, "
-        f"from start_configuration; success re-checked by endoik (pink: by Pinocchio's FK); "
-        "CPU and wall ms are medians per solve",
-        ["solver", "base", "success", "CPU ms", "wall ms", "iterations",
+        f"from start_configuration; success: the true motion (solve_ivp) reaches the pose "
+        "(pink: Pinocchio's FK at its configuration); CPU and wall ms are medians per solve",
+        ["solver", "base", "success", "on the 100-step RK4 map", "CPU ms", "wall ms",
+         "iterations",
          "joints within limits", "base motion"], rows)
     return out
 
@@ -372,6 +421,9 @@ def main(argv: list[str] | None = None) -> int:
                     "[bench-out]")
     ap.add_argument("--poses", type=int, default=100, help="random reachable poses [100]")
     ap.add_argument("--seed", type=int, default=11, help="seed of the poses [11]")
+    ap.add_argument("--control-scale", type=float, default=CONTROL_SCALE,
+                    help=f"standard deviation of the random control coefficients "
+                    f"[{CONTROL_SCALE}]")
     ap.add_argument("--quick", action="store_true", help="10 poses")
     args = ap.parse_args(argv)
     P = 10 if args.quick else args.poses
@@ -383,11 +435,11 @@ def main(argv: list[str] | None = None) -> int:
                     "python": sys.version.split()[0], "endoik": ek.__version__,
                     "load_at_start": os.getloadavg()},
         "settings": {"tol": TOL, "max_iter": MAX_ITER, "kappa": KAPPA,
-                     "control_scale": CONTROL_SCALE, "limit_margin": LIMIT_MARGIN},
-        "command": "python benchmarks/bench_robots.py" + (" --quick" if args.quick else
-                                                          f" --poses {P}"),
+                     "control_scale": args.control_scale, "limit_margin": LIMIT_MARGIN},
+        "command": " ".join(["python benchmarks/bench_robots.py", *(argv if argv is not None
+                                                                    else sys.argv[1:])]),
     }
-    result["robots"] = bench_robots(P, args.seed)
+    result["robots"] = bench_robots(P, args.seed, args.control_scale)
     result["load_at_end"] = os.getloadavg()
     result["total_s"] = time.perf_counter() - t_all
     out = Path(args.out)

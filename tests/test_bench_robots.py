@@ -44,3 +44,12 @@ def test_ipopt_peer_reaches_a_reachable_pose_checked_by_endoik(tiago: tuple) -> 
     assert out["success"]
     assert np.linalg.norm(pr.error(out["c"], target)) <= bench_robots.TOL
     assert bench_robots.pose_error(pr.pose(out["c"]), target) <= bench_robots.TOL
+
+
+def test_true_pose_is_the_motion_without_the_rk4_grid(tiago: tuple) -> None:
+    pr, _ = tiago
+    c = bench_robots.random_configurations(pr, 1, seed=8, scale=1.0)[0]
+    fine = pr.refined(1600)
+    np.testing.assert_allclose(bench_robots.TruePose(pr)(c), fine.pose(c), rtol=0, atol=1e-9)
+    # and the 100-step grid alone is measurably off at this size of controls
+    assert np.max(np.abs(pr.pose(c) - fine.pose(c))) > 1e-9
