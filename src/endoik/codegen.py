@@ -16,6 +16,15 @@ The cache's trust model (see ``docs/reliability.md``):
 - A generated module is never imported through ``sys.path`` (nothing in the cache folder can
   shadow another module) and never from byte code: its file is compared with the source
   generated now, rewritten if it differs, and the generated text itself is compiled and run.
+- A process that has generated an entry signs an index record of it (``endoik_index_*.sig``):
+  the key of everything the text depends on (:func:`index_key`: the model's
+  :attr:`~endoik.model.Model.structure_digest` and name, ``b``, ``ENDOIK_SPECIALISE``, a
+  digest of the template files and the SymPy, Numba and Python versions), the module's name
+  and the SHA-256 of its text. A later process with the same key runs the entry's text
+  without generating it again only if the record's HMAC verifies, its key is the key asked
+  for and the text read has that SHA-256; anything else (no record, a tampered or unreadable
+  one, a text edited since) is ignored: the source is generated, and entry and record are
+  rewritten. Other signed records (:func:`read_record`) follow the same rules.
 - Numba's cache files for endoik's modules live in ``numba/`` inside the cache folder (never
   under ``~/.cache/numba`` or ``NUMBA_CACHE_DIR``) and carry an HMAC-SHA256 written by endoik
   with a per-user key (:func:`key_file`, created 0600). A file whose HMAC does not verify is
@@ -33,6 +42,7 @@ import errno
 import hashlib
 import hmac
 import io
+import json
 import os
 import pickle
 import re
@@ -57,10 +67,17 @@ from .expressions import check_tree
 from .model import Model
 from .status import engine_constants
 
-__all__ = ["cache_dir", "kernel_source", "key_file", "load_kernels"]
+__all__ = ["cache_dir", "index_key", "kernel_source", "key_file", "load_kernels", "read_record",
+           "template_digest", "write_record"]
 
 _ENGINE = Path(__file__).with_name("engine.py")
 _TASKS = Path(__file__).with_name("task_engine.py")
+#: Files whose text the generated source depends on beyond the model's expressions: this
+#: module (the printer, CSE, the layout), the engine templates, and the model (which derives
+#: ``f``, ``A``, ``C``, ``D``); the status and inverse codes enter through their text.
+_TEMPLATES = (Path(__file__), _ENGINE, _TASKS, Path(__file__).with_name("model.py"))
+_TEMPLATE_DIGEST: str | None = None
+_RECORD = re.compile(r"^endoik_[a-z]+_[0-9a-f]{32}$")
 _LOADED: dict[str, ModuleType] = {}
 _BY_MODEL: dict[tuple[str, str, int | None], ModuleType] = {}
 _LOCK = threading.RLock()
@@ -654,6 +671,102 @@ def _load_entry(folder: Path, name: str, source: str, writable: bool = True) -> 
         return _exec_module(name, path, source)
 
 
+# --- signed records and the index of entries ---------------------------------------------------
+def read_record(stem: str) -> Any | None:
+    """The JSON payload of the signed record ``stem`` (``endoik_<kind>_<32 hex digits>``) in
+    the cache folder, or None when the folder cannot be trusted (see :func:`_folder_state`),
+    or the record is missing, unreadable, not signed with this user's key, or not JSON."""
+    if not _RECORD.match(stem):
+        raise ValueError(f"not a record name: {stem!r}")
+    folder = cache_dir()
+    problem, _writable_now = _folder_state(folder)
+    if problem:
+        return None
+    payload = _verified(folder / f"{stem}.sig")
+    if payload is None:
+        return None
+    try:
+        return json.loads(payload)
+    except ValueError:  # UnicodeDecodeError included
+        return None
+
+
+def write_record(stem: str, data: Any) -> bool:
+    """Sign and write ``data`` (strict JSON) as the record ``stem`` in the cache folder,
+    atomically; False (and nothing written) when the folder cannot be trusted or written."""
+    if not _RECORD.match(stem):
+        raise ValueError(f"not a record name: {stem!r}")
+    folder = cache_dir()
+    problem, writable = _folder_state(folder)
+    if problem or not writable:
+        return False
+    path = folder / f"{stem}.sig"
+    try:
+        payload = json.dumps(data, sort_keys=True, allow_nan=False).encode()
+        _write_private(path, _signed(path, payload))
+    except (OSError, ValueError):  # ValueError: not strict JSON (NaN, infinity)
+        return False
+    return True
+
+
+def template_digest() -> str:
+    """SHA-256 of the texts the kernel source is assembled from besides the model: the files
+    of ``_TEMPLATES`` and the engine's constants (:func:`endoik.status.engine_constants`);
+    computed once per process."""
+    global _TEMPLATE_DIGEST
+    if _TEMPLATE_DIGEST is None:
+        h = hashlib.sha256()
+        for path in _TEMPLATES:
+            data = path.read_bytes()
+            h.update(f"{path.name}:{len(data)}:".encode() + data)
+        h.update(engine_constants().encode())
+        _TEMPLATE_DIGEST = h.hexdigest()
+    return _TEMPLATE_DIGEST
+
+
+def index_key(model: Model, b: int | None) -> dict[str, Any]:
+    """Everything the text of the kernel module of ``model`` for ``b`` depends on (the
+    basis size after ``ENDOIK_SPECIALISE``): the key of its index record."""
+    return {"structure": model.structure_digest, "name": model.name, "b": b,
+            "specialise": os.environ.get("ENDOIK_SPECIALISE", "1") != "0",
+            "templates": template_digest(), "sympy": sp.__version__,
+            "numba": numba.__version__, "python": sys.version}
+
+
+def _index_stem(key: dict[str, Any]) -> str:
+    text = json.dumps(key, sort_keys=True)
+    return f"endoik_index_{hashlib.sha256(text.encode()).hexdigest()[:32]}"
+
+
+def _indexed(key: dict[str, Any]) -> tuple[str, str] | None:
+    """``(module name, source)`` of the entry the signed index record of ``key`` names,
+    when the record verifies and the entry's text is the one it was made with; else None."""
+    record = read_record(_index_stem(key))
+    if not isinstance(record, dict) or record.get("key") != key:
+        return None
+    name, digest = record.get("module"), record.get("sha256")
+    if not isinstance(name, str) or not _ENTRY.match(f"{name}.py") or not isinstance(digest, str):
+        return None
+    try:
+        data = (cache_dir() / f"{name}.py").read_bytes()
+        source = data.decode()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not hmac.compare_digest(hashlib.sha256(data).hexdigest(), digest):
+        return None
+    return name, source
+
+
+def _index(key: dict[str, Any], module: ModuleType, source: str) -> None:
+    """Sign the index record of ``key`` for ``module`` when it was loaded from the cache
+    folder itself (not a private fallback, not memory)."""
+    path = Path(module.__file__ or "")
+    if not path.is_absolute() or os.path.realpath(path.parent) != os.path.realpath(cache_dir()):
+        return
+    write_record(_index_stem(key), {"key": key, "module": module.__name__,
+                                    "sha256": hashlib.sha256(source.encode()).hexdigest()})
+
+
 def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     """Compiled kernel module for ``model`` specialised on ``b`` basis functions per control
     (any ``b`` when None, or when the environment sets ``ENDOIK_SPECIALISE=0``: one compile
@@ -663,8 +776,10 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     The model's size is checked first (at most :data:`endoik._validate.MAX_DIM` in each
     dimension, expressions bounded by :func:`endoik.expressions.check_tree`), so that no
     request spends minutes in SymPy or Numba. The cache follows the trust model of this
-    module's docstring: an entry whose text does not match what would be generated is
-    rewritten; Numba's cache files are loaded only when their HMAC verifies. Files are
+    module's docstring: the source is generated only when no signed index record of
+    :func:`index_key` names an entry whose text verifies; an entry whose text does not match
+    what was generated is rewritten; Numba's cache files are loaded only when their HMAC
+    verifies. Files are
     replaced atomically, so processes compiling the same model at once all succeed. A cache
     folder that cannot be trusted or used falls back to a private temporary folder (or,
     failing that, to compiling in memory) with one
@@ -677,21 +792,29 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     _validate.model_size(model)
     # before anything prints or hashes the expressions (SymPy orders terms numerically)
     check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
-    memo = (model.structure_hash, model.name, b)  # one module per basis size
+    memo = (model.structure_digest, model.name, b)  # one module per basis size
     with _LOCK:
         if memo in _BY_MODEL:
             return _BY_MODEL[memo]
-    try:
-        source = kernel_source(model, b)
-    except Exception as exc:  # SymPy cannot print some expression as plain Python
-        raise ModelError(f"model {model.name!r}: cannot generate kernels "
-                         f"({type(exc).__name__}: {exc})") from exc
-    source = _numpy_errors(source)
-    digest = hashlib.sha256((source + numba.__version__ + sys.version).encode()).hexdigest()[:16]
-    name = f"endoik_kernels_{digest}"
+        key = index_key(model, b)
+        hit = _indexed(key) if _hooks() else None
+    if hit is not None:
+        name, source = hit  # the text this user's process generated for this key
+    else:
+        try:
+            source = kernel_source(model, b)
+        except Exception as exc:  # SymPy cannot print some expression as plain Python
+            raise ModelError(f"model {model.name!r}: cannot generate kernels "
+                             f"({type(exc).__name__}: {exc})") from exc
+        source = _numpy_errors(source)
+        digest = hashlib.sha256((source + numba.__version__ + sys.version).encode()
+                                ).hexdigest()[:16]
+        name = f"endoik_kernels_{digest}"
     with _LOCK:
         if name not in _LOADED:
             _LOADED[name] = _load(name, source)
+        if hit is None:
+            _index(key, _LOADED[name], source)
         _BY_MODEL[memo] = _LOADED[name]
         return _LOADED[name]
 

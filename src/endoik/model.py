@@ -302,14 +302,23 @@ class Model:
         return np.array([self.params[s] for s in self.param_symbols], dtype=np.float64)
 
     @cached_property
-    def structure_hash(self) -> str:
-        """Hash of the symbolic structure (not parameter values): keys the kernel cache."""
+    def structure_digest(self) -> str:
+        """SHA-256 (64 hex digits) of the symbolic structure, not the parameter values: the
+        symbols ``q, u, x`` and the parameter symbols (names, assumptions, order) and the
+        expressions ``G`` and ``k``, everything the generated kernels are made of (``A``,
+        ``C``, ``D`` and ``f`` are derived from them)."""
         text = "|".join([
             ",".join(map(sp.srepr, self.q)), ",".join(map(sp.srepr, self.u)),
             ",".join(map(sp.srepr, self.x)), ",".join(map(sp.srepr, self.param_symbols)),
             sp.srepr(self.G), sp.srepr(self.k),
         ])
-        return hashlib.sha256(text.encode()).hexdigest()[:20]
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    @property
+    def structure_hash(self) -> str:
+        """Short hash of the symbolic structure (the first 20 digits of
+        :attr:`structure_digest`), for display."""
+        return self.structure_digest[:20]
 
     @cached_property
     def _points_function(self) -> Any:

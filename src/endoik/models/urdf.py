@@ -6,12 +6,22 @@ continuous, prismatic and fixed joints; origins with xyz and rpy; joint axes, no
 :func:`from_urdf` mounts it on a platform with :func:`~endoik.models.mounting.mount_chain`.
 Joint names become the model's ``x`` symbols (or posture symbols for ``arm="driven"``); the
 joint limits of revolute and prismatic joints are carried as ``Model.limits``.
+
+What a file yields is cached, so that a later process builds the chain without importing
+yourdfpy (and trimesh and SciPy with it): a JSON record of the chain's numbers (joint names,
+kinds, axes, limits and links, the constant transforms, the root link), keyed by the SHA-256
+of the file's bytes, ``tip`` and ``base_link``, and signed like the kernel cache's files
+(:func:`endoik.codegen.read_record`; see ``docs/reliability.md``). A record is used only when
+its HMAC verifies and it holds exactly that key; a file that cannot be parsed into a chain
+is never recorded, so its error is raised again each time, as without the cache.
 """
 
 from __future__ import annotations
 
 import difflib
+import hashlib
 import logging
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -20,7 +30,7 @@ import numpy as np
 
 from ..errors import InvalidTypeError, ModelError
 from ..model import Model
-from .spatial import Chain, Joint
+from .spatial import JOINT_KINDS, Chain, Joint
 
 __all__ = ["SUPPORTED_JOINTS", "from_urdf", "load_chain"]
 
@@ -94,6 +104,92 @@ def load_chain(path: str | os.PathLike[str], *, tip: str, base_link: str | None 
         raise InvalidTypeError("tip", tip, "a link name")
     if base_link is not None and (not isinstance(base_link, str) or not base_link):
         raise InvalidTypeError("base_link", base_link, "a link name or None")
+    from .. import codegen  # imports Numba: only when a chain is built
+
+    digest = _file_digest(path)
+    key = _record_key(digest, tip, base_link) if digest is not None else None
+    if key is not None:
+        cached = _from_record(codegen.read_record(_record_stem(key)), key, path, tip)
+        if cached is not None:
+            return cached
+    chain = _parse(path, tip, base_link)
+    if key is not None and _file_digest(path) == digest:  # the bytes parsed are the bytes keyed
+        codegen.write_record(_record_stem(key), _to_record(chain, key))
+    return chain
+
+
+# --- the record of a parsed chain --------------------------------------------------------------
+#: Version of the record's layout; part of its key.
+_RECORD_FORMAT = 1
+
+
+def _file_digest(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None  # the parser then reports why the file cannot be read
+
+
+def _record_key(digest: str, tip: str, base_link: str | None) -> dict[str, Any]:
+    """What the chain depends on: the file's bytes, the two links, this parser (its text)
+    and the NumPy that multiplied the constant transforms."""
+    parser = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+    return {"format": _RECORD_FORMAT, "sha256": digest, "tip": tip, "base_link": base_link,
+            "parser": parser, "numpy": np.__version__}
+
+
+def _record_stem(key: dict[str, Any]) -> str:
+    text = repr(sorted(key.items()))
+    return f"endoik_urdf_{hashlib.sha256(text.encode()).hexdigest()[:32]}"
+
+
+def _to_record(chain: Chain, key: dict[str, Any]) -> dict[str, Any]:
+    return {"key": key, "base": chain.base,
+            "joints": [[j.name, j.kind, list(j.axis), None if j.limits is None
+                        else list(j.limits), j.link] for j in chain.joints],
+            "constants": [c.ravel().tolist() for c in chain.constants]}
+
+
+def _numbers(value: Any, count: int) -> list[float] | None:
+    if not isinstance(value, list) or len(value) != count or \
+            not all(isinstance(v, float | int) and not isinstance(v, bool) for v in value):
+        return None
+    out = [float(v) for v in value]
+    return out if all(math.isfinite(v) for v in out) else None
+
+
+def _from_record(record: Any, key: dict[str, Any], path: Path, tip: str) -> Chain | None:
+    """The chain a verified record holds, or None when it is not a record of ``key`` or not
+    well formed (then the file is parsed again)."""
+    if not isinstance(record, dict) or record.get("key") != key:
+        return None
+    joints, constants, base = record.get("joints"), record.get("constants"), record.get("base")
+    if not isinstance(joints, list) or not isinstance(constants, list) or \
+            not isinstance(base, str) or len(constants) != len(joints) + 1:
+        return None
+    parsed: list[Joint] = []
+    for item in joints:
+        if not isinstance(item, list) or len(item) != 5:
+            return None
+        name, kind, axis, limits, link = item
+        unit = _numbers(axis, 3)
+        bounds = None if limits is None else _numbers(limits, 2)
+        if not isinstance(name, str) or kind not in JOINT_KINDS or unit is None or \
+                (limits is not None and bounds is None) or not isinstance(link, str):
+            return None
+        parsed.append(Joint(name, kind, (unit[0], unit[1], unit[2]),
+                            None if bounds is None else (bounds[0], bounds[1]), link))
+    mats = []
+    for c in constants:
+        flat = _numbers(c, 16)
+        if flat is None:
+            return None
+        mats.append(np.array(flat, dtype=np.float64).reshape(4, 4))
+    return Chain(tuple(parsed), tuple(mats), source=str(path), base=base, tip=tip)
+
+
+def _parse(path: Path, tip: str, base_link: str | None) -> Chain:
+    """The chain from ``base_link`` to ``tip`` parsed by yourdfpy (see :func:`load_chain`)."""
     urdf = _read(path)
     links = [link.name for link in urdf.robot.links]
     if tip not in links:
