@@ -132,9 +132,12 @@ class Basis:
             funcs.append(e.subs(t, _t))
         if not funcs:
             raise InvalidInputError("functions", functions, "at least one basis function")
+        # NumPy's own namespace, not modules="numpy": the same printer and functions, without
+        # SymPy's ``from numpy import *``, which imports numpy.ma, f2py and testing (0.1 s)
+        lam = sp.lambdify(_t, funcs, modules=np)
         probe = np.linspace(0.0, T, 65)
         with np.errstate(all="ignore"):
-            vals = sp.lambdify(_t, funcs, modules="numpy")(probe)
+            vals = lam(probe)
         for i, c in enumerate(vals):
             if not np.all(np.isfinite(np.asarray(c, dtype=np.float64))):
                 raise ModelError(f"functions[{i}]: {funcs[i]} is not finite everywhere on "
@@ -142,7 +145,6 @@ class Basis:
         if not _smooth:
             for i, f in enumerate(funcs):
                 _check_continuous(i, f, T)
-        lam = sp.lambdify(_t, funcs, modules="numpy")
 
         def numeric(ts: NDArray[np.float64]) -> NDArray[np.float64]:
             vals = lam(ts)
