@@ -669,8 +669,9 @@ _TIAGO = ("import numpy as np, endoik as ek; "
 
 def bench_large(rep: int) -> dict[str, Any] | None:
     """TIAGo (differential drive, torso lift, 7-DOF arm) with its 6-D pose task: code
-    generation, the first solve in a fresh process with an empty kernel cache (compile), and
-    a warm solve; skipped when the model (the ``robots`` extra) is absent."""
+    generation, the first solve in a fresh process with an empty kernel cache (compile), the
+    same in a fresh process once that cache is filled (median of ``rep``), and a warm solve;
+    skipped when the model (the ``robots`` extra) is absent."""
     try:
         model = ek.models.get("tiago")
     except Exception as exc:
@@ -687,6 +688,9 @@ def bench_large(rep: int) -> dict[str, Any] | None:
     try:
         env = os.environ | {"ENDOIK_CACHE_DIR": str(folder)}
         _wall, cpu, text_out = _child([sys.executable, "-c", code], env)
+        # the same child again, with the cache the first one filled
+        warm_cpu = float(np.median([_child([sys.executable, "-c", code], env)[1]
+                                    for _ in range(max(1, rep))]))
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     first, status, its = text_out.split()[-3:]
@@ -698,6 +702,8 @@ def bench_large(rep: int) -> dict[str, Any] | None:
     rows = [["code generation (SymPy, CSE, printing), CPU s", gen],
             ["fresh process, empty cache: import, model, compile, first solve, CPU s", cpu],
             ["the same by the child's own clock (from its first line), CPU s", float(first)],
+            ["fresh process, cache filled: import, model, kernels, first solve, CPU s",
+             warm_cpu],
             [f"warm solve: {ts['out'].status}, {ts['out'].iterations} iterations, CPU ms",
              ts["cpu"] * 1e3]]
     summarise("TIAGo pose, fresh process with an empty cache (CPU s)", f"{cpu:.1f}",

@@ -15,7 +15,8 @@ The cache's trust model (see ``docs/reliability.md``):
   endoik creates its folders 0700 and its files 0600.
 - A generated module is never imported through ``sys.path`` (nothing in the cache folder can
   shadow another module) and never from byte code: its file is compared with the source
-  generated now, rewritten if it differs, and the generated text itself is compiled and run.
+  generated now (or, on a warm start, with the SHA-256 of a signed index record), rewritten if
+  it differs, and the text itself is compiled and run.
 - A process that has generated an entry signs an index record of it (``endoik_index_*.sig``):
   the key of everything the text depends on (:func:`index_key`: the model's
   :attr:`~endoik.model.Model.structure_digest` and name, ``b``, ``ENDOIK_SPECIALISE``, a
