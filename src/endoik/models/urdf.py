@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import difflib
 import hashlib
+import json
 import logging
 import math
 import os
@@ -104,7 +105,7 @@ def load_chain(path: str | os.PathLike[str], *, tip: str, base_link: str | None 
         raise InvalidTypeError("tip", tip, "a link name")
     if base_link is not None and (not isinstance(base_link, str) or not base_link):
         raise InvalidTypeError("base_link", base_link, "a link name or None")
-    from .. import codegen  # imports Numba: only when a chain is built
+    from .. import codegen  # the cache folder and its signatures (this imports Numba)
 
     digest = _file_digest(path)
     key = _record_key(digest, tip, base_link) if digest is not None else None
@@ -139,7 +140,7 @@ def _record_key(digest: str, tip: str, base_link: str | None) -> dict[str, Any]:
 
 
 def _record_stem(key: dict[str, Any]) -> str:
-    text = repr(sorted(key.items()))
+    text = json.dumps(key, sort_keys=True)
     return f"endoik_urdf_{hashlib.sha256(text.encode()).hexdigest()[:32]}"
 
 
