@@ -94,6 +94,7 @@ def counts() -> str:
     import test_properties  # noqa: F401 - its budgets are read below
     import test_sweep
     import test_validation
+    import test_warm_cache
 
     per_file = collected()
     expr_refused = len(test_expressions.test_refused.pytestmark[0].args[1])
@@ -143,6 +144,10 @@ def counts() -> str:
         "corrupt entry; planted pickles, byte code and a shadowing module; another key; "
         "folders writable by others, read-only, full, blocked by a file or a folder; two "
         "processes at once) |",
+        f"| warm-start records (kernel index, URDF chains) | {per_file['test_warm_cache.py']} | "
+        f"`tests/test_warm_cache.py` ({len(test_warm_cache.RECORD_FAULTS)} kinds of bad index "
+        f"record, {len(test_warm_cache.SOURCE_FAULTS)} of changed entry text; a changed "
+        "template, a changed URDF file, bad URDF records, broken files never recorded) |",
         f"| numerical fault scenarios | {per_file['test_faults.py']} | `tests/test_faults.py` |",
     ]
     return "\n".join(lines)
