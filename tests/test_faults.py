@@ -151,8 +151,8 @@ class _LyingKernels(SimpleNamespace):
     """Kernels whose solve loop claims convergence, with a zero error, without moving."""
 
     def solve_loop(self, *args: Any) -> int:
-        # (..., errors, stats, e_out, spec, weights, use_task, y_out): see engine.solve_loop
-        target, stats, e_out, y_out = args[1], args[-6], args[-5], args[-1]
+        # (..., errors, stats, e_out, spec, weights, y_out): see engine.solve_loop
+        target, stats, e_out, y_out = args[1], args[-5], args[-4], args[-1]
         stats[1] = 0
         e_out[:] = 0.0
         y_out[:] = target
@@ -160,16 +160,18 @@ class _LyingKernels(SimpleNamespace):
 
 
 def test_converged_is_rechecked_at_the_returned_c() -> None:
-    """A loop that lies is caught by the verification against the grid twice as fine."""
+    """A loop that lies is caught by the re-evaluation of the motion from the returned c."""
     P = _problem({})
     real = P.kernels
-    P.engine._module = _LyingKernels(forward=real.forward, trajectory=real.trajectory)
+    P.engine._module = _LyingKernels(forward=real.forward, trajectory=real.trajectory,
+                                     recheck=real.recheck)
     try:
         r = ek.solve(P, TARGET, max_refinements=1)
     finally:
         P.engine._module = real
-    assert r.status == "discretisation" and not r.converged
-    assert r.discretisation_error > 1e-3
+    assert not r.converged and r.status == "discretisation"
+    # the error reported is the re-evaluated one, not the loop's claimed zero
+    assert r.final_error > 1e-3 and np.abs(r.error).max() > 1e-3
 
 
 @pytest.mark.parametrize("target", [(1.0, 1.0, 1.0), (-1.0, 1.0, -1.0), (2.0, 3.0, 4.0)])

@@ -219,8 +219,9 @@ def test_fuzzed_problem_files_are_refused_cleanly(modelfile: Any, tmp_path: Path
     except tomllib.TOMLDecodeError:
         parsed = None
     # a table where a problem file holds values (a model file's [model]) is named first, then
-    # an unknown key
-    tables = [k for k, val in (parsed or {}).items() if isinstance(val, dict) and k != "params"]
+    # an unknown key; params and a pose target ({xyz = ..., rpy = ...}) are tables
+    tables = [k for k, val in (parsed or {}).items()
+              if isinstance(val, dict) and k not in ("params", "target")]
     bad = tables + [k for k in parsed or {} if k.replace("-", "_") not in modelfile.PROBLEM_KEYS
                     and k not in tables]
     try:

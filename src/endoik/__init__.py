@@ -1,5 +1,6 @@
 """endoik: inverse kinematics of mobile manipulators in the endogenous configuration space."""
 
+from . import _startup  # isort: skip  (first: it pauses the collector during the import)
 from . import inverses, models, strategies, tasks
 from .basis import Basis
 from .constraints import ControlBounds, JointLimits, Obstacle, StateBounds
@@ -23,6 +24,8 @@ from .solver import Replay, replay, solve, solve_flow, solve_many
 from .status import Status
 from .strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
 from .tasks import Task
+
+_startup.resume()
 
 __version__ = "0.1.0"
 

@@ -54,6 +54,8 @@ class Engine:
     def __init__(self, problem: Problem) -> None:
         self.problem = problem
         self._module: ModuleType | None = None
+        #: The loop kernel and the problem's arguments to it, gathered on first use.
+        self._loop_args: tuple | None = None
 
     @property
     def module(self) -> ModuleType:
@@ -121,21 +123,45 @@ class Engine:
             return np.zeros((0, 4), dtype=np.int64), np.zeros(0), False
         return task.spec, task.weights, True
 
-    def solve_loop(self, c: Array, target: Array, opts: LoopOptions, errors: Array,
-                   stats: Array, e_out: Array, y_out: Array) -> int:
-        """Run the compiled iteration (17) in place on ``c``; returns the status code.
+    def solve_loop(self, c: Array, target: Array, iopt: NDArray[np.int64], fopt: Array,
+                   errors: Array, stats: Array, e_out: Array, y_out: Array) -> int:
+        """Run the compiled iteration (17) in place on ``c``; returns the status code, or a
+        negative code when ``target`` or ``c`` is not finite (nothing is run then).
 
-        ``target`` is the problem's flat target (see :meth:`Problem.target`); ``e_out`` (dim,)
-        receives the final task error and ``y_out`` (r,) the final raw output."""
+        ``target`` is the problem's flat target (see :meth:`Problem.target`), ``iopt`` and
+        ``fopt`` the arrays of :class:`LoopOptions`; ``e_out`` (dim,) receives the final task
+        error and ``y_out`` (r,) the final raw output."""
+        args = self._loop_args
+        if args is None or args[-1] is not self._module:
+            args = self._loop_args = self._arguments()
+        kernel, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, spec, weights, _ = args
+        return int(kernel(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt,
+                          fopt, errors, stats, e_out, spec, weights, y_out))
+
+    def _arguments(self) -> tuple:
         p = self.problem
-        return int(self.module.solve_loop(c, target, *self._grid(), p.Minv, p.euclid,
-                                          opts.iopt, opts.fopt, errors, stats, e_out,
-                                          *self._task(), y_out))
+        spec, weights, use_task = self._task()
+        kernel = self.module.solve_loop_task if use_task else self.module.solve_loop
+        return (kernel, *self._grid(), p.Minv, p.euclid, spec, weights, self._module)
 
     def solve_batch(self, C: Array, Y: Array, opts: LoopOptions, div_bounds: Array,
                     errors: Array, statuses: NDArray[np.int64], stats: Array, E: Array,
                     Yout: Array) -> None:
         """Run :meth:`solve_loop` on every row of ``C`` and ``Y`` on all cores, in place."""
         p = self.problem
-        self.module.solve_batch(C, Y, *self._grid(), p.Minv, p.euclid, opts.iopt, opts.fopt,
-                                div_bounds, errors, statuses, stats, E, *self._task(), Yout)
+        spec, weights, use_task = self._task()
+        kernel = self.module.solve_batch_task if use_task else self.module.solve_batch
+        kernel(C, Y, *self._grid(), p.Minv, p.euclid, opts.iopt, opts.fopt, div_bounds, errors,
+               statuses, stats, E, spec, weights, Yout)
+
+    def recheck(self, C: Array, targets: Array, fine: Problem) -> Array:
+        """Every row of ``C`` (P, s) re-evaluated from ``c`` alone against ``targets`` (P, t):
+        an array (P, 2 + dim) of ``||e||`` on this problem's grid, the discretisation
+        estimate against the grid of ``fine`` (twice as fine), and ``e``."""
+        p = self.problem
+        spec, weights, use_task = self._task()
+        out = np.empty((C.shape[0], 2 + p.dim))
+        kernel = self.module.recheck_task if use_task else self.module.recheck
+        kernel(C, targets, p.q0, p.prm, p.tab1, p.tab2, p.tab4, p.ht, fine.tab1, fine.tab2,
+               fine.tab4, fine.ht, p.m, p.b, p.r, spec, weights, out)
+        return out

@@ -1040,6 +1040,9 @@ def _short_value(val: Any) -> str:
 
 def main(argv: Sequence[str] | None = None) -> None:
     """Entry point of the ``endoik`` console script."""
+    from . import _startup
+
+    _startup.settle()
     args = _gather(sys.argv[1:] if argv is None else argv)
     try:
         cli.main(args=args, prog_name="endoik")

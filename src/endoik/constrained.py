@@ -430,7 +430,7 @@ def solve_constrained(problem: Any, target: Any, c0: Any = None, *,
     delta = 0.0
     while True:
         pr = run.problem
-        delta = discretisation_error(pr, run.c, run.raw, run.yd) if settings.verify else 0.0
+        delta = discretisation_error(pr, run.c, run.yd) if settings.verify else 0.0
         if run.status != Status.CONVERGED or run.err + delta <= st.tol:
             break
         finer = _finer(pr, delta, st.tol, problem.steps) if pr.n else None

@@ -53,60 +53,20 @@ def _controls(lam, tab, k, m, b, u):
 
 
 @njit(cache=True, inline='always')
-def workspace(n, m, b):
-    """Buffers of :func:`forward_ws`, allocated once per solve: ``V`` (4, n) for
-    ``q, Y, k, acc``; ``W`` (4, n, m b rounded up to whole blocks) for ``S, dY, dk, accS``;
-    ``u`` (m,)."""
+def workspace(n, m, b, N):
+    """Buffers of one RK4 pass, allocated once per solve: ``V`` (4, n) for ``q, Y, k, acc``;
+    ``W`` (4, n, m b rounded up to whole blocks) for ``S, dY, dk, accS``; ``u`` (m,); ``U``
+    (N, 3, m) the controls at the stage times of an N-step grid."""
     mb = m * _basis_size(b)
     blk = _block(mb)
-    return np.empty((4, n)), np.empty((4, n, (mb + blk - 1) // blk * blk)), np.empty(m)
-
-
-@njit(cache=True, inline="always")
-def _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u):
-    """Step k of RK4 for ``q' = G(q) P(t) lam``, in place on ``q`` (Y, kq, acc, u: buffers).
-
-    The four stages are one loop around one call of ``model_f``, so that the model's code is
-    compiled once rather than four times."""
-    n = _N
-    h2 = 0.5 * ht
-    for st in range(4):
-        if st == 0:
-            _controls(lam, tab1, k, m, b, u)
-        elif st == 1:
-            _controls(lam, tab2, k, m, b, u)
-        elif st == 3:
-            _controls(lam, tab4, k, m, b, u)
-        model_f(q if st == 0 else Y, u, prm, kq)
-        if st == 0:
-            for a in range(n):
-                acc[a] = kq[a]
-                Y[a] = q[a] + h2 * kq[a]
-        elif st < 3:
-            hs = h2 if st == 1 else ht
-            for a in range(n):
-                acc[a] += 2.0 * kq[a]
-                Y[a] = q[a] + hs * kq[a]
-        else:
-            h6 = ht / 6.0
-            for a in range(n):
-                q[a] += h6 * (acc[a] + kq[a])
-
-
-@njit(cache=True, inline='always')
-def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, u):
-    """RK4 of ``q' = G(q) P(t) lam`` over the grid; the final posture is left in ``V[0]``."""
-    q, Y, kq, acc = V[0], V[1], V[2], V[3]
-    for a in range(_N):
-        q[a] = q0[a]
-    for k in range(tab1.shape[0] if _N > 0 else 0):
-        _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u)
+    return (np.empty((4, n)), np.empty((4, n, (mb + blk - 1) // blk * blk)), np.empty(m),
+            np.empty((N if n > 0 else 0, 3, _M)))
 
 
 @njit(cache=True, inline='always')
 def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
-    """Controls at every stage time, ``U[k] = (u(t_k), u(t_k + h/2), u(t_k + h))`` (N, 3, m):
-    each the same sum as :func:`_controls`, in the same order, three of them at once."""
+    """Controls at every stage time, ``U[k] = (u(t_k), u(t_k + h/2), u(t_k + h))`` (N, 3, m)
+    for the N steps of the tables, from ``u = P(t) lam``."""
     b = _basis_size(b)
     for k in range(tab1.shape[0]):
         for i in range(_M):
@@ -124,7 +84,45 @@ def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
 
 
 @njit(cache=True, inline='always')
-def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
+def _rk4_step(U, k, prm, ht, q, Y, kq, acc):
+    """Step k of RK4 for ``q' = G(q) u`` with the stage controls ``U[k]``, in place on ``q``
+    (``Y``, ``kq``, ``acc``: buffers); the same arithmetic as the posture part of
+    :func:`_propagate_sens`."""
+    n = _N
+    h2 = 0.5 * ht
+    model_f(q, U[k, 0], prm, kq)
+    for a in range(n):
+        acc[a] = kq[a]
+        Y[a] = q[a] + h2 * kq[a]
+    model_f(Y, U[k, 1], prm, kq)
+    for a in range(n):
+        acc[a] += 2.0 * kq[a]
+        Y[a] = q[a] + h2 * kq[a]
+    model_f(Y, U[k, 1], prm, kq)
+    for a in range(n):
+        acc[a] += 2.0 * kq[a]
+        Y[a] = q[a] + ht * kq[a]
+    model_f(Y, U[k, 2], prm, kq)
+    h6 = ht / 6.0
+    for a in range(n):
+        q[a] += h6 * (acc[a] + kq[a])
+
+
+@njit(cache=True, inline='always')
+def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, U):
+    """RK4 of ``q' = G(q) P(t) lam`` over the grid of the tables; the final posture is left in
+    ``V[0]`` (``U`` holds at least as many steps as the tables)."""
+    q, Y, kq, acc = V[0], V[1], V[2], V[3]
+    for a in range(_N):
+        q[a] = q0[a]
+    if _N > 0:
+        _stage_controls(lam, tab1, tab2, tab4, m, b, U)
+        for k in range(tab1.shape[0]):
+            _rk4_step(U, k, prm, ht, q, Y, kq, acc)
+
+
+@njit(cache=True, inline='always')
+def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, U):
     """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
     ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
     The final posture is left in ``V[0]``, ``S(T)`` (n, m b) in ``W[0]``. The columns go in
@@ -145,8 +143,8 @@ def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
     h2 = 0.5 * ht
     h6 = ht / 6.0
     blk = _block(mb)
-    U = np.empty((N if n > 0 else 0, 3, _M))
-    _stage_controls(lam, tab1, tab2, tab4, m, b, U)
+    if n > 0:
+        _stage_controls(lam, tab1, tab2, tab4, m, b, U)
     for c0 in range(0, max(mb, 1), blk):
         c1 = c0 + blk  # a literal block: the column loops unroll and vectorise
         for a in range(n):
@@ -182,45 +180,55 @@ def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u):
                     S[a, col] += h6 * (accS[a, col] + dk[a, col])
 
 
-@njit(cache=True)
-def forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J, V, W, u):
-    """:func:`forward` with caller-owned buffers from :func:`workspace` (no allocation)."""
-    mb = _M * _basis_size(b)
-    lam = c[:mb]
-    x = c[mb:]
-    if want_J:
-        _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, u)
-        model_out(V[0], x, W[0], prm, mb, y, J)
-    else:
-        _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, u)
-        model_k(V[0], x, prm, y)
+@njit(cache=True, inline='always')
+def _finite(y, J, want_J, r, s):
+    """Whether ``y`` (r,) (and, if wanted, ``J`` (r, s)) holds only finite numbers."""
     ok = True
     for i in range(r):
         if not math.isfinite(y[i]):
             ok = False
         if want_J:
-            for col in range(J.shape[1]):
+            for col in range(s):
                 if not math.isfinite(J[i, col]):
                     ok = False
     return ok
+
+
+@njit(cache=True, inline='always')
+def _forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, want_J, y, J, V, W, U):
+    """Kinematics (2) at ``c = (lambda, x)`` into ``y``, and if wanted the Jacobian (5) into
+    ``J``, with the buffers of :func:`workspace`; False if a value was not finite. Inlined
+    where it is called with a literal ``want_J``, so that only the pass asked for compiles."""
+    mb = _M * _basis_size(b)
+    lam = c[:mb]
+    x = c[mb:]
+    if want_J:
+        _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, U)
+        model_out(V[0], x, W[0], prm, mb, y, J)
+        return _finite(y, J, True, _R, mb + _P)
+    _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, U)
+    model_k(V[0], x, prm, y)
+    return _finite(y, J, False, _R, 0)
 
 
 @njit(cache=True)
 def forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (r,), and if wanted the Jacobian (5)
     into ``J`` (r, s), exact for the RK4 map. Returns False if a value was not finite."""
-    V, W, u = workspace(q0.shape[0], m, b)
-    return forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J, V, W, u)
+    V, W, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
+    if want_J:
+        return _forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, True, y, J, V, W, U)
+    return _forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, False, y, J, V, W, U)
 
 
 @njit(cache=True)
 def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
     """Platform posture ``qs`` (N+1, n) and end-effector position ``ys`` (N+1, r) on the grid."""
     n = q0.shape[0]
-    mb = m * b
+    mb = m * _basis_size(b)
     lam = c[:mb]
     x = c[mb:]
-    V, _W, u = workspace(n, m, b)
+    V, _W, _u, U = workspace(n, m, b, tab1.shape[0])
     q, Y, kq, acc = V[0], V[1], V[2], V[3]
     yk = np.empty(r)
     for a in range(n):
@@ -228,9 +236,11 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
         qs[0, a] = q[a]
     model_k(q, x, prm, yk)
     ys[0, :] = yk
+    if n > 0:
+        _stage_controls(lam, tab1, tab2, tab4, m, b, U)
     for k in range(tab1.shape[0]):
         if n > 0:
-            _rk4_step(lam, prm, tab1, tab2, tab4, k, ht, m, b, q, Y, kq, acc, u)
+            _rk4_step(U, k, prm, ht, q, Y, kq, acc)
             for a in range(n):
                 qs[k + 1, a] = q[a]
         model_k(q, x, prm, yk)
@@ -238,12 +248,11 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
 
 
 @njit(cache=True, inline='always')
-def _chol_solve(Dk, e, z, rcond):
-    """Solve ``Dk z = e`` for a small symmetric positive semi-definite ``Dk`` by Cholesky.
+def _chol_solve(Dk, e, z, L, rcond, r):
+    """Solve ``Dk z = e`` (r, r) for a small symmetric positive semi-definite ``Dk`` by
+    Cholesky (``L`` (r, r): a buffer for the factor, of which only the lower triangle is used).
 
     Returns False when a pivot falls below ``rcond`` times the largest diagonal entry."""
-    r = e.shape[0]
-    L = np.zeros((r, r))
     dmax = 0.0
     for i in range(r):
         dmax = max(dmax, abs(Dk[i, i]))
@@ -275,32 +284,39 @@ def _chol_solve(Dk, e, z, rcond):
 
 
 @njit(cache=True, inline='always')
-def _times(J, Minv):
-    """``J M^-1`` (r, s) by plain loops (no BLAS call to compile)."""
+def _times(J, Minv, JM):
+    """``JM = J M^-1`` (r, s) by plain loops (no BLAS call to compile)."""
     r, s = J.shape
-    JM = np.zeros((r, s))
     for i in range(r):
+        for col in range(s):
+            JM[i, col] = 0.0
         for k in range(s):
             jik = J[i, k]
             for col in range(s):
                 JM[i, col] += jik * Minv[k, col]
-    return JM
 
 
 @njit(cache=True)
 def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
     """:func:`_direction`, for callers outside the compiled loop."""
-    return _direction(J, e, Minv, euclid, inverse, kappa, rcond, d)
+    r, s = J.shape
+    if euclid:
+        JM = J
+    else:
+        JM = np.empty((r, s))
+        _times(J, Minv, JM)
+    return _direction(J, JM, e, r, s, inverse, kappa, rcond, d, np.empty((r, r)),
+                      np.empty((r, r)), np.empty(r))
 
 
 @njit(cache=True, inline='always')
-def _direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
-    """Step direction ``d = J^#(c) e`` for the chosen inverse, eqs. (8), (9), (13).
+def _direction(J, JM, e, r, s, inverse, kappa, rcond, d, Dk, L, z):
+    """Step direction ``d = J^#(c) e`` for the chosen inverse, eqs. (8), (9), (13), with
+    ``JM = J M^-1`` (``J`` itself for M = I), both (r, s).
 
     SRI: ``M^-1 J' (kappa I + J M^-1 J')^-1 e``; pseudo-inverse: the same with kappa = 0;
-    transpose: ``M^-1 J' e``. Returns False if the inverse does not exist."""
-    r, s = J.shape
-    JM = J if euclid else _times(J, Minv)
+    transpose: ``M^-1 J' e``. ``Dk``, ``L`` (r, r) and ``z`` (r,) are buffers. Returns False
+    if the inverse does not exist."""
     if inverse == INV_TRANSPOSE:
         for col in range(s):
             acc = 0.0
@@ -308,7 +324,6 @@ def _direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
                 acc += JM[i, col] * e[i]
             d[col] = acc
         return True
-    Dk = np.empty((r, r))
     for i in range(r):
         for j in range(i + 1):
             acc = 0.0
@@ -319,8 +334,7 @@ def _direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
     kap = kappa if inverse == INV_SRI else 0.0
     for i in range(r):
         Dk[i, i] += kap
-    z = np.empty(r)
-    if not _chol_solve(Dk, e, z, rcond if inverse == INV_PINV else 0.0):
+    if not _chol_solve(Dk, e, z, L, rcond if inverse == INV_PINV else 0.0, r):
         return False
     for col in range(s):
         acc = 0.0
@@ -333,16 +347,21 @@ def _direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
 @njit(cache=True)
 def stationarity(J, e, Minv, euclid):
     """:func:`_stationarity`, for callers outside the compiled loop."""
-    return _stationarity(J, e, Minv, euclid)
+    r, s = J.shape
+    if euclid:
+        return _stationarity(J, J, e, r, s)
+    JM = np.empty((r, s))
+    _times(J, Minv, JM)
+    return _stationarity(J, JM, e, r, s)
 
 
 @njit(cache=True, inline='always')
-def _stationarity(J, e, Minv, euclid):
-    """``sigma = ||J* e||_M / (sqrt(tr D) ||e||)`` with ``D = J M^-1 J'``, eqs. (8), (9).
+def _stationarity(J, JM, e, r, s):
+    """``sigma = ||J* e||_M / (sqrt(tr D) ||e||)`` with ``D = J M^-1 J'``, eqs. (8), (9);
+    ``JM = J M^-1`` (``J`` itself for M = I), both (r, s).
 
     sigma is 0 exactly at a stationary point of ``||e||^2`` with e != 0 (the gradient
     ``2 J' e`` vanishes) and is bounded below by ``sqrt(lambda_min(D) / tr D)`` otherwise."""
-    r, s = J.shape
     num = 0.0
     tr = 0.0
     ee = 0.0
@@ -353,17 +372,8 @@ def _stationarity(J, e, Minv, euclid):
         gm = 0.0
         for i in range(r):
             g += J[i, col] * e[i]
-            if euclid:
-                tr += J[i, col] * J[i, col]
-        if euclid:
-            gm = g
-        else:
-            for i in range(r):
-                acc = 0.0
-                for k in range(s):
-                    acc += J[i, k] * Minv[k, col]
-                gm += acc * e[i]
-                tr += acc * J[i, col]
+            gm += JM[i, col] * e[i]
+            tr += JM[i, col] * J[i, col]
         num += g * gm
     if not (tr > 0.0) or not (ee > 0.0):
         return 0.0
@@ -371,21 +381,22 @@ def _stationarity(J, e, Minv, euclid):
 
 
 @njit(cache=True, inline='always')
-def _norm(e):
+def _norm(e, r):
     acc = 0.0
-    for i in range(e.shape[0]):
+    for i in range(r):
         acc += e[i] * e[i]
     return math.sqrt(acc)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _residual(y, target, spec, weights, use_task, e, Ey):
     """Task error ``e`` of the raw output ``y`` (eq. 10) and ``Ey = de/dy`` (with a task, see
-    ``task_error``); without one ``e = y - y_d`` and ``Ey`` is left alone."""
+    ``task_error``); without one ``e = y - y_d`` and ``Ey`` is left alone. Inlined with a
+    literal ``use_task``, so that the task code compiles only where a task is used."""
     if use_task:
         task_error(spec, y, target, weights, e, Ey)
     else:
-        for i in range(y.shape[0]):
+        for i in range(_R):
             e[i] = y[i] - target[i]
 
 
@@ -400,32 +411,13 @@ def _chain(Ey, J, Je):
             Je[i, col] = acc
 
 
-@njit(cache=True)
-def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-               errors, stats, e_out, spec, weights, use_task, y_out):
-    """Iteration (17) ``c <- c - h J^#(c) e`` in place, from iteration ``iopt[2]`` up to
-    ``iopt[3]``.
-
-    ``iopt`` (int64): inverse code, adaptive (0/1), first iteration, last iteration of this
-    call, max_iter, record (0/1), stall window W. ``fopt`` (float64): kappa, h, tol, div_bound
-    (< 0: ``1e8 max(1, ||e0||)``), h_max, grow, shrink, h_min, rcond, stall sigma, stall
-    progress. ``errors[k]`` receives ``||e_k||`` when recording; ``e_out`` (dim,) the final error
-    and ``y_out`` (r,) the final raw output ``K(c)``. With ``use_task`` the error is the task's
-    (``spec``, ``weights``: see ``task_error``) and the iteration uses its Jacobian ``Ey J``;
-    otherwise ``e = K(c) - y_d`` (dim = r). ``stats`` (6,) holds on return: the current step
-    h, the iteration count, the kinematics evaluations (added to), the final error norm, the
-    divergence bound used, the stationarity of the last iterate. Returns a ``STATUS_*`` code
-    (``STATUS_RUNNING`` when the last iteration of this call is reached first).
-
-    Stalled: ``||e||`` stopped decreasing. Either the stationarity (see
-    :func:`stationarity`) is exactly 0 (a stationary point of ``||e||^2``); or it is below
-    ``fopt[9]`` and the best ``||e||`` has not improved by the relative margin ``fopt[10]``
-    for W iterations (a stationary point approached); or the best ``||e||`` has not improved
-    at all (relative 1e-12) for 20 W iterations (a cycle). The caller tells them apart by the
-    stationarity left in ``stats[5]``."""
-    r = y_out.shape[0]
-    dim = e_out.shape[0]
-    s = c.shape[0]
+@njit(cache=True, inline='always')
+def _loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt, errors,
+          stats, e_out, spec, weights, y_out, use_task):
+    """The body of :func:`solve_loop` (``use_task`` literal: see :func:`_residual`)."""
+    r = _R  # literals (s too, when the module is specialised on the basis size)
+    s = _M * _basis_size(b) + _P
+    dim = e_out.shape[0] if use_task else _R
     inverse = iopt[0]
     adaptive = iopt[1] != 0
     it0 = iopt[2]
@@ -444,31 +436,54 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     rcond = fopt[8]
     stall_sigma = fopt[9]
     stall_progress = fopt[10]
-    y = np.empty(r)
-    J = np.empty((r, s))
-    e = np.empty(dim)
-    d = np.empty(s)
-    ct = np.empty(s)
-    yt = np.empty(r)
-    Jt = np.empty((r, s))
-    et = np.empty(dim)
-    Ey = np.zeros((dim, r))
-    Eyt = np.zeros((dim, r))
-    Je = np.empty((dim, s)) if use_task else J
-    V, Wk, u = workspace(q0.shape[0], m, b)
-    # a run-time True: a literal would compile a second forward_ws beside forward's
-    with_J = s >= 0
+    for i in range(target.shape[0]):
+        if not math.isfinite(target[i]):
+            return -1  # the caller's checks name the parameter
+    for col in range(s):
+        if not math.isfinite(c[col]):
+            return -2
+    # every vector and matrix of the loop: views of one buffer (one allocation per call)
+    sizes = (r, r, r * s, r * s, dim, dim, s, s, dim * r, dim * r, dim * s, dim * s,
+             dim * dim, dim * dim, dim)
+    total = 0
+    for z in sizes:
+        total += z
+    buf = np.empty(total)
+    o = 0
+    y = buf[o:o + r]
+    o += r
+    yt = buf[o:o + r]
+    o += r
+    J = buf[o:o + r * s].reshape((r, s))
+    o += r * s
+    Jt = buf[o:o + r * s].reshape((r, s))
+    o += r * s
+    e = buf[o:o + dim]
+    o += dim
+    et = buf[o:o + dim]
+    o += dim
+    d = buf[o:o + s]
+    o += s
+    ct = buf[o:o + s]
+    o += s
+    Ey = buf[o:o + dim * r].reshape((dim, r))
+    o += dim * r
+    Eyt = buf[o:o + dim * r].reshape((dim, r))
+    o += dim * r
+    Je = buf[o:o + dim * s].reshape((dim, s))
+    o += dim * s
+    JM = buf[o:o + dim * s].reshape((dim, s))
+    o += dim * s
+    Dk = buf[o:o + dim * dim].reshape((dim, dim))
+    o += dim * dim
+    L = buf[o:o + dim * dim].reshape((dim, dim))
+    o += dim * dim
+    z = buf[o:o + dim]
+    V, Wk, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
     evals = 0
-    ok = forward_ws(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, with_J, y, J, V, Wk, u)
-    evals += 1
-    _residual(y, target, spec, weights, use_task, e, Ey)
-    if use_task:
-        _chain(Ey, J, Je)
-    err = _norm(e)
-    if record and it0 == 0:
-        errors[0] = err
-    if div_bound < 0.0:
-        div_bound = 1e8 * max(1.0, err) if math.isfinite(err) else math.inf
+    for col in range(s):
+        ct[col] = c[col]
+    evaluated = False  # whether c has been evaluated in this call
     status = STATUS_RUNNING
     it = it0
     sigma = 1.0
@@ -476,7 +491,52 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     it_best = it0
     best_any = math.inf
     it_best_any = it0
+    err = math.inf
+    ok = False
     while True:
+        # the one evaluation: of c itself first, then of each trial c - h d
+        okt = _forward(ct, q0, prm, tab1, tab2, tab4, ht, m, b, True, yt, Jt, V, Wk, U)
+        evals += 1
+        _residual(yt, target, spec, weights, use_task, et, Eyt)
+        errt = _norm(et, dim)
+        if evaluated:
+            if adaptive and not (okt and errt < err):
+                h *= shrink
+                if h < h_min:
+                    # no step lowers ||e||: at a stationary point that is a stall
+                    if W > 0 and sigma < stall_sigma:
+                        status = STATUS_STALLED
+                    else:
+                        status = STATUS_STEP_UNDERFLOW
+                    break
+                for col in range(s):
+                    ct[col] = c[col] - h * d[col]
+                continue
+            it += 1
+            if record:
+                errors[it] = errt
+            if adaptive:
+                h = min(h * grow, h_max)
+        # accept the evaluated point (the buffers change roles; no copies)
+        for col in range(s):
+            c[col] = ct[col]
+        y, yt = yt, y
+        J, Jt = Jt, J
+        e, et = et, e
+        Ey, Eyt = Eyt, Ey
+        ok = okt
+        err = errt
+        if use_task:
+            _chain(Ey, J, Je)
+            G = Je
+        else:
+            G = J
+        if not evaluated:
+            evaluated = True
+            if record and it0 == 0:
+                errors[0] = err
+            if div_bound < 0.0:
+                div_bound = 1e8 * max(1.0, err) if math.isfinite(err) else math.inf
         if not ok or not math.isfinite(err):
             status = STATUS_NON_FINITE
             break
@@ -486,8 +546,13 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
         if err > div_bound:
             status = STATUS_DIVERGED
             break
+        if euclid:
+            GM = G
+        else:
+            _times(G, Minv, JM)
+            GM = JM
         if W > 0:
-            sigma = _stationarity(Je, e, Minv, euclid)
+            sigma = _stationarity(G, GM, e, dim, s)
             if sigma == 0.0:
                 status = STATUS_STALLED
                 break
@@ -508,45 +573,11 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
             break
         if it >= it_end:
             break
-        if not _direction(Je, e, Minv, euclid, inverse, kappa, rcond, d):
+        if not _direction(G, GM, e, dim, s, inverse, kappa, rcond, d, Dk, L, z):
             status = STATUS_SINGULAR
             break
-        accepted = False
-        while not accepted:
-            for col in range(s):
-                ct[col] = c[col] - h * d[col]
-            okt = forward_ws(ct, q0, prm, tab1, tab2, tab4, ht, m, b, r, with_J, yt, Jt, V, Wk,
-                             u)
-            evals += 1
-            _residual(yt, target, spec, weights, use_task, et, Eyt)
-            errt = _norm(et)
-            if not adaptive or (okt and errt < err):
-                accepted = True
-            else:
-                h *= shrink
-                if h < h_min:
-                    break
-        if not accepted:
-            # no step lowers ||e||: at a stationary point that is a stall, not an underflow
-            status = STATUS_STALLED if W > 0 and sigma < stall_sigma else STATUS_STEP_UNDERFLOW
-            break
         for col in range(s):
-            c[col] = ct[col]
-        for i in range(r):
-            y[i] = yt[i]
-            for col in range(s):
-                J[i, col] = Jt[i, col]
-        for i in range(dim):
-            e[i] = et[i]
-        if use_task:
-            _chain(Eyt, J, Je)
-        ok = okt
-        err = errt
-        it += 1
-        if record:
-            errors[it] = err
-        if adaptive:
-            h = min(h * grow, h_max)
+            ct[col] = c[col] - h * d[col]
     for i in range(dim):
         e_out[i] = e[i]
     for i in range(r):
@@ -560,22 +591,138 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     return status
 
 
-@njit(cache=True, parallel=True)
-def solve_batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-                div_bounds, errors, statuses, stats, E, spec, weights, use_task, Yout):
-    """Many independent solves (rows of ``C`` and ``targets``) on all cores, each as
-    :func:`solve_loop` from iteration 0 to the limit with the divergence bound
-    ``div_bounds[i]``; ``C`` is updated in place, ``E`` (P, dim) receives the final errors and
-    ``Yout`` (P, r) the final raw outputs."""
+@njit(cache=True)
+def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+               errors, stats, e_out, spec, weights, y_out):
+    """Iteration (17) ``c <- c - h J^#(c) e`` in place, from iteration ``iopt[2]`` up to
+    ``iopt[3]``, with ``e = K(c) - y_d`` (dim = r; ``spec`` and ``weights`` unused).
+
+    ``iopt`` (int64): inverse code, adaptive (0/1), first iteration, last iteration of this
+    call, max_iter, record (0/1), stall window W. ``fopt`` (float64): kappa, h, tol, div_bound
+    (< 0: ``1e8 max(1, ||e0||)``), h_max, grow, shrink, h_min, rcond, stall sigma, stall
+    progress. ``errors[k]`` receives ``||e_k||`` when recording; ``e_out`` (dim,) the final error
+    and ``y_out`` (r,) the final raw output ``K(c)``. ``stats`` (6,) holds on return: the
+    current step h, the iteration count, the kinematics evaluations (added to), the final
+    error norm, the divergence bound used, the stationarity of the last iterate. Returns a
+    ``STATUS_*`` code (``STATUS_RUNNING`` when the last iteration of this call is reached
+    first), or -1 (-2) without running when ``target`` (``c``) is not finite.
+
+    Stalled: ``||e||`` stopped decreasing. Either the stationarity (see
+    :func:`stationarity`) is exactly 0 (a stationary point of ``||e||^2``); or it is below
+    ``fopt[9]`` and the best ``||e||`` has not improved by the relative margin ``fopt[10]``
+    for W iterations (a stationary point approached); or the best ``||e||`` has not improved
+    at all (relative 1e-12) for 20 W iterations (a cycle). The caller tells them apart by the
+    stationarity left in ``stats[5]``."""
+    return _loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+                 errors, stats, e_out, spec, weights, y_out, False)
+
+
+@njit(cache=True)
+def solve_loop_task(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+                    errors, stats, e_out, spec, weights, y_out):
+    """:func:`solve_loop` with the task error ``task_error(spec, y, y_d, weights)`` (dim,) and
+    its Jacobian ``Ey J`` in the iteration."""
+    return _loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+                 errors, stats, e_out, spec, weights, y_out, True)
+
+
+@njit(cache=True, inline='always')
+def _batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+           div_bounds, errors, statuses, stats, E, spec, weights, Yout, use_task):
     P = C.shape[0]
     for i in prange(P):
         fo = fopt.copy()
         fo[3] = div_bounds[i]
         stats[i, 0] = fopt[1]
         stats[i, 2] = 0.0
-        statuses[i] = solve_loop(C[i], targets[i], q0, prm, tab1, tab2, tab4, ht, m, b, Minv,
-                                 euclid, iopt, fo, errors[i], stats[i], E[i], spec, weights,
-                                 use_task, Yout[i])
+        if use_task:
+            statuses[i] = solve_loop_task(C[i], targets[i], q0, prm, tab1, tab2, tab4, ht, m,
+                                          b, Minv, euclid, iopt, fo, errors[i], stats[i], E[i],
+                                          spec, weights, Yout[i])
+        else:
+            statuses[i] = solve_loop(C[i], targets[i], q0, prm, tab1, tab2, tab4, ht, m, b,
+                                     Minv, euclid, iopt, fo, errors[i], stats[i], E[i], spec,
+                                     weights, Yout[i])
+
+
+@njit(cache=True, parallel=True)
+def solve_batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+                div_bounds, errors, statuses, stats, E, spec, weights, Yout):
+    """Many independent solves (rows of ``C`` and ``targets``) on all cores, each as
+    :func:`solve_loop` from iteration 0 to the limit with the divergence bound
+    ``div_bounds[i]``; ``C`` is updated in place, ``E`` (P, dim) receives the final errors and
+    ``Yout`` (P, r) the final raw outputs."""
+    _batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+           div_bounds, errors, statuses, stats, E, spec, weights, Yout, False)
+
+
+@njit(cache=True, parallel=True)
+def solve_batch_task(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt,
+                     fopt, div_bounds, errors, statuses, stats, E, spec, weights, Yout):
+    """:func:`solve_batch` with the task error (see :func:`solve_loop_task`)."""
+    _batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+           div_bounds, errors, statuses, stats, E, spec, weights, Yout, True)
+
+
+@njit(cache=True, inline='always')
+def _recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r,
+             spec, weights, out, use_task):
+    """The body of :func:`recheck` (``use_task`` literal: see :func:`_residual`)."""
+    P = C.shape[0]
+    dim = out.shape[1] - 2
+    V, _W, _u, U = workspace(q0.shape[0], m, b, max(tab1.shape[0], tab1f.shape[0]))
+    mb = _M * _basis_size(b)
+    y = np.empty(r)
+    e = np.empty(dim)
+    e2 = np.empty(dim)
+    Ey = np.empty((dim, r))
+    for i in range(P):
+        lam = C[i, :mb]
+        x = C[i, mb:]
+        ok = True
+        for g in range(2):
+            if g == 0:
+                _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, U)
+            else:
+                _propagate(lam, q0, prm, tab1f, tab2f, tab4f, htf, m, b, V, U)
+            model_k(V[0], x, prm, y)
+            for k in range(r):
+                if not math.isfinite(y[k]):
+                    ok = False
+            _residual(y, targets[i], spec, weights, use_task, e if g == 0 else e2, Ey)
+        err = _norm(e, dim)
+        acc = 0.0
+        for k in range(dim):
+            acc += (e[k] - e2[k]) * (e[k] - e2[k])
+        delta = (16.0 / 15.0) * math.sqrt(acc)
+        if not math.isfinite(err):
+            err = math.inf
+        if not ok or not math.isfinite(delta):
+            delta = math.inf
+        out[i, 0] = err
+        out[i, 1] = delta
+        for k in range(dim):
+            out[i, 2 + k] = e[k]
+
+
+@njit(cache=True)
+def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r, spec,
+            weights, out):
+    """The motion of every row of ``C`` re-evaluated from ``c`` alone: on the RK4 grid
+    (``tab*``, ``ht``) and on a finer one (``tab*f``, ``htf``). ``out[i]`` (2 + dim) receives
+    ``||e||`` on the grid, the discretisation estimate ``(16/15) ||e_N - e_fine||`` (RK4 is
+    of order 4: the factor for a grid twice as fine) and ``e`` itself; infinity where a value
+    is not finite. ``e = K(c) - y_d``."""
+    _recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r,
+             spec, weights, out, False)
+
+
+@njit(cache=True)
+def recheck_task(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r,
+                 spec, weights, out):
+    """:func:`recheck` with the task error ``task_error(spec, y, y_d, weights)``."""
+    _recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r,
+             spec, weights, out, True)
 
 
 @njit(cache=True, parallel=True)
@@ -584,10 +731,9 @@ def kinematics_batch(C, q0, prm, tab1, tab2, tab4, ht, m, b, Y):
     P = C.shape[0]
     r = Y.shape[1]
     for i in prange(P):
-        V, W, u = workspace(q0.shape[0], m, b)
+        V, W, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
         J = np.empty((r, 0))
-        # a run-time False: a literal would compile a second forward_ws beside forward's
-        forward_ws(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, r, r < 0, Y[i], J, V, W, u)
+        _forward(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, False, Y[i], J, V, W, U)
 
 
 @njit(cache=True)
@@ -598,7 +744,7 @@ def trajectory_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, Ss):
     n = q0.shape[0]
     mb = m * b
     lam = c[:mb]
-    V, W, u = workspace(n, m, b)
+    V, W, u, _U = workspace(n, m, b, 0)
     q = V[0]
     Y = V[1]
     kq = V[2]

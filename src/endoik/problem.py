@@ -99,6 +99,8 @@ class Problem:
         #: The task, or None for ``e = K(c) - y_d`` (an identity task is the same).
         self.task: Task | None = None if task is None or task.identity else task
         n, m, p = model.n, model.m, model.p
+        #: (n, m, p, r, dim), read often: the model's sizes come from SymPy matrices
+        self._sizes = (n, m, p, model.r, self.task.dim if self.task is not None else model.r)
         if n == 0:
             if basis is not None:
                 raise InvalidInputError("basis", basis, "None for a stationary arm (n = 0)")
@@ -149,6 +151,12 @@ class Problem:
         if self.constraints:
             bind(self, self.constraints)  # refuse what does not fit the model now
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        super().__setattr__(name, value)
+        engine = self.__dict__.get("_engine")
+        if engine is not None:
+            engine._loop_args = None  # the kernels' arguments are gathered again
+
     def _tabulate(self) -> None:
         """Basis values at the RK4 stage times ``t_k``, ``t_k + h/2``, ``t_k + h``."""
         basis = self.basis
@@ -187,27 +195,27 @@ class Problem:
     @property
     def n(self) -> int:
         """Platform posture dimension."""
-        return self.model.n
+        return self._sizes[0]
 
     @property
     def m(self) -> int:
         """Number of platform controls."""
-        return self.model.m
+        return self._sizes[1]
 
     @property
     def p(self) -> int:
         """Number of arm joints."""
-        return self.model.p
+        return self._sizes[2]
 
     @property
     def r(self) -> int:
         """Task-space dimension."""
-        return self.model.r
+        return self._sizes[3]
 
     @property
     def dim(self) -> int:
         """Size of the task error e (r without a task; 6 for a pose task)."""
-        return self.task.dim if self.task is not None else self.model.r
+        return self._sizes[4]
 
     @property
     def engine(self) -> Engine:

@@ -152,6 +152,24 @@ class SolveResult:
     compile_s: float = 0.0
     details: dict[str, Any] = field(default_factory=dict, compare=False)
 
+    @classmethod
+    def _deferred(cls, fields: dict[str, Any]) -> SolveResult:
+        """A result from its ``fields`` (the constructor's, already checked: no copies, no
+        validation) whose :attr:`message` is ``fields["_message_source"]``: a tuple
+        ``(function, *arguments)`` called when the message is first read."""
+        self = object.__new__(cls)
+        object.__setattr__(self, "__dict__", fields)
+        return self
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached for a deferred message, which is then written once
+        if name == "message" and "_message_source" in self.__dict__:
+            fn, *args = self.__dict__.pop("_message_source")
+            msg = fn(*args)
+            self.__dict__["message"] = msg
+            return msg
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
     @property
     def converged(self) -> bool:
         """Whether the motion reaches the target within ``tol`` (verified)."""
@@ -160,7 +178,8 @@ class SolveResult:
     @property
     def final_error(self) -> float:
         """``||e||`` at the returned ``c`` on the result's RK4 grid."""
-        return norm(self.error)
+        value = self.__dict__.get("_final_error")
+        return norm(self.error) if value is None else value
 
     @property
     def steps(self) -> int:
@@ -271,6 +290,22 @@ class BatchResult:
     discretisation_error: Array
     messages: tuple[str, ...]
     compile_s: float = 0.0
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached for deferred messages (see solve_many), which are then written once
+        if name == "messages" and "_message_source" in self.__dict__:
+            msgs = tuple(self.__dict__.pop("_message_source")())
+            self.__dict__["messages"] = msgs
+            return msgs
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    @classmethod
+    def _deferred(cls, fields: dict[str, Any]) -> BatchResult:
+        """A batch from its ``fields`` whose :attr:`messages` are written by
+        ``fields["_message_source"]()`` when first read."""
+        self = object.__new__(cls)
+        object.__setattr__(self, "__dict__", fields)
+        return self
 
     @property
     def converged(self) -> NDArray[np.bool_]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -39,38 +40,57 @@ STALL_PROGRESS = 1e-6
 _RICHARDSON = 16.0 / 15.0
 
 
-#: Validated settings and loop options of recent solves, by their (typed) arguments: a small
-#: solve's Python layer is then a few dictionary look-ups (at most _MEMO_SIZE entries each).
-_SETTINGS_MEMO: dict[tuple, Settings] = {}
-_OPTIONS_MEMO: dict[tuple, tuple[NDArray[np.int64], NDArray[np.float64]]] = {}
-_MEMO_SIZE = 64
-
-
-def _typed_key(*values: Any) -> tuple | None:
-    """A dictionary key of ``values`` that tells 1, 1.0 and True apart; None if unhashable."""
-    key = tuple((type(x), x) for x in values)
-    try:
-        hash(key)
-    except TypeError:
-        return None
-    return key
-
-
 def _settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: Any,
               max_iter: Any, div_bound: Any, time_limit: Any, verify: Any,
-              max_refinements: Any, **adaptive: Any) -> Settings:
-    key = _typed_key(inverse, step, kappa, h, rcond, tol, max_iter, div_bound, time_limit,
-                     verify, max_refinements, *sorted(adaptive.items()))
-    if key is not None and key in _SETTINGS_MEMO:
-        return _SETTINGS_MEMO[key]
+              max_refinements: Any, h_max: Any = None, grow: Any = None, shrink: Any = None,
+              h_min: Any = None) -> Settings:
+    """The validated :class:`Settings` of these arguments (memoised: see :func:`_prepared`)."""
+    return _prepared(inverse, step, kappa, h, rcond, tol, max_iter, div_bound, time_limit,
+                     verify, max_refinements, h_max, grow, shrink, h_min).st
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    """Settings and the first loop call's option arrays (never written by the kernels)."""
+
+    st: Settings
+    iopt: NDArray[np.int64]
+    fopt: NDArray[np.float64]
+
+    def __iter__(self) -> Any:
+        return iter((self.st, self.iopt, self.fopt))
+
+
+@lru_cache(maxsize=64, typed=True)
+def _memo(*args: Any) -> _Prepared:
+    return _prepare(*args)
+
+
+def _prepared(*args: Any) -> _Prepared:
+    """Settings and loop options of ``(inverse, step, kappa, h, rcond, tol, max_iter,
+    div_bound, time_limit, verify, max_refinements, h_max, grow, shrink, h_min)``, validated
+    once per distinct (typed) arguments: a small solve's Python layer is then one look-up."""
+    try:
+        return _memo(*args)
+    except TypeError as exc:
+        if isinstance(exc, InvalidInputError):
+            raise
+        return _prepare(*args)  # an unhashable argument: validated without the memo
+
+
+def _prepare(inverse: Any, step: Any, kappa: Any, h: Any, rcond: Any, tol: Any, max_iter: Any,
+             div_bound: Any, time_limit: Any, verify: Any, max_refinements: Any, h_max: Any,
+             grow: Any, shrink: Any, h_min: Any) -> _Prepared:
+    adaptive = {k: x for k, x in (("h_max", h_max), ("grow", grow), ("shrink", shrink),
+                                  ("h_min", h_min)) if x is not None}
     st = _validated_settings(inverse, step, kappa=kappa, h=h, rcond=rcond, tol=tol,
                              max_iter=max_iter, div_bound=div_bound, time_limit=time_limit,
                              verify=verify, max_refinements=max_refinements, **adaptive)
-    if key is not None:
-        if len(_SETTINGS_MEMO) >= _MEMO_SIZE:
-            _SETTINGS_MEMO.clear()
-        _SETTINGS_MEMO[key] = st
-    return st
+    opts = _built_options(st, it0=0, it_end=st.max_iter, h=st.step.h0,
+                          div=-1.0 if st.div_bound is None else st.div_bound, record=True)
+    opts.iopt.setflags(write=False)
+    opts.fopt.setflags(write=False)
+    return _Prepared(st, opts.iopt, opts.fopt)
 
 
 def _validated_settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: Any,
@@ -92,18 +112,7 @@ def _validated_settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: A
 
 def _options(st: Settings, *, it0: int, it_end: int, h: float, div: float,
              record: bool) -> LoopOptions:
-    key = _typed_key(st, it0, it_end, h, div, record)
-    if key is not None and key in _OPTIONS_MEMO:
-        iopt, fopt = _OPTIONS_MEMO[key]
-        opts = LoopOptions()
-        opts.iopt, opts.fopt = iopt.copy(), fopt.copy()  # the caller may change them
-        return opts
-    opts = _built_options(st, it0=it0, it_end=it_end, h=h, div=div, record=record)
-    if key is not None:
-        if len(_OPTIONS_MEMO) >= _MEMO_SIZE:
-            _OPTIONS_MEMO.clear()
-        _OPTIONS_MEMO[key] = (opts.iopt.copy(), opts.fopt.copy())
-    return opts
+    return _built_options(st, it0=it0, it_end=it_end, h=h, div=div, record=record)
 
 
 def _built_options(st: Settings, *, it0: int, it_end: int, h: float, div: float,
@@ -133,24 +142,32 @@ def _start(problem: Problem, c0: Any) -> NDArray[np.float64]:
     return problem.default_start() if c0 is None else problem.config(c0, "c0")
 
 
-def discretisation_error(problem: Problem, c: NDArray[np.float64],
-                         y: NDArray[np.float64], target: NDArray[np.float64] | None = None
-                         ) -> float:
-    """Estimate of ``||K(c) - K_grid(c)||`` from ``y = K_grid(c)`` and the grid twice as fine.
+def recheck(problem: Problem, c: NDArray[np.float64], target: NDArray[np.float64] | None
+            ) -> tuple[float, float, NDArray[np.float64]]:
+    """The motion at ``c`` re-evaluated from ``c`` alone: ``(||e||, estimate, e)`` on the RK4
+    grid, with the estimate of ``||e(K(c)) - e(K_grid(c))||`` from the grid twice as fine.
 
-    RK4 is of order 4, so ``K_N - K = (16/15) (K_N - K_2N)`` to leading order. Infinity when
-    the finer grid's value is not finite. 0 for a stationary arm (no motion to integrate).
-    With a task and its ``target`` the estimate is of the task error instead:
-    ``(16/15) ||e(K_N) - e(K_2N)||``.
+    RK4 is of order 4, so ``K_N - K = (16/15) (K_N - K_2N)`` to leading order; with a task
+    the estimate is of the task error, ``(16/15) ||e(K_N) - e(K_2N)||``. Infinity where a value
+    is not finite. For a stationary arm (no motion to integrate) the estimate is 0 and ``e``
+    is that of the kinematics. Without a ``target`` (no task) ``e`` is ``K_grid(c)``.
     """
+    if target is None:
+        target = np.zeros(problem.r)
     if problem.n == 0:
-        return 0.0
-    ok, y2, _J = problem.refined(2 * problem.steps).engine.forward(c, False)
-    if not ok or not np.all(np.isfinite(y)) or not np.all(np.isfinite(y2)):
-        return math.inf
-    if problem.task is not None and target is not None:
-        return _RICHARDSON * norm(problem.task_error(y, target) - problem.task_error(y2, target))
-    return _RICHARDSON * norm(y - y2)
+        e = problem.task_error(problem.kinematics(c), target)
+        return norm(e), 0.0, e
+    out = problem.engine.recheck(np.ascontiguousarray(c, dtype=np.float64)[None, :],
+                                 np.ascontiguousarray(target, dtype=np.float64)[None, :],
+                                 problem.refined(2 * problem.steps))
+    return float(out[0, 0]), float(out[0, 1]), out[0, 2:].copy()
+
+
+def discretisation_error(problem: Problem, c: NDArray[np.float64],
+                         target: NDArray[np.float64] | None = None) -> float:
+    """Estimate of ``||K(c) - K_grid(c)||`` (of the task error with a task and its
+    ``target``) from the grid twice as fine: see :func:`recheck`."""
+    return recheck(problem, c, target)[1]
 
 
 def _finer(problem: Problem, delta: float, tol: float, base: int) -> int | None:
@@ -182,6 +199,7 @@ class _Run:
     delta: float = math.nan
     refinements: int = 0
     t_start: float = 0.0
+    err: float = math.nan  # ||e||, from the compiled loop or the re-check
 
     def loop(self, tol: float) -> None:
         """Iterate on the current grid to ``tol`` (chunked when a time limit is set)."""
@@ -193,12 +211,16 @@ class _Run:
                             record=True)
             opts["tol"] = tol
             t0 = time.perf_counter()
-            code = self.problem.engine.solve_loop(self.c, self.target, opts, self.errors,
-                                                  self.stats, self.e, self.y)
+            code = self.problem.engine.solve_loop(self.c, self.target, opts.iopt, opts.fopt,
+                                                  self.errors, self.stats, self.e, self.y)
+            if code < 0:  # a target or start that is not finite: the full checks say which
+                self.problem.target(self.target)
+                self.problem.config(self.c, "c0")
             spent = time.perf_counter() - t0
             done = int(self.stats[1]) - self.it
             self.h, self.it, self.div = float(self.stats[0]), int(self.stats[1]), \
                 float(self.stats[4])
+            self.err = float(self.stats[3])
             if code != RUNNING:
                 self.status = Status.from_code(code)
                 return
@@ -211,14 +233,20 @@ class _Run:
                 chunk = int(min(max(1, 0.05 * st.time_limit / max(per, 1e-9)), 1 << 20))
 
     def verify(self) -> None:
-        """Verify a converged grid solution against a finer grid; refine and go on if needed."""
+        """Re-check the returned c on the grid and against a finer grid (see :func:`recheck`);
+        refine and go on if the grid is too coarse for ``tol``."""
         st = self.st
         base = self.problem.steps
         while True:
-            self.delta = discretisation_error(self.problem, self.c, self.y, self.target)
-            if self.status != Status.CONVERGED or not st.verify or self.problem.n == 0:
+            if self.problem.n == 0:
+                self.delta = 0.0  # no motion to integrate: the loop's error is the error
                 return
-            err = norm(self.e)
+            err, self.delta, e = recheck(self.problem, self.c, self.target)
+            self.err = err
+            if np.all(np.isfinite(e)):
+                self.e = e  # the error reported is the one re-evaluated from c
+            if self.status != Status.CONVERGED or not st.verify:
+                return
             if err + self.delta <= st.tol:
                 return
             if self.refinements >= st.max_refinements:
@@ -289,24 +317,9 @@ def _message(status: Status, *, err: float, tol: float, it: int, div: float = 0.
 
 def _result(run: _Run, c_start: NDArray[np.float64], compile_s: float) -> SolveResult:
     assert run.status is not None
-    st = run.st
-    status = run.status
-    err = norm(run.e)
-    # a converged status is only ever returned once verified (or for a stationary arm)
-    if status == Status.CONVERGED and not (err <= st.tol and (
-            not st.verify or err + run.delta <= st.tol)):
-        status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
-    y = run.y
-    msg = _message(status, err=err, tol=st.tol, it=run.it, div=run.div, delta=run.delta,
-                   steps=run.problem.steps, inverse=st.inverse, y=y,
-                   sigma=float(run.stats[5]))
-    return SolveResult(
-        status=status, c=run.c, iterations=run.it, error_norms=run.errors[: run.it + 1].copy(),
-        error=run.e.copy(), target=run.target, c0=c_start, settings=st,
-        time_s=time.perf_counter() - run.t_start, evaluations=int(run.stats[2]), message=msg,
-        problem=run.problem, discretisation_error=float(run.delta),
-        refinements=run.refinements, compile_s=compile_s,
-        details={"div_bound": run.div, "h_final": run.h, "stationarity": float(run.stats[5])})
+    return _finished(run.problem, run.status, run.c, c_start, run.target, run.st, run.errors,
+                     run.stats, run.e, run.y, run.err, float(run.delta), run.refinements,
+                     compile_s, run.t_start)
 
 
 def _constrained(problem: Problem, objective: Any) -> bool:
@@ -366,26 +379,96 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     InvalidInputError
         A parameter of the wrong type, shape or range (the exception names it).
     """
-    problem = _check_problem(problem)
-    st = _settings(inverse, step, kappa=kappa, h=h, rcond=rcond, tol=tol, max_iter=max_iter,
-                   div_bound=div_bound, time_limit=time_limit, verify=verify,
-                   max_refinements=max_refinements, h_max=h_max, grow=grow, shrink=shrink,
-                   h_min=h_min)
-    yd = problem.target(target)
-    c_start = _start(problem, c0)
-    if _constrained(problem, objective):
+    if type(problem) is not Problem:
+        problem = _check_problem(problem)
+    st, iopt, fopt = _prepared(inverse, step, kappa, h, rcond, tol, max_iter, div_bound,
+                               time_limit, verify, max_refinements, h_max, grow, shrink, h_min)
+    yd = _target(problem, target)
+    c_start = _c0(problem, c0)
+    if problem.constraints or objective is not None:
         from .constrained import solve_constrained
 
         return solve_constrained(problem, yd, c_start, settings=st, objective=objective)
     compile_s = _load(problem)
-    run = _Run(problem=problem, c=c_start.copy(), target=yd, st=st,
-               errors=np.zeros(st.max_iter + 1), stats=np.array([st.step.h0, 0, 0, 0, 0, 1.0]),
-               e=np.empty(problem.dim), y=np.empty(problem.r), h=st.step.h0,
-               div=-1.0 if st.div_bound is None else st.div_bound,
-               t_start=time.perf_counter())
-    run.loop(st.tol)
+    t_start = time.perf_counter()
+    c = c_start.copy()
+    errors = np.empty(st.max_iter + 1)
+    stats = np.array((st.step.h0, 0.0, 0.0, 0.0, 0.0, 1.0))
+    e = np.empty(problem.dim)
+    y = np.empty(problem.r)
+    if st.time_limit is None:  # one call of the compiled loop to the end
+        code = problem.engine.solve_loop(c, yd, iopt, fopt, errors, stats, e, y)
+        if code < 0:  # a target or start that is not finite: the full checks say which
+            problem.target(target)
+            problem.config(c_start, "c0")
+        status = Status.from_code(code)
+        if problem.n == 0:  # no motion to integrate: the loop's error is the error
+            return _finished(problem, status, c, c_start, yd, st, errors, stats, e, y,
+                             float(stats[3]), 0.0, 0, compile_s, t_start)
+        err, delta, e_chk = recheck(problem, c, yd)
+        if status != Status.CONVERGED or not st.verify or err + delta <= st.tol:
+            if np.all(np.isfinite(e_chk)):
+                e = e_chk
+            return _finished(problem, status, c, c_start, yd, st, errors, stats, e, y, err,
+                             delta, 0, compile_s, t_start)
+        run = _Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
+                   y=y, h=float(stats[0]), it=int(stats[1]), div=float(stats[4]),
+                   status=status, t_start=t_start)
+    else:
+        run = _Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
+                   y=y, h=st.step.h0, div=-1.0 if st.div_bound is None else st.div_bound,
+                   t_start=t_start)
+        run.loop(st.tol)
     run.verify()
     return _result(run, c_start, compile_s)
+
+
+def _target(problem: Problem, target: Any) -> NDArray[np.float64]:
+    """The target checked (:meth:`Problem.target`); a float vector of the right length is
+    taken as it is, its finiteness checked by the compiled loop."""
+    if problem.task is None and type(target) is np.ndarray and target.dtype == np.float64 \
+            and target.shape == (problem.r,) and target.flags.c_contiguous:
+        return target
+    return problem.target(target)
+
+
+def _c0(problem: Problem, c0: Any) -> NDArray[np.float64]:
+    """The start checked (:meth:`Problem.config`), as :func:`_target`; None is the default."""
+    if type(c0) is np.ndarray and c0.dtype == np.float64 and c0.shape == (problem.s,) and \
+            c0.flags.c_contiguous:
+        return c0
+    return _start(problem, c0)
+
+
+def _finished(problem: Problem, status: Status, c: NDArray[np.float64],
+              c_start: NDArray[np.float64], yd: NDArray[np.float64], st: Settings,
+              errors: NDArray[np.float64], stats: NDArray[np.float64], e: NDArray[np.float64],
+              y: NDArray[np.float64], err: float, delta: float, refinements: int,
+              compile_s: float, t_start: float) -> SolveResult:
+    """The result of a solve (its message written when first read)."""
+    # a converged status is only ever returned once verified (or for a stationary arm)
+    if status == Status.CONVERGED and not (err <= st.tol and (
+            not st.verify or err + delta <= st.tol)):
+        status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
+    it = int(stats[1])
+    div = float(stats[4])
+    sigma = float(stats[5])
+    return SolveResult._deferred({
+        "status": status, "c": c, "iterations": it, "error_norms": errors[: it + 1].copy(),
+        "error": e, "target": yd, "c0": c_start, "settings": st,
+        "time_s": time.perf_counter() - t_start, "evaluations": int(stats[2]),
+        "problem": problem, "discretisation_error": delta, "refinements": refinements,
+        "_final_error": err,
+        "compile_s": compile_s,
+        "details": {"div_bound": div, "h_final": float(stats[0]), "stationarity": sigma},
+        "_message_source": (_message_of, status, err, st.tol, it, div, delta, problem.steps,
+                            st.inverse, y, sigma)})
+
+
+def _message_of(status: Status, err: float, tol: float, it: int, div: float, delta: float,
+                steps: int, inverse: Inverse, y: NDArray[np.float64], sigma: float) -> str:
+    return _message(status, err=err, tol=tol, it=it, div=div, delta=delta, steps=steps,
+                    inverse=inverse, y=y, sigma=sigma)
 
 
 def _matrix_rows(name: str, value: Any, cols: int, rows: int | None = None
@@ -465,49 +548,69 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
     opts = _options(st, it0=0, it_end=st.max_iter, h=st.step.h0, div=-1.0, record=record)
     t0 = time.perf_counter()
     problem.engine.solve_batch(C, Y, opts, div, errors, statuses, stats, E, Yout)
-    finite = np.all(np.isfinite(C), axis=1) & np.all(np.isfinite(E), axis=1)
+    final = stats[:, 3].copy()  # the norms solve reports, from the same compiled code
     delta = np.zeros(P)
     if problem.n:
-        Y2 = problem.refined(2 * problem.steps).engine.kinematics_batch(
-            np.where(finite[:, None], C, 0.0))
-        with np.errstate(over="ignore", invalid="ignore"):
-            if problem.task is None:
-                delta = _RICHARDSON * np.linalg.norm(Yout - Y2, axis=1)
-            else:
-                delta = np.array([
-                    _RICHARDSON * norm(E[i] - problem.task_error(Y2[i], Y[i]))
-                    if finite[i] and np.all(np.isfinite(Y2[i])) else math.inf
-                    for i in range(P)])
-        delta[~finite | ~np.all(np.isfinite(Y2), axis=1)] = math.inf
-    names = [Status.from_code(int(code)) for code in statuses]
-    final = np.array([norm(E[i]) for i in range(P)])
-    messages: list[str] = []
-    for i in range(P):
-        redo = names[i] == Status.CONVERGED and st.verify and problem.n and \
-            not final[i] + delta[i] <= st.tol
-        if redo:  # the grid is too coarse for this row: exactly what solve does
-            res = solve(problem, Y[i], C0[i], inverse=st.inverse, step=st.step, tol=st.tol,
-                        max_iter=st.max_iter, div_bound=st.div_bound, verify=True,
-                        max_refinements=st.max_refinements)
-            names[i], C[i], final[i], delta[i] = res.status, res.c, res.final_error, \
-                res.discretisation_error
-            stats[i, 1], stats[i, 2] = res.iterations, res.evaluations
-            if record:
-                errors[i, :] = np.nan
-                errors[i, : res.iterations + 1] = res.error_norms
-            messages.append(res.message)
-            continue
-        messages.append(_message(names[i], err=final[i], tol=st.tol, it=int(stats[i, 1]),
-                                 div=float(stats[i, 4]), delta=float(delta[i]),
-                                 steps=problem.steps, inverse=st.inverse, y=Yout[i],
-                                 sigma=float(stats[i, 5])))
+        # every row re-evaluated from its c alone, and against the grid twice as fine
+        chk = problem.engine.recheck(C, Y, problem.refined(2 * problem.steps))
+        final, delta = chk[:, 0].copy(), chk[:, 1].copy()
+        good = np.all(np.isfinite(chk[:, 2:]), axis=1)
+        E[good] = chk[good, 2:]
+    codes = statuses.copy()
+    converged = codes == Status.CONVERGED.code
+    if st.verify and problem.n:
+        redo = np.flatnonzero(converged & ~(final + delta <= st.tol))
+    else:
+        redo = np.zeros(0, dtype=np.int64)
+    redone: dict[int, SolveResult] = {}
+    for i in redo:  # the grid is too coarse for this row: exactly what solve does
+        res = solve(problem, Y[i], C0[i], inverse=st.inverse, step=st.step, tol=st.tol,
+                    max_iter=st.max_iter, div_bound=st.div_bound, verify=True,
+                    max_refinements=st.max_refinements)
+        codes[i], C[i], final[i], delta[i] = res.status.code, res.c, res.final_error, \
+            res.discretisation_error
+        stats[i, 1], stats[i, 2] = res.iterations, res.evaluations
+        if record:
+            errors[i, :] = np.nan
+            errors[i, : res.iterations + 1] = res.error_norms
+        redone[int(i)] = res
     elapsed = time.perf_counter() - t0
-    return BatchResult(status=np.array([str(s) for s in names]),
-                       iterations=stats[:, 1].astype(np.int64), final_error=final, c=C,
-                       evaluations=stats[:, 2].astype(np.int64),
-                       error_norms=errors if record else None, settings=st, time_s=elapsed,
-                       targets=Y, c0=C0, discretisation_error=delta, messages=tuple(messages),
-                       compile_s=compile_s)
+    facts = _BatchFacts(st=st, codes=codes, final=final, stats=stats, delta=delta, Yout=Yout,
+                        steps=problem.steps, redone=redone)
+    return BatchResult._deferred({
+        "status": Status.names(codes), "iterations": stats[:, 1].astype(np.int64),
+        "final_error": final, "c": C, "evaluations": stats[:, 2].astype(np.int64),
+        "error_norms": errors if record else None, "settings": st, "time_s": elapsed,
+        "targets": Y, "c0": C0, "discretisation_error": delta, "compile_s": compile_s,
+        "_message_source": facts})
+
+
+@dataclass(frozen=True)
+class _BatchFacts:
+    """What the per-row messages of a batch are made of (they are written when first read)."""
+
+    st: Settings
+    codes: NDArray[np.int64]
+    final: NDArray[np.float64]
+    stats: NDArray[np.float64]
+    delta: NDArray[np.float64]
+    Yout: NDArray[np.float64]
+    steps: int
+    redone: dict[int, SolveResult]
+
+    def __call__(self) -> tuple[str, ...]:
+        st = self.st
+        out = []
+        for i, code in enumerate(self.codes):
+            if i in self.redone:
+                out.append(self.redone[i].message)
+                continue
+            out.append(_message(Status.from_code(int(code)), err=float(self.final[i]),
+                                tol=st.tol, it=int(self.stats[i, 1]),
+                                div=float(self.stats[i, 4]), delta=float(self.delta[i]),
+                                steps=self.steps, inverse=st.inverse, y=self.Yout[i],
+                                sigma=float(self.stats[i, 5])))
+        return tuple(out)
 
 
 def _task_targets(problem: Problem, targets: Any) -> NDArray[np.float64]:
@@ -718,7 +821,7 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *,
     _ok, y, _J = eng.forward(c, False)
     e = problem.task_error(y, yd)
     err = norm(e)
-    delta = discretisation_error(problem, c, y, yd)
+    delta = discretisation_error(problem, c, yd)
     if status == Status.CONVERGED and verify and not err + delta <= tol:
         status = Status.DISCRETISATION
     msg = _message(status, err=err, tol=tol, it=steps_taken, delta=delta, steps=problem.steps,

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 from enum import StrEnum
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["Status"]
 
@@ -43,12 +47,19 @@ class Status(StrEnum):
         """The member for an engine code."""
         return _BY_CODE[int(code)]
 
+    @staticmethod
+    def names(codes: Any) -> NDArray[np.str_]:
+        """The status names of an array of engine codes, as an array of strings."""
+        return _NAMES[np.asarray(codes, dtype=np.int64)]
+
 
 #: Engine code of a loop that has not ended yet (the iteration chunk ran out).
 RUNNING = 0
 
 _CODES: dict[Status, int] = {s: i + 1 for i, s in enumerate(Status)}
 _BY_CODE: dict[int, Status] = {i: s for s, i in _CODES.items()}
+#: Status names by engine code (index 0, "running", is never returned).
+_NAMES = np.array(["running", *(str(s) for s in Status)])
 _FIXES: dict[Status, str] = {
     Status.CONVERGED: "",
     Status.MAX_ITER: "raise `max_iter` or `h`, or use step=AdaptiveStep()",
