@@ -30,6 +30,7 @@ check: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e ".[test,bench]"
 	$(BIN)/python benchmarks/bench.py --out bench-out
+	$(BIN)/python benchmarks/bench_robots.py --out bench-out
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples

@@ -63,7 +63,7 @@ def workspace(n, m, b, N):
             np.empty((N if n > 0 else 0, 3, _M)))
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
     """Controls at every stage time, ``U[k] = (u(t_k), u(t_k + h/2), u(t_k + h))`` (N, 3, m)
     for the N steps of the tables, from ``u = P(t) lam``."""
@@ -83,7 +83,7 @@ def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
             U[k, 2, i] = a4
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _rk4_step(U, k, prm, ht, q, Y, kq, acc):
     """Step k of RK4 for ``q' = G(q) u`` with the stage controls ``U[k]``, in place on ``q``
     (``Y``, ``kq``, ``acc``: buffers); the same arithmetic as the posture part of
@@ -108,7 +108,7 @@ def _rk4_step(U, k, prm, ht, q, Y, kq, acc):
         q[a] += h6 * (acc[a] + kq[a])
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, U):
     """RK4 of ``q' = G(q) P(t) lam`` over the grid of the tables; the final posture is left in
     ``V[0]`` (``U`` holds at least as many steps as the tables)."""
@@ -121,7 +121,7 @@ def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, U):
             _rk4_step(U, k, prm, ht, q, Y, kq, acc)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, U):
     """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
     ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
@@ -194,21 +194,24 @@ def _finite(y, J, want_J, r, s):
     return ok
 
 
-@njit(cache=True, inline='always')
-def _forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, want_J, y, J, V, W, U):
-    """Kinematics (2) at ``c = (lambda, x)`` into ``y``, and if wanted the Jacobian (5) into
-    ``J``, with the buffers of :func:`workspace`; False if a value was not finite. Inlined
-    where it is called with a literal ``want_J``, so that only the pass asked for compiles."""
+@njit(cache=True)
+def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, V, W, U):
+    """Kinematics (2) at ``c = (lambda, x)`` into ``y`` and the Jacobian (5) into ``J``, with
+    the buffers of :func:`workspace`; False if a value was not finite."""
     mb = _M * _basis_size(b)
-    lam = c[:mb]
-    x = c[mb:]
-    if want_J:
-        _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, U)
-        model_out(V[0], x, W[0], prm, mb, y, J)
-        return _finite(y, J, True, _R, mb + _P)
-    _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, U)
-    model_k(V[0], x, prm, y)
-    return _finite(y, J, False, _R, 0)
+    _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, V, W, U)
+    model_out(V[0], c[mb:], W[0], prm, mb, y, J)
+    return _finite(y, J, True, _R, mb + _P)
+
+
+@njit(cache=True)
+def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, V, U):
+    """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (no Jacobian); False if a value was not
+    finite."""
+    mb = _M * _basis_size(b)
+    _propagate(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, V, U)
+    model_k(V[0], c[mb:], prm, y)
+    return _finite(y, y, False, _R, 0)
 
 
 @njit(cache=True)
@@ -217,8 +220,8 @@ def forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J):
     into ``J`` (r, s), exact for the RK4 map. Returns False if a value was not finite."""
     V, W, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
     if want_J:
-        return _forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, True, y, J, V, W, U)
-    return _forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, False, y, J, V, W, U)
+        return _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, V, W, U)
+    return _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, V, U)
 
 
 @njit(cache=True)
@@ -495,7 +498,7 @@ def _loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fo
     ok = False
     while True:
         # the one evaluation: of c itself first, then of each trial c - h d
-        okt = _forward(ct, q0, prm, tab1, tab2, tab4, ht, m, b, True, yt, Jt, V, Wk, U)
+        okt = _forward_sens(ct, q0, prm, tab1, tab2, tab4, ht, m, b, yt, Jt, V, Wk, U)
         evals += 1
         _residual(yt, target, spec, weights, use_task, et, Eyt)
         errt = _norm(et, dim)
@@ -729,11 +732,9 @@ def recheck_task(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f,
 def kinematics_batch(C, q0, prm, tab1, tab2, tab4, ht, m, b, Y):
     """Kinematics (2) of every row of ``C`` into the rows of ``Y`` (P, r), on all cores."""
     P = C.shape[0]
-    r = Y.shape[1]
     for i in prange(P):
-        V, W, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
-        J = np.empty((r, 0))
-        _forward(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, False, Y[i], J, V, W, U)
+        V, _W, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
+        _forward_plain(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, Y[i], V, U)
 
 
 @njit(cache=True)
