@@ -82,7 +82,7 @@ def table(title: str, header: list[str], rows: list[list[Any]]) -> str:
 
     title = f"{title} [load {load():.2f} on {os.cpu_count()} CPUs]"
     cells = [[fmt(v) for v in r] for r in rows]
-    widths = [max(len(h), *(len(r[i]) for r in cells)) for i, h in enumerate(header)]
+    widths = [max([len(h), *(len(r[i]) for r in cells)]) for i, h in enumerate(header)]
     lines = [f"\n{title}", "| " + " | ".join(h.ljust(w) for h, w in zip(header, widths,
                                                                      strict=True)) + " |",
              "|" + "|".join("-" * (w + 2) for w in widths) + "|"]
@@ -562,33 +562,40 @@ def _interleaved(fns: list[Callable[[], Any]], rep: int) -> list[float]:
     return [statistics.median(t) for t in times]
 
 
+def _per_iteration(problems: list[ek.Problem], target: tuple[float, ...], rep: int
+                   ) -> list[float]:
+    """CPU seconds per iteration of each problem: the difference of solves of 20 and of 10
+    iterations, over 10 (the cost of one solve's start, re-check and Python layer cancels)."""
+    fns = [_run_n(pr, target, its) for pr in problems for its in (10, 20)]
+    ts = _interleaved(fns, max(rep, 5))
+    return [(ts[2 * i + 1] - ts[2 * i]) / 10 for i in range(len(problems))]
+
+
 def bench_scaling(rep: int) -> dict[str, Any]:
     rows, out = [], {}
-    its = 10
     steps_list = [50, 100, 200, 400, 800, 1600, 3200]
-    fns = [_run_n(paper_problem(steps), (2.0, 3.0, 4.0), its) for steps in steps_list]
-    ts = [t / its for t in _interleaved(fns, max(rep, 5))]
+    ts = _per_iteration([paper_problem(steps) for steps in steps_list], (2.0, 3.0, 4.0), rep)
     rows += [["RK4 steps", x, t * 1e6, ""] for x, t in zip(steps_list, ts, strict=True)]
     out["steps"] = {"x": steps_list, "time_per_iteration_s": ts} | _linear(steps_list, ts)
     sizes = [4, 8, 16, 32, 64, 128, 256, 512]
     model = unicycle_2r()
-    fns = [_run_n(ek.Problem(model, ek.Basis.piecewise_constant(b, T=1.0), steps=200),
-                  (1.0, 0.5), its) for b in sizes]
-    ts = [t / its for t in _interleaved(fns, max(rep, 5))]
+    ts = _per_iteration([ek.Problem(model, ek.Basis.piecewise_constant(b, T=1.0), steps=200)
+                         for b in sizes], (1.0, 0.5), rep)
     rows += [["coefficients per control b (m b columns)", f"{x} ({2 * x})", t * 1e6,
               t / (2 * x) * 1e9] for x, t in zip(sizes, ts, strict=True)]
     out["basis"] = {"x": sizes, "time_per_iteration_s": ts} | _linear(sizes, ts)
     l2 = []
     for b in (64, 256):
         for metric in ("coefficients", "L2"):
-            fn = _run_n(ek.Problem(model, ek.Basis.piecewise_constant(b, T=1.0), steps=200,
-                                   metric=metric), (1.0, 0.5), its)
-            l2.append((b, metric, _interleaved([fn], max(rep, 5))[0] / its))
+            pr = ek.Problem(model, ek.Basis.piecewise_constant(b, T=1.0), steps=200,
+                            metric=metric)
+            l2.append((b, metric, _per_iteration([pr], (1.0, 0.5), rep)[0]))
     rows += [[f"metric {metric}, piecewise constant b = {b}", f"{b} ({2 * b})", t * 1e6,
               t / (2 * b) * 1e9] for b, metric, t in l2]
     out["metric"] = [{"b": b, "metric": m, "time_per_iteration_s": t} for b, m, t in l2]
-    text = table("Table 5. CPU time per iteration, median of interleaved repeats (fixed h; "
-                 "chained form for steps, unicycle + 2R with 200 steps for the basis)",
+    text = table("Table 5. CPU time per iteration, medians of interleaved repeats of solves of "
+                 "20 and 10 fixed-h iterations, their difference over 10 (chained form for "
+                 "steps, unicycle + 2R with 200 steps for the basis)",
                  ["varied", "value", "CPU us/iteration", "CPU ns per column"], rows)
     verdict = []
     for key, label in (("steps", "RK4 steps"), ("basis", "basis size")):
