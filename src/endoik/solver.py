@@ -56,9 +56,10 @@ class _Prepared:
     st: Settings
     iopt: NDArray[np.int64]
     fopt: NDArray[np.float64]
+    stats0: NDArray[np.float64]  # the loop's statistics before its first call
 
     def __iter__(self) -> Any:
-        return iter((self.st, self.iopt, self.fopt))
+        return iter((self.st, self.iopt, self.fopt, self.stats0))
 
 
 @lru_cache(maxsize=64, typed=True)
@@ -90,7 +91,9 @@ def _prepare(inverse: Any, step: Any, kappa: Any, h: Any, rcond: Any, tol: Any, 
                           div=-1.0 if st.div_bound is None else st.div_bound, record=True)
     opts.iopt.setflags(write=False)
     opts.fopt.setflags(write=False)
-    return _Prepared(st, opts.iopt, opts.fopt)
+    stats0 = np.array((st.step.h0, 0.0, 0.0, 0.0, 0.0, 1.0))
+    stats0.setflags(write=False)
+    return _Prepared(st, opts.iopt, opts.fopt, stats0)
 
 
 def _validated_settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: Any,
@@ -381,19 +384,20 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     """
     if type(problem) is not Problem:
         problem = _check_problem(problem)
-    st, iopt, fopt = _prepared(inverse, step, kappa, h, rcond, tol, max_iter, div_bound,
-                               time_limit, verify, max_refinements, h_max, grow, shrink, h_min)
+    st, iopt, fopt, stats0 = _prepared(inverse, step, kappa, h, rcond, tol, max_iter,
+                                       div_bound, time_limit, verify, max_refinements, h_max,
+                                       grow, shrink, h_min)
     yd = _target(problem, target)
     c_start = _c0(problem, c0)
     if problem.constraints or objective is not None:
         from .constrained import solve_constrained
 
         return solve_constrained(problem, yd, c_start, settings=st, objective=objective)
-    compile_s = _load(problem)
+    compile_s = 0.0 if problem.engine._module is not None else _load(problem)
     t_start = time.perf_counter()
     c = c_start.copy()
     errors = np.empty(st.max_iter + 1)
-    stats = np.array((st.step.h0, 0.0, 0.0, 0.0, 0.0, 1.0))
+    stats = stats0.copy()
     e = np.empty(problem.dim)
     y = np.empty(problem.r)
     if st.time_limit is None:  # one call of the compiled loop to the end
@@ -450,17 +454,16 @@ def _finished(problem: Problem, status: Status, c: NDArray[np.float64],
     if status == Status.CONVERGED and not (err <= st.tol and (
             not st.verify or err + delta <= st.tol)):
         status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
-    it = int(stats[1])
-    div = float(stats[4])
-    sigma = float(stats[5])
+    h_final, its, evals, _err, div, sigma = stats.tolist()
+    it = int(its)
     return SolveResult._deferred({
         "status": status, "c": c, "iterations": it, "error_norms": errors[: it + 1].copy(),
         "error": e, "target": yd, "c0": c_start, "settings": st,
-        "time_s": time.perf_counter() - t_start, "evaluations": int(stats[2]),
+        "time_s": time.perf_counter() - t_start, "evaluations": int(evals),
         "problem": problem, "discretisation_error": delta, "refinements": refinements,
         "_final_error": err,
         "compile_s": compile_s,
-        "details": {"div_bound": div, "h_final": float(stats[0]), "stationarity": sigma},
+        "details": {"div_bound": div, "h_final": h_final, "stationarity": sigma},
         "_message_source": (_message_of, status, err, st.tol, it, div, delta, problem.steps,
                             st.inverse, y, sigma)})
 
