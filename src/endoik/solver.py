@@ -1,8 +1,9 @@
 """The singularity-robust Jacobian inverse kinematics algorithm: iteration (17) and flow (16).
 
-Every solve ends with a verification of the motion: the returned ``c`` is evaluated on a grid
-twice as fine, and ``converged`` requires that the grid's error plus that discretisation
-estimate is within ``tol``. When the grid is too coarse it is refined and the iteration goes on
+Every solve ends with a verification of the motion: the returned ``c`` is re-evaluated from
+``c`` alone (:func:`recheck`, one compiled pass) on its RK4 grid and on a grid twice as fine,
+and ``converged`` requires that the grid's error plus that discretisation estimate is within
+``tol``. When the grid is too coarse it is refined and the iteration goes on
 from the current ``c`` (a few iterations), up to ``max_refinements`` times.
 """
 
@@ -36,8 +37,6 @@ FLOW_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 STALL_WINDOW = 100
 STALL_SIGMA = 1e-4
 STALL_PROGRESS = 1e-6
-#: Richardson factor of RK4: ``K_N - K = (16/15) (K_N - K_2N)`` to leading order.
-_RICHARDSON = 16.0 / 15.0
 
 
 def _settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: Any,
@@ -156,6 +155,9 @@ def recheck(problem: Problem, c: NDArray[np.float64], target: NDArray[np.float64
     is that of the kinematics. Without a ``target`` (no task) ``e`` is ``K_grid(c)``.
     """
     if target is None:
+        if problem.task is not None:
+            raise InvalidInputError("target", target, "the task's target (the estimate is of "
+                                    "the task error)")
         target = np.zeros(problem.r)
     if problem.n == 0:
         e = problem.task_error(problem.kinematics(c), target)
