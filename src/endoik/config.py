@@ -218,7 +218,7 @@ def parse_target(problem: Any, value: Any, name: str = "target") -> Any:
     if pose and len(nums) != size:
         raise ShapeError(name, nums, f"a pose: {POSE_FORMS}; or the flat target of {size} "
                          f"numbers (p, R row-major)")
-    return problem.target(np.array(nums), name)
+    return problem.target(nums, name)  # a list: its error message shows the numbers
 
 
 # --- TOML model files -------------------------------------------------------------------------
