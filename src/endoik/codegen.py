@@ -303,9 +303,32 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         "",
         engine_constants(),
         _TASKS.read_text(),
-        _ENGINE.read_text(),
+        engine_source(),
     ]
     return "\n".join(parts)
+
+
+#: Entry points of the engine written twice: without a task (``use_task = False``) and, under
+#: the name with ``_task``, with one (see the docstring of :mod:`endoik.engine`).
+_TASK_VARIANTS = ("solve_loop", "recheck")
+
+
+def engine_source() -> str:
+    """The engine template with the task variants of :data:`_TASK_VARIANTS` appended: each the
+    text of its function with ``use_task = True`` (Python drops the dead branch when it
+    compiles the text, so nothing of the other variant is typed or compiled)."""
+    text = _ENGINE.read_text()
+    extra = []
+    for name in _TASK_VARIANTS:
+        start = text.index(f"@njit(cache=True)\ndef {name}(")
+        end = text.index("\n\n\n@njit", start)
+        body = text[start:end]
+        marker = "    use_task = False  #"
+        if body.count(marker) != 1:
+            raise ModelError(f"engine template: {name} must set use_task once")
+        extra.append(body.replace(f"def {name}(", f"def {name}_task(", 1)
+                     .replace(marker, "    use_task = True  #", 1))
+    return text + "\n\n" + "\n\n\n".join(extra) + "\n"
 
 
 def cache_dir() -> Path:

@@ -14,6 +14,11 @@ allocated once per solve; the small model functions are inlined into the RK4 loo
 sensitivity columns are integrated in blocks of ``_BLK`` that keep the buffers in the L1 cache
 (one block unless ``m b`` is large); the posture is recomputed, identically, for each block.
 
+Two entry points are written twice by :mod:`endoik.codegen`: ``solve_loop_task`` and
+``recheck_task`` are the text of ``solve_loop`` and ``recheck`` with ``use_task = True``, so
+that the task code compiles only where a task is used and neither loop is inlined into an
+entry point (Numba's inlining of a function this size costs seconds of compile).
+
 Status codes (``STATUS_*``) and inverse codes (``INV_*``) are defined once, by
 :class:`endoik.Status` and :mod:`endoik.strategies`; :mod:`endoik.codegen` writes them at the
 top of the generated module.
@@ -414,10 +419,32 @@ def _chain(Ey, J, Je):
             Je[i, col] = acc
 
 
-@njit(cache=True, inline='always')
-def _loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt, errors,
-          stats, e_out, spec, weights, y_out, use_task):
-    """The body of :func:`solve_loop` (``use_task`` literal: see :func:`_residual`)."""
+@njit(cache=True)
+def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
+               errors, stats, e_out, spec, weights, y_out):
+    """Iteration (17) ``c <- c - h J^#(c) e`` in place, from iteration ``iopt[2]`` up to
+    ``iopt[3]``, with ``e = K(c) - y_d`` (dim = r; ``spec`` and ``weights`` unused).
+
+    ``iopt`` (int64): inverse code, adaptive (0/1), first iteration, last iteration of this
+    call, max_iter, record (0/1), stall window W. ``fopt`` (float64): kappa, h, tol, div_bound
+    (< 0: ``1e8 max(1, ||e0||)``), h_max, grow, shrink, h_min, rcond, stall sigma, stall
+    progress. ``errors[k]`` receives ``||e_k||`` when recording; ``e_out`` (dim,) the final error
+    and ``y_out`` (r,) the final raw output ``K(c)``. ``stats`` (6,) holds on return: the
+    current step h, the iteration count, the kinematics evaluations (added to), the final
+    error norm, the divergence bound used, the stationarity of the last iterate. Returns a
+    ``STATUS_*`` code (``STATUS_RUNNING`` when the last iteration of this call is reached
+    first), or -1 (-2) without running when ``target`` (``c``) is not finite.
+
+    Stalled: ``||e||`` stopped decreasing. Either the stationarity (see
+    :func:`stationarity`) is exactly 0 (a stationary point of ``||e||^2``); or it is below
+    ``fopt[9]`` and the best ``||e||`` has not improved by the relative margin ``fopt[10]``
+    for W iterations (a stationary point approached); or the best ``||e||`` has not improved
+    at all (relative 1e-12) for 20 W iterations (a cycle). The caller tells them apart by the
+    stationarity left in ``stats[5]``.
+
+    ``solve_loop_task`` is the same loop with the task error ``task_error(spec, y, y_d,
+    weights)`` (dim,) and its Jacobian ``Ey J``."""
+    use_task = False  # solve_loop_task: the same text with True (written by codegen)
     r = _R  # literals (s too, when the module is specialised on the basis size)
     s = _M * _basis_size(b) + _P
     dim = e_out.shape[0] if use_task else _R
@@ -594,41 +621,6 @@ def _loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fo
     return status
 
 
-@njit(cache=True)
-def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-               errors, stats, e_out, spec, weights, y_out):
-    """Iteration (17) ``c <- c - h J^#(c) e`` in place, from iteration ``iopt[2]`` up to
-    ``iopt[3]``, with ``e = K(c) - y_d`` (dim = r; ``spec`` and ``weights`` unused).
-
-    ``iopt`` (int64): inverse code, adaptive (0/1), first iteration, last iteration of this
-    call, max_iter, record (0/1), stall window W. ``fopt`` (float64): kappa, h, tol, div_bound
-    (< 0: ``1e8 max(1, ||e0||)``), h_max, grow, shrink, h_min, rcond, stall sigma, stall
-    progress. ``errors[k]`` receives ``||e_k||`` when recording; ``e_out`` (dim,) the final error
-    and ``y_out`` (r,) the final raw output ``K(c)``. ``stats`` (6,) holds on return: the
-    current step h, the iteration count, the kinematics evaluations (added to), the final
-    error norm, the divergence bound used, the stationarity of the last iterate. Returns a
-    ``STATUS_*`` code (``STATUS_RUNNING`` when the last iteration of this call is reached
-    first), or -1 (-2) without running when ``target`` (``c``) is not finite.
-
-    Stalled: ``||e||`` stopped decreasing. Either the stationarity (see
-    :func:`stationarity`) is exactly 0 (a stationary point of ``||e||^2``); or it is below
-    ``fopt[9]`` and the best ``||e||`` has not improved by the relative margin ``fopt[10]``
-    for W iterations (a stationary point approached); or the best ``||e||`` has not improved
-    at all (relative 1e-12) for 20 W iterations (a cycle). The caller tells them apart by the
-    stationarity left in ``stats[5]``."""
-    return _loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-                 errors, stats, e_out, spec, weights, y_out, False)
-
-
-@njit(cache=True)
-def solve_loop_task(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-                    errors, stats, e_out, spec, weights, y_out):
-    """:func:`solve_loop` with the task error ``task_error(spec, y, y_d, weights)`` (dim,) and
-    its Jacobian ``Ey J`` in the iteration."""
-    return _loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-                 errors, stats, e_out, spec, weights, y_out, True)
-
-
 @njit(cache=True, inline='always')
 def _batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
            div_bounds, errors, statuses, stats, E, spec, weights, Yout, use_task):
@@ -667,10 +659,16 @@ def solve_batch_task(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, eucl
            div_bounds, errors, statuses, stats, E, spec, weights, Yout, True)
 
 
-@njit(cache=True, inline='always')
-def _recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r,
-             spec, weights, out, use_task):
-    """The body of :func:`recheck` (``use_task`` literal: see :func:`_residual`)."""
+@njit(cache=True)
+def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r, spec,
+            weights, out):
+    """The motion of every row of ``C`` re-evaluated from ``c`` alone: on the RK4 grid
+    (``tab*``, ``ht``) and on a finer one (``tab*f``, ``htf``). ``out[i]`` (2 + dim) receives
+    ``||e||`` on the grid, the discretisation estimate ``(16/15) ||e_N - e_fine||`` (RK4 is
+    of order 4: the factor for a grid twice as fine) and ``e`` itself; infinity where a value
+    is not finite. ``e = K(c) - y_d``; ``recheck_task`` uses the task error
+    ``task_error(spec, y, y_d, weights)``."""
+    use_task = False  # recheck_task: the same text with True (written by codegen)
     P = C.shape[0]
     dim = out.shape[1] - 2
     V, _W, _u, U = workspace(q0.shape[0], m, b, max(tab1.shape[0], tab1f.shape[0]))
@@ -706,26 +704,6 @@ def _recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf
         out[i, 1] = delta
         for k in range(dim):
             out[i, 2 + k] = e[k]
-
-
-@njit(cache=True)
-def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r, spec,
-            weights, out):
-    """The motion of every row of ``C`` re-evaluated from ``c`` alone: on the RK4 grid
-    (``tab*``, ``ht``) and on a finer one (``tab*f``, ``htf``). ``out[i]`` (2 + dim) receives
-    ``||e||`` on the grid, the discretisation estimate ``(16/15) ||e_N - e_fine||`` (RK4 is
-    of order 4: the factor for a grid twice as fine) and ``e`` itself; infinity where a value
-    is not finite. ``e = K(c) - y_d``."""
-    _recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r,
-             spec, weights, out, False)
-
-
-@njit(cache=True)
-def recheck_task(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r,
-                 spec, weights, out):
-    """:func:`recheck` with the task error ``task_error(spec, y, y_d, weights)``."""
-    _recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r,
-             spec, weights, out, True)
 
 
 @njit(cache=True, parallel=True)
