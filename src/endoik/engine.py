@@ -292,9 +292,27 @@ def _chol_solve(Dk, e, z, L, rcond, r):
 
 
 @njit(cache=True, inline='always')
-def _times(J, Minv, JM):
-    """``JM = J M^-1`` (r, s) by plain loops (no BLAS call to compile)."""
+def _diagonal(Minv):
+    """Whether ``M^-1`` is diagonal (an orthogonal basis, R and W diagonal): ``J M^-1`` then
+    costs O(r s), not O(r s^2)."""
+    s = Minv.shape[0]
+    for i in range(s):
+        for j in range(s):
+            if i != j and Minv[i, j] != 0.0:
+                return False
+    return True
+
+
+@njit(cache=True, inline='always')
+def _times(J, Minv, JM, diag):
+    """``JM = J M^-1`` (r, s) by plain loops (no BLAS call to compile); with ``diag`` (see
+    :func:`_diagonal`) only the diagonal is read, which gives the same numbers."""
     r, s = J.shape
+    if diag:
+        for i in range(r):
+            for col in range(s):
+                JM[i, col] = J[i, col] * Minv[col, col]
+        return
     for i in range(r):
         for col in range(s):
             JM[i, col] = 0.0
@@ -312,7 +330,7 @@ def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
         JM = J
     else:
         JM = np.empty((r, s))
-        _times(J, Minv, JM)
+        _times(J, Minv, JM, _diagonal(Minv))
     return _direction(J, JM, e, r, s, inverse, kappa, rcond, d, np.empty((r, r)),
                       np.empty((r, r)), np.empty(r))
 
@@ -359,7 +377,7 @@ def stationarity(J, e, Minv, euclid):
     if euclid:
         return _stationarity(J, J, e, r, s)
     JM = np.empty((r, s))
-    _times(J, Minv, JM)
+    _times(J, Minv, JM, _diagonal(Minv))
     return _stationarity(J, JM, e, r, s)
 
 
@@ -510,6 +528,7 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     o += dim * dim
     z = buf[o:o + dim]
     V, Wk, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
+    diag = (not euclid) and _diagonal(Minv)
     evals = 0
     for col in range(s):
         ct[col] = c[col]
@@ -579,7 +598,7 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
         if euclid:
             GM = G
         else:
-            _times(G, Minv, JM)
+            _times(G, Minv, JM, diag)
             GM = JM
         if W > 0:
             sigma = _stationarity(G, GM, e, dim, s)

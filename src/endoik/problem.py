@@ -136,6 +136,12 @@ class Problem:
                     "basis", basis, f"linearly independent functions for metric='L2': the "
                     f"Gram matrix M has condition number {cond:.3g} (at most "
                     f"{self.MAX_CONDITION:g}); remove duplicate or near-duplicate functions")
+            # an orthogonal basis's Gram matrix is diagonal up to its quadrature's rounding:
+            # such entries are zeroed, so that the iteration uses the diagonal (O(r s), not
+            # O(r s^2), per iteration)
+            off = self.M - np.diag(np.diag(self.M))
+            if self.s and np.abs(off).max() <= 1e-13 * np.abs(np.diag(self.M)).max():
+                self.M = np.diag(np.diag(self.M))
             Minv = np.linalg.inv(self.M)
             self.Minv = 0.5 * (Minv + Minv.T)
         self.R = R
