@@ -564,11 +564,11 @@ def _interleaved(fns: list[Callable[[], Any]], rep: int) -> list[float]:
 
 def _per_iteration(problems: list[ek.Problem], target: tuple[float, ...], rep: int
                    ) -> list[float]:
-    """CPU seconds per iteration of each problem: the difference of solves of 20 and of 10
-    iterations, over 10 (the cost of one solve's start, re-check and Python layer cancels)."""
-    fns = [_run_n(pr, target, its) for pr in problems for its in (10, 20)]
-    ts = _interleaved(fns, max(rep, 5))
-    return [(ts[2 * i + 1] - ts[2 * i]) / 10 for i in range(len(problems))]
+    """CPU seconds per iteration of each problem: the difference of solves of 40 and of 10
+    iterations, over 30 (the cost of one solve's start, re-check and Python layer cancels)."""
+    fns = [_run_n(pr, target, its) for pr in problems for its in (10, 40)]
+    ts = _interleaved(fns, max(rep, 9))
+    return [(ts[2 * i + 1] - ts[2 * i]) / 30 for i in range(len(problems))]
 
 
 def bench_scaling(rep: int) -> dict[str, Any]:
@@ -594,7 +594,7 @@ def bench_scaling(rep: int) -> dict[str, Any]:
               t / (2 * b) * 1e9] for b, metric, t in l2]
     out["metric"] = [{"b": b, "metric": m, "time_per_iteration_s": t} for b, m, t in l2]
     text = table("Table 5. CPU time per iteration, medians of interleaved repeats of solves of "
-                 "20 and 10 fixed-h iterations, their difference over 10 (chained form for "
+                 "40 and 10 fixed-h iterations, their difference over 30 (chained form for "
                  "steps, unicycle + 2R with 200 steps for the basis)",
                  ["varied", "value", "CPU us/iteration", "CPU ns per column"], rows)
     verdict = []
