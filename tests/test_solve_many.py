@@ -33,6 +33,8 @@ def _same_as_solve(pr: ek.Problem, Y: np.ndarray, C0: np.ndarray, **kw: object) 
         assert batch.evaluations[i] == one.evaluations
         np.testing.assert_array_equal(batch.c[i], one.c)
         assert batch.final_error[i] == one.final_error
+        np.testing.assert_array_equal(batch.discretisation_error[i], one.discretisation_error)
+        assert batch.messages[i] == one.message  # written when read, from the same facts
         it = one.iterations
         np.testing.assert_array_equal(batch.error_norms[i, : it + 1], one.error_norms)
         assert np.all(np.isnan(batch.error_norms[i, it + 1:]))
@@ -80,3 +82,16 @@ def test_one_start_for_all_and_thread_count(mobile: ek.Problem) -> None:
     assert np.all(every.converged)
     for i in range(len(every)):
         np.testing.assert_allclose(mobile.kinematics(every.c[i]), Y[i], atol=1e-6)
+
+
+def test_results_copied_with_their_messages(mobile: ek.Problem) -> None:
+    """Messages are written when first read; results copied before that keep them."""
+    import copy
+
+    Y = _targets(3, seed=5)
+    batch = ek.solve_many(mobile, Y, max_iter=5)
+    one = ek.solve(mobile, Y[0], max_iter=5)
+    batch2, one2 = copy.deepcopy(batch), copy.copy(one)
+    assert one2.message == one.message and "iteration limit" in one.message
+    assert batch2.messages == batch.messages and len(batch.messages) == 3
+    assert one2.final_error == one.final_error and str(one2.status) == "max_iter"

@@ -163,11 +163,9 @@ class SolveResult:
 
     def __getattr__(self, name: str) -> Any:
         # only reached for a deferred message, which is then written once
-        if name == "message" and "_message_source" in self.__dict__:
-            fn, *args = self.__dict__.pop("_message_source")
-            msg = fn(*args)
-            self.__dict__["message"] = msg
-            return msg
+        source = self.__dict__.get("_message_source") if name == "message" else None
+        if source is not None:
+            return self.__dict__.setdefault("message", source[0](*source[1:]))
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
@@ -293,10 +291,9 @@ class BatchResult:
 
     def __getattr__(self, name: str) -> Any:
         # only reached for deferred messages (see solve_many), which are then written once
-        if name == "messages" and "_message_source" in self.__dict__:
-            msgs = tuple(self.__dict__.pop("_message_source")())
-            self.__dict__["messages"] = msgs
-            return msgs
+        source = self.__dict__.get("_message_source") if name == "messages" else None
+        if source is not None:
+            return self.__dict__.setdefault("messages", tuple(source()))
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @classmethod
