@@ -1,12 +1,13 @@
 """Compiled engine: RK4 with forward sensitivities, and the iteration (17), in Numba.
 
-This file is a template. :mod:`endoik.codegen` appends it, verbatim, to the scalar model
-functions it generates (``model_stage`` and ``model_f`` for one RK4 stage, ``model_out`` and
-``model_k`` for the output and the Jacobian, all sparse in A, G and C) and to the sizes the
-module is specialised on (``_N``, ``_M``, ``_P``, ``_R``, ``_B`` and ``_BLK``, literals; ``_B``
-and ``_BLK`` are -1 when the basis size is known only at run time), and the whole is imported
-as one module so that Numba caches it on disk, together with the task errors of
-:mod:`endoik.task_engine` (``task_error``). It is not meant to be called directly.
+This file is a template. :mod:`endoik.codegen` appends it (with the two task variants below)
+to the scalar model functions it generates (``model_stage`` and ``model_f`` for one RK4
+stage, ``model_out`` and ``model_k`` for the output and the Jacobian, all sparse in A, G and
+C) and to the sizes the module is specialised on (``_N``, ``_M``, ``_P``, ``_R``, ``_B`` and
+``_BLK``, literals; ``_B`` and ``_BLK`` are -1 when the basis size is known only at run
+time), and the whole is imported as one module so that Numba caches it on disk, together
+with the task errors of :mod:`endoik.task_engine` (``task_error``). It is not meant to be
+called directly.
 
 Cost: the basis values at the stage times are tabulated once per problem (``tab1``, ``tab2``,
 ``tab4``: t_k, t_k + h/2, t_k + h); the buffers of one RK4 pass come from :func:`workspace`,
