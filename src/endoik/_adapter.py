@@ -77,13 +77,6 @@ class Engine:
         ok = self.module.forward(c, *self._grid(), p.r, want_J, y, J)
         return bool(ok), y, J
 
-    def kinematics_batch(self, C: Array) -> Array:
-        """``K`` of every row of ``C`` (P, s), shape (P, r), on all cores."""
-        p = self.problem
-        Y = np.empty((C.shape[0], p.r))
-        self.module.kinematics_batch(np.ascontiguousarray(C), *self._grid(), Y)
-        return Y
-
     def trajectory(self, c: Array) -> tuple[Array, Array]:
         """Postures (N+1, n) and outputs (N+1, r) on the RK4 grid."""
         p = self.problem

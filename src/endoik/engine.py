@@ -492,12 +492,8 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
         if not math.isfinite(c[col]):
             return -2
     # every vector and matrix of the loop: views of one buffer (one allocation per call)
-    sizes = (r, r, r * s, r * s, dim, dim, s, s, dim * r, dim * r, dim * s, dim * s,
-             dim * dim, dim * dim, dim)
-    total = 0
-    for z in sizes:
-        total += z
-    buf = np.empty(total)
+    buf = np.empty(2 * r + 2 * r * s + 2 * dim + 2 * s + 2 * dim * r + 2 * dim * s
+                   + 2 * dim * dim + dim)
     o = 0
     y = buf[o:o + r]
     o += r
@@ -724,15 +720,6 @@ def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf,
         out[i, 1] = delta
         for k in range(dim):
             out[i, 2 + k] = e[k]
-
-
-@njit(cache=True, parallel=True)
-def kinematics_batch(C, q0, prm, tab1, tab2, tab4, ht, m, b, Y):
-    """Kinematics (2) of every row of ``C`` into the rows of ``Y`` (P, r), on all cores."""
-    P = C.shape[0]
-    for i in prange(P):
-        V, _W, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
-        _forward_plain(C[i], q0, prm, tab1, tab2, tab4, ht, m, b, Y[i], V, U)
 
 
 @njit(cache=True)

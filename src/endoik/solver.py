@@ -86,7 +86,7 @@ def _prepare(inverse: Any, step: Any, kappa: Any, h: Any, rcond: Any, tol: Any, 
     st = _validated_settings(inverse, step, kappa=kappa, h=h, rcond=rcond, tol=tol,
                              max_iter=max_iter, div_bound=div_bound, time_limit=time_limit,
                              verify=verify, max_refinements=max_refinements, **adaptive)
-    opts = _built_options(st, it0=0, it_end=st.max_iter, h=st.step.h0,
+    opts = _options(st, it0=0, it_end=st.max_iter, h=st.step.h0,
                           div=-1.0 if st.div_bound is None else st.div_bound, record=True)
     opts.iopt.setflags(write=False)
     opts.fopt.setflags(write=False)
@@ -113,11 +113,6 @@ def _validated_settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: A
 
 
 def _options(st: Settings, *, it0: int, it_end: int, h: float, div: float,
-             record: bool) -> LoopOptions:
-    return _built_options(st, it0=it0, it_end=it_end, h=h, div=div, record=record)
-
-
-def _built_options(st: Settings, *, it0: int, it_end: int, h: float, div: float,
                    record: bool) -> LoopOptions:
     h_max, grow, shrink, h_min = st.step.engine()
     return LoopOptions(
@@ -411,15 +406,9 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
         if problem.n == 0:  # no motion to integrate: the loop's error is the error
             return _finished(problem, status, c, c_start, yd, st, errors, stats, e, y,
                              float(stats[3]), 0.0, 0, compile_s, t_start)
-        err, delta, e_chk = recheck(problem, c, yd)
-        if status != Status.CONVERGED or not st.verify or err + delta <= st.tol:
-            if np.all(np.isfinite(e_chk)):
-                e = e_chk
-            return _finished(problem, status, c, c_start, yd, st, errors, stats, e, y, err,
-                             delta, 0, compile_s, t_start)
         run = _Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
                    y=y, h=float(stats[0]), it=int(stats[1]), div=float(stats[4]),
-                   status=status, t_start=t_start)
+                   status=status, t_start=t_start, err=float(stats[3]))
     else:
         run = _Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
                    y=y, h=st.step.h0, div=-1.0 if st.div_bound is None else st.div_bound,
