@@ -92,8 +92,8 @@ def test_stage_kernel_uses_only_nonzero_entries() -> None:
     model = CATALOGUE["chained-form"].factory()
     src = stage_functions(model)
     assert "1 non-zero entries of A" in src
-    assert "dk[2, col] = _u0 * dq[1, col]" in src
-    assert "dk[0, col] = 0.0" in src
+    assert "dk[2, j] = _u0 * dq[1, j]" in src
+    assert "dk[0, j] = 0.0" in src
     out = output_functions(model)
     assert "J[0, col] = S[0, col]" in out
     full = kernel_source(model)

@@ -390,7 +390,7 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
                 opts[key] = val
                 sources[key] = f"in {problem_file}"
             base = Path(problem_file).parent
-        cli_values = dict(options, model=model)
+        cli_values: dict[str, Any] = dict(options, model=model)
         cli_values["constraints"] = list(cli_values["constraints"]) or None
         for key, val in cli_values.items():
             if val is not None:

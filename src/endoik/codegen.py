@@ -187,13 +187,16 @@ def stage_functions(model: Model, b: int | None = None) -> str:
     """Source of ``model_stage`` and ``model_f``: one RK4 stage of eq. (6) using only the
     symbolically non-zero entries of ``A`` and ``G``.
 
-    ``model_stage(q, dq, u, tab, k, b, prm, kq, dk, c0, c1)``: ``kq = G(q) u`` (n,) and columns
-    ``c0:c1`` of ``dk = A(q, u) dq + G(q) P(t)`` (n, m b), with ``dq`` (n, m b) the sensitivity
-    at the stage and ``tab[k]`` (b,) the tabulated basis values at the stage time. With ``b``
-    given, the basis size is a literal of the generated code (``b`` is then ignored at run
-    time), so that Numba unrolls and vectorises the column loops. ``model_f(q, u, prm, kq)``
-    writes ``kq`` alone, from the same common subexpressions, so that both give bit-identical
-    postures.
+    ``model_stage(q, dq, u, tab, k, b, prm, dk, c0, c1)`` returns ``G(q) u`` as a tuple of n
+    floats and writes columns ``c0:c1`` of ``dk = A(q, u) dq + G(q) P(t)`` (n, m b), with ``q``
+    the posture (a tuple or an array), ``dq`` the sensitivity at the stage and ``tab[k]`` (b,)
+    the tabulated basis values at the stage time; ``dq`` and ``dk`` hold only the block's
+    columns (column ``c0 + j`` at ``j``). With ``b`` given, the basis size is a literal of the
+    generated code (``b`` is then ignored at run time), so that Numba unrolls and vectorises
+    the column loops. ``model_f(q, u, prm)`` returns ``G(q) u`` alone,
+    from the same common subexpressions, so that both give bit-identical postures. The posture
+    travels as a tuple so that it stays in registers (an array would be re-read after every
+    store to the sensitivity buffers, which might alias it).
     """
     n, m = model.n, model.m
     f, A, G = model.f, model.A, model.G
@@ -202,19 +205,19 @@ def stage_functions(model: Model, b: int | None = None) -> str:
     exprs = [f[a, 0] for a in range(n)] + [A[a, c] for a, c in a_nz] + [G[a, i] for a, i in g_nz]
     replacements, reduced, unpack = _cse(model, exprs)
     printer = _Printer()
-    kq = [f"kq[{a}] = {printer.doprint(reduced[a])}" for a in range(n)]
-    f_body = _needed(replacements, unpack, reduced[:n], printer) + kq
-    body = _needed(replacements, unpack, reduced, printer) + kq
+    ret = "return " + _tuple([printer.doprint(reduced[a]) for a in range(n)])
+    f_body = [*_needed(replacements, unpack, reduced[:n], printer), ret]
+    body = _needed(replacements, unpack, reduced, printer)
     a_txt = {ac: _scalar(f"_A{ac[0]}_{ac[1]}", reduced[n + k], printer, body)
              for k, ac in enumerate(a_nz)}
     g_txt = {ai: _scalar(f"_G{ai[0]}_{ai[1]}", reduced[n + len(a_nz) + k], printer, body)
              for k, ai in enumerate(g_nz)}
     bb = "b" if b is None else str(b)
     if n:
-        body.append("for col in range(c0, c1):")
+        body.append("for j in range(c1 - c0):")
         for a in range(n):
-            terms = [_product(a_txt[(a, c)], f"dq[{c}, col]") for c in range(n) if (a, c) in a_txt]
-            body.append(f"    dk[{a}, col] = {' + '.join(terms) if terms else '0.0'}")
+            terms = [_product(a_txt[(a, c)], f"dq[{c}, j]") for c in range(n) if (a, c) in a_txt]
+            body.append(f"    dk[{a}, j] = {' + '.join(terms) if terms else '0.0'}")
         for i in sorted({i for _a, i in g_nz}):
             # columns i b .. (i + 1) b - 1 of control i, within the block c0:c1
             lo = "c0" if i == 0 else f"max(c0, {i} * {bb})"
@@ -223,12 +226,31 @@ def stage_functions(model: Model, b: int | None = None) -> str:
             body.append("    pj = tab[k, col]" if i == 0 else f"    pj = tab[k, col - {i} * {bb}]")
             for a, ii in g_nz:
                 if ii == i:
-                    body.append(f"    dk[{a}, col] += {_product(g_txt[(a, i)], 'pj')}")
-    doc = (f"One RK4 stage of eq. (6), sparse: kq = G(q) u (n,), dk[:, c0:c1] = (A dq + G P(t))"
-           f"[:, c0:c1] (n, m b); n={n}, m={m}, b={bb}; {len(a_nz)} non-zero entries of A, "
-           f"{len(g_nz)} of G.")
-    return (_emit("model_stage", "q, dq, u, tab, k, b, prm, kq, dk, c0, c1", doc, body) + "\n"
-            + _emit("model_f", "q, u, prm, kq", f"kq = G(q) u (n,); n={n}.", f_body))
+                    body.append(f"    dk[{a}, col - c0] += {_product(g_txt[(a, i)], 'pj')}")
+    body.append(ret)
+    doc = (f"One RK4 stage of eq. (6), sparse: returns G(q) u (n-tuple), dk = (A dq + G P(t))"
+           f"[:, c0:c1] (n, c1 - c0, the block's columns); n={n}, m={m}, b={bb}; {len(a_nz)} "
+           f"non-zero entries of A, {len(g_nz)} of G.")
+    return (_emit("model_stage", "q, dq, u, tab, k, b, prm, dk, c0, c1", doc, body) + "\n"
+            + _emit("model_f", "q, u, prm", f"G(q) u (n-tuple); n={n}.", f_body) + "\n"
+            + posture_functions(n))
+
+
+def _tuple(items: list[str]) -> str:
+    """A tuple display of ``items`` (``()`` when empty, ``(a,)`` for one)."""
+    return "(" + ", ".join(items) + ("," if len(items) == 1 else "") + ")"
+
+
+def posture_functions(n: int) -> str:
+    """Source of the posture's tuple arithmetic for ``n`` states: ``_vec_axpy(x, a, y)`` is
+    ``x + a y``, ``_vec_load(v)`` the tuple of ``v[:n]`` and ``_vec_store(t, v)`` writes ``t``
+    into ``v[:n]`` (each entry's arithmetic is that of the array loop it replaces)."""
+    axpy = _tuple([f"x[{i}] + a * y[{i}]" for i in range(n)])
+    load = _tuple([f"v[{i}]" for i in range(n)])
+    store = [f"v[{i}] = t[{i}]" for i in range(n)]
+    return (_emit("_vec_axpy", "x, a, y", f"x + a y for n-tuples; n={n}.", [f"return {axpy}"])
+            + "\n" + _emit("_vec_load", "v", "The tuple of v[:n].", [f"return {load}"]) + "\n"
+            + _emit("_vec_store", "t, v", "v[:n] = t.", store))
 
 
 def output_functions(model: Model, b: int | None = None) -> str:

@@ -48,24 +48,14 @@ def _block(mb):
 
 
 @njit(cache=True, inline='always')
-def _controls(lam, tab, k, m, b, u):
-    """Controls at one stage time: ``u = P(t) lam`` with ``tab[k]`` the tabulated basis values."""
-    b = _basis_size(b)
-    for i in range(_M):
-        acc = 0.0
-        for j in range(b):
-            acc += lam[i * b + j] * tab[k, j]
-        u[i] = acc
-
-
-@njit(cache=True, inline='always')
 def workspace(n, m, b, N):
-    """Buffers of one RK4 pass, allocated once per solve: ``V`` (4, n) for ``q, Y, k, acc``;
-    ``W`` (4, n, m b rounded up to whole blocks) for ``S, dY, dk, accS``; ``u`` (m,); ``U``
-    (N, 3, m) the controls at the stage times of an N-step grid."""
+    """Outputs of one RK4 pass, allocated once per solve: ``qT`` (n,) the final posture, ``ST``
+    (n, m b rounded up to whole blocks) the final sensitivity, ``U`` (N, 3, m) the controls at
+    the stage times of an N-step grid. (The posture itself travels as a tuple, and the
+    sensitivity's stage buffers are allocated by the pass with the block's literal shape.)"""
     mb = m * _basis_size(b)
     blk = _block(mb)
-    return (np.empty((4, n)), np.empty((4, n, (mb + blk - 1) // blk * blk)), np.empty(m),
+    return (np.empty(n), np.empty((n, (mb + blk - 1) // blk * blk)),
             np.empty((N if n > 0 else 0, 3, _M)))
 
 
@@ -90,100 +80,101 @@ def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
 
 
 @njit(cache=True)
-def _rk4_step(U, k, prm, ht, q, Y, kq, acc):
-    """Step k of RK4 for ``q' = G(q) u`` with the stage controls ``U[k]``, in place on ``q``
-    (``Y``, ``kq``, ``acc``: buffers); the same arithmetic as the posture part of
-    :func:`_propagate_sens`."""
-    n = _N
+def _rk4_step(U, k, prm, ht, q):
+    """Step k of RK4 for ``q' = G(q) u`` with the stage controls ``U[k]``: the posture ``q``
+    (an n-tuple) advanced; the same arithmetic as the posture part of :func:`_sens_step`."""
     h2 = 0.5 * ht
-    model_f(q, U[k, 0], prm, kq)
-    for a in range(n):
-        acc[a] = kq[a]
-        Y[a] = q[a] + h2 * kq[a]
-    model_f(Y, U[k, 1], prm, kq)
-    for a in range(n):
-        acc[a] += 2.0 * kq[a]
-        Y[a] = q[a] + h2 * kq[a]
-    model_f(Y, U[k, 1], prm, kq)
-    for a in range(n):
-        acc[a] += 2.0 * kq[a]
-        Y[a] = q[a] + ht * kq[a]
-    model_f(Y, U[k, 2], prm, kq)
-    h6 = ht / 6.0
-    for a in range(n):
-        q[a] += h6 * (acc[a] + kq[a])
+    kq = model_f(q, U[k, 0], prm)
+    acc = kq
+    Y = _vec_axpy(q, h2, kq)
+    kq = model_f(Y, U[k, 1], prm)
+    acc = _vec_axpy(acc, 2.0, kq)
+    Y = _vec_axpy(q, h2, kq)
+    kq = model_f(Y, U[k, 1], prm)
+    acc = _vec_axpy(acc, 2.0, kq)
+    Y = _vec_axpy(q, ht, kq)
+    kq = model_f(Y, U[k, 2], prm)
+    return _vec_axpy(q, ht / 6.0, _vec_axpy(acc, 1.0, kq))
 
 
 @njit(cache=True)
-def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, U):
+def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, U):
     """RK4 of ``q' = G(q) P(t) lam`` over the grid of the tables; the final posture is left in
-    ``V[0]`` (``U`` holds at least as many steps as the tables)."""
-    q, Y, kq, acc = V[0], V[1], V[2], V[3]
-    for a in range(_N):
-        q[a] = q0[a]
+    ``qT`` (n,) (``U`` holds at least as many steps as the tables)."""
+    q = _vec_load(q0)
     if _N > 0:
         _stage_controls(lam, tab1, tab2, tab4, m, b, U)
         for k in range(tab1.shape[0]):
-            _rk4_step(U, k, prm, ht, q, Y, kq, acc)
+            q = _rk4_step(U, k, prm, ht, q)
+    _vec_store(q, qT)
+
+
+@njit(cache=True, inline='always')
+def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
+    """Step k of RK4 for the posture ``q`` (an n-tuple, returned advanced) and columns
+    ``c0:c1`` of its sensitivity, held in ``S`` (n, c1 - c0) and advanced in place by the same
+    stages (eq. 6), with the stage controls ``U[k]`` and the buffers ``dY``, ``dk``, ``accS``
+    like ``S``."""
+    n = _N
+    h2 = 0.5 * ht
+    kq = model_stage(q, S, U[k, 0], tab1, k, b, prm, dk, c0, c1)
+    acc = kq
+    Y = _vec_axpy(q, h2, kq)
+    for a in range(n):
+        for col in range(c1 - c0):
+            accS[a, col] = dk[a, col]
+            dY[a, col] = S[a, col] + h2 * dk[a, col]
+    kq = model_stage(Y, dY, U[k, 1], tab2, k, b, prm, dk, c0, c1)
+    acc = _vec_axpy(acc, 2.0, kq)
+    Y = _vec_axpy(q, h2, kq)
+    for a in range(n):
+        for col in range(c1 - c0):
+            accS[a, col] += 2.0 * dk[a, col]
+            dY[a, col] = S[a, col] + h2 * dk[a, col]
+    kq = model_stage(Y, dY, U[k, 1], tab2, k, b, prm, dk, c0, c1)
+    acc = _vec_axpy(acc, 2.0, kq)
+    Y = _vec_axpy(q, ht, kq)
+    for a in range(n):
+        for col in range(c1 - c0):
+            accS[a, col] += 2.0 * dk[a, col]
+            dY[a, col] = S[a, col] + ht * dk[a, col]
+    kq = model_stage(Y, dY, U[k, 2], tab4, k, b, prm, dk, c0, c1)
+    h6 = ht / 6.0
+    for a in range(n):
+        for col in range(c1 - c0):
+            S[a, col] += h6 * (accS[a, col] + dk[a, col])
+    return _vec_axpy(q, h6, _vec_axpy(acc, 1.0, kq))
 
 
 @njit(cache=True)
-def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, W, U):
+def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U):
     """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
     ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
-    The final posture is left in ``V[0]``, ``S(T)`` (n, m b) in ``W[0]``. The columns go in
-    blocks of :func:`_block` (each column's arithmetic is the same in any block); the columns
-    that pad the last block stay zero (no basis function drives them)."""
-    n = _N
-    b = _basis_size(b)
-    mb = _M * b
-    N = tab1.shape[0]
-    q = V[0]
-    Y = V[1]
-    kq = V[2]
-    acc = V[3]
-    S = W[0]
-    dY = W[1]
-    dk = W[2]
-    accS = W[3]
-    h2 = 0.5 * ht
-    h6 = ht / 6.0
+    The final posture is left in ``qT`` (n,), ``S(T)`` in ``ST`` (n, m b rounded up to whole
+    blocks). The columns go in blocks of :func:`_block` (each column's arithmetic is the same
+    in any block); the columns that pad the last block stay zero (no basis function drives
+    them). The stage buffers of a block are allocated here, with the block's literal shape,
+    so that the compiler knows every stride."""
+    if _N == 0:
+        return
+    mb = _M * _basis_size(b)
     blk = _block(mb)
-    if n > 0:
-        _stage_controls(lam, tab1, tab2, tab4, m, b, U)
-    for c0 in range(0, max(mb, 1), blk):
-        c1 = c0 + blk  # a literal block: the column loops unroll and vectorise
-        for a in range(n):
-            q[a] = q0[a]
-            for col in range(c0, c1):
+    B = np.empty((4, _N, blk))
+    S, dY, dk, accS = B[0], B[1], B[2], B[3]
+    _stage_controls(lam, tab1, tab2, tab4, m, b, U)
+    q = _vec_load(q0)
+    for c0 in range(0, mb, blk):
+        q = _vec_load(q0)  # the posture, recomputed identically for each block
+        for a in range(_N):
+            for col in range(blk):
                 S[a, col] = 0.0
-        for k in range(N if n > 0 else 0):
-            model_stage(q, S, U[k, 0], tab1, k, b, prm, kq, dk, c0, c1)
-            for a in range(n):
-                acc[a] = kq[a]
-                Y[a] = q[a] + h2 * kq[a]
-                for col in range(c0, c1):
-                    accS[a, col] = dk[a, col]
-                    dY[a, col] = S[a, col] + h2 * dk[a, col]
-            model_stage(Y, dY, U[k, 1], tab2, k, b, prm, kq, dk, c0, c1)
-            for a in range(n):
-                acc[a] += 2.0 * kq[a]
-                Y[a] = q[a] + h2 * kq[a]
-                for col in range(c0, c1):
-                    accS[a, col] += 2.0 * dk[a, col]
-                    dY[a, col] = S[a, col] + h2 * dk[a, col]
-            model_stage(Y, dY, U[k, 1], tab2, k, b, prm, kq, dk, c0, c1)
-            for a in range(n):
-                acc[a] += 2.0 * kq[a]
-                Y[a] = q[a] + ht * kq[a]
-                for col in range(c0, c1):
-                    accS[a, col] += 2.0 * dk[a, col]
-                    dY[a, col] = S[a, col] + ht * dk[a, col]
-            model_stage(Y, dY, U[k, 2], tab4, k, b, prm, kq, dk, c0, c1)
-            for a in range(n):
-                q[a] += h6 * (acc[a] + kq[a])
-                for col in range(c0, c1):
-                    S[a, col] += h6 * (accS[a, col] + dk[a, col])
+        for k in range(tab1.shape[0]):
+            q = _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0,
+                           c0 + blk)
+        for a in range(_N):
+            for col in range(blk):
+                ST[a, c0 + col] = S[a, col]
+    _vec_store(q, qT)
 
 
 @njit(cache=True, inline='always')
@@ -201,22 +192,22 @@ def _finite(y, J, want_J, r, s):
 
 
 @njit(cache=True)
-def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, V, W, U):
+def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` and the Jacobian (5) into ``J``, with
     the buffers of :func:`workspace`; False if a value was not finite."""
     mb = _M * _basis_size(b)
-    _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, V, W, U)
-    model_out(V[0], c[mb:], W[0], prm, mb, y, J)
+    _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U)
+    model_out(qT, c[mb:], ST, prm, mb, y, J)
     return _finite(y, J, True, _R, mb + _P)
 
 
 @njit(cache=True)
-def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, V, U):
+def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (no Jacobian); False if a value was not
     finite."""
     mb = _M * _basis_size(b)
-    _propagate(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, V, U)
-    model_k(V[0], c[mb:], prm, y)
+    _propagate(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, U)
+    model_k(qT, c[mb:], prm, y)
     return _finite(y, y, False, _R, 0)
 
 
@@ -224,10 +215,10 @@ def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, V, U):
 def forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (r,), and if wanted the Jacobian (5)
     into ``J`` (r, s), exact for the RK4 map. Returns False if a value was not finite."""
-    V, W, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
+    qT, ST, U = workspace(q0.shape[0], m, b, tab1.shape[0])
     if want_J:
-        return _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, V, W, U)
-    return _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, V, U)
+        return _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U)
+    return _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U)
 
 
 @njit(cache=True)
@@ -237,21 +228,18 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
     mb = m * _basis_size(b)
     lam = c[:mb]
     x = c[mb:]
-    V, _W, _u, U = workspace(n, m, b, tab1.shape[0])
-    q, Y, kq, acc = V[0], V[1], V[2], V[3]
+    _qT, _ST, U = workspace(n, m, b, tab1.shape[0])
+    q = _vec_load(q0)
+    _vec_store(q, qs[0])
     yk = np.empty(r)
-    for a in range(n):
-        q[a] = q0[a]
-        qs[0, a] = q[a]
     model_k(q, x, prm, yk)
     ys[0, :] = yk
     if n > 0:
         _stage_controls(lam, tab1, tab2, tab4, m, b, U)
     for k in range(tab1.shape[0]):
         if n > 0:
-            _rk4_step(U, k, prm, ht, q, Y, kq, acc)
-            for a in range(n):
-                qs[k + 1, a] = q[a]
+            q = _rk4_step(U, k, prm, ht, q)
+            _vec_store(q, qs[k + 1])
         model_k(q, x, prm, yk)
         ys[k + 1, :] = yk
 
@@ -524,7 +512,7 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     L = buf[o:o + dim * dim].reshape((dim, dim))
     o += dim * dim
     z = buf[o:o + dim]
-    V, Wk, _u, U = workspace(q0.shape[0], m, b, tab1.shape[0])
+    qT, ST, U = workspace(q0.shape[0], m, b, tab1.shape[0])
     diag = (not euclid) and _diagonal(Minv)
     evals = 0
     for col in range(s):
@@ -541,7 +529,7 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     ok = False
     while True:
         # the one evaluation: of c itself first, then of each trial c - h d
-        okt = _forward_sens(ct, q0, prm, tab1, tab2, tab4, ht, m, b, yt, Jt, V, Wk, U)
+        okt = _forward_sens(ct, q0, prm, tab1, tab2, tab4, ht, m, b, yt, Jt, qT, ST, U)
         evals += 1
         _residual(yt, target, spec, weights, use_task, et, Eyt)
         errt = _norm(et, dim)
@@ -687,7 +675,7 @@ def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf,
     use_task = False  # recheck_task: the same text with True (written by codegen)
     P = C.shape[0]
     dim = out.shape[1] - 2
-    V, _W, _u, U = workspace(q0.shape[0], m, b, max(tab1.shape[0], tab1f.shape[0]))
+    qT, _ST, U = workspace(q0.shape[0], m, b, max(tab1.shape[0], tab1f.shape[0]))
     mb = _M * _basis_size(b)
     y = np.empty(r)
     e = np.empty(dim)
@@ -699,10 +687,10 @@ def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf,
         ok = True
         for g in range(2):
             if g == 0:
-                _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, V, U)
+                _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, U)
             else:
-                _propagate(lam, q0, prm, tab1f, tab2f, tab4f, htf, m, b, V, U)
-            model_k(V[0], x, prm, y)
+                _propagate(lam, q0, prm, tab1f, tab2f, tab4f, htf, m, b, qT, U)
+            model_k(qT, x, prm, y)
             for k in range(r):
                 if not math.isfinite(y[k]):
                     ok = False
@@ -728,54 +716,23 @@ def trajectory_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, Ss):
     at every grid point, from the RK4 pass of :func:`forward` (the same stages, so ``Ss[k]`` is
     the exact derivative of the discrete ``q_k``); linearises constraints along the motion."""
     n = q0.shape[0]
-    mb = m * b
+    mb = m * _basis_size(b)
+    N = tab1.shape[0] if n > 0 else 0
     lam = c[:mb]
-    V, W, u, _U = workspace(n, m, b, 0)
-    q = V[0]
-    Y = V[1]
-    kq = V[2]
-    acc = V[3]
-    S = W[0]
-    dY = W[1]
-    dk = W[2]
-    accS = W[3]
-    h2 = 0.5 * ht
-    h6 = ht / 6.0
+    _qT, _ST, U = workspace(n, m, b, N)
+    B = np.empty((4, n, mb))
+    S, dY, dk, accS = B[0], B[1], B[2], B[3]
+    q = _vec_load(q0)
+    _vec_store(q, qs[0])
     for a in range(n):
-        q[a] = q0[a]
-        qs[0, a] = q0[a]
         for col in range(mb):
             S[a, col] = 0.0
             Ss[0, a, col] = 0.0
-    for k in range(tab1.shape[0] if n > 0 else 0):
-        _controls(lam, tab1, k, m, b, u)
-        model_stage(q, S, u, tab1, k, b, prm, kq, dk, 0, mb)
+    if n > 0:
+        _stage_controls(lam, tab1, tab2, tab4, m, b, U)
+    for k in range(N):
+        q = _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, 0, mb)
+        _vec_store(q, qs[k + 1])
         for a in range(n):
-            acc[a] = kq[a]
-            Y[a] = q[a] + h2 * kq[a]
             for col in range(mb):
-                accS[a, col] = dk[a, col]
-                dY[a, col] = S[a, col] + h2 * dk[a, col]
-        _controls(lam, tab2, k, m, b, u)
-        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk, 0, mb)
-        for a in range(n):
-            acc[a] += 2.0 * kq[a]
-            Y[a] = q[a] + h2 * kq[a]
-            for col in range(mb):
-                accS[a, col] += 2.0 * dk[a, col]
-                dY[a, col] = S[a, col] + h2 * dk[a, col]
-        model_stage(Y, dY, u, tab2, k, b, prm, kq, dk, 0, mb)
-        for a in range(n):
-            acc[a] += 2.0 * kq[a]
-            Y[a] = q[a] + ht * kq[a]
-            for col in range(mb):
-                accS[a, col] += 2.0 * dk[a, col]
-                dY[a, col] = S[a, col] + ht * dk[a, col]
-        _controls(lam, tab4, k, m, b, u)
-        model_stage(Y, dY, u, tab4, k, b, prm, kq, dk, 0, mb)
-        for a in range(n):
-            q[a] += h6 * (acc[a] + kq[a])
-            qs[k + 1, a] = q[a]
-            for col in range(mb):
-                S[a, col] += h6 * (accS[a, col] + dk[a, col])
                 Ss[k + 1, a, col] = S[a, col]
