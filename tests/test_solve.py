@@ -148,3 +148,24 @@ def test_solver_settings_are_checked(chained):
         ek.solve(chained, (1, 1, 1), tol=-1.0)
     with pytest.raises(TypeError):
         ek.solve(chained, (1, 1, 1), kapa=0.5)
+
+
+def test_kernels_compile_once_whatever_the_arrays(chained):
+    """Read-only and strided inputs, a time limit and a batch reach the compiled loop, the
+    re-check and the kinematics with the one argument type each (a second type would make
+    Numba compile the kernel again, seconds per kernel)."""
+    target = np.array(PAPER_TARGETS[0], dtype=float)
+    ek.solve(chained, target, PAPER_LAMBDA0)
+    frozen = target.copy()
+    frozen.setflags(write=False)
+    strided = np.repeat(target, 2)[::2]
+    start = np.array(PAPER_LAMBDA0, dtype=float)
+    start.setflags(write=False)
+    ek.solve(chained, frozen, start)
+    ek.solve(chained, strided, start, time_limit=5.0)
+    ek.solve_many(chained, np.vstack([frozen, strided]), start)
+    chained.kinematics(start)
+    chained.kinematics_and_jacobian(start)
+    module = chained.engine.module
+    for kernel in (module.solve_loop, module.recheck, module.forward, module.solve_batch):
+        assert len(kernel.signatures) == 1, kernel.__name__

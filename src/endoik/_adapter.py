@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from ._validate import own
 from .codegen import load_kernels
 
 if TYPE_CHECKING:
@@ -93,7 +94,8 @@ class Engine:
         N = p.steps if p.n else 0
         qs = np.zeros((N + 1, p.n))
         Ss = np.zeros((N + 1, p.n, p.m * p.b))
-        self.module.trajectory_sens(np.ascontiguousarray(c), *self._grid(), p.r, qs, Ss)
+        self.module.trajectory_sens(own(np.asarray(c, dtype=np.float64)), *self._grid(), p.r,
+                                    qs, Ss)
         return qs, Ss
 
     def direction(self, J: Array, e: Array, code: int, kappa: float, rcond: float

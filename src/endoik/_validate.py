@@ -85,7 +85,16 @@ def vector(name: str, value: Any, size: int | None = None) -> NDArray[np.float64
         raise ShapeError(name, value, f"length {size}, not {arr.shape[0]}")
     if not np.all(np.isfinite(arr)):
         raise NonFiniteError(name, value, "finite numbers (no NaN or infinity)")
-    return np.ascontiguousarray(arr)
+    return own(arr)
+
+
+def own(arr: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``arr`` as a C-contiguous, writable array (copied only when it is not): the compiled
+    kernels are specialised on exactly that type, so a read-only or strided view would make
+    Numba compile them again."""
+    if arr.flags.c_contiguous and arr.flags.writeable:
+        return arr
+    return np.array(arr, order="C")
 
 
 def times(name: str, value: Any) -> NDArray[np.float64]:
@@ -103,7 +112,7 @@ def matrix(name: str, value: Any, shape: tuple[int, int]) -> NDArray[np.float64]
         raise ShapeError(name, value, f"shape {shape}, not {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise NonFiniteError(name, value, "finite numbers (no NaN or infinity)")
-    return np.ascontiguousarray(arr)
+    return own(arr)
 
 
 def spd(name: str, value: Any, size: int) -> NDArray[np.float64]:

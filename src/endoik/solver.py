@@ -13,7 +13,7 @@ import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,17 +48,13 @@ def _settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: A
                      verify, max_refinements, h_max, grow, shrink, h_min).st
 
 
-@dataclass(frozen=True)
-class _Prepared:
+class _Prepared(NamedTuple):
     """Settings and the first loop call's option arrays (never written by the kernels)."""
 
     st: Settings
     iopt: NDArray[np.int64]
     fopt: NDArray[np.float64]
     stats0: NDArray[np.float64]  # the loop's statistics before its first call
-
-    def __iter__(self) -> Any:
-        return iter((self.st, self.iopt, self.fopt, self.stats0))
 
 
 @lru_cache(maxsize=64, typed=True)
@@ -88,8 +84,8 @@ def _prepare(inverse: Any, step: Any, kappa: Any, h: Any, rcond: Any, tol: Any, 
                              verify=verify, max_refinements=max_refinements, **adaptive)
     opts = _options(st, it0=0, it_end=st.max_iter, h=st.step.h0,
                           div=-1.0 if st.div_bound is None else st.div_bound, record=True)
-    opts.iopt.setflags(write=False)
-    opts.fopt.setflags(write=False)
+    # iopt and fopt stay writable (the kernels never write them): every loop call then has
+    # the same argument types, and Numba compiles the loop once
     stats0 = np.array((st.step.h0, 0.0, 0.0, 0.0, 0.0, 1.0))
     stats0.setflags(write=False)
     return _Prepared(st, opts.iopt, opts.fopt, stats0)
@@ -157,8 +153,8 @@ def recheck(problem: Problem, c: NDArray[np.float64], target: NDArray[np.float64
     if problem.n == 0:
         e = problem.task_error(problem.kinematics(c), target)
         return norm(e), 0.0, e
-    out = problem.engine.recheck(np.ascontiguousarray(c, dtype=np.float64)[None, :],
-                                 np.ascontiguousarray(target, dtype=np.float64)[None, :],
+    out = problem.engine.recheck(v.own(np.asarray(c, dtype=np.float64))[None, :],
+                                 v.own(np.asarray(target, dtype=np.float64))[None, :],
                                  problem.refined(2 * problem.steps))
     return float(out[0, 0]), float(out[0, 1]), out[0, 2:].copy()
 
@@ -419,18 +415,22 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
 
 
 def _target(problem: Problem, target: Any) -> NDArray[np.float64]:
-    """The target checked (:meth:`Problem.target`); a float vector of the right length is
-    taken as it is, its finiteness checked by the compiled loop."""
+    """The target checked (:meth:`Problem.target`); a writable float vector of the right
+    length is taken as it is, its finiteness checked by the compiled loop."""
     if problem.task is None and type(target) is np.ndarray and target.dtype == np.float64 \
-            and target.shape == (problem.r,) and target.flags.c_contiguous:
+            and target.shape == (problem.r,) and _own(target.flags):
         return target
     return problem.target(target)
+
+
+def _own(flags: Any) -> bool:
+    return bool(flags.c_contiguous and flags.writeable)
 
 
 def _c0(problem: Problem, c0: Any) -> NDArray[np.float64]:
     """The start checked (:meth:`Problem.config`), as :func:`_target`; None is the default."""
     if type(c0) is np.ndarray and c0.dtype == np.float64 and c0.shape == (problem.s,) and \
-            c0.flags.c_contiguous:
+            _own(c0.flags):
         return c0
     return _start(problem, c0)
 
@@ -478,7 +478,7 @@ def _matrix_rows(name: str, value: Any, cols: int, rows: int | None = None
         raise ShapeError(name, f"array of shape {arr.shape}", want)
     if not np.all(np.isfinite(arr)):
         raise NonFiniteError(name, "array with NaN or infinity", "finite numbers")
-    return np.ascontiguousarray(arr)
+    return v.own(arr)
 
 
 def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,

@@ -398,7 +398,7 @@ class Task:
                 T = np.eye(4)
                 T[:3, :3] = arr[ti:ti + 9].reshape(3, 3)
                 validate_pose(T, name)
-        return np.ascontiguousarray(arr)
+        return v.own(arr)
 
     def error(self, y: Any, target: Any) -> NDArray[np.float64]:
         """Error ``e`` (dim,) of raw outputs ``y`` (r,) against a flat target, eq. (10)."""
