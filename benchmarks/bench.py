@@ -494,6 +494,16 @@ def bench_batch(P: int, iters: int, rep: int, seed: int) -> dict[str, Any]:
     rows.append([f"endoik solve_many ({numba.get_num_threads()} threads)", work / t["wall"],
                  work / t["cpu"]])
     out["endoik"] = {"wall_s": t["wall"], "cpu_s": t["cpu"]}
+    # one thread: the cost per core beside JAX's single thread (two threads on this machine's
+    # two cores also count the time each waits for the other and for shared caches)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        t1 = timed(lambda: ek.solve_many(pr, Y, C0, **opts), rep, threads=True)
+    finally:
+        numba.set_num_threads(threads)
+    rows.append(["endoik solve_many (1 thread)", work / t1["wall"], work / t1["cpu"]])
+    out["endoik_1_thread"] = {"wall_s": t1["wall"], "cpu_s": t1["cpu"]}
     try:
         fn = peers.jax_chained_batch(pr.tab1, pr.tab2, pr.tab4, pr.ht, KAPPA, H, iters)
         import jax
@@ -505,9 +515,14 @@ def bench_batch(P: int, iters: int, rep: int, seed: int) -> dict[str, Any]:
         rows.append([f"JAX {jax.__version__} jit(vmap) on CPU (max |c - endoik's c| = "
                      f"{dev:.1e})", work / tj["wall"], work / tj["cpu"]])
         out["jax"] = {"wall_s": tj["wall"], "cpu_s": tj["cpu"], "max_abs_diff": dev}
-        summarise("batch, chained form, 200 steps (problem-iterations per CPU second)",
-                  f"{work / t['cpu']:.3g}", f"{work / tj['cpu']:.3g} JAX vmap",
-                  t["cpu"] / tj["cpu"], 0.5, "CPU median")
+        summarise("batch, chained form, 200 steps (problem-iterations per CPU second, "
+                  "one thread each)", f"{work / t1['cpu']:.3g}",
+                  f"{work / tj['cpu']:.3g} JAX vmap", t1["cpu"] / tj["cpu"], 0.5,
+                  "CPU median")
+        summarise(f"batch, chained form, 200 steps (problem-iterations per wall second, "
+                  f"endoik on {threads} threads)", f"{work / t['wall']:.3g}",
+                  f"{work / tj['wall']:.3g} JAX vmap", t["wall"] / tj["wall"], 0.5,
+                  "wall median")
     except ImportError:
         print("jax not installed: the vmap peer skipped")
     text = table(f"Table 4. Batch throughput: chained form, 200 RK4 steps, {P} problems x "
@@ -575,15 +590,22 @@ def bench_scaling(rep: int) -> dict[str, Any]:
     rows, out = [], {}
     steps_list = [50, 100, 200, 400, 800, 1600, 3200]
     ts = _per_iteration([paper_problem(steps) for steps in steps_list], (2.0, 3.0, 4.0), rep)
-    rows += [["RK4 steps", x, t * 1e6, ""] for x, t in zip(steps_list, ts, strict=True)]
+    rows += [["RK4 steps", x, t * 1e6, "", t / (4 * x) * 1e9]
+             for x, t in zip(steps_list, ts, strict=True)]
     out["steps"] = {"x": steps_list, "time_per_iteration_s": ts} | _linear(steps_list, ts)
     sizes = [4, 8, 16, 32, 64, 128, 256, 512]
     model = unicycle_2r()
-    ts = _per_iteration([ek.Problem(model, ek.Basis.piecewise_constant(b, T=1.0), steps=200)
-                         for b in sizes], (1.0, 0.5), rep)
-    rows += [["coefficients per control b (m b columns)", f"{x} ({2 * x})", t * 1e6,
-              t / (2 * x) * 1e9] for x, t in zip(sizes, ts, strict=True)]
-    out["basis"] = {"x": sizes, "time_per_iteration_s": ts} | _linear(sizes, ts)
+    # a piecewise-constant basis of b pieces needs a grid of at least b steps (one step per
+    # piece at least): from b = 256 on the grid grows with b, so the cost per iteration grows
+    # as b^2 there; the cost per column and RK4 step is what must stay flat
+    probs = [ek.Problem(model, ek.Basis.piecewise_constant(b, T=1.0), steps=200) for b in sizes]
+    ts = _per_iteration(probs, (1.0, 0.5), rep)
+    work = [2 * x * pr.steps for x, pr in zip(sizes, probs, strict=True)]
+    rows += [["coefficients per control b (m b columns; RK4 steps)",
+              f"{x} ({2 * x}; {pr.steps})", t * 1e6, t / (2 * x) * 1e9, t / w * 1e9]
+             for x, pr, t, w in zip(sizes, probs, ts, work, strict=True)]
+    out["basis"] = {"x": sizes, "steps": [pr.steps for pr in probs],
+                    "time_per_iteration_s": ts} | _linear(work, ts)
     l2 = []
     for b in (64, 256):
         for metric in ("coefficients", "L2"):
@@ -591,14 +613,16 @@ def bench_scaling(rep: int) -> dict[str, Any]:
                             metric=metric)
             l2.append((b, metric, _per_iteration([pr], (1.0, 0.5), rep)[0]))
     rows += [[f"metric {metric}, piecewise constant b = {b}", f"{b} ({2 * b})", t * 1e6,
-              t / (2 * b) * 1e9] for b, metric, t in l2]
+              t / (2 * b) * 1e9, ""] for b, metric, t in l2]
     out["metric"] = [{"b": b, "metric": m, "time_per_iteration_s": t} for b, m, t in l2]
     text = table("Table 5. CPU time per iteration, medians of interleaved repeats of solves of "
                  "40 and 10 fixed-h iterations, their difference over 30 (chained form for "
-                 "steps, unicycle + 2R with 200 steps for the basis)",
-                 ["varied", "value", "CPU us/iteration", "CPU ns per column"], rows)
+                 "steps, unicycle + 2R for the basis, on 200 RK4 steps or one per piece "
+                 "where b > 200)",
+                 ["varied", "value", "CPU us/iteration", "CPU ns per column",
+                  "CPU ns per column and step"], rows)
     verdict = []
-    for key, label in (("steps", "RK4 steps"), ("basis", "basis size")):
+    for key, label in (("steps", "RK4 steps"), ("basis", "columns x steps")):
         d = out[key]
         worst = max(d["upper_marginal_over_slope"], key=lambda v: abs(math.log(max(v, 1e-9))))
         verdict.append(f"cost vs {label}: {'grows linearly' if d['linear'] else 'NOT linear'} "

@@ -147,3 +147,32 @@ def test_kernels_specialised_on_basis_size(monkeypatch: pytest.MonkeyPatch) -> N
         yg, Jg = generic.kinematics_and_jacobian(c)
         np.testing.assert_array_equal(y, yg)
         np.testing.assert_array_equal(J, Jg)
+
+
+def test_column_blocks_give_the_same_numbers(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Sensitivity columns integrated in blocks (here of 8, the last one padded) give the
+    single block's kinematics, Jacobian, sensitivities along the motion and solve bit for bit;
+    the block layout is part of the module's source and of its cache key."""
+    from endoik import codegen
+
+    monkeypatch.setenv("ENDOIK_SPECIALISE", "1")  # the block size is then a literal
+    model = CATALOGUE["unicycle-2r"].factory()
+    basis = ek.Basis.fourier(3, T=1.0)  # m b = 14 columns: blocks of 8 and 6 (+2 padding)
+    whole = ek.Problem(model, basis, steps=16)
+    assert whole.kernels._BLK == 14  # loaded before the layout changes
+    monkeypatch.setattr(codegen, "BLOCK_ABOVE", 0)
+    monkeypatch.setattr(codegen, "BLOCK_BYTES", 32 * model.n * 8)
+    blocked = ek.Problem(model, basis, steps=16)
+    assert blocked.kernels._BLK == 8 and blocked.kernels is not whole.kernels
+    monkeypatch.undo()
+    c = np.linspace(-0.6, 0.7, whole.s)
+    for got, want in zip(blocked.kinematics_and_jacobian(c), whole.kinematics_and_jacobian(c),
+                         strict=True):
+        np.testing.assert_array_equal(got, want)
+    for got, want in zip(blocked.engine.trajectory_sensitivities(c),
+                         whole.engine.trajectory_sensitivities(c), strict=True):
+        np.testing.assert_array_equal(got, want)
+    target = whole.kinematics(c + 0.2)
+    rb, rw = ek.solve(blocked, target, c), ek.solve(whole, target, c)
+    assert rb.converged and rb.iterations == rw.iterations
+    np.testing.assert_array_equal(rb.c, rw.c)

@@ -80,7 +80,7 @@ _TEMPLATES = (Path(__file__), _ENGINE, _TASKS, Path(__file__).with_name("model.p
 _TEMPLATE_DIGEST: str | None = None
 _RECORD = re.compile(r"^endoik_[a-z]+_[0-9a-f]{32}$")
 _LOADED: dict[str, ModuleType] = {}
-_BY_MODEL: dict[tuple[str, str, int | None], ModuleType] = {}
+_BY_MODEL: dict[tuple[str, str, int | None, int, int], ModuleType] = {}
 _LOCK = threading.RLock()
 _WARNED_FALLBACK = False
 _FALLBACK: Path | None = None
@@ -166,12 +166,14 @@ def _needed(replacements: list[tuple[sp.Symbol, sp.Expr]], unpack: list[str],
     return body + [f"{sym} = {printer.doprint(expr)}" for sym, expr in reversed(keep)]
 
 
-#: Bytes of the four sensitivity buffers (S, dY, dk, accS) of one column block, meant to stay
-#: in the L1 cache (32-48 KB here) together with what the stage reads.
-BLOCK_BYTES = 16384
-#: The buffers are split into blocks only above this size: measured here, blocks cost more
-#: than they save until the buffers reach about twice the L1 cache.
-BLOCK_ABOVE = 65536
+#: The four sensitivity buffers (S, dY, dk, accS) are split into column blocks only above this
+#: many bytes. Measured here (unicycle + 2R, Fourier bases, 200 steps): with the buffers
+#: allocated at their literal shape, one block of up to 2046 columns (196 KB, in the L2 cache)
+#: costs 4.0-4.3 ns per column and step, while blocks of 168 columns cost 4.9 ns at 1022
+#: columns and 7.1 ns at 2046 (each block repeats the pass over the grid).
+BLOCK_ABOVE = 1 << 20
+#: Bytes of the four buffers of one block when they are split (well inside the L2 cache).
+BLOCK_BYTES = 1 << 18
 
 
 def block_columns(n: int, mb: int) -> int:
@@ -299,11 +301,12 @@ def _emit(name: str, args: str, doc: str, body: list[str]) -> str:
 def sizes_source(model: Model, b: int | None) -> str:
     """Module constants of the sizes the engine is specialised on (``-1``: known only at run
     time): ``_N, _M, _P, _R`` of the model, ``_B`` basis functions per control, ``_BLK``
-    sensitivity columns per block (:func:`block_columns`)."""
+    sensitivity columns per block (:func:`block_columns`), and the block sizes of
+    :func:`block_columns` for a module that learns the basis size only at run time."""
     n, m, p, r = model.n, model.m, model.p, model.r
     blk = block_columns(n, m * b) if b is not None else -1
     return (f"_N = {n}\n_M = {m}\n_P = {p}\n_R = {r}\n_B = {-1 if b is None else b}\n"
-            f"_BLK = {blk}\n")
+            f"_BLK = {blk}\n_BLOCK_ABOVE = {BLOCK_ABOVE}\n_BLOCK_BYTES = {BLOCK_BYTES}\n")
 
 
 def kernel_source(model: Model, b: int | None = None) -> str:
@@ -775,6 +778,7 @@ def index_key(model: Model, b: int | None) -> dict[str, Any]:
     basis size after ``ENDOIK_SPECIALISE``): the key of its index record."""
     return {"structure": model.structure_digest, "name": model.name, "b": b,
             "specialise": os.environ.get("ENDOIK_SPECIALISE", "1") != "0",
+            "blocks": [BLOCK_ABOVE, BLOCK_BYTES],
             "templates": template_digest(), "sympy": sp.__version__,
             "numba": numba.__version__, "python": sys.version}
 
@@ -838,7 +842,8 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     _validate.model_size(model)
     # before anything prints or hashes the expressions (SymPy orders terms numerically)
     check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
-    memo = (model.structure_digest, model.name, b)  # one module per basis size
+    # one module per basis size (and block layout)
+    memo = (model.structure_digest, model.name, b, BLOCK_ABOVE, BLOCK_BYTES)
     with _LOCK:
         if memo in _BY_MODEL:
             return _BY_MODEL[memo]

@@ -12,8 +12,9 @@ called directly.
 Cost: the basis values at the stage times are tabulated once per problem (``tab1``, ``tab2``,
 ``tab4``: t_k, t_k + h/2, t_k + h); the buffers of one RK4 pass come from :func:`workspace`,
 allocated once per solve; the small model functions are inlined into the RK4 loop. The
-sensitivity columns are integrated in blocks of ``_BLK`` that keep the buffers in the L1 cache
-(one block unless ``m b`` is large); the posture is recomputed, identically, for each block.
+sensitivity columns are integrated in blocks of ``_BLK`` that keep the buffers in the L2 cache
+(one block unless ``m b`` is very large); the posture is recomputed, identically, for each
+block.
 
 Two entry points are written twice by :mod:`endoik.codegen`: ``solve_loop_task`` and
 ``recheck_task`` are the text of ``solve_loop`` and ``recheck`` with ``use_task = True``, so
@@ -42,9 +43,9 @@ def _block(mb):
     """Sensitivity columns per block: the module's literal when it has one."""
     if _BLK >= 0:
         return _BLK
-    if _N == 0 or 32 * _N * mb <= 65536:
+    if _N == 0 or 32 * _N * mb <= _BLOCK_ABOVE:  # as codegen.block_columns
         return max(mb, 1)
-    return max(8, 16384 // (32 * _N) // 8 * 8)
+    return max(8, _BLOCK_BYTES // (32 * _N) // 8 * 8)
 
 
 @njit(cache=True, inline='always')
