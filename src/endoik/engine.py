@@ -163,7 +163,7 @@ def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U):
     B = np.empty((4, _N, blk))
     S, dY, dk, accS = B[0], B[1], B[2], B[3]
     _stage_controls(lam, tab1, tab2, tab4, m, b, U)
-    q = _vec_load(q0)
+    q = _vec_load(q0)  # stays q0 without controls (m b = 0: q' = G(q) u = 0)
     for c0 in range(0, mb, blk):
         q = _vec_load(q0)  # the posture, recomputed identically for each block
         for a in range(_N):
