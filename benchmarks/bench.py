@@ -352,6 +352,24 @@ def _per_call(fn: Callable[[np.ndarray], Any], Y: np.ndarray) -> dict[str, Any]:
     return {"wall": statistics.median(wall), "cpu": statistics.median(cpu), "out": outs}
 
 
+def _per_call_interleaved(fns: dict[str, Callable[[Any], Any]], args: dict[str, Any]
+                          ) -> dict[str, dict[str, Any]]:
+    """:func:`_per_call` of several solvers taking turns target by target (``args[name]``
+    holds each one's rows), so that a change in the machine's speed during the run reaches
+    all of them alike."""
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    outs: dict[str, list[Any]] = {k: [] for k in fns}
+    for i in range(len(next(iter(args.values())))):
+        for name, fn in fns.items():
+            c0, t0 = time.thread_time(), time.perf_counter()
+            outs[name].append(fn(args[name][i]))
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.thread_time() - c0)
+    return {k: {"wall": statistics.median(wall[k]), "cpu": statistics.median(cpu[k]),
+                "out": outs[k]} for k in fns}
+
+
 def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
     """The planar 3R arm: SRI kappa 0.5, h = 1, ||e|| <= 1e-10, against RTB's C++ ``ik_LM``
     and a closed-form Numba loop of the same iteration."""
@@ -373,32 +391,14 @@ def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
         records.append({"solver": name, "success_rate": ok_rate(xs),
                         "median_time_s": t["wall"] / per, "median_cpu_s": t["cpu"] / per})
 
-    ek.solve(pr, Y[0], c0, **opts)
-    one = _per_call(lambda y: ek.solve(pr, y, c0, **opts), Y)
-    add("endoik solve, one call per target", one, [r.c for r in one["out"]],
-        its=[r.iterations for r in one["out"]])
-    sol_start = _per_call(lambda y: ek.solve(pr, y[:2], y[2:], **opts),
-                          np.column_stack([Y, X]))
-    add("endoik solve, c0 = an exact solution (Python layer only)", sol_start, X, its=[0])
-    ek.solve_many(pr, Y[:2], c0, **opts)
-    many = timed(lambda: ek.solve_many(pr, Y, c0, **opts), rep, threads=True)
-    add(f"endoik solve_many, {P} targets (per target, {numba.get_num_threads()} threads)",
-        many, many["out"].c, per=P, its=many["out"].iterations)
-    out = np.empty((P, 3))
-    its = np.empty(P, dtype=np.int64)
-    X0 = np.tile(c0, (P, 1))
-    peers.arm3r_many(X0[:2], Y[:2], KAPPA, 1.0, ARM_TOL, 1000, out[:2], its[:2])
-    loop = timed(lambda: peers.arm3r_many(X0, Y, KAPPA, 1.0, ARM_TOL, 1000, out, its), rep)
-    add("closed-form Numba loop, same iteration (per target, 1 thread)", loop, out, per=P,
-        its=its)
-    rtb_t = None
+    rtb_one: Callable[[np.ndarray], Any] | None = None
+    poses = []
     try:
         import roboticstoolbox as rtb
 
         E = rtb.ET
         ets = E.Rz() * E.tx(1.0) * E.Rz() * E.tx(1.0) * E.Rz() * E.tx(1.0)
         mask = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
-        poses = []
         for y in Y:
             T = np.eye(4)
             T[:2, 3] = y
@@ -409,13 +409,54 @@ def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
                              method="wampler")
 
         rtb_one(poses[0])
-        rtb_t = _per_call(rtb_one, np.array(poses))
-        add("Robotics Toolbox C++ ets.ik_LM (Wampler, k = 1e-3, tol 5e-21, 4x4 ndarray)", rtb_t,
-            [np.asarray(s.q, dtype=float) for s in rtb_t["out"]],
-            its=[s.iterations for s in rtb_t["out"]])
     except ImportError:
         skipped.append("roboticstoolbox-python not installed: ik_LM peer skipped")
         print(skipped[-1])
+    ek.solve(pr, Y[0], c0, **opts)
+    # the single solves take turns target by target: endoik from c0, endoik from a solution,
+    # RTB; each one's median is over the same moments of the run
+    fns: dict[str, Callable[[Any], Any]] = {
+        "one": lambda y: ek.solve(pr, y, c0, **opts),
+        "sol": lambda yx: ek.solve(pr, yx[:2], yx[2:], **opts)}
+    args: dict[str, Any] = {"one": Y, "sol": np.column_stack([Y, X])}
+    if rtb_one is not None:
+        fns["rtb"], args["rtb"] = rtb_one, poses
+    single = _per_call_interleaved(fns, args)
+    one, sol_start, rtb_t = single["one"], single["sol"], single.get("rtb")
+    add("endoik solve, one call per target", one, [r.c for r in one["out"]],
+        its=[r.iterations for r in one["out"]])
+    add("endoik solve, c0 = an exact solution (Python layer only)", sol_start, X, its=[0])
+    ek.solve_many(pr, Y[:2], c0, **opts)
+    out = np.empty((P, 3))
+    its = np.empty(P, dtype=np.int64)
+    X0 = np.tile(c0, (P, 1))
+    peers.arm3r_many(X0[:2], Y[:2], KAPPA, 1.0, ARM_TOL, 1000, out[:2], its[:2])
+    many_runs: list[Any] = []
+    # solve_many and the closed-form loop take turns too (wall and CPU medians of both)
+    walls: dict[str, list[float]] = {"many": [], "loop": []}
+    cpus: dict[str, list[float]] = {"many": [], "loop": []}
+    for _ in range(rep):
+        for key in ("many", "loop"):
+            # all threads for the batch, this thread for the one-thread loop (as `timed`)
+            clock = time.process_time if key == "many" else time.thread_time
+            c0_, t0 = clock(), time.perf_counter()
+            if key == "many":
+                many_runs.append(ek.solve_many(pr, Y, c0, **opts))
+            else:
+                peers.arm3r_many(X0, Y, KAPPA, 1.0, ARM_TOL, 1000, out, its)
+            walls[key].append(time.perf_counter() - t0)
+            cpus[key].append(clock() - c0_)
+    many = {"wall": statistics.median(walls["many"]), "cpu": statistics.median(cpus["many"]),
+            "out": many_runs[-1]}
+    loop = {"wall": statistics.median(walls["loop"]), "cpu": statistics.median(cpus["loop"])}
+    add(f"endoik solve_many, {P} targets (per target, {numba.get_num_threads()} threads)",
+        many, many["out"].c, per=P, its=many["out"].iterations)
+    add("closed-form Numba loop, same iteration (per target, 1 thread)", loop, out, per=P,
+        its=its)
+    if rtb_t is not None:
+        add("Robotics Toolbox C++ ets.ik_LM (Wampler, k = 1e-3, tol 5e-21, 4x4 ndarray)", rtb_t,
+            [np.asarray(s.q, dtype=float) for s in rtb_t["out"]],
+            its=[s.iterations for s in rtb_t["out"]])
     lm = lm_solver(pr, c0)
 
     def lm_one(y: np.ndarray) -> np.ndarray:
