@@ -12,6 +12,9 @@ import sympy as sp
 
 matplotlib.use("Agg")
 os.environ.setdefault("ENDOIK_CACHE_DIR", os.path.join(tempfile.gettempdir(), "endoik-test-cache"))
+# Numba's own cache for the functions the suite compiles outside endoik's kernel modules (the
+# task-error template imported on its own, the benchmarks' peers): not beside the sources
+os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(tempfile.gettempdir(), "endoik-test-numba"))
 # one kernel module per model, not per model and basis size: the suite builds problems with
 # many basis sizes, and each specialised module is a compile of its own (the specialised
 # kernels are tested explicitly in test_engine)
