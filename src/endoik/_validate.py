@@ -92,9 +92,13 @@ def own(arr: NDArray[np.float64]) -> NDArray[np.float64]:
     """``arr`` as a C-contiguous, writable array (copied only when it is not): the compiled
     kernels are specialised on exactly that type, so a read-only or strided view would make
     Numba compile them again."""
-    if arr.flags.c_contiguous and arr.flags.writeable:
-        return arr
-    return np.array(arr, order="C")
+    return arr if owned(arr) else np.array(arr, order="C")
+
+
+def owned(arr: NDArray[Any]) -> bool:
+    """Whether ``arr`` is C-contiguous and writable (what :func:`own` returns as it is)."""
+    flags = arr.flags
+    return bool(flags.c_contiguous and flags.writeable)
 
 
 def times(name: str, value: Any) -> NDArray[np.float64]:

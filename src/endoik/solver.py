@@ -418,19 +418,15 @@ def _target(problem: Problem, target: Any) -> NDArray[np.float64]:
     """The target checked (:meth:`Problem.target`); a writable float vector of the right
     length is taken as it is, its finiteness checked by the compiled loop."""
     if problem.task is None and type(target) is np.ndarray and target.dtype == np.float64 \
-            and target.shape == (problem.r,) and _own(target.flags):
+            and target.shape == (problem.r,) and v.owned(target):
         return target
     return problem.target(target)
-
-
-def _own(flags: Any) -> bool:
-    return bool(flags.c_contiguous and flags.writeable)
 
 
 def _c0(problem: Problem, c0: Any) -> NDArray[np.float64]:
     """The start checked (:meth:`Problem.config`), as :func:`_target`; None is the default."""
     if type(c0) is np.ndarray and c0.dtype == np.float64 and c0.shape == (problem.s,) and \
-            _own(c0.flags):
+            v.owned(c0):
         return c0
     return _start(problem, c0)
 
