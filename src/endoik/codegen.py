@@ -190,15 +190,15 @@ def stage_functions(model: Model, b: int | None = None) -> str:
     symbolically non-zero entries of ``A`` and ``G``.
 
     ``model_stage(q, dq, u, tab, k, b, prm, dk, c0, c1)`` returns ``G(q) u`` as a tuple of n
-    floats and writes columns ``c0:c1`` of ``dk = A(q, u) dq + G(q) P(t)`` (n, m b), with ``q``
-    the posture (a tuple or an array), ``dq`` the sensitivity at the stage and ``tab[k]`` (b,)
-    the tabulated basis values at the stage time; ``dq`` and ``dk`` hold only the block's
-    columns (column ``c0 + j`` at ``j``). With ``b`` given, the basis size is a literal of the
-    generated code (``b`` is then ignored at run time), so that Numba unrolls and vectorises
-    the column loops. ``model_f(q, u, prm)`` returns ``G(q) u`` alone,
-    from the same common subexpressions, so that both give bit-identical postures. The posture
-    travels as a tuple so that it stays in registers (an array would be re-read after every
-    store to the sensitivity buffers, which might alias it).
+    floats and writes into ``dk`` the columns ``c0:c1`` of ``A(q, u) dq + G(q) P(t)`` (of the
+    n x m b sensitivity), with ``q`` the posture (a tuple or an array), ``dq`` the sensitivity
+    at the stage and ``tab[k]`` (b,) the tabulated basis values at the stage time; ``dq`` and
+    ``dk`` hold only the block's columns (column ``c0 + j`` at ``j``). With ``b`` given, the
+    basis size is a literal of the generated code (``b`` is then ignored at run time), so that
+    Numba unrolls and vectorises the column loops. ``model_f(q, u, prm)`` returns ``G(q) u``
+    alone, from the same common subexpressions, so that both give bit-identical postures. The
+    posture travels as a tuple so that it stays in registers (an array would be re-read after
+    every store to the sensitivity buffers, which might alias it).
     """
     n, m = model.n, model.m
     f, A, G = model.f, model.A, model.G
