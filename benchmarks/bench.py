@@ -342,14 +342,8 @@ RTB_TOL = 5e-21
 
 def _per_call(fn: Callable[[np.ndarray], Any], Y: np.ndarray) -> dict[str, Any]:
     """Median wall and CPU time (this thread) of ``fn(y)`` over the rows of ``Y``, and the
-    outputs."""
-    wall, cpu, outs = [], [], []
-    for y in Y:
-        c0, t0 = time.thread_time(), time.perf_counter()
-        outs.append(fn(y))
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.thread_time() - c0)
-    return {"wall": statistics.median(wall), "cpu": statistics.median(cpu), "out": outs}
+    outputs (:func:`_per_call_interleaved` of one solver)."""
+    return _per_call_interleaved({"fn": fn}, {"fn": Y})["fn"]
 
 
 def _per_call_interleaved(fns: dict[str, Callable[[Any], Any]], args: dict[str, Any]

@@ -197,8 +197,7 @@ def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` and the Jacobian (5) into ``J``, with
     the buffers of :func:`workspace`; False if a value was not finite."""
     mb = _M * _basis_size(b)
-    if _N > 0:  # a literal: a stationary arm calls no RK4 pass at all
-        _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U)
+    _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U)
     model_out(qT, c[mb:], ST, prm, mb, y, J)
     return _finite(y, J, True, _R, mb + _P)
 
@@ -208,8 +207,7 @@ def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (no Jacobian); False if a value was not
     finite."""
     mb = _M * _basis_size(b)
-    if _N > 0:
-        _propagate(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, U)
+    _propagate(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, U)
     model_k(qT, c[mb:], prm, y)
     return _finite(y, y, False, _R, 0)
 
