@@ -29,7 +29,44 @@ top of the generated module.
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import carray, njit, prange, types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def _address(typingctx, arr, offset):
+    """A pointer to element ``offset`` of the (C-contiguous) array ``arr``'s data."""
+    sig = types.CPointer(arr.dtype)(arr, offset)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        return builder.gep(ary.data, [args[1]])
+
+    return sig, codegen
+
+
+@njit(cache=True, inline='always')
+def _borrow(a):
+    """A view of the C-contiguous array ``a`` that holds no reference to it: the owner must
+    outlive the view (an argument of the caller does; a local array is kept by :func:`_keep`).
+
+    The compiled loop works on such views only. An array that holds a reference costs an
+    atomic increment and decrement each time it is passed to an inlined helper inside a loop
+    with branches (Numba's reference-count pruning cannot pair them there): for a small
+    model, about half of an iteration."""
+    return carray(_address(a, 0), a.shape)
+
+
+@njit(cache=True, inline='always')
+def _borrow_at(buf, o, shape):
+    """A view of ``shape`` on the flat ``buf`` from element ``o``, as :func:`_borrow`."""
+    return carray(_address(buf, o), shape)
+
+
+@njit(cache=True)
+def _keep(*owners):
+    """Nothing: called after the last use of views borrowed from ``owners``, it keeps them
+    alive until then (Numba frees a local array after its last use in the code)."""
 
 
 @njit(cache=True, inline='always')
@@ -247,8 +284,10 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
 
 @njit(cache=True, inline='always')
 def _chol_solve(Dk, e, z, L, rcond, r):
-    """Solve ``Dk z = e`` (r, r) for a small symmetric positive semi-definite ``Dk`` by
-    Cholesky (``L`` (r, r): a buffer for the factor, of which only the lower triangle is used).
+    """Solve ``Dk z = e`` (r, r) for a small symmetric positive semi-definite ``Dk`` by its
+    factorisation ``Dk = L D L'`` (``L`` unit lower triangular, ``D`` diagonal: Cholesky
+    without its square roots, one division per pivot). ``L`` (r, r) is a buffer: its lower
+    triangle receives ``L``, its diagonal ``1 / D``, its upper triangle ``(L D)'``.
 
     Returns False when a pivot falls below ``rcond`` times the largest diagonal entry."""
     dmax = 0.0
@@ -259,25 +298,27 @@ def _chol_solve(Dk, e, z, L, rcond, r):
     for j in range(r):
         s = Dk[j, j]
         for k in range(j):
-            s -= L[j, k] * L[j, k]
+            s -= L[j, k] * L[k, j]
         if not (s > rcond * dmax):
             return False
-        L[j, j] = math.sqrt(s)
+        inv = 1.0 / s
+        L[j, j] = inv
         for i in range(j + 1, r):
-            s = Dk[i, j]
+            w = Dk[i, j]
             for k in range(j):
-                s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
+                w -= L[i, k] * L[k, j]
+            L[j, i] = w
+            L[i, j] = w * inv
     for i in range(r):
         s = e[i]
         for k in range(i):
             s -= L[i, k] * z[k]
-        z[i] = s / L[i, i]
+        z[i] = s
     for i in range(r - 1, -1, -1):
-        s = z[i]
+        s = z[i] * L[i, i]
         for k in range(i + 1, r):
             s -= L[k, i] * z[k]
-        z[i] = s / L[i, i]
+        z[i] = s
     return True
 
 
@@ -480,40 +521,46 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     for col in range(s):
         if not math.isfinite(c[col]):
             return -2
-    # every vector and matrix of the loop: views of one buffer (one allocation per call)
+    # every vector and matrix of the loop: borrowed views (see _borrow) of one buffer (one
+    # allocation per call) and of the arguments
     buf = np.empty(2 * r + 2 * r * s + 2 * dim + 2 * s + 2 * dim * r + 2 * dim * s
                    + 2 * dim * dim + dim)
     o = 0
-    y = buf[o:o + r]
+    y = _borrow_at(buf, o, r)
     o += r
-    yt = buf[o:o + r]
+    yt = _borrow_at(buf, o, r)
     o += r
-    J = buf[o:o + r * s].reshape((r, s))
+    J = _borrow_at(buf, o, (r, s))
     o += r * s
-    Jt = buf[o:o + r * s].reshape((r, s))
+    Jt = _borrow_at(buf, o, (r, s))
     o += r * s
-    e = buf[o:o + dim]
+    e = _borrow_at(buf, o, dim)
     o += dim
-    et = buf[o:o + dim]
+    et = _borrow_at(buf, o, dim)
     o += dim
-    d = buf[o:o + s]
+    d = _borrow_at(buf, o, s)
     o += s
-    ct = buf[o:o + s]
+    ct = _borrow_at(buf, o, s)
     o += s
-    Ey = buf[o:o + dim * r].reshape((dim, r))
+    Ey = _borrow_at(buf, o, (dim, r))
     o += dim * r
-    Eyt = buf[o:o + dim * r].reshape((dim, r))
+    Eyt = _borrow_at(buf, o, (dim, r))
     o += dim * r
-    Je = buf[o:o + dim * s].reshape((dim, s))
+    Je = _borrow_at(buf, o, (dim, s))
     o += dim * s
-    JM = buf[o:o + dim * s].reshape((dim, s))
+    JM = _borrow_at(buf, o, (dim, s))
     o += dim * s
-    Dk = buf[o:o + dim * dim].reshape((dim, dim))
+    Dk = _borrow_at(buf, o, (dim, dim))
     o += dim * dim
-    L = buf[o:o + dim * dim].reshape((dim, dim))
+    L = _borrow_at(buf, o, (dim, dim))
     o += dim * dim
-    z = buf[o:o + dim]
-    qT, ST, U = workspace(q0.shape[0], m, b, tab1.shape[0])
+    z = _borrow_at(buf, o, dim)
+    qT_, ST_, U_ = workspace(q0.shape[0], m, b, tab1.shape[0])
+    qT, ST, U = _borrow(qT_), _borrow(ST_), _borrow(U_)
+    c, target, q0, prm = _borrow(c), _borrow(target), _borrow(q0), _borrow(prm)
+    tab1, tab2, tab4, Minv = _borrow(tab1), _borrow(tab2), _borrow(tab4), _borrow(Minv)
+    errors, stats, e_out, y_out = _borrow(errors), _borrow(stats), _borrow(e_out), _borrow(y_out)
+    spec, weights = _borrow(spec), _borrow(weights)
     diag = (not euclid) and _diagonal(Minv)
     evals = 0
     for col in range(s):
@@ -623,6 +670,7 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     stats[3] = err
     stats[4] = div_bound
     stats[5] = sigma
+    _keep(buf, qT_, ST_, U_)  # the last use of the views borrowed from them is above
     return status
 
 

@@ -82,8 +82,9 @@ class PseudoInverse(Inverse):
     Parameters
     ----------
     rcond : float
-        A configuration is singular when a Cholesky pivot of D falls below ``rcond`` times
-        D's largest diagonal entry; the solve then ends with status ``singular``.
+        A configuration is singular when a pivot of the factorisation ``D = L diag L'``
+        falls below ``rcond`` times D's largest diagonal entry; the solve then ends with
+        status ``singular``.
     """
 
     rcond: float = 1e-12  # type: ignore[assignment]
