@@ -150,6 +150,25 @@ def test_solver_settings_are_checked(chained):
         ek.solve(chained, (1, 1, 1), kapa=0.5)
 
 
+def test_compiled_loop_is_called_directly_with_its_own_types(chained):
+    """After its first call, the loop's compiled function is called without Numba's dispatcher;
+    a target of any other layout (unaligned, byte-swapped, strided) is copied to the one type
+    first, so it gives the same numbers and no second compile."""
+    target = np.array(PAPER_TARGETS[2], dtype=float)
+    ref = ek.solve(chained, target, PAPER_LAMBDA0)
+    ek.solve(chained, target, PAPER_LAMBDA0)
+    assert type(chained.engine._loop_args[0]) is type(len)  # the compiled entry point
+    raw = np.zeros(8 * 3 + 1, dtype=np.uint8)
+    unaligned = raw[1:].view(np.float64)
+    unaligned[:] = target
+    assert not unaligned.flags.aligned
+    for t in (unaligned, target.astype(">f8"), np.repeat(target, 2)[::2], list(target)):
+        res = ek.solve(chained, t, PAPER_LAMBDA0)
+        assert res.iterations == ref.iterations == 155
+        assert np.array_equal(res.c, ref.c)
+    assert len(chained.engine.module.solve_loop.signatures) == 1
+
+
 def test_kernels_compile_once_whatever_the_arrays(chained):
     """Read-only and strided inputs, a time limit and a batch reach the compiled loop, the
     re-check and the kinematics with the one argument type each (a second type would make

@@ -7,7 +7,7 @@ problem's methods (or this adapter's), never a kernel by position.
 from __future__ import annotations
 
 from types import ModuleType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +47,22 @@ class LoopOptions:
         if key in _IOPT:
             return int(self.iopt[_IOPT.index(key)])
         return float(self.fopt[_FOPT.index(key)])
+
+
+def compiled(kernel: Any) -> Any:
+    """The compiled function behind a Numba dispatcher with exactly one signature, else the
+    dispatcher. Calling it skips the dispatcher's matching of the arguments' types (about a
+    third of a microsecond for the loop's twenty arguments): its callers pass exactly the types
+    it was compiled for, C-contiguous writable float64 and int64 arrays (see
+    :func:`endoik._validate.own`), as the one call through the dispatcher before it did."""
+    overloads = getattr(kernel, "overloads", None)
+    if overloads is None or len(overloads) != 1:
+        return kernel
+    return next(iter(overloads.values())).entry_point
+
+
+#: The type of a compiled function's entry point (a builtin function).
+_ENTRY = type(len)
 
 
 class Engine:
@@ -130,8 +146,11 @@ class Engine:
         if args is None or args[-1] is not self._module:
             args = self._loop_args = self._arguments()
         kernel, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, spec, weights, _ = args
-        return int(kernel(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt,
+        code = int(kernel(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt,
                           fopt, errors, stats, e_out, spec, weights, y_out))
+        if type(kernel) is not _ENTRY:  # after this first call, the compiled function itself
+            self._loop_args = (compiled(kernel), *args[1:])
+        return code
 
     def _arguments(self) -> tuple:
         p = self.problem

@@ -96,9 +96,9 @@ def own(arr: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def owned(arr: NDArray[Any]) -> bool:
-    """Whether ``arr`` is C-contiguous and writable (what :func:`own` returns as it is)."""
-    flags = arr.flags
-    return bool(flags.c_contiguous and flags.writeable)
+    """Whether ``arr`` is C-contiguous, aligned and writable (what :func:`own` returns as it
+    is): the one array type the kernels are compiled for."""
+    return bool(arr.flags.carray)
 
 
 def times(name: str, value: Any) -> NDArray[np.float64]:

@@ -23,7 +23,7 @@ from ._adapter import LoopOptions
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 from .problem import Problem
 from .result import BatchResult, FlowSettings, Settings, SolveResult, norm
-from .status import RUNNING, Status
+from .status import _BY_CODE, RUNNING, Status
 from .strategies import SRI, Inverse, PseudoInverse, StepRule, resolve
 
 __all__ = ["MAX_ITER", "Replay", "replay", "solve", "solve_flow", "solve_many"]
@@ -37,6 +37,8 @@ FLOW_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 STALL_WINDOW = 100
 STALL_SIGMA = 1e-4
 STALL_PROGRESS = 1e-6
+_CONVERGED = Status.CONVERGED
+_F64 = np.dtype(np.float64)
 
 
 def _settings(inverse: Any, step: Any, *, kappa: Any, h: Any, rcond: Any, tol: Any,
@@ -380,26 +382,28 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     st, iopt, fopt, stats0 = _prepared(inverse, step, kappa, h, rcond, tol, max_iter,
                                        div_bound, time_limit, verify, max_refinements, h_max,
                                        grow, shrink, h_min)
-    yd = _target(problem, target)
+    n, _m, _p, r, dim = problem._sizes
+    yd = _target(problem, target, r)
     c_start = _c0(problem, c0)
     if problem.constraints or objective is not None:
         from .constrained import solve_constrained
 
         return solve_constrained(problem, yd, c_start, settings=st, objective=objective)
-    compile_s = 0.0 if problem.engine._module is not None else _load(problem)
+    engine = problem._engine
+    compile_s = 0.0 if engine._module is not None else _load(problem)
     t_start = time.perf_counter()
     c = c_start.copy()
     errors = np.empty(st.max_iter + 1)
     stats = stats0.copy()
-    e = np.empty(problem.dim)
-    y = np.empty(problem.r)
+    e = np.empty(dim)
+    y = np.empty(r)
     if st.time_limit is None:  # one call of the compiled loop to the end
-        code = problem.engine.solve_loop(c, yd, iopt, fopt, errors, stats, e, y)
+        code = engine.solve_loop(c, yd, iopt, fopt, errors, stats, e, y)
         if code < 0:  # a target or start that is not finite: the full checks say which
             problem.target(target)
             problem.config(c_start, "c0")
-        status = Status.from_code(code)
-        if problem.n == 0:  # no motion to integrate: the loop's error is the error
+        status = _BY_CODE[code]
+        if n == 0:  # no motion to integrate: the loop's error is the error
             return _finished(problem, status, c, c_start, yd, st, errors, stats, e, y,
                              float(stats[3]), 0.0, 0, compile_s, t_start)
         run = _Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
@@ -414,19 +418,19 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     return _result(run, c_start, compile_s)
 
 
-def _target(problem: Problem, target: Any) -> NDArray[np.float64]:
+def _target(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:
     """The target checked (:meth:`Problem.target`); a writable float vector of the right
-    length is taken as it is, its finiteness checked by the compiled loop."""
-    if problem.task is None and type(target) is np.ndarray and target.dtype == np.float64 \
-            and target.shape == (problem.r,) and v.owned(target):
+    length ``r`` is taken as it is, its finiteness checked by the compiled loop."""
+    if type(target) is np.ndarray and target.dtype is _F64 and target.shape == (r,) and \
+            problem.task is None and target.flags.carray:  # as _validate.owned
         return target
     return problem.target(target)
 
 
 def _c0(problem: Problem, c0: Any) -> NDArray[np.float64]:
     """The start checked (:meth:`Problem.config`), as :func:`_target`; None is the default."""
-    if type(c0) is np.ndarray and c0.dtype == np.float64 and c0.shape == (problem.s,) and \
-            v.owned(c0):
+    if type(c0) is np.ndarray and c0.dtype is _F64 and c0.shape == (problem.s,) and \
+            c0.flags.carray:
         return c0
     return _start(problem, c0)
 
@@ -438,7 +442,7 @@ def _finished(problem: Problem, status: Status, c: NDArray[np.float64],
               compile_s: float, t_start: float) -> SolveResult:
     """The result of a solve (its message written when first read)."""
     # a converged status is only ever returned once verified (or for a stationary arm)
-    if status == Status.CONVERGED and not (err <= st.tol and (
+    if status is _CONVERGED and not (err <= st.tol and (
             not st.verify or err + delta <= st.tol)):
         status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
     h_final, its, evals, _err, div, sigma = stats.tolist()
