@@ -162,20 +162,14 @@ def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
         for col in range(c1 - c0):
             accS[a, col] = dk[a, col]
             dY[a, col] = S[a, col] + h2 * dk[a, col]
-    kq = model_stage(Y, dY, U[k, 1], tab2, k, b, prm, dk, c0, c1)
-    acc = _vec_axpy(acc, 2.0, kq)
-    Y = _vec_axpy(q, h2, kq)
-    for a in range(n):
-        for col in range(c1 - c0):
-            accS[a, col] += 2.0 * dk[a, col]
-            dY[a, col] = S[a, col] + h2 * dk[a, col]
-    kq = model_stage(Y, dY, U[k, 1], tab2, k, b, prm, dk, c0, c1)
-    acc = _vec_axpy(acc, 2.0, kq)
-    Y = _vec_axpy(q, ht, kq)
-    for a in range(n):
-        for col in range(c1 - c0):
-            accS[a, col] += 2.0 * dk[a, col]
-            dY[a, col] = S[a, col] + ht * dk[a, col]
+    for w in (h2, ht):  # the two stages at t_k + h/2; the next at t_k + w
+        kq = model_stage(Y, dY, U[k, 1], tab2, k, b, prm, dk, c0, c1)
+        acc = _vec_axpy(acc, 2.0, kq)
+        Y = _vec_axpy(q, w, kq)
+        for a in range(n):
+            for col in range(c1 - c0):
+                accS[a, col] += 2.0 * dk[a, col]
+                dY[a, col] = S[a, col] + w * dk[a, col]
     kq = model_stage(Y, dY, U[k, 2], tab4, k, b, prm, dk, c0, c1)
     h6 = ht / 6.0
     for a in range(n):
