@@ -422,7 +422,7 @@ def _target(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:
     """The target checked (:meth:`Problem.target`); a writable float vector of the right
     length ``r`` is taken as it is, its finiteness checked by the compiled loop."""
     if type(target) is np.ndarray and target.dtype is _F64 and target.shape == (r,) and \
-            problem.task is None and target.flags.carray:  # as _validate.owned
+            problem.task is None and v.owned(target):
         return target
     return problem.target(target)
 
@@ -430,7 +430,7 @@ def _target(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:
 def _c0(problem: Problem, c0: Any) -> NDArray[np.float64]:
     """The start checked (:meth:`Problem.config`), as :func:`_target`; None is the default."""
     if type(c0) is np.ndarray and c0.dtype is _F64 and c0.shape == (problem.s,) and \
-            c0.flags.carray:
+            v.owned(c0):
         return c0
     return _start(problem, c0)
 
