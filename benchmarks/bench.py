@@ -672,6 +672,15 @@ def bench_scaling(rep: int) -> dict[str, Any]:
 
 
 # --- start-up ------------------------------------------------------------------------------
+def _user_env(**extra: str) -> dict[str, str]:
+    """The environment of a child timed as a user's process: this one's, with Python's byte
+    code cache allowed (a sandbox may set ``PYTHONDONTWRITEBYTECODE``; an installed package has
+    its ``.pyc`` files), after one import that writes them."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"} | extra
+    subprocess.run([sys.executable, "-c", "import endoik.cli"], env=env, check=True)
+    return env
+
+
 def _child(cmd: list[str], env: dict[str, str]) -> tuple[float, float, str]:
     """Wall and CPU seconds (user + system, from ``getrusage`` of the child) of ``cmd``."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -688,7 +697,7 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
     cmd = [str(exe), "solve", "chained-form", "--target", "2", "3", "4"]
     how = "endoik solve chained-form --target 2 3 4"
     folder = Path(tempfile.mkdtemp(prefix="endoik-bench-cache-"))
-    env = os.environ | {"ENDOIK_CACHE_DIR": str(folder)}
+    env = _user_env(ENDOIK_CACHE_DIR=str(folder))
     cold, warm = [], []
     try:
         for _ in range(max(1, cold_rep)):
@@ -704,7 +713,7 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
              "'scipy.integrate' in sys.modules)")
     imp = []
     for _ in range(max(1, rep)):
-        out = _child([sys.executable, "-c", probe], dict(os.environ))[2].split()
+        out = _child([sys.executable, "-c", probe], env)[2].split()
         imp.append((float(out[0]), float(out[1]), out[2] == "True"))
     med = statistics.median
     rows = [[f"`{how}`, empty ENDOIK_CACHE_DIR", med(w for w, _ in cold),
@@ -719,7 +728,7 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
               cold_cpu / 5.0, 1.0, "getrusage of the child")
     summarise("warm start, `endoik solve` (CPU s)", f"{warm_cpu:.2f}", "goal 0.8 s",
               warm_cpu / 0.8, 1.0, "getrusage of the child")
-    text = table("Table 6. Start-up in a fresh process (medians)",
+    text = table("Table 6. Start-up in a fresh process (medians; byte code cached, as installed)",
                  ["what", "wall s", "CPU s", "note"], rows)
     return {"command": how, "cold": cold, "warm": warm, "import": imp, "text": text}
 
@@ -752,7 +761,7 @@ def bench_large(rep: int) -> dict[str, Any] | None:
             "\nr = solve(); print(time.process_time() - c, r.status, r.iterations)")
     folder = Path(tempfile.mkdtemp(prefix="endoik-bench-cache-"))
     try:
-        env = os.environ | {"ENDOIK_CACHE_DIR": str(folder)}
+        env = _user_env(ENDOIK_CACHE_DIR=str(folder))
         _wall, cpu, text_out = _child([sys.executable, "-c", code], env)
         # the same child again, with the cache the first one filled
         warm_cpu = float(np.median([_child([sys.executable, "-c", code], env)[1]
