@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -98,6 +99,26 @@ def test_stage_kernel_uses_only_nonzero_entries() -> None:
     assert "J[0, col] = S[0, col]" in out
     full = kernel_source(model)
     assert "def model_stage(" in full and "def model_out(" in full
+
+
+def test_stage_sensitivity_only_on_the_rows_A_reads() -> None:
+    """The stage's dq is written only on the states G(q) depends on (A's non-zero columns):
+    the heading of the unicycle, heading and steering of the car; the Jacobian is unchanged."""
+    for name, rows, n in (("unicycle-2r", [2], 3), ("kinematic-car", [2, 3], 4)):
+        model = CATALOGUE[name].factory()
+        src = stage_functions(model)
+        body = src[src.index("def model_dq("):]
+        body = body[: body.index("@njit")]
+        written = sorted(int(a) for a in re.findall(r"dY\[(\d+), j\] =", body))
+        assert written == rows and model.n == n, (name, written)
+        pr = ek.Problem(model, ek.Basis.fourier(2, T=1.5), steps=30)
+        c = np.random.default_rng(4).uniform(-1, 1, pr.s)
+        y, J = pr.kinematics_and_jacobian(c)
+        yr, Jr = ReferenceKernels(pr).kinematics_and_jacobian(c)
+        np.testing.assert_allclose(y, yr, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(J, Jr, rtol=1e-11, atol=1e-12)
+    arm = stage_functions(CATALOGUE["planar-arm"].factory())
+    assert "def model_dq(dY, S, dk, w, ncol):" in arm and "dY[" not in arm
 
 
 def test_larger_basis_and_piecewise_constant() -> None:

@@ -186,8 +186,8 @@ def block_columns(n: int, mb: int) -> int:
 
 
 def stage_functions(model: Model, b: int | None = None) -> str:
-    """Source of ``model_stage`` and ``model_f``: one RK4 stage of eq. (6) using only the
-    symbolically non-zero entries of ``A`` and ``G``.
+    """Source of ``model_stage``, ``model_f`` and ``model_dq``: one RK4 stage of eq. (6) using
+    only the symbolically non-zero entries of ``A`` and ``G``.
 
     ``model_stage(q, dq, u, tab, k, b, prm, dk, c0, c1)`` returns ``G(q) u`` as a tuple of n
     floats and writes into ``dk`` the columns ``c0:c1`` of ``A(q, u) dq + G(q) P(t)`` (of the
@@ -198,7 +198,10 @@ def stage_functions(model: Model, b: int | None = None) -> str:
     Numba unrolls and vectorises the column loops. ``model_f(q, u, prm)`` returns ``G(q) u``
     alone, from the same common subexpressions, so that both give bit-identical postures. The
     posture travels as a tuple so that it stays in registers (an array would be re-read after
-    every store to the sensitivity buffers, which might alias it).
+    every store to the sensitivity buffers, which might alias it). ``model_dq(dY, S, dk, w,
+    ncol)`` writes the next stage's ``dq = S + w dk`` only on the rows that ``model_stage``
+    reads, the columns of ``A`` with a non-zero entry: a platform's ``G(q)`` depends on few of
+    its states (the unicycle's on its heading alone), and the other rows are never read.
     """
     n, m = model.n, model.m
     f, A, G = model.f, model.A, model.G
@@ -233,8 +236,16 @@ def stage_functions(model: Model, b: int | None = None) -> str:
     doc = (f"One RK4 stage of eq. (6), sparse: returns G(q) u (n-tuple), dk = (A dq + G P(t))"
            f"[:, c0:c1] (n, c1 - c0, the block's columns); n={n}, m={m}, b={bb}; {len(a_nz)} "
            f"non-zero entries of A, {len(g_nz)} of G.")
+    # the rows of dq that model_stage reads: the columns of A with a non-zero entry
+    rows = sorted({c for _a, c in a_nz})
+    dq_body = ["for j in range(ncol):", *(f"    dY[{c}, j] = S[{c}, j] + w * dk[{c}, j]"
+                                          for c in rows)] if rows else []
+    dq_doc = (f"The next stage's sensitivity dY = S + w dk (ncol columns) on the rows that "
+              f"model_stage reads, those of A's non-zero columns: {len(rows)} of n={n} "
+              f"({', '.join(map(str, rows)) or 'none'}); the other rows are never read.")
     return (_emit("model_stage", "q, dq, u, tab, k, b, prm, dk, c0, c1", doc, body) + "\n"
             + _emit("model_f", "q, u, prm", f"G(q) u (n-tuple); n={n}.", f_body) + "\n"
+            + _emit("model_dq", "dY, S, dk, w, ncol", dq_doc, dq_body) + "\n"
             + posture_functions(n))
 
 

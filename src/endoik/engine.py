@@ -1,11 +1,11 @@
 """Compiled engine: RK4 with forward sensitivities, and the iteration (17), in Numba.
 
 This file is a template. :mod:`endoik.codegen` appends it (with the two task variants below)
-to the scalar model functions it generates (``model_stage`` and ``model_f`` for one RK4
-stage, ``model_out`` and ``model_k`` for the output and the Jacobian, all sparse in A, G and
-C) and to the sizes the module is specialised on (``_N``, ``_M``, ``_P``, ``_R``, ``_B`` and
-``_BLK``, literals; ``_B`` and ``_BLK`` are -1 when the basis size is known only at run
-time), and the whole is imported as one module so that Numba caches it on disk, together
+to the scalar model functions it generates (``model_stage``, ``model_f`` and ``model_dq`` for
+one RK4 stage, ``model_out`` and ``model_k`` for the output and the Jacobian, all sparse in
+A, G and C) and to the sizes the module is specialised on (``_N``, ``_M``, ``_P``, ``_R``,
+``_B`` and ``_BLK``, literals; ``_B`` and ``_BLK`` are -1 when the basis size is known only at
+run time), and the whole is imported as one module so that Numba caches it on disk, together
 with the task errors of :mod:`endoik.task_engine` (``task_error``). It is not meant to be
 called directly.
 
@@ -152,7 +152,8 @@ def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
     """Step k of RK4 for the posture ``q`` (an n-tuple, returned advanced) and columns
     ``c0:c1`` of its sensitivity, held in ``S`` (n, c1 - c0) and advanced in place by the same
     stages (eq. 6), with the stage controls ``U[k]`` and the buffers ``dY``, ``dk``, ``accS``
-    like ``S``."""
+    like ``S``. Of ``dY``, the stage's sensitivity, only the rows ``model_stage`` reads are
+    written (see ``model_dq``)."""
     n = _N
     h2 = 0.5 * ht
     kq = model_stage(q, S, U[k, 0], tab1, k, b, prm, dk, c0, c1)
@@ -161,7 +162,7 @@ def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
     for a in range(n):
         for col in range(c1 - c0):
             accS[a, col] = dk[a, col]
-            dY[a, col] = S[a, col] + h2 * dk[a, col]
+    model_dq(dY, S, dk, h2, c1 - c0)
     for w in (h2, ht):  # the two stages at t_k + h/2; the next at t_k + w
         kq = model_stage(Y, dY, U[k, 1], tab2, k, b, prm, dk, c0, c1)
         acc = _vec_axpy(acc, 2.0, kq)
@@ -169,7 +170,7 @@ def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
         for a in range(n):
             for col in range(c1 - c0):
                 accS[a, col] += 2.0 * dk[a, col]
-                dY[a, col] = S[a, col] + w * dk[a, col]
+        model_dq(dY, S, dk, w, c1 - c0)
     kq = model_stage(Y, dY, U[k, 2], tab4, k, b, prm, dk, c0, c1)
     h6 = ht / 6.0
     for a in range(n):
