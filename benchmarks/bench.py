@@ -415,11 +415,17 @@ def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
     args: dict[str, Any] = {"one": Y, "sol": np.column_stack([Y, X])}
     if rtb_one is not None:
         fns["rtb"], args["rtb"] = rtb_one, poses
+    # the clocks read around each call cost about a microsecond themselves (thread_time is a
+    # system call here): a no-op in the same rotation measures it
+    fns["clock"], args["clock"] = (lambda _y: None), Y
     single = _per_call_interleaved(fns, args)
     one, sol_start, rtb_t = single["one"], single["sol"], single.get("rtb")
+    tick = single["clock"]
     add("endoik solve, one call per target", one, [r.c for r in one["out"]],
         its=[r.iterations for r in one["out"]])
     add("endoik solve, c0 = an exact solution (Python layer only)", sol_start, X, its=[0])
+    rows.append(["the clocks alone: a no-op timed the same way, in the same rotation", "",
+                 tick["wall"] * 1e6, tick["cpu"] * 1e6, ""])
     ek.solve_many(pr, Y[:2], c0, **opts)
     out = np.empty((P, 3))
     its = np.empty(P, dtype=np.int64)
@@ -469,9 +475,10 @@ def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
         skipped.append("pin-pink (with a QP solver such as daqp) not installed: pink skipped")
         print(skipped[-1])
     if rtb_t is not None:
-        summarise("3R arm, one `solve` per target (CPU us, median)", f"{one['cpu'] * 1e6:.1f}",
-                  f"{rtb_t['cpu'] * 1e6:.1f} RTB C++ ik_LM", one["cpu"] / rtb_t["cpu"], 0.5,
-                  "CPU median per call")
+        ours, theirs = one["cpu"] - tick["cpu"], rtb_t["cpu"] - tick["cpu"]
+        summarise("3R arm, one `solve` per target (CPU us, median, less the clocks' own cost)",
+                  f"{ours * 1e6:.1f}", f"{theirs * 1e6:.1f} RTB C++ ik_LM", ours / theirs, 0.5,
+                  "CPU median per call, less the no-op's")
     summarise(f"3R arm, `solve_many` of {P} targets (wall us per target)",
               f"{many['wall'] / P * 1e6:.2f}", f"{loop['wall'] / P * 1e6:.2f} closed-form loop",
               many["wall"] / loop["wall"], 1.5, "wall median")

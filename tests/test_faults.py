@@ -151,8 +151,8 @@ class _LyingKernels(SimpleNamespace):
     """Kernels whose solve loop claims convergence, with a zero error, without moving."""
 
     def solve_loop(self, *args: Any) -> int:
-        # (..., errors, stats, e_out, spec, weights, y_out): see engine.solve_loop
-        target, stats, e_out, y_out = args[1], args[-5], args[-4], args[-1]
+        # (c, target, ..., errors, stats, e_out, y_out): see engine.solve_loop
+        target, stats, e_out, y_out = args[1], args[-3], args[-2], args[-1]
         stats[1] = 0
         e_out[:] = 0.0
         y_out[:] = target

@@ -145,28 +145,41 @@ class Engine:
         args = self._loop_args
         if args is None or args[-1] is not self._module:
             args = self._loop_args = self._arguments()
-        kernel, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, spec, weights, _ = args
-        code = int(kernel(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt,
-                          fopt, errors, stats, e_out, spec, weights, y_out))
+        kernel, pk, ipk, ht, m, b, euclid, _ = args
+        code = int(kernel(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
+                          e_out, y_out))
         if type(kernel) is not _ENTRY:  # after this first call, the compiled function itself
             self._loop_args = (compiled(kernel), *args[1:])
         return code
 
     def _arguments(self) -> tuple:
         p = self.problem
-        spec, weights, use_task = self._task()
-        kernel = self.module.solve_loop_task if use_task else self.module.solve_loop
-        return (kernel, *self._grid(), p.Minv, p.euclid, spec, weights, self._module)
+        kernel = self.module.solve_loop_task if self._task()[2] else self.module.solve_loop
+        return (kernel, *self.packs(), p.ht, p.m, p.b, p.euclid, self._module)
+
+    def packs(self) -> tuple[Array, NDArray[np.int64]]:
+        """The problem's constant arrays for the compiled loop, packed into two (see
+        ``engine._unpacked``): ``q0``, the parameters, the three basis tables, ``M^-1`` (left
+        out for M = I, which the loop never reads) and the task weights, flat in one float
+        array; their sizes and the task spec in one int array."""
+        p = self.problem
+        spec, weights, _use_task = self._task()
+        Minv = np.zeros((0, 0)) if p.euclid else p.Minv
+        pk = np.concatenate([np.ravel(a) for a in (p.q0, p.prm, p.tab1, p.tab2, p.tab4, Minv,
+                                                   weights)], dtype=np.float64)
+        rows, cols = p.tab1.shape
+        ipk = np.concatenate([[rows, cols, p.prm.size, Minv.shape[0], weights.size,
+                               spec.shape[0]], np.ravel(spec)], dtype=np.int64)
+        return pk, ipk
 
     def solve_batch(self, C: Array, Y: Array, opts: LoopOptions, div_bounds: Array,
                     errors: Array, statuses: NDArray[np.int64], stats: Array, E: Array,
                     Yout: Array) -> None:
         """Run :meth:`solve_loop` on every row of ``C`` and ``Y`` on all cores, in place."""
         p = self.problem
-        spec, weights, use_task = self._task()
-        kernel = self.module.solve_batch_task if use_task else self.module.solve_batch
-        kernel(C, Y, *self._grid(), p.Minv, p.euclid, opts.iopt, opts.fopt, div_bounds, errors,
-               statuses, stats, E, spec, weights, Yout)
+        kernel = self.module.solve_batch_task if self._task()[2] else self.module.solve_batch
+        kernel(C, Y, *self.packs(), p.ht, p.m, p.b, p.euclid, opts.iopt, opts.fopt, div_bounds,
+               errors, statuses, stats, E, Yout)
 
     def recheck(self, C: Array, targets: Array, fine: Problem) -> Array:
         """Every row of ``C`` (P, s) re-evaluated from ``c`` alone against ``targets`` (P, t):

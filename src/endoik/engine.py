@@ -463,11 +463,37 @@ def _chain(Ey, J, Je):
             Je[i, col] = acc
 
 
+@njit(cache=True, inline='always')
+def _unpacked(pk, ipk):
+    """The problem's constant arrays as borrowed views (see :func:`_borrow`) of its two packs,
+    written by :meth:`endoik._adapter.Engine.packs`: ``pk`` (float64) holds ``q0`` (n),
+    ``prm``, ``tab1``, ``tab2``, ``tab4`` (N, b each), ``M^-1`` (s, s; (0, 0) for M = I) and the
+    task weights, flat and in that order; ``ipk`` (int64) their sizes ``(N, b, len(prm),
+    rows of M^-1, len(weights), rows of spec)`` and then the task spec (rows, 4). One argument
+    for eight: each array argument of a compiled function costs its call about 50 ns."""
+    N, bt, npr, nM, nw, ns = ipk[0], ipk[1], ipk[2], ipk[3], ipk[4], ipk[5]
+    q0 = _borrow_at(pk, 0, _N)
+    o = _N
+    prm = _borrow_at(pk, o, npr)
+    o += npr
+    tab1 = _borrow_at(pk, o, (N, bt))
+    o += N * bt
+    tab2 = _borrow_at(pk, o, (N, bt))
+    o += N * bt
+    tab4 = _borrow_at(pk, o, (N, bt))
+    o += N * bt
+    Minv = _borrow_at(pk, o, (nM, nM))
+    o += nM * nM
+    weights = _borrow_at(pk, o, nw)
+    spec = _borrow_at(ipk, 6, (ns, 4))
+    return q0, prm, tab1, tab2, tab4, Minv, spec, weights
+
+
 @njit(cache=True)
-def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-               errors, stats, e_out, spec, weights, y_out):
+def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, e_out, y_out):
     """Iteration (17) ``c <- c - h J^#(c) e`` in place, from iteration ``iopt[2]`` up to
-    ``iopt[3]``, with ``e = K(c) - y_d`` (dim = r; ``spec`` and ``weights`` unused).
+    ``iopt[3]``, with ``e = K(c) - y_d`` (dim = r; the task's spec and weights unused). The
+    problem's grid, tables and metric come packed in ``pk`` and ``ipk`` (see :func:`_unpacked`).
 
     ``iopt`` (int64): inverse code, adaptive (0/1), first iteration, last iteration of this
     call, max_iter, record (0/1), stall window W. ``fopt`` (float64): kappa, h, tol, div_bound
@@ -550,12 +576,11 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
     L = _borrow_at(buf, o, (dim, dim))
     o += dim * dim
     z = _borrow_at(buf, o, dim)
-    qT_, ST_, U_ = workspace(q0.shape[0], m, b, tab1.shape[0])
+    q0, prm, tab1, tab2, tab4, Minv, spec, weights = _unpacked(pk, ipk)
+    qT_, ST_, U_ = workspace(_N, m, b, tab1.shape[0])
     qT, ST, U = _borrow(qT_), _borrow(ST_), _borrow(U_)
-    c, target, q0, prm = _borrow(c), _borrow(target), _borrow(q0), _borrow(prm)
-    tab1, tab2, tab4, Minv = _borrow(tab1), _borrow(tab2), _borrow(tab4), _borrow(Minv)
+    c, target = _borrow(c), _borrow(target)
     errors, stats, e_out, y_out = _borrow(errors), _borrow(stats), _borrow(e_out), _borrow(y_out)
-    spec, weights = _borrow(spec), _borrow(weights)
     diag = (not euclid) and _diagonal(Minv)
     evals = 0
     for col in range(s):
@@ -670,8 +695,8 @@ def solve_loop(c, target, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iop
 
 
 @njit(cache=True, inline='always')
-def _batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-           div_bounds, errors, statuses, stats, E, spec, weights, Yout, use_task):
+def _batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors, statuses,
+           stats, E, Yout, use_task):
     P = C.shape[0]
     for i in prange(P):
         fo = fopt.copy()
@@ -679,32 +704,30 @@ def _batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, 
         stats[i, 0] = fopt[1]
         stats[i, 2] = 0.0
         if use_task:
-            statuses[i] = solve_loop_task(C[i], targets[i], q0, prm, tab1, tab2, tab4, ht, m,
-                                          b, Minv, euclid, iopt, fo, errors[i], stats[i], E[i],
-                                          spec, weights, Yout[i])
+            statuses[i] = solve_loop_task(C[i], targets[i], pk, ipk, ht, m, b, euclid, iopt, fo,
+                                          errors[i], stats[i], E[i], Yout[i])
         else:
-            statuses[i] = solve_loop(C[i], targets[i], q0, prm, tab1, tab2, tab4, ht, m, b,
-                                     Minv, euclid, iopt, fo, errors[i], stats[i], E[i], spec,
-                                     weights, Yout[i])
+            statuses[i] = solve_loop(C[i], targets[i], pk, ipk, ht, m, b, euclid, iopt, fo,
+                                     errors[i], stats[i], E[i], Yout[i])
 
 
 @njit(cache=True, parallel=True)
-def solve_batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-                div_bounds, errors, statuses, stats, E, spec, weights, Yout):
+def solve_batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors,
+                statuses, stats, E, Yout):
     """Many independent solves (rows of ``C`` and ``targets``) on all cores, each as
     :func:`solve_loop` from iteration 0 to the limit with the divergence bound
     ``div_bounds[i]``; ``C`` is updated in place, ``E`` (P, dim) receives the final errors and
     ``Yout`` (P, r) the final raw outputs."""
-    _batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-           div_bounds, errors, statuses, stats, E, spec, weights, Yout, False)
+    _batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors, statuses,
+           stats, E, Yout, False)
 
 
 @njit(cache=True, parallel=True)
-def solve_batch_task(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt,
-                     fopt, div_bounds, errors, statuses, stats, E, spec, weights, Yout):
+def solve_batch_task(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors,
+                     statuses, stats, E, Yout):
     """:func:`solve_batch` with the task error (see :func:`solve_loop_task`)."""
-    _batch(C, targets, q0, prm, tab1, tab2, tab4, ht, m, b, Minv, euclid, iopt, fopt,
-           div_bounds, errors, statuses, stats, E, spec, weights, Yout, True)
+    _batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors, statuses,
+           stats, E, Yout, True)
 
 
 @njit(cache=True)
