@@ -50,6 +50,7 @@ def test_blas_loaded_early_serves_numba_and_scipy() -> None:
     assert got["solve"] == pytest.approx([-3.0, 4.0], abs=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("argv0", "after_import"), [("/usr/bin/endoik", False),
                                                      ("script.py", True)])
 def test_collector_is_on_after_the_import_or_after_settle(argv0: str,
@@ -61,6 +62,7 @@ def test_collector_is_on_after_the_import_or_after_settle(argv0: str,
     assert got == {"import": after_import, "settle": True, "frozen": True}
 
 
+@pytest.mark.slow
 def test_collector_stays_off_when_it_was_off() -> None:
     got = fresh("import gc, json, sys; gc.disable(); sys.argv = ['endoik']; import endoik; "
                 "on = gc.isenabled(); endoik._startup.settle(); "
