@@ -144,7 +144,7 @@ class Engine:
         error and ``y_out`` (r,) the final raw output."""
         args = self._loop_args
         if args is None or args[-1] is not self._module:
-            args = self._loop_args = self._arguments()
+            args = self._arguments()
         kernel, pk, ipk, ht, m, b, euclid, _ = args
         code = int(kernel(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
                           e_out, y_out))
@@ -153,9 +153,15 @@ class Engine:
         return code
 
     def _arguments(self) -> tuple:
-        p = self.problem
-        kernel = self.module.solve_loop_task if self._task()[2] else self.module.solve_loop
-        return (kernel, *self.packs(), p.ht, p.m, p.b, p.euclid, self._module)
+        """The loop kernel and the problem's arguments to it, gathered once (until the
+        problem or the module changes)."""
+        args = self._loop_args
+        if args is None or args[-1] is not self._module:
+            p = self.problem
+            kernel = self.module.solve_loop_task if self._task()[2] else self.module.solve_loop
+            args = self._loop_args = (kernel, *self.packs(), p.ht, p.m, p.b, p.euclid,
+                                      self._module)
+        return args
 
     def packs(self) -> tuple[Array, NDArray[np.int64]]:
         """The problem's constant arrays for the compiled loop, packed into two (see
@@ -176,10 +182,10 @@ class Engine:
                     errors: Array, statuses: NDArray[np.int64], stats: Array, E: Array,
                     Yout: Array) -> None:
         """Run :meth:`solve_loop` on every row of ``C`` and ``Y`` on all cores, in place."""
-        p = self.problem
+        _loop, pk, ipk, ht, m, b, euclid, _ = self._arguments()
         kernel = self.module.solve_batch_task if self._task()[2] else self.module.solve_batch
-        kernel(C, Y, *self.packs(), p.ht, p.m, p.b, p.euclid, opts.iopt, opts.fopt, div_bounds,
-               errors, statuses, stats, E, Yout)
+        kernel(C, Y, pk, ipk, ht, m, b, euclid, opts.iopt, opts.fopt, div_bounds, errors,
+               statuses, stats, E, Yout)
 
     def recheck(self, C: Array, targets: Array, fine: Problem) -> Array:
         """Every row of ``C`` (P, s) re-evaluated from ``c`` alone against ``targets`` (P, t):
