@@ -52,7 +52,7 @@ def test_blas_loaded_early_serves_numba_and_scipy() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("argv0", "after_import"), [("/usr/bin/endoik", False),
-                                                     ("script.py", True)])
+                                                     ("script.py", True), ("endoik.py", True)])
 def test_collector_is_on_after_the_import_or_after_settle(argv0: str,
                                                           after_import: bool) -> None:
     got = fresh(f"import gc, json, sys; sys.argv = [{argv0!r}]; import endoik; "

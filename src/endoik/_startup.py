@@ -25,10 +25,12 @@ from typing import Any
 _WAS_ENABLED = gc.isenabled()
 gc.disable()
 
-#: Whether this process is the ``endoik`` command: its collector stays off until
-#: :func:`settle`, past the command line's own imports (click), which would otherwise start a
-#: full collection over everything the import left alive (60-80 ms) just before it is frozen.
-_COMMAND = Path((getattr(sys, "argv", None) or [""])[0]).stem == "endoik"
+#: Whether this process is the ``endoik`` command (its console script, not a file
+#: ``endoik.py``): its collector stays off until :func:`settle`, past the command line's own
+#: imports (click), which would otherwise start a full collection over everything the import
+#: left alive (60-80 ms) just before it is frozen.
+_ARGV0 = Path((getattr(sys, "argv", None) or [""])[0])
+_COMMAND = _ARGV0.stem == "endoik" and _ARGV0.suffix.lower() in ("", ".exe")
 
 
 def resume() -> None:
