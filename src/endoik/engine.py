@@ -58,9 +58,17 @@ def _borrow(a):
 
 
 @njit(cache=True, inline='always')
-def _borrow_at(buf, o, shape):
-    """A view of ``shape`` on the flat ``buf`` from element ``o``, as :func:`_borrow`."""
-    return carray(_address(buf, o), shape)
+def _vector_at(buf, o, n):
+    """A view of ``n`` elements of the flat ``buf`` from element ``o``, as :func:`_borrow`,
+    and the offset after it."""
+    return carray(_address(buf, o), n), o + n
+
+
+@njit(cache=True, inline='always')
+def _matrix_at(buf, o, rows, cols):
+    """A (rows, cols) view of the flat ``buf`` from element ``o``, as :func:`_borrow`, and the
+    offset after it."""
+    return carray(_address(buf, o), (rows, cols)), o + rows * cols
 
 
 @njit(cache=True)
@@ -472,20 +480,14 @@ def _unpacked(pk, ipk):
     rows of M^-1, len(weights), rows of spec)`` and then the task spec (rows, 4). One argument
     for eight: each array argument of a compiled function costs its call about 50 ns."""
     N, bt, npr, nM, nw, ns = ipk[0], ipk[1], ipk[2], ipk[3], ipk[4], ipk[5]
-    q0 = _borrow_at(pk, 0, _N)
-    o = _N
-    prm = _borrow_at(pk, o, npr)
-    o += npr
-    tab1 = _borrow_at(pk, o, (N, bt))
-    o += N * bt
-    tab2 = _borrow_at(pk, o, (N, bt))
-    o += N * bt
-    tab4 = _borrow_at(pk, o, (N, bt))
-    o += N * bt
-    Minv = _borrow_at(pk, o, (nM, nM))
-    o += nM * nM
-    weights = _borrow_at(pk, o, nw)
-    spec = _borrow_at(ipk, 6, (ns, 4))
+    q0, o = _vector_at(pk, 0, _N)
+    prm, o = _vector_at(pk, o, npr)
+    tab1, o = _matrix_at(pk, o, N, bt)
+    tab2, o = _matrix_at(pk, o, N, bt)
+    tab4, o = _matrix_at(pk, o, N, bt)
+    Minv, o = _matrix_at(pk, o, nM, nM)
+    weights, o = _vector_at(pk, o, nw)
+    spec, o = _matrix_at(ipk, 6, ns, 4)
     return q0, prm, tab1, tab2, tab4, Minv, spec, weights
 
 
@@ -546,36 +548,21 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     # allocation per call) and of the arguments
     buf = np.empty(2 * r + 2 * r * s + 2 * dim + 2 * s + 2 * dim * r + 2 * dim * s
                    + 2 * dim * dim + dim)
-    o = 0
-    y = _borrow_at(buf, o, r)
-    o += r
-    yt = _borrow_at(buf, o, r)
-    o += r
-    J = _borrow_at(buf, o, (r, s))
-    o += r * s
-    Jt = _borrow_at(buf, o, (r, s))
-    o += r * s
-    e = _borrow_at(buf, o, dim)
-    o += dim
-    et = _borrow_at(buf, o, dim)
-    o += dim
-    d = _borrow_at(buf, o, s)
-    o += s
-    ct = _borrow_at(buf, o, s)
-    o += s
-    Ey = _borrow_at(buf, o, (dim, r))
-    o += dim * r
-    Eyt = _borrow_at(buf, o, (dim, r))
-    o += dim * r
-    Je = _borrow_at(buf, o, (dim, s))
-    o += dim * s
-    JM = _borrow_at(buf, o, (dim, s))
-    o += dim * s
-    Dk = _borrow_at(buf, o, (dim, dim))
-    o += dim * dim
-    L = _borrow_at(buf, o, (dim, dim))
-    o += dim * dim
-    z = _borrow_at(buf, o, dim)
+    y, o = _vector_at(buf, 0, r)
+    yt, o = _vector_at(buf, o, r)
+    J, o = _matrix_at(buf, o, r, s)
+    Jt, o = _matrix_at(buf, o, r, s)
+    e, o = _vector_at(buf, o, dim)
+    et, o = _vector_at(buf, o, dim)
+    d, o = _vector_at(buf, o, s)
+    ct, o = _vector_at(buf, o, s)
+    Ey, o = _matrix_at(buf, o, dim, r)
+    Eyt, o = _matrix_at(buf, o, dim, r)
+    Je, o = _matrix_at(buf, o, dim, s)
+    JM, o = _matrix_at(buf, o, dim, s)
+    Dk, o = _matrix_at(buf, o, dim, dim)
+    L, o = _matrix_at(buf, o, dim, dim)
+    z, o = _vector_at(buf, o, dim)
     q0, prm, tab1, tab2, tab4, Minv, spec, weights = _unpacked(pk, ipk)
     qT_, ST_, U_ = workspace(_N, m, b, tab1.shape[0])
     qT, ST, U = _borrow(qT_), _borrow(ST_), _borrow(U_)
