@@ -61,15 +61,25 @@ def timed(fn: Callable[[], Any], repeats: int, threads: bool = False) -> dict[st
     """Medians of the wall time and the CPU time of ``fn()``: of this thread, or with
     ``threads`` of the whole process (BLAS threads that spin after a call would otherwise count
     against a single-threaded solve)."""
-    clock = time.process_time if threads else time.thread_time
-    wall, cpu = [], []
-    out = None
+    return timed_by_turns({"fn": (fn, threads)}, repeats)["fn"]
+
+
+def timed_by_turns(fns: dict[str, tuple[Callable[[], Any], bool]], repeats: int
+                   ) -> dict[str, dict[str, Any]]:
+    """:func:`timed` of several functions ``name: (fn, threads)`` repeated by turns, so that a
+    change in the machine's speed reaches all of them alike; the last result of each."""
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    outs: dict[str, Any] = {}
     for _ in range(repeats):
-        c0, t0 = clock(), time.perf_counter()
-        out = fn()
-        wall.append(time.perf_counter() - t0)
-        cpu.append(clock() - c0)
-    return {"wall": statistics.median(wall), "cpu": statistics.median(cpu), "out": out}
+        for name, (fn, threads) in fns.items():
+            clock = time.process_time if threads else time.thread_time
+            c0, t0 = clock(), time.perf_counter()
+            outs[name] = fn()
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(clock() - c0)
+    return {k: {"wall": statistics.median(wall[k]), "cpu": statistics.median(cpu[k]),
+                "out": outs.get(k)} for k in fns}
 
 
 def table(title: str, header: list[str], rows: list[list[Any]]) -> str:
@@ -431,24 +441,12 @@ def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
     its = np.empty(P, dtype=np.int64)
     X0 = np.tile(c0, (P, 1))
     peers.arm3r_many(X0[:2], Y[:2], KAPPA, 1.0, ARM_TOL, 1000, out[:2], its[:2])
-    many_runs: list[Any] = []
-    # solve_many and the closed-form loop take turns too (wall and CPU medians of both)
-    walls: dict[str, list[float]] = {"many": [], "loop": []}
-    cpus: dict[str, list[float]] = {"many": [], "loop": []}
-    for _ in range(rep):
-        for key in ("many", "loop"):
-            # all threads for the batch, this thread for the one-thread loop (as `timed`)
-            clock = time.process_time if key == "many" else time.thread_time
-            c0_, t0 = clock(), time.perf_counter()
-            if key == "many":
-                many_runs.append(ek.solve_many(pr, Y, c0, **opts))
-            else:
-                peers.arm3r_many(X0, Y, KAPPA, 1.0, ARM_TOL, 1000, out, its)
-            walls[key].append(time.perf_counter() - t0)
-            cpus[key].append(clock() - c0_)
-    many = {"wall": statistics.median(walls["many"]), "cpu": statistics.median(cpus["many"]),
-            "out": many_runs[-1]}
-    loop = {"wall": statistics.median(walls["loop"]), "cpu": statistics.median(cpus["loop"])}
+    # solve_many (all its threads) and the one-thread closed-form loop take turns too
+    both = timed_by_turns({
+        "many": (lambda: ek.solve_many(pr, Y, c0, **opts), True),
+        "loop": (lambda: peers.arm3r_many(X0, Y, KAPPA, 1.0, ARM_TOL, 1000, out, its), False)},
+        rep)
+    many, loop = both["many"], both["loop"]
     add(f"endoik solve_many, {P} targets (per target, {numba.get_num_threads()} threads)",
         many, many["out"].c, per=P, its=many["out"].iterations)
     add("closed-form Numba loop, same iteration (per target, 1 thread)", loop, out, per=P,
