@@ -608,13 +608,8 @@ def _run_n(pr: ek.Problem, target: tuple[float, ...], its: int) -> Callable[[], 
 def _interleaved(fns: list[Callable[[], Any]], rep: int) -> list[float]:
     """Median CPU time (this thread) of each function, timed round-robin so that load spikes
     from other processes hit every point alike."""
-    times: list[list[float]] = [[] for _ in fns]
-    for _ in range(rep):
-        for i, fn in enumerate(fns):
-            t0 = time.thread_time()
-            fn()
-            times[i].append(time.thread_time() - t0)
-    return [statistics.median(t) for t in times]
+    t = timed_by_turns({str(i): (fn, False) for i, fn in enumerate(fns)}, rep)
+    return [t[str(i)]["cpu"] for i in range(len(fns))]
 
 
 def _per_iteration(problems: list[ek.Problem], target: tuple[float, ...], rep: int
