@@ -215,7 +215,7 @@ def test_the_key_holds_everything_the_text_depends_on(fresh: Path, tmp_path: Pat
     assert run_k(model) == 3.0
     # an edited template: a new digest, a new key, and the source generated from the new text
     edited = tmp_path / "task_engine.py"
-    edited.write_text(codegen._TASKS.read_text() + "\n# edited\n")
+    edited.write_text(codegen._TASKS.read_text() + "\nEDITED = 1\n")
     monkeypatch.setattr(codegen, "_TASKS", edited)
     monkeypatch.setattr(codegen, "_TEMPLATES", (*codegen._TEMPLATES[:2], edited,
                                                 *codegen._TEMPLATES[3:]))
@@ -228,7 +228,7 @@ def test_the_key_holds_everything_the_text_depends_on(fresh: Path, tmp_path: Pat
     reset(monkeypatch)
     calls = count_generation(monkeypatch)
     assert run_k(model) == 3.0 and len(calls) == 1
-    assert "# edited" in Path(load_kernels(model).__file__).read_text()
+    assert "\nEDITED = 1\n" in Path(load_kernels(model).__file__).read_text()
     assert len(list(fresh.glob("endoik_index_*.sig"))) == 2
 
 

@@ -62,6 +62,7 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 from . import _validate
+from ._inline import expand
 from ._io import write_atomic
 from .errors import KernelCacheWarning, ModelError
 from .expressions import check_tree
@@ -76,7 +77,8 @@ _TASKS = Path(__file__).with_name("task_engine.py")
 #: Files whose text the generated source depends on beyond the model's expressions: this
 #: module (the printer, CSE, the layout), the engine templates, and the model (which derives
 #: ``f``, ``A``, ``C``, ``D``); the status and inverse codes enter through their text.
-_TEMPLATES = (Path(__file__), _ENGINE, _TASKS, Path(__file__).with_name("model.py"))
+_TEMPLATES = (Path(__file__), _ENGINE, _TASKS, Path(__file__).with_name("model.py"),
+              Path(__file__).with_name("_inline.py"))
 _TEMPLATE_DIGEST: str | None = None
 _RECORD = re.compile(r"^endoik_[a-z]+_[0-9a-f]{32}$")
 _LOADED: dict[str, ModuleType] = {}
@@ -322,12 +324,13 @@ def sizes_source(model: Model, b: int | None) -> str:
 
 def kernel_source(model: Model, b: int | None = None) -> str:
     """Full source of the kernel module for ``model`` (sizes, model functions, then the
-    engine); with ``b`` (basis functions per control) every size is a literal of the code."""
+    engine); with ``b`` (basis functions per control) every size is a literal of the code.
+    The small helpers are written into their callers (:func:`endoik._inline.expand`)."""
     n, m, p, r = model.n, model.m, model.p, model.r
+    header = (f"# endoik kernels for model {model.name!r}: n={n} m={m} p={p} r={r} "
+              f"b={'any' if b is None else b}\n"
+              f"# parameters (prm order): {[str(s) for s in model.param_symbols]}\n")
     parts = [
-        f"# endoik kernels for model {model.name!r}: n={n} m={m} p={p} r={r} "
-        f"b={'any' if b is None else b}",
-        f"# parameters (prm order): {[str(s) for s in model.param_symbols]}",
         "import math",
         "",
         "import numpy as np",
@@ -341,7 +344,7 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         _TASKS.read_text(),
         engine_source(),
     ]
-    return "\n".join(parts)
+    return header + expand("\n".join(parts))
 
 
 #: Entry points of the engine written twice: without a task (``use_task = False``) and, under

@@ -16,6 +16,11 @@ sensitivity columns are integrated in blocks of ``_BLK`` that keep the buffers i
 (one block unless ``m b`` is very large); the posture is recomputed, identically, for each
 block.
 
+Compile cost (a cold start compiles this module): the helpers marked ``inline='always'`` are
+written into their callers as text, before Numba sees the module (:func:`endoik._inline.expand`;
+each therefore ends in its only ``return``), and the functions called only from compiled code
+are compiled without the wrappers that would let Python call them.
+
 Two entry points are written twice by :mod:`endoik.codegen`: ``solve_loop_task`` and
 ``recheck_task`` are the text of ``solve_loop`` and ``recheck`` with ``use_task = True``, so
 that the task code compiles only where a task is used and neither loop is inlined into an
@@ -71,7 +76,7 @@ def _matrix_at(buf, o, rows, cols):
     return carray(_address(buf, o), (rows, cols)), o + rows * cols
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _keep(*owners):
     """Nothing: called after the last use of views borrowed from ``owners``, it keeps them
     alive until then (Numba frees a local array after its last use in the code)."""
@@ -86,11 +91,13 @@ def _basis_size(b):
 @njit(cache=True, inline='always')
 def _block(mb):
     """Sensitivity columns per block: the module's literal when it has one."""
-    if _BLK >= 0:
-        return _BLK
-    if _N == 0 or 32 * _N * mb <= _BLOCK_ABOVE:  # as codegen.block_columns
-        return max(mb, 1)
-    return max(8, _BLOCK_BYTES // (32 * _N) // 8 * 8)
+    blk = _BLK
+    if _BLK < 0:
+        if _N == 0 or 32 * _N * mb <= _BLOCK_ABOVE:  # as codegen.block_columns
+            blk = max(mb, 1)
+        else:
+            blk = max(8, _BLOCK_BYTES // (32 * _N) // 8 * 8)
+    return blk
 
 
 @njit(cache=True, inline='always')
@@ -105,7 +112,7 @@ def workspace(n, m, b, N):
             np.empty((N if n > 0 else 0, 3, _M)))
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
     """Controls at every stage time, ``U[k] = (u(t_k), u(t_k + h/2), u(t_k + h))`` (N, 3, m)
     for the N steps of the tables, from ``u = P(t) lam``."""
@@ -125,7 +132,7 @@ def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
             U[k, 2, i] = a4
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _rk4_step(U, k, prm, ht, q):
     """Step k of RK4 for ``q' = G(q) u`` with the stage controls ``U[k]``: the posture ``q``
     (an n-tuple) advanced; the same arithmetic as the posture part of :func:`_sens_step`."""
@@ -143,7 +150,7 @@ def _rk4_step(U, k, prm, ht, q):
     return _vec_axpy(q, ht / 6.0, _vec_axpy(acc, 1.0, kq))
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, U):
     """RK4 of ``q' = G(q) P(t) lam`` over the grid of the tables; the final posture is left in
     ``qT`` (n,) (``U`` holds at least as many steps as the tables)."""
@@ -187,7 +194,7 @@ def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
     return _vec_axpy(q, h6, _vec_axpy(acc, 1.0, kq))
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U):
     """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
     ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
@@ -232,7 +239,7 @@ def _finite(y, J, want_J, r, s):
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` and the Jacobian (5) into ``J``, with
     the buffers of :func:`workspace`; False if a value was not finite."""
@@ -242,7 +249,7 @@ def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U):
     return _finite(y, J, True, _R, mb + _P)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (no Jacobian); False if a value was not
     finite."""
@@ -296,33 +303,35 @@ def _chol_solve(Dk, e, z, L, rcond, r):
     dmax = 0.0
     for i in range(r):
         dmax = max(dmax, abs(Dk[i, i]))
-    if dmax == 0.0:
-        return False
-    for j in range(r):
-        s = Dk[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[k, j]
-        if not (s > rcond * dmax):
-            return False
-        inv = 1.0 / s
-        L[j, j] = inv
-        for i in range(j + 1, r):
-            w = Dk[i, j]
+    ok = dmax != 0.0
+    if ok:
+        for j in range(r):
+            s = Dk[j, j]
             for k in range(j):
-                w -= L[i, k] * L[k, j]
-            L[j, i] = w
-            L[i, j] = w * inv
-    for i in range(r):
-        s = e[i]
-        for k in range(i):
-            s -= L[i, k] * z[k]
-        z[i] = s
-    for i in range(r - 1, -1, -1):
-        s = z[i] * L[i, i]
-        for k in range(i + 1, r):
-            s -= L[k, i] * z[k]
-        z[i] = s
-    return True
+                s -= L[j, k] * L[k, j]
+            if not (s > rcond * dmax):
+                ok = False
+                break
+            inv = 1.0 / s
+            L[j, j] = inv
+            for i in range(j + 1, r):
+                w = Dk[i, j]
+                for k in range(j):
+                    w -= L[i, k] * L[k, j]
+                L[j, i] = w
+                L[i, j] = w * inv
+    if ok:
+        for i in range(r):
+            s = e[i]
+            for k in range(i):
+                s -= L[i, k] * z[k]
+            z[i] = s
+        for i in range(r - 1, -1, -1):
+            s = z[i] * L[i, i]
+            for k in range(i + 1, r):
+                s -= L[k, i] * z[k]
+            z[i] = s
+    return ok
 
 
 @njit(cache=True, inline='always')
@@ -330,11 +339,15 @@ def _diagonal(Minv):
     """Whether ``M^-1`` is diagonal (an orthogonal basis, R and W diagonal): ``J M^-1`` then
     costs O(r s), not O(r s^2)."""
     s = Minv.shape[0]
+    diag = True
     for i in range(s):
         for j in range(s):
             if i != j and Minv[i, j] != 0.0:
-                return False
-    return True
+                diag = False
+                break
+        if not diag:
+            break
+    return diag
 
 
 @njit(cache=True, inline='always')
@@ -346,14 +359,14 @@ def _times(J, Minv, JM, diag):
         for i in range(r):
             for col in range(s):
                 JM[i, col] = J[i, col] * Minv[col, col]
-        return
-    for i in range(r):
-        for col in range(s):
-            JM[i, col] = 0.0
-        for k in range(s):
-            jik = J[i, k]
+    else:
+        for i in range(r):
             for col in range(s):
-                JM[i, col] += jik * Minv[k, col]
+                JM[i, col] = 0.0
+            for k in range(s):
+                jik = J[i, k]
+                for col in range(s):
+                    JM[i, col] += jik * Minv[k, col]
 
 
 @njit(cache=True)
@@ -377,31 +390,32 @@ def _direction(J, JM, e, r, s, inverse, kappa, rcond, d, Dk, L, z):
     SRI: ``M^-1 J' (kappa I + J M^-1 J')^-1 e``; pseudo-inverse: the same with kappa = 0;
     transpose: ``M^-1 J' e``. ``Dk``, ``L`` (r, r) and ``z`` (r,) are buffers. Returns False
     if the inverse does not exist."""
+    ok = True
     if inverse == INV_TRANSPOSE:
         for col in range(s):
             acc = 0.0
             for i in range(r):
                 acc += JM[i, col] * e[i]
             d[col] = acc
-        return True
-    for i in range(r):
-        for j in range(i + 1):
-            acc = 0.0
-            for col in range(s):
-                acc += JM[i, col] * J[j, col]
-            Dk[i, j] = acc
-            Dk[j, i] = acc
-    kap = kappa if inverse == INV_SRI else 0.0
-    for i in range(r):
-        Dk[i, i] += kap
-    if not _chol_solve(Dk, e, z, L, rcond if inverse == INV_PINV else 0.0, r):
-        return False
-    for col in range(s):
-        acc = 0.0
+    else:
         for i in range(r):
-            acc += JM[i, col] * z[i]
-        d[col] = acc
-    return True
+            for j in range(i + 1):
+                acc = 0.0
+                for col in range(s):
+                    acc += JM[i, col] * J[j, col]
+                Dk[i, j] = acc
+                Dk[j, i] = acc
+        kap = kappa if inverse == INV_SRI else 0.0
+        for i in range(r):
+            Dk[i, i] += kap
+        ok = _chol_solve(Dk, e, z, L, rcond if inverse == INV_PINV else 0.0, r)
+        if ok:
+            for col in range(s):
+                acc = 0.0
+                for i in range(r):
+                    acc += JM[i, col] * z[i]
+                d[col] = acc
+    return ok
 
 
 @njit(cache=True)
@@ -435,9 +449,10 @@ def _stationarity(J, JM, e, r, s):
             gm += JM[i, col] * e[i]
             tr += JM[i, col] * J[i, col]
         num += g * gm
-    if not (tr > 0.0) or not (ee > 0.0):
-        return 0.0
-    return math.sqrt(max(num, 0.0) / (tr * ee))
+    sigma = 0.0
+    if tr > 0.0 and ee > 0.0:
+        sigma = math.sqrt(max(num, 0.0) / (tr * ee))
+    return sigma
 
 
 @njit(cache=True, inline='always')
@@ -460,7 +475,7 @@ def _residual(y, target, spec, weights, use_task, e, Ey):
             e[i] = y[i] - target[i]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _chain(Ey, J, Je):
     """``Je = Ey J``: the Jacobian of the task error, (dim, s)."""
     for i in range(Je.shape[0]):
@@ -568,7 +583,9 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     qT, ST, U = _borrow(qT_), _borrow(ST_), _borrow(U_)
     c, target = _borrow(c), _borrow(target)
     errors, stats, e_out, y_out = _borrow(errors), _borrow(stats), _borrow(e_out), _borrow(y_out)
-    diag = (not euclid) and _diagonal(Minv)
+    diag = False
+    if not euclid:
+        diag = _diagonal(Minv)
     evals = 0
     for col in range(s):
         ct[col] = c[col]
