@@ -150,7 +150,7 @@ def test_kernels_specialised_on_basis_size(monkeypatch: pytest.MonkeyPatch) -> N
     model = CATALOGUE["unicycle-2r"].factory()
     s2, s3 = kernel_source(model, 2), kernel_source(model, 3)
     assert "_B = 2\n" in s2 and "_B = 3\n" in s3 and s2 != s3
-    assert "for col in range(c0, min(c1, 2)):" in stage_functions(model, 2)
+    assert "for col in range(c0, _min(c1, 2)):" in stage_functions(model, 2)
     problems = [ek.Problem(model, basis, steps=12) for basis in
                 (ek.Basis.fourier(1, T=1.0), ek.Basis.fourier(2, T=1.0))]
     assert problems[0].kernels is not problems[1].kernels

@@ -227,8 +227,12 @@ def stage_functions(model: Model, b: int | None = None) -> str:
             body.append(f"    dk[{a}, j] = {' + '.join(terms) if terms else '0.0'}")
         for i in sorted({i for _a, i in g_nz}):
             # columns i b .. (i + 1) b - 1 of control i, within the block c0:c1
-            lo = "c0" if i == 0 else f"max(c0, {i} * {bb})"
-            hi = f"min(c1, {bb})" if i == 0 else f"min(c1, {i + 1} * {bb})"
+            # _max and _min of the engine (Numba's arithmetic of max and min); with b known,
+            # the bounds are literals, and both calls are written out (see endoik._inline)
+            first, last = (f"{i * b}", f"{(i + 1) * b}") if b is not None else (
+                f"{i} * b", f"{i + 1} * b")
+            lo = "c0" if i == 0 else f"_max(c0, {first})"
+            hi = f"_min(c1, {last})"
             body.append(f"for col in range({lo}, {hi}):")
             body.append("    pj = tab[k, col]" if i == 0 else f"    pj = tab[k, col - {i} * {bb}]")
             for a, ii in g_nz:
@@ -359,7 +363,7 @@ def engine_source() -> str:
     text = _ENGINE.read_text()
     extra = []
     for name in _TASK_VARIANTS:
-        start = text.index(f"@njit(cache=True)\ndef {name}(")
+        start = text.rindex("\n@njit(", 0, text.index(f"\ndef {name}(")) + 1
         end = text.index("\n\n\n@njit", start)
         body = text[start:end]
         marker = "    use_task = False  #"

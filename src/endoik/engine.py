@@ -82,6 +82,33 @@ def _keep(*owners):
     alive until then (Numba frees a local array after its last use in the code)."""
 
 
+#: Types of the loop's flags, counters and scalars, declared: a variable first bound to a
+#: literal (``status = STATUS_RUNNING``, ``ok = False``) and later to a computed value would
+#: cost Numba's type inference another pass over the whole loop, and one more for what
+#: depends on it.
+_LOOP_TYPES = {"status": types.int64, "evaluated": types.boolean, "ok": types.boolean,
+               "okt": types.boolean, "diag": types.boolean, "it": types.int64,
+               "evals": types.int64, "it_best": types.int64, "it_best_any": types.int64,
+               "h": types.float64, "sigma": types.float64, "err": types.float64,
+               "errt": types.float64, "best": types.float64, "best_any": types.float64,
+               "div_bound": types.float64}
+_RECHECK_TYPES = {"ok": types.boolean}
+
+
+@njit(cache=True, inline='always')
+def _max(a, b):
+    """``max(a, b)`` as Numba computes it (``b`` if ``b > a``, else ``a``), written into its
+    callers (see :func:`endoik._inline.expand`), so that no overload of the builtin is
+    compiled on a cold start."""
+    return b if b > a else a
+
+
+@njit(cache=True, inline='always')
+def _min(a, b):
+    """``min(a, b)`` as Numba computes it (``b`` if ``b < a``, else ``a``); see :func:`_max`."""
+    return b if b < a else a
+
+
 @njit(cache=True, inline='always')
 def _basis_size(b):
     """``b`` basis functions per control: the module's literal when it has one."""
@@ -94,9 +121,9 @@ def _block(mb):
     blk = _BLK
     if _BLK < 0:
         if _N == 0 or 32 * _N * mb <= _BLOCK_ABOVE:  # as codegen.block_columns
-            blk = max(mb, 1)
+            blk = _max(mb, 1)
         else:
-            blk = max(8, _BLOCK_BYTES // (32 * _N) // 8 * 8)
+            blk = _max(8, _BLOCK_BYTES // (32 * _N) // 8 * 8)
     return blk
 
 
@@ -302,7 +329,7 @@ def _chol_solve(Dk, e, z, L, rcond, r):
     Returns False when a pivot falls below ``rcond`` times the largest diagonal entry."""
     dmax = 0.0
     for i in range(r):
-        dmax = max(dmax, abs(Dk[i, i]))
+        dmax = _max(dmax, abs(Dk[i, i]))
     ok = dmax != 0.0
     if ok:
         for j in range(r):
@@ -339,7 +366,7 @@ def _diagonal(Minv):
     """Whether ``M^-1`` is diagonal (an orthogonal basis, R and W diagonal): ``J M^-1`` then
     costs O(r s), not O(r s^2)."""
     s = Minv.shape[0]
-    diag = True
+    diag = s >= 0  # True, as a bool the compiler does not fold (see _LOOP_TYPES)
     for i in range(s):
         for j in range(s):
             if i != j and Minv[i, j] != 0.0:
@@ -350,7 +377,7 @@ def _diagonal(Minv):
     return diag
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _times(J, Minv, JM, diag):
     """``JM = J M^-1`` (r, s) by plain loops (no BLAS call to compile); with ``diag`` (see
     :func:`_diagonal`) only the diagonal is read, which gives the same numbers."""
@@ -429,7 +456,7 @@ def stationarity(J, e, Minv, euclid):
     return _stationarity(J, JM, e, r, s)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 def _stationarity(J, JM, e, r, s):
     """``sigma = ||J* e||_M / (sqrt(tr D) ||e||)`` with ``D = J M^-1 J'``, eqs. (8), (9);
     ``JM = J M^-1`` (``J`` itself for M = I), both (r, s).
@@ -451,7 +478,7 @@ def _stationarity(J, JM, e, r, s):
         num += g * gm
     sigma = 0.0
     if tr > 0.0 and ee > 0.0:
-        sigma = math.sqrt(max(num, 0.0) / (tr * ee))
+        sigma = math.sqrt(_max(num, 0.0) / (tr * ee))
     return sigma
 
 
@@ -506,7 +533,7 @@ def _unpacked(pk, ipk):
     return q0, prm, tab1, tab2, tab4, Minv, spec, weights
 
 
-@njit(cache=True)
+@njit(cache=True, locals=_LOOP_TYPES)
 def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, e_out, y_out):
     """Iteration (17) ``c <- c - h J^#(c) e`` in place, from iteration ``iopt[2]`` up to
     ``iopt[3]``, with ``e = K(c) - y_d`` (dim = r; the task's spec and weights unused). The
@@ -622,7 +649,7 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
             if record:
                 errors[it] = errt
             if adaptive:
-                h = min(h * grow, h_max)
+                h = _min(h * grow, h_max)
         # accept the evaluated point (the buffers change roles; no copies)
         for col in range(s):
             c[col] = ct[col]
@@ -642,7 +669,7 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
             if record and it0 == 0:
                 errors[0] = err
             if div_bound < 0.0:
-                div_bound = 1e8 * max(1.0, err) if math.isfinite(err) else math.inf
+                div_bound = 1e8 * _max(1.0, err) if math.isfinite(err) else math.inf
         if not ok or not math.isfinite(err):
             status = STATUS_NON_FINITE
             break
@@ -734,7 +761,7 @@ def solve_batch_task(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_boun
            stats, E, Yout, True)
 
 
-@njit(cache=True)
+@njit(cache=True, locals=_RECHECK_TYPES)
 def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r, spec,
             weights, out):
     """The motion of every row of ``C`` re-evaluated from ``c`` alone: on the RK4 grid
@@ -746,7 +773,7 @@ def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf,
     use_task = False  # recheck_task: the same text with True (written by codegen)
     P = C.shape[0]
     dim = out.shape[1] - 2
-    qT, _ST, U = workspace(q0.shape[0], m, b, max(tab1.shape[0], tab1f.shape[0]))
+    qT, _ST, U = workspace(q0.shape[0], m, b, _max(tab1.shape[0], tab1f.shape[0]))
     mb = _M * _basis_size(b)
     y = np.empty(r)
     e = np.empty(dim)
