@@ -21,11 +21,10 @@ anything else bound to a fresh local first).
 from __future__ import annotations
 
 import ast
-import copy
 import itertools
 import re
 from collections.abc import Iterator
-from typing import TypeGuard
+from typing import Any, TypeGuard
 
 __all__ = ["expand", "inline_candidates"]
 
@@ -71,6 +70,11 @@ def inline_candidates(tree: ast.Module) -> dict[str, ast.FunctionDef]:
             if isinstance(node, ast.FunctionDef) and _is_inline(node) and _expandable(node)}
 
 
+def _assign(targets: list[ast.expr], value: ast.expr) -> ast.Assign:
+    """A new assignment (a statement needs a line number for :func:`ast.unparse`)."""
+    return ast.Assign(targets=targets, value=value, lineno=0)
+
+
 def _stored(fn: ast.FunctionDef) -> set[str]:
     """Names bound in ``fn``'s body (assignments and loop targets)."""
     return {node.id for node in ast.walk(fn)
@@ -86,19 +90,30 @@ def _loaded(nodes: list[ast.stmt] | ast.AST) -> set[str]:
     return {node.id for item in items for node in ast.walk(item) if isinstance(node, ast.Name)}
 
 
-class _Rename(ast.NodeTransformer):
-    """Replaces the names of ``mapping`` by its expressions (copied at each use)."""
-
-    def __init__(self, mapping: dict[str, ast.expr]) -> None:
-        self.mapping = mapping
-
-    def visit_Name(self, node: ast.Name) -> ast.expr:
-        new = self.mapping.get(node.id)
+def _clone(node: Any, mapping: dict[str, ast.expr]) -> Any:
+    """A copy of the tree ``node`` with the names of ``mapping`` replaced by (copies of) its
+    expressions (a plain recursive copy: much faster than ``copy.deepcopy`` of a tree)."""
+    if isinstance(node, ast.Name):
+        new = mapping.get(node.id)
         if new is None:
-            return node
+            return ast.Name(id=node.id, ctx=node.ctx)
         if isinstance(new, ast.Name):
-            return ast.copy_location(ast.Name(id=new.id, ctx=node.ctx), node)
-        return ast.copy_location(copy.deepcopy(new), node)
+            return ast.Name(id=new.id, ctx=node.ctx)
+        return _clone(new, {})
+    if isinstance(node, ast.expr_context):
+        return node
+    fields = {}
+    for name in node._fields:
+        value = getattr(node, name, None)
+        if isinstance(value, ast.AST):
+            value = _clone(value, mapping)
+        elif isinstance(value, list):
+            value = [_clone(v, mapping) if isinstance(v, ast.AST) else v for v in value]
+        fields[name] = value
+    new = type(node)(**fields)
+    if isinstance(node, ast.stmt):
+        new.lineno = node.lineno
+    return new
 
 
 def _without_docstring(body: list[ast.stmt]) -> list[ast.stmt]:
@@ -131,6 +146,9 @@ class _Expander:
         self.candidates = inline_candidates(tree)
         self.counter = itertools.count()
         self.done: dict[str, ast.FunctionDef] = {}
+        #: Of each written candidate: its parameters, the names it binds, its locals, its
+        #: free names and its body without the docstring.
+        self.facts: dict[str, tuple[list[str], set[str], set[str], set[str], list[ast.stmt]]] = {}
         self.busy: set[str] = set()
         #: Names local to the function being written (its own, and those written into it).
         self.scope: set[str] = set()
@@ -141,12 +159,16 @@ class _Expander:
             if name in self.busy:  # recursion: left to Numba (which refuses it)
                 return self.candidates[name]
             self.busy.add(name)
-            fn = copy.deepcopy(self.candidates[name])
+            fn = _clone(self.candidates[name], {})
             scope = self.scope
             self.function(fn)
             self.scope = scope
             self.busy.discard(name)
             self.done[name] = fn
+            params = [a.arg for a in fn.args.args]
+            own = _locals(fn)
+            self.facts[name] = (params, _stored(fn), own, _loaded(fn.body) - own,
+                                _without_docstring(fn.body))
         return self.done[name]
 
     def fresh(self, name: str) -> str:
@@ -182,15 +204,16 @@ class _Expander:
                 and all(_simple(a) for a in node.args)
                 and node.func.id not in self.scope and node.func.id not in self.busy):
             return None
-        callee = self.expanded(node.func.id)
-        body = _without_docstring(callee.body)
-        params = [a.arg for a in callee.args.args]
-        if (len(body) != 1 or not isinstance(body[0], ast.Return) or body[0].value is None
-                or len(params) != len(node.args)
-                or (_loaded(callee.body) - _locals(callee)) & self.scope):
+        self.expanded(node.func.id)
+        facts = self.facts.get(node.func.id)
+        if facts is None:
             return None
-        mapping = dict(zip(params, node.args, strict=True))
-        return _Rename(mapping).visit(copy.deepcopy(body[0].value))
+        params, _stored_names, _own, free, body = facts
+        ret = body[0] if len(body) == 1 else None
+        if (not isinstance(ret, ast.Return) or ret.value is None
+                or len(params) != len(node.args) or free & self.scope):
+            return None
+        return _clone(ret.value, dict(zip(params, node.args, strict=True)))
 
     def written(self, stmt: ast.stmt, fn: ast.FunctionDef) -> list[ast.stmt]:
         for field in ("body", "orelse"):
@@ -199,7 +222,7 @@ class _Expander:
                 setattr(stmt, field, self.block(inner, fn))
         if isinstance(stmt, ast.Expr) and self.is_candidate(stmt.value, fn):
             pre, value = self.call(stmt.value, fn)
-            return pre if _simple(value) else [*pre, ast.Expr(value=value)]
+            return pre if _simple(value) else [*pre, ast.Expr(value=value, lineno=0)]
         if isinstance(stmt, ast.Assign) and len(stmt.targets) == 1:
             return self.assign(stmt, fn)
         if isinstance(stmt, ast.Return) and stmt.value is not None:
@@ -222,14 +245,12 @@ class _Expander:
                 and not any(isinstance(a, ast.Starred) for a in node.args)
                 and node.func.id not in self.scope):
             return False
-        callee = self.expanded(node.func.id)
-        if callee is self.candidates[node.func.id] and node.func.id in self.busy:
-            return False
-        if len(node.args) != len(callee.args.args):
+        self.expanded(node.func.id)
+        facts = self.facts.get(node.func.id)
+        if facts is None or len(node.args) != len(facts[0]):  # recursion, or a bad call
             return False
         # the callee's free names must mean in the caller what they mean in the callee
-        free = _loaded(callee.body) - _locals(callee)
-        return not (free & self.scope)
+        return not (facts[3] & self.scope)
 
     def value(self, node: ast.expr, fn: ast.FunctionDef) -> tuple[list[ast.stmt], ast.expr]:
         """Statements to run first and the expression left for ``node``: a candidate call
@@ -255,16 +276,14 @@ class _Expander:
             return [], node
         name = self.fresh("v")
         self.scope.add(name)
-        return [ast.Assign(targets=[ast.Name(id=name, ctx=ast.Store())], value=node)], \
+        return [_assign(targets=[ast.Name(id=name, ctx=ast.Store())], value=node)], \
             ast.Name(id=name, ctx=ast.Load())
 
     def call(self, node: ast.Call, fn: ast.FunctionDef) -> tuple[list[ast.stmt], ast.expr]:
         """The body of the candidate ``node`` calls, renamed into the caller, and the
         expression of its value (a name, a constant or the return expression)."""
         assert isinstance(node.func, ast.Name)
-        callee = self.expanded(node.func.id)
-        params = [a.arg for a in callee.args.args]
-        stored = _stored(callee)
+        params, stored, own_locals, _free, template = self.facts[node.func.id]
         pre: list[ast.stmt] = []
         mapping: dict[str, ast.expr] = {}
         for param, arg in zip(params, node.args, strict=True):
@@ -278,15 +297,14 @@ class _Expander:
             if param in stored:  # the callee rebinds it: a local of its own
                 own = self.fresh(param)
                 self.scope.add(own)
-                pre.append(ast.Assign(targets=[ast.Name(id=own, ctx=ast.Store())], value=v))
+                pre.append(_assign(targets=[ast.Name(id=own, ctx=ast.Store())], value=v))
                 v = ast.Name(id=own, ctx=ast.Load())
             mapping[param] = v
-        for name in sorted(_locals(callee) - set(params)):
+        for name in sorted(own_locals - set(params)):
             own = self.fresh(name)
             self.scope.add(own)
             mapping[name] = ast.Name(id=own, ctx=ast.Load())
-        body = _without_docstring(copy.deepcopy(callee.body))
-        body = [_Rename(mapping).visit(stmt) for stmt in body]
+        body = [_clone(stmt, mapping) for stmt in template]
         value: ast.expr = ast.Constant(value=None)
         ret = body[-1] if body else None
         if isinstance(ret, ast.Return):
@@ -306,9 +324,9 @@ class _Expander:
             # one by one when no later value reads an earlier target (the same result)
             if len(set(names)) == len(names) and all(
                     not (_loaded(v) & set(names[:i])) for i, v in enumerate(value.elts)):
-                return pre + [ast.Assign(targets=[ast.Name(id=n, ctx=ast.Store())], value=v)
+                return pre + [_assign(targets=[ast.Name(id=n, ctx=ast.Store())], value=v)
                               for n, v in zip(names, value.elts, strict=True)]
-        return [*pre, ast.Assign(targets=[target], value=value)]
+        return [*pre, _assign(targets=[target], value=value)]
 
 
 def expand(source: str) -> str:
@@ -325,4 +343,4 @@ def expand(source: str) -> str:
                 node.body = expander.expanded(node.name).body
             else:
                 expander.function(node)
-    return ast.unparse(ast.fix_missing_locations(tree)) + "\n"
+    return ast.unparse(tree) + "\n"
