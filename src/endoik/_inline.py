@@ -21,6 +21,8 @@ anything else bound to a fresh local first).
 from __future__ import annotations
 
 import ast
+import functools
+import gc
 import itertools
 import re
 from collections.abc import Iterator
@@ -329,10 +331,26 @@ class _Expander:
         return [*pre, _assign(targets=[target], value=value)]
 
 
+@functools.lru_cache(maxsize=16)
 def expand(source: str) -> str:
     """``source`` (a module) with the calls of its expandable ``inline='always'`` helpers
     written out in every function (see the module's docstring); the helpers themselves stay
-    defined, for the calls left to Numba."""
+    defined, for the calls left to Numba.
+
+    The last results are kept (a process that generates one model's kernels again gets the
+    same text at once), and the cyclic garbage collector waits while the trees are built: they
+    hold no cycles, and in a process with many objects its full passes would cost more than
+    the writing itself."""
+    paused = gc.isenabled()
+    gc.disable()
+    try:
+        return _expand(source)
+    finally:
+        if paused:
+            gc.enable()
+
+
+def _expand(source: str) -> str:
     tree = ast.parse(source)
     expander = _Expander(tree)
     if not expander.candidates:
