@@ -172,3 +172,16 @@ def test_written_out_kernels_give_the_numbers_of_numba_inlined_ones(
     np.testing.assert_array_equal(a.error, b.error)
     np.testing.assert_array_equal(ya, yb)
     np.testing.assert_array_equal(Ja, Jb)
+
+
+def test_the_collector_is_left_as_it_was_found() -> None:
+    import gc
+
+    enabled = gc.isenabled()
+    try:
+        for state in (True, False):
+            (gc.enable if state else gc.disable)()
+            expand(_SOURCE + f"\nSTATE = {state}\n")  # a new text: not a kept result
+            assert gc.isenabled() is state
+    finally:
+        (gc.enable if enabled else gc.disable)()
