@@ -7,15 +7,18 @@ that is about a fifth of a cold start's compile, spent on functions of a few lin
 :func:`expand` does the same inlining on the source text instead: each call of such a helper
 that stands as a statement of its own (``f(...)``, ``t = f(...)``, ``a, b = f(...)``,
 ``return f(...)``, ``if f(...):``, ``if not f(...):``), or as an argument of one, is replaced
-by the helper's body with its locals renamed apart; Numba then compiles the caller as if it
-had been written out by hand.
+by the helper's body with its locals renamed apart; a helper whose body is a single
+``return`` of an expression, called with names and constants only, is replaced by that
+expression wherever the call stands. Numba then compiles the caller as if it had been
+written out by hand.
 
 The body of an expanded helper must end in its only ``return`` (or have none), define no
 functions and hold no ``global`` or ``nonlocal`` statement; a helper that does not qualify,
-and any call in another position (inside an operator, a short-circuit or a loop test), is
-left to Numba's own inlining. Evaluation order is kept: the arguments are evaluated left to
-right, each once, before the body runs (a name or a constant is substituted as it stands,
-anything else bound to a fresh local first).
+a call whose caller has a local of the name of one of the helper's globals, and any other
+call in another position (inside an operator, a short-circuit or a loop test) are left to
+Numba's own inlining. Evaluation order is kept: the arguments are evaluated left to right,
+each once, before the body runs (a name or a constant is substituted as it stands, anything
+else bound to a fresh local first).
 """
 
 from __future__ import annotations
