@@ -75,8 +75,9 @@ __all__ = ["cache_dir", "index_key", "kernel_source", "key_file", "load_kernels"
 _ENGINE = Path(__file__).with_name("engine.py")
 _TASKS = Path(__file__).with_name("task_engine.py")
 #: Files whose text the generated source depends on beyond the model's expressions: this
-#: module (the printer, CSE, the layout), the engine templates, and the model (which derives
-#: ``f``, ``A``, ``C``, ``D``); the status and inverse codes enter through their text.
+#: module (the printer, CSE, the layout), the engine templates, the model (which derives
+#: ``f``, ``A``, ``C``, ``D``) and the inliner (which writes the helpers into their callers);
+#: the status and inverse codes enter through their text.
 _TEMPLATES = (Path(__file__), _ENGINE, _TASKS, Path(__file__).with_name("model.py"),
               Path(__file__).with_name("_inline.py"))
 _TEMPLATE_DIGEST: str | None = None
