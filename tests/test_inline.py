@@ -86,7 +86,7 @@ _SOURCE = textwrap.dedent('''
 ''')
 
 
-def _run(source: str) -> tuple[Any, list[float]]:
+def _run(source: str) -> tuple[Any, list[float], float]:
     space: dict[str, Any] = {}
     exec(compile(_PRELUDE + source, "<kernels>", "exec"), space)
     result = space["caller"]((1.0, 2.0), np.arange(6.0), 0.25)
