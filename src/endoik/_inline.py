@@ -143,17 +143,19 @@ def _simple(node: ast.expr) -> bool:
     return isinstance(node, (ast.Name, ast.Constant))
 
 
+#: Of a written candidate: its parameters, the names it binds, its locals, its free names and
+#: its body without the docstring.
+_Facts = tuple[list[str], set[str], set[str], set[str], list[ast.stmt]]
+
+
 class _Expander:
     """Writes the expandable helpers of one module into their callers."""
 
     def __init__(self, tree: ast.Module) -> None:
-        self.tree = tree
         self.candidates = inline_candidates(tree)
         self.counter = itertools.count()
         self.done: dict[str, ast.FunctionDef] = {}
-        #: Of each written candidate: its parameters, the names it binds, its locals, its
-        #: free names and its body without the docstring.
-        self.facts: dict[str, tuple[list[str], set[str], set[str], set[str], list[ast.stmt]]] = {}
+        self.facts: dict[str, _Facts] = {}
         self.busy: set[str] = set()
         #: Names local to the function being written (its own, and those written into it).
         self.scope: set[str] = set()
@@ -183,16 +185,16 @@ class _Expander:
     def function(self, fn: ast.FunctionDef) -> None:
         """Expand, in place, the candidate calls of ``fn``'s body."""
         self.scope = _locals(fn)
-        fn.body = self.block(fn.body, fn)
+        fn.body = self.block(fn.body)
 
-    def block(self, body: list[ast.stmt], fn: ast.FunctionDef) -> list[ast.stmt]:
+    def block(self, body: list[ast.stmt]) -> list[ast.stmt]:
         out: list[ast.stmt] = []
         for stmt in body:
-            out.extend(self.statement(stmt, fn))
+            out.extend(self.statement(stmt))
         return out
 
-    def statement(self, stmt: ast.stmt, fn: ast.FunctionDef) -> list[ast.stmt]:
-        out = self.written(stmt, fn)
+    def statement(self, stmt: ast.stmt) -> list[ast.stmt]:
+        out = self.written(stmt)
         for new in out:
             for field in ("value", "test", "iter"):
                 expr = getattr(new, field, None)
@@ -200,74 +202,73 @@ class _Expander:
                     setattr(new, field, _Macro(self).visit(expr))
         return out
 
-    def macro(self, node: ast.expr) -> ast.expr | None:
+    def macro(self, node: ast.Call) -> ast.expr | None:
         """The expression a call of a candidate whose body is one ``return`` stands for, when
         every argument is a name or a constant (so nothing is evaluated twice or out of
         order); None otherwise."""
-        if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
-                and node.func.id in self.candidates and not node.keywords
-                and all(_simple(a) for a in node.args)
-                and node.func.id not in self.scope and node.func.id not in self.busy):
+        facts = self.callee(node)
+        if facts is None or not all(_simple(a) for a in node.args):
             return None
-        self.expanded(node.func.id)
-        facts = self.facts.get(node.func.id)
-        if facts is None:
-            return None
-        params, _stored_names, _own, free, body = facts
+        params, _stored_names, _own, _free, body = facts
         ret = body[0] if len(body) == 1 else None
-        if (not isinstance(ret, ast.Return) or ret.value is None
-                or len(params) != len(node.args) or free & self.scope):
+        if not isinstance(ret, ast.Return) or ret.value is None:
             return None
         return _clone(ret.value, dict(zip(params, node.args, strict=True)))
 
-    def written(self, stmt: ast.stmt, fn: ast.FunctionDef) -> list[ast.stmt]:
+    def written(self, stmt: ast.stmt) -> list[ast.stmt]:
         for field in ("body", "orelse"):
             inner = getattr(stmt, field, None)
             if isinstance(inner, list) and inner and isinstance(inner[0], ast.stmt):
-                setattr(stmt, field, self.block(inner, fn))
-        if isinstance(stmt, ast.Expr) and self.is_candidate(stmt.value, fn):
-            pre, value = self.call(stmt.value, fn)
+                setattr(stmt, field, self.block(inner))
+        if isinstance(stmt, ast.Expr) and self.is_candidate(stmt.value):
+            pre, value = self.call(stmt.value)
             return pre if _simple(value) else [*pre, ast.Expr(value=value, lineno=0)]
         if isinstance(stmt, ast.Assign) and len(stmt.targets) == 1:
-            return self.assign(stmt, fn)
+            return self.assign(stmt)
         if isinstance(stmt, ast.Return) and stmt.value is not None:
-            pre, value = self.value(stmt.value, fn)
+            pre, value = self.value(stmt.value)
             stmt.value = value
             return [*pre, stmt]
         if isinstance(stmt, ast.If):
             test = stmt.test
             negated = isinstance(test, ast.UnaryOp) and isinstance(test.op, ast.Not)
             inner = test.operand if isinstance(test, ast.UnaryOp) and negated else test
-            if self.is_candidate(inner, fn):
-                pre, value = self.call(inner, fn)
+            if self.is_candidate(inner):
+                pre, value = self.call(inner)
                 stmt.test = ast.UnaryOp(op=ast.Not(), operand=value) if negated else value
                 return [*pre, stmt]
         return [stmt]
 
-    def is_candidate(self, node: ast.expr, fn: ast.FunctionDef) -> TypeGuard[ast.Call]:
+    def callee(self, node: ast.expr) -> _Facts | None:
+        """The facts of the candidate ``node`` calls, if it is a call that can be written out
+        here: positional arguments, as many as the parameters, and no local of the caller
+        named like the candidate or like one of its free names (which must mean in the
+        caller what they mean in the candidate)."""
         if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
                 and node.func.id in self.candidates and not node.keywords
                 and not any(isinstance(a, ast.Starred) for a in node.args)
                 and node.func.id not in self.scope):
-            return False
+            return None
         self.expanded(node.func.id)
-        facts = self.facts.get(node.func.id)
-        if facts is None or len(node.args) != len(facts[0]):  # recursion, or a bad call
-            return False
-        # the callee's free names must mean in the caller what they mean in the callee
-        return not (facts[3] & self.scope)
+        facts = self.facts.get(node.func.id)  # None for a recursive call
+        if facts is None or len(node.args) != len(facts[0]) or facts[3] & self.scope:
+            return None
+        return facts
 
-    def value(self, node: ast.expr, fn: ast.FunctionDef) -> tuple[list[ast.stmt], ast.expr]:
+    def is_candidate(self, node: ast.expr) -> TypeGuard[ast.Call]:
+        return self.callee(node) is not None
+
+    def value(self, node: ast.expr) -> tuple[list[ast.stmt], ast.expr]:
         """Statements to run first and the expression left for ``node``: a candidate call
         written out, a tuple display of them element by element, else ``node`` itself."""
-        if self.is_candidate(node, fn):
-            return self.call(node, fn)
-        if isinstance(node, ast.Tuple) and any(self.is_candidate(e, fn) for e in node.elts):
+        if self.is_candidate(node):
+            return self.call(node)
+        if isinstance(node, ast.Tuple) and any(self.is_candidate(e) for e in node.elts):
             pre: list[ast.stmt] = []
             elts = []
             for elt in node.elts:
-                if self.is_candidate(elt, fn):
-                    p, v = self.call(elt, fn)
+                if self.is_candidate(elt):
+                    p, v = self.call(elt)
                 else:
                     p, v = self.bind(elt)
                 pre += p
@@ -284,7 +285,7 @@ class _Expander:
         return [_assign(targets=[ast.Name(id=name, ctx=ast.Store())], value=node)], \
             ast.Name(id=name, ctx=ast.Load())
 
-    def call(self, node: ast.Call, fn: ast.FunctionDef) -> tuple[list[ast.stmt], ast.expr]:
+    def call(self, node: ast.Call) -> tuple[list[ast.stmt], ast.expr]:
         """The body of the candidate ``node`` calls, renamed into the caller, and the
         expression of its value (a name, a constant or the return expression)."""
         assert isinstance(node.func, ast.Name)
@@ -292,8 +293,8 @@ class _Expander:
         pre: list[ast.stmt] = []
         mapping: dict[str, ast.expr] = {}
         for param, arg in zip(params, node.args, strict=True):
-            if self.is_candidate(arg, fn):
-                p, v = self.call(arg, fn)
+            if self.is_candidate(arg):
+                p, v = self.call(arg)
                 pre += p
                 p, v = self.bind(v)
             else:
@@ -317,9 +318,9 @@ class _Expander:
             value = ret.value if ret.value is not None else value
         return pre + body, value
 
-    def assign(self, stmt: ast.Assign, fn: ast.FunctionDef) -> list[ast.stmt]:
+    def assign(self, stmt: ast.Assign) -> list[ast.stmt]:
         target = stmt.targets[0]
-        pre, value = self.value(stmt.value, fn)
+        pre, value = self.value(stmt.value)
         if not pre:
             return [stmt]
         if (isinstance(target, ast.Tuple) and isinstance(value, ast.Tuple)
