@@ -17,6 +17,7 @@ from .codegen import load_kernels
 
 if TYPE_CHECKING:
     from .problem import Problem
+    from .whitening import Whitening
 
 __all__ = ["Engine", "LoopOptions"]
 
@@ -63,6 +64,19 @@ def compiled(kernel: Any) -> Any:
 
 #: The type of a compiled function's entry point (a builtin function).
 _ENTRY = type(len)
+
+#: Where the loop's first iteration number lies in its integer options.
+_IT0 = _IOPT.index("it0")
+
+
+def _back(white: Whitening, c: Array, given: Array, unchanged: bool) -> None:
+    """``c`` of a loop run in whitened coordinates back in the caller's: ``given`` itself
+    when the loop accepted no step (so that a start that already solves the problem comes back
+    bit for bit), else ``T^-1 c``."""
+    if unchanged:
+        c[...] = given
+    else:
+        white.colour(c)
 
 
 class Engine:
@@ -146,8 +160,14 @@ class Engine:
         if args is None or args[-1] is not self._module:
             args = self._arguments()
         kernel, pk, ipk, ht, m, b, euclid, _ = args
+        white = self.problem.whitening
+        if white is not None:
+            given = c.copy()
+            white.whiten(c)
         code = int(kernel(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
                           e_out, y_out))
+        if white is not None:
+            _back(white, c, given, int(stats[1]) == int(iopt[_IT0]))
         if type(kernel) is not _ENTRY:  # after this first call, the compiled function itself
             self._loop_args = (compiled(kernel), *args[1:])
         return code
@@ -167,12 +187,17 @@ class Engine:
         """The problem's constant arrays for the compiled loop, packed into two (see
         ``engine._unpacked``): ``q0``, the parameters, the three basis tables, ``M^-1`` (left
         out for M = I, which the loop never reads) and the task weights, flat in one float
-        array; their sizes and the task spec in one int array."""
+        array; their sizes and the task spec in one int array. With a whitened metric (see
+        :mod:`endoik.whitening`) the tables and ``M^-1`` are those of the orthonormalised
+        basis."""
         p = self.problem
         spec, weights, _use_task = self._task()
         Minv = np.zeros((0, 0)) if p.euclid else p.Minv
-        pk = np.concatenate([np.ravel(a) for a in (p.q0, p.prm, p.tab1, p.tab2, p.tab4, Minv,
-                                                   weights)], dtype=np.float64)
+        tabs: tuple[Array, ...] = (p.tab1, p.tab2, p.tab4)
+        if p.whitening is not None:  # the loop runs in the orthonormalised basis
+            Minv, tabs = p.whitening.Minv, p.white_tabs
+        pk = np.concatenate([np.ravel(a) for a in (p.q0, p.prm, *tabs, Minv, weights)],
+                            dtype=np.float64)
         rows, cols = p.tab1.shape
         ipk = np.concatenate([[rows, cols, p.prm.size, Minv.shape[0], weights.size,
                                spec.shape[0]], np.ravel(spec)], dtype=np.int64)
@@ -184,8 +209,16 @@ class Engine:
         """Run :meth:`solve_loop` on every row of ``C`` and ``Y`` on all cores, in place."""
         _loop, pk, ipk, ht, m, b, euclid, _ = self._arguments()
         kernel = self.module.solve_batch_task if self._task()[2] else self.module.solve_batch
+        white = self.problem.whitening
+        if white is not None:
+            given = C.copy()
+            for row in C:  # row by row: the very numbers of solve_loop's conversion
+                white.whiten(row)
         kernel(C, Y, pk, ipk, ht, m, b, euclid, opts.iopt, opts.fopt, div_bounds, errors,
                statuses, stats, E, Yout)
+        if white is not None:
+            for row, old, st in zip(C, given, stats, strict=True):
+                _back(white, row, old, int(st[1]) == int(opts.iopt[_IT0]))
 
     def recheck(self, C: Array, targets: Array, fine: Problem) -> Array:
         """Every row of ``C`` (P, s) re-evaluated from ``c`` alone against ``targets`` (P, t):

@@ -16,6 +16,7 @@ from .basis import Basis
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError
 from .model import Model
 from .tasks import Task
+from .whitening import Whitening, is_diagonal, whitening
 
 __all__ = ["METRICS", "Problem", "Trajectory"]
 
@@ -118,6 +119,8 @@ class Problem:
         self.b = b
         self.s = m * b + p
         self.T = basis.T if basis is not None else 0.0
+        #: The loop's orthonormalised coordinates (see :mod:`endoik.whitening`), or None.
+        white: Whitening | None = None
         if metric == "coefficients":
             if R is not None or W is not None:
                 raise InvalidInputError("metric", metric,
@@ -138,12 +141,13 @@ class Problem:
                     f"{self.MAX_CONDITION:g}); remove duplicate or near-duplicate functions")
             # an orthogonal basis's Gram matrix is diagonal up to its quadrature's rounding:
             # such entries are zeroed, so that the iteration uses the diagonal (O(r s), not
-            # O(r s^2), per iteration)
-            off = self.M - np.diag(np.diag(self.M))
-            if self.s and np.abs(off).max() <= 1e-13 * np.abs(np.diag(self.M)).max():
+            # O(r s^2), per iteration); a basis that is not orthogonal is whitened for the loop
+            if is_diagonal(self.M):
                 self.M = np.diag(np.diag(self.M))
             Minv = np.linalg.inv(self.M)
             self.Minv = 0.5 * (Minv + Minv.T)
+            white = whitening(basis, m, R, Wm, self.M)
+        self.whitening = white
         self.R = R
         self.W = W
         self.euclid = metric == "coefficients"
@@ -176,11 +180,15 @@ class Problem:
             tab = np.zeros((N, basis.size))
             tab[np.arange(N), (np.arange(N) * basis.size) // N] = 1.0
             self.tab1 = self.tab2 = self.tab4 = tab
-            return
-        grid = np.arange(N) * self.ht
-        self.tab1 = basis.values(grid, side="right")
-        self.tab2 = basis.values(grid + 0.5 * self.ht)
-        self.tab4 = basis.values(grid + self.ht, side="left")
+        else:
+            grid = np.arange(N) * self.ht
+            self.tab1 = basis.values(grid, side="right")
+            self.tab2 = basis.values(grid + 0.5 * self.ht)
+            self.tab4 = basis.values(grid + self.ht, side="left")
+        if self.whitening is not None:
+            #: The tables of the orthonormalised basis, for the compiled loop.
+            self.white_tabs = tuple(self.whitening.table(tab)
+                                    for tab in (self.tab1, self.tab2, self.tab4))
 
     def refined(self, steps: int) -> Problem:
         """The same problem on a grid of ``steps`` RK4 steps (sharing the compiled kernels)."""
