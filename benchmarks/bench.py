@@ -519,55 +519,94 @@ def bench_mobile(P: int, seed: int, timed_n: int) -> dict[str, Any]:
 
 
 # --- batch throughput against JAX ----------------------------------------------------------
-def bench_batch(P: int, iters: int, rep: int, seed: int) -> dict[str, Any]:
-    """Fixed-h SRI on the chained form (200 steps), ``iters`` iterations for each of ``P``
-    problems, endoik ``solve_many`` against ``jax.jit(jax.vmap(...))`` on the CPU."""
+def _batch_inputs(P: int, seed: int) -> tuple[ek.Problem, np.ndarray, np.ndarray]:
+    """The paper's chained form (200 steps), ``P`` reachable targets and the start lambda0."""
     pr = paper_problem()
     rng = np.random.default_rng(seed)
     Y = np.array([pr.kinematics(c) for c in rng.uniform(-1.0, 1.0, (P, pr.s))])
-    C0 = np.tile(LAMBDA0, (P, 1))
-    opts = {"kappa": KAPPA, "h": H, "tol": 1e-300, "max_iter": iters, "div_bound": 1e300}
-    ek.solve_many(pr, Y[:2], C0[:2], **opts)
-    rows, out = [], {}
-    t = timed(lambda: ek.solve_many(pr, Y, C0, **opts), rep, threads=True)
-    assert int(np.sum(t["out"].iterations)) == P * iters
-    work = P * iters
-    rows.append([f"endoik solve_many ({numba.get_num_threads()} threads)", work / t["wall"],
-                 work / t["cpu"]])
-    out["endoik"] = {"wall_s": t["wall"], "cpu_s": t["cpu"]}
-    # one thread: the cost per core beside JAX's single thread (two threads on this machine's
-    # two cores also count the time each waits for the other and for shared caches)
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        t1 = timed(lambda: ek.solve_many(pr, Y, C0, **opts), rep, threads=True)
-    finally:
-        numba.set_num_threads(threads)
-    rows.append(["endoik solve_many (1 thread)", work / t1["wall"], work / t1["cpu"]])
-    out["endoik_1_thread"] = {"wall_s": t1["wall"], "cpu_s": t1["cpu"]}
-    try:
-        fn = peers.jax_chained_batch(pr.tab1, pr.tab2, pr.tab4, pr.ht, KAPPA, H, iters)
-        import jax
+    return pr, Y, np.tile(LAMBDA0, (P, 1))
 
-        fn(C0, Y).block_until_ready()
-        tj = timed(lambda: fn(C0, Y).block_until_ready(), rep, threads=True)
-        Cj = np.asarray(tj["out"])
-        dev = float(np.max(np.abs(Cj - t["out"].c)))
+
+def batch_child(kind: str, P: int, iters: int, seed: int, rep: int, out: str) -> None:
+    """In a child process: ``rep`` timed batches of ``kind`` (``endoik`` or ``jax``) after two
+    that compile and warm; prints the medians of wall and process CPU time as JSON and saves
+    the last batch's ``c`` to ``out``."""
+    pr, Y, C0 = _batch_inputs(P, seed)
+    if kind == "endoik":
+        opts = {"kappa": KAPPA, "h": H, "tol": 1e-300, "max_iter": iters, "div_bound": 1e300}
+
+        def fn() -> np.ndarray:
+            res = ek.solve_many(pr, Y, C0, **opts)
+            assert int(np.sum(res.iterations)) == P * iters
+            return res.c
+    else:
+        jfn = peers.jax_chained_batch(pr.tab1, pr.tab2, pr.tab4, pr.ht, KAPPA, H, iters)
+
+        def fn() -> np.ndarray:
+            return np.asarray(jfn(C0, Y).block_until_ready())
+    fn()
+    fn()
+    t = timed(fn, rep, threads=True)
+    np.save(out, t["out"])
+    print(json.dumps({"wall": t["wall"], "cpu": t["cpu"]}))
+
+
+def bench_batch(P: int, iters: int, rep: int, seed: int, rounds: int) -> dict[str, Any]:
+    """Fixed-h SRI on the chained form (200 steps), ``iters`` iterations for each of ``P``
+    problems, endoik ``solve_many`` against ``jax.jit(jax.vmap(...))`` on the CPU.
+
+    Each solver runs in a child process of its own (endoik on one thread and on all, JAX),
+    the children taking turns for ``rounds`` rounds; each child times ``rep`` batches after
+    two that warm it. In one process, endoik's threads from a batch on all cores spin for a
+    while after it and count against the next batch's CPU time, and a pause to let them sleep
+    leaves the next batch to run on cold caches (both moved the ratio by up to a third)."""
+    threads = numba.get_num_threads()
+    kinds = {"endoik_1_thread": ("endoik", {"NUMBA_NUM_THREADS": "1"}),
+             "endoik": ("endoik", {}), "jax": ("jax", {})}
+    try:
+        import jax
+    except ImportError:
+        print("jax not installed: the vmap peer skipped")
+        del kinds["jax"]
+    runs: dict[str, list[dict[str, float]]] = {k: [] for k in kinds}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(rounds):
+            for name, (kind, extra) in kinds.items():
+                env = {**os.environ, **extra}
+                cmd = [sys.executable, __file__, "--batch-child", kind, str(P), str(iters),
+                       str(seed), str(rep), os.path.join(tmp, f"{name}.npy")]
+                done = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True)
+                runs[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
+        C = {name: np.load(os.path.join(tmp, f"{name}.npy")) for name in kinds}
+    np.testing.assert_array_equal(C["endoik_1_thread"], C["endoik"])
+    med = {name: {key: statistics.median(r[key] for r in rs) for key in ("wall", "cpu")}
+           for name, rs in runs.items()}
+    work = P * iters
+    t, t1 = med["endoik"], med["endoik_1_thread"]
+    rows = [[f"endoik solve_many ({threads} threads)", work / t["wall"], work / t["cpu"]],
+            ["endoik solve_many (1 thread)", work / t1["wall"], work / t1["cpu"]]]
+    out: dict[str, Any] = {"endoik": t, "endoik_1_thread": t1, "rounds": runs}
+    if "jax" in kinds:
+        tj = med["jax"]
+        dev = float(np.max(np.abs(C["jax"] - C["endoik"])))
         rows.append([f"JAX {jax.__version__} jit(vmap) on CPU (max |c - endoik's c| = "
                      f"{dev:.1e})", work / tj["wall"], work / tj["cpu"]])
-        out["jax"] = {"wall_s": tj["wall"], "cpu_s": tj["cpu"], "max_abs_diff": dev}
+        out["jax"] = tj | {"max_abs_diff": dev}
+        ratios = [a["cpu"] / b["cpu"] for a, b in zip(runs["endoik_1_thread"], runs["jax"],
+                                                        strict=True)]
+        out["cpu_ratio_per_round"] = ratios
         summarise("batch, chained form, 200 steps (problem-iterations per CPU second, "
                   "one thread each)", f"{work / t1['cpu']:.3g}",
                   f"{work / tj['cpu']:.3g} JAX vmap", t1["cpu"] / tj["cpu"], 0.5,
-                  "CPU median")
+                  f"CPU median, own processes by turns ({rounds} rounds: "
+                  f"{min(ratios):.2f}-{max(ratios):.2f})")
         summarise(f"batch, chained form, 200 steps (problem-iterations per wall second, "
                   f"endoik on {threads} threads)", f"{work / t['wall']:.3g}",
                   f"{work / tj['wall']:.3g} JAX vmap", t["wall"] / tj["wall"], 0.5,
-                  "wall median")
-    except ImportError:
-        print("jax not installed: the vmap peer skipped")
+                  "wall median, own processes by turns")
     text = table(f"Table 4. Batch throughput: chained form, 200 RK4 steps, {P} problems x "
-                 f"{iters} fixed-h SRI iterations; problem-iterations per second",
+                 f"{iters} fixed-h SRI iterations; problem-iterations per second (each solver "
+                 f"in a process of its own, by turns, medians of {rounds} rounds of {rep})",
                  ["solver", "per wall second", "per CPU second (per core)"], rows)
     return out | {"text": text}
 
@@ -836,9 +875,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=7, help="repeats per timing [7]")
     ap.add_argument("--targets", type=int, default=1000, help="random targets [1000]")
     ap.add_argument("--quick", action="store_true", help="fewer repeats and targets")
+    ap.add_argument("--batch-child", nargs=6, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--only", nargs="*", default=None,
                     help="tables to run: paper arm mobile batch scaling start large")
     args = ap.parse_args(argv)
+    if args.batch_child:
+        kind, P, iters, seed, rep, out = args.batch_child
+        batch_child(kind, int(P), int(iters), int(seed), int(rep), out)
+        return 0
     rep = 3 if args.quick else args.repeats
     P = 100 if args.quick else args.targets
     only = set(args.only or ["paper", "arm", "mobile", "batch", "scaling", "start", "large"])
@@ -860,7 +904,8 @@ def main(argv: list[str] | None = None) -> int:
     if "mobile" in only:
         result["mobile"] = bench_mobile(P, seed=2, timed_n=min(P, 200))
     if "batch" in only:
-        result["batch"] = bench_batch(64 if args.quick else 256, 50, rep, seed=3)
+        result["batch"] = bench_batch(64 if args.quick else 256, 50, rep, seed=3,
+                                      rounds=1 if args.quick else 3)
     if "scaling" in only:
         result["scaling"] = bench_scaling(rep)
     if "start" in only:
