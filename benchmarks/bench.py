@@ -662,20 +662,23 @@ def _per_iteration(problems: list[ek.Problem], target: tuple[float, ...], rep: i
 
 
 def _mixed_fourier(model: ek.Model, order: int) -> tuple[ek.Problem, ...]:
-    """Three problems on a basis that is not orthogonal, ``psi_k = phi_k + phi_(k+1) / 2`` of
+    """Four problems on a basis that is not orthogonal, ``psi_k = phi_k + phi_(k+1) / 2`` of
     the Fourier functions ``phi`` (T = 1, 200 RK4 steps): the coefficients metric, the L2
-    metric (whitened for the loop) and the L2 metric with its loop in the ``psi``
-    coefficients as they stand (the product ``J M^-1`` formed in O(r s^2))."""
+    metric (whitened for the loop), the same with full constant R and W (2 x 2 each), and the
+    L2 metric with its loop in the ``psi`` coefficients as they stand (``M^-1`` then has
+    ``m b^2 + p^2`` nonzeros, and ``J M^-1`` costs O(r s^2 / m))."""
     phi = ek.Basis.fourier(order, T=1.0).functions
     t = next(iter(phi[1].free_symbols))
     psi = [f + sp.Rational(1, 2) * g for f, g in itertools.pairwise(phi)] + [phi[-1]]
     basis = ek.Basis.from_functions(psi, t=t, T=1.0)
     coefficients = ek.Problem(model, basis, steps=200)
     whitened = ek.Problem(model, basis, steps=200, metric="L2")
+    full = ek.Problem(model, basis, steps=200, metric="L2", R=[[2.0, 0.3], [0.3, 0.5]],
+                      W=[[1.0, 0.2], [0.2, 3.0]])
     plain = ek.Problem(model, basis, steps=200, metric="L2")
     plain.whitening = None
-    assert whitened.whitening is not None
-    return coefficients, whitened, plain
+    assert whitened.whitening is not None and full.whitening is not None
+    return coefficients, whitened, full, plain
 
 
 def bench_scaling(rep: int) -> dict[str, Any]:
@@ -709,14 +712,15 @@ def bench_scaling(rep: int) -> dict[str, Any]:
     out["metric"] = [{"b": b, "metric": m, "time_per_iteration_s": t} for b, m, t in l2]
     white = []
     for order in (31, 127):
-        coefficients, whitened, plain = _mixed_fourier(model, order)
-        ts = _per_iteration([coefficients, whitened, plain], (1.0, 0.5), rep)
-        white.append((coefficients.b, *ts))
-    labels = ("metric coefficients", "metric L2, whitened", "metric L2, as it stands")
+        problems = _mixed_fourier(model, order)
+        ts = _per_iteration(list(problems), (1.0, 0.5), rep)
+        white.append((problems[0].b, *ts))
+    labels = ("metric coefficients", "metric L2, whitened", "metric L2, whitened, full R and W",
+              "metric L2, as it stands")
     rows += [[f"{label}, Fourier mixed b = {b}", f"{b} ({2 * b})", t * 1e6, t / (2 * b) * 1e9,
               ""] for b, *ts in white for label, t in zip(labels, ts, strict=True)]
-    out["whitening"] = [{"b": b, "coefficients_s": tc, "whitened_s": tw, "as_it_stands_s": tp}
-                        for b, tc, tw, tp in white]
+    out["whitening"] = [{"b": b, "coefficients_s": tc, "whitened_s": tw, "full_R_W_s": tf,
+                         "as_it_stands_s": tp} for b, tc, tw, tf, tp in white]
     text = table("Table 5. CPU time per iteration, medians of interleaved repeats of solves of "
                  "40 and 10 fixed-h iterations, their difference over 30 (chained form for "
                  "steps, unicycle + 2R for the basis, on 200 RK4 steps or one per piece "
@@ -734,9 +738,10 @@ def bench_scaling(rep: int) -> dict[str, Any]:
         tc = next(t for bb, m, t in l2 if bb == b and m == "coefficients")
         tl = next(t for bb, m, t in l2 if bb == b and m == "L2")
         verdict.append(f"L2 metric at b = {b}: {tl / tc:.2f} x the coefficients metric")
-    for b, tc, tw, tp in white:
+    for b, tc, tw, tf, tp in white:
         verdict.append(f"L2 metric of a basis that is not orthogonal, b = {b}: whitened "
-                       f"{tw / tc:.2f} x the coefficients metric, as it stands {tp / tc:.2f} x")
+                       f"{tw / tc:.2f} x the coefficients metric, with full R and W "
+                       f"{tf / tc:.2f} x, as it stands {tp / tc:.2f} x")
     print("\n".join(verdict))
     return out | {"text": text + "\n" + "\n".join(verdict), "verdict": verdict}
 

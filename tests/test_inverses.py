@@ -65,13 +65,12 @@ def test_sri_norm_bound(mm):
 
 @pytest.mark.parametrize("inverse", ["sri", "pinv", "transpose"])
 def test_compiled_direction_equals_numpy(mm, inverse):
-    kern = mm.kernels
     code = {"sri": 0, "pinv": 1, "transpose": 2}[inverse]
     c = RNG.uniform(-0.5, 0.5, mm.s)
     J = mm.jacobian(c)
     e = RNG.normal(size=mm.r)
-    d = np.empty(mm.s)
-    assert kern.direction(J, e, mm.Minv, False, code, 0.7, 1e-12, d)
+    d = mm.engine.direction(J, e, code, 0.7, 1e-12)
+    assert d is not None
     ref = {"sri": lambda: sri(J, 0.7, mm.Minv), "pinv": lambda: pseudo_inverse(J, mm.Minv),
            "transpose": lambda: transpose(J, mm.Minv)}[inverse]()
     np.testing.assert_allclose(d, ref @ e, rtol=1e-10, atol=1e-12)

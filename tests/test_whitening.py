@@ -8,6 +8,7 @@ import pytest
 import sympy as sp
 
 import endoik as ek
+from endoik._adapter import metric_columns
 from endoik.inverses import sri
 from endoik.models import unicycle_2r
 
@@ -59,7 +60,7 @@ def _mobile(**kw: object) -> ek.Problem:
 def test_whitened_loop_is_iteration_17_in_the_callers_coordinates():
     """The compiled loop's error history equals a NumPy iteration c <- c - h J^SRI(c) e in
     the original coefficients, with M^-1 of the original (full) Gram matrix."""
-    pr = _mobile(R=np.diag([2.0, 0.5]), W=np.diag([1.0, 3.0]))
+    pr = _mobile(R=FULL_R, W=FULL_W)
     assert pr.whitening is not None
     assert np.abs(pr.Minv - np.diag(np.diag(pr.Minv))).max() > 0.1  # M itself is full
     target = np.array([0.6, 0.9])
@@ -149,18 +150,59 @@ def test_orthonormalised_functions_and_factor():
     np.testing.assert_allclose(w, c, rtol=1e-13, atol=1e-15)
 
 
-@pytest.mark.parametrize(("kw", "whitened"), [
-    ({"metric": "coefficients"}, False),
-    ({"metric": "L2"}, True),
-    ({"metric": "L2", "R": np.diag([2.0, 0.5]), "W": np.diag([1.0, 3.0])}, True),
-    ({"metric": "L2", "R": np.array([[2.0, 0.3], [0.3, 0.5]])}, False),
-    ({"metric": "L2", "W": np.array([[1.0, 0.2], [0.2, 3.0]])}, False),
-    ({"metric": "L2", "R": lambda s: np.diag([1.0 + s, 1.0])}, False),
+FULL_R = np.array([[2.0, 0.3], [0.3, 0.5]])
+FULL_W = np.array([[1.0, 0.2], [0.2, 3.0]])
+
+
+@pytest.mark.parametrize(("kw", "whitened", "nnz"), [
+    ({"metric": "coefficients"}, False, 0),
+    ({"metric": "L2"}, True, 6 + 2),
+    ({"metric": "L2", "R": np.diag([2.0, 0.5]), "W": np.diag([1.0, 3.0])}, True, 6 + 2),
+    ({"metric": "L2", "R": FULL_R}, True, 4 * 3 + 2),
+    ({"metric": "L2", "W": FULL_W}, True, 6 + 4),
+    ({"metric": "L2", "R": FULL_R, "W": FULL_W}, True, 4 * 3 + 4),
+    ({"metric": "L2", "R": lambda s: np.diag([1.0 + s, 1.0])}, False, 2 * 9 + 2),
 ])
-def test_which_metrics_are_whitened(kw, whitened):
-    """Whitening applies where it makes M diagonal: constant diagonal R and diagonal W."""
+def test_which_metrics_are_whitened_and_what_the_loop_reads(kw, whitened, nnz):
+    """Whitening applies to a basis that is not orthogonal with a constant R; the loop reads
+    the nonzeros of M^-1 only: m^2 b + p^2 of them with constant R and W (b = 3, m = p = 2),
+    m b^2 + p^2 for the time-varying diagonal R(t), whose blocks are full."""
     pr = ek.Problem(unicycle_2r(), monomials(), steps=20, **kw)
     assert (pr.whitening is not None) is whitened
-    # an orthogonal basis needs none: its M is diagonal as it stands
+    _pk, ipk = pr.engine.packs()
+    assert ipk[3:5].tolist() == [0 if pr.euclid else pr.s, nnz]
+    # an orthogonal basis needs none: its M^-1 is as sparse as it stands, quadrature rounding
+    # off its diagonal notwithstanding
     fourier = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=20, **kw)
     assert fourier.whitening is None
+    _pk, ipk = fourier.engine.packs()
+    # with R(t) = diag(1 + t, 1) the first control's block int (1 + t) phi phi' dt is full
+    assert ipk[4] == (nnz if "R" not in kw or not callable(kw["R"]) else 9 + 3 + 2)
+
+
+def test_metric_columns_hold_every_nonzero_and_only_those():
+    pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(2, T=1.0), steps=20, metric="L2",
+                    R=FULL_R, W=FULL_W)
+    mptr, mrow, mval = metric_columns(pr.Minv)
+    dense = np.zeros_like(pr.Minv)
+    for col in range(pr.s):
+        rows = mrow[mptr[col]:mptr[col + 1]]
+        assert np.all(np.diff(rows) > 0)
+        dense[rows, col] = mval[mptr[col]:mptr[col + 1]]
+    np.testing.assert_array_equal(dense, pr.Minv)
+    assert mrow.size == 4 * 5 + 4 == np.count_nonzero(pr.Minv)
+    np.testing.assert_allclose(pr.Minv @ pr.M, np.eye(pr.s), atol=1e-12)
+
+
+def test_sparse_product_equals_the_dense_one():
+    """The compiled direction with M^-1 by its nonzeros equals NumPy's with the dense M^-1,
+    for a metric whose inverse is full (time-varying R(t)) and a sparse one."""
+    for R in (lambda s: np.array([[1.0 + s, 0.1], [0.1, 2.0]]), FULL_R):
+        pr = ek.Problem(unicycle_2r(), ek.Basis.legendre(2, T=1.0), steps=30, metric="L2", R=R,
+                        W=FULL_W)
+        c = np.random.default_rng(2).normal(size=pr.s) * 0.3
+        J = pr.jacobian(c)
+        e = np.array([0.3, -0.2])
+        d = pr.engine.direction(J, e, 0, 0.4, 0.0)
+        assert d is not None
+        np.testing.assert_allclose(d, sri(J, 0.4, pr.Minv) @ e, rtol=1e-11, atol=1e-14)

@@ -65,6 +65,18 @@ def compiled(kernel: Any) -> Any:
 #: The type of a compiled function's entry point (a builtin function).
 _ENTRY = type(len)
 
+def metric_columns(Minv: Array) -> tuple[NDArray[np.int64], NDArray[np.int64], Array]:
+    """``M^-1`` (s, s) by columns, its nonzeros only, as the compiled ``J M^-1`` reads it:
+    ``(mptr, mrow, mval)``, column ``j`` holding ``mval[mptr[j]:mptr[j + 1]]`` in the rows
+    ``mrow[mptr[j]:mptr[j + 1]]``, ascending. A metric of the inner product (3) is block
+    diagonal (controls, joints), and with constant R and W a Kronecker product within the
+    controls' block, so it is sparse for any basis but one whose Gram matrix is full."""
+    cols, rows = np.nonzero(Minv.T)  # by columns, rows ascending within each
+    mptr = np.zeros(Minv.shape[1] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(cols, minlength=Minv.shape[1]), out=mptr[1:])
+    return mptr, rows.astype(np.int64), np.ascontiguousarray(Minv[rows, cols], dtype=np.float64)
+
+
 #: Where the loop's first iteration number lies in its integer options.
 _IT0 = _IOPT.index("it0")
 
@@ -87,6 +99,7 @@ class Engine:
         self._module: ModuleType | None = None
         #: The loop kernel and the problem's arguments to it, gathered on first use.
         self._loop_args: tuple | None = None
+        self._metric: tuple[NDArray[np.int64], NDArray[np.int64], Array] | None = None
 
     @property
     def module(self) -> ModuleType:
@@ -133,13 +146,20 @@ class Engine:
         """``J^# e`` for the inverse ``code`` (eqs. (8), (13)), or None if it does not exist."""
         p = self.problem
         d = np.empty(p.s)
-        ok = self.module.direction(J, e, p.Minv, p.euclid, code, kappa, rcond, d)
+        ok = self.module.direction(J, e, *self.metric(), p.euclid, code, kappa, rcond, d)
         return d if ok else None
 
     def stationarity(self, J: Array, e: Array) -> float:
         """``||J* e||_M / (sqrt(tr D) ||e||)``, 0 at a stationary point of ``||e||^2``."""
         p = self.problem
-        return float(self.module.stationarity(J, e, p.Minv, p.euclid))
+        return float(self.module.stationarity(J, e, *self.metric(), p.euclid))
+
+    def metric(self) -> tuple[NDArray[np.int64], NDArray[np.int64], Array]:
+        """The problem's ``M^-1`` by columns (see :func:`metric_columns`), kept."""
+        if self._metric is None:
+            p = self.problem
+            self._metric = metric_columns(np.zeros((0, 0)) if p.euclid else p.Minv)
+        return self._metric
 
     def _task(self) -> tuple:
         p = self.problem
@@ -185,22 +205,24 @@ class Engine:
 
     def packs(self) -> tuple[Array, NDArray[np.int64]]:
         """The problem's constant arrays for the compiled loop, packed into two (see
-        ``engine._unpacked``): ``q0``, the parameters, the three basis tables, ``M^-1`` (left
-        out for M = I, which the loop never reads) and the task weights, flat in one float
-        array; their sizes and the task spec in one int array. With a whitened metric (see
-        :mod:`endoik.whitening`) the tables and ``M^-1`` are those of the orthonormalised
-        basis."""
+        ``engine._unpacked``): ``q0``, the parameters, the three basis tables, the nonzeros of
+        ``M^-1`` by columns (none for M = I, which the loop never reads) and the task weights,
+        flat in one float array; their sizes, the task spec and where the nonzeros lie in one
+        int array. With a whitened metric (see :mod:`endoik.whitening`) the tables and
+        ``M^-1`` are those of the orthonormalised basis."""
         p = self.problem
         spec, weights, _use_task = self._task()
-        Minv = np.zeros((0, 0)) if p.euclid else p.Minv
         tabs: tuple[Array, ...] = (p.tab1, p.tab2, p.tab4)
         if p.whitening is not None:  # the loop runs in the orthonormalised basis
-            Minv, tabs = p.whitening.Minv, p.white_tabs
-        pk = np.concatenate([np.ravel(a) for a in (p.q0, p.prm, *tabs, Minv, weights)],
+            mptr, mrow, mval = metric_columns(p.whitening.Minv)
+            tabs = p.white_tabs
+        else:
+            mptr, mrow, mval = self.metric()
+        pk = np.concatenate([np.ravel(a) for a in (p.q0, p.prm, *tabs, mval, weights)],
                             dtype=np.float64)
         rows, cols = p.tab1.shape
-        ipk = np.concatenate([[rows, cols, p.prm.size, Minv.shape[0], weights.size,
-                               spec.shape[0]], np.ravel(spec)], dtype=np.int64)
+        ipk = np.concatenate([[rows, cols, p.prm.size, mptr.size - 1, mrow.size, weights.size,
+                               spec.shape[0]], np.ravel(spec), mptr, mrow], dtype=np.int64)
         return pk, ipk
 
     def solve_batch(self, C: Array, Y: Array, opts: LoopOptions, div_bounds: Array,

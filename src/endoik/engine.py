@@ -87,7 +87,7 @@ def _keep(*owners):
 #: cost Numba's type inference another pass over the whole loop, and one more for what
 #: depends on it.
 _LOOP_TYPES = {"status": types.int64, "evaluated": types.boolean, "ok": types.boolean,
-               "okt": types.boolean, "diag": types.boolean, "it": types.int64,
+               "okt": types.boolean, "it": types.int64,
                "evals": types.int64, "it_best": types.int64, "it_best_any": types.int64,
                "h": types.float64, "sigma": types.float64, "err": types.float64,
                "errt": types.float64, "best": types.float64, "best_any": types.float64,
@@ -361,50 +361,34 @@ def _chol_solve(Dk, e, z, L, rcond, r):
     return ok
 
 
-@njit(cache=True, inline='always')
-def _diagonal(Minv):
-    """Whether ``M^-1`` is diagonal (an orthogonal basis, R and W diagonal): ``J M^-1`` then
-    costs O(r s), not O(r s^2)."""
-    s = Minv.shape[0]
-    diag = s >= 0  # True, as a bool the compiler does not fold (see _LOOP_TYPES)
-    for i in range(s):
-        for j in range(s):
-            if i != j and Minv[i, j] != 0.0:
-                diag = False
-                break
-        if not diag:
-            break
-    return diag
-
-
 @njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
-def _times(J, Minv, JM, diag):
-    """``JM = J M^-1`` (r, s) by plain loops (no BLAS call to compile); with ``diag`` (see
-    :func:`_diagonal`) only the diagonal is read, which gives the same numbers."""
-    r, s = J.shape
-    if diag:
-        for i in range(r):
-            for col in range(s):
-                JM[i, col] = J[i, col] * Minv[col, col]
-    else:
-        for i in range(r):
-            for col in range(s):
-                JM[i, col] = 0.0
-            for k in range(s):
-                jik = J[i, k]
-                for col in range(s):
-                    JM[i, col] += jik * Minv[k, col]
+def _times(J, mptr, mrow, mval, JM):
+    """``JM = J M^-1`` (r, s) over the nonzeros of ``M^-1`` only, held by columns: column
+    ``col`` has the values ``mval[mptr[col]:mptr[col + 1]]`` in the rows ``mrow[...]``, rows
+    ascending (see :func:`endoik._adapter.metric_columns`). That is O(r nnz): O(r s) for a
+    diagonal ``M^-1`` (an orthogonal or whitened basis, R and W diagonal), O(r (m^2 b + p^2))
+    for constant R and W of any kind. Each entry adds its terms from 0 in the order of the
+    rows, as the dense product would, less the zero terms."""
+    r = J.shape[0]
+    s = mptr.shape[0] - 1
+    for i in range(r):
+        for col in range(s):
+            acc = 0.0
+            for idx in range(mptr[col], mptr[col + 1]):
+                acc += J[i, mrow[idx]] * mval[idx]
+            JM[i, col] = acc
 
 
 @njit(cache=True)
-def direction(J, e, Minv, euclid, inverse, kappa, rcond, d):
-    """:func:`_direction`, for callers outside the compiled loop."""
+def direction(J, e, mptr, mrow, mval, euclid, inverse, kappa, rcond, d):
+    """:func:`_direction`, for callers outside the compiled loop (``M^-1`` by columns, as
+    :func:`_times` reads it)."""
     r, s = J.shape
     if euclid:
         JM = J
     else:
         JM = np.empty((r, s))
-        _times(J, Minv, JM, _diagonal(Minv))
+        _times(J, mptr, mrow, mval, JM)
     return _direction(J, JM, e, r, s, inverse, kappa, rcond, d, np.empty((r, r)),
                       np.empty((r, r)), np.empty(r))
 
@@ -446,13 +430,14 @@ def _direction(J, JM, e, r, s, inverse, kappa, rcond, d, Dk, L, z):
 
 
 @njit(cache=True)
-def stationarity(J, e, Minv, euclid):
-    """:func:`_stationarity`, for callers outside the compiled loop."""
+def stationarity(J, e, mptr, mrow, mval, euclid):
+    """:func:`_stationarity`, for callers outside the compiled loop (``M^-1`` by columns, as
+    :func:`_times` reads it)."""
     r, s = J.shape
     if euclid:
         return _stationarity(J, J, e, r, s)
     JM = np.empty((r, s))
-    _times(J, Minv, JM, _diagonal(Minv))
+    _times(J, mptr, mrow, mval, JM)
     return _stationarity(J, JM, e, r, s)
 
 
@@ -517,20 +502,24 @@ def _chain(Ey, J, Je):
 def _unpacked(pk, ipk):
     """The problem's constant arrays as borrowed views (see :func:`_borrow`) of its two packs,
     written by :meth:`endoik._adapter.Engine.packs`: ``pk`` (float64) holds ``q0`` (n),
-    ``prm``, ``tab1``, ``tab2``, ``tab4`` (N, b each), ``M^-1`` (s, s; (0, 0) for M = I) and the
-    task weights, flat and in that order; ``ipk`` (int64) their sizes ``(N, b, len(prm),
-    rows of M^-1, len(weights), rows of spec)`` and then the task spec (rows, 4). One argument
-    for eight: each array argument of a compiled function costs its call about 50 ns."""
-    N, bt, npr, nM, nw, ns = ipk[0], ipk[1], ipk[2], ipk[3], ipk[4], ipk[5]
+    ``prm``, ``tab1``, ``tab2``, ``tab4`` (N, b each), the nonzeros of ``M^-1`` by columns
+    (none for M = I) and the task weights, flat and in that order; ``ipk`` (int64) their sizes
+    ``(N, b, len(prm), rows of M^-1, its nonzeros, len(weights), rows of spec)``, the task spec
+    (rows, 4), the column starts of ``M^-1`` (rows + 1) and the row of each nonzero (see
+    :func:`_times`). One argument for eight: each array argument of a compiled function costs
+    its call about 50 ns."""
+    N, bt, npr, nM, nnz, nw, ns = ipk[0], ipk[1], ipk[2], ipk[3], ipk[4], ipk[5], ipk[6]
     q0, o = _vector_at(pk, 0, _N)
     prm, o = _vector_at(pk, o, npr)
     tab1, o = _matrix_at(pk, o, N, bt)
     tab2, o = _matrix_at(pk, o, N, bt)
     tab4, o = _matrix_at(pk, o, N, bt)
-    Minv, o = _matrix_at(pk, o, nM, nM)
+    mval, o = _vector_at(pk, o, nnz)
     weights, o = _vector_at(pk, o, nw)
-    spec, o = _matrix_at(ipk, 6, ns, 4)
-    return q0, prm, tab1, tab2, tab4, Minv, spec, weights
+    spec, o = _matrix_at(ipk, 7, ns, 4)
+    mptr, o = _vector_at(ipk, o, nM + 1)
+    mrow, o = _vector_at(ipk, o, nnz)
+    return q0, prm, tab1, tab2, tab4, mptr, mrow, mval, spec, weights
 
 
 @njit(cache=True, locals=_LOOP_TYPES)
@@ -605,14 +594,11 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     Dk, o = _matrix_at(buf, o, dim, dim)
     L, o = _matrix_at(buf, o, dim, dim)
     z, o = _vector_at(buf, o, dim)
-    q0, prm, tab1, tab2, tab4, Minv, spec, weights = _unpacked(pk, ipk)
+    q0, prm, tab1, tab2, tab4, mptr, mrow, mval, spec, weights = _unpacked(pk, ipk)
     qT_, ST_, U_ = workspace(_N, m, b, tab1.shape[0])
     qT, ST, U = _borrow(qT_), _borrow(ST_), _borrow(U_)
     c, target = _borrow(c), _borrow(target)
     errors, stats, e_out, y_out = _borrow(errors), _borrow(stats), _borrow(e_out), _borrow(y_out)
-    diag = False
-    if not euclid:
-        diag = _diagonal(Minv)
     evals = 0
     for col in range(s):
         ct[col] = c[col]
@@ -682,7 +668,7 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
         if euclid:
             GM = G
         else:
-            _times(G, Minv, JM, diag)
+            _times(G, mptr, mrow, mval, JM)
             GM = JM
         if W > 0:
             sigma = _stationarity(G, GM, e, dim, s)

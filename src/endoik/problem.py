@@ -16,7 +16,7 @@ from .basis import Basis
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError
 from .model import Model
 from .tasks import Task
-from .whitening import Whitening, is_diagonal, whitening
+from .whitening import Whitening, sparsify, whitening
 
 __all__ = ["METRICS", "Problem", "Trajectory"]
 
@@ -140,13 +140,13 @@ class Problem:
                     f"Gram matrix M has condition number {cond:.3g} (at most "
                     f"{self.MAX_CONDITION:g}); remove duplicate or near-duplicate functions")
             # an orthogonal basis's Gram matrix is diagonal up to its quadrature's rounding:
-            # such entries are zeroed, so that the iteration uses the diagonal (O(r s), not
-            # O(r s^2), per iteration); a basis that is not orthogonal is whitened for the loop
-            if is_diagonal(self.M):
-                self.M = np.diag(np.diag(self.M))
+            # such entries are zeroed, so that the iteration's J M^-1 reads the nonzeros of a
+            # sparse M^-1 only (O(r s) for a diagonal one, not O(r s^2)); a basis that is not
+            # orthogonal is whitened for the loop (see endoik.whitening)
+            self.M = sparsify(self.M)
             Minv = np.linalg.inv(self.M)
-            self.Minv = 0.5 * (Minv + Minv.T)
-            white = whitening(basis, m, R, Wm, self.M)
+            self.Minv = sparsify(0.5 * (Minv + Minv.T))
+            white = whitening(basis, m, R, Wm)
         self.whitening = white
         self.R = R
         self.W = W
@@ -166,6 +166,7 @@ class Problem:
         engine = self.__dict__.get("_engine")
         if engine is not None:
             engine._loop_args = None  # the kernels' arguments are gathered again
+            engine._metric = None
 
     def _tabulate(self) -> None:
         """Basis values at the RK4 stage times ``t_k``, ``t_k + h/2``, ``t_k + h``."""
