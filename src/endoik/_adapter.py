@@ -65,6 +65,7 @@ def compiled(kernel: Any) -> Any:
 #: The type of a compiled function's entry point (a builtin function).
 _ENTRY = type(len)
 
+
 def metric_columns(Minv: Array) -> tuple[NDArray[np.int64], NDArray[np.int64], Array]:
     """``M^-1`` (s, s) by columns, its nonzeros only, as the compiled ``J M^-1`` reads it:
     ``(mptr, mrow, mval)``, column ``j`` holding ``mval[mptr[j]:mptr[j + 1]]`` in the rows

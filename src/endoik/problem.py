@@ -119,7 +119,6 @@ class Problem:
         self.b = b
         self.s = m * b + p
         self.T = basis.T if basis is not None else 0.0
-        #: The loop's orthonormalised coordinates (see :mod:`endoik.whitening`), or None.
         white: Whitening | None = None
         if metric == "coefficients":
             if R is not None or W is not None:
@@ -147,6 +146,7 @@ class Problem:
             Minv = np.linalg.inv(self.M)
             self.Minv = sparsify(0.5 * (Minv + Minv.T))
             white = whitening(basis, m, R, Wm)
+        #: The loop's orthonormalised coordinates (see :mod:`endoik.whitening`), or None.
         self.whitening = white
         self.R = R
         self.W = W

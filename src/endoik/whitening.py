@@ -32,8 +32,8 @@ __all__ = ["Whitening", "is_diagonal", "sparsify", "whitening"]
 
 Array = NDArray[np.float64]
 
-#: Off-diagonal entries of a Gram matrix at most this times its largest diagonal entry are
-#: quadrature rounding (an orthogonal basis): the metric is then diagonal as it stands.
+#: Entries of a Gram matrix at most this times their scale ``sqrt(A_ii A_jj)`` are quadrature
+#: rounding (as off the diagonal of an orthogonal basis's): they count as zeros.
 ROUNDING = 1e-13
 
 
@@ -51,11 +51,8 @@ def sparsify(A: Array) -> Array:
 
 
 def is_diagonal(A: Array) -> bool:
-    """Whether the square matrix ``A`` is diagonal up to :data:`ROUNDING`."""
-    if A.size == 0:
-        return True
-    off = A - np.diag(np.diag(A))
-    return bool(np.abs(off).max() <= ROUNDING * np.abs(np.diag(A)).max())
+    """Whether the symmetric positive definite ``A`` is diagonal up to :data:`ROUNDING`."""
+    return bool(np.count_nonzero(sparsify(A)) == np.count_nonzero(np.diag(A)))
 
 
 @dataclass(frozen=True, eq=False)
