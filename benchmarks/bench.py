@@ -636,12 +636,17 @@ def _linear(xs: list[float], ts: list[float]) -> dict[str, Any]:
             "upper_marginal_over_slope": marginal[upper].tolist(), "linear": ok}
 
 
-def _run_n(pr: ek.Problem, target: tuple[float, ...], its: int) -> Callable[[], Any]:
-    """A solve of exactly ``its`` fixed-h iterations (tolerance out of reach), compiled."""
+def _run_n(pr: ek.Problem, target: tuple[float, ...], its: int, times: int = 1
+           ) -> Callable[[], Any]:
+    """``times`` solves of exactly ``its`` fixed-h iterations each (tolerance out of reach),
+    compiled."""
     def fn() -> Any:
-        return ek.solve(pr, target, max_iter=its, tol=1e-300, div_bound=1e300)
+        for _ in range(times):
+            res = ek.solve(pr, target, max_iter=its, tol=1e-300, div_bound=1e300)
+        return res
 
-    fn()
+    res = fn()
+    assert res.iterations == its, (res.status, res.iterations)
     return fn
 
 
@@ -652,13 +657,28 @@ def _interleaved(fns: list[Callable[[], Any]], rep: int) -> list[float]:
     return [t[str(i)]["cpu"] for i in range(len(fns))]
 
 
+#: CPU seconds the 30 iterations that a per-iteration cost is the difference of should take at
+#: least: below that a difference of two medians is within the clocks' and the load's noise.
+_DIFFERENCE_S = 0.01
+
+
 def _per_iteration(problems: list[ek.Problem], target: tuple[float, ...], rep: int
                    ) -> list[float]:
     """CPU seconds per iteration of each problem: the difference of solves of 40 and of 10
-    iterations, over 30 (the cost of one solve's start, re-check and Python layer cancels)."""
-    fns = [_run_n(pr, target, its) for pr in problems for its in (10, 40)]
+    iterations, over 30 (the cost of one solve's start, re-check and Python layer cancels).
+    A small problem repeats both solves ``k`` times per timing, so that the 30 iterations'
+    difference comes to at least :data:`_DIFFERENCE_S`, and divides by 30 k."""
+    ks = []
+    for pr in problems:
+        one = _run_n(pr, target, 40)
+        t0 = time.thread_time()
+        one()
+        ks.append(max(1, math.ceil(_DIFFERENCE_S / max(0.75 * (time.thread_time() - t0),
+                                                       1e-6))))
+    fns = [_run_n(pr, target, its, k) for pr, k in zip(problems, ks, strict=True)
+           for its in (10, 40)]
     ts = _interleaved(fns, max(rep, 9))
-    return [(ts[2 * i + 1] - ts[2 * i]) / 30 for i in range(len(problems))]
+    return [(ts[2 * i + 1] - ts[2 * i]) / (30 * k) for i, k in enumerate(ks)]
 
 
 def _mixed_fourier(model: ek.Model, order: int) -> tuple[ek.Problem, ...]:
