@@ -528,85 +528,115 @@ def _batch_inputs(P: int, seed: int) -> tuple[ek.Problem, np.ndarray, np.ndarray
 
 
 def batch_child(kind: str, P: int, iters: int, seed: int, rep: int, out: str) -> None:
-    """In a child process: ``rep`` timed batches of ``kind`` (``endoik`` or ``jax``) after two
-    that compile and warm; prints the medians of wall and process CPU time as JSON and saves
-    the last batch's ``c`` to ``out``."""
+    """In a child process, after two batches of each solver that compile and warm:
+
+    - ``endoik``: ``rep`` timed batches of endoik on its threads; prints the medians of wall
+      and process CPU time as JSON.
+    - ``pair`` (run with ``NUMBA_NUM_THREADS=1``): ``rep`` pairs of one endoik batch and one
+      JAX batch, back to back, so that both of a pair see the machine at the same speed (it
+      moved by up to 2x within seconds here). endoik's CPU time is its thread's (with one
+      thread it does all its work there, so no other thread's spin counts), JAX's the
+      process's (its work may run on its own threads). Prints the medians and each pair's
+      ratio of CPU times as JSON.
+
+    Saves the last batch's ``c`` to ``out`` (JAX's to ``out`` with ``.jax.npy``)."""
     pr, Y, C0 = _batch_inputs(P, seed)
-    if kind == "endoik":
-        opts = {"kappa": KAPPA, "h": H, "tol": 1e-300, "max_iter": iters, "div_bound": 1e300}
+    opts = {"kappa": KAPPA, "h": H, "tol": 1e-300, "max_iter": iters, "div_bound": 1e300}
 
-        def fn() -> np.ndarray:
-            res = ek.solve_many(pr, Y, C0, **opts)
-            assert int(np.sum(res.iterations)) == P * iters
-            return res.c
-    else:
-        jfn = peers.jax_chained_batch(pr.tab1, pr.tab2, pr.tab4, pr.ht, KAPPA, H, iters)
+    def endoik() -> np.ndarray:
+        res = ek.solve_many(pr, Y, C0, **opts)
+        assert int(np.sum(res.iterations)) == P * iters
+        return res.c
 
-        def fn() -> np.ndarray:
-            return np.asarray(jfn(C0, Y).block_until_ready())
-    fn()
-    fn()
-    t = timed(fn, rep, threads=True)
-    np.save(out, t["out"])
-    print(json.dumps({"wall": t["wall"], "cpu": t["cpu"]}))
+    fns: dict[str, tuple[Callable[[], Any], bool]] = {"endoik": (endoik, kind == "endoik")}
+    if kind == "pair":
+        try:
+            jfn = peers.jax_chained_batch(pr.tab1, pr.tab2, pr.tab4, pr.ht, KAPPA, H, iters)
+            fns["jax"] = (lambda: np.asarray(jfn(C0, Y).block_until_ready()), True)
+        except ImportError:
+            pass
+    for fn, _threads in fns.values():
+        fn()
+        fn()
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    last: dict[str, np.ndarray] = {}
+    for _ in range(rep):
+        for name, (fn, threads) in fns.items():
+            clock = time.process_time if threads else time.thread_time
+            c0, t0 = clock(), time.perf_counter()
+            last[name] = fn()
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(clock() - c0)
+    np.save(out, last["endoik"])
+    if "jax" in last:
+        np.save(out + ".jax.npy", last["jax"])
+    result: dict[str, Any] = {k: {"wall": statistics.median(wall[k]),
+                                  "cpu": statistics.median(cpu[k])} for k in fns}
+    if "jax" in fns:
+        result["ratios"] = [a / b for a, b in zip(cpu["endoik"], cpu["jax"], strict=True)]
+    print(json.dumps(result))
 
 
 def bench_batch(P: int, iters: int, rep: int, seed: int, rounds: int) -> dict[str, Any]:
     """Fixed-h SRI on the chained form (200 steps), ``iters`` iterations for each of ``P``
     problems, endoik ``solve_many`` against ``jax.jit(jax.vmap(...))`` on the CPU.
 
-    Each solver runs in a child process of its own (endoik on one thread and on all, JAX),
-    the children taking turns for ``rounds`` rounds; each child times ``rep`` batches after
-    two that warm it. In one process, endoik's threads from a batch on all cores spin for a
-    while after it and count against the next batch's CPU time, and a pause to let them sleep
-    leaves the next batch to run on cold caches (both moved the ratio by up to a third)."""
+    The cost per core is taken in a child process on one thread, endoik's batches and JAX's
+    in pairs back to back (see :func:`batch_child`), the verdict on the median of the pairs'
+    ratios; endoik on all its threads runs in a child of its own. The two children take turns
+    for ``rounds`` rounds of ``rep``. (In one process with both, endoik's threads from a batch
+    on both cores spun for a while after it and counted against the next batch's CPU time; a
+    pause to let them sleep left the next batch on cold caches.)"""
     threads = numba.get_num_threads()
-    kinds = {"endoik_1_thread": ("endoik", {"NUMBA_NUM_THREADS": "1"}),
-             "endoik": ("endoik", {}), "jax": ("jax", {})}
-    try:
-        import jax
-    except ImportError:
-        print("jax not installed: the vmap peer skipped")
-        del kinds["jax"]
-    runs: dict[str, list[dict[str, float]]] = {k: [] for k in kinds}
+    kinds = {"pair": {"NUMBA_NUM_THREADS": "1"}, "endoik": {}}
+    runs: dict[str, list[dict[str, Any]]] = {k: [] for k in kinds}
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(rounds):
-            for name, (kind, extra) in kinds.items():
-                env = {**os.environ, **extra}
+            for kind, extra in kinds.items():
                 cmd = [sys.executable, __file__, "--batch-child", kind, str(P), str(iters),
-                       str(seed), str(rep), os.path.join(tmp, f"{name}.npy")]
-                done = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True)
-                runs[name].append(json.loads(done.stdout.strip().splitlines()[-1]))
-        C = {name: np.load(os.path.join(tmp, f"{name}.npy")) for name in kinds}
-    np.testing.assert_array_equal(C["endoik_1_thread"], C["endoik"])
-    med = {name: {key: statistics.median(r[key] for r in rs) for key in ("wall", "cpu")}
-           for name, rs in runs.items()}
+                       str(seed), str(rep), os.path.join(tmp, f"{kind}.npy")]
+                done = subprocess.run(cmd, env={**os.environ, **extra}, check=True,
+                                      capture_output=True, text=True)
+                runs[kind].append(json.loads(done.stdout.strip().splitlines()[-1]))
+        C = {kind: np.load(os.path.join(tmp, f"{kind}.npy")) for kind in kinds}
+        jax_c = os.path.join(tmp, "pair.npy.jax.npy")
+        Cj = np.load(jax_c) if os.path.exists(jax_c) else None
+    np.testing.assert_array_equal(C["pair"], C["endoik"])
+
+    def med(rs: list[dict[str, Any]], who: str) -> dict[str, float]:
+        return {key: statistics.median(r[who][key] for r in rs) for key in ("wall", "cpu")}
+
     work = P * iters
-    t, t1 = med["endoik"], med["endoik_1_thread"]
+    t, t1 = med(runs["endoik"], "endoik"), med(runs["pair"], "endoik")
     rows = [[f"endoik solve_many ({threads} threads)", work / t["wall"], work / t["cpu"]],
             ["endoik solve_many (1 thread)", work / t1["wall"], work / t1["cpu"]]]
     out: dict[str, Any] = {"endoik": t, "endoik_1_thread": t1, "rounds": runs}
-    if "jax" in kinds:
-        tj = med["jax"]
-        dev = float(np.max(np.abs(C["jax"] - C["endoik"])))
+    if Cj is not None:
+        import jax
+
+        tj = med(runs["pair"], "jax")
+        dev = float(np.max(np.abs(Cj - C["endoik"])))
         rows.append([f"JAX {jax.__version__} jit(vmap) on CPU (max |c - endoik's c| = "
                      f"{dev:.1e})", work / tj["wall"], work / tj["cpu"]])
+        ratios = [x for r in runs["pair"] for x in r["ratios"]]
+        q1, ratio, q3 = np.percentile(ratios, [25, 50, 75])
         out["jax"] = tj | {"max_abs_diff": dev}
-        ratios = [a["cpu"] / b["cpu"] for a, b in zip(runs["endoik_1_thread"], runs["jax"],
-                                                        strict=True)]
-        out["cpu_ratio_per_round"] = ratios
+        out["cpu_ratios"] = ratios
         summarise("batch, chained form, 200 steps (problem-iterations per CPU second, "
                   "one thread each)", f"{work / t1['cpu']:.3g}",
-                  f"{work / tj['cpu']:.3g} JAX vmap", t1["cpu"] / tj["cpu"], 0.5,
-                  f"CPU median, own processes by turns ({rounds} rounds: "
-                  f"{min(ratios):.2f}-{max(ratios):.2f})")
+                  f"{work / tj['cpu']:.3g} JAX vmap", float(ratio), 0.5,
+                  f"median of {len(ratios)} pairs' CPU ratios (quartiles {q1:.2f}-{q3:.2f})")
         summarise(f"batch, chained form, 200 steps (problem-iterations per wall second, "
                   f"endoik on {threads} threads)", f"{work / t['wall']:.3g}",
                   f"{work / tj['wall']:.3g} JAX vmap", t["wall"] / tj["wall"], 0.5,
                   "wall median, own processes by turns")
+    else:
+        print("jax not installed: the vmap peer skipped")
     text = table(f"Table 4. Batch throughput: chained form, 200 RK4 steps, {P} problems x "
-                 f"{iters} fixed-h SRI iterations; problem-iterations per second (each solver "
-                 f"in a process of its own, by turns, medians of {rounds} rounds of {rep})",
+                 f"{iters} fixed-h SRI iterations; problem-iterations per second (one thread: "
+                 f"endoik and JAX in pairs back to back in one process; {threads} threads: a "
+                 f"process of its own; medians of {rounds} rounds of {rep})",
                  ["solver", "per wall second", "per CPU second (per core)"], rows)
     return out | {"text": text}
 
