@@ -68,7 +68,8 @@ def timed(fn: Callable[[], Any], repeats: int, threads: bool = False) -> dict[st
 def timed_by_turns(fns: dict[str, tuple[Callable[[], Any], bool]], repeats: int
                    ) -> dict[str, dict[str, Any]]:
     """:func:`timed` of several functions ``name: (fn, threads)`` repeated by turns, so that a
-    change in the machine's speed reaches all of them alike; the last result of each."""
+    change in the machine's speed reaches all of them alike; the last result of each, and
+    each repeat's CPU time (``cpus``)."""
     wall: dict[str, list[float]] = {k: [] for k in fns}
     cpu: dict[str, list[float]] = {k: [] for k in fns}
     outs: dict[str, Any] = {}
@@ -80,7 +81,7 @@ def timed_by_turns(fns: dict[str, tuple[Callable[[], Any], bool]], repeats: int
             wall[name].append(time.perf_counter() - t0)
             cpu[name].append(clock() - c0)
     return {k: {"wall": statistics.median(wall[k]), "cpu": statistics.median(cpu[k]),
-                "out": outs.get(k)} for k in fns}
+                "out": outs.get(k), "cpus": cpu[k]} for k in fns}
 
 
 def table(title: str, header: list[str], rows: list[list[Any]]) -> str:
@@ -558,23 +559,14 @@ def batch_child(kind: str, P: int, iters: int, seed: int, rep: int, out: str) ->
     for fn, _threads in fns.values():
         fn()
         fn()
-    wall: dict[str, list[float]] = {k: [] for k in fns}
-    cpu: dict[str, list[float]] = {k: [] for k in fns}
-    last: dict[str, np.ndarray] = {}
-    for _ in range(rep):
-        for name, (fn, threads) in fns.items():
-            clock = time.process_time if threads else time.thread_time
-            c0, t0 = clock(), time.perf_counter()
-            last[name] = fn()
-            wall[name].append(time.perf_counter() - t0)
-            cpu[name].append(clock() - c0)
-    np.save(out, last["endoik"])
-    if "jax" in last:
-        np.save(out + ".jax.npy", last["jax"])
-    result: dict[str, Any] = {k: {"wall": statistics.median(wall[k]),
-                                  "cpu": statistics.median(cpu[k])} for k in fns}
-    if "jax" in fns:
-        result["ratios"] = [a / b for a, b in zip(cpu["endoik"], cpu["jax"], strict=True)]
+    t = timed_by_turns(fns, rep)
+    np.save(out, t["endoik"]["out"])
+    if "jax" in t:
+        np.save(out + ".jax.npy", t["jax"]["out"])
+    result: dict[str, Any] = {k: {"wall": v["wall"], "cpu": v["cpu"]} for k, v in t.items()}
+    if "jax" in t:
+        result["ratios"] = [a / b for a, b in zip(t["endoik"]["cpus"], t["jax"]["cpus"],
+                                                  strict=True)]
     print(json.dumps(result))
 
 
