@@ -506,7 +506,7 @@ def _unpacked(pk, ipk):
     (none for M = I) and the task weights, flat and in that order; ``ipk`` (int64) their sizes
     ``(N, b, len(prm), rows of M^-1, its nonzeros, len(weights), rows of spec)``, the task spec
     (rows, 4), the column starts of ``M^-1`` (rows + 1) and the row of each nonzero (see
-    :func:`_times`). One argument for eight: each array argument of a compiled function costs
+    :func:`_times`). One argument for ten: each array argument of a compiled function costs
     its call about 50 ns."""
     N, bt, npr, nM, nnz, nw, ns = ipk[0], ipk[1], ipk[2], ipk[3], ipk[4], ipk[5], ipk[6]
     q0, o = _vector_at(pk, 0, _N)
