@@ -52,6 +52,26 @@ def _check_continuous(i: int, f: sp.Expr, T: float) -> None:
                          f"(not defined or not finite at {gaps})")
 
 
+class _Lambdified:
+    """The basis functions of ``t`` evaluated by NumPy (:func:`sympy.lambdify`): called on
+    times (N,), an array (N, b). Pickled as its expressions (a lambdified function itself
+    cannot be) and made numeric again when unpickled."""
+
+    def __init__(self, functions: tuple[sp.Expr, ...]) -> None:
+        self.functions = functions
+        # NumPy's own namespace, not modules="numpy": the same printer and functions, without
+        # SymPy's ``from numpy import *``, which imports numpy.ma, f2py and testing (0.1 s)
+        self.lam = sp.lambdify(_t, list(functions), modules=np)
+
+    def __call__(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
+        vals = self.lam(ts)
+        return np.stack([np.broadcast_to(np.asarray(c, dtype=np.float64), ts.shape)
+                         for c in vals], axis=-1)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_Lambdified, (self.functions,))
+
+
 @dataclass(frozen=True, eq=False)
 class Basis:
     """A family of b scalar functions on ``[0, T]``, shared by each of the m controls.
@@ -132,12 +152,10 @@ class Basis:
             funcs.append(e.subs(t, _t))
         if not funcs:
             raise InvalidInputError("functions", functions, "at least one basis function")
-        # NumPy's own namespace, not modules="numpy": the same printer and functions, without
-        # SymPy's ``from numpy import *``, which imports numpy.ma, f2py and testing (0.1 s)
-        lam = sp.lambdify(_t, funcs, modules=np)
+        numeric = _Lambdified(tuple(funcs))
         probe = np.linspace(0.0, T, 65)
         with np.errstate(all="ignore"):
-            vals = lam(probe)
+            vals = numeric.lam(probe)
         for i, c in enumerate(vals):
             if not np.all(np.isfinite(np.asarray(c, dtype=np.float64))):
                 raise ModelError(f"functions[{i}]: {funcs[i]} is not finite everywhere on "
@@ -145,12 +163,6 @@ class Basis:
         if not _smooth:
             for i, f in enumerate(funcs):
                 _check_continuous(i, f, T)
-
-        def numeric(ts: NDArray[np.float64]) -> NDArray[np.float64]:
-            vals = lam(ts)
-            return np.stack([np.broadcast_to(np.asarray(c, dtype=np.float64), ts.shape)
-                             for c in vals], axis=-1)
-
         return cls("functions", T, len(funcs), tuple(funcs), 0, numeric)
 
     @classmethod

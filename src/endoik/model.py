@@ -327,6 +327,12 @@ class Model:
         return sp.lambdify(args, sp.Matrix.hstack(*mats).T if mats else sp.zeros(0, 0),
                            "numpy", cse=True)
 
+    def __getstate__(self) -> dict[str, Any]:
+        # the lambdified points are made again on first use after unpickling
+        state = dict(self.__dict__)
+        state.pop("_points_function", None)
+        return state
+
     def points_at(self, q: Any, x: Any) -> np.ndarray:
         """The named :attr:`points` at posture ``q`` (n,) and joints ``x`` (p,), in their
         order: an array (number of points, d); (0, 0) when the model declares none."""

@@ -168,6 +168,19 @@ class Problem:
             engine._loop_args = None  # the kernels' arguments are gathered again
             engine._metric = None
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The problem without its compiled kernels (a module cannot be pickled): unpickled,
+        in this process or another, it loads them again from the kernel cache on first use
+        (generating them if the cache does not hold them)."""
+        state = dict(self.__dict__)
+        state.pop("_engine", None)
+        state["_refined"] = {}
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.__dict__["_engine"] = Engine(self)
+
     def _tabulate(self) -> None:
         """Basis values at the RK4 stage times ``t_k``, ``t_k + h/2``, ``t_k + h``."""
         basis = self.basis
