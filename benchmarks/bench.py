@@ -809,21 +809,11 @@ def _child(cmd: list[str], env: dict[str, str]) -> tuple[float, float, str]:
     return wall, cpu, proc.stdout
 
 
-def _probe() -> float:
-    """CPU seconds of a fixed piece of pure-Python work (dictionary and string churn, the kind
-    of work a compile does), timed in this process just before a start-up child: an index of
-    the machine's speed at that moment, which moved by up to 2.5x within seconds here."""
-    t0 = time.thread_time()
-    d: dict[int, str] = {}
-    for i in range(200_000):
-        d[i % 1024] = str(i)
-    return time.thread_time() - t0
-
-
 def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
     """The command's cold start (an empty kernel cache) and warm start (a filled one), taking
     turns: each cold run is followed by its share of the warm runs, so that both see the
-    machine in the same spells; each child is preceded by :func:`_probe`."""
+    machine in the same spells (its speed moved by up to 2.5x within seconds here: the same
+    cold start took 5.0-11.5 s of CPU in one table)."""
     exe = Path(sys.executable).with_name("endoik")
     cmd = [str(exe), "solve", "chained-form", "--target", "2", "3", "4"]
     how = "endoik solve chained-form --target 2 3 4"
@@ -831,19 +821,17 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
     filled = Path(tempfile.mkdtemp(prefix="endoik-bench-cache-"))
     env = _user_env(ENDOIK_CACHE_DIR=str(folder))
     env_warm = env | {"ENDOIK_CACHE_DIR": str(filled)}
-    cold: list[tuple[float, float, float]] = []
-    warm: list[tuple[float, float, float]] = []
+    cold: list[tuple[float, float]] = []
+    warm: list[tuple[float, float]] = []
     cold_rep, rep = max(1, cold_rep), max(1, rep)
     try:
         _child(cmd, env_warm)  # fills the warm runs' cache
         for i in range(cold_rep):
             shutil.rmtree(folder, ignore_errors=True)
             folder.mkdir()
-            probe = _probe()
-            cold.append((*_child(cmd, env)[:2], probe))
+            cold.append(_child(cmd, env)[:2])
             for _ in range(rep * (i + 1) // cold_rep - rep * i // cold_rep):
-                probe = _probe()
-                warm.append((*_child(cmd, env_warm)[:2], probe))
+                warm.append(_child(cmd, env_warm)[:2])
     finally:
         shutil.rmtree(folder, ignore_errors=True)
         shutil.rmtree(filled, ignore_errors=True)
@@ -856,28 +844,24 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
         imp.append((float(out[0]), float(out[1]), out[2] == "True"))
     med = statistics.median
 
-    def spread(runs: list[tuple[float, float, float]]) -> str:
-        cpus = [c for _, c, _ in runs]
-        return (f"{len(runs)} runs, CPU {min(cpus):.3g}-{max(cpus):.3g} s; probe "
-                f"{1e3 * med(p for _, _, p in runs):.0f} ms")
+    def spread(runs: list[tuple[float, float]]) -> str:
+        cpus = [c for _, c in runs]
+        return f"{len(runs)} runs, CPU {min(cpus):.3g}-{max(cpus):.3g} s"
 
-    rows = [[f"`{how}`, empty ENDOIK_CACHE_DIR", med(w for w, _, _ in cold),
-             med(c for _, c, _ in cold), spread(cold)],
-            [f"`{how}`, cache filled", med(w for w, _, _ in warm), med(c for _, c, _ in warm),
+    rows = [[f"`{how}`, empty ENDOIK_CACHE_DIR", med(w for w, _ in cold),
+             med(c for _, c in cold), spread(cold)],
+            [f"`{how}`, cache filled", med(w for w, _ in warm), med(c for _, c in warm),
              spread(warm)],
             ["`import endoik` (in-process clocks)", med(w for _, w, _ in imp),
              med(c for c, _, _ in imp),
              "scipy.integrate imported" if imp[0][2] else "scipy.integrate not imported"]]
-    cold_cpu, warm_cpu = med(c for _, c, _ in cold), med(c for _, c, _ in warm)
-    fastest = min(p for _, _, p in cold + warm)
+    cold_cpu, warm_cpu = med(c for _, c in cold), med(c for _, c in warm)
     summarise("cold start, empty kernel cache (CPU s)", f"{cold_cpu:.2f}", "goal 5 s",
-              cold_cpu / 5.0, 1.0, f"getrusage of the child (min {min(c for _, c, _ in cold):.2f})")
+              cold_cpu / 5.0, 1.0, f"getrusage of the child (min {min(c for _, c in cold):.2f})")
     summarise("warm start, `endoik solve` (CPU s)", f"{warm_cpu:.2f}", "goal 0.8 s",
-              warm_cpu / 0.8, 1.0, f"getrusage of the child (min {min(c for _, c, _ in warm):.2f})")
+              warm_cpu / 0.8, 1.0, f"getrusage of the child (min {min(c for _, c in warm):.2f})")
     text = table("Table 6. Start-up in a fresh process (medians; byte code cached, as installed; "
-                 "cold and warm runs by turns; probe: the median CPU time of a fixed piece of "
-                 f"Python work just before each child, {1e3 * fastest:.0f} ms at its fastest in "
-                 "this table)", ["what", "wall s", "CPU s", "note"], rows)
+                 "cold and warm runs by turns)", ["what", "wall s", "CPU s", "note"], rows)
     return {"command": how, "cold": cold, "warm": warm, "import": imp, "text": text}
 
 
