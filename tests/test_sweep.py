@@ -358,3 +358,70 @@ def test_invalid_sweep_files(tmp_path: Path, edit: tuple[str, str], match: str) 
 def test_missing_sweep_file_is_invalid_input(tmp_path: Path) -> None:
     with pytest.raises(InvalidInputError, match="sweep: expected a readable sweep file"):
         load_sweep(tmp_path / "missing.toml")
+
+
+POSES = """
+[problem]
+model = "tiago"
+basis = "fourier"
+basis_size = 3
+T = 2.0
+steps = 100
+
+[solver]
+inverse = "sri"
+step = "adaptive"
+max_iter = 200
+
+[sweep]
+kind = "{kind}"
+{extra}
+target = {target}
+c0 = {c0}
+kappa = 1e-3
+h = 1.0
+"""
+
+
+def _pose_sweep(tmp_path: Path, name: str, kind: str, target: str, extra: str = "") -> Path:
+    c0 = ek.models.start_configuration(ek.Problem(ek.models.get("tiago"),
+                                                  ek.Basis.fourier(1, T=2.0), steps=100))
+    return _write(tmp_path, POSES.format(kind=kind, extra=extra, target=target,
+                                         c0=json.dumps(list(map(float, c0)))), name)
+
+
+def test_a_sweep_takes_poses_as_xyz_rpy_or_4x4(tmp_path: Path) -> None:
+    """TIAGo's pose targets: x y z roll pitch yaw (listed, or sampled in a box) and 4x4
+    matrices, each row the flat target (p, R row-major) of the same pose; the rows solve as
+    single solves do."""
+    from endoik.tasks import pose_from_xyz_rpy
+
+    xyz_rpy = [[1.2, 0.6, 0.8, 0.1, -0.2, 0.3], [0.9, -0.4, 0.7, 0.0, 0.3, -0.5]]
+    listed = load_sweep(_pose_sweep(tmp_path, "a.toml", "grid",
+                                    "{ values = " + json.dumps(xyz_rpy) + " }"))
+    mats = [pose_from_xyz_rpy(p[:3], p[3:]).ravel().tolist() for p in xyz_rpy]
+    as_4x4 = load_sweep(_pose_sweep(tmp_path, "b.toml", "grid",
+                                    "{ values = " + json.dumps(mats) + " }"))
+    pr = listed.problem()
+    assert listed.targets.shape == (2, pr.r) == as_4x4.targets.shape
+    for i, p in enumerate(xyz_rpy):
+        want = pr.target(pose_from_xyz_rpy(p[:3], p[3:]))
+        np.testing.assert_array_equal(listed.targets[i], want)
+        np.testing.assert_allclose(as_4x4.targets[i], want, atol=1e-15)
+    frame = listed.solve_serial()
+    for i in range(2):
+        one = ek.solve(pr, listed.targets[i], listed.c0s[i], kappa=1e-3, h=1.0,
+                       inverse="sri", step="adaptive", max_iter=200)
+        assert frame.iloc[i]["status"] == one.status == "converged"
+        assert frame.iloc[i]["iterations"] == one.iterations
+    sampled = load_sweep(_pose_sweep(
+        tmp_path, "c.toml", "random",
+        "{ low = [0.8, -0.5, 0.6, -0.2, -0.2, -0.5], high = [1.2, 0.5, 0.9, 0.2, 0.2, 0.5] }",
+        "seed = 1\nsamples = 5"))
+    assert sampled.targets.shape == (5, pr.r)
+    for row in sampled.targets:
+        R = row[3:].reshape(3, 3)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+        assert 0.8 <= row[0] <= 1.2 and 0.6 <= row[2] <= 0.9
+    with pytest.raises(InvalidInputError, match=r"\[sweep\] target.*poses: 6 numbers"):
+        load_sweep(_pose_sweep(tmp_path, "d.toml", "grid", "[1.0, 0.5, 0.8]"))

@@ -23,6 +23,11 @@ expressions such as ``"2*pi"``, read by :func:`endoik.config.parse_number`, neve
     basis_size = { values = [3, 5] }    # functions per control (the model's basis kind)
     params = { l1 = { values = [0.8, 1.0] } }   # model parameters
 
+A model with a pose task (such as ``tiago``) takes its targets as 6 numbers ``x y z roll pitch
+yaw`` (URDF's fixed-axis angles, radians), so that ``{ low = [...], high = [...] }`` samples
+positions and orientations in a box, or as 16 numbers (a 4x4 pose row-major); the results
+hold each row's flat target ``(p, R row-major)``.
+
 Each of ``target``, ``c0``, ``kappa``, ``h``, ``basis_size`` and each entry of ``params`` is a
 plain value (fixed), ``{ values = [...] }`` (alternatives: a grid axis, or drawn uniformly
 among them), ``{ axes = [[...], ...] }`` (a vector's components on a cartesian grid) or
@@ -71,6 +76,7 @@ from .config import (
     check_solver,
     model_sources,
     parse_number,
+    parse_target,
     relabel,
 )
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError
@@ -426,9 +432,20 @@ def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
     r = problems[0].r
     s_max = max(p.s for p in problems)
     targets = np.array(cols["target"], dtype=np.float64).reshape(rows, -1)
+    task = problems[0].task
+    if task is not None and task.is_pose and targets.shape[1] in (6, 16) and \
+            targets.shape[1] != r:
+        # poses as x y z roll pitch yaw or a 4x4 matrix row-major, each made the flat target
+        where = _where(source, "sweep", "target")
+        targets = np.array([parse_target(problems[0], row.tolist(), where) for row in targets])
     if targets.shape[1] != r:
+        expected = f"points of {r} numbers"
+        if task is not None and task.is_pose:
+            expected = (f"poses: 6 numbers x y z roll pitch yaw (URDF's fixed-axis rpy), "
+                        f"16 (a 4x4 pose row-major) or the flat target of {r} (p, R "
+                        "row-major)")
         raise InvalidInputError(_where(source, "sweep", "target"), f"points of "
-                                f"{targets.shape[1]} numbers", f"points of {r} numbers")
+                                f"{targets.shape[1]} numbers", expected)
     c0s = np.full((rows, s_max), np.nan)
     if specs["c0"][0] == "default":
         for j, pr in enumerate(problems):
