@@ -124,3 +124,19 @@ def test_problems_solve_in_worker_processes_as_here() -> None:
         np.testing.assert_array_equal(b.c, a.c)
     # the paper's iteration counts (Section 5.2, measured and pinned in conftest)
     assert tuple(r.iterations for r in there) == PAPER_ITERATIONS
+
+
+def test_a_flow_result_a_replay_and_a_trajectory_pickle() -> None:
+    problem = _problems()["unicycle + 2R, Fourier, L2 metric with R and W"]
+    flow = ek.solve_flow(problem, [1.0, 1.0])
+    back = _trip(flow)
+    assert back.status == flow.status and back.message == flow.message
+    np.testing.assert_array_equal(back.c, flow.c)
+    rep = ek.replay(problem, [1.0, 1.0], kappa=0.5, h=0.5, iterations=5)
+    again = _trip(rep)
+    assert type(again) is type(rep)
+    np.testing.assert_array_equal(again.c, rep.c)
+    traj = problem.trajectory(flow.c)
+    moved = _trip(traj)
+    for key in ("t", "q", "y", "u", "x"):
+        np.testing.assert_array_equal(getattr(moved, key), getattr(traj, key))
