@@ -3,12 +3,14 @@
 SciPy's ``cython_blas`` is loaded on its own, so that Numba's BLAS check does not import
 ``scipy.linalg``; Numba's linear algebra still works, and a later ``import scipy.linalg`` finds
 the same module bound to it. The collector is back on after the import, and for the
-``endoik`` command only after :func:`endoik._startup.settle`.
+``endoik`` command only after :func:`endoik._startup.settle`; the command lets OpenBLAS's idle
+threads sleep.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -68,3 +70,20 @@ def test_collector_stays_off_when_it_was_off() -> None:
                 "on = gc.isenabled(); endoik._startup.settle(); "
                 "print(json.dumps([on, gc.isenabled()]))")
     assert got == [False, False]
+
+
+@pytest.mark.parametrize(("argv0", "preset", "expected"), [
+    ("/usr/bin/endoik", None, "4"), ("/usr/bin/endoik", "9", "9"), ("script.py", None, None)])
+def test_the_command_lets_openblas_threads_sleep_unless_told_otherwise(
+        argv0: str, preset: str | None, expected: str | None) -> None:
+    """The ``endoik`` command (only) sets ``OPENBLAS_THREAD_TIMEOUT=4`` before NumPy loads
+    OpenBLAS, unless the user set it; a library import leaves the environment alone."""
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_THREAD_TIMEOUT"}
+    if preset is not None:
+        env["OPENBLAS_THREAD_TIMEOUT"] = preset
+    code = (f"import json, os, sys; sys.argv = [{argv0!r}]; import endoik; "
+            "print(json.dumps(os.environ.get('OPENBLAS_THREAD_TIMEOUT')))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=False, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == expected

@@ -6,6 +6,10 @@ garbage, so the collector's passes during the import only traverse them again an
 owns, the command line: it moves everything alive after start-up out of the collector's
 generations (:func:`gc.freeze`), so that later passes skip it.
 
+For the ``endoik`` command it also sets ``OPENBLAS_THREAD_TIMEOUT`` (unless set), so that
+OpenBLAS's idle threads sleep rather than spin (a warm start spent about 0.1 s of CPU on
+them).
+
 The import also loads SciPy's ``cython_blas`` extension on its own (see
 :func:`_load_cython_blas`), so that Numba's first dispatch does not import the whole of
 ``scipy.linalg`` to find it.
@@ -17,6 +21,7 @@ import gc
 import importlib.abc
 import importlib.machinery
 import importlib.util
+import os
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -31,6 +36,14 @@ gc.disable()
 #: left alive (60-80 ms) just before it is frozen.
 _ARGV0 = Path((getattr(sys, "argv", None) or [""])[0])
 _COMMAND = _ARGV0.stem == "endoik" and _ARGV0.suffix.lower() in ("", ".exe")
+
+#: For the ``endoik`` command, unless set already: OpenBLAS's idle worker threads go to sleep
+#: at once rather than spinning for about 2^28 cycles. NumPy and SciPy each load an OpenBLAS
+#: that starts a pool of them, and their spinning cost a warm start about 0.1 s of CPU on the
+#: other cores (on two cores, some of the command's own time too). Large BLAS calls still run
+#: on every core; the threads only take a little longer to wake for the next one.
+if _COMMAND and "numpy" not in sys.modules:
+    os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "4")
 
 
 def resume() -> None:
