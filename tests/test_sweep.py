@@ -392,8 +392,7 @@ def _pose_sweep(tmp_path: Path, name: str, kind: str, target: str, extra: str = 
 
 def test_a_sweep_takes_poses_as_xyz_rpy_or_4x4(tmp_path: Path) -> None:
     """TIAGo's pose targets: x y z roll pitch yaw (listed, or sampled in a box) and 4x4
-    matrices, each row the flat target (p, R row-major) of the same pose; the rows solve as
-    single solves do."""
+    matrices, each row the flat target (p, R row-major) of the same pose."""
     from endoik.tasks import pose_from_xyz_rpy
 
     xyz_rpy = [[1.2, 0.6, 0.8, 0.1, -0.2, 0.3], [0.9, -0.4, 0.7, 0.0, 0.3, -0.5]]
@@ -408,12 +407,8 @@ def test_a_sweep_takes_poses_as_xyz_rpy_or_4x4(tmp_path: Path) -> None:
         want = pr.target(pose_from_xyz_rpy(p[:3], p[3:]))
         np.testing.assert_array_equal(listed.targets[i], want)
         np.testing.assert_allclose(as_4x4.targets[i], want, atol=1e-15)
-    frame = listed.solve_serial()
-    for i in range(2):
-        one = ek.solve(pr, listed.targets[i], listed.c0s[i], kappa=1e-3, h=1.0,
-                       inverse="sri", step="adaptive", max_iter=200)
-        assert frame.iloc[i]["status"] == one.status == "converged"
-        assert frame.iloc[i]["iterations"] == one.iterations
+    # (that a sweep's rows solve as single solves do is checked on the chained form above;
+    # a pose's row differs only in its target)
     sampled = load_sweep(_pose_sweep(
         tmp_path, "c.toml", "random",
         "{ low = [0.8, -0.5, 0.6, -0.2, -0.2, -0.5], high = [1.2, 0.5, 0.9, 0.2, 0.2, 0.5] }",
