@@ -41,6 +41,23 @@ def test_gram_matches_scipy_quad(basis):
         assert Q[i * b + a, j * b + c] == pytest.approx(val, rel=1e-9, abs=1e-12)
 
 
+@pytest.mark.parametrize("basis", [ek.Basis.fourier(3, T=2.0), ek.Basis.legendre(5, T=3.0),
+                                   ek.Basis.piecewise_constant(7, T=1.5)])
+def test_gram_of_a_constant_R_matches_scipy_quad(basis):
+    """A constant R gives ``Q = R (x) G`` from the functions' own Gram matrix."""
+    R = np.array([[2.0, 0.3], [0.3, 1.0]])
+    Q = basis.gram(2, R)
+    b = basis.size
+    pts = np.linspace(0, basis.T, basis.size + 1) if basis.kind == "piecewise" else None
+    for (i, a), (j, c) in [((0, 0), (0, 0)), ((0, 1), (1, 1)), ((1, b - 1), (1, b - 1)),
+                           ((0, b - 1), (1, 0)), ((1, 2), (0, 2))]:
+        val = quad(lambda t, a=a, c=c: basis.values(t)[0, a] * basis.values(t)[0, c], 0,
+                   basis.T, points=pts, limit=200)[0]
+        assert Q[i * b + a, j * b + c] == pytest.approx(R[i, j] * val, rel=1e-9, abs=1e-12)
+    np.testing.assert_allclose(Q, basis.gram(2, lambda t: R), rtol=1e-13, atol=1e-14)
+    np.testing.assert_array_equal(basis.gram(1), basis.gram(1, np.eye(1)))
+
+
 def test_orthogonal_families_have_diagonal_gram():
     for basis in (ek.Basis.fourier(4, T=3.0), ek.Basis.legendre(6, T=2.0),
                   ek.Basis.piecewise_constant(5, T=2.0)):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -239,17 +240,26 @@ class Basis:
         ``R`` is None (identity), an (m, m) matrix, or a callable ``R(t) -> (m, m)``.
         """
         m = v.integer("m", m, low=1)
+        if not callable(R):  # Q = R (x) G, G the Gram matrix of the functions themselves
+            Rm = np.eye(m) if R is None else v.spd("R", R, m)
+            Q = np.kron(Rm, self._functions_gram)
+            return 0.5 * (Q + Q.T)
         ts, ws = self.quadrature()
         phi = self.values(ts)  # (N, b)
-        if R is None:
-            Rt = np.broadcast_to(np.eye(m), (ts.size, m, m))
-        elif callable(R):
-            Rt = np.array([v.spd("R(t)", _call(R, float(tt)), m) for tt in ts])
-        else:
-            Rt = np.broadcast_to(v.spd("R", R, m), (ts.size, m, m))
+        Rt = np.array([v.spd("R(t)", _call(R, float(tt)), m) for tt in ts])
         # Q[(i,a),(j,c)] = sum_k w_k R_ij(t_k) phi_a(t_k) phi_c(t_k)
         Q = np.einsum("k,kij,ka,kc->iajc", ws, Rt, phi, phi).reshape(m * self.size, m * self.size)
         return 0.5 * (Q + Q.T)
+
+    @cached_property
+    def _functions_gram(self) -> NDArray[np.float64]:
+        """``G = int_0^T phi(t) phi(t)' dt`` (b, b) by the quadrature, computed once: the
+        problem's metric and the whitening of its loop (see :mod:`endoik.whitening`) both
+        read it."""
+        ts, ws = self.quadrature()
+        phi = self.values(ts)  # (N, b)
+        G = (phi.T * ws) @ phi
+        return 0.5 * (G + G.T)
 
     def describe(self) -> dict[str, Any]:
         """A JSON-ready description (kind, size, T, and the functions when symbolic)."""
