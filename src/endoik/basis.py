@@ -2,19 +2,25 @@
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
-from typing import Any
+from functools import cached_property, lru_cache
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 from numpy.typing import NDArray
-from sympy.calculus.util import continuous_domain
 
 from . import _validate as v
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
 from .expressions import parse_expression
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from ._lazy import deferred
+
+    sp = deferred("sympy")
 
 __all__ = ["KINDS", "MAX_DEGREE", "MAX_SIZE", "Basis"]
 
@@ -26,7 +32,12 @@ MAX_SIZE = 2001
 #: Highest Legendre degree (symbolic polynomials of higher degree take long to build).
 MAX_DEGREE = 60
 
-_t = sp.Symbol("t", real=True)
+
+
+@lru_cache(maxsize=1)
+def _time() -> sp.Symbol:
+    """The time symbol ``t`` (real) that every basis function is written in."""
+    return sp.Symbol("t", real=True)
 
 
 def _call(R: Callable[[float], Any], t: float) -> Any:
@@ -40,10 +51,12 @@ def _call(R: Callable[[float], Any], t: float) -> Any:
 
 def _check_continuous(i: int, f: sp.Expr, T: float) -> None:
     """Refuse a basis function with a pole or jump in ``[0, T]`` (found symbolically)."""
-    if f.is_polynomial(_t):
+    if f.is_polynomial(_time()):
         return
     try:
-        domain = continuous_domain(f, _t, sp.Interval(0, sp.Float(T)))
+        from sympy.calculus.util import continuous_domain
+
+        domain = continuous_domain(f, _time(), sp.Interval(0, sp.Float(T)))
     except (NotImplementedError, ValueError, TypeError):
         return  # SymPy cannot decide: the 65-point probe above stands
     if domain != sp.Interval(0, sp.Float(T)) and not sp.Interval(0, sp.Float(T)).is_subset(
@@ -62,15 +75,40 @@ class _Lambdified:
         self.functions = functions
         # NumPy's own namespace, not modules="numpy": the same printer and functions, without
         # SymPy's ``from numpy import *``, which imports numpy.ma, f2py and testing (0.1 s)
-        self.lam = sp.lambdify(_t, list(functions), modules=np)
+        self.lam = sp.lambdify(_time(), list(functions), modules=np)
 
     def __call__(self, ts: NDArray[np.float64]) -> NDArray[np.float64]:
         vals = self.lam(ts)
         return np.stack([np.broadcast_to(np.asarray(c, dtype=np.float64), ts.shape)
                          for c in vals], axis=-1)
 
+    @property
+    def source(self) -> str:
+        """The text of the NumPy function SymPy printed (see :class:`Printed`)."""
+        return inspect.getsource(self.lam)
+
     def __reduce__(self) -> tuple[Any, ...]:
         return (_Lambdified, (self.functions,))
+
+
+class Printed(_Lambdified):
+    """The basis functions evaluated by the NumPy function SymPy printed for them
+    (:attr:`_Lambdified.source`), run again from its text in NumPy's namespace, as
+    :func:`sympy.lambdify` runs it: the same function, without SymPy (for a problem rebuilt
+    from the kernel cache, see :mod:`endoik.warm`)."""
+
+    def __init__(self, source: str) -> None:
+        namespace = dict(vars(np))
+        exec(compile(source, "<endoik basis>", "exec"), namespace)
+        self.lam = namespace["_lambdifygenerated"]
+        self._source = source
+
+    @property
+    def source(self) -> str:
+        return self._source
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Printed, (self._source,))
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,7 +188,7 @@ class Basis:
                                  f"only the time symbol {t} is allowed")
             if e.has(sp.zoo, sp.oo, -sp.oo, sp.nan) or e.has(sp.I):
                 raise ModelError(f"functions[{i}]: {e} is not a finite real function")
-            funcs.append(e.subs(t, _t))
+            funcs.append(e.subs(t, _time()))
         if not funcs:
             raise InvalidInputError("functions", functions, "at least one basis function")
         numeric = _Lambdified(tuple(funcs))
@@ -174,8 +212,8 @@ class Basis:
         w = 2 * sp.pi / sp.Float(T)
         funcs: list[sp.Expr] = [sp.Integer(1)]
         for kk in range(1, order + 1):
-            funcs += [sp.sin(kk * w * _t), sp.cos(kk * w * _t)]
-        b = cls.from_functions(funcs, t=_t, T=T, _smooth=True)
+            funcs += [sp.sin(kk * w * _time()), sp.cos(kk * w * _time())]
+        b = cls.from_functions(funcs, t=_time(), T=T, _smooth=True)
         return cls("fourier", T, b.size, b.functions, order, b._numeric)
 
     @classmethod
@@ -183,8 +221,8 @@ class Basis:
         """Shifted Legendre polynomials ``P_0 .. P_degree`` of ``2t/T - 1``; size degree+1."""
         degree = v.integer("degree", degree, low=0, high=MAX_DEGREE)
         T = v.real("T", T, low=0.0, low_open=True)
-        funcs = [sp.legendre(kk, 2 * _t / sp.Float(T) - 1) for kk in range(degree + 1)]
-        b = cls.from_functions(funcs, t=_t, T=T, _smooth=True)
+        funcs = [sp.legendre(kk, 2 * _time() / sp.Float(T) - 1) for kk in range(degree + 1)]
+        b = cls.from_functions(funcs, t=_time(), T=T, _smooth=True)
         return cls("legendre", T, b.size, b.functions, degree, b._numeric)
 
     @classmethod
@@ -267,8 +305,13 @@ class Basis:
         if self.kind in ("fourier", "legendre", "piecewise"):
             out["order"] = self.order
         if self.kind == "functions":
-            out["functions"] = [str(f) for f in self.functions]
+            out["functions"] = list(self.function_texts)
         return out
+
+    @cached_property
+    def function_texts(self) -> tuple[str, ...]:
+        """The functions as SymPy prints them (``"sin(t)"``)."""
+        return tuple(str(f) for f in self.functions)
 
     def __repr__(self) -> str:
         return f"Basis({self.kind!r}, size={self.size}, T={self.T:g})"

@@ -440,6 +440,7 @@ def _numbers(key: str, value: Any) -> list[float] | None:
 def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
            quiet: bool) -> tuple[Any, Any, str]:
     from . import _validate as v
+    from . import warm
     from ._io import Progress
     from .config import BUILD_KEYS, POSE_FORMS, build_problem, check_solver, parse_target
     from .solver import solve
@@ -453,9 +454,17 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
     check_solver(solver)  # before the model is built and compiled
     with Progress(3, enabled=None if not quiet else False) as progress:
         progress.stage("building the model")
-        problem = build_problem({k: opts[k] for k in BUILD_KEYS if opts.get(k) is not None},
-                                base=base if sources.get("model", "option") != "option"
-                                else None)
+        build_opts = {k: opts[k] for k in BUILD_KEYS if opts.get(k) is not None}
+
+        def build() -> Any:
+            return build_problem(build_opts, base=base if sources.get("model", "option")
+                                 != "option" else None)
+
+        # a catalogue problem solved before is rebuilt from the cache, without SymPy
+        problem = warm.recall(build_opts, build)
+        recalled = problem is not None
+        if problem is None:
+            problem = build()
         if opts.get("target") is None:
             task = problem.task
             if task is not None and task.is_pose:
@@ -471,6 +480,8 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
         progress.stage("compiling kernels (cached after the first run; a new model takes "
                        "up to a minute)")
         _ = problem.kernels
+        if not recalled:
+            warm.remember(build_opts, problem)
         progress.stage("solving")
         from .objectives import objective_from_dict
 

@@ -40,8 +40,10 @@ from __future__ import annotations
 import atexit
 import contextlib
 import errno
+import functools
 import hashlib
 import hmac
+import importlib.metadata
 import io
 import json
 import os
@@ -55,11 +57,9 @@ import threading
 import warnings
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numba
-import sympy as sp
-from sympy.printing.pycode import PythonCodePrinter
 
 from . import _validate
 from ._inline import expand
@@ -68,6 +68,13 @@ from .errors import KernelCacheWarning, ModelError
 from .expressions import check_tree
 from .model import Model
 from .status import engine_constants
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from ._lazy import deferred
+
+    sp = deferred("sympy")
 
 __all__ = ["cache_dir", "index_key", "kernel_source", "key_file", "load_kernels", "read_record",
            "template_digest", "write_record"]
@@ -96,19 +103,30 @@ _ROOTS: set[str] = set()
 _READ_ONLY: set[str] = set()
 
 
-class _Printer(PythonCodePrinter):
-    """Python printer that writes ``math.*`` calls and never falls back to unsupported code."""
+@functools.cache
+def _printer_class() -> type:
+    """The Python printer that writes ``math.*`` calls and never falls back to unsupported
+    code (a subclass of SymPy's, made when kernels are first generated)."""
+    from sympy.printing.pycode import PythonCodePrinter
 
-    def __init__(self) -> None:
-        super().__init__({"fully_qualified_modules": True, "strict": True})
+    class _Printer(PythonCodePrinter):  # type: ignore[misc]
+        def __init__(self) -> None:
+            super().__init__({"fully_qualified_modules": True, "strict": True})
 
-    def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
-        # Numba raises ZeroDivisionError for ``0.0 ** -2`` even with error_model="numpy";
-        # ``1.0/(x**2)`` gives infinity instead, which the solver reports as non_finite.
-        base, ex = expr.as_base_exp()
-        if ex.is_Integer and ex < 0 and ex != -1:
-            return f"1.0/({self._print(sp.Pow(base, -ex, evaluate=False))})"
-        return super()._print_Pow(expr, rational=rational)
+        def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
+            # Numba raises ZeroDivisionError for ``0.0 ** -2`` even with error_model="numpy";
+            # ``1.0/(x**2)`` gives infinity instead, which the solver reports as non_finite.
+            base, ex = expr.as_base_exp()
+            if ex.is_Integer and ex < 0 and ex != -1:
+                return f"1.0/({self._print(sp.Pow(base, -ex, evaluate=False))})"
+            return str(super()._print_Pow(expr, rational=rational))
+
+    return _Printer
+
+
+def _printer() -> Any:
+    """A new printer of :func:`_printer_class`."""
+    return _printer_class()()
 
 
 def _renamed(model: Model) -> tuple[dict[sp.Symbol, sp.Symbol], list[str]]:
@@ -128,7 +146,7 @@ def _is_zero(e: sp.Expr) -> bool:
     return sp.sympify(e) == 0
 
 
-def _scalar(name: str, expr: sp.Expr, printer: _Printer, body: list[str]) -> str:
+def _scalar(name: str, expr: sp.Expr, printer: Any, body: list[str]) -> str:
     """Text standing for ``expr``: a number or symbol inline, anything else bound to ``name``."""
     if expr.is_Number or expr.is_Symbol:
         return printer.doprint(expr)
@@ -155,7 +173,7 @@ def _cse(model: Model, exprs: list[sp.Expr]) -> tuple[list[tuple[sp.Symbol, sp.E
 
 
 def _needed(replacements: list[tuple[sp.Symbol, sp.Expr]], unpack: list[str],
-            outputs: list[sp.Expr], printer: _Printer) -> list[str]:
+            outputs: list[sp.Expr], printer: Any) -> list[str]:
     """Unpack and CSE lines that ``outputs`` depend on, in order (the rest is left out)."""
     need: set[sp.Symbol] = set().union(*(sp.sympify(e).free_symbols for e in outputs)) \
         if outputs else set()
@@ -212,7 +230,7 @@ def stage_functions(model: Model, b: int | None = None) -> str:
     g_nz = [(a, i) for a in range(n) for i in range(m) if not _is_zero(G[a, i])]
     exprs = [f[a, 0] for a in range(n)] + [A[a, c] for a, c in a_nz] + [G[a, i] for a, i in g_nz]
     replacements, reduced, unpack = _cse(model, exprs)
-    printer = _Printer()
+    printer = _printer()
     ret = "return " + _tuple([printer.doprint(reduced[a]) for a in range(n)])
     f_body = [*_needed(replacements, unpack, reduced[:n], printer), ret]
     body = _needed(replacements, unpack, reduced, printer)
@@ -287,7 +305,7 @@ def output_functions(model: Model, b: int | None = None) -> str:
     exprs = [k[i, 0] for i in range(r)] + [C[i, a] for i, a in c_nz] + \
         [D[i, j] for i in range(r) for j in range(p)]
     replacements, reduced, unpack = _cse(model, exprs)
-    printer = _Printer()
+    printer = _printer()
     ys = [f"y[{i}] = {printer.doprint(reduced[i])}" for i in range(r)]
     k_body = _needed(replacements, unpack, reduced[:r], printer) + ys
     body = _needed(replacements, unpack, reduced, printer) + ys
@@ -792,13 +810,22 @@ def template_digest() -> str:
     return _TEMPLATE_DIGEST
 
 
+@functools.cache
+def sympy_version() -> str:
+    """SymPy's version, read from its installed metadata (without importing it)."""
+    try:
+        return importlib.metadata.version("sympy")
+    except importlib.metadata.PackageNotFoundError:  # not installed as a distribution
+        return str(sp.__version__)
+
+
 def index_key(model: Model, b: int | None) -> dict[str, Any]:
     """Everything the text of the kernel module of ``model`` for ``b`` depends on (the
     basis size after ``ENDOIK_SPECIALISE``): the key of its index record."""
     return {"structure": model.structure_digest, "name": model.name, "b": b,
             "specialise": os.environ.get("ENDOIK_SPECIALISE", "1") != "0",
             "blocks": [BLOCK_ABOVE, BLOCK_BYTES],
-            "templates": template_digest(), "sympy": sp.__version__,
+            "templates": template_digest(), "sympy": sympy_version(),
             "numba": numba.__version__, "python": sys.version}
 
 
@@ -859,8 +886,12 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     if os.environ.get("ENDOIK_SPECIALISE", "1") == "0":
         b = None  # kernels generic in the basis size: one compile serves every basis
     _validate.model_size(model)
-    # before anything prints or hashes the expressions (SymPy orders terms numerically)
-    check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
+    # before anything prints or hashes the expressions (SymPy orders terms numerically); a
+    # model whose digest is known already (one rebuilt from the cache, see endoik.warm) is
+    # checked only if its kernels must be generated
+    checked = "structure_digest" not in vars(model)
+    if checked:
+        check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
     # one module per basis size (and block layout)
     memo = (model.structure_digest, model.name, b, BLOCK_ABOVE, BLOCK_BYTES)
     with _LOCK:
@@ -871,6 +902,8 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     if hit is not None:
         name, source = hit  # the text this user's process generated for this key
     else:
+        if not checked:
+            check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
         try:
             source = kernel_source(model, b)
         except Exception as exc:  # SymPy cannot print some expression as plain Python

@@ -31,13 +31,12 @@ import hashlib
 import importlib.util
 import inspect
 import math
+import re
 import sys
 import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
-
-import sympy as sp
+from typing import TYPE_CHECKING, Any
 
 from . import _validate as v
 from .basis import Basis
@@ -45,6 +44,13 @@ from .errors import ChoiceError, EndoikError, InvalidInputError, InvalidTypeErro
 from .expressions import CONSTANTS, FUNCTIONS, check_name, parse_expression
 from .model import Model
 from .models import CATALOGUE, CatalogueEntry
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from ._lazy import deferred
+
+    sp = deferred("sympy")
 
 __all__ = [
     "BASIS_KINDS",
@@ -115,7 +121,6 @@ STEPS = ("fixed", "adaptive")
 #: Largest accepted ``max_iter`` (as :func:`endoik.solve`).
 MAX_ITER = 10_000_000
 _T_PAPER = 2 * math.pi
-_t = sp.Symbol("t", real=True)
 _RESERVED = set(FUNCTIONS) | set(CONSTANTS)
 
 
@@ -132,6 +137,11 @@ def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
 
 
 # --- numbers ----------------------------------------------------------------------------------
+#: A number written plainly (sign, digits, decimal point, exponent), read without the grammar.
+_LITERAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_DECIMAL = re.compile(r"[.eE]")
+
+
 def parse_number(name: str, value: Any) -> float:
     """A finite real number from a number or a constant expression text such as ``"2*pi"``.
 
@@ -144,6 +154,11 @@ def parse_number(name: str, value: Any) -> float:
         if isinstance(value, int) and value.bit_length() > 1024:
             raise InvalidInputError(name, value, "a finite real number")
         out = float(value)
+    elif isinstance(value, str) and _LITERAL.fullmatch(value):
+        # a plain number: what the grammar reads from it (Python's own literal, as SymPy's
+        # Integer or Float, whose zero has no sign), without SymPy
+        number = float(value) if _DECIMAL.search(value) else float(int(value))
+        out = number if number != 0.0 else 0.0
     elif isinstance(value, str):
         try:
             expr = parse_expression(value, {})
@@ -541,7 +556,8 @@ def make_basis(kind: str, size: int | None, T: float) -> Basis:
     b = _DEFAULT_SIZE[kind] if size is None else _size(size, kind)
     T = v.real("T", T, low=0.0, low_open=True)
     if kind == "paper":
-        return Basis.from_functions([sp.Integer(1), sp.sin(_t)], t=_t, T=T)
+        t = sp.Symbol("t", real=True)
+        return Basis.from_functions([sp.Integer(1), sp.sin(t)], t=t, T=T)
     if kind == "fourier":
         return Basis.fourier((b - 1) // 2, T=T)
     if kind == "legendre":
@@ -555,8 +571,7 @@ def basis_name(basis: Basis | None) -> str | None:
     if basis is None:
         return None
     if basis.kind == "functions":
-        funcs = [str(f) for f in basis.functions]
-        return "paper" if funcs == ["1", "sin(t)"] else None
+        return "paper" if basis.function_texts == ("1", "sin(t)") else None
     return basis.kind if basis.kind in BASIS_KINDS else None
 
 

@@ -24,10 +24,17 @@ import math
 import unicodedata
 from collections.abc import Callable, Iterable, Mapping
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
-import sympy as sp
-
+from ._lazy import LazyMapping
 from .errors import ExpressionError
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from ._lazy import deferred
+
+    sp = deferred("sympy")
 
 __all__ = [
     "CONSTANTS",
@@ -45,15 +52,19 @@ __all__ = [
     "parse_expression",
 ]
 
-#: Functions an expression may call, with their number of arguments.
-FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
-    "sin": (sp.sin, 1), "cos": (sp.cos, 1), "tan": (sp.tan, 1),
-    "asin": (sp.asin, 1), "acos": (sp.acos, 1), "atan": (sp.atan, 1), "atan2": (sp.atan2, 2),
-    "sinh": (sp.sinh, 1), "cosh": (sp.cosh, 1), "tanh": (sp.tanh, 1),
-    "exp": (sp.exp, 1), "log": (sp.log, 1), "sqrt": (sp.sqrt, 1), "abs": (sp.Abs, 1),
-}
+#: Functions an expression may call, with their number of arguments (SymPy's own functions,
+#: looked up when first called: listing the names imports nothing).
+FUNCTIONS: Mapping[str, tuple[Callable[..., sp.Expr], int]] = LazyMapping(
+    ("sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "exp",
+     "log", "sqrt", "abs"),
+    lambda: {
+        "sin": (sp.sin, 1), "cos": (sp.cos, 1), "tan": (sp.tan, 1),
+        "asin": (sp.asin, 1), "acos": (sp.acos, 1), "atan": (sp.atan, 1),
+        "atan2": (sp.atan2, 2), "sinh": (sp.sinh, 1), "cosh": (sp.cosh, 1),
+        "tanh": (sp.tanh, 1), "exp": (sp.exp, 1), "log": (sp.log, 1), "sqrt": (sp.sqrt, 1),
+        "abs": (sp.Abs, 1)})
 #: Named constants.
-CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
+CONSTANTS: Mapping[str, sp.Expr] = LazyMapping(("pi", "E"), lambda: {"pi": sp.pi, "E": sp.E})
 #: Longest accepted text, in characters.
 MAX_LENGTH = 10_000
 #: Deepest accepted nesting of operations.
@@ -330,11 +341,12 @@ def check_name(where: str, name: str) -> None:
                               f"{why}", text=name, part=name)
 
 
-_MATH1: dict[type, Callable[[float], float]] = {
-    sp.sin: math.sin, sp.cos: math.cos, sp.tan: math.tan, sp.asin: math.asin,
-    sp.acos: math.acos, sp.atan: math.atan, sp.sinh: math.sinh, sp.cosh: math.cosh,
-    sp.tanh: math.tanh, sp.exp: math.exp, sp.log: math.log, sp.Abs: abs,
-}
+@lru_cache(maxsize=1)
+def _math1() -> dict[type, Callable[[float], float]]:
+    """SymPy's functions of one argument and their floating-point counterparts."""
+    return {sp.sin: math.sin, sp.cos: math.cos, sp.tan: math.tan, sp.asin: math.asin,
+            sp.acos: math.acos, sp.atan: math.atan, sp.sinh: math.sinh, sp.cosh: math.cosh,
+            sp.tanh: math.tanh, sp.exp: math.exp, sp.log: math.log, sp.Abs: abs}
 
 
 def _approx(e: sp.Basic) -> float | None:
@@ -369,8 +381,8 @@ def _approx(e: sp.Basic) -> float | None:
                 values[node] = math.pow(args[0], args[1])  # type: ignore[arg-type]
             elif isinstance(node, sp.atan2):
                 values[node] = math.atan2(args[0], args[1])  # type: ignore[arg-type]
-            elif type(node) in _MATH1 and len(args) == 1:
-                values[node] = _MATH1[type(node)](args[0])  # type: ignore[arg-type]
+            elif type(node) in _math1() and len(args) == 1:
+                values[node] = _math1()[type(node)](args[0])  # type: ignore[arg-type]
             else:
                 values[node] = None
         v = values[node]

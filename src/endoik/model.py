@@ -6,18 +6,27 @@ import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 
 from . import _validate
 from .errors import ModelError
 from .expressions import parse_expression
 
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from ._lazy import deferred
+
+    sp = deferred("sympy")
+
 __all__ = ["Model"]
 
-_UNEVALUATED = (sp.Derivative, sp.Integral, sp.Sum, sp.Product, sp.Limit)
+
+def _unevaluated() -> tuple[type, ...]:
+    """SymPy's unevaluated operations, which a model's entries may not hold."""
+    return (sp.Derivative, sp.Integral, sp.Sum, sp.Product, sp.Limit)
 
 
 def _entries(name: str, value: Any, names: Mapping[str, sp.Symbol]) -> Any:
@@ -72,7 +81,7 @@ def _matrix(name: str, value: Any, rows: int | None, cols: int | None,
         if undef:
             raise ModelError(f"{name}: uses undefined functions {undef}; write them out "
                              "with the model's symbols")
-        if e.has(*_UNEVALUATED):
+        if e.has(*_unevaluated()):
             raise ModelError(f"{name}: {e} holds an unevaluated derivative, integral, sum, "
                              "product or limit; call .doit() first")
         if e.has(sp.I):
@@ -300,6 +309,11 @@ class Model:
     def param_values(self) -> np.ndarray:
         """Parameter values in the order of :attr:`param_symbols`."""
         return np.array([self.params[s] for s in self.param_symbols], dtype=np.float64)
+
+    @property
+    def named_params(self) -> dict[str, float]:
+        """The parameter values by name, in the order of :attr:`params`."""
+        return {str(s): v for s, v in self.params.items()}
 
     @cached_property
     def structure_digest(self) -> str:

@@ -378,7 +378,7 @@ class Problem:
             "s": self.s, "basis": self.basis.describe() if self.basis else None,
             "T": self.T, "steps": self.steps, "q0": self.q0.tolist(), "metric": self.metric,
             "R": matrix(self.R), "W": matrix(self.W),
-            "params": {str(k): val for k, val in self.model.params.items()},
+            "params": self.model.named_params,
             "constraints": [getattr(cn, "describe", lambda cn=cn: repr(cn))()
                             for cn in self.constraints],
             "task": self.task.describe() if self.task is not None else None,

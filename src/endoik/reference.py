@@ -9,13 +9,19 @@ computed at each stage time rather than tabulated. It is slow and meant only for
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 from numpy.typing import NDArray
 
 from .problem import Problem
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from ._lazy import deferred
+
+    sp = deferred("sympy")
 
 __all__ = ["ReferenceKernels"]
 

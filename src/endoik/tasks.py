@@ -31,14 +31,20 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 from numpy.typing import NDArray
 
 from . import _validate as v
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from ._lazy import deferred
+
+    sp = deferred("sympy")
 
 __all__ = [
     "COMPONENTS",

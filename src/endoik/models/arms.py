@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-
-import sympy as sp
+from typing import TYPE_CHECKING
 
 from ..errors import InvalidInputError
 from ..model import Model
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from .._lazy import deferred
+
+    sp = deferred("sympy")
 
 
 def planar_arm(lengths: Sequence[float] = (1.0, 1.0, 1.0)) -> Model:

@@ -17,16 +17,22 @@ the problem's ``q0`` (see :func:`start_posture`).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 from numpy.typing import NDArray
 
 from ..errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
 from ..model import Model
 from ..tasks import Task, validate_pose
 from .spatial import Chain, rpy_matrix, sym_matrix, transform
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from .._lazy import deferred
+
+    sp = deferred("sympy")
 
 __all__ = ["ARMS", "SPATIAL_PLATFORMS", "home", "mount_chain", "mount_transform",
            "start_configuration", "start_posture"]

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
-import sympy as sp
+from typing import TYPE_CHECKING
 
 from .. import _validate as v
 from ..model import Model
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from .._lazy import deferred
+
+    sp = deferred("sympy")
 
 
 def chained_form(n: int = 3) -> Model:

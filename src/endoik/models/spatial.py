@@ -13,10 +13,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import sympy as sp
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    from .._lazy import deferred
+
+    sp = deferred("sympy")
 
 __all__ = [
     "CHOP",

@@ -1,0 +1,86 @@
+"""Start-up cost: SymPy is imported on first use, not by ``import endoik``.
+
+SymPy takes 0.2-0.3 s to import, a third of a warm ``endoik solve``. A problem whose model,
+basis and kernels come from the cache (see :mod:`endoik.warm`) is solved without any symbolic
+work, so the modules that build models and generate code refer to SymPy through
+:func:`deferred`, a stand-in for the module that imports it when one of its names is first
+read. Type checkers see the real module (``if TYPE_CHECKING: import sympy as sp``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Iterator, Mapping
+from types import ModuleType
+from typing import Any, TypeVar
+
+V = TypeVar("V")
+
+__all__ = ["LazyMapping", "deferred"]
+
+
+class _Deferred:
+    """A stand-in for the module ``name``: reading any attribute imports the module (once;
+    Python's import system keeps it) and returns the module's attribute."""
+
+    __slots__ = ("_module", "_name")
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+        self._module: ModuleType | None = None
+
+    def __getattr__(self, attr: str) -> Any:
+        module = self._module
+        if module is None:
+            module = self._module = importlib.import_module(self._name)
+        return getattr(module, attr)
+
+    def __repr__(self) -> str:
+        state = "imported" if self._module is not None else "not imported yet"
+        return f"<deferred module {self._name!r} ({state})>"
+
+
+_DEFERRED: dict[str, _Deferred] = {}
+
+
+def deferred(name: str) -> Any:
+    """The stand-in for the module ``name`` (one per name), imported on first use."""
+    if name not in _DEFERRED:
+        _DEFERRED[name] = _Deferred(name)
+    return _DEFERRED[name]
+
+
+class LazyMapping(Mapping[str, V]):
+    """A read-only mapping whose keys are known at once and whose values are made on first
+    read (by ``build``, once): the names of SymPy's functions and constants, listed without
+    importing SymPy."""
+
+    def __init__(self, keys: tuple[str, ...], build: Callable[[], dict[str, V]]) -> None:
+        self._keys = keys
+        self._build = build
+        self._values: dict[str, V] | None = None
+
+    def _made(self) -> dict[str, V]:
+        if self._values is None:
+            values = self._build()
+            if tuple(values) != self._keys:
+                raise RuntimeError(f"LazyMapping: built {tuple(values)}, declared {self._keys}")
+            self._values = values
+        return self._values
+
+    def __getitem__(self, key: str) -> V:
+        if key not in self._keys:
+            raise KeyError(key)
+        return self._made()[key]
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._keys
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+    def __repr__(self) -> str:
+        return f"LazyMapping({list(self._keys)})"
