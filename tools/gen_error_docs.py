@@ -95,6 +95,7 @@ def counts() -> str:
     import test_sweep
     import test_validation
     import test_warm_cache
+    import test_warm_problem
 
     per_file = collected()
     expr_refused = len(test_expressions.test_refused.pytestmark[0].args[1])
@@ -148,6 +149,11 @@ def counts() -> str:
         f"`tests/test_warm_cache.py` ({len(test_warm_cache.RECORD_FAULTS)} kinds of bad index "
         f"record, {len(test_warm_cache.SOURCE_FAULTS)} of changed entry text; a changed "
         "template, a changed URDF file, bad URDF records, broken files never recorded) |",
+        f"| warm-start records (problems) | {per_file['test_warm_problem.py']} | "
+        f"`tests/test_warm_problem.py` ({len(test_warm_problem.CASES)} problems rebuilt and "
+        "solved bit for bit; another key or changed sources; tampered, foreign and broken "
+        "records; what is never recorded; a record that does not fit its model; pickling; no "
+        "SymPy imported by `import endoik` or a warm solve) |",
         f"| numerical fault scenarios | {per_file['test_faults.py']} | `tests/test_faults.py` |",
     ]
     return "\n".join(lines)
