@@ -837,11 +837,11 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
         shutil.rmtree(filled, ignore_errors=True)
     probe = ("import sys, time; c = time.process_time(); w = time.perf_counter(); "
              "import endoik; print(time.process_time() - c, time.perf_counter() - w, "
-             "'scipy.integrate' in sys.modules)")
+             "'scipy.integrate' in sys.modules, 'sympy' in sys.modules)")
     imp = []
     for _ in range(rep):
         out = _child([sys.executable, "-c", probe], env)[2].split()
-        imp.append((float(out[0]), float(out[1]), out[2] == "True"))
+        imp.append((float(out[0]), float(out[1]), out[2] == "True", out[3] == "True"))
     med = statistics.median
 
     def spread(runs: list[tuple[float, float]]) -> str:
@@ -852,9 +852,10 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
              med(c for _, c in cold), spread(cold)],
             [f"`{how}`, cache filled", med(w for w, _ in warm), med(c for _, c in warm),
              spread(warm)],
-            ["`import endoik` (in-process clocks)", med(w for _, w, _ in imp),
-             med(c for c, _, _ in imp),
-             "scipy.integrate imported" if imp[0][2] else "scipy.integrate not imported"]]
+            ["`import endoik` (in-process clocks)", med(w for _, w, _, _ in imp),
+             med(c for c, _, _, _ in imp),
+             ("scipy.integrate" if imp[0][2] else "no scipy.integrate") + ", "
+             + ("SymPy imported" if imp[0][3] else "no SymPy")]]
     cold_cpu, warm_cpu = med(c for _, c in cold), med(c for _, c in warm)
     summarise("cold start, empty kernel cache (CPU s)", f"{cold_cpu:.2f}", "goal 5 s",
               cold_cpu / 5.0, 1.0, f"getrusage of the child (min {min(c for _, c in cold):.2f})")
