@@ -20,7 +20,7 @@ import pytest
 import endoik as ek
 from endoik import codegen, warm
 from endoik.basis import Printed
-from endoik.config import build_problem, make_basis, parse_number
+from endoik.config import build_problem, make_basis, parse_number, parse_target
 from endoik.errors import ModelError
 from endoik.expressions import parse_expression
 from endoik.warm import RecordedModel
@@ -87,6 +87,29 @@ def test_a_recalled_problem_solves_as_the_built_one_bit_for_bit(opts: dict[str, 
     if problem.basis is not None and problem.basis.kind != "piecewise":
         assert tuple(again.basis.functions) == problem.basis.functions
     assert len(calls) == 1
+
+
+def test_a_shipped_robot_is_recalled_with_its_pose_task_keyed_by_its_urdf(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    opts = {"model": "tiago", "basis": "fourier", "basis_size": 3, "steps": 40}
+    problem = build_problem(opts)
+    assert warm.remember(opts, problem)  # no kernels needed to record it
+    again = warm.recall(opts, lambda: build_problem(opts))
+    assert again is not None and isinstance(again.model, RecordedModel)
+    assert again.task == problem.task and again.task.is_pose and again.dim == 6
+    for name in ("q0", "prm", "tab1", "tab2", "tab4"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(problem, name), name)
+    pose = [1.2, 0.6, 0.8, 0.1, -0.2, 0.3]
+    np.testing.assert_array_equal(parse_target(again, pose), parse_target(problem, pose))
+    assert again.model.limits == problem.model.limits  # built on first read
+    # the URDF file's bytes are part of the key
+    from endoik.models import robots
+
+    urdf = robots.example_robot_data(robots.TIAGO_URDF)
+    edited = tmp_path / "tiago.urdf"
+    edited.write_bytes(urdf.read_bytes() + b"\n")
+    monkeypatch.setattr(robots, "example_robot_data", lambda rel: edited)
+    assert warm.recall(opts, lambda: None) is None
 
 
 def test_a_record_serves_only_its_own_key(monkeypatch: pytest.MonkeyPatch) -> None:

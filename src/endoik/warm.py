@@ -14,9 +14,10 @@ expressions are built by the catalogue factory on first use; its basis evaluates
 function SymPy printed (:class:`endoik.basis.Printed`).
 
 A record is written only when the problem rebuilt from it equals the problem built the usual
-way, bit for bit: the basis tables, the metric, the parameters, the start and the grid. Only
-catalogue models without a task or constraints are kept; anything else (a model file, a pose
-task, constraints) is built the usual way every time. The trust model is the kernel cache's
+way, bit for bit: the basis tables, the metric, the parameters, the start, the grid and the
+task. Only catalogue models are kept (for the shipped robots, the key holds the SHA-256 of
+the URDF file their factory reads); anything else (a model file, constraints, a weighted
+metric) is built the usual way every time. The trust model is the kernel cache's
 own: a record is read only from a cache folder this user owns, and only if it is signed with
 this user's key; the basis text it holds is run as the kernel modules of the same folder are.
 """
@@ -56,7 +57,7 @@ class RecordedModel(Model):
         set_ = object.__setattr__
         set_(self, "name", str(record["name"]))
         set_(self, "description", str(record["description"]))
-        set_(self, "task", None)
+        set_(self, "task", _task(record["task"]))
         set_(self, "structure_digest", str(record["structure_digest"]))
         set_(self, "_record_sizes", tuple(int(record[k]) for k in ("n", "m", "p", "r")))
         set_(self, "_record_params", np.array(record["param_values"], dtype=np.float64))
@@ -96,7 +97,7 @@ class RecordedModel(Model):
             model = self.__dict__["_build"]()
             same = (model.structure_digest == self.structure_digest
                     and (model.n, model.m, model.p, model.r) == self._record_sizes
-                    and model.task is None
+                    and model.task == self.task
                     and np.array_equal(model.param_values, self._record_params)
                     and list(model.named_params.items()) == list(self._record_named.items()))
             if not same:
@@ -119,6 +120,20 @@ class RecordedModel(Model):
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (_unpickled, (self.built(),))  # pickled as the model itself
+
+
+def _task(desc: Any) -> Any:
+    """The task of a record (None, or :meth:`endoik.tasks.Task.describe`'s dictionary)."""
+    if desc is None:
+        return None
+    from .tasks import Component, Task
+
+    comps = [Component(str(kind), int(raw), str(name), float(weight))
+             for kind, raw, name, weight in desc["components"]]
+    task = Task(comps, int(desc["r"]), str(desc["name"]))
+    if task.describe() != desc:
+        raise ValueError("not a task's description")
+    return task
 
 
 def _unpickled(model: Model) -> Model:
@@ -150,6 +165,7 @@ def _key(options: Mapping[str, Any]) -> dict[str, Any] | None:
     """Everything a recorded problem depends on, or None when it cannot be recorded (not a
     catalogue model, constraints, options that are not plain JSON)."""
     from .models import CATALOGUE
+    from .models.robots import example_robot_data
 
     spec = options.get("model")
     if not isinstance(spec, str) or spec not in CATALOGUE or options.get("constraints"):
@@ -158,9 +174,15 @@ def _key(options: Mapping[str, Any]) -> dict[str, Any] | None:
         text = json.dumps(dict(options), sort_keys=True, allow_nan=False)
     except (TypeError, ValueError):
         return None
+    files = {}
+    for rel in CATALOGUE[spec].files:
+        try:
+            files[rel] = hashlib.sha256(example_robot_data(rel).read_bytes()).hexdigest()
+        except (ModelError, OSError):
+            return None
     import numba
 
-    return {"options": json.loads(text), "sources": _sources(),
+    return {"options": json.loads(text), "sources": _sources(), "files": files,
             "specialise": os.environ.get("ENDOIK_SPECIALISE", "1") != "0",
             "versions": {"python": sys.version, "numpy": np.__version__,
                          "numba": numba.__version__, "sympy": codegen.sympy_version()}}
@@ -172,10 +194,11 @@ def _stem(key: Mapping[str, Any]) -> str:
 
 
 def _describe(problem: Any) -> dict[str, Any] | None:
-    """The record of ``problem``, or None when it cannot be recorded (a task, constraints, a
-    weighted metric, a basis whose evaluation is not a printed NumPy function)."""
+    """The record of ``problem``, or None when it cannot be recorded (a task other than its
+    model's, constraints, a weighted metric, a basis whose evaluation is not a printed NumPy
+    function)."""
     model, basis = problem.model, problem.basis
-    if (problem.task is not None or model.task is not None or problem.constraints
+    if ((problem.task is not None and problem.task != model.task) or problem.constraints
             or problem.R is not None or problem.W is not None or problem.whitening is not None
             or type(model) is not Model):
         return None
@@ -194,7 +217,8 @@ def _describe(problem: Any) -> dict[str, Any] | None:
                       "n": model.n, "m": model.m, "p": model.p, "r": model.r,
                       "param_values": model.param_values.tolist(),
                       "named_params": [[k, v] for k, v in model.named_params.items()],
-                      "structure_digest": model.structure_digest},
+                      "structure_digest": model.structure_digest,
+                      "task": None if model.task is None else model.task.describe()},
             "basis": rec_basis,
             "problem": {"q0": problem.q0.tolist(), "steps": problem.steps,
                         "metric": problem.metric}}
@@ -246,6 +270,7 @@ def _same(a: Any, b: Any) -> bool:
     """Whether two problems hold the same numbers, bit for bit."""
     fields = ("q0", "prm", "M", "Minv", "tab1", "tab2", "tab4")
     return (a.steps == b.steps and a.s == b.s and a.metric == b.metric and a.ht == b.ht
+            and a.task == b.task and a.model.task == b.model.task
             and a._sizes == b._sizes and a.T == b.T
             and a.whitening is None and b.whitening is None
             and all(np.array_equal(getattr(a, f), getattr(b, f)) for f in fields))

@@ -13,7 +13,7 @@ from .dh import from_dh
 from .mobile import unicycle_2r, unicycle_3r
 from .mounting import mount_chain, start_configuration, start_posture
 from .platforms import chained_form, kinematic_car, unicycle
-from .robots import tiago, ur5_car
+from .robots import TIAGO_URDF, UR5_URDF, tiago, ur5_car
 from .urdf import from_urdf
 
 __all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "from_dh", "from_urdf", "get",
@@ -23,15 +23,18 @@ __all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "from_dh", "from_urdf"
 
 @dataclass(frozen=True)
 class CatalogueEntry:
-    """A built-in model: its command-line name, factory, a one-line description and, for a
-    platform, its default control basis ``(kind, functions per control, T)`` (None: the
-    general default of :data:`endoik.config.DEFAULT_BASIS`)."""
+    """A built-in model: its command-line name, factory, a one-line description, for a
+    platform its default control basis ``(kind, functions per control, T)`` (None: the
+    general default of :data:`endoik.config.DEFAULT_BASIS`), and the files of
+    ``example-robot-data`` its factory reads (their bytes are part of the key of the
+    command's warm-start record, see :mod:`endoik.warm`)."""
 
     name: str
     factory: Callable[..., Model]
     kind: str
     summary: str
     basis: tuple[str, int, float] | None = None
+    files: tuple[str, ...] = ()
 
 
 CATALOGUE: dict[str, CatalogueEntry] = {e.name: e for e in [
@@ -48,9 +51,10 @@ CATALOGUE: dict[str, CatalogueEntry] = {e.name: e for e in [
     CatalogueEntry("unicycle-3r", unicycle_3r, "mobile manipulator",
                    "unicycle + spatial 3R arm, task end effector (x, y, z)"),
     CatalogueEntry("tiago", tiago, "mobile manipulator",
-                   "TIAGo: differential drive + torso lift + 7-DOF arm (URDF), 6-D pose task"),
+                   "TIAGo: differential drive + torso lift + 7-DOF arm (URDF), 6-D pose task",
+                   files=(TIAGO_URDF,)),
     CatalogueEntry("ur5-car", ur5_car, "mobile manipulator",
-                   "UR5 arm (URDF) on a kinematic car, 6-D pose task"),
+                   "UR5 arm (URDF) on a kinematic car, 6-D pose task", files=(UR5_URDF,)),
 ]}
 
 

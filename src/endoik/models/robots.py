@@ -15,10 +15,13 @@ from ..errors import ModelError
 from ..model import Model
 from .urdf import from_urdf
 
-__all__ = ["TIAGO_ARM", "example_robot_data", "tiago", "ur5_car"]
+__all__ = ["TIAGO_ARM", "TIAGO_URDF", "UR5_URDF", "example_robot_data", "tiago", "ur5_car"]
 
 #: TIAGo's arm joints, shoulder to wrist, after the torso lift ``torso_lift_joint``.
 TIAGO_ARM = tuple(f"arm_{i}_joint" for i in range(1, 8))
+#: The URDF files of ``example-robot-data`` that :func:`tiago` and :func:`ur5_car` read.
+TIAGO_URDF = "tiago_description/robots/tiago.urdf"
+UR5_URDF = "ur_description/urdf/ur5_robot.urdf"
 
 
 def example_robot_data(relative: str) -> Path:
@@ -47,7 +50,7 @@ def tiago(platform: Any = "unicycle", mount: Any = None, task: Any = "pose",
     0.062 m back). Joints ``x``: ``torso_lift_joint`` (prismatic, [0, 0.35] m) and
     ``arm_1_joint`` .. ``arm_7_joint``, with the URDF's limits in ``Model.limits``.
     """
-    path = example_robot_data("tiago_description/robots/tiago.urdf")
+    path = example_robot_data(TIAGO_URDF)
     model = from_urdf(path, tip="arm_tool_link", base_link="base_footprint",
                       platform=platform, mount=mount, task=task, arm=arm)
     return _renamed(model, "tiago", "TIAGo (torso lift + 7-DOF arm)")
@@ -60,7 +63,7 @@ def ur5_car(platform: Any = "kinematic-car", mount: Any = ((0.5, 0.0, 0.6), (0.0
     The default mount puts the arm's base 0.5 m ahead of the rear axle (the car's reference
     point, wheelbase 1 m) and 0.6 m above the ground, as on a deck.
     """
-    path = example_robot_data("ur_description/urdf/ur5_robot.urdf")
+    path = example_robot_data(UR5_URDF)
     model = from_urdf(path, tip="ee_link", base_link="base_link", platform=platform,
                       mount=mount, task=task, arm=arm)
     return _renamed(model, "ur5-car", "UR5 arm")
