@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -197,3 +198,49 @@ def test_column_blocks_give_the_same_numbers(monkeypatch: pytest.MonkeyPatch) ->
     rb, rw = ek.solve(blocked, target, c), ek.solve(whole, target, c)
     assert rb.converged and rb.iterations == rw.iterations
     np.testing.assert_array_equal(rb.c, rw.c)
+
+
+@pytest.mark.slow
+def test_the_slp_vectorizer_packs_the_columns_and_gives_the_same_numbers(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Kernels compiled with LLVM's SLP vectorizer (the default) and without it
+    (``NUMBA_SLP_VECTORIZE=0``): packed arithmetic in the sensitivity pass of the first only,
+    and the same kinematics, Jacobian, sensitivities along the motion and solve, bit for bit;
+    the setting is part of the module's text."""
+    import numba
+
+    from endoik import codegen
+
+    monkeypatch.setenv("ENDOIK_SPECIALISE", "1")
+    monkeypatch.setenv("ENDOIK_CACHE_DIR", str(tmp_path))  # compiled here, not loaded
+    for name, value in (("_LOADED", {}), ("_BY_MODEL", {})):
+        monkeypatch.setattr(codegen, name, value)
+    model = CATALOGUE["unicycle-2r"].factory()
+    basis = ek.Basis.fourier(3, T=1.0)
+    problems, packed = [], []
+    for slp in ("1", "0"):
+        monkeypatch.setenv("NUMBA_SLP_VECTORIZE", slp)
+        pr = ek.Problem(model, basis, steps=16)
+        c = np.linspace(-0.6, 0.7, pr.s)
+        target = pr.kinematics(c + 0.2)
+        source = Path(pr.kernels.__file__).read_text()
+        assert f"LLVM's SLP vectorizer: {'on' if slp == '1' else 'off'}" in source
+        pr.kinematics_and_jacobian(c)  # compiled under this setting
+        disp = pr.kernels._propagate_sens
+        asm = disp.inspect_asm(next(iter(disp.overloads)))
+        packed.append(len(re.findall(r"\bv(?:add|mul)pd\b", asm)))
+        problems.append((pr, c, target))
+    assert numba.config.SLP_VECTORIZE == 0  # restored after each compile
+    assert packed[0] > 0 and packed[1] < packed[0]
+    (a, c, target), (b, _, _) = problems
+    assert a.kernels is not b.kernels
+    for got, want in zip(a.kinematics_and_jacobian(c), b.kinematics_and_jacobian(c),
+                         strict=True):
+        np.testing.assert_array_equal(got, want)
+    for got, want in zip(a.engine.trajectory_sensitivities(c),
+                         b.engine.trajectory_sensitivities(c), strict=True):
+        np.testing.assert_array_equal(got, want)
+    ra, rb = ek.solve(a, target, c), ek.solve(b, target, c)
+    assert ra.converged and ra.iterations == rb.iterations
+    np.testing.assert_array_equal(ra.c, rb.c)
+    np.testing.assert_array_equal(ra.error_norms, rb.error_norms)

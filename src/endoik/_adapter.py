@@ -6,14 +6,17 @@ problem's methods (or this adapter's), never a kernel by position.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from ._validate import own
-from .codegen import load_kernels
+from .codegen import load_kernels, slp_vectorised
 
 if TYPE_CHECKING:
     from .problem import Problem
@@ -64,6 +67,33 @@ def compiled(kernel: Any) -> Any:
 
 #: The type of a compiled function's entry point (a builtin function).
 _ENTRY = type(len)
+
+
+@contextlib.contextmanager
+def vectorised() -> Iterator[None]:
+    """LLVM's SLP vectorizer on while endoik's kernels compile, unless ``NUMBA_SLP_VECTORIZE``
+    says otherwise (:func:`endoik.codegen.slp_vectorised`; the kernel module's text records
+    which, so that its cache entry is compiled one way). It packs the same operation on
+    neighbouring sensitivity columns into one vector instruction: 10-20 % off an iteration
+    (Numba leaves it off by default). The numbers are the same: without fast-math LLVM neither
+    reassociates nor contracts, so each lane does the scalar code's arithmetic. Numba reads
+    the setting when it builds each compile's pass managers; it is restored afterwards."""
+    config: Any = numba.config
+    old = config.SLP_VECTORIZE
+    config.SLP_VECTORIZE = int(slp_vectorised())
+    try:
+        yield
+    finally:
+        config.SLP_VECTORIZE = old
+
+
+def _call(kernel: Any, *args: Any) -> Any:
+    """``kernel(*args)``: its first call in this process, which compiles it (or loads it from
+    the cache), under :func:`vectorised`."""
+    if type(kernel) is _ENTRY or kernel.overloads:
+        return kernel(*args)
+    with vectorised():
+        return kernel(*args)
 
 
 def metric_columns(Minv: Array) -> tuple[NDArray[np.int64], NDArray[np.int64], Array]:
@@ -119,7 +149,7 @@ class Engine:
         p = self.problem
         y = np.empty(p.r)
         J = np.empty((p.r, p.s if want_J else 0))
-        ok = self.module.forward(c, *self._grid(), p.r, want_J, y, J)
+        ok = _call(self.module.forward, c, *self._grid(), p.r, want_J, y, J)
         return bool(ok), y, J
 
     def trajectory(self, c: Array) -> tuple[Array, Array]:
@@ -128,7 +158,7 @@ class Engine:
         N = p.steps if p.n else 0
         qs = np.zeros((N + 1, p.n))
         ys = np.zeros((N + 1, p.r))
-        self.module.trajectory(c, *self._grid(), p.r, qs, ys)
+        _call(self.module.trajectory, c, *self._grid(), p.r, qs, ys)
         return qs, ys
 
     def trajectory_sensitivities(self, c: Array) -> tuple[Array, Array]:
@@ -138,8 +168,8 @@ class Engine:
         N = p.steps if p.n else 0
         qs = np.zeros((N + 1, p.n))
         Ss = np.zeros((N + 1, p.n, p.m * p.b))
-        self.module.trajectory_sens(own(np.asarray(c, dtype=np.float64)), *self._grid(), p.r,
-                                    qs, Ss)
+        _call(self.module.trajectory_sens, own(np.asarray(c, dtype=np.float64)), *self._grid(),
+              p.r, qs, Ss)
         return qs, Ss
 
     def direction(self, J: Array, e: Array, code: int, kappa: float, rcond: float
@@ -147,13 +177,13 @@ class Engine:
         """``J^# e`` for the inverse ``code`` (eqs. (8), (13)), or None if it does not exist."""
         p = self.problem
         d = np.empty(p.s)
-        ok = self.module.direction(J, e, *self.metric(), p.euclid, code, kappa, rcond, d)
+        ok = _call(self.module.direction, J, e, *self.metric(), p.euclid, code, kappa, rcond, d)
         return d if ok else None
 
     def stationarity(self, J: Array, e: Array) -> float:
         """``||J* e||_M / (sqrt(tr D) ||e||)``, 0 at a stationary point of ``||e||^2``."""
         p = self.problem
-        return float(self.module.stationarity(J, e, *self.metric(), p.euclid))
+        return float(_call(self.module.stationarity, J, e, *self.metric(), p.euclid))
 
     def metric(self) -> tuple[NDArray[np.int64], NDArray[np.int64], Array]:
         """The problem's ``M^-1`` by columns (see :func:`metric_columns`), kept."""
@@ -185,8 +215,8 @@ class Engine:
         if white is not None:
             given = c.copy()
             white.whiten(c)
-        code = int(kernel(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
-                          e_out, y_out))
+        code = int(_call(kernel, c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
+                         e_out, y_out))
         if white is not None:
             _back(white, c, given, int(stats[1]) == int(iopt[_IT0]))
         if type(kernel) is not _ENTRY:  # after this first call, the compiled function itself
@@ -237,8 +267,8 @@ class Engine:
             given = C.copy()
             for row in C:  # row by row: the very numbers of solve_loop's conversion
                 white.whiten(row)
-        kernel(C, Y, pk, ipk, ht, m, b, euclid, opts.iopt, opts.fopt, div_bounds, errors,
-               statuses, stats, E, Yout)
+        _call(kernel, C, Y, pk, ipk, ht, m, b, euclid, opts.iopt, opts.fopt, div_bounds, errors,
+              statuses, stats, E, Yout)
         if white is not None:
             for row, old, st in zip(C, given, stats, strict=True):
                 _back(white, row, old, int(st[1]) == int(opts.iopt[_IT0]))
@@ -251,6 +281,6 @@ class Engine:
         spec, weights, use_task = self._task()
         out = np.empty((C.shape[0], 2 + p.dim))
         kernel = self.module.recheck_task if use_task else self.module.recheck
-        kernel(C, targets, p.q0, p.prm, p.tab1, p.tab2, p.tab4, p.ht, fine.tab1, fine.tab2,
-               fine.tab4, fine.ht, p.m, p.b, p.r, spec, weights, out)
+        _call(kernel, C, targets, p.q0, p.prm, p.tab1, p.tab2, p.tab4, p.ht, fine.tab1, fine.tab2,
+              fine.tab4, fine.ht, p.m, p.b, p.r, spec, weights, out)
         return out

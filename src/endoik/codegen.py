@@ -90,7 +90,7 @@ _TEMPLATES = (Path(__file__), _ENGINE, _TASKS, Path(__file__).with_name("model.p
 _TEMPLATE_DIGEST: str | None = None
 _RECORD = re.compile(r"^endoik_[a-z]+_[0-9a-f]{32}$")
 _LOADED: dict[str, ModuleType] = {}
-_BY_MODEL: dict[tuple[str, str, int | None, int, int], ModuleType] = {}
+_BY_MODEL: dict[tuple[str, str, int | None, int, int, bool], ModuleType] = {}
 _LOCK = threading.RLock()
 _WARNED_FALLBACK = False
 _FALLBACK: Path | None = None
@@ -345,6 +345,18 @@ def sizes_source(model: Model, b: int | None) -> str:
             f"_BLK = {blk}\n_BLOCK_ABOVE = {BLOCK_ABOVE}\n_BLOCK_BYTES = {BLOCK_BYTES}\n")
 
 
+def slp_vectorised() -> bool:
+    """Whether the kernels compile with LLVM's SLP vectorizer (see
+    :func:`endoik._adapter.vectorised`): yes, unless ``NUMBA_SLP_VECTORIZE`` says otherwise."""
+    value = os.environ.get("NUMBA_SLP_VECTORIZE")
+    if value is None:
+        return True
+    try:
+        return int(value) != 0
+    except ValueError:
+        return bool(numba.config.SLP_VECTORIZE)  # type: ignore[attr-defined]
+
+
 def kernel_source(model: Model, b: int | None = None) -> str:
     """Full source of the kernel module for ``model`` (sizes, model functions, then the
     engine); with ``b`` (basis functions per control) every size is a literal of the code.
@@ -352,7 +364,9 @@ def kernel_source(model: Model, b: int | None = None) -> str:
     n, m, p, r = model.n, model.m, model.p, model.r
     header = (f"# endoik kernels for model {model.name!r}: n={n} m={m} p={p} r={r} "
               f"b={'any' if b is None else b}\n"
-              f"# parameters (prm order): {[str(s) for s in model.param_symbols]}\n")
+              f"# parameters (prm order): {[str(s) for s in model.param_symbols]}\n"
+              f"# LLVM's SLP vectorizer: {'on' if slp_vectorised() else 'off'} (see "
+              "endoik._adapter.vectorised)\n")
     parts = [
         "import math",
         "",
@@ -824,7 +838,7 @@ def index_key(model: Model, b: int | None) -> dict[str, Any]:
     basis size after ``ENDOIK_SPECIALISE``): the key of its index record."""
     return {"structure": model.structure_digest, "name": model.name, "b": b,
             "specialise": os.environ.get("ENDOIK_SPECIALISE", "1") != "0",
-            "blocks": [BLOCK_ABOVE, BLOCK_BYTES],
+            "blocks": [BLOCK_ABOVE, BLOCK_BYTES], "slp": slp_vectorised(),
             "templates": template_digest(), "sympy": sympy_version(),
             "numba": numba.__version__, "python": sys.version}
 
@@ -893,7 +907,7 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     if checked:
         check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
     # one module per basis size (and block layout)
-    memo = (model.structure_digest, model.name, b, BLOCK_ABOVE, BLOCK_BYTES)
+    memo = (model.structure_digest, model.name, b, BLOCK_ABOVE, BLOCK_BYTES, slp_vectorised())
     with _LOCK:
         if memo in _BY_MODEL:
             return _BY_MODEL[memo]
