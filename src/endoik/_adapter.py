@@ -90,7 +90,7 @@ def vectorised() -> Iterator[None]:
 def _call(kernel: Any, *args: Any) -> Any:
     """``kernel(*args)``: its first call in this process, which compiles it (or loads it from
     the cache), under :func:`vectorised`."""
-    if type(kernel) is _ENTRY or kernel.overloads:
+    if type(kernel) is _ENTRY or getattr(kernel, "overloads", True):  # compiled, or no dispatcher
         return kernel(*args)
     with vectorised():
         return kernel(*args)
