@@ -191,7 +191,7 @@ def test_the_printed_basis_is_the_lambdified_one(kind: str) -> None:
 
 def test_plain_numbers_are_read_as_the_grammar_reads_them() -> None:
     rng = random.Random(7)
-    texts = ["2", "-0", "-0.0", "+3", "0.1", "1e-3", "-2.5E+10", ".5", "5.", "4.9e-324",
+    texts = ["2", "-0", "-0.0", "+3", "0.1", "1e-3", "-2.5E+10", ".5", "5.", "4.9e-324", "-1e-400",
              "123456789012345678901234567890", "0.30000000000000004", "1" + "0" * 300]
     for _ in range(500):
         digits = rng.randint(1, 20)
