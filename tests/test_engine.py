@@ -188,16 +188,22 @@ def test_column_blocks_give_the_same_numbers(monkeypatch: pytest.MonkeyPatch) ->
     assert blocked.kernels._BLK == 8 and blocked.kernels is not whole.kernels
     monkeypatch.undo()
     c = np.linspace(-0.6, 0.7, whole.s)
-    for got, want in zip(blocked.kinematics_and_jacobian(c), whole.kinematics_and_jacobian(c),
+    _same_numbers(blocked, whole, c, whole.kinematics(c + 0.2))
+
+
+def _same_numbers(a: ek.Problem, b: ek.Problem, c: np.ndarray, target: np.ndarray) -> None:
+    """Two problems' kinematics, Jacobian, sensitivities along the motion and solve from
+    ``c`` to ``target``, bit for bit."""
+    for got, want in zip(a.kinematics_and_jacobian(c), b.kinematics_and_jacobian(c),
                          strict=True):
         np.testing.assert_array_equal(got, want)
-    for got, want in zip(blocked.engine.trajectory_sensitivities(c),
-                         whole.engine.trajectory_sensitivities(c), strict=True):
+    for got, want in zip(a.engine.trajectory_sensitivities(c),
+                         b.engine.trajectory_sensitivities(c), strict=True):
         np.testing.assert_array_equal(got, want)
-    target = whole.kinematics(c + 0.2)
-    rb, rw = ek.solve(blocked, target, c), ek.solve(whole, target, c)
-    assert rb.converged and rb.iterations == rw.iterations
-    np.testing.assert_array_equal(rb.c, rw.c)
+    ra, rb = ek.solve(a, target, c), ek.solve(b, target, c)
+    assert ra.converged and ra.iterations == rb.iterations
+    np.testing.assert_array_equal(ra.c, rb.c)
+    np.testing.assert_array_equal(ra.error_norms, rb.error_norms)
 
 
 @pytest.mark.slow
@@ -216,7 +222,7 @@ def test_the_slp_vectorizer_packs_the_columns_and_gives_the_same_numbers(
     for name, value in (("_LOADED", {}), ("_BY_MODEL", {})):
         monkeypatch.setattr(codegen, name, value)
     model = CATALOGUE["unicycle-2r"].factory()
-    basis = ek.Basis.fourier(3, T=1.0)
+    basis = ek.Basis.fourier(3, T=1.0)  # m b = 14 columns
     problems, packed = [], []
     for slp in ("1", "0"):
         monkeypatch.setenv("NUMBA_SLP_VECTORIZE", slp)
@@ -234,13 +240,4 @@ def test_the_slp_vectorizer_packs_the_columns_and_gives_the_same_numbers(
     assert packed[0] > 0 and packed[1] < packed[0]
     (a, c, target), (b, _, _) = problems
     assert a.kernels is not b.kernels
-    for got, want in zip(a.kinematics_and_jacobian(c), b.kinematics_and_jacobian(c),
-                         strict=True):
-        np.testing.assert_array_equal(got, want)
-    for got, want in zip(a.engine.trajectory_sensitivities(c),
-                         b.engine.trajectory_sensitivities(c), strict=True):
-        np.testing.assert_array_equal(got, want)
-    ra, rb = ek.solve(a, target, c), ek.solve(b, target, c)
-    assert ra.converged and ra.iterations == rb.iterations
-    np.testing.assert_array_equal(ra.c, rb.c)
-    np.testing.assert_array_equal(ra.error_norms, rb.error_norms)
+    _same_numbers(a, b, c, target)
