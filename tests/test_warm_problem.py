@@ -112,6 +112,26 @@ def test_a_shipped_robot_is_recalled_with_its_pose_task_keyed_by_its_urdf(
     assert warm.recall(opts, lambda: None) is None
 
 
+def test_a_model_file_is_recalled_keyed_by_its_bytes(tmp_path: Path) -> None:
+    from endoik.config import model_to_toml
+
+    path = tmp_path / "robot.toml"
+    text = model_to_toml(ek.models.get("unicycle-2r")).replace('"unicycle-2r"', '"my-robot"')
+    path.write_text(text)
+    opts = {"model": "robot.toml", "steps": 30}
+    problem = build_problem(opts, base=tmp_path)
+    assert warm.remember(opts, problem, tmp_path)
+    again = warm.recall(opts, lambda: build_problem(opts, base=tmp_path), tmp_path)
+    assert again is not None and again.model.name == "my-robot"
+    assert again.model.structure_digest == problem.model.structure_digest
+    for name in ("q0", "prm", "tab1", "tab2", "tab4"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(problem, name), name)
+    assert again.model.G == problem.model.G  # built from the file on first read
+    assert warm.recall(opts, lambda: None) is None  # the same name in another folder: none
+    path.write_text(text.replace("l1 = 1.0", "l1 = 1.5"))
+    assert warm.recall(opts, lambda: None, tmp_path) is None  # the file changed
+
+
 def test_a_record_serves_only_its_own_key(monkeypatch: pytest.MonkeyPatch) -> None:
     opts = {"model": "chained-form", "steps": 70}
     _recalled(opts)
@@ -145,7 +165,8 @@ def test_tampered_foreign_or_broken_records_are_ignored() -> None:
 def test_what_is_not_recorded() -> None:
     opts = {"model": "chained-form", "steps": 90}
     problem = build_problem(opts)
-    assert warm._key({"model": "robot.toml"}) is None  # a file: its text is not in the key
+    assert warm._key({"model": "robot.py:make"}) is None  # a Python file: code, not data
+    assert warm._key({"model": "absent.toml"}) is None  # no file to read
     assert warm._key({**opts, "constraints": ["|u1| <= 1"]}) is None
     assert warm._key({**opts, "q0": [float("nan"), 0, 0]}) is None  # not strict JSON
     weighted = ek.Problem(problem.model, problem.basis, steps=90, metric="L2", R=2 * np.eye(2))

@@ -151,7 +151,8 @@ def counts() -> str:
         "template, a changed URDF file, bad URDF records, broken files never recorded) |",
         f"| warm-start records (problems) | {per_file['test_warm_problem.py']} | "
         f"`tests/test_warm_problem.py` ({len(test_warm_problem.CASES)} problems rebuilt and "
-        "solved bit for bit; TIAGo with its pose task, keyed by its URDF; another key or "
+        "solved bit for bit; TIAGo with its pose task, keyed by its URDF; a TOML model file "
+        "keyed by its bytes; another key or "
         "changed sources; tampered, foreign and broken "
         "records; what is never recorded; a record that does not fit its model; pickling; no "
         "SymPy imported by `import endoik` or a warm solve) |",

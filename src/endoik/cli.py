@@ -456,12 +456,13 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
         progress.stage("building the model")
         build_opts = {k: opts[k] for k in BUILD_KEYS if opts.get(k) is not None}
 
-        def build() -> Any:
-            return build_problem(build_opts, base=base if sources.get("model", "option")
-                                 != "option" else None)
+        model_base = base if sources.get("model", "option") != "option" else None
 
-        # a catalogue problem solved before is rebuilt from the cache, without SymPy
-        problem = warm.recall(build_opts, build)
+        def build() -> Any:
+            return build_problem(build_opts, base=model_base)
+
+        # a problem solved before is rebuilt from the cache, without SymPy
+        problem = warm.recall(build_opts, build, model_base)
         recalled = problem is not None
         if problem is None:
             problem = build()
@@ -481,7 +482,7 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
                        "up to a minute)")
         _ = problem.kernels
         if not recalled:
-            warm.remember(build_opts, problem)
+            warm.remember(build_opts, problem, model_base)
         progress.stage("solving")
         from .objectives import objective_from_dict
 

@@ -1,25 +1,26 @@
-"""Warm start of the command line: a catalogue problem rebuilt from the cache without SymPy.
+"""Warm start of the command line: a problem solved before rebuilt from the cache, without SymPy.
 
 A problem's kernels come from the kernel cache (:mod:`endoik.codegen`), but building the
-problem itself still took the catalogue factory (SymPy's expressions), the basis functions
-(SymPy's ``lambdify``) and SymPy's import: 0.2-0.3 s of a warm ``endoik solve`` that solves in
-milliseconds. Everything of that a solve reads is a handful of numbers: the model's sizes,
-parameter values and structure digest (the key of its kernels), and the text of the NumPy
-function SymPy printed for the basis. :func:`remember` keeps them, after a problem was built
-the usual way, in a signed record of the kernel cache (:func:`endoik.codegen.write_record`),
-keyed by everything they depend on: the problem's options, the text of every file of this
-package, and the versions of Python, NumPy, SymPy and Numba. :func:`recall` builds the same
-:class:`~endoik.Problem` from such a record: its model is a :class:`RecordedModel`, whose
-expressions are built by the catalogue factory on first use; its basis evaluates the very
-function SymPy printed (:class:`endoik.basis.Printed`).
+problem itself still took the model's factory or file (SymPy's expressions), the basis
+functions (SymPy's ``lambdify``) and SymPy's import: 0.2-0.3 s of a warm ``endoik solve``
+that solves in milliseconds. Everything of that a solve reads is a handful of numbers: the
+model's sizes, parameter values, task and structure digest (the key of its kernels), and the
+text of the NumPy function SymPy printed for the basis. :func:`remember` keeps them, after a
+problem was built the usual way, in a signed record of the kernel cache
+(:func:`endoik.codegen.write_record`), keyed by everything they depend on: the problem's
+options, the text of every file of this package, the model file's bytes (for the shipped
+robots, their URDF file's), and the versions of Python, NumPy, SymPy and Numba.
+:func:`recall` builds the same :class:`~endoik.Problem` from such a record: its model is a
+:class:`RecordedModel`, whose expressions are built the usual way on first use; its basis
+evaluates the very function SymPy printed (:class:`endoik.basis.Printed`).
 
 A record is written only when the problem rebuilt from it equals the problem built the usual
 way, bit for bit: the basis tables, the metric, the parameters, the start, the grid and the
-task. Only catalogue models are kept (for the shipped robots, the key holds the SHA-256 of
-the URDF file their factory reads); anything else (a model file, constraints, a weighted
-metric) is built the usual way every time. The trust model is the kernel cache's
-own: a record is read only from a cache folder this user owns, and only if it is signed with
-this user's key; the basis text it holds is run as the kernel modules of the same folder are.
+task. Catalogue models and TOML model files are kept; anything else (a model built by a
+Python file, constraints, a weighted metric) is built the usual way every time. The trust
+model is the kernel cache's own: a record is read only from a cache folder this user owns,
+and only if it is signed with this user's key; the basis text it holds is run as the kernel
+modules of the same folder are.
 """
 
 from __future__ import annotations
@@ -90,8 +91,8 @@ class RecordedModel(Model):
         return dict(self._record_named)
 
     def built(self) -> Model:
-        """The model itself, built by the catalogue factory (once) and checked against the
-        record: its structure digest, sizes and parameter values."""
+        """The model itself, built the usual way (once) and checked against the record: its
+        structure digest, sizes, task and parameter values."""
         model = self.__dict__["_built"]
         if model is None:
             model = self.__dict__["_build"]()
@@ -102,8 +103,8 @@ class RecordedModel(Model):
                     and list(model.named_params.items()) == list(self._record_named.items()))
             if not same:
                 raise ModelError(f"model {self.name!r}: the kernel cache's record of it does "
-                                 "not match the model its factory builds; remove the cache "
-                                 f"folder {codegen.cache_dir()}")
+                                 "not match the model built afresh; remove the cache folder "
+                                 f"{codegen.cache_dir()}")
             for key, val in vars(model).items():
                 if key not in ("structure_digest", "name", "description", "task"):
                     object.__setattr__(self, key, val)
@@ -161,23 +162,34 @@ def _version(name: str) -> str:
         return "none"
 
 
-def _key(options: Mapping[str, Any]) -> dict[str, Any] | None:
-    """Everything a recorded problem depends on, or None when it cannot be recorded (not a
-    catalogue model, constraints, options that are not plain JSON)."""
+def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any] | None:
+    """Everything a recorded problem depends on, or None when it cannot be recorded (a model
+    built by a Python file, constraints, options that are not plain JSON). A TOML model file
+    (relative to ``base``, as :func:`endoik.config.build_problem` reads it) enters by the
+    SHA-256 of its bytes, the shipped robots by that of their URDF files."""
+    from .config import _spec_path
     from .models import CATALOGUE
     from .models.robots import example_robot_data
 
     spec = options.get("model")
-    if not isinstance(spec, str) or spec not in CATALOGUE or options.get("constraints"):
+    if not isinstance(spec, str) or options.get("constraints"):
+        return None
+    paths: dict[str, Callable[[], Path]]
+    if spec.endswith(".toml"):
+        paths = {"model file": lambda: _spec_path(spec, base)[0]}
+    elif spec in CATALOGUE:
+        paths = {rel: functools.partial(example_robot_data, rel)
+                 for rel in CATALOGUE[spec].files}
+    else:
         return None
     try:
         text = json.dumps(dict(options), sort_keys=True, allow_nan=False)
     except (TypeError, ValueError):
         return None
     files = {}
-    for rel in CATALOGUE[spec].files:
+    for name, path in paths.items():
         try:
-            files[rel] = hashlib.sha256(example_robot_data(rel).read_bytes()).hexdigest()
+            files[name] = hashlib.sha256(path().read_bytes()).hexdigest()
         except (ModelError, OSError):
             return None
     import numba
@@ -276,10 +288,11 @@ def _same(a: Any, b: Any) -> bool:
             and all(np.array_equal(getattr(a, f), getattr(b, f)) for f in fields))
 
 
-def remember(options: Mapping[str, Any], problem: Any) -> bool:
-    """Record ``problem``, built from ``options`` by :func:`endoik.config.build_problem`,
-    for :func:`recall`: True when written (see the module's docstring for when it is)."""
-    key = _key(options)
+def remember(options: Mapping[str, Any], problem: Any, base: Path | None = None) -> bool:
+    """Record ``problem``, built from ``options`` (and ``base``) by
+    :func:`endoik.config.build_problem`, for :func:`recall`: True when written (see the
+    module's docstring for when it is)."""
+    key = _key(options, base)
     data = None if key is None else _describe(problem)
     if key is None or data is None:
         return False
@@ -293,10 +306,12 @@ def remember(options: Mapping[str, Any], problem: Any) -> bool:
     return codegen.write_record(_stem(key), {"key": key, **data})
 
 
-def recall(options: Mapping[str, Any], build: Callable[[], Any]) -> Any | None:
-    """The problem of ``options`` rebuilt from its record, or None when there is none that
-    verifies; ``build()`` builds it the usual way, should the expressions be needed."""
-    key = _key(options)
+def recall(options: Mapping[str, Any], build: Callable[[], Any],
+           base: Path | None = None) -> Any | None:
+    """The problem of ``options`` (and ``base``) rebuilt from its record, or None when there
+    is none that verifies; ``build()`` builds it the usual way, should the expressions be
+    needed."""
+    key = _key(options, base)
     if key is None:
         return None
     data = codegen.read_record(_stem(key))
