@@ -206,38 +206,62 @@ def _same_numbers(a: ek.Problem, b: ek.Problem, c: np.ndarray, target: np.ndarra
     np.testing.assert_array_equal(ra.error_norms, rb.error_norms)
 
 
-@pytest.mark.slow
-def test_the_slp_vectorizer_packs_the_columns_and_gives_the_same_numbers(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Kernels compiled with LLVM's SLP vectorizer (the default) and without it
-    (``NUMBA_SLP_VECTORIZE=0``): packed arithmetic in the sensitivity pass of the first only,
-    and the same kinematics, Jacobian, sensitivities along the motion and solve, bit for bit;
-    the setting is part of the module's text."""
+_PRODUCTS = """
+def products(a, b, out):
+    x0 = a[0] * b[0]
+    x1 = a[1] * b[1]
+    x2 = a[2] * b[2]
+    x3 = a[3] * b[3]
+    out[0] = x0
+    out[1] = x1
+    out[2] = x2
+    out[3] = x3
+"""
+
+
+def _packed_products(slp: str | None, monkeypatch: pytest.MonkeyPatch) -> int:
+    """Packed multiplications in a fresh Numba function of four neighbouring products (all
+    read before any is written, so that no store can alias a later load), compiled by the
+    engine's first call (:func:`endoik._adapter._call`)."""
+    import numba
+
+    from endoik._adapter import _call
+
+    if slp is None:
+        monkeypatch.delenv("NUMBA_SLP_VECTORIZE", raising=False)
+    else:
+        monkeypatch.setenv("NUMBA_SLP_VECTORIZE", slp)
+    namespace: dict = {}
+    exec(_PRODUCTS, namespace)  # a new function each time: nothing cached
+    fn = numba.njit(namespace["products"])
+    a, b, out = np.arange(4.0), np.arange(4.0) + 1.0, np.zeros(4)
+    _call(fn, a, b, out)
+    np.testing.assert_array_equal(out, a * b)
+    asm = fn.inspect_asm(next(iter(fn.overloads)))
+    return len(re.findall(r"\bv?mulpd\b", asm))
+
+
+def test_the_slp_vectorizer_packs_and_gives_the_same_numbers(
+        chained: ek.Problem, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Kernels compile with LLVM's SLP vectorizer (Numba's default leaves it off) unless
+    ``NUMBA_SLP_VECTORIZE=0``: neighbouring operations are packed only with it, the setting is
+    restored after each compile and is part of the kernel module's text, and the paper's
+    chained form gives the same kinematics, Jacobian, sensitivities along the motion and
+    solve with it and without it, bit for bit."""
     import numba
 
     from endoik import codegen
 
-    monkeypatch.setenv("ENDOIK_SPECIALISE", "1")
-    monkeypatch.setenv("ENDOIK_CACHE_DIR", str(tmp_path))  # compiled here, not loaded
-    for name, value in (("_LOADED", {}), ("_BY_MODEL", {})):
-        monkeypatch.setattr(codegen, name, value)
-    model = CATALOGUE["unicycle-2r"].factory()
-    basis = ek.Basis.fourier(3, T=1.0)  # m b = 14 columns
-    problems, packed = [], []
-    for slp in ("1", "0"):
-        monkeypatch.setenv("NUMBA_SLP_VECTORIZE", slp)
-        pr = ek.Problem(model, basis, steps=16)
-        c = np.linspace(-0.6, 0.7, pr.s)
-        target = pr.kinematics(c + 0.2)
-        source = Path(pr.kernels.__file__).read_text()
-        assert f"LLVM's SLP vectorizer: {'on' if slp == '1' else 'off'}" in source
-        pr.kinematics_and_jacobian(c)  # compiled under this setting
-        disp = pr.kernels._propagate_sens
-        asm = disp.inspect_asm(next(iter(disp.overloads)))
-        packed.append(len(re.findall(r"\bv(?:add|mul)pd\b", asm)))
-        problems.append((pr, c, target))
-    assert numba.config.SLP_VECTORIZE == 0  # restored after each compile
-    assert packed[0] > 0 and packed[1] < packed[0]
-    (a, c, target), (b, _, _) = problems
-    assert a.kernels is not b.kernels
-    _same_numbers(a, b, c, target)
+    assert _packed_products(None, monkeypatch) > 0
+    assert _packed_products("0", monkeypatch) == 0
+    assert numba.config.SLP_VECTORIZE == 0  # Numba's own setting, restored
+    monkeypatch.delenv("NUMBA_SLP_VECTORIZE", raising=False)
+    on = Path(chained.kernels.__file__).read_text()
+    assert "LLVM's SLP vectorizer: on" in on
+    monkeypatch.setenv("NUMBA_SLP_VECTORIZE", "0")
+    for name in ("_LOADED", "_BY_MODEL"):
+        monkeypatch.setattr(codegen, name, {})
+    off = ek.Problem(chained.model, chained.basis)
+    assert "LLVM's SLP vectorizer: off" in Path(off.kernels.__file__).read_text()
+    assert off.kernels is not chained.kernels
+    _same_numbers(chained, off, chained.default_start(), np.array([2.0, 3.0, 4.0]))
