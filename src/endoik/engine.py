@@ -195,16 +195,15 @@ def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
     ``c0:c1`` of its sensitivity, held in ``S`` (n, c1 - c0) and advanced in place by the same
     stages (eq. 6), with the stage controls ``U[k]`` and the buffers ``dY``, ``dk``, ``accS``
     like ``S``. Of ``dY``, the stage's sensitivity, only the rows ``model_stage`` reads are
-    written (see ``model_dq``)."""
+    written (see ``model_dq``). The first stage writes its derivative into ``accS`` itself,
+    where the weighted sum of the four starts (the same numbers as a copy of it; without the
+    copy, LLVM packs the paper's chained form's step into about three quarters of the time)."""
     n = _N
     h2 = 0.5 * ht
-    kq = model_stage(q, S, U[k, 0], tab1, k, b, prm, dk, c0, c1)
+    kq = model_stage(q, S, U[k, 0], tab1, k, b, prm, accS, c0, c1)  # the sum starts as k1
     acc = kq
     Y = _vec_axpy(q, h2, kq)
-    for a in range(n):
-        for col in range(c1 - c0):
-            accS[a, col] = dk[a, col]
-    model_dq(dY, S, dk, h2, c1 - c0)
+    model_dq(dY, S, accS, h2, c1 - c0)
     for w in (h2, ht):  # the two stages at t_k + h/2; the next at t_k + w
         kq = model_stage(Y, dY, U[k, 1], tab2, k, b, prm, dk, c0, c1)
         acc = _vec_axpy(acc, 2.0, kq)
