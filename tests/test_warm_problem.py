@@ -146,7 +146,7 @@ def test_tampered_foreign_or_broken_records_are_ignored() -> None:
     _recalled(opts)
     key = warm._key(opts)
     assert key is not None
-    stem = warm._stem(key)
+    stem = codegen.record_stem("problem", key)
     path = codegen.cache_dir() / f"{stem}.sig"
     data = path.read_bytes()
     record = codegen.read_record(stem)

@@ -77,7 +77,7 @@ else:
     sp = deferred("sympy")
 
 __all__ = ["cache_dir", "index_key", "kernel_source", "key_file", "load_kernels", "read_record",
-           "template_digest", "write_record"]
+           "record_stem", "template_digest", "write_record"]
 
 _ENGINE = Path(__file__).with_name("engine.py")
 _TASKS = Path(__file__).with_name("task_engine.py")
@@ -772,6 +772,14 @@ def _load_entry(folder: Path, name: str, source: str, writable: bool = True) -> 
 
 
 # --- signed records and the index of entries ---------------------------------------------------
+def record_stem(kind: str, key: Any) -> str:
+    """The name of the record of ``kind`` for ``key`` (strict JSON): ``endoik_<kind>_`` and
+    32 hex digits of the SHA-256 of the key's sorted JSON, for :func:`read_record` and
+    :func:`write_record`."""
+    text = json.dumps(key, sort_keys=True)
+    return f"endoik_{kind}_{hashlib.sha256(text.encode()).hexdigest()[:32]}"
+
+
 def read_record(stem: str) -> Any | None:
     """The JSON payload of the signed record ``stem`` (``endoik_<kind>_<32 hex digits>``) in
     the cache folder, or None when the folder cannot be trusted (see :func:`_folder_state`),
@@ -843,15 +851,12 @@ def index_key(model: Model, b: int | None) -> dict[str, Any]:
             "numba": numba.__version__, "python": sys.version}
 
 
-def _index_stem(key: dict[str, Any]) -> str:
-    text = json.dumps(key, sort_keys=True)
-    return f"endoik_index_{hashlib.sha256(text.encode()).hexdigest()[:32]}"
 
 
 def _indexed(key: dict[str, Any]) -> tuple[str, str] | None:
     """``(module name, source)`` of the entry the signed index record of ``key`` names,
     when the record verifies and the entry's text is the one it was made with; else None."""
-    record = read_record(_index_stem(key))
+    record = read_record(record_stem("index", key))
     if not isinstance(record, dict) or record.get("key") != key:
         return None
     name, digest = record.get("module"), record.get("sha256")
@@ -873,7 +878,7 @@ def _index(key: dict[str, Any], module: ModuleType, source: str) -> None:
     path = Path(module.__file__ or "")
     if not path.is_absolute() or os.path.realpath(path.parent) != os.path.realpath(cache_dir()):
         return
-    write_record(_index_stem(key), {"key": key, "module": module.__name__,
+    write_record(record_stem("index", key), {"key": key, "module": module.__name__,
                                     "sha256": hashlib.sha256(source.encode()).hexdigest()})
 
 

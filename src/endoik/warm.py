@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import importlib.metadata
 import json
 import os
 import sys
@@ -155,13 +154,6 @@ def _sources() -> str:
     return h.hexdigest()
 
 
-def _version(name: str) -> str:
-    try:
-        return importlib.metadata.version(name)
-    except importlib.metadata.PackageNotFoundError:
-        return "none"
-
-
 def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any] | None:
     """Everything a recorded problem depends on, or None when it cannot be recorded (a model
     built by a Python file, constraints, options that are not plain JSON). A TOML model file
@@ -198,11 +190,6 @@ def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any]
             "specialise": os.environ.get("ENDOIK_SPECIALISE", "1") != "0",
             "versions": {"python": sys.version, "numpy": np.__version__,
                          "numba": numba.__version__, "sympy": codegen.sympy_version()}}
-
-
-def _stem(key: Mapping[str, Any]) -> str:
-    text = json.dumps(key, sort_keys=True)
-    return f"endoik_problem_{hashlib.sha256(text.encode()).hexdigest()[:32]}"
 
 
 def _describe(problem: Any) -> dict[str, Any] | None:
@@ -303,7 +290,7 @@ def remember(options: Mapping[str, Any], problem: Any, base: Path | None = None)
         return False
     if not _same(problem, again):
         return False
-    return codegen.write_record(_stem(key), {"key": key, **data})
+    return codegen.write_record(codegen.record_stem("problem", key), {"key": key, **data})
 
 
 def recall(options: Mapping[str, Any], build: Callable[[], Any],
@@ -314,7 +301,7 @@ def recall(options: Mapping[str, Any], build: Callable[[], Any],
     key = _key(options, base)
     if key is None:
         return None
-    data = codegen.read_record(_stem(key))
+    data = codegen.read_record(codegen.record_stem("problem", key))
     if not isinstance(data, dict) or data.get("key") != key:
         return None
     try:

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import difflib
 import hashlib
-import json
 import logging
 import math
 import os
@@ -110,12 +109,12 @@ def load_chain(path: str | os.PathLike[str], *, tip: str, base_link: str | None 
     digest = _file_digest(path)
     key = _record_key(digest, tip, base_link) if digest is not None else None
     if key is not None:
-        cached = _from_record(codegen.read_record(_record_stem(key)), key, path, tip)
+        cached = _from_record(codegen.read_record(codegen.record_stem("urdf", key)), key, path, tip)
         if cached is not None:
             return cached
     chain = _parse(path, tip, base_link)
     if key is not None and _file_digest(path) == digest:  # the bytes parsed are the bytes keyed
-        codegen.write_record(_record_stem(key), _to_record(chain, key))
+        codegen.write_record(codegen.record_stem("urdf", key), _to_record(chain, key))
     return chain
 
 
@@ -137,11 +136,6 @@ def _record_key(digest: str, tip: str, base_link: str | None) -> dict[str, Any]:
     parser = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
     return {"format": _RECORD_FORMAT, "sha256": digest, "tip": tip, "base_link": base_link,
             "parser": parser, "numpy": np.__version__}
-
-
-def _record_stem(key: dict[str, Any]) -> str:
-    text = json.dumps(key, sort_keys=True)
-    return f"endoik_urdf_{hashlib.sha256(text.encode()).hexdigest()[:32]}"
 
 
 def _to_record(chain: Chain, key: dict[str, Any]) -> dict[str, Any]:
