@@ -151,8 +151,8 @@ class _LyingKernels(SimpleNamespace):
     """Kernels whose solve loop claims convergence, with a zero error, without moving."""
 
     def solve_loop(self, *args: Any) -> int:
-        # (c, target, ..., errors, stats, e_out, y_out): see engine.solve_loop
-        target, stats, e_out, y_out = args[1], args[-3], args[-2], args[-1]
+        # (c, target, ..., errors, stats, e_out, y_out, ws): see engine.solve_loop
+        target, stats, e_out, y_out = args[1], args[-4], args[-3], args[-2]
         stats[1] = 0
         e_out[:] = 0.0
         y_out[:] = target
@@ -164,7 +164,8 @@ def test_converged_is_rechecked_at_the_returned_c() -> None:
     P = _problem({})
     real = P.kernels
     P.engine._module = _LyingKernels(forward=real.forward, trajectory=real.trajectory,
-                                     recheck=real.recheck)
+                                     recheck=real.recheck, _loop_space=real._loop_space,
+                                     _recheck_space=real._recheck_space)
     try:
         r = ek.solve(P, TARGET, max_refinements=1)
     finally:

@@ -108,6 +108,9 @@ def metric_columns(Minv: Array) -> tuple[NDArray[np.int64], NDArray[np.int64], A
     return mptr, rows.astype(np.int64), np.ascontiguousarray(Minv[rows, cols], dtype=np.float64)
 
 
+#: What the loop and the re-check return, without running, for a workspace too short.
+_SHORT = -3
+
 #: Where the loop's first iteration number lies in its integer options.
 _IT0 = _IOPT.index("it0")
 
@@ -210,13 +213,16 @@ class Engine:
         args = self._loop_args
         if args is None or args[-1] is not self._module:
             args = self._arguments()
-        kernel, pk, ipk, ht, m, b, euclid, _ = args
+        kernel, pk, ipk, ht, m, b, euclid, ws, _ = args
         white = self.problem.whitening
         if white is not None:
             given = c.copy()
             white.whiten(c)
         code = int(_call(kernel, c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
-                         e_out, y_out))
+                         e_out, y_out, ws))
+        if code == _SHORT:
+            raise RuntimeError("endoik: the compiled loop's workspace is too short (an "
+                               "internal error)")
         if white is not None:
             _back(white, c, given, int(stats[1]) == int(iopt[_IT0]))
         if type(kernel) is not _ENTRY:  # after this first call, the compiled function itself
@@ -225,13 +231,20 @@ class Engine:
 
     def _arguments(self) -> tuple:
         """The loop kernel and the problem's arguments to it, gathered once (until the
-        problem or the module changes)."""
+        problem or the module changes): the packs, the grid and the loop's workspace.
+
+        One workspace serves every call of the loop on this problem: a call holds the GIL
+        until it returns (the kernels do not release it), and it is scratch, read by nothing
+        after the call. Its length is the module's ``_loop_space`` of the problem's sizes,
+        evaluated as plain Python (the generated text has its helpers written in)."""
         args = self._loop_args
         if args is None or args[-1] is not self._module:
             p = self.problem
-            kernel = self.module.solve_loop_task if self._task()[2] else self.module.solve_loop
+            module = self.module
+            kernel = module.solve_loop_task if self._task()[2] else module.solve_loop
+            space = module._loop_space.py_func(p.r, p.s, p.dim, p.n, p.m, p.b, p.tab1.shape[0])
             args = self._loop_args = (kernel, *self.packs(), p.ht, p.m, p.b, p.euclid,
-                                      self._module)
+                                      np.empty(space), module)
         return args
 
     def packs(self) -> tuple[Array, NDArray[np.int64]]:
@@ -260,7 +273,7 @@ class Engine:
                     errors: Array, statuses: NDArray[np.int64], stats: Array, E: Array,
                     Yout: Array) -> None:
         """Run :meth:`solve_loop` on every row of ``C`` and ``Y`` on all cores, in place."""
-        _loop, pk, ipk, ht, m, b, euclid, _ = self._arguments()
+        _loop, pk, ipk, ht, m, b, euclid, _ws, _ = self._arguments()
         kernel = self.module.solve_batch_task if self._task()[2] else self.module.solve_batch
         white = self.problem.whitening
         if white is not None:
@@ -280,7 +293,13 @@ class Engine:
         p = self.problem
         spec, weights, use_task = self._task()
         out = np.empty((C.shape[0], 2 + p.dim))
-        kernel = self.module.recheck_task if use_task else self.module.recheck
-        _call(kernel, C, targets, p.q0, p.prm, p.tab1, p.tab2, p.tab4, p.ht, fine.tab1, fine.tab2,
-              fine.tab4, fine.ht, p.m, p.b, p.r, spec, weights, out)
+        module = self.module
+        kernel = module.recheck_task if use_task else module.recheck
+        ws = np.empty(module._recheck_space.py_func(p.r, p.dim, p.n,
+                                                    max(p.tab1.shape[0], fine.tab1.shape[0])))
+        code = _call(kernel, C, targets, p.q0, p.prm, p.tab1, p.tab2, p.tab4, p.ht, fine.tab1,
+                     fine.tab2, fine.tab4, fine.ht, p.m, p.b, p.r, spec, weights, out, ws)
+        if code == _SHORT:
+            raise RuntimeError("endoik: the compiled re-check's workspace is too short (an "
+                               "internal error)")
         return out

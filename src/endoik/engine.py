@@ -10,8 +10,10 @@ with the task errors of :mod:`endoik.task_engine` (``task_error``). It is not me
 called directly.
 
 Cost: the basis values at the stage times are tabulated once per problem (``tab1``, ``tab2``,
-``tab4``: t_k, t_k + h/2, t_k + h); the buffers of one RK4 pass come from :func:`workspace`,
-allocated once per solve; the small model functions are inlined into the RK4 loop. The
+``tab4``: t_k, t_k + h/2, t_k + h); the buffers of one RK4 pass are views of one flat
+workspace, which the loop and the re-check take from their caller (the adapter allocates one
+per problem) and the other entry points allocate (:func:`workspace`); the small model
+functions are inlined into the RK4 loop. The
 sensitivity columns are integrated in blocks of ``_BLK`` that keep the buffers in the L2 cache
 (one block unless ``m b`` is very large); the posture is recomputed, identically, for each
 block.
@@ -19,7 +21,16 @@ block.
 Compile cost (a cold start compiles this module): the helpers marked ``inline='always'`` are
 written into their callers as text, before Numba sees the module (:func:`endoik._inline.expand`;
 each therefore ends in its only ``return``), and the functions called only from compiled code
-are compiled without the wrappers that would let Python call them.
+are compiled without the wrappers that would let Python call them. The loop, the re-check and
+every function they call, but the rotation task's (which allocates), are compiled without
+reference counting (``_nrt=False``): they allocate nothing and work on views of their
+arguments (:func:`_view`), and Numba writes no increment or decrement of an array, which was
+half of the loop's code; a cold start compiles about a seventh faster. Each function says
+which it is: one that does not would take the setting of the function compiled first that
+calls it.
+
+The loop's tests that end it share one exit (``break``): Numba writes the clean-up of every
+live variable at each exit of a loop.
 
 Two entry points are written twice by :mod:`endoik.codegen`: ``solve_loop_task`` and
 ``recheck_task`` are the text of ``solve_loop`` and ``recheck`` with ``use_task = True``, so
@@ -34,52 +45,45 @@ top of the generated module.
 import math
 
 import numpy as np
-from numba import carray, njit, prange, types
+from numba import njit, prange, types
 from numba.extending import intrinsic
+from numba.np.arrayobj import np_cfarray
 
 
 @intrinsic
-def _address(typingctx, arr, offset):
-    """A pointer to element ``offset`` of the (C-contiguous) array ``arr``'s data."""
-    sig = types.CPointer(arr.dtype)(arr, offset)
+def _view(typingctx, arr, offset, shape):
+    """A C-contiguous view of the flat array ``arr`` from element ``offset``, of ``shape`` (an
+    integer or a tuple of them), that holds no reference to ``arr``: the owner must outlive
+    it (the caller's array does).
+
+    The loop and the passes it calls are compiled without reference counting (``_nrt=False``:
+    Numba then writes no increment or decrement of any array, which in a function the size of
+    the loop is about half of the code it generates) and work on such views of their arguments
+    only. Written as one intrinsic, so that no overload of ``carray`` is compiled for each
+    kind of shape."""
+    ndim = len(shape) if isinstance(shape, types.BaseTuple) else 1
+    sig = types.Array(arr.dtype, ndim, "C")(arr, offset, shape)
 
     def codegen(context, builder, signature, args):
         ary = context.make_array(signature.args[0])(context, builder, args[0])
-        return builder.gep(ary.data, [args[1]])
+        inner = signature.return_type(types.CPointer(arr.dtype), signature.args[2])
+        return np_cfarray(context, builder, inner, [builder.gep(ary.data, [args[1]]), args[2]])
 
     return sig, codegen
 
 
 @njit(cache=True, inline='always')
-def _borrow(a):
-    """A view of the C-contiguous array ``a`` that holds no reference to it: the owner must
-    outlive the view (an argument of the caller does; a local array is kept by :func:`_keep`).
-
-    The compiled loop works on such views only. An array that holds a reference costs an
-    atomic increment and decrement each time it is passed to an inlined helper inside a loop
-    with branches (Numba's reference-count pruning cannot pair them there): for a small
-    model, about half of an iteration."""
-    return carray(_address(a, 0), a.shape)
-
-
-@njit(cache=True, inline='always')
 def _vector_at(buf, o, n):
-    """A view of ``n`` elements of the flat ``buf`` from element ``o``, as :func:`_borrow`,
+    """A view of ``n`` elements of the flat ``buf`` from element ``o`` (see :func:`_view`),
     and the offset after it."""
-    return carray(_address(buf, o), n), o + n
+    return _view(buf, o, n), o + n
 
 
 @njit(cache=True, inline='always')
 def _matrix_at(buf, o, rows, cols):
-    """A (rows, cols) view of the flat ``buf`` from element ``o``, as :func:`_borrow`, and the
+    """A (rows, cols) view of the flat ``buf`` from element ``o`` (see :func:`_view`), and the
     offset after it."""
-    return carray(_address(buf, o), (rows, cols)), o + rows * cols
-
-
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
-def _keep(*owners):
-    """Nothing: called after the last use of views borrowed from ``owners``, it keeps them
-    alive until then (Numba frees a local array after its last use in the code)."""
+    return _view(buf, o, (rows, cols)), o + rows * cols
 
 
 #: Types of the loop's flags, counters and scalars, declared: a variable first bound to a
@@ -129,17 +133,38 @@ def _block(mb):
 
 @njit(cache=True, inline='always')
 def workspace(n, m, b, N):
-    """Outputs of one RK4 pass, allocated once per solve: ``qT`` (n,) the final posture, ``ST``
+    """Buffers of one RK4 pass, allocated once per solve: ``qT`` (n,) the final posture, ``ST``
     (n, m b rounded up to whole blocks) the final sensitivity, ``U`` (N, 3, m) the controls at
-    the stage times of an N-step grid. (The posture itself travels as a tuple, and the
-    sensitivity's stage buffers are allocated by the pass with the block's literal shape.)"""
+    the stage times of an N-step grid, and ``stages`` (4 n blk, flat) the sensitivity's four stage
+    buffers of one block (see :func:`_propagate_sens`; the posture itself travels as a
+    tuple). For the entry points called from Python other than the loop and the re-check,
+    which take one flat workspace (see :func:`_loop_space`)."""
     mb = m * _basis_size(b)
     blk = _block(mb)
     return (np.empty(n), np.empty((n, (mb + blk - 1) // blk * blk)),
-            np.empty((N if n > 0 else 0, 3, _M)))
+            np.empty((N if n > 0 else 0, 3, _M)), np.empty(4 * n * blk))
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+@njit(cache=True, inline='always')
+def _recheck_space(r, dim, n, N):
+    """Length of the flat workspace of :func:`recheck` on grids of at most N steps (evaluated
+    by the adapter as :func:`_loop_space` is)."""
+    return n + (N * 3 * _M if n > 0 else 0) + r + 2 * dim + dim * r
+
+
+@njit(cache=True, inline='always')
+def _loop_space(r, s, dim, n, m, b, N):
+    """Length of the flat workspace of :func:`solve_loop`: its vectors and matrices (see
+    there) and the buffers of :func:`workspace` for an N-step grid. The adapter evaluates it
+    as plain Python, helpers written in, to allocate the workspace."""
+    mb = m * _basis_size(b)
+    blk = _block(mb)
+    return (2 * r + 2 * r * s + 2 * dim + 2 * s + 2 * dim * r + 2 * dim * s + 2 * dim * dim
+            + dim + n + n * ((mb + blk - 1) // blk * blk) + (N * 3 * _M if n > 0 else 0)
+            + 4 * n * blk)
+
+
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
 def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
     """Controls at every stage time, ``U[k] = (u(t_k), u(t_k + h/2), u(t_k + h))`` (N, 3, m)
     for the N steps of the tables, from ``u = P(t) lam``."""
@@ -159,7 +184,7 @@ def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
             U[k, 2, i] = a4
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
 def _rk4_step(U, k, prm, ht, q):
     """Step k of RK4 for ``q' = G(q) u`` with the stage controls ``U[k]``: the posture ``q``
     (an n-tuple) advanced; the same arithmetic as the posture part of :func:`_sens_step`."""
@@ -177,7 +202,7 @@ def _rk4_step(U, k, prm, ht, q):
     return _vec_axpy(q, ht / 6.0, _vec_axpy(acc, 1.0, kq))
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
 def _propagate(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, U):
     """RK4 of ``q' = G(q) P(t) lam`` over the grid of the tables; the final posture is left in
     ``qT`` (n,) (``U`` holds at least as many steps as the tables)."""
@@ -220,21 +245,23 @@ def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
     return _vec_axpy(q, h6, _vec_axpy(acc, 1.0, kq))
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
-def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U):
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
+def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U, stages):
     """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
     ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
     The final posture is left in ``qT`` (n,), ``S(T)`` in ``ST`` (n, m b rounded up to whole
     blocks). The columns go in blocks of :func:`_block` (each column's arithmetic is the same
     in any block); the columns that pad the last block stay zero (no basis function drives
-    them). The stage buffers of a block are allocated here, with the block's literal shape,
-    so that the compiler knows every stride."""
+    them). The stage buffers of a block are views of ``stages`` (4 n blk) with the block's literal
+    shape, so that the compiler knows every stride."""
     if _N == 0:
         return
     mb = _M * _basis_size(b)
     blk = _block(mb)
-    B = np.empty((4, _N, blk))
-    S, dY, dk, accS = B[0], B[1], B[2], B[3]
+    S = _view(stages, 0, (_N, blk))
+    dY = _view(stages, _N * blk, (_N, blk))
+    dk = _view(stages, 2 * _N * blk, (_N, blk))
+    accS = _view(stages, 3 * _N * blk, (_N, blk))
     _stage_controls(lam, tab1, tab2, tab4, m, b, U)
     q = _vec_load(q0)  # stays q0 without controls (m b = 0: q' = G(q) u = 0)
     for c0 in range(0, mb, blk):
@@ -265,17 +292,17 @@ def _finite(y, J, want_J, r, s):
     return ok
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
-def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U):
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
+def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U, stages):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` and the Jacobian (5) into ``J``, with
     the buffers of :func:`workspace`; False if a value was not finite."""
     mb = _M * _basis_size(b)
-    _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U)
+    _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U, stages)
     model_out(qT, c[mb:], ST, prm, mb, y, J)
     return _finite(y, J, True, _R, mb + _P)
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
 def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (no Jacobian); False if a value was not
     finite."""
@@ -285,24 +312,24 @@ def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U):
     return _finite(y, y, False, _R, 0)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (r,), and if wanted the Jacobian (5)
     into ``J`` (r, s), exact for the RK4 map. Returns False if a value was not finite."""
-    qT, ST, U = workspace(q0.shape[0], m, b, tab1.shape[0])
+    qT, ST, U, stages = workspace(q0.shape[0], m, b, tab1.shape[0])
     if want_J:
-        return _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U)
+        return _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U, stages)
     return _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
     """Platform posture ``qs`` (N+1, n) and end-effector position ``ys`` (N+1, r) on the grid."""
     n = q0.shape[0]
     mb = m * _basis_size(b)
     lam = c[:mb]
     x = c[mb:]
-    _qT, _ST, U = workspace(n, m, b, tab1.shape[0])
+    _qT, _ST, U, _stages = workspace(n, m, b, tab1.shape[0])
     q = _vec_load(q0)
     _vec_store(q, qs[0])
     yk = np.empty(r)
@@ -360,7 +387,7 @@ def _chol_solve(Dk, e, z, L, rcond, r):
     return ok
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
 def _times(J, mptr, mrow, mval, JM):
     """``JM = J M^-1`` (r, s) over the nonzeros of ``M^-1`` only, held by columns: column
     ``col`` has the values ``mval[mptr[col]:mptr[col + 1]]`` in the rows ``mrow[...]``, rows
@@ -378,7 +405,7 @@ def _times(J, mptr, mrow, mval, JM):
             JM[i, col] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def direction(J, e, mptr, mrow, mval, euclid, inverse, kappa, rcond, d):
     """:func:`_direction`, for callers outside the compiled loop (``M^-1`` by columns, as
     :func:`_times` reads it)."""
@@ -428,7 +455,7 @@ def _direction(J, JM, e, r, s, inverse, kappa, rcond, d, Dk, L, z):
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def stationarity(J, e, mptr, mrow, mval, euclid):
     """:func:`_stationarity`, for callers outside the compiled loop (``M^-1`` by columns, as
     :func:`_times` reads it)."""
@@ -440,7 +467,7 @@ def stationarity(J, e, mptr, mrow, mval, euclid):
     return _stationarity(J, JM, e, r, s)
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
 def _stationarity(J, JM, e, r, s):
     """``sigma = ||J* e||_M / (sqrt(tr D) ||e||)`` with ``D = J M^-1 J'``, eqs. (8), (9);
     ``JM = J M^-1`` (``J`` itself for M = I), both (r, s).
@@ -486,7 +513,7 @@ def _residual(y, target, spec, weights, use_task, e, Ey):
             e[i] = y[i] - target[i]
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
 def _chain(Ey, J, Je):
     """``Je = Ey J``: the Jacobian of the task error, (dim, s)."""
     for i in range(Je.shape[0]):
@@ -499,7 +526,7 @@ def _chain(Ey, J, Je):
 
 @njit(cache=True, inline='always')
 def _unpacked(pk, ipk):
-    """The problem's constant arrays as borrowed views (see :func:`_borrow`) of its two packs,
+    """The problem's constant arrays as views (see :func:`_view`) of its two packs,
     written by :meth:`endoik._adapter.Engine.packs`: ``pk`` (float64) holds ``q0`` (n),
     ``prm``, ``tab1``, ``tab2``, ``tab4`` (N, b each), the nonzeros of ``M^-1`` by columns
     (none for M = I) and the task weights, flat and in that order; ``ipk`` (int64) their sizes
@@ -521,8 +548,9 @@ def _unpacked(pk, ipk):
     return q0, prm, tab1, tab2, tab4, mptr, mrow, mval, spec, weights
 
 
-@njit(cache=True, locals=_LOOP_TYPES)
-def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, e_out, y_out):
+@njit(cache=True, locals=_LOOP_TYPES, _nrt=False)
+def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, e_out, y_out,
+               ws):
     """Iteration (17) ``c <- c - h J^#(c) e`` in place, from iteration ``iopt[2]`` up to
     ``iopt[3]``, with ``e = K(c) - y_d`` (dim = r; the task's spec and weights unused). The
     problem's grid, tables and metric come packed in ``pk`` and ``ipk`` (see :func:`_unpacked`).
@@ -533,9 +561,12 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     progress. ``errors[k]`` receives ``||e_k||`` when recording; ``e_out`` (dim,) the final error
     and ``y_out`` (r,) the final raw output ``K(c)``. ``stats`` (6,) holds on return: the
     current step h, the iteration count, the kinematics evaluations (added to), the final
-    error norm, the divergence bound used, the stationarity of the last iterate. Returns a
-    ``STATUS_*`` code (``STATUS_RUNNING`` when the last iteration of this call is reached
-    first), or -1 (-2) without running when ``target`` (``c``) is not finite.
+    error norm, the divergence bound used, the stationarity of the last iterate. ``ws`` is
+    the loop's workspace, flat, of at least :func:`_loop_space` numbers: every vector and
+    matrix of the loop is a view of it (compiled without reference counting, the loop
+    allocates nothing). Returns a ``STATUS_*`` code (``STATUS_RUNNING`` when the last
+    iteration of this call is reached first), or, without running, -1 (-2) when ``target``
+    (``c``) is not finite and -3 when ``ws`` is too short.
 
     Stalled: ``||e||`` stopped decreasing. Either the stationarity (see
     :func:`stationarity`) is exactly 0 (a stationary point of ``||e||^2``); or it is below
@@ -574,30 +605,33 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     for col in range(s):
         if not math.isfinite(c[col]):
             return -2
-    # every vector and matrix of the loop: borrowed views (see _borrow) of one buffer (one
-    # allocation per call) and of the arguments
-    buf = np.empty(2 * r + 2 * r * s + 2 * dim + 2 * s + 2 * dim * r + 2 * dim * s
-                   + 2 * dim * dim + dim)
-    y, o = _vector_at(buf, 0, r)
-    yt, o = _vector_at(buf, o, r)
-    J, o = _matrix_at(buf, o, r, s)
-    Jt, o = _matrix_at(buf, o, r, s)
-    e, o = _vector_at(buf, o, dim)
-    et, o = _vector_at(buf, o, dim)
-    d, o = _vector_at(buf, o, s)
-    ct, o = _vector_at(buf, o, s)
-    Ey, o = _matrix_at(buf, o, dim, r)
-    Eyt, o = _matrix_at(buf, o, dim, r)
-    Je, o = _matrix_at(buf, o, dim, s)
-    JM, o = _matrix_at(buf, o, dim, s)
-    Dk, o = _matrix_at(buf, o, dim, dim)
-    L, o = _matrix_at(buf, o, dim, dim)
-    z, o = _vector_at(buf, o, dim)
+    N = ipk[0]
+    mb = m * _basis_size(b)
+    blk = _block(mb)
+    space = _loop_space(r, s, dim, _N, m, b, N)  # a call of its own is written out
+    if ws.shape[0] < space:
+        return -3
+    y, o = _vector_at(ws, 0, r)
+    yt, o = _vector_at(ws, o, r)
+    J, o = _matrix_at(ws, o, r, s)
+    Jt, o = _matrix_at(ws, o, r, s)
+    e, o = _vector_at(ws, o, dim)
+    et, o = _vector_at(ws, o, dim)
+    d, o = _vector_at(ws, o, s)
+    ct, o = _vector_at(ws, o, s)
+    Ey, o = _matrix_at(ws, o, dim, r)
+    Eyt, o = _matrix_at(ws, o, dim, r)
+    Je, o = _matrix_at(ws, o, dim, s)
+    JM, o = _matrix_at(ws, o, dim, s)
+    Dk, o = _matrix_at(ws, o, dim, dim)
+    L, o = _matrix_at(ws, o, dim, dim)
+    z, o = _vector_at(ws, o, dim)
+    qT, o = _vector_at(ws, o, _N)
+    ST, o = _matrix_at(ws, o, _N, (mb + blk - 1) // blk * blk)
+    U = _view(ws, o, (N if _N > 0 else 0, 3, _M))
+    o += (N * 3 * _M if _N > 0 else 0)
+    stages = _view(ws, o, 4 * _N * blk)
     q0, prm, tab1, tab2, tab4, mptr, mrow, mval, spec, weights = _unpacked(pk, ipk)
-    qT_, ST_, U_ = workspace(_N, m, b, tab1.shape[0])
-    qT, ST, U = _borrow(qT_), _borrow(ST_), _borrow(U_)
-    c, target = _borrow(c), _borrow(target)
-    errors, stats, e_out, y_out = _borrow(errors), _borrow(stats), _borrow(e_out), _borrow(y_out)
     evals = 0
     for col in range(s):
         ct[col] = c[col]
@@ -613,7 +647,7 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     ok = False
     while True:
         # the one evaluation: of c itself first, then of each trial c - h d
-        okt = _forward_sens(ct, q0, prm, tab1, tab2, tab4, ht, m, b, yt, Jt, qT, ST, U)
+        okt = _forward_sens(ct, q0, prm, tab1, tab2, tab4, ht, m, b, yt, Jt, qT, ST, U, stages)
         evals += 1
         _residual(yt, target, spec, weights, use_task, et, Eyt)
         errt = _norm(et, dim)
@@ -655,44 +689,41 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
                 errors[0] = err
             if div_bound < 0.0:
                 div_bound = 1e8 * _max(1.0, err) if math.isfinite(err) else math.inf
+        # the tests in their order, each ending the loop with its status; one exit for all
+        # (each exit of a loop costs the compile a copy of the clean-up of every live variable)
         if not ok or not math.isfinite(err):
             status = STATUS_NON_FINITE
-            break
-        if err <= tol:
+        elif err <= tol:
             status = STATUS_CONVERGED
-            break
-        if err > div_bound:
+        elif err > div_bound:
             status = STATUS_DIVERGED
-            break
-        if euclid:
-            GM = G
         else:
-            _times(G, mptr, mrow, mval, JM)
-            GM = JM
-        if W > 0:
-            sigma = _stationarity(G, GM, e, dim, s)
-            if sigma == 0.0:
-                status = STATUS_STALLED
-                break
-            if err < best * (1.0 - stall_progress):
-                best = err
-                it_best = it
-            if err < best_any * (1.0 - 1e-12):
-                best_any = err
-                it_best_any = it
-            if sigma < stall_sigma and it - it_best >= W:
-                status = STATUS_STALLED
-                break
-            if it - it_best_any >= 20 * W:
-                status = STATUS_STALLED
-                break
-        if it >= max_iter:
-            status = STATUS_MAX_ITER
-            break
-        if it >= it_end:
-            break
-        if not _direction(G, GM, e, dim, s, inverse, kappa, rcond, d, Dk, L, z):
-            status = STATUS_SINGULAR
+            if euclid:
+                GM = G
+            else:
+                _times(G, mptr, mrow, mval, JM)
+                GM = JM
+            if W > 0:
+                sigma = _stationarity(G, GM, e, dim, s)
+                if sigma == 0.0:
+                    status = STATUS_STALLED
+                else:
+                    if err < best * (1.0 - stall_progress):
+                        best = err
+                        it_best = it
+                    if err < best_any * (1.0 - 1e-12):
+                        best_any = err
+                        it_best_any = it
+                    if ((sigma < stall_sigma and it - it_best >= W)
+                            or it - it_best_any >= 20 * W):
+                        status = STATUS_STALLED
+            if status == STATUS_RUNNING:
+                if it >= max_iter:
+                    status = STATUS_MAX_ITER
+                elif it < it_end:  # noqa: SIM102 (a call in a condition stays a call)
+                    if not _direction(G, GM, e, dim, s, inverse, kappa, rcond, d, Dk, L, z):
+                        status = STATUS_SINGULAR
+        if status != STATUS_RUNNING or it >= it_end:
             break
         for col in range(s):
             ct[col] = c[col] - h * d[col]
@@ -706,7 +737,6 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     stats[3] = err
     stats[4] = div_bound
     stats[5] = sigma
-    _keep(buf, qT_, ST_, U_)  # the last use of the views borrowed from them is above
     return status
 
 
@@ -714,20 +744,25 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
 def _batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors, statuses,
            stats, E, Yout, use_task):
     P = C.shape[0]
+    r = _R
+    s = _M * _basis_size(b) + _P
+    dim = E.shape[1]
+    space = _loop_space(r, s, dim, _N, m, b, ipk[0])
     for i in prange(P):
         fo = fopt.copy()
         fo[3] = div_bounds[i]
         stats[i, 0] = fopt[1]
         stats[i, 2] = 0.0
+        ws = np.empty(space)
         if use_task:
             statuses[i] = solve_loop_task(C[i], targets[i], pk, ipk, ht, m, b, euclid, iopt, fo,
-                                          errors[i], stats[i], E[i], Yout[i])
+                                          errors[i], stats[i], E[i], Yout[i], ws)
         else:
             statuses[i] = solve_loop(C[i], targets[i], pk, ipk, ht, m, b, euclid, iopt, fo,
-                                     errors[i], stats[i], E[i], Yout[i])
+                                     errors[i], stats[i], E[i], Yout[i], ws)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, _nrt=True)
 def solve_batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors,
                 statuses, stats, E, Yout):
     """Many independent solves (rows of ``C`` and ``targets``) on all cores, each as
@@ -738,7 +773,7 @@ def solve_batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, e
            stats, E, Yout, False)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, _nrt=True)
 def solve_batch_task(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors,
                      statuses, stats, E, Yout):
     """:func:`solve_batch` with the task error (see :func:`solve_loop_task`)."""
@@ -746,24 +781,32 @@ def solve_batch_task(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_boun
            stats, E, Yout, True)
 
 
-@njit(cache=True, locals=_RECHECK_TYPES)
+@njit(cache=True, locals=_RECHECK_TYPES, _nrt=False)
 def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf, m, b, r, spec,
-            weights, out):
+            weights, out, ws):
     """The motion of every row of ``C`` re-evaluated from ``c`` alone: on the RK4 grid
     (``tab*``, ``ht``) and on a finer one (``tab*f``, ``htf``). ``out[i]`` (2 + dim) receives
     ``||e||`` on the grid, the discretisation estimate ``(16/15) ||e_N - e_fine||`` (RK4 is
     of order 4: the factor for a grid twice as fine) and ``e`` itself; infinity where a value
     is not finite. ``e = K(c) - y_d``; ``recheck_task`` uses the task error
-    ``task_error(spec, y, y_d, weights)``."""
+    ``task_error(spec, y, y_d, weights)``. ``ws`` is the workspace, flat, of at least
+    :func:`_recheck_space` numbers (compiled without reference counting, as the loop, this
+    allocates nothing). Returns 0, or -3 without running when ``ws`` is too short."""
     use_task = False  # recheck_task: the same text with True (written by codegen)
     P = C.shape[0]
     dim = out.shape[1] - 2
-    qT, _ST, U = workspace(q0.shape[0], m, b, _max(tab1.shape[0], tab1f.shape[0]))
+    N = _max(tab1.shape[0], tab1f.shape[0])
+    space = _recheck_space(r, dim, _N, N)
+    if ws.shape[0] < space:
+        return -3
+    qT, o = _vector_at(ws, 0, _N)
+    U = _view(ws, o, (N if _N > 0 else 0, 3, _M))
+    o += (N * 3 * _M if _N > 0 else 0)
+    y, o = _vector_at(ws, o, r)
+    e, o = _vector_at(ws, o, dim)
+    e2, o = _vector_at(ws, o, dim)
+    Ey, o = _matrix_at(ws, o, dim, r)
     mb = _M * _basis_size(b)
-    y = np.empty(r)
-    e = np.empty(dim)
-    e2 = np.empty(dim)
-    Ey = np.empty((dim, r))
     for i in range(P):
         lam = C[i, :mb]
         x = C[i, mb:]
@@ -791,9 +834,10 @@ def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf,
         out[i, 1] = delta
         for k in range(dim):
             out[i, 2 + k] = e[k]
+    return 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def trajectory_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, Ss):
     """Postures ``qs`` (N+1, n) and sensitivities ``Ss`` (N+1, n, m b), ``S_k = dq_k/dlambda``,
     at every grid point, from the RK4 pass of :func:`forward` (the same stages, so ``Ss[k]`` is
@@ -802,7 +846,7 @@ def trajectory_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, Ss):
     mb = m * _basis_size(b)
     N = tab1.shape[0] if n > 0 else 0
     lam = c[:mb]
-    _qT, _ST, U = workspace(n, m, b, N)
+    _qT, _ST, U, _stages = workspace(n, m, b, N)
     B = np.empty((4, n, mb))
     S, dY, dk, accS = B[0], B[1], B[2], B[3]
     q = _vec_load(q0)

@@ -27,7 +27,9 @@ def _task_wrap(a):
     return math.pi - (b - 2.0 * math.pi * math.floor(b / (2.0 * math.pi)))
 
 
-@njit(cache=True)
+# allocates, so with reference counting; the task error, which does not, without (the
+# engine says why)
+@njit(cache=True, _nrt=True)  # type: ignore[call-overload]
 def _task_rotation(y, ri, target, ti, w, e, ei, Ey):
     """``w log(R_d' R)`` into ``e[ei:ei+3]`` and its derivative by ``y[ri:ri+9]`` into ``Ey``."""
     M = np.empty((3, 3))
@@ -135,7 +137,7 @@ def _task_rotation(y, ri, target, ti, w, e, ei, Ey):
                 Ey[ei + k, ri + 3 * cc + d] = w * acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # type: ignore[call-overload]
 def task_error(spec, y, target, weights, e, Ey):
     """Task error ``e`` (dim,) of raw outputs ``y`` (r,) against the flat ``target``, and the
     exact ``Ey = de/dy`` (dim, r), overwritten."""
