@@ -258,3 +258,66 @@ def test_the_slp_vectorizer_packs_and_gives_the_same_numbers(
     assert off.kernels is not chained.kernels
     for c in (chained.default_start(), np.array([0.3, -0.1, 0.5, 0.3])):
         _same_kinematics(chained, off, c)
+
+
+def test_the_loop_and_the_recheck_run_on_the_callers_workspace_only(
+        chained: ek.Problem) -> None:
+    """The loop and the re-check allocate nothing and count no references (the functions
+    compiled without Numba's reference counting): every buffer is a view of the workspace the
+    adapter passes, of the length the module's own sum gives. One number short, each returns
+    -3 without running; at that length the loop gives :func:`endoik.solve`'s iterate, bit for
+    bit, and the re-check its error."""
+    target = np.array([2.0, 3.0, 4.0])
+    want = ek.solve(chained, target, kappa=0.5, h=0.1)
+    engine = chained.engine
+    _kernel, pk, ipk, ht, m, b, euclid, ws, module = engine._arguments()
+    opts = ek.solver._prepared(None, None, 0.5, 0.1, None, 1e-6, 10_000, None, None, True, 4,
+                               None, None, None, None)
+
+    def run(space: int) -> tuple[int, np.ndarray]:
+        c = chained.default_start()
+        code = module.solve_loop(c, target, pk, ipk, ht, m, b, euclid, opts.iopt, opts.fopt,
+                                 np.empty(10_001), opts.stats0.copy(), np.empty(3),
+                                 np.empty(3), np.empty(space))
+        return code, c
+
+    code, c = run(ws.size - 1)
+    assert code == -3 and np.array_equal(c, chained.default_start())
+    code, c = run(ws.size)
+    assert ek.Status.from_code(code) is ek.Status.CONVERGED
+    np.testing.assert_array_equal(c, want.c)
+    fine = chained.refined(2 * chained.steps)
+    space = module._recheck_space.py_func(3, 3, chained.n, fine.tab1.shape[0])
+    out = np.empty((1, 5))
+    args = (c[None], target[None], chained.q0, chained.prm, chained.tab1, chained.tab2,
+            chained.tab4, chained.ht, fine.tab1, fine.tab2, fine.tab4, fine.ht, m, b, 3,
+            np.zeros((0, 4), dtype=np.int64), np.zeros(0), out)
+    assert module.recheck(*args, np.empty(space - 1)) == -3
+    assert module.recheck(*args, np.empty(space)) == 0
+    assert out[0, 0] == want.final_error
+
+
+def test_every_compiled_kernel_says_whether_it_counts_references() -> None:
+    """A function that does not say would take the setting of whichever function compiled
+    first calls it (Numba passes it down) and keep it in the cache: every kernel the module
+    compiles on its own states ``_nrt``, and the loop, the re-check and the passes they call
+    (allocating nothing) are compiled without reference counting."""
+    import ast
+
+    tree = ast.parse(kernel_source(CATALOGUE["unicycle-2r"].factory(), 3))
+    nrt = {}
+    for fn in tree.body:
+        if not isinstance(fn, ast.FunctionDef):
+            continue
+        for dec in fn.decorator_list:
+            if isinstance(dec, ast.Call) and getattr(dec.func, "id", "") == "njit":
+                kw = {k.arg: k.value.value for k in dec.keywords
+                      if isinstance(k.value, ast.Constant)}
+                if kw.get("inline") != "always":
+                    assert "_nrt" in kw, fn.name
+                    nrt[fn.name] = kw["_nrt"]
+    off = {"solve_loop", "solve_loop_task", "recheck", "recheck_task", "_propagate_sens",
+           "_forward_sens", "_propagate", "_rk4_step", "_stage_controls", "_times",
+           "_stationarity", "_chain", "task_error"}
+    assert off <= set(nrt) and not any(nrt[name] for name in off)
+    assert nrt["_task_rotation"] and nrt["solve_batch"] and nrt["forward"]
