@@ -262,9 +262,9 @@ def test_the_slp_vectorizer_packs_and_gives_the_same_numbers(
 
 def test_the_loop_and_the_recheck_run_on_the_callers_workspace_only(
         chained: ek.Problem) -> None:
-    """The loop and the re-check allocate nothing and count no references (the functions
-    compiled without Numba's reference counting): every buffer is a view of the workspace the
-    adapter passes, of the length the module's own sum gives. One number short, each returns
+    """The loop and the re-check allocate nothing and count no references (compiled without
+    Numba's reference counting): their buffers are views of the workspace the adapter passes,
+    of the length the module's own sum gives. One number short, each returns
     -3 without running; at that length the loop gives :func:`endoik.solve`'s iterate, bit for
     bit, and the re-check its error."""
     target = np.array([2.0, 3.0, 4.0])
@@ -300,8 +300,8 @@ def test_the_loop_and_the_recheck_run_on_the_callers_workspace_only(
 def test_every_compiled_kernel_says_whether_it_counts_references() -> None:
     """A function that does not say would take the setting of whichever function compiled
     first calls it (Numba passes it down) and keep it in the cache: every kernel the module
-    compiles on its own states ``_nrt``, and the loop, the re-check and the passes they call
-    (allocating nothing) are compiled without reference counting."""
+    compiles on its own states ``_nrt``, and the loop, the re-check and what they call are
+    compiled without reference counting, but for the two that allocate."""
     import ast
 
     tree = ast.parse(kernel_source(CATALOGUE["unicycle-2r"].factory(), 3))
@@ -316,8 +316,9 @@ def test_every_compiled_kernel_says_whether_it_counts_references() -> None:
                 if kw.get("inline") != "always":
                     assert "_nrt" in kw, fn.name
                     nrt[fn.name] = kw["_nrt"]
-    off = {"solve_loop", "solve_loop_task", "recheck", "recheck_task", "_propagate_sens",
-           "_forward_sens", "_propagate", "_rk4_step", "_stage_controls", "_times",
-           "_stationarity", "_chain", "task_error"}
+    off = {"solve_loop", "solve_loop_task", "recheck", "recheck_task", "_forward_sens",
+           "_propagate", "_rk4_step", "_stage_controls", "_times", "_stationarity", "_chain",
+           "task_error"}
     assert off <= set(nrt) and not any(nrt[name] for name in off)
-    assert nrt["_task_rotation"] and nrt["solve_batch"] and nrt["forward"]
+    # those that allocate: the stage buffers of the sensitivity pass, the rotation's matrices
+    assert nrt["_propagate_sens"] and nrt["_task_rotation"] and nrt["solve_batch"]

@@ -22,12 +22,12 @@ Compile cost (a cold start compiles this module): the helpers marked ``inline='a
 written into their callers as text, before Numba sees the module (:func:`endoik._inline.expand`;
 each therefore ends in its only ``return``), and the functions called only from compiled code
 are compiled without the wrappers that would let Python call them. The loop, the re-check and
-every function they call, but the rotation task's (which allocates), are compiled without
-reference counting (``_nrt=False``): they allocate nothing and work on views of their
-arguments (:func:`_view`), and Numba writes no increment or decrement of an array, which was
-half of the loop's code; a cold start compiles about a seventh faster. Each function says
-which it is: one that does not would take the setting of the function compiled first that
-calls it.
+the functions they call are compiled without reference counting (``_nrt=False``): they
+allocate nothing and work on views of their arguments (:func:`_view`), and Numba writes no
+increment or decrement of an array, which was half of the loop's code. The two exceptions
+allocate: the sensitivity pass its stage buffers (see :func:`_propagate_sens`) and the
+rotation task its matrices. Each function says which it is: one that does not would take the
+setting of the function compiled first that calls it.
 
 The loop's tests that end it share one exit (``break``): Numba writes the clean-up of every
 live variable at each exit of a loop.
@@ -56,11 +56,11 @@ def _view(typingctx, arr, offset, shape):
     integer or a tuple of them), that holds no reference to ``arr``: the owner must outlive
     it (the caller's array does).
 
-    The loop and the passes it calls are compiled without reference counting (``_nrt=False``:
-    Numba then writes no increment or decrement of any array, which in a function the size of
-    the loop is about half of the code it generates) and work on such views of their arguments
-    only. Written as one intrinsic, so that no overload of ``carray`` is compiled for each
-    kind of shape."""
+    The loop and the re-check are compiled without reference counting (``_nrt=False``: Numba
+    then writes no increment or decrement of any array, which in a function the size of the
+    loop is about half of the code it generates) and work on such views of their arguments.
+    Written as one intrinsic, so that no overload of ``carray`` is compiled for each kind of
+    shape."""
     ndim = len(shape) if isinstance(shape, types.BaseTuple) else 1
     sig = types.Array(arr.dtype, ndim, "C")(arr, offset, shape)
 
@@ -133,16 +133,16 @@ def _block(mb):
 
 @njit(cache=True, inline='always')
 def workspace(n, m, b, N):
-    """Buffers of one RK4 pass, allocated once per solve: ``qT`` (n,) the final posture, ``ST``
+    """Outputs of one RK4 pass, allocated once per solve: ``qT`` (n,) the final posture, ``ST``
     (n, m b rounded up to whole blocks) the final sensitivity, ``U`` (N, 3, m) the controls at
-    the stage times of an N-step grid, and ``stages`` (4 n blk, flat) the sensitivity's four stage
-    buffers of one block (see :func:`_propagate_sens`; the posture itself travels as a
-    tuple). For the entry points called from Python other than the loop and the re-check,
-    which take one flat workspace (see :func:`_loop_space`)."""
+    the stage times of an N-step grid. (The posture itself travels as a tuple, and the
+    sensitivity's stage buffers are allocated by the pass with the block's literal shape.)
+    For the entry points called from Python other than the loop and the re-check, which take
+    the same buffers as views of one flat workspace (see :func:`_loop_space`)."""
     mb = m * _basis_size(b)
     blk = _block(mb)
     return (np.empty(n), np.empty((n, (mb + blk - 1) // blk * blk)),
-            np.empty((N if n > 0 else 0, 3, _M)), np.empty(4 * n * blk))
+            np.empty((N if n > 0 else 0, 3, _M)))
 
 
 @njit(cache=True, inline='always')
@@ -160,8 +160,7 @@ def _loop_space(r, s, dim, n, m, b, N):
     mb = m * _basis_size(b)
     blk = _block(mb)
     return (2 * r + 2 * r * s + 2 * dim + 2 * s + 2 * dim * r + 2 * dim * s + 2 * dim * dim
-            + dim + n + n * ((mb + blk - 1) // blk * blk) + (N * 3 * _M if n > 0 else 0)
-            + 4 * n * blk)
+            + dim + n + n * ((mb + blk - 1) // blk * blk) + (N * 3 * _M if n > 0 else 0))
 
 
 @njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
@@ -245,23 +244,24 @@ def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
     return _vec_axpy(q, h6, _vec_axpy(acc, 1.0, kq))
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
-def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U, stages):
+@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=True)
+def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U):
     """RK4 of ``q' = G(q) P(t) lam`` together with the sensitivity ``S' = A S + B P(t)``,
     ``S(0) = 0`` (eq. 6), on the same stages: ``S`` is the exact derivative of the RK4 map.
     The final posture is left in ``qT`` (n,), ``S(T)`` in ``ST`` (n, m b rounded up to whole
     blocks). The columns go in blocks of :func:`_block` (each column's arithmetic is the same
     in any block); the columns that pad the last block stay zero (no basis function drives
-    them). The stage buffers of a block are views of ``stages`` (4 n blk) with the block's literal
-    shape, so that the compiler knows every stride."""
+    them). The stage buffers of a block are allocated here, with the block's literal shape,
+    so that the compiler knows every stride, and fresh, so that it knows they overlap no other
+    array: as views of the caller's workspace, a pass of the unicycle + 2R's 128 columns took
+    1.5x as long (the only function of the loop compiled with reference counting, for this
+    allocation)."""
     if _N == 0:
         return
     mb = _M * _basis_size(b)
     blk = _block(mb)
-    S = _view(stages, 0, (_N, blk))
-    dY = _view(stages, _N * blk, (_N, blk))
-    dk = _view(stages, 2 * _N * blk, (_N, blk))
-    accS = _view(stages, 3 * _N * blk, (_N, blk))
+    B = np.empty((4, _N, blk))
+    S, dY, dk, accS = B[0], B[1], B[2], B[3]
     _stage_controls(lam, tab1, tab2, tab4, m, b, U)
     q = _vec_load(q0)  # stays q0 without controls (m b = 0: q' = G(q) u = 0)
     for c0 in range(0, mb, blk):
@@ -293,11 +293,11 @@ def _finite(y, J, want_J, r, s):
 
 
 @njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
-def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U, stages):
+def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` and the Jacobian (5) into ``J``, with
     the buffers of :func:`workspace`; False if a value was not finite."""
     mb = _M * _basis_size(b)
-    _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U, stages)
+    _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U)
     model_out(qT, c[mb:], ST, prm, mb, y, J)
     return _finite(y, J, True, _R, mb + _P)
 
@@ -316,9 +316,9 @@ def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U):
 def forward(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, want_J, y, J):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (r,), and if wanted the Jacobian (5)
     into ``J`` (r, s), exact for the RK4 map. Returns False if a value was not finite."""
-    qT, ST, U, stages = workspace(q0.shape[0], m, b, tab1.shape[0])
+    qT, ST, U = workspace(q0.shape[0], m, b, tab1.shape[0])
     if want_J:
-        return _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U, stages)
+        return _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U)
     return _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U)
 
 
@@ -329,7 +329,7 @@ def trajectory(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, ys):
     mb = m * _basis_size(b)
     lam = c[:mb]
     x = c[mb:]
-    _qT, _ST, U, _stages = workspace(n, m, b, tab1.shape[0])
+    _qT, _ST, U = workspace(n, m, b, tab1.shape[0])
     q = _vec_load(q0)
     _vec_store(q, qs[0])
     yk = np.empty(r)
@@ -629,8 +629,6 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     qT, o = _vector_at(ws, o, _N)
     ST, o = _matrix_at(ws, o, _N, (mb + blk - 1) // blk * blk)
     U = _view(ws, o, (N if _N > 0 else 0, 3, _M))
-    o += (N * 3 * _M if _N > 0 else 0)
-    stages = _view(ws, o, 4 * _N * blk)
     q0, prm, tab1, tab2, tab4, mptr, mrow, mval, spec, weights = _unpacked(pk, ipk)
     evals = 0
     for col in range(s):
@@ -647,7 +645,7 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     ok = False
     while True:
         # the one evaluation: of c itself first, then of each trial c - h d
-        okt = _forward_sens(ct, q0, prm, tab1, tab2, tab4, ht, m, b, yt, Jt, qT, ST, U, stages)
+        okt = _forward_sens(ct, q0, prm, tab1, tab2, tab4, ht, m, b, yt, Jt, qT, ST, U)
         evals += 1
         _residual(yt, target, spec, weights, use_task, et, Eyt)
         errt = _norm(et, dim)
@@ -846,7 +844,7 @@ def trajectory_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, r, qs, Ss):
     mb = m * _basis_size(b)
     N = tab1.shape[0] if n > 0 else 0
     lam = c[:mb]
-    _qT, _ST, U, _stages = workspace(n, m, b, N)
+    _qT, _ST, U = workspace(n, m, b, N)
     B = np.empty((4, n, mb))
     S, dY, dk, accS = B[0], B[1], B[2], B[3]
     q = _vec_load(q0)
