@@ -252,10 +252,10 @@ def _propagate_sens(lam, q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U):
     blocks). The columns go in blocks of :func:`_block` (each column's arithmetic is the same
     in any block); the columns that pad the last block stay zero (no basis function drives
     them). The stage buffers of a block are allocated here, with the block's literal shape,
-    so that the compiler knows every stride, and fresh, so that it knows they overlap no other
-    array: as views of the caller's workspace, a pass of the unicycle + 2R's 128 columns took
-    1.5x as long (the only function of the loop compiled with reference counting, for this
-    allocation)."""
+    so that the compiler knows every stride (the only function of the loop compiled with
+    reference counting, for this allocation): as views of the caller's workspace, a pass of
+    the unicycle + 2R's 128 columns took 1.5x as long, by turns in separate processes, though
+    its machine code is vectorised alike."""
     if _N == 0:
         return
     mb = _M * _basis_size(b)
