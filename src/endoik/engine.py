@@ -132,6 +132,28 @@ def _block(mb):
 
 
 @njit(cache=True, inline='always')
+def _columns(mb):
+    """Columns of the final sensitivity ``ST``: the ``m b`` of the basis rounded up to whole
+    blocks (:func:`_block`)."""
+    blk = _block(mb)
+    return (mb + blk - 1) // blk * blk
+
+
+@njit(cache=True, inline='always')
+def _control_steps(n, N):
+    """Steps of the stage controls ``U`` (N, 3, m): none without a platform (n = 0)."""
+    return N if n > 0 else 0
+
+
+@njit(cache=True, inline='always')
+def _controls_at(buf, o, N):
+    """The stage controls ``U`` of an N-step grid as a view of the flat ``buf`` from element
+    ``o`` (see :func:`_view`), and the offset after it."""
+    steps = _control_steps(_N, N)
+    return _view(buf, o, (steps, 3, _M)), o + steps * 3 * _M
+
+
+@njit(cache=True, inline='always')
 def workspace(n, m, b, N):
     """Outputs of one RK4 pass, allocated once per solve: ``qT`` (n,) the final posture, ``ST``
     (n, m b rounded up to whole blocks) the final sensitivity, ``U`` (N, 3, m) the controls at
@@ -139,17 +161,16 @@ def workspace(n, m, b, N):
     sensitivity's stage buffers are allocated by the pass with the block's literal shape.)
     For the entry points called from Python other than the loop and the re-check, which take
     the same buffers as views of one flat workspace (see :func:`_loop_space`)."""
-    mb = m * _basis_size(b)
-    blk = _block(mb)
-    return (np.empty(n), np.empty((n, (mb + blk - 1) // blk * blk)),
-            np.empty((N if n > 0 else 0, 3, _M)))
+    cols = _columns(m * _basis_size(b))
+    steps = _control_steps(n, N)
+    return np.empty(n), np.empty((n, cols)), np.empty((steps, 3, _M))
 
 
 @njit(cache=True, inline='always')
 def _recheck_space(r, dim, n, N):
     """Length of the flat workspace of :func:`recheck` on grids of at most N steps (evaluated
     by the adapter as :func:`_loop_space` is)."""
-    return n + (N * 3 * _M if n > 0 else 0) + r + 2 * dim + dim * r
+    return n + _control_steps(n, N) * 3 * _M + r + 2 * dim + dim * r
 
 
 @njit(cache=True, inline='always')
@@ -157,10 +178,9 @@ def _loop_space(r, s, dim, n, m, b, N):
     """Length of the flat workspace of :func:`solve_loop`: its vectors and matrices (see
     there) and the buffers of :func:`workspace` for an N-step grid. The adapter evaluates it
     as plain Python, helpers written in, to allocate the workspace."""
-    mb = m * _basis_size(b)
-    blk = _block(mb)
+    cols = _columns(m * _basis_size(b))
     return (2 * r + 2 * r * s + 2 * dim + 2 * s + 2 * dim * r + 2 * dim * s + 2 * dim * dim
-            + dim + n + n * ((mb + blk - 1) // blk * blk) + (N * 3 * _M if n > 0 else 0))
+            + dim + n + n * cols + _control_steps(n, N) * 3 * _M)
 
 
 @njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
@@ -606,8 +626,7 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
         if not math.isfinite(c[col]):
             return -2
     N = ipk[0]
-    mb = m * _basis_size(b)
-    blk = _block(mb)
+    cols = _columns(m * _basis_size(b))
     space = _loop_space(r, s, dim, _N, m, b, N)  # a call of its own is written out
     if ws.shape[0] < space:
         return -3
@@ -627,8 +646,8 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     L, o = _matrix_at(ws, o, dim, dim)
     z, o = _vector_at(ws, o, dim)
     qT, o = _vector_at(ws, o, _N)
-    ST, o = _matrix_at(ws, o, _N, (mb + blk - 1) // blk * blk)
-    U = _view(ws, o, (N if _N > 0 else 0, 3, _M))
+    ST, o = _matrix_at(ws, o, _N, cols)
+    U, o = _controls_at(ws, o, N)
     q0, prm, tab1, tab2, tab4, mptr, mrow, mval, spec, weights = _unpacked(pk, ipk)
     evals = 0
     for col in range(s):
@@ -798,8 +817,7 @@ def recheck(C, targets, q0, prm, tab1, tab2, tab4, ht, tab1f, tab2f, tab4f, htf,
     if ws.shape[0] < space:
         return -3
     qT, o = _vector_at(ws, 0, _N)
-    U = _view(ws, o, (N if _N > 0 else 0, 3, _M))
-    o += (N * 3 * _M if _N > 0 else 0)
+    U, o = _controls_at(ws, o, N)
     y, o = _vector_at(ws, o, r)
     e, o = _vector_at(ws, o, dim)
     e2, o = _vector_at(ws, o, dim)
