@@ -111,6 +111,15 @@ def metric_columns(Minv: Array) -> tuple[NDArray[np.int64], NDArray[np.int64], A
 #: What the loop and the re-check return, without running, for a workspace too short.
 _SHORT = -3
 
+
+def _checked(code: int, kernel: str) -> int:
+    """``code``, returned by ``kernel`` (the loop or the re-check), unless it says that the
+    workspace the adapter gave was too short: an internal error, raised."""
+    if code == _SHORT:
+        raise RuntimeError(f"endoik: the compiled {kernel}'s workspace is too short (an "
+                           "internal error)")
+    return code
+
 #: Where the loop's first iteration number lies in its integer options.
 _IT0 = _IOPT.index("it0")
 
@@ -218,11 +227,8 @@ class Engine:
         if white is not None:
             given = c.copy()
             white.whiten(c)
-        code = int(_call(kernel, c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
-                         e_out, y_out, ws))
-        if code == _SHORT:
-            raise RuntimeError("endoik: the compiled loop's workspace is too short (an "
-                               "internal error)")
+        code = _checked(int(_call(kernel, c, target, pk, ipk, ht, m, b, euclid, iopt, fopt,
+                                  errors, stats, e_out, y_out, ws)), "loop")
         if white is not None:
             _back(white, c, given, int(stats[1]) == int(iopt[_IT0]))
         if type(kernel) is not _ENTRY:  # after this first call, the compiled function itself
@@ -297,9 +303,7 @@ class Engine:
         kernel = module.recheck_task if use_task else module.recheck
         ws = np.empty(module._recheck_space.py_func(p.r, p.dim, p.n,
                                                     max(p.tab1.shape[0], fine.tab1.shape[0])))
-        code = _call(kernel, C, targets, p.q0, p.prm, p.tab1, p.tab2, p.tab4, p.ht, fine.tab1,
-                     fine.tab2, fine.tab4, fine.ht, p.m, p.b, p.r, spec, weights, out, ws)
-        if code == _SHORT:
-            raise RuntimeError("endoik: the compiled re-check's workspace is too short (an "
-                               "internal error)")
+        _checked(_call(kernel, C, targets, p.q0, p.prm, p.tab1, p.tab2, p.tab4, p.ht, fine.tab1,
+                       fine.tab2, fine.tab4, fine.ht, p.m, p.b, p.r, spec, weights, out, ws),
+                 "re-check")
         return out
