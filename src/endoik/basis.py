@@ -33,7 +33,6 @@ MAX_SIZE = 2001
 MAX_DEGREE = 60
 
 
-
 @lru_cache(maxsize=1)
 def _time() -> sp.Symbol:
     """The time symbol ``t`` (real) that every basis function is written in."""

@@ -851,8 +851,6 @@ def index_key(model: Model, b: int | None) -> dict[str, Any]:
             "numba": numba.__version__, "python": sys.version}
 
 
-
-
 def _indexed(key: dict[str, Any]) -> tuple[str, str] | None:
     """``(module name, source)`` of the entry the signed index record of ``key`` names,
     when the record verifies and the entry's text is the one it was made with; else None."""

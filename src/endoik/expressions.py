@@ -319,7 +319,6 @@ def _bracket_depth(text: str) -> int:
     return deepest
 
 
-
 # --- bounds on numbers, names and trees -------------------------------------------------------
 def _folding(text: str) -> str:
     """Why ``text`` is not its own Unicode compatibility (NFKC) form, or ``""``."""
