@@ -7,7 +7,9 @@ problem's methods (or this adapter's), never a kernel by position.
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
@@ -132,6 +134,39 @@ def _back(white: Whitening, c: Array, given: Array, unchanged: bool) -> None:
         c[...] = given
     else:
         white.colour(c)
+
+
+#: The threads of :func:`_in_threads`, with the process and the count they were made for.
+_POOL: tuple[int, int, ThreadPoolExecutor] | None = None
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """A pool of ``threads`` threads, kept between batches (made anew in a forked child,
+    which has none of its parent's threads)."""
+    global _POOL
+    if _POOL is None or _POOL[:2] != (os.getpid(), threads):
+        if _POOL is not None and _POOL[0] == os.getpid():
+            _POOL[2].shutdown(wait=False)
+        _POOL = (os.getpid(), threads, ThreadPoolExecutor(threads, "endoik-batch"))
+    return _POOL[2]
+
+
+def _in_threads(run: Any, args: tuple, P: int, space: int, nopt: int) -> None:
+    """``run(*args, lo, hi, fo, ws)`` over the rows ``0:P`` in ranges, on Numba's number of
+    threads (one: here). A thread takes the next range when it is done with one (rows take
+    different numbers of iterations), so there are four ranges per thread; each range gets a
+    workspace ``ws`` of ``space`` numbers and an option buffer ``fo`` of ``nopt``."""
+    threads = max(1, min(numba.get_num_threads(), P))
+    if threads == 1:
+        run(*args, 0, P, np.empty(nopt), np.empty(space))
+        return
+    chunk = -(-P // (4 * threads))
+
+    def rows(lo: int) -> None:
+        run(*args, lo, min(lo + chunk, P), np.empty(nopt), np.empty(space))
+
+    for _ in _pool(threads).map(rows, range(0, P, chunk)):
+        pass
 
 
 class Engine:
@@ -278,16 +313,22 @@ class Engine:
     def solve_batch(self, C: Array, Y: Array, opts: LoopOptions, div_bounds: Array,
                     errors: Array, statuses: NDArray[np.int64], stats: Array, E: Array,
                     Yout: Array) -> None:
-        """Run :meth:`solve_loop` on every row of ``C`` and ``Y`` on all cores, in place."""
-        _loop, pk, ipk, ht, m, b, euclid, _ws, _ = self._arguments()
+        """Run :meth:`solve_loop` on every row of ``C`` and ``Y``, in place, on Numba's number
+        of threads (:func:`numba.get_num_threads`): the kernel releases the GIL, and each
+        thread takes ranges of rows in turn with a workspace of its own."""
+        _loop, pk, ipk, ht, m, b, euclid, ws, _ = self._arguments()
         kernel = self.module.solve_batch_task if self._task()[2] else self.module.solve_batch
         white = self.problem.whitening
         if white is not None:
             given = C.copy()
             for row in C:  # row by row: the very numbers of solve_loop's conversion
                 white.whiten(row)
-        _call(kernel, C, Y, pk, ipk, ht, m, b, euclid, opts.iopt, opts.fopt, div_bounds, errors,
-              statuses, stats, E, Yout)
+        args = (C, Y, pk, ipk, ht, m, b, euclid, opts.iopt, opts.fopt, div_bounds, errors,
+                statuses, stats, E, Yout)
+        _call(kernel, *args, 0, 0, np.empty_like(opts.fopt), ws)  # compiles; runs no row
+        _in_threads(compiled(kernel), args, C.shape[0], ws.size, opts.fopt.size)
+        if np.any(statuses == _SHORT):
+            _checked(_SHORT, "loop")
         if white is not None:
             for row, old, st in zip(C, given, stats, strict=True):
                 _back(white, row, old, int(st[1]) == int(opts.iopt[_IT0]))

@@ -371,7 +371,7 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         "import math",
         "",
         "import numpy as np",
-        "from numba import njit, prange",
+        "from numba import njit",
         "",
         sizes_source(model, b),
         stage_functions(model, b),

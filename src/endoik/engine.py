@@ -45,7 +45,7 @@ top of the generated module.
 import math
 
 import numpy as np
-from numba import njit, prange, types
+from numba import njit, types
 from numba.extending import intrinsic
 from numba.np.arrayobj import np_cfarray
 
@@ -759,18 +759,13 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
 
 @njit(cache=True, inline='always')
 def _batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors, statuses,
-           stats, E, Yout, use_task):
-    P = C.shape[0]
-    r = _R
-    s = _M * _basis_size(b) + _P
-    dim = E.shape[1]
-    space = _loop_space(r, s, dim, _N, m, b, ipk[0])
-    for i in prange(P):
-        fo = fopt.copy()
+           stats, E, Yout, lo, hi, fo, ws, use_task):
+    for i in range(lo, hi):
+        for k in range(fopt.shape[0]):
+            fo[k] = fopt[k]
         fo[3] = div_bounds[i]
         stats[i, 0] = fopt[1]
         stats[i, 2] = 0.0
-        ws = np.empty(space)
         if use_task:
             statuses[i] = solve_loop_task(C[i], targets[i], pk, ipk, ht, m, b, euclid, iopt, fo,
                                           errors[i], stats[i], E[i], Yout[i], ws)
@@ -779,23 +774,26 @@ def _batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors
                                      errors[i], stats[i], E[i], Yout[i], ws)
 
 
-@njit(cache=True, parallel=True, _nrt=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def solve_batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors,
-                statuses, stats, E, Yout):
-    """Many independent solves (rows of ``C`` and ``targets``) on all cores, each as
+                statuses, stats, E, Yout, lo, hi, fo, ws):
+    """Independent solves of the rows ``lo`` to ``hi - 1`` of ``C`` and ``targets``, each as
     :func:`solve_loop` from iteration 0 to the limit with the divergence bound
     ``div_bounds[i]``; ``C`` is updated in place, ``E`` (P, dim) receives the final errors and
-    ``Yout`` (P, r) the final raw outputs."""
+    ``Yout`` (P, r) the final raw outputs. ``fo`` (as ``fopt``) and ``ws`` (see
+    :func:`solve_loop`) are the caller's scratch. Releases the GIL: the adapter runs ranges of
+    rows on threads, each with its own ``fo`` and ``ws`` (a plain loop, where Numba's
+    ``parallel=True`` took about 10 s to compile)."""
     _batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors, statuses,
-           stats, E, Yout, False)
+           stats, E, Yout, lo, hi, fo, ws, False)
 
 
-@njit(cache=True, parallel=True, _nrt=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def solve_batch_task(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors,
-                     statuses, stats, E, Yout):
+                     statuses, stats, E, Yout, lo, hi, fo, ws):
     """:func:`solve_batch` with the task error (see :func:`solve_loop_task`)."""
     _batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors, statuses,
-           stats, E, Yout, True)
+           stats, E, Yout, lo, hi, fo, ws, True)
 
 
 @njit(cache=True, locals=_RECHECK_TYPES, _nrt=False)
