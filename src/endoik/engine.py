@@ -782,8 +782,8 @@ def solve_batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, e
     ``div_bounds[i]``; ``C`` is updated in place, ``E`` (P, dim) receives the final errors and
     ``Yout`` (P, r) the final raw outputs. ``fo`` (as ``fopt``) and ``ws`` (see
     :func:`solve_loop`) are the caller's scratch. Releases the GIL: the adapter runs ranges of
-    rows on threads, each with its own ``fo`` and ``ws`` (a plain loop, where Numba's
-    ``parallel=True`` took about 10 s to compile)."""
+    rows on threads, each with its own ``fo`` and ``ws`` (a plain loop: with Numba's
+    ``parallel=True`` the first batch of a model compiled for seconds longer)."""
     _batch(C, targets, pk, ipk, ht, m, b, euclid, iopt, fopt, div_bounds, errors, statuses,
            stats, E, Yout, lo, hi, fo, ws, False)
 

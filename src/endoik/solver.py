@@ -488,7 +488,9 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
                kappa: float | None = None, h: float | None = None, rcond: float | None = None,
                h_max: float | None = None, grow: float | None = None,
                shrink: float | None = None, h_min: float | None = None) -> BatchResult:
-    """Many independent solves of iteration (17) for one problem, on all cores.
+    """Many independent solves of iteration (17) for one problem, on Numba's number of threads
+    (:func:`numba.get_num_threads`: all cores unless ``NUMBA_NUM_THREADS`` or
+    :func:`numba.set_num_threads` say otherwise).
 
     Row ``i`` equals :func:`solve` of ``(targets[i], c0s[i])`` with the same settings, bit
     for bit, verification included (rows whose grid proves too coarse are refined exactly as
