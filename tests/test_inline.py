@@ -151,10 +151,10 @@ def test_written_out_kernels_give_the_numbers_of_numba_inlined_ones(
     model = ek.models.get("unicycle-2r")
     runs = []
     for written in (True, False):
-        monkeypatch.setenv("ENDOIK_CACHE_DIR", str(tmp_path / str(written)))
         for name, value in (("_LOADED", {}), ("_BY_MODEL", {})):
             monkeypatch.setattr(codegen, name, value)
-        if not written:
+        if not written:  # another text for the same model: a cache folder of its own
+            monkeypatch.setenv("ENDOIK_CACHE_DIR", str(tmp_path))
             monkeypatch.setattr(codegen, "expand", lambda text: text)
         problem = ek.Problem(model, ek.Basis.fourier(1, T=1.0), steps=60)
         result = ek.solve(problem, [1.0, 0.5], step="adaptive", tol=1e-9)
