@@ -316,9 +316,9 @@ def test_every_compiled_kernel_says_whether_it_counts_references() -> None:
                 if kw.get("inline") != "always":
                     assert "_nrt" in kw, fn.name
                     nrt[fn.name] = kw["_nrt"]
-    off = {"solve_loop", "solve_loop_task", "recheck", "recheck_task", "_forward_sens",
-           "_propagate", "_rk4_step", "_stage_controls", "_times", "_stationarity", "_chain",
-           "task_error", "solve_batch", "solve_batch_task"}
+    off = {"solve_loop", "solve_loop_task", "recheck", "recheck_task", "_propagate",
+           "_stage_controls", "_times", "_stationarity", "_chain", "task_error", "solve_batch",
+           "solve_batch_task"}
     assert off <= set(nrt) and not any(nrt[name] for name in off)
     # those that allocate: the stage buffers of the sensitivity pass, the rotation's matrices
     assert nrt["_propagate_sens"] and nrt["_task_rotation"]

@@ -21,13 +21,18 @@ block.
 Compile cost (a cold start compiles this module): the helpers marked ``inline='always'`` are
 written into their callers as text, before Numba sees the module (:func:`endoik._inline.expand`;
 each therefore ends in its only ``return``), and the functions called only from compiled code
-are compiled without the wrappers that would let Python call them. The loop, the re-check and
-the functions they call are compiled without reference counting (``_nrt=False``): they
-allocate nothing and work on views of their arguments (:func:`_view`), and Numba writes no
-increment or decrement of an array, which was half of the loop's code. The two exceptions
-allocate: the sensitivity pass its stage buffers (see :func:`_propagate_sens`) and the
-rotation task its matrices. Each function says which it is: one that does not would take the
-setting of the function compiled first that calls it.
+are compiled without the wrappers that would let Python call them. Numba links the code of
+a function compiled on its own into each caller's, where LLVM optimises it again and emits
+it again: a thin function between two others (the forward pass around the sensitivity pass,
+one RK4 step) is written into its callers, so that what it calls is not optimised once more
+for it (with the basis size known only at run time, 3-5 s of a cold solve).
+
+The loop, the re-check and the functions they call are compiled without reference counting
+(``_nrt=False``): they allocate nothing and work on views of their arguments (:func:`_view`),
+and Numba writes no increment or decrement of an array, which was half of the loop's code.
+The two exceptions allocate: the sensitivity pass its stage buffers (see
+:func:`_propagate_sens`) and the rotation task its matrices. Each function says which it is:
+one that does not would take the setting of the function compiled first that calls it.
 
 The loop's tests that end it share one exit (``break``): Numba writes the clean-up of every
 live variable at each exit of a loop.
@@ -203,7 +208,7 @@ def _stage_controls(lam, tab1, tab2, tab4, m, b, U):
             U[k, 2, i] = a4
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
+@njit(cache=True, inline='always')
 def _rk4_step(U, k, prm, ht, q):
     """Step k of RK4 for ``q' = G(q) u`` with the stage controls ``U[k]``: the posture ``q``
     (an n-tuple) advanced; the same arithmetic as the posture part of :func:`_sens_step`."""
@@ -312,7 +317,7 @@ def _finite(y, J, want_J, r, s):
     return ok
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
+@njit(cache=True, inline='always')
 def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` and the Jacobian (5) into ``J``, with
     the buffers of :func:`workspace`; False if a value was not finite."""
@@ -322,7 +327,7 @@ def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U):
     return _finite(y, J, True, _R, mb + _P)
 
 
-@njit(cache=True, no_cpython_wrapper=True, no_cfunc_wrapper=True, _nrt=False)
+@njit(cache=True, inline='always')
 def _forward_plain(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, qT, U):
     """Kinematics (2) at ``c = (lambda, x)`` into ``y`` (no Jacobian); False if a value was not
     finite."""
