@@ -464,6 +464,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--case", type=int, default=None, help="run only this case and show it")
     ap.add_argument("--quick", action="store_true", help="grids <= 100 steps, max_iter 500")
     args = ap.parse_args(argv)
+    # one kernel module per model (the cases draw many basis sizes), in the workers too
+    os.environ.setdefault("ENDOIK_SPECIALISE", "0")
     if args.case is not None:
         case = draw_case(args.seed, args.case, quick=args.quick)
         print(json.dumps(asdict(case)))

@@ -15,10 +15,6 @@ os.environ.setdefault("ENDOIK_CACHE_DIR", os.path.join(tempfile.gettempdir(), "e
 # Numba's own cache for the functions the suite compiles outside endoik's kernel modules (the
 # task-error template imported on its own, the benchmarks' peers): not beside the sources
 os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(tempfile.gettempdir(), "endoik-test-numba"))
-# one kernel module per model, not per model and basis size: the suite builds problems with
-# many basis sizes, and each specialised module is a compile of its own (the specialised
-# kernels are tested explicitly in test_engine)
-os.environ.setdefault("ENDOIK_SPECIALISE", "0")
 
 import endoik as ek
 from endoik.models import chained_form, planar_arm
@@ -31,6 +27,17 @@ PAPER_LAMBDA0 = (0.1, 0.1, 0.1, 0.1)
 #: Measured with endoik, not quoted: the paper plots the errors (its Figs. 3-5) but states no
 #: tolerance and no iteration count; tol = 1e-6 is endoik's default.
 PAPER_ITERATIONS = (185, 176, 155)
+
+
+@pytest.fixture(scope="module")
+def generic_kernels():
+    """Kernel modules that serve every basis size (``ENDOIK_SPECIALISE=0``), for the modules
+    of tests that draw many basis sizes: one compile per model there, not one per model and
+    size. The rest of the suite runs the kernels as users get them, specialised on the basis
+    size, which also compile in about half the time."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ENDOIK_SPECIALISE", "0")
+        yield
 
 
 @pytest.fixture(autouse=True)

@@ -13,6 +13,7 @@ import endoik as ek
 from endoik.models import get
 
 SOLVES = 240
+pytestmark = pytest.mark.usefixtures("generic_kernels")  # the cases draw many basis sizes
 
 
 @pytest.fixture(scope="module")

@@ -26,6 +26,7 @@ from endoik import Status
 from endoik.errors import EndoikError
 
 STATUSES = tuple(Status)
+pytestmark = pytest.mark.usefixtures("generic_kernels")  # the problems draw many basis sizes
 
 FAST = settings(max_examples=25, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])

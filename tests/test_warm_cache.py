@@ -199,6 +199,7 @@ def test_a_changed_entry_text_is_not_trusted(fault: str, fresh: Path,
 def test_the_key_holds_everything_the_text_depends_on(fresh: Path, tmp_path: Path,
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     model = tiny("key")
+    monkeypatch.setenv("ENDOIK_SPECIALISE", "0")
     key = index_key(model, None)
     assert key["structure"] == model.structure_digest and len(key["structure"]) == 64
     assert model.structure_hash == model.structure_digest[:20]
