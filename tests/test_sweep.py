@@ -19,6 +19,8 @@ from endoik import sweep as sweep_mod
 from endoik.errors import ChoiceError, InvalidInputError
 from endoik.sweep import MANIFEST, chunk_ok, load_results, load_sweep, run_sweep
 
+pytestmark = pytest.mark.usefixtures("generic_kernels")  # sweeps vary the basis size
+
 GRID = """
 [problem]
 model = "chained-form"

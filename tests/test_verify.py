@@ -24,8 +24,10 @@ def _true_error(res: ek.SolveResult) -> float:
 
 
 @pytest.mark.parametrize(("pieces", "steps"), [(7, 210), (5, 200), (3, 200), (7, 200)])
-def test_piecewise_bases_reach_the_target(pieces: int, steps: int) -> None:
+def test_piecewise_bases_reach_the_target(pieces: int, steps: int,
+                                          monkeypatch: pytest.MonkeyPatch) -> None:
     """The review's cases: unicycle-2R with piecewise-constant controls, target (1.2, 0.9)."""
+    monkeypatch.setenv("ENDOIK_SPECIALISE", "0")  # one module for the three basis sizes
     pr = ek.Problem(get("unicycle-2r"), ek.Basis.piecewise_constant(pieces, T=1.0), steps=steps)
     assert pr.steps % pieces == 0 and pr.steps >= steps
     res = ek.solve(pr, (1.2, 0.9))

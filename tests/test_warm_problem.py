@@ -25,6 +25,8 @@ from endoik.errors import ModelError
 from endoik.expressions import parse_expression
 from endoik.warm import RecordedModel
 
+pytestmark = pytest.mark.usefixtures("generic_kernels")  # the cases vary the basis
+
 CASES = [
     {"model": "chained-form"},
     {"model": "chained-form", "basis": "fourier", "basis_size": 5, "T": "2*pi", "steps": 60,
