@@ -866,6 +866,87 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
     return {"command": how, "cold": cold, "warm": warm, "import": imp, "text": text}
 
 
+#: A child that runs the cold start in process and times its parts: the import, Numba's
+#: one-time set-up (its first compile, of a one-line function), each top-level kernel's
+#: compile (Numba's compile events, nested: the sensitivity pass within the loop's) and the
+#: rest (SymPy's model and code generation, the module's import, the solve itself).
+_COLD_PARTS = """
+import json, time
+c0 = time.process_time()
+from endoik import cli
+c1 = time.process_time()
+import numpy as np
+from numba import njit
+from numba.core import event
+njit(lambda x: x[0])(np.zeros(1))
+c2 = time.process_time()
+spans = []
+class Timer(event.Listener):
+    def __init__(self):
+        self.start, self.depth = {}, 0
+    def on_start(self, ev):
+        self.start[id(ev.data)] = time.process_time()
+        self.depth += 1
+    def on_end(self, ev):
+        self.depth -= 1
+        spans.append((self.depth, ev.data["dispatcher"].py_func.__name__,
+                      time.process_time() - self.start.pop(id(ev.data))))
+event.register("numba:compile", Timer())
+try:
+    cli.main(["solve", "chained-form", "--target", "2", "3", "4", "-q"])
+except SystemExit as exc:
+    assert not exc.code, exc.code
+c3 = time.process_time()
+print(json.dumps({"import": c1 - c0, "numba_setup": c2 - c1, "solve": c3 - c2,
+                  "spans": spans}))
+"""
+
+
+def bench_cold_parts(rep: int) -> dict[str, Any]:
+    """Where one cold start's CPU time goes (medians of ``rep`` children, each with an empty
+    kernel cache): the parts that do not depend on the kernels' code (the import, Numba's
+    one-time set-up, SymPy and the rest of the command) beside each kernel's compile."""
+    runs = []
+    for _ in range(max(1, rep)):
+        folder = Path(tempfile.mkdtemp(prefix="endoik-bench-cache-"))
+        try:
+            env = _user_env(ENDOIK_CACHE_DIR=str(folder))
+            runs.append(json.loads(_child([sys.executable, "-c", _COLD_PARTS], env)[2]
+                                   .splitlines()[-1]))
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+
+    def parts(run: dict[str, Any]) -> dict[str, float]:
+        top = [(name, t) for depth, name, t in run["spans"] if depth == 0]
+        sens = sum(t for _, name, t in run["spans"] if name == "_propagate_sens")
+        loop = sum(t for name, t in top if name == "solve_loop")
+        check = sum(t for name, t in top if name == "recheck")
+        return {"import": run["import"], "numba_setup": run["numba_setup"],
+                "rest": run["solve"] - sum(t for _, t in top), "sens": sens,
+                "loop": loop - sens, "recheck": check,
+                "other": sum(t for _, t in top) - loop - check,
+                "total": run["import"] + run["numba_setup"] + run["solve"]}
+
+    each = [parts(r) for r in runs]
+    med = {k: statistics.median(p[k] for p in each) for k in each[0]}
+    labels = [("import", "`import endoik` and the command line"),
+              ("numba_setup", "Numba's one-time set-up (its first compile, of a one-line "
+               "function; it imports SciPy's linear algebra to find a BLAS)"),
+              ("rest", "model, basis and kernel source (SymPy), the module's import, the "
+               "solve's own run"),
+              ("sens", "compile: the sensitivity pass (`_propagate_sens`)"),
+              ("loop", "compile: the rest of the loop (`solve_loop` and its other callees)"),
+              ("recheck", "compile: the re-check (`recheck`, `_propagate`)"),
+              ("other", "compile: anything else"),
+              ("total", "total (in-process clocks)")]
+    rows = [[label, med[k], f"{min(p[k] for p in each):.3g}-{max(p[k] for p in each):.3g}"]
+            for k, label in labels]
+    text = table(f"Table 6b. Where a cold start of `endoik solve chained-form --target 2 3 4` "
+                 f"goes (CPU s, medians of {len(each)} fresh processes, each with an empty "
+                 f"kernel cache)", ["part", "CPU s", "range"], rows)
+    return {"runs": runs, "median": med, "text": text}
+
+
 # --- a larger model ------------------------------------------------------------------------
 _TIAGO = ("import numpy as np, endoik as ek; "
           "pr = ek.Problem(ek.models.get('tiago'), ek.Basis.fourier(1, T=2.0), steps=100); "
@@ -973,6 +1054,7 @@ def main(argv: list[str] | None = None) -> int:
         result["scaling"] = bench_scaling(rep)
     if "start" in only:
         result["start"] = bench_start(rep if not args.quick else 2, 1 if args.quick else 5)
+        result["cold_parts"] = bench_cold_parts(1 if args.quick else 3)
     if "large" in only:
         result["large"] = bench_large(rep)
     result["summary"] = SUMMARY
