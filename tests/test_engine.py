@@ -6,6 +6,7 @@ import math
 import re
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
@@ -322,3 +323,22 @@ def test_every_compiled_kernel_says_whether_it_counts_references() -> None:
     assert off <= set(nrt) and not any(nrt[name] for name in off)
     # those that allocate: the stage buffers of the sensitivity pass, the rotation's matrices
     assert nrt["_propagate_sens"] and nrt["_task_rotation"]
+
+
+def test_a_batch_on_a_workspace_too_short_raises(chained: ek.Problem,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """The batch's threads size their workspaces as the loop's: one number short, every row
+    returns -3 without running and :func:`endoik.solve_many` raises, on one thread or two."""
+    engine = chained.engine
+    args = engine._arguments()
+    monkeypatch.setattr(engine, "_loop_args", (*args[:-2], np.empty(args[-2].size - 1),
+                                               args[-1]))
+    targets = np.array([[2.0, 3.0, 4.0], [1.0, 1.0, 1.0], [-1.0, 1.0, -1.0]])
+    for threads in (1, 2):
+        monkeypatch.setattr(numba, "get_num_threads", lambda t=threads: t)
+        with pytest.raises(RuntimeError, match="workspace is too short"):
+            ek.solve_many(chained, targets, kappa=0.5, h=0.1)
+    monkeypatch.undo()
+    engine._loop_args = None
+    good = ek.solve_many(chained, targets, kappa=0.5, h=0.1)
+    assert good.converged.all()

@@ -122,6 +122,7 @@ def _checked(code: int, kernel: str) -> int:
                            "internal error)")
     return code
 
+
 #: Where the loop's first iteration number lies in its integer options.
 _IT0 = _IOPT.index("it0")
 
