@@ -113,7 +113,11 @@ class Model:
     ``(q, x, params)``, from the platform's reference point to the end effector; ``limits``, a
     mapping joint-symbol name -> ``(lower, upper)`` for arm joints (static ``x``, or driven
     joints that are postures ``q``); ``task``, the :class:`~endoik.tasks.Task` that compares
-    the raw output ``k`` with a target (None: ``e = k - y_d``).
+    the raw output ``k`` with a target (None: ``e = k - y_d``); ``platform``, the
+    :class:`~endoik.models.platforms.Platform` that says which postures are the platform's
+    planar pose (None: undeclared; exports then look for the usual names); ``units``, a mapping
+    symbol name -> unit text (``"m"``, ``"rad"``, ``"m/s"``) of postures, controls and joints,
+    for the exported tables.
     """
 
     q: Sequence[sp.Symbol]
@@ -127,6 +131,8 @@ class Model:
     points: Mapping[str, Any] = field(default_factory=dict)
     limits: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     task: Any = None
+    platform: Any = None
+    units: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         q = _symbols("q", self.q)
@@ -199,6 +205,17 @@ class Model:
         set_(self, "k", k)
         set_(self, "points", self._points(names, allowed | set(x)))
         set_(self, "limits", self._limits(q, x))
+        set_(self, "units", self._units(q, u, x))
+        if self.platform is not None:
+            from .models.platforms import Platform
+
+            if not isinstance(self.platform, Platform):
+                raise ModelError(f"platform: expected an endoik.models.platforms.Platform or "
+                                 f"None, got {self.platform!r}")
+            missing = [nm for nm in self.platform.pose if nm not in {str(s) for s in q}]
+            if missing:
+                raise ModelError(f"platform: pose coordinates {missing} are not posture "
+                                 f"symbols; choose from {[str(s) for s in q]}")
         if self.task is not None:
             from .tasks import Task
 
@@ -253,6 +270,23 @@ class Model:
             if np.isnan(lo) or np.isnan(hi) or not lo <= hi:
                 raise ModelError(f"limits[{name!r}]: expected lower <= upper, got {val!r}")
             out[name] = (lo, hi)
+        return out
+
+    def _units(self, q: tuple[sp.Symbol, ...], u: tuple[sp.Symbol, ...],
+               x: tuple[sp.Symbol, ...]) -> dict[str, str]:
+        if not isinstance(self.units, Mapping):
+            raise ModelError(f"units: expected a mapping of symbol names to unit texts, got "
+                             f"{self.units!r}")
+        names = {str(s) for s in (*q, *u, *x)}
+        out: dict[str, str] = {}
+        for key, val in self.units.items():
+            if str(key) not in names:
+                raise ModelError(f"units: {str(key)!r} is not a posture, control or joint "
+                                 f"symbol; choose from {sorted(names)}")
+            if not isinstance(val, str):
+                raise ModelError(f"units[{str(key)!r}]: expected a unit text such as 'm', got "
+                                 f"{val!r}")
+            out[str(key)] = val
         return out
 
     @property
@@ -366,7 +400,7 @@ class Model:
             new[key] = val
         return Model(self.q, self.u, self.x, self.G, self.k, params=new, name=self.name,
                      description=self.description, points=self.points, limits=self.limits,
-                     task=self.task)
+                     task=self.task, platform=self.platform, units=self.units)
 
     def __repr__(self) -> str:
         return (f"Model({self.name!r}, n={self.n}, m={self.m}, p={self.p}, r={self.r}, "

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING
 
 from .. import _validate as v
 from ..model import Model
+from .platforms import Platform
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -13,6 +14,11 @@ else:
     from .._lazy import deferred
 
     sp = deferred("sympy")
+
+
+#: The unicycle's pose in its posture, and the units of its postures and controls.
+_PLATFORM = Platform("unicycle", ("px", "py", "theta"))
+_UNITS = {"px": "m", "py": "m", "theta": "rad", "v": "m/s", "w": "rad/s"}
 
 
 def _unicycle() -> tuple[tuple[sp.Symbol, ...], tuple[sp.Symbol, ...], sp.Matrix]:
@@ -38,7 +44,8 @@ def unicycle_2r(l1: float = 1.0, l2: float = 0.5) -> Model:
     points = {"platform": sp.Matrix([px, py]), "elbow": elbow, "tip": k}
     return Model(q=[px, py, th], u=u, x=[a1, a2], G=G, k=k, params={L1: l1, L2: l2},
                  points=points,
-                 name="unicycle-2r", description="unicycle + planar 2R arm; task (x, y)")
+                 name="unicycle-2r", description="unicycle + planar 2R arm; task (x, y)",
+                 platform=_PLATFORM, units={**_UNITS, "a1": "rad", "a2": "rad"})
 
 
 def unicycle_3r(h: float = 0.4, l2: float = 0.5, l3: float = 0.4) -> Model:
@@ -63,5 +70,6 @@ def unicycle_3r(h: float = 0.4, l2: float = 0.5, l3: float = 0.4) -> Model:
               "elbow": sp.Matrix([px + r2 * sp.cos(th + a1), py + r2 * sp.sin(th + a1),
                                   H + L2 * sp.sin(a2)]), "tip": k}
     return Model(q=[px, py, th], u=u, x=[a1, a2, a3], G=G, k=k, params={H: h, L2: l2, L3: l3},
-                 points=points,
+                 points=points, platform=_PLATFORM,
+                 units={**_UNITS, "a1": "rad", "a2": "rad", "a3": "rad"},
                  name="unicycle-3r", description="unicycle + spatial 3R arm; task (x, y, z)")

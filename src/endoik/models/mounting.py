@@ -171,10 +171,16 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
         G[n0:, m0:] = sp.eye(p)
         x = []
     kind = f"on {plat.name}" if plat else "stationary"
+    units = dict(plat.units) if plat else {}
+    for nm, j in zip(names, chain.joints, strict=True):
+        units[nm] = "m" if j.kind == "prismatic" else "rad"
+        if arm == "driven":
+            units[f"{nm}_rate"] = units[nm] + "/s"
     return Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
                  name=f"{name}-{arm}" if arm == "driven" else name,
                  description=f"{description} ({kind}, {arm} arm, task {tk.name})",
-                 points=pts, limits=limits, task=tk)
+                 points=pts, limits=limits, task=tk,
+                 platform=plat.platform if plat else None, units=units)
 
 
 def start_posture(model: Model, platform: Sequence[float] | None = None,

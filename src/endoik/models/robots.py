@@ -73,4 +73,5 @@ def _renamed(model: Model, name: str, what: str) -> Model:
     return Model(model.q, model.u, model.x, model.G, model.k, params=model.params,
                  name=name if "driven" not in model.name else f"{name}-driven",
                  description=f"{what}: {model.description}", points=model.points,
-                 limits=model.limits, task=model.task)
+                 limits=model.limits, task=model.task,
+                 platform=model.platform, units=model.units)
