@@ -90,7 +90,7 @@ def test_piecewise_constant_controls_are_integrated_piece_by_piece() -> None:
 
 def test_csv_and_parquet_read_back(mobile: ek.SolveResult, tmp_path: Path) -> None:
     df = export.to_dataframe(mobile)
-    back = pd.read_csv(export.export(mobile, tmp_path / "m.csv"))
+    back = pd.read_csv(export.export(mobile, tmp_path / "m.csv"), comment="#")
     pd.testing.assert_frame_equal(back, df, check_exact=True)
     back = pd.read_parquet(export.export(mobile, tmp_path / "sub" / "m.parquet"))
     pd.testing.assert_frame_equal(back, df, check_exact=True)
@@ -98,7 +98,7 @@ def test_csv_and_parquet_read_back(mobile: ek.SolveResult, tmp_path: Path) -> No
 
 
 def test_bad_paths_leave_nothing_behind(mobile: ek.SolveResult, tmp_path: Path) -> None:
-    with pytest.raises(ek.InvalidInputError, match=r"path.*\.csv, \.parquet, \.ros\.json"):
+    with pytest.raises(ek.InvalidInputError, match=r"path.*\.csv, \.parquet, \.ros\.json, \.bag"):
         export.export(mobile, tmp_path / "m.txt")
     (tmp_path / "dir.csv").mkdir()
     with pytest.raises(ek.InvalidInputError, match="writable"):
@@ -188,7 +188,7 @@ def test_end_to_end_cli(mobile: ek.SolveResult, tmp_path: Path) -> None:
             "--html", str(out / "view.html"), "--json", str(out / "result.json")]
     res = CliRunner().invoke(cli, args, prog_name="endoik")
     assert res.exit_code == 0, res.output
-    df = pd.read_csv(out / "traj.csv")
+    df = pd.read_csv(out / "traj.csv", comment="#")
     tr = mobile.trajectory
     np.testing.assert_array_equal(df["t"], tr.t)
     np.testing.assert_array_equal(df[["px", "py", "theta"]], tr.q)

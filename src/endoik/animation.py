@@ -205,10 +205,11 @@ def animate(result: SolveResult, path: str | Path, *, frames: int = 40, fps: int
 
 def _stationary(result: SolveResult, mo: Motion) -> Drawing:
     """The drawing of a stationary arm's frames (its joints moving from c0 to the solution)."""
+    from .export import _pose_indices
     from .plotting import chain_path, make_drawing
 
     model = result.problem.model
     chain = chain_path(model, mo.q, mo.x)
     return make_drawing(mo.t, mo.q_names, mo.q, mo.y, result.target, mo.y_names,
                         None if chain is None else chain[1], () if chain is None else chain[0],
-                        [str(e) for e in model.k])
+                        [str(e) for e in model.k], pose=_pose_indices(model))

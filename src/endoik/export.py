@@ -11,8 +11,22 @@ arm holds them over the whole motion. A driven arm's joints are states, so they 
 posture columns ``q``.
 
 Column order of :func:`to_dataframe`: ``t``, the posture (the model's q names), the controls
-(u names), the arm joints (x names), the task coordinates (``y0 .. y{r-1}``, or the model's
-output names where it has them). Units are the model's (SI and radians for the catalogue).
+(u names), the arm joints (x names), the task coordinates. For a spatial task (URDF and DH
+arms, TIAGo, the UR5) the task columns are the end effector's pose, named: ``ee_x, ee_y,
+ee_z`` (metres), the orientation as a unit quaternion ``ee_qx, ee_qy, ee_qz, ee_qw`` (scalar
+last, as ROS writes it) and as URDF's fixed-axis ``ee_roll, ee_pitch, ee_yaw`` (radians), and
+``ee_yaw`` for a yaw component; any other task keeps its raw coordinates ``y0 .. y{r-1}`` (or
+the model's output names). :func:`units` gives each column's unit (from ``Model.units``; an
+empty text where the model declares none); CSV files state them in ``#`` comment lines above
+the header, Parquet files in each field's metadata (``unit``) and in the schema's metadata
+(``endoik``, a JSON object).
+
+ROS 2: :func:`write_bag` writes a rosbag2 folder (MCAP storage, with the ``rosbags`` package;
+no ROS installation is needed) holding the platform's ``geometry_msgs/msg/Twist`` commands on
+``/cmd_vel``, its planned pose as ``nav_msgs/msg/Odometry`` on ``/odom``, the arm's motion as
+one ``trajectory_msgs/msg/JointTrajectory`` on ``/joint_trajectory`` and the planned joint
+states as ``sensor_msgs/msg/JointState`` on ``/joint_states``. :func:`ros_messages` is a JSON
+view of the same messages (``*.ros.json``).
 """
 
 from __future__ import annotations
@@ -36,14 +50,18 @@ from .errors import InvalidInputError, InvalidTypeError
 
 __all__ = [
     "FORMATS",
+    "TOPICS",
     "Motion",
     "body_twist",
     "export",
     "integrate_motion",
     "motion",
     "ros_messages",
+    "task_table",
     "to_dataframe",
     "trajectory_record",
+    "units",
+    "write_bag",
     "write_csv",
     "write_parquet",
     "write_ros",
@@ -54,12 +72,14 @@ FORMATS = {
     ".csv": "the motion table (to_dataframe) as CSV",
     ".parquet": "the motion table (to_dataframe) as Parquet",
     ".ros.json": "geometry_msgs/Twist commands and a trajectory_msgs/JointTrajectory (JSON)",
+    ".bag": "a ROS 2 bag (rosbag2 folder, MCAP storage): cmd_vel, odom, joint_trajectory, "
+            "joint_states",
 }
 #: Most rows of a resampled motion.
 MAX_ROWS = 2_000_000
-#: Posture names read as the platform's planar position and heading.
-POSITION_NAMES = (("px", "py"), ("x", "y"))
-HEADING_NAMES = ("theta", "th", "heading", "yaw", "psi")
+#: Topics of :func:`write_bag`, by what they carry.
+TOPICS = {"cmd_vel": "/cmd_vel", "odom": "/odom", "joint_trajectory": "/joint_trajectory",
+          "joint_states": "/joint_states"}
 
 
 @dataclass(frozen=True)
@@ -263,19 +283,86 @@ def _meta(result: Any, mo: Motion, rate: float | None) -> dict[str, Any]:
     }
 
 
+def task_table(model: Any, y: NDArray[np.float64]
+               ) -> tuple[tuple[str, ...], NDArray[np.float64], tuple[str, ...]]:
+    """The task coordinates of N samples as a person reads them: names, values (N, k), units.
+
+    A spatial task (``Model.task`` built by :meth:`endoik.tasks.Task.of`: URDF and DH arms)
+    gives the end effector's position ``ee_x, ee_y, ee_z`` (m), for a rotation its unit
+    quaternion ``ee_qx, ee_qy, ee_qz, ee_qw`` (scalar last) and URDF's fixed-axis
+    ``ee_roll, ee_pitch, ee_yaw`` (rad, ``R = Rz(yaw) Ry(pitch) Rx(roll)``), for a yaw
+    component ``ee_yaw`` (rad). Any other task: its raw coordinates with :func:`output_names`
+    and the units the model gives them (none).
+
+    Examples
+    --------
+    >>> from endoik.models import unicycle_2r
+    >>> task_table(unicycle_2r(), np.zeros((1, 2)))[0]
+    ('y0', 'y1')
+    """
+    from scipy.spatial.transform import Rotation
+
+    y = np.asarray(y, dtype=np.float64).reshape(-1, model.r)
+    task = getattr(model, "task", None)
+    comps = getattr(task, "components", None) or ()
+    spatial = comps and all((c.kind == "linear" and c.name in ("x", "y", "z"))
+                            or c.kind in ("yaw", "rotation") for c in comps)
+    if not spatial:
+        names = output_names(model)
+        return names, y, tuple(model.units.get(nm, "") for nm in names)
+    cols: list[NDArray[np.float64]] = []
+    names_out: list[str] = []
+    units_out: list[str] = []
+    for c in comps:
+        if c.kind == "linear":
+            cols.append(y[:, c.raw])
+            names_out.append(f"ee_{c.name}")
+            units_out.append("m")
+        elif c.kind == "yaw":
+            cols.append(np.arctan2(y[:, c.raw + 1], y[:, c.raw]))
+            names_out.append("ee_yaw")
+            units_out.append("rad")
+        else:
+            R = y[:, c.raw:c.raw + 9].reshape(-1, 3, 3)
+            rot = Rotation.from_matrix(R)
+            quat = rot.as_quat()  # (x, y, z, w)
+            rpy = rot.as_euler("xyz")  # extrinsic x, y, z: R = Rz(yaw) Ry(pitch) Rx(roll)
+            cols += [quat[:, i] for i in range(4)] + [rpy[:, i] for i in range(3)]
+            names_out += ["ee_qx", "ee_qy", "ee_qz", "ee_qw", "ee_roll", "ee_pitch", "ee_yaw"]
+            units_out += ["1"] * 4 + ["rad"] * 3
+    taken = {"t", *map(str, model.q), *map(str, model.u), *map(str, model.x)}
+    names_out = [f"y_{nm}" if nm in taken else nm for nm in names_out]
+    return tuple(names_out), np.column_stack(cols), tuple(units_out)
+
+
+def units(result: Any, rate: float | None = None) -> dict[str, str]:
+    """The unit of every column of :func:`to_dataframe` (``t`` in s; postures, controls and
+    joints from ``Model.units``; the task's from :func:`task_table`); ``""`` where the model
+    declares none (its own units)."""
+    return dict(to_dataframe(result, rate).attrs["units"])
+
+
 def to_dataframe(result: Any, rate: float | None = None) -> Any:
     """The motion as a pandas table: one row per sample of :func:`motion`.
 
     Columns: ``t``, the posture (q names), the controls (u names), the arm joints (x names,
-    constant for the paper's static arm), the task coordinates (``y0 ..`` or the model's output
-    names). ``df.attrs`` holds the model name, status, horizon T, the sampling and the target.
+    constant for the paper's static arm), the task coordinates (:func:`task_table`: the end
+    effector's position, quaternion and roll-pitch-yaw for a pose task). ``df.attrs`` holds the
+    model name, status, horizon T, the sampling, the target and ``units`` (column -> unit).
     """
     import pandas as pd
 
     result = _result(result)
+    model = result.problem.model
     mo = motion(result, rate)
-    df = pd.DataFrame(mo.table(), columns=mo.columns)
+    y_names, y_vals, y_units = task_table(model, mo.y)
+    columns = ["t", *mo.q_names, *mo.u_names, *mo.x_names, *y_names]
+    df = pd.DataFrame(np.column_stack([mo.t, mo.q, mo.u, mo.x, y_vals]), columns=columns)
     df.attrs.update(_meta(result, mo, rate))
+    declared = model.units
+    df.attrs["units"] = {"t": "s", **{nm: declared.get(nm, "") for nm in
+                                      (*mo.q_names, *mo.u_names, *mo.x_names)},
+                         **dict(zip(y_names, y_units, strict=True))}
     return df
 
 
@@ -309,26 +396,51 @@ def _suffix(path: Path) -> str:
 
 
 def write_csv(result: Any, path: str | Path, rate: float | None = None) -> Path:
-    """Write :func:`to_dataframe` as CSV (full float precision, a header row); returns the path."""
+    """Write :func:`to_dataframe` as CSV (full float precision, a header row); returns the path.
+
+    Above the header, ``#`` comment lines say what the table is (model, status, T, sampling)
+    and the unit of each column (``# units: t [s], px [m], ...``); read it back with
+    ``pandas.read_csv(path, comment="#")``.
+    """
     df = to_dataframe(result, rate)
-    return _atomic(Path(path), lambda p: df.to_csv(p, index=False))
+    a = df.attrs
+    head = (f"# endoik motion of {a['model']}: status {a['status']}, T = {a['T']:g} s, "
+            f"{a['rows']} samples ({a['samples']})\n"
+            "# units: " + ", ".join(f"{c} [{u or '-'}]" for c, u in a["units"].items()) + "\n")
+
+    def write(p: Path) -> None:
+        with open(p, "w", newline="") as fh:
+            fh.write(head)
+            df.to_csv(fh, index=False)
+
+    return _atomic(Path(path), write)
 
 
 def write_parquet(result: Any, path: str | Path, rate: float | None = None) -> Path:
-    """Write :func:`to_dataframe` as Parquet (pyarrow; ``df.attrs`` kept); returns the path."""
+    """Write :func:`to_dataframe` as Parquet (pyarrow); returns the path.
+
+    ``df.attrs`` is kept (pandas reads it back), each field's metadata holds its ``unit`` and
+    the schema's metadata key ``endoik`` holds the attributes and units as JSON.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     df = to_dataframe(result, rate)
-    return _atomic(Path(path), lambda p: df.to_parquet(p, index=False, engine="pyarrow"))
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    col_units = df.attrs["units"]
+    fields = [f.with_metadata({"unit": col_units.get(f.name, "")}) for f in table.schema]
+    meta = dict(table.schema.metadata or {})
+    meta[b"endoik"] = json.dumps(dict(df.attrs)).encode()
+    table = table.cast(pa.schema(fields, metadata=meta))
+    return _atomic(Path(path), lambda p: pq.write_table(table, p))
 
 
 # --- ROS messages -----------------------------------------------------------------------------
 def _pose_indices(model: Any) -> tuple[int, int, int] | None:
-    names = [str(s) for s in model.q]
-    for px, py in POSITION_NAMES:
-        if px in names and py in names:
-            ith = next((names.index(h) for h in HEADING_NAMES if h in names), None)
-            if ith is not None:
-                return names.index(px), names.index(py), ith
-    return None
+    """Indices of the platform's x, y, heading in q (:func:`endoik.models.platforms.planar_pose`)."""
+    from .models.platforms import planar_pose
+
+    return planar_pose(model)
 
 
 def _is_chained_form(model: Any) -> bool:
@@ -345,8 +457,9 @@ def body_twist(model: Any, q: NDArray[np.float64], u: NDArray[np.float64]
     """The platform's body twist ``(v_x, v_y, omega_z)`` (N, 3) at postures q (N, n) under
     controls u (N, m), and how it was obtained; None for a platform that is not planar.
 
-    A platform whose posture has a planar position and heading (``px, py, theta``; also
-    ``x, y`` and ``th``, ``heading``, ``yaw``, ``psi``) moves with the world velocity
+    A platform whose posture has a planar position and heading (declared by the model's
+    :class:`~endoik.models.platforms.Platform`, else read by the names ``px, py, theta``;
+    also ``x, y`` and ``th``, ``heading``, ``yaw``, ``psi``) moves with the world velocity
     ``q' = G(q) u`` of eq. (1); its body twist is that velocity rotated into the platform's
     frame: ``v_x = cos(theta) px' + sin(theta) py'``, ``v_y = -sin(theta) px' + cos(theta) py'``,
     ``omega_z = theta'``. For a unicycle (differential drive) this is ``v_x = v``,
@@ -399,9 +512,53 @@ def arm_joint_names(model: Any) -> tuple[list[str], list[int], list[int]]:
     return [qs[i] for i in iq] + xs, list(range(len(xs))), iq
 
 
+@dataclass(frozen=True)
+class _RosPlan:
+    """The samples every ROS message is made of (one computation for the bag and its JSON
+    view): times ``t`` (N,); the body twist (N, 3) and the world pose ``x, y, heading`` (N, 3)
+    of a planar platform (None otherwise) with the twist's mapping; the joints (arm joints and
+    the platform's postures that are not its pose, such as a car's steering angle): names,
+    positions and velocities (N, j); the arm's joint names (the JointTrajectory's)."""
+
+    mo: Motion
+    twist: NDArray[np.float64] | None
+    pose: NDArray[np.float64] | None
+    mapping: str
+    names: list[str]
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    arm: list[str]
+
+
+def _ros_plan(result: Any, rate: float | None) -> _RosPlan:
+    model = result.problem.model
+    mo = motion(result, rate)
+    N = len(mo)
+    tw = body_twist(model, mo.q, mo.u) if model.n else None
+    pose = None
+    used: set[int] = set()
+    ip = _pose_indices(model)
+    if ip is not None:
+        pose = mo.q[:, list(ip)].copy()
+        used = set(ip)
+    elif tw is not None:  # the chained form as a unicycle: (x, y, theta) = (q1, q3, atan q2)
+        pose = np.column_stack([mo.q[:, 0], mo.q[:, 2], np.arctan(mo.q[:, 1])])
+        used = {0, 1, 2}
+    arm, ix, iq = arm_joint_names(model)
+    qd = velocity(model, mo.q, mo.u) if model.n else np.zeros((N, 0))
+    rest = [i for i in range(model.n) if i not in used and i not in iq] if pose is not None \
+        else []
+    position = np.column_stack([mo.q[:, iq], mo.x[:, ix], mo.q[:, rest]])
+    vel = np.column_stack([qd[:, iq], np.zeros((N, len(ix))), qd[:, rest]])
+    names = [*arm, *(str(model.q[i]) for i in rest)]
+    return _RosPlan(mo=mo, twist=None if tw is None else tw[0], pose=pose,
+                    mapping="" if tw is None else tw[1], names=names, position=position,
+                    velocity=vel, arm=arm)
+
+
 def ros_messages(result: Any, rate: float | None = None, *, frame_id: str = "base_link"
                  ) -> dict[str, Any]:
-    """The motion as ROS messages, JSON-ready (no ROS installation needed).
+    """The motion as ROS messages, JSON-ready: a view of the messages of :func:`write_bag`.
 
     ``cmd_vel``: the platform's velocity commands, ``geometry_msgs/msg/Twist`` in the
     platform's frame (see :func:`body_twist`), one per sample with its ``time_from_start``
@@ -412,35 +569,32 @@ def ros_messages(result: Any, rate: float | None = None, *, frame_id: str = "bas
     points with positions, velocities and time_from_start); the paper's static joints are
     held, with zero velocities; None without an arm. Each ``twist`` and the
     ``joint_trajectory`` load into their messages as they are (for example with
-    ``rosidl_runtime_py.set_message_fields``).
+    ``rosidl_runtime_py.set_message_fields``). ``topics``: the bag's topic of each.
     """
     result = _result(result)
-    model = result.problem.model
-    mo = motion(result, rate)
-    out: dict[str, Any] = {"format": "endoik-ros", "version": 1, **_meta(result, mo, rate)}
+    plan = _ros_plan(result, rate)
+    mo = plan.mo
+    out: dict[str, Any] = {"format": "endoik-ros", "version": 2, **_meta(result, mo, rate),
+                           "topics": dict(TOPICS)}
     stamps = [_duration(t) for t in mo.t]
-    tw = body_twist(model, mo.q, mo.u) if model.n else None
-    if tw is None:
+    if plan.twist is None:
         out["cmd_vel"] = None
     else:
-        twist, how = tw
         out["cmd_vel"] = {
-            "type": "geometry_msgs/msg/Twist", "frame_id": frame_id, "mapping": how,
+            "type": "geometry_msgs/msg/Twist", "frame_id": frame_id, "mapping": plan.mapping,
             "commands": [{"time_from_start": st, "twist": {"linear": _vec3(a[0], a[1], 0.0),
                                                            "angular": _vec3(0.0, 0.0, a[2])}}
-                         for st, a in zip(stamps, twist, strict=True)],
+                         for st, a in zip(stamps, plan.twist, strict=True)],
         }
-    names, ix, iq = arm_joint_names(model)
-    if names:
-        qd = velocity(model, mo.q, mo.u) if iq else np.zeros((len(mo), 0))
-        pos = np.column_stack([mo.q[:, iq], mo.x[:, ix]])
-        vel = np.column_stack([qd[:, iq], np.zeros((len(mo), len(ix)))])
+    if plan.arm:
+        k = len(plan.arm)
         out["joint_trajectory"] = {
-            "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
-            "joint_names": names,
-            "points": [{"positions": p.tolist(), "velocities": w.tolist(),
-                        "time_from_start": st} for p, w, st in zip(pos, vel, stamps,
-                                                                   strict=True)],
+            "type": "trajectory_msgs/msg/JointTrajectory",
+            "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": frame_id},
+            "joint_names": list(plan.arm),
+            "points": [{"positions": p[:k].tolist(), "velocities": w[:k].tolist(),
+                        "time_from_start": st}
+                       for p, w, st in zip(plan.position, plan.velocity, stamps, strict=True)],
         }
     else:
         out["joint_trajectory"] = None
@@ -454,16 +608,183 @@ def write_ros(result: Any, path: str | Path, rate: float | None = None) -> Path:
     return _atomic(Path(path), lambda p: p.write_text(json.dumps(data, indent=1)))
 
 
+@lru_cache(maxsize=1)
+def _typestore() -> Any:
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def _is_bag(path: Path) -> bool:
+    """Whether ``path`` is a rosbag2 folder (what :func:`write_bag` may replace)."""
+    return path.is_dir() and (path / "metadata.yaml").is_file() and all(
+        p.is_file() and (p.name == "metadata.yaml" or p.suffix in (".mcap", ".db3"))
+        for p in path.iterdir())
+
+
+def write_bag(result: Any, path: str | Path, rate: float | None = None, *,
+              start: float = 0.0, frame_id: str = "base_link", odom_frame: str = "odom",
+              topics: dict[str, str] | None = None) -> Path:
+    """Write the motion as a ROS 2 bag: a rosbag2 folder with MCAP storage (``rosbags``).
+
+    The samples are those of :func:`motion` (the RK4 grid, or ``rate`` Hz integrated again);
+    a sample at time ``t`` has the bag time and header stamp ``start + t`` (seconds since the
+    epoch; default 0, so that stamps read as time from the start of the motion). Topics
+    (rename them with ``topics``, a mapping of the keys of :data:`TOPICS`):
+
+    - ``/cmd_vel``, ``geometry_msgs/msg/Twist``: the platform's body twist (:func:`body_twist`;
+      frame ``frame_id``) at every sample, then one zero Twist a sample period after T (the
+      stop); only for a planar platform.
+    - ``/odom``, ``nav_msgs/msg/Odometry``: the planned pose of ``frame_id`` in ``odom_frame``
+      (position ``x, y``, the heading as a quaternion about z) and its body twist, at every
+      sample; only for a planar platform.
+    - ``/joint_trajectory``, ``trajectory_msgs/msg/JointTrajectory``: one message at
+      ``start`` (header frame ``frame_id``) with the arm's joints, positions and velocities
+      at every sample (``time_from_start = t``); the paper's static joints are held, with zero
+      velocities; only with an arm.
+    - ``/joint_states``, ``sensor_msgs/msg/JointState``: the planned joint positions and
+      velocities at every sample: the arm's joints and the platform's postures that are not
+      its pose (a car's steering angle ``phi``).
+
+    The bag is written in a temporary folder beside ``path`` and renamed onto it, so that no
+    half-written bag is left; an existing rosbag2 folder at ``path`` is replaced, anything
+    else there is refused. Returns the path.
+
+    Raises
+    ------
+    InvalidInputError
+        ``path`` exists and is not a rosbag2 folder, or cannot be written; ``rate``, ``start``
+        or ``topics`` out of range.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> from endoik.models import unicycle_2r
+    >>> res = ek.solve(ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50),
+    ...                (1.0, 1.5))                                      # doctest: +SKIP
+    >>> write_bag(res, "plan.bag", rate=50)                            # doctest: +SKIP
+    """
+    import shutil
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    result = _result(result)
+    if not isinstance(path, str | os.PathLike):
+        raise InvalidTypeError("path", path, "a folder name")
+    path = Path(path)
+    start = v.real("start", start, low=0.0)
+    for label, frame in (("frame_id", frame_id), ("odom_frame", odom_frame)):
+        if not isinstance(frame, str):
+            raise InvalidTypeError(label, frame, "a frame name")
+    names = dict(TOPICS)
+    if topics is not None:
+        unknown = sorted(set(topics) - set(TOPICS))
+        if unknown or not all(isinstance(t, str) and t.startswith("/") for t in topics.values()):
+            raise InvalidInputError("topics", topics, "a mapping of "
+                                    + ", ".join(TOPICS) + " to topic names starting with /")
+        names.update(topics)
+    if path.exists() and not _is_bag(path):
+        raise InvalidInputError("path", str(path), "a new folder name or an existing rosbag2 "
+                                "folder (it holds something else)")
+    plan = _ros_plan(result, rate)
+    ts = _typestore()
+    T = ts.types
+    t0 = round(start * 1e9)
+    ns = [t0 + round(float(t) * 1e9) for t in plan.mo.t]
+
+    def stamp(n: int) -> Any:
+        return T["builtin_interfaces/msg/Time"](sec=n // 1_000_000_000, nanosec=n % 1_000_000_000)
+
+    def header(n: int, frame: str) -> Any:
+        return T["std_msgs/msg/Header"](stamp=stamp(n), frame_id=frame)
+
+    def vec(a: float, b: float, c: float) -> Any:
+        return T["geometry_msgs/msg/Vector3"](x=float(a), y=float(b), z=float(c))
+
+    def twist(a: Any) -> Any:
+        return T["geometry_msgs/msg/Twist"](linear=vec(a[0], a[1], 0.0),
+                                            angular=vec(0.0, 0.0, a[2]))
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    except OSError as exc:
+        raise InvalidInputError("path", str(path), f"a writable folder ({exc.strerror})"
+                                ) from None
+    try:
+        bag = scratch / "bag"
+        with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+            def put(topic: str, msg: Any, n: int) -> None:
+                w.write(conns[topic], n, ts.serialize_cdr(msg, msg.__msgtype__))
+
+            conns: dict[str, Any] = {}
+            kinds = {"cmd_vel": "geometry_msgs/msg/Twist", "odom": "nav_msgs/msg/Odometry",
+                     "joint_trajectory": "trajectory_msgs/msg/JointTrajectory",
+                     "joint_states": "sensor_msgs/msg/JointState"}
+            want = [k for k in kinds if (k in ("cmd_vel", "odom") and plan.twist is not None)
+                    or (k == "joint_trajectory" and plan.arm)
+                    or (k == "joint_states" and plan.names)]
+            for key in want:
+                conns[key] = w.add_connection(names[key], kinds[key], typestore=ts)
+            if plan.twist is not None and plan.pose is not None:
+                dt = float(plan.mo.t[1] - plan.mo.t[0]) if len(plan.mo) > 1 else 1.0
+                for n, a in zip(ns, plan.twist, strict=True):
+                    put("cmd_vel", twist(a), n)
+                put("cmd_vel", twist((0.0, 0.0, 0.0)), ns[-1] + round(dt * 1e9))
+                cov = np.zeros(36)
+                for n, a, (x, y, th) in zip(ns, plan.twist, plan.pose, strict=True):
+                    quat = T["geometry_msgs/msg/Quaternion"](
+                        x=0.0, y=0.0, z=float(np.sin(0.5 * th)), w=float(np.cos(0.5 * th)))
+                    pose = T["geometry_msgs/msg/Pose"](
+                        position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+                        orientation=quat)
+                    put("odom", T["nav_msgs/msg/Odometry"](
+                        header=header(n, odom_frame), child_frame_id=frame_id,
+                        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose,
+                                                                       covariance=cov),
+                        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist(a),
+                                                                         covariance=cov)), n)
+            if plan.arm:
+                k = len(plan.arm)
+                Duration = T["builtin_interfaces/msg/Duration"]
+                points = [T["trajectory_msgs/msg/JointTrajectoryPoint"](
+                    positions=np.array(p[:k], dtype=np.float64),
+                    velocities=np.array(vv[:k], dtype=np.float64),
+                    accelerations=np.zeros(0), effort=np.zeros(0),
+                    time_from_start=Duration(sec=(n - t0) // 1_000_000_000,
+                                             nanosec=(n - t0) % 1_000_000_000))
+                    for p, vv, n in zip(plan.position, plan.velocity, ns, strict=True)]
+                put("joint_trajectory", T["trajectory_msgs/msg/JointTrajectory"](
+                    header=header(t0, frame_id), joint_names=list(plan.arm), points=points), t0)
+            if plan.names:
+                for n, p, vv in zip(ns, plan.position, plan.velocity, strict=True):
+                    put("joint_states", T["sensor_msgs/msg/JointState"](
+                        header=header(n, frame_id), name=list(plan.names),
+                        position=np.array(p, dtype=np.float64),
+                        velocity=np.array(vv, dtype=np.float64), effort=np.zeros(0)), n)
+        if path.exists():
+            os.rename(path, scratch / "old")
+        os.rename(bag, path)
+    except OSError as exc:
+        raise InvalidInputError("path", str(path), f"a writable folder ({exc.strerror})"
+                                ) from None
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    return path
+
+
 def export(result: Any, path: str | Path, rate: float | None = None) -> Path:
     """Write the motion to ``path`` in the format its name ends with (see :data:`FORMATS`):
-    ``.csv``, ``.parquet`` (the table of :func:`to_dataframe`) or ``.ros.json``
-    (:func:`ros_messages`). Returns the path."""
+    ``.csv``, ``.parquet`` (the table of :func:`to_dataframe`), ``.ros.json``
+    (:func:`ros_messages`) or ``.bag`` (a rosbag2 folder, :func:`write_bag`). Returns the
+    path."""
     result = _result(result)
     if not isinstance(path, str | os.PathLike):
         raise InvalidTypeError("path", path, "a file name")
     p = Path(path)
     kind = _suffix(p)
-    writers = {".csv": write_csv, ".parquet": write_parquet, ".ros.json": write_ros}
+    writers = {".csv": write_csv, ".parquet": write_parquet, ".ros.json": write_ros,
+               ".bag": write_bag}
     if kind not in writers:
         raise InvalidInputError("path", str(p), "a file name ending in "
                                 + ", ".join(FORMATS))
@@ -478,7 +799,8 @@ def trajectory_record(result: Any) -> dict[str, Any]:
     Keys: ``t``; ``q``, ``u``, ``x``, ``y`` (lists of rows) with ``q_names``, ``u_names``,
     ``x_names``, ``y_names``, ``y_exprs`` (the task map k as text); ``points``: the chain's
     named points per sample (``{name: rows}``, from the model's ``points``; empty where the
-    model has none).
+    model has none); ``pose``: the indices in q of the platform's x, y and heading (None
+    without a planar platform).
     """
     from .plotting import chain_path
 
@@ -492,4 +814,5 @@ def trajectory_record(result: Any) -> dict[str, Any]:
     return {"t": mo.t.tolist(), "q": mo.q.tolist(), "u": mo.u.tolist(), "x": mo.x.tolist(),
             "y": mo.y.tolist(), "q_names": list(mo.q_names), "u_names": list(mo.u_names),
             "x_names": list(mo.x_names), "y_names": list(mo.y_names),
-            "y_exprs": [str(e) for e in result.problem.model.k], "points": points}
+            "y_exprs": [str(e) for e in result.problem.model.k], "points": points,
+            "pose": _pose_indices(result.problem.model)}

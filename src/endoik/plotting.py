@@ -459,17 +459,24 @@ def task_labels(y_names: Sequence[str], y_exprs: Sequence[str] = ()) -> list[str
 
 def make_drawing(t: Any, q_names: Sequence[str], q: Any, y: Any, target: Any,
                  y_names: Sequence[str] = (), chain: Any = None,
-                 chain_names: Sequence[str] = (), y_exprs: Sequence[str] = ()) -> Drawing:
+                 chain_names: Sequence[str] = (), y_exprs: Sequence[str] = (),
+                 pose: Sequence[int] | None = None) -> Drawing:
     """A :class:`Drawing` from plain samples: times t (N,), posture q (N, n) with its names,
-    task coordinates y (N, r) with their names and expressions, the target (r,) and the
-    chain's points (N, j, d) or None."""
+    task coordinates y (N, r) with their names and expressions, the target (r,), the
+    chain's points (N, j, d) or None, and ``pose``: the indices in q of the platform's x, y
+    and heading as the model declares them (None: read from the posture names)."""
     t = np.asarray(t, dtype=np.float64).ravel()
     N = t.size
     q = np.asarray(q, dtype=np.float64).reshape(N, -1)
     y = np.asarray(y, dtype=np.float64).reshape(N, -1)
     target = np.asarray(target, dtype=np.float64).ravel()
     r = y.shape[1]
-    pose = _pose_indices(type("M", (), {"q": list(q_names)}))
+    if isinstance(pose, list | tuple) and len(pose) == 3 and all(
+            isinstance(i, int) and not isinstance(i, bool) and 0 <= i < q.shape[1]
+            for i in pose):
+        pose = (pose[0], pose[1], pose[2])
+    else:
+        pose = _pose_indices(type("M", (), {"q": list(q_names)}))
     P = None if chain is None else np.asarray(chain, dtype=np.float64)
     if P is not None and (P.ndim != 3 or P.shape[0] != N or P.shape[1] == 0):
         P = None
@@ -521,7 +528,7 @@ def drawing(result: SolveResult, mo: Motion | None = None) -> Drawing:
     chain = chain_path(model, mo.q, mo.x)
     return make_drawing(mo.t, mo.q_names, mo.q, mo.y, result.target, mo.y_names,
                         None if chain is None else chain[1], () if chain is None else chain[0],
-                        [str(e) for e in model.k])
+                        [str(e) for e in model.k], pose=_pose_indices(model))
 
 
 # --- figures of the motion --------------------------------------------------------------------

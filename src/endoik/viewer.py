@@ -110,7 +110,7 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
         problem = data.get("problem") or {}
         q_names = tr.get("q_names") or [f"q{i + 1}" for i in range(q.shape[1])]
         dr = make_drawing(t, q_names, q, y, target, tr.get("y_names") or (), chain,
-                          list(pts), tr.get("y_exprs") or ())
+                          list(pts), tr.get("y_exprs") or (), pose=tr.get("pose"))
         saved = list(data.get("obstacles") or ()) + [
             c for c in problem.get("constraints") or () if isinstance(c, dict)
             and "center" in c and "radius" in c]
