@@ -160,7 +160,13 @@ class Outputs:
     def commit(self) -> list[str]:
         done = []
         for tmp, target in self._staged:
-            os.replace(tmp, target)
+            if tmp.is_dir() and target.is_dir():  # a folder output (a rosbag2) replaced whole
+                old = tmp.with_name(tmp.name + ".old")
+                os.rename(target, old)
+                os.rename(tmp, target)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.replace(tmp, target)
             done.append(str(target))
         self._staged = []
         self._made = []
@@ -168,6 +174,8 @@ class Outputs:
 
     def discard(self) -> None:
         for tmp, _ in self._staged:
+            if tmp.is_dir() and not tmp.is_symlink():
+                shutil.rmtree(tmp, ignore_errors=True)
             with contextlib.suppress(OSError):
                 tmp.unlink()
         for folder in reversed(self._made):

@@ -40,6 +40,7 @@ _OPTION = {
     "export": "--export", "html": "--html", "ball": "--ball", "eps": "--eps", "eta": "--eta",
     "out": "--out", "scheduler": "--scheduler", "workers": "--workers", "sweep": "SWEEP.toml",
     "constraint": "--constraint", "constraints": "--constraint", "objective": "--objective",
+    "export_rate": "--export-rate",
 }
 
 
@@ -358,9 +359,13 @@ Examples:
               help="Write an animation of the motion over [0, T] (GIF).")
 @click.option("--frames", type=click.IntRange(min=2, max=1000), default=40, show_default=True,
               help="Frames of the animation.")
-@click.option("--export", "export_paths", multiple=True, type=click.Path(dir_okay=False),
+@click.option("--export", "export_paths", multiple=True, type=click.Path(),
               help="Write the motion for a robot (repeatable): traj.csv or traj.parquet (a "
-              "table with named columns), traj.ros.json (Twist commands, JointTrajectory).")
+              "table with named columns and units), plan.bag (a ROS 2 bag: Twist on cmd_vel, "
+              "Odometry, a JointTrajectory, JointStates), traj.ros.json (the bag's messages "
+              "as JSON).")
+@click.option("--export-rate", "export_rate", type=float, metavar="HZ",
+              help="Sample the exports at HZ, the motion integrated again [the RK4 grid].")
 @click.option("--html", "html_path", type=click.Path(dir_okay=False),
               help="Write an interactive view of the motion: one HTML page that opens offline.")
 @click.option("--quiet", "-q", is_flag=True,
@@ -381,6 +386,7 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
         from ._io import check_output
 
         export_paths, html_path = options.pop("export_paths"), options.pop("html_path")
+        export_rate = options.pop("export_rate")
         opts: dict[str, Any] = {}
         base: Path | None = None
         if problem_file is not None:
@@ -403,28 +409,39 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
             check_output("plot", plot_dir, folder=True)
         if gif_path is not None:
             check_output("animate", gif_path, suffix=".gif")
-        _check_exports(export_paths, html_path)
+        _check_exports(export_paths, html_path, export_rate)
         result, _problem, spec = _solve(opts, sources, base, quiet)
         if not quiet:
             _summary(result, spec)
         elif not result.converged:
             click.echo(result.message, err=True)
         _outputs(result, opts, json_path, plot_dir, gif_path, frames, quiet,
-                 export_paths=export_paths, html_path=html_path)
+                 export_paths=export_paths, html_path=html_path, export_rate=export_rate)
     sys.exit(EXIT_OK if result.converged else EXIT_NOT_CONVERGED)
 
 
-def _check_exports(export_paths: Sequence[str], html_path: str | None) -> None:
-    """``--export`` and ``--html`` paths, checked before any work."""
+def _check_exports(export_paths: Sequence[str], html_path: str | None,
+                   export_rate: float | None = None) -> None:
+    """``--export``, ``--export-rate`` and ``--html``, checked before any work."""
+    from . import _validate as v
     from ._io import check_output
     from .errors import InvalidInputError
-    from .export import FORMATS, _suffix
+    from .export import FORMATS, _is_bag, _suffix
 
+    if export_rate is not None:
+        v.real("export_rate", export_rate, low=0.0, low_open=True)
     for path in export_paths:
-        if _suffix(Path(path)) not in FORMATS:
+        kind = _suffix(Path(path))
+        if kind not in FORMATS:
             raise InvalidInputError("export", path, "a file name ending in "
                                     + ", ".join(FORMATS))
-        check_output("export", path)
+        if kind == ".bag":  # a rosbag2 is a folder; only a bag is replaced
+            check_output("export", path, folder=True)
+            if Path(path).exists() and not _is_bag(Path(path)):
+                raise InvalidInputError("export", path, "a new folder name or an existing "
+                                        "rosbag2 folder (it holds something else)")
+        else:
+            check_output("export", path)
     if html_path is not None:
         if Path(html_path).suffix.lower() not in (".html", ".htm"):
             raise InvalidInputError("html", html_path, "a file name ending in .html")
@@ -577,7 +594,8 @@ def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
 
 def _outputs(result: Any, opts: dict[str, Any], json_path: str | None, plot_dir: str | None,
              gif_path: str | None, frames: int, quiet: bool, *,
-             export_paths: Sequence[str] = (), html_path: str | None = None) -> None:
+             export_paths: Sequence[str] = (), html_path: str | None = None,
+             export_rate: float | None = None) -> None:
     """Write the requested outputs to temporary names, then rename them all at once; on any
     error nothing is left (not even a folder this command made)."""
     from ._io import Outputs, Progress, to_json
@@ -608,7 +626,7 @@ def _outputs(result: Any, opts: dict[str, Any], json_path: str | None, plot_dir:
                 option, where = "export", path
                 from .export import export
 
-                export(result, out.stage(path))
+                export(result, out.stage(path), export_rate)
             if html_path is not None:
                 option, where = "html", html_path
                 from .viewer import write_html

@@ -437,7 +437,8 @@ def write_parquet(result: Any, path: str | Path, rate: float | None = None) -> P
 
 # --- ROS messages -----------------------------------------------------------------------------
 def _pose_indices(model: Any) -> tuple[int, int, int] | None:
-    """Indices of the platform's x, y, heading in q (:func:`endoik.models.platforms.planar_pose`)."""
+    """Indices in q of the platform's x, y and heading (see
+    :func:`~endoik.models.platforms.planar_pose`)."""
     from .models.platforms import planar_pose
 
     return planar_pose(model)
