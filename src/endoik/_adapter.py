@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from types import ModuleType
@@ -170,12 +171,53 @@ def _in_threads(run: Any, args: tuple, P: int, space: int, nopt: int) -> None:
         pass
 
 
+class CompileTimer:
+    """Seconds Numba spends compiling (or loading from its cache) while the timer is
+    installed: the top-level spans of its ``numba:compile`` events, nested compiles (a kernel
+    that calls another) counted once."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self._depth = 0
+        self._t0 = 0.0
+
+    def on_start(self, _event: Any) -> None:
+        if self._depth == 0:
+            self._t0 = time.perf_counter()
+        self._depth += 1
+
+    def on_end(self, _event: Any) -> None:
+        self._depth -= 1
+        if self._depth == 0:
+            self.seconds += time.perf_counter() - self._t0
+
+
+@contextlib.contextmanager
+def compile_timer() -> Iterator[CompileTimer]:
+    """A :class:`CompileTimer` installed for the block (Numba's event API)."""
+    from numba.core import event
+
+    timer = CompileTimer()
+
+    class _Listener(event.Listener):  # type: ignore[misc]
+        def on_start(self, ev: Any) -> None:
+            timer.on_start(ev)
+
+        def on_end(self, ev: Any) -> None:
+            timer.on_end(ev)
+
+    with event.install_listener("numba:compile", _Listener()):
+        yield timer
+
+
 class Engine:
     """Compiled kernels of one problem (its model, basis tables, grid and metric)."""
 
     def __init__(self, problem: Problem) -> None:
         self.problem = problem
         self._module: ModuleType | None = None
+        #: Seconds spent generating or loading the module, not yet reported by a solve.
+        self._unreported = 0.0
         #: The loop kernel and the problem's arguments to it, gathered on first use.
         self._loop_args: tuple | None = None
         self._metric: tuple[NDArray[np.int64], NDArray[np.int64], Array] | None = None
@@ -185,8 +227,17 @@ class Engine:
         """The compiled kernel module, specialised on the basis size (generated and cached on
         first use)."""
         if self._module is None:
+            t0 = time.perf_counter()
             self._module = load_kernels(self.problem.model, self.problem.b)
+            self._unreported += time.perf_counter() - t0
         return self._module
+
+    def take_load_s(self) -> float:
+        """Seconds spent generating (SymPy's code) or loading the kernel module that no solve
+        reported yet (loading it now if needed); each second is reported once."""
+        _ = self.module
+        out, self._unreported = self._unreported, 0.0
+        return out
 
     def _grid(self) -> tuple:
         p = self.problem

@@ -316,8 +316,63 @@ Examples:
   endoik solve --problem problem.toml --kappa 0.2"""
 
 
+def _robot_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``--urdf``/``--dh`` and the options of a robot given by its own file."""
+    from .models.robotspec import PLATFORMS
+
+    for opt in reversed([
+        click.option("--urdf", type=click.Path(dir_okay=False), help="A robot's URDF file "
+                     "as the model's arm (with --tip; `endoik models --urdf FILE` lists its "
+                     "links)."),
+        click.option("--tip", metavar="LINK", help="The URDF link that is the end effector."),
+        click.option("--base-link", metavar="LINK", help="The URDF link the arm starts at "
+                     "[the root of the tip's tree]."),
+        click.option("--dh", type=click.Path(dir_okay=False), help="A DH table (TOML; "
+                     "format in the README) as the model's arm."),
+        click.option("--platform", type=click.Choice(list(PLATFORMS)), help="The platform "
+                     "that carries a --urdf/--dh arm; none: a stationary arm [unicycle]."),
+        click.option("--task", "robot_task", type=click.Choice(["pose", "position",
+                                                                "position+yaw"]),
+                     help="What of a --urdf/--dh arm's end effector is compared with the "
+                     "target [pose].")]):
+        f = opt(f)
+    return f
+
+
+def _robot_spec(options: dict[str, Any], model: str | None) -> dict[str, Any] | None:
+    """The model spec ``{urdf|dh, tip, base_link, platform, task}`` of ``--urdf``/``--dh``
+    (file names made absolute, so that the rerun block names the same files), or None; the
+    robot options are removed from ``options``."""
+    given = {k: options.pop(k) for k in ("urdf", "dh", "tip", "base_link", "platform",
+                                         "robot_task")}
+    files = [k for k in ("urdf", "dh") if given[k] is not None]
+    if not files:
+        extra = [k for k, val in given.items() if val is not None]
+        if extra:
+            flag = "--task" if extra[0] == "robot_task" else "--" + extra[0].replace("_", "-")
+            raise click.UsageError(f"{flag}: only with --urdf FILE or --dh FILE")
+        return None
+    if len(files) == 2:
+        raise click.UsageError("--urdf, --dh: give one of them")
+    if model is not None:
+        raise click.UsageError(f"MODEL: give either MODEL ({model}) or --{files[0]}, not both")
+    if files[0] == "dh" and (given["tip"] or given["base_link"]):
+        raise click.UsageError("--tip, --base-link: only with --urdf (a DH table ends at its "
+                               "tool)")
+    if files[0] == "urdf" and not given["tip"]:
+        raise click.UsageError("--tip: missing; name the URDF link that is the end effector "
+                               f"(`endoik models --urdf {given['urdf']}` lists them)")
+    spec: dict[str, Any] = {files[0]: str(Path(given[files[0]]).absolute())}
+    for key, name in (("tip", "tip"), ("base_link", "base_link"), ("platform", "platform"),
+                      ("robot_task", "task")):
+        if given[key] is not None:
+            spec[name] = given[key]
+    return spec
+
+
 @cli.command("solve", epilog=_SOLVE_EPILOG)
 @click.argument("model", required=False)
+@_robot_options
 @click.option("--problem", "problem_file", type=click.Path(dir_okay=False),
               help="A problem file (TOML) with any of these options; the command line wins.")
 @click.option("--target", type=NUMBERS,
@@ -396,7 +451,8 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
                 opts[key] = val
                 sources[key] = f"in {problem_file}"
             base = Path(problem_file).parent
-        cli_values: dict[str, Any] = dict(options, model=model)
+        robot = _robot_spec(options, model)
+        cli_values: dict[str, Any] = dict(options, model=model if robot is None else robot)
         cli_values["constraints"] = list(cli_values["constraints"]) or None
         for key, val in cli_values.items():
             if val is not None:
@@ -505,7 +561,16 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
 
         objective = objective_from_dict(opts.get("objective"))
         result = solve(problem, target, c0, objective=objective, **solver)
-    return result, problem, str(spec)
+    return result, problem, _spec_text(spec)
+
+
+def _spec_text(spec: Any) -> str:
+    """A model spec as the summary prints it (a robot's file by its name and tip)."""
+    if isinstance(spec, dict) and ("urdf" in spec or "dh" in spec):
+        kind = "urdf" if "urdf" in spec else "dh"
+        tip = f" -> {spec['tip']}" if spec.get("tip") else ""
+        return f"{Path(spec[kind]).name}{tip} on {spec.get('platform', 'unicycle')}"
+    return str(spec)
 
 
 def _summary(result: Any, spec: str) -> None:
@@ -534,8 +599,9 @@ def _summary(result: Any, spec: str) -> None:
         ("final error", f"{result.final_error:.3e}"
                         + (f" (discretisation estimate {result.discretisation_error:.1e})"
                            if pr.n else "")),
-        ("time", f"{1e3 * result.time_s:.1f} ms solving (with Numba's compile on a first "
-                 f"use), {1e3 * result.compile_s:.0f} ms generating or loading kernels"),
+        ("time", f"{1e3 * result.time_s:.1f} ms solving (with Numba's compiles on a first "
+                 f"use), {1e3 * result.compile_s:.0f} ms generating, compiling or loading "
+                 "kernels"),
         ("c", _fmt(result.c)),
     ]
     for key, val in lines:
@@ -564,7 +630,8 @@ def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
     from .config import basis_name
 
     pr = result.problem
-    out: dict[str, Any] = {"model": str(opts.get("model"))}
+    spec = opts.get("model")
+    out: dict[str, Any] = {"model": dict(spec) if isinstance(spec, dict) else str(spec)}
     if opts.get("lengths") is not None:
         out["lengths"] = _numbers("lengths", opts["lengths"])
     if opts.get("params"):

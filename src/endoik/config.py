@@ -447,7 +447,7 @@ def model_sources(spec: str, base: Path | None = None) -> list[Path]:
 
 
 def _check_spec(spec: Any) -> str:
-    if isinstance(spec, Mapping):
+    if isinstance(spec, Mapping):  # a robot's own file is resolved before (see _resolve)
         raise InvalidTypeError("model", "a [model] table", "a model spec (name, file.toml or "
                                "file.py:factory); a [model] table belongs in a model file, "
                                "given to endoik solve as MODEL")
@@ -486,6 +486,13 @@ def _with_params(model: Model, entry: CatalogueEntry | None, lengths: list[float
 
 def _resolve(spec: Any, lengths: Any, params: Any, base: Path | None
              ) -> tuple[Model, CatalogueEntry | None]:
+    from .models.robotspec import is_robot_spec, robot_from_spec
+
+    if is_robot_spec(spec):  # {urdf = FILE, tip = LINK, ...} or {dh = FILE, ...}
+        if lengths is not None:
+            raise InvalidInputError("lengths", lengths, "no --lengths except with planar-arm")
+        model = robot_from_spec(spec, base)
+        return (_with_params(model, None, None, params) if params else model), None
     spec = _check_spec(spec)
     lens = None if lengths is None else _numbers("lengths", lengths)
     if params is not None and not isinstance(params, Mapping):

@@ -117,8 +117,10 @@ class SolveResult:
     settings : Settings or FlowSettings
         What was asked for.
     time_s, compile_s : float
-        Seconds spent solving, and generating or loading the kernel module before it
-        (Numba compiles a kernel at its first call, so a first solve's ``time_s`` holds that).
+        Seconds spent solving, and generating, compiling or loading kernels: the kernel
+        module's SymPy code generation or its load from the cache (before the solve, reported
+        by the first solve after it) and Numba's compiles at a kernel's first call (within
+        the solve, so a first solve's ``time_s`` holds them too).
     evaluations : int
         Kinematics evaluations (for the flow: right-hand-side evaluations).
     message : str

@@ -9,8 +9,10 @@ from the current ``c`` (a few iterations), up to ``max_refinements`` times.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, NamedTuple
@@ -19,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _validate as v
-from ._adapter import LoopOptions
+from ._adapter import LoopOptions, compile_timer
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 from .problem import Problem
 from .result import BatchResult, FlowSettings, Settings, SolveResult, norm
@@ -127,10 +129,9 @@ def _check_problem(problem: Any) -> Problem:
 
 
 def _load(problem: Problem) -> float:
-    """Generate or load the problem's kernel module outside a solve's time; its seconds."""
-    t0 = time.perf_counter()
-    problem.kernels  # noqa: B018
-    return time.perf_counter() - t0
+    """Generate or load the problem's kernel module outside a solve's time; the seconds that
+    took (now or before, when no solve reported them yet)."""
+    return problem._engine.take_load_s()
 
 
 def _start(problem: Problem, c0: Any) -> NDArray[np.float64]:
@@ -324,6 +325,21 @@ def _constrained(problem: Problem, objective: Any) -> bool:
     return bool(problem.constraints) or objective is not None
 
 
+def _counting_compiles(func: Callable[..., SolveResult]) -> Callable[..., SolveResult]:
+    """``func``'s result with Numba's compile seconds during the call added to its
+    ``compile_s`` (kernels compile at their first call, inside the solve)."""
+    @functools.wraps(func)
+    def counted(*args: Any, **kwargs: Any) -> SolveResult:
+        with compile_timer() as jit:
+            result = func(*args, **kwargs)
+        if jit.seconds:  # the result is new and not yet seen by anyone
+            object.__setattr__(result, "compile_s", result.compile_s + jit.seconds)
+        return result
+
+    return counted
+
+
+@_counting_compiles
 def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | str | None = None,
           step: StepRule | str | None = None, tol: float = 1e-6, max_iter: int = 10_000,
           div_bound: float | None = None, time_limit: float | None = None,
@@ -390,7 +406,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
 
         return solve_constrained(problem, yd, c_start, settings=st, objective=objective)
     engine = problem._engine
-    compile_s = 0.0 if engine._module is not None else _load(problem)
+    compile_s = engine.take_load_s()
     t_start = time.perf_counter()
     c = c_start.copy()
     errors = np.empty(st.max_iter + 1)
