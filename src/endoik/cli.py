@@ -40,7 +40,9 @@ _OPTION = {
     "export": "--export", "html": "--html", "ball": "--ball", "eps": "--eps", "eta": "--eta",
     "out": "--out", "scheduler": "--scheduler", "workers": "--workers", "sweep": "SWEEP.toml",
     "constraint": "--constraint", "constraints": "--constraint", "objective": "--objective",
-    "export_rate": "--export-rate",
+    "export_rate": "--export-rate", "model.urdf": "--urdf", "model.dh": "--dh",
+    "model.tip": "--tip", "model.base_link": "--base-link", "model.platform": "--platform",
+    "model.task": "--task",
 }
 
 
@@ -192,14 +194,24 @@ Examples:
 @click.option("--json", "as_json", is_flag=True, help="Print the catalogue as JSON.")
 @click.option("--toml", "as_toml", is_flag=True,
               help="Print the TOML model file of NAME (a starting point for your own model).")
+@click.option("--urdf", type=click.Path(dir_okay=False),
+              help="List a URDF's joints, their limits and the links a --tip may be.")
+@click.option("--tip", metavar="LINK", help="With --urdf: the chain from --base-link to LINK.")
+@click.option("--base-link", metavar="LINK", help="With --urdf: the link the arm starts at.")
 @_debug_option
 @click.pass_context
-def models_cmd(ctx: click.Context, name: str | None, as_json: bool, as_toml: bool) -> None:
+def models_cmd(ctx: click.Context, name: str | None, as_json: bool, as_toml: bool,
+               urdf: str | None, tip: str | None, base_link: str | None) -> None:
     """List the built-in models: name, n, m, p, r and a description.
 
     n is the platform posture dimension, m the number of controls, p the number of arm
-    joints, r the task dimension. With NAME, show that model's symbols and equations.
+    joints, r the task dimension. With NAME, show that model's symbols and equations. With
+    --urdf, what a URDF offers `endoik solve --urdf`: its joints and limits, the links a tip
+    may be and, with --tip, the chain.
     """
+    if urdf is not None or tip is not None or base_link is not None:
+        _models_urdf(ctx, name, as_toml, as_json, urdf, tip, base_link)
+        return
     with _guard(ctx):
         from .models import CATALOGUE, get
 
@@ -240,6 +252,48 @@ def models_cmd(ctx: click.Context, name: str | None, as_json: bool, as_toml: boo
         for r in rows:
             click.echo(f"{r['name']:{width}s} {r['n']:3d} {r['m']:3d} {r['p']:3d} {r['r']:3d}  "
                        f"{r['description']}")
+
+
+def _models_urdf(ctx: click.Context, name: str | None, as_toml: bool, as_json: bool,
+                 urdf: str | None, tip: str | None, base_link: str | None) -> None:
+    """``endoik models --urdf FILE [--tip LINK] [--base-link LINK] [--json]``."""
+    if urdf is None:
+        raise click.UsageError("--tip, --base-link: only with --urdf FILE")
+    if name is not None or as_toml:
+        raise click.UsageError("--urdf: not with a model NAME or --toml")
+    with _guard(ctx):
+        from .models.robotspec import urdf_summary
+
+        info = urdf_summary(urdf, tip=tip, base_link=base_link)
+        if as_json:
+            click.echo(json.dumps(info, indent=1))
+            return
+
+        def limits(val: Any) -> str:
+            return "-" if val is None else f"[{val[0]:g}, {val[1]:g}]"
+
+        click.echo(f"{'robot':12s} {info['robot']} ({info['file']})")
+        click.echo(f"{'root link':12s} {info['root']}")
+        click.echo("joints:")
+        width = max([len(j["name"]) for j in info["joints"]] + [4])
+        click.echo(f"  {'name':{width}s}  {'type':10s} {'limits':22s} {'velocity':9s} "
+                   "parent -> child")
+        for j in info["joints"]:
+            vel = "-" if j["velocity"] is None else f"{j['velocity']:g}"
+            mimic = f" (mimics {j['mimic']})" if j["mimic"] else ""
+            click.echo(f"  {j['name']:{width}s}  {j['type']:10s} {limits(j['limits']):22s} "
+                       f"{vel:9s} {j['parent']} -> {j['child']}{mimic}")
+        start = base_link or info["root"]
+        click.echo(f"tips (links --tip may be, from {start}; moving joints above each):")
+        click.echo("  " + ", ".join(f"{t['link']} ({t['joints']})" for t in info["tips"]))
+        if "chain" in info:
+            ch = info["chain"]
+            click.echo(f"chain {ch['base']} -> {ch['tip']}: "
+                       + ", ".join(f"{j['name']} ({j['kind']}, {limits(j['limits'])})"
+                                   for j in ch["joints"]))
+            click.echo(f"{'solve':12s} endoik solve --urdf {urdf} --tip {ch['tip']}"
+                       + (f" --base-link {base_link}" if base_link else "")
+                       + " --target X Y Z ROLL PITCH YAW")
 
 
 def _model_info(model: Any, summary: str) -> dict[str, Any]:
@@ -656,6 +710,24 @@ def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
     out["step"] = st.step.name
     if st.inverse.name == "sri":
         out["kappa"] = st.inverse.kappa
+    if pr.constraints:
+        out["constraints"] = _constraint_table(pr.constraints)
+    if opts.get("objective") is not None:
+        out["objective"] = opts["objective"]
+    return out
+
+
+def _constraint_table(constraints: Sequence[Any]) -> dict[str, list[dict[str, Any]]]:
+    """The problem's constraints (the model's limits resolved) as a problem file's
+    ``[constraints]`` table: ``{joint_limits = [{lower, upper, joints}], ...}``; an infinite
+    bound is written as null (JSON), which reads back as no bound."""
+    out: dict[str, list[dict[str, Any]]] = {}
+    for con in constraints:
+        desc = dict(con.describe())
+        kind = desc.pop("kind")
+        key = "obstacles" if kind in ("obstacle", "obstacles") else kind
+        out.setdefault(key, []).append({k: (list(val) if isinstance(val, tuple) else val)
+                                        for k, val in desc.items() if val is not None})
     return out
 
 

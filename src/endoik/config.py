@@ -30,6 +30,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
+import json
 import math
 import re
 import sys
@@ -656,11 +657,57 @@ def _constraints(value: Any, model: Any) -> list[Any]:
     if isinstance(value, Mapping):
         found = cn.constraints_from_dict(value, source="constraints")
     elif isinstance(value, (list, tuple)):
-        found = [cn.constraint_from_text(t) if isinstance(t, str) else t for t in value]
+        found = [_constraint_text(t, model) if isinstance(t, str) else t for t in value]
     else:
         raise InvalidTypeError("constraints", value, "a table of constraints or a list of "
                                "constraint texts")
+    given = list(value) if isinstance(value, (list, tuple)) else [None] * len(found)
+    for con, text in zip(found, given, strict=False):
+        if _constrains_nothing(con):
+            raise InvalidInputError("constraints", text if isinstance(text, str) else
+                                    con.describe(), "a constraint with a finite bound (lower= "
+                                    "or upper=); as given it constrains nothing")
     return cn.resolve(found, model)
+
+
+def _constraint_text(text: str, model: Any) -> Any:
+    """A command-line constraint: ``joint-limits`` without ``lower=``/``upper=`` (or
+    ``joint-limits model``) is the model's own limits (those of ``joints=`` if given); any
+    other text as :func:`endoik.constraints.constraint_from_text` reads it."""
+    from . import constraints as cn
+
+    head, *pairs = text.split()
+    if head not in ("joint-limits", "joint_limits"):
+        return cn.constraint_from_text(text)
+    keys = {p.partition("=")[0] for p in pairs if "=" in p}
+    words = [p for p in pairs if "=" not in p]
+    if keys & {"lower", "upper"} or (words and words != ["model"]):
+        return cn.constraint_from_text(text)
+    limits = dict(model.limits)
+    joints = [j.strip() for p in pairs if p.startswith("joints=")
+              for j in p.partition("=")[2].split(",") if j.strip()]
+    if not limits:
+        raise InvalidInputError("constraint", text, f"lower= and upper=: {model.name!r} "
+                                "carries no joint limits of its own")
+    missing = [j for j in joints if j not in limits]
+    if missing:
+        raise InvalidInputError("constraint", text, f"joints with limits in {model.name!r}: "
+                                + ", ".join(limits) + f" ({missing[0]!r} has none)")
+    names = joints or list(limits)
+    return cn.JointLimits([limits[j][0] for j in names], [limits[j][1] for j in names],
+                          joints=names)
+
+
+def _constrains_nothing(con: Any) -> bool:
+    """Whether a bound constraint has every bound infinite (it would hold for any motion)."""
+    import numpy as np
+
+    if getattr(con, "kind", None) not in ("joint_limits", "control_bounds", "state_bounds"):
+        return False
+    bounds = [getattr(con, "lower", None), getattr(con, "upper", None)]
+    if any(b is None for b in bounds):  # no bound given: the library chooses (model limits)
+        return False
+    return bool(all(np.all(np.isinf(np.asarray(b, dtype=np.float64))) for b in bounds))
 
 
 def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
@@ -690,6 +737,24 @@ def _number(key: str, value: Any) -> Any:
 
 
 # --- problem files ----------------------------------------------------------------------------
+def _read_json_problem(path: str | Path) -> dict[str, Any]:
+    """A problem as JSON: the ``rerun`` block of a result (``endoik solve --json``) or an
+    object of problem keys; null values are left out (an infinite bound was written so)."""
+    p = Path(path)
+    if not p.is_file():
+        raise InvalidInputError("problem", str(p), "an existing TOML or JSON file")
+    try:
+        data = json.loads(p.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise InvalidInputError("problem", str(p), f"a readable JSON file ({exc})") from None
+    if isinstance(data, Mapping) and isinstance(data.get("rerun"), Mapping):
+        data = data["rerun"]
+    if not isinstance(data, Mapping):
+        raise InvalidInputError("problem", str(p), "a JSON object of problem keys, or a "
+                                "result with a rerun block")
+    return {k: val for k, val in data.items() if val is not None}
+
+
 def load_problem_file(path: str | Path) -> dict[str, Any]:
     """The options of a problem file (TOML, keys of :data:`PROBLEM_KEYS`) as a dictionary.
 
@@ -697,10 +762,14 @@ def load_problem_file(path: str | Path) -> dict[str, Any]:
     keys are refused, naming the file, the key and the valid ones. A relative model file name
     is resolved against the problem file's folder (see ``build_problem(base=...)``).
     """
-    data = _read_toml(path, "problem")
+    from .models.robotspec import is_robot_spec
+
+    data = _read_json_problem(path) if str(path).lower().endswith(".json") else \
+        _read_toml(path, "problem")
     out: dict[str, Any] = {}
     tables = [k for k, val in data.items() if isinstance(val, Mapping)
-              and k not in ("params", "constraints", "objective", "target")]
+              and k not in ("params", "constraints", "objective", "target")
+              and not (k == "model" and is_robot_spec(val))]
     if tables:
         raise InvalidInputError("problem", str(path), f"a problem file of top-level keys; it "
                                 f"holds the table [{tables[0]}], so it looks like "
