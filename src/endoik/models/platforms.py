@@ -80,13 +80,13 @@ def planar_pose(model: Any) -> tuple[int, int, int] | None:
     names = [str(s) for s in getattr(model, "q", ())]
     declared = getattr(model, "platform", None)
     if isinstance(declared, Platform):
-        ix, iy, ith = (names.index(nm) for nm in declared.pose)
-        return ix, iy, ith
+        x, y, heading = declared.pose
+        return names.index(x), names.index(y), names.index(heading)
     for px, py in POSITION_NAMES:
         if px in names and py in names:
-            ith = next((names.index(h) for h in HEADING_NAMES if h in names), None)
-            if ith is not None:
-                return names.index(px), names.index(py), ith
+            found = next((names.index(h) for h in HEADING_NAMES if h in names), None)
+            if found is not None:
+                return names.index(px), names.index(py), found
     return None
 
 
