@@ -225,3 +225,22 @@ def test_rerun_block_carries_constraints_objective_and_strategy(tmp_path: Path) 
                  str(tmp_path / "r3.json"), "-q")
     assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / "r3.json").read_text())["c"] != data["c"]
+
+
+def test_a_problem_file_names_a_robot_by_its_file(tmp_path: Path) -> None:
+    from endoik.config import build_problem, load_problem_file
+
+    (tmp_path / "arms").mkdir()
+    (tmp_path / "arms" / "arm.toml").write_text(DH_TOML)
+    (tmp_path / "problem.toml").write_text(
+        'model = { dh = "arms/arm.toml", platform = "kinematic-car", task = "position" }\n'
+        "target = [1, 1, 0]\n")
+    opts = load_problem_file(tmp_path / "problem.toml")
+    pr = build_problem({k: opts[k] for k in ("model",)}, base=tmp_path)
+    assert [str(s) for s in pr.model.q] == ["px", "py", "theta", "phi"]
+    assert [str(s) for s in pr.model.x] == ["shoulder", "elbow"] and pr.r == 3
+    assert pr.model.platform.kind == "kinematic-car"
+    assert pr.model.units["phi"] == "rad" and pr.model.units["shoulder"] == "rad"
+    (tmp_path / "bad.toml").write_text('model = { dh = "arms/arm.toml", colour = "red" }\n')
+    res = invoke("solve", "--problem", str(tmp_path / "bad.toml"), "--target", "1", "1", "0")
+    assert res.exit_code == 2 and "'colour'" in res.output
