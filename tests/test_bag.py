@@ -199,3 +199,49 @@ def test_pose_task_tables_have_named_columns_and_units(tmp_path: Path) -> None:
     assert meta["units"]["arm_1_joint"] == "rad" and meta["model"] == "tiago"
     back = pd.read_parquet(tmp_path / "m.parquet")
     pd.testing.assert_frame_equal(back, df, check_exact=False, rtol=0, atol=1e-15)
+
+
+TWO_LINKS = """<robot name="two">
+  <link name="base"/><link name="a"/><link name="b"/><link name="tool"/>
+  <joint name="lift" type="prismatic"><parent link="base"/><child link="a"/>
+    <origin xyz="0.1 0 0.3"/><axis xyz="0 0 1"/>
+    <limit lower="0.05" upper="0.5" effort="1" velocity="1"/></joint>
+  <joint name="swing" type="revolute"><parent link="a"/><child link="b"/>
+    <origin xyz="0 0 0.1" rpy="0.2 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+  <joint name="tool_joint" type="fixed"><parent link="b"/><child link="tool"/>
+    <origin xyz="0.4 0 0"/></joint>
+</robot>"""
+
+
+@pytest.mark.slow
+def test_a_driven_arm_moves_in_the_joint_trajectory(tmp_path: Path) -> None:
+    """A driven arm (tests/test_robots.py's two-link URDF and basis, so the kernels of its
+    slow test, compiled once for both): the JointTrajectory's positions are
+    the joints integrated here from their rate controls, its velocities those controls; the
+    table's units follow the joint kinds (m for the prismatic lift, rad for the swing)."""
+    from endoik.models import from_urdf, start_posture
+    from endoik.tasks import pose_from_xyz_rpy
+
+    (tmp_path / "two.urdf").write_text(TWO_LINKS)
+    model = from_urdf(tmp_path / "two.urdf", tip="tool", arm="driven", task="pose")
+    q0 = start_posture(model, [0.3, -0.2, 0.4], {"swing": 0.1})
+    pr = ek.Problem(model, ek.Basis.fourier(1, T=2.0), q0=q0, steps=400)
+    res = ek.solve(pr, pose_from_xyz_rpy([0.8, 0.1, 0.5], [0.0, 0.0, 0.0]), max_iter=2)
+    bag = read_bag(export.write_bag(res, tmp_path / "arm.bag", rate=10))
+    [(_, jt)] = bag["/joint_trajectory"]
+    assert jt.joint_names == ["lift", "swing"]
+    t = np.array([seconds(p.time_from_start) for p in jt.points])
+    np.testing.assert_allclose(t, np.arange(21) / 10.0, atol=1e-9)
+    u = res.controls(t)
+
+    def rhs(tt: float, z: np.ndarray) -> list[float]:
+        return list(res.controls([tt])[0][2:])
+
+    joints = solve_ivp(rhs, (0.0, 2.0), q0[3:], t_eval=t, rtol=1e-11, atol=1e-12).y.T
+    np.testing.assert_allclose([p.positions for p in jt.points], joints, atol=1e-8)
+    np.testing.assert_allclose([p.velocities for p in jt.points], u[:, 2:], atol=1e-12)
+    np.testing.assert_allclose(jt.points[0].positions, q0[3:], atol=0)   # starts at q0
+    units = export.units(res, rate=10)
+    assert (units["lift"], units["swing"], units["lift_rate"], units["swing_rate"]) == \
+        ("m", "rad", "m/s", "rad/s")

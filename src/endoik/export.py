@@ -503,12 +503,15 @@ def arm_joint_names(model: Any) -> tuple[list[str], list[int], list[int]]:
     """The arm's joints: names, their indices in x (static joints) and in q (driven joints).
 
     Driven joints are the posture coordinates named in ``model.limits`` or in
-    ``model.arm_joints`` (where the model has them).
+    ``model.arm_joints`` (where the model has them), and those driven by a control named
+    after them (``joint_rate``, as :func:`~endoik.models.mount_chain` makes a driven arm).
     """
     xs = [str(s) for s in model.x]
     qs = [str(s) for s in model.q]
+    rates = {str(s) for s in model.u}
     driven = set(getattr(model, "arm_joints", None) or ()) | set(getattr(model, "limits", None)
-                                                                 or {})
+                                                                 or {}) | \
+        {s for s in qs if f"{s}_rate" in rates}
     iq = [i for i, s in enumerate(qs) if s in driven]
     return [qs[i] for i in iq] + xs, list(range(len(xs))), iq
 
