@@ -367,7 +367,11 @@ Examples:
   endoik solve robot.toml --target 1 1.5
   endoik solve my_robot.py:build --target 1 1.5 --param l1=0.8
   endoik solve tiago --target 1.2 0.6 0.8 0 0 0 --json pose.json
-  endoik solve --problem problem.toml --kappa 0.2"""
+  endoik solve --urdf panda.urdf --tip panda_hand_tcp --target 0.5 0.2 0.5 3.14159 0 0
+  endoik solve --dh arm.toml --platform none --task position --target 0.8 0.2 0.3
+  endoik solve tiago --target 1.2 0.6 0.8 0 0 0 --export plan.bag --export-rate 50
+  endoik solve --problem problem.toml --kappa 0.2
+  endoik solve --problem pose.json   (the rerun block of a saved result)"""
 
 
 def _robot_options(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -428,7 +432,8 @@ def _robot_spec(options: dict[str, Any], model: str | None) -> dict[str, Any] | 
 @click.argument("model", required=False)
 @_robot_options
 @click.option("--problem", "problem_file", type=click.Path(dir_okay=False),
-              help="A problem file (TOML) with any of these options; the command line wins.")
+              help="A problem file (TOML) with any of these options, or a result saved with "
+              "--json (its rerun block); the command line wins.")
 @click.option("--target", type=NUMBERS,
               help="Task-space target y_d: r numbers, e.g. 2 3 4. A pose task (tiago, "
               "ur5-car) takes 16 numbers (a 4x4 pose, row-major) or 6: x y z roll pitch yaw "
