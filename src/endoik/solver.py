@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -325,18 +325,22 @@ def _constrained(problem: Problem, objective: Any) -> bool:
     return bool(problem.constraints) or objective is not None
 
 
-def _counting_compiles(func: Callable[..., SolveResult]) -> Callable[..., SolveResult]:
-    """``func``'s result with Numba's compile seconds during the call added to its
-    ``compile_s`` (kernels compile at their first call, inside the solve)."""
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _counting_compiles(func: _F) -> _F:
+    """``func`` whose result (a SolveResult or BatchResult) has Numba's compile seconds during
+    the call added to its ``compile_s`` (kernels compile at their first call, in the solve)."""
+
     @functools.wraps(func)
-    def counted(*args: Any, **kwargs: Any) -> SolveResult:
+    def counted(*args: Any, **kwargs: Any) -> Any:
         with compile_timer() as jit:
             result = func(*args, **kwargs)
         if jit.seconds:  # the result is new and not yet seen by anyone
             object.__setattr__(result, "compile_s", result.compile_s + jit.seconds)
         return result
 
-    return counted
+    return cast(_F, counted)
 
 
 @_counting_compiles
@@ -497,6 +501,7 @@ def _matrix_rows(name: str, value: Any, cols: int, rows: int | None = None
     return v.own(arr)
 
 
+@_counting_compiles
 def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
                inverse: Inverse | str | None = None, step: StepRule | str | None = None,
                tol: float = 1e-6, max_iter: int = 10_000, div_bound: float | None = None,
@@ -718,6 +723,7 @@ def replay(problem: Problem, target: Any, c0: Any = None, *, iterations: int,
                   status=status)
 
 
+@_counting_compiles
 def solve_flow(problem: Problem, target: Any, c0: Any = None, *,
                inverse: SRI | None = None, kappa: float | None = None, gamma: float = 1.0,
                tol: float = 1e-6, theta_max: float = 200.0, rtol: float = 1e-8,
