@@ -237,6 +237,8 @@ def test_a_problem_file_names_a_robot_by_its_file(tmp_path: Path) -> None:
         "target = [1, 1, 0]\n")
     opts = load_problem_file(tmp_path / "problem.toml")
     pr = build_problem({k: opts[k] for k in ("model",)}, base=tmp_path)
+    assert robot_from_spec({**opts["model"], "platform": "car"}, base=tmp_path).name == \
+        pr.model.name
     assert [str(s) for s in pr.model.q] == ["px", "py", "theta", "phi"]
     assert [str(s) for s in pr.model.x] == ["shoulder", "elbow"] and pr.r == 3
     assert pr.model.platform.kind == "kinematic-car"

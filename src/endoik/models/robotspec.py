@@ -8,8 +8,8 @@ block holds it):
 - ``urdf`` (a URDF file) with ``tip`` (the end-effector link) and optionally ``base_link``
   (the arm's first link; default the root of ``tip``'s tree): :func:`~endoik.models.from_urdf`;
 - ``dh`` (a DH table in TOML, see :func:`load_dh`): :func:`~endoik.models.from_dh`;
-- either with ``platform`` (``"unicycle"``, ``"kinematic-car"`` or ``"none"`` for a
-  stationary arm; default ``"unicycle"``), ``task`` (``"pose"``, ``"position"``,
+- either with ``platform`` (``"unicycle"``, ``"kinematic-car"`` or ``"car"``, or ``"none"``
+  for a stationary arm; default ``"unicycle"``), ``task`` (``"pose"``, ``"position"``,
   ``"position+yaw"``; default ``"pose"``), ``arm`` (``"static"`` or ``"driven"``) and
   ``mount`` (``{ xyz = [...], rpy = [...] }``, where the arm's base sits on the platform).
 
@@ -44,8 +44,9 @@ __all__ = ["DH_KEYS", "PLATFORMS", "ROBOT_KEYS", "is_robot_spec", "load_dh",
 
 #: Keys of a robot spec.
 ROBOT_KEYS = ("urdf", "dh", "tip", "base_link", "platform", "task", "arm", "mount")
-#: Platforms a robot spec may name (``"none"``: a stationary arm).
-PLATFORMS = ("unicycle", "kinematic-car", "none")
+#: Platforms a robot spec may name (``"car"`` is ``"kinematic-car"``; ``"none"``: a
+#: stationary arm).
+PLATFORMS = ("unicycle", "kinematic-car", "car", "none")
 #: Keys of a DH table file and of each of its ``[[joint]]`` rows.
 DH_KEYS = ("name", "convention", "tool", "joint")
 _ROW_KEYS = ("name", "kind", "a", "alpha", "d", "theta", "limits")
@@ -115,7 +116,8 @@ def robot_from_spec(spec: Mapping[str, Any], base: Path | None = None) -> Model:
     if not isinstance(task, str):
         raise InvalidTypeError("model.task", task, "a task name: pose, position or "
                                "position+yaw")
-    kw: dict[str, Any] = {"platform": None if platform == "none" else platform,
+    kw: dict[str, Any] = {"platform": None if platform == "none" else
+                          "kinematic-car" if platform == "car" else platform,
                           "task": task, "arm": spec.get("arm", "static"),
                           "mount": _mount(spec.get("mount"))}
     if "urdf" in spec:
