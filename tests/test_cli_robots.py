@@ -237,8 +237,9 @@ def test_a_problem_file_names_a_robot_by_its_file(tmp_path: Path) -> None:
         "target = [1, 1, 0]\n")
     opts = load_problem_file(tmp_path / "problem.toml")
     pr = build_problem({k: opts[k] for k in ("model",)}, base=tmp_path)
-    assert robot_from_spec({**opts["model"], "platform": "car"}, base=tmp_path).name == \
-        pr.model.name
+    car = robot_from_spec({**opts["model"], "platform": "car"}, base=tmp_path)
+    assert car.platform.kind == "kinematic-car" and car.structure_digest == \
+        pr.model.structure_digest
     assert [str(s) for s in pr.model.q] == ["px", "py", "theta", "phi"]
     assert [str(s) for s in pr.model.x] == ["shoulder", "elbow"] and pr.r == 3
     assert pr.model.platform.kind == "kinematic-car"
