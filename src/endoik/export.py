@@ -652,7 +652,28 @@ def write_bag(result: Any, path: str | Path, rate: float | None = None, *,
 
     The bag is written in a temporary folder beside ``path`` and renamed onto it, so that no
     half-written bag is left; an existing rosbag2 folder at ``path`` is replaced, anything
-    else there is refused. Returns the path.
+    else there is refused.
+
+    Parameters
+    ----------
+    result : SolveResult
+        The solution whose motion is written.
+    path : str or PathLike
+        The bag's folder (``plan.bag``).
+    rate : float, optional
+        Samples per second (the motion integrated again, :func:`motion`); None: the RK4 grid.
+    start : float
+        Bag time of ``t = 0``, seconds since the epoch (``time.time()`` for now).
+    frame_id, odom_frame : str
+        The platform's frame (Twist, Odometry's child, the joint messages' headers) and the
+        frame its planned pose is given in.
+    topics : dict, optional
+        Topic names by the keys of :data:`TOPICS`, each starting with ``/``.
+
+    Returns
+    -------
+    Path
+        ``path``.
 
     Raises
     ------
