@@ -219,9 +219,9 @@ def test_local_estimate_problem_3(chained):
 
 
 def test_radius_report():
-    from endoik.cli import radius_report
+    from endoik.convergence import radius_report
 
-    assert cv.radius_report is radius_report  # still importable from endoik.convergence
+    assert cv.radius_report is radius_report
     rep = radius_report("chained-form", h=0.1, kappa=0.5, eps=1e-3, eta=1.0)
     lam = cv.lambda_star_chained_form(1e-3, 1.0)
     assert rep["radius_19"] == pytest.approx(cv.radius(0.1, 0.5, 8 * PI**2, lam))

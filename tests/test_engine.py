@@ -9,11 +9,11 @@ from pathlib import Path
 import numba
 import numpy as np
 import pytest
+from reference import ReferenceKernels
 
 import endoik as ek
 from endoik.codegen import kernel_source, output_functions, stage_functions
 from endoik.models import CATALOGUE
-from endoik.reference import ReferenceKernels
 
 
 def _problem(name: str, *, size: int = 3, steps: int = 40) -> ek.Problem:

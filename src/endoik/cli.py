@@ -810,64 +810,6 @@ def sweep_cmd(ctx: click.Context, sweep_files: tuple[str, ...], out_dir: str,
 
 
 # --- radius -----------------------------------------------------------------------------------
-def radius_report(model: str, *, h: float = 0.1, kappa: float = 0.5, eps: float = 1e-3,
-                  eta: float = 1.0, lengths: Sequence[float] = (1.0, 1.0, 1.0),
-                  estimate: bool = False, samples: int = 200, seed: int = 0) -> dict[str, Any]:
-    """Radii of convergence (19) and the tighter ones for a model of Section 5, as a dictionary.
-
-    Every radius is conditional on ``lambda_min(D(c_k)) >= lambda*`` at every iterate (key
-    ``condition``). ``model`` is ``"planar-arm"`` (3R, ``lengths``, region ``|s3| >= eps``) or
-    ``"chained-form"`` (basis {1, sin t}, T = 2 pi, q0 = 0, region ``l1^2 + l3^2 >= eps^2``,
-    ``l2^2 + l4^2 <= eta^2``). Uses the paper's analytic omega and lambda*, metric M = I.
-    Keys: ``model``, ``h``, ``kappa``, ``eps``, ``eta`` (chained form), ``omega``,
-    ``lambda_star``, ``alpha`` (24), ``beta`` (25), ``radius_19``, ``radius_tight``,
-    ``radius_spectral``, ``radius_exact_norms``, ``radius_misprint`` (diagnostic), ``metric``,
-    ``condition``; with ``estimate=True`` also ``estimates`` (sampled omega, delta and lambda*
-    over the region with ``samples`` samples and ``seed``) and the tight radius from them.
-    """
-    from . import _validate as v
-    from . import convergence as cv
-    from .errors import ChoiceError, InvalidInputError
-
-    if model not in cv.PAPER_MODELS:
-        raise ChoiceError("model", model, cv.PAPER_MODELS)
-    h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
-    kappa = v.real("kappa", kappa, low=0.0, low_open=True)
-    out: dict[str, Any] = {"model": model, "h": h, "kappa": kappa, "eps": eps}
-    if model == "planar-arm":
-        ls = [float(x) for x in v.vector("lengths", lengths)]
-        omega = cv.omega_planar_arm(ls)
-        lam = cv.lambda_star_planar_arm_3r(eps, ls)
-        out["lengths"] = ls
-    else:
-        omega = cv.omega_chained_form()
-        lam = cv.lambda_star_chained_form(eps, eta)
-        out["eta"] = eta
-    out.update({"omega": omega, "lambda_star": lam, "metric": "coefficients (M = I)"})
-    try:
-        out["alpha"] = cv.alpha(h, kappa, lam)
-        out["radius_19"] = cv.radius(h, kappa, omega, lam)
-    except InvalidInputError as exc:
-        out["alpha"] = None
-        out["radius_19"] = None
-        out["radius_19_note"] = str(exc)
-    out["beta"] = cv.beta(h, kappa, omega)
-    out["radius_exact_norms"] = cv.radius_exact_norms(h, kappa, omega, lam)
-    out["radius_spectral"] = cv.radius_spectral(h, kappa, omega, lam)
-    out["radius_tight"] = cv.radius_tight(h, kappa, omega, lam)
-    out["radius_misprint"] = cv.radius_misprint(h, kappa, omega, lam)
-    if estimate:
-        problem, region = cv.paper_problem(model, eps=eps, eta=eta, lengths=lengths)
-        om = cv.estimate_omega(problem, region, method="curvature", samples=samples, seed=seed)
-        dl = cv.estimate_delta(problem, region, samples=samples, seed=seed)
-        ls_est = cv.estimate_lambda_star(problem, region, samples=samples, seed=seed)
-        out["estimates"] = {"omega_curvature": om.to_dict(), "delta": dl.to_dict(),
-                            "lambda_star": ls_est.to_dict()}
-        out["radius_tight_estimated"] = cv.radius_tight(h, kappa, om.value, ls_est.value)
-    out["condition"] = cv.CONDITION
-    return out
-
-
 def _radius_estimates(problem: Any, spec: str, c0: Any, ball: float, *, h: float, kappa: float,
                       samples: int, seed: int) -> dict[str, Any]:
     """Sampled lambda* and omega (curvature) over the ball ``||c - c0|| <= ball`` of any
@@ -984,7 +926,7 @@ def radius_cmd(ctx: click.Context, model: str, h: float, kappa: float, eps: floa
                 if model != "planar-arm":
                     _fail("--lengths: only with planar-arm")
                 kw["lengths"] = lengths
-            out = radius_report(model, **kw)
+            out = cv.radius_report(model, **kw)
         else:
             problem = _radius_problem(model, lengths, params, basis, basis_size, T, steps,
                                       metric)

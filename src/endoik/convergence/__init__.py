@@ -17,13 +17,11 @@
 * :mod:`~endoik.convergence.figures`: radius surfaces and convergence maps (Matplotlib, no
   backend selected).
 
-``radius_report`` (the table ``endoik radius`` prints) lives beside that command in
-:mod:`endoik.cli`; ``endoik.convergence.radius_report`` still finds it.
+* :mod:`~endoik.convergence.report`: :func:`radius_report`, the table ``endoik radius``
+  prints.
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 from .certify import Certificate, certify
 from .estimators import (
@@ -64,6 +62,7 @@ from .radii import (
     radius_tight,
 )
 from .region import Region
+from .report import radius_report
 
 #: The built-in models ``radius_report`` has analytic constants for (the paper's two).
 RADIUS_MODELS = PAPER_MODELS
@@ -102,16 +101,9 @@ __all__ = [
     "radius",
     "radius_exact_norms",
     "radius_misprint",
-    "radius_report",  # resolved lazily from endoik.cli by __getattr__
+    "radius_report",
     "radius_spectral",
     "radius_tight",
     "second_derivatives",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    if name == "radius_report":
-        from ..cli import radius_report
-
-        return radius_report
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -3,25 +3,20 @@
 The same RK4 map with forward sensitivities as the compiled kernels (eq. 6: ``S' = A S + B P(t)``,
 ``S(0) = 0``, ``J = [C(T) S(T), D(T)]``), written independently: the model's matrices are
 evaluated with :func:`sympy.lambdify`, dense, with NumPy arrays, and the basis values are
-computed at each stage time rather than tabulated. It is slow and meant only for tests.
+computed at each stage time rather than tabulated. It is slow, and lives beside the tests
+that use it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
+import sympy as sp
 from numpy.typing import NDArray
 
-from .problem import Problem
-
-if TYPE_CHECKING:
-    import sympy as sp
-else:
-    from ._lazy import deferred
-
-    sp = deferred("sympy")
+from endoik.problem import Problem
 
 __all__ = ["ReferenceKernels"]
 
