@@ -15,18 +15,21 @@ $(STAMP): pyproject.toml
 reproduce: $(STAMP)
 	$(BIN)/endoik reproduce --out out
 
-# The whole suite (what CI runs): lint, types, every test. The tests run on every core
+# The whole suite (what CI runs): lint, types, the import contract (pyproject.toml), every test. The tests run on every core
 # (pytest-xdist): most of their time is Numba compiling each test model's kernels, one
 # core per process; the workers share the kernel cache.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/mypy
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
-# The fast check while working: lint, types and the tests not marked slow (under a minute).
+# The fast check while working: lint, types, the import contract and the tests not marked slow
+# (under a minute).
 check: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/mypy
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -m "not slow" -x -n auto --dist worksteal
 
 bench: $(STAMP)

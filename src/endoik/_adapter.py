@@ -152,6 +152,14 @@ def _pool(threads: int) -> ThreadPoolExecutor:
     return _POOL[2]
 
 
+def set_threads(threads: int) -> None:
+    """Run batches on at most ``threads`` threads (and no more than Numba's
+    ``NUMBA_NUM_THREADS``, which Numba fixes from the environment at its import)."""
+    # numba.config sets NUMBA_NUM_THREADS at import time, so the type checker cannot see it
+    most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+    numba.set_num_threads(max(1, min(threads, most)))
+
+
 def _in_threads(run: Any, args: tuple, P: int, space: int, nopt: int) -> None:
     """``run(*args, lo, hi, fo, ws)`` over the rows ``0:P`` in ranges, on Numba's number of
     threads (one: here). A thread takes the next range when it is done with one (rows take

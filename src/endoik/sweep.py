@@ -588,12 +588,9 @@ def _run_chunk(sweep: Sweep, index: int, out_dir: str, threads: int | None) -> i
     """Dask task: solve chunk ``index``, write it atomically, then its record (row count and
     SHA-256); returns the index."""
     if threads is not None:
-        import numba
+        from ._adapter import set_threads
 
-        # numba.config sets NUMBA_NUM_THREADS at import time (from the environment), so
-        # the type checker cannot see it
-        numba_threads = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
-        numba.set_num_threads(max(1, min(threads, numba_threads)))
+        set_threads(threads)
     frame = solve_chunk(sweep, index)
     out = Path(out_dir)
     path = _chunk_path(out, index)
