@@ -297,8 +297,3 @@ def test_model_sources_name_the_files_a_spec_reads(tmp_path: Path) -> None:
     assert mf.model_sources("robot.toml", tmp_path) == [tmp_path / "robot.toml"]
     assert mf.model_sources("f.py:make", tmp_path) == [tmp_path / "f.py"]
 
-
-def test_modelfile_is_the_same_module() -> None:
-    from endoik import modelfile
-
-    assert modelfile.load_model is mf.load_model and modelfile.build_problem is mf.build_problem

@@ -304,7 +304,7 @@ def test_radius_command_estimates_any_model(tmp_path):
 
 @pytest.mark.slow
 def test_radius_command_reads_a_model_file(tmp_path):
-    from endoik.modelfile import model_to_toml
+    from endoik.config import model_to_toml
 
     (tmp_path / "arm.toml").write_text(model_to_toml(planar_arm([1.0, 1.0, 1.0])))
     res = _radius_cli(str(tmp_path / "arm.toml"), "--samples", "10")

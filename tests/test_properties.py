@@ -184,7 +184,9 @@ def _toml_table(d: dict[str, Any]) -> str:
 
 @pytest.fixture(scope="module")
 def modelfile():  # type: ignore[no-untyped-def]
-    return pytest.importorskip("endoik.modelfile")
+    import endoik.config
+
+    return endoik.config
 
 
 @FAST
