@@ -13,12 +13,12 @@ import struct
 import subprocess
 import sys
 import termios
-import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
+from budget import bounded_work
 from click.testing import CliRunner, Result
 from conftest import PAPER_ITERATIONS
 from PIL import Image
@@ -230,16 +230,21 @@ def test_radius() -> None:
 
 
 # --- outputs: checked before the solve, written atomically, nothing left on an error ---------
-def test_output_paths_are_checked_before_any_work(tmp_path: Path) -> None:
+def test_output_paths_are_checked_before_any_work(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    from endoik.problem import Problem
+
+    def built(*_: object, **__: object) -> None:
+        raise AssertionError("a problem was built before the outputs were checked")
+
+    monkeypatch.setattr(Problem, "__init__", built)
     blocker = tmp_path / "f.png"
     blocker.write_text("")
-    t0 = time.perf_counter()
     res = invoke("solve", "chained-form", "--target", "2", "3", "4", "--json",
                  str(tmp_path / "r.json"), "--plot", str(blocker / "sub"))
     assert res.exit_code == 2
     assert "--plot: expected a folder whose parent is a folder" in res.stderr
     assert not (tmp_path / "r.json").exists()
-    assert time.perf_counter() - t0 < 5  # refused before building or solving anything
 
 
 @pytest.mark.slow
@@ -359,13 +364,12 @@ SUBPROCESS = ("unknown model", "toml code", "sweep solver value")
 def test_invalid_input_in_process(case: str, files: Path, monkeypatch: pytest.MonkeyPatch
                                   ) -> None:
     monkeypatch.chdir(files)
-    t0 = time.perf_counter()
-    res = invoke(*[a.format(d=files) for a in INVALID[case][0]])
+    with bounded_work(30, case):
+        res = invoke(*[a.format(d=files) for a in INVALID[case][0]])
     assert res.exit_code == 2, (res.stdout, res.stderr, res.exception)
     assert INVALID[case][1].format(d=files) in res.stderr
     assert res.stdout == ""
     assert "--kappa" not in res.stderr or "kappa" in case  # no option that was not given
-    assert time.perf_counter() - t0 < 10
     assert not any((files / f"o{i}").exists() for i in range(2, 6))  # nothing left behind
 
 

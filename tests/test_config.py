@@ -4,12 +4,12 @@ problem builder shared by the command line and sweeps."""
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy as sp
+from budget import bounded_work
 
 import endoik as ek
 from endoik import config as mf
@@ -117,10 +117,9 @@ BAD = {
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_model_files_name_the_key(tmp_path: Path, case: str) -> None:
     text, match = BAD[case]
-    t0 = time.perf_counter()
-    with pytest.raises(ek.EndoikError, match=match) as info:
+    with bounded_work(20, "refused at once, not after minutes in SymPy"), \
+            pytest.raises(ek.EndoikError, match=match) as info:
         mf.load_model(write(tmp_path, text))
-    assert time.perf_counter() - t0 < 2.0  # refused at once, not after minutes in SymPy
     if case != "toml syntax":
         assert str(tmp_path / "m.toml") in str(info.value)
 
@@ -142,10 +141,9 @@ def test_parse_number() -> None:
                                   "exp(exp(100))", "10**400", "asin(2)", "ｓｉｎ(1)",
                                   "2**2**2**99", "cos(" * 70 + "1" + ")" * 70])
 def test_parse_number_refuses_unbounded_numbers_at_once(text: str) -> None:
-    t0 = time.perf_counter()
-    with pytest.raises(ek.InvalidInputError, match="T: expected a real number"):
+    with bounded_work(10, text), pytest.raises(ek.InvalidInputError,
+                                               match="T: expected a real number"):
         mf.parse_number("T", text)
-    assert time.perf_counter() - t0 < 1.0
 
 
 def test_bases_by_name_and_size_is_functions_per_control() -> None:
@@ -224,10 +222,8 @@ def test_build_problem_is_the_papers_problem(chained: ek.Problem) -> None:
     ({"model": "unicycle", "bogus": 1}, ek.ChoiceError, "problem key: expected one of"),
 ])
 def test_build_problem_refuses_naming_the_key(options: dict, exc: type, match: str) -> None:
-    t0 = time.perf_counter()
-    with pytest.raises(exc, match=match):
+    with bounded_work(50, "refused before building"), pytest.raises(exc, match=match):
         mf.build_problem(options)
-    assert time.perf_counter() - t0 < 5.0
 
 
 def test_params_are_checked_by_the_factory_and_the_symbols() -> None:

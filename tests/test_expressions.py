@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import pytest
 import sympy as sp
+from budget import bounded_work
 
 from endoik.errors import ExpressionError, ModelError
 from endoik.expressions import (
@@ -188,11 +188,9 @@ def test_code_in_an_expression_never_runs(template: str, tmp_path: Path) -> None
 
 
 def test_hostile_powers_are_refused_quickly() -> None:
-    start = time.perf_counter()
     for text in ("2**2**2**99", "9**9**9**9", "(10**300)**(10**300)", "2.0**2**2**2**2**2"):
-        with pytest.raises(ExpressionError):
+        with bounded_work(10, text), pytest.raises(ExpressionError):
             parse_expression(text, SYMS)
-    assert time.perf_counter() - start < 2.0
 
 
 # --- bounded numbers: refused within a second, never minutes in mpmath or CSE ----------------
@@ -216,10 +214,8 @@ TOWERS = [
 
 @pytest.mark.parametrize(("text", "match"), TOWERS)
 def test_unbounded_constants_are_refused_at_once(text: str, match: str) -> None:
-    start = time.perf_counter()
-    with pytest.raises(ExpressionError, match=match):
+    with bounded_work(10, text), pytest.raises(ExpressionError, match=match):
         parse_expression(text, SYMS)
-    assert time.perf_counter() - start < 1.0
 
 
 @pytest.mark.parametrize(("text", "value"), [
@@ -227,11 +223,10 @@ def test_unbounded_constants_are_refused_at_once(text: str, match: str) -> None:
     ("log(1e-300)", -690.7755278982137), ("2*pi", 2 * math.pi), ("sqrt(2)**2", 2.0),
 ])
 def test_large_but_bounded_constants_are_fine(text: str, value: float) -> None:
-    start = time.perf_counter()
-    expr = parse_expression(text, {})
+    with bounded_work(10, text):
+        expr = parse_expression(text, {})
     assert float(expr) == pytest.approx(value, rel=1e-15, abs=1e-300)
     assert magnitude(expr) == pytest.approx(value, rel=1e-12, abs=1e-300)
-    assert time.perf_counter() - start < 1.0
 
 
 # --- Unicode: nothing is folded silently into another name -----------------------------------
@@ -264,11 +259,10 @@ def test_check_tree_bounds_sympy_input() -> None:
     for _ in range(MAX_TREE_DEPTH + 1):
         deep = sp.sin(deep)
     wide = sp.Add(*sp.symbols(f"z0:{MAX_TREE_NODES // 3 + 10}"), evaluate=False)
-    start = time.perf_counter()
-    with pytest.raises(ExpressionError, match="nested deeper"):
-        check_tree("k", [deep])
-    with pytest.raises(ExpressionError, match="number too large"):
-        check_tree("k", [q1 + sp.sin(sp.exp(sp.exp(100)))])
-    with pytest.raises(ExpressionError, match=f"more than {MAX_TREE_NODES} terms"):
-        check_tree("k", [wide, wide, wide])
-    assert time.perf_counter() - start < 5.0
+    with bounded_work(50, "check_tree"):
+        with pytest.raises(ExpressionError, match="nested deeper"):
+            check_tree("k", [deep])
+        with pytest.raises(ExpressionError, match="number too large"):
+            check_tree("k", [q1 + sp.sin(sp.exp(sp.exp(100)))])
+        with pytest.raises(ExpressionError, match=f"more than {MAX_TREE_NODES} terms"):
+            check_tree("k", [wide, wide, wide])

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 import sympy as sp
+from budget import bounded_work
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from motion import motion
@@ -312,17 +313,14 @@ def _text(draw: st.DrawFn, depth: int = 0) -> str:
 @settings(max_examples=60, deadline=None, derandomize=True)
 @given(data=st.data())
 def test_constant_texts_are_evaluated_or_refused_within_a_second(data: st.DataObject) -> None:
-    import time
-
     from endoik.config import parse_number
 
     text = _text(data.draw)
-    t0 = time.perf_counter()
-    try:
-        value = parse_number("T", text)
-    except EndoikError:
-        value = None
-    assert time.perf_counter() - t0 < 1.0, text
+    with bounded_work(10, text):
+        try:
+            value = parse_number("T", text)
+        except EndoikError:
+            value = None
     assert value is None or math.isfinite(value)
 
 

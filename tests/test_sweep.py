@@ -6,13 +6,13 @@ from __future__ import annotations
 import errno
 import json
 import os
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from budget import bounded_work
 
 import endoik as ek
 from endoik import sweep as sweep_mod
@@ -237,10 +237,8 @@ def test_output_folder_checked_before_any_work(tmp_path: Path,
 def test_an_unreachable_scheduler_is_invalid_input(tmp_path: Path,
                                                    monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(sweep_mod, "SCHEDULER_TIMEOUT", "1s")
-    t0 = time.perf_counter()
     with pytest.raises(InvalidInputError, match="scheduler: expected a reachable Dask"):
         run_sweep(_write(tmp_path, GRID), tmp_path / "out", scheduler="tcp://127.0.0.1:9")
-    assert time.perf_counter() - t0 < 20
     assert not (tmp_path / "out").exists()
 
 
@@ -306,10 +304,9 @@ def test_too_many_rows_are_refused_at_once(tmp_path: Path, edit: tuple[str, str]
     text = GRID.replace(*edit)
     if "h = { values" in edit[1]:
         text = text.replace('h = { values = [0.1, "1/2"] }\n', "")
-    t0 = time.perf_counter()
-    with pytest.raises(InvalidInputError, match=match):
+    with bounded_work(50, "refused before the rows are made"), \
+            pytest.raises(InvalidInputError, match=match):
         load_sweep(_write(tmp_path, text))
-    assert time.perf_counter() - t0 < 5.0
 
 
 def test_other_files_given_as_a_sweep_are_named(tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 import sympy as sp
+from budget import bounded_work
 
 import endoik as ek
 from endoik import inverses
@@ -405,14 +406,10 @@ def test_labels_are_distinct() -> None:
 
 def test_refusals_are_quick() -> None:
     """The size refusals come before any large allocation or symbolic work."""
-    import time
-
     for label, call, exc, _match in LOOSE:
         if "huge" in label or "tower" in label:
-            t0 = time.perf_counter()
-            with pytest.raises(exc):
+            with bounded_work(30, label), pytest.raises(exc):
                 call()
-            assert time.perf_counter() - t0 < 3.0, label
 
 
 def test_model_of_sympy_objects_too_large_is_refused_before_code_generation() -> None:
