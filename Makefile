@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce test check bench lint docs clean
+.PHONY: reproduce test check unit bench lint docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,10 @@ check: $(STAMP)
 	$(BIN)/mypy
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -m "not slow" -x -n auto --dist worksteal
+
+# The unit tier: tests that compile and run no kernel (marked `unit`; seconds).
+unit: $(STAMP)
+	$(BIN)/python -m pytest -q -m "unit and not slow" -x
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e ".[test,bench]"

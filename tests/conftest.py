@@ -62,3 +62,22 @@ def chained() -> ek.Problem:
 def arm3r() -> ek.Problem:
     """Section 5.1: planar 3R arm with unit links."""
     return ek.Problem(planar_arm([1, 1, 1]))
+
+
+
+@pytest.fixture(autouse=True)
+def _unit_tier(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
+    """Tests marked ``unit`` may not reach the compiled kernels (those are the other tiers'
+    business): loading a kernel module there fails the test, naming it."""
+    if request.node.get_closest_marker("unit") is None:
+        yield
+        return
+    from endoik import _adapter, codegen
+
+    def load(*_: object, **__: object) -> None:
+        raise AssertionError(f"{request.node.nodeid} is marked unit but loads compiled kernels")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(codegen, "load_kernels", load)
+        mp.setattr(_adapter, "load_kernels", load)
+        yield

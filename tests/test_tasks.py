@@ -11,6 +11,8 @@ import endoik as ek
 from endoik import task_engine
 from endoik.tasks import Component, Task, rotation_vector, validate_pose, wrap
 
+pytestmark = pytest.mark.unit
+
 RNG = np.random.default_rng(11)
 
 
