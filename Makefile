@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce test check bench lint docs clean
+.PHONY: reproduce test check unit bench lint docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,19 +15,26 @@ $(STAMP): pyproject.toml
 reproduce: $(STAMP)
 	$(BIN)/endoik reproduce --out out
 
-# The whole suite (what CI runs): lint, types, every test. The tests run on every core
+# The whole suite (what CI runs): lint, types, the import contract (pyproject.toml), every test. The tests run on every core
 # (pytest-xdist): most of their time is Numba compiling each test model's kernels, one
 # core per process; the workers share the kernel cache.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/mypy
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
-# The fast check while working: lint, types and the tests not marked slow (under a minute).
+# The fast check while working: lint, types, the import contract and the tests not marked slow
+# (under a minute).
 check: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/mypy
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -m "not slow" -x -n auto --dist worksteal
+
+# The unit tier: tests that compile and run no kernel (marked `unit`; seconds).
+unit: $(STAMP)
+	$(BIN)/python -m pytest -q -m "unit and not slow" -x
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e ".[test,bench]"

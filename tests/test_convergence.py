@@ -219,9 +219,9 @@ def test_local_estimate_problem_3(chained):
 
 
 def test_radius_report():
-    from endoik.cli import radius_report
+    from endoik.convergence import radius_report
 
-    assert cv.radius_report is radius_report  # still importable from endoik.convergence
+    assert cv.radius_report is radius_report
     rep = radius_report("chained-form", h=0.1, kappa=0.5, eps=1e-3, eta=1.0)
     lam = cv.lambda_star_chained_form(1e-3, 1.0)
     assert rep["radius_19"] == pytest.approx(cv.radius(0.1, 0.5, 8 * PI**2, lam))
@@ -304,7 +304,7 @@ def test_radius_command_estimates_any_model(tmp_path):
 
 @pytest.mark.slow
 def test_radius_command_reads_a_model_file(tmp_path):
-    from endoik.modelfile import model_to_toml
+    from endoik.config import model_to_toml
 
     (tmp_path / "arm.toml").write_text(model_to_toml(planar_arm([1.0, 1.0, 1.0])))
     res = _radius_cli(str(tmp_path / "arm.toml"), "--samples", "10")
