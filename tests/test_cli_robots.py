@@ -38,6 +38,7 @@ def readme_lines() -> list[str]:
     return m.group(1).strip().splitlines()
 
 
+@pytest.mark.unit
 def test_readme_finds_the_panda_with_the_path_helper() -> None:
     first = readme_lines()[0]
     code = re.search(r'python -c "(.*)"\)$', first).group(1)
@@ -48,6 +49,7 @@ def test_readme_finds_the_panda_with_the_path_helper() -> None:
     assert printed == [str(example_robot_data(PANDA))]
 
 
+@pytest.mark.unit
 def test_models_urdf_lists_joints_limits_and_tips() -> None:
     path = str(example_robot_data(PANDA))
     line = readme_lines()[1].replace('"$PANDA"', shlex.quote(path))
@@ -73,6 +75,7 @@ def test_models_urdf_lists_joints_limits_and_tips() -> None:
     assert invoke("models", "--tip", "x").exit_code == 2
 
 
+@pytest.mark.unit
 def test_robot_options_are_refused_alone_or_together(tmp_path: Path) -> None:
     path = str(example_robot_data(PANDA))
     for args, words in [(("--tip", "panda_hand"), "--tip: only with --urdf"),
@@ -101,6 +104,7 @@ alpha = 0
 """
 
 
+@pytest.mark.unit
 def test_dh_table_file_is_the_table_of_from_dh(tmp_path: Path) -> None:
     (tmp_path / "arm.toml").write_text(DH_TOML)
     table = load_dh(tmp_path / "arm.toml")
@@ -127,6 +131,7 @@ def test_dh_table_file_is_the_table_of_from_dh(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "only with --urdf" in res.output
 
 
+@pytest.mark.unit
 def test_constraints_of_the_model_and_constraints_of_nothing() -> None:
     base = ("solve", "unicycle-2r", "--target", "1", "1.5", "--steps", "50")
     res = invoke(*base, "--constraint", "control-bounds")
@@ -227,6 +232,7 @@ def test_rerun_block_carries_constraints_objective_and_strategy(tmp_path: Path) 
     assert json.loads((tmp_path / "r3.json").read_text())["c"] != data["c"]
 
 
+@pytest.mark.unit
 def test_a_problem_file_names_a_robot_by_its_file(tmp_path: Path) -> None:
     from endoik.config import build_problem, load_problem_file
 

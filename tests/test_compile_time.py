@@ -11,6 +11,7 @@ from endoik import _adapter
 from endoik.models import chained_form
 
 
+@pytest.mark.unit
 def test_compile_timer_counts_nested_compiles_once(monkeypatch: pytest.MonkeyPatch) -> None:
     clock = iter([10.0, 13.5, 20.0, 21.25])       # the top-level starts and ends only
     monkeypatch.setattr(_adapter.time, "perf_counter", lambda: next(clock))

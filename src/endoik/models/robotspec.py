@@ -31,7 +31,9 @@ The DH table's TOML format::
 
 from __future__ import annotations
 
+import math
 import os
+import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -135,6 +137,37 @@ def robot_from_spec(spec: Mapping[str, Any], base: Path | None = None) -> Model:
                    name=table["name"], **kw)
 
 
+def _read_toml(path: Path) -> dict[str, Any]:
+    """The tables of a TOML file; InvalidInputError (``dh``) naming it when it cannot be read."""
+    if not path.is_file():
+        raise InvalidInputError("dh", str(path), "an existing TOML file")
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidInputError("dh", str(path), f"valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidInputError("dh", str(path), f"a readable TOML file ({exc})") from None
+
+
+def _number(name: str, value: Any) -> float:
+    """A finite number from a number or a constant text (``"pi/2"``), read by the restricted
+    grammar of :func:`endoik.expressions.parse_expression` (never by ``eval``)."""
+    from ..errors import EndoikError
+    from ..expressions import parse_expression
+
+    if isinstance(value, bool) or not isinstance(value, int | float | str):
+        raise InvalidTypeError(name, value, "a real number or a constant text such as 'pi/2'")
+    try:
+        out = float(parse_expression(value, {})) if isinstance(value, str) else float(value)
+    except (EndoikError, TypeError, ValueError, OverflowError) as exc:
+        raise InvalidInputError(name, value, "a real number or a constant expression such "
+                                f"as 'pi/2' ({exc})") from exc
+    if not math.isfinite(out):
+        raise InvalidInputError(name, value, "a finite real number")
+    return out
+
+
 def load_dh(path: str | os.PathLike[str]) -> dict[str, Any]:
     """A DH table file (TOML, format in the module's text) as ``{"rows", "convention",
     "tool", "name"}``, the arguments of :func:`~endoik.models.from_dh`.
@@ -143,10 +176,8 @@ def load_dh(path: str | os.PathLike[str]) -> dict[str, Any]:
     key (``arm.toml: joint[2].alpha``) for an unknown key, a missing ``[[joint]]`` or a value
     that is not a number.
     """
-    from ..config import _read_toml, parse_number
-
     p = Path(path)
-    data = _read_toml(p, "dh")
+    data = _read_toml(p)
     where = p.name
     unknown = sorted(set(data) - set(DH_KEYS))
     if unknown:
@@ -167,20 +198,20 @@ def load_dh(path: str | os.PathLike[str]) -> dict[str, Any]:
         out: dict[str, Any] = {k: row[k] for k in ("name", "kind") if k in row}
         for k in ("a", "alpha", "d", "theta"):
             if k in row:
-                out[k] = parse_number(f"{at}.{k}", row[k])
+                out[k] = _number(f"{at}.{k}", row[k])
         if "limits" in row:
             lim = row["limits"]
             if not isinstance(lim, list) or len(lim) != 2:
                 raise InvalidInputError(f"{at}.limits", lim, "[lower, upper]")
-            out["limits"] = [parse_number(f"{at}.limits", b) for b in lim]
+            out["limits"] = [_number(f"{at}.limits", b) for b in lim]
         rows.append(out)
     tool = data.get("tool")
     if tool is not None:
         if not isinstance(tool, Mapping) or set(tool) - {"xyz", "rpy"}:
             raise InvalidInputError(f"{where}: tool", tool, "a table { xyz = [...], rpy = "
                                     "[...] }")
-        tool = ([parse_number(f"{where}: tool.xyz", x) for x in tool.get("xyz", (0, 0, 0))],
-                [parse_number(f"{where}: tool.rpy", x) for x in tool.get("rpy", (0, 0, 0))])
+        tool = ([_number(f"{where}: tool.xyz", x) for x in tool.get("xyz", (0, 0, 0))],
+                [_number(f"{where}: tool.rpy", x) for x in tool.get("rpy", (0, 0, 0))])
     name = data.get("name", "dh-arm")
     if not isinstance(name, str) or not name:
         raise InvalidTypeError(f"{where}: name", name, "a non-empty model name")
