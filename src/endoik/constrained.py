@@ -415,9 +415,8 @@ def solve_constrained(problem: Any, target: Any, c0: Any = None, *,
     obj = objective.bind(problem) if objective is not None else None
     yd = problem.target(target)
     c_start = problem.default_start() if c0 is None else problem.config(c0, "c0")
-    t0 = time.perf_counter()
-    problem.kernels  # noqa: B018 (load or compile the kernels outside the solve's time)
-    compile_s = time.perf_counter() - t0
+    # the kernels loaded or generated outside the solve's time (also when loaded before)
+    compile_s = problem._engine.take_load_s()
 
     t_start = time.perf_counter()
     run = _Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
