@@ -16,6 +16,7 @@ from .errors import (
     ShapeError,
 )
 from .inverses import SingularConfigurationError
+from .learning import LearnResult, Learner, learn
 from .model import Model
 from .objectives import MinNorm
 from .problem import Problem, Trajectory
@@ -44,6 +45,8 @@ __all__ = [
     "InvalidTypeError",
     "JointLimits",
     "KernelCacheWarning",
+    "LearnResult",
+    "Learner",
     "MinNorm",
     "Model",
     "ModelError",
@@ -63,6 +66,7 @@ __all__ = [
     "Transpose",
     "__version__",
     "inverses",
+    "learn",
     "models",
     "replay",
     "solve",

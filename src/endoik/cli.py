@@ -25,7 +25,8 @@ from .config import BASIS_KINDS
 EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INVALID, EXIT_INTERNAL = 0, 1, 2, 3
 
 # Options that take several numbers: ``--target 2 3 4`` is read as ``--target 2,3,4``.
-_VARIADIC = ("--target", "--c0", "--q0", "--lengths")
+_VARIADIC = ("--target", "--c0", "--q0", "--lengths", "--measured", "--start", "--wheel-scale",
+             "--joint-offsets")
 _NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^[-+]?(pi|\d*\.?\d*\*?pi)$")
 
 # Library parameter names -> the option that sets them. Any other name (a file, table and
@@ -1048,6 +1049,11 @@ def _short_value(val: Any) -> str:
     if isinstance(val, list | tuple):
         return "[" + ", ".join(_short_value(v) for v in val) + "]"
     return str(val)
+
+
+from .app.learn import learn_group  # noqa: E402 (it reads the helpers above)
+
+cli.add_command(learn_group)
 
 
 def main(argv: Sequence[str] | None = None) -> None:

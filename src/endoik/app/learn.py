@@ -1,0 +1,279 @@
+"""``endoik learn``: iterative learning on a robot, one trial at a time or on the simulated plant.
+
+A real trial is run by hand or by a node: ``learn start`` plans trial 0 and writes its motion;
+after each trial, ``learn tell`` records the end effector measured at T, updates ``c`` by
+eq. (11) with ``L = h J^SRI`` and writes the next trial's motion; ``learn status`` prints the
+history. ``learn run`` plays the trials on the MuJoCo plant of :mod:`endoik.learning.mujoco`.
+Exit status: 0 converged (the last trial measured within tol), 1 not converged, 2 invalid
+input, as the rest of the command line.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ..config import BASIS_KINDS
+
+__all__ = ["learn_group"]
+
+
+class _Shared(click.ParamType):
+    """A parameter type of :mod:`endoik.cli`, read when a value is converted (this module is
+    imported by :mod:`endoik.cli`, so it cannot import it first)."""
+
+    def __init__(self, attr: str) -> None:
+        self.attr = self.name = attr
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> Any:
+        from .. import cli
+
+        return getattr(cli, self.attr).convert(value, param, ctx)
+
+
+NUMBERS = _Shared("NUMBERS")
+HORIZON = _Shared("HORIZON")
+
+
+def _param_pairs(ctx: Any, param: Any, values: tuple[str, ...]) -> Any:
+    from .. import cli
+
+    return cli._param_pairs(ctx, param, values)
+
+
+def _debug_option(f: Any) -> Any:
+    def set_debug(ctx: click.Context, _param: Any, value: bool) -> bool:
+        if value:
+            ctx.find_root().meta["endoik.debug"] = True
+        return value
+
+    return click.option("--debug", is_flag=True, expose_value=False, callback=set_debug,
+                        is_eager=True, help="Show the traceback of any error.")(f)
+
+
+def _guard(ctx: click.Context) -> Any:
+    from .. import cli
+
+    return cli._guard(ctx)
+
+_EPILOG = """\b
+The measurement: the end effector at T in the frame of the target (the world
+frame the platform's start posture q0 is given in), from an external sensor
+(motion capture, a laser tracker, a calibrated camera); never from wheel
+odometry, which integrates the very commands whose error is to be learned.
+--start gives the platform's measured start posture (n numbers), so the error
+is taken relative to where the robot really started.
+\b
+Examples:
+  endoik learn start unicycle-2r --target 1.5 1 -T 8 --out trials.json
+  endoik learn tell trials.json --measured 1.507 0.991
+  endoik learn tell trials.json --measured 1.5002 0.9998 --start 0.003 -0.002 0.004
+  endoik learn status trials.json
+  endoik learn run unicycle-2r --target 1.5 1 -T 8 --wheel-scale 1.03 1.02"""
+
+
+def _problem_options(f: Any) -> Any:
+    opts = [
+        click.option("--target", type=NUMBERS, required=True, help="The target y_d."),
+        click.option("--c0", type=NUMBERS, help="Trial 0's c [the model's converged plan]."),
+        click.option("--q0", type=NUMBERS, help="Start posture of the platform [0 each]."),
+        click.option("--param", "params", multiple=True, callback=_param_pairs,
+                     metavar="NAME=VALUE", help="A model parameter (repeatable)."),
+        click.option("--basis", type=click.Choice(list(BASIS_KINDS)), help="Control basis."),
+        click.option("--basis-size", type=click.IntRange(min=1), help="Functions per control."),
+        click.option("-T", "--horizon", "T", type=HORIZON, help="Horizon T (s)."),
+        click.option("--steps", type=click.IntRange(min=1), help="RK4 steps [200]."),
+        click.option("--kappa", type=float, default=0.1, show_default=True,
+                     help="Regularisation kappa of the SRI operator (13)."),
+        click.option("--h", type=float, default=1.0, show_default=True,
+                     help="Learning gain h."),
+        click.option("--tol", type=float, default=1e-3, show_default=True,
+                     help="Converged when a trial is measured within tol."),
+        click.option("--max-move", type=float, help="Largest ||dc||_M of one update."),
+        click.option("--operator", type=click.Choice(["model", "broyden", "replan"]),
+                     default="model", show_default=True, help="Learning operator."),
+        click.option("--repeats", type=click.IntRange(min=1), default=1, show_default=True,
+                     help="Plays of each trial."),
+        click.option("--probe", type=click.IntRange(min=1),
+                     help="Plays of trial 0 (the spread of identical trials) [repeats]."),
+    ]
+    for opt in reversed(opts):
+        f = opt(f)
+    return f
+
+
+def _build(model: str, options: dict[str, Any]) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+    """The problem, its build options and the learner's keywords from the options."""
+    from ..config import build_problem
+
+    build = {"model": model}
+    for key in ("params", "basis", "basis_size", "T", "steps", "q0"):
+        if options.get(key) is not None:
+            build[key] = options[key]
+    problem = build_problem(build)
+    learner = {"kappa": options["kappa"], "h": options["h"], "tol": options["tol"],
+               "max_move": options.get("max_move"), "operator": options["operator"],
+               "repeats": options["repeats"], "probe": options.get("probe")}
+    return problem, build, learner
+
+
+def _motion_paths(out: Path, k: int) -> list[Path]:
+    stem = out.name[:-5] if out.name.endswith(".json") else out.name
+    return [out.with_name(f"{stem}.trial-{k}.csv"), out.with_name(f"{stem}.trial-{k}.ros.json")]
+
+
+def _write_trial(learner: Any, out: Path, quiet: bool) -> None:
+    if learner.status in ("refused", "diverged", "max_trials"):
+        return
+    trial = learner.ask()
+    paths = _motion_paths(out, trial.index)
+    for path in paths:
+        trial.export(path)
+    if not quiet:
+        click.echo(f"trial {trial.index} (play {trial.play + 1} of {learner.plays_needed}): "
+                   f"motion in {', '.join(map(str, paths))}")
+
+
+def _exit(learner: Any) -> None:
+    from ..cli import EXIT_NOT_CONVERGED, EXIT_OK
+
+    sys.exit(EXIT_OK if learner.status == "converged" else EXIT_NOT_CONVERGED)
+
+
+@click.group("learn", epilog=_EPILOG)
+def learn_group() -> None:
+    """Iterative learning on the robot: trials played, the end effector measured, c learned.
+
+    The update is the paper's eq. (11) with the learning operator (13):
+    c <- c - h J^SRI(c) e, with e measured on the robot and J from the model.
+    """
+
+
+@learn_group.command("start")
+@click.argument("model")
+@_problem_options
+@click.option("--out", "out", type=click.Path(dir_okay=False), required=True,
+              help="The learning history (JSON); the motions are written beside it.")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing.")
+@_debug_option
+@click.pass_context
+def start_cmd(ctx: click.Context, model: str, out: str, quiet: bool, **options: Any) -> None:
+    """Plan trial 0 and write its motion (CSV and ROS-style JSON) beside the history."""
+    with _guard(ctx):
+        from .._io import check_output
+        from ..config import parse_target
+        from ..learning import Learner
+
+        check_output("out", out)
+        problem, build, kw = _build(model, options)
+        target = parse_target(problem, options["target"])
+        c0 = None if options.get("c0") is None else options["c0"]
+        learner = Learner(problem, target, c0, options=build, **kw)
+        learner.save(out)
+        if not quiet:
+            click.echo(learner.message)
+        _write_trial(learner, Path(out), quiet)
+    _exit(learner)
+
+
+@learn_group.command("tell")
+@click.argument("history", metavar="TRIALS.json", type=click.Path(dir_okay=False, exists=True))
+@click.option("--measured", type=NUMBERS, required=True,
+              help="The end effector measured at T (the target's format).")
+@click.option("--start", type=NUMBERS, help="The platform's measured start posture (n).")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing.")
+@_debug_option
+@click.pass_context
+def tell_cmd(ctx: click.Context, history: str, measured: list[float],
+             start: list[float] | None, quiet: bool) -> None:
+    """Record the pending trial's measurement and write the next trial's motion."""
+    with _guard(ctx):
+        from ..config import parse_target
+        from ..learning import Learner
+
+        learner = Learner.load(history)
+        value = parse_target(learner.problem, measured, "measured")
+        learner.tell(value, start)
+        learner.save(history)
+        if not quiet:
+            click.echo(learner.message)
+        _write_trial(learner, Path(history), quiet)
+    _exit(learner)
+
+
+@learn_group.command("status")
+@click.argument("history", metavar="TRIALS.json", type=click.Path(dir_okay=False, exists=True))
+@_debug_option
+@click.pass_context
+def status_cmd(ctx: click.Context, history: str) -> None:
+    """Print the history: the measured and the model's error per trial, and the status."""
+    with _guard(ctx):
+        from ..learning import Learner
+
+        learner = Learner.load(history)
+        _print_history(learner)
+    _exit(learner)
+
+
+def _print_history(learner: Any) -> None:
+    click.echo(f"{learner.problem.model.name}: operator {learner.operator.name}, "
+               f"{learner.inverse.describe()}, h = {learner.h:g}, tol = {learner.tol:g}")
+    click.echo(f"{'trial':>5} {'plays':>5} {'measured ||e||':>15} {'model ||e||':>12} "
+               f"{'||dc||_M':>10}  operator")
+    for r in learner.history:
+        move = "-" if r["move"] is None else f"{r['move']:.3g}"
+        click.echo(f"{r['index']:>5} {len(r['plays']):>5} {r['error']:>15.4g} "
+                   f"{r['model_error']:>12.3g} {move:>10}  {r['operator'] or '-'}")
+    if learner.spread is not None:
+        click.echo(f"measurement spread {learner.spread:.3g}")
+    click.echo(f"status: {learner.message}")
+
+
+@learn_group.command("run")
+@click.argument("model")
+@_problem_options
+@click.option("--plant", type=click.Choice(["mujoco"]), default="mujoco", show_default=True,
+              help="The simulated plant.")
+@click.option("--trials", type=click.IntRange(min=1), default=10, show_default=True,
+              help="Most trials.")
+@click.option("--wheel-scale", type=NUMBERS, help="True wheel radii / nominal: left right.")
+@click.option("--track-scale", type=float, default=1.0, show_default=True,
+              help="True track / nominal.")
+@click.option("--joint-offsets", type=NUMBERS, help="Offsets of the arm joints (rad).")
+@click.option("--friction", type=float, default=1.0, show_default=True,
+              help="Sliding friction.")
+@click.option("--ki", type=float, default=40.0, show_default=True,
+              help="Integral gain of the wheel-speed loop (0: none).")
+@click.option("--noise", type=float, default=0.0, show_default=True, help="Sensor noise (m).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the plant.")
+@click.option("--out", "out", type=click.Path(dir_okay=False), help="Save the history (JSON).")
+@_debug_option
+@click.pass_context
+def run_cmd(ctx: click.Context, model: str, plant: str, trials: int, wheel_scale: Any,
+            track_scale: float, joint_offsets: Any, friction: float, ki: float, noise: float,
+            seed: int, out: str | None, **options: Any) -> None:
+    """Learn on the simulated plant (MuJoCo; pip install 'endoik[sim]')."""
+    with _guard(ctx):
+        from .._io import check_output
+        from ..config import parse_target
+        from ..learning import Learner
+        from ..learning.learner import run
+        from ..learning.mujoco import MujocoPlant
+
+        if out is not None:
+            check_output("out", out)
+        problem, build, kw = _build(model, options)
+        target = parse_target(problem, options["target"])
+        sim = MujocoPlant(problem, wheel_scale=wheel_scale or (1.0, 1.0),
+                          track_scale=track_scale, joint_offsets=joint_offsets,
+                          friction=friction, ki=ki, noise=noise, seed=seed)
+        learner = Learner(problem, target, options.get("c0"), options=build,
+                          max_trials=trials, **kw)
+        run(learner, sim)
+        if out is not None:
+            learner.save(out)
+        _print_history(learner)
+    _exit(learner)
