@@ -16,7 +16,7 @@ from .errors import (
     ShapeError,
 )
 from .inverses import SingularConfigurationError
-from .learning import LearnResult, Learner, learn
+from .learning import Learner, LearnResult, learn
 from .model import Model
 from .objectives import MinNorm
 from .problem import Problem, Trajectory

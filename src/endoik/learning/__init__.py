@@ -8,7 +8,7 @@ the MuJoCo :class:`~endoik.learning.mujoco.MujocoPlant` of the optional extra ``
 
 from __future__ import annotations
 
-from .learner import FORMAT, LearnResult, Learner, LearnStatus, Measurement, Trial, learn
+from .learner import FORMAT, Learner, LearnResult, LearnStatus, Measurement, Trial, learn
 from .operators import Broyden, ModelJacobian, Replan
 
 __all__ = ["FORMAT", "Broyden", "LearnResult", "LearnStatus", "Learner", "Measurement",

@@ -81,7 +81,7 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
             <site name="tip" pos="{p['l2']} 0 0" size="0.01"/>
           </body>
         </body>"""
-        joints = ("a1", "a2")
+        joints: tuple[str, ...] = ("a1", "a2")
     else:
         arm = f"""
         <body name="waist" pos="0 0 {arm_z}">
@@ -102,11 +102,14 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
         joints = ("a1", "a2", "a3")
     servos = "\n".join(f'    <position name="servo_{j}" joint="{j}" kp="800" kv="40"/>'
                        for j in joints)
-    caster = (lambda name, x: f"""
+
+    def caster(name: str, x: float) -> str:
+        return f"""
       <body name="{name}" pos="{x} 0 {rc - r0}">
         <joint name="{name}" type="ball" damping="0.001"/>
         <geom type="sphere" size="{rc}" mass="0.2" friction="{mu} 0.005 0.0001"/>
-      </body>""")
+      </body>"""
+
     return f"""<mujoco model="endoik-{geo.name}">
   <option timestep="{timestep}" integrator="implicitfast"/>
   <worldbody>

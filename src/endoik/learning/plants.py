@@ -26,7 +26,7 @@ from ..problem import Problem
 if TYPE_CHECKING:
     from .learner import Trial
 
-__all__ = ["ModelPlant", "MujocoPlant", "flat_of"]
+__all__ = ["ModelPlant", "flat_of"]  # and MujocoPlant, imported on first use
 
 Array = NDArray[np.float64]
 
