@@ -1,0 +1,191 @@
+"""Learning on the MuJoCo plant: trials to 1 mm per mismatch level, beside the open-loop miss.
+
+The plant is :class:`endoik.learning.mujoco.MujocoPlant` for ``unicycle-2r`` (nominal wheel
+radius 0.1 m, track 0.4 m), the horizon T = 8 s, the controls on the rest-to-rest basis
+``{sin(k pi t / T), k = 1, 2, 3}`` (zero at 0 and T), 400 RK4 steps, three targets. Trial 0 is
+endoik's converged plan on the model; then the paper's update (11) with ``L = J^SRI`` (eq. 13;
+h = 1, kappa = 0.1), the error measured on the plant, relative to the measured start posture.
+
+Mismatch levels (each on top of the previous, but the last two):
+
+- ``exact``: the model's geometry; what is left is dynamics (servo and wheel-loop lag, contact);
+- ``calibration``: wheel radii +3 % / +2 %, track +2 %, 0.01 rad offset on every arm joint;
+- ``slip``: the same on a slippery floor (friction 0.12);
+- ``no-integral``: calibration errors with a wheel-speed loop without integral action (P only);
+- ``noisy``: calibration errors with 2 mm sensor noise, a 5 mm / 0.5 degree reset error and the
+  friction varying 10 % from trial to trial: 15 trials, the residual (rms over the last 5)
+  beside the spread of 5 repeated identical plays of the open-loop plan, for the model
+  Jacobian and the Broyden (secant) operator.
+
+Run ``python benchmarks/bench_learning.py [--out DIR] [--figure PNG]``; it prints the tables
+and writes ``DIR/bench_learning.json`` (and the figure of the measured error per trial).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+import endoik as ek
+from endoik.learning import Broyden, Learner
+from endoik.learning.learner import run
+from endoik.learning.mujoco import MujocoPlant
+from endoik.models import unicycle_2r
+
+T = 8.0
+TARGETS = [(3.0, 1.0), (2.5, -1.5), (3.5, 0.5)]
+CALIBRATION = {"wheel_scale": (1.03, 1.02), "track_scale": 1.02, "joint_offsets": (0.01, 0.01)}
+LEVELS: dict[str, dict[str, Any]] = {
+    "exact": {},
+    "calibration": CALIBRATION,
+    "slip": {**CALIBRATION, "friction": 0.12},
+    "no-integral": {**CALIBRATION, "ki": 0.0},
+}
+NOISY = {**CALIBRATION, "noise": 0.002, "reset_pos": 0.005, "reset_angle": math.radians(0.5),
+         "friction_var": 0.1}
+#: Done-when budgets of trials to 1 mm per level.
+BUDGET = {"exact": 3, "calibration": 3, "slip": 5, "no-integral": 8}
+
+
+def problem() -> ek.Problem:
+    t = sp.Symbol("t")
+    basis = ek.Basis.from_functions([sp.sin(k * sp.pi * t / T) for k in (1, 2, 3)], t=t, T=T)
+    return ek.Problem(unicycle_2r(), basis, steps=400)
+
+
+def trials_to(errors: list[float], level: float) -> int | None:
+    """Learning trials (updates) until the measured error is below ``level`` (0: the plan)."""
+    return next((k for k, e in enumerate(errors) if e < level), None)
+
+
+def repeatable(pr: ek.Problem, plans: dict[tuple[float, float], np.ndarray],
+               trials: int = 10) -> list[dict[str, Any]]:
+    rows = []
+    for name, knobs in LEVELS.items():
+        for target in TARGETS:
+            plant = MujocoPlant(pr, seed=0, **knobs)
+            lr = Learner(pr, target, plans[target], tol=1e-4, max_trials=trials)
+            res = run(lr, plant)
+            errs = [float(e) for e in res.error_norms]
+            rows.append({"level": name, "target": list(target), "open_loop_mm": 1e3 * errs[0],
+                         "errors_mm": [1e3 * e for e in errs],
+                         "trials_to_1mm": trials_to(errs, 1e-3)})
+    return rows
+
+
+def noisy(pr: ek.Problem, plans: dict[tuple[float, float], np.ndarray], trials: int = 15,
+          probe: int = 5) -> list[dict[str, Any]]:
+    rows = []
+    for target in TARGETS:
+        for op in ("model", "broyden"):
+            plant = MujocoPlant(pr, seed=1, **NOISY)
+            lr = Learner(pr, target, plans[target], tol=1e-4, max_trials=trials, probe=probe,
+                         operator=Broyden() if op == "broyden" else "model", window=100)
+            # the open-loop spread: `probe` identical plays of the plan (trial 0)
+            res = run(lr, plant)
+            errs = [float(e) for e in res.error_norms]
+            plays0 = [float(np.linalg.norm(p["e"])) for p in res.history[0]["plays"]]
+            es0 = np.array([p["e"] for p in res.history[0]["plays"]])
+            spread0 = float(np.sqrt(np.sum((es0 - es0.mean(0)) ** 2) / (len(es0) - 1)))
+            last = np.array(errs[-5:])
+            rows.append({"target": list(target), "operator": op,
+                         "open_loop_mm": 1e3 * float(np.mean(plays0)),
+                         "spread_mm": 1e3 * spread0,
+                         "residual_rms_mm": 1e3 * float(np.sqrt(np.mean(last ** 2))),
+                         "max_mm_after_0": 1e3 * max(errs[1:]),
+                         "errors_mm": [1e3 * e for e in errs], "status": str(res.status)})
+    return rows
+
+
+def timings(pr: ek.Problem, plan: np.ndarray, target: tuple[float, float]) -> dict[str, float]:
+    plant = MujocoPlant(pr, **CALIBRATION)
+    lr = Learner(pr, target, plan, tol=1e-9)
+    trial = lr.ask()
+    t0 = time.perf_counter()
+    m = plant(trial)
+    trial_s = time.perf_counter() - t0
+    # one update: the measured error, the model Jacobian, the SRI step, the dry run
+    reps = 20
+    clones = [Learner(pr, target, plan, tol=1e-9, _state=lr.to_dict()) for _ in range(reps)]
+    t0 = time.perf_counter()
+    for clone in clones:
+        clone.tell(m.value, m.start)
+    update_s = (time.perf_counter() - t0) / reps
+    return {"trial_s": trial_s, "simulated_s": T + plant.settle, "update_ms": 1e3 * update_s}
+
+
+def figure(rows: list[dict[str, Any]], noisy_rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    colours = {"exact": "C0", "calibration": "C1", "slip": "C2", "no-integral": "C3"}
+    for row in rows:
+        first = row["target"] == list(TARGETS[0])
+        axes[0].semilogy(row["errors_mm"], "o-", color=colours[row["level"]], ms=3,
+                         label=row["level"] if first else None)
+    axes[0].axhline(1.0, color="k", lw=0.8, ls="--")
+    axes[0].set(xlabel="trial (0: the open-loop plan)", ylabel="measured miss at T (mm)",
+                title="repeatable plants, 3 targets")
+    axes[0].legend()
+    for row in noisy_rows:
+        style = "-" if row["operator"] == "model" else ":"
+        axes[1].semilogy(row["errors_mm"], style, marker="o", ms=3,
+                         color="C0" if row["operator"] == "model" else "C3",
+                         label=row["operator"] if row["target"] == list(TARGETS[0]) else None)
+    spread = float(np.mean([r["spread_mm"] for r in noisy_rows]))
+    axes[1].axhline(spread, color="k", lw=0.8, ls="--", label="open-loop spread")
+    axes[1].set(xlabel="trial", title="noisy plant (2 mm, 5 mm / 0.5 deg reset, friction 10 %)")
+    axes[1].legend()
+    fig.suptitle("endoik learning on the MuJoCo plant (unicycle-2r, T = 8 s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default="out", help="folder for bench_learning.json")
+    ap.add_argument("--figure", help="write the figure of the measured error per trial here")
+    args = ap.parse_args()
+    pr = problem()
+    plans = {tg: ek.solve(pr, tg, tol=1e-9).c for tg in TARGETS}
+    rows = repeatable(pr, plans)
+    noisy_rows = noisy(pr, plans)
+    times = timings(pr, plans[TARGETS[0]], TARGETS[0])
+    print(f"{'level':12s} {'open-loop miss (mm)':>22s} {'trials to 1 mm':>16s} {'budget':>7s}")
+    for name in LEVELS:
+        sel = [r for r in rows if r["level"] == name]
+        miss = [r["open_loop_mm"] for r in sel]
+        tt = [r["trials_to_1mm"] for r in sel]
+        print(f"{name:12s} {min(miss):10.1f} - {max(miss):<9.1f} "
+              f"{', '.join('-' if k is None else str(k) for k in tt):>16s} {BUDGET[name]:>7d}")
+    print(f"\n{'target':12s} {'operator':8s} {'open loop':>9s} {'spread':>7s} "
+          f"{'residual':>8s} {'ratio':>6s} {'max':>7s} (mm)")
+    for r in noisy_rows:
+        print(f"{tuple(r['target'])!s:12s} {r['operator']:8s} {r['open_loop_mm']:9.1f} "
+              f"{r['spread_mm']:7.2f} {r['residual_rms_mm']:8.2f} "
+              f"{r['residual_rms_mm'] / r['spread_mm']:6.2f} {r['max_mm_after_0']:7.2f}")
+    print(f"\none trial: {times['trial_s']:.3f} s of computing for {times['simulated_s']:.1f} s "
+          f"simulated; one update: {times['update_ms']:.3f} ms")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_learning.json").write_text(json.dumps(
+        {"repeatable": rows, "noisy": noisy_rows, "timings": times,
+         "machine": platform.processor() or platform.machine(),
+         "python": platform.python_version()}, indent=1))
+    if args.figure:
+        figure(rows, noisy_rows, Path(args.figure))
+
+
+if __name__ == "__main__":
+    main()

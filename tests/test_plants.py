@@ -1,0 +1,101 @@
+"""Plants of endoik.learning: the deterministic ModelPlant and the MuJoCo plant."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import endoik as ek
+from endoik.export import task_path
+from endoik.learning import Learner
+from endoik.learning.learner import run
+from endoik.learning.plants import ModelPlant
+from endoik.models import unicycle_2r, unicycle_3r
+
+pytest.importorskip("mujoco")
+from endoik.learning.mujoco import MujocoPlant
+
+
+@pytest.fixture(scope="module")
+def pr() -> ek.Problem:
+    """unicycle-2r on the basis the suite already compiles (Fourier, b = 3), T = 2 s."""
+    return ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=2.0), steps=50)
+
+
+def test_model_plant_jacobian_against_finite_differences(pr):
+    plant = ModelPlant(pr, params={"l1": 1.1}, gains=[1.2, 0.9], joint_offsets=[0.1, -0.2])
+    rng = np.random.default_rng(7)
+    target = [1.0, 0.5]
+    for _ in range(2):
+        c = rng.uniform(-0.5, 0.5, pr.s)
+        _, J = plant.error_and_jacobian(c, target)
+        eps = 1e-6
+        fd = np.column_stack([(plant.output(c + eps * d) - plant.output(c - eps * d)) / (2 * eps)
+                              for d in np.eye(pr.s)])
+        np.testing.assert_allclose(J, fd, rtol=1e-6, atol=1e-8)
+        # the plant is the model at the configuration it really executes
+        np.testing.assert_allclose(plant.output(c), plant.problem.kinematics(plant.true_c(c)))
+
+
+def _drive(plant: MujocoPlant, v: float, w: float, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """A rest-to-rest drive v(t) = v sin(pi t / T), w(t) = w sin(pi t / T), arm straight."""
+    def u(t: float) -> tuple[float, float]:
+        s = math.sin(math.pi * t / T)
+        return v * s, w * s
+
+    return plant.play(u, np.zeros(plant.problem.p), T)
+
+
+def test_mujoco_drive_matches_the_closed_form(pr):
+    """Straight: the platform travels int v = 2 v T / pi (x the true wheel radius / nominal);
+    turning on the spot: the heading turns 2 w T / pi (x nominal / true track)."""
+    T, v = 2.0, 0.3
+    reach = 1.5  # l1 + l2, the arm straight ahead
+    for scale in (1.0, 1.03):
+        plant = MujocoPlant(pr, wheel_scale=(scale, scale), settle=0.1)
+        tip, start = _drive(plant, v, 0.0, T)
+        travel = tip[0] - start[0] - reach
+        assert travel == pytest.approx(scale * 2 * v * T / math.pi, rel=0.02)
+        assert abs(tip[1] - start[1]) < 2e-3
+    plant = MujocoPlant(pr, track_scale=1.1, settle=0.1)
+    tip, start = _drive(plant, 0.0, 0.5, T)
+    heading = math.atan2(tip[1] - start[1], tip[0] - start[0])
+    assert heading == pytest.approx(2 * 0.5 * T / math.pi / 1.1, rel=0.03)
+
+
+def test_mujoco_3r_arm_on_its_servos_matches_the_model():
+    pr3 = ek.Problem(unicycle_3r(), ek.Basis.fourier(1, T=1.0))  # no kernel is compiled
+    plant = MujocoPlant(pr3, settle=0.5, joint_offsets=[0.0, 0.0, 0.0])
+    x = np.array([0.4, 0.3, -0.5])
+    tip, start = plant.play(lambda t: (0.0, 0.0), x, 0.2)
+    q = start[None, :]
+    model_tip = task_path(pr3.model, q, x[None, :])[0]
+    np.testing.assert_allclose(tip, model_tip, atol=3e-3)  # servo sag under gravity only
+
+
+def test_learning_on_mujoco_reduces_the_measured_miss():
+    """Calibration errors on the plant, a rest-to-rest basis (u(0) = u(T) = 0; b = 3, the
+    size the suite compiles): two learning trials bring a 6 cm miss below 2 mm."""
+    import sympy as sp
+
+    t, T = sp.Symbol("t"), 3.0
+    basis = ek.Basis.from_functions([sp.sin(k * sp.pi * t / T) for k in (1, 2, 3)], t=t, T=T)
+    pr = ek.Problem(unicycle_2r(), basis, steps=100)
+    plant = MujocoPlant(pr, wheel_scale=(1.03, 1.02), track_scale=1.02,
+                        joint_offsets=[0.01, 0.01], settle=0.1)
+    target = [2.6, 0.8]
+    lr = Learner(pr, target, tol=1e-4, max_trials=3)
+    res = run(lr, plant)
+    errs = res.error_norms
+    assert errs[0] > 0.03  # the open-loop plan misses on the plant
+    assert errs[1] < 0.1 * errs[0]
+    assert errs[2] < 0.1 * errs[1] and errs[2] < 2e-3
+    assert res.model_errors[0] < 1e-6
+
+
+def test_mujoco_plant_refuses_other_models():
+    arm = ek.Problem(ek.models.planar_arm([1, 1]))
+    with pytest.raises(ek.ChoiceError, match="model"):
+        MujocoPlant(arm)
