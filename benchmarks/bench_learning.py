@@ -15,7 +15,8 @@ Mismatch levels (each on top of the previous, but the last two):
 - ``noisy``: calibration errors with 2 mm sensor noise, a 5 mm / 0.5 degree reset error and the
   friction varying 10 % from trial to trial: 15 trials, the residual (rms over the last 5)
   beside the spread of 5 repeated identical plays of the open-loop plan, for the model
-  Jacobian and the Broyden (secant) operator.
+  Jacobian and the Broyden (secant) operator, and for the model Jacobian without the measured
+  start posture (the error taken in the world frame).
 
 Run ``python benchmarks/bench_learning.py [--out DIR] [--figure PNG]``; it prints the tables
 and writes ``DIR/bench_learning.json`` (and the figure of the measured error per trial).
@@ -85,8 +86,9 @@ def noisy(pr: ek.Problem, plans: dict[tuple[float, float], np.ndarray], trials: 
           probe: int = 5) -> list[dict[str, Any]]:
     rows = []
     for target in TARGETS:
-        for op in ("model", "broyden"):
-            plant = MujocoPlant(pr, seed=1, **NOISY)
+        for op in ("model", "broyden", "model, start not measured"):
+            sim = MujocoPlant(pr, seed=1, **NOISY)
+            plant: Any = sim if "start" not in op else (lambda trial, sim=sim: sim(trial).value)
             lr = Learner(pr, target, plans[target], tol=1e-4, max_trials=trials, probe=probe,
                          operator=Broyden() if op == "broyden" else "model", window=100)
             # the open-loop spread: `probe` identical plays of the plan (trial 0)
@@ -139,12 +141,12 @@ def figure(rows: list[dict[str, Any]], noisy_rows: list[dict[str, Any]], path: P
                 title="repeatable plants, 3 targets")
     axes[0].legend()
     for row in noisy_rows:
-        style = "-" if row["operator"] == "model" else ":"
-        axes[1].semilogy(row["errors_mm"], style, marker="o", ms=3,
-                         color="C0" if row["operator"] == "model" else "C3",
+        style, colour = {"model": ("-", "C0"), "broyden": (":", "C3")}.get(
+            row["operator"], ("--", "C7"))
+        axes[1].semilogy(row["errors_mm"], style, marker="o", ms=3, color=colour,
                          label=row["operator"] if row["target"] == list(TARGETS[0]) else None)
-    spread = float(np.mean([r["spread_mm"] for r in noisy_rows]))
-    axes[1].axhline(spread, color="k", lw=0.8, ls="--", label="open-loop spread")
+    spread = float(np.mean([r["spread_mm"] for r in noisy_rows if r["operator"] == "model"]))
+    axes[1].axhline(spread, color="k", lw=0.8, ls="--", label="open-loop spread (from start)")
     axes[1].set(xlabel="trial", title="noisy plant (2 mm, 5 mm / 0.5 deg reset, friction 10 %)")
     axes[1].legend()
     fig.suptitle("endoik learning on the MuJoCo plant (unicycle-2r, T = 8 s)")
@@ -169,10 +171,10 @@ def main() -> None:
         tt = [r["trials_to_1mm"] for r in sel]
         print(f"{name:12s} {min(miss):10.1f} - {max(miss):<9.1f} "
               f"{', '.join('-' if k is None else str(k) for k in tt):>16s} {BUDGET[name]:>7d}")
-    print(f"\n{'target':12s} {'operator':8s} {'open loop':>9s} {'spread':>7s} "
+    print(f"\n{'target':12s} {'operator':26s} {'open loop':>9s} {'spread':>7s} "
           f"{'residual':>8s} {'ratio':>6s} {'max':>7s} (mm)")
     for r in noisy_rows:
-        print(f"{tuple(r['target'])!s:12s} {r['operator']:8s} {r['open_loop_mm']:9.1f} "
+        print(f"{tuple(r['target'])!s:12s} {r['operator']:26s} {r['open_loop_mm']:9.1f} "
               f"{r['spread_mm']:7.2f} {r['residual_rms_mm']:8.2f} "
               f"{r['residual_rms_mm'] / r['spread_mm']:6.2f} {r['max_mm_after_0']:7.2f}")
     print(f"\none trial: {times['trial_s']:.3f} s of computing for {times['simulated_s']:.1f} s "
