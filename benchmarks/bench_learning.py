@@ -6,7 +6,7 @@ radius 0.1 m, track 0.4 m), the horizon T = 8 s, the controls on the rest-to-res
 endoik's converged plan on the model; then the paper's update (11) with ``L = J^SRI`` (eq. 13;
 h = 1, kappa = 0.1), the error measured on the plant, relative to the measured start posture.
 
-Mismatch levels (each on top of the previous, but the last two):
+Mismatch levels:
 
 - ``exact``: the model's geometry; what is left is dynamics (servo and wheel-loop lag, contact);
 - ``calibration``: wheel radii +3 % / +2 %, track +2 %, 0.01 rad offset on every arm joint;
@@ -17,6 +17,9 @@ Mismatch levels (each on top of the previous, but the last two):
   beside the spread of 5 repeated identical plays of the open-loop plan, for the model
   Jacobian and the Broyden (secant) operator, and for the model Jacobian without the measured
   start posture (the error taken in the world frame).
+
+The first three levels are also run on ``unicycle-3r`` (targets in 3-D, the arm in gravity on
+its servos).
 
 Run ``python benchmarks/bench_learning.py [--out DIR] [--figure PNG]``; it prints the tables
 and writes ``DIR/bench_learning.json`` (and the figure of the measured error per trial).
@@ -39,7 +42,7 @@ import endoik as ek
 from endoik.learning import Broyden, Learner
 from endoik.learning.learner import run
 from endoik.learning.mujoco import MujocoPlant
-from endoik.models import unicycle_2r
+from endoik.models import unicycle_2r, unicycle_3r
 
 T = 8.0
 TARGETS = [(3.0, 1.0), (2.5, -1.5), (3.5, 0.5)]
@@ -56,10 +59,31 @@ NOISY = {**CALIBRATION, "noise": 0.002, "reset_pos": 0.005, "reset_angle": math.
 BUDGET = {"exact": 3, "calibration": 3, "slip": 5, "no-integral": 8}
 
 
-def problem() -> ek.Problem:
+TARGETS_3R = [(2.5, 1.0, 0.6), (3.0, -1.0, 0.3)]
+CALIBRATION_3R = {**CALIBRATION, "joint_offsets": (0.01, 0.01, 0.01)}
+
+
+def problem(model: ek.Model | None = None) -> ek.Problem:
     t = sp.Symbol("t")
     basis = ek.Basis.from_functions([sp.sin(k * sp.pi * t / T) for k in (1, 2, 3)], t=t, T=T)
-    return ek.Problem(unicycle_2r(), basis, steps=400)
+    return ek.Problem(model or unicycle_2r(), basis, steps=400)
+
+
+def spatial(trials: int = 10) -> list[dict[str, Any]]:
+    """unicycle-3r (the arm in gravity on its servos): calibration errors, with and without
+    the wheel loop's integral action."""
+    pr = problem(unicycle_3r())
+    rows = []
+    for name, knobs in (("exact", {}), ("calibration", CALIBRATION_3R),
+                        ("no-integral", {**CALIBRATION_3R, "ki": 0.0})):
+        for target in TARGETS_3R:
+            lr = Learner(pr, target, tol=1e-4, max_trials=trials)
+            res = run(lr, MujocoPlant(pr, **knobs))
+            errs = [float(e) for e in res.error_norms]
+            rows.append({"level": name, "target": list(target), "open_loop_mm": 1e3 * errs[0],
+                         "errors_mm": [1e3 * e for e in errs],
+                         "trials_to_1mm": trials_to(errs, 1e-3)})
+    return rows
 
 
 def trials_to(errors: list[float], level: float) -> int | None:
@@ -164,9 +188,17 @@ def main() -> None:
     rows = repeatable(pr, plans)
     noisy_rows = noisy(pr, plans)
     times = timings(pr, plans[TARGETS[0]], TARGETS[0])
+    rows_3r = spatial()
     print(f"{'level':12s} {'open-loop miss (mm)':>22s} {'trials to 1 mm':>16s} {'budget':>7s}")
     for name in LEVELS:
         sel = [r for r in rows if r["level"] == name]
+        miss = [r["open_loop_mm"] for r in sel]
+        tt = [r["trials_to_1mm"] for r in sel]
+        print(f"{name:12s} {min(miss):10.1f} - {max(miss):<9.1f} "
+              f"{', '.join('-' if k is None else str(k) for k in tt):>16s} {BUDGET[name]:>7d}")
+    print("\nunicycle-3r")
+    for name in ("exact", "calibration", "no-integral"):
+        sel = [r for r in rows_3r if r["level"] == name]
         miss = [r["open_loop_mm"] for r in sel]
         tt = [r["trials_to_1mm"] for r in sel]
         print(f"{name:12s} {min(miss):10.1f} - {max(miss):<9.1f} "
@@ -182,7 +214,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_learning.json").write_text(json.dumps(
-        {"repeatable": rows, "noisy": noisy_rows, "timings": times,
+        {"repeatable": rows, "unicycle-3r": rows_3r, "noisy": noisy_rows, "timings": times,
          "machine": platform.processor() or platform.machine(),
          "python": platform.python_version()}, indent=1))
     if args.figure:
