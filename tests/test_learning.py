@@ -284,3 +284,28 @@ def test_cli_start_tell_status(tmp_path, capsys):
     assert run("learn", "tell", str(out), "--measured", "1.2") == 2
     assert "measured: expected length 2" in capsys.readouterr().err
     assert out.read_text() == before
+
+
+def test_a_trial_that_fails_its_dry_run_is_refused(pr, plan, plant, monkeypatch):
+    """An update whose model motion breaks a joint limit at every halving of the step: the
+    learner refuses it (status refused) and hands out no further trial."""
+    limit = ek.JointLimits(upper=plan[-2] + 1e-4, joints=["a1"])
+    prc = ek.Problem(pr.model, pr.basis, steps=pr.steps, constraints=[limit])
+    lr = Learner(prc, TARGET, plan, tol=1e-9)
+    push = np.zeros(pr.s)
+    push[-2] = 1.0  # a1 up by 1 rad: still 0.016 rad past the limit after six halvings
+    monkeypatch.setattr(lr, "_step", lambda rec, prev, h: (push, "model"))
+    c_before = lr.c.copy()
+    assert lr.tell(plant(lr.ask())) == LearnStatus.REFUSED
+    assert "dry run" in lr.message and "a1" in lr.message
+    assert np.array_equal(lr.c, c_before) and len(lr.history) == 1
+    with pytest.raises(ek.InvalidInputError, match="learner.*refused"):
+        lr.ask()
+
+
+def test_trial_exports_say_what_they_are(pr, plan, tmp_path):
+    lr = Learner(pr, TARGET, plan)
+    path = lr.ask().export(tmp_path / "t.ros.json")
+    meta = json.loads(path.read_text())
+    assert meta["status"] == "learning trial 0" and meta["model"] == "unicycle-2r"
+    assert len(meta["cmd_vel"]["commands"]) == pr.steps + 1

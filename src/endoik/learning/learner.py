@@ -139,15 +139,16 @@ class Trial:
 
     @cached_property
     def result(self) -> SolveResult:
-        """The trial as a :class:`~endoik.SolveResult` of the model (for every export of
-        :mod:`endoik.export`); its status is the model's, not the plant's."""
+        """The trial as a :class:`~endoik.SolveResult` of the model, for every export of
+        :mod:`endoik.export`; its status reads ``"learning trial k"`` (the model's status
+        would say nothing about the plant)."""
         from ..result import Settings, SolveResult
-        from ..status import Status
 
         e = self.problem.error(self.c, self.target)
         err = float(np.linalg.norm(e))
         return SolveResult(
-            status=Status.CONVERGED if err <= 1e-6 else Status.MAX_ITER, c=self.c.copy(),
+            status=f"learning trial {self.index}",  # type: ignore[arg-type]
+            c=self.c.copy(),
             iterations=0, error_norms=np.array([err]), error=e, target=self.target,
             c0=self.c.copy(), settings=Settings(SRI(0.1), FixedStep(1.0), 1e-6, 0),
             time_s=0.0, evaluations=1,
@@ -162,7 +163,6 @@ class Trial:
         from ..export import to_dataframe
 
         df = to_dataframe(self.result, self.rate)
-        df.attrs["status"] = f"trial {self.index}"
         df.attrs["trial"] = self.index
         return df
 
