@@ -99,3 +99,14 @@ def test_mujoco_plant_refuses_other_models():
     arm = ek.Problem(ek.models.planar_arm([1, 1]))
     with pytest.raises(ek.ChoiceError, match="model"):
         MujocoPlant(arm)
+
+
+def test_cli_learn_run_on_mujoco(capsys):
+    from endoik.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["learn", "run", "unicycle-2r", "--target", "1.2", "0.6", "--steps", "50",
+              "--trials", "1", "--wheel-scale", "1.03", "1.02"])
+    assert info.value.code == 1  # one trial: the open-loop plan, which misses
+    out = capsys.readouterr().out
+    assert "max_trials: 1 trials measured" in out and "measured ||e||" in out

@@ -315,6 +315,16 @@ class Learner:
     ------
     InvalidInputError
         A parameter out of range, or ``c0`` None and the model's plan did not converge.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> from endoik.learning.plants import ModelPlant
+    >>> pr = ek.Problem(ek.models.unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50)
+    >>> plant = ModelPlant(pr, gains=[1.05, 0.97])     # a robot whose wheels are off by 5 %
+    >>> learner = ek.Learner(pr, [1.2, 0.6], tol=1e-6)  # doctest: +SKIP
+    >>> while learner.status == "running":             # doctest: +SKIP
+    ...     learner.tell(plant(learner.ask()))
     """
 
     def __init__(self, problem: Problem, target: Any, c0: Any = None, *, operator: Any = None,
