@@ -236,7 +236,10 @@ def test_measurement_object_and_stopped_learner(pr, plan, plant):
     assert list(tr.motion.columns) == ["t", "px", "py", "theta", "v", "w", "a1", "a2",
                                        "y0", "y1"]
     assert tr.motion.attrs["trial"] == 0
-    lr.tell(Measurement(plant(tr)).value)
+    with pytest.raises(ek.InvalidInputError, match="start"):
+        lr.tell(Measurement(plant(tr), [0.0, 0.0, 0.0]), start=[0.0, 0.0, 0.0])
+    lr.tell(Measurement(plant(tr), [0.0, 0.0, 0.0]))
+    assert lr.history[0]["plays"][0]["start"].tolist() == [0.0, 0.0, 0.0]
     assert lr.status == "max_trials"
     with pytest.raises(ek.InvalidInputError, match="learner"):
         lr.ask()

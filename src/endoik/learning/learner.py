@@ -339,7 +339,6 @@ class Learner:
         if not isinstance(problem, Problem):
             raise InvalidTypeError("problem", problem, "an endoik.Problem")
         self.problem = problem
-        self.target_in = target
         self.yd = problem.target(target)
         self.operator: Operator = resolve_operator(operator)
         if isinstance(self.operator, Replan) and problem.task is not None \
@@ -482,9 +481,10 @@ class Learner:
 
         Parameters
         ----------
-        measured : array_like
+        measured : array_like or Measurement
             The end effector at T in the target's frame: a task vector (dim,), or a 4x4 pose
-            for a pose task (raw outputs (r,) without a task).
+            for a pose task (raw outputs (r,) without a task); or a :class:`Measurement`
+            holding it and the start.
         start : array_like, optional
             The platform's measured start posture (n,); the error is then taken relative to
             where the robot really started.
@@ -500,6 +500,11 @@ class Learner:
             Not finite, wrong shape, or farther from the model's prediction than the jump
             bound; learning has stopped. The history is unchanged.
         """
+        if isinstance(measured, Measurement):
+            if start is not None:
+                raise InvalidInputError("start", start, "None when measured is a Measurement "
+                                        "(it carries its own start)")
+            measured, start = measured.value, measured.start
         if self.status in STOPPED:
             raise InvalidInputError("learner", str(self.status), f"a learner still taking "
                                     f"measurements; it stopped: {self.message}")
@@ -716,11 +721,9 @@ class Learner:
 
     def to_dict(self) -> dict[str, Any]:
         """Everything a learner is: problem, target, settings, state and history."""
-        target = np.asarray(self.target_in, dtype=np.float64).tolist() \
-            if not isinstance(self.target_in, str) else self.target_in
         return {
             "format": FORMAT, "problem": self.problem.describe(), "options": self.options,
-            "target": target, "settings": self.settings(), "plan": self.plan_message,
+            "target": self.yd.tolist(), "settings": self.settings(), "plan": self.plan_message,
             "state": {"c": self.c.tolist(), "k": self.k,
                       "plays": [{"measured": p["measured"].tolist(),
                                  "start": None if p["start"] is None else p["start"].tolist(),
@@ -851,11 +854,7 @@ def run(learner: Learner, plant: Callable[[Trial], Any]) -> LearnResult:
     """Drive ``learner`` with ``plant`` until its status is no longer ``running``."""
     while True:
         trial = learner.ask()
-        out = plant(trial)
-        if isinstance(out, Measurement):
-            learner.tell(out.value, out.start)
-        else:
-            learner.tell(out)
+        learner.tell(plant(trial))
         if learner.status != LearnStatus.RUNNING and not learner.plays:
             return learner.result()
 
