@@ -131,6 +131,36 @@ def noisy(pr: ek.Problem, plans: dict[tuple[float, float], np.ndarray], trials: 
     return rows
 
 
+def contraction(pr: ek.Problem, plans: dict[tuple[float, float], np.ndarray],
+                eps: float = 1e-4) -> list[dict[str, Any]]:
+    """The contraction of trial 1 -> 2 beside the linearised map ``I - J_p J^SRI``: ``J_p`` the
+    simulated plant's Jacobian by central differences (2 s plays), at trial 1's ``c``."""
+    from endoik.learning import Trial
+
+    target = TARGETS[0]
+    rows = []
+    for name in ("calibration", "no-integral"):
+        plant = MujocoPlant(pr, **LEVELS[name])
+        lr = Learner(pr, target, plans[target], tol=1e-9, max_trials=3)
+        res = run(lr, plant)
+        c1, e1 = res.history[1]["c"], res.history[1]["e"]
+
+        def measure(c: np.ndarray, plant: MujocoPlant = plant) -> np.ndarray:
+            trial = Trial(index=0, play=0, c=c, problem=pr, target=pr.target(target))
+            return np.asarray(plant(trial).value)
+
+        Jp = np.column_stack([(measure(c1 + eps * d) - measure(c1 - eps * d)) / (2 * eps)
+                              for d in np.eye(pr.s)])
+        _, J = pr.error_and_jacobian(c1, target)
+        L = np.eye(pr.dim) - Jp @ ek.SRI(0.1).matrix(J)
+        rows.append({"level": name, "observed": float(res.error_norms[2] / res.error_norms[1]),
+                     "predicted": float(np.linalg.norm(L @ e1) / np.linalg.norm(e1)),
+                     "rho": float(max(abs(np.linalg.eigvals(L)))),
+                     "norm": float(np.linalg.norm(L, 2)),
+                     "jacobian_mismatch": float(np.linalg.norm(Jp - J) / np.linalg.norm(J))})
+    return rows
+
+
 def timings(pr: ek.Problem, plan: np.ndarray, target: tuple[float, float]) -> dict[str, float]:
     plant = MujocoPlant(pr, **CALIBRATION)
     lr = Learner(pr, target, plan, tol=1e-9)
@@ -189,6 +219,7 @@ def main() -> None:
     noisy_rows = noisy(pr, plans)
     times = timings(pr, plans[TARGETS[0]], TARGETS[0])
     rows_3r = spatial()
+    contr = contraction(pr, plans)
     print(f"{'level':12s} {'open-loop miss (mm)':>22s} {'trials to 1 mm':>16s} {'budget':>7s}")
     for name in LEVELS:
         sel = [r for r in rows if r["level"] == name]
@@ -209,12 +240,18 @@ def main() -> None:
         print(f"{tuple(r['target'])!s:12s} {r['operator']:26s} {r['open_loop_mm']:9.1f} "
               f"{r['spread_mm']:7.2f} {r['residual_rms_mm']:8.2f} "
               f"{r['residual_rms_mm'] / r['spread_mm']:6.2f} {r['max_mm_after_0']:7.2f}")
+    print("\ncontraction trial 1 -> 2 at target", TARGETS[0])
+    for r in contr:
+        print(f"{r['level']:12s} observed {r['observed']:.4f}  ||L e1||/||e1|| "
+              f"{r['predicted']:.4f}  rho(L) {r['rho']:.4f}  ||L|| {r['norm']:.4f}  "
+              f"||J_p - J|| / ||J|| {r['jacobian_mismatch']:.3f}")
     print(f"\none trial: {times['trial_s']:.3f} s of computing for {times['simulated_s']:.1f} s "
           f"simulated; one update: {times['update_ms']:.3f} ms")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_learning.json").write_text(json.dumps(
-        {"repeatable": rows, "unicycle-3r": rows_3r, "noisy": noisy_rows, "timings": times,
+        {"repeatable": rows, "unicycle-3r": rows_3r, "noisy": noisy_rows,
+         "contraction": contr, "timings": times,
          "machine": platform.processor() or platform.machine(),
          "python": platform.python_version()}, indent=1))
     if args.figure:
