@@ -110,3 +110,11 @@ def test_cli_learn_run_on_mujoco(capsys):
     assert info.value.code == 1  # one trial: the open-loop plan, which misses
     out = capsys.readouterr().out
     assert "max_trials: 1 trials measured" in out and "measured ||e||" in out
+
+
+def test_mujoco_missing_is_a_clear_error(pr, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # as if it were not installed
+    with pytest.raises(ek.EndoikError, match=r"pip install 'endoik\[sim\]'"):
+        MujocoPlant(pr)

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _validate as v
-from ..errors import ChoiceError, EndoikError, InvalidTypeError
+from ..errors import ChoiceError, EndoikError, InvalidInputError, InvalidTypeError
 from ..problem import Problem
 from .learner import Measurement
 
@@ -41,7 +41,7 @@ SUPPORTED = ("unicycle-2r", "unicycle-3r")
 def _mujoco() -> Any:
     try:
         import mujoco
-    except ImportError as exc:  # pragma: no cover - the test extra installs it
+    except ImportError as exc:
         raise EndoikError("the MuJoCo plant needs the optional dependency mujoco>=3: "
                           "pip install 'endoik[sim]'") from exc
     return mujoco
@@ -194,6 +194,9 @@ class MujocoPlant:
             raise InvalidTypeError("problem", problem, "an endoik.Problem")
         if problem.model.name not in SUPPORTED:
             raise ChoiceError("model", problem.model.name, SUPPORTED)
+        if problem.task is not None:
+            raise InvalidInputError("problem", problem, "a problem with the model's own task "
+                                    "(the tip's position), which the plant measures")
         self.mj = _mujoco()
         self.problem = problem
         self.R = v.real("wheel_radius", wheel_radius, low=0.0, low_open=True)
