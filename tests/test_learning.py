@@ -312,3 +312,31 @@ def test_trial_exports_say_what_they_are(pr, plan, tmp_path):
     meta = json.loads(path.read_text())
     assert meta["status"] == "learning trial 0" and meta["model"] == "unicycle-2r"
     assert len(meta["cmd_vel"]["commands"]) == pr.steps + 1
+
+
+def test_pose_task_learns_from_measured_4x4_poses():
+    """TIAGo (the suite's problem: the 6-D pose task, 12 raw outputs): the plant is measured as
+    4x4 poses, the error is the task's 6-D (position, rotation vector) error, and the
+    contraction per trial is rho(I - J_plant J^SRI) to 10 %."""
+    from endoik.config import build_problem
+    from endoik.tasks import pose_from_xyz_rpy
+
+    pr = build_problem({"model": "tiago"})
+    target = pose_from_xyz_rpy([1.2, 0.6, 0.8], [0.1, -0.2, 0.3])
+    plant = ModelPlant(pr, gains=[1.03, 0.98], joint_offsets=np.full(pr.p, 0.01))
+    lr = Learner(pr, target, tol=1e-9)
+    assert plant(lr.ask()).shape == (4, 4)
+    for _ in range(6):
+        lr.tell(plant(lr.ask()))
+    errs = lr.error_norms
+    _, Jp = plant.error_and_jacobian(lr.c, pr.target(target))
+    _, J = pr.error_and_jacobian(lr.c, target)
+    rho = float(max(abs(np.linalg.eigvals(np.eye(6) - Jp @ inverses.sri(J, 0.1)))))
+    np.testing.assert_allclose(errs[4:] / errs[3:-1], rho, rtol=0.10)
+    assert errs[-1] < 1e-3 * errs[0]
+    # a measured 4x4 with a rotation that is not one is refused, and nothing is recorded
+    bad = np.eye(4)
+    bad[0, 0] = 2.0
+    with pytest.raises(ek.InvalidInputError, match="measured"):
+        lr.tell(bad)
+    assert len(lr.history) == 6
