@@ -1051,7 +1051,7 @@ def _short_value(val: Any) -> str:
     return str(val)
 
 
-from .app.learn import learn_group  # noqa: E402 (it reads the helpers above)
+from .app.learn import learn_group  # noqa: E402 (registered once the group exists)
 
 cli.add_command(learn_group)
 
