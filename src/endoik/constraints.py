@@ -15,8 +15,15 @@ Where each kind is checked:
   the bound then holds for every ``t`` in ``[0, T]``, not only at the samples (exact for a
   piecewise-constant basis, whose pieces are checked once each).
 * :class:`StateBounds` and :class:`Obstacle` act on the motion ``q(t)``; they are imposed on a
-  grid ``factor`` times finer than the RK4 grid (a separate RK4 pass on that grid), with the
-  margin :func:`rise` for the curvature estimated by the local second differences.
+  grid ``factor`` times finer than the RK4 grid (a separate RK4 pass on that grid), with a
+  margin that bounds how far the constrained function can rise between two samples: on an
+  interval of length ``dt`` where ``|dphi/dt| <= L``, ``max phi <= (phi_a + phi_b + L dt)/2``,
+  so imposing ``phi_j + L dt / 2 <= 0`` at both ends keeps ``phi <= 0`` on the whole interval
+  (:class:`Speed`). ``L`` is ``||dphi/dq G(q)|| * max ||u||``: the control's part is a bound
+  over the interval, from the coefficients' magnitudes times each basis function's maximum
+  there (:func:`interval_maxima`); the model's part ``||dphi/dq G(q)||`` is the larger of its
+  values at the interval's two ends, raised by :data:`GAIN_SLACK` (over one check interval it
+  varies by ``O(dt)``; this is the one factor that is not a strict bound).
 """
 
 from __future__ import annotations
@@ -58,6 +65,12 @@ Array = NDArray[np.float64]
 
 #: The points an :class:`Obstacle` may act on besides the names in ``Model.points``.
 POINTS = ("platform", "end_effector")
+#: How much the model's gain ``||dphi/dq G(q)||`` is raised over the larger of its values at
+#: the ends of a check interval when it bounds the speed between them (see :class:`Speed`).
+GAIN_SLACK = 1.1
+#: Sub-samples per check interval at which :func:`interval_maxima` evaluates each basis
+#: function before adding the derivative's bound over the half-spacing.
+SUBSAMPLES = 8
 
 
 def _bound(name: str, value: Any, *, default: float) -> float | tuple[float, ...]:
@@ -295,7 +308,7 @@ class Motion:
     t: Array
     q: Array
     S: Array | None
-    cache: dict[int, Any] = field(default_factory=dict)
+    cache: dict[Any, Any] = field(default_factory=dict)
 
 
 class _Family:
@@ -469,6 +482,184 @@ class _Controls(_Family):
         return out, at
 
 
+def _first_derivative_bounds(basis: Any, samples: int = 20001) -> Array:
+    """``max_t |phi_j'(t)|`` for each basis function: exact for Fourier (``k w``) and
+    Legendre (attained at the ends: ``n(n+1)/2 (2/T)``); for other bases the largest of
+    ``samples`` values, raised by 1 %."""
+    b = basis.size
+    if basis.kind == "fourier":
+        w = 2 * math.pi / basis.T
+        out = np.zeros(b)
+        for kk in range(1, basis.order + 1):
+            out[2 * kk - 1] = out[2 * kk] = kk * w
+        return out
+    if basis.kind == "legendre":
+        return np.array([n * (n + 1) / 2.0 * (2.0 / basis.T) for n in range(b)])
+    t = sp.Symbol("t", real=True)
+    out = np.zeros(b)
+    ts = np.linspace(0.0, basis.T, samples)
+    for j, f in enumerate(basis.functions):
+        free = f.free_symbols
+        tt = next(iter(free)) if free else t
+        d1 = sp.diff(f, tt)
+        if d1 == 0:
+            continue
+        vals = np.broadcast_to(np.asarray(sp.lambdify(tt, d1, "numpy")(ts), dtype=float),
+                               ts.shape)
+        out[j] = 1.01 * float(np.max(np.abs(vals)))
+    return out
+
+
+_MAXIMA: dict[tuple[Any, ...], Array] = {}
+
+
+def interval_maxima(basis: Any, t: Array) -> Array:
+    """``max |phi_j(t)|`` over each interval ``[t_k, t_k+1]`` of the grid ``t`` (N+1,), shape
+    (N, b): exact for a piecewise-constant basis (1 where the piece meets the interval); for
+    the others the largest of :data:`SUBSAMPLES` + 1 equally spaced values on the interval plus
+    ``max |phi_j'|`` times half their spacing, a bound. Kept per basis and grid."""
+    key = (basis.kind, basis.size, float(basis.T), basis.function_texts, t.size,
+           float(t[0]), float(t[-1]))
+    hit = _MAXIMA.get(key)
+    if hit is not None:
+        return hit
+    N = t.size - 1
+    b = basis.size
+    if basis.kind == "piecewise":
+        width = basis.T / b
+        lo = np.clip(np.floor(t[:-1] / width + 1e-9), 0, b - 1).astype(np.int64)
+        hi = np.clip(np.ceil(t[1:] / width - 1e-9) - 1, 0, b - 1).astype(np.int64)
+        out = np.zeros((N, b))
+        for k in range(N):
+            out[k, lo[k]:max(hi[k], lo[k]) + 1] = 1.0
+    else:
+        sub = SUBSAMPLES
+        frac = np.linspace(0.0, 1.0, sub + 1)
+        dt = np.diff(t)
+        ts = (t[:-1, None] + dt[:, None] * frac[None, :]).ravel()
+        vals = np.abs(basis.values(np.clip(ts, 0.0, basis.T))).reshape(N, sub + 1, b)
+        out = vals.max(axis=1) + _first_derivative_bounds(basis)[None, :] * \
+            (dt[:, None] / sub) / 2.0
+    if len(_MAXIMA) > 64:
+        _MAXIMA.clear()
+    _MAXIMA[key] = out
+    return out
+
+
+def _lambdified_stack(args: list[Any], exprs: list[Any]) -> Any:
+    """``f(arrays...) -> (N, len(exprs))`` for SymPy ``exprs`` of ``args`` (constants
+    broadcast)."""
+    fn = sp.lambdify(args, exprs, "numpy")
+
+    def call(N: int, *vals: Array) -> Array:
+        res = fn(*vals)
+        out = np.empty((N, len(exprs)))
+        for i, val in enumerate(res):
+            out[:, i] = np.broadcast_to(np.asarray(val, dtype=np.float64), (N,))
+        return out
+    return call
+
+
+class Speed:
+    """How fast a function of the motion can change between two samples of the check grid.
+
+    For ``phi(q(t), x)``, ``dphi/dt = w(t) . u(t)`` with ``w = dphi/dq G(q)`` (m,). On each
+    interval ``[a, b]`` of the grid ``t`` (N+1,), :meth:`slopes` gives ``lo <= dphi/dt <= hi``:
+    within ``+-||w|| max ||u||``, and within ``w_e . u_e +- (sum_i |w_e,i| max |u_i(t) -
+    u_i(e)| + ||w_b - w_a|| max ||u||)`` from either end ``e``. The control's parts are bounds
+    over the interval (:func:`interval_maxima` and ``max |phi_j'|``); the model's ``w`` is known
+    at the ends, its variation taken as ``||w_b - w_a||``, and the variation terms are raised
+    by :data:`GAIN_SLACK`. :meth:`peak` turns the slopes and the end values into a bound on
+    ``max phi`` over the interval, :meth:`margin` into the back-off that the rows impose: zero
+    where ``phi`` is monotone, second order in ``dt`` where it turns slowly (at a closest
+    approach ``w . u`` vanishes), ``L dt / 2`` at worst.
+    """
+
+    def __init__(self, problem: Any, t: Array) -> None:
+        model = problem.model
+        basis = problem.basis
+        self.t = t
+        self.dt = np.diff(t)
+        self.n, self.m, self.b = model.n, problem.m, problem.b
+        ok = t.size > 1 and self.m > 0
+        self.Phi = interval_maxima(basis, t) if ok else np.zeros((max(t.size - 1, 0), self.b))
+        self.P = basis.values(t) if ok else np.zeros((t.size, self.b))
+        if not ok:
+            self.Dphi = np.zeros_like(self.Phi)
+        elif basis.kind == "piecewise":
+            # a jump may fall inside an interval: |u(t) - u(e)| <= |u(t)| + |u(e)|
+            self.Dphi = 2.0 * self.Phi
+        else:
+            self.Dphi = _first_derivative_bounds(basis)[None, :] * self.dt[:, None]
+        G = sp.Matrix(model.G).subs(model.params) if self.n else sp.zeros(0, 0)
+        self._G = _lambdified_stack(list(model.q), list(G)) if self.n else None
+
+    def controls(self, lam: Array) -> Array:
+        """``max ||u(t)||_2`` over each interval (a bound), shape (N,)."""
+        if self.Phi.shape[0] == 0:
+            return np.zeros(0)
+        per = self.Phi @ np.abs(lam.reshape(self.m, self.b)).T  # (N, m): max |u_i| there
+        return np.sqrt(np.einsum("ki,ki->k", per, per))
+
+    def G(self, q: Array) -> Array:
+        """``G(q_j)`` at the samples, shape (N+1, n, m)."""
+        N = q.shape[0]
+        assert self._G is not None
+        return self._G(N, *[q[:, a] for a in range(self.n)]).reshape(N, self.n, self.m)
+
+    def slopes(self, w: Array, lam: Array) -> tuple[Array, Array]:
+        """Bounds ``lo_k <= dphi/dt <= hi_k`` (N,) on each interval, for ``w = dphi/dq G`` at
+        the samples (N+1, m)."""
+        if w.shape[0] < 2:
+            return np.zeros(0), np.zeros(0)
+        L = lam.reshape(self.m, self.b)
+        U = self.controls(lam)
+        u = self.P @ L.T  # (N+1, m)
+        D = self.Dphi @ np.abs(L).T  # (N, m): max |u_i(t) - u_i(end)| on each interval
+        wn = np.linalg.norm(w, axis=1)
+        simple = GAIN_SLACK * np.maximum(wn[:-1], wn[1:]) * U
+        drift = np.linalg.norm(w[1:] - w[:-1], axis=1) * U
+        wu = np.einsum("jm,jm->j", w, u)
+        Va = GAIN_SLACK * (np.einsum("km,km->k", np.abs(w[:-1]), D) + drift)
+        Vb = GAIN_SLACK * (np.einsum("km,km->k", np.abs(w[1:]), D) + drift)
+        lo = np.maximum(-simple, np.maximum(wu[:-1] - Va, wu[1:] - Vb))
+        hi = np.minimum(simple, np.minimum(wu[:-1] + Va, wu[1:] + Vb))
+        bad = lo > hi  # the ends disagree beyond the variation allowed: take the plain bound
+        lo = np.where(bad, -simple, lo)
+        hi = np.where(bad, simple, hi)
+        return lo, hi
+
+    def margin(self, lo: Array, hi: Array) -> Array:
+        """Per sample the back-off ``M`` (N+1,) that keeps ``phi <= 0`` on both intervals
+        beside it when ``phi <= -M`` at their ends: on an interval, ``hi (-lo) dt / (hi -
+        lo)`` where ``phi`` may turn (``L dt / 2`` for ``-lo = hi = L``), 0 where it is
+        monotone."""
+        out = np.zeros(lo.size + 1)
+        if lo.size == 0:
+            return out
+        width = hi - lo
+        turn = (lo < 0) & (hi > 0)
+        M = np.where(turn, hi * (-lo) * self.dt / np.where(width > 0, width, 1.0), 0.0)
+        out[:-1] = M
+        out[1:] = np.maximum(out[1:], M)
+        return out
+
+    def peak(self, phi: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
+        """Per interval a bound on ``max phi`` (N,) from its end values and slope bounds (the
+        lowest point where ``phi_a + hi (t - a)`` meets ``phi_b - lo (b - t)``), and the time
+        of its larger end."""
+        if phi.size < 2:
+            return phi.copy(), self.t[:phi.size].copy()
+        pa, pb = phi[:-1], phi[1:]
+        width = hi - lo
+        sstar = np.clip((pb - pa - lo * self.dt) / np.where(width > 0, width, 1.0), 0.0,
+                        self.dt)
+        top = np.where(width > 0, pa + hi * sstar, np.maximum(pa, pb))
+        top = np.maximum(top, np.maximum(pa, pb))
+        at = np.where(pa >= pb, self.t[:-1], self.t[1:])
+        return top, at
+
+
 class _PointFunctions:
     """A SymPy point ``p(q, x)`` (d,) made numeric, with ``dp/dq`` (d, n) and ``dp/dx``
     (d, p), evaluated on many postures at once."""
@@ -504,19 +695,41 @@ class _PointFunctions:
 
 class _States(_Family):
     """Rows of functions of the motion ``phi(q(t_j), x) <= 0`` on the fine check grid, with
-    gradients ``[dphi/dq S_j, dphi/dx]`` and the second-difference margin."""
+    gradients ``[dphi/dq S_j, dphi/dx]`` and the between-sample margin ``L dt / 2`` of
+    :class:`Speed` (a bound on how far ``phi`` rises between two samples)."""
 
     needs_motion = True
 
-    def __init__(self, owner: int, s: int, mb: int, items: list[tuple[str, Any]]) -> None:
+    def __init__(self, owner: int, s: int, mb: int, items: list[tuple[str, Any]],
+                 speed: Speed | None = None) -> None:
         # items: (label, evaluator(q (N, n), x) -> (phi (N,), dphi/dq (N, n), dphi/dx (N, p)))
         self.owner = owner
         self.s, self.mb = s, mb
         self.items = items
         self.labels = [label for label, _ in items]
+        self.speed = speed
 
-    def _eval(self, mo: Motion) -> list[tuple[Array, Array, Array]]:
-        return [fn(mo.q, mo.x) for _, fn in self.items]
+    def _eval(self, mo: Motion) -> list[tuple[Array, Array, Array, tuple[Array, Array]]]:
+        """Per item ``(phi, dphi/dq, dphi/dx, (lo, hi))``, the bounds on ``dphi/dt`` per
+        interval (:meth:`Speed.slopes`)."""
+        key = ("eval", id(self))
+        if key in mo.cache:
+            return mo.cache[key]
+        out = []
+        Gq = None
+        for _, fn in self.items:
+            phi, dq, dx = fn(mo.q, mo.x)
+            if self.speed is not None and phi.size > 1 and mo.q.shape[1]:
+                if Gq is None:
+                    Gq = mo.cache.get("G")
+                    if Gq is None:
+                        Gq = mo.cache["G"] = self.speed.G(mo.q)
+                L = self.speed.slopes(np.einsum("ja,jam->jm", dq, Gq), mo.lam)
+            else:
+                L = (np.zeros(max(phi.size - 1, 0)), np.zeros(max(phi.size - 1, 0)))
+            out.append((phi, dq, dx, L))
+        mo.cache[key] = out
+        return out
 
     def _full(self, mo: Motion) -> list[tuple[Array, Array, Array, Array]]:
         """Per item ``(phi, G, margin, ||G||)`` on the whole check grid, kept with ``mo``."""
@@ -525,22 +738,15 @@ class _States(_Family):
             return mo.cache[key]
         N = mo.t.size
         out = []
-        for phi, dq, dx in self._eval(mo):
+        for phi, dq, dx, L in self._eval(mo):
             G = np.empty((N, self.s))
             if mo.S is not None and self.mb:
                 G[:, :self.mb] = np.einsum("ja,jac->jc", dq, mo.S)
             else:
                 G[:, :self.mb] = 0.0
             G[:, self.mb:] = dx
-            margin = np.zeros(N)
-            if N >= 3:
-                # |phi''| dt^2 on each interval, estimated by the second differences beside it
-                d2 = np.abs(phi[2:] - 2.0 * phi[1:-1] + phi[:-2])
-                curv = np.empty(N - 1)
-                curv[:-1] = d2
-                curv[-1] = d2[-1]
-                curv[1:] = np.maximum(curv[1:], d2)
-                margin = rise(phi, 1.1 * curv)
+            margin = self.speed.margin(*L) if self.speed is not None and L[0].size else \
+                np.zeros(N)
             out.append((phi, G, margin, np.sqrt(np.einsum("jc,jc->j", G, G))))
         mo.cache[key] = out
         return out
@@ -558,11 +764,17 @@ class _States(_Family):
                     np.concatenate(parts_c).astype(np.int64), np.concatenate(parts_t))
 
     def values(self, mo: Motion) -> tuple[Array, Array]:
+        """Per item the bound on ``max phi`` along the motion (between samples too) and the
+        time of the worst interval's larger end."""
         out, at = [], []
-        for phi, _, _ in self._eval(mo):
-            j = int(np.argmax(phi))
-            out.append(phi[j])
-            at.append(mo.t[j])
+        for phi, _, _, L in self._eval(mo):
+            if self.speed is not None and phi.size > 1:
+                top, when = self.speed.peak(phi, *L)
+            else:
+                top, when = phi, mo.t[:phi.size]
+            j = int(np.argmax(top))
+            out.append(top[j])
+            at.append(when[j])
         return np.array(out), np.array(at)
 
 
@@ -624,6 +836,7 @@ class BoundConstraints:
         self.problem = problem
         self.constraints = tuple(constraints)
         self.factor = v.integer("factor", factor, low=1, high=1000)
+        self._speed_obj: Speed | None = None
         model = problem.model
         s, mb = problem.s, problem.m * problem.b
         qnames = [str(a) for a in model.q]
@@ -663,7 +876,7 @@ class BoundConstraints:
                         items.append((f"JointLimits: {name}(t) >= {_fmt(a)}",
                                       _state_item(i, -1.0, a, model.n, model.p)))
                 if items:
-                    self.families.append(_States(owner, s, mb, items))
+                    self.families.append(_States(owner, s, mb, items, self._speed()))
             elif isinstance(con, ControlBounds):
                 if problem.n == 0:
                     raise InvalidInputError("constraints", con, "no ControlBounds on a "
@@ -692,14 +905,14 @@ class BoundConstraints:
                     items.append((f"StateBounds: {qnames[i]}(t) >= {_fmt(lo_s)}",
                                   _state_item(i, -1.0, lo_s, model.n, model.p)))
                 if items:
-                    self.families.append(_States(owner, s, mb, items))
+                    self.families.append(_States(owner, s, mb, items, self._speed()))
             elif isinstance(con, Obstacle):
                 center = np.array(con.center)
                 pts = _PointFunctions(model, _point_expr(model, con.on, center.size))
                 text = ", ".join(_fmt(a) for a in center)
                 self.families.append(_States(owner, s, mb, [(
                     f"Obstacle: ||{con.on}(t) - ({text})|| >= {_fmt(con.radius)}",
-                    _point_item(pts, center, con.radius))]))
+                    _point_item(pts, center, con.radius))], self._speed()))
             else:
                 raise InvalidTypeError("constraints", con, "endoik constraints (JointLimits, "
                                        "ControlBounds, StateBounds, Obstacle)")
@@ -717,6 +930,16 @@ class BoundConstraints:
 
     def __len__(self) -> int:
         return len(self.labels)
+
+    def _speed(self) -> Speed | None:
+        """The speed bounds on the check grid (None for a model without postures)."""
+        pr = self.problem
+        if pr.n == 0:
+            return None
+        if self._speed_obj is None:
+            N = self.factor * pr.steps
+            self._speed_obj = Speed(pr, np.linspace(0.0, pr.T, N + 1))
+        return self._speed_obj
 
     @property
     def fine(self) -> Any:
