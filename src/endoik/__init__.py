@@ -1,7 +1,7 @@
 """endoik: inverse kinematics of mobile manipulators in the endogenous configuration space."""
 
 from . import _startup  # isort: skip  (first: it pauses the collector during the import)
-from . import inverses, models, strategies, tasks
+from . import geometry, inverses, models, strategies, tasks
 from .basis import Basis
 from .constraints import ControlBounds, JointLimits, Obstacle, StateBounds
 from .errors import (
@@ -15,6 +15,7 @@ from .errors import (
     NonFiniteError,
     ShapeError,
 )
+from .geometry import Collision, Scene
 from .inverses import SingularConfigurationError
 from .model import Model
 from .objectives import MinNorm
@@ -35,6 +36,7 @@ __all__ = [
     "Basis",
     "BatchResult",
     "ChoiceError",
+    "Collision",
     "ControlBounds",
     "EndoikError",
     "ExpressionError",
@@ -52,6 +54,7 @@ __all__ = [
     "Problem",
     "PseudoInverse",
     "Replay",
+    "Scene",
     "Settings",
     "ShapeError",
     "SingularConfigurationError",
@@ -62,6 +65,7 @@ __all__ = [
     "Trajectory",
     "Transpose",
     "__version__",
+    "geometry",
     "inverses",
     "models",
     "replay",

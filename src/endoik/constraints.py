@@ -913,6 +913,9 @@ class BoundConstraints:
                 self.families.append(_States(owner, s, mb, [(
                     f"Obstacle: ||{con.on}(t) - ({text})|| >= {_fmt(con.radius)}",
                     _point_item(pts, center, con.radius))], self._speed()))
+            elif hasattr(con, "family"):
+                # a constraint that makes its own rows (endoik.geometry.Collision)
+                self.families.append(con.family(owner, problem, self.factor))
             else:
                 raise InvalidTypeError("constraints", con, "endoik constraints (JointLimits, "
                                        "ControlBounds, StateBounds, Obstacle)")

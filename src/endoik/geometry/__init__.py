@@ -1,0 +1,11 @@
+"""Geometry for collision avoidance: the world (:class:`Scene`), the robot's collision bodies
+(:class:`RobotGeometry`) and the constraint that keeps them apart along the motion
+(:class:`Collision`). Distances come from coal, imported only when a shape is queried."""
+
+from .collision import Collision, robot_geometry
+from .robot import RobotBody, RobotGeometry
+from .scene import Scene
+from .shapes import Box, Capsule, Cylinder, Mesh, Shape, Sphere, pose_matrix
+
+__all__ = ["Box", "Capsule", "Collision", "Cylinder", "Mesh", "RobotBody", "RobotGeometry",
+           "Scene", "Shape", "Sphere", "pose_matrix", "robot_geometry"]

@@ -1,0 +1,416 @@
+"""Collision avoidance along the motion: the signed distance between the robot's bodies and the
+world's, and between non-adjacent robot bodies, at least ``margin`` at every time.
+
+:class:`Collision` is a constraint like :class:`~endoik.Obstacle`: bound to a problem it gives
+rows ``margin - d(t_j) <= 0`` on the samples of the check grid (every ``stride``-th, by default
+the RK4 grid's times), with
+
+* ``d`` and the witness points from coal (``coal.distance``: GJK/EPA on the primitives and the
+  meshes' convex hulls; negative in penetration);
+* the gradient ``dg/dc = n . (dw_1/dc - dw_2/dc)``, ``n`` coal's unit normal from body 1 to body
+  2 and ``w_i`` the witness points held fixed to their bodies (by the envelope theorem the
+  derivative of the distance), ``dw/dc = (dw/dz) (dz/dc)`` with ``dw/dz`` from the chain's joint
+  axes and ``dz/dc`` the trajectory sensitivities ``S_j`` of the platform's pose and the driven
+  joints (unit columns for static joints);
+* a between-sample margin from the bodies' speeds (:meth:`Poses.speed_gains`: the speed of any
+  point of a body's bounding sphere per unit ``||u||``, times the bound on ``||u||`` over the
+  interval of :class:`~endoik.constraints.Speed`): ``|d'| <= v_1 + v_2``, so
+  ``margin - d <= 0`` holds between two samples once it holds at both with ``L dt / 2`` more.
+
+Pairs whose bounding spheres are farther apart than any step could close are not queried (their
+bound ``margin - (||c_1 - c_2|| - r_1 - r_2)`` stands in for the distance).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import _validate as v
+from ..constraints import GAIN_SLACK, Constraint, Motion, Rows, Speed, _empty, _Family, _fmt
+from ..errors import InvalidInputError, InvalidTypeError, ModelError
+from .robot import RobotGeometry, check_against
+from .scene import Scene
+
+__all__ = ["Collision", "robot_geometry"]
+
+Array = NDArray[np.float64]
+
+#: coal's GJK and EPA tolerances (its default, 1e-6, leaves the witness points and the normal
+#: of curved shapes a few 1e-4 off, which the gradient feels).
+GJK_TOLERANCE = 1e-10
+
+#: Pairs within this distance of their margin (bounding spheres) are queried exactly for the
+#: reported values.
+NEAR = 0.05
+
+
+def robot_geometry(model: Any) -> RobotGeometry:
+    """The collision geometry of a shipped robot model (:func:`endoik.models.tiago`,
+    :func:`endoik.models.ur5_car` with their default mounts); ModelError otherwise."""
+    name = str(getattr(model, "name", ""))
+    if name.startswith("tiago"):
+        return RobotGeometry.tiago()
+    if name.startswith("ur5-car"):
+        return RobotGeometry.ur5_car()
+    raise ModelError(f"collision geometry: model {name!r} has no shipped geometry; pass "
+                     "robot=RobotGeometry.from_urdf(...) to Collision")
+
+
+@dataclass(frozen=True)
+class Collision(Constraint):
+    """Keep every robot body at least ``margin`` from every body of ``scene`` and, with
+    ``self_collision``, from every robot body three or more joints away along the chain
+    (:meth:`RobotGeometry.adjacent`), along the whole motion.
+
+    Parameters
+    ----------
+    scene : Scene or path
+        The world (a :class:`~endoik.geometry.Scene` or a TOML file for
+        :meth:`Scene.load`).
+    margin : float
+        The least signed distance, in metres (default 0.02).
+    self_collision : bool
+        Also keep non-adjacent robot bodies apart (pairs closer than ``margin`` at the home
+        posture, all joints 0 within their limits, are left out as touching by design).
+    ignore : sequence
+        Body names (a robot body, its link, or a world body) whose pairs are left out, or
+        pairs ``(a, b)`` of names.
+    robot : RobotGeometry, optional
+        The robot's bodies; None takes the shipped geometry of the model
+        (:func:`robot_geometry`).
+    stride : int, optional
+        Distances are taken at every ``stride``-th sample of the check grid (None: ``factor``,
+        the RK4 grid's times); the between-sample margin covers the rest.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> shelf = ek.Scene([ek.geometry.Box((0.4, 0.8, 0.02), pose={"xyz": (1.2, 0, 0.8)})])
+    >>> con = ek.Collision(shelf, margin=0.02)
+    """
+
+    scene: Any = None
+    margin: float = 0.02
+    self_collision: bool = True
+    ignore: Sequence[Any] = ()
+    robot: Any = None
+    stride: int | None = None
+    kind: str = field(default="collision", init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        scene = self.scene
+        if isinstance(scene, (str, os.PathLike)):
+            scene = Scene.load(scene)
+        if not isinstance(scene, Scene):
+            raise InvalidTypeError("Collision.scene", self.scene, "an endoik.Scene or the path "
+                                   "of a scene TOML file")
+        object.__setattr__(self, "scene", scene)
+        object.__setattr__(self, "margin", v.real("Collision.margin", self.margin))
+        if not isinstance(self.self_collision, bool):
+            raise InvalidTypeError("Collision.self_collision", self.self_collision, "True or "
+                                   "False")
+        ign = self.ignore
+        if isinstance(ign, str):
+            ign = (ign,)
+        out: list[Any] = []
+        for item in ign:
+            if isinstance(item, str) and item:
+                out.append(item)
+            elif isinstance(item, (tuple, list)) and len(item) == 2 and all(
+                    isinstance(a, str) and a for a in item):
+                out.append((item[0], item[1]))
+            else:
+                raise InvalidInputError("Collision.ignore", item, "body names or pairs of "
+                                        "them")
+        object.__setattr__(self, "ignore", tuple(out))
+        if self.robot is not None and not isinstance(self.robot, RobotGeometry):
+            raise InvalidTypeError("Collision.robot", self.robot, "None or an "
+                                   "endoik.geometry.RobotGeometry")
+        if self.stride is not None:
+            object.__setattr__(self, "stride", v.integer("Collision.stride", self.stride,
+                                                         low=1, high=10_000))
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": self.kind, "margin": self.margin, "self_collision": self.self_collision,
+                "ignore": [list(i) if isinstance(i, tuple) else i for i in self.ignore],
+                "scene": self.scene.describe()}
+
+    def family(self, owner: int, problem: Any, factor: int) -> _Family:
+        """The rows of this constraint on ``problem`` (see :mod:`endoik.constraints`)."""
+        return _Collisions(owner, problem, self, factor)
+
+
+class _Collisions(_Family):
+    """Rows ``margin - d_pair(t_j) <= 0`` for every pair of bodies at the collision samples."""
+
+    needs_motion = True
+
+    def __init__(self, owner: int, problem: Any, con: Collision, factor: int) -> None:
+        import coal
+
+        self.owner = owner
+        self.problem = problem
+        self.con = con
+        self._coal = coal
+        self.req = coal.DistanceRequest()
+        self.req.gjk_tolerance = GJK_TOLERANCE
+        self.req.epa_tolerance = GJK_TOLERANCE
+        self.res = coal.DistanceResult()
+        model = problem.model
+        self.geo = con.robot if con.robot is not None else robot_geometry(model)
+        self.jidx, self.nplat, self.static = check_against(self.geo, model)
+        self.s, self.mb = problem.s, problem.m * problem.b
+        self.margin = float(con.margin)
+        geo, scene = self.geo, con.scene
+        self.shapes = geo.coal_shapes()
+        self.world = [b.coal() for b in scene.bodies]
+        self.world_T = [coal.Transform3s(b.pose[:3, :3].copy(), b.pose[:3, 3].copy())
+                        for b in scene.bodies]
+        self.wc, self.wr = scene.bounding()
+        rnames = geo.names
+        links = [b.link for b in geo.bodies]
+
+        def ignored(a: tuple[str, ...], b: tuple[str, ...]) -> bool:
+            for item in con.ignore:
+                if isinstance(item, str):
+                    if item in a or item in b:
+                        return True
+                elif (item[0] in a and item[1] in b) or (item[1] in a and item[0] in b):
+                    return True
+            return False
+
+        self.pairs: list[tuple[int, int, bool]] = []  # (robot body, other, other is robot)
+        self.labels = []
+        for a in range(len(rnames)):
+            for w in range(len(scene.bodies)):
+                if ignored((rnames[a], links[a]), (scene.bodies[w].name,)):
+                    continue
+                self.pairs.append((a, w, False))
+                self.labels.append(f"Collision: {rnames[a]} - {scene.bodies[w].name} >= "
+                                   f"{_fmt(self.margin)}")
+        if con.self_collision:
+            home = self._home_distances()
+            for a in range(len(rnames)):
+                for b in range(a + 1, len(rnames)):
+                    if geo.adjacent(a, b) or home[(a, b)] < self.margin or ignored(
+                            (rnames[a], links[a]), (rnames[b], links[b])):
+                        continue
+                    self.pairs.append((a, b, True))
+                    self.labels.append(f"Collision: {rnames[a]} - {rnames[b]} (self) >= "
+                                       f"{_fmt(self.margin)}")
+        P = len(self.pairs)
+        self.pa = np.array([p[0] for p in self.pairs], dtype=np.int64)
+        self.pb = np.array([p[1] for p in self.pairs], dtype=np.int64)
+        self.pself = np.array([p[2] for p in self.pairs], dtype=bool)
+        del P
+        stride = con.stride if con.stride is not None else factor
+        Nf = factor * problem.steps if problem.n else 0
+        self.idx = np.unique(np.append(np.arange(0, Nf + 1, stride), Nf))
+        self.t = np.linspace(0.0, problem.T, Nf + 1)[self.idx] if problem.n else np.zeros(1)
+        self.speed = Speed(problem, self.t) if problem.n else None
+        # the rows of z = (x, y, heading, joints) in the postures q, for dz/dt = Gz u
+        n = model.n
+        plat: list[int | None] = [0, 1, 2] if geo.platform else []
+        self.zq: list[int | None] = plat + [None if self.static else j for j in self.jidx]
+        del n
+
+    # --- evaluation ------------------------------------------------------------------------
+    def _home_distances(self) -> dict[tuple[int, int], float]:
+        geo = self.geo
+        limits = dict(getattr(self.problem.model, "limits", None) or {})
+        jv = np.array([[float(np.clip(0.0, *limits.get(n, (-np.inf, np.inf))))
+                        for n in geo.joints]]).reshape(1, len(geo.joints))
+        base = np.zeros((1, 3)) if geo.platform else None
+        poses = geo.evaluate(base, jv)
+        out = {}
+        B = len(geo.bodies)
+        for a in range(B):
+            for b in range(a + 1, B):
+                if geo.adjacent(a, b):
+                    continue
+                out[(a, b)] = self._distance(self.shapes[a], poses.R[0, a], poses.p[0, a],
+                                             self.shapes[b], self._T(poses.R[0, b],
+                                                                     poses.p[0, b]))[0]
+        return out
+
+    def _T(self, R: Array, p: Array) -> Any:
+        return self._coal.Transform3s(np.ascontiguousarray(R), np.ascontiguousarray(p))
+
+    def _distance(self, s1: Any, R1: Array, p1: Array, s2: Any, T2: Any
+                  ) -> tuple[float, Array, Array, Array]:
+        res = self.res
+        res.clear()
+        d = self._coal.distance(s1, self._T(R1, p1), s2, T2, self.req, res)
+        return float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()), \
+            np.array(res.normal)
+
+    def _state(self, mo: Motion) -> dict[str, Any]:
+        """Poses, bounds and speeds at the collision samples, kept with the motion."""
+        key = ("collision", id(self))
+        if key in mo.cache:
+            return mo.cache[key]
+        geo = self.geo
+        if self.problem.n:
+            q = mo.q[self.idx]
+        else:
+            q = np.zeros((1, 0))
+        N = q.shape[0]
+        if self.static:
+            jv = np.repeat(mo.x[self.jidx][None, :], N, axis=0) if self.jidx else \
+                np.zeros((N, 0))
+        else:
+            jv = q[:, self.jidx]
+        base = q[:, :3] if geo.platform else None
+        poses = geo.evaluate(base, jv)
+        cen = poses.centres()
+        rr = geo.radii
+        other_c = np.where(self.pself[None, :, None], cen[:, self.pb if self.pb.size else 0],
+                           self.wc[np.where(self.pself, 0, self.pb)][None]) if \
+            self.pairs else np.zeros((N, 0, 3))
+        other_r = np.where(self.pself, rr[self.pb] if self.pb.size else 0.0,
+                           self.wr[np.where(self.pself, 0, self.pb)]) if self.pairs else \
+            np.zeros(0)
+        lb = np.linalg.norm(cen[:, self.pa] - other_c, axis=2) - rr[self.pa] - other_r \
+            if self.pairs else np.zeros((N, 0))
+        st: dict[str, Any] = {"poses": poses, "lb": lb, "N": N, "exact": {}, "T": {}}
+        # speeds (between-sample margins) and gradient bounds (which pairs a step can reach)
+        P = len(self.pairs)
+        if self.speed is not None and N > 1 and P:
+            Gq = self.speed.G(q)  # (N, n, m)
+            Gz = np.zeros((N, geo.nz, self.problem.m))
+            for r, qi in enumerate(self.zq):
+                if qi is not None:
+                    Gz[:, r] = Gq[:, qi]
+            gains = poses.speed_gains(Gz)  # (N, B)
+            pg = gains[:, self.pa] + np.where(self.pself[None, :], gains[:, self.pb if
+                                                                         self.pb.size else 0],
+                                              0.0)
+            U = self.speed.controls(mo.lam)
+            L = GAIN_SLACK * np.maximum(pg[:-1], pg[1:]) * U[:, None]  # (N-1, P)
+            st["L"] = L
+            half = 0.5 * L * self.speed.dt[:, None]
+            mbs = np.zeros((N, P))
+            mbs[:-1] = half
+            mbs[1:] = np.maximum(mbs[1:], half)
+            st["mb"] = mbs
+        else:
+            st["L"] = np.zeros((max(N - 1, 0), P))
+            st["mb"] = np.zeros((N, P))
+        if mo.S is not None:
+            Z = np.zeros((N, geo.nz, self.s))
+            S = mo.S[self.idx] if self.problem.n else None
+            for r, qi in enumerate(self.zq):
+                if qi is not None and S is not None:
+                    Z[:, r, :self.mb] = S[:, qi]
+            if self.static:
+                o = 3 if geo.platform else 0
+                for r, xi in enumerate(self.jidx):
+                    Z[:, o + r, self.mb + xi] = 1.0
+            st["Z"] = Z
+            gb = poses.speed_gains(Z)
+            st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pb if
+                                                                        self.pb.size else 0],
+                                                 0.0)
+        mo.cache[key] = st
+        return st
+
+    def _body_T(self, st: dict[str, Any], n: int, b: int) -> Any:
+        """coal's transform of robot body ``b`` at sample ``n`` (made once per motion)."""
+        key = (n, b)
+        T = st["T"].get(key)
+        if T is None:
+            poses = st["poses"]
+            T = st["T"][key] = self._T(poses.R[n, b], poses.p[n, b])
+        return T
+
+    def _exact(self, st: dict[str, Any], n: int, k: int) -> tuple[float, Array, Array, Array]:
+        """coal's distance of pair ``k`` at sample ``n`` (kept)."""
+        hit = st["exact"].get((n, k))
+        if hit is not None:
+            return hit
+        a, b, is_self = self.pairs[k]
+        if is_self:
+            T2 = self._body_T(st, n, b)
+            s2 = self.shapes[b]
+        else:
+            T2, s2 = self.world_T[b], self.world[b]
+        res = self.res
+        res.clear()
+        d = self._coal.distance(self.shapes[a], self._body_T(st, n, a), s2, T2, self.req, res)
+        hit = (float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()),
+               np.array(res.normal))
+        st["exact"][(n, k)] = hit
+        return hit
+
+    def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
+        st = self._state(mo)
+        if not self.pairs:
+            return _empty(self.s)
+        ub = self.margin - st["lb"]
+        reach = radius * st["gb"] if math.isfinite(radius) else np.full_like(ub, np.inf)
+        cand = np.argwhere(ub + st["mb"] > -reach - 1e-12)
+        keep = []
+        for n, k in cand:
+            d = self._exact(st, int(n), int(k))[0]
+            if self.margin - d + st["mb"][n, k] > -reach[n, k] - 1e-12:
+                keep.append((int(n), int(k)))
+        if not keep:
+            return _empty(self.s)
+        js = np.array([n for n, _ in keep], dtype=np.int64)
+        ks = np.array([k for _, k in keep], dtype=np.int64)
+        hits = [self._exact(st, n, k) for n, k in keep]
+        phi = self.margin - np.array([h[0] for h in hits])
+        w1 = np.array([h[1] for h in hits]).reshape(-1, 3)
+        w2 = np.array([h[2] for h in hits]).reshape(-1, 3)
+        nrm = np.array([h[3] for h in hits]).reshape(-1, 3)
+        poses = st["poses"]
+        J = poses.point_jacobians(js, self.pa[ks], w1)
+        sel = np.nonzero(self.pself[ks])[0]
+        if sel.size:
+            J[sel] -= poses.point_jacobians(js[sel], self.pb[ks[sel]], w2[sel])
+        G = np.einsum("ci,cij,cjs->cs", nrm, J, st["Z"][js])
+        mb = st["mb"][js, ks]
+        ok = phi + mb > -radius * np.linalg.norm(G, axis=1) - 1e-12 if math.isfinite(radius) \
+            else np.ones(phi.size, dtype=bool)
+        return Rows(phi[ok], G[ok], mb[ok], (comp0 + ks[ok]).astype(np.int64), self.t[js[ok]])
+
+    def values(self, mo: Motion) -> tuple[Array, Array]:
+        """Per pair a bound on ``max (margin - d)`` along the motion: coal's distances where
+        the bounding spheres come within :data:`NEAR` of the margin (their bound elsewhere),
+        raised between samples by the speeds."""
+        st = self._state(mo)
+        P = len(self.pairs)
+        if not P:
+            return np.zeros(0), np.zeros(0)
+        phi = self.margin - st["lb"]
+        for n, k in np.argwhere(phi + st["mb"] > -NEAR):
+            phi[n, k] = self.margin - self._exact(st, int(n), int(k))[0]
+        out = np.empty(P)
+        at = np.empty(P)
+        for k in range(P):
+            col = phi[:, k]
+            if col.size > 1 and self.speed is not None:
+                L = st["L"][:, k]
+                top, when = self.speed.peak(col, -L, L)
+            else:
+                top, when = col, self.t[:col.size]
+            j = int(np.argmax(top))
+            out[k], at[k] = top[j], when[j]
+        return out, at
+
+    def closest(self, mo: Motion, k: int) -> tuple[float, float, Array, Array]:
+        """Pair ``k``'s least distance over the samples: ``(d, t, w1, w2)``."""
+        st = self._state(mo)
+        best = (math.inf, 0.0, np.zeros(3), np.zeros(3))
+        for n in range(st["N"]):
+            d, w1, w2, _ = self._exact(st, n, k)
+            if d < best[0]:
+                best = (d, float(self.t[n]), w1, w2)
+        return best

@@ -1,0 +1,516 @@
+"""The robot's collision geometry: bodies fixed to the frames of a mounted chain.
+
+A :class:`RobotGeometry` holds the collision bodies of a mobile manipulator, each fixed to one
+frame of the chain: frame 0 is the arm's base on the platform (the platform's pose ``(x, y,
+heading)`` times the mount), frame ``i`` the child link of the chain's ``i``-th moving joint.
+:meth:`RobotGeometry.from_urdf` takes them from a URDF's ``collision`` elements: every link
+joined by fixed joints to a frame of the chain, and the links beyond a joint that is not in the
+chain (a head, the fingers) at that joint's zero. :meth:`RobotGeometry.capsules` builds them
+for a model without a URDF, capsules between consecutive points of ``Model.points``.
+
+:meth:`RobotGeometry.evaluate` gives, at many postures at once, every body's pose in the world
+and the quantities the collision rows need: the platform's point and each joint's world axis and
+origin, from which :meth:`Poses.point_jacobian` forms ``dp/dz`` of a point fixed to a body with
+respect to the generalised coordinates ``z = (x, y, heading, joints)``.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ModelError
+from .shapes import Box, Cylinder, Mesh, Shape, Sphere
+
+__all__ = ["Poses", "RobotBody", "RobotGeometry"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RobotBody:
+    """One collision body: ``shape`` (its pose relative to the frame) fixed to ``frame`` (0:
+    the arm's base on the platform; i: the child link of the chain's i-th moving joint),
+    from the link ``link``."""
+
+    name: str
+    link: str
+    frame: int
+    shape: Shape
+
+
+@dataclass
+class Poses:
+    """Bodies' poses at N postures: ``R`` (N, B, 3, 3), ``p`` (N, B, 3); the platform's point
+    ``base`` (N, 3) (None without a platform); the joints' world ``axes`` and ``origins``
+    (N, p, 3)."""
+
+    R: Array
+    p: Array
+    base: Array | None
+    axes: Array
+    origins: Array
+    geometry: RobotGeometry
+    _revolute: NDArray[np.bool_] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self._revolute = np.array([kd != "prismatic" for kd in self.geometry.kinds], dtype=bool)
+
+    def point_jacobian(self, j: int, body: int, w: Array) -> tuple[Array, Array]:
+        """``dp/dz`` (3, nz) of the point at world position ``w`` (3,) fixed to ``body`` at
+        sample ``j``, and the body's angular-velocity Jacobian (3, nz)."""
+        geo = self.geometry
+        k = geo.bodies[body].frame
+        nz = geo.nz
+        Jv = np.zeros((3, nz))
+        Jw = np.zeros((3, nz))
+        o = 0
+        if self.base is not None:
+            Jv[0, 0] = 1.0
+            Jv[1, 1] = 1.0
+            r = w - self.base[j]
+            Jv[0, 2], Jv[1, 2] = -r[1], r[0]
+            Jw[2, 2] = 1.0
+            o = 3
+        if k:
+            a = self.axes[j, :k]
+            r = w[None, :] - self.origins[j, :k]
+            cross = a[:, [1, 2, 0]] * r[:, [2, 0, 1]] - a[:, [2, 0, 1]] * r[:, [1, 2, 0]]
+            rev = self._revolute[:k]
+            Jv[:, o:o + k] = np.where(rev[None, :], cross.T, a.T)
+            Jw[:, o:o + k] = np.where(rev[None, :], a.T, 0.0)
+        return Jv, Jw
+
+    def point_jacobians(self, js: NDArray[np.int64], bodies: NDArray[np.int64],
+                        ws: Array) -> Array:
+        """``dp/dz`` (C, 3, nz) of C points at world positions ``ws`` (C, 3), each fixed to
+        ``bodies[c]`` at sample ``js[c]`` (:meth:`point_jacobian`, many at once)."""
+        geo = self.geometry
+        C = js.size
+        Jv = np.zeros((C, 3, geo.nz))
+        o = 0
+        if self.base is not None:
+            Jv[:, 0, 0] = 1.0
+            Jv[:, 1, 1] = 1.0
+            r = ws - self.base[js]
+            Jv[:, 0, 2], Jv[:, 1, 2] = -r[:, 1], r[:, 0]
+            o = 3
+        p = len(geo.joints)
+        if p:
+            frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)[bodies]
+            a = self.axes[js]  # (C, p, 3)
+            r = ws[:, None, :] - self.origins[js]
+            cross = a[..., [1, 2, 0]] * r[..., [2, 0, 1]] - a[..., [2, 0, 1]] * r[..., [1, 2, 0]]
+            active = np.arange(p)[None, :] < frames[:, None]
+            cols = np.where(self._revolute[None, :, None], cross, a) * active[..., None]
+            Jv[:, :, o:] = cols.transpose(0, 2, 1)
+        return Jv
+
+    def speed_gains(self, Gz: Array) -> Array:
+        """Per sample and body, ``||J_v(c) Gz||_F + r ||J_w Gz||_F`` (N, B): a bound on the
+        speed of any point of the body per unit ``||u||``, with ``c`` and ``r`` the body's
+        bounding sphere; ``Gz`` (N, nz, m) is ``dz/dt`` per unit control."""
+        geo = self.geometry
+        N, B = self.p.shape[:2]
+        out = np.zeros((N, B))
+        centres = self.centres()
+        for b in range(B):
+            k = geo.bodies[b].frame
+            c = centres[:, b]
+            lin = np.zeros((N, 3, Gz.shape[2]))
+            ang = np.zeros((N, 3, Gz.shape[2]))
+            o = 0
+            if self.base is not None:
+                r = c - self.base
+                lin[:, 0] += Gz[:, 0]
+                lin[:, 1] += Gz[:, 1]
+                lin[:, 0] += -r[:, 1, None] * Gz[:, 2]
+                lin[:, 1] += r[:, 0, None] * Gz[:, 2]
+                ang[:, 2] += Gz[:, 2]
+                o = 3
+            for i in range(k):
+                a = self.axes[:, i]
+                if geo.kinds[i] == "prismatic":
+                    lin += a[:, :, None] * Gz[:, None, o + i]
+                else:
+                    lin += np.cross(a, c - self.origins[:, i])[:, :, None] * Gz[:, None, o + i]
+                    ang += a[:, :, None] * Gz[:, None, o + i]
+            out[:, b] = np.sqrt(np.einsum("nij,nij->n", lin, lin)) + geo.radii[b] * np.sqrt(
+                np.einsum("nij,nij->n", ang, ang))
+        return out
+
+    def centres(self) -> Array:
+        """The bodies' bounding-sphere centres in the world (N, B, 3)."""
+        return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.local_centres)
+
+
+def _rz(th: Array) -> Array:
+    c, s = np.cos(th), np.sin(th)
+    out = np.zeros((th.size, 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
+    out[:, 2, 2] = 1.0
+    return out
+
+
+def _axis_rotation(a: Array, q: Array) -> Array:
+    """Rodrigues' rotation (N, 3, 3) by angles ``q`` (N,) about the unit axis ``a`` (3,)."""
+    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3)[None] + np.sin(q)[:, None, None] * K[None] + \
+        (1.0 - np.cos(q))[:, None, None] * (K @ K)[None]
+
+
+@dataclass
+class RobotGeometry:
+    """The collision bodies of a robot, fixed to the frames of its chain.
+
+    Built by :meth:`from_urdf`, :meth:`tiago`, :meth:`ur5_car` or :meth:`capsules`; bound to
+    a model by :class:`~endoik.geometry.Collision`.
+
+    Attributes
+    ----------
+    bodies : tuple of RobotBody
+    joints : tuple of str
+        The chain's moving joints, in order (the names of the model's joint symbols).
+    kinds : tuple of str
+        ``"revolute"`` or ``"prismatic"`` per joint.
+    platform : bool
+        Whether the chain stands on a platform whose pose is the first three postures.
+    """
+
+    bodies: tuple[RobotBody, ...]
+    joints: tuple[str, ...]
+    kinds: tuple[str, ...]
+    axes_local: tuple[Array, ...]
+    constants: tuple[Array, ...]
+    mount: Array
+    platform: bool = True
+    tip: str = ""
+    local_centres: Array = field(init=False)
+    radii: Array = field(init=False)
+
+    def __post_init__(self) -> None:
+        cs, rs = [], []
+        for body in self.bodies:
+            c, r = body.shape.bounding()
+            cs.append(body.shape.pose[:3, :3] @ c + body.shape.pose[:3, 3])
+            rs.append(r)
+        self.local_centres = np.array(cs).reshape(-1, 3)
+        self.radii = np.array(rs)
+        self._coal: list[Any] | None = None
+
+    @property
+    def nz(self) -> int:
+        """Number of generalised coordinates ``z``: the platform's 3 (if any) and the joints."""
+        return (3 if self.platform else 0) + len(self.joints)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(b.name for b in self.bodies)
+
+    def coal_shapes(self) -> list[Any]:
+        """The bodies' coal geometries (made once)."""
+        if self._coal is None:
+            self._coal = [b.shape.coal() for b in self.bodies]
+        return self._coal
+
+    def evaluate(self, base: Array | None, joints: Array) -> Poses:
+        """Poses at N postures: ``base`` (N, 3) the platform's ``(x, y, heading)`` (None
+        without a platform), ``joints`` (N, p) the joint values."""
+        N = joints.shape[0]
+        p = len(self.joints)
+        R0 = np.repeat(self.mount[None, :3, :3], N, axis=0)
+        o0 = np.repeat(self.mount[None, :3, 3], N, axis=0)
+        pos = None
+        if self.platform:
+            assert base is not None
+            Rp = _rz(base[:, 2])
+            pos = np.zeros((N, 3))
+            pos[:, :2] = base[:, :2]
+            o0 = pos + np.einsum("nij,nj->ni", Rp, o0)
+            R0 = Rp @ R0
+        frames_R = [R0]
+        frames_o = [o0]
+        axes = np.zeros((N, p, 3))
+        origins = np.zeros((N, p, 3))
+        R, o = R0, o0
+        for i in range(p):
+            C = self.constants[i]
+            o = o + np.einsum("nij,j->ni", R, C[:3, 3])
+            R = R @ C[:3, :3]
+            a = self.axes_local[i]
+            axes[:, i] = np.einsum("nij,j->ni", R, a)
+            origins[:, i] = o
+            if self.kinds[i] == "prismatic":
+                o = o + axes[:, i] * joints[:, i:i + 1]
+            else:
+                R = R @ _axis_rotation(a, joints[:, i])
+            frames_R.append(R)
+            frames_o.append(o)
+        B = len(self.bodies)
+        Rb = np.empty((N, B, 3, 3))
+        pb = np.empty((N, B, 3))
+        for b, body in enumerate(self.bodies):
+            Fr, Fo = frames_R[body.frame], frames_o[body.frame]
+            P = body.shape.pose
+            Rb[:, b] = Fr @ P[:3, :3]
+            pb[:, b] = Fo + np.einsum("nij,j->ni", Fr, P[:3, 3])
+        return Poses(Rb, pb, pos, axes, origins, self)
+
+    def tip_position(self, base: Array | None, joints: Array) -> Array:
+        """The chain's tip in the world (N, 3) (to check a geometry against its model)."""
+        poses = self.evaluate(base, joints)
+        R, o = self._last_frame(poses, base, joints)
+        C = self.constants[-1]
+        return o + np.einsum("nij,j->ni", R, C[:3, 3])
+
+    def _last_frame(self, poses: Poses, base: Array | None, joints: Array) -> tuple[Array,
+                                                                                     Array]:
+        # the frame after the last joint, rebuilt from the last joint's axis and origin
+        p = len(self.joints)
+        N = joints.shape[0]
+        if p == 0:
+            ev = self.evaluate(base, joints)
+            return ev.R[:, 0] if ev.R.shape[1] else np.repeat(np.eye(3)[None], N, 0), \
+                ev.base if ev.base is not None else np.zeros((N, 3))
+        R = np.repeat(self.mount[None, :3, :3], N, axis=0)
+        o = np.repeat(self.mount[None, :3, 3], N, axis=0)
+        if self.platform:
+            assert base is not None
+            Rp = _rz(base[:, 2])
+            pos = np.zeros((N, 3))
+            pos[:, :2] = base[:, :2]
+            o = pos + np.einsum("nij,nj->ni", Rp, o)
+            R = Rp @ R
+        for i in range(p):
+            C = self.constants[i]
+            o = o + np.einsum("nij,j->ni", R, C[:3, 3])
+            R = R @ C[:3, :3]
+            a = self.axes_local[i]
+            if self.kinds[i] == "prismatic":
+                o = o + np.einsum("nij,j->ni", R, a) * joints[:, i:i + 1]
+            else:
+                R = R @ _axis_rotation(a, joints[:, i])
+        return R, o
+
+    #: Bodies on frames at most this many joints apart are not checked against each other
+    #: (a wrist's links, one small link between them, touch by design).
+    ADJACENT = 2
+
+    def adjacent(self, a: int, b: int) -> bool:
+        """Whether bodies ``a`` and ``b`` are on frames at most :attr:`ADJACENT` joints apart
+        (never checked against each other)."""
+        return abs(self.bodies[a].frame - self.bodies[b].frame) <= self.ADJACENT
+
+    # --- builders ---------------------------------------------------------------------------
+    @classmethod
+    def from_urdf(cls, path: str | os.PathLike[str], *, tip: str, base_link: str | None = None,
+                  mount: Any = None, platform: bool = True, exclude: Sequence[str] = (),
+                  keep: Sequence[str] = (), min_radius: float = 5e-3) -> RobotGeometry:
+        """The collision bodies of the chain ``base_link`` -> ``tip`` of a URDF file.
+
+        Parameters
+        ----------
+        path, tip, base_link, mount
+            As for :func:`endoik.models.from_urdf` (the same values as the model's).
+        platform : bool
+            Whether the chain stands on a platform (False: a stationary arm).
+        exclude, keep : sequence of str
+            Link-name patterns (``fnmatch``) whose bodies are left out, and patterns kept
+            although ``exclude`` matches them.
+        min_radius : float
+            Bodies whose bounding sphere is smaller are left out (the URDF's placeholder
+            spheres of 1 mm, for instance).
+
+        Raises
+        ------
+        ModelError
+            When the file cannot be read or a mesh it names cannot be found.
+        """
+        from ..models.mounting import mount_transform
+        from ..models.urdf import _read, load_chain
+
+        chain = load_chain(path, tip=tip, base_link=base_link)
+        urdf = _read(Path(path))
+        joints = {j.name: j for j in urdf.robot.joints}
+        children: dict[str, list[Any]] = {}
+        for j in urdf.robot.joints:
+            children.setdefault(j.parent, []).append(j)
+        links = {link.name: link for link in urdf.robot.links}
+        chain_joints = [jt.name for jt in chain.joints]
+        # the frame of each chain link: base 0, child of moving joint i -> i (1-based); the
+        # links along the chain between moving joints are reached by fixed joints below
+        frame_of_link = {chain.base: (0, np.eye(4))}
+        for i, jt in enumerate(chain.joints):
+            frame_of_link[jt.link] = (i + 1, np.eye(4))
+        stack = list(frame_of_link.items())
+        placed: dict[str, tuple[int, Array]] = {}
+        while stack:
+            name, (frame, T) = stack.pop()
+            if name in placed:
+                continue
+            placed[name] = (frame, T)
+            for j in children.get(name, []):
+                if j.name in chain_joints:
+                    continue
+                origin = np.eye(4) if j.origin is None else np.asarray(j.origin, dtype=float)
+                if j.child not in placed:
+                    stack.append((j.child, (frame, T @ origin)))
+        del joints
+        bodies: list[RobotBody] = []
+        for name, (frame, T) in placed.items():
+            link = links.get(name)
+            if link is None:
+                continue
+            if any(fnmatch.fnmatch(name, pat) for pat in exclude) and not any(
+                    fnmatch.fnmatch(name, pat) for pat in keep):
+                continue
+            for idx, col in enumerate(link.collisions):
+                shape = _urdf_shape(col, Path(path), name)
+                if shape is None:
+                    continue
+                shape = shape.moved(T)
+                if shape.bounding()[1] < min_radius:
+                    continue
+                label = name if len(link.collisions) == 1 else f"{name}[{idx}]"
+                bodies.append(RobotBody(label, name, frame, shape))
+        bodies.sort(key=lambda b: (b.frame, b.name))
+        consts = chain.constants
+        return cls(tuple(bodies), tuple(chain_joints), tuple(j.kind for j in chain.joints),
+                   tuple(np.asarray(j.axis, dtype=float) for j in chain.joints),
+                   tuple(np.asarray(c, dtype=float) for c in consts), mount_transform(mount),
+                   platform=platform, tip=tip)
+
+    @classmethod
+    def tiago(cls) -> RobotGeometry:
+        """TIAGo's collision bodies (:func:`endoik.models.tiago`): its base (the URDF's base
+        collision mesh, the footprint), the torso, the head at its zero, the arm's links and
+        the hand as the URDF's ``hand_safety_box``; the wheels, casters and fingers, inside
+        these, are left out."""
+        from ..models.robots import TIAGO_URDF, example_robot_data
+
+        return _shipped("tiago", lambda: cls.from_urdf(
+            example_robot_data(TIAGO_URDF), tip="arm_tool_link", base_link="base_footprint",
+            exclude=("hand_*", "wheel_*", "caster_*", "base_antenna_*", "arm_tool_link"),
+            keep=("hand_safety_box",)))
+
+    @classmethod
+    def ur5_car(cls, mount: Any = ((0.5, 0.0, 0.6), (0.0, 0.0, 0.0)),
+                deck: Any = (1.4, 0.8, 0.5)) -> RobotGeometry:
+        """The UR5's collision meshes on a car (:func:`endoik.models.ur5_car`, same ``mount``)
+        and the car's footprint: a box of ``deck`` = (length, width, height) from the ground
+        up, its rear edge 0.2 m behind the rear axle."""
+        from ..models.robots import UR5_URDF, example_robot_data
+
+        geo = _shipped(("ur5", repr(mount)), lambda: cls.from_urdf(
+            example_robot_data(UR5_URDF), tip="ee_link", base_link="base_link", mount=mount))
+        L, W, H = (float(a) for a in deck)
+        M = geo.mount
+        # the deck in the platform's frame, expressed on frame 0 (the arm's base)
+        T = np.eye(4)
+        T[:3, 3] = (-0.2 + L / 2, 0.0, H / 2)
+        local = np.linalg.inv(M) @ T
+        body = RobotBody("deck", "deck", 0, Box((L, W, H - 1e-3), pose=local))
+        return cls((body, *geo.bodies), geo.joints, geo.kinds, geo.axes_local, geo.constants,
+                   geo.mount, platform=True, tip=geo.tip)
+
+
+_SHIPPED: dict[Any, RobotGeometry] = {}
+
+
+def _shipped(key: Any, build: Any) -> RobotGeometry:
+    """A shipped robot's geometry, built once per process (reading the URDF and its meshes)."""
+    if key not in _SHIPPED:
+        _SHIPPED[key] = build()
+    return _SHIPPED[key]
+
+
+def _package_path(filename: str, urdf: Path) -> Path:
+    """The file of a URDF mesh reference (``package://pkg/rest`` looked up in the folders above
+    the URDF file, ``file://`` or a relative path)."""
+    if filename.startswith("package://"):
+        rest = filename[len("package://"):]
+        pkg, _, tail = rest.partition("/")
+        for parent in urdf.resolve().parents:
+            if parent.name == pkg:
+                return parent / tail
+            if (parent / pkg).is_dir():
+                return parent / pkg / tail
+        raise ModelError(f"URDF file {str(urdf)!r}: mesh {filename!r}: no folder {pkg!r} above "
+                         "the file")
+    if filename.startswith("file://"):
+        return Path(filename[len("file://"):])
+    p = Path(filename)
+    return p if p.is_absolute() else urdf.parent / p
+
+
+def _urdf_shape(col: Any, urdf: Path, link: str) -> Shape | None:
+    """A URDF collision element as a shape in its link's frame."""
+    g = col.geometry
+    pose = np.eye(4) if col.origin is None else np.asarray(col.origin, dtype=float)
+    if g.box is not None:
+        return Box(tuple(float(a) for a in g.box.size), pose=pose, name=link)
+    if g.sphere is not None:
+        return Sphere(float(g.sphere.radius), pose=pose, name=link)
+    if g.cylinder is not None:
+        return Cylinder(float(g.cylinder.radius), float(g.cylinder.length), pose=pose,
+                        name=link)
+    if g.mesh is not None:
+        path = _package_path(g.mesh.filename, urdf)
+        if not path.is_file():
+            raise ModelError(f"URDF file {str(urdf)!r}: link {link!r}: mesh {str(path)!r} "
+                             "not found")
+        scale = 1.0 if g.mesh.scale is None else tuple(float(a) for a in
+                                                        np.broadcast_to(g.mesh.scale, (3,)))
+        return Mesh(str(path), scale=scale, pose=pose, name=link)
+    return None
+
+
+def check_against(geometry: RobotGeometry, model: Any) -> tuple[list[int], int, bool]:
+    """How ``geometry``'s joints and platform map onto ``model``: the posture indices of the
+    joints (driven arm) or the static joint indices, the number of platform postures, and
+    whether the joints are static; ModelError when they do not match (different names, a
+    platform whose pose is not the first three postures, a mount that does not reproduce the
+    model's tip)."""
+    qn = [str(s) for s in model.q]
+    xn = [str(s) for s in model.x]
+    names = list(geometry.joints)
+    if all(n in xn for n in names) and names:
+        idx, static = [xn.index(n) for n in names], True
+    elif all(n in qn for n in names) and names:
+        idx, static = [qn.index(n) for n in names], False
+    elif not names:
+        idx, static = [], True
+    else:
+        raise ModelError(f"collision geometry: its joints {names} are not the model "
+                         f"{model.name!r}'s joints (x = {xn}, q = {qn})")
+    nplat = model.n - (0 if static else len(names))
+    if geometry.platform and nplat < 3:
+        raise ModelError(f"collision geometry: the platform's pose is read as the first three "
+                         f"postures, but model {model.name!r} has {nplat}")
+    if not geometry.platform and nplat:
+        raise ModelError(f"collision geometry: built for a stationary arm, but model "
+                         f"{model.name!r} has a platform")
+    # the tip of the geometry's chain against the model's own point of it
+    pts = dict(getattr(model, "points", None) or {})
+    if geometry.tip in pts:
+        rng = np.random.default_rng(0)
+        q = rng.uniform(-0.5, 0.5, model.n)
+        x = rng.uniform(-0.5, 0.5, model.p)
+        jv = x[idx] if static else q[idx]
+        base = q[None, :3] if geometry.platform else None
+        mine = geometry.tip_position(base, jv[None, :])[0]
+        theirs = np.asarray(model.points_at(q, x))[list(pts).index(geometry.tip)]
+        if theirs.size == 3 and not np.allclose(mine, theirs, atol=1e-9):
+            raise ModelError(f"collision geometry: its chain puts {geometry.tip!r} at "
+                             f"{np.round(mine, 6).tolist()} where model {model.name!r} has "
+                             f"{np.round(theirs, 6).tolist()}; build both with the same mount")
+    return idx, nplat, static
+
+
