@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InvalidInputError, InvalidTypeError
+from ..errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 from .shapes import SHAPES, Shape
 
 __all__ = ["Scene"]
@@ -191,9 +191,9 @@ def _body(kind: str, entry: Any, where: str, base: str | os.PathLike[str] | None
         return SHAPES[kind](**args)
     except InvalidInputError as exc:
         key = exc.parameter.split(".", 1)[1] if "." in exc.parameter else exc.parameter
-        if isinstance(exc, InvalidTypeError):
-            raise InvalidTypeError(f"{where}.{key}", exc.value, exc.expected) from exc
-        raise InvalidInputError(f"{where}.{key}", exc.value, exc.expected) from exc
+        cls = type(exc) if type(exc) in (InvalidInputError, InvalidTypeError, ShapeError,
+                                         NonFiniteError) else InvalidInputError
+        raise cls(f"{where}.{key}", exc.value, exc.expected) from exc
     except TypeError as exc:
         raise InvalidTypeError(where, entry, str(exc)) from exc
 

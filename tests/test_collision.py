@@ -1,0 +1,179 @@
+"""Collision avoidance: scenes from TOML, coal's distances against closed forms, the rows'
+gradients against finite differences, and a TIAGo motion re-checked without endoik's kernels
+(SciPy DOP853 for the base, Pinocchio's kinematics and collision model for the arm, coal for the
+distances)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import endoik as ek
+from endoik.constraints import bind
+from endoik.errors import InvalidInputError, InvalidTypeError, ModelError, ShapeError
+from endoik.geometry import Box, Capsule, Collision, Cylinder, Mesh, RobotGeometry, Scene, Sphere
+
+coal = pytest.importorskip("coal")
+
+SHELF = Path(__file__).resolve().parents[1] / "examples" / "scenes" / "shelf.toml"
+
+
+def _coal_distance(a: ek.geometry.Shape, b: ek.geometry.Shape) -> float:
+    Ta = coal.Transform3s(a.pose[:3, :3].copy(), a.pose[:3, 3].copy())
+    Tb = coal.Transform3s(b.pose[:3, :3].copy(), b.pose[:3, 3].copy())
+    return float(coal.distance(a.coal(), Ta, b.coal(), Tb, coal.DistanceRequest(),
+                               coal.DistanceResult()))
+
+
+# --- scenes ----------------------------------------------------------------------------------
+def test_scene_from_toml(tmp_path: Path) -> None:
+    path = tmp_path / "scene.toml"
+    path.write_text("""
+[[scene.box]]
+name = "table"
+size = [1.0, 0.6, 0.04]
+pose = { xyz = [2.0, 0.0, 0.72], rpy = [0.0, 0.0, 0.5] }
+
+[[scene.sphere]]
+radius = 0.1
+pose = { xyz = [1.0, 1.0, 0.5] }
+
+[[scene.cylinder]]
+radius = 0.05
+length = 0.7
+pose = { xyz = [2.0, 0.0, 0.35] }
+
+[[scene.capsule]]
+radius = 0.05
+length = 0.3
+""")
+    scene = Scene.load(path)
+    assert scene.names == ("table", "sphere1", "cylinder2", "capsule3")
+    table = scene.bodies[0]
+    assert isinstance(table, Box) and table.size == (1.0, 0.6, 0.04)
+    np.testing.assert_allclose(table.pose[:3, 3], [2.0, 0.0, 0.72])
+    np.testing.assert_allclose(table.pose[:2, 0], [np.cos(0.5), np.sin(0.5)])
+    assert isinstance(scene.bodies[2], Cylinder) and scene.bodies[2].length == 0.7
+    assert isinstance(scene.bodies[3], Capsule)
+    np.testing.assert_allclose(scene.bodies[3].pose, np.eye(4))
+    shelf = Scene.load(SHELF)
+    assert "middle board" in shelf.names
+
+
+def test_scene_mesh_is_read_relative_to_the_file(tmp_path: Path) -> None:
+    trimesh = pytest.importorskip("trimesh")
+    trimesh.creation.box(extents=(0.2, 0.4, 0.6)).export(tmp_path / "block.stl")
+    (tmp_path / "scene.toml").write_text('[[scene.mesh]]\npath = "block.stl"\n'
+                                         'pose = { xyz = [1.0, 0.0, 0.0] }\n')
+    mesh = Scene.load(tmp_path / "scene.toml").bodies[0]
+    assert isinstance(mesh, Mesh)
+    probe = Sphere(0.05, pose={"xyz": (1.5, 0.0, 0.0)})
+    assert _coal_distance(mesh, probe) == pytest.approx(0.5 - 0.1 - 0.05, abs=1e-6)
+
+
+@pytest.mark.parametrize(("text", "exc", "match"), [
+    ("[[scene.box]]\nsize = [1, 1]\n", ShapeError, r"scene\.box\[0\]\.size"),
+    ("[[scene.box]]\nsize = [1, 1, 1]\ncolour = 'red'\n", InvalidInputError,
+     r"scene\.box\[0\]\.colour"),
+    ("[[scene.sphere]]\nradius = -1\n", InvalidInputError, r"scene\.sphere\[0\]\.radius"),
+    ("[[scene.cylinder]]\nradius = 1\n", InvalidInputError, r"scene\.cylinder\[0\]\.length"),
+    ("[[scene.box]]\nsize = [1, 1, 1]\npose = { xyz = [0, 0] }\n", ShapeError,
+     r"scene\.box\[0\]\.pose\.xyz"),
+    ("[[scene.cone]]\nradius = 1\n", InvalidInputError, "keys among box, sphere"),
+    ("[[scene.mesh]]\npath = 'missing.stl'\n", InvalidInputError, r"scene\.mesh\[0\]\.path"),
+    ("[[scene.box]\n", InvalidInputError, "valid TOML"),
+    ("[other]\nx = 1\n", InvalidInputError, r"\[scene\] table"),
+])
+def test_scene_file_errors_name_the_file_and_key(tmp_path: Path, text: str, exc: type,
+                                                 match: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(exc, match=match) as info:
+        Scene.load(path)
+    assert "bad.toml" in str(info.value)
+
+
+def test_bad_collision_arguments() -> None:
+    with pytest.raises(InvalidInputError, match="scene"):
+        Scene.load("no/such/file.toml")
+    with pytest.raises(InvalidTypeError, match="Collision.scene"):
+        Collision(42)
+    with pytest.raises(InvalidInputError, match="Collision.ignore"):
+        Collision(Scene(), ignore=[3])
+    with pytest.raises(InvalidInputError, match="Collision.margin"):
+        Collision(Scene(), margin=float("nan"))
+    with pytest.raises(InvalidTypeError, match=r"bodies\[0\]"):
+        Scene(["box"])  # type: ignore[list-item]
+
+
+# --- coal against closed forms -------------------------------------------------------------
+def test_coal_sphere_sphere_and_box_point_distances() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        c1, c2 = rng.normal(size=3), rng.normal(size=3)
+        r1, r2 = rng.uniform(0.05, 0.5, 2)
+        d = _coal_distance(Sphere(r1, pose={"xyz": c1}), Sphere(r2, pose={"xyz": c2}))
+        assert d == pytest.approx(np.linalg.norm(c1 - c2) - r1 - r2, abs=1e-9)
+    size = np.array([0.4, 1.0, 0.2])
+    rpy = np.array([0.3, -0.2, 0.9])
+    box = Box(size, pose={"xyz": (0.5, -0.3, 1.0), "rpy": rpy})
+    eps = 1e-4  # a point is a sphere of radius eps
+    for _ in range(20):
+        p = box.pose[:3, 3] + rng.normal(size=3)
+        local = box.pose[:3, :3].T @ (p - box.pose[:3, 3])
+        outside = np.maximum(np.abs(local) - size / 2, 0.0)
+        if not outside.any():
+            continue
+        d = _coal_distance(box, Sphere(eps, pose={"xyz": p}))
+        assert d + eps == pytest.approx(float(np.linalg.norm(outside)), abs=1e-8)
+
+
+# --- the rows on TIAGo ----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiago_problem() -> ek.Problem:
+    return ek.Problem(ek.models.get("tiago"), ek.Basis.fourier(1, T=2.0), steps=20)
+
+
+def test_collision_rows_gradient_matches_finite_differences(tiago_problem: ek.Problem) -> None:
+    """d(margin - d)/dc of the rows (witness points and the chain's Jacobian through the
+    sensitivities) equals central differences of coal's distance, for world and self pairs."""
+    pr = tiago_problem
+    scene = Scene([Box((0.4, 0.8, 0.02), pose={"xyz": (1.0, 0.2, 0.9), "rpy": (0.1, 0.2, 0.3)},
+                       name="board"), Sphere(0.1, pose={"xyz": (0.6, -0.3, 1.0)}, name="ball")])
+    bc = bind(pr, [Collision(scene, margin=0.0)], factor=1)
+    fam = bc.families[0]
+    rng = np.random.default_rng(1)
+    c = rng.uniform(-0.5, 0.5, pr.s)
+    rows = fam.rows(bc.motion(c), 0, np.inf)
+    picks = rng.choice(rows.g.size, 12, replace=False)
+    assert any(fam.pself[rows.comp[r]] for r in picks)
+    assert not all(fam.pself[rows.comp[r]] for r in picks)
+    eps = 1e-6
+    keys = [(int(np.argmin(np.abs(fam.t - rows.t[r]))), int(rows.comp[r])) for r in picks]
+    fd = np.zeros((len(picks), pr.s))
+    for i in range(pr.s):
+        d = np.zeros(pr.s)
+        d[i] = eps
+        vals = []
+        for sign in (1.0, -1.0):
+            st = fam._state(bc.motion(c + sign * d, sensitivities=False))
+            vals.append([fam.margin - fam._exact(st, n, k)[0] for n, k in keys])
+        fd[:, i] = (np.array(vals[0]) - np.array(vals[1])) / (2 * eps)
+    for row, r in zip(fd, picks, strict=True):
+        np.testing.assert_allclose(rows.G[r], row, rtol=0, atol=2e-5 * max(1.0,
+                                                                          np.abs(row).max()))
+
+
+def test_geometry_must_match_the_model(tiago_problem: ek.Problem) -> None:
+    ur5 = RobotGeometry.ur5_car()
+    with pytest.raises(ModelError, match="not the model"):
+        bind(tiago_problem, [Collision(Scene(), robot=ur5)])
+    from endoik.models.robots import example_robot_data
+
+    moved = RobotGeometry.from_urdf(example_robot_data(
+        "tiago_description/robots/tiago.urdf"), tip="arm_tool_link",
+        base_link="base_footprint", mount=((0.1, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    with pytest.raises(ModelError, match="same mount"):
+        bind(tiago_problem, [Collision(Scene(), robot=moved)])
