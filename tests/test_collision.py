@@ -177,3 +177,98 @@ def test_geometry_must_match_the_model(tiago_problem: ek.Problem) -> None:
         base_link="base_footprint", mount=((0.1, 0.0, 0.0), (0.0, 0.0, 0.0)))
     with pytest.raises(ModelError, match="same mount"):
         bind(tiago_problem, [Collision(Scene(), robot=moved)])
+
+
+# --- whole motions, checked independently ---------------------------------------------------
+def _pinocchio_bodies(names: set[str]) -> tuple[object, object, object, list[tuple[str, object]]]:
+    """Pinocchio's model and collision model of TIAGo's URDF (its own parser, the meshes as
+    BVH, not endoik's convex hulls); the geometry objects of the links named."""
+    pin = pytest.importorskip("pinocchio")
+    from endoik.models.robots import example_robot_data
+
+    path = example_robot_data("tiago_description/robots/tiago.urdf")
+    share = next(p for p in path.parents if p.name == "example-robot-data").parent
+    pm = pin.buildModelFromUrdf(str(path))
+    gm = pin.buildGeomFromUrdf(pm, str(path), pin.GeometryType.COLLISION,
+                               package_dirs=[str(share)])
+    objs = [(g.name, g) for g in gm.geometryObjects if g.name.rsplit("_", 1)[0] in names]
+    return pin, pm, gm, objs
+
+
+def _true_distances(problem: ek.Problem, c: np.ndarray, scene: Scene, samples: int
+                    ) -> dict[tuple[str, str], float]:
+    """The least distance of every (URDF link, scene body) pair over ``samples`` times of the
+    motion: the unicycle integrated by SciPy (DOP853), the arm by Pinocchio at the static
+    joints, distances by coal between Pinocchio's collision geometry and the scene."""
+    from scipy.integrate import solve_ivp
+
+    links = {b.link for b in RobotGeometry.tiago().bodies}
+    pin, pm, gm, objs = _pinocchio_bodies(links)
+    x = problem.split(c)[1]
+    ts = np.linspace(0.0, problem.T, samples)
+
+    def rhs(t: float, z: np.ndarray) -> list[float]:
+        v, w = problem.controls(c, t)[0]
+        return [v * np.cos(z[2]), v * np.sin(z[2]), w]
+
+    sol = solve_ivp(rhs, (0.0, problem.T), problem.q0, t_eval=ts, rtol=1e-12, atol=1e-12,
+                    method="DOP853")
+    data, gdata = pm.createData(), gm.createData()
+    qp = pin.neutral(pm)
+    for name, val in zip(map(str, problem.model.x), x, strict=True):
+        qp[pm.joints[pm.getJointId(name)].idx_q] = val
+    pin.updateGeometryPlacements(pm, data, gm, gdata, qp)
+    placed = {g.name: gdata.oMg[gm.getGeometryId(g.name)].homogeneous for _, g in objs}
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+    out: dict[tuple[str, str], float] = {}
+    for (name, g) in objs:
+        for body in scene.bodies:
+            Tw = coal.Transform3s(body.pose[:3, :3].copy(), body.pose[:3, 3].copy())
+            best = np.inf
+            for px, py, th in sol.y.T:
+                ct, st = np.cos(th), np.sin(th)
+                base = np.array([[ct, -st, 0, px], [st, ct, 0, py], [0, 0, 1, 0],
+                                 [0, 0, 0, 1.0]])
+                M = base @ placed[name]
+                res.clear()
+                d = coal.distance(g.geometry, coal.Transform3s(M[:3, :3].copy(),
+                                                               M[:3, 3].copy()),
+                                  body.coal(), Tw, req, res)
+                best = min(best, d)
+            out[(name, body.name)] = best
+    return out
+
+
+def _tiago_solve(target: np.ndarray, steps: int = 20) -> tuple[ek.Problem, object]:
+    from endoik.constraints import model_limits
+
+    model = ek.models.get("tiago")
+    con = Collision(Scene.load(SHELF), margin=0.02)
+    pr = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=steps,
+                    constraints=[con, *model_limits(model)])
+    c0 = ek.models.start_configuration(pr)
+    return pr, ek.solve(pr, target, c0, inverse=ek.SRI(1e-3),
+                        step=ek.AdaptiveStep(h0=1.0, h_max=1.0), tol=1e-6, max_iter=300)
+
+
+@pytest.mark.slow
+def test_tiago_shelf_reach_is_collision_free_in_the_true_motion() -> None:
+    """TIAGo reaches a pose between the shelf's boards: converged, and on 401 samples of the
+    motion integrated by SciPy, with Pinocchio's kinematics and collision meshes, every link
+    stays at least the margin from every board (less 1e-6)."""
+    target = np.array([[1, 0, 0, 1.5], [0, 1, 0, 0.0], [0, 0, 1, 0.85], [0, 0, 0, 1.0]])
+    _, res = _tiago_solve(target, steps=100)
+    assert res.status == ek.Status.CONVERGED, res.message
+    true = _true_distances(res.problem, res.c, Scene.load(SHELF), 401)
+    assert min(true.values()) >= 0.02 - 1e-6, min(true.items(), key=lambda kv: kv[1])
+
+
+@pytest.mark.slow
+def test_target_inside_an_obstacle_is_not_converged_and_names_the_pair() -> None:
+    """The gripper's pose inside the middle board: the solve ends without ``converged`` and
+    its message names a pair with the middle board."""
+    target = np.array([[1, 0, 0, 1.55], [0, 1, 0, 0.0], [0, 0, 1, 0.62], [0, 0, 0, 1.0]])
+    _, res = _tiago_solve(target)
+    assert res.status != ek.Status.CONVERGED
+    assert res.status.value in res.message
+    assert "- middle board >= 0.02" in res.message

@@ -279,9 +279,11 @@ class _Collisions(_Family):
             np.zeros(0)
         lb = np.linalg.norm(cen[:, self.pa] - other_c, axis=2) - rr[self.pa] - other_r \
             if self.pairs else np.zeros((N, 0))
-        st: dict[str, Any] = {"poses": poses, "lb": lb, "N": N, "exact": {}, "T": {}}
-        # speeds (between-sample margins) and gradient bounds (which pairs a step can reach)
         P = len(self.pairs)
+        st: dict[str, Any] = {"poses": poses, "lb": lb, "N": N, "T": {},
+                              "D": np.full((N, P), np.nan), "W1": np.zeros((N, P, 3)),
+                              "W2": np.zeros((N, P, 3)), "NRM": np.zeros((N, P, 3))}
+        # speeds (between-sample margins) and gradient bounds (which pairs a step can reach)
         if self.speed is not None and N > 1 and P:
             Gq = self.speed.G(q)  # (N, n, m)
             Gz = np.zeros((N, geo.nz, self.problem.m))
@@ -331,23 +333,32 @@ class _Collisions(_Family):
         return T
 
     def _exact(self, st: dict[str, Any], n: int, k: int) -> tuple[float, Array, Array, Array]:
-        """coal's distance of pair ``k`` at sample ``n`` (kept)."""
-        hit = st["exact"].get((n, k))
-        if hit is not None:
-            return hit
-        a, b, is_self = self.pairs[k]
-        if is_self:
-            T2 = self._body_T(st, n, b)
-            s2 = self.shapes[b]
-        else:
-            T2, s2 = self.world_T[b], self.world[b]
-        res = self.res
-        res.clear()
-        d = self._coal.distance(self.shapes[a], self._body_T(st, n, a), s2, T2, self.req, res)
-        hit = (float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()),
-               np.array(res.normal))
-        st["exact"][(n, k)] = hit
-        return hit
+        """coal's distance of pair ``k`` at sample ``n``, the witness points on the robot body
+        and the other body, and the unit normal from the first to the second (kept)."""
+        self._fill(st, np.array([n]), np.array([k]))
+        return float(st["D"][n, k]), st["W1"][n, k], st["W2"][n, k], st["NRM"][n, k]
+
+    def _fill(self, st: dict[str, Any], ns: NDArray[np.int64], ks: NDArray[np.int64]) -> None:
+        """coal's distances at the entries ``(ns, ks)`` not yet computed for this motion."""
+        D = st["D"]
+        todo = np.nonzero(np.isnan(D[ns, ks]))[0]
+        if not todo.size:
+            return
+        W1, W2, NRM = st["W1"], st["W2"], st["NRM"]
+        res, req, dist = self.res, self.req, self._coal.distance
+        for i in todo:
+            n, k = int(ns[i]), int(ks[i])
+            a, b, is_self = self.pairs[k]
+            if is_self:
+                T2 = self._body_T(st, n, b)
+                s2 = self.shapes[b]
+            else:
+                T2, s2 = self.world_T[b], self.world[b]
+            res.clear()
+            D[n, k] = dist(self.shapes[a], self._body_T(st, n, a), s2, T2, req, res)
+            W1[n, k] = res.getNearestPoint1()
+            W2[n, k] = res.getNearestPoint2()
+            NRM[n, k] = res.normal
 
     def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
         st = self._state(mo)
@@ -355,28 +366,21 @@ class _Collisions(_Family):
             return _empty(self.s)
         ub = self.margin - st["lb"]
         reach = radius * st["gb"] if math.isfinite(radius) else np.full_like(ub, np.inf)
-        cand = np.argwhere(ub + st["mb"] > -reach - 1e-12)
-        keep = []
-        for n, k in cand:
-            d = self._exact(st, int(n), int(k))[0]
-            if self.margin - d + st["mb"][n, k] > -reach[n, k] - 1e-12:
-                keep.append((int(n), int(k)))
-        if not keep:
+        js, ks = np.nonzero(ub + st["mb"] > -reach - 1e-12)
+        self._fill(st, js, ks)
+        phi = self.margin - st["D"][js, ks]
+        mb = st["mb"][js, ks]
+        near = phi + mb > -reach[js, ks] - 1e-12
+        js, ks, phi, mb = js[near], ks[near], phi[near], mb[near]
+        if not js.size:
             return _empty(self.s)
-        js = np.array([n for n, _ in keep], dtype=np.int64)
-        ks = np.array([k for _, k in keep], dtype=np.int64)
-        hits = [self._exact(st, n, k) for n, k in keep]
-        phi = self.margin - np.array([h[0] for h in hits])
-        w1 = np.array([h[1] for h in hits]).reshape(-1, 3)
-        w2 = np.array([h[2] for h in hits]).reshape(-1, 3)
-        nrm = np.array([h[3] for h in hits]).reshape(-1, 3)
+        w1, w2, nrm = st["W1"][js, ks], st["W2"][js, ks], st["NRM"][js, ks]
         poses = st["poses"]
         J = poses.point_jacobians(js, self.pa[ks], w1)
         sel = np.nonzero(self.pself[ks])[0]
         if sel.size:
             J[sel] -= poses.point_jacobians(js[sel], self.pb[ks[sel]], w2[sel])
         G = np.einsum("ci,cij,cjs->cs", nrm, J, st["Z"][js])
-        mb = st["mb"][js, ks]
         ok = phi + mb > -radius * np.linalg.norm(G, axis=1) - 1e-12 if math.isfinite(radius) \
             else np.ones(phi.size, dtype=bool)
         return Rows(phi[ok], G[ok], mb[ok], (comp0 + ks[ok]).astype(np.int64), self.t[js[ok]])
@@ -390,8 +394,9 @@ class _Collisions(_Family):
         if not P:
             return np.zeros(0), np.zeros(0)
         phi = self.margin - st["lb"]
-        for n, k in np.argwhere(phi + st["mb"] > -NEAR):
-            phi[n, k] = self.margin - self._exact(st, int(n), int(k))[0]
+        js, ks = np.nonzero(phi + st["mb"] > -NEAR)
+        self._fill(st, js, ks)
+        phi[js, ks] = self.margin - st["D"][js, ks]
         out = np.empty(P)
         at = np.empty(P)
         for k in range(P):

@@ -402,7 +402,7 @@ class RobotGeometry:
 
     @classmethod
     def ur5_car(cls, mount: Any = ((0.5, 0.0, 0.6), (0.0, 0.0, 0.0)),
-                deck: Any = (1.4, 0.8, 0.5)) -> RobotGeometry:
+                deck: Any = (1.0, 0.8, 0.5)) -> RobotGeometry:
         """The UR5's collision meshes on a car (:func:`endoik.models.ur5_car`, same ``mount``)
         and the car's footprint: a box of ``deck`` = (length, width, height) from the ground
         up, its rear edge 0.2 m behind the rear axle."""

@@ -1,0 +1,180 @@
+"""Collision-constrained whole-body motions: success over targets per example scene, and the
+time per solve of the TIAGo shelf reach.
+
+For each scene (``examples/scenes``), targets are drawn in the region the scene is about (the
+shelf's compartment, the table behind the doorway, the top of the box); a target counts when its
+goal configuration is collision-free (the free solve's final posture clears every scene body by
+the margin, checked with coal at t = T). Each counted target is solved with the default settings
+(``ek.Collision(scene)`` with margin 0.02 m, the model's joint limits, SRI(1e-3) and the adaptive
+step of the examples) and the converged motions are re-checked on 2,000 samples of the motion
+integrated by SciPy (DOP853): robot poses from endoik's chain evaluation of the integrated
+postures, distances by coal. Time per solve: the shelf reach solved again with the problem and
+kernels warm.
+
+Run: python benchmarks/bench_collision.py [--targets 20] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+import endoik as ek
+from endoik.constraints import bind, model_limits
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENES = ROOT / "examples" / "scenes"
+SETTINGS = {"inverse": ek.SRI(1e-3), "step": ek.AdaptiveStep(h0=1.0, h_max=1.0), "tol": 1e-6,
+            "max_iter": 300}
+
+
+def pose(xyz: tuple[float, float, float], down: bool = False) -> np.ndarray:
+    """A 4x4 target at ``xyz``: the tool pointing forward (TIAGo) or its x axis down (UR5)."""
+    T = np.eye(4)
+    if down:
+        T[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]
+    T[:3, 3] = xyz
+    return T
+
+
+CASES = {
+    "tiago-shelf": ("tiago", "shelf.toml", lambda r: pose((r.uniform(1.45, 1.55),
+                                                            r.uniform(-0.2, 0.2),
+                                                            r.uniform(0.8, 0.9)))),
+    "tiago-doorway": ("tiago", "doorway.toml", lambda r: pose((r.uniform(2.35, 2.5),
+                                                                r.uniform(-0.3, 0.3),
+                                                                r.uniform(0.82, 0.9)))),
+    "ur5-box": ("ur5-car", "box.toml", lambda r: pose((r.uniform(1.95, 2.15),
+                                                       r.uniform(-0.2, 0.2),
+                                                       r.uniform(0.5, 0.6)), down=True)),
+}
+
+
+def problems(model_name: str, scene: ek.Scene) -> tuple[ek.Problem, ek.Problem]:
+    model = ek.models.get(model_name)
+    limits = model_limits(model)
+    basis = ek.Basis.fourier(1, T=2.0)
+    return (ek.Problem(model, basis, steps=100, constraints=limits),
+            ek.Problem(model, basis, steps=100, constraints=[ek.Collision(scene), *limits]))
+
+
+def true_clearance(problem: ek.Problem, c: np.ndarray, con: ek.Collision,
+                   samples: int = 2000) -> float:
+    """The least (distance - margin) over every pair on ``samples`` times of the motion
+    integrated by SciPy (DOP853, from SymPy's G; postures fed to the chain's evaluation)."""
+    import sympy as sp
+
+    model = problem.model
+    Gf = sp.lambdify(list(model.q), model.G.subs(model.params), "numpy")
+    sol = solve_ivp(lambda t, q: np.asarray(Gf(*q), float) @ problem.controls(c, t)[0],
+                    (0.0, problem.T), problem.q0, rtol=1e-11, atol=1e-12, method="DOP853",
+                    t_eval=np.linspace(0.0, problem.T, samples))
+    bc = bind(problem, [con], factor=1)
+    fam = bc.families[0]
+    mo = bc.motion(c, sensitivities=False)
+    mo.q = sol.y.T
+    fam.idx = np.arange(samples)
+    fam.t = sol.t
+    fam.speed = None
+    st = fam._state(mo)
+    P = len(fam.pairs)
+    js, ks = np.meshgrid(np.arange(samples), np.arange(P), indexing="ij")
+    fam._fill(st, js.ravel(), ks.ravel())
+    return float(np.min(st["D"]) - con.margin)
+
+
+def goal_clear(problem: ek.Problem, c: np.ndarray, con: ek.Collision) -> bool:
+    """Whether the posture at t = T clears every pair by the margin (coal)."""
+    bc = bind(problem, [con], factor=1)
+    fam = bc.families[0]
+    mo = bc.motion(c, sensitivities=False)
+    fam.idx = np.array([mo.q.shape[0] - 1])
+    fam.t = np.array([problem.T])
+    fam.speed = None
+    st = fam._state(mo)
+    P = len(fam.pairs)
+    fam._fill(st, np.zeros(P, dtype=np.int64), np.arange(P))
+    return bool(np.min(st["D"]) >= con.margin)
+
+
+def run_case(name: str, targets: int, seed: int = 0) -> dict[str, object]:
+    model_name, scene_file, draw = CASES[name]
+    scene = ek.Scene.load(SCENES / scene_file)
+    free_pr, pr = problems(model_name, scene)
+    con = pr.constraints[0]
+    c0 = ek.models.start_configuration(pr)
+    rng = np.random.default_rng(seed)
+    rows = []
+    tries = 0
+    while len(rows) < targets and tries < 20 * targets:
+        tries += 1
+        target = draw(rng)
+        free = ek.solve(free_pr, target, c0, **SETTINGS)
+        if free.status != ek.Status.CONVERGED or not goal_clear(free_pr, free.c, con):
+            continue
+        free_clear = true_clearance(free_pr, free.c, con, 400)
+        t0 = time.perf_counter()
+        res = ek.solve(pr, target, c0, **SETTINGS)
+        wall = time.perf_counter() - t0
+        clear = true_clearance(res.problem, res.c, con) if res.status == ek.Status.CONVERGED \
+            else None
+        rows.append({"target": target[:3, 3].round(4).tolist(), "status": res.status.value,
+                     "iterations": res.iterations, "time_s": wall,
+                     "free_collides": free_clear < 0, "true_clearance": clear})
+        print(f"  {name}: {res.status.value:12s} {res.iterations:4d} it {wall:6.2f} s "
+              f"free {'collides' if free_clear < 0 else 'clear   '} "
+              f"clearance {clear if clear is None else round(clear, 5)}", flush=True)
+    conv = [r for r in rows if r["status"] == "converged"]
+    return {"case": name, "targets": len(rows), "drawn": tries, "converged": len(conv),
+            "free_collides": sum(bool(r["free_collides"]) for r in rows),
+            "converged_in_collision": sum(r["true_clearance"] < -1e-6 for r in conv),
+            "min_true_clearance": min((r["true_clearance"] for r in conv), default=None),
+            "median_time_s": float(np.median([r["time_s"] for r in rows])) if rows else None,
+            "rows": rows}
+
+
+def warm_time(repeats: int = 5) -> dict[str, float]:
+    """Time per solve of the shelf reach, the problem and kernels warm (best and median)."""
+    scene = ek.Scene.load(SCENES / "shelf.toml")
+    _, pr = problems("tiago", scene)
+    c0 = ek.models.start_configuration(pr)
+    target = pose((1.5, 0.0, 0.85))
+    res = ek.solve(pr, target, c0, **SETTINGS)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = ek.solve(pr, target, c0, **SETTINGS)
+        times.append(time.perf_counter() - t0)
+    return {"status": res.status.value, "iterations": res.iterations,
+            "best_s": min(times), "median_s": float(np.median(times))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--targets", type=int, default=20)
+    ap.add_argument("--cases", nargs="*", default=list(CASES))
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    out: dict[str, object] = {"warm": warm_time()}
+    print("warm shelf reach:", out["warm"], flush=True)
+    for name in args.cases:
+        summary = run_case(name, args.targets)
+        out[name] = summary
+        print(f"{name}: {summary['converged']}/{summary['targets']} converged "
+              f"({summary['free_collides']} free solves collide), "
+              f"{summary['converged_in_collision']} converged in collision, median "
+              f"{summary['median_time_s']} s", flush=True)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "bench_collision.json").write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
