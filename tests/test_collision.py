@@ -272,3 +272,21 @@ def test_target_inside_an_obstacle_is_not_converged_and_names_the_pair() -> None
     assert res.status != ek.Status.CONVERGED
     assert res.status.value in res.message
     assert "- middle board >= 0.02" in res.message
+
+
+# --- the command line -----------------------------------------------------------------------
+def test_cli_scene_errors_exit_2(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from endoik.cli import cli
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[[scene.box]]\nsize = [1, 1]\n")
+    res = CliRunner().invoke(cli, ["solve", "tiago", "--scene", str(bad), "--target", "1,0,0.8,"
+                                   "0,0,0"], prog_name="endoik")
+    assert res.exit_code == 2
+    assert "bad.toml: scene.box[0].size" in res.output
+    res = CliRunner().invoke(cli, ["solve", "tiago", "--margin", "0.05", "--target",
+                                   "1,0,0.8,0,0,0"], prog_name="endoik")
+    assert res.exit_code == 2
+    assert "margin" in res.output and "--scene" in res.output

@@ -20,6 +20,7 @@ OUTPUTS = {
     "tiago.py": ["tiago-pose.png"],
     "ur5_car.py": ["ur5_car_pose.png"],
     "constrained_motions.py": ["constrained-motions.png"],
+    "collision_scenes.py": ["collision-shelf.csv", "collision-doorway.csv", "collision-box.csv"],
 }
 EXPECT = {
     "paper_chained_form.py": "y_d = (2, 3, 4): ||e0|| = 4.686812, converged after "
@@ -32,6 +33,7 @@ EXPECT = {
     "tiago.py": "status='converged'",
     "ur5_car.py": "status='converged'",
     "constrained_motions.py": "steering bounded converged",
+    "collision_scenes.py": "shelf converged",
 }
 
 

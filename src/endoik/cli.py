@@ -350,6 +350,10 @@ Examples:
               "state=phi lower=-0.5 upper=0.5', 'obstacle center=1,0 radius=0.3 on=platform'.")
 @click.option("--objective", type=click.Choice(["min-norm", "none"]),
               help="Among the solutions, the one of least ||c - c_ref||_M [none].")
+@click.option("--scene", "scene_path", type=click.Path(dir_okay=False),
+              help="Plan around the bodies of this scene file (TOML, docs/constraints.md): "
+              "the robot's collision geometry keeps --margin from them and from itself.")
+@click.option("--margin", type=float, help="Least distance kept by --scene, in m [0.02].")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False),
               help="Write the result (settings, c, controls, trajectory, errors) as JSON.")
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False),
@@ -381,6 +385,7 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
         from ._io import check_output
 
         export_paths, html_path = options.pop("export_paths"), options.pop("html_path")
+        scene_path, margin = options.pop("scene_path"), options.pop("margin")
         opts: dict[str, Any] = {}
         base: Path | None = None
         if problem_file is not None:
@@ -396,6 +401,15 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
             if val is not None:
                 opts[key] = val
                 sources[key] = "option"
+        if scene_path is not None or margin is not None:  # collision avoidance (--scene)
+            from .errors import InvalidInputError
+            from .geometry import Collision
+
+            if scene_path is None:
+                raise InvalidInputError("margin", margin, "--scene FILE with it")
+            collision = Collision(scene_path, margin=0.02 if margin is None else margin)
+            opts["constraints"] = [*(opts.get("constraints") or []), collision]
+            sources["constraints"] = "option"
         # every output path is checked before any work
         if json_path is not None:
             check_output("json", json_path)
