@@ -8,7 +8,8 @@ the margin, checked with coal at t = T). Each counted target is solved with the 
 (``ek.Collision(scene)`` with margin 0.02 m, the model's joint limits, SRI(1e-3) and the adaptive
 step of the examples) and the converged motions are re-checked on 2,000 samples of the motion
 integrated by SciPy (DOP853): robot poses from endoik's chain evaluation of the integrated
-postures, distances by coal. Time per solve: the shelf reach solved again with the problem and
+postures, distances by coal (the self pairs once: with static arm joints the robot moves
+rigidly with its platform). Time per solve: the shelf reach solved again with the problem and
 kernels warm.
 
 Run: python benchmarks/bench_collision.py [--targets 20] [--out DIR]
@@ -83,10 +84,14 @@ def true_clearance(problem: ek.Problem, c: np.ndarray, con: ek.Collision,
     fam.t = sol.t
     fam.speed = None
     st = fam._state(mo)
-    P = len(fam.pairs)
-    js, ks = np.meshgrid(np.arange(samples), np.arange(P), indexing="ij")
+    world = np.nonzero(~fam.pself)[0]
+    js, ks = np.meshgrid(np.arange(samples), world, indexing="ij")
     fam._fill(st, js.ravel(), ks.ravel())
-    return float(np.min(st["D"]) - con.margin)
+    # self pairs: with static joints the robot moves rigidly, their distances are constant
+    own = np.nonzero(fam.pself)[0]
+    fam._fill(st, np.zeros(own.size, dtype=np.int64), own)
+    D = np.concatenate([st["D"][:, world].ravel(), st["D"][0, own]])
+    return float(np.min(D) - con.margin)
 
 
 def goal_clear(problem: ek.Problem, c: np.ndarray, con: ek.Collision) -> bool:

@@ -15,7 +15,9 @@ the RK4 grid's times), with
 * a between-sample margin from the bodies' speeds (:meth:`Poses.speed_gains`: the speed of any
   point of a body's bounding sphere per unit ``||u||``, times the bound on ``||u||`` over the
   interval of :class:`~endoik.constraints.Speed`): ``|d'| <= v_1 + v_2``, so
-  ``margin - d <= 0`` holds between two samples once it holds at both with ``L dt / 2`` more.
+  ``margin - d <= 0`` holds between two samples once it holds at both with ``L dt / 2`` more;
+* with static arm joints the robot moves rigidly with its platform, so a self pair is taken at
+  the first sample only (its distance is the same at every time).
 
 Pairs whose bounding spheres are farther apart than any step could close are not queried (their
 bound ``margin - (||c_1 - c_2|| - r_1 - r_2)`` stands in for the distance).
@@ -37,6 +39,7 @@ from ..constraints import GAIN_SLACK, Constraint, Motion, Rows, Speed, _empty, _
 from ..errors import InvalidInputError, InvalidTypeError, ModelError
 from .robot import RobotGeometry, check_against
 from .scene import Scene
+from .shapes import Box
 
 __all__ = ["Collision", "robot_geometry"]
 
@@ -174,6 +177,13 @@ class _Collisions(_Family):
         self.world_T = [coal.Transform3s(b.pose[:3, :3].copy(), b.pose[:3, 3].copy())
                         for b in scene.bodies]
         self.wc, self.wr = scene.bounding()
+        # world boxes: their frames and half sizes, for a tighter cull than their spheres
+        nb = len(scene.bodies)
+        self._box_R = np.array([b.pose[:3, :3] for b in scene.bodies]).reshape(nb, 3, 3)
+        self._box_p = np.array([b.pose[:3, 3] for b in scene.bodies]).reshape(nb, 3)
+        self._box_h = np.array([0.5 * np.array(b.size) if isinstance(b, Box) else np.zeros(3)
+                                for b in scene.bodies]).reshape(nb, 3)
+        is_box = [isinstance(b, Box) for b in scene.bodies]
         rnames = geo.names
         links = [b.link for b in geo.bodies]
 
@@ -206,6 +216,8 @@ class _Collisions(_Family):
                     self.labels.append(f"Collision: {rnames[a]} - {rnames[b]} (self) >= "
                                        f"{_fmt(self.margin)}")
         P = len(self.pairs)
+        self._boxes = np.array([k for k, (_, w, sf) in enumerate(self.pairs)
+                                if not sf and is_box[w]], dtype=np.int64)
         self.pa = np.array([p[0] for p in self.pairs], dtype=np.int64)
         self.pb = np.array([p[1] for p in self.pairs], dtype=np.int64)
         self.pself = np.array([p[2] for p in self.pairs], dtype=bool)
@@ -279,6 +291,14 @@ class _Collisions(_Family):
             np.zeros(0)
         lb = np.linalg.norm(cen[:, self.pa] - other_c, axis=2) - rr[self.pa] - other_r \
             if self.pairs else np.zeros((N, 0))
+        if self._boxes.size:
+            # a world box: the distance from the robot body's bounding sphere to the box itself
+            ks = self._boxes
+            w = self.pb[ks]
+            local = np.einsum("kji,nkj->nki", self._box_R[w],
+                              cen[:, self.pa[ks]] - self._box_p[w][None])
+            out = np.maximum(np.abs(local) - self._box_h[w][None], 0.0)
+            lb[:, ks] = np.maximum(lb[:, ks], np.linalg.norm(out, axis=2) - rr[self.pa[ks]])
         P = len(self.pairs)
         st: dict[str, Any] = {"poses": poses, "lb": lb, "N": N, "T": {},
                               "D": np.full((N, P), np.nan), "W1": np.zeros((N, P, 3)),
@@ -305,6 +325,12 @@ class _Collisions(_Family):
         else:
             st["L"] = np.zeros((max(N - 1, 0), P))
             st["mb"] = np.zeros((N, P))
+        if self.static and self.pself.any() and N > 1:
+            # static joints: the robot moves rigidly with its platform, so a self pair's
+            # distance is the same at every time; it is taken at the first sample only
+            st["lb"][1:, self.pself] = np.inf
+            st["mb"][:, self.pself] = 0.0
+            st["L"][:, self.pself] = 0.0
         if mo.S is not None:
             Z = np.zeros((N, geo.nz, self.s))
             S = mo.S[self.idx] if self.problem.n else None
@@ -397,6 +423,8 @@ class _Collisions(_Family):
         js, ks = np.nonzero(phi + st["mb"] > -NEAR)
         self._fill(st, js, ks)
         phi[js, ks] = self.margin - st["D"][js, ks]
+        if self.static and self.pself.any() and phi.shape[0] > 1:
+            phi[1:, self.pself] = phi[0, self.pself]
         out = np.empty(P)
         at = np.empty(P)
         for k in range(P):
