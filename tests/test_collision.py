@@ -290,3 +290,60 @@ def test_cli_scene_errors_exit_2(tmp_path: Path) -> None:
                                    "1,0,0.8,0,0,0"], prog_name="endoik")
     assert res.exit_code == 2
     assert "margin" in res.output and "--scene" in res.output
+
+
+# --- capsules along Model.points ------------------------------------------------------------
+def test_capsules_along_the_points_of_a_planar_mobile_arm() -> None:
+    """unicycle-2r to (2, 0) past a post: capsules (radius 0.05) between its points; the free
+    motion hits the post, the constrained one converges and, on the motion integrated by SciPy
+    (DOP853, 501 samples; points from SymPy, the segments' distance to the post by coal), every
+    link keeps the margin; the rows' gradient equals central differences."""
+    import sympy as sp
+    from nlp_peer import TrueMotion
+
+    from endoik.models import unicycle_2r
+
+    pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50)
+    post = Box((0.2, 0.2, 1.0), pose={"xyz": (1.0, 0.0, 0.0)}, name="post")
+    con = Collision(Scene([post]), margin=0.02)
+    model = pr.model
+    pts = [sp.lambdify([*model.q, *model.x], list(sp.Matrix(model.points[n]).subs(
+        model.params)), "numpy") for n in ("platform", "elbow", "tip")]
+
+    def clearance(c: np.ndarray) -> float:
+        mo = TrueMotion(pr, c, finer=10)
+        Tp = coal.Transform3s(np.eye(3), post.pose[:3, 3].copy())
+        best = np.inf
+        for q in mo.q:
+            P = [np.append(np.array(f(*q, *mo.x), dtype=float), 0.0) for f in pts]
+            for a, b in ((0, 1), (1, 2)):
+                d = P[b] - P[a]
+                L = float(np.linalg.norm(d))
+                z = d / L
+                x = np.cross([0.0, 0.0, 1.0], z)
+                R = np.column_stack([x, np.cross(z, x), z])
+                Tc = coal.Transform3s(R, 0.5 * (P[a] + P[b]))
+                best = min(best, coal.distance(coal.Capsule(0.05, L), Tc, post.coal(), Tp,
+                                               coal.DistanceRequest(), coal.DistanceResult()))
+        return best
+
+    free = ek.solve(pr, (2.0, 0.0), step="adaptive", h=0.5)
+    assert clearance(free.c) < 0.0
+    res = ek.solve(ek.Problem(model, pr.basis, steps=50, constraints=[con]), (2.0, 0.0),
+                   step="adaptive", h=0.5, kappa=0.05, max_iter=500)
+    assert res.status == ek.Status.CONVERGED, res.message
+    assert clearance(res.c) >= 0.02 - 1e-6
+    bc = bind(pr, [con])
+    fam = bc.families[0]
+    c = np.random.default_rng(0).uniform(-0.5, 0.5, pr.s)
+    rows = fam.rows(bc.motion(c), 0, np.inf)
+    for r in (0, rows.g.size // 2, rows.g.size - 1):
+        k, n = int(rows.comp[r]), int(np.argmin(np.abs(fam.t - rows.t[r])))
+        fd = np.zeros(pr.s)
+        for i in range(pr.s):
+            d = np.zeros(pr.s)
+            d[i] = 1e-6
+            hi = fam._exact(fam._state(bc.motion(c + d, sensitivities=False)), n, k)[0]
+            lo = fam._exact(fam._state(bc.motion(c - d, sensitivities=False)), n, k)[0]
+            fd[i] = -(hi - lo) / 2e-6
+        np.testing.assert_allclose(rows.G[r], fd, rtol=0, atol=1e-7)

@@ -3,9 +3,9 @@
 (:class:`Collision`). Distances come from coal, imported only when a shape is queried."""
 
 from .collision import Collision, robot_geometry
-from .robot import RobotBody, RobotGeometry
+from .robot import CapsuleGeometry, RobotBody, RobotGeometry
 from .scene import Scene
 from .shapes import Box, Capsule, Cylinder, Mesh, Shape, Sphere, pose_matrix
 
-__all__ = ["Box", "Capsule", "Collision", "Cylinder", "Mesh", "RobotBody", "RobotGeometry",
-           "Scene", "Shape", "Sphere", "pose_matrix", "robot_geometry"]
+__all__ = ["Box", "Capsule", "CapsuleGeometry", "Collision", "Cylinder", "Mesh", "RobotBody",
+           "RobotGeometry", "Scene", "Shape", "Sphere", "pose_matrix", "robot_geometry"]

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from .. import _validate as v
 from ..constraints import GAIN_SLACK, Constraint, Motion, Rows, Speed, _empty, _Family, _fmt
 from ..errors import InvalidInputError, InvalidTypeError, ModelError
-from .robot import RobotGeometry, check_against
+from .robot import CapsuleGeometry, RobotGeometry
 from .scene import Scene
 from .shapes import Box
 
@@ -54,16 +54,24 @@ GJK_TOLERANCE = 1e-10
 NEAR = 0.05
 
 
-def robot_geometry(model: Any) -> RobotGeometry:
-    """The collision geometry of a shipped robot model (:func:`endoik.models.tiago`,
-    :func:`endoik.models.ur5_car` with their default mounts); ModelError otherwise."""
+def robot_geometry(model: Any) -> RobotGeometry | CapsuleGeometry:
+    """The collision geometry of a model: the shipped robots' (:func:`endoik.models.tiago`,
+    :func:`endoik.models.ur5_car` with their default mounts), otherwise capsules of radius
+    :data:`CAPSULE_RADIUS` between consecutive ``Model.points`` (ModelError without them)."""
     name = str(getattr(model, "name", ""))
     if name.startswith("tiago"):
         return RobotGeometry.tiago()
     if name.startswith("ur5-car"):
         return RobotGeometry.ur5_car()
-    raise ModelError(f"collision geometry: model {name!r} has no shipped geometry; pass "
-                     "robot=RobotGeometry.from_urdf(...) to Collision")
+    if len(getattr(model, "points", None) or {}) >= 2:
+        return CapsuleGeometry(radius=CAPSULE_RADIUS)
+    raise ModelError(f"collision geometry: model {name!r} has neither a shipped geometry nor "
+                     "two Model.points; pass robot=RobotGeometry.from_urdf(...) or "
+                     "CapsuleGeometry(points=...) to Collision")
+
+
+#: The radius of the capsules along ``Model.points`` for a model without a URDF.
+CAPSULE_RADIUS = 0.05
 
 
 @dataclass(frozen=True)
@@ -133,9 +141,10 @@ class Collision(Constraint):
                 raise InvalidInputError("Collision.ignore", item, "body names or pairs of "
                                         "them")
         object.__setattr__(self, "ignore", tuple(out))
-        if self.robot is not None and not isinstance(self.robot, RobotGeometry):
-            raise InvalidTypeError("Collision.robot", self.robot, "None or an "
-                                   "endoik.geometry.RobotGeometry")
+        if self.robot is not None and not isinstance(self.robot, (RobotGeometry,
+                                                                  CapsuleGeometry)):
+            raise InvalidTypeError("Collision.robot", self.robot, "None, an "
+                                   "endoik.geometry.RobotGeometry or a CapsuleGeometry")
         if self.stride is not None:
             object.__setattr__(self, "stride", v.integer("Collision.stride", self.stride,
                                                          low=1, high=10_000))
@@ -168,7 +177,8 @@ class _Collisions(_Family):
         self.res = coal.DistanceResult()
         model = problem.model
         self.geo = con.robot if con.robot is not None else robot_geometry(model)
-        self.jidx, self.nplat, self.static = check_against(self.geo, model)
+        self.bound = self.geo.bind(model)
+        self.static = self.bound.rigid
         self.s, self.mb = problem.s, problem.m * problem.b
         self.margin = float(con.margin)
         geo, scene = self.geo, con.scene
@@ -227,20 +237,12 @@ class _Collisions(_Family):
         self.idx = np.unique(np.append(np.arange(0, Nf + 1, stride), Nf))
         self.t = np.linspace(0.0, problem.T, Nf + 1)[self.idx] if problem.n else np.zeros(1)
         self.speed = Speed(problem, self.t) if problem.n else None
-        # the rows of z = (x, y, heading, joints) in the postures q, for dz/dt = Gz u
-        n = model.n
-        plat: list[int | None] = [0, 1, 2] if geo.platform else []
-        self.zq: list[int | None] = plat + [None if self.static else j for j in self.jidx]
-        del n
 
     # --- evaluation ------------------------------------------------------------------------
     def _home_distances(self) -> dict[tuple[int, int], float]:
         geo = self.geo
-        limits = dict(getattr(self.problem.model, "limits", None) or {})
-        jv = np.array([[float(np.clip(0.0, *limits.get(n, (-np.inf, np.inf))))
-                        for n in geo.joints]]).reshape(1, len(geo.joints))
-        base = np.zeros((1, 3)) if geo.platform else None
-        poses = geo.evaluate(base, jv)
+        q, x = self.bound.home
+        poses = self.bound.evaluate(q[None, :], x)
         out = {}
         B = len(geo.bodies)
         for a in range(B):
@@ -274,13 +276,7 @@ class _Collisions(_Family):
         else:
             q = np.zeros((1, 0))
         N = q.shape[0]
-        if self.static:
-            jv = np.repeat(mo.x[self.jidx][None, :], N, axis=0) if self.jidx else \
-                np.zeros((N, 0))
-        else:
-            jv = q[:, self.jidx]
-        base = q[:, :3] if geo.platform else None
-        poses = geo.evaluate(base, jv)
+        poses = self.bound.evaluate(q, mo.x)
         cen = poses.centres()
         rr = geo.radii
         other_c = np.where(self.pself[None, :, None], cen[:, self.pb if self.pb.size else 0],
@@ -306,10 +302,10 @@ class _Collisions(_Family):
         # speeds (between-sample margins) and gradient bounds (which pairs a step can reach)
         if self.speed is not None and N > 1 and P:
             Gq = self.speed.G(q)  # (N, n, m)
-            Gz = np.zeros((N, geo.nz, self.problem.m))
-            for r, qi in enumerate(self.zq):
-                if qi is not None:
-                    Gz[:, r] = Gq[:, qi]
+            Gz = np.zeros((N, len(self.bound.zrows), self.problem.m))
+            for r, (kind, i) in enumerate(self.bound.zrows):
+                if kind == "q":
+                    Gz[:, r] = Gq[:, i]
             gains = poses.speed_gains(Gz)  # (N, B)
             pg = gains[:, self.pa] + np.where(self.pself[None, :], gains[:, self.pb if
                                                                          self.pb.size else 0],
@@ -332,15 +328,13 @@ class _Collisions(_Family):
             st["mb"][:, self.pself] = 0.0
             st["L"][:, self.pself] = 0.0
         if mo.S is not None:
-            Z = np.zeros((N, geo.nz, self.s))
+            Z = np.zeros((N, len(self.bound.zrows), self.s))
             S = mo.S[self.idx] if self.problem.n else None
-            for r, qi in enumerate(self.zq):
-                if qi is not None and S is not None:
-                    Z[:, r, :self.mb] = S[:, qi]
-            if self.static:
-                o = 3 if geo.platform else 0
-                for r, xi in enumerate(self.jidx):
-                    Z[:, o + r, self.mb + xi] = 1.0
+            for r, (kind, i) in enumerate(self.bound.zrows):
+                if kind == "q" and S is not None:
+                    Z[:, r, :self.mb] = S[:, i]
+                elif kind == "x":
+                    Z[:, r, self.mb + i] = 1.0
             st["Z"] = Z
             gb = poses.speed_gains(Z)
             st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pb if
