@@ -225,13 +225,11 @@ class _Collisions(_Family):
                     self.pairs.append((a, b, True))
                     self.labels.append(f"Collision: {rnames[a]} - {rnames[b]} (self) >= "
                                        f"{_fmt(self.margin)}")
-        P = len(self.pairs)
         self._boxes = np.array([k for k, (_, w, sf) in enumerate(self.pairs)
                                 if not sf and is_box[w]], dtype=np.int64)
         self.pa = np.array([p[0] for p in self.pairs], dtype=np.int64)
         self.pb = np.array([p[1] for p in self.pairs], dtype=np.int64)
         self.pself = np.array([p[2] for p in self.pairs], dtype=bool)
-        del P
         stride = con.stride if con.stride is not None else factor
         Nf = factor * problem.steps if problem.n else 0
         self.idx = np.unique(np.append(np.arange(0, Nf + 1, stride), Nf))

@@ -234,26 +234,25 @@ class RobotGeometry:
             self._coal = [b.shape.coal() for b in self.bodies]
         return self._coal
 
-    def evaluate(self, base: Array | None, joints: Array) -> Poses:
-        """Poses at N postures: ``base`` (N, 3) the platform's ``(x, y, heading)`` (None
-        without a platform), ``joints`` (N, p) the joint values."""
+    def _frames(self, base: Array | None, joints: Array
+                ) -> tuple[list[Array], list[Array], Array, Array]:
+        """The chain's frames in the world at N postures: rotations and origins of frames 0..p
+        and of the frame after the last constant (the tip), with each joint's world axis and
+        origin (N, p, 3)."""
         N = joints.shape[0]
         p = len(self.joints)
-        R0 = np.repeat(self.mount[None, :3, :3], N, axis=0)
-        o0 = np.repeat(self.mount[None, :3, 3], N, axis=0)
-        pos = None
+        R = np.repeat(self.mount[None, :3, :3], N, axis=0)
+        o = np.repeat(self.mount[None, :3, 3], N, axis=0)
         if self.platform:
             assert base is not None
             Rp = _rz(base[:, 2])
             pos = np.zeros((N, 3))
             pos[:, :2] = base[:, :2]
-            o0 = pos + np.einsum("nij,nj->ni", Rp, o0)
-            R0 = Rp @ R0
-        frames_R = [R0]
-        frames_o = [o0]
+            o = pos + np.einsum("nij,nj->ni", Rp, o)
+            R = Rp @ R
+        frames_R, frames_o = [R], [o]
         axes = np.zeros((N, p, 3))
         origins = np.zeros((N, p, 3))
-        R, o = R0, o0
         for i in range(p):
             C = self.constants[i]
             o = o + np.einsum("nij,j->ni", R, C[:3, 3])
@@ -267,6 +266,16 @@ class RobotGeometry:
                 R = R @ _axis_rotation(a, joints[:, i])
             frames_R.append(R)
             frames_o.append(o)
+        C = self.constants[-1]
+        frames_R.append(R @ C[:3, :3])
+        frames_o.append(o + np.einsum("nij,j->ni", R, C[:3, 3]))
+        return frames_R, frames_o, axes, origins
+
+    def evaluate(self, base: Array | None, joints: Array) -> Poses:
+        """Poses at N postures: ``base`` (N, 3) the platform's ``(x, y, heading)`` (None
+        without a platform), ``joints`` (N, p) the joint values."""
+        N = joints.shape[0]
+        frames_R, frames_o, axes, origins = self._frames(base, joints)
         B = len(self.bodies)
         Rb = np.empty((N, B, 3, 3))
         pb = np.empty((N, B, 3))
@@ -275,43 +284,16 @@ class RobotGeometry:
             P = body.shape.pose
             Rb[:, b] = Fr @ P[:3, :3]
             pb[:, b] = Fo + np.einsum("nij,j->ni", Fr, P[:3, 3])
+        pos = None
+        if self.platform:
+            assert base is not None
+            pos = np.zeros((N, 3))
+            pos[:, :2] = base[:, :2]
         return Poses(Rb, pb, pos, axes, origins, self)
 
     def tip_position(self, base: Array | None, joints: Array) -> Array:
         """The chain's tip in the world (N, 3) (to check a geometry against its model)."""
-        poses = self.evaluate(base, joints)
-        R, o = self._last_frame(poses, base, joints)
-        C = self.constants[-1]
-        return o + np.einsum("nij,j->ni", R, C[:3, 3])
-
-    def _last_frame(self, poses: Poses, base: Array | None, joints: Array) -> tuple[Array,
-                                                                                     Array]:
-        # the frame after the last joint, rebuilt from the last joint's axis and origin
-        p = len(self.joints)
-        N = joints.shape[0]
-        if p == 0:
-            ev = self.evaluate(base, joints)
-            return ev.R[:, 0] if ev.R.shape[1] else np.repeat(np.eye(3)[None], N, 0), \
-                ev.base if ev.base is not None else np.zeros((N, 3))
-        R = np.repeat(self.mount[None, :3, :3], N, axis=0)
-        o = np.repeat(self.mount[None, :3, 3], N, axis=0)
-        if self.platform:
-            assert base is not None
-            Rp = _rz(base[:, 2])
-            pos = np.zeros((N, 3))
-            pos[:, :2] = base[:, :2]
-            o = pos + np.einsum("nij,nj->ni", Rp, o)
-            R = Rp @ R
-        for i in range(p):
-            C = self.constants[i]
-            o = o + np.einsum("nij,j->ni", R, C[:3, 3])
-            R = R @ C[:3, :3]
-            a = self.axes_local[i]
-            if self.kinds[i] == "prismatic":
-                o = o + np.einsum("nij,j->ni", R, a) * joints[:, i:i + 1]
-            else:
-                R = R @ _axis_rotation(a, joints[:, i])
-        return R, o
+        return self._frames(base, joints)[1][-1]
 
     #: Bodies on frames at most this many joints apart are not checked against each other
     #: (a wrist's links, one small link between them, touch by design).
@@ -374,7 +356,6 @@ class RobotGeometry:
 
         chain = load_chain(path, tip=tip, base_link=base_link)
         urdf = _read(Path(path))
-        joints = {j.name: j for j in urdf.robot.joints}
         children: dict[str, list[Any]] = {}
         for j in urdf.robot.joints:
             children.setdefault(j.parent, []).append(j)
@@ -398,7 +379,6 @@ class RobotGeometry:
                 origin = np.eye(4) if j.origin is None else np.asarray(j.origin, dtype=float)
                 if j.child not in placed:
                     stack.append((j.child, (frame, T @ origin)))
-        del joints
         bodies: list[RobotBody] = []
         for name, (frame, T) in placed.items():
             link = links.get(name)
