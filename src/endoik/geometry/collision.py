@@ -225,6 +225,9 @@ class _Collisions(_Family):
                     self.pairs.append((a, b, True))
                     self.labels.append(f"Collision: {rnames[a]} - {rnames[b]} (self) >= "
                                        f"{_fmt(self.margin)}")
+        # one coal distance functor per pair (it keeps the pair's solver set up)
+        self._functors = [coal.ComputeDistance(self.shapes[a], self.shapes[b] if sf else
+                                               self.world[b]) for a, b, sf in self.pairs]
         self._boxes = np.array([k for k, (_, w, sf) in enumerate(self.pairs)
                                 if not sf and is_box[w]], dtype=np.int64)
         self.pa = np.array([p[0] for p in self.pairs], dtype=np.int64)
@@ -294,7 +297,8 @@ class _Collisions(_Family):
             out = np.maximum(np.abs(local) - self._box_h[w][None], 0.0)
             lb[:, ks] = np.maximum(lb[:, ks], np.linalg.norm(out, axis=2) - rr[self.pa[ks]])
         P = len(self.pairs)
-        st: dict[str, Any] = {"poses": poses, "lb": lb, "N": N, "T": {},
+        st: dict[str, Any] = {"poses": poses, "lb": lb, "N": N,
+                              "T": [[None] * len(geo.bodies) for _ in range(N)],
                               "D": np.full((N, P), np.nan), "W1": np.zeros((N, P, 3)),
                               "W2": np.zeros((N, P, 3)), "NRM": np.zeros((N, P, 3))}
         # speeds (between-sample margins) and gradient bounds (which pairs a step can reach)
@@ -343,11 +347,11 @@ class _Collisions(_Family):
 
     def _body_T(self, st: dict[str, Any], n: int, b: int) -> Any:
         """coal's transform of robot body ``b`` at sample ``n`` (made once per motion)."""
-        key = (n, b)
-        T = st["T"].get(key)
+        row = st["T"][n]
+        T = row[b]
         if T is None:
             poses = st["poses"]
-            T = st["T"][key] = self._T(poses.R[n, b], poses.p[n, b])
+            T = row[b] = self._T(poses.R[n, b], poses.p[n, b])
         return T
 
     def _exact(self, st: dict[str, Any], n: int, k: int) -> tuple[float, Array, Array, Array]:
@@ -363,17 +367,13 @@ class _Collisions(_Family):
         if not todo.size:
             return
         W1, W2, NRM = st["W1"], st["W2"], st["NRM"]
-        res, req, dist = self.res, self.req, self._coal.distance
-        for i in todo:
-            n, k = int(ns[i]), int(ks[i])
-            a, b, is_self = self.pairs[k]
-            if is_self:
-                T2 = self._body_T(st, n, b)
-                s2 = self.shapes[b]
-            else:
-                T2, s2 = self.world_T[b], self.world[b]
+        res, req, cds, body_T = self.res, self.req, self._functors, self._body_T
+        world_T, pb, pself = self.world_T, self.pb.tolist(), self.pself.tolist()
+        pa = self.pa.tolist()
+        for n, k in zip(ns[todo].tolist(), ks[todo].tolist(), strict=True):
+            T2 = body_T(st, n, pb[k]) if pself[k] else world_T[pb[k]]
             res.clear()
-            D[n, k] = dist(self.shapes[a], self._body_T(st, n, a), s2, T2, req, res)
+            D[n, k] = cds[k](body_T(st, n, pa[k]), T2, req, res)
             W1[n, k] = res.getNearestPoint1()
             W2[n, k] = res.getNearestPoint2()
             NRM[n, k] = res.normal
