@@ -347,3 +347,16 @@ def test_capsules_along_the_points_of_a_planar_mobile_arm() -> None:
             lo = fam._exact(fam._state(bc.motion(c - d, sensitivities=False)), n, k)[0]
             fd[i] = -(hi - lo) / 2e-6
         np.testing.assert_allclose(rows.G[r], fd, rtol=0, atol=1e-7)
+
+
+def test_collision_constraints_pickle() -> None:
+    """A problem's Collision (its scene, an explicit geometry whose coal shapes were made)
+    survives pickling."""
+    import pickle
+
+    geo = RobotGeometry.tiago()
+    geo.coal_shapes()
+    con = Collision(Scene.load(SHELF), margin=0.05, robot=geo, ignore=["head_1_link"])
+    back = pickle.loads(pickle.dumps(con))
+    assert back.margin == 0.05 and back.scene.names == con.scene.names
+    assert back.robot.names == geo.names and back.ignore == ("head_1_link",)

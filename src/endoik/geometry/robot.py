@@ -228,6 +228,11 @@ class RobotGeometry:
     def names(self) -> tuple[str, ...]:
         return tuple(b.name for b in self.bodies)
 
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_coal"] = None  # coal's objects are made again on first use
+        return state
+
     def coal_shapes(self) -> list[Any]:
         """The bodies' coal geometries (made once)."""
         if self._coal is None:
@@ -607,6 +612,11 @@ class CapsuleGeometry:
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(b.name for b in self.bodies)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_coal"] = None  # made again when it is bound to a model
+        return state
 
     def coal_shapes(self) -> list[Any]:
         if self._coal is None:
