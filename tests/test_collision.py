@@ -360,3 +360,29 @@ def test_collision_constraints_pickle() -> None:
     back = pickle.loads(pickle.dumps(con))
     assert back.margin == 0.05 and back.scene.names == con.scene.names
     assert back.robot.names == geo.names and back.ignore == ("head_1_link",)
+
+
+def test_the_view_draws_the_scene(tmp_path: Path) -> None:
+    """The HTML view's scene holds the Collision's bodies (a box's 8 corners), also when read
+    back from a saved result, and the figure draws them."""
+    import json
+
+    from endoik import export, viewer
+    from endoik.models import unicycle_2r
+
+    post = Box((0.2, 0.4, 1.0), pose={"xyz": (1.0, 0.0, 0.5)}, name="post")
+    pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50,
+                    constraints=[Collision(Scene([post]))])
+    res = ek.solve(pr, (2.0, 0.0), max_iter=1)
+    sc = viewer.scene(res)
+    assert [b["name"] for b in sc["bodies"]] == ["post"]
+    V = np.asarray(sc["bodies"][0]["points"])
+    np.testing.assert_allclose(V.min(axis=0), [0.9, -0.2, 0.0])
+    np.testing.assert_allclose(V.max(axis=0), [1.1, 0.2, 1.0])
+    data = res.to_dict()
+    data["trajectory"] = export.trajectory_record(res)
+    (tmp_path / "r.json").write_text(json.dumps(data))
+    again = viewer.read_result(tmp_path / "r.json")
+    np.testing.assert_allclose(again["bodies"][0]["points"], V)
+    fig = viewer.figure(sc)
+    assert any(getattr(tr, "name", "") == "scene: post" for tr in fig.data)

@@ -37,7 +37,8 @@ def _list(a: NDArray[np.float64] | None) -> Any:
 
 def _scene(dr: Drawing, *, model: str, status: str, message: str, T: float, tol: float | None,
            norms: Any, obs: list[dict[str, Any]], bounds: list[dict[str, Any]],
-           iterations: int | None, final_error: float | None) -> dict[str, Any]:
+           iterations: int | None, final_error: float | None,
+           bodies: Any = ()) -> dict[str, Any]:
     return {
         "format": "endoik-scene", "version": 1, "model": model, "status": status,
         "message": message, "T": float(T), "tol": tol, "iterations": iterations,
@@ -49,7 +50,33 @@ def _scene(dr: Drawing, *, model: str, status: str, message: str, T: float, tol:
                        "on": o.get("on", "")} for o in obs],
         "active_bounds": bounds,
         "error_norms": [None if not math.isfinite(float(e)) else float(e) for e in norms],
+        "bodies": list(bodies),
     }
+
+
+def _bodies(constraints: Any) -> list[dict[str, Any]]:
+    """The scene bodies of the :class:`~endoik.Collision` constraints among ``constraints``
+    (objects, or their saved descriptions), as named point sets whose convex hulls the page
+    draws."""
+    from .geometry.shapes import SHAPES
+
+    out: list[dict[str, Any]] = []
+    for con in constraints or ():
+        scene = getattr(con, "scene", None)
+        if scene is not None and hasattr(scene, "bodies"):
+            shapes = list(scene.bodies)
+        elif isinstance(con, dict) and con.get("kind") == "collision":
+            shapes = []
+            for d in con.get("scene") or ():
+                args = {k: v for k, v in d.items() if k != "kind"}
+                try:
+                    shapes.append(SHAPES[d["kind"]](**args))
+                except (KeyError, TypeError, InvalidInputError):
+                    continue  # a body the saved result cannot rebuild (a moved mesh file)
+        else:
+            continue
+        out += [{"name": b.name, "points": _list(b.outline())} for b in shapes]
+    return out
 
 
 def _tol(settings: Any) -> float | None:
@@ -68,7 +95,8 @@ def scene(result: Any) -> dict[str, Any]:
     return _scene(drawing(result), model=pr.model.name, status=str(result.status),
                   message=str(result.message), T=pr.T, tol=_tol(result.settings),
                   norms=error_norms(result), obs=obstacles(pr), bounds=active_bounds(result),
-                  iterations=int(result.iterations), final_error=float(result.final_error))
+                  iterations=int(result.iterations), final_error=float(result.final_error),
+                  bodies=_bodies(pr.constraints))
 
 
 def _rows(data: dict[str, Any], key: str, N: int) -> NDArray[np.float64]:
@@ -121,7 +149,8 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
                       status=str(data.get("status", "")), message=str(data.get("message", "")),
                       T=float(problem.get("T", t[-1] if N else 0.0)), tol=_tol(settings),
                       norms=norms, obs=obs, bounds=list(data.get("active_bounds") or ()),
-                      iterations=data.get("iterations"), final_error=data.get("final_error"))
+                      iterations=data.get("iterations"), final_error=data.get("final_error"),
+                      bodies=_bodies((data.get("details") or {}).get("constraints")))
     except (TypeError, ValueError, KeyError, AttributeError) as exc:
         raise InvalidInputError(source, "a result whose trajectory does not fit together",
                                 f"a saved result of endoik solve --json ({exc})") from None
@@ -207,6 +236,11 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
         c = _xyz(ob["center"])[0]
         mesh = _ball(c, float(ob["radius"]), len(ob["center"]) == 2)
         fig.add_trace(go.Mesh3d(**mesh, color="#d62728", opacity=0.3, name="obstacle",
+                                showlegend=i == 0, hoverinfo="name"), 1, 1)
+    for i, body in enumerate(sc.get("bodies") or ()):
+        V = np.asarray(body["points"], dtype=np.float64).reshape(-1, 3)
+        fig.add_trace(go.Mesh3d(x=V[:, 0], y=V[:, 1], z=V[:, 2], alphahull=0, color="#7f7f7f",
+                                opacity=0.35, name=f"scene: {body['name']}",
                                 showlegend=i == 0, hoverinfo="name"), 1, 1)
     # what moves: the posture, the chain and the end effector at the slider's time
     idx = np.unique(np.linspace(0, N - 1, min(max(frames, 2), N)).round().astype(int))

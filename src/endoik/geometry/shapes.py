@@ -89,6 +89,17 @@ class Shape:
     def describe(self) -> dict[str, Any]:  # pragma: no cover - overridden
         raise NotImplementedError
 
+    def outline(self) -> Array:
+        """Points (V, 3) in the parent's frame whose convex hull is the shape (sampled for
+        curved ones): what the HTML view draws."""
+        return self._world(self._local_points())
+
+    def _local_points(self) -> Array:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _world(self, pts: Array) -> Array:
+        return pts @ self.pose[:3, :3].T + self.pose[:3, 3]
+
     def _pose(self) -> dict[str, Any]:
         from scipy.spatial.transform import Rotation
 
@@ -132,6 +143,11 @@ class Box(Shape):
     def bounding(self) -> tuple[Array, float]:
         return np.zeros(3), 0.5 * float(np.linalg.norm(self.size))
 
+    def _local_points(self) -> Array:
+        signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)],
+                         dtype=np.float64)
+        return 0.5 * signs * np.array(self.size)
+
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "size": list(self.size), "pose": self._pose(),
                 "name": self.name}
@@ -157,6 +173,12 @@ class Sphere(Shape):
 
     def bounding(self) -> tuple[Array, float]:
         return np.zeros(3), float(self.radius)
+
+    def _local_points(self) -> Array:
+        u, w = np.meshgrid(np.linspace(0, 2 * np.pi, 16), np.linspace(0, np.pi, 9))
+        return self.radius * np.column_stack([(np.cos(u) * np.sin(w)).ravel(),
+                                              (np.sin(u) * np.sin(w)).ravel(),
+                                              np.cos(w).ravel()])
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "radius": self.radius, "pose": self._pose(),
@@ -187,6 +209,13 @@ class Cylinder(Shape):
     def bounding(self) -> tuple[Array, float]:
         return np.zeros(3), math.hypot(self.radius, 0.5 * self.length)
 
+    def _local_points(self) -> Array:
+        a = np.linspace(0, 2 * np.pi, 25)[:-1]
+        ring = np.column_stack([self.radius * np.cos(a), self.radius * np.sin(a),
+                                np.zeros(a.size)])
+        h = np.array([0.0, 0.0, 0.5 * self.length])
+        return np.vstack([ring - h, ring + h])
+
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "radius": self.radius, "length": self.length,
                 "pose": self._pose(), "name": self.name}
@@ -205,6 +234,11 @@ class Capsule(Cylinder):
 
     def bounding(self) -> tuple[Array, float]:
         return np.zeros(3), self.radius + 0.5 * self.length
+
+    def _local_points(self) -> Array:
+        ball = Sphere(self.radius)._local_points()
+        h = np.array([0.0, 0.0, 0.5 * self.length])
+        return np.vstack([ball[ball[:, 2] <= 0] - h, ball[ball[:, 2] >= 0] + h])
 
 
 _HULLS: dict[tuple[str, tuple[float, ...]], tuple[Any, Array]] = {}
@@ -262,6 +296,9 @@ class Mesh(Shape):
     def vertices(self) -> Array:
         """The mesh's vertices (V, 3) in its frame, scaled."""
         return self._load()[1]
+
+    def _local_points(self) -> Array:
+        return self.vertices
 
     def bounding(self) -> tuple[Array, float]:
         verts = self.vertices
