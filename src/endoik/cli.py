@@ -385,7 +385,6 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
         from ._io import check_output
 
         export_paths, html_path = options.pop("export_paths"), options.pop("html_path")
-        scene_path, margin = options.pop("scene_path"), options.pop("margin")
         opts: dict[str, Any] = {}
         base: Path | None = None
         if problem_file is not None:
@@ -401,6 +400,8 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
             if val is not None:
                 opts[key] = val
                 sources[key] = "option"
+        scene_path, margin = opts.pop("scene_path", None), opts.pop("margin", None)
+        sources.pop("scene_path", None), sources.pop("margin", None)
         if scene_path is not None or margin is not None:  # collision avoidance (--scene)
             from .errors import InvalidInputError
             from .geometry import Collision
