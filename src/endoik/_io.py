@@ -4,16 +4,22 @@ Every file endoik writes goes through a temporary file in the same folder and a 
 reader (or a crash) sees the old file or the new one, never a part. JSON is strict: NaN and
 infinity, which are not JSON, are written as ``null`` (see ``docs/errors.md``), so that every
 JSON reader accepts the file. :class:`Outputs` checks a set of output paths before any work
-and commits them together, leaving nothing behind when one of them fails.
+and commits them together, leaving nothing behind when one of them fails;
+:func:`check_clashes` refuses outputs that would overwrite an input or each other.
+:func:`read_regular` is the one way files of the cache and of sweep folders are read: only
+regular files, never blocking, within a size limit. :class:`FolderLock` makes one process
+the only writer of a folder (an OS lock, released when the process dies).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
 import shutil
+import stat
 import sys
 import threading
 from collections.abc import Iterator
@@ -22,8 +28,13 @@ from typing import Any
 
 from .errors import InvalidInputError
 
-__all__ = ["Outputs", "Progress", "atomic_path", "check_output", "jsonable", "to_json",
-           "write_atomic", "write_json"]
+__all__ = ["FolderLock", "Outputs", "Progress", "atomic_path", "check_clashes", "check_output",
+           "jsonable", "read_regular", "to_json", "write_atomic", "write_json"]
+
+#: Most bytes :func:`read_regular` reads from a small record (JSON, TOML, kernel text).
+RECORD_LIMIT = 64 << 20
+#: Longest file name (one path component) endoik writes, its temporary name included.
+NAME_MAX = 255
 
 
 def jsonable(value: Any) -> Any:
@@ -107,6 +118,21 @@ def check_output(option: str, path: str | Path, *, folder: bool = False,
         raise InvalidInputError(option, str(path), f"a file name ending in {suffix}")
     if str(path) == "" or (not folder and str(path).endswith(("/", os.sep))):
         raise InvalidInputError(option, str(path), f"a {kind} name")
+    if "\0" in str(path):
+        raise InvalidInputError(option, str(path), f"a {kind} name without NUL characters")
+    longest = max((len(os.fsencode(part)) for part in p.parts), default=0)
+    if longest > NAME_MAX or len(os.fsencode(_tmp(p).name)) > NAME_MAX:
+        raise InvalidInputError(option, str(path), f"a {kind} name of at most "
+                                f"{NAME_MAX - 40} bytes per folder or file name (the "
+                                "temporary name it is written to is longer)")
+    try:
+        return _check_kind(option, path, p, folder, kind)
+    except OSError as exc:
+        raise InvalidInputError(option, str(path), f"a path that can be used "
+                                f"({exc.strerror or exc})") from None
+
+
+def _check_kind(option: str, path: str | Path, p: Path, folder: bool, kind: str) -> Path:
     if p.exists():
         if folder and not p.is_dir():
             raise InvalidInputError(option, str(path), "a folder (it is a file)")
@@ -123,6 +149,131 @@ def check_output(option: str, path: str | Path, *, folder: bool = False,
         raise InvalidInputError(option, str(path), f"a writable {kind} ({base} is not "
                                 "writable)")
     return p
+
+
+def _resolved(path: str | Path) -> Path:
+    """``path`` made absolute with every symlink followed (the part that exists)."""
+    return Path(os.path.realpath(os.path.abspath(os.fspath(path))))
+
+
+def _same_file(a: str | Path, b: str | Path) -> bool:
+    try:
+        return os.path.samefile(a, b)  # hard links, bind mounts
+    except OSError:
+        return False
+
+
+def check_clashes(inputs: dict[str, Any], outputs: dict[str, Any],
+                  folders: Any = ()) -> None:
+    """Refuse, before any work, an output that is an input or another output.
+
+    ``inputs`` and ``outputs`` map an option name to a path or a list of paths (None is
+    skipped); ``folders`` names the outputs that are folders. Paths are compared resolved,
+    symlinks followed: an output equal to an input (or the same file by another name), two
+    outputs at one path, or an output inside an output folder, are refused naming both
+    options (:class:`~endoik.errors.InvalidInputError`), so that nothing is overwritten and
+    nothing is written.
+    """
+    def items(table: dict[str, Any]) -> list[tuple[str, str, Path]]:
+        out = []
+        for option, value in table.items():
+            values = value if isinstance(value, (list, tuple)) else [value]
+            for item in values:
+                if item is not None and str(item) != "":
+                    out.append((option, str(item), _resolved(item)))
+        return out
+
+    ins, outs = items(inputs), items(outputs)
+    folder_options = set(folders)
+    for o_opt, o_raw, o_path in outs:
+        for i_opt, i_raw, i_path in ins:
+            if o_path == i_path or _same_file(o_raw, i_raw):
+                raise InvalidInputError(o_opt, o_raw, f"a path other than the input "
+                                        f"{i_opt} {i_raw!r} (it would be overwritten)")
+            if o_opt in folder_options and o_path in i_path.parents and \
+                    i_path.suffix.lower() in (".png", ".gif", ".html", ".json"):
+                raise InvalidInputError(o_opt, o_raw, f"a folder that does not hold the "
+                                        f"input {i_opt} {i_raw!r} (it could be overwritten)")
+    for i, (a_opt, a_raw, a_path) in enumerate(outs):
+        for b_opt, b_raw, b_path in outs[i + 1:]:
+            if a_path == b_path or _same_file(a_raw, b_raw):
+                raise InvalidInputError(b_opt, b_raw, f"a path other than {a_opt} {a_raw!r} "
+                                        "(two outputs at one path)")
+            for (x_opt, x_raw, x_path), (y_opt, y_raw, y_path) in (
+                    ((a_opt, a_raw, a_path), (b_opt, b_raw, b_path)),
+                    ((b_opt, b_raw, b_path), (a_opt, a_raw, a_path))):
+                if x_path in y_path.parents:
+                    raise InvalidInputError(y_opt, y_raw, f"a path outside {x_opt} "
+                                            f"{x_raw!r} (one output inside another)")
+
+
+def read_regular(path: str | Path, limit: int = RECORD_LIMIT) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most ``limit`` bytes.
+
+    Opened with ``O_NONBLOCK`` and checked with ``fstat`` before a byte is read, so a FIFO,
+    a socket or a device (a symlink to ``/dev/zero``) is refused at once rather than read
+    forever; a file that grows past ``limit`` while it is read is refused too. Raises
+    OSError (``EINVAL`` for a file that is not regular, ``EFBIG`` for one too large), which
+    the readers of the cache and of sweep folders treat as a missing or corrupt file.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    fd = os.open(path, flags)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise OSError(errno.EINVAL, "not a regular file", str(path))
+        if st.st_size > limit:
+            raise OSError(errno.EFBIG, f"larger than {limit} bytes", str(path))
+        parts, total = [], 0
+        while True:
+            block = os.read(fd, min(1 << 20, limit + 1 - total))
+            if not block:
+                break
+            parts.append(block)
+            total += len(block)
+            if total > limit:
+                raise OSError(errno.EFBIG, f"larger than {limit} bytes", str(path))
+        return b"".join(parts)
+    finally:
+        os.close(fd)
+
+
+class FolderLock:
+    """An exclusive, non-blocking OS lock (``flock``) on a folder, held until :meth:`release`.
+
+    The kernel releases it when the process ends, however it ends (a SIGKILL included), so
+    a killed writer never leaves a stale lock; a second writer is refused at once with
+    :class:`~endoik.errors.InvalidInputError` naming ``option``. Nothing is written into the
+    folder.
+    """
+
+    def __init__(self, option: str, folder: str | Path) -> None:
+        import fcntl
+
+        self.folder = Path(folder)
+        self._fd: int | None = os.open(self.folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0)
+                                       | getattr(os, "O_CLOEXEC", 0))
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(self._fd)
+            self._fd = None
+            if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise InvalidInputError(option, str(folder), "a folder no other process is "
+                                        "writing to (another endoik sweep holds its lock; wait "
+                                        "for it to end, or choose another folder)") from None
+            raise
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the only descriptor releases the lock
+            self._fd = None
+
+    def __enter__(self) -> FolderLock:
+        return self
+
+    def __exit__(self, *_: Any) -> None:
+        self.release()
 
 
 class Outputs:

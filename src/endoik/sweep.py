@@ -49,15 +49,27 @@ a changed sweep or an edited model is refused rather than mixed in. A rerun skip
 whose record verifies and redoes the others (a truncated chunk is redone). The folder is a
 Parquet dataset as it is: ``pandas.read_parquet(OUT)`` and ``dask.dataframe.read_parquet(OUT)``
 read the chunks and skip the ``_`` records.
+
+The folder belongs to the sweep: while it runs, an OS lock on the folder (released when the
+process ends, however it ends) refuses a second writer; a folder holding anything but this
+sweep's files (its chunks, their records, its manifest, temporary files of a killed writer)
+is refused before any work; the manifest lists exactly the chunk files in the folder, which
+are the files ``pandas.read_parquet(OUT)`` reads. Every record of the folder is read only if
+it is a regular file of bounded size. A chunk that fails on a worker (a full disk, a worker
+that died) ends the run with a one-line message; the chunks written before it are kept, so
+rerunning the same command finishes the sweep.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import json
 import math
 import os
+import re
+import stat
 import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -69,7 +81,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from . import _validate as v
-from ._io import Progress, check_output, jsonable, write_atomic
+from ._io import FolderLock, Progress, check_output, jsonable, read_regular, write_atomic
 from .config import (
     BUILD_KEYS,
     build_problem,
@@ -96,7 +108,16 @@ MANIFEST = "_sweep.json"
 #: How long to wait for a Dask scheduler given by address before refusing it.
 SCHEDULER_TIMEOUT = "10s"
 _DEFAULTS = {"kappa": 0.5, "h": 0.1}
-_FORMAT = 2
+_FORMAT = 3
+#: The files of a sweep folder: chunks, their records, the manifest, and the hidden
+#: temporary files of a writer that was killed (``.NAME.<pid>...tmp...``).
+_CHUNK = re.compile(r"chunk-(\d{5,})\.parquet")
+_RECORD = re.compile(r"_chunk-(\d{5,})\.json")
+_TEMPORARY = re.compile(r"\.(?:_?chunk-\d{5,}|_sweep)\..*tmp.*")
+#: Most bytes of a sweep file, a manifest or a chunk record.
+FILE_LIMIT = 16 << 20
+#: Most bytes of one chunk file.
+CHUNK_LIMIT = 4 << 30
 
 
 def _where(source: str, table: str, key: str) -> str:
@@ -170,6 +191,7 @@ class SweepSummary:
     written: int = 0
     converged: int = 0
     iterations: dict[str, float] = field(default_factory=dict)
+    error: str = ""
 
     @property
     def complete(self) -> bool:
@@ -186,12 +208,14 @@ class SweepSummary:
                          "scheduler": self.scheduler, "written": self.written,
                          "converged": self.converged,
                          "converged_fraction": self.converged_fraction,
-                         "iterations": self.iterations})
+                         "iterations": self.iterations, "error": self.error})
 
     def __str__(self) -> str:
         head = (f"sweep: {self.rows} rows in {self.chunks} chunks -> {self.out_dir}; "
                 f"{len(self.ran)} run now, {len(self.skipped)} already written"
                 + ("" if self.complete else " (incomplete)"))
+        if self.error:
+            head += f"\n{self.error}"
         if not self.written:
             return head
         q = self.iterations
@@ -223,11 +247,16 @@ def _table(data: Mapping[str, Any], key: str, allowed: Iterable[str], source: st
         raise InvalidInputError(f"{source}: [{key}]", table, f"a table [{key}]")
     allowed = tuple(allowed)
     out: dict[str, Any] = {}
+    spelled: dict[str, str] = {}
     for k, val in table.items():
         norm = k.replace("-", "_")
         if norm not in allowed:
             raise ChoiceError(f"{source}: [{key}] key", k, allowed)
+        if norm in out:
+            raise InvalidInputError(f"{source}: [{key}] {k}", val, f"one setting of {norm} "
+                                    f"(it is also set as {spelled[norm]!r})")
         out[norm] = val
+        spelled[norm] = k
     return out
 
 
@@ -282,14 +311,18 @@ def _kind_of_file(data: Mapping[str, Any]) -> str:
 def load_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep file (format in the module docstring)."""
     try:
-        text = Path(path).read_bytes()
+        text = read_regular(path, FILE_LIMIT)
     except OSError as exc:
-        raise InvalidInputError("sweep", str(path), f"a readable sweep file ({exc.strerror})") \
-            from exc
+        raise InvalidInputError("sweep", str(path), f"a readable sweep file, a regular file of "
+                                f"at most {FILE_LIMIT >> 20} MiB ({exc.strerror or exc})") \
+            from None
     try:
         data = tomllib.loads(text.decode())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InvalidInputError("sweep", str(path), f"a TOML sweep file ({exc})") from exc
+        raise InvalidInputError("sweep", str(path), f"a TOML sweep file ({exc})") from None
+    except RecursionError:
+        raise InvalidInputError("sweep", str(path), "a TOML sweep file (it nests tables or "
+                                "arrays too deeply to be read)") from None
     return sweep_from_dict(data, source=str(path), base=Path(path).parent)
 
 
@@ -331,11 +364,29 @@ def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
     if "model" not in popts:
         raise InvalidInputError(_where(source, "problem", "model"), None,
                                 "a model name, file.toml or file.py:factory")
+    if popts.get("constraints") is not None:
+        raise InvalidInputError(_where(source, "problem", "constraints"), "a [constraints] "
+                                "table", "no constraints in a sweep (its rows are solved by "
+                                "endoik.solve_many, which takes problems without constraints; "
+                                "solve a constrained problem with endoik solve --problem)")
     solver = _table(data, "solver", SOLVER_KEYS, source)
     sw = _table(data, "sweep", SWEEP_KEYS, source)
     kind = sw.get("kind", "grid")
     if kind not in KINDS:
         raise ChoiceError(_where(source, "sweep", "kind"), kind, KINDS)
+    for key in ("seed", "samples"):
+        if kind == "grid" and key in sw:
+            raise InvalidInputError(_where(source, "sweep", key), sw[key], "no seed or samples "
+                                    "in a grid sweep (its rows are the grid's points; set "
+                                    "kind = 'random' for a sample)")
+    swept = sw.get("params", {})
+    fixed = popts.get("params")
+    if isinstance(swept, Mapping) and isinstance(fixed, Mapping):
+        both = sorted(set(swept) & set(fixed))
+        if both:
+            raise InvalidInputError(_where(source, "sweep", f"params.{both[0]}"), swept[both[0]],
+                                    f"a parameter set in one table only (params.{both[0]} is "
+                                    "also set in [problem] params)")
     chunk = sw.get("chunk", 64)
     if not isinstance(chunk, int) or isinstance(chunk, bool) or not 1 <= chunk <= v.MAX_ROWS:
         raise InvalidInputError(_where(source, "sweep", "chunk"), chunk,
@@ -564,11 +615,17 @@ def _record_path(out_dir: Path, index: int) -> Path:
 
 
 def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    """SHA-256 of a chunk file, read only if it is a regular file (OSError otherwise)."""
+    return hashlib.sha256(read_regular(path, CHUNK_LIMIT)).hexdigest()
+
+
+def _read_json(path: Path) -> Any:
+    """A record of the folder (manifest or chunk record): a regular file of bounded size
+    holding JSON; OSError or ValueError otherwise (a record nested too deeply included)."""
+    try:
+        return json.loads(read_regular(path, FILE_LIMIT))
+    except RecursionError:
+        raise ValueError(f"{path.name} nests too deeply") from None
 
 
 def _write_parquet_atomic(frame: pd.DataFrame, path: Path) -> None:
@@ -584,9 +641,23 @@ def _write_parquet_atomic(frame: pd.DataFrame, path: Path) -> None:
         raise
 
 
-def _run_chunk(sweep: Sweep, index: int, out_dir: str, threads: int | None) -> int:
-    """Dask task: solve chunk ``index``, write it atomically, then its record (row count and
-    SHA-256); returns the index."""
+def _run_chunk(sweep: Sweep, index: int, out_dir: str, threads: int | None
+               ) -> tuple[int, str, str]:
+    """Dask task: :func:`_write_chunk`, returning ``(index, "", "")``, or, when it fails,
+    ``(index, kind, one line)`` (``kind`` "disk" for an OSError): a failure comes back as a
+    value, so the worker logs no traceback and the driver ends with one line."""
+    try:
+        return _write_chunk(sweep, index, out_dir, threads), "", ""
+    except OSError as exc:
+        return index, "disk", f"{exc.strerror or exc}"
+    except Exception as exc:  # whatever the worker met, reported in one line
+        text = " ".join(str(exc).split())
+        return index, "worker", f"{type(exc).__name__}: {text[:300]}"
+
+
+def _write_chunk(sweep: Sweep, index: int, out_dir: str, threads: int | None) -> int:
+    """Solve chunk ``index``, write it atomically, then its record (row count and SHA-256);
+    returns the index."""
     if threads is not None:
         import numba
 
@@ -610,7 +681,7 @@ def chunk_ok(sweep: Sweep, out_dir: str | Path, index: int) -> bool:
     out = Path(out_dir)
     path, rec = _chunk_path(out, index), _record_path(out, index)
     try:
-        record = json.loads(rec.read_text())
+        record = _read_json(rec)
         return (isinstance(record, dict) and record.get("digest") == sweep.digest
                 and record.get("rows") == len(sweep.chunk_rows(index))
                 and record.get("sha256") == _sha256(path))
@@ -618,17 +689,42 @@ def chunk_ok(sweep: Sweep, out_dir: str | Path, index: int) -> bool:
         return False
 
 
-def _manifest_info(sweep: Sweep) -> dict[str, Any]:
+def _manifest_info(sweep: Sweep, out: Path) -> dict[str, Any]:
+    """The manifest: the sweep's digest and sizes, and the chunk files now in ``out``."""
+    files = sorted(p.name for p in out.glob("chunk-*.parquet"))
     return {"format": _FORMAT, "digest": sweep.digest, "rows": sweep.rows,
-            "chunks": sweep.chunks, "chunk": sweep.chunk, "source": sweep.source}
+            "chunks": sweep.chunks, "chunk": sweep.chunk, "source": sweep.source,
+            "files": files}
+
+
+def _foreign(sweep: Sweep, out: Path) -> None:
+    """Refuse a folder holding anything but this sweep's files: a stranger's file would be
+    read by ``pandas.read_parquet(OUT)`` with the chunks (or make it fail)."""
+    for entry in sorted(os.scandir(out), key=lambda e: e.name):
+        name = entry.name
+        match = _CHUNK.fullmatch(name) or _RECORD.fullmatch(name)
+        if _TEMPORARY.fullmatch(name) and entry.is_file(follow_symlinks=False):
+            continue
+        if match is None and name != MANIFEST:
+            raise InvalidInputError("out", str(out), "a folder holding only this sweep's files "
+                                    f"(it holds {name!r}; choose an empty folder or another "
+                                    "one)")
+        if not stat.S_ISREG(entry.stat(follow_symlinks=False).st_mode):
+            raise InvalidInputError("out", str(out), f"a folder whose {name} is a regular file "
+                                    "(it is a link, a folder or a device; remove it)")
 
 
 def _check_out(sweep: Sweep, out: Path) -> bool:
-    """Check ``out`` before any work: a writable folder, empty or holding this sweep.
-    Returns whether the manifest must be (re)written."""
+    """Check ``out`` before any work: a writable folder, empty or holding this sweep and
+    nothing else. Returns whether the manifest must be (re)written."""
     check_output("out", out, folder=True)
     if not out.exists():
         return True
+    try:
+        _foreign(sweep, out)
+    except OSError as exc:
+        raise InvalidInputError("out", str(out), f"a readable folder ({exc.strerror or exc})"
+                                ) from None
     chunks = sorted(out.glob("chunk-*.parquet"))
     path = out / MANIFEST
     if not path.exists():
@@ -638,7 +734,7 @@ def _check_out(sweep: Sweep, out: Path) -> bool:
                                     f"{MANIFEST}; choose another folder)")
         return True
     try:
-        old = json.loads(path.read_text())
+        old = _read_json(path)
         digest = old.get("digest") if isinstance(old, dict) else None
     except (OSError, ValueError) as exc:
         if chunks:
@@ -646,6 +742,13 @@ def _check_out(sweep: Sweep, out: Path) -> bool:
                                     f"({exc}); remove the folder or choose another") from None
         return True
     if digest == sweep.digest:
+        for name in sorted(p.name for p in out.iterdir()):
+            match = _CHUNK.fullmatch(name) or _RECORD.fullmatch(name)
+            if match is not None and int(match.group(1)) >= sweep.chunks:
+                raise InvalidInputError("out", str(out), f"a folder holding only this "
+                                        f"sweep's chunks 0 to {sweep.chunks - 1} (it holds "
+                                        f"{name!r}, of no chunk of this sweep; remove it or "
+                                        "choose another folder)")
         return False
     if chunks:
         raise InvalidInputError("out", str(out), "an empty folder or one holding this same "
@@ -669,9 +772,10 @@ def _connect(scheduler: str | None, workers: int) -> tuple[Any, Any, int | None,
                                 "tcp://host:8786")
     try:
         return Client(scheduler, timeout=SCHEDULER_TIMEOUT), None, None, scheduler
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+    except Exception as exc:  # a service that is not Dask answers with anything
+        text = " ".join(str(exc).split())[:200]
         raise InvalidInputError("scheduler", scheduler, f"a reachable Dask scheduler "
-                                f"({type(exc).__name__}: {exc})") from None
+                                f"({type(exc).__name__}: {text})") from None
 
 
 def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str | None = None,
@@ -686,8 +790,6 @@ def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str |
     ``progress`` shows a bar of chunks. Everything is checked before the cluster starts;
     a refusal leaves ``out_dir`` as it was.
     """
-    from dask.distributed import as_completed
-
     sweep = path if isinstance(path, Sweep) else load_sweep(path)
     out = Path(out_dir)
     wanted = list(range(sweep.chunks)) if chunks is None else sorted(set(chunks))
@@ -695,43 +797,48 @@ def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str |
         if isinstance(i, bool) or not isinstance(i, int | np.integer) or \
                 not 0 <= i < sweep.chunks:
             raise InvalidInputError("chunks", i, f"chunk indices in [0, {sweep.chunks})")
-    fresh = _check_out(sweep, out)
-    skipped = [i for i in wanted if out.is_dir() and chunk_ok(sweep, out, i)]
-    todo = [i for i in wanted if i not in skipped]
-    ran: list[int] = []
-    label = scheduler or f"local cluster ({workers} processes)"
-    client = cluster = None
-    if todo:
-        client, cluster, threads, label = _connect(scheduler, workers)
+    _check_out(sweep, out)  # before the folder is made or locked: a refusal leaves it as it was
+    made = not out.exists()
     try:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-            if fresh:
-                write_atomic(out / MANIFEST, json.dumps(_manifest_info(sweep), indent=1) + "\n")
-            for i in todo:  # a chunk that does not verify is redone from scratch
-                _chunk_path(out, i).unlink(missing_ok=True)
-                _record_path(out, i).unlink(missing_ok=True)
-        except OSError as exc:
-            raise InvalidInputError("out", str(out), f"a writable folder ({exc.strerror or exc})"
-                                    ) from None
-        if client is not None:  # connected (by _connect) exactly when there is work to do
-            remote = client.scatter(sweep, broadcast=True)
-            futures = [client.submit(_run_chunk, remote, i, str(out), threads, pure=False,
-                                     key=f"endoik-chunk-{sweep.digest}-{i}") for i in todo]
-            with Progress(len(wanted), enabled=progress, unit="chunk", desc="sweep",
-                          initial=len(skipped)) as bar:
-                for fut in as_completed(futures):
-                    try:
-                        ran.append(int(fut.result()))
-                    except OSError as exc:
-                        raise InvalidInputError("out", str(out), "a writable folder with free "
-                                                f"space ({exc.strerror or exc})") from None
-                    bar.update(1)
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InvalidInputError("out", str(out), f"a writable folder ({exc.strerror or exc})"
+                                ) from None
+    client = cluster = None
+    ran: list[int] = []
+    error = ""
+    started = False
+    try:
+        with FolderLock("out", out):
+            fresh = _check_out(sweep, out)  # again, now that no other sweep can write here
+            skipped = [i for i in wanted if chunk_ok(sweep, out, i)]
+            todo = [i for i in wanted if i not in skipped]
+            label = scheduler or f"local cluster ({workers} processes)"
+            if todo:
+                client, cluster, threads, label = _connect(scheduler, workers)
+            try:
+                if fresh:
+                    write_atomic(out / MANIFEST, json.dumps(_manifest_info(sweep, out),
+                                                            indent=1) + "\n")
+                started = True
+                for i in todo:  # a chunk that does not verify is redone from scratch
+                    _chunk_path(out, i).unlink(missing_ok=True)
+                    _record_path(out, i).unlink(missing_ok=True)
+            except OSError as exc:
+                raise InvalidInputError("out", str(out), "a writable folder "
+                                        f"({exc.strerror or exc})") from None
+            if client is not None:  # connected (by _connect) exactly when there is work
+                ran, error = _run_on(client, sweep, todo, out, threads, progress,
+                                     len(wanted), len(skipped))
+            _finish(sweep, out)
     finally:
         if client is not None:
             client.close()
         if cluster is not None:
             cluster.close()
+        if made and not started:
+            with contextlib.suppress(OSError):
+                out.rmdir()  # made for this run, refused before anything was written
     files = [_chunk_path(out, i) for i in range(sweep.chunks) if _chunk_path(out, i).exists()]
     frame = load_results(out, sweep)
     stats: dict[str, Any] = {}
@@ -741,7 +848,55 @@ def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str |
                  "iterations": {"50%": float(q[0]), "90%": float(q[1]),
                                 "max": float(frame["iterations"].max())}}
     return SweepSummary(out, sweep.rows, sweep.chunks, skipped, sorted(ran), files, label,
-                        **stats)
+                        error=error, **stats)
+
+
+def _run_on(client: Any, sweep: Sweep, todo: list[int], out: Path, threads: int | None,
+            progress: bool, total: int, skipped: int) -> tuple[list[int], str]:
+    """Run the chunks ``todo`` on ``client``; returns the chunks written and, when one failed,
+    a one-line message (the others are cancelled; those written are kept). A full or
+    read-only disk is invalid input for ``--out``."""
+    from dask.distributed import as_completed
+
+    ran: list[int] = []
+    remote = client.scatter(sweep, broadcast=True)
+    futures = [client.submit(_run_chunk, remote, i, str(out), threads, pure=False,
+                             key=f"endoik-chunk-{sweep.digest}-{i}") for i in todo]
+    with Progress(total, enabled=progress, unit="chunk", desc="sweep", initial=skipped) as bar:
+        for fut in as_completed(futures):
+            try:
+                index, kind, text = fut.result()
+            except Exception as exc:  # a worker that died, a lost connection
+                index, kind = -1, "worker"
+                text = f"{type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
+            if kind:
+                client.cancel(futures)
+                where = f"chunk {index}" if index >= 0 else "a chunk"
+                if kind == "disk":
+                    raise InvalidInputError("out", str(out), "a writable folder with free "
+                                            f"space ({where}: {text}; the chunks written are "
+                                            "kept: rerun the same command to finish)")
+                return ran, (f"{where} failed on a worker ({text}); the {len(ran)} chunks "
+                             "written now are kept: rerun the same command to finish")
+            ran.append(int(index))
+            bar.update(1)
+    return ran, ""
+
+
+def _finish(sweep: Sweep, out: Path) -> None:
+    """Remove chunk files whose record does not verify (a writer killed between the chunk and
+    its record) and write the manifest listing exactly the chunks left, which are the
+    files ``pandas.read_parquet(OUT)`` reads."""
+    for path in sorted(out.glob("chunk-*.parquet")):
+        match = _CHUNK.fullmatch(path.name)
+        if match is None or not chunk_ok(sweep, out, int(match.group(1))):
+            with contextlib.suppress(OSError):
+                path.unlink()
+    try:
+        write_atomic(out / MANIFEST, json.dumps(_manifest_info(sweep, out), indent=1) + "\n")
+    except OSError as exc:
+        raise InvalidInputError("out", str(out), f"a writable folder ({exc.strerror or exc})"
+                                ) from None
 
 
 def load_results(out_dir: str | Path, sweep: Sweep | None = None) -> pd.DataFrame:
@@ -756,7 +911,7 @@ def load_results(out_dir: str | Path, sweep: Sweep | None = None) -> pd.DataFram
     digest = sweep.digest if sweep is not None else None
     if digest is None:
         try:
-            info = json.loads((out / MANIFEST).read_text())
+            info = _read_json(out / MANIFEST)
             digest = info.get("digest") if isinstance(info, dict) else None
         except (OSError, ValueError):
             digest = None
@@ -764,7 +919,7 @@ def load_results(out_dir: str | Path, sweep: Sweep | None = None) -> pd.DataFram
     for path in sorted(out.glob("chunk-*.parquet")):
         try:
             index = int(path.stem.split("-")[1])
-            record = json.loads(_record_path(out, index).read_text())
+            record = _read_json(_record_path(out, index))
             ok = (isinstance(record, dict) and record.get("digest") == digest
                   and record.get("sha256") == _sha256(path)
                   and (sweep is None or record.get("rows") == len(sweep.chunk_rows(index))))
