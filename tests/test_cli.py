@@ -411,11 +411,14 @@ def test_an_unreachable_scheduler_is_exit_2(files: Path, tmp_path: Path,
 
 
 def test_debug_shows_the_traceback() -> None:
-    from endoik.errors import ShapeError
-
+    """--debug adds the traceback and keeps the exit status of the error (2 for invalid
+    input), never the 1 of "not converged"."""
     res = invoke("--debug", "solve", "chained-form", "--target", "1", "2")
-    assert res.exit_code != 0
-    assert isinstance(res.exception, ShapeError)
+    assert res.exit_code == 2, res.output
+    assert "Traceback (most recent call last)" in res.stderr
+    assert "endoik.errors.ShapeError: target: expected length 3" in res.stderr
+    assert res.stderr.strip().splitlines()[-1] == \
+        "Error: --target: expected length 3, not 2, got [1.0, 2.0]"
 
 
 # --- through the installed command ------------------------------------------------------------

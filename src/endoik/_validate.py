@@ -27,6 +27,13 @@ MAX_STEPS = 10_000_000
 MAX_BASIS = 2001
 #: Most rows of one sweep.
 MAX_ROWS = 10_000_000
+#: Most samples of one numeric estimate (omega, delta, lambda*).
+MAX_SAMPLES = 1_000_000
+#: Most constraints of one problem (each adds a term to every iteration).
+MAX_CONSTRAINTS = 100
+#: Largest magnitude of a region's size (``eps``, ``eta``, a ball's radius): its square
+#: stays finite.
+MAX_MAGNITUDE = 1e150
 
 
 def real_array(name: str, value: Any, what: str) -> NDArray[np.float64]:
@@ -178,9 +185,13 @@ def memory_budget() -> int:
     env = os.environ.get("ENDOIK_MEMORY_LIMIT")
     if env:
         try:
-            return max(1, int(float(env)))
+            value = float(env) if env.isascii() and "_" not in env else math.nan
         except ValueError:
-            pass
+            value = math.nan
+        if not 1 <= value <= 2.0**63:
+            raise InvalidInputError("ENDOIK_MEMORY_LIMIT", env, "a number of bytes in "
+                                    "[1, 9.2e18] (the memory one request may ask for)")
+        return int(value)
     try:
         return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")) // 2
     except (ValueError, OSError, AttributeError):

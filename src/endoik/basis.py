@@ -110,6 +110,19 @@ class Printed(_Lambdified):
         return (Printed, (self._source,))
 
 
+#: The horizons a basis takes: within them ``2 pi K / T``, ``t / T`` and the tables stay
+#: finite and normal.
+MIN_T, MAX_T = 1e-100, 1e100
+
+
+def _horizon(T: float) -> float:
+    """Refuse a horizon so small or so large that its frequencies or its time grid are not
+    finite (``2 pi / 3e-308`` overflows)."""
+    if not MIN_T <= T <= MAX_T:
+        raise InvalidInputError("T", T, f"a horizon in [{MIN_T:g}, {MAX_T:g}]")
+    return T
+
+
 @dataclass(frozen=True, eq=False)
 class Basis:
     """A family of b scalar functions on ``[0, T]``, shared by each of the m controls.
@@ -162,7 +175,7 @@ class Basis:
             if T.free_symbols or not T.is_real:
                 raise InvalidTypeError("T", T, "a real number (a SymPy expression without symbols)")
             T = float(T)
-        T = v.real("T", T, low=0.0, low_open=True)
+        T = _horizon(v.real("T", T, low=0.0, low_open=True))
         if not isinstance(t, sp.Symbol):
             raise InvalidTypeError("t", t, "a SymPy symbol")
         if isinstance(functions, (str, bytes)) or not isinstance(functions, Sequence):
@@ -207,7 +220,7 @@ class Basis:
     def fourier(cls, order: int, *, T: float) -> Basis:
         """``{1, sin(w t), cos(w t), ..., sin(K w t), cos(K w t)}``, ``w = 2 pi / T``; size 2K+1."""
         order = v.integer("order", order, low=0, high=(MAX_SIZE - 1) // 2)
-        T = v.real("T", T, low=0.0, low_open=True)
+        T = _horizon(v.real("T", T, low=0.0, low_open=True))
         w = 2 * sp.pi / sp.Float(T)
         funcs: list[sp.Expr] = [sp.Integer(1)]
         for kk in range(1, order + 1):
@@ -219,7 +232,7 @@ class Basis:
     def legendre(cls, degree: int, *, T: float) -> Basis:
         """Shifted Legendre polynomials ``P_0 .. P_degree`` of ``2t/T - 1``; size degree+1."""
         degree = v.integer("degree", degree, low=0, high=MAX_DEGREE)
-        T = v.real("T", T, low=0.0, low_open=True)
+        T = _horizon(v.real("T", T, low=0.0, low_open=True))
         funcs = [sp.legendre(kk, 2 * _time() / sp.Float(T) - 1) for kk in range(degree + 1)]
         b = cls.from_functions(funcs, t=_time(), T=T, _smooth=True)
         return cls("legendre", T, b.size, b.functions, degree, b._numeric)
@@ -228,7 +241,7 @@ class Basis:
     def piecewise_constant(cls, pieces: int, *, T: float) -> Basis:
         """Indicator functions of ``pieces`` equal sub-intervals of ``[0, T]``."""
         pieces = v.integer("pieces", pieces, low=1, high=MAX_SIZE)
-        T = v.real("T", T, low=0.0, low_open=True)
+        T = _horizon(v.real("T", T, low=0.0, low_open=True))
         return cls("piecewise", T, pieces, (), pieces, None)
 
     # --- evaluation -----------------------------------------------------------------------

@@ -2,8 +2,10 @@
 
 Exit status: 0 converged (or the command succeeded), 1 a solve did not converge, 2 invalid
 input (the message names the option, or the file, table and key), 3 an unexpected internal
-error. ``--debug`` shows the traceback of any error. Every output path is checked before any
-work; outputs are written atomically, and a command that fails leaves none of them behind.
+error. ``--debug`` adds the traceback of any error and keeps its exit status. Every output
+path is checked before any work, against every input and every other output; outputs are
+written atomically, and a command that fails leaves none of them behind. Numbers are read by
+one parser (:func:`endoik.config.parse_number`) in every option, file and expression.
 JSON output is strict: NaN and infinity are written as ``null``.
 """
 
@@ -40,6 +42,7 @@ _OPTION = {
     "export": "--export", "html": "--html", "ball": "--ball", "eps": "--eps", "eta": "--eta",
     "out": "--out", "scheduler": "--scheduler", "workers": "--workers", "sweep": "SWEEP.toml",
     "constraint": "--constraint", "constraints": "--constraint", "objective": "--objective",
+    "seed": "--seed", "samples": "--samples",
 }
 
 
@@ -100,11 +103,103 @@ class _Horizon(click.ParamType):
 def _why(exc: Exception) -> str:
     """`` (the reason)`` of a refused number text, when there is one."""
     cause = exc.__cause__
+    if cause is None and getattr(exc, "expected", None):
+        return f" (expected {exc.expected})"  # type: ignore[attr-defined]
     return f" ({cause})" if cause is not None and str(cause) else ""
 
 
 NUMBERS = _Numbers()
 HORIZON = _Horizon()
+
+
+class _Real(click.ParamType):
+    """A number of an option, read by :func:`endoik.config.parse_number` (ASCII digits, no
+    underscores or hexadecimal, finite), in an optional interval: the same syntax as in
+    files and expressions, in place of Python's ``float``, which takes ``٠.١`` and ``1_0``."""
+
+    name = "float"
+
+    def __init__(self, low: float | None = None, high: float | None = None) -> None:
+        self.low, self.high = low, high
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> float:
+        from .config import parse_number
+
+        try:
+            out = parse_number("value", value)
+        except ValueError as exc:
+            self.fail(f"expected a number such as 0.5, 1e-3 or 2*pi, got {value!r}"
+                      f"{_why(exc)}", param, ctx)
+        if (self.low is not None and out < self.low) or (self.high is not None
+                                                         and out > self.high):
+            self.fail(f"expected a number in [{self.low}, {self.high}], got {value!r}",
+                      param, ctx)
+        return out
+
+
+class _Integer(click.ParamType):
+    """An integer of an option: ASCII digits with an optional sign and at most 30 digits,
+    in ``[low, high]`` (Python's ``int`` takes ``２００`` and ``1_000``)."""
+
+    name = "integer"
+    _TEXT = re.compile(r"[+-]?[0-9]{1,30}")
+
+    def __init__(self, low: int | None = None, high: int | None = None) -> None:
+        self.low, self.high = low, high
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            out = value
+        elif isinstance(value, str) and self._TEXT.fullmatch(value.strip()):
+            out = int(value.strip())
+        else:
+            self.fail(f"expected an integer written in ASCII digits (at most 30), got "
+                      f"{value!r}", param, ctx)
+        if (self.low is not None and out < self.low) or (self.high is not None
+                                                         and out > self.high):
+            top = "inf" if self.high is None else self.high
+            self.fail(f"expected an integer in [{self.low}, {top}], got {value!r}", param, ctx)
+        return out
+
+
+def _strict_numbers(group: click.Group) -> None:
+    """Give every option of every command that click reads as ``float`` or ``int`` (ranges
+    included) the strict types above, keeping its range: one place, so options added later
+    are covered too."""
+    for command in group.commands.values():
+        if isinstance(command, click.Group):
+            _strict_numbers(command)
+        for param in command.params:
+            kind = param.type
+            if isinstance(kind, click.FloatRange):
+                param.type = _Real(kind.min, kind.max)
+            elif isinstance(kind, click.IntRange):
+                param.type = _Integer(kind.min, kind.max)
+            elif isinstance(kind, click.types.FloatParamType):
+                param.type = _Real()
+            elif isinstance(kind, click.types.IntParamType):
+                param.type = _Integer()
+
+
+def _paths(value: Any) -> list[str]:
+    """The path or paths of an option value (None and "" skipped)."""
+    values = value if isinstance(value, (list, tuple)) else [value]
+    return [str(x) for x in values if x is not None and str(x) != ""]
+
+
+def _no_clashes(inputs: dict[str, Any], outputs: dict[str, Any], folders: Sequence[str] = (),
+                model: tuple[Any, Path | None] | None = None) -> None:
+    """Refuse, before any work, an output path that is an input or another output
+    (:func:`endoik._io.check_clashes`); ``model`` is ``(spec, base)`` of a model spec whose
+    TOML or Python file is an input too."""
+    from ._io import check_clashes
+    from .config import model_sources
+
+    inputs = dict(inputs)
+    if model is not None and isinstance(model[0], str):
+        inputs["MODEL"] = [str(p) for p in model_sources(model[0], model[1])]
+    check_clashes({k: _paths(val) for k, val in inputs.items()},
+                  {k: _paths(val) for k, val in outputs.items()}, folders)
 
 
 # --- error handling ---------------------------------------------------------------------------
@@ -138,7 +233,7 @@ def _guard(ctx: click.Context, sources: dict[str, str] | None = None) -> Iterato
         raise
     except EndoikError as exc:
         if debug:
-            raise
+            _traceback()
         if isinstance(exc, InvalidInputError):
             text = str(exc)
             prefix = f"{exc.parameter}: "
@@ -147,9 +242,17 @@ def _guard(ctx: click.Context, sources: dict[str, str] | None = None) -> Iterato
         _fail(str(exc))
     except Exception as exc:
         if debug:
-            raise
+            _traceback()
         _fail(f"internal error ({type(exc).__name__}: {exc}); rerun with --debug for the "
               f"traceback", EXIT_INTERNAL)
+
+
+def _traceback() -> None:
+    """With ``--debug``: the traceback of the error being handled, on stderr (the exit status
+    stays the error's own)."""
+    import traceback
+
+    click.echo(traceback.format_exc().rstrip(), err=True)
 
 
 def _debug_option(f: Callable[..., Any]) -> Callable[..., Any]:
@@ -159,7 +262,8 @@ def _debug_option(f: Callable[..., Any]) -> Callable[..., Any]:
         return value
 
     return click.option("--debug", is_flag=True, expose_value=False, callback=set_debug,
-                        is_eager=True, help="Show the traceback of any error.")(f)
+                        is_eager=True, help="Also show the traceback of any error (the exit "
+                        "status stays the same).")(f)
 
 
 # --- the group --------------------------------------------------------------------------------
@@ -396,7 +500,12 @@ def solve_cmd(ctx: click.Context, model: str | None, problem_file: str | None, q
             if val is not None:
                 opts[key] = val
                 sources[key] = "option"
-        # every output path is checked before any work
+        # every output path is checked before any work, against the inputs and each other
+        _no_clashes({"--problem": problem_file},
+                    {"--json": json_path, "--plot": plot_dir, "--animate": gif_path,
+                     "--export": list(export_paths), "--html": html_path}, ["--plot"],
+                    model=(opts.get("model"), base if sources.get("model") != "option"
+                           else None))
         if json_path is not None:
             check_output("json", json_path)
         if plot_dir is not None:
@@ -718,10 +827,12 @@ def view_cmd(ctx: click.Context, result_file: str, out_path: str | None, quiet: 
         out = out_path or str(Path(result_file).with_suffix(".html"))
         if Path(out).suffix.lower() not in (".html", ".htm"):
             _fail(f"--out: expected a file name ending in .html, got {out!r}")
+        _no_clashes({"RESULT.json": result_file}, {"--out": out})
         try:
             sc = read_result(result_file)
         except InvalidInputError as exc:
-            _fail(f"{result_file}: expected {exc.expected}")
+            _fail(str(exc) if exc.parameter.startswith(result_file) else
+                  f"{result_file}: expected {exc.expected}")
         try:
             write_html(sc, out)
         except InvalidInputError as exc:
@@ -805,6 +916,8 @@ def sweep_cmd(ctx: click.Context, sweep_files: tuple[str, ...], out_dir: str,
                             progress=(not quiet) and sys.stderr.isatty())
         if not quiet:
             click.echo(str(summary))
+        elif getattr(summary, "error", ""):
+            click.echo(summary.error, err=True)
         if not getattr(summary, "complete", True):
             sys.exit(EXIT_NOT_CONVERGED)
 
@@ -878,7 +991,7 @@ def _radius_estimates(problem: Any, spec: str, c0: Any, ball: float, *, h: float
 
     h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
     kappa = v.real("kappa", kappa, low=0.0, low_open=True)
-    ball = v.real("ball", ball, low=0.0, low_open=True)
+    ball = v.real("ball", ball, low=0.0, high=v.MAX_MAGNITUDE, low_open=True)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
     region = cv.Region.ball(start, ball)
     om = cv.estimate_omega(problem, region, method="curvature", samples=samples, seed=seed)
@@ -974,6 +1087,11 @@ def radius_cmd(ctx: click.Context, model: str, h: float, kappa: float, eps: floa
     with _guard(ctx):
         from . import convergence as cv
 
+        _no_clashes({}, {"--json": json_path}, model=(model, None))
+        if json_path is not None:
+            from ._io import check_output
+
+            check_output("json", json_path)
         general = (model not in cv.PAPER_MODELS or params or basis or basis_size is not None
                    or T is not None or metric != "coefficients" or c0 is not None
                    or ball is not None or target is not None)
@@ -1048,6 +1166,9 @@ def _short_value(val: Any) -> str:
     if isinstance(val, list | tuple):
         return "[" + ", ".join(_short_value(v) for v in val) + "]"
     return str(val)
+
+
+_strict_numbers(cli)
 
 
 def main(argv: Sequence[str] | None = None) -> None:

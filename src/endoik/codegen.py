@@ -63,11 +63,15 @@ import numba
 
 from . import _validate
 from ._inline import expand
-from ._io import write_atomic
+from ._io import read_regular, write_atomic
 from .errors import KernelCacheWarning, ModelError
 from .expressions import check_tree
 from .model import Model
 from .status import engine_constants
+
+#: Most bytes of one file read from the kernel cache (a kernel module, a signed record, a
+#: Numba index or data file); larger files, and files that are not regular, count as absent.
+CACHE_FILE_LIMIT = 256 << 20
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -510,8 +514,7 @@ def _verified(path: str | Path) -> bytes | None:
     """The payload of a signed file, or None when it is missing or its HMAC does not verify
     (nothing in it is unpickled or otherwise read first)."""
     try:
-        with open(path, "rb") as fh:
-            data = fh.read()
+        data = read_regular(path, CACHE_FILE_LIMIT)  # never a FIFO, a device or a huge file
     except OSError:
         return None
     head = len(_MAGIC) + 32
@@ -744,7 +747,8 @@ def _load_entry(folder: Path, name: str, source: str, writable: bool = True) -> 
     :class:`_UnusableError` when the folder cannot hold it."""
     path = folder / f"{name}.py"
     try:
-        current = path.read_text() if path.exists() or path.is_symlink() else None
+        current = read_regular(path, CACHE_FILE_LIMIT).decode() if path.exists() or \
+            path.is_symlink() else None
     except (OSError, UnicodeDecodeError) as exc:
         if isinstance(exc, IsADirectoryError) or path.is_dir():
             raise _UnusableError(f"holds a folder where the file {path.name} belongs") from None
@@ -861,7 +865,7 @@ def _indexed(key: dict[str, Any]) -> tuple[str, str] | None:
     if not isinstance(name, str) or not _ENTRY.match(f"{name}.py") or not isinstance(digest, str):
         return None
     try:
-        data = (cache_dir() / f"{name}.py").read_bytes()
+        data = read_regular(cache_dir() / f"{name}.py", CACHE_FILE_LIMIT)
         source = data.decode()
     except (OSError, UnicodeDecodeError):
         return None

@@ -139,14 +139,18 @@ def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
 # --- numbers ----------------------------------------------------------------------------------
 #: A number written plainly (sign, digits, decimal point, exponent), read without the grammar.
 _LITERAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-_DECIMAL = re.compile(r"[.eE]")
 
 
 def parse_number(name: str, value: Any) -> float:
     """A finite real number from a number or a constant expression text such as ``"2*pi"``.
 
-    Text is read by the restricted grammar, whose constants are bounded before SymPy
-    evaluates them (``exp(exp(100))`` is refused at once instead of running for minutes).
+    The one number parser of endoik: command-line options, problem, model and sweep files
+    read numbers with it. Text is a plain decimal number (ASCII digits, an optional sign,
+    decimal point and exponent; no underscores, no hexadecimal) or an expression of the
+    restricted grammar, whose constants are bounded before SymPy evaluates them
+    (``exp(exp(100))`` is refused at once instead of running for minutes). A value beyond
+    double precision (an integer of 309 digits or more) or a subnormal one (nonzero and
+    below 2.2e-308 in magnitude, which has lost its precision) is refused.
     """
     if isinstance(value, bool):
         raise InvalidTypeError(name, value, "a real number")
@@ -157,7 +161,12 @@ def parse_number(name: str, value: Any) -> float:
     elif isinstance(value, str) and _LITERAL.fullmatch(value):
         # a plain number: what the grammar reads from it (Python's own literal, as SymPy's
         # Integer or Float, whose zero has no sign), without SymPy
-        number = float(value) if _DECIMAL.search(value) else float(int(value))
+        # float() rounds a decimal integer as int() then float() would, with no limit on
+        # the digits and no OverflowError (an integer beyond double precision is inf)
+        number = float(value)
+        if number == 0.0 and re.search(r"[1-9]", re.split(r"[eE]", value)[0]):
+            raise InvalidInputError(name, value, "a number that is 0 or at least "
+                                    f"{sys.float_info.min:.3g} in magnitude (it underflows)")
         out = number if number != 0.0 else 0.0
     elif isinstance(value, str):
         try:
@@ -170,6 +179,9 @@ def parse_number(name: str, value: Any) -> float:
         raise InvalidTypeError(name, value, "a real number")
     if not math.isfinite(out):
         raise InvalidInputError(name, value, "a finite real number")
+    if out != 0.0 and abs(out) < sys.float_info.min:
+        raise InvalidInputError(name, value, "a number that is 0 or at least "
+                                f"{sys.float_info.min:.3g} in magnitude (a subnormal number)")
     return out
 
 
@@ -348,10 +360,14 @@ def _read_toml(path: str | Path, what: str) -> dict[str, Any]:
     if not p.is_file():
         raise InvalidInputError(what, str(p), "an existing TOML file")
     try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
+        from ._io import read_regular
+
+        return tomllib.loads(read_regular(p, 16 << 20).decode())
     except tomllib.TOMLDecodeError as exc:
         raise InvalidInputError(what, str(p), f"valid TOML ({exc})") from None
+    except RecursionError:
+        raise InvalidInputError(what, str(p), "valid TOML that can be read (tables or arrays "
+                                "nested too deeply)") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InvalidInputError(what, str(p), f"a readable TOML file ({exc})") from None
 
@@ -426,15 +442,32 @@ def _load_factory(spec: str, path: Path, func: str) -> Model:
         raise InvalidInputError("model", spec, "a Python file that can be imported")
     module = importlib.util.module_from_spec(loader)
     sys.modules[name] = module
-    loader.loader.exec_module(module)
+    try:
+        loader.loader.exec_module(module)
+    except Exception as exc:  # the user's file: a syntax error, a missing import, a raise
+        sys.modules.pop(name, None)
+        raise InvalidInputError("model", spec, f"a Python file that runs ({_raised(exc)})"
+                                ) from exc
     factory = getattr(module, func, None)
     if not callable(factory):
         raise InvalidInputError("model", spec, f"a function {func!r} defined in {path}")
-    model = factory()
+    try:
+        model = factory()
+    except EndoikError:
+        raise
+    except Exception as exc:  # the user's factory raised
+        raise InvalidInputError("model", spec, f"{func}() to return an endoik.Model; it raised "
+                                f"{_raised(exc)}") from exc
     if not isinstance(model, Model):
         raise InvalidInputError("model", spec, f"{func}() to return an endoik.Model, it returned "
                                 f"{type(model).__name__}")
     return model
+
+
+def _raised(exc: BaseException) -> str:
+    """``Type: message`` of an exception raised by a user's code, on one line."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:300]}" if text else type(exc).__name__
 
 
 def model_sources(spec: str, base: Path | None = None) -> list[Path]:
@@ -698,9 +731,14 @@ def load_problem_file(path: str | Path) -> dict[str, Any]:
         raise InvalidInputError("problem", str(path), f"a problem file of top-level keys; it "
                                 f"holds the table [{tables[0]}], so it looks like "
                                 f"{_kind_of(data)}")
+    spelled: dict[str, str] = {}
     for key, val in data.items():
         norm = key.replace("-", "_")
         if norm not in PROBLEM_KEYS:
             raise ChoiceError(f"{path}: key", key, sorted(PROBLEM_KEYS))
+        if norm in out:
+            raise InvalidInputError(f"{path}: {key}", val, f"one setting of {norm} (it is "
+                                    f"also set as {spelled[norm]!r})")
         out[norm] = val
+        spelled[norm] = key
     return out

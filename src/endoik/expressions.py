@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import ast
 import math
+import re
 import unicodedata
 from collections.abc import Callable, Iterable, Mapping
 from functools import lru_cache
@@ -104,6 +105,11 @@ def _digits(value: sp.Expr) -> int:
     return 0
 
 
+#: A number as the grammar takes it: ASCII decimal digits, an optional decimal point and
+#: exponent (the sign is an operator); the same syntax as every number endoik reads.
+DECIMAL = re.compile(r"(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+
+
 class _Builder:
     """Walks the syntax tree, building SymPy objects node by node."""
 
@@ -164,6 +170,10 @@ class _Builder:
             kind = ("strings" if isinstance(value, (str, bytes))
                     else f"{type(value).__name__} values")
             raise self.fail(node, f"{kind} not allowed")
+        written = ast.get_source_segment(self.text, node)
+        if written is not None and not DECIMAL.fullmatch(written):
+            raise self.fail(node, "a number written otherwise than in decimal digits (no "
+                                  "hexadecimal, octal or binary, no underscores)")
         if isinstance(value, int):
             if value.bit_length() > MAX_DIGITS * 3.33:
                 raise self.fail(node, f"a number with more than {MAX_DIGITS} digits")
@@ -292,6 +302,9 @@ def parse_expression(text: str, symbols: Mapping[str, sp.Symbol]) -> sp.Expr:
         raise ExpressionError(f"expression {_clip(text)}: brackets nested deeper than "
                               f"{MAX_DEPTH}", text=text)
     flat = " ".join(text.split())  # line breaks (multi-line TOML strings) are plain spaces
+    if "#" in flat or "\\" in flat:
+        raise ExpressionError(f"expression {_clip(text)}: comments and line continuations not "
+                              "allowed (the character '#' or a backslash)", text=text)
     try:
         tree = ast.parse(flat, mode="eval")
     except SyntaxError as exc:

@@ -158,6 +158,10 @@ class Problem:
         from .constraints import bind
 
         self.constraints = tuple(constraints) if constraints is not None else ()
+        if len(self.constraints) > v.MAX_CONSTRAINTS:
+            raise InvalidInputError("constraints", f"{len(self.constraints)} constraints",
+                                    f"at most {v.MAX_CONSTRAINTS} constraints (each one "
+                                    "adds its rows to every iteration)")
         if self.constraints:
             bind(self, self.constraints)  # refuse what does not fit the model now
 

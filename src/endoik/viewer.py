@@ -89,13 +89,14 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
     if not isinstance(data, dict):
         raise InvalidInputError(source, type(data).__name__, "a JSON object of a saved result")
     if isinstance(data.get("view"), dict) and data["view"].get("format") == "endoik-scene":
-        return data["view"]
+        return check_scene(data["view"], source)
     if data.get("format") == "endoik-scene":
-        return data
+        return check_scene(data, source)
     tr = data.get("trajectory")
     if not isinstance(tr, dict) or "t" not in tr or "target" not in data:
         raise InvalidInputError(source, "a JSON object without 'trajectory' and 'target'",
                                 "a saved result with its trajectory (endoik solve --json)")
+    _check_saved(data, tr, source)
     try:
         t = np.asarray(tr["t"], dtype=np.float64).ravel()
         N = t.size
@@ -109,6 +110,9 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
                  for e in saved_norms]
         problem = data.get("problem") or {}
         q_names = tr.get("q_names") or [f"q{i + 1}" for i in range(q.shape[1])]
+        if len(q_names) != q.shape[1]:
+            raise InvalidInputError(f"{source}: trajectory.q_names", q_names,
+                                    f"{q.shape[1]} names, one for each column of q")
         dr = make_drawing(t, q_names, q, y, target, tr.get("y_names") or (), chain,
                           list(pts), tr.get("y_exprs") or ())
         saved = list(data.get("obstacles") or ()) + [
@@ -125,6 +129,134 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
     except (TypeError, ValueError, KeyError, AttributeError) as exc:
         raise InvalidInputError(source, "a result whose trajectory does not fit together",
                                 f"a saved result of endoik solve --json ({exc})") from None
+
+
+def _finite(where: str, value: Any, *, rows: int | None = None, optional: bool = False
+            ) -> NDArray[np.float64] | None:
+    """``value`` as a finite float array (``rows`` rows, when given), or an error naming
+    ``where``; None stays None when ``optional``."""
+    if value is None and optional:
+        return None
+    if isinstance(value, (str, bytes, bool, dict)):
+        raise InvalidInputError(where, value, "an array of numbers")
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidInputError(where, _short(value), "an array of numbers (rows of equal "
+                                "length)") from None
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(where, _short(value), "finite numbers (no NaN, infinity or "
+                                "null)")
+    if rows is not None and (arr.ndim == 0 or arr.shape[0] != rows):
+        raise InvalidInputError(where, f"{arr.shape[0] if arr.ndim else 0} rows",
+                                f"{rows} rows, one for each time")
+    return arr
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _strings(where: str, value: Any, count: int | None = None) -> None:
+    if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
+        raise InvalidInputError(where, _short(value), "a list of names")
+    if count is not None and len(value) != count:
+        raise InvalidInputError(where, _short(value), f"{count} names")
+
+
+def _check_saved(data: dict[str, Any], tr: dict[str, Any], source: str) -> None:
+    """The parts of a saved result the page is drawn from: finite times, rows that match
+    them, names that match the columns, a table of settings."""
+    t = _finite(f"{source}: trajectory.t", tr["t"])
+    assert t is not None
+    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0):
+        raise InvalidInputError(f"{source}: trajectory.t", _short(tr["t"]),
+                                "a non-empty list of increasing times")
+    for key in ("q", "y"):
+        _finite(f"{source}: trajectory.{key}", tr.get(key), rows=t.size, optional=True)
+    _finite(f"{source}: target", data["target"])
+    if tr.get("q_names") is not None:
+        q = np.asarray(tr.get("q") if tr.get("q") is not None else np.zeros((t.size, 0)))
+        _strings(f"{source}: trajectory.q_names", tr["q_names"],
+                 q.reshape(t.size, -1).shape[1] if q.size else None)
+    for key in ("y_names", "y_exprs"):
+        if tr.get(key) is not None:
+            _strings(f"{source}: trajectory.{key}", tr[key])
+    pts = tr.get("points")
+    if pts is not None:
+        if not isinstance(pts, dict):
+            raise InvalidInputError(f"{source}: trajectory.points", _short(pts),
+                                    "a table of named point paths")
+        for name, path in pts.items():
+            _finite(f"{source}: trajectory.points.{name}", path, rows=t.size)
+    settings = data.get("settings")
+    if settings is not None and not isinstance(settings, dict):
+        raise InvalidInputError(f"{source}: settings", _short(settings), "a table of settings")
+    if isinstance(settings, dict) and settings.get("tol") is not None:
+        tol = settings["tol"]
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or \
+                not math.isfinite(tol) or tol <= 0:
+            raise InvalidInputError(f"{source}: settings.tol", _short(tol), "a positive number")
+    for key in ("obstacles",):
+        if data.get(key) is not None and not isinstance(data[key], list):
+            raise InvalidInputError(f"{source}: {key}", _short(data[key]), "a list")
+    for i, o in enumerate(data.get("obstacles") or ()):
+        _check_obstacle(f"{source}: obstacles[{i}]", o)
+
+
+def _check_obstacle(where: str, o: Any) -> None:
+    if not isinstance(o, dict) or "center" not in o or "radius" not in o:
+        raise InvalidInputError(where, _short(o), "a table with a center and a radius")
+    center = _finite(f"{where}.center", o["center"])
+    if center is None or center.ndim != 1 or center.size not in (2, 3):
+        raise InvalidInputError(f"{where}.center", _short(o["center"]), "2 or 3 numbers")
+    radius = o["radius"]
+    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or \
+            not math.isfinite(radius) or radius <= 0:
+        raise InvalidInputError(f"{where}.radius", _short(radius), "a positive number")
+
+
+def check_scene(sc: dict[str, Any], source: str = "scene") -> dict[str, Any]:
+    """A saved scene (``format = "endoik-scene"``) checked before it is drawn: its times,
+    the rows of its paths (one per time, all finite), its names and obstacles; returns it."""
+    if "t" not in sc or "space" not in sc or "labels" not in sc:
+        raise InvalidInputError(source, "a scene without t, space and labels",
+                                "a scene written by endoik (endoik solve --json)")
+    t = _finite(f"{source}: view.t", sc["t"])
+    assert t is not None
+    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0):
+        raise InvalidInputError(f"{source}: view.t", _short(sc["t"]),
+                                "a non-empty list of increasing times")
+    if sc["space"] not in ("world", "task"):
+        raise InvalidInputError(f"{source}: view.space", _short(sc["space"]),
+                                "'world' or 'task'")
+    _strings(f"{source}: view.labels", sc["labels"])
+    if len(sc["labels"]) not in (2, 3):
+        raise InvalidInputError(f"{source}: view.labels", _short(sc["labels"]), "2 or 3 labels")
+    d = len(sc["labels"])
+    for key in ("platform", "heading", "chain", "effector"):
+        arr = _finite(f"{source}: view.{key}", sc.get(key), rows=t.size, optional=True)
+        if arr is not None and key != "heading" and arr.shape[-1] != d:
+            raise InvalidInputError(f"{source}: view.{key}", f"{arr.shape[-1]} columns",
+                                    f"{d} columns, one for each label")
+        if arr is not None and key == "chain" and arr.ndim != 3:
+            raise InvalidInputError(f"{source}: view.chain", f"{arr.ndim} dimensions",
+                                    "rows of points (time, point, coordinate)")
+    target = _finite(f"{source}: view.target", sc.get("target"), optional=True)
+    if target is not None and target.shape != (d,):
+        raise InvalidInputError(f"{source}: view.target", _short(sc.get("target")),
+                                f"{d} numbers")
+    if sc.get("chain_names") is not None:
+        _strings(f"{source}: view.chain_names", sc["chain_names"])
+    for i, o in enumerate(sc.get("obstacles") or ()):
+        _check_obstacle(f"{source}: view.obstacles[{i}]", o)
+    if not isinstance(sc.get("error_norms", []), list) or not all(
+            e is None or (isinstance(e, (int, float)) and not isinstance(e, bool))
+            for e in sc.get("error_norms", [])):
+        raise InvalidInputError(f"{source}: view.error_norms", _short(sc.get("error_norms")),
+                                "a list of numbers or null")
+    return sc
 
 
 def _xyz(a: Any) -> NDArray[np.float64]:
@@ -323,12 +455,16 @@ def write_html(source: Any, path: str | Path, *, frames: int = MAX_FRAMES) -> Pa
 
 def read_result(path: str | Path) -> dict[str, Any]:
     """The scene of a saved result file (JSON), see :func:`scene_from_dict`."""
+    from ._io import read_regular
+
     p = Path(path)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        data = json.loads(read_regular(p, 1 << 30).decode("utf-8"))
     except OSError as exc:
-        raise InvalidInputError("result", str(p), f"a readable JSON file ({exc.strerror})"
-                                ) from None
+        raise InvalidInputError("result", str(p), f"a readable JSON file, a regular file of at "
+                                f"most 1 GiB ({exc.strerror or exc})") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InvalidInputError("result", str(p), f"a JSON file ({exc})") from None
+    except RecursionError:
+        raise InvalidInputError("result", str(p), "a JSON file (nested too deeply)") from None
     return scene_from_dict(data, source=str(p))

@@ -223,8 +223,9 @@ def _extremum(f: Callable[[Array], float], region: Region, *, maximise: bool, sa
               | None = None, passes: int = 3) -> Estimate:
     """Seeded sampling, then local refinement of the best ``refine`` samples: up to ``passes``
     SLSQP runs within the region, each restarted from the last feasible improvement."""
-    samples = v.integer("samples", samples, low=1)
-    refine = v.integer("refine", refine, low=0)
+    samples = v.integer("samples", samples, low=1, high=v.MAX_SAMPLES)
+    refine = v.integer("refine", refine, low=0, high=v.MAX_SAMPLES)
+    seed = v.integer("seed", seed, low=0, high=2**63 - 1)
     rng = np.random.default_rng(seed)
     X = region.sample(samples, rng)
     sign = -1.0 if maximise else 1.0

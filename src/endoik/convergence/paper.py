@@ -83,8 +83,8 @@ def lambda_star_chained_form(eps: float, eta: float) -> float:
     """The paper's lower bound of the chained form's dexterity eigenvalues (Section 5.2) for
     ``l1^2 + l3^2 >= eps^2``, ``l2^2 + l4^2 <= eta^2``:
     ``eps^2 / (eps^2 (pi^2 + pi + 1) + eta^2 (pi + 1) + 1)``."""
-    eps = v.real("eps", eps, low=0.0, low_open=True)
-    eta = v.real("eta", eta, low=0.0)
+    eps = v.real("eps", eps, low=0.0, high=v.MAX_MAGNITUDE, low_open=True)
+    eta = v.real("eta", eta, low=0.0, high=v.MAX_MAGNITUDE)
     pi = math.pi
     return eps**2 / (eps**2 * (pi**2 + pi + 1) + eta**2 * (pi + 1) + 1)
 
@@ -98,8 +98,8 @@ def lambda_min_chained_form(eps: float, eta: float) -> float:
     ``4 pi^2 ((1+d) -+ sqrt((1+d)^2 - 4 rho^2)) / 2``. The smallest is least at ``rho = eps``
     and the largest ``d = (pi eps + eta)^2 + eps^2`` (docs/convergence.md).
     """
-    eps = v.real("eps", eps, low=0.0, low_open=True)
-    eta = v.real("eta", eta, low=0.0)
+    eps = v.real("eps", eps, low=0.0, high=v.MAX_MAGNITUDE, low_open=True)
+    eta = v.real("eta", eta, low=0.0, high=v.MAX_MAGNITUDE)
     d = (math.pi * eps + eta) ** 2 + eps**2
     s = 1.0 + d
     small = 2.0 * eps**2 / (s + math.sqrt(s * s - 4.0 * eps**2))

@@ -54,7 +54,7 @@ class Region:
     def ball(cls, center: ArrayLike, radius: float, description: str = "") -> Region:
         """The Euclidean ball ``||c - center|| <= radius``."""
         c = v.vector("center", center)
-        rad = v.real("radius", radius, low=0.0)
+        rad = v.real("radius", radius, low=0.0, high=v.MAX_MAGNITUDE)
         return cls(c - rad, c + rad, (), description or f"ball of radius {rad:g} about "
                    f"[{_fmt(c)}]", center=c, radius=rad)
 

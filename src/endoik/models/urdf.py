@@ -75,7 +75,42 @@ def _read(path: Path) -> Any:
                          f"{errors[0] if errors else handler.messages[0]}")
     if not urdf.robot.links:
         raise ModelError(f"URDF file {str(path)!r} has no <link>")
+    check_tree(urdf.robot, str(path))
     return urdf
+
+
+def check_tree(robot: Any, source: str) -> None:
+    """Refuse a URDF ``robot`` that is not a tree of links, naming the link or joint: a link
+    or joint name that is empty or used twice, a joint whose parent or child is not a
+    declared link, a link that is the child of two joints. yourdfpy accepts all of these,
+    and a chain read from such a file would depend on which joint it met first."""
+    links: set[str] = set()
+    for link in robot.links:
+        name = link.name
+        if not isinstance(name, str) or not name.strip():
+            raise ModelError(f"URDF file {source!r}: a <link> without a name")
+        if name in links:
+            raise ModelError(f"URDF file {source!r}: the link {name!r} is declared twice")
+        links.add(name)
+    joints: set[str] = set()
+    parent_of: dict[str, str] = {}
+    for joint in robot.joints:
+        name = joint.name
+        if not isinstance(name, str) or not name.strip():
+            raise ModelError(f"URDF file {source!r}: a <joint> without a name (between "
+                             f"{joint.parent!r} and {joint.child!r})")
+        if name in joints:
+            raise ModelError(f"URDF file {source!r}: the joint {name!r} is declared twice")
+        joints.add(name)
+        for role, link in (("parent", joint.parent), ("child", joint.child)):
+            if link not in links:
+                raise ModelError(f"URDF file {source!r}: joint {name!r}: its {role} link "
+                                 f"{link!r} is not a declared <link>")
+        if joint.child in parent_of:
+            raise ModelError(f"URDF file {source!r}: link {joint.child!r} has two parent "
+                             f"joints, {parent_of[joint.child]!r} and {name!r} (a URDF is a "
+                             "tree: each link has at most one)")
+        parent_of[joint.child] = name
 
 
 def _link_error(path: Path, role: str, name: str, links: list[str]) -> ModelError:
