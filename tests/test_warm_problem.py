@@ -214,8 +214,9 @@ def test_the_printed_basis_is_the_lambdified_one(kind: str) -> None:
 
 def test_plain_numbers_are_read_as_the_grammar_reads_them() -> None:
     rng = random.Random(7)
-    texts = ["2", "-0", "-0.0", "+3", "0.1", "1e-3", "-2.5E+10", ".5", "5.", "4.9e-324", "-1e-400",
-             "123456789012345678901234567890", "0.30000000000000004", "1" + "0" * 300]
+    texts = ["2", "-0", "-0.0", "+3", "0.1", "1e-3", "-2.5E+10", ".5", "5.", "0e-400",
+             "123456789012345678901234567890", "0.30000000000000004", "1" + "0" * 300,
+             "2.2250738585072014e-308"]
     for _ in range(500):
         digits = rng.randint(1, 20)
         texts += [repr(rng.uniform(-1e3, 1e3)), f"{rng.lognormvariate(0, 30):.{digits}g}",
@@ -225,6 +226,12 @@ def test_plain_numbers_are_read_as_the_grammar_reads_them() -> None:
         assert got == want and math.copysign(1, got) == math.copysign(1, want), text
     with pytest.raises(ek.InvalidInputError, match="x: expected a finite real number"):
         parse_number("x", "1e400")
+    for text in ("4.9e-324", "-1e-400", "1e-310"):  # subnormal or underflowing: both refuse
+        with pytest.raises(ek.InvalidInputError, match="x: expected a number that is 0 or at "
+                           "least 2.23e-308 in magnitude"):
+            parse_number("x", text)
+        with pytest.raises(ek.ExpressionError, match="a number that is 0 or at least"):
+            parse_expression(text, {})
 
 
 def test_importing_endoik_imports_no_sympy() -> None:

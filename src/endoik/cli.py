@@ -5,7 +5,7 @@ input (the message names the option, or the file, table and key), 3 an unexpecte
 error. ``--debug`` adds the traceback of any error and keeps its exit status. Every output
 path is checked before any work, against every input and every other output; outputs are
 written atomically, and a command that fails leaves none of them behind. Numbers are read by
-one parser (:func:`endoik.config.parse_number`) in every option, file and expression.
+one parser (:func:`endoik.expressions.parse_number`) in every option, file and expression.
 JSON output is strict: NaN and infinity are written as ``null``.
 """
 
@@ -113,7 +113,7 @@ HORIZON = _Horizon()
 
 
 class _Real(click.ParamType):
-    """A number of an option, read by :func:`endoik.config.parse_number` (ASCII digits, no
+    """A number of an option, read by :func:`endoik.expressions.parse_number` (ASCII digits, no
     underscores or hexadecimal, finite), in an optional interval: the same syntax as in
     files and expressions, in place of Python's ``float``, which takes ``٠.١`` and ``1_0``."""
 
@@ -205,6 +205,8 @@ def _no_clashes(inputs: dict[str, Any], outputs: dict[str, Any], folders: Sequen
 # --- error handling ---------------------------------------------------------------------------
 def _label(parameter: str, sources: dict[str, str]) -> str:
     """The option (or file key) that set the library parameter ``parameter``."""
+    if ": " in parameter:  # a file, table and key: printed as it is
+        return parameter
     key = parameter.split(".", 1)[0] if parameter.startswith(("params.", "target.")) \
         else parameter.split("[", 1)[0]
     src = sources.get(key)
@@ -367,6 +369,9 @@ def _param_pairs(_ctx: Any, _param: Any, values: tuple[str, ...]) -> dict[str, s
         key, sep, val = item.partition("=")
         if not sep or not key.strip() or not val.strip():
             raise click.BadParameter(f"expected NAME=VALUE, got {item!r}")
+        if key.strip() in out:
+            raise click.BadParameter(f"expected each parameter once, got {key.strip()!r} "
+                                     "twice")
         out[key.strip()] = val.strip()
     return out or None
 

@@ -9,6 +9,7 @@ A model file is data. Its expressions are read by :func:`endoik.expressions.pars
     u = ["v", "w"]                   # controls
     x = ["a1", "a2"]                 # arm joints (may be empty)
     params = { l1 = 1.0, l2 = 0.5 }  # numeric values of other symbols
+    assumptions = { l1 = "positive", l2 = "positive" }   # optional: positive, nonnegative
     G = [["cos(theta)", "0"], ["sin(theta)", "0"], ["0", "1"]]
     k = ["px + l1*cos(theta + a1) + l2*cos(theta + a1 + a2)",
          "py + l1*sin(theta + a1) + l2*sin(theta + a1 + a2)"]
@@ -30,8 +31,8 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import inspect
+import json
 import math
-import re
 import sys
 import tomllib
 from collections.abc import Mapping, Sequence
@@ -41,7 +42,7 @@ from typing import TYPE_CHECKING, Any
 from . import _validate as v
 from .basis import Basis
 from .errors import ChoiceError, EndoikError, InvalidInputError, InvalidTypeError, ModelError
-from .expressions import CONSTANTS, FUNCTIONS, check_name, parse_expression
+from .expressions import CONSTANTS, FUNCTIONS, check_name, parse_expression, parse_number
 from .model import Model
 from .models import CATALOGUE, CatalogueEntry
 
@@ -137,52 +138,7 @@ def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
 
 
 # --- numbers ----------------------------------------------------------------------------------
-#: A number written plainly (sign, digits, decimal point, exponent), read without the grammar.
-_LITERAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-
-
-def parse_number(name: str, value: Any) -> float:
-    """A finite real number from a number or a constant expression text such as ``"2*pi"``.
-
-    The one number parser of endoik: command-line options, problem, model and sweep files
-    read numbers with it. Text is a plain decimal number (ASCII digits, an optional sign,
-    decimal point and exponent; no underscores, no hexadecimal) or an expression of the
-    restricted grammar, whose constants are bounded before SymPy evaluates them
-    (``exp(exp(100))`` is refused at once instead of running for minutes). A value beyond
-    double precision (an integer of 309 digits or more) or a subnormal one (nonzero and
-    below 2.2e-308 in magnitude, which has lost its precision) is refused.
-    """
-    if isinstance(value, bool):
-        raise InvalidTypeError(name, value, "a real number")
-    if isinstance(value, int | float):
-        if isinstance(value, int) and value.bit_length() > 1024:
-            raise InvalidInputError(name, value, "a finite real number")
-        out = float(value)
-    elif isinstance(value, str) and _LITERAL.fullmatch(value):
-        # a plain number: what the grammar reads from it (Python's own literal, as SymPy's
-        # Integer or Float, whose zero has no sign), without SymPy
-        # float() rounds a decimal integer as int() then float() would, with no limit on
-        # the digits and no OverflowError (an integer beyond double precision is inf)
-        number = float(value)
-        if number == 0.0 and re.search(r"[1-9]", re.split(r"[eE]", value)[0]):
-            raise InvalidInputError(name, value, "a number that is 0 or at least "
-                                    f"{sys.float_info.min:.3g} in magnitude (it underflows)")
-        out = number if number != 0.0 else 0.0
-    elif isinstance(value, str):
-        try:
-            expr = parse_expression(value, {})
-            out = float(expr)
-        except (EndoikError, TypeError, ValueError, OverflowError) as exc:
-            raise InvalidInputError(name, value, "a real number or a constant expression "
-                                    f"such as '2*pi' ({exc})") from exc
-    else:
-        raise InvalidTypeError(name, value, "a real number")
-    if not math.isfinite(out):
-        raise InvalidInputError(name, value, "a finite real number")
-    if out != 0.0 and abs(out) < sys.float_info.min:
-        raise InvalidInputError(name, value, "a number that is 0 or at least "
-                                f"{sys.float_info.min:.3g} in magnitude (a subnormal number)")
-    return out
+# parse_number, the one number parser, lives beside the grammar it uses (endoik.expressions).
 
 
 def _numbers(name: str, value: Any) -> list[float]:
@@ -272,7 +228,7 @@ def model_from_dict(data: Mapping[str, Any], *, source: str = "model") -> Model:
     """
     if not isinstance(data, Mapping):
         raise ModelError(f"{source}: expected a [model] table, got {data!r}")
-    known = {"name", "description", "q", "u", "x", "params", "G", "k"}
+    known = {"name", "description", "q", "u", "x", "params", "assumptions", "G", "k"}
     extra = sorted(set(data) - known)
     if extra:
         raise ModelError(f"{source}: unknown key(s) {extra} in [model]; valid keys are "
@@ -300,7 +256,13 @@ def model_from_dict(data: Mapping[str, Any], *, source: str = "model") -> Model:
             if s in seen:
                 raise ModelError(f"{source}: symbol {s!r} appears in both {seen[s]} and {label}")
             seen[s] = label
-    syms = {s: sp.Symbol(s, real=True) for s in (*qn, *un, *xn, *pn)}
+    assume = data.get("assumptions", {})
+    if not isinstance(assume, Mapping) or any(
+            a not in seen or val not in ("positive", "nonnegative") for a, val in assume.items()):
+        raise ModelError(f"{source}: [model].assumptions: expected a table of declared symbols, "
+                         f"each 'positive' or 'nonnegative', got {assume!r}")
+    syms = {s: sp.Symbol(s, **({assume[s]: True} if s in assume else {"real": True}))
+            for s in (*qn, *un, *xn, *pn)}
     values: dict[sp.Symbol, float] = {}
     for s in pn:
         val = params[s]
@@ -392,11 +354,75 @@ def load_model(path: str | Path) -> Model:
 
 
 def _toml_str(text: str) -> str:
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """``text`` as a TOML basic string: JSON's escapes (quotes, backslashes, newlines and
+    other control characters as ``\\uXXXX``) are TOML's."""
+    return json.dumps(text, ensure_ascii=False)
+
+
+def _toml_key(name: str) -> str:
+    """``name`` as a TOML key: bare when TOML allows it (ASCII letters, digits, ``_``, ``-``),
+    else quoted."""
+    return name if name and all(c.isascii() and (c.isalnum() or c in "_-") for c in name) \
+        else _toml_str(name)
+
+
+def _expr_text(e: Any) -> str:
+    """An expression in the grammar of model files: SymPy's text with ``Abs`` as ``abs`` and
+    floats written so that they read back to the same double."""
+    from sympy.printing.str import StrPrinter
+
+    class _Printer(StrPrinter):
+        def _print_Abs(self, expr: Any) -> str:
+            return f"abs({self._print(expr.args[0])})"
+
+        def _print_Float(self, expr: Any) -> str:
+            return repr(float(expr))
+
+    return str(_Printer({"order": None}).doprint(e))
+
+
+def _plain(model: Model) -> tuple[Any, ...]:
+    """What a model file holds of ``model`` besides its expressions: names, parameter values
+    and the assumptions written in the file (positive, nonnegative)."""
+    symbols = (*model.q, *model.u, *model.x, *model.param_symbols)
+    assumed = tuple((str(s), bool(s.is_positive), bool(s.is_nonnegative)) for s in symbols)
+    return (model.name, model.description, tuple(map(str, model.q)), tuple(map(str, model.u)),
+            tuple(map(str, model.x)), tuple((str(s), float(model.params[s]))
+                                            for s in model.param_symbols), assumed)
+
+
+def _same_expressions(a: Model, b: Model) -> bool:
+    """Whether the expressions of ``a`` and ``b`` are the same: the same trees, or (SymPy
+    may order a sum read back from text otherwise) the same values at seeded points."""
+    import numpy as np
+
+    def exprs(m: Model) -> list[Any]:
+        names = {s: sp.Symbol(str(s)) for s in (*m.q, *m.u, *m.x, *m.param_symbols)}
+        return [e.xreplace(names) for e in (*(m.G if m.n else []), *m.k)]
+
+    ea, eb = exprs(a), exprs(b)
+    if len(ea) != len(eb):
+        return False
+    if all(sp.srepr(x) == sp.srepr(y) for x, y in zip(ea, eb, strict=True)):
+        return True
+    symbols = [sp.Symbol(str(s)) for s in (*a.q, *a.x, *a.param_symbols)]
+    fa = sp.lambdify(symbols, ea, "numpy")
+    fb = sp.lambdify(symbols, eb, "numpy")
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        point = rng.uniform(0.1, 1.0, len(symbols))
+        va = np.asarray(fa(*point), dtype=float)
+        vb = np.asarray(fb(*point), dtype=float)
+        if not np.allclose(va, vb, rtol=1e-12, atol=1e-12, equal_nan=True):
+            return False
+    return True
 
 
 def model_to_toml(model: Model) -> str:
-    """The TOML model file text of ``model`` (readable back by :func:`load_model`)."""
+    """The TOML model file text of ``model``, which :func:`load_model` reads back to the same
+    model (names, parameter values, positivity of the symbols, expressions); a model that a
+    file cannot hold (a function outside the grammar, such as ``sign``) raises ModelError
+    naming it."""
     if not isinstance(model, Model):
         raise InvalidTypeError("model", model, "an endoik.Model")
 
@@ -407,15 +433,32 @@ def model_to_toml(model: Model) -> str:
     if model.description:
         lines.append(f"description = {_toml_str(model.description)}")
     lines += [f"q = {names(model.q)}", f"u = {names(model.u)}", f"x = {names(model.x)}"]
-    params = ", ".join(f"{s} = {model.params[s]!r}" for s in model.param_symbols)
+    params = ", ".join(f"{_toml_key(str(s))} = {float(model.params[s])!r}"
+                       for s in model.param_symbols)
     lines.append(f"params = {{ {params} }}" if params else "params = {}")
+    assumed = ", ".join(f"{_toml_key(str(s))} = " + _toml_str("positive" if s.is_positive
+                                                               else "nonnegative")
+                        for s in (*model.q, *model.u, *model.x, *model.param_symbols)
+                        if s.is_positive or s.is_nonnegative)
+    if assumed:
+        lines.append(f"assumptions = {{ {assumed} }}")
     if model.n:
-        rows = ", ".join("[" + ", ".join(_toml_str(sp.sstr(model.G[i, j]))
+        rows = ", ".join("[" + ", ".join(_toml_str(_expr_text(model.G[i, j]))
                                          for j in range(model.m)) + "]"
                          for i in range(model.n))
         lines.append(f"G = [{rows}]")
-    lines.append("k = [" + ", ".join(_toml_str(sp.sstr(e)) for e in model.k) + "]")
-    return "\n".join(lines) + "\n"
+    lines.append("k = [" + ", ".join(_toml_str(_expr_text(e)) for e in model.k) + "]")
+    text = "\n".join(lines) + "\n"
+    try:
+        back = model_from_dict(tomllib.loads(text)["model"], source=f"model {model.name!r}")
+    except ModelError as exc:
+        raise ModelError(f"model {model.name!r} cannot be written as a model file: {exc}"
+                         ) from None
+    if _plain(back) != _plain(model) or not _same_expressions(back, model):
+        raise ModelError(f"model {model.name!r} cannot be written as a model file that reads "
+                         "back to the same model (an assumption other than positive or "
+                         "nonnegative, or an expression the grammar writes otherwise)")
+    return text
 
 
 # --- model specs ------------------------------------------------------------------------------

@@ -902,14 +902,16 @@ def resolve(constraints: Sequence[Constraint], model: Any) -> list[Constraint]:
 
 def _value(text: str) -> Any:
     """A command-line value: a number, a comma-separated list of numbers, or a word."""
+    from .expressions import parse_number
+
     parts = [p.strip() for p in text.split(",")]
     nums: list[float] = []
     for p in parts:
+        if len(parts) == 1 and p[:1] not in tuple("+-.0123456789"):
+            return p  # a word: a state, a joint or a part of the robot
         try:
-            nums.append(float(p))
-        except ValueError:
-            if len(parts) == 1:
-                return p
+            nums.append(parse_number("constraint", p))
+        except InvalidInputError:
             raise InvalidInputError("constraint", text, "numbers separated by commas") from None
     return nums[0] if len(nums) == 1 and "," not in text else nums
 
@@ -932,6 +934,9 @@ def constraint_from_text(text: str) -> Constraint:
         key, sep, val = pair.partition("=")
         if not sep or not key or not val:
             raise InvalidInputError("constraint", pair, "key=value")
+        if key in entry:
+            raise InvalidInputError("constraint", text, f"each key once ({key!r} is given "
+                                    "twice)")
         parsed = _value(val)
         if key == "joints" and isinstance(parsed, str):
             parsed = [p.strip() for p in val.split(",")]

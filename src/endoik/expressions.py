@@ -25,10 +25,10 @@ import re
 import unicodedata
 from collections.abc import Callable, Iterable, Mapping
 from functools import lru_cache
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ._lazy import LazyMapping
-from .errors import ExpressionError
+from .errors import EndoikError, ExpressionError, InvalidInputError, InvalidTypeError
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -51,6 +51,7 @@ __all__ = [
     "check_tree",
     "magnitude",
     "parse_expression",
+    "parse_number",
 ]
 
 #: Functions an expression may call, with their number of arguments (SymPy's own functions,
@@ -180,6 +181,11 @@ class _Builder:
             return sp.Integer(value)
         if not math.isfinite(value):
             raise self.fail(node, "a number too large to be finite")
+        if (value != 0.0 and abs(value) < _TINY) or (value == 0.0 and written is not None and
+                                                      re.search(r"[1-9]",
+                                                                re.split(r"[eE]", written)[0])):
+            raise self.fail(node, f"a number that is 0 or at least {_TINY:.3g} in magnitude "
+                                  "(it is subnormal or underflows)")
         return sp.Float(value)
 
     def name(self, node: ast.Name) -> sp.Expr:
@@ -453,3 +459,53 @@ def check_tree(where: str, exprs: Iterable[sp.Basic]) -> None:
                     raise ExpressionError(f"{where}[{i}]: {why}")
                 continue
             stack.extend((a, depth + 1) for a in node.args)
+
+
+# --- numbers ------------------------------------------------------------------------------------
+#: The smallest normal double (below it, numbers are subnormal and lose precision).
+_TINY = 2.2250738585072014e-308
+#: A number written plainly (sign, digits, decimal point, exponent), read without the grammar.
+_LITERAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+
+
+def parse_number(name: str, value: Any) -> float:
+    """A finite real number from a number or a constant expression text such as ``"2*pi"``.
+
+    The one number parser of endoik: command-line options, problem, model and sweep files
+    read numbers with it. Text is a plain decimal number (ASCII digits, an optional sign,
+    decimal point and exponent; no underscores, no hexadecimal) or an expression of the
+    restricted grammar, whose constants are bounded before SymPy evaluates them
+    (``exp(exp(100))`` is refused at once instead of running for minutes). A value beyond
+    double precision (an integer of 309 digits or more) or a subnormal one (nonzero and
+    below 2.2e-308 in magnitude, which has lost its precision) is refused.
+    """
+    if isinstance(value, bool):
+        raise InvalidTypeError(name, value, "a real number")
+    if isinstance(value, int | float):
+        if isinstance(value, int) and value.bit_length() > 1024:
+            raise InvalidInputError(name, value, "a finite real number")
+        out = float(value)
+    elif isinstance(value, str) and _LITERAL.fullmatch(value):
+        # a plain number: what the grammar reads from it (Python's own literal, as SymPy's
+        # Integer or Float, whose zero has no sign), without SymPy
+        # float() rounds a decimal integer as int() then float() would, with no limit on
+        # the digits and no OverflowError (an integer beyond double precision is inf)
+        number = float(value)
+        if number == 0.0 and re.search(r"[1-9]", re.split(r"[eE]", value)[0]):
+            raise InvalidInputError(name, value, "a number that is 0 or at least "
+                                    f"{_TINY:.3g} in magnitude (it underflows)")
+        out = number if number != 0.0 else 0.0
+    elif isinstance(value, str):
+        try:
+            out = float(parse_expression(value, {}))
+        except (EndoikError, TypeError, ValueError, OverflowError) as exc:
+            raise InvalidInputError(name, value, "a real number or a constant expression "
+                                    f"such as '2*pi' ({exc})") from exc
+    else:
+        raise InvalidTypeError(name, value, "a real number")
+    if not math.isfinite(out):
+        raise InvalidInputError(name, value, "a finite real number")
+    if out != 0.0 and abs(out) < _TINY:
+        raise InvalidInputError(name, value, "a number that is 0 or at least "
+                                f"{_TINY:.3g} in magnitude (a subnormal number)")
+    return out

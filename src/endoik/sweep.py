@@ -1,7 +1,7 @@
 """Sweeps: many solves over a grid or a seeded random sample, on Dask, into a Parquet folder.
 
 A sweep file is TOML, read as data (``tomllib``; numbers may be written as constant
-expressions such as ``"2*pi"``, read by :func:`endoik.config.parse_number`, never by
+expressions such as ``"2*pi"``, read by :func:`endoik.expressions.parse_number`, never by
 ``eval``)::
 
     [problem]                       # as in a problem file (see endoik.config.build_problem):
@@ -917,14 +917,15 @@ def load_results(out_dir: str | Path, sweep: Sweep | None = None) -> pd.DataFram
             digest = None
     frames, missing = [], []
     for path in sorted(out.glob("chunk-*.parquet")):
+        match = _CHUNK.fullmatch(path.name)
+        index = int(match.group(1)) if match else -1
         try:
-            index = int(path.stem.split("-")[1])
             record = _read_json(_record_path(out, index))
             ok = (isinstance(record, dict) and record.get("digest") == digest
                   and record.get("sha256") == _sha256(path)
                   and (sweep is None or record.get("rows") == len(sweep.chunk_rows(index))))
         except (OSError, ValueError, IndexError):
-            ok, index = False, -1
+            ok = False
         if ok:
             frames.append(pd.read_parquet(path))
         else:

@@ -153,9 +153,10 @@ def _finite(where: str, value: Any, *, rows: int | None = None, optional: bool =
     return arr
 
 
-def _short(value: Any) -> str:
+def _short(value: Any) -> Any:
+    """``value`` as it is when its text is short, else the start of its text."""
     text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+    return value if len(text) <= 80 else text[:77] + "..."
 
 
 def _strings(where: str, value: Any, count: int | None = None) -> None:
