@@ -50,6 +50,10 @@ def not_a_model():
     return 3
 
 
+def raises():
+    raise RuntimeError("no robot today")
+
+
 q1, q2, u1, u2, a, b, c = sp.symbols("q1 q2 u1 u2 a b c", real=True)
 
 
@@ -112,6 +116,13 @@ def make_files(d: Path) -> Path:
     (d / "bad_sweep.toml").write_text(SWEEP.format(solver="tol = -1", kind="grid", extra=""))
     (d / "huge_sweep.toml").write_text(SWEEP.format(solver="", kind="random",
                                                     extra="seed = 1\nsamples = 1000000000000"))
+    (d / "deep.toml").write_text("a = " + "[" * 1000 + "]" * 1000 + "\n")
+    (d / "constrained_sweep.toml").write_text(SWEEP.format(
+        solver="", kind="grid", extra="").replace(
+        "steps = 40\n", "steps = 40\n[problem.constraints]\ncontrol_bounds = { lower = -1, "
+        "upper = 1 }\n"))
+    (d / "foreign_out").mkdir()
+    (d / "foreign_out" / "README.txt").write_text("my notes\n")
     (d / "corrupt_out").mkdir()
     (d / "corrupt_out" / "chunk-00000.parquet").write_bytes(b"PAR1")
     (d / "corrupt_out" / "_sweep.json").write_text("{")
@@ -349,6 +360,30 @@ INVALID = {
                                "--out: expected a folder whose _sweep.json can be read"),
     "reproduce out a file": (["reproduce", "--out", "{d}/robot.py", "--quick"],
                              "Invalid value for '--out': Directory '{d}/robot.py' is a file"),
+    "json onto the problem file": (["solve", "--problem", "{d}/problem.toml", "--json",
+                                    "{d}/problem.toml"], "--json: expected a path other than "
+                                   "the input --problem"),
+    "two outputs at one path": (["solve", "chained-form", "--target", "1", "1", "1", "--json",
+                                 "{d}/v.html", "--html", "{d}/v.html"],
+                                "--html: expected a path other than --json"),
+    "target huge integer": (["solve", "chained-form", "--target", "1" + "0" * 400, "1", "1"],
+                            "Invalid value for '--target'"),
+    "steps in other digits": (["solve", "chained-form", "--target", "1", "1", "1", "--steps",
+                               "２００"], "expected an integer written in ASCII digits"),
+    "h hexadecimal": (["solve", "chained-form", "--target", "1", "1", "1", "--h", "0x10"],
+                      "a number written otherwise than in decimal digits"),
+    "factory raises": (["solve", "{d}/robot.py:raises", "--target", "1", "1"],
+                       "MODEL: expected raises() to return an endoik.Model; it raised "
+                       "RuntimeError: no robot today"),
+    "problem nested too deeply": (["solve", "--problem", "{d}/deep.toml"],
+                                  "--problem: expected valid TOML that can be read"),
+    "sweep with constraints": (["sweep", "{d}/constrained_sweep.toml", "--out", "{d}/o2"],
+                               "[problem] constraints: expected no constraints in a sweep"),
+    "sweep out holds other files": (["sweep", "{d}/good_sweep.toml", "--out",
+                                     "{d}/foreign_out"], "--out: expected a folder holding "
+                                    "only this sweep's files (it holds 'README.txt'"),
+    "radius samples too many": (["radius", "chained-form", "--estimate", "--samples",
+                                 "1000000000"], "--samples: expected an integer in [1, 1000000]"),
 }
 
 # Each kind runs in-process (fast); these also run as processes of the installed command.

@@ -557,6 +557,9 @@ def test_the_grammar_refuses_hexadecimal_and_comments() -> None:
      "twice)"),
     (["solve", "unicycle-2r", "--target", "1", "1", "--param", "l1=1", "--param", "l1=2"],
      "expected each parameter once, got 'l1' twice"),
+    (["solve", "chained-form", "--target", "1", "1", "1", "--json", "a.json", "--kappa", "0.3",
+      "--json", "b.json"], "--json: expected once, given twice (only one value is used)"),
+    (["radius", "chained-form", "--eps", "0.1", "--eps", "0.2"], "--eps: expected once"),
     (["sweep", "grid.toml", "--out", "o"], "grid.toml: [sweep] samples: expected no seed or "
      "samples in a grid sweep"),
     (["sweep", "params.toml", "--out", "o"], "params.toml: [sweep] params.l1: expected a "

@@ -157,8 +157,25 @@ def counts() -> str:
         "records; what is never recorded; a record that does not fit its model; pickling; no "
         "SymPy imported by `import endoik` or a warm solve) |",
         f"| numerical fault scenarios | {per_file['test_faults.py']} | `tests/test_faults.py` |",
+        f"| edges of outputs, sweep folders, numbers and exit codes | "
+        f"{per_file['test_hardening.py']} | `tests/test_hardening.py` (outputs onto inputs "
+        "and onto each other, a second sweep writer, foreign files in a sweep folder, FIFOs "
+        "and devices in the cache and sweep folders, huge integers and lenient number texts, "
+        "user code that fails, --debug, sweep failures, the catalogue's model files read "
+        "back, URDF trees, duplicated settings, caps, malformed view files) |",
+        f"| hostile campaign (`tools/hostile.py`, run by hand) | {hostile_cases()} | "
+        "command-line numbers, problem, sweep and view files, sweep folders, output paths, "
+        "URDF trees, expression and number texts, the Python API, cache files |",
     ]
     return "\n".join(lines)
+
+
+def hostile_cases() -> int:
+    """How many cases ``tools/hostile.py`` generates (``--list``)."""
+    out = subprocess.run([sys.executable, str(ROOT / "tools" / "hostile.py"), "--list"],
+                         capture_output=True, text=True, cwd=ROOT, check=True,
+                         env=os.environ | {"PYTHONPATH": str(ROOT / "src")}).stdout
+    return int(out.strip().splitlines()[-1].split()[0])
 
 
 def replace(path: Path, name: str, text: str) -> None:

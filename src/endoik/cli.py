@@ -181,6 +181,35 @@ def _strict_numbers(group: click.Group) -> None:
                 param.type = _Integer()
 
 
+def _once(group: click.Group) -> None:
+    """Refuse an option that takes one value given twice (``--json a --json b``), which click
+    resolves silently to the last: each command's arguments are read once more, before
+    click reads them, to find the repetition. One place, for options added later too."""
+    for command in group.commands.values():
+        if isinstance(command, click.Group):
+            _once(command)
+            continue
+        parse = command.parse_args
+
+        def parse_args(ctx: click.Context, args: list[str], command: click.Command = command,
+                       parse: Callable[..., Any] = parse) -> list[str]:
+            try:
+                _, _, order = command.make_parser(ctx).parse_args(args=list(args))
+            except click.ClickException:
+                return parse(ctx, args)  # click's own message, from its own parse
+            seen: set[str] = set()
+            for param in order:
+                single = isinstance(param, click.Option) and not param.multiple and \
+                    not param.is_flag and not param.count
+                if single and param.name in seen:
+                    raise click.UsageError(f"{param.opts[-1]}: expected once, given twice "
+                                           "(only one value is used)", ctx)
+                seen.add(str(param.name))
+            return parse(ctx, args)
+
+        command.parse_args = parse_args  # type: ignore[method-assign]
+
+
 def _paths(value: Any) -> list[str]:
     """The path or paths of an option value (None and "" skipped)."""
     values = value if isinstance(value, (list, tuple)) else [value]
@@ -1174,6 +1203,7 @@ def _short_value(val: Any) -> str:
 
 
 _strict_numbers(cli)
+_once(cli)
 
 
 def main(argv: Sequence[str] | None = None) -> None:

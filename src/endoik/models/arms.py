@@ -26,7 +26,7 @@ def planar_arm(lengths: Sequence[float] = (1.0, 1.0, 1.0)) -> Model:
         raise InvalidInputError("lengths", lengths, "a sequence of positive numbers")
     try:
         values = [float(v) for v in lengths]
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise InvalidInputError("lengths", lengths, "a sequence of positive numbers") from exc
     if len(values) > 50:
         raise InvalidInputError("lengths", f"{len(values)} links", "at most 50 links")
