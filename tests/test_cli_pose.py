@@ -19,6 +19,8 @@ from endoik.tasks import pose_from_xyz_rpy, rpy_of, validate_pose
 #: A quick solve of TIAGo's pose (the settings of examples/tiago.py).
 FAST = ("--inverse", "sri", "--kappa", "1e-3", "--step", "adaptive", "--h", "1",
         "--max-iter", "200", "--steps", "100", "-T", "2")
+#: FAST with one iteration (an option is given once: a repeated one is refused).
+ONE_STEP = tuple("1" if i > 0 and FAST[i - 1] == "--max-iter" else a for i, a in enumerate(FAST))
 XYZ_RPY = (1.2, 0.6, 0.8, 0.1, -0.2, 0.3)
 
 
@@ -80,12 +82,12 @@ def test_the_pose_forms_give_the_same_target(tmp_path: Path) -> None:
     for name, line in forms.items():
         path = tmp_path / f"{name}.toml"
         path.write_text(f'model = "tiago"\n{line}\n')
-        res = invoke("solve", "--problem", str(path), *FAST, "--max-iter", "1", "--json",
+        res = invoke("solve", "--problem", str(path), *ONE_STEP, "--json",
                      str(tmp_path / f"{name}.json"))
         assert res.exit_code in (0, 1), (name, res.output)
         got = json.loads((tmp_path / f"{name}.json").read_text())["target"]
         np.testing.assert_allclose(got, flat, atol=1e-15, err_msg=name)
-    res = invoke("solve", "tiago", "--target", *_words(want), *FAST, "--max-iter", "1",
+    res = invoke("solve", "tiago", "--target", *_words(want), *ONE_STEP,
                  "--json", str(tmp_path / "cli16.json"))
     assert res.exit_code in (0, 1), res.output
     np.testing.assert_allclose(json.loads((tmp_path / "cli16.json").read_text())["target"],
