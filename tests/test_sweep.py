@@ -142,6 +142,9 @@ def test_dask_equals_serial_and_resume(tmp_path: Path, scheduler: str) -> None:
 
     # the folder is a Parquet dataset as it is (the records start with "_", skipped)
     assert (out / MANIFEST).is_file() and not (out / "sweep.json").exists()
+    # the manifest names exactly the chunk files pandas reads
+    assert json.loads((out / MANIFEST).read_text())["files"] == \
+        [f"chunk-{i:05d}.parquet" for i in range(3)]
     frame = pd.read_parquet(out).sort_values("row").reset_index(drop=True)
     pd.testing.assert_frame_equal(frame, serial, check_dtype=False)
 
