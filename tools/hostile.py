@@ -388,6 +388,7 @@ def outputs() -> list[Case]:
 
     def setup(d: Path) -> None:
         import endoik as ek
+        import endoik.config  # used as ek.config
 
         (d / "sub").mkdir()
         (d / "p.toml").write_text(PROBLEM)
@@ -546,6 +547,9 @@ def urdf_trees() -> list[Case]:
 
 def texts_and_api() -> list[Case]:
     import endoik as ek
+    import endoik.config
+    import endoik.convergence
+    import endoik.models  # the submodules, used as ek.config, ...
 
     cases = []
     texts = [*BAD_NUMBERS, "q1 +", "q1.real", "(" * 70 + "1" + ")" * 70, "q1**10**9",
