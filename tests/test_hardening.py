@@ -242,6 +242,11 @@ def test_fifos_in_the_cache_and_a_sweep_folder_do_not_block(files: Path) -> None
         finishes(lambda: sweep_mod.load_sweep(files / "fifo.toml"))
     res = finishes(lambda: invoke("view", str(fifo)))
     refused(res, "expected a readable JSON file, a regular file")
+    from endoik.models.urdf import load_chain
+
+    os.mkfifo(files / "robot.urdf")
+    with pytest.raises(ModelError, match="robot.urdf' does not exist as a regular file"):
+        finishes(lambda: load_chain(files / "robot.urdf", tip="l2"))
 
 
 # --- 6. one number parser: huge integers are exit 2 ----------------------------------------------

@@ -134,7 +134,8 @@ def load_chain(path: str | os.PathLike[str], *, tip: str, base_link: str | None 
         raise InvalidTypeError("path", path, "a URDF file path")
     path = Path(path)
     if not path.is_file():
-        raise ModelError(f"URDF file {str(path)!r} does not exist")
+        raise ModelError(f"URDF file {str(path)!r} does not exist" + (
+            " as a regular file" if path.exists() else ""))
     if not isinstance(tip, str) or not tip:
         raise InvalidTypeError("tip", tip, "a link name")
     if base_link is not None and (not isinstance(base_link, str) or not base_link):
@@ -159,8 +160,10 @@ _RECORD_FORMAT = 1
 
 
 def _file_digest(path: Path) -> str | None:
+    from .._io import read_regular
+
     try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
+        return hashlib.sha256(read_regular(path, 64 << 20)).hexdigest()
     except OSError:
         return None  # the parser then reports why the file cannot be read
 
