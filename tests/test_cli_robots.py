@@ -137,7 +137,7 @@ def test_constraints_of_the_model_and_constraints_of_nothing() -> None:
     res = invoke(*base, "--constraint", "control-bounds")
     assert res.exit_code == 2 and "constrains nothing" in res.output
     res = invoke(*base, "--constraint", "state-bounds state=theta lower=-inf upper=inf")
-    assert res.exit_code == 2 and "constrains nothing" in res.output
+    assert res.exit_code == 2 and "expected numbers separated by commas, got '-inf'" in res.output
     res = invoke(*base, "--constraint", "joint-limits")
     assert res.exit_code == 2 and "carries no joint limits" in res.output
     # without bounds, joint-limits is the model's own limits (the URDF's), read afresh here
