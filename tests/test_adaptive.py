@@ -32,16 +32,20 @@ def test_paper_problems(chained: ek.Problem, target: tuple[float, float, float])
     np.testing.assert_allclose(chained.kinematics(adaptive.c), target, atol=TOL)
 
 
-def test_fixed_step_is_the_default(chained: ek.Problem) -> None:
-    """Without options the iteration is the paper's (17) with h = 0.1: e_{k+1} from e_k exactly."""
+def test_adaptive_step_is_the_default_and_h_alone_is_the_paper(chained: ek.Problem) -> None:
+    """Without options the step is adaptive; the paper's shorthand ``h=0.1`` alone is its
+    iteration (17) with h = 0.1: e_{k+1} from e_k exactly."""
     res = ek.solve(chained, PAPER_TARGETS[2], PAPER_LAMBDA0)
-    assert res.settings.step == ek.FixedStep(0.1) and res.settings.inverse == ek.SRI(0.5)
+    assert res.settings.step == ek.AdaptiveStep() and res.settings.inverse == ek.SRI(0.5)
+    paper = ek.solve(chained, PAPER_TARGETS[2], PAPER_LAMBDA0, kappa=0.5, h=0.1)
+    assert paper.settings.step == ek.FixedStep(0.1) and paper.settings.inverse == ek.SRI(0.5)
+    assert res.converged and paper.converged and res.iterations < paper.iterations
     c = np.array(PAPER_LAMBDA0)
     for _ in range(3):
         y, J = chained.kinematics_and_jacobian(c)
         e = y - np.array(PAPER_TARGETS[2])
         c = c - 0.1 * J.T @ np.linalg.solve(0.5 * np.eye(3) + J @ J.T, e)
-    short = ek.solve(chained, PAPER_TARGETS[2], PAPER_LAMBDA0, max_iter=3)
+    short = ek.solve(chained, PAPER_TARGETS[2], PAPER_LAMBDA0, max_iter=3, h=0.1)
     np.testing.assert_allclose(short.c, c, rtol=1e-12, atol=1e-14)
 
 
@@ -50,7 +54,7 @@ def test_singular_start(chained: ek.Problem, target: tuple[float, float, float])
     """lambda0 = 0 is singular (rank J = 2); the SRI still converges, fixed and adaptive."""
     J0 = chained.jacobian(np.zeros(4))
     assert np.linalg.matrix_rank(J0, tol=1e-9) == 2
-    fixed = ek.solve(chained, target, np.zeros(4), tol=TOL)
+    fixed = ek.solve(chained, target, np.zeros(4), tol=TOL, step="fixed")
     adaptive = ek.solve(chained, target, np.zeros(4), tol=TOL, step="adaptive")
     _check_pair(fixed, adaptive, 0.12)
     pinv = ek.solve(chained, target, np.zeros(4), inverse="pinv", step="adaptive")
@@ -65,7 +69,7 @@ def test_random_mobile_manipulator_targets() -> None:
     ang = rng.uniform(-np.pi, np.pi, 40)
     rad = rng.uniform(0.3, 3.0, 40)
     Y = np.c_[rad * np.cos(ang), rad * np.sin(ang)]
-    fixed = ek.solve_many(pr, Y, tol=TOL, max_iter=5000)
+    fixed = ek.solve_many(pr, Y, tol=TOL, max_iter=5000, step="fixed")
     adaptive = ek.solve_many(pr, Y, tol=TOL, max_iter=5000, step="adaptive")
     assert np.all(fixed.converged) and np.all(adaptive.converged)
     assert np.all(adaptive.final_error <= np.maximum(fixed.final_error, TOL))

@@ -51,9 +51,10 @@ def test_sensitivities_at_every_grid_point_are_derivatives(chained: ek.Problem) 
 def test_control_bounds_on_the_paper_problem(chained: ek.Problem) -> None:
     """(2, 3, 4) with |u| <= 0.6: the free solve exceeds it, the constrained one reaches the
     target with u2 at the bound, and |u(t)| <= 0.6 on the fine grid of the true motion."""
-    free = ek.solve(chained, (2.0, 3.0, 4.0))
+    free = ek.solve(chained, (2.0, 3.0, 4.0), step="fixed")
     assert np.abs(Motion(chained, free.c).u).max() > 0.75
-    res = solve_constrained(chained, (2.0, 3.0, 4.0), constraints=[ControlBounds(-0.6, 0.6)])
+    res = solve_constrained(chained, (2.0, 3.0, 4.0), constraints=[ControlBounds(-0.6, 0.6)],
+                            step="fixed")
     assert _status(res) == "converged"
     mo = Motion(chained, res.c)
     assert np.linalg.norm(mo.y_T - [2.0, 3.0, 4.0]) <= 2e-6

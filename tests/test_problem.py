@@ -79,7 +79,9 @@ def _basis_for(name):
 @pytest.mark.parametrize("metric", ["coefficients", "L2"])
 def test_catalogue_jacobians_against_finite_differences(name, metric):
     kw = {"R": np.diag([2.0, 0.5]), "W": None} if metric == "L2" and name != "planar-arm" else {}
-    pr = ek.Problem(get(name), _basis_for(name), steps=40, metric=metric, **kw)
+    # the robots as the paper's mobile manipulators (static arm), so that R is the platform's
+    model = get(name, arm="static") if name in ("tiago", "ur5-car") else get(name)
+    pr = ek.Problem(model, _basis_for(name), steps=40, metric=metric, **kw)
     for _ in range(3):
         c = RNG.uniform(-0.6, 0.6, pr.s)
         J = pr.jacobian(c)

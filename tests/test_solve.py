@@ -28,7 +28,7 @@ def test_paper_problems(chained, target, e0, iterations):
 
 def test_iteration_is_equation_17(chained):
     """Replay the first steps in NumPy: c <- c - h J*(kappa I + D)^-1 e."""
-    res = ek.solve(chained, (2, 3, 4), PAPER_LAMBDA0, max_iter=3)
+    res = ek.solve(chained, (2, 3, 4), PAPER_LAMBDA0, max_iter=3, step="fixed")
     c = np.array(PAPER_LAMBDA0)
     for _ in range(3):
         y, J = chained.kinematics_and_jacobian(c)
@@ -155,15 +155,15 @@ def test_compiled_loop_is_called_directly_with_its_own_types(chained):
     a target of any other layout (unaligned, byte-swapped, strided) is copied to the one type
     first, so it gives the same numbers and no second compile."""
     target = np.array(PAPER_TARGETS[2], dtype=float)
-    ref = ek.solve(chained, target, PAPER_LAMBDA0)
-    ek.solve(chained, target, PAPER_LAMBDA0)
+    ref = ek.solve(chained, target, PAPER_LAMBDA0, step="fixed")
+    ek.solve(chained, target, PAPER_LAMBDA0, step="fixed")
     assert type(chained.engine._loop_args[0]) is type(len)  # the compiled entry point
     raw = np.zeros(8 * 3 + 1, dtype=np.uint8)
     unaligned = raw[1:].view(np.float64)
     unaligned[:] = target
     assert not unaligned.flags.aligned
     for t in (unaligned, target.astype(">f8"), np.repeat(target, 2)[::2], list(target)):
-        res = ek.solve(chained, t, PAPER_LAMBDA0)
+        res = ek.solve(chained, t, PAPER_LAMBDA0, step="fixed")
         assert res.iterations == ref.iterations == 155
         assert np.array_equal(res.c, ref.c)
     assert len(chained.engine.module.solve_loop.signatures) == 1

@@ -20,10 +20,12 @@ from .model import Model
 from .objectives import MinNorm
 from .problem import Problem, Trajectory
 from .result import BatchResult, FlowSettings, Settings, SolveResult
+from .robot import Robot, State
 from .solver import Replay, replay, solve, solve_flow, solve_many
 from .status import Status
 from .strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
 from .tasks import Task
+from .timing import retime
 
 _startup.resume()
 
@@ -52,10 +54,12 @@ __all__ = [
     "Problem",
     "PseudoInverse",
     "Replay",
+    "Robot",
     "Settings",
     "ShapeError",
     "SingularConfigurationError",
     "SolveResult",
+    "State",
     "StateBounds",
     "Status",
     "Task",
@@ -65,6 +69,7 @@ __all__ = [
     "inverses",
     "models",
     "replay",
+    "retime",
     "solve",
     "solve_flow",
     "solve_many",

@@ -22,10 +22,13 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["KINDS", "MAX_DEGREE", "MAX_SIZE", "Basis"]
+__all__ = ["KINDS", "MAX_DEGREE", "MAX_SIZE", "REST_KINDS", "Basis"]
 
 #: The basis kinds, one name each everywhere (the command line, problem files, JSON).
-KINDS = ("fourier", "legendre", "piecewise", "functions")
+KINDS = ("fourier", "legendre", "piecewise", "functions", "rest", "rest-smooth")
+#: The rest-to-rest kinds: every control vanishes at 0 and T (``"rest-smooth"``: its first
+#: derivative too).
+REST_KINDS = ("rest", "rest-smooth")
 
 #: Most functions in one basis (Fourier order up to 1000, piecewise constant up to 2001 pieces).
 MAX_SIZE = 2001
@@ -116,7 +119,8 @@ class Basis:
 
     Coefficients are ordered control-major: ``(lambda_u1[0..b), lambda_u2[0..b), ...)``, so
     ``u_i(t) = sum_j lambda[i*b + j] * phi_j(t)``. Use the constructors :meth:`from_functions`,
-    :meth:`fourier`, :meth:`legendre` and :meth:`piecewise_constant`.
+    :meth:`fourier`, :meth:`legendre`, :meth:`piecewise_constant` and :meth:`at_rest` (the
+    rest-to-rest series, whose controls vanish at 0 and T).
     """
 
     kind: str
@@ -136,7 +140,8 @@ class Basis:
                                          or len(self.functions) != self.size):
             raise InvalidInputError(
                 "Basis", f"Basis({self.kind!r}, ...)", "a basis made by Basis.fourier, "
-                "Basis.legendre, Basis.piecewise_constant or Basis.from_functions")
+                "Basis.legendre, Basis.piecewise_constant, Basis.at_rest or "
+                "Basis.from_functions")
 
     # --- constructors -------------------------------------------------------------------
     @classmethod
@@ -214,6 +219,91 @@ class Basis:
             funcs += [sp.sin(kk * w * _time()), sp.cos(kk * w * _time())]
         b = cls.from_functions(funcs, t=_time(), T=T, _smooth=True)
         return cls("fourier", T, b.size, b.functions, order, b._numeric)
+
+    @classmethod
+    def at_rest(cls, order: int, *, T: float, smooth: bool = False) -> Basis:
+        """Rest to rest: ``{sin(pi t / T), ..., sin(K pi t / T)}``, size K; every control
+        ``u(t) = P(t) lambda`` is 0 at ``t = 0`` and ``t = T``.
+
+        With ``smooth=True`` the functions are ``1 - cos(2 pi k t / T)``, k = 1..K, whose
+        first derivatives vanish at 0 and T as well: the motion starts and ends at rest with
+        no step in acceleration either. Both are functions of ``t / T`` only, so a change of
+        time scale (:func:`endoik.retime`) maps the basis on ``[0, T]`` onto the one on
+        ``[0, s T]``.
+
+        Parameters
+        ----------
+        order : int
+            K >= 1, the number of functions per control.
+        T : float
+            The horizon, T > 0.
+        smooth : bool
+            Also make the controls' first derivatives vanish at 0 and T.
+
+        Returns
+        -------
+        Basis
+            Of kind ``"rest"`` (or ``"rest-smooth"``) and size K.
+
+        Raises
+        ------
+        InvalidInputError
+            ``order`` below 1 or above :data:`MAX_SIZE`, or ``T`` not positive.
+
+        Examples
+        --------
+        >>> b = Basis.at_rest(3, T=2.0)
+        >>> bool(abs(b.values([0.0, 2.0])).max() < 1e-12)
+        True
+        """
+        order = v.integer("order", order, low=1, high=MAX_SIZE)
+        T = v.real("T", T, low=0.0, low_open=True)
+        if not isinstance(smooth, bool):
+            raise InvalidTypeError("smooth", smooth, "True or False")
+        tt = _time() / sp.Float(T)
+        if smooth:
+            funcs = [1 - sp.cos(2 * kk * sp.pi * tt) for kk in range(1, order + 1)]
+        else:
+            funcs = [sp.sin(kk * sp.pi * tt) for kk in range(1, order + 1)]
+        b = cls.from_functions(funcs, t=_time(), T=T, _smooth=True)
+        return cls("rest-smooth" if smooth else "rest", T, b.size, b.functions, order,
+                   b._numeric)
+
+    @property
+    def at_rest_ends(self) -> bool:
+        """Whether every control of this basis vanishes at 0 and T (a rest-to-rest kind)."""
+        return self.kind in REST_KINDS
+
+    def rescaled(self, T: float) -> Basis:
+        """The same family on ``[0, T]``: ``phi_j(t T_old / T)``, so that coefficients ``lambda``
+        on the old horizon give the controls ``u(t T_old / T)`` on the new one (see
+        :func:`endoik.retime`)."""
+        T = v.real("T", T, low=0.0, low_open=True)
+        if self.kind == "fourier":
+            return Basis.fourier(self.order, T=T)
+        if self.kind == "legendre":
+            return Basis.legendre(self.order, T=T)
+        if self.kind == "piecewise":
+            return Basis.piecewise_constant(self.order, T=T)
+        if self.kind in REST_KINDS:
+            return Basis.at_rest(self.order, T=T, smooth=self.kind == "rest-smooth")
+        t = _time()
+        funcs = [f.subs(t, t * sp.Float(self.T) / sp.Float(T)) for f in self.functions]
+        return Basis.from_functions(funcs, t=t, T=T, _smooth=True)
+
+    def derivatives(self, t: Any) -> NDArray[np.float64]:
+        """First derivatives ``phi_j'(t)`` at times ``t``, shape (len(t), b) (SymPy's
+        derivatives made numeric); refused for a piecewise-constant basis, whose controls
+        jump."""
+        if self.kind == "piecewise":
+            raise InvalidInputError("basis", self, "a basis of smooth functions (a "
+                                    "piecewise-constant basis has no derivative at its jumps)")
+        ts = v.times("t", t)
+        d = self.__dict__.get("_derivative")
+        if d is None:
+            d = _Lambdified(tuple(sp.diff(f, _time()) for f in self.functions))
+            object.__setattr__(self, "_derivative", d)
+        return np.asarray(d(ts), dtype=np.float64).reshape(ts.size, self.size)
 
     @classmethod
     def legendre(cls, degree: int, *, T: float) -> Basis:
@@ -301,7 +391,7 @@ class Basis:
     def describe(self) -> dict[str, Any]:
         """A JSON-ready description (kind, size, T, and the functions when symbolic)."""
         out: dict[str, Any] = {"kind": self.kind, "size": self.size, "T": self.T}
-        if self.kind in ("fourier", "legendre", "piecewise"):
+        if self.kind in ("fourier", "legendre", "piecewise", *REST_KINDS):
             out["order"] = self.order
         if self.kind == "functions":
             out["functions"] = list(self.function_texts)

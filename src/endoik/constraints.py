@@ -125,6 +125,18 @@ class JointLimits(Constraint):
     joints are states, bounded along the whole motion); None means every static joint ``x`` in
     order. ``lower`` and ``upper`` are numbers (the same for each joint) or one per joint;
     None or an infinity leaves that side free.
+
+    With neither ``lower`` nor ``upper`` the limits are the model's own (``Model.limits``,
+    e.g. a URDF's): ``JointLimits()`` bounds every joint that has limits, ``JointLimits(
+    joints=[...])`` the named ones. A JointLimits that bounds nothing (the model has no
+    limits, or every bound is infinite) is refused when it is bound to a problem.
+
+    Examples
+    --------
+    >>> JointLimits().uses_model_limits
+    True
+    >>> JointLimits(-1.0, 1.0, joints=["x1"]).uses_model_limits
+    False
     """
 
     lower: Any = None
@@ -133,10 +145,13 @@ class JointLimits(Constraint):
     kind: str = field(default="joint_limits", init=False, repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "lower", _bound("JointLimits.lower", self.lower,
-                                                 default=-math.inf))
-        object.__setattr__(self, "upper", _bound("JointLimits.upper", self.upper,
-                                                 default=math.inf))
+        if self.lower is None and self.upper is None:
+            object.__setattr__(self, "lower", None)  # the model's own limits, when bound
+        else:
+            object.__setattr__(self, "lower", _bound("JointLimits.lower", self.lower,
+                                                     default=-math.inf))
+            object.__setattr__(self, "upper", _bound("JointLimits.upper", self.upper,
+                                                     default=math.inf))
         if self.joints is not None:
             if isinstance(self.joints, str):
                 object.__setattr__(self, "joints", (self.joints,))
@@ -150,8 +165,41 @@ class JointLimits(Constraint):
 
     @property
     def names(self) -> tuple[str, ...] | None:
-        """The bounded joints' names (None: every static joint x, in order)."""
+        """The bounded joints' names (None: every static joint x, in order, or with the
+        model's own limits every joint that has limits)."""
         return None if self.joints is None else tuple(self.joints)
+
+    @property
+    def uses_model_limits(self) -> bool:
+        """Whether the bounds are the model's own (neither ``lower`` nor ``upper`` given)."""
+        return self.lower is None and self.upper is None
+
+    def of_model(self, model: Any) -> JointLimits:
+        """This constraint with the model's own limits filled in (itself when it has bounds).
+
+        Raises
+        ------
+        InvalidInputError
+            The model carries no limits, or a named joint has none.
+        """
+        if not self.uses_model_limits:
+            return self
+        limits = dict(getattr(model, "limits", None) or {})
+        name = getattr(model, "name", "model")
+        if not limits:
+            raise InvalidInputError("JointLimits", "no lower or upper bounds",
+                                    f"bounds (lower=..., upper=...): model {name!r} carries "
+                                    "no joint limits of its own, so JointLimits() would "
+                                    "constrain nothing")
+        names = list(self.joints) if self.joints is not None else list(limits)
+        missing = [nm for nm in names if nm not in limits]
+        if missing:
+            raise InvalidInputError("JointLimits.joints", missing[0],
+                                    f"a joint with limits in model {name!r} (those with "
+                                    f"limits: {', '.join(limits)}), or bounds lower=..., "
+                                    "upper=...")
+        return JointLimits([float(limits[nm][0]) for nm in names],
+                           [float(limits[nm][1]) for nm in names], joints=names)
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "lower": self.lower, "upper": self.upper,
@@ -261,10 +309,7 @@ def model_limits(model: Any) -> list[Constraint]:
     limits = dict(getattr(model, "limits", None) or {})
     if not limits:
         return []
-    names = list(limits)
-    lo = [float(limits[n][0]) for n in names]
-    hi = [float(limits[n][1]) for n in names]
-    return [JointLimits(lo, hi, joints=names)]
+    return [JointLimits().of_model(model)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -632,6 +677,7 @@ class BoundConstraints:
         for owner, con in enumerate(self.constraints):
             label = type(con).__name__
             if isinstance(con, JointLimits):
+                con = con.of_model(model)
                 names = list(con.joints) if con.joints is not None else xnames
                 if not names:
                     raise InvalidInputError("JointLimits.joints", con.joints,
@@ -640,6 +686,10 @@ class BoundConstraints:
                 lo = _sized(f"{label}.lower", con.lower, len(names), "joint")
                 hi = _sized(f"{label}.upper", con.upper, len(names), "joint")
                 _ordered(label, lo, hi)
+                if not (np.isfinite(lo).any() or np.isfinite(hi).any()):
+                    raise InvalidInputError("JointLimits", con.describe(),
+                                            "at least one finite bound (every bound given is "
+                                            "infinite, so it would constrain nothing)")
                 cols, stat_names, states = [], [], []
                 for name, a, b in zip(names, lo, hi, strict=True):
                     if name in xnames:
@@ -671,6 +721,10 @@ class BoundConstraints:
                 lo = _sized(f"{label}.lower", con.lower, problem.m, "control")
                 hi = _sized(f"{label}.upper", con.upper, problem.m, "control")
                 _ordered(label, lo, hi)
+                if not (np.isfinite(lo).any() or np.isfinite(hi).any()):
+                    raise InvalidInputError("ControlBounds", con.describe(),
+                                            "at least one finite bound (without one it would "
+                                            "constrain nothing)")
                 self.families.append(_Controls(owner, problem, lo, hi, self.factor))
             elif isinstance(con, StateBounds):
                 if isinstance(con.state, str):
@@ -685,6 +739,10 @@ class BoundConstraints:
                     i = con.state
                 items = []
                 up, lo_s = float(con.upper), float(con.lower)  # type: ignore[arg-type]
+                if not (math.isfinite(up) or math.isfinite(lo_s)):
+                    raise InvalidInputError("StateBounds", con.describe(),
+                                            "a finite lower or upper bound (without one it "
+                                            "would constrain nothing)")
                 if math.isfinite(up):
                     items.append((f"StateBounds: {qnames[i]}(t) <= {_fmt(up)}",
                                   _state_item(i, 1.0, up, model.n, model.p)))

@@ -113,7 +113,10 @@ class Model:
     ``(q, x, params)``, from the platform's reference point to the end effector; ``limits``, a
     mapping joint-symbol name -> ``(lower, upper)`` for arm joints (static ``x``, or driven
     joints that are postures ``q``); ``task``, the :class:`~endoik.tasks.Task` that compares
-    the raw output ``k`` with a target (None: ``e = k - y_d``).
+    the raw output ``k`` with a target (None: ``e = k - y_d``); ``robot``, a
+    :class:`~endoik.robot.Robot` (speed limits) for a model of a real robot, whose problems
+    then take the robot's defaults (limits on, rest to rest, timed; see :mod:`endoik.robot`),
+    or None (the paper's formulation).
     """
 
     q: Sequence[sp.Symbol]
@@ -127,6 +130,7 @@ class Model:
     points: Mapping[str, Any] = field(default_factory=dict)
     limits: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     task: Any = None
+    robot: Any = None
 
     def __post_init__(self) -> None:
         q = _symbols("q", self.q)
@@ -198,6 +202,12 @@ class Model:
         set_(self, "G", G)
         set_(self, "k", k)
         set_(self, "points", self._points(names, allowed | set(x)))
+        if self.robot is not None:
+            from .robot import Robot
+
+            if not isinstance(self.robot, Robot):
+                raise ModelError(f"robot: expected an endoik.robot.Robot or None, got "
+                                 f"{self.robot!r}")
         set_(self, "limits", self._limits(q, x))
         if self.task is not None:
             from .tasks import Task
@@ -366,7 +376,7 @@ class Model:
             new[key] = val
         return Model(self.q, self.u, self.x, self.G, self.k, params=new, name=self.name,
                      description=self.description, points=self.points, limits=self.limits,
-                     task=self.task)
+                     task=self.task, robot=self.robot)
 
     def __repr__(self) -> str:
         return (f"Model({self.name!r}, n={self.n}, m={self.m}, p={self.p}, r={self.r}, "

@@ -73,12 +73,37 @@ class Problem:
         What of the raw output ``K(c)`` (r,) is compared with the target (see
         :mod:`endoik.tasks`): default the model's own ``Model.task``, and without one the
         paper's ``e = K(c) - y_d``. A pose task takes 4x4 targets and has a 6-D error.
+    start : State, optional
+        Where the robot is at ``t = 0`` (:class:`~endoik.robot.State`): the platform's
+        posture and the arm's joints. For a robot the default is ``State()``, the platform at
+        the origin and every joint at its home (the middle of its limits); it sets ``q0``
+        (which is then not given) and the start of a static arm's joints.
+    limits : bool, optional
+        Keep the arm's joints within the model's own limits (``JointLimits()``); default on
+        for a robot (``Model.robot``), off otherwise.
+    velocity : bool, optional
+        Bound each control by the robot's speed limits (``ControlBounds``); default on for a
+        robot whose horizon is fixed. With ``T="auto"`` the motion is instead timed to those
+        limits after the solve (:func:`endoik.retime`).
+    T : float or "auto", optional
+        The horizon when no basis is given (a robot's default basis is then
+        :meth:`Basis.at_rest` on it), or ``"auto"``: plan on a nominal horizon and let the
+        solve rescale time to the shortest horizon meeting the speed limits, the default for
+        a robot without a basis.
 
     Raises
     ------
     InvalidInputError
         A parameter of the wrong type, shape or range, or an L2 metric whose Gram matrix is
         singular or ill-conditioned (a degenerate basis).
+
+    Examples
+    --------
+    The paper's formulation on a robot, every robot default switched off:
+
+    >>> import endoik as ek  # doctest: +SKIP
+    >>> ek.Problem(ek.models.tiago(arm="static"), ek.Basis.fourier(3, T=1.0),
+    ...            limits=False, velocity=False)  # doctest: +SKIP
     """
 
     #: Largest accepted condition number of the metric M.
@@ -86,10 +111,14 @@ class Problem:
 
     def __init__(self, model: Model, basis: Basis | None = None, *, q0: Any = None,
                  steps: int = 200, metric: str = "coefficients", R: Any = None,
-                 W: Any = None, constraints: Any = (), task: Any = None) -> None:
+                 W: Any = None, constraints: Any = (), task: Any = None, start: Any = None,
+                 limits: bool | None = None, velocity: bool | None = None,
+                 T: Any = None) -> None:
         if not isinstance(model, Model):
             raise InvalidTypeError("model", model, "an endoik.Model")
         self.model = model
+        basis, q0, constraints = self._robot_defaults(model, basis, q0, constraints, start,
+                                                      limits, velocity, T)
         task = model.task if task is None else task
         if task is not None:
             if not isinstance(task, Task):
@@ -160,6 +189,75 @@ class Problem:
         self.constraints = tuple(constraints) if constraints is not None else ()
         if self.constraints:
             bind(self, self.constraints)  # refuse what does not fit the model now
+
+    def _robot_defaults(self, model: Model, basis: Any, q0: Any, constraints: Any, start: Any,
+                        limits: Any, velocity: Any, T: Any) -> tuple[Any, Any, Any]:
+        """The basis, ``q0`` and constraints with a robot's defaults filled in (see the class
+        docstring); sets :attr:`start`, :attr:`x_start` and :attr:`timing`."""
+        from .constraints import ControlBounds, JointLimits
+        from .robot import DEFAULT_HORIZON, DEFAULT_REST_ORDER, State
+
+        robot = getattr(model, "robot", None)  # a model recorded by endoik.warm has none
+        for name, flag in (("limits", limits), ("velocity", velocity)):
+            if flag is not None and not isinstance(flag, bool):
+                raise InvalidTypeError(name, flag, "True, False or None (the model's default)")
+        auto = False
+        if T is not None:
+            if isinstance(T, str):
+                if T != "auto":
+                    raise ChoiceError("T", T, ["auto", "a positive number"])
+                auto = True
+            else:
+                T = v.real("T", T, low=0.0, low_open=True)
+                if basis is not None:
+                    raise InvalidInputError("T", T, "None when a basis is given (the horizon "
+                                            "is the basis's T), or 'auto'")
+        if basis is None and model.n > 0 and (robot is not None or T is not None):
+            if T is None:
+                auto = True  # a robot's default: timed to its speed limits
+            basis = Basis.at_rest(DEFAULT_REST_ORDER,
+                                  T=DEFAULT_HORIZON if T is None or auto else T)
+        if auto and model.n == 0:
+            raise InvalidInputError("T", T, "None for a stationary arm (it has no motion to "
+                                    "time)")
+        if start is not None and not isinstance(start, State):
+            raise InvalidTypeError("start", start, "an endoik.State or None")
+        if start is None and robot is not None and q0 is None:
+            start = State()
+        x_start = None
+        if start is not None:
+            if q0 is not None:
+                raise InvalidInputError("q0", q0, "None when a start state is given (the "
+                                        "state sets q0)")
+            q0 = start.q0(model)
+            x_start = start.x0(model) if model.p else None
+        user = list(constraints) if isinstance(constraints, (list, tuple)) else constraints
+        if isinstance(user, list):
+            extra: list[Any] = []
+            want_limits = robot is not None if limits is None else limits
+            if want_limits and (limits or model.limits) and not any(
+                    isinstance(cn, JointLimits) for cn in user):
+                extra.append(JointLimits())  # refused when the model has no limits
+            want_v = (robot is not None and not auto) if velocity is None else velocity
+            if want_v and not any(isinstance(cn, ControlBounds) for cn in user):
+                if robot is None:
+                    raise InvalidInputError("velocity", velocity, "False or None: model "
+                                            f"{model.name!r} is not a robot (Model.robot is "
+                                            "None), so it has no speed limits")
+                vmax = robot.bounds(model.u)
+                if np.isfinite(vmax).any():
+                    extra.append(ControlBounds(tuple(-vmax), tuple(vmax)))
+                elif velocity:
+                    raise InvalidInputError("velocity", velocity, f"False or None: robot "
+                                            f"{model.name!r} declares no speed limits")
+            constraints = (*user, *extra)
+        #: The start state (None: ``q0`` as given).
+        self.start = start
+        #: The start of a static arm's joints from the start state (None without one).
+        self.x_start = x_start
+        #: ``"auto"``: a solve times the motion to the speed limits; ``"fixed"``: T as given.
+        self.timing = "auto" if auto else "fixed"
+        return basis, q0, constraints
 
     def __setattr__(self, name: str, value: Any) -> None:
         super().__setattr__(name, value)
@@ -357,12 +455,16 @@ class Problem:
         return Trajectory(t=t, q=qs, y=ys, u=self.controls(c, t), x=self.split(c)[1].copy())
 
     def default_start(self) -> NDArray[np.float64]:
-        """The documented default start: every coefficient and joint 0.1 (the paper's lambda0).
+        """The documented default start: every coefficient and joint 0.1 (the paper's lambda0);
+        with a start state, a static arm's joints start where the state puts them.
 
         It is non-singular for the catalogue models: the platform moves, and no arm is
         stretched or folded.
         """
-        return np.full(self.s, 0.1)
+        c0 = np.full(self.s, 0.1)
+        if self.x_start is not None:
+            c0[self.m * self.b:] = self.x_start
+        return c0
 
     def describe(self) -> dict[str, Any]:
         """Settings as a JSON-ready dictionary (enough to rebuild the problem)."""
@@ -382,6 +484,8 @@ class Problem:
             "constraints": [getattr(cn, "describe", lambda cn=cn: repr(cn))()
                             for cn in self.constraints],
             "task": self.task.describe() if self.task is not None else None,
+            "start": self.start.describe() if self.start is not None else None,
+            "timing": self.timing,
         }
 
     def __repr__(self) -> str:

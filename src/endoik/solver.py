@@ -120,6 +120,16 @@ def _options(st: Settings, *, it0: int, it_end: int, h: float, div: float,
         rcond=st.inverse.rcond, stall_sigma=STALL_SIGMA, stall_progress=STALL_PROGRESS)
 
 
+def _timed(result: SolveResult) -> SolveResult:
+    """A converged result of a problem with ``timing == "auto"`` timed to its speed limits
+    (:func:`endoik.retime`); any other result as it is."""
+    if getattr(result.problem, "timing", "fixed") != "auto" or result.status != _CONVERGED:
+        return result
+    from .timing import retime
+
+    return retime(result)
+
+
 def _check_problem(problem: Any) -> Problem:
     if not isinstance(problem, Problem):
         raise InvalidTypeError("problem", problem, "an endoik.Problem")
@@ -345,8 +355,8 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
         ``SRI(kappa)`` (default, eq. (13)), ``PseudoInverse(rcond)`` or ``Transpose()``, or
         the names ``"sri"``, ``"pinv"``, ``"transpose"``.
     step : StepRule or str, optional
-        ``FixedStep(h)`` (default, the paper's iteration) or ``AdaptiveStep(...)``, or the
-        names ``"fixed"``, ``"adaptive"``.
+        ``AdaptiveStep()`` (the default) or ``FixedStep(h)`` (the paper's iteration, also
+        what the shorthand ``h=`` alone gives), or the names ``"adaptive"``, ``"fixed"``.
     tol : float
         The motion must reach the target within ``tol`` (Euclidean norm of e).
     max_iter : int
@@ -370,7 +380,10 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     Returns
     -------
     SolveResult
-        Its ``status`` says how the solve ended and ``message`` what to change.
+        Its ``status`` says how the solve ended and ``message`` what to change. For a
+        problem timed automatically (``Problem(..., T="auto")``, a robot's default) a
+        converged motion is rescaled to the shortest horizon meeting the speed limits
+        (:func:`endoik.retime`; ``details["timing"]``).
 
     Raises
     ------
@@ -388,7 +401,8 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     if problem.constraints or objective is not None:
         from .constrained import solve_constrained
 
-        return solve_constrained(problem, yd, c_start, settings=st, objective=objective)
+        return _timed(solve_constrained(problem, yd, c_start, settings=st,
+                                        objective=objective))
     engine = problem._engine
     compile_s = 0.0 if engine._module is not None else _load(problem)
     t_start = time.perf_counter()
@@ -404,8 +418,8 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
             problem.config(c_start, "c0")
         status = _BY_CODE[code]
         if n == 0:  # no motion to integrate: the loop's error is the error
-            return _finished(problem, status, c, c_start, yd, st, errors, stats, e, y,
-                             float(stats[3]), 0.0, 0, compile_s, t_start)
+            return _timed(_finished(problem, status, c, c_start, yd, st, errors, stats, e,
+                                    y, float(stats[3]), 0.0, 0, compile_s, t_start))
         run = _Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
                    y=y, h=float(stats[0]), it=int(stats[1]), div=float(stats[4]),
                    status=status, t_start=t_start, err=float(stats[3]))
@@ -415,7 +429,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
                    t_start=t_start)
         run.loop(st.tol)
     run.verify()
-    return _result(run, c_start, compile_s)
+    return _timed(_result(run, c_start, compile_s))
 
 
 def _target(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:

@@ -1,7 +1,8 @@
 """The choices a solve is made of: a Jacobian inverse and a step rule, as small frozen objects.
 
 ``solve(problem, target, c0, inverse=SRI(0.5), step=FixedStep(0.1))`` is the paper's
-iteration (17); ``kappa=`` and ``h=`` stay as its shorthand. Each strategy validates its own
+iteration (17); ``kappa=`` and ``h=`` stay as its shorthand (``kappa=0.5, h=0.1``). Without
+a step rule or ``h`` a solve takes :class:`AdaptiveStep`. Each strategy validates its own
 parameters when it is made and carries the integer code the compiled engine uses.
 """
 
@@ -225,10 +226,12 @@ def resolve(inverse: Any = None, step: Any = None, *, kappa: Any = None, h: Any 
     """The strategies of a solve from explicit objects, names and the paper's shorthand.
 
     ``inverse`` is an :class:`Inverse`, a name (``"sri"``, ``"pinv"``, ``"transpose"``) or
-    None (SRI); ``step`` a :class:`StepRule`, ``"fixed"``, ``"adaptive"`` or None (fixed).
-    ``kappa``, ``h``, ``rcond`` and the adaptive settings (``h_max``, ``grow``, ``shrink``,
-    ``h_min``) are shorthand: ``kappa=0.5, h=0.1`` is exactly ``SRI(0.5), FixedStep(0.1)``. A
-    shorthand that conflicts with an explicit strategy, or means nothing for it, is refused.
+    None (SRI); ``step`` a :class:`StepRule`, ``"fixed"``, ``"adaptive"`` or None (the
+    default: ``AdaptiveStep()``, or ``FixedStep(h)`` when the paper's shorthand ``h`` is given
+    without adaptive settings). ``kappa``, ``h``, ``rcond`` and the adaptive settings
+    (``h_max``, ``grow``, ``shrink``, ``h_min``) are shorthand: ``kappa=0.5, h=0.1`` is exactly
+    ``SRI(0.5), FixedStep(0.1)``, the paper's iteration (17). A shorthand that conflicts with
+    an explicit strategy, or means nothing for it, is refused.
     """
     unknown = set(adaptive) - set(_ADAPTIVE_KEYS)
     if unknown:
@@ -273,7 +276,10 @@ def resolve(inverse: Any = None, step: Any = None, *, kappa: Any = None, h: Any 
     # --- the step rule
     given = {k: val for k, val in adaptive.items() if _is_set(val)}
     if step is None or isinstance(step, str):
-        name = "fixed" if step is None else step
+        # no step named: the paper's fixed step when its shorthand h is given alone, else the
+        # adaptive step (the default: it needs a few iterations where a fixed h needs hundreds)
+        name = step if step is not None else ("fixed" if h is not None and not given
+                                              else "adaptive")
         if name not in STEPS:
             raise ChoiceError("step", step, list(STEPS))
         if name == "fixed":

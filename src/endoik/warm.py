@@ -195,11 +195,11 @@ def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any]
 def _describe(problem: Any) -> dict[str, Any] | None:
     """The record of ``problem``, or None when it cannot be recorded (a task other than its
     model's, constraints, a weighted metric, a basis whose evaluation is not a printed NumPy
-    function)."""
+    function, a robot's model, whose defaults the record does not hold)."""
     model, basis = problem.model, problem.basis
     if ((problem.task is not None and problem.task != model.task) or problem.constraints
             or problem.R is not None or problem.W is not None or problem.whitening is not None
-            or type(model) is not Model):
+            or type(model) is not Model or model.robot is not None):
         return None
     rec_basis: dict[str, Any] | None = None
     if basis is not None:

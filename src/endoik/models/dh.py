@@ -109,15 +109,19 @@ def dh_chain(table: Sequence[DHRow], *, convention: str = "standard",
 
 def from_dh(table: Sequence[DHRow], *, convention: str = "standard",
             platform: Any = "unicycle", mount: Any = None, task: Any = "pose",
-            arm: str = "static", tool: Any = None, name: str = "dh-arm") -> Model:
+            arm: str = "driven", tool: Any = None, name: str = "dh-arm",
+            platform_velocity: Any = None) -> Model:
     """A mobile manipulator (eq. 1) whose arm is given by a DH table.
 
     ``table`` rows are ``(a, alpha, d, theta)``, ``(a, alpha, d, theta, kind)`` or mappings
     with keys ``a``, ``alpha``, ``d``, ``theta``, ``kind``, ``name``, ``limits``. ``platform``,
-    ``mount``, ``task`` and ``arm`` as in :func:`~endoik.models.from_urdf`.
+    ``mount``, ``task``, ``arm`` (default ``"driven"``) and ``platform_velocity`` as in
+    :func:`~endoik.models.from_urdf`; a DH table carries no joint speeds, so only the
+    platform's controls are speed-limited.
     """
     from .mounting import mount_chain
 
     chain = dh_chain(table, convention=convention, tool=tool)
     return mount_chain(chain, platform=platform, mount=mount, task=task, arm=arm, name=name,
-                       description=f"{len(chain.joints)}-joint {convention} DH arm")
+                       description=f"{len(chain.joints)}-joint {convention} DH arm",
+                       platform_velocity=platform_velocity)

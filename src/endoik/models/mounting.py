@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from ..errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
 from ..model import Model
+from ..robot import Robot, home
 from ..tasks import Task, validate_pose
 from .spatial import Chain, rpy_matrix, sym_matrix, transform
 
@@ -34,12 +35,20 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["ARMS", "SPATIAL_PLATFORMS", "home", "mount_chain", "mount_transform",
-           "start_configuration", "start_posture"]
+__all__ = ["ARMS", "PLATFORM_VELOCITY", "SPATIAL_PLATFORMS", "home", "mount_chain",
+           "mount_transform", "start_configuration", "start_posture"]
 
 ARMS = ("static", "driven")
 #: Catalogue platforms whose output is a planar pose (x, y, heading).
 SPATIAL_PLATFORMS = ("unicycle", "kinematic-car")
+#: The speed limits a catalogue platform declares for its controls when an arm is mounted on
+#: it: the unicycle's forward speed ``v`` (m/s) and turn rate ``w`` (rad/s), as a
+#: differential-drive base such as TIAGo's (1 m/s); the kinematic car's speed ``v`` (m/s)
+#: and steering rate ``w`` (rad/s).
+PLATFORM_VELOCITY: dict[str, dict[str, float]] = {
+    "unicycle": {"v": 1.0, "w": 1.0},
+    "kinematic-car": {"v": 1.0, "w": 0.5},
+}
 
 
 def mount_transform(mount: Any) -> NDArray[np.float64]:
@@ -98,14 +107,17 @@ def _task(task: Any) -> Task:
 
 
 def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
-                task: Any = "pose", arm: str = "static", name: str = "arm",
-                description: str = "") -> Model:
+                task: Any = "pose", arm: str = "driven", name: str = "arm",
+                description: str = "", platform_velocity: Any = None) -> Model:
     """The model (eq. 1) of ``chain`` mounted at ``mount`` on ``platform``, for ``task``.
 
     Joint symbols are named after the chain's joints; ``Model.limits`` holds their limits,
     ``Model.points`` the platform's reference point, the arm's base and each joint's origin in
     world coordinates (for drawing), and ``Model.task`` the :class:`~endoik.tasks.Task` whose
-    raw outputs ``k`` is.
+    raw outputs ``k`` is. ``Model.robot`` (a :class:`~endoik.robot.Robot`) holds the speed
+    limits: each driven joint's rate from the chain (a URDF's ``<limit velocity>``) and the
+    platform's controls from ``platform_velocity`` (a mapping control name -> limit; default
+    :data:`PLATFORM_VELOCITY` for a catalogue platform, none for another).
     """
     if not isinstance(chain, Chain):
         raise InvalidTypeError("chain", chain, "an endoik.models.spatial.Chain")
@@ -174,7 +186,31 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
     return Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
                  name=f"{name}-{arm}" if arm == "driven" else name,
                  description=f"{description} ({kind}, {arm} arm, task {tk.name})",
-                 points=pts, limits=limits, task=tk)
+                 points=pts, limits=limits, task=tk,
+                 robot=_robot(chain, plat, platform, platform_velocity, arm, u))
+
+
+def _robot(chain: Chain, plat: Model | None, platform: Any, platform_velocity: Any, arm: str,
+           controls: list[Any]) -> Robot:
+    """The speed limits of the mounted arm's controls (see :func:`mount_chain`)."""
+    if platform_velocity is None:
+        declared = PLATFORM_VELOCITY.get(platform, {}) if isinstance(platform, str) else {}
+    else:
+        declared = platform_velocity
+    velocity = dict(Robot(declared).velocity)  # checked
+    names = {str(c) for c in controls}
+    if plat is not None:
+        unknown = sorted(set(velocity) - {str(c) for c in plat.u})
+        if unknown:
+            raise ChoiceError("platform_velocity", unknown[0], [str(c) for c in plat.u])
+    elif velocity:
+        raise InvalidInputError("platform_velocity", platform_velocity,
+                                "None for a stationary arm (it has no platform)")
+    if arm == "driven":
+        for j in chain.joints:
+            if j.velocity is not None and f"{j.name}_rate" in names:
+                velocity[f"{j.name}_rate"] = float(j.velocity)
+    return Robot(velocity)
 
 
 def start_posture(model: Model, platform: Sequence[float] | None = None,
@@ -212,14 +248,6 @@ def start_posture(model: Model, platform: Sequence[float] | None = None,
             raise InvalidInputError(f"joints[{nm}]", val, "a finite number")
         vals.append(val)
     return np.concatenate([base, np.array(vals)])
-
-
-def home(lower: float = -np.inf, upper: float = np.inf) -> float:
-    """A joint's documented start value: the middle of its limits, 0 without limits (or
-    0 clipped into a one-sided range)."""
-    if np.isfinite(lower) and np.isfinite(upper):
-        return 0.5 * (lower + upper)
-    return float(np.clip(0.0, lower, upper))
 
 
 def start_configuration(problem: Any) -> NDArray[np.float64]:

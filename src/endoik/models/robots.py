@@ -41,14 +41,17 @@ def example_robot_data(relative: str) -> Path:
 
 
 def tiago(platform: Any = "unicycle", mount: Any = None, task: Any = "pose",
-          arm: str = "static") -> Model:
+          arm: str = "driven") -> Model:
     """TIAGo: torso lift and 7-DOF arm from ``base_footprint`` to ``arm_tool_link``.
 
     ``base_footprint`` is the ground point midway between the drive wheels, which is the
     reference point of the differential-drive (unicycle) platform, so the default mount is the
     identity; the URDF's own fixed joints then place the torso (0.0985 + 0.193 + 0.597 m up,
     0.062 m back). Joints ``x``: ``torso_lift_joint`` (prismatic, [0, 0.35] m) and
-    ``arm_1_joint`` .. ``arm_7_joint``, with the URDF's limits in ``Model.limits``.
+    ``arm_1_joint`` .. ``arm_7_joint``, with the URDF's limits in ``Model.limits``. By default
+    the arm is driven (its joints move from the start state) and the model is a robot whose
+    joint speeds are the URDF's and whose base is limited to 1 m/s and 1 rad/s; ``arm="static"``
+    gives the paper's constant joints.
     """
     path = example_robot_data(TIAGO_URDF)
     model = from_urdf(path, tip="arm_tool_link", base_link="base_footprint",
@@ -57,8 +60,9 @@ def tiago(platform: Any = "unicycle", mount: Any = None, task: Any = "pose",
 
 
 def ur5_car(platform: Any = "kinematic-car", mount: Any = ((0.5, 0.0, 0.6), (0.0, 0.0, 0.0)),
-            task: Any = "pose", arm: str = "static") -> Model:
-    """A UR5 (``base_link`` to ``ee_link``, 6 revolute joints) on a kinematic car.
+            task: Any = "pose", arm: str = "driven") -> Model:
+    """A UR5 (``base_link`` to ``ee_link``, 6 revolute joints) on a kinematic car, its arm
+    driven by default (``arm="static"``: the paper's constant joints).
 
     The default mount puts the arm's base 0.5 m ahead of the rear axle (the car's reference
     point, wheelbase 1 m) and 0.6 m above the ground, as on a deck.
@@ -73,4 +77,4 @@ def _renamed(model: Model, name: str, what: str) -> Model:
     return Model(model.q, model.u, model.x, model.G, model.k, params=model.params,
                  name=name if "driven" not in model.name else f"{name}-driven",
                  description=f"{what}: {model.description}", points=model.points,
-                 limits=model.limits, task=model.task)
+                 limits=model.limits, task=model.task, robot=model.robot)

@@ -106,7 +106,8 @@ class Joint:
     the unit ``axis`` (3,) of its own frame by the joint variable named ``name``.
 
     ``limits`` is ``(lower, upper)`` or None (a continuous joint); ``link`` names the frame
-    the joint moves (the child link).
+    the joint moves (the child link); ``velocity`` is the largest joint speed (a URDF's
+    ``<limit velocity>``, rad/s or m/s), or None when not known.
     """
 
     name: str
@@ -114,6 +115,7 @@ class Joint:
     axis: tuple[float, float, float]
     limits: tuple[float, float] | None = None
     link: str = ""
+    velocity: float | None = None
 
     def motion(self, q: sp.Symbol) -> tuple[sp.Matrix, sp.Matrix]:
         """``(R, p)`` of the joint's own motion for the joint variable ``q``."""

@@ -120,7 +120,7 @@ def load_chain(path: str | os.PathLike[str], *, tip: str, base_link: str | None 
 
 # --- the record of a parsed chain --------------------------------------------------------------
 #: Version of the record's layout; part of its key.
-_RECORD_FORMAT = 1
+_RECORD_FORMAT = 2
 
 
 def _file_digest(path: Path) -> str | None:
@@ -141,7 +141,7 @@ def _record_key(digest: str, tip: str, base_link: str | None) -> dict[str, Any]:
 def _to_record(chain: Chain, key: dict[str, Any]) -> dict[str, Any]:
     return {"key": key, "base": chain.base,
             "joints": [[j.name, j.kind, list(j.axis), None if j.limits is None
-                        else list(j.limits), j.link] for j in chain.joints],
+                        else list(j.limits), j.link, j.velocity] for j in chain.joints],
             "constants": [c.ravel().tolist() for c in chain.constants]}
 
 
@@ -164,16 +164,20 @@ def _from_record(record: Any, key: dict[str, Any], path: Path, tip: str) -> Chai
         return None
     parsed: list[Joint] = []
     for item in joints:
-        if not isinstance(item, list) or len(item) != 5:
+        if not isinstance(item, list) or len(item) != 6:
             return None
-        name, kind, axis, limits, link = item
+        name, kind, axis, limits, link, velocity = item
+        speed = None if velocity is None else _numbers([velocity], 1)
+        if velocity is not None and (speed is None or not speed[0] > 0):
+            return None
         unit = _numbers(axis, 3)
         bounds = None if limits is None else _numbers(limits, 2)
         if not isinstance(name, str) or kind not in JOINT_KINDS or unit is None or \
                 (limits is not None and bounds is None) or not isinstance(link, str):
             return None
         parsed.append(Joint(name, kind, (unit[0], unit[1], unit[2]),
-                            None if bounds is None else (bounds[0], bounds[1]), link))
+                            None if bounds is None else (bounds[0], bounds[1]), link,
+                            None if speed is None else speed[0]))
     mats = []
     for c in constants:
         flat = _numbers(c, 16)
@@ -237,16 +241,22 @@ def _parse(path: Path, tip: str, base_link: str | None) -> Chain:
                 raise ModelError(f"URDF file {str(path)!r}: joint {j.name!r} has lower limit "
                                  f"{lo} above upper limit {hi}")
             limits = (lo, hi)
+        velocity = None
+        if j.limit is not None and j.limit.velocity is not None:
+            velocity = float(j.limit.velocity)
+            if not velocity > 0 or not math.isfinite(velocity):
+                velocity = None  # a URDF's 0 (or nonsense) means no limit is given
         unit = axis / norm
         joints.append(Joint(j.name, "prismatic" if j.type == "prismatic" else "revolute",
-                            (float(unit[0]), float(unit[1]), float(unit[2])), limits, j.child))
+                            (float(unit[0]), float(unit[1]), float(unit[2])), limits, j.child,
+                            velocity))
         constants.append(np.eye(4))
     return Chain(tuple(joints), tuple(constants), source=str(path), base=root, tip=tip)
 
 
 def from_urdf(path: str | os.PathLike[str], *, tip: str, platform: Any = "unicycle",
               base_link: str | None = None, mount: Any = None, task: Any = "pose",
-              arm: str = "static") -> Model:
+              arm: str = "driven", platform_velocity: Any = None) -> Model:
     """A mobile manipulator (eq. 1) whose arm is the URDF chain from ``base_link`` to ``tip``.
 
     ``platform``: a catalogue name (``"unicycle"``, ``"kinematic-car"``), a platform
@@ -255,13 +265,17 @@ def from_urdf(path: str | os.PathLike[str], *, tip: str, platform: Any = "unicyc
     sits on the platform, a 4x4 transform or ``(xyz, rpy)`` (default: at the reference
     point). ``task``: ``"pose"`` (output ``k`` = position (3) and rotation matrix row-major
     (9)), ``"position"``, ``"position+yaw"``, a tuple of components, or a
-    :class:`~endoik.tasks.Task`. ``arm``: ``"static"`` (the paper's constant joints ``x``) or
-    ``"driven"`` (joints are postures driven by velocity controls). See
-    :func:`~endoik.models.mounting.mount_chain`.
+    :class:`~endoik.tasks.Task`. ``arm``: ``"driven"`` (the default: joints are postures
+    driven by velocity controls, moving from the start state) or ``"static"`` (the paper's
+    constant joints ``x``). The model is a robot (``Model.robot``): its joints' URDF
+    ``<limit velocity>`` and the platform's ``platform_velocity`` (default: the platform's
+    declared limits, see :data:`~endoik.models.mounting.PLATFORM_VELOCITY`) bound its
+    controls. See :func:`~endoik.models.mounting.mount_chain`.
     """
     from .mounting import mount_chain
 
     chain = load_chain(path, tip=tip, base_link=base_link)
     name = f"{Path(chain.source).stem}-{tip}"
     return mount_chain(chain, platform=platform, mount=mount, task=task, arm=arm, name=name,
-                       description=f"{chain.base} -> {tip} of {Path(chain.source).name}")
+                       description=f"{chain.base} -> {tip} of {Path(chain.source).name}",
+                       platform_velocity=platform_velocity)
