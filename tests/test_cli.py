@@ -422,7 +422,7 @@ def test_debug_shows_the_traceback() -> None:
 @pytest.mark.slow
 def test_solve_paper_problem_json_and_figures(tmp_path: Path, warm: None) -> None:
     """The paper's problem 3 on the command line: basis {1, sin t}, T = 2 pi by default."""
-    res = run("solve", "chained-form", "--target", "2", "3", "4", "--json",
+    res = run("solve", "chained-form", "--target", "2", "3", "4", "--step", "fixed", "--json",
               str(tmp_path / "r.json"), "--plot", str(tmp_path / "figs"))
     assert res.returncode == 0, res.stderr
     assert res.stdout.startswith("status       converged")

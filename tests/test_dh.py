@@ -73,7 +73,7 @@ def fk(model):
 
 @pytest.mark.parametrize("convention", ["standard", "modified"])
 def test_dh_matches_the_textbook_matrices(convention: str) -> None:
-    model = from_dh(TABLE, convention=convention, platform=None)
+    model = from_dh(TABLE, convention=convention, platform=None, arm="static")
     assert [str(s) for s in model.x] == [f"q{i}" for i in range(1, 7)]
     f = fk(model)
     rng = np.random.default_rng(4)
@@ -86,7 +86,7 @@ def test_dh_matches_the_textbook_matrices(convention: str) -> None:
 
 
 def test_standard_dh_matches_pinocchio() -> None:
-    f = fk(from_dh(TABLE, platform=None))
+    f = fk(from_dh(TABLE, platform=None, arm="static"))
     rng = np.random.default_rng(5)
     for _ in range(5):
         q = rng.uniform(-2, 2, 6)
@@ -97,7 +97,7 @@ def test_standard_dh_matches_pinocchio() -> None:
 
 
 def test_planar_2r_closed_form() -> None:
-    model = from_dh([(1.0, 0.0, 0.0, 0.0), (0.5, 0.0, 0.0, 0.0)], platform=None,
+    model = from_dh([(1.0, 0.0, 0.0, 0.0), (0.5, 0.0, 0.0, 0.0)], platform=None, arm="static",
                     task="position")
     q = (0.4, -1.1)
     np.testing.assert_allclose(
@@ -107,7 +107,8 @@ def test_planar_2r_closed_form() -> None:
 
 def test_mapping_rows_name_and_limit_joints() -> None:
     model = from_dh([{"a": 0.3, "name": "shoulder", "limits": (-1, 1)},
-                     {"d": 0.2, "kind": "prismatic", "name": "slide"}], platform="unicycle")
+                     {"d": 0.2, "kind": "prismatic", "name": "slide"}], platform="unicycle",
+                    arm="static")
     assert [str(s) for s in model.x] == ["shoulder", "slide"]
     assert model.limits == {"shoulder": (-1.0, 1.0)}
     assert (model.n, model.m, model.r) == (3, 2, 12)

@@ -75,7 +75,10 @@ def test_catalogue_dimensions():
     assert dims == {"planar-arm": (0, 0, 3, 2), "chained-form": (3, 2, 0, 3),
                     "unicycle": (3, 2, 0, 3), "kinematic-car": (4, 2, 0, 3),
                     "unicycle-2r": (3, 2, 2, 2), "unicycle-3r": (3, 2, 3, 3),
-                    "tiago": (3, 2, 8, 12), "ur5-car": (4, 2, 6, 12)}
+                    "tiago": (11, 10, 0, 12), "ur5-car": (10, 8, 0, 12)}
+    # the robots' arms are driven by default; the paper's static joints on request
+    assert (lambda m: (m.n, m.m, m.p, m.r))(get("tiago", arm="static")) == (3, 2, 8, 12)
+    assert (lambda m: (m.n, m.m, m.p, m.r))(get("ur5-car", arm="static")) == (4, 2, 6, 12)
     with pytest.raises(ek.ChoiceError, match="model: expected one of"):
         get("no-such-robot")
 

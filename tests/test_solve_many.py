@@ -58,8 +58,8 @@ def test_iteration_limit_and_statuses(chained: ek.Problem) -> None:
     """Rows that stop at the iteration limit report it, as solve does."""
     Y = np.array(PAPER_TARGETS)
     C0 = np.tile(PAPER_LAMBDA0, (3, 1))
-    _same_as_solve(chained, Y, C0, max_iter=20)
-    batch = ek.solve_many(chained, Y, PAPER_LAMBDA0, max_iter=20)
+    _same_as_solve(chained, Y, C0, max_iter=20, step="fixed")
+    batch = ek.solve_many(chained, Y, PAPER_LAMBDA0, max_iter=20, step="fixed")
     assert list(batch.status) == ["max_iter"] * 3
     assert np.all(batch.iterations == 20)
 

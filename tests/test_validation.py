@@ -246,7 +246,8 @@ CASES: list[tuple[str, Callable[[], object], type[Exception], str]] = [
      InvalidInputError, "kappa: expected None: the inverse is already given"),
     ("solve h conflicts", lambda: ek.solve(P, Y, step=ek.FixedStep(0.2), h=0.1),
      InvalidInputError, "h: expected None: the step is already given"),
-    ("solve grow with fixed step", lambda: ek.solve(P, Y, grow=3.0), InvalidInputError,
+    ("solve grow with fixed step", lambda: ek.solve(P, Y, step="fixed", grow=3.0),
+     InvalidInputError,
      "grow: expected None with a fixed step"),
     ("solve kappa bool", lambda: ek.solve(P, Y, kappa=True), InvalidTypeError,
      "kappa: expected a real number, not a bool"),
@@ -456,7 +457,7 @@ def test_choice_error_lists_the_choices() -> None:
     lambda: ek.solve(P, Y, foo=1),
     lambda: ek.solve_flow(P, Y, max_iter=3),
     lambda: ek.solve_many(P, [Y], time_limit=1.0),
-    lambda: ek.Problem(CF, B, T=1.0),
+    lambda: ek.Problem(CF, B, horizon=1.0),
     lambda: ek.Basis.fourier(2, T=1.0, t=t),
     lambda: get("unicycle", wheelbase=2.0),
 ])

@@ -573,7 +573,9 @@ class _States(_Family):
         for phi, dq, dx in self._eval(mo):
             G = np.empty((N, self.s))
             if mo.S is not None and self.mb:
-                G[:, :self.mb] = np.einsum("ja,jac->jc", dq, mo.S)
+                # only the postures phi depends on (one for a joint limit): the same sum
+                cols = np.flatnonzero(np.any(dq != 0.0, axis=0))
+                G[:, :self.mb] = np.einsum("ja,jac->jc", dq[:, cols], mo.S[:, cols, :])
             else:
                 G[:, :self.mb] = 0.0
             G[:, self.mb:] = dx

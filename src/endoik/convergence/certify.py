@@ -188,7 +188,9 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
     problem = _problem(problem)
     tgt = problem.target(target)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
-    inv, rule = resolve(inverse, step, kappa=kappa, h=h)
+    # the theorem is about the paper's fixed step: h = 0.1 unless a step is given
+    inv, rule = resolve(inverse, step, kappa=kappa,
+                        h=0.1 if h is None and step is None else h)
     if not isinstance(inv, SRI):
         raise InvalidInputError("inverse", inverse, "endoik.SRI(kappa): Theorem 4.1 is about "
                                 "the singularity-robust inverse")

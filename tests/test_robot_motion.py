@@ -1,0 +1,210 @@
+"""Motions a robot can execute: rest-to-rest bases, start states, robot defaults, timing.
+
+Checked against closed forms (the sine series), finite differences (basis derivatives), and
+the motion integrated again by SciPy (:func:`endoik.export.integrate_motion`) whose speeds
+are read off by differencing its samples.
+"""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import endoik as ek
+from endoik.constraints import bind
+from endoik.export import integrate_motion
+from endoik.models import chained_form, tiago, unicycle_2r
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+
+
+# --- the rest-to-rest bases ---------------------------------------------------------------
+@pytest.mark.parametrize("smooth", [False, True])
+def test_rest_basis_vanishes_at_both_ends(smooth: bool) -> None:
+    b = ek.Basis.at_rest(5, T=2.5, smooth=smooth)
+    assert b.kind == ("rest-smooth" if smooth else "rest") and b.size == 5
+    ends = b.values([0.0, 2.5])
+    assert np.abs(ends).max() <= 1e-15
+    if smooth:
+        assert np.abs(b.derivatives([0.0, 2.5])).max() <= 1e-12
+    ts = np.linspace(0.0, 2.5, 7)
+    k = np.arange(1, 6)
+    want = (1 - np.cos(2 * np.pi * np.outer(ts, k) / 2.5)) if smooth \
+        else np.sin(np.pi * np.outer(ts, k) / 2.5)
+    np.testing.assert_allclose(b.values(ts), want, rtol=0, atol=1e-14)
+
+
+def test_basis_derivatives_match_finite_differences() -> None:
+    b = ek.Basis.at_rest(4, T=1.3)
+    ts = np.linspace(0.1, 1.2, 5)
+    dt = 1e-6
+    fd = (b.values(ts + dt) - b.values(ts - dt)) / (2 * dt)
+    np.testing.assert_allclose(b.derivatives(ts), fd, rtol=0, atol=1e-7)
+    with pytest.raises(ek.InvalidInputError, match="basis"):
+        ek.Basis.piecewise_constant(3, T=1.0).derivatives([0.5])
+
+
+@pytest.mark.parametrize("make", [lambda T: ek.Basis.fourier(2, T=T),
+                                  lambda T: ek.Basis.legendre(3, T=T),
+                                  lambda T: ek.Basis.at_rest(3, T=T, smooth=True)])
+def test_rescaled_basis_is_the_same_function_of_t_over_T(make) -> None:
+    b = make(1.0)
+    r = b.rescaled(3.0)
+    ts = np.linspace(0.0, 1.0, 9)
+    np.testing.assert_allclose(r.values(3.0 * ts), b.values(ts), rtol=0, atol=1e-13)
+
+
+def test_rest_basis_refuses_bad_input() -> None:
+    with pytest.raises(ek.InvalidInputError, match="order"):
+        ek.Basis.at_rest(0, T=1.0)
+    with pytest.raises(ek.InvalidTypeError, match="smooth"):
+        ek.Basis.at_rest(2, T=1.0, smooth=1)
+
+
+# --- JointLimits() means the model's own limits; a constraint of nothing is refused --------
+def test_joint_limits_without_bounds_are_the_models_own() -> None:
+    model = unicycle_2r()
+    limited = ek.Model(model.q, model.u, model.x, model.G, model.k, params=model.params,
+                       limits={"a1": (-1.0, 1.5)})
+    pr = ek.Problem(limited, ek.Basis.fourier(1, T=1.0), steps=50)
+    bc = bind(pr, [ek.JointLimits()])
+    assert bc.labels == ["JointLimits: a1 <= 1.5", "JointLimits: a1 >= -1"]
+    assert ek.JointLimits().describe() == {"kind": "joint_limits", "lower": None,
+                                           "upper": None, "joints": None}
+    with pytest.raises(ek.InvalidInputError, match="JointLimits.joints"):
+        bind(pr, [ek.JointLimits(joints=["a2"])])
+
+
+def test_a_constraint_that_constrains_nothing_is_refused() -> None:
+    pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50)
+    with pytest.raises(ek.InvalidInputError, match="carries no joint limits"):
+        bind(pr, [ek.JointLimits()])
+    with pytest.raises(ek.InvalidInputError, match="constrain nothing"):
+        bind(pr, [ek.JointLimits(-math.inf, math.inf)])
+    with pytest.raises(ek.InvalidInputError, match="constrain nothing"):
+        bind(pr, [ek.ControlBounds()])
+    with pytest.raises(ek.InvalidInputError, match="constrain nothing"):
+        bind(pr, [ek.StateBounds("theta")])
+
+
+# --- robot defaults and start states -------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiago_model() -> ek.Model:
+    pytest.importorskip("yourdfpy")
+    return tiago()
+
+
+def test_a_robot_problem_takes_the_robots_defaults(tiago_model: ek.Model) -> None:
+    m = tiago_model
+    pr = ek.Problem(m)
+    assert pr.timing == "auto" and pr.basis.kind == "rest" and m.p == 0
+    assert pr.constraints == (ek.JointLimits(),)
+    names = [str(s) for s in m.q]
+    home = [0.5 * (m.limits[nm][0] + m.limits[nm][1]) for nm in names[3:]]
+    np.testing.assert_array_equal(pr.q0, [0.0, 0.0, 0.0, *home])
+    # URDF velocity limits and the platform's declared ones bound the controls
+    assert m.robot.velocity["arm_1_joint_rate"] == 2.7 and m.robot.velocity["v"] == 1.0
+    fixed = ek.Problem(m, ek.Basis.at_rest(4, T=3.0))
+    assert fixed.timing == "fixed"
+    cb = [cn for cn in fixed.constraints if isinstance(cn, ek.ControlBounds)]
+    assert cb and cb[0].upper == tuple(m.robot.bounds(m.u))
+    # each switchable off
+    off = ek.Problem(m, ek.Basis.fourier(1, T=1.0), limits=False, velocity=False)
+    assert off.constraints == () and off.timing == "fixed"
+    state = ek.State(base=(1.0, 2.0, 0.5), joints={"arm_4_joint": 1.0})
+    moved = ek.Problem(m, start=state)
+    assert moved.q0[:3].tolist() == [1.0, 2.0, 0.5]
+    assert moved.q0[names.index("arm_4_joint")] == 1.0
+    assert moved.q0[names.index("arm_1_joint")] == pr.q0[names.index("arm_1_joint")]
+
+
+def test_start_state_errors_name_the_parameter(tiago_model: ek.Model) -> None:
+    with pytest.raises(ek.InvalidInputError, match="State.base"):
+        ek.Problem(tiago_model, start=ek.State(base=(1.0, 2.0)))
+    with pytest.raises(ek.ChoiceError, match="State.joints"):
+        ek.Problem(tiago_model, start=ek.State(joints={"elbow": 1.0}))
+    with pytest.raises(ek.InvalidInputError, match="q0"):
+        ek.Problem(tiago_model, start=ek.State(), q0=np.zeros(tiago_model.n))
+    with pytest.raises(ek.ChoiceError, match="T"):
+        ek.Problem(tiago_model, T="soon")
+
+
+def test_the_papers_models_keep_the_papers_formulation(chained: ek.Problem) -> None:
+    assert chained.model.robot is None and chained.constraints == ()
+    assert chained.timing == "fixed" and chained.start is None
+    np.testing.assert_array_equal(chained.default_start(), np.full(chained.s, 0.1))
+    assert chained_form().robot is None and unicycle_2r().robot is None
+    with pytest.raises(ek.InvalidInputError, match="velocity"):
+        ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), velocity=True)
+
+
+# --- timing -----------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def mm() -> ek.Problem:
+    """Unicycle + 2R arm on Fourier(1) and 50 steps (the kernels the suite compiles)."""
+    return ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50)
+
+
+def _speeds(pr: ek.Problem, c: np.ndarray, samples: int = 4001) -> np.ndarray:
+    """|v| and |w| of the motion integrated by SciPy, by central differences of its samples."""
+    ts = np.linspace(0.0, pr.T, samples)
+    q = integrate_motion(pr, c, ts)
+    d = np.gradient(q, ts, axis=0, edge_order=2)
+    return np.column_stack([np.hypot(d[:, 0], d[:, 1]), np.abs(d[:, 2])])
+
+
+def test_retime_meets_the_speed_limits_exactly_on_the_integrated_motion(mm: ek.Problem) -> None:
+    res = ek.solve(mm, (1.5, 0.8))
+    assert res.converged
+    timed = ek.retime(res, velocity={"v": 0.4, "w": 0.9})
+    info = timed.details["timing"]
+    assert timed.converged and info["T"] == pytest.approx(info["scale"] * mm.T, rel=1e-15)
+    speeds = _speeds(timed.problem, timed.c)
+    ratio = max(speeds[:, 0].max() / 0.4, speeds[:, 1].max() / 0.9)
+    assert abs(ratio - 1.0) <= 0.01
+    assert info["velocity_ratio"] == pytest.approx(1.0, abs=1e-9)
+    # the path is kept: the same end point from the independently integrated motion
+    end = integrate_motion(timed.problem, timed.c, [timed.problem.T])[0]
+    np.testing.assert_allclose(end, integrate_motion(mm, res.c, [mm.T])[0], atol=1e-8)
+    assert np.linalg.norm(timed.problem.kinematics(timed.c) - [1.5, 0.8]) <= 1e-6
+
+
+def test_retime_to_an_acceleration_limit(mm: ek.Problem) -> None:
+    res = ek.solve(mm, (1.5, 0.8))
+    timed = ek.retime(res, velocity=100.0, acceleration={"v": 0.3})
+    pr, c = timed.problem, timed.c
+    ts = np.linspace(0.0, pr.T, 4001)
+    v = pr.controls(c, ts)[:, 0]
+    acc = np.abs(np.gradient(v, ts, edge_order=2)).max()
+    assert abs(acc / 0.3 - 1.0) <= 0.01
+    assert timed.details["timing"]["acceleration_ratio"] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_retime_refuses_what_it_cannot_time(mm: ek.Problem) -> None:
+    res = ek.solve(mm, (1.5, 0.8))
+    with pytest.raises(ek.InvalidInputError, match="velocity"):
+        ek.retime(res)  # the paper's model declares no speed limits
+    with pytest.raises(ek.InvalidInputError, match="velocity"):
+        ek.retime(res, velocity=-1.0)
+    with pytest.raises(ek.InvalidTypeError, match="result"):
+        ek.retime("result", velocity=1.0)
+
+
+# --- done when: TIAGo with the defaults -------------------------------------------------
+@pytest.mark.slow
+def test_tiago_default_motions_are_executable(tiago_model: ek.Model) -> None:
+    """Two random reachable poses with nothing but the defaults: converged, and on 1,000
+    samples of the motion integrated again the joints stay within the URDF's position and
+    velocity limits, the motion starts at the start state and is at rest at 0 and T, and
+    the fastest joint or wheel runs at its limit (the timing)."""
+    bench = pytest.importorskip("bench_motions")
+    pr = ek.Problem(tiago_model)
+    poses = bench.random_poses(tiago_model, 3, seed=0)
+    for target in (poses[0], poses[2]):
+        res = ek.solve(pr, target)
+        assert res.converged, res.message
+        checks = bench.check_motion(res, target)
+        assert checks["ok"], checks
+        assert checks["timed"], checks
