@@ -31,7 +31,10 @@ TWO_LINKS = """<robot name="two">
 
 
 def test_tiago_catalogue_entry() -> None:
-    model = ek.models.get("tiago")
+    driven = ek.models.get("tiago")  # the default: the arm's joints are driven postures
+    assert (driven.n, driven.m, driven.p, driven.r) == (11, 10, 0, 12)
+    assert [str(s) for s in driven.q[3:]] == ["torso_lift_joint", *TIAGO_ARM]
+    model = ek.models.get("tiago", arm="static")
     assert (model.n, model.m, model.p, model.r) == (3, 2, 8, 12)
     assert [str(s) for s in model.x] == ["torso_lift_joint", *TIAGO_ARM]
     assert model.limits["torso_lift_joint"] == (0.0, 0.35)
@@ -42,7 +45,8 @@ def test_tiago_catalogue_entry() -> None:
 
 
 def test_ur5_car_catalogue_entry() -> None:
-    model = ek.models.get("ur5-car")
+    assert (lambda m: (m.n, m.m, m.p))(ek.models.get("ur5-car")) == (10, 8, 0)
+    model = ek.models.get("ur5-car", arm="static")
     assert (model.n, model.m, model.p, model.r) == (4, 2, 6, 12)
     assert [str(s) for s in model.q] == ["px", "py", "theta", "phi"]
     mount = sp.lambdify(model.q, model.points["mount"])(1.0, 2.0, np.pi / 2, 0.0)
@@ -187,9 +191,10 @@ def test_tiago_reaches_random_poses_checked_independently() -> None:
     within tol in position and orientation together."""
     from scipy.spatial.transform import Rotation
 
-    model = ek.models.get("tiago")
+    model = ek.models.get("tiago", arm="static")
     path = example_robot_data("tiago_description/robots/tiago.urdf")
-    problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100)
+    problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100, limits=False,
+                         velocity=False)
     c0 = ek.models.start_configuration(problem)
     lim = np.array([model.limits[str(s)] for s in model.x])
     rng = np.random.default_rng(2024)
@@ -213,9 +218,9 @@ def test_tiago_pose_within_its_joint_limits() -> None:
     """The constrained solve takes the pose task too: the URDF limits hold at the solution."""
     from endoik.constraints import model_limits
 
-    model = ek.models.get("tiago")
+    model = ek.models.get("tiago", arm="static")
     problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100,
-                         constraints=model_limits(model))
+                         constraints=model_limits(model), velocity=False)
     target = np.array([[0, 0, 1.0, 0.3], [0, 1, 0, -0.5], [-1, 0, 0, 0.5], [0, 0, 0, 1]])
     res = ek.solve(problem, target, ek.models.start_configuration(problem),
                    inverse=ek.SRI(1e-3), step=ek.AdaptiveStep(h0=1.0, h_max=1.0))

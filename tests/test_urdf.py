@@ -112,7 +112,7 @@ def check_against_pinocchio(model, path, tip, base=None, trials=5, seed=0):
 def test_synthetic_chain_matches_pinocchio(tmp_path: Path) -> None:
     """Prismatic, fixed and continuous joints, rpy origins and non-unit axes."""
     path = write(tmp_path, SYNTHETIC)
-    model = from_urdf(path, tip="tool", platform=None)
+    model = from_urdf(path, tip="tool", platform=None, arm="static")
     assert [str(s) for s in model.x] == ["j1", "slide", "spin"]
     assert model.limits == {"j1": (-1.5, 1.5), "slide": (0.0, 0.4)}
     assert model.n == 0 and model.r == 12
@@ -121,7 +121,7 @@ def test_synthetic_chain_matches_pinocchio(tmp_path: Path) -> None:
 
 def test_synthetic_subchain_from_a_base_link(tmp_path: Path) -> None:
     path = write(tmp_path, SYNTHETIC)
-    model = from_urdf(path, tip="tool", base_link="l2", platform=None)
+    model = from_urdf(path, tip="tool", base_link="l2", platform=None, arm="static")
     assert [str(s) for s in model.x] == ["spin"]
     check_against_pinocchio(model, path, "tool", base="l2")
 
@@ -134,14 +134,14 @@ def test_synthetic_subchain_from_a_base_link(tmp_path: Path) -> None:
 def test_shipped_arms_match_pinocchio(relative: str, tip: str, base: str | None,
                                       p: int) -> None:
     path = example_robot_data(relative)
-    model = from_urdf(path, tip=tip, base_link=base, platform=None)
+    model = from_urdf(path, tip=tip, base_link=base, platform=None, arm="static")
     assert model.p == p
     check_against_pinocchio(model, path, tip, base=base)
 
 
 def test_tiago_on_its_base_composes_the_platform_pose() -> None:
     """k(q, x) = Trans(x, y, 0) Rz(theta) T_arm(x) with T_arm from Pinocchio."""
-    model = ek.models.get("tiago")
+    model = ek.models.get("tiago", arm="static")
     path = example_robot_data("tiago_description/robots/tiago.urdf")
     fk = numeric_fk(model)
     rng = np.random.default_rng(3)

@@ -20,7 +20,7 @@ import pytest
 import endoik as ek
 from endoik import codegen, warm
 from endoik.basis import Printed
-from endoik.config import build_problem, make_basis, parse_number, parse_target
+from endoik.config import build_problem, make_basis, parse_number
 from endoik.errors import ModelError
 from endoik.expressions import parse_expression
 from endoik.warm import RecordedModel
@@ -91,27 +91,14 @@ def test_a_recalled_problem_solves_as_the_built_one_bit_for_bit(opts: dict[str, 
     assert len(calls) == 1
 
 
-def test_a_shipped_robot_is_recalled_with_its_pose_task_keyed_by_its_urdf(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_shipped_robot_with_its_defaults_is_not_recorded() -> None:
+    """A robot's problem carries its defaults (joint limits, a start state, timing), which a
+    record does not hold: it is built the usual way every time, never recalled without them."""
     opts = {"model": "tiago", "basis": "fourier", "basis_size": 3, "steps": 40}
     problem = build_problem(opts)
-    assert warm.remember(opts, problem)  # no kernels needed to record it
-    again = warm.recall(opts, lambda: build_problem(opts))
-    assert again is not None and isinstance(again.model, RecordedModel)
-    assert again.task == problem.task and again.task.is_pose and again.dim == 6
-    for name in ("q0", "prm", "tab1", "tab2", "tab4"):
-        np.testing.assert_array_equal(getattr(again, name), getattr(problem, name), name)
-    pose = [1.2, 0.6, 0.8, 0.1, -0.2, 0.3]
-    np.testing.assert_array_equal(parse_target(again, pose), parse_target(problem, pose))
-    assert again.model.limits == problem.model.limits  # built on first read
-    # the URDF file's bytes are part of the key
-    from endoik.models import robots
-
-    urdf = robots.example_robot_data(robots.TIAGO_URDF)
-    edited = tmp_path / "tiago.urdf"
-    edited.write_bytes(urdf.read_bytes() + b"\n")
-    monkeypatch.setattr(robots, "example_robot_data", lambda rel: edited)
-    assert warm.recall(opts, lambda: None) is None
+    assert problem.model.robot is not None and problem.constraints[0] == ek.JointLimits()
+    assert not warm.remember(opts, problem)
+    assert warm.recall(opts, lambda: build_problem(opts)) is None
 
 
 def test_a_model_file_is_recalled_keyed_by_its_bytes(tmp_path: Path) -> None:

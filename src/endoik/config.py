@@ -673,7 +673,11 @@ def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
                          max_iter=out.get("max_iter", 10_000), div_bound=out.get("div_bound"),
                          time_limit=out.get("time_limit"), verify=out.get("verify", True),
                          max_refinements=out.get("max_refinements", 4), **given)
-    out["inverse"], out["step"] = settings.inverse.name, settings.step.name
+    out["inverse"] = settings.inverse.name
+    # the step rule as resolved from what is given; with nothing of it given it stays unset,
+    # for the solve's default (a sweep that varies h per row then gets the fixed step)
+    if any(k in out for k in ("step", "h", "h_max", "grow", "shrink", "h_min")):
+        out["step"] = settings.step.name
     return out
 
 
