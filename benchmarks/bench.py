@@ -664,7 +664,7 @@ def _run_n(pr: ek.Problem, target: tuple[float, ...], its: int, times: int = 1
     compiled."""
     def fn() -> Any:
         for _ in range(times):
-            res = ek.solve(pr, target, max_iter=its, tol=1e-300, div_bound=1e300)
+            res = ek.solve(pr, target, max_iter=its, tol=1e-300, div_bound=1e300, h=0.1)
         return res
 
     res = fn()

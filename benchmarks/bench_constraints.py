@@ -67,7 +67,8 @@ def run(repeats: int) -> dict[str, Any]:
         cp = ek.Problem(pr.model, pr.basis, steps=pr.steps, constraints=cons) if pr.n else \
             ek.Problem(pr.model, constraints=cons)
         solvers: dict[str, Callable[[], Any]] = {
-            "endoik SRI (kappa 0.5, h 0.1)": lambda cp=cp, yd=yd, c0=c0: ek.solve(cp, yd, c0),
+            "endoik SRI (kappa 0.5, h 0.1)": lambda cp=cp, yd=yd, c0=c0: ek.solve(
+                cp, yd, c0, kappa=0.5, h=0.1),
             "endoik SRI adaptive (kappa 0.05)": lambda cp=cp, yd=yd, c0=c0: ek.solve(
                 cp, yd, c0, kappa=0.05, step=ek.AdaptiveStep(h0=1.0)),
             "endoik MinNorm(ref=c0), adaptive": lambda cp=cp, yd=yd, c0=c0: ek.solve(

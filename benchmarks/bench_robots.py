@@ -66,7 +66,8 @@ TIP = "arm_tool_link"
 
 def tiago_problem() -> tuple[ek.Problem, np.ndarray]:
     """The problem of ``examples/tiago.py`` and its documented start ``c0``."""
-    problem = ek.Problem(ek.models.get("tiago"), ek.Basis.fourier(1, T=2.0), steps=100)
+    problem = ek.Problem(ek.models.get("tiago", arm="static"), ek.Basis.fourier(1, T=2.0),
+                         steps=100, limits=False, velocity=False)  # as the peers: no limits
     return problem, ek.models.start_configuration(problem)
 
 

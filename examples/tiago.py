@@ -18,8 +18,9 @@ from matplotlib.figure import Figure
 import endoik as ek
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
-model = ek.models.get("tiago")
-problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100)
+model = ek.models.get("tiago", arm="static")  # the paper's constant joints x
+# the URDF's joint limits hold (exact rows in x); T is fixed, so no timing to speed limits
+problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100, velocity=False)
 target = np.array([[1.0, 0.0, 0.0, 1.2],
                    [0.0, 1.0, 0.0, 0.6],
                    [0.0, 0.0, 1.0, 0.8],

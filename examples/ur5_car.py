@@ -20,8 +20,8 @@ from matplotlib.figure import Figure
 import endoik as ek
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
-model = ek.models.get("ur5-car")
-problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100)
+model = ek.models.get("ur5-car", arm="static")  # the paper's constant joints x
+problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100, velocity=False)
 target = np.array([[0.0, 0.0, 1.0, 2.0],
                    [0.0, 1.0, 0.0, 1.0],
                    [-1.0, 0.0, 0.0, 0.3],
