@@ -284,7 +284,8 @@ Defaults:
           piecewise (default 4), 2 for paper.
   c0      every coefficient and joint 0.1 (the paper's lambda0), s numbers.
   q0      the origin; steps 200; metric coefficients (M = I, the paper's);
-          kappa 0.5; h 0.1; tol 1e-6; max-iter 10000; inverse sri; step fixed.
+          kappa 0.5; tol 1e-6; max-iter 10000; inverse sri; step adaptive
+          (h alone, e.g. --h 0.1, is the paper's fixed step).
 \b
 Problem file (--problem problem.toml): any option as a top-level key, with
   dashes or underscores (max_iter = 500); options on the command line win.
@@ -337,13 +338,15 @@ Examples:
 @click.option("--metric", type=click.Choice(["coefficients", "L2"]),
               help="Inner product of c: M = I, or the L2 form (3) [coefficients].")
 @click.option("--kappa", type=float, help="Regularisation kappa of the SRI inverse (13) [0.5].")
-@click.option("--h", type=float, help="Step size h of iteration (17) [0.1].")
+@click.option("--h", type=float, help="Step size h of iteration (17) [0.1]; alone, the "
+              "paper's fixed step.")
 @click.option("--tol", type=float, help="Stop when ||e|| <= tol [1e-6].")
 @click.option("--max-iter", type=int, help="Iteration limit [10000].")
 @click.option("--inverse", type=click.Choice(["sri", "pinv", "transpose"]),
               help="Jacobian inverse [sri].")
 @click.option("--step", type=click.Choice(["fixed", "adaptive"]),
-              help="Fixed step h (the paper's), or adaptive [fixed].")
+              help="Fixed step h (the paper's), or adaptive [adaptive; fixed when only "
+              "--h is given].")
 @click.option("--constraint", "constraints", multiple=True, metavar="TEXT",
               help="A constraint along the motion (repeatable), e.g. 'control-bounds "
               "lower=-1 upper=1', 'joint-limits lower=-1,-1 upper=1,1', 'state-bounds "

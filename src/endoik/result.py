@@ -252,8 +252,15 @@ class SolveResult:
     def __str__(self) -> str:
         with np.printoptions(precision=6, threshold=12, edgeitems=3):
             c = str(self.c)
+        timing = self.details.get("timing") if isinstance(self.details, dict) else None
+        timed = ""
+        if timing and "velocity_ratio" in timing and timing["T"] != timing["T_planned"]:
+            timed = (f"\n  timed to the speed limits: T = {timing['T']:.6g} (planned on "
+                     f"{timing['T_planned']:g}, time scale {timing['scale']:.6g}); "
+                     f"fastest: {timing['limiting']} at {timing['velocity_ratio']:.6g} of its "
+                     "speed limit")
         return (f"{self!r}\n  {self.message}\n  discretisation error estimate "
-                f"{self.discretisation_error:.2e} on {self.steps} RK4 steps\n  c = {c}")
+                f"{self.discretisation_error:.2e} on {self.steps} RK4 steps{timed}\n  c = {c}")
 
 
 def _finite(value: Any) -> Any:
