@@ -208,3 +208,29 @@ def test_tiago_default_motions_are_executable(tiago_model: ek.Model) -> None:
         checks = bench.check_motion(res, target)
         assert checks["ok"], checks
         assert checks["timed"], checks
+
+
+def test_dh_rows_and_platforms_declare_speed_limits() -> None:
+    from endoik.models import from_dh
+
+    model = from_dh([{"a": 0.3, "name": "shoulder", "limits": (-1, 1), "velocity": 2.0},
+                     {"d": 0.2, "kind": "prismatic", "name": "slide"}],
+                    platform="kinematic-car", platform_velocity={"v": 0.5})
+    assert model.robot.velocity == {"v": 0.5, "shoulder_rate": 2.0}
+    np.testing.assert_array_equal(model.robot.bounds(model.u), [0.5, np.inf, 2.0, np.inf])
+    with pytest.raises(ek.ChoiceError, match="platform_velocity"):
+        from_dh([(0.3, 0, 0, 0)], platform="unicycle", platform_velocity={"speed": 1.0})
+    with pytest.raises(ek.InvalidInputError, match="velocity"):
+        from_dh([{"a": 0.3, "velocity": -1.0}], platform="unicycle")
+
+
+def test_urdf_velocity_limits_are_pinocchios(tiago_model: ek.Model) -> None:
+    """Every driven joint's rate limit is the URDF's <limit velocity>, as Pinocchio reads it."""
+    pin = pytest.importorskip("pinocchio")
+    from endoik.models.robots import TIAGO_URDF, example_robot_data
+
+    pm = pin.buildModelFromUrdf(str(example_robot_data(TIAGO_URDF)))
+    for name in ek.robot.driven_joints(tiago_model):
+        jid = pm.getJointId(name)
+        want = float(pm.velocityLimit[pm.joints[jid].idx_v])
+        assert tiago_model.robot.velocity[f"{name}_rate"] == want, name

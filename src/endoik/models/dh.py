@@ -32,22 +32,24 @@ DHRow = Mapping[str, Any] | Sequence[Any]
 
 
 def _row(i: int, row: DHRow) -> tuple[float, float, float, float, str, str | None,
-                                      tuple[float, float] | None]:
-    """``(a, alpha, d, theta, kind, name, limits)`` of one table row, checked."""
+                                      tuple[float, float] | None, float | None]:
+    """``(a, alpha, d, theta, kind, name, limits, velocity)`` of one table row, checked."""
     where = f"table[{i}]"
     if isinstance(row, Mapping):
-        unknown = sorted(set(row) - {"a", "alpha", "d", "theta", "kind", "name", "limits"})
+        unknown = sorted(set(row) - {"a", "alpha", "d", "theta", "kind", "name", "limits",
+                                     "velocity"})
         if unknown:
-            raise InvalidInputError(where, row, "keys a, alpha, d, theta, kind, name, limits "
-                                    f"(unknown: {', '.join(unknown)})")
+            raise InvalidInputError(where, row, "keys a, alpha, d, theta, kind, name, limits, "
+                                    f"velocity (unknown: {', '.join(unknown)})")
         vals = [row.get(k, 0.0) for k in ("a", "alpha", "d", "theta")]
         kind = row.get("kind", "revolute")
         name = row.get("name")
         limits = row.get("limits")
+        velocity = row.get("velocity")
     elif isinstance(row, (list, tuple)) and len(row) in (4, 5):
         vals = list(row[:4])
         kind = row[4] if len(row) == 5 else "revolute"
-        name, limits = None, None
+        name, limits, velocity = None, None, None
     else:
         raise InvalidTypeError(where, row, "(a, alpha, d, theta[, kind]) or a mapping")
     try:
@@ -68,7 +70,13 @@ def _row(i: int, row: DHRow) -> tuple[float, float, float, float, str, str | Non
         if not lo <= hi:
             raise InvalidInputError(f"{where} limits", limits, "lower <= upper")
         limits = (lo, hi)
-    return nums[0], nums[1], nums[2], nums[3], kind, name, limits
+    if velocity is not None:
+        if isinstance(velocity, bool) or not isinstance(velocity, (int, float)):
+            raise InvalidTypeError(f"{where} velocity", velocity, "a positive number")
+        if not 0 < float(velocity) < np.inf:
+            raise InvalidInputError(f"{where} velocity", velocity, "a positive number")
+        velocity = float(velocity)
+    return nums[0], nums[1], nums[2], nums[3], kind, name, limits, velocity
 
 
 def dh_chain(table: Sequence[DHRow], *, convention: str = "standard",
@@ -87,7 +95,7 @@ def dh_chain(table: Sequence[DHRow], *, convention: str = "standard",
     joints: list[Joint] = []
     constants = [np.eye(4)]
     z = (0.0, 0.0, 1.0)
-    for i, (a, alpha, d, theta, kind, name, limits) in enumerate(rows):
+    for i, (a, alpha, d, theta, kind, name, limits, velocity) in enumerate(rows):
         nm = name or f"q{i + 1}"
         fixed_z = translation(z=d) if kind == "revolute" else rot_z(theta)
         offset = rot_z(theta) if kind == "revolute" else translation(z=d)
@@ -95,7 +103,7 @@ def dh_chain(table: Sequence[DHRow], *, convention: str = "standard",
         if convention == "modified":
             constants[-1] = constants[-1] @ after
         # the offset along/about z commutes with the joint's own motion about/along z
-        joints.append(Joint(nm, kind, z, limits, f"link{i + 1}"))
+        joints.append(Joint(nm, kind, z, limits, f"link{i + 1}", velocity))
         constants.append(offset @ fixed_z @ (after if convention == "standard" else np.eye(4)))
     if tool is not None:
         from .mounting import mount_transform
@@ -114,10 +122,10 @@ def from_dh(table: Sequence[DHRow], *, convention: str = "standard",
     """A mobile manipulator (eq. 1) whose arm is given by a DH table.
 
     ``table`` rows are ``(a, alpha, d, theta)``, ``(a, alpha, d, theta, kind)`` or mappings
-    with keys ``a``, ``alpha``, ``d``, ``theta``, ``kind``, ``name``, ``limits``. ``platform``,
+    with keys ``a``, ``alpha``, ``d``, ``theta``, ``kind``, ``name``, ``limits`` and
+    ``velocity`` (the joint's largest speed, which then bounds its rate). ``platform``,
     ``mount``, ``task``, ``arm`` (default ``"driven"``) and ``platform_velocity`` as in
-    :func:`~endoik.models.from_urdf`; a DH table carries no joint speeds, so only the
-    platform's controls are speed-limited.
+    :func:`~endoik.models.from_urdf`; a row's ``velocity`` limits its joint's rate.
     """
     from .mounting import mount_chain
 
