@@ -231,7 +231,8 @@ class Problem:
                                         "state sets q0)")
             q0 = start.q0(model)
             x_start = start.x0(model) if model.p else None
-        user = list(constraints) if isinstance(constraints, (list, tuple)) else constraints
+        user = ([] if constraints is None else list(constraints)
+                if isinstance(constraints, (list, tuple)) else constraints)
         if isinstance(user, list):
             extra: list[Any] = []
             want_limits = robot is not None if limits is None else limits
