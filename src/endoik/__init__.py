@@ -22,10 +22,12 @@ from .model import Model
 from .objectives import MinNorm
 from .problem import Problem, Trajectory
 from .result import BatchResult, FlowSettings, Settings, SolveResult
+from .robot import Robot, State
 from .solver import Replay, replay, solve, solve_flow, solve_many
 from .status import Status
 from .strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
 from .tasks import Task
+from .timing import retime
 
 _startup.resume()
 
@@ -57,11 +59,13 @@ __all__ = [
     "Problem",
     "PseudoInverse",
     "Replay",
+    "Robot",
     "Scene",
     "Settings",
     "ShapeError",
     "SingularConfigurationError",
     "SolveResult",
+    "State",
     "StateBounds",
     "Status",
     "Task",
@@ -73,6 +77,7 @@ __all__ = [
     "learn",
     "models",
     "replay",
+    "retime",
     "solve",
     "solve_flow",
     "solve_many",

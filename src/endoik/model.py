@@ -117,7 +117,10 @@ class Model:
     :class:`~endoik.models.platforms.Platform` that says which postures are the platform's
     planar pose (None: undeclared; exports then look for the usual names); ``units``, a mapping
     symbol name -> unit text (``"m"``, ``"rad"``, ``"m/s"``) of postures, controls and joints,
-    for the exported tables.
+    for the exported tables; ``robot``, a
+    :class:`~endoik.robot.Robot` (speed limits) for a model of a real robot, whose problems
+    then take the robot's defaults (limits on, rest to rest, timed; see :mod:`endoik.robot`),
+    or None (the paper's formulation).
     """
 
     q: Sequence[sp.Symbol]
@@ -133,6 +136,7 @@ class Model:
     task: Any = None
     platform: Any = None
     units: Mapping[str, str] = field(default_factory=dict)
+    robot: Any = None
 
     def __post_init__(self) -> None:
         q = _symbols("q", self.q)
@@ -204,6 +208,12 @@ class Model:
         set_(self, "G", G)
         set_(self, "k", k)
         set_(self, "points", self._points(names, allowed | set(x)))
+        if self.robot is not None:
+            from .robot import Robot
+
+            if not isinstance(self.robot, Robot):
+                raise ModelError(f"robot: expected an endoik.robot.Robot or None, got "
+                                 f"{self.robot!r}")
         set_(self, "limits", self._limits(q, x))
         set_(self, "units", self._units(q, u, x))
         if self.platform is not None:
@@ -400,7 +410,8 @@ class Model:
             new[key] = val
         return Model(self.q, self.u, self.x, self.G, self.k, params=new, name=self.name,
                      description=self.description, points=self.points, limits=self.limits,
-                     task=self.task, platform=self.platform, units=self.units)
+                     task=self.task, platform=self.platform, units=self.units,
+                     robot=self.robot)
 
     def __repr__(self) -> str:
         return (f"Model({self.name!r}, n={self.n}, m={self.m}, p={self.p}, r={self.r}, "
