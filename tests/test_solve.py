@@ -77,7 +77,8 @@ def test_unreachable_target_stalls_within_bounded_iterations(arm3r):
     assert "out of reach" in res.message and "closest point reached" in res.message
     assert "max_iter" not in res.message
     adaptive = ek.solve(arm3r, (5.0, 0.0), [0.3, 0.4, 0.5], step="adaptive", max_iter=20_000)
-    assert adaptive.status == "stalled" and "stationary point" in adaptive.message
+    assert adaptive.status == "stalled" and "local minimum" in adaptive.message
+    assert adaptive.details["curvature"] > 0.0
 
 
 def test_a_transient_rise_is_not_a_stall():
@@ -89,17 +90,22 @@ def test_a_transient_rise_is_not_a_stall():
     assert res.converged, res.message
 
 
-def test_singular_start_in_the_null_space_stalls_at_once(chained):
-    """lambda = 0 with e in the null space of J': J* e = 0, the SRI step is 0."""
-    res = ek.solve(chained, (0.0, 0.0, 1.0), np.zeros(4))
-    assert res.status == "stalled" and res.iterations == 0
-    assert "stationary point" in res.message
+def test_singular_start_in_the_null_space_is_a_saddle_not_a_stall(chained):
+    """lambda = 0 with e in the null space of J': J* e = 0 and the SRI step is 0, but the
+    Hessian of ||e||^2 has a direction of negative curvature there (a saddle): the iteration
+    leaves it along that direction instead of stopping with ``stalled``."""
+    res = ek.solve(chained, (0.0, 0.0, 1.0), np.zeros(4), max_iter=300)
+    assert res.status != "stalled" and res.iterations > 0
+    assert res.final_error < 0.5
 
 
-def test_cycling_fixed_step_is_reported_not_run_to_max_iter(arm3r):
+def test_cycling_fixed_step_is_broken_by_a_smaller_step(arm3r):
+    """h = 1 cycles about the closest point of an unreachable target; halving the step
+    breaks the cycle, and the stop is then a local minimum (not max_iter)."""
     res = ek.solve(arm3r, (5.0, 0.0), [0.3, 0.4, 0.5], h=1.0, max_iter=20_000)
     assert res.status == "stalled" and res.iterations < 3000
-    assert "lower `h`" in res.message
+    assert "local minimum" in res.message and res.details["h_final"] < 1.0
+    assert res.final_error == pytest.approx(2.0, abs=1e-6)
 
 
 def test_divergence_is_reported(chained):

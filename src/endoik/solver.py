@@ -23,6 +23,7 @@ from ._adapter import LoopOptions
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 from .problem import Problem
 from .result import BatchResult, FlowSettings, Settings, SolveResult, norm
+from .stationary import descend, escape, examine, polish
 from .status import _BY_CODE, RUNNING, Status
 from .strategies import SRI, Inverse, PseudoInverse, StepRule, resolve
 
@@ -37,6 +38,13 @@ FLOW_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 STALL_WINDOW = 100
 STALL_SIGMA = 1e-4
 STALL_PROGRESS = 1e-6
+#: How often a stop that is not at a local minimum is followed by an escape and more iterations.
+SETTLE_ROUNDS = 12
+#: Statuses that may end at a local minimum of ||e|| (see _Run.settle): the reach verdict.
+_UNSETTLED = frozenset((Status.STALLED, Status.STEP_UNDERFLOW, Status.SINGULAR, Status.MAX_ITER))
+#: Of those, the statuses that stay unless the point is a local minimum (the strategy's own
+#: limits: the iteration is not continued for them).
+_VERDICT_ONLY = frozenset((Status.SINGULAR, Status.MAX_ITER))
 _CONVERGED = Status.CONVERGED
 _F64 = np.dtype(np.float64)
 
@@ -198,6 +206,72 @@ class _Run:
     refinements: int = 0
     t_start: float = 0.0
     err: float = math.nan  # ||e||, from the compiled loop or the re-check
+    curvature: float = math.nan  # the second-order test's, where it was run (settle)
+
+    def settle(self) -> None:
+        """Whether the loop stopped at a local minimum of ``||e||`` (see
+        :mod:`endoik.stationary`): there the status is ``stalled`` whatever the strategy (one
+        reach verdict); at a saddle the iteration goes on from a point of smaller ``||e||``
+        along the direction of negative curvature, and where the point is not stationary (a
+        cycle, a direction that does not descend) from one gradient step, with half the step
+        for a fixed step. Where that goes nowhere, a least-squares descent beside the loop
+        (:func:`endoik.stationary.polish`) finds the nearest local minimum. ``max_iter`` and
+        ``singular`` stay unless the point, or the local minimum found from it, is a local
+        minimum of ``||e||`` above ``tol`` (then ``stalled`` there)."""
+        st = self.st
+        polished = False
+        for rnd in range(SETTLE_ROUNDS + 1):
+            if self.status not in _UNSETTLED:
+                return
+            point = examine(self.problem, self.c, self.target, sigma_tol=STALL_SIGMA)
+            self.curvature = point.curvature
+            if point.minimum and point.err > 0.0:
+                self.status = Status.STALLED
+                self.stats[5] = point.sigma
+                return
+            moved = None
+            verdict = self.status in _VERDICT_ONLY
+            step = rnd < SETTLE_ROUNDS and self.it < st.max_iter and not verdict
+            if step and point.direction is not None:
+                moved = escape(self.problem, self.c, self.target, point)
+            elif step and not point.stationary:
+                moved = descend(self.problem, self.c, self.target, point)
+            if moved is not None:
+                self.it += 1  # the escape counts as one step
+                self.errors[self.it] = moved[1]
+                self.stats[1] = self.it
+                if st.step.adaptive:
+                    self.h = st.step.h0
+                elif not point.stationary:
+                    self.h *= 0.5
+            elif not polished:
+                # the iteration goes nowhere from here: least squares beside it says where
+                # the nearest local minimum is (not counted as an iteration of (17)); after
+                # the iteration limit only a local minimum found so is taken (the verdict)
+                polished = True
+                moved = polish(self.problem, self.c, self.target, point.err)
+                if moved is not None and verdict:
+                    found = examine(self.problem, moved[0], self.target, sigma_tol=STALL_SIGMA)
+                    if not (found.minimum and found.err > st.tol):
+                        return
+                    self.c[:] = moved[0]
+                    self.err = self.stats[3] = found.err
+                    self.status = Status.STALLED
+                    self.curvature = found.curvature
+                    self.stats[5] = found.sigma
+                    self._evaluate()
+                    return
+            if moved is None:
+                return
+            self.c[:] = moved[0]
+            self.status = None
+            self.loop(st.tol)
+
+    def _evaluate(self) -> None:
+        """``e`` and ``y`` of the current ``c`` (after a point found beside the loop)."""
+        _ok, y, _J = self.problem.engine.forward(self.c, False)
+        self.y[:] = y
+        self.e[:] = self.problem.task_error(y, self.target)
 
     def loop(self, tol: float) -> None:
         """Iterate on the current grid to ``tol`` (chunked when a time limit is set)."""
@@ -266,7 +340,7 @@ class _Run:
 def _message(status: Status, *, err: float, tol: float, it: int, div: float = 0.0,
              delta: float = 0.0, steps: int = 0, inverse: Inverse | None = None,
              y: NDArray[np.float64] | None = None, sigma: float = 1.0, theta: float = 0.0,
-             flow: bool = False) -> str:
+             flow: bool = False, curvature: float = math.nan) -> str:
     """The status in words, with facts that do not contradict the settings."""
     what = "integrator steps" if flow else "iterations"
     if status == Status.CONVERGED:
@@ -298,9 +372,14 @@ def _message(status: Status, *, err: float, tol: float, it: int, div: float = 0.
                     f"the point is not stationary (||J* e|| / (|J| ||e||) = {sigma:.2g}): the "
                     "iteration cycles; lower `h` or use step=AdaptiveStep()")
         point = "" if y is None else f"; the closest point reached is K(c) = {np.round(y, 6)}"
-        return (f"stalled at iteration {it}: ||e|| = {err:.3g} stopped decreasing at a "
-                f"stationary point of ||e||^2 (||J* e|| / (|J| ||e||) = {sigma:.1e}); the "
-                f"target may be out of reach from this start{point}")
+        if math.isnan(curvature):
+            return (f"stalled at iteration {it}: ||e|| = {err:.3g} stopped decreasing at a "
+                    f"stationary point of ||e||^2 (||J* e|| / (|J| ||e||) = {sigma:.1e}); the "
+                    f"target may be out of reach from this start{point}")
+        return (f"stalled at iteration {it}: ||e|| = {err:.3g} at a local minimum of ||e|| "
+                f"(||J* e|| / (|J| ||e||) = {sigma:.1e}, no direction of negative curvature: "
+                f"smallest relative curvature {curvature:.2g}); the target is out of reach "
+                f"from this start{point}")
     if status == Status.TIME_LIMIT:
         return (f"wall-time limit reached after {it} iterations (||e|| = {err:.3g}); "
                 f"{status.fix}")
@@ -317,7 +396,7 @@ def _result(run: _Run, c_start: NDArray[np.float64], compile_s: float) -> SolveR
     assert run.status is not None
     return _finished(run.problem, run.status, run.c, c_start, run.target, run.st, run.errors,
                      run.stats, run.e, run.y, run.err, float(run.delta), run.refinements,
-                     compile_s, run.t_start)
+                     compile_s, run.t_start, run.curvature)
 
 
 def _constrained(problem: Problem, objective: Any) -> bool:
@@ -403,7 +482,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
             problem.target(target)
             problem.config(c_start, "c0")
         status = _BY_CODE[code]
-        if n == 0:  # no motion to integrate: the loop's error is the error
+        if n == 0 and status not in _UNSETTLED:  # no motion: the loop's error is the error
             return _finished(problem, status, c, c_start, yd, st, errors, stats, e, y,
                              float(stats[3]), 0.0, 0, compile_s, t_start)
         run = _Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
@@ -414,6 +493,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
                    y=y, h=st.step.h0, div=-1.0 if st.div_bound is None else st.div_bound,
                    t_start=t_start)
         run.loop(st.tol)
+    run.settle()
     run.verify()
     return _result(run, c_start, compile_s)
 
@@ -439,7 +519,7 @@ def _finished(problem: Problem, status: Status, c: NDArray[np.float64],
               c_start: NDArray[np.float64], yd: NDArray[np.float64], st: Settings,
               errors: NDArray[np.float64], stats: NDArray[np.float64], e: NDArray[np.float64],
               y: NDArray[np.float64], err: float, delta: float, refinements: int,
-              compile_s: float, t_start: float) -> SolveResult:
+              compile_s: float, t_start: float, curvature: float = math.nan) -> SolveResult:
     """The result of a solve (its message written when first read)."""
     # a converged status is only ever returned once verified (or for a stationary arm)
     if status is _CONVERGED and not (err <= st.tol and (
@@ -454,15 +534,17 @@ def _finished(problem: Problem, status: Status, c: NDArray[np.float64],
         "problem": problem, "discretisation_error": delta, "refinements": refinements,
         "_final_error": err,
         "compile_s": compile_s,
-        "details": {"div_bound": div, "h_final": h_final, "stationarity": sigma},
+        "details": {"div_bound": div, "h_final": h_final, "stationarity": sigma,
+                    "curvature": curvature},
         "_message_source": (_message_of, status, err, st.tol, it, div, delta, problem.steps,
-                            st.inverse, y, sigma)})
+                            st.inverse, y, sigma, curvature)})
 
 
 def _message_of(status: Status, err: float, tol: float, it: int, div: float, delta: float,
-                steps: int, inverse: Inverse, y: NDArray[np.float64], sigma: float) -> str:
+                steps: int, inverse: Inverse, y: NDArray[np.float64], sigma: float,
+                curvature: float) -> str:
     return _message(status, err=err, tol=tol, it=it, div=div, delta=delta, steps=steps,
-                    inverse=inverse, y=y, sigma=sigma)
+                    inverse=inverse, y=y, sigma=sigma, curvature=curvature)
 
 
 def _matrix_rows(name: str, value: Any, cols: int, rows: int | None = None
@@ -554,14 +636,15 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
         E[good] = chk[good, 2:]
     codes = statuses.copy()
     converged = codes == Status.CONVERGED.code
+    unsettled = np.isin(codes, [x.code for x in _UNSETTLED])
     if st.verify and problem.n:
-        redo = np.flatnonzero(converged & ~(final + delta <= st.tol))
+        redo = np.flatnonzero((converged & ~(final + delta <= st.tol)) | unsettled)
     else:
-        redo = np.zeros(0, dtype=np.int64)
+        redo = np.flatnonzero(unsettled)
     redone: dict[int, SolveResult] = {}
-    for i in redo:  # the grid is too coarse for this row: exactly what solve does
+    for i in redo:  # a grid too coarse, a stop to examine: exactly what solve does
         res = solve(problem, Y[i], C0[i], inverse=st.inverse, step=st.step, tol=st.tol,
-                    max_iter=st.max_iter, div_bound=st.div_bound, verify=True,
+                    max_iter=st.max_iter, div_bound=st.div_bound, verify=st.verify,
                     max_refinements=st.max_refinements)
         codes[i], C[i], final[i], delta[i] = res.status.code, res.c, res.final_error, \
             res.discretisation_error

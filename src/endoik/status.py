@@ -31,6 +31,7 @@ class Status(StrEnum):
     HORIZON = "horizon"
     DISCRETISATION = "discretisation"
     INFEASIBLE = "infeasible"
+    LOCAL_MINIMUM = "local_minimum"
 
     @property
     def code(self) -> int:
@@ -77,6 +78,8 @@ _FIXES: dict[Status, str] = {
                            "not shrink with the grid, the motion may not exist (a pole of the "
                            "vector field inside the horizon)",
     Status.INFEASIBLE: "relax the binding constraints or move the target",
+    Status.LOCAL_MINIMUM: "start elsewhere (restarts=N tries N starts within the limits), "
+                          "relax the binding constraints or move the target",
 }
 
 
