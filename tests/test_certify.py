@@ -106,7 +106,10 @@ def certified(chained):
 @pytest.mark.slow
 def test_certificate_holds_and_the_path_respects_it(chained, certified):
     c0, target, cert = certified
-    assert cert.holds and all(cert.conditions.values()), cert.reason
+    # the conditions hold with the sampled estimates; the Lipschitz bound on lambda_min(D)
+    # over this ball is too weak to back them, so the verdict is "likely", not "holds"
+    assert cert.verdict == "likely" and not cert.holds and all(cert.conditions.values())
+    assert "20 sampled points" in cert.reason
     assert cert.e0 < cert.radius and cert.reach <= cert.ball
     assert cert.seed == 3 and cert.samples == 20
     res = ek.solve(chained, target, c0, kappa=KAPPA, h=H, tol=1e-10)
@@ -144,7 +147,7 @@ def test_certify_with_the_l2_metric_measures_the_ball_in_m(chained):
     c0 = np.array([1.0, 0.1, 1.0, 0.1])
     target = problem.kinematics(c0) + np.array([0.3, -0.3, 0.2])
     cert = cv.certify(problem, target, c0, samples=15, refine=1)
-    assert cert.holds, cert.reason
+    assert cert.verdict == "likely", cert.reason
     res = ek.solve(problem, target, c0, kappa=KAPPA, h=H, tol=1e-10)
     path = ek.replay(problem, target, c0, iterations=res.iterations, inverse=ek.SRI(KAPPA),
                      step=ek.FixedStep(H))

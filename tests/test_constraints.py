@@ -146,8 +146,11 @@ def test_obstacle_on_the_end_effector_of_a_stationary_arm(arm3r: ek.Problem) -> 
     outside the disc is reached."""
     obstacle = Obstacle((1.1, 1.3), 0.5, on="end_effector")
     res = solve_constrained(arm3r, (1.1, 1.5), constraints=[obstacle])
-    assert _status(res) == "infeasible"  # the target lies inside the disc
-    assert "Obstacle" in res.message
+    assert _status(res) == "local_minimum"  # the target lies inside the disc
+    assert "Obstacle" in res.message and "closest point reached" in res.message
+    pr = ek.Problem(planar_arm([1, 1, 1]), constraints=[obstacle])
+    res = ek.solve(pr, (1.1, 1.5), restarts=3)
+    assert _status(res) == "infeasible" and "none of the 4 starts" in res.message
     res = solve_constrained(arm3r, (0.4, 1.9), constraints=[obstacle])
     assert _status(res) == "converged"
     y = np.array(Motion(arm3r, res.c).y_T)
@@ -157,7 +160,7 @@ def test_obstacle_on_the_end_effector_of_a_stationary_arm(arm3r: ek.Problem) -> 
 def test_infeasible_control_bound_names_the_constraint(chained: ek.Problem) -> None:
     """|u| <= 0.1 cannot bring q1 to 1 (q1(T) <= 0.2 pi): infeasible, naming u1 and u2."""
     res = solve_constrained(chained, (1.0, 1.0, 1.0), constraints=[ControlBounds(-0.1, 0.1)])
-    assert _status(res) == "infeasible"
+    assert _status(res) == "local_minimum"
     assert any("u1(t) <= 0.1" in b for b in res.binding)
     assert "u1(t) <= 0.1" in res.message
     assert np.abs(Motion(chained, res.c).u).max() <= 0.1 + 1e-9
@@ -165,7 +168,7 @@ def test_infeasible_control_bound_names_the_constraint(chained: ek.Problem) -> N
 
 def test_infeasible_joint_limits_and_start_posture(arm3r: ek.Problem) -> None:
     res = solve_constrained(arm3r, (0.0, 2.5), constraints=[JointLimits(-0.1, 0.1)])
-    assert _status(res) == "infeasible"
+    assert _status(res) == "local_minimum"
     assert "x1 <= 0.1" in res.message
     pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=20, q0=[0.0, 0.0, 1.0])
     res = solve_constrained(pr, (1.0, 0.5), constraints=[StateBounds("theta", -0.5, 0.5)])
@@ -186,7 +189,7 @@ def test_converged_never_violates_a_constraint(chained: ek.Problem) -> None:
         mo = Motion(chained, res.c)
         ok = np.abs(mo.u).max() <= bound and np.linalg.norm(mo.y_T - [2, 3, 4]) <= 2e-6
         assert (_status(res) == "converged") <= ok
-    assert "converged" in seen and "infeasible" in seen
+    assert "converged" in seen and "local_minimum" in seen
 
 
 def test_bad_constraints_are_refused_naming_the_field(chained: ek.Problem,

@@ -231,7 +231,9 @@ def test_obstacles_and_active_bounds_are_marked(mobile: ek.SolveResult) -> None:
     pr = ek.Problem(model, ek.Basis.fourier(1, T=1.0))
     res = ek.solve(pr, mobile.target, mobile.c0)
     np.testing.assert_array_equal(res.c, mobile.c)
-    res.problem.constraints = (SimpleNamespace(center=(0.6, 0.8), radius=0.2, on="platform"),)
+    # drawn only (a Problem is immutable: set past its guard)
+    object.__setattr__(res.problem, "constraints",
+                       (SimpleNamespace(center=(0.6, 0.8), radius=0.2, on="platform"),))
     assert plotting.active_bounds(res) == [{"name": "a1", "side": "upper",
                                             "bound": float(x[0]), "t": 0.0}]
     assert plotting.obstacles(res.problem)[0]["radius"] == 0.2

@@ -52,3 +52,177 @@ def test_batch_rows_equal_solve_after_the_stationarity_test(arm3r):
         assert batch.status[i] == one.status
         np.testing.assert_array_equal(batch.c[i], one.c)
     assert list(batch.status) == ["converged", "stalled", "converged"]
+
+
+# --- constraints: a local minimum on the boundary is not infeasibility ---------------------
+@pytest.fixture(scope="module")
+def limited():
+    """The 3R arm with |x_i| <= 1.2 (its kernels are the arm's, already compiled)."""
+    return ek.Problem(ek.models.planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-1.2, 1.2)])
+
+
+def test_a_minimum_on_the_limits_is_a_local_minimum_not_infeasible(arm3r, limited):
+    """The target of x = (-0.376, -0.889, -0.295), inside the limits: from the default start
+    the constrained iteration stops on x1 = -1.2, x3 = 1.2. That is a local minimum of ||e||
+    (status ``local_minimum``, naming the binding limits and the closest point); restarts
+    within the limits reach the target, with every joint within its limit."""
+    x = np.array([-0.376, -0.889, -0.295])
+    yd = _reach(x)
+    res = ek.solve(limited, yd)
+    assert res.status == "local_minimum", res.message
+    assert "x1 >= -1.2" in res.message and "x3 <= 1.2" in res.message
+    assert "closest point reached" in res.message
+    again = ek.solve(limited, yd, restarts=5)
+    assert again.converged, again.message
+    assert np.all(np.abs(again.c) <= 1.2) and np.linalg.norm(_reach(again.c) - yd) <= 1e-6
+    assert again.details["restarts"]["returned"] >= 1
+
+
+def test_restart_starts_are_within_the_limits_and_deterministic(limited):
+    starts = ek.restart_starts(limited, None, 50, seed=3)
+    assert starts.shape == (50, 3) and np.all(np.abs(starts) <= 1.2)
+    np.testing.assert_array_equal(starts, ek.restart_starts(limited, None, 50, seed=3))
+    assert not np.array_equal(starts, ek.restart_starts(limited, None, 50, seed=4))
+    with pytest.raises(ek.errors.InvalidInputError, match="restarts"):
+        ek.solve(limited, (1.0, 1.0), restarts=-1)
+
+
+def test_inactive_joint_limits_change_nothing(arm3r):
+    """|x_i| <= 10 never binds: the same status, iterations and c as without it."""
+    loose = ek.Problem(ek.models.planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-10, 10)])
+    for yd, c0 in (((2.0, 0.0), (0.0, 1e-9, 0.0)), ((1.0, 1.5), (0.3, 0.2, 0.1)),
+                   ((5.0, 0.0), (0.3, 0.4, 0.5))):
+        free = ek.solve(arm3r, yd, c0)
+        held = ek.solve(loose, yd, c0)
+        assert held.status == free.status and held.iterations == free.iterations
+        np.testing.assert_array_equal(held.c, free.c)
+
+
+def test_div_bound_is_honoured_with_constraints(arm3r):
+    loose = ek.Problem(ek.models.planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-10, 10)])
+    assert ek.solve(arm3r, (2.5, 0.0), (0.1, 0.2, 0.3), div_bound=1e-3).status == "diverged"
+    res = ek.solve(loose, (2.5, 0.0), (0.1, 0.2, 0.3), div_bound=1e-3)
+    assert res.status == "diverged" and res.iterations == 0
+    # the constrained iteration itself (a bound near the motion, so not the plain path)
+    tight = ek.Problem(ek.models.planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-0.3, 0.3)])
+    res = ek.solve(tight, (2.5, 0.0), (0.1, 0.2, 0.3), div_bound=1e-3)
+    assert res.status == "diverged" and res.iterations == 0
+    assert ek.solve(tight, (2.5, 0.0), (0.1, 0.2, 0.3)).status != "diverged"
+
+
+def test_a_problem_is_immutable_and_refined_is_the_way(chained):
+    """Assigning ``steps`` once left the basis tables at the old size (a trajectory of 401 rows,
+    350 of them zeros); now it is refused, naming the attribute, and ``refined`` builds the
+    grid with its tables."""
+    with pytest.raises(ek.errors.ImmutableError, match="steps"):
+        chained.steps = 400
+    with pytest.raises(AttributeError, match="refined"):
+        chained.q0 = np.ones(3)
+    assert chained.steps == 200
+    fine = chained.refined(400)
+    assert fine.tab1.shape[0] == 400 and fine.steps == 400
+    c = np.array([0.1, 0.2, 0.3, 0.4])
+    traj = fine.trajectory(c)
+    assert traj.q.shape[0] == 401 and np.all(np.abs(traj.q[1:]).sum(axis=1) > 0.0)
+    np.testing.assert_allclose(traj.q[-1], chained.trajectory(c).q[-1], atol=1e-8)
+
+
+# --- bases: jumps refused, content above the grid resolved before `converged` ----------------
+@pytest.mark.parametrize("jump", ["Heaviside(t - 0.5)", "sign(t - 0.3)", "floor(3*t)",
+                                  "ceiling(2*t + 0.5)", "Piecewise((0, t < 0.4), (1, True))"])
+def test_a_function_with_a_jump_is_refused(jump):
+    import sympy as sp
+
+    t = sp.Symbol("t")
+    with pytest.raises(ek.errors.ModelError, match=r"functions\[1\].*jumps at t ="):
+        ek.Basis.from_functions([1, sp.sympify(jump, locals={"t": t})], t=t, T=1.0)
+
+
+def test_continuous_pieces_and_kinks_are_accepted():
+    import sympy as sp
+
+    t = sp.Symbol("t")
+    b = ek.Basis.from_functions([sp.Abs(t - 0.5), sp.Piecewise((t, t < 0.5), (1 - t, True)),
+                                 sp.sign(t + 1)], t=t, T=1.0)
+    np.testing.assert_allclose(b.values([0.25, 0.75]), [[0.25, 0.25, 1.0], [0.25, 0.25, 1.0]])
+
+
+def test_a_basis_the_grid_aliases_is_resolved_before_converged():
+    """{1, cos(64 pi t)} on 8 steps: cos(64 pi t) is 1 at every stage time of the 8- and the
+    16-step grids, so the Richardson estimate sees nothing and the old verification reported
+    ``converged`` for a motion that misses. The Simpson defect of the basis flags the grid;
+    the motion is re-checked and iterated on a grid that resolves it, and the independent
+    integration (DOP853 at 1e-12) confirms the error is within tol."""
+    import sympy as sp
+    from motion import motion
+
+    from endoik.models import chained_form
+    from endoik.resolution import resolved, resolving_steps
+
+    t = sp.Symbol("t")
+    basis = ek.Basis.from_functions([1, sp.cos(64 * sp.pi * t)], t=t, T=1.0)
+    assert not resolved(basis, 8) and not resolved(basis, 64) and resolved(basis, 512)
+    pr = ek.Problem(chained_form(), basis, steps=8)
+    assert resolving_steps(pr, 1 << 20) == 512
+    target = np.array([0.5, 0.3, 0.075])
+    res = ek.solve(pr, target)
+    true_error = float(np.linalg.norm(np.asarray(motion(pr, res.c).y) - target))
+    assert (not res.converged) or true_error <= 1e-6
+    assert res.converged and res.problem.steps >= 512, res.message
+    many = ek.solve_many(pr, target[None, :])
+    assert many.status[0] == res.status
+    np.testing.assert_array_equal(many.c[0], res.c)
+
+
+# --- the documentation's snippets run ------------------------------------------------------
+def test_the_constraints_page_first_snippet_runs(capsys):
+    """docs/constraints.md's first example defines what it uses and does what it says."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "constraints.md").read_text()
+    m = re.search(r"<!-- constraints-python -->\s*```python\n(.*?)```", text, re.S)
+    assert m, "no python block after <!-- constraints-python --> in docs/constraints.md"
+    scope: dict = {}
+    exec(compile(m.group(1), "constraints.md", "exec"), scope)
+    res = scope["res"]
+    assert res.converged and any("Obstacle" in b for b in res.binding)
+    assert capsys.readouterr().out.startswith("converged (")
+
+
+def test_model_limits_is_a_list_to_unpack():
+    from types import SimpleNamespace
+
+    from endoik.constraints import model_limits
+
+    limits = model_limits(SimpleNamespace(limits={"a1": (-1.0, 1.0)}))  # as a URDF's model
+    assert isinstance(limits, list) and len(limits) == 1
+    assert isinstance(limits[0], ek.JointLimits) and limits[0].joints == ("a1",)
+
+
+# --- certify: fields consistent, verdict worded by what backs it -----------------------------
+def test_certificate_of_an_affine_map_has_an_infinite_radius_and_a_linear_rate():
+    """For an affine K (omega = 0) the radius is infinite and the contraction is the linear
+    iteration's rate ``max |1 - h mu / (kappa + mu)|`` < 1, not radius 0 with contraction 1."""
+    from endoik.convergence.certify import _certificate
+    from endoik.convergence.estimators import Estimate
+
+    lam = Estimate("lambda_star", 2.0, np.zeros(2), None, 10, 0, 0, "minimum")
+    om = Estimate("omega", 0.0, np.zeros(2), None, 10, 0, 0, "maximum")
+    cert = _certificate(np.zeros(2), np.zeros(2), 0.1, 0.5, 1.0, 1.0, 0.5, lam, om, "likely",
+                        {}, "", 10, 0, [])
+    assert cert.radius == np.inf and not cert.holds and cert.verdict == "likely"
+    assert cert.contraction == pytest.approx(1.0 - 0.1 * 2.0 / 2.5, rel=1e-6)
+
+
+def test_certify_reads_the_task_error_of_a_stationary_arm(arm3r):
+    """The 3R arm inside its reach: e0 and D are those of the task error, and the verdict is
+    not "holds" from samples alone (a sampled estimate is no bound for a non-quadratic K)."""
+    from endoik import convergence as cv
+
+    c0 = np.array([0.3, 0.6, 0.9])
+    target = _reach(c0) + np.array([0.02, -0.01])
+    cert = cv.certify(arm3r, target, c0, samples=10, refine=0)
+    assert cert.e0 == pytest.approx(np.hypot(0.02, 0.01))
+    assert cert.verdict in ("likely", "not shown") and not cert.holds
+    assert cert.to_dict()["verdict"] == cert.verdict

@@ -31,9 +31,9 @@ def spatial() -> ek.SolveResult:
     res = ek.solve(pr, (1.0, 1.0, 0.6))
     # a keep-out ball, as the constraints of a problem carry it (set after the solve: only
     # the drawing is tested here)
-    res.problem.constraints = (
+    object.__setattr__(res.problem, "constraints", (
         SimpleNamespace(center=(0.6, 0.2, 0.2), radius=0.15, on="end_effector"),
-        SimpleNamespace(lower=-1.0, upper=1.0))                   # no center: not an obstacle
+        SimpleNamespace(lower=-1.0, upper=1.0)))                  # no center: not an obstacle
     return res
 
 

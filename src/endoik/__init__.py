@@ -20,7 +20,7 @@ from .model import Model
 from .objectives import MinNorm
 from .problem import Problem, Trajectory
 from .result import BatchResult, FlowSettings, Settings, SolveResult
-from .solver import Replay, replay, solve, solve_flow, solve_many
+from .solver import Replay, replay, restart_starts, solve, solve_flow, solve_many
 from .status import Status
 from .strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
 from .tasks import Task
@@ -65,6 +65,7 @@ __all__ = [
     "inverses",
     "models",
     "replay",
+    "restart_starts",
     "solve",
     "solve_flow",
     "solve_many",

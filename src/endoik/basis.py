@@ -65,6 +65,46 @@ def _check_continuous(i: int, f: sp.Expr, T: float) -> None:
                          f"(not defined or not finite at {gaps})")
 
 
+#: SymPy functions whose value can jump: a basis function holding one is probed for jumps.
+_JUMPY = (sp.Heaviside, sp.sign, sp.floor, sp.ceiling, sp.frac, sp.Piecewise, sp.Mod)
+
+
+def _check_no_jump(i: int, f: sp.Expr, T: float, fn: Callable[[Any], Any]) -> None:
+    """Refuse a basis function that jumps in ``[0, T]`` (Heaviside, sign, floor, ceiling, a
+    step of a Piecewise, ...): where ``f`` holds such a function it is sampled on 4097 points,
+    and each of the intervals with the largest changes is bisected to the spacing of
+    floating-point numbers; a change that does not shrink with the interval is a jump."""
+    if not f.has(*_JUMPY):
+        return
+
+    def at(x: Any) -> NDArray[np.float64]:
+        with np.errstate(all="ignore"):
+            return np.broadcast_to(np.asarray(fn(x), dtype=np.float64), np.shape(x))
+
+    ts = np.linspace(0.0, T, 4097)
+    vals = at(ts)
+    scale = max(float(np.max(np.abs(vals))), 1e-300)
+    diffs = np.abs(np.diff(vals))
+    for k in np.argsort(diffs)[::-1][:16]:
+        if diffs[k] <= 1e-9 * scale:
+            break
+        lo, hi = float(ts[k]), float(ts[k + 1])
+        flo, fhi = float(at(np.array([lo]))[0]), float(at(np.array([hi]))[0])
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if not lo < mid < hi:
+                break
+            fm = float(at(np.array([mid]))[0])
+            if abs(fm - flo) >= abs(fhi - fm):
+                hi, fhi = mid, fm
+            else:
+                lo, flo = mid, fm
+        if abs(fhi - flo) > 1e-6 * scale:
+            raise ModelError(f"functions[{i}]: {f} jumps at t = {lo:.6g} in [0, {T:g}] (by "
+                             f"{fhi - flo:.3g}); a basis function must be continuous: use "
+                             "Basis.piecewise_constant for steps, or split the horizon there")
+
+
 class _Lambdified:
     """The basis functions of ``t`` evaluated by NumPy (:func:`sympy.lambdify`): called on
     times (N,), an array (N, b). Pickled as its expressions (a lambdified function itself
@@ -201,6 +241,7 @@ class Basis:
         if not _smooth:
             for i, f in enumerate(funcs):
                 _check_continuous(i, f, T)
+                _check_no_jump(i, f, T, sp.lambdify(_time(), f, modules=np))
         return cls("functions", T, len(funcs), tuple(funcs), 0, numeric)
 
     @classmethod

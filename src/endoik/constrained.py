@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -98,6 +98,7 @@ class _Opts:
     window: int
     stall_rtol: float
     time_limit: float | None
+    div_bound: float | None = None
 
 
 def _opts(st: Settings, *, ctol: float, factor: int, window: int,
@@ -110,7 +111,7 @@ def _opts(st: Settings, *, ctol: float, factor: int, window: int,
                  max_iter=st.max_iter, factor=v.integer("factor", factor, low=1, high=1000),
                  window=v.integer("window", window, low=2, high=1_000_000),
                  stall_rtol=v.real("stall_rtol", stall_rtol, low=0.0),
-                 time_limit=st.time_limit)
+                 time_limit=st.time_limit, div_bound=st.div_bound)
 
 
 # --------------------------------------------------------------------------------------------
@@ -420,29 +421,83 @@ def solve_constrained(problem: Any, target: Any, c0: Any = None, *,
     compile_s = time.perf_counter() - t0
 
     t_start = time.perf_counter()
+    if obj is None:
+        plain = _plain(problem, cons, settings, st, yd, c_start, t_start, compile_s)
+        if plain is not None:
+            return plain
     run = _Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
     # verification: the motion beyond the RK4 grid (the discretisation estimate of solve);
     # a grid too coarse for tol is refined and the iteration goes on from the current c
-    from .solver import _finer, discretisation_error
+    from .solver import _finer, discretisation_error, resolved_estimate
 
     refinements = 0
     delta = 0.0
     while True:
         pr = run.problem
         delta = discretisation_error(pr, run.c, run.yd) if settings.verify else 0.0
-        if run.status != Status.CONVERGED or run.err + delta <= st.tol:
+        if run.status != Status.CONVERGED or not settings.verify:
             break
+        resolving: int | None = pr.steps
+        if run.err + delta <= st.tol:
+            # the estimate's premise, that the grid resolves the basis (as solve checks it)
+            delta, resolving = resolved_estimate(pr, run.c, run.yd, run.err, delta)
+            if resolving is None:
+                run.status = Status.DISCRETISATION
+                break
+            if run.err + delta <= st.tol:
+                break
         finer = _finer(pr, delta, st.tol, problem.steps) if pr.n else None
-        if refinements >= settings.max_refinements or finer is None:
+        if resolving != pr.steps:
+            finer = resolving
+        if refinements >= settings.max_refinements or (finer is None and
+                                                       delta > 0.25 * st.tol):
             run.status = Status.DISCRETISATION
             break
         refinements += 1
+        if finer is None or (delta <= 0.25 * st.tol and resolving == pr.steps):
+            # the grid is fine: iterate a little further, as solve does
+            run.rebase(pr, run.bc)
+            run.iterate(st.max_iter, tol=st.tol - 2.0 * delta)
+            continue
         fine = problem.refined(finer)
         run.rebase(fine, bind(fine, cons, factor=st.factor))
-        run.iterate(st.max_iter)
+        run.iterate(st.max_iter, tol=0.5 * st.tol)
     return run.result(settings, c_start, time.perf_counter() - t_start, compile_s, delta,
                       refinements, objective)
+
+
+def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: _Opts, yd: Array,
+           c_start: Array, t_start: float, compile_s: float) -> ConstrainedResult | None:
+    """The solve of :func:`endoik.solve` without the constraints (the compiled loop, its
+    verification, refinement and ``div_bound``), when its motion keeps every constraint and
+    it converged, or when no constraint comes within :data:`ACTIVE_TOL` of its bound along
+    it whatever its status: where no constraint is near, the constrained solve is the plain
+    one. None otherwise (the constrained iteration then runs from the start)."""
+    from .solver import solve
+
+    res = solve(problem._unconstrained(), yd, c_start, inverse=settings.inverse,
+                step=settings.step, tol=settings.tol, max_iter=settings.max_iter,
+                div_bound=settings.div_bound, time_limit=settings.time_limit,
+                verify=settings.verify, max_refinements=settings.max_refinements)
+    if not np.all(np.isfinite(res.c)):
+        return None
+    pr = problem.refined(res.problem.steps)
+    bc = bind(pr, cons, factor=st.factor)
+    vals, _ats = bc.check(res.c)
+    kept = res.status == Status.CONVERGED and bool(np.all(vals <= st.ctol))
+    if not (kept or bool(np.all(vals < -ACTIVE_TOL))):
+        return None
+    run = _Iteration(pr, bc, None, st, yd, res.c)
+    run.status, run.it, run.evals = res.status, res.iterations, res.evaluations + run.evals
+    run.hist = [float(x) for x in res.error_norms]
+    run.hk = float(res.details.get("h_final", st.h))
+    out = run.result(settings, c_start, time.perf_counter() - t_start, compile_s,
+                     res.discretisation_error, res.refinements, None)
+    if res.status == Status.CONVERGED:
+        return out
+    return replace(out, message=f"{res.message}; every constraint holds along the motion, "
+                                f"none within {ACTIVE_TOL:g} of its bound")
 
 
 class _Iteration:
@@ -462,6 +517,7 @@ class _Iteration:
         self.rows: Rows | None = None
         self.last: _Step | None = None
         self.t0 = time.perf_counter()
+        self.div_bound: float | None = None
         self.rebase(problem, bc)
 
     def rebase(self, problem: Any, bc: BoundConstraints) -> None:
@@ -495,8 +551,10 @@ class _Iteration:
     def err(self) -> float:
         return _norm(self.y - self.yd_task)
 
-    def iterate(self, max_iter: int) -> None:
+    def iterate(self, max_iter: int, tol: float | None = None) -> None:
+        """Iterate to ``tol`` (default the settings' tol) or another status."""
         st, obj, bc, pr = self.st, self.obj, self.bc, self.problem
+        tol = st.tol if tol is None else tol
         opt_tol = st.tol if obj is None or obj.spec.tol is None else obj.spec.tol
         while True:
             e = self.y - self.yd_task
@@ -505,6 +563,12 @@ class _Iteration:
             if not (np.all(np.isfinite(self.y)) and np.all(np.isfinite(self.J))
                     and math.isfinite(err)):
                 self.status = Status.NON_FINITE
+                return
+            if self.div_bound is None:  # as the compiled loop: 1e8 max(1, ||e0||)
+                self.div_bound = st.div_bound if st.div_bound is not None else \
+                    1e8 * max(1.0, err)
+            if err > self.div_bound:
+                self.status = Status.DIVERGED
                 return
             # the rows a step about as long as the last one could violate (a superset of the
             # violated rows, which the checks below need), fetched once per iteration
@@ -531,7 +595,7 @@ class _Iteration:
                 opt = math.inf if last.mode != "task-equality" else math.sqrt(
                     max(float(last.dc @ (obj.W @ last.dc)), 0.0)) / self.stepper.rate(self.hk)
             feasible = rows is None or float(np.max(rows.g, initial=-math.inf)) <= st.ctol
-            if err <= st.tol and opt <= opt_tol and feasible and last.slack <= st.ctol:
+            if err <= tol and opt <= opt_tol and feasible and last.slack <= st.ctol:
                 vals, _ = bc.check(self.c)
                 if np.all(vals <= st.ctol):
                     self.status = Status.CONVERGED
@@ -551,14 +615,14 @@ class _Iteration:
             self.blocked.append(last.slack > st.ctol or
                                 last.pred <= 0.01 * max(last.pred_free, 0.0))
             hist = self.hist[self.start:]
-            if len(hist) > st.window and err > st.tol and \
+            if len(hist) > st.window and err > tol and \
                     hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300):
                 if all(self.blocked[-5:]) and (last.active.size or last.slack > st.ctol):
-                    self.status = Status.INFEASIBLE
-                    self.why = (f" with the target reached: ||e|| = {err:.3g} stopped "
-                                f"decreasing above tol = {st.tol:g} while the constraints "
-                                "block every step that would lower it (a minimum of ||e|| "
-                                "within the constraints, from this start)")
+                    self.status = Status.LOCAL_MINIMUM
+                    self.why = (f": ||e|| = {err:.3g} stopped decreasing above tol = "
+                                f"{st.tol:g} while the constraints block every step that "
+                                "would lower it (a minimum of ||e|| on the constraints' "
+                                "boundary, from this start)")
                 else:
                     self.status = Status.STALLED
                 return
@@ -571,15 +635,16 @@ class _Iteration:
                 errt = _norm(yt - self.yd_task)
                 blocked = last.slack > st.ctol or last.pred <= 0.01 * max(last.pred_free, 0.0)
                 if not st.adaptive or (math.isfinite(errt) and (
-                        errt < err or blocked or (obj is not None and errt <= 2.0 * st.tol))):
+                        errt < err or blocked or (obj is not None and errt <= 2.0 * tol))):
                     break
                 self.hk *= st.shrink
                 self.raw = raw
                 if self.hk < st.h_min:
                     if all(self.blocked[-5:]) and last.active.size:
-                        self.status = Status.INFEASIBLE
-                        self.why = (f" with the target reached: no step lowers ||e|| = "
-                                    f"{err:.3g} within the constraints")
+                        self.status = Status.LOCAL_MINIMUM
+                        self.why = (f": no step lowers ||e|| = {err:.3g} within the "
+                                    "constraints (a minimum of ||e|| on the constraints' "
+                                    "boundary, from this start)")
                     else:
                         self.status = Status.STEP_UNDERFLOW
                     return
@@ -608,7 +673,7 @@ class _Iteration:
         active_rows = last.active if last is not None else None
         if status == Status.CONVERGED:
             binding = _summary(bc, sorted(set(active_comps) | set(near)), rows, active_rows)
-        elif status == Status.INFEASIBLE and not binding:
+        elif status in (Status.INFEASIBLE, Status.LOCAL_MINIMUM) and not binding:
             binding = _summary(bc, active_comps or near, rows, active_rows)
         report = tuple({"label": bc.labels[k], "constraint": bc.owner[k],
                         "max": float(vals[k]),
@@ -617,7 +682,7 @@ class _Iteration:
         violated = [bc.labels[k] for k in range(len(vals)) if vals[k] > st.ctol]
         msg = _message(status, err=err, tol=st.tol, it=self.it, factor=st.factor,
                        binding=binding, violated=violated, why=self.why, delta=delta,
-                       steps=self.problem.steps)
+                       steps=self.problem.steps, closest=self.raw)
         details = {"h_final": self.hk, "ctol": st.ctol, "factor": st.factor,
                    "constraints": bc.describe(), "binding": list(binding),
                    "objective": None if objective is None else objective.describe(),
@@ -633,7 +698,7 @@ class _Iteration:
 
 def _message(status: Status, *, err: float, tol: float, it: int, factor: int,
              binding: Sequence[str], violated: Sequence[str], why: str, delta: float,
-             steps: int) -> str:
+             steps: int, closest: Array | None = None) -> str:
     """The status in words, with what to change."""
     names = "; ".join(binding) or "(none identified)"
     extra = ""
@@ -647,8 +712,11 @@ def _message(status: Status, *, err: float, tol: float, it: int, factor: int,
                 f"the RK4 grid){extra}")
     if status == Status.INFEASIBLE:
         return (f"infeasible: the constraints cannot all hold{why}; binding: {names}; "
-                f"{status.fix}, or start elsewhere (a smaller kappa lets the step slide "
-                "further along a bound)")
+                f"{status.fix}")
+    if status == Status.LOCAL_MINIMUM:
+        point = "" if closest is None else \
+            f"; the closest point reached is K(c) = {np.round(closest, 6)}"
+        return (f"local minimum{why}; binding: {names}{point}; {status.fix}")
     if status == Status.STALLED:
         return (f"stalled: ||e|| = {err:.3g} stopped decreasing at iteration {it} although "
                 f"the constraints do not block the step{extra}; lower `h`, use "

@@ -9,6 +9,7 @@ __all__ = [
     "ChoiceError",
     "EndoikError",
     "ExpressionError",
+    "ImmutableError",
     "InvalidInputError",
     "InvalidTypeError",
     "KernelCacheWarning",
@@ -61,6 +62,11 @@ class ChoiceError(InvalidInputError):
     def __init__(self, parameter: str, value: Any, choices: Iterable[str]) -> None:
         self.choices = tuple(choices)
         super().__init__(parameter, value, "one of " + ", ".join(repr(c) for c in self.choices))
+
+
+class ImmutableError(InvalidInputError, AttributeError):
+    """An attribute of an object that is immutable after construction was assigned (a
+    :class:`~endoik.Problem`: :meth:`~endoik.Problem.refined` gives another grid)."""
 
 
 class ModelError(EndoikError, ValueError):

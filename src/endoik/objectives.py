@@ -28,7 +28,8 @@ class MinNorm:
     """Minimum-norm objective: the solution of ``K(c) = y_d`` (within the constraints) that
     minimises ``||c - c_ref||_W^2 = (c - c_ref)' W (c - c_ref)``.
 
-    ``ref`` is ``c_ref`` (s,), default 0 (the minimum-norm motion); ``weight`` is ``W`` (s, s)
+    ``ref`` is ``c_ref`` (s,), default 0 (the minimum norm of the whole ``c``: the controls'
+    coefficients and the arm's joints ``x`` alike); ``weight`` is ``W`` (s, s)
     symmetric positive definite, a positive number (that multiple of I) or None for the
     problem's metric ``M`` (eq. (3) in coefficients). ``rate`` in (0, 1] is the fraction of the
     projected distance to ``c_ref`` removed per iteration (None: the step size ``h``, so that

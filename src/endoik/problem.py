@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from . import _validate as v
 from ._adapter import Engine
 from .basis import Basis
-from .errors import ChoiceError, InvalidInputError, InvalidTypeError
+from .errors import ChoiceError, ImmutableError, InvalidInputError, InvalidTypeError
 from .model import Model
 from .tasks import Task
 from .whitening import Whitening, sparsify, whitening
@@ -160,8 +160,14 @@ class Problem:
         self.constraints = tuple(constraints) if constraints is not None else ()
         if self.constraints:
             bind(self, self.constraints)  # refuse what does not fit the model now
+        self._frozen = True  # every derived table is built: no assignment from here on
 
     def __setattr__(self, name: str, value: Any) -> None:
+        if self.__dict__.get("_frozen") and not name.startswith("_"):
+            raise ImmutableError(name, value, "no assignment: a Problem is immutable after "
+                                 "construction, its tables derived from its settings (use "
+                                 "problem.refined(steps) for another grid, or build a new "
+                                 "Problem)")
         super().__setattr__(name, value)
         engine = self.__dict__.get("_engine")
         if engine is not None:
@@ -174,6 +180,7 @@ class Problem:
         (generating them if the cache does not hold them)."""
         state = dict(self.__dict__)
         state.pop("_engine", None)
+        state.pop("_free", None)
         state["_refined"] = {}
         return state
 
@@ -211,13 +218,30 @@ class Problem:
             return self
         if steps not in self._refined:
             new = copy.copy(self)
+            new.__dict__.pop("_free", None)
+            new.__dict__["_frozen"] = False  # its tables are derived here, then frozen
             new.steps = _grid_steps(self.basis, steps)
             new._tabulate()
             new._engine = Engine(new)
             new._engine._module = self._engine.module
             new._refined = {}
+            new._frozen = True
             self._refined[steps] = new
         return self._refined[steps]
+
+    def _unconstrained(self) -> Problem:
+        """The same problem without its constraints (sharing the compiled kernels), kept."""
+        if not self.constraints:
+            return self
+        free = self.__dict__.get("_free")
+        if free is None:
+            free = copy.copy(self)
+            free.__dict__["constraints"] = ()
+            free._engine = Engine(free)
+            free._engine._module = self._engine.module
+            free._refined = {}
+            self.__dict__["_free"] = free
+        return free
 
     # --- sizes and kernels ------------------------------------------------------------------
     @property

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any, NamedTuple
 
@@ -27,7 +27,7 @@ from .stationary import descend, escape, examine, polish
 from .status import _BY_CODE, RUNNING, Status
 from .strategies import SRI, Inverse, PseudoInverse, StepRule, resolve
 
-__all__ = ["MAX_ITER", "Replay", "replay", "solve", "solve_flow", "solve_many"]
+__all__ = ["MAX_ITER", "Replay", "replay", "restart_starts", "solve", "solve_flow", "solve_many"]
 
 #: Largest accepted ``max_iter`` (the error history alone then takes 80 MB).
 MAX_ITER = 10_000_000
@@ -176,6 +176,23 @@ def discretisation_error(problem: Problem, c: NDArray[np.float64],
     return recheck(problem, c, target)[1]
 
 
+def resolved_estimate(problem: Problem, c: NDArray[np.float64],
+                      target: NDArray[np.float64], err: float, delta: float
+                      ) -> tuple[float, int | None]:
+    """The discretisation estimate ``delta`` of :func:`recheck` where its premise holds: on a
+    grid that does not resolve the basis (:mod:`endoik.resolution`) the motion is re-checked
+    on the coarsest grid that does, and the estimate becomes ``|err_fine - err| + delta_fine``
+    when that is larger. Returns the estimate and that grid's steps (the problem's own when
+    it resolves the basis; None when no grid within :data:`MAX_VERIFY_STEPS` does)."""
+    from .resolution import resolving_steps
+
+    fine = resolving_steps(problem, MAX_VERIFY_STEPS)
+    if fine is None or fine == problem.steps:
+        return delta, fine
+    err2, delta2, _e = recheck(problem.refined(fine), c, target)
+    return max(delta, abs(err2 - err) + delta2), fine
+
+
 def _finer(problem: Problem, delta: float, tol: float, base: int) -> int | None:
     """A grid whose discretisation error should be about tol / 10, or None past the limit."""
     ratio = delta / (0.1 * tol) if math.isfinite(delta) else 16.0 ** 4
@@ -319,13 +336,23 @@ class _Run:
                 self.e = e  # the error reported is the one re-evaluated from c
             if self.status != Status.CONVERGED or not st.verify:
                 return
+            fine: int | None = self.problem.steps
             if err + self.delta <= st.tol:
-                return
+                self.delta, fine = resolved_estimate(self.problem, self.c, self.target, err,
+                                                     self.delta)
+                if fine is None:
+                    self.status = Status.DISCRETISATION
+                    return
+                if err + self.delta <= st.tol:
+                    return
             if self.refinements >= st.max_refinements:
                 self.status = Status.DISCRETISATION
                 return
             self.refinements += 1
-            if self.delta <= 0.25 * st.tol:
+            if fine is not None and fine != self.problem.steps:  # the basis is not resolved
+                self.problem = self.problem.refined(fine)
+                tol = 0.5 * st.tol
+            elif self.delta <= 0.25 * st.tol:
                 tol = st.tol - 2.0 * self.delta  # the grid is fine: iterate a little further
             else:
                 steps = _finer(self.problem, self.delta, st.tol, base)
@@ -409,7 +436,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
           objective: Any = None, verify: bool = True, max_refinements: int = 4,
           kappa: float | None = None, h: float | None = None, rcond: float | None = None,
           h_max: float | None = None, grow: float | None = None, shrink: float | None = None,
-          h_min: float | None = None) -> SolveResult:
+          h_min: float | None = None, restarts: int = 0, seed: int = 0) -> SolveResult:
     """Solve ``K(c) = y_d`` by iteration (17): ``c <- c - h J^#(c) (K(c) - y_d)``.
 
     Parameters
@@ -441,6 +468,13 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
         only that the grid's map is within ``tol``.
     max_refinements : int
         How often verification may refine the grid or tighten the tolerance.
+    restarts : int
+        Where the solve from ``c0`` does not converge, try up to ``restarts`` more starts
+        (see :func:`restart_starts`) and return the first that converges, else the one of
+        least ``final_error``; ``details["restarts"]`` says how many were tried and which
+        was returned. ``infeasible`` is returned only when every start ended so.
+    seed : int
+        The seed of the restarts' starts (the same seed, the same starts).
     kappa, h, rcond, h_max, grow, shrink, h_min : float, optional
         The paper's shorthand: ``kappa=0.5, h=0.1`` is exactly ``inverse=SRI(0.5),
         step=FixedStep(0.1)``; the adaptive settings go with ``step="adaptive"``. A shorthand
@@ -458,6 +492,12 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     """
     if type(problem) is not Problem:
         problem = _check_problem(problem)
+    if restarts or seed:
+        return _restarted(problem, target, c0, restarts, seed, {
+            "inverse": inverse, "step": step, "tol": tol, "max_iter": max_iter,
+            "div_bound": div_bound, "time_limit": time_limit, "objective": objective,
+            "verify": verify, "max_refinements": max_refinements, "kappa": kappa, "h": h,
+            "rcond": rcond, "h_max": h_max, "grow": grow, "shrink": shrink, "h_min": h_min})
     st, iopt, fopt, stats0 = _prepared(inverse, step, kappa, h, rcond, tol, max_iter,
                                        div_bound, time_limit, verify, max_refinements, h_max,
                                        grow, shrink, h_min)
@@ -498,6 +538,93 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     return _result(run, c_start, compile_s)
 
 
+def restart_starts(problem: Problem, c0: Any, count: int, seed: int = 0
+                   ) -> NDArray[np.float64]:
+    """The starts ``restarts=count`` tries after ``c0``, (count, s), deterministic by ``seed``.
+
+    Start ``k`` keeps the layout of ``c0`` (default :meth:`Problem.default_start`): each arm
+    joint ``x_i`` is drawn uniformly within its :class:`~endoik.JointLimits` among the
+    problem's constraints, a side without a finite limit within ``[-pi, pi]`` of the other
+    (``[-pi, pi]`` with neither), and each control coefficient is ``c0``'s plus a normal draw of
+    standard deviation ``0.1 max(1, max |lambda0|)``; all from
+    ``numpy.random.default_rng(seed)``, joints first.
+
+    Parameters
+    ----------
+    problem : Problem
+    c0 : array_like or None
+    count : int
+    seed : int
+
+    Returns
+    -------
+    ndarray, shape (count, s)
+    """
+    from .constraints import JointLimits
+
+    count = v.integer("restarts", count, low=0, high=10_000)
+    seed = v.integer("seed", seed, low=0)
+    base = _start(problem, c0)
+    mb = problem.m * problem.b
+    lo = np.full(problem.p, -math.inf)
+    hi = np.full(problem.p, math.inf)
+    names = [str(x) for x in problem.model.x]
+    for con in problem.constraints:
+        if not isinstance(con, JointLimits):
+            continue
+        joints = names if con.names is None else list(con.names)
+        clo = np.broadcast_to(np.asarray(con.lower, dtype=np.float64), (len(joints),))
+        chi = np.broadcast_to(np.asarray(con.upper, dtype=np.float64), (len(joints),))
+        for j, name in enumerate(joints):
+            if name in names:  # limits of states (a driven arm's q) bound no x
+                i = names.index(name)
+                lo[i], hi[i] = max(lo[i], clo[j]), min(hi[i], chi[j])
+    lo = np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi - 2.0 * math.pi, -math.pi))
+    hi = np.where(np.isfinite(hi), hi, lo + 2.0 * math.pi)
+    rng = np.random.default_rng(seed)
+    out = np.tile(base, (count, 1))
+    out[:, mb:] = rng.uniform(lo, hi, size=(count, problem.p))
+    scale = 0.1 * max(1.0, float(np.max(np.abs(base[:mb]), initial=0.0)))
+    out[:, :mb] += scale * rng.standard_normal((count, mb))
+    return out
+
+
+def _restarted(problem: Problem, target: Any, c0: Any, restarts: Any, seed: Any,
+               kw: dict[str, Any]) -> SolveResult:
+    """:func:`solve` from ``c0``, then from the starts of :func:`restart_starts` until one
+    converges; the first converged, else the least ``final_error`` (``infeasible`` only where
+    every start ended so)."""
+    starts = restart_starts(problem, c0, restarts, seed)
+    t0 = time.perf_counter()
+    tried = [solve(problem, target, c0, **kw)]
+    for c in starts:
+        if tried[-1].converged:
+            break
+        tried.append(solve(problem, target, c, **kw))
+    ok = [i for i, r in enumerate(tried) if r.converged]
+    if ok:
+        best = ok[0]
+    else:
+        feasible = [i for i, r in enumerate(tried) if r.status != Status.INFEASIBLE] or \
+            list(range(len(tried)))
+        best = min(feasible, key=lambda i: (not math.isfinite(tried[i].final_error),
+                                            tried[i].final_error))
+    res = tried[best]
+    if not ok and len(tried) > 1 and all(
+            r.status in (Status.LOCAL_MINIMUM, Status.INFEASIBLE) for r in tried):
+        binding = "; ".join(getattr(res, "binding", ())) or "(none identified)"
+        res = replace(res, status=Status.INFEASIBLE, message=(
+            f"infeasible: from none of the {len(tried)} starts tried (c0 and {len(tried) - 1} "
+            f"restarts, seed {seed}) does the iteration reach the target within the "
+            "constraints: each ends at a minimum of ||e|| on the constraints' boundary or with "
+            f"the constraints unmet (the evidence of these starts); the least ||e|| = "
+            f"{res.final_error:.3g}; binding: {binding}; {Status.INFEASIBLE.fix}"))
+    res.details["restarts"] = {"tried": len(tried) - 1, "returned": best, "seed": int(seed),
+                               "statuses": [str(r.status) for r in tried],
+                               "time_s": time.perf_counter() - t0}
+    return res
+
+
 def _target(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:
     """The target checked (:meth:`Problem.target`); a writable float vector of the right
     length ``r`` is taken as it is, its finiteness checked by the compiled loop."""
@@ -535,7 +662,7 @@ def _finished(problem: Problem, status: Status, c: NDArray[np.float64],
         "_final_error": err,
         "compile_s": compile_s,
         "details": {"div_bound": div, "h_final": h_final, "stationarity": sigma,
-                    "curvature": curvature},
+                    **({} if math.isnan(curvature) else {"curvature": curvature})},
         "_message_source": (_message_of, status, err, st.tol, it, div, delta, problem.steps,
                             st.inverse, y, sigma, curvature)})
 
@@ -638,6 +765,10 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
     converged = codes == Status.CONVERGED.code
     unsettled = np.isin(codes, [x.code for x in _UNSETTLED])
     if st.verify and problem.n:
+        from .resolution import resolving_steps
+
+        if resolving_steps(problem, MAX_VERIFY_STEPS) != problem.steps:
+            unsettled |= converged  # the grid does not resolve the basis: as solve checks
         redo = np.flatnonzero((converged & ~(final + delta <= st.tol)) | unsettled)
     else:
         redo = np.flatnonzero(unsettled)

@@ -21,9 +21,11 @@ a smaller step).
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +33,17 @@ from numpy.typing import NDArray
 __all__ = ["CURVATURE_TOL", "Point", "descend", "escape", "examine"]
 
 Array = NDArray[np.float64]
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _quiet(fn: _F) -> _F:
+    """Run ``fn`` with NumPy's floating-point warnings off: far from the target a model can
+    overflow, and a value that is not finite is a failed trial here, not an error."""
+    @functools.wraps(fn)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        with np.errstate(all="ignore"):
+            return fn(*args, **kwargs)
+    return wrapped  # type: ignore[return-value]
 #: A relative curvature ``mu_min / tr D`` below ``-CURVATURE_TOL`` is a direction of descent.
 CURVATURE_TOL = 1e-6
 #: Up to this many unknowns the Hessian is differenced in full; above, Lanczos (ARPACK).
@@ -140,6 +153,7 @@ def _smallest(problem: Any, c: Array, target: Array, M: Array) -> tuple[float, A
     return float(w[0]), v / math.sqrt(float(v @ M @ v))
 
 
+@_quiet
 def examine(problem: Any, c: Array, target: Array, *, sigma_tol: float) -> Point:
     """The first-order (and, where ``sigma < sigma_tol``, second-order) facts at ``c``.
 
@@ -168,6 +182,8 @@ def examine(problem: Any, c: Array, target: Array, *, sigma_tol: float) -> Point
     tr = float(np.einsum("ij,jk,ik->", G, Minv, G))
     gm = float(g @ Minv @ g)
     sigma = math.sqrt(max(gm, 0.0) / (tr * err * err)) if tr > 0.0 and err > 0.0 else 0.0
+    if not math.isfinite(sigma) or not math.isfinite(tr):
+        return Point(err, math.nan, math.nan, None, g)
     if sigma >= sigma_tol or err == 0.0 or tr == 0.0:
         return Point(err, sigma, math.nan, None, g)
     mu, v = _smallest(problem, c, target, np.asarray(problem.M, dtype=np.float64))
@@ -192,6 +208,7 @@ def _search(problem: Any, c: Array, target: Array, d: Array, t0: float, err0: fl
     return None
 
 
+@_quiet
 def escape(problem: Any, c: Array, target: Array, point: Point) -> tuple[Array, float] | None:
     """A point of smaller ``||e||`` along the direction of negative curvature of ``point``
     (both orientations tried), and its ``||e||``; None where none was found.
@@ -213,6 +230,7 @@ def escape(problem: Any, c: Array, target: Array, point: Point) -> tuple[Array, 
     return None
 
 
+@_quiet
 def descend(problem: Any, c: Array, target: Array, point: Point) -> tuple[Array, float] | None:
     """One step of steepest descent of ``||e||^2 / 2`` in the metric M from ``c``, with a
     line search from the length that minimises the linearised ``||e + t J d||`` (see
@@ -228,6 +246,7 @@ def descend(problem: Any, c: Array, target: Array, point: Point) -> tuple[Array,
     return _search(problem, c, target, d, t0, point.err)
 
 
+@_quiet
 def polish(problem: Any, c: Array, target: Array, err0: float, *, max_nfev: int = 200
            ) -> tuple[Array, float] | None:
     """A local minimiser of ``||e||^2`` from ``c`` by SciPy's trust-region least squares on the

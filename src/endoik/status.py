@@ -18,6 +18,10 @@ class Status(StrEnum):
     integer the compiled engine returns for it and :attr:`fix` says what to change.
     ``CONVERGED`` is a promise about the motion: the motion the result describes, not only its
     RK4 grid, reaches the target within ``tol`` and every constraint holds along it.
+    ``STALLED`` is a local minimum of ``||e||`` above ``tol`` (first and second order, see
+    :mod:`endoik.stationary`); ``LOCAL_MINIMUM`` one on the constraints' boundary;
+    ``INFEASIBLE`` is returned only with evidence (a start posture that violates a bound,
+    linearised constraints that cannot hold, or every start of ``restarts`` failing).
     """
 
     CONVERGED = "converged"

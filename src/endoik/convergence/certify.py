@@ -12,9 +12,19 @@ constants over a ball about ``c0`` and checks that the iteration cannot leave th
   ``reach = h sqrt(phi_max) ||e0|| / (1 - q)`` of ``c0``.
 
 Starting from the ball of one step, the ball is enlarged to the reach of its own constants
-until the two agree (``reach <= ball``) or the reach runs away. The constants are *sampled*
-estimates (seeded): a sampled minimum of ``lambda_min`` can lie above the true minimum, so a
-positive answer is evidence that the conditions hold, not a proof.
+until the two agree (``reach <= ball``) or the reach runs away. Everything is in the task's
+coordinates: ``e`` is the task error (10) and ``D = J_e M^-1 J_e'`` with ``J_e = Ey J`` (for a
+pose task, not the raw outputs, whose ``D`` has the rotation matrix's redundant directions).
+
+The constants are *sampled* estimates (seeded): a sampled minimum of ``lambda_min`` can lie
+above the true minimum. The verdict says which: ``"holds"`` only where the sampled constants
+are backed by a bound, ``"likely"`` where the conditions hold with the sampled estimates only,
+``"not shown"`` otherwise. The bound: where the second derivatives of ``K`` are the same at the
+centre and at the sampled extremes (``K`` quadratic or affine, as the chained form is),
+``omega`` is exact, ``||J(c) - J(c0)|| <= omega ||c - c0||_M`` (the norm of a symmetric
+bilinear map is that of its quadratic form), and by Weyl's inequality
+``lambda_min(D(c)) >= lambda_min(D(c0)) - 2 ||J0|| omega b - omega^2 b^2`` on the ball of radius
+``b``: the conditions checked with that lower bound hold for every point of the ball.
 """
 
 from __future__ import annotations
@@ -30,7 +40,15 @@ from .. import _validate as v
 from ..errors import InvalidInputError
 from ..problem import Problem
 from ..strategies import SRI, FixedStep, resolve
-from .estimators import Estimate, _curvature, _extremum, _Jac, _msqrt_inv, _problem, _second
+from .estimators import (
+    Estimate,
+    _curvature,
+    _extremum,
+    _msqrt_inv,
+    _problem,
+    _second,
+    _TaskJac,
+)
 from .radii import CONDITION, contraction, radius, radius_tight
 from .region import Region
 
@@ -47,9 +65,11 @@ class Certificate:
     ``lambda_star`` and ``omega`` the sampled estimates over it (:class:`Estimate`), ``radius``
     the tight radius with them (0 when ``lambda_star <= 0``), ``contraction`` the factor ``q``
     (1 when none is implied), ``reach`` the bound on how far the iterates can get from ``c0``.
-    ``holds`` is True when, with these estimates, ``lambda_star > 0``, ``e0 < radius`` and
-    ``reach <= ball``; ``conditions`` gives each of the three, ``reason`` says in words what
-    decided. ``rounds`` records every ball tried.
+    ``verdict`` is ``"holds"`` when ``lambda_star > 0``, ``e0 < radius`` and ``reach <= ball``
+    hold with constants backed by a bound (see the module's text), ``"likely"`` when they hold
+    with the sampled estimates only (``samples`` points), ``"not shown"`` otherwise; ``holds``
+    is ``verdict == "holds"``. ``conditions`` gives each of the three, ``reason`` says in words
+    what decided. ``rounds`` records every ball tried.
     """
 
     target: Array
@@ -70,6 +90,7 @@ class Certificate:
     samples: int
     seed: int
     rounds: list[dict[str, float]] = field(default_factory=list, repr=False)
+    verdict: str = "not shown"
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dictionary; ``kind`` says the constants are sampled estimates."""
@@ -79,12 +100,14 @@ class Certificate:
                 "omega": None if self.omega is None else self.omega.to_dict(),
                 "radius": self.radius, "radius_19": self.radius_19,
                 "contraction": self.contraction, "holds": self.holds,
+                "verdict": self.verdict,
                 "conditions": dict(self.conditions), "reason": self.reason,
                 "samples": self.samples, "seed": self.seed, "rounds": list(self.rounds),
                 "kind": "estimate", "condition": CONDITION}
 
     def __str__(self) -> str:
-        verdict = "hold" if self.holds else "are not shown to hold"
+        verdict = {"holds": "hold", "likely": "likely hold"}.get(self.verdict,
+                                                                 "are not shown to hold")
         lines = [f"Theorem 4.1's conditions {verdict} on the ball ||c - c0||_M <= "
                  f"{self.ball:.4g} (sampled estimates, seed {self.seed}): {self.reason}"]
         lam = "-" if self.lambda_star is None else f"{self.lambda_star.value:.4g}"
@@ -101,11 +124,13 @@ def _phi_max(kappa: float, lam: float) -> float:
 
 
 def _ball_constants(problem: Problem, c0: Array, ball: float, *, samples: int, refine: int,
-                    seed: int) -> tuple[Estimate, Estimate]:
+                    seed: int, target: Array) -> tuple[Estimate, Estimate, bool, float]:
     """Sampled min of ``lambda_min(D)`` and max of the curvature of ``K`` over the ball
     ``||c - c0||_M <= ball`` (sampled in coordinates ``w = M^(1/2) (c - c0)``), the centre
-    included."""
-    jac = _Jac(problem)
+    included, in the task's coordinates; whether the second derivatives are the same at the
+    centre and the extremes (K quadratic there), and the bound on ``lambda_min(D)`` over the
+    ball that the curvature then gives (see the module's text)."""
+    jac = _TaskJac(problem, target)
     Mih = None if problem.euclid else _msqrt_inv(problem.M)
 
     def at(w: Array) -> Array:
@@ -140,7 +165,19 @@ def _ball_constants(problem: Problem, c0: Array, ball: float, *, samples: int, r
                      le.refined, seed, "minimum", {"method": "sampled lambda_min(D)"})
     om_e = Estimate("omega", max(value, oe.value), at(arg), oe.region, oe.samples, oe.refined,
                     seed, "maximum", {"method": "curvature"})
-    return lam_e, om_e
+    with np.errstate(all="ignore"):
+        H0 = _second(jac, c0, None)
+        scale = max(float(np.max(np.abs(H0), initial=0.0)), 1e-300)
+        same = all(np.allclose(_second(jac, at(w), None), H0, rtol=1e-6, atol=1e-9 * scale)
+                   for w in (le.argument, arg))
+        J0 = jac(c0)
+        Jt = J0 if Mih is None else J0 @ Mih
+        D0 = Jt @ Jt.T
+        nJ = float(np.linalg.norm(Jt, 2)) if Jt.size else 0.0
+        lam0 = float(np.linalg.eigvalsh(0.5 * (D0 + D0.T))[0]) if D0.size else 0.0
+    om = om_e.value
+    bound = lam0 - 2.0 * nJ * om * ball - om * om * ball * ball
+    return lam_e, om_e, bool(same and np.all(np.isfinite(H0))), bound
 
 
 def _fmt(x: Array) -> str:
@@ -201,7 +238,7 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
     refine = v.integer("refine", refine, low=0)
     rounds = v.integer("rounds", rounds, low=1)
     growth = v.real("growth", growth, low=1.0, low_open=True)
-    e0 = float(np.linalg.norm(problem.kinematics(start) - tgt))
+    e0 = float(np.linalg.norm(problem.task_error(problem.kinematics(start), tgt)))
     if not math.isfinite(e0):
         return _certificate(tgt, start, h, kappa, e0, 0.0, math.inf, None, None, False, {},
                             "the kinematics at c0 is not finite", samples, seed, [])
@@ -217,10 +254,10 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
     lam_e = om_e = None
     reach = math.inf
     for _ in range(rounds):
-        lam_e, om_e = _ball_constants(problem, start, ball, samples=samples, refine=refine,
-                                      seed=seed)
+        lam_e, om_e, exact, bound = _ball_constants(problem, start, ball, samples=samples,
+                                                    refine=refine, seed=seed, target=tgt)
         lam, om = lam_e.value, max(om_e.value, 1e-300)
-        r = float(radius_tight(h, kappa, om, lam)) if lam > 0 else 0.0
+        r = _radius(h, kappa, om, lam)
         q = contraction(h, kappa, om, lam, e0) if lam > 0 else 1.0
         reach = (h * math.sqrt(_phi_max(kappa, lam)) * e0 / (1.0 - q)) if q < 1.0 else math.inf
         history.append({"ball": ball, "lambda_star": lam, "omega": om, "radius": r,
@@ -242,7 +279,22 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
             why = (f"with lambda* ~ {lam:.4g} and omega ~ {om:.4g} on the ball, ||e0|| = "
                    f"{e0:.4g} < {r:.4g} and the iterates cannot get farther than {reach:.4g} "
                    "from c0")
-            return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, True,
+            verdict = "likely"
+            if exact and bound > 0:
+                rb = _radius(h, kappa, om, bound)
+                qb = contraction(h, kappa, om, bound, e0)
+                reach_b = (h * math.sqrt(_phi_max(kappa, bound)) * e0 / (1.0 - qb)) \
+                    if qb < 1.0 else math.inf
+                if e0 < rb and reach_b <= ball:
+                    verdict = "holds"
+                    why += (f"; backed by a bound: K's second derivatives are the same at "
+                            f"the centre and the sampled extremes (omega exact), so "
+                            f"lambda_min(D) >= {bound:.4g} on the whole ball, with which "
+                            f"||e0|| < {rb:.4g} and the reach is {reach_b:.4g}")
+            if verdict == "likely":
+                why = (f"likely, from {samples} sampled points (seed {seed}), not a bound: "
+                       + why)
+            return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, verdict,
                                 conds, why, samples, seed, history)
         if ball >= cap:
             break
@@ -259,20 +311,35 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
                         samples, seed, history)
 
 
+def _radius(h: float, kappa: float, omega: float, lam: float) -> float:
+    """The tight radius; infinite for an affine K (omega = 0), 0 without ``lambda* > 0``."""
+    if not lam > 0:
+        return 0.0
+    if omega <= 1e-300:
+        return math.inf
+    with np.errstate(all="ignore"):
+        r = float(radius_tight(h, kappa, omega, lam))
+    return r if not math.isnan(r) else 0.0
+
+
 def _certificate(tgt: Array, start: Array, h: float, kappa: float, e0: float, ball: float,
-                 reach: float, lam_e: Estimate | None, om_e: Estimate | None, holds: bool,
-                 conds: dict[str, bool], why: str, samples: int, seed: int,
-                 history: list[dict[str, float]]) -> Certificate:
+                 reach: float, lam_e: Estimate | None, om_e: Estimate | None,
+                 verdict: str | bool, conds: dict[str, bool], why: str, samples: int,
+                 seed: int, history: list[dict[str, float]]) -> Certificate:
+    if isinstance(verdict, bool):
+        verdict = "holds" if verdict else "not shown"
     r = r19 = None
     q = 1.0
-    if lam_e is not None and om_e is not None and lam_e.value > 0 and om_e.value > 0:
-        r = float(radius_tight(h, kappa, om_e.value, lam_e.value))
-        q = contraction(h, kappa, om_e.value, lam_e.value, e0) if math.isfinite(e0) else 1.0
+    if lam_e is not None and om_e is not None and lam_e.value > 0:
+        om = max(om_e.value, 1e-300)  # 0 for an affine K: the linear rate, an infinite radius
+        r = _radius(h, kappa, om, lam_e.value)
+        q = contraction(h, kappa, om, lam_e.value, e0) if math.isfinite(e0) else 1.0
         try:
-            r19 = float(radius(h, kappa, om_e.value, lam_e.value))
-        except ValueError:
+            r19 = float(radius(h, kappa, om, lam_e.value)) if om > 1e-300 else math.inf
+        except (ValueError, OverflowError, ZeroDivisionError):
             r19 = None
     return Certificate(target=tgt, c0=start, h=h, kappa=kappa, e0=e0, ball=ball, reach=reach,
                        lambda_star=lam_e, omega=om_e, radius=0.0 if r is None else r,
-                       radius_19=r19, contraction=q, holds=holds, conditions=conds, reason=why,
-                       samples=samples, seed=seed, rounds=history)
+                       radius_19=r19, contraction=q, holds=verdict == "holds",
+                       conditions=conds, reason=why, samples=samples, seed=seed,
+                       rounds=history, verdict=verdict)

@@ -62,9 +62,29 @@ class _Jac:
         return self.engine.forward(np.ascontiguousarray(c, dtype=np.float64), True)[2]
 
 
+class _TaskJac(_Jac):
+    """The Jacobian ``Ey J`` of the task error (10) toward ``target`` (the raw Jacobian
+    without a task): the coordinates in which the iteration, ``D`` and Theorem 4.1 live."""
+
+    def __init__(self, problem: Problem, target: Array) -> None:
+        super().__init__(problem)
+        self.target = target
+        self.rows = problem.dim
+        self.nan = np.full((problem.dim, problem.s), np.nan)
+
+    def __call__(self, c: Array) -> Array:
+        if not np.all(np.isfinite(c)):
+            return self.nan.copy()
+        _ok, y, J = self.engine.forward(np.ascontiguousarray(c, dtype=np.float64), True)
+        if self.pr.task is None:
+            return J
+        _e, Ey = self.pr.task.error_and_jacobian(y, self.target)
+        return Ey @ J
+
+
 def _second(jac: _Jac, c: Array, step: float | None) -> Array:
     s = c.size
-    r = jac.pr.r
+    r = getattr(jac, "rows", jac.pr.r)
     H = np.empty((r, s, s))
     for j in range(s):
         hj = step if step is not None else 1e-4 * max(1.0, abs(c[j]))
