@@ -98,6 +98,31 @@ def test_inactive_joint_limits_change_nothing(arm3r):
         np.testing.assert_array_equal(held.c, free.c)
 
 
+def test_control_bounds_never_active_change_nothing(chained):
+    """ControlBounds(+-1e6) on the paper's problems: the unconstrained solve, bit for bit."""
+    from conftest import PAPER_LAMBDA0, PAPER_TARGETS
+
+    wide = ek.Problem(chained.model, chained.basis, constraints=[ek.ControlBounds(-1e6, 1e6)])
+    for target in PAPER_TARGETS:
+        free = ek.solve(chained, target, PAPER_LAMBDA0)
+        held = ek.solve(wide, target, PAPER_LAMBDA0)
+        assert held.status == free.status == "converged"
+        assert held.iterations == free.iterations
+        np.testing.assert_array_equal(held.c, free.c)
+
+
+@pytest.mark.parametrize(("inverse", "step"), [("sri", "fixed"), ("pinv", "fixed"),
+                                               ("transpose", "adaptive")])
+def test_a_stop_on_the_bounds_names_them_with_every_strategy(arm3r, inverse, step):
+    """|x_i| <= 0.1 keeps the arm near (3, 0), far from (0, 2.5): every strategy ends
+    ``local_minimum`` (a KKT point of ||e||^2 on the bounds, multipliers from NNLS) naming
+    the limits, never ``stalled ... the constraints do not block the step``."""
+    tight = ek.Problem(ek.models.planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-0.1, 0.1)])
+    res = ek.solve(tight, (0.0, 2.5), inverse=inverse, step=step)
+    assert res.status == "local_minimum", res.message
+    assert "x1 <= 0.1" in res.message and "closest point reached" in res.message
+
+
 def test_div_bound_is_honoured_with_constraints(arm3r):
     loose = ek.Problem(ek.models.planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-10, 10)])
     assert ek.solve(arm3r, (2.5, 0.0), (0.1, 0.2, 0.3), div_bound=1e-3).status == "diverged"
@@ -157,18 +182,19 @@ def test_a_basis_the_grid_aliases_is_resolved_before_converged():
     from motion import motion
 
     from endoik.models import chained_form
-    from endoik.resolution import resolved, resolving_steps
 
     t = sp.Symbol("t")
     basis = ek.Basis.from_functions([1, sp.cos(64 * sp.pi * t)], t=t, T=1.0)
-    assert not resolved(basis, 8) and not resolved(basis, 64) and resolved(basis, 512)
     pr = ek.Problem(chained_form(), basis, steps=8)
-    assert resolving_steps(pr, 1 << 20) == 512
     target = np.array([0.5, 0.3, 0.075])
     res = ek.solve(pr, target)
     true_error = float(np.linalg.norm(np.asarray(motion(pr, res.c).y) - target))
     assert (not res.converged) or true_error <= 1e-6
     assert res.converged and res.problem.steps >= 512, res.message
+    from endoik.resolution import resolved, resolving_steps
+
+    assert not resolved(basis, 8) and not resolved(basis, 64) and resolved(basis, 512)
+    assert resolving_steps(pr, 1 << 20) == 512
     many = ek.solve_many(pr, target[None, :])
     assert many.status[0] == res.status
     np.testing.assert_array_equal(many.c[0], res.c)

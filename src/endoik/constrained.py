@@ -315,6 +315,39 @@ class _Stepper:
         return out
 
 
+#: A KKT residual ``||J' e + G_a' mu||`` at most this times ``||J|| ||e||`` is stationary.
+KKT_TOL = 1e-3
+
+
+def _kkt(J: Array, e: Array, rows: Rows | None) -> str:
+    """Whether ``c`` is a KKT point of ``min ||e||^2 / 2`` under the rows near their bound
+    (``g > -ACTIVE_TOL``): ``J' e + G_a' mu = 0`` with ``mu >= 0`` (SciPy's NNLS), to
+    :data:`KKT_TOL` relative to ``||J|| ||e||``. ``"boundary"`` where a multiplier is
+    positive (a local minimum on the constraints' boundary), ``"interior"`` where none is
+    needed (a stationary point of ``||e||`` itself), ``"none"`` where it is not stationary."""
+    from scipy.optimize import nnls
+
+    grad = J.T @ e
+    scale = float(np.linalg.norm(J)) * float(np.linalg.norm(e))
+    if not (scale > 0.0 and np.all(np.isfinite(grad))):
+        return "none"
+    if float(np.linalg.norm(grad)) <= KKT_TOL * scale:
+        return "interior"
+    if rows is None or rows.g.size == 0:
+        return "none"
+    act = np.nonzero(rows.g > -ACTIVE_TOL)[0]
+    if act.size == 0:
+        return "none"
+    G = rows.G[act]
+    norms = np.linalg.norm(G, axis=1)
+    keep = norms > 0
+    if not np.any(keep):
+        return "none"
+    A = (G[keep] / norms[keep, None]).T
+    mu, resid = nnls(A, -grad, maxiter=50 * A.shape[1])
+    return "boundary" if resid <= KKT_TOL * scale and np.any(mu > 0) else "none"
+
+
 def _normalised(rows: Rows) -> tuple[Array, Array]:
     """Rows ``G dc <= -(g + margin)`` scaled to unit gradient (rows without a gradient keep
     ``0 dc <= -(g + margin)``)."""
@@ -617,7 +650,11 @@ class _Iteration:
             hist = self.hist[self.start:]
             if len(hist) > st.window and err > tol and \
                     hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300):
-                if all(self.blocked[-5:]) and (last.active.size or last.slack > st.ctol):
+                kkt = _kkt(self.J, e, self.rows)
+                if kkt == "interior":
+                    self.status = Status.STALLED
+                elif kkt == "boundary" or (all(self.blocked[-5:]) and
+                                           (last.active.size or last.slack > st.ctol)):
                     self.status = Status.LOCAL_MINIMUM
                     self.why = (f": ||e|| = {err:.3g} stopped decreasing above tol = "
                                 f"{st.tol:g} while the constraints block every step that "
