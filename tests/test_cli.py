@@ -532,7 +532,7 @@ def test_constraints_and_objective_on_the_command_line(tmp_path: Path) -> None:
     """--constraint and --objective, and the same as a problem file's [constraints] table."""
     res = invoke("solve", "planar-arm", "--target", "1.5", "1.2", "--constraint",
                  "joint-limits lower=-1,-1,-1 upper=1,1,1", "--json", str(tmp_path / "a.json"))
-    assert res.exit_code == 1 and "infeasible" in res.output and "JointLimits" in res.output
+    assert res.exit_code == 1 and "local_minimum" in res.output and "JointLimits" in res.output
     (tmp_path / "p.toml").write_text(
         'model = "chained-form"\ntarget = [1, 1, 1]\nobjective = "min-norm"\n'
         "[constraints]\ncontrol_bounds = {lower = [-0.6, -0.6], upper = [0.6, 0.6]}\n")

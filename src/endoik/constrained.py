@@ -317,35 +317,43 @@ class _Stepper:
 
 #: A KKT residual ``||J' e + G_a' mu||`` at most this times ``||J|| ||e||`` is stationary.
 KKT_TOL = 1e-3
+#: How often a stall that is no KKT point is followed by a smaller step or an escape.
+UNSTICK = 8
 
 
 def _kkt(J: Array, e: Array, rows: Rows | None) -> str:
+    """:func:`_kkt_direction`'s verdict alone."""
+    return _kkt_direction(J, e, rows)[0]
+
+
+def _kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | None]:
     """Whether ``c`` is a KKT point of ``min ||e||^2 / 2`` under the rows near their bound
     (``g > -ACTIVE_TOL``): ``J' e + G_a' mu = 0`` with ``mu >= 0`` (SciPy's NNLS), to
     :data:`KKT_TOL` relative to ``||J|| ||e||``. ``"boundary"`` where a multiplier is
     positive (a local minimum on the constraints' boundary), ``"interior"`` where none is
-    needed (a stationary point of ``||e||`` itself), ``"none"`` where it is not stationary."""
+    needed (a stationary point of ``||e||`` itself), ``"none"`` where it is not stationary;
+    with, for ``"none"``, the residual ``-(J' e + G_a' mu)``, a direction that lowers
+    ``||e||`` and keeps the active rows (NNLS's optimality: ``G_a r <= 0``)."""
     from scipy.optimize import nnls
 
     grad = J.T @ e
     scale = float(np.linalg.norm(J)) * float(np.linalg.norm(e))
     if not (scale > 0.0 and np.all(np.isfinite(grad))):
-        return "none"
+        return "none", None
     if float(np.linalg.norm(grad)) <= KKT_TOL * scale:
-        return "interior"
-    if rows is None or rows.g.size == 0:
-        return "none"
-    act = np.nonzero(rows.g > -ACTIVE_TOL)[0]
-    if act.size == 0:
-        return "none"
-    G = rows.G[act]
+        return "interior", None
+    act = np.zeros(0, np.int64) if rows is None or rows.g.size == 0 else \
+        np.nonzero(rows.g > -ACTIVE_TOL)[0]
+    G = rows.G[act] if rows is not None and act.size else np.zeros((0, grad.size))
     norms = np.linalg.norm(G, axis=1)
     keep = norms > 0
     if not np.any(keep):
-        return "none"
+        return "none", -grad
     A = (G[keep] / norms[keep, None]).T
     mu, resid = nnls(A, -grad, maxiter=50 * A.shape[1])
-    return "boundary" if resid <= KKT_TOL * scale and np.any(mu > 0) else "none"
+    if resid <= KKT_TOL * scale and np.any(mu > 0):
+        return "boundary", None
+    return "none", -(grad + A @ mu)
 
 
 def _normalised(rows: Rows) -> tuple[Array, Array]:
@@ -563,6 +571,60 @@ class _Iteration:
         self.slack_run = 0
         self.blocked: list[bool] = []
         self.start = len(self.hist)
+        self.unstick = 0
+
+    def _slide(self, d: Array, err: float) -> tuple[Array, float] | None:
+        """The first ``c + t d`` (``t`` from the minimiser of the linearised ``||e + t J d||``,
+        halved up to 40 times) of smaller ``||e||`` that keeps every constraint."""
+        Jd = self.J @ d
+        den = float(Jd @ Jd)
+        t = float(-(self.J.T @ (self.y - self.yd_task)) @ d) / den if den > 0 else 0.0
+        for _ in range(40):
+            if not t > 0:
+                return None
+            ct = self.c + t * d
+            et = _norm(self._task(*self.problem.kinematics_and_jacobian(ct))[0] - self.yd_task)
+            vals, _ = self.bc.check(ct) if len(self.bc) else (np.zeros(0), None)
+            if et < err * (1.0 - 1e-9) and not np.any(vals > self.st.ctol):
+                return ct, et
+            t *= 0.5
+        return None
+
+    def _unstick(self, kkt: str, err: float, slide: Array | None) -> bool:
+        """A stall that is no KKT point of ``||e||`` under the constraints: go on from a point
+        of smaller ``||e||`` that keeps every constraint, along the direction that slides
+        along the active bounds (``slide``, see :func:`_kkt_direction`), with half the step;
+        at a saddle of ``||e||`` with no constraint near, along its direction of negative
+        curvature (:mod:`endoik.stationary`). True when the iteration goes on."""
+        from .stationary import escape, examine
+
+        self.unstick += 1
+        pr = self.problem
+        moved: tuple[Array, float] | None = None
+        if kkt == "none":
+            self.hk *= 0.5
+            if slide is not None and np.all(np.isfinite(slide)):
+                moved = self._slide(slide, err)
+            if moved is None:
+                self.hist.pop()  # this iteration's error, appended again when it goes on
+                self.start = len(self.hist)
+                return True
+        else:
+            point = examine(pr, self.c, self.yd, sigma_tol=1e-4)
+            if point.direction is None:
+                return False
+            moved = escape(pr, self.c, self.yd, point)
+            if moved is None or not moved[1] < err:
+                return False
+            vals, _ = self.bc.check(moved[0]) if len(self.bc) else (np.zeros(0), None)
+            if np.any(vals > self.st.ctol):
+                return False
+        self.c = moved[0]
+        self.y, self.J = self._task(*pr.kinematics_and_jacobian(self.c))
+        self.evals += 1
+        self.it += 1  # the escape counts as one step; its error is appended when it goes on
+        self.start = len(self.hist)
+        return True
 
     def _task(self, y: Array, J: Array) -> tuple[Array, Array]:
         """``(y, J)`` as the iteration uses them: with a task (see :mod:`endoik.tasks`) the
@@ -650,18 +712,25 @@ class _Iteration:
             hist = self.hist[self.start:]
             if len(hist) > st.window and err > tol and \
                     hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300):
-                kkt = _kkt(self.J, e, self.rows)
+                kkt, slide = _kkt_direction(self.J, e, self.rows)
+                if kkt != "boundary" and self.unstick < UNSTICK and \
+                        self._unstick(kkt, err, slide):
+                    continue
                 if kkt == "interior":
                     self.status = Status.STALLED
-                elif kkt == "boundary" or (all(self.blocked[-5:]) and
-                                           (last.active.size or last.slack > st.ctol)):
+                    self.why = (" at a stationary point of ||e|| with no constraint binding "
+                                "(no direction of negative curvature found)")
+                elif kkt == "none":
+                    self.status = Status.STALLED
+                    self.why = (" at no KKT point of ||e|| under the constraints (a smaller "
+                                "step and a slide along the active bounds did not help: the "
+                                "iteration cycles)")
+                else:  # a KKT point on the boundary, its multipliers positive
                     self.status = Status.LOCAL_MINIMUM
                     self.why = (f": ||e|| = {err:.3g} stopped decreasing above tol = "
-                                f"{st.tol:g} while the constraints block every step that "
-                                "would lower it (a minimum of ||e|| on the constraints' "
-                                "boundary, from this start)")
-                else:
-                    self.status = Status.STALLED
+                                f"{st.tol:g} at a KKT point of ||e||^2 on the constraints' "
+                                "boundary (positive multipliers: every feasible direction "
+                                "that would lower ||e|| is blocked), from this start")
                 return
             # take the step (the adaptive step halves h until ||e|| falls)
             while True:
@@ -672,16 +741,30 @@ class _Iteration:
                 errt = _norm(yt - self.yd_task)
                 blocked = last.slack > st.ctol or last.pred <= 0.01 * max(last.pred_free, 0.0)
                 if not st.adaptive or (math.isfinite(errt) and (
-                        errt < err or blocked or (obj is not None and errt <= 2.0 * tol))):
+                        errt < err or (blocked and errt <= err) or
+                        (obj is not None and errt <= 2.0 * tol))):
                     break
                 self.hk *= st.shrink
                 self.raw = raw
                 if self.hk < st.h_min:
-                    if all(self.blocked[-5:]) and last.active.size:
+                    kkt, slide = _kkt_direction(self.J, e, self.rows)
+                    if kkt == "none" and slide is not None and self.unstick < UNSTICK:
+                        self.unstick += 1
+                        moved = self._slide(slide, err)
+                        if moved is not None:  # along the active bounds, and on
+                            ct = moved[0]
+                            yt, Jt = self._task(*pr.kinematics_and_jacobian(ct))
+                            self.evals += 1
+                            self.hk = st.h
+                            break
+                    if kkt == "boundary":
                         self.status = Status.LOCAL_MINIMUM
                         self.why = (f": no step lowers ||e|| = {err:.3g} within the "
-                                    "constraints (a minimum of ||e|| on the constraints' "
-                                    "boundary, from this start)")
+                                    "constraints, at a KKT point of ||e||^2 on their "
+                                    "boundary (positive multipliers), from this start")
+                    elif kkt == "interior":
+                        self.status = Status.STALLED
+                        self.why = " at a stationary point of ||e|| with no constraint binding"
                     else:
                         self.status = Status.STEP_UNDERFLOW
                     return
@@ -755,9 +838,8 @@ def _message(status: Status, *, err: float, tol: float, it: int, factor: int,
             f"; the closest point reached is K(c) = {np.round(closest, 6)}"
         return (f"local minimum{why}; binding: {names}{point}; {status.fix}")
     if status == Status.STALLED:
-        return (f"stalled: ||e|| = {err:.3g} stopped decreasing at iteration {it} although "
-                f"the constraints do not block the step{extra}; lower `h`, use "
-                "step='adaptive' or start elsewhere")
+        return (f"stalled: ||e|| = {err:.3g} stopped decreasing at iteration {it}{why}{extra}; "
+                "lower `h`, use step='adaptive' or start elsewhere")
     if status == Status.DISCRETISATION:
         return (f"the RK4 grid ({steps} steps) is too coarse: ||e|| = {err:.3g} on the grid, "
                 f"about {delta:.3g} more for the motion (tol = {tol:g}); {status.fix}")
