@@ -267,8 +267,10 @@ class _Run:
                 # the iteration limit only a local minimum found so is taken (the verdict)
                 polished = True
                 moved = polish(self.problem, self.c, self.target, point.err)
-                if moved is not None and verdict:
-                    found = examine(self.problem, moved[0], self.target, sigma_tol=STALL_SIGMA)
+                found = None if moved is None else \
+                    examine(self.problem, moved[0], self.target, sigma_tol=STALL_SIGMA)
+                if found is not None and moved is not None and (
+                        verdict or (found.minimum and found.err > st.tol)):
                     if not (found.minimum and found.err > st.tol):
                         return
                     self.c[:] = moved[0]
