@@ -87,7 +87,11 @@ def test_whitened_and_unwhitened_loops_agree():
     target = [0.5, 1.2]
     pr = _mobile()
     plain = _mobile()
-    plain.whitening = None
+    # the loop in the original coefficients: whitening removed past the Problem's guard (a
+    # Problem is immutable; the engine gathers its arguments again)
+    object.__setattr__(plain, "whitening", None)
+    plain._engine._loop_args = None
+    plain._engine._metric = None
     a = ek.solve(pr, target, tol=1e-10)
     b = ek.solve(plain, target, tol=1e-10)
     assert a.status == b.status == ek.Status.CONVERGED

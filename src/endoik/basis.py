@@ -65,16 +65,13 @@ def _check_continuous(i: int, f: sp.Expr, T: float) -> None:
                          f"(not defined or not finite at {gaps})")
 
 
-#: SymPy functions whose value can jump: a basis function holding one is probed for jumps.
-_JUMPY = (sp.Heaviside, sp.sign, sp.floor, sp.ceiling, sp.frac, sp.Piecewise, sp.Mod)
-
-
 def _check_no_jump(i: int, f: sp.Expr, T: float, fn: Callable[[Any], Any]) -> None:
     """Refuse a basis function that jumps in ``[0, T]`` (Heaviside, sign, floor, ceiling, a
     step of a Piecewise, ...): where ``f`` holds such a function it is sampled on 4097 points,
     and each of the intervals with the largest changes is bisected to the spacing of
     floating-point numbers; a change that does not shrink with the interval is a jump."""
-    if not f.has(*_JUMPY):
+    # SymPy's functions whose value can jump (named here: SymPy is imported lazily)
+    if not f.has(sp.Heaviside, sp.sign, sp.floor, sp.ceiling, sp.frac, sp.Piecewise, sp.Mod):
         return
 
     def at(x: Any) -> NDArray[np.float64]:
