@@ -23,7 +23,7 @@ from .objectives import MinNorm
 from .problem import Problem, Trajectory
 from .result import BatchResult, FlowSettings, Settings, SolveResult
 from .robot import Robot, State
-from .solver import Replay, replay, solve, solve_flow, solve_many
+from .solver import Replay, replay, restart_starts, solve, solve_flow, solve_many
 from .status import Status
 from .strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
 from .tasks import Task
@@ -77,6 +77,7 @@ __all__ = [
     "learn",
     "models",
     "replay",
+    "restart_starts",
     "retime",
     "solve",
     "solve_flow",

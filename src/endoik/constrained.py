@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -98,6 +98,7 @@ class _Opts:
     window: int
     stall_rtol: float
     time_limit: float | None
+    div_bound: float | None = None
 
 
 def _opts(st: Settings, *, ctol: float, factor: int, window: int,
@@ -110,7 +111,7 @@ def _opts(st: Settings, *, ctol: float, factor: int, window: int,
                  max_iter=st.max_iter, factor=v.integer("factor", factor, low=1, high=1000),
                  window=v.integer("window", window, low=2, high=1_000_000),
                  stall_rtol=v.real("stall_rtol", stall_rtol, low=0.0),
-                 time_limit=st.time_limit)
+                 time_limit=st.time_limit, div_bound=st.div_bound)
 
 
 # --------------------------------------------------------------------------------------------
@@ -314,6 +315,47 @@ class _Stepper:
         return out
 
 
+#: A KKT residual ``||J' e + G_a' mu||`` at most this times ``||J|| ||e||`` is stationary.
+KKT_TOL = 1e-3
+#: How often a stall that is no KKT point is followed by a smaller step or an escape.
+UNSTICK = 8
+
+
+def _kkt(J: Array, e: Array, rows: Rows | None) -> str:
+    """:func:`_kkt_direction`'s verdict alone."""
+    return _kkt_direction(J, e, rows)[0]
+
+
+def _kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | None]:
+    """Whether ``c`` is a KKT point of ``min ||e||^2 / 2`` under the rows near their bound
+    (``g > -ACTIVE_TOL``): ``J' e + G_a' mu = 0`` with ``mu >= 0`` (SciPy's NNLS), to
+    :data:`KKT_TOL` relative to ``||J|| ||e||``. ``"boundary"`` where a multiplier is
+    positive (a local minimum on the constraints' boundary), ``"interior"`` where none is
+    needed (a stationary point of ``||e||`` itself), ``"none"`` where it is not stationary;
+    with, for ``"none"``, the residual ``-(J' e + G_a' mu)``, a direction that lowers
+    ``||e||`` and keeps the active rows (NNLS's optimality: ``G_a r <= 0``)."""
+    from scipy.optimize import nnls
+
+    grad = J.T @ e
+    scale = float(np.linalg.norm(J)) * float(np.linalg.norm(e))
+    if not (scale > 0.0 and np.all(np.isfinite(grad))):
+        return "none", None
+    if float(np.linalg.norm(grad)) <= KKT_TOL * scale:
+        return "interior", None
+    act = np.zeros(0, np.int64) if rows is None or rows.g.size == 0 else \
+        np.nonzero(rows.g > -ACTIVE_TOL)[0]
+    G = rows.G[act] if rows is not None and act.size else np.zeros((0, grad.size))
+    norms = np.linalg.norm(G, axis=1)
+    keep = norms > 0
+    if not np.any(keep):
+        return "none", -grad
+    A = (G[keep] / norms[keep, None]).T
+    mu, resid = nnls(A, -grad, maxiter=50 * A.shape[1])
+    if resid <= KKT_TOL * scale and np.any(mu > 0):
+        return "boundary", None
+    return "none", -(grad + A @ mu)
+
+
 def _normalised(rows: Rows) -> tuple[Array, Array]:
     """Rows ``G dc <= -(g + margin)`` scaled to unit gradient (rows without a gradient keep
     ``0 dc <= -(g + margin)``)."""
@@ -419,29 +461,83 @@ def solve_constrained(problem: Any, target: Any, c0: Any = None, *,
     compile_s = problem._engine.take_load_s()
 
     t_start = time.perf_counter()
+    if obj is None:
+        plain = _plain(problem, cons, settings, st, yd, c_start, t_start, compile_s)
+        if plain is not None:
+            return plain
     run = _Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
     # verification: the motion beyond the RK4 grid (the discretisation estimate of solve);
     # a grid too coarse for tol is refined and the iteration goes on from the current c
-    from .solver import _finer, discretisation_error
+    from .solver import _finer, discretisation_error, resolved_estimate
 
     refinements = 0
     delta = 0.0
     while True:
         pr = run.problem
         delta = discretisation_error(pr, run.c, run.yd) if settings.verify else 0.0
-        if run.status != Status.CONVERGED or run.err + delta <= st.tol:
+        if run.status != Status.CONVERGED or not settings.verify:
             break
+        resolving: int | None = pr.steps
+        if run.err + delta <= st.tol:
+            # the estimate's premise, that the grid resolves the basis (as solve checks it)
+            delta, resolving = resolved_estimate(pr, run.c, run.yd, run.err, delta)
+            if resolving is None:
+                run.status = Status.DISCRETISATION
+                break
+            if run.err + delta <= st.tol:
+                break
         finer = _finer(pr, delta, st.tol, problem.steps) if pr.n else None
-        if refinements >= settings.max_refinements or finer is None:
+        if resolving != pr.steps:
+            finer = resolving
+        if refinements >= settings.max_refinements or (finer is None and
+                                                       delta > 0.25 * st.tol):
             run.status = Status.DISCRETISATION
             break
         refinements += 1
+        if finer is None or (delta <= 0.25 * st.tol and resolving == pr.steps):
+            # the grid is fine: iterate a little further, as solve does
+            run.rebase(pr, run.bc)
+            run.iterate(st.max_iter, tol=st.tol - 2.0 * delta)
+            continue
         fine = problem.refined(finer)
         run.rebase(fine, bind(fine, cons, factor=st.factor))
-        run.iterate(st.max_iter)
+        run.iterate(st.max_iter, tol=0.5 * st.tol)
     return run.result(settings, c_start, time.perf_counter() - t_start, compile_s, delta,
                       refinements, objective)
+
+
+def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: _Opts, yd: Array,
+           c_start: Array, t_start: float, compile_s: float) -> ConstrainedResult | None:
+    """The solve of :func:`endoik.solve` without the constraints (the compiled loop, its
+    verification, refinement and ``div_bound``), when its motion keeps every constraint and
+    it converged, or when no constraint comes within :data:`ACTIVE_TOL` of its bound along
+    it whatever its status: where no constraint is near, the constrained solve is the plain
+    one. None otherwise (the constrained iteration then runs from the start)."""
+    from .solver import solve
+
+    res = solve(problem._unconstrained(), yd, c_start, inverse=settings.inverse,
+                step=settings.step, tol=settings.tol, max_iter=settings.max_iter,
+                div_bound=settings.div_bound, time_limit=settings.time_limit,
+                verify=settings.verify, max_refinements=settings.max_refinements)
+    if not np.all(np.isfinite(res.c)):
+        return None
+    pr = problem.refined(res.problem.steps)
+    bc = bind(pr, cons, factor=st.factor)
+    vals, _ats = bc.check(res.c)
+    kept = res.status == Status.CONVERGED and bool(np.all(vals <= st.ctol))
+    if not (kept or bool(np.all(vals < -ACTIVE_TOL))):
+        return None
+    run = _Iteration(pr, bc, None, st, yd, res.c)
+    run.status, run.it, run.evals = res.status, res.iterations, res.evaluations + run.evals
+    run.hist = [float(x) for x in res.error_norms]
+    run.hk = float(res.details.get("h_final", st.h))
+    out = run.result(settings, c_start, time.perf_counter() - t_start, compile_s,
+                     res.discretisation_error, res.refinements, None)
+    if res.status == Status.CONVERGED:
+        return out
+    return replace(out, message=f"{res.message}; every constraint holds along the motion, "
+                                f"none within {ACTIVE_TOL:g} of its bound")
 
 
 class _Iteration:
@@ -461,6 +557,7 @@ class _Iteration:
         self.rows: Rows | None = None
         self.last: _Step | None = None
         self.t0 = time.perf_counter()
+        self.div_bound: float | None = None
         self.rebase(problem, bc)
 
     def rebase(self, problem: Any, bc: BoundConstraints) -> None:
@@ -473,6 +570,60 @@ class _Iteration:
         self.slack_run = 0
         self.blocked: list[bool] = []
         self.start = len(self.hist)
+        self.unstick = 0
+
+    def _slide(self, d: Array, err: float) -> tuple[Array, float] | None:
+        """The first ``c + t d`` (``t`` from the minimiser of the linearised ``||e + t J d||``,
+        halved up to 40 times) of smaller ``||e||`` that keeps every constraint."""
+        Jd = self.J @ d
+        den = float(Jd @ Jd)
+        t = float(-(self.J.T @ (self.y - self.yd_task)) @ d) / den if den > 0 else 0.0
+        for _ in range(40):
+            if not t > 0:
+                return None
+            ct = self.c + t * d
+            et = _norm(self._task(*self.problem.kinematics_and_jacobian(ct))[0] - self.yd_task)
+            vals, _ = self.bc.check(ct) if len(self.bc) else (np.zeros(0), None)
+            if et < err * (1.0 - 1e-9) and not np.any(vals > self.st.ctol):
+                return ct, et
+            t *= 0.5
+        return None
+
+    def _unstick(self, kkt: str, err: float, slide: Array | None) -> bool:
+        """A stall that is no KKT point of ``||e||`` under the constraints: go on from a point
+        of smaller ``||e||`` that keeps every constraint, along the direction that slides
+        along the active bounds (``slide``, see :func:`_kkt_direction`), with half the step;
+        at a saddle of ``||e||`` with no constraint near, along its direction of negative
+        curvature (:mod:`endoik.stationary`). True when the iteration goes on."""
+        from .stationary import escape, examine
+
+        self.unstick += 1
+        pr = self.problem
+        moved: tuple[Array, float] | None = None
+        if kkt == "none":
+            self.hk *= 0.5
+            if slide is not None and np.all(np.isfinite(slide)):
+                moved = self._slide(slide, err)
+            if moved is None:
+                self.hist.pop()  # this iteration's error, appended again when it goes on
+                self.start = len(self.hist)
+                return True
+        else:
+            point = examine(pr, self.c, self.yd, sigma_tol=1e-4)
+            if point.direction is None:
+                return False
+            moved = escape(pr, self.c, self.yd, point)
+            if moved is None or not moved[1] < err:
+                return False
+            vals, _ = self.bc.check(moved[0]) if len(self.bc) else (np.zeros(0), None)
+            if np.any(vals > self.st.ctol):
+                return False
+        self.c = moved[0]
+        self.y, self.J = self._task(*pr.kinematics_and_jacobian(self.c))
+        self.evals += 1
+        self.it += 1  # the escape counts as one step; its error is appended when it goes on
+        self.start = len(self.hist)
+        return True
 
     def _task(self, y: Array, J: Array) -> tuple[Array, Array]:
         """``(y, J)`` as the iteration uses them: with a task (see :mod:`endoik.tasks`) the
@@ -494,8 +645,10 @@ class _Iteration:
     def err(self) -> float:
         return _norm(self.y - self.yd_task)
 
-    def iterate(self, max_iter: int) -> None:
+    def iterate(self, max_iter: int, tol: float | None = None) -> None:
+        """Iterate to ``tol`` (default the settings' tol) or another status."""
         st, obj, bc, pr = self.st, self.obj, self.bc, self.problem
+        tol = st.tol if tol is None else tol
         opt_tol = st.tol if obj is None or obj.spec.tol is None else obj.spec.tol
         while True:
             e = self.y - self.yd_task
@@ -504,6 +657,12 @@ class _Iteration:
             if not (np.all(np.isfinite(self.y)) and np.all(np.isfinite(self.J))
                     and math.isfinite(err)):
                 self.status = Status.NON_FINITE
+                return
+            if self.div_bound is None:  # as the compiled loop: 1e8 max(1, ||e0||)
+                self.div_bound = st.div_bound if st.div_bound is not None else \
+                    1e8 * max(1.0, err)
+            if err > self.div_bound:
+                self.status = Status.DIVERGED
                 return
             # the rows a step about as long as the last one could violate (a superset of the
             # violated rows, which the checks below need), fetched once per iteration
@@ -530,7 +689,7 @@ class _Iteration:
                 opt = math.inf if last.mode != "task-equality" else math.sqrt(
                     max(float(last.dc @ (obj.W @ last.dc)), 0.0)) / self.stepper.rate(self.hk)
             feasible = rows is None or float(np.max(rows.g, initial=-math.inf)) <= st.ctol
-            if err <= st.tol and opt <= opt_tol and feasible and last.slack <= st.ctol:
+            if err <= tol and opt <= opt_tol and feasible and last.slack <= st.ctol:
                 vals, _ = bc.check(self.c)
                 if np.all(vals <= st.ctol):
                     self.status = Status.CONVERGED
@@ -550,16 +709,27 @@ class _Iteration:
             self.blocked.append(last.slack > st.ctol or
                                 last.pred <= 0.01 * max(last.pred_free, 0.0))
             hist = self.hist[self.start:]
-            if len(hist) > st.window and err > st.tol and \
+            if len(hist) > st.window and err > tol and \
                     hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300):
-                if all(self.blocked[-5:]) and (last.active.size or last.slack > st.ctol):
-                    self.status = Status.INFEASIBLE
-                    self.why = (f" with the target reached: ||e|| = {err:.3g} stopped "
-                                f"decreasing above tol = {st.tol:g} while the constraints "
-                                "block every step that would lower it (a minimum of ||e|| "
-                                "within the constraints, from this start)")
-                else:
+                kkt, slide = _kkt_direction(self.J, e, self.rows)
+                if kkt != "boundary" and self.unstick < UNSTICK and \
+                        self._unstick(kkt, err, slide):
+                    continue
+                if kkt == "interior":
                     self.status = Status.STALLED
+                    self.why = (" at a stationary point of ||e|| with no constraint binding "
+                                "(no direction of negative curvature found)")
+                elif kkt == "none":
+                    self.status = Status.STALLED
+                    self.why = (" at no KKT point of ||e|| under the constraints (a smaller "
+                                "step and a slide along the active bounds did not help: the "
+                                "iteration cycles)")
+                else:  # a KKT point on the boundary, its multipliers positive
+                    self.status = Status.LOCAL_MINIMUM
+                    self.why = (f": ||e|| = {err:.3g} stopped decreasing above tol = "
+                                f"{st.tol:g} at a KKT point of ||e||^2 on the constraints' "
+                                "boundary (positive multipliers: every feasible direction "
+                                "that would lower ||e|| is blocked), from this start")
                 return
             # take the step (the adaptive step halves h until ||e|| falls)
             while True:
@@ -570,15 +740,30 @@ class _Iteration:
                 errt = _norm(yt - self.yd_task)
                 blocked = last.slack > st.ctol or last.pred <= 0.01 * max(last.pred_free, 0.0)
                 if not st.adaptive or (math.isfinite(errt) and (
-                        errt < err or blocked or (obj is not None and errt <= 2.0 * st.tol))):
+                        errt < err or (blocked and errt <= err) or
+                        (obj is not None and errt <= 2.0 * tol))):
                     break
                 self.hk *= st.shrink
                 self.raw = raw
                 if self.hk < st.h_min:
-                    if all(self.blocked[-5:]) and last.active.size:
-                        self.status = Status.INFEASIBLE
-                        self.why = (f" with the target reached: no step lowers ||e|| = "
-                                    f"{err:.3g} within the constraints")
+                    kkt, slide = _kkt_direction(self.J, e, self.rows)
+                    if kkt == "none" and slide is not None and self.unstick < UNSTICK:
+                        self.unstick += 1
+                        moved = self._slide(slide, err)
+                        if moved is not None:  # along the active bounds, and on
+                            ct = moved[0]
+                            yt, Jt = self._task(*pr.kinematics_and_jacobian(ct))
+                            self.evals += 1
+                            self.hk = st.h
+                            break
+                    if kkt == "boundary":
+                        self.status = Status.LOCAL_MINIMUM
+                        self.why = (f": no step lowers ||e|| = {err:.3g} within the "
+                                    "constraints, at a KKT point of ||e||^2 on their "
+                                    "boundary (positive multipliers), from this start")
+                    elif kkt == "interior":
+                        self.status = Status.STALLED
+                        self.why = " at a stationary point of ||e|| with no constraint binding"
                     else:
                         self.status = Status.STEP_UNDERFLOW
                     return
@@ -607,7 +792,7 @@ class _Iteration:
         active_rows = last.active if last is not None else None
         if status == Status.CONVERGED:
             binding = _summary(bc, sorted(set(active_comps) | set(near)), rows, active_rows)
-        elif status == Status.INFEASIBLE and not binding:
+        elif status in (Status.INFEASIBLE, Status.LOCAL_MINIMUM) and not binding:
             binding = _summary(bc, active_comps or near, rows, active_rows)
         report = tuple({"label": bc.labels[k], "constraint": bc.owner[k],
                         "max": float(vals[k]),
@@ -616,7 +801,7 @@ class _Iteration:
         violated = [bc.labels[k] for k in range(len(vals)) if vals[k] > st.ctol]
         msg = _message(status, err=err, tol=st.tol, it=self.it, factor=st.factor,
                        binding=binding, violated=violated, why=self.why, delta=delta,
-                       steps=self.problem.steps)
+                       steps=self.problem.steps, closest=self.raw)
         details = {"h_final": self.hk, "ctol": st.ctol, "factor": st.factor,
                    "constraints": bc.describe(), "binding": list(binding),
                    "objective": None if objective is None else objective.describe(),
@@ -632,7 +817,7 @@ class _Iteration:
 
 def _message(status: Status, *, err: float, tol: float, it: int, factor: int,
              binding: Sequence[str], violated: Sequence[str], why: str, delta: float,
-             steps: int) -> str:
+             steps: int, closest: Array | None = None) -> str:
     """The status in words, with what to change."""
     names = "; ".join(binding) or "(none identified)"
     extra = ""
@@ -646,12 +831,14 @@ def _message(status: Status, *, err: float, tol: float, it: int, factor: int,
                 f"the RK4 grid){extra}")
     if status == Status.INFEASIBLE:
         return (f"infeasible: the constraints cannot all hold{why}; binding: {names}; "
-                f"{status.fix}, or start elsewhere (a smaller kappa lets the step slide "
-                "further along a bound)")
+                f"{status.fix}")
+    if status == Status.LOCAL_MINIMUM:
+        point = "" if closest is None else \
+            f"; the closest point reached is K(c) = {np.round(closest, 6)}"
+        return (f"local minimum{why}; binding: {names}{point}; {status.fix}")
     if status == Status.STALLED:
-        return (f"stalled: ||e|| = {err:.3g} stopped decreasing at iteration {it} although "
-                f"the constraints do not block the step{extra}; lower `h`, use "
-                "step='adaptive' or start elsewhere")
+        return (f"stalled: ||e|| = {err:.3g} stopped decreasing at iteration {it}{why}{extra}; "
+                "lower `h`, use step='adaptive' or start elsewhere")
     if status == Status.DISCRETISATION:
         return (f"the RK4 grid ({steps} steps) is too coarse: ||e|| = {err:.3g} on the grid, "
                 f"about {delta:.3g} more for the motion (tol = {tol:g}); {status.fix}")

@@ -13,7 +13,7 @@ import functools
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Any, NamedTuple, TypeVar, cast
 
@@ -25,10 +25,11 @@ from ._adapter import LoopOptions, compile_timer
 from .errors import ChoiceError, InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 from .problem import Problem
 from .result import BatchResult, FlowSettings, Settings, SolveResult, norm
+from .stationary import descend, escape, examine, polish
 from .status import _BY_CODE, RUNNING, Status
 from .strategies import SRI, Inverse, PseudoInverse, StepRule, resolve
 
-__all__ = ["MAX_ITER", "Replay", "replay", "solve", "solve_flow", "solve_many"]
+__all__ = ["MAX_ITER", "Replay", "replay", "restart_starts", "solve", "solve_flow", "solve_many"]
 
 #: Largest accepted ``max_iter`` (the error history alone then takes 80 MB).
 MAX_ITER = 10_000_000
@@ -39,6 +40,13 @@ FLOW_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 STALL_WINDOW = 100
 STALL_SIGMA = 1e-4
 STALL_PROGRESS = 1e-6
+#: How often a stop that is not at a local minimum is followed by an escape and more iterations.
+SETTLE_ROUNDS = 12
+#: Statuses that may end at a local minimum of ||e|| (see _Run.settle): the reach verdict.
+_UNSETTLED = frozenset((Status.STALLED, Status.STEP_UNDERFLOW, Status.SINGULAR, Status.MAX_ITER))
+#: Of those, the statuses that stay unless the point is a local minimum (the strategy's own
+#: limits: the iteration is not continued for them).
+_VERDICT_ONLY = frozenset((Status.SINGULAR, Status.MAX_ITER))
 _CONVERGED = Status.CONVERGED
 _F64 = np.dtype(np.float64)
 
@@ -179,6 +187,23 @@ def discretisation_error(problem: Problem, c: NDArray[np.float64],
     return recheck(problem, c, target)[1]
 
 
+def resolved_estimate(problem: Problem, c: NDArray[np.float64],
+                      target: NDArray[np.float64], err: float, delta: float
+                      ) -> tuple[float, int | None]:
+    """The discretisation estimate ``delta`` of :func:`recheck` where its premise holds: on a
+    grid that does not resolve the basis (:mod:`endoik.resolution`) the motion is re-checked
+    on the coarsest grid that does, and the estimate becomes ``|err_fine - err| + delta_fine``
+    when that is larger. Returns the estimate and that grid's steps (the problem's own when
+    it resolves the basis; None when no grid within :data:`MAX_VERIFY_STEPS` does)."""
+    from .resolution import resolving_steps
+
+    fine = resolving_steps(problem, MAX_VERIFY_STEPS)
+    if fine is None or fine == problem.steps:
+        return delta, fine
+    err2, delta2, _e = recheck(problem.refined(fine), c, target)
+    return max(delta, abs(err2 - err) + delta2), fine
+
+
 def _finer(problem: Problem, delta: float, tol: float, base: int) -> int | None:
     """A grid whose discretisation error should be about tol / 10, or None past the limit."""
     ratio = delta / (0.1 * tol) if math.isfinite(delta) else 16.0 ** 4
@@ -209,6 +234,74 @@ class _Run:
     refinements: int = 0
     t_start: float = 0.0
     err: float = math.nan  # ||e||, from the compiled loop or the re-check
+    curvature: float = math.nan  # the second-order test's, where it was run (settle)
+
+    def settle(self) -> None:
+        """Whether the loop stopped at a local minimum of ``||e||`` (see
+        :mod:`endoik.stationary`): there the status is ``stalled`` whatever the strategy (one
+        reach verdict); at a saddle the iteration goes on from a point of smaller ``||e||``
+        along the direction of negative curvature, and where the point is not stationary (a
+        cycle, a direction that does not descend) from one gradient step, with half the step
+        for a fixed step. Where that goes nowhere, a least-squares descent beside the loop
+        (:func:`endoik.stationary.polish`) finds the nearest local minimum. ``max_iter`` and
+        ``singular`` stay unless the point, or the local minimum found from it, is a local
+        minimum of ``||e||`` above ``tol`` (then ``stalled`` there)."""
+        st = self.st
+        polished = False
+        for rnd in range(SETTLE_ROUNDS + 1):
+            if self.status not in _UNSETTLED:
+                return
+            point = examine(self.problem, self.c, self.target, sigma_tol=STALL_SIGMA)
+            self.curvature = point.curvature
+            if point.minimum and point.err > 0.0:
+                self.status = Status.STALLED
+                self.stats[5] = point.sigma
+                return
+            moved = None
+            verdict = self.status in _VERDICT_ONLY
+            step = rnd < SETTLE_ROUNDS and self.it < st.max_iter and not verdict
+            if step and point.direction is not None:
+                moved = escape(self.problem, self.c, self.target, point)
+            elif step and not point.stationary:
+                moved = descend(self.problem, self.c, self.target, point)
+            if moved is not None:
+                self.it += 1  # the escape counts as one step
+                self.errors[self.it] = moved[1]
+                self.stats[1] = self.it
+                if st.step.adaptive:
+                    self.h = st.step.h0
+                elif not point.stationary:
+                    self.h *= 0.5
+            elif not polished:
+                # the iteration goes nowhere from here: least squares beside it says where
+                # the nearest local minimum is (not counted as an iteration of (17)); after
+                # the iteration limit only a local minimum found so is taken (the verdict)
+                polished = True
+                moved = polish(self.problem, self.c, self.target, point.err)
+                found = None if moved is None else \
+                    examine(self.problem, moved[0], self.target, sigma_tol=STALL_SIGMA)
+                if found is not None and moved is not None and (
+                        verdict or (found.minimum and found.err > st.tol)):
+                    if not (found.minimum and found.err > st.tol):
+                        return
+                    self.c[:] = moved[0]
+                    self.err = self.stats[3] = found.err
+                    self.status = Status.STALLED
+                    self.curvature = found.curvature
+                    self.stats[5] = found.sigma
+                    self._evaluate()
+                    return
+            if moved is None:
+                return
+            self.c[:] = moved[0]
+            self.status = None
+            self.loop(st.tol)
+
+    def _evaluate(self) -> None:
+        """``e`` and ``y`` of the current ``c`` (after a point found beside the loop)."""
+        _ok, y, _J = self.problem.engine.forward(self.c, False)
+        self.y[:] = y
+        self.e[:] = self.problem.task_error(y, self.target)
 
     def loop(self, tol: float) -> None:
         """Iterate on the current grid to ``tol`` (chunked when a time limit is set)."""
@@ -256,13 +349,23 @@ class _Run:
                 self.e = e  # the error reported is the one re-evaluated from c
             if self.status != Status.CONVERGED or not st.verify:
                 return
+            fine: int | None = self.problem.steps
             if err + self.delta <= st.tol:
-                return
+                self.delta, fine = resolved_estimate(self.problem, self.c, self.target, err,
+                                                     self.delta)
+                if fine is None:
+                    self.status = Status.DISCRETISATION
+                    return
+                if err + self.delta <= st.tol:
+                    return
             if self.refinements >= st.max_refinements:
                 self.status = Status.DISCRETISATION
                 return
             self.refinements += 1
-            if self.delta <= 0.25 * st.tol:
+            if fine is not None and fine != self.problem.steps:  # the basis is not resolved
+                self.problem = self.problem.refined(fine)
+                tol = 0.5 * st.tol
+            elif self.delta <= 0.25 * st.tol:
                 tol = st.tol - 2.0 * self.delta  # the grid is fine: iterate a little further
             else:
                 steps = _finer(self.problem, self.delta, st.tol, base)
@@ -277,7 +380,7 @@ class _Run:
 def _message(status: Status, *, err: float, tol: float, it: int, div: float = 0.0,
              delta: float = 0.0, steps: int = 0, inverse: Inverse | None = None,
              y: NDArray[np.float64] | None = None, sigma: float = 1.0, theta: float = 0.0,
-             flow: bool = False) -> str:
+             flow: bool = False, curvature: float = math.nan) -> str:
     """The status in words, with facts that do not contradict the settings."""
     what = "integrator steps" if flow else "iterations"
     if status == Status.CONVERGED:
@@ -309,9 +412,14 @@ def _message(status: Status, *, err: float, tol: float, it: int, div: float = 0.
                     f"the point is not stationary (||J* e|| / (|J| ||e||) = {sigma:.2g}): the "
                     "iteration cycles; lower `h` or use step=AdaptiveStep()")
         point = "" if y is None else f"; the closest point reached is K(c) = {np.round(y, 6)}"
-        return (f"stalled at iteration {it}: ||e|| = {err:.3g} stopped decreasing at a "
-                f"stationary point of ||e||^2 (||J* e|| / (|J| ||e||) = {sigma:.1e}); the "
-                f"target may be out of reach from this start{point}")
+        if math.isnan(curvature):
+            return (f"stalled at iteration {it}: ||e|| = {err:.3g} stopped decreasing at a "
+                    f"stationary point of ||e||^2 (||J* e|| / (|J| ||e||) = {sigma:.1e}); the "
+                    f"target may be out of reach from this start{point}")
+        return (f"stalled at iteration {it}: ||e|| = {err:.3g} at a local minimum of ||e|| "
+                f"(||J* e|| / (|J| ||e||) = {sigma:.1e}, no direction of negative curvature: "
+                f"smallest relative curvature {curvature:.2g}); the target is out of reach "
+                f"from this start{point}")
     if status == Status.TIME_LIMIT:
         return (f"wall-time limit reached after {it} iterations (||e|| = {err:.3g}); "
                 f"{status.fix}")
@@ -328,7 +436,7 @@ def _result(run: _Run, c_start: NDArray[np.float64], compile_s: float) -> SolveR
     assert run.status is not None
     return _finished(run.problem, run.status, run.c, c_start, run.target, run.st, run.errors,
                      run.stats, run.e, run.y, run.err, float(run.delta), run.refinements,
-                     compile_s, run.t_start)
+                     compile_s, run.t_start, run.curvature)
 
 
 def _constrained(problem: Problem, objective: Any) -> bool:
@@ -360,7 +468,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
           objective: Any = None, verify: bool = True, max_refinements: int = 4,
           kappa: float | None = None, h: float | None = None, rcond: float | None = None,
           h_max: float | None = None, grow: float | None = None, shrink: float | None = None,
-          h_min: float | None = None) -> SolveResult:
+          h_min: float | None = None, restarts: int = 0, seed: int = 0) -> SolveResult:
     """Solve ``K(c) = y_d`` by iteration (17): ``c <- c - h J^#(c) (K(c) - y_d)``.
 
     Parameters
@@ -392,6 +500,13 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
         only that the grid's map is within ``tol``.
     max_refinements : int
         How often verification may refine the grid or tighten the tolerance.
+    restarts : int
+        Where the solve from ``c0`` does not converge, try up to ``restarts`` more starts
+        (see :func:`restart_starts`) and return the first that converges, else the one of
+        least ``final_error``; ``details["restarts"]`` says how many were tried and which
+        was returned. ``infeasible`` is returned only when every start ended so.
+    seed : int
+        The seed of the restarts' starts (the same seed, the same starts).
     kappa, h, rcond, h_max, grow, shrink, h_min : float, optional
         The paper's shorthand: ``kappa=0.5, h=0.1`` is exactly ``inverse=SRI(0.5),
         step=FixedStep(0.1)``; the adaptive settings go with ``step="adaptive"``. A shorthand
@@ -412,6 +527,12 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
     """
     if type(problem) is not Problem:
         problem = _check_problem(problem)
+    if restarts or seed:
+        return _restarted(problem, target, c0, restarts, seed, {
+            "inverse": inverse, "step": step, "tol": tol, "max_iter": max_iter,
+            "div_bound": div_bound, "time_limit": time_limit, "objective": objective,
+            "verify": verify, "max_refinements": max_refinements, "kappa": kappa, "h": h,
+            "rcond": rcond, "h_max": h_max, "grow": grow, "shrink": shrink, "h_min": h_min})
     st, iopt, fopt, stats0 = _prepared(inverse, step, kappa, h, rcond, tol, max_iter,
                                        div_bound, time_limit, verify, max_refinements, h_max,
                                        grow, shrink, h_min)
@@ -437,7 +558,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
             problem.target(target)
             problem.config(c_start, "c0")
         status = _BY_CODE[code]
-        if n == 0:  # no motion to integrate: the loop's error is the error
+        if n == 0 and status not in _UNSETTLED:  # no motion: the loop's error is the error
             return _timed(_finished(problem, status, c, c_start, yd, st, errors, stats, e,
                                     y, float(stats[3]), 0.0, 0, compile_s, t_start))
         run = _Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
@@ -448,8 +569,96 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, inverse: Inverse | s
                    y=y, h=st.step.h0, div=-1.0 if st.div_bound is None else st.div_bound,
                    t_start=t_start)
         run.loop(st.tol)
+    run.settle()
     run.verify()
     return _timed(_result(run, c_start, compile_s))
+
+
+def restart_starts(problem: Problem, c0: Any, count: int, seed: int = 0
+                   ) -> NDArray[np.float64]:
+    """The starts ``restarts=count`` tries after ``c0``, (count, s), deterministic by ``seed``.
+
+    Start ``k`` keeps the layout of ``c0`` (default :meth:`Problem.default_start`): each arm
+    joint ``x_i`` is drawn uniformly within its :class:`~endoik.JointLimits` among the
+    problem's constraints, a side without a finite limit within ``[-pi, pi]`` of the other
+    (``[-pi, pi]`` with neither), and each control coefficient is ``c0``'s plus a normal draw of
+    standard deviation ``0.1 max(1, max |lambda0|)``; all from
+    ``numpy.random.default_rng(seed)``, joints first.
+
+    Parameters
+    ----------
+    problem : Problem
+    c0 : array_like or None
+    count : int
+    seed : int
+
+    Returns
+    -------
+    ndarray, shape (count, s)
+    """
+    from .constraints import JointLimits
+
+    count = v.integer("restarts", count, low=0, high=10_000)
+    seed = v.integer("seed", seed, low=0)
+    base = _start(problem, c0)
+    mb = problem.m * problem.b
+    lo = np.full(problem.p, -math.inf)
+    hi = np.full(problem.p, math.inf)
+    names = [str(x) for x in problem.model.x]
+    for con in problem.constraints:
+        if not isinstance(con, JointLimits):
+            continue
+        joints = names if con.names is None else list(con.names)
+        clo = np.broadcast_to(np.asarray(con.lower, dtype=np.float64), (len(joints),))
+        chi = np.broadcast_to(np.asarray(con.upper, dtype=np.float64), (len(joints),))
+        for j, name in enumerate(joints):
+            if name in names:  # limits of states (a driven arm's q) bound no x
+                i = names.index(name)
+                lo[i], hi[i] = max(lo[i], clo[j]), min(hi[i], chi[j])
+    lo = np.where(np.isfinite(lo), lo, np.where(np.isfinite(hi), hi - 2.0 * math.pi, -math.pi))
+    hi = np.where(np.isfinite(hi), hi, lo + 2.0 * math.pi)
+    rng = np.random.default_rng(seed)
+    out = np.tile(base, (count, 1))
+    out[:, mb:] = rng.uniform(lo, hi, size=(count, problem.p))
+    scale = 0.1 * max(1.0, float(np.max(np.abs(base[:mb]), initial=0.0)))
+    out[:, :mb] += scale * rng.standard_normal((count, mb))
+    return out
+
+
+def _restarted(problem: Problem, target: Any, c0: Any, restarts: Any, seed: Any,
+               kw: dict[str, Any]) -> SolveResult:
+    """:func:`solve` from ``c0``, then from the starts of :func:`restart_starts` until one
+    converges; the first converged, else the least ``final_error`` (``infeasible`` only where
+    every start ended so)."""
+    starts = restart_starts(problem, c0, restarts, seed)
+    t0 = time.perf_counter()
+    tried = [solve(problem, target, c0, **kw)]
+    for c in starts:
+        if tried[-1].converged:
+            break
+        tried.append(solve(problem, target, c, **kw))
+    ok = [i for i, r in enumerate(tried) if r.converged]
+    if ok:
+        best = ok[0]
+    else:
+        feasible = [i for i, r in enumerate(tried) if r.status != Status.INFEASIBLE] or \
+            list(range(len(tried)))
+        best = min(feasible, key=lambda i: (not math.isfinite(tried[i].final_error),
+                                            tried[i].final_error))
+    res = tried[best]
+    if not ok and len(tried) > 1 and all(
+            r.status in (Status.LOCAL_MINIMUM, Status.INFEASIBLE) for r in tried):
+        binding = "; ".join(getattr(res, "binding", ())) or "(none identified)"
+        res = replace(res, status=Status.INFEASIBLE, message=(
+            f"infeasible: from none of the {len(tried)} starts tried (c0 and {len(tried) - 1} "
+            f"restarts, seed {seed}) does the iteration reach the target within the "
+            "constraints: each ends at a minimum of ||e|| on the constraints' boundary or with "
+            f"the constraints unmet (the evidence of these starts); the least ||e|| = "
+            f"{res.final_error:.3g}; binding: {binding}; {Status.INFEASIBLE.fix}"))
+    res.details["restarts"] = {"tried": len(tried) - 1, "returned": best, "seed": int(seed),
+                               "statuses": [str(r.status) for r in tried],
+                               "time_s": time.perf_counter() - t0}
+    return res
 
 
 def _target(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:
@@ -473,7 +682,7 @@ def _finished(problem: Problem, status: Status, c: NDArray[np.float64],
               c_start: NDArray[np.float64], yd: NDArray[np.float64], st: Settings,
               errors: NDArray[np.float64], stats: NDArray[np.float64], e: NDArray[np.float64],
               y: NDArray[np.float64], err: float, delta: float, refinements: int,
-              compile_s: float, t_start: float) -> SolveResult:
+              compile_s: float, t_start: float, curvature: float = math.nan) -> SolveResult:
     """The result of a solve (its message written when first read)."""
     # a converged status is only ever returned once verified (or for a stationary arm)
     if status is _CONVERGED and not (err <= st.tol and (
@@ -488,15 +697,17 @@ def _finished(problem: Problem, status: Status, c: NDArray[np.float64],
         "problem": problem, "discretisation_error": delta, "refinements": refinements,
         "_final_error": err,
         "compile_s": compile_s,
-        "details": {"div_bound": div, "h_final": h_final, "stationarity": sigma},
+        "details": {"div_bound": div, "h_final": h_final, "stationarity": sigma,
+                    **({} if math.isnan(curvature) else {"curvature": curvature})},
         "_message_source": (_message_of, status, err, st.tol, it, div, delta, problem.steps,
-                            st.inverse, y, sigma)})
+                            st.inverse, y, sigma, curvature)})
 
 
 def _message_of(status: Status, err: float, tol: float, it: int, div: float, delta: float,
-                steps: int, inverse: Inverse, y: NDArray[np.float64], sigma: float) -> str:
+                steps: int, inverse: Inverse, y: NDArray[np.float64], sigma: float,
+                curvature: float) -> str:
     return _message(status, err=err, tol=tol, it=it, div=div, delta=delta, steps=steps,
-                    inverse=inverse, y=y, sigma=sigma)
+                    inverse=inverse, y=y, sigma=sigma, curvature=curvature)
 
 
 def _matrix_rows(name: str, value: Any, cols: int, rows: int | None = None
@@ -589,14 +800,19 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
         E[good] = chk[good, 2:]
     codes = statuses.copy()
     converged = codes == Status.CONVERGED.code
+    unsettled = np.isin(codes, [x.code for x in _UNSETTLED])
     if st.verify and problem.n:
-        redo = np.flatnonzero(converged & ~(final + delta <= st.tol))
+        from .resolution import resolving_steps
+
+        if resolving_steps(problem, MAX_VERIFY_STEPS) != problem.steps:
+            unsettled |= converged  # the grid does not resolve the basis: as solve checks
+        redo = np.flatnonzero((converged & ~(final + delta <= st.tol)) | unsettled)
     else:
-        redo = np.zeros(0, dtype=np.int64)
+        redo = np.flatnonzero(unsettled)
     redone: dict[int, SolveResult] = {}
-    for i in redo:  # the grid is too coarse for this row: exactly what solve does
+    for i in redo:  # a grid too coarse, a stop to examine: exactly what solve does
         res = solve(problem, Y[i], C0[i], inverse=st.inverse, step=st.step, tol=st.tol,
-                    max_iter=st.max_iter, div_bound=st.div_bound, verify=True,
+                    max_iter=st.max_iter, div_bound=st.div_bound, verify=st.verify,
                     max_refinements=st.max_refinements)
         codes[i], C[i], final[i], delta[i] = res.status.code, res.c, res.final_error, \
             res.discretisation_error
