@@ -172,15 +172,20 @@ def test_pose_task_tables_have_named_columns_and_units(tmp_path: Path) -> None:
     res = CliRunner().invoke(cli, _gather(args), prog_name="endoik")
     assert res.exit_code == 0, res.output
     lines = (tmp_path / "m.csv").read_text().splitlines()
-    assert lines[0].startswith("# endoik motion of tiago: status converged")
-    assert lines[1].startswith("# units: t [s], px [m], py [m], theta [rad], v [m/s], "
-                               "w [rad/s], torso_lift_joint [m], arm_1_joint [rad]")
+    # the catalogue's TIAGo is a robot: its arm is driven (joints are postures, their rates
+    # controls) by default
+    assert lines[0].startswith("# endoik motion of tiago-driven: status converged")
+    assert lines[1].startswith("# units: t [s], px [m], py [m], theta [rad], "
+                               "torso_lift_joint [m], arm_1_joint [rad]")
+    assert "v [m/s], w [rad/s], torso_lift_joint_rate [m/s], arm_1_joint_rate [rad/s]" \
+        in lines[1]
     assert lines[1].endswith("ee_x [m], ee_y [m], ee_z [m], ee_qx [1], ee_qy [1], ee_qz [1], "
                              "ee_qw [1], ee_roll [rad], ee_pitch [rad], ee_yaw [rad]")
     df = pd.read_csv(tmp_path / "m.csv", comment="#")
     joints = ["torso_lift_joint", *(f"arm_{i}_joint" for i in range(1, 8))]
-    assert list(df.columns) == ["t", "px", "py", "theta", "v", "w", *joints, "ee_x", "ee_y",
-                                "ee_z", "ee_qx", "ee_qy", "ee_qz", "ee_qw", "ee_roll",
+    rates = [f"{j}_rate" for j in joints]
+    assert list(df.columns) == ["t", "px", "py", "theta", *joints, "v", "w", *rates, "ee_x",
+                                "ee_y", "ee_z", "ee_qx", "ee_qy", "ee_qz", "ee_qw", "ee_roll",
                                 "ee_pitch", "ee_yaw"]
     pose = np.array(json.loads((tmp_path / "r.json").read_text())["pose"])  # the pose at T
     end = df.iloc[-1]
@@ -196,7 +201,7 @@ def test_pose_task_tables_have_named_columns_and_units(tmp_path: Path) -> None:
     assert schema.field("ee_qw").metadata == {b"unit": b"1"}
     assert schema.field("torso_lift_joint").metadata == {b"unit": b"m"}
     meta = json.loads(schema.metadata[b"endoik"])
-    assert meta["units"]["arm_1_joint"] == "rad" and meta["model"] == "tiago"
+    assert meta["units"]["arm_1_joint"] == "rad" and meta["model"] == "tiago-driven"
     back = pd.read_parquet(tmp_path / "m.parquet")
     pd.testing.assert_frame_equal(back, df, check_exact=False, rtol=0, atol=1e-15)
 

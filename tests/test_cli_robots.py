@@ -109,10 +109,10 @@ def test_dh_table_file_is_the_table_of_from_dh(tmp_path: Path) -> None:
     (tmp_path / "arm.toml").write_text(DH_TOML)
     table = load_dh(tmp_path / "arm.toml")
     assert table["rows"][0]["limits"] == [-math.pi / 2, math.pi / 2]
-    model = robot_from_spec({"dh": "arm.toml", "platform": "none", "task": "position"},
-                            base=tmp_path)
+    model = robot_from_spec({"dh": "arm.toml", "platform": "none", "task": "position",
+                             "arm": "static"}, base=tmp_path)
     want = from_dh([(1.0, 0, 0, 0), (0.5, 0, 0, 0)], platform=None, task="position",
-                   tool=((0.1, 0, 0), (0, 0, 0)))
+                   tool=((0.1, 0, 0), (0, 0, 0)), arm="static")
     assert [str(s) for s in model.x] == ["shoulder", "elbow"] and model.name == "two-link"
     assert model.limits == {"shoulder": (-math.pi / 2, math.pi / 2)}
     a, b = sp.symbols("a b")
@@ -129,6 +129,13 @@ def test_dh_table_file_is_the_table_of_from_dh(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "joint[0].a" in res.output
     res = invoke("solve", "--dh", str(tmp_path / "arm.toml"), "--tip", "x", "--target", "1")
     assert res.exit_code == 2 and "only with --urdf" in res.output
+
+
+def _joint_limits(problem: object) -> list[object]:
+    """The problem's JointLimits (a robot's problem also bounds its speeds, ControlBounds)."""
+    from endoik.constraints import JointLimits
+
+    return [c for c in problem.constraints if isinstance(c, JointLimits)]  # type: ignore[attr-defined]
 
 
 @pytest.mark.unit
@@ -148,12 +155,12 @@ def test_constraints_of_the_model_and_constraints_of_nothing() -> None:
     names = ["torso_lift_joint", *(f"arm_{i}_joint" for i in range(1, 8))]
     idx = [pm.joints[pm.getJointId(nm)].idx_q for nm in names]
     for text in ("joint-limits", "joint-limits model"):
-        [con] = build_problem({"model": "tiago", "constraints": [text]}).constraints
+        [con] = _joint_limits(build_problem({"model": "tiago", "constraints": [text]}))
         assert isinstance(con, JointLimits) and list(con.joints) == names
         np.testing.assert_allclose(con.lower, pm.lowerPositionLimit[idx], atol=1e-12)
         np.testing.assert_allclose(con.upper, pm.upperPositionLimit[idx], atol=1e-12)
-    [con] = build_problem({"model": "tiago", "constraints": [
-        "joint-limits joints=arm_4_joint"]}).constraints
+    [con] = _joint_limits(build_problem({"model": "tiago", "constraints": [
+        "joint-limits joints=arm_4_joint"]}))
     assert con.joints == ("arm_4_joint",)
     assert con.lower == pytest.approx((pm.lowerPositionLimit[idx[4]],))
     res = invoke("solve", "tiago", "--target", *["0.5"] * 6, "--constraint",

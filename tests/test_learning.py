@@ -319,10 +319,11 @@ def test_pose_task_learns_from_measured_4x4_poses():
     """TIAGo (the suite's problem: the 6-D pose task, 12 raw outputs): the plant is measured as
     4x4 poses, the error is the task's 6-D (position, rotation vector) error, and the
     contraction per trial is rho(I - J_plant J^SRI) to 10 %."""
-    from endoik.config import build_problem
     from endoik.tasks import pose_from_xyz_rpy
 
-    pr = build_problem({"model": "tiago"})
+    # the paper's formulation on TIAGo (static arm joints x, no robot defaults)
+    pr = ek.Problem(ek.models.get("tiago", arm="static"), ek.Basis.fourier(1, T=1.0),
+                    limits=False, velocity=False)
     target = pose_from_xyz_rpy([1.2, 0.6, 0.8], [0.1, -0.2, 0.3])
     plant = ModelPlant(pr, gains=[1.03, 0.98], joint_offsets=np.full(pr.p, 0.01))
     lr = Learner(pr, target, tol=1e-9)

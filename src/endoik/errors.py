@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 from typing import Any
 
@@ -20,8 +21,11 @@ __all__ = [
 
 
 def _short(value: Any) -> str:
+    """The value as the message shows it: cut to 80 characters, except a file path, which a
+    message must name whole (up to the 4096 of the longest path Linux opens)."""
     text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+    limit = 4096 if isinstance(value, str | os.PathLike) and os.sep in str(value) else 80
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class EndoikError(Exception):

@@ -10,7 +10,7 @@ block holds it):
 - ``dh`` (a DH table in TOML, see :func:`load_dh`): :func:`~endoik.models.from_dh`;
 - either with ``platform`` (``"unicycle"``, ``"kinematic-car"`` or ``"car"``, or ``"none"``
   for a stationary arm; default ``"unicycle"``), ``task`` (``"pose"``, ``"position"``,
-  ``"position+yaw"``; default ``"pose"``), ``arm`` (``"static"`` or ``"driven"``) and
+  ``"position+yaw"``; default ``"pose"``), ``arm`` (``"static"`` or ``"driven"``, the default) and
   ``mount`` (``{ xyz = [...], rpy = [...] }``, where the arm's base sits on the platform).
 
 The DH table's TOML format::
@@ -120,8 +120,9 @@ def robot_from_spec(spec: Mapping[str, Any], base: Path | None = None) -> Model:
                                "position+yaw")
     kw: dict[str, Any] = {"platform": None if platform == "none" else
                           "kinematic-car" if platform == "car" else platform,
-                          "task": task, "arm": spec.get("arm", "static"),
-                          "mount": _mount(spec.get("mount"))}
+                          "task": task, "mount": _mount(spec.get("mount"))}
+    if "arm" in spec:  # else the builder's default: a robot's arm is driven
+        kw["arm"] = spec["arm"]
     if "urdf" in spec:
         path = _path(spec, "urdf", base)
         if "dh" in spec or spec.get("tip") is None:
