@@ -253,8 +253,9 @@ def test_a_problem_file_names_a_robot_by_its_file(tmp_path: Path) -> None:
     car = robot_from_spec({**opts["model"], "platform": "car"}, base=tmp_path)
     assert car.platform.kind == "kinematic-car" and car.structure_digest == \
         pr.model.structure_digest
-    assert [str(s) for s in pr.model.q] == ["px", "py", "theta", "phi"]
-    assert [str(s) for s in pr.model.x] == ["shoulder", "elbow"] and pr.r == 3
+    # a robot's arm is driven by default: its joints are postures, moved from the start state
+    assert [str(s) for s in pr.model.q] == ["px", "py", "theta", "phi", "shoulder", "elbow"]
+    assert list(pr.model.x) == [] and pr.r == 3
     assert pr.model.platform.kind == "kinematic-car"
     assert pr.model.units["phi"] == "rad" and pr.model.units["shoulder"] == "rad"
     (tmp_path / "bad.toml").write_text('model = { dh = "arms/arm.toml", colour = "red" }\n')

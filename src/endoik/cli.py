@@ -472,12 +472,17 @@ Model:
 \b
 Defaults:
   basis   chained-form: the paper's {1, sin t} on T = 2*pi (--basis paper);
+          robots (tiago, ur5-car, --urdf, --dh): rest with 4 functions,
+          sin(k pi t/T), controls zero at 0 and T, the motion timed to the
+          robot's speed limits (without -T), the robot's joint limits on, the
+          arm driven from its home (mid-range);
           other platforms: fourier with 3 functions, {1, sin wt, cos wt},
           w = 2*pi/T, on T = 1; a stationary arm (planar-arm) takes no basis,
           horizon, q0, steps or metric.
           --basis-size is the number of basis functions per control, b: odd
           (2K+1) for fourier, degree+1 for legendre, the pieces of
-          piecewise (default 4), 2 for paper.
+          piecewise (default 4), 2 for paper, the sines of rest and
+          rest-smooth (1 - cos 2 pi k t/T, rates zero at 0 and T too).
   c0      every coefficient and joint 0.1 (the paper's lambda0), s numbers.
   q0      the origin; steps 200; metric coefficients (M = I, the paper's);
           kappa 0.5; tol 1e-6; max-iter 10000; inverse sri; step adaptive

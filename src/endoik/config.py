@@ -79,12 +79,13 @@ __all__ = [
 #: ``{1, sin t}`` of Section 5.2, a :meth:`~endoik.Basis.from_functions` basis of 2 functions).
 #: Every size is the number of functions per control ``b``: ``fourier`` takes an odd size
 #: ``2K+1`` (order K), ``legendre`` size ``degree+1``, ``piecewise`` one per piece.
-BASIS_KINDS = ("paper", "fourier", "legendre", "piecewise")
+BASIS_KINDS = ("paper", "fourier", "legendre", "piecewise", "rest", "rest-smooth")
 #: The basis of a platform whose catalogue entry names none: ``(kind, size, T)``, a
 #: first-order Fourier basis ``{1, sin wt, cos wt}`` on ``T = 1``.
 DEFAULT_BASIS: tuple[str, int, float] = ("fourier", 3, 1.0)
 #: Size of each kind when a kind is given without one.
-_DEFAULT_SIZE = {"paper": 2, "fourier": 3, "legendre": 2, "piecewise": 4}
+_DEFAULT_SIZE = {"paper": 2, "fourier": 3, "legendre": 2, "piecewise": 4, "rest": 4,
+                 "rest-smooth": 4}
 
 #: Keys of a problem file, with the kind of value each takes.
 PROBLEM_KEYS: dict[str, str] = {
@@ -645,6 +646,8 @@ def make_basis(kind: str, size: int | None, T: float) -> Basis:
         return Basis.fourier((b - 1) // 2, T=T)
     if kind == "legendre":
         return Basis.legendre(b - 1, T=T)
+    if kind in ("rest", "rest-smooth"):  # controls zero at 0 and T (and their rates: smooth)
+        return Basis.at_rest(b, T=T, smooth=kind == "rest-smooth")
     return Basis.piecewise_constant(b, T=T)
 
 
@@ -715,12 +718,22 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
         return Problem(model, constraints=cons)
     T = None if "T" not in given else parse_number("T", given["T"])
     steps = v.integer("steps", given.get("steps", 200), low=1, high=v.MAX_STEPS)
+    q0 = None if "q0" not in given else v.vector("q0", _numbers("q0", given["q0"]), model.n)
+    metric = given.get("metric", "coefficients")
+    if getattr(model, "robot", None) is not None and "basis" not in given:
+        # a robot's defaults (see Problem): controls at rest at 0 and T, its limits on, and,
+        # without a horizon, the motion timed to its speed limits
+        from .robot import DEFAULT_HORIZON, DEFAULT_REST_ORDER
+
+        b = _size(given.get("basis_size", DEFAULT_REST_ORDER), "rest")
+        v.check_problem_memory(steps=steps, b=b, model=model, names="steps and basis_size")
+        basis = make_basis("rest", b, DEFAULT_HORIZON if T is None else T)
+        return Problem(model, basis, q0=q0, steps=steps, metric=metric, constraints=cons,
+                       T="auto" if T is None else None)
     kind, b, T = _choose(model, entry, given.get("basis"), given.get("basis_size"), T)
     v.check_problem_memory(steps=steps, b=b, model=model, names="steps and basis_size")
     basis = make_basis(kind, b, T)
-    q0 = None if "q0" not in given else v.vector("q0", _numbers("q0", given["q0"]), model.n)
-    return Problem(model, basis, q0=q0, steps=steps, metric=given.get("metric", "coefficients"),
-                   constraints=cons)
+    return Problem(model, basis, q0=q0, steps=steps, metric=metric, constraints=cons)
 
 
 def _constraints(value: Any, model: Any) -> list[Any]:

@@ -739,8 +739,11 @@ class _Iteration:
                 self.evals += 1
                 errt = _norm(yt - self.yd_task)
                 blocked = last.slack > st.ctol or last.pred <= 0.01 * max(last.pred_free, 0.0)
+                # from a motion that breaks a constraint, the step restores it and may raise
+                # ||e||; a step the constraints merely block may not
+                restoring = self.rows is not None and bool(np.any(self.rows.g > 0.0))
                 if not st.adaptive or (math.isfinite(errt) and (
-                        errt < err or (blocked and errt <= err) or
+                        errt < err or (blocked and (restoring or errt <= err)) or
                         (obj is not None and errt <= 2.0 * tol))):
                     break
                 self.hk *= st.shrink

@@ -188,10 +188,9 @@ def retime(result: Any, *, velocity: Any = None, acceleration: Any = None) -> An
         info.update(scale=1.0, T=pr.T, note="the motion does not move: nothing to time")
         return replace(result, details={**result.details, "timing": info})
     T_new = s * pr.T
-    new = Problem(pr.model, pr.basis.rescaled(T_new), q0=pr.q0, steps=pr.steps,
-                  metric=pr.metric, R=pr.R, W=pr.W, constraints=pr.constraints, task=pr.task,
-                  limits=False, velocity=False)
-    new.start, new.x_start = pr.start, pr.x_start
+    new = Problem(pr.model, pr.basis.rescaled(T_new), q0=pr.q0 if pr.start is None else None,
+                  start=pr.start, steps=pr.steps, metric=pr.metric, R=pr.R, W=pr.W,
+                  constraints=pr.constraints, task=pr.task, limits=False, velocity=False)
     new._engine._module = pr._engine.module  # the same kernels: only the tables differ
     mb = pr.m * pr.b
     c = result.c.copy()
