@@ -210,6 +210,24 @@ def test_tiago_default_motions_are_executable(tiago_model: ek.Model) -> None:
         assert checks["timed"], checks
 
 
+@pytest.mark.slow
+def test_a_default_motion_whose_free_plan_breaks_a_limit_is_timed_once(
+        tiago_model: ek.Model) -> None:
+    """A pose whose unconstrained plan lowers the torso below its limit: the constrained solve
+    first tries that plan, then iterates on the bounds; the motion is timed once, after, so
+    the result's c is of the result's own horizon (checked on the motion integrated again)."""
+    from endoik.tasks import pose_from_xyz_rpy
+
+    bench = pytest.importorskip("bench_motions")
+    target = pose_from_xyz_rpy([1.2, 0.6, 0.8], [0.0, 0.0, 0.0])
+    res = ek.solve(ek.Problem(tiago_model), target)
+    assert res.converged, res.message
+    assert res.final_error <= res.settings.tol
+    assert res.problem.T == pytest.approx(res.details["timing"]["T"])
+    checks = bench.check_motion(res, target)
+    assert checks["ok"] and checks["timed"], checks
+
+
 def test_dh_rows_and_platforms_declare_speed_limits() -> None:
     from endoik.models import from_dh
 

@@ -333,13 +333,15 @@ class Problem:
         return self._refined[steps]
 
     def _unconstrained(self) -> Problem:
-        """The same problem without its constraints (sharing the compiled kernels), kept."""
+        """The same problem without its constraints (sharing the compiled kernels), kept; its
+        horizon is fixed (the constrained solve that asks for it times the motion once)."""
         if not self.constraints:
             return self
         free = self.__dict__.get("_free")
         if free is None:
             free = copy.copy(self)
             free.__dict__["constraints"] = ()
+            free.__dict__["timing"] = "fixed"
             free._engine = Engine(free)
             free._engine._module = self._engine.module
             free._refined = {}
