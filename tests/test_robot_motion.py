@@ -223,7 +223,7 @@ def test_a_default_motion_whose_free_plan_breaks_a_limit_is_timed_once(
     res = ek.solve(ek.Problem(tiago_model), target)
     assert res.converged, res.message
     assert res.final_error <= res.settings.tol
-    assert res.problem.T == pytest.approx(res.details["timing"]["T"])
+    assert pytest.approx(res.details["timing"]["T"]) == res.problem.T
     checks = bench.check_motion(res, target)
     assert checks["ok"] and checks["timed"], checks
 
