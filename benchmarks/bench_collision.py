@@ -58,11 +58,13 @@ CASES = {
 
 
 def problems(model_name: str, scene: ek.Scene) -> tuple[ek.Problem, ek.Problem]:
-    model = ek.models.get(model_name)
+    # the static-arm formulation the numbers of docs/benchmarks.md were measured on
+    model = ek.models.get(model_name, arm="static")
     limits = model_limits(model)
     basis = ek.Basis.fourier(1, T=2.0)
-    return (ek.Problem(model, basis, steps=100, constraints=limits),
-            ek.Problem(model, basis, steps=100, constraints=[ek.Collision(scene), *limits]))
+    return (ek.Problem(model, basis, steps=100, constraints=limits, velocity=False),
+            ek.Problem(model, basis, steps=100, constraints=[ek.Collision(scene), *limits],
+                       velocity=False))
 
 
 def true_clearance(problem: ek.Problem, c: np.ndarray, con: ek.Collision,

@@ -69,12 +69,13 @@ def random_poses(model: ek.Model, count: int, seed: int) -> list[np.ndarray]:
     names = ek.robot.driven_joints(model)
     lo = np.array([model.limits[nm][0] for nm in names])
     hi = np.array([model.limits[nm][1] for nm in names])
-    at = ek.Problem(model, ek.Basis.at_rest(1, T=1.0), limits=False, velocity=False)
+    basis = ek.Basis.at_rest(1, T=1.0)
     out = []
     for _ in range(count):
         joints = lo + (hi - lo) * rng.uniform(0.05, 0.95, len(names))
         base = rng.uniform([-1.0, -1.0, -np.pi / 2], [1.0, 1.0, np.pi / 2])
-        at.q0 = np.concatenate([base, joints])
+        at = ek.Problem(model, basis, q0=np.concatenate([base, joints]), limits=False,
+                        velocity=False)
         out.append(at.pose(np.zeros(at.s)))  # no motion: the pose at q0
     return out
 

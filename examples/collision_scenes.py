@@ -37,10 +37,11 @@ cases = [("shelf", "tiago", "shelf.toml", pose((1.5, 0.0, 0.85))),
          ("box", "ur5-car", "box.toml", pose((2.05, 0.0, 0.55), down=True))]
 report = []
 for name, robot, scene_file, target in cases:
-    model = ek.models.get(robot)
+    model = ek.models.get(robot, arm="static")  # the arm's joints x held over the motion
     scene = ek.Scene.load(scenes / scene_file)
     problem = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=100,
-                         constraints=[ek.Collision(scene, margin=0.02), *model_limits(model)])
+                         constraints=[ek.Collision(scene, margin=0.02), *model_limits(model)],
+                         velocity=False)
     c0 = ek.models.start_configuration(problem)
     result = ek.solve(problem, target, c0, inverse=ek.SRI(1e-3),
                       step=ek.AdaptiveStep(h0=1.0, h_max=1.0), tol=1e-6, max_iter=300)

@@ -183,7 +183,10 @@ def test_readme_solves_the_panda_and_its_rerun_block_solves_it_again(tmp_path: P
     assert res.exit_code == 0, res.output
     assert "model        panda.urdf -> panda_hand_tcp on unicycle" in res.output
     data = json.loads(out.read_text())
-    x = np.array(data["x"])
+    # a robot's arm is driven by default: its joints are the postures after the platform's
+    q_end = np.array(data["trajectory"]["q"][-1])
+    px, py, th = q_end[:3]
+    x = q_end[3:]
     pm = pin.buildModelFromUrdf(path)
     dat = pm.createData()
     qp = pin.neutral(pm)
@@ -191,7 +194,6 @@ def test_readme_solves_the_panda_and_its_rerun_block_solves_it_again(tmp_path: P
         qp[pm.joints[pm.getJointId(f"panda_joint{i + 1}")].idx_q] = val
     pin.framesForwardKinematics(pm, dat, qp)
     arm = dat.oMf[pm.getFrameId("panda_hand_tcp")].homogeneous
-    px, py, th = data["trajectory"]["q"][-1]
     c, s = math.cos(th), math.sin(th)
     world = np.array([[c, -s, 0, px], [s, c, 0, py], [0, 0, 1, 0], [0, 0, 0, 1]]) @ arm
     np.testing.assert_allclose(data["pose"], world, atol=1e-8)
@@ -207,7 +209,11 @@ def test_readme_solves_the_panda_and_its_rerun_block_solves_it_again(tmp_path: P
         [(conn, _, raw)] = [m for m in reader.messages() if m[0].topic == "/joint_trajectory"]
         jt = types.deserialize_cdr(raw, conn.msgtype)
     assert jt.joint_names == [f"panda_joint{i}" for i in range(1, 8)]
-    assert all(np.array_equal(p.positions, x) for p in jt.points)
+    q_start = np.array(data["trajectory"]["q"][0])
+    np.testing.assert_allclose(jt.points[0].positions, q_start[3:], atol=1e-12)  # from home
+    np.testing.assert_allclose(jt.points[-1].positions, x, atol=1e-9)  # to the joints at T
+    np.testing.assert_allclose(jt.points[0].velocities, 0.0, atol=1e-9)  # rest to rest
+    np.testing.assert_allclose(jt.points[-1].velocities, 0.0, atol=1e-9)
 
 
 def test_rerun_block_carries_constraints_objective_and_strategy(tmp_path: Path) -> None:

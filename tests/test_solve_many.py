@@ -95,3 +95,17 @@ def test_results_copied_with_their_messages(mobile: ek.Problem) -> None:
     assert one2.message == one.message and "iteration limit" in one.message
     assert batch2.messages == batch.messages and len(batch.messages) == 3
     assert one2.final_error == one.final_error and str(one2.status) == "max_iter"
+
+
+def test_a_constrained_problem_is_solved_row_by_row(mobile: ek.Problem) -> None:
+    """A problem with constraints (a robot's problem carries its limits by default) is solved
+    row by row, each row equal to solve; a batch of motions timed each to its own horizon
+    (T="auto") is refused."""
+    bounded = ek.Problem(mobile.model, mobile.basis, steps=50,
+                         constraints=[ek.ControlBounds(-2.0, 2.0)])
+    Y = _targets(3, seed=5)
+    C0 = np.random.default_rng(6).uniform(-0.5, 0.5, (3, bounded.s))
+    _same_as_solve(bounded, Y, C0, max_iter=300)
+    timed = ek.Problem(ek.models.get("ur5-car"), T="auto")
+    with pytest.raises(ek.InvalidInputError, match="a problem of a fixed horizon"):
+        ek.solve_many(timed, np.tile(np.eye(4), (2, 1, 1)))

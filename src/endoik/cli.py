@@ -873,7 +873,8 @@ def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
         if kind is not None:
             out["basis"] = kind
             out["basis_size"] = int(pr.basis.size)
-        out["T"] = pr.T
+        timing = result.details.get("timing")
+        out["T"] = "auto" if timing else pr.T  # a timed motion: planned again, timed again
         out["steps"] = pr.steps
         out["metric"] = pr.metric
     st = result.settings

@@ -716,20 +716,26 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
                                     "(n = 0) without a platform, so it has no basis, horizon, "
                                     "start posture, RK4 steps or metric to choose")
         return Problem(model, constraints=cons)
-    T = None if "T" not in given else parse_number("T", given["T"])
+    auto = given.get("T") == "auto"
+    T = None if "T" not in given or auto else parse_number("T", given["T"])
     steps = v.integer("steps", given.get("steps", 200), low=1, high=v.MAX_STEPS)
     q0 = None if "q0" not in given else v.vector("q0", _numbers("q0", given["q0"]), model.n)
     metric = given.get("metric", "coefficients")
-    if getattr(model, "robot", None) is not None and "basis" not in given:
+    rest = given.get("basis", "rest")
+    if getattr(model, "robot", None) is not None and rest in ("rest", "rest-smooth"):
         # a robot's defaults (see Problem): controls at rest at 0 and T, its limits on, and,
-        # without a horizon, the motion timed to its speed limits
+        # without a horizon (or with T = "auto"), the motion timed to its speed limits
         from .robot import DEFAULT_HORIZON, DEFAULT_REST_ORDER
 
-        b = _size(given.get("basis_size", DEFAULT_REST_ORDER), "rest")
+        b = _size(given.get("basis_size", DEFAULT_REST_ORDER), rest)
         v.check_problem_memory(steps=steps, b=b, model=model, names="steps and basis_size")
-        basis = make_basis("rest", b, DEFAULT_HORIZON if T is None else T)
+        basis = make_basis(rest, b, DEFAULT_HORIZON if T is None else T)
         return Problem(model, basis, q0=q0, steps=steps, metric=metric, constraints=cons,
                        T="auto" if T is None else None)
+    if auto:
+        raise InvalidInputError("T", "auto", f"a number: {model.name!r} is not a robot with "
+                                "speed limits to time its motion to, or its basis is not a "
+                                "rest basis")
     kind, b, T = _choose(model, entry, given.get("basis"), given.get("basis_size"), T)
     v.check_problem_memory(steps=steps, b=b, model=model, names="steps and basis_size")
     basis = make_basis(kind, b, T)

@@ -828,6 +828,8 @@ def _message(status: Status, *, err: float, tol: float, it: int, factor: int,
         extra = "; active: " + "; ".join(binding)
     elif status != Status.CONVERGED and violated:
         extra = "; violated: " + "; ".join(violated)
+    elif status != Status.CONVERGED and binding:  # what stands in the way
+        extra = "; binding: " + "; ".join(binding)
     if status == Status.CONVERGED:
         return (f"converged: ||e|| = {err:.3g} <= tol = {tol:g} after {it} iterations; every "
                 f"constraint holds along the motion (checked on a grid {factor}x finer than "

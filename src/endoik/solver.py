@@ -740,7 +740,9 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
 
     Row ``i`` equals :func:`solve` of ``(targets[i], c0s[i])`` with the same settings, bit
     for bit, verification included (rows whose grid proves too coarse are refined exactly as
-    :func:`solve` refines them).
+    :func:`solve` refines them). A problem with constraints (a robot's, by default) is solved
+    row by row with :func:`solve`, in this thread; one timed automatically (``T="auto"``) is
+    refused, since each of its motions would get a horizon of its own.
 
     Parameters
     ----------
@@ -766,9 +768,10 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
                    h_min=h_min)
     if not isinstance(record, bool):
         raise InvalidTypeError("record", record, "True or False")
-    if problem.constraints:
-        raise InvalidInputError("problem", problem, "a problem without constraints (solve "
-                                "constrained problems one by one with endoik.solve)")
+    if getattr(problem, "timing", "fixed") == "auto":
+        raise InvalidInputError("problem", problem, "a problem of a fixed horizon (T='auto' "
+                                "times each motion to a horizon of its own; give the problem "
+                                "its T, or solve the rows one by one with endoik.solve)")
     if problem.task is not None:
         Y = _task_targets(problem, targets)
     else:
@@ -776,6 +779,8 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
     P = Y.shape[0]
     C0 = np.tile(problem.default_start(), (P, 1)) if c0s is None else \
         _matrix_rows("c0s", c0s, problem.s, P)
+    if problem.constraints:  # the constrained step is not compiled: each row by solve
+        return _row_by_row(problem, Y, C0, st, record)
     if record and P * (st.max_iter + 1) > 50_000_000:
         raise InvalidInputError("record", record, f"False for {P} solves of up to {st.max_iter} "
                                 "iterations (the histories would exceed 400 MB)")
@@ -830,6 +835,39 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *,
         "error_norms": errors if record else None, "settings": st, "time_s": elapsed,
         "targets": Y, "c0": C0, "discretisation_error": delta, "compile_s": compile_s,
         "_message_source": facts})
+
+
+def _row_by_row(problem: Problem, Y: NDArray[np.float64], C0: NDArray[np.float64],
+                st: Settings, record: bool) -> BatchResult:
+    """:func:`solve_many` of a constrained problem: row ``i`` is :func:`solve` of
+    ``(Y[i], C0[i])`` with the settings ``st``."""
+    P = Y.shape[0]
+    compile_s = _load(problem)
+    t0 = time.perf_counter()
+    results = {i: solve(problem, Y[i], C0[i], inverse=st.inverse, step=st.step, tol=st.tol,
+                        max_iter=st.max_iter, div_bound=st.div_bound, verify=st.verify,
+                        max_refinements=st.max_refinements) for i in range(P)}
+    elapsed = time.perf_counter() - t0
+    rows = [results[i] for i in range(P)]
+    codes = np.array([r.status.code for r in rows], dtype=np.int64)
+    final = np.array([r.final_error for r in rows])
+    delta = np.array([r.discretisation_error for r in rows])
+    stats = np.zeros((P, 6))
+    stats[:, 1] = [r.iterations for r in rows]
+    stats[:, 2] = [r.evaluations for r in rows]
+    errors = None
+    if record:
+        errors = np.full((P, st.max_iter + 1), np.nan)
+        for i, r in enumerate(rows):
+            errors[i, : r.iterations + 1] = r.error_norms
+    facts = _BatchFacts(st=st, codes=codes, final=final, stats=stats, delta=delta,
+                        Yout=np.zeros((P, problem.r)), steps=problem.steps, redone=results)
+    return BatchResult._deferred({
+        "status": Status.names(codes), "iterations": stats[:, 1].astype(np.int64),
+        "final_error": final, "c": np.array([r.c for r in rows]).reshape(P, problem.s),
+        "evaluations": stats[:, 2].astype(np.int64), "error_norms": errors, "settings": st,
+        "time_s": elapsed, "targets": Y, "c0": C0.copy(), "discretisation_error": delta,
+        "compile_s": compile_s + sum(r.compile_s for r in rows), "_message_source": facts})
 
 
 @dataclass(frozen=True)
