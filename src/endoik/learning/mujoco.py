@@ -1,15 +1,20 @@
 """A MuJoCo plant: a differential-drive mobile manipulator in frictional contact with a floor.
 
-The plant is generated as MJCF from a catalogue model (``unicycle-2r``, ``unicycle-3r``): a
-chassis on two driven wheels and two passive casters (spheres on ball joints), every one in
-frictional contact with the floor, and the arm's joints on position servos. A trial's motion
+The plant is generated as MJCF from a catalogue model (``unicycle-2r``, ``unicycle-3r``, and
+TIAGo's URDF arm, ``tiago`` with its arm driven or static): a chassis on two driven wheels and
+two passive casters (spheres on ball joints), every one in frictional contact with the floor,
+and the arm's joints on position servos. For TIAGo the arm's bodies, joints, axes and origins
+are the URDF chain endoik parsed (:func:`~endoik.models.urdf.load_chain`), mounted where
+:func:`~endoik.models.mounting.mount_chain` mounts it, with capsules along the links for
+inertia; a driven arm's servos track the joints' trajectory of the motion, a static arm's hold
+``x``. A trial's motion
 table is played as a robot would play it: the commanded ``(v, w)`` are read from the table at a
 fixed control rate and held (zero-order hold), turned into wheel speeds with the *nominal*
 wheel radius and track, and tracked by a PI wheel-speed loop driving the wheel motors; the arm
 servos hold the commanded joints. The plant knows the true geometry; the learner knows only
-the model. The mismatch knobs: wheel radii, track, joint offsets, link lengths, friction (and
-its variation from trial to trial), the wheel loop's gains and integral action, sensor noise,
-reset errors, and a seed.
+the model. The mismatch knobs: wheel radii, track, joint offsets, link lengths (2R/3R),
+friction (and its variation from trial to trial), the wheel loop's gains and integral action,
+sensor noise, reset errors, and a seed.
 
 MuJoCo is an optional dependency (``pip install endoik[sim]``), imported when a plant is made.
 """
@@ -29,13 +34,17 @@ from ..problem import Problem
 from .learner import Measurement
 
 if TYPE_CHECKING:
+    from ..models.spatial import Chain
     from .learner import Trial
 
-__all__ = ["SUPPORTED", "MujocoPlant", "mjcf"]
+__all__ = ["SUPPORTED", "URDF_SUPPORTED", "MujocoPlant", "mjcf"]
 
 Array = NDArray[np.float64]
 #: Catalogue models the plant is generated for.
 SUPPORTED = ("unicycle-2r", "unicycle-3r")
+#: Catalogue models with a URDF arm on a differential drive the plant is generated for (TIAGo
+#: with its arm driven, the default, or static).
+URDF_SUPPORTED = ("tiago-driven", "tiago")
 
 
 def _mujoco() -> Any:
@@ -57,6 +66,49 @@ class _Geometry:
     track: float
     friction: float
     mount: float  # height of the arm's base above the ground
+    chain: Chain | None = None  # a URDF arm: its chain ...
+    root: Array | None = None  # ... and where its base link sits on the platform (4x4)
+
+
+def _num(a: float) -> str:
+    """A number for MJCF, written exactly (``repr`` round-trips a double)."""
+    return repr(float(a))
+
+
+def _vec(a: Any) -> str:
+    return " ".join(_num(x) for x in np.asarray(a, dtype=np.float64).ravel())
+
+
+def _frame(T: Array) -> str:
+    """``pos`` and ``quat`` attributes of a 4x4 transform."""
+    quat = np.zeros(4)
+    _mujoco().mju_mat2Quat(quat, np.ascontiguousarray(T[:3, :3]).ravel())
+    return f'pos="{_vec(T[:3, 3])}" quat="{_vec(quat)}"'
+
+
+def _chain_arm(chain: Chain, root: Array) -> tuple[str, tuple[str, ...]]:
+    """Nested bodies of ``chain`` from ``root`` (the chain's base in the chassis frame): body
+    i sits at the constant transform before joint i, the joint (hinge or slide along its unit
+    axis) at the body's origin, a capsule from there to the next joint's origin, and the
+    ``tip`` site at the last constant. The arm is gravity compensated (as a robot's arm
+    controller is), so the servos hold the commanded joints exactly at rest."""
+    frame = root @ chain.constants[0]
+    opened: list[str] = []
+    for joint, after in zip(chain.joints, chain.constants[1:], strict=True):
+        kind = "slide" if joint.kind == "prismatic" else "hinge"
+        length = float(np.linalg.norm(after[:3, 3]))
+        geom = (f'<geom type="capsule" fromto="0 0 0 {_vec(after[:3, 3])}" size="0.03" '
+                if length > 1e-4 else '<geom type="sphere" size="0.03" ')
+        opened.append(f"""
+        <body name="{joint.link or joint.name}" {_frame(frame)} gravcomp="1">
+          <joint name="{joint.name}" type="{kind}" axis="{_vec(joint.axis)}" damping="0.5"
+                 armature="0.05"/>
+          {geom}mass="0.5" contype="0" conaffinity="0"/>""")
+        frame = after
+    tip = f"""
+          <site name="tip" {_frame(frame)} size="0.01"/>"""
+    return "".join(opened) + tip + "\n        </body>" * len(opened), \
+        tuple(j.name for j in chain.joints)
 
 
 def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
@@ -68,7 +120,14 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
     mu = geo.friction
     arm_z = geo.mount - r0
     p = geo.params
-    if geo.name == "unicycle-2r":
+    if geo.chain is not None:
+        # the chain's base link is on the ground below the platform's reference point, and the
+        # chassis body is at the wheels' axle height r0
+        assert geo.root is not None
+        drop = np.eye(4)
+        drop[2, 3] = -r0
+        arm, joints = _chain_arm(geo.chain, drop @ geo.root)
+    elif geo.name == "unicycle-2r":
         arm = f"""
         <body name="link1" pos="0 0 {arm_z}">
           <joint name="a1" type="hinge" axis="0 0 1" damping="0.5"/>
@@ -82,7 +141,7 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
           </body>
         </body>"""
         joints: tuple[str, ...] = ("a1", "a2")
-    else:
+    else:  # unicycle-3r
         arm = f"""
         <body name="waist" pos="0 0 {arm_z}">
           <joint name="a1" type="hinge" axis="0 0 1" damping="0.5"/>
@@ -144,13 +203,26 @@ def _yaw(quat: Array) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def _urdf_chain() -> tuple[Chain, Array]:
+    """The chain and mount of a catalogue URDF arm (what :func:`~endoik.models.robots.tiago`
+    mounts: ``base_footprint`` -> ``arm_tool_link`` at the platform's reference point)."""
+    from ..models.robots import TIAGO_URDF, example_robot_data
+    from ..models.urdf import load_chain
+
+    chain = load_chain(example_robot_data(TIAGO_URDF), tip="arm_tool_link",
+                       base_link="base_footprint")
+    return chain, np.eye(4)
+
+
 class MujocoPlant:
     """A simulated differential-drive mobile manipulator that plays a trial and measures it.
 
     Parameters
     ----------
     problem : Problem
-        The model's problem (``unicycle-2r`` or ``unicycle-3r``): the nominal geometry.
+        The model's problem: ``unicycle-2r`` or ``unicycle-3r`` (the tip's position is
+        measured), or TIAGo (``tiago``, its arm driven or static; the tip frame's pose is
+        measured, a 4x4 for the pose task): the nominal geometry.
     wheel_radius, track : float
         The nominal wheel radius and track (m) the controller converts ``(v, w)`` with.
     wheel_scale : (float, float)
@@ -158,9 +230,11 @@ class MujocoPlant:
     track_scale : float
         True track as a factor of the nominal.
     joint_offsets : array_like, optional
-        (p,) offsets (rad) between the commanded and the true arm joints.
+        Offsets (rad, or m for a prismatic joint) between the commanded and the true arm
+        joints, one per arm joint (for TIAGo: the torso lift and the 7 arm joints, driven or
+        static).
     params : dict, optional
-        True link parameters by the model's names (default the model's).
+        True link parameters by the model's names (default the model's); 2R/3R only.
     friction : float
         Sliding friction coefficient of wheels, casters and floor.
     friction_var : float
@@ -169,10 +243,11 @@ class MujocoPlant:
         Gains of the PI wheel-speed loop (N m per rad/s, and per rad); ``ki = 0`` is a loop
         without integral action.
     control_rate : float
-        Rate (Hz) at which ``(v, w)`` are read from the motion and held.
+        Rate (Hz) at which ``(v, w)`` (and a driven arm's joint set points) are read from the
+        motion and held.
     noise : float
         Standard deviation (m) of the sensor noise on every measured coordinate (end effector
-        and start position).
+        position and start position).
     reset_pos, reset_angle : float
         Standard deviations of the reset error of the start position (m) and heading (rad).
     settle : float
@@ -181,6 +256,20 @@ class MujocoPlant:
         Physics time step (s).
     seed : int
         Seed of the noise, reset errors and friction variation.
+
+    Raises
+    ------
+    ChoiceError
+        A model the plant is not generated for, or an unknown link parameter.
+    InvalidInputError
+        A 2R/3R problem with a task of its own, or ``params`` for a URDF arm.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> pr = ek.Problem(ek.models.get("tiago", arm="static"))  # doctest: +SKIP
+    >>> plant = MujocoPlant(pr, joint_offsets=[0.0] + [0.01] * 7)  # doctest: +SKIP
+    >>> ek.learn(pr, plant, target, trials=3)  # doctest: +SKIP
     """
 
     def __init__(self, problem: Problem, *, wheel_radius: float = 0.1, track: float = 0.4,
@@ -192,11 +281,16 @@ class MujocoPlant:
                  timestep: float = 0.002, seed: int = 0) -> None:
         if not isinstance(problem, Problem):
             raise InvalidTypeError("problem", problem, "an endoik.Problem")
-        if problem.model.name not in SUPPORTED:
-            raise ChoiceError("model", problem.model.name, SUPPORTED)
-        if problem.task is not None:
+        name = problem.model.name
+        if name not in SUPPORTED + URDF_SUPPORTED:
+            raise ChoiceError("model", name, SUPPORTED + URDF_SUPPORTED)
+        self.urdf = name in URDF_SUPPORTED
+        if not self.urdf and problem.task is not None:
             raise InvalidInputError("problem", problem, "a problem with the model's own task "
                                     "(the tip's position), which the plant measures")
+        if self.urdf and params is not None:
+            raise InvalidInputError("params", params, "None for a URDF arm (its geometry is "
+                                    "the URDF's; mismatch it with joint_offsets)")
         self.mj = _mujoco()
         self.problem = problem
         self.R = v.real("wheel_radius", wheel_radius, low=0.0, low_open=True)
@@ -209,12 +303,20 @@ class MujocoPlant:
             true[key] = v.real(f"params.{key}", val, low=0.0, low_open=True)
         self.friction = v.real("friction", friction, low=0.0, low_open=True)
         self.friction_var = v.real("friction_var", friction_var, low=0.0, high=0.5)
+        chain, root = _urdf_chain() if self.urdf else (None, None)
         self.geometry = _Geometry(
-            name=problem.model.name, params=true, radii=(self.R * ws[0], self.R * ws[1]),
+            name=name, params=true, radii=(self.R * ws[0], self.R * ws[1]),
             track=self.track * v.real("track_scale", track_scale, low=0.0, low_open=True),
-            friction=self.friction, mount=true.get("h", 0.3))
-        self.offsets = np.zeros(problem.p) if joint_offsets is None else \
-            v.vector("joint_offsets", joint_offsets, problem.p)
+            friction=self.friction, mount=true.get("h", 0.3), chain=chain, root=root)
+        #: The arm's joints, in the order of the offsets (the model's x, or its driven postures).
+        self.joints = tuple(j.name for j in chain.joints) if chain is not None else \
+            tuple(f"a{i + 1}" for i in range(problem.p))
+        q_names = [str(s) for s in problem.model.q]
+        self.driven = self.urdf and all(j in q_names for j in self.joints)
+        self._q_joints = [q_names.index(j) for j in self.joints] if self.driven else []
+        na = len(self.joints)
+        self.offsets = np.zeros(na) if joint_offsets is None else \
+            v.vector("joint_offsets", joint_offsets, na)
         self.kp = v.real("kp", kp, low=0.0)
         self.ki = v.real("ki", ki, low=0.0)
         self.control_rate = v.real("control_rate", control_rate, low=0.0, low_open=True)
@@ -233,14 +335,15 @@ class MujocoPlant:
         jid = [self.mj.mj_name2id(self.model, self.mj.mjtObj.mjOBJ_JOINT, n)
                for n in ("wheel_l", "wheel_r")]
         self._wheel_dof = [int(self.model.jnt_dofadr[j]) for j in jid]
-        names = [f"a{i + 1}" for i in range(problem.p)]
         self._arm_q = [int(self.model.jnt_qposadr[self.mj.mj_name2id(
-            self.model, self.mj.mjtObj.mjOBJ_JOINT, n)]) for n in names]
+            self.model, self.mj.mjtObj.mjOBJ_JOINT, n)]) for n in self.joints]
         self.last_start: Array | None = None
+        #: The tip frame (4x4) at the end of the last play.
+        self.last_pose: Array = np.eye(4)
 
     def _reset(self, x: Array) -> Array:
         """The robot placed at the start posture (with the reset error) and the arm at the
-        true joints; returns the true start posture."""
+        true joints (``x`` commanded plus the offsets); returns the true start posture."""
         mj, m, d = self.mj, self.model, self.data
         mj.mj_resetData(m, d)
         q0 = self.problem.q0
@@ -258,11 +361,36 @@ class MujocoPlant:
         mj.mj_forward(m, d)
         return np.array([px, py, th])
 
-    def play(self, u_of_t: Any, x: Array, T: float) -> tuple[Array, Array]:
+    def start_joints(self) -> Array:
+        """The arm's commanded joints at the start: a driven arm's from the problem's ``q0``
+        (zeros for a static arm, whose joints are the trial's ``x``)."""
+        if not self.driven:
+            return np.zeros(len(self.joints))
+        return np.asarray(self.problem.q0, dtype=np.float64)[self._q_joints]
+
+    def tip_frame(self, x: Any) -> Array:
+        """The tip frame (4x4) of the robot placed at the start posture with the arm at the
+        commanded joints ``x`` (the offsets added), from MuJoCo's kinematics alone: nothing is
+        simulated, so this is the plant's true geometry at rest."""
+        xs = v.vector("x", x, len(self.joints))
+        self._reset(xs)
+        return self._tip_pose()
+
+    def _tip_pose(self) -> Array:
+        d = self.data
+        T = np.eye(4)
+        T[:3, :3] = np.asarray(d.site_xmat[self._tip]).reshape(3, 3)
+        T[:3, 3] = d.site_xpos[self._tip]
+        return T
+
+    def play(self, u_of_t: Any, x: Array, T: float, joints_of_t: Any = None
+             ) -> tuple[Array, Array]:
         """Simulate the controls ``u_of_t(t) -> (v, w)`` for ``T`` seconds with the arm at
-        ``x``; returns the true end effector at T and the measured start posture."""
+        ``x`` (and, for a driven arm, its servos following ``joints_of_t(t)``); returns the
+        true end effector at T (its position; the 4x4 frame is :attr:`last_pose`) and the
+        measured start posture of the platform."""
         mj, m, d = self.mj, self.model, self.data
-        self._reset(x)
+        self._reset(np.asarray(x, dtype=np.float64))
         dt = m.opt.timestep
         integ = np.zeros(2)
         settle = round(self.settle / dt)
@@ -279,29 +407,49 @@ class MujocoPlant:
             if i % hold == 0:
                 vv, w = u_of_t(i * dt)
                 ref = np.array([(vv - w * half) / self.R, (vv + w * half) / self.R])
+                if joints_of_t is not None:
+                    d.ctrl[2:] = np.asarray(joints_of_t(i * dt)) + self.offsets
             speed = d.qvel[self._wheel_dof]
             err = ref - speed
             integ += err * dt
             d.ctrl[:2] = np.clip(self.kp * err + self.ki * integ, -20.0, 20.0)
             mj.mj_step(m, d)
-        tip = np.array(d.site_xpos[self._tip])
-        return tip, start
+        self.last_pose = self._tip_pose()
+        return self.last_pose[:3, 3].copy(), start
 
     def __call__(self, trial: Trial) -> Measurement:
-        """Play ``trial.motion`` and measure the end effector at T (and the start posture)."""
+        """Play ``trial.motion`` and measure the end effector at T (and the start posture):
+        the tip's position for 2R/3R; for a URDF arm the tip frame, a 4x4 for a pose task (the
+        task's own vector otherwise)."""
         pr = self.problem
         table = trial.motion
         t = table["t"].to_numpy()
-        u = table[[str(s) for s in pr.model.u]].to_numpy()
-        x = table[[str(s) for s in pr.model.x]].to_numpy()[0]
+        controls = [str(s) for s in pr.model.u]
+        u = table[controls[:2]].to_numpy()
 
         def u_of_t(tt: float) -> tuple[float, float]:
             return float(np.interp(tt, t, u[:, 0])), float(np.interp(tt, t, u[:, 1]))
 
-        tip, start = self.play(u_of_t, x, pr.T)
-        y = tip[:pr.dim].copy()
+        joints_of_t = None
+        if self.driven:
+            path = table[list(self.joints)].to_numpy()
+            x = path[0]
+
+            def joints_of_t(tt: float) -> Array:
+                return np.array([np.interp(tt, t, path[:, k]) for k in range(path.shape[1])])
+        else:
+            x = table[[str(s) for s in pr.model.x]].to_numpy()[0]
+        tip, start = self.play(u_of_t, x, pr.T, joints_of_t)
         if self.noise:
-            y += self.rng.normal(0.0, self.noise, y.shape)
+            tip = tip + self.rng.normal(0.0, self.noise, 3)
             start[:2] += self.rng.normal(0.0, self.noise, 2)
+        if self.driven:  # the joints' start as the encoders read it (offsets are not seen)
+            start = np.concatenate([start, x])
         self.last_start = start
-        return Measurement(y, start)
+        if not self.urdf:
+            return Measurement(tip[:pr.dim].copy(), start)
+        pose = self.last_pose.copy()
+        pose[:3, 3] = tip
+        task = pr.task
+        value = pose if task is None or task.is_pose else task.target(pose)
+        return Measurement(value, start)
