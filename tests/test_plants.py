@@ -118,3 +118,95 @@ def test_mujoco_missing_is_a_clear_error(pr, monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)  # as if it were not installed
     with pytest.raises(ek.EndoikError, match=r"pip install 'endoik\[sim\]'"):
         MujocoPlant(pr)
+
+
+# --- TIAGo: a URDF arm on the differential drive ------------------------------------------------
+@pytest.fixture(scope="module")
+def tiago_driven() -> ek.Problem:
+    """TIAGo with its arm driven (the catalogue's default), the problem shape the suite
+    compiles (Fourier, b = 3, T = 2 s, 100 steps)."""
+    return ek.Problem(ek.models.get("tiago"), ek.Basis.fourier(1, T=2.0), steps=100)
+
+
+@pytest.fixture(scope="module")
+def tiago_static() -> ek.Problem:
+    """TIAGo with the paper's static arm joints x (the problem tests/test_learning.py compiles)."""
+    return ek.Problem(ek.models.get("tiago", arm="static"), ek.Basis.fourier(1, T=1.0),
+                      limits=False, velocity=False)
+
+
+def _pinocchio_tool(joints: dict[str, float]) -> np.ndarray:
+    """arm_tool_link in base_footprint's frame at ``joints`` (Pinocchio reads the URDF)."""
+    pin = pytest.importorskip("pinocchio")
+    from endoik.models.robots import TIAGO_URDF, example_robot_data
+
+    pm = pin.buildModelFromUrdf(str(example_robot_data(TIAGO_URDF)))
+    data = pm.createData()
+    qp = pin.neutral(pm)
+    for name, val in joints.items():
+        qp[pm.joints[pm.getJointId(name)].idx_q] = val
+    pin.framesForwardKinematics(pm, data, qp)
+    base = data.oMf[pm.getFrameId("base_footprint")].homogeneous
+    return np.linalg.solve(base, data.oMf[pm.getFrameId("arm_tool_link")].homogeneous)
+
+
+def test_tiago_plant_is_the_urdf_chain(tiago_driven, tiago_static):
+    """The plant's tip frame at rest is endoik's pose and Pinocchio's forward kinematics of the
+    URDF: at the home configuration, and with joint offsets (the true joints)."""
+    from endoik.models.mounting import start_configuration
+
+    plant = MujocoPlant(tiago_driven)
+    assert plant.driven and plant.joints[0] == "torso_lift_joint" and len(plant.joints) == 8
+    home = plant.start_joints()
+    c = start_configuration(tiago_driven)  # the base at rest at q0, the arm at home
+    np.testing.assert_allclose(plant.tip_frame(home), tiago_driven.pose(c), atol=1e-9)
+    np.testing.assert_allclose(plant.tip_frame(home),
+                               _pinocchio_tool(dict(zip(plant.joints, home, strict=True))),
+                               atol=1e-9)
+    offsets = np.array([0.02, 0.1, -0.05, 0.2, -0.1, 0.3, -0.2, 0.1])
+    shifted = MujocoPlant(tiago_static, joint_offsets=offsets)
+    assert not shifted.driven
+    x = np.array([0.1, 0.5, -0.3, -1.0, 1.2, 0.4, -0.6, 0.7])
+    c_true = np.concatenate([np.zeros(tiago_static.s - 8), x + offsets])
+    np.testing.assert_allclose(shifted.tip_frame(x), tiago_static.pose(c_true), atol=1e-9)
+
+
+def test_tiago_plant_standing_still_holds_the_home_pose(tiago_driven):
+    """Simulated (contacts settled, servos in the loop, the base not commanded to move), the
+    tip stays where the model puts it, but for the wheels' and casters' sink into the floor."""
+    from endoik.models.mounting import start_configuration
+
+    plant = MujocoPlant(tiago_driven, settle=0.2)
+    tip, start = plant.play(lambda t: (0.0, 0.0), plant.start_joints(), 0.2)
+    want = tiago_driven.pose(start_configuration(tiago_driven))
+    np.testing.assert_allclose(tip, want[:3, 3], atol=1e-3)
+    np.testing.assert_allclose(plant.last_pose[:3, :3], want[:3, :3], atol=1e-3)
+    np.testing.assert_allclose(start, 0.0, atol=1e-4)
+
+
+@pytest.mark.parametrize("arm", ["driven", "static"])
+def test_learning_on_the_tiago_plant_reduces_the_measured_miss(arm, tiago_driven, tiago_static):
+    """Joint offsets of 0.01 rad on TIAGo's seven arm joints, a target 12 cm from the home
+    pose: the measured (4x4) pose error falls trial by trial on the simulated plant."""
+    from endoik.models.mounting import start_configuration
+
+    pr = tiago_driven if arm == "driven" else tiago_static
+    plant = MujocoPlant(pr, joint_offsets=[0.0] + [0.01] * 7, settle=0.1)
+    target = pr.pose(start_configuration(pr))
+    target[:3, 3] += [0.1, 0.05, -0.03]
+    lr = Learner(pr, target, tol=1e-4, max_trials=3)
+    first = plant(lr.ask())
+    assert first.value.shape == (4, 4) and first.start.shape == (pr.n,)
+    res = run(lr, plant)
+    errs = res.error_norms
+    assert res.model_errors[0] < 1e-6  # trial 0 is the model's converged plan ...
+    assert errs[0] > 5e-3  # ... which misses on the plant
+    assert errs[1] < 0.2 * errs[0]
+    assert errs[2] < 0.5 * errs[1]
+
+
+def test_tiago_plant_refuses_bad_knobs(tiago_static):
+    with pytest.raises(ek.InvalidInputError, match="params"):
+        MujocoPlant(tiago_static, params={"l1": 1.0})
+    with pytest.raises(ek.ShapeError, match="joint_offsets"):
+        MujocoPlant(tiago_static, joint_offsets=[0.01, 0.01])

@@ -68,6 +68,7 @@ class _Geometry:
     mount: float  # height of the arm's base above the ground
     chain: Chain | None = None  # a URDF arm: its chain ...
     root: Array | None = None  # ... and where its base link sits on the platform (4x4)
+    chassis: float = 12.0  # mass (kg) of the chassis
 
 
 def _num(a: float) -> str:
@@ -175,7 +176,7 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
     <geom name="floor" type="plane" size="100 100 0.1" friction="{mu} 0.005 0.0001"/>
     <body name="base" pos="0 0 {r0}">
       <freejoint name="base"/>
-      <geom name="chassis" type="box" size="0.22 0.15 0.04" pos="0 0 0.06" mass="12"
+      <geom name="chassis" type="box" size="0.22 0.15 0.04" pos="0 0 0.06" mass="{geo.chassis}"
             contype="0" conaffinity="0"/>
       <body name="wheel_l" pos="0 {half} 0">
         <joint name="wheel_l" type="hinge" axis="0 1 0" damping="0.02" frictionloss="0.05"/>
@@ -307,7 +308,10 @@ class MujocoPlant:
         self.geometry = _Geometry(
             name=name, params=true, radii=(self.R * ws[0], self.R * ws[1]),
             track=self.track * v.real("track_scale", track_scale, low=0.0, low_open=True),
-            friction=self.friction, mount=true.get("h", 0.3), chain=chain, root=root)
+            friction=self.friction, mount=true.get("h", 0.3), chain=chain, root=root,
+            # a tall robot's base (TIAGo's, with its torso) is heavy: it keeps the wheels'
+            # traction when the arm's inertia swings about it
+            chassis=30.0 if self.urdf else 12.0)
         #: The arm's joints, in the order of the offsets (the model's x, or its driven postures).
         self.joints = tuple(j.name for j in chain.joints) if chain is not None else \
             tuple(f"a{i + 1}" for i in range(problem.p))
