@@ -121,6 +121,7 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
     mu = geo.friction
     arm_z = geo.mount - r0
     p = geo.params
+    joints: tuple[str, ...]
     if geo.chain is not None:
         # the chain's base link is on the ground below the platform's reference point, and the
         # chassis body is at the wheels' axle height r0
@@ -141,7 +142,7 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
             <site name="tip" pos="{p['l2']} 0 0" size="0.01"/>
           </body>
         </body>"""
-        joints: tuple[str, ...] = ("a1", "a2")
+        joints = ("a1", "a2")
     else:  # unicycle-3r
         arm = f"""
         <body name="waist" pos="0 0 {arm_z}">
