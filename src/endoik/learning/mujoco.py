@@ -177,7 +177,7 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
     <geom name="floor" type="plane" size="100 100 0.1" friction="{mu} 0.005 0.0001"/>
     <body name="base" pos="0 0 {r0}">
       <freejoint name="base"/>
-      <geom name="chassis" type="box" size="0.22 0.15 0.04" pos="0 0 0.06" mass="{geo.chassis}"
+      <geom name="chassis" type="box" size="0.22 0.15 0.04" pos="0 0 0.06" mass="{geo.chassis:g}"
             contype="0" conaffinity="0"/>
       <body name="wheel_l" pos="0 {half} 0">
         <joint name="wheel_l" type="hinge" axis="0 1 0" damping="0.02" frictionloss="0.05"/>
