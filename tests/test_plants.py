@@ -210,3 +210,21 @@ def test_tiago_plant_refuses_bad_knobs(tiago_static):
         MujocoPlant(tiago_static, params={"l1": 1.0})
     with pytest.raises(ek.ShapeError, match="joint_offsets"):
         MujocoPlant(tiago_static, joint_offsets=[0.01, 0.01])
+
+
+def test_cli_learn_run_on_the_tiago_plant(capsys):
+    """``endoik learn run tiago``: the robot's defaults (its limits, the constrained step), the
+    problem shape the suite compiles; the measured miss falls trial by trial."""
+    from endoik.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["learn", "run", "tiago", "--target", "0.83", "0.21", "0.56", "1.445", "0.62",
+              "0.72", "--steps", "100", "-T", "2", "--trials", "3", "--joint-offsets", "0",
+              *["0.01"] * 7])
+    assert info.value.code == 1  # not yet within --tol after three trials
+    out = capsys.readouterr().out
+    assert out.startswith("tiago-driven:")
+    rows = [line.split() for line in out.splitlines() if line.split()[:1] in (["0"], ["1"],
+                                                                              ["2"])]
+    errs = [float(r[2]) for r in rows]
+    assert len(errs) == 3 and errs[0] > 5e-3 and errs[2] < errs[1] < 0.8 * errs[0]

@@ -248,7 +248,8 @@ def _print_history(learner: Any) -> None:
 @click.option("--wheel-scale", type=NUMBERS, help="True wheel radii / nominal: left right.")
 @click.option("--track-scale", type=float, default=1.0, show_default=True,
               help="True track / nominal.")
-@click.option("--joint-offsets", type=NUMBERS, help="Offsets of the arm joints (rad).")
+@click.option("--joint-offsets", type=NUMBERS,
+              help="Offsets of the arm joints, one per joint (rad; m for a prismatic one).")
 @click.option("--friction", type=float, default=1.0, show_default=True,
               help="Sliding friction.")
 @click.option("--ki", type=float, default=40.0, show_default=True,
