@@ -19,10 +19,14 @@ Mismatch levels:
   start posture (the error taken in the world frame).
 
 The first three levels are also run on ``unicycle-3r`` (targets in 3-D, the arm in gravity on
-its servos).
+its servos), and on TIAGo (``tiago``, its arm driven: the URDF chain on the plant's
+differential drive, the 6-D pose task measured as 4x4 poses; T = 4 s, the same rest-to-rest
+basis, 200 RK4 steps, two targets from the home pose; ``joint-offsets`` is the 0.01 rad
+offsets alone). For TIAGo the error norm is that of the 6-D task error (m and rad).
 
-Run ``python benchmarks/bench_learning.py [--out DIR] [--figure PNG]``; it prints the tables
-and writes ``DIR/bench_learning.json`` (and the figure of the measured error per trial).
+Run ``python benchmarks/bench_learning.py [--out DIR] [--figure PNG] [--only-tiago]``; it
+prints the tables and writes ``DIR/bench_learning.json`` (and the figure of the measured error
+per trial); ``--only-tiago`` runs the TIAGo rows alone (to ``DIR/bench_learning_tiago.json``).
 """
 
 from __future__ import annotations
@@ -63,10 +67,55 @@ TARGETS_3R = [(2.5, 1.0, 0.6), (3.0, -1.0, 0.3)]
 CALIBRATION_3R = {**CALIBRATION, "joint_offsets": (0.01, 0.01, 0.01)}
 
 
-def problem(model: ek.Model | None = None) -> ek.Problem:
+def problem(model: ek.Model | None = None, horizon: float = T, steps: int = 400
+            ) -> ek.Problem:
     t = sp.Symbol("t")
-    basis = ek.Basis.from_functions([sp.sin(k * sp.pi * t / T) for k in (1, 2, 3)], t=t, T=T)
-    return ek.Problem(model or unicycle_2r(), basis, steps=400)
+    basis = ek.Basis.from_functions([sp.sin(k * sp.pi * t / horizon) for k in (1, 2, 3)], t=t,
+                                    T=horizon)
+    return ek.Problem(model or unicycle_2r(), basis, steps=steps)
+
+
+#: TIAGo's targets: the home pose's position moved by these (m), its rotation kept.
+TIAGO_SHIFTS = [(0.1, 0.05, -0.03), (0.4, -0.2, 0.05)]
+TIAGO_OFFSETS = (0.0,) + (0.01,) * 7  # the torso lift exact, 0.01 rad on each arm joint
+TIAGO_LEVELS: dict[str, dict[str, Any]] = {
+    "exact": {},
+    "joint-offsets": {"joint_offsets": TIAGO_OFFSETS},
+    "calibration": {**CALIBRATION, "joint_offsets": TIAGO_OFFSETS},
+    "no-integral": {**CALIBRATION, "joint_offsets": TIAGO_OFFSETS, "ki": 0.0},
+}
+
+
+def tiago(trials: int = 8) -> list[dict[str, Any]]:
+    """TIAGo (driven arm) on the plant: trials to 1e-3 of the 6-D error per mismatch level."""
+    from endoik.models.mounting import start_configuration
+
+    pr = problem(ek.models.get("tiago"), horizon=4.0, steps=200)
+    home = pr.pose(start_configuration(pr))
+    rows = []
+    for shift in TIAGO_SHIFTS:
+        target = home.copy()
+        target[:3, 3] += shift
+        plan = ek.solve(pr, target, tol=1e-9)
+        for name, knobs in TIAGO_LEVELS.items():
+            lr = Learner(pr, target, plan.c, tol=1e-4, max_trials=trials)
+            res = run(lr, MujocoPlant(pr, **knobs))
+            errs = [float(e) for e in res.error_norms]
+            rows.append({"level": name, "shift": list(shift), "plan": plan.status.value,
+                         "open_loop": errs[0], "errors": errs,
+                         "trials_to_1e-3": trials_to(errs, 1e-3)})
+    return rows
+
+
+def print_tiago(rows: list[dict[str, Any]]) -> None:
+    print(f"\ntiago (6-D error; shifts {TIAGO_SHIFTS})")
+    for name in TIAGO_LEVELS:
+        sel = [r for r in rows if r["level"] == name]
+        miss = [1e3 * r["open_loop"] for r in sel]
+        tt = [r["trials_to_1e-3"] for r in sel]
+        print(f"{name:14s} {min(miss):8.1f} - {max(miss):<8.1f} (1e-3) "
+              f"{', '.join('-' if k is None else str(k) for k in tt):>10s}   "
+              + " | ".join(" ".join(f"{1e3 * e:.3g}" for e in r["errors"]) for r in sel))
 
 
 def spatial(trials: int = 10) -> list[dict[str, Any]]:
@@ -212,13 +261,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default="out", help="folder for bench_learning.json")
     ap.add_argument("--figure", help="write the figure of the measured error per trial here")
+    ap.add_argument("--only-tiago", action="store_true", help="run the TIAGo rows alone")
     args = ap.parse_args()
+    out = Path(args.out)
+    if args.only_tiago:
+        rows_tiago = tiago()
+        print_tiago(rows_tiago)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "bench_learning_tiago.json").write_text(json.dumps(rows_tiago, indent=1))
+        return
     pr = problem()
     plans = {tg: ek.solve(pr, tg, tol=1e-9).c for tg in TARGETS}
     rows = repeatable(pr, plans)
     noisy_rows = noisy(pr, plans)
     times = timings(pr, plans[TARGETS[0]], TARGETS[0])
     rows_3r = spatial()
+    rows_tiago = tiago()
     contr = contraction(pr, plans)
     print(f"{'level':12s} {'open-loop miss (mm)':>22s} {'trials to 1 mm':>16s} {'budget':>7s}")
     for name in LEVELS:
@@ -234,6 +292,7 @@ def main() -> None:
         tt = [r["trials_to_1mm"] for r in sel]
         print(f"{name:12s} {min(miss):10.1f} - {max(miss):<9.1f} "
               f"{', '.join('-' if k is None else str(k) for k in tt):>16s} {BUDGET[name]:>7d}")
+    print_tiago(rows_tiago)
     print(f"\n{'target':12s} {'operator':26s} {'open loop':>9s} {'spread':>7s} "
           f"{'residual':>8s} {'ratio':>6s} {'max':>7s} (mm)")
     for r in noisy_rows:
@@ -247,10 +306,9 @@ def main() -> None:
               f"||J_p - J|| / ||J|| {r['jacobian_mismatch']:.3f}")
     print(f"\none trial: {times['trial_s']:.3f} s of computing for {times['simulated_s']:.1f} s "
           f"simulated; one update: {times['update_ms']:.3f} ms")
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_learning.json").write_text(json.dumps(
-        {"repeatable": rows, "unicycle-3r": rows_3r, "noisy": noisy_rows,
+        {"repeatable": rows, "unicycle-3r": rows_3r, "tiago": rows_tiago, "noisy": noisy_rows,
          "contraction": contr, "timings": times,
          "machine": platform.processor() or platform.machine(),
          "python": platform.python_version()}, indent=1))
