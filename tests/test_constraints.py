@@ -263,8 +263,8 @@ def test_model_limits_become_joint_limits() -> None:
 
 def test_solve_takes_the_problems_constraints(chained: ek.Problem) -> None:
     """ek.solve on a Problem with constraints runs the constrained step (same result as
-    solve_constrained), with the strategies and shorthand of ek.solve; the flow and the batch
-    refuse constrained problems."""
+    solve_constrained), with the strategies and shorthand of ek.solve; the flow refuses
+    constrained problems, the batch solves them row by row."""
     pr = ek.Problem(chained.model, chained.basis, constraints=[ek.ControlBounds(-0.6, 0.6)])
     res = ek.solve(pr, (2.0, 3.0, 4.0), inverse=ek.SRI(0.1), step=ek.AdaptiveStep(h0=0.5))
     same = solve_constrained(chained, (2.0, 3.0, 4.0), constraints=[ControlBounds(-0.6, 0.6)],
@@ -275,8 +275,10 @@ def test_solve_takes_the_problems_constraints(chained: ek.Problem) -> None:
     assert res.discretisation_error < 1e-8
     with pytest.raises(InvalidInputError, match="without constraints"):
         ek.solve_flow(pr, (2.0, 3.0, 4.0))
-    with pytest.raises(InvalidInputError, match="without constraints"):
-        ek.solve_many(pr, [(2.0, 3.0, 4.0)])
+    batch = ek.solve_many(pr, [(2.0, 3.0, 4.0)], inverse=ek.SRI(0.1),
+                          step=ek.AdaptiveStep(h0=0.5))
+    np.testing.assert_array_equal(batch.c[0], res.c)
+    assert batch.status[0] == res.status
 
 
 def test_result_saves_the_constraints_account(chained: ek.Problem, tmp_path: object) -> None:
