@@ -16,6 +16,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
+from urdfs import TWO_LINKS
 
 import endoik as ek
 from endoik import export
@@ -206,17 +207,6 @@ def test_pose_task_tables_have_named_columns_and_units(tmp_path: Path) -> None:
     pd.testing.assert_frame_equal(back, df, check_exact=False, rtol=0, atol=1e-15)
 
 
-TWO_LINKS = """<robot name="two">
-  <link name="base"/><link name="a"/><link name="b"/><link name="tool"/>
-  <joint name="lift" type="prismatic"><parent link="base"/><child link="a"/>
-    <origin xyz="0.1 0 0.3"/><axis xyz="0 0 1"/>
-    <limit lower="0.05" upper="0.5" effort="1" velocity="1"/></joint>
-  <joint name="swing" type="revolute"><parent link="a"/><child link="b"/>
-    <origin xyz="0 0 0.1" rpy="0.2 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
-  <joint name="tool_joint" type="fixed"><parent link="b"/><child link="tool"/>
-    <origin xyz="0.4 0 0"/></joint>
-</robot>"""
 
 
 @pytest.mark.slow

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import sympy as sp
 from scipy.integrate import solve_ivp
+from urdfs import TWO_LINKS
 
 import endoik as ek
 from endoik.models import from_urdf, start_posture
@@ -17,17 +18,6 @@ from endoik.tasks import Task
 
 pin = pytest.importorskip("pinocchio")
 
-TWO_LINKS = """<robot name="two">
-  <link name="base"/><link name="a"/><link name="b"/><link name="tool"/>
-  <joint name="lift" type="prismatic"><parent link="base"/><child link="a"/>
-    <origin xyz="0.1 0 0.3"/><axis xyz="0 0 1"/>
-    <limit lower="0.05" upper="0.5" effort="1" velocity="1"/></joint>
-  <joint name="swing" type="revolute"><parent link="a"/><child link="b"/>
-    <origin xyz="0 0 0.1" rpy="0.2 0 0"/><axis xyz="0 1 0"/>
-    <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
-  <joint name="tool_joint" type="fixed"><parent link="b"/><child link="tool"/>
-    <origin xyz="0.4 0 0"/></joint>
-</robot>"""
 
 
 def test_tiago_catalogue_entry() -> None:

@@ -411,18 +411,21 @@ class _StaticJoints(_Family):
         return g, np.full(len(self.items), np.nan)
 
 
-def _second_derivative_bounds(basis: Any, samples: int = 20001) -> Array:
-    """``max_t |phi_j''(t)|`` for each basis function: exact for Fourier ((k w)^2) and
-    Legendre (attained at the ends: ``n(n-1)(n+1)(n+2)/8 (2/T)^2``); for other bases the
-    largest of ``samples`` values, raised by 1 %."""
+def _derivative_bounds(basis: Any, order: int, samples: int = 20001) -> Array:
+    """``max_t |phi_j^(order)(t)|`` (order 1 or 2) for each basis function: exact for Fourier
+    (``(k w)^order``) and Legendre (attained at the ends: ``n(n+1)/2 (2/T)`` and
+    ``n(n-1)(n+1)(n+2)/8 (2/T)^2``); for other bases the largest of ``samples`` values,
+    raised by 1 %."""
     b = basis.size
     if basis.kind == "fourier":
         w = 2 * math.pi / basis.T
         out = np.zeros(b)
         for kk in range(1, basis.order + 1):
-            out[2 * kk - 1] = out[2 * kk] = (kk * w) ** 2
+            out[2 * kk - 1] = out[2 * kk] = (kk * w) ** order
         return out
     if basis.kind == "legendre":
+        if order == 1:
+            return np.array([n * (n + 1) / 2.0 * (2.0 / basis.T) for n in range(b)])
         return np.array([(n - 1) * n * (n + 1) * (n + 2) / 8.0 * (2.0 / basis.T) ** 2
                          for n in range(b)])
     t = sp.Symbol("t", real=True)
@@ -431,10 +434,10 @@ def _second_derivative_bounds(basis: Any, samples: int = 20001) -> Array:
     for j, f in enumerate(basis.functions):
         free = f.free_symbols
         tt = next(iter(free)) if free else t
-        d2 = sp.diff(f, tt, 2)
-        if d2 == 0:
+        df = sp.diff(f, tt, order)
+        if df == 0:
             continue
-        vals = np.broadcast_to(np.asarray(sp.lambdify(tt, d2, "numpy")(ts), dtype=float),
+        vals = np.broadcast_to(np.asarray(sp.lambdify(tt, df, "numpy")(ts), dtype=float),
                                ts.shape)
         out[j] = 1.01 * float(np.max(np.abs(vals)))
     return out
@@ -477,7 +480,7 @@ class _Controls(_Family):
             Nt = factor * problem.steps
             self.t = np.linspace(0.0, basis.T, Nt + 1)
             self.dt = basis.T / Nt
-            self.d2 = _second_derivative_bounds(basis)
+            self.d2 = _derivative_bounds(basis, 2)
         self.P = basis.values(self.t)
         self.Pn = np.linalg.norm(self.P, axis=1)
         names = [str(u) for u in problem.model.u]
@@ -527,34 +530,6 @@ class _Controls(_Family):
         return out, at
 
 
-def _first_derivative_bounds(basis: Any, samples: int = 20001) -> Array:
-    """``max_t |phi_j'(t)|`` for each basis function: exact for Fourier (``k w``) and
-    Legendre (attained at the ends: ``n(n+1)/2 (2/T)``); for other bases the largest of
-    ``samples`` values, raised by 1 %."""
-    b = basis.size
-    if basis.kind == "fourier":
-        w = 2 * math.pi / basis.T
-        out = np.zeros(b)
-        for kk in range(1, basis.order + 1):
-            out[2 * kk - 1] = out[2 * kk] = kk * w
-        return out
-    if basis.kind == "legendre":
-        return np.array([n * (n + 1) / 2.0 * (2.0 / basis.T) for n in range(b)])
-    t = sp.Symbol("t", real=True)
-    out = np.zeros(b)
-    ts = np.linspace(0.0, basis.T, samples)
-    for j, f in enumerate(basis.functions):
-        free = f.free_symbols
-        tt = next(iter(free)) if free else t
-        d1 = sp.diff(f, tt)
-        if d1 == 0:
-            continue
-        vals = np.broadcast_to(np.asarray(sp.lambdify(tt, d1, "numpy")(ts), dtype=float),
-                               ts.shape)
-        out[j] = 1.01 * float(np.max(np.abs(vals)))
-    return out
-
-
 _MAXIMA: dict[tuple[Any, ...], Array] = {}
 
 
@@ -583,7 +558,7 @@ def interval_maxima(basis: Any, t: Array) -> Array:
         dt = np.diff(t)
         ts = (t[:-1, None] + dt[:, None] * frac[None, :]).ravel()
         vals = np.abs(basis.values(np.clip(ts, 0.0, basis.T))).reshape(N, sub + 1, b)
-        out = vals.max(axis=1) + _first_derivative_bounds(basis)[None, :] * \
+        out = vals.max(axis=1) + _derivative_bounds(basis, 1)[None, :] * \
             (dt[:, None] / sub) / 2.0
     if len(_MAXIMA) > 64:
         _MAXIMA.clear()
@@ -635,7 +610,7 @@ class Speed:
             # a jump may fall inside an interval: |u(t) - u(e)| <= |u(t)| + |u(e)|
             self.Dphi = 2.0 * self.Phi
         else:
-            self.Dphi = _first_derivative_bounds(basis)[None, :] * self.dt[:, None]
+            self.Dphi = _derivative_bounds(basis, 1)[None, :] * self.dt[:, None]
         G = sp.Matrix(model.G).subs(model.params) if self.n else sp.zeros(0, 0)
         self._G = _lambdified_stack(list(model.q), list(G)) if self.n else None
 
