@@ -57,6 +57,10 @@ CASES = {
 }
 
 
+#: Further starts (``restarts=``) for a target the first start does not reach.
+RESTARTS = 4
+
+
 def problems(model_name: str, scene: ek.Scene) -> tuple[ek.Problem, ek.Problem]:
     # the static-arm formulation the numbers of docs/benchmarks.md were measured on
     model = ek.models.get(model_name, arm="static")
@@ -129,16 +133,21 @@ def run_case(name: str, targets: int, seed: int = 0) -> dict[str, object]:
         t0 = time.perf_counter()
         res = ek.solve(pr, target, c0, **SETTINGS)
         wall = time.perf_counter() - t0
+        restarted = res.status != ek.Status.CONVERGED
+        if restarted:  # where needed: more starts within the joint limits
+            res = ek.solve(pr, target, c0, restarts=RESTARTS, **SETTINGS)
         clear = true_clearance(res.problem, res.c, con) if res.status == ek.Status.CONVERGED \
             else None
         rows.append({"target": target[:3, 3].round(4).tolist(), "status": res.status.value,
-                     "iterations": res.iterations, "time_s": wall,
+                     "iterations": res.iterations, "time_s": wall, "restarted": restarted,
                      "free_collides": free_clear < 0, "true_clearance": clear})
         print(f"  {name}: {res.status.value:12s} {res.iterations:4d} it {wall:6.2f} s "
               f"free {'collides' if free_clear < 0 else 'clear   '} "
               f"clearance {clear if clear is None else round(clear, 5)}", flush=True)
     conv = [r for r in rows if r["status"] == "converged"]
     return {"case": name, "targets": len(rows), "drawn": tries, "converged": len(conv),
+            "converged_first_start": sum(r["status"] == "converged" and not r["restarted"]
+                                         for r in rows),
             "free_collides": sum(bool(r["free_collides"]) for r in rows),
             "converged_in_collision": sum(r["true_clearance"] < -1e-6 for r in conv),
             "min_true_clearance": min((r["true_clearance"] for r in conv), default=None),

@@ -1,5 +1,5 @@
 """Every status true: ``stalled`` only at a local minimum of ||e||, one reach verdict for every
-strategy (the issue's examples, on the 3R arm the suite already compiles)."""
+strategy (the examples of each false status, on the 3R arm the suite already compiles)."""
 
 from __future__ import annotations
 
