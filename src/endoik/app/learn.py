@@ -146,6 +146,15 @@ def _resume(history: str) -> Any:
     return Learner.load(history, build_problem(Learner.saved_options(history)))
 
 
+def _record(learner: Any, path: str, quiet: bool) -> None:
+    """Save the history at ``path``, say where the learning stands, and write the motion of
+    the trial to play next beside it."""
+    learner.save(path)
+    if not quiet:
+        click.echo(learner.message)
+    _write_trial(learner, Path(path), quiet)
+
+
 def _exit(learner: Any) -> None:
     from ..cli import EXIT_NOT_CONVERGED, EXIT_OK
 
@@ -181,10 +190,7 @@ def start_cmd(ctx: click.Context, model: str, out: str, quiet: bool, **options: 
         target = parse_target(problem, options["target"])
         c0 = None if options.get("c0") is None else options["c0"]
         learner = Learner(problem, target, c0, options=build, **kw)
-        learner.save(out)
-        if not quiet:
-            click.echo(learner.message)
-        _write_trial(learner, Path(out), quiet)
+        _record(learner, out, quiet)
     _exit(learner)
 
 
@@ -205,10 +211,7 @@ def tell_cmd(ctx: click.Context, history: str, measured: list[float],
         learner = _resume(history)
         value = parse_target(learner.problem, measured, "measured")
         learner.tell(value, start)
-        learner.save(history)
-        if not quiet:
-            click.echo(learner.message)
-        _write_trial(learner, Path(history), quiet)
+        _record(learner, history, quiet)
     _exit(learner)
 
 
