@@ -265,24 +265,15 @@ def test_tiago_shelf_reach_is_collision_free_in_the_true_motion() -> None:
 
 
 @pytest.mark.slow
-def test_target_inside_an_obstacle_is_not_converged() -> None:
-    """The gripper's pose inside the middle board: the solve ends without ``converged``."""
+def test_target_inside_an_obstacle_is_not_converged_and_names_the_pair() -> None:
+    """The gripper's pose inside the middle board: the solve ends without ``converged`` and
+    its message names a pair with the middle board among what binds."""
     target = np.array([[1, 0, 0, 1.55], [0, 1, 0, 0.0], [0, 0, 1, 0.62], [0, 0, 0, 1.0]])
     _, res = _tiago_solve(target)
     assert res.status != ek.Status.CONVERGED
     assert res.final_error > 1e-3
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the constrained stop ends step_underflow without a KKT "
-                   "point to name, so the message names no binding pair")
-def test_target_inside_an_obstacle_names_the_pair() -> None:
-    """The same solve's message names a pair with the middle board, as a local minimum's
-    does."""
-    target = np.array([[1, 0, 0, 1.55], [0, 1, 0, 0.0], [0, 0, 1, 0.62], [0, 0, 0, 1.0]])
-    _, res = _tiago_solve(target)
-    assert res.status.value in res.message
     assert "- middle board >= 0.02" in res.message
+    assert any("middle board" in b for b in res.binding)
 
 
 # --- the command line -----------------------------------------------------------------------

@@ -795,7 +795,7 @@ class _Iteration:
         active_rows = last.active if last is not None else None
         if status == Status.CONVERGED:
             binding = _summary(bc, sorted(set(active_comps) | set(near)), rows, active_rows)
-        elif status in (Status.INFEASIBLE, Status.LOCAL_MINIMUM) and not binding:
+        elif not binding:  # a solve that stopped short: what was active, or near, at its end
             binding = _summary(bc, active_comps or near, rows, active_rows)
         report = tuple({"label": bc.labels[k], "constraint": bc.owner[k],
                         "max": float(vals[k]),
