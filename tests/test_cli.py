@@ -585,3 +585,23 @@ def test_constraints_and_objective_on_the_command_line(tmp_path: Path) -> None:
     assert data["status"] == "converged" and data["problem"]["constraints"]
     res = invoke("solve", "planar-arm", "--target", "1", "1", "--constraint", "wall x=1")
     assert res.exit_code == 2 and "--constraint" in res.output
+
+
+def test_restarts_on_the_command_line(tmp_path: Path) -> None:
+    """--restarts reaches a target within the limits that the default start stops short of
+    (a local minimum on the bounds), and the rerun block keeps it."""
+    base = ("solve", "planar-arm", "--target", "0.752", "-2.1642", "--constraint",
+            "joint-limits lower=-1.2 upper=1.2")
+    first = invoke(*base)
+    assert first.exit_code == 1 and "local minimum" in first.stdout
+    out = tmp_path / "r.json"
+    res = invoke(*base, "--restarts", "8", "--json", str(out))
+    assert res.exit_code == 0, res.stdout + res.stderr
+    data = json.loads(out.read_text())
+    assert data["rerun"]["restarts"] == 8
+    x = np.array(data["x"])
+    assert np.all(np.abs(x) <= 1.2 + 1e-12)
+    phi = np.cumsum(x)  # the 3R arm of unit links, in closed form
+    np.testing.assert_allclose([np.cos(phi).sum(), np.sin(phi).sum()], [0.752, -2.1642],
+                               atol=1e-6)
+    assert invoke(*base, "--restarts", "-1").exit_code == 2

@@ -38,7 +38,7 @@ _OPTION = {
     "lengths": "--lengths", "params": "--param", "basis": "--basis",
     "basis_size": "--basis-size", "T": "-T/--horizon", "steps": "--steps", "metric": "--metric",
     "kappa": "--kappa", "h": "--h", "tol": "--tol", "max_iter": "--max-iter",
-    "inverse": "--inverse", "step": "--step", "frames": "--frames",
+    "inverse": "--inverse", "step": "--step", "frames": "--frames", "restarts": "--restarts",
     "problem": "--problem", "json": "--json", "plot": "--plot", "animate": "--animate",
     "export": "--export", "html": "--html", "ball": "--ball", "eps": "--eps", "eta": "--eta",
     "out": "--out", "scheduler": "--scheduler", "workers": "--workers", "sweep": "SWEEP.toml",
@@ -603,6 +603,9 @@ def _robot_spec(options: dict[str, Any], model: str | None) -> dict[str, Any] | 
               "paper's fixed step.")
 @click.option("--tol", type=float, help="Stop when ||e|| <= tol [1e-6].")
 @click.option("--max-iter", type=int, help="Iteration limit [10000].")
+@click.option("--restarts", type=click.IntRange(min=0, max=10_000),
+              help="Where the start does not converge, up to this many more starts within "
+              "the joint limits (deterministic); the best is returned [0].")
 @click.option("--inverse", type=click.Choice(["sri", "pinv", "transpose"]),
               help="Jacobian inverse [sri].")
 @click.option("--step", type=click.Choice(["fixed", "adaptive"]),
@@ -750,8 +753,8 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
     if spec is None:
         raise click.UsageError("MODEL: missing; give a built-in name (see `endoik models`), "
                                "file.toml or file.py:factory, or 'model' in --problem")
-    solver = {k: opts[k] for k in ("kappa", "h", "tol", "max_iter", "inverse", "step")
-              if opts.get(k) is not None}
+    solver = {k: opts[k] for k in ("kappa", "h", "tol", "max_iter", "inverse", "step",
+                                   "restarts") if opts.get(k) is not None}
     check_solver(solver)  # before the model is built and compiled
     with Progress(3, enabled=None if not quiet else False) as progress:
         progress.stage("building the model")
@@ -881,6 +884,8 @@ def _rerun(opts: dict[str, Any], result: Any) -> dict[str, Any]:
     out["h"] = st.step.h0
     out["tol"] = st.tol
     out["max_iter"] = st.max_iter
+    if opts.get("restarts"):
+        out["restarts"] = int(opts["restarts"])
     out["inverse"] = st.inverse.name
     out["step"] = st.step.name
     if st.inverse.name == "sri":

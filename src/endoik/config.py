@@ -108,6 +108,8 @@ PROBLEM_KEYS: dict[str, str] = {
     "max_iter": "an integer",
     "inverse": "'sri', 'pinv' or 'transpose'",
     "step": "'fixed' or 'adaptive'",
+    "restarts": "an integer: more starts within the joint limits where the first does not "
+                "converge",
     "constraints": "a table of constraints along the motion: control_bounds, joint_limits, "
                    "state_bounds, obstacles (see docs/constraints.md)",
     "objective": "'min-norm' or a table { kind = 'min-norm', ref = [...], weight = ... }",
@@ -117,7 +119,8 @@ BUILD_KEYS = ("model", "lengths", "params", "basis", "basis_size", "T", "steps",
               "constraints")
 #: Solver settings shared by problem files and sweeps, checked by :func:`check_solver`.
 SOLVER_KEYS = ("kappa", "h", "tol", "max_iter", "inverse", "step", "h_max", "grow", "shrink",
-               "h_min", "rcond", "div_bound", "time_limit", "verify", "max_refinements")
+               "h_min", "rcond", "div_bound", "time_limit", "verify", "max_refinements",
+               "restarts")
 INVERSES = ("sri", "pinv", "transpose")
 STEPS = ("fixed", "adaptive")
 #: Largest accepted ``max_iter`` (as :func:`endoik.solve`).
@@ -813,8 +816,11 @@ def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
     extra = sorted(set(options) - set(SOLVER_KEYS))
     if extra:
         raise ChoiceError("solver key", extra[0], SOLVER_KEYS)
-    out = {k: (val if k in ("inverse", "step", "verify", "max_iter", "max_refinements")
+    out = {k: (val if k in ("inverse", "step", "verify", "max_iter", "max_refinements",
+                            "restarts")
                else _number(k, val)) for k, val in options.items() if val is not None}
+    if "restarts" in out:  # more starts where the first does not converge (endoik.solve)
+        out["restarts"] = v.integer("restarts", out["restarts"], low=0, high=10_000)
     given = {k: out.get(k) for k in ("kappa", "h", "rcond", "h_max", "grow", "shrink",
                                      "h_min")}
     settings = _settings(out.get("inverse"), out.get("step"), tol=out.get("tol", 1e-6),
