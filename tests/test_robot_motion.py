@@ -224,8 +224,20 @@ def test_a_default_motion_whose_free_plan_breaks_a_limit_is_timed_once(
     assert res.converged, res.message
     assert res.final_error <= res.settings.tol
     assert pytest.approx(res.details["timing"]["T"]) == res.problem.T
+    # where a constraint binds is said on the timed horizon (torso at its limit at t = T)
+    ats = [r["at"] for r in res.report if r["active"]]
+    assert ats and pytest.approx(res.problem.T, rel=1e-9) == max(ats)
+    assert f"(at t = {res.problem.T:.4g})" in res.message
     checks = bench.check_motion(res, target)
     assert checks["ok"] and checks["timed"], checks
+
+
+def test_the_times_of_a_message_follow_the_timing() -> None:
+    from endoik.timing import _times_scaled
+
+    text = "active: a >= 0 (at t = 1); b <= 2 (at t in [0.25, 0.5]); c (at t = 1e-05)"
+    assert _times_scaled(text, 2.0) == ("active: a >= 0 (at t = 2); b <= 2 (at t in [0.5, 1]);"
+                                        " c (at t = 2e-05)")
 
 
 def test_dh_rows_and_platforms_declare_speed_limits() -> None:

@@ -17,6 +17,7 @@ the RK4 grid keeps its number of steps, so the grid's map is the same up to roun
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 from typing import Any
 
@@ -204,5 +205,24 @@ def retime(result: Any, *, velocity: Any = None, acceleration: Any = None) -> An
         info["note"] = (f"not retimed: on T = {T_new:g} the motion's error {err:.3g} + "
                         f"{delta:.3g} exceeds tol {tol:g}")
         return replace(result, details={**result.details, "timing": info})
+    timed: dict[str, Any] = {"message": _times_scaled(result.message, s)}
+    if hasattr(result, "binding"):  # a constrained result: where each constraint binds
+        timed["binding"] = tuple(_times_scaled(b, s) for b in result.binding)
+        timed["report"] = tuple({**r, "at": None if r["at"] is None else r["at"] * s}
+                                for r in result.report)
     return replace(result, c=c, error=e, problem=new, discretisation_error=delta,
-                   details={**result.details, "timing": info})
+                   details={**result.details, "timing": info}, **timed)
+
+
+_AT = re.compile(r"\(at t = ([^)]+)\)|\(at t in \[([^,\]]+), ([^\]]+)\]\)")
+
+
+def _times_scaled(text: str, s: float) -> str:
+    """``text`` with the times of its ``(at t = a)`` and ``(at t in [a, b])`` (the planned
+    horizon's) multiplied by ``s`` (the timed horizon's)."""
+    def scaled(m: re.Match[str]) -> str:
+        if m.group(1) is not None:
+            return f"(at t = {float(m.group(1)) * s:.4g})"
+        return f"(at t in [{float(m.group(2)) * s:.4g}, {float(m.group(3)) * s:.4g}])"
+
+    return _AT.sub(scaled, text)
