@@ -321,11 +321,6 @@ KKT_TOL = 1e-3
 UNSTICK = 8
 
 
-def _kkt(J: Array, e: Array, rows: Rows | None) -> str:
-    """:func:`_kkt_direction`'s verdict alone."""
-    return _kkt_direction(J, e, rows)[0]
-
-
 def _kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | None]:
     """Whether ``c`` is a KKT point of ``min ||e||^2 / 2`` under the rows near their bound
     (``g > -ACTIVE_TOL``): ``J' e + G_a' mu = 0`` with ``mu >= 0`` (SciPy's NNLS), to
