@@ -794,7 +794,7 @@ def _user_env(**extra: str) -> dict[str, str]:
     code cache allowed (a sandbox may set ``PYTHONDONTWRITEBYTECODE``; an installed package has
     its ``.pyc`` files), after one import that writes them."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"} | extra
-    subprocess.run([sys.executable, "-c", "import endoik.cli"], env=env, check=True)
+    subprocess.run([sys.executable, "-c", "import endoik.app.cli"], env=env, check=True)
     return env
 
 
@@ -873,7 +873,7 @@ def bench_start(rep: int, cold_rep: int) -> dict[str, Any]:
 _COLD_PARTS = """
 import json, time
 c0 = time.process_time()
-from endoik import cli
+from endoik.app import cli
 c1 = time.process_time()
 import numpy as np
 from numba import njit
@@ -966,7 +966,7 @@ def bench_large(rep: int) -> dict[str, Any] | None:
     except Exception as exc:
         print(f"tiago model not available ({type(exc).__name__}): large-model table skipped")
         return None
-    from endoik.codegen import kernel_source
+    from endoik.kernels.codegen import kernel_source
 
     t0 = time.process_time()
     kernel_source(model, 3)

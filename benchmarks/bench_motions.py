@@ -10,7 +10,7 @@ random poses reachable within the limits: the end-effector pose of a random plat
 from each end), seeded.
 
 Every converged motion is then checked independently of the solver: the motion is integrated
-again by SciPy (:func:`endoik.export.integrate_motion`, DOP853 at rtol 1e-10) at 1,000 times
+again by SciPy (:func:`endoik.io.export.integrate_motion`, DOP853 at rtol 1e-10) at 1,000 times
 on ``[0, T]``, and on those samples
 
 - every joint is within its URDF position limits,
@@ -39,9 +39,10 @@ import sympy as sp
 from scipy.spatial.transform import Rotation
 
 import endoik as ek
-from endoik.export import integrate_motion
+from endoik.io.export import integrate_motion
 from endoik.models import from_urdf, tiago
 from endoik.models.robots import example_robot_data
+from endoik.problem import robot
 
 #: Sample times of the independent check.
 SAMPLES = 1000
@@ -66,7 +67,7 @@ ROBOTS = {"tiago": tiago, "panda-unicycle": panda}
 def random_poses(model: ek.Model, count: int, seed: int) -> list[np.ndarray]:
     """Reachable 4x4 poses: the pose of a random platform pose and random in-limit joints."""
     rng = np.random.default_rng(seed)
-    names = ek.robot.driven_joints(model)
+    names = robot.driven_joints(model)
     lo = np.array([model.limits[nm][0] for nm in names])
     hi = np.array([model.limits[nm][1] for nm in names])
     basis = ek.Basis.at_rest(1, T=1.0)
@@ -92,7 +93,7 @@ def check_motion(result: ek.SolveResult, target: np.ndarray) -> dict[str, Any]:
     qdot = np.column_stack([np.broadcast_to(np.asarray(col, dtype=np.float64), ts.shape)
                             for col in field(list(q.T), list(u.T))])
     names = [str(s) for s in model.q]
-    driven = ek.robot.driven_joints(model)
+    driven = robot.driven_joints(model)
     idx = [names.index(nm) for nm in driven]
     lo = np.array([model.limits[nm][0] for nm in driven])
     hi = np.array([model.limits[nm][1] for nm in driven])

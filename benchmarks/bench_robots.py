@@ -48,7 +48,7 @@ import numpy as np
 import sympy as sp
 
 import endoik as ek
-from endoik.tasks import rotation_vector
+from endoik.problem.tasks import rotation_vector
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench import load, table, timed

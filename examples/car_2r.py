@@ -8,7 +8,7 @@ import numpy as np
 import sympy as sp
 
 import endoik as ek
-from endoik.plotting import register_arm
+from endoik.viz.plotting import register_arm
 
 
 def build(wheelbase: float = 1.0, l1: float = 0.6, l2: float = 0.4) -> ek.Model:
@@ -29,7 +29,7 @@ def build(wheelbase: float = 1.0, l1: float = 0.6, l2: float = 0.4) -> ek.Model:
 
 
 def arm_points(model: ek.Model, q: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Base, elbow and end effector of the arm, for endoik.plotting.register_arm."""
+    """Base, elbow and end effector of the arm, for endoik.viz.plotting.register_arm."""
     p = {str(s): val for s, val in model.params.items()}
     px, py, theta, _ = q
     elbow = (px + p["l1"] * np.cos(theta + x[0]), py + p["l1"] * np.sin(theta + x[0]))

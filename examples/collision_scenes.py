@@ -17,7 +17,7 @@ import numpy as np
 
 import endoik as ek
 from endoik.constraints import model_limits
-from endoik.export import write_csv
+from endoik.io.export import write_csv
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
 scenes = Path(__file__).resolve().parent / "scenes"

@@ -23,7 +23,7 @@ import sympy as sp
 
 import endoik as ek
 from endoik.models import chained_form, kinematic_car, unicycle_2r
-from endoik.plotting import arm_points
+from endoik.viz.plotting import arm_points
 
 
 def main(out: Path) -> None:

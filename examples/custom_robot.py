@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 import endoik as ek
-from endoik.config import load_model
-from endoik.plotting import plot_path
+from endoik.io.config import load_model
+from endoik.viz.plotting import plot_path
 
 sys.path.insert(0, str(Path(__file__).parent))
 from car_2r import build  # importing car_2r also registers its arm geometry for figures

@@ -7,8 +7,8 @@ import sys
 from pathlib import Path
 
 import endoik as ek
-from endoik.animation import animate
-from endoik.plotting import plot_path
+from endoik.viz.animation import animate
+from endoik.viz.plotting import plot_path
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
 model = ek.models.get("unicycle-2r", l1=1.0, l2=0.5)

@@ -10,7 +10,7 @@ import sympy as sp
 
 import endoik as ek
 from endoik.models import chained_form
-from endoik.plotting import plot_controls, plot_errors
+from endoik.viz.plotting import plot_controls, plot_errors
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
 t = sp.Symbol("t")

@@ -72,7 +72,8 @@ def _unit_tier(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
     if request.node.get_closest_marker("unit") is None:
         yield
         return
-    from endoik import _adapter, codegen
+    from endoik.kernels import adapter as _adapter
+    from endoik.kernels import codegen
 
     def load(*_: object, **__: object) -> None:
         raise AssertionError(f"{request.node.nodeid} is marked unit but loads compiled kernels")

@@ -16,7 +16,7 @@ import numpy as np
 import sympy as sp
 from numpy.typing import NDArray
 
-from endoik.problem import Problem
+from endoik.problem.problem import Problem
 
 __all__ = ["ReferenceKernels"]
 

@@ -19,8 +19,8 @@ from scipy.interpolate import CubicSpline
 from urdfs import TWO_LINKS
 
 import endoik as ek
-from endoik import export
-from endoik.cli import _gather, cli
+from endoik.app.cli import _gather, cli
+from endoik.io import export
 from endoik.models import kinematic_car, unicycle_2r
 
 TYPES = get_typestore(Stores.ROS2_HUMBLE)
@@ -216,7 +216,7 @@ def test_a_driven_arm_moves_in_the_joint_trajectory(tmp_path: Path) -> None:
     the joints integrated here from their rate controls, its velocities those controls; the
     table's units follow the joint kinds (m for the prismatic lift, rad for the swing)."""
     from endoik.models import from_urdf, start_posture
-    from endoik.tasks import pose_from_xyz_rpy
+    from endoik.problem.tasks import pose_from_xyz_rpy
 
     (tmp_path / "two.urdf").write_text(TWO_LINKS)
     model = from_urdf(tmp_path / "two.urdf", tip="tool", arm="driven", task="pose")

@@ -14,9 +14,9 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 import endoik as ek
-from endoik.constrained import solve_constrained
 from endoik.constraints import Obstacle, StateBounds, bind, interval_maxima
 from endoik.models import unicycle, unicycle_2r
+from endoik.solve.constrained import solve_constrained
 
 RADII = (1.6e-4, 5e-4, 1e-3, 2.7e-3)
 

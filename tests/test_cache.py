@@ -28,9 +28,9 @@ import pytest
 import sympy as sp
 
 import endoik as ek
-from endoik import codegen
-from endoik.codegen import NUMBA_FOLDER, _numba_entry_ok, load_kernels
 from endoik.errors import KernelCacheWarning
+from endoik.kernels import codegen
+from endoik.kernels.codegen import NUMBA_FOLDER, _numba_entry_ok, load_kernels
 
 q1, u1, cc = sp.symbols("q1 u1 c", real=True)
 
@@ -331,7 +331,7 @@ import json, sys, warnings
 warnings.simplefilter("always")
 import numpy as np, sympy as sp
 import endoik as ek
-from endoik.codegen import load_kernels
+from endoik.kernels.codegen import load_kernels
 q1, u1, c = sp.symbols("q1 u1 c", real=True)
 tag = sys.argv[1]
 model = ek.Model(q=[q1], u=[u1], x=[], G=[[1]], k=[q1 + c], params={c: 1.0}, name="tiny-" + tag)

@@ -23,7 +23,7 @@ from click.testing import CliRunner, Result
 from conftest import PAPER_ITERATIONS
 from PIL import Image
 
-from endoik.cli import _gather, cli
+from endoik.app.cli import _gather, cli
 
 ENDOIK = Path(sys.executable).with_name("endoik")
 
@@ -152,7 +152,7 @@ def test_models_lists_the_catalogue() -> None:
 
 
 def test_models_toml_round_trip(tmp_path: Path) -> None:
-    from endoik.config import load_model
+    from endoik.io.config import load_model
 
     res = invoke("models", "unicycle-2r", "--toml")
     assert res.exit_code == 0, res.output
@@ -243,7 +243,7 @@ def test_radius() -> None:
 # --- outputs: checked before the solve, written atomically, nothing left on an error ---------
 def test_output_paths_are_checked_before_any_work(tmp_path: Path,
                                                   monkeypatch: pytest.MonkeyPatch) -> None:
-    from endoik.problem import Problem
+    from endoik.problem.problem import Problem
 
     def built(*_: object, **__: object) -> None:
         raise AssertionError("a problem was built before the outputs were checked")
@@ -261,12 +261,12 @@ def test_output_paths_are_checked_before_any_work(tmp_path: Path,
 @pytest.mark.slow
 def test_a_failed_output_leaves_nothing_behind(tmp_path: Path,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
-    import endoik.animation
+    import endoik.viz.animation
 
     def broken(*_a: object, **_k: object) -> None:
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(endoik.animation, "animate", broken)
+    monkeypatch.setattr(endoik.viz.animation, "animate", broken)
     res = invoke("solve", "chained-form", "--target", "2", "3", "4", "--json",
                  str(tmp_path / "r.json"), "--plot", str(tmp_path / "new" / "figs"),
                  "--animate", str(tmp_path / "m.gif"))
@@ -439,9 +439,9 @@ def test_no_code_runs_from_a_model_file(invalid_runs: dict, files: Path) -> None
 @pytest.mark.slow
 def test_an_unreachable_scheduler_is_exit_2(files: Path, tmp_path: Path,
                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    import endoik.sweep
+    import endoik.io.sweep
 
-    monkeypatch.setattr(endoik.sweep, "SCHEDULER_TIMEOUT", "1s")
+    monkeypatch.setattr(endoik.io.sweep, "SCHEDULER_TIMEOUT", "1s")
     res = invoke("sweep", str(files / "good_sweep.toml"), "--out", str(tmp_path / "o"),
                  "--scheduler", "tcp://127.0.0.1:9")
     assert res.exit_code == 2, res.output

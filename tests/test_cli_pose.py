@@ -12,9 +12,9 @@ import pytest
 from click.testing import CliRunner, Result
 from scipy.spatial.transform import Rotation
 
-from endoik.cli import _gather, cli
-from endoik.config import build_problem
-from endoik.tasks import pose_from_xyz_rpy, rpy_of, validate_pose
+from endoik.app.cli import _gather, cli
+from endoik.io.config import build_problem
+from endoik.problem.tasks import pose_from_xyz_rpy, rpy_of, validate_pose
 
 #: A quick solve of TIAGo's pose (the settings of examples/tiago.py).
 FAST = ("--inverse", "sri", "--kappa", "1e-3", "--step", "adaptive", "--h", "1",

@@ -17,7 +17,7 @@ from click.testing import CliRunner, Result
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from endoik.cli import _gather, cli
+from endoik.app.cli import _gather, cli
 from endoik.models import from_dh
 from endoik.models.robots import example_robot_data
 from endoik.models.robotspec import load_dh, robot_from_spec
@@ -148,8 +148,8 @@ def test_constraints_of_the_model_and_constraints_of_nothing() -> None:
     res = invoke(*base, "--constraint", "joint-limits")
     assert res.exit_code == 2 and "carries no joint limits" in res.output
     # without bounds, joint-limits is the model's own limits (the URDF's), read afresh here
-    from endoik.config import build_problem
     from endoik.constraints import JointLimits
+    from endoik.io.config import build_problem
 
     pm = pin.buildModelFromUrdf(str(example_robot_data("tiago_description/robots/tiago.urdf")))
     names = ["torso_lift_joint", *(f"arm_{i}_joint" for i in range(1, 8))]
@@ -247,7 +247,7 @@ def test_rerun_block_carries_constraints_objective_and_strategy(tmp_path: Path) 
 
 @pytest.mark.unit
 def test_a_problem_file_names_a_robot_by_its_file(tmp_path: Path) -> None:
-    from endoik.config import build_problem, load_problem_file
+    from endoik.io.config import build_problem, load_problem_file
 
     (tmp_path / "arms").mkdir()
     (tmp_path / "arms" / "arm.toml").write_text(DH_TOML)

@@ -280,7 +280,7 @@ def test_target_inside_an_obstacle_is_not_converged_and_names_the_pair() -> None
 def test_cli_scene_errors_exit_2(tmp_path: Path) -> None:
     from click.testing import CliRunner
 
-    from endoik.cli import cli
+    from endoik.app.cli import cli
 
     bad = tmp_path / "bad.toml"
     bad.write_text("[[scene.box]]\nsize = [1, 1]\n")
@@ -369,8 +369,9 @@ def test_the_view_draws_the_scene(tmp_path: Path) -> None:
     back from a saved result, and the figure draws them."""
     import json
 
-    from endoik import export, viewer
+    from endoik.io import export
     from endoik.models import unicycle_2r
+    from endoik.viz import viewer
 
     post = Box((0.2, 0.4, 1.0), pose={"xyz": (1.0, 0.0, 0.5)}, name="post")
     pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50,

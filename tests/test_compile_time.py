@@ -7,7 +7,7 @@ import pytest
 from conftest import paper_basis
 
 import endoik as ek
-from endoik import _adapter
+from endoik.kernels import adapter as _adapter
 from endoik.models import chained_form
 
 

@@ -12,7 +12,7 @@ import sympy as sp
 from budget import bounded_work
 
 import endoik as ek
-from endoik import config as mf
+from endoik.io import config as mf
 from endoik.models import CATALOGUE
 
 ISSUE_EXAMPLE = """\

@@ -14,7 +14,6 @@ import pytest
 from nlp_peer import TrueMotion as Motion
 
 import endoik as ek
-from endoik.constrained import solve_constrained
 from endoik.constraints import (
     ControlBounds,
     JointLimits,
@@ -26,7 +25,9 @@ from endoik.constraints import (
     model_limits,
 )
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ShapeError
+from endoik.io.export import save_result
 from endoik.models import chained_form, kinematic_car, planar_arm, unicycle_2r
+from endoik.solve.constrained import solve_constrained
 
 
 def _status(res: object) -> str:
@@ -288,7 +289,7 @@ def test_result_saves_the_constraints_account(chained: ek.Problem, tmp_path: obj
     res = solve_constrained(chained, (2.0, 3.0, 4.0), constraints=[ControlBounds(None, 0.6)],
                             step="adaptive", h=0.5, kappa=0.1)
     path = Path(str(tmp_path)) / "r.json"
-    res.save(path)
+    save_result(res, path)
     data = json.loads(path.read_text())
     assert data["status"] == "converged"
     labels = [entry["label"] for entry in data["report"]]

@@ -272,7 +272,7 @@ ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 def _radius_cli(*args):
     from click.testing import CliRunner
 
-    from endoik.cli import _gather, cli
+    from endoik.app.cli import _gather, cli
 
     return CliRunner().invoke(cli, _gather(["radius", *args]), prog_name="endoik")
 
@@ -304,7 +304,7 @@ def test_radius_command_estimates_any_model(tmp_path):
 
 @pytest.mark.slow
 def test_radius_command_reads_a_model_file(tmp_path):
-    from endoik.config import model_to_toml
+    from endoik.io.config import model_to_toml
 
     (tmp_path / "arm.toml").write_text(model_to_toml(planar_arm([1.0, 1.0, 1.0])))
     res = _radius_cli(str(tmp_path / "arm.toml"), "--samples", "10")

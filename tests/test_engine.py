@@ -12,8 +12,9 @@ import pytest
 from reference import ReferenceKernels
 
 import endoik as ek
-from endoik.codegen import kernel_source, output_functions, stage_functions
+from endoik.kernels.codegen import kernel_source, output_functions, stage_functions
 from endoik.models import CATALOGUE
+from endoik.solve import solver
 
 
 def _problem(name: str, *, size: int = 3, steps: int = 40) -> ek.Problem:
@@ -176,7 +177,7 @@ def test_column_blocks_give_the_same_numbers(monkeypatch: pytest.MonkeyPatch) ->
     """Sensitivity columns integrated in blocks (here of 8, the last one padded) give the
     single block's kinematics and Jacobian bit for bit (the loop integrates them with the same
     compiled pass); the block layout is part of the module's source and of its cache key."""
-    from endoik import codegen
+    from endoik.kernels import codegen
 
     monkeypatch.setenv("ENDOIK_SPECIALISE", "1")  # the block size is then a literal
     model = CATALOGUE["unicycle-2r"].factory()
@@ -215,10 +216,10 @@ def products(a, b, out):
 def _packed_products(slp: str | None, monkeypatch: pytest.MonkeyPatch) -> int:
     """Packed multiplications in a fresh Numba function of four neighbouring products (all
     read before any is written, so that no store can alias a later load), compiled by the
-    engine's first call (:func:`endoik._adapter._call`)."""
+    engine's first call (:func:`endoik.kernels.adapter._call`)."""
     import numba
 
-    from endoik._adapter import _call
+    from endoik.kernels.adapter import _call
 
     if slp is None:
         monkeypatch.delenv("NUMBA_SLP_VECTORIZE", raising=False)
@@ -243,7 +244,7 @@ def test_the_slp_vectorizer_packs_and_gives_the_same_numbers(
     packing is) with it and without it, bit for bit."""
     import numba
 
-    from endoik import codegen
+    from endoik.kernels import codegen
 
     assert _packed_products(None, monkeypatch) > 0
     assert _packed_products("0", monkeypatch) == 0
@@ -272,7 +273,7 @@ def test_the_loop_and_the_recheck_run_on_the_callers_workspace_only(
     want = ek.solve(chained, target, kappa=0.5, h=0.1)
     engine = chained.engine
     _kernel, pk, ipk, ht, m, b, euclid, ws, module = engine._arguments()
-    opts = ek.solver._prepared(None, None, 0.5, 0.1, None, 1e-6, 10_000, None, None, True, 4,
+    opts = solver._prepared(None, None, 0.5, 0.1, None, 1e-6, 10_000, None, None, True, 4,
                                None, None, None, None)
 
     def run(space: int) -> tuple[int, np.ndarray]:

@@ -58,7 +58,7 @@ def test_convergence_map_sweep_example() -> None:
     import numpy as np
 
     import endoik as ek
-    from endoik.sweep import load_sweep, solve_chunk
+    from endoik.io.sweep import load_sweep, solve_chunk
 
     sweep = load_sweep(EXAMPLES / "convergence_map.toml")
     assert sweep.targets.shape == (1000, 3) and sweep.chunks == 10

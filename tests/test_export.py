@@ -14,8 +14,8 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
 import endoik as ek
-from endoik import export
-from endoik.cli import cli
+from endoik.app.cli import cli
+from endoik.io import export
 from endoik.models import kinematic_car, unicycle_2r
 
 

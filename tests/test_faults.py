@@ -217,7 +217,7 @@ h = 0.5
 
 def test_sweep_keeps_finished_chunks_through_faults(tmp_path: Path,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
-    sweep_mod = pytest.importorskip("endoik.sweep")
+    sweep_mod = pytest.importorskip("endoik.io.sweep")
     (tmp_path / "faulty.py").write_text(FACTORY)
     path = tmp_path / "sweep.toml"
     path.write_text(SWEEP.format(model=str(tmp_path / "faulty.py") + ":faulty"))

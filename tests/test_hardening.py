@@ -24,9 +24,10 @@ from click.testing import CliRunner, Result
 
 import endoik as ek
 from endoik import _io
-from endoik import sweep as sweep_mod
-from endoik.cli import _gather, cli
+from endoik.app.cli import _gather, cli
 from endoik.errors import InvalidInputError, ModelError
+from endoik.io import config as mf
+from endoik.io import sweep as sweep_mod
 
 BIG = "1" + "0" * 400  # an integer beyond double precision
 PROBLEM = 'model = "chained-form"\ntarget = [2, 3, 4]\nmax_iter = 100\n'
@@ -79,7 +80,7 @@ def finishes(call: Callable[[], Any], seconds: float = 10.0) -> Any:
 def files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "p.toml").write_text(PROBLEM)
-    (tmp_path / "m.toml").write_text(ek.config.model_to_toml(ek.models.chained_form()))
+    (tmp_path / "m.toml").write_text(mf.model_to_toml(ek.models.chained_form()))
     (tmp_path / "robot.py").write_text(
         "import endoik as ek\n\ndef build():\n    return ek.models.unicycle()\n")
     (tmp_path / "sweep.toml").write_text(SWEEP)
@@ -157,12 +158,12 @@ def test_the_lock_is_released_when_its_holder_is_killed(files: Path) -> None:
 ])
 def test_output_clashes_are_refused_before_any_work(files: Path, monkeypatch: pytest.MonkeyPatch,
                                                     args: list[str], message: str) -> None:
-    import endoik.cli
+    import endoik.app.cli
 
     def no_work(*_a: Any, **_k: Any) -> None:
         raise AssertionError("the solve started")
 
-    monkeypatch.setattr(endoik.cli, "_solve", no_work)
+    monkeypatch.setattr(endoik.app.cli, "_solve", no_work)
     (files / "sub").mkdir()
     res = invoke("solve", "chained-form", "--target", "1", "1", "1", *args)
     refused(res, message)
@@ -227,7 +228,7 @@ def test_read_regular_refuses_fifos_devices_and_large_files(tmp_path: Path) -> N
 
 
 def test_fifos_in_the_cache_and_a_sweep_folder_do_not_block(files: Path) -> None:
-    from endoik import codegen
+    from endoik.kernels import codegen
 
     fifo = files / "endoik_index_0123.sig"
     os.mkfifo(fifo)
@@ -277,7 +278,7 @@ def test_one_number_parser_for_text(tmp_path: Path) -> None:
         parse_number("x", 10**400)
     assert parse_number("x", "1" + "0" * 300) == 1e300
     assert parse_number("x", "-0") == 0.0 and str(parse_number("x", "-0.0")) == "0.0"
-    assert ek.config.parse_number is parse_number  # the same parser everywhere
+    assert mf.parse_number is parse_number  # the same parser everywhere
     sweep = tmp_path / "s.toml"
     sweep.write_text(SWEEP + f'kappa = "{BIG}"\n')
     with pytest.raises(InvalidInputError, match=r"\[sweep\] kappa: expected a finite real"):
@@ -401,12 +402,12 @@ def test_debug_keeps_the_exit_status(files: Path, args: list[str], code: int) ->
 
 
 def test_debug_keeps_exit_3_for_a_defect(files: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import endoik.cli
+    import endoik.app.cli
 
     def defect(*_a: Any, **_k: Any) -> None:
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(endoik.cli, "_solve", defect)
+    monkeypatch.setattr(endoik.app.cli, "_solve", defect)
     for prefix, traceback in (([], False), (["--debug"], True)):
         res = invoke(*prefix, "solve", "chained-form", "--target", "1", "1", "1")
         assert res.exit_code == 3
@@ -467,7 +468,7 @@ def test_models_toml_round_trip_over_the_catalogue(tmp_path: Path, name: str) ->
     res = invoke("models", name, "--toml")
     assert res.exit_code == 0, res.output
     (tmp_path / "m.toml").write_text(res.stdout)
-    model, back = ek.models.get(name), ek.config.load_model(tmp_path / "m.toml")
+    model, back = ek.models.get(name), mf.load_model(tmp_path / "m.toml")
     assert back.params == model.params
     assert [sp.srepr(s) for s in back.param_symbols] == [sp.srepr(s) for s in
                                                          model.param_symbols]
@@ -481,15 +482,15 @@ def test_model_files_hold_what_the_grammar_reads(tmp_path: Path) -> None:
     model = ek.Model(q=[q1], u=[u1], x=[], G=sp.Matrix([[sp.Abs(q1) + 0.1]]),
                      k=sp.Matrix([q1 * theta]), params={theta: 2.0},
                      name="two\nlines", description='a "quoted" one')
-    (tmp_path / "m.toml").write_text(ek.config.model_to_toml(model))
-    back = ek.config.load_model(tmp_path / "m.toml")
+    (tmp_path / "m.toml").write_text(mf.model_to_toml(model))
+    back = mf.load_model(tmp_path / "m.toml")
     assert back.structure_digest == model.structure_digest
     assert (back.name, back.description) == (model.name, model.description)
     signed = ek.Model(q=[q1], u=[u1], x=[], G=sp.Matrix([[sp.sign(q1) + 2]]),
                       k=sp.Matrix([q1]), name="signed")
     with pytest.raises(ModelError, match="model 'signed' cannot be written as a model file: .*"
                        "the function 'sign' is not allowed"):
-        ek.config.model_to_toml(signed)
+        mf.model_to_toml(signed)
 
 
 # --- 11. URDF trees -------------------------------------------------------------------------------
@@ -662,14 +663,14 @@ def test_view_draws_a_well_formed_result(tmp_path: Path, monkeypatch: pytest.Mon
 
 # --- 16. the Python API raises endoik's errors, not Python's ------------------------------------
 @pytest.mark.parametrize("call, error, message", [
-    (lambda: ek.config.parse_number("T", BIG), InvalidInputError, "finite real number"),
+    (lambda: mf.parse_number("T", BIG), InvalidInputError, "finite real number"),
     (lambda: ek.convergence.lambda_star_chained_form(1e300, 1.0), InvalidInputError,
      r"eps: expected a number in \(0.0, 1e\+150\]"),
     (lambda: ek.convergence.lambda_min_chained_form(1e-3, 1e300), InvalidInputError,
      r"eta: expected a number in \[0.0, 1e\+150\]"),
     (lambda: ek.Basis.fourier(1, T=3e-308), InvalidInputError, r"T: expected a horizon in"),
     (lambda: ek.Basis.legendre(2, T=1e200), InvalidInputError, r"T: expected a horizon in"),
-    (lambda: ek.config.model_from_dict({"name": "m", "k": ["x"], "x": ["x"],
+    (lambda: mf.model_from_dict({"name": "m", "k": ["x"], "x": ["x"],
                                         "assumptions": {"y": "positive"}}),
      ModelError, r"\[model\].assumptions: expected a table of declared symbols"),
 ])
@@ -683,6 +684,6 @@ def test_the_api_refuses_deep_toml(tmp_path: Path) -> None:
     path = tmp_path / "deep.toml"
     path.write_text("[model]\nk = " + "[" * 2000 + "]" * 2000 + "\n")
     with pytest.raises(InvalidInputError, match="nested too deeply"):
-        ek.config.load_model(path)
+        mf.load_model(path)
     with pytest.raises(InvalidInputError, match="nested too deeply"):
-        ek.config.load_problem_file(path)
+        mf.load_problem_file(path)

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 import endoik as ek
-from endoik import _inline, codegen
-from endoik._inline import expand, inline_candidates
+from endoik.kernels import codegen
+from endoik.kernels import inline as _inline
+from endoik.kernels.inline import expand, inline_candidates
 
 #: A stand-in for Numba's decorator, so that the texts run as plain Python.
 _PRELUDE = "def njit(*a, **k):\n    return lambda f: f\n\n"

@@ -8,8 +8,8 @@ import pytest
 from scipy.optimize import minimize
 
 import endoik as ek
-from endoik.inverses import SingularConfigurationError, pseudo_inverse, sri, transpose
 from endoik.models import unicycle_3r
+from endoik.solve.inverses import SingularConfigurationError, pseudo_inverse, sri, transpose
 
 RNG = np.random.default_rng(3)
 

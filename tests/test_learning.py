@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 import endoik as ek
-from endoik import inverses
-from endoik.config import build_problem
+from endoik.io.config import build_problem
 from endoik.learning import Broyden, Learner, LearnStatus, Measurement, Replan, learn
 from endoik.learning.operators import broyden_update
 from endoik.learning.plants import ModelPlant
 from endoik.models import unicycle_2r
+from endoik.solve import inverses
 
 TARGET = [1.2, 0.6]
 
@@ -258,7 +258,7 @@ def test_bad_options(pr, plan):
 
 
 def test_cli_start_tell_status(tmp_path, capsys):
-    from endoik.cli import main
+    from endoik.app.cli import main
 
     out = tmp_path / "trials.json"
 
@@ -319,7 +319,7 @@ def test_pose_task_learns_from_measured_4x4_poses():
     """TIAGo (the suite's problem: the 6-D pose task, 12 raw outputs): the plant is measured as
     4x4 poses, the error is the task's 6-D (position, rotation vector) error, and the
     contraction per trial is rho(I - J_plant J^SRI) to 10 %."""
-    from endoik.tasks import pose_from_xyz_rpy
+    from endoik.problem.tasks import pose_from_xyz_rpy
 
     # the paper's formulation on TIAGo (static arm joints x, no robot defaults)
     pr = ek.Problem(ek.models.get("tiago", arm="static"), ek.Basis.fourier(1, T=1.0),

@@ -15,11 +15,11 @@ import sympy as sp
 from conftest import PAPER_TARGETS
 
 import endoik as ek
-from endoik.constrained import solve_constrained
 from endoik.constraints import ControlBounds, JointLimits, StateBounds
 from endoik.errors import InvalidInputError, ShapeError
 from endoik.models import chained_form
-from endoik.objectives import MinNorm, objective_from_dict
+from endoik.solve.constrained import solve_constrained
+from endoik.solve.objectives import MinNorm, objective_from_dict
 
 
 def min_norm_closed_form(y: tuple[float, ...], ref: np.ndarray | None = None,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import endoik as ek
-from endoik.export import task_path
+from endoik.io.export import task_path
 from endoik.learning import Learner
 from endoik.learning.learner import run
 from endoik.learning.plants import ModelPlant
@@ -102,7 +102,7 @@ def test_mujoco_plant_refuses_other_models():
 
 
 def test_cli_learn_run_on_mujoco(capsys):
-    from endoik.cli import main
+    from endoik.app.cli import main
 
     with pytest.raises(SystemExit) as info:
         main(["learn", "run", "unicycle-2r", "--target", "1.2", "0.6", "--steps", "50",
@@ -215,7 +215,7 @@ def test_tiago_plant_refuses_bad_knobs(tiago_static):
 def test_cli_learn_run_on_the_tiago_plant(capsys):
     """``endoik learn run tiago``: the robot's defaults (its limits, the constrained step), the
     problem shape the suite compiles; the measured miss falls trial by trial."""
-    from endoik.cli import main
+    from endoik.app.cli import main
 
     with pytest.raises(SystemExit) as info:
         main(["learn", "run", "tiago", "--target", "0.83", "0.21", "0.56", "1.445", "0.62",

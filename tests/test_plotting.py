@@ -11,9 +11,9 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 import endoik as ek
-from endoik import plotting
-from endoik.animation import animate, motion_frames
 from endoik.models import unicycle_2r, unicycle_3r
+from endoik.viz import plotting
+from endoik.viz.animation import animate, motion_frames
 
 
 def png(fig: Figure, dpi: int = 100) -> np.ndarray:

@@ -185,9 +185,9 @@ def _toml_table(d: dict[str, Any]) -> str:
 
 @pytest.fixture(scope="module")
 def modelfile():  # type: ignore[no-untyped-def]
-    import endoik.config
+    import endoik.io.config
 
-    return endoik.config
+    return endoik.io.config
 
 
 @FAST
@@ -249,7 +249,7 @@ def test_fuzzed_problem_files_are_refused_cleanly(modelfile: Any, tmp_path: Path
                              max_size=5))
 def test_fuzzed_sweep_files_are_refused_cleanly(tmp_path: Path, problem: dict, solver: dict,
                                                 sweep: dict) -> None:
-    sweep_mod = pytest.importorskip("endoik.sweep")
+    sweep_mod = pytest.importorskip("endoik.io.sweep")
     path = tmp_path / "s.toml"
     path.write_text("[problem]\n" + _toml_table(problem) + "[solver]\n" + _toml_table(solver)
                     + "[sweep]\n" + _toml_table(sweep))
@@ -277,7 +277,7 @@ def test_fuzzed_sweep_files_are_refused_cleanly(tmp_path: Path, problem: dict, s
        which=st.sampled_from(["solve-problem", "solve-model", "sweep"]))
 def test_cli_gives_exit_2_and_no_traceback_on_malformed_files(tmp_path: Path, table: dict,
                                                               which: str) -> None:
-    cli = pytest.importorskip("endoik.cli")
+    cli = pytest.importorskip("endoik.app.cli")
     from click.testing import CliRunner
 
     path = tmp_path / "f.toml"
@@ -313,7 +313,7 @@ def _text(draw: st.DrawFn, depth: int = 0) -> str:
 @settings(max_examples=60, deadline=None, derandomize=True)
 @given(data=st.data())
 def test_constant_texts_are_evaluated_or_refused_within_a_second(data: st.DataObject) -> None:
-    from endoik.config import parse_number
+    from endoik.io.config import parse_number
 
     text = _text(data.draw)
     with bounded_work(10, text):

@@ -10,7 +10,7 @@ import pytest
 from conftest import PAPER_ITERATIONS
 from PIL import Image
 
-from endoik import reproduce
+from endoik.io import reproduce
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Motions a robot can execute: rest-to-rest bases, start states, robot defaults, timing.
 
 Checked against closed forms (the sine series), finite differences (basis derivatives), and
-the motion integrated again by SciPy (:func:`endoik.export.integrate_motion`) whose speeds
+the motion integrated again by SciPy (:func:`endoik.io.export.integrate_motion`) whose speeds
 are read off by differencing its samples.
 """
 
@@ -14,8 +14,9 @@ import pytest
 
 import endoik as ek
 from endoik.constraints import bind
-from endoik.export import integrate_motion
+from endoik.io.export import integrate_motion
 from endoik.models import chained_form, tiago, unicycle_2r
+from endoik.problem import robot
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
@@ -216,7 +217,7 @@ def test_a_default_motion_whose_free_plan_breaks_a_limit_is_timed_once(
     """A pose whose unconstrained plan lowers the torso below its limit: the constrained solve
     first tries that plan, then iterates on the bounds; the motion is timed once, after, so
     the result's c is of the result's own horizon (checked on the motion integrated again)."""
-    from endoik.tasks import pose_from_xyz_rpy
+    from endoik.problem.tasks import pose_from_xyz_rpy
 
     bench = pytest.importorskip("bench_motions")
     target = pose_from_xyz_rpy([1.2, 0.6, 0.8], [0.0, 0.0, 0.0])
@@ -233,7 +234,7 @@ def test_a_default_motion_whose_free_plan_breaks_a_limit_is_timed_once(
 
 
 def test_the_times_of_a_message_follow_the_timing() -> None:
-    from endoik.timing import _times_scaled
+    from endoik.solve.timing import _times_scaled
 
     text = "active: a >= 0 (at t = 1); b <= 2 (at t in [0.25, 0.5]); c (at t = 1e-05)"
     assert _times_scaled(text, 2.0) == ("active: a >= 0 (at t = 2); b <= 2 (at t in [0.5, 1]);"
@@ -260,7 +261,7 @@ def test_urdf_velocity_limits_are_pinocchios(tiago_model: ek.Model) -> None:
     from endoik.models.robots import TIAGO_URDF, example_robot_data
 
     pm = pin.buildModelFromUrdf(str(example_robot_data(TIAGO_URDF)))
-    for name in ek.robot.driven_joints(tiago_model):
+    for name in robot.driven_joints(tiago_model):
         jid = pm.getJointId(name)
         want = float(pm.velocityLimit[pm.joints[jid].idx_v])
         assert tiago_model.robot.velocity[f"{name}_rate"] == want, name

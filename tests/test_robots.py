@@ -14,7 +14,7 @@ from urdfs import TWO_LINKS
 import endoik as ek
 from endoik.models import from_urdf, start_posture
 from endoik.models.robots import TIAGO_ARM, example_robot_data
-from endoik.tasks import Task
+from endoik.problem.tasks import Task
 
 pin = pytest.importorskip("pinocchio")
 
@@ -122,7 +122,7 @@ def test_model_optional_fields_are_checked() -> None:
         ek.Model(**base, limits={"a": (1, 0)})
     with pytest.raises(ek.ModelError, match="task: reads 12 raw outputs, but k has 2"):
         ek.Model(**base, task=Task.pose())
-    with pytest.raises(ek.ModelError, match="task: expected an endoik.tasks.Task"):
+    with pytest.raises(ek.ModelError, match="task: expected an endoik.problem.tasks.Task"):
         ek.Model(**base, task="pose")
     kept = m.with_params()
     assert kept.limits == m.limits and list(kept.points) == ["tip"]

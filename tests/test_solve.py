@@ -9,6 +9,7 @@ import pytest
 from conftest import PAPER_E0, PAPER_ITERATIONS, PAPER_LAMBDA0, PAPER_TARGETS
 
 import endoik as ek
+from endoik.io.export import save_result
 from endoik.models import unicycle_2r, unicycle_3r
 
 
@@ -129,7 +130,7 @@ def test_flow_16_converges_to_a_solution(chained):
 def test_result_json_round_trip(chained, tmp_path):
     res = ek.solve(chained, (1, 1, 1), PAPER_LAMBDA0)
     path = tmp_path / "r.json"
-    res.save(path)
+    save_result(res, path)
     data = json.loads(path.read_text())
     assert data["status"] == "converged" and data["iterations"] == res.iterations
     np.testing.assert_array_equal(data["c"], res.c)

@@ -191,7 +191,7 @@ def test_a_basis_the_grid_aliases_is_resolved_before_converged():
     true_error = float(np.linalg.norm(np.asarray(motion(pr, res.c).y) - target))
     assert (not res.converged) or true_error <= 1e-6
     assert res.converged and res.problem.steps >= 512, res.message
-    from endoik.resolution import resolved, resolving_steps
+    from endoik.problem.resolution import resolved, resolving_steps
 
     assert not resolved(basis, 8) and not resolved(basis, 64) and resolved(basis, 512)
     assert resolving_steps(pr, 1 << 20) == 512

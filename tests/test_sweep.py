@@ -15,9 +15,10 @@ import pytest
 from budget import bounded_work
 
 import endoik as ek
-from endoik import sweep as sweep_mod
 from endoik.errors import ChoiceError, InvalidInputError
-from endoik.sweep import MANIFEST, chunk_ok, load_results, load_sweep, run_sweep
+from endoik.io import config as mf
+from endoik.io import sweep as sweep_mod
+from endoik.io.sweep import MANIFEST, chunk_ok, load_results, load_sweep, run_sweep
 
 pytestmark = pytest.mark.usefixtures("generic_kernels")  # sweeps vary the basis size
 
@@ -165,7 +166,7 @@ def test_a_changed_model_file_is_detected(tmp_path: Path) -> None:
     """The digest covers the model file a sweep names: after an edit of the model, results of
     the old model are not mixed with the new."""
     model = tmp_path / "robot.toml"
-    model.write_text(ek.config.model_to_toml(ek.models.unicycle()))
+    model.write_text(mf.model_to_toml(ek.models.unicycle()))
     text = GRID.replace('model = "chained-form"', 'model = "robot.toml"').replace(
         "target = { values = [[1, 1, 1], [-1, 1, -1], [2, 3, 4]] }",
         "target = { values = [[1, 1, 1], [-1, 1, -1], [2, 3, 4]] }").replace(
@@ -313,7 +314,7 @@ def test_too_many_rows_are_refused_at_once(tmp_path: Path, edit: tuple[str, str]
 
 
 def test_other_files_given_as_a_sweep_are_named(tmp_path: Path) -> None:
-    model = _write(tmp_path, ek.config.model_to_toml(ek.models.unicycle()), "m.toml")
+    model = _write(tmp_path, mf.model_to_toml(ek.models.unicycle()), "m.toml")
     with pytest.raises(InvalidInputError, match="this is a model file"):
         load_sweep(model)
     problem = _write(tmp_path, 'model = "unicycle"\ntarget = [1, 1, 1]\n', "p.toml")
@@ -395,7 +396,7 @@ def _pose_sweep(tmp_path: Path, name: str, kind: str, target: str, extra: str = 
 def test_a_sweep_takes_poses_as_xyz_rpy_or_4x4(tmp_path: Path) -> None:
     """TIAGo's pose targets: x y z roll pitch yaw (listed, or sampled in a box) and 4x4
     matrices, each row the flat target (p, R row-major) of the same pose."""
-    from endoik.tasks import pose_from_xyz_rpy
+    from endoik.problem.tasks import pose_from_xyz_rpy
 
     xyz_rpy = [[1.2, 0.6, 0.8, 0.1, -0.2, 0.3], [0.9, -0.4, 0.7, 0.0, 0.3, -0.5]]
     listed = load_sweep(_pose_sweep(tmp_path, "a.toml", "grid",

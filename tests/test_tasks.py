@@ -8,8 +8,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import endoik as ek
-from endoik import task_engine
-from endoik.tasks import Component, Task, rotation_vector, validate_pose, wrap
+from endoik.kernels import task_engine
+from endoik.problem.tasks import Component, Task, rotation_vector, validate_pose, wrap
 
 pytestmark = pytest.mark.unit
 

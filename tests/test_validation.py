@@ -12,7 +12,6 @@ import sympy as sp
 from budget import bounded_work
 
 import endoik as ek
-from endoik import inverses
 from endoik.errors import (
     ChoiceError,
     EndoikError,
@@ -30,6 +29,7 @@ from endoik.models import (
     unicycle_2r,
     unicycle_3r,
 )
+from endoik.solve import inverses
 
 t = sp.Symbol("t")
 a, L = sp.symbols("a L")
@@ -414,8 +414,8 @@ def test_refusals_are_quick() -> None:
 
 
 def test_model_of_sympy_objects_too_large_is_refused_before_code_generation() -> None:
-    from endoik.codegen import load_kernels
     from endoik.expressions import MAX_TREE_DEPTH
+    from endoik.kernels.codegen import load_kernels
 
     deep = a
     for _ in range(MAX_TREE_DEPTH + 5):

@@ -15,8 +15,9 @@ import pytest
 from PIL import Image
 
 import endoik as ek
-from endoik import export, viewer
+from endoik.io import export
 from endoik.models import unicycle_2r, unicycle_3r
+from endoik.viz import viewer
 
 
 @pytest.fixture(scope="module")

@@ -21,8 +21,8 @@ import pytest
 import sympy as sp
 
 import endoik as ek
-from endoik import codegen
-from endoik.codegen import index_key, load_kernels, read_record, write_record
+from endoik.kernels import codegen
+from endoik.kernels.codegen import index_key, load_kernels, read_record, write_record
 from endoik.models import urdf
 from endoik.models.mounting import mount_chain
 from endoik.models.spatial import Chain

@@ -1,5 +1,5 @@
 """A warm ``endoik solve``: a catalogue problem rebuilt from its signed record without SymPy
-(:mod:`endoik.warm`), equal bit for bit to the problem built the usual way, and how records
+(:mod:`endoik.io.warm`), equal bit for bit to the problem built the usual way, and how records
 that do not fit are ignored.
 """
 
@@ -18,12 +18,13 @@ import numpy as np
 import pytest
 
 import endoik as ek
-from endoik import codegen, warm
-from endoik.basis import Printed
-from endoik.config import build_problem, make_basis, parse_number
 from endoik.errors import ModelError
 from endoik.expressions import parse_expression
-from endoik.warm import RecordedModel
+from endoik.io import warm
+from endoik.io.config import build_problem, make_basis, parse_number
+from endoik.io.warm import RecordedModel
+from endoik.kernels import codegen
+from endoik.problem.basis import Printed
 
 pytestmark = pytest.mark.usefixtures("generic_kernels")  # the cases vary the basis
 
@@ -102,7 +103,7 @@ def test_a_shipped_robot_with_its_defaults_is_not_recorded() -> None:
 
 
 def test_a_model_file_is_recalled_keyed_by_its_bytes(tmp_path: Path) -> None:
-    from endoik.config import model_to_toml
+    from endoik.io.config import model_to_toml
 
     path = tmp_path / "robot.toml"
     text = model_to_toml(ek.models.get("unicycle-2r")).replace('"unicycle-2r"', '"my-robot"')
@@ -222,7 +223,7 @@ def test_plain_numbers_are_read_as_the_grammar_reads_them() -> None:
 
 
 def test_importing_endoik_imports_no_sympy() -> None:
-    code = BLOCK_SYMPY + "import endoik, endoik.cli; print('sympy' in sys.modules)"
+    code = BLOCK_SYMPY + "import endoik, endoik.app.cli; print('sympy' in sys.modules)"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
@@ -233,7 +234,7 @@ def test_a_warm_solve_imports_no_sympy_and_says_the_same(tmp_path: Path) -> None
     def solve(block: bool) -> subprocess.CompletedProcess:
         code = ((BLOCK_SYMPY if block else "import sys\n")
                 + "sys.argv = ['endoik', 'solve', 'chained-form', '--target', '2', '3', '4', "
-                "'--steps', '110', '--kappa', '0.5']\nfrom endoik.cli import main\nmain()\n")
+                "'--steps', '110', '--kappa', '0.5']\nfrom endoik.app.cli import main\nmain()\n")
         return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                               timeout=300, cwd=tmp_path)
 

@@ -8,9 +8,9 @@ import pytest
 import sympy as sp
 
 import endoik as ek
-from endoik._adapter import metric_columns
-from endoik.inverses import sri
+from endoik.kernels.adapter import metric_columns
 from endoik.models import unicycle_2r
+from endoik.solve.inverses import sri
 
 t = sp.Symbol("t")
 q1, q2, u1, u2, x1 = sp.symbols("q1 q2 u1 u2 x1")

@@ -57,7 +57,7 @@ def cli_rows() -> tuple[str, int]:
     import test_cli as tc
     from click.testing import CliRunner
 
-    from endoik.cli import _gather, cli
+    from endoik.app.cli import _gather, cli
 
     with tempfile.TemporaryDirectory() as tmp:
         files = tc.make_files(Path(tmp))

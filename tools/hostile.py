@@ -93,7 +93,7 @@ def invoke_out(*args: str, env: dict[str, str] | None = None
                ) -> tuple[int, str, BaseException | None, str]:
     from click.testing import CliRunner
 
-    from endoik.cli import _gather, cli
+    from endoik.app.cli import _gather, cli
 
     res = CliRunner().invoke(cli, _gather(list(args)), prog_name="endoik", env=env)
     exc = res.exception if not isinstance(res.exception, SystemExit) else None
@@ -342,7 +342,7 @@ def sweeps() -> list[Case]:
             elif kind == "fifo record":
                 (o / "chunk-00000.parquet").write_bytes(b"PAR1")
                 os.mkfifo(o / "_chunk-00000.json")
-                from endoik.sweep import MANIFEST, _manifest_info, load_sweep
+                from endoik.io.sweep import MANIFEST, _manifest_info, load_sweep
 
                 (o / MANIFEST).write_text(json.dumps(_manifest_info(load_sweep(d / "s.toml"),
                                                                     o)))
@@ -351,7 +351,7 @@ def sweeps() -> list[Case]:
             elif kind == "folder chunk":
                 (o / "chunk-00000.parquet").mkdir()
             elif kind == "chunk beyond":
-                from endoik.sweep import MANIFEST, _manifest_info, load_sweep
+                from endoik.io.sweep import MANIFEST, _manifest_info, load_sweep
 
                 (o / MANIFEST).write_text(json.dumps(_manifest_info(load_sweep(d / "s.toml"),
                                                                     o)))
@@ -388,11 +388,12 @@ def outputs() -> list[Case]:
 
     def setup(d: Path) -> None:
         import endoik as ek
-        import endoik.config  # used as ek.config
+        import endoik.io.config  # used as ek.config
+        from endoik.io import config as mf
 
         (d / "sub").mkdir()
         (d / "p.toml").write_text(PROBLEM)
-        (d / "m.toml").write_text(ek.config.model_to_toml(ek.models.chained_form()))
+        (d / "m.toml").write_text(mf.model_to_toml(ek.models.chained_form()))
         (d / "robot.py").write_text("import endoik as ek\n\ndef build():\n"
                                     "    return ek.models.chained_form()\n")
         (d / "link.json").symlink_to("p.toml")
@@ -547,9 +548,10 @@ def urdf_trees() -> list[Case]:
 
 def texts_and_api() -> list[Case]:
     import endoik as ek
-    import endoik.config
     import endoik.convergence
+    import endoik.io.config
     import endoik.models  # the submodules, used as ek.config, ...
+    from endoik.io import config as mf
 
     cases = []
     texts = [*BAD_NUMBERS, "q1 +", "q1.real", "(" * 70 + "1" + ")" * 70, "q1**10**9",
@@ -565,7 +567,7 @@ def texts_and_api() -> list[Case]:
             parse_expression(text, {"q1": sp.Symbol("q1", real=True)})
 
         def number(d: Path, text: str = text) -> Any:
-            ek.config.parse_number("x", text)
+            mf.parse_number("x", text)
 
         cases.append(Case("expression and number texts", f"expression #{i}", parse,
                           frozenset({0, 2})))
@@ -586,7 +588,7 @@ def texts_and_api() -> list[Case]:
         ("planar_arm lengths", lambda x: ek.models.planar_arm([x, 1.0])),
         ("unicycle_2r l1", lambda x: ek.models.unicycle_2r(l1=x)),
         ("kinematic_car wheelbase", lambda x: ek.models.kinematic_car(wheelbase=x)),
-        ("parse_number value", lambda x: ek.config.parse_number("x", x)),
+        ("parse_number value", lambda x: mf.parse_number("x", x)),
     ]
     for label, call in calls:
         for i, value in enumerate(values):
@@ -598,7 +600,7 @@ def texts_and_api() -> list[Case]:
             if exc is not None:
                 raise exc
             (d / "m.toml").write_text(text)
-            back, model = ek.config.load_model(d / "m.toml"), ek.models.get(name)
+            back, model = mf.load_model(d / "m.toml"), ek.models.get(name)
             if back.params != model.params or \
                     [str(s.assumptions0) for s in back.param_symbols] != \
                     [str(s.assumptions0) for s in model.param_symbols]:
@@ -615,7 +617,8 @@ def cache_files() -> list[Case]:
     for kind in kinds:
         for reader in ("verified", "read_regular"):
             def run(d: Path, kind: str = kind, reader: str = reader) -> Any:
-                from endoik import _io, codegen
+                from endoik import _io
+                from endoik.kernels import codegen
 
                 path = d / "endoik_index_0.sig"
                 if kind == "fifo":

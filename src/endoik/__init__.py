@@ -1,10 +1,9 @@
 """endoik: inverse kinematics of mobile manipulators in the endogenous configuration space."""
 
-from . import _startup  # isort: skip  (first: it pauses the collector during the import)
-from . import geometry, inverses, models, strategies, tasks
-from .basis import Basis
-from .constraints import ControlBounds, JointLimits, Obstacle, StateBounds
-from .errors import (
+from endoik import _startup  # isort: skip  (first: it pauses the collector during the import)
+from endoik import geometry, models
+from endoik.constraints import ControlBounds, JointLimits, Obstacle, StateBounds
+from endoik.errors import (
     ChoiceError,
     EndoikError,
     ExpressionError,
@@ -15,19 +14,22 @@ from .errors import (
     NonFiniteError,
     ShapeError,
 )
-from .geometry import Collision, Scene
-from .inverses import SingularConfigurationError
-from .learning import Learner, LearnResult, learn
-from .model import Model
-from .objectives import MinNorm
-from .problem import Problem, Trajectory
-from .result import BatchResult, FlowSettings, Settings, SolveResult
-from .robot import Robot, State
-from .solver import Replay, replay, restart_starts, solve, solve_flow, solve_many
-from .status import Status
-from .strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
-from .tasks import Task
-from .timing import retime
+from endoik.geometry import Collision, Scene
+from endoik.learning import Learner, LearnResult, learn
+from endoik.problem import tasks
+from endoik.problem.basis import Basis
+from endoik.problem.model import Model
+from endoik.problem.problem import Problem, Trajectory
+from endoik.problem.robot import Robot, State
+from endoik.problem.tasks import Task
+from endoik.solve import inverses, strategies
+from endoik.solve.inverses import SingularConfigurationError
+from endoik.solve.objectives import MinNorm
+from endoik.solve.result import BatchResult, FlowSettings, Settings, SolveResult
+from endoik.solve.solver import Replay, replay, restart_starts, solve, solve_flow, solve_many
+from endoik.solve.strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
+from endoik.solve.timing import retime
+from endoik.status import Status
 
 _startup.resume()
 

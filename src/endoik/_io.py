@@ -26,7 +26,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from .errors import InvalidInputError
+from endoik.errors import InvalidInputError
 
 __all__ = ["FolderLock", "Outputs", "Progress", "atomic_path", "check_clashes", "check_output",
            "jsonable", "read_regular", "to_json", "write_atomic", "write_json"]

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
+from endoik.errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 
 #: Most symbols in each of q, u, x and most task coordinates r of one model.
 MAX_DIM = 64
@@ -233,7 +233,7 @@ def check_problem_memory(*, steps: int, b: int, model: Any, names: str) -> None:
 def model_size(model: Any) -> None:
     """Refuse a model larger than :data:`MAX_DIM` in any dimension (its kernels would take
     many minutes to generate and compile)."""
-    from .errors import ModelError
+    from endoik.errors import ModelError
 
     for label, value in (("n (posture, q)", model.n), ("m (controls, u)", model.m),
                          ("p (arm joints, x)", model.p), ("r (task coordinates, k)", model.r)):
@@ -246,7 +246,7 @@ def assumed(symbol: Any, value: float) -> None:
     """Refuse a parameter value that contradicts its SymPy symbol's assumptions (a symbol
     declared ``positive=True``, such as a link length, takes a positive value), so that
     ``with_params(l1=-1)`` is refused as the catalogue factory refuses ``l1=-1``."""
-    from .errors import ModelError
+    from endoik.errors import ModelError
 
     if getattr(symbol, "is_positive", None) and not value > 0:
         raise ModelError(f"params[{symbol}]: expected a positive number (the symbol is declared "

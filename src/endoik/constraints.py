@@ -1,7 +1,8 @@
 """Constraints along the motion: joint limits, control bounds, state bounds and obstacles.
 
 A constraint is a small frozen object a user puts in a list; :func:`bind` turns the list into
-the rows ``g(c) <= 0`` that the constrained step of :mod:`endoik.constrained` linearises at the
+the rows ``g(c) <= 0`` that the constrained step of :mod:`endoik.solve.constrained` linearises at
+the
 points of a check grid, ``g(c + dc) ~ g(c) + dg/dc dc``, with the gradient of a state
 ``q(t_j)`` taken from the trajectory sensitivities ``S_j = dq_j/dlambda`` of eq. (6).
 
@@ -36,13 +37,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _validate as v
-from .errors import ChoiceError, InvalidInputError, InvalidTypeError, ShapeError
+from endoik import _validate as v
+from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ShapeError
 
 if TYPE_CHECKING:
     import sympy as sp
 else:
-    from ._lazy import deferred
+    from endoik._lazy import deferred
 
     sp = deferred("sympy")
 
@@ -1163,7 +1164,7 @@ def resolve(constraints: Sequence[Constraint], model: Any) -> list[Constraint]:
 
 def _value(text: str) -> Any:
     """A command-line value: a number, a comma-separated list of numbers, or a word."""
-    from .expressions import parse_number
+    from endoik.expressions import parse_number
 
     parts = [p.strip() for p in text.split(",")]
     nums: list[float] = []

@@ -27,13 +27,13 @@ from collections.abc import Callable, Iterable, Mapping
 from functools import lru_cache
 from typing import TYPE_CHECKING, Any
 
-from ._lazy import LazyMapping
-from .errors import EndoikError, ExpressionError, InvalidInputError, InvalidTypeError
+from endoik._lazy import LazyMapping
+from endoik.errors import EndoikError, ExpressionError, InvalidInputError, InvalidTypeError
 
 if TYPE_CHECKING:
     import sympy as sp
 else:
-    from ._lazy import deferred
+    from endoik._lazy import deferred
 
     sp = deferred("sympy")
 

@@ -19,7 +19,7 @@ class Status(StrEnum):
     ``CONVERGED`` is a promise about the motion: the motion the result describes, not only its
     RK4 grid, reaches the target within ``tol`` and every constraint holds along it.
     ``STALLED`` is a local minimum of ``||e||`` above ``tol`` (first and second order, see
-    :mod:`endoik.stationary`); ``LOCAL_MINIMUM`` one on the constraints' boundary;
+    :mod:`endoik.solve.stationary`); ``LOCAL_MINIMUM`` one on the constraints' boundary;
     ``INFEASIBLE`` is returned only with evidence (a start posture that violates a bound,
     linearised constraints that cannot hold, or every start of ``restarts`` failing).
     """
@@ -85,13 +85,3 @@ _FIXES: dict[Status, str] = {
     Status.LOCAL_MINIMUM: "start elsewhere (restarts=N tries N starts within the limits), "
                           "relax the binding constraints or move the target",
 }
-
-
-def engine_constants() -> str:
-    """Python source binding ``STATUS_<NAME>`` to each code, for the compiled engine."""
-    from .strategies import INVERSES
-
-    lines = [f"STATUS_RUNNING = {RUNNING}"]
-    lines += [f"STATUS_{s.name} = {s.code}" for s in Status]
-    lines += [f"INV_{name.upper()} = {cls.code}" for name, cls in INVERSES.items()]
-    return "\n".join(lines) + "\n"

@@ -1,1 +1,1 @@
-"""The command line, one thin module per command (registered in :mod:`endoik.cli`)."""
+"""The command line, one thin module per command (registered in :mod:`endoik.app.cli`)."""

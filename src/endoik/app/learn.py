@@ -16,20 +16,20 @@ from typing import Any
 
 import click
 
-from ..config import BASIS_KINDS
+from endoik.io.config import BASIS_KINDS
 
 __all__ = ["learn_group"]
 
 
 class _Shared(click.ParamType):
-    """A parameter type of :mod:`endoik.cli`, read when a value is converted (this module is
-    imported by :mod:`endoik.cli`, so it cannot import it first)."""
+    """A parameter type of :mod:`endoik.app.cli`, read when a value is converted (this module is
+    imported by :mod:`endoik.app.cli`, so it cannot import it first)."""
 
     def __init__(self, attr: str) -> None:
         self.attr = self.name = attr
 
     def convert(self, value: Any, param: Any, ctx: Any) -> Any:
-        from .. import cli
+        from endoik.app import cli
 
         return getattr(cli, self.attr).convert(value, param, ctx)
 
@@ -39,7 +39,7 @@ HORIZON = _Shared("HORIZON")
 
 
 def _param_pairs(ctx: Any, param: Any, values: tuple[str, ...]) -> Any:
-    from .. import cli
+    from endoik.app import cli
 
     return cli._param_pairs(ctx, param, values)
 
@@ -55,7 +55,7 @@ def _debug_option(f: Any) -> Any:
 
 
 def _guard(ctx: click.Context) -> Any:
-    from .. import cli
+    from endoik.app import cli
 
     return cli._guard(ctx)
 
@@ -107,7 +107,7 @@ def _problem_options(f: Any) -> Any:
 
 def _build(model: str, options: dict[str, Any]) -> tuple[Any, dict[str, Any], dict[str, Any]]:
     """The problem, its build options and the learner's keywords from the options."""
-    from ..config import build_problem
+    from endoik.io.config import build_problem
 
     build = {"model": model}
     for key in ("params", "basis", "basis_size", "T", "steps", "q0"):
@@ -140,8 +140,8 @@ def _write_trial(learner: Any, out: Path, quiet: bool) -> None:
 def _resume(history: str) -> Any:
     """The learner of a history the command line wrote, its problem rebuilt from the saved
     build options."""
-    from ..config import build_problem
-    from ..learning import Learner
+    from endoik.io.config import build_problem
+    from endoik.learning import Learner
 
     return Learner.load(history, build_problem(Learner.saved_options(history)))
 
@@ -156,7 +156,7 @@ def _record(learner: Any, path: str, quiet: bool) -> None:
 
 
 def _exit(learner: Any) -> None:
-    from ..cli import EXIT_NOT_CONVERGED, EXIT_OK
+    from endoik.app.cli import EXIT_NOT_CONVERGED, EXIT_OK
 
     sys.exit(EXIT_OK if learner.status == "converged" else EXIT_NOT_CONVERGED)
 
@@ -181,9 +181,9 @@ def learn_group() -> None:
 def start_cmd(ctx: click.Context, model: str, out: str, quiet: bool, **options: Any) -> None:
     """Plan trial 0 and write its motion (CSV and ROS-style JSON) beside the history."""
     with _guard(ctx):
-        from .._io import check_output
-        from ..config import parse_target
-        from ..learning import Learner
+        from endoik._io import check_output
+        from endoik.io.config import parse_target
+        from endoik.learning import Learner
 
         check_output("out", out)
         problem, build, kw = _build(model, options)
@@ -206,7 +206,7 @@ def tell_cmd(ctx: click.Context, history: str, measured: list[float],
              start: list[float] | None, quiet: bool) -> None:
     """Record the pending trial's measurement and write the next trial's motion."""
     with _guard(ctx):
-        from ..config import parse_target
+        from endoik.io.config import parse_target
 
         learner = _resume(history)
         value = parse_target(learner.problem, measured, "measured")
@@ -267,11 +267,11 @@ def run_cmd(ctx: click.Context, model: str, plant: str, trials: int, wheel_scale
             seed: int, out: str | None, **options: Any) -> None:
     """Learn on the simulated plant (MuJoCo; pip install 'endoik[sim]')."""
     with _guard(ctx):
-        from .._io import check_output
-        from ..config import parse_target
-        from ..learning import Learner
-        from ..learning.learner import run
-        from ..learning.mujoco import MujocoPlant
+        from endoik._io import check_output
+        from endoik.io.config import parse_target
+        from endoik.learning import Learner
+        from endoik.learning.learner import run
+        from endoik.learning.mujoco import MujocoPlant
 
         if out is not None:
             check_output("out", out)

@@ -23,8 +23,8 @@
 
 from __future__ import annotations
 
-from .certify import Certificate, certify
-from .estimators import (
+from endoik.convergence.certify import Certificate, certify
+from endoik.convergence.estimators import (
     Estimate,
     curvature_at,
     delta_at,
@@ -34,8 +34,8 @@ from .estimators import (
     lambda_min,
     second_derivatives,
 )
-from .local import LocalEstimate, local_estimate
-from .paper import (
+from endoik.convergence.local import LocalEstimate, local_estimate
+from endoik.convergence.paper import (
     PAPER,
     PAPER_MODELS,
     chained_form_region,
@@ -48,7 +48,7 @@ from .paper import (
     paper_problems,
     planar_arm_region,
 )
-from .radii import (
+from endoik.convergence.radii import (
     CONDITION,
     alpha,
     alpha_tight,
@@ -61,8 +61,8 @@ from .radii import (
     radius_spectral,
     radius_tight,
 )
-from .region import Region
-from .report import radius_report
+from endoik.convergence.region import Region
+from endoik.convergence.report import radius_report
 
 #: The built-in models ``radius_report`` has analytic constants for (the paper's two).
 RADIUS_MODELS = PAPER_MODELS

@@ -36,11 +36,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .. import _validate as v
-from ..errors import InvalidInputError
-from ..problem import Problem
-from ..strategies import SRI, FixedStep, resolve
-from .estimators import (
+from endoik import _validate as v
+from endoik.convergence.estimators import (
     Estimate,
     _curvature,
     _extremum,
@@ -49,8 +46,11 @@ from .estimators import (
     _second,
     _TaskJac,
 )
-from .radii import CONDITION, contraction, radius, radius_tight
-from .region import Region
+from endoik.convergence.radii import CONDITION, contraction, radius, radius_tight
+from endoik.convergence.region import Region
+from endoik.errors import InvalidInputError
+from endoik.problem.problem import Problem
+from endoik.solve.strategies import SRI, FixedStep, resolve
 
 __all__ = ["Certificate", "certify"]
 

@@ -19,10 +19,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 
-from .. import _validate as v
-from ..errors import ChoiceError, InvalidInputError, InvalidTypeError
-from ..problem import Problem
-from .region import Region
+from endoik import _validate as v
+from endoik.convergence.region import Region
+from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
+from endoik.problem.problem import Problem
 
 __all__ = [
     "Estimate",

@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import InvalidInputError
-from . import radii as _radii
+from endoik.convergence import radii as _radii
+from endoik.errors import InvalidInputError
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

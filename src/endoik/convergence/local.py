@@ -8,11 +8,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .. import _validate as v
-from ..errors import InvalidInputError
-from ..problem import Problem
-from .estimators import _curvature, _delta, _Jac, _msqrt_inv, _problem, _second
-from .radii import radius, radius_tight
+from endoik import _validate as v
+from endoik.convergence.estimators import _curvature, _delta, _Jac, _msqrt_inv, _problem, _second
+from endoik.convergence.radii import radius, radius_tight
+from endoik.errors import InvalidInputError
+from endoik.problem.problem import Problem
 
 __all__ = ["LocalEstimate", "local_estimate"]
 
@@ -98,7 +98,7 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
     InvalidTypeError
         ``problem`` is not an :class:`~endoik.Problem`.
     """
-    from ..solver import replay
+    from endoik.solve.solver import replay
 
     problem = _problem(problem)
     tgt = problem.target(target)

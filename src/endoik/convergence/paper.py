@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _validate as v
-from ..errors import ChoiceError, InvalidInputError
-from ..problem import Problem
-from .region import Region
+from endoik import _validate as v
+from endoik.convergence.region import Region
+from endoik.errors import ChoiceError, InvalidInputError
+from endoik.problem.problem import Problem
 
 __all__ = [
     "PAPER",
@@ -131,7 +131,7 @@ def chained_form_region(eps: float, eta: float, bound: float = 3.0) -> Region:
 
 
 def _arm(lengths: Sequence[float]) -> Problem:
-    from ..models import planar_arm
+    from endoik.models import planar_arm
 
     return Problem(planar_arm([float(x) for x in _lengths(lengths)]))
 
@@ -139,8 +139,8 @@ def _arm(lengths: Sequence[float]) -> Problem:
 def _chained() -> Problem:
     import sympy as sp
 
-    from ..basis import Basis
-    from ..models import chained_form
+    from endoik.models import chained_form
+    from endoik.problem.basis import Basis
 
     t = sp.Symbol("t")
     return Problem(chained_form(), Basis.from_functions([1, sp.sin(t)], t=t, T=2 * sp.pi))

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import InvalidInputError
+from endoik.errors import InvalidInputError
 
 __all__ = [
     "CONDITION",

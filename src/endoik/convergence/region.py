@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .. import _validate as v
-from ..errors import InvalidInputError
+from endoik import _validate as v
+from endoik.errors import InvalidInputError
 
 __all__ = ["Region"]
 

@@ -10,10 +10,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from .. import _validate as v
-from ..errors import ChoiceError, InvalidInputError
-from .estimators import estimate_delta, estimate_lambda_star, estimate_omega
-from .paper import (
+from endoik import _validate as v
+from endoik.convergence.estimators import estimate_delta, estimate_lambda_star, estimate_omega
+from endoik.convergence.paper import (
     PAPER_MODELS,
     lambda_star_chained_form,
     lambda_star_planar_arm_3r,
@@ -21,7 +20,7 @@ from .paper import (
     omega_planar_arm,
     paper_problem,
 )
-from .radii import (
+from endoik.convergence.radii import (
     CONDITION,
     alpha,
     beta,
@@ -31,6 +30,7 @@ from .radii import (
     radius_spectral,
     radius_tight,
 )
+from endoik.errors import ChoiceError, InvalidInputError
 
 __all__ = ["radius_report"]
 

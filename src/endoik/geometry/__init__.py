@@ -2,10 +2,10 @@
 (:class:`RobotGeometry`) and the constraint that keeps them apart along the motion
 (:class:`Collision`). Distances come from coal, imported only when a shape is queried."""
 
-from .collision import Collision, robot_geometry
-from .robot import CapsuleGeometry, RobotBody, RobotGeometry
-from .scene import Scene
-from .shapes import Box, Capsule, Cylinder, Mesh, Shape, Sphere, pose_matrix
+from endoik.geometry.collision import Collision, robot_geometry
+from endoik.geometry.robot import CapsuleGeometry, RobotBody, RobotGeometry
+from endoik.geometry.scene import Scene
+from endoik.geometry.shapes import Box, Capsule, Cylinder, Mesh, Shape, Sphere, pose_matrix
 
 __all__ = ["Box", "Capsule", "CapsuleGeometry", "Collision", "Cylinder", "Mesh", "RobotBody",
            "RobotGeometry", "Scene", "Shape", "Sphere", "pose_matrix", "robot_geometry"]

@@ -34,12 +34,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _validate as v
-from ..constraints import GAIN_SLACK, Constraint, Motion, Rows, Speed, _empty, _Family, _fmt
-from ..errors import InvalidInputError, InvalidTypeError, ModelError
-from .robot import CapsuleGeometry, RobotGeometry
-from .scene import Scene
-from .shapes import Box
+from endoik import _validate as v
+from endoik.constraints import GAIN_SLACK, Constraint, Motion, Rows, Speed, _empty, _Family, _fmt
+from endoik.errors import InvalidInputError, InvalidTypeError, ModelError
+from endoik.geometry.robot import CapsuleGeometry, RobotGeometry
+from endoik.geometry.scene import Scene
+from endoik.geometry.shapes import Box
 
 __all__ = ["Collision", "robot_geometry"]
 

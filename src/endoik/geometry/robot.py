@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ModelError
-from .shapes import Box, Capsule, Cylinder, Mesh, Shape, Sphere
+from endoik.errors import ModelError
+from endoik.geometry.shapes import Box, Capsule, Cylinder, Mesh, Shape, Sphere
 
 __all__ = ["BoundGeometry", "CapsuleGeometry", "Poses", "RobotBody", "RobotGeometry"]
 
@@ -356,8 +356,8 @@ class RobotGeometry:
         ModelError
             When the file cannot be read or a mesh it names cannot be found.
         """
-        from ..models.mounting import mount_transform
-        from ..models.urdf import _read, load_chain
+        from endoik.models.mounting import mount_transform
+        from endoik.models.urdf import _read, load_chain
 
         chain = load_chain(path, tip=tip, base_link=base_link)
         urdf = _read(Path(path))
@@ -414,7 +414,7 @@ class RobotGeometry:
         collision mesh, the footprint), the torso, the head at its zero, the arm's links and
         the hand as the URDF's ``hand_safety_box``; the wheels, casters and fingers, inside
         these, are left out."""
-        from ..models.robots import TIAGO_URDF, example_robot_data
+        from endoik.models.robots import TIAGO_URDF, example_robot_data
 
         return _shipped("tiago", lambda: cls.from_urdf(
             example_robot_data(TIAGO_URDF), tip="arm_tool_link", base_link="base_footprint",
@@ -427,7 +427,7 @@ class RobotGeometry:
         """The UR5's collision meshes on a car (:func:`endoik.models.ur5_car`, same ``mount``)
         and the car's footprint: a box of ``deck`` = (length, width, height) from the ground
         up, its rear edge 0.2 m behind the rear axle."""
-        from ..models.robots import UR5_URDF, example_robot_data
+        from endoik.models.robots import UR5_URDF, example_robot_data
 
         geo = _shipped(("ur5", repr(mount)), lambda: cls.from_urdf(
             example_robot_data(UR5_URDF), tip="ee_link", base_link="base_link", mount=mount))
@@ -600,7 +600,7 @@ class CapsuleGeometry:
     ADJACENT = 1
 
     def __post_init__(self) -> None:
-        from .. import _validate as v
+        from endoik import _validate as v
 
         self.radius = v.real("CapsuleGeometry.radius", self.radius, low=0.0, low_open=True)
         self._names: list[str] = []
@@ -631,7 +631,7 @@ class CapsuleGeometry:
         """Capsules along ``model``'s points, their lengths measured at the home posture."""
         import coal
 
-        from ..constraints import _PointFunctions
+        from endoik.constraints import _PointFunctions
 
         pts = dict(getattr(model, "points", None) or {})
         names = list(self.points) if self.points is not None else list(pts)

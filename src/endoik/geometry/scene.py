@@ -35,8 +35,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
-from .shapes import SHAPES, Shape
+from endoik.errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
+from endoik.geometry.shapes import SHAPES, Shape
 
 __all__ = ["Scene"]
 

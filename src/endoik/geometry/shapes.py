@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _validate as v
-from ..errors import InvalidInputError, InvalidTypeError, ShapeError
-from ..models.spatial import rpy_matrix
+from endoik import _validate as v
+from endoik.errors import InvalidInputError, InvalidTypeError, ShapeError
+from endoik.models.spatial import rpy_matrix
 
 __all__ = ["SHAPES", "Box", "Capsule", "Cylinder", "Mesh", "Shape", "Sphere", "pose_matrix"]
 

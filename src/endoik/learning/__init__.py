@@ -8,8 +8,16 @@ the MuJoCo :class:`~endoik.learning.mujoco.MujocoPlant` of the optional extra ``
 
 from __future__ import annotations
 
-from .learner import FORMAT, Learner, LearnResult, LearnStatus, Measurement, Trial, learn
-from .operators import Broyden, ModelJacobian, Replan
+from endoik.learning.learner import (
+           FORMAT,
+           Learner,
+           LearnResult,
+           LearnStatus,
+           Measurement,
+           Trial,
+           learn,
+)
+from endoik.learning.operators import Broyden, ModelJacobian, Replan
 
 __all__ = ["FORMAT", "Broyden", "LearnResult", "LearnStatus", "Learner", "Measurement",
            "ModelJacobian", "Replan", "Trial", "learn"]

@@ -20,7 +20,8 @@ and :func:`learn` runs that loop against a callable plant. The history saves to 
 
 Safety, because these are motions of a real machine: every new trial moves ``c`` by at most
 ``max_move`` in the problem's norm ``||.||_M``; with constraints on the problem the step is the
-constrained minimiser of (12) with the measured error (:mod:`endoik.constrained`), and every new
+constrained minimiser of (12) with the measured error (:mod:`endoik.solve.constrained`), and every
+new
 trial is run on the model first (a dry run) and refused if that motion violates a constraint;
 a measurement that is not finite, has the wrong shape or jumps implausibly far from the model's
 prediction is refused with an :class:`~endoik.errors.InvalidInputError` and the history is left
@@ -42,16 +43,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _validate as v
-from ..errors import InvalidInputError, InvalidTypeError, NonFiniteError
-from ..problem import Problem
-from ..strategies import INVERSES, SRI, FixedStep, Inverse, resolve
-from .operators import Broyden, Operator, Replan, broyden_update, resolve_operator
+from endoik import _validate as v
+from endoik.errors import InvalidInputError, InvalidTypeError, NonFiniteError
+from endoik.learning.operators import Broyden, Operator, Replan, broyden_update, resolve_operator
+from endoik.problem.problem import Problem
+from endoik.solve.strategies import INVERSES, SRI, FixedStep, Inverse, resolve
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from ..result import SolveResult
+    from endoik.solve.result import SolveResult
 
 __all__ = ["FORMAT", "LearnResult", "LearnStatus", "Learner", "Measurement", "Trial", "learn"]
 
@@ -140,9 +141,9 @@ class Trial:
     @cached_property
     def result(self) -> SolveResult:
         """The trial as a :class:`~endoik.SolveResult` of the model, for every export of
-        :mod:`endoik.export`; its status reads ``"learning trial k"`` (the model's status
+        :mod:`endoik.io.export`; its status reads ``"learning trial k"`` (the model's status
         would say nothing about the plant)."""
-        from ..result import Settings, SolveResult
+        from endoik.solve.result import Settings, SolveResult
 
         e = self.problem.error(self.c, self.target)
         err = float(np.linalg.norm(e))
@@ -158,17 +159,17 @@ class Trial:
 
     @cached_property
     def motion(self) -> pd.DataFrame:
-        """The motion to play, as the table :func:`endoik.export.to_dataframe` gives (``t``,
+        """The motion to play, as the table :func:`endoik.io.export.to_dataframe` gives (``t``,
         posture, controls, arm joints, the model's task coordinates)."""
-        from ..export import to_dataframe
+        from endoik.io.export import to_dataframe
 
         df = to_dataframe(self.result, self.rate)
         df.attrs["trial"] = self.index
         return df
 
     def export(self, path: str | Path) -> Path:
-        """Write the motion by the file name's ending (see :data:`endoik.export.FORMATS`)."""
-        from ..export import export
+        """Write the motion by the file name's ending (see :data:`endoik.io.export.FORMATS`)."""
+        from endoik.io.export import export
 
         return export(self.result, path, self.rate)
 
@@ -236,7 +237,7 @@ def _inverse_from(spec: Mapping[str, Any]) -> Inverse:
 
 def _at_start(problem: Problem, q0: Array) -> Problem:
     """The same problem started from ``q0`` (sharing the compiled kernels)."""
-    from .._adapter import Engine
+    from endoik.kernels.adapter import Engine
 
     new = copy.copy(problem)
     new.__dict__["q0"] = v.own(np.array(q0, dtype=np.float64))
@@ -248,7 +249,7 @@ def _at_start(problem: Problem, q0: Array) -> Problem:
 
 
 def _json_roundtrip(data: Any) -> Any:
-    from .._io import to_json
+    from endoik._io import to_json
 
     return json.loads(to_json(data, indent=None))
 
@@ -321,7 +322,7 @@ class Learner:
     plan_tol : float
         Tolerance of the open-loop plan's solve (``c0`` None).
     options : mapping, optional
-        The problem's build options (:func:`endoik.config.build_problem`), saved with the
+        The problem's build options (:func:`endoik.io.config.build_problem`), saved with the
         history so that :meth:`load` can rebuild the problem.
 
     Raises
@@ -390,9 +391,9 @@ class Learner:
         self._bound: Any = None
         self._stepper: Any = None
         if problem.constraints:
-            from ..constrained import _opts, _Stepper
-            from ..constraints import bind
-            from ..result import Settings
+            from endoik.constraints import bind
+            from endoik.solve.constrained import _opts, _Stepper
+            from endoik.solve.result import Settings
 
             self._bound = bind(problem, list(problem.constraints))
             st = _opts(Settings(self.inverse, FixedStep(self.h), self.tol, 0), ctol=self.ctol,
@@ -403,7 +404,7 @@ class Learner:
             return
         self.plan_message = "trial 0 is the given c0"
         if c0 is None:
-            from ..solver import solve
+            from endoik.solve.solver import solve
 
             res = solve(problem, target, tol=self.plan_tol)
             if not res.converged:
@@ -637,7 +638,7 @@ class Learner:
                     J = J + self.E
                     used = "broyden"
         if self._stepper is not None:
-            from ..constrained import _RowsAt
+            from endoik.solve.constrained import _RowsAt
 
             out = self._stepper.step(c, J, e, h, _RowsAt(self._bound, c))
             return np.asarray(out.dc, dtype=np.float64), used + (" (constrained)"
@@ -647,7 +648,7 @@ class Learner:
 
     def _replan(self, rec: dict[str, Any], h: float) -> Array:
         """The model solved for the shifted target ``y_d - h (y_k - K(c_k))`` from ``c_k``."""
-        from ..solver import solve
+        from endoik.solve.solver import solve
 
         pr = self.problem
         op = self.operator
@@ -750,7 +751,7 @@ class Learner:
     def save(self, path: str | Path) -> Path:
         """Write the history and state as JSON, atomically (a reader sees the old file or the
         new one); :meth:`load` resumes from it bit for bit (floats are written exactly)."""
-        from .._io import write_json
+        from endoik._io import write_json
 
         write_json(path, self.to_dict())
         return Path(path)
@@ -767,7 +768,7 @@ class Learner:
         Returns
         -------
         dict
-            The options of :func:`endoik.config.build_problem`, as the command line saved them.
+            The options of :func:`endoik.io.config.build_problem`, as the command line saved them.
 
         Raises
         ------
@@ -791,7 +792,7 @@ class Learner:
             A file written by :meth:`save`.
         problem : Problem
             The problem it was recorded with (for a history the command line wrote,
-            ``endoik.config.build_problem(Learner.saved_options(path))``).
+            ``endoik.io.config.build_problem(Learner.saved_options(path))``).
 
         Raises
         ------
@@ -801,8 +802,9 @@ class Learner:
         data = _read_history(path)
         if problem is None:
             raise InvalidInputError("problem", None, "the Problem the history was recorded "
-                                    "with (endoik.config.build_problem(Learner.saved_options(path))"
-                                    " rebuilds it from the saved build options)")
+                                    "with (endoik.io.config.build_problem("
+                                    "Learner.saved_options(path)) rebuilds it from the saved build "
+                                    "options)")
         if not isinstance(problem, Problem):
             raise InvalidTypeError("problem", problem, "an endoik.Problem")
         if _json_roundtrip(problem.describe()) != data["problem"]:

@@ -28,14 +28,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _validate as v
-from ..errors import ChoiceError, EndoikError, InvalidInputError, InvalidTypeError
-from ..problem import Problem
-from .learner import Measurement
+from endoik import _validate as v
+from endoik.errors import ChoiceError, EndoikError, InvalidInputError, InvalidTypeError
+from endoik.learning.learner import Measurement
+from endoik.problem.problem import Problem
 
 if TYPE_CHECKING:
-    from ..models.spatial import Chain
-    from .learner import Trial
+    from endoik.learning.learner import Trial
+    from endoik.models.spatial import Chain
 
 __all__ = ["SUPPORTED", "URDF_SUPPORTED", "MujocoPlant", "mjcf"]
 
@@ -208,8 +208,8 @@ def _yaw(quat: Array) -> float:
 def _urdf_chain() -> tuple[Chain, Array]:
     """The chain and mount of a catalogue URDF arm (what :func:`~endoik.models.robots.tiago`
     mounts: ``base_footprint`` -> ``arm_tool_link`` at the platform's reference point)."""
-    from ..models.robots import TIAGO_URDF, example_robot_data
-    from ..models.urdf import load_chain
+    from endoik.models.robots import TIAGO_URDF, example_robot_data
+    from endoik.models.urdf import load_chain
 
     chain = load_chain(example_robot_data(TIAGO_URDF), tip="arm_tool_link",
                        base_link="base_footprint")

@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ChoiceError, InvalidTypeError
+from endoik.errors import ChoiceError, InvalidTypeError
 
 __all__ = ["OPERATORS", "Broyden", "ModelJacobian", "Operator", "Replan", "broyden_update",
            "resolve_operator"]

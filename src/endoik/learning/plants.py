@@ -19,12 +19,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import _validate as v
-from ..errors import InvalidTypeError
-from ..problem import Problem
+from endoik import _validate as v
+from endoik.errors import InvalidTypeError
+from endoik.problem.problem import Problem
 
 if TYPE_CHECKING:
-    from .learner import Trial
+    from endoik.learning.learner import Trial
 
 __all__ = ["ModelPlant", "flat_of"]  # and MujocoPlant, imported on first use
 
@@ -119,7 +119,7 @@ class ModelPlant:
 
 def __getattr__(name: str) -> Any:
     if name == "MujocoPlant":
-        from .mujoco import MujocoPlant
+        from endoik.learning.mujoco import MujocoPlant
 
         return MujocoPlant
     raise AttributeError(name)

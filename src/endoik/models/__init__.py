@@ -6,15 +6,15 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from ..errors import ChoiceError
-from ..model import Model
-from .arms import planar_arm
-from .dh import from_dh
-from .mobile import unicycle_2r, unicycle_3r
-from .mounting import mount_chain, start_configuration, start_posture
-from .platforms import chained_form, kinematic_car, unicycle
-from .robots import TIAGO_URDF, UR5_URDF, tiago, ur5_car
-from .urdf import from_urdf
+from endoik.errors import ChoiceError
+from endoik.models.arms import planar_arm
+from endoik.models.dh import from_dh
+from endoik.models.mobile import unicycle_2r, unicycle_3r
+from endoik.models.mounting import mount_chain, start_configuration, start_posture
+from endoik.models.platforms import chained_form, kinematic_car, unicycle
+from endoik.models.robots import TIAGO_URDF, UR5_URDF, tiago, ur5_car
+from endoik.models.urdf import from_urdf
+from endoik.problem.model import Model
 
 __all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "from_dh", "from_urdf", "get",
            "kinematic_car", "mount_chain", "planar_arm", "start_configuration", "start_posture",
@@ -25,9 +25,9 @@ __all__ = ["CATALOGUE", "CatalogueEntry", "chained_form", "from_dh", "from_urdf"
 class CatalogueEntry:
     """A built-in model: its command-line name, factory, a one-line description, for a
     platform its default control basis ``(kind, functions per control, T)`` (None: the
-    general default of :data:`endoik.config.DEFAULT_BASIS`), and the files of
+    general default of :data:`endoik.io.config.DEFAULT_BASIS`), and the files of
     ``example-robot-data`` its factory reads (their bytes are part of the key of the
-    command's warm-start record, see :mod:`endoik.warm`)."""
+    command's warm-start record, see :mod:`endoik.io.warm`)."""
 
     name: str
     factory: Callable[..., Model]

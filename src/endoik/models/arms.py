@@ -5,13 +5,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from ..errors import InvalidInputError
-from ..model import Model
+from endoik.errors import InvalidInputError
+from endoik.problem.model import Model
 
 if TYPE_CHECKING:
     import sympy as sp
 else:
-    from .._lazy import deferred
+    from endoik._lazy import deferred
 
     sp = deferred("sympy")
 

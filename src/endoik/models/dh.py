@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ChoiceError, InvalidInputError, InvalidTypeError
-from ..model import Model
-from .spatial import Chain, Joint, rot_x, rot_z, translation
+from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
+from endoik.models.spatial import Chain, Joint, rot_x, rot_z, translation
+from endoik.problem.model import Model
 
 __all__ = ["CONVENTIONS", "DHRow", "dh_chain", "from_dh"]
 
@@ -106,7 +106,7 @@ def dh_chain(table: Sequence[DHRow], *, convention: str = "standard",
         joints.append(Joint(nm, kind, z, limits, f"link{i + 1}", velocity))
         constants.append(offset @ fixed_z @ (after if convention == "standard" else np.eye(4)))
     if tool is not None:
-        from .mounting import mount_transform
+        from endoik.models.mounting import mount_transform
 
         constants[-1] = constants[-1] @ mount_transform(tool)
     names = [j.name for j in joints]
@@ -127,7 +127,7 @@ def from_dh(table: Sequence[DHRow], *, convention: str = "standard",
     ``mount``, ``task``, ``arm`` (default ``"driven"``) and ``platform_velocity`` as in
     :func:`~endoik.models.from_urdf`; a row's ``velocity`` limits its joint's rate.
     """
-    from .mounting import mount_chain
+    from endoik.models.mounting import mount_chain
 
     chain = dh_chain(table, convention=convention, tool=tool)
     return mount_chain(chain, platform=platform, mount=mount, task=task, arm=arm, name=name,

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .. import _validate as v
-from ..model import Model
-from .platforms import Platform
+from endoik import _validate as v
+from endoik.models.platforms import Platform
+from endoik.problem.model import Model
 
 if TYPE_CHECKING:
     import sympy as sp
 else:
-    from .._lazy import deferred
+    from endoik._lazy import deferred
 
     sp = deferred("sympy")
 

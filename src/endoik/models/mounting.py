@@ -22,16 +22,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
-from ..model import Model
-from ..robot import Robot, home
-from ..tasks import Task, validate_pose
-from .spatial import Chain, rpy_matrix, sym_matrix, transform
+from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
+from endoik.models.spatial import Chain, rpy_matrix, sym_matrix, transform
+from endoik.problem.model import Model
+from endoik.problem.robot import Robot, home
+from endoik.problem.tasks import Task, validate_pose
 
 if TYPE_CHECKING:
     import sympy as sp
 else:
-    from .._lazy import deferred
+    from endoik._lazy import deferred
 
     sp = deferred("sympy")
 
@@ -79,7 +79,7 @@ def _platform(platform: Any) -> Model | None:
     if platform is None:
         return None
     if isinstance(platform, str):
-        from . import CATALOGUE, get
+        from endoik.models import CATALOGUE, get
 
         if platform in CATALOGUE and platform not in SPATIAL_PLATFORMS:
             if CATALOGUE[platform].kind == "platform":
@@ -113,8 +113,9 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
 
     Joint symbols are named after the chain's joints; ``Model.limits`` holds their limits,
     ``Model.points`` the platform's reference point, the arm's base and each joint's origin in
-    world coordinates (for drawing), and ``Model.task`` the :class:`~endoik.tasks.Task` whose
-    raw outputs ``k`` is. ``Model.robot`` (a :class:`~endoik.robot.Robot`) holds the speed
+    world coordinates (for drawing), and ``Model.task`` the :class:`~endoik.problem.tasks.Task`
+    whose
+    raw outputs ``k`` is. ``Model.robot`` (a :class:`~endoik.problem.robot.Robot`) holds the speed
     limits: each driven joint's rate from the chain (a URDF's ``<limit velocity>``) and the
     platform's controls from ``platform_velocity`` (a mapping control name -> limit; default
     :data:`PLATFORM_VELOCITY` for a catalogue platform, none for another).

@@ -11,9 +11,9 @@ import importlib.metadata
 from pathlib import Path
 from typing import Any
 
-from ..errors import ModelError
-from ..model import Model
-from .urdf import from_urdf
+from endoik.errors import ModelError
+from endoik.models.urdf import from_urdf
+from endoik.problem.model import Model
 
 __all__ = ["TIAGO_ARM", "TIAGO_URDF", "UR5_URDF", "example_robot_data", "tiago", "ur5_car"]
 

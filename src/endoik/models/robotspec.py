@@ -38,8 +38,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..errors import ChoiceError, InvalidInputError, InvalidTypeError
-from ..model import Model
+from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
+from endoik.problem.model import Model
 
 __all__ = ["DH_KEYS", "PLATFORMS", "ROBOT_KEYS", "is_robot_spec", "load_dh",
            "robot_from_spec", "urdf_summary"]
@@ -99,8 +99,8 @@ def robot_from_spec(spec: Mapping[str, Any], base: Path | None = None) -> Model:
     --------
     >>> robot_from_spec({"urdf": "robot.urdf", "tip": "tool0"})           # doctest: +SKIP
     """
-    from .dh import from_dh
-    from .urdf import from_urdf
+    from endoik.models.dh import from_dh
+    from endoik.models.urdf import from_urdf
 
     if not isinstance(spec, Mapping):
         raise InvalidTypeError("model", spec, "a table with urdf or dh")
@@ -154,8 +154,8 @@ def _read_toml(path: Path) -> dict[str, Any]:
 def _number(name: str, value: Any) -> float:
     """A finite number from a number or a constant text (``"pi/2"``), read by the restricted
     grammar of :func:`endoik.expressions.parse_expression` (never by ``eval``)."""
-    from ..errors import EndoikError
-    from ..expressions import parse_expression
+    from endoik.errors import EndoikError
+    from endoik.expressions import parse_expression
 
     if isinstance(value, bool) or not isinstance(value, int | float | str):
         raise InvalidTypeError(name, value, "a real number or a constant text such as 'pi/2'")
@@ -229,10 +229,10 @@ def urdf_summary(path: str | os.PathLike[str], *, tip: str | None = None,
 
     Raises ModelError naming the file (and the link) when it cannot be read.
     """
-    from .urdf import _read, load_chain
+    from endoik.models.urdf import _read, load_chain
 
     p = Path(path)
-    from ..errors import ModelError
+    from endoik.errors import ModelError
 
     if not p.is_file():
         raise ModelError(f"URDF file {str(p)!r} does not exist")

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     import sympy as sp
 else:
-    from .._lazy import deferred
+    from endoik._lazy import deferred
 
     sp = deferred("sympy")
 

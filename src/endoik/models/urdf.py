@@ -11,7 +11,8 @@ What a file yields is cached, so that a later process builds the chain without i
 yourdfpy (and trimesh and SciPy with it): a JSON record of the chain's numbers (joint names,
 kinds, axes, limits and links, the constant transforms, the root link), keyed by the SHA-256
 of the file's bytes, ``tip`` and ``base_link``, and signed like the kernel cache's files
-(:func:`endoik.codegen.read_record`; see ``docs/reliability.md``). A record is used only when
+(:func:`endoik.kernels.codegen.read_record`; see ``docs/reliability.md``). A record is used only
+when
 its HMAC verifies and it holds exactly that key; a file that cannot be parsed into a chain
 is never recorded, so its error is raised again each time, as without the cache.
 """
@@ -28,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InvalidTypeError, ModelError
-from ..model import Model
-from .spatial import JOINT_KINDS, Chain, Joint
+from endoik.errors import InvalidTypeError, ModelError
+from endoik.models.spatial import JOINT_KINDS, Chain, Joint
+from endoik.problem.model import Model
 
 __all__ = ["SUPPORTED_JOINTS", "from_urdf", "load_chain"]
 
@@ -140,7 +141,7 @@ def load_chain(path: str | os.PathLike[str], *, tip: str, base_link: str | None 
         raise InvalidTypeError("tip", tip, "a link name")
     if base_link is not None and (not isinstance(base_link, str) or not base_link):
         raise InvalidTypeError("base_link", base_link, "a link name or None")
-    from .. import codegen  # the cache folder and its signatures (this imports Numba)
+    from endoik.kernels import codegen  # the cache folder and its signatures (this imports Numba)
 
     digest = _file_digest(path)
     key = _record_key(digest, tip, base_link) if digest is not None else None
@@ -160,7 +161,7 @@ _RECORD_FORMAT = 2
 
 
 def _file_digest(path: Path) -> str | None:
-    from .._io import read_regular
+    from endoik._io import read_regular
 
     try:
         return hashlib.sha256(read_regular(path, 64 << 20)).hexdigest()
@@ -303,14 +304,14 @@ def from_urdf(path: str | os.PathLike[str], *, tip: str, platform: Any = "unicyc
     sits on the platform, a 4x4 transform or ``(xyz, rpy)`` (default: at the reference
     point). ``task``: ``"pose"`` (output ``k`` = position (3) and rotation matrix row-major
     (9)), ``"position"``, ``"position+yaw"``, a tuple of components, or a
-    :class:`~endoik.tasks.Task`. ``arm``: ``"driven"`` (the default: joints are postures
+    :class:`~endoik.problem.tasks.Task`. ``arm``: ``"driven"`` (the default: joints are postures
     driven by velocity controls, moving from the start state) or ``"static"`` (the paper's
     constant joints ``x``). The model is a robot (``Model.robot``): its joints' URDF
     ``<limit velocity>`` and the platform's ``platform_velocity`` (default: the platform's
     declared limits, see :data:`~endoik.models.mounting.PLATFORM_VELOCITY`) bound its
     controls. See :func:`~endoik.models.mounting.mount_chain`.
     """
-    from .mounting import mount_chain
+    from endoik.models.mounting import mount_chain
 
     chain = load_chain(path, tip=tip, base_link=base_link)
     name = f"{Path(chain.source).stem}-{tip}"

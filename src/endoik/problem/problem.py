@@ -1,0 +1,524 @@
+"""The inverse kinematics problem: kinematics (2), Jacobian (5), adjoint (8), dexterity (9)."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik import _validate as v
+from endoik.errors import ChoiceError, ImmutableError, InvalidInputError, InvalidTypeError
+from endoik.kernels.adapter import Engine
+from endoik.problem.basis import Basis
+from endoik.problem.model import Model
+from endoik.problem.tasks import Task
+from endoik.problem.whitening import Whitening, sparsify, whitening
+
+__all__ = ["METRICS", "Problem", "Trajectory"]
+
+METRICS = ("coefficients", "L2")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Motion on the time grid: ``t`` (N+1,), platform ``q`` (N+1, n), end effector ``y``
+    (N+1, r), controls ``u`` (N+1, m) and the (constant) arm joints ``x`` (p,)."""
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    y: NDArray[np.float64]
+    u: NDArray[np.float64]
+    x: NDArray[np.float64]
+
+
+def _grid_steps(basis: Basis | None, steps: int) -> int:
+    """``steps`` rounded up to a multiple of the pieces of a piecewise-constant basis, so that
+    every jump lies on a grid point."""
+    if basis is not None and basis.kind == "piecewise" and steps % basis.size:
+        return basis.size * -(-steps // basis.size)
+    return steps
+
+
+class Problem:
+    """The inverse kinematics problem: a model, a control basis, horizon T, start and metric.
+
+    ``c = (lambda, x)`` in R^s, s = m b + p, lambda control-major (see :class:`Basis`).
+
+    Parameters
+    ----------
+    model : Model
+        The kinematics (1).
+    basis : Basis, optional
+        The control basis on ``[0, T]`` (T comes from it); None for a stationary arm (n = 0),
+        where ``c = x``.
+    q0 : array_like, optional
+        Start posture (n,), default 0.
+    steps : int
+        RK4 steps on ``[0, T]``. With a piecewise-constant basis the grid must hold every jump:
+        ``steps`` is rounded up to a multiple of the number of pieces.
+    metric : {"coefficients", "L2"}
+        ``"coefficients"`` uses ``M = I`` (the paper's Section 5); ``"L2"`` the inner product
+        (3), ``M = blockdiag(Q, W)`` with ``Q = int P' R P dt``.
+    R : array_like or callable, optional
+        (m, m) matrix or a callable of t, the metric of the controls (L2 only), default I.
+    W : array_like, optional
+        (p, p) metric of the arm joints (L2 only), default I.
+    constraints : sequence, optional
+        Constraints along the motion (see :mod:`endoik.constraints`).
+    task : Task, optional
+        What of the raw output ``K(c)`` (r,) is compared with the target (see
+        :mod:`endoik.problem.tasks`): default the model's own ``Model.task``, and without one the
+        paper's ``e = K(c) - y_d``. A pose task takes 4x4 targets and has a 6-D error.
+    start : State, optional
+        Where the robot is at ``t = 0`` (:class:`~endoik.problem.robot.State`): the platform's
+        posture and the arm's joints. For a robot the default is ``State()``, the platform at
+        the origin and every joint at its home (the middle of its limits); it sets ``q0``
+        (which is then not given) and the start of a static arm's joints.
+    limits : bool, optional
+        Keep the arm's joints within the model's own limits (``JointLimits()``); default on
+        for a robot (``Model.robot``), off otherwise.
+    velocity : bool, optional
+        Bound each control by the robot's speed limits (``ControlBounds``); default on for a
+        robot whose horizon is fixed. With ``T="auto"`` the motion is instead timed to those
+        limits after the solve (:func:`endoik.retime`).
+    T : float or "auto", optional
+        The horizon when no basis is given (a robot's default basis is then
+        :meth:`Basis.at_rest` on it), or ``"auto"``: plan on a nominal horizon and let the
+        solve rescale time to the shortest horizon meeting the speed limits, the default for
+        a robot without a basis.
+
+    Raises
+    ------
+    InvalidInputError
+        A parameter of the wrong type, shape or range, or an L2 metric whose Gram matrix is
+        singular or ill-conditioned (a degenerate basis).
+
+    Examples
+    --------
+    The paper's formulation on a robot, every robot default switched off:
+
+    >>> import endoik as ek  # doctest: +SKIP
+    >>> ek.Problem(ek.models.tiago(arm="static"), ek.Basis.fourier(3, T=1.0),
+    ...            limits=False, velocity=False)  # doctest: +SKIP
+    """
+
+    #: Largest accepted condition number of the metric M.
+    MAX_CONDITION = 1e12
+
+    def __init__(self, model: Model, basis: Basis | None = None, *, q0: Any = None,
+                 steps: int = 200, metric: str = "coefficients", R: Any = None,
+                 W: Any = None, constraints: Any = (), task: Any = None, start: Any = None,
+                 limits: bool | None = None, velocity: bool | None = None,
+                 T: Any = None) -> None:
+        if not isinstance(model, Model):
+            raise InvalidTypeError("model", model, "an endoik.Model")
+        self.model = model
+        basis, q0, constraints = self._robot_defaults(model, basis, q0, constraints, start,
+                                                      limits, velocity, T)
+        task = model.task if task is None else task
+        if task is not None:
+            if not isinstance(task, Task):
+                raise InvalidTypeError("task", task, "an endoik.problem.tasks.Task or None")
+            if task.r != model.r:
+                raise InvalidInputError("task", task, f"a task reading the model's r = "
+                                        f"{model.r} raw outputs, not {task.r}")
+        #: The task, or None for ``e = K(c) - y_d`` (an identity task is the same).
+        self.task: Task | None = None if task is None or task.identity else task
+        n, m, p = model.n, model.m, model.p
+        #: (n, m, p, r, dim), read often: the model's sizes come from SymPy matrices
+        self._sizes = (n, m, p, model.r, self.task.dim if self.task is not None else model.r)
+        if n == 0:
+            if basis is not None:
+                raise InvalidInputError("basis", basis, "None for a stationary arm (n = 0)")
+        elif not isinstance(basis, Basis):
+            raise InvalidTypeError("basis", basis, "an endoik.Basis for a platform (n > 0)")
+        self.basis = basis
+        self.steps = _grid_steps(basis, v.integer("steps", steps, low=1, high=10_000_000))
+        self.q0 = np.zeros(n) if q0 is None else v.vector("q0", q0, n)
+        if not isinstance(metric, str) or metric not in METRICS:
+            raise ChoiceError("metric", metric, METRICS)
+        self.metric = metric
+        b = basis.size if basis is not None else 0
+        v.check_problem_memory(steps=self.steps if n else 0, b=b, model=model,
+                               names="steps and basis")
+        self.b = b
+        self.s = m * b + p
+        self.T = basis.T if basis is not None else 0.0
+        white: Whitening | None = None
+        if metric == "coefficients":
+            if R is not None or W is not None:
+                raise InvalidInputError("metric", metric,
+                                        "'L2' when R or W is given (coefficients uses M = I)")
+            self.M = np.eye(self.s)
+            self.Minv = np.eye(self.s)
+        else:
+            Q = basis.gram(m, R) if basis is not None else np.zeros((0, 0))
+            Wm = np.eye(p) if W is None else v.spd("W", W, p)
+            self.M = np.zeros((self.s, self.s))
+            self.M[: m * b, : m * b] = Q
+            self.M[m * b :, m * b :] = Wm
+            cond = float(np.linalg.cond(self.M)) if self.s else 1.0
+            if not cond <= self.MAX_CONDITION:
+                raise InvalidInputError(
+                    "basis", basis, f"linearly independent functions for metric='L2': the "
+                    f"Gram matrix M has condition number {cond:.3g} (at most "
+                    f"{self.MAX_CONDITION:g}); remove duplicate or near-duplicate functions")
+            # an orthogonal basis's Gram matrix is diagonal up to its quadrature's rounding:
+            # such entries are zeroed, so that the iteration's J M^-1 reads the nonzeros of a
+            # sparse M^-1 only (O(r s) for a diagonal one, not O(r s^2)); a basis that is not
+            # orthogonal is whitened for the loop (see endoik.problem.whitening)
+            self.M = sparsify(self.M)
+            Minv = np.linalg.inv(self.M)
+            self.Minv = sparsify(0.5 * (Minv + Minv.T))
+            white = whitening(basis, m, R, Wm)
+        #: The loop's orthonormalised coordinates (see :mod:`endoik.problem.whitening`), or None.
+        self.whitening = white
+        self.R = R
+        self.W = W
+        self.euclid = metric == "coefficients"
+        self.prm = model.param_values
+        self._tabulate()
+        self._engine = Engine(self)
+        self._refined: dict[int, Problem] = {}
+        from endoik.constraints import bind
+
+        self.constraints = tuple(constraints) if constraints is not None else ()
+        if len(self.constraints) > v.MAX_CONSTRAINTS:
+            raise InvalidInputError("constraints", f"{len(self.constraints)} constraints",
+                                    f"at most {v.MAX_CONSTRAINTS} constraints (each one "
+                                    "adds its rows to every iteration)")
+        if self.constraints:
+            bind(self, self.constraints)  # refuse what does not fit the model now
+        self._frozen = True  # every derived table is built: no assignment from here on
+
+    def _robot_defaults(self, model: Model, basis: Any, q0: Any, constraints: Any, start: Any,
+                        limits: Any, velocity: Any, T: Any) -> tuple[Any, Any, Any]:
+        """The basis, ``q0`` and constraints with a robot's defaults filled in (see the class
+        docstring); sets :attr:`start`, :attr:`x_start` and :attr:`timing`."""
+        from endoik.constraints import ControlBounds, JointLimits
+        from endoik.problem.robot import DEFAULT_HORIZON, DEFAULT_REST_ORDER, State
+
+        robot = getattr(model, "robot", None)  # a model recorded by endoik.io.warm has none
+        for name, flag in (("limits", limits), ("velocity", velocity)):
+            if flag is not None and not isinstance(flag, bool):
+                raise InvalidTypeError(name, flag, "True, False or None (the model's default)")
+        auto = False
+        if T is not None:
+            if isinstance(T, str):
+                if T != "auto":
+                    raise ChoiceError("T", T, ["auto", "a positive number"])
+                auto = True
+            else:
+                T = v.real("T", T, low=0.0, low_open=True)
+                if basis is not None:
+                    raise InvalidInputError("T", T, "None when a basis is given (the horizon "
+                                            "is the basis's T), or 'auto'")
+        if basis is None and model.n > 0 and (robot is not None or T is not None):
+            if T is None:
+                auto = True  # a robot's default: timed to its speed limits
+            basis = Basis.at_rest(DEFAULT_REST_ORDER,
+                                  T=DEFAULT_HORIZON if T is None or auto else T)
+        if auto and model.n == 0:
+            raise InvalidInputError("T", T, "None for a stationary arm (it has no motion to "
+                                    "time)")
+        if start is not None and not isinstance(start, State):
+            raise InvalidTypeError("start", start, "an endoik.State or None")
+        if start is None and robot is not None and q0 is None:
+            start = State()
+        x_start = None
+        if start is not None:
+            if q0 is not None:
+                raise InvalidInputError("q0", q0, "None when a start state is given (the "
+                                        "state sets q0)")
+            q0 = start.q0(model)
+            x_start = start.x0(model) if model.p else None
+        user = ([] if constraints is None else list(constraints)
+                if isinstance(constraints, (list, tuple)) else constraints)
+        if isinstance(user, list):
+            extra: list[Any] = []
+            want_limits = robot is not None if limits is None else limits
+            if want_limits and (limits or model.limits) and not any(
+                    isinstance(cn, JointLimits) for cn in user):
+                extra.append(JointLimits())  # refused when the model has no limits
+            want_v = (robot is not None and not auto) if velocity is None else velocity
+            if want_v and not any(isinstance(cn, ControlBounds) for cn in user):
+                if robot is None:
+                    raise InvalidInputError("velocity", velocity, "False or None: model "
+                                            f"{model.name!r} is not a robot (Model.robot is "
+                                            "None), so it has no speed limits")
+                vmax = robot.bounds(model.u)
+                if np.isfinite(vmax).any():
+                    extra.append(ControlBounds(tuple(-vmax), tuple(vmax)))
+                elif velocity:
+                    raise InvalidInputError("velocity", velocity, f"False or None: robot "
+                                            f"{model.name!r} declares no speed limits")
+            constraints = (*user, *extra)
+        #: The start state (None: ``q0`` as given).
+        self.start = start
+        #: The start of a static arm's joints from the start state (None without one).
+        self.x_start = x_start
+        #: ``"auto"``: a solve times the motion to the speed limits; ``"fixed"``: T as given.
+        self.timing = "auto" if auto else "fixed"
+        return basis, q0, constraints
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if self.__dict__.get("_frozen") and not name.startswith("_"):
+            raise ImmutableError(name, value, "no assignment: a Problem is immutable after "
+                                 "construction, its tables derived from its settings (use "
+                                 "problem.refined(steps) for another grid, or build a new "
+                                 "Problem)")
+        super().__setattr__(name, value)
+        engine = self.__dict__.get("_engine")
+        if engine is not None:
+            engine._loop_args = None  # the kernels' arguments are gathered again
+            engine._metric = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The problem without its compiled kernels (a module cannot be pickled): unpickled,
+        in this process or another, it loads them again from the kernel cache on first use
+        (generating them if the cache does not hold them)."""
+        state = dict(self.__dict__)
+        state.pop("_engine", None)
+        state.pop("_free", None)
+        state["_refined"] = {}
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.__dict__["_engine"] = Engine(self)
+
+    def _tabulate(self) -> None:
+        """Basis values at the RK4 stage times ``t_k``, ``t_k + h/2``, ``t_k + h``."""
+        basis = self.basis
+        self.ht = self.T / self.steps if self.n > 0 else 0.0
+        if basis is None:
+            self.tab1 = self.tab2 = self.tab4 = np.zeros((0, 0))
+            return
+        N = self.steps
+        if basis.kind == "piecewise":
+            # jumps lie on grid points: step k lies inside piece (k P) // N, in integers
+            tab = np.zeros((N, basis.size))
+            tab[np.arange(N), (np.arange(N) * basis.size) // N] = 1.0
+            self.tab1 = self.tab2 = self.tab4 = tab
+        else:
+            grid = np.arange(N) * self.ht
+            self.tab1 = basis.values(grid, side="right")
+            self.tab2 = basis.values(grid + 0.5 * self.ht)
+            self.tab4 = basis.values(grid + self.ht, side="left")
+        if self.whitening is not None:
+            #: The tables of the orthonormalised basis, for the compiled loop.
+            self.white_tabs = tuple(self.whitening.table(tab)
+                                    for tab in (self.tab1, self.tab2, self.tab4))
+
+    def refined(self, steps: int) -> Problem:
+        """The same problem on a grid of ``steps`` RK4 steps (sharing the compiled kernels)."""
+        steps = v.integer("steps", steps, low=1, high=10_000_000)
+        if steps == self.steps:
+            return self
+        if steps not in self._refined:
+            new = copy.copy(self)
+            new.__dict__.pop("_free", None)
+            new.__dict__["_frozen"] = False  # its tables are derived here, then frozen
+            new.steps = _grid_steps(self.basis, steps)
+            new._tabulate()
+            new._engine = Engine(new)
+            new._engine._module = self._engine.module
+            new._refined = {}
+            new._frozen = True
+            self._refined[steps] = new
+        return self._refined[steps]
+
+    def _unconstrained(self) -> Problem:
+        """The same problem without its constraints (sharing the compiled kernels), kept; its
+        horizon is fixed (the constrained solve that asks for it times the motion once)."""
+        if not self.constraints:
+            return self
+        free = self.__dict__.get("_free")
+        if free is None:
+            free = copy.copy(self)
+            free.__dict__["constraints"] = ()
+            free.__dict__["timing"] = "fixed"
+            free._engine = Engine(free)
+            free._engine._module = self._engine.module
+            free._refined = {}
+            self.__dict__["_free"] = free
+        return free
+
+    # --- sizes and kernels ------------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Platform posture dimension."""
+        return self._sizes[0]
+
+    @property
+    def m(self) -> int:
+        """Number of platform controls."""
+        return self._sizes[1]
+
+    @property
+    def p(self) -> int:
+        """Number of arm joints."""
+        return self._sizes[2]
+
+    @property
+    def r(self) -> int:
+        """Task-space dimension."""
+        return self._sizes[3]
+
+    @property
+    def dim(self) -> int:
+        """Size of the task error e (r without a task; 6 for a pose task)."""
+        return self._sizes[4]
+
+    @property
+    def engine(self) -> Engine:
+        """The adapter to the compiled kernels (compiled on first use)."""
+        return self._engine
+
+    @property
+    def kernels(self) -> ModuleType:
+        """The compiled kernel module of the model (generated and cached on first use)."""
+        return self._engine.module
+
+    @property
+    def grid(self) -> NDArray[np.float64]:
+        """The RK4 time grid ``t_k = k T / steps``, shape (steps+1,) (one point if n = 0)."""
+        return np.linspace(0.0, self.T, self.steps + 1) if self.n else np.zeros(1)
+
+    def config(self, c: Any, name: str = "c") -> NDArray[np.float64]:
+        """``c`` checked: a finite vector of length s."""
+        return v.vector(name, c, self.s)
+
+    def target(self, y: Any, name: str = "target") -> NDArray[np.float64]:
+        """A target checked, as the flat vector the solver compares with: a finite vector of
+        length r, or with a task what :meth:`Task.target` accepts (a 4x4 pose for a pose
+        task)."""
+        if self.task is not None:
+            return self.task.target(y, name)
+        return v.vector(name, y, self.r)
+
+    def task_error(self, y: Any, target: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The error (10) of a raw output ``y`` (r,) against a checked ``target``, (dim,)."""
+        if self.task is not None:
+            return self.task.error(y, target)
+        return np.asarray(y, dtype=np.float64) - target
+
+    def error_and_jacobian(self, c: Any, target: Any) -> tuple[NDArray[np.float64],
+                                                               NDArray[np.float64]]:
+        """The error (10) (dim,) at ``c`` and its Jacobian ``Ey J`` (dim, s)."""
+        yd = self.target(target)
+        y, J = self.kinematics_and_jacobian(c)
+        if self.task is None:
+            return y - yd, J
+        e, Ey = self.task.error_and_jacobian(y, yd)
+        return e, Ey @ J
+
+    def pose(self, c: Any) -> NDArray[np.float64]:
+        """The end-effector pose at T as a 4x4 matrix (for a task with position and rotation,
+        such as ``"pose"``)."""
+        from endoik.problem.tasks import pose
+
+        return pose(self, c)
+
+    def split(self, c: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(lambda, x)`` from ``c``."""
+        c = self.config(c)
+        mb = self.m * self.b
+        return c[:mb], c[mb:]
+
+    # --- eqs. (2), (5), (8), (9) ------------------------------------------------------------
+    def kinematics(self, c: Any) -> NDArray[np.float64]:
+        """Kinematics ``K(c) = k(q(T), x)``, eq. (2), shape (r,), on the RK4 grid."""
+        return self._engine.forward(self.config(c), False)[1]
+
+    def kinematics_and_jacobian(self, c: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``K(c)`` (r,) and the Jacobian (5), (r, s), from one sensitivity integration."""
+        _ok, y, J = self._engine.forward(self.config(c), True)
+        return y, J
+
+    def jacobian(self, c: Any) -> NDArray[np.float64]:
+        """Jacobian ``J(c) = [C(T) S(T), D(T)]``, eq. (5), shape (r, s); exact for the RK4 map."""
+        return self.kinematics_and_jacobian(c)[1]
+
+    def adjoint(self, c: Any) -> NDArray[np.float64]:
+        """Adjoint Jacobian ``J*(c) = M^-1 J(c)'``, eq. (8) in coefficients, shape (s, r)."""
+        return self.Minv @ self.jacobian(c).T
+
+    def dexterity(self, c: Any) -> NDArray[np.float64]:
+        """Dexterity matrix ``D(c) = J M^-1 J'``, eq. (9), shape (r, r).
+
+        With ``metric="L2"`` this is the dexterity matrix (9) restricted to the basis: the
+        operator ``J J*`` of the finite-dimensional configuration space.
+        """
+        J = self.jacobian(c)
+        D = J @ self.Minv @ J.T
+        return 0.5 * (D + D.T)
+
+    def inner(self, c1: Any, c2: Any) -> float:
+        """Inner product (3) of two configurations: ``c1' M c2``."""
+        return float(self.config(c1, "c1") @ self.M @ self.config(c2, "c2"))
+
+    def norm(self, c: Any) -> float:
+        """RW-norm (4): ``sqrt(c' M c)``."""
+        return float(np.sqrt(self.inner(c, c)))
+
+    def error(self, c: Any, target: Any) -> NDArray[np.float64]:
+        """Task-space error ``e = K(c) - y_d``, eq. (10) (the task's error with a task)."""
+        return self.task_error(self.kinematics(c), self.target(target))
+
+    def controls(self, c: Any, t: Any) -> NDArray[np.float64]:
+        """Controls ``u(t) = P(t) lambda`` at times ``t``, shape (len(t), m)."""
+        lam, _ = self.split(c)
+        ts = v.times("t", t)
+        if self.basis is None:
+            return np.zeros((ts.size, 0))
+        return self.basis.controls(lam, ts, self.m)
+
+    def trajectory(self, c: Any) -> Trajectory:
+        """Platform and end-effector trajectories on the RK4 grid, as in :meth:`kinematics`."""
+        c = self.config(c)
+        qs, ys = self._engine.trajectory(c)
+        t = self.grid
+        return Trajectory(t=t, q=qs, y=ys, u=self.controls(c, t), x=self.split(c)[1].copy())
+
+    def default_start(self) -> NDArray[np.float64]:
+        """The documented default start: every coefficient and joint 0.1 (the paper's lambda0);
+        with a start state, a static arm's joints start where the state puts them.
+
+        It is non-singular for the catalogue models: the platform moves, and no arm is
+        stretched or folded.
+        """
+        c0 = np.full(self.s, 0.1)
+        if self.x_start is not None:
+            c0[self.m * self.b:] = self.x_start
+        return c0
+
+    def describe(self) -> dict[str, Any]:
+        """Settings as a JSON-ready dictionary (enough to rebuild the problem)."""
+        def matrix(value: Any) -> Any:
+            if value is None:
+                return None
+            if callable(value):
+                return "callable"
+            return np.asarray(value, dtype=np.float64).tolist()
+
+        return {
+            "model": self.model.name, "n": self.n, "m": self.m, "p": self.p, "r": self.r,
+            "s": self.s, "basis": self.basis.describe() if self.basis else None,
+            "T": self.T, "steps": self.steps, "q0": self.q0.tolist(), "metric": self.metric,
+            "R": matrix(self.R), "W": matrix(self.W),
+            "params": self.model.named_params,
+            "constraints": [getattr(cn, "describe", lambda cn=cn: repr(cn))()
+                            for cn in self.constraints],
+            "task": self.task.describe() if self.task is not None else None,
+            "start": self.start.describe() if self.start is not None else None,
+            "timing": self.timing,
+        }
+
+    def __repr__(self) -> str:
+        return (f"Problem({self.model.name!r}, s={self.s}, T={self.T:g}, steps={self.steps}, "
+                f"metric={self.metric!r})")

@@ -1,0 +1,139 @@
+"""The inner product (3) in an orthonormal basis: the L2 metric's loop with a sparse ``M``.
+
+With a constant ``R`` the Gram matrix of the controls is ``Q = R (x) G``, where
+``G = int_0^T phi(t) phi(t)' dt`` (b, b) is the Gram matrix of the basis functions. A basis
+that is not orthogonal (say ``{1, t, t^2}``) makes ``G`` a full matrix, and so ``M^-1``: every
+iteration of (17) would form ``J M^-1`` in O(r s^2 / m).
+
+With the Cholesky factor ``G = L L'`` the functions ``phi~ = L^-1 phi`` are orthonormal, and
+the coefficients ``lambda~_i = L' lambda_i`` of each control ``i`` describe the same control
+(``lambda_i' phi = lambda~_i' phi~``). In ``c~ = T c``, ``T = blockdiag(I_m (x) L', I_p)``,
+the metric is ``M~ = T^-T M T^-1 = blockdiag(R (x) I_b, W)``: diagonal when R and W are, and
+with ``m^2 b + p^2`` nonzeros in its inverse whatever they are, which is what the compiled
+``J M^-1`` costs (it reads the nonzeros only). The Jacobian is ``J~ = J T^-1``. The iteration
+is the same (17) in other coordinates: the dexterity ``J~ M~^-1 J~' = J M^-1 J' = D`` (9) and
+the step ``T^-1 M~^-1 J~' v = M^-1 J' v`` (8) are invariant, and so are the M-norms the stall
+test reads. The compiled loop runs in ``c~`` on the tables of ``phi~``; the solver converts
+``c`` on the way in and out (:meth:`Whitening.whiten`, :meth:`Whitening.colour`), and every
+other evaluation (``K(c)``, ``J(c)``, the re-check, the trajectory) stays in ``c``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik.problem.basis import Basis
+
+__all__ = ["Whitening", "is_diagonal", "sparsify", "whitening"]
+
+Array = NDArray[np.float64]
+
+#: Entries of a Gram matrix at most this times their scale ``sqrt(A_ii A_jj)`` are quadrature
+#: rounding (as off the diagonal of an orthogonal basis's): they count as zeros.
+ROUNDING = 1e-13
+
+
+def sparsify(A: Array) -> Array:
+    """The symmetric positive definite ``A`` with the entries that are rounding set to zero:
+    those at most :data:`ROUNDING` times ``sqrt(A_ii A_jj)`` (the largest an entry can be), as
+    an orthogonal basis's Gram matrix has off its diagonal. The metric's ``M^-1`` keeps the
+    zeros, so that the compiled ``J M^-1`` skips them."""
+    if A.size == 0:
+        return A
+    d = np.sqrt(np.abs(np.diag(A)))
+    out = np.array(A, dtype=np.float64)
+    out[np.abs(out) <= ROUNDING * np.outer(d, d)] = 0.0
+    return out
+
+
+def is_diagonal(A: Array) -> bool:
+    """Whether the symmetric positive definite ``A`` is diagonal up to :data:`ROUNDING`."""
+    return bool(np.count_nonzero(sparsify(A)) == np.count_nonzero(np.diag(A)))
+
+
+@dataclass(frozen=True, eq=False)
+class Whitening:
+    """The change of coordinates ``c~ = T c`` of eq. (3)'s orthonormalised basis.
+
+    Attributes
+    ----------
+    L : ndarray
+        (b, b) lower Cholesky factor of the basis's Gram matrix, ``G = L L'``.
+    Linv : ndarray
+        (b, b) its inverse.
+    Minv : ndarray
+        (s, s) ``M~^-1 = blockdiag(R^-1 (x) I_b, W^-1)``.
+    m : int
+        Number of controls.
+    """
+
+    L: Array
+    Linv: Array
+    Minv: Array
+    m: int
+
+    @property
+    def b(self) -> int:
+        """Functions per control."""
+        return int(self.L.shape[0])
+
+    def table(self, tab: Array) -> Array:
+        """Values of ``phi~ = L^-1 phi`` from those of ``phi`` (rows: times; columns: b)."""
+        return np.ascontiguousarray(tab @ self.Linv.T)
+
+    def whiten(self, c: Array) -> None:
+        """``c <- T c`` in place: ``lambda~_i = L' lambda_i`` for each control (c is (s,))."""
+        lam = c[: self.m * self.b].reshape(self.m, self.b)
+        lam[...] = lam @ self.L
+
+    def colour(self, c: Array) -> None:
+        """``c <- T^-1 c`` in place, the inverse of :meth:`whiten`."""
+        lam = c[: self.m * self.b].reshape(self.m, self.b)
+        lam[...] = lam @ self.Linv
+
+
+def whitening(basis: Basis | None, m: int, R: Any, W: Array) -> Whitening | None:
+    """The whitening of the L2 metric (3), or None where it would change nothing.
+
+    It applies to a basis of at least two functions that are not orthogonal, with a constant
+    ``R`` (or None, the identity) and any ``W``. An orthogonal basis needs none (its ``M^-1``
+    is as sparse as the whitened one), and a time-varying ``R(t)`` couples the coefficients of
+    the controls in a way no change of basis functions separates: such a metric is used as it
+    is.
+
+    Parameters
+    ----------
+    basis : Basis or None
+        The control basis.
+    m : int
+        Number of controls.
+    R : None, (m, m) array_like or callable
+        The control metric as given to :class:`endoik.Problem` (already checked there).
+    W : ndarray
+        (p, p) joint metric.
+    """
+    if basis is None or basis.size < 2 or callable(R):
+        return None
+    G = basis.gram(1)
+    if is_diagonal(G):
+        return None
+    Rm = np.eye(m) if R is None else np.asarray(R, dtype=np.float64)
+    L = np.asarray(np.linalg.cholesky(G), dtype=np.float64)
+    Linv = np.asarray(np.linalg.inv(L), dtype=np.float64)
+    mb, p = m * basis.size, W.shape[0]
+    Minv = np.zeros((mb + p, mb + p))
+    Minv[:mb, :mb] = np.kron(_symmetric_inverse(Rm), np.eye(basis.size))
+    Minv[mb:, mb:] = _symmetric_inverse(W)
+    return Whitening(L, Linv, Minv, m)
+
+
+def _symmetric_inverse(A: Array) -> Array:
+    """The inverse of the SPD ``A``, exactly diagonal when ``A`` is and symmetric otherwise."""
+    if is_diagonal(A):
+        return np.diag(1.0 / np.diag(A))
+    inv = np.linalg.inv(A)
+    return np.asarray(0.5 * (inv + inv.T), dtype=np.float64)

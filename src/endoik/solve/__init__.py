@@ -1,0 +1,1 @@
+"""Solving: settings, strategies, the iteration (plain and constrained), results and statuses."""
