@@ -11,6 +11,7 @@ the model: its animation moves the joints linearly from those of ``c0`` to the s
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,16 +21,12 @@ from numpy.typing import NDArray
 from endoik import _validate as v
 from endoik.errors import InvalidInputError
 from endoik.io.export import Motion, motion, task_path
+from endoik.problem.platform import planar_pose
 from endoik.solve.result import SolveResult
-from endoik.viz.plotting import (
-    Drawing,
-    _draw_obstacles,
-    _pose_size,
-    _result,
-    _triangle,
-    drawing,
-    obstacles,
-)
+from endoik.viz.axes import checked_result
+from endoik.viz.chain import chain_path
+from endoik.viz.drawing import Drawing, drawing, make_drawing, pose_size, triangle
+from endoik.viz.obstacles import draw_obstacles, obstacles
 
 __all__ = ["animate", "motion_frames"]
 
@@ -42,7 +39,7 @@ def motion_frames(result: SolveResult, frames: int = 40) -> Motion:
     integrated at ``(frames - 1) / T`` Hz. For a stationary arm, ``t`` runs from 0 to 1 while
     the joints move from those of ``c0`` to the solution's.
     """
-    result = _result(result)
+    result = checked_result(result)
     frames = v.integer("frames", frames, low=2, high=10_000)
     pr = result.problem
     model = pr.model
@@ -83,12 +80,36 @@ def animate(result: SolveResult, path: str | Path, *, frames: int = 40, fps: int
     frames per second, with labelled axes, a legend, a scale bar (planar views) and the time:
     the platform path so far and its posture, the chain, the end-effector trace, the target
     ``y_d`` and any obstacles of the problem's constraints.
+
+    Parameters
+    ----------
+    result : SolveResult
+        The solution whose motion is animated.
+    path : str or Path
+        The GIF file to write (its name ends in ``.gif``).
+    frames : int
+        Number of images, 2 to 10000.
+    fps : int
+        Frames per second, 1 to 100.
+    size : (int, int)
+        Width and height of the images in pixels, at least 16 x 16.
+    dpi : int
+        Dots per inch of the figure the frames are drawn on, 10 to 1000.
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Raises
+    ------
+    InvalidInputError
+        A parameter out of range, or a file name that does not end in ``.gif``.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from PIL import Image
 
-    result = _result(result)
+    result = checked_result(result)
     fps = v.integer("fps", fps, low=1, high=100)
     dpi = v.integer("dpi", dpi, low=10, high=1000)
     try:
@@ -100,18 +121,70 @@ def animate(result: SolveResult, path: str | Path, *, frames: int = 40, fps: int
     path = Path(path)
     if path.suffix.lower() != ".gif":
         raise InvalidInputError("path", str(path), "a file name ending in .gif")
-    pr = result.problem
-    model = pr.model
     mo = motion_frames(result, frames)
     whole = drawing(result)
-    dr = drawing(result, mo) if model.n else _stationary(result, mo)
-    dim = whole.dim
-    allp = np.vstack([whole.points(), dr.points()])
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    pad = 0.08 * max(float((hi - lo).max()), 1e-6)
-
+    dr = drawing(result, mo) if result.problem.model.n else _stationary(result, mo)
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
     canvas = FigureCanvasAgg(fig)
+    scene = _Scene(whole, dr, np.vstack([whole.points(), dr.points()]))
+    ax = _view(fig, scene)
+    art = _artists(fig, ax, scene, result.problem)
+    canvas.draw()  # everything that does not move, once; each frame draws only what moves
+    background = canvas.copy_from_bbox(fig.bbox)
+    images = [_frame(canvas, background, ax, art, scene, result, mo, i, (width, height))
+              for i in range(len(mo))]
+    images = _palette(images)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps),
+                   loop=0, optimize=False, disposal=1)
+    return path
+
+
+@dataclass(frozen=True)
+class _Scene:
+    """The whole motion (``whole``, on the RK4 grid), its frames (``dr``) and every point."""
+
+    whole: Drawing
+    dr: Drawing
+    allp: NDArray[np.float64]
+
+    @property
+    def dim(self) -> int:
+        return self.whole.dim
+
+    @property
+    def lo(self) -> NDArray[np.float64]:
+        return np.asarray(self.allp.min(axis=0))
+
+    @property
+    def hi(self) -> NDArray[np.float64]:
+        return np.asarray(self.allp.max(axis=0))
+
+    @property
+    def pad(self) -> float:
+        return 0.08 * max(float((self.hi - self.lo).max()), 1e-6)
+
+
+@dataclass(frozen=True)
+class _Artists:
+    """What moves from frame to frame (None where the drawing has no such part)."""
+
+    trail: Any
+    pose: Any
+    eff: Any
+    arm: Any
+    title: Any
+    marker: float
+
+    @property
+    def moving(self) -> list[Any]:
+        return [a for a in (self.trail, self.pose, self.eff, self.arm, self.title)
+                if a is not None]
+
+
+def _view(fig: Any, sc: _Scene) -> Any:
+    """The axes of the animation, with the limits that hold the whole motion."""
+    whole, dim, lo, hi, pad = sc.whole, sc.dim, sc.lo, sc.hi, sc.pad
     if dim == 3:
         ax = fig.add_subplot(projection="3d")
         fig.subplots_adjust(left=0.0, right=1.0, bottom=0.16, top=0.92)
@@ -131,6 +204,13 @@ def animate(result: SolveResult, path: str | Path, *, frames: int = 40, fps: int
     ax.set_xlabel(whole.labels[0], fontsize="small")
     ax.set_ylabel(whole.labels[1], fontsize="small")
     ax.tick_params(labelsize="x-small")
+    return ax
+
+
+def _artists(fig: Any, ax: Any, sc: _Scene, pr: Any) -> _Artists:
+    """Draw what stays (the whole path faintly, the target, the obstacles, the scale bar and
+    the legend) and make the lines that move, animated."""
+    whole, dr, dim = sc.whole, sc.dr, sc.dim
 
     def line(*args: Any, **kw: Any) -> Any:
         return ax.plot(*([[], [], []] if dim == 3 else [[], []]), *args, **kw)[0]
@@ -138,13 +218,13 @@ def animate(result: SolveResult, path: str | Path, *, frames: int = 40, fps: int
     # the whole platform path faintly, the target and the obstacles: the same in every frame
     if whole.platform is not None:
         _set(line("-", color="0.85", lw=1), whole.platform, dim)
-    _draw_obstacles(ax, obstacles(pr), dim)
+    draw_obstacles(ax, obstacles(pr), dim)
     if whole.target is not None:
         _set(line("*", color="C3", ms=13, mec="k", label="target $y_d$"),
              whole.target[None, :], dim)
     trail = line("-", color="C0", lw=1.8, label="platform path") \
         if dr.platform is not None else None
-    marker = _pose_size(allp)
+    marker = pose_size(sc.allp)
     pose = line("-", color="C2", lw=2, label="platform") if dr.platform is not None else None
     eff = line("--" if dr.space == "world" else "-", color="C1", lw=1.2,
                label="end-effector path" if dr.space == "world" else "path $y(t)$") \
@@ -153,7 +233,7 @@ def animate(result: SolveResult, path: str | Path, *, frames: int = 40, fps: int
     if dim == 2:
         from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
-        length = _nice(0.25 * float((hi - lo)[0] + 2 * pad))
+        length = _nice(0.25 * float((sc.hi - sc.lo)[0] + 2 * sc.pad))
         ax.add_artist(AnchoredSizeBar(ax.transData, length, f"{length:g}", "lower right",
                                       frameon=False, size_vertical=0, pad=0.4,
                                       fontproperties={"size": "x-small"}))
@@ -161,55 +241,64 @@ def animate(result: SolveResult, path: str | Path, *, frames: int = 40, fps: int
     fig.legend(handles, labels, loc="lower center", ncol=3, fontsize="x-small",
                frameon=False)
     title = ax.set_title("", fontsize="small")
-    moving = [a for a in (trail, pose, eff, arm, title) if a is not None]
-    for a in moving:
+    art = _Artists(trail, pose, eff, arm, title, marker)
+    for a in art.moving:
         a.set_animated(True)
-    canvas.draw()  # everything that does not move, once; each frame draws only what moves
-    background = canvas.copy_from_bbox(fig.bbox)
+    return art
+
+
+def _frame(canvas: Any, background: Any, ax: Any, art: _Artists, sc: _Scene,
+           result: SolveResult, mo: Motion, i: int, size: tuple[int, int]) -> Any:
+    """The image of frame ``i``: what moves drawn over the background."""
+    from PIL import Image
+
+    whole, dr, dim = sc.whole, sc.dr, sc.dim
+    pr = result.problem
+    model = pr.model
+    # trail and pose are drawn exactly when dr.platform is, eff with dr.effector and arm
+    # with dr.chain (see _artists)
+    if art.trail is not None and art.pose is not None and dr.platform is not None:
+        _set(art.trail, whole.platform[: int(np.searchsorted(whole.t, mo.t[i], "right"))]
+             if model.n and whole.platform is not None else dr.platform[: i + 1], dim)
+        tri = dr.platform[i][None, :] if dr.heading is None else \
+            triangle(dr.platform[i], dr.heading[i], art.marker)
+        if dr.heading is not None and dim == 3:
+            tri = np.column_stack([tri, np.full(len(tri), dr.platform[i][2])])
+        _set(art.pose, tri, dim)
+        art.pose.set_marker("o" if dr.heading is None else "None")
+    if art.eff is not None and dr.effector is not None:
+        _set(art.eff, dr.effector[: i + 1], dim)
+    if art.arm is not None and dr.chain is not None:
+        _set(art.arm, dr.chain[i], dim)
+    art.title.set_text(f"{model.name}: t = {mo.t[i]:.2f} s of T = {pr.T:.2f} s" if model.n
+                       else f"{model.name}: joints {100 * mo.t[i]:.0f}% of the way from c0")
+    canvas.restore_region(background)
+    for a in art.moving:
+        ax.draw_artist(a)
+    rgba = np.asarray(canvas.buffer_rgba())
+    img = Image.fromarray(rgba[..., :3].copy())
+    if img.size != size:
+        img = img.resize(size)
+    return img
+
+
+def _palette(frames: list[Any]) -> list[Any]:
+    """The frames quantized to one palette for the whole GIF, from the first frame (its
+    legend has every colour)."""
+    from PIL import Image
 
     images: list[Image.Image] = []
-    for i in range(len(mo)):
-        # trail and pose are drawn exactly when dr.platform is, eff with dr.effector and arm
-        # with dr.chain (see above)
-        if trail is not None and pose is not None and dr.platform is not None:
-            _set(trail, whole.platform[: int(np.searchsorted(whole.t, mo.t[i], "right"))]
-                 if model.n and whole.platform is not None else dr.platform[: i + 1], dim)
-            tri = dr.platform[i][None, :] if dr.heading is None else \
-                _triangle(dr.platform[i], dr.heading[i], marker)
-            if dr.heading is not None and dim == 3:
-                tri = np.column_stack([tri, np.full(len(tri), dr.platform[i][2])])
-            _set(pose, tri, dim)
-            pose.set_marker("o" if dr.heading is None else "None")
-        if eff is not None and dr.effector is not None:
-            _set(eff, dr.effector[: i + 1], dim)
-        if arm is not None and dr.chain is not None:
-            _set(arm, dr.chain[i], dim)
-        title.set_text(f"{model.name}: t = {mo.t[i]:.2f} s of T = {pr.T:.2f} s" if model.n
-                       else f"{model.name}: joints {100 * mo.t[i]:.0f}% of the way from c0")
-        canvas.restore_region(background)
-        for a in moving:
-            ax.draw_artist(a)
-        rgba = np.asarray(canvas.buffer_rgba())
-        img = Image.fromarray(rgba[..., :3].copy())
-        if img.size != (width, height):
-            img = img.resize((width, height))
-        # one palette for the whole GIF, from the first frame (its legend has every colour)
+    for img in frames:
         palette = images[0] if images else img.quantize(colors=255,
                                                         method=Image.Quantize.MEDIANCUT)
         images.append(img.quantize(palette=palette, dither=Image.Dither.NONE))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps),
-                   loop=0, optimize=False, disposal=1)
-    return path
+    return images
 
 
 def _stationary(result: SolveResult, mo: Motion) -> Drawing:
     """The drawing of a stationary arm's frames (its joints moving from c0 to the solution)."""
-    from endoik.io.export import _pose_indices
-    from endoik.viz.plotting import chain_path, make_drawing
-
     model = result.problem.model
     chain = chain_path(model, mo.q, mo.x)
     return make_drawing(mo.t, mo.q_names, mo.q, mo.y, result.target, mo.y_names,
                         None if chain is None else chain[1], () if chain is None else chain[0],
-                        [str(e) for e in model.k], pose=_pose_indices(model))
+                        [str(e) for e in model.k], pose=planar_pose(model))

@@ -15,6 +15,7 @@ import html
 import json
 import math
 import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,14 +24,10 @@ from numpy.typing import NDArray
 
 from endoik.errors import InvalidInputError, InvalidTypeError
 from endoik.io.export import _atomic
-from endoik.viz.plotting import (
-    Drawing,
-    active_bounds,
-    drawing,
-    error_norms,
-    make_drawing,
-    obstacles,
-)
+from endoik.viz.checks import check_saved, check_scene
+from endoik.viz.drawing import Drawing, drawing, make_drawing
+from endoik.viz.histories import error_norms
+from endoik.viz.obstacles import active_bounds, obstacles
 
 __all__ = ["MAX_FRAMES", "figure", "read_result", "scene", "scene_from_dict", "write_html"]
 
@@ -42,21 +39,36 @@ def _list(a: NDArray[np.float64] | None) -> Any:
     return None if a is None else np.asarray(a, dtype=np.float64).tolist()
 
 
-def _scene(dr: Drawing, *, model: str, status: str, message: str, T: float, tol: float | None,
-           norms: Any, obs: list[dict[str, Any]], bounds: list[dict[str, Any]],
-           iterations: int | None, final_error: float | None,
-           bodies: Any = ()) -> dict[str, Any]:
+@dataclass(frozen=True)
+class _Solve:
+    """What the page says of the solve besides its motion."""
+
+    model: str
+    status: str
+    message: str
+    T: float
+    tol: float | None
+    norms: Any
+    bounds: list[dict[str, Any]]
+    iterations: int | None
+    final_error: float | None
+
+
+def _scene(dr: Drawing, solve: _Solve, obs: list[dict[str, Any]], bodies: Any = ()
+           ) -> dict[str, Any]:
     return {
-        "format": "endoik-scene", "version": 1, "model": model, "status": status,
-        "message": message, "T": float(T), "tol": tol, "iterations": iterations,
-        "final_error": final_error, "space": dr.space, "labels": list(dr.labels),
+        "format": "endoik-scene", "version": 1, "model": solve.model, "status": solve.status,
+        "message": solve.message, "T": float(solve.T), "tol": solve.tol,
+        "iterations": solve.iterations, "final_error": solve.final_error, "space": dr.space,
+        "labels": list(dr.labels),
         "t": _list(dr.t), "platform": _list(dr.platform), "heading": _list(dr.heading),
         "chain": _list(dr.chain), "chain_names": list(dr.chain_names),
         "effector": _list(dr.effector), "target": _list(dr.target),
         "obstacles": [{"center": _list(o["center"]), "radius": float(o["radius"]),
                        "on": o.get("on", "")} for o in obs],
-        "active_bounds": bounds,
-        "error_norms": [None if not math.isfinite(float(e)) else float(e) for e in norms],
+        "active_bounds": solve.bounds,
+        "error_norms": [None if not math.isfinite(float(e)) else float(e)
+                        for e in solve.norms],
         "bodies": list(bodies),
     }
 
@@ -99,11 +111,13 @@ def scene(result: Any) -> dict[str, Any]:
     if not isinstance(result, SolveResult):
         raise InvalidTypeError("result", result, "an endoik.SolveResult")
     pr = result.problem
-    return _scene(drawing(result), model=pr.model.name, status=str(result.status),
-                  message=str(result.message), T=pr.T, tol=_tol(result.settings),
-                  norms=error_norms(result), obs=obstacles(pr), bounds=active_bounds(result),
-                  iterations=int(result.iterations), final_error=float(result.final_error),
-                  bodies=_bodies(pr.constraints))
+    dr = drawing(result)
+    tol, norms, obs = _tol(result.settings), error_norms(result), obstacles(pr)
+    solve = _Solve(model=pr.model.name, status=str(result.status),
+                   message=str(result.message), T=pr.T, tol=tol, norms=norms,
+                   bounds=active_bounds(result), iterations=int(result.iterations),
+                   final_error=float(result.final_error))
+    return _scene(dr, solve, obs, _bodies(pr.constraints))
 
 
 def _rows(data: dict[str, Any], key: str, N: int) -> NDArray[np.float64]:
@@ -131,7 +145,7 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
     if not isinstance(tr, dict) or "t" not in tr or "target" not in data:
         raise InvalidInputError(source, "a JSON object without 'trajectory' and 'target'",
                                 "a saved result with its trajectory (endoik solve --json)")
-    _check_saved(data, tr, source)
+    check_saved(data, tr, source)
     try:
         t = np.asarray(tr["t"], dtype=np.float64).ravel()
         N = t.size
@@ -156,144 +170,15 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
         obs = [{"center": np.asarray(o["center"], dtype=np.float64).ravel(),
                 "radius": float(o["radius"]), "on": str(o.get("on", ""))} for o in saved]
         settings = data.get("settings") or {}
-        return _scene(dr, model=str(problem.get("model", "model")),
-                      status=str(data.get("status", "")), message=str(data.get("message", "")),
-                      T=float(problem.get("T", t[-1] if N else 0.0)), tol=_tol(settings),
-                      norms=norms, obs=obs, bounds=list(data.get("active_bounds") or ()),
-                      iterations=data.get("iterations"), final_error=data.get("final_error"),
-                      bodies=_bodies((data.get("details") or {}).get("constraints")))
+        solve = _Solve(model=str(problem.get("model", "model")),
+                       status=str(data.get("status", "")), message=str(data.get("message", "")),
+                       T=float(problem.get("T", t[-1] if N else 0.0)), tol=_tol(settings),
+                       norms=norms, bounds=list(data.get("active_bounds") or ()),
+                       iterations=data.get("iterations"), final_error=data.get("final_error"))
+        return _scene(dr, solve, obs, _bodies((data.get("details") or {}).get("constraints")))
     except (TypeError, ValueError, KeyError, AttributeError) as exc:
         raise InvalidInputError(source, "a result whose trajectory does not fit together",
                                 f"a saved result of endoik solve --json ({exc})") from None
-
-
-def _finite(where: str, value: Any, *, rows: int | None = None, optional: bool = False
-            ) -> NDArray[np.float64] | None:
-    """``value`` as a finite float array (``rows`` rows, when given), or an error naming
-    ``where``; None stays None when ``optional``."""
-    if value is None and optional:
-        return None
-    if isinstance(value, (str, bytes, bool, dict)):
-        raise InvalidInputError(where, value, "an array of numbers")
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        raise InvalidInputError(where, _short(value), "an array of numbers (rows of equal "
-                                "length)") from None
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(where, _short(value), "finite numbers (no NaN, infinity or "
-                                "null)")
-    if rows is not None and (arr.ndim == 0 or arr.shape[0] != rows):
-        raise InvalidInputError(where, f"{arr.shape[0] if arr.ndim else 0} rows",
-                                f"{rows} rows, one for each time")
-    return arr
-
-
-def _short(value: Any) -> Any:
-    """``value`` as it is when its text is short, else the start of its text."""
-    text = repr(value)
-    return value if len(text) <= 80 else text[:77] + "..."
-
-
-def _strings(where: str, value: Any, count: int | None = None) -> None:
-    if not isinstance(value, list) or not all(isinstance(x, str) for x in value):
-        raise InvalidInputError(where, _short(value), "a list of names")
-    if count is not None and len(value) != count:
-        raise InvalidInputError(where, _short(value), f"{count} names")
-
-
-def _check_saved(data: dict[str, Any], tr: dict[str, Any], source: str) -> None:
-    """The parts of a saved result the page is drawn from: finite times, rows that match
-    them, names that match the columns, a table of settings."""
-    t = _finite(f"{source}: trajectory.t", tr["t"])
-    assert t is not None
-    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0):
-        raise InvalidInputError(f"{source}: trajectory.t", _short(tr["t"]),
-                                "a non-empty list of increasing times")
-    for key in ("q", "y"):
-        _finite(f"{source}: trajectory.{key}", tr.get(key), rows=t.size, optional=True)
-    _finite(f"{source}: target", data["target"])
-    if tr.get("q_names") is not None:
-        q = np.asarray(tr.get("q") if tr.get("q") is not None else np.zeros((t.size, 0)))
-        _strings(f"{source}: trajectory.q_names", tr["q_names"],
-                 q.reshape(t.size, -1).shape[1] if q.size else None)
-    for key in ("y_names", "y_exprs"):
-        if tr.get(key) is not None:
-            _strings(f"{source}: trajectory.{key}", tr[key])
-    pts = tr.get("points")
-    if pts is not None:
-        if not isinstance(pts, dict):
-            raise InvalidInputError(f"{source}: trajectory.points", _short(pts),
-                                    "a table of named point paths")
-        for name, path in pts.items():
-            _finite(f"{source}: trajectory.points.{name}", path, rows=t.size)
-    settings = data.get("settings")
-    if settings is not None and not isinstance(settings, dict):
-        raise InvalidInputError(f"{source}: settings", _short(settings), "a table of settings")
-    if isinstance(settings, dict) and settings.get("tol") is not None:
-        tol = settings["tol"]
-        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or \
-                not math.isfinite(tol) or tol <= 0:
-            raise InvalidInputError(f"{source}: settings.tol", _short(tol), "a positive number")
-    for key in ("obstacles",):
-        if data.get(key) is not None and not isinstance(data[key], list):
-            raise InvalidInputError(f"{source}: {key}", _short(data[key]), "a list")
-    for i, o in enumerate(data.get("obstacles") or ()):
-        _check_obstacle(f"{source}: obstacles[{i}]", o)
-
-
-def _check_obstacle(where: str, o: Any) -> None:
-    if not isinstance(o, dict) or "center" not in o or "radius" not in o:
-        raise InvalidInputError(where, _short(o), "a table with a center and a radius")
-    center = _finite(f"{where}.center", o["center"])
-    if center is None or center.ndim != 1 or center.size not in (2, 3):
-        raise InvalidInputError(f"{where}.center", _short(o["center"]), "2 or 3 numbers")
-    radius = o["radius"]
-    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or \
-            not math.isfinite(radius) or radius <= 0:
-        raise InvalidInputError(f"{where}.radius", _short(radius), "a positive number")
-
-
-def check_scene(sc: dict[str, Any], source: str = "scene") -> dict[str, Any]:
-    """A saved scene (``format = "endoik-scene"``) checked before it is drawn: its times,
-    the rows of its paths (one per time, all finite), its names and obstacles; returns it."""
-    if "t" not in sc or "space" not in sc or "labels" not in sc:
-        raise InvalidInputError(source, "a scene without t, space and labels",
-                                "a scene written by endoik (endoik solve --json)")
-    t = _finite(f"{source}: view.t", sc["t"])
-    assert t is not None
-    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0):
-        raise InvalidInputError(f"{source}: view.t", _short(sc["t"]),
-                                "a non-empty list of increasing times")
-    if sc["space"] not in ("world", "task"):
-        raise InvalidInputError(f"{source}: view.space", _short(sc["space"]),
-                                "'world' or 'task'")
-    _strings(f"{source}: view.labels", sc["labels"])
-    if len(sc["labels"]) not in (2, 3):
-        raise InvalidInputError(f"{source}: view.labels", _short(sc["labels"]), "2 or 3 labels")
-    d = len(sc["labels"])
-    for key in ("platform", "heading", "chain", "effector"):
-        arr = _finite(f"{source}: view.{key}", sc.get(key), rows=t.size, optional=True)
-        if arr is not None and key != "heading" and arr.shape[-1] != d:
-            raise InvalidInputError(f"{source}: view.{key}", f"{arr.shape[-1]} columns",
-                                    f"{d} columns, one for each label")
-        if arr is not None and key == "chain" and arr.ndim != 3:
-            raise InvalidInputError(f"{source}: view.chain", f"{arr.ndim} dimensions",
-                                    "rows of points (time, point, coordinate)")
-    target = _finite(f"{source}: view.target", sc.get("target"), optional=True)
-    if target is not None and target.shape != (d,):
-        raise InvalidInputError(f"{source}: view.target", _short(sc.get("target")),
-                                f"{d} numbers")
-    if sc.get("chain_names") is not None:
-        _strings(f"{source}: view.chain_names", sc["chain_names"])
-    for i, o in enumerate(sc.get("obstacles") or ()):
-        _check_obstacle(f"{source}: view.obstacles[{i}]", o)
-    if not isinstance(sc.get("error_norms", []), list) or not all(
-            e is None or (isinstance(e, (int, float)) and not isinstance(e, bool))
-            for e in sc.get("error_norms", [])):
-        raise InvalidInputError(f"{source}: view.error_norms", _short(sc.get("error_norms")),
-                                "a list of numbers or null")
-    return sc
 
 
 def _xyz(a: Any) -> NDArray[np.float64]:
@@ -329,39 +214,95 @@ def _ball(center: NDArray[np.float64], radius: float, planar: bool) -> dict[str,
 
 
 def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
-    """The Plotly figure of the page, from a :class:`~endoik.SolveResult` or a scene."""
-    import plotly.graph_objects as go
+    """The Plotly figure of the page, from a :class:`~endoik.SolveResult` or a scene.
+
+    Parameters
+    ----------
+    source : SolveResult or dict
+        A solve's result, or a scene (:func:`scene`, :func:`scene_from_dict`).
+    frames : int
+        Most time steps on the slider (the motion's samples are thinned to this).
+
+    Returns
+    -------
+    plotly.graph_objects.Figure
+        The motion in 3D with its time slider, beside the error history.
+    """
     from plotly.subplots import make_subplots
 
     sc = source if isinstance(source, dict) else scene(source)
-    t = np.asarray(sc["t"], dtype=np.float64)
-    N = t.size
-    labels = list(sc["labels"]) + [""] * 3
-    platform = None if sc["platform"] is None else _xyz(sc["platform"])
-    heading = None if sc["heading"] is None else np.asarray(sc["heading"], dtype=np.float64)
-    chain = None if sc["chain"] is None else np.asarray(sc["chain"], dtype=np.float64)
-    effector = None if sc["effector"] is None else _xyz(sc["effector"])
-    planar = len(sc["labels"]) == 2
-    allp = [a for a in (platform, effector) if a is not None]
-    if chain is not None:
-        allp.append(_xyz(chain.reshape(-1, chain.shape[-1])))
-    if sc["target"] is not None:
-        allp.append(_xyz(sc["target"]))
-    P = np.vstack(allp) if allp else np.zeros((1, 3))
-    extent = float(np.ptp(P[:, :2], axis=0).max()) if P.size else 1.0
-    size = max(0.03 * extent, 1e-3)
-
+    pa = _Paths.of(sc)
+    N = pa.t.size
     fig = make_subplots(rows=2, cols=2, column_widths=[0.66, 0.34], row_heights=[0.6, 0.4],
                         horizontal_spacing=0.07, vertical_spacing=0.08,
                         specs=[[{"type": "scene", "rowspan": 2}, {"type": "xy"}],
                                [None, None]],
                         subplot_titles=("motion over [0, T]" if N > 1 else "the arm",
                                         "error norm ||e_k|| per iteration"))
+    _still(fig, sc, pa)
+    # what moves: the posture, the chain and the end effector at the slider's time
+    idx = np.unique(np.linspace(0, N - 1, min(max(frames, 2), N)).round().astype(int))
+    first = len(fig.data)
+    for tr in _moving(sc, pa, int(idx[-1])):
+        fig.add_trace(tr, 1, 1)
+    moving_ids = list(range(first, len(fig.data)))
+    _errors(fig, sc)
+    slider, play = _animation(fig, sc, pa, idx, moving_ids)
+    _notes(fig, sc)
+    fig.update_layout(
+        title={"text": _title(sc), "x": 0.01}, height=720, margin={"l": 10, "r": 10, "t": 70,
+                                                                   "b": 110},
+        sliders=[slider] if len(idx) > 1 else [], updatemenus=[play] if len(idx) > 1 else [],
+        scene=_axes(sc, pa),
+        legend={"x": 0.68, "y": 0.36, "xanchor": "left", "yanchor": "top"},
+    )
+    return fig
+
+
+@dataclass(frozen=True)
+class _Paths:
+    """The scene's paths as arrays, in 3D (planar rows in the plane z = 0), and every point."""
+
+    t: NDArray[np.float64]
+    platform: NDArray[np.float64] | None
+    heading: NDArray[np.float64] | None
+    chain: NDArray[np.float64] | None
+    effector: NDArray[np.float64] | None
+    P: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, sc: dict[str, Any]) -> _Paths:
+        t = np.asarray(sc["t"], dtype=np.float64)
+        platform = None if sc["platform"] is None else _xyz(sc["platform"])
+        heading = None if sc["heading"] is None else np.asarray(sc["heading"],
+                                                                dtype=np.float64)
+        chain = None if sc["chain"] is None else np.asarray(sc["chain"], dtype=np.float64)
+        effector = None if sc["effector"] is None else _xyz(sc["effector"])
+        allp = [a for a in (platform, effector) if a is not None]
+        if chain is not None:
+            allp.append(_xyz(chain.reshape(-1, chain.shape[-1])))
+        if sc["target"] is not None:
+            allp.append(_xyz(sc["target"]))
+        P = np.vstack(allp) if allp else np.zeros((1, 3))
+        return cls(t, platform, heading, chain, effector, P)
+
+    @property
+    def size(self) -> float:
+        """The posture marker's size: about 3% of the drawing's extent."""
+        extent = float(np.ptp(self.P[:, :2], axis=0).max()) if self.P.size else 1.0
+        return max(0.03 * extent, 1e-3)
+
+
+def _still(fig: Any, sc: dict[str, Any], pa: _Paths) -> None:
+    """The traces that do not move: the paths, the target, obstacles and scene bodies."""
+    import plotly.graph_objects as go
+
+    platform, effector = pa.platform, pa.effector
     if platform is not None:
         fig.add_trace(go.Scatter3d(x=platform[:, 0], y=platform[:, 1], z=platform[:, 2],
                                    mode="lines", name="platform path",
                                    line={"color": "#1f77b4", "width": 4}), 1, 1)
-    if effector is not None and N > 1:
+    if effector is not None and pa.t.size > 1:
         world = sc["space"] == "world"
         fig.add_trace(go.Scatter3d(x=effector[:, 0], y=effector[:, 1], z=effector[:, 2],
                                    mode="lines", name="end-effector path" if world
@@ -382,35 +323,39 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
         fig.add_trace(go.Mesh3d(x=V[:, 0], y=V[:, 1], z=V[:, 2], alphahull=0, color="#7f7f7f",
                                 opacity=0.35, name=f"scene: {body['name']}",
                                 showlegend=i == 0, hoverinfo="name"), 1, 1)
-    # what moves: the posture, the chain and the end effector at the slider's time
-    idx = np.unique(np.linspace(0, N - 1, min(max(frames, 2), N)).round().astype(int))
 
-    def moving(k: int) -> list[Any]:
-        out = []
-        if platform is not None:
-            outline = _pose_outline(platform[k], None if heading is None else heading[k], size)
-            out.append(go.Scatter3d(x=outline[:, 0], y=outline[:, 1], z=outline[:, 2],
-                                    mode="lines" if heading is not None else "markers",
-                                    name="platform posture",
-                                    line={"color": "#2ca02c", "width": 6},
-                                    marker={"color": "#2ca02c", "size": 6}))
-        if chain is not None:
-            C = _xyz(chain[k])
-            out.append(go.Scatter3d(x=C[:, 0], y=C[:, 1], z=C[:, 2], mode="lines+markers",
-                                    name="arm", line={"color": "black", "width": 7},
-                                    marker={"color": "black", "size": 3},
-                                    text=sc.get("chain_names") or None))
-        if effector is not None:
-            e = effector[k]
-            out.append(go.Scatter3d(x=[e[0]], y=[e[1]], z=[e[2]], mode="markers",
-                                    name="end effector" if sc["space"] == "world" else "y(t)",
-                                    marker={"color": "#ff7f0e", "size": 5}))
-        return out
 
-    first = len(fig.data)
-    for tr in moving(int(idx[-1])):
-        fig.add_trace(tr, 1, 1)
-    moving_ids = list(range(first, len(fig.data)))
+def _moving(sc: dict[str, Any], pa: _Paths, k: int) -> list[Any]:
+    """The posture, the chain and the end effector at sample ``k``."""
+    import plotly.graph_objects as go
+
+    out = []
+    if pa.platform is not None:
+        outline = _pose_outline(pa.platform[k], None if pa.heading is None else pa.heading[k],
+                                pa.size)
+        out.append(go.Scatter3d(x=outline[:, 0], y=outline[:, 1], z=outline[:, 2],
+                                mode="lines" if pa.heading is not None else "markers",
+                                name="platform posture",
+                                line={"color": "#2ca02c", "width": 6},
+                                marker={"color": "#2ca02c", "size": 6}))
+    if pa.chain is not None:
+        C = _xyz(pa.chain[k])
+        out.append(go.Scatter3d(x=C[:, 0], y=C[:, 1], z=C[:, 2], mode="lines+markers",
+                                name="arm", line={"color": "black", "width": 7},
+                                marker={"color": "black", "size": 3},
+                                text=sc.get("chain_names") or None))
+    if pa.effector is not None:
+        e = pa.effector[k]
+        out.append(go.Scatter3d(x=[e[0]], y=[e[1]], z=[e[2]], mode="markers",
+                                name="end effector" if sc["space"] == "world" else "y(t)",
+                                marker={"color": "#ff7f0e", "size": 5}))
+    return out
+
+
+def _errors(fig: Any, sc: dict[str, Any]) -> None:
+    """The error history ``||e_k||`` (log scale) with the tolerance."""
+    import plotly.graph_objects as go
+
     norms = np.array([np.nan if e is None else float(e) for e in sc["error_norms"]])
     fig.add_trace(go.Scatter(x=np.arange(norms.size), y=np.where(norms > 0, norms, np.nan),
                              mode="lines", name="||e_k||", line={"color": "#9467bd"}), 1, 2)
@@ -420,7 +365,15 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
                                  line={"color": "gray", "dash": "dash"}), 1, 2)
     fig.update_yaxes(type="log", title_text="||e_k||", row=1, col=2)
     fig.update_xaxes(title_text="iteration k", row=1, col=2)
-    fig.frames = [go.Frame(name=str(int(k)), data=moving(int(k)), traces=moving_ids)
+
+
+def _animation(fig: Any, sc: dict[str, Any], pa: _Paths, idx: NDArray[np.int_],
+               moving_ids: list[int]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The frames at the samples ``idx``, the time slider and the play button."""
+    import plotly.graph_objects as go
+
+    t = pa.t
+    fig.frames = [go.Frame(name=str(int(k)), data=_moving(sc, pa, int(k)), traces=moving_ids)
                   for k in idx]
     step_args = {"mode": "immediate", "frame": {"duration": 0, "redraw": True},
                  "transition": {"duration": 0}}
@@ -437,6 +390,10 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
                         {"label": "Pause", "method": "animate",
                          "args": [[None], {"mode": "immediate",
                                            "frame": {"duration": 0, "redraw": False}}]}]}
+    return slider, play
+
+
+def _title(sc: dict[str, Any]) -> str:
     status = sc.get("status") or ""
     err = sc.get("final_error")
     title = f"endoik: {sc.get('model', '')}, {status}"
@@ -444,6 +401,11 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
         title += f", {sc['iterations']} iterations"
     if err is not None:
         title += f", ||e|| = {float(err):.3g}"
+    return title
+
+
+def _notes(fig: Any, sc: dict[str, Any]) -> None:
+    """The solve's message and the active bounds, in the lower right corner."""
     notes = textwrap.wrap(html.escape(str(sc.get("message", ""))), 60)
     for b in sc.get("active_bounds") or ():
         notes.append(f"active bound: {html.escape(str(b['name']))} at its {b['side']} "
@@ -451,11 +413,16 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
     fig.add_annotation(text="<br>".join(n for n in notes if n), xref="paper", yref="paper",
                        x=1.0, y=0.0, showarrow=False, align="left", xanchor="right",
                        yanchor="bottom", font={"size": 11, "color": "#444"})
+
+
+def _axes(sc: dict[str, Any], pa: _Paths) -> dict[str, Any]:
+    """The 3D scene's axes: labelled, to scale in the world, seen from above when planar."""
+    labels = list(sc["labels"]) + [""] * 3
     axes: dict[str, Any] = {"xaxis": {"title": {"text": labels[0]}},
                             "yaxis": {"title": {"text": labels[1]}},
                             "zaxis": {"title": {"text": labels[2]}}}
-    if planar:  # the plane z = 0 seen from above and a little from the side
-        ex, ey = np.maximum(np.ptp(P[:, :2], axis=0), 1e-9)
+    if len(sc["labels"]) == 2:  # the plane z = 0 seen from above and a little from the side
+        ex, ey = np.maximum(np.ptp(pa.P[:, :2], axis=0), 1e-9)
         m = max(ex, ey)
         axes["zaxis"] = {"range": [-0.1 * m, 0.1 * m], "showticklabels": False,
                          "title": {"text": ""}, "showgrid": False, "zeroline": False}
@@ -465,14 +432,7 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
     else:
         axes |= {"aspectmode": "data" if sc["space"] == "world" else "cube",
                  "camera": {"eye": {"x": -1.4, "y": -1.8, "z": 1.0}}}
-    fig.update_layout(
-        title={"text": title, "x": 0.01}, height=720, margin={"l": 10, "r": 10, "t": 70,
-                                                              "b": 110},
-        sliders=[slider] if len(idx) > 1 else [], updatemenus=[play] if len(idx) > 1 else [],
-        scene=axes,
-        legend={"x": 0.68, "y": 0.36, "xanchor": "left", "yanchor": "top"},
-    )
-    return fig
+    return axes
 
 
 def write_html(source: Any, path: str | Path, *, frames: int = MAX_FRAMES) -> Path:
