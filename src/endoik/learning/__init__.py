@@ -8,16 +8,11 @@ the MuJoCo :class:`~endoik.learning.mujoco.MujocoPlant` of the optional extra ``
 
 from __future__ import annotations
 
-from endoik.learning.learner import (
-           FORMAT,
-           Learner,
-           LearnResult,
-           LearnStatus,
-           Measurement,
-           Trial,
-           learn,
-)
+from endoik.learning.history import FORMAT
+from endoik.learning.learner import Learner, learn
 from endoik.learning.operators import Broyden, ModelJacobian, Replan
+from endoik.learning.options import LearnOptions
+from endoik.learning.trials import LearnResult, LearnStatus, Measurement, Trial
 
-__all__ = ["FORMAT", "Broyden", "LearnResult", "LearnStatus", "Learner", "Measurement",
-           "ModelJacobian", "Replan", "Trial", "learn"]
+__all__ = ["FORMAT", "Broyden", "LearnOptions", "LearnResult", "LearnStatus", "Learner",
+           "Measurement", "ModelJacobian", "Replan", "Trial", "learn"]

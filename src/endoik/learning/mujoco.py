@@ -30,14 +30,15 @@ from numpy.typing import NDArray
 
 from endoik import _validate as v
 from endoik.errors import ChoiceError, EndoikError, InvalidInputError, InvalidTypeError
-from endoik.learning.learner import Measurement
+from endoik.learning.options import with_keywords
+from endoik.learning.trials import Measurement
 from endoik.problem.problem import Problem
 
 if TYPE_CHECKING:
-    from endoik.learning.learner import Trial
+    from endoik.learning.trials import Trial
     from endoik.models.spatial import Chain
 
-__all__ = ["SUPPORTED", "URDF_SUPPORTED", "MujocoPlant", "mjcf"]
+__all__ = ["SUPPORTED", "URDF_SUPPORTED", "MujocoOptions", "MujocoPlant", "mjcf"]
 
 Array = NDArray[np.float64]
 #: Catalogue models the plant is generated for.
@@ -112,13 +113,9 @@ def _chain_arm(chain: Chain, root: Array) -> tuple[str, tuple[str, ...]]:
         tuple(j.name for j in chain.joints)
 
 
-def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
-    """The MJCF text of the robot ``geo`` on a floor (the base at the origin)."""
-    rl, rr = geo.radii
-    r0 = 0.5 * (rl + rr)
-    half = 0.5 * geo.track
-    rc = 0.04  # caster radius
-    mu = geo.friction
+def _arm(geo: _Geometry, r0: float) -> tuple[str, tuple[str, ...]]:
+    """The arm's bodies of ``geo`` in MJCF (inside the chassis body at the axle height ``r0``)
+    and its joints' names."""
     arm_z = geo.mount - r0
     p = geo.params
     joints: tuple[str, ...]
@@ -161,16 +158,33 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
           </body>
         </body>"""
         joints = ("a1", "a2", "a3")
+    return arm, joints
+
+
+def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
+    """The MJCF text of the robot ``geo`` on a floor (the base at the origin).
+
+    Parameters
+    ----------
+    geo : _Geometry
+        The true robot: wheel radii, track, friction, the arm's mount and links.
+    timestep : float
+        Physics time step (s).
+
+    Returns
+    -------
+    str
+        The MJCF document: the floor, the chassis on its wheels and casters, the arm with its
+        ``tip`` site, the wheel motors and the arm's position servos.
+    """
+    rl, rr = geo.radii
+    r0 = 0.5 * (rl + rr)
+    half = 0.5 * geo.track
+    rc = 0.04  # caster radius
+    mu = geo.friction
+    arm, joints = _arm(geo, r0)
     servos = "\n".join(f'    <position name="servo_{j}" joint="{j}" kp="800" kv="40"/>'
                        for j in joints)
-
-    def caster(name: str, x: float) -> str:
-        return f"""
-      <body name="{name}" pos="{x} 0 {rc - r0}">
-        <joint name="{name}" type="ball" damping="0.001"/>
-        <geom type="sphere" size="{rc}" mass="0.2" friction="{mu} 0.005 0.0001"/>
-      </body>"""
-
     return f"""<mujoco model="endoik-{geo.name}">
   <option timestep="{timestep}" integrator="implicitfast"/>
   <worldbody>
@@ -188,7 +202,7 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
         <joint name="wheel_r" type="hinge" axis="0 1 0" damping="0.02" frictionloss="0.05"/>
         <geom type="cylinder" size="{rr} 0.02" euler="90 0 0" mass="0.6"
               friction="{mu} 0.005 0.0001"/>
-      </body>{caster("caster_f", 0.18)}{caster("caster_b", -0.18)}{arm}
+      </body>{_caster("caster_f", 0.18, rc, r0, mu)}{_caster("caster_b", -0.18, rc, r0, mu)}{arm}
     </body>
   </worldbody>
   <actuator>
@@ -198,6 +212,15 @@ def mjcf(geo: _Geometry, *, timestep: float = 0.002) -> str:
   </actuator>
 </mujoco>
 """
+
+
+def _caster(name: str, x: float, rc: float, r0: float, mu: float) -> str:
+    """A passive caster: a sphere of radius ``rc`` on a ball joint, in frictional contact."""
+    return f"""
+      <body name="{name}" pos="{x} 0 {rc - r0}">
+        <joint name="{name}" type="ball" damping="0.001"/>
+        <geom type="sphere" size="{rc}" mass="0.2" friction="{mu} 0.005 0.0001"/>
+      </body>"""
 
 
 def _yaw(quat: Array) -> float:
@@ -214,6 +237,65 @@ def _urdf_chain() -> tuple[Chain, Array]:
     chain = load_chain(example_robot_data(TIAGO_URDF), tip="arm_tool_link",
                        base_link="base_footprint")
     return chain, np.eye(4)
+
+
+@dataclass(frozen=True)
+class MujocoOptions:
+    """The true robot and its controller of a :class:`MujocoPlant`, as given (checked when the
+    plant is made; the keywords of :class:`MujocoPlant` are these fields).
+
+    Parameters
+    ----------
+    wheel_radius, track : float
+        The nominal wheel radius and track (m).
+    wheel_scale : (float, float)
+        True left and right wheel radii as factors of the nominal.
+    track_scale : float
+        True track as a factor of the nominal.
+    joint_offsets : array_like, optional
+        Offsets between the commanded and the true arm joints.
+    params : dict, optional
+        True link parameters by the model's names (2R/3R only).
+    friction, friction_var : float
+        Sliding friction coefficient, and its relative standard deviation between trials.
+    kp, ki : float
+        Gains of the PI wheel-speed loop.
+    control_rate : float
+        Rate (Hz) at which the commands are read from the motion and held.
+    noise : float
+        Standard deviation (m) of the sensor noise.
+    reset_pos, reset_angle : float
+        Standard deviations of the reset error of the start position (m) and heading (rad).
+    settle : float
+        Seconds the robot stands before the motion starts.
+    timestep : float
+        Physics time step (s).
+    seed : int
+        Seed of the noise, reset errors and friction variation.
+
+    Examples
+    --------
+    >>> MujocoOptions(noise=1e-3).noise
+    0.001
+    """
+
+    wheel_radius: float = 0.1
+    track: float = 0.4
+    wheel_scale: Any = (1.0, 1.0)
+    track_scale: float = 1.0
+    joint_offsets: Any = None
+    params: dict[str, float] | None = None
+    friction: float = 1.0
+    friction_var: float = 0.0
+    kp: float = 4.0
+    ki: float = 40.0
+    control_rate: float = 50.0
+    noise: float = 0.0
+    reset_pos: float = 0.0
+    reset_angle: float = 0.0
+    settle: float = 0.3
+    timestep: float = 0.002
+    seed: int = 0
 
 
 class MujocoPlant:
@@ -258,6 +340,8 @@ class MujocoPlant:
         Physics time step (s).
     seed : int
         Seed of the noise, reset errors and friction variation.
+    settings : MujocoOptions, optional
+        All of the above at once (a keyword given beside it takes its place).
 
     Raises
     ------
@@ -274,13 +358,17 @@ class MujocoPlant:
     >>> ek.learn(pr, plant, target, trials=3)  # doctest: +SKIP
     """
 
-    def __init__(self, problem: Problem, *, wheel_radius: float = 0.1, track: float = 0.4,
-                 wheel_scale: Any = (1.0, 1.0), track_scale: float = 1.0,
-                 joint_offsets: Any = None, params: dict[str, float] | None = None,
-                 friction: float = 1.0, friction_var: float = 0.0, kp: float = 4.0,
-                 ki: float = 40.0, control_rate: float = 50.0, noise: float = 0.0,
-                 reset_pos: float = 0.0, reset_angle: float = 0.0, settle: float = 0.3,
-                 timestep: float = 0.002, seed: int = 0) -> None:
+    def __init__(self, problem: Problem, *, settings: MujocoOptions | None = None,
+                 **keywords: Any) -> None:
+        o = with_keywords(MujocoOptions() if settings is None else settings, keywords,
+                          "MujocoPlant.__init__()")
+        wheel_radius, track, wheel_scale, track_scale = (o.wheel_radius, o.track,
+                                                         o.wheel_scale, o.track_scale)
+        joint_offsets, params, friction, friction_var = (o.joint_offsets, o.params,
+                                                         o.friction, o.friction_var)
+        kp, ki, control_rate, noise, reset_pos, reset_angle, settle, timestep, seed = (
+            o.kp, o.ki, o.control_rate, o.noise, o.reset_pos, o.reset_angle, o.settle,
+            o.timestep, o.seed)
         if not isinstance(problem, Problem):
             raise InvalidTypeError("problem", problem, "an endoik.Problem")
         name = problem.model.name
@@ -331,6 +419,10 @@ class MujocoPlant:
         self.settle = v.real("settle", settle, low=0.0)
         self.timestep = v.real("timestep", timestep, low=1e-5, high=0.05)
         self.rng = np.random.default_rng(v.integer("seed", seed, low=0))
+        self._build()
+
+    def _build(self) -> None:
+        """The MuJoCo model and data of the true robot, and the ids the plays read."""
         self.xml = mjcf(self.geometry, timestep=self.timestep)
         self.model = self.mj.MjModel.from_xml_string(self.xml)
         self.data = self.mj.MjData(self.model)
