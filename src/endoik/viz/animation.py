@@ -38,6 +38,18 @@ def motion_frames(result: SolveResult, frames: int = 40) -> Motion:
     when ``frames`` is at most ``steps + 1`` (indices rounded to the grid), else the motion
     integrated at ``(frames - 1) / T`` Hz. For a stationary arm, ``t`` runs from 0 to 1 while
     the joints move from those of ``c0`` to the solution's.
+
+    Parameters
+    ----------
+    result : SolveResult
+        The solution whose motion is sampled.
+    frames : int
+        Number of samples, 2 to 10000.
+
+    Returns
+    -------
+    Motion
+        The samples ``t``, ``q``, ``u``, ``x``, ``y`` with their names.
     """
     result = checked_result(result)
     frames = v.integer("frames", frames, low=2, high=10_000)

@@ -76,6 +76,18 @@ def register_arm(name: str, geometry: ArmGeometry) -> None:
 
     ``geometry(model, q, x)`` returns the points (j, 2) or (j, 3) of the chain from the arm's
     base to its end effector, for platform posture ``q`` (n,) and joints ``x`` (p,).
+
+    Parameters
+    ----------
+    name : str
+        The model name.
+    geometry : callable
+        ``geometry(model, q, x) -> points``, shape (j, 2) or (j, 3).
+
+    Raises
+    ------
+    InvalidInputError
+        An empty name, or a geometry that is not callable.
     """
     if not isinstance(name, str) or not name:
         raise InvalidInputError("name", name, "a non-empty model name")
@@ -85,7 +97,22 @@ def register_arm(name: str, geometry: ArmGeometry) -> None:
 
 
 def end_effector(model: Any, q: Any, x: Any) -> NDArray[np.float64]:
-    """End-effector coordinates ``k(q, x)``, eq. (1), shape (r,)."""
+    """End-effector coordinates ``k(q, x)``, eq. (1), shape (r,).
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    q : array_like, shape (n,)
+        The platform's posture.
+    x : array_like, shape (p,)
+        The arm's joints.
+
+    Returns
+    -------
+    ndarray, shape (r,)
+        The task coordinates.
+    """
     q = np.asarray(q, dtype=np.float64).reshape(1, model.n)
     x = np.asarray(x, dtype=np.float64).reshape(1, model.p)
     return task_path(model, q, x)[0]
@@ -120,6 +147,20 @@ def chain_path(model: Any, q: Any, x: Any) -> tuple[tuple[str, ...], NDArray[np.
     From the model's ``points`` (the chain from the platform's reference point to the end
     effector), else from :data:`ARM_GEOMETRY` (names ``p0 ..``); None when neither knows the
     chain. ``q`` (N, n) and ``x`` (N, p) are the posture and joints at N samples.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    q : array_like, shape (N, n)
+        Postures along the motion.
+    x : array_like, shape (N, p)
+        Joints along the motion.
+
+    Returns
+    -------
+    tuple or None
+        The point names and their positions (N, j, d); None when the chain is unknown.
     """
     Q, X = np.asarray(q, dtype=np.float64), np.asarray(x, dtype=np.float64)
     N = Q.shape[0] if Q.ndim == 2 else 1
@@ -144,6 +185,20 @@ def arm_points(model: Any, q: Any, x: Any) -> NDArray[np.float64] | None:
     """The chain's points (j, d) at one posture ``q`` (n,) and joints ``x`` (p,), or None.
 
     See :func:`chain_path`.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    q : array_like, shape (n,)
+        The platform's posture.
+    x : array_like, shape (p,)
+        The arm's joints.
+
+    Returns
+    -------
+    ndarray or None
+        The chain's points (j, d); None when the chain is unknown.
     """
     chain = chain_path(model, np.asarray(q, dtype=np.float64).reshape(1, model.n),
                        np.asarray(x, dtype=np.float64).reshape(1, model.p))

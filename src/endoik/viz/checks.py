@@ -55,7 +55,22 @@ def _strings(where: str, value: Any, count: int | None = None) -> None:
 
 def check_saved(data: dict[str, Any], tr: dict[str, Any], source: str) -> None:
     """The parts of a saved result the page is drawn from: finite times, rows that match
-    them, names that match the columns, a table of settings."""
+    them, names that match the columns, a table of settings.
+
+    Parameters
+    ----------
+    data : dict
+        The saved result.
+    tr : dict
+        Its ``trajectory``.
+    source : str
+        The file named in error messages.
+
+    Raises
+    ------
+    InvalidInputError
+        An entry the page cannot be drawn from.
+    """
     t = _finite(f"{source}: trajectory.t", tr["t"])
     assert t is not None
     if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0):
@@ -107,7 +122,25 @@ def _check_obstacle(where: str, o: Any) -> None:
 
 def check_scene(sc: dict[str, Any], source: str = "scene") -> dict[str, Any]:
     """A saved scene (``format = "endoik-scene"``) checked before it is drawn: its times,
-    the rows of its paths (one per time, all finite), its names and obstacles; returns it."""
+    the rows of its paths (one per time, all finite), its names and obstacles; returns it.
+
+    Parameters
+    ----------
+    sc : dict
+        The saved scene.
+    source : str
+        The file named in error messages.
+
+    Returns
+    -------
+    dict
+        ``sc`` itself.
+
+    Raises
+    ------
+    InvalidInputError
+        An entry the page cannot be drawn from.
+    """
     if "t" not in sc or "space" not in sc or "labels" not in sc:
         raise InvalidInputError(source, "a scene without t, space and labels",
                                 "a scene written by endoik (endoik solve --json)")

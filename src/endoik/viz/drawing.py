@@ -33,6 +33,27 @@ class Drawing:
     ``platform`` (N, dim) the reference point's path, ``heading`` (N,), ``chain``
     (N, j, dim) the links, ``effector`` (N, dim) the end effector's path, ``target`` (dim,)
     where the task's first ``dim`` coordinates are these positions; each None where absent.
+
+    Parameters
+    ----------
+    space : str
+        ``"world"`` or ``"task"``.
+    labels : tuple of str
+        The axis labels, one per column.
+    t : ndarray, shape (N,)
+        The sample times.
+    platform : ndarray or None
+        The reference point's path (N, dim).
+    heading : ndarray or None
+        The platform's heading (N,).
+    chain : ndarray or None
+        The chain's points (N, j, dim).
+    chain_names : tuple of str
+        The names of the chain's points.
+    effector : ndarray or None
+        The end effector's path (N, dim).
+    target : ndarray or None
+        The target (dim,).
     """
 
     space: str
@@ -71,7 +92,20 @@ def _matches(a: NDArray[np.float64], b: NDArray[np.float64]) -> bool:
 
 def task_labels(y_names: Sequence[str], y_exprs: Sequence[str] = ()) -> list[str]:
     """Axis labels of the task coordinates: the posture or joint name where ``y_i`` is one
-    (the chained form's ``y = q``), else the coordinate's name."""
+    (the chained form's ``y = q``), else the coordinate's name.
+
+    Parameters
+    ----------
+    y_names : sequence of str
+        The task coordinates' names.
+    y_exprs : sequence of str
+        Their expressions in the model (as text).
+
+    Returns
+    -------
+    list of str
+        One label per coordinate.
+    """
     exprs = list(y_exprs) + [""] * len(y_names)
     return [e if e.isidentifier() else str(n) for n, e in zip(y_names, exprs, strict=False)]
 
@@ -83,19 +117,43 @@ def make_drawing(t: Any, q_names: Sequence[str], q: Any, y: Any, target: Any,
     """A :class:`Drawing` from plain samples: times t (N,), posture q (N, n) with its names,
     task coordinates y (N, r) with their names and expressions, the target (r,), the
     chain's points (N, j, d) or None, and ``pose``: the indices in q of the platform's x, y
-    and heading as the model declares them (None: read from the posture names)."""
+    and heading as the model declares them (None: read from the posture names).
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        The sample times.
+    q_names : sequence of str
+        The posture's names.
+    q : array_like, shape (N, n)
+        The posture.
+    y : array_like, shape (N, r)
+        The task coordinates.
+    target : array_like, shape (r,)
+        The target.
+    y_names : sequence of str
+        The task coordinates' names.
+    chain : array_like, optional
+        The chain's points (N, j, d).
+    chain_names : sequence of str
+        The names of the chain's points.
+    y_exprs : sequence of str
+        The task coordinates' expressions (as text).
+    pose : sequence of int, optional
+        The indices in q of the platform's x, y and heading.
+
+    Returns
+    -------
+    Drawing
+        What is drawn of the motion.
+    """
     t = np.asarray(t, dtype=np.float64).ravel()
     N = t.size
     q = np.asarray(q, dtype=np.float64).reshape(N, -1)
     y = np.asarray(y, dtype=np.float64).reshape(N, -1)
     target = np.asarray(target, dtype=np.float64).ravel()
     r = y.shape[1]
-    if isinstance(pose, list | tuple) and len(pose) == 3 and all(
-            isinstance(i, int) and not isinstance(i, bool) and 0 <= i < q.shape[1]
-            for i in pose):
-        pose = (pose[0], pose[1], pose[2])
-    else:
-        pose = planar_pose(type("M", (), {"q": list(q_names)}))
+    pose = _pose_of(pose, q, q_names)
     P = None if chain is None else np.asarray(chain, dtype=np.float64)
     if P is not None and (P.ndim != 3 or P.shape[0] != N or P.shape[1] == 0):
         P = None
@@ -106,6 +164,25 @@ def make_drawing(t: Any, q_names: Sequence[str], q: Any, y: Any, target: Any,
         labels = tuple((names + [""] * 3)[:d])
         return Drawing("task", labels, t, None, None, None, (), _pad(y[:, :d], d),
                        _pad(target[:d], d))
+    return _world(t, q_names, q, y, target, P, tuple(chain_names), pose)
+
+
+def _pose_of(pose: Any, q: NDArray[np.float64], q_names: Sequence[str]
+             ) -> tuple[int, int, int] | None:
+    """The given pose indices where they are three indices into q, else those the posture
+    names declare."""
+    if isinstance(pose, list | tuple) and len(pose) == 3 and all(
+            isinstance(i, int) and not isinstance(i, bool) and 0 <= i < q.shape[1]
+            for i in pose):
+        return (pose[0], pose[1], pose[2])
+    return planar_pose(type("M", (), {"q": list(q_names)}))
+
+
+def _world(t: NDArray[np.float64], q_names: Sequence[str], q: NDArray[np.float64],
+           y: NDArray[np.float64], target: NDArray[np.float64], P: NDArray[np.float64] | None,
+           chain_names: tuple[str, ...], pose: tuple[int, int, int] | None) -> Drawing:
+    """The drawing in the platform's world (a chain ``P`` or a planar ``pose`` is known)."""
+    r = y.shape[1]
     d = P.shape[2] if P is not None else 2
     platform = heading = None
     if pose is not None:
@@ -136,11 +213,24 @@ def make_drawing(t: Any, q_names: Sequence[str], q: Any, y: Any, target: Any,
         effector, goal, labels = _pad(y, d), _pad(target, d), ("x", "y", "z")[:d]
     elif pose is not None and P is None:
         labels = (q_names[pose[0]], q_names[pose[1]])
-    return Drawing("world", labels, t, platform, heading, P, tuple(chain_names), effector, goal)
+    return Drawing("world", labels, t, platform, heading, P, chain_names, effector, goal)
 
 
 def drawing(result: SolveResult, mo: Motion | None = None) -> Drawing:
-    """The :class:`Drawing` of a result's motion (default: :func:`endoik.io.export.motion`)."""
+    """The :class:`Drawing` of a result's motion (default: :func:`endoik.io.export.motion`).
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    mo : Motion, optional
+        The samples of its motion.
+
+    Returns
+    -------
+    Drawing
+        What is drawn of the motion.
+    """
     result = checked_result(result)
     model = result.problem.model
     mo = motion(result) if mo is None else mo
@@ -152,13 +242,40 @@ def drawing(result: SolveResult, mo: Motion | None = None) -> Drawing:
 
 
 def triangle(xy: NDArray[np.float64], heading: float, size: float) -> NDArray[np.float64]:
+    """The outline of a platform posture: a triangle pointing along ``heading``.
+
+    Parameters
+    ----------
+    xy : ndarray
+        The platform's position (its first two entries are used).
+    heading : float
+        The heading (rad).
+    size : float
+        The marker's size.
+
+    Returns
+    -------
+    ndarray, shape (4, 2)
+        The closed outline.
+    """
     c, s = np.cos(heading), np.sin(heading)
     body = np.array([[2.0, 0.0], [-1.0, 0.8], [-1.0, -0.8], [2.0, 0.0]]) * size
     return xy[:2] + body @ np.array([[c, s], [-s, c]])
 
 
 def pose_size(points: NDArray[np.float64]) -> float:
-    """A posture marker size of about 3% of the drawing's extent."""
+    """A posture marker size of about 3% of the drawing's extent.
+
+    Parameters
+    ----------
+    points : ndarray, shape (k, dim)
+        Every drawn point.
+
+    Returns
+    -------
+    float
+        The marker size.
+    """
     extent = float(np.ptp(points[:, :2], axis=0).max()) if points.size else 1.0
     return max(0.03 * extent, 1e-3)
 

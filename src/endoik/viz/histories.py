@@ -20,7 +20,18 @@ __all__ = ["error_history", "error_norms", "plot_controls", "plot_error_componen
 
 
 def error_norms(result: SolveResult) -> NDArray[np.float64]:
-    """The history ``||e_k||`` of eq. (10) along the solve, shape (k+1,)."""
+    """The history ``||e_k||`` of eq. (10) along the solve, shape (k+1,).
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+
+    Returns
+    -------
+    ndarray, shape (k+1,)
+        The error norms.
+    """
     return np.asarray(result.error_norms, dtype=np.float64)
 
 
@@ -32,6 +43,21 @@ def error_history(result: SolveResult) -> NDArray[np.float64]:
     rule, for ``result.iterations`` steps, on the grid the result was verified on. It costs
     one Jacobian per iteration in Python, so it is meant for figures, not for long solves.
     Results of the flow (16) are refused: their steps are the integrator's.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+
+    Returns
+    -------
+    ndarray, shape (k+1, r)
+        The error vectors.
+
+    Raises
+    ------
+    InvalidInputError
+        A result of the flow (16).
     """
     from endoik.solve.solver import replay
 
@@ -50,7 +76,20 @@ def _task_labels(result: SolveResult) -> list[str]:
 
 
 def plot_errors(result: SolveResult, ax: Any = None) -> Any:
-    """Error norm ``||e_k||`` (eq. 10) per iteration k of (17), log scale."""
+    """Error norm ``||e_k||`` (eq. 10) per iteration k of (17), log scale.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw into (None: a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
     result = checked_result(result)
     fig, ax = new_axes(ax)
     errs = error_norms(result)
@@ -74,6 +113,25 @@ def plot_error_components(result: SolveResult, ax: Any = None, *,
 
     ``history`` is an array (k+1, r) of error vectors; when None it is recomputed by
     :func:`error_history` (a replay of the fixed-step iteration).
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw into (None: a new figure).
+    history : array_like, optional
+        The error vectors (k+1, r).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+
+    Raises
+    ------
+    InvalidInputError
+        A history of the wrong shape.
     """
     result = checked_result(result)
     E = error_history(result) if history is None else np.asarray(history, dtype=np.float64)
@@ -98,7 +156,20 @@ def plot_error_components(result: SolveResult, ax: Any = None, *,
 
 
 def plot_controls(result: SolveResult, ax: Any = None) -> Any:
-    """Controls ``u(t) = P(t) lambda`` of the solution on the time grid ``[0, T]``."""
+    """Controls ``u(t) = P(t) lambda`` of the solution on the time grid ``[0, T]``.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw into (None: a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
     result = checked_result(result)
     pr = result.problem
     fig, ax = new_axes(ax)

@@ -40,6 +40,16 @@ def obstacles(problem: Any) -> list[dict[str, Any]]:
 
     An obstacle is any constraint (or its ``obstacle``/``obstacles``) with a ``center`` and a
     ``radius``; anything else is skipped.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem whose constraints are read.
+
+    Returns
+    -------
+    list of dict
+        One entry per obstacle.
     """
     out: list[dict[str, Any]] = []
     cons = getattr(problem, "constraints", None) or ()
@@ -78,6 +88,20 @@ def active_bounds(result: SolveResult, mo: Motion | None = None, *, rtol: float 
     ``upper`` of the problem's constraints (joint limits on x, control bounds on u, or on the
     names a constraint gives); a bound is active where a sample is within
     ``rtol * max(1, |bound|)`` of it.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    mo : Motion, optional
+        The samples of its motion (default :func:`endoik.io.export.motion`).
+    rtol : float
+        Relative distance at which a bound counts as active.
+
+    Returns
+    -------
+    list of dict
+        One entry per active side of a bound.
     """
     result = checked_result(result)
     pr = result.problem
@@ -120,6 +144,19 @@ def active_bounds(result: SolveResult, mo: Motion | None = None, *, rtol: float 
 
 def draw_obstacles(ax: Any, obs: list[dict[str, Any]], dim: int, *, label: bool = True
                     ) -> None:
+    """Draw the obstacles: discs in the plane, balls on a 3-D axes.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axes to draw into.
+    obs : list of dict
+        The obstacles of :func:`obstacles`.
+    dim : int
+        2 (discs) or 3 (balls, on a 3-D axes).
+    label : bool
+        Whether the first disc gets the legend entry ``obstacle``.
+    """
     from matplotlib.patches import Circle
 
     for i, ob in enumerate(obs):
@@ -136,6 +173,15 @@ def draw_obstacles(ax: Any, obs: list[dict[str, Any]], dim: int, *, label: bool 
 
 
 def bounds_note(ax: Any, bounds: list[dict[str, Any]]) -> None:
+    """Name the active bounds in a note in the axes' lower left corner.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axes to write into.
+    bounds : list of dict
+        The bounds of :func:`active_bounds` (the first six are named).
+    """
     if not bounds:
         return
     text = "active bounds: " + ", ".join(f"{b['name']} {b['side']} {b['bound']:.3g}"

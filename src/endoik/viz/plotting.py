@@ -87,6 +87,18 @@ def plot_path(result: SolveResult, ax: Any = None) -> Any:
     chained form's q3, a spatial arm's height). With ``ax`` given, only the left panel is
     drawn into it. Models with neither a planar pose nor points (the chained form) are drawn
     in their first two task coordinates.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw into (None: a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
     """
     result = checked_result(result)
     pr = result.problem
@@ -139,7 +151,20 @@ def plot_path(result: SolveResult, ax: Any = None) -> Any:
 
 
 def plot_task(result: SolveResult, ax: Any = None) -> Any:
-    """Task coordinates ``y_i(t) = k_i(q(t), x)`` over [0, T], each with its target y_d,i at T."""
+    """Task coordinates ``y_i(t) = k_i(q(t), x)`` over [0, T], each with its target y_d,i at T.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw into (None: a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
     result = checked_result(result)
     fig, ax = new_axes(ax)
     mo = motion(result)
@@ -161,6 +186,23 @@ def plot_path_3d(result: SolveResult, ax: Any = None) -> Any:
 
     Needs a motion drawn in 3-D (:func:`drawing`): a chain with spatial points, or a model
     drawn in its task coordinates with r >= 3 (the chained form's (q1, q2, q3)).
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    ax : matplotlib.axes.Axes, optional
+        The axes to draw into (None: a new figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+
+    Raises
+    ------
+    InvalidInputError
+        A motion drawn in the plane.
     """
     result = checked_result(result)
     pr = result.problem
@@ -207,6 +249,16 @@ def figures(result: SolveResult) -> list[tuple[str, Callable[[SolveResult], Any]
     ``errors.png``; ``error_components.png`` (fixed-step solves: a replay of the iteration);
     ``controls.png`` (platforms); ``path.png``; ``path_3d.png`` where the motion is drawn in
     3-D (:func:`drawing`).
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+
+    Returns
+    -------
+    list of (str, callable)
+        The file names and the functions that draw them.
     """
     result = checked_result(result)
     st = result.settings
@@ -222,7 +274,22 @@ def figures(result: SolveResult) -> list[tuple[str, Callable[[SolveResult], Any]
 
 
 def write_figures(result: SolveResult, folder: str | Path, *, dpi: int = 100) -> list[str]:
-    """Write every figure of :func:`figures` into ``folder``; returns the file names."""
+    """Write every figure of :func:`figures` into ``folder``; returns the file names.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    folder : str or Path
+        The folder (made when missing).
+    dpi : int
+        Resolution of the images.
+
+    Returns
+    -------
+    list of str
+        The paths written.
+    """
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     names = []

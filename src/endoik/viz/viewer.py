@@ -105,7 +105,23 @@ def _tol(settings: Any) -> float | None:
 
 def scene(result: Any) -> dict[str, Any]:
     """Everything the page draws, JSON-ready: the :func:`endoik.viz.plotting.drawing` of the
-    motion (on the RK4 grid), the target, obstacles, active bounds and the error history."""
+    motion (on the RK4 grid), the target, obstacles, active bounds and the error history.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+
+    Returns
+    -------
+    dict
+        The scene.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``result`` is not a :class:`~endoik.SolveResult`.
+    """
     from endoik.solve.result import SolveResult
 
     if not isinstance(result, SolveResult):
@@ -134,6 +150,23 @@ def scene_from_dict(data: Any, source: str = "result") -> dict[str, Any]:
     where saved), ``target``, error history (``error_norms`` or ``errors``) and the
     obstacles saved among ``obstacles`` or the problem's ``constraints`` (entries with a
     ``center`` and a ``radius``). ``source`` names the file in error messages.
+
+    Parameters
+    ----------
+    data : dict
+        The saved result.
+    source : str
+        The file named in error messages.
+
+    Returns
+    -------
+    dict
+        The scene.
+
+    Raises
+    ------
+    InvalidInputError
+        Not a saved result, or one whose trajectory does not fit together.
     """
     if not isinstance(data, dict):
         raise InvalidInputError(source, type(data).__name__, "a JSON object of a saved result")
@@ -439,6 +472,25 @@ def write_html(source: Any, path: str | Path, *, frames: int = MAX_FRAMES) -> Pa
     """Write the page of a :class:`~endoik.SolveResult` (or of a scene) to ``path``; returns it.
 
     One self-contained file: Plotly's JavaScript is embedded, so it opens with no network.
+
+    Parameters
+    ----------
+    source : SolveResult or dict
+        A solve's result, or a scene.
+    path : str or Path
+        The page to write (its name ends in ``.html``).
+    frames : int
+        Most time steps on the slider.
+
+    Returns
+    -------
+    Path
+        The path written.
+
+    Raises
+    ------
+    InvalidInputError
+        A file name that does not end in ``.html``, or a file that cannot be written.
     """
     if not isinstance(path, str | Path):
         raise InvalidTypeError("path", path, "a file name")
@@ -456,7 +508,23 @@ def write_html(source: Any, path: str | Path, *, frames: int = MAX_FRAMES) -> Pa
 
 
 def read_result(path: str | Path) -> dict[str, Any]:
-    """The scene of a saved result file (JSON), see :func:`scene_from_dict`."""
+    """The scene of a saved result file (JSON), see :func:`scene_from_dict`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The saved result (JSON).
+
+    Returns
+    -------
+    dict
+        The scene.
+
+    Raises
+    ------
+    InvalidInputError
+        A file that cannot be read, or is not a saved result.
+    """
     from endoik._io import read_regular
 
     p = Path(path)
