@@ -551,7 +551,20 @@ def learn(problem: Problem, plant: Callable[[Trial], Any], target: Any, c0: Any 
 
 
 def run(learner: Learner, plant: Callable[[Trial], Any]) -> LearnResult:
-    """Drive ``learner`` with ``plant`` until its status is no longer ``running``."""
+    """Drive ``learner`` with ``plant`` until its status is no longer ``running``.
+
+    Parameters
+    ----------
+    learner : Learner
+        A learner, fresh or resumed.
+    plant : callable
+        ``plant(trial) -> measured`` (see :func:`learn`).
+
+    Returns
+    -------
+    LearnResult
+        The learning when its status is no longer ``running``.
+    """
     while True:
         trial = learner.ask()
         learner.tell(plant(trial))

@@ -17,7 +17,7 @@ keeps the state (the Broyden correction) so that a saved history resumes bit for
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,7 +33,9 @@ Array = NDArray[np.float64]
 class Operator:
     """A learning operator of the scheme (11) (base class)."""
 
-    name: ClassVar[str]
+    if TYPE_CHECKING:
+        #: The operator's name in :data:`OPERATORS` (each subclass sets it).
+        name: ClassVar[str]
 
     def describe(self) -> dict[str, Any]:
         """A JSON-ready description."""
@@ -45,7 +47,7 @@ class ModelJacobian(Operator):
     """``c_{k+1} = c_k - h J^SRI(c_k) e_k``, eq. (13), with ``J`` the model's and ``e_k``
     measured on the plant: the paper's learning operator, the default."""
 
-    name: ClassVar[str] = "model"
+    name = "model"
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,7 @@ class Broyden(Operator):
     """
 
     min_move: float = 0.0
-    name: ClassVar[str] = "broyden"
+    name = "broyden"
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "min_move": self.min_move}
@@ -86,7 +88,7 @@ class Replan(Operator):
 
     tol: float = 1e-9
     max_iter: int = 2000
-    name: ClassVar[str] = "replan"
+    name = "replan"
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "tol": self.tol, "max_iter": self.max_iter}
@@ -97,7 +99,25 @@ OPERATORS: dict[str, type[Operator]] = {"model": ModelJacobian, "broyden": Broyd
 
 
 def resolve_operator(operator: Any) -> Operator:
-    """An :class:`Operator` from an instance, a name of :data:`OPERATORS` or None (model)."""
+    """An :class:`Operator` from an instance, a name of :data:`OPERATORS` or None (model).
+
+    Parameters
+    ----------
+    operator : Operator, str, dict or None
+        An operator, its name, its description (:meth:`Operator.describe`) or None.
+
+    Returns
+    -------
+    Operator
+        The operator.
+
+    Raises
+    ------
+    ChoiceError
+        An unknown name.
+    InvalidTypeError
+        Anything else.
+    """
     if operator is None:
         return ModelJacobian()
     if isinstance(operator, Operator):
@@ -115,7 +135,26 @@ def resolve_operator(operator: Any) -> Operator:
 
 def broyden_update(E: Array, J: Array, M: Array, dc: Array, de: Array) -> Array:
     """Broyden's secant update of the discrepancy ``E`` (dim, s) so that
-    ``(J + E_new) dc = de`` with the least change of ``E`` in the metric ``M``."""
+    ``(J + E_new) dc = de`` with the least change of ``E`` in the metric ``M``.
+
+    Parameters
+    ----------
+    E : ndarray, shape (dim, s)
+        The discrepancy so far.
+    J : ndarray, shape (dim, s)
+        The model Jacobian at the trial.
+    M : ndarray, shape (s, s)
+        The metric of the configuration space.
+    dc : ndarray, shape (s,)
+        The change of the configuration between the trials.
+    de : ndarray, shape (dim,)
+        The change of the measured error between them.
+
+    Returns
+    -------
+    ndarray, shape (dim, s)
+        The updated discrepancy (``E`` itself when ``dc' M dc`` is not positive).
+    """
     Mdc = M @ dc
     den = float(dc @ Mdc)
     if not den > 0.0:

@@ -33,7 +33,20 @@ Array = NDArray[np.float64]
 
 def flat_of(problem: Problem, y: Array) -> Any:
     """Raw outputs ``y`` (r,) as a measurement in the target's format: a 4x4 pose for a pose
-    task, the flat task vector for another task, ``y`` itself without one."""
+    task, the flat task vector for another task, ``y`` itself without one.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem whose target format is used.
+    y : ndarray, shape (r,)
+        The model's raw outputs.
+
+    Returns
+    -------
+    ndarray
+        The measurement.
+    """
     task = problem.task
     if task is None:
         return np.array(y, dtype=np.float64)

@@ -69,7 +69,15 @@ DRY_RUN_HALVINGS = 6
 @dataclass(frozen=True)
 class Measurement:
     """What a plant returns: the end effector measured at T (a task vector, or a 4x4 pose for
-    a pose task) and optionally the platform's measured start posture (n,)."""
+    a pose task) and optionally the platform's measured start posture (n,).
+
+    Parameters
+    ----------
+    value : array_like
+        The end effector measured at T, in the target's frame.
+    start : array_like, optional
+        The platform's measured start posture (n,).
+    """
 
     value: Any
     start: Any = None
@@ -79,7 +87,7 @@ class Measurement:
 class Trial:
     """One trial to play on the plant.
 
-    Attributes
+    Parameters
     ----------
     index : int
         The trial number (0 is the open-loop plan).
@@ -145,7 +153,7 @@ class Trial:
 class LearnResult:
     """Outcome of learning on a plant. Print it for a summary.
 
-    Attributes
+    Parameters
     ----------
     status : LearnStatus
         How learning ended (``converged`` only when the plant was measured within ``tol``).
@@ -165,6 +173,16 @@ class LearnResult:
         The measurement spread (rms of a play's error about its trial's mean), if known.
     history : tuple of dict
         Every trial's record (see :meth:`Learner.save`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from endoik.learning import LearnResult, LearnStatus
+    >>> res = LearnResult(status=LearnStatus.CONVERGED, message="converged", c=np.zeros(2),
+    ...                   c_next=None, error_norms=np.array([0.1, 1e-4]),
+    ...                   model_errors=np.zeros(2), measurements=(), spread=None, history=())
+    >>> res.converged, res.trials
+    (True, 2)
     """
 
     status: LearnStatus

@@ -10,7 +10,7 @@ and runs the new trial on the model first (the dry run).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,30 +33,31 @@ class LearningUpdate:
     The state it works on is the learner's (see :class:`~endoik.learning.learner.Learner`).
     """
 
-    problem: Problem
-    yd: Array
-    operator: Operator
-    inverse: Inverse
-    h: float
-    tol: float
-    max_move: float | None
-    max_trials: int | None
-    window: int
-    floor: float
-    div_factor: float
-    ctol: float
-    c: Array
-    k: int
-    plays: list[dict[str, Any]]
-    history: list[dict[str, Any]]
-    E: Array | None
-    ss: float
-    dof: int
-    floor_run: int
-    status: LearnStatus
-    message: str
-    _bound: Any
-    _stepper: Any
+    if TYPE_CHECKING:  # the learner's state, set by the learner
+        problem: Problem
+        yd: Array
+        operator: Operator
+        inverse: Inverse
+        h: float
+        tol: float
+        max_move: float | None
+        max_trials: int | None
+        window: int
+        floor: float
+        div_factor: float
+        ctol: float
+        c: Array
+        k: int
+        plays: list[dict[str, Any]]
+        history: list[dict[str, Any]]
+        E: Array | None
+        ss: float
+        dof: int
+        floor_run: int
+        status: LearnStatus
+        message: str
+        _bound: Any
+        _stepper: Any
 
     @property
     def spread(self) -> float | None:
