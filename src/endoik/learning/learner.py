@@ -142,6 +142,8 @@ class Learner(LearningUpdate):
     options : mapping, optional
         The problem's build options (:func:`endoik.io.config.build_problem`), saved with the
         history so that :meth:`load` can rebuild the problem.
+    settings : LearnOptions, optional
+        The settings above at once (a keyword given beside it takes its place).
 
     Raises
     ------
@@ -256,13 +258,6 @@ class Learner(LearningUpdate):
     def plays_needed(self) -> int:
         """Plays of the pending trial before the update."""
         return self.probe if self.k == 0 else self.repeats
-
-    @property
-    def spread(self) -> float | None:
-        """The measurement spread: given, or estimated from repeated plays (None: unknown)."""
-        if self.spread_given is not None:
-            return self.spread_given
-        return math.sqrt(self.ss / self.dof) if self.dof else None
 
     def ask(self) -> Trial:
         """The next trial to play (the same one until all its plays are told).

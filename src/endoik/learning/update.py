@@ -46,6 +46,7 @@ class LearningUpdate:
         floor: float
         div_factor: float
         ctol: float
+        spread_given: float | None
         c: Array
         k: int
         plays: list[dict[str, Any]]
@@ -61,8 +62,10 @@ class LearningUpdate:
 
     @property
     def spread(self) -> float | None:
-        """The measurement spread (see :attr:`Learner.spread`)."""
-        raise NotImplementedError
+        """The measurement spread: given, or estimated from repeated plays (None: unknown)."""
+        if self.spread_given is not None:
+            return self.spread_given
+        return math.sqrt(self.ss / self.dof) if self.dof else None
 
     def _complete(self, e_model: Array) -> None:
         plays = self.plays
