@@ -11,53 +11,22 @@ input, as the rest of the command line.
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import click
 
+from endoik.app.common import EXIT_NOT_CONVERGED, EXIT_OK, debug_option, guard
+from endoik.app.params import HORIZON, NUMBERS, param_pairs
 from endoik.io.config import BASIS_KINDS
 
-__all__ = ["learn_group"]
-
-
-class _Shared(click.ParamType):
-    """A parameter type of :mod:`endoik.app.cli`, read when a value is converted (this module is
-    imported by :mod:`endoik.app.cli`, so it cannot import it first)."""
-
-    def __init__(self, attr: str) -> None:
-        self.attr = self.name = attr
-
-    def convert(self, value: Any, param: Any, ctx: Any) -> Any:
-        from endoik.app import cli
-
-        return getattr(cli, self.attr).convert(value, param, ctx)
-
-
-NUMBERS = _Shared("NUMBERS")
-HORIZON = _Shared("HORIZON")
-
-
-def _param_pairs(ctx: Any, param: Any, values: tuple[str, ...]) -> Any:
-    from endoik.app import cli
-
-    return cli._param_pairs(ctx, param, values)
+__all__ = ["PlantOptions", "learn_group"]
 
 
 def _debug_option(f: Any) -> Any:
-    def set_debug(ctx: click.Context, _param: Any, value: bool) -> bool:
-        if value:
-            ctx.find_root().meta["endoik.debug"] = True
-        return value
+    return debug_option(f, "Show the traceback of any error.")
 
-    return click.option("--debug", is_flag=True, expose_value=False, callback=set_debug,
-                        is_eager=True, help="Show the traceback of any error.")(f)
-
-
-def _guard(ctx: click.Context) -> Any:
-    from endoik.app import cli
-
-    return cli._guard(ctx)
 
 _EPILOG = """\b
 The measurement: the end effector at T in the frame of the target (the world
@@ -80,11 +49,12 @@ def _problem_options(f: Any) -> Any:
         click.option("--target", type=NUMBERS, required=True, help="The target y_d."),
         click.option("--c0", type=NUMBERS, help="Trial 0's c [the model's converged plan]."),
         click.option("--q0", type=NUMBERS, help="Start posture of the platform [0 each]."),
-        click.option("--param", "params", multiple=True, callback=_param_pairs,
+        click.option("--param", "params", multiple=True, callback=param_pairs,
                      metavar="NAME=VALUE", help="A model parameter (repeatable)."),
         click.option("--basis", type=click.Choice(list(BASIS_KINDS)), help="Control basis."),
         click.option("--basis-size", type=click.IntRange(min=1), help="Functions per control."),
-        click.option("-T", "--horizon", "T", type=HORIZON, help="Horizon T (s)."),
+        click.option("-T", "--horizon", "T", type=HORIZON, metavar="HORIZON",
+                     help="Horizon T (s)."),
         click.option("--steps", type=click.IntRange(min=1), help="RK4 steps [200]."),
         click.option("--kappa", type=float, default=0.1, show_default=True,
                      help="Regularisation kappa of the SRI operator (13)."),
@@ -156,8 +126,6 @@ def _record(learner: Any, path: str, quiet: bool) -> None:
 
 
 def _exit(learner: Any) -> None:
-    from endoik.app.cli import EXIT_NOT_CONVERGED, EXIT_OK
-
     sys.exit(EXIT_OK if learner.status == "converged" else EXIT_NOT_CONVERGED)
 
 
@@ -179,8 +147,23 @@ def learn_group() -> None:
 @_debug_option
 @click.pass_context
 def start_cmd(ctx: click.Context, model: str, out: str, quiet: bool, **options: Any) -> None:
-    """Plan trial 0 and write its motion (CSV and ROS-style JSON) beside the history."""
-    with _guard(ctx):
+    """Plan trial 0 and write its motion (CSV and ROS-style JSON) beside the history.
+    \f
+
+    Parameters
+    ----------
+    ctx : click.Context
+        The command's context.
+    model : str
+        The model spec.
+    out : str
+        The learning history (JSON).
+    quiet : bool
+        Print nothing.
+    **options
+        The problem and learner options.
+    """
+    with guard(ctx):
         from endoik._io import check_output
         from endoik.io.config import parse_target
         from endoik.learning import Learner
@@ -204,8 +187,23 @@ def start_cmd(ctx: click.Context, model: str, out: str, quiet: bool, **options: 
 @click.pass_context
 def tell_cmd(ctx: click.Context, history: str, measured: list[float],
              start: list[float] | None, quiet: bool) -> None:
-    """Record the pending trial's measurement and write the next trial's motion."""
-    with _guard(ctx):
+    """Record the pending trial's measurement and write the next trial's motion.
+    \f
+
+    Parameters
+    ----------
+    ctx : click.Context
+        The command's context.
+    history : str
+        The learning history (JSON).
+    measured : list of float
+        The end effector measured at T.
+    start : list of float or None
+        The platform's measured start posture.
+    quiet : bool
+        Print nothing.
+    """
+    with guard(ctx):
         from endoik.io.config import parse_target
 
         learner = _resume(history)
@@ -220,8 +218,17 @@ def tell_cmd(ctx: click.Context, history: str, measured: list[float],
 @_debug_option
 @click.pass_context
 def status_cmd(ctx: click.Context, history: str) -> None:
-    """Print the history: the measured and the model's error per trial, and the status."""
-    with _guard(ctx):
+    """Print the history: the measured and the model's error per trial, and the status.
+    \f
+
+    Parameters
+    ----------
+    ctx : click.Context
+        The command's context.
+    history : str
+        The learning history (JSON).
+    """
+    with guard(ctx):
         learner = _resume(history)
         _print_history(learner)
     _exit(learner)
@@ -262,28 +269,106 @@ def _print_history(learner: Any) -> None:
 @click.option("--out", "out", type=click.Path(dir_okay=False), help="Save the history (JSON).")
 @_debug_option
 @click.pass_context
-def run_cmd(ctx: click.Context, model: str, plant: str, trials: int, wheel_scale: Any,
-            track_scale: float, joint_offsets: Any, friction: float, ki: float, noise: float,
-            seed: int, out: str | None, **options: Any) -> None:
-    """Learn on the simulated plant (MuJoCo; pip install 'endoik[sim]')."""
-    with _guard(ctx):
+def run_cmd(ctx: click.Context, model: str, out: str | None, **options: Any) -> None:
+    """Learn on the simulated plant (MuJoCo; pip install 'endoik[sim]').
+    \f
+
+    Parameters
+    ----------
+    ctx : click.Context
+        The command's context.
+    model : str
+        The model spec.
+    out : str or None
+        Save the history (JSON).
+    **options
+        The problem and learner options, and the fields of :class:`PlantOptions`.
+    """
+    plant = PlantOptions.take(options)
+    with guard(ctx):
         from endoik._io import check_output
         from endoik.io.config import parse_target
         from endoik.learning import Learner
         from endoik.learning.learner import run
-        from endoik.learning.mujoco import MujocoPlant
 
         if out is not None:
             check_output("out", out)
         problem, build, kw = _build(model, options)
         target = parse_target(problem, options["target"])
-        sim = MujocoPlant(problem, wheel_scale=wheel_scale or (1.0, 1.0),
-                          track_scale=track_scale, joint_offsets=joint_offsets,
-                          friction=friction, ki=ki, noise=noise, seed=seed)
+        sim = plant.build(problem)
         learner = Learner(problem, target, options.get("c0"), options=build,
-                          max_trials=trials, **kw)
+                          max_trials=plant.trials, **kw)
         run(learner, sim)
         if out is not None:
             learner.save(out)
         _print_history(learner)
     _exit(learner)
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """The simulated plant of ``endoik learn run`` and its errors from the model.
+
+    Parameters
+    ----------
+    plant : str
+        The plant (``mujoco``).
+    trials : int
+        Most trials.
+    wheel_scale : sequence of float or None
+        True wheel radii / nominal, left and right [1, 1].
+    track_scale : float
+        True track / nominal.
+    joint_offsets : sequence of float or None
+        Offsets of the arm joints.
+    friction, ki, noise : float
+        Sliding friction, integral gain of the wheel-speed loop, sensor noise (m).
+    seed : int
+        Seed of the plant.
+    """
+
+    plant: str = "mujoco"
+    trials: int = 10
+    wheel_scale: Any = None
+    track_scale: float = 1.0
+    joint_offsets: Any = None
+    friction: float = 1.0
+    ki: float = 40.0
+    noise: float = 0.0
+    seed: int = 0
+
+    @classmethod
+    def take(cls, options: dict[str, Any]) -> PlantOptions:
+        """The plant's options, taken out of a command's ``options``.
+
+        Parameters
+        ----------
+        options : dict
+            The command's options; the plant's fields are removed from it.
+
+        Returns
+        -------
+        PlantOptions
+            The plant's options.
+        """
+        return cls(**{f.name: options.pop(f.name) for f in fields(cls)})
+
+    def build(self, problem: Any) -> Any:
+        """The plant of ``problem`` (:class:`endoik.learning.mujoco.MujocoPlant`).
+
+        Parameters
+        ----------
+        problem : endoik.Problem
+            The problem whose model the plant simulates.
+
+        Returns
+        -------
+        MujocoPlant
+            The plant.
+        """
+        from endoik.learning.mujoco import MujocoPlant
+
+        return MujocoPlant(problem, wheel_scale=self.wheel_scale or (1.0, 1.0),
+                           track_scale=self.track_scale, joint_offsets=self.joint_offsets,
+                           friction=self.friction, ki=self.ki, noise=self.noise,
+                           seed=self.seed)
