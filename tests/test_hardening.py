@@ -158,12 +158,12 @@ def test_the_lock_is_released_when_its_holder_is_killed(files: Path) -> None:
 ])
 def test_output_clashes_are_refused_before_any_work(files: Path, monkeypatch: pytest.MonkeyPatch,
                                                     args: list[str], message: str) -> None:
-    import endoik.app.cli
+    import endoik.app.solve
 
     def no_work(*_a: Any, **_k: Any) -> None:
         raise AssertionError("the solve started")
 
-    monkeypatch.setattr(endoik.app.cli, "_solve", no_work)
+    monkeypatch.setattr(endoik.app.solve, "_solve", no_work)
     (files / "sub").mkdir()
     res = invoke("solve", "chained-form", "--target", "1", "1", "1", *args)
     refused(res, message)
@@ -402,12 +402,12 @@ def test_debug_keeps_the_exit_status(files: Path, args: list[str], code: int) ->
 
 
 def test_debug_keeps_exit_3_for_a_defect(files: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import endoik.app.cli
+    import endoik.app.solve
 
     def defect(*_a: Any, **_k: Any) -> None:
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(endoik.app.cli, "_solve", defect)
+    monkeypatch.setattr(endoik.app.solve, "_solve", defect)
     for prefix, traceback in (([], False), (["--debug"], True)):
         res = invoke(*prefix, "solve", "chained-form", "--target", "1", "1", "1")
         assert res.exit_code == 3
