@@ -35,9 +35,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik import _validate as v
-from endoik.constraints import GAIN_SLACK, Constraint, Motion, Rows, Speed, _empty, _Family, _fmt
+from endoik.constraints import (
+    GAIN_SLACK,
+    Constraint,
+    Family,
+    Motion,
+    Rows,
+    Speed,
+    empty_rows,
+    number_text,
+)
 from endoik.errors import InvalidInputError, InvalidTypeError, ModelError
-from endoik.geometry.robot import CapsuleGeometry, RobotGeometry
+from endoik.geometry.capsules import CapsuleGeometry
+from endoik.geometry.robot import RobotGeometry
 from endoik.geometry.scene import Scene
 from endoik.geometry.shapes import Box
 
@@ -154,12 +164,31 @@ class Collision(Constraint):
                 "ignore": [list(i) if isinstance(i, tuple) else i for i in self.ignore],
                 "scene": self.scene.describe()}
 
-    def family(self, owner: int, problem: Any, factor: int) -> _Family:
-        """The rows of this constraint on ``problem`` (see :mod:`endoik.constraints`)."""
-        return _Collisions(owner, problem, self, factor)
+    def families(self, owner: int, bound: Any) -> list[Family]:
+        """The rows of this constraint on the problem of ``bound`` (see
+        :mod:`endoik.constraints`).
+
+        Parameters
+        ----------
+        owner : int
+            The index of this constraint in the bound list.
+        bound : BoundConstraints
+            The list being bound: its problem and grid factor.
+
+        Returns
+        -------
+        list of Family
+            One family, a row per pair of bodies and collision sample.
+
+        Raises
+        ------
+        ModelError
+            The model has no collision geometry.
+        """
+        return [_Collisions(owner, bound.problem, self, bound.factor)]
 
 
-class _Collisions(_Family):
+class _Collisions(Family):
     """Rows ``margin - d_pair(t_j) <= 0`` for every pair of bodies at the collision samples."""
 
     needs_motion = True
@@ -214,7 +243,7 @@ class _Collisions(_Family):
                     continue
                 self.pairs.append((a, w, False))
                 self.labels.append(f"Collision: {rnames[a]} - {scene.bodies[w].name} >= "
-                                   f"{_fmt(self.margin)}")
+                                   f"{number_text(self.margin)}")
         if con.self_collision:
             home = self._home_distances()
             for a in range(len(rnames)):
@@ -224,7 +253,7 @@ class _Collisions(_Family):
                         continue
                     self.pairs.append((a, b, True))
                     self.labels.append(f"Collision: {rnames[a]} - {rnames[b]} (self) >= "
-                                       f"{_fmt(self.margin)}")
+                                       f"{number_text(self.margin)}")
         # one coal distance functor per pair (it keeps the pair's solver set up)
         self._functors = [coal.ComputeDistance(self.shapes[a], self.shapes[b] if sf else
                                                self.world[b]) for a, b, sf in self.pairs]
@@ -381,7 +410,7 @@ class _Collisions(_Family):
     def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
         st = self._state(mo)
         if not self.pairs:
-            return _empty(self.s)
+            return empty_rows(self.s)
         ub = self.margin - st["lb"]
         reach = radius * st["gb"] if math.isfinite(radius) else np.full_like(ub, np.inf)
         js, ks = np.nonzero(ub + st["mb"] > -reach - 1e-12)
@@ -391,7 +420,7 @@ class _Collisions(_Family):
         near = phi + mb > -reach[js, ks] - 1e-12
         js, ks, phi, mb = js[near], ks[near], phi[near], mb[near]
         if not js.size:
-            return _empty(self.s)
+            return empty_rows(self.s)
         w1, w2, nrm = st["W1"][js, ks], st["W2"][js, ks], st["NRM"][js, ks]
         poses = st["poses"]
         J = poses.point_jacobians(js, self.pa[ks], w1)
