@@ -115,9 +115,16 @@ class Motion:
 class Family(ABC):
     """One group of rows ``g <= 0`` of one constraint, bound to one problem.
 
-    A family sets :attr:`owner` (the index of its constraint in the bound list),
-    :attr:`labels` (one text per component) and :attr:`needs_motion` (whether its rows need the
-    motion ``q(t)`` and its sensitivities, not only ``c``).
+    A subclass implements :meth:`rows` and :meth:`values` and sets the attributes below.
+
+    Parameters
+    ----------
+    needs_motion : bool
+        Whether its rows need the motion ``q(t)`` and its sensitivities, not only ``c``.
+    labels : list of str
+        One text per component, naming it in messages and reports.
+    owner : int
+        The index of its constraint in the bound list.
     """
 
     needs_motion = False
@@ -165,8 +172,12 @@ class Constraint(ABC):
     """Root of the constraint kinds; a constraint is bound to a problem by
     :func:`~endoik.constraints.bind`.
 
-    A kind sets :attr:`kind` (its name in :meth:`describe`) and implements :meth:`describe` and
-    :meth:`families`; it may override :meth:`resolved`.
+    A kind implements :meth:`describe` and :meth:`families`; it may override :meth:`resolved`.
+
+    Parameters
+    ----------
+    kind : str
+        The kind's name in :meth:`describe`.
     """
 
     kind: str = "constraint"

@@ -41,8 +41,22 @@ __all__ = ["ControlBounds", "ControlRows"]
 class ControlBounds(Constraint):
     """Bounds ``lower <= u_i(t) <= upper`` on every control for all ``t`` in ``[0, T]``.
 
-    ``lower`` and ``upper`` are numbers (the same for each control) or one per control; None
-    or an infinity leaves that side free.
+    Parameters
+    ----------
+    lower, upper : float, sequence of float or None
+        Numbers (the same for each control) or one per control; None or an infinity leaves
+        that side free.
+
+    Raises
+    ------
+    InvalidTypeError, InvalidInputError, ShapeError
+        A bound that is not a number, NaN, or not 1-D.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> ek.ControlBounds(-1.0, 1.0).describe()
+    {'kind': 'control_bounds', 'lower': -1.0, 'upper': 1.0}
     """
 
     lower: Any = None
@@ -98,7 +112,19 @@ class ControlBounds(Constraint):
 class ControlRows(Family):
     """Rows ``+-(u_i(t_j) - bound) <= 0`` at the check times, with the certified
     between-sample margin :func:`rise` for ``|u''| <= M2 = sum_j |lambda_ij| max|phi_j''|``; a
-    piecewise-constant basis is checked once per piece, exactly."""
+    piecewise-constant basis is checked once per piece, exactly.
+
+    Parameters
+    ----------
+    owner : int
+        The index of the constraint in the bound list.
+    problem : Problem
+        The problem (its basis, controls and RK4 steps).
+    lo, hi : ndarray, shape (m,)
+        The bounds per control (infinite: none).
+    factor : int
+        How many times finer than the RK4 grid the controls are checked.
+    """
 
     def __init__(self, owner: int, problem: Any, lo: Array, hi: Array, factor: int) -> None:
         self.owner = owner

@@ -50,6 +50,18 @@ class JointLimits(Constraint):
     joints=[...])`` the named ones. A JointLimits that bounds nothing (the model has no
     limits, or every bound is infinite) is refused when it is bound to a problem.
 
+    Parameters
+    ----------
+    lower, upper : float, sequence of float or None
+        The bounds, one number for every joint or one per joint.
+    joints : sequence of str, optional
+        The bounded joints.
+
+    Raises
+    ------
+    InvalidTypeError, InvalidInputError, ShapeError
+        A bound that is not a number, or joint names that are not distinct names.
+
     Examples
     --------
     >>> JointLimits().uses_model_limits
@@ -194,7 +206,21 @@ class JointLimits(Constraint):
 
 
 class StaticJoints(Family):
-    """Rows ``+-(x_j - bound) <= 0`` on static joints, exact (linear in c)."""
+    """Rows ``+-(x_j - bound) <= 0`` on static joints, exact (linear in c).
+
+    Parameters
+    ----------
+    owner : int
+        The index of the constraint in the bound list.
+    s : int
+        The number of unknowns ``c``.
+    cols : list of int
+        The columns of the joints in ``c``.
+    names : list of str
+        Their names.
+    lo, hi : ndarray
+        Their bounds (infinite: none).
+    """
 
     def __init__(self, owner: int, s: int, cols: list[int], names: list[str], lo: Array,
                  hi: Array) -> None:
@@ -230,7 +256,13 @@ class StaticJoints(Family):
 @dataclass(frozen=True)
 class ModelLimits(Constraint):
     """Placeholder of a problem file's ``joint_limits = "model"``: replaced by
-    :func:`~endoik.constraints.resolve` with the model's own limits."""
+    :func:`~endoik.constraints.resolve` with the model's own limits.
+
+    Parameters
+    ----------
+    kind : str
+        ``"model_limits"`` (not an argument).
+    """
 
     kind: str = field(default="model_limits", init=False, repr=False)
 

@@ -31,6 +31,26 @@ class Obstacle(Constraint):
 
     Without ``Model.points``, the platform's point is the first ``d`` posture components and
     the end effector the first ``d`` task coordinates (``d`` = 2 or 3, the length of ``center``).
+
+    Parameters
+    ----------
+    center : sequence of float
+        The centre, 2 or 3 numbers.
+    radius : float
+        The radius, positive.
+    on : str
+        The point kept out.
+
+    Raises
+    ------
+    InvalidTypeError, InvalidInputError, ShapeError
+        A centre of another length, a radius that is not positive, or an empty ``on``.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> ek.Obstacle((1.0, 0.0), 0.3).describe()
+    {'kind': 'obstacle', 'center': [1.0, 0.0], 'radius': 0.3, 'on': 'platform'}
     """
 
     center: Any = (0.0, 0.0)

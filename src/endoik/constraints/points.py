@@ -30,7 +30,15 @@ POINTS = ("platform", "end_effector")
 
 class PointFunctions:
     """A SymPy point ``p(q, x)`` (d,) made numeric, with ``dp/dq`` (d, n) and ``dp/dx``
-    (d, p), evaluated on many postures at once."""
+    (d, p), evaluated on many postures at once.
+
+    Parameters
+    ----------
+    model : Model
+        The model (its postures ``q``, joints ``x`` and parameters).
+    expr : sympy.Matrix
+        The point, a column of ``d`` expressions.
+    """
 
     def __init__(self, model: Any, expr: sp.Matrix) -> None:
         expr = sp.Matrix(expr).subs(model.params)
@@ -64,6 +72,22 @@ class PointFunctions:
 
 
 def distance_function(points: PointFunctions, center: Array, radius: float) -> Any:
+    """``phi = radius - ||p(q, x) - center||`` and its derivatives, as a function of the motion.
+
+    Parameters
+    ----------
+    points : PointFunctions
+        The point ``p``.
+    center : ndarray, shape (d,)
+        The centre of the keep-out disc or ball.
+    radius : float
+        Its radius.
+
+    Returns
+    -------
+    callable
+        ``fn(q (N, n), x) -> (phi (N,), dphi/dq (N, n), dphi/dx (N, p))``.
+    """
     def fn(q: Array, x: Array) -> tuple[Array, Array, Array]:
         P, Dq, Dx = points(q, x)
         diff = P - center
@@ -75,7 +99,27 @@ def distance_function(points: PointFunctions, center: Array, radius: float) -> A
 
 
 def point_expr(model: Any, on: str, d: int) -> sp.Matrix:
-    """The SymPy point an obstacle acts on (see :class:`Obstacle`)."""
+    """The SymPy point an obstacle acts on (see :class:`~endoik.constraints.Obstacle`).
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    on : str
+        ``"platform"``, ``"end_effector"`` or a name of ``Model.points``.
+    d : int
+        The point's dimension, 2 or 3.
+
+    Returns
+    -------
+    sympy.Matrix
+        The point, a column of ``d`` expressions of ``q`` and ``x``.
+
+    Raises
+    ------
+    ChoiceError, InvalidInputError, ShapeError
+        A point the model does not have, or of another dimension.
+    """
     points = dict(getattr(model, "points", None) or {})
     if on not in POINTS and on not in points:
         raise ChoiceError("Obstacle.on", on, [*POINTS, *points])

@@ -41,10 +41,26 @@ SUBSAMPLES = 8
 
 
 def derivative_bounds(basis: Any, order: int, samples: int = 20001) -> Array:
-    """``max_t |phi_j^(order)(t)|`` (order 1 or 2) for each basis function: exact for Fourier
-    (``(k w)^order``) and Legendre (attained at the ends: ``n(n+1)/2 (2/T)`` and
-    ``n(n-1)(n+1)(n+2)/8 (2/T)^2``); for other bases the largest of ``samples`` values,
-    raised by 1 %."""
+    """``max_t |phi_j^(order)(t)|`` (order 1 or 2) for each basis function.
+
+    Exact for Fourier (``(k w)^order``) and Legendre (attained at the ends: ``n(n+1)/2 (2/T)``
+    and ``n(n-1)(n+1)(n+2)/8 (2/T)^2``); for other bases the largest of ``samples`` values,
+    raised by 1 %.
+
+    Parameters
+    ----------
+    basis : Basis
+        The control basis.
+    order : int
+        The derivative's order, 1 or 2.
+    samples : int
+        How many times a basis without a closed form is sampled on ``[0, T]``.
+
+    Returns
+    -------
+    ndarray, shape (b,)
+        The bound per basis function.
+    """
     b = basis.size
     if basis.kind == "fourier":
         w = 2 * math.pi / basis.T
@@ -73,12 +89,24 @@ def derivative_bounds(basis: Any, order: int, samples: int = 20001) -> Array:
 
 
 def rise(g: Array, curvature: Array | float) -> Array:
-    """Per sample, how far ``g`` can rise above its samples on the two neighbouring
-    intervals, given ``|g''| dt^2 <= curvature`` on each interval (``curvature`` per interval,
-    (N-1,), or one number): on ``[a, b]`` with the slope ``s = (g_b - g_a)/dt`` the excess of
-    ``max g`` over ``max(g_a, g_b)`` is at most ``(max(0, c/2 - |g_b - g_a|))^2 / (2 c)``
-    (``c = M2 dt^2``; ``c / 8`` for a flat interval, 0 once the slope is steep enough that the
-    maximum sits at an end)."""
+    """Per sample, how far ``g`` can rise above its samples on the two neighbouring intervals.
+
+    Given ``|g''| dt^2 <= c`` on an interval ``[a, b]``, the excess of ``max g`` over ``max(g_a,
+    g_b)`` is at most ``(max(0, c/2 - |g_b - g_a|))^2 / (2 c)`` (``c = M2 dt^2``; ``c / 8`` for
+    a flat interval, 0 once the slope is steep enough that the maximum sits at an end).
+
+    Parameters
+    ----------
+    g : ndarray, shape (N,)
+        The samples.
+    curvature : ndarray, shape (N-1,), or float
+        ``c`` per interval, or one number for all.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Per sample the larger excess of its two intervals.
+    """
     N = g.size
     out = np.zeros(N)
     if N < 2:
@@ -95,10 +123,24 @@ _MAXIMA: dict[tuple[Any, ...], Array] = {}
 
 
 def interval_maxima(basis: Any, t: Array) -> Array:
-    """``max |phi_j(t)|`` over each interval ``[t_k, t_k+1]`` of the grid ``t`` (N+1,), shape
-    (N, b): exact for a piecewise-constant basis (1 where the piece meets the interval); for
-    the others the largest of :data:`SUBSAMPLES` + 1 equally spaced values on the interval plus
-    ``max |phi_j'|`` times half their spacing, a bound. Kept per basis and grid."""
+    """``max |phi_j(t)|`` over each interval ``[t_k, t_k+1]`` of a grid.
+
+    Exact for a piecewise-constant basis (1 where the piece meets the interval); for the others
+    the largest of :data:`SUBSAMPLES` + 1 equally spaced values on the interval plus ``max
+    |phi_j'|`` times half their spacing, a bound. Kept per basis and grid.
+
+    Parameters
+    ----------
+    basis : Basis
+        The control basis.
+    t : ndarray, shape (N+1,)
+        The grid.
+
+    Returns
+    -------
+    ndarray, shape (N, b)
+        The bound per interval and basis function.
+    """
     key = (basis.kind, basis.size, float(basis.T), basis.function_texts, t.size,
            float(t[0]), float(t[-1]))
     hit = _MAXIMA.get(key)
@@ -154,6 +196,13 @@ class Speed:
     ``max phi`` over the interval, :meth:`margin` into the back-off that the rows impose: zero
     where ``phi`` is monotone, second order in ``dt`` where it turns slowly (at a closest
     approach ``w . u`` vanishes), ``L dt / 2`` at worst.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem (its model's ``G(q)`` and its basis).
+    t : ndarray, shape (N+1,)
+        The check grid.
     """
 
     def __init__(self, problem: Any, t: Array) -> None:

@@ -28,7 +28,23 @@ class StateBounds(Constraint):
     """Bounds ``lower <= q_i(t) <= upper`` on one posture component along the whole motion,
     for example the steering angle of the kinematic car, ``|phi| <= phi_max``.
 
-    ``state`` is the component's index in ``Model.q`` or its symbol's name.
+    Parameters
+    ----------
+    state : int or str
+        The component's index in ``Model.q`` or its symbol's name.
+    lower, upper : float or None
+        The bounds (None or an infinity: that side free).
+
+    Raises
+    ------
+    InvalidTypeError, InvalidInputError, ShapeError
+        A state that is neither an index nor a name, or bounds out of order.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> ek.StateBounds("phi", -0.5, 0.5).describe()
+    {'kind': 'state_bounds', 'state': 'phi', 'lower': -0.5, 'upper': 0.5}
     """
 
     state: int | str = 0

@@ -20,7 +20,23 @@ Array = NDArray[np.float64]
 class MotionFunctions(Family):
     """Rows of functions of the motion ``phi(q(t_j), x) <= 0`` on the fine check grid, with
     gradients ``[dphi/dq S_j, dphi/dx]`` and the between-sample margin ``L dt / 2`` of
-    :class:`Speed` (a bound on how far ``phi`` rises between two samples)."""
+    :class:`Speed` (a bound on how far ``phi`` rises between two samples).
+
+    Parameters
+    ----------
+    owner : int
+        The index of the constraint in the bound list.
+    s : int
+        The number of unknowns ``c``.
+    mb : int
+        The number of control coefficients ``m b`` (the first columns of ``c``).
+    items : list of (str, callable)
+        Per component its label and ``fn(q (N, n), x) -> (phi (N,), dphi/dq (N, n),
+        dphi/dx (N, p))``.
+    speed : Speed, optional
+        The speed bounds on the check grid (None: no between-sample margin, a model without
+        postures).
+    """
 
     needs_motion = True
 
@@ -105,6 +121,24 @@ class MotionFunctions(Family):
 
 
 def state_function(index: int, sign: float, bound: float, n: int, p: int) -> Any:
+    """``phi = sign (q_index - bound)`` and its derivatives, as a function of the motion.
+
+    Parameters
+    ----------
+    index : int
+        The posture component.
+    sign : float
+        +1 for an upper bound, -1 for a lower one.
+    bound : float
+        The bound.
+    n, p : int
+        The numbers of postures and of static joints.
+
+    Returns
+    -------
+    callable
+        ``fn(q (N, n), x) -> (phi (N,), dphi/dq (N, n), dphi/dx (N, p))``.
+    """
     def fn(q: Array, x: Array) -> tuple[Array, Array, Array]:
         N = q.shape[0]
         dq = np.zeros((N, n))
