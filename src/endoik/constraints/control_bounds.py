@@ -65,9 +65,9 @@ class ControlBounds(Constraint):
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "lower", read_bound("ControlBounds.lower", self.lower,
-                                                 default=-math.inf))
+                                                      default=-math.inf))
         object.__setattr__(self, "upper", read_bound("ControlBounds.upper", self.upper,
-                                                 default=math.inf))
+                                                      default=math.inf))
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "lower": self.lower, "upper": self.upper}

@@ -80,9 +80,9 @@ class JointLimits(Constraint):
             object.__setattr__(self, "lower", None)  # the model's own limits, when bound
         else:
             object.__setattr__(self, "lower", read_bound("JointLimits.lower", self.lower,
-                                                     default=-math.inf))
+                                                          default=-math.inf))
             object.__setattr__(self, "upper", read_bound("JointLimits.upper", self.upper,
-                                                     default=math.inf))
+                                                          default=math.inf))
         if self.joints is not None:
             if isinstance(self.joints, str):
                 object.__setattr__(self, "joints", (self.joints,))

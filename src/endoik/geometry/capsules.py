@@ -88,7 +88,20 @@ class _CapsulePoses:
 class CapsuleGeometry:
     """Capsules of ``radius`` between consecutive points of ``Model.points`` (all of them in
     order, or the names ``points``), for a model without a URDF; planar points lie in the
-    plane z = 0. The segments must keep their lengths (links between joint origins)."""
+    plane z = 0. The segments must keep their lengths (links between joint origins).
+
+    Parameters
+    ----------
+    radius : float
+        The capsules' radius, positive.
+    points : sequence of str, optional
+        The names of ``Model.points`` to join, in order (None: all of them).
+
+    Raises
+    ------
+    InvalidInputError, InvalidTypeError
+        A radius that is not a positive number.
+    """
 
     radius: float = 0.05
     points: Sequence[str] | None = None

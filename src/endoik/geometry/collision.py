@@ -67,7 +67,23 @@ NEAR = 0.05
 def robot_geometry(model: Any) -> RobotGeometry | CapsuleGeometry:
     """The collision geometry of a model: the shipped robots' (:func:`endoik.models.tiago`,
     :func:`endoik.models.ur5_car` with their default mounts), otherwise capsules of radius
-    :data:`CAPSULE_RADIUS` between consecutive ``Model.points`` (ModelError without them)."""
+    :data:`CAPSULE_RADIUS` between consecutive ``Model.points``.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+
+    Returns
+    -------
+    RobotGeometry or CapsuleGeometry
+        Its bodies.
+
+    Raises
+    ------
+    ModelError
+        A model with neither a shipped geometry nor two ``Model.points``.
+    """
     name = str(getattr(model, "name", ""))
     if name.startswith("tiago"):
         return RobotGeometry.tiago()

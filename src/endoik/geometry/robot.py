@@ -36,9 +36,20 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class RobotBody:
-    """One collision body: ``shape`` (its pose relative to the frame) fixed to ``frame`` (0:
-    the arm's base on the platform; i: the child link of the chain's i-th moving joint),
-    from the link ``link``."""
+    """One collision body of a robot, fixed to one frame of its chain.
+
+    Parameters
+    ----------
+    name : str
+        The body's name in labels.
+    link : str
+        The link it comes from.
+    frame : int
+        The frame it is fixed to (0: the arm's base on the platform; i: the child link of the
+        chain's i-th moving joint).
+    shape : Shape
+        Its shape, posed relative to the frame.
+    """
 
     name: str
     link: str
@@ -48,9 +59,21 @@ class RobotBody:
 
 @dataclass
 class Poses:
-    """Bodies' poses at N postures: ``R`` (N, B, 3, 3), ``p`` (N, B, 3); the platform's point
-    ``base`` (N, 3) (None without a platform); the joints' world ``axes`` and ``origins``
-    (N, p, 3)."""
+    """Bodies' poses at N postures, with what the point Jacobians need.
+
+    Parameters
+    ----------
+    R : ndarray, shape (N, B, 3, 3)
+        The bodies' orientations in the world.
+    p : ndarray, shape (N, B, 3)
+        Their positions.
+    base : ndarray, shape (N, 3), or None
+        The platform's point (None without a platform).
+    axes, origins : ndarray, shape (N, p, 3)
+        The joints' world axes and origins.
+    geometry : RobotGeometry
+        The geometry posed.
+    """
 
     R: Array
     p: Array
@@ -168,11 +191,21 @@ def _axis_rotation(a: Array, q: Array) -> Array:
 
 @dataclass
 class BoundGeometry:
-    """A geometry on one model: ``zrows`` names each generalised coordinate ``z`` as a posture
-    ``("q", i)`` or a static joint ``("x", j)``; ``rigid`` says the bodies move rigidly with
-    the platform (static joints: self distances constant along the motion); ``evaluate(q (N,
-    n), x (p,))`` gives the bodies' poses; ``home`` a posture and joints (q, x) at which pairs
-    already touching are not checked."""
+    """A geometry on one model.
+
+    Parameters
+    ----------
+    zrows : list of (str, int)
+        Each generalised coordinate ``z`` as a posture ``("q", i)`` or a static joint
+        ``("x", j)``.
+    rigid : bool
+        Whether the bodies move rigidly with the platform (static joints: self distances
+        constant along the motion).
+    evaluate : callable
+        ``evaluate(q (N, n), x (p,))``, the bodies' poses.
+    home : (ndarray, ndarray)
+        A posture and joints ``(q, x)`` at which pairs already touching are not checked.
+    """
 
     zrows: list[tuple[str, int]]
     rigid: bool
@@ -187,15 +220,24 @@ class RobotGeometry:
     Built by :meth:`from_urdf`, :meth:`tiago`, :meth:`ur5_car` or :meth:`capsules`; bound to
     a model by :class:`~endoik.geometry.Collision`.
 
-    Attributes
+    Parameters
     ----------
     bodies : tuple of RobotBody
+        The collision bodies.
     joints : tuple of str
         The chain's moving joints, in order (the names of the model's joint symbols).
     kinds : tuple of str
         ``"revolute"`` or ``"prismatic"`` per joint.
+    axes_local : tuple of ndarray
+        Each joint's axis in its own frame.
+    constants : tuple of ndarray
+        The chain's constant transforms between joints.
+    mount : ndarray, shape (4, 4)
+        The arm's base on the platform.
     platform : bool
         Whether the chain stands on a platform whose pose is the first three postures.
+    tip : str
+        The chain's tip link.
     """
 
     bodies: tuple[RobotBody, ...]
@@ -494,11 +536,27 @@ def _urdf_shape(col: Any, urdf: Path, link: str) -> Shape | None:
 
 
 def check_against(geometry: RobotGeometry, model: Any) -> tuple[list[int], int, bool]:
-    """How ``geometry``'s joints and platform map onto ``model``: the posture indices of the
-    joints (driven arm) or the static joint indices, the number of platform postures, and
-    whether the joints are static; ModelError when they do not match (different names, a
-    platform whose pose is not the first three postures, a mount that does not reproduce the
-    model's tip)."""
+    """How ``geometry``'s joints and platform map onto ``model``.
+
+    Parameters
+    ----------
+    geometry : RobotGeometry
+        The robot's bodies.
+    model : Model
+        The model they are bound to.
+
+    Returns
+    -------
+    tuple
+        The posture indices of the joints (driven arm) or the static joint indices, the number
+        of platform postures, and whether the joints are static.
+
+    Raises
+    ------
+    ModelError
+        They do not match: different names, a platform whose pose is not the first three
+        postures, a mount that does not reproduce the model's tip.
+    """
     qn = [str(s) for s in model.q]
     xn = [str(s) for s in model.x]
     names = list(geometry.joints)

@@ -31,7 +31,25 @@ Array = NDArray[np.float64]
 
 def pose_matrix(pose: Any, name: str = "pose") -> Array:
     """A 4x4 pose from None (identity), a 4x4 matrix, ``(xyz, rpy)`` or a mapping ``{xyz, rpy}``
-    (either key may be left out)."""
+    (either key may be left out).
+
+    Parameters
+    ----------
+    pose : object
+        The pose as given.
+    name : str
+        The argument's name, for messages.
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+        The homogeneous transform.
+
+    Raises
+    ------
+    InvalidInputError, InvalidTypeError, ShapeError
+        A value that is not a pose.
+    """
     if pose is None:
         return np.eye(4)
     if isinstance(pose, Mapping):
@@ -72,7 +90,15 @@ def _positive(name: str, value: Any) -> float:
 
 
 class Shape:
-    """Root of the shapes: a ``pose`` (4, 4) and an optional ``name``."""
+    """Root of the shapes.
+
+    Parameters
+    ----------
+    pose : ndarray, shape (4, 4)
+        The shape's frame.
+    name : str
+        Its name in labels (optional).
+    """
 
     kind = "shape"
     pose: Array
@@ -121,7 +147,22 @@ def _init_pose(obj: Any) -> None:
 
 @dataclass(frozen=True, eq=False)
 class Box(Shape):
-    """A box of edge lengths ``size = (sx, sy, sz)`` centred at its frame's origin."""
+    """A box centred at its frame's origin.
+
+    Parameters
+    ----------
+    size : sequence of float
+        The edge lengths ``(sx, sy, sz)``, positive.
+    pose : pose, optional
+        Its frame (see :func:`pose_matrix`; None: the identity).
+    name : str
+        Its name in labels.
+
+    Raises
+    ------
+    InvalidInputError, InvalidTypeError, ShapeError
+        A size or pose that is not valid.
+    """
 
     size: Any = (1.0, 1.0, 1.0)
     pose: Any = None
@@ -155,7 +196,22 @@ class Box(Shape):
 
 @dataclass(frozen=True, eq=False)
 class Sphere(Shape):
-    """A sphere of ``radius`` centred at its frame's origin."""
+    """A sphere centred at its frame's origin.
+
+    Parameters
+    ----------
+    radius : float
+        Its radius, positive.
+    pose : pose, optional
+        Its frame (see :func:`pose_matrix`; None: the identity).
+    name : str
+        Its name in labels.
+
+    Raises
+    ------
+    InvalidInputError, InvalidTypeError, ShapeError
+        A size or pose that is not valid.
+    """
 
     radius: float = 0.5
     pose: Any = None
@@ -187,7 +243,24 @@ class Sphere(Shape):
 
 @dataclass(frozen=True, eq=False)
 class Cylinder(Shape):
-    """A cylinder of ``radius`` and ``length`` along its frame's z, centred at the origin."""
+    """A cylinder along its frame's z, centred at the origin.
+
+    Parameters
+    ----------
+    radius : float
+        Its radius, positive.
+    length : float
+        Its length, positive.
+    pose : pose, optional
+        Its frame (see :func:`pose_matrix`; None: the identity).
+    name : str
+        Its name in labels.
+
+    Raises
+    ------
+    InvalidInputError, InvalidTypeError, ShapeError
+        A size or pose that is not valid.
+    """
 
     radius: float = 0.5
     length: float = 1.0
@@ -246,8 +319,25 @@ _HULLS: dict[tuple[str, tuple[float, ...]], tuple[Any, Array]] = {}
 
 @dataclass(frozen=True, eq=False)
 class Mesh(Shape):
-    """A mesh file (STL, OBJ, COLLADA; read by coal's mesh loader) scaled by ``scale`` (one
-    number or three); distances use its convex hull."""
+    """A mesh file (STL, OBJ, COLLADA; read by coal's mesh loader); distances use its convex
+    hull.
+
+    Parameters
+    ----------
+    path : str or path
+        The mesh file.
+    scale : float or sequence of float
+        One number or three.
+    pose : pose, optional
+        Its frame (see :func:`pose_matrix`; None: the identity).
+    name : str
+        Its name in labels.
+
+    Raises
+    ------
+    InvalidInputError, InvalidTypeError, ShapeError
+        A missing file, a scale or pose that is not valid.
+    """
 
     path: Any = ""
     scale: Any = 1.0
