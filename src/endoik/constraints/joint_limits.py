@@ -33,7 +33,7 @@ from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
 if TYPE_CHECKING:
     from endoik.constraints.bound import BoundConstraints
 
-__all__ = ["JointLimits", "ModelLimits", "StaticJoints", "model_limits"]
+__all__ = ["JointLimits", "StaticJoints", "model_limits"]
 
 
 @dataclass(frozen=True)
@@ -254,7 +254,7 @@ class StaticJoints(Family):
 
 
 @dataclass(frozen=True)
-class ModelLimits(Constraint):
+class _ModelLimits(Constraint):
     """Placeholder of a problem file's ``joint_limits = "model"``: replaced by
     :func:`~endoik.constraints.resolve` with the model's own limits.
 
@@ -348,7 +348,7 @@ class _Parser(ConstraintParser):
 
     def entries(self, value: Any, where: str) -> list[Constraint]:
         if value == "model":
-            return [ModelLimits()]
+            return [_ModelLimits()]
         return super().entries(value, where)
 
     def text_value(self, key: str, value: Any, pair: str) -> Any:
