@@ -29,7 +29,7 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,6 +50,9 @@ from endoik.geometry.capsules import CapsuleGeometry
 from endoik.geometry.robot import RobotGeometry
 from endoik.geometry.scene import Scene
 from endoik.geometry.shapes import Box
+
+if TYPE_CHECKING:
+    from endoik.constraints import BoundConstraints
 
 __all__ = ["Collision", "robot_geometry"]
 
@@ -180,7 +183,7 @@ class Collision(Constraint):
                 "ignore": [list(i) if isinstance(i, tuple) else i for i in self.ignore],
                 "scene": self.scene.describe()}
 
-    def families(self, owner: int, bound: Any) -> list[Family]:
+    def families(self, owner: int, bound: BoundConstraints) -> list[Family]:
         """The rows of this constraint on the problem of ``bound`` (see
         :mod:`endoik.constraints`).
 

@@ -5,8 +5,9 @@ frame of the chain: frame 0 is the arm's base on the platform (the platform's po
 heading)`` times the mount), frame ``i`` the child link of the chain's ``i``-th moving joint.
 :meth:`RobotGeometry.from_urdf` takes them from a URDF's ``collision`` elements: every link
 joined by fixed joints to a frame of the chain, and the links beyond a joint that is not in the
-chain (a head, the fingers) at that joint's zero. :meth:`RobotGeometry.capsules` builds them
-for a model without a URDF, capsules between consecutive points of ``Model.points``.
+chain (a head, the fingers) at that joint's zero. For a model without a URDF,
+:class:`~endoik.geometry.capsules.CapsuleGeometry` puts capsules between consecutive points of
+``Model.points``.
 
 :meth:`RobotGeometry.evaluate` gives, at many postures at once, every body's pose in the world
 and the quantities the collision rows need: the platform's point and each joint's world axis and
@@ -217,7 +218,7 @@ class BoundGeometry:
 class RobotGeometry:
     """The collision bodies of a robot, fixed to the frames of its chain.
 
-    Built by :meth:`from_urdf`, :meth:`tiago`, :meth:`ur5_car` or :meth:`capsules`; bound to
+    Built by :meth:`from_urdf`, :meth:`tiago` or :meth:`ur5_car`; bound to
     a model by :class:`~endoik.geometry.Collision`.
 
     Parameters
