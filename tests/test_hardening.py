@@ -459,7 +459,7 @@ def test_worker_and_disk_failures_end_in_one_line(files: Path, threads_cluster: 
     out = files / "out"
     assert json.loads((out / sweep_mod.MANIFEST).read_text())["files"] == []
     sw = sweep_mod.load_sweep(files / "sweep.toml")
-    assert sweep_mod._check_out(sw, out) is False  # resumable: the folder is this sweep's
+    assert sweep_mod.check_out(sw, out) is False  # resumable: the folder is this sweep's
 
 
 # --- 10. models --toml reads back to the same model --------------------------------------------

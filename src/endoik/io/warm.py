@@ -159,7 +159,7 @@ def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any]
     built by a Python file, constraints, options that are not plain JSON). A TOML model file
     (relative to ``base``, as :func:`endoik.io.config.build_problem` reads it) enters by the
     SHA-256 of its bytes, the shipped robots by that of their URDF files."""
-    from endoik.io.config import _spec_path
+    from endoik.io.modelspec import spec_path
     from endoik.models import CATALOGUE
     from endoik.models.robots import example_robot_data
 
@@ -168,7 +168,7 @@ def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any]
         return None
     paths: dict[str, Callable[[], Path]]
     if spec.endswith(".toml"):
-        paths = {"model file": lambda: _spec_path(spec, base)[0]}
+        paths = {"model file": lambda: spec_path(spec, base)[0]}
     elif spec in CATALOGUE:
         paths = {rel: functools.partial(example_robot_data, rel)
                  for rel in CATALOGUE[spec].files}
