@@ -13,7 +13,27 @@ __all__ = ["replace_file"]
 
 
 def replace_file(path: Path, write: Callable[[Path], object], parameter: str = "path") -> Path:
-    """Write through a temporary file beside ``path``, so that no half-written file is left."""
+    """Write through a temporary file beside ``path``, so that no half-written file is left.
+
+    Parameters
+    ----------
+    path : Path
+        The file to write; its folder is made where it is missing.
+    write : callable
+        Writes the contents into the temporary file it is given.
+    parameter : str
+        The name an error gives for ``path``.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    InvalidInputError
+        The file cannot be written (a read-only folder, a full disk).
+    """
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)

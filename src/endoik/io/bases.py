@@ -49,7 +49,18 @@ def default_basis(entry: CatalogueEntry | str | None) -> tuple[str, int, float]:
     """``(kind, size, T)`` used when none is given: the catalogue entry's own basis (the
     paper's ``{1, sin t}`` on ``T = 2 pi`` for ``chained-form``), else
     :data:`DEFAULT_BASIS` (also for every model that is not from the catalogue, whatever its
-    name). ``entry`` is a catalogue entry, a catalogue name, or None."""
+    name). ``entry`` is a catalogue entry, a catalogue name, or None.
+
+    Parameters
+    ----------
+    entry : CatalogueEntry, str or None
+        A catalogue entry, a catalogue name, or None.
+
+    Returns
+    -------
+    tuple
+        ``(kind, size, T)``: a kind of :data:`BASIS_KINDS`, functions per control, horizon.
+    """
     if isinstance(entry, str):
         entry = CATALOGUE.get(entry)
     if isinstance(entry, CatalogueEntry) and entry.basis is not None:
@@ -58,6 +69,28 @@ def default_basis(entry: CatalogueEntry | str | None) -> tuple[str, int, float]:
 
 
 def basis_size(size: Any, kind: str) -> int:
+    """The number of functions per control ``b`` of a basis of ``kind``, checked against
+    what the kind takes: 2 for ``paper``, an odd ``2K+1`` for ``fourier``.
+
+    Parameters
+    ----------
+    size : int
+        Functions per control, as given.
+    kind : str
+        A kind of :data:`BASIS_KINDS`.
+
+    Returns
+    -------
+    int
+        ``size``, checked.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``size`` is not an integer.
+    InvalidInputError
+        ``size`` is out of range for ``kind``.
+    """
     if isinstance(size, bool) or not isinstance(size, int):
         raise InvalidTypeError("basis_size", size, "an integer: basis functions per control")
     if kind == "paper":
@@ -73,7 +106,29 @@ def basis_size(size: Any, kind: str) -> int:
 
 def make_basis(kind: str, size: int | None, T: float) -> Basis:
     """A control basis by kind name (one of :data:`BASIS_KINDS`), size (functions per
-    control; None for the kind's default) and horizon ``T``."""
+    control; None for the kind's default) and horizon ``T``.
+
+    Parameters
+    ----------
+    kind : str
+        A kind of :data:`BASIS_KINDS`.
+    size : int or None
+        Functions per control; None for the kind's default.
+    T : float
+        The horizon, positive.
+
+    Returns
+    -------
+    Basis
+        The control basis.
+
+    Raises
+    ------
+    ChoiceError
+        ``kind`` is not a kind of :data:`BASIS_KINDS`.
+    InvalidInputError
+        ``size`` or ``T`` out of range.
+    """
     if not isinstance(kind, str) or kind not in BASIS_KINDS:
         raise ChoiceError("basis", kind, BASIS_KINDS)
     b = _DEFAULT_SIZE[kind] if size is None else basis_size(size, kind)
@@ -92,7 +147,18 @@ def make_basis(kind: str, size: int | None, T: float) -> Basis:
 
 def basis_name(basis: Basis | None) -> str | None:
     """The :data:`BASIS_KINDS` name of ``basis`` (``paper`` for the paper's functions), or
-    None when it has none (other functions, or no basis)."""
+    None when it has none (other functions, or no basis).
+
+    Parameters
+    ----------
+    basis : Basis or None
+        A control basis.
+
+    Returns
+    -------
+    str or None
+        Its kind's name, or None.
+    """
     if basis is None:
         return None
     if basis.kind == "functions":
@@ -102,7 +168,29 @@ def basis_name(basis: Basis | None) -> str | None:
 
 def choose_basis(model: Model, entry: CatalogueEntry | None, kind: Any, size: Any, T: Any
             ) -> tuple[str, int, float]:
-    """``(kind, b, T)``: the default basis of ``model`` with the given values overriding it."""
+    """``(kind, b, T)``: the default basis of ``model`` with the given values overriding it.
+
+    Parameters
+    ----------
+    model : Model
+        The problem's model.
+    entry : CatalogueEntry or None
+        Its catalogue entry, whose basis is the default.
+    kind, size, T : optional
+        The kind, functions per control and horizon given (None: the default's).
+
+    Returns
+    -------
+    tuple
+        ``(kind, b, T)``, checked.
+
+    Raises
+    ------
+    ChoiceError
+        ``kind`` is not a kind of :data:`BASIS_KINDS`.
+    InvalidInputError
+        ``size`` or ``T`` out of range.
+    """
     kind0, size0, T0 = default_basis(entry)
     if kind is not None:
         if not isinstance(kind, str) or kind not in BASIS_KINDS:
@@ -119,7 +207,26 @@ def platform_basis(model: Model, kind: str | None = None, size: int | None = Non
                    ) -> Basis | None:
     """The basis of a problem for ``model``: :func:`default_basis` with any of ``kind``,
     ``size`` (functions per control) and ``T`` overriding it (a new ``kind`` takes that
-    kind's default size); None for a stationary arm."""
+    kind's default size); None for a stationary arm.
+
+    Parameters
+    ----------
+    model : Model
+        The problem's model.
+    kind : str, optional
+        A kind of :data:`BASIS_KINDS`.
+    size : int, optional
+        Functions per control.
+    T : float, optional
+        The horizon.
+    entry : CatalogueEntry, optional
+        The model's catalogue entry, whose basis is the default.
+
+    Returns
+    -------
+    Basis or None
+        The basis, or None when ``model.n == 0``.
+    """
     if model.n == 0:
         return None
     return make_basis(*choose_basis(model, entry, kind, size, T))

@@ -109,6 +109,26 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
     ``steps``, ``metric``) are refused for one. Numbers may be constant texts such as
     ``"2*pi"``. Errors name the key; relative file names are taken relative to ``base``.
     The memory the problem's tables need is checked before they are made.
+
+    Parameters
+    ----------
+    options : Mapping
+        Problem options, keys of :data:`BUILD_KEYS`.
+    base : Path, optional
+        The folder that relative file names are taken relative to.
+
+    Returns
+    -------
+    Problem
+        The problem, with its constraints.
+
+    Raises
+    ------
+    ChoiceError
+        A key that is not a key of :data:`BUILD_KEYS`, or an unknown model or basis name.
+    InvalidInputError
+        A missing model, a value out of range, a key that means nothing for a stationary arm,
+        tables too large for the memory.
     """
     from endoik.problem.problem import Problem
 
@@ -241,6 +261,23 @@ def load_problem_file(path: str | Path) -> dict[str, Any]:
     Keys may be written with dashes or underscores (``max-iter`` or ``max_iter``); unknown
     keys are refused, naming the file, the key and the valid ones. A relative model file name
     is resolved against the problem file's folder (see ``build_problem(base=...)``).
+
+    Parameters
+    ----------
+    path : str or Path
+        A TOML problem file, or a JSON one (a result's ``rerun`` block or an object of keys).
+
+    Returns
+    -------
+    dict
+        The options by key, with underscores.
+
+    Raises
+    ------
+    InvalidInputError
+        The file cannot be read, holds tables of another kind of file, or sets a key twice.
+    ChoiceError
+        A key that is not a key of :data:`PROBLEM_KEYS`.
     """
     from endoik.models.robotspec import is_robot_spec
 

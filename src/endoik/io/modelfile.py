@@ -197,6 +197,26 @@ def _input_matrix(G_raw: Any, source: str, n: int, m: int,
 
 
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """The tables of the TOML file ``path``, read as data (a regular file of at most 16
+    MiB).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    what : str
+        What the file is (``"model file"``, ``"problem"``), the parameter an error names.
+
+    Returns
+    -------
+    dict
+        The parsed tables.
+
+    Raises
+    ------
+    InvalidInputError
+        No such file, a file that cannot be read, or text that is not valid TOML.
+    """
     p = Path(path)
     if not p.is_file():
         raise InvalidInputError(what, str(p), "an existing TOML file")
@@ -214,7 +234,18 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
 
 
 def file_kind(data: Mapping[str, Any]) -> str:
-    """What a parsed TOML file looks like: a model, sweep or problem file."""
+    """What a parsed TOML file looks like: a model, sweep or problem file.
+
+    Parameters
+    ----------
+    data : Mapping
+        The parsed tables of a TOML file.
+
+    Returns
+    -------
+    str
+        A phrase for an error message: which kind of file it looks like.
+    """
     if set(data) == {"model"} and isinstance(data["model"], Mapping):
         return "a model file (one [model] table)"
     if set(data) & {"problem", "solver", "sweep"} and all(isinstance(v_, Mapping)
@@ -224,7 +255,26 @@ def file_kind(data: Mapping[str, Any]) -> str:
 
 
 def load_model(path: str | Path) -> Model:
-    """Read a TOML model file (format in the module docstring) into a :class:`~endoik.Model`."""
+    """Read a TOML model file (format in the module docstring) into a :class:`~endoik.Model`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The model file.
+
+    Returns
+    -------
+    Model
+        The model it describes.
+
+    Raises
+    ------
+    InvalidInputError
+        The file cannot be read or is not valid TOML.
+    ModelError
+        It holds other tables than ``[model]``, or a ``[model]`` that
+        :func:`model_from_dict` refuses.
+    """
     data = read_toml(path, "model file")
     if set(data) != {"model"}:
         raise ModelError(f"{path}: expected a model file with exactly one table [model], got "
@@ -301,7 +351,25 @@ def model_to_toml(model: Model) -> str:
     """The TOML model file text of ``model``, which :func:`load_model` reads back to the same
     model (names, parameter values, positivity of the symbols, expressions); a model that a
     file cannot hold (a function outside the grammar, such as ``sign``) raises ModelError
-    naming it."""
+    naming it.
+
+    Parameters
+    ----------
+    model : Model
+        The model to write.
+
+    Returns
+    -------
+    str
+        The text of its model file.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``model`` is not an :class:`~endoik.Model`.
+    ModelError
+        The model cannot be written as a file that reads back to the same model.
+    """
     if not isinstance(model, Model):
         raise InvalidTypeError("model", model, "an endoik.Model")
 

@@ -28,7 +28,20 @@ __all__ = ["model_sources", "resolve_model", "resolve_spec", "spec_path"]
 
 
 def spec_path(spec: str, base: Path | None) -> tuple[Path, str]:
-    """``(file, factory)`` of a file spec (factory empty for TOML), relative to ``base``."""
+    """``(file, factory)`` of a file spec (factory empty for TOML), relative to ``base``.
+
+    Parameters
+    ----------
+    spec : str
+        A file spec, ``file.toml`` or ``file.py:factory``.
+    base : Path or None
+        The folder a relative file name is taken relative to.
+
+    Returns
+    -------
+    tuple
+        ``(file, factory)``, the factory's name empty for a TOML file.
+    """
     file, func = (spec.rpartition(":")[0], spec.rpartition(":")[2]) if ".py:" in spec \
         else (spec, "")
     path = Path(file)
@@ -79,7 +92,20 @@ def _raised(exc: BaseException) -> str:
 
 
 def model_sources(spec: str, base: Path | None = None) -> list[Path]:
-    """The files a model spec reads (the TOML file or the Python file), for digests."""
+    """The files a model spec reads (the TOML file or the Python file), for digests.
+
+    Parameters
+    ----------
+    spec : str
+        A model spec.
+    base : Path, optional
+        The folder a relative file name is taken relative to.
+
+    Returns
+    -------
+    list of Path
+        The file the spec reads; empty for a catalogue name.
+    """
     if not isinstance(spec, str) or spec in CATALOGUE:
         return []
     if spec.endswith(".toml") or ".py:" in spec:
@@ -127,6 +153,33 @@ def _with_params(model: Model, entry: CatalogueEntry | None, lengths: list[float
 
 def resolve_spec(spec: Any, lengths: Any, params: Any, base: Path | None
              ) -> tuple[Model, CatalogueEntry | None]:
+    """The model named by a model spec and its catalogue entry (None for a file or a robot's
+    table); ``lengths`` and ``params`` adjust it, as :func:`resolve_model` says.
+
+    Parameters
+    ----------
+    spec : str or Mapping
+        A model spec, or a robot's table (``{urdf = FILE, tip = LINK, ...}``).
+    lengths : sequence of float or None
+        Link lengths (planar-arm only).
+    params : Mapping or None
+        Parameter values by name.
+    base : Path or None
+        The folder that relative file names are taken relative to.
+
+    Returns
+    -------
+    tuple
+        ``(model, entry)``.
+
+    Raises
+    ------
+    ChoiceError
+        A name that is neither in the catalogue nor a file spec.
+    InvalidInputError
+        ``lengths`` for another model than planar-arm, an unknown parameter, a value the
+        factory refuses, a factory file that cannot be run.
+    """
     from endoik.models.robotspec import is_robot_spec, robot_from_spec
 
     if is_robot_spec(spec):  # {urdf = FILE, tip = LINK, ...} or {dh = FILE, ...}
@@ -165,5 +218,29 @@ def resolve_model(spec: str, *, lengths: Sequence[float] | None = None,
     the parameter symbols' assumptions (a positive symbol takes a positive value). Relative
     file names are taken relative to ``base`` (for example the folder of a problem file). A
     ``file.py:factory`` spec imports, hence runs, that file.
+
+    Parameters
+    ----------
+    spec : str
+        A catalogue name, ``file.toml`` or ``file.py:factory``.
+    lengths : sequence of float, optional
+        Link lengths (planar-arm only).
+    params : Mapping, optional
+        Parameter values by name (numbers or constant texts).
+    base : Path, optional
+        The folder that relative file names are taken relative to.
+
+    Returns
+    -------
+    Model
+        The model.
+
+    Raises
+    ------
+    ChoiceError
+        A name that is neither in the catalogue nor a file spec.
+    InvalidInputError
+        ``lengths`` for another model than planar-arm, an unknown parameter, a value the
+        factory refuses, a factory file that cannot be run.
     """
     return resolve_spec(spec, lengths, params, base)[0]

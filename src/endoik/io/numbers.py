@@ -16,7 +16,20 @@ __all__ = ["POSE_FORMS", "numbers", "parse_number", "parse_target", "relabel"]
 
 
 def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
-    """A copy of ``exc`` (same class) naming ``parameter`` instead of ``exc.parameter``."""
+    """A copy of ``exc`` (same class) naming ``parameter`` instead of ``exc.parameter``.
+
+    Parameters
+    ----------
+    exc : InvalidInputError
+        The error.
+    parameter : str
+        The name the copy gives, such as ``"sweep.toml: [solver] h"``.
+
+    Returns
+    -------
+    InvalidInputError
+        The copy, with its message naming ``parameter``.
+    """
     new = type(exc).__new__(type(exc))
     new.__dict__.update(exc.__dict__)
     new.parameter = parameter
@@ -28,6 +41,28 @@ def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
 
 
 def numbers(name: str, value: Any) -> list[float]:
+    """A list of numbers from a number, a constant text or a list of them (each read by
+    :func:`endoik.expressions.parse_number`).
+
+    Parameters
+    ----------
+    name : str
+        The parameter an error names.
+    value : number, str or list
+        What was given.
+
+    Returns
+    -------
+    list of float
+        The numbers.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``value`` is neither a number nor a non-empty list.
+    InvalidInputError
+        An entry that is not a number.
+    """
     if isinstance(value, int | float | str) and not isinstance(value, bool):
         value = [value]
     if not isinstance(value, list | tuple) or not value:
@@ -52,6 +87,30 @@ def parse_target(problem: Any, value: Any, name: str = "target") -> Any:
     [...]}``, with URDF's fixed-axis roll-pitch-yaw angles in radians (``R = Rz(yaw)
     Ry(pitch) Rx(roll)``, :func:`endoik.problem.tasks.pose_from_xyz_rpy`). A matrix that is not a
     rigid transform is refused by :func:`endoik.problem.tasks.validate_pose`.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem the target is for.
+    value : list, table or matrix
+        The target as given.
+    name : str
+        The parameter an error names.
+
+    Returns
+    -------
+    ndarray
+        The flat target, ``problem.dim`` numbers.
+
+    Raises
+    ------
+    InvalidTypeError
+        A table for a task that has no pose.
+    InvalidInputError
+        A table with other keys than ``xyz`` and ``rpy``, a pose that is not a rigid
+        transform.
+    ShapeError
+        Rows of different lengths, or a number of values that is no form of the target.
     """
     import numpy as np
 
