@@ -38,7 +38,17 @@ MAX_ROWS = 2_000_000
 class Motion:
     """Samples of a solution's motion: ``t`` (N,), posture ``q`` (N, n), controls ``u``
     (N, m), arm joints ``x`` (N, p) and task coordinates ``y = k(q, x)`` (N, r), with the
-    column names of each part."""
+    column names of each part.
+
+    Parameters
+    ----------
+    t : ndarray
+        Times (N,), seconds.
+    q, u, x, y : ndarray
+        Posture (N, n), controls (N, m), arm joints (N, p), task coordinates (N, r).
+    q_names, u_names, x_names, y_names : tuple of str
+        The column names of each part.
+    """
 
     t: NDArray[np.float64]
     q: NDArray[np.float64]
@@ -70,6 +80,23 @@ class Motion:
 
 
 def as_result(result: Any) -> Any:
+    """``result``, checked to be a solve's result (every export starts from one).
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+
+    Returns
+    -------
+    SolveResult
+        ``result``.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``result`` is not an :class:`~endoik.SolveResult`.
+    """
     from endoik.solve.result import SolveResult
 
     if not isinstance(result, SolveResult):
@@ -81,6 +108,16 @@ def output_names(model: Any) -> tuple[str, ...]:
     """Names of the task coordinates: the model's own (``output_names``) or ``y0 .. y{r-1}``.
 
     A name that is already a posture, control or joint name gets the prefix ``y_``.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+
+    Returns
+    -------
+    tuple of str
+        ``r`` names.
     """
     names = getattr(model, "output_names", None)
     out = [str(s) for s in names] if names and len(names) == model.r else \
@@ -110,14 +147,44 @@ def _columns(values: Sequence[Any], size: int, count: int) -> NDArray[np.float64
 
 
 def task_path(model: Any, q: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Task coordinates ``y = k(q, x)``, eq. (1), at N samples: q (N, n), x (N, p) -> (N, r)."""
+    """Task coordinates ``y = k(q, x)``, eq. (1), at N samples: q (N, n), x (N, p) -> (N, r).
+
+    Parameters
+    ----------
+    model : Model
+        The model whose task map ``k`` is evaluated.
+    q : ndarray
+        Postures (N, n).
+    x : ndarray
+        Arm joints (N, p).
+
+    Returns
+    -------
+    ndarray
+        Task coordinates (N, r).
+    """
     N = q.shape[0]
     vals = _numeric(model, "k")(list(q.T), list(x.T))
     return _columns(vals, model.r, N)
 
 
 def velocity(model: Any, q: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Posture velocity ``q' = G(q) u``, eq. (1), at N samples: q (N, n), u (N, m) -> (N, n)."""
+    """Posture velocity ``q' = G(q) u``, eq. (1), at N samples: q (N, n), u (N, m) -> (N, n).
+
+    Parameters
+    ----------
+    model : Model
+        The model whose ``G`` is evaluated.
+    q : ndarray
+        Postures (N, n).
+    u : ndarray
+        Controls (N, m).
+
+    Returns
+    -------
+    ndarray
+        Posture velocities (N, n).
+    """
     N = q.shape[0]
     if model.n == 0:
         return np.zeros((N, 0))
@@ -145,6 +212,27 @@ def integrate_motion(problem: Any, c: Any, t: Any, *, rtol: float = 1e-10,
 
     Independent of the RK4 grid of the solve: a piecewise-constant basis is integrated piece
     by piece, every other basis in one pass.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem (model, basis, start posture ``q0``, horizon ``T``).
+    c : array_like
+        The configuration ``c = (lambda, x)``.
+    t : array_like
+        Increasing times in ``[0, T]``.
+    rtol, atol : float
+        The integrator's tolerances.
+
+    Returns
+    -------
+    ndarray
+        Postures (len(t), n).
+
+    Raises
+    ------
+    InvalidInputError
+        Times outside ``[0, T]`` or not increasing, or a motion the integrator cannot follow.
     """
     from scipy.integrate import solve_ivp
 
@@ -198,6 +286,25 @@ def motion(result: Any, rate: float | None = None) -> Motion:
     ``[0, T]`` (and T itself when it is not a multiple of ``1 / hz``, so the last sample is the
     motion's end), where the posture is integrated again by :func:`integrate_motion`. A
     stationary arm (n = 0) has one sample, at t = 0.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    rate : float, optional
+        Samples per second; None: the RK4 grid.
+
+    Returns
+    -------
+    Motion
+        The samples.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``result`` is not a solve's result.
+    InvalidInputError
+        ``rate`` is not positive, or gives more than :data:`MAX_ROWS` samples.
     """
     result = as_result(result)
     pr = result.problem
@@ -223,6 +330,23 @@ def motion(result: Any, rate: float | None = None) -> Motion:
 
 
 def motion_meta(result: Any, mo: Motion, rate: float | None) -> dict[str, Any]:
+    """What a table or a message file of the motion says about it: the model, status,
+    horizon, sampling, target and solve times.
+
+    Parameters
+    ----------
+    result : SolveResult
+        The solve's result.
+    mo : Motion
+        Its samples (:func:`motion`).
+    rate : float or None
+        Their rate, None for the RK4 grid.
+
+    Returns
+    -------
+    dict
+        JSON-ready attributes.
+    """
     pr = result.problem
     compile_s = getattr(result, "compile_s", None)
     return {

@@ -27,6 +27,21 @@ def trajectory_record(result: Any) -> dict[str, Any]:
     named points per sample (``{name: rows}``, from the model's ``points``; empty where the
     model has none); ``pose``: the indices in q of the platform's x, y and heading (None
     without a planar platform).
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+
+    Returns
+    -------
+    dict
+        JSON-ready lists.
+
+    Raises
+    ------
+    InvalidTypeError
+        If ``result`` is not a solve's result.
     """
     from endoik.viz.plotting import chain_path
 

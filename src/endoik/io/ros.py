@@ -31,7 +31,18 @@ TOPICS = {"cmd_vel": "/cmd_vel", "odom": "/odom", "joint_trajectory": "/joint_tr
 
 def pose_indices(model: Any) -> tuple[int, int, int] | None:
     """Indices in q of the platform's x, y and heading (see
-    :func:`~endoik.models.platforms.planar_pose`)."""
+    :func:`~endoik.models.platforms.planar_pose`).
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+
+    Returns
+    -------
+    tuple of int or None
+        ``(ix, iy, itheta)``, or None without a planar platform.
+    """
     from endoik.models.platforms import planar_pose
 
     return planar_pose(model)
@@ -61,6 +72,21 @@ def body_twist(model: Any, q: NDArray[np.float64], u: NDArray[np.float64]
     The 3-state chained form ``(q1, q2, q3)`` is the unicycle in chained coordinates
     ``q1 = x``, ``q2 = tan(theta)``, ``q3 = y`` (valid for ``|theta| < pi/2``); its twist is that
     unicycle's: ``v_x = u1 sqrt(1 + q2^2)``, ``omega_z = u2 / (1 + q2^2)``.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    q : ndarray
+        Postures (N, n).
+    u : ndarray
+        Controls (N, m).
+
+    Returns
+    -------
+    tuple or None
+        ``(twist, mapping)``: the twists (N, 3) and a text saying how they were obtained; None
+        for a platform that is not planar.
     """
     pose = pose_indices(model)
     N = q.shape[0]
@@ -98,6 +124,17 @@ def arm_joint_names(model: Any) -> tuple[list[str], list[int], list[int]]:
     Driven joints are the posture coordinates named in ``model.limits`` or in
     ``model.arm_joints`` (where the model has them), and those driven by a control named
     after them (``joint_rate``, as :func:`~endoik.models.mount_chain` makes a driven arm).
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+
+    Returns
+    -------
+    tuple
+        ``(names, ix, iq)``: the driven joints' names then the static ones', their indices in x
+        and in q.
     """
     xs = [str(s) for s in model.x]
     qs = [str(s) for s in model.q]
@@ -115,7 +152,23 @@ class RosPlan:
     view): times ``t`` (N,); the body twist (N, 3) and the world pose ``x, y, heading`` (N, 3)
     of a planar platform (None otherwise) with the twist's mapping; the joints (arm joints and
     the platform's postures that are not its pose, such as a car's steering angle): names,
-    positions and velocities (N, j); the arm's joint names (the JointTrajectory's)."""
+    positions and velocities (N, j); the arm's joint names (the JointTrajectory's).
+
+    Parameters
+    ----------
+    mo : Motion
+        The samples.
+    twist, pose : ndarray or None
+        Body twist (N, 3) and world pose (N, 3) of a planar platform.
+    mapping : str
+        How the twist was obtained (:func:`body_twist`).
+    names : list of str
+        The joints of the joint states.
+    position, velocity : ndarray
+        Their positions and velocities (N, j).
+    arm : list of str
+        The joints of the JointTrajectory (the first ``len(arm)`` of ``names``).
+    """
 
     mo: Motion
     twist: NDArray[np.float64] | None
@@ -128,6 +181,21 @@ class RosPlan:
 
 
 def ros_plan(result: Any, rate: float | None) -> RosPlan:
+    """The samples of the ROS messages of ``result``'s motion (:class:`RosPlan`): one
+    computation for the bag and its JSON view.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    rate : float or None
+        Samples per second; None: the RK4 grid.
+
+    Returns
+    -------
+    RosPlan
+        The samples of every message.
+    """
     model = result.problem.model
     mo = motion(result, rate)
     N = len(mo)
@@ -167,6 +235,25 @@ def ros_messages(result: Any, rate: float | None = None, *, frame_id: str = "bas
     held, with zero velocities; None without an arm. Each ``twist`` and the
     ``joint_trajectory`` load into their messages as they are (for example with
     ``rosidl_runtime_py.set_message_fields``). ``topics``: the bag's topic of each.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    rate : float, optional
+        Samples per second; None: the RK4 grid.
+    frame_id : str
+        The platform's frame.
+
+    Returns
+    -------
+    dict
+        JSON-ready messages.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``result`` is not a solve's result.
     """
     result = as_result(result)
     plan = ros_plan(result, rate)
@@ -200,6 +287,26 @@ def ros_messages(result: Any, rate: float | None = None, *, frame_id: str = "bas
 
 
 def write_ros(result: Any, path: str | Path, rate: float | None = None) -> Path:
-    """Write :func:`ros_messages` as JSON (``*.ros.json``); returns the path."""
+    """Write :func:`ros_messages` as JSON (``*.ros.json``); returns the path.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    path : str or Path
+        The file.
+    rate : float, optional
+        Samples per second; None: the RK4 grid.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    InvalidInputError
+        The file cannot be written.
+    """
     data = ros_messages(result, rate)
     return replace_file(Path(path), lambda p: p.write_text(json.dumps(data, indent=1)))

@@ -33,7 +33,18 @@ def _typestore() -> Any:
 
 
 def is_bag(path: Path) -> bool:
-    """Whether ``path`` is a rosbag2 folder (what :func:`write_bag` may replace)."""
+    """Whether ``path`` is a rosbag2 folder (what :func:`write_bag` may replace).
+
+    Parameters
+    ----------
+    path : Path
+        A path.
+
+    Returns
+    -------
+    bool
+        True for a folder of ``metadata.yaml`` and storage files only.
+    """
     return path.is_dir() and (path / "metadata.yaml").is_file() and all(
         p.is_file() and (p.name == "metadata.yaml" or p.suffix in (".mcap", ".db3"))
         for p in path.iterdir())

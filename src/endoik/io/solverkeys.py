@@ -34,7 +34,26 @@ MAX_ITER = 10_000_000
 def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
     """Solver settings (keys of :data:`SOLVER_KEYS`) checked by the very checks of
     :func:`endoik.solve` (the strategies and the solver's own), before any solve; returns
-    them with constant texts such as ``"1/2"`` read as numbers. Errors name the key."""
+    them with constant texts such as ``"1/2"`` read as numbers. Errors name the key.
+
+    Parameters
+    ----------
+    options : Mapping
+        Solver settings by key.
+
+    Returns
+    -------
+    dict
+        The settings checked, None values left out, with ``inverse`` (and ``step`` where the
+        step rule is given) resolved to their names.
+
+    Raises
+    ------
+    ChoiceError
+        A key that is not a key of :data:`SOLVER_KEYS`, or an unknown inverse or step rule.
+    InvalidInputError
+        A value out of range.
+    """
     from endoik.solve.solver import _settings
 
     extra = sorted(set(options) - set(SOLVER_KEYS))

@@ -43,6 +43,18 @@ def task_table(model: Any, y: NDArray[np.float64]
     >>> from endoik.models import unicycle_2r
     >>> task_table(unicycle_2r(), np.zeros((1, 2)))[0]
     ('y0', 'y1')
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+    y : ndarray
+        Task coordinates (N, r).
+
+    Returns
+    -------
+    tuple
+        ``(names, values, units)``.
     """
     from scipy.spatial.transform import Rotation
 
@@ -82,7 +94,20 @@ def task_table(model: Any, y: NDArray[np.float64]
 def units(result: Any, rate: float | None = None) -> dict[str, str]:
     """The unit of every column of :func:`to_dataframe` (``t`` in s; postures, controls and
     joints from ``Model.units``; the task's from :func:`task_table`); ``""`` where the model
-    declares none (its own units)."""
+    declares none (its own units).
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    rate : float, optional
+        Samples per second; None: the RK4 grid.
+
+    Returns
+    -------
+    dict
+        Unit by column name.
+    """
     return dict(to_dataframe(result, rate).attrs["units"])
 
 
@@ -93,6 +118,23 @@ def to_dataframe(result: Any, rate: float | None = None) -> Any:
     constant for the paper's static arm), the task coordinates (:func:`task_table`: the end
     effector's position, quaternion and roll-pitch-yaw for a pose task). ``df.attrs`` holds the
     model name, status, horizon T, the sampling, the target and ``units`` (column -> unit).
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    rate : float, optional
+        Samples per second; None: the RK4 grid.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per sample.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``result`` is not a solve's result.
     """
     import pandas as pd
 
@@ -116,6 +158,25 @@ def write_csv(result: Any, path: str | Path, rate: float | None = None) -> Path:
     Above the header, ``#`` comment lines say what the table is (model, status, T, sampling)
     and the unit of each column (``# units: t [s], px [m], ...``); read it back with
     ``pandas.read_csv(path, comment="#")``.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    path : str or Path
+        The file.
+    rate : float, optional
+        Samples per second; None: the RK4 grid.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    InvalidInputError
+        The file cannot be written.
     """
     df = to_dataframe(result, rate)
     a = df.attrs
@@ -136,6 +197,25 @@ def write_parquet(result: Any, path: str | Path, rate: float | None = None) -> P
 
     ``df.attrs`` is kept (pandas reads it back), each field's metadata holds its ``unit`` and
     the schema's metadata key ``endoik`` holds the attributes and units as JSON.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+    path : str or Path
+        The file.
+    rate : float, optional
+        Samples per second; None: the RK4 grid.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    InvalidInputError
+        The file cannot be written.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
