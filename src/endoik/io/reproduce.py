@@ -16,7 +16,6 @@ settings and problems are :data:`endoik.convergence.PAPER` and
 from __future__ import annotations
 
 import argparse
-import itertools
 import math
 import sys
 import time
@@ -30,26 +29,22 @@ from numpy.typing import NDArray
 
 from endoik import convergence as cv
 from endoik.convergence import PAPER, figures, paper_problems
+from endoik.io.reproduce_maps import THETA_CAP, THETA_LONG, TOL, figure_6, figure_7
 from endoik.io.reproduce_report import write_report
 from endoik.problem.problem import Problem
 from endoik.solve.result import SolveResult
-from endoik.solve.solver import replay, solve, solve_many
+from endoik.solve.solver import replay, solve
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["FILES", "PAPER", "SEED", "THETA_CAP", "THETA_LONG", "TOL", "paper_problems", "run"]
+__all__ = ["FILES", "PAPER", "SEED", "THETA_CAP", "THETA_LONG", "TOL", "Constants", "figure_6",
+           "figure_7", "paper_problems", "run"]
 
 #: Files written by :func:`run`.
 FILES = ("fig1.png", "fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png", "fig7.png",
          "report.md", "report.json")
-TOL = 1e-6
 SEED = 20100810
-#: Flow time ``theta = k h`` at which a run of the convergence maps stops (the iteration cap is
-#: ``ceil(THETA_CAP / h)``), and the longer flow time given to the runs that did not converge
-#: by then, to tell slow runs from failed ones.
-THETA_CAP = 100.0
-THETA_LONG = 1e4
 
 Array = NDArray[np.float64]
 Row = dict[str, Any]
@@ -83,9 +78,20 @@ def _sizes(quick: bool) -> dict[str, Any]:
 
 
 @dataclass(frozen=True)
-class _Constants:
+class Constants:
     """What Section 5 derives for one example: Lemma 5.1's delta and omega, the curvature
-    omega, the paper's lambda* bound and its estimate."""
+    omega, the paper's lambda* bound and its estimate.
+
+    Parameters
+    ----------
+    omega : float
+        The Lipschitz constant of Lemma 5.1 (closed form).
+    lambda_star : float
+        The paper's bound on ``lambda_min(D)``.
+    delta, omega_curvature, lambda_estimate : Estimate
+        The sampled estimates of delta (27), of omega from the curvature of K, and of the
+        true minimum of ``lambda_min(D)``.
+    """
 
     omega: float
     lambda_star: float
@@ -98,8 +104,24 @@ class _Constants:
 # Section 5.1 and 5.2: the constants
 # --------------------------------------------------------------------------------------------
 def constants_3r(arm: Problem, sizes: dict[str, Any], seed: int) -> tuple[list[Row],
-                                                                          _Constants]:
-    """Section 5.1's table: delta (27), omega = 3 delta, the curvature omega and lambda*."""
+                                                                          Constants]:
+    """Section 5.1's table: delta (27), omega = 3 delta, the curvature omega and lambda*.
+
+    Parameters
+    ----------
+    arm : Problem
+        The 3R arm of Section 5.1.
+    sizes : dict
+        Sample counts (``estimate_samples``, ``refine``, ``lambda_samples``,
+        ``lambda_refine``).
+    seed : int
+        Seed of the sampled estimates.
+
+    Returns
+    -------
+    tuple
+        The report rows and the arm's constants.
+    """
     eps, ls = PAPER["eps"], PAPER["lengths"]
     ns, nr = sizes["estimate_samples"], sizes["refine"]
     reg = cv.planar_arm_region(eps)
@@ -107,7 +129,7 @@ def constants_3r(arm: Problem, sizes: dict[str, Any], seed: int) -> tuple[list[R
     w = cv.estimate_omega(arm, reg, method="curvature", samples=ns, refine=nr, seed=seed)
     lam_est = cv.estimate_lambda_star(arm, reg, samples=sizes["lambda_samples"],
                                       refine=sizes["lambda_refine"], seed=seed)
-    k = _Constants(cv.omega_planar_arm(ls), cv.lambda_star_planar_arm_3r(eps, ls), d, w,
+    k = Constants(cv.omega_planar_arm(ls), cv.lambda_star_planar_arm_3r(eps, ls), d, w,
                    lam_est)
     delta = float(sum(ls))
     rows = [
@@ -131,10 +153,26 @@ def constants_3r(arm: Problem, sizes: dict[str, Any], seed: int) -> tuple[list[R
 
 
 def constants_chained(chained: Problem, sizes: dict[str, Any], seed: int
-                      ) -> tuple[list[Row], _Constants, float]:
+                      ) -> tuple[list[Row], Constants, float]:
     """Section 5.2's table: delta, omega = 4 delta, the curvature omega, the lambda* bound,
     its exact minimum (closed form) and estimate. Returns the rows, the constants and the
-    exact minimum."""
+    exact minimum.
+
+    Parameters
+    ----------
+    chained : Problem
+        The chained form of Section 5.2.
+    sizes : dict
+        Sample counts (``estimate_samples``, ``refine``, ``lambda_samples``,
+        ``lambda_refine``).
+    seed : int
+        Seed of the sampled estimates.
+
+    Returns
+    -------
+    tuple
+        The report rows, the constants and the exact minimum of ``lambda_min(D)``.
+    """
     eps, eta = PAPER["eps"], PAPER["eta"]
     ns, nr = sizes["estimate_samples"], sizes["refine"]
     reg = cv.chained_form_region(eps, eta)
@@ -142,7 +180,7 @@ def constants_chained(chained: Problem, sizes: dict[str, Any], seed: int
     w = cv.estimate_omega(chained, reg, method="curvature", samples=ns, refine=nr, seed=seed)
     lam_est = cv.estimate_lambda_star(chained, reg, samples=sizes["lambda_samples"],
                                       refine=sizes["lambda_refine"], seed=seed)
-    k = _Constants(cv.omega_chained_form(), cv.lambda_star_chained_form(eps, eta), d, w,
+    k = Constants(cv.omega_chained_form(), cv.lambda_star_chained_form(eps, eta), d, w,
                    lam_est)
     exact = cv.lambda_min_chained_form(eps, eta)
     rows = [
@@ -167,9 +205,22 @@ def constants_chained(chained: Problem, sizes: dict[str, Any], seed: int
     return rows, k, exact
 
 
-def radius_rows(ch: _Constants, lam_exact: float) -> tuple[list[Row], dict[str, float]]:
+def radius_rows(ch: Constants, lam_exact: float) -> tuple[list[Row], dict[str, float]]:
     """The radius at kappa = 0.5, h = 0.1: (19) as printed, the misprint, the tighter radii.
-    Returns the rows and the radii by name (``r19``, ``misprint``, ``tight``, ``curvature``)."""
+    Returns the rows and the radii by name (``r19``, ``misprint``, ``tight``, ``curvature``).
+
+    Parameters
+    ----------
+    ch : Constants
+        The chained form's constants (:func:`constants_chained`).
+    lam_exact : float
+        The exact minimum of ``lambda_min(D)``.
+
+    Returns
+    -------
+    tuple
+        The report rows and the radii by name.
+    """
     kappa, h = PAPER["kappa"], PAPER["h"]
     r = {"r19": float(cv.radius(h, kappa, ch.omega, ch.lambda_star)),
          "misprint": float(cv.radius_misprint(h, kappa, ch.omega, ch.lambda_star)),
@@ -198,9 +249,22 @@ def radius_rows(ch: _Constants, lam_exact: float) -> tuple[list[Row], dict[str, 
 # --------------------------------------------------------------------------------------------
 # Figures 1 and 2: the radius surfaces
 # --------------------------------------------------------------------------------------------
-def figures_1_2(out: Path, arm: _Constants, ch: _Constants) -> tuple[list[Row], dict[str, Any]]:
+def figures_1_2(out: Path, arm: Constants, ch: Constants) -> tuple[list[Row], dict[str, Any]]:
     """Figures 1 (3R arm) and 2 (chained form): the misprint, (19) and the tight radius over
-    the paper's ranges; rows comparing their peaks with the paper's z axes."""
+    the paper's ranges; rows comparing their peaks with the paper's z axes.
+
+    Parameters
+    ----------
+    out : Path
+        The folder the figures are written to.
+    arm, ch : Constants
+        The constants of the 3R arm and of the chained form.
+
+    Returns
+    -------
+    tuple
+        The report rows and each figure's peaks by figure name.
+    """
     figs: dict[str, Any] = {}
     rows = []
     for num, (name, k, hr) in enumerate([
@@ -249,7 +313,23 @@ def _problem_figure(result: SolveResult, number: int, history: Array) -> Figure:
 def figures_3_5(out: Path, chained: Problem, radii: dict[str, float]
                 ) -> tuple[list[Row], list[dict[str, Any]]]:
     """The three problems of Section 5.2 from lambda0: ||e0||, convergence, and whether
-    ||e0|| lies inside the radii; Figures 3-5 show the error components and the controls."""
+    ||e0|| lies inside the radii; Figures 3-5 show the error components and the controls.
+
+    Parameters
+    ----------
+    out : Path
+        The folder the figures are written to.
+    chained : Problem
+        The chained form of Section 5.2.
+    radii : dict
+        The radii of :func:`radius_rows`.
+
+    Returns
+    -------
+    tuple
+        The report rows and each problem's solve (target, ``||e0||``, status, iterations,
+        final error, coefficients).
+    """
     kappa, h = PAPER["kappa"], PAPER["h"]
     rows: list[Row] = []
     problems = []
@@ -283,7 +363,22 @@ def figures_3_5(out: Path, chained: Problem, radii: dict[str, float]
 def local_table(chained: Problem, sizes: dict[str, Any], seed: int
                 ) -> tuple[list[Row], list[dict[str, Any]]]:
     """lambda* and omega over balls about each solve's path, the local radius and the first
-    iteration from which the path lies inside it (Remark 1)."""
+    iteration from which the path lies inside it (Remark 1).
+
+    Parameters
+    ----------
+    chained : Problem
+        The chained form of Section 5.2.
+    sizes : dict
+        ``local_margin`` (the balls' radius) and ``local_samples``.
+    seed : int
+        Seed of the first problem's estimate (``seed + i`` for problem ``i``).
+
+    Returns
+    -------
+    tuple
+        The report rows and each problem's local estimate as a dictionary.
+    """
     rows, local = [], []
     for i, yd in enumerate(PAPER["targets"]):
         le = cv.local_estimate(chained, yd, PAPER["lambda0"], h=PAPER["h"],
@@ -296,116 +391,6 @@ def local_table(chained: Problem, sizes: dict[str, Any], seed: int
                          f"{'inside' if le.covers_e0 else 'outside'}; conditions hold from "
                          f"iteration {le.guarantee_from} on (Remark 1)"))
     return rows, local
-
-
-# --------------------------------------------------------------------------------------------
-# Figure 6: the convergence map against ||e0||, with the distribution of flow times
-# --------------------------------------------------------------------------------------------
-def _quantiles(k: NDArray[np.int64], h: float) -> dict[str, Any]:
-    if k.size == 0:
-        return {"runs": 0}
-    qs = {"median": 50, "p90": 90, "p99": 99}
-    out: dict[str, Any] = {"runs": int(k.size)}
-    for name, p in qs.items():
-        out[name] = float(np.percentile(k, p, method="higher"))
-    out["max"] = int(k.max())
-    out["theta"] = {name: out[name] * h for name in (*qs, "max")}
-    return out
-
-
-def figure_6(out: Path, chained: Problem, radii: dict[str, float], sizes: dict[str, Any],
-             rng: np.random.Generator, seed: int) -> dict[str, Any]:
-    """Random targets about ``K(lambda0)`` with ``||e0||`` uniform in [0, 12]; each run stops
-    at the flow time ``THETA_CAP`` (``max_iter = ceil(THETA_CAP / h)``); runs not converged
-    by then get ``THETA_LONG`` to tell slow runs from failed ones. Draws from ``rng`` first
-    the directions, then the magnitudes."""
-    kappa, h = PAPER["kappa"], PAPER["h"]
-    c0 = np.asarray(PAPER["lambda0"], dtype=np.float64)
-    y0 = chained.kinematics(c0)
-    n = sizes["map_e0_runs"]
-    dirs = rng.normal(size=(n, 3))
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    targets = y0 + rng.uniform(0.0, 12.0, size=n)[:, None] * dirs
-    cap = math.ceil(THETA_CAP / h)
-    long_cap = math.ceil(THETA_LONG / h)
-    batch = solve_many(chained, targets, c0, kappa=kappa, h=h, tol=TOL, max_iter=cap)
-    e0s = np.linalg.norm(targets - y0, axis=1)
-    conv = np.asarray(batch.converged, dtype=bool)
-    iters = np.asarray(batch.iterations, dtype=np.int64).copy()
-    status = np.array([str(s) for s in batch.status], dtype=object)
-    late = np.flatnonzero(~conv)
-    slow = np.zeros(n, dtype=bool)
-    if late.size:
-        again = solve_many(chained, targets[late], c0, kappa=kappa, h=h, tol=TOL,
-                           max_iter=long_cap)
-        slow[late] = np.asarray(again.converged, dtype=bool)
-        iters[late] = np.asarray(again.iterations, dtype=np.int64)
-        status[late] = [str(s) for s in again.status]
-    ever = conv | slow
-    marks = {"r (19)": radii["r19"], "tight, paper constants": radii["tight"],
-             "tight, curvature omega": radii["curvature"], "paper's r": PAPER["radius"]}
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(12, 5.4), layout="constrained")
-    ax1, ax2 = fig.subplots(1, 2)
-    figures.plot_convergence_map(e0s, conv, radii=marks, slow=slow, ax=ax1)
-    figures.plot_flow_times(iters, h, converged=ever, cap=cap, ax=ax2)
-    ax1.set_title(r"fraction of runs against $\|e_0\|$", fontsize=9)
-    ax2.set_title(r"flow time $\theta = k h$ at the end of each run", fontsize=9)
-    fig.suptitle(f"Chained form, kappa = {kappa}, h = {h}: {n} random targets (seed {seed}) "
-                 f"from lambda0 = 0.1\ncap theta = {THETA_CAP:g} ({cap} iterations); runs "
-                 f"past it continued to theta = {THETA_LONG:g} ({long_cap} iterations)",
-                 fontsize=10)
-    fig.savefig(out / "fig6.png", dpi=90)
-    table = []
-    for lo, hi in itertools.pairwise(np.arange(0.0, 13.0, 2.0)):
-        sel = (e0s >= lo) & (e0s < hi)
-        table.append({"e0_from": float(lo), "e0_to": float(hi), "runs": int(sel.sum()),
-                      "converged": float(conv[sel].mean()) if sel.any() else None,
-                      "slow": int((slow & sel).sum()), "failed": int((~ever & sel).sum())})
-    late_runs = [{"e0": float(e0s[i]), "iterations": int(iters[i]), "theta": float(iters[i] * h),
-                  "status": str(status[i]), "slow": bool(slow[i])} for i in late]
-    inside = {name: (float(conv[e0s < val].mean()) if np.any(e0s < val) else None)
-              for name, val in marks.items()}
-    return {"e0": table, "runs": n, "kappa": kappa, "h": h, "max_iter": cap,
-            "theta_cap": THETA_CAP, "theta_long": THETA_LONG, "long_max_iter": long_cap,
-            "fraction_converged": float(conv.mean()),
-            "fraction_converged_long": float(ever.mean()), "slow": int(slow.sum()),
-            "failed": int((~ever).sum()), "late_runs": late_runs,
-            "iterations_converged": _quantiles(iters[ever], h),
-            "iterations_within_cap": _quantiles(iters[conv], h),
-            "fraction_converged_inside": inside}
-
-
-# --------------------------------------------------------------------------------------------
-# Figure 7: the convergence map against (h, kappa)
-# --------------------------------------------------------------------------------------------
-def figure_7(out: Path, chained: Problem, ch: _Constants, lam_exact: float,
-             sizes: dict[str, Any], rng: np.random.Generator) -> list[dict[str, Any]]:
-    """Random targets with ``||e0||`` up to 6 on a grid of ``(h, kappa)``, each run stopped at
-    the same flow time ``THETA_CAP``; each cell shows the tight radius (curvature omega, exact
-    lambda*)."""
-    hs, ks = [0.25, 0.5, 1.0, 1.5], [0.1, 0.5, 2.0]
-    c0 = np.asarray(PAPER["lambda0"], dtype=np.float64)
-    y0 = chained.kinematics(c0)
-    n = sizes["map_hk_runs"]
-    dirs = rng.normal(size=(n, 3))
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    targets = y0 + rng.uniform(0.0, 6.0, size=n)[:, None] * dirs
-    frac = np.zeros((len(hs), len(ks)))
-    rt = np.zeros_like(frac)
-    table = []
-    for a, hh in enumerate(hs):
-        for b, kk in enumerate(ks):
-            cap = math.ceil(THETA_CAP / hh)
-            bt = solve_many(chained, targets, c0, kappa=kk, h=hh, tol=TOL, max_iter=cap)
-            frac[a, b] = float(np.mean(bt.converged))
-            rt[a, b] = float(cv.radius_tight(hh, kk, ch.omega_curvature.value, lam_exact))
-            r19 = float(cv.radius(hh, kk, ch.omega, ch.lambda_star)) if hh <= 1 else None
-            table.append({"h": hh, "kappa": kk, "runs": n, "converged": frac[a, b],
-                          "max_iter": cap, "radius_19": r19, "radius_tight": rt[a, b]})
-    figures.plot_step_map(hs, ks, frac, rt, 6.0).savefig(out / "fig7.png", dpi=90)
-    return table
 
 
 # --------------------------------------------------------------------------------------------
@@ -436,6 +421,22 @@ def run(out_dir: str | Path, *, progress: bool | None = None, quick: bool = Fals
     ``progress`` shows a progress bar (default: when stderr is a terminal). ``quick`` shrinks
     the sample counts of the estimates and the convergence maps (for tests); the report says
     which sizes were used. Random sampling uses ``seed``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The folder written (made where missing).
+    progress : bool, optional
+        Show a progress bar.
+    quick : bool
+        Smaller sample counts.
+    seed : int
+        Seed of every random draw.
+
+    Returns
+    -------
+    dict
+        The report (also in ``report.json``).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -504,7 +505,13 @@ def _report(out: Path, bar: _Progress, quick: bool, seed: int) -> dict[str, Any]
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """``python -m endoik.io.reproduce --out DIR [--quiet] [--quick]``."""
+    """``python -m endoik.io.reproduce --out DIR [--quiet] [--quick]``.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The command line's arguments (default: ``sys.argv[1:]``).
+    """
     ap = argparse.ArgumentParser(prog="python -m endoik.io.reproduce", description=__doc__)
     ap.add_argument("--out", default="out", help="output folder (default: out)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -168,6 +168,19 @@ def _md_map(rep: dict[str, Any]) -> list[str]:
 
 
 def markdown(rep: dict[str, Any]) -> str:
+    """The report as Markdown (``report.md``): every number of Section 5, the finding on the
+    radius, the figures, the local estimates and the convergence maps.
+
+    Parameters
+    ----------
+    rep : dict
+        The report of :func:`endoik.io.reproduce.run`.
+
+    Returns
+    -------
+    str
+        The Markdown text.
+    """
     L = _md_rows(rep) + _md_finding(rep) + _md_local(rep) + _md_map(rep)
     L += ["", f"Generated in {rep.get('time_s', 0.0):.1f} s.", ""]
     return "\n".join(L)

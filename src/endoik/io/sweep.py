@@ -129,7 +129,27 @@ SCHEDULER_TIMEOUT = "10s"
 @dataclass(frozen=True)
 class SweepSummary:
     """What :func:`run_sweep` did: chunks in all, skipped (already written) and run now, and
-    over every row written so far the converged count and the iteration quantiles."""
+    over every row written so far the converged count and the iteration quantiles.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The sweep's folder.
+    rows, chunks : int
+        Rows and chunks of the sweep.
+    skipped, ran : list of int
+        The chunks already written, and those run now.
+    files : list of Path
+        The chunk files in the folder.
+    scheduler : str
+        Where the chunks ran.
+    written, converged : int
+        Rows written so far, and those converged.
+    iterations : dict
+        Quantiles of the iterations (``50%``, ``90%``, ``max``).
+    error : str
+        The failure that ended the run, if any.
+    """
 
     out_dir: Path
     rows: int
@@ -191,7 +211,23 @@ def _solver_kwargs(solver: Mapping[str, Any], kappa: float, h: float) -> dict[st
 def solve_chunk(sweep: Sweep, index: int, problem: Problem | None = None) -> pd.DataFrame:
     """Solve the rows of chunk ``index`` with :func:`~endoik.solve_many` (one call for each
     distinct problem, ``kappa`` and ``h``) and return one table row per sweep row.
-    ``problem`` may be given for a sweep of one problem (it is then used as is)."""
+    ``problem`` may be given for a sweep of one problem (it is then used as is).
+
+    Parameters
+    ----------
+    sweep : Sweep
+        The sweep.
+    index : int
+        The chunk.
+    problem : Problem, optional
+        The problem of a sweep of one problem.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per sweep row: its inputs, status, iterations, evaluations, final error and
+        coefficients.
+    """
     rows = np.arange(sweep.chunk_rows(index).start, sweep.chunk_rows(index).stop)
     variant = sweep.row_variants()[rows]
     P, s_max = rows.size, sweep.c0s.shape[1]
@@ -291,14 +327,36 @@ def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str |
     interrupted sweep finishes it; ``chunks`` restricts the run to some chunk indices.
     ``progress`` shows a bar of chunks. Everything is checked before the cluster starts;
     a refusal leaves ``out_dir`` as it was.
+
+    Parameters
+    ----------
+    path : str, Path or Sweep
+        The sweep file, or a sweep already read.
+    out_dir : str or Path
+        The sweep's folder.
+    scheduler : str, optional
+        A Dask scheduler's address.
+    progress : bool
+        Show a bar of chunks.
+    workers : int
+        Processes of the local cluster.
+    chunks : iterable of int, optional
+        The chunks to run (default: all).
+
+    Returns
+    -------
+    SweepSummary
+        What was run and what the folder holds.
+
+    Raises
+    ------
+    InvalidInputError
+        A chunk index out of range, a folder that is not this sweep's or cannot be written,
+        a scheduler that cannot be reached.
     """
     sweep = path if isinstance(path, Sweep) else load_sweep(path)
     out = Path(out_dir)
-    wanted = list(range(sweep.chunks)) if chunks is None else sorted(set(chunks))
-    for i in wanted:
-        if isinstance(i, bool) or not isinstance(i, int | np.integer) or \
-                not 0 <= i < sweep.chunks:
-            raise InvalidInputError("chunks", i, f"chunk indices in [0, {sweep.chunks})")
+    wanted = _wanted(sweep, chunks)
     check_out(sweep, out)  # before the folder is made or locked: a refusal leaves it as it was
     made = not out.exists()
     try:
@@ -318,17 +376,7 @@ def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str |
             label = scheduler or f"local cluster ({workers} processes)"
             if todo:
                 client, cluster, threads, label = _connect(scheduler, workers)
-            try:
-                if fresh:
-                    write_atomic(out / MANIFEST, json.dumps(manifest_info(sweep, out),
-                                                            indent=1) + "\n")
-                started = True
-                for i in todo:  # a chunk that does not verify is redone from scratch
-                    chunk_path(out, i).unlink(missing_ok=True)
-                    record_path(out, i).unlink(missing_ok=True)
-            except OSError as exc:
-                raise InvalidInputError("out", str(out), "a writable folder "
-                                        f"({exc.strerror or exc})") from None
+            started = _start(sweep, out, fresh, todo)
             if client is not None:  # connected (by _connect) exactly when there is work
                 ran, error = _run_on(client, sweep, todo, out, threads, progress,
                                      len(wanted), len(skipped))
@@ -342,15 +390,47 @@ def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str |
             with contextlib.suppress(OSError):
                 out.rmdir()  # made for this run, refused before anything was written
     files = [chunk_path(out, i) for i in range(sweep.chunks) if chunk_path(out, i).exists()]
-    frame = load_results(out, sweep)
-    stats: dict[str, Any] = {}
-    if len(frame):
-        q = frame["iterations"].quantile([0.5, 0.9]).to_numpy()
-        stats = {"written": len(frame), "converged": int((frame["status"] == "converged").sum()),
-                 "iterations": {"50%": float(q[0]), "90%": float(q[1]),
-                                "max": float(frame["iterations"].max())}}
     return SweepSummary(out, sweep.rows, sweep.chunks, skipped, sorted(ran), files, label,
-                        error=error, **stats)
+                        error=error, **_written(out, sweep))
+
+
+def _wanted(sweep: Sweep, chunks: Iterable[int] | None) -> list[int]:
+    """The chunk indices to run, sorted: all, or those of ``chunks``, each checked."""
+    wanted = list(range(sweep.chunks)) if chunks is None else sorted(set(chunks))
+    for i in wanted:
+        if isinstance(i, bool) or not isinstance(i, int | np.integer) or \
+                not 0 <= i < sweep.chunks:
+            raise InvalidInputError("chunks", i, f"chunk indices in [0, {sweep.chunks})")
+    return wanted
+
+
+def _start(sweep: Sweep, out: Path, fresh: bool, todo: list[int]) -> bool:
+    """Write the manifest where it is ``fresh`` and remove what is left of the chunks
+    ``todo`` (a chunk that does not verify is redone from scratch); True once done."""
+    try:
+        if fresh:
+            write_atomic(out / MANIFEST, json.dumps(manifest_info(sweep, out),
+                                                    indent=1) + "\n")
+        started = True
+        for i in todo:
+            chunk_path(out, i).unlink(missing_ok=True)
+            record_path(out, i).unlink(missing_ok=True)
+    except OSError as exc:
+        raise InvalidInputError("out", str(out), "a writable folder "
+                                f"({exc.strerror or exc})") from None
+    return started
+
+
+def _written(out: Path, sweep: Sweep) -> dict[str, Any]:
+    """Over every row written so far: the rows, those converged and the iteration
+    quantiles (nothing when no row is written)."""
+    frame = load_results(out, sweep)
+    if not len(frame):
+        return {}
+    q = frame["iterations"].quantile([0.5, 0.9]).to_numpy()
+    return {"written": len(frame), "converged": int((frame["status"] == "converged").sum()),
+            "iterations": {"50%": float(q[0]), "90%": float(q[1]),
+                           "max": float(frame["iterations"].max())}}
 
 
 def _run_on(client: Any, sweep: Sweep, todo: list[int], out: Path, threads: int | None,

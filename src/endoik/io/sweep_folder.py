@@ -56,21 +56,71 @@ CHUNK_LIMIT = 4 << 30
 
 
 def chunk_path(out_dir: Path, index: int) -> Path:
+    """The file of chunk ``index`` in the folder ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The sweep's folder.
+    index : int
+        The chunk.
+
+    Returns
+    -------
+    Path
+        ``OUT/chunk-NNNNN.parquet``.
+    """
     return out_dir / f"chunk-{index:05d}.parquet"
 
 
 def record_path(out_dir: Path, index: int) -> Path:
+    """The record of chunk ``index`` in the folder ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : Path
+        The sweep's folder.
+    index : int
+        The chunk.
+
+    Returns
+    -------
+    Path
+        ``OUT/_chunk-NNNNN.json``.
+    """
     return out_dir / f"_chunk-{index:05d}.json"
 
 
 def sha256(path: Path) -> str:
-    """SHA-256 of a chunk file, read only if it is a regular file (OSError otherwise)."""
+    """SHA-256 of a chunk file, read only if it is a regular file (OSError otherwise).
+
+    Parameters
+    ----------
+    path : Path
+        The chunk file.
+
+    Returns
+    -------
+    str
+        The hexadecimal digest.
+    """
     return hashlib.sha256(read_regular(path, CHUNK_LIMIT)).hexdigest()
 
 
 def read_record(path: Path) -> Any:
     """A record of the folder (manifest or chunk record): a regular file of bounded size
-    holding JSON; OSError or ValueError otherwise (a record nested too deeply included)."""
+    holding JSON; OSError or ValueError otherwise (a record nested too deeply included).
+
+    Parameters
+    ----------
+    path : Path
+        The record.
+
+    Returns
+    -------
+    object
+        The JSON value.
+    """
     try:
         return json.loads(read_regular(path, FILE_LIMIT))
     except RecursionError:
@@ -78,6 +128,16 @@ def read_record(path: Path) -> Any:
 
 
 def write_parquet_atomic(frame: pd.DataFrame, path: Path) -> None:
+    """Write ``frame`` as Parquet to ``path`` through a hidden temporary file beside it,
+    renamed onto it, so that no half-written chunk is left.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        The chunk's rows.
+    path : Path
+        The chunk file.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -92,7 +152,22 @@ def write_parquet_atomic(frame: pd.DataFrame, path: Path) -> None:
 
 def chunk_ok(sweep: Sweep, out_dir: str | Path, index: int) -> bool:
     """Whether chunk ``index`` in ``out_dir`` is complete: its file and its record exist, and
-    the record's digest, row count and SHA-256 match this sweep and the file."""
+    the record's digest, row count and SHA-256 match this sweep and the file.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        The sweep.
+    out_dir : str or Path
+        Its folder.
+    index : int
+        The chunk.
+
+    Returns
+    -------
+    bool
+        Whether the chunk is complete.
+    """
     out = Path(out_dir)
     path, rec = chunk_path(out, index), record_path(out, index)
     try:
@@ -105,7 +180,20 @@ def chunk_ok(sweep: Sweep, out_dir: str | Path, index: int) -> bool:
 
 
 def manifest_info(sweep: Sweep, out: Path) -> dict[str, Any]:
-    """The manifest: the sweep's digest and sizes, and the chunk files now in ``out``."""
+    """The manifest: the sweep's digest and sizes, and the chunk files now in ``out``.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        The sweep.
+    out : Path
+        Its folder.
+
+    Returns
+    -------
+    dict
+        The manifest, JSON-ready.
+    """
     files = sorted(p.name for p in out.glob("chunk-*.parquet"))
     return {"format": _FORMAT, "digest": sweep.digest, "rows": sweep.rows,
             "chunks": sweep.chunks, "chunk": sweep.chunk, "source": sweep.source,
@@ -131,7 +219,25 @@ def _foreign(sweep: Sweep, out: Path) -> None:
 
 def check_out(sweep: Sweep, out: Path) -> bool:
     """Check ``out`` before any work: a writable folder, empty or holding this sweep and
-    nothing else. Returns whether the manifest must be (re)written."""
+    nothing else. Returns whether the manifest must be (re)written.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        The sweep.
+    out : Path
+        Its folder.
+
+    Returns
+    -------
+    bool
+        Whether the manifest must be (re)written.
+
+    Raises
+    ------
+    InvalidInputError
+        A folder that cannot be written or read, or holds anything but this sweep's files.
+    """
     check_output("out", out, folder=True)
     if not out.exists():
         return True
@@ -176,7 +282,20 @@ def check_out(sweep: Sweep, out: Path) -> bool:
 def finish(sweep: Sweep, out: Path) -> None:
     """Remove chunk files whose record does not verify (a writer killed between the chunk and
     its record) and write the manifest listing exactly the chunks left, which are the
-    files ``pandas.read_parquet(OUT)`` reads."""
+    files ``pandas.read_parquet(OUT)`` reads.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        The sweep.
+    out : Path
+        Its folder.
+
+    Raises
+    ------
+    InvalidInputError
+        The manifest cannot be written.
+    """
     for path in sorted(out.glob("chunk-*.parquet")):
         match = _CHUNK.fullmatch(path.name)
         if match is None or not chunk_ok(sweep, out, int(match.group(1))):
@@ -196,6 +315,18 @@ def load_results(out_dir: str | Path, sweep: Sweep | None = None) -> pd.DataFram
     given, else against the folder's ``_sweep.json``); the indices of chunks left out are in
     ``frame.attrs["missing_chunks"]``. ``pandas.read_parquet(out_dir)`` reads the same files
     without these checks.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The sweep's folder.
+    sweep : Sweep, optional
+        The sweep its chunks are checked against.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The rows of the complete chunks.
     """
     out = Path(out_dir)
     digest = sweep.digest if sweep is not None else None

@@ -70,6 +70,27 @@ class Sweep:
     coefficients), ``kappas`` (P,), ``hs`` (P,); ``variants`` holds the problem options of
     each distinct problem and ``variant`` (P,) the index of each row's; ``chunk`` rows per
     chunk.
+
+    Parameters
+    ----------
+    problem_options : dict
+        The ``[problem]`` options (with ``base``, the folder of relative file names).
+    solver : dict
+        The checked solver settings.
+    targets, c0s, kappas, hs : ndarray
+        Every row's target, start, ``kappa`` and ``h``.
+    chunk : int
+        Rows per chunk.
+    digest : str
+        The sweep's digest (its tables and the contents of its model file).
+    source : str
+        The sweep file.
+    variants : tuple of dict
+        The options each distinct problem overrides.
+    variant : ndarray, optional
+        Each row's problem.
+    varied : tuple of str
+        The problem options that vary (``basis_size``, ``params.NAME``).
     """
 
     problem_options: dict[str, Any]
@@ -200,7 +221,24 @@ def _kind_of_file(data: Mapping[str, Any]) -> str:
 
 
 def load_sweep(path: str | Path) -> Sweep:
-    """Read and check a sweep file (format in the module docstring)."""
+    """Read and check a sweep file (format in the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        The sweep file.
+
+    Returns
+    -------
+    Sweep
+        The checked sweep.
+
+    Raises
+    ------
+    InvalidInputError
+        A file that cannot be read or is not a TOML sweep file, or what
+        :func:`sweep_from_dict` refuses.
+    """
     try:
         text = read_regular(path, FILE_LIMIT)
     except OSError as exc:
@@ -526,7 +564,18 @@ _PROBLEMS: dict[str, Problem] = {}
 
 
 def sweep_problem(opts: Mapping[str, Any]) -> Problem:
-    """A Problem from ``[problem]`` options, built once per process (Dask workers reuse it)."""
+    """A Problem from ``[problem]`` options, built once per process (Dask workers reuse it).
+
+    Parameters
+    ----------
+    opts : Mapping
+        Problem options, with ``base`` for the folder of relative file names.
+
+    Returns
+    -------
+    Problem
+        The problem (the same object for the same options).
+    """
     key = json.dumps(dict(opts), sort_keys=True, default=str)
     if key in _PROBLEMS:
         return _PROBLEMS[key]

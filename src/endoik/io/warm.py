@@ -51,7 +51,16 @@ class RecordedModel(Model):
     """A :class:`~endoik.Model` known by its record (see :mod:`endoik.io.warm`): its sizes,
     parameter values and structure digest at once, its expressions (``q, u, x, G, k``,
     ``params``, ``points``, ``limits`` and all derived from them) built by ``build`` on first
-    use, and checked against the record then."""
+    use, and checked against the record then.
+
+    Parameters
+    ----------
+    record : Mapping
+        The model's record: name, description, task, sizes, parameter values, structure
+        digest.
+    build : callable
+        Builds the model the usual way, for its expressions.
+    """
 
     def __init__(self, record: Mapping[str, Any], build: Callable[[], Model]) -> None:
         set_ = object.__setattr__
@@ -278,7 +287,22 @@ def _same(a: Any, b: Any) -> bool:
 def remember(options: Mapping[str, Any], problem: Any, base: Path | None = None) -> bool:
     """Record ``problem``, built from ``options`` (and ``base``) by
     :func:`endoik.io.config.build_problem`, for :func:`recall`: True when written (see the
-    module's docstring for when it is)."""
+    module's docstring for when it is).
+
+    Parameters
+    ----------
+    options : Mapping
+        The problem options.
+    problem : Problem
+        The problem built from them.
+    base : Path, optional
+        The folder that relative file names are taken relative to.
+
+    Returns
+    -------
+    bool
+        Whether the record was written.
+    """
     key = _key(options, base)
     data = None if key is None else _describe(problem)
     if key is None or data is None:
@@ -297,7 +321,22 @@ def recall(options: Mapping[str, Any], build: Callable[[], Any],
            base: Path | None = None) -> Any | None:
     """The problem of ``options`` (and ``base``) rebuilt from its record, or None when there
     is none that verifies; ``build()`` builds it the usual way, should the expressions be
-    needed."""
+    needed.
+
+    Parameters
+    ----------
+    options : Mapping
+        The problem options.
+    build : callable
+        Builds the problem the usual way.
+    base : Path, optional
+        The folder that relative file names are taken relative to.
+
+    Returns
+    -------
+    Problem or None
+        The problem, or None.
+    """
     key = _key(options, base)
     if key is None:
         return None
