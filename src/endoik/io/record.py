@@ -100,7 +100,8 @@ def save_result(result: Any, path: str | Path) -> Path:
     Examples
     --------
     >>> import endoik as ek, tempfile, pathlib
-    >>> res = ek.solve(ek.models.chained_form(), (1, 1, 1), [0, 0, 1, 0, 0, 0, 0, 0])
+    >>> problem = ek.Problem(ek.models.chained_form(), ek.Basis.fourier(1, T=1.0), steps=50)
+    >>> res = ek.solve(problem, (1, 1, 1))
     >>> path = save_result(res, pathlib.Path(tempfile.mkdtemp()) / "r.json")
     >>> path.suffix
     '.json'
