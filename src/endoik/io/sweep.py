@@ -58,6 +58,10 @@ are the files ``pandas.read_parquet(OUT)`` reads. Every record of the folder is 
 it is a regular file of bounded size. A chunk that fails on a worker (a full disk, a worker
 that died) ends the run with a one-line message; the chunks written before it are kept, so
 rerunning the same command finishes the sweep.
+
+This module runs the chunks; the plan (:mod:`endoik.io.sweep_plan`: :class:`Sweep`,
+:func:`load_sweep`) and the folder (:mod:`endoik.io.sweep_folder`: its records, manifest and
+:func:`load_results`) live in their own modules, and their names are importable from here too.
 """
 
 from __future__ import annotations

@@ -25,15 +25,11 @@ from numpy.typing import NDArray
 from endoik import _validate as v
 from endoik._io import read_regular
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
-from endoik.io.config import (
-    BUILD_KEYS,
-    build_problem,
-    check_solver,
-    model_sources,
-    parse_number,
-    parse_target,
-    relabel,
-)
+from endoik.expressions import parse_number
+from endoik.io.config import BUILD_KEYS, build_problem
+from endoik.io.modelspec import model_sources
+from endoik.io.numbers import parse_target, relabel
+from endoik.io.solverkeys import check_solver
 from endoik.io.sweep_folder import FILE_LIMIT
 from endoik.problem.problem import Problem
 
