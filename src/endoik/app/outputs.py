@@ -16,45 +16,10 @@ from typing import Any
 import click
 
 from endoik.app.rerun import is_pose, rerun_block
+from endoik.io.export import format_of
+from endoik.io.rosbag import is_bag
 
-__all__ = ["OutputRequest", "export_kind", "is_bag", "write_figures"]
-
-
-def export_kind(path: Path) -> str:
-    """The format suffix of an ``--export`` path (``.ros.json`` as one suffix).
-
-    Parameters
-    ----------
-    path : Path
-        The export's file name.
-
-    Returns
-    -------
-    str
-        A key of :data:`endoik.io.export.FORMATS`, or the path's own suffix.
-    """
-    from endoik.io.export import FORMATS
-
-    name = path.name.lower()
-    return next((s for s in FORMATS if name.endswith(s)), path.suffix.lower())
-
-
-def is_bag(path: Path) -> bool:
-    """Whether ``path`` is a rosbag2 folder (what an ``--export`` bag may replace).
-
-    Parameters
-    ----------
-    path : Path
-        The folder.
-
-    Returns
-    -------
-    bool
-        True for a folder of ``metadata.yaml`` and ``.mcap``/``.db3`` files only.
-    """
-    return path.is_dir() and (path / "metadata.yaml").is_file() and all(
-        p.is_file() and (p.name == "metadata.yaml" or p.suffix in (".mcap", ".db3"))
-        for p in path.iterdir())
+__all__ = ["OutputRequest", "write_figures"]
 
 
 @dataclass(frozen=True)
@@ -195,7 +160,7 @@ def _check_exports(export_paths: tuple[str, ...], html_path: str | None,
     if export_rate is not None:
         v.real("export_rate", export_rate, low=0.0, low_open=True)
     for path in export_paths:
-        kind = export_kind(Path(path))
+        kind = format_of(Path(path))
         if kind not in FORMATS:
             raise InvalidInputError("export", path, "a file name ending in "
                                     + ", ".join(FORMATS))

@@ -32,16 +32,9 @@ def number_list(key: str, value: Any) -> list[float] | None:
     endoik.errors.InvalidInputError
         A value that is not a non-empty list of numbers.
     """
-    from endoik.errors import InvalidTypeError
-    from endoik.io.config import parse_number
+    from endoik.io.numbers import numbers
 
-    if value is None:
-        return None
-    if isinstance(value, int | float | str) and not isinstance(value, bool):
-        value = [value]
-    if not isinstance(value, list | tuple) or not value:
-        raise InvalidTypeError(key, value, "a list of numbers")
-    return [parse_number(key, x) for x in value]
+    return None if value is None else numbers(key, value)
 
 
 def is_pose(problem: Any) -> bool:

@@ -303,6 +303,3 @@ def load_problem_file(path: str | Path) -> dict[str, Any]:
         spelled[norm] = key
     return out
 
-
-# The former private name, for the importers outside this package that still use it.
-_numbers = numbers

@@ -134,9 +134,3 @@ def export(result: Any, path: str | Path, rate: float | None = None) -> Path:
                                 + ", ".join(FORMATS))
     return writers[kind](result, p, rate)
 
-
-# The former private names, for the importers outside this package that still use them.
-_atomic = replace_file
-_is_bag = is_bag
-_pose_indices = pose_indices
-_suffix = format_of

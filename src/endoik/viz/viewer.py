@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.errors import InvalidInputError, InvalidTypeError
-from endoik.io.export import _atomic
+from endoik.io.atomic import replace_file
 from endoik.viz.checks import check_saved, check_scene
 from endoik.viz.drawing import Drawing, drawing, make_drawing
 from endoik.viz.histories import error_norms
@@ -504,7 +504,7 @@ def write_html(source: Any, path: str | Path, *, frames: int = MAX_FRAMES) -> Pa
     text = fig.to_html(include_plotlyjs=True, full_html=True, auto_play=False,
                        config={"responsive": True, "displaylogo": False})
     text = text.replace("<head>", f"<head><title>endoik: {html.escape(str(name))}</title>", 1)
-    return _atomic(path, lambda p: p.write_text(text, encoding="utf-8"))
+    return replace_file(path, lambda p: p.write_text(text, encoding="utf-8"))
 
 
 def read_result(path: str | Path) -> dict[str, Any]:
