@@ -30,8 +30,8 @@ bilinear map is that of its quadratic form), and by Weyl's inequality
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, fields
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -184,11 +184,52 @@ def _fmt(x: Array) -> str:
     return ", ".join(f"{val:.4g}" for val in x)
 
 
+class SamplingOptions(TypedDict, total=False):
+    """The sampling settings of :func:`certify` (see its Parameters)."""
+
+    samples: int
+    refine: int
+    seed: int
+    rounds: int
+    growth: float
+    max_ball: float | None
+
+
+@dataclass(frozen=True)
+class _Sampling:
+    """The sampling settings of :func:`certify` with their defaults."""
+
+    samples: int = 100
+    refine: int = 2
+    seed: int = 0
+    rounds: int = 8
+    growth: float = 1.25
+    max_ball: float | None = None
+
+
+_SAMPLING = frozenset(f.name for f in fields(_Sampling))
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What one certification holds fixed: the problem, target, start, the pair (13), (17)
+    and the sampling."""
+
+    problem: Problem
+    target: Array
+    start: Array
+    h: float
+    kappa: float
+    e0: float
+    samples: int
+    refine: int
+    seed: int
+
+
 def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
             inverse: SRI | None = None, step: FixedStep | None = None,
-            kappa: float | None = None, h: float | None = None, samples: int = 100,
-            refine: int = 2, seed: int = 0, rounds: int = 8, growth: float = 1.25,
-            max_ball: float | None = None) -> Certificate:
+            kappa: float | None = None, h: float | None = None,
+            **sampling: Unpack[SamplingOptions]) -> Certificate:
     """Check Theorem 4.1's conditions on the ball about ``c0`` that iteration (17) can reach.
 
     Estimates ``lambda*`` (the minimum of ``lambda_min(D)``, eq. (9)) and ``omega`` (the
@@ -208,6 +249,10 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
         The SRI inverse (13) and the fixed step of (17), as for :func:`endoik.solve`:
         ``kappa=0.5, h=0.1`` (the defaults) is ``SRI(0.5), FixedStep(0.1)``. Theorem 4.1 is
         about this pair only, with ``0 < h < 2``.
+    **sampling
+        ``samples`` (default 100) and ``refine`` (2), the sampled points and how many of the
+        best are refined; ``seed`` (0); ``rounds`` (8), ``growth`` (1.25) and ``max_ball``
+        (None), the enlargement of the ball.
 
     Returns
     -------
@@ -222,6 +267,10 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
     InvalidInputError
         A setting is out of range, or ``target``/``c0`` has the wrong length.
     """
+    for key in sampling:
+        if key not in _SAMPLING:
+            raise TypeError(f"certify() got an unexpected keyword argument {key!r}")
+    opts = _Sampling(**sampling)
     problem = _problem(problem)
     tgt = problem.target(target)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
@@ -235,69 +284,34 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
         raise InvalidInputError("step", step, "endoik.FixedStep(h): Theorem 4.1 is about the "
                                 "fixed step of (17)")
     h = v.real("h", rule.h, low=0.0, high=2.0, low_open=True, high_open=True)
-    kappa = float(inv.kappa)
-    samples = v.integer("samples", samples, low=1)
-    refine = v.integer("refine", refine, low=0)
-    rounds = v.integer("rounds", rounds, low=1)
-    growth = v.real("growth", growth, low=1.0, low_open=True)
+    samples = v.integer("samples", opts.samples, low=1)
+    refine = v.integer("refine", opts.refine, low=0)
+    rounds = v.integer("rounds", opts.rounds, low=1)
+    growth = v.real("growth", opts.growth, low=1.0, low_open=True)
     e0 = float(np.linalg.norm(problem.task_error(problem.kinematics(start), tgt)))
+    run = _Run(problem, tgt, start, h, float(inv.kappa), e0, samples, refine, opts.seed)
     if not math.isfinite(e0):
-        return _certificate(tgt, start, h, kappa, e0, 0.0, math.inf, None, None, False, {},
-                            "the kinematics at c0 is not finite", samples, seed, [])
-    first = h / (2.0 * math.sqrt(kappa)) * e0
+        return _certificate(run, 0.0, math.inf, None, None, False, {},
+                            "the kinematics at c0 is not finite", [])
+    first = h / (2.0 * math.sqrt(run.kappa)) * e0
     if e0 == 0.0:
-        return _certificate(tgt, start, h, kappa, e0, 0.0, 0.0, None, None, True,
-                            {"e0 is zero": True}, "c0 already reaches the target", samples,
-                            seed, [])
-    cap = 1e3 * first if max_ball is None else v.real("max_ball", max_ball, low=0.0,
-                                                      low_open=True)
-    ball = first
+        return _certificate(run, 0.0, 0.0, None, None, True,
+                            {"e0 is zero": True}, "c0 already reaches the target", [])
+    cap = 1e3 * first if opts.max_ball is None else v.real("max_ball", opts.max_ball, low=0.0,
+                                                           low_open=True)
+    return _enlarge(run, first, cap, rounds, growth)
+
+
+def _enlarge(run: _Run, ball: float, cap: float, rounds: int, growth: float) -> Certificate:
+    """The rounds of :func:`certify`: the ball enlarged to ``growth`` times the reach of its own
+    constants until a round decides, the ball reaches ``cap`` or the rounds run out."""
     history: list[dict[str, float]] = []
     lam_e = om_e = None
     reach = math.inf
     for _ in range(rounds):
-        lam_e, om_e, exact, bound = _ball_constants(problem, start, ball, samples=samples,
-                                                    refine=refine, seed=seed, target=tgt)
-        lam, om = lam_e.value, max(om_e.value, 1e-300)
-        r = _radius(h, kappa, om, lam)
-        q = contraction(h, kappa, om, lam, e0) if lam > 0 else 1.0
-        reach = (h * math.sqrt(_phi_max(kappa, lam)) * e0 / (1.0 - q)) if q < 1.0 else math.inf
-        history.append({"ball": ball, "lambda_star": lam, "omega": om, "radius": r,
-                        "contraction": q, "reach": reach})
-        conds = {"lambda_min(D) >= lambda* > 0 on the ball (sampled)": lam > 0,
-                 "||e0|| < tight radius with the ball's constants": e0 < r,
-                 "the iterates stay in the ball (reach <= ball)": reach <= ball}
-        if lam <= 0:
-            why = (f"lambda_min(D) reaches {lam:.3g} within the ball: a singular configuration "
-                   "is within reach, so no lambda* > 0 holds there")
-            return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, False,
-                                conds, why, samples, seed, history)
-        if e0 >= r:
-            why = (f"||e0|| = {e0:.4g} is not below the tight radius {r:.4g} of the constants "
-                   f"lambda* ~ {lam:.4g}, omega ~ {om:.4g} estimated on the ball")
-            return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, False,
-                                conds, why, samples, seed, history)
-        if reach <= ball:
-            why = (f"with lambda* ~ {lam:.4g} and omega ~ {om:.4g} on the ball, ||e0|| = "
-                   f"{e0:.4g} < {r:.4g} and the iterates cannot get farther than {reach:.4g} "
-                   "from c0")
-            verdict = "likely"
-            if exact and bound > 0:
-                rb = _radius(h, kappa, om, bound)
-                qb = contraction(h, kappa, om, bound, e0)
-                reach_b = (h * math.sqrt(_phi_max(kappa, bound)) * e0 / (1.0 - qb)) \
-                    if qb < 1.0 else math.inf
-                if e0 < rb and reach_b <= ball:
-                    verdict = "holds"
-                    why += (f"; backed by a bound: K's second derivatives are the same at "
-                            f"the centre and the sampled extremes (omega exact), so "
-                            f"lambda_min(D) >= {bound:.4g} on the whole ball, with which "
-                            f"||e0|| < {rb:.4g} and the reach is {reach_b:.4g}")
-            if verdict == "likely":
-                why = (f"likely, from {samples} sampled points (seed {seed}), not a bound: "
-                       + why)
-            return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, verdict,
-                                conds, why, samples, seed, history)
+        decided, reach, lam_e, om_e = _round(run, ball, history)
+        if decided is not None:
+            return decided
         if ball >= cap:
             break
         ball = min(growth * reach, cap)
@@ -309,8 +323,67 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
     why = (f"the iterates may leave every ball tried: on the ball of radius {ball:.4g}, "
            f"lambda* ~ {last['lambda_star']:.4g} gives the contraction "
            f"{last['contraction']:.6g}, which lets them go {reach:.4g} from c0")
-    return _certificate(tgt, start, h, kappa, e0, ball, reach, lam_e, om_e, False, conds, why,
-                        samples, seed, history)
+    return _certificate(run, ball, reach, lam_e, om_e, False, conds, why, history)
+
+
+def _round(run: _Run, ball: float, history: list[dict[str, float]]
+           ) -> tuple[Certificate | None, float, Estimate, Estimate]:
+    """One round on the ball of radius ``ball``: its sampled constants (appended to
+    ``history``), the reach they imply and the certificate when they decide (None when the
+    iterates may leave the ball)."""
+    h, kappa, e0 = run.h, run.kappa, run.e0
+    lam_e, om_e, exact, bound = _ball_constants(run.problem, run.start, ball,
+                                                samples=run.samples, refine=run.refine,
+                                                seed=run.seed, target=run.target)
+    lam, om = lam_e.value, max(om_e.value, 1e-300)
+    r = _radius(h, kappa, om, lam)
+    q = contraction(h, kappa, om, lam, e0) if lam > 0 else 1.0
+    reach = (h * math.sqrt(_phi_max(kappa, lam)) * e0 / (1.0 - q)) if q < 1.0 else math.inf
+    history.append({"ball": ball, "lambda_star": lam, "omega": om, "radius": r,
+                    "contraction": q, "reach": reach})
+    conds = {"lambda_min(D) >= lambda* > 0 on the ball (sampled)": lam > 0,
+             "||e0|| < tight radius with the ball's constants": e0 < r,
+             "the iterates stay in the ball (reach <= ball)": reach <= ball}
+    verdict: str | bool = False
+    if lam <= 0:
+        why = (f"lambda_min(D) reaches {lam:.3g} within the ball: a singular configuration "
+               "is within reach, so no lambda* > 0 holds there")
+    elif e0 >= r:
+        why = (f"||e0|| = {e0:.4g} is not below the tight radius {r:.4g} of the constants "
+               f"lambda* ~ {lam:.4g}, omega ~ {om:.4g} estimated on the ball")
+    elif reach <= ball:
+        verdict, why = _stays(run, ball, lam, om, reach, r, bound if exact else 0.0)
+    else:
+        return None, reach, lam_e, om_e
+    return (_certificate(run, ball, reach, lam_e, om_e, verdict, conds, why, history),
+            reach, lam_e, om_e)
+
+
+def _stays(run: _Run, ball: float, lam: float, om: float, reach: float, r: float,
+           bound: float) -> tuple[str, str]:
+    """The verdict and reason where the iterates stay in the ball: ``"holds"`` when the lower
+    bound ``bound`` on ``lambda_min(D)`` (0 where K is not quadratic there) also meets the
+    conditions, ``"likely"`` otherwise."""
+    h, kappa, e0 = run.h, run.kappa, run.e0
+    why = (f"with lambda* ~ {lam:.4g} and omega ~ {om:.4g} on the ball, ||e0|| = "
+           f"{e0:.4g} < {r:.4g} and the iterates cannot get farther than {reach:.4g} "
+           "from c0")
+    verdict = "likely"
+    if bound > 0:
+        rb = _radius(h, kappa, om, bound)
+        qb = contraction(h, kappa, om, bound, e0)
+        reach_b = (h * math.sqrt(_phi_max(kappa, bound)) * e0 / (1.0 - qb)) \
+            if qb < 1.0 else math.inf
+        if e0 < rb and reach_b <= ball:
+            verdict = "holds"
+            why += (f"; backed by a bound: K's second derivatives are the same at "
+                    f"the centre and the sampled extremes (omega exact), so "
+                    f"lambda_min(D) >= {bound:.4g} on the whole ball, with which "
+                    f"||e0|| < {rb:.4g} and the reach is {reach_b:.4g}")
+    if verdict == "likely":
+        why = (f"likely, from {run.samples} sampled points (seed {run.seed}), not a bound: "
+               + why)
+    return verdict, why
 
 
 def _radius(h: float, kappa: float, omega: float, lam: float) -> float:
@@ -324,10 +397,11 @@ def _radius(h: float, kappa: float, omega: float, lam: float) -> float:
     return r if not math.isnan(r) else 0.0
 
 
-def _certificate(tgt: Array, start: Array, h: float, kappa: float, e0: float, ball: float,
-                 reach: float, lam_e: Estimate | None, om_e: Estimate | None,
-                 verdict: str | bool, conds: dict[str, bool], why: str, samples: int,
-                 seed: int, history: list[dict[str, float]]) -> Certificate:
+def _certificate(run: _Run, ball: float, reach: float, lam_e: Estimate | None,
+                 om_e: Estimate | None, verdict: str | bool, conds: dict[str, bool], why: str,
+                 history: list[dict[str, float]]) -> Certificate:
+    """The certificate of ``run`` on the last ball, with the radii of its constants."""
+    h, kappa, e0 = run.h, run.kappa, run.e0
     if isinstance(verdict, bool):
         verdict = "holds" if verdict else "not shown"
     r = r19 = None
@@ -340,8 +414,9 @@ def _certificate(tgt: Array, start: Array, h: float, kappa: float, e0: float, ba
             r19 = float(radius(h, kappa, om, lam_e.value)) if om > 1e-300 else math.inf
         except (ValueError, OverflowError, ZeroDivisionError):
             r19 = None
-    return Certificate(target=tgt, c0=start, h=h, kappa=kappa, e0=e0, ball=ball, reach=reach,
+    return Certificate(target=run.target, c0=run.start, h=h, kappa=kappa, e0=e0, ball=ball,
+                       reach=reach,
                        lambda_star=lam_e, omega=om_e, radius=0.0 if r is None else r,
                        radius_19=r19, contraction=q, holds=verdict == "holds",
-                       conditions=conds, reason=why, samples=samples, seed=seed,
+                       conditions=conds, reason=why, samples=run.samples, seed=run.seed,
                        rounds=history, verdict=verdict)

@@ -117,7 +117,34 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
     Mih = None if problem.euclid else _msqrt_inv(problem.M)
     mmin = 1.0 if problem.euclid else float(np.linalg.eigvalsh(problem.M)[0])
     K = len(cs)
-    # per-anchor extremes over its ball: anchor k < K is iterate k, K + k the midpoint of step k
+    lam_at, om_at, dl_at = _anchor_extremes(problem, jac, Mih, anchors, margin, samples, rng)
+    lam_star = float(lam_at.min())
+    # refine the direction search at the anchor with the largest (coarse) curvature
+    omega = max(float(om_at.max()),
+                _curvature(_second(jac, anchors[int(np.argmax(om_at))], None), Mih, True))
+    omega_lemma = problem.s * float(dl_at.max()) / mmin
+    ok = lam_star > 0 and omega > 0
+    r_tight = float(radius_tight(h, kappa, omega, lam_star)) if ok else 0.0
+    try:
+        r19 = float(radius(h, kappa, omega, lam_star)) if ok else 0.0
+    except InvalidInputError:
+        r19 = 0.0
+    lam_it = lam_at[:K]
+    guarantee = _guarantee_from(h, kappa, lam_at, om_at, errs)
+    return LocalEstimate(target=tgt, c0=start, h=h, kappa=kappa, margin=margin,
+                         iterations=K - 1, status=status, e0=float(errs[0]),
+                         lambda_star=lam_star, omega=omega, omega_lemma=omega_lemma,
+                         radius=r_tight, radius_19=r19, guarantee_from=guarantee,
+                         samples=len(anchors) * (1 + (samples if margin > 0 else 0)), seed=seed,
+                         path_lambda_min=lam_it, path_errors=errs)
+
+
+def _anchor_extremes(problem: Problem, jac: _Jac, Mih: Array | None, anchors: Array,
+                     margin: float, samples: int, rng: np.random.Generator
+                     ) -> tuple[Array, Array, Array]:
+    """Per anchor, the extremes over its ball (the anchor and ``samples`` random points within
+    ``margin``): the smallest ``lambda_min(D)``, the largest curvature and the largest second
+    derivative. Anchor k < K is iterate k, K + k the midpoint of step k."""
     lam_at = np.full(len(anchors), np.inf)
     om_at = np.zeros(len(anchors))
     dl_at = np.zeros(len(anchors))
@@ -136,18 +163,14 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
                 H = _second(jac, x, None)
                 om_at[a] = max(om_at[a], _curvature(H, Mih, False))
                 dl_at[a] = max(dl_at[a], _delta(H))
-    lam_star = float(lam_at.min())
-    # refine the direction search at the anchor with the largest (coarse) curvature
-    omega = max(float(om_at.max()),
-                _curvature(_second(jac, anchors[int(np.argmax(om_at))], None), Mih, True))
-    omega_lemma = problem.s * float(dl_at.max()) / mmin
-    ok = lam_star > 0 and omega > 0
-    r_tight = float(radius_tight(h, kappa, omega, lam_star)) if ok else 0.0
-    try:
-        r19 = float(radius(h, kappa, omega, lam_star)) if ok else 0.0
-    except InvalidInputError:
-        r19 = 0.0
-    # Remark 1: from iteration N on, with the constants of the path's tail.
+    return lam_at, om_at, dl_at
+
+
+def _guarantee_from(h: float, kappa: float, lam_at: Array, om_at: Array, errs: Array
+                    ) -> int | None:
+    """Remark 1: the first iteration N whose error is below the tight radius of the constants
+    of the path's tail from N on (iterates and step midpoints); None if none is."""
+    K = len(errs)
     lam_it = lam_at[:K]
     om_it = om_at[:K].copy()
     lam_tail = lam_it.copy()
@@ -159,16 +182,9 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
             om_it[k] = max(om_it[k], om_mid[k])
     lam_suffix = np.minimum.accumulate(lam_tail[::-1])[::-1]
     om_suffix = np.maximum.accumulate(om_it[::-1])[::-1]
-    guarantee = None
     for k in range(K):
         if lam_suffix[k] > 0 and om_suffix[k] > 0:
             rk = float(radius_tight(h, kappa, om_suffix[k], lam_suffix[k]))
             if errs[k] < rk:
-                guarantee = k
-                break
-    return LocalEstimate(target=tgt, c0=start, h=h, kappa=kappa, margin=margin,
-                         iterations=K - 1, status=status, e0=float(errs[0]),
-                         lambda_star=lam_star, omega=omega, omega_lemma=omega_lemma,
-                         radius=r_tight, radius_19=r19, guarantee_from=guarantee,
-                         samples=len(anchors) * (1 + (samples if margin > 0 else 0)), seed=seed,
-                         path_lambda_min=lam_it, path_errors=errs)
+                return k
+    return None

@@ -114,11 +114,41 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
     Joint symbols are named after the chain's joints; ``Model.limits`` holds their limits,
     ``Model.points`` the platform's reference point, the arm's base and each joint's origin in
     world coordinates (for drawing), and ``Model.task`` the :class:`~endoik.problem.tasks.Task`
-    whose
-    raw outputs ``k`` is. ``Model.robot`` (a :class:`~endoik.problem.robot.Robot`) holds the speed
-    limits: each driven joint's rate from the chain (a URDF's ``<limit velocity>``) and the
-    platform's controls from ``platform_velocity`` (a mapping control name -> limit; default
-    :data:`PLATFORM_VELOCITY` for a catalogue platform, none for another).
+    whose raw outputs ``k`` is. ``Model.robot`` (a :class:`~endoik.problem.robot.Robot`) holds
+    the speed limits: each driven joint's rate from the chain (a URDF's ``<limit velocity>``)
+    and the platform's controls from ``platform_velocity``.
+
+    Parameters
+    ----------
+    chain : Chain
+        The arm's kinematic chain (from a URDF or DH table).
+    platform : str, Model or None
+        The platform: a catalogue name (``"unicycle"``, ...), a platform model, or None for a
+        stationary arm.
+    mount : array_like, optional
+        The 4x4 transform of the arm's base in the platform's frame (default identity).
+    task : str or Task
+        What the end effector is compared with (default ``"pose"``).
+    arm : {"driven", "static"}
+        ``"driven"``: the joints are postures driven by rate controls; ``"static"``: they are
+        the configuration's arm joints ``x``.
+    name, description : str
+        The model's name (``"-driven"`` appended for a driven arm) and description.
+    platform_velocity : mapping, optional
+        Control name -> speed limit of the platform's controls; default
+        :data:`PLATFORM_VELOCITY` for a catalogue platform, none for another.
+
+    Returns
+    -------
+    Model
+        The mobile manipulator's kinematics.
+
+    Raises
+    ------
+    InvalidInputError
+        A chain that is not one, an unknown ``arm``, platform or task.
+    ModelError
+        Joint names that repeat or clash with the platform's symbols.
     """
     if not isinstance(chain, Chain):
         raise InvalidTypeError("chain", chain, "an endoik.models.spatial.Chain")
@@ -136,6 +166,30 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
         raise ModelError(f"{chain.source}: joint names {clash} are symbols of the platform "
                          f"{plat.name if plat else ''!r}")
     xs = [sp.Symbol(nm, real=True) for nm in names]
+    R_world, p_world, pts = _in_world(chain, plat, M, xs)
+    k = tk.raw_outputs(R_world, p_world)
+    limits = {nm: j.limits for nm, j in zip(names, chain.joints, strict=True)
+              if j.limits is not None}
+    q, u, G, x = _system(chain, plat, arm, xs, taken)
+    kind = f"on {plat.name}" if plat else "stationary"
+    units = dict(plat.units) if plat else {}
+    for nm, j in zip(names, chain.joints, strict=True):
+        units[nm] = "m" if j.kind == "prismatic" else "rad"
+        if arm == "driven":
+            units[f"{nm}_rate"] = units[nm] + "/s"
+    return Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
+                 name=f"{name}-{arm}" if arm == "driven" else name,
+                 description=f"{description} ({kind}, {arm} arm, task {tk.name})",
+                 points=pts, limits=limits, task=tk,
+                 platform=plat.platform if plat else None, units=units,
+                 robot=_robot(chain, plat, platform, platform_velocity, arm, u))
+
+
+def _in_world(chain: Chain, plat: Model | None, M: Any, xs: list[sp.Symbol]
+              ) -> tuple[sp.Matrix, sp.Matrix, dict[str, sp.Matrix]]:
+    """The tip's rotation and position in world coordinates and the named points (the
+    platform's reference point, the mount, each link's origin, the tip) of ``chain`` mounted
+    at ``M`` on ``plat``."""
     tip, points = chain.forward(xs)
     Rm = sym_matrix(M[:3, :3])
     pm = sym_matrix(M[:3, 3:4])
@@ -154,7 +208,6 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
 
     R_world = Rb * tip.R
     p_world = world(tip.p)
-    k = tk.raw_outputs(R_world, p_world)
     pts: dict[str, sp.Matrix] = {}
     if plat is not None:
         pts["platform"] = pp
@@ -162,39 +215,31 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
     for link, p in points:
         pts[link] = world(p)
     pts[chain.tip] = p_world
-    limits = {nm: j.limits for nm, j in zip(names, chain.joints, strict=True)
-              if j.limits is not None}
+    return R_world, p_world, pts
+
+
+def _system(chain: Chain, plat: Model | None, arm: str, xs: list[sp.Symbol], taken: set[str]
+            ) -> tuple[list[sp.Symbol], list[sp.Symbol], Any, list[sp.Symbol]]:
+    """``(q, u, G, x)`` of eq. (1): a static arm's joints are ``x``; a driven arm's are
+    postures appended to the platform's, each driven by its own rate control."""
     if arm == "static":
         q = list(plat.q) if plat else []
         u = list(plat.u) if plat else []
-        G = plat.G if plat else None
-        x = xs
-    else:
-        rates = [sp.Symbol(f"{nm}_rate", real=True) for nm in names]
-        clash = sorted({str(r) for r in rates} & (taken | set(names)))
-        if clash:
-            raise ModelError(f"{chain.source}: joint-rate symbols {clash} clash with other "
-                             "symbols")
-        q = (list(plat.q) if plat else []) + xs
-        u = (list(plat.u) if plat else []) + rates
-        n0, m0, p = (plat.n, plat.m, len(xs)) if plat else (0, 0, len(xs))
-        G = sp.zeros(n0 + p, m0 + p)
-        if plat is not None:
-            G[:n0, :m0] = plat.G
-        G[n0:, m0:] = sp.eye(p)
-        x = []
-    kind = f"on {plat.name}" if plat else "stationary"
-    units = dict(plat.units) if plat else {}
-    for nm, j in zip(names, chain.joints, strict=True):
-        units[nm] = "m" if j.kind == "prismatic" else "rad"
-        if arm == "driven":
-            units[f"{nm}_rate"] = units[nm] + "/s"
-    return Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
-                 name=f"{name}-{arm}" if arm == "driven" else name,
-                 description=f"{description} ({kind}, {arm} arm, task {tk.name})",
-                 points=pts, limits=limits, task=tk,
-                 platform=plat.platform if plat else None, units=units,
-                 robot=_robot(chain, plat, platform, platform_velocity, arm, u))
+        return q, u, plat.G if plat else None, xs
+    names = [str(s) for s in xs]
+    rates = [sp.Symbol(f"{nm}_rate", real=True) for nm in names]
+    clash = sorted({str(r) for r in rates} & (taken | set(names)))
+    if clash:
+        raise ModelError(f"{chain.source}: joint-rate symbols {clash} clash with other "
+                         "symbols")
+    q = (list(plat.q) if plat else []) + xs
+    u = (list(plat.u) if plat else []) + rates
+    n0, m0, p = (plat.n, plat.m, len(xs)) if plat else (0, 0, len(xs))
+    G = sp.zeros(n0 + p, m0 + p)
+    if plat is not None:
+        G[:n0, :m0] = plat.G
+    G[n0:, m0:] = sp.eye(p)
+    return q, u, G, []
 
 
 def _robot(chain: Chain, plat: Model | None, platform: Any, platform_velocity: Any, arm: str,

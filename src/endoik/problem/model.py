@@ -152,6 +152,28 @@ class Model:
         declared = set(q) | set(u) | set(x)
         if len(declared) != len(q) + len(u) + len(x):
             raise ModelError("q, u, x: a symbol appears in more than one of them")
+        params = self._params(declared)
+        set_(self, "params", params)
+        names = {str(s): s for s in (*q, *u, *x, *params)}
+        G, k = self._system(names)
+        set_(self, "G", G)
+        set_(self, "k", k)
+        allowed = set(q) | set(params)
+        set_(self, "points", self._points(names, allowed | set(x)))
+        if self.robot is not None:
+            from endoik.problem.robot import Robot
+
+            if not isinstance(self.robot, Robot):
+                raise ModelError(f"robot: expected an endoik.problem.robot.Robot or None, got "
+                                 f"{self.robot!r}")
+        set_(self, "limits", self._limits(q, x))
+        set_(self, "units", self._units(q, u, x))
+        self._check_platform(q)
+        self._check_task(k)
+
+    def _params(self, declared: set[sp.Symbol]) -> dict[sp.Symbol, float]:
+        """The parameter values checked, keyed by symbol (a name is matched with the symbol
+        of that name in ``G`` or ``k``)."""
         params: dict[sp.Symbol, float] = {}
         if not isinstance(self.params, Mapping):
             raise ModelError(f"params: expected a mapping of names to numbers, got "
@@ -177,13 +199,17 @@ class Model:
                 raise ModelError(f"params[{sym}]: expected a finite number, got {val!r}")
             _validate.assumed(sym, v)
             params[sym] = v
-        set_(self, "params", params)
-        n, m = len(q), len(u)
+        return params
+
+    def _system(self, names: Mapping[str, sp.Symbol]) -> tuple[sp.Matrix, sp.Matrix]:
+        """``G`` (n, m) and ``k`` (r, 1) of eq. (1) as SymPy matrices, checked against the
+        declared symbols (``self.q``, ``self.u``, ``self.x``, ``self.params`` already set)."""
+        q, x, params = self.q, self.x, self.params
+        n, m = len(q), len(self.u)
         if n == 0 and m != 0:
             raise ModelError("u: a stationary arm (no q) has no controls; pass u=[]")
         if n > 0 and m == 0:
             raise ModelError("u: a platform (q given) needs at least one control")
-        names = {str(s): s for s in (*q, *u, *x, *params)}
         G = _matrix("G", self.G if n else None, n, m, names)
         k = _matrix("k", self.k, None, 1, names)
         if k.shape[0] == 0:
@@ -206,36 +232,34 @@ class Model:
         for label, mat in (("G", G), ("k", k)):
             if any(e.has(sp.zoo, sp.oo, -sp.oo, sp.nan) for e in mat):
                 raise ModelError(f"{label}: contains infinity or NaN")
-        set_(self, "G", G)
-        set_(self, "k", k)
-        set_(self, "points", self._points(names, allowed | set(x)))
-        if self.robot is not None:
-            from endoik.problem.robot import Robot
+        return G, k
 
-            if not isinstance(self.robot, Robot):
-                raise ModelError(f"robot: expected an endoik.problem.robot.Robot or None, got "
-                                 f"{self.robot!r}")
-        set_(self, "limits", self._limits(q, x))
-        set_(self, "units", self._units(q, u, x))
-        if self.platform is not None:
-            from endoik.problem.platform import Platform
+    def _check_platform(self, q: tuple[sp.Symbol, ...]) -> None:
+        """Refuse a platform descriptor that is not one, or names poses that are not postures."""
+        if self.platform is None:
+            return
+        from endoik.problem.platform import Platform
 
-            if not isinstance(self.platform, Platform):
-                raise ModelError(f"platform: expected an endoik.models.platforms.Platform or "
-                                 f"None, got {self.platform!r}")
-            missing = [nm for nm in self.platform.pose if nm not in {str(s) for s in q}]
-            if missing:
-                raise ModelError(f"platform: pose coordinates {missing} are not posture "
-                                 f"symbols; choose from {[str(s) for s in q]}")
-        if self.task is not None:
-            from endoik.problem.tasks import Task
+        if not isinstance(self.platform, Platform):
+            raise ModelError(f"platform: expected an endoik.models.platforms.Platform or "
+                             f"None, got {self.platform!r}")
+        missing = [nm for nm in self.platform.pose if nm not in {str(s) for s in q}]
+        if missing:
+            raise ModelError(f"platform: pose coordinates {missing} are not posture "
+                             f"symbols; choose from {[str(s) for s in q]}")
 
-            if not isinstance(self.task, Task):
-                raise ModelError(f"task: expected an endoik.problem.tasks.Task or None, got "
-                                 f"{self.task!r}")
-            if self.task.r != k.shape[0]:
-                raise ModelError(f"task: reads {self.task.r} raw outputs, but k has "
-                                 f"{k.shape[0]} rows")
+    def _check_task(self, k: sp.Matrix) -> None:
+        """Refuse a task that is not one, or reads another number of raw outputs than ``k``."""
+        if self.task is None:
+            return
+        from endoik.problem.tasks import Task
+
+        if not isinstance(self.task, Task):
+            raise ModelError(f"task: expected an endoik.problem.tasks.Task or None, got "
+                             f"{self.task!r}")
+        if self.task.r != k.shape[0]:
+            raise ModelError(f"task: reads {self.task.r} raw outputs, but k has "
+                             f"{k.shape[0]} rows")
 
     def _points(self, names: Mapping[str, sp.Symbol], allowed: set[sp.Symbol]
                 ) -> dict[str, sp.Matrix]:

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from types import ModuleType
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +33,42 @@ class Trajectory:
     y: NDArray[np.float64]
     u: NDArray[np.float64]
     x: NDArray[np.float64]
+
+
+class ProblemOptions(TypedDict, total=False):
+    """The keyword settings of :class:`Problem` (see its Parameters)."""
+
+    q0: Any
+    steps: int
+    metric: str
+    R: Any
+    W: Any
+    constraints: Any
+    task: Any
+    start: Any
+    limits: bool | None
+    velocity: bool | None
+    T: Any
+
+
+@dataclass(frozen=True)
+class _Options:
+    """The keyword settings of :class:`Problem` with their defaults."""
+
+    q0: Any = None
+    steps: int = 200
+    metric: str = "coefficients"
+    R: Any = None
+    W: Any = None
+    constraints: Any = ()
+    task: Any = None
+    start: Any = None
+    limits: bool | None = None
+    velocity: bool | None = None
+    T: Any = None
+
+
+_OPTIONS = frozenset(f.name for f in fields(_Options))
 
 
 def _grid_steps(basis: Basis | None, steps: int) -> int:
@@ -109,25 +145,19 @@ class Problem:
     #: Largest accepted condition number of the metric M.
     MAX_CONDITION = 1e12
 
-    def __init__(self, model: Model, basis: Basis | None = None, *, q0: Any = None,
-                 steps: int = 200, metric: str = "coefficients", R: Any = None,
-                 W: Any = None, constraints: Any = (), task: Any = None, start: Any = None,
-                 limits: bool | None = None, velocity: bool | None = None,
-                 T: Any = None) -> None:
+    def __init__(self, model: Model, basis: Basis | None = None,
+                 **options: Unpack[ProblemOptions]) -> None:
+        for key in options:
+            if key not in _OPTIONS:
+                raise TypeError(f"Problem.__init__() got an unexpected keyword argument {key!r}")
+        o = _Options(**options)
         if not isinstance(model, Model):
             raise InvalidTypeError("model", model, "an endoik.Model")
         self.model = model
-        basis, q0, constraints = self._robot_defaults(model, basis, q0, constraints, start,
-                                                      limits, velocity, T)
-        task = model.task if task is None else task
-        if task is not None:
-            if not isinstance(task, Task):
-                raise InvalidTypeError("task", task, "an endoik.problem.tasks.Task or None")
-            if task.r != model.r:
-                raise InvalidInputError("task", task, f"a task reading the model's r = "
-                                        f"{model.r} raw outputs, not {task.r}")
+        basis, q0, constraints = self._robot_defaults(model, basis, o.q0, o.constraints,
+                                                      o.start, o.limits, o.velocity, o.T)
         #: The task, or None for ``e = K(c) - y_d`` (an identity task is the same).
-        self.task: Task | None = None if task is None or task.identity else task
+        self.task: Task | None = self._checked_task(model, o.task)
         n, m, p = model.n, model.m, model.p
         #: (n, m, p, r, dim), read often: the model's sizes come from SymPy matrices
         self._sizes = (n, m, p, model.r, self.task.dim if self.task is not None else model.r)
@@ -137,8 +167,9 @@ class Problem:
         elif not isinstance(basis, Basis):
             raise InvalidTypeError("basis", basis, "an endoik.Basis for a platform (n > 0)")
         self.basis = basis
-        self.steps = _grid_steps(basis, v.integer("steps", steps, low=1, high=10_000_000))
+        self.steps = _grid_steps(basis, v.integer("steps", o.steps, low=1, high=10_000_000))
         self.q0 = np.zeros(n) if q0 is None else v.vector("q0", q0, n)
+        metric = o.metric
         if not isinstance(metric, str) or metric not in METRICS:
             raise ChoiceError("metric", metric, METRICS)
         self.metric = metric
@@ -148,10 +179,38 @@ class Problem:
         self.b = b
         self.s = m * b + p
         self.T = basis.T if basis is not None else 0.0
+        self._set_metric(o.R, o.W)
+        self.R = o.R
+        self.W = o.W
+        self.euclid = metric == "coefficients"
+        self.prm = model.param_values
+        self._tabulate()
+        self._engine = Engine(self)
+        self._refined: dict[int, Problem] = {}
+        self._bind(constraints)
+        self._frozen = True  # every derived table is built: no assignment from here on
+
+    @staticmethod
+    def _checked_task(model: Model, task: Any) -> Task | None:
+        """The task compared with the target (the model's own when None is given), checked
+        against the model's raw outputs; None for an identity task."""
+        task = model.task if task is None else task
+        if task is not None:
+            if not isinstance(task, Task):
+                raise InvalidTypeError("task", task, "an endoik.problem.tasks.Task or None")
+            if task.r != model.r:
+                raise InvalidInputError("task", task, f"a task reading the model's r = "
+                                        f"{model.r} raw outputs, not {task.r}")
+        return None if task is None or task.identity else task
+
+    def _set_metric(self, R: Any, W: Any) -> None:
+        """Sets the metric ``M`` of (3), its inverse and, for a basis that is not orthogonal,
+        the loop's orthonormalised coordinates :attr:`whitening`."""
+        m, b, p, basis = self.m, self.b, self.p, self.basis
         white: Whitening | None = None
-        if metric == "coefficients":
+        if self.metric == "coefficients":
             if R is not None or W is not None:
-                raise InvalidInputError("metric", metric,
+                raise InvalidInputError("metric", self.metric,
                                         "'L2' when R or W is given (coefficients uses M = I)")
             self.M = np.eye(self.s)
             self.Minv = np.eye(self.s)
@@ -177,13 +236,9 @@ class Problem:
             white = whitening(basis, m, R, Wm)
         #: The loop's orthonormalised coordinates (see :mod:`endoik.problem.whitening`), or None.
         self.whitening = white
-        self.R = R
-        self.W = W
-        self.euclid = metric == "coefficients"
-        self.prm = model.param_values
-        self._tabulate()
-        self._engine = Engine(self)
-        self._refined: dict[int, Problem] = {}
+
+    def _bind(self, constraints: Any) -> None:
+        """Sets :attr:`constraints`, refusing too many or any that does not fit the model."""
         from endoik.constraints import bind
 
         self.constraints = tuple(constraints) if constraints is not None else ()
@@ -193,7 +248,6 @@ class Problem:
                                     "adds its rows to every iteration)")
         if self.constraints:
             bind(self, self.constraints)  # refuse what does not fit the model now
-        self._frozen = True  # every derived table is built: no assignment from here on
 
     def _robot_defaults(self, model: Model, basis: Any, q0: Any, constraints: Any, start: Any,
                         limits: Any, velocity: Any, T: Any) -> tuple[Any, Any, Any]:
