@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, fields
+import weakref
+from dataclasses import dataclass, field, fields
 from types import ModuleType
-from typing import Any, TypedDict, Unpack
+from typing import Any, TypedDict, Unpack, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -69,6 +70,21 @@ class _Options:
 
 
 _OPTIONS = frozenset(f.name for f in fields(_Options))
+
+
+@dataclass
+class _Beside:
+    """What a problem keeps beside its definition: the adapter to its compiled kernels (with
+    their workspace), the same problem on other grids and without its constraints."""
+
+    engine: Engine
+    refined: dict[int, Problem] = field(default_factory=dict)
+    free: Problem | None = None
+
+
+#: Each live problem's :class:`_Beside`, dropped with the problem: the engine reads the problem
+#: through a weak proxy, so that the entry does not keep its key alive.
+_BESIDE: weakref.WeakKeyDictionary[Problem, _Beside] = weakref.WeakKeyDictionary()
 
 
 def _grid_steps(basis: Basis | None, steps: int) -> int:
@@ -185,8 +201,6 @@ class Problem:
         self.euclid = metric == "coefficients"
         self.prm = model.param_values
         self._tabulate()
-        self._engine = Engine(self)
-        self._refined: dict[int, Problem] = {}
         self._bind(constraints)
         self._frozen = True  # every derived table is built: no assignment from here on
 
@@ -326,24 +340,33 @@ class Problem:
                                  "problem.refined(steps) for another grid, or build a new "
                                  "Problem)")
         super().__setattr__(name, value)
-        engine = self.__dict__.get("_engine")
-        if engine is not None:
-            engine._loop_args = None  # the kernels' arguments are gathered again
-            engine._metric = None
+        beside = _BESIDE.get(self)
+        if beside is not None:
+            beside.engine._loop_args = None  # the kernels' arguments are gathered again
+            beside.engine._metric = None
+
+    def _beside(self) -> _Beside:
+        """The engine and derived problems kept beside this problem (made on first use)."""
+        beside = _BESIDE.get(self)
+        if beside is None:
+            beside = _BESIDE[self] = _Beside(Engine(cast(Problem, weakref.proxy(self))))
+        return beside
+
+    @property
+    def _engine(self) -> Engine:
+        return self._beside().engine
 
     def __getstate__(self) -> dict[str, Any]:
         """The problem without its compiled kernels (a module cannot be pickled): unpickled,
         in this process or another, it loads them again from the kernel cache on first use
         (generating them if the cache does not hold them)."""
         state = dict(self.__dict__)
-        state.pop("_engine", None)
-        state.pop("_free", None)
-        state["_refined"] = {}
+        for key in ("_engine", "_refined", "_free"):  # never part of the definition
+            state.pop(key, None)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self.__dict__["_engine"] = Engine(self)
 
     def _tabulate(self) -> None:
         """Basis values at the RK4 stage times ``t_k``, ``t_k + h/2``, ``t_k + h``."""
@@ -373,34 +396,30 @@ class Problem:
         steps = v.integer("steps", steps, low=1, high=10_000_000)
         if steps == self.steps:
             return self
-        if steps not in self._refined:
+        refined = self._beside().refined
+        if steps not in refined:
             new = copy.copy(self)
-            new.__dict__.pop("_free", None)
             new.__dict__["_frozen"] = False  # its tables are derived here, then frozen
             new.steps = _grid_steps(self.basis, steps)
             new._tabulate()
-            new._engine = Engine(new)
             new._engine._module = self._engine.module
-            new._refined = {}
             new._frozen = True
-            self._refined[steps] = new
-        return self._refined[steps]
+            refined[steps] = new
+        return refined[steps]
 
     def _unconstrained(self) -> Problem:
         """The same problem without its constraints (sharing the compiled kernels), kept; its
         horizon is fixed (the constrained solve that asks for it times the motion once)."""
         if not self.constraints:
             return self
-        free = self.__dict__.get("_free")
-        if free is None:
+        beside = self._beside()
+        if beside.free is None:
             free = copy.copy(self)
             free.__dict__["constraints"] = ()
             free.__dict__["timing"] = "fixed"
-            free._engine = Engine(free)
             free._engine._module = self._engine.module
-            free._refined = {}
-            self.__dict__["_free"] = free
-        return free
+            beside.free = free
+        return beside.free
 
     # --- sizes and kernels ------------------------------------------------------------------
     @property
