@@ -230,13 +230,13 @@ def test_model_limits_is_a_list_to_unpack():
 def test_certificate_of_an_affine_map_has_an_infinite_radius_and_a_linear_rate():
     """For an affine K (omega = 0) the radius is infinite and the contraction is the linear
     iteration's rate ``max |1 - h mu / (kappa + mu)|`` < 1, not radius 0 with contraction 1."""
-    from endoik.convergence.certify import _certificate
+    from endoik.convergence.certify import _certificate, _Run
     from endoik.convergence.estimators import Estimate
 
     lam = Estimate("lambda_star", 2.0, np.zeros(2), None, 10, 0, 0, "minimum")
     om = Estimate("omega", 0.0, np.zeros(2), None, 10, 0, 0, "maximum")
-    cert = _certificate(np.zeros(2), np.zeros(2), 0.1, 0.5, 1.0, 1.0, 0.5, lam, om, "likely",
-                        {}, "", 10, 0, [])
+    run = _Run(None, np.zeros(2), np.zeros(2), 0.1, 0.5, 1.0, 10, 0, 0)  # type: ignore[arg-type]
+    cert = _certificate(run, 1.0, 0.5, lam, om, "likely", {}, "", [])
     assert cert.radius == np.inf and not cert.holds and cert.verdict == "likely"
     assert cert.contraction == pytest.approx(1.0 - 0.1 * 2.0 / 2.5, rel=1e-6)
 

@@ -89,7 +89,7 @@ def test_whitened_and_unwhitened_loops_agree():
     plain = _mobile()
     # the loop in the original coefficients: whitening removed past the Problem's guard (a
     # Problem is immutable; the engine gathers its arguments again)
-    object.__setattr__(plain, "whitening", None)
+    object.__setattr__(plain, "_whitening", None)
     plain._engine._loop_args = None
     plain._engine._metric = None
     a = ek.solve(pr, target, tol=1e-10)

@@ -192,14 +192,14 @@ class Problem:
         b = basis.size if basis is not None else 0
         v.check_problem_memory(steps=self.steps if n else 0, b=b, model=model,
                                names="steps and basis")
-        self.b = b
-        self.s = m * b + p
-        self.T = basis.T if basis is not None else 0.0
+        self._b = b
+        self._s = m * b + p
+        self._T = basis.T if basis is not None else 0.0
         self._set_metric(o.R, o.W)
         self.R = o.R
         self.W = o.W
-        self.euclid = metric == "coefficients"
-        self.prm = model.param_values
+        self._euclid = metric == "coefficients"
+        self._prm = model.param_values
         self._tabulate()
         self._bind(constraints)
         self._frozen = True  # every derived table is built: no assignment from here on
@@ -226,15 +226,15 @@ class Problem:
             if R is not None or W is not None:
                 raise InvalidInputError("metric", self.metric,
                                         "'L2' when R or W is given (coefficients uses M = I)")
-            self.M = np.eye(self.s)
-            self.Minv = np.eye(self.s)
+            self._M = np.eye(self.s)
+            self._Minv = np.eye(self.s)
         else:
             Q = basis.gram(m, R) if basis is not None else np.zeros((0, 0))
             Wm = np.eye(p) if W is None else v.spd("W", W, p)
-            self.M = np.zeros((self.s, self.s))
-            self.M[: m * b, : m * b] = Q
-            self.M[m * b :, m * b :] = Wm
-            cond = float(np.linalg.cond(self.M)) if self.s else 1.0
+            self._M = np.zeros((self.s, self.s))
+            self._M[: m * b, : m * b] = Q
+            self._M[m * b :, m * b :] = Wm
+            cond = float(np.linalg.cond(self._M)) if self.s else 1.0
             if not cond <= self.MAX_CONDITION:
                 raise InvalidInputError(
                     "basis", basis, f"linearly independent functions for metric='L2': the "
@@ -244,12 +244,11 @@ class Problem:
             # such entries are zeroed, so that the iteration's J M^-1 reads the nonzeros of a
             # sparse M^-1 only (O(r s) for a diagonal one, not O(r s^2)); a basis that is not
             # orthogonal is whitened for the loop (see endoik.problem.whitening)
-            self.M = sparsify(self.M)
-            Minv = np.linalg.inv(self.M)
-            self.Minv = sparsify(0.5 * (Minv + Minv.T))
+            self._M = sparsify(self._M)
+            Minv = np.linalg.inv(self._M)
+            self._Minv = sparsify(0.5 * (Minv + Minv.T))
             white = whitening(basis, m, R, Wm)
-        #: The loop's orthonormalised coordinates (see :mod:`endoik.problem.whitening`), or None.
-        self.whitening = white
+        self._whitening = white
 
     def _bind(self, constraints: Any) -> None:
         """Sets :attr:`constraints`, refusing too many or any that does not fit the model."""
@@ -327,8 +326,7 @@ class Problem:
             constraints = (*user, *extra)
         #: The start state (None: ``q0`` as given).
         self.start = start
-        #: The start of a static arm's joints from the start state (None without one).
-        self.x_start = x_start
+        self._x_start = x_start
         #: ``"auto"``: a solve times the motion to the speed limits; ``"fixed"``: T as given.
         self.timing = "auto" if auto else "fixed"
         return basis, q0, constraints
@@ -371,24 +369,23 @@ class Problem:
     def _tabulate(self) -> None:
         """Basis values at the RK4 stage times ``t_k``, ``t_k + h/2``, ``t_k + h``."""
         basis = self.basis
-        self.ht = self.T / self.steps if self.n > 0 else 0.0
+        self._ht = self.T / self.steps if self.n > 0 else 0.0
         if basis is None:
-            self.tab1 = self.tab2 = self.tab4 = np.zeros((0, 0))
+            self._tab1 = self._tab2 = self._tab4 = np.zeros((0, 0))
             return
         N = self.steps
         if basis.kind == "piecewise":
             # jumps lie on grid points: step k lies inside piece (k P) // N, in integers
             tab = np.zeros((N, basis.size))
             tab[np.arange(N), (np.arange(N) * basis.size) // N] = 1.0
-            self.tab1 = self.tab2 = self.tab4 = tab
+            self._tab1 = self._tab2 = self._tab4 = tab
         else:
             grid = np.arange(N) * self.ht
-            self.tab1 = basis.values(grid, side="right")
-            self.tab2 = basis.values(grid + 0.5 * self.ht)
-            self.tab4 = basis.values(grid + self.ht, side="left")
+            self._tab1 = basis.values(grid, side="right")
+            self._tab2 = basis.values(grid + 0.5 * self.ht)
+            self._tab4 = basis.values(grid + self.ht, side="left")
         if self.whitening is not None:
-            #: The tables of the orthonormalised basis, for the compiled loop.
-            self.white_tabs = tuple(self.whitening.table(tab)
+            self._white_tabs = tuple(self.whitening.table(tab)
                                     for tab in (self.tab1, self.tab2, self.tab4))
 
     def refined(self, steps: int) -> Problem:
@@ -420,6 +417,82 @@ class Problem:
             free._engine._module = self._engine.module
             beside.free = free
         return beside.free
+
+    # --- derived from the definition (read-only) ----------------------------------------------
+    @property
+    def b(self) -> int:
+        """Number of basis functions (0 without a basis)."""
+        return self._b
+
+    @property
+    def s(self) -> int:
+        """Dimension of the configuration ``c = (lambda, x)``: ``s = m b + p``."""
+        return self._s
+
+    @property
+    def T(self) -> float:
+        """The horizon, the basis's T (0 for a stationary arm)."""
+        return self._T
+
+    @property
+    def M(self) -> NDArray[np.float64]:
+        """The metric of the inner product (3), (s, s): ``I`` or ``blockdiag(Q, W)``."""
+        return self._M
+
+    @property
+    def Minv(self) -> NDArray[np.float64]:
+        """The inverse of :attr:`M`, (s, s)."""
+        return self._Minv
+
+    @property
+    def euclid(self) -> bool:
+        """Whether the metric is ``M = I`` (``metric="coefficients"``)."""
+        return self._euclid
+
+    @property
+    def whitening(self) -> Whitening | None:
+        """The loop's orthonormalised coordinates (see :mod:`endoik.problem.whitening`), or
+        None."""
+        return self._whitening
+
+    @property
+    def prm(self) -> NDArray[np.float64]:
+        """The model's parameter values, in the order of ``Model.param_symbols``."""
+        return self._prm
+
+    @property
+    def ht(self) -> float:
+        """The RK4 step ``T / steps`` (0 for a stationary arm)."""
+        return self._ht
+
+    @property
+    def tab1(self) -> NDArray[np.float64]:
+        """Basis values (steps, b) at the RK4 stage times ``t_k``."""
+        return self._tab1
+
+    @property
+    def tab2(self) -> NDArray[np.float64]:
+        """Basis values (steps, b) at the RK4 stage times ``t_k + h/2``."""
+        return self._tab2
+
+    @property
+    def tab4(self) -> NDArray[np.float64]:
+        """Basis values (steps, b) at the RK4 stage times ``t_k + h``."""
+        return self._tab4
+
+    @property
+    def white_tabs(self) -> tuple[NDArray[np.float64], ...]:
+        """The tables of the orthonormalised basis, for the compiled loop (only with a
+        :attr:`whitening`)."""
+        try:
+            return self.__dict__["_white_tabs"]  # type: ignore[no-any-return]
+        except KeyError:
+            raise AttributeError("white_tabs") from None
+
+    @property
+    def x_start(self) -> NDArray[np.float64] | None:
+        """The start of a static arm's joints from the start state (None without one)."""
+        return self._x_start
 
     # --- sizes and kernels ------------------------------------------------------------------
     @property
