@@ -27,7 +27,23 @@ class CatalogueEntry:
     platform its default control basis ``(kind, functions per control, T)`` (None: the
     general default of :data:`endoik.io.config.DEFAULT_BASIS`), and the files of
     ``example-robot-data`` its factory reads (their bytes are part of the key of the
-    command's warm-start record, see :mod:`endoik.io.warm`)."""
+    command's warm-start record, see :mod:`endoik.io.warm`).
+
+    Parameters
+    ----------
+    name : str
+        The command-line (kebab-case) name.
+    factory : callable
+        Builds the model; its keywords are the model's options.
+    kind : str
+        ``"platform"``, ``"stationary arm"`` or ``"mobile manipulator"``.
+    summary : str
+        One line for listings.
+    basis : tuple of (str, int, float), optional
+        A platform's default control basis ``(kind, functions per control, T)``.
+    files : tuple of str
+        The files of ``example-robot-data`` the factory reads.
+    """
 
     name: str
     factory: Callable[..., Model]
@@ -59,7 +75,27 @@ CATALOGUE: dict[str, CatalogueEntry] = {e.name: e for e in [
 
 
 def get(name: str, **kwargs: object) -> Model:
-    """Build a catalogue model by its kebab-case name, e.g. ``get("chained-form")``."""
+    """Build a catalogue model by its kebab-case name, e.g. ``get("chained-form")``.
+
+    Parameters
+    ----------
+    name : str
+        A name of :data:`CATALOGUE`.
+    **kwargs
+        The factory's own options (``lengths=...``, ``arm=...``).
+
+    Returns
+    -------
+    Model
+        The built model.
+
+    Raises
+    ------
+    ChoiceError
+        ``name`` is not in the catalogue.
+    TypeError
+        An option the factory does not take.
+    """
     if not isinstance(name, str) or name not in CATALOGUE:
         raise ChoiceError("model", name, sorted(CATALOGUE))
     return CATALOGUE[name].factory(**kwargs)

@@ -21,6 +21,16 @@ def planar_arm(lengths: Sequence[float] = (1.0, 1.0, 1.0)) -> Model:
 
     ``k(x) = (sum_i l_i cos(x_1 + ... + x_i), sum_i l_i sin(x_1 + ... + x_i))``; with three unit
     links this is the paper's 3R arm. Joints ``x1..xp``, parameters ``l1..lp``; r = 2.
+
+    Parameters
+    ----------
+    lengths : sequence of float
+        The link lengths ``l1..lp`` (default three unit links).
+
+    Returns
+    -------
+    Model
+        The stationary arm (n = 0, p = len(lengths), r = 2).
     """
     if isinstance(lengths, (str, bytes)):
         raise InvalidInputError("lengths", lengths, "a sequence of positive numbers")

@@ -84,6 +84,20 @@ def dh_chain(table: Sequence[DHRow], *, convention: str = "standard",
     """The serial chain of a DH table; ``tool`` an optional constant 4x4 after the last row.
 
     Joint names default to ``q1``, ``q2``, ...
+
+    Parameters
+    ----------
+    table : sequence
+        DH rows, as for :func:`from_dh`.
+    convention : {"standard", "modified"}
+        The DH convention of the rows.
+    tool : array_like, optional
+        A constant 4x4 transform after the last row.
+
+    Returns
+    -------
+    Chain
+        The serial chain.
     """
     if convention not in CONVENTIONS:
         raise ChoiceError("convention", convention, CONVENTIONS)
@@ -126,6 +140,24 @@ def from_dh(table: Sequence[DHRow], *, convention: str = "standard",
     ``velocity`` (the joint's largest speed, which then bounds its rate). ``platform``,
     ``mount``, ``task``, ``arm`` (default ``"driven"``) and ``platform_velocity`` as in
     :func:`~endoik.models.from_urdf`; a row's ``velocity`` limits its joint's rate.
+
+    Parameters
+    ----------
+    table : sequence
+        The DH rows.
+    convention : {"standard", "modified"}
+        The DH convention of the rows.
+    platform, mount, task, arm, platform_velocity
+        As for :func:`~endoik.models.mounting.mount_chain`.
+    tool : array_like, optional
+        A constant 4x4 transform after the last row.
+    name : str
+        The model's name.
+
+    Returns
+    -------
+    Model
+        The mobile manipulator's kinematics.
     """
     from endoik.models.mounting import mount_chain
 

@@ -32,6 +32,16 @@ def unicycle_2r(l1: float = 1.0, l2: float = 0.5) -> Model:
 
     ``k = (px + l1 cos(theta + a1) + l2 cos(theta + a1 + a2),
     py + l1 sin(theta + a1) + l2 sin(theta + a1 + a2))``.
+
+    Parameters
+    ----------
+    l1, l2 : float
+        The link lengths.
+
+    Returns
+    -------
+    Model
+        The model (n = 3, m = 2, p = 2, r = 2).
     """
     v.real("l1", l1, low=0.0, low_open=True)
     v.real("l2", l2, low=0.0, low_open=True)
@@ -54,6 +64,18 @@ def unicycle_3r(h: float = 0.4, l2: float = 0.5, l3: float = 0.4) -> Model:
     The shoulder sits at height ``h`` above the platform's reference point. With
     ``rho = l2 cos(a2) + l3 cos(a2 + a3)``, the task is
     ``(px + rho cos(theta + a1), py + rho sin(theta + a1), h + l2 sin(a2) + l3 sin(a2 + a3))``.
+
+    Parameters
+    ----------
+    h : float
+        Height of the shoulder above the platform's reference point.
+    l2, l3 : float
+        The upper and lower link lengths.
+
+    Returns
+    -------
+    Model
+        The model (n = 3, m = 2, p = 3, r = 3).
     """
     v.real("h", h, low=0.0)
     v.real("l2", l2, low=0.0, low_open=True)

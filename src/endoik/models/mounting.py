@@ -52,7 +52,23 @@ PLATFORM_VELOCITY: dict[str, dict[str, float]] = {
 
 
 def mount_transform(mount: Any) -> NDArray[np.float64]:
-    """The 4x4 mounting transform from a 4x4 matrix, ``(xyz, rpy)`` or None (identity)."""
+    """The 4x4 mounting transform from a 4x4 matrix, ``(xyz, rpy)`` or None (identity).
+
+    Parameters
+    ----------
+    mount : array_like, tuple or None
+        A 4x4 homogeneous transform, ``(xyz, rpy)`` with three numbers each, or None.
+
+    Returns
+    -------
+    ndarray
+        The 4x4 transform.
+
+    Raises
+    ------
+    InvalidInputError
+        Anything else, or a transform that is not rigid.
+    """
     if mount is None:
         return np.eye(4)
     arr = None
@@ -273,6 +289,20 @@ def start_posture(model: Model, platform: Sequence[float] | None = None,
 
     ``joints`` is a mapping joint name -> value or a sequence in the order of the model's
     driven joints.
+
+    Parameters
+    ----------
+    model : Model
+        A mounted model (its joints' limits in ``Model.limits``).
+    platform : sequence of float, optional
+        The platform's start posture.
+    joints : mapping or sequence of float, optional
+        The driven joints' start values.
+
+    Returns
+    -------
+    ndarray
+        ``q0`` (n,).
     """
     if not isinstance(model, Model):
         raise InvalidTypeError("model", model, "an endoik.Model")
@@ -305,7 +335,18 @@ def start_posture(model: Model, platform: Sequence[float] | None = None,
 def start_configuration(problem: Any) -> NDArray[np.float64]:
     """A documented start ``c0 = (lambda, x)`` for a problem on a mounted arm: every control
     coefficient 0 (the platform at rest at ``q0``) and every static joint at :func:`home`
-    (the middle of its limits)."""
+    (the middle of its limits).
+
+    Parameters
+    ----------
+    problem : Problem
+        A problem on a mounted arm.
+
+    Returns
+    -------
+    ndarray
+        ``c0`` (s,).
+    """
     model = problem.model
     x = [home(*model.limits.get(str(s), (-np.inf, np.inf))) for s in model.x]
     return np.concatenate([np.zeros(problem.s - model.p), np.array(x, dtype=np.float64)])

@@ -28,6 +28,16 @@ def chained_form(n: int = 3) -> Model:
     """Chained-form system, Section 5.2: ``q1' = u1``, ``q2' = u2``, ``qi' = u1 q(i-1)`` (i >= 3).
 
     Output ``y = q``; for n = 3 this is the paper's example with ``q3' = u1 q2``.
+
+    Parameters
+    ----------
+    n : int
+        The posture dimension, 2 to 50.
+
+    Returns
+    -------
+    Model
+        The platform (m = 2, p = 0, r = n).
     """
     n = v.integer("n", n, low=2, high=50)
     q = sp.symbols(f"q1:{n + 1}", real=True)
@@ -42,7 +52,13 @@ def chained_form(n: int = 3) -> Model:
 
 
 def unicycle() -> Model:
-    """Unicycle: ``x' = v cos(theta)``, ``y' = v sin(theta)``, ``theta' = w``; y = (x, y, theta)."""
+    """Unicycle: ``x' = v cos(theta)``, ``y' = v sin(theta)``, ``theta' = w``; y = (x, y, theta).
+
+    Returns
+    -------
+    Model
+        The platform (n = 3, m = 2, p = 0, r = 3).
+    """
     px, py, th = sp.symbols("px py theta", real=True)
     vv, w = sp.symbols("v w", real=True)
     G = sp.Matrix([[sp.cos(th), 0], [sp.sin(th), 0], [0, 1]])
@@ -58,6 +74,16 @@ def kinematic_car(wheelbase: float = 1.0) -> Model:
 
     ``x' = v cos(theta)``, ``y' = v sin(theta)``, ``theta' = v tan(phi) / L``, ``phi' = w``;
     task ``(x, y, theta)``; parameter ``L`` (wheelbase).
+
+    Parameters
+    ----------
+    wheelbase : float
+        The distance ``L`` between the axles.
+
+    Returns
+    -------
+    Model
+        The platform (n = 4, m = 2, p = 0, r = 3).
     """
     L_val = v.real("wheelbase", wheelbase, low=0.0, low_open=True)
     px, py, th, ph = sp.symbols("px py theta phi", real=True)

@@ -26,7 +26,23 @@ UR5_URDF = "ur_description/urdf/ur5_robot.urdf"
 
 def example_robot_data(relative: str) -> Path:
     """Path of a file shipped by ``example-robot-data``, e.g.
-    ``"tiago_description/robots/tiago.urdf"``; ModelError if the package is missing."""
+    ``"tiago_description/robots/tiago.urdf"``; ModelError if the package is missing.
+
+    Parameters
+    ----------
+    relative : str
+        The file's path inside the package's ``robots`` folder tree.
+
+    Returns
+    -------
+    Path
+        The file's path.
+
+    Raises
+    ------
+    ModelError
+        ``example-robot-data`` is not installed, or does not ship the file.
+    """
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError as exc:
@@ -52,6 +68,16 @@ def tiago(platform: Any = "unicycle", mount: Any = None, task: Any = "pose",
     the arm is driven (its joints move from the start state) and the model is a robot whose
     joint speeds are the URDF's and whose base is limited to 1 m/s and 1 rad/s; ``arm="static"``
     gives the paper's constant joints.
+
+    Parameters
+    ----------
+    platform, mount, task, arm
+        As for :func:`~endoik.models.mounting.mount_chain`.
+
+    Returns
+    -------
+    Model
+        The robot's model.
     """
     path = example_robot_data(TIAGO_URDF)
     model = from_urdf(path, tip="arm_tool_link", base_link="base_footprint",
@@ -66,6 +92,16 @@ def ur5_car(platform: Any = "kinematic-car", mount: Any = ((0.5, 0.0, 0.6), (0.0
 
     The default mount puts the arm's base 0.5 m ahead of the rear axle (the car's reference
     point, wheelbase 1 m) and 0.6 m above the ground, as on a deck.
+
+    Parameters
+    ----------
+    platform, mount, task, arm
+        As for :func:`~endoik.models.mounting.mount_chain`.
+
+    Returns
+    -------
+    Model
+        The robot's model.
     """
     path = example_robot_data(UR5_URDF)
     model = from_urdf(path, tip="ee_link", base_link="base_link", platform=platform,

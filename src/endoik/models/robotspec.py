@@ -55,7 +55,18 @@ _ROW_KEYS = ("name", "kind", "a", "alpha", "d", "theta", "limits")
 
 
 def is_robot_spec(spec: Any) -> bool:
-    """Whether a model spec is a robot's own file (a mapping with ``urdf`` or ``dh``)."""
+    """Whether a model spec is a robot's own file (a mapping with ``urdf`` or ``dh``).
+
+    Parameters
+    ----------
+    spec : object
+        A model spec of a problem file.
+
+    Returns
+    -------
+    bool
+        Whether it is a mapping with ``urdf`` or ``dh``.
+    """
     return isinstance(spec, Mapping) and ("urdf" in spec or "dh" in spec)
 
 
@@ -85,6 +96,18 @@ def _mount(value: Any) -> Any:
 def robot_from_spec(spec: Mapping[str, Any], base: Path | None = None) -> Model:
     """The model of a robot spec (see the module's text): a URDF chain or a DH table mounted
     on a platform. Relative file names are taken relative to ``base``.
+
+    Parameters
+    ----------
+    spec : mapping
+        The robot spec.
+    base : Path, optional
+        The folder relative file names are taken in (default the working folder).
+
+    Returns
+    -------
+    Model
+        The robot's model.
 
     Raises
     ------
@@ -176,6 +199,16 @@ def load_dh(path: str | os.PathLike[str]) -> dict[str, Any]:
     Numbers may be constant texts (``"pi/2"``). Raises InvalidInputError naming the file and
     key (``arm.toml: joint[2].alpha``) for an unknown key, a missing ``[[joint]]`` or a value
     that is not a number.
+
+    Parameters
+    ----------
+    path : path-like
+        The TOML file.
+
+    Returns
+    -------
+    dict
+        ``{"rows", "convention", "tool", "name"}``.
     """
     p = Path(path)
     data = _read_toml(p)
@@ -228,6 +261,20 @@ def urdf_summary(path: str | os.PathLike[str], *, tip: str | None = None,
     and, with ``tip``, the chain from ``base_link`` to it (:func:`~endoik.models.urdf.load_chain`).
 
     Raises ModelError naming the file (and the link) when it cannot be read.
+
+    Parameters
+    ----------
+    path : path-like
+        The URDF file.
+    tip : str, optional
+        A link whose chain is also described.
+    base_link : str, optional
+        Where that chain starts (default the root of ``tip``'s tree).
+
+    Returns
+    -------
+    dict
+        The root, the joints, the candidate tips and, with ``tip``, the chain.
     """
     from endoik.models.urdf import _read, load_chain
 

@@ -46,7 +46,18 @@ JOINT_KINDS = ("revolute", "prismatic")
 
 
 def rpy_matrix(rpy: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
-    """URDF rotation of roll-pitch-yaw angles: ``Rz(yaw) Ry(pitch) Rx(roll)``, shape (3, 3)."""
+    """URDF rotation of roll-pitch-yaw angles: ``Rz(yaw) Ry(pitch) Rx(roll)``, shape (3, 3).
+
+    Parameters
+    ----------
+    rpy : array_like
+        Roll, pitch and yaw (3,), radians.
+
+    Returns
+    -------
+    ndarray
+        The rotation (3, 3).
+    """
     r, p, y = (float(a) for a in rpy)
     cr, sr, cp, sp_, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     return np.array([
@@ -58,7 +69,20 @@ def rpy_matrix(rpy: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64
 
 def transform(R: NDArray[np.float64] | None = None,
               p: Sequence[float] | NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-    """Homogeneous 4x4 transform of a rotation ``R`` (3, 3) and a translation ``p`` (3,)."""
+    """Homogeneous 4x4 transform of a rotation ``R`` (3, 3) and a translation ``p`` (3,).
+
+    Parameters
+    ----------
+    R : ndarray, optional
+        The rotation (3, 3), default identity.
+    p : array_like, optional
+        The translation (3,), default zero.
+
+    Returns
+    -------
+    ndarray
+        The transform (4, 4).
+    """
     T = np.eye(4)
     if R is not None:
         T[:3, :3] = R
@@ -68,18 +92,51 @@ def transform(R: NDArray[np.float64] | None = None,
 
 
 def translation(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> NDArray[np.float64]:
-    """Pure translation as a 4x4 transform."""
+    """Pure translation as a 4x4 transform.
+
+    Parameters
+    ----------
+    x, y, z : float
+        The translation.
+
+    Returns
+    -------
+    ndarray
+        The transform (4, 4).
+    """
     return transform(None, (x, y, z))
 
 
 def rot_z(angle: float) -> NDArray[np.float64]:
-    """Rotation about z by ``angle`` as a 4x4 transform."""
+    """Rotation about z by ``angle`` as a 4x4 transform.
+
+    Parameters
+    ----------
+    angle : float
+        Radians.
+
+    Returns
+    -------
+    ndarray
+        The transform (4, 4).
+    """
     c, s = np.cos(angle), np.sin(angle)
     return transform(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
 
 
 def rot_x(angle: float) -> NDArray[np.float64]:
-    """Rotation about x by ``angle`` as a 4x4 transform."""
+    """Rotation about x by ``angle`` as a 4x4 transform.
+
+    Parameters
+    ----------
+    angle : float
+        Radians.
+
+    Returns
+    -------
+    ndarray
+        The transform (4, 4).
+    """
     c, s = np.cos(angle), np.sin(angle)
     return transform(np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]))
 
@@ -96,7 +153,18 @@ def _number(v: float) -> sp.Expr:
 
 
 def sym_matrix(a: NDArray[np.float64]) -> sp.Matrix:
-    """A numeric matrix as SymPy: floats, with exact 0 and +-1 (see :data:`CHOP`)."""
+    """A numeric matrix as SymPy: floats, with exact 0 and +-1 (see :data:`CHOP`).
+
+    Parameters
+    ----------
+    a : ndarray
+        A numeric matrix.
+
+    Returns
+    -------
+    sympy.Matrix
+        The same matrix in SymPy.
+    """
     return sp.Matrix(a.shape[0], a.shape[1], [_number(v) for v in a.ravel()])
 
 
@@ -108,6 +176,21 @@ class Joint:
     ``limits`` is ``(lower, upper)`` or None (a continuous joint); ``link`` names the frame
     the joint moves (the child link); ``velocity`` is the largest joint speed (a URDF's
     ``<limit velocity>``, rad/s or m/s), or None when not known.
+
+    Parameters
+    ----------
+    name : str
+        The joint variable's name.
+    kind : {"revolute", "prismatic"}
+        How the joint moves.
+    axis : tuple of float
+        The unit axis (3,) in the joint's frame.
+    limits : tuple of float, optional
+        ``(lower, upper)``; None for a continuous joint.
+    link : str
+        The child link.
+    velocity : float, optional
+        The largest joint speed.
     """
 
     name: str
@@ -134,7 +217,17 @@ class Joint:
 @dataclass(frozen=True)
 class Frame:
     """A frame of the chain in the chain's base coordinates: rotation ``R`` (3, 3) and origin
-    ``p`` (3, 1) in SymPy, named by its link."""
+    ``p`` (3, 1) in SymPy, named by its link.
+
+    Parameters
+    ----------
+    name : str
+        The link.
+    R : sympy.Matrix
+        Rotation (3, 3) in the chain's base coordinates.
+    p : sympy.Matrix
+        Origin (3, 1) in the chain's base coordinates.
+    """
 
     name: str
     R: sp.Matrix
@@ -144,7 +237,19 @@ class Frame:
 @dataclass(frozen=True)
 class Chain:
     """A serial chain ``T = C0 J1(q1) C1 J2(q2) ... Jp(qp) Cp``: ``constants`` (p + 1 numeric
-    4x4 transforms) around the ``joints`` (p). The same representation serves URDF and DH."""
+    4x4 transforms) around the ``joints`` (p). The same representation serves URDF and DH.
+
+    Parameters
+    ----------
+    joints : tuple of Joint
+        The moving joints (p).
+    constants : tuple of ndarray
+        The p + 1 constant 4x4 transforms around them.
+    source : str
+        Where the chain came from (a file name), for messages.
+    base, tip : str
+        The names of the first and last frames.
+    """
 
     joints: tuple[Joint, ...]
     constants: tuple[NDArray[np.float64], ...]

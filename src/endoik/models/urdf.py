@@ -84,7 +84,20 @@ def check_tree(robot: Any, source: str) -> None:
     """Refuse a URDF ``robot`` that is not a tree of links, naming the link or joint: a link
     or joint name that is empty or used twice, a joint whose parent or child is not a
     declared link, a link that is the child of two joints. yourdfpy accepts all of these,
-    and a chain read from such a file would depend on which joint it met first."""
+    and a chain read from such a file would depend on which joint it met first.
+
+    Parameters
+    ----------
+    robot : yourdfpy.URDF
+        The parsed file.
+    source : str
+        The file's name, for messages.
+
+    Raises
+    ------
+    ModelError
+        The file is not a tree of links.
+    """
     links: set[str] = set()
     for link in robot.links:
         name = link.name
@@ -130,6 +143,20 @@ def load_chain(path: str | os.PathLike[str], *, tip: str, base_link: str | None 
     cannot be read, a link does not exist, ``tip`` does not descend from ``base_link``, or
     the chain holds a mimic joint or a joint type other than revolute, continuous, prismatic
     and fixed.
+
+    Parameters
+    ----------
+    path : path-like
+        The URDF file.
+    tip : str
+        The last link of the chain.
+    base_link : str, optional
+        The first link (default the root of ``tip``'s tree).
+
+    Returns
+    -------
+    Chain
+        The serial chain.
     """
     if not isinstance(path, (str, os.PathLike)):
         raise InvalidTypeError("path", path, "a URDF file path")
@@ -310,6 +337,22 @@ def from_urdf(path: str | os.PathLike[str], *, tip: str, platform: Any = "unicyc
     ``<limit velocity>`` and the platform's ``platform_velocity`` (default: the platform's
     declared limits, see :data:`~endoik.models.mounting.PLATFORM_VELOCITY`) bound its
     controls. See :func:`~endoik.models.mounting.mount_chain`.
+
+    Parameters
+    ----------
+    path : path-like
+        The URDF file.
+    tip : str
+        The end effector's link.
+    platform, mount, task, arm, platform_velocity
+        As described above.
+    base_link : str, optional
+        The arm's first link (default the root of ``tip``'s tree).
+
+    Returns
+    -------
+    Model
+        The mobile manipulator's kinematics.
     """
     from endoik.models.mounting import mount_chain
 
