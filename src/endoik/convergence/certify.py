@@ -70,6 +70,37 @@ class Certificate:
     with the sampled estimates only (``samples`` points), ``"not shown"`` otherwise; ``holds``
     is ``verdict == "holds"``. ``conditions`` gives each of the three, ``reason`` says in words
     what decided. ``rounds`` records every ball tried.
+
+    Parameters
+    ----------
+    target, c0 : ndarray
+        The checked target and the start.
+    h, kappa : float
+        The fixed step (17) and the SRI inverse's kappa (13).
+    e0 : float
+        ``||e(c0)||``.
+    ball, reach : float
+        The radius of the last ball examined, and the bound on the iterates' distance from c0.
+    lambda_star, omega : Estimate or None
+        The sampled constants over that ball.
+    radius : float
+        The tight radius with them.
+    radius_19 : float or None
+        Eq. (19) with them.
+    contraction : float
+        The factor ``q``.
+    holds : bool
+        ``verdict == "holds"``.
+    conditions : dict
+        Each condition and whether it holds.
+    reason : str
+        What decided, in words.
+    samples, seed : int
+        The sampling.
+    rounds : list of dict
+        Every ball tried.
+    verdict : {"holds", "likely", "not shown"}
+        The outcome.
     """
 
     target: Array
@@ -185,7 +216,13 @@ def _fmt(x: Array) -> str:
 
 
 class SamplingOptions(TypedDict, total=False):
-    """The sampling settings of :func:`certify` (see its Parameters)."""
+    """The sampling settings of :func:`certify` (see its Parameters).
+
+    Parameters
+    ----------
+    samples, refine, seed, rounds, growth, max_ball
+        As for :func:`certify`.
+    """
 
     samples: int
     refine: int

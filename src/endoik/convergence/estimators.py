@@ -102,6 +102,20 @@ def second_derivatives(problem: Problem, c: ArrayLike, *, step: float | None = N
     Central differences of the exact Jacobian :meth:`Problem.jacobian` (step ``1e-4 max(1,
     |c_j|)`` unless given), symmetrised in ``(i, j)``. Exact up to round-off when ``K`` is
     quadratic (the chained form).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    c : array_like
+        The configuration (s,).
+    step : float, optional
+        The difference step (default relative to ``c``).
+
+    Returns
+    -------
+    ndarray
+        ``H`` (r, s, s).
     """
     cc = _problem(problem).config(c)
     if step is not None:
@@ -161,7 +175,20 @@ def _curvature(H: Array, Mih: Array | None, fine: bool = True) -> float:
 
 
 def delta_at(problem: Problem, c: ArrayLike) -> float:
-    """``max_{i,j} ||d J_i(c) / d c_j||`` at one configuration, the quantity bounded in eq. (27)."""
+    """``max_{i,j} ||d J_i(c) / d c_j||`` at one configuration, the quantity bounded in eq. (27).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    c : array_like
+        The configuration (s,).
+
+    Returns
+    -------
+    float
+        The largest norm of a second derivative.
+    """
     return _delta(second_derivatives(problem, c))
 
 
@@ -169,6 +196,18 @@ def curvature_at(problem: Problem, c: ArrayLike) -> float:
     """``max ||d^2 K(c)[v, v]||`` over ``||v||_M = 1``: a Lipschitz constant (18) at ``c``.
 
     Never larger than ``s * delta_at(c) / lambda_min(M)`` (Lemma 5.1), often much smaller.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    c : array_like
+        The configuration (s,).
+
+    Returns
+    -------
+    float
+        The curvature of ``K`` at ``c``.
     """
     H = second_derivatives(problem, c)
     return _curvature(H, None if problem.euclid else _msqrt_inv(problem.M), True)
@@ -176,7 +215,20 @@ def curvature_at(problem: Problem, c: ArrayLike) -> float:
 
 def lambda_min(problem: Problem, c: ArrayLike) -> float:
     """Smallest eigenvalue of the dexterity matrix ``D(c) = J M^-1 J'``, eq. (9) (with the L2
-    metric, the dexterity restricted to the span of the basis)."""
+    metric, the dexterity restricted to the span of the basis).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    c : array_like
+        The configuration (s,).
+
+    Returns
+    -------
+    float
+        ``lambda_min(D(c))``.
+    """
     return float(np.linalg.eigvalsh(_problem(problem).dexterity(c))[0])
 
 
@@ -189,6 +241,25 @@ class Estimate:
 
     A sampled maximum is at most the true supremum (a sampled minimum at least the true
     infimum). ``argument`` is where the extremum was found.
+
+    Parameters
+    ----------
+    quantity : str
+        What was estimated (``"omega"``, ``"delta"``, ``"lambda_star"``).
+    value : float
+        The extremum found.
+    argument : ndarray
+        Where it was found.
+    region : str
+        The region's description.
+    samples, refined : int
+        Points sampled, and how many of the best were refined.
+    seed : int
+        The sampling's seed.
+    sense : {"maximum", "minimum"}
+        Which extremum.
+    extra : dict
+        Other details (the method).
     """
 
     quantity: str
@@ -279,7 +350,22 @@ def _extremum(f: Callable[[Array], float], region: Region, *, maximise: bool, sa
 
 def estimate_delta(problem: Problem, region: Region, *, samples: int = 200, refine: int = 4,
                    seed: int = 0) -> Estimate:
-    """Estimate delta of Lemma 5.1, eq. (27): ``max ||d J_i / d c_j||`` over ``region``."""
+    """Estimate delta of Lemma 5.1, eq. (27): ``max ||d J_i / d c_j||`` over ``region``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    region : Region
+        Where to look.
+    samples, refine, seed : int
+        Points sampled, the best refined, and the seed.
+
+    Returns
+    -------
+    Estimate
+        The sampled maximum.
+    """
     problem = _check_region(problem, region)
     jac = _Jac(problem)
     with np.errstate(all="ignore"):
@@ -295,6 +381,22 @@ def estimate_omega(problem: Problem, region: Region, *, method: str = "lemma",
     ``method="curvature"``: ``max ||d^2 K(c)[v, v]||`` over ``||v||_M = 1`` and ``c`` in the
     region, a valid omega for (18) when the region is convex (docs/convergence.md); never larger
     than the lemma's value.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    region : Region
+        Where to look.
+    method : {"lemma", "curvature"}
+        How omega is bounded.
+    samples, refine, seed : int
+        Points sampled, the best refined, and the seed.
+
+    Returns
+    -------
+    Estimate
+        The sampled maximum.
     """
     problem = _check_region(problem, region)
     methods = ("lemma", "curvature")
@@ -324,6 +426,20 @@ def estimate_lambda_star(problem: Problem, region: Region, *, samples: int = 400
     The minimisation runs on ``log lambda_min`` (the values span many decades near
     singularities). A sampled minimum is at least the true infimum, so a valid lower bound such
     as the paper's must never exceed it.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    region : Region
+        Where to look.
+    samples, refine, seed : int
+        Points sampled, the best refined, and the seed.
+
+    Returns
+    -------
+    Estimate
+        The sampled minimum.
     """
     problem = _check_region(problem, region)
     jac = _Jac(problem)

@@ -37,7 +37,28 @@ def plot_radius_surface(func: Callable[..., Any], omega: float, lambda_star: flo
                         h_range: tuple[float, float], kappa_range: tuple[float, float] = (0, 1),
                         title: str = "", ax: Any = None, n: int = 41) -> Figure:
     """Surface ``r(h, kappa)`` of a radius function such as :func:`endoik.convergence.radius`
-    (eq. 19) over the given ranges (kappa from just above 0). Returns the figure."""
+    (eq. 19) over the given ranges (kappa from just above 0). Returns the figure.
+
+    Parameters
+    ----------
+    func : callable
+        ``func(h, kappa, omega, lambda_star)``, broadcasting.
+    omega, lambda_star : float
+        The constants.
+    h_range, kappa_range : tuple of float
+        The ranges of the axes.
+    title : str
+        The axes' title.
+    ax : Axes3D, optional
+        Where to draw (default a new figure).
+    n : int
+        Grid points per axis.
+
+    Returns
+    -------
+    Figure
+        The figure.
+    """
     if ax is None:
         fig = _new((5.5, 4.5))
         ax = fig.add_subplot(projection="3d")
@@ -58,7 +79,22 @@ def plot_radius_surface(func: Callable[..., Any], omega: float, lambda_star: flo
 def radius_figure(omega: float, lambda_star: float, h_range: tuple[float, float],
                   name: str) -> Figure:
     """Three surfaces side by side: the paper's figure (the misprint), eq. (19) as printed and
-    the tighter radius, all for the constants ``omega``, ``lambda_star``."""
+    the tighter radius, all for the constants ``omega``, ``lambda_star``.
+
+    Parameters
+    ----------
+    omega, lambda_star : float
+        The constants.
+    h_range : tuple of float
+        The range of h.
+    name : str
+        The model's name, in the title.
+
+    Returns
+    -------
+    Figure
+        The figure.
+    """
     fig = _new((15, 4.6))
     panels = [
         (_radii.radius_misprint, "paper's figure: (19) with '1 -' under the root dropped"),
@@ -88,6 +124,26 @@ def plot_convergence_map(e0: ArrayLike, converged: ArrayLike, *,
     ``converged`` marks the runs that converged within the iteration cap; ``slow`` (optional)
     those that did not but converged with a larger cap, drawn stacked on top. The legend sits
     below the axes so it never covers a bar.
+
+    Parameters
+    ----------
+    e0 : array_like
+        ``||e0||`` of each run.
+    converged : array_like of bool
+        Whether each run converged within the cap.
+    radii : dict, optional
+        Label -> radius, marked on the axis.
+    bins : int
+        Number of bins.
+    slow : array_like of bool, optional
+        Runs that converged with a larger cap only.
+    ax : Axes, optional
+        Where to draw (default a new figure).
+
+    Returns
+    -------
+    Figure
+        The figure.
     """
     e = np.asarray(e0, dtype=np.float64).ravel()
     conv = _mask("converged", converged, e.size)
@@ -131,7 +187,26 @@ def plot_flow_times(iterations: ArrayLike, h: float, *, converged: ArrayLike,
                     cap: int, ax: Axes | None = None) -> Figure:
     """Distribution of the flow time ``theta = k h`` reached by each run (log scale), split
     into runs converged within ``cap`` iterations, slow runs (converged later) and runs that
-    never converged (drawn at their last iteration)."""
+    never converged (drawn at their last iteration).
+
+    Parameters
+    ----------
+    iterations : array_like
+        Iterations of each run.
+    h : float
+        The step.
+    converged : array_like of bool
+        Whether each run converged.
+    cap : int
+        The iteration cap.
+    ax : Axes, optional
+        Where to draw (default a new figure).
+
+    Returns
+    -------
+    Figure
+        The figure.
+    """
     k = np.asarray(iterations, dtype=np.float64).ravel()
     conv = _mask("converged", converged, k.size)
     if ax is None:
@@ -164,7 +239,26 @@ def plot_flow_times(iterations: ArrayLike, h: float, *, converged: ArrayLike,
 def plot_step_map(hs: Sequence[float], kappas: Sequence[float], fraction: ArrayLike,
                   radius_tight: ArrayLike, e0_max: float, *, ax: Axes | None = None) -> Figure:
     """Fraction converged on a grid of ``(h, kappa)``, each cell labelled with its tight
-    radius (conditional, as every radius here)."""
+    radius (conditional, as every radius here).
+
+    Parameters
+    ----------
+    hs, kappas : sequence of float
+        The grid.
+    fraction : array_like
+        Fraction converged, (len(hs), len(kappas)).
+    radius_tight : array_like
+        The tight radius of each cell.
+    e0_max : float
+        The largest ``||e0||`` of the runs.
+    ax : Axes, optional
+        Where to draw (default a new figure).
+
+    Returns
+    -------
+    Figure
+        The figure.
+    """
     frac = np.asarray(fraction, dtype=np.float64)
     rt = np.asarray(radius_tight, dtype=np.float64)
     if frac.shape != (len(hs), len(kappas)) or rt.shape != frac.shape:

@@ -30,6 +30,29 @@ class LocalEstimate:
     (Remark 1: the theorem's conditions need only hold from some N on); None if never. Since
     the constants are those of the path actually taken, the conditions of the radius hold
     there by construction (up to sampling): an explanation after the fact, not a prediction.
+
+    Parameters
+    ----------
+    target, c0 : ndarray
+        The checked target and the start.
+    h, kappa, margin : float
+        The solve's settings and the balls' radius.
+    iterations : int
+        Iterations of the path.
+    status : str
+        How the path ended.
+    e0 : float
+        ``||e(c0)||``.
+    lambda_star, omega, omega_lemma : float
+        The estimates over the path (omega by curvature and by Lemma 5.1).
+    radius, radius_19 : float
+        The tight radius and eq. (19) with them.
+    guarantee_from : int or None
+        See above.
+    samples, seed : int
+        Points evaluated, and the seed.
+    path_lambda_min, path_errors : ndarray
+        ``lambda_min(D)`` and ``||e||`` at each iterate.
     """
 
     target: Array

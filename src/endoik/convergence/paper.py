@@ -57,14 +57,38 @@ def _lengths(lengths: Sequence[float]) -> Array:
 
 def omega_planar_arm(lengths: Sequence[float] = (1.0, 1.0, 1.0)) -> float:
     """Lipschitz constant of a planar nR arm by Lemma 5.1 (Section 5.1): ``omega = p delta``
-    with ``delta = l1 + ... + lp``; for the 3R arm ``3 (l1 + l2 + l3)``."""
+    with ``delta = l1 + ... + lp``; for the 3R arm ``3 (l1 + l2 + l3)``.
+
+    Parameters
+    ----------
+    lengths : sequence of float
+        The link lengths.
+
+    Returns
+    -------
+    float
+        omega.
+    """
     ls = _lengths(lengths)
     return float(ls.size * ls.sum())
 
 
 def lambda_star_planar_arm_3r(eps: float, lengths: Sequence[float] = (1.0, 1.0, 1.0)) -> float:
     """The paper's lower bound of the dexterity eigenvalues of the 3R arm for ``|s3| >= eps``
-    (Section 5.1): ``l2^2 l3^2 eps^2 / ((l1+l2+l3)^2 + (l2+l3)^2 + l3^2)``."""
+    (Section 5.1): ``l2^2 l3^2 eps^2 / ((l1+l2+l3)^2 + (l2+l3)^2 + l3^2)``.
+
+    Parameters
+    ----------
+    eps : float
+        The bound ``|s3| >= eps`` away from the singularity.
+    lengths : sequence of float
+        The three link lengths.
+
+    Returns
+    -------
+    float
+        lambda*.
+    """
     ls = _lengths(lengths)
     if ls.size != 3:
         raise InvalidInputError("lengths", lengths, "three link lengths (the 3R arm)")
@@ -75,14 +99,31 @@ def lambda_star_planar_arm_3r(eps: float, lengths: Sequence[float] = (1.0, 1.0, 
 
 def omega_chained_form() -> float:
     """Lipschitz constant of the chained form by Lemma 5.1 (Section 5.2): ``omega = 4 * 2 pi^2
-    = 8 pi^2`` (s = 4 coefficients, ``delta = 2 pi^2``)."""
+    = 8 pi^2`` (s = 4 coefficients, ``delta = 2 pi^2``).
+
+    Returns
+    -------
+    float
+        ``8 pi^2``.
+    """
     return 8.0 * math.pi**2
 
 
 def lambda_star_chained_form(eps: float, eta: float) -> float:
     """The paper's lower bound of the chained form's dexterity eigenvalues (Section 5.2) for
     ``l1^2 + l3^2 >= eps^2``, ``l2^2 + l4^2 <= eta^2``:
-    ``eps^2 / (eps^2 (pi^2 + pi + 1) + eta^2 (pi + 1) + 1)``."""
+    ``eps^2 / (eps^2 (pi^2 + pi + 1) + eta^2 (pi + 1) + 1)``.
+
+    Parameters
+    ----------
+    eps, eta : float
+        The region's bounds.
+
+    Returns
+    -------
+    float
+        lambda*.
+    """
     eps = v.real("eps", eps, low=0.0, high=v.MAX_MAGNITUDE, low_open=True)
     eta = v.real("eta", eta, low=0.0, high=v.MAX_MAGNITUDE)
     pi = math.pi
@@ -97,6 +138,16 @@ def lambda_min_chained_form(eps: float, eta: float) -> float:
     ``d = a^2 + c^2 + rho^2``, ``rho^2 = l1^2 + l3^2``; its eigenvalues are ``4 pi^2`` and
     ``4 pi^2 ((1+d) -+ sqrt((1+d)^2 - 4 rho^2)) / 2``. The smallest is least at ``rho = eps``
     and the largest ``d = (pi eps + eta)^2 + eps^2`` (docs/convergence.md).
+
+    Parameters
+    ----------
+    eps, eta : float
+        The region's bounds.
+
+    Returns
+    -------
+    float
+        The minimum of ``lambda_min(D)``.
     """
     eps = v.real("eps", eps, low=0.0, high=v.MAX_MAGNITUDE, low_open=True)
     eta = v.real("eta", eta, low=0.0, high=v.MAX_MAGNITUDE)
@@ -108,7 +159,20 @@ def lambda_min_chained_form(eps: float, eta: float) -> float:
 
 
 def planar_arm_region(eps: float, p: int = 3) -> Region:
-    """Section 5.1's region for the nR arm: joints in ``[-pi, pi]`` and ``|sin x3| >= eps``."""
+    """Section 5.1's region for the nR arm: joints in ``[-pi, pi]`` and ``|sin x3| >= eps``.
+
+    Parameters
+    ----------
+    eps : float
+        The bound ``|sin x3| >= eps``.
+    p : int
+        Number of joints.
+
+    Returns
+    -------
+    Region
+        The region.
+    """
     eps = v.real("eps", eps, low=0.0, high=1.0, low_open=True)
     p = v.integer("p", p, low=3)
     return Region(np.full(p, -math.pi), np.full(p, math.pi),
@@ -119,7 +183,20 @@ def planar_arm_region(eps: float, p: int = 3) -> Region:
 def chained_form_region(eps: float, eta: float, bound: float = 3.0) -> Region:
     """Section 5.2's region, ``l1^2 + l3^2 >= eps^2`` and ``l2^2 + l4^2 <= eta^2``, within the
     box ``|l1|, |l3| <= bound`` (the paper's region is unbounded in ``l1``, ``l3``; the smallest
-    eigenvalue grows with ``l1^2 + l3^2``, see :func:`lambda_min_chained_form`)."""
+    eigenvalue grows with ``l1^2 + l3^2``, see :func:`lambda_min_chained_form`).
+
+    Parameters
+    ----------
+    eps, eta : float
+        The region's bounds.
+    bound : float
+        The box's half-width in ``l1``, ``l3``.
+
+    Returns
+    -------
+    Region
+        The region.
+    """
     eps = v.real("eps", eps, low=0.0, low_open=True)
     eta = v.real("eta", eta, low=0.0, low_open=True)
     bound = v.real("bound", bound, low=0.0, low_open=True)
@@ -149,7 +226,18 @@ def _chained() -> Problem:
 def paper_problems(lengths: Sequence[float] = (1.0, 1.0, 1.0)) -> tuple[Problem, Problem]:
     """``(arm, chained)``: the 3R arm (Section 5.1, unit links by default), and the chained
     form with ``u_i = l(2i-1) + l(2i) sin t`` on T = 2 pi, q0 = 0, 200 RK4 steps (Section 5.2);
-    both with the metric M = I."""
+    both with the metric M = I.
+
+    Parameters
+    ----------
+    lengths : sequence of float
+        The arm's link lengths.
+
+    Returns
+    -------
+    tuple of Problem
+        ``(arm, chained)``.
+    """
     return _arm(lengths), _chained()
 
 
@@ -159,6 +247,22 @@ def paper_problem(model: str, *, eps: float = 1e-3, eta: float = 1.0,
 
     ``model`` is ``"planar-arm"`` (the nR arm with ``lengths``, region ``|sin x3| >= eps``) or
     ``"chained-form"`` (region ``l1^2 + l3^2 >= eps^2``, ``l2^2 + l4^2 <= eta^2``).
+
+    Parameters
+    ----------
+    model : {"planar-arm", "chained-form"}
+        Which problem.
+    eps, eta : float
+        The region's bounds (``eta`` for the chained form only).
+    lengths : sequence of float
+        The arm's link lengths.
+
+    Returns
+    -------
+    problem : Problem
+        The problem.
+    region : Region
+        The region of its analytic constants.
     """
     if model not in PAPER_MODELS:
         raise ChoiceError("model", model, PAPER_MODELS)

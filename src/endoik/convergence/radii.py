@@ -116,6 +116,20 @@ def alpha(h: ArrayLike, kappa: ArrayLike, lambda_star: ArrayLike) -> Scalar:
 
     Broadcasts over arrays. Refuses ``h`` where (24) is not a bound of
     ``||I - h D (kappa I + D)^-1||`` (see :func:`radius`).
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    lambda_star : float or array_like
+        The lower bound of the dexterity eigenvalues.
+
+    Returns
+    -------
+    float or ndarray
+        The value, broadcast over the arguments.
     """
     h = _positive("h", h)
     kappa = _positive("kappa", kappa)
@@ -126,7 +140,22 @@ def alpha(h: ArrayLike, kappa: ArrayLike, lambda_star: ArrayLike) -> Scalar:
 
 def beta(h: ArrayLike, kappa: ArrayLike, omega: ArrayLike) -> Scalar:
     """Quadratic factor, eq. (25): ``beta = omega h^2 / (8 kappa)``, from ``||J^SRI|| <= 1/(2
-    sqrt(kappa))``. Broadcasts over arrays."""
+    sqrt(kappa))``. Broadcasts over arrays.
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    omega : float or array_like
+        The Lipschitz constant of (18).
+
+    Returns
+    -------
+    float or ndarray
+        The value, broadcast over the arguments.
+    """
     h = _positive("h", h)
     kappa = _positive("kappa", kappa)
     omega = _positive("omega", omega)
@@ -144,6 +173,22 @@ def radius(h: ArrayLike, kappa: ArrayLike, omega: ArrayLike, lambda_star: ArrayL
     (24) holds for ``h <= 1``, and for ``1 < h < 2`` only when
     ``lambda*/(kappa + lambda*) <= 2 - h``. Other inputs raise
     :class:`~endoik.errors.InvalidInputError`.
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    omega : float or array_like
+        The Lipschitz constant of (18).
+    lambda_star : float or array_like
+        The lower bound of the dexterity eigenvalues.
+
+    Returns
+    -------
+    float or ndarray
+        The value, broadcast over the arguments.
     """
     a = np.asarray(alpha(h, kappa, lambda_star))
     b = np.asarray(beta(h, kappa, omega))
@@ -160,6 +205,22 @@ def radius_misprint(h: ArrayLike, kappa: ArrayLike, omega: ArrayLike,
     Eq. (19) with the ``1 -`` under the square root dropped. This reproduces the paper's
     r = 5.065060 (Section 5.2) and the scale of its Figures 1-2; it is not implied by
     Theorem 4.1 and is never used as a radius of convergence.
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    omega : float or array_like
+        The Lipschitz constant of (18).
+    lambda_star : float or array_like
+        The lower bound of the dexterity eigenvalues.
+
+    Returns
+    -------
+    float or ndarray
+        The value, broadcast over the arguments.
     """
     h = _positive("h", h)
     kappa = _positive("kappa", kappa)
@@ -176,6 +237,22 @@ def alpha_tight(h: ArrayLike, kappa: ArrayLike, lambda_star: ArrayLike,
 
     For ``h <= 1`` this is ``1 - h lambda*/(kappa + lambda*) = alpha**2``. ``mu_max`` (an upper
     bound of the dexterity eigenvalues) defaults to none (infinity), giving ``max(., h - 1)``.
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    lambda_star : float or array_like
+        The lower bound of the dexterity eigenvalues.
+    mu_max : float or array_like, optional
+        An upper bound of the dexterity eigenvalues (default infinity).
+
+    Returns
+    -------
+    float or ndarray
+        The value, broadcast over the arguments.
     """
     h = _positive("h", h)
     kappa = _positive("kappa", kappa)
@@ -191,6 +268,24 @@ def beta_tight(h: ArrayLike, kappa: ArrayLike, omega: ArrayLike, lambda_star: Ar
 
     The maximum is ``1/(4 kappa)`` (the paper's value) when ``lambda* <= kappa <= mu_max``,
     and is attained at the nearer end of the interval otherwise.
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    omega : float or array_like
+        The Lipschitz constant of (18).
+    lambda_star : float or array_like
+        The lower bound of the dexterity eigenvalues.
+    mu_max : float or array_like, optional
+        An upper bound of the dexterity eigenvalues (default infinity).
+
+    Returns
+    -------
+    float or ndarray
+        The value, broadcast over the arguments.
     """
     h = _positive("h", h)
     kappa = _positive("kappa", kappa)
@@ -209,6 +304,24 @@ def radius_exact_norms(h: ArrayLike, kappa: ArrayLike, omega: ArrayLike,
     Requires ``alpha_tight < 1`` (``h < 2`` without ``mu_max``). For ``h <= 1`` and
     ``lambda* <= kappa`` it equals ``8 kappa lambda* / ((kappa + lambda*) omega h)``, between one
     and two times eq. (19).
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    omega : float or array_like
+        The Lipschitz constant of (18).
+    lambda_star : float or array_like
+        The lower bound of the dexterity eigenvalues.
+    mu_max : float or array_like, optional
+        An upper bound of the dexterity eigenvalues (default infinity).
+
+    Returns
+    -------
+    float or ndarray
+        The value, broadcast over the arguments.
     """
     hh = _positive("h", h)
     kk = _positive("kappa", kappa)
@@ -233,6 +346,22 @@ def radius_spectral(h: ArrayLike, kappa: ArrayLike, omega: ArrayLike,
     nearly singular contract slowly, but the step in them is small, so the quadratic term does
     not compete with the linear one there; the radius stays of order ``2 kappa / (omega h)``
     even as ``lambda* -> 0`` (only the rate depends on lambda*).
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    omega : float or array_like
+        The Lipschitz constant of (18).
+    lambda_star : float or array_like
+        The lower bound of the dexterity eigenvalues.
+
+    Returns
+    -------
+    float or ndarray
+        The value, broadcast over the arguments.
     """
     h = _positive("h", h)
     kappa = _positive("kappa", kappa)
@@ -247,6 +376,24 @@ def radius_tight(h: ArrayLike, kappa: ArrayLike, omega: ArrayLike, lambda_star: 
     """The tighter radius: ``max(radius_spectral, radius_exact_norms)``, both proved
     sufficient under Theorem 4.1's assumptions (docs/convergence.md), so conditional on them as
     (19) is (:data:`CONDITION`). Valid for ``0 < h < 2``.
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    omega : float or array_like
+        The Lipschitz constant of (18).
+    lambda_star : float or array_like
+        The lower bound of the dexterity eigenvalues.
+    mu_max : float or array_like, optional
+        An upper bound of the dexterity eigenvalues (default infinity).
+
+    Returns
+    -------
+    float or ndarray
+        The value, broadcast over the arguments.
     """
     hh = _positive("h", h)
     _check_h_below_2(hh)
@@ -263,6 +410,24 @@ def contraction(h: float, kappa: float, omega: float, lambda_star: float, e0: fl
     ``m(mu) = h mu (2 kappa + (2 - h) mu - omega h ||e0||) / (2 (kappa + mu)^2)``
     (docs/convergence.md), under the same conditions as the radii. Returns ``1.0`` (no
     contraction is implied) when ``e0`` is not inside either radius.
+
+    Parameters
+    ----------
+    h : float or array_like
+        The step of (17).
+    kappa : float or array_like
+        The SRI inverse's kappa (13).
+    omega : float or array_like
+        The Lipschitz constant of (18).
+    lambda_star : float or array_like
+        The lower bound of the dexterity eigenvalues.
+    e0 : float
+        ``||e0||``.
+
+    Returns
+    -------
+    float
+        ``q`` (1.0 when none is implied).
     """
     h, kappa, omega, lam = (float(_positive(n, x)) for n, x in
                             (("h", h), ("kappa", kappa), ("omega", omega),

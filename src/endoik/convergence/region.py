@@ -22,6 +22,19 @@ class Region:
     constraints ``g(c) >= 0`` (each a callable), optionally a ball ``||c - center|| <= radius``.
 
     ``description`` says in words what the region is; reports print it beside each estimate.
+
+    Parameters
+    ----------
+    lower, upper : ndarray
+        The box (s,).
+    constraints : tuple of callable
+        Each ``g(c) >= 0`` inside.
+    description : str
+        The region in words.
+    center : ndarray, optional
+        The ball's centre.
+    radius : float, optional
+        The ball's radius.
     """
 
     lower: Array

@@ -49,6 +49,26 @@ def radius_report(model: str, *, h: float = 0.1, kappa: float = 0.5, eps: float 
     ``radius_spectral``, ``radius_exact_norms``, ``radius_misprint`` (diagnostic), ``metric``,
     ``condition``; with ``estimate=True`` also ``estimates`` (sampled omega, delta and lambda*
     over the region with ``samples`` samples and ``seed``) and the tight radius from them.
+
+    Parameters
+    ----------
+    model : {"planar-arm", "chained-form"}
+        Which model of Section 5.
+    h, kappa : float
+        The step of (17) and the SRI inverse's kappa (13).
+    eps, eta : float
+        The region's bounds (``eta`` for the chained form only).
+    lengths : sequence of float
+        The arm's link lengths.
+    estimate : bool
+        Also estimate the constants over the region by sampling.
+    samples, seed : int
+        The sampling.
+
+    Returns
+    -------
+    dict
+        The keys above.
     """
     if model not in PAPER_MODELS:
         raise ChoiceError("model", model, PAPER_MODELS)

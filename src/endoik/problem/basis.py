@@ -134,7 +134,13 @@ class Printed(_Lambdified):
     """The basis functions evaluated by the NumPy function SymPy printed for them
     (:attr:`_Lambdified.source`), run again from its text in NumPy's namespace, as
     :func:`sympy.lambdify` runs it: the same function, without SymPy (for a problem rebuilt
-    from the kernel cache, see :mod:`endoik.io.warm`)."""
+    from the kernel cache, see :mod:`endoik.io.warm`).
+
+    Parameters
+    ----------
+    source : str
+        The text of the NumPy function SymPy printed.
+    """
 
     def __init__(self, source: str) -> None:
         namespace = dict(vars(np))
@@ -171,6 +177,26 @@ class Basis:
     ``u_i(t) = sum_j lambda[i*b + j] * phi_j(t)``. Use the constructors :meth:`from_functions`,
     :meth:`fourier`, :meth:`legendre`, :meth:`piecewise_constant` and :meth:`at_rest` (the
     rest-to-rest series, whose controls vanish at 0 and T).
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS`, set by the constructors.
+    T : float
+        The horizon.
+    size : int
+        The number b of functions.
+    functions : tuple of sympy.Expr
+        The functions of ``t`` (none for a piecewise-constant basis).
+    order : int
+        The constructor's order (harmonics, degree, pieces).
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> basis = ek.Basis.fourier(1, T=1.0)
+    >>> basis.size
+    3
     """
 
     kind: str

@@ -122,6 +122,37 @@ class Model:
     then take the robot's defaults (limits on, rest to rest, timed; see
     :mod:`endoik.problem.robot`),
     or None (the paper's formulation).
+
+    Parameters
+    ----------
+    q, u, x : sequence of sympy.Symbol
+        Platform postures (n), controls (m) and arm joints (p).
+    G : matrix or sequence
+        (n, m) in ``q`` (SymPy expressions, numbers or expression text).
+    k : matrix or sequence
+        (r, 1) in ``(q, x)``.
+    params : mapping
+        Symbol or name -> value of every other symbol.
+    name, description : str
+        The model's name and a line about it.
+    points, limits, task, platform, units, robot
+        Optional, as described above.
+
+    Raises
+    ------
+    ModelError
+        Symbols that are not distinct, undeclared symbols in ``G`` or ``k``, shapes that do not
+        match, or an optional entry of the wrong kind.
+
+    Examples
+    --------
+    >>> import sympy as sp
+    >>> import endoik as ek
+    >>> a, b = sp.symbols("a b", real=True)
+    >>> arm = ek.Model(q=[], u=[], x=[a, b], G=None, k=[sp.cos(a) + sp.cos(a + b),
+    ...                                                 sp.sin(a) + sp.sin(a + b)], name="2r")
+    >>> (arm.n, arm.p, arm.r)
+    (0, 2, 2)
     """
 
     q: Sequence[sp.Symbol]

@@ -61,6 +61,16 @@ def planar_pose(model: Any) -> tuple[int, int, int] | None:
     none (a user's model file or factory) is read by its posture names: ``px, py`` or ``x, y``
     with a heading named ``theta``, ``th``, ``heading``, ``yaw`` or ``psi``.
 
+    Parameters
+    ----------
+    model : Model
+        The model.
+
+    Returns
+    -------
+    tuple of int or None
+        The indices of ``x``, ``y`` and the heading in ``q``.
+
     Examples
     --------
     >>> from endoik.models import unicycle

@@ -16,8 +16,9 @@ from endoik.errors import ChoiceError, ImmutableError, InvalidInputError, Invali
 from endoik.kernels.adapter import Engine
 from endoik.problem.basis import Basis
 from endoik.problem.model import Model
+from endoik.problem.robot import robot_defaults
 from endoik.problem.tasks import Task
-from endoik.problem.whitening import Whitening, sparsify, whitening
+from endoik.problem.whitening import Whitening, metric_of
 
 __all__ = ["METRICS", "Problem", "Trajectory"]
 
@@ -27,7 +28,28 @@ METRICS = ("coefficients", "L2")
 @dataclass(frozen=True)
 class Trajectory:
     """Motion on the time grid: ``t`` (N+1,), platform ``q`` (N+1, n), end effector ``y``
-    (N+1, r), controls ``u`` (N+1, m) and the (constant) arm joints ``x`` (p,)."""
+    (N+1, r), controls ``u`` (N+1, m) and the (constant) arm joints ``x`` (p,).
+
+    Parameters
+    ----------
+    t : ndarray
+        The time grid (N+1,).
+    q : ndarray
+        Platform postures (N+1, n).
+    y : ndarray
+        End-effector outputs (N+1, r).
+    u : ndarray
+        Controls (N+1, m).
+    x : ndarray
+        Arm joints (p,).
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> pr = ek.Problem(ek.models.unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50)
+    >>> ek.Trajectory is type(pr.trajectory(pr.default_start()))
+    True
+    """
 
     t: NDArray[np.float64]
     q: NDArray[np.float64]
@@ -37,7 +59,13 @@ class Trajectory:
 
 
 class ProblemOptions(TypedDict, total=False):
-    """The keyword settings of :class:`Problem` (see its Parameters)."""
+    """The keyword settings of :class:`Problem` (see its Parameters).
+
+    Parameters
+    ----------
+    q0, steps, metric, R, W, constraints, task, start, limits, velocity, T
+        As for :class:`Problem`.
+    """
 
     q0: Any
     steps: int
@@ -170,8 +198,13 @@ class Problem:
         if not isinstance(model, Model):
             raise InvalidTypeError("model", model, "an endoik.Model")
         self.model = model
-        basis, q0, constraints = self._robot_defaults(model, basis, o.q0, o.constraints,
-                                                      o.start, o.limits, o.velocity, o.T)
+        d = robot_defaults(model, basis, o.q0, o.constraints, o.start, o.limits, o.velocity, o.T)
+        basis, q0, constraints = d.basis, d.q0, d.constraints
+        #: The start state (None: ``q0`` as given).
+        self.start = d.start
+        self._x_start = d.x_start
+        #: ``"auto"``: a solve times the motion to the speed limits; ``"fixed"``: T as given.
+        self.timing = d.timing
         #: The task, or None for ``e = K(c) - y_d`` (an identity task is the same).
         self.task: Task | None = self._checked_task(model, o.task)
         n, m, p = model.n, model.m, model.p
@@ -195,7 +228,8 @@ class Problem:
         self._b = b
         self._s = m * b + p
         self._T = basis.T if basis is not None else 0.0
-        self._set_metric(o.R, o.W)
+        self._M, self._Minv, self._whitening = metric_of(basis, m, p, metric, o.R, o.W,
+                                                         self.MAX_CONDITION)
         self.R = o.R
         self.W = o.W
         self._euclid = metric == "coefficients"
@@ -217,39 +251,6 @@ class Problem:
                                         f"{model.r} raw outputs, not {task.r}")
         return None if task is None or task.identity else task
 
-    def _set_metric(self, R: Any, W: Any) -> None:
-        """Sets the metric ``M`` of (3), its inverse and, for a basis that is not orthogonal,
-        the loop's orthonormalised coordinates :attr:`whitening`."""
-        m, b, p, basis = self.m, self.b, self.p, self.basis
-        white: Whitening | None = None
-        if self.metric == "coefficients":
-            if R is not None or W is not None:
-                raise InvalidInputError("metric", self.metric,
-                                        "'L2' when R or W is given (coefficients uses M = I)")
-            self._M = np.eye(self.s)
-            self._Minv = np.eye(self.s)
-        else:
-            Q = basis.gram(m, R) if basis is not None else np.zeros((0, 0))
-            Wm = np.eye(p) if W is None else v.spd("W", W, p)
-            self._M = np.zeros((self.s, self.s))
-            self._M[: m * b, : m * b] = Q
-            self._M[m * b :, m * b :] = Wm
-            cond = float(np.linalg.cond(self._M)) if self.s else 1.0
-            if not cond <= self.MAX_CONDITION:
-                raise InvalidInputError(
-                    "basis", basis, f"linearly independent functions for metric='L2': the "
-                    f"Gram matrix M has condition number {cond:.3g} (at most "
-                    f"{self.MAX_CONDITION:g}); remove duplicate or near-duplicate functions")
-            # an orthogonal basis's Gram matrix is diagonal up to its quadrature's rounding:
-            # such entries are zeroed, so that the iteration's J M^-1 reads the nonzeros of a
-            # sparse M^-1 only (O(r s) for a diagonal one, not O(r s^2)); a basis that is not
-            # orthogonal is whitened for the loop (see endoik.problem.whitening)
-            self._M = sparsify(self._M)
-            Minv = np.linalg.inv(self._M)
-            self._Minv = sparsify(0.5 * (Minv + Minv.T))
-            white = whitening(basis, m, R, Wm)
-        self._whitening = white
-
     def _bind(self, constraints: Any) -> None:
         """Sets :attr:`constraints`, refusing too many or any that does not fit the model."""
         from endoik.constraints import bind
@@ -261,75 +262,6 @@ class Problem:
                                     "adds its rows to every iteration)")
         if self.constraints:
             bind(self, self.constraints)  # refuse what does not fit the model now
-
-    def _robot_defaults(self, model: Model, basis: Any, q0: Any, constraints: Any, start: Any,
-                        limits: Any, velocity: Any, T: Any) -> tuple[Any, Any, Any]:
-        """The basis, ``q0`` and constraints with a robot's defaults filled in (see the class
-        docstring); sets :attr:`start`, :attr:`x_start` and :attr:`timing`."""
-        from endoik.constraints import ControlBounds, JointLimits
-        from endoik.problem.robot import DEFAULT_HORIZON, DEFAULT_REST_ORDER, State
-
-        robot = getattr(model, "robot", None)  # a model recorded by endoik.io.warm has none
-        for name, flag in (("limits", limits), ("velocity", velocity)):
-            if flag is not None and not isinstance(flag, bool):
-                raise InvalidTypeError(name, flag, "True, False or None (the model's default)")
-        auto = False
-        if T is not None:
-            if isinstance(T, str):
-                if T != "auto":
-                    raise ChoiceError("T", T, ["auto", "a positive number"])
-                auto = True
-            else:
-                T = v.real("T", T, low=0.0, low_open=True)
-                if basis is not None:
-                    raise InvalidInputError("T", T, "None when a basis is given (the horizon "
-                                            "is the basis's T), or 'auto'")
-        if basis is None and model.n > 0 and (robot is not None or T is not None):
-            if T is None:
-                auto = True  # a robot's default: timed to its speed limits
-            basis = Basis.at_rest(DEFAULT_REST_ORDER,
-                                  T=DEFAULT_HORIZON if T is None or auto else T)
-        if auto and model.n == 0:
-            raise InvalidInputError("T", T, "None for a stationary arm (it has no motion to "
-                                    "time)")
-        if start is not None and not isinstance(start, State):
-            raise InvalidTypeError("start", start, "an endoik.State or None")
-        if start is None and robot is not None and q0 is None:
-            start = State()
-        x_start = None
-        if start is not None:
-            if q0 is not None:
-                raise InvalidInputError("q0", q0, "None when a start state is given (the "
-                                        "state sets q0)")
-            q0 = start.q0(model)
-            x_start = start.x0(model) if model.p else None
-        user = ([] if constraints is None else list(constraints)
-                if isinstance(constraints, (list, tuple)) else constraints)
-        if isinstance(user, list):
-            extra: list[Any] = []
-            want_limits = robot is not None if limits is None else limits
-            if want_limits and (limits or model.limits) and not any(
-                    isinstance(cn, JointLimits) for cn in user):
-                extra.append(JointLimits())  # refused when the model has no limits
-            want_v = (robot is not None and not auto) if velocity is None else velocity
-            if want_v and not any(isinstance(cn, ControlBounds) for cn in user):
-                if robot is None:
-                    raise InvalidInputError("velocity", velocity, "False or None: model "
-                                            f"{model.name!r} is not a robot (Model.robot is "
-                                            "None), so it has no speed limits")
-                vmax = robot.bounds(model.u)
-                if np.isfinite(vmax).any():
-                    extra.append(ControlBounds(tuple(-vmax), tuple(vmax)))
-                elif velocity:
-                    raise InvalidInputError("velocity", velocity, f"False or None: robot "
-                                            f"{model.name!r} declares no speed limits")
-            constraints = (*user, *extra)
-        #: The start state (None: ``q0`` as given).
-        self.start = start
-        self._x_start = x_start
-        #: ``"auto"``: a solve times the motion to the speed limits; ``"fixed"``: T as given.
-        self.timing = "auto" if auto else "fixed"
-        return basis, q0, constraints
 
     def __setattr__(self, name: str, value: Any) -> None:
         if self.__dict__.get("_frozen") and not name.startswith("_"):
@@ -484,10 +416,7 @@ class Problem:
     def white_tabs(self) -> tuple[NDArray[np.float64], ...]:
         """The tables of the orthonormalised basis, for the compiled loop (only with a
         :attr:`whitening`)."""
-        try:
-            return self.__dict__["_white_tabs"]  # type: ignore[no-any-return]
-        except KeyError:
-            raise AttributeError("white_tabs") from None
+        return self._white_tabs
 
     @property
     def x_start(self) -> NDArray[np.float64] | None:

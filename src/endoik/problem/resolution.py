@@ -34,7 +34,20 @@ DOUBLINGS = 8
 
 def defect(basis: Any, steps: int) -> float:
     """``rho(N)``: the largest relative Simpson defect of the basis's step integrals on an
-    N-step grid over ``[0, T]`` (0 for a piecewise-constant basis, exact on its grids)."""
+    N-step grid over ``[0, T]`` (0 for a piecewise-constant basis, exact on its grids).
+
+    Parameters
+    ----------
+    basis : Basis
+        The control basis.
+    steps : int
+        The grid's N.
+
+    Returns
+    -------
+    float
+        ``rho(N)``.
+    """
     if basis is None or basis.kind == "piecewise":
         return 0.0
     T = float(basis.T)
@@ -57,14 +70,40 @@ def defect(basis: Any, steps: int) -> float:
 def resolved(basis: Any, steps: int) -> bool:
     """Whether an N-step grid resolves the basis: ``rho(N) <= 1e-4`` and ``rho(2N)`` at most
     ``max(rho(N) / 10, 1e-8)`` (see the module's text; a defect that vanishes on N steps by
-    symmetry but not on 2N is not resolved)."""
+    symmetry but not on 2N is not resolved).
+
+    Parameters
+    ----------
+    basis : Basis
+        The control basis.
+    steps : int
+        The grid's N.
+
+    Returns
+    -------
+    bool
+        Whether the grid resolves the basis.
+    """
     r1 = defect(basis, steps)
     return r1 <= UNRESOLVED and defect(basis, 2 * steps) <= max(0.1 * r1, RESOLVED)
 
 
 def resolving_steps(problem: Any, limit: int) -> int | None:
     """The problem's grid if it resolves the basis, else the coarsest ``2^k N`` (k <= 8, at
-    most ``limit`` steps) that does; None where none does. Kept on the problem."""
+    most ``limit`` steps) that does; None where none does. Kept on the problem.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    limit : int
+        The most steps a grid may have.
+
+    Returns
+    -------
+    int or None
+        The resolving grid's steps.
+    """
     cache: dict[int, int | None] = problem.__dict__.setdefault("_resolving", {})
     N = int(problem.steps)
     if N not in cache:

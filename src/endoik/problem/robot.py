@@ -14,14 +14,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik import _validate as v
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
 
-__all__ = ["DEFAULT_HORIZON", "DEFAULT_REST_ORDER", "Robot", "State", "driven_joints", "home"]
+if TYPE_CHECKING:
+    from endoik.problem.model import Model
+
+__all__ = ["DEFAULT_HORIZON", "DEFAULT_REST_ORDER", "Defaults", "Robot", "State", "driven_joints",
+           "home", "robot_defaults"]
 
 #: Functions per control of a robot's default rest-to-rest basis.
 DEFAULT_REST_ORDER = 4
@@ -82,7 +87,18 @@ class Robot:
 
 def home(lower: float = -np.inf, upper: float = np.inf) -> float:
     """A joint's documented start value: the middle of its limits, 0 without limits (or
-    0 clipped into a one-sided range)."""
+    0 clipped into a one-sided range).
+
+    Parameters
+    ----------
+    lower, upper : float
+        The joint's limits (infinite: none).
+
+    Returns
+    -------
+    float
+        The start value.
+    """
     if np.isfinite(lower) and np.isfinite(upper):
         return 0.5 * (lower + upper)
     return float(np.clip(0.0, lower, upper))
@@ -90,7 +106,18 @@ def home(lower: float = -np.inf, upper: float = np.inf) -> float:
 
 def driven_joints(model: Any) -> list[str]:
     """The names of the postures of ``model`` that are driven arm joints (their rate
-    ``<name>_rate`` is a control)."""
+    ``<name>_rate`` is a control).
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+
+    Returns
+    -------
+    list of str
+        The driven joints' names, in the order of ``q``.
+    """
     rates = {str(u) for u in model.u}
     return [str(s) for s in model.q if f"{s}_rate" in rates]
 
@@ -186,3 +213,123 @@ class State:
         return {"base": None if self.base is None else list(self.base),
                 "joints": dict(joints) if isinstance(joints, Mapping)
                 else (None if joints is None else list(joints))}
+
+
+@dataclass(frozen=True)
+class Defaults:
+    """A problem's settings after :func:`robot_defaults`.
+
+    Parameters
+    ----------
+    basis : Basis or None
+        The control basis (a robot's rest-to-rest basis when none was given).
+    q0 : array_like or None
+        The start posture (from the start state when there is one).
+    constraints : tuple or object
+        The constraints, a robot's joint limits and speed bounds appended.
+    start : State or None
+        The start state.
+    x_start : ndarray or None
+        The start of a static arm's joints from the start state.
+    timing : {"auto", "fixed"}
+        Whether a solve times the motion to the speed limits.
+    """
+
+    basis: Any
+    q0: Any
+    constraints: Any
+    start: State | None
+    x_start: NDArray[np.float64] | None
+    timing: str
+
+
+def robot_defaults(model: Model, basis: Any, q0: Any, constraints: Any, start: Any,
+                   limits: Any, velocity: Any, T: Any) -> Defaults:
+    """A problem's settings with a robot's defaults filled in (see :class:`~endoik.Problem`).
+
+    Parameters
+    ----------
+    model : Model
+        The problem's model; a robot (``Model.robot``) takes the defaults.
+    basis, q0, constraints, start, limits, velocity, T
+        The settings as given to :class:`~endoik.Problem`.
+
+    Returns
+    -------
+    Defaults
+        The basis, ``q0``, constraints, start state and timing of the problem.
+
+    Raises
+    ------
+    InvalidInputError
+        A setting of the wrong type or one that contradicts another (``T`` with a basis,
+        ``q0`` with a start state, ``velocity`` for a model without speed limits).
+    """
+    from endoik.problem.basis import Basis
+
+    robot = getattr(model, "robot", None)  # a model recorded by endoik.io.warm has none
+    for name, flag in (("limits", limits), ("velocity", velocity)):
+        if flag is not None and not isinstance(flag, bool):
+            raise InvalidTypeError(name, flag, "True, False or None (the model's default)")
+    auto = False
+    if T is not None:
+        if isinstance(T, str):
+            if T != "auto":
+                raise ChoiceError("T", T, ["auto", "a positive number"])
+            auto = True
+        else:
+            T = v.real("T", T, low=0.0, low_open=True)
+            if basis is not None:
+                raise InvalidInputError("T", T, "None when a basis is given (the horizon "
+                                        "is the basis's T), or 'auto'")
+    if basis is None and model.n > 0 and (robot is not None or T is not None):
+        if T is None:
+            auto = True  # a robot's default: timed to its speed limits
+        basis = Basis.at_rest(DEFAULT_REST_ORDER,
+                              T=DEFAULT_HORIZON if T is None or auto else T)
+    if auto and model.n == 0:
+        raise InvalidInputError("T", T, "None for a stationary arm (it has no motion to "
+                                "time)")
+    if start is not None and not isinstance(start, State):
+        raise InvalidTypeError("start", start, "an endoik.State or None")
+    if start is None and robot is not None and q0 is None:
+        start = State()
+    x_start = None
+    if start is not None:
+        if q0 is not None:
+            raise InvalidInputError("q0", q0, "None when a start state is given (the "
+                                    "state sets q0)")
+        q0 = start.q0(model)
+        x_start = start.x0(model) if model.p else None
+    constraints = _with_robot_bounds(model, constraints, limits, velocity, auto)
+    return Defaults(basis, q0, constraints, start, x_start, "auto" if auto else "fixed")
+
+def _with_robot_bounds(model: Model, constraints: Any, limits: Any, velocity: Any,
+                       auto: bool) -> Any:
+    """The constraints with a robot's joint limits and speed bounds appended where wanted and
+    not given (a constraint set that is not a list or tuple is kept as it is)."""
+    from endoik.constraints import ControlBounds, JointLimits
+
+    robot = getattr(model, "robot", None)
+    user = ([] if constraints is None else list(constraints)
+            if isinstance(constraints, (list, tuple)) else constraints)
+    if isinstance(user, list):
+        extra: list[Any] = []
+        want_limits = robot is not None if limits is None else limits
+        if want_limits and (limits or model.limits) and not any(
+                isinstance(cn, JointLimits) for cn in user):
+            extra.append(JointLimits())  # refused when the model has no limits
+        want_v = (robot is not None and not auto) if velocity is None else velocity
+        if want_v and not any(isinstance(cn, ControlBounds) for cn in user):
+            if robot is None:
+                raise InvalidInputError("velocity", velocity, "False or None: model "
+                                        f"{model.name!r} is not a robot (Model.robot is "
+                                        "None), so it has no speed limits")
+            vmax = robot.bounds(model.u)
+            if np.isfinite(vmax).any():
+                extra.append(ControlBounds(tuple(-vmax), tuple(vmax)))
+            elif velocity:
+                raise InvalidInputError("velocity", velocity, f"False or None: robot "
+                                        f"{model.name!r} declares no speed limits")
+        constraints = (*user, *extra)
+    return constraints

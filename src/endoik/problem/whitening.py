@@ -26,9 +26,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik import _validate as v
+from endoik.errors import InvalidInputError
 from endoik.problem.basis import Basis
 
-__all__ = ["Whitening", "is_diagonal", "sparsify", "whitening"]
+__all__ = ["Whitening", "is_diagonal", "metric_of", "sparsify", "whitening"]
 
 Array = NDArray[np.float64]
 
@@ -41,7 +43,18 @@ def sparsify(A: Array) -> Array:
     """The symmetric positive definite ``A`` with the entries that are rounding set to zero:
     those at most :data:`ROUNDING` times ``sqrt(A_ii A_jj)`` (the largest an entry can be), as
     an orthogonal basis's Gram matrix has off its diagonal. The metric's ``M^-1`` keeps the
-    zeros, so that the compiled ``J M^-1`` skips them."""
+    zeros, so that the compiled ``J M^-1`` skips them.
+
+    Parameters
+    ----------
+    A : ndarray
+        A symmetric positive definite matrix.
+
+    Returns
+    -------
+    ndarray
+        ``A`` with those entries zero.
+    """
     if A.size == 0:
         return A
     d = np.sqrt(np.abs(np.diag(A)))
@@ -51,7 +64,18 @@ def sparsify(A: Array) -> Array:
 
 
 def is_diagonal(A: Array) -> bool:
-    """Whether the symmetric positive definite ``A`` is diagonal up to :data:`ROUNDING`."""
+    """Whether the symmetric positive definite ``A`` is diagonal up to :data:`ROUNDING`.
+
+    Parameters
+    ----------
+    A : ndarray
+        A symmetric positive definite matrix.
+
+    Returns
+    -------
+    bool
+        Whether it is diagonal up to rounding.
+    """
     return bool(np.count_nonzero(sparsify(A)) == np.count_nonzero(np.diag(A)))
 
 
@@ -59,7 +83,7 @@ def is_diagonal(A: Array) -> bool:
 class Whitening:
     """The change of coordinates ``c~ = T c`` of eq. (3)'s orthonormalised basis.
 
-    Attributes
+    Parameters
     ----------
     L : ndarray
         (b, b) lower Cholesky factor of the basis's Gram matrix, ``G = L L'``.
@@ -115,6 +139,11 @@ def whitening(basis: Basis | None, m: int, R: Any, W: Array) -> Whitening | None
         The control metric as given to :class:`endoik.Problem` (already checked there).
     W : ndarray
         (p, p) joint metric.
+
+    Returns
+    -------
+    Whitening or None
+        The change of coordinates, or None where it would change nothing.
     """
     if basis is None or basis.size < 2 or callable(R):
         return None
@@ -137,3 +166,62 @@ def _symmetric_inverse(A: Array) -> Array:
         return np.diag(1.0 / np.diag(A))
     inv = np.linalg.inv(A)
     return np.asarray(0.5 * (inv + inv.T), dtype=np.float64)
+
+
+def metric_of(basis: Basis | None, m: int, p: int, metric: str, R: Any, W: Any,
+              max_condition: float) -> tuple[Array, Array, Whitening | None]:
+    """The metric ``M`` of the inner product (3), its inverse and the loop's whitening.
+
+    Parameters
+    ----------
+    basis : Basis or None
+        The control basis (None for a stationary arm).
+    m, p : int
+        Numbers of controls and arm joints.
+    metric : {"coefficients", "L2"}
+        ``M = I``, or ``M = blockdiag(Q, W)`` with the Gram matrix ``Q = int P' R P dt``.
+    R : None, (m, m) array_like or callable
+        The control metric (L2 only).
+    W : array_like, optional
+        The (p, p) joint metric (L2 only), default I.
+    max_condition : float
+        The largest accepted condition number of ``M``.
+
+    Returns
+    -------
+    M, Minv : ndarray
+        (s, s), with the entries that are rounding zeroed (see :func:`sparsify`).
+    white : Whitening or None
+        See :func:`whitening`.
+
+    Raises
+    ------
+    InvalidInputError
+        ``R`` or ``W`` with the coefficients metric, a ``W`` that is not symmetric positive
+        definite, or an ill-conditioned ``M`` (a degenerate basis).
+    """
+    b = basis.size if basis is not None else 0
+    s = m * b + p
+    if metric == "coefficients":
+        if R is not None or W is not None:
+            raise InvalidInputError("metric", metric,
+                                    "'L2' when R or W is given (coefficients uses M = I)")
+        return np.eye(s), np.eye(s), None
+    Q = basis.gram(m, R) if basis is not None else np.zeros((0, 0))
+    Wm = np.eye(p) if W is None else v.spd("W", W, p)
+    M = np.zeros((s, s))
+    M[: m * b, : m * b] = Q
+    M[m * b :, m * b :] = Wm
+    cond = float(np.linalg.cond(M)) if s else 1.0
+    if not cond <= max_condition:
+        raise InvalidInputError(
+            "basis", basis, f"linearly independent functions for metric='L2': the "
+            f"Gram matrix M has condition number {cond:.3g} (at most "
+            f"{max_condition:g}); remove duplicate or near-duplicate functions")
+    # an orthogonal basis's Gram matrix is diagonal up to its quadrature's rounding: such
+    # entries are zeroed, so that the iteration's J M^-1 reads the nonzeros of a sparse M^-1
+    # only (O(r s) for a diagonal one, not O(r s^2)); a basis that is not orthogonal is
+    # whitened for the loop
+    M = sparsify(M)
+    Minv = np.linalg.inv(M)
+    return M, sparsify(0.5 * (Minv + Minv.T)), whitening(basis, m, R, Wm)
