@@ -29,13 +29,35 @@ def _short(value: Any) -> str:
 
 
 class EndoikError(Exception):
-    """Root of every exception endoik raises on purpose."""
+    """Root of every exception endoik raises on purpose.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> issubclass(ek.ModelError, ek.EndoikError)
+    True
+    """
 
 
 class InvalidInputError(EndoikError, ValueError):
     """A parameter has a value outside what is accepted.
 
     Carries ``parameter`` (its name), ``value`` and ``expected`` (what is accepted).
+
+    Parameters
+    ----------
+    parameter : str
+        The parameter's name.
+    value : object
+        The value given.
+    expected : str
+        What is accepted.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> str(ek.InvalidInputError("h", -1.0, "a number in (0, 2)"))
+    'h: expected a number in (0, 2), got -1.0'
     """
 
     def __init__(self, parameter: str, value: Any, expected: str) -> None:
@@ -49,19 +71,55 @@ class InvalidTypeError(InvalidInputError, TypeError):
     """A parameter has the wrong type (a string where a number belongs, a list for a Model).
 
     Both a :class:`ValueError` (through :class:`InvalidInputError`) and a :class:`TypeError`.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> issubclass(ek.InvalidTypeError, TypeError)
+    True
     """
 
 
 class ShapeError(InvalidInputError):
-    """An array has the wrong shape for the model or problem."""
+    """An array has the wrong shape for the model or problem.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> issubclass(ek.ShapeError, ek.InvalidInputError)
+    True
+    """
 
 
 class NonFiniteError(InvalidInputError):
-    """An input holds NaN or infinity."""
+    """An input holds NaN or infinity.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> issubclass(ek.NonFiniteError, ek.InvalidInputError)
+    True
+    """
 
 
 class ChoiceError(InvalidInputError):
-    """A named option is not one of the valid choices (listed in ``choices``)."""
+    """A named option is not one of the valid choices (listed in ``choices``).
+
+    Parameters
+    ----------
+    parameter : str
+        The option's name.
+    value : object
+        The value given.
+    choices : iterable of str
+        The valid choices.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> str(ek.ChoiceError("metric", "L3", ["coefficients", "L2"]))
+    "metric: expected one of 'coefficients', 'L2', got 'L3'"
+    """
 
     def __init__(self, parameter: str, value: Any, choices: Iterable[str]) -> None:
         self.choices = tuple(choices)
@@ -74,13 +132,36 @@ class ImmutableError(InvalidInputError, AttributeError):
 
 
 class ModelError(EndoikError, ValueError):
-    """A model is ill-formed: undeclared symbols, wrong matrix shapes, bad parameters."""
+    """A model is ill-formed: undeclared symbols, wrong matrix shapes, bad parameters.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> issubclass(ek.ModelError, ValueError)
+    True
+    """
 
 
 class ExpressionError(ModelError):
     """A model expression given as text is refused by the restricted parser.
 
     Carries ``text`` (the whole expression, when known) and ``part`` (the refused piece).
+
+    Parameters
+    ----------
+    message : str
+        What is refused.
+    text : str, optional
+        The whole expression.
+    part : str, optional
+        The refused piece.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> err = ek.ExpressionError("k: 'open' is not allowed", text="open(1)", part="open")
+    >>> (err.part, isinstance(err, ek.ModelError))
+    ('open', True)
     """
 
     def __init__(self, message: str, *, text: str | None = None, part: str | None = None) -> None:
@@ -90,4 +171,11 @@ class ExpressionError(ModelError):
 
 
 class KernelCacheWarning(UserWarning):
-    """The kernel cache folder cannot be used; kernels are compiled in a private folder."""
+    """The kernel cache folder cannot be used; kernels are compiled in a private folder.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> issubclass(ek.KernelCacheWarning, UserWarning)
+    True
+    """

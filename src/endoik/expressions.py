@@ -285,6 +285,23 @@ def parse_expression(text: str, symbols: Mapping[str, sp.Symbol]) -> sp.Expr:
     with enormous values, text longer than :data:`MAX_LENGTH` characters and nesting deeper
     than :data:`MAX_DEPTH` raise :class:`~endoik.errors.ExpressionError`. The text is never
     evaluated: nothing in it runs.
+
+    Parameters
+    ----------
+    text : str
+        The expression.
+    symbols : mapping
+        Name -> SymPy symbol of every name the text may use.
+
+    Returns
+    -------
+    sympy.Expr
+        The expression.
+
+    Raises
+    ------
+    ExpressionError
+        Text outside the grammar, or beyond its limits.
     """
     if not isinstance(text, str):
         raise ExpressionError(f"expression: expected a string, got {type(text).__name__} "
@@ -352,7 +369,20 @@ def _folding(text: str) -> str:
 
 
 def check_name(where: str, name: str) -> None:
-    """Refuse a symbol name that Python's parser would fold into another (``ﬁ`` -> ``fi``)."""
+    """Refuse a symbol name that Python's parser would fold into another (``ﬁ`` -> ``fi``).
+
+    Parameters
+    ----------
+    where : str
+        Where the name is declared, for the message.
+    name : str
+        The symbol's name.
+
+    Raises
+    ------
+    ExpressionError
+        A name that NFKC normalisation changes.
+    """
     why = _folding(name)
     if why:
         raise ExpressionError(f"{where}: the name {name!r} cannot be written in an expression: "
@@ -428,7 +458,18 @@ def magnitude(e: sp.Expr) -> float | None:
     :mod:`math` node by node (so in microseconds, whatever ``e`` is), or None when ``e``
     holds a function this walk does not know. Raises
     :class:`~endoik.errors.ExpressionError` for a constant beyond :data:`MAX_MAGNITUDE` or
-    without a real value."""
+    without a real value.
+
+    Parameters
+    ----------
+    e : sympy.Expr
+        A constant expression.
+
+    Returns
+    -------
+    float or None
+        Its value, or None where the walk does not know a function of it.
+    """
     why = _unbounded(e)
     if why:
         raise ExpressionError(f"constant {_clip(sp.srepr(e))}: {why}")
@@ -441,6 +482,18 @@ def check_tree(where: str, exprs: Iterable[sp.Basic]) -> None:
 
     The limits are :data:`MAX_TREE_NODES` nodes over all of ``exprs`` and
     :data:`MAX_TREE_DEPTH` levels; the walk is iterative, so it costs at most that many steps.
+
+    Parameters
+    ----------
+    where : str
+        What the expressions are, for the message.
+    exprs : iterable of sympy.Basic
+        The expressions.
+
+    Raises
+    ------
+    ExpressionError
+        Expressions beyond the limits.
     """
     nodes = 0
     for i, expr in enumerate(exprs):
@@ -478,6 +531,23 @@ def parse_number(name: str, value: Any) -> float:
     (``exp(exp(100))`` is refused at once instead of running for minutes). A value beyond
     double precision (an integer of 309 digits or more) or a subnormal one (nonzero and
     below 2.2e-308 in magnitude, which has lost its precision) is refused.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, for the message.
+    value : float, int or str
+        A number or a constant expression text.
+
+    Returns
+    -------
+    float
+        The number.
+
+    Raises
+    ------
+    InvalidInputError
+        Not a finite real number within double precision, or text outside the grammar.
     """
     if isinstance(value, bool):
         raise InvalidTypeError(name, value, "a real number")

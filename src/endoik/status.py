@@ -22,6 +22,12 @@ class Status(StrEnum):
     :mod:`endoik.solve.stationary`); ``LOCAL_MINIMUM`` one on the constraints' boundary;
     ``INFEASIBLE`` is returned only with evidence (a start posture that violates a bound,
     linearised constraints that cannot hold, or every start of ``restarts`` failing).
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> ek.Status.CONVERGED == "converged"
+    True
     """
 
     CONVERGED = "converged"
