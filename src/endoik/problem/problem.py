@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+import weakref
+from dataclasses import dataclass, field, fields
 from types import ModuleType
-from typing import Any
+from typing import Any, TypedDict, Unpack, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,8 +16,9 @@ from endoik.errors import ChoiceError, ImmutableError, InvalidInputError, Invali
 from endoik.kernels.adapter import Engine
 from endoik.problem.basis import Basis
 from endoik.problem.model import Model
+from endoik.problem.robot import robot_defaults
 from endoik.problem.tasks import Task
-from endoik.problem.whitening import Whitening, sparsify, whitening
+from endoik.problem.whitening import Whitening, metric_of
 
 __all__ = ["METRICS", "Problem", "Trajectory"]
 
@@ -26,13 +28,91 @@ METRICS = ("coefficients", "L2")
 @dataclass(frozen=True)
 class Trajectory:
     """Motion on the time grid: ``t`` (N+1,), platform ``q`` (N+1, n), end effector ``y``
-    (N+1, r), controls ``u`` (N+1, m) and the (constant) arm joints ``x`` (p,)."""
+    (N+1, r), controls ``u`` (N+1, m) and the (constant) arm joints ``x`` (p,).
+
+    Parameters
+    ----------
+    t : ndarray
+        The time grid (N+1,).
+    q : ndarray
+        Platform postures (N+1, n).
+    y : ndarray
+        End-effector outputs (N+1, r).
+    u : ndarray
+        Controls (N+1, m).
+    x : ndarray
+        Arm joints (p,).
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> pr = ek.Problem(ek.models.unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50)
+    >>> ek.Trajectory is type(pr.trajectory(pr.default_start()))
+    True
+    """
 
     t: NDArray[np.float64]
     q: NDArray[np.float64]
     y: NDArray[np.float64]
     u: NDArray[np.float64]
     x: NDArray[np.float64]
+
+
+class ProblemOptions(TypedDict, total=False):
+    """The keyword settings of :class:`Problem` (see its Parameters).
+
+    Parameters
+    ----------
+    q0, steps, metric, R, W, constraints, task, start, limits, velocity, T
+        As for :class:`Problem`.
+    """
+
+    q0: Any
+    steps: int
+    metric: str
+    R: Any
+    W: Any
+    constraints: Any
+    task: Any
+    start: Any
+    limits: bool | None
+    velocity: bool | None
+    T: Any
+
+
+@dataclass(frozen=True)
+class _Options:
+    """The keyword settings of :class:`Problem` with their defaults."""
+
+    q0: Any = None
+    steps: int = 200
+    metric: str = "coefficients"
+    R: Any = None
+    W: Any = None
+    constraints: Any = ()
+    task: Any = None
+    start: Any = None
+    limits: bool | None = None
+    velocity: bool | None = None
+    T: Any = None
+
+
+_OPTIONS = frozenset(f.name for f in fields(_Options))
+
+
+@dataclass
+class _Beside:
+    """What a problem keeps beside its definition: the adapter to its compiled kernels (with
+    their workspace), the same problem on other grids and without its constraints."""
+
+    engine: Engine
+    refined: dict[int, Problem] = field(default_factory=dict)
+    free: Problem | None = None
+
+
+#: Each live problem's :class:`_Beside`, dropped with the problem: the engine reads the problem
+#: through a weak proxy, so that the entry does not keep its key alive.
+_BESIDE: weakref.WeakKeyDictionary[Problem, _Beside] = weakref.WeakKeyDictionary()
 
 
 def _grid_steps(basis: Basis | None, steps: int) -> int:
@@ -109,25 +189,24 @@ class Problem:
     #: Largest accepted condition number of the metric M.
     MAX_CONDITION = 1e12
 
-    def __init__(self, model: Model, basis: Basis | None = None, *, q0: Any = None,
-                 steps: int = 200, metric: str = "coefficients", R: Any = None,
-                 W: Any = None, constraints: Any = (), task: Any = None, start: Any = None,
-                 limits: bool | None = None, velocity: bool | None = None,
-                 T: Any = None) -> None:
+    def __init__(self, model: Model, basis: Basis | None = None,
+                 **options: Unpack[ProblemOptions]) -> None:
+        for key in options:
+            if key not in _OPTIONS:
+                raise TypeError(f"Problem.__init__() got an unexpected keyword argument {key!r}")
+        o = _Options(**options)
         if not isinstance(model, Model):
             raise InvalidTypeError("model", model, "an endoik.Model")
         self.model = model
-        basis, q0, constraints = self._robot_defaults(model, basis, q0, constraints, start,
-                                                      limits, velocity, T)
-        task = model.task if task is None else task
-        if task is not None:
-            if not isinstance(task, Task):
-                raise InvalidTypeError("task", task, "an endoik.problem.tasks.Task or None")
-            if task.r != model.r:
-                raise InvalidInputError("task", task, f"a task reading the model's r = "
-                                        f"{model.r} raw outputs, not {task.r}")
+        d = robot_defaults(model, basis, o.q0, o.constraints, o.start, o.limits, o.velocity, o.T)
+        basis, q0, constraints = d.basis, d.q0, d.constraints
+        #: The start state (None: ``q0`` as given).
+        self.start = d.start
+        self._x_start = d.x_start
+        #: ``"auto"``: a solve times the motion to the speed limits; ``"fixed"``: T as given.
+        self.timing = d.timing
         #: The task, or None for ``e = K(c) - y_d`` (an identity task is the same).
-        self.task: Task | None = None if task is None or task.identity else task
+        self.task: Task | None = self._checked_task(model, o.task)
         n, m, p = model.n, model.m, model.p
         #: (n, m, p, r, dim), read often: the model's sizes come from SymPy matrices
         self._sizes = (n, m, p, model.r, self.task.dim if self.task is not None else model.r)
@@ -137,53 +216,43 @@ class Problem:
         elif not isinstance(basis, Basis):
             raise InvalidTypeError("basis", basis, "an endoik.Basis for a platform (n > 0)")
         self.basis = basis
-        self.steps = _grid_steps(basis, v.integer("steps", steps, low=1, high=10_000_000))
+        self.steps = _grid_steps(basis, v.integer("steps", o.steps, low=1, high=10_000_000))
         self.q0 = np.zeros(n) if q0 is None else v.vector("q0", q0, n)
+        metric = o.metric
         if not isinstance(metric, str) or metric not in METRICS:
             raise ChoiceError("metric", metric, METRICS)
         self.metric = metric
         b = basis.size if basis is not None else 0
         v.check_problem_memory(steps=self.steps if n else 0, b=b, model=model,
                                names="steps and basis")
-        self.b = b
-        self.s = m * b + p
-        self.T = basis.T if basis is not None else 0.0
-        white: Whitening | None = None
-        if metric == "coefficients":
-            if R is not None or W is not None:
-                raise InvalidInputError("metric", metric,
-                                        "'L2' when R or W is given (coefficients uses M = I)")
-            self.M = np.eye(self.s)
-            self.Minv = np.eye(self.s)
-        else:
-            Q = basis.gram(m, R) if basis is not None else np.zeros((0, 0))
-            Wm = np.eye(p) if W is None else v.spd("W", W, p)
-            self.M = np.zeros((self.s, self.s))
-            self.M[: m * b, : m * b] = Q
-            self.M[m * b :, m * b :] = Wm
-            cond = float(np.linalg.cond(self.M)) if self.s else 1.0
-            if not cond <= self.MAX_CONDITION:
-                raise InvalidInputError(
-                    "basis", basis, f"linearly independent functions for metric='L2': the "
-                    f"Gram matrix M has condition number {cond:.3g} (at most "
-                    f"{self.MAX_CONDITION:g}); remove duplicate or near-duplicate functions")
-            # an orthogonal basis's Gram matrix is diagonal up to its quadrature's rounding:
-            # such entries are zeroed, so that the iteration's J M^-1 reads the nonzeros of a
-            # sparse M^-1 only (O(r s) for a diagonal one, not O(r s^2)); a basis that is not
-            # orthogonal is whitened for the loop (see endoik.problem.whitening)
-            self.M = sparsify(self.M)
-            Minv = np.linalg.inv(self.M)
-            self.Minv = sparsify(0.5 * (Minv + Minv.T))
-            white = whitening(basis, m, R, Wm)
-        #: The loop's orthonormalised coordinates (see :mod:`endoik.problem.whitening`), or None.
-        self.whitening = white
-        self.R = R
-        self.W = W
-        self.euclid = metric == "coefficients"
-        self.prm = model.param_values
+        self._b = b
+        self._s = m * b + p
+        self._T = basis.T if basis is not None else 0.0
+        self._M, self._Minv, self._whitening = metric_of(basis, m, p, metric, o.R, o.W,
+                                                         self.MAX_CONDITION)
+        self.R = o.R
+        self.W = o.W
+        self._euclid = metric == "coefficients"
+        self._prm = model.param_values
         self._tabulate()
-        self._engine = Engine(self)
-        self._refined: dict[int, Problem] = {}
+        self._bind(constraints)
+        self._frozen = True  # every derived table is built: no assignment from here on
+
+    @staticmethod
+    def _checked_task(model: Model, task: Any) -> Task | None:
+        """The task compared with the target (the model's own when None is given), checked
+        against the model's raw outputs; None for an identity task."""
+        task = model.task if task is None else task
+        if task is not None:
+            if not isinstance(task, Task):
+                raise InvalidTypeError("task", task, "an endoik.problem.tasks.Task or None")
+            if task.r != model.r:
+                raise InvalidInputError("task", task, f"a task reading the model's r = "
+                                        f"{model.r} raw outputs, not {task.r}")
+        return None if task is None or task.identity else task
+
+    def _bind(self, constraints: Any) -> None:
+        """Sets :attr:`constraints`, refusing too many or any that does not fit the model."""
         from endoik.constraints import bind
 
         self.constraints = tuple(constraints) if constraints is not None else ()
@@ -193,77 +262,6 @@ class Problem:
                                     "adds its rows to every iteration)")
         if self.constraints:
             bind(self, self.constraints)  # refuse what does not fit the model now
-        self._frozen = True  # every derived table is built: no assignment from here on
-
-    def _robot_defaults(self, model: Model, basis: Any, q0: Any, constraints: Any, start: Any,
-                        limits: Any, velocity: Any, T: Any) -> tuple[Any, Any, Any]:
-        """The basis, ``q0`` and constraints with a robot's defaults filled in (see the class
-        docstring); sets :attr:`start`, :attr:`x_start` and :attr:`timing`."""
-        from endoik.constraints import ControlBounds, JointLimits
-        from endoik.problem.robot import DEFAULT_HORIZON, DEFAULT_REST_ORDER, State
-
-        robot = getattr(model, "robot", None)  # a model recorded by endoik.io.warm has none
-        for name, flag in (("limits", limits), ("velocity", velocity)):
-            if flag is not None and not isinstance(flag, bool):
-                raise InvalidTypeError(name, flag, "True, False or None (the model's default)")
-        auto = False
-        if T is not None:
-            if isinstance(T, str):
-                if T != "auto":
-                    raise ChoiceError("T", T, ["auto", "a positive number"])
-                auto = True
-            else:
-                T = v.real("T", T, low=0.0, low_open=True)
-                if basis is not None:
-                    raise InvalidInputError("T", T, "None when a basis is given (the horizon "
-                                            "is the basis's T), or 'auto'")
-        if basis is None and model.n > 0 and (robot is not None or T is not None):
-            if T is None:
-                auto = True  # a robot's default: timed to its speed limits
-            basis = Basis.at_rest(DEFAULT_REST_ORDER,
-                                  T=DEFAULT_HORIZON if T is None or auto else T)
-        if auto and model.n == 0:
-            raise InvalidInputError("T", T, "None for a stationary arm (it has no motion to "
-                                    "time)")
-        if start is not None and not isinstance(start, State):
-            raise InvalidTypeError("start", start, "an endoik.State or None")
-        if start is None and robot is not None and q0 is None:
-            start = State()
-        x_start = None
-        if start is not None:
-            if q0 is not None:
-                raise InvalidInputError("q0", q0, "None when a start state is given (the "
-                                        "state sets q0)")
-            q0 = start.q0(model)
-            x_start = start.x0(model) if model.p else None
-        user = ([] if constraints is None else list(constraints)
-                if isinstance(constraints, (list, tuple)) else constraints)
-        if isinstance(user, list):
-            extra: list[Any] = []
-            want_limits = robot is not None if limits is None else limits
-            if want_limits and (limits or model.limits) and not any(
-                    isinstance(cn, JointLimits) for cn in user):
-                extra.append(JointLimits())  # refused when the model has no limits
-            want_v = (robot is not None and not auto) if velocity is None else velocity
-            if want_v and not any(isinstance(cn, ControlBounds) for cn in user):
-                if robot is None:
-                    raise InvalidInputError("velocity", velocity, "False or None: model "
-                                            f"{model.name!r} is not a robot (Model.robot is "
-                                            "None), so it has no speed limits")
-                vmax = robot.bounds(model.u)
-                if np.isfinite(vmax).any():
-                    extra.append(ControlBounds(tuple(-vmax), tuple(vmax)))
-                elif velocity:
-                    raise InvalidInputError("velocity", velocity, f"False or None: robot "
-                                            f"{model.name!r} declares no speed limits")
-            constraints = (*user, *extra)
-        #: The start state (None: ``q0`` as given).
-        self.start = start
-        #: The start of a static arm's joints from the start state (None without one).
-        self.x_start = x_start
-        #: ``"auto"``: a solve times the motion to the speed limits; ``"fixed"``: T as given.
-        self.timing = "auto" if auto else "fixed"
-        return basis, q0, constraints
 
     def __setattr__(self, name: str, value: Any) -> None:
         if self.__dict__.get("_frozen") and not name.startswith("_"):
@@ -272,46 +270,54 @@ class Problem:
                                  "problem.refined(steps) for another grid, or build a new "
                                  "Problem)")
         super().__setattr__(name, value)
-        engine = self.__dict__.get("_engine")
-        if engine is not None:
-            engine._loop_args = None  # the kernels' arguments are gathered again
-            engine._metric = None
+        beside = _BESIDE.get(self)
+        if beside is not None:
+            beside.engine._loop_args = None  # the kernels' arguments are gathered again
+            beside.engine._metric = None
+
+    def _beside(self) -> _Beside:
+        """The engine and derived problems kept beside this problem (made on first use)."""
+        beside = _BESIDE.get(self)
+        if beside is None:
+            beside = _BESIDE[self] = _Beside(Engine(cast(Problem, weakref.proxy(self))))
+        return beside
+
+    @property
+    def _engine(self) -> Engine:
+        return self._beside().engine
 
     def __getstate__(self) -> dict[str, Any]:
         """The problem without its compiled kernels (a module cannot be pickled): unpickled,
         in this process or another, it loads them again from the kernel cache on first use
         (generating them if the cache does not hold them)."""
         state = dict(self.__dict__)
-        state.pop("_engine", None)
-        state.pop("_free", None)
-        state["_refined"] = {}
+        for key in ("_engine", "_refined", "_free"):  # never part of the definition
+            state.pop(key, None)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self.__dict__["_engine"] = Engine(self)
 
     def _tabulate(self) -> None:
         """Basis values at the RK4 stage times ``t_k``, ``t_k + h/2``, ``t_k + h``."""
         basis = self.basis
-        self.ht = self.T / self.steps if self.n > 0 else 0.0
+        self._ht = self.T / self.steps if self.n > 0 else 0.0
         if basis is None:
-            self.tab1 = self.tab2 = self.tab4 = np.zeros((0, 0))
+            self._tab1 = self._tab2 = self._tab4 = np.zeros((0, 0))
             return
         N = self.steps
         if basis.kind == "piecewise":
             # jumps lie on grid points: step k lies inside piece (k P) // N, in integers
             tab = np.zeros((N, basis.size))
             tab[np.arange(N), (np.arange(N) * basis.size) // N] = 1.0
-            self.tab1 = self.tab2 = self.tab4 = tab
+            self._tab1 = self._tab2 = self._tab4 = tab
         else:
             grid = np.arange(N) * self.ht
-            self.tab1 = basis.values(grid, side="right")
-            self.tab2 = basis.values(grid + 0.5 * self.ht)
-            self.tab4 = basis.values(grid + self.ht, side="left")
+            self._tab1 = basis.values(grid, side="right")
+            self._tab2 = basis.values(grid + 0.5 * self.ht)
+            self._tab4 = basis.values(grid + self.ht, side="left")
         if self.whitening is not None:
-            #: The tables of the orthonormalised basis, for the compiled loop.
-            self.white_tabs = tuple(self.whitening.table(tab)
+            self._white_tabs = tuple(self.whitening.table(tab)
                                     for tab in (self.tab1, self.tab2, self.tab4))
 
     def refined(self, steps: int) -> Problem:
@@ -319,34 +325,103 @@ class Problem:
         steps = v.integer("steps", steps, low=1, high=10_000_000)
         if steps == self.steps:
             return self
-        if steps not in self._refined:
+        refined = self._beside().refined
+        if steps not in refined:
             new = copy.copy(self)
-            new.__dict__.pop("_free", None)
             new.__dict__["_frozen"] = False  # its tables are derived here, then frozen
             new.steps = _grid_steps(self.basis, steps)
             new._tabulate()
-            new._engine = Engine(new)
             new._engine._module = self._engine.module
-            new._refined = {}
             new._frozen = True
-            self._refined[steps] = new
-        return self._refined[steps]
+            refined[steps] = new
+        return refined[steps]
 
     def _unconstrained(self) -> Problem:
         """The same problem without its constraints (sharing the compiled kernels), kept; its
         horizon is fixed (the constrained solve that asks for it times the motion once)."""
         if not self.constraints:
             return self
-        free = self.__dict__.get("_free")
-        if free is None:
+        beside = self._beside()
+        if beside.free is None:
             free = copy.copy(self)
             free.__dict__["constraints"] = ()
             free.__dict__["timing"] = "fixed"
-            free._engine = Engine(free)
             free._engine._module = self._engine.module
-            free._refined = {}
-            self.__dict__["_free"] = free
-        return free
+            beside.free = free
+        return beside.free
+
+    # --- derived from the definition (read-only) ----------------------------------------------
+    @property
+    def b(self) -> int:
+        """Number of basis functions (0 without a basis)."""
+        return self._b
+
+    @property
+    def s(self) -> int:
+        """Dimension of the configuration ``c = (lambda, x)``: ``s = m b + p``."""
+        return self._s
+
+    @property
+    def T(self) -> float:
+        """The horizon, the basis's T (0 for a stationary arm)."""
+        return self._T
+
+    @property
+    def M(self) -> NDArray[np.float64]:
+        """The metric of the inner product (3), (s, s): ``I`` or ``blockdiag(Q, W)``."""
+        return self._M
+
+    @property
+    def Minv(self) -> NDArray[np.float64]:
+        """The inverse of :attr:`M`, (s, s)."""
+        return self._Minv
+
+    @property
+    def euclid(self) -> bool:
+        """Whether the metric is ``M = I`` (``metric="coefficients"``)."""
+        return self._euclid
+
+    @property
+    def whitening(self) -> Whitening | None:
+        """The loop's orthonormalised coordinates (see :mod:`endoik.problem.whitening`), or
+        None."""
+        return self._whitening
+
+    @property
+    def prm(self) -> NDArray[np.float64]:
+        """The model's parameter values, in the order of ``Model.param_symbols``."""
+        return self._prm
+
+    @property
+    def ht(self) -> float:
+        """The RK4 step ``T / steps`` (0 for a stationary arm)."""
+        return self._ht
+
+    @property
+    def tab1(self) -> NDArray[np.float64]:
+        """Basis values (steps, b) at the RK4 stage times ``t_k``."""
+        return self._tab1
+
+    @property
+    def tab2(self) -> NDArray[np.float64]:
+        """Basis values (steps, b) at the RK4 stage times ``t_k + h/2``."""
+        return self._tab2
+
+    @property
+    def tab4(self) -> NDArray[np.float64]:
+        """Basis values (steps, b) at the RK4 stage times ``t_k + h``."""
+        return self._tab4
+
+    @property
+    def white_tabs(self) -> tuple[NDArray[np.float64], ...]:
+        """The tables of the orthonormalised basis, for the compiled loop (only with a
+        :attr:`whitening`)."""
+        return self._white_tabs
+
+    @property
+    def x_start(self) -> NDArray[np.float64] | None:
+        """The start of a static arm's joints from the start state (None without one)."""
+        return self._x_start
 
     # --- sizes and kernels ------------------------------------------------------------------
     @property
