@@ -29,8 +29,10 @@ import sympy as sp
 
 import endoik as ek
 from endoik.errors import KernelCacheWarning
+from endoik.kernels import cache as kcache
 from endoik.kernels import codegen
-from endoik.kernels.codegen import NUMBA_FOLDER, _numba_entry_ok, load_kernels
+from endoik.kernels.codegen import NUMBA_FOLDER, load_kernels
+from endoik.kernels.numba_cache import entry_ok as _numba_entry_ok
 
 q1, u1, cc = sp.symbols("q1 u1 c", real=True)
 
@@ -65,9 +67,10 @@ def fresh(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
 
 def reset(monkeypatch: pytest.MonkeyPatch) -> None:
     """Forget the loaded modules, as a new process would (the cache on disk stays)."""
-    for name, value in (("_LOADED", {}), ("_BY_MODEL", {}), ("_WARNED_FALLBACK", False),
-                        ("_FALLBACK", None)):
+    for name, value in (("_LOADED", {}), ("_BY_MODEL", {})):
         monkeypatch.setattr(codegen, name, value)
+    for name, value in (("_WARNED_FALLBACK", False), ("_FALLBACK", None)):
+        monkeypatch.setattr(kcache, name, value)
 
 
 def cache_warnings(caught: list[warnings.WarningMessage]) -> list[str]:
@@ -166,7 +169,7 @@ def test_files_signed_with_another_key_are_not_trusted(fresh: Path, tmp_path: Pa
     model = tiny("key")
     run_k(model)
     monkeypatch.setenv("ENDOIK_CACHE_KEY", str(tmp_path / "other-key"))
-    monkeypatch.setattr(codegen, "_KEY", None)
+    monkeypatch.setattr(kcache, "_KEY", None)
     reset(monkeypatch)
     y, kernel = run_k(model)
     assert y == 3.0 and hits(kernel) == (0, 1)
@@ -181,7 +184,7 @@ def test_a_key_others_can_read_is_not_used(fresh: Path, tmp_path: Path,
     key.write_bytes(os.urandom(32))
     key.chmod(0o644)
     monkeypatch.setenv("ENDOIK_CACHE_KEY", str(key))
-    monkeypatch.setattr(codegen, "_KEY", None)
+    monkeypatch.setattr(kcache, "_KEY", None)
     with pytest.warns(KernelCacheWarning, match="cannot be read or created"):
         y, _ = run_k(tiny("open-key"))
     assert y == 3.0
@@ -223,7 +226,7 @@ def test_a_full_disk_falls_back_to_memory(fresh: Path, monkeypatch: pytest.Monke
     def full(*_args: object, **_kw: object) -> None:
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(codegen, "write_atomic", full)
+    monkeypatch.setattr(kcache, "write_atomic", full)
     with pytest.warns(KernelCacheWarning, match="No space left on device"):
         y, _ = run_k(tiny("full"))
     assert y == 3.0
@@ -413,7 +416,7 @@ def test_separate_processes_concurrent_then_read_only() -> None:
 def test_read_only_cache_without_the_entry_falls_back(fresh: Path,
                                                       monkeypatch: pytest.MonkeyPatch) -> None:
     fresh.mkdir(mode=0o700)
-    monkeypatch.setattr(codegen, "_writable", lambda _folder: False)
+    monkeypatch.setattr(kcache, "_writable", lambda _folder: False)
     with pytest.warns(KernelCacheWarning, match="cannot be written and holds no valid entry"):
         y, _ = run_k(tiny("read-only-missing"))
     assert y == 3.0 and list(fresh.iterdir()) == []

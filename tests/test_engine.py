@@ -177,15 +177,15 @@ def test_column_blocks_give_the_same_numbers(monkeypatch: pytest.MonkeyPatch) ->
     """Sensitivity columns integrated in blocks (here of 8, the last one padded) give the
     single block's kinematics and Jacobian bit for bit (the loop integrates them with the same
     compiled pass); the block layout is part of the module's source and of its cache key."""
-    from endoik.kernels import codegen
+    from endoik.kernels import source
 
     monkeypatch.setenv("ENDOIK_SPECIALISE", "1")  # the block size is then a literal
     model = CATALOGUE["unicycle-2r"].factory()
     basis = ek.Basis.fourier(3, T=1.0)  # m b = 14 columns: blocks of 8 and 6 (+2 padding)
     whole = ek.Problem(model, basis, steps=16)
     assert whole.kernels._BLK == 14  # loaded before the layout changes
-    monkeypatch.setattr(codegen, "BLOCK_ABOVE", 0)
-    monkeypatch.setattr(codegen, "BLOCK_BYTES", 32 * model.n * 8)
+    monkeypatch.setattr(source, "BLOCK_ABOVE", 0)
+    monkeypatch.setattr(source, "BLOCK_BYTES", 32 * model.n * 8)
     blocked = ek.Problem(model, basis, steps=16)
     assert blocked.kernels._BLK == 8 and blocked.kernels is not whole.kernels
     monkeypatch.undo()

@@ -228,11 +228,11 @@ def test_read_regular_refuses_fifos_devices_and_large_files(tmp_path: Path) -> N
 
 
 def test_fifos_in_the_cache_and_a_sweep_folder_do_not_block(files: Path) -> None:
-    from endoik.kernels import codegen
+    from endoik.kernels import cache
 
     fifo = files / "endoik_index_0123.sig"
     os.mkfifo(fifo)
-    assert finishes(lambda: codegen._verified(fifo)) is None  # treated as absent
+    assert finishes(lambda: cache.verified(fifo)) is None  # treated as absent
     out = files / "out"
     out.mkdir()
     os.mkfifo(out / sweep_mod.MANIFEST)

@@ -14,6 +14,7 @@ import pytest
 import endoik as ek
 from endoik.kernels import codegen
 from endoik.kernels import inline as _inline
+from endoik.kernels import source as ksource
 from endoik.kernels.inline import expand, inline_candidates
 
 #: A stand-in for Numba's decorator, so that the texts run as plain Python.
@@ -156,7 +157,7 @@ def test_written_out_kernels_give_the_numbers_of_numba_inlined_ones(
             monkeypatch.setattr(codegen, name, value)
         if not written:  # another text for the same model: a cache folder of its own
             monkeypatch.setenv("ENDOIK_CACHE_DIR", str(tmp_path))
-            monkeypatch.setattr(codegen, "expand", lambda text: text)
+            monkeypatch.setattr(ksource, "expand", lambda text: text)
         problem = ek.Problem(model, ek.Basis.fourier(1, T=1.0), steps=60)
         result = ek.solve(problem, [1.0, 0.5], step="adaptive", tol=1e-9)
         y, J = problem.kinematics_and_jacobian(result.c)

@@ -21,7 +21,9 @@ import pytest
 import sympy as sp
 
 import endoik as ek
+from endoik.kernels import cache as kcache
 from endoik.kernels import codegen
+from endoik.kernels import source as ksource
 from endoik.kernels.codegen import index_key, load_kernels, read_record, write_record
 from endoik.models import urdf
 from endoik.models.mounting import mount_chain
@@ -47,9 +49,10 @@ def run_k(model: ek.Model) -> float:
 
 def reset(monkeypatch: pytest.MonkeyPatch) -> None:
     """Forget the loaded modules, as a new process would (the cache on disk stays)."""
-    for name, value in (("_LOADED", {}), ("_BY_MODEL", {}), ("_WARNED_FALLBACK", False),
-                        ("_FALLBACK", None)):
+    for name, value in (("_LOADED", {}), ("_BY_MODEL", {})):
         monkeypatch.setattr(codegen, name, value)
+    for name, value in (("_WARNED_FALLBACK", False), ("_FALLBACK", None)):
+        monkeypatch.setattr(kcache, name, value)
 
 
 @pytest.fixture
@@ -117,37 +120,37 @@ def _flip_payload(path: Path) -> None:
 def _another_module(path: Path) -> None:
     """A record pointing elsewhere, written without the key (its old HMAC kept)."""
     data = path.read_bytes()
-    head = len(codegen._MAGIC) + 32
+    head = len(kcache._MAGIC) + 32
     payload = json.loads(data[head:])
     payload["module"] = "endoik_kernels_" + "0" * 16
     path.write_bytes(data[:head] + json.dumps(payload, sort_keys=True).encode())
 
 
 def _signed_garbage(path: Path) -> None:
-    path.write_bytes(codegen._signed(path, b"{not json"))
+    path.write_bytes(kcache.signed(path, b"{not json"))
 
 
 def _signed_other_key(path: Path) -> None:
     """A well-formed record signed by a key other than this user's."""
     data = path.read_bytes()
-    payload = data[len(codegen._MAGIC) + 32:]
+    payload = data[len(kcache._MAGIC) + 32:]
     mac = hmac.new(os.urandom(32), path.name.encode() + b"\0" + payload,
                    hashlib.sha256).digest()
-    path.write_bytes(codegen._MAGIC + mac + payload)
+    path.write_bytes(kcache._MAGIC + mac + payload)
 
 
 def _stale_key(path: Path) -> None:
     """Validly signed, but the key inside is not the key of the file's name."""
     data = path.read_bytes()
-    payload = json.loads(data[len(codegen._MAGIC) + 32:])
+    payload = json.loads(data[len(kcache._MAGIC) + 32:])
     payload["key"]["templates"] = "0" * 64
-    path.write_bytes(codegen._signed(path, json.dumps(payload).encode()))
+    path.write_bytes(kcache.signed(path, json.dumps(payload).encode()))
 
 
 RECORD_FAULTS: dict[str, Callable[[Path], None]] = {
     "one byte changed": _flip_payload,
     "another module, old signature": _another_module,
-    "unsigned JSON": lambda p: p.write_bytes(p.read_bytes()[len(codegen._MAGIC) + 32:]),
+    "unsigned JSON": lambda p: p.write_bytes(p.read_bytes()[len(kcache._MAGIC) + 32:]),
     "truncated": lambda p: p.write_bytes(p.read_bytes()[:20]),
     "emptied": lambda p: p.write_bytes(b""),
     "signed, not JSON": _signed_garbage,
@@ -216,11 +219,11 @@ def test_the_key_holds_everything_the_text_depends_on(fresh: Path, tmp_path: Pat
     assert run_k(model) == 3.0
     # an edited template: a new digest, a new key, and the source generated from the new text
     edited = tmp_path / "task_engine.py"
-    edited.write_text(codegen._TASKS.read_text() + "\nEDITED = 1\n")
-    monkeypatch.setattr(codegen, "_TASKS", edited)
-    monkeypatch.setattr(codegen, "_TEMPLATES", (*codegen._TEMPLATES[:2], edited,
-                                                *codegen._TEMPLATES[3:]))
-    monkeypatch.setattr(codegen, "_TEMPLATE_DIGEST", None)
+    edited.write_text(ksource._TASKS.read_text() + "\nEDITED = 1\n")
+    monkeypatch.setattr(ksource, "_TASKS", edited)
+    monkeypatch.setattr(ksource, "_TEMPLATES", (*ksource._TEMPLATES[:2], edited,
+                                                *ksource._TEMPLATES[3:]))
+    monkeypatch.setattr(ksource, "_TEMPLATE_DIGEST", None)
     monkeypatch.setenv("ENDOIK_SPECIALISE", "0")
     new = index_key(model, None)
     assert new["templates"] != key["templates"]
@@ -327,7 +330,7 @@ def test_a_bad_urdf_record_is_ignored(fault: str, fresh: Path, tmp_path: Path,
     path.write_text(ARM)
     first = load_chain(path, tip="tool")
     (record,) = urdf_records(fresh)
-    payload = json.loads(record.read_bytes()[len(codegen._MAGIC) + 32:])
+    payload = json.loads(record.read_bytes()[len(kcache._MAGIC) + 32:])
     if fault == "garbage":
         record.write_bytes(os.urandom(200))
     elif fault == "unsigned JSON":
@@ -335,10 +338,10 @@ def test_a_bad_urdf_record_is_ignored(fault: str, fresh: Path, tmp_path: Path,
         record.write_bytes(json.dumps(payload).encode())
     elif fault == "signed, not a chain":
         payload["joints"][0] = ["j1", "screw", [0, 0, 1], None, "l1"]
-        record.write_bytes(codegen._signed(record, json.dumps(payload).encode()))
+        record.write_bytes(kcache.signed(record, json.dumps(payload).encode()))
     else:
         payload["key"]["tip"] = "l2"
-        record.write_bytes(codegen._signed(record, json.dumps(payload).encode()))
+        record.write_bytes(kcache.signed(record, json.dumps(payload).encode()))
     reads = count_reads(monkeypatch)
     assert same_chain(load_chain(path, tip="tool"), first) and len(reads) == 1
     assert same_chain(load_chain(path, tip="tool"), first) and len(reads) == 1  # rewritten

@@ -618,7 +618,7 @@ def cache_files() -> list[Case]:
         for reader in ("verified", "read_regular"):
             def run(d: Path, kind: str = kind, reader: str = reader) -> Any:
                 from endoik import _io
-                from endoik.kernels import codegen
+                from endoik.kernels import cache
 
                 path = d / "endoik_index_0.sig"
                 if kind == "fifo":
@@ -631,17 +631,17 @@ def cache_files() -> list[Case]:
                     path.symlink_to(d / "nowhere")
                 elif kind == "large":
                     with open(path, "wb") as fh:
-                        fh.truncate(codegen.CACHE_FILE_LIMIT + 1)
+                        fh.truncate(cache.CACHE_FILE_LIMIT + 1)
                 elif kind == "empty":
                     path.write_bytes(b"")
                 else:
                     path.write_bytes(os.urandom(4096))
                 if reader == "verified":
-                    if codegen._verified(path) is not None:
+                    if cache.verified(path) is not None:
                         raise AssertionError("an unsigned file verified")
                 else:
                     with contextlib.suppress(OSError):
-                        _io.read_regular(path, codegen.CACHE_FILE_LIMIT)
+                        _io.read_regular(path, cache.CACHE_FILE_LIMIT)
 
             cases.append(Case("cache files", f"{kind} via {reader}", run, frozenset({0})))
     return cases
