@@ -36,7 +36,14 @@ _FOPT = ("kappa", "h", "tol", "div_bound", "h_max", "grow", "shrink", "h_min", "
 
 
 class LoopOptions:
-    """The compiled loop's options as two arrays, filled by name."""
+    """The compiled loop's options as two arrays, filled by name.
+
+    Parameters
+    ----------
+    **values : float
+        Options by name: the integer ones (``inverse``, ``adaptive``, ``it0``, ``it_end``,
+        ``max_iter``, ``record``, ``stall_window``) go to ``iopt``, the others to ``fopt``.
+    """
 
     def __init__(self, **values: float) -> None:
         self.iopt = np.zeros(len(_IOPT), dtype=np.int64)
@@ -57,11 +64,22 @@ class LoopOptions:
 
 
 def compiled(kernel: Any) -> Any:
-    """The compiled function behind a Numba dispatcher with exactly one signature, else the
-    dispatcher. Calling it skips the dispatcher's matching of the arguments' types (about a
-    third of a microsecond for the loop's twenty arguments): its callers pass exactly the types
-    it was compiled for, C-contiguous writable float64 and int64 arrays (see
-    :func:`endoik._validate.own`), as the one call through the dispatcher before it did."""
+    """The compiled function behind a Numba dispatcher with exactly one signature.
+
+    Calling it skips the dispatcher's matching of the arguments' types: its callers pass
+    exactly the types it was compiled for, C-contiguous writable float64 and int64 arrays (see
+    :func:`endoik._validate.own`), as the one call through the dispatcher before it did.
+
+    Parameters
+    ----------
+    kernel : object
+        A Numba dispatcher (or any callable).
+
+    Returns
+    -------
+    object
+        The entry point of its one compiled signature, else ``kernel`` itself.
+    """
     overloads = getattr(kernel, "overloads", None)
     if overloads is None or len(overloads) != 1:
         return kernel
@@ -80,7 +98,13 @@ def vectorised() -> Iterator[None]:
     neighbouring sensitivity columns into one vector instruction: 10-20 % off an iteration
     (Numba leaves it off by default). The numbers are the same: without fast-math LLVM neither
     reassociates nor contracts, so each lane does the scalar code's arithmetic. Numba reads
-    the setting when it builds each compile's pass managers; it is restored afterwards."""
+    the setting when it builds each compile's pass managers; it is restored afterwards.
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        A context manager; the setting holds inside its block.
+    """
     config: Any = numba.config
     old = config.SLP_VECTORIZE
     config.SLP_VECTORIZE = int(slp_vectorised())
@@ -100,11 +124,24 @@ def _call(kernel: Any, *args: Any) -> Any:
 
 
 def metric_columns(Minv: Array) -> tuple[NDArray[np.int64], NDArray[np.int64], Array]:
-    """``M^-1`` (s, s) by columns, its nonzeros only, as the compiled ``J M^-1`` reads it:
-    ``(mptr, mrow, mval)``, column ``j`` holding ``mval[mptr[j]:mptr[j + 1]]`` in the rows
-    ``mrow[mptr[j]:mptr[j + 1]]``, ascending. A metric of the inner product (3) is block
-    diagonal (controls, joints), and with constant R and W a Kronecker product within the
-    controls' block, so it is sparse for any basis but one whose Gram matrix is full."""
+    """``M^-1`` of the inner product (3) by columns, its nonzeros only, as the compiled
+    ``J M^-1`` reads it.
+
+    A metric of the inner product (3) is block diagonal (controls, joints), and with constant
+    R and W a Kronecker product within the controls' block, so it is sparse for any basis but
+    one whose Gram matrix is full.
+
+    Parameters
+    ----------
+    Minv : ndarray, shape (s, s)
+        ``M^-1``.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(mptr, mrow, mval)``: column ``j`` holds ``mval[mptr[j]:mptr[j + 1]]`` in the rows
+        ``mrow[mptr[j]:mptr[j + 1]]``, ascending.
+    """
     cols, rows = np.nonzero(Minv.T)  # by columns, rows ascending within each
     mptr = np.zeros(Minv.shape[1] + 1, dtype=np.int64)
     np.cumsum(np.bincount(cols, minlength=Minv.shape[1]), out=mptr[1:])
@@ -154,8 +191,14 @@ def _pool(threads: int) -> ThreadPoolExecutor:
 
 
 def set_threads(threads: int) -> None:
-    """Run batches on at most ``threads`` threads (and no more than Numba's
-    ``NUMBA_NUM_THREADS``, which Numba fixes from the environment at its import)."""
+    """Run batches on at most ``threads`` threads.
+
+    Parameters
+    ----------
+    threads : int
+        The most threads; no more than Numba's ``NUMBA_NUM_THREADS`` (which Numba fixes from
+        the environment at its import) and at least one are used.
+    """
     # numba.config sets NUMBA_NUM_THREADS at import time, so the type checker cannot see it
     most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
     numba.set_num_threads(max(1, min(threads, most)))
@@ -202,7 +245,13 @@ class CompileTimer:
 
 @contextlib.contextmanager
 def compile_timer() -> Iterator[CompileTimer]:
-    """A :class:`CompileTimer` installed for the block (Numba's event API)."""
+    """A :class:`CompileTimer` installed for the block (Numba's event API).
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        A context manager whose value is the timer.
+    """
     from numba.core import event
 
     timer = CompileTimer()
@@ -219,7 +268,13 @@ def compile_timer() -> Iterator[CompileTimer]:
 
 
 class Engine:
-    """Compiled kernels of one problem (its model, basis tables, grid and metric)."""
+    """Compiled kernels of one problem (its model, basis tables, grid and metric).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem; its kernel module is loaded on first use.
+    """
 
     def __init__(self, problem: Problem) -> None:
         self.problem = problem

@@ -67,7 +67,7 @@ __all__ = ["CACHE_FILE_LIMIT", "NUMBA_FOLDER", "cache_dir", "index_key", "kernel
            "template_digest", "write_record"]
 
 _LOADED: dict[str, ModuleType] = {}
-_BY_MODEL: dict[tuple[str, str, int | None, int, int, bool], ModuleType] = {}
+_BY_MODEL: dict[tuple[str, str, int | None, int, int, bool, str], ModuleType] = {}
 _LOCK = threading.RLock()
 
 
@@ -244,9 +244,9 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     checked = "structure_digest" not in vars(model)
     if checked:
         check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
-    # one module per basis size (and block layout)
+    # one module per basis size (and block layout, and compiled inverses declared)
     memo = (model.structure_digest, model.name, b, text.BLOCK_ABOVE, text.BLOCK_BYTES,
-            slp_vectorised())
+            slp_vectorised(), template_digest())
     with _LOCK:
         if memo in _BY_MODEL:
             return _BY_MODEL[memo]

@@ -44,9 +44,10 @@ that the task code compiles only where a task is used and neither loop is inline
 entry point (Numba's inlining of a function this size costs seconds of compile).
 
 Status codes (``STATUS_*``) and inverse codes (``INV_*``) are defined once, by
-:class:`endoik.Status` and :mod:`endoik.solve.strategies`; :mod:`endoik.kernels.codegen` writes
-them at the
-top of the generated module.
+:class:`endoik.Status` and the inverses' classes in :mod:`endoik.solve.strategies`;
+:mod:`endoik.kernels.source` writes them at the top of the generated module, and writes the
+inverses' directions with their dispatch ``_direction`` at the ``@directions`` marker below
+(see :func:`endoik.kernels.codes.direction_source`).
 """
 
 import math
@@ -447,39 +448,34 @@ def direction(J, e, mptr, mrow, mval, euclid, inverse, kappa, rcond, d):
 
 
 @njit(cache=True, inline='always')
-def _direction(J, JM, e, r, s, inverse, kappa, rcond, d, Dk, L, z):
-    """Step direction ``d = J^#(c) e`` for the chosen inverse, eqs. (8), (9), (13), with
-    ``JM = J M^-1`` (``J`` itself for M = I), both (r, s).
-
-    SRI: ``M^-1 J' (kappa I + J M^-1 J')^-1 e``; pseudo-inverse: the same with kappa = 0;
-    transpose: ``M^-1 J' e``. ``Dk``, ``L`` (r, r) and ``z`` (r,) are buffers. Returns False
-    if the inverse does not exist."""
-    ok = True
-    if inverse == INV_TRANSPOSE:
+def _dexterity_direction(J, JM, e, r, s, kap, rc, d, Dk, L, z):
+    """``d = M^-1 J' (kap I + J M^-1 J')^-1 e`` with ``JM = J M^-1`` (r, s), through the
+    factorisation of the dexterity matrix plus ``kap I`` (:func:`_chol_solve`, pivots below
+    ``rc`` times the largest diagonal entry refused): the SRI (13) with ``kap = kappa`` and
+    ``rc = 0``, the pseudo-inverse with ``kap = 0`` and ``rc = rcond``. ``Dk``, ``L`` (r, r)
+    and ``z`` (r,) are buffers. Returns False if the factorisation fails."""
+    for i in range(r):
+        for j in range(i + 1):
+            acc = 0.0
+            for col in range(s):
+                acc += JM[i, col] * J[j, col]
+            Dk[i, j] = acc
+            Dk[j, i] = acc
+    for i in range(r):
+        Dk[i, i] += kap
+    ok = _chol_solve(Dk, e, z, L, rc, r)
+    if ok:
         for col in range(s):
             acc = 0.0
             for i in range(r):
-                acc += JM[i, col] * e[i]
+                acc += JM[i, col] * z[i]
             d[col] = acc
-    else:
-        for i in range(r):
-            for j in range(i + 1):
-                acc = 0.0
-                for col in range(s):
-                    acc += JM[i, col] * J[j, col]
-                Dk[i, j] = acc
-                Dk[j, i] = acc
-        kap = kappa if inverse == INV_SRI else 0.0
-        for i in range(r):
-            Dk[i, i] += kap
-        ok = _chol_solve(Dk, e, z, L, rcond if inverse == INV_PINV else 0.0, r)
-        if ok:
-            for col in range(s):
-                acc = 0.0
-                for i in range(r):
-                    acc += JM[i, col] * z[i]
-                d[col] = acc
     return ok
+
+
+# @directions: the compiled inverses' _direction_<name> and the dispatch _direction(J, JM, e,
+# r, s, inverse, kappa, rcond, d, Dk, L, z), written here by endoik.kernels.source from the
+# declarations of endoik.kernels.codes
 
 
 @njit(cache=True, _nrt=True)

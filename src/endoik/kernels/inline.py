@@ -70,7 +70,18 @@ def _expandable(fn: ast.FunctionDef) -> bool:
 
 def inline_candidates(tree: ast.Module) -> dict[str, ast.FunctionDef]:
     """The module's top-level functions marked ``inline='always'`` that :func:`expand` can
-    write into their callers, by name."""
+    write into their callers.
+
+    Parameters
+    ----------
+    tree : ast.Module
+        The parsed module.
+
+    Returns
+    -------
+    dict of str to ast.FunctionDef
+        The functions by name.
+    """
     return {node.name: node for node in tree.body
             if isinstance(node, ast.FunctionDef) and _is_inline(node) and _expandable(node)}
 
@@ -344,7 +355,18 @@ def expand(source: str) -> str:
     The last results are kept (a process that generates one model's kernels again gets the
     same text at once), and the cyclic garbage collector waits while the trees are built: they
     hold no cycles, and in a process with many objects its full passes would cost more than
-    the writing itself."""
+    the writing itself.
+
+    Parameters
+    ----------
+    source : str
+        The text of a module.
+
+    Returns
+    -------
+    str
+        The text with the helpers' calls written out.
+    """
     paused = gc.isenabled()
     gc.disable()
     try:

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numba
 
 from endoik.errors import ModelError
-from endoik.kernels.codes import engine_constants
+from endoik.kernels.codes import direction_source, engine_constants
 from endoik.kernels.inline import expand
 
 if TYPE_CHECKING:
@@ -47,6 +47,9 @@ _TEMPLATES = (Path(__file__), _ENGINE, _TASKS,
               Path(__file__).parent.parent / "problem" / "model.py",
               Path(__file__).with_name("inline.py"))
 _TEMPLATE_DIGEST: str | None = None
+_DECLARED = ""
+#: The comment of the engine template whose place the compiled inverses' directions take.
+_DIRECTIONS = "# @directions:"
 
 
 @functools.cache
@@ -425,11 +428,24 @@ def kernel_source(model: Model, b: int | None = None) -> str:
 _TASK_VARIANTS = ("solve_loop", "recheck")
 
 
+def _with_directions(text: str) -> str:
+    """The engine template ``text`` with the compiled inverses' directions in place of its
+    ``@directions`` comment (the comment's lines up to the blank line after them)."""
+    start = text.find(f"\n{_DIRECTIONS}")
+    if start < 0:
+        raise ModelError(f"engine template: no {_DIRECTIONS} comment")
+    end = text.index("\n\n", start + 1)
+    return text[:start + 1] + direction_source().rstrip("\n") + text[end:]
+
+
 def engine_source() -> str:
     """The engine template with the task variants of :data:`_TASK_VARIANTS` appended.
 
     Each variant is the text of its function with ``use_task = True`` (Python drops the dead
     branch when it compiles the text, so nothing of the other variant is typed or compiled).
+    The compiled inverses' directions and their dispatch ``_direction``
+    (:func:`endoik.kernels.codes.direction_source`) take the place of the template's
+    ``@directions`` comment.
 
     Returns
     -------
@@ -439,9 +455,10 @@ def engine_source() -> str:
     Raises
     ------
     ModelError
-        When the template does not set ``use_task`` once in a variant's function.
+        When the template does not set ``use_task`` once in a variant's function, or holds no
+        ``@directions`` comment.
     """
-    text = _ENGINE.read_text()
+    text = _with_directions(_ENGINE.read_text())
     extra = []
     for name in _TASK_VARIANTS:
         start = text.rindex("\n@njit(", 0, text.index(f"\ndef {name}(")) + 1
@@ -478,22 +495,25 @@ def numpy_errors(source: str) -> str:
 def template_digest() -> str:
     """SHA-256 of the texts the kernel source is assembled from besides the model.
 
-    Those are the files of ``_TEMPLATES`` and the engine's constants
-    (:func:`endoik.kernels.codes.engine_constants`); computed once per process.
+    Those are the files of ``_TEMPLATES``, the engine's constants
+    (:func:`endoik.kernels.codes.engine_constants`) and the compiled inverses' directions
+    (:func:`endoik.kernels.codes.direction_source`); computed once per process and again
+    after an inverse is declared.
 
     Returns
     -------
     str
         64 hex digits.
     """
-    global _TEMPLATE_DIGEST
-    if _TEMPLATE_DIGEST is None:
+    global _TEMPLATE_DIGEST, _DECLARED
+    declared = engine_constants() + direction_source()
+    if _TEMPLATE_DIGEST is None or declared != _DECLARED:
         h = hashlib.sha256()
         for path in _TEMPLATES:
             data = path.read_bytes()
             h.update(f"{path.name}:{len(data)}:".encode() + data)
-        h.update(engine_constants().encode())
-        _TEMPLATE_DIGEST = h.hexdigest()
+        h.update(declared.encode())
+        _TEMPLATE_DIGEST, _DECLARED = h.hexdigest(), declared
     return _TEMPLATE_DIGEST
 
 

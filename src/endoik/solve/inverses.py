@@ -20,7 +20,17 @@ Array = NDArray[np.float64]
 
 
 class SingularConfigurationError(InvalidInputError):
-    """The pseudo-inverse was asked for at a singular configuration (rank J < r)."""
+    """The pseudo-inverse was asked for at a singular configuration (rank J < r).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> try:
+    ...     pseudo_inverse(np.array([[1.0, 2.0], [2.0, 4.0]]))
+    ... except SingularConfigurationError:
+    ...     print("singular")
+    singular
+    """
 
 
 def _jacobian(J: Array) -> Array:
@@ -66,7 +76,27 @@ def sri(J: Array, kappa: float, Minv: Array | None = None) -> Array:
 
 
 def pseudo_inverse(J: Array, Minv: Array | None = None, rcond: float = 1e-12) -> Array:
-    """Jacobian pseudo-inverse ``J* D^-1`` (eq. 13 with kappa = 0); refuses singular J."""
+    """Jacobian pseudo-inverse ``J* D^-1`` (eq. 13 with kappa = 0); refuses singular J.
+
+    Parameters
+    ----------
+    J : ndarray, shape (r, s)
+        The Jacobian (5) in coefficients.
+    Minv : ndarray, shape (s, s), optional
+        ``M^-1`` of the inner product (3); None for M = I.
+    rcond : float
+        ``J`` is singular when the smallest eigenvalue of ``D = J J*`` is at most ``rcond``
+        times the largest.
+
+    Returns
+    -------
+    ndarray, shape (s, r)
+
+    Raises
+    ------
+    SingularConfigurationError
+        At a singular configuration.
+    """
     rcond = v.real("rcond", rcond, low=0.0, high=1.0)
     J = _jacobian(J)
     Js = _adjoint(J, Minv)
@@ -79,5 +109,17 @@ def pseudo_inverse(J: Array, Minv: Array | None = None, rcond: float = 1e-12) ->
 
 
 def transpose(J: Array, Minv: Array | None = None) -> Array:
-    """Jacobian transpose (adjoint) ``J* = M^-1 J'``, eq. (8)."""
+    """Jacobian transpose (adjoint) ``J* = M^-1 J'``, eq. (8).
+
+    Parameters
+    ----------
+    J : ndarray, shape (r, s)
+        The Jacobian (5) in coefficients.
+    Minv : ndarray, shape (s, s), optional
+        ``M^-1`` of the inner product (3); None for M = I.
+
+    Returns
+    -------
+    ndarray, shape (s, r)
+    """
     return _adjoint(_jacobian(J), Minv)
