@@ -233,7 +233,7 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     failing that, to compiling in memory) with one
     :class:`~endoik.errors.KernelCacheWarning` per process.
     """
-    if not hasattr(model, "structure_digest") or not hasattr(model, "G"):
+    if not hasattr(type(model), "structure_digest"):
         raise ModelError(f"load_kernels: expected an endoik.Model, got {type(model).__name__}")
     if os.environ.get("ENDOIK_SPECIALISE", "1") == "0":
         b = None  # kernels generic in the basis size: one compile serves every basis
