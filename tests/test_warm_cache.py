@@ -278,13 +278,13 @@ ARM = """<?xml version="1.0"?>
 def count_reads(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     """Count the files yourdfpy reads from now on (the list's length)."""
     calls: list[int] = []
-    real = urdf._read
+    real = urdf.read_urdf
 
     def counted(path: Path) -> object:
         calls.append(1)
         return real(path)
 
-    monkeypatch.setattr(urdf, "_read", counted)
+    monkeypatch.setattr(urdf, "read_urdf", counted)
     return calls
 
 

@@ -20,6 +20,7 @@ from endoik.app.rerun import number_list
 from endoik.app.robot import robot_options, robot_spec
 from endoik.app.summary import print_summary, spec_text
 from endoik.io.config import BASIS_KINDS
+from endoik.io.solverkeys import INVERSES, STEPS
 
 __all__ = ["solve_cmd"]
 
@@ -114,9 +115,9 @@ Examples:
 @click.option("--restarts", type=click.IntRange(min=0, max=10_000),
               help="Where the start does not converge, up to this many more starts within "
               "the joint limits (deterministic); the best is returned [0].")
-@click.option("--inverse", type=click.Choice(["sri", "pinv", "transpose"]),
+@click.option("--inverse", type=click.Choice(list(INVERSES)),
               help="Jacobian inverse [sri].")
-@click.option("--step", type=click.Choice(["fixed", "adaptive"]),
+@click.option("--step", type=click.Choice(list(STEPS)),
               help="Fixed step h (the paper's), or adaptive [adaptive; fixed when only "
               "--h is given].")
 @click.option("--constraint", "constraints", multiple=True, metavar="TEXT",

@@ -39,12 +39,12 @@ from numpy.typing import ArrayLike, NDArray
 from endoik import _validate as v
 from endoik.convergence.estimators import (
     Estimate,
-    _curvature,
-    _extremum,
-    _msqrt_inv,
-    _problem,
-    _second,
-    _TaskJac,
+    TaskJacobian,
+    checked_problem,
+    curvature_of,
+    extremum,
+    inverse_sqrt,
+    second_of,
 )
 from endoik.convergence.radii import CONDITION, contraction, radius, radius_tight
 from endoik.convergence.region import Region
@@ -161,8 +161,8 @@ def _ball_constants(problem: Problem, c0: Array, ball: float, *, samples: int, r
     included, in the task's coordinates; whether the second derivatives are the same at the
     centre and the extremes (K quadratic there), and the bound on ``lambda_min(D)`` over the
     ball that the curvature then gives (see the module's text)."""
-    jac = _TaskJac(problem, target)
-    Mih = None if problem.euclid else _msqrt_inv(problem.M)
+    jac = TaskJacobian(problem, target)
+    Mih = None if problem.euclid else inverse_sqrt(problem.M)
 
     def at(w: Array) -> Array:
         return c0 + (w if Mih is None else Mih @ w)
@@ -176,30 +176,30 @@ def _ball_constants(problem: Problem, c0: Array, ball: float, *, samples: int, r
         return math.log(val) if val > 0 else -1e3 + val
 
     def curv(w: Array) -> float:
-        return _curvature(_second(jac, at(w), None), Mih, False)
+        return curvature_of(second_of(jac, at(w), None), Mih, False)
 
     region = Region.ball(np.zeros(problem.s), ball,
                          f"||c - c0||_M <= {ball:.4g} about c0 = [{_fmt(c0)}]")
     zero = np.zeros(problem.s)
     with np.errstate(all="ignore"):
-        le = _extremum(lam, region, maximise=False, samples=samples, refine=refine, seed=seed,
+        le = extremum(lam, region, maximise=False, samples=samples, refine=refine, seed=seed,
                        quantity="lambda_star", transform=log_pos)
         if lam(zero) < le.value:
             le = Estimate("lambda_star", lam(zero), zero, le.region, le.samples, le.refined,
                           seed, "minimum")
         # the curvature varies slowly: refining its best sample is enough
-        oe = _extremum(curv, region, maximise=True, samples=samples, refine=min(refine, 1),
+        oe = extremum(curv, region, maximise=True, samples=samples, refine=min(refine, 1),
                        seed=seed, quantity="omega")
         arg = oe.argument if curv(oe.argument) >= curv(zero) else zero
-        value = _curvature(_second(jac, at(arg), None), Mih, True)
+        value = curvature_of(second_of(jac, at(arg), None), Mih, True)
     lam_e = Estimate("lambda_star", le.value, at(le.argument), le.region, le.samples,
                      le.refined, seed, "minimum", {"method": "sampled lambda_min(D)"})
     om_e = Estimate("omega", max(value, oe.value), at(arg), oe.region, oe.samples, oe.refined,
                     seed, "maximum", {"method": "curvature"})
     with np.errstate(all="ignore"):
-        H0 = _second(jac, c0, None)
+        H0 = second_of(jac, c0, None)
         scale = max(float(np.max(np.abs(H0), initial=0.0)), 1e-300)
-        same = all(np.allclose(_second(jac, at(w), None), H0, rtol=1e-6, atol=1e-9 * scale)
+        same = all(np.allclose(second_of(jac, at(w), None), H0, rtol=1e-6, atol=1e-9 * scale)
                    for w in (le.argument, arg))
         J0 = jac(c0)
         Jt = J0 if Mih is None else J0 @ Mih
@@ -308,7 +308,7 @@ def certify(problem: Problem, target: ArrayLike, c0: ArrayLike | None = None, *,
         if key not in _SAMPLING:
             raise TypeError(f"certify() got an unexpected keyword argument {key!r}")
     opts = _Sampling(**sampling)
-    problem = _problem(problem)
+    problem = checked_problem(problem)
     tgt = problem.target(target)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
     # the theorem is about the paper's fixed step: h = 0.1 unless a step is given

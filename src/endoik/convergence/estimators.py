@@ -41,18 +41,41 @@ Array = NDArray[np.float64]
 # --------------------------------------------------------------------------------------------
 # Pointwise quantities: second derivatives, delta (27), curvature, smallest eigenvalue
 # --------------------------------------------------------------------------------------------
-def _problem(problem: Any) -> Problem:
+def checked_problem(problem: Any) -> Problem:
+    """``problem`` itself, checked to be a :class:`~endoik.Problem`.
+
+    Parameters
+    ----------
+    problem : object
+        What an estimator was given.
+
+    Returns
+    -------
+    Problem
+        ``problem``.
+
+    Raises
+    ------
+    InvalidTypeError
+        If it is not a Problem.
+    """
     if not isinstance(problem, Problem):
         raise InvalidTypeError("problem", problem, "an endoik.Problem")
     return problem
 
 
-class _Jac:
+class ExactJacobian:
     """The exact Jacobian (5) of a problem as a function of ``c`` (NaN where ``c`` is not
-    finite), for the inner loops of the estimators."""
+    finite), for the inner loops of the estimators.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem whose compiled engine evaluates J.
+    """
 
     def __init__(self, problem: Problem) -> None:
-        self.pr = _problem(problem)
+        self.pr = checked_problem(problem)
         self.engine = problem.engine
         self.nan = np.full((problem.r, problem.s), np.nan)
 
@@ -62,9 +85,17 @@ class _Jac:
         return self.engine.forward(np.ascontiguousarray(c, dtype=np.float64), True)[2]
 
 
-class _TaskJac(_Jac):
+class TaskJacobian(ExactJacobian):
     """The Jacobian ``Ey J`` of the task error (10) toward ``target`` (the raw Jacobian
-    without a task): the coordinates in which the iteration, ``D`` and Theorem 4.1 live."""
+    without a task): the coordinates in which the iteration, ``D`` and Theorem 4.1 live.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    target : ndarray
+        The flat target of the task error.
+    """
 
     def __init__(self, problem: Problem, target: Array) -> None:
         super().__init__(problem)
@@ -82,7 +113,24 @@ class _TaskJac(_Jac):
         return Ey @ J
 
 
-def _second(jac: _Jac, c: Array, step: float | None) -> Array:
+def second_of(jac: ExactJacobian, c: Array, step: float | None) -> Array:
+    """Second derivatives of K at ``c`` by central differences of ``jac``, symmetrised (see
+    :func:`second_derivatives`, which checks its arguments).
+
+    Parameters
+    ----------
+    jac : ExactJacobian
+        The Jacobian as a function of ``c`` (raw or of the task error).
+    c : ndarray
+        The configuration (s,).
+    step : float or None
+        The difference step; None for ``1e-4 max(1, |c_j|)``.
+
+    Returns
+    -------
+    ndarray
+        ``H`` (rows, s, s).
+    """
     s = c.size
     r = getattr(jac, "rows", jac.pr.r)
     H = np.empty((r, s, s))
@@ -117,17 +165,41 @@ def second_derivatives(problem: Problem, c: ArrayLike, *, step: float | None = N
     ndarray
         ``H`` (r, s, s).
     """
-    cc = _problem(problem).config(c)
+    cc = checked_problem(problem).config(c)
     if step is not None:
         step = v.real("step", step, low=0.0, low_open=True)
-    return _second(_Jac(problem), cc, step)
+    return second_of(ExactJacobian(problem), cc, step)
 
 
-def _delta(H: Array) -> float:
+def delta_of(H: Array) -> float:
+    """The bound delta (27) of second derivatives ``H``: the largest ``||H[:, i, j]||``.
+
+    Parameters
+    ----------
+    H : ndarray
+        Second derivatives (r, s, s).
+
+    Returns
+    -------
+    float
+        delta.
+    """
     return float(np.sqrt((H**2).sum(axis=0)).max())
 
 
-def _msqrt_inv(M: Array) -> Array:
+def inverse_sqrt(M: Array) -> Array:
+    """``M^(-1/2)`` of a symmetric positive definite metric, by its eigenvectors.
+
+    Parameters
+    ----------
+    M : ndarray
+        The metric (s, s).
+
+    Returns
+    -------
+    ndarray
+        ``M^(-1/2)`` (s, s).
+    """
     w, V = np.linalg.eigh(M)
     return (V / np.sqrt(w)) @ V.T
 
@@ -147,11 +219,25 @@ def _directions(r: int) -> Array:
     return np.vstack([np.eye(r), W / np.linalg.norm(W, axis=1, keepdims=True)])
 
 
-def _curvature(H: Array, Mih: Array | None, fine: bool = True) -> float:
+def curvature_of(H: Array, Mih: Array | None, fine: bool = True) -> float:
     """``max ||H[v, v]||`` over ``||v||_M = 1`` = ``max_{|w|=1} rho(sum_k w_k H_k)``.
 
     The maximum over ``w`` is taken on a fixed set of directions, then (``fine``) refined by
     Nelder-Mead from the best one.
+
+    Parameters
+    ----------
+    H : ndarray
+        Second derivatives (r, s, s).
+    Mih : ndarray or None
+        ``M^(-1/2)`` of the metric, or None for the Euclidean one.
+    fine : bool
+        Refine the best direction by Nelder-Mead.
+
+    Returns
+    -------
+    float
+        The curvature.
     """
     if Mih is not None:
         H = np.einsum("ab,kbc,cd->kad", Mih, H, Mih)
@@ -189,7 +275,7 @@ def delta_at(problem: Problem, c: ArrayLike) -> float:
     float
         The largest norm of a second derivative.
     """
-    return _delta(second_derivatives(problem, c))
+    return delta_of(second_derivatives(problem, c))
 
 
 def curvature_at(problem: Problem, c: ArrayLike) -> float:
@@ -210,7 +296,7 @@ def curvature_at(problem: Problem, c: ArrayLike) -> float:
         The curvature of ``K`` at ``c``.
     """
     H = second_derivatives(problem, c)
-    return _curvature(H, None if problem.euclid else _msqrt_inv(problem.M), True)
+    return curvature_of(H, None if problem.euclid else inverse_sqrt(problem.M), True)
 
 
 def lambda_min(problem: Problem, c: ArrayLike) -> float:
@@ -229,7 +315,7 @@ def lambda_min(problem: Problem, c: ArrayLike) -> float:
     float
         ``lambda_min(D(c))``.
     """
-    return float(np.linalg.eigvalsh(_problem(problem).dexterity(c))[0])
+    return float(np.linalg.eigvalsh(checked_problem(problem).dexterity(c))[0])
 
 
 # --------------------------------------------------------------------------------------------
@@ -284,7 +370,7 @@ class Estimate:
 
 
 def _check_region(problem: Any, region: Any) -> Problem:
-    problem = _problem(problem)
+    problem = checked_problem(problem)
     if not isinstance(region, Region):
         raise InvalidTypeError("region", region, "an endoik.convergence.Region")
     if region.dim != problem.s:
@@ -309,11 +395,34 @@ def _pull_back(region: Region, x: Array, z: Array) -> Array:
     return x + lo * (z - x)
 
 
-def _extremum(f: Callable[[Array], float], region: Region, *, maximise: bool, samples: int,
+def extremum(f: Callable[[Array], float], region: Region, *, maximise: bool, samples: int,
               refine: int, seed: int, quantity: str, transform: Callable[[float], float]
               | None = None, passes: int = 3) -> Estimate:
     """Seeded sampling, then local refinement of the best ``refine`` samples: up to ``passes``
-    SLSQP runs within the region, each restarted from the last feasible improvement."""
+    SLSQP runs within the region, each restarted from the last feasible improvement.
+
+    Parameters
+    ----------
+    f : callable
+        The quantity at a configuration.
+    region : Region
+        Where to look.
+    maximise : bool
+        Look for the largest value (else the smallest).
+    samples, refine, seed : int
+        Random samples, how many of the best are refined, and the generator's seed.
+    quantity : str
+        The quantity's name, as the estimate reports it.
+    transform : callable, optional
+        Applied to each value before comparing (for example ``abs``).
+    passes : int
+        SLSQP runs per refined sample.
+
+    Returns
+    -------
+    Estimate
+        The sampled extremum, its location and how it was found.
+    """
     samples = v.integer("samples", samples, low=1, high=v.MAX_SAMPLES)
     refine = v.integer("refine", refine, low=0, high=v.MAX_SAMPLES)
     seed = v.integer("seed", seed, low=0, high=2**63 - 1)
@@ -367,9 +476,9 @@ def estimate_delta(problem: Problem, region: Region, *, samples: int = 200, refi
         The sampled maximum.
     """
     problem = _check_region(problem, region)
-    jac = _Jac(problem)
+    jac = ExactJacobian(problem)
     with np.errstate(all="ignore"):
-        return _extremum(lambda c: _delta(_second(jac, c, None)), region, maximise=True,
+        return extremum(lambda c: delta_of(second_of(jac, c, None)), region, maximise=True,
                          samples=samples, refine=refine, seed=seed, quantity="delta")
 
 
@@ -408,13 +517,13 @@ def estimate_omega(problem: Problem, region: Region, *, method: str = "lemma",
         return Estimate("omega", problem.s * est.value / mmin, est.argument, est.region,
                         est.samples, est.refined, seed, "maximum",
                         {"method": "lemma 5.1", "delta": est.value, "s": problem.s})
-    jac = _Jac(problem)
-    Mih = None if problem.euclid else _msqrt_inv(problem.M)
+    jac = ExactJacobian(problem)
+    Mih = None if problem.euclid else inverse_sqrt(problem.M)
     with np.errstate(all="ignore"):
-        est = _extremum(lambda c: _curvature(_second(jac, c, None), Mih, False), region,
+        est = extremum(lambda c: curvature_of(second_of(jac, c, None), Mih, False), region,
                         maximise=True, samples=samples, refine=refine, seed=seed,
                         quantity="omega")
-        value = _curvature(_second(jac, est.argument, None), Mih, True)
+        value = curvature_of(second_of(jac, est.argument, None), Mih, True)
     return Estimate("omega", value, est.argument, est.region, est.samples, est.refined,
                     seed, "maximum", {"method": "curvature"})
 
@@ -442,7 +551,7 @@ def estimate_lambda_star(problem: Problem, region: Region, *, samples: int = 400
         The sampled minimum.
     """
     problem = _check_region(problem, region)
-    jac = _Jac(problem)
+    jac = ExactJacobian(problem)
     Minv = problem.Minv
 
     def lam(c: Array) -> float:
@@ -454,7 +563,7 @@ def estimate_lambda_star(problem: Problem, region: Region, *, samples: int = 400
         return math.log(val) if val > 0 else -1e3 + val
 
     with np.errstate(all="ignore"):
-        return _extremum(lam, region, maximise=False, samples=samples, refine=refine, seed=seed,
+        return extremum(lam, region, maximise=False, samples=samples, refine=refine, seed=seed,
                          quantity="lambda_star", transform=log_pos)
 
 

@@ -9,7 +9,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from endoik import _validate as v
-from endoik.convergence.estimators import _curvature, _delta, _Jac, _msqrt_inv, _problem, _second
+from endoik.convergence.estimators import (
+    ExactJacobian,
+    checked_problem,
+    curvature_of,
+    delta_of,
+    inverse_sqrt,
+    second_of,
+)
 from endoik.convergence.radii import radius, radius_tight
 from endoik.errors import InvalidInputError
 from endoik.problem.problem import Problem
@@ -123,7 +130,7 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
     """
     from endoik.solve.solver import replay
 
-    problem = _problem(problem)
+    problem = checked_problem(problem)
     tgt = problem.target(target)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
     h = v.real("h", h, low=0.0, high=2.0, low_open=True, high_open=True)
@@ -136,15 +143,15 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
     rng = np.random.default_rng(seed)
     mids = 0.5 * (cs[1:] + cs[:-1])
     anchors = np.vstack([cs, mids]) if len(cs) > 1 else cs
-    jac = _Jac(problem)
-    Mih = None if problem.euclid else _msqrt_inv(problem.M)
+    jac = ExactJacobian(problem)
+    Mih = None if problem.euclid else inverse_sqrt(problem.M)
     mmin = 1.0 if problem.euclid else float(np.linalg.eigvalsh(problem.M)[0])
     K = len(cs)
     lam_at, om_at, dl_at = _anchor_extremes(problem, jac, Mih, anchors, margin, samples, rng)
     lam_star = float(lam_at.min())
     # refine the direction search at the anchor with the largest (coarse) curvature
     omega = max(float(om_at.max()),
-                _curvature(_second(jac, anchors[int(np.argmax(om_at))], None), Mih, True))
+                curvature_of(second_of(jac, anchors[int(np.argmax(om_at))], None), Mih, True))
     omega_lemma = problem.s * float(dl_at.max()) / mmin
     ok = lam_star > 0 and omega > 0
     r_tight = float(radius_tight(h, kappa, omega, lam_star)) if ok else 0.0
@@ -162,7 +169,7 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
                          path_lambda_min=lam_it, path_errors=errs)
 
 
-def _anchor_extremes(problem: Problem, jac: _Jac, Mih: Array | None, anchors: Array,
+def _anchor_extremes(problem: Problem, jac: ExactJacobian, Mih: Array | None, anchors: Array,
                      margin: float, samples: int, rng: np.random.Generator
                      ) -> tuple[Array, Array, Array]:
     """Per anchor, the extremes over its ball (the anchor and ``samples`` random points within
@@ -183,9 +190,9 @@ def _anchor_extremes(problem: Problem, jac: _Jac, Mih: Array | None, anchors: Ar
                 J = jac(x)
                 D = J @ problem.Minv @ J.T
                 lam_at[a] = min(lam_at[a], float(np.linalg.eigvalsh(0.5 * (D + D.T))[0]))
-                H = _second(jac, x, None)
-                om_at[a] = max(om_at[a], _curvature(H, Mih, False))
-                dl_at[a] = max(dl_at[a], _delta(H))
+                H = second_of(jac, x, None)
+                om_at[a] = max(om_at[a], curvature_of(H, Mih, False))
+                dl_at[a] = max(dl_at[a], delta_of(H))
     return lam_at, om_at, dl_at
 
 

@@ -400,10 +400,10 @@ class RobotGeometry:
             When the file cannot be read or a mesh it names cannot be found.
         """
         from endoik.models.mounting import mount_transform
-        from endoik.models.urdf import _read, load_chain
+        from endoik.models.urdf import load_chain, read_urdf
 
         chain = load_chain(path, tip=tip, base_link=base_link)
-        urdf = _read(Path(path))
+        urdf = read_urdf(Path(path))
         children: dict[str, list[Any]] = {}
         for j in urdf.robot.joints:
             children.setdefault(j.parent, []).append(j)

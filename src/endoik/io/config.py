@@ -36,7 +36,7 @@ from endoik.io.bases import (
 from endoik.io.modelfile import file_kind, load_model, model_from_dict, model_to_toml, read_toml
 from endoik.io.modelspec import model_sources, resolve_model, resolve_spec
 from endoik.io.numbers import POSE_FORMS, numbers, parse_number, parse_target, relabel
-from endoik.io.solverkeys import INVERSES, MAX_ITER, SOLVER_KEYS, STEPS, check_solver
+from endoik.io.solverkeys import INVERSES, MAX_ITER, SOLVER_KEYS, STEPS, check_solver, choices
 
 __all__ = [
     "BASIS_KINDS",
@@ -85,8 +85,8 @@ PROBLEM_KEYS: dict[str, str] = {
     "h": "a positive number",
     "tol": "a positive number",
     "max_iter": "an integer",
-    "inverse": "'sri', 'pinv' or 'transpose'",
-    "step": "'fixed' or 'adaptive'",
+    "inverse": choices(INVERSES),
+    "step": choices(STEPS),
     "restarts": "an integer: more starts within the joint limits where the first does not "
                 "converge",
     "constraints": "a table of constraints along the motion: control_bounds, joint_limits, "

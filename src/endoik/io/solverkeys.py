@@ -11,8 +11,9 @@ from typing import Any
 from endoik import _validate as v
 from endoik.errors import ChoiceError
 from endoik.expressions import parse_number
+from endoik.solve import strategies
 
-__all__ = ["INVERSES", "MAX_ITER", "SOLVER_KEYS", "STEPS", "check_solver"]
+__all__ = ["INVERSES", "MAX_ITER", "SOLVER_KEYS", "STEPS", "check_solver", "choices"]
 
 
 #: Solver settings shared by problem files and sweeps, checked by :func:`check_solver`.
@@ -21,10 +22,32 @@ SOLVER_KEYS = ("kappa", "h", "tol", "max_iter", "inverse", "step", "h_max", "gro
                "restarts")
 
 
-INVERSES = ("sri", "pinv", "transpose")
+#: The inverses and step rules a problem file and the command line may name: the registries of
+#: :mod:`endoik.solve.strategies`, in the order they were registered.
+INVERSES = tuple(strategies.INVERSES)
+STEPS = tuple(strategies.STEPS)
 
 
-STEPS = ("fixed", "adaptive")
+def choices(names: tuple[str, ...]) -> str:
+    """The names as a message lists them: ``'a', 'b' or 'c'``.
+
+    Parameters
+    ----------
+    names : tuple of str
+        The choices, in order.
+
+    Returns
+    -------
+    str
+        The quoted names joined by commas and a last "or".
+
+    Examples
+    --------
+    >>> choices(("sri", "pinv", "transpose"))
+    "'sri', 'pinv' or 'transpose'"
+    """
+    quoted = [repr(n) for n in names]
+    return quoted[0] if len(quoted) == 1 else ", ".join(quoted[:-1]) + " or " + quoted[-1]
 
 
 #: Largest accepted ``max_iter`` (as :func:`endoik.solve`).

@@ -38,7 +38,7 @@ import numpy as np
 
 from endoik.errors import ModelError
 from endoik.kernels import codegen
-from endoik.problem.basis import Basis, Printed, _Lambdified
+from endoik.problem.basis import Basis, Lambdified, Printed
 from endoik.problem.model import Model
 
 __all__ = ["RecordedModel", "recall", "remember"]
@@ -218,7 +218,7 @@ def _describe(problem: Any) -> dict[str, Any] | None:
                      "order": basis.order, "texts": list(basis.function_texts),
                      "source": None}
         if basis.kind != "piecewise":
-            if type(basis._numeric) is not _Lambdified:
+            if type(basis._numeric) is not Lambdified:
                 return None
             rec_basis["source"] = basis._numeric.source
     return {"model": {"name": model.name, "description": model.description,

@@ -276,14 +276,14 @@ def urdf_summary(path: str | os.PathLike[str], *, tip: str | None = None,
     dict
         The root, the joints, the candidate tips and, with ``tip``, the chain.
     """
-    from endoik.models.urdf import _read, load_chain
+    from endoik.models.urdf import load_chain, read_urdf
 
     p = Path(path)
     from endoik.errors import ModelError
 
     if not p.is_file():
         raise ModelError(f"URDF file {str(p)!r} does not exist")
-    urdf = _read(p)
+    urdf = read_urdf(p)
     robot = urdf.robot
     parent = {j.child: j for j in robot.joints}
     links = [link.name for link in robot.links]

@@ -51,8 +51,24 @@ class _Collect(logging.Handler):
         self.messages.append(record.getMessage())
 
 
-def _read(path: Path) -> Any:
-    """The yourdfpy model of ``path``; ModelError naming the file when it cannot be read."""
+def read_urdf(path: Path) -> Any:
+    """The yourdfpy model of ``path``; ModelError naming the file when it cannot be read.
+
+    Parameters
+    ----------
+    path : Path
+        The URDF file.
+
+    Returns
+    -------
+    yourdfpy.URDF
+        The parsed robot (meshes not loaded).
+
+    Raises
+    ------
+    ModelError
+        The file cannot be read or parsed, with yourdfpy's messages.
+    """
     import yourdfpy
 
     logger = logging.getLogger("yourdfpy.urdf")
@@ -255,7 +271,7 @@ def _from_record(record: Any, key: dict[str, Any], path: Path, tip: str) -> Chai
 
 def _parse(path: Path, tip: str, base_link: str | None) -> Chain:
     """The chain from ``base_link`` to ``tip`` parsed by yourdfpy (see :func:`load_chain`)."""
-    urdf = _read(path)
+    urdf = read_urdf(path)
     links = [link.name for link in urdf.robot.links]
     if tip not in links:
         raise _link_error(path, "tip", tip, links)

@@ -105,10 +105,16 @@ def _check_no_jump(i: int, f: sp.Expr, T: float, fn: Callable[[Any], Any]) -> No
                              "Basis.piecewise_constant for steps, or split the horizon there")
 
 
-class _Lambdified:
+class Lambdified:
     """The basis functions of ``t`` evaluated by NumPy (:func:`sympy.lambdify`): called on
     times (N,), an array (N, b). Pickled as its expressions (a lambdified function itself
-    cannot be) and made numeric again when unpickled."""
+    cannot be) and made numeric again when unpickled.
+
+    Parameters
+    ----------
+    functions : tuple of sympy.Expr
+        The basis functions of ``t``.
+    """
 
     def __init__(self, functions: tuple[sp.Expr, ...]) -> None:
         self.functions = functions
@@ -127,12 +133,12 @@ class _Lambdified:
         return inspect.getsource(self.lam)
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (_Lambdified, (self.functions,))
+        return (Lambdified, (self.functions,))
 
 
-class Printed(_Lambdified):
+class Printed(Lambdified):
     """The basis functions evaluated by the NumPy function SymPy printed for them
-    (:attr:`_Lambdified.source`), run again from its text in NumPy's namespace, as
+    (:attr:`Lambdified.source`), run again from its text in NumPy's namespace, as
     :func:`sympy.lambdify` runs it: the same function, without SymPy (for a problem rebuilt
     from the kernel cache, see :mod:`endoik.io.warm`).
 
@@ -271,7 +277,7 @@ class Basis:
             funcs.append(e.subs(t, _time()))
         if not funcs:
             raise InvalidInputError("functions", functions, "at least one basis function")
-        numeric = _Lambdified(tuple(funcs))
+        numeric = Lambdified(tuple(funcs))
         probe = np.linspace(0.0, T, 65)
         with np.errstate(all="ignore"):
             vals = numeric.lam(probe)
@@ -378,7 +384,7 @@ class Basis:
         ts = v.times("t", t)
         d = self.__dict__.get("_derivative")
         if d is None:
-            d = _Lambdified(tuple(sp.diff(f, _time()) for f in self.functions))
+            d = Lambdified(tuple(sp.diff(f, _time()) for f in self.functions))
             object.__setattr__(self, "_derivative", d)
         return np.asarray(d(ts), dtype=np.float64).reshape(ts.size, self.size)
 
