@@ -14,7 +14,7 @@ from reference import ReferenceKernels
 import endoik as ek
 from endoik.kernels.codegen import kernel_source, output_functions, stage_functions
 from endoik.models import CATALOGUE
-from endoik.solve import solver
+from endoik.solve.options import prepared
 
 
 def _problem(name: str, *, size: int = 3, steps: int = 40) -> ek.Problem:
@@ -273,8 +273,7 @@ def test_the_loop_and_the_recheck_run_on_the_callers_workspace_only(
     want = ek.solve(chained, target, kappa=0.5, h=0.1)
     engine = chained.engine
     _kernel, pk, ipk, ht, m, b, euclid, ws, module = engine._arguments()
-    opts = solver._prepared(None, None, 0.5, 0.1, None, 1e-6, 10_000, None, None, True, 4,
-                               None, None, None, None)
+    opts = prepared(ek.Options(kappa=0.5, h=0.1))
 
     def run(space: int) -> tuple[int, np.ndarray]:
         c = chained.default_start()

@@ -25,7 +25,8 @@ from endoik.problem.tasks import Task
 from endoik.solve import inverses, strategies
 from endoik.solve.inverses import SingularConfigurationError
 from endoik.solve.objectives import MinNorm
-from endoik.solve.result import BatchResult, FlowSettings, Settings, SolveResult
+from endoik.solve.options import Options
+from endoik.solve.result import BatchResult, ConstrainedResult, FlowSettings, Settings, SolveResult
 from endoik.solve.solver import Replay, replay, restart_starts, solve, solve_flow, solve_many
 from endoik.solve.strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
 from endoik.solve.timing import retime
@@ -42,6 +43,7 @@ __all__ = [
     "BatchResult",
     "ChoiceError",
     "Collision",
+    "ConstrainedResult",
     "ControlBounds",
     "EndoikError",
     "ExpressionError",
@@ -58,6 +60,7 @@ __all__ = [
     "ModelError",
     "NonFiniteError",
     "Obstacle",
+    "Options",
     "Problem",
     "PseudoInverse",
     "Replay",

@@ -18,7 +18,7 @@ if TYPE_CHECKING:
 
     from endoik.problem.problem import Problem, Trajectory
 
-__all__ = ["BatchResult", "FlowSettings", "Settings", "SolveResult"]
+__all__ = ["BatchResult", "ConstrainedResult", "FlowSettings", "Settings", "SolveResult"]
 
 Array = NDArray[np.float64]
 
@@ -234,6 +234,37 @@ class SolveResult:
                      "speed limit")
         return (f"{self!r}\n  {self.message}\n  discretisation error estimate "
                 f"{self.discretisation_error:.2e} on {self.steps} RK4 steps{timed}\n  c = {c}")
+
+
+@dataclass(frozen=True, repr=False)
+class ConstrainedResult(SolveResult):
+    """A :class:`~endoik.SolveResult` with the constraints' account.
+
+    Attributes
+    ----------
+    binding : tuple of str
+        Labels of the constraint components active at the returned ``c`` (within
+        :data:`~endoik.solve.constrained_step.ACTIVE_TOL`), or of those that stopped the
+        solve (status ``infeasible``), with the times where they bind.
+    report : tuple of dict
+        One entry per constraint component: ``label``, ``constraint`` (index in the list),
+        ``max`` (the largest value of ``g`` along the motion; ``<= 0`` holds; for controls a
+        bound valid between samples), ``at`` (its time) and ``active``.
+    objective_value : float or None
+        ``||c - c_ref||_W^2`` at ``c`` for a :class:`~endoik.solve.objectives.MinNorm` objective.
+    """
+
+    binding: tuple[str, ...] = ()
+    report: tuple[dict[str, Any], ...] = field(default=(), compare=False)
+    objective_value: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """:meth:`SolveResult.to_dict` with ``binding``, ``report`` and ``objective_value``."""
+        out = super().to_dict()
+        out["binding"] = list(self.binding)
+        out["report"] = [dict(entry) for entry in self.report]
+        out["objective_value"] = self.objective_value
+        return out
 
 
 def finite(value: Any) -> Any:

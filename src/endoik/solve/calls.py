@@ -1,0 +1,121 @@
+"""What every solve call does around its iteration: its inputs checked, its kernels loaded,
+its compile seconds counted and, for a problem timed automatically, its motion timed."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik import _validate as v
+from endoik.errors import InvalidTypeError, NonFiniteError, ShapeError
+from endoik.kernels.adapter import compile_timer
+from endoik.problem.problem import Problem
+from endoik.solve.result import SolveResult
+from endoik.status import Status
+
+__all__ = ["c0_of", "check_problem", "counting_compiles", "load", "matrix_rows", "start",
+           "target_of", "task_targets", "timed"]
+
+_CONVERGED = Status.CONVERGED
+_F64 = np.dtype(np.float64)
+
+
+def timed(result: SolveResult) -> SolveResult:
+    """A converged result of a problem with ``timing == "auto"`` timed to its speed limits
+    (:func:`endoik.retime`); any other result as it is."""
+    if getattr(result.problem, "timing", "fixed") != "auto" or result.status != _CONVERGED:
+        return result
+    from endoik.solve.timing import retime
+
+    return retime(result)
+
+
+def check_problem(problem: Any) -> Problem:
+    if not isinstance(problem, Problem):
+        raise InvalidTypeError("problem", problem, "an endoik.Problem")
+    return problem
+
+
+def load(problem: Problem) -> float:
+    """Generate or load the problem's kernel module outside a solve's time; the seconds that
+    took (now or before, when no solve reported them yet)."""
+    return problem._engine.take_load_s()
+
+
+def start(problem: Problem, c0: Any) -> NDArray[np.float64]:
+    return problem.default_start() if c0 is None else problem.config(c0, "c0")
+
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def counting_compiles(func: _F) -> _F:
+    """``func`` whose result (a SolveResult or BatchResult) has Numba's compile seconds during
+    the call added to its ``compile_s`` (kernels compile at their first call, in the solve)."""
+
+    @functools.wraps(func)
+    def counted(*args: Any, **kwargs: Any) -> Any:
+        with compile_timer() as jit:
+            result = func(*args, **kwargs)
+        if jit.seconds:  # the result is new and not yet seen by anyone
+            object.__setattr__(result, "compile_s", result.compile_s + jit.seconds)
+        return result
+
+    return cast(_F, counted)
+
+
+
+def target_of(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:
+    """The target checked (:meth:`Problem.target`); a writable float vector of the right
+    length ``r`` is taken as it is, its finiteness checked by the compiled loop."""
+    if type(target) is np.ndarray and target.dtype is _F64 and target.shape == (r,) and \
+            problem.task is None and v.owned(target):
+        return target
+    return problem.target(target)
+
+
+def c0_of(problem: Problem, c0: Any) -> NDArray[np.float64]:
+    """The start checked (:meth:`Problem.config`), as :func:`target_of`; None is the default."""
+    if type(c0) is np.ndarray and c0.dtype is _F64 and c0.shape == (problem.s,) and \
+            v.owned(c0):
+        return c0
+    return start(problem, c0)
+
+
+
+def matrix_rows(name: str, value: Any, cols: int, rows: int | None = None
+                 ) -> NDArray[np.float64]:
+    """A finite (P, cols) float array (one row of length cols is taken as P rows when given)."""
+    arr = v.array(name, value)
+    if arr.ndim == 1 and rows is not None:
+        arr = np.tile(v.vector(name, arr, cols), (rows, 1))
+    want = f"shape ({rows if rows is not None else 'P'}, {cols})" + \
+        (f" or ({cols},)" if rows is not None else " with P >= 1")
+    if arr.ndim != 2 or arr.shape[1] != cols or arr.shape[0] < 1 or \
+            (rows is not None and arr.shape[0] != rows):
+        raise ShapeError(name, f"array of shape {arr.shape}", want)
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(name, "array with NaN or infinity", "finite numbers")
+    return v.own(arr)
+
+
+
+def task_targets(problem: Problem, targets: Any) -> NDArray[np.float64]:
+    """Rows of flat targets for a problem with a task: a sequence of what
+    :meth:`Problem.target` accepts (4x4 poses for a pose task), or rows already flat."""
+    if isinstance(targets, (str, bytes)):
+        raise InvalidTypeError("targets", targets, "a sequence of targets")
+    try:
+        arr = np.asarray(targets, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidTypeError("targets", targets, "a sequence of targets") from exc
+    if arr.ndim < 2 or arr.shape[0] < 1:
+        raise ShapeError("targets", f"array of shape {arr.shape}", "a sequence of targets")
+    rows = [problem.target(row, f"targets[{i}]") for i, row in enumerate(arr)]
+    return np.ascontiguousarray(np.array(rows, dtype=np.float64))
+

@@ -1,0 +1,367 @@
+"""The constrained iteration on one grid: eq. (12) minimised under the linearised constraints
+at every step (:mod:`endoik.solve.constrained_step`), its stops and what binds at its end."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik.constraints import BoundConstraints, Rows
+from endoik.solve.constrained_step import (
+    Step,
+    StepOptions,
+    Stepper,
+    kkt_direction,
+)
+from endoik.solve.objectives import BoundMinNorm
+from endoik.status import Status
+
+__all__ = ["UNSTICK", "Iteration", "RowsAt", "summary"]
+
+Array = NDArray[np.float64]
+#: How often a stall that is no KKT point is followed by a smaller step or an escape.
+UNSTICK = 8
+
+
+class Iteration:
+    """The state of one constrained solve on one grid (rebased onto a finer one)."""
+
+    def __init__(self, problem: Any, bc: BoundConstraints, obj: BoundMinNorm | None,
+                 st: StepOptions, yd: Array, c: Array) -> None:
+        self.st, self.obj, self.yd = st, obj, yd
+        self.c = c.copy()
+        self.hk = st.h
+        self.hist: list[float] = []
+        self.evals = 0
+        self.it = 0
+        self.status: Status | None = None
+        self.binding: list[str] = []
+        self.why = ""
+        self.rows: Rows | None = None
+        self.last: Step | None = None
+        self.t0 = time.perf_counter()
+        self.div_bound: float | None = None
+        self.rebase(problem, bc)
+
+    def rebase(self, problem: Any, bc: BoundConstraints) -> None:
+        """Go on from the current ``c`` on ``problem`` (a finer grid of the same problem)."""
+        self.problem, self.bc = problem, bc
+        self.stepper = Stepper(problem, self.st, self.obj)
+        self.y, self.J = self._task(*problem.kinematics_and_jacobian(self.c))
+        self.evals += 1
+        self.status = None
+        self.slack_run = 0
+        self.blocked: list[bool] = []
+        self.start = len(self.hist)
+        self.unstick = 0
+
+    def _slide(self, d: Array, err: float) -> tuple[Array, float] | None:
+        """The first ``c + t d`` (``t`` from the minimiser of the linearised ``||e + t J d||``,
+        halved up to 40 times) of smaller ``||e||`` that keeps every constraint."""
+        Jd = self.J @ d
+        den = float(Jd @ Jd)
+        t = float(-(self.J.T @ (self.y - self.yd_task)) @ d) / den if den > 0 else 0.0
+        for _ in range(40):
+            if not t > 0:
+                return None
+            ct = self.c + t * d
+            et = _norm(self._task(*self.problem.kinematics_and_jacobian(ct))[0] - self.yd_task)
+            vals, _ = self.bc.check(ct) if len(self.bc) else (np.zeros(0), None)
+            if et < err * (1.0 - 1e-9) and not np.any(vals > self.st.ctol):
+                return ct, et
+            t *= 0.5
+        return None
+
+    def _unstick(self, kkt: str, err: float, slide: Array | None) -> bool:
+        """A stall that is no KKT point of ``||e||`` under the constraints: go on from a point
+        of smaller ``||e||`` that keeps every constraint, along the direction that slides
+        along the active bounds (``slide``, see :func:`kkt_direction`), with half the step;
+        at a saddle of ``||e||`` with no constraint near, along its direction of negative
+        curvature (:mod:`endoik.solve.stationary`). True when the iteration goes on."""
+        from endoik.solve.stationary import escape, examine
+
+        self.unstick += 1
+        pr = self.problem
+        moved: tuple[Array, float] | None = None
+        if kkt == "none":
+            self.hk *= 0.5
+            if slide is not None and np.all(np.isfinite(slide)):
+                moved = self._slide(slide, err)
+            if moved is None:
+                self.hist.pop()  # this iteration's error, appended again when it goes on
+                self.start = len(self.hist)
+                return True
+        else:
+            point = examine(pr, self.c, self.yd, sigma_tol=1e-4)
+            if point.direction is None:
+                return False
+            moved = escape(pr, self.c, self.yd, point)
+            if moved is None or not moved[1] < err:
+                return False
+            vals, _ = self.bc.check(moved[0]) if len(self.bc) else (np.zeros(0), None)
+            if np.any(vals > self.st.ctol):
+                return False
+        self.c = moved[0]
+        self.y, self.J = self._task(*pr.kinematics_and_jacobian(self.c))
+        self.evals += 1
+        self.it += 1  # the escape counts as one step; its error is appended when it goes on
+        self.start = len(self.hist)
+        return True
+
+    def _task(self, y: Array, J: Array) -> tuple[Array, Array]:
+        """``(y, J)`` as the iteration uses them: with a task (see :mod:`endoik.problem.tasks`) the
+        raw output is kept in ``self.raw`` and ``y - y_d`` is the task error, ``J`` its
+        Jacobian ``Ey J``; without one both are returned as they are."""
+        task = self.problem.task
+        self.raw = y
+        if task is None or not np.all(np.isfinite(y)):
+            return y, J
+        e, Ey = task.error_and_jacobian(y, self.yd)
+        return e + self.yd_task, Ey @ J
+
+    @property
+    def yd_task(self) -> Array:
+        """The target in the iteration's coordinates (zero error at ``y = yd_task``)."""
+        return np.zeros(self.problem.dim) if self.problem.task is not None else self.yd
+
+    @property
+    def err(self) -> float:
+        return _norm(self.y - self.yd_task)
+
+
+    def iterate(self, max_iter: int, tol: float | None = None) -> None:
+        """Iterate to ``tol`` (default the settings' tol) or another status."""
+        tol = self.st.tol if tol is None else tol
+        while True:
+            e = self.y - self.yd_task
+            err = _norm(e)
+            self.hist.append(err)
+            if self._ended(err):
+                return
+            rows_for, rows = self._rows_now()
+            if self.status is not None:
+                return
+            last = self.stepper.step(self.c, self.J, e, self.hk, rows_for)
+            if rows_for is not None:
+                self.rows = rows_for.last
+            self.last = last
+            verdict = self._stopped(last, rows, e, err, (tol, max_iter))
+            if verdict == "stop":
+                return
+            if verdict == "again":
+                continue
+            if not self._advance(last, rows_for, e, err, tol):
+                return
+
+    def _ended(self, err: float) -> bool:
+        """Whether the iteration ends at the current ``c``: a value that is not finite, or
+        ``||e||`` past the divergence bound (default, as the compiled loop's,
+        ``1e8 max(1, ||e0||)``)."""
+        if not (np.all(np.isfinite(self.y)) and np.all(np.isfinite(self.J))
+                and math.isfinite(err)):
+            self.status = Status.NON_FINITE
+            return True
+        if self.div_bound is None:  # as the compiled loop: 1e8 max(1, ||e0||)
+            self.div_bound = self.st.div_bound if self.st.div_bound is not None else \
+                1e8 * max(1.0, err)
+        if err > self.div_bound:
+            self.status = Status.DIVERGED
+            return True
+        return False
+
+    def _rows_now(self) -> tuple[RowsAt | None, Rows | None]:
+        """The rows a step about as long as the last one could violate (a superset of the
+        violated rows, which the checks need), fetched once per iteration; the status set
+        where they are not finite or violated beyond any step's reach."""
+        bc = self.bc
+        guess = 4.0 * float(np.linalg.norm(self.last.dc)) if self.last is not None else 0.0
+        rows_for = RowsAt(bc, self.c, guess) if len(bc) else None
+        rows = rows_for(0.0) if rows_for is not None else None
+        self.rows = rows
+        if rows is not None and not np.all(np.isfinite(rows.g)):
+            self.status = Status.NON_FINITE
+            return rows_for, rows
+        fixed = _fixed_violations(rows, self.st.ctol)
+        if fixed.size:
+            assert rows is not None
+            self.status = Status.INFEASIBLE
+            self.why = " (no choice of c changes them: the start posture q0 violates them)"
+            self.binding = summary(bc, rows.comp[fixed], rows, fixed)
+        return rows_for, rows
+
+    def _stopped(self, last: Step, rows: Rows | None, e: Array, err: float,
+                 limits: tuple[float, int]) -> str:
+        """``"stop"`` where the iteration ends before the step ``last`` (converged, a limit,
+        the constraints infeasible, a stall), ``"again"`` where it goes on from elsewhere,
+        ``"step"`` where it takes the step."""
+        st, obj = self.st, self.obj
+        tol, max_iter = limits
+        opt_tol = st.tol if obj is None or obj.spec.tol is None else obj.spec.tol
+        opt = 0.0
+        if obj is not None:
+            opt = math.inf if last.mode != "task-equality" else math.sqrt(
+                max(float(last.dc @ (obj.W @ last.dc)), 0.0)) / self.stepper.rate(self.hk)
+        feasible = rows is None or float(np.max(rows.g, initial=-math.inf)) <= st.ctol
+        if err <= tol and opt <= opt_tol and feasible and last.slack <= st.ctol:
+            vals, _ = self.bc.check(self.c)
+            if np.all(vals <= st.ctol):
+                self.status = Status.CONVERGED
+                return "stop"
+        if self.it >= max_iter:
+            self.status = Status.MAX_ITER
+            return "stop"
+        if st.time_limit is not None and time.perf_counter() - self.t0 > st.time_limit:
+            self.status = Status.TIME_LIMIT
+            return "stop"
+        self.slack_run = self.slack_run + 1 if last.slack > st.ctol else 0
+        if self.slack_run >= st.window:
+            self.status = Status.INFEASIBLE
+            self.why = (f" (the linearised constraints needed a relaxation of "
+                        f"{last.slack:.3g} for {self.slack_run} iterations)")
+            return "stop"
+        self.blocked.append(last.slack > st.ctol or
+                            last.pred <= 0.01 * max(last.pred_free, 0.0))
+        hist = self.hist[self.start:]
+        if len(hist) > st.window and err > tol and \
+                hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300):
+            return self._stall(e, err)
+        return "step"
+
+    def _stall(self, e: Array, err: float) -> str:
+        """A stall: go on from elsewhere where it is no KKT point (``"again"``), else the
+        status that says which stationary point it is (``"stop"``)."""
+        kkt, slide = kkt_direction(self.J, e, self.rows)
+        if kkt != "boundary" and self.unstick < UNSTICK and self._unstick(kkt, err, slide):
+            return "again"
+        if kkt == "interior":
+            self.status = Status.STALLED
+            self.why = (" at a stationary point of ||e|| with no constraint binding "
+                        "(no direction of negative curvature found)")
+        elif kkt == "none":
+            self.status = Status.STALLED
+            self.why = (" at no KKT point of ||e|| under the constraints (a smaller "
+                        "step and a slide along the active bounds did not help: the "
+                        "iteration cycles)")
+        else:  # a KKT point on the boundary, its multipliers positive
+            self.status = Status.LOCAL_MINIMUM
+            self.why = (f": ||e|| = {err:.3g} stopped decreasing above tol = "
+                        f"{self.st.tol:g} at a KKT point of ||e||^2 on the constraints' "
+                        "boundary (positive multipliers: every feasible direction "
+                        "that would lower ||e|| is blocked), from this start")
+        return "stop"
+
+    def _advance(self, last: Step, rows_for: RowsAt | None, e: Array, err: float,
+                 tol: float) -> bool:
+        """Take the step (the adaptive step halves h until ``||e||`` falls); False where no
+        step is taken (the status set)."""
+        st, obj, pr = self.st, self.obj, self.problem
+        while True:
+            ct = self.c + last.dc
+            raw = self.raw
+            yt, Jt = self._task(*pr.kinematics_and_jacobian(ct))
+            self.evals += 1
+            errt = _norm(yt - self.yd_task)
+            blocked = last.slack > st.ctol or last.pred <= 0.01 * max(last.pred_free, 0.0)
+            # from a motion that breaks a constraint, the step restores it and may raise
+            # ||e||; a step the constraints merely block may not
+            restoring = self.rows is not None and bool(np.any(self.rows.g > 0.0))
+            if not st.adaptive or (math.isfinite(errt) and (
+                    errt < err or (blocked and (restoring or errt <= err)) or
+                    (obj is not None and errt <= 2.0 * tol))):
+                break
+            self.hk *= st.shrink
+            self.raw = raw
+            if self.hk < st.h_min:
+                moved = self._underflow(e, err)
+                if moved is None:
+                    return False
+                ct, yt, Jt = moved
+                break
+            last = self.stepper.step(self.c, self.J, e, self.hk, rows_for)
+            self.last = last
+            if rows_for is not None:
+                self.rows = rows_for.last
+        self.c, self.y, self.J = ct, yt, Jt
+        self.it += 1
+        if st.adaptive:
+            self.hk = min(self.hk * st.grow, st.h_max)
+        return True
+
+    def _underflow(self, e: Array, err: float) -> tuple[Array, Array, Array] | None:
+        """The step fell below ``h_min``: a slide along the active bounds where ``c`` is no
+        KKT point (``(c, y, J)`` there), else None with the status that says why."""
+        st, pr = self.st, self.problem
+        kkt, slide = kkt_direction(self.J, e, self.rows)
+        if kkt == "none" and slide is not None and self.unstick < UNSTICK:
+            self.unstick += 1
+            moved = self._slide(slide, err)
+            if moved is not None:  # along the active bounds, and on
+                ct = moved[0]
+                yt, Jt = self._task(*pr.kinematics_and_jacobian(ct))
+                self.evals += 1
+                self.hk = st.h
+                return ct, yt, Jt
+        if kkt == "boundary":
+            self.status = Status.LOCAL_MINIMUM
+            self.why = (f": no step lowers ||e|| = {err:.3g} within the "
+                        "constraints, at a KKT point of ||e||^2 on their "
+                        "boundary (positive multipliers), from this start")
+        elif kkt == "interior":
+            self.status = Status.STALLED
+            self.why = " at a stationary point of ||e|| with no constraint binding"
+        else:
+            self.status = Status.STEP_UNDERFLOW
+        return None
+
+
+def summary(bc: BoundConstraints, comps: Sequence[int] | NDArray[np.int64], rows: Rows | None,
+             active_rows: NDArray[np.int64] | None = None) -> list[str]:
+    """Labels of ``comps`` with the time span of their active rows."""
+    out = []
+    for comp in sorted(set(int(k) for k in comps)):
+        label = bc.labels[comp]
+        if rows is not None and active_rows is not None and active_rows.size:
+            ts = rows.t[active_rows][rows.comp[active_rows] == comp]
+            ts = ts[np.isfinite(ts)]
+            if ts.size:
+                lo, hi = float(ts.min()), float(ts.max())
+                label += f" (at t = {lo:.4g})" if hi - lo < 1e-12 else \
+                    f" (at t in [{lo:.4g}, {hi:.4g}])"
+        out.append(label)
+    return out
+
+
+class RowsAt:
+    """``rows_for(radius)`` at one ``c``: the rows of ``bc`` a step of that length could
+    violate, remembering the widest set fetched (``last``)."""
+
+    def __init__(self, bc: BoundConstraints, c: Array, guess: float = 0.0) -> None:
+        self.bc, self.c = bc, c
+        self.guess = guess
+        self.radius = -1.0
+        self.last: Rows | None = None
+
+    def __call__(self, radius: float) -> Rows:
+        """Rows for steps up to ``radius`` (possibly more: those fetched for a longer one)."""
+        if self.last is None or radius > self.radius:
+            self.radius = max(radius, self.guess)
+            self.last = self.bc.rows(self.c, self.radius)
+        return self.last
+
+
+def _norm(e: Array) -> float:
+    with np.errstate(over="ignore", invalid="ignore"):
+        return float(np.linalg.norm(e))
+
+
+def _fixed_violations(rows: Rows | None, ctol: float) -> NDArray[np.int64]:
+    """Rows violated that no step can change (zero gradient, e.g. at t = 0)."""
+    if rows is None or rows.g.size == 0:
+        return np.zeros(0, np.int64)
+    still = np.all(rows.G == 0.0, axis=1)
+    return np.nonzero(still & (rows.g > ctol))[0]

@@ -1,0 +1,223 @@
+"""One solve of iteration (17) across its compiled loop calls, its settling and its verification.
+
+:class:`Run` holds a solve's state: :meth:`Run.loop` iterates in the compiled loop,
+:meth:`Run.settle` examines where it stopped (a local minimum of ``||e||`` is the reach
+verdict ``stalled``; elsewhere it goes on, see :mod:`endoik.solve.stationary`) and
+:meth:`Run.verify` re-checks the motion beyond its grid (:mod:`endoik.solve.verify`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik.problem.problem import Problem
+from endoik.solve.messages import Facts, message
+from endoik.solve.options import STALL_SIGMA, loop_options
+from endoik.solve.result import Settings, SolveResult
+from endoik.solve.stationary import descend, escape, examine, polish
+from endoik.solve.verify import Grid, next_grid, recheck
+from endoik.status import RUNNING, Status
+
+__all__ = ["SETTLE_ROUNDS", "UNSETTLED", "Run", "finished"]
+
+#: How often a stop that is not at a local minimum is followed by an escape and more iterations.
+SETTLE_ROUNDS = 12
+#: Statuses that may end at a local minimum of ||e|| (see Run.settle): the reach verdict.
+UNSETTLED = frozenset((Status.STALLED, Status.STEP_UNDERFLOW, Status.SINGULAR, Status.MAX_ITER))
+#: Of those, the statuses that stay unless the point is a local minimum (the strategy's own
+#: limits: the iteration is not continued for them).
+_VERDICT_ONLY = frozenset((Status.SINGULAR, Status.MAX_ITER))
+_CONVERGED = Status.CONVERGED
+
+
+@dataclass
+class Run:
+    """The state of one solve across its loop calls and verification passes."""
+
+    problem: Problem
+    c: NDArray[np.float64]
+    target: NDArray[np.float64]
+    st: Settings
+    errors: NDArray[np.float64]
+    stats: NDArray[np.float64]
+    e: NDArray[np.float64]
+    y: NDArray[np.float64]
+    h: float
+    it: int = 0
+    div: float = -1.0
+    status: Status | None = None
+    delta: float = math.nan
+    refinements: int = 0
+    t_start: float = 0.0
+    err: float = math.nan  # ||e||, from the compiled loop or the re-check
+    curvature: float = math.nan  # the second-order test's, where it was run (settle)
+
+    def settle(self) -> None:
+        """Whether the loop stopped at a local minimum of ``||e||`` (see
+        :mod:`endoik.solve.stationary`): there the status is ``stalled`` whatever the strategy (one
+        reach verdict); at a saddle the iteration goes on from a point of smaller ``||e||``
+        along the direction of negative curvature, and where the point is not stationary (a
+        cycle, a direction that does not descend) from one gradient step, with half the step
+        for a fixed step. Where that goes nowhere, a least-squares descent beside the loop
+        (:func:`endoik.solve.stationary.polish`) finds the nearest local minimum. ``max_iter`` and
+        ``singular`` stay unless the point, or the local minimum found from it, is a local
+        minimum of ``||e||`` above ``tol`` (then ``stalled`` there)."""
+        st = self.st
+        polished = False
+        for rnd in range(SETTLE_ROUNDS + 1):
+            if self.status not in UNSETTLED:
+                return
+            point = examine(self.problem, self.c, self.target, sigma_tol=STALL_SIGMA)
+            self.curvature = point.curvature
+            if point.minimum and point.err > 0.0:
+                self.status = Status.STALLED
+                self.stats[5] = point.sigma
+                return
+            moved = None
+            verdict = self.status in _VERDICT_ONLY
+            step = rnd < SETTLE_ROUNDS and self.it < st.max_iter and not verdict
+            if step and point.direction is not None:
+                moved = escape(self.problem, self.c, self.target, point)
+            elif step and not point.stationary:
+                moved = descend(self.problem, self.c, self.target, point)
+            if moved is not None:
+                self.it += 1  # the escape counts as one step
+                self.errors[self.it] = moved[1]
+                self.stats[1] = self.it
+                if st.step.adaptive:
+                    self.h = st.step.h0
+                elif not point.stationary:
+                    self.h *= 0.5
+            elif not polished:
+                # the iteration goes nowhere from here: least squares beside it says where
+                # the nearest local minimum is (not counted as an iteration of (17)); after
+                # the iteration limit only a local minimum found so is taken (the verdict)
+                polished = True
+                moved = polish(self.problem, self.c, self.target, point.err)
+                found = None if moved is None else \
+                    examine(self.problem, moved[0], self.target, sigma_tol=STALL_SIGMA)
+                if found is not None and moved is not None and (
+                        verdict or (found.minimum and found.err > st.tol)):
+                    if not (found.minimum and found.err > st.tol):
+                        return
+                    self.c[:] = moved[0]
+                    self.err = self.stats[3] = found.err
+                    self.status = Status.STALLED
+                    self.curvature = found.curvature
+                    self.stats[5] = found.sigma
+                    self._evaluate()
+                    return
+            if moved is None:
+                return
+            self.c[:] = moved[0]
+            self.status = None
+            self.loop(st.tol)
+
+    def _evaluate(self) -> None:
+        """``e`` and ``y`` of the current ``c`` (after a point found beside the loop)."""
+        _ok, y, _J = self.problem.engine.forward(self.c, False)
+        self.y[:] = y
+        self.e[:] = self.problem.task_error(y, self.target)
+
+    def loop(self, tol: float) -> None:
+        """Iterate on the current grid to ``tol`` (chunked when a time limit is set)."""
+        st = self.st
+        chunk = st.max_iter if st.time_limit is None else 8
+        while True:
+            it_end = min(st.max_iter, self.it + chunk)
+            opts = loop_options(st, it0=self.it, it_end=it_end, h=self.h, div=self.div,
+                                record=True)
+            opts["tol"] = tol
+            t0 = time.perf_counter()
+            code = self.problem.engine.solve_loop(self.c, self.target, opts.iopt, opts.fopt,
+                                                  self.errors, self.stats, self.e, self.y)
+            if code < 0:  # a target or start that is not finite: the full checks say which
+                self.problem.target(self.target)
+                self.problem.config(self.c, "c0")
+            spent = time.perf_counter() - t0
+            done = int(self.stats[1]) - self.it
+            self.h, self.it, self.div = float(self.stats[0]), int(self.stats[1]), \
+                float(self.stats[4])
+            self.err = float(self.stats[3])
+            if code != RUNNING:
+                self.status = Status.from_code(code)
+                return
+            if st.time_limit is not None:
+                if time.perf_counter() - self.t_start > st.time_limit:
+                    self.status = Status.TIME_LIMIT
+                    return
+                # size the next chunk to about a twentieth of the limit
+                per = spent / max(done, 1)
+                chunk = int(min(max(1, 0.05 * st.time_limit / max(per, 1e-9)), 1 << 20))
+
+    def verify(self) -> None:
+        """Re-check the returned c on the grid and against a finer grid (see
+        :func:`~endoik.solve.verify.recheck`); refine and go on if the grid is too coarse for
+        ``tol`` (see :func:`~endoik.solve.verify.next_grid`)."""
+        st = self.st
+        base = self.problem.steps
+        while True:
+            if self.problem.n == 0:
+                self.delta = 0.0  # no motion to integrate: the loop's error is the error
+                return
+            err, self.delta, e = recheck(self.problem, self.c, self.target)
+            self.err = err
+            if np.all(np.isfinite(e)):
+                self.e = e  # the error reported is the one re-evaluated from c
+            if self.status != Status.CONVERGED or not st.verify:
+                return
+            verdict = next_grid(Grid(self.problem, self.c, self.target, err, self.delta, st.tol,
+                                     self.refinements, st.max_refinements, base))
+            self.delta = verdict.delta
+            self.refinements += verdict.counted
+            if verdict.done:
+                if verdict.coarse:
+                    self.status = Status.DISCRETISATION
+                return
+            if verdict.steps is not None:
+                self.problem = self.problem.refined(verdict.steps)
+            self.loop(verdict.tol)
+
+
+def finished(run: Run, c_start: NDArray[np.float64], compile_s: float) -> SolveResult:
+    """The result of a finished :class:`Run` (its message written when first read).
+
+    A converged status is only ever returned once verified (or for a stationary arm).
+
+    Parameters
+    ----------
+    run : Run
+        The solve, its status set.
+    c_start : ndarray
+        The start.
+    compile_s : float
+        Seconds of kernel loading before the solve.
+
+    Returns
+    -------
+    SolveResult
+        The result.
+    """
+    assert run.status is not None
+    status, st, err, delta, problem = run.status, run.st, run.err, float(run.delta), run.problem
+    if status is _CONVERGED and not (err <= st.tol and (
+            not st.verify or err + delta <= st.tol)):
+        status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
+    h_final, its, evals, _err, div, sigma = run.stats.tolist()
+    it = int(its)
+    curvature = run.curvature
+    return SolveResult._deferred({
+        "status": status, "c": run.c, "iterations": it,
+        "error_norms": run.errors[: it + 1].copy(), "error": run.e, "target": run.target,
+        "c0": c_start, "settings": st, "time_s": time.perf_counter() - run.t_start,
+        "evaluations": int(evals), "problem": problem, "discretisation_error": delta,
+        "refinements": run.refinements, "_final_error": err, "compile_s": compile_s,
+        "details": {"div_bound": div, "h_final": h_final, "stationarity": sigma,
+                    **({} if math.isnan(curvature) else {"curvature": curvature})},
+        "_message_source": (message, Facts(status, err, st.tol, it, div, delta, problem.steps,
+                                           st.inverse, run.y, sigma, curvature=curvature))})

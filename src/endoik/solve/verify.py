@@ -1,0 +1,250 @@
+"""The verification of a motion beyond its RK4 grid, shared by the plain and the constrained solve.
+
+The returned ``c`` is re-evaluated from ``c`` alone (:func:`recheck`, one compiled pass) on
+its RK4 grid and on a grid twice as fine; ``converged`` requires that the grid's error plus
+that discretisation estimate is within ``tol``. When the grid is too coarse,
+:func:`next_grid` says how the iteration goes on: on a finer grid, or on the same grid to a
+tighter tolerance, up to ``max_refinements`` times.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik import _validate as v
+from endoik.errors import InvalidInputError
+from endoik.problem.problem import Problem
+from endoik.solve.result import norm
+
+__all__ = ["MAX_VERIFY_STEPS", "Verdict", "discretisation_error", "finer", "next_grid",
+           "recheck", "resolved_estimate"]
+
+#: Largest RK4 grid verification refines to.
+MAX_VERIFY_STEPS = 1 << 20
+
+
+def recheck(problem: Problem, c: NDArray[np.float64], target: NDArray[np.float64] | None
+            ) -> tuple[float, float, NDArray[np.float64]]:
+    """The motion at ``c`` re-evaluated from ``c`` alone: ``(||e||, estimate, e)``.
+
+    RK4 is of order 4, so ``K_N - K = (16/15) (K_N - K_2N)`` to leading order; with a task
+    the estimate is of the task error, ``(16/15) ||e(K_N) - e(K_2N)||``. Infinity where a value
+    is not finite. For a stationary arm (no motion to integrate) the estimate is 0 and ``e``
+    is that of the kinematics. Without a ``target`` (no task) ``e`` is ``K_grid(c)``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on the RK4 grid to re-check.
+    c : ndarray, shape (s,)
+        The endogenous configuration.
+    target : ndarray or None
+        The target ``y_d`` (None only for a problem without a task).
+
+    Returns
+    -------
+    tuple of (float, float, ndarray)
+        ``||e||`` on the grid, the estimate of ``||e(K(c)) - e(K_grid(c))||`` from the grid
+        twice as fine, and ``e``.
+
+    Raises
+    ------
+    InvalidInputError
+        ``target`` is None for a problem with a task.
+    """
+    if target is None:
+        if problem.task is not None:
+            raise InvalidInputError("target", target, "the task's target (the estimate is of "
+                                    "the task error)")
+        target = np.zeros(problem.r)
+    if problem.n == 0:
+        e = problem.task_error(problem.kinematics(c), target)
+        return norm(e), 0.0, e
+    out = problem.engine.recheck(v.own(np.asarray(c, dtype=np.float64))[None, :],
+                                 v.own(np.asarray(target, dtype=np.float64))[None, :],
+                                 problem.refined(2 * problem.steps))
+    return float(out[0, 0]), float(out[0, 1]), out[0, 2:].copy()
+
+
+def discretisation_error(problem: Problem, c: NDArray[np.float64],
+                         target: NDArray[np.float64] | None = None) -> float:
+    """Estimate of ``||K(c) - K_grid(c)||`` from the grid twice as fine (see :func:`recheck`).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its RK4 grid.
+    c : ndarray, shape (s,)
+        The endogenous configuration.
+    target : ndarray, optional
+        The task's target (with a task the estimate is of the task error).
+
+    Returns
+    -------
+    float
+        The estimate.
+    """
+    return recheck(problem, c, target)[1]
+
+
+def resolved_estimate(problem: Problem, c: NDArray[np.float64],
+                      target: NDArray[np.float64], err: float, delta: float
+                      ) -> tuple[float, int | None]:
+    """The discretisation estimate ``delta`` of :func:`recheck` where its premise holds.
+
+    On a grid that does not resolve the basis (:mod:`endoik.problem.resolution`) the motion
+    is re-checked on the coarsest grid that does, and the estimate becomes
+    ``|err_fine - err| + delta_fine`` when that is larger.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its RK4 grid.
+    c : ndarray, shape (s,)
+        The endogenous configuration.
+    target : ndarray
+        The target.
+    err, delta : float
+        ``||e||`` on the grid and the estimate of :func:`recheck`.
+
+    Returns
+    -------
+    tuple of (float, int or None)
+        The estimate and that grid's steps (the problem's own when it resolves the basis;
+        None when no grid within :data:`MAX_VERIFY_STEPS` does).
+    """
+    from endoik.problem.resolution import resolving_steps
+
+    fine = resolving_steps(problem, MAX_VERIFY_STEPS)
+    if fine is None or fine == problem.steps:
+        return delta, fine
+    err2, delta2, _e = recheck(problem.refined(fine), c, target)
+    return max(delta, abs(err2 - err) + delta2), fine
+
+
+def finer(problem: Problem, delta: float, tol: float, base: int) -> int | None:
+    """A grid whose discretisation error should be about ``tol / 10``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its current grid.
+    delta, tol : float
+        The current discretisation estimate and the tolerance.
+    base : int
+        The steps of the grid the solve started on (at most 64 times as many are taken).
+
+    Returns
+    -------
+    int or None
+        The steps of the finer grid, or None past the limit.
+    """
+    ratio = delta / (0.1 * tol) if math.isfinite(delta) else 16.0 ** 4
+    factor = min(16.0, max(2.0, ratio ** 0.25))
+    steps = math.ceil(problem.steps * factor)
+    if steps > min(MAX_VERIFY_STEPS, 64 * base):
+        return None
+    return steps
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What verification decided about a converged motion on its grid.
+
+    Parameters
+    ----------
+    done : bool
+        Verification is over (the motion is verified, or its grid is too coarse).
+    coarse : bool
+        The grid is too coarse for ``tol``: the status becomes ``discretisation``.
+    delta : float
+        The discretisation estimate (made good where the grid does not resolve the basis).
+    steps : int or None
+        The grid to go on on (None: the current one).
+    tol : float
+        The tolerance to iterate to when the iteration goes on.
+    counted : bool
+        Whether a refinement was counted.
+    """
+
+    done: bool
+    coarse: bool = False
+    delta: float = 0.0
+    steps: int | None = None
+    tol: float = 0.0
+    counted: bool = False
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The facts :func:`next_grid` decides on.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its current grid.
+    c, target : ndarray
+        The motion's configuration and its target.
+    err, delta : float
+        ``||e||`` on the grid and the discretisation estimate.
+    tol : float
+        The tolerance of the solve.
+    refinements, max_refinements : int
+        Refinements made so far, and the most allowed.
+    base : int
+        The steps of the grid the solve started on.
+    """
+
+    problem: Problem
+    c: NDArray[np.float64]
+    target: NDArray[np.float64]
+    err: float
+    delta: float
+    tol: float
+    refinements: int
+    max_refinements: int
+    base: int
+
+
+def next_grid(g: Grid, *, count_unrefinable: bool = True) -> Verdict:
+    """How a converged iteration goes on after its grid's re-check.
+
+    Verified when ``err + delta <= tol`` on a grid that resolves the basis; otherwise, within
+    ``max_refinements``, on the grid that resolves the basis (to ``tol / 2``), on the same grid
+    to ``tol - 2 delta`` when ``delta <= tol / 4``, or on a finer grid (see :func:`finer`)
+    to ``tol / 2``; else the grid is too coarse.
+
+    Parameters
+    ----------
+    g : Grid
+        The facts of the re-check.
+    count_unrefinable : bool
+        Whether a grid that cannot be made finer counts as a refinement tried.
+
+    Returns
+    -------
+    Verdict
+        What to do next.
+    """
+    delta, fine = g.delta, g.problem.steps
+    if g.err + delta <= g.tol:
+        delta, resolving = resolved_estimate(g.problem, g.c, g.target, g.err, delta)
+        if resolving is None:
+            return Verdict(done=True, coarse=True, delta=delta)
+        fine = resolving
+        if g.err + delta <= g.tol:
+            return Verdict(done=True, delta=delta)
+    if g.refinements >= g.max_refinements:
+        return Verdict(done=True, coarse=True, delta=delta)
+    if fine != g.problem.steps:  # the basis is not resolved
+        return Verdict(done=False, delta=delta, steps=fine, tol=0.5 * g.tol, counted=True)
+    if delta <= 0.25 * g.tol:  # the grid is fine: iterate a little further
+        return Verdict(done=False, delta=delta, tol=g.tol - 2.0 * delta, counted=True)
+    steps = finer(g.problem, delta, g.tol, g.base) if g.problem.n else None
+    if steps is None:
+        return Verdict(done=True, coarse=True, delta=delta, counted=count_unrefinable)
+    return Verdict(done=False, delta=delta, steps=steps, tol=0.5 * g.tol, counted=True)
