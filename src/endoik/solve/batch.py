@@ -33,6 +33,10 @@ if TYPE_CHECKING:
 __all__ = ["solve_many"]
 
 Array = NDArray[np.float64]
+#: The :class:`Status` member of each engine code, for an array of codes.
+_MEMBERS = np.empty(max(x.code for x in Status) + 1, dtype=object)
+for _member in Status:
+    _MEMBERS[_member.code] = _member
 
 
 @counting_compiles
@@ -194,7 +198,7 @@ def _batch(facts: _BatchFacts, C: Array, errors: Array | None, elapsed: float, Y
     """The batch of ``facts`` (its messages written when first read)."""
     stats = facts.stats
     return BatchResult._deferred({
-        "status": Status.names(facts.codes), "iterations": stats[:, 1].astype(np.int64),
+        "status": _MEMBERS[facts.codes], "iterations": stats[:, 1].astype(np.int64),
         "final_error": facts.final, "c": C, "evaluations": stats[:, 2].astype(np.int64),
         "error_norms": errors, "settings": facts.st, "time_s": elapsed,
         "targets": Y, "c0": C0, "discretisation_error": facts.delta, "compile_s": compile_s,

@@ -25,8 +25,18 @@ _F64 = np.dtype(np.float64)
 
 
 def timed(result: SolveResult) -> SolveResult:
-    """A converged result of a problem with ``timing == "auto"`` timed to its speed limits
-    (:func:`endoik.retime`); any other result as it is."""
+    """A converged result of a problem with ``timing == "auto"`` timed to its speed limits.
+
+    Parameters
+    ----------
+    result : SolveResult
+        A solve's result.
+
+    Returns
+    -------
+    SolveResult
+        Timed by :func:`endoik.retime`, or ``result`` itself for any other result.
+    """
     if getattr(result.problem, "timing", "fixed") != "auto" or result.status != _CONVERGED:
         return result
     from endoik.solve.timing import retime
@@ -35,28 +45,80 @@ def timed(result: SolveResult) -> SolveResult:
 
 
 def check_problem(problem: Any) -> Problem:
+    """The problem of a solve, checked to be one.
+
+    Parameters
+    ----------
+    problem : Problem
+        What the caller passed.
+
+    Returns
+    -------
+    Problem
+        ``problem``.
+
+    Raises
+    ------
+    InvalidTypeError
+        ``problem`` is not an :class:`endoik.Problem`.
+    """
     if not isinstance(problem, Problem):
         raise InvalidTypeError("problem", problem, "an endoik.Problem")
     return problem
 
 
 def load(problem: Problem) -> float:
-    """Generate or load the problem's kernel module outside a solve's time; the seconds that
-    took (now or before, when no solve reported them yet)."""
+    """Generate or load the problem's kernel module outside a solve's time.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+
+    Returns
+    -------
+    float
+        The seconds that took (now or before, when no solve reported them yet).
+    """
     return problem._engine.take_load_s()
 
 
 def start(problem: Problem, c0: Any) -> NDArray[np.float64]:
-    return problem.default_start() if c0 is None else problem.config(c0, "c0")
+    """The start of a solve, checked.
 
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    c0 : array_like or None
+        The start (None: :meth:`Problem.default_start`).
+
+    Returns
+    -------
+    ndarray, shape (s,)
+        The start.
+    """
+    return problem.default_start() if c0 is None else problem.config(c0, "c0")
 
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 
 def counting_compiles(func: _F) -> _F:
-    """``func`` whose result (a SolveResult or BatchResult) has Numba's compile seconds during
-    the call added to its ``compile_s`` (kernels compile at their first call, in the solve)."""
+    """``func`` with Numba's compile seconds during the call added to its result's ``compile_s``.
+
+    Kernels compile at their first call, within the solve.
+
+    Parameters
+    ----------
+    func : callable
+        A solve function returning a SolveResult or a BatchResult.
+
+    Returns
+    -------
+    callable
+        The wrapped function.
+    """
 
     @functools.wraps(func)
     def counted(*args: Any, **kwargs: Any) -> Any:
@@ -69,10 +131,26 @@ def counting_compiles(func: _F) -> _F:
     return cast(_F, counted)
 
 
-
 def target_of(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:
-    """The target checked (:meth:`Problem.target`); a writable float vector of the right
-    length ``r`` is taken as it is, its finiteness checked by the compiled loop."""
+    """The target checked (:meth:`Problem.target`).
+
+    A writable float vector of the right length ``r`` is taken as it is, its finiteness
+    checked by the compiled loop.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    target : array_like
+        The target.
+    r : int
+        The task space's dimension.
+
+    Returns
+    -------
+    ndarray, shape (r,)
+        The target.
+    """
     if type(target) is np.ndarray and target.dtype is _F64 and target.shape == (r,) and \
             problem.task is None and v.owned(target):
         return target
@@ -80,17 +158,51 @@ def target_of(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:
 
 
 def c0_of(problem: Problem, c0: Any) -> NDArray[np.float64]:
-    """The start checked (:meth:`Problem.config`), as :func:`target_of`; None is the default."""
+    """The start checked (:meth:`Problem.config`), as :func:`target_of`.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    c0 : array_like or None
+        The start (None: the default start).
+
+    Returns
+    -------
+    ndarray, shape (s,)
+        The start.
+    """
     if type(c0) is np.ndarray and c0.dtype is _F64 and c0.shape == (problem.s,) and \
             v.owned(c0):
         return c0
     return start(problem, c0)
 
 
-
 def matrix_rows(name: str, value: Any, cols: int, rows: int | None = None
                  ) -> NDArray[np.float64]:
-    """A finite (P, cols) float array (one row of length cols is taken as P rows when given)."""
+    """A finite (P, cols) float array (one row of length cols is taken as P rows when given).
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, for the errors.
+    value : array_like
+        The rows.
+    cols : int
+        The length of a row.
+    rows : int, optional
+        The number of rows required.
+
+    Returns
+    -------
+    ndarray, shape (P, cols)
+        The rows, owned.
+
+    Raises
+    ------
+    ShapeError, NonFiniteError
+        Rows of the wrong shape, or not finite.
+    """
     arr = v.array(name, value)
     if arr.ndim == 1 and rows is not None:
         arr = np.tile(v.vector(name, arr, cols), (rows, 1))
@@ -104,10 +216,26 @@ def matrix_rows(name: str, value: Any, cols: int, rows: int | None = None
     return v.own(arr)
 
 
-
 def task_targets(problem: Problem, targets: Any) -> NDArray[np.float64]:
-    """Rows of flat targets for a problem with a task: a sequence of what
-    :meth:`Problem.target` accepts (4x4 poses for a pose task), or rows already flat."""
+    """Rows of flat targets for a problem with a task.
+
+    Parameters
+    ----------
+    problem : Problem
+        A problem with a task.
+    targets : sequence
+        What :meth:`Problem.target` accepts (4x4 poses for a pose task), or rows already flat.
+
+    Returns
+    -------
+    ndarray, shape (P, r)
+        The flat targets.
+
+    Raises
+    ------
+    InvalidTypeError, ShapeError
+        Not a sequence of targets.
+    """
     if isinstance(targets, (str, bytes)):
         raise InvalidTypeError("targets", targets, "a sequence of targets")
     try:

@@ -29,7 +29,21 @@ UNSTICK = 8
 
 
 class Iteration:
-    """The state of one constrained solve on one grid (rebased onto a finer one)."""
+    """The state of one constrained solve on one grid (rebased onto a finer one).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its grid.
+    bc : BoundConstraints
+        The constraints bound to that grid.
+    obj : BoundMinNorm or None
+        The objective.
+    st : StepOptions
+        The iteration's numbers.
+    yd, c : ndarray
+        The target and the start.
+    """
 
     def __init__(self, problem: Any, bc: BoundConstraints, obj: BoundMinNorm | None,
                  st: StepOptions, yd: Array, c: Array) -> None:
@@ -321,7 +335,24 @@ class Iteration:
 
 def summary(bc: BoundConstraints, comps: Sequence[int] | NDArray[np.int64], rows: Rows | None,
              active_rows: NDArray[np.int64] | None = None) -> list[str]:
-    """Labels of ``comps`` with the time span of their active rows."""
+    """Labels of ``comps`` with the time span of their active rows.
+
+    Parameters
+    ----------
+    bc : BoundConstraints
+        The constraints.
+    comps : sequence of int
+        The components to name.
+    rows : Rows or None
+        The rows of the last step.
+    active_rows : ndarray of int, optional
+        The rows active at the last step.
+
+    Returns
+    -------
+    list of str
+        The labels.
+    """
     out = []
     for comp in sorted(set(int(k) for k in comps)):
         label = bc.labels[comp]
@@ -338,7 +369,17 @@ def summary(bc: BoundConstraints, comps: Sequence[int] | NDArray[np.int64], rows
 
 class RowsAt:
     """``rows_for(radius)`` at one ``c``: the rows of ``bc`` a step of that length could
-    violate, remembering the widest set fetched (``last``)."""
+    violate, remembering the widest set fetched (``last``).
+
+    Parameters
+    ----------
+    bc : BoundConstraints
+        The constraints.
+    c : ndarray
+        The configuration.
+    guess : float
+        The radius fetched at least.
+    """
 
     def __init__(self, bc: BoundConstraints, c: Array, guess: float = 0.0) -> None:
         self.bc, self.c = bc, c

@@ -32,7 +32,27 @@ ACTIVE_TOL = 1e-4
 
 @dataclass(frozen=True)
 class StepOptions:
-    """The numbers the constrained iteration runs on (from :class:`~endoik.Settings`)."""
+    """The numbers the constrained iteration runs on (from :class:`~endoik.Settings`).
+
+    Parameters
+    ----------
+    inverse : str
+        The inverse's name.
+    kappa, rcond : float
+        The inverse's parameters.
+    adaptive : bool
+        Whether the step is adaptive.
+    h, h_max, grow, shrink, h_min : float
+        The step rule's numbers.
+    tol, ctol : float
+        The tolerances of the task and of the constraints.
+    max_iter, factor, window : int
+        The iteration limit, the check grid's refinement and the stall window.
+    stall_rtol : float
+        The stall test's relative decrease.
+    time_limit, div_bound : float or None
+        The wall-time limit and the divergence bound.
+    """
 
     inverse: str
     kappa: float
@@ -55,6 +75,26 @@ class StepOptions:
 
 def step_options(st: Settings, *, ctol: float, factor: int, window: int,
                  stall_rtol: float) -> StepOptions:
+    """The numbers of the constrained iteration from the settings of iteration (17).
+
+    Parameters
+    ----------
+    st : Settings
+        The settings.
+    ctol, factor, window, stall_rtol
+        The constraints' tolerance, the check grid's refinement and the stall test (see
+        :func:`endoik.solve.constrained.solve_constrained`).
+
+    Returns
+    -------
+    StepOptions
+        The numbers.
+
+    Raises
+    ------
+    InvalidInputError
+        A value out of range (the exception names it).
+    """
     h_max, grow, shrink, h_min = st.step.engine()
     return StepOptions(
         inverse=st.inverse.name, kappa=float(st.inverse.kappa), rcond=float(st.inverse.rcond),
@@ -68,6 +108,22 @@ def step_options(st: Settings, *, ctol: float, factor: int, window: int,
 
 @dataclass
 class Step:
+    """One step of the constrained iteration.
+
+    Parameters
+    ----------
+    dc : ndarray
+        The step.
+    mode : str
+        How it was found: ``"free"``, ``"qp"``, ``"task-equality"`` or ``"elastic"``.
+    active : ndarray of int
+        The rows with a positive multiplier.
+    slack : float
+        The uniform relaxation the linearised constraints needed (0: none).
+    pred, pred_free : float
+        The predicted decrease of ``||e||``, and that of the unconstrained step.
+    """
+
     dc: Array
     mode: str  # "free", "qp", "task-equality", "elastic"
     active: NDArray[np.int64]  # row indices with a positive multiplier
@@ -79,7 +135,22 @@ class Step:
 def qp(H: Array, f: Array, G: Array | None, hb: Array | None, A: Array | None = None,
         b: Array | None = None) -> tuple[Array | None, Array]:
     """``min x'Hx/2 + f'x`` s.t. ``G x <= hb``, ``A x = b`` by DAQP (qpsolvers); returns the
-    minimiser (None when infeasible) and the inequality multipliers."""
+    minimiser (None when infeasible) and the inequality multipliers.
+
+    Parameters
+    ----------
+    H, f : ndarray
+        The quadratic and linear terms.
+    G, hb : ndarray or None
+        The inequality rows.
+    A, b : ndarray or None
+        The equality rows.
+
+    Returns
+    -------
+    tuple of (ndarray or None, ndarray)
+        The minimiser (None when infeasible) and the inequality multipliers.
+    """
     from qpsolvers import Problem as QProblem
     from qpsolvers import solve_problem
 
@@ -115,7 +186,17 @@ class _Local:
 
 
 class Stepper:
-    """Builds and solves the step's QP for one problem, inverse and objective."""
+    """Builds and solves the step's QP for one problem, inverse and objective.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem (its metric ``M``).
+    st : StepOptions
+        The iteration's numbers.
+    obj : BoundMinNorm or None
+        The objective, bound to the problem.
+    """
 
     def __init__(self, problem: Any, st: StepOptions, obj: BoundMinNorm | None) -> None:
         self.M = np.asarray(problem.M, dtype=np.float64)
@@ -299,7 +380,22 @@ def kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | N
     positive (a local minimum on the constraints' boundary), ``"interior"`` where none is
     needed (a stationary point of ``||e||`` itself), ``"none"`` where it is not stationary;
     with, for ``"none"``, the residual ``-(J' e + G_a' mu)``, a direction that lowers
-    ``||e||`` and keeps the active rows (NNLS's optimality: ``G_a r <= 0``)."""
+    ``||e||`` and keeps the active rows (NNLS's optimality: ``G_a r <= 0``).
+
+    Parameters
+    ----------
+    J : ndarray
+        The task Jacobian.
+    e : ndarray
+        The task error.
+    rows : Rows or None
+        The constraint rows at ``c``.
+
+    Returns
+    -------
+    tuple of (str, ndarray or None)
+        The kind of point and, for ``"none"``, the direction.
+    """
     from scipy.optimize import nnls
 
     grad = J.T @ e
@@ -324,14 +420,38 @@ def kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | N
 
 def normalised(rows: Rows) -> tuple[Array, Array]:
     """Rows ``G dc <= -(g + margin)`` scaled to unit gradient (rows without a gradient keep
-    ``0 dc <= -(g + margin)``)."""
+    ``0 dc <= -(g + margin)``).
+
+    Parameters
+    ----------
+    rows : Rows
+        The linearised rows.
+
+    Returns
+    -------
+    tuple of (ndarray, ndarray)
+        The scaled gradients and right-hand sides.
+    """
     norms = np.linalg.norm(rows.G, axis=1)
     scale = np.where(norms > 0, 1.0 / np.where(norms > 0, norms, 1.0), 1.0)
     return rows.G * scale[:, None], -(rows.g + rows.margin) * scale
 
 
 def pred(J: Array, e: Array, dc: Array, h: float, err: float) -> float:
-    """Predicted decrease of ``||e||`` by a step scaled back to ``h = 1``."""
+    """Predicted decrease of ``||e||`` by a step scaled back to ``h = 1``.
+
+    Parameters
+    ----------
+    J, e, dc : ndarray
+        The Jacobian, the error and the step.
+    h, err : float
+        The step length and ``||e||``.
+
+    Returns
+    -------
+    float
+        ``||e|| - ||e + J dc / h||``.
+    """
     return err - float(np.linalg.norm(e + J @ dc / h))
 
 

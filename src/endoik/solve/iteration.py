@@ -37,7 +37,36 @@ _CONVERGED = Status.CONVERGED
 
 @dataclass
 class Run:
-    """The state of one solve across its loop calls and verification passes."""
+    """The state of one solve across its loop calls and verification passes.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its current grid.
+    c, target : ndarray
+        The iterate (updated in place) and the target.
+    st : Settings
+        The settings.
+    errors, stats, e, y : ndarray
+        The compiled loop's buffers: ``||e||`` per iteration, its statistics, the final error
+        and output.
+    h : float
+        The step length to go on with.
+    it : int
+        Iterations so far.
+    div : float
+        The divergence bound (-1: from ``||e0||``).
+    status : Status or None
+        How the last loop call ended.
+    delta : float
+        The discretisation estimate.
+    refinements : int
+        Refinements made.
+    t_start : float
+        When the solve began (``time.perf_counter``).
+    err, curvature : float
+        ``||e||`` and the second-order test's curvature.
+    """
 
     problem: Problem
     c: NDArray[np.float64]

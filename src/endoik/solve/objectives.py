@@ -35,6 +35,23 @@ class MinNorm:
     projected distance to ``c_ref`` removed per iteration (None: the step size ``h``, so that
     the task and the objective advance alike); ``tol`` the optimality tolerance
     (the ``W``-norm of the projected gradient of the objective), default the solve's ``tol``.
+
+    Parameters
+    ----------
+    ref : array_like, optional
+        ``c_ref`` (s,).
+    weight : array_like or float, optional
+        ``W``.
+    rate : float, optional
+        The fraction removed per iteration.
+    tol : float, optional
+        The optimality tolerance.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> ek.MinNorm(rate=0.5).rate
+    0.5
     """
 
     ref: Any = None
@@ -89,7 +106,17 @@ class MinNorm:
 
 @dataclass(frozen=True)
 class BoundMinNorm:
-    """:class:`MinNorm` bound to one problem: ``ref`` (s,), ``W`` (s, s)."""
+    """:class:`MinNorm` bound to one problem: ``ref`` (s,), ``W`` (s, s).
+
+    Parameters
+    ----------
+    spec : MinNorm
+        The objective.
+    ref : ndarray, shape (s,)
+        ``c_ref``.
+    W : ndarray, shape (s, s)
+        The weight.
+    """
 
     spec: MinNorm
     ref: Array
@@ -111,6 +138,18 @@ def objective_from_dict(data: Mapping[str, Any] | str | None, *,
 
     ``"min-norm"`` (or ``{kind = "min-norm", ref = [...], weight = ..., rate = ..., tol =
     ...}``) gives :class:`MinNorm`; None or ``"none"`` gives None.
+
+    Parameters
+    ----------
+    data : mapping or str or None
+        The table or the word.
+    source : str
+        Where it comes from, for the errors.
+
+    Returns
+    -------
+    MinNorm or None
+        The objective.
     """
     if data is None:
         return None

@@ -160,7 +160,13 @@ def _validated(o: Options) -> Settings:
 
 
 class SolveKeywords(TypedDict, total=False):
-    """The keywords of :func:`endoik.solve` (the fields of :class:`Options`)."""
+    """The keywords of :func:`endoik.solve` (the fields of :class:`Options`).
+
+    Parameters
+    ----------
+    **settings
+        The fields of :class:`Options` of the same names.
+    """
 
     inverse: Inverse | str | None
     step: StepRule | str | None
@@ -183,7 +189,13 @@ class SolveKeywords(TypedDict, total=False):
 
 
 class ManyKeywords(TypedDict, total=False):
-    """The keywords of :func:`endoik.solve_many`."""
+    """The keywords of :func:`endoik.solve_many`.
+
+    Parameters
+    ----------
+    **settings
+        The fields of :class:`Options` of the same names.
+    """
 
     inverse: Inverse | str | None
     step: StepRule | str | None
@@ -203,7 +215,13 @@ class ManyKeywords(TypedDict, total=False):
 
 
 class FlowKeywords(TypedDict, total=False):
-    """The keywords of :func:`endoik.solve_flow`."""
+    """The keywords of :func:`endoik.solve_flow`.
+
+    Parameters
+    ----------
+    **settings
+        The fields of :class:`Options` of the same names.
+    """
 
     inverse: Inverse | str | None
     kappa: float | None
@@ -217,7 +235,13 @@ class FlowKeywords(TypedDict, total=False):
 
 
 class ConstrainedKeywords(TypedDict, total=False):
-    """The keywords of :func:`endoik.solve_constrained`."""
+    """The keywords of :func:`endoik.solve_constrained`.
+
+    Parameters
+    ----------
+    **settings
+        The fields of :class:`Options` of the same names.
+    """
 
     inverse: Inverse | str | None
     step: StepRule | str | None
@@ -366,7 +390,17 @@ def loop_options(st: Settings, *, it0: int, it_end: int, h: float, div: float,
 
 
 class Prepared(NamedTuple):
-    """Settings and the first loop call's option arrays (never written by the kernels)."""
+    """Settings and the first loop call's option arrays (never written by the kernels).
+
+    Parameters
+    ----------
+    st : Settings
+        The settings.
+    iopt, fopt : ndarray
+        The loop's integer and float options.
+    stats0 : ndarray
+        The loop's statistics before its first call (read-only).
+    """
 
     st: Settings
     iopt: NDArray[np.int64]

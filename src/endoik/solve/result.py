@@ -24,7 +24,18 @@ Array = NDArray[np.float64]
 
 
 def norm(e: Any) -> float:
-    """``||e||`` without floating-point warnings: NaN or infinity is a status, not a fault."""
+    """``||e||`` without floating-point warnings: NaN or infinity is a status, not a fault.
+
+    Parameters
+    ----------
+    e : array_like
+        The vector.
+
+    Returns
+    -------
+    float
+        Its Euclidean norm (NaN or infinity where it holds them).
+    """
     with np.errstate(over="ignore", invalid="ignore"):
         return float(np.linalg.norm(np.asarray(e, dtype=np.float64)))
 
@@ -33,7 +44,7 @@ def norm(e: Any) -> float:
 class Settings:
     """The validated settings of a solve of iteration (17).
 
-    Attributes
+    Parameters
     ----------
     inverse : Inverse
         The Jacobian inverse (SRI, PseudoInverse, Transpose).
@@ -52,6 +63,13 @@ class Settings:
     max_refinements : int
         How many times the grid may be refined (or the tolerance tightened) during
         verification.
+
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> ek.Options(kappa=0.5, h=0.1).settings.max_iter
+    10000
     """
 
     inverse: Inverse
@@ -73,7 +91,28 @@ class Settings:
 
 @dataclass(frozen=True)
 class FlowSettings:
-    """The validated settings of a solve of the flow (16) (see :func:`endoik.solve_flow`)."""
+    """The validated settings of a solve of the flow (16) (see :func:`endoik.solve_flow`).
+
+    Parameters
+    ----------
+    inverse : Inverse
+        The flow's SRI inverse.
+    gamma : float
+        The gain of (16).
+    tol, theta_max, rtol, atol : float
+        The tolerance, the horizon and SciPy's tolerances.
+    method : str
+        SciPy's integration method.
+    verify : bool
+        Whether the motion is verified beyond the RK4 grid.
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> pr = ek.Problem(ek.models.chained_form(3), ek.Basis.fourier(1, T=1.0))
+    >>> ek.solve_flow(pr, [1.0, 1.0, 1.0]).settings.method
+    'LSODA'
+    """
 
     inverse: Inverse
     gamma: float
@@ -95,7 +134,7 @@ class FlowSettings:
 class SolveResult:
     """Outcome of one solve. Print it for a summary; :attr:`status` says how it ended.
 
-    Attributes
+    Parameters
     ----------
     status : Status
         How the solve ended; ``converged`` only when the motion (not only its RK4 grid) reaches
@@ -132,6 +171,15 @@ class SolveResult:
     details : dict
         Facts of the run (the divergence bound used, the final step length, the last
         stationarity measure).
+
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> pr = ek.Problem(ek.models.chained_form(3), ek.Basis.fourier(1, T=1.0))
+    >>> res = ek.solve(pr, [1.0, 1.0, 1.0])
+    >>> res.status, res.c.shape
+    (<Status.CONVERGED: 'converged'>, (9,))
     """
 
     status: Status
@@ -240,7 +288,7 @@ class SolveResult:
 class ConstrainedResult(SolveResult):
     """A :class:`~endoik.SolveResult` with the constraints' account.
 
-    Attributes
+    Parameters
     ----------
     binding : tuple of str
         Labels of the constraint components active at the returned ``c`` (within
@@ -252,6 +300,15 @@ class ConstrainedResult(SolveResult):
         bound valid between samples), ``at`` (its time) and ``active``.
     objective_value : float or None
         ``||c - c_ref||_W^2`` at ``c`` for a :class:`~endoik.solve.objectives.MinNorm` objective.
+
+
+    Examples
+    --------
+    >>> import endoik as ek
+    >>> pr = ek.Problem(ek.models.chained_form(3), ek.Basis.fourier(1, T=1.0))
+    >>> res = ek.solve(pr, [1.0, 1.0, 1.0], objective=ek.MinNorm())
+    >>> isinstance(res, ek.ConstrainedResult), res.binding
+    (True, ())
     """
 
     binding: tuple[str, ...] = ()
@@ -268,7 +325,18 @@ class ConstrainedResult(SolveResult):
 
 
 def finite(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (valid JSON for any reader)."""
+    """``value`` with every non-finite float replaced by None (valid JSON for any reader).
+
+    Parameters
+    ----------
+    value : object
+        A float, or a dict, list or tuple of them.
+
+    Returns
+    -------
+    object
+        ``value`` with non-finite floats as None (tuples as lists).
+    """
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
@@ -284,9 +352,41 @@ class BatchResult:
 
     Row ``i`` equals :func:`endoik.solve` of ``(targets[i], c0[i])`` bit for bit, verification
     included.
+
+
+    Parameters
+    ----------
+    status : ndarray of Status, shape (P,)
+        How each solve ended (an object array of :class:`~endoik.Status` members, each equal
+        to its name).
+    iterations, evaluations : ndarray of int, shape (P,)
+        Iterations and kinematics evaluations per solve.
+    final_error, discretisation_error : ndarray, shape (P,)
+        ``||e||`` on the RK4 grid and the discretisation estimate per solve.
+    c : ndarray, shape (P, s)
+        The configurations reached.
+    error_norms : ndarray or None
+        The error histories, when recorded.
+    settings : Settings
+        What was asked for.
+    time_s, compile_s : float
+        Seconds solving, and loading or compiling kernels.
+    targets, c0 : ndarray
+        The targets and the starts.
+    messages : tuple of str
+        Each solve's status in words.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import endoik as ek
+    >>> pr = ek.Problem(ek.models.chained_form(3), ek.Basis.fourier(1, T=1.0))
+    >>> batch = ek.solve_many(pr, np.array([[1.0, 1.0, 1.0]]))
+    >>> batch.status[0] == "converged", batch.status[0] is ek.Status.CONVERGED
+    (True, True)
     """
 
-    status: NDArray[np.str_]
+    status: NDArray[np.object_]
     iterations: NDArray[np.int64]
     final_error: Array
     c: Array

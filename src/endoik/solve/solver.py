@@ -15,13 +15,14 @@ import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from endoik.problem.problem import Problem
 from endoik.solve.batch import solve_many
 from endoik.solve.calls import c0_of, check_problem, counting_compiles, target_of, timed
 from endoik.solve.flow import solve_flow
 from endoik.solve.iteration import UNSETTLED, Run, finished
-from endoik.solve.options import MAX_ITER, Options, options_of, prepared
+from endoik.solve.options import MAX_ITER, Options, Prepared, options_of, prepared
 from endoik.solve.replay import Replay, replay
 from endoik.solve.restarts import restart_starts, restarted
 from endoik.solve.result import Settings, SolveResult
@@ -102,14 +103,22 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | N
     opts = options_of("endoik.solve", options, settings)
     if opts.restarts or opts.seed:
         return restarted(problem, target, c0, opts)
-    st, iopt, fopt, stats0 = prepared(opts)
-    n, _m, _p, r, dim = problem._sizes
-    yd = target_of(problem, target, r)
+    st = prepared(opts).st
+    yd = target_of(problem, target, problem._sizes[3])
     c_start = c0_of(problem, c0)
     if problem.constraints or opts.objective is not None:
         from endoik.solve.constrained import constrained
 
         return timed(constrained(problem, yd, c_start, opts, st))
+    return _iterated(problem, target, yd, c_start, prepared(opts))
+
+
+def _iterated(problem: Problem, target: Any, yd: NDArray[np.float64],
+              c_start: NDArray[np.float64], prep: Prepared) -> SolveResult:
+    """:func:`solve` of a problem without constraints: the compiled loop to the end (chunked
+    under a time limit), the stop settled and the motion verified."""
+    st, iopt, fopt, stats0 = prep
+    n, _m, _p, r, dim = problem._sizes
     engine = problem._engine
     compile_s = engine.take_load_s()
     t_start = time.perf_counter()

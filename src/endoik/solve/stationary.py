@@ -54,7 +54,7 @@ FULL_HESSIAN = 48
 class Point:
     """The first- and second-order facts at a point where the iteration stopped.
 
-    Attributes
+    Parameters
     ----------
     err : float
         ``||e||`` there.
@@ -99,7 +99,20 @@ def _error_jacobian(problem: Any, c: Array, target: Array) -> tuple[bool, Array,
 
 
 def error_norm(problem: Any, c: Array, target: Array) -> float:
-    """``||e(c)||`` on the problem's grid (infinity where a value is not finite)."""
+    """``||e(c)||`` on the problem's grid (infinity where a value is not finite).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its grid.
+    c, target : ndarray
+        The configuration and the target.
+
+    Returns
+    -------
+    float
+        ``||e(c)||``.
+    """
     ok, y, _J = problem.engine.forward(np.ascontiguousarray(c, dtype=np.float64), False)
     if not ok:
         return math.inf
@@ -214,7 +227,22 @@ def escape(problem: Any, c: Array, target: Array, point: Point) -> tuple[Array, 
     (both orientations tried), and its ``||e||``; None where none was found.
 
     The first trial length is where the quadratic model ``||e||^2 / 2 + mu t^2 / 2`` would
-    reach 0, ``t = ||e|| / sqrt(-mu)``, at most ``max(1, ||c||_M)``."""
+    reach 0, ``t = ||e|| / sqrt(-mu)``, at most ``max(1, ||c||_M)``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its grid.
+    c, target : ndarray
+        The configuration and the target.
+    point : Point
+        The facts at ``c`` (see :func:`examine`).
+
+    Returns
+    -------
+    tuple of (ndarray, float) or None
+        The point and its ``||e||``, or None where none is found.
+    """
     if point.direction is None:
         return None
     M = np.asarray(problem.M, dtype=np.float64)
@@ -234,7 +262,22 @@ def escape(problem: Any, c: Array, target: Array, point: Point) -> tuple[Array, 
 def descend(problem: Any, c: Array, target: Array, point: Point) -> tuple[Array, float] | None:
     """One step of steepest descent of ``||e||^2 / 2`` in the metric M from ``c``, with a
     line search from the length that minimises the linearised ``||e + t J d||`` (see
-    :func:`escape` for the result)."""
+    :func:`escape` for the result).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its grid.
+    c, target : ndarray
+        The configuration and the target.
+    point : Point
+        The facts at ``c`` (see :func:`examine`).
+
+    Returns
+    -------
+    tuple of (ndarray, float) or None
+        The point and its ``||e||``, or None where none is found.
+    """
     Minv = np.asarray(problem.Minv, dtype=np.float64)
     d = -(Minv @ point.gradient)
     ok, _e, G = _error_jacobian(problem, c, target)
@@ -252,7 +295,24 @@ def polish(problem: Any, c: Array, target: Array, err0: float, *, max_nfev: int 
     """A local minimiser of ``||e||^2`` from ``c`` by SciPy's trust-region least squares on the
     compiled error and Jacobian (at most ``max_nfev`` evaluations), where its ``||e||`` is
     below ``err0`` (see :func:`escape`): the method beside the iteration that tells a point
-    where the iteration cycles from a local minimum of ``||e||``."""
+    where the iteration cycles from a local minimum of ``||e||``.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its grid.
+    c, target : ndarray
+        The configuration and the target.
+    err0 : float
+        ``||e||`` at ``c``.
+    max_nfev : int
+        The least-squares solver's evaluation limit.
+
+    Returns
+    -------
+    tuple of (ndarray, float) or None
+        The minimiser and its ``||e||``, or None where it is no better than ``c``.
+    """
     from scipy.optimize import least_squares
 
     cache: dict[bytes, tuple[bool, Array, Array]] = {}

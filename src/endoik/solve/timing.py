@@ -128,7 +128,22 @@ def largest_ratio(problem: Any, c: Any, *, velocity: Any = None, acceleration: A
 def time_scale(problem: Any, c: Any, *, velocity: Any = None, acceleration: Any = None
                ) -> float:
     """The factor ``s`` of the shortest horizon ``s T`` meeting the limits (module docstring);
-    0 for a motion that does not move."""
+    0 for a motion that does not move.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    c : array_like
+        The motion's configuration.
+    velocity, acceleration : optional
+        The speed limits (default the model's).
+
+    Returns
+    -------
+    float
+        The factor ``s``.
+    """
     r = largest_ratio(problem, c, velocity=velocity, acceleration=acceleration)
     return max(r["velocity_max"], math.sqrt(r["acceleration_max"]))
 
