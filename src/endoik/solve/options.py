@@ -88,7 +88,7 @@ class Options:
     >>> ek.Options(tol=-1.0)
     Traceback (most recent call last):
     ...
-    endoik.errors.InvalidInputError: tol: expected a number in (0.0, inf), got -1.0
+    endoik.errors.InvalidInputError: tol: expected a number in (0.0, inf], got -1.0
     """
 
     inverse: Inverse | str | None = None

@@ -42,7 +42,7 @@ class Replay:
     >>> import endoik as ek
     >>> pr = ek.Problem(ek.models.chained_form(3), ek.Basis.fourier(1, T=1.0))
     >>> ek.replay(pr, [1.0, 1.0, 1.0], iterations=3, kappa=0.5, h=0.1).c.shape
-    (4, 9)
+    (4, 6)
     """
 
     c: NDArray[np.float64]

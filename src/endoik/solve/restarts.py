@@ -48,7 +48,7 @@ def restart_starts(problem: Problem, c0: Any, count: int, seed: int = 0
     >>> import endoik as ek
     >>> pr = ek.Problem(ek.models.chained_form(3), ek.Basis.fourier(1, T=1.0))
     >>> ek.restart_starts(pr, None, 2, seed=1).shape
-    (2, 9)
+    (2, 6)
     """
     from endoik.constraints import JointLimits
 

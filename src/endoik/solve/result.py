@@ -179,7 +179,7 @@ class SolveResult:
     >>> pr = ek.Problem(ek.models.chained_form(3), ek.Basis.fourier(1, T=1.0))
     >>> res = ek.solve(pr, [1.0, 1.0, 1.0])
     >>> res.status, res.c.shape
-    (<Status.CONVERGED: 'converged'>, (9,))
+    (<Status.CONVERGED: 'converged'>, (6,))
     """
 
     status: Status
