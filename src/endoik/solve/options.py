@@ -23,9 +23,23 @@ from endoik.solve.objectives import MinNorm
 from endoik.solve.result import Settings
 from endoik.solve.strategies import Inverse, StepRule, resolve
 
-__all__ = ["FLOW_METHODS", "KEYWORDS", "LOOP_FIELDS", "MAX_ITER", "ConstrainedKeywords",
-           "FlowKeywords", "ManyKeywords", "Options", "Prepared", "SolveKeywords", "loop_options",
-           "options_of", "prepared", "unsupported"]
+__all__ = [
+    "FLOW_METHODS",
+    "KEYWORDS",
+    "LOOP_FIELDS",
+    "MAX_ITER",
+    "ConstrainedKeywords",
+    "FlowKeywords",
+    "ManyKeywords",
+    "Options",
+    "Prepared",
+    "SolveKeywords",
+    "UnknownSettingError",
+    "loop_options",
+    "options_of",
+    "prepared",
+    "unsupported",
+]
 
 #: Largest accepted ``max_iter`` (the error history alone then takes 80 MB).
 MAX_ITER = 10_000_000
@@ -274,6 +288,31 @@ KEYWORDS: dict[str, frozenset[str]] = {
 _DEFAULT = Options()
 
 
+class UnknownSettingError(InvalidTypeError):
+    """A keyword that is no setting of the solve function called (a :class:`TypeError`, as
+    Python's own for an unexpected keyword argument, and an :class:`InvalidInputError`).
+
+    Parameters
+    ----------
+    func : str
+        The function called.
+    parameter : str
+        The keyword.
+    value : object
+        Its value.
+    """
+
+    def __init__(self, func: str, parameter: str, value: Any) -> None:
+        super().__init__(parameter, value, f"a keyword of {func}, one of "
+                         f"{sorted(KEYWORDS[func])}")
+        self.func = func
+        self.args = (f"{func}() got an unexpected keyword argument {parameter!r} (its "
+                     f"settings: {', '.join(sorted(KEYWORDS[func]))})",)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.func, self.parameter, self.value))
+
+
 def options_of(func: str, options: Any, settings: Mapping[str, Any]) -> Options:
     """The :class:`Options` of a call of ``func``: ``options`` (default ``Options()``) with
     the keywords ``settings`` in place of its own (memoised by the keywords and their types).
@@ -295,7 +334,9 @@ def options_of(func: str, options: Any, settings: Mapping[str, Any]) -> Options:
     Raises
     ------
     InvalidTypeError
-        ``options`` is not an :class:`Options`, or a keyword is not a setting of ``func``.
+        ``options`` is not an :class:`Options`.
+    UnknownSettingError
+        A keyword is not a setting of ``func``.
     """
     if options is None:
         options = _DEFAULT
@@ -306,8 +347,7 @@ def options_of(func: str, options: Any, settings: Mapping[str, Any]) -> Options:
     allowed = KEYWORDS[func]
     for key in settings:
         if key not in allowed:
-            raise InvalidTypeError(key, settings[key], f"a keyword of {func}, one of "
-                                   f"{sorted(allowed)}")
+            raise UnknownSettingError(func, key, settings[key])
     typed: Any = tuple((k, type(x), x) for k, x in settings.items())
     try:
         return _memo(options, typed)
