@@ -19,6 +19,7 @@ from endoik.solve.constrained_step import (
     kkt_direction,
 )
 from endoik.solve.objectives import BoundMinNorm
+from endoik.solve.options import divergence_bound
 from endoik.status import Status
 
 __all__ = ["UNSTICK", "Iteration", "RowsAt", "summary"]
@@ -181,8 +182,7 @@ class Iteration:
             self.status = Status.NON_FINITE
             return True
         if self.div_bound is None:  # as the compiled loop: 1e8 max(1, ||e0||)
-            self.div_bound = self.st.div_bound if self.st.div_bound is not None else \
-                1e8 * max(1.0, err)
+            self.div_bound = divergence_bound(self.st.div_bound, err)
         if err > self.div_bound:
             self.status = Status.DIVERGED
             return True

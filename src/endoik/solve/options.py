@@ -35,6 +35,7 @@ __all__ = [
     "Prepared",
     "SolveKeywords",
     "UnknownSettingError",
+    "divergence_bound",
     "loop_options",
     "options_of",
     "prepared",
@@ -49,6 +50,24 @@ STALL_WINDOW = 100
 STALL_SIGMA = 1e-4
 STALL_PROGRESS = 1e-6
 _ADAPTIVE = ("h_max", "grow", "shrink", "h_min")
+
+
+def divergence_bound(div_bound: float | None, err0: float) -> float:
+    """The ``||e||`` past which a solve has diverged, as the compiled loop sets it.
+
+    Parameters
+    ----------
+    div_bound : float or None
+        The setting (None: the default).
+    err0 : float
+        ``||e||`` at the start.
+
+    Returns
+    -------
+    float
+        ``div_bound``, or ``1e8 max(1, ||e0||)``.
+    """
+    return div_bound if div_bound is not None else 1e8 * max(1.0, err0)
 
 
 @dataclass(frozen=True)
