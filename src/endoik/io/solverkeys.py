@@ -77,7 +77,7 @@ def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
     InvalidInputError
         A value out of range.
     """
-    from endoik.solve.solver import _settings
+    from endoik.solve.options import options_of
 
     extra = sorted(set(options) - set(SOLVER_KEYS))
     if extra:
@@ -89,10 +89,11 @@ def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
         out["restarts"] = v.integer("restarts", out["restarts"], low=0, high=10_000)
     given = {k: out.get(k) for k in ("kappa", "h", "rcond", "h_max", "grow", "shrink",
                                      "h_min")}
-    settings = _settings(out.get("inverse"), out.get("step"), tol=out.get("tol", 1e-6),
-                         max_iter=out.get("max_iter", 10_000), div_bound=out.get("div_bound"),
-                         time_limit=out.get("time_limit"), verify=out.get("verify", True),
-                         max_refinements=out.get("max_refinements", 4), **given)
+    settings = options_of("endoik.solve", None, {
+        "inverse": out.get("inverse"), "step": out.get("step"), "tol": out.get("tol", 1e-6),
+        "max_iter": out.get("max_iter", 10_000), "div_bound": out.get("div_bound"),
+        "time_limit": out.get("time_limit"), "verify": out.get("verify", True),
+        "max_refinements": out.get("max_refinements", 4), **given}).settings
     out["inverse"] = settings.inverse.name
     # the step rule as resolved from what is given; with nothing of it given it stays unset,
     # for the solve's default (a sweep that varies h per row then gets the fixed step)

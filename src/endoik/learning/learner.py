@@ -176,13 +176,13 @@ class Learner(LearningUpdate):
         self._stepper: Any = None
         if problem.constraints:
             from endoik.constraints import bind
-            from endoik.solve.constrained import _opts, _Stepper
+            from endoik.solve.constrained_step import Stepper, step_options
             from endoik.solve.result import Settings
 
             self._bound = bind(problem, list(problem.constraints))
-            st = _opts(Settings(self.inverse, FixedStep(self.h), self.tol, 0), ctol=self.ctol,
-                       factor=10, window=30, stall_rtol=1e-5)
-            self._stepper = _Stepper(problem, st, None)
+            st = step_options(Settings(self.inverse, FixedStep(self.h), self.tol, 0),
+                              ctol=self.ctol, factor=10, window=30, stall_rtol=1e-5)
+            self._stepper = Stepper(problem, st, None)
         if _state is not None:
             self._restore(_state)
             return

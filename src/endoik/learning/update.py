@@ -154,9 +154,9 @@ class LearningUpdate:
                     J = J + self.E
                     used = "broyden"
         if self._stepper is not None:
-            from endoik.solve.constrained import _RowsAt
+            from endoik.solve.constrained_iteration import RowsAt
 
-            out = self._stepper.step(c, J, e, h, _RowsAt(self._bound, c))
+            out = self._stepper.step(c, J, e, h, RowsAt(self._bound, c))
             return np.asarray(out.dc, dtype=np.float64), used + (" (constrained)"
                                                                  if out.mode != "free" else "")
         Minv = None if pr.euclid else pr.Minv

@@ -36,8 +36,8 @@ from numpy.typing import NDArray
 from endoik.constraints import Constraint, bind, resolve
 from endoik.errors import InvalidTypeError
 from endoik.problem.problem import Problem
-from endoik.solve.constrained_iteration import Iteration, RowsAt, summary
-from endoik.solve.constrained_step import ACTIVE_TOL, StepOptions, Stepper, step_options
+from endoik.solve.constrained_iteration import Iteration, summary
+from endoik.solve.constrained_step import ACTIVE_TOL, StepOptions, step_options
 from endoik.solve.messages import Facts, constrained_message
 from endoik.solve.objectives import MinNorm
 from endoik.solve.options import Options, options_of
@@ -53,8 +53,6 @@ if TYPE_CHECKING:
 __all__ = ["ACTIVE_TOL", "ConstrainedResult", "constrained", "solve_constrained"]
 
 Array = NDArray[np.float64]
-# the names the learner's constrained step takes from here
-_opts, _Stepper, _RowsAt = step_options, Stepper, RowsAt
 
 
 def solve_constrained(problem: Any, target: Any, c0: Any = None, *,

@@ -25,9 +25,9 @@ from endoik.solve.iteration import UNSETTLED, Run, finished
 from endoik.solve.options import MAX_ITER, Options, Prepared, options_of, prepared
 from endoik.solve.replay import Replay, replay
 from endoik.solve.restarts import restart_starts, restarted
-from endoik.solve.result import Settings, SolveResult
+from endoik.solve.result import SolveResult
 from endoik.solve.verify import discretisation_error, recheck, resolved_estimate
-from endoik.status import _BY_CODE
+from endoik.status import Status
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack
@@ -36,13 +36,6 @@ if TYPE_CHECKING:
 
 __all__ = ["MAX_ITER", "Replay", "discretisation_error", "recheck", "replay", "resolved_estimate",
            "restart_starts", "solve", "solve_flow", "solve_many"]
-
-
-def _settings(inverse: Any, step: Any, **settings: Any) -> Settings:
-    """The validated :class:`Settings` of ``inverse``, ``step`` and the keywords of
-    :class:`Options` (as :func:`solve` validates them)."""
-    return options_of("endoik.solve", None, {"inverse": inverse, "step": step,
-                                             **settings}).settings
 
 
 @counting_compiles
@@ -132,7 +125,7 @@ def _iterated(problem: Problem, target: Any, yd: NDArray[np.float64],
             problem.target(target)
             problem.config(c_start, "c0")
         stats = run.stats
-        run.status = _BY_CODE[code]
+        run.status = Status.from_code(code)
         run.h, run.it, run.div, run.err = float(stats[0]), int(stats[1]), float(stats[4]), \
             float(stats[3])
         if n == 0 and run.status not in UNSETTLED:  # no motion: the loop's error is the error
