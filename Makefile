@@ -32,9 +32,9 @@ check: $(STAMP)
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -m "not slow" -x -n auto --dist worksteal
 
-# The unit tier: tests that compile and run no kernel (marked `unit`; seconds).
+# The unit tier: tests/unit, which compiles and runs no kernel (seconds).
 unit: $(STAMP)
-	$(BIN)/python -m pytest -q -m "unit and not slow" -x
+	$(BIN)/python -m pytest -q tests/unit -m "not slow" -x
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e ".[test,bench]"

@@ -65,6 +65,20 @@ def arm3r() -> ek.Problem:
 
 
 
+#: The tiers by folder: ``tests/unit`` (no kernel compiled), ``tests/integration``,
+#: ``tests/cli`` (the command line) and ``tests/internals`` (the kernels' cache, inlining and
+#: compile-time guards); each test of a tier folder carries the tier's marker.
+TIERS = ("unit", "integration", "cli", "internals")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark each test with the tier of its folder (``-m unit``, ``-m internals``, ...)."""
+    for item in items:
+        tier = item.path.parent.name
+        if tier in TIERS:
+            item.add_marker(getattr(pytest.mark, tier))
+
+
 @pytest.fixture(autouse=True)
 def _unit_tier(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
     """Tests marked ``unit`` may not reach the compiled kernels (those are the other tiers'

@@ -18,6 +18,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+for _tier in ("unit", "integration", "cli", "internals"):
+    sys.path.insert(0, str(ROOT / "tests" / _tier))
 os.environ.setdefault("ENDOIK_CACHE_DIR", os.path.join(tempfile.gettempdir(),
                                                        "endoik-test-cache"))
 
@@ -82,7 +84,7 @@ def collected() -> Counter[str]:
     out = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q",
                           "-p", "no:cacheprovider"], capture_output=True, text=True,
                          cwd=ROOT, check=True).stdout
-    return Counter(line.split("::", 1)[0].removeprefix("tests/")
+    return Counter(Path(line.split("::", 1)[0]).name
                    for line in out.splitlines() if "::" in line)
 
 
@@ -120,45 +122,52 @@ def counts() -> str:
         "| What | Count | Where |",
         "|---|---|---|",
         f"| bad inputs to public functions, each pinned by exception type and message | {api} "
-        f"| `tests/test_validation.py` ({loose} of them loose types, silent conversions, size "
+        f"| `tests/integration/test_validation.py`"
+        f" ({loose} of them loose types, silent conversions, size "
         "limits and cross-checks) |",
         f"| refused expression texts | {expr_refused + towers + unicode + runners} | "
-        f"`tests/test_expressions.py` ({expr_refused} grammar refusals, {towers} unbounded "
+        f"`tests/unit/test_expressions.py` ({expr_refused} grammar refusals, {towers} unbounded "
         f"constants refused within a second, {unicode} Unicode foldings, {runners} "
         "code-running texts with a sentinel file) |",
         f"| refused model files, problem options and number texts | "
-        f"{bad_models + build + numbers} | `tests/test_config.py` ({bad_models} model files, "
+        f"{bad_models + build + numbers} | `tests/integration/test_config.py`"
+        f" ({bad_models} model files, "
         f"{build} problem options, {numbers} number texts, each refused within 1-5 s) |",
         f"| refused sweep files | {sweep_files + rows_limits + refused_sweeps} | "
-        f"`tests/test_sweep.py` ({sweep_files} naming file, table and key; {rows_limits} too "
+        f"`tests/cli/test_sweep.py` ({sweep_files} naming file, table and key; {rows_limits} too "
         f"large; {refused_sweeps} that must leave nothing behind) |",
         f"| refused command lines (exit 2, the option or the file, table and key named) | {cli} "
-        "| `tests/test_cli.py` (all in process, 3 also through the installed command) |",
+        "| `tests/cli/test_cli.py` (all in process, 3 also through the installed command) |",
         f"| **bad inputs written out, in all** | **{written}** | |",
         "| fuzzed model tables, model files, problem files and sweep files | 100 per run (25 "
-        "each) | `tests/test_properties.py` |",
+        "each) | `tests/integration/test_properties.py` |",
         "| fuzzed constant texts (exponent towers, domains) and loose-typed arrays | 60 + 25 "
-        "per run | `tests/test_properties.py` |",
+        "per run | `tests/integration/test_properties.py` |",
         "| fuzzed command lines on malformed files (exit status 0, 1 or 2, never a traceback) "
-        "| 15 per run | `tests/test_properties.py` |",
-        f"| kernel-cache scenarios | {cache_tests} | `tests/test_cache.py` ({corrupt} kinds of "
+        "| 15 per run | `tests/integration/test_properties.py` |",
+        f"| kernel-cache scenarios | {cache_tests} | `tests/internals/test_cache.py`"
+        f" ({corrupt} kinds of "
         "corrupt entry; planted pickles, byte code and a shadowing module; another key; "
         "folders writable by others, read-only, full, blocked by a file or a folder; two "
         "processes at once) |",
         f"| warm-start records (kernel index, URDF chains) | {per_file['test_warm_cache.py']} | "
-        f"`tests/test_warm_cache.py` ({len(test_warm_cache.RECORD_FAULTS)} kinds of bad index "
+        f"`tests/internals/test_warm_cache.py`"
+        f" ({len(test_warm_cache.RECORD_FAULTS)} kinds of bad index "
         f"record, {len(test_warm_cache.SOURCE_FAULTS)} of changed entry text; a changed "
         "template, a changed URDF file, bad URDF records, broken files never recorded) |",
         f"| warm-start records (problems) | {per_file['test_warm_problem.py']} | "
-        f"`tests/test_warm_problem.py` ({len(test_warm_problem.CASES)} problems rebuilt and "
+        f"`tests/internals/test_warm_problem.py`"
+        f" ({len(test_warm_problem.CASES)} problems rebuilt and "
         "solved bit for bit; TIAGo with its pose task, keyed by its URDF; a TOML model file "
         "keyed by its bytes; another key or "
         "changed sources; tampered, foreign and broken "
         "records; what is never recorded; a record that does not fit its model; pickling; no "
         "SymPy imported by `import endoik` or a warm solve) |",
-        f"| numerical fault scenarios | {per_file['test_faults.py']} | `tests/test_faults.py` |",
+        f"| numerical fault scenarios | {per_file['test_faults.py']} | "
+        "`tests/internals/test_faults.py`"
+        f" |",
         f"| edges of outputs, sweep folders, numbers and exit codes | "
-        f"{per_file['test_hardening.py']} | `tests/test_hardening.py` (outputs onto inputs "
+        f"{per_file['test_hardening.py']} | `tests/cli/test_hardening.py` (outputs onto inputs "
         "and onto each other, a second sweep writer, foreign files in a sweep folder, FIFOs "
         "and devices in the cache and sweep folders, huge integers and lenient number texts, "
         "user code that fails, --debug, sweep failures, the catalogue's model files read "

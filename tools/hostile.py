@@ -8,7 +8,7 @@ kernel cache)::
     PYTHONPATH=src python tools/hostile.py --out hostile.json
 
 Every case runs in this process, in a temporary folder of its own (the command line through
-click's runner, as ``tests/test_cli.py`` does). A case fails when it shows one of: a foreign
+click's runner, as ``tests/cli/test_cli.py`` does). A case fails when it shows one of: a foreign
 traceback (an exception that is not endoik's, or a traceback on stderr without ``--debug``),
 exit status 3, an exit status the case's kind contradicts (docs/errors.md: 2 for invalid
 input; 0 or 1 for a valid request), data loss (an input file changed or gone), a half-written

@@ -22,8 +22,6 @@ from endoik.expressions import (
     parse_expression,
 )
 
-pytestmark = pytest.mark.unit
-
 q1, q2, l1 = sp.symbols("q1 q2 l1", real=True)
 SYMS = {"q1": q1, "q2": q2, "l1": l1}
 

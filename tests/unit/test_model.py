@@ -8,8 +8,6 @@ import sympy as sp
 import endoik as ek
 from endoik.models import CATALOGUE, get
 
-pytestmark = pytest.mark.unit
-
 
 def _unicycle_parts():
     px, py, th, v, w = sp.symbols("px py theta v w")

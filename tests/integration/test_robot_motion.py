@@ -18,7 +18,7 @@ from endoik.io.export import integrate_motion
 from endoik.models import chained_form, tiago, unicycle_2r
 from endoik.problem import robot
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 
 # --- the rest-to-rest bases ---------------------------------------------------------------

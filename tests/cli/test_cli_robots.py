@@ -24,7 +24,7 @@ from endoik.models.robotspec import load_dh, robot_from_spec
 
 pin = pytest.importorskip("pinocchio")
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+README = Path(__file__).resolve().parents[2] / "README.md"
 PANDA = "panda_description/urdf/panda.urdf"
 
 

@@ -28,7 +28,8 @@ TYPES = get_typestore(Stores.ROS2_HUMBLE)
 
 @pytest.fixture(scope="module")
 def mobile() -> ek.SolveResult:
-    """The exports' own problem (tests/test_export.py): unicycle-2r, Fourier b = 3, 50 steps."""
+    """The exports' own problem (tests/integration/test_export.py):
+    unicycle-2r, Fourier b = 3, 50 steps."""
     pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50)
     return ek.solve(pr, (1.0, 1.5))
 
@@ -161,7 +162,7 @@ def test_cli_exports_a_bag(mobile: ek.SolveResult, tmp_path: Path) -> None:
     assert len(read_bag(out)["/odom"]) == 21
 
 
-#: A quick solve of TIAGo's pose (the settings of tests/test_cli_pose.py).
+#: A quick solve of TIAGo's pose (the settings of tests/cli/test_cli_pose.py).
 FAST = ("--inverse", "sri", "--kappa", "1e-3", "--step", "adaptive", "--h", "1",
         "--max-iter", "200", "--steps", "100", "-T", "2")
 
@@ -211,7 +212,8 @@ def test_pose_task_tables_have_named_columns_and_units(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_a_driven_arm_moves_in_the_joint_trajectory(tmp_path: Path) -> None:
-    """A driven arm (tests/test_robots.py's two-link URDF and basis, so the kernels of its
+    """A driven arm (tests/integration/test_robots.py's two-link URDF and basis, so the
+    kernels of its
     slow test, compiled once for both): the JointTrajectory's positions are
     the joints integrated here from their rate controls, its velocities those controls; the
     table's units follow the joint kinds (m for the prismatic lift, rad for the swing)."""

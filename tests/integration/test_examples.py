@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from conftest import PAPER_ITERATIONS
 
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 OUTPUTS = {
     "paper_chained_form.py": ["chained_errors.png", "chained_controls.png"],
     "mobile_manipulator.py": ["unicycle_2r_path.png", "unicycle_2r.gif"],

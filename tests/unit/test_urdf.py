@@ -13,8 +13,6 @@ from endoik.models import from_urdf
 from endoik.models.robots import example_robot_data
 from endoik.models.urdf import load_chain
 
-pytestmark = pytest.mark.unit
-
 pin = pytest.importorskip("pinocchio")
 
 SYNTHETIC = """<?xml version="1.0"?>

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 ca = pytest.importorskip("casadi", reason="casadi (the test extra) is needed for the IPOPT peer")
 bench_robots = pytest.importorskip("bench_robots")

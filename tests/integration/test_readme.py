@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from conftest import PAPER_ITERATIONS
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+README = Path(__file__).resolve().parents[2] / "README.md"
 
 
 def block(marker: str, lang: str) -> str:

@@ -206,7 +206,7 @@ def test_the_constraints_page_first_snippet_runs(capsys):
     import re
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "docs" / "constraints.md").read_text()
+    text = (Path(__file__).resolve().parents[2] / "docs" / "constraints.md").read_text()
     m = re.search(r"<!-- constraints-python -->\s*```python\n(.*?)```", text, re.S)
     assert m, "no python block after <!-- constraints-python --> in docs/constraints.md"
     scope: dict = {}

@@ -17,7 +17,7 @@ from endoik.geometry import Box, Capsule, Collision, Cylinder, Mesh, RobotGeomet
 
 coal = pytest.importorskip("coal")
 
-SHELF = Path(__file__).resolve().parents[1] / "examples" / "scenes" / "shelf.toml"
+SHELF = Path(__file__).resolve().parents[2] / "examples" / "scenes" / "shelf.toml"
 
 
 def _coal_distance(a: ek.geometry.Shape, b: ek.geometry.Shape) -> float:

@@ -266,7 +266,7 @@ def test_tight_radius_survives_a_tiny_lambda_star():
 
 
 # --- the radii are worded as conditional wherever they are shown ------------------------------
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 
 
 def _radius_cli(*args):

@@ -9,8 +9,6 @@ from scipy.integrate import quad
 
 import endoik as ek
 
-pytestmark = pytest.mark.unit
-
 
 def test_paper_basis_values_and_order():
     t = sp.Symbol("t")

@@ -130,7 +130,8 @@ def tiago_driven() -> ek.Problem:
 
 @pytest.fixture(scope="module")
 def tiago_static() -> ek.Problem:
-    """TIAGo with the paper's static arm joints x (the problem tests/test_learning.py compiles)."""
+    """TIAGo with the paper's static arm joints x (the problem
+    tests/integration/test_learning.py compiles)."""
     return ek.Problem(ek.models.get("tiago", arm="static"), ek.Basis.fourier(1, T=1.0),
                       limits=False, velocity=False)
 

@@ -11,8 +11,6 @@ import endoik as ek
 from endoik.kernels import task_engine
 from endoik.problem.tasks import Component, Task, rotation_vector, validate_pose, wrap
 
-pytestmark = pytest.mark.unit
-
 RNG = np.random.default_rng(11)
 
 

@@ -9,8 +9,6 @@ import sympy as sp
 import endoik as ek
 from endoik.models import from_dh
 
-pytestmark = pytest.mark.unit
-
 pin = pytest.importorskip("pinocchio")
 
 TABLE = [  # (a, alpha, d, theta, kind): a 6-joint arm with one prismatic row
