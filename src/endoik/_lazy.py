@@ -1,8 +1,8 @@
 """Start-up cost: SymPy is imported on first use, not by ``import endoik``.
 
-SymPy takes 0.2-0.3 s to import, a third of a warm ``endoik solve``. A problem whose model,
-basis and kernels come from the cache (see :mod:`endoik.io.warm`) is solved without any symbolic
-work, so the modules that build models and generate code refer to SymPy through
+SymPy's import is a large part of a warm ``endoik solve`` (see docs/benchmarks.md). A problem
+whose model, basis and kernels come from the cache (see :mod:`endoik.io.warm`) is solved
+without any symbolic work, so the modules that build models and generate code refer to SymPy through
 :func:`deferred`, a stand-in for the module that imports it when one of its names is first
 read. Type checkers see the real module (``if TYPE_CHECKING: import sympy as sp``).
 """

@@ -7,8 +7,8 @@ owns, the command line: it moves everything alive after start-up out of the coll
 generations (:func:`gc.freeze`), so that later passes skip it.
 
 For the ``endoik`` command it also sets ``OPENBLAS_THREAD_TIMEOUT`` (unless set), so that
-OpenBLAS's idle threads sleep rather than spin (a warm start spent about 0.1 s of CPU on
-them).
+OpenBLAS's idle threads sleep rather than spin (their spinning is CPU a warm start does
+not need).
 
 The import also loads SciPy's ``cython_blas`` extension on its own (see
 :func:`_load_cython_blas`), so that Numba's first dispatch does not import the whole of
@@ -39,7 +39,7 @@ _COMMAND = _ARGV0.stem == "endoik" and _ARGV0.suffix.lower() in ("", ".exe")
 
 #: For the ``endoik`` command, unless set already: OpenBLAS's idle worker threads go to sleep
 #: at once rather than spinning for about 2^28 cycles. NumPy and SciPy each load an OpenBLAS
-#: that starts a pool of them, and their spinning cost a warm start about 0.1 s of CPU on the
+#: that starts a pool of them, and their spinning costs a warm start CPU time on the
 #: other cores (on two cores, some of the command's own time too). Large BLAS calls still run
 #: on every core; the threads only take a little longer to wake for the next one.
 if _COMMAND and "numpy" not in sys.modules:
@@ -96,7 +96,7 @@ def _load_cython_blas() -> None:
 
     On its first dispatch Numba checks that BLAS is there by importing
     ``scipy.linalg.cython_blas``, which first runs ``scipy.linalg``'s package initialiser:
-    about 0.3 s of SciPy's linear algebra, its array-API layer and ``numpy.f2py``, none of
+    all of SciPy's linear algebra, its array-API layer and ``numpy.f2py``, none of
     which the kernels use. The extension module itself needs none of that, so it is loaded here
     from its file under its own name; Numba's import finds it in :data:`sys.modules` and takes
     its function pointers from it as before. Where the file is not found or does not load,

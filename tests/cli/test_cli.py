@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from budget import bounded_work
-from click.testing import CliRunner, Result
+from cli_runner import invoke
+from click.testing import CliRunner
 from conftest import PAPER_ITERATIONS
 from PIL import Image
 
@@ -83,10 +84,6 @@ def run(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess
     return subprocess.run([str(ENDOIK), *args], capture_output=True, text=True, cwd=cwd,
                           timeout=timeout, env=os.environ.copy())
 
-
-def invoke(*args: str) -> Result:
-    """Run the command in this process (as ``main`` would, numbers gathered)."""
-    return CliRunner().invoke(cli, _gather(list(args)), prog_name="endoik")
 
 
 @pytest.fixture(scope="module")

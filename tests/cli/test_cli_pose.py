@@ -9,10 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner, Result
+from cli_runner import invoke
 from scipy.spatial.transform import Rotation
 
-from endoik.app.cli import _gather, cli
 from endoik.io.config import build_problem
 from endoik.problem.tasks import pose_from_xyz_rpy, rpy_of, validate_pose
 
@@ -23,9 +22,6 @@ FAST = ("--inverse", "sri", "--kappa", "1e-3", "--step", "adaptive", "--h", "1",
 ONE_STEP = tuple("1" if i > 0 and FAST[i - 1] == "--max-iter" else a for i, a in enumerate(FAST))
 XYZ_RPY = (1.2, 0.6, 0.8, 0.1, -0.2, 0.3)
 
-
-def invoke(*args: str) -> Result:
-    return CliRunner().invoke(cli, _gather(list(args)), prog_name="endoik")
 
 
 def _words(values: object) -> list[str]:

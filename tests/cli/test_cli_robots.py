@@ -13,11 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
-from click.testing import CliRunner, Result
+from cli_runner import invoke
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from endoik.app.cli import _gather, cli
 from endoik.models import from_dh
 from endoik.models.robots import example_robot_data
 from endoik.models.robotspec import load_dh, robot_from_spec
@@ -27,9 +26,6 @@ pin = pytest.importorskip("pinocchio")
 README = Path(__file__).resolve().parents[2] / "README.md"
 PANDA = "panda_description/urdf/panda.urdf"
 
-
-def invoke(*args: str) -> Result:
-    return CliRunner().invoke(cli, _gather(list(args)), prog_name="endoik")
 
 
 def readme_lines() -> list[str]:

@@ -20,11 +20,11 @@ from typing import Any
 
 import pytest
 import sympy as sp
-from click.testing import CliRunner, Result
+from cli_runner import invoke
+from click.testing import Result
 
 import endoik as ek
 from endoik import _io
-from endoik.app.cli import _gather, cli
 from endoik.errors import InvalidInputError, ModelError
 from endoik.io import config as mf
 from endoik.io import sweep as sweep_mod
@@ -45,9 +45,6 @@ chunk = 1
 target = { values = [[1, 1, 1], [-1, 1, -1], [2, 3, 4]] }
 """
 
-
-def invoke(*args: str, env: dict[str, str] | None = None) -> Result:
-    return CliRunner().invoke(cli, _gather(list(args)), prog_name="endoik", env=env)
 
 
 def refused(res: Result, text: str) -> None:

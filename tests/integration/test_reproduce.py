@@ -10,7 +10,7 @@ import pytest
 from conftest import PAPER_ITERATIONS
 from PIL import Image
 
-from endoik.io import reproduce
+from endoik.io import reproduce, reproduce_maps
 
 
 @pytest.fixture(scope="module")
@@ -92,8 +92,8 @@ def small_map(tmp_path_factory, chained_module):
     """Figure 6 with a short cap (theta = 10), so that slow and failed runs occur."""
     out = tmp_path_factory.mktemp("map")
     mp = pytest.MonkeyPatch()
-    mp.setattr(reproduce, "THETA_CAP", 10.0)
-    mp.setattr(reproduce, "THETA_LONG", 40.0)
+    mp.setattr(reproduce_maps, "THETA_CAP", 10.0)  # read where Figure 6 is made
+    mp.setattr(reproduce_maps, "THETA_LONG", 40.0)
     try:
         sizes = reproduce._sizes(True) | {"map_e0_runs": 12}
         radii = {"r19": 1e-7, "tight": 0.1267, "curvature": 0.4636}

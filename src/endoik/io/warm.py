@@ -2,7 +2,7 @@
 
 A problem's kernels come from the kernel cache (:mod:`endoik.kernels.codegen`), but building the
 problem itself still took the model's factory or file (SymPy's expressions), the basis
-functions (SymPy's ``lambdify``) and SymPy's import: 0.2-0.3 s of a warm ``endoik solve``
+functions (SymPy's ``lambdify``) and SymPy's import: most of a warm ``endoik solve``
 that solves in milliseconds. Everything of that a solve reads is a handful of numbers: the
 model's sizes, parameter values, task and structure digest (the key of its kernels), and the
 text of the NumPy function SymPy printed for the basis. :func:`remember` keeps them, after a

@@ -95,7 +95,7 @@ def vectorised() -> Iterator[None]:
     """LLVM's SLP vectorizer on while endoik's kernels compile, unless ``NUMBA_SLP_VECTORIZE``
     says otherwise (:func:`endoik.kernels.codegen.slp_vectorised`; the kernel module's text records
     which, so that its cache entry is compiled one way). It packs the same operation on
-    neighbouring sensitivity columns into one vector instruction: 10-20 % off an iteration
+    neighbouring sensitivity columns into one vector instruction, which shortens an iteration
     (Numba leaves it off by default). The numbers are the same: without fast-math LLVM neither
     reassociates nor contracts, so each lane does the scalar code's arithmetic. Numba reads
     the setting when it builds each compile's pass managers; it is restored afterwards.

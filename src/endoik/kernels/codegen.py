@@ -207,7 +207,7 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     b : int, optional
         Basis functions per control the module is specialised on; any ``b`` when None, or
         when the environment sets ``ENDOIK_SPECIALISE=0`` (one compile then serves every
-        basis size, with kernels about 1.5x slower).
+        basis size, with slower kernels).
 
     Returns
     -------

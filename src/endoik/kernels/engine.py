@@ -26,7 +26,7 @@ are compiled without the wrappers that would let Python call them. Numba links t
 a function compiled on its own into each caller's, where LLVM optimises it again and emits
 it again: a thin function between two others (the forward pass around the sensitivity pass,
 one RK4 step) is written into its callers, so that what it calls is not optimised once more
-for it (with the basis size known only at run time, 3-5 s of a cold solve).
+for it (with the basis size known only at run time, much of a cold solve).
 
 The loop, the re-check and the functions they call are compiled without reference counting
 (``_nrt=False``): they allocate nothing and work on views of their arguments (:func:`_view`),
