@@ -368,8 +368,8 @@ def options_of(func: str, options: Any, settings: Mapping[str, Any]) -> Options:
         if key not in allowed:
             raise UnknownSettingError(func, key, settings[key])
     typed: Any = tuple((k, type(x), x) for k, x in settings.items())
-    try:
-        return _memo(options, typed)
+    try:  # the default options need no hashing of their own
+        return _memo_default(typed) if options is _DEFAULT else _memo(options, typed)
     except TypeError as exc:
         if isinstance(exc, InvalidInputError):
             raise
@@ -379,6 +379,11 @@ def options_of(func: str, options: Any, settings: Mapping[str, Any]) -> Options:
 @lru_cache(maxsize=64)
 def _memo(options: Options, items: Any) -> Options:
     return replace(options, **{k: x for k, _t, x in items})
+
+
+@lru_cache(maxsize=64)
+def _memo_default(items: Any) -> Options:
+    return replace(_DEFAULT, **{k: x for k, _t, x in items})
 
 
 def unsupported(func: str, options: Options, names: tuple[str, ...]) -> None:

@@ -96,14 +96,14 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | N
     opts = options_of("endoik.solve", options, settings)
     if opts.restarts or opts.seed:
         return restarted(problem, target, c0, opts)
-    st = prepared(opts).st
+    prep = prepared(opts)
     yd = target_of(problem, target, problem._sizes[3])
     c_start = c0_of(problem, c0)
     if problem.constraints or opts.objective is not None:
         from endoik.solve.constrained import constrained
 
-        return timed(constrained(problem, yd, c_start, opts, st))
-    return _iterated(problem, target, yd, c_start, prepared(opts))
+        return timed(constrained(problem, yd, c_start, opts, prep.st))
+    return _iterated(problem, target, yd, c_start, prep)
 
 
 def _iterated(problem: Problem, target: Any, yd: NDArray[np.float64],
