@@ -389,3 +389,52 @@ def test_the_view_draws_the_scene(tmp_path: Path) -> None:
     np.testing.assert_allclose(again["bodies"][0]["points"], V)
     fig = viewer.figure(sc)
     assert any(getattr(tr, "name", "") == "scene: post" for tr in fig.data)
+
+
+def test_the_view_draws_the_robot_bodies_and_the_closest_approach(tmp_path: Path) -> None:
+    """A collision-constrained TIAGo solve: the page holds a mesh trace per robot body at each
+    frame of the slider and the closest-approach curve with the margin; the curve's values are
+    coal's least distance over the constraint's pairs recomputed at a few times."""
+    from endoik.io.export import motion
+    from endoik.viz import viewer
+
+    target = np.array([[1, 0, 0, 1.5], [0, 1, 0, 0.0], [0, 0, 1, 0.85], [0, 0, 0, 1.0]])
+    pr, res = _tiago_solve(target)
+    sc = viewer.scene(res)
+    robot = sc["robot"]
+    geo = RobotGeometry.tiago()
+    assert [b["name"] for b in robot["bodies"]] == list(geo.names)
+    cl = robot["clearance"]
+    mo = motion(res)
+    assert cl["margin"] == 0.02 and len(cl["d"]) == mo.t.size == len(sc["t"])
+    # coal again, at three times: the constraint's pairs, the bodies posed by the geometry
+    con = pr.constraints[0]
+    fam = bind(pr, [con], factor=1).families[0]
+    x = res.problem.split(res.c)[1]
+    req = coal.DistanceRequest()
+    req.gjk_tolerance = req.epa_tolerance = 1e-10  # coal's default 1e-6 is looser than 1e-9
+    for j in (0, mo.t.size // 2, mo.t.size - 1):
+        poses = geo.bind(pr.model).evaluate(mo.q[j:j + 1], x)
+        own = [coal.Transform3s(poses.R[0, b].copy(), poses.p[0, b].copy())
+               for b in range(len(geo.bodies))]
+        world = [coal.Transform3s(b.pose[:3, :3].copy(), b.pose[:3, 3].copy())
+                 for b in con.scene.bodies]
+        ds = [coal.distance(geo.bodies[a].shape.coal(), own[a],
+                            (geo.bodies[b].shape.coal() if sf else con.scene.bodies[b].coal()),
+                            own[b] if sf else world[b], req, coal.DistanceResult())
+              for a, b, sf in fam.pairs]
+        assert cl["d"][j] == pytest.approx(min(ds), abs=1e-9)
+    if res.status == ek.Status.CONVERGED:
+        assert min(cl["d"]) >= 0.02 - 1e-9
+    fig = viewer.figure(sc)
+    names = [getattr(tr, "name", "") for tr in fig.data]
+    assert {f"robot: {n}" for n in geo.names} <= set(names)
+    curve = next(tr for tr in fig.data if tr.name == "closest approach")
+    np.testing.assert_allclose(curve.y, cl["d"])
+    margin = next(tr for tr in fig.data if str(tr.name).startswith("margin = "))
+    np.testing.assert_allclose(margin.y, [0.02, 0.02])
+    for fr in fig.frames:  # the bodies move with the slider
+        assert sum(str(getattr(tr, "name", "")).startswith("robot: ") for tr in fr.data) == \
+            len(geo.names)
+    page = viewer.write_html(res, tmp_path / "view.html").read_text()
+    assert "robot: hand_safety_box" in page and "closest approach" in page

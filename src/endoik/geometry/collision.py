@@ -478,6 +478,36 @@ class _Collisions(Family):
             out[k], at[k] = top[j], when[j]
         return out, at
 
+    def pair_distances(self, q: Array, x: Array) -> tuple[Any, Array]:
+        """coal's signed distance of every pair at the postures ``q`` (N, n) with the joints
+        ``x`` (p,): the bodies' poses and the distances (N, P), queried exactly (no bound stands
+        in for a far pair).
+
+        Parameters
+        ----------
+        q : ndarray, shape (N, n)
+            Postures along a motion.
+        x : ndarray, shape (p,)
+            The static joints.
+
+        Returns
+        -------
+        (Poses, ndarray)
+            The robot bodies' poses at the N postures and the distances (N, P), in the order
+            of ``pairs``.
+        """
+        q = np.asarray(q, dtype=np.float64).reshape(-1, self.problem.n)
+        poses = self.bound.evaluate(q, np.asarray(x, dtype=np.float64))
+        N, P = q.shape[0], len(self.pairs)
+        D = np.empty((N, P))
+        req, res = self.req, self.res
+        for n in range(N):
+            own = [self._T(poses.R[n, b], poses.p[n, b]) for b in range(len(self.geo.bodies))]
+            for k, (a, b, sf) in enumerate(self.pairs):
+                res.clear()
+                D[n, k] = self._functors[k](own[a], own[b] if sf else self.world_T[b], req, res)
+        return poses, D
+
     def closest(self, mo: Motion, k: int) -> tuple[float, float, Array, Array]:
         """Pair ``k``'s least distance over the samples: ``(d, t, w1, w2)``."""
         st = self._state(mo)

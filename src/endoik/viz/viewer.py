@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from endoik.errors import InvalidInputError, InvalidTypeError
 from endoik.io.atomic import replace_file
 from endoik.viz.checks import check_saved, check_scene
+from endoik.viz.collisions import body_traces, clearance_traces, collision_view
 from endoik.viz.drawing import Drawing, drawing, make_drawing
 from endoik.viz.histories import error_norms
 from endoik.viz.obstacles import active_bounds, obstacles
@@ -54,9 +55,9 @@ class _Solve:
     final_error: float | None
 
 
-def _scene(dr: Drawing, solve: _Solve, obs: list[dict[str, Any]], bodies: Any = ()
-           ) -> dict[str, Any]:
-    return {
+def _scene(dr: Drawing, solve: _Solve, obs: list[dict[str, Any]], bodies: Any = (),
+           robot: dict[str, Any] | None = None) -> dict[str, Any]:
+    out = {
         "format": "endoik-scene", "version": 1, "model": solve.model, "status": solve.status,
         "message": solve.message, "T": float(solve.T), "tol": solve.tol,
         "iterations": solve.iterations, "final_error": solve.final_error, "space": dr.space,
@@ -71,6 +72,9 @@ def _scene(dr: Drawing, solve: _Solve, obs: list[dict[str, Any]], bodies: Any = 
                         for e in solve.norms],
         "bodies": list(bodies),
     }
+    if robot is not None:  # a Collision constraint: the robot's bodies and closest approach
+        out["robot"] = robot
+    return out
 
 
 def _bodies(constraints: Any) -> list[dict[str, Any]]:
@@ -105,7 +109,9 @@ def _tol(settings: Any) -> float | None:
 
 def scene(result: Any) -> dict[str, Any]:
     """Everything the page draws, JSON-ready: the :func:`endoik.viz.plotting.drawing` of the
-    motion (on the RK4 grid), the target, obstacles, active bounds and the error history.
+    motion (on the RK4 grid), the target, obstacles, active bounds and the error history; with
+    a :class:`~endoik.Collision` constraint also ``robot``, the robot's collision bodies posed
+    along the motion and the closest approach per time (:func:`collision_view`).
 
     Parameters
     ----------
@@ -122,18 +128,20 @@ def scene(result: Any) -> dict[str, Any]:
     InvalidTypeError
         ``result`` is not a :class:`~endoik.SolveResult`.
     """
+    from endoik.io.export import motion
     from endoik.solve.result import SolveResult
 
     if not isinstance(result, SolveResult):
         raise InvalidTypeError("result", result, "an endoik.SolveResult")
     pr = result.problem
-    dr = drawing(result)
+    mo = motion(result)
+    dr = drawing(result, mo)
     tol, norms, obs = _tol(result.settings), error_norms(result), obstacles(pr)
     solve = _Solve(model=pr.model.name, status=str(result.status),
                    message=str(result.message), T=pr.T, tol=tol, norms=norms,
                    bounds=active_bounds(result), iterations=int(result.iterations),
                    final_error=float(result.final_error))
-    return _scene(dr, solve, obs, _bodies(pr.constraints))
+    return _scene(dr, solve, obs, _bodies(pr.constraints), collision_view(result, mo))
 
 
 def _rows(data: dict[str, Any], key: str, N: int) -> NDArray[np.float64]:
@@ -266,12 +274,14 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
     sc = source if isinstance(source, dict) else scene(source)
     pa = _Paths.of(sc)
     N = pa.t.size
+    robot = sc.get("robot")
+    titles = ("motion over [0, T]" if N > 1 else "the arm", "error norm ||e_k|| per iteration")
     fig = make_subplots(rows=2, cols=2, column_widths=[0.66, 0.34], row_heights=[0.6, 0.4],
-                        horizontal_spacing=0.07, vertical_spacing=0.08,
+                        horizontal_spacing=0.07, vertical_spacing=0.12 if robot else 0.08,
                         specs=[[{"type": "scene", "rowspan": 2}, {"type": "xy"}],
-                               [None, None]],
-                        subplot_titles=("motion over [0, T]" if N > 1 else "the arm",
-                                        "error norm ||e_k|| per iteration"))
+                               [None, {"type": "xy"} if robot else None]],
+                        subplot_titles=(*titles, "closest approach (signed distance)")
+                        if robot else titles)
     _still(fig, sc, pa)
     # what moves: the posture, the chain and the end effector at the slider's time
     idx = np.unique(np.linspace(0, N - 1, min(max(frames, 2), N)).round().astype(int))
@@ -280,6 +290,11 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
         fig.add_trace(tr, 1, 1)
     moving_ids = list(range(first, len(fig.data)))
     _errors(fig, sc)
+    if robot:
+        for tr in clearance_traces(robot):
+            fig.add_trace(tr, 2, 2)
+        fig.update_xaxes(title_text="t (s)", row=2, col=2)
+        fig.update_yaxes(title_text="d (m)", row=2, col=2)
     slider, play = _animation(fig, sc, pa, idx, moving_ids)
     _notes(fig, sc)
     fig.update_layout(
@@ -287,7 +302,8 @@ def figure(source: Any, *, frames: int = MAX_FRAMES) -> Any:
                                                                    "b": 110},
         sliders=[slider] if len(idx) > 1 else [], updatemenus=[play] if len(idx) > 1 else [],
         scene=_axes(sc, pa),
-        legend={"x": 0.68, "y": 0.36, "xanchor": "left", "yanchor": "top"},
+        legend={"x": 0.68, "y": 0.36, "xanchor": "left", "yanchor": "top"} if not robot else
+        {"x": 0.01, "y": 0.95, "xanchor": "left", "yanchor": "top"},
     )
     return fig
 
@@ -382,6 +398,8 @@ def _moving(sc: dict[str, Any], pa: _Paths, k: int) -> list[Any]:
         out.append(go.Scatter3d(x=[e[0]], y=[e[1]], z=[e[2]], mode="markers",
                                 name="end effector" if sc["space"] == "world" else "y(t)",
                                 marker={"color": "#ff7f0e", "size": 5}))
+    if sc.get("robot"):
+        out += body_traces(sc["robot"], k)
     return out
 
 
