@@ -438,3 +438,33 @@ def test_the_view_draws_the_robot_bodies_and_the_closest_approach(tmp_path: Path
             len(geo.names)
     page = viewer.write_html(res, tmp_path / "view.html").read_text()
     assert "robot: hand_safety_box" in page and "closest approach" in page
+
+
+def test_driven_arm_shelf_reach_keeps_every_pair_apart_in_the_true_motion() -> None:
+    """TIAGo with the robot defaults (the arm's joints driven from its start state by controls,
+    the rest-to-rest basis, the URDF's joint limits, timed to its speed limits) reaches between
+    the shelf's boards: converged, and on 2,000 samples of the motion integrated by SciPy
+    (DOP853 of SymPy's G, none of endoik's kernels), coal keeps every pair of the constraint
+    (robot - shelf and the self pairs, which now change along the motion) at least the margin
+    apart (less 1e-6)."""
+    import sympy as sp
+    from scipy.integrate import solve_ivp
+
+    con = Collision(Scene.load(SHELF), margin=0.02)
+    pr = ek.Problem(ek.models.get("tiago"), constraints=[con])
+    assert pr.p == 0 and pr.n == 11  # the arm's joints are postures
+    target = np.array([[1, 0, 0, 1.5], [0, 1, 0, 0.0], [0, 0, 1, 0.85], [0, 0, 0, 1.0]])
+    res = ek.solve(pr, target)
+    assert res.status == ek.Status.CONVERGED, res.message
+    rp = res.problem
+    model = rp.model
+    Gf = sp.lambdify(list(model.q), model.G.subs(model.params), "numpy")
+    ts = np.linspace(0.0, rp.T, 2000)
+    sol = solve_ivp(lambda t, q: np.asarray(Gf(*q), float) @ rp.controls(res.c, t)[0],
+                    (0.0, rp.T), rp.q0, t_eval=ts, rtol=1e-11, atol=1e-12, method="DOP853")
+    assert sol.success
+    fam = bind(rp, [con], factor=1).families[0]
+    assert fam.pself.any() and not fam.static
+    _, D = fam.pair_distances(sol.y.T, np.zeros(0))
+    k = np.unravel_index(np.argmin(D), D.shape)
+    assert D.min() >= 0.02 - 1e-6, (fam.labels[k[1]], ts[k[0]], D.min())
