@@ -116,6 +116,7 @@ def body_traces(view: dict[str, Any], k: int) -> list[Any]:
     out = []
     for b, body in enumerate(view["bodies"]):
         V = np.asarray(body["points"], dtype=np.float64).reshape(-1, 3) @ R[k, b].T + p[k, b]
+        V = V.astype(np.float32)  # the page carries every body at every frame
         F = np.asarray(body["faces"], dtype=np.int64).reshape(-1, 3)
         tri: dict[str, Any] = {"i": F[:, 0], "j": F[:, 1], "k": F[:, 2]} if F.size else {
             "alphahull": 0}
