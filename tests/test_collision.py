@@ -468,3 +468,22 @@ def test_driven_arm_shelf_reach_keeps_every_pair_apart_in_the_true_motion() -> N
     _, D = fam.pair_distances(sol.y.T, np.zeros(0))
     k = np.unravel_index(np.argmin(D), D.shape)
     assert D.min() >= 0.02 - 1e-6, (fam.labels[k[1]], ts[k[0]], D.min())
+
+
+def test_a_saved_view_with_a_broken_robot_entry_is_refused(tmp_path: Path) -> None:
+    """A saved scene's robot bodies are checked before they are drawn: a pose array of the
+    wrong length is an InvalidInputError naming view.robot."""
+    import json
+
+    from endoik.viz import viewer
+
+    target = np.array([[1, 0, 0, 1.5], [0, 1, 0, 0.0], [0, 0, 1, 0.85], [0, 0, 0, 1.0]])
+    _, res = _tiago_solve(target)
+    sc = viewer.scene(res)
+    (tmp_path / "ok.json").write_text(json.dumps({"view": sc}))
+    again = viewer.read_result(tmp_path / "ok.json")
+    assert again["robot"]["clearance"]["d"] == sc["robot"]["clearance"]["d"]
+    sc["robot"]["p"] = sc["robot"]["p"][:-1]
+    (tmp_path / "bad.json").write_text(json.dumps({"view": sc}))
+    with pytest.raises(InvalidInputError, match="view.robot.p"):
+        viewer.read_result(tmp_path / "bad.json")

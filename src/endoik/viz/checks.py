@@ -120,6 +120,40 @@ def _check_obstacle(where: str, o: Any) -> None:
         raise InvalidInputError(f"{where}.radius", _short(radius), "a positive number")
 
 
+def _check_robot(where: str, robot: Any, N: int) -> None:
+    """The robot's collision bodies and closest approach of a saved scene: a body's points
+    (V, 3) and triangles into them, poses ``R`` (N, B, 3, 3) and ``p`` (N, B, 3), and the
+    distances (one per time, or null) with a finite margin."""
+    if not isinstance(robot, dict) or not isinstance(robot.get("bodies"), list) or \
+            not isinstance(robot.get("clearance"), dict):
+        raise InvalidInputError(where, _short(robot), "bodies, their poses R and p and a "
+                                "clearance")
+    B = len(robot["bodies"])
+    for i, body in enumerate(robot["bodies"]):
+        if not isinstance(body, dict) or not isinstance(body.get("name"), str):
+            raise InvalidInputError(f"{where}.bodies[{i}]", _short(body), "a named body")
+        V = _finite(f"{where}.bodies[{i}].points", body.get("points"))
+        F = _finite(f"{where}.bodies[{i}].faces", body.get("faces"))
+        assert V is not None and F is not None
+        if V.ndim != 2 or V.shape[1] != 3:
+            raise InvalidInputError(f"{where}.bodies[{i}].points", f"shape {V.shape}",
+                                    "rows of 3 coordinates")
+        if F.size and (F.ndim != 2 or F.shape[1] != 3 or np.any(np.round(F) != F) or
+                       F.min() < 0 or F.max() >= V.shape[0]):
+            raise InvalidInputError(f"{where}.bodies[{i}].faces", _short(body["faces"]),
+                                    "triangles of indices into the points")
+    for key, tail in (("R", (B, 3, 3)), ("p", (B, 3))):
+        arr = _finite(f"{where}.{key}", robot.get(key), rows=N)
+        assert arr is not None
+        if arr.shape[1:] != tail:
+            raise InvalidInputError(f"{where}.{key}", f"shape {arr.shape}",
+                                    f"shape ({N}, {', '.join(map(str, tail))})")
+    cl = robot["clearance"]
+    _finite(f"{where}.clearance.margin", cl.get("margin"))
+    _finite(f"{where}.clearance.t", cl.get("t"), rows=N)
+    _finite(f"{where}.clearance.d", cl.get("d"), rows=N, optional=True)
+
+
 def check_scene(sc: dict[str, Any], source: str = "scene") -> dict[str, Any]:
     """A saved scene (``format = "endoik-scene"``) checked before it is drawn: its times,
     the rows of its paths (one per time, all finite), its names and obstacles; returns it.
@@ -172,6 +206,8 @@ def check_scene(sc: dict[str, Any], source: str = "scene") -> dict[str, Any]:
         _strings(f"{source}: view.chain_names", sc["chain_names"])
     for i, o in enumerate(sc.get("obstacles") or ()):
         _check_obstacle(f"{source}: view.obstacles[{i}]", o)
+    if sc.get("robot") is not None:
+        _check_robot(f"{source}: view.robot", sc["robot"], t.size)
     if not isinstance(sc.get("error_norms", []), list) or not all(
             e is None or (isinstance(e, (int, float)) and not isinstance(e, bool))
             for e in sc.get("error_norms", [])):
