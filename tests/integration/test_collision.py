@@ -389,3 +389,101 @@ def test_the_view_draws_the_scene(tmp_path: Path) -> None:
     np.testing.assert_allclose(again["bodies"][0]["points"], V)
     fig = viewer.figure(sc)
     assert any(getattr(tr, "name", "") == "scene: post" for tr in fig.data)
+
+
+def test_the_view_draws_the_robot_bodies_and_the_closest_approach(tmp_path: Path) -> None:
+    """A collision-constrained TIAGo solve: the page holds a mesh trace per robot body at each
+    frame of the slider and the closest-approach curve with the margin; the curve's values are
+    coal's least distance over the constraint's pairs recomputed at a few times."""
+    from endoik.io.export import motion
+    from endoik.viz import viewer
+
+    target = np.array([[1, 0, 0, 1.5], [0, 1, 0, 0.0], [0, 0, 1, 0.85], [0, 0, 0, 1.0]])
+    pr, res = _tiago_solve(target)
+    sc = viewer.scene(res)
+    robot = sc["robot"]
+    geo = RobotGeometry.tiago()
+    assert [b["name"] for b in robot["bodies"]] == list(geo.names)
+    cl = robot["clearance"]
+    mo = motion(res)
+    assert cl["margin"] == 0.02 and len(cl["d"]) == mo.t.size == len(sc["t"])
+    # coal again, at three times: the constraint's pairs, the bodies posed by the geometry
+    con = pr.constraints[0]
+    fam = bind(pr, [con], factor=1).families[0]
+    x = res.problem.split(res.c)[1]
+    req = coal.DistanceRequest()
+    req.gjk_tolerance = req.epa_tolerance = 1e-10  # coal's default 1e-6 is looser than 1e-9
+    for j in (0, mo.t.size // 2, mo.t.size - 1):
+        poses = geo.bind(pr.model).evaluate(mo.q[j:j + 1], x)
+        own = [coal.Transform3s(poses.R[0, b].copy(), poses.p[0, b].copy())
+               for b in range(len(geo.bodies))]
+        world = [coal.Transform3s(b.pose[:3, :3].copy(), b.pose[:3, 3].copy())
+                 for b in con.scene.bodies]
+        ds = [coal.distance(geo.bodies[a].shape.coal(), own[a],
+                            (geo.bodies[b].shape.coal() if sf else con.scene.bodies[b].coal()),
+                            own[b] if sf else world[b], req, coal.DistanceResult())
+              for a, b, sf in fam.pairs]
+        assert cl["d"][j] == pytest.approx(min(ds), abs=1e-9)
+    if res.status == ek.Status.CONVERGED:
+        assert min(cl["d"]) >= 0.02 - 1e-9
+    fig = viewer.figure(sc)
+    names = [getattr(tr, "name", "") for tr in fig.data]
+    assert {f"robot: {n}" for n in geo.names} <= set(names)
+    curve = next(tr for tr in fig.data if tr.name == "closest approach")
+    np.testing.assert_allclose(curve.y, cl["d"])
+    margin = next(tr for tr in fig.data if str(tr.name).startswith("margin = "))
+    np.testing.assert_allclose(margin.y, [0.02, 0.02])
+    for fr in fig.frames:  # the bodies move with the slider
+        assert sum(str(getattr(tr, "name", "")).startswith("robot: ") for tr in fr.data) == \
+            len(geo.names)
+    page = viewer.write_html(res, tmp_path / "view.html").read_text()
+    assert "robot: hand_safety_box" in page and "closest approach" in page
+
+
+def test_driven_arm_shelf_reach_keeps_every_pair_apart_in_the_true_motion() -> None:
+    """TIAGo with the robot defaults (the arm's joints driven from its start state by controls,
+    the rest-to-rest basis, the URDF's joint limits, timed to its speed limits) reaches between
+    the shelf's boards: converged, and on 2,000 samples of the motion integrated by SciPy
+    (DOP853 of SymPy's G, none of endoik's kernels), coal keeps every pair of the constraint
+    (robot - shelf and the self pairs, which now change along the motion) at least the margin
+    apart (less 1e-6)."""
+    import sympy as sp
+    from scipy.integrate import solve_ivp
+
+    con = Collision(Scene.load(SHELF), margin=0.02)
+    pr = ek.Problem(ek.models.get("tiago"), constraints=[con])
+    assert pr.p == 0 and pr.n == 11  # the arm's joints are postures
+    target = np.array([[1, 0, 0, 1.5], [0, 1, 0, 0.0], [0, 0, 1, 0.85], [0, 0, 0, 1.0]])
+    res = ek.solve(pr, target)
+    assert res.status == ek.Status.CONVERGED, res.message
+    rp = res.problem
+    model = rp.model
+    Gf = sp.lambdify(list(model.q), model.G.subs(model.params), "numpy")
+    ts = np.linspace(0.0, rp.T, 2000)
+    sol = solve_ivp(lambda t, q: np.asarray(Gf(*q), float) @ rp.controls(res.c, t)[0],
+                    (0.0, rp.T), rp.q0, t_eval=ts, rtol=1e-11, atol=1e-12, method="DOP853")
+    assert sol.success
+    fam = bind(rp, [con], factor=1).families[0]
+    assert fam.pself.any() and not fam.static
+    _, D = fam.pair_distances(sol.y.T, np.zeros(0))
+    k = np.unravel_index(np.argmin(D), D.shape)
+    assert D.min() >= 0.02 - 1e-6, (fam.labels[k[1]], ts[k[0]], D.min())
+
+
+def test_a_saved_view_with_a_broken_robot_entry_is_refused(tmp_path: Path) -> None:
+    """A saved scene's robot bodies are checked before they are drawn: a pose array of the
+    wrong length is an InvalidInputError naming view.robot."""
+    import json
+
+    from endoik.viz import viewer
+
+    target = np.array([[1, 0, 0, 1.5], [0, 1, 0, 0.0], [0, 0, 1, 0.85], [0, 0, 0, 1.0]])
+    _, res = _tiago_solve(target)
+    sc = viewer.scene(res)
+    (tmp_path / "ok.json").write_text(json.dumps({"view": sc}))
+    again = viewer.read_result(tmp_path / "ok.json")
+    assert again["robot"]["clearance"]["d"] == sc["robot"]["clearance"]["d"]
+    sc["robot"]["p"] = sc["robot"]["p"][:-1]
+    (tmp_path / "bad.json").write_text(json.dumps({"view": sc}))
+    with pytest.raises(InvalidInputError, match="view.robot.p"):
+        viewer.read_result(tmp_path / "bad.json")
