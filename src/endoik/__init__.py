@@ -22,14 +22,14 @@ from endoik.problem.model import Model
 from endoik.problem.problem import Problem, Trajectory
 from endoik.problem.robot import Robot, State
 from endoik.problem.tasks import Task
-from endoik.solve import inverses, strategies
-from endoik.solve.inverses import SingularConfigurationError
-from endoik.solve.objectives import MinNorm
-from endoik.solve.options import Options
-from endoik.solve.result import BatchResult, ConstrainedResult, FlowSettings, Settings, SolveResult
-from endoik.solve.solver import Replay, replay, restart_starts, solve, solve_flow, solve_many
-from endoik.solve.strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
-from endoik.solve.timing import retime
+from endoik.solver import inverses, strategies
+from endoik.solver.inverses import SingularConfigurationError
+from endoik.solver.objectives import MinNorm
+from endoik.solver.options import Options
+from endoik.solver.result import BatchResult, ConstrainedResult, FlowSettings, Settings, SolveResult
+from endoik.solver.solver import Replay, replay, restart_starts, solve, solve_flow, solve_many
+from endoik.solver.strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse, Transpose
+from endoik.solver.timing import retime
 from endoik.status import Status
 
 _startup.resume()

@@ -19,7 +19,7 @@ class Status(StrEnum):
     ``CONVERGED`` is a promise about the motion: the motion the result describes, not only its
     RK4 grid, reaches the target within ``tol`` and every constraint holds along it.
     ``STALLED`` is a local minimum of ``||e||`` above ``tol`` (first and second order, see
-    :mod:`endoik.solve.stationary`); ``LOCAL_MINIMUM`` one on the constraints' boundary;
+    :mod:`endoik.solver.stationary`); ``LOCAL_MINIMUM`` one on the constraints' boundary;
     ``INFEASIBLE`` is returned only with evidence (a start posture that violates a bound,
     linearised constraints that cannot hold, or every start of ``restarts`` failing).
 

@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 import endoik as ek
 from endoik.constraints import Obstacle, StateBounds, bind, interval_maxima
 from endoik.models import unicycle, unicycle_2r
-from endoik.solve.constrained import solve_constrained
+from endoik.solver.constrained import solve_constrained
 
 RADII = (1.6e-4, 5e-4, 1e-3, 2.7e-3)
 

@@ -35,7 +35,7 @@ from endoik.constraints.registry import parser_for
 from endoik.constraints.states import MotionFunctions
 from endoik.errors import ChoiceError, InvalidInputError
 from endoik.models import unicycle_2r
-from endoik.solve.constrained import solve_constrained
+from endoik.solver.constrained import solve_constrained
 
 
 @dataclass(frozen=True)

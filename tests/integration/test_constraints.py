@@ -27,7 +27,7 @@ from endoik.constraints import (
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ShapeError
 from endoik.io.export import save_result
 from endoik.models import chained_form, kinematic_car, planar_arm, unicycle_2r
-from endoik.solve.constrained import solve_constrained
+from endoik.solver.constrained import solve_constrained
 
 
 def _status(res: object) -> str:

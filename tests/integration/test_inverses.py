@@ -11,9 +11,9 @@ from scipy.optimize import minimize
 
 import endoik as ek
 from endoik.models import unicycle_3r
-from endoik.solve import strategies
-from endoik.solve.inverses import SingularConfigurationError, pseudo_inverse, sri, transpose
-from endoik.solve.strategies import Inverse
+from endoik.solver import strategies
+from endoik.solver.inverses import SingularConfigurationError, pseudo_inverse, sri, transpose
+from endoik.solver.strategies import Inverse
 
 RNG = np.random.default_rng(3)
 

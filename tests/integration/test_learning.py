@@ -13,7 +13,7 @@ from endoik.learning import Broyden, Learner, LearnStatus, Measurement, Replan, 
 from endoik.learning.operators import broyden_update
 from endoik.learning.plants import ModelPlant
 from endoik.models import unicycle_2r
-from endoik.solve import inverses
+from endoik.solver import inverses
 
 TARGET = [1.2, 0.6]
 

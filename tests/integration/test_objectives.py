@@ -18,8 +18,8 @@ import endoik as ek
 from endoik.constraints import ControlBounds, JointLimits, StateBounds
 from endoik.errors import InvalidInputError, ShapeError
 from endoik.models import chained_form
-from endoik.solve.constrained import solve_constrained
-from endoik.solve.objectives import MinNorm, objective_from_dict
+from endoik.solver.constrained import solve_constrained
+from endoik.solver.objectives import MinNorm, objective_from_dict
 
 
 def min_norm_closed_form(y: tuple[float, ...], ref: np.ndarray | None = None,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import endoik as ek
-from endoik.solve.options import UnknownSettingError
+from endoik.solver.options import UnknownSettingError
 
 
 def test_options_are_validated_when_made() -> None:

@@ -234,7 +234,7 @@ def test_a_default_motion_whose_free_plan_breaks_a_limit_is_timed_once(
 
 
 def test_the_times_of_a_message_follow_the_timing() -> None:
-    from endoik.solve.timing import _times_scaled
+    from endoik.solver.timing import _times_scaled
 
     text = "active: a >= 0 (at t = 1); b <= 2 (at t in [0.25, 0.5]); c (at t = 1e-05)"
     assert _times_scaled(text, 2.0) == ("active: a >= 0 (at t = 2); b <= 2 (at t in [0.5, 1]);"

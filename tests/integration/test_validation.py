@@ -29,7 +29,7 @@ from endoik.models import (
     unicycle_2r,
     unicycle_3r,
 )
-from endoik.solve import inverses
+from endoik.solver import inverses
 
 t = sp.Symbol("t")
 a, L = sp.symbols("a L")

@@ -10,7 +10,7 @@ import sympy as sp
 import endoik as ek
 from endoik.kernels.adapter import metric_columns
 from endoik.models import unicycle_2r
-from endoik.solve.inverses import sri
+from endoik.solver.inverses import sri
 
 t = sp.Symbol("t")
 q1, q2, u1, u2, x1 = sp.symbols("q1 q2 u1 u2 x1")

@@ -14,7 +14,7 @@ from reference import ReferenceKernels
 import endoik as ek
 from endoik.kernels.codegen import kernel_source, output_functions, stage_functions
 from endoik.models import CATALOGUE
-from endoik.solve.options import prepared
+from endoik.solver.options import prepared
 
 
 def _problem(name: str, *, size: int = 3, steps: int = 40) -> ek.Problem:

@@ -77,3 +77,16 @@ def test_every_public_definition_has_its_numpydoc_sections() -> None:
     import endoik
 
     assert _layout().docs(PACKAGE, set(endoik.__all__)) == []
+
+
+def test_no_name_of_the_package_hides_a_subpackage() -> None:
+    """``import endoik.x.y as z`` and ``endoik.x.y`` reach the module: no function or class
+    of ``endoik`` takes the name of a subpackage (``ek.solve`` is the function, its package
+    ``endoik.solver``)."""
+    import importlib
+
+    import endoik
+
+    for folder in sorted(p for p in PACKAGE.iterdir() if (p / "__init__.py").is_file()):
+        module = importlib.import_module(f"endoik.{folder.name}")
+        assert getattr(endoik, folder.name) is module, folder.name

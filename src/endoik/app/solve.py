@@ -257,8 +257,8 @@ def _solve(opts: dict[str, Any], sources: dict[str, str], base: Path | None,
     from endoik._io import Progress
     from endoik.io import warm
     from endoik.io.config import BUILD_KEYS, build_problem, check_solver, parse_target
-    from endoik.solve.objectives import objective_from_dict
-    from endoik.solve.solver import solve
+    from endoik.solver.objectives import objective_from_dict
+    from endoik.solver.solver import solve
 
     spec = opts.get("model")
     if spec is None:

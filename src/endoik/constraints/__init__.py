@@ -1,7 +1,7 @@
 """Constraints along the motion: joint limits, control bounds, state bounds and obstacles.
 
 A constraint is a small frozen object a user puts in a list; :func:`bind` turns the list into
-the rows ``g(c) <= 0`` that the constrained step of :mod:`endoik.solve.constrained` linearises at
+the rows ``g(c) <= 0`` that the constrained step of :mod:`endoik.solver.constrained` linearises at
 the points of a check grid, ``g(c + dc) ~ g(c) + dg/dc dc``, with the gradient of a state
 ``q(t_j)`` taken from the trajectory sensitivities ``S_j = dq_j/dlambda`` of eq. (6).
 

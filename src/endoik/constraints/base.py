@@ -3,7 +3,7 @@
 A constraint is a small frozen object (a subclass of :class:`Constraint`) that a user puts in a
 list. Bound to a problem (:func:`endoik.constraints.bind`) it makes one or more
 :class:`Family` objects, each a group of rows ``g(c) <= 0`` that the constrained step of
-:mod:`endoik.solve.constrained` linearises at the points of a check grid, ``g(c + dc) ~ g(c) +
+:mod:`endoik.solver.constrained` linearises at the points of a check grid, ``g(c + dc) ~ g(c) +
 dg/dc dc``. A family gives
 
 * its rows at one configuration (:meth:`Family.rows`): values ``g``, gradients ``dg/dc`` and the

@@ -2,7 +2,7 @@
 check of every constraint along the motion.
 
 :func:`bind` turns the list into the rows that the constrained step of
-:mod:`endoik.solve.constrained` linearises at the points of a check grid, ``g(c + dc) ~ g(c) +
+:mod:`endoik.solver.constrained` linearises at the points of a check grid, ``g(c + dc) ~ g(c) +
 dg/dc dc``, with the gradient of a state ``q(t_j)`` taken from the trajectory sensitivities
 ``S_j = dq_j/dlambda`` of eq. (6). Each constraint makes its own rows
 (:meth:`Constraint.families`); the bound list stacks them.

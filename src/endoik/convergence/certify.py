@@ -50,7 +50,7 @@ from endoik.convergence.radii import CONDITION, contraction, radius, radius_tigh
 from endoik.convergence.region import Region
 from endoik.errors import InvalidInputError
 from endoik.problem.problem import Problem
-from endoik.solve.strategies import SRI, FixedStep, resolve
+from endoik.solver.strategies import SRI, FixedStep, resolve
 
 __all__ = ["Certificate", "certify"]
 

@@ -128,7 +128,7 @@ def local_estimate(problem: Problem, target: ArrayLike, c0: ArrayLike | None = N
     InvalidTypeError
         ``problem`` is not an :class:`~endoik.Problem`.
     """
-    from endoik.solve.solver import replay
+    from endoik.solver.solver import replay
 
     problem = checked_problem(problem)
     tgt = problem.target(target)

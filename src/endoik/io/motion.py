@@ -97,7 +97,7 @@ def as_result(result: Any) -> Any:
     InvalidTypeError
         ``result`` is not an :class:`~endoik.SolveResult`.
     """
-    from endoik.solve.result import SolveResult
+    from endoik.solver.result import SolveResult
 
     if not isinstance(result, SolveResult):
         raise InvalidTypeError("result", result, "an endoik.SolveResult")

@@ -13,7 +13,7 @@ from typing import Any
 from endoik.io.atomic import replace_file
 from endoik.io.motion import as_result, motion
 from endoik.io.ros import pose_indices
-from endoik.solve.result import finite
+from endoik.solver.result import finite
 
 __all__ = ["result_record", "save_result", "trajectory_record"]
 

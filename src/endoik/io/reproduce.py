@@ -32,8 +32,8 @@ from endoik.convergence import PAPER, figures, paper_problems
 from endoik.io.reproduce_maps import THETA_CAP, THETA_LONG, TOL, figure_6, figure_7
 from endoik.io.reproduce_report import write_report
 from endoik.problem.problem import Problem
-from endoik.solve.result import SolveResult
-from endoik.solve.solver import replay, solve
+from endoik.solver.result import SolveResult
+from endoik.solver.solver import replay, solve
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

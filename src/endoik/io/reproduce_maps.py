@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from endoik import convergence as cv
 from endoik.convergence import PAPER, figures
 from endoik.problem.problem import Problem
-from endoik.solve.solver import solve_many
+from endoik.solver.solver import solve_many
 
 if TYPE_CHECKING:
     from endoik.io.reproduce import Constants

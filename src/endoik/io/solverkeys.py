@@ -11,7 +11,7 @@ from typing import Any
 from endoik import _validate as v
 from endoik.errors import ChoiceError
 from endoik.expressions import parse_number
-from endoik.solve import strategies
+from endoik.solver import strategies
 
 __all__ = ["INVERSES", "MAX_ITER", "SOLVER_KEYS", "STEPS", "check_solver", "choices"]
 
@@ -23,7 +23,7 @@ SOLVER_KEYS = ("kappa", "h", "tol", "max_iter", "inverse", "step", "h_max", "gro
 
 
 #: The inverses and step rules a problem file and the command line may name: the registries of
-#: :mod:`endoik.solve.strategies`, in the order they were registered.
+#: :mod:`endoik.solver.strategies`, in the order they were registered.
 INVERSES = tuple(strategies.INVERSES)
 STEPS = tuple(strategies.STEPS)
 
@@ -77,7 +77,7 @@ def check_solver(options: Mapping[str, Any]) -> dict[str, Any]:
     InvalidInputError
         A value out of range.
     """
-    from endoik.solve.options import options_of
+    from endoik.solver.options import options_of
 
     extra = sorted(set(options) - set(SOLVER_KEYS))
     if extra:

@@ -104,7 +104,7 @@ from endoik.io.sweep_plan import (
     sweep_from_dict,
 )
 from endoik.problem.problem import Problem
-from endoik.solve.solver import solve_many
+from endoik.solver.solver import solve_many
 
 __all__ = [
     "CHUNK_LIMIT",

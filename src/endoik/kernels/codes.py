@@ -1,7 +1,7 @@
 """The integer codes the compiled engine branches on, and the directions of compiled inverses.
 
 A status's code is :attr:`endoik.Status.code`. An inverse compiled into the loop is declared
-once, by its class in :mod:`endoik.solve.strategies` (its ``code`` and ``engine`` text, handed
+once, by its class in :mod:`endoik.solver.strategies` (its ``code`` and ``engine`` text, handed
 to :func:`declare_inverse`); from those declarations this module writes the ``INV_<NAME>``
 constants (:func:`engine_constants`) and the engine's ``_direction`` dispatch with the
 inverses' direction functions (:func:`direction_source`), so that the engine's branch and the

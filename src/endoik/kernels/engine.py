@@ -44,7 +44,7 @@ that the task code compiles only where a task is used and neither loop is inline
 entry point (Numba's inlining of a function this size costs seconds of compile).
 
 Status codes (``STATUS_*``) and inverse codes (``INV_*``) are defined once, by
-:class:`endoik.Status` and the inverses' classes in :mod:`endoik.solve.strategies`;
+:class:`endoik.Status` and the inverses' classes in :mod:`endoik.solver.strategies`;
 :mod:`endoik.kernels.source` writes them at the top of the generated module, and writes the
 inverses' directions with their dispatch ``_direction`` at the ``@directions`` marker below
 (see :func:`endoik.kernels.codes.direction_source`).

@@ -20,7 +20,7 @@ and :func:`learn` runs that loop against a callable plant. The history saves to 
 
 Safety, because these are motions of a real machine: every new trial moves ``c`` by at most
 ``max_move`` in the problem's norm ``||.||_M``; with constraints on the problem the step is the
-constrained minimiser of (12) with the measured error (:mod:`endoik.solve.constrained`), and every
+constrained minimiser of (12) with the measured error (:mod:`endoik.solver.constrained`), and every
 new
 trial is run on the model first (a dry run) and refused if that motion violates a constraint;
 a measurement that is not finite, has the wrong shape or jumps implausibly far from the model's
@@ -59,7 +59,7 @@ from endoik.learning.trials import (
 )
 from endoik.learning.update import LearningUpdate
 from endoik.problem.problem import Problem
-from endoik.solve.strategies import INVERSES, SRI, FixedStep, Inverse, resolve
+from endoik.solver.strategies import INVERSES, SRI, FixedStep, Inverse, resolve
 
 __all__ = ["FORMAT", "LearnOptions", "LearnResult", "LearnStatus", "Learner", "Measurement",
            "Trial", "learn", "run"]
@@ -176,8 +176,8 @@ class Learner(LearningUpdate):
         self._stepper: Any = None
         if problem.constraints:
             from endoik.constraints import bind
-            from endoik.solve.constrained_step import Stepper, step_options
-            from endoik.solve.result import Settings
+            from endoik.solver.constrained_step import Stepper, step_options
+            from endoik.solver.result import Settings
 
             self._bound = bind(problem, list(problem.constraints))
             st = step_options(Settings(self.inverse, FixedStep(self.h), self.tol, 0),
@@ -231,7 +231,7 @@ class Learner(LearningUpdate):
         problem = self.problem
         self.plan_message = "trial 0 is the given c0"
         if c0 is None:
-            from endoik.solve.solver import solve
+            from endoik.solver.solver import solve
 
             res = solve(problem, target, tol=self.plan_tol)
             if not res.converged:

@@ -13,12 +13,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.problem.problem import Problem
-from endoik.solve.strategies import SRI, FixedStep
+from endoik.solver.strategies import SRI, FixedStep
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from endoik.solve.result import SolveResult
+    from endoik.solver.result import SolveResult
 
 __all__ = ["DRY_RUN_HALVINGS", "STOPPED", "LearnResult", "LearnStatus", "Measurement", "Trial"]
 
@@ -115,7 +115,7 @@ class Trial:
         """The trial as a :class:`~endoik.SolveResult` of the model, for every export of
         :mod:`endoik.io.export`; its status reads ``"learning trial k"`` (the model's status
         would say nothing about the plant)."""
-        from endoik.solve.result import Settings, SolveResult
+        from endoik.solver.result import Settings, SolveResult
 
         e = self.problem.error(self.c, self.target)
         err = float(np.linalg.norm(e))

@@ -20,7 +20,7 @@ from endoik.errors import InvalidInputError
 from endoik.learning.operators import Broyden, Operator, Replan, broyden_update
 from endoik.learning.trials import DRY_RUN_HALVINGS, STOPPED, LearnStatus
 from endoik.problem.problem import Problem
-from endoik.solve.strategies import SRI, Inverse
+from endoik.solver.strategies import SRI, Inverse
 
 __all__ = ["LearningUpdate"]
 
@@ -154,7 +154,7 @@ class LearningUpdate:
                     J = J + self.E
                     used = "broyden"
         if self._stepper is not None:
-            from endoik.solve.constrained_iteration import RowsAt
+            from endoik.solver.constrained_iteration import RowsAt
 
             out = self._stepper.step(c, J, e, h, RowsAt(self._bound, c))
             return np.asarray(out.dc, dtype=np.float64), used + (" (constrained)"
@@ -164,7 +164,7 @@ class LearningUpdate:
 
     def _replan(self, rec: dict[str, Any], h: float) -> Array:
         """The model solved for the shifted target ``y_d - h (y_k - K(c_k))`` from ``c_k``."""
-        from endoik.solve.solver import solve
+        from endoik.solver.solver import solve
 
         pr = self.problem
         op = self.operator

@@ -1,6 +1,6 @@
 """Whether the RK4 grid resolves the controls: the premise of the discretisation estimate.
 
-The verification (see :func:`endoik.solve.solver.recheck`) estimates the motion's distance from its
+The verification (see :func:`endoik.solver.solver.recheck`) estimates the motion's distance from its
 RK4 grid by Richardson's rule, ``(16/15) (K_N - K_2N)``, which assumes that both grids are in
 RK4's asymptotic regime. RK4 sees a control only at its stage times ``t_k``, ``t_k + h/2``,
 ``t_k + h``: over one step it integrates ``u`` by Simpson's rule on those samples. A basis

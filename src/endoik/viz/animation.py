@@ -22,7 +22,7 @@ from endoik import _validate as v
 from endoik.errors import InvalidInputError
 from endoik.io.export import Motion, motion, task_path
 from endoik.problem.platform import planar_pose
-from endoik.solve.result import SolveResult
+from endoik.solver.result import SolveResult
 from endoik.viz.axes import checked_result
 from endoik.viz.chain import chain_path
 from endoik.viz.drawing import Drawing, drawing, make_drawing, pose_size, triangle

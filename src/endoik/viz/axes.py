@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from endoik.errors import InvalidInputError
-from endoik.solve.result import SolveResult
+from endoik.solver.result import SolveResult
 
 __all__ = ["checked_result", "new_axes"]
 

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from endoik.io.export import Motion, motion
 from endoik.problem.platform import planar_pose
-from endoik.solve.result import SolveResult
+from endoik.solver.result import SolveResult
 from endoik.viz.axes import checked_result
 from endoik.viz.chain import chain_path
 

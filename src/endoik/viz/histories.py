@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.errors import InvalidInputError
-from endoik.solve.result import FlowSettings, SolveResult
+from endoik.solver.result import FlowSettings, SolveResult
 from endoik.viz.axes import checked_result, new_axes
 
 __all__ = ["error_history", "error_norms", "plot_controls", "plot_error_components",
@@ -59,7 +59,7 @@ def error_history(result: SolveResult) -> NDArray[np.float64]:
     InvalidInputError
         A result of the flow (16).
     """
-    from endoik.solve.solver import replay
+    from endoik.solver.solver import replay
 
     result = checked_result(result)
     st = result.settings

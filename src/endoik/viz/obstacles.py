@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.io.export import Motion, motion
-from endoik.solve.result import SolveResult
+from endoik.solver.result import SolveResult
 from endoik.viz.axes import checked_result
 
 __all__ = ["active_bounds", "bounds_note", "draw_obstacles", "obstacles"]

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from endoik.errors import InvalidInputError
 from endoik.io.export import motion
-from endoik.solve.result import FlowSettings, SolveResult
+from endoik.solver.result import FlowSettings, SolveResult
 from endoik.viz.axes import checked_result, new_axes
 from endoik.viz.chain import ARM_GEOMETRY, arm_points, chain_path, end_effector, register_arm
 from endoik.viz.drawing import Drawing, drawing, make_drawing, pose_size, task_labels, triangle

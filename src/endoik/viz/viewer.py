@@ -129,7 +129,7 @@ def scene(result: Any) -> dict[str, Any]:
         ``result`` is not a :class:`~endoik.SolveResult`.
     """
     from endoik.io.export import motion
-    from endoik.solve.result import SolveResult
+    from endoik.solver.result import SolveResult
 
     if not isinstance(result, SolveResult):
         raise InvalidTypeError("result", result, "an endoik.SolveResult")

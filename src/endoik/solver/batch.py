@@ -17,18 +17,18 @@ from numpy.typing import NDArray
 
 from endoik.errors import InvalidInputError
 from endoik.problem.problem import Problem
-from endoik.solve.calls import check_problem, counting_compiles, load, matrix_rows, task_targets
-from endoik.solve.iteration import UNSETTLED
-from endoik.solve.messages import Facts, message
-from endoik.solve.options import Options, loop_options, options_of, unsupported
-from endoik.solve.result import BatchResult, Settings, SolveResult
-from endoik.solve.verify import MAX_VERIFY_STEPS
+from endoik.solver.calls import check_problem, counting_compiles, load, matrix_rows, task_targets
+from endoik.solver.iteration import UNSETTLED
+from endoik.solver.messages import Facts, message
+from endoik.solver.options import Options, loop_options, options_of, unsupported
+from endoik.solver.result import BatchResult, Settings, SolveResult
+from endoik.solver.verify import MAX_VERIFY_STEPS
 from endoik.status import Status
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack
 
-    from endoik.solve.options import ManyKeywords
+    from endoik.solver.options import ManyKeywords
 
 __all__ = ["solve_many"]
 
@@ -188,7 +188,7 @@ def _row_options(st: Settings) -> Options:
 
 def _solve_row(problem: Problem, target: Array, c0: Array, opts: Options) -> SolveResult:
     """:func:`endoik.solve` of one row with the options of :func:`_row_options`."""
-    from endoik.solve.solver import solve
+    from endoik.solver.solver import solve
 
     return solve(problem, target, c0, options=opts)
 

@@ -2,7 +2,7 @@
 
 Each function takes the Jacobian ``J`` (r, s) and ``Minv = M^-1`` (s, s; None for M = I) and
 returns the (s, r) matrix ``J^#`` of the step ``c <- c - h J^# e``; the strategies of
-:mod:`endoik.solve.strategies` wrap them behind one signature. The compiled solve loop computes the
+:mod:`endoik.solver.strategies` wrap them behind one signature. The compiled solve loop computes the
 same directions in :func:`endoik.kernels.engine.direction`.
 """
 

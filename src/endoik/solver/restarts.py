@@ -12,9 +12,9 @@ from numpy.typing import NDArray
 
 from endoik import _validate as v
 from endoik.problem.problem import Problem
-from endoik.solve.calls import start
-from endoik.solve.options import Options
-from endoik.solve.result import SolveResult
+from endoik.solver.calls import start
+from endoik.solver.options import Options
+from endoik.solver.result import SolveResult
 from endoik.status import Status
 
 __all__ = ["restart_starts", "restarted"]
@@ -97,7 +97,7 @@ def restarted(problem: Problem, target: Any, c0: Any, options: Options) -> Solve
         The first that converges, else the least ``final_error`` (``infeasible`` only where
         every start ended so); ``details["restarts"]`` says what was tried.
     """
-    from endoik.solve.solver import solve
+    from endoik.solver.solver import solve
 
     seed = options.seed
     starts = restart_starts(problem, c0, options.restarts, seed)

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from endoik.solve.options import STALL_SIGMA
-from endoik.solve.strategies import SRI, Inverse, PseudoInverse
+from endoik.solver.options import STALL_SIGMA
+from endoik.solver.strategies import SRI, Inverse, PseudoInverse
 from endoik.status import Status
 
 __all__ = ["Facts", "constrained_message", "message"]

@@ -19,9 +19,9 @@ from numpy.typing import NDArray
 from endoik import _validate as v
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
 from endoik.kernels.adapter import LoopOptions
-from endoik.solve.objectives import MinNorm
-from endoik.solve.result import Settings
-from endoik.solve.strategies import Inverse, StepRule, resolve
+from endoik.solver.objectives import MinNorm
+from endoik.solver.result import Settings
+from endoik.solver.strategies import Inverse, StepRule, resolve
 
 __all__ = [
     "FLOW_METHODS",

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from endoik.solve.strategies import Inverse, StepRule
+from endoik.solver.strategies import Inverse, StepRule
 from endoik.status import Status
 
 if TYPE_CHECKING:
@@ -292,14 +292,14 @@ class ConstrainedResult(SolveResult):
     ----------
     binding : tuple of str
         Labels of the constraint components active at the returned ``c`` (within
-        :data:`~endoik.solve.constrained_step.ACTIVE_TOL`), or of those that stopped the
+        :data:`~endoik.solver.constrained_step.ACTIVE_TOL`), or of those that stopped the
         solve (status ``infeasible``), with the times where they bind.
     report : tuple of dict
         One entry per constraint component: ``label``, ``constraint`` (index in the list),
         ``max`` (the largest value of ``g`` along the motion; ``<= 0`` holds; for controls a
         bound valid between samples), ``at`` (its time) and ``active``.
     objective_value : float or None
-        ``||c - c_ref||_W^2`` at ``c`` for a :class:`~endoik.solve.objectives.MinNorm` objective.
+        ``||c - c_ref||_W^2`` at ``c`` for a :class:`~endoik.solver.objectives.MinNorm` objective.
 
 
     Examples

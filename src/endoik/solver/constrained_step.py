@@ -5,8 +5,8 @@ subject to ``g(c) + dg/dc dc <= -margin``: a small quadratic programme in ``s`` 
 solved by DAQP through ``qpsolvers``. Only rows that the unconstrained step would violate, or
 that lie near their bound, enter the QP; rows the QP solution then violates are added and it
 is solved again, so the answer is the QP over every row. With a
-:class:`~endoik.solve.objectives.MinNorm` objective the task becomes an equality of the step
-once its Jacobian is regular enough (see :mod:`endoik.solve.constrained`).
+:class:`~endoik.solver.objectives.MinNorm` objective the task becomes an equality of the step
+once its Jacobian is regular enough (see :mod:`endoik.solver.constrained`).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from numpy.typing import NDArray
 
 from endoik import _validate as v
 from endoik.constraints import Rows
-from endoik.solve.objectives import BoundMinNorm
-from endoik.solve.result import Settings
+from endoik.solver.objectives import BoundMinNorm
+from endoik.solver.result import Settings
 
 __all__ = ["ACTIVE_TOL", "KKT_TOL", "Step", "StepOptions", "Stepper", "kkt_direction",
            "normalised", "step_options"]
@@ -83,7 +83,7 @@ def step_options(st: Settings, *, ctol: float, factor: int, window: int,
         The settings.
     ctol, factor, window, stall_rtol
         The constraints' tolerance, the check grid's refinement and the stall test (see
-        :func:`endoik.solve.constrained.solve_constrained`).
+        :func:`endoik.solver.constrained.solve_constrained`).
 
     Returns
     -------

@@ -1,12 +1,12 @@
 """The singularity-robust Jacobian inverse kinematics algorithm, iteration (17): :func:`solve`.
 
-Every solve ends with a verification of the motion (:mod:`endoik.solve.verify`): the returned
+Every solve ends with a verification of the motion (:mod:`endoik.solver.verify`): the returned
 ``c`` is re-evaluated from ``c`` alone on its RK4 grid and on a grid twice as fine, and
 ``converged`` requires that the grid's error plus that discretisation estimate is within
 ``tol``. When the grid is too coarse it is refined and the iteration goes on from the current
 ``c`` (a few iterations), up to ``max_refinements`` times. Many solves at once are
-:func:`endoik.solve_many` (:mod:`endoik.solve.batch`), the flow (16) :func:`endoik.solve_flow`
-(:mod:`endoik.solve.flow`).
+:func:`endoik.solve_many` (:mod:`endoik.solver.batch`), the flow (16) :func:`endoik.solve_flow`
+(:mod:`endoik.solver.flow`).
 """
 
 from __future__ import annotations
@@ -18,21 +18,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.problem.problem import Problem
-from endoik.solve.batch import solve_many
-from endoik.solve.calls import c0_of, check_problem, counting_compiles, target_of, timed
-from endoik.solve.flow import solve_flow
-from endoik.solve.iteration import UNSETTLED, Run, finished
-from endoik.solve.options import MAX_ITER, Options, Prepared, options_of, prepared
-from endoik.solve.replay import Replay, replay
-from endoik.solve.restarts import restart_starts, restarted
-from endoik.solve.result import SolveResult
-from endoik.solve.verify import discretisation_error, recheck, resolved_estimate
+from endoik.solver.batch import solve_many
+from endoik.solver.calls import c0_of, check_problem, counting_compiles, target_of, timed
+from endoik.solver.flow import solve_flow
+from endoik.solver.iteration import UNSETTLED, Run, finished
+from endoik.solver.options import MAX_ITER, Options, Prepared, options_of, prepared
+from endoik.solver.replay import Replay, replay
+from endoik.solver.restarts import restart_starts, restarted
+from endoik.solver.result import SolveResult
+from endoik.solver.verify import discretisation_error, recheck, resolved_estimate
 from endoik.status import Status
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack
 
-    from endoik.solve.options import SolveKeywords
+    from endoik.solver.options import SolveKeywords
 
 __all__ = ["MAX_ITER", "Replay", "discretisation_error", "recheck", "replay", "resolved_estimate",
            "restart_starts", "solve", "solve_flow", "solve_many"]
@@ -59,7 +59,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | N
         ``step`` (``AdaptiveStep()``, the default, or ``FixedStep(h)``, the paper's
         iteration), ``tol`` (the motion must reach the target within ``tol``), ``max_iter``,
         ``div_bound``, ``time_limit``, ``objective`` (e.g. ``MinNorm()``, see
-        :mod:`endoik.solve.objectives`), ``verify``, ``max_refinements``, ``restarts`` (where
+        :mod:`endoik.solver.objectives`), ``verify``, ``max_refinements``, ``restarts`` (where
         the solve from ``c0`` does not converge, try up to ``restarts`` more starts, see
         :func:`restart_starts`, and return the first that converges, else the one of least
         ``final_error``; ``details["restarts"]`` says what was tried), ``seed`` (the
@@ -100,7 +100,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | N
     yd = target_of(problem, target, problem._sizes[3])
     c_start = c0_of(problem, c0)
     if problem.constraints or opts.objective is not None:
-        from endoik.solve.constrained import constrained
+        from endoik.solver.constrained import constrained
 
         return timed(constrained(problem, yd, c_start, opts, prep.st))
     return _iterated(problem, target, yd, c_start, prep)

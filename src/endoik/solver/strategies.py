@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from endoik import _validate as v
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
 from endoik.kernels.codes import declare_inverse
-from endoik.solve import inverses as _inv
+from endoik.solver import inverses as _inv
 
 __all__ = ["INVERSES", "SRI", "STEPS", "AdaptiveStep", "FixedStep", "Inverse", "PseudoInverse",
            "StepRule", "Transpose", "register_inverse", "register_step", "resolve"]
@@ -147,7 +147,7 @@ def register_inverse(cls: type[_I]) -> type[_I]:
         When its name belongs to another class, or its engine declaration is refused.
     """
     if not isinstance(cls, type) or not issubclass(cls, Inverse):
-        raise InvalidTypeError("cls", cls, "a subclass of endoik.solve.strategies.Inverse")
+        raise InvalidTypeError("cls", cls, "a subclass of endoik.solver.strategies.Inverse")
     known = INVERSES.get(cls.name)
     if known is not None and known is not cls:
         raise ValueError(f"inverse name {cls.name!r} belongs to {known.__name__}")
@@ -368,7 +368,7 @@ def register_step(cls: type[_S]) -> type[_S]:
         When its name belongs to another class.
     """
     if not isinstance(cls, type) or not issubclass(cls, StepRule):
-        raise InvalidTypeError("cls", cls, "a subclass of endoik.solve.strategies.StepRule")
+        raise InvalidTypeError("cls", cls, "a subclass of endoik.solver.strategies.StepRule")
     known = STEPS.get(cls.name)
     if known is not None and known is not cls:
         raise ValueError(f"step rule name {cls.name!r} belongs to {known.__name__}")

@@ -10,10 +10,10 @@ from numpy.typing import NDArray
 
 from endoik import _validate as v
 from endoik.problem.problem import Problem
-from endoik.solve.calls import check_problem, start
-from endoik.solve.options import MAX_ITER
-from endoik.solve.result import norm
-from endoik.solve.strategies import Inverse, StepRule, resolve
+from endoik.solver.calls import check_problem, start
+from endoik.solver.options import MAX_ITER
+from endoik.solver.result import norm
+from endoik.solver.strategies import Inverse, StepRule, resolve
 from endoik.status import Status
 
 __all__ = ["Replay", "replay"]

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from endoik import _validate as v
 from endoik.errors import InvalidInputError
 from endoik.problem.problem import Problem
-from endoik.solve.result import norm
+from endoik.solver.result import norm
 
 __all__ = ["MAX_VERIFY_STEPS", "Verdict", "discretisation_error", "finer", "next_grid",
            "recheck", "resolved_estimate"]

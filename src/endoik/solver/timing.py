@@ -154,7 +154,7 @@ def retime(result: Any, *, velocity: Any = None, acceleration: Any = None) -> An
     The controls become ``u(t / s) / s`` on ``[0, s T]`` with ``s`` from :func:`time_scale`
     (module docstring): the largest ratio of a speed to its limit is then 1 (or, when an
     acceleration limit binds, that ratio of the accelerations). The result's status stands
-    only when the motion, re-checked on the new horizon (:func:`endoik.solve.solver.recheck`), is
+    only when the motion, re-checked on the new horizon (:func:`endoik.solver.solver.recheck`), is
     still within ``tol``; otherwise the result is returned as it was, with the reason in
     ``details["timing"]``.
 
@@ -184,8 +184,8 @@ def retime(result: Any, *, velocity: Any = None, acceleration: Any = None) -> An
     >>> res.details["timing"]["T"]  # doctest: +SKIP
     """
     from endoik.problem.problem import Problem
-    from endoik.solve.result import SolveResult
-    from endoik.solve.solver import recheck
+    from endoik.solver.result import SolveResult
+    from endoik.solver.solver import recheck
 
     if not isinstance(result, SolveResult):
         raise InvalidTypeError("result", result, "an endoik.SolveResult")

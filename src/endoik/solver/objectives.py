@@ -3,7 +3,7 @@
 The solutions of ``K(c) = y_d`` form a manifold of dimension ``s - r`` at a regular
 configuration; :class:`MinNorm` picks the one nearest to a reference ``c_ref`` in the norm
 ``||c - c_ref||_W`` (``W`` the problem's ``M`` of eq. (3) unless given), subject to any
-constraints. It is reached by the null-space step of :mod:`endoik.solve.constrained`.
+constraints. It is reached by the null-space step of :mod:`endoik.solver.constrained`.
 """
 
 from __future__ import annotations

@@ -14,18 +14,18 @@ from numpy.typing import NDArray
 
 from endoik.errors import InvalidInputError
 from endoik.problem.problem import Problem
-from endoik.solve.calls import check_problem, counting_compiles, load, start
-from endoik.solve.messages import Facts, message
-from endoik.solve.options import Options, options_of
-from endoik.solve.result import FlowSettings, SolveResult, norm
-from endoik.solve.strategies import SRI
-from endoik.solve.verify import discretisation_error
+from endoik.solver.calls import check_problem, counting_compiles, load, start
+from endoik.solver.messages import Facts, message
+from endoik.solver.options import Options, options_of
+from endoik.solver.result import FlowSettings, SolveResult, norm
+from endoik.solver.strategies import SRI
+from endoik.solver.verify import discretisation_error
 from endoik.status import Status
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack
 
-    from endoik.solve.options import FlowKeywords
+    from endoik.solver.options import FlowKeywords
 
 __all__ = ["solve_flow"]
 

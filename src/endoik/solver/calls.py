@@ -14,7 +14,7 @@ from endoik import _validate as v
 from endoik.errors import InvalidTypeError, NonFiniteError, ShapeError
 from endoik.kernels.adapter import compile_timer
 from endoik.problem.problem import Problem
-from endoik.solve.result import SolveResult
+from endoik.solver.result import SolveResult
 from endoik.status import Status
 
 __all__ = ["c0_of", "check_problem", "counting_compiles", "load", "matrix_rows", "start",
@@ -39,7 +39,7 @@ def timed(result: SolveResult) -> SolveResult:
     """
     if getattr(result.problem, "timing", "fixed") != "auto" or result.status != _CONVERGED:
         return result
-    from endoik.solve.timing import retime
+    from endoik.solver.timing import retime
 
     return retime(result)
 

@@ -11,7 +11,7 @@ linearised at the check grid, ``g(c) + dg/dc dc <= -margin``: a small quadratic 
 would violate, or that lie near their bound, enter the QP; rows the QP solution then violates
 are added and it is solved again, so the answer is the QP over every row.
 
-With a :class:`~endoik.solve.objectives.MinNorm` objective the step is, once the task Jacobian is
+With a :class:`~endoik.solver.objectives.MinNorm` objective the step is, once the task Jacobian is
 regular enough, ``dc = argmin ||dc + a (c - c_ref)||_W^2`` subject to ``J dc = -h e`` and the
 constraints: without constraints ``-a P_N (c - c_ref) - h J^+ e`` (``P_N`` the W-orthogonal
 projector onto the null space of J, ``J^+`` the W-weighted pseudo-inverse), whose fixed points
@@ -36,19 +36,19 @@ from numpy.typing import NDArray
 from endoik.constraints import Constraint, bind, resolve
 from endoik.errors import InvalidTypeError
 from endoik.problem.problem import Problem
-from endoik.solve.constrained_iteration import Iteration, summary
-from endoik.solve.constrained_step import ACTIVE_TOL, StepOptions, step_options
-from endoik.solve.messages import Facts, constrained_message
-from endoik.solve.objectives import MinNorm
-from endoik.solve.options import Options, options_of
-from endoik.solve.result import ConstrainedResult, Settings
-from endoik.solve.verify import Grid, discretisation_error, next_grid
+from endoik.solver.constrained_iteration import Iteration, summary
+from endoik.solver.constrained_step import ACTIVE_TOL, StepOptions, step_options
+from endoik.solver.messages import Facts, constrained_message
+from endoik.solver.objectives import MinNorm
+from endoik.solver.options import Options, options_of
+from endoik.solver.result import ConstrainedResult, Settings
+from endoik.solver.verify import Grid, discretisation_error, next_grid
 from endoik.status import Status
 
 if TYPE_CHECKING:
     from typing_extensions import Unpack
 
-    from endoik.solve.options import ConstrainedKeywords
+    from endoik.solver.options import ConstrainedKeywords
 
 __all__ = ["ACTIVE_TOL", "ConstrainedResult", "constrained", "solve_constrained"]
 
@@ -77,7 +77,7 @@ def solve_constrained(problem: Any, target: Any, c0: Any = None, *,
     **keywords
         As for :func:`endoik.solve` (no ``div_bound`` or restarts), and ``objective`` (None,
         any solution, or :class:`~endoik.MinNorm`, the solution nearest to ``c_ref``, see
-        :mod:`endoik.solve.objectives`), ``ctol`` (the largest accepted value of any
+        :mod:`endoik.solver.objectives`), ``ctol`` (the largest accepted value of any
         constraint ``g <= 0`` along the motion), ``factor`` (the motion is checked on a grid
         ``factor``, 10 by default, times finer than the RK4 grid), ``window`` and
         ``stall_rtol`` (``infeasible`` when ``||e||`` fell by less than ``stall_rtol ||e||``
@@ -161,7 +161,7 @@ def _verified(run: Iteration, problem: Problem, cons: list[Constraint],
               settings: Settings) -> tuple[float, int]:
     """Verification: the motion beyond the RK4 grid (the discretisation estimate of
     :func:`endoik.solve`); a grid too coarse for tol is refined and the iteration goes on
-    from the current ``c`` (see :func:`endoik.solve.verify.next_grid`). Returns the final
+    from the current ``c`` (see :func:`endoik.solver.verify.next_grid`). Returns the final
     estimate and the refinements made."""
     st = run.st
     refinements = 0
@@ -194,7 +194,7 @@ def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: StepOpt
     it converged, or when no constraint comes within :data:`ACTIVE_TOL` of its bound along
     it whatever its status: where no constraint is near, the constrained solve is the plain
     one. None otherwise (the constrained iteration then runs from the start)."""
-    from endoik.solve.solver import solve
+    from endoik.solver.solver import solve
 
     yd, c_start, t_start, compile_s = at
     res = solve(problem._unconstrained(), yd, c_start, options=Options(

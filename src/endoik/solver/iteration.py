@@ -2,8 +2,8 @@
 
 :class:`Run` holds a solve's state: :meth:`Run.loop` iterates in the compiled loop,
 :meth:`Run.settle` examines where it stopped (a local minimum of ``||e||`` is the reach
-verdict ``stalled``; elsewhere it goes on, see :mod:`endoik.solve.stationary`) and
-:meth:`Run.verify` re-checks the motion beyond its grid (:mod:`endoik.solve.verify`).
+verdict ``stalled``; elsewhere it goes on, see :mod:`endoik.solver.stationary`) and
+:meth:`Run.verify` re-checks the motion beyond its grid (:mod:`endoik.solver.verify`).
 """
 
 from __future__ import annotations
@@ -16,11 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.problem.problem import Problem
-from endoik.solve.messages import Facts, message
-from endoik.solve.options import STALL_SIGMA, loop_options
-from endoik.solve.result import Settings, SolveResult
-from endoik.solve.stationary import descend, escape, examine, polish
-from endoik.solve.verify import Grid, next_grid, recheck
+from endoik.solver.messages import Facts, message
+from endoik.solver.options import STALL_SIGMA, loop_options
+from endoik.solver.result import Settings, SolveResult
+from endoik.solver.stationary import descend, escape, examine, polish
+from endoik.solver.verify import Grid, next_grid, recheck
 from endoik.status import RUNNING, Status
 
 __all__ = ["SETTLE_ROUNDS", "UNSETTLED", "Run", "finished"]
@@ -88,12 +88,12 @@ class Run:
 
     def settle(self) -> None:
         """Whether the loop stopped at a local minimum of ``||e||`` (see
-        :mod:`endoik.solve.stationary`): there the status is ``stalled`` whatever the strategy (one
+        :mod:`endoik.solver.stationary`): there the status is ``stalled`` whatever the strategy (one
         reach verdict); at a saddle the iteration goes on from a point of smaller ``||e||``
         along the direction of negative curvature, and where the point is not stationary (a
         cycle, a direction that does not descend) from one gradient step, with half the step
         for a fixed step. Where that goes nowhere, a least-squares descent beside the loop
-        (:func:`endoik.solve.stationary.polish`) finds the nearest local minimum. ``max_iter`` and
+        (:func:`endoik.solver.stationary.polish`) finds the nearest local minimum. ``max_iter`` and
         ``singular`` stay unless the point, or the local minimum found from it, is a local
         minimum of ``||e||`` above ``tol`` (then ``stalled`` there)."""
         st = self.st
@@ -186,8 +186,8 @@ class Run:
 
     def verify(self) -> None:
         """Re-check the returned c on the grid and against a finer grid (see
-        :func:`~endoik.solve.verify.recheck`); refine and go on if the grid is too coarse for
-        ``tol`` (see :func:`~endoik.solve.verify.next_grid`)."""
+        :func:`~endoik.solver.verify.recheck`); refine and go on if the grid is too coarse for
+        ``tol`` (see :func:`~endoik.solver.verify.next_grid`)."""
         st = self.st
         base = self.problem.steps
         while True:

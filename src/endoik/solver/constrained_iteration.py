@@ -1,5 +1,5 @@
 """The constrained iteration on one grid: eq. (12) minimised under the linearised constraints
-at every step (:mod:`endoik.solve.constrained_step`), its stops and what binds at its end."""
+at every step (:mod:`endoik.solver.constrained_step`), its stops and what binds at its end."""
 
 from __future__ import annotations
 
@@ -12,14 +12,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.constraints import BoundConstraints, Rows
-from endoik.solve.constrained_step import (
+from endoik.solver.constrained_step import (
     Step,
     StepOptions,
     Stepper,
     kkt_direction,
 )
-from endoik.solve.objectives import BoundMinNorm
-from endoik.solve.options import divergence_bound
+from endoik.solver.objectives import BoundMinNorm
+from endoik.solver.options import divergence_bound
 from endoik.status import Status
 
 __all__ = ["UNSTICK", "Iteration", "RowsAt", "summary"]
@@ -97,8 +97,8 @@ class Iteration:
         of smaller ``||e||`` that keeps every constraint, along the direction that slides
         along the active bounds (``slide``, see :func:`kkt_direction`), with half the step;
         at a saddle of ``||e||`` with no constraint near, along its direction of negative
-        curvature (:mod:`endoik.solve.stationary`). True when the iteration goes on."""
-        from endoik.solve.stationary import escape, examine
+        curvature (:mod:`endoik.solver.stationary`). True when the iteration goes on."""
+        from endoik.solver.stationary import escape, examine
 
         self.unstick += 1
         pr = self.problem
