@@ -164,8 +164,7 @@ def counts() -> str:
         "records; what is never recorded; a record that does not fit its model; pickling; no "
         "SymPy imported by `import endoik` or a warm solve) |",
         f"| numerical fault scenarios | {per_file['test_faults.py']} | "
-        "`tests/internals/test_faults.py`"
-        f" |",
+        "`tests/internals/test_faults.py` |",
         f"| edges of outputs, sweep folders, numbers and exit codes | "
         f"{per_file['test_hardening.py']} | `tests/cli/test_hardening.py` (outputs onto inputs "
         "and onto each other, a second sweep writer, foreign files in a sweep folder, FIFOs "

@@ -30,6 +30,7 @@ __all__ = [
     "MAX_ITER",
     "ConstrainedKeywords",
     "FlowKeywords",
+    "IterationKeywords",
     "ManyKeywords",
     "Options",
     "Prepared",
@@ -192,8 +193,10 @@ def _validated(o: Options) -> Settings:
         max_refinements=v.integer("max_refinements", o.max_refinements, low=0, high=20))
 
 
-class SolveKeywords(TypedDict, total=False):
-    """The keywords of :func:`endoik.solve` (the fields of :class:`Options`).
+class IterationKeywords(TypedDict, total=False):
+    """The keywords of the iteration (17) that :func:`endoik.solve`, :func:`endoik.solve_many`
+    and :func:`endoik.solve_constrained` all take: the strategies, their shorthand, ``tol``
+    and ``max_iter``.
 
     Parameters
     ----------
@@ -212,6 +215,17 @@ class SolveKeywords(TypedDict, total=False):
     h_min: float | None
     tol: float
     max_iter: int
+
+
+class SolveKeywords(IterationKeywords, total=False):
+    """The keywords of :func:`endoik.solve` (the fields of :class:`Options`).
+
+    Parameters
+    ----------
+    **settings
+        The fields of :class:`Options` of the same names.
+    """
+
     div_bound: float | None
     time_limit: float | None
     verify: bool
@@ -221,7 +235,7 @@ class SolveKeywords(TypedDict, total=False):
     objective: MinNorm | None
 
 
-class ManyKeywords(TypedDict, total=False):
+class ManyKeywords(IterationKeywords, total=False):
     """The keywords of :func:`endoik.solve_many`.
 
     Parameters
@@ -230,17 +244,6 @@ class ManyKeywords(TypedDict, total=False):
         The fields of :class:`Options` of the same names.
     """
 
-    inverse: Inverse | str | None
-    step: StepRule | str | None
-    kappa: float | None
-    h: float | None
-    rcond: float | None
-    h_max: float | None
-    grow: float | None
-    shrink: float | None
-    h_min: float | None
-    tol: float
-    max_iter: int
     div_bound: float | None
     verify: bool
     max_refinements: int
@@ -267,7 +270,7 @@ class FlowKeywords(TypedDict, total=False):
     verify: bool
 
 
-class ConstrainedKeywords(TypedDict, total=False):
+class ConstrainedKeywords(IterationKeywords, total=False):
     """The keywords of :func:`endoik.solve_constrained`.
 
     Parameters
@@ -276,17 +279,6 @@ class ConstrainedKeywords(TypedDict, total=False):
         The fields of :class:`Options` of the same names.
     """
 
-    inverse: Inverse | str | None
-    step: StepRule | str | None
-    kappa: float | None
-    h: float | None
-    rcond: float | None
-    h_max: float | None
-    grow: float | None
-    shrink: float | None
-    h_min: float | None
-    tol: float
-    max_iter: int
     time_limit: float | None
     verify: bool
     max_refinements: int
@@ -299,10 +291,10 @@ class ConstrainedKeywords(TypedDict, total=False):
 
 #: The keywords each solve function takes.
 KEYWORDS: dict[str, frozenset[str]] = {
-    "endoik.solve": frozenset(SolveKeywords.__annotations__),
-    "endoik.solve_many": frozenset(ManyKeywords.__annotations__),
-    "endoik.solve_flow": frozenset(FlowKeywords.__annotations__),
-    "endoik.solve_constrained": frozenset(ConstrainedKeywords.__annotations__),
+    "endoik.solve": SolveKeywords.__optional_keys__,
+    "endoik.solve_many": ManyKeywords.__optional_keys__,
+    "endoik.solve_flow": FlowKeywords.__optional_keys__,
+    "endoik.solve_constrained": ConstrainedKeywords.__optional_keys__,
 }
 _DEFAULT = Options()
 
