@@ -75,7 +75,8 @@ class Orders:
     load : tuple of float
         The 1-minute load average (``os.getloadavg``) before and after.
     outputs : dict
-        Each solver's return values, one per target, from its first back-to-back pass.
+        Each solver's return values, one per target, from an untimed pass after the timed
+        ones (the timed calls keep nothing, so that no order holds more objects than another).
     """
 
     names: tuple[str, ...]
@@ -137,14 +138,12 @@ def _timing(ns: list[int], clock_ns: float) -> Timing:
 
 
 def _calls(fn: Callable[[Any], Any], args: Sequence[Any], clock: Callable[[], int],
-           ns: list[int], outs: list[Any] | None) -> None:
+           ns: list[int]) -> None:
     """``fn(a)`` for each ``a`` of ``args``, each call's CPU nanoseconds appended to ``ns``."""
     for a in args:
         t0 = clock()
-        out = fn(a)
+        fn(a)
         ns.append(clock() - t0)
-        if outs is not None:
-            outs.append(out)
 
 
 def compare(solvers: Mapping[str, Callable[[Any], Any]], targets: Mapping[str, Sequence[Any]],
@@ -176,21 +175,21 @@ def compare(solvers: Mapping[str, Callable[[Any], Any]], targets: Mapping[str, S
     for n in names:
         solvers[n](targets[n][0])
     noop: list[int] = []
-    _calls(lambda _a: None, range(max(P, 1000)), clock, noop, None)
+    _calls(lambda _a: None, range(max(P, 1000)), clock, noop)
     clock_ns = statistics.median(noop)
     timings: dict[str, dict[str, Timing]] = {}
-    outputs: dict[str, list[Any]] = {n: [] for n in names}
     for order in (names, names[::-1]):
         ns: dict[str, list[int]] = {n: [] for n in names}
         for n in order:
-            _calls(solvers[n], targets[n], clock, ns[n], outputs[n] if not timings else None)
+            _calls(solvers[n], targets[n], clock, ns[n])
         timings["back to back: " + ", ".join(order)] = {n: _timing(ns[n], clock_ns)
                                                        for n in names}
     for k in blocks:
         ns = {n: [] for n in names}
         for lo in range(0, P, k):
             for n in names:
-                _calls(solvers[n], targets[n][lo:lo + k], clock, ns[n], None)
+                _calls(solvers[n], targets[n][lo:lo + k], clock, ns[n])
         label = "interleaved, target by target" if k == 1 else f"interleaved, blocks of {k}"
         timings[label] = {n: _timing(ns[n], clock_ns) for n in names}
+    outputs = {n: [solvers[n](a) for a in targets[n]] for n in names}
     return Orders(names, timings, clock_ns / 1e3, (load0, os.getloadavg()[0]), outputs)

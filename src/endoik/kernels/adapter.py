@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from endoik.problem.problem import Problem
     from endoik.problem.whitening import Whitening
 
-__all__ = ["Engine", "LoopOptions"]
+__all__ = ["Engine", "LoopOptions", "compile_seconds"]
 
 Array = NDArray[np.float64]
 
@@ -243,15 +243,30 @@ class CompileTimer:
             self.seconds += time.perf_counter() - self._t0
 
 
-@contextlib.contextmanager
-def compile_timer() -> Iterator[CompileTimer]:
-    """A :class:`CompileTimer` installed for the block (Numba's event API).
+#: The process's one compile timer, listening to Numba's compile events from its first use.
+_TIMER: CompileTimer | None = None
+
+
+def compile_seconds() -> float:
+    """Seconds Numba has spent compiling (or loading from its cache) in this process since
+    this function's first call, top-level spans only (see :class:`CompileTimer`).
+
+    The listener is installed once, at the first call, and stays: a solve reads the total
+    before and after instead of installing a listener of its own.
 
     Returns
     -------
-    contextlib.AbstractContextManager
-        A context manager whose value is the timer.
+    float
+        The running total; the difference of two readings is the compiles between them.
     """
+    timer = _TIMER
+    if timer is None:
+        timer = _install_timer()
+    return timer.seconds
+
+
+def _install_timer() -> CompileTimer:
+    global _TIMER
     from numba.core import event
 
     timer = CompileTimer()
@@ -263,8 +278,33 @@ def compile_timer() -> Iterator[CompileTimer]:
         def on_end(self, ev: Any) -> None:
             timer.on_end(ev)
 
-    with event.install_listener("numba:compile", _Listener()):
-        yield timer
+    event.register("numba:compile", _Listener())
+    _TIMER = timer
+    return timer
+
+
+class _Span:
+    """The compile seconds since it was made (:func:`compile_timer`'s value)."""
+
+    def __init__(self) -> None:
+        self._start = compile_seconds()
+
+    @property
+    def seconds(self) -> float:
+        return compile_seconds() - self._start
+
+
+@contextlib.contextmanager
+def compile_timer() -> Iterator[_Span]:
+    """The compile seconds of the block: an object whose ``seconds`` counts the compiles
+    since the block began (:func:`compile_seconds`).
+
+    Returns
+    -------
+    contextlib.AbstractContextManager
+        A context manager whose value has the attribute ``seconds``.
+    """
+    yield _Span()
 
 
 class Engine:
@@ -372,8 +412,11 @@ class Engine:
         args = self._loop_args
         if args is None or args[-1] is not self._module:
             args = self._arguments()
-        kernel, pk, ipk, ht, m, b, euclid, ws, _ = args
-        white = self.problem.whitening
+        kernel, pk, ipk, ht, m, b, euclid, ws, white, _ = args
+        if white is None and type(kernel) is _ENTRY:  # the common call: the compiled entry
+            code = kernel(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
+                          e_out, y_out, ws)
+            return code if code != _SHORT else _checked(code, "loop")
         if white is not None:
             given = c.copy()
             white.whiten(c)
@@ -400,7 +443,7 @@ class Engine:
             kernel = module.solve_loop_task if self._task()[2] else module.solve_loop
             space = module._loop_space.py_func(p.r, p.s, p.dim, p.n, p.m, p.b, p.tab1.shape[0])
             args = self._loop_args = (kernel, *self.packs(), p.ht, p.m, p.b, p.euclid,
-                                      np.empty(space), module)
+                                      np.empty(space), p.whitening, module)
         return args
 
     def packs(self) -> tuple[Array, NDArray[np.int64]]:
@@ -431,7 +474,7 @@ class Engine:
         """Run :meth:`solve_loop` on every row of ``C`` and ``Y``, in place, on Numba's number
         of threads (:func:`numba.get_num_threads`): the kernel releases the GIL, and each
         thread takes ranges of rows in turn with a workspace of its own."""
-        _loop, pk, ipk, ht, m, b, euclid, ws, _ = self._arguments()
+        _loop, pk, ipk, ht, m, b, euclid, ws, _white, _ = self._arguments()
         kernel = self.module.solve_batch_task if self._task()[2] else self.module.solve_batch
         white = self.problem.whitening
         if white is not None:

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from endoik import _validate as v
 from endoik.errors import InvalidTypeError, NonFiniteError, ShapeError
-from endoik.kernels.adapter import compile_timer
+from endoik.kernels.adapter import compile_seconds
 from endoik.problem.problem import Problem
 from endoik.solver.result import SolveResult
 from endoik.status import Status
@@ -122,10 +122,11 @@ def counting_compiles(func: _F) -> _F:
 
     @functools.wraps(func)
     def counted(*args: Any, **kwargs: Any) -> Any:
-        with compile_timer() as jit:
-            result = func(*args, **kwargs)
-        if jit.seconds:  # the result is new and not yet seen by anyone
-            object.__setattr__(result, "compile_s", result.compile_s + jit.seconds)
+        before = compile_seconds()
+        result = func(*args, **kwargs)
+        spent = compile_seconds() - before
+        if spent:  # the result is new and not yet seen by anyone
+            object.__setattr__(result, "compile_s", result.compile_s + spent)
         return result
 
     return cast(_F, counted)

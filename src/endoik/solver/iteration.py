@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from endoik.problem.problem import Problem
 from endoik.solver.messages import Facts, message
-from endoik.solver.options import STALL_SIGMA, loop_options
+from endoik.solver.options import STALL_SIGMA, Prepared, loop_options
 from endoik.solver.result import Settings, SolveResult
 from endoik.solver.stationary import descend, escape, examine, polish
 from endoik.solver.verify import Grid, next_grid, recheck
@@ -85,6 +85,40 @@ class Run:
     t_start: float = 0.0
     err: float = math.nan  # ||e||, from the compiled loop or the re-check
     curvature: float = math.nan  # the second-order test's, where it was run (settle)
+
+    @classmethod
+    def start(cls, problem: Problem, c_start: NDArray[np.float64],
+              target: NDArray[np.float64], prep: Prepared, t_start: float) -> Run:
+        """A run at ``c_start`` with new buffers, before its first loop call.
+
+        Parameters
+        ----------
+        problem : Problem
+            The problem.
+        c_start, target : ndarray
+            The start (copied) and the checked target.
+        prep : Prepared
+            The settings and the first loop call's options (see
+            :func:`~endoik.solver.options.prepared`).
+        t_start : float
+            When the solve began (``time.perf_counter``).
+
+        Returns
+        -------
+        Run
+            The run.
+        """
+        st = prep.st
+        sizes = problem._sizes
+        self = object.__new__(cls)
+        self.__dict__ = {  # the fields' defaults, as the constructor sets them
+            "problem": problem, "c": c_start.copy(), "target": target, "st": st,
+            "errors": np.empty(st.max_iter + 1), "stats": prep.stats0.copy(),
+            "e": np.empty(sizes[4]), "y": np.empty(sizes[3]), "h": st.step.h0, "it": 0,
+            "div": -1.0 if st.div_bound is None else st.div_bound, "status": None,
+            "delta": math.nan, "refinements": 0, "t_start": t_start, "err": math.nan,
+            "curvature": math.nan}
+        return self
 
     def settle(self) -> None:
         """Whether the loop stopped at a local minimum of ``||e||`` (see
@@ -214,7 +248,8 @@ class Run:
 
 
 def finished(run: Run, c_start: NDArray[np.float64], compile_s: float) -> SolveResult:
-    """The result of a finished :class:`Run` (its message written when first read).
+    """The result of a finished :class:`Run` (its message, error history and details written
+    when first read).
 
     A converged status is only ever returned once verified (or for a stationary arm).
 
@@ -237,16 +272,34 @@ def finished(run: Run, c_start: NDArray[np.float64], compile_s: float) -> SolveR
     if status is _CONVERGED and not (err <= st.tol and (
             not st.verify or err + delta <= st.tol)):
         status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
-    h_final, its, evals, _err, div, sigma = run.stats.tolist()
-    it = int(its)
-    curvature = run.curvature
+    stats, curvature = run.stats, run.curvature
+    it = int(stats[1])
     return SolveResult._deferred({
-        "status": status, "c": run.c, "iterations": it,
-        "error_norms": run.errors[: it + 1].copy(), "error": run.e, "target": run.target,
+        "status": status, "c": run.c, "iterations": it, "error": run.e, "target": run.target,
         "c0": c_start, "settings": st, "time_s": time.perf_counter() - run.t_start,
-        "evaluations": int(evals), "problem": problem, "discretisation_error": delta,
-        "refinements": run.refinements, "_final_error": err, "compile_s": compile_s,
-        "details": {"div_bound": div, "h_final": h_final, "stationarity": sigma,
-                    **({} if math.isnan(curvature) else {"curvature": curvature})},
-        "_message_source": (message, Facts(status, err, st.tol, it, div, delta, problem.steps,
-                                           st.inverse, run.y, sigma, curvature=curvature))})
+        "evaluations": int(stats[2]), "problem": problem, "discretisation_error": delta,
+        "refinements": run.refinements, "_final_error": err, "compile_s": compile_s}, {
+        "error_norms": (_history, run.errors, it + 1),
+        "details": (_details, stats, curvature),
+        "message": (_message, status, err, st, stats, delta, problem.steps, run.y, curvature)})
+
+
+def _history(errors: NDArray[np.float64], length: int) -> NDArray[np.float64]:
+    """A result's ``error_norms``: the first ``length`` of the loop's record, copied."""
+    return errors[:length].copy()
+
+
+def _details(stats: NDArray[np.float64], curvature: float) -> dict[str, float]:
+    """A result's ``details`` from the loop's statistics and the second-order test."""
+    out = {"div_bound": float(stats[4]), "h_final": float(stats[0]),
+           "stationarity": float(stats[5])}
+    if not math.isnan(curvature):
+        out["curvature"] = curvature
+    return out
+
+
+def _message(status: Status, err: float, st: Settings, stats: NDArray[np.float64],
+             delta: float, steps: int, y: NDArray[np.float64], curvature: float) -> str:
+    """A result's ``message`` (:func:`endoik.solver.messages.message` of its facts)."""
+    return message(Facts(status, err, st.tol, int(stats[1]), float(stats[4]), delta, steps,
+                         st.inverse, y, float(stats[5]), curvature=curvature))

@@ -355,27 +355,45 @@ def options_of(func: str, options: Any, settings: Mapping[str, Any]) -> Options:
         raise InvalidTypeError("options", options, "an endoik.Options")
     if not settings:
         return options
+    if options is _DEFAULT:  # the common call: one look-up by the keywords, their types too
+        values = tuple(settings.values())
+        key = (func, tuple(settings), values, tuple(map(type, values)))
+        try:
+            found = _DEFAULT_MEMO.get(key)
+        except TypeError:  # an unhashable setting: without the memo
+            found = key = None
+        if found is not None:
+            return found
     allowed = KEYWORDS[func]
-    for key in settings:
-        if key not in allowed:
-            raise UnknownSettingError(func, key, settings[key])
+    for name in settings:
+        if name not in allowed:
+            raise UnknownSettingError(func, name, settings[name])
+    if options is _DEFAULT:
+        made = replace(options, **settings)
+        if key is not None:
+            if len(_DEFAULT_MEMO) >= _MEMO_SIZE:
+                _DEFAULT_MEMO.clear()
+            _DEFAULT_MEMO[key] = made
+        return made
     typed: Any = tuple((k, type(x), x) for k, x in settings.items())
-    try:  # the default options need no hashing of their own
-        return _memo_default(typed) if options is _DEFAULT else _memo(options, typed)
+    try:
+        return _memo(options, typed)
     except TypeError as exc:
         if isinstance(exc, InvalidInputError):
             raise
         return replace(options, **settings)  # an unhashable setting: without the memo
 
 
+#: How many distinct keyword sets each memo keeps (it starts again when full).
+_MEMO_SIZE = 256
+#: ``Options()`` with a call's keywords, by ``(function, names, values, their types)``: the
+#: keywords are known to be the function's when found.
+_DEFAULT_MEMO: dict[tuple[Any, ...], Options] = {}
+
+
 @lru_cache(maxsize=64)
 def _memo(options: Options, items: Any) -> Options:
     return replace(options, **{k: x for k, _t, x in items})
-
-
-@lru_cache(maxsize=64)
-def _memo_default(items: Any) -> Options:
-    return replace(_DEFAULT, **{k: x for k, _t, x in items})
 
 
 def unsupported(func: str, options: Options, names: tuple[str, ...]) -> None:

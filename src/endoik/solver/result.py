@@ -200,20 +200,32 @@ class SolveResult:
     details: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @classmethod
-    def _deferred(cls, fields: dict[str, Any]) -> SolveResult:
+    def _deferred(cls, fields: dict[str, Any], lazy: dict[str, tuple[Any, ...]]
+                  ) -> SolveResult:
         """A result from its ``fields`` (the constructor's, already checked: no copies, no
-        validation) whose :attr:`message` is ``fields["_message_source"]``: a tuple
-        ``(function, *arguments)`` called when the message is first read."""
+        validation) and the fields ``lazy`` maps to a tuple ``(function, *arguments)``, each
+        written by its call when first read (a small solve's result is then built from what
+        the loop left, its message, history and details made only if asked for)."""
         self = object.__new__(cls)
+        fields["_lazy"] = lazy
         object.__setattr__(self, "__dict__", fields)
         return self
 
     def __getattr__(self, name: str) -> Any:
-        # only reached for a deferred message, which is then written once
-        source = self.__dict__.get("_message_source") if name == "message" else None
+        # only reached for a field not yet written (see _deferred), which is then written once
+        source = self.__dict__.get("_lazy", {}).get(name)
         if source is not None:
-            return self.__dict__.setdefault("message", source[0](*source[1:]))
+            return self.__dict__.setdefault(name, source[0](*source[1:]))
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Every field written (the deferred ones too): the state of a result made by the
+        constructor."""
+        lazy = self.__dict__.get("_lazy", {})
+        state = {k: val for k, val in self.__dict__.items() if k != "_lazy"}
+        for name in lazy:
+            state[name] = getattr(self, name)
+        return state
 
     @property
     def converged(self) -> bool:

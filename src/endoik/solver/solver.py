@@ -110,15 +110,10 @@ def _iterated(problem: Problem, target: Any, yd: NDArray[np.float64],
               c_start: NDArray[np.float64], prep: Prepared) -> SolveResult:
     """:func:`solve` of a problem without constraints: the compiled loop to the end (chunked
     under a time limit), the stop settled and the motion verified."""
-    st, iopt, fopt, stats0 = prep
-    n, _m, _p, r, dim = problem._sizes
+    st, iopt, fopt, _stats0 = prep
     engine = problem._engine
     compile_s = engine.take_load_s()
-    t_start = time.perf_counter()
-    run = Run(problem=problem, c=c_start.copy(), target=yd, st=st,
-              errors=np.empty(st.max_iter + 1), stats=stats0.copy(), e=np.empty(dim),
-              y=np.empty(r), h=st.step.h0, div=-1.0 if st.div_bound is None else st.div_bound,
-              t_start=t_start)
+    run = Run.start(problem, c_start, yd, prep, time.perf_counter())
     if st.time_limit is None:  # one call of the compiled loop to the end
         code = engine.solve_loop(run.c, yd, iopt, fopt, run.errors, run.stats, run.e, run.y)
         if code < 0:  # a target or start that is not finite: the full checks say which
@@ -128,8 +123,8 @@ def _iterated(problem: Problem, target: Any, yd: NDArray[np.float64],
         run.status = Status.from_code(code)
         run.h, run.it, run.div, run.err = float(stats[0]), int(stats[1]), float(stats[4]), \
             float(stats[3])
-        if n == 0 and run.status not in UNSETTLED:  # no motion: the loop's error is the error
-            run.delta = 0.0
+        if problem._sizes[0] == 0 and run.status not in UNSETTLED:
+            run.delta = 0.0  # no motion: the loop's error is the error
             return timed(finished(run, c_start, compile_s))
     else:
         run.loop(st.tol)
