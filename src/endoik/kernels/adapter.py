@@ -323,6 +323,8 @@ class Engine:
         self._unreported = 0.0
         #: The loop kernel and the problem's arguments to it, gathered on first use.
         self._loop_args: tuple | None = None
+        #: The problem's whitening, read with the loop's arguments.
+        self._white: Whitening | None = None
         self._metric: tuple[NDArray[np.int64], NDArray[np.int64], Array] | None = None
 
     @property
@@ -412,9 +414,11 @@ class Engine:
         args = self._loop_args
         if args is None or args[-1] is not self._module:
             args = self._arguments()
-        kernel, pk, ipk, ht, m, b, euclid, ws, white, _ = args
+        kernel, pk, ipk, ht, m, b, euclid, ws, _ = args
+        white = self._white
         if white is None and type(kernel) is _ENTRY:  # the common call: the compiled entry
-            code = kernel(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
+            entry: Any = kernel
+            code = entry(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats,
                           e_out, y_out, ws)
             return code if code != _SHORT else _checked(code, "loop")
         if white is not None:
@@ -442,8 +446,9 @@ class Engine:
             module = self.module
             kernel = module.solve_loop_task if self._task()[2] else module.solve_loop
             space = module._loop_space.py_func(p.r, p.s, p.dim, p.n, p.m, p.b, p.tab1.shape[0])
+            self._white = p.whitening
             args = self._loop_args = (kernel, *self.packs(), p.ht, p.m, p.b, p.euclid,
-                                      np.empty(space), p.whitening, module)
+                                      np.empty(space), module)
         return args
 
     def packs(self) -> tuple[Array, NDArray[np.int64]]:
@@ -474,7 +479,7 @@ class Engine:
         """Run :meth:`solve_loop` on every row of ``C`` and ``Y``, in place, on Numba's number
         of threads (:func:`numba.get_num_threads`): the kernel releases the GIL, and each
         thread takes ranges of rows in turn with a workspace of its own."""
-        _loop, pk, ipk, ht, m, b, euclid, ws, _white, _ = self._arguments()
+        _loop, pk, ipk, ht, m, b, euclid, ws, _ = self._arguments()
         kernel = self.module.solve_batch_task if self._task()[2] else self.module.solve_batch
         white = self.problem.whitening
         if white is not None:

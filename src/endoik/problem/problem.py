@@ -102,12 +102,13 @@ _OPTIONS = frozenset(f.name for f in fields(_Options))
 
 @dataclass
 class _Beside:
-    """What a problem keeps beside its definition: the adapter to its compiled kernels (with
-    their workspace), the same problem on other grids and without its constraints."""
+    """What a problem keeps beside its definition: its kernels' adapter (with their workspace),
+    the problem on other grids and without its constraints, what each solve reads of it."""
 
     engine: Engine
     refined: dict[int, Problem] = field(default_factory=dict)
     free: Problem | None = None
+    small: tuple[Engine, int, int, bool] | None = None
 
 
 #: Each live problem's :class:`_Beside`, dropped with the problem: the engine reads the problem
@@ -273,7 +274,7 @@ class Problem:
         beside = _BESIDE.get(self)
         if beside is not None:
             beside.engine._loop_args = None  # the kernels' arguments are gathered again
-            beside.engine._metric = None
+            beside.engine._metric = beside.small = None
 
     def _beside(self) -> _Beside:
         """The engine and derived problems kept beside this problem (made on first use)."""

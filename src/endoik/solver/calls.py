@@ -12,13 +12,13 @@ from numpy.typing import NDArray
 
 from endoik import _validate as v
 from endoik.errors import InvalidTypeError, NonFiniteError, ShapeError
-from endoik.kernels.adapter import compile_seconds
+from endoik.kernels.adapter import Engine, compile_seconds
 from endoik.problem.problem import Problem
-from endoik.solver.result import SolveResult
+from endoik.solver.result import BatchResult, SolveResult
 from endoik.status import Status
 
-__all__ = ["c0_of", "check_problem", "counting_compiles", "load", "matrix_rows", "start",
-           "target_of", "task_targets", "timed"]
+__all__ = ["c0_of", "check_problem", "counting_compiles", "load", "matrix_rows", "small",
+           "start", "target_of", "task_targets", "timed", "with_compiles"]
 
 _CONVERGED = Status.CONVERGED
 _F64 = np.dtype(np.float64)
@@ -67,6 +67,30 @@ def check_problem(problem: Any) -> Problem:
     return problem
 
 
+def small(problem: Problem) -> tuple[Engine, int, int, bool]:
+    """What every solve reads of ``problem``, gathered once beside it.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+
+    Returns
+    -------
+    tuple
+        ``(engine, r, s, plain)``: its :class:`~endoik.kernels.adapter.Engine`, the task space's
+        and the configuration's dimensions, and whether it is plain (no task, no constraints,
+        its horizon fixed), so that a solve's target and start, already float vectors of the
+        right lengths, need no other check and its result no timing.
+    """
+    beside = problem._beside()
+    found = beside.small
+    if found is None:
+        found = beside.small = (beside.engine, problem.r, problem.s, problem.task is None and
+                                not problem.constraints and problem.timing != "auto")
+    return found
+
+
 def load(problem: Problem) -> float:
     """Generate or load the problem's kernel module outside a solve's time.
 
@@ -102,6 +126,7 @@ def start(problem: Problem, c0: Any) -> NDArray[np.float64]:
 
 
 _F = TypeVar("_F", bound=Callable[..., Any])
+_R = TypeVar("_R", bound="SolveResult | BatchResult")
 
 
 def counting_compiles(func: _F) -> _F:
@@ -123,13 +148,31 @@ def counting_compiles(func: _F) -> _F:
     @functools.wraps(func)
     def counted(*args: Any, **kwargs: Any) -> Any:
         before = compile_seconds()
-        result = func(*args, **kwargs)
-        spent = compile_seconds() - before
-        if spent:  # the result is new and not yet seen by anyone
-            object.__setattr__(result, "compile_s", result.compile_s + spent)
-        return result
+        return with_compiles(func(*args, **kwargs), before)
 
     return cast(_F, counted)
+
+
+def with_compiles(result: _R, before: float) -> _R:
+    """``result`` with Numba's compile seconds since ``before`` (a reading of
+    :func:`~endoik.kernels.adapter.compile_seconds`) added to its ``compile_s``.
+
+    Parameters
+    ----------
+    result : SolveResult or BatchResult
+        A result just made, not yet seen by anyone.
+    before : float
+        The compile seconds when the call began.
+
+    Returns
+    -------
+    SolveResult or BatchResult
+        ``result``.
+    """
+    spent = compile_seconds() - before
+    if spent:
+        object.__setattr__(result, "compile_s", result.compile_s + spent)
+    return result
 
 
 def target_of(problem: Problem, target: Any, r: int) -> NDArray[np.float64]:

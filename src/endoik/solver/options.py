@@ -355,6 +355,7 @@ def options_of(func: str, options: Any, settings: Mapping[str, Any]) -> Options:
         raise InvalidTypeError("options", options, "an endoik.Options")
     if not settings:
         return options
+    key: tuple[Any, ...] | None = None
     if options is _DEFAULT:  # the common call: one look-up by the keywords, their types too
         values = tuple(settings.values())
         key = (func, tuple(settings), values, tuple(map(type, values)))

@@ -12,14 +12,16 @@ Every solve ends with a verification of the motion (:mod:`endoik.solver.verify`)
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik.kernels.adapter import compile_seconds
 from endoik.problem.problem import Problem
 from endoik.solver.batch import solve_many
-from endoik.solver.calls import c0_of, check_problem, counting_compiles, target_of, timed
+from endoik.solver.calls import c0_of, check_problem, small, start, target_of, timed, with_compiles
 from endoik.solver.flow import solve_flow
 from endoik.solver.iteration import UNSETTLED, Run, finished
 from endoik.solver.options import MAX_ITER, Options, Prepared, options_of, prepared
@@ -32,13 +34,17 @@ from endoik.status import Status
 if TYPE_CHECKING:
     from typing_extensions import Unpack
 
+    from endoik.kernels.adapter import Engine
     from endoik.solver.options import SolveKeywords
+
+#: The loop's codes of the statuses that may end at a local minimum (``UNSETTLED``).
+_UNSETTLED_CODES = frozenset(status.code for status in UNSETTLED)
+_F64 = np.dtype(np.float64)
 
 __all__ = ["MAX_ITER", "Replay", "discretisation_error", "recheck", "replay", "resolved_estimate",
            "restart_starts", "solve", "solve_flow", "solve_many"]
 
 
-@counting_compiles
 def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | None = None,
           **settings: Unpack[SolveKeywords]) -> SolveResult:
     """Solve ``K(c) = y_d`` by iteration (17): ``c <- c - h J^#(c) (K(c) - y_d)``.
@@ -91,27 +97,40 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | N
     >>> res.converged, res.final_error <= 1e-6
     (True, True)
     """
+    before = compile_seconds()  # Numba compiles a kernel at its first call, in the solve
+    return with_compiles(_solve(problem, target, c0, options, settings), before)
+
+
+def _solve(problem: Problem, target: Any, c0: Any, options: Options | None,
+           settings: Mapping[str, Any]) -> SolveResult:
+    """:func:`solve` without the count of compile seconds."""
     if type(problem) is not Problem:
         problem = check_problem(problem)
     opts = options_of("endoik.solve", options, settings)
     if opts.restarts or opts.seed:
         return restarted(problem, target, c0, opts)
     prep = prepared(opts)
-    yd = target_of(problem, target, problem._sizes[3])
+    engine, r, s, plain = small(problem)
+    if plain and opts.objective is None:  # the small solve: only the vectors' own checks
+        yd = target if type(target) is np.ndarray and target.dtype is _F64 and \
+            target.shape == (r,) and target.flags.carray else problem.target(target)
+        c_start = c0 if type(c0) is np.ndarray and c0.dtype is _F64 and c0.shape == (s,) \
+            and c0.flags.carray else start(problem, c0)
+        return _iterated(problem, engine, target, yd, c_start, prep)
+    yd = target_of(problem, target, r)
     c_start = c0_of(problem, c0)
     if problem.constraints or opts.objective is not None:
         from endoik.solver.constrained import constrained
 
         return timed(constrained(problem, yd, c_start, opts, prep.st))
-    return _iterated(problem, target, yd, c_start, prep)
+    return timed(_iterated(problem, engine, target, yd, c_start, prep))
 
 
-def _iterated(problem: Problem, target: Any, yd: NDArray[np.float64],
+def _iterated(problem: Problem, engine: Engine, target: Any, yd: NDArray[np.float64],
               c_start: NDArray[np.float64], prep: Prepared) -> SolveResult:
     """:func:`solve` of a problem without constraints: the compiled loop to the end (chunked
     under a time limit), the stop settled and the motion verified."""
     st, iopt, fopt, _stats0 = prep
-    engine = problem._engine
     compile_s = engine.take_load_s()
     run = Run.start(problem, c_start, yd, prep, time.perf_counter())
     if st.time_limit is None:  # one call of the compiled loop to the end
@@ -123,11 +142,11 @@ def _iterated(problem: Problem, target: Any, yd: NDArray[np.float64],
         run.status = Status.from_code(code)
         run.h, run.it, run.div, run.err = float(stats[0]), int(stats[1]), float(stats[4]), \
             float(stats[3])
-        if problem._sizes[0] == 0 and run.status not in UNSETTLED:
+        if problem._sizes[0] == 0 and code not in _UNSETTLED_CODES:
             run.delta = 0.0  # no motion: the loop's error is the error
-            return timed(finished(run, c_start, compile_s))
+            return finished(run, c_start, compile_s)
     else:
         run.loop(st.tol)
     run.settle()
     run.verify()
-    return timed(finished(run, c_start, compile_s))
+    return finished(run, c_start, compile_s)
