@@ -39,6 +39,8 @@ from endoik.models import chained_form, planar_arm, unicycle_2r
 
 sys.path.insert(0, str(Path(__file__).parent))
 import peers
+from bench_small_solve import rtb_arm
+from orders import compare
 
 TOL = 1e-6
 KAPPA = 0.5
@@ -398,46 +400,35 @@ def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
                         "median_time_s": t["wall"] / per, "median_cpu_s": t["cpu"] / per})
 
     rtb_one: Callable[[np.ndarray], Any] | None = None
-    poses = []
     try:
-        import roboticstoolbox as rtb
-
-        E = rtb.ET
-        ets = E.Rz() * E.tx(1.0) * E.Rz() * E.tx(1.0) * E.Rz() * E.tx(1.0)
-        mask = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
-        for y in Y:
-            T = np.eye(4)
-            T[:2, 3] = y
-            poses.append(T)
-
-        def rtb_one(T: np.ndarray) -> Any:
-            return ets.ik_LM(T, q0=c0, ilimit=1000, slimit=1, tol=RTB_TOL, mask=mask, k=1e-3,
-                             method="wampler")
-
-        rtb_one(poses[0])
+        rtb_one, poses = rtb_arm(c0, Y)
     except ImportError:
         skipped.append("roboticstoolbox-python not installed: ik_LM peer skipped")
         print(skipped[-1])
     ek.solve(pr, Y[0], c0, **opts)
-    # the single solves take turns target by target: endoik from c0, endoik from a solution,
-    # RTB; each one's median is over the same moments of the run
-    fns: dict[str, Callable[[Any], Any]] = {
-        "one": lambda y: ek.solve(pr, y, c0, **opts),
-        "sol": lambda yx: ek.solve(pr, yx[:2], yx[2:], **opts)}
-    args: dict[str, Any] = {"one": Y, "sol": np.column_stack([Y, X])}
+
+    def one_solve(y: np.ndarray) -> Any:
+        return ek.solve(pr, y, c0, **opts)
+
+    # endoik and RTB per call in both orders (back to back either way, interleaved target by
+    # target and in blocks of 10): the headline is the order less favourable to endoik
+    orders_ = None
     if rtb_one is not None:
-        fns["rtb"], args["rtb"] = rtb_one, poses
-    # the clocks read around each call cost about a microsecond themselves (thread_time is a
-    # system call here): a no-op in the same rotation measures it
-    fns["clock"], args["clock"] = (lambda _y: None), Y
-    single = _per_call_interleaved(fns, args)
-    one, sol_start, rtb_t = single["one"], single["sol"], single.get("rtb")
-    tick = single["clock"]
-    add("endoik solve, one call per target", one, [r.c for r in one["out"]],
+        orders_ = compare({"endoik": one_solve, "RTB": rtb_one},
+                          {"endoik": list(Y), "RTB": poses})
+        worst = orders_.timings[orders_.worst("RTB")]
+        one = {"wall": math.nan, "cpu": worst["endoik"].median * 1e-6,
+               "out": orders_.outputs["endoik"]}
+        rtb_t: dict[str, Any] | None = {"wall": math.nan, "cpu": worst["RTB"].median * 1e-6,
+                                        "out": orders_.outputs["RTB"]}
+    else:
+        one, rtb_t = _per_call(one_solve, Y), None
+    sol_start = _per_call(lambda yx: ek.solve(pr, yx[:2], yx[2:], **opts),
+                          np.column_stack([Y, X]))
+    add("endoik solve, one call per target (CPU: the order less favourable to endoik, "
+        "the clock's cost off)", one, [r.c for r in one["out"]],
         its=[r.iterations for r in one["out"]])
     add("endoik solve, c0 = an exact solution (Python layer only)", sol_start, X, its=[0])
-    rows.append(["the clocks alone: a no-op timed the same way, in the same rotation", "",
-                 tick["wall"] * 1e6, tick["cpu"] * 1e6, ""])
     ek.solve_many(pr, Y[:2], c0, **opts)
     out = np.empty((P, 3))
     its = np.empty(P, dtype=np.int64)
@@ -454,7 +445,8 @@ def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
     add("closed-form Numba loop, same iteration (per target, 1 thread)", loop, out, per=P,
         its=its)
     if rtb_t is not None:
-        add("Robotics Toolbox C++ ets.ik_LM (Wampler, k = 1e-3, tol 5e-21, 4x4 ndarray)", rtb_t,
+        add("Robotics Toolbox C++ ets.ik_LM (Wampler, k = 1e-3, tol 5e-21, 4x4 ndarray; the "
+            "same order)", rtb_t,
             [np.asarray(s.q, dtype=float) for s in rtb_t["out"]],
             its=[s.iterations for s in rtb_t["out"]])
     lm = lm_solver(pr, c0)
@@ -474,18 +466,26 @@ def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
     except ImportError:
         skipped.append("pin-pink (with a QP solver such as daqp) not installed: pink skipped")
         print(skipped[-1])
-    if rtb_t is not None:
-        ours, theirs = one["cpu"] - tick["cpu"], rtb_t["cpu"] - tick["cpu"]
-        summarise("3R arm, one `solve` per target (CPU us, median, less the clocks' own cost)",
-                  f"{ours * 1e6:.1f}", f"{theirs * 1e6:.1f} RTB C++ ik_LM", ours / theirs, 0.5,
-                  "CPU median per call, less the no-op's")
+    if orders_ is not None:
+        ours, theirs = one["cpu"], rtb_t["cpu"] if rtb_t is not None else math.nan
+        summarise("3R arm, one `solve` per target (CPU us, median, the less favourable of "
+                  "four orders)", f"{ours * 1e6:.1f}", f"{theirs * 1e6:.1f} RTB C++ ik_LM",
+                  orders_.worst_ratio("RTB"), 0.35,
+                  f"CPU median per call, clock off; {orders_.worst('RTB')} (most favourable "
+                  f"{orders_.best_ratio('RTB'):.3f})")
     summarise(f"3R arm, `solve_many` of {P} targets (wall us per target)",
               f"{many['wall'] / P * 1e6:.2f}", f"{loop['wall'] / P * 1e6:.2f} closed-form loop",
               many["wall"] / loop["wall"], 1.5, "wall median")
     text = table(f"Table 2. Planar 3R arm, {P} random reachable targets (seed {seed}), SRI "
                  "kappa 0.5, h = 1, success = ||e|| <= 1e-10 from c0 = 0.1",
                  ["solver", "success rate", "wall us", "CPU us", "median iterations"], rows)
-    return {"rows": records, "skipped": skipped, "text": text}
+    if orders_ is not None:
+        both = orders_.text("Table 2b. The 3R arm's single solves beside RTB in each order "
+                            "(CPU us per call, medians and quartiles)")
+        print(both, flush=True)
+        text += "\n\n" + both
+    return {"rows": records, "skipped": skipped, "text": text,
+            "orders": None if orders_ is None else orders_.as_dict()}
 
 
 # --- mobile manipulator --------------------------------------------------------------------

@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from orders import Orders, compare
 
 #: The 3R arm's settings of Table 2.
-ARM_OPTIONS = {"kappa": 0.5, "h": 1.0, "tol": 1e-10, "max_iter": 1000}
+ARM_OPTIONS: dict[str, Any] = {"kappa": 0.5, "h": 1.0, "tol": 1e-10, "max_iter": 1000}
 #: Robotics Toolbox's ``tol`` bounds ``0.5 e' W e`` (a squared error): ||e|| < 1e-10.
 RTB_TOL = 5e-21
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik.kernels.adapter import Engine
 from endoik.problem.problem import Problem
 from endoik.solver.messages import Facts, message
 from endoik.solver.options import STALL_SIGMA, Prepared, loop_options
@@ -23,7 +24,7 @@ from endoik.solver.stationary import descend, escape, examine, polish
 from endoik.solver.verify import Grid, next_grid, recheck
 from endoik.status import RUNNING, Status
 
-__all__ = ["SETTLE_ROUNDS", "UNSETTLED", "Run", "finished"]
+__all__ = ["SETTLE_ROUNDS", "UNSETTLED", "Run", "arm_solve", "finished"]
 
 #: How often a stop that is not at a local minimum is followed by an escape and more iterations.
 SETTLE_ROUNDS = 12
@@ -33,6 +34,8 @@ UNSETTLED = frozenset((Status.STALLED, Status.STEP_UNDERFLOW, Status.SINGULAR, S
 #: limits: the iteration is not continued for them).
 _VERDICT_ONLY = frozenset((Status.SINGULAR, Status.MAX_ITER))
 _CONVERGED = Status.CONVERGED
+#: The loop's codes of the statuses in ``UNSETTLED``.
+_UNSETTLED_CODES = frozenset(status.code for status in UNSETTLED)
 
 
 @dataclass
@@ -245,6 +248,55 @@ class Run:
             if verdict.steps is not None:
                 self.problem = self.problem.refined(verdict.steps)
             self.loop(verdict.tol)
+
+
+def arm_solve(problem: Problem, engine: Engine, yd: NDArray[np.float64],
+              c_start: NDArray[np.float64], prep: Prepared, compile_s: float
+              ) -> SolveResult | Run:
+    """A solve of a stationary arm (``n = 0``) without a time limit: one call of the compiled
+    loop, and its result when the loop stopped where nothing is left to settle (as
+    :func:`finished` makes it, without a :class:`Run`), else the run, to be settled.
+
+    Parameters
+    ----------
+    problem : Problem
+        A problem without motion, constraints or task.
+    engine : Engine
+        Its engine.
+    yd, c_start : ndarray
+        The checked target and start (copied).
+    prep : Prepared
+        The settings and the loop's options.
+    compile_s : float
+        Seconds of kernel loading before the solve.
+
+    Returns
+    -------
+    SolveResult or Run
+        The result, or the run (its status and statistics set) when the loop stopped as
+        ``UNSETTLED`` or on a target or start that is not finite.
+    """
+    st, iopt, fopt, stats0 = prep
+    t_start = time.perf_counter()
+    c, errors, stats = c_start.copy(), np.empty(st.max_iter + 1), stats0.copy()
+    sizes = problem._sizes
+    e, y = np.empty(sizes[4]), np.empty(sizes[3])
+    code = engine.solve_loop(c, yd, iopt, fopt, errors, stats, e, y)
+    if code < 0 or code in _UNSETTLED_CODES:
+        return Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
+                   y=y, h=float(stats[0]), it=int(stats[1]), div=float(stats[4]),
+                   status=Status.from_code(code) if code > 0 else None, t_start=t_start,
+                   err=float(stats[3]))
+    status, err, it = Status.from_code(code), float(stats[3]), int(stats[1])
+    if status is _CONVERGED and not err <= st.tol:  # as finished, the estimate being 0
+        status = Status.MAX_ITER
+    return SolveResult._deferred({
+        "status": status, "c": c, "iterations": it, "error": e, "target": yd, "c0": c_start,
+        "settings": st, "time_s": time.perf_counter() - t_start, "evaluations": int(stats[2]),
+        "problem": problem, "discretisation_error": 0.0, "refinements": 0,
+        "_final_error": err, "compile_s": compile_s}, {
+        "error_norms": (_history, errors, it + 1), "details": (_details, stats, math.nan),
+        "message": (_message, status, err, st, stats, 0.0, problem.steps, y, math.nan)})
 
 
 def finished(run: Run, c_start: NDArray[np.float64], compile_s: float) -> SolveResult:

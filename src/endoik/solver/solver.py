@@ -23,7 +23,7 @@ from endoik.problem.problem import Problem
 from endoik.solver.batch import solve_many
 from endoik.solver.calls import c0_of, check_problem, small, start, target_of, timed, with_compiles
 from endoik.solver.flow import solve_flow
-from endoik.solver.iteration import UNSETTLED, Run, finished
+from endoik.solver.iteration import Run, arm_solve, finished
 from endoik.solver.options import MAX_ITER, Options, Prepared, options_of, prepared
 from endoik.solver.replay import Replay, replay
 from endoik.solver.restarts import restart_starts, restarted
@@ -37,8 +37,6 @@ if TYPE_CHECKING:
     from endoik.kernels.adapter import Engine
     from endoik.solver.options import SolveKeywords
 
-#: The loop's codes of the statuses that may end at a local minimum (``UNSETTLED``).
-_UNSETTLED_CODES = frozenset(status.code for status in UNSETTLED)
 _F64 = np.dtype(np.float64)
 
 __all__ = ["MAX_ITER", "Replay", "discretisation_error", "recheck", "replay", "resolved_estimate",
@@ -132,21 +130,28 @@ def _iterated(problem: Problem, engine: Engine, target: Any, yd: NDArray[np.floa
     under a time limit), the stop settled and the motion verified."""
     st, iopt, fopt, _stats0 = prep
     compile_s = engine.take_load_s()
-    run = Run.start(problem, c_start, yd, prep, time.perf_counter())
-    if st.time_limit is None:  # one call of the compiled loop to the end
-        code = engine.solve_loop(run.c, yd, iopt, fopt, run.errors, run.stats, run.e, run.y)
-        if code < 0:  # a target or start that is not finite: the full checks say which
+    if st.time_limit is None and problem._sizes[0] == 0:  # a stationary arm: one loop call
+        done = arm_solve(problem, engine, yd, c_start, prep, compile_s)
+        if not isinstance(done, Run):
+            return done
+        run = done
+        if run.status is None:  # a target or start that is not finite: the full checks say
             problem.target(target)
             problem.config(c_start, "c0")
-        stats = run.stats
-        run.status = Status.from_code(code)
-        run.h, run.it, run.div, run.err = float(stats[0]), int(stats[1]), float(stats[4]), \
-            float(stats[3])
-        if problem._sizes[0] == 0 and code not in _UNSETTLED_CODES:
-            run.delta = 0.0  # no motion: the loop's error is the error
-            return finished(run, c_start, compile_s)
     else:
-        run.loop(st.tol)
+        run = Run.start(problem, c_start, yd, prep, time.perf_counter())
+        if st.time_limit is None:  # one call of the compiled loop to the end
+            code = engine.solve_loop(run.c, yd, iopt, fopt, run.errors, run.stats, run.e,
+                                     run.y)
+            if code < 0:  # a target or start that is not finite: the full checks say which
+                problem.target(target)
+                problem.config(c_start, "c0")
+            stats = run.stats
+            run.status = Status.from_code(code)
+            run.h, run.it, run.div, run.err = float(stats[0]), int(stats[1]), \
+                float(stats[4]), float(stats[3])
+        else:
+            run.loop(st.tol)
     run.settle()
     run.verify()
     return finished(run, c_start, compile_s)
