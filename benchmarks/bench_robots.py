@@ -25,7 +25,10 @@ The peers:
   its sideways component is what a differential drive cannot do in one straight motion.
 
 Times are CPU medians of this thread (``time.thread_time``) over the poses, one solve per pose
-(endoik's and IPOPT's first calls made before timing); build times are given apart.
+(endoik's and IPOPT's first calls made before timing), each solver's poses back to back;
+build times are given apart. Table R1b times the three again per call in every order
+(:func:`orders.compare`: back to back either way, interleaved pose by pose and in blocks of
+10), the ratios' headline the order least favourable to endoik.
 
 Run ``python benchmarks/bench_robots.py --out bench-out`` (``--poses 100``; ``--quick``: 10
 poses). It prints the tables and writes ``bench-out/bench_robots.json``.
@@ -52,6 +55,7 @@ from endoik.problem.tasks import rotation_vector
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench import load, table, timed
+from orders import compare
 
 TOL = 1e-6
 MAX_ITER = 200
@@ -302,6 +306,7 @@ def bench_robots(P: int, seed: int, scale: float = CONTROL_SCALE) -> dict[str, A
                            "skipped": []}
     rows = []
 
+    peers_: dict[str, Any] = {}  # the peers timed beside endoik in every order
     solve = endoik_solver(pr, c0)
     solve(targets[0])  # the kernels compiled or loaded from the cache
     res, times = [], []
@@ -354,6 +359,7 @@ def bench_robots(P: int, seed: int, scale: float = CONTROL_SCALE) -> dict[str, A
                "within_limits": int(lim_i), "map_build_s": t_map, "ipopt_setup_s": t_set,
                "max_map_deviation": dev, "errors": errs, "true_errors": true_errs}
         out["solvers"]["ipopt"] = rec
+        peers_["IPOPT"] = run
         rows.append([f"CasADi + IPOPT, min-norm s.t. pose (SX map {t_map:.1f} s, "
                      f"IPOPT set-up {t_set:.1f} s)", "unicycle (nonholonomic)",
                      f"{sum(ok_i)}/{P}", f"{rec['success_on_map']}/{P}", rec["cpu_ms"],
@@ -383,6 +389,7 @@ def bench_robots(P: int, seed: int, scale: float = CONTROL_SCALE) -> dict[str, A
                "lateral_m": side, "yaw_rad": yaw, "lateral_over_1cm": int(sideways),
                "bases": [r["base"] for r in res_p]}
         out["solvers"]["pink"] = rec
+        peers_["pink"] = run_p
         rows.append([f"pink {_version('pin-pink')} FrameTask, daqp, damping 1e-3",
                      "planar joint (holonomic)", f"{sum(ok_p)}/{P}", "(no motion)",
                      rec["cpu_ms"],
@@ -395,7 +402,7 @@ def bench_robots(P: int, seed: int, scale: float = CONTROL_SCALE) -> dict[str, A
 
     for line in out["skipped"]:
         print(line)
-    out["text"] = table(
+    text = table(
         f"Table R1. TIAGo, 6-D pose task, {P} random reachable poses (seed {seed}, controls "
         f"of scale {scale:g}): "
         f"Fourier order 1 on T = 2, 100 RK4 steps, tol {TOL:g} on ||(p - p_d, log(R_d' R))||, "
@@ -404,6 +411,14 @@ def bench_robots(P: int, seed: int, scale: float = CONTROL_SCALE) -> dict[str, A
         ["solver", "base", "success", "on the 100-step RK4 map", "CPU ms", "wall ms",
          "iterations",
          "joints within limits", "base motion"], rows)
+    if peers_:
+        cmp = compare({"endoik": solve, **peers_}, {n: targets for n in ("endoik", *peers_)})
+        out["orders"] = cmp.as_dict()
+        text += "\n\n" + cmp.text(f"Table R1b. The same {P} poses, CPU us per solve in each "
+                                   "order (back to back either way, interleaved pose by pose "
+                                   "and in blocks of 10)")
+        print(text.split("\n\n")[-1], flush=True)
+    out["text"] = text
     return out
 
 
