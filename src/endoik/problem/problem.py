@@ -108,7 +108,7 @@ class _Beside:
     engine: Engine
     refined: dict[int, Problem] = field(default_factory=dict)
     free: Problem | None = None
-    small: tuple[Engine, int, int, bool] | None = None
+    small: tuple[Engine, int, int, bool, bool] | None = None
 
 
 #: Each live problem's :class:`_Beside`, dropped with the problem: the engine reads the problem

@@ -67,7 +67,7 @@ def check_problem(problem: Any) -> Problem:
     return problem
 
 
-def small(problem: Problem) -> tuple[Engine, int, int, bool]:
+def small(problem: Problem) -> tuple[Engine, int, int, bool, bool]:
     """What every solve reads of ``problem``, gathered once beside it.
 
     Parameters
@@ -78,16 +78,18 @@ def small(problem: Problem) -> tuple[Engine, int, int, bool]:
     Returns
     -------
     tuple
-        ``(engine, r, s, plain)``: its :class:`~endoik.kernels.adapter.Engine`, the task space's
-        and the configuration's dimensions, and whether it is plain (no task, no constraints,
-        its horizon fixed), so that a solve's target and start, already float vectors of the
-        right lengths, need no other check and its result no timing.
+        ``(engine, r, s, plain, arm)``: its :class:`~endoik.kernels.adapter.Engine`, the task
+        space's and the configuration's dimensions, whether it is plain (no task, no
+        constraints, its horizon fixed), so that a solve's target and start, already float
+        vectors of the right lengths, need no other check and its result no timing, and
+        whether it is a plain stationary arm (``n = 0``: one call of the loop solves it).
     """
     beside = problem._beside()
     found = beside.small
     if found is None:
-        found = beside.small = (beside.engine, problem.r, problem.s, problem.task is None and
-                                not problem.constraints and problem.timing != "auto")
+        plain = problem.task is None and not problem.constraints and problem.timing != "auto"
+        found = beside.small = (beside.engine, problem.r, problem.s, plain,
+                                plain and problem.n == 0)
     return found
 
 

@@ -251,11 +251,11 @@ class Run:
 
 
 def arm_solve(problem: Problem, engine: Engine, yd: NDArray[np.float64],
-              c_start: NDArray[np.float64], prep: Prepared, compile_s: float
-              ) -> SolveResult | Run:
+              c_start: NDArray[np.float64], prep: Prepared, compile_s: float) -> SolveResult:
     """A solve of a stationary arm (``n = 0``) without a time limit: one call of the compiled
-    loop, and its result when the loop stopped where nothing is left to settle (as
-    :func:`finished` makes it, without a :class:`Run`), else the run, to be settled.
+    loop, and its result built from the loop's buffers when it stopped where nothing is left
+    to settle (as :func:`finished` makes it, without a :class:`Run`); else a run made of them
+    is settled and finished.
 
     Parameters
     ----------
@@ -272,21 +272,30 @@ def arm_solve(problem: Problem, engine: Engine, yd: NDArray[np.float64],
 
     Returns
     -------
-    SolveResult or Run
-        The result, or the run (its status and statistics set) when the loop stopped as
-        ``UNSETTLED`` or on a target or start that is not finite.
+    SolveResult
+        The result.
+
+    Raises
+    ------
+    NonFiniteError
+        The target or the start holds NaN or infinity.
     """
-    st, iopt, fopt, stats0 = prep
+    st, iopt, fopt, stats0 = prep.st, prep.iopt, prep.fopt, prep.stats0
     t_start = time.perf_counter()
     c, errors, stats = c_start.copy(), np.empty(st.max_iter + 1), stats0.copy()
     sizes = problem._sizes
     e, y = np.empty(sizes[4]), np.empty(sizes[3])
     code = engine.solve_loop(c, yd, iopt, fopt, errors, stats, e, y)
-    if code < 0 or code in _UNSETTLED_CODES:
-        return Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e,
-                   y=y, h=float(stats[0]), it=int(stats[1]), div=float(stats[4]),
-                   status=Status.from_code(code) if code > 0 else None, t_start=t_start,
-                   err=float(stats[3]))
+    if code < 0:  # a target or start that is not finite: the full checks say which
+        problem.target(yd)
+        problem.config(c_start, "c0")
+    if code in _UNSETTLED_CODES:
+        run = Run(problem=problem, c=c, target=yd, st=st, errors=errors, stats=stats, e=e, y=y,
+                  h=float(stats[0]), it=int(stats[1]), div=float(stats[4]),
+                  status=Status.from_code(code), t_start=t_start, err=float(stats[3]))
+        run.settle()
+        run.verify()
+        return finished(run, c_start, compile_s)
     status, err, it = Status.from_code(code), float(stats[3]), int(stats[1])
     if status is _CONVERGED and not err <= st.tol:  # as finished, the estimate being 0
         status = Status.MAX_ITER

@@ -475,12 +475,16 @@ class Prepared(NamedTuple):
         The loop's integer and float options.
     stats0 : ndarray
         The loop's statistics before its first call (read-only).
+    alone : bool
+        Whether a solve of these options is the compiled loop alone: no restarts, seed,
+        objective or time limit.
     """
 
     st: Settings
     iopt: NDArray[np.int64]
     fopt: NDArray[np.float64]
     stats0: NDArray[np.float64]  # the loop's statistics before its first call
+    alone: bool
 
 
 def prepared(options: Options) -> Prepared:
@@ -512,4 +516,6 @@ def _prepare(options: Options) -> Prepared:
     # the same argument types, and Numba compiles the loop once
     stats0 = np.array((st.step.h0, 0.0, 0.0, 0.0, 0.0, 1.0))
     stats0.setflags(write=False)
-    return Prepared(st, opts.iopt, opts.fopt, stats0)
+    alone = not (options.restarts or options.seed) and options.objective is None and \
+        st.time_limit is None
+    return Prepared(st, opts.iopt, opts.fopt, stats0, alone)

@@ -12,7 +12,6 @@ Every solve ends with a verification of the motion (:mod:`endoik.solver.verify`)
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -96,25 +95,28 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | N
     (True, True)
     """
     before = compile_seconds()  # Numba compiles a kernel at its first call, in the solve
-    return with_compiles(_solve(problem, target, c0, options, settings), before)
-
-
-def _solve(problem: Problem, target: Any, c0: Any, options: Options | None,
-           settings: Mapping[str, Any]) -> SolveResult:
-    """:func:`solve` without the count of compile seconds."""
     if type(problem) is not Problem:
         problem = check_problem(problem)
     opts = options_of("endoik.solve", options, settings)
+    prep = prepared(opts)
+    if prep.alone:
+        engine, r, s, _plain, arm = small(problem)
+        if arm:  # a stationary arm: only the vectors' own checks, one call of the loop
+            yd = target if type(target) is np.ndarray and target.dtype is _F64 and \
+                target.shape == (r,) and target.flags.carray else problem.target(target)
+            c_start = c0 if type(c0) is np.ndarray and c0.dtype is _F64 and \
+                c0.shape == (s,) and c0.flags.carray else start(problem, c0)
+            return with_compiles(arm_solve(problem, engine, yd, c_start, prep,
+                                           engine.take_load_s()), before)
+    return with_compiles(_solve(problem, target, c0, opts, prep), before)
+
+
+def _solve(problem: Problem, target: Any, c0: Any, opts: Options, prep: Prepared
+           ) -> SolveResult:
+    """:func:`solve` but for a stationary arm's, without the count of compile seconds."""
     if opts.restarts or opts.seed:
         return restarted(problem, target, c0, opts)
-    prep = prepared(opts)
-    engine, r, s, plain = small(problem)
-    if plain and opts.objective is None:  # the small solve: only the vectors' own checks
-        yd = target if type(target) is np.ndarray and target.dtype is _F64 and \
-            target.shape == (r,) and target.flags.carray else problem.target(target)
-        c_start = c0 if type(c0) is np.ndarray and c0.dtype is _F64 and c0.shape == (s,) \
-            and c0.flags.carray else start(problem, c0)
-        return _iterated(problem, engine, target, yd, c_start, prep)
+    engine, r, _s, _plain, _arm = small(problem)
     yd = target_of(problem, target, r)
     c_start = c0_of(problem, c0)
     if problem.constraints or opts.objective is not None:
@@ -128,30 +130,22 @@ def _iterated(problem: Problem, engine: Engine, target: Any, yd: NDArray[np.floa
               c_start: NDArray[np.float64], prep: Prepared) -> SolveResult:
     """:func:`solve` of a problem without constraints: the compiled loop to the end (chunked
     under a time limit), the stop settled and the motion verified."""
-    st, iopt, fopt, _stats0 = prep
+    st, iopt, fopt = prep.st, prep.iopt, prep.fopt
     compile_s = engine.take_load_s()
     if st.time_limit is None and problem._sizes[0] == 0:  # a stationary arm: one loop call
-        done = arm_solve(problem, engine, yd, c_start, prep, compile_s)
-        if not isinstance(done, Run):
-            return done
-        run = done
-        if run.status is None:  # a target or start that is not finite: the full checks say
+        return arm_solve(problem, engine, yd, c_start, prep, compile_s)
+    run = Run.start(problem, c_start, yd, prep, time.perf_counter())
+    if st.time_limit is None:  # one call of the compiled loop to the end
+        code = engine.solve_loop(run.c, yd, iopt, fopt, run.errors, run.stats, run.e, run.y)
+        if code < 0:  # a target or start that is not finite: the full checks say which
             problem.target(target)
             problem.config(c_start, "c0")
+        stats = run.stats
+        run.status = Status.from_code(code)
+        run.h, run.it, run.div, run.err = float(stats[0]), int(stats[1]), float(stats[4]), \
+            float(stats[3])
     else:
-        run = Run.start(problem, c_start, yd, prep, time.perf_counter())
-        if st.time_limit is None:  # one call of the compiled loop to the end
-            code = engine.solve_loop(run.c, yd, iopt, fopt, run.errors, run.stats, run.e,
-                                     run.y)
-            if code < 0:  # a target or start that is not finite: the full checks say which
-                problem.target(target)
-                problem.config(c_start, "c0")
-            stats = run.stats
-            run.status = Status.from_code(code)
-            run.h, run.it, run.div, run.err = float(stats[0]), int(stats[1]), \
-                float(stats[4]), float(stats[3])
-        else:
-            run.loop(st.tol)
+        run.loop(st.tol)
     run.settle()
     run.verify()
     return finished(run, c_start, compile_s)
