@@ -296,12 +296,13 @@ def arm_solve(problem: Problem, engine: Engine, yd: NDArray[np.float64],
         run.settle()
         run.verify()
         return finished(run, c_start, compile_s)
-    status, err, it = Status.from_code(code), float(stats[3]), int(stats[1])
+    _h, its, evals, err, _div, _sigma = stats.tolist()
+    status, it = Status.from_code(code), int(its)
     if status is _CONVERGED and not err <= st.tol:  # as finished, the estimate being 0
         status = Status.MAX_ITER
     return SolveResult._deferred({
         "status": status, "c": c, "iterations": it, "error": e, "target": yd, "c0": c_start,
-        "settings": st, "time_s": time.perf_counter() - t_start, "evaluations": int(stats[2]),
+        "settings": st, "time_s": time.perf_counter() - t_start, "evaluations": int(evals),
         "problem": problem, "discretisation_error": 0.0, "refinements": 0,
         "_final_error": err, "compile_s": compile_s}, {
         "error_norms": (_history, errors, it + 1), "details": (_details, stats, math.nan),
