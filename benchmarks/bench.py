@@ -364,18 +364,19 @@ def _per_call_interleaved(fns: dict[str, Callable[[Any], Any]], args: dict[str, 
                           ) -> dict[str, dict[str, Any]]:
     """:func:`_per_call` of several solvers taking turns target by target (``args[name]``
     holds each one's rows), so that a change in the machine's speed during the run reaches
-    all of them alike."""
+    all of them alike. The timed calls keep nothing (a thousand results kept make the
+    garbage collector's passes longer, and the later calls slower); the outputs come from an
+    untimed pass after them."""
     wall: dict[str, list[float]] = {k: [] for k in fns}
     cpu: dict[str, list[float]] = {k: [] for k in fns}
-    outs: dict[str, list[Any]] = {k: [] for k in fns}
     for i in range(len(next(iter(args.values())))):
         for name, fn in fns.items():
             c0, t0 = time.thread_time(), time.perf_counter()
-            outs[name].append(fn(args[name][i]))
+            fn(args[name][i])
             wall[name].append(time.perf_counter() - t0)
             cpu[name].append(time.thread_time() - c0)
     return {k: {"wall": statistics.median(wall[k]), "cpu": statistics.median(cpu[k]),
-                "out": outs[k]} for k in fns}
+                "out": [fns[k](a) for a in args[k]]} for k in fns}
 
 
 def bench_arm(P: int, seed: int, rep: int) -> dict[str, Any]:
