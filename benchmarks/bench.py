@@ -6,7 +6,10 @@ summary (each goal row: endoik, its peer, the ratio, the goal) and writes
 (``time.thread_time`` for one-thread work, ``time.process_time`` for all threads of a batch,
 ``getrusage`` of a child process) decide the ratios, so that a verdict does not flip with the
 load of this shared machine, whose 1-minute load average (``os.getloadavg``) is printed with
-every table. A missing optional peer is skipped with a line saying so.
+every table. A missing optional peer is skipped with a line saying so. The 3R arm's single
+solves beside RTB run in four orders (:func:`orders.compare`: back to back either way,
+interleaved target by target and in blocks of 10, Table 2b); the summary's ratio is the
+order least favourable to endoik.
 """
 
 from __future__ import annotations
