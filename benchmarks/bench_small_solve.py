@@ -99,8 +99,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--targets", type=int, default=1000, help="targets with --peer [1000]")
     args = ap.parse_args(argv)
     if args.peer:
-        print(arm_orders(args.targets).text(f"{args.label}: 3R arm, one solve per target, "
-                                            f"{args.targets} targets"))
+        try:
+            orders = arm_orders(args.targets)
+        except ImportError:
+            print("--peer needs roboticstoolbox-python (pip install roboticstoolbox-python)")
+            return 1
+        print(orders.text(f"{args.label}: 3R arm, one solve per target, {args.targets} "
+                          "targets"))
     else:
         passes(args.label)
     return 0
