@@ -64,7 +64,7 @@ else:
 __all__ = ["CACHE_FILE_LIMIT", "NUMBA_FOLDER", "cache_dir", "index_key", "kernel_info",
            "kernel_source", "key_file", "load_kernels", "output_functions", "read_record",
            "record_stem", "slp_vectorised", "stage_functions", "sympy_version",
-           "template_digest", "write_record"]
+           "template_digest", "load_generated", "write_record"]
 
 _LOADED: dict[str, ModuleType] = {}
 _BY_MODEL: dict[tuple[str, str, int | None, int, int, bool, str], ModuleType] = {}
@@ -264,6 +264,30 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
         if hit is None:
             _index(key, _LOADED[name], source)
         _BY_MODEL[memo] = _LOADED[name]
+        return _LOADED[name]
+
+
+def load_generated(source: str) -> ModuleType:
+    """The compiled module of generated kernel text other than a model's own (such as
+    :func:`endoik.kernels.source.verify_source`), cached as :func:`load_kernels` caches one.
+
+    Parameters
+    ----------
+    source : str
+        The module's text (``error_model="numpy"`` is added to its ``@njit``).
+
+    Returns
+    -------
+    ModuleType
+        The module (one per text in a process).
+    """
+    source = numpy_errors(source)
+    digest = hashlib.sha256((source + numba.__version__ + sys.version).encode()
+                            ).hexdigest()[:16]
+    name = f"endoik_kernels_{digest}"
+    with _LOCK:
+        if name not in _LOADED:
+            _LOADED[name] = _load(name, source)
         return _LOADED[name]
 
 

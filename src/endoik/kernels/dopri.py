@@ -1,0 +1,211 @@
+"""The motion (1) integrated with error control: Dormand and Prince's embedded pair 8(5,3).
+
+This file is a template, like :mod:`endoik.kernels.engine`: :func:`endoik.kernels.source.verify_source`
+writes it after a model's ``model_stage`` and ``model_out`` (printed with ``b`` known only at
+run time) and the basis functions ``basis_functions(t, phi)`` of a basis made from SymPy
+expressions, so that Numba compiles one integrator per model (and per such basis). It never
+reads the RK4 grid: the controls ``u(t) = P(t) lambda`` are evaluated at the integrator's own
+stage times, from the basis's closed form (Fourier, Legendre, rest-to-rest) or its printed
+functions, and a piecewise-constant basis is integrated piece by piece, each with its constant
+control, so that no step straddles a jump.
+
+The step size is chosen so that the local error estimate of each accepted step, measured as
+SciPy's DOP853 measures it (the fifth-order estimate damped by the third-order one, weighted
+by ``atol + rtol |q|``), is at most ``h / T`` of the weight: the estimates of all steps sum to
+about the weight, whatever the number of steps. Along the integration a bound of the global
+error of the posture is carried, ``B <- exp(h mu) B + l``, with ``l`` the step's local error
+estimate in the max norm and ``mu`` the largest logarithmic max-norm of ``A = df/dq`` at the
+step's stages (the linearised flow of one step grows a difference by at most ``exp(h mu)``).
+
+``dopri_motion(C, q0, prm, m, b, basis, tableau, tols, out)`` writes, per row ``c`` of ``C``,
+``q(T)`` (n), ``y = k(q(T), x)`` (r), ``dk/dq`` at ``q(T)`` (r n, row-major), the bound ``B``,
+the accepted steps and a code (0: reached T; 1: a value not finite; 2: the step fell below
+the spacing of times or the steps ran out).
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: The basis kinds of ``basis[0]`` (see :data:`endoik.problem.basis.KINDS`).
+BASIS_FOURIER = 0
+BASIS_LEGENDRE = 1
+BASIS_REST = 2
+BASIS_REST_SMOOTH = 3
+BASIS_PIECEWISE = 4
+BASIS_FUNCTIONS = 5
+
+#: Codes of a row's integration.
+DOPRI_REACHED = 0
+DOPRI_NOT_FINITE = 1
+DOPRI_STUCK = 2
+
+#: Accepted plus rejected steps after which a row's integration gives up.
+DOPRI_MAX_STEPS = 1_000_000
+
+
+@njit(cache=True)
+def basis_at(kind, order, T, t, phi):
+    """The basis values ``phi_j(t)`` (b,) of the closed-form kinds into ``phi`` (a basis of
+    SymPy expressions through its printed ``basis_functions``)."""
+    if kind == BASIS_FOURIER:
+        w = 2.0 * math.pi / T
+        phi[0] = 1.0
+        for k in range(1, order + 1):
+            phi[2 * k - 1] = math.sin(k * w * t)
+            phi[2 * k] = math.cos(k * w * t)
+    elif kind == BASIS_LEGENDRE:
+        x = 2.0 * t / T - 1.0
+        phi[0] = 1.0
+        if order >= 1:
+            phi[1] = x
+        for k in range(1, order):
+            phi[k + 1] = ((2 * k + 1) * x * phi[k] - k * phi[k - 1]) / (k + 1)
+    elif kind == BASIS_REST:
+        for k in range(1, order + 1):
+            phi[k - 1] = math.sin(k * math.pi * (t / T))
+    elif kind == BASIS_REST_SMOOTH:
+        for k in range(1, order + 1):
+            phi[k - 1] = 1.0 - math.cos(2 * k * math.pi * (t / T))
+    elif kind == BASIS_FUNCTIONS:
+        basis_functions(t, phi)  # noqa: F821 (printed before this template)
+
+
+@njit(cache=True)
+def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out):
+    """``f = G(q) u(t)`` into ``out`` (n,) and ``A = df/dq`` into ``ws[4]`` (n, n); returns the
+    logarithmic max-norm of ``A``, ``max_i (A_ii + sum_{j != i} |A_ij|)``."""
+    phi, u, tabz, eye, dk = ws[0, 0], ws[1, 0], ws[2], ws[3], ws[4]
+    kind = int(basis[0])
+    if kind == BASIS_PIECEWISE:
+        for j in range(b):
+            phi[j] = 0.0
+        phi[piece] = 1.0
+    else:
+        basis_at(kind, int(basis[1]), basis[2], t, phi)
+    for i in range(m):
+        acc = 0.0
+        for j in range(b):
+            acc += lam[i * b + j] * phi[j]
+        u[i] = acc
+    f = model_stage(q, eye, u, tabz, 0, b, prm, dk, 0, n)  # noqa: F821 (the model's)
+    _vec_store(f, out)  # noqa: F821 (the model's)
+    mu = -math.inf
+    for i in range(n):
+        row = dk[i, i]
+        for j in range(n):
+            if j != i:
+                row += abs(dk[i, j])
+        mu = max(mu, row)
+    return mu
+
+
+@njit(cache=True)
+def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, tab_e5,
+                 tab_e3, tols, ws, K, acc_bound):
+    """Integrate ``y`` (n,) in place from ``t0`` to ``t1``, growing the bound ``acc_bound``
+    of the global error carried in; returns ``(bound, steps, code)``."""
+    n = y.shape[0]
+    S = tab_b.shape[0]  # the solution's stages (12); K holds one more, f at the new posture
+    rtol, atol, Ttot = tols[0], tols[1], tols[2]
+    ys, yn = ws[5, 0], ws[5, 1]
+    t = t0
+    h = (t1 - t0) / 16.0
+    bound = acc_bound
+    steps = 0
+    tries = 0
+    tiny = 4.0 * np.finfo(np.float64).eps * max(abs(t0), abs(t1))
+    mu0 = _dopri_field(y, n, t, lam, m, b, basis, piece, prm, ws, K[0])
+    while t < t1:
+        tries += 1
+        if tries > DOPRI_MAX_STEPS:
+            return bound, steps, DOPRI_STUCK
+        if t + 1.01 * h >= t1:
+            h = t1 - t
+        if h <= tiny:
+            return bound, steps, DOPRI_STUCK
+        mu = mu0
+        for s in range(1, S):
+            for i in range(n):
+                acc = 0.0
+                for j in range(s):
+                    acc += tab_a[s, j] * K[j, i]
+                ys[i] = y[i] + h * acc
+            mu = max(mu, _dopri_field(ys, n, t + tab_c[s] * h, lam, m, b, basis, piece, prm,
+                                      ws, K[s]))
+        for i in range(n):
+            acc = 0.0
+            for j in range(S):
+                acc += tab_b[j] * K[j, i]
+            yn[i] = y[i] + h * acc
+        mu1 = _dopri_field(yn, n, t + h, lam, m, b, basis, piece, prm, ws, K[S])
+        mu = max(mu, mu1)
+        e5n, e3n, le = 0.0, 0.0, 0.0
+        for i in range(n):
+            a5, a3 = 0.0, 0.0
+            for j in range(S + 1):
+                a5 += tab_e5[j] * K[j, i]
+                a3 += tab_e3[j] * K[j, i]
+            sc = atol + rtol * max(abs(y[i]), abs(yn[i]))
+            e5n += (h * a5 / sc) ** 2
+            e3n += (h * a3 / sc) ** 2
+            le = max(le, abs(h * a5))
+        if not (math.isfinite(e5n) and math.isfinite(e3n) and math.isfinite(mu)):
+            return bound, steps, DOPRI_NOT_FINITE
+        damp = 0.0 if e5n == 0.0 else math.sqrt(e5n / (e5n + 0.01 * e3n))
+        err = math.sqrt(e5n / n) * damp
+        allowed = h / Ttot
+        if err <= allowed:
+            bound = math.exp(h * mu) * bound + le * damp
+            for i in range(n):
+                y[i] = yn[i]
+                K[0, i] = K[S, i]
+            mu0 = mu1
+            t = t1 if h == t1 - t else t + h
+            steps += 1
+            fac = 10.0 if err == 0.0 else min(10.0, 0.9 * (allowed / err) ** (1.0 / 7.0))
+        else:
+            fac = max(0.2, 0.9 * (allowed / err) ** (1.0 / 7.0))
+        if t < t1:
+            h = min(h * fac, t1 - t)
+    return bound, steps, DOPRI_REACHED
+
+
+@njit(cache=True)
+def dopri_motion(C, q0, prm, m, b, basis, tab_a, tab_b, tab_c, tab_e5, tab_e3, tols, out):
+    """Every row of ``C`` (P, s) integrated from ``q0`` over ``[0, T]``; see the module's text
+    for ``out`` (P, n + r + r n + 3)."""
+    n = q0.shape[0]
+    r = (out.shape[1] - n - 3) // (n + 1)
+    T = basis[2]
+    pieces = int(basis[1]) if int(basis[0]) == BASIS_PIECEWISE else 1
+    K = np.zeros((tab_b.shape[0] + 1, n))
+    w = max(b, m, n, 2)
+    ws = np.zeros((6, w, w))
+    for i in range(n):
+        ws[3, i, i] = 1.0
+    y = np.empty(n)
+    yk = np.empty(r)
+    J = np.zeros((r, n + C.shape[1] - m * b))
+    for row in range(C.shape[0]):
+        lam = C[row, : m * b]
+        x = C[row, m * b:]
+        y[:] = q0
+        bound, steps, code = 0.0, 0, DOPRI_REACHED
+        for piece in range(pieces):
+            bound, done, code = _dopri_piece(
+                y, T * piece / pieces, T * (piece + 1) / pieces, lam, m, b, basis, piece, prm,
+                tab_a, tab_b, tab_c, tab_e5, tab_e3, tols, ws, K, bound)
+            steps += done
+            if code != DOPRI_REACHED:
+                break
+        model_out(y, x, ws[3], prm, n, yk, J)  # noqa: F821 (the model's)
+        out[row, :n] = y
+        out[row, n:n + r] = yk
+        for i in range(r):
+            for a in range(n):
+                out[row, n + r + i * n + a] = J[i, a]
+        out[row, n + r + r * n] = bound if code == DOPRI_REACHED else math.inf
+        out[row, n + r + r * n + 1] = steps
+        out[row, n + r + r * n + 2] = code

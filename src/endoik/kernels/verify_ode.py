@@ -1,0 +1,136 @@
+"""The error-controlled integration of a problem's motion: its module, its arguments, its call.
+
+The compiled integrator is :mod:`endoik.kernels.dopri` (Dormand and Prince's pair 8(5,3),
+SciPy's DOP853 tableau), generated for the model by
+:func:`endoik.kernels.source.verify_source` and loaded by
+:func:`endoik.kernels.codegen.load_generated`: one module per model, and per basis made from
+SymPy expressions (whose functions are printed into it).
+"""
+
+from __future__ import annotations
+
+import functools
+import threading
+from dataclasses import dataclass
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik.kernels.codegen import load_generated
+from endoik.kernels.source import verify_source
+
+if TYPE_CHECKING:
+    from endoik.problem.problem import Problem
+
+__all__ = ["Integrated", "integrate", "verify_module"]
+
+Array = NDArray[np.float64]
+
+#: The basis kinds by the codes of :mod:`endoik.kernels.dopri`.
+_KIND_CODES = {"fourier": 0, "legendre": 1, "rest": 2, "rest-smooth": 3, "piecewise": 4,
+               "functions": 5}
+_MODULES: dict[tuple[Any, ...], ModuleType] = {}
+_LOCK = threading.Lock()
+
+
+@functools.cache
+def _tableau() -> tuple[Array, ...]:
+    """DOP853's coefficients as SciPy holds them: ``A`` (12, 12), ``B`` (12,), ``C`` (12,),
+    ``E5`` and ``E3`` (13,)."""
+    from scipy.integrate._ivp import dop853_coefficients as d
+
+    s = d.N_STAGES
+    return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
+        d.A[:s, :s], d.B, d.C[:s], d.E5, d.E3))
+
+
+def verify_module(problem: Problem) -> ModuleType:
+    """The integration module of ``problem``'s model and basis (generated on first use).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+
+    Returns
+    -------
+    ModuleType
+        The compiled module holding ``dopri_motion``.
+    """
+    basis = problem.basis
+    functions = tuple(basis.functions) if basis is not None and basis.kind == "functions" \
+        else ()
+    model = problem.model
+    key = (model.structure_digest, model.name, tuple(str(f) for f in functions))
+    with _LOCK:
+        module = _MODULES.get(key)
+    if module is None:
+        module = load_generated(verify_source(model, functions))
+        with _LOCK:
+            _MODULES[key] = module
+    return module
+
+
+@dataclass(frozen=True)
+class Integrated:
+    """The motions of a batch of configurations integrated with error control.
+
+    Parameters
+    ----------
+    q : ndarray, shape (P, n)
+        The postures ``q(T)``.
+    y : ndarray, shape (P, r)
+        The outputs ``k(q(T), x)``.
+    dkdq : ndarray, shape (P, r, n)
+        ``C = dk/dq`` at ``q(T)``.
+    bound : ndarray, shape (P,)
+        The bound of the global error of ``q(T)`` in the max norm (infinity where the
+        integration did not reach T).
+    steps : ndarray, shape (P,)
+        The accepted steps.
+    code : ndarray, shape (P,)
+        0 reached T, 1 a value not finite, 2 the step size or the step count ran out.
+    """
+
+    q: Array
+    y: Array
+    dkdq: Array
+    bound: Array
+    steps: NDArray[np.int64]
+    code: NDArray[np.int64]
+
+
+def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
+    """Every row of ``C`` (P, s) integrated over ``[0, T]`` with the local error controlled
+    to ``rtol = atol = tol`` per unit of time (see :mod:`endoik.kernels.dopri`).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem (its model, basis, ``q0`` and parameters; its RK4 grid is not read).
+    C : ndarray, shape (P, s)
+        The configurations.
+    tol : float
+        The integration's relative and absolute tolerance.
+
+    Returns
+    -------
+    Integrated
+        The motions' ends and their error bounds.
+    """
+    basis = problem.basis
+    n, r, m, b = problem.n, problem.r, problem.m, problem.b
+    kind = _KIND_CODES[basis.kind]
+    spec = np.array([kind, basis.order if kind != 5 else basis.size, basis.T])
+    out = np.empty((C.shape[0], n + r + r * n + 3))
+    kernel = verify_module(problem).dopri_motion
+    args = (np.ascontiguousarray(C, dtype=np.float64), np.asarray(problem.q0, dtype=np.float64),
+            np.asarray(problem.prm, dtype=np.float64), m, b, spec, *_tableau(),
+            np.array([tol, tol, float(basis.T)]), out)
+    kernel(*args)
+    return Integrated(q=out[:, :n], y=out[:, n:n + r],
+                      dkdq=out[:, n + r:n + r + r * n].reshape(-1, r, n),
+                      bound=out[:, -3].copy(), steps=out[:, -2].astype(np.int64),
+                      code=out[:, -1].astype(np.int64))
