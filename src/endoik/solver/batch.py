@@ -22,7 +22,7 @@ from endoik.solver.iteration import UNSETTLED
 from endoik.solver.messages import Facts, message
 from endoik.solver.options import Options, loop_options, options_of, unsupported
 from endoik.solver.result import BatchResult, Settings, SolveResult
-from endoik.solver.verify import MAX_VERIFY_STEPS
+from endoik.solver.verify import MAX_VERIFY_STEPS, integrated
 from endoik.status import Status
 
 if TYPE_CHECKING:
@@ -147,7 +147,7 @@ def _compiled(problem: Problem, Y: Array, C0: Array, opts: Options) -> BatchResu
         good = np.all(np.isfinite(chk[:, 2:]), axis=1)
         rows.E[good] = chk[good, 2:]
     redone: dict[int, SolveResult] = {}
-    redo = _to_redo(problem, st, rows)
+    redo = _to_redo(problem, st, rows, Y)
     row_opts = _row_options(st) if redo.size else opts
     for i in redo:  # a grid too coarse, a stop to examine: exactly what solve does
         res = _solve_row(problem, Y[i], C0[i], row_opts)
@@ -164,9 +164,10 @@ def _compiled(problem: Problem, Y: Array, C0: Array, opts: Options) -> BatchResu
     return _batch(facts, rows.C, rows.errors if record else None, elapsed, Y, C0, compile_s)
 
 
-def _to_redo(problem: Problem, st: Settings, rows: _Rows) -> NDArray[np.intp]:
+def _to_redo(problem: Problem, st: Settings, rows: _Rows, Y: Array) -> NDArray[np.intp]:
     """The rows :func:`endoik.solve` must solve again: a converged row whose grid is too
-    coarse for ``tol`` (or does not resolve the basis), and every stop to examine."""
+    coarse for ``tol`` (or does not resolve the basis, or whose motion integrated with error
+    control misses, :func:`endoik.solver.verify.integrated`), and every stop to examine."""
     codes = rows.codes
     converged = codes == Status.CONVERGED.code
     unsettled = np.isin(codes, [x.code for x in UNSETTLED])
@@ -175,7 +176,11 @@ def _to_redo(problem: Problem, st: Settings, rows: _Rows) -> NDArray[np.intp]:
 
         if resolving_steps(problem, MAX_VERIFY_STEPS) != problem.steps:
             unsettled |= converged  # the grid does not resolve the basis: as solve checks
-        return np.flatnonzero((converged & ~(rows.final + rows.delta <= st.tol)) | unsettled)
+        passed = converged & (rows.final + rows.delta <= st.tol) & ~unsettled
+        if np.any(passed):
+            err, margin, _e = integrated(problem, rows.C[passed], Y[passed], st.tol)
+            passed[passed] = err + margin <= st.tol
+        return np.flatnonzero((converged & ~passed) | unsettled)
     return np.flatnonzero(unsettled)
 
 

@@ -1,16 +1,22 @@
 """The verification of a motion beyond its RK4 grid, shared by the plain and the constrained solve.
 
 The returned ``c`` is re-evaluated from ``c`` alone (:func:`recheck`, one compiled pass) on
-its RK4 grid and on a grid twice as fine; ``converged`` requires that the grid's error plus
-that discretisation estimate is within ``tol``. When the grid is too coarse,
-:func:`next_grid` says how the iteration goes on: on a finer grid, or on the same grid to a
-tighter tolerance, up to ``max_refinements`` times.
+its RK4 grid and on a grid twice as fine; the grid's error plus that discretisation estimate
+must be within ``tol``. That estimate is Richardson's, asymptotically exact but no bound (it
+under-reports at a kink of the controls, near a pole, and sees nothing of content the grid
+aliases), so ``converged`` then also requires the motion integrated independently of the
+grid (:func:`integrated`: Dormand and Prince's pair 8(5,3) with step-size control, the
+controls evaluated at its own stage times, :mod:`endoik.kernels.dopri`) to reach the target
+within ``tol`` with its error bound added. When the grid is too coarse, or the two
+integrations disagree, :func:`next_grid` says how the iteration goes on: on a finer grid, or
+on the same grid to a tighter tolerance, up to ``max_refinements`` times.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,11 +26,80 @@ from endoik.errors import InvalidInputError
 from endoik.problem.problem import Problem
 from endoik.solver.result import norm
 
-__all__ = ["MAX_VERIFY_STEPS", "Verdict", "discretisation_error", "finer", "next_grid",
-           "recheck", "resolved_estimate"]
+__all__ = ["INTEGRATION_FRACTION", "MAX_VERIFY_STEPS", "MIN_INTEGRATION_TOL", "Verdict",
+           "discretisation_error", "finer", "integrated", "next_grid", "recheck",
+           "resolved_estimate"]
 
 #: Largest RK4 grid verification refines to.
 MAX_VERIFY_STEPS = 1 << 20
+#: The error-controlled integration's tolerance as a fraction of the solve's ``tol``.
+INTEGRATION_FRACTION = 1e-2
+#: The smallest tolerance the integration is run to (below it rounding dominates its steps).
+MIN_INTEGRATION_TOL = 1e-14
+
+
+def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.float64],
+               tol: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                    NDArray[np.float64]]:
+    """The task errors of the motions of ``C`` integrated with error control: ``(||e||,
+    margin, e)`` per row, ``e = e(K(c))`` with ``K`` integrated independently of the RK4 grid.
+
+    The integration (:func:`endoik.kernels.verify_ode.integrate`) runs to
+    ``max(INTEGRATION_FRACTION tol, MIN_INTEGRATION_TOL)``, and again a hundred times tighter
+    (down to the smallest) for rows whose margin exceeds ``tol / 10``. The margin is the
+    integration's bound ``B`` of the posture's global error (max norm, plus the rounding of
+    its steps, ``steps eps (1 + |q(T)|)``) carried to the task error by the derivative:
+    ``||de/dy C(T)||_2 sqrt(n) B``; infinity where the integration did not reach T.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem (its RK4 grid is not read).
+    C : ndarray, shape (P, s)
+        The configurations.
+    targets : ndarray, shape (P, t)
+        Their targets (the task's flat targets).
+    tol : float
+        The solve's tolerance.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``||e||`` (P,), the margin (P,) and ``e`` (P, dim).
+    """
+    from endoik.kernels.verify_ode import integrate
+
+    C = np.atleast_2d(np.asarray(C, dtype=np.float64))
+    P = C.shape[0]
+    err, margin, E = np.full(P, np.inf), np.full(P, np.inf), np.full((P, problem.dim), np.nan)
+    todo = np.arange(P)
+    itol = max(INTEGRATION_FRACTION * tol, MIN_INTEGRATION_TOL)
+    while todo.size:
+        out = integrate(problem, C[todo], itol)
+        for k, i in enumerate(todo):
+            err[i], margin[i], E[i] = _bounded(problem, out, k, targets[i])
+        if itol <= MIN_INTEGRATION_TOL:
+            break
+        todo = todo[margin[todo] > 0.1 * tol]
+        itol = max(1e-2 * itol, MIN_INTEGRATION_TOL)
+    return err, margin, E
+
+
+def _bounded(problem: Problem, out: Any, k: int, target: NDArray[np.float64]
+             ) -> tuple[float, float, NDArray[np.float64]]:
+    """``(||e||, margin, e)`` of row ``k`` of an integration (see :func:`integrated`)."""
+    y = out.y[k]
+    if problem.task is not None:
+        e, Ey = problem.task.error_and_jacobian(y, target)
+    else:
+        e, Ey = y - target, np.eye(problem.r)
+    if not (np.all(np.isfinite(e)) and np.isfinite(out.bound[k])):
+        return math.inf, math.inf, np.asarray(e, dtype=np.float64)
+    eps = np.finfo(np.float64).eps
+    bound = out.bound[k] + out.steps[k] * eps * (1.0 + float(np.max(np.abs(out.q[k]),
+                                                                       initial=0.0)))
+    gain = float(np.linalg.norm(Ey @ out.dkdq[k], 2)) if problem.n else 0.0
+    return norm(e), gain * math.sqrt(problem.n) * bound, np.asarray(e, dtype=np.float64)
 
 
 def recheck(problem: Problem, c: NDArray[np.float64], target: NDArray[np.float64] | None
@@ -210,13 +285,31 @@ class Grid:
     base: int
 
 
+def _disagreement(g: Grid) -> tuple[bool, float]:
+    """``(True, 0)`` when the motion of ``g.c`` integrated with error control reaches the
+    target within ``tol`` with its margin (:func:`integrated`); else ``False`` and the
+    distance of the grid's error from that integration's, ``||e_grid - e|| + margin``."""
+    if g.problem.n == 0:
+        return True, 0.0
+    err, margin, E = integrated(g.problem, g.c[None, :], g.target[None, :], g.tol)
+    if err[0] + margin[0] <= g.tol:
+        return True, 0.0
+    if not np.isfinite(margin[0]):
+        return False, math.inf
+    e = recheck(g.problem, g.c, g.target)[2]
+    return False, float(np.linalg.norm(e - E[0])) + float(margin[0])
+
+
 def next_grid(g: Grid, *, count_unrefinable: bool = True) -> Verdict:
     """How a converged iteration goes on after its grid's re-check.
 
-    Verified when ``err + delta <= tol`` on a grid that resolves the basis; otherwise, within
-    ``max_refinements``, on the grid that resolves the basis (to ``tol / 2``), on the same grid
-    to ``tol - 2 delta`` when ``delta <= tol / 4``, or on a finer grid (see :func:`finer`)
-    to ``tol / 2``; else the grid is too coarse.
+    Verified when ``err + delta <= tol`` on a grid that resolves the basis and the motion
+    integrated with error control reaches the target within ``tol``, its margin added
+    (:func:`integrated`); where that integration disagrees with the grid, ``delta`` becomes
+    their distance ``||e_grid - e|| + margin`` when larger. Otherwise, within
+    ``max_refinements``, on the grid that resolves the basis (to ``tol / 2``), on the same
+    grid to ``tol - 2 delta`` when ``delta <= tol / 4``, or on a finer grid (see
+    :func:`finer`) to ``tol / 2``; else the grid is too coarse.
 
     Parameters
     ----------
@@ -237,7 +330,10 @@ def next_grid(g: Grid, *, count_unrefinable: bool = True) -> Verdict:
             return Verdict(done=True, coarse=True, delta=delta)
         fine = resolving
         if g.err + delta <= g.tol:
-            return Verdict(done=True, delta=delta)
+            agree, gap = _disagreement(g)
+            if agree:
+                return Verdict(done=True, delta=delta)
+            delta = max(delta, gap)
     if g.refinements >= g.max_refinements:
         return Verdict(done=True, coarse=True, delta=delta)
     if fine != g.problem.steps:  # the basis is not resolved
