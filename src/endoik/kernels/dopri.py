@@ -102,8 +102,7 @@ def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out):
 
 
 @njit(cache=True)
-def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, tab_e5,
-                 tab_e3, tols, ws, K, acc_bound):
+def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, tab_e5, tols, ws, K, acc_bound):
     """Integrate ``y`` (n,) in place from ``t0`` to ``t1``, growing the bound ``acc_bound``
     of the global error carried in; returns ``(bound, steps, code)``."""
     n = y.shape[0]
@@ -115,7 +114,7 @@ def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, t
     bound = acc_bound
     steps = 0
     tries = 0
-    tiny = 4.0 * np.finfo(np.float64).eps * max(abs(t0), abs(t1))
+    eps = np.finfo(np.float64).eps
     mu0 = _dopri_field(y, n, t, lam, m, b, basis, piece, prm, ws, K[0])
     while t < t1:
         tries += 1
@@ -123,7 +122,7 @@ def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, t
             return bound, steps, DOPRI_STUCK
         if t + 1.01 * h >= t1:
             h = t1 - t
-        if h <= tiny:
+        if h <= 4.0 * eps * abs(t) or h < 1e-300:
             return bound, steps, DOPRI_STUCK
         mu = mu0
         for s in range(1, S):
@@ -141,45 +140,43 @@ def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, t
             yn[i] = y[i] + h * acc
         mu1 = _dopri_field(yn, n, t + h, lam, m, b, basis, piece, prm, ws, K[S])
         mu = max(mu, mu1)
-        e5n, e3n, le = 0.0, 0.0, 0.0
+        e5n, le = 0.0, 0.0
         for i in range(n):
-            a5, a3 = 0.0, 0.0
+            a5 = 0.0
             for j in range(S + 1):
                 a5 += tab_e5[j] * K[j, i]
-                a3 += tab_e3[j] * K[j, i]
             sc = atol + rtol * max(abs(y[i]), abs(yn[i]))
             e5n += (h * a5 / sc) ** 2
-            e3n += (h * a3 / sc) ** 2
             le = max(le, abs(h * a5))
-        if not (math.isfinite(e5n) and math.isfinite(e3n) and math.isfinite(mu)):
+        if not (math.isfinite(e5n) and math.isfinite(mu)):
             return bound, steps, DOPRI_NOT_FINITE
-        damp = 0.0 if e5n == 0.0 else math.sqrt(e5n / (e5n + 0.01 * e3n))
-        err = math.sqrt(e5n / n) * damp
+        err = math.sqrt(e5n / n)
         allowed = h / Ttot
         if err <= allowed:
-            bound = math.exp(h * mu) * bound + le * damp
+            bound = math.exp(h * mu) * bound + le
             for i in range(n):
                 y[i] = yn[i]
                 K[0, i] = K[S, i]
             mu0 = mu1
             t = t1 if h == t1 - t else t + h
             steps += 1
-            fac = 10.0 if err == 0.0 else min(10.0, 0.9 * (allowed / err) ** (1.0 / 7.0))
+            fac = 10.0 if err == 0.0 else min(10.0, 0.9 * (allowed / err) ** (1.0 / 5.0))
         else:
-            fac = max(0.2, 0.9 * (allowed / err) ** (1.0 / 7.0))
+            fac = max(0.2, 0.9 * (allowed / err) ** (1.0 / 5.0))
         if t < t1:
             h = min(h * fac, t1 - t)
     return bound, steps, DOPRI_REACHED
 
 
 @njit(cache=True)
-def dopri_motion(C, q0, prm, m, b, basis, tab_a, tab_b, tab_c, tab_e5, tab_e3, tols, out):
-    """Every row of ``C`` (P, s) integrated from ``q0`` over ``[0, T]``; see the module's text
-    for ``out`` (P, n + r + r n + 3)."""
+def dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, tols,
+                 out):
+    """Every row of ``C`` (P, s) integrated from ``q0`` over ``[0, T]``, interval after
+    interval of ``edges`` (the pieces of a piecewise-constant basis, the kinks of others); see
+    the module's text for ``out`` (P, n + r + r n + 3)."""
     n = q0.shape[0]
     r = (out.shape[1] - n - 3) // (n + 1)
-    T = basis[2]
-    pieces = int(basis[1]) if int(basis[0]) == BASIS_PIECEWISE else 1
+    pieces = edges.shape[0] - 1
     K = np.zeros((tab_b.shape[0] + 1, n))
     w = max(b, m, n, 2)
     ws = np.zeros((6, w, w))
@@ -195,8 +192,8 @@ def dopri_motion(C, q0, prm, m, b, basis, tab_a, tab_b, tab_c, tab_e5, tab_e3, t
         bound, steps, code = 0.0, 0, DOPRI_REACHED
         for piece in range(pieces):
             bound, done, code = _dopri_piece(
-                y, T * piece / pieces, T * (piece + 1) / pieces, lam, m, b, basis, piece, prm,
-                tab_a, tab_b, tab_c, tab_e5, tab_e3, tols, ws, K, bound)
+                y, edges[piece], edges[piece + 1], lam, m, b, basis, piece, prm,
+                tab_a, tab_b, tab_c, tab_e5, tols, ws, K, bound)
             steps += done
             if code != DOPRI_REACHED:
                 break

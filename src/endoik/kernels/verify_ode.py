@@ -38,12 +38,12 @@ _LOCK = threading.Lock()
 @functools.cache
 def _tableau() -> tuple[Array, ...]:
     """DOP853's coefficients as SciPy holds them: ``A`` (12, 12), ``B`` (12,), ``C`` (12,),
-    ``E5`` and ``E3`` (13,)."""
+    ``E5`` (13,), the difference of the embedded fifth-order solution."""
     from scipy.integrate._ivp import dop853_coefficients as d
 
     s = d.N_STAGES
     return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
-        d.A[:s, :s], d.B, d.C[:s], d.E5, d.E3))
+        d.A[:s, :s], d.B, d.C[:s], d.E5))
 
 
 def verify_module(problem: Problem) -> ModuleType:
@@ -127,7 +127,8 @@ def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
     out = np.empty((C.shape[0], n + r + r * n + 3))
     kernel = verify_module(problem).dopri_motion
     args = (np.ascontiguousarray(C, dtype=np.float64), np.asarray(problem.q0, dtype=np.float64),
-            np.asarray(problem.prm, dtype=np.float64), m, b, spec, *_tableau(),
+            np.asarray(problem.prm, dtype=np.float64), m, b, spec,
+            np.ascontiguousarray(basis.edges, dtype=np.float64), *_tableau(),
             np.array([tol, tol, float(basis.T)]), out)
     kernel(*args)
     return Integrated(q=out[:, :n], y=out[:, n:n + r],

@@ -22,7 +22,7 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["KINDS", "MAX_DEGREE", "MAX_SIZE", "REST_KINDS", "Basis"]
+__all__ = ["KINDS", "MAX_DEGREE", "MAX_SIZE", "REST_KINDS", "Basis", "kinks"]
 
 #: The basis kinds, one name each everywhere (the command line, problem files, JSON).
 KINDS = ("fourier", "legendre", "piecewise", "functions", "rest", "rest-smooth")
@@ -68,13 +68,44 @@ def _check_continuous(i: int, f: sp.Expr, T: float) -> None:
                          f"(not defined or not finite at {gaps})")
 
 
+#: SymPy's functions that are continuous wherever they are finite (a pole is found by
+#: :func:`_check_continuous`, a value that is not finite by the probe): a basis function made of
+#: these alone, and of sums, products and powers, cannot jump.
+_CONTINUOUS = ("sin", "cos", "tan", "cot", "sec", "csc", "exp", "log", "sinh", "cosh", "tanh",
+               "coth", "asin", "acos", "atan", "acot", "asinh", "acosh", "atanh", "Abs", "Min",
+               "Max", "erf", "erfc", "gamma", "LambertW")
+
+
+def _may_jump(f: sp.Expr) -> bool:
+    """Whether ``f`` holds a function that can jump where it is finite: any but those of
+    :data:`_CONTINUOUS` (Heaviside, sign, floor, ceiling, frac, Mod, a Piecewise, ``arg``,
+    ``atan2``, ``re`` and ``im`` of a complex value, ...)."""
+    names = {type(a).__name__ for a in f.atoms(sp.Function)}
+    return bool(names - set(_CONTINUOUS)) or f.has(sp.Piecewise)
+
+
+def _check_printable(i: int, f: sp.Expr) -> None:
+    """Refuse a basis function that cannot be written as the compiled code the verification
+    integrates the controls with (SymPy's Python printer, strict), or that is a distribution."""
+    from sympy.printing.pycode import pycode
+
+    if f.has(sp.DiracDelta):
+        raise ModelError(f"functions[{i}]: {f} is a distribution (DiracDelta), not a function; "
+                         "a basis function must be continuous")
+    try:
+        pycode(f, strict=True, fully_qualified_modules=True)
+    except Exception as exc:  # SymPy's printers raise several kinds for what they cannot print
+        raise ModelError(f"functions[{i}]: {f} cannot be compiled ({type(exc).__name__}: "
+                         f"{exc}); write it with elementary functions") from exc
+
+
 def _check_no_jump(i: int, f: sp.Expr, T: float, fn: Callable[[Any], Any]) -> None:
     """Refuse a basis function that jumps in ``[0, T]`` (Heaviside, sign, floor, ceiling, a
-    step of a Piecewise, ...): where ``f`` holds such a function it is sampled on 4097 points,
-    and each of the intervals with the largest changes is bisected to the spacing of
-    floating-point numbers; a change that does not shrink with the interval is a jump."""
-    # SymPy's functions whose value can jump (named here: SymPy is imported lazily)
-    if not f.has(sp.Heaviside, sp.sign, sp.floor, sp.ceiling, sp.frac, sp.Piecewise, sp.Mod):
+    step of a Piecewise, ``arg`` of a value crossing the negative reals, ...): where ``f``
+    holds a function that may jump (:func:`_may_jump`) it is sampled on 4097 points, and each
+    of the intervals with the largest changes is bisected to the spacing of floating-point
+    numbers; a change that does not shrink with the interval is a jump."""
+    if not _may_jump(f):
         return
 
     def at(x: Any) -> NDArray[np.float64]:
@@ -103,6 +134,56 @@ def _check_no_jump(i: int, f: sp.Expr, T: float, fn: Callable[[Any], Any]) -> No
             raise ModelError(f"functions[{i}]: {f} jumps at t = {lo:.6g} in [0, {T:g}] (by "
                              f"{fhi - flo:.3g}); a basis function must be continuous: use "
                              "Basis.piecewise_constant for steps, or split the horizon there")
+
+
+def _switches(f: sp.Expr) -> list[sp.Expr]:
+    """The expressions whose zeros are where ``f`` may lose smoothness: the arguments of
+    ``Abs`` and ``sign``, the differences of the arguments of ``Min`` and ``Max``, the sides'
+    differences of a Piecewise's conditions and the bases of fractional powers."""
+    out: list[sp.Expr] = []
+    for a in sp.preorder_traversal(f):
+        if isinstance(a, (sp.Abs, sp.sign)):
+            out.append(a.args[0])
+        elif isinstance(a, (sp.Min, sp.Max)):
+            out += [x - y for k, x in enumerate(a.args) for y in a.args[k + 1:]]
+        elif isinstance(a, sp.Piecewise):
+            out += [c.lhs - c.rhs for _e, c in a.args if isinstance(c, sp.core.relational.Relational)]
+        elif isinstance(a, sp.Pow) and not a.exp.is_integer:
+            out.append(a.base)
+    return [g for g in out if g.has(_time())]
+
+
+def kinks(functions: Sequence[sp.Expr], T: float) -> NDArray[np.float64]:
+    """The times in ``(0, T)`` where a basis function may not be smooth (the zeros of
+    :func:`_switches`, found by sign changes on 4097 points and Brent's method): an
+    integrator that ends a step at each of them never straddles a kink.
+
+    Parameters
+    ----------
+    functions : sequence of sympy.Expr
+        The basis functions of ``t``.
+    T : float
+        The horizon.
+
+    Returns
+    -------
+    ndarray
+        The sorted times.
+    """
+    from scipy.optimize import brentq
+
+    ts = np.linspace(0.0, T, 4097)
+    found: list[float] = []
+    for g in {g for f in functions for g in _switches(f)}:
+        fn = sp.lambdify(_time(), g, modules=np)
+        with np.errstate(all="ignore"):
+            vals = np.broadcast_to(np.asarray(fn(ts), dtype=np.float64), ts.shape)
+        found += [float(x) for x in ts[1:-1][vals[1:-1] == 0.0]]
+        for k in np.flatnonzero(np.sign(vals[:-1]) * np.sign(vals[1:]) < 0):
+            found.append(float(brentq(lambda x, fn=fn: float(fn(x)), ts[k], ts[k + 1],
+                                      xtol=1e-300, rtol=4 * np.finfo(float).eps)))
+    out = np.unique([x for x in found if 0.0 < x < T])
+    return out.astype(np.float64)
 
 
 class Lambdified:
@@ -277,10 +358,18 @@ class Basis:
             funcs.append(e.subs(t, _time()))
         if not funcs:
             raise InvalidInputError("functions", functions, "at least one basis function")
+        if not _smooth:
+            for i, f in enumerate(funcs):
+                _check_printable(i, f)
         numeric = Lambdified(tuple(funcs))
         probe = np.linspace(0.0, T, 65)
-        with np.errstate(all="ignore"):
-            vals = numeric.lam(probe)
+        try:
+            with np.errstate(all="ignore"):
+                vals = [np.broadcast_to(np.asarray(c, dtype=np.float64), probe.shape)
+                        for c in numeric.lam(probe)]
+        except (NameError, TypeError, ValueError) as exc:
+            raise ModelError(f"functions: {list(funcs)} cannot be evaluated by NumPy "
+                             f"({type(exc).__name__}: {exc})") from exc
         for i, c in enumerate(vals):
             if not np.all(np.isfinite(np.asarray(c, dtype=np.float64))):
                 raise ModelError(f"functions[{i}]: {funcs[i]} is not finite everywhere on "
@@ -479,6 +568,19 @@ class Basis:
         if self.kind == "functions":
             out["functions"] = list(self.function_texts)
         return out
+
+    @cached_property
+    def edges(self) -> NDArray[np.float64]:
+        """``0``, the times inside ``(0, T)`` where the controls jump (a piecewise-constant
+        basis) or may have a kink (:func:`kinks`), and ``T``: the ends of the intervals on
+        which the controls are smooth."""
+        if self.kind == "piecewise":
+            inner = np.arange(1, self.size) * (self.T / self.size)
+        elif self.kind == "functions":
+            inner = kinks(self.functions, self.T)
+        else:
+            inner = np.zeros(0)
+        return np.concatenate([[0.0], inner, [self.T]])
 
     @cached_property
     def function_texts(self) -> tuple[str, ...]:

@@ -46,7 +46,8 @@ def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.flo
 
     The integration (:func:`endoik.kernels.verify_ode.integrate`) runs to
     ``max(INTEGRATION_FRACTION tol, MIN_INTEGRATION_TOL)``, and again a hundred times tighter
-    (down to the smallest) for rows whose margin exceeds ``tol / 10``. The margin is the
+    (down to the smallest) for rows whose margin exceeds ``tol / 10`` or decides the verdict
+    (``err < tol < err + margin``). The margin is the
     integration's bound ``B`` of the posture's global error (max norm, plus the rounding of
     its steps, ``steps eps (1 + |q(T)|)``) carried to the task error by the derivative:
     ``||de/dy C(T)||_2 sqrt(n) B``; infinity where the integration did not reach T.
@@ -80,7 +81,9 @@ def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.flo
             err[i], margin[i], E[i] = _bounded(problem, out, k, targets[i])
         if itol <= MIN_INTEGRATION_TOL:
             break
-        todo = todo[margin[todo] > 0.1 * tol]
+        # where the margin decides the verdict, or is a large part of tol: tighter
+        todo = todo[((err[todo] < tol) & (err[todo] + margin[todo] > tol))
+                    | (margin[todo] > 0.1 * tol)]
         itol = max(1e-2 * itol, MIN_INTEGRATION_TOL)
     return err, margin, E
 
