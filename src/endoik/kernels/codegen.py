@@ -61,10 +61,25 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["CACHE_FILE_LIMIT", "NUMBA_FOLDER", "cache_dir", "index_key", "kernel_info",
-           "kernel_source", "key_file", "load_kernels", "output_functions", "read_record",
-           "record_stem", "slp_vectorised", "stage_functions", "sympy_version",
-           "template_digest", "load_generated", "write_record"]
+__all__ = [
+    "CACHE_FILE_LIMIT",
+    "NUMBA_FOLDER",
+    "cache_dir",
+    "index_key",
+    "kernel_info",
+    "kernel_source",
+    "key_file",
+    "load_generated",
+    "load_kernels",
+    "output_functions",
+    "read_record",
+    "record_stem",
+    "slp_vectorised",
+    "stage_functions",
+    "sympy_version",
+    "template_digest",
+    "write_record",
+]
 
 _LOADED: dict[str, ModuleType] = {}
 _BY_MODEL: dict[tuple[str, str, int | None, int, int, bool, str], ModuleType] = {}

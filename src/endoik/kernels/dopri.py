@@ -1,26 +1,31 @@
 """The motion (1) integrated with error control: Dormand and Prince's embedded pair 8(5,3).
 
-This file is a template, like :mod:`endoik.kernels.engine`: :func:`endoik.kernels.source.verify_source`
-writes it after a model's ``model_stage`` and ``model_out`` (printed with ``b`` known only at
-run time) and the basis functions ``basis_functions(t, phi)`` of a basis made from SymPy
-expressions, so that Numba compiles one integrator per model (and per such basis). It never
-reads the RK4 grid: the controls ``u(t) = P(t) lambda`` are evaluated at the integrator's own
-stage times, from the basis's closed form (Fourier, Legendre, rest-to-rest) or its printed
-functions, and a piecewise-constant basis is integrated piece by piece, each with its constant
-control, so that no step straddles a jump.
+This file is a template, like :mod:`endoik.kernels.engine`:
+:func:`endoik.kernels.source.verify_source` writes it after a model's ``model_stage`` and
+``model_out`` (printed with ``b`` known only at run time) and the basis functions
+``basis_functions(t, phi)`` of a basis made from SymPy expressions, so that Numba compiles one
+integrator per model (and per such basis). It never reads the RK4 grid: the controls
+``u(t) = P(t) lambda`` are evaluated at the integrator's own stage times, from the basis's
+closed form (Fourier, Legendre, rest-to-rest) or its printed functions; the horizon is
+integrated interval after interval of the basis's ``edges``, so that no step straddles a jump
+of a piecewise-constant basis (each piece has its constant control) or a kink of a basis of
+expressions (where an embedded estimate under-reports).
 
-The step size is chosen so that the local error estimate of each accepted step, measured as
-SciPy's DOP853 measures it (the fifth-order estimate damped by the third-order one, weighted
-by ``atol + rtol |q|``), is at most ``h / T`` of the weight: the estimates of all steps sum to
-about the weight, whatever the number of steps. Along the integration a bound of the global
-error of the posture is carried, ``B <- exp(h mu) B + l``, with ``l`` the step's local error
-estimate in the max norm and ``mu`` the largest logarithmic max-norm of ``A = df/dq`` at the
-step's stages (the linearised flow of one step grows a difference by at most ``exp(h mu)``).
+The coefficients are SciPy's DOP853 (Hairer's): the eighth-order solution is propagated, and
+the local error estimate is the difference from the embedded fifth-order one, ``h K' E5``
+(not damped by the third-order estimate as in SciPy's controller: the undamped difference
+is the error of a fifth-order solution, a margin over the eighth-order one propagated). A step
+is accepted when that estimate, weighted by ``atol + rtol |q|`` (root mean square), is at most
+``h / T``: the estimates of all steps then sum to about the weight, whatever their number.
+Along the integration a bound of the global error of the posture is carried,
+``B <- exp(h mu) B + l``, with ``l`` the step's estimate in the max norm and ``mu`` the
+largest logarithmic max-norm of ``A = df/dq`` at the step's stages (the linearised flow of one
+step grows a difference by at most ``exp(h mu)``).
 
-``dopri_motion(C, q0, prm, m, b, basis, tableau, tols, out)`` writes, per row ``c`` of ``C``,
-``q(T)`` (n), ``y = k(q(T), x)`` (r), ``dk/dq`` at ``q(T)`` (r n, row-major), the bound ``B``,
-the accepted steps and a code (0: reached T; 1: a value not finite; 2: the step fell below
-the spacing of times or the steps ran out).
+``dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, tols, out)``
+writes, per row ``c`` of ``C``, ``q(T)`` (n), ``y = k(q(T), x)`` (r), ``dk/dq`` at ``q(T)``
+(r n, row-major), the bound ``B``, the accepted steps and a code (0: reached T; 1: a value not
+finite; 2: the step fell below the spacing of times or the steps ran out).
 """
 
 import math
@@ -48,7 +53,22 @@ DOPRI_MAX_STEPS = 1_000_000
 @njit(cache=True)
 def basis_at(kind, order, T, t, phi):
     """The basis values ``phi_j(t)`` (b,) of the closed-form kinds into ``phi`` (a basis of
-    SymPy expressions through its printed ``basis_functions``)."""
+    SymPy expressions through its printed ``basis_functions``).
+
+    Parameters
+    ----------
+    kind : int
+        One of the ``BASIS_*`` codes (not :data:`BASIS_PIECEWISE`, whose values are its
+        pieces' indicators).
+    order : int
+        The basis's order (harmonics, degree, functions).
+    T : float
+        The horizon.
+    t : float
+        The time.
+    phi : ndarray, shape (b,)
+        Receives the values.
+    """
     if kind == BASIS_FOURIER:
         w = 2.0 * math.pi / T
         phi[0] = 1.0
@@ -102,7 +122,8 @@ def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out):
 
 
 @njit(cache=True)
-def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, tab_e5, tols, ws, K, acc_bound):
+def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, tab_e5, tols,
+                 ws, K, acc_bound):
     """Integrate ``y`` (n,) in place from ``t0`` to ``t1``, growing the bound ``acc_bound``
     of the global error carried in; returns ``(bound, steps, code)``."""
     n = y.shape[0]
@@ -172,8 +193,28 @@ def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, t
 def dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, tols,
                  out):
     """Every row of ``C`` (P, s) integrated from ``q0`` over ``[0, T]``, interval after
-    interval of ``edges`` (the pieces of a piecewise-constant basis, the kinks of others); see
-    the module's text for ``out`` (P, n + r + r n + 3)."""
+    interval of ``edges`` (the pieces of a piecewise-constant basis, the kinks of others).
+
+    Parameters
+    ----------
+    C : ndarray, shape (P, s)
+        The configurations ``(lambda, x)``.
+    q0, prm : ndarray
+        The initial posture (n,) and the model's parameters.
+    m, b : int
+        Controls, and basis functions per control.
+    basis : ndarray, shape (3,)
+        The basis's kind code, order and horizon T.
+    edges : ndarray
+        ``0``, the times where the controls are not smooth, ``T``.
+    tab_a, tab_b, tab_c, tab_e5 : ndarray
+        The pair's coefficients (SciPy's DOP853: A, B, C and the fifth-order difference).
+    tols : ndarray, shape (3,)
+        ``rtol``, ``atol`` and the horizon the error per unit of time is measured on.
+    out : ndarray, shape (P, n + r + r n + 3)
+        Receives per row ``q(T)``, ``y``, ``dk/dq`` (row-major), the bound, the accepted steps
+        and the code (see the module's text).
+    """
     n = q0.shape[0]
     r = (out.shape[1] - n - 3) // (n + 1)
     pieces = edges.shape[0] - 1

@@ -538,7 +538,8 @@ def verify_source(model: Model, functions: tuple[sp.Expr, ...] = ()) -> str:
     """
     printer = _printer()
     phis = [f"phi[{j}] = {printer.doprint(sp.sympify(f))}" for j, f in enumerate(functions)]
-    helpers = (_emit("_max", "a, b", "max(a, b) as Numba computes it.", ["return b if b > a else a"])
+    helpers = (_emit("_max", "a, b", "max(a, b) as Numba computes it.",
+                     ["return b if b > a else a"])
                + "\n" + _emit("_min", "a, b", "min(a, b) as Numba computes it.",
                               ["return b if b < a else a"]))
     parts = [f"# endoik error-controlled integration for model {model.name!r}: n={model.n} "

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik.errors import ModelError
 from endoik.kernels.codegen import load_generated
 from endoik.kernels.source import verify_source
 
@@ -119,8 +120,15 @@ def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
     -------
     Integrated
         The motions' ends and their error bounds.
+
+    Raises
+    ------
+    ModelError
+        The problem has no basis.
     """
     basis = problem.basis
+    if basis is None:
+        raise ModelError("integrate: the problem has no basis (no motion to integrate)")
     n, r, m, b = problem.n, problem.r, problem.m, problem.b
     kind = _KIND_CODES[basis.kind]
     spec = np.array([kind, basis.order if kind != 5 else basis.size, basis.T])

@@ -147,7 +147,8 @@ def _switches(f: sp.Expr) -> list[sp.Expr]:
         elif isinstance(a, (sp.Min, sp.Max)):
             out += [x - y for k, x in enumerate(a.args) for y in a.args[k + 1:]]
         elif isinstance(a, sp.Piecewise):
-            out += [c.lhs - c.rhs for _e, c in a.args if isinstance(c, sp.core.relational.Relational)]
+            out += [c.lhs - c.rhs for _e, c in a.args
+                    if isinstance(c, sp.core.relational.Relational)]
         elif isinstance(a, sp.Pow) and not a.exp.is_integer:
             out.append(a.base)
     return [g for g in out if g.has(_time())]
