@@ -47,7 +47,7 @@ DOPRI_NOT_FINITE = 1
 DOPRI_STUCK = 2
 
 #: Accepted plus rejected steps after which a row's integration gives up.
-DOPRI_MAX_STEPS = 1_000_000
+DOPRI_MAX_STEPS = 200_000
 
 
 @njit(cache=True)
@@ -93,9 +93,9 @@ def basis_at(kind, order, T, t, phi):
 
 
 @njit(cache=True)
-def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out):
-    """``f = G(q) u(t)`` into ``out`` (n,) and ``A = df/dq`` into ``ws[4]`` (n, n); returns the
-    logarithmic max-norm of ``A``, ``max_i (A_ii + sum_{j != i} |A_ij|)``."""
+def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out, psi, dpsi):
+    """``f = G(q) u(t)`` into ``out`` (n,) and ``-psi A`` into ``dpsi`` (n, n), ``A = df/dq``
+    (in ``ws[4]``): the derivatives of the posture and of the inverse propagator."""
     phi, u, tabz, eye, dk = ws[0, 0], ws[1, 0], ws[2], ws[3], ws[4]
     kind = int(basis[0])
     if kind == BASIS_PIECEWISE:
@@ -111,74 +111,86 @@ def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out):
         u[i] = acc
     f = model_stage(q, eye, u, tabz, 0, b, prm, dk, 0, n)  # noqa: F821 (the model's)
     _vec_store(f, out)  # noqa: F821 (the model's)
-    mu = -math.inf
     for i in range(n):
-        row = dk[i, i]
         for j in range(n):
-            if j != i:
-                row += abs(dk[i, j])
-        mu = max(mu, row)
-    return mu
+            acc = 0.0
+            for a in range(n):
+                acc += psi[i, a] * dk[a, j]
+            dpsi[i, j] = -acc
 
 
 @njit(cache=True)
 def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, tab_e5, tols,
-                 ws, K, acc_bound):
-    """Integrate ``y`` (n,) in place from ``t0`` to ``t1``, growing the bound ``acc_bound``
-    of the global error carried in; returns ``(bound, steps, code)``."""
+                 ws, K, psi, dpsi, v, v2):
+    """Integrate ``y`` (n,) and the inverse propagator ``psi`` (n, n) in place from ``t0`` to
+    ``t1``, adding to ``v`` (n,) the local error estimates carried back to ``t = 0``,
+    ``|psi| |l|``, and to ``v2`` the squares of the steps' rounding carried back,
+    ``(|psi| eps |q|)^2``; returns ``(steps, code)``."""
     n = y.shape[0]
     S = tab_b.shape[0]  # the solution's stages (12); K holds one more, f at the new posture
     rtol, atol, Ttot = tols[0], tols[1], tols[2]
     ys, yn = ws[5, 0], ws[5, 1]
+    psis, psin = ws[6], ws[7]
+    eps = np.finfo(np.float64).eps
     t = t0
     h = (t1 - t0) / 16.0
-    bound = acc_bound
     steps = 0
     tries = 0
-    eps = np.finfo(np.float64).eps
-    mu0 = _dopri_field(y, n, t, lam, m, b, basis, piece, prm, ws, K[0])
+    _dopri_field(y, n, t, lam, m, b, basis, piece, prm, ws, K[0], psi, dpsi[0])
     while t < t1:
         tries += 1
         if tries > DOPRI_MAX_STEPS:
-            return bound, steps, DOPRI_STUCK
+            return steps, DOPRI_STUCK
         if t + 1.01 * h >= t1:
             h = t1 - t
         if h <= 4.0 * eps * abs(t) or h < 1e-300:
-            return bound, steps, DOPRI_STUCK
-        mu = mu0
-        for s in range(1, S):
+            return steps, DOPRI_STUCK
+        for s in range(1, S + 1):
+            w = tab_b if s == S else tab_a[s]
             for i in range(n):
                 acc = 0.0
                 for j in range(s):
-                    acc += tab_a[s, j] * K[j, i]
+                    acc += w[j] * K[j, i]
                 ys[i] = y[i] + h * acc
-            mu = max(mu, _dopri_field(ys, n, t + tab_c[s] * h, lam, m, b, basis, piece, prm,
-                                      ws, K[s]))
-        for i in range(n):
-            acc = 0.0
-            for j in range(S):
-                acc += tab_b[j] * K[j, i]
-            yn[i] = y[i] + h * acc
-        mu1 = _dopri_field(yn, n, t + h, lam, m, b, basis, piece, prm, ws, K[S])
-        mu = max(mu, mu1)
-        e5n, le = 0.0, 0.0
+                for a in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += w[j] * dpsi[j, i, a]
+                    psis[i, a] = psi[i, a] + h * acc
+            if s == S:
+                for i in range(n):
+                    yn[i] = ys[i]
+                    for a in range(n):
+                        psin[i, a] = psis[i, a]
+            _dopri_field(ys, n, t + (h if s == S else tab_c[s] * h), lam, m, b, basis, piece,
+                         prm, ws, K[s], psis, dpsi[s])
+        e5n = 0.0
         for i in range(n):
             a5 = 0.0
             for j in range(S + 1):
                 a5 += tab_e5[j] * K[j, i]
             sc = atol + rtol * max(abs(y[i]), abs(yn[i]))
             e5n += (h * a5 / sc) ** 2
-            le = max(le, abs(h * a5))
-        if not (math.isfinite(e5n) and math.isfinite(mu)):
-            return bound, steps, DOPRI_NOT_FINITE
+            ws[5, 2, i] = abs(h * a5)
+            ws[5, 3, i] = eps * abs(yn[i])  # the rounding of the step's sum
+        if not math.isfinite(e5n):
+            return steps, DOPRI_NOT_FINITE
         err = math.sqrt(e5n / n)
         allowed = h / Ttot
         if err <= allowed:
-            bound = math.exp(h * mu) * bound + le
+            for i in range(n):
+                acc, rnd = 0.0, 0.0
+                for a in range(n):
+                    acc += abs(psin[i, a]) * ws[5, 2, a]
+                    rnd += abs(psin[i, a]) * ws[5, 3, a]
+                v[i] += acc
+                v2[i] += rnd * rnd
             for i in range(n):
                 y[i] = yn[i]
                 K[0, i] = K[S, i]
-            mu0 = mu1
+                for a in range(n):
+                    psi[i, a] = psin[i, a]
+                    dpsi[0, i, a] = dpsi[S, i, a]
             t = t1 if h == t1 - t else t + h
             steps += 1
             fac = 10.0 if err == 0.0 else min(10.0, 0.9 * (allowed / err) ** (1.0 / 5.0))
@@ -186,12 +198,11 @@ def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, t
             fac = max(0.2, 0.9 * (allowed / err) ** (1.0 / 5.0))
         if t < t1:
             h = min(h * fac, t1 - t)
-    return bound, steps, DOPRI_REACHED
+    return steps, DOPRI_REACHED
 
 
 @njit(cache=True)
-def dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, tols,
-                 out):
+def dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, tols, out):
     """Every row of ``C`` (P, s) integrated from ``q0`` over ``[0, T]``, interval after
     interval of ``edges`` (the pieces of a piecewise-constant basis, the kinks of others).
 
@@ -211,16 +222,21 @@ def dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, to
         The pair's coefficients (SciPy's DOP853: A, B, C and the fifth-order difference).
     tols : ndarray, shape (3,)
         ``rtol``, ``atol`` and the horizon the error per unit of time is measured on.
-    out : ndarray, shape (P, n + r + r n + 3)
-        Receives per row ``q(T)``, ``y``, ``dk/dq`` (row-major), the bound, the accepted steps
-        and the code (see the module's text).
+    out : ndarray, shape (P, n + r + r n + n + n n + 2)
+        Receives per row ``q(T)``, ``y``, ``dk/dq`` (row-major), ``v``, ``psi(T)``
+        (row-major), the accepted steps and the code (see the module's text).
     """
     n = q0.shape[0]
-    r = (out.shape[1] - n - 3) // (n + 1)
+    r = (out.shape[1] - 2 - n - n * n) // (n + 1)
     pieces = edges.shape[0] - 1
-    K = np.zeros((tab_b.shape[0] + 1, n))
-    w = max(b, m, n, 2)
-    ws = np.zeros((6, w, w))
+    S = tab_b.shape[0]
+    K = np.zeros((S + 1, n))
+    dpsi = np.zeros((S + 1, n, n))
+    psi = np.zeros((n, n))
+    v = np.zeros(n)
+    v2 = np.zeros(n)
+    w = max(b, m, n, 4)
+    ws = np.zeros((8, w, w))
     for i in range(n):
         ws[3, i, i] = 1.0
     y = np.empty(n)
@@ -230,20 +246,34 @@ def dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, to
         lam = C[row, : m * b]
         x = C[row, m * b:]
         y[:] = q0
-        bound, steps, code = 0.0, 0, DOPRI_REACHED
+        psi[:, :] = 0.0
+        for i in range(n):
+            psi[i, i] = 1.0
+        v[:] = 0.0
+        v2[:] = 0.0
+        steps, code = 0, DOPRI_REACHED
         for piece in range(pieces):
-            bound, done, code = _dopri_piece(
+            done, code = _dopri_piece(
                 y, edges[piece], edges[piece + 1], lam, m, b, basis, piece, prm,
-                tab_a, tab_b, tab_c, tab_e5, tols, ws, K, bound)
+                tab_a, tab_b, tab_c, tab_e5, tols, ws, K, psi, dpsi, v, v2)
             steps += done
             if code != DOPRI_REACHED:
                 break
         model_out(y, x, ws[3], prm, n, yk, J)  # noqa: F821 (the model's)
-        out[row, :n] = y
-        out[row, n:n + r] = yk
+        o = 0
+        out[row, o:o + n] = y
+        o += n
+        out[row, o:o + r] = yk
+        o += r
         for i in range(r):
             for a in range(n):
-                out[row, n + r + i * n + a] = J[i, a]
-        out[row, n + r + r * n] = bound if code == DOPRI_REACHED else math.inf
-        out[row, n + r + r * n + 1] = steps
-        out[row, n + r + r * n + 2] = code
+                out[row, o + i * n + a] = J[i, a]
+        o += r * n
+        for i in range(n):
+            out[row, o + i] = v[i] + math.sqrt(v2[i])
+        o += n
+        for i in range(n):
+            for a in range(n):
+                out[row, o + i * n + a] = psi[i, a]
+        out[row, -2] = steps
+        out[row, -1] = code

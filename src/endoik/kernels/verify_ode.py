@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.errors import ModelError
+from endoik.kernels.adapter import compiled
 from endoik.kernels.codegen import load_generated
 from endoik.kernels.source import verify_source
 
@@ -64,7 +65,7 @@ def verify_module(problem: Problem) -> ModuleType:
     functions = tuple(basis.functions) if basis is not None and basis.kind == "functions" \
         else ()
     model = problem.model
-    key = (model.structure_digest, model.name, tuple(str(f) for f in functions))
+    key = (model.structure_digest, model.name, basis.function_texts if basis and functions else ())
     with _LOCK:
         module = _MODULES.get(key)
     if module is None:
@@ -86,9 +87,11 @@ class Integrated:
         The outputs ``k(q(T), x)``.
     dkdq : ndarray, shape (P, r, n)
         ``C = dk/dq`` at ``q(T)``.
-    bound : ndarray, shape (P,)
-        The bound of the global error of ``q(T)`` in the max norm (infinity where the
-        integration did not reach T).
+    phi : ndarray, shape (P, n, n)
+        The propagator of the linearised motion from 0 to T, ``dq(T)/dq(0)``.
+    carried : ndarray, shape (P, n)
+        The local error estimates carried back to ``t = 0`` (``sum |Phi(t_k)^-1| |l_k|``):
+        the error of ``q(T)`` is at most ``|Phi| carried`` componentwise, to first order.
     steps : ndarray, shape (P,)
         The accepted steps.
     code : ndarray, shape (P,)
@@ -98,9 +101,19 @@ class Integrated:
     q: Array
     y: Array
     dkdq: Array
-    bound: Array
+    phi: Array
+    carried: Array
     steps: NDArray[np.int64]
     code: NDArray[np.int64]
+
+    @property
+    def bound(self) -> Array:
+        """The bound of the error of ``q(T)`` in the max norm, ``max |Phi| carried``, (P,)
+        (infinity where the integration did not reach T)."""
+        with np.errstate(invalid="ignore", over="ignore"):
+            b = np.max(np.einsum("kij,kj->ki", np.abs(self.phi), self.carried), axis=1,
+                       initial=0.0)
+        return np.where((self.code == 0) & np.isfinite(b), b, np.inf)
 
 
 def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
@@ -132,14 +145,22 @@ def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
     n, r, m, b = problem.n, problem.r, problem.m, problem.b
     kind = _KIND_CODES[basis.kind]
     spec = np.array([kind, basis.order if kind != 5 else basis.size, basis.T])
-    out = np.empty((C.shape[0], n + r + r * n + 3))
+    out = np.empty((C.shape[0], n + r + r * n + n + n * n + 2))
     kernel = verify_module(problem).dopri_motion
+    if getattr(kernel, "overloads", None):
+        kernel = compiled(kernel)  # the one signature: no matching of the arguments' types
     args = (np.ascontiguousarray(C, dtype=np.float64), np.asarray(problem.q0, dtype=np.float64),
             np.asarray(problem.prm, dtype=np.float64), m, b, spec,
             np.ascontiguousarray(basis.edges, dtype=np.float64), *_tableau(),
             np.array([tol, tol, float(basis.T)]), out)
     kernel(*args)
-    return Integrated(q=out[:, :n], y=out[:, n:n + r],
-                      dkdq=out[:, n + r:n + r + r * n].reshape(-1, r, n),
-                      bound=out[:, -3].copy(), steps=out[:, -2].astype(np.int64),
-                      code=out[:, -1].astype(np.int64))
+    o = n + r + r * n
+    psi = out[:, o + n:o + n + n * n].reshape(-1, n, n)
+    code = out[:, -1].astype(np.int64)
+    phi = np.full_like(psi, np.nan)
+    good = (code == 0) & np.all(np.isfinite(psi), axis=(1, 2))
+    if np.any(good):
+        phi[good] = np.linalg.inv(psi[good])
+    return Integrated(q=out[:, :n], y=out[:, n:n + r], dkdq=out[:, n + r:o].reshape(-1, r, n),
+                      phi=phi, carried=out[:, o:o + n].copy(),
+                      steps=out[:, -2].astype(np.int64), code=code)

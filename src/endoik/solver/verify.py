@@ -35,7 +35,7 @@ MAX_VERIFY_STEPS = 1 << 20
 #: The error-controlled integration's tolerance as a fraction of the solve's ``tol``.
 INTEGRATION_FRACTION = 1e-2
 #: The smallest tolerance the integration is run to (below it rounding dominates its steps).
-MIN_INTEGRATION_TOL = 1e-14
+MIN_INTEGRATION_TOL = 1e-13
 
 
 def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.float64],
@@ -45,12 +45,14 @@ def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.flo
     margin, e)`` per row, ``e = e(K(c))`` with ``K`` integrated independently of the RK4 grid.
 
     The integration (:func:`endoik.kernels.verify_ode.integrate`) runs to
-    ``max(INTEGRATION_FRACTION tol, MIN_INTEGRATION_TOL)``, and again a hundred times tighter
-    (down to the smallest) for rows whose margin exceeds ``tol / 10`` or decides the verdict
+    ``max(INTEGRATION_FRACTION tol, MIN_INTEGRATION_TOL)``, and again tighter (by what should
+    bring the margin under half of ``tol - err``, 10 to 10^4 times, down to the smallest) for
+    rows within tol whose margin exceeds ``tol / 10`` or decides the verdict
     (``err < tol < err + margin``). The margin is the
-    integration's bound ``B`` of the posture's global error (max norm, plus the rounding of
-    its steps, ``steps eps (1 + |q(T)|)``) carried to the task error by the derivative:
-    ``||de/dy C(T)||_2 sqrt(n) B``; infinity where the integration did not reach T.
+    integration's local error estimates (and the rounding of its steps) carried to the task
+    error by the linearised motion, ``|| |de/dy C(T) Phi| sum_k |Phi(t_k)^-1| |l_k| ||``
+    (:class:`endoik.kernels.verify_ode.Integrated`); infinity where the integration did not
+    reach T.
 
     Parameters
     ----------
@@ -71,38 +73,50 @@ def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.flo
     from endoik.kernels.verify_ode import integrate
 
     C = np.atleast_2d(np.asarray(C, dtype=np.float64))
+    targets = np.atleast_2d(np.asarray(targets, dtype=np.float64))
     P = C.shape[0]
     err, margin, E = np.full(P, np.inf), np.full(P, np.inf), np.full((P, problem.dim), np.nan)
     todo = np.arange(P)
-    itol = max(INTEGRATION_FRACTION * tol, MIN_INTEGRATION_TOL)
+    itol = np.full(P, max(INTEGRATION_FRACTION * tol, MIN_INTEGRATION_TOL))
     while todo.size:
-        out = integrate(problem, C[todo], itol)
-        for k, i in enumerate(todo):
-            err[i], margin[i], E[i] = _bounded(problem, out, k, targets[i])
-        if itol <= MIN_INTEGRATION_TOL:
-            break
-        # where the margin decides the verdict, or is a large part of tol: tighter
-        todo = todo[((err[todo] < tol) & (err[todo] + margin[todo] > tol))
-                    | (margin[todo] > 0.1 * tol)]
-        itol = max(1e-2 * itol, MIN_INTEGRATION_TOL)
+        # one integration per tolerance asked for (rows retried together share the tightest)
+        level = float(np.min(itol[todo]))
+        err[todo], margin[todo], E[todo] = _bounded(problem, integrate(problem, C[todo], level),
+                                                    targets[todo])
+        itol[todo] = level
+        # where the margin decides the verdict, or is a large part of tol: tighter, by what
+        # would bring it under half the room left (the margin is about proportional to it)
+        room = np.where(err[todo] < tol, tol - err[todo], tol)
+        again = (level > MIN_INTEGRATION_TOL) & np.isfinite(margin[todo]) & (
+            (err[todo] + margin[todo] > tol) | (margin[todo] > 0.1 * tol)) & (err[todo] < tol)
+        todo = todo[again]
+        if todo.size:
+            ratio = np.clip(0.5 * room[again] / margin[todo], 1e-4, 0.1)
+            itol[todo] = np.maximum(level * ratio, MIN_INTEGRATION_TOL)
     return err, margin, E
 
 
-def _bounded(problem: Problem, out: Any, k: int, target: NDArray[np.float64]
-             ) -> tuple[float, float, NDArray[np.float64]]:
-    """``(||e||, margin, e)`` of row ``k`` of an integration (see :func:`integrated`)."""
-    y = out.y[k]
+def _bounded(problem: Problem, out: Any, targets: NDArray[np.float64]
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``(||e||, margin, e)`` of the rows of an integration (see :func:`integrated`)."""
+    P = targets.shape[0]
     if problem.task is not None:
-        e, Ey = problem.task.error_and_jacobian(y, target)
+        E = np.empty((P, problem.dim))
+        gains = np.empty((P, problem.dim, problem.n))
+        for k in range(P):
+            E[k], Ey = problem.task.error_and_jacobian(out.y[k], targets[k])
+            gains[k] = Ey @ out.dkdq[k]
     else:
-        e, Ey = y - target, np.eye(problem.r)
-    if not (np.all(np.isfinite(e)) and np.isfinite(out.bound[k])):
-        return math.inf, math.inf, np.asarray(e, dtype=np.float64)
-    eps = np.finfo(np.float64).eps
-    bound = out.bound[k] + out.steps[k] * eps * (1.0 + float(np.max(np.abs(out.q[k]),
-                                                                       initial=0.0)))
-    gain = float(np.linalg.norm(Ey @ out.dkdq[k], 2)) if problem.n else 0.0
-    return norm(e), gain * math.sqrt(problem.n) * bound, np.asarray(e, dtype=np.float64)
+        E, gains = out.y - targets, out.dkdq
+    with np.errstate(invalid="ignore", over="ignore"):
+        carried = np.einsum("kij,kj->ki", np.abs(np.einsum("kia,kaj->kij", gains, out.phi)),
+                            out.carried)
+        margin = np.linalg.norm(carried, axis=1) if problem.n else np.zeros(P)
+        err = np.linalg.norm(E, axis=1)
+    bound = out.bound
+    bad = ~(np.all(np.isfinite(E), axis=1) & np.isfinite(bound))
+    err[bad], margin[bad] = math.inf, math.inf
+    return err, margin, E
 
 
 def recheck(problem: Problem, c: NDArray[np.float64], target: NDArray[np.float64] | None
