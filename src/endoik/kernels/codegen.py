@@ -17,6 +17,7 @@ import importlib.metadata
 import os
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
@@ -282,27 +283,38 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
         return _LOADED[name]
 
 
-def load_generated(source: str) -> ModuleType:
+def load_generated(key: dict[str, Any], generate: Callable[[], str]) -> ModuleType:
     """The compiled module of generated kernel text other than a model's own (such as
-    :func:`endoik.kernels.source.verify_source`), cached as :func:`load_kernels` caches one.
+    :func:`endoik.kernels.source.verify_source`), cached and indexed as :func:`load_kernels`
+    caches one: ``generate`` runs only when no signed index record of ``key`` names an entry
+    whose text verifies (so that a warm process needs no SymPy).
 
     Parameters
     ----------
-    source : str
-        The module's text (``error_model="numpy"`` is added to its ``@njit``).
+    key : dict
+        Strict JSON: everything the text depends on.
+    generate : callable
+        Returns the module's text (``error_model="numpy"`` is added to its ``@njit``).
 
     Returns
     -------
     ModuleType
         The module (one per text in a process).
     """
-    source = numpy_errors(source)
-    digest = hashlib.sha256((source + numba.__version__ + sys.version).encode()
-                            ).hexdigest()[:16]
-    name = f"endoik_kernels_{digest}"
+    with _LOCK:
+        hit = _indexed(key) if numba_cache.install() else None
+    if hit is not None:
+        name, source = hit
+    else:
+        source = numpy_errors(generate())
+        digest = hashlib.sha256((source + numba.__version__ + sys.version).encode()
+                                ).hexdigest()[:16]
+        name = f"endoik_kernels_{digest}"
     with _LOCK:
         if name not in _LOADED:
             _LOADED[name] = _load(name, source)
+        if hit is None:
+            _index(key, _LOADED[name], source)
         return _LOADED[name]
 
 

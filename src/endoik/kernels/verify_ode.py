@@ -10,18 +10,23 @@ SymPy expressions (whose functions are printed into it).
 from __future__ import annotations
 
 import functools
+import hashlib
+import sys
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from endoik.errors import ModelError
 from endoik.kernels.adapter import compiled
-from endoik.kernels.codegen import load_generated
-from endoik.kernels.source import verify_source
+from endoik.kernels.cache import read_record, record_stem, write_record
+from endoik.kernels.codegen import load_generated, sympy_version
+from endoik.kernels.source import template_digest, verify_source
 
 if TYPE_CHECKING:
     from endoik.problem.problem import Problem
@@ -35,6 +40,8 @@ _KIND_CODES = {"fourier": 0, "legendre": 1, "rest": 2, "rest-smooth": 3, "piecew
                "functions": 5}
 _MODULES: dict[tuple[Any, ...], ModuleType] = {}
 _LOCK = threading.Lock()
+_TEMPLATE = Path(__file__).with_name("dopri.py")
+_DIGEST: str | None = None
 
 
 @functools.cache
@@ -48,8 +55,23 @@ def _tableau() -> tuple[Array, ...]:
         d.A[:s, :s], d.B, d.C[:s], d.E5))
 
 
+def _digest() -> str:
+    """SHA-256 of the integrator's template (the rest of the text is in
+    :func:`endoik.kernels.source.template_digest`)."""
+    global _DIGEST
+    if _DIGEST is None:
+        _DIGEST = hashlib.sha256(_TEMPLATE.read_bytes()).hexdigest()
+    return _DIGEST
+
+
+def _versions() -> dict[str, Any]:
+    return {"templates": template_digest(), "dopri": _digest(), "sympy": sympy_version(),
+            "numba": numba.__version__, "python": sys.version}
+
+
 def verify_module(problem: Problem) -> ModuleType:
-    """The integration module of ``problem``'s model and basis (generated on first use).
+    """The integration module of ``problem``'s model and basis (generated on first use; a
+    warm process finds it by its index record, without SymPy).
 
     Parameters
     ----------
@@ -62,17 +84,46 @@ def verify_module(problem: Problem) -> ModuleType:
         The compiled module holding ``dopri_motion``.
     """
     basis = problem.basis
-    functions = tuple(basis.functions) if basis is not None and basis.kind == "functions" \
+    texts = tuple(basis.function_texts) if basis is not None and basis.kind == "functions" \
         else ()
     model = problem.model
-    key = (model.structure_digest, model.name, basis.function_texts if basis and functions else ())
+    memo = (model.structure_digest, model.name, texts)
     with _LOCK:
-        module = _MODULES.get(key)
+        module = _MODULES.get(memo)
     if module is None:
-        module = load_generated(verify_source(model, functions))
+        key = {"kind": "verify", "structure": model.structure_digest, "name": model.name,
+               "functions": list(texts), **_versions()}
+
+        def generate() -> str:
+            functions = tuple(basis.functions) if texts and basis is not None else ()
+            return verify_source(model, functions)
+
+        module = load_generated(key, generate)
         with _LOCK:
-            _MODULES[key] = module
+            _MODULES[memo] = module
     return module
+
+
+def _edges(basis: Any) -> Array:
+    """``basis.edges``; for a basis of expressions kept in a signed record of the kernel
+    cache, so that a warm process finds its kinks without SymPy."""
+    if basis.kind != "functions" or "edges" in vars(basis):
+        return np.ascontiguousarray(basis.edges, dtype=np.float64)
+    key = {"functions": list(basis.function_texts), "T": float(basis.T), **_versions()}
+    stem = record_stem("kinks", key)
+    record = read_record(stem)
+    if isinstance(record, dict) and record.get("key") == key:
+        try:
+            edges = np.array(record["edges"], dtype=np.float64)
+        except (KeyError, TypeError, ValueError):
+            edges = None
+        if edges is not None and edges.ndim == 1 and edges.size >= 2 \
+                and edges[0] == 0.0 and edges[-1] == basis.T and np.all(np.diff(edges) > 0):
+            vars(basis)["edges"] = edges
+            return edges
+    edges = np.ascontiguousarray(basis.edges, dtype=np.float64)
+    write_record(stem, {"key": key, "edges": edges.tolist()})
+    return edges
 
 
 @dataclass(frozen=True)
@@ -151,7 +202,7 @@ def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
         kernel = compiled(kernel)  # the one signature: no matching of the arguments' types
     args = (np.ascontiguousarray(C, dtype=np.float64), np.asarray(problem.q0, dtype=np.float64),
             np.asarray(problem.prm, dtype=np.float64), m, b, spec,
-            np.ascontiguousarray(basis.edges, dtype=np.float64), *_tableau(),
+            _edges(basis), *_tableau(),
             np.array([tol, tol, float(basis.T)]), out)
     kernel(*args)
     o = n + r + r * n
