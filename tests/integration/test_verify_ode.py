@@ -39,7 +39,7 @@ def unresolved(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def _without_integration(monkeypatch: pytest.MonkeyPatch) -> None:
     """The verification as it was: the error-controlled integration always agrees."""
-    monkeypatch.setattr(verify, "integrated", lambda problem, C, Y, tol: (
+    monkeypatch.setattr(verify, "integrated", lambda problem, C, Y, tol, grid=None: (
         np.zeros(len(C)), np.zeros(len(C)), np.zeros((len(C), problem.dim))))
 
 

@@ -178,7 +178,8 @@ def _to_redo(problem: Problem, st: Settings, rows: _Rows, Y: Array) -> NDArray[n
             unsettled |= converged  # the grid does not resolve the basis: as solve checks
         passed = converged & (rows.final + rows.delta <= st.tol) & ~unsettled
         if np.any(passed):
-            err, margin, _e = integrated(problem, rows.C[passed], Y[passed], st.tol)
+            err, margin, _e = integrated(problem, rows.C[passed], Y[passed], st.tol,
+                                         rows.final[passed])
             passed[passed] = err + margin <= st.tol
         return np.flatnonzero((converged & ~passed) | unsettled)
     return np.flatnonzero(unsettled)

@@ -39,13 +39,15 @@ MIN_INTEGRATION_TOL = 1e-13
 
 
 def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.float64],
-               tol: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                    NDArray[np.float64]]:
+               tol: float, grid_errors: NDArray[np.float64] | None = None
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """The task errors of the motions of ``C`` integrated with error control: ``(||e||,
     margin, e)`` per row, ``e = e(K(c))`` with ``K`` integrated independently of the RK4 grid.
 
     The integration (:func:`endoik.kernels.verify_ode.integrate`) runs to
-    ``max(INTEGRATION_FRACTION tol, MIN_INTEGRATION_TOL)``, and again tighter (by what should
+    ``max(min(INTEGRATION_FRACTION tol, room / 20), MIN_INTEGRATION_TOL)``, with ``room`` the
+    part of tol the grid's error leaves (``tol - ||e_grid||``, at least ``tol / 100``; ``tol``
+    without ``grid_errors``), and again tighter (by what should
     bring the margin under half of ``tol - err``, 10 to 10^4 times, down to the smallest) for
     rows within tol whose margin exceeds ``tol / 10`` or decides the verdict
     (``err < tol < err + margin``). The margin is the
@@ -64,6 +66,8 @@ def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.flo
         Their targets (the task's flat targets).
     tol : float
         The solve's tolerance.
+    grid_errors : ndarray, shape (P,), optional
+        The rows' errors on their RK4 grid (they set how tight the first integration is).
 
     Returns
     -------
@@ -77,22 +81,27 @@ def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.flo
     P = C.shape[0]
     err, margin, E = np.full(P, np.inf), np.full(P, np.inf), np.full((P, problem.dim), np.nan)
     todo = np.arange(P)
-    itol = np.full(P, max(INTEGRATION_FRACTION * tol, MIN_INTEGRATION_TOL))
+    room = np.full(P, tol) if grid_errors is None else np.clip(
+        tol - np.nan_to_num(np.asarray(grid_errors, dtype=np.float64), nan=0.0), 1e-2 * tol, tol)
+    itol = np.maximum(np.minimum(INTEGRATION_FRACTION * tol, 0.05 * room), MIN_INTEGRATION_TOL)
     while todo.size:
-        # one integration per tolerance asked for (rows retried together share the tightest)
-        level = float(np.min(itol[todo]))
-        err[todo], margin[todo], E[todo] = _bounded(problem, integrate(problem, C[todo], level),
-                                                    targets[todo])
-        itol[todo] = level
+        # rows at about the same tolerance (a tenth of a decade) integrated together
+        groups = np.round(np.log10(itol[todo]), 1)
+        for group in np.unique(groups):
+            rows = todo[groups == group]
+            level = float(np.min(itol[rows]))
+            err[rows], margin[rows], E[rows] = _bounded(
+                problem, integrate(problem, C[rows], level), targets[rows])
+            itol[rows] = level
         # where the margin decides the verdict, or is a large part of tol: tighter, by what
         # would bring it under half the room left (the margin is about proportional to it)
-        room = np.where(err[todo] < tol, tol - err[todo], tol)
-        again = (level > MIN_INTEGRATION_TOL) & np.isfinite(margin[todo]) & (
-            (err[todo] + margin[todo] > tol) | (margin[todo] > 0.1 * tol)) & (err[todo] < tol)
+        left = tol - err[todo]
+        again = (itol[todo] > MIN_INTEGRATION_TOL) & np.isfinite(margin[todo]) & (left > 0) & (
+            (margin[todo] > left) | (margin[todo] > 0.1 * tol))
         todo = todo[again]
         if todo.size:
-            ratio = np.clip(0.5 * room[again] / margin[todo], 1e-4, 0.1)
-            itol[todo] = np.maximum(level * ratio, MIN_INTEGRATION_TOL)
+            ratio = np.clip(0.5 * left[again] / margin[todo], 1e-4, 0.1)
+            itol[todo] = np.maximum(itol[todo] * ratio, MIN_INTEGRATION_TOL)
     return err, margin, E
 
 
@@ -308,7 +317,8 @@ def _disagreement(g: Grid) -> tuple[bool, float]:
     distance of the grid's error from that integration's, ``||e_grid - e|| + margin``."""
     if g.problem.n == 0:
         return True, 0.0
-    err, margin, E = integrated(g.problem, g.c[None, :], g.target[None, :], g.tol)
+    err, margin, E = integrated(g.problem, g.c[None, :], g.target[None, :], g.tol,
+                                np.array([g.err]))
     if err[0] + margin[0] <= g.tol:
         return True, 0.0
     if not np.isfinite(margin[0]):
