@@ -1,16 +1,22 @@
 """The verification of a motion beyond its RK4 grid, shared by the plain and the constrained solve.
 
 The returned ``c`` is re-evaluated from ``c`` alone (:func:`recheck`, one compiled pass) on
-its RK4 grid and on a grid twice as fine; ``converged`` requires that the grid's error plus
-that discretisation estimate is within ``tol``. When the grid is too coarse,
-:func:`next_grid` says how the iteration goes on: on a finer grid, or on the same grid to a
-tighter tolerance, up to ``max_refinements`` times.
+its RK4 grid and on a grid twice as fine; the grid's error plus that discretisation estimate
+must be within ``tol``. That estimate is Richardson's, asymptotically exact but no bound (it
+under-reports at a kink of the controls, near a pole, and sees nothing of content the grid
+aliases), so ``converged`` then also requires the motion integrated independently of the
+grid (:func:`integrated`: Dormand and Prince's pair 8(5,3) with step-size control, the
+controls evaluated at its own stage times, :mod:`endoik.kernels.dopri`) to reach the target
+within ``tol`` with its error bound added. When the grid is too coarse, or the two
+integrations disagree, :func:`next_grid` says how the iteration goes on: on a finer grid, or
+on the same grid to a tighter tolerance, up to ``max_refinements`` times.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,11 +26,106 @@ from endoik.errors import InvalidInputError
 from endoik.problem.problem import Problem
 from endoik.solver.result import norm
 
-__all__ = ["MAX_VERIFY_STEPS", "Verdict", "discretisation_error", "finer", "next_grid",
-           "recheck", "resolved_estimate"]
+__all__ = ["INTEGRATION_FRACTION", "MAX_VERIFY_STEPS", "MIN_INTEGRATION_TOL", "Verdict",
+           "discretisation_error", "finer", "integrated", "next_grid", "recheck",
+           "resolved_estimate"]
 
 #: Largest RK4 grid verification refines to.
 MAX_VERIFY_STEPS = 1 << 20
+#: The error-controlled integration's tolerance as a fraction of the solve's ``tol``.
+INTEGRATION_FRACTION = 1e-2
+#: The smallest tolerance the integration is run to (below it rounding dominates its steps).
+MIN_INTEGRATION_TOL = 1e-13
+
+
+def integrated(problem: Problem, C: NDArray[np.float64], targets: NDArray[np.float64],
+               tol: float, grid_errors: NDArray[np.float64] | None = None
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The task errors of the motions of ``C`` integrated with error control: ``(||e||,
+    margin, e)`` per row, ``e = e(K(c))`` with ``K`` integrated independently of the RK4 grid.
+
+    The integration (:func:`endoik.kernels.verify_ode.integrate`) runs to
+    ``max(min(INTEGRATION_FRACTION tol, room / 20), MIN_INTEGRATION_TOL)``, with ``room`` the
+    part of tol the grid's error leaves (``tol - ||e_grid||``, at least ``tol / 100``; ``tol``
+    without ``grid_errors``), and again tighter (by what should
+    bring the margin under half of ``tol - err``, 10 to 10^4 times, down to the smallest) for
+    rows within tol whose margin exceeds ``tol / 10`` or decides the verdict
+    (``err < tol < err + margin``). The margin is the
+    integration's local error estimates (and the rounding of its steps) carried to the task
+    error by the linearised motion, ``|| |de/dy C(T) Phi| sum_k |Phi(t_k)^-1| |l_k| ||``
+    (:class:`endoik.kernels.verify_ode.Integrated`); infinity where the integration did not
+    reach T.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem (its RK4 grid is not read).
+    C : ndarray, shape (P, s)
+        The configurations.
+    targets : ndarray, shape (P, t)
+        Their targets (the task's flat targets).
+    tol : float
+        The solve's tolerance.
+    grid_errors : ndarray, shape (P,), optional
+        The rows' errors on their RK4 grid (they set how tight the first integration is).
+
+    Returns
+    -------
+    tuple of ndarray
+        ``||e||`` (P,), the margin (P,) and ``e`` (P, dim).
+    """
+    from endoik.kernels.verify_ode import integrate
+
+    C = np.atleast_2d(np.asarray(C, dtype=np.float64))
+    targets = np.atleast_2d(np.asarray(targets, dtype=np.float64))
+    P = C.shape[0]
+    err, margin, E = np.full(P, np.inf), np.full(P, np.inf), np.full((P, problem.dim), np.nan)
+    todo = np.arange(P)
+    room = np.full(P, tol) if grid_errors is None else np.clip(
+        tol - np.nan_to_num(np.asarray(grid_errors, dtype=np.float64), nan=0.0), 1e-2 * tol, tol)
+    itol = np.maximum(np.minimum(INTEGRATION_FRACTION * tol, 0.05 * room), MIN_INTEGRATION_TOL)
+    while todo.size:
+        # rows at about the same tolerance (a tenth of a decade) integrated together
+        groups = np.round(np.log10(itol[todo]), 1)
+        for group in np.unique(groups):
+            rows = todo[groups == group]
+            level = float(np.min(itol[rows]))
+            err[rows], margin[rows], E[rows] = _bounded(
+                problem, integrate(problem, C[rows], level), targets[rows])
+            itol[rows] = level
+        # where the margin decides the verdict, or is a large part of tol: tighter, by what
+        # would bring it under half the room left (the margin is about proportional to it)
+        left = tol - err[todo]
+        again = (itol[todo] > MIN_INTEGRATION_TOL) & np.isfinite(margin[todo]) & (left > 0) & (
+            (margin[todo] > left) | (margin[todo] > 0.1 * tol))
+        todo = todo[again]
+        if todo.size:
+            ratio = np.clip(0.5 * left[again] / margin[todo], 1e-4, 0.1)
+            itol[todo] = np.maximum(itol[todo] * ratio, MIN_INTEGRATION_TOL)
+    return err, margin, E
+
+
+def _bounded(problem: Problem, out: Any, targets: NDArray[np.float64]
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``(||e||, margin, e)`` of the rows of an integration (see :func:`integrated`)."""
+    P = targets.shape[0]
+    if problem.task is not None:
+        E = np.empty((P, problem.dim))
+        gains = np.empty((P, problem.dim, problem.n))
+        for k in range(P):
+            E[k], Ey = problem.task.error_and_jacobian(out.y[k], targets[k])
+            gains[k] = Ey @ out.dkdq[k]
+    else:
+        E, gains = out.y - targets, out.dkdq
+    with np.errstate(invalid="ignore", over="ignore"):
+        carried = np.einsum("kij,kj->ki", np.abs(np.einsum("kia,kaj->kij", gains, out.phi)),
+                            out.carried)
+        margin = np.linalg.norm(carried, axis=1) if problem.n else np.zeros(P)
+        err = np.linalg.norm(E, axis=1)
+    bound = out.bound
+    bad = ~(np.all(np.isfinite(E), axis=1) & np.isfinite(bound))
+    err[bad], margin[bad] = math.inf, math.inf
+    return err, margin, E
 
 
 def recheck(problem: Problem, c: NDArray[np.float64], target: NDArray[np.float64] | None
@@ -210,13 +311,32 @@ class Grid:
     base: int
 
 
+def _disagreement(g: Grid) -> tuple[bool, float]:
+    """``(True, 0)`` when the motion of ``g.c`` integrated with error control reaches the
+    target within ``tol`` with its margin (:func:`integrated`); else ``False`` and the
+    distance of the grid's error from that integration's, ``||e_grid - e|| + margin``."""
+    if g.problem.n == 0:
+        return True, 0.0
+    err, margin, E = integrated(g.problem, g.c[None, :], g.target[None, :], g.tol,
+                                np.array([g.err]))
+    if err[0] + margin[0] <= g.tol:
+        return True, 0.0
+    if not np.isfinite(margin[0]):
+        return False, math.inf
+    e = recheck(g.problem, g.c, g.target)[2]
+    return False, float(np.linalg.norm(e - E[0])) + float(margin[0])
+
+
 def next_grid(g: Grid, *, count_unrefinable: bool = True) -> Verdict:
     """How a converged iteration goes on after its grid's re-check.
 
-    Verified when ``err + delta <= tol`` on a grid that resolves the basis; otherwise, within
-    ``max_refinements``, on the grid that resolves the basis (to ``tol / 2``), on the same grid
-    to ``tol - 2 delta`` when ``delta <= tol / 4``, or on a finer grid (see :func:`finer`)
-    to ``tol / 2``; else the grid is too coarse.
+    Verified when ``err + delta <= tol`` on a grid that resolves the basis and the motion
+    integrated with error control reaches the target within ``tol``, its margin added
+    (:func:`integrated`); where that integration disagrees with the grid, ``delta`` becomes
+    their distance ``||e_grid - e|| + margin`` when larger. Otherwise, within
+    ``max_refinements``, on the grid that resolves the basis (to ``tol / 2``), on the same
+    grid to ``tol - 2 delta`` when ``delta <= tol / 4``, or on a finer grid (see
+    :func:`finer`) to ``tol / 2``; else the grid is too coarse.
 
     Parameters
     ----------
@@ -237,7 +357,10 @@ def next_grid(g: Grid, *, count_unrefinable: bool = True) -> Verdict:
             return Verdict(done=True, coarse=True, delta=delta)
         fine = resolving
         if g.err + delta <= g.tol:
-            return Verdict(done=True, delta=delta)
+            agree, gap = _disagreement(g)
+            if agree:
+                return Verdict(done=True, delta=delta)
+            delta = max(delta, gap)
     if g.refinements >= g.max_refinements:
         return Verdict(done=True, coarse=True, delta=delta)
     if fine != g.problem.steps:  # the basis is not resolved

@@ -1,0 +1,217 @@
+"""The error-controlled integration of a problem's motion: its module, its arguments, its call.
+
+The compiled integrator is :mod:`endoik.kernels.dopri` (Dormand and Prince's pair 8(5,3),
+SciPy's DOP853 tableau), generated for the model by
+:func:`endoik.kernels.source.verify_source` and loaded by
+:func:`endoik.kernels.codegen.load_generated`: one module per model, and per basis made from
+SymPy expressions (whose functions are printed into it).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik.errors import ModelError
+from endoik.kernels.adapter import compiled
+from endoik.kernels.cache import read_record, record_stem, write_record
+from endoik.kernels.codegen import load_generated, sympy_version
+from endoik.kernels.source import template_digest, verify_source
+
+if TYPE_CHECKING:
+    from endoik.problem.problem import Problem
+
+__all__ = ["Integrated", "integrate", "verify_module"]
+
+Array = NDArray[np.float64]
+
+#: The basis kinds by the codes of :mod:`endoik.kernels.dopri`.
+_KIND_CODES = {"fourier": 0, "legendre": 1, "rest": 2, "rest-smooth": 3, "piecewise": 4,
+               "functions": 5}
+_MODULES: dict[tuple[Any, ...], ModuleType] = {}
+_LOCK = threading.Lock()
+_TEMPLATE = Path(__file__).with_name("dopri.py")
+_DIGEST: str | None = None
+
+
+@functools.cache
+def _tableau() -> tuple[Array, ...]:
+    """DOP853's coefficients as SciPy holds them: ``A`` (12, 12), ``B`` (12,), ``C`` (12,),
+    ``E5`` (13,), the difference of the embedded fifth-order solution."""
+    from scipy.integrate._ivp import dop853_coefficients as d
+
+    s = d.N_STAGES
+    return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
+        d.A[:s, :s], d.B, d.C[:s], d.E5))
+
+
+def _digest() -> str:
+    """SHA-256 of the integrator's template (the rest of the text is in
+    :func:`endoik.kernels.source.template_digest`)."""
+    global _DIGEST
+    if _DIGEST is None:
+        _DIGEST = hashlib.sha256(_TEMPLATE.read_bytes()).hexdigest()
+    return _DIGEST
+
+
+def _versions() -> dict[str, Any]:
+    return {"templates": template_digest(), "dopri": _digest(), "sympy": sympy_version(),
+            "numba": numba.__version__, "python": sys.version}
+
+
+def verify_module(problem: Problem) -> ModuleType:
+    """The integration module of ``problem``'s model and basis (generated on first use; a
+    warm process finds it by its index record, without SymPy).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+
+    Returns
+    -------
+    ModuleType
+        The compiled module holding ``dopri_motion``.
+    """
+    basis = problem.basis
+    texts = tuple(basis.function_texts) if basis is not None and basis.kind == "functions" \
+        else ()
+    model = problem.model
+    memo = (model.structure_digest, model.name, texts)
+    with _LOCK:
+        module = _MODULES.get(memo)
+    if module is None:
+        key = {"kind": "verify", "structure": model.structure_digest, "name": model.name,
+               "functions": list(texts), **_versions()}
+
+        def generate() -> str:
+            functions = tuple(basis.functions) if texts and basis is not None else ()
+            return verify_source(model, functions)
+
+        module = load_generated(key, generate)
+        with _LOCK:
+            _MODULES[memo] = module
+    return module
+
+
+def _edges(basis: Any) -> Array:
+    """``basis.edges``; for a basis of expressions kept in a signed record of the kernel
+    cache, so that a warm process finds its kinks without SymPy."""
+    if basis.kind != "functions" or "edges" in vars(basis):
+        return np.ascontiguousarray(basis.edges, dtype=np.float64)
+    key = {"functions": list(basis.function_texts), "T": float(basis.T), **_versions()}
+    stem = record_stem("kinks", key)
+    record = read_record(stem)
+    if isinstance(record, dict) and record.get("key") == key:
+        try:
+            edges = np.array(record["edges"], dtype=np.float64)
+        except (KeyError, TypeError, ValueError):
+            edges = None
+        if edges is not None and edges.ndim == 1 and edges.size >= 2 \
+                and edges[0] == 0.0 and edges[-1] == basis.T and np.all(np.diff(edges) > 0):
+            vars(basis)["edges"] = edges
+            return edges
+    edges = np.ascontiguousarray(basis.edges, dtype=np.float64)
+    write_record(stem, {"key": key, "edges": edges.tolist()})
+    return edges
+
+
+@dataclass(frozen=True)
+class Integrated:
+    """The motions of a batch of configurations integrated with error control.
+
+    Parameters
+    ----------
+    q : ndarray, shape (P, n)
+        The postures ``q(T)``.
+    y : ndarray, shape (P, r)
+        The outputs ``k(q(T), x)``.
+    dkdq : ndarray, shape (P, r, n)
+        ``C = dk/dq`` at ``q(T)``.
+    phi : ndarray, shape (P, n, n)
+        The propagator of the linearised motion from 0 to T, ``dq(T)/dq(0)``.
+    carried : ndarray, shape (P, n)
+        The local error estimates carried back to ``t = 0`` (``sum |Phi(t_k)^-1| |l_k|``):
+        the error of ``q(T)`` is at most ``|Phi| carried`` componentwise, to first order.
+    steps : ndarray, shape (P,)
+        The accepted steps.
+    code : ndarray, shape (P,)
+        0 reached T, 1 a value not finite, 2 the step size or the step count ran out.
+    """
+
+    q: Array
+    y: Array
+    dkdq: Array
+    phi: Array
+    carried: Array
+    steps: NDArray[np.int64]
+    code: NDArray[np.int64]
+
+    @property
+    def bound(self) -> Array:
+        """The bound of the error of ``q(T)`` in the max norm, ``max |Phi| carried``, (P,)
+        (infinity where the integration did not reach T)."""
+        with np.errstate(invalid="ignore", over="ignore"):
+            b = np.max(np.einsum("kij,kj->ki", np.abs(self.phi), self.carried), axis=1,
+                       initial=0.0)
+        return np.where((self.code == 0) & np.isfinite(b), b, np.inf)
+
+
+def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
+    """Every row of ``C`` (P, s) integrated over ``[0, T]`` with the local error controlled
+    to ``rtol = atol = tol`` per unit of time (see :mod:`endoik.kernels.dopri`).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem (its model, basis, ``q0`` and parameters; its RK4 grid is not read).
+    C : ndarray, shape (P, s)
+        The configurations.
+    tol : float
+        The integration's relative and absolute tolerance.
+
+    Returns
+    -------
+    Integrated
+        The motions' ends and their error bounds.
+
+    Raises
+    ------
+    ModelError
+        The problem has no basis.
+    """
+    basis = problem.basis
+    if basis is None:
+        raise ModelError("integrate: the problem has no basis (no motion to integrate)")
+    n, r, m, b = problem.n, problem.r, problem.m, problem.b
+    kind = _KIND_CODES[basis.kind]
+    spec = np.array([kind, basis.order if kind != 5 else basis.size, basis.T])
+    out = np.empty((C.shape[0], n + r + r * n + n + n * n + 2))
+    kernel = verify_module(problem).dopri_motion
+    if getattr(kernel, "overloads", None):
+        kernel = compiled(kernel)  # the one signature: no matching of the arguments' types
+    args = (np.ascontiguousarray(C, dtype=np.float64), np.asarray(problem.q0, dtype=np.float64),
+            np.asarray(problem.prm, dtype=np.float64), m, b, spec,
+            _edges(basis), *_tableau(),
+            np.array([tol, tol, float(basis.T)]), out)
+    kernel(*args)
+    o = n + r + r * n
+    psi = out[:, o + n:o + n + n * n].reshape(-1, n, n)
+    code = out[:, -1].astype(np.int64)
+    phi = np.full_like(psi, np.nan)
+    good = (code == 0) & np.all(np.isfinite(psi), axis=(1, 2))
+    if np.any(good):
+        phi[good] = np.linalg.inv(psi[good])
+    return Integrated(q=out[:, :n], y=out[:, n:n + r], dkdq=out[:, n + r:o].reshape(-1, r, n),
+                      phi=phi, carried=out[:, o:o + n].copy(),
+                      steps=out[:, -2].astype(np.int64), code=code)
