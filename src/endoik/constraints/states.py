@@ -137,12 +137,15 @@ def state_function(index: int, sign: float, bound: float, n: int, p: int) -> Any
     Returns
     -------
     callable
-        ``fn(q (N, n), x) -> (phi (N,), dphi/dq (N, n), dphi/dx (N, p))``.
+        ``fn(q (N, n), x) -> (phi (N,), dphi/dq (N, n), dphi/dx (N, p))``, with
+        ``fn.linear = (index, sign, bound)`` (a bound on one posture, which
+        :mod:`endoik.constraints.linear` recognises).
     """
     def fn(q: Array, x: Array) -> tuple[Array, Array, Array]:
         N = q.shape[0]
         dq = np.zeros((N, n))
         dq[:, index] = sign
         return sign * (q[:, index] - bound), dq, np.zeros((N, p))
+    fn.linear = (index, sign, bound)  # type: ignore[attr-defined]
     return fn
 

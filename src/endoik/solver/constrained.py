@@ -37,6 +37,7 @@ from endoik.constraints import Constraint, bind, resolve
 from endoik.errors import InvalidTypeError
 from endoik.problem.problem import Problem
 from endoik.solver.constrained_iteration import Iteration, summary
+from endoik.solver.constrained_linear import linear_run
 from endoik.solver.constrained_step import ACTIVE_TOL, StepOptions, step_options
 from endoik.solver.messages import Facts, constrained_message
 from endoik.solver.objectives import MinNorm
@@ -147,6 +148,11 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
     compile_s = problem._engine.take_load_s()
     t_start = time.perf_counter()
     if obj is None:
+        fast = linear_run(problem, cons, settings, st, yd, c_start)
+        if fast is not None:  # the compiled path: linear constraints, converged and verified
+            return _result(fast, settings, c_start,  # type: ignore[arg-type]
+                           (time.perf_counter() - t_start, compile_s),
+                           (fast.delta, fast.refinements), None)
         plain = _plain(problem, cons, settings, st, (yd, c_start, t_start, compile_s))
         if plain is not None:
             return plain

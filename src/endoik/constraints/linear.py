@@ -1,0 +1,229 @@
+"""The constraints that are linear in ``c``, packed for the compiled step of eq. (12).
+
+Bounds on static joints (``x`` is part of ``c``), control bounds at the check times (``u(t) =
+P(t) lambda``) and bounds on a posture whose rate row of ``G`` is constant (a driven arm
+joint, ``q_a(t) = q_a(0) + sum_i G_ai int u_i``, on the check grid exactly the RK4
+quadrature of the engine) have rows ``g(c) = A c - b`` with a fixed ``A``. :func:`linear_rows`
+recognises a bound list made only of those and packs its rows for
+:mod:`endoik.kernels.qp`; their values, between-sample margins and checks are the families'
+own (:class:`~endoik.constraints.control_bounds.ControlRows`,
+:class:`~endoik.constraints.states.MotionFunctions` with the margins of
+:class:`~endoik.constraints.speed.Speed`, :class:`~endoik.constraints.joint_limits.StaticJoints`),
+computed in compiled code.
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik.constraints.base import Array
+from endoik.constraints.bound import BoundConstraints
+from endoik.constraints.control_bounds import ControlRows
+from endoik.constraints.joint_limits import StaticJoints
+from endoik.constraints.speed import GAIN_SLACK
+from endoik.constraints.states import MotionFunctions
+
+__all__ = ["LinearRows", "linear_rows"]
+
+#: The largest working set of the compiled step's QP.
+CAPACITY = 512
+
+_KEPT: weakref.WeakKeyDictionary[Any, dict[Any, LinearRows | None]] = \
+    weakref.WeakKeyDictionary()
+
+
+class LinearRows:
+    """The rows of a bound list linear in ``c``, packed (see :mod:`endoik.kernels.qp`).
+
+    Parameters
+    ----------
+    bc : BoundConstraints
+        The bound list (every family linear).
+    pack : tuple of ndarray
+        The packed description.
+    """
+
+    def __init__(self, bc: BoundConstraints, pack: tuple[Array, ...]) -> None:
+        self.bc = bc
+        self.pack = pack
+        pr = bc.problem
+        self.b = int(pr.b) if pr.m else 0
+        K = len(bc.labels)
+        width = max(pack[6].shape[0], pack[11].shape[0], 1)
+        self.G = np.zeros((K, width))
+        self.Mg = np.zeros((K, width))
+        self.top = np.zeros(K)
+        self.at = np.zeros(K)
+        self.warm_k = np.zeros(0, np.int64)
+        self.warm_j = np.zeros(0, np.int64)
+
+    def evaluate(self, c: Array) -> tuple[Array, Array]:
+        """The rows' values and margins at ``c`` (kept for :meth:`step`); returns the largest
+        value of each component along the motion (a bound between samples) and where."""
+        from endoik.kernels.qp import margins, values
+
+        values(c, self.pack, self.b, self.G)
+        margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
+        return self.top, self.at
+
+    def max_value(self) -> float:
+        """The largest row value at the last :meth:`evaluate` (no margin)."""
+        n = _samples(self.pack)
+        return max((float(np.max(self.G[k, :n[k]])) for k in range(len(n))),
+                   default=-np.inf)
+
+    def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
+                                                                       NDArray[np.int64],
+                                                                       NDArray[np.int64]]:
+        """The QP step from the free minimiser ``dc0`` at the ``c`` last evaluated: its code
+        (``QP_*`` of :mod:`endoik.kernels.qp`), the step, and the active rows (component,
+        sample), which start the next step's QP."""
+        from endoik.kernels.qp import linear_step
+
+        out = np.empty_like(dc0)
+        ak = np.empty(CAPACITY, np.int64)
+        aj = np.empty(CAPACITY, np.int64)
+        code, na = linear_step(H, f, dc0, c, self.pack, self.b, self.G, self.Mg,
+                               self.warm_k, self.warm_j, out, ak, aj)
+        return int(code), out, ak[:na].copy(), aj[:na].copy()
+
+    def times(self, k: NDArray[np.int64], j: NDArray[np.int64]) -> Array:
+        """The time of each row (component ``k``, sample ``j``; NaN for a static joint)."""
+        kind, ctime, ftime = self.pack[0], self.pack[8], self.pack[18]
+        return np.array([ctime[jj] if kind[kk] == 0 else ftime[jj] if kind[kk] == 1
+                         else np.nan for kk, jj in zip(k, j, strict=True)])
+
+
+def _samples(pack: tuple[Array, ...]) -> list[int]:
+    kind = pack[0]
+    return [pack[6].shape[0] if kd == 0 else pack[11].shape[0] if kd == 1 else 1
+            for kd in kind]
+
+
+def linear_rows(problem: Any, cons: list[Any], factor: int) -> LinearRows | None:
+    """The packed rows of ``cons`` on ``problem``, or None where one is not linear in ``c``
+    (an obstacle, a bound on a posture whose rate depends on the posture); kept per problem.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    cons : list of Constraint
+        The constraints (resolved).
+    factor : int
+        The check grid's refinement.
+
+    Returns
+    -------
+    LinearRows or None
+        The rows.
+    """
+    from endoik.constraints.bound import bind
+
+    key = (tuple(repr(cn) for cn in cons), int(factor))
+    kept = _KEPT.setdefault(problem, {})
+    if key not in kept:
+        bc = bind(problem, cons, factor=factor)
+        pack = _pack(bc)
+        kept[key] = LinearRows(bc, pack) if pack is not None else None
+    return kept[key]
+
+
+def _pack(bc: BoundConstraints) -> tuple[Array, ...] | None:
+    """The packed description of :mod:`endoik.kernels.qp`, or None."""
+    pr = bc.problem
+    m, b = pr.m, (pr.b if pr.m else 0)
+    bw = max(b, 1)
+    kind: list[int] = []
+    ctrl: list[int] = []
+    sign: list[float] = []
+    bound: list[float] = []
+    offset: list[float] = []
+    W: list[Array] = []
+    control: ControlRows | None = None
+    postures = False
+    for fam in bc.families:
+        if isinstance(fam, StaticJoints):
+            for col, sg, bd in fam.items:
+                kind.append(2), ctrl.append(col), sign.append(sg), bound.append(bd)
+                offset.append(0.0), W.append(np.zeros(m))
+        elif isinstance(fam, ControlRows):
+            if control is not None and not (control.t.shape == fam.t.shape
+                                            and np.array_equal(control.t, fam.t)):
+                return None
+            control = fam
+            for i, sg, bd in fam.items:
+                kind.append(0), ctrl.append(i), sign.append(sg), bound.append(bd)
+                offset.append(0.0), W.append(np.zeros(m))
+        elif isinstance(fam, MotionFunctions) and fam.speed is not None:
+            for _, fn in fam.items:
+                lin = getattr(fn, "linear", None)
+                row = None if lin is None else _constant_rate(pr, lin[0])
+                if row is None:
+                    return None
+                kind.append(1), ctrl.append(lin[0]), sign.append(lin[1]), bound.append(lin[2])
+                offset.append(float(pr.q0[lin[0]])), W.append(row)
+                postures = True
+        else:
+            return None
+    K = len(kind)
+    if control is not None:
+        Pc, Pcn, ctime = control.P, control.Pn, control.t
+        cdt, d2 = control.dt, control.d2
+    else:
+        Pc, Pcn, ctime, cdt, d2 = np.zeros((0, bw)), np.zeros(0), np.zeros(0), 0.0, np.zeros(bw)
+    Sq, P, Phi, Dphi, dtf, ftime = (np.zeros((0, bw)), np.zeros((0, bw)), np.zeros((0, bw)),
+                                    np.zeros((0, bw)), np.zeros(0), np.zeros(0))
+    if postures:
+        quad = _quadrature(bc, np.array(ctrl)[np.array(kind) == 1])
+        if quad is None:
+            return None
+        sp = bc.speed()
+        assert sp is not None
+        Sq, P, Phi, Dphi, dtf, ftime = quad, sp.P, sp.Phi, sp.Dphi, sp.dt, sp.t
+    Wm = np.array(W, dtype=np.float64).reshape(K, m if m else 1) if K else np.zeros((0, 1))
+    f8 = np.ascontiguousarray
+    return (np.array(kind, np.int64), np.array(ctrl, np.int64), np.array(sign), np.array(bound),
+            np.array(offset), f8(Wm), f8(Pc, dtype=np.float64), f8(Pcn, dtype=np.float64),
+            f8(ctime, dtype=np.float64), np.array([float(cdt)]), f8(d2, dtype=np.float64),
+            f8(Sq), np.sqrt(np.einsum("jl,jl->j", Sq, Sq)), f8(P), f8(Phi), f8(Dphi), f8(dtf),
+            np.array([GAIN_SLACK]), f8(ftime))
+
+
+def _constant_rate(problem: Any, a: int) -> Array | None:
+    """Row ``a`` of ``G`` when it does not depend on the posture (else None)."""
+    import sympy as sp
+
+    model = problem.model
+    G = sp.Matrix(model.G).subs(model.params)
+    row = [G[a, i] for i in range(problem.m)]
+    if any(expr.free_symbols for expr in row):
+        return None
+    return np.array([float(expr) for expr in row])
+
+
+def _quadrature(bc: BoundConstraints, postures: Array) -> Array | None:
+    """``Sq`` (N+1, b) with ``q_a(t_j) = q_a(0) + sum_i G_ai Sq_j lambda_i`` on the check grid,
+    from the engine's sensitivities there (the same for every bounded posture, else None)."""
+    pr = bc.problem
+    fine = bc.fine
+    b = pr.b
+    _, S = fine.engine.trajectory_sensitivities(np.zeros(pr.s))
+    Sq: Array | None = None
+    for a in postures:
+        Wa = _constant_rate(pr, int(a))
+        assert Wa is not None
+        i = int(np.flatnonzero(Wa)[0]) if np.any(Wa) else -1
+        if i < 0:
+            continue
+        cand = S[:, a, i * b:(i + 1) * b] / Wa[i]
+        if Sq is None:
+            Sq = cand
+        want = np.einsum("i,jl->jil", Wa, Sq).reshape(S.shape[0], -1)
+        if not np.allclose(S[:, a, :], want, rtol=1e-12, atol=1e-14):
+            return None
+    return np.ascontiguousarray(Sq) if Sq is not None else np.zeros((S.shape[0], b))

@@ -1,0 +1,480 @@
+"""Compiled constrained step: eq. (12) minimised under constraints linear in ``c``.
+
+For the constraints that are linear in the unknowns (bounds on static joints, control bounds
+at sample times, bounds on postures whose rate ``G`` row is constant, such as driven arm
+joints), the rows ``g(c) <= 0`` on the check grid are ``g = A c - b`` with a fixed ``A``;
+only the between-sample margins depend on ``c``. This module evaluates those rows and their
+margins from a packed description (:func:`evaluate`, written by
+:mod:`endoik.constraints.linear`) and solves the step's quadratic programme
+
+    min  dc' H dc / 2 + f' dc   s.t.   A_w dc <= r_w
+
+over a working set ``w`` of rows: the rows the free step violates, grown by the rows the
+solution violates until none is (:func:`linear_step`). Each QP is the least-distance
+programme of Lawson and Hanson (``H = L L'``: ``min ||z||`` in ``z = L' dc + L^-1 f``)
+solved by their non-negative least squares (:func:`nnls`), warm-started from the rows
+active at the previous solve.
+
+Packed description ``D`` (a tuple of arrays), per component ``k`` (``K`` of them):
+``kind`` (0 control bound, 1 posture bound, 2 static joint), ``ctrl`` (the control of a
+control bound, the column of a static joint), ``sign``, ``bound``, ``offset`` (the posture's
+start value), ``W`` (K, m) the posture's constant rate row ``G_a``; the control grid
+``Pc`` (Kc, b) with row norms ``Pcn``, times ``ctime``, spacing ``cdt`` and the bounds
+``d2`` of ``|phi_j''|``; the check grid's quadrature ``Sq`` (N+1, b) (``q_a(t_j) = q_a(0) +
+sum_i G_ai Sq_j lambda_i``) with row norms ``Sqn``, basis values ``P`` (N+1, b), interval
+maxima ``Phi`` (N, b), variation bounds ``Dphi`` (N, b), spacings ``dtf`` (N,), times
+``ftime`` (N+1,); and ``gain`` (1,), the speed bound's slack.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: QP outcomes of :func:`qp` and :func:`linear_step`.
+QP_OK = 0
+QP_INFEASIBLE = 1
+QP_FAILED = 2
+
+
+@njit(cache=True)
+def nnls(E, f, warm, maxiter, tol):
+    """``min ||E u - f||`` over ``u >= 0`` (Lawson and Hanson), from the passive set
+    ``warm`` (bool per column; its columns whose least-squares values are not positive are
+    dropped first). Returns ``u`` and whether it converged within ``maxiter`` steps."""
+    n, m = E.shape
+    u = np.zeros(m)
+    passive = warm.copy()
+    for _ in range(m + 1):  # the warm start: a passive set with a positive solution
+        cnt = 0
+        for j in range(m):
+            if passive[j]:
+                cnt += 1
+        if cnt == 0:
+            break
+        z = _passive_lstsq(E, f, passive)
+        bad = False
+        for j in range(m):
+            if passive[j] and z[j] <= tol:
+                passive[j] = False
+                bad = True
+        if not bad:
+            u[:] = z
+            break
+    for _ in range(maxiter):
+        w = E.T @ (f - E @ u)
+        j_best = -1
+        w_best = tol
+        for j in range(m):
+            if not passive[j] and w[j] > w_best:
+                w_best = w[j]
+                j_best = j
+        if j_best < 0:
+            return u, True
+        passive[j_best] = True
+        for _inner in range(3 * m + 3):
+            z = _passive_lstsq(E, f, passive)
+            alpha = 2.0
+            for j in range(m):
+                if passive[j] and z[j] <= tol:
+                    a = u[j] / (u[j] - z[j]) if u[j] - z[j] > 0.0 else 0.0
+                    alpha = min(alpha, a)
+            if alpha >= 2.0:
+                u[:] = z
+                break
+            for j in range(m):
+                if passive[j]:
+                    u[j] += alpha * (z[j] - u[j])
+                    if u[j] <= tol:
+                        u[j] = 0.0
+                        passive[j] = False
+    return u, False
+
+
+@njit(cache=True)
+def _passive_lstsq(E, f, passive):
+    """The least-squares ``u`` of ``E[:, P] u_P = f`` (zero outside ``P``)."""
+    n, m = E.shape
+    idx = np.nonzero(passive)[0]
+    sub = np.empty((n, idx.size))
+    for a in range(idx.size):
+        sub[:, a] = E[:, idx[a]]
+    gram = sub.T @ sub
+    rhs = sub.T @ f
+    try:  # the normal equations (small, positive definite while the columns are independent)
+        sol = np.linalg.solve(gram, rhs)
+    except Exception:  # noqa: BLE001 (a singular system: the least-squares solution)
+        sol = np.linalg.lstsq(sub, f)[0]
+    z = np.zeros(m)
+    for a in range(idx.size):
+        z[idx[a]] = sol[a]
+    return z
+
+
+@njit(cache=True)
+def qp(H, f, A, b, warm):
+    """``min x'Hx/2 + f'x`` s.t. ``A x <= b`` for a positive definite ``H``: the least-distance
+    programme in ``z = L'x + L^-1 f`` (``H = L L'``) by :func:`nnls`. Returns ``x``, the
+    multipliers (R,) and a ``QP_*`` code; ``warm`` (bool, R) the rows to start active."""
+    s = H.shape[0]
+    R = A.shape[0]
+    x = np.zeros(s)
+    mu = np.zeros(R)
+    L = np.linalg.cholesky(0.5 * (H + H.T))
+    ft = np.linalg.solve(L, f)
+    At = np.linalg.solve(L, A.T)  # columns: the rows of A L^-T
+    E = np.zeros((s + 1, R))
+    scale = np.ones(R)
+    for k in range(R):
+        nk = math.sqrt(np.sum(At[:, k] ** 2))
+        if nk > 0.0:
+            scale[k] = 1.0 / nk
+        hk = -(b[k] + At[:, k] @ ft) * scale[k]
+        for a in range(s):
+            E[a, k] = -At[a, k] * scale[k]
+        E[s, k] = hk
+    rhs = np.zeros(s + 1)
+    rhs[s] = 1.0
+    u, ok = nnls(E, rhs, warm, 20 * (R + s + 1), 1e-14)
+    if not ok:
+        return x, mu, QP_FAILED
+    res = E @ u - rhs
+    if not res[s] < -1e-12:
+        return x, mu, QP_INFEASIBLE
+    w = -res[:s] / res[s]
+    x[:] = np.linalg.solve(L.T, w - ft)
+    for k in range(R):
+        mu[k] = u[k] / (-res[s]) * scale[k]
+    return x, mu, QP_OK
+
+
+@njit(cache=True)
+def _sizes(D):
+    """The samples per component: the control grid, the check grid, one (static)."""
+    kind = D[0]
+    Kc = D[6].shape[0]
+    Nf = D[11].shape[0]
+    out = np.empty(kind.size, np.int64)
+    for k in range(kind.size):
+        out[k] = Kc if kind[k] == 0 else (Nf if kind[k] == 1 else 1)
+    return out
+
+
+@njit(cache=True)
+def values(c, D, b, G):
+    """The rows' values ``g`` at ``c`` into ``G`` (K, samples): linear in ``c``."""
+    kind, ctrl, sign, bound, offset, W = D[0], D[1], D[2], D[3], D[4], D[5]
+    Pc, Sq = D[6], D[11]
+    m = W.shape[1]
+    for k in range(kind.size):
+        if kind[k] == 0:
+            i = ctrl[k]
+            for j in range(Pc.shape[0]):
+                acc = 0.0
+                for l in range(b):
+                    acc += Pc[j, l] * c[i * b + l]
+                G[k, j] = sign[k] * (acc - bound[k])
+        elif kind[k] == 1:
+            for j in range(Sq.shape[0]):
+                acc = 0.0
+                for i in range(m):
+                    wi = W[k, i]
+                    if wi != 0.0:
+                        part = 0.0
+                        for l in range(b):
+                            part += Sq[j, l] * c[i * b + l]
+                        acc += wi * part
+                G[k, j] = sign[k] * (offset[k] + acc - bound[k])
+        else:
+            G[k, 0] = sign[k] * (c[ctrl[k]] - bound[k])
+
+
+@njit(cache=True)
+def _rise(g, n, curv, out):
+    """:func:`endoik.constraints.speed.rise` of ``g[:n]`` with one curvature, into ``out``."""
+    for j in range(n):
+        out[j] = 0.0
+    if curv <= 0.0:
+        return
+    for j in range(n - 1):
+        sl = max(0.0, 0.5 * curv - abs(g[j + 1] - g[j]))
+        per = sl * sl / (2.0 * curv)
+        out[j] = max(out[j], per)
+        out[j + 1] = max(out[j + 1], per)
+
+
+@njit(cache=True)
+def _speed_terms(c, D, b):
+    """Per check interval ``max ||u||`` (N,), ``max |u_i(t) - u_i(end)|`` (N, m), and the
+    controls at the samples (N+1, m) (see :class:`endoik.constraints.speed.Speed`)."""
+    W, P, Phi, Dphi = D[5], D[13], D[14], D[15]
+    m = W.shape[1]
+    N = Phi.shape[0]
+    U = np.zeros(N)
+    Dm = np.zeros((N, m))
+    u = np.zeros((N + 1, m))
+    for k in range(N):
+        tot = 0.0
+        for i in range(m):
+            mx = 0.0
+            dv = 0.0
+            for l in range(b):
+                a = abs(c[i * b + l])
+                mx += Phi[k, l] * a
+                dv += Dphi[k, l] * a
+            tot += mx * mx
+            Dm[k, i] = dv
+        U[k] = math.sqrt(tot)
+    for j in range(N + 1):
+        for i in range(m):
+            acc = 0.0
+            for l in range(b):
+                acc += P[j, l] * c[i * b + l]
+            u[j, i] = acc
+    return U, Dm, u
+
+
+@njit(cache=True)
+def _slopes(k, D, U, Dm, u, lo, hi):
+    """:meth:`Speed.slopes` of a posture bound with a constant ``w = sign G_a``."""
+    sign, W, gain = D[2], D[5], D[17][0]
+    m = W.shape[1]
+    wn = 0.0
+    for i in range(m):
+        wn += W[k, i] * W[k, i]
+    wn = math.sqrt(wn)
+    N = U.shape[0]
+    for q in range(N):
+        simple = gain * wn * U[q]
+        va = 0.0
+        wa = 0.0
+        wb = 0.0
+        for i in range(m):
+            va += abs(W[k, i]) * Dm[q, i]
+            wa += sign[k] * W[k, i] * u[q, i]
+            wb += sign[k] * W[k, i] * u[q + 1, i]
+        va *= gain
+        lo_q = max(-simple, max(wa - va, wb - va))
+        hi_q = min(simple, min(wa + va, wb + va))
+        if lo_q > hi_q:
+            lo_q, hi_q = -simple, simple
+        lo[q] = lo_q
+        hi[q] = hi_q
+
+
+@njit(cache=True)
+def margins(c, D, b, G, Mg, top, at):
+    """From the values ``G`` at ``c``: the rows' between-sample margins into ``Mg`` and, per
+    component, the bound on its largest value along the motion (``top``) and where (``at``),
+    as the families of :mod:`endoik.constraints` compute them."""
+    kind, ctrl, d2, ctime, ftime, dtf = D[0], D[1], D[10], D[8], D[18], D[16]
+    cdt = D[9][0]
+    n_k = _sizes(D)
+    N = dtf.shape[0]
+    lo = np.empty(N)
+    hi = np.empty(N)
+    r = np.empty(max(G.shape[1], 1))
+    have_speed = False
+    U = np.zeros(0)
+    Dm = np.zeros((0, 0))
+    u = np.zeros((0, 0))
+    for k in range(kind.size):
+        n = n_k[k]
+        if kind[k] == 0:
+            i = ctrl[k]
+            curv = 0.0
+            for l in range(b):
+                curv += abs(c[i * b + l]) * d2[l]
+            _rise(G[k], n, curv * cdt * cdt, r)
+            best = -math.inf
+            for j in range(n):
+                Mg[k, j] = 1.05 * r[j] + 1e-13
+                if G[k, j] + r[j] > best:
+                    best = G[k, j] + r[j]
+                    at[k] = ctime[j]
+            top[k] = best
+        elif kind[k] == 1:
+            if not have_speed:
+                U, Dm, u = _speed_terms(c, D, b)
+                have_speed = True
+            _slopes(k, D, U, Dm, u, lo, hi)
+            _posture_check(G[k], n, lo, hi, dtf, ftime, Mg[k], top, at, k)
+        else:
+            Mg[k, 0] = 0.0
+            top[k] = G[k, 0]
+            at[k] = np.nan
+
+
+@njit(cache=True)
+def _posture_check(g, n, lo, hi, dt, t, Mg, top, at, k):
+    """:meth:`Speed.margin` into ``Mg`` and :meth:`Speed.peak`'s largest bound into
+    ``top[k]``, ``at[k]`` for one posture bound's samples ``g``."""
+    for j in range(n):
+        Mg[j] = 0.0
+    if n < 2:
+        top[k] = g[0]
+        at[k] = t[0]
+        return
+    best = -math.inf
+    for q in range(n - 1):
+        width = hi[q] - lo[q]
+        Mq = 0.0
+        if lo[q] < 0.0 and hi[q] > 0.0:
+            Mq = hi[q] * (-lo[q]) * dt[q] / (width if width > 0.0 else 1.0)
+        Mg[q] = max(Mg[q], Mq)
+        Mg[q + 1] = max(Mg[q + 1], Mq)
+        pa, pb = g[q], g[q + 1]
+        if width > 0.0:
+            ss = min(max((pb - pa - lo[q] * dt[q]) / width, 0.0), dt[q])
+            tp = pa + hi[q] * ss
+        else:
+            tp = max(pa, pb)
+        tp = max(tp, max(pa, pb))
+        if tp > best:
+            best = tp
+            at[k] = t[q] if pa >= pb else t[q + 1]
+    top[k] = best
+
+
+@njit(cache=True)
+def gradient(D, k, j, b, s, row):
+    """The gradient ``dg/dc`` of sample ``j`` of component ``k`` into ``row``; returns its
+    norm."""
+    kind, ctrl, sign, W, Pc, Sq = D[0], D[1], D[2], D[5], D[6], D[11]
+    m = W.shape[1]
+    for a in range(s):
+        row[a] = 0.0
+    if kind[k] == 0:
+        i = ctrl[k]
+        for l in range(b):
+            row[i * b + l] = sign[k] * Pc[j, l]
+    elif kind[k] == 1:
+        for i in range(m):
+            if W[k, i] != 0.0:
+                for l in range(b):
+                    row[i * b + l] = sign[k] * W[k, i] * Sq[j, l]
+    else:
+        row[ctrl[k]] = sign[k]
+    return math.sqrt(np.sum(row * row))
+
+
+@njit(cache=True)
+def _norm_at(D, k, j):
+    """``||dg/dc||`` of sample ``j`` of component ``k``."""
+    kind, W, Pcn, Sqn = D[0], D[5], D[7], D[12]
+    if kind[k] == 0:
+        return Pcn[j]
+    if kind[k] == 1:
+        return math.sqrt(np.sum(W[k] * W[k])) * Sqn[j]
+    return 1.0
+
+
+@njit(cache=True)
+def _violators(D, Gt, Mg, thr, wk, wj, nw, cap):
+    """Per run of consecutive samples of one component whose ``(g + margin) / ||dg/dc||``
+    exceeds ``thr``, its largest, appended to the working set ``wk``, ``wj`` (of ``nw``)
+    unless there already; returns the new size, -1 for a violated row without gradient, -2
+    past ``cap``."""
+    n_k = _sizes(D)
+    for k in range(n_k.size):
+        j_best = -1
+        v_best = thr
+        for j in range(n_k[k] + 1):
+            v = -math.inf
+            if j < n_k[k]:
+                nrm = _norm_at(D, k, j)
+                raw = Gt[k, j] + Mg[k, j]
+                if nrm > 0.0:
+                    v = raw / nrm
+                elif raw > thr:
+                    return -1
+            if v > thr:
+                if v > v_best:
+                    v_best = v
+                    j_best = j
+            elif j_best >= 0:  # the run ended: its worst sample and two either side
+                for jj in range(max(j_best - 2, 0), min(j_best + 3, n_k[k])):
+                    seen = False
+                    for q in range(nw):
+                        if wk[q] == k and wj[q] == jj:
+                            seen = True
+                    if not seen and _norm_at(D, k, jj) > 0.0:
+                        if nw >= cap:
+                            return -2
+                        wk[nw] = k
+                        wj[nw] = jj
+                        nw += 1
+                j_best = -1
+                v_best = thr
+    return nw
+
+
+@njit(cache=True)
+def linear_step(H, f, dc0, c, D, b, G, Mg, warm_k, warm_j, out_dc, act_k, act_j):
+    """The step's QP ``min dc'H dc/2 + f'dc`` s.t. ``g(c + dc) + margin(c) <= 0`` over every
+    row (``G`` the values at ``c``, ``Mg`` the margins), from its free minimiser ``dc0``:
+    the rows ``dc0`` violates, and those active at the previous step (``warm_k``,
+    ``warm_j``), then the rows each solution violates, until none is. The step into
+    ``out_dc``, its active rows into ``act_k``, ``act_j``; returns a ``QP_*`` code and the
+    number of active rows."""
+    s = c.size
+    cap = act_k.size
+    wk = np.empty(cap, np.int64)
+    wj = np.empty(cap, np.int64)
+    Gt = np.empty_like(G)
+    nw = 0
+    for q in range(min(warm_k.size, cap)):
+        wk[nw] = warm_k[q]
+        wj[nw] = warm_j[q]
+        nw += 1
+    n_warm = nw
+    values(c + dc0, D, b, Gt)
+    nw = _violators(D, Gt, Mg, 1e-12, wk, wj, nw, cap)
+    if nw < 0:
+        return QP_INFEASIBLE if nw == -1 else QP_FAILED, 0
+    if nw == 0 or (nw == n_warm and _none_violated(D, Gt, Mg)):
+        out_dc[:] = dc0
+        return QP_OK, 0
+    row = np.empty(s)
+    warm = np.zeros(cap, np.bool_)
+    warm[:n_warm] = True
+    for _ in range(50):
+        A = np.empty((nw, s))
+        r = np.empty(nw)
+        for q in range(nw):
+            nrm = gradient(D, wk[q], wj[q], b, s, row)
+            A[q] = row / nrm
+            r[q] = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
+        x, mu, st = qp(H, f, A, r, warm[:nw])
+        if st != QP_OK:
+            return st, 0
+        values(c + x, D, b, Gt)
+        n_new = _violators(D, Gt, Mg, 1e-9, wk, wj, nw, cap)
+        if n_new < 0:
+            return QP_INFEASIBLE if n_new == -1 else QP_FAILED, 0
+        if n_new == nw:
+            out_dc[:] = x
+            mmax = max(1.0, np.max(np.abs(mu)))
+            na = 0
+            for q in range(nw):
+                if mu[q] > 1e-9 * mmax:
+                    act_k[na] = wk[q]
+                    act_j[na] = wj[q]
+                    na += 1
+            return QP_OK, na
+        for q in range(nw):
+            warm[q] = mu[q] > 0.0
+        nw = n_new
+    return QP_FAILED, 0
+
+
+@njit(cache=True)
+def _none_violated(D, Gt, Mg):
+    """Whether no row exceeds its bound by more than 1e-12 (relative to its gradient)."""
+    n_k = _sizes(D)
+    for k in range(n_k.size):
+        for j in range(n_k[k]):
+            nrm = _norm_at(D, k, j)
+            if Gt[k, j] + Mg[k, j] > 1e-12 * max(nrm, 1e-300):
+                return False
+    return True

@@ -1,0 +1,239 @@
+"""The constrained iteration under constraints linear in ``c``, its step compiled.
+
+Where every constraint is linear in the unknowns (:func:`endoik.constraints.linear.linear_rows`:
+static joint limits, control bounds, limits of driven joints), the rows ``A c <= b - margin``
+are fixed once per problem and each step of eq. (12) under them is the small dense QP of
+:mod:`endoik.kernels.qp` (its working set started from the rows active at the previous
+step). The iteration is that of :mod:`endoik.solver.constrained_iteration` (the same
+step rule, acceptance test, convergence test and verification); it returns the motion only
+when it converged and was verified. A solve it cannot decide (a stall, an infeasible QP, a
+step below ``h_min``, the iteration limit, a grid to refine) is left to the general path,
+which starts again and gives the status.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from endoik.constraints import Rows
+from endoik.constraints.linear import LinearRows, linear_rows
+from endoik.solver.constrained_step import StepOptions
+from endoik.solver.options import divergence_bound
+from endoik.solver.result import Settings
+from endoik.solver.verify import Grid, discretisation_error, next_grid
+from endoik.status import Status
+
+__all__ = ["LinearRun", "linear_run"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class _Last:
+    """The rows active at the last step (indices into :attr:`LinearRun.rows`)."""
+
+    active: NDArray[np.int64]
+
+
+class _Checked:
+    """The bound list as the result reads it, its check the compiled one of ``lr``."""
+
+    def __init__(self, lr: LinearRows) -> None:
+        self.lr = lr
+        self.labels, self.owner = lr.bc.labels, lr.bc.owner
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def check(self, c: Array) -> tuple[Array, Array]:
+        top, at = self.lr.evaluate(c)
+        return top.copy(), at.copy()
+
+    def describe(self) -> list[dict[str, Any]]:
+        return self.lr.bc.describe()
+
+
+@dataclass
+class LinearRun:
+    """A converged, verified solve of the compiled constrained path, read as
+    :class:`~endoik.solver.constrained_iteration.Iteration` is read by the result.
+
+    Parameters
+    ----------
+    problem, st, bc
+        The problem, the iteration's numbers and the bound list (its check compiled).
+    c, y, raw, J, yd : ndarray
+        The motion's unknowns, the task output, the raw output, its Jacobian, the target.
+    """
+
+    problem: Any
+    st: StepOptions
+    bc: Any
+    c: Array
+    y: Array
+    raw: Array
+    J: Array
+    yd: Array
+    yd_task: Array
+    hk: float
+    hist: list[float] = field(default_factory=list)
+    it: int = 0
+    evals: int = 0
+    status: Status | None = None
+    rows: Rows | None = None
+    last: _Last | None = None
+    binding: list[str] = field(default_factory=list)
+    why: str = ""
+    obj: None = None
+    delta: float = 0.0
+    refinements: int = 0
+
+
+def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOptions,
+               yd: Array, c0: Array) -> LinearRun | None:
+    """The constrained solve on the compiled path, or None where it does not apply or cannot
+    decide (see the module's text).
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    cons : list of Constraint
+        The constraints, resolved.
+    settings : Settings
+        The settings of iteration (17) (``verify``, ``max_refinements``).
+    st : StepOptions
+        The iteration's numbers.
+    yd, c0 : ndarray
+        The target and the start.
+
+    Returns
+    -------
+    LinearRun or None
+        The converged and verified run.
+    """
+    if not cons:
+        return None
+    lr = linear_rows(problem, cons, st.factor)
+    if lr is None:
+        return None
+    lr.warm_k, lr.warm_j = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    task = problem.task
+    yd_task = np.zeros(problem.dim) if task is not None else yd
+    run = LinearRun(problem, st, _Checked(lr), c0.copy(), *_evaluated(problem, c0, yd),
+                    yd=yd, yd_task=yd_task, hk=st.h, evals=1)
+    tol = st.tol
+    t0 = time.perf_counter()
+    while True:
+        if not _iterate(run, lr, tol, t0):
+            return None
+        if not settings.verify:
+            return run
+        err = float(np.linalg.norm(run.y - yd_task))
+        delta = discretisation_error(problem, run.c, yd)
+        verdict = next_grid(Grid(problem, run.c, yd, err, delta, st.tol, run.refinements,
+                                 settings.max_refinements, problem.steps),
+                            count_unrefinable=False)
+        run.delta = verdict.delta
+        run.refinements += verdict.counted
+        if verdict.done:
+            return None if verdict.coarse else run
+        if verdict.steps is not None:
+            return None  # a finer grid: the general path refines
+        tol = verdict.tol
+
+
+def _evaluated(problem: Any, c: Array, yd: Array) -> tuple[Array, Array, Array]:
+    """``(y, raw, J)`` at ``c``: with a task the task error (target zero) and its Jacobian."""
+    raw, J = problem.kinematics_and_jacobian(c)
+    task = problem.task
+    if task is None or not np.all(np.isfinite(raw)):
+        return raw, raw, J
+    e, Ey = task.error_and_jacobian(raw, yd)
+    return e, raw, Ey @ J
+
+
+def _iterate(run: LinearRun, lr: LinearRows, tol: float, t0: float) -> bool:
+    """Iterate to ``tol`` with every constraint kept; False where the path cannot decide."""
+    st = run.st
+    div = None
+    start = len(run.hist)
+    while True:
+        e = run.y - run.yd_task
+        err = float(np.linalg.norm(e))
+        run.hist.append(err)
+        if not (math.isfinite(err) and np.all(np.isfinite(run.J))):
+            return False
+        div = divergence_bound(st.div_bound, err) if div is None else div
+        top, at = lr.evaluate(run.c)
+        if err > div or not np.all(np.isfinite(top)):
+            return False
+        if err <= tol and float(np.max(top, initial=-math.inf)) <= st.ctol:
+            run.status = Status.CONVERGED
+            return True
+        hist = run.hist[start:]
+        if run.it >= st.max_iter or (
+                st.time_limit is not None and time.perf_counter() - t0 > st.time_limit) or (
+                len(hist) > st.window and
+                hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300)):
+            return False
+        if not _advance(run, lr, e, err):
+            return False
+
+
+def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
+    """One step: the QP step, the adaptive rule halving h until ``||e||`` falls (or the
+    constraints block it); False where no step is found."""
+    st, pr = run.st, run.problem
+    restoring = lr.max_value() > 0.0
+    while True:
+        dc0, H, f = _free(run, e, run.hk)
+        code, dc, ak, aj = lr.step(H, f, dc0, run.c)
+        if code != 0 or not np.all(np.isfinite(dc)):
+            return False
+        pred = err - float(np.linalg.norm(e + run.J @ dc / run.hk))
+        pred_free = err - float(np.linalg.norm(e + run.J @ dc0 / run.hk))
+        blocked = pred <= 0.01 * max(pred_free, 0.0)
+        ct = run.c + dc
+        yt, rawt, Jt = _evaluated(pr, ct, run.yd)
+        run.evals += 1
+        errt = float(np.linalg.norm(yt - run.yd_task))
+        if not st.adaptive or (math.isfinite(errt) and (
+                errt < err or (blocked and (restoring or errt <= err)))):
+            break
+        run.hk *= st.shrink
+        if run.hk < st.h_min:
+            return False
+    run.c, run.y, run.raw, run.J = ct, yt, rawt, Jt
+    run.it += 1
+    lr.warm_k, lr.warm_j = ak, aj
+    run.rows = Rows(np.zeros(ak.size), np.zeros((ak.size, ct.size)), np.zeros(ak.size), ak,
+                    lr.times(ak, aj))
+    run.last = _Last(np.arange(ak.size))
+    if st.adaptive:
+        run.hk = min(run.hk * st.grow, st.h_max)
+    return True
+
+
+def _free(run: LinearRun, e: Array, h: float) -> tuple[Array, Array, Array]:
+    """The free minimiser of (12), ``kappa ||dc||_M^2 + ||J dc + h e||^2``, and the QP's
+    ``(H, f)`` (the transpose: ``||dc + h M^-1 J' e||_M^2``)."""
+    st, J = run.st, run.J
+    M, Minv = np.asarray(run.problem.M, float), np.asarray(run.problem.Minv, float)
+    if st.inverse == "transpose":
+        dc = -h * (Minv @ (J.T @ e))
+        return dc, 2.0 * M, -2.0 * (M @ dc)
+    kappa = 0.0 if st.inverse == "pinv" else st.kappa
+    JMi = J @ Minv
+    D = JMi @ J.T + kappa * np.eye(J.shape[0])
+    rhs = h * e
+    z = np.linalg.lstsq(D, rhs, rcond=None)[0] if kappa == 0.0 else np.linalg.solve(D, rhs)
+    dc = -(JMi.T @ z)
+    kq = kappa if kappa > 0 else 1e-10 * max(1.0, float(np.trace(J.T @ J)))
+    return dc, 2.0 * (kq * M + J.T @ J), 2.0 * h * (J.T @ e)
