@@ -355,22 +355,38 @@ def gradient(D, k, j, b, s, row):
                     row[i * b + l] = sign[k] * W[k, i] * Sq[j, l]
     else:
         row[ctrl[k]] = sign[k]
-    return math.sqrt(np.sum(row * row))
+    acc = 0.0
+    for a in range(s):
+        acc += row[a] * row[a]
+    return math.sqrt(acc)
 
 
 @njit(cache=True)
-def _norm_at(D, k, j):
-    """``||dg/dc||`` of sample ``j`` of component ``k``."""
-    kind, W, Pcn, Sqn = D[0], D[5], D[7], D[12]
+def _norm_at(D, k, j, wn):
+    """``||dg/dc||`` of sample ``j`` of component ``k`` (``wn`` the norms of the rows of
+    ``W``)."""
+    kind, Pcn, Sqn = D[0], D[7], D[12]
     if kind[k] == 0:
         return Pcn[j]
     if kind[k] == 1:
-        return math.sqrt(np.sum(W[k] * W[k])) * Sqn[j]
+        return wn[k] * Sqn[j]
     return 1.0
 
 
 @njit(cache=True)
-def _violators(D, Gt, Mg, thr, wk, wj, nw, cap):
+def _row_norms(W):
+    """The norm of each row of ``W``."""
+    out = np.empty(W.shape[0])
+    for k in range(W.shape[0]):
+        acc = 0.0
+        for i in range(W.shape[1]):
+            acc += W[k, i] * W[k, i]
+        out[k] = math.sqrt(acc)
+    return out
+
+
+@njit(cache=True)
+def _violators(D, Gt, Mg, thr, wk, wj, nw, cap, wn):
     """Per run of consecutive samples of one component whose ``(g + margin) / ||dg/dc||``
     exceeds ``thr``, its largest, appended to the working set ``wk``, ``wj`` (of ``nw``)
     unless there already; returns the new size, -1 for a violated row without gradient, -2
@@ -382,7 +398,7 @@ def _violators(D, Gt, Mg, thr, wk, wj, nw, cap):
         for j in range(n_k[k] + 1):
             v = -math.inf
             if j < n_k[k]:
-                nrm = _norm_at(D, k, j)
+                nrm = _norm_at(D, k, j, wn)
                 raw = Gt[k, j] + Mg[k, j]
                 if nrm > 0.0:
                     v = raw / nrm
@@ -398,7 +414,7 @@ def _violators(D, Gt, Mg, thr, wk, wj, nw, cap):
                     for q in range(nw):
                         if wk[q] == k and wj[q] == jj:
                             seen = True
-                    if not seen and _norm_at(D, k, jj) > 0.0:
+                    if not seen and _norm_at(D, k, jj, wn) > 0.0:
                         if nw >= cap:
                             return -2
                         wk[nw] = k
@@ -419,6 +435,7 @@ def linear_step(H, f, dc0, c, D, b, G, Mg, warm_k, warm_j, out_dc, act_k, act_j)
     number of active rows."""
     s = c.size
     cap = act_k.size
+    wn = _row_norms(D[5])
     wk = np.empty(cap, np.int64)
     wj = np.empty(cap, np.int64)
     Gt = np.empty_like(G)
@@ -429,10 +446,10 @@ def linear_step(H, f, dc0, c, D, b, G, Mg, warm_k, warm_j, out_dc, act_k, act_j)
         nw += 1
     n_warm = nw
     values(c + dc0, D, b, Gt)
-    nw = _violators(D, Gt, Mg, 1e-12, wk, wj, nw, cap)
+    nw = _violators(D, Gt, Mg, 1e-12, wk, wj, nw, cap, wn)
     if nw < 0:
         return QP_INFEASIBLE if nw == -1 else QP_FAILED, 0
-    if nw == 0 or (nw == n_warm and _none_violated(D, Gt, Mg)):
+    if nw == 0 or (nw == n_warm and _none_violated(D, Gt, Mg, wn)):
         out_dc[:] = dc0
         return QP_OK, 0
     row = np.empty(s)
@@ -449,7 +466,7 @@ def linear_step(H, f, dc0, c, D, b, G, Mg, warm_k, warm_j, out_dc, act_k, act_j)
         if st != QP_OK:
             return st, 0
         values(c + x, D, b, Gt)
-        n_new = _violators(D, Gt, Mg, 1e-9, wk, wj, nw, cap)
+        n_new = _violators(D, Gt, Mg, 1e-9, wk, wj, nw, cap, wn)
         if n_new < 0:
             return QP_INFEASIBLE if n_new == -1 else QP_FAILED, 0
         if n_new == nw:
@@ -469,12 +486,12 @@ def linear_step(H, f, dc0, c, D, b, G, Mg, warm_k, warm_j, out_dc, act_k, act_j)
 
 
 @njit(cache=True)
-def _none_violated(D, Gt, Mg):
+def _none_violated(D, Gt, Mg, wn):
     """Whether no row exceeds its bound by more than 1e-12 (relative to its gradient)."""
     n_k = _sizes(D)
     for k in range(n_k.size):
         for j in range(n_k[k]):
-            nrm = _norm_at(D, k, j)
+            nrm = _norm_at(D, k, j, wn)
             if Gt[k, j] + Mg[k, j] > 1e-12 * max(nrm, 1e-300):
                 return False
     return True
