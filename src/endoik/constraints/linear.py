@@ -185,7 +185,7 @@ def _pack(bc: BoundConstraints) -> tuple[Array, ...] | None:
         sp = bc.speed()
         assert sp is not None
         Sq, P, Phi, Dphi, dtf, ftime = quad, sp.P, sp.Phi, sp.Dphi, sp.dt, sp.t
-    Wm = np.array(W, dtype=np.float64).reshape(K, m if m else 1) if K else np.zeros((0, 1))
+    Wm = np.array(W, dtype=np.float64).reshape(K, m) if m else np.zeros((K, 1))
     f8 = np.ascontiguousarray
     return (np.array(kind, np.int64), np.array(ctrl, np.int64), np.array(sign), np.array(bound),
             np.array(offset), f8(Wm), f8(Pc, dtype=np.float64), f8(Pcn, dtype=np.float64),

@@ -1,0 +1,133 @@
+"""The compiled constrained path (constraints linear in c): its QP against DAQP, its rows and
+checks against the constraint families', and its solves against the general path and against
+the motion integrated by SciPy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import endoik as ek
+import endoik.solver.constrained as constrained_module
+from endoik.constraints import resolve
+from endoik.constraints.linear import linear_rows
+from endoik.kernels.qp import QP_OK, qp
+from endoik.models import planar_arm, unicycle_2r
+
+
+def test_qp_equals_daqp_on_random_small_qps() -> None:
+    from qpsolvers import Problem as QProblem
+    from qpsolvers import solve_problem
+
+    rng = np.random.default_rng(5)
+    compared = 0
+    for _ in range(120):
+        s, R = int(rng.integers(2, 12)), int(rng.integers(1, 25))
+        B = rng.standard_normal((s, s))
+        H = B @ B.T + 0.1 * np.eye(s)
+        f = rng.standard_normal(s)
+        A = rng.standard_normal((R, s))
+        x0 = 0.1 * rng.standard_normal(s)
+        b = np.maximum(rng.uniform(-0.5, 1.0, R), A @ x0 + 0.01)  # x0 is feasible
+        ref = solve_problem(QProblem(H, f, A, b), solver="daqp", primal_tol=1e-12)
+        assert ref.found
+        x, mu, code = qp(H, f, A, b, np.zeros(R, np.bool_))
+        assert code == QP_OK
+        np.testing.assert_allclose(x, ref.x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(mu, ref.z, rtol=0, atol=1e-9)
+        compared += 1
+    assert compared == 120
+
+
+def _unicycle() -> tuple[ek.Problem, list]:
+    cons = [ek.ControlBounds(-1.5, 1.5), ek.StateBounds("theta", -0.6, 0.6)]
+    pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50, constraints=cons)
+    return pr, resolve(cons, pr.model)
+
+
+def test_packed_rows_equal_the_families() -> None:
+    pr, cons = _unicycle()
+    lr = linear_rows(pr, cons, 10)
+    assert lr is not None
+    rng = np.random.default_rng(2)
+    for _ in range(4):
+        c = rng.standard_normal(pr.s)
+        top, at = lr.evaluate(c)
+        vals, ats = lr.bc.check(c)
+        np.testing.assert_allclose(top, vals, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(np.isnan(at), np.isnan(ats))
+        rows = lr.bc.rows(c, 1e300)  # every row
+        kind = lr.pack[0]
+        for g, mg, k, t in zip(rows.g, rows.margin, rows.comp, rows.t, strict=True):
+            grid = lr.pack[8] if kind[k] == 0 else lr.pack[18]
+            j = int(np.argmin(np.abs(grid - t)))
+            assert abs(lr.G[k, j] - g) <= 1e-12 and abs(lr.Mg[k, j] - mg) <= 1e-12
+
+
+def test_an_obstacle_is_not_linear() -> None:
+    cons = [ek.Obstacle((0.6, 0.0), 0.3)]
+    pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50, constraints=cons)
+    assert linear_rows(pr, cons, 10) is None
+
+
+def _both(pr: ek.Problem, yd: np.ndarray, c0: np.ndarray, monkeypatch: pytest.MonkeyPatch,
+          **kw: object) -> tuple[ek.ConstrainedResult, ek.ConstrainedResult]:
+    fast = ek.solve(pr, yd, c0, **kw)
+    with monkeypatch.context() as mp:
+        mp.setattr(constrained_module, "linear_run", lambda *a: None)
+        slow = ek.solve(pr, yd, c0, **kw)
+    return fast, slow
+
+
+def test_arm_with_limits_agrees_with_the_general_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    pr = ek.Problem(planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-1.2, 1.2)])
+    rng = np.random.default_rng(0)
+    c0 = np.full(3, 0.1)
+    agreed = 0
+    for _ in range(20):
+        yd = planar_arm_point(rng)
+        fast, slow = _both(pr, yd, c0, monkeypatch, kappa=0.05,
+                           step=ek.AdaptiveStep(h0=1.0), max_iter=500)
+        assert fast.status == slow.status
+        if fast.status == ek.Status.CONVERGED:
+            for res in (fast, slow):
+                assert np.all(np.abs(res.c) <= 1.2 + 1e-9)
+                assert np.linalg.norm(pr.kinematics(res.c) - yd) <= 1e-6
+            agreed += 1
+    assert agreed >= 10
+
+
+def planar_arm_point(rng: np.random.Generator) -> np.ndarray:
+    """A point of the 3R arm's workspace reached with joints within 1.5 (some need > 1.2)."""
+    x = rng.uniform(-1.5, 1.5, 3)
+    a = np.cumsum(x)
+    return np.array([np.cos(a).sum(), np.sin(a).sum()])
+
+
+def test_unicycle_motion_keeps_its_bounds_by_scipy(monkeypatch: pytest.MonkeyPatch) -> None:
+    from scipy.integrate import solve_ivp
+
+    pr, _ = _unicycle()
+    rng = np.random.default_rng(4)
+    c0 = np.zeros(pr.s)
+    c0[pr.m * pr.b:] = 0.1
+    checked = 0
+    for _ in range(6):
+        yd = pr.kinematics(0.6 * rng.standard_normal(pr.s))
+        fast, slow = _both(pr, yd, c0, monkeypatch, kappa=0.05,
+                           step=ek.AdaptiveStep(h0=1.0), max_iter=300)
+        assert fast.status == slow.status
+        if fast.status != ek.Status.CONVERGED:
+            continue
+        lam = fast.c[:pr.m * pr.b].reshape(pr.m, pr.b)
+        ts = np.linspace(0.0, 1.0, 20001)
+        u = pr.basis.values(ts) @ lam.T
+        assert np.max(np.abs(u)) <= 1.5 + 1e-9
+        sol = solve_ivp(lambda t, q: np.array([
+            np.cos(q[2]), np.sin(q[2]), 0.0]) * (pr.basis.values(np.array([t]))[0] @ lam[0])
+            + np.array([0.0, 0.0, 1.0]) * (pr.basis.values(np.array([t]))[0] @ lam[1]),
+            (0.0, 1.0), pr.q0, method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True)
+        assert np.max(np.abs(sol.sol(ts)[2])) <= 0.6 + 1e-7
+        assert np.linalg.norm(fast.error) <= 1e-6
+        checked += 1
+    assert checked >= 1
