@@ -1,0 +1,149 @@
+"""Constrained solves on the compiled path beside their references, CPU time, two orders.
+
+The 3R arm with ``|x_i| <= 1.2`` (endoik's constrained solve, SRI(0.05), adaptive step h0 = 1,
+beside a 20-line NumPy clamped damped-least-squares loop and CasADi + IPOPT with the bounds)
+and TIAGo (``ek.Problem(tiago, T=2.0)``: the URDF's joint limits on the driven joints along the
+motion and its velocity limits on the controls; SRI(1e-3), adaptive step h0 = h_max = 1, tol
+1e-6, 200 iterations, as ``examples/tiago.py``) beside the same solve without constraints.
+Each pair is timed back to back (all targets of one solver, then the other's) and interleaved
+(blocks of ``--block`` targets alternating); ``time.process_time`` per solve, the median.
+
+Run ``python benchmarks/bench_constrained.py [--targets 20] [--block 5]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import endoik as ek
+from endoik.models import planar_arm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+Solver = Callable[[np.ndarray], bool]
+
+
+def clamped_dls(target: np.ndarray, lo: float = -1.2, hi: float = 1.2, kappa: float = 0.05,
+                tol: float = 1e-6, max_iter: int = 500) -> tuple[np.ndarray, bool]:
+    """Damped least squares on the 3R arm, each iterate clamped into the limits."""
+    x = np.full(3, 0.1)
+    for _ in range(max_iter):
+        a = np.cumsum(x)
+        y = np.array([np.cos(a).sum(), np.sin(a).sum()])
+        e = y - target
+        if np.linalg.norm(e) <= tol:
+            return x, True
+        s, c = np.sin(a), np.cos(a)
+        J = np.array([[-s[k:].sum() for k in range(3)], [c[k:].sum() for k in range(3)]])
+        dx = J.T @ np.linalg.solve(J @ J.T + kappa * np.eye(2), e)
+        x = np.clip(x - dx, lo, hi)
+    return x, False
+
+
+def timed(solver: Solver, targets: list[np.ndarray]) -> tuple[list[float], int]:
+    times, ok = [], 0
+    for t in targets:
+        t0 = time.process_time()
+        ok += bool(solver(t))
+        times.append(time.process_time() - t0)
+    return times, ok
+
+
+def both_orders(a: Solver, b: Solver, targets: list[np.ndarray], block: int
+                ) -> dict[str, Any]:
+    """Medians (ms) and successes of ``a`` and ``b``, back to back and interleaved."""
+    ta, oa = timed(a, targets)
+    tb, ob = timed(b, targets)
+    ia: list[float] = []
+    ib: list[float] = []
+    for k in range(0, len(targets), block):
+        ia += timed(a, targets[k:k + block])[0]
+        ib += timed(b, targets[k:k + block])[0]
+    med = statistics.median
+    return {"back_to_back": (1e3 * med(ta), 1e3 * med(tb)),
+            "interleaved": (1e3 * med(ia), 1e3 * med(ib)), "success": (oa, ob)}
+
+
+def arm(n: int, block: int) -> None:
+    pr = ek.Problem(planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-1.2, 1.2)])
+    rng = np.random.default_rng(0)
+    targets = []
+    for _ in range(n):
+        a = np.cumsum(rng.uniform(-1.5, 1.5, 3))
+        targets.append(np.array([np.cos(a).sum(), np.sin(a).sum()]))
+    c0 = np.full(3, 0.1)
+
+    def endo(t: np.ndarray) -> bool:
+        return ek.solve(pr, t, c0, kappa=0.05, step=ek.AdaptiveStep(h0=1.0),
+                        max_iter=500).status == ek.Status.CONVERGED
+
+    def dls(t: np.ndarray) -> bool:
+        return clamped_dls(t)[1]
+
+    endo(targets[0])
+    out = both_orders(endo, dls, targets, block)
+    report("3R arm |x| <= 1.2: endoik constrained vs NumPy clamped DLS", out)
+    try:
+        from nlp_peer import CasadiNLP
+        nlp = CasadiNLP(pr._unconstrained(), [ek.JointLimits(-1.2, 1.2)], ref=c0)
+
+        def ipopt(t: np.ndarray) -> bool:
+            return nlp.solve(t, c0)[1]["status"] == "Solve_Succeeded"
+        ipopt(targets[0])
+        report("3R arm |x| <= 1.2: endoik constrained vs CasADi + IPOPT",
+               both_orders(endo, ipopt, targets, block))
+    except ImportError as exc:
+        print(f"IPOPT skipped: {exc}")
+
+
+def tiago(n: int, block: int) -> None:
+    pr = ek.Problem(ek.models.get("tiago"), T=2.0)
+    free = pr._unconstrained()
+    c0 = pr.default_start()
+    rng = np.random.default_rng(3)
+    targets = [pr.kinematics(c0 + 0.5 * rng.standard_normal(pr.s)) for _ in range(n)]
+    kw: dict[str, Any] = dict(inverse=ek.SRI(1e-3), step=ek.AdaptiveStep(h0=1.0, h_max=1.0),
+                              tol=1e-6, max_iter=200)
+
+    def con(t: np.ndarray) -> bool:
+        return ek.solve(pr, t, c0, **kw).status == ek.Status.CONVERGED
+
+    def unc(t: np.ndarray) -> bool:
+        return ek.solve(free, t, c0, **kw).status == ek.Status.CONVERGED
+
+    con(targets[0]), unc(targets[0])
+    report("TIAGo with its limits: constrained vs unconstrained",
+           both_orders(con, unc, targets, block))
+
+
+def report(name: str, out: dict[str, Any]) -> None:
+    print(f"{name}  (load {os.getloadavg()[0]:.2f})")
+    for key in ("back_to_back", "interleaved"):
+        a, b = out[key]
+        print(f"  {key:13s} {a:8.3f} ms  {b:8.3f} ms  ratio {a / b:6.2f}")
+    print(f"  success       {out['success'][0]} / {out['success'][1]}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--targets", type=int, default=20)
+    ap.add_argument("--block", type=int, default=5)
+    ap.add_argument("--skip-tiago", action="store_true")
+    args = ap.parse_args(argv)
+    arm(args.targets, args.block)
+    if not args.skip_tiago:
+        tiago(args.targets, args.block)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
