@@ -16,7 +16,7 @@ from pathlib import Path
 
 MODULE_LINES, FUNCTION_LINES, PARAMETERS = 600, 80, 10
 #: Compiled kernels and their templates: Numba signatures are positional by design.
-KERNEL_FILES = ("kernels/engine.py", "kernels/task_engine.py")
+KERNEL_FILES = ("kernels/engine.py", "kernels/task_engine.py", "kernels/qp.py")
 
 
 def _params(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:

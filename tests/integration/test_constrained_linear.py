@@ -123,10 +123,12 @@ def test_unicycle_motion_keeps_its_bounds_by_scipy(monkeypatch: pytest.MonkeyPat
         ts = np.linspace(0.0, 1.0, 20001)
         u = pr.basis.values(ts) @ lam.T
         assert np.max(np.abs(u)) <= 1.5 + 1e-9
-        sol = solve_ivp(lambda t, q: np.array([
-            np.cos(q[2]), np.sin(q[2]), 0.0]) * (pr.basis.values(np.array([t]))[0] @ lam[0])
-            + np.array([0.0, 0.0, 1.0]) * (pr.basis.values(np.array([t]))[0] @ lam[1]),
-            (0.0, 1.0), pr.q0, method="DOP853", rtol=1e-11, atol=1e-12, dense_output=True)
+        def rhs(t: float, q: np.ndarray, lam: np.ndarray = lam) -> np.ndarray:
+            v, w = lam @ pr.basis.values(np.array([t]))[0]
+            return np.array([np.cos(q[2]) * v, np.sin(q[2]) * v, w])
+
+        sol = solve_ivp(rhs, (0.0, 1.0), pr.q0, method="DOP853", rtol=1e-11, atol=1e-12,
+                        dense_output=True)
         assert np.max(np.abs(sol.sol(ts)[2])) <= 0.6 + 1e-7
         assert np.linalg.norm(fast.error) <= 1e-6
         checked += 1

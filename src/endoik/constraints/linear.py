@@ -138,38 +138,34 @@ def _pack(bc: BoundConstraints) -> tuple[Array, ...] | None:
     pr = bc.problem
     m, b = pr.m, (pr.b if pr.m else 0)
     bw = max(b, 1)
-    kind: list[int] = []
-    ctrl: list[int] = []
-    sign: list[float] = []
-    bound: list[float] = []
-    offset: list[float] = []
-    W: list[Array] = []
+    comps: list[tuple[int, int, float, float, float, Array]] = []
     control: ControlRows | None = None
     postures = False
     for fam in bc.families:
         if isinstance(fam, StaticJoints):
-            for col, sg, bd in fam.items:
-                kind.append(2), ctrl.append(col), sign.append(sg), bound.append(bd)
-                offset.append(0.0), W.append(np.zeros(m))
+            comps += [(2, col, sg, bd, 0.0, np.zeros(m)) for col, sg, bd in fam.items]
         elif isinstance(fam, ControlRows):
             if control is not None and not (control.t.shape == fam.t.shape
                                             and np.array_equal(control.t, fam.t)):
                 return None
             control = fam
-            for i, sg, bd in fam.items:
-                kind.append(0), ctrl.append(i), sign.append(sg), bound.append(bd)
-                offset.append(0.0), W.append(np.zeros(m))
+            comps += [(0, i, sg, bd, 0.0, np.zeros(m)) for i, sg, bd in fam.items]
         elif isinstance(fam, MotionFunctions) and fam.speed is not None:
             for _, fn in fam.items:
                 lin = getattr(fn, "linear", None)
                 row = None if lin is None else _constant_rate(pr, lin[0])
-                if row is None:
+                if lin is None or row is None:
                     return None
-                kind.append(1), ctrl.append(lin[0]), sign.append(lin[1]), bound.append(lin[2])
-                offset.append(float(pr.q0[lin[0]])), W.append(row)
+                comps.append((1, lin[0], lin[1], lin[2], float(pr.q0[lin[0]]), row))
                 postures = True
         else:
             return None
+    kind = [cp[0] for cp in comps]
+    ctrl = [cp[1] for cp in comps]
+    sign = [cp[2] for cp in comps]
+    bound = [cp[3] for cp in comps]
+    offset = [cp[4] for cp in comps]
+    W = [cp[5] for cp in comps]
     K = len(kind)
     if control is not None:
         Pc, Pcn, ctime = control.P, control.Pn, control.t

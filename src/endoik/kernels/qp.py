@@ -42,7 +42,7 @@ def nnls(E, f, warm, maxiter, tol):
     """``min ||E u - f||`` over ``u >= 0`` (Lawson and Hanson), from the passive set
     ``warm`` (bool per column; its columns whose least-squares values are not positive are
     dropped first). Returns ``u`` and whether it converged within ``maxiter`` steps."""
-    n, m = E.shape
+    m = E.shape[1]
     u = np.zeros(m)
     passive = warm.copy()
     for _ in range(m + 1):  # the warm start: a passive set with a positive solution
@@ -103,7 +103,7 @@ def _passive_lstsq(E, f, passive):
     rhs = sub.T @ f
     try:  # the normal equations (small, positive definite while the columns are independent)
         sol = np.linalg.solve(gram, rhs)
-    except Exception:  # noqa: BLE001 (a singular system: the least-squares solution)
+    except Exception:  # a singular system: the least-squares solution
         sol = np.linalg.lstsq(sub, f)[0]
     z = np.zeros(m)
     for a in range(idx.size):
