@@ -53,7 +53,7 @@ class LinearRows:
         pr = bc.problem
         self.b = int(pr.b) if pr.m else 0
         K = len(bc.labels)
-        width = max(pack[6].shape[0], pack[11].shape[0], 1)
+        width = max(pack[6].shape[1], pack[11].shape[1], 1)
         self.G = np.zeros((K, width))
         self.Mg = np.zeros((K, width))
         self.top = np.zeros(K)
@@ -100,7 +100,7 @@ class LinearRows:
 
 def _samples(pack: tuple[Array, ...]) -> list[int]:
     kind = pack[0]
-    return [pack[6].shape[0] if kd == 0 else pack[11].shape[0] if kd == 1 else 1
+    return [pack[6].shape[1] if kd == 0 else pack[11].shape[1] if kd == 1 else 1
             for kd in kind]
 
 
@@ -183,11 +183,14 @@ def _pack(bc: BoundConstraints) -> tuple[Array, ...] | None:
         Sq, P, Phi, Dphi, dtf, ftime = quad, sp.P, sp.Phi, sp.Dphi, sp.dt, sp.t
     Wm = np.array(W, dtype=np.float64).reshape(K, m) if m else np.zeros((K, 1))
     f8 = np.ascontiguousarray
-    return (np.array(kind, np.int64), np.array(ctrl, np.int64), np.array(sign), np.array(bound),
-            np.array(offset), f8(Wm), f8(Pc, dtype=np.float64), f8(Pcn, dtype=np.float64),
-            f8(ctime, dtype=np.float64), np.array([float(cdt)]), f8(d2, dtype=np.float64),
-            f8(Sq), np.sqrt(np.einsum("jl,jl->j", Sq, Sq)), f8(P), f8(Phi), f8(Dphi), f8(dtf),
-            np.array([GAIN_SLACK]), f8(ftime))
+    def table(a: Any) -> Array:  # (samples, b) -> (b, samples), contiguous
+        return f8(np.asarray(a, dtype=np.float64).reshape(-1, bw).T)
+
+    return (np.array(kind, np.int64), np.array(ctrl, np.int64), np.array(sign, np.float64),
+            np.array(bound, np.float64), np.array(offset, np.float64), f8(Wm), table(Pc),
+            f8(Pcn, dtype=np.float64), f8(ctime, dtype=np.float64), np.array([float(cdt)]),
+            f8(d2, dtype=np.float64), table(Sq), np.sqrt(np.einsum("jl,jl->j", Sq, Sq)),
+            table(P), table(Phi), table(Dphi), f8(dtf), np.array([GAIN_SLACK]), f8(ftime))
 
 
 def _constant_rate(problem: Any, a: int) -> Array | None:

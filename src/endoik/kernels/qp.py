@@ -15,15 +15,17 @@ programme of Lawson and Hanson (``H = L L'``: ``min ||z||`` in ``z = L' dc + L^-
 solved by their non-negative least squares (:func:`nnls`), warm-started from the rows
 active at the previous solve.
 
-Packed description ``D`` (a tuple of arrays), per component ``k`` (``K`` of them):
-``kind`` (0 control bound, 1 posture bound, 2 static joint), ``ctrl`` (the control of a
+Packed description ``D`` (a tuple of arrays, in this order), per component ``k`` (``K`` of
+them): ``kind`` (0 control bound, 1 posture bound, 2 static joint), ``ctrl`` (the control of a
 control bound, the column of a static joint), ``sign``, ``bound``, ``offset`` (the posture's
-start value), ``W`` (K, m) the posture's constant rate row ``G_a``; the control grid
-``Pc`` (Kc, b) with row norms ``Pcn``, times ``ctime``, spacing ``cdt`` and the bounds
-``d2`` of ``|phi_j''|``; the check grid's quadrature ``Sq`` (N+1, b) (``q_a(t_j) = q_a(0) +
-sum_i G_ai Sq_j lambda_i``) with row norms ``Sqn``, basis values ``P`` (N+1, b), interval
-maxima ``Phi`` (N, b), variation bounds ``Dphi`` (N, b), spacings ``dtf`` (N,), times
-``ftime`` (N+1,); and ``gain`` (1,), the speed bound's slack.
+start value), ``W`` (K, m) the posture's constant rate row ``G_a``; the control grid's basis
+values ``Pc'`` (b, Kc) with their norms per sample ``Pcn``, times ``ctime``, spacing ``cdt``
+(1,) and the bounds ``d2`` of ``|phi_j''|``; the check grid's quadrature ``Sq'`` (b, N+1)
+(``q_a(t_j) = q_a(0) + sum_i G_ai Sq_j lambda_i``) with its norms ``Sqn``, basis values
+``P'`` (b, N+1), interval maxima ``Phi'`` (b, N), variation bounds ``Dphi'`` (b, N),
+spacings ``dtf`` (N,); ``gain`` (1,), the speed bound's slack; and the times ``ftime``
+(N+1,). Tables are stored transposed (basis function by sample) so that the products run
+along the samples.
 """
 
 import math
@@ -41,18 +43,17 @@ QP_FAILED = 2
 def nnls(E, f, warm, maxiter, tol):
     """``min ||E u - f||`` over ``u >= 0`` (Lawson and Hanson), from the passive set
     ``warm`` (bool per column; its columns whose least-squares values are not positive are
-    dropped first). Returns ``u`` and whether it converged within ``maxiter`` steps."""
-    m = E.shape[1]
+    dropped first). A column within ``1e-10`` (relative) of the span of the passive ones does
+    not enter (their least-squares problem stays of full rank). Returns ``u`` and whether it
+    converged within ``maxiter`` steps."""
+    n, m = E.shape
     u = np.zeros(m)
     passive = warm.copy()
+    Q = np.zeros((n, 0))
     for _ in range(m + 1):  # the warm start: a passive set with a positive solution
-        cnt = 0
-        for j in range(m):
-            if passive[j]:
-                cnt += 1
-        if cnt == 0:
+        if not np.any(passive):
             break
-        z = _passive_lstsq(E, f, passive)
+        z, Q = _passive_lstsq(E, f, passive)
         bad = False
         for j in range(m):
             if passive[j] and z[j] <= tol:
@@ -61,19 +62,18 @@ def nnls(E, f, warm, maxiter, tol):
         if not bad:
             u[:] = z
             break
+    if not np.any(passive):
+        Q = np.zeros((n, 0))
+    barred = np.zeros(m, np.bool_)
     for _ in range(maxiter):
         w = E.T @ (f - E @ u)
-        j_best = -1
-        w_best = tol
-        for j in range(m):
-            if not passive[j] and w[j] > w_best:
-                w_best = w[j]
-                j_best = j
+        j_best = _entering(E, w, passive, barred, tol, Q)
         if j_best < 0:
             return u, True
         passive[j_best] = True
+        barred[:] = False
         for _inner in range(3 * m + 3):
-            z = _passive_lstsq(E, f, passive)
+            z, Q = _passive_lstsq(E, f, passive)
             alpha = 2.0
             for j in range(m):
                 if passive[j] and z[j] <= tol:
@@ -92,23 +92,42 @@ def nnls(E, f, warm, maxiter, tol):
 
 
 @njit(cache=True)
+def _entering(E, w, passive, barred, tol, Q):
+    """The column of largest ``w > tol`` outside the passive set that is not (nearly) in the
+    span of the passive columns (``Q`` an orthonormal basis of it; those in it get barred);
+    -1 for none."""
+    m = E.shape[1]
+    while True:
+        j_best = -1
+        w_best = tol
+        for j in range(m):
+            if not passive[j] and not barred[j] and w[j] > w_best:
+                w_best = w[j]
+                j_best = j
+        if j_best < 0 or Q.shape[1] == 0:
+            return j_best
+        col = np.ascontiguousarray(E[:, j_best])
+        res = col - Q @ (Q.T @ col)
+        if math.sqrt(np.sum(res * res)) > 1e-10 * math.sqrt(np.sum(col * col)):
+            return j_best
+        barred[j_best] = True
+
+
+@njit(cache=True)
 def _passive_lstsq(E, f, passive):
-    """The least-squares ``u`` of ``E[:, P] u_P = f`` (zero outside ``P``)."""
+    """The least-squares ``u`` of ``E[:, P] u_P = f`` (zero outside ``P``), by QR, and the
+    orthonormal basis ``Q`` of the passive columns."""
     n, m = E.shape
     idx = np.nonzero(passive)[0]
     sub = np.empty((n, idx.size))
     for a in range(idx.size):
         sub[:, a] = E[:, idx[a]]
-    gram = sub.T @ sub
-    rhs = sub.T @ f
-    try:  # the normal equations (small, positive definite while the columns are independent)
-        sol = np.linalg.solve(gram, rhs)
-    except Exception:  # a singular system: the least-squares solution
-        sol = np.linalg.lstsq(sub, f)[0]
+    Q, Rm = np.linalg.qr(sub)
+    sol = np.linalg.solve(Rm, Q.T @ f)
     z = np.zeros(m)
     for a in range(idx.size):
         z[idx[a]] = sol[a]
-    return z
+    return z, np.ascontiguousarray(Q)
 
 
 @njit(cache=True)
@@ -123,7 +142,7 @@ def qp(H, f, A, b, warm):
     L = np.linalg.cholesky(0.5 * (H + H.T))
     ft = np.linalg.solve(L, f)
     At = np.linalg.solve(L, A.T)  # columns: the rows of A L^-T
-    E = np.zeros((s + 1, R))
+    E = np.zeros((s + 1, R))  # columns: the rows of the least-distance programme
     scale = np.ones(R)
     for k in range(R):
         nk = math.sqrt(np.sum(At[:, k] ** 2))
@@ -152,8 +171,8 @@ def qp(H, f, A, b, warm):
 def _sizes(D):
     """The samples per component: the control grid, the check grid, one (static)."""
     kind = D[0]
-    Kc = D[6].shape[0]
-    Nf = D[11].shape[0]
+    Kc = D[6].shape[1]
+    Nf = D[11].shape[1]
     out = np.empty(kind.size, np.int64)
     for k in range(kind.size):
         out[k] = Kc if kind[k] == 0 else (Nf if kind[k] == 1 else 1)
@@ -161,32 +180,60 @@ def _sizes(D):
 
 
 @njit(cache=True)
+def _products(T, c, b, need):
+    """``V[i] = T' lambda_i`` (samples,) for each control ``i`` with ``need[i]`` (``T`` the
+    table (b, samples))."""
+    m = need.size
+    n = T.shape[1]
+    V = np.zeros((m, n))
+    for i in range(m):
+        if need[i]:
+            row = V[i]
+            for l in range(b):
+                a = c[i * b + l]
+                if a != 0.0:
+                    tl = T[l]
+                    for j in range(n):
+                        row[j] += a * tl[j]
+    return V
+
+
+@njit(cache=True)
 def values(c, D, b, G):
     """The rows' values ``g`` at ``c`` into ``G`` (K, samples): linear in ``c``."""
     kind, ctrl, sign, bound, offset, W = D[0], D[1], D[2], D[3], D[4], D[5]
-    Pc, Sq = D[6], D[11]
     m = W.shape[1]
+    needc = np.zeros(m, np.bool_)
+    needq = np.zeros(m, np.bool_)
     for k in range(kind.size):
         if kind[k] == 0:
-            i = ctrl[k]
-            for j in range(Pc.shape[0]):
-                acc = 0.0
-                for l in range(b):
-                    acc += Pc[j, l] * c[i * b + l]
-                G[k, j] = sign[k] * (acc - bound[k])
+            needc[ctrl[k]] = True
         elif kind[k] == 1:
-            for j in range(Sq.shape[0]):
-                acc = 0.0
-                for i in range(m):
-                    wi = W[k, i]
-                    if wi != 0.0:
-                        part = 0.0
-                        for l in range(b):
-                            part += Sq[j, l] * c[i * b + l]
-                        acc += wi * part
-                G[k, j] = sign[k] * (offset[k] + acc - bound[k])
+            for i in range(m):
+                if W[k, i] != 0.0:
+                    needq[i] = True
+    Vc = _products(D[6], c, b, needc)
+    Vq = _products(D[11], c, b, needq)
+    Kc, Nq = Vc.shape[1], Vq.shape[1]
+    for k in range(kind.size):
+        sg = sign[k]
+        if kind[k] == 0:
+            v = Vc[ctrl[k]]
+            bd = bound[k]
+            for j in range(Kc):
+                G[k, j] = sg * (v[j] - bd)
+        elif kind[k] == 1:
+            base = sg * (offset[k] - bound[k])
+            for j in range(Nq):
+                G[k, j] = base
+            for i in range(m):
+                wi = sg * W[k, i]
+                if wi != 0.0:
+                    v = Vq[i]
+                    for j in range(Nq):
+                        G[k, j] += wi * v[j]
         else:
-            G[k, 0] = sign[k] * (c[ctrl[k]] - bound[k])
+            G[k, 0] = sg * (c[ctrl[k]] - bound[k])
 
 
 @njit(cache=True)
@@ -205,32 +252,23 @@ def _rise(g, n, curv, out):
 
 @njit(cache=True)
 def _speed_terms(c, D, b):
-    """Per check interval ``max ||u||`` (N,), ``max |u_i(t) - u_i(end)|`` (N, m), and the
-    controls at the samples (N+1, m) (see :class:`endoik.constraints.speed.Speed`)."""
-    W, P, Phi, Dphi = D[5], D[13], D[14], D[15]
+    """Per check interval ``max ||u||`` (N,), ``max |u_i(t) - u_i(end)|`` (m, N), and the
+    controls at the samples (m, N+1) (see :class:`endoik.constraints.speed.Speed`)."""
+    W = D[5]
     m = W.shape[1]
-    N = Phi.shape[0]
+    absc = np.abs(c)
+    every = np.ones(m, np.bool_)
+    mx = _products(D[14], absc, b, every)
+    Dm = _products(D[15], absc, b, every)
+    u = _products(D[13], c, b, every)
+    N = mx.shape[1]
     U = np.zeros(N)
-    Dm = np.zeros((N, m))
-    u = np.zeros((N + 1, m))
-    for k in range(N):
-        tot = 0.0
-        for i in range(m):
-            mx = 0.0
-            dv = 0.0
-            for l in range(b):
-                a = abs(c[i * b + l])
-                mx += Phi[k, l] * a
-                dv += Dphi[k, l] * a
-            tot += mx * mx
-            Dm[k, i] = dv
-        U[k] = math.sqrt(tot)
-    for j in range(N + 1):
-        for i in range(m):
-            acc = 0.0
-            for l in range(b):
-                acc += P[j, l] * c[i * b + l]
-            u[j, i] = acc
+    for i in range(m):
+        row = mx[i]
+        for q in range(N):
+            U[q] += row[q] * row[q]
+    for q in range(N):
+        U[q] = math.sqrt(U[q])
     return U, Dm, u
 
 
@@ -239,20 +277,39 @@ def _slopes(k, D, U, Dm, u, lo, hi):
     """:meth:`Speed.slopes` of a posture bound with a constant ``w = sign G_a``."""
     sign, W, gain = D[2], D[5], D[17][0]
     m = W.shape[1]
+    nz = np.nonzero(W[k])[0]
     wn = 0.0
     for i in range(m):
         wn += W[k, i] * W[k, i]
     wn = math.sqrt(wn)
     N = U.shape[0]
+    if nz.size == 1:  # one control drives the posture (a driven joint): no inner sum
+        i = nz[0]
+        aw = gain * abs(W[k, i])
+        sw = sign[k] * W[k, i]
+        gw = gain * wn
+        Di, ui = Dm[i], u[i]
+        for q in range(N):
+            simple = gw * U[q]
+            va = aw * Di[q]
+            wa = sw * ui[q]
+            wb = sw * ui[q + 1]
+            lo_q = max(-simple, max(wa - va, wb - va))
+            hi_q = min(simple, min(wa + va, wb + va))
+            if lo_q > hi_q:
+                lo_q, hi_q = -simple, simple
+            lo[q] = lo_q
+            hi[q] = hi_q
+        return
     for q in range(N):
         simple = gain * wn * U[q]
         va = 0.0
         wa = 0.0
         wb = 0.0
-        for i in range(m):
-            va += abs(W[k, i]) * Dm[q, i]
-            wa += sign[k] * W[k, i] * u[q, i]
-            wb += sign[k] * W[k, i] * u[q + 1, i]
+        for i in nz:
+            va += abs(W[k, i]) * Dm[i, q]
+            wa += sign[k] * W[k, i] * u[i, q]
+            wb += sign[k] * W[k, i] * u[i, q + 1]
         va *= gain
         lo_q = max(-simple, max(wa - va, wb - va))
         hi_q = min(simple, min(wa + va, wb + va))
@@ -340,19 +397,19 @@ def _posture_check(g, n, lo, hi, dt, t, Mg, top, at, k):
 def gradient(D, k, j, b, s, row):
     """The gradient ``dg/dc`` of sample ``j`` of component ``k`` into ``row``; returns its
     norm."""
-    kind, ctrl, sign, W, Pc, Sq = D[0], D[1], D[2], D[5], D[6], D[11]
+    kind, ctrl, sign, W, PcT, SqT = D[0], D[1], D[2], D[5], D[6], D[11]
     m = W.shape[1]
     for a in range(s):
         row[a] = 0.0
     if kind[k] == 0:
         i = ctrl[k]
         for l in range(b):
-            row[i * b + l] = sign[k] * Pc[j, l]
+            row[i * b + l] = sign[k] * PcT[l, j]
     elif kind[k] == 1:
         for i in range(m):
             if W[k, i] != 0.0:
                 for l in range(b):
-                    row[i * b + l] = sign[k] * W[k, i] * Sq[j, l]
+                    row[i * b + l] = sign[k] * W[k, i] * SqT[l, j]
     else:
         row[ctrl[k]] = sign[k]
     acc = 0.0
