@@ -72,9 +72,9 @@ class LinearRows:
 
     def max_value(self) -> float:
         """The largest row value at the last :meth:`evaluate` (no margin)."""
-        n = _samples(self.pack)
-        return max((float(np.max(self.G[k, :n[k]])) for k in range(len(n))),
-                   default=-np.inf)
+        from endoik.kernels.qp import largest
+
+        return float(largest(self.pack, self.G))
 
     def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                        NDArray[np.int64],
@@ -96,12 +96,6 @@ class LinearRows:
         kind, ctime, ftime = self.pack[0], self.pack[8], self.pack[18]
         return np.array([ctime[jj] if kind[kk] == 0 else ftime[jj] if kind[kk] == 1
                          else np.nan for kk, jj in zip(k, j, strict=True)])
-
-
-def _samples(pack: tuple[Array, ...]) -> list[int]:
-    kind = pack[0]
-    return [pack[6].shape[1] if kd == 0 else pack[11].shape[1] if kd == 1 else 1
-            for kd in kind]
 
 
 def linear_rows(problem: Any, cons: list[Any], factor: int) -> LinearRows | None:

@@ -445,13 +445,15 @@ def _row_norms(W):
 @njit(cache=True)
 def _violators(D, Gt, Mg, thr, wk, wj, nw, cap, wn):
     """Per run of consecutive samples of one component whose ``(g + margin) / ||dg/dc||``
-    exceeds ``thr``, its largest, appended to the working set ``wk``, ``wj`` (of ``nw``)
-    unless there already; returns the new size, -1 for a violated row without gradient, -2
-    past ``cap``."""
+    exceeds ``thr``: its largest, two samples either side of it and samples at 4, 8, 16, ...
+    from it within the run, appended to the working set ``wk``, ``wj`` (of ``nw``) unless
+    there already; returns the new size, -1 for a violated row without gradient, -2 past
+    ``cap``."""
     n_k = _sizes(D)
     for k in range(n_k.size):
         j_best = -1
         v_best = thr
+        j_first = -1
         for j in range(n_k[k] + 1):
             v = -math.inf
             if j < n_k[k]:
@@ -462,24 +464,41 @@ def _violators(D, Gt, Mg, thr, wk, wj, nw, cap, wn):
                 elif raw > thr:
                     return -1
             if v > thr:
+                if j_first < 0:
+                    j_first = j
                 if v > v_best:
                     v_best = v
                     j_best = j
-            elif j_best >= 0:  # the run ended: its worst sample and two either side
-                for jj in range(max(j_best - 2, 0), min(j_best + 3, n_k[k])):
-                    seen = False
-                    for q in range(nw):
-                        if wk[q] == k and wj[q] == jj:
-                            seen = True
-                    if not seen and _norm_at(D, k, jj, wn) > 0.0:
-                        if nw >= cap:
-                            return -2
-                        wk[nw] = k
-                        wj[nw] = jj
-                        nw += 1
+            elif j_best >= 0:  # the run [j_first, j) ended
+                for off in range(-2, 3):
+                    nw = _add(D, k, j_best + off, j_first, j, wk, wj, nw, cap, wn)
+                step = 4
+                while step < j - j_first:
+                    nw = _add(D, k, j_best + step, j_first, j, wk, wj, nw, cap, wn)
+                    nw = _add(D, k, j_best - step, j_first, j, wk, wj, nw, cap, wn)
+                    step *= 2
+                if nw < 0:
+                    return nw
                 j_best = -1
+                j_first = -1
                 v_best = thr
     return nw
+
+
+@njit(cache=True)
+def _add(D, k, jj, lo, hi, wk, wj, nw, cap, wn):
+    """Sample ``jj`` of component ``k`` into the working set when in ``[lo, hi)``, with a
+    gradient, and not there yet; -2 past ``cap`` (and kept negative)."""
+    if nw < 0 or jj < lo or jj >= hi or not _norm_at(D, k, jj, wn) > 0.0:
+        return nw
+    for q in range(nw):
+        if wk[q] == k and wj[q] == jj:
+            return nw
+    if nw >= cap:
+        return -2
+    wk[nw] = k
+    wj[nw] = jj
+    return nw + 1
 
 
 @njit(cache=True)
@@ -552,3 +571,14 @@ def _none_violated(D, Gt, Mg, wn):
             if Gt[k, j] + Mg[k, j] > 1e-12 * max(nrm, 1e-300):
                 return False
     return True
+
+
+@njit(cache=True)
+def largest(D, G):
+    """The largest row value in ``G`` (no margin), -inf without rows."""
+    n_k = _sizes(D)
+    out = -math.inf
+    for k in range(n_k.size):
+        for j in range(n_k[k]):
+            out = max(out, G[k, j])
+    return out
