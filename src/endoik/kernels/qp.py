@@ -582,3 +582,43 @@ def largest(D, G):
         for j in range(n_k[k]):
             out = max(out, G[k, j])
     return out
+
+
+@njit(cache=True)
+def free_step(J, e, h, kappa, M, Minv, inverse):
+    """The free minimiser of (12), ``kappa ||dc||_M^2 + ||J dc + h e||^2`` (``inverse`` 0:
+    SRI, 1: the pseudo-inverse, kappa 0; 2: the transpose, ``||dc + h M^-1 J' e||_M^2``),
+    and the QP's ``H``, ``f`` for :func:`linear_step`."""
+    r = J.shape[0]
+    if inverse == 2:
+        dc = -h * (Minv @ (J.T @ e))
+        return dc, 2.0 * M, -2.0 * (M @ dc)
+    kap = 0.0 if inverse == 1 else kappa
+    JMi = J @ Minv
+    D = JMi @ J.T
+    for a in range(r):
+        D[a, a] += kap
+    rhs = h * e
+    z = np.linalg.lstsq(D, rhs)[0] if kap == 0.0 else np.linalg.solve(D, rhs)
+    dc = -(JMi.T @ z)
+    JtJ = J.T @ J
+    kq = kap
+    if kq <= 0.0:
+        kq = 1e-10 * max(1.0, np.trace(JtJ))
+    return dc, 2.0 * (kq * M + JtJ), 2.0 * h * (J.T @ e)
+
+
+@njit(cache=True)
+def near(D, G, gap, rk, rj):
+    """The samples whose value ``G`` is above ``-gap``, with a gradient, into ``rk``, ``rj``
+    (component, sample); returns their number (at most ``rk.size``)."""
+    n_k = _sizes(D)
+    wn = _row_norms(D[5])
+    cnt = 0
+    for k in range(n_k.size):
+        for j in range(n_k[k]):
+            if G[k, j] > -gap and _norm_at(D, k, j, wn) > 0.0 and cnt < rk.size:
+                rk[cnt] = k
+                rj[cnt] = j
+                cnt += 1
+    return cnt

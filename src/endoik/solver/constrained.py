@@ -34,10 +34,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.constraints import Constraint, bind, resolve
+from endoik.constraints.linear import LinearRows, linear_rows
 from endoik.errors import InvalidTypeError
 from endoik.problem.problem import Problem
 from endoik.solver.constrained_iteration import Iteration, summary
-from endoik.solver.constrained_linear import linear_run
+from endoik.solver.constrained_linear import checked, linear_run
 from endoik.solver.constrained_step import ACTIVE_TOL, StepOptions, step_options
 from endoik.solver.messages import Facts, constrained_message
 from endoik.solver.objectives import MinNorm
@@ -148,14 +149,15 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
     compile_s = problem._engine.take_load_s()
     t_start = time.perf_counter()
     if obj is None:
-        fast = linear_run(problem, cons, settings, st, yd, c_start)
-        if fast is not None:  # the compiled path: linear constraints, converged and verified
+        lr = linear_rows(problem, cons, st.factor) if cons else None
+        plain = _plain(problem, cons, settings, st, (yd, c_start, t_start, compile_s), lr)
+        if plain is not None:
+            return plain
+        fast = linear_run(problem, cons, settings, st, yd, c_start) if lr is not None else None
+        if fast is not None:  # the compiled path: linear constraints, decided there
             return _result(fast, settings, c_start,  # type: ignore[arg-type]
                            (time.perf_counter() - t_start, compile_s),
                            (fast.delta, fast.refinements), None)
-        plain = _plain(problem, cons, settings, st, (yd, c_start, t_start, compile_s))
-        if plain is not None:
-            return plain
     run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
     delta, refinements = _verified(run, problem, cons, settings)
@@ -194,12 +196,14 @@ def _verified(run: Iteration, problem: Problem, cons: list[Constraint],
 
 
 def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: StepOptions,
-           at: tuple[Array, Array, float, float]) -> ConstrainedResult | None:
+           at: tuple[Array, Array, float, float],
+           lr: LinearRows | None = None) -> ConstrainedResult | None:
     """The solve of :func:`endoik.solve` without the constraints (the compiled loop, its
     verification, refinement and ``div_bound``), when its motion keeps every constraint and
     it converged, or when no constraint comes within :data:`ACTIVE_TOL` of its bound along
     it whatever its status: where no constraint is near, the constrained solve is the plain
-    one. None otherwise (the constrained iteration then runs from the start)."""
+    one. None otherwise (the constrained iteration then runs from the start). ``lr``: the
+    constraints' rows when they are linear in ``c`` (their check compiled)."""
     from endoik.solver.solver import solve
 
     yd, c_start, t_start, compile_s = at
@@ -210,13 +214,16 @@ def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: StepOpt
         max_refinements=settings.max_refinements))
     if not np.all(np.isfinite(res.c)):
         return None
-    pr = problem.refined(res.problem.steps)
-    bc = bind(pr, cons, factor=st.factor)
+    if lr is not None and res.problem.steps == problem.steps:  # the compiled check
+        pr, bc = problem, checked(lr)
+    else:
+        pr = problem.refined(res.problem.steps)
+        bc = bind(pr, cons, factor=st.factor)
     vals, _ats = bc.check(res.c)
     kept = res.status == Status.CONVERGED and bool(np.all(vals <= st.ctol))
     if not (kept or bool(np.all(vals < -ACTIVE_TOL))):
         return None
-    run = Iteration(pr, bc, None, st, yd, res.c)
+    run = Iteration(pr, bc, None, st, yd, res.c)  # type: ignore[arg-type]
     run.status, run.it, run.evals = res.status, res.iterations, res.evaluations + run.evals
     run.hist = [float(x) for x in res.error_norms]
     run.hk = float(res.details.get("h_final", st.h))

@@ -23,13 +23,13 @@ from numpy.typing import NDArray
 
 from endoik.constraints import Rows
 from endoik.constraints.linear import LinearRows, linear_rows
-from endoik.solver.constrained_step import StepOptions
+from endoik.solver.constrained_step import ACTIVE_TOL, StepOptions, kkt_direction
 from endoik.solver.options import divergence_bound
 from endoik.solver.result import Settings
 from endoik.solver.verify import Grid, discretisation_error, next_grid
 from endoik.status import Status
 
-__all__ = ["LinearRun", "linear_run"]
+__all__ = ["LinearRun", "checked", "linear_run"]
 
 Array = NDArray[np.float64]
 
@@ -57,6 +57,23 @@ class _Checked:
 
     def describe(self) -> list[dict[str, Any]]:
         return self.lr.bc.describe()
+
+
+def checked(lr: LinearRows) -> Any:
+    """The bound list of ``lr`` as a result reads it (labels, owners, describe), its check the
+    compiled one.
+
+    Parameters
+    ----------
+    lr : LinearRows
+        The packed rows.
+
+    Returns
+    -------
+    object
+        The bound list.
+    """
+    return _Checked(lr)
 
 
 @dataclass
@@ -91,6 +108,8 @@ class LinearRun:
     binding: list[str] = field(default_factory=list)
     why: str = ""
     obj: None = None
+    M: Array = field(default_factory=lambda: np.zeros((0, 0)))
+    Minv: Array = field(default_factory=lambda: np.zeros((0, 0)))
     delta: float = 0.0
     refinements: int = 0
 
@@ -126,14 +145,19 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
     lr.warm_k, lr.warm_j = np.zeros(0, np.int64), np.zeros(0, np.int64)
     task = problem.task
     yd_task = np.zeros(problem.dim) if task is not None else yd
-    run = LinearRun(problem, st, _Checked(lr), c0.copy(), *_evaluated(problem, c0, yd),
+    run = LinearRun(problem, st, checked(lr), c0.copy(), *_evaluated(problem, c0, yd),
                     yd=yd, yd_task=yd_task, hk=st.h, evals=1)
+    run.M = np.ascontiguousarray(problem.M, dtype=np.float64)
+    run.Minv = np.ascontiguousarray(problem.Minv, dtype=np.float64)
     tol = st.tol
     t0 = time.perf_counter()
     while True:
         if not _iterate(run, lr, tol, t0):
             return None
         if not settings.verify:
+            return run
+        if run.status != Status.CONVERGED:  # a local minimum: its estimate, no refinement
+            run.delta = discretisation_error(problem, run.c, yd)
             return run
         err = float(np.linalg.norm(run.y - yd_task))
         delta = discretisation_error(problem, run.c, yd)
@@ -151,7 +175,7 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
 
 def _evaluated(problem: Any, c: Array, yd: Array) -> tuple[Array, Array, Array]:
     """``(y, raw, J)`` at ``c``: with a task the task error (target zero) and its Jacobian."""
-    raw, J = problem.kinematics_and_jacobian(c)
+    _, raw, J = problem.engine.forward(c, True)
     task = problem.task
     if task is None or not np.all(np.isfinite(raw)):
         return raw, raw, J
@@ -179,12 +203,35 @@ def _iterate(run: LinearRun, lr: LinearRows, tol: float, t0: float) -> bool:
             return True
         hist = run.hist[start:]
         if run.it >= st.max_iter or (
-                st.time_limit is not None and time.perf_counter() - t0 > st.time_limit) or (
-                len(hist) > st.window and
-                hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300)):
+                st.time_limit is not None and time.perf_counter() - t0 > st.time_limit):
             return False
-        if not _advance(run, lr, e, err):
-            return False
+        if len(hist) > st.window and \
+                hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300):
+            return _boundary(run, lr, e, err)
+        if not _advance(run, lr, e, err):  # below h_min: decided only at a boundary KKT point
+            return run.hk < st.h_min and _boundary(run, lr, e, err, underflow=True)
+
+
+def _boundary(run: LinearRun, lr: LinearRows, e: Array, err: float, *,
+              underflow: bool = False) -> bool:
+    """A stall: at a KKT point of ``||e||^2`` on the constraints' boundary (positive
+    multipliers, :func:`~endoik.solver.constrained_step.kkt_direction`) the status
+    ``local_minimum``, as the general path gives it; elsewhere False (the general path, which
+    may move on from there, decides)."""
+    kind, _ = kkt_direction(run.J, e, lr.near(ACTIVE_TOL))
+    if kind != "boundary":
+        return False
+    run.status = Status.LOCAL_MINIMUM
+    if underflow:  # as the general path words a step below h_min there
+        run.why = (f": no step lowers ||e|| = {err:.3g} within the "
+                   "constraints, at a KKT point of ||e||^2 on their "
+                   "boundary (positive multipliers), from this start")
+        return True
+    run.why = (f": ||e|| = {err:.3g} stopped decreasing above tol = "
+               f"{run.st.tol:g} at a KKT point of ||e||^2 on the constraints' "
+               "boundary (positive multipliers: every feasible direction "
+               "that would lower ||e|| is blocked), from this start")
+    return True
 
 
 def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
@@ -224,16 +271,8 @@ def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
 def _free(run: LinearRun, e: Array, h: float) -> tuple[Array, Array, Array]:
     """The free minimiser of (12), ``kappa ||dc||_M^2 + ||J dc + h e||^2``, and the QP's
     ``(H, f)`` (the transpose: ``||dc + h M^-1 J' e||_M^2``)."""
-    st, J = run.st, run.J
-    M, Minv = np.asarray(run.problem.M, float), np.asarray(run.problem.Minv, float)
-    if st.inverse == "transpose":
-        dc = -h * (Minv @ (J.T @ e))
-        return dc, 2.0 * M, -2.0 * (M @ dc)
-    kappa = 0.0 if st.inverse == "pinv" else st.kappa
-    JMi = J @ Minv
-    D = JMi @ J.T + kappa * np.eye(J.shape[0])
-    rhs = h * e
-    z = np.linalg.lstsq(D, rhs, rcond=None)[0] if kappa == 0.0 else np.linalg.solve(D, rhs)
-    dc = -(JMi.T @ z)
-    kq = kappa if kappa > 0 else 1e-10 * max(1.0, float(np.trace(J.T @ J)))
-    return dc, 2.0 * (kq * M + J.T @ J), 2.0 * h * (J.T @ e)
+    from endoik.kernels.qp import free_step
+
+    st = run.st
+    code = {"sri": 0, "pinv": 1, "transpose": 2}.get(st.inverse, 0)
+    return free_step(np.ascontiguousarray(run.J), e, h, st.kappa, run.M, run.Minv, code)
