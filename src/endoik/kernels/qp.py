@@ -1,0 +1,624 @@
+"""Compiled constrained step: eq. (12) minimised under constraints linear in ``c``.
+
+For the constraints that are linear in the unknowns (bounds on static joints, control bounds
+at sample times, bounds on postures whose rate ``G`` row is constant, such as driven arm
+joints), the rows ``g(c) <= 0`` on the check grid are ``g = A c - b`` with a fixed ``A``;
+only the between-sample margins depend on ``c``. This module evaluates those rows and their
+margins from a packed description (:func:`evaluate`, written by
+:mod:`endoik.constraints.linear`) and solves the step's quadratic programme
+
+    min  dc' H dc / 2 + f' dc   s.t.   A_w dc <= r_w
+
+over a working set ``w`` of rows: the rows the free step violates, grown by the rows the
+solution violates until none is (:func:`linear_step`). Each QP is the least-distance
+programme of Lawson and Hanson (``H = L L'``: ``min ||z||`` in ``z = L' dc + L^-1 f``)
+solved by their non-negative least squares (:func:`nnls`), warm-started from the rows
+active at the previous solve.
+
+Packed description ``D`` (a tuple of arrays, in this order), per component ``k`` (``K`` of
+them): ``kind`` (0 control bound, 1 posture bound, 2 static joint), ``ctrl`` (the control of a
+control bound, the column of a static joint), ``sign``, ``bound``, ``offset`` (the posture's
+start value), ``W`` (K, m) the posture's constant rate row ``G_a``; the control grid's basis
+values ``Pc'`` (b, Kc) with their norms per sample ``Pcn``, times ``ctime``, spacing ``cdt``
+(1,) and the bounds ``d2`` of ``|phi_j''|``; the check grid's quadrature ``Sq'`` (b, N+1)
+(``q_a(t_j) = q_a(0) + sum_i G_ai Sq_j lambda_i``) with its norms ``Sqn``, basis values
+``P'`` (b, N+1), interval maxima ``Phi'`` (b, N), variation bounds ``Dphi'`` (b, N),
+spacings ``dtf`` (N,); ``gain`` (1,), the speed bound's slack; and the times ``ftime``
+(N+1,). Tables are stored transposed (basis function by sample) so that the products run
+along the samples.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: QP outcomes of :func:`qp` and :func:`linear_step`.
+QP_OK = 0
+QP_INFEASIBLE = 1
+QP_FAILED = 2
+
+
+@njit(cache=True)
+def nnls(E, f, warm, maxiter, tol):
+    """``min ||E u - f||`` over ``u >= 0`` (Lawson and Hanson), from the passive set
+    ``warm`` (bool per column; its columns whose least-squares values are not positive are
+    dropped first). A column within ``1e-10`` (relative) of the span of the passive ones does
+    not enter (their least-squares problem stays of full rank). Returns ``u`` and whether it
+    converged within ``maxiter`` steps."""
+    n, m = E.shape
+    u = np.zeros(m)
+    passive = warm.copy()
+    Q = np.zeros((n, 0))
+    for _ in range(m + 1):  # the warm start: a passive set with a positive solution
+        if not np.any(passive):
+            break
+        z, Q = _passive_lstsq(E, f, passive)
+        bad = False
+        for j in range(m):
+            if passive[j] and z[j] <= tol:
+                passive[j] = False
+                bad = True
+        if not bad:
+            u[:] = z
+            break
+    if not np.any(passive):
+        Q = np.zeros((n, 0))
+    barred = np.zeros(m, np.bool_)
+    for _ in range(maxiter):
+        w = E.T @ (f - E @ u)
+        j_best = _entering(E, w, passive, barred, tol, Q)
+        if j_best < 0:
+            return u, True
+        passive[j_best] = True
+        barred[:] = False
+        for _inner in range(3 * m + 3):
+            z, Q = _passive_lstsq(E, f, passive)
+            alpha = 2.0
+            for j in range(m):
+                if passive[j] and z[j] <= tol:
+                    a = u[j] / (u[j] - z[j]) if u[j] - z[j] > 0.0 else 0.0
+                    alpha = min(alpha, a)
+            if alpha >= 2.0:
+                u[:] = z
+                break
+            for j in range(m):
+                if passive[j]:
+                    u[j] += alpha * (z[j] - u[j])
+                    if u[j] <= tol:
+                        u[j] = 0.0
+                        passive[j] = False
+    return u, False
+
+
+@njit(cache=True)
+def _entering(E, w, passive, barred, tol, Q):
+    """The column of largest ``w > tol`` outside the passive set that is not (nearly) in the
+    span of the passive columns (``Q`` an orthonormal basis of it; those in it get barred);
+    -1 for none."""
+    m = E.shape[1]
+    while True:
+        j_best = -1
+        w_best = tol
+        for j in range(m):
+            if not passive[j] and not barred[j] and w[j] > w_best:
+                w_best = w[j]
+                j_best = j
+        if j_best < 0 or Q.shape[1] == 0:
+            return j_best
+        col = np.ascontiguousarray(E[:, j_best])
+        res = col - Q @ (Q.T @ col)
+        if math.sqrt(np.sum(res * res)) > 1e-10 * math.sqrt(np.sum(col * col)):
+            return j_best
+        barred[j_best] = True
+
+
+@njit(cache=True)
+def _passive_lstsq(E, f, passive):
+    """The least-squares ``u`` of ``E[:, P] u_P = f`` (zero outside ``P``), by QR, and the
+    orthonormal basis ``Q`` of the passive columns."""
+    n, m = E.shape
+    idx = np.nonzero(passive)[0]
+    sub = np.empty((n, idx.size))
+    for a in range(idx.size):
+        sub[:, a] = E[:, idx[a]]
+    Q, Rm = np.linalg.qr(sub)
+    sol = np.linalg.solve(Rm, Q.T @ f)
+    z = np.zeros(m)
+    for a in range(idx.size):
+        z[idx[a]] = sol[a]
+    return z, np.ascontiguousarray(Q)
+
+
+@njit(cache=True)
+def qp(H, f, A, b, warm):
+    """``min x'Hx/2 + f'x`` s.t. ``A x <= b`` for a positive definite ``H``: the least-distance
+    programme in ``z = L'x + L^-1 f`` (``H = L L'``) by :func:`nnls`. Returns ``x``, the
+    multipliers (R,) and a ``QP_*`` code; ``warm`` (bool, R) the rows to start active."""
+    s = H.shape[0]
+    R = A.shape[0]
+    x = np.zeros(s)
+    mu = np.zeros(R)
+    L = np.linalg.cholesky(0.5 * (H + H.T))
+    ft = np.linalg.solve(L, f)
+    At = np.linalg.solve(L, A.T)  # columns: the rows of A L^-T
+    E = np.zeros((s + 1, R))  # columns: the rows of the least-distance programme
+    scale = np.ones(R)
+    for k in range(R):
+        nk = math.sqrt(np.sum(At[:, k] ** 2))
+        if nk > 0.0:
+            scale[k] = 1.0 / nk
+        hk = -(b[k] + At[:, k] @ ft) * scale[k]
+        for a in range(s):
+            E[a, k] = -At[a, k] * scale[k]
+        E[s, k] = hk
+    rhs = np.zeros(s + 1)
+    rhs[s] = 1.0
+    u, ok = nnls(E, rhs, warm, 20 * (R + s + 1), 1e-14)
+    if not ok:
+        return x, mu, QP_FAILED
+    res = E @ u - rhs
+    if not res[s] < -1e-12:
+        return x, mu, QP_INFEASIBLE
+    w = -res[:s] / res[s]
+    x[:] = np.linalg.solve(L.T, w - ft)
+    for k in range(R):
+        mu[k] = u[k] / (-res[s]) * scale[k]
+    return x, mu, QP_OK
+
+
+@njit(cache=True)
+def _sizes(D):
+    """The samples per component: the control grid, the check grid, one (static)."""
+    kind = D[0]
+    Kc = D[6].shape[1]
+    Nf = D[11].shape[1]
+    out = np.empty(kind.size, np.int64)
+    for k in range(kind.size):
+        out[k] = Kc if kind[k] == 0 else (Nf if kind[k] == 1 else 1)
+    return out
+
+
+@njit(cache=True)
+def _products(T, c, b, need):
+    """``V[i] = T' lambda_i`` (samples,) for each control ``i`` with ``need[i]`` (``T`` the
+    table (b, samples))."""
+    m = need.size
+    n = T.shape[1]
+    V = np.zeros((m, n))
+    for i in range(m):
+        if need[i]:
+            row = V[i]
+            for l in range(b):
+                a = c[i * b + l]
+                if a != 0.0:
+                    tl = T[l]
+                    for j in range(n):
+                        row[j] += a * tl[j]
+    return V
+
+
+@njit(cache=True)
+def values(c, D, b, G):
+    """The rows' values ``g`` at ``c`` into ``G`` (K, samples): linear in ``c``."""
+    kind, ctrl, sign, bound, offset, W = D[0], D[1], D[2], D[3], D[4], D[5]
+    m = W.shape[1]
+    needc = np.zeros(m, np.bool_)
+    needq = np.zeros(m, np.bool_)
+    for k in range(kind.size):
+        if kind[k] == 0:
+            needc[ctrl[k]] = True
+        elif kind[k] == 1:
+            for i in range(m):
+                if W[k, i] != 0.0:
+                    needq[i] = True
+    Vc = _products(D[6], c, b, needc)
+    Vq = _products(D[11], c, b, needq)
+    Kc, Nq = Vc.shape[1], Vq.shape[1]
+    for k in range(kind.size):
+        sg = sign[k]
+        if kind[k] == 0:
+            v = Vc[ctrl[k]]
+            bd = bound[k]
+            for j in range(Kc):
+                G[k, j] = sg * (v[j] - bd)
+        elif kind[k] == 1:
+            base = sg * (offset[k] - bound[k])
+            for j in range(Nq):
+                G[k, j] = base
+            for i in range(m):
+                wi = sg * W[k, i]
+                if wi != 0.0:
+                    v = Vq[i]
+                    for j in range(Nq):
+                        G[k, j] += wi * v[j]
+        else:
+            G[k, 0] = sg * (c[ctrl[k]] - bound[k])
+
+
+@njit(cache=True)
+def _rise(g, n, curv, out):
+    """:func:`endoik.constraints.speed.rise` of ``g[:n]`` with one curvature, into ``out``."""
+    for j in range(n):
+        out[j] = 0.0
+    if curv <= 0.0:
+        return
+    for j in range(n - 1):
+        sl = max(0.0, 0.5 * curv - abs(g[j + 1] - g[j]))
+        per = sl * sl / (2.0 * curv)
+        out[j] = max(out[j], per)
+        out[j + 1] = max(out[j + 1], per)
+
+
+@njit(cache=True)
+def _speed_terms(c, D, b):
+    """Per check interval ``max ||u||`` (N,), ``max |u_i(t) - u_i(end)|`` (m, N), and the
+    controls at the samples (m, N+1) (see :class:`endoik.constraints.speed.Speed`)."""
+    W = D[5]
+    m = W.shape[1]
+    absc = np.abs(c)
+    every = np.ones(m, np.bool_)
+    mx = _products(D[14], absc, b, every)
+    Dm = _products(D[15], absc, b, every)
+    u = _products(D[13], c, b, every)
+    N = mx.shape[1]
+    U = np.zeros(N)
+    for i in range(m):
+        row = mx[i]
+        for q in range(N):
+            U[q] += row[q] * row[q]
+    for q in range(N):
+        U[q] = math.sqrt(U[q])
+    return U, Dm, u
+
+
+@njit(cache=True)
+def _slopes(k, D, U, Dm, u, lo, hi):
+    """:meth:`Speed.slopes` of a posture bound with a constant ``w = sign G_a``."""
+    sign, W, gain = D[2], D[5], D[17][0]
+    m = W.shape[1]
+    nz = np.nonzero(W[k])[0]
+    wn = 0.0
+    for i in range(m):
+        wn += W[k, i] * W[k, i]
+    wn = math.sqrt(wn)
+    N = U.shape[0]
+    if nz.size == 1:  # one control drives the posture (a driven joint): no inner sum
+        i = nz[0]
+        aw = gain * abs(W[k, i])
+        sw = sign[k] * W[k, i]
+        gw = gain * wn
+        Di, ui = Dm[i], u[i]
+        for q in range(N):
+            simple = gw * U[q]
+            va = aw * Di[q]
+            wa = sw * ui[q]
+            wb = sw * ui[q + 1]
+            lo_q = max(-simple, max(wa - va, wb - va))
+            hi_q = min(simple, min(wa + va, wb + va))
+            if lo_q > hi_q:
+                lo_q, hi_q = -simple, simple
+            lo[q] = lo_q
+            hi[q] = hi_q
+        return
+    for q in range(N):
+        simple = gain * wn * U[q]
+        va = 0.0
+        wa = 0.0
+        wb = 0.0
+        for i in nz:
+            va += abs(W[k, i]) * Dm[i, q]
+            wa += sign[k] * W[k, i] * u[i, q]
+            wb += sign[k] * W[k, i] * u[i, q + 1]
+        va *= gain
+        lo_q = max(-simple, max(wa - va, wb - va))
+        hi_q = min(simple, min(wa + va, wb + va))
+        if lo_q > hi_q:
+            lo_q, hi_q = -simple, simple
+        lo[q] = lo_q
+        hi[q] = hi_q
+
+
+@njit(cache=True)
+def margins(c, D, b, G, Mg, top, at):
+    """From the values ``G`` at ``c``: the rows' between-sample margins into ``Mg`` and, per
+    component, the bound on its largest value along the motion (``top``) and where (``at``),
+    as the families of :mod:`endoik.constraints` compute them."""
+    kind, ctrl, d2, ctime, ftime, dtf = D[0], D[1], D[10], D[8], D[18], D[16]
+    cdt = D[9][0]
+    n_k = _sizes(D)
+    N = dtf.shape[0]
+    lo = np.empty(N)
+    hi = np.empty(N)
+    r = np.empty(max(G.shape[1], 1))
+    have_speed = False
+    U = np.zeros(0)
+    Dm = np.zeros((0, 0))
+    u = np.zeros((0, 0))
+    for k in range(kind.size):
+        n = n_k[k]
+        if kind[k] == 0:
+            i = ctrl[k]
+            curv = 0.0
+            for l in range(b):
+                curv += abs(c[i * b + l]) * d2[l]
+            _rise(G[k], n, curv * cdt * cdt, r)
+            best = -math.inf
+            for j in range(n):
+                Mg[k, j] = 1.05 * r[j] + 1e-13
+                if G[k, j] + r[j] > best:
+                    best = G[k, j] + r[j]
+                    at[k] = ctime[j]
+            top[k] = best
+        elif kind[k] == 1:
+            if not have_speed:
+                U, Dm, u = _speed_terms(c, D, b)
+                have_speed = True
+            _slopes(k, D, U, Dm, u, lo, hi)
+            _posture_check(G[k], n, lo, hi, dtf, ftime, Mg[k], top, at, k)
+        else:
+            Mg[k, 0] = 0.0
+            top[k] = G[k, 0]
+            at[k] = np.nan
+
+
+@njit(cache=True)
+def _posture_check(g, n, lo, hi, dt, t, Mg, top, at, k):
+    """:meth:`Speed.margin` into ``Mg`` and :meth:`Speed.peak`'s largest bound into
+    ``top[k]``, ``at[k]`` for one posture bound's samples ``g``."""
+    for j in range(n):
+        Mg[j] = 0.0
+    if n < 2:
+        top[k] = g[0]
+        at[k] = t[0]
+        return
+    best = -math.inf
+    for q in range(n - 1):
+        width = hi[q] - lo[q]
+        Mq = 0.0
+        if lo[q] < 0.0 and hi[q] > 0.0:
+            Mq = hi[q] * (-lo[q]) * dt[q] / (width if width > 0.0 else 1.0)
+        Mg[q] = max(Mg[q], Mq)
+        Mg[q + 1] = max(Mg[q + 1], Mq)
+        pa, pb = g[q], g[q + 1]
+        if width > 0.0:
+            ss = min(max((pb - pa - lo[q] * dt[q]) / width, 0.0), dt[q])
+            tp = pa + hi[q] * ss
+        else:
+            tp = max(pa, pb)
+        tp = max(tp, max(pa, pb))
+        if tp > best:
+            best = tp
+            at[k] = t[q] if pa >= pb else t[q + 1]
+    top[k] = best
+
+
+@njit(cache=True)
+def gradient(D, k, j, b, s, row):
+    """The gradient ``dg/dc`` of sample ``j`` of component ``k`` into ``row``; returns its
+    norm."""
+    kind, ctrl, sign, W, PcT, SqT = D[0], D[1], D[2], D[5], D[6], D[11]
+    m = W.shape[1]
+    for a in range(s):
+        row[a] = 0.0
+    if kind[k] == 0:
+        i = ctrl[k]
+        for l in range(b):
+            row[i * b + l] = sign[k] * PcT[l, j]
+    elif kind[k] == 1:
+        for i in range(m):
+            if W[k, i] != 0.0:
+                for l in range(b):
+                    row[i * b + l] = sign[k] * W[k, i] * SqT[l, j]
+    else:
+        row[ctrl[k]] = sign[k]
+    acc = 0.0
+    for a in range(s):
+        acc += row[a] * row[a]
+    return math.sqrt(acc)
+
+
+@njit(cache=True)
+def _norm_at(D, k, j, wn):
+    """``||dg/dc||`` of sample ``j`` of component ``k`` (``wn`` the norms of the rows of
+    ``W``)."""
+    kind, Pcn, Sqn = D[0], D[7], D[12]
+    if kind[k] == 0:
+        return Pcn[j]
+    if kind[k] == 1:
+        return wn[k] * Sqn[j]
+    return 1.0
+
+
+@njit(cache=True)
+def _row_norms(W):
+    """The norm of each row of ``W``."""
+    out = np.empty(W.shape[0])
+    for k in range(W.shape[0]):
+        acc = 0.0
+        for i in range(W.shape[1]):
+            acc += W[k, i] * W[k, i]
+        out[k] = math.sqrt(acc)
+    return out
+
+
+@njit(cache=True)
+def _violators(D, Gt, Mg, thr, wk, wj, nw, cap, wn):
+    """Per run of consecutive samples of one component whose ``(g + margin) / ||dg/dc||``
+    exceeds ``thr``: its largest, two samples either side of it and samples at 4, 8, 16, ...
+    from it within the run, appended to the working set ``wk``, ``wj`` (of ``nw``) unless
+    there already; returns the new size, -1 for a violated row without gradient, -2 past
+    ``cap``."""
+    n_k = _sizes(D)
+    for k in range(n_k.size):
+        j_best = -1
+        v_best = thr
+        j_first = -1
+        for j in range(n_k[k] + 1):
+            v = -math.inf
+            if j < n_k[k]:
+                nrm = _norm_at(D, k, j, wn)
+                raw = Gt[k, j] + Mg[k, j]
+                if nrm > 0.0:
+                    v = raw / nrm
+                elif raw > thr:
+                    return -1
+            if v > thr:
+                if j_first < 0:
+                    j_first = j
+                if v > v_best:
+                    v_best = v
+                    j_best = j
+            elif j_best >= 0:  # the run [j_first, j) ended
+                for off in range(-2, 3):
+                    nw = _add(D, k, j_best + off, j_first, j, wk, wj, nw, cap, wn)
+                step = 4
+                while step < j - j_first:
+                    nw = _add(D, k, j_best + step, j_first, j, wk, wj, nw, cap, wn)
+                    nw = _add(D, k, j_best - step, j_first, j, wk, wj, nw, cap, wn)
+                    step *= 2
+                if nw < 0:
+                    return nw
+                j_best = -1
+                j_first = -1
+                v_best = thr
+    return nw
+
+
+@njit(cache=True)
+def _add(D, k, jj, lo, hi, wk, wj, nw, cap, wn):
+    """Sample ``jj`` of component ``k`` into the working set when in ``[lo, hi)``, with a
+    gradient, and not there yet; -2 past ``cap`` (and kept negative)."""
+    if nw < 0 or jj < lo or jj >= hi or not _norm_at(D, k, jj, wn) > 0.0:
+        return nw
+    for q in range(nw):
+        if wk[q] == k and wj[q] == jj:
+            return nw
+    if nw >= cap:
+        return -2
+    wk[nw] = k
+    wj[nw] = jj
+    return nw + 1
+
+
+@njit(cache=True)
+def linear_step(H, f, dc0, c, D, b, G, Mg, warm_k, warm_j, out_dc, act_k, act_j):
+    """The step's QP ``min dc'H dc/2 + f'dc`` s.t. ``g(c + dc) + margin(c) <= 0`` over every
+    row (``G`` the values at ``c``, ``Mg`` the margins), from its free minimiser ``dc0``:
+    the rows ``dc0`` violates, and those active at the previous step (``warm_k``,
+    ``warm_j``), then the rows each solution violates, until none is. The step into
+    ``out_dc``, its active rows into ``act_k``, ``act_j``; returns a ``QP_*`` code and the
+    number of active rows."""
+    s = c.size
+    cap = act_k.size
+    wn = _row_norms(D[5])
+    wk = np.empty(cap, np.int64)
+    wj = np.empty(cap, np.int64)
+    Gt = np.empty_like(G)
+    nw = 0
+    for q in range(min(warm_k.size, cap)):
+        wk[nw] = warm_k[q]
+        wj[nw] = warm_j[q]
+        nw += 1
+    n_warm = nw
+    values(c + dc0, D, b, Gt)
+    nw = _violators(D, Gt, Mg, 1e-12, wk, wj, nw, cap, wn)
+    if nw < 0:
+        return QP_INFEASIBLE if nw == -1 else QP_FAILED, 0
+    if nw == 0 or (nw == n_warm and _none_violated(D, Gt, Mg, wn)):
+        out_dc[:] = dc0
+        return QP_OK, 0
+    row = np.empty(s)
+    warm = np.zeros(cap, np.bool_)
+    warm[:n_warm] = True
+    for _ in range(50):
+        A = np.empty((nw, s))
+        r = np.empty(nw)
+        for q in range(nw):
+            nrm = gradient(D, wk[q], wj[q], b, s, row)
+            A[q] = row / nrm
+            r[q] = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
+        x, mu, st = qp(H, f, A, r, warm[:nw])
+        if st != QP_OK:
+            return st, 0
+        values(c + x, D, b, Gt)
+        n_new = _violators(D, Gt, Mg, 1e-9, wk, wj, nw, cap, wn)
+        if n_new < 0:
+            return QP_INFEASIBLE if n_new == -1 else QP_FAILED, 0
+        if n_new == nw:
+            out_dc[:] = x
+            mmax = max(1.0, np.max(np.abs(mu)))
+            na = 0
+            for q in range(nw):
+                if mu[q] > 1e-9 * mmax:
+                    act_k[na] = wk[q]
+                    act_j[na] = wj[q]
+                    na += 1
+            return QP_OK, na
+        for q in range(nw):
+            warm[q] = mu[q] > 0.0
+        nw = n_new
+    return QP_FAILED, 0
+
+
+@njit(cache=True)
+def _none_violated(D, Gt, Mg, wn):
+    """Whether no row exceeds its bound by more than 1e-12 (relative to its gradient)."""
+    n_k = _sizes(D)
+    for k in range(n_k.size):
+        for j in range(n_k[k]):
+            nrm = _norm_at(D, k, j, wn)
+            if Gt[k, j] + Mg[k, j] > 1e-12 * max(nrm, 1e-300):
+                return False
+    return True
+
+
+@njit(cache=True)
+def largest(D, G):
+    """The largest row value in ``G`` (no margin), -inf without rows."""
+    n_k = _sizes(D)
+    out = -math.inf
+    for k in range(n_k.size):
+        for j in range(n_k[k]):
+            out = max(out, G[k, j])
+    return out
+
+
+@njit(cache=True)
+def free_step(J, e, h, kappa, M, Minv, inverse):
+    """The free minimiser of (12), ``kappa ||dc||_M^2 + ||J dc + h e||^2`` (``inverse`` 0:
+    SRI, 1: the pseudo-inverse, kappa 0; 2: the transpose, ``||dc + h M^-1 J' e||_M^2``),
+    and the QP's ``H``, ``f`` for :func:`linear_step`."""
+    r = J.shape[0]
+    if inverse == 2:
+        dc = -h * (Minv @ (J.T @ e))
+        return dc, 2.0 * M, -2.0 * (M @ dc)
+    kap = 0.0 if inverse == 1 else kappa
+    JMi = J @ Minv
+    D = JMi @ J.T
+    for a in range(r):
+        D[a, a] += kap
+    rhs = h * e
+    z = np.linalg.lstsq(D, rhs)[0] if kap == 0.0 else np.linalg.solve(D, rhs)
+    dc = -(JMi.T @ z)
+    JtJ = J.T @ J
+    kq = kap
+    if kq <= 0.0:
+        kq = 1e-10 * max(1.0, np.trace(JtJ))
+    return dc, 2.0 * (kq * M + JtJ), 2.0 * h * (J.T @ e)
+
+
+@njit(cache=True)
+def near(D, G, gap, rk, rj):
+    """The samples whose value ``G`` is above ``-gap``, with a gradient, into ``rk``, ``rj``
+    (component, sample); returns their number (at most ``rk.size``)."""
+    n_k = _sizes(D)
+    wn = _row_norms(D[5])
+    cnt = 0
+    for k in range(n_k.size):
+        for j in range(n_k[k]):
+            if G[k, j] > -gap and _norm_at(D, k, j, wn) > 0.0 and cnt < rk.size:
+                rk[cnt] = k
+                rj[cnt] = j
+                cnt += 1
+    return cnt
