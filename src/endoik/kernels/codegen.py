@@ -160,11 +160,26 @@ def index_key(model: Model, b: int | None) -> dict[str, Any]:
         The model's structure digest and name, ``b``, ``ENDOIK_SPECIALISE``, the block layout,
         the SLP setting, :func:`template_digest` and the SymPy, Numba and Python versions.
     """
-    return {"structure": model.structure_digest, "name": model.name, "b": b,
+    return {"structure": model.structure_digest, "name": _kernel_name(model), "b": b,
             "specialise": os.environ.get("ENDOIK_SPECIALISE", "1") != "0",
             "blocks": [text.BLOCK_ABOVE, text.BLOCK_BYTES], "slp": slp_vectorised(),
             "templates": template_digest(), "sympy": sympy_version(),
             "numba": numba.__version__, "python": sys.version}
+
+
+def _kernel_name(model: Model) -> str:
+    """The name the kernels of ``model`` are known by: its own, or ``"chain"`` for a model
+    given by a chain's numbers (whose kernels serve every chain of its sizes)."""
+    return "chain" if getattr(model, "kinematics", None) is not None else model.name
+
+
+def _checked_expressions(model: Model) -> list[Any]:
+    """The expressions printed into the kernels of ``model``: ``G`` and ``k``, or ``G``
+    alone and the platform's pose for a model given by a chain's numbers."""
+    kin = getattr(model, "kinematics", None)
+    if kin is not None:
+        return [*model.G, *kin.pose]
+    return [*model.G, *model.k]
 
 
 def _indexed(key: dict[str, Any]) -> tuple[str, str] | None:
@@ -243,9 +258,9 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     # checked only if its kernels must be generated
     checked = "structure_digest" not in vars(model)
     if checked:
-        check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
+        check_tree(f"model {model.name!r}: G and k", _checked_expressions(model))
     # one module per basis size (and block layout, and compiled inverses declared)
-    memo = (model.structure_digest, model.name, b, text.BLOCK_ABOVE, text.BLOCK_BYTES,
+    memo = (model.structure_digest, _kernel_name(model), b, text.BLOCK_ABOVE, text.BLOCK_BYTES,
             slp_vectorised(), template_digest())
     with _LOCK:
         if memo in _BY_MODEL:
@@ -256,7 +271,7 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
         name, source = hit  # the text this user's process generated for this key
     else:
         if not checked:
-            check_tree(f"model {model.name!r}: G and k", [*model.G, *model.k])
+            check_tree(f"model {model.name!r}: G and k", _checked_expressions(model))
         name, source = _generated(model, b)
     with _LOCK:
         if name not in _LOADED:

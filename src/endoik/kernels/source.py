@@ -39,11 +39,12 @@ __all__ = ["BLOCK_ABOVE", "BLOCK_BYTES", "block_columns", "engine_source", "kern
 
 _ENGINE = Path(__file__).with_name("engine.py")
 _TASKS = Path(__file__).with_name("task_engine.py")
+_CHAIN = Path(__file__).with_name("chain.py")
 #: Files whose text the generated source depends on beyond the model's expressions: this
 #: module (the printer, CSE, the layout), the engine templates, the model (which derives
 #: ``f``, ``A``, ``C``, ``D``) and the inliner (which writes the helpers into their callers);
 #: the status and inverse codes enter through their text.
-_TEMPLATES = (Path(__file__), _ENGINE, _TASKS,
+_TEMPLATES = (Path(__file__), _ENGINE, _TASKS, _CHAIN,
               Path(__file__).parent.parent / "problem" / "model.py",
               Path(__file__).with_name("inline.py"))
 _TEMPLATE_DIGEST: str | None = None
@@ -307,6 +308,8 @@ def output_functions(model: Model, b: int | None = None) -> str:
     (r,) and ``J`` (r, m b + p) (``mb`` a literal when ``b`` is given); ``model_k(q, x, prm, y)``
     writes ``y`` alone, bit-identical.
     """
+    if getattr(model, "kinematics", None) is not None:
+        return chain_output_functions(model, b)
     n, p, r = model.n, model.p, model.r
     k, C, D = model.k, model.C, model.D
     c_nz = [(i, a) for i in range(r) for a in range(n) if not _is_zero(C[i, a])]
@@ -336,8 +339,78 @@ def output_functions(model: Model, b: int | None = None) -> str:
             + _emit("model_k", "q, x, prm, y", f"y = k(q, x) (r,); r={r}.", k_body))
 
 
-def _emit(name: str, args: str, doc: str, body: list[str]) -> str:
-    text = ["@njit(cache=True, inline='always')", f"def {name}({args}):", f'    """{doc}"""']
+def chain_output_functions(model: Model, b: int | None = None) -> str:
+    """Source of ``model_out`` and ``model_k`` of a model given by a chain's numbers
+    (``Model.kinematics``): the platform's pose printed from SymPy, the chain evaluated by
+    :func:`endoik.kernels.chain.chain_frames` from the numbers after the parameters in
+    ``prm``.
+
+    Parameters
+    ----------
+    model : Model
+        The model, its ``kinematics`` a :class:`~endoik.models.kinematics.ChainKinematics`.
+    b : int, optional
+        Basis functions per control, a literal of the code; None: known at run time.
+
+    Returns
+    -------
+    str
+        The two functions' text, and the module constant ``_SEL`` (the raw outputs' entries
+        of the end frame).
+
+    Notes
+    -----
+    The arguments are those of :func:`output_functions`. The text depends on the sizes, the
+    platform's pose expressions and the task's layout, not on a number of the chain.
+    """
+    kin = model.kinematics
+    n, r, n0 = model.n, model.r, kin.n0
+    pose = list(kin.pose)
+    dpose = [(k, a, e) for k in range(len(pose)) for a in range(n0)
+             if not _is_zero(e := sp.diff(pose[k], model.q[a]))]
+    replacements, reduced, unpack = _cse(model, pose + [e for _k, _a, e in dpose])
+    printer = _printer()
+    head = _needed(replacements, unpack, reduced, printer)
+    k_head = _needed(replacements, unpack, reduced[:len(pose)], printer)
+    at = [printer.doprint(e) for e in reduced[:len(pose)]] if n0 else ["0.0"] * 3
+    off = len(model.param_symbols)
+    driven = kin.arm == "driven"
+    mb = "mb" if b is None else str(model.m * b)
+    load = [f"npj = int(prm[{off}])", "qj = np.empty(npj)", "for j in range(npj):",
+            f"    qj[j] = q[{n0} + j]" if driven else "    qj[j] = x[j]",
+            "end = np.empty(12)"]
+    call = f"chain_frames({at[0]}, {at[1]}, {at[2]}, qj, prm, {off}"
+    k_body = [*k_head, *load, "none = np.empty((0, 0))", f"{call}, False, end, none, none)",
+              f"for i in range({r}):", "    y[i] = end[_SEL[i]]"]
+    body = [*head, *load, "dpose = np.empty((12, 3))", "djoint = np.empty((12, npj))",
+            f"{call}, True, end, dpose, djoint)", f"Cq = np.empty(({r}, {max(n, 1)}))",
+            f"for i in range({r}):", "    e = _SEL[i]", "    y[i] = end[e]"]
+    for a in range(n0):
+        terms = [_product(printer.doprint(reduced[len(pose) + j]), f"dpose[e, {k}]")
+                 for j, (k, aa, _e) in enumerate(dpose) if aa == a]
+        body.append(f"    Cq[i, {a}] = {' + '.join(terms) if terms else '0.0'}")
+    body += ["    for j in range(npj):",
+             f"        Cq[i, {n0} + j] = djoint[e, j]" if driven else
+             f"        J[i, {mb} + j] = djoint[e, j]"]
+    if n:
+        body += [f"for col in range({mb}):", f"    for i in range({r}):", "        acc = 0.0",
+                 f"        for a in range({n}):", "            acc += Cq[i, a] * S[a, col]",
+                 "        J[i, col] = acc"]
+    doc = (f"y = k(q, x) (r,) and J = [C S, D] (r, m b + p), eq. (5), of a chain read from "
+           f"prm[{off}:]; r={r}, n={n} ({n0} of the platform), m b={mb}, "
+           f"{'driven' if driven else 'static'} joints.")
+    sel = f"_SEL = {_tuple([str(i) for i in kin.selection])}\n\n"
+    # called once per evaluation, not written into the loop: they allocate their buffers,
+    # so they are compiled with reference counting (see endoik.kernels.engine)
+    own = "@njit(cache=True, _nrt=True)"
+    return (sel + _emit("model_out", "q, x, S, prm, mb, y, J", doc, body, own) + "\n"
+            + _emit("model_k", "q, x, prm, y", f"y = k(q, x) (r,) of the chain; r={r}.",
+                    k_body, own))
+
+
+def _emit(name: str, args: str, doc: str, body: list[str],
+          decorator: str = "@njit(cache=True, inline='always')") -> str:
+    text = [decorator, f"def {name}({args}):", f'    """{doc}"""']
     text += ["    " + line for line in (body or ["pass"])]
     return "\n".join(text) + "\n"
 
@@ -401,7 +474,10 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         (:func:`endoik.kernels.inline.expand`).
     """
     n, m, p, r = model.n, model.m, model.p, model.r
-    header = (f"# endoik kernels for model {model.name!r}: n={n} m={m} p={p} r={r} "
+    chain = getattr(model, "kinematics", None) is not None
+    # a chain's kernels serve every chain of its sizes: the text names none of them
+    title = "a chain model" if chain else f"model {model.name!r}"
+    header = (f"# endoik kernels for {title}: n={n} m={m} p={p} r={r} "
               f"b={'any' if b is None else b}\n"
               f"# parameters (prm order): {[str(s) for s in model.param_symbols]}\n"
               f"# LLVM's SLP vectorizer: {'on' if slp_vectorised() else 'off'} (see "
@@ -414,6 +490,7 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         "",
         sizes_source(model, b),
         stage_functions(model, b),
+        _CHAIN.read_text() if chain else "",
         output_functions(model, b),
         "",
         engine_constants(),

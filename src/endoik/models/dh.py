@@ -132,7 +132,7 @@ def dh_chain(table: Sequence[DHRow], *, convention: str = "standard",
 def from_dh(table: Sequence[DHRow], *, convention: str = "standard",
             platform: Any = "unicycle", mount: Any = None, task: Any = "pose",
             arm: str = "driven", tool: Any = None, name: str = "dh-arm",
-            platform_velocity: Any = None) -> Model:
+            platform_velocity: Any = None, kinematics: str = "chain") -> Model:
     """A mobile manipulator (eq. 1) whose arm is given by a DH table.
 
     ``table`` rows are ``(a, alpha, d, theta)``, ``(a, alpha, d, theta, kind)`` or mappings
@@ -147,7 +147,7 @@ def from_dh(table: Sequence[DHRow], *, convention: str = "standard",
         The DH rows.
     convention : {"standard", "modified"}
         The DH convention of the rows.
-    platform, mount, task, arm, platform_velocity
+    platform, mount, task, arm, platform_velocity, kinematics
         As for :func:`~endoik.models.mounting.mount_chain`.
     tool : array_like, optional
         A constant 4x4 transform after the last row.
@@ -164,4 +164,4 @@ def from_dh(table: Sequence[DHRow], *, convention: str = "standard",
     chain = dh_chain(table, convention=convention, tool=tool)
     return mount_chain(chain, platform=platform, mount=mount, task=task, arm=arm, name=name,
                        description=f"{len(chain.joints)}-joint {convention} DH arm",
-                       platform_velocity=platform_velocity)
+                       platform_velocity=platform_velocity, kinematics=kinematics)

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
+from endoik.models.kinematics import ChainKinematics
 from endoik.models.spatial import Chain, rpy_matrix, sym_matrix, transform
 from endoik.problem.model import Model
 from endoik.problem.robot import Robot, home
@@ -35,10 +36,14 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["ARMS", "PLATFORM_VELOCITY", "SPATIAL_PLATFORMS", "home", "mount_chain",
-           "mount_transform", "start_configuration", "start_posture"]
+__all__ = ["ARMS", "KINEMATICS", "PLATFORM_VELOCITY", "SPATIAL_PLATFORMS", "home", "in_world",
+           "mount_chain", "mount_transform", "start_configuration", "start_posture"]
 
 ARMS = ("static", "driven")
+#: How a mounted chain's output is evaluated: ``"chain"``, its numbers read by one compiled
+#: routine (:mod:`endoik.models.kinematics`); ``"symbolic"``, SymPy expressions printed into
+#: the model's own kernels.
+KINEMATICS = ("chain", "symbolic")
 #: Catalogue platforms whose output is a planar pose (x, y, heading).
 SPATIAL_PLATFORMS = ("unicycle", "kinematic-car")
 #: The speed limits a catalogue platform declares for its controls when an arm is mounted on
@@ -124,7 +129,8 @@ def _task(task: Any) -> Task:
 
 def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
                 task: Any = "pose", arm: str = "driven", name: str = "arm",
-                description: str = "", platform_velocity: Any = None) -> Model:
+                description: str = "", platform_velocity: Any = None,
+                kinematics: str = "chain") -> Model:
     """The model (eq. 1) of ``chain`` mounted at ``mount`` on ``platform``, for ``task``.
 
     Joint symbols are named after the chain's joints; ``Model.limits`` holds their limits,
@@ -153,6 +159,11 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
     platform_velocity : mapping, optional
         Control name -> speed limit of the platform's controls; default
         :data:`PLATFORM_VELOCITY` for a catalogue platform, none for another.
+    kinematics : {"chain", "symbolic"}
+        ``"chain"`` (the default): the output is evaluated from the chain's numbers by one
+        compiled routine shared by every chain of the same sizes, and ``Model.k`` and
+        ``Model.points`` are built only when read; ``"symbolic"``: SymPy expressions printed
+        into kernels of this model's own.
 
     Returns
     -------
@@ -170,6 +181,8 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
         raise InvalidTypeError("chain", chain, "an endoik.models.spatial.Chain")
     if arm not in ARMS:
         raise ChoiceError("arm", arm, ARMS)
+    if kinematics not in KINEMATICS:
+        raise ChoiceError("kinematics", kinematics, KINEMATICS)
     plat = _platform(platform)
     M = mount_transform(mount)
     tk = _task(task)
@@ -182,8 +195,12 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
         raise ModelError(f"{chain.source}: joint names {clash} are symbols of the platform "
                          f"{plat.name if plat else ''!r}")
     xs = [sp.Symbol(nm, real=True) for nm in names]
-    R_world, p_world, pts = _in_world(chain, plat, M, xs)
-    k = tk.raw_outputs(R_world, p_world)
+    kin = ChainKinematics(chain, plat, M, tk, arm, xs) if kinematics == "chain" else None
+    if kin is None:
+        R_world, p_world, pts = in_world(chain, plat, M, xs)
+        k = tk.raw_outputs(R_world, p_world)
+    else:
+        k, pts = None, {}
     limits = {nm: j.limits for nm, j in zip(names, chain.joints, strict=True)
               if j.limits is not None}
     q, u, G, x = _system(chain, plat, arm, xs, taken)
@@ -198,10 +215,11 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
                  description=f"{description} ({kind}, {arm} arm, task {tk.name})",
                  points=pts, limits=limits, task=tk,
                  platform=plat.platform if plat else None, units=units,
-                 robot=_robot(chain, plat, platform, platform_velocity, arm, u))
+                 robot=_robot(chain, plat, platform, platform_velocity, arm, u),
+                 kinematics=kin)
 
 
-def _in_world(chain: Chain, plat: Model | None, M: Any, xs: list[sp.Symbol]
+def in_world(chain: Chain, plat: Model | None, M: Any, xs: list[sp.Symbol]
               ) -> tuple[sp.Matrix, sp.Matrix, dict[str, sp.Matrix]]:
     """The tip's rotation and position in world coordinates and the named points (the
     platform's reference point, the mount, each link's origin, the tip) of ``chain`` mounted

@@ -57,7 +57,7 @@ def example_robot_data(relative: str) -> Path:
 
 
 def tiago(platform: Any = "unicycle", mount: Any = None, task: Any = "pose",
-          arm: str = "driven") -> Model:
+          arm: str = "driven", kinematics: str = "chain") -> Model:
     """TIAGo: torso lift and 7-DOF arm from ``base_footprint`` to ``arm_tool_link``.
 
     ``base_footprint`` is the ground point midway between the drive wheels, which is the
@@ -71,7 +71,7 @@ def tiago(platform: Any = "unicycle", mount: Any = None, task: Any = "pose",
 
     Parameters
     ----------
-    platform, mount, task, arm
+    platform, mount, task, arm, kinematics
         As for :func:`~endoik.models.mounting.mount_chain`.
 
     Returns
@@ -81,12 +81,13 @@ def tiago(platform: Any = "unicycle", mount: Any = None, task: Any = "pose",
     """
     path = example_robot_data(TIAGO_URDF)
     model = from_urdf(path, tip="arm_tool_link", base_link="base_footprint",
-                      platform=platform, mount=mount, task=task, arm=arm)
+                      platform=platform, mount=mount, task=task, arm=arm,
+                      kinematics=kinematics)
     return _renamed(model, "tiago", "TIAGo (torso lift + 7-DOF arm)")
 
 
 def ur5_car(platform: Any = "kinematic-car", mount: Any = ((0.5, 0.0, 0.6), (0.0, 0.0, 0.0)),
-            task: Any = "pose", arm: str = "driven") -> Model:
+            task: Any = "pose", arm: str = "driven", kinematics: str = "chain") -> Model:
     """A UR5 (``base_link`` to ``ee_link``, 6 revolute joints) on a kinematic car, its arm
     driven by default (``arm="static"``: the paper's constant joints).
 
@@ -95,7 +96,7 @@ def ur5_car(platform: Any = "kinematic-car", mount: Any = ((0.5, 0.0, 0.6), (0.0
 
     Parameters
     ----------
-    platform, mount, task, arm
+    platform, mount, task, arm, kinematics
         As for :func:`~endoik.models.mounting.mount_chain`.
 
     Returns
@@ -105,13 +106,16 @@ def ur5_car(platform: Any = "kinematic-car", mount: Any = ((0.5, 0.0, 0.6), (0.0
     """
     path = example_robot_data(UR5_URDF)
     model = from_urdf(path, tip="ee_link", base_link="base_link", platform=platform,
-                      mount=mount, task=task, arm=arm)
+                      mount=mount, task=task, arm=arm, kinematics=kinematics)
     return _renamed(model, "ur5-car", "UR5 arm")
 
 
 def _renamed(model: Model, name: str, what: str) -> Model:
-    return Model(model.q, model.u, model.x, model.G, model.k, params=model.params,
+    chain = model.kinematics is not None
+    return Model(model.q, model.u, model.x, model.G, None if chain else model.k,
+                 params=model.params,
                  name=name if "driven" not in model.name else f"{name}-driven",
-                 description=f"{what}: {model.description}", points=model.points,
+                 description=f"{what}: {model.description}",
+                 points={} if chain else model.points, kinematics=model.kinematics,
                  limits=model.limits, task=model.task,
                  platform=model.platform, units=model.units, robot=model.robot)

@@ -338,7 +338,8 @@ def _parse(path: Path, tip: str, base_link: str | None) -> Chain:
 
 def from_urdf(path: str | os.PathLike[str], *, tip: str, platform: Any = "unicycle",
               base_link: str | None = None, mount: Any = None, task: Any = "pose",
-              arm: str = "driven", platform_velocity: Any = None) -> Model:
+              arm: str = "driven", platform_velocity: Any = None,
+              kinematics: str = "chain") -> Model:
     """A mobile manipulator (eq. 1) whose arm is the URDF chain from ``base_link`` to ``tip``.
 
     ``platform``: a catalogue name (``"unicycle"``, ``"kinematic-car"``), a platform
@@ -362,6 +363,8 @@ def from_urdf(path: str | os.PathLike[str], *, tip: str, platform: Any = "unicyc
         The end effector's link.
     platform, mount, task, arm, platform_velocity
         As described above.
+    kinematics : {"chain", "symbolic"}
+        As for :func:`~endoik.models.mounting.mount_chain`.
     base_link : str, optional
         The arm's first link (default the root of ``tip``'s tree).
 
@@ -376,4 +379,4 @@ def from_urdf(path: str | os.PathLike[str], *, tip: str, platform: Any = "unicyc
     name = f"{Path(chain.source).stem}-{tip}"
     return mount_chain(chain, platform=platform, mount=mount, task=task, arm=arm, name=name,
                        description=f"{chain.base} -> {tip} of {Path(chain.source).name}",
-                       platform_velocity=platform_velocity)
+                       platform_velocity=platform_velocity, kinematics=kinematics)

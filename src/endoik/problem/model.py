@@ -123,6 +123,12 @@ class Model:
     :mod:`endoik.problem.robot`),
     or None (the paper's formulation).
 
+    ``kinematics`` (with ``k=None``) holds the output of a serial chain as numbers (a
+    :class:`~endoik.models.kinematics.ChainKinematics`, made by
+    :func:`~endoik.models.mounting.mount_chain`): the compiled kernels then read the chain's
+    numbers at run time (they follow the parameter values in :attr:`param_values`), and ``k``
+    and ``points`` are built from it when first read.
+
     Parameters
     ----------
     q, u, x : sequence of sympy.Symbol
@@ -135,7 +141,7 @@ class Model:
         Symbol or name -> value of every other symbol.
     name, description : str
         The model's name and a line about it.
-    points, limits, task, platform, units, robot
+    points, limits, task, platform, units, robot, kinematics
         Optional, as described above.
 
     Raises
@@ -169,6 +175,7 @@ class Model:
     platform: Any = None
     units: Mapping[str, str] = field(default_factory=dict)
     robot: Any = None
+    kinematics: Any = None
 
     def __post_init__(self) -> None:
         q = _symbols("q", self.q)
@@ -188,9 +195,12 @@ class Model:
         names = {str(s): s for s in (*q, *u, *x, *params)}
         G, k = self._system(names)
         set_(self, "G", G)
-        set_(self, "k", k)
         allowed = set(q) | set(params)
-        set_(self, "points", self._points(names, allowed | set(x)))
+        if self.kinematics is None:
+            set_(self, "k", k)
+            set_(self, "points", self._points(names, allowed | set(x)))
+        else:
+            self._check_kinematics()
         if self.robot is not None:
             from endoik.problem.robot import Robot
 
@@ -200,7 +210,30 @@ class Model:
         set_(self, "limits", self._limits(q, x))
         set_(self, "units", self._units(q, u, x))
         self._check_platform(q)
-        self._check_task(k)
+        self._check_task()
+
+    def _check_kinematics(self) -> None:
+        """Refuse ``k`` or ``points`` beside ``kinematics``; leave both to be built from it
+        when first read (see :meth:`__getattr__`)."""
+        if self.k is not None or self.points:
+            raise ModelError("k, points: a model whose output is given by kinematics takes "
+                             "k=None and no points")
+        if not hasattr(self.kinematics, "outputs") or not hasattr(self.kinematics, "numbers"):
+            raise ModelError(f"kinematics: expected an endoik.models.kinematics."
+                             f"ChainKinematics or None, got {self.kinematics!r}")
+        object.__delattr__(self, "k")
+        object.__delattr__(self, "points")
+
+    def __getattr__(self, name: str) -> Any:
+        # ``k`` and ``points`` of a model given by kinematics, built when first read
+        if name not in ("k", "points") or "kinematics" not in self.__dict__:
+            raise AttributeError(name)
+        k, pts = self.kinematics.outputs()
+        names = {str(s): s for s in (*self.q, *self.u, *self.x, *self.params)}
+        allowed = set(self.q) | set(self.params) | set(self.x)
+        object.__setattr__(self, "k", _matrix("k", k, self.r, 1, names))
+        object.__setattr__(self, "points", self._points(names, allowed, pts))
+        return self.__dict__[name]
 
     def _params(self, declared: set[sp.Symbol]) -> dict[sp.Symbol, float]:
         """The parameter values checked, keyed by symbol (a name is matched with the symbol
@@ -242,7 +275,8 @@ class Model:
         if n > 0 and m == 0:
             raise ModelError("u: a platform (q given) needs at least one control")
         G = _matrix("G", self.G if n else None, n, m, names)
-        k = _matrix("k", self.k, None, 1, names)
+        k = _matrix("k", self.k, None, 1, names) if self.kinematics is None else \
+            sp.zeros(self.kinematics.r, 1)
         if k.shape[0] == 0:
             raise ModelError("k: expected at least one task coordinate, got an empty matrix")
         if n + len(x) == 0:
@@ -279,7 +313,7 @@ class Model:
             raise ModelError(f"platform: pose coordinates {missing} are not posture "
                              f"symbols; choose from {[str(s) for s in q]}")
 
-    def _check_task(self, k: sp.Matrix) -> None:
+    def _check_task(self) -> None:
         """Refuse a task that is not one, or reads another number of raw outputs than ``k``."""
         if self.task is None:
             return
@@ -288,18 +322,19 @@ class Model:
         if not isinstance(self.task, Task):
             raise ModelError(f"task: expected an endoik.problem.tasks.Task or None, got "
                              f"{self.task!r}")
-        if self.task.r != k.shape[0]:
+        if self.task.r != self.r:
             raise ModelError(f"task: reads {self.task.r} raw outputs, but k has "
-                             f"{k.shape[0]} rows")
+                             f"{self.r} rows")
 
-    def _points(self, names: Mapping[str, sp.Symbol], allowed: set[sp.Symbol]
-                ) -> dict[str, sp.Matrix]:
-        if not isinstance(self.points, Mapping):
+    def _points(self, names: Mapping[str, sp.Symbol], allowed: set[sp.Symbol],
+                points: Any = None) -> dict[str, sp.Matrix]:
+        points = self.points if points is None else points
+        if not isinstance(points, Mapping):
             raise ModelError(f"points: expected a mapping of names to (d, 1) matrices, got "
-                             f"{self.points!r}")
+                             f"{points!r}")
         out: dict[str, sp.Matrix] = {}
         dims = set()
-        for key, val in self.points.items():
+        for key, val in points.items():
             if not isinstance(key, str) or not key:
                 raise ModelError(f"points: names must be non-empty strings, got {key!r}")
             mat = _matrix(f"points[{key!r}]", val, None, 1, names)
@@ -373,6 +408,8 @@ class Model:
     @property
     def r(self) -> int:
         """Task-space dimension."""
+        if self.kinematics is not None:
+            return int(self.kinematics.r)
         return int(self.k.shape[0])
 
     @cached_property
@@ -407,8 +444,12 @@ class Model:
 
     @property
     def param_values(self) -> np.ndarray:
-        """Parameter values in the order of :attr:`param_symbols`."""
-        return np.array([self.params[s] for s in self.param_symbols], dtype=np.float64)
+        """Parameter values in the order of :attr:`param_symbols`, followed by the numbers of
+        :attr:`kinematics` when it is given (the compiled kernels' run-time inputs)."""
+        values = np.array([self.params[s] for s in self.param_symbols], dtype=np.float64)
+        if self.kinematics is not None:
+            values = np.concatenate([values, self.kinematics.numbers])
+        return values
 
     @property
     def named_params(self) -> dict[str, float]:
@@ -420,11 +461,29 @@ class Model:
         """SHA-256 (64 hex digits) of the symbolic structure, not the parameter values: the
         symbols ``q, u, x`` and the parameter symbols (names, assumptions, order) and the
         expressions ``G`` and ``k``, everything the generated kernels are made of (``A``,
-        ``C``, ``D`` and ``f`` are derived from them)."""
+        ``C``, ``D`` and ``f`` are derived from them); for a model given by
+        :attr:`kinematics`, its layout (sizes only) in place of ``k``, and the symbols
+        renamed by their place, so that every chain of the same sizes on the same platform
+        shares one digest."""
+        if self.kinematics is not None:
+            return self._chain_digest()
         text = "|".join([
             ",".join(map(sp.srepr, self.q)), ",".join(map(sp.srepr, self.u)),
             ",".join(map(sp.srepr, self.x)), ",".join(map(sp.srepr, self.param_symbols)),
             sp.srepr(self.G), sp.srepr(self.k),
+        ])
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def _chain_digest(self) -> str:
+        """:attr:`structure_digest` of a model given by :attr:`kinematics`: ``G`` with the
+        postures and controls renamed by their place, the parameter symbols, the sizes and
+        the kinematics' layout."""
+        places = {s: sp.Symbol(f"_{kind}{i}", real=True)
+                  for kind, syms in (("q", self.q), ("u", self.u)) for i, s in enumerate(syms)}
+        text = "|".join([
+            f"chain n={self.n} m={self.m} p={self.p}",
+            ",".join(map(sp.srepr, self.param_symbols)),
+            sp.srepr(self.G.xreplace(places)), str(self.kinematics.layout),
         ])
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -441,19 +500,33 @@ class Model:
         return sp.lambdify(args, sp.Matrix.hstack(*mats).T if mats else sp.zeros(0, 0),
                            "numpy", cse=True)
 
+    @cached_property
+    def _pose_function(self) -> Any:
+        """The platform's planar pose of :attr:`kinematics` as a NumPy function of ``(q,
+        params)``."""
+        return sp.lambdify([*self.q, *self.param_symbols], list(self.kinematics.pose),
+                           "numpy")
+
     def __getstate__(self) -> dict[str, Any]:
-        # the lambdified points are made again on first use after unpickling
+        # the lambdified functions are made again on first use after unpickling
         state = dict(self.__dict__)
         state.pop("_points_function", None)
+        state.pop("_pose_function", None)
         return state
 
     def points_at(self, q: Any, x: Any) -> np.ndarray:
         """The named :attr:`points` at posture ``q`` (n,) and joints ``x`` (p,), in their
         order: an array (number of points, d); (0, 0) when the model declares none."""
-        if not self.points:
-            return np.zeros((0, 0))
         q = np.asarray(q, dtype=np.float64).reshape(self.n)
         x = np.asarray(x, dtype=np.float64).reshape(self.p)
+        kin = self.kinematics
+        if kin is not None:
+            pose = self._pose_function(*q, *self.param_values[:len(self.params)]) \
+                if kin.n0 else ()
+            joints = q[kin.n0:] if kin.arm == "driven" else x
+            return np.asarray(kin.points_at(np.ravel(pose), joints), dtype=np.float64)
+        if not self.points:
+            return np.zeros((0, 0))
         out = self._points_function(*q, *x, *self.param_values)
         return np.asarray(out, dtype=np.float64).reshape(len(self.points), -1)
 
@@ -464,10 +537,12 @@ class Model:
             if key not in new:
                 raise ModelError(f"params: {key!r} is not a parameter; choose from {sorted(new)}")
             new[key] = val
-        return Model(self.q, self.u, self.x, self.G, self.k, params=new, name=self.name,
-                     description=self.description, points=self.points, limits=self.limits,
+        chain = self.kinematics is not None
+        return Model(self.q, self.u, self.x, self.G, None if chain else self.k, params=new,
+                     name=self.name, description=self.description,
+                     points={} if chain else self.points, limits=self.limits,
                      task=self.task, platform=self.platform, units=self.units,
-                     robot=self.robot)
+                     robot=self.robot, kinematics=self.kinematics)
 
     def __repr__(self) -> str:
         return (f"Model({self.name!r}, n={self.n}, m={self.m}, p={self.p}, r={self.r}, "
