@@ -24,7 +24,6 @@ z axis through the platform's point. The cost is linear in the number of joints.
 
 import math
 
-import numpy as np
 from numba import njit
 
 CHAIN_REVOLUTE = 0.0
@@ -34,16 +33,26 @@ CHAIN_HEAD = 16
 CHAIN_JOINT = 16
 
 
-@njit(cache=True, _nrt=True)  # type: ignore[call-overload]
-def chain_frames(px, py, th, qj, prm, o, want, end, dpose, djoint):
+@njit(cache=True, inline="always")
+def chain_space(p):
+    """Numbers of the buffer of :func:`chain_frames` for ``p`` joints."""
+    return 21 + 6 * p
+
+
+@njit(cache=True, _nrt=False)  # type: ignore[call-overload]
+def chain_frames(px, py, th, qj, prm, o, want, end, dpose, djoint, ws):
     """End frame (12,) of the chain at platform pose ``(px, py, th)`` and joints ``qj`` (p,)
     into ``end``; with ``want``, its derivatives by the pose into ``dpose`` (12, 3) and by the
-    joints into ``djoint`` (12, p)."""
+    joints into ``djoint`` (12, p). ``ws`` is a buffer of :func:`chain_space` numbers; nothing
+    is allocated."""
     p = qj.shape[0]
     c = math.cos(th)
     s = math.sin(th)
-    R = np.empty((3, 3))
-    t = np.empty(3)
+    R = ws[0:9].reshape((3, 3))
+    t = ws[9:12]
+    M = ws[12:21].reshape((3, 3))
+    W = ws[21:21 + 3 * p].reshape((p, 3))
+    O = ws[21 + 3 * p:21 + 6 * p].reshape((p, 3))
     b = o + 4
     for i in range(3):
         # the platform's rotation about z times the mount and first constant
@@ -57,9 +66,6 @@ def chain_frames(px, py, th, qj, prm, o, want, end, dpose, djoint):
     t[0] = px + c * t0 - s * t1
     t[1] = py + s * t0 + c * t1
     t[2] = prm[b + 11]
-    W = np.empty((p, 3))
-    O = np.empty((p, 3))
-    M = np.empty((3, 3))
     for j in range(p):
         a = o + CHAIN_HEAD + CHAIN_JOINT * j
         ax = prm[a + 1]

@@ -66,6 +66,9 @@ __all__ = ["CACHE_FILE_LIMIT", "NUMBA_FOLDER", "cache_dir", "index_key", "kernel
            "record_stem", "slp_vectorised", "stage_functions", "sympy_version",
            "template_digest", "write_record"]
 
+#: Whether the kernels of a model given by a chain's numbers take the basis size at run time
+#: (one compile then serves every basis size; see :func:`load_kernels`).
+CHAIN_ANY_BASIS = False
 _LOADED: dict[str, ModuleType] = {}
 _BY_MODEL: dict[tuple[str, str, int | None, int, int, bool, str], ModuleType] = {}
 _LOCK = threading.RLock()
@@ -222,7 +225,8 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     b : int, optional
         Basis functions per control the module is specialised on; any ``b`` when None, or
         when the environment sets ``ENDOIK_SPECIALISE=0`` (one compile then serves every
-        basis size, with slower kernels).
+        basis size, with slower kernels), or for a model given by a chain's numbers
+        (``Model.kinematics``, while :data:`CHAIN_ANY_BASIS`).
 
     Returns
     -------
@@ -250,7 +254,8 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     """
     if not hasattr(type(model), "structure_digest"):
         raise ModelError(f"load_kernels: expected an endoik.Model, got {type(model).__name__}")
-    if os.environ.get("ENDOIK_SPECIALISE", "1") == "0":
+    if os.environ.get("ENDOIK_SPECIALISE", "1") == "0" or (
+            CHAIN_ANY_BASIS and getattr(model, "kinematics", None) is not None):
         b = None  # kernels generic in the basis size: one compile serves every basis
     _validate.model_size(model)
     # before anything prints or hashes the expressions (SymPy orders terms numerically); a

@@ -128,6 +128,13 @@ def _basis_size(b):
 
 
 @njit(cache=True, inline='always')
+def _configuration_size(c, mb):
+    """``s = m b + p`` of ``c``: the module's literal when it knows ``p``, else the length of
+    ``c`` (a module of a chain's numbers serves every number of static joints)."""
+    return mb + _P if _P >= 0 else c.shape[0]
+
+
+@njit(cache=True, inline='always')
 def _block(mb):
     """Sensitivity columns per block: the module's literal when it has one."""
     blk = _BLK
@@ -327,7 +334,7 @@ def _forward_sens(c, q0, prm, tab1, tab2, tab4, ht, m, b, y, J, qT, ST, U):
     mb = _M * _basis_size(b)
     _propagate_sens(c[:mb], q0, prm, tab1, tab2, tab4, ht, m, b, qT, ST, U)
     model_out(qT, c[mb:], ST, prm, mb, y, J)
-    return _finite(y, J, True, _R, mb + _P)
+    return _finite(y, J, True, _R, _configuration_size(c, mb))
 
 
 @njit(cache=True, inline='always')
@@ -602,7 +609,7 @@ def solve_loop(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, 
     weights)`` (dim,) and its Jacobian ``Ey J``."""
     use_task = False  # solve_loop_task: the same text with True (written by codegen)
     r = _R  # literals (s too, when the module is specialised on the basis size)
-    s = _M * _basis_size(b) + _P
+    s = _configuration_size(c, _M * _basis_size(b))
     dim = e_out.shape[0] if use_task else _R
     inverse = iopt[0]
     adaptive = iopt[1] != 0

@@ -33,7 +33,7 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["BLOCK_ABOVE", "BLOCK_BYTES", "block_columns", "engine_source", "kernel_source",
+__all__ = ["BLOCK_ABOVE", "BLOCK_BYTES", "arm_size", "block_columns", "chain_output_functions", "engine_source", "kernel_source",
            "numpy_errors", "output_functions", "posture_functions", "sizes_source",
            "slp_vectorised", "stage_functions", "template_digest"]
 
@@ -376,14 +376,21 @@ def chain_output_functions(model: Model, b: int | None = None) -> str:
     off = len(model.param_symbols)
     driven = kin.arm == "driven"
     mb = "mb" if b is None else str(model.m * b)
-    load = [f"npj = int(prm[{off}])", "qj = np.empty(npj)", "for j in range(npj):",
-            f"    qj[j] = q[{n0} + j]" if driven else "    qj[j] = x[j]",
-            "end = np.empty(12)"]
+    # one buffer: the joints, the end frame, its derivatives, the chain's own and C
+    load = [f"npj = int(prm[{off}])", "ws = chain_space(npj)",
+            f"buf = np.empty(ws + 60 + 13 * npj + {r * max(n, 1)})",
+            "qj = buf[ws:ws + npj]", "end = buf[ws + npj:ws + npj + 12]",
+            "for j in range(npj):",
+            f"    qj[j] = q[{n0} + j]" if driven else "    qj[j] = x[j]"]
     call = f"chain_frames({at[0]}, {at[1]}, {at[2]}, qj, prm, {off}"
-    k_body = [*k_head, *load, "none = np.empty((0, 0))", f"{call}, False, end, none, none)",
+    k_body = [*k_head, *load, "none = buf[0:0].reshape((0, 0))",
+              f"{call}, False, end, none, none, buf[:ws])",
               f"for i in range({r}):", "    y[i] = end[_SEL[i]]"]
-    body = [*head, *load, "dpose = np.empty((12, 3))", "djoint = np.empty((12, npj))",
-            f"{call}, True, end, dpose, djoint)", f"Cq = np.empty(({r}, {max(n, 1)}))",
+    body = [*head, *load, "o = ws + npj + 12", "dpose = buf[o:o + 36].reshape((12, 3))",
+            "djoint = buf[o + 36:o + 36 + 12 * npj].reshape((12, npj))",
+            f"{call}, True, end, dpose, djoint, buf[:ws])",
+            f"Cq = buf[o + 36 + 12 * npj:o + 36 + 12 * npj + {r * max(n, 1)}]"
+            f".reshape(({r}, {max(n, 1)}))",
             f"for i in range({r}):", "    e = _SEL[i]", "    y[i] = end[e]"]
     for a in range(n0):
         terms = [_product(printer.doprint(reduced[len(pose) + j]), f"dpose[e, {k}]")
@@ -433,10 +440,27 @@ def sizes_source(model: Model, b: int | None) -> str:
         :func:`block_columns`) and the block sizes of :func:`block_columns` for a module that
         learns the basis size only at run time.
     """
-    n, m, p, r = model.n, model.m, model.p, model.r
+    n, m, p, r = model.n, model.m, arm_size(model), model.r
     blk = block_columns(n, m * b) if b is not None else -1
     return (f"_N = {n}\n_M = {m}\n_P = {p}\n_R = {r}\n_B = {-1 if b is None else b}\n"
             f"_BLK = {blk}\n_BLOCK_ABOVE = {BLOCK_ABOVE}\n_BLOCK_BYTES = {BLOCK_BYTES}\n")
+
+
+def arm_size(model: Model) -> int:
+    """The number of static joints ``p`` the kernels of ``model`` are specialised on: the
+    model's, or -1 (known at run time) for static joints given by a chain's numbers.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+
+    Returns
+    -------
+    int
+    """
+    kin = getattr(model, "kinematics", None)
+    return -1 if kin is not None and kin.arm == "static" else model.p
 
 
 def slp_vectorised() -> bool:
@@ -473,7 +497,8 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         The module's text, its small helpers written into their callers
         (:func:`endoik.kernels.inline.expand`).
     """
-    n, m, p, r = model.n, model.m, model.p, model.r
+    n, m, r = model.n, model.m, model.r
+    p = arm_size(model) if arm_size(model) >= 0 else "any"
     chain = getattr(model, "kinematics", None) is not None
     # a chain's kernels serve every chain of its sizes: the text names none of them
     title = "a chain model" if chain else f"model {model.name!r}"

@@ -481,7 +481,7 @@ class Model:
         places = {s: sp.Symbol(f"_{kind}{i}", real=True)
                   for kind, syms in (("q", self.q), ("u", self.u)) for i, s in enumerate(syms)}
         text = "|".join([
-            f"chain n={self.n} m={self.m} p={self.p}",
+            f"chain n={self.n} m={self.m}",
             ",".join(map(sp.srepr, self.param_symbols)),
             sp.srepr(self.G.xreplace(places)), str(self.kinematics.layout),
         ])
