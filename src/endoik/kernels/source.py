@@ -255,8 +255,17 @@ def _dq_function(n: int, a_nz: list[tuple[int, int]]) -> str:
     return _emit("model_dq", "dY, S, dk, w, ncol", dq_doc, dq_body)
 
 
+#: Most items of one tuple display: CPython builds a longer one through a list, which Numba
+#: cannot type; a longer tuple is written as a sum of displays of at most this many.
+TUPLE_CHUNK = 30
+
+
 def _tuple(items: list[str]) -> str:
-    """A tuple display of ``items`` (``()`` when empty, ``(a,)`` for one)."""
+    """A tuple display of ``items`` (``()`` when empty, ``(a,)`` for one), a sum of displays
+    of at most :data:`TUPLE_CHUNK` items when longer."""
+    if len(items) > TUPLE_CHUNK:
+        return " + ".join(_tuple(items[i:i + TUPLE_CHUNK])
+                          for i in range(0, len(items), TUPLE_CHUNK))
     return "(" + ", ".join(items) + ("," if len(items) == 1 else "") + ")"
 
 
