@@ -35,7 +35,17 @@ CHAIN_JOINT = 16
 
 @njit(cache=True, inline="always")
 def chain_space(p):
-    """Numbers of the buffer of :func:`chain_frames` for ``p`` joints."""
+    """Numbers of the buffer of :func:`chain_frames` for ``p`` joints.
+
+    Parameters
+    ----------
+    p : int
+        The chain's joints.
+
+    Returns
+    -------
+    int
+    """
     return 21 + 6 * p
 
 
@@ -44,7 +54,23 @@ def chain_frames(px, py, th, qj, prm, o, want, end, dpose, djoint, ws):
     """End frame (12,) of the chain at platform pose ``(px, py, th)`` and joints ``qj`` (p,)
     into ``end``; with ``want``, its derivatives by the pose into ``dpose`` (12, 3) and by the
     joints into ``djoint`` (12, p). ``ws`` is a buffer of :func:`chain_space` numbers; nothing
-    is allocated."""
+    is allocated.
+
+    Parameters
+    ----------
+    px, py, th : float
+        The platform's planar pose (0 for a stationary arm).
+    qj : ndarray
+        The joints' values (p,).
+    prm : ndarray
+        The kernels' parameters, the chain's numbers from ``o`` (see the module's text).
+    o : int
+        Where the chain's numbers start.
+    want : bool
+        Whether the derivatives are wanted.
+    end, dpose, djoint, ws : ndarray
+        The outputs (12,), (12, 3), (12, p) and the buffer.
+    """
     p = qj.shape[0]
     c = math.cos(th)
     s = math.sin(th)

@@ -11,7 +11,6 @@ text depends on, the template files and the engine's constants, is summed up by
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import os
 import re
@@ -23,6 +22,13 @@ import numba
 from endoik.errors import ModelError
 from endoik.kernels.codes import direction_source, engine_constants
 from endoik.kernels.inline import expand
+from endoik.kernels.printing import code_printer as _printer
+from endoik.kernels.printing import common_subexpressions as _cse
+from endoik.kernels.printing import emit_function as _emit
+from endoik.kernels.printing import is_zero as _is_zero
+from endoik.kernels.printing import needed_lines as _needed
+from endoik.kernels.printing import product_text as _product
+from endoik.kernels.printing import tuple_text as _tuple
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -33,8 +39,8 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["BLOCK_ABOVE", "BLOCK_BYTES", "arm_size", "block_columns", "chain_output_functions", "engine_source", "kernel_source",
-           "numpy_errors", "output_functions", "posture_functions", "sizes_source",
+__all__ = ["BLOCK_ABOVE", "BLOCK_BYTES", "arm_size", "block_columns", "engine_source",
+           "kernel_source", "numpy_errors", "output_functions", "posture_functions", "sizes_source",
            "slp_vectorised", "stage_functions", "template_digest"]
 
 _ENGINE = Path(__file__).with_name("engine.py")
@@ -46,54 +52,12 @@ _CHAIN = Path(__file__).with_name("chain.py")
 #: the status and inverse codes enter through their text.
 _TEMPLATES = (Path(__file__), _ENGINE, _TASKS, _CHAIN,
               Path(__file__).parent.parent / "problem" / "model.py",
-              Path(__file__).with_name("inline.py"))
+              Path(__file__).with_name("inline.py"), Path(__file__).with_name("printing.py"),
+              Path(__file__).with_name("chain_source.py"))
 _TEMPLATE_DIGEST: str | None = None
 _DECLARED = ""
 #: The comment of the engine template whose place the compiled inverses' directions take.
 _DIRECTIONS = "# @directions:"
-
-
-@functools.cache
-def _printer_class() -> type:
-    """The Python printer that writes ``math.*`` calls and never falls back to unsupported
-    code (a subclass of SymPy's, made when kernels are first generated)."""
-    from sympy.printing.pycode import PythonCodePrinter
-
-    class _Printer(PythonCodePrinter):  # type: ignore[misc]
-        def __init__(self) -> None:
-            super().__init__({"fully_qualified_modules": True, "strict": True})
-
-        def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
-            # Numba raises ZeroDivisionError for ``0.0 ** -2`` even with error_model="numpy";
-            # ``1.0/(x**2)`` gives infinity instead, which the solver reports as non_finite.
-            base, ex = expr.as_base_exp()
-            if ex.is_Integer and ex < 0 and ex != -1:
-                return f"1.0/({self._print(sp.Pow(base, -ex, evaluate=False))})"
-            return str(super()._print_Pow(expr, rational=rational))
-
-    return _Printer
-
-
-def _printer() -> Any:
-    """A new printer of :func:`_printer_class`."""
-    return _printer_class()()
-
-
-def _renamed(model: Model) -> tuple[dict[sp.Symbol, sp.Symbol], list[str]]:
-    """Safe local names for every symbol, and the lines that unpack them from arrays."""
-    mapping: dict[sp.Symbol, sp.Symbol] = {}
-    lines: list[str] = []
-    for prefix, array, syms in (("q", "q", model.q), ("u", "u", model.u), ("x", "x", model.x),
-                                ("p", "prm", model.param_symbols)):
-        for i, s in enumerate(syms):
-            local = sp.Symbol(f"_{prefix}{i}", real=True)
-            mapping[s] = local
-            lines.append(f"{local} = {array}[{i}]")
-    return mapping, lines
-
-
-def _is_zero(e: sp.Expr) -> bool:
-    return sp.sympify(e) == 0
 
 
 def _scalar(name: str, expr: sp.Expr, printer: Any, body: list[str]) -> str:
@@ -102,39 +66,6 @@ def _scalar(name: str, expr: sp.Expr, printer: Any, body: list[str]) -> str:
         return printer.doprint(expr)
     body.append(f"{name} = {printer.doprint(expr)}")
     return name
-
-
-def _product(coef: str, factor: str) -> str:
-    if coef in ("1", "1.0"):
-        return factor
-    if coef in ("-1", "-1.0"):
-        return f"-{factor}"
-    return f"{coef} * {factor}"
-
-
-def _cse(model: Model, exprs: list[sp.Expr]) -> tuple[list[tuple[sp.Symbol, sp.Expr]],
-                                                      list[sp.Expr], list[str]]:
-    """CSE of ``exprs`` with the model's symbols renamed: replacements, reduced, unpack lines."""
-    mapping, unpack = _renamed(model)
-    renamed = [sp.sympify(e).xreplace(mapping) for e in exprs]
-    replacements, reduced = sp.cse(renamed, symbols=sp.numbered_symbols("_c"),
-                                   optimizations="basic")
-    return list(replacements), list(reduced), unpack
-
-
-def _needed(replacements: list[tuple[sp.Symbol, sp.Expr]], unpack: list[str],
-            outputs: list[sp.Expr], printer: Any) -> list[str]:
-    """Unpack and CSE lines that ``outputs`` depend on, in order (the rest is left out)."""
-    need: set[sp.Symbol] = set().union(*(sp.sympify(e).free_symbols for e in outputs)) \
-        if outputs else set()
-    keep: list[tuple[sp.Symbol, sp.Expr]] = []
-    for sym, expr in reversed(replacements):
-        if sym in need:
-            keep.append((sym, expr))
-            need |= expr.free_symbols
-    names = {str(sym) for sym in need}
-    body = [line for line in unpack if line.split(" = ")[0] in names]
-    return body + [f"{sym} = {printer.doprint(expr)}" for sym, expr in reversed(keep)]
 
 
 #: The four sensitivity buffers (S, dY, dk, accS) are split into column blocks only above this
@@ -255,20 +186,6 @@ def _dq_function(n: int, a_nz: list[tuple[int, int]]) -> str:
     return _emit("model_dq", "dY, S, dk, w, ncol", dq_doc, dq_body)
 
 
-#: Most items of one tuple display: CPython builds a longer one through a list, which Numba
-#: cannot type; a longer tuple is written as a sum of displays of at most this many.
-TUPLE_CHUNK = 30
-
-
-def _tuple(items: list[str]) -> str:
-    """A tuple display of ``items`` (``()`` when empty, ``(a,)`` for one), a sum of displays
-    of at most :data:`TUPLE_CHUNK` items when longer."""
-    if len(items) > TUPLE_CHUNK:
-        return " + ".join(_tuple(items[i:i + TUPLE_CHUNK])
-                          for i in range(0, len(items), TUPLE_CHUNK))
-    return "(" + ", ".join(items) + ("," if len(items) == 1 else "") + ")"
-
-
 def posture_functions(n: int) -> str:
     """Source of the posture's tuple arithmetic for ``n`` states.
 
@@ -318,6 +235,8 @@ def output_functions(model: Model, b: int | None = None) -> str:
     writes ``y`` alone, bit-identical.
     """
     if getattr(model, "kinematics", None) is not None:
+        from endoik.kernels.chain_source import chain_output_functions
+
         return chain_output_functions(model, b)
     n, p, r = model.n, model.p, model.r
     k, C, D = model.k, model.C, model.D
@@ -346,89 +265,6 @@ def output_functions(model: Model, b: int | None = None) -> str:
            f"n={n}, p={p}, m b={mb}; {len(c_nz)} non-zero entries of C.")
     return (_emit("model_out", "q, x, S, prm, mb, y, J", doc, body) + "\n"
             + _emit("model_k", "q, x, prm, y", f"y = k(q, x) (r,); r={r}.", k_body))
-
-
-def chain_output_functions(model: Model, b: int | None = None) -> str:
-    """Source of ``model_out`` and ``model_k`` of a model given by a chain's numbers
-    (``Model.kinematics``): the platform's pose printed from SymPy, the chain evaluated by
-    :func:`endoik.kernels.chain.chain_frames` from the numbers after the parameters in
-    ``prm``.
-
-    Parameters
-    ----------
-    model : Model
-        The model, its ``kinematics`` a :class:`~endoik.models.kinematics.ChainKinematics`.
-    b : int, optional
-        Basis functions per control, a literal of the code; None: known at run time.
-
-    Returns
-    -------
-    str
-        The two functions' text, and the module constant ``_SEL`` (the raw outputs' entries
-        of the end frame).
-
-    Notes
-    -----
-    The arguments are those of :func:`output_functions`. The text depends on the sizes, the
-    platform's pose expressions and the task's layout, not on a number of the chain.
-    """
-    kin = model.kinematics
-    n, r, n0 = model.n, model.r, kin.n0
-    pose = list(kin.pose)
-    dpose = [(k, a, e) for k in range(len(pose)) for a in range(n0)
-             if not _is_zero(e := sp.diff(pose[k], model.q[a]))]
-    replacements, reduced, unpack = _cse(model, pose + [e for _k, _a, e in dpose])
-    printer = _printer()
-    head = _needed(replacements, unpack, reduced, printer)
-    k_head = _needed(replacements, unpack, reduced[:len(pose)], printer)
-    at = [printer.doprint(e) for e in reduced[:len(pose)]] if n0 else ["0.0"] * 3
-    off = len(model.param_symbols)
-    driven = kin.arm == "driven"
-    mb = "mb" if b is None else str(model.m * b)
-    # one buffer: the joints, the end frame, its derivatives, the chain's own and C
-    load = [f"npj = int(prm[{off}])", "ws = chain_space(npj)",
-            f"buf = np.empty(ws + 60 + 13 * npj + {r * max(n, 1)})",
-            "qj = buf[ws:ws + npj]", "end = buf[ws + npj:ws + npj + 12]",
-            "for j in range(npj):",
-            f"    qj[j] = q[{n0} + j]" if driven else "    qj[j] = x[j]"]
-    call = f"chain_frames({at[0]}, {at[1]}, {at[2]}, qj, prm, {off}"
-    k_body = [*k_head, *load, "none = buf[0:0].reshape((0, 0))",
-              f"{call}, False, end, none, none, buf[:ws])",
-              f"for i in range({r}):", "    y[i] = end[_SEL[i]]"]
-    body = [*head, *load, "o = ws + npj + 12", "dpose = buf[o:o + 36].reshape((12, 3))",
-            "djoint = buf[o + 36:o + 36 + 12 * npj].reshape((12, npj))",
-            f"{call}, True, end, dpose, djoint, buf[:ws])",
-            f"Cq = buf[o + 36 + 12 * npj:o + 36 + 12 * npj + {r * max(n, 1)}]"
-            f".reshape(({r}, {max(n, 1)}))",
-            f"for i in range({r}):", "    e = _SEL[i]", "    y[i] = end[e]"]
-    for a in range(n0):
-        terms = [_product(printer.doprint(reduced[len(pose) + j]), f"dpose[e, {k}]")
-                 for j, (k, aa, _e) in enumerate(dpose) if aa == a]
-        body.append(f"    Cq[i, {a}] = {' + '.join(terms) if terms else '0.0'}")
-    body += ["    for j in range(npj):",
-             f"        Cq[i, {n0} + j] = djoint[e, j]" if driven else
-             f"        J[i, {mb} + j] = djoint[e, j]"]
-    if n:
-        body += [f"for col in range({mb}):", f"    for i in range({r}):", "        acc = 0.0",
-                 f"        for a in range({n}):", "            acc += Cq[i, a] * S[a, col]",
-                 "        J[i, col] = acc"]
-    doc = (f"y = k(q, x) (r,) and J = [C S, D] (r, m b + p), eq. (5), of a chain read from "
-           f"prm[{off}:]; r={r}, n={n} ({n0} of the platform), m b={mb}, "
-           f"{'driven' if driven else 'static'} joints.")
-    sel = f"_SEL = {_tuple([str(i) for i in kin.selection])}\n\n"
-    # called once per evaluation, not written into the loop: they allocate their buffers,
-    # so they are compiled with reference counting (see endoik.kernels.engine)
-    own = "@njit(cache=True, _nrt=True)"
-    return (sel + _emit("model_out", "q, x, S, prm, mb, y, J", doc, body, own) + "\n"
-            + _emit("model_k", "q, x, prm, y", f"y = k(q, x) (r,) of the chain; r={r}.",
-                    k_body, own))
-
-
-def _emit(name: str, args: str, doc: str, body: list[str],
-          decorator: str = "@njit(cache=True, inline='always')") -> str:
-    text = [decorator, f"def {name}({args}):", f'    """{doc}"""']
-    text += ["    " + line for line in (body or ["pass"])]
-    return "\n".join(text) + "\n"
 
 
 def sizes_source(model: Model, b: int | None) -> str:

@@ -151,7 +151,8 @@ class ChainKinematics:
         joints (postures; static joints are counted at run time), the task's raw outputs and
         the platform's pose expressions, never a number of the chain."""
         text = "|".join([
-            "chain", self.arm, str(self.p) if self.arm == "driven" else "any", ",".join(map(str, self.selection)),
+            "chain", self.arm, str(self.p) if self.arm == "driven" else "any",
+            ",".join(map(str, self.selection)),
             sp.srepr(self.pose) if self.platform is not None else "stationary",
         ])
         return hashlib.sha256(text.encode()).hexdigest()

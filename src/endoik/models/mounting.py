@@ -186,15 +186,8 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
     plat = _platform(platform)
     M = mount_transform(mount)
     tk = _task(task)
-    taken = {str(s) for s in ((*plat.q, *plat.u, *plat.params) if plat else ())}
-    names = [j.name for j in chain.joints]
-    if len(set(names)) != len(names):
-        raise ModelError(f"{chain.source}: joint names repeat in the chain {names}")
-    clash = sorted(set(names) & taken)
-    if clash:
-        raise ModelError(f"{chain.source}: joint names {clash} are symbols of the platform "
-                         f"{plat.name if plat else ''!r}")
-    xs = [sp.Symbol(nm, real=True) for nm in names]
+    xs, taken = _joint_symbols(chain, plat)
+    names = [str(s) for s in xs]
     kin = ChainKinematics(chain, plat, M, tk, arm, xs) if kinematics == "chain" else None
     if kin is None:
         R_world, p_world, pts = in_world(chain, plat, M, xs)
@@ -205,25 +198,61 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
               if j.limits is not None}
     q, u, G, x = _system(chain, plat, arm, xs, taken)
     kind = f"on {plat.name}" if plat else "stationary"
-    units = dict(plat.units) if plat else {}
-    for nm, j in zip(names, chain.joints, strict=True):
-        units[nm] = "m" if j.kind == "prismatic" else "rad"
-        if arm == "driven":
-            units[f"{nm}_rate"] = units[nm] + "/s"
     return Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
                  name=f"{name}-{arm}" if arm == "driven" else name,
                  description=f"{description} ({kind}, {arm} arm, task {tk.name})",
                  points=pts, limits=limits, task=tk,
-                 platform=plat.platform if plat else None, units=units,
+                 platform=plat.platform if plat else None, units=_units(chain, plat, arm),
                  robot=_robot(chain, plat, platform, platform_velocity, arm, u),
                  kinematics=kin)
+
+
+def _joint_symbols(chain: Chain, plat: Model | None) -> tuple[list[sp.Symbol], set[str]]:
+    """The joints' symbols, checked to be distinct and not the platform's, and the names the
+    platform takes."""
+    taken = {str(s) for s in ((*plat.q, *plat.u, *plat.params) if plat else ())}
+    names = [j.name for j in chain.joints]
+    if len(set(names)) != len(names):
+        raise ModelError(f"{chain.source}: joint names repeat in the chain {names}")
+    clash = sorted(set(names) & taken)
+    if clash:
+        raise ModelError(f"{chain.source}: joint names {clash} are symbols of the platform "
+                         f"{plat.name if plat else ''!r}")
+    return [sp.Symbol(nm, real=True) for nm in names], taken
+
+
+def _units(chain: Chain, plat: Model | None, arm: str) -> dict[str, str]:
+    """The units of the platform's symbols and of each joint (and its rate)."""
+    units = dict(plat.units) if plat else {}
+    for j in chain.joints:
+        units[j.name] = "m" if j.kind == "prismatic" else "rad"
+        if arm == "driven":
+            units[f"{j.name}_rate"] = units[j.name] + "/s"
+    return units
 
 
 def in_world(chain: Chain, plat: Model | None, M: Any, xs: list[sp.Symbol]
               ) -> tuple[sp.Matrix, sp.Matrix, dict[str, sp.Matrix]]:
     """The tip's rotation and position in world coordinates and the named points (the
     platform's reference point, the mount, each link's origin, the tip) of ``chain`` mounted
-    at ``M`` on ``plat``."""
+    at ``M`` on ``plat``, in SymPy.
+
+    Parameters
+    ----------
+    chain : Chain
+        The arm.
+    plat : Model or None
+        The platform (its output the planar pose), or None.
+    M : ndarray
+        The mount (4, 4).
+    xs : list of sympy.Symbol
+        The joints' symbols.
+
+    Returns
+    -------
+    tuple
+        The rotation (3, 3), the position (3, 1) and the points, name -> (3, 1).
+    """
     tip, points = chain.forward(xs)
     Rm = sym_matrix(M[:3, :3])
     pm = sym_matrix(M[:3, 3:4])
