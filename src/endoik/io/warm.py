@@ -125,7 +125,10 @@ class RecordedModel(Model):
                                              "_record_params", "_record_named"):
             raise AttributeError(name)
         self.built()
-        return object.__getattribute__(self, name)
+        try:
+            return object.__getattribute__(self, name)
+        except AttributeError:  # k and points of a model given by kinematics, built now
+            return Model.__getattr__(self, name)
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (_unpickled, (self.built(),))  # pickled as the model itself

@@ -1,0 +1,209 @@
+"""Arms as data: what a new robot, a moved mount, new link lengths or a new basis size cost.
+
+Each measurement runs in a fresh process (CPU time of the child by ``getrusage``), with a
+kernel cache of its own (``ENDOIK_CACHE_DIR``) that starts empty or is warmed first by another
+child, as the case says:
+
+- ``panda-cold``: Panda (example-robot-data, ``panda_link0`` to ``panda_hand``, driven arm) on
+  a unicycle, pose task, empty cache: the process's CPU to its first converged pose.
+- ``panda-after-dh7``: the same, in a cache that a 7-joint DH arm on a unicycle filled (the
+  kernels of every 7-joint driven chain on a unicycle, but never Panda).
+- ``variants``: in the process of a solved Panda, a moved mount (5 cm), new link lengths
+  (a DH arm's), a second basis size: the CPU of each next solve and whether it loaded the same
+  compiled module.
+- ``snake``: DH snakes of 7 to 28 joints on a unicycle (static joints; ``--driven`` adds the
+  driven arm): the model's build CPU and the CPU per iteration warm.
+- ``tiago``: TIAGo's pose solve warm (the settings of ``examples/tiago.py``), the chain's
+  kernels beside kernels printed from SymPy, by turns in one process.
+
+Run ``PYTHONPATH=src python benchmarks/bench_arms.py [--driven] [--out FILE]``; it prints one
+line per measurement and the machine's load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from typing import Any
+
+import numpy as np
+
+PANDA_URDF = "panda_description/urdf/panda.urdf"
+SIZES = (7, 14, 21, 28)
+TOL = 1e-6
+
+
+def _cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _solve(ek: Any, pr: Any, target: np.ndarray, c0: np.ndarray, **kw: Any) -> Any:
+    opts = {"tol": TOL, "max_iter": 200, **kw}
+    return ek.solve(pr, target, c0, inverse=ek.SRI(1e-3),
+                    step=ek.AdaptiveStep(h0=1.0, h_max=1.0), **opts)
+
+
+def _target(pr: Any, c0: np.ndarray, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return pr.pose(c0 + 0.3 * rng.standard_normal(pr.s))
+
+
+def _panda(ek: Any, mount: Any = None) -> Any:
+    from endoik.models.robots import example_robot_data
+
+    return ek.models.from_urdf(example_robot_data(PANDA_URDF), tip="panda_hand",
+                               base_link="panda_link0", platform="unicycle", mount=mount)
+
+
+def _dh(ek: Any, p: int, arm: str = "driven", link: float = 0.1) -> Any:
+    table = [(link, np.pi / 2 if i % 2 == 0 else -np.pi / 2, 0.02, 0.0) for i in range(p)]
+    return ek.models.from_dh(table, platform="unicycle", arm=arm, name=f"dh{p}")
+
+
+def _first_pose(ek: Any, model: Any, order: int = 1) -> tuple[Any, Any, Any]:
+    pr = ek.Problem(model, ek.Basis.fourier(order, T=2.0), steps=100, limits=False,
+                    velocity=False)
+    c0 = ek.models.start_configuration(pr)
+    return pr, c0, _solve(ek, pr, _target(pr, c0, 1), c0)
+
+
+def child(case: str, arg: str) -> dict[str, Any]:
+    """One measurement in this (fresh) process."""
+    import endoik as ek
+    from endoik.kernels import codegen
+
+    if case in ("panda", "dh7"):
+        model = _panda(ek) if case == "panda" else _dh(ek, 7)
+        _pr, _c0, res = _first_pose(ek, model)
+        return {"status": str(res.status), "iterations": res.iterations}
+    if case == "variants":
+        pr, c0, res = _first_pose(ek, _panda(ek))
+        module = codegen.load_kernels(pr.model, pr.b)
+        out: dict[str, Any] = {"first": str(res.status)}
+        for label, model, order in (("moved mount", _panda(ek, ((0.05, 0, 0), (0, 0, 0))), 1),
+                                    ("new link lengths (7-joint DH)", _dh(ek, 7), 1),
+                                    ("second basis size", pr.model, 2)):
+            t = _cpu()
+            pr2, _c, r2 = _first_pose(ek, model, order)
+            out[label] = {"cpu_s": _cpu() - t, "status": str(r2.status),
+                          "same_module": codegen.load_kernels(pr2.model, pr2.b) is module}
+        return out
+    if case == "snake":
+        p, arm = int(arg.split(":")[0]), arg.split(":")[1]
+        t = _cpu()
+        model = _dh(ek, p, arm, link=0.3 / np.sqrt(p))
+        build = _cpu() - t
+        pr, c0, res = _first_pose(ek, model)
+        targets = [_target(pr, c0, s) for s in range(2, 12)]
+        for tg in targets[:2]:
+            _solve(ek, pr, tg, c0, tol=0.0, max_iter=10)
+        best = np.inf
+        for _ in range(3):
+            t, its = _cpu(), 0
+            for tg in targets:
+                its += _solve(ek, pr, tg, c0, tol=0.0, max_iter=10).iterations
+            best = min(best, (_cpu() - t) / its)
+        return {"build_s": build, "first": str(res.status), "iteration_us": best * 1e6}
+    if case == "tiago":
+        return _tiago(ek)
+    raise SystemExit(f"unknown case {case!r}")
+
+
+def _tiago(ek: Any) -> dict[str, Any]:
+    from endoik.models.robots import tiago
+
+    runs = {}
+    for kin in ("symbolic", "chain"):
+        pr = ek.Problem(tiago(arm="static", kinematics=kin), ek.Basis.fourier(1, T=2.0),
+                        steps=100, limits=False, velocity=False)
+        c0 = ek.models.start_configuration(pr)
+        targets = [_target(pr, c0, s) for s in range(30)]
+        for tg in targets:
+            _solve(ek, pr, tg, c0)
+        runs[kin] = (pr, c0, targets)
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    for _ in range(15):
+        for kin, (pr, c0, targets) in runs.items():
+            t = time.process_time()
+            for tg in targets:
+                _solve(ek, pr, tg, c0)
+            times[kin].append((time.process_time() - t) / len(targets) * 1e3)
+    out = {k: {"min_ms": min(v), "median_ms": float(np.median(v))} for k, v in times.items()}
+    out["ratio_median"] = out["chain"]["median_ms"] / out["symbolic"]["median_ms"]
+    out["ratio_min"] = out["chain"]["min_ms"] / out["symbolic"]["min_ms"]
+    return out
+
+
+def _run(case: str, arg: str, cache: str) -> tuple[dict[str, Any], float]:
+    """``case`` in a fresh process with the kernel cache ``cache``: its result and CPU."""
+    env = dict(os.environ, ENDOIK_CACHE_DIR=cache)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    proc = subprocess.run([sys.executable, __file__, "--child", case, arg], env=env,
+                          capture_output=True, text=True, check=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    return json.loads(proc.stdout.strip().splitlines()[-1]), cpu
+
+
+def main(driven: bool, out_path: str | None) -> None:
+    results: dict[str, Any] = {"load_before": os.getloadavg()}
+    with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
+        res, cpu = _run("panda", "", a)
+        results["panda-cold"] = {"cpu_s": cpu, **res}
+        print(f"Panda on a unicycle, empty cache: {cpu:.2f} s CPU to {res['status']}",
+              flush=True)
+        res, cpu = _run("dh7", "", b)
+        results["dh7-cold"] = {"cpu_s": cpu, **res}
+        res, cpu = _run("panda", "", b)
+        results["panda-after-dh7"] = {"cpu_s": cpu, **res}
+        print(f"Panda, cache filled by a 7-joint DH arm: {cpu:.2f} s CPU to {res['status']}",
+              flush=True)
+        res, cpu = _run("variants", "", a)
+        results["variants"] = res
+        for label, v in res.items():
+            if isinstance(v, dict):
+                print(f"  then {label}: {v['cpu_s']:.3f} s CPU, same module "
+                      f"{v['same_module']}, {v['status']}", flush=True)
+    arms = ("static", "driven") if driven else ("static",)
+    with tempfile.TemporaryDirectory() as c:
+        for arm in arms:
+            rows = []
+            for p in SIZES:
+                res, cpu = _run("snake", f"{p}:{arm}", c)
+                rows.append({"p": p, "process_cpu_s": cpu, **res})
+                print(f"snake {p} joints ({arm}): build {res['build_s']:.2f} s, process "
+                      f"{cpu:.1f} s, {res['iteration_us']:.1f} us/iteration, first "
+                      f"{res['first']}", flush=True)
+            slope = np.polyfit(np.log([r["p"] for r in rows]),
+                               np.log([r["iteration_us"] for r in rows]), 1)[0]
+            results[f"snake-{arm}"] = {"rows": rows, "slope": float(slope)}
+            print(f"  log-log slope of the cost per iteration, 7 to 28 joints: {slope:.2f}")
+        res, _cpu_t = _run("tiago", "", c)
+        results["tiago"] = res
+        print(f"TIAGo warm pose solve: chain {res['chain']['median_ms']:.3f} ms, symbolic "
+              f"{res['symbolic']['median_ms']:.3f} ms (median of 15 passes of 30 targets), "
+              f"ratio {res['ratio_median']:.3f} (of the smallest passes "
+              f"{res['ratio_min']:.3f})")
+    results["load_after"] = os.getloadavg()
+    print(f"load average before {results['load_before']}, after {results['load_after']}")
+    if out_path:
+        with open(out_path, "w") as fh:
+            json.dump(results, fh, indent=1)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--child":
+        print(json.dumps(child(sys.argv[2], sys.argv[3])))
+    else:
+        ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+        ap.add_argument("--driven", action="store_true", help="the driven snakes too")
+        ap.add_argument("--out", help="write the results as JSON here")
+        ns = ap.parse_args()
+        main(ns.driven, ns.out)
