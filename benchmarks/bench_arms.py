@@ -101,19 +101,30 @@ def child(case: str, arg: str) -> dict[str, Any]:
         model = _dh(ek, p, arm, link=0.3 / np.sqrt(p))
         build = _cpu() - t
         pr, c0, res = _first_pose(ek, model)
-        targets = [_target(pr, c0, s) for s in range(2, 12)]
-        for tg in targets[:2]:
-            _solve(ek, pr, tg, c0, tol=0.0, max_iter=10)
-        best = np.inf
-        for _ in range(3):
-            t, its = _cpu(), 0
-            for tg in targets:
-                its += _solve(ek, pr, tg, c0, tol=0.0, max_iter=10).iterations
-            best = min(best, (_cpu() - t) / its)
-        return {"build_s": build, "first": str(res.status), "iteration_us": best * 1e6}
+        targets = [_target(pr, c0, s) for s in range(2, 7)]
+        per = _iteration_cost(ek, pr, c0, targets)
+        return {"build_s": build, "first": str(res.status), "iteration_us": per * 1e6}
     if case == "tiago":
         return _tiago(ek)
     raise SystemExit(f"unknown case {case!r}")
+
+
+def _iteration_cost(ek: Any, pr: Any, c0: np.ndarray, targets: list[np.ndarray]) -> float:
+    """CPU per iteration of the compiled loop: solves of 40 and of 240 iterations (a small
+    fixed step, a tolerance never reached) by turns, the difference of their smallest times
+    over the 200 iterations between (what a solve costs besides its iterations cancels)."""
+    def run(iters: int) -> float:
+        t = _cpu()
+        for tg in targets:
+            r = ek.solve(pr, tg, c0, inverse=ek.SRI(1e-3), step=ek.FixedStep(0.02),
+                         tol=1e-15, max_iter=iters)
+            assert r.iterations == iters, (r.status, r.iterations)
+        return (_cpu() - t) / len(targets)
+
+    run(40)
+    run(240)
+    short, long = min(run(40) for _ in range(5)), min(run(240) for _ in range(5))
+    return (long - short) / 200
 
 
 def _tiago(ek: Any) -> dict[str, Any]:
