@@ -55,11 +55,12 @@ def _target(pr: Any, c0: np.ndarray, seed: int) -> np.ndarray:
     return pr.pose(c0 + 0.3 * rng.standard_normal(pr.s))
 
 
-def _panda(ek: Any, mount: Any = None) -> Any:
+def _panda(ek: Any, mount: Any = None, kinematics: str = "chain") -> Any:
     from endoik.models.robots import example_robot_data
 
     return ek.models.from_urdf(example_robot_data(PANDA_URDF), tip="panda_hand",
-                               base_link="panda_link0", platform="unicycle", mount=mount)
+                               base_link="panda_link0", platform="unicycle", mount=mount,
+                               kinematics=kinematics)
 
 
 def _dh(ek: Any, p: int, arm: str = "driven", link: float = 0.1) -> Any:
@@ -79,8 +80,9 @@ def child(case: str, arg: str) -> dict[str, Any]:
     import endoik as ek
     from endoik.kernels import codegen
 
-    if case in ("panda", "dh7"):
-        model = _panda(ek) if case == "panda" else _dh(ek, 7)
+    if case in ("panda", "panda-symbolic", "dh7"):
+        model = _dh(ek, 7) if case == "dh7" else \
+            _panda(ek, kinematics="chain" if case == "panda" else "symbolic")
         _pr, _c0, res = _first_pose(ek, model)
         return {"status": str(res.status), "iterations": res.iterations}
     if case == "variants":
@@ -101,7 +103,7 @@ def child(case: str, arg: str) -> dict[str, Any]:
         model = _dh(ek, p, arm, link=0.3 / np.sqrt(p))
         build = _cpu() - t
         pr, c0, res = _first_pose(ek, model)
-        targets = [_target(pr, c0, s) for s in range(2, 7)]
+        targets = [_target(pr, c0, s) for s in range(2, 5)]
         per = _iteration_cost(ek, pr, c0, targets)
         return {"build_s": build, "first": str(res.status), "iteration_us": per * 1e6}
     if case == "tiago":
@@ -110,21 +112,20 @@ def child(case: str, arg: str) -> dict[str, Any]:
 
 
 def _iteration_cost(ek: Any, pr: Any, c0: np.ndarray, targets: list[np.ndarray]) -> float:
-    """CPU per iteration of the compiled loop: solves of 40 and of 240 iterations (a small
+    """CPU per iteration of the compiled loop: solves of 100 and of 1100 iterations (a small
     fixed step, a tolerance never reached) by turns, the difference of their smallest times
-    over the 200 iterations between (what a solve costs besides its iterations cancels)."""
+    over the 1000 iterations between (what a solve costs besides its iterations cancels)."""
     def run(iters: int) -> float:
         t = _cpu()
         for tg in targets:
-            r = ek.solve(pr, tg, c0, inverse=ek.SRI(1e-3), step=ek.FixedStep(0.02),
+            r = ek.solve(pr, tg, c0, inverse=ek.SRI(1e-3), step=ek.FixedStep(0.004),
                          tol=1e-15, max_iter=iters)
             assert r.iterations == iters, (r.status, r.iterations)
         return (_cpu() - t) / len(targets)
 
-    run(40)
-    run(240)
-    short, long = min(run(40) for _ in range(5)), min(run(240) for _ in range(5))
-    return (long - short) / 200
+    run(100)
+    short, long = min(run(100) for _ in range(5)), min(run(1100) for _ in range(5))
+    return (long - short) / 1000
 
 
 def _tiago(ek: Any) -> dict[str, Any]:
@@ -163,9 +164,35 @@ def _run(case: str, arg: str, cache: str) -> tuple[dict[str, Any], float]:
     return json.loads(proc.stdout.strip().splitlines()[-1]), cpu
 
 
-def main(driven: bool, out_path: str | None) -> None:
+def main(driven: bool, out_path: str | None, cases: str) -> None:
     results: dict[str, Any] = {"load_before": os.getloadavg()}
-    with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
+    if "robots" in cases:
+        _robots(results)
+    if "snake" in cases:
+        _snakes(results, driven)
+    if "tiago" in cases:
+        with tempfile.TemporaryDirectory() as c:
+            res, _cpu_t = _run("tiago", "", c)
+        results["tiago"] = res
+        print(f"TIAGo warm pose solve: chain {res['chain']['median_ms']:.3f} ms, symbolic "
+              f"{res['symbolic']['median_ms']:.3f} ms (median of 15 passes of 30 targets), "
+              f"ratio {res['ratio_median']:.3f} (of the smallest passes "
+              f"{res['ratio_min']:.3f})")
+    results["load_after"] = os.getloadavg()
+    print(f"load average before {results['load_before']}, after {results['load_after']}")
+    if out_path:
+        with open(out_path, "w") as fh:
+            json.dump(results, fh, indent=1)
+
+
+def _robots(results: dict[str, Any]) -> None:
+    """Panda cold (chain and symbolic), after a 7-joint DH arm, and its variants."""
+    with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b, \
+            tempfile.TemporaryDirectory() as s:
+        res, cpu = _run("panda-symbolic", "", s)
+        results["panda-symbolic-cold"] = {"cpu_s": cpu, **res}
+        print(f"Panda, symbolic kernels, empty cache: {cpu:.2f} s CPU to {res['status']}",
+              flush=True)
         res, cpu = _run("panda", "", a)
         results["panda-cold"] = {"cpu_s": cpu, **res}
         print(f"Panda on a unicycle, empty cache: {cpu:.2f} s CPU to {res['status']}",
@@ -182,6 +209,10 @@ def main(driven: bool, out_path: str | None) -> None:
             if isinstance(v, dict):
                 print(f"  then {label}: {v['cpu_s']:.3f} s CPU, same module "
                       f"{v['same_module']}, {v['status']}", flush=True)
+
+
+def _snakes(results: dict[str, Any], driven: bool) -> None:
+    """DH snakes of :data:`SIZES` joints: build, process CPU, cost per iteration."""
     arms = ("static", "driven") if driven else ("static",)
     with tempfile.TemporaryDirectory() as c:
         for arm in arms:
@@ -196,17 +227,6 @@ def main(driven: bool, out_path: str | None) -> None:
                                np.log([r["iteration_us"] for r in rows]), 1)[0]
             results[f"snake-{arm}"] = {"rows": rows, "slope": float(slope)}
             print(f"  log-log slope of the cost per iteration, 7 to 28 joints: {slope:.2f}")
-        res, _cpu_t = _run("tiago", "", c)
-        results["tiago"] = res
-        print(f"TIAGo warm pose solve: chain {res['chain']['median_ms']:.3f} ms, symbolic "
-              f"{res['symbolic']['median_ms']:.3f} ms (median of 15 passes of 30 targets), "
-              f"ratio {res['ratio_median']:.3f} (of the smallest passes "
-              f"{res['ratio_min']:.3f})")
-    results["load_after"] = os.getloadavg()
-    print(f"load average before {results['load_before']}, after {results['load_after']}")
-    if out_path:
-        with open(out_path, "w") as fh:
-            json.dump(results, fh, indent=1)
 
 
 if __name__ == "__main__":
@@ -216,5 +236,7 @@ if __name__ == "__main__":
         ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
         ap.add_argument("--driven", action="store_true", help="the driven snakes too")
         ap.add_argument("--out", help="write the results as JSON here")
+        ap.add_argument("--cases", default="robots,snake,tiago",
+                        help="which of robots, snake, tiago (comma-separated)")
         ns = ap.parse_args()
-        main(ns.driven, ns.out)
+        main(ns.driven, ns.out, ns.cases)

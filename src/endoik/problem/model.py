@@ -218,9 +218,6 @@ class Model:
         if self.k is not None or self.points:
             raise ModelError("k, points: a model whose output is given by kinematics takes "
                              "k=None and no points")
-        if not hasattr(self.kinematics, "outputs") or not hasattr(self.kinematics, "numbers"):
-            raise ModelError(f"kinematics: expected an endoik.models.kinematics."
-                             f"ChainKinematics or None, got {self.kinematics!r}")
         object.__delattr__(self, "k")
         object.__delattr__(self, "points")
 
@@ -275,6 +272,10 @@ class Model:
         if n > 0 and m == 0:
             raise ModelError("u: a platform (q given) needs at least one control")
         G = _matrix("G", self.G if n else None, n, m, names)
+        if self.kinematics is not None and not all(
+                hasattr(self.kinematics, a) for a in ("outputs", "numbers", "r", "layout")):
+            raise ModelError(f"kinematics: expected an endoik.models.kinematics."
+                             f"ChainKinematics or None, got {self.kinematics!r}")
         k = _matrix("k", self.k, None, 1, names) if self.kinematics is None else \
             sp.zeros(self.kinematics.r, 1)
         if k.shape[0] == 0:
