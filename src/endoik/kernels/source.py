@@ -11,7 +11,6 @@ text depends on, the template files and the engine's constants, is summed up by
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import os
 import re
@@ -23,6 +22,13 @@ import numba
 from endoik.errors import ModelError
 from endoik.kernels.codes import direction_source, engine_constants
 from endoik.kernels.inline import expand
+from endoik.kernels.printing import code_printer as _printer
+from endoik.kernels.printing import common_subexpressions as _cse
+from endoik.kernels.printing import emit_function as _emit
+from endoik.kernels.printing import is_zero as _is_zero
+from endoik.kernels.printing import needed_lines as _needed
+from endoik.kernels.printing import product_text as _product
+from endoik.kernels.printing import tuple_text as _tuple
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -33,67 +39,26 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["BLOCK_ABOVE", "BLOCK_BYTES", "block_columns", "engine_source", "kernel_source",
-           "numpy_errors", "output_functions", "posture_functions", "sizes_source",
+__all__ = ["BLOCK_ABOVE", "BLOCK_BYTES", "arm_size", "block_columns", "engine_source",
+           "kernel_source", "numpy_errors", "output_functions", "posture_functions", "sizes_source",
            "slp_vectorised", "stage_functions", "template_digest", "verify_source"]
 
 _ENGINE = Path(__file__).with_name("engine.py")
 _TASKS = Path(__file__).with_name("task_engine.py")
+_CHAIN = Path(__file__).with_name("chain.py")
 _DOPRI = Path(__file__).with_name("dopri.py")
 #: Files whose text the generated source depends on beyond the model's expressions: this
 #: module (the printer, CSE, the layout), the engine templates, the model (which derives
 #: ``f``, ``A``, ``C``, ``D``) and the inliner (which writes the helpers into their callers);
 #: the status and inverse codes enter through their text.
-_TEMPLATES = (Path(__file__), _ENGINE, _TASKS,
+_TEMPLATES = (Path(__file__), _ENGINE, _TASKS, _CHAIN,
               Path(__file__).parent.parent / "problem" / "model.py",
-              Path(__file__).with_name("inline.py"))
+              Path(__file__).with_name("inline.py"), Path(__file__).with_name("printing.py"),
+              Path(__file__).with_name("chain_source.py"))
 _TEMPLATE_DIGEST: str | None = None
 _DECLARED = ""
 #: The comment of the engine template whose place the compiled inverses' directions take.
 _DIRECTIONS = "# @directions:"
-
-
-@functools.cache
-def _printer_class() -> type:
-    """The Python printer that writes ``math.*`` calls and never falls back to unsupported
-    code (a subclass of SymPy's, made when kernels are first generated)."""
-    from sympy.printing.pycode import PythonCodePrinter
-
-    class _Printer(PythonCodePrinter):  # type: ignore[misc]
-        def __init__(self) -> None:
-            super().__init__({"fully_qualified_modules": True, "strict": True})
-
-        def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
-            # Numba raises ZeroDivisionError for ``0.0 ** -2`` even with error_model="numpy";
-            # ``1.0/(x**2)`` gives infinity instead, which the solver reports as non_finite.
-            base, ex = expr.as_base_exp()
-            if ex.is_Integer and ex < 0 and ex != -1:
-                return f"1.0/({self._print(sp.Pow(base, -ex, evaluate=False))})"
-            return str(super()._print_Pow(expr, rational=rational))
-
-    return _Printer
-
-
-def _printer() -> Any:
-    """A new printer of :func:`_printer_class`."""
-    return _printer_class()()
-
-
-def _renamed(model: Model) -> tuple[dict[sp.Symbol, sp.Symbol], list[str]]:
-    """Safe local names for every symbol, and the lines that unpack them from arrays."""
-    mapping: dict[sp.Symbol, sp.Symbol] = {}
-    lines: list[str] = []
-    for prefix, array, syms in (("q", "q", model.q), ("u", "u", model.u), ("x", "x", model.x),
-                                ("p", "prm", model.param_symbols)):
-        for i, s in enumerate(syms):
-            local = sp.Symbol(f"_{prefix}{i}", real=True)
-            mapping[s] = local
-            lines.append(f"{local} = {array}[{i}]")
-    return mapping, lines
-
-
-def _is_zero(e: sp.Expr) -> bool:
-    return sp.sympify(e) == 0
 
 
 def _scalar(name: str, expr: sp.Expr, printer: Any, body: list[str]) -> str:
@@ -102,39 +67,6 @@ def _scalar(name: str, expr: sp.Expr, printer: Any, body: list[str]) -> str:
         return printer.doprint(expr)
     body.append(f"{name} = {printer.doprint(expr)}")
     return name
-
-
-def _product(coef: str, factor: str) -> str:
-    if coef in ("1", "1.0"):
-        return factor
-    if coef in ("-1", "-1.0"):
-        return f"-{factor}"
-    return f"{coef} * {factor}"
-
-
-def _cse(model: Model, exprs: list[sp.Expr]) -> tuple[list[tuple[sp.Symbol, sp.Expr]],
-                                                      list[sp.Expr], list[str]]:
-    """CSE of ``exprs`` with the model's symbols renamed: replacements, reduced, unpack lines."""
-    mapping, unpack = _renamed(model)
-    renamed = [sp.sympify(e).xreplace(mapping) for e in exprs]
-    replacements, reduced = sp.cse(renamed, symbols=sp.numbered_symbols("_c"),
-                                   optimizations="basic")
-    return list(replacements), list(reduced), unpack
-
-
-def _needed(replacements: list[tuple[sp.Symbol, sp.Expr]], unpack: list[str],
-            outputs: list[sp.Expr], printer: Any) -> list[str]:
-    """Unpack and CSE lines that ``outputs`` depend on, in order (the rest is left out)."""
-    need: set[sp.Symbol] = set().union(*(sp.sympify(e).free_symbols for e in outputs)) \
-        if outputs else set()
-    keep: list[tuple[sp.Symbol, sp.Expr]] = []
-    for sym, expr in reversed(replacements):
-        if sym in need:
-            keep.append((sym, expr))
-            need |= expr.free_symbols
-    names = {str(sym) for sym in need}
-    body = [line for line in unpack if line.split(" = ")[0] in names]
-    return body + [f"{sym} = {printer.doprint(expr)}" for sym, expr in reversed(keep)]
 
 
 #: The four sensitivity buffers (S, dY, dk, accS) are split into column blocks only above this
@@ -255,11 +187,6 @@ def _dq_function(n: int, a_nz: list[tuple[int, int]]) -> str:
     return _emit("model_dq", "dY, S, dk, w, ncol", dq_doc, dq_body)
 
 
-def _tuple(items: list[str]) -> str:
-    """A tuple display of ``items`` (``()`` when empty, ``(a,)`` for one)."""
-    return "(" + ", ".join(items) + ("," if len(items) == 1 else "") + ")"
-
-
 def posture_functions(n: int) -> str:
     """Source of the posture's tuple arithmetic for ``n`` states.
 
@@ -308,6 +235,10 @@ def output_functions(model: Model, b: int | None = None) -> str:
     (r,) and ``J`` (r, m b + p) (``mb`` a literal when ``b`` is given); ``model_k(q, x, prm, y)``
     writes ``y`` alone, bit-identical.
     """
+    if getattr(model, "kinematics", None) is not None:
+        from endoik.kernels.chain_source import chain_output_functions
+
+        return chain_output_functions(model, b)
     n, p, r = model.n, model.p, model.r
     k, C, D = model.k, model.C, model.D
     c_nz = [(i, a) for i in range(r) for a in range(n) if not _is_zero(C[i, a])]
@@ -337,12 +268,6 @@ def output_functions(model: Model, b: int | None = None) -> str:
             + _emit("model_k", "q, x, prm, y", f"y = k(q, x) (r,); r={r}.", k_body))
 
 
-def _emit(name: str, args: str, doc: str, body: list[str]) -> str:
-    text = ["@njit(cache=True, inline='always')", f"def {name}({args}):", f'    """{doc}"""']
-    text += ["    " + line for line in (body or ["pass"])]
-    return "\n".join(text) + "\n"
-
-
 def sizes_source(model: Model, b: int | None) -> str:
     """Module constants of the sizes the engine is specialised on (``-1``: known only at run
     time).
@@ -361,10 +286,27 @@ def sizes_source(model: Model, b: int | None) -> str:
         :func:`block_columns`) and the block sizes of :func:`block_columns` for a module that
         learns the basis size only at run time.
     """
-    n, m, p, r = model.n, model.m, model.p, model.r
+    n, m, p, r = model.n, model.m, arm_size(model), model.r
     blk = block_columns(n, m * b) if b is not None else -1
     return (f"_N = {n}\n_M = {m}\n_P = {p}\n_R = {r}\n_B = {-1 if b is None else b}\n"
             f"_BLK = {blk}\n_BLOCK_ABOVE = {BLOCK_ABOVE}\n_BLOCK_BYTES = {BLOCK_BYTES}\n")
+
+
+def arm_size(model: Model) -> int:
+    """The number of static joints ``p`` the kernels of ``model`` are specialised on: the
+    model's, or -1 (known at run time) for static joints given by a chain's numbers.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+
+    Returns
+    -------
+    int
+    """
+    kin = getattr(model, "kinematics", None)
+    return -1 if kin is not None and kin.arm == "static" else model.p
 
 
 def slp_vectorised() -> bool:
@@ -401,8 +343,12 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         The module's text, its small helpers written into their callers
         (:func:`endoik.kernels.inline.expand`).
     """
-    n, m, p, r = model.n, model.m, model.p, model.r
-    header = (f"# endoik kernels for model {model.name!r}: n={n} m={m} p={p} r={r} "
+    n, m, r = model.n, model.m, model.r
+    p = arm_size(model) if arm_size(model) >= 0 else "any"
+    chain = getattr(model, "kinematics", None) is not None
+    # a chain's kernels serve every chain of its sizes: the text names none of them
+    title = "a chain model" if chain else f"model {model.name!r}"
+    header = (f"# endoik kernels for {title}: n={n} m={m} p={p} r={r} "
               f"b={'any' if b is None else b}\n"
               f"# parameters (prm order): {[str(s) for s in model.param_symbols]}\n"
               f"# LLVM's SLP vectorizer: {'on' if slp_vectorised() else 'off'} (see "
@@ -415,6 +361,7 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         "",
         sizes_source(model, b),
         stage_functions(model, b),
+        _CHAIN.read_text() if chain else "",
         output_functions(model, b),
         "",
         engine_constants(),
@@ -545,7 +492,9 @@ def verify_source(model: Model, functions: tuple[sp.Expr, ...] = ()) -> str:
     parts = [f"# endoik error-controlled integration for model {model.name!r}: n={model.n} "
              f"m={model.m} p={model.p} r={model.r}, {len(functions)} printed basis functions",
              "import math", "", "import numpy as np", "from numba import njit", "", helpers,
-             stage_functions(model, None), output_functions(model, None),
+             stage_functions(model, None),
+             _CHAIN.read_text() if getattr(model, "kinematics", None) is not None else "",
+             output_functions(model, None),
              _emit("basis_functions", "t, phi", "The basis functions phi_j(t) into phi (b,).",
                    phis), _DOPRI.read_text()]
     return expand("\n".join(parts))

@@ -87,11 +87,13 @@ def verify_module(problem: Problem) -> ModuleType:
     texts = tuple(basis.function_texts) if basis is not None and basis.kind == "functions" \
         else ()
     model = problem.model
-    memo = (model.structure_digest, model.name, texts)
+    # a chain's integration serves every chain of its sizes, as its kernels do
+    name = "chain" if getattr(model, "kinematics", None) is not None else model.name
+    memo = (model.structure_digest, name, texts)
     with _LOCK:
         module = _MODULES.get(memo)
     if module is None:
-        key = {"kind": "verify", "structure": model.structure_digest, "name": model.name,
+        key = {"kind": "verify", "structure": model.structure_digest, "name": name,
                "functions": list(texts), **_versions()}
 
         def generate() -> str:

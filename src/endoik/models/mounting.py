@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
+from endoik.models.kinematics import ChainKinematics
 from endoik.models.spatial import Chain, rpy_matrix, sym_matrix, transform
 from endoik.problem.model import Model
 from endoik.problem.robot import Robot, home
@@ -35,10 +36,14 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["ARMS", "PLATFORM_VELOCITY", "SPATIAL_PLATFORMS", "home", "mount_chain",
-           "mount_transform", "start_configuration", "start_posture"]
+__all__ = ["ARMS", "KINEMATICS", "PLATFORM_VELOCITY", "SPATIAL_PLATFORMS", "home", "in_world",
+           "mount_chain", "mount_transform", "start_configuration", "start_posture"]
 
 ARMS = ("static", "driven")
+#: How a mounted chain's output is evaluated: ``"chain"``, its numbers read by one compiled
+#: routine (:mod:`endoik.models.kinematics`); ``"symbolic"``, SymPy expressions printed into
+#: the model's own kernels.
+KINEMATICS = ("chain", "symbolic")
 #: Catalogue platforms whose output is a planar pose (x, y, heading).
 SPATIAL_PLATFORMS = ("unicycle", "kinematic-car")
 #: The speed limits a catalogue platform declares for its controls when an arm is mounted on
@@ -124,7 +129,8 @@ def _task(task: Any) -> Task:
 
 def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
                 task: Any = "pose", arm: str = "driven", name: str = "arm",
-                description: str = "", platform_velocity: Any = None) -> Model:
+                description: str = "", platform_velocity: Any = None,
+                kinematics: str = "chain") -> Model:
     """The model (eq. 1) of ``chain`` mounted at ``mount`` on ``platform``, for ``task``.
 
     Joint symbols are named after the chain's joints; ``Model.limits`` holds their limits,
@@ -153,6 +159,11 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
     platform_velocity : mapping, optional
         Control name -> speed limit of the platform's controls; default
         :data:`PLATFORM_VELOCITY` for a catalogue platform, none for another.
+    kinematics : {"chain", "symbolic"}
+        ``"chain"`` (the default): the output is evaluated from the chain's numbers by one
+        compiled routine shared by every chain of the same sizes, and ``Model.k`` and
+        ``Model.points`` are built only when read; ``"symbolic"``: SymPy expressions printed
+        into kernels of this model's own.
 
     Returns
     -------
@@ -170,9 +181,35 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
         raise InvalidTypeError("chain", chain, "an endoik.models.spatial.Chain")
     if arm not in ARMS:
         raise ChoiceError("arm", arm, ARMS)
+    if kinematics not in KINEMATICS:
+        raise ChoiceError("kinematics", kinematics, KINEMATICS)
     plat = _platform(platform)
     M = mount_transform(mount)
     tk = _task(task)
+    xs, taken = _joint_symbols(chain, plat)
+    names = [str(s) for s in xs]
+    kin = ChainKinematics(chain, plat, M, tk, arm, xs) if kinematics == "chain" else None
+    if kin is None:
+        R_world, p_world, pts = in_world(chain, plat, M, xs)
+        k = tk.raw_outputs(R_world, p_world)
+    else:
+        k, pts = None, {}
+    limits = {nm: j.limits for nm, j in zip(names, chain.joints, strict=True)
+              if j.limits is not None}
+    q, u, G, x = _system(chain, plat, arm, xs, taken)
+    kind = f"on {plat.name}" if plat else "stationary"
+    return Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
+                 name=f"{name}-{arm}" if arm == "driven" else name,
+                 description=f"{description} ({kind}, {arm} arm, task {tk.name})",
+                 points=pts, limits=limits, task=tk,
+                 platform=plat.platform if plat else None, units=_units(chain, plat, arm),
+                 robot=_robot(chain, plat, platform, platform_velocity, arm, u),
+                 kinematics=kin)
+
+
+def _joint_symbols(chain: Chain, plat: Model | None) -> tuple[list[sp.Symbol], set[str]]:
+    """The joints' symbols, checked to be distinct and not the platform's, and the names the
+    platform takes."""
     taken = {str(s) for s in ((*plat.q, *plat.u, *plat.params) if plat else ())}
     names = [j.name for j in chain.joints]
     if len(set(names)) != len(names):
@@ -181,31 +218,41 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
     if clash:
         raise ModelError(f"{chain.source}: joint names {clash} are symbols of the platform "
                          f"{plat.name if plat else ''!r}")
-    xs = [sp.Symbol(nm, real=True) for nm in names]
-    R_world, p_world, pts = _in_world(chain, plat, M, xs)
-    k = tk.raw_outputs(R_world, p_world)
-    limits = {nm: j.limits for nm, j in zip(names, chain.joints, strict=True)
-              if j.limits is not None}
-    q, u, G, x = _system(chain, plat, arm, xs, taken)
-    kind = f"on {plat.name}" if plat else "stationary"
+    return [sp.Symbol(nm, real=True) for nm in names], taken
+
+
+def _units(chain: Chain, plat: Model | None, arm: str) -> dict[str, str]:
+    """The units of the platform's symbols and of each joint (and its rate)."""
     units = dict(plat.units) if plat else {}
-    for nm, j in zip(names, chain.joints, strict=True):
-        units[nm] = "m" if j.kind == "prismatic" else "rad"
+    for j in chain.joints:
+        units[j.name] = "m" if j.kind == "prismatic" else "rad"
         if arm == "driven":
-            units[f"{nm}_rate"] = units[nm] + "/s"
-    return Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
-                 name=f"{name}-{arm}" if arm == "driven" else name,
-                 description=f"{description} ({kind}, {arm} arm, task {tk.name})",
-                 points=pts, limits=limits, task=tk,
-                 platform=plat.platform if plat else None, units=units,
-                 robot=_robot(chain, plat, platform, platform_velocity, arm, u))
+            units[f"{j.name}_rate"] = units[j.name] + "/s"
+    return units
 
 
-def _in_world(chain: Chain, plat: Model | None, M: Any, xs: list[sp.Symbol]
+def in_world(chain: Chain, plat: Model | None, M: Any, xs: list[sp.Symbol]
               ) -> tuple[sp.Matrix, sp.Matrix, dict[str, sp.Matrix]]:
     """The tip's rotation and position in world coordinates and the named points (the
     platform's reference point, the mount, each link's origin, the tip) of ``chain`` mounted
-    at ``M`` on ``plat``."""
+    at ``M`` on ``plat``, in SymPy.
+
+    Parameters
+    ----------
+    chain : Chain
+        The arm.
+    plat : Model or None
+        The platform (its output the planar pose), or None.
+    M : ndarray
+        The mount (4, 4).
+    xs : list of sympy.Symbol
+        The joints' symbols.
+
+    Returns
+    -------
+    tuple
+        The rotation (3, 3), the position (3, 1) and the points, name -> (3, 1).
+    """
     tip, points = chain.forward(xs)
     Rm = sym_matrix(M[:3, :3])
     pm = sym_matrix(M[:3, 3:4])
