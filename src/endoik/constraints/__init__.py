@@ -43,7 +43,15 @@ from endoik.constraints.registry import (
     register,
     unregister,
 )
-from endoik.constraints.speed import GAIN_SLACK, SUBSAMPLES, Speed, interval_maxima, rise
+from endoik.constraints.speed import (
+    GAIN_SLACK,
+    SUBSAMPLES,
+    Rates,
+    Speed,
+    interval_maxima,
+    rise,
+)
+from endoik.constraints.states import ESTIMATE, MARGIN_CAP
 
 # isort: off
 # The kinds register their parsers as they are imported: messages list them in this order.
@@ -55,8 +63,10 @@ from endoik.constraints.obstacle import Obstacle
 
 __all__ = [
     "CONSTRAINT_KINDS",
+    "ESTIMATE",
     "GAIN_SLACK",
     "KINDS_TEXT",
+    "MARGIN_CAP",
     "POINTS",
     "SUBSAMPLES",
     "Array",
@@ -69,6 +79,7 @@ __all__ = [
     "Motion",
     "Obstacle",
     "PointFunctions",
+    "Rates",
     "Rows",
     "Speed",
     "StateBounds",

@@ -46,7 +46,10 @@ class PointFunctions:
         self.n, self.p = model.n, model.p
         args = [*model.q, *model.x]
         self._f = sp.lambdify(args, list(expr), "numpy")
-        self._dq = sp.lambdify(args, list(expr.jacobian(model.q)) if model.n else [], "numpy")
+        #: ``dp/dq`` as SymPy expressions (d, n), for the speed bounds of
+        #: :meth:`~endoik.constraints.speed.Speed.point_speed`.
+        self.jq = expr.jacobian(model.q) if model.n else sp.zeros(self.d, 0)
+        self._dq = sp.lambdify(args, list(self.jq) if model.n else [], "numpy")
         self._dx = sp.lambdify(args, list(expr.jacobian(model.x)) if model.p else [], "numpy")
 
     @staticmethod
@@ -95,6 +98,7 @@ def distance_function(points: PointFunctions, center: Array, radius: float) -> A
         unit = diff / np.maximum(dist, 1e-12)[:, None]
         return radius - dist, -np.einsum("jd,jda->ja", unit, Dq), \
             -np.einsum("jd,jda->ja", unit, Dx)
+    fn.point = points  # type: ignore[attr-defined]
     return fn
 
 

@@ -6,20 +6,31 @@ between samples. For a control ``u(t) = P(t) lambda``, :func:`rise` bounds the r
 dt^2 / 8``. For a function ``phi(q(t), x)`` of the motion, :class:`Speed` bounds ``dphi/dt``
 on each interval: on an interval of length ``dt`` where ``|dphi/dt| <= L``, ``max phi <=
 (phi_a + phi_b + L dt)/2``, so imposing ``phi_j + L dt / 2 <= 0`` at both ends keeps ``phi <=
-0`` on the whole interval. ``L`` is ``||dphi/dq G(q)|| * max ||u||``: the control's part is a
-bound over the interval, from the coefficients' magnitudes times each basis function's maximum
-there (:func:`interval_maxima`); the model's part ``||dphi/dq G(q)||`` is the larger of its
-values at the interval's two ends, raised by :data:`GAIN_SLACK` (over one check interval it
-varies by ``O(dt)``; this is the one factor that is not a strict bound).
+0`` on the whole interval.
+
+``L`` is a bound, from the controls and the model's structure (:meth:`Speed.rates`): the
+control's part from the coefficients' magnitudes times each basis function's maximum on the
+interval (:func:`interval_maxima`); the model's part from interval enclosures
+(:mod:`endoik.constraints.enclosure`) of ``G(q)`` over a box of postures that provably holds
+the motion on the interval (a Picard box: ``q_a +- dt max |G(B)| max |u|`` inside ``B``). A
+state ``q_i`` moves at most ``sum_m max|G_im| max|u_m|`` (:meth:`Speed.state_slopes`); a
+point ``p(q, x)`` at most ``sum_m max|u_m| (||sum_i c_i G_im|| + sum_i max||dp/dq_i||
+max|G_im|)``, ``c_i`` the Jacobian's constant columns (the platform's position) and the other
+columns enclosed over the motion's postures (:meth:`Speed.point_speed`). A function without
+such a structure (a user's) gets :meth:`Speed.slopes`, an estimate: the model's gain
+``||dphi/dq G(q)||`` at the interval's ends raised by :data:`GAIN_SLACK`.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from endoik.constraints.enclosure import Enclosure, Unsupported
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -28,13 +39,18 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["GAIN_SLACK", "SUBSAMPLES", "Speed", "derivative_bounds", "interval_maxima", "rise"]
+__all__ = ["GAIN_SLACK", "PICARD_ITERATIONS", "SUBSAMPLES", "Rates", "Speed", "derivative_bounds",
+           "interval_maxima", "rise"]
 
 Array = NDArray[np.float64]
 
 #: How much the model's gain ``||dphi/dq G(q)||`` is raised over the larger of its values at
-#: the ends of a check interval when it bounds the speed between them (see :class:`Speed`).
+#: the ends of a check interval in the estimate of :meth:`Speed.slopes`, for a function of the
+#: motion without the structure of a state or a point (the bounds do not use it).
 GAIN_SLACK = 1.1
+#: How many times :meth:`Speed.rates` widens a box of postures before it takes an interval's
+#: postures as unbounded.
+PICARD_ITERATIONS = 12
 #: Sub-samples per check interval at which :func:`interval_maxima` evaluates each basis
 #: function before adding the derivative's bound over the half-spacing.
 SUBSAMPLES = 8
@@ -183,19 +199,91 @@ def _lambdified_stack(args: list[Any], exprs: list[Any]) -> Any:
     return call
 
 
+@dataclass
+class Rates:
+    """Bounds over each interval of a check grid, from the controls and the model
+    (:meth:`Speed.rates`).
+
+    Parameters
+    ----------
+    umax : ndarray, shape (N, m)
+        ``max |u_m(t)|`` on each interval.
+    lo, hi : ndarray, shape (N, n)
+        A box that holds the postures on each interval.
+    glo, ghi : ndarray, shape (N, n, m)
+        An enclosure of ``G(q)`` over the box.
+    """
+
+    umax: Array
+    lo: Array
+    hi: Array
+    glo: Array
+    ghi: Array
+
+    @property
+    def gabs(self) -> Array:
+        """``max |G_im(q)|`` over each interval's box (N, n, m)."""
+        return np.maximum(np.abs(self.glo), np.abs(self.ghi))
+
+    def state(self) -> Array:
+        """``max |q_i'|`` on each interval (N, n): ``sum_m max|G_im| max|u_m|``."""
+        return np.einsum("kim,km->ki", self.gabs, self.umax)
+
+
+class _PointRate:
+    """The parts of a point's speed bound that depend only on the model (made once per
+    point): its Jacobian's constant columns folded into ``G``, and an enclosure of the
+    others."""
+
+    def __init__(self, model: Any, G: Any, jq: Any) -> None:
+        n, m = model.n, G.shape[1]
+        self.const = [i for i in range(n) if not jq[:, i].free_symbols]
+        self.other = [i for i in range(n) if i not in self.const]
+        norms = []
+        for j in range(m):
+            vec = sp.zeros(jq.shape[0], 1)
+            for i in self.const:
+                vec += jq[:, i] * G[i, j]
+            sq = sp.expand(sum(e * e for e in vec))
+            norms.append(sp.sqrt(sp.trigsimp(sq)) if sq.free_symbols else sp.sqrt(sq))
+        self.norms = Enclosure(list(model.q), norms)
+        self.args = [*model.q, *model.x]
+        cols = [jq[d, i] for i in self.other for d in range(jq.shape[0])]
+        self.d = jq.shape[0]
+        self.jac = Enclosure(self.args, cols)
+
+    def __call__(self, r: Rates, x: Array) -> Array:
+        """``max |p'|`` on each interval (N,)."""
+        N = r.umax.shape[0]
+        if not N:
+            return np.zeros(0)
+        out = np.einsum("km,km->k", self.norms.magnitude(r.lo, r.hi), r.umax)
+        if self.other:
+            lo = np.concatenate([r.lo.min(axis=0), x])[None, :]
+            hi = np.concatenate([r.hi.max(axis=0), x])[None, :]
+            mag = self.jac.magnitude(lo, hi).reshape(len(self.other), self.d)
+            jsup = np.sqrt(np.sum(mag * mag, axis=1))  # (len(other),)
+            with np.errstate(invalid="ignore"):
+                per = jsup[None, :, None] * r.gabs[:, self.other]
+            # a column that no control moves (G_im = 0) adds nothing, however large
+            per = np.where(np.isnan(per), 0.0, per)
+            out = out + np.einsum("kim,km->k", per, r.umax)
+        return np.where(np.isnan(out), np.inf, out)
+
+
 class Speed:
     """How fast a function of the motion can change between two samples of the check grid.
 
     For ``phi(q(t), x)``, ``dphi/dt = w(t) . u(t)`` with ``w = dphi/dq G(q)`` (m,). On each
-    interval ``[a, b]`` of the grid ``t`` (N+1,), :meth:`slopes` gives ``lo <= dphi/dt <= hi``:
-    within ``+-||w|| max ||u||``, and within ``w_e . u_e +- (sum_i |w_e,i| max |u_i(t) -
-    u_i(e)| + ||w_b - w_a|| max ||u||)`` from either end ``e``. The control's parts are bounds
-    over the interval (:func:`interval_maxima` and ``max |phi_j'|``); the model's ``w`` is known
-    at the ends, its variation taken as ``||w_b - w_a||``, and the variation terms are raised
-    by :data:`GAIN_SLACK`. :meth:`peak` turns the slopes and the end values into a bound on
-    ``max phi`` over the interval, :meth:`margin` into the back-off that the rows impose: zero
-    where ``phi`` is monotone, second order in ``dt`` where it turns slowly (at a closest
-    approach ``w . u`` vanishes), ``L dt / 2`` at worst.
+    interval ``[a, b]`` of the grid ``t`` (N+1,) the bounds ``lo <= dphi/dt <= hi`` come from
+    :meth:`rates` (a box that holds the postures there, an enclosure of ``G`` over it and the
+    controls' maxima): :meth:`state_slopes` for a state, :meth:`point_speed` for a point, both
+    bounds; :meth:`slopes` for any other function, an estimate (within ``+-||w|| max ||u||``
+    and ``w_e . u_e +- (sum_i |w_e,i| max |u_i(t) - u_i(e)| + ||w_b - w_a|| max ||u||)`` from
+    either end ``e``, the model's parts raised by :data:`GAIN_SLACK`). :meth:`peak` turns the
+    slopes and the end values into a bound on ``max phi`` over the interval, :meth:`margin`
+    into the back-off that the rows impose: zero where ``phi`` is monotone, ``L dt / 2`` at
+    worst.
 
     Parameters
     ----------
@@ -223,6 +311,140 @@ class Speed:
             self.Dphi = derivative_bounds(basis, 1)[None, :] * self.dt[:, None]
         G = sp.Matrix(model.G).subs(model.params) if self.n else sp.zeros(0, 0)
         self._G = _lambdified_stack(list(model.q), list(G)) if self.n else None
+        self._model, self._Gs = model, G
+        self._points: dict[int, tuple[Any, _PointRate]] = {}
+        self._norms: dict[tuple[int, ...], Enclosure] = {}
+        try:
+            self._enc: Enclosure | None = Enclosure(list(model.q), list(G)) if self.n else None
+        except Unsupported:
+            self._enc = None
+
+    @property
+    def bounded(self) -> bool:
+        """Whether :meth:`rates` gives bounds (``G`` has an interval form)."""
+        return self._enc is not None
+
+    def _enclose_G(self, lo: Array, hi: Array) -> tuple[Array, Array]:
+        assert self._enc is not None
+        a, b = self._enc(lo, hi)
+        N = lo.shape[0]
+        return a.reshape(N, self.n, self.m), b.reshape(N, self.n, self.m)
+
+    def rates(self, q: Array, lam: Array) -> Rates | None:
+        """Per interval of the grid, bounds on the controls, the postures and ``G``, or None
+        where ``G`` has no interval form (:class:`~endoik.constraints.enclosure.Enclosure`).
+
+        The box is a Picard box: ``B`` with ``q_a + [-dt, dt] max|G(B)| max|u|`` strictly
+        inside it holds ``q(t)`` on the whole interval (the motion cannot leave ``B`` faster
+        than ``G`` on ``B`` allows); the posture box kept is that image, met with the one from
+        ``q_b`` backwards. An interval whose box does not settle in
+        :data:`PICARD_ITERATIONS` widenings gets an unbounded box.
+
+        Parameters
+        ----------
+        q : ndarray, shape (N+1, n)
+            The postures at the grid's samples.
+        lam : ndarray, shape (m b,)
+            The control coefficients.
+
+        Returns
+        -------
+        Rates or None
+            The bounds.
+        """
+        if self._enc is None or q.shape[0] < 2:
+            return None
+        umax = self.Phi @ np.abs(lam.reshape(self.m, self.b)).T  # (N, m)
+        qa, qb = q[:-1], q[1:]
+        dt = self.dt[:, None]
+        tiny = 1e-9 * (1.0 + np.abs(qa))
+        half = 1.5 * np.abs(qb - qa) + tiny
+        done = np.zeros(qa.shape[0], dtype=bool)
+        glo = np.empty((qa.shape[0], self.n, self.m))
+        ghi = np.empty_like(glo)
+        rad = np.empty_like(qa)
+        for _ in range(PICARD_ITERATIONS):
+            todo = np.flatnonzero(~done)
+            if not todo.size:
+                break
+            a, b = self._enclose_G(qa[todo] - half[todo], qa[todo] + half[todo])
+            r = np.einsum("kim,km->ki", np.maximum(np.abs(a), np.abs(b)), umax[todo]) * dt[todo]
+            ok = np.all(r < half[todo], axis=1)
+            sel = todo[ok]
+            glo[sel], ghi[sel], rad[sel] = a[ok], b[ok], r[ok]
+            done[sel] = True
+            half[todo[~ok]] = np.maximum(half[todo[~ok]], 2.0 * r[~ok] + tiny[todo[~ok]])
+        left = np.flatnonzero(~done)
+        if left.size:
+            inf = np.full((left.size, self.n), np.inf)
+            a, b = self._enclose_G(-inf, inf)
+            glo[left], ghi[left] = a, b
+            with np.errstate(invalid="ignore"):
+                r = np.einsum("kim,km->ki", np.maximum(np.abs(a), np.abs(b)), umax[left])
+            rad[left] = np.where(np.isnan(r), np.inf, r) * dt[left]
+        lo = np.maximum(qa - rad, qb - rad)
+        hi = np.minimum(qa + rad, qb + rad)
+        return Rates(umax, lo, hi, glo, ghi)
+
+    def state_slopes(self, r: Rates, index: int, sign: float, w: Array, lam: Array
+                     ) -> tuple[Array, Array]:
+        """Bounds ``lo_k <= dphi/dt <= hi_k`` (N,) for ``phi = sign q_index + const``, with
+        ``w = sign G_index(q)`` at the samples (N+1, m): within ``+- sum_m max|G_im|
+        max|u_m|``, and within ``w_e . u_e +- (sum_m |w_e,m| max|u_m(t) - u_m(e)| + sum_m
+        width(G_im) max|u_m|)`` from either end ``e``, ``width`` that of ``G``'s enclosure
+        over the interval's box (a bound on how far ``w`` moves there)."""
+        if w.shape[0] < 2:
+            return np.zeros(0), np.zeros(0)
+        L = lam.reshape(self.m, self.b)
+        u = self.P @ L.T
+        D = self.Dphi @ np.abs(L).T
+        with np.errstate(invalid="ignore"):
+            simple = np.einsum("km,km->k", r.gabs[:, index], r.umax)
+            drift = np.einsum("km,km->k", r.ghi[:, index] - r.glo[:, index], r.umax)
+        simple = np.where(np.isnan(simple), np.inf, simple)
+        drift = np.where(np.isnan(drift), np.inf, drift)
+        wu = np.einsum("jm,jm->j", w, u)
+        Va = np.einsum("km,km->k", np.abs(w[:-1]), D) + drift
+        Vb = np.einsum("km,km->k", np.abs(w[1:]), D) + drift
+        lo = np.maximum(-simple, np.maximum(wu[:-1] - Va, wu[1:] - Vb))
+        hi = np.minimum(simple, np.minimum(wu[:-1] + Va, wu[1:] + Vb))
+        return lo, hi
+
+    def point_speed(self, r: Rates, points: Any, x: Array) -> Array:
+        """A bound on the speed ``|p'|`` (N,) of a point on each interval.
+
+        Parameters
+        ----------
+        r : Rates
+            The interval bounds (:meth:`rates`).
+        points : PointFunctions
+            The point ``p(q, x)``.
+        x : ndarray, shape (p,)
+            The static joints.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+            ``sum_m max|u_m| (||sum_i c_i G_im|| + sum_i max||dp/dq_i|| max|G_im|)`` over
+            the interval, ``c_i`` the constant columns of ``dp/dq`` and the others enclosed
+            over the motion's postures.
+        """
+        key = id(points)
+        rate = self._points.get(key)
+        if rate is None:
+            rate = self._points[key] = (points, _PointRate(self._model, self._Gs, points.jq))
+        return rate[1](r, x)
+
+    def row_norms(self, r: Rates, rows: tuple[int, ...]) -> Array:
+        """``max ||(G_im)_(i in rows)||`` over each interval's box (N, m), from the simplified
+        norms (``||(cos theta, sin theta)|| = 1``), a bound."""
+        enc = self._norms.get(rows)
+        if enc is None:
+            G = self._Gs
+            enc = self._norms[rows] = Enclosure(list(self._model.q), [
+                sp.sqrt(sp.trigsimp(sp.expand(sum(G[i, j] ** 2 for i in rows))))
+                for j in range(self.m)])
+        return enc.magnitude(r.lo, r.hi)
 
     def controls(self, lam: Array) -> Array:
         """``max ||u(t)||_2`` over each interval (a bound), shape (N,)."""
@@ -269,7 +491,11 @@ class Speed:
             return out
         width = hi - lo
         turn = (lo < 0) & (hi > 0)
-        M = np.where(turn, hi * (-lo) * self.dt / np.where(width > 0, width, 1.0), 0.0)
+        finite = np.isfinite(width)
+        with np.errstate(invalid="ignore"):
+            M = np.where(turn, hi * (-lo) * self.dt / np.where(finite & (width > 0), width, 1.0),
+                         0.0)
+        M = np.where(turn & ~finite, np.inf, M)
         out[:-1] = M
         out[1:] = np.maximum(out[1:], M)
         return out
@@ -282,9 +508,11 @@ class Speed:
             return phi.copy(), self.t[:phi.size].copy()
         pa, pb = phi[:-1], phi[1:]
         width = hi - lo
-        sstar = np.clip((pb - pa - lo * self.dt) / np.where(width > 0, width, 1.0), 0.0,
-                        self.dt)
+        with np.errstate(invalid="ignore"):
+            sstar = np.clip((pb - pa - lo * self.dt) / np.where(np.isfinite(width) & (width > 0),
+                                                                width, 1.0), 0.0, self.dt)
         top = np.where(width > 0, pa + hi * sstar, np.maximum(pa, pb))
         top = np.maximum(top, np.maximum(pa, pb))
+        top = np.where(np.isfinite(width) | (hi <= 0), top, np.inf)
         at = np.where(pa >= pb, self.t[:-1], self.t[1:])
         return top, at

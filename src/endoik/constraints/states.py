@@ -1,5 +1,11 @@
 """Rows of functions of the motion ``phi(q(t_j), x) <= 0`` on the fine check grid: the family
 that state bounds, joint limits on driven joints and obstacles make.
+
+The between-sample margin is a bound for a state (:func:`state_function`, through
+:meth:`Speed.state_slopes`) and for the distance of a point from a centre
+(:func:`~endoik.constraints.points.distance_function`, through :meth:`Speed.point_speed`); a
+function without either structure gets the estimate of :meth:`Speed.slopes`, and its label says
+so (:data:`ESTIMATE`).
 """
 
 from __future__ import annotations
@@ -12,9 +18,15 @@ from numpy.typing import NDArray
 from endoik.constraints.base import Family, Motion, Rows
 from endoik.constraints.speed import Speed
 
-__all__ = ["MotionFunctions", "state_function"]
+__all__ = ["ESTIMATE", "MARGIN_CAP", "MotionFunctions", "state_function"]
 
 Array = NDArray[np.float64]
+
+#: Appended to the label of a function whose between-sample margin is an estimate.
+ESTIMATE = " (between samples: an estimate, not a bound)"
+#: The largest between-sample margin a row asks for (an interval whose speed has no finite
+#: bound asks for this, which no row can meet).
+MARGIN_CAP = 1e6
 
 
 class MotionFunctions(Family):
@@ -46,8 +58,12 @@ class MotionFunctions(Family):
         self.owner = owner
         self.s, self.mb = s, mb
         self.items = items
-        self.labels = [label for label, _ in items]
         self.speed = speed
+        bounded = speed is not None and speed.bounded
+        self.estimated = [not (bounded and (hasattr(fn, "state") or hasattr(fn, "point")))
+                          and speed is not None for _, fn in items]
+        self.labels = [label + (ESTIMATE if est else "") for (label, _), est in
+                       zip(items, self.estimated, strict=True)]
 
     def _eval(self, mo: Motion) -> list[tuple[Array, Array, Array, tuple[Array, Array]]]:
         """Per item ``(phi, dphi/dq, dphi/dx, (lo, hi))``, the bounds on ``dphi/dt`` per
@@ -56,20 +72,41 @@ class MotionFunctions(Family):
         if key in mo.cache:
             return mo.cache[key]
         out = []
-        Gq = None
-        for _, fn in self.items:
+        for (_, fn), est in zip(self.items, self.estimated, strict=True):
             phi, dq, dx = fn(mo.q, mo.x)
             if self.speed is not None and phi.size > 1 and mo.q.shape[1]:
-                if Gq is None:
-                    Gq = mo.cache.get("G")
-                    if Gq is None:
-                        Gq = mo.cache["G"] = self.speed.G(mo.q)
-                L = self.speed.slopes(np.einsum("ja,jam->jm", dq, Gq), mo.lam)
+                L = self._slopes(mo, fn, est, dq)
             else:
                 L = (np.zeros(max(phi.size - 1, 0)), np.zeros(max(phi.size - 1, 0)))
             out.append((phi, dq, dx, L))
         mo.cache[key] = out
         return out
+
+    def _slopes(self, mo: Motion, fn: Any, est: bool, dq: Array) -> tuple[Array, Array]:
+        """The bounds on ``dphi/dt`` per interval for one item (an estimate where ``est``)."""
+        speed = self.speed
+        assert speed is not None
+        if not est and hasattr(fn, "point"):
+            rates = self._rates(mo)
+            L = speed.point_speed(rates, fn.point, mo.x)
+            return -L, L
+        Gq = mo.cache.get("G")
+        if Gq is None:
+            Gq = mo.cache["G"] = speed.G(mo.q)
+        w = np.einsum("ja,jam->jm", dq, Gq)
+        if est:
+            return speed.slopes(w, mo.lam)
+        index, sign = fn.state
+        return speed.state_slopes(self._rates(mo), index, sign, w, mo.lam)
+
+    def _rates(self, mo: Motion) -> Any:
+        """The speed's interval bounds at this motion (kept with it)."""
+        speed = self.speed
+        assert speed is not None
+        key = ("rates", id(speed))
+        if key not in mo.cache:
+            mo.cache[key] = speed.rates(mo.q, mo.lam)
+        return mo.cache[key]
 
     def _full(self, mo: Motion) -> list[tuple[Array, Array, Array, Array]]:
         """Per item ``(phi, G, margin, ||G||)`` on the whole check grid, kept with ``mo``."""
@@ -87,8 +124,8 @@ class MotionFunctions(Family):
             else:
                 G[:, :self.mb] = 0.0
             G[:, self.mb:] = dx
-            margin = self.speed.margin(*L) if self.speed is not None and L[0].size else \
-                np.zeros(N)
+            margin = np.minimum(self.speed.margin(*L), MARGIN_CAP) if self.speed is not None \
+                and L[0].size else np.zeros(N)
             out.append((phi, G, margin, np.sqrt(np.einsum("jc,jc->j", G, G))))
         mo.cache[key] = out
         return out
@@ -144,5 +181,6 @@ def state_function(index: int, sign: float, bound: float, n: int, p: int) -> Any
         dq = np.zeros((N, n))
         dq[:, index] = sign
         return sign * (q[:, index] - bound), dq, np.zeros((N, p))
+    fn.state = (index, sign)  # type: ignore[attr-defined]
     return fn
 

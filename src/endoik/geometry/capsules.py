@@ -189,5 +189,13 @@ class CapsuleGeometry:
                 raise ModelError("CapsuleGeometry: the distance between consecutive points "
                                  "changes with the motion; capsules need rigid links")
             return poses
+        ends = self.ends
+
+        def speeds(speed: Any, rates: Any, xs: Array) -> Array:
+            # a capsule is its segment grown by the radius: it moves (in the Hausdorff
+            # distance, which bounds how fast any distance to it changes) no faster than the
+            # faster of its ends
+            v = np.stack([speed.point_speed(rates, f, xs) for f in funcs], axis=1)
+            return np.maximum(v[:, ends[0]], v[:, ends[1]])
         zrows = [("q", i) for i in range(n)] + [("x", j) for j in range(p)]
-        return BoundGeometry(zrows, False, evaluate, (q0, x0))
+        return BoundGeometry(zrows, False, evaluate, (q0, x0), speeds)

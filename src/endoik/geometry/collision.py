@@ -12,9 +12,11 @@ the RK4 grid's times), with
   derivative of the distance), ``dw/dc = (dw/dz) (dz/dc)`` with ``dw/dz`` from the chain's joint
   axes and ``dz/dc`` the trajectory sensitivities ``S_j`` of the platform's pose and the driven
   joints (unit columns for static joints);
-* a between-sample margin from the bodies' speeds (:meth:`Poses.speed_gains`: the speed of any
-  point of a body's bounding sphere per unit ``||u||``, times the bound on ``||u||`` over the
-  interval of :class:`~endoik.constraints.Speed`): ``|d'| <= v_1 + v_2``, so
+* a between-sample margin from the bodies' speeds, a bound (:attr:`BoundGeometry.speeds`: for a
+  body on a chain mounted on a platform, ``|w'| <= |v| + |heading'| rho + sum_j |q_j'|
+  ell_j``, ``rho`` and ``ell_j`` the distances from the platform's point and from joint
+  ``j``'s axis bounded by the chain's fixed link lengths and the body's extent, the rates
+  bounded over the interval by :meth:`Speed.rates`): ``|d'| <= v_1 + v_2``, so
   ``margin - d <= 0`` holds between two samples once it holds at both with ``L dt / 2`` more;
 * with static arm joints the robot moves rigidly with its platform, so a self pair is taken at
   the first sample only (its distance is the same at every time).
@@ -36,7 +38,7 @@ from numpy.typing import NDArray
 
 from endoik import _validate as v
 from endoik.constraints import (
-    GAIN_SLACK,
+    MARGIN_CAP,
     Constraint,
     Family,
     Motion,
@@ -351,19 +353,8 @@ class _Collisions(Family):
                               "W2": np.zeros((N, P, 3)), "NRM": np.zeros((N, P, 3))}
         # speeds (between-sample margins) and gradient bounds (which pairs a step can reach)
         if self.speed is not None and N > 1 and P:
-            Gq = self.speed.G(q)  # (N, n, m)
-            Gz = np.zeros((N, len(self.bound.zrows), self.problem.m))
-            for r, (kind, i) in enumerate(self.bound.zrows):
-                if kind == "q":
-                    Gz[:, r] = Gq[:, i]
-            gains = poses.speed_gains(Gz)  # (N, B)
-            pg = gains[:, self.pa] + np.where(self.pself[None, :], gains[:, self.pb if
-                                                                         self.pb.size else 0],
-                                              0.0)
-            U = self.speed.controls(mo.lam)
-            L = GAIN_SLACK * np.maximum(pg[:-1], pg[1:]) * U[:, None]  # (N-1, P)
-            st["L"] = L
-            half = 0.5 * L * self.speed.dt[:, None]
+            st["L"] = self._speeds(q, mo)
+            half = np.minimum(0.5 * st["L"] * self.speed.dt[:, None], MARGIN_CAP)
             mbs = np.zeros((N, P))
             mbs[:-1] = half
             mbs[1:] = np.maximum(mbs[1:], half)
@@ -392,6 +383,17 @@ class _Collisions(Family):
                                                  0.0)
         mo.cache[key] = st
         return st
+
+    def _speeds(self, q: Array, mo: Motion) -> Array:
+        """Per interval and pair a bound on ``|d'|`` (N-1, P): the sum of the two bodies'
+        bounds on their points' speeds (:attr:`BoundGeometry.speeds`)."""
+        assert self.speed is not None
+        rates = self.speed.rates(q, mo.lam)
+        if rates is None:
+            return np.full((q.shape[0] - 1, len(self.pairs)), np.inf)
+        v = self.bound.speeds(self.speed, rates, mo.x)  # (N-1, B)
+        return v[:, self.pa] + np.where(self.pself[None, :], v[:, self.pb if self.pb.size
+                                                                 else 0], 0.0)
 
     def _body_T(self, st: dict[str, Any], n: int, b: int) -> Any:
         """coal's transform of robot body ``b`` at sample ``n`` (made once per motion)."""

@@ -206,12 +206,17 @@ class BoundGeometry:
         ``evaluate(q (N, n), x (p,))``, the bodies' poses.
     home : (ndarray, ndarray)
         A posture and joints ``(q, x)`` at which pairs already touching are not checked.
+    speeds : callable
+        ``speeds(speed, rates, x) -> (N, B)``: per interval of the speed's grid a bound on the
+        speed of every point of each body (:class:`~endoik.constraints.speed.Speed`,
+        :class:`~endoik.constraints.speed.Rates`).
     """
 
     zrows: list[tuple[str, int]]
     rigid: bool
     evaluate: Any
     home: tuple[Array, Array]
+    speeds: Any = None
 
 
 @dataclass
@@ -339,6 +344,53 @@ class RobotGeometry:
             pos[:, :2] = base[:, :2]
         return Poses(Rb, pb, pos, axes, origins, self)
 
+    def reach(self, extension: Array) -> tuple[Array, Array]:
+        """Bounds on how far each body's points lie from what moves them, from the chain's
+        fixed link lengths.
+
+        A point ``w`` of body ``b`` (frame ``k``) lies within ``e_b = ||c_b|| + r_b`` of its
+        frame's origin (``c_b``, ``r_b`` its bounding sphere in the frame); the frame's origin
+        within ``sum_(j < i < k) ||C_i||`` plus the prismatic joints' travel of joint ``j``'s
+        origin (``C_i`` the constant translations between joints). So ``|w - o_j| <= ell_jb``,
+        a bound on the distance from joint ``j``'s axis, and ``|w - base|_xy <= rho_b`` with
+        the mount's offset.
+
+        Parameters
+        ----------
+        extension : ndarray, shape (K, p)
+            Per box a bound on each joint's value (used for the prismatic ones).
+
+        Returns
+        -------
+        rho : ndarray, shape (K, B)
+            The planar distance from the platform's point to any point of each body.
+        coef : ndarray, shape (K, p, B)
+            Per joint and body the speed of the body's points per unit joint rate: ``ell_jb``
+            for a revolute joint before the body's frame, 1 for a prismatic one, 0 after it.
+        """
+        K = extension.shape[0]
+        p, B = len(self.joints), len(self.bodies)
+        prism = np.array([kd == "prismatic" for kd in self.kinds], dtype=bool)
+        travel = np.where(prism[None, :], np.abs(extension), 0.0) if p else np.zeros((K, 0))
+        link = np.array([float(np.linalg.norm(self.constants[i][:3, 3])) for i in range(p)])
+        extent = np.linalg.norm(self.local_centres, axis=1) + self.radii  # (B,)
+        coef = np.zeros((K, p, B))
+        rho = np.zeros((K, B))
+        mount = float(np.linalg.norm(self.mount[:2, 3]))
+        for b, body in enumerate(self.bodies):
+            k = body.frame
+            # from joint j's origin to frame k: the travel of joints j..k-1, links j+1..k-1
+            from_j = np.zeros((K, p))
+            acc = np.zeros(K)
+            for j in range(k - 1, -1, -1):
+                acc = acc + travel[:, j]
+                from_j[:, j] = acc
+                acc = acc + link[j]
+            rho[:, b] = mount + acc + extent[b]
+            for j in range(k):
+                coef[:, j, b] = 1.0 if prism[j] else from_j[:, j] + extent[b]
+        return rho, coef
+
     def tip_position(self, base: Array | None, joints: Array) -> Array:
         """The chain's tip in the world (N, 3) (to check a geometry against its model)."""
         return self._frames(base, joints)[1][-1]
@@ -372,7 +424,36 @@ class RobotGeometry:
             jv = (np.repeat(xs[idx][None, :], N, axis=0) if idx else np.zeros((N, 0))) \
                 if static else qs[:, idx]
             return self.evaluate(qs[:, :3] if self.platform else None, jv)
-        return BoundGeometry(zrows, static, evaluate, (q, x))
+
+        def speeds(speed: Any, rates: Any, xs: Array) -> Array:
+            return self._speeds(zrows, speed, rates, xs)
+        return BoundGeometry(zrows, static, evaluate, (q, x), speeds)
+
+    def _speeds(self, zrows: list[tuple[str, int]], speed: Any, rates: Any, xs: Array
+                ) -> Array:
+        """Per interval a bound on the speed of every point of each body (N, B): ``sum_m
+        max|u_m| (max||(G_xm, G_ym)|| + rho_b max|G_heading,m| + sum_j coef_jb max|G_jm|)``
+        with :meth:`reach`'s distances; a static joint adds nothing."""
+        N = rates.umax.shape[0]
+        gabs = rates.gabs
+        o = 3 if self.platform else 0
+        ext = np.zeros((N, len(self.joints)))
+        rate = np.zeros((N, len(self.joints)))
+        for j, (kind, i) in enumerate(zrows[o:]):
+            if kind == "q":
+                ext[:, j] = np.maximum(np.abs(rates.lo[:, i]), np.abs(rates.hi[:, i]))
+                rate[:, j] = np.einsum("km,km->k", gabs[:, i], rates.umax)
+            else:
+                ext[:, j] = abs(float(xs[i]))
+        rho, coef = self.reach(ext)
+        with np.errstate(invalid="ignore"):
+            per = coef * rate[:, :, None]
+            out = np.sum(np.where(np.isnan(per), 0.0, per), axis=1)
+            if self.platform:
+                planar = np.einsum("km,km->k", speed.row_norms(rates, (0, 1)), rates.umax)
+                turn = rho * np.einsum("km,km->k", gabs[:, 2], rates.umax)[:, None]
+                out = out + planar[:, None] + np.where(np.isnan(turn), 0.0, turn)
+        return np.where(np.isnan(out), np.inf, out)
 
     # --- builders ---------------------------------------------------------------------------
     @classmethod
