@@ -171,8 +171,9 @@ class Poses:
         return out
 
     def centres(self) -> Array:
-        """The bodies' bounding-sphere centres in the world (N, B, 3)."""
-        return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.local_centres)
+        """The bodies' bounding-sphere centres in the world (N, B, 3): each body's pose
+        applied to its centre in the shape's own frame."""
+        return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.shape_centres)
 
 
 def _rz(th: Array) -> Array:
@@ -255,15 +256,18 @@ class RobotGeometry:
     platform: bool = True
     tip: str = ""
     local_centres: Array = field(init=False)
+    shape_centres: Array = field(init=False)
     radii: Array = field(init=False)
 
     def __post_init__(self) -> None:
-        cs, rs = [], []
+        cs, ss, rs = [], [], []
         for body in self.bodies:
             c, r = body.shape.bounding()
             cs.append(body.shape.pose[:3, :3] @ c + body.shape.pose[:3, 3])
+            ss.append(c)
             rs.append(r)
         self.local_centres = np.array(cs).reshape(-1, 3)
+        self.shape_centres = np.array(ss, dtype=np.float64).reshape(-1, 3)
         self.radii = np.array(rs)
         self._coal: list[Any] | None = None
 
