@@ -105,7 +105,8 @@ def test_collision_body_speeds_are_bounds(case: tuple[str, ek.Problem, float],
     rates = speed.rates(sol(t).T, lam)
     assert rates is not None
     x = np.zeros(pr.p)
-    bound = fam.bound.speeds(speed, rates, x)  # (INTERVALS, B)
+    gains = fam.bound.speeds(speed, rates, x, fam.bound.evaluate(sol(t).T, x))
+    bound = np.einsum("kbm,km->kb", gains, rates.umax)  # (INTERVALS, B)
     B = bound.shape[1]
     h = 1e-6
     for k in range(INTERVALS):

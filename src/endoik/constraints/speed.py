@@ -253,11 +253,11 @@ class _PointRate:
         self.jac = Enclosure(self.args, cols)
 
     def __call__(self, r: Rates, x: Array) -> Array:
-        """``max |p'|`` on each interval (N,)."""
+        """The gains ``K`` (N, m) on each interval: ``max |p'| <= sum_m K_m max|u_m|``."""
         N = r.umax.shape[0]
         if not N:
-            return np.zeros(0)
-        out = np.einsum("km,km->k", self.norms.magnitude(r.lo, r.hi), r.umax)
+            return np.zeros((0, r.umax.shape[1]))
+        K = self.norms.magnitude(r.lo, r.hi)
         if self.other:
             lo = np.concatenate([r.lo.min(axis=0), x])[None, :]
             hi = np.concatenate([r.hi.max(axis=0), x])[None, :]
@@ -266,9 +266,8 @@ class _PointRate:
             with np.errstate(invalid="ignore"):
                 per = jsup[None, :, None] * r.gabs[:, self.other]
             # a column that no control moves (G_im = 0) adds nothing, however large
-            per = np.where(np.isnan(per), 0.0, per)
-            out = out + np.einsum("kim,km->k", per, r.umax)
-        return np.where(np.isnan(out), np.inf, out)
+            K = K + np.sum(np.where(np.isnan(per), 0.0, per), axis=1)
+        return np.where(np.isnan(K), np.inf, K)
 
 
 class Speed:
@@ -410,8 +409,10 @@ class Speed:
         hi = np.minimum(simple, np.minimum(wu[:-1] + Va, wu[1:] + Vb))
         return lo, hi
 
-    def point_speed(self, r: Rates, points: Any, x: Array) -> Array:
-        """A bound on the speed ``|p'|`` (N,) of a point on each interval.
+    def point_gains(self, r: Rates, points: Any, x: Array) -> Array:
+        """The gains ``K`` (N, m) with ``|p'| <= sum_m K_m max|u_m|`` on each interval for a
+        point: ``K_m = max||sum_i c_i G_im|| + sum_i max||dp/dq_i|| max|G_im|``, ``c_i`` the
+        constant columns of ``dp/dq`` and the others enclosed over the motion's postures.
 
         Parameters
         ----------
@@ -424,16 +425,21 @@ class Speed:
 
         Returns
         -------
-        ndarray, shape (N,)
-            ``sum_m max|u_m| (||sum_i c_i G_im|| + sum_i max||dp/dq_i|| max|G_im|)`` over
-            the interval, ``c_i`` the constant columns of ``dp/dq`` and the others enclosed
-            over the motion's postures.
+        ndarray, shape (N, m)
+            The gains.
         """
         key = id(points)
         rate = self._points.get(key)
         if rate is None:
             rate = self._points[key] = (points, _PointRate(self._model, self._Gs, points.jq))
         return rate[1](r, x)
+
+    def point_speed(self, r: Rates, points: Any, x: Array) -> Array:
+        """A bound on the speed ``|p'|`` (N,) of a point on each interval: the gains of
+        :meth:`point_gains` with the controls' maxima."""
+        with np.errstate(invalid="ignore"):
+            out = np.einsum("km,km->k", self.point_gains(r, points, x), r.umax)
+        return np.where(np.isnan(out), np.inf, out)
 
     def row_norms(self, r: Rates, rows: tuple[int, ...]) -> Array:
         """``max ||(G_im)_(i in rows)||`` over each interval's box (N, m), from the simplified

@@ -191,11 +191,11 @@ class CapsuleGeometry:
             return poses
         ends = self.ends
 
-        def speeds(speed: Any, rates: Any, xs: Array) -> Array:
+        def speeds(speed: Any, rates: Any, xs: Array, poses: Any) -> Array:
             # a capsule is its segment grown by the radius: it moves (in the Hausdorff
             # distance, which bounds how fast any distance to it changes) no faster than the
-            # faster of its ends
-            v = np.stack([speed.point_speed(rates, f, xs) for f in funcs], axis=1)
-            return np.maximum(v[:, ends[0]], v[:, ends[1]])
+            # faster of its ends, each bounded by its gains
+            K = np.stack([speed.point_gains(rates, f, xs) for f in funcs], axis=1)
+            return np.maximum(K[:, ends[0]], K[:, ends[1]])
         zrows = [("q", i) for i in range(n)] + [("x", j) for j in range(p)]
         return BoundGeometry(zrows, False, evaluate, (q0, x0), speeds)

@@ -353,12 +353,16 @@ class _Collisions(Family):
                               "W2": np.zeros((N, P, 3)), "NRM": np.zeros((N, P, 3))}
         # speeds (between-sample margins) and gradient bounds (which pairs a step can reach)
         if self.speed is not None and N > 1 and P:
-            st["L"] = self._speeds(q, mo)
+            st["K"], st["L"] = self._speeds(q, mo, poses)
             half = np.minimum(0.5 * st["L"] * self.speed.dt[:, None], MARGIN_CAP)
             mbs = np.zeros((N, P))
+            arg = np.zeros((N, P), dtype=np.int64)  # the interval whose bound is the margin
             mbs[:-1] = half
-            mbs[1:] = np.maximum(mbs[1:], half)
-            st["mb"] = mbs
+            arg[:-1] = np.arange(N - 1)[:, None]
+            later = half >= mbs[1:]
+            mbs[1:] = np.where(later, half, mbs[1:])
+            arg[1:] = np.where(later, np.arange(N - 1)[:, None], arg[1:])
+            st["mb"], st["arg"] = mbs, arg
         else:
             st["L"] = np.zeros((max(N - 1, 0), P))
             st["mb"] = np.zeros((N, P))
@@ -368,6 +372,8 @@ class _Collisions(Family):
             st["lb"][1:, self.pself] = np.inf
             st["mb"][:, self.pself] = 0.0
             st["L"][:, self.pself] = 0.0
+            if "K" in st:
+                st["K"][:, self.pself] = 0.0
         if mo.S is not None:
             Z = np.zeros((N, len(self.bound.zrows), self.s))
             S = mo.S[self.idx] if self.problem.n else None
@@ -384,16 +390,36 @@ class _Collisions(Family):
         mo.cache[key] = st
         return st
 
-    def _speeds(self, q: Array, mo: Motion) -> Array:
-        """Per interval and pair a bound on ``|d'|`` (N-1, P): the sum of the two bodies'
-        bounds on their points' speeds (:attr:`BoundGeometry.speeds`)."""
+    def _speeds(self, q: Array, mo: Motion, poses: Any) -> tuple[Array, Array]:
+        """Per interval and pair the gains (N-1, P, m) and the bound on ``|d'|`` (N-1, P)
+        they give with the controls' maxima: the sum of the two bodies' bounds on their
+        points' speeds (:attr:`BoundGeometry.speeds`)."""
         assert self.speed is not None
+        P, m = len(self.pairs), self.problem.m
         rates = self.speed.rates(q, mo.lam)
         if rates is None:
-            return np.full((q.shape[0] - 1, len(self.pairs)), np.inf)
-        v = self.bound.speeds(self.speed, rates, mo.x)  # (N-1, B)
-        return v[:, self.pa] + np.where(self.pself[None, :], v[:, self.pb if self.pb.size
-                                                                 else 0], 0.0)
+            return np.zeros((q.shape[0] - 1, P, m)), np.full((q.shape[0] - 1, P), np.inf)
+        K = self.bound.speeds(self.speed, rates, mo.x, poses)  # (N-1, B, m)
+        Kp = K[:, self.pa] + np.where(self.pself[None, :, None], K[:, self.pb if self.pb.size
+                                                                   else 0], 0.0)
+        with np.errstate(invalid="ignore"):
+            L = np.einsum("kpm,km->kp", Kp, rates.umax)
+        return Kp, np.where(np.isnan(L), np.inf, L)
+
+    def _margin_gradient(self, st: dict[str, Any], js: NDArray[np.int64],
+                         ks: NDArray[np.int64], lam: Array) -> Array:
+        """``d margin / d lambda`` (C, m b) of the rows ``(js, ks)``, through the controls'
+        maxima (the gains held): the margin grows with the controls, which the step must see
+        as it sees ``d``."""
+        assert self.speed is not None
+        m, b = self.problem.m, self.problem.b
+        i = st["arg"][js, ks]
+        Kp = st["K"][i, ks]  # (C, m)
+        sign = np.sign(lam.reshape(m, b))
+        out = 0.5 * self.speed.dt[i][:, None, None] * Kp[:, :, None] * \
+            self.speed.Phi[i][:, None, :] * sign[None]
+        ok = np.isfinite(out).all(axis=(1, 2)) & (st["mb"][js, ks] < MARGIN_CAP)
+        return np.where(ok[:, None], out.reshape(js.size, m * b), 0.0)
 
     def _body_T(self, st: dict[str, Any], n: int, b: int) -> Any:
         """coal's transform of robot body ``b`` at sample ``n`` (made once per motion)."""
@@ -449,6 +475,8 @@ class _Collisions(Family):
         if sel.size:
             J[sel] -= poses.point_jacobians(js[sel], self.pb[ks[sel]], w2[sel])
         G = np.einsum("ci,cij,cjs->cs", nrm, J, st["Z"][js])
+        if "K" in st and self.mb:
+            G[:, :self.mb] += self._margin_gradient(st, js, ks, mo.lam)
         ok = phi + mb > -radius * np.linalg.norm(G, axis=1) - 1e-12 if math.isfinite(radius) \
             else np.ones(phi.size, dtype=bool)
         return Rows(phi[ok], G[ok], mb[ok], (comp0 + ks[ok]).astype(np.int64), self.t[js[ok]])

@@ -208,9 +208,10 @@ class BoundGeometry:
     home : (ndarray, ndarray)
         A posture and joints ``(q, x)`` at which pairs already touching are not checked.
     speeds : callable
-        ``speeds(speed, rates, x) -> (N, B)``: per interval of the speed's grid a bound on the
-        speed of every point of each body (:class:`~endoik.constraints.speed.Speed`,
-        :class:`~endoik.constraints.speed.Rates`).
+        ``speeds(speed, rates, x, poses) -> (N, B, m)``, ``poses`` at the grid's samples: per
+        interval of the speed's grid, body and control the gains whose sum with the
+        controls' maxima ``rates.umax`` bounds the speed of every point of the body
+        (:class:`~endoik.constraints.speed.Speed`, :class:`~endoik.constraints.speed.Rates`).
     """
 
     zrows: list[tuple[str, int]]
@@ -429,35 +430,75 @@ class RobotGeometry:
                 if static else qs[:, idx]
             return self.evaluate(qs[:, :3] if self.platform else None, jv)
 
-        def speeds(speed: Any, rates: Any, xs: Array) -> Array:
-            return self._speeds(zrows, speed, rates, xs)
+        def speeds(speed: Any, rates: Any, xs: Array, poses: Poses) -> Array:
+            return self._speeds(zrows, (speed, rates), xs, poses)
         return BoundGeometry(zrows, static, evaluate, (q, x), speeds)
 
-    def _speeds(self, zrows: list[tuple[str, int]], speed: Any, rates: Any, xs: Array
-                ) -> Array:
-        """Per interval a bound on the speed of every point of each body (N, B): ``sum_m
-        max|u_m| (max||(G_xm, G_ym)|| + rho_b max|G_heading,m| + sum_j coef_jb max|G_jm|)``
-        with :meth:`reach`'s distances; a static joint adds nothing."""
+    def _speeds(self, zrows: list[tuple[str, int]], bounds: tuple[Any, Any], xs: Array,
+                poses: Poses) -> Array:
+        """Per interval, body and control the gains ``K`` (N, B, m) whose sum with
+        ``max|u_m|`` bounds the speed of every point of the body: ``K_bm = max||(G_xm,
+        G_ym)|| + rho_b max|G_heading,m| + sum_j ell_jb max|G_jm|``; a static joint adds
+        nothing.
+
+        ``ell_jb`` (the distance from joint ``j``'s axis to the body's points) and ``rho_b``
+        (the planar distance from the platform's point) are the lesser of :meth:`reach`'s
+        bounds and the distances at the interval's ends (``poses``, at the samples) plus how
+        far the joints between can change them over the interval (a rotation about joint
+        ``j`` or a motion of the joints before it leaves the distance from its axis as it
+        is)."""
+        speed, rates = bounds
         N = rates.umax.shape[0]
         gabs = rates.gabs
         o = 3 if self.platform else 0
-        ext = np.zeros((N, len(self.joints)))
-        rate = np.zeros((N, len(self.joints)))
+        p = len(self.joints)
+        ext = np.zeros((N, p))
+        rows = np.zeros((N, p, gabs.shape[2]))
         for j, (kind, i) in enumerate(zrows[o:]):
             if kind == "q":
                 ext[:, j] = np.maximum(np.abs(rates.lo[:, i]), np.abs(rates.hi[:, i]))
-                rate[:, j] = np.einsum("km,km->k", gabs[:, i], rates.umax)
+                rows[:, j] = gabs[:, i]
             else:
                 ext[:, j] = abs(float(xs[i]))
         rho, coef = self.reach(ext)
         with np.errstate(invalid="ignore"):
-            per = coef * rate[:, :, None]
-            out = np.sum(np.where(np.isnan(per), 0.0, per), axis=1)
+            rate = np.einsum("kjm,km->kj", rows, rates.umax)
+            coef, rho = self._lever_arms(poses, speed.dt, rate, (coef, rho))
+            per = coef[:, :, :, None] * rows[:, :, None, :]  # (N, p, B, m)
+            K = np.sum(np.where(np.isnan(per), 0.0, per), axis=1)
             if self.platform:
-                planar = np.einsum("km,km->k", speed.row_norms(rates, (0, 1)), rates.umax)
-                turn = rho * np.einsum("km,km->k", gabs[:, 2], rates.umax)[:, None]
-                out = out + planar[:, None] + np.where(np.isnan(turn), 0.0, turn)
-        return np.where(np.isnan(out), np.inf, out)
+                turn = rho[:, :, None] * gabs[:, None, 2, :]
+                K = K + speed.row_norms(rates, (0, 1))[:, None, :] + \
+                    np.where(np.isnan(turn), 0.0, turn)
+        return np.where(np.isnan(K), np.inf, K)
+
+    def _lever_arms(self, poses: Poses, dt: Array, rate: Array, crude: tuple[Array, Array]
+                    ) -> tuple[Array, Array]:
+        """:meth:`reach`'s ``(coef, rho)`` (N, p, B), (N, B) lowered to the distances at the
+        interval's ends plus their drift over it (see :meth:`_speeds`)."""
+        coef, rho = crude
+        N, p = rate.shape
+        cen = poses.centres()  # (N+1, B, 3)
+        rr = self.radii
+        frames = np.array([b.frame for b in self.bodies], dtype=np.int64)
+        before = np.arange(p)[:, None] < frames[None, :]  # (p, B): joint j moves body b
+        moved = np.where(np.isnan(coef * rate[:, :, None]), 0.0, coef * rate[:, :, None]) * \
+            before[None]  # (N, p, B): the speed joint j gives body b, at most
+        # the drift of joint j's distance: the joints after j (and before the body's frame)
+        after = np.cumsum(moved[:, ::-1], axis=1)[:, ::-1] - moved  # sum over i > j
+        prism = np.array([kd == "prismatic" for kd in self.kinds], dtype=bool)
+        if p:
+            rel = cen[:, None, :, :] - poses.origins[:, :, None, :]  # (N+1, p, B, 3)
+            ax = poses.axes[:, :, None, :]
+            dist = np.linalg.norm(np.cross(ax, rel), axis=3) + rr[None, None, :]
+            ends = np.minimum(dist[:-1], dist[1:]) + after * dt[:, None, None]
+            lower = np.where(prism[None, :, None], coef, np.minimum(coef, ends))
+            coef = np.where(before[None], lower, 0.0)
+        if poses.base is not None:
+            planar = np.linalg.norm(cen[..., :2] - poses.base[:, None, :2], axis=2) + rr[None]
+            drift = np.sum(moved, axis=1) * dt[:, None]
+            rho = np.minimum(rho, np.minimum(planar[:-1], planar[1:]) + drift)
+        return coef, rho
 
     # --- builders ---------------------------------------------------------------------------
     @classmethod

@@ -375,7 +375,7 @@ KKT_TOL = 1e-3
 
 def kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | None]:
     """Whether ``c`` is a KKT point of ``min ||e||^2 / 2`` under the rows near their bound
-    (``g > -ACTIVE_TOL``): ``J' e + G_a' mu = 0`` with ``mu >= 0`` (SciPy's NNLS), to
+    (``g + margin > -ACTIVE_TOL``, the bound a row imposes with its between-sample margin): ``J' e + G_a' mu = 0`` with ``mu >= 0`` (SciPy's NNLS), to
     :data:`KKT_TOL` relative to ``||J|| ||e||``. ``"boundary"`` where a multiplier is
     positive (a local minimum on the constraints' boundary), ``"interior"`` where none is
     needed (a stationary point of ``||e||`` itself), ``"none"`` where it is not stationary;
@@ -405,7 +405,7 @@ def kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | N
     if float(np.linalg.norm(grad)) <= KKT_TOL * scale:
         return "interior", None
     act = np.zeros(0, np.int64) if rows is None or rows.g.size == 0 else \
-        np.nonzero(rows.g > -ACTIVE_TOL)[0]
+        np.nonzero(rows.g + rows.margin > -ACTIVE_TOL)[0]
     G = rows.G[act] if rows is not None and act.size else np.zeros((0, grad.size))
     norms = np.linalg.norm(G, axis=1)
     keep = norms > 0
