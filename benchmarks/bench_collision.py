@@ -9,16 +9,22 @@ the margin, checked with coal at t = T). Each counted target is solved with the 
 step of the examples) and the converged motions are re-checked on 2,000 samples of the motion
 integrated by SciPy (DOP853): robot poses from endoik's chain evaluation of the integrated
 postures, distances by coal (the self pairs once: with static arm joints the robot moves
-rigidly with its platform). Time per solve: the shelf reach solved again with the problem and
-kernels warm.
+rigidly with its platform). Time per solve (CPU time): the shelf reach solved again with the
+problem and kernels warm.
 
-Run: python benchmarks/bench_collision.py [--targets 20] [--out DIR]
+The active cases (:data:`ACTIVE`) keep only targets whose free motion collides (its true
+clearance on 400 samples below the margin) while its goal clears: the constraint must bend the
+motion. They use the robot defaults (the arm driven), so the self pairs are checked at every
+sample too.
+
+Run: python benchmarks/bench_collision.py [--targets 20] [--cases ...] [--out DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -44,7 +50,7 @@ def pose(xyz: tuple[float, float, float], down: bool = False) -> np.ndarray:
     return T
 
 
-CASES = {
+CASES: dict[str, tuple[str, str, object]] = {
     "tiago-shelf": ("tiago", "shelf.toml", lambda r: pose((r.uniform(1.45, 1.55),
                                                             r.uniform(-0.2, 0.2),
                                                             r.uniform(0.8, 0.9)))),
@@ -54,6 +60,15 @@ CASES = {
     "ur5-box": ("ur5-car", "box.toml", lambda r: pose((r.uniform(1.95, 2.15),
                                                        r.uniform(-0.2, 0.2),
                                                        r.uniform(0.5, 0.6)), down=True)),
+}
+
+#: Cases where the free motion collides and the constraint is active: TIAGo with its arm
+#: driven from the start state (the robot defaults), reaching low in the shelf's compartment,
+#: its free motion swinging the hand through the middle board.
+ACTIVE: dict[str, tuple[str, str, object]] = {
+    "tiago-shelf-active": ("tiago", "shelf.toml", lambda r: pose((r.uniform(1.45, 1.55),
+                                                                   r.uniform(-0.2, 0.2),
+                                                                   r.uniform(0.75, 0.85)))),
 }
 
 
@@ -69,6 +84,13 @@ def problems(model_name: str, scene: ek.Scene) -> tuple[ek.Problem, ek.Problem]:
     return (ek.Problem(model, basis, steps=100, constraints=limits, velocity=False),
             ek.Problem(model, basis, steps=100, constraints=[ek.Collision(scene), *limits],
                        velocity=False))
+
+
+def driven(model_name: str, scene: ek.Scene) -> tuple[ek.Problem, ek.Problem]:
+    """The robot defaults (arm driven from its start state, its joint limits, timed to its
+    speed limits), without and with the collision constraint."""
+    model = ek.models.get(model_name)
+    return ek.Problem(model), ek.Problem(model, constraints=[ek.Collision(scene)])
 
 
 def true_clearance(problem: ek.Problem, c: np.ndarray, con: ek.Collision,
@@ -93,8 +115,11 @@ def true_clearance(problem: ek.Problem, c: np.ndarray, con: ek.Collision,
     world = np.nonzero(~fam.pself)[0]
     js, ks = np.meshgrid(np.arange(samples), world, indexing="ij")
     fam._fill(st, js.ravel(), ks.ravel())
-    # self pairs: with static joints the robot moves rigidly, their distances are constant
     own = np.nonzero(fam.pself)[0]
+    if not fam.static:  # driven joints: the self pairs change along the motion too
+        _, D = fam.pair_distances(sol.y.T, problem.split(c)[1])
+        return float(np.min(D) - con.margin)
+    # self pairs: with static joints the robot moves rigidly, their distances are constant
     fam._fill(st, np.zeros(own.size, dtype=np.int64), own)
     D = np.concatenate([st["D"][:, world].ravel(), st["D"][0, own]])
     return float(np.min(D) - con.margin)
@@ -115,32 +140,37 @@ def goal_clear(problem: ek.Problem, c: np.ndarray, con: ek.Collision) -> bool:
 
 
 def run_case(name: str, targets: int, seed: int = 0) -> dict[str, object]:
-    model_name, scene_file, draw = CASES[name]
+    active = name in ACTIVE
+    model_name, scene_file, draw = (ACTIVE if active else CASES)[name]
     scene = ek.Scene.load(SCENES / scene_file)
-    free_pr, pr = problems(model_name, scene)
+    free_pr, pr = (driven if active else problems)(model_name, scene)
     con = pr.constraints[0]
-    c0 = ek.models.start_configuration(pr)
+    settings = {} if active else SETTINGS
+    c0 = None if active else ek.models.start_configuration(pr)
     rng = np.random.default_rng(seed)
     rows = []
     tries = 0
     while len(rows) < targets and tries < 20 * targets:
         tries += 1
-        target = draw(rng)
-        free = ek.solve(free_pr, target, c0, **SETTINGS)
-        if free.status != ek.Status.CONVERGED or not goal_clear(free_pr, free.c, con):
+        target = draw(rng)  # type: ignore[operator]
+        free = ek.solve(free_pr, target, c0, **settings)
+        if free.status != ek.Status.CONVERGED or not goal_clear(free.problem, free.c, con):
             continue
-        free_clear = true_clearance(free_pr, free.c, con, 400)
-        t0 = time.perf_counter()
-        res = ek.solve(pr, target, c0, **SETTINGS)
-        wall = time.perf_counter() - t0
+        free_clear = true_clearance(free.problem, free.c, con, 400)
+        if active and free_clear >= 0:
+            continue  # the active cases keep the targets whose free motion collides
+        t0 = time.process_time()
+        res = ek.solve(pr, target, c0, **settings)
+        wall = time.process_time() - t0
         restarted = res.status != ek.Status.CONVERGED
-        if restarted:  # where needed: more starts within the joint limits
-            res = ek.solve(pr, target, c0, restarts=RESTARTS, **SETTINGS)
+        if restarted and not active:  # where needed: more starts within the joint limits
+            res = ek.solve(pr, target, c0, restarts=RESTARTS, **settings)
         clear = true_clearance(res.problem, res.c, con) if res.status == ek.Status.CONVERGED \
             else None
         rows.append({"target": target[:3, 3].round(4).tolist(), "status": res.status.value,
                      "iterations": res.iterations, "time_s": wall, "restarted": restarted,
-                     "free_collides": free_clear < 0, "true_clearance": clear})
+                     "free_collides": free_clear < 0, "true_clearance": clear,
+                     "binding": list(res.binding)})
         print(f"  {name}: {res.status.value:12s} {res.iterations:4d} it {wall:6.2f} s "
               f"free {'collides' if free_clear < 0 else 'clear   '} "
               f"clearance {clear if clear is None else round(clear, 5)}", flush=True)
@@ -155,30 +185,39 @@ def run_case(name: str, targets: int, seed: int = 0) -> dict[str, object]:
             "rows": rows}
 
 
-def warm_time(repeats: int = 5) -> dict[str, float]:
-    """Time per solve of the shelf reach, the problem and kernels warm (best and median)."""
+def warm_time(repeats: int = 5, active: bool = False) -> dict[str, object]:
+    """CPU time per solve of the shelf reach, the problem and kernels warm (best and median):
+    the static-arm reach between the boards, or (``active``) the driven-arm reach low in the
+    compartment whose free motion hits the middle board."""
     scene = ek.Scene.load(SCENES / "shelf.toml")
-    _, pr = problems("tiago", scene)
-    c0 = ek.models.start_configuration(pr)
-    target = pose((1.5, 0.0, 0.85))
-    res = ek.solve(pr, target, c0, **SETTINGS)
+    if active:
+        _, pr = driven("tiago", scene)
+        c0, settings, target = None, {}, pose((1.533, -0.036, 0.832))
+    else:
+        _, pr = problems("tiago", scene)
+        c0, settings, target = ek.models.start_configuration(pr), SETTINGS, \
+            pose((1.5, 0.0, 0.85))
+    res = ek.solve(pr, target, c0, **settings)
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        res = ek.solve(pr, target, c0, **SETTINGS)
-        times.append(time.perf_counter() - t0)
+        t0 = time.process_time()
+        res = ek.solve(pr, target, c0, **settings)
+        times.append(time.process_time() - t0)
     return {"status": res.status.value, "iterations": res.iterations,
-            "best_s": min(times), "median_s": float(np.median(times))}
+            "binding": list(res.binding), "best_s": min(times),
+            "median_s": float(np.median(times))}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--targets", type=int, default=20)
-    ap.add_argument("--cases", nargs="*", default=list(CASES))
+    ap.add_argument("--cases", nargs="*", default=[*CASES, *ACTIVE])
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    out: dict[str, object] = {"warm": warm_time()}
+    out: dict[str, object] = {"load": os.getloadavg(), "warm": warm_time(),
+                              "warm_active": warm_time(3, active=True)}
     print("warm shelf reach:", out["warm"], flush=True)
+    print("warm active shelf reach:", out["warm_active"], flush=True)
     for name in args.cases:
         summary = run_case(name, args.targets)
         out[name] = summary

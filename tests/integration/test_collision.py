@@ -487,3 +487,35 @@ def test_a_saved_view_with_a_broken_robot_entry_is_refused(tmp_path: Path) -> No
     (tmp_path / "bad.json").write_text(json.dumps({"view": sc}))
     with pytest.raises(InvalidInputError, match="view.robot.p"):
         viewer.read_result(tmp_path / "bad.json")
+
+
+@pytest.mark.slow
+def test_driven_arm_target_inside_a_board_ends_at_a_local_minimum_naming_the_pair() -> None:
+    """TIAGo with its arm driven (the robot defaults), the gripper's pose inside the middle
+    board: a KKT point of ||e|| on the collision constraints' boundary, so ``local_minimum``
+    (never converged), naming the pair that binds and the closest point reached, which keeps
+    the hand above the board."""
+    con = Collision(Scene.load(SHELF), margin=0.02)
+    pr = ek.Problem(ek.models.get("tiago"), constraints=[con])
+    target = np.array([[1, 0, 0, 1.55], [0, 1, 0, 0.0], [0, 0, 1, 0.62], [0, 0, 0, 1.0]])
+    res = ek.solve(pr, target)
+    assert res.status == ek.Status.LOCAL_MINIMUM, res.message
+    assert "hand_safety_box - middle board >= 0.02" in res.message
+    assert "the closest point reached is K(c)" in res.message
+    assert res.final_error > 0.05
+    y = res.problem.kinematics(res.c)
+    assert y[2] > 0.63  # the tool's height: above the board's top face
+
+
+@pytest.mark.slow
+def test_target_behind_the_shelf_back_is_never_converged_and_names_the_back() -> None:
+    """A target behind the shelf's back panel, which no collision-free configuration reaches
+    from the front: not converged, the message naming the back panel's pair and the closest
+    point reached."""
+    con = Collision(Scene.load(SHELF), margin=0.02)
+    pr = ek.Problem(ek.models.get("tiago"), constraints=[con])
+    target = np.array([[1, 0, 0, 1.95], [0, 1, 0, 0.0], [0, 0, 1, 0.85], [0, 0, 0, 1.0]])
+    res = ek.solve(pr, target, max_iter=150)
+    assert res.status != ek.Status.CONVERGED
+    assert "- back >= 0.02" in res.message
+    assert "the closest point reached is K(c)" in res.message

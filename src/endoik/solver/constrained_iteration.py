@@ -27,6 +27,9 @@ __all__ = ["UNSTICK", "Iteration", "RowsAt", "summary"]
 Array = NDArray[np.float64]
 #: How often a stall that is no KKT point is followed by a smaller step or an escape.
 UNSTICK = 8
+#: The KKT test's tolerance (relative to ``||J|| ||e||``) where no step size and no slide along
+#: the active bounds lowers ``||e||`` (:func:`kkt_direction` uses ``KKT_TOL`` elsewhere).
+UNDERFLOW_KKT_TOL = 1e-2
 
 
 class Iteration:
@@ -252,6 +255,9 @@ class Iteration:
         kkt, slide = kkt_direction(self.J, e, self.rows)
         if kkt != "boundary" and self.unstick < UNSTICK and self._unstick(kkt, err, slide):
             return "again"
+        if kkt == "none" and kkt_direction(self.J, e, self.rows, UNDERFLOW_KKT_TOL)[0] == \
+                "boundary":
+            kkt = "boundary"  # neither smaller steps nor slides moved it: as at an underflow
         if kkt == "interior":
             self.status = Status.STALLED
             self.why = (" at a stationary point of ||e|| with no constraint binding "
@@ -320,6 +326,11 @@ class Iteration:
                 self.evals += 1
                 self.hk = st.h
                 return ct, yt, Jt
+        if kkt == "none":
+            # no step and no slide along the residual lowers ||e||: a KKT point to the
+            # looser tolerance is one the linearised bounds block
+            kkt = "boundary" if kkt_direction(self.J, e, self.rows, UNDERFLOW_KKT_TOL)[0] == \
+                "boundary" else kkt
         if kkt == "boundary":
             self.status = Status.LOCAL_MINIMUM
             self.why = (f": no step lowers ||e|| = {err:.3g} within the "

@@ -373,7 +373,8 @@ class Stepper:
 KKT_TOL = 1e-3
 #: How often a stall that is no KKT point is followed by a smaller step or an escape.
 
-def kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | None]:
+def kkt_direction(J: Array, e: Array, rows: Rows | None, tol: float = KKT_TOL
+                  ) -> tuple[str, Array | None]:
     """Whether ``c`` is a KKT point of ``min ||e||^2 / 2`` under the rows near their bound
     (``g + margin > -ACTIVE_TOL``, the bound a row imposes with its between-sample margin): ``J' e + G_a' mu = 0`` with ``mu >= 0`` (SciPy's NNLS), to
     :data:`KKT_TOL` relative to ``||J|| ||e||``. ``"boundary"`` where a multiplier is
@@ -390,6 +391,8 @@ def kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | N
         The task error.
     rows : Rows or None
         The constraint rows at ``c``.
+    tol : float
+        The tolerance, relative to ``||J|| ||e||``.
 
     Returns
     -------
@@ -402,7 +405,7 @@ def kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | N
     scale = float(np.linalg.norm(J)) * float(np.linalg.norm(e))
     if not (scale > 0.0 and np.all(np.isfinite(grad))):
         return "none", None
-    if float(np.linalg.norm(grad)) <= KKT_TOL * scale:
+    if float(np.linalg.norm(grad)) <= tol * scale:
         return "interior", None
     act = np.zeros(0, np.int64) if rows is None or rows.g.size == 0 else \
         np.nonzero(rows.g + rows.margin > -ACTIVE_TOL)[0]
@@ -413,7 +416,7 @@ def kkt_direction(J: Array, e: Array, rows: Rows | None) -> tuple[str, Array | N
         return "none", -grad
     A = (G[keep] / norms[keep, None]).T
     mu, resid = nnls(A, -grad, maxiter=50 * A.shape[1])
-    if resid <= KKT_TOL * scale and np.any(mu > 0):
+    if resid <= tol * scale and np.any(mu > 0):
         return "boundary", None
     return "none", -(grad + A @ mu)
 

@@ -182,9 +182,12 @@ def constrained_message(f: Facts) -> str:
         point = "" if f.y is None else \
             f"; the closest point reached is K(c) = {np.round(f.y, 6)}"
         return (f"local minimum{f.why}; binding: {names}{point}; {status.fix}")
+    # where constraints stand in the way, the closest point reached to the target
+    closest = "" if f.y is None or not (binding or f.violated) else \
+        f"; the closest point reached is K(c) = {np.round(f.y, 6)}"
     if status == Status.STALLED:
         return (f"stalled: ||e|| = {err:.3g} stopped decreasing at iteration {it}{f.why}"
-                f"{extra}; lower `h`, use step='adaptive' or start elsewhere")
+                f"{extra}{closest}; lower `h`, use step='adaptive' or start elsewhere")
     if status == Status.DISCRETISATION:
         return (f"the RK4 grid ({f.steps} steps) is too coarse: ||e|| = {err:.3g} on the grid, "
                 f"about {f.delta:.3g} more for the motion (tol = {tol:g}); {status.fix}")
@@ -194,4 +197,4 @@ def constrained_message(f: Facts) -> str:
             Status.STEP_UNDERFLOW: f"no step size reduced ||e|| = {err:.3g} at iteration {it}",
             Status.TIME_LIMIT: f"wall-time limit reached after {it} iterations "
                                f"(||e|| = {err:.3g})"}.get(status, str(status))
-    return f"{what}{extra}; {status.fix}"
+    return f"{what}{extra}{closest}; {status.fix}"
