@@ -7,8 +7,9 @@ products, integer and real powers, ``sin``, ``cos``, ``tan``, ``exp``, ``atan``,
 operation returns an interval that contains every value the operation takes on its arguments'
 intervals, so the result contains every value of the expression on the box (it may be wider:
 interval arithmetic does not see that two occurrences of a symbol are one value). The results
-are widened outwards by :data:`ROUNDING` relative (each bound by its own magnitude) to cover the floating-point rounding of the
-operations. An expression with another function raises :class:`Unsupported`.
+are widened outwards by :data:`ROUNDING` relative (each bound by its own magnitude) to cover
+the floating-point rounding of the operations. An expression with another function raises
+:class:`UnsupportedError`.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["ROUNDING", "Enclosure", "Unsupported"]
+__all__ = ["ROUNDING", "Enclosure", "UnsupportedError"]
 
 Array = NDArray[np.float64]
 Interval = tuple[Any, Any]
@@ -37,7 +38,7 @@ Node = Callable[[dict[Any, Interval]], Interval]
 ROUNDING = 1e-12
 
 
-class Unsupported(ValueError):
+class UnsupportedError(ValueError):
     """An expression with a function that :class:`Enclosure` has no interval form of."""
 
 
@@ -130,7 +131,7 @@ class Enclosure:
 
     Raises
     ------
-    Unsupported
+    UnsupportedError
         An expression with a function or a symbol that has no interval form here.
 
     Examples
@@ -159,7 +160,7 @@ class Enclosure:
             return lambda env: (c, c)
         if e.is_Symbol:
             if e not in known:
-                raise Unsupported(f"a free symbol {e} that is not a variable")
+                raise UnsupportedError(f"a free symbol {e} that is not a variable")
             return lambda env: env[e]
         args = [self._compile(a, known) for a in e.args]
         if e.is_Add:
@@ -179,7 +180,7 @@ class Enclosure:
             return mul
         if e.is_Pow:
             if not e.exp.is_Number:
-                raise Unsupported(f"a power with a variable exponent: {e}")
+                raise UnsupportedError(f"a power with a variable exponent: {e}")
             ex = float(e.exp)
             base = args[0]
             return lambda env: _pow(base(env), ex)
@@ -188,7 +189,7 @@ class Enclosure:
                  sp.Abs: _abs}
         fn = unary.get(type(e))
         if fn is None:
-            raise Unsupported(f"no interval form of {type(e).__name__}")
+            raise UnsupportedError(f"no interval form of {type(e).__name__}")
         arg = args[0]
         return lambda env: fn(arg(env))
 

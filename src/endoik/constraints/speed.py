@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from endoik.constraints.enclosure import Enclosure, Unsupported
+from endoik.constraints.enclosure import Enclosure, UnsupportedError
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -315,7 +315,7 @@ class Speed:
         self._norms: dict[tuple[int, ...], Enclosure] = {}
         try:
             self._enc: Enclosure | None = Enclosure(list(model.q), list(G)) if self.n else None
-        except Unsupported:
+        except UnsupportedError:
             self._enc = None
 
     @property

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.errors import ModelError
+from endoik.geometry.reach import body_gains
 from endoik.geometry.shapes import Box, Cylinder, Mesh, Shape, Sphere
 
 __all__ = ["BoundGeometry", "Poses", "RobotBody", "RobotGeometry"]
@@ -171,8 +172,7 @@ class Poses:
         return out
 
     def centres(self) -> Array:
-        """The bodies' bounding-sphere centres in the world (N, B, 3): each body's pose
-        applied to its centre in the shape's own frame."""
+        """The bodies' bounding-sphere centres in the world (N, B, 3) (from the shapes')."""
         return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.shape_centres)
 
 
@@ -208,10 +208,8 @@ class BoundGeometry:
     home : (ndarray, ndarray)
         A posture and joints ``(q, x)`` at which pairs already touching are not checked.
     speeds : callable
-        ``speeds(speed, rates, x, poses) -> (N, B, m)``, ``poses`` at the grid's samples: per
-        interval of the speed's grid, body and control the gains whose sum with the
-        controls' maxima ``rates.umax`` bounds the speed of every point of the body
-        (:class:`~endoik.constraints.speed.Speed`, :class:`~endoik.constraints.speed.Rates`).
+        ``speeds(speed, rates, x, poses) -> (N, B, m)`` (``poses`` at the samples): per
+        interval, body and control the gains of :func:`~endoik.geometry.reach.body_gains`.
     """
 
     zrows: list[tuple[str, int]]
@@ -261,15 +259,10 @@ class RobotGeometry:
     radii: Array = field(init=False)
 
     def __post_init__(self) -> None:
-        cs, ss, rs = [], [], []
-        for body in self.bodies:
-            c, r = body.shape.bounding()
-            cs.append(body.shape.pose[:3, :3] @ c + body.shape.pose[:3, 3])
-            ss.append(c)
-            rs.append(r)
-        self.local_centres = np.array(cs).reshape(-1, 3)
-        self.shape_centres = np.array(ss, dtype=np.float64).reshape(-1, 3)
-        self.radii = np.array(rs)
+        bs = [(b.shape.pose, *b.shape.bounding()) for b in self.bodies]
+        self.shape_centres = np.array([c for _, c, _ in bs], dtype=np.float64).reshape(-1, 3)
+        self.local_centres = np.array([P[:3, :3] @ c + P[:3, 3] for P, c, _ in bs]).reshape(-1, 3)
+        self.radii = np.array([r for _, _, r in bs])
         self._coal: list[Any] | None = None
 
     @property
@@ -349,53 +342,6 @@ class RobotGeometry:
             pos[:, :2] = base[:, :2]
         return Poses(Rb, pb, pos, axes, origins, self)
 
-    def reach(self, extension: Array) -> tuple[Array, Array]:
-        """Bounds on how far each body's points lie from what moves them, from the chain's
-        fixed link lengths.
-
-        A point ``w`` of body ``b`` (frame ``k``) lies within ``e_b = ||c_b|| + r_b`` of its
-        frame's origin (``c_b``, ``r_b`` its bounding sphere in the frame); the frame's origin
-        within ``sum_(j < i < k) ||C_i||`` plus the prismatic joints' travel of joint ``j``'s
-        origin (``C_i`` the constant translations between joints). So ``|w - o_j| <= ell_jb``,
-        a bound on the distance from joint ``j``'s axis, and ``|w - base|_xy <= rho_b`` with
-        the mount's offset.
-
-        Parameters
-        ----------
-        extension : ndarray, shape (K, p)
-            Per box a bound on each joint's value (used for the prismatic ones).
-
-        Returns
-        -------
-        rho : ndarray, shape (K, B)
-            The planar distance from the platform's point to any point of each body.
-        coef : ndarray, shape (K, p, B)
-            Per joint and body the speed of the body's points per unit joint rate: ``ell_jb``
-            for a revolute joint before the body's frame, 1 for a prismatic one, 0 after it.
-        """
-        K = extension.shape[0]
-        p, B = len(self.joints), len(self.bodies)
-        prism = np.array([kd == "prismatic" for kd in self.kinds], dtype=bool)
-        travel = np.where(prism[None, :], np.abs(extension), 0.0) if p else np.zeros((K, 0))
-        link = np.array([float(np.linalg.norm(self.constants[i][:3, 3])) for i in range(p)])
-        extent = np.linalg.norm(self.local_centres, axis=1) + self.radii  # (B,)
-        coef = np.zeros((K, p, B))
-        rho = np.zeros((K, B))
-        mount = float(np.linalg.norm(self.mount[:2, 3]))
-        for b, body in enumerate(self.bodies):
-            k = body.frame
-            # from joint j's origin to frame k: the travel of joints j..k-1, links j+1..k-1
-            from_j = np.zeros((K, p))
-            acc = np.zeros(K)
-            for j in range(k - 1, -1, -1):
-                acc = acc + travel[:, j]
-                from_j[:, j] = acc
-                acc = acc + link[j]
-            rho[:, b] = mount + acc + extent[b]
-            for j in range(k):
-                coef[:, j, b] = 1.0 if prism[j] else from_j[:, j] + extent[b]
-        return rho, coef
-
     def tip_position(self, base: Array | None, joints: Array) -> Array:
         """The chain's tip in the world (N, 3) (to check a geometry against its model)."""
         return self._frames(base, joints)[1][-1]
@@ -431,74 +377,8 @@ class RobotGeometry:
             return self.evaluate(qs[:, :3] if self.platform else None, jv)
 
         def speeds(speed: Any, rates: Any, xs: Array, poses: Poses) -> Array:
-            return self._speeds(zrows, (speed, rates), xs, poses)
+            return body_gains(self, zrows, (speed, rates), xs, poses)
         return BoundGeometry(zrows, static, evaluate, (q, x), speeds)
-
-    def _speeds(self, zrows: list[tuple[str, int]], bounds: tuple[Any, Any], xs: Array,
-                poses: Poses) -> Array:
-        """Per interval, body and control the gains ``K`` (N, B, m) whose sum with
-        ``max|u_m|`` bounds the speed of every point of the body: ``K_bm = max||(G_xm,
-        G_ym)|| + rho_b max|G_heading,m| + sum_j ell_jb max|G_jm|``; a static joint adds
-        nothing.
-
-        ``ell_jb`` (the distance from joint ``j``'s axis to the body's points) and ``rho_b``
-        (the planar distance from the platform's point) are the lesser of :meth:`reach`'s
-        bounds and the distances at the interval's ends (``poses``, at the samples) plus how
-        far the joints between can change them over the interval (a rotation about joint
-        ``j`` or a motion of the joints before it leaves the distance from its axis as it
-        is)."""
-        speed, rates = bounds
-        N = rates.umax.shape[0]
-        gabs = rates.gabs
-        o = 3 if self.platform else 0
-        p = len(self.joints)
-        ext = np.zeros((N, p))
-        rows = np.zeros((N, p, gabs.shape[2]))
-        for j, (kind, i) in enumerate(zrows[o:]):
-            if kind == "q":
-                ext[:, j] = np.maximum(np.abs(rates.lo[:, i]), np.abs(rates.hi[:, i]))
-                rows[:, j] = gabs[:, i]
-            else:
-                ext[:, j] = abs(float(xs[i]))
-        rho, coef = self.reach(ext)
-        with np.errstate(invalid="ignore"):
-            rate = np.einsum("kjm,km->kj", rows, rates.umax)
-            coef, rho = self._lever_arms(poses, speed.dt, rate, (coef, rho))
-            per = coef[:, :, :, None] * rows[:, :, None, :]  # (N, p, B, m)
-            K = np.sum(np.where(np.isnan(per), 0.0, per), axis=1)
-            if self.platform:
-                turn = rho[:, :, None] * gabs[:, None, 2, :]
-                K = K + speed.row_norms(rates, (0, 1))[:, None, :] + \
-                    np.where(np.isnan(turn), 0.0, turn)
-        return np.where(np.isnan(K), np.inf, K)
-
-    def _lever_arms(self, poses: Poses, dt: Array, rate: Array, crude: tuple[Array, Array]
-                    ) -> tuple[Array, Array]:
-        """:meth:`reach`'s ``(coef, rho)`` (N, p, B), (N, B) lowered to the distances at the
-        interval's ends plus their drift over it (see :meth:`_speeds`)."""
-        coef, rho = crude
-        N, p = rate.shape
-        cen = poses.centres()  # (N+1, B, 3)
-        rr = self.radii
-        frames = np.array([b.frame for b in self.bodies], dtype=np.int64)
-        before = np.arange(p)[:, None] < frames[None, :]  # (p, B): joint j moves body b
-        moved = np.where(np.isnan(coef * rate[:, :, None]), 0.0, coef * rate[:, :, None]) * \
-            before[None]  # (N, p, B): the speed joint j gives body b, at most
-        # the drift of joint j's distance: the joints after j (and before the body's frame)
-        after = np.cumsum(moved[:, ::-1], axis=1)[:, ::-1] - moved  # sum over i > j
-        prism = np.array([kd == "prismatic" for kd in self.kinds], dtype=bool)
-        if p:
-            rel = cen[:, None, :, :] - poses.origins[:, :, None, :]  # (N+1, p, B, 3)
-            ax = poses.axes[:, :, None, :]
-            dist = np.linalg.norm(np.cross(ax, rel), axis=3) + rr[None, None, :]
-            ends = np.minimum(dist[:-1], dist[1:]) + after * dt[:, None, None]
-            lower = np.where(prism[None, :, None], coef, np.minimum(coef, ends))
-            coef = np.where(before[None], lower, 0.0)
-        if poses.base is not None:
-            planar = np.linalg.norm(cen[..., :2] - poses.base[:, None, :2], axis=2) + rr[None]
-            drift = np.sum(moved, axis=1) * dt[:, None]
-            rho = np.minimum(rho, np.minimum(planar[:-1], planar[1:]) + drift)
-        return coef, rho
 
     # --- builders ---------------------------------------------------------------------------
     @classmethod

@@ -376,8 +376,9 @@ KKT_TOL = 1e-3
 def kkt_direction(J: Array, e: Array, rows: Rows | None, tol: float = KKT_TOL
                   ) -> tuple[str, Array | None]:
     """Whether ``c`` is a KKT point of ``min ||e||^2 / 2`` under the rows near their bound
-    (``g + margin > -ACTIVE_TOL``, the bound a row imposes with its between-sample margin): ``J' e + G_a' mu = 0`` with ``mu >= 0`` (SciPy's NNLS), to
-    :data:`KKT_TOL` relative to ``||J|| ||e||``. ``"boundary"`` where a multiplier is
+    (``g + margin > -ACTIVE_TOL``, the bound a row imposes with its between-sample margin):
+    ``J' e + G_a' mu = 0`` with ``mu >= 0`` (SciPy's NNLS), to ``tol`` (:data:`KKT_TOL`)
+    relative to ``||J|| ||e||``. ``"boundary"`` where a multiplier is
     positive (a local minimum on the constraints' boundary), ``"interior"`` where none is
     needed (a stationary point of ``||e||`` itself), ``"none"`` where it is not stationary;
     with, for ``"none"``, the residual ``-(J' e + G_a' mu)``, a direction that lowers
