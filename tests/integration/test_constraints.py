@@ -98,7 +98,9 @@ def test_joint_limits_on_the_3r_arm(arm3r: ek.Problem) -> None:
 
 def test_keep_out_disc_for_the_platform() -> None:
     """unicycle-2r to (2, 0): the free path passes 0.1 from (0.6, 0); with a keep-out disc
-    of radius 0.3 the platform's true path stays outside it, touching it."""
+    of radius 0.3 the platform's true path stays outside it, touching it up to the
+    between-sample margin (the bound on the platform's speed, 1.07 m/s here, times half the
+    check grid's spacing 2e-3: 1.07e-3)."""
     pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50)
     free = ek.solve(pr, (2.0, 0.0), step="adaptive", h=0.5)
     assert np.hypot(Motion(pr, free.c).q[:, 0] - 0.6, Motion(pr, free.c).q[:, 1]).min() < 0.15
@@ -108,7 +110,7 @@ def test_keep_out_disc_for_the_platform() -> None:
     mo = Motion(pr, res.c)
     dist = np.hypot(mo.q[:, 0] - 0.6, mo.q[:, 1])
     assert dist.min() >= 0.3 - 1e-8
-    assert dist.min() <= 0.3 + 1e-3
+    assert dist.min() <= 0.3 + 1.5e-3
     assert np.linalg.norm(mo.y_T - [2.0, 0.0]) <= 2e-6
     assert any("Obstacle" in b for b in res.binding)
 
