@@ -139,7 +139,8 @@ def tiago_problem() -> ek.Problem:
 
 def test_collision_rows_gradient_matches_finite_differences(tiago_problem: ek.Problem) -> None:
     """d(margin - d)/dc of the rows (witness points and the chain's Jacobian through the
-    sensitivities) equals central differences of coal's distance, for world and self pairs."""
+    sensitivities) equals central differences of coal's distance, for world and self pairs
+    (the rows' gradient less that of the between-sample margin, which they also carry)."""
     pr = tiago_problem
     scene = Scene([Box((0.4, 0.8, 0.02), pose={"xyz": (1.0, 0.2, 0.9), "rpy": (0.1, 0.2, 0.3)},
                        name="board"), Sphere(0.1, pose={"xyz": (0.6, -0.3, 1.0)}, name="ball")])
@@ -147,7 +148,8 @@ def test_collision_rows_gradient_matches_finite_differences(tiago_problem: ek.Pr
     fam = bc.families[0]
     rng = np.random.default_rng(1)
     c = rng.uniform(-0.5, 0.5, pr.s)
-    rows = fam.rows(bc.motion(c), 0, np.inf)
+    mo = bc.motion(c)
+    rows = fam.rows(mo, 0, np.inf)
     picks = rng.choice(rows.g.size, 12, replace=False)
     assert any(fam.pself[rows.comp[r]] for r in picks)
     assert not all(fam.pself[rows.comp[r]] for r in picks)
@@ -162,9 +164,13 @@ def test_collision_rows_gradient_matches_finite_differences(tiago_problem: ek.Pr
             st = fam._state(bc.motion(c + sign * d, sensitivities=False))
             vals.append([fam.margin - fam._exact(st, n, k)[0] for n, k in keys])
         fd[:, i] = (np.array(vals[0]) - np.array(vals[1])) / (2 * eps)
-    for row, r in zip(fd, picks, strict=True):
-        np.testing.assert_allclose(rows.G[r], row, rtol=0, atol=2e-5 * max(1.0,
-                                                                          np.abs(row).max()))
+    # the rows also carry the margin's gradient through the controls' maxima
+    Gm = np.zeros((len(picks), pr.s))
+    Gm[:, :pr.m * pr.b] = fam._margin_gradient(fam._state(mo), np.array([n for n, _ in keys]),
+                                                np.array([k for _, k in keys]), mo.lam)
+    for row, r, gm in zip(fd, picks, Gm, strict=True):
+        np.testing.assert_allclose(rows.G[r] - gm, row, rtol=0,
+                                   atol=2e-5 * max(1.0, np.abs(row).max()))
 
 
 def test_geometry_must_match_the_model(tiago_problem: ek.Problem) -> None:
@@ -338,9 +344,13 @@ def test_capsules_along_the_points_of_a_planar_mobile_arm() -> None:
     bc = bind(pr, [con])
     fam = bc.families[0]
     c = np.random.default_rng(0).uniform(-0.5, 0.5, pr.s)
-    rows = fam.rows(bc.motion(c), 0, np.inf)
+    mo = bc.motion(c)
+    rows = fam.rows(mo, 0, np.inf)
     for r in (0, rows.g.size // 2, rows.g.size - 1):
         k, n = int(rows.comp[r]), int(np.argmin(np.abs(fam.t - rows.t[r])))
+        gm = np.zeros(pr.s)  # the margin's gradient, which the rows also carry
+        gm[:pr.m * pr.b] = fam._margin_gradient(fam._state(mo), np.array([n]), np.array([k]),
+                                                mo.lam)[0]
         fd = np.zeros(pr.s)
         for i in range(pr.s):
             d = np.zeros(pr.s)
@@ -348,7 +358,7 @@ def test_capsules_along_the_points_of_a_planar_mobile_arm() -> None:
             hi = fam._exact(fam._state(bc.motion(c + d, sensitivities=False)), n, k)[0]
             lo = fam._exact(fam._state(bc.motion(c - d, sensitivities=False)), n, k)[0]
             fd[i] = -(hi - lo) / 2e-6
-        np.testing.assert_allclose(rows.G[r], fd, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(rows.G[r] - gm, fd, rtol=0, atol=1e-7)
 
 
 def test_collision_constraints_pickle() -> None:
