@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.errors import ModelError
+from endoik.geometry.reach import body_gains
 from endoik.geometry.shapes import Box, Cylinder, Mesh, Shape, Sphere
 
 __all__ = ["BoundGeometry", "Poses", "RobotBody", "RobotGeometry"]
@@ -171,8 +172,8 @@ class Poses:
         return out
 
     def centres(self) -> Array:
-        """The bodies' bounding-sphere centres in the world (N, B, 3)."""
-        return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.local_centres)
+        """The bodies' bounding-sphere centres in the world (N, B, 3) (from the shapes')."""
+        return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.shape_centres)
 
 
 def _rz(th: Array) -> Array:
@@ -206,12 +207,16 @@ class BoundGeometry:
         ``evaluate(q (N, n), x (p,))``, the bodies' poses.
     home : (ndarray, ndarray)
         A posture and joints ``(q, x)`` at which pairs already touching are not checked.
+    speeds : callable
+        ``speeds(speed, rates, x, poses) -> (N, B, m)`` (``poses`` at the samples): per
+        interval, body and control the gains of :func:`~endoik.geometry.reach.body_gains`.
     """
 
     zrows: list[tuple[str, int]]
     rigid: bool
     evaluate: Any
     home: tuple[Array, Array]
+    speeds: Any = None
 
 
 @dataclass
@@ -250,16 +255,14 @@ class RobotGeometry:
     platform: bool = True
     tip: str = ""
     local_centres: Array = field(init=False)
+    shape_centres: Array = field(init=False)
     radii: Array = field(init=False)
 
     def __post_init__(self) -> None:
-        cs, rs = [], []
-        for body in self.bodies:
-            c, r = body.shape.bounding()
-            cs.append(body.shape.pose[:3, :3] @ c + body.shape.pose[:3, 3])
-            rs.append(r)
-        self.local_centres = np.array(cs).reshape(-1, 3)
-        self.radii = np.array(rs)
+        bs = [(b.shape.pose, *b.shape.bounding()) for b in self.bodies]
+        self.shape_centres = np.array([c for _, c, _ in bs], dtype=np.float64).reshape(-1, 3)
+        self.local_centres = np.array([P[:3, :3] @ c + P[:3, 3] for P, c, _ in bs]).reshape(-1, 3)
+        self.radii = np.array([r for _, _, r in bs])
         self._coal: list[Any] | None = None
 
     @property
@@ -372,7 +375,10 @@ class RobotGeometry:
             jv = (np.repeat(xs[idx][None, :], N, axis=0) if idx else np.zeros((N, 0))) \
                 if static else qs[:, idx]
             return self.evaluate(qs[:, :3] if self.platform else None, jv)
-        return BoundGeometry(zrows, static, evaluate, (q, x))
+
+        def speeds(speed: Any, rates: Any, xs: Array, poses: Poses) -> Array:
+            return body_gains(self, zrows, (speed, rates), xs, poses)
+        return BoundGeometry(zrows, static, evaluate, (q, x), speeds)
 
     # --- builders ---------------------------------------------------------------------------
     @classmethod
