@@ -24,7 +24,6 @@ from endoik.constraints.base import Array, Rows
 from endoik.constraints.bound import BoundConstraints
 from endoik.constraints.control_bounds import ControlRows
 from endoik.constraints.joint_limits import StaticJoints
-from endoik.constraints.speed import GAIN_SLACK
 from endoik.constraints.states import MotionFunctions
 
 __all__ = ["LinearRows", "linear_rows"]
@@ -200,7 +199,7 @@ def _pack(bc: BoundConstraints) -> tuple[Array, ...] | None:
             np.array(bound, np.float64), np.array(offset, np.float64), f8(Wm), table(Pc),
             f8(Pcn, dtype=np.float64), f8(ctime, dtype=np.float64), np.array([float(cdt)]),
             f8(d2, dtype=np.float64), table(Sq), np.sqrt(np.einsum("jl,jl->j", Sq, Sq)),
-            table(P), table(Phi), table(Dphi), f8(dtf), np.array([GAIN_SLACK]), f8(ftime))
+            table(P), table(Phi), table(Dphi), f8(dtf), np.ones(1), f8(ftime))
 
 
 def _constant_rate(problem: Any, a: int) -> Array | None:

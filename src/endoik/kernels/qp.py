@@ -23,8 +23,8 @@ values ``Pc'`` (b, Kc) with their norms per sample ``Pcn``, times ``ctime``, spa
 (1,) and the bounds ``d2`` of ``|phi_j''|``; the check grid's quadrature ``Sq'`` (b, N+1)
 (``q_a(t_j) = q_a(0) + sum_i G_ai Sq_j lambda_i``) with its norms ``Sqn``, basis values
 ``P'`` (b, N+1), interval maxima ``Phi'`` (b, N), variation bounds ``Dphi'`` (b, N),
-spacings ``dtf`` (N,); ``gain`` (1,), the speed bound's slack; and the times ``ftime``
-(N+1,). Tables are stored transposed (basis function by sample) so that the products run
+spacings ``dtf`` (N,); a slot (1,) not read (the speed bound needs no slack); and the times
+``ftime`` (N+1,). Tables are stored transposed (basis function by sample) so that the products run
 along the samples.
 """
 
@@ -252,7 +252,7 @@ def _rise(g, n, curv, out):
 
 @njit(cache=True)
 def _speed_terms(c, D, b):
-    """Per check interval ``max ||u||`` (N,), ``max |u_i(t) - u_i(end)|`` (m, N), and the
+    """Per check interval ``max |u_i|`` (m, N), ``max |u_i(t) - u_i(end)|`` (m, N), and the
     controls at the samples (m, N+1) (see :class:`endoik.constraints.speed.Speed`)."""
     W = D[5]
     m = W.shape[1]
@@ -261,62 +261,30 @@ def _speed_terms(c, D, b):
     mx = _products(D[14], absc, b, every)
     Dm = _products(D[15], absc, b, every)
     u = _products(D[13], c, b, every)
-    N = mx.shape[1]
-    U = np.zeros(N)
-    for i in range(m):
-        row = mx[i]
-        for q in range(N):
-            U[q] += row[q] * row[q]
-    for q in range(N):
-        U[q] = math.sqrt(U[q])
-    return U, Dm, u
+    return mx, Dm, u
 
 
 @njit(cache=True)
-def _slopes(k, D, U, Dm, u, lo, hi):
-    """:meth:`Speed.slopes` of a posture bound with a constant ``w = sign G_a``."""
-    sign, W, gain = D[2], D[5], D[17][0]
-    m = W.shape[1]
+def _slopes(k, D, mx, Dm, u, lo, hi):
+    """:meth:`Speed.state_slopes` of a posture bound with a constant ``w = sign G_a``: within
+    ``+- sum_i |G_ai| max|u_i|``, and within ``w . u_e +- sum_i |G_ai| max|u_i(t) - u_i(e)|``
+    from either end ``e`` (``G_a`` constant: its enclosure has no width)."""
+    sign, W = D[2], D[5]
     nz = np.nonzero(W[k])[0]
-    wn = 0.0
-    for i in range(m):
-        wn += W[k, i] * W[k, i]
-    wn = math.sqrt(wn)
-    N = U.shape[0]
-    if nz.size == 1:  # one control drives the posture (a driven joint): no inner sum
-        i = nz[0]
-        aw = gain * abs(W[k, i])
-        sw = sign[k] * W[k, i]
-        gw = gain * wn
-        Di, ui = Dm[i], u[i]
-        for q in range(N):
-            simple = gw * U[q]
-            va = aw * Di[q]
-            wa = sw * ui[q]
-            wb = sw * ui[q + 1]
-            lo_q = max(-simple, max(wa - va, wb - va))
-            hi_q = min(simple, min(wa + va, wb + va))
-            if lo_q > hi_q:
-                lo_q, hi_q = -simple, simple
-            lo[q] = lo_q
-            hi[q] = hi_q
-        return
+    N = mx.shape[1]
     for q in range(N):
-        simple = gain * wn * U[q]
+        simple = 0.0
         va = 0.0
         wa = 0.0
         wb = 0.0
         for i in nz:
-            va += abs(W[k, i]) * Dm[i, q]
+            aw = abs(W[k, i])
+            simple += aw * mx[i, q]
+            va += aw * Dm[i, q]
             wa += sign[k] * W[k, i] * u[i, q]
             wb += sign[k] * W[k, i] * u[i, q + 1]
-        va *= gain
-        lo_q = max(-simple, max(wa - va, wb - va))
-        hi_q = min(simple, min(wa + va, wb + va))
-        if lo_q > hi_q:
-            lo_q, hi_q = -simple, simple
-        lo[q] = lo_q
-        hi[q] = hi_q
+        lo[q] = max(-simple, max(wa - va, wb - va))
+        hi[q] = min(simple, min(wa + va, wb + va))
 
 
 @njit(cache=True)
@@ -332,7 +300,7 @@ def margins(c, D, b, G, Mg, top, at):
     hi = np.empty(N)
     r = np.empty(max(G.shape[1], 1))
     have_speed = False
-    U = np.zeros(0)
+    mx = np.zeros((0, 0))
     Dm = np.zeros((0, 0))
     u = np.zeros((0, 0))
     for k in range(kind.size):
@@ -352,9 +320,9 @@ def margins(c, D, b, G, Mg, top, at):
             top[k] = best
         elif kind[k] == 1:
             if not have_speed:
-                U, Dm, u = _speed_terms(c, D, b)
+                mx, Dm, u = _speed_terms(c, D, b)
                 have_speed = True
-            _slopes(k, D, U, Dm, u, lo, hi)
+            _slopes(k, D, mx, Dm, u, lo, hi)
             _posture_check(G[k], n, lo, hi, dtf, ftime, Mg[k], top, at, k)
         else:
             Mg[k, 0] = 0.0
