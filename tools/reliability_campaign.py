@@ -41,8 +41,8 @@ from typing import Any
 os.environ.setdefault("ENDOIK_SPECIALISE", "0")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from reliability_cases import catalogue, closed_case, functions_case  # noqa: E402
-from reliability_constrained import constrained_case, robots_chunk  # noqa: E402
+from reliability_cases import catalogue, closed_case, functions_case
+from reliability_constrained import constrained_case, robots_chunk
 
 CHUNK = 100
 #: (family, cases per chunk) in the order they occupy a chunk.

@@ -26,15 +26,15 @@ import sympy as sp
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-import campaign as cat  # noqa: E402
-from reliability_judge import (  # noqa: E402
+import campaign as cat
+from reliability_judge import (
     dense_motion,
     judge_motion,
     least_squares_reach,
 )
 
-import endoik as ek  # noqa: E402
-from endoik.models import get, planar_arm  # noqa: E402
+import endoik as ek
+from endoik.models import get, planar_arm
 
 T_SYM = sp.Symbol("t")
 INVERSES = ("sri", "pinv", "transpose")
@@ -136,7 +136,7 @@ def guarded(fn: Any, row: dict[str, Any], *args: Any) -> dict[str, Any]:
         row.update(fn(*args))
     except ek.EndoikError as exc:
         row.update(status="refused", verdict="refused", note=f"{type(exc).__name__}: {exc}")
-    except Exception as exc:  # noqa: BLE001 - a crash is counted, never dropped
+    except Exception as exc:
         row.update(status="crash", verdict="crash", note=f"{type(exc).__name__}: {exc}",
                    traceback=traceback.format_exc())
     row["cpu_s"] = round(time.process_time() - t0, 4)
@@ -204,8 +204,9 @@ def functions_case(seed: int, index: int, quick: bool) -> dict[str, Any]:
             target = np.asarray(mo["y"]) if mo["exists"] else rng.uniform(-1, 1, problem.r)
         elif name == "unicycle-3r":
             target = np.array([*rng.uniform(-1, 1, 2), 1.3 + rng.uniform(0.05, 1.0)])
-        elif name == "unicycle-2r":  # the plane is reached: a target out of the arm's plane
-            target = rng.uniform(-2, 2, 2) * 50.0  # far: counted, reachable in principle
+        elif name == "unicycle-2r":  # every point of the plane is reached: a far one
+            row["target_kind"] = "far"
+            target = rng.uniform(-2, 2, 2) * 50.0
         else:  # one control function: the image of the m coefficients is a surface in R^3
             problem = ek.Problem(get(name), ek.Basis.from_functions(
                 [sp.tanh(20 * (T_SYM - T / 2))], t=T_SYM, T=T), steps=steps)

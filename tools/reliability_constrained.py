@@ -19,7 +19,6 @@ import math
 from typing import Any
 
 import numpy as np
-
 from reliability_cases import guarded, judge_status, strategy
 from reliability_judge import dense_motion
 

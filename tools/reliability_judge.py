@@ -29,9 +29,9 @@ from scipy.optimize import least_squares
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from motion import functions, jumps  # noqa: E402
+from motion import functions, jumps
 
-import endoik as ek  # noqa: E402
+import endoik as ek
 
 Array = NDArray[np.float64]
 #: Samples of the motion per solve for the constraints (the ends and jumps added).

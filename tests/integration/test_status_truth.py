@@ -78,6 +78,33 @@ def test_a_minimum_on_the_limits_is_a_local_minimum_not_infeasible(arm3r, limite
     assert again.details["restarts"]["returned"] >= 1
 
 
+@pytest.mark.parametrize(("yd", "c0"), [
+    ((0.4786167496265905, 4.179375814150469),
+     (-0.16171064668808444, 0.9822639927288541, -0.729287353734142)),
+    ((-1.992823438027334, 3.523621804130757),
+     (1.020378390300477, -1.1143146250430565, 0.5549593920511504)),
+])
+def test_an_unreachable_target_beside_a_limit_ends_at_its_local_minimum(limited, yd, c0):
+    """Targets beyond the reach 3 (tools/status_campaign.py, seed 1): the pseudo-inverse with
+    the adaptive step, its step shrinking below h_min next to x1 = 1.2 with the last two links
+    almost stretched, ends ``local_minimum`` naming x1 <= 1.2 (it ended ``step_underflow``), at
+    the point SciPy's bounded least squares on the closed form finds: x1 = 1.2, links 2-3
+    stretched toward the target."""
+    from scipy.optimize import least_squares
+
+    res = ek.solve(limited, yd, c0, inverse="pinv", step="adaptive", tol=1e-6,
+                   max_iter=20_000)
+    assert res.status == "local_minimum", res.message
+    assert res.binding == ("JointLimits: x1 <= 1.2",)
+    assert "closest point reached" in res.message
+    ls = least_squares(lambda x: _reach(x) - yd, np.clip(res.c, -1.2 + 1e-9, 1.2 - 1e-9),
+                       bounds=(-1.2, 1.2), method="trf",
+                       xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    np.testing.assert_allclose(res.c, ls.x, atol=1e-6)
+    assert res.final_error == pytest.approx(float(np.linalg.norm(ls.fun)), abs=1e-9)
+    assert np.all(np.abs(res.c) <= 1.2 + 1e-9)  # within ctol
+
+
 def test_restart_starts_are_within_the_limits_and_deterministic(limited):
     starts = ek.restart_starts(limited, None, 50, seed=3)
     assert starts.shape == (50, 3) and np.all(np.abs(starts) <= 1.2)

@@ -37,7 +37,12 @@ from endoik.constraints import Constraint, bind, resolve
 from endoik.errors import InvalidTypeError
 from endoik.problem.problem import Problem
 from endoik.solver.constrained_iteration import Iteration, summary
-from endoik.solver.constrained_step import ACTIVE_TOL, StepOptions, step_options
+from endoik.solver.constrained_step import (
+    ACTIVE_TOL,
+    StepOptions,
+    kkt_direction,
+    step_options,
+)
 from endoik.solver.messages import Facts, constrained_message
 from endoik.solver.objectives import MinNorm
 from endoik.solver.options import Options, options_of
@@ -152,9 +157,56 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
             return plain
     run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
+    _settle(run)
     delta, refinements = _verified(run, problem, cons, settings)
     return _result(run, settings, c_start, (time.perf_counter() - t_start, compile_s),
                    (delta, refinements), objective)
+
+
+def _settle(run: Iteration) -> None:
+    """A step that fell below ``h_min`` short of a KKT point (no slide along the bounds
+    helped, as a near-singular inverse beside a bound can make it): SciPy's SLSQP from there
+    under the constraints (:func:`endoik.solver.stationary.settle`). From a point of smaller
+    ``||e||`` that keeps every constraint, the iteration goes on where it is within tol;
+    otherwise the status says which stationary point it is (``local_minimum`` on the
+    constraints' boundary, with the binding constraints, or ``stalled``), and stays
+    ``step_underflow`` where the point is no KKT point either."""
+    from endoik.solver.stationary import settle
+
+    bc, st = run.bc, run.st
+    if run.status != Status.STEP_UNDERFLOW or not len(bc) or not np.all(np.isfinite(run.c)):
+        return
+
+    def rows(x: Array) -> tuple[Array, Array]:
+        at = bc.rows(np.asarray(x, dtype=np.float64))
+        return at.g, at.G
+
+    found = settle(run.problem, run.c, run.yd, rows)
+    if found is None or np.any(bc.check(found[0])[0] > st.ctol):
+        return
+    it = run.it
+    run.c = found[0]
+    run.rebase(run.problem, bc)
+    run.it = it + 1
+    if run.err <= st.tol:
+        run.iterate(st.max_iter)
+        return
+    run.hist.append(run.err)
+    at = bc.rows(run.c)
+    kkt, _ = kkt_direction(run.J, run.y - run.yd_task, at)
+    near = np.nonzero(at.g > -ACTIVE_TOL)[0]
+    if kkt == "boundary":
+        run.status = Status.LOCAL_MINIMUM
+        run.binding = summary(bc, at.comp[near], at, near)
+        run.why = (f": ||e|| = {run.err:.3g} above tol = {st.tol:g} at a KKT point of "
+                   "||e||^2 on the constraints' boundary (positive multipliers), reached by "
+                   "SciPy's SLSQP where the step fell below h_min, from this start")
+    elif kkt == "interior":
+        run.status = Status.STALLED
+        run.why = (" at a stationary point of ||e|| with no constraint binding (SciPy's "
+                   "SLSQP from where the step fell below h_min)")
+    else:
+        run.status = Status.STEP_UNDERFLOW
 
 
 def _verified(run: Iteration, problem: Problem, cons: list[Constraint],

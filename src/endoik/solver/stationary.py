@@ -30,7 +30,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["CURVATURE_TOL", "Point", "descend", "escape", "examine"]
+__all__ = ["CURVATURE_TOL", "Point", "descend", "escape", "examine", "settle"]
 
 Array = NDArray[np.float64]
 _F = TypeVar("_F", bound=Callable[..., Any])
@@ -338,3 +338,51 @@ def polish(problem: Any, c: Array, target: Array, err0: float, *, max_nfev: int 
                         xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=max_nfev)
     err = error_norm(problem, sol.x, target)
     return (np.asarray(sol.x, dtype=np.float64), err) if err < err0 else None
+
+
+@_quiet
+def settle(problem: Any, c: Array, target: Array,
+           rows: Callable[[Array], tuple[Array, Array]], *, max_iter: int = 100
+           ) -> tuple[Array, float] | None:
+    """A local minimiser of ``||e||^2 / 2`` under ``g(c) <= 0`` near ``c`` by SciPy's SLSQP on
+    the compiled error and Jacobian, where its ``||e||`` is below ``||e(c)||``: the method
+    beside the constrained iteration that finds the KKT point a step that cannot shrink
+    further (a near-singular inverse beside a bound) stopped short of.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem on its grid.
+    c, target : ndarray
+        The configuration and the target.
+    rows : callable
+        ``rows(c) -> (g, G)``: the constraints' values and gradients at ``c``.
+    max_iter : int
+        SLSQP's iteration limit.
+
+    Returns
+    -------
+    tuple of (ndarray, float) or None
+        The minimiser and its ``||e||``, or None where it is no better than ``c`` (whether it
+        keeps the constraints is the caller's to check).
+    """
+    from scipy.optimize import minimize
+
+    err0 = error_norm(problem, c, target)
+    if not math.isfinite(err0) or c.shape[0] == 0:
+        return None
+
+    def fun(x: Array) -> tuple[float, Array]:
+        ok, e, G = _error_jacobian(problem, np.asarray(x, dtype=np.float64), target)
+        if not ok:
+            return 1e300, np.zeros(x.shape[0])
+        return 0.5 * float(e @ e), G.T @ e
+
+    cons = {"type": "ineq", "fun": lambda x: -rows(x)[0], "jac": lambda x: -rows(x)[1]}
+    sol = minimize(fun, np.array(c, dtype=np.float64), jac=True, method="SLSQP",
+                   constraints=[cons], options={"maxiter": max_iter, "ftol": 1e-15})
+    x = np.asarray(sol.x, dtype=np.float64)
+    if not np.all(np.isfinite(x)):
+        return None
+    err = error_norm(problem, x, target)
+    return (x, err) if err < err0 else None
