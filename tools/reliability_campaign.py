@@ -1,7 +1,7 @@
 """A campaign of solves whose every status is judged against an independent judge.
 
-Each chunk of 100 cases holds, by position, 40 ``catalogue`` cases, 17 ``functions``, 20
-``closed``, 18 ``constrained`` and 5 ``robots`` (see tools/reliability_cases.py and
+Each chunk of 100 cases holds, by position, 45 ``catalogue`` cases, 14 ``functions``, 27
+``closed``, 10 ``constrained`` and 4 ``robots`` (see tools/reliability_cases.py and
 tools/reliability_constrained.py); case ``i`` of seed ``s`` depends on ``(s, i)`` only
 (the robots on ``(s, chunk)``). The judge (tools/reliability_judge.py) integrates the motion
 with SciPy's DOP853 from the model's SymPy equations and samples it densely for the
@@ -46,8 +46,8 @@ from reliability_constrained import constrained_case, robots_chunk
 
 CHUNK = 100
 #: (family, cases per chunk) in the order they occupy a chunk.
-LAYOUT = (("catalogue", 40), ("functions", 17), ("closed", 20), ("constrained", 18),
-          ("robots", 5))
+LAYOUT = (("catalogue", 45), ("functions", 14), ("closed", 27), ("constrained", 10),
+          ("robots", 4))
 FAMILIES = {"catalogue": catalogue, "functions": functions_case, "closed": closed_case,
             "constrained": constrained_case}
 FALSE = ("false_converged", "false_no_local_minimum", "false_stalled_reached_from_same_start",

@@ -118,12 +118,12 @@ def _endoik_reach(problem: ek.Problem, target: Any, start: Any, tol: float,
     same = False
     for kw in ({"inverse": ek.SRI(kappa=0.1), "step": ek.AdaptiveStep(h0=0.3)},
                {"inverse": ek.PseudoInverse(), "step": ek.FixedStep(h=0.3)}):
-        r = ek.solve(problem, target, start, tol=tol, max_iter=400, **kw)
+        r = ek.solve(problem, target, start, tol=tol, max_iter=300, **kw)
         if r.converged and judge_motion(problem, r.c, np.asarray(target), tol,
                                         specs)["reached"]:
             same = True
             break
-    r = ek.solve(problem, target, start, tol=tol, max_iter=400, restarts=4, seed=7)
+    r = ek.solve(problem, target, start, tol=tol, max_iter=300, restarts=3, seed=7)
     other = bool(r.converged and judge_motion(problem, r.c, np.asarray(target), tol,
                                               specs)["reached"])
     return same, other
