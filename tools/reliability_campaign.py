@@ -1,7 +1,7 @@
 """A campaign of solves whose every status is judged against an independent judge.
 
-Each chunk of 100 cases holds, by position, 45 ``catalogue`` cases, 14 ``functions``, 27
-``closed``, 10 ``constrained`` and 4 ``robots`` (see tools/reliability_cases.py and
+Each chunk of 100 cases holds, by position, 48 ``catalogue`` cases, 11 ``functions``, 30
+``closed``, 8 ``constrained`` and 3 ``robots`` (see tools/reliability_cases.py and
 tools/reliability_constrained.py); case ``i`` of seed ``s`` depends on ``(s, i)`` only
 (the robots on ``(s, chunk)``). The judge (tools/reliability_judge.py) integrates the motion
 with SciPy's DOP853 from the model's SymPy equations and samples it densely for the
@@ -46,8 +46,8 @@ from reliability_constrained import constrained_case, robots_chunk
 
 CHUNK = 100
 #: (family, cases per chunk) in the order they occupy a chunk.
-LAYOUT = (("catalogue", 45), ("functions", 14), ("closed", 27), ("constrained", 10),
-          ("robots", 4))
+LAYOUT = (("catalogue", 48), ("functions", 11), ("closed", 30), ("constrained", 8),
+          ("robots", 3))
 FAMILIES = {"catalogue": catalogue, "functions": functions_case, "closed": closed_case,
             "constrained": constrained_case}
 FALSE = ("false_converged", "false_no_local_minimum", "false_stalled_reached_from_same_start",

@@ -1,4 +1,4 @@
-"""The reliability campaign (tools/reliability_campaign.py) in its quick form: 96 cases of four
+"""The reliability campaign (tools/reliability_campaign.py) in its quick form: 97 cases of four
 families, every status judged independently, no false verdict; and the judge itself can
 fail (a converged result of a coarse grid, a path through a thin disc, a point that is no
 minimum)."""
@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 pytestmark = pytest.mark.usefixtures("generic_kernels")  # the cases draw many basis sizes
 
 
-@pytest.mark.slow  # 96 solves and their judges, about a minute
+@pytest.mark.slow  # 97 solves and their judges, about a minute
 def test_the_quick_campaign_finds_no_false_verdict(tmp_path: Path) -> None:
     import reliability_campaign as rc
 
@@ -29,7 +29,7 @@ def test_the_quick_campaign_finds_no_false_verdict(tmp_path: Path) -> None:
     summary = json.loads((tmp_path / "summary-1.json").read_text())
     assert summary["false"] == 0, summary["false_rows"]
     assert code == 0
-    assert summary["solves"] == 96
+    assert summary["solves"] == 97
     assert set(summary["statuses"]) == {"catalogue", "functions", "closed", "constrained"}
     verdicts = {v for fam in summary["verdicts"].values() for v in fam}
     assert "true" in verdicts and "confirmed" in verdicts

@@ -279,3 +279,40 @@ def test_certify_reads_the_task_error_of_a_stationary_arm(arm3r):
     assert cert.e0 == pytest.approx(np.hypot(0.02, 0.01))
     assert cert.verdict in ("likely", "not shown") and not cert.holds
     assert cert.to_dict()["verdict"] == cert.verdict
+
+
+def _unicycle_arcs(c: np.ndarray, pieces: int, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """The unicycle under piecewise-constant (v, w), arc by arc in closed form: the end
+    posture and theta at every jump (theta is linear between them)."""
+    v, w = c[:pieces], c[pieces:]
+    tau = T / pieces
+    px = py = th = 0.0
+    thetas = [th]
+    for vi, wi in zip(v, w, strict=True):
+        if abs(wi) < 1e-12:
+            px, py = px + vi * tau * np.cos(th), py + vi * tau * np.sin(th)
+        else:
+            px += vi / wi * (np.sin(th + wi * tau) - np.sin(th))
+            py -= vi / wi * (np.cos(th + wi * tau) - np.cos(th))
+        th += wi * tau
+        thetas.append(th)
+    return np.array([px, py, th]), np.array(thetas)
+
+
+@pytest.mark.parametrize(("inverse", "step"), [
+    (ek.PseudoInverse(), ek.FixedStep(h=0.5)), (ek.SRI(kappa=0.1), ek.AdaptiveStep(h0=1.0))])
+def test_a_back_off_no_step_can_meet_is_not_infeasibility(inverse, step):
+    """tools/reliability_campaign.py, seed 0, case 388: the unicycle on three pieces with
+    theta(t) <= 0.001 while theta(0) = 0. On a piecewise basis the rows' between-sample
+    back-off at t = 0 is as large as L dt / 2 (~1e-3) and no step changes that row, so the
+    linearised rows needed a relaxation for 30 iterations and the solve ended ``infeasible``
+    although ||e|| was 1.7e-10 and the constraint's bound along the motion held. It ends
+    ``converged``; the arcs in closed form reach the target with theta within its bounds."""
+    pr = ek.Problem(ek.models.get("unicycle"), ek.Basis.piecewise_constant(3, T=1.0), steps=78,
+                    constraints=[ek.StateBounds("theta", -0.4361681594530988, 0.001)])
+    yd = np.array([0.2554562819617133, -0.08903972599538569, -0.19759968467446787])
+    res = ek.solve(pr, yd, tol=1e-4, max_iter=300, inverse=inverse, step=step)
+    assert res.converged, res.message
+    end, thetas = _unicycle_arcs(res.c, 3, 1.0)
+    assert np.linalg.norm(end - yd) <= 1e-4
+    assert thetas.max() <= 0.001 + 1e-9 and thetas.min() >= -0.4361681594530988 - 1e-9

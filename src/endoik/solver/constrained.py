@@ -158,6 +158,7 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
     run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
     _settle(run)
+    _unblocked(run, cons)
     delta, refinements = _verified(run, problem, cons, settings)
     return _result(run, settings, c_start, (time.perf_counter() - t_start, compile_s),
                    (delta, refinements), objective)
@@ -207,6 +208,33 @@ def _settle(run: Iteration) -> None:
                    "SLSQP from where the step fell below h_min)")
     else:
         run.status = Status.STEP_UNDERFLOW
+
+
+def _unblocked(run: Iteration, cons: list[Constraint]) -> None:
+    """``infeasible`` from a relaxation the linearised rows needed for ``window`` iterations,
+    where the constraints' own bound along the motion (``BoundConstraints.check``) holds at
+    ``c``: what could not hold is the rows' between-sample back-off, which a piecewise basis
+    makes as large as ``L dt / 2`` and no step changes at a row of no gradient (``t = 0``), not
+    the constraints. ``c`` within tol is then a solution (verified as every converged one is);
+    otherwise, and where a row of no gradient holds but not with its back-off, the iteration
+    goes on with a check grid 4 times finer, whose back-offs are 4 times smaller (twice at
+    most)."""
+    for _ in range(2):
+        st = run.st
+        if run.status != Status.INFEASIBLE or run.slack_run < st.window or \
+                not np.all(np.isfinite(run.c)):
+            return
+        holds = bool(np.all(run.bc.check(run.c)[0] <= st.ctol))
+        if holds and run.err <= st.tol:
+            run.status, run.why, run.binding = Status.CONVERGED, "", []
+            return
+        at = run.bc.rows(run.c, 1.0)
+        fixed = np.all(at.G == 0.0, axis=1) & (at.g <= st.ctol) & (at.g + at.margin > st.ctol)
+        if not (holds or bool(np.any(fixed))):
+            return
+        run.st = replace(st, factor=4 * st.factor)
+        run.rebase(run.problem, bind(run.problem, cons, factor=run.st.factor))
+        run.iterate(run.st.max_iter)
 
 
 def _verified(run: Iteration, problem: Problem, cons: list[Constraint],
