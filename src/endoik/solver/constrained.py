@@ -179,8 +179,16 @@ def _settle(run: Iteration) -> None:
         return
 
     def rows(x: Array) -> tuple[Array, Array]:
-        at = bc.rows(np.asarray(x, dtype=np.float64))
-        return at.g, at.G
+        """Per constraint component its largest row and that row's gradient (a vector of
+        fixed length, as SLSQP needs; -1 and no gradient for a component with no row)."""
+        at = bc.rows(np.asarray(x, dtype=np.float64), 1e12)
+        g, G = np.full(len(bc.labels), -1.0), np.zeros((len(bc.labels), x.shape[0]))
+        for k in range(len(bc.labels)):
+            mine = np.nonzero(at.comp == k)[0]
+            if mine.size:
+                j = mine[int(np.argmax(at.g[mine]))]
+                g[k], G[k] = at.g[j], at.G[j]
+        return g, G
 
     found = settle(run.problem, run.c, run.yd, rows)
     if found is None or np.any(bc.check(found[0])[0] > st.ctol):
