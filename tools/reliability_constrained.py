@@ -9,7 +9,8 @@ joint limits 0.001-0.05 around ``c_true``'s joints. A reachable target is ``c_tr
 control bound on the speed lets the platform and the arm reach.
 
 ``robots``: TIAGo and the UR5 on a car with the position task, a Fourier basis, no limits,
-five targets per chunk solved by one ``solve_many`` call; the judge's ``k`` is compared with
+three targets per chunk (the RK4 grid's end of a configuration near the start, or 4-6 m up)
+solved by one ``solve_many`` call; the judge's ``k`` is compared with
 Pinocchio's forward kinematics of the URDF at the end of each converged motion.
 """
 
@@ -181,10 +182,9 @@ def robots_chunk(seed: int, chunk: int, indices: list[int]) -> list[dict[str, An
     kinds, targets = [], []
     start = problem.default_start()
     for _ in indices:
-        if rng.random() < 0.8:
-            mo = dense_motion(problem, start + rng.normal(0.0, 0.15, problem.s), 64)
+        if rng.random() < 0.8:  # the grid's end of a configuration (a true motion's is near)
             kinds.append("reachable")
-            targets.append(np.asarray(mo["y"]))
+            targets.append(problem.kinematics(start + rng.normal(0.0, 0.15, problem.s)))
         else:  # far above anything the arm reaches
             kinds.append("unreachable")
             targets.append(np.array([*rng.uniform(-1, 1, 2), rng.uniform(4.0, 6.0)]))
