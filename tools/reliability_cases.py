@@ -14,6 +14,7 @@ with and without tight joint limits and the paper's chained form, judged by clos
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import time
 import traceback
@@ -129,16 +130,36 @@ def _endoik_reach(problem: ek.Problem, target: Any, start: Any, tol: float,
     return same, other
 
 
+#: CPU seconds a case (its solve and its judge) may take before it is stopped and counted.
+CASE_CPU_S = 30.0
+
+
+class CaseTimeout(BaseException):
+    """A case ran past :data:`CASE_CPU_S` of CPU time."""
+
+
+def _alarm(_signum: int, _frame: Any) -> None:
+    raise CaseTimeout(f"more than {CASE_CPU_S:g} s of CPU")
+
+
 def guarded(fn: Any, row: dict[str, Any], *args: Any) -> dict[str, Any]:
-    """Run a family's case; a crash is a finding, counted with its traceback."""
+    """Run a family's case; a crash is a finding, counted with its traceback, and so is a
+    case past :data:`CASE_CPU_S` (status ``timeout``, with where it was)."""
     t0 = time.process_time()
+    signal.signal(signal.SIGPROF, _alarm)
+    signal.setitimer(signal.ITIMER_PROF, CASE_CPU_S)
     try:
         row.update(fn(*args))
+    except CaseTimeout as exc:
+        row.update(status="timeout", verdict="timeout", note=str(exc),
+                   traceback=traceback.format_exc()[-3000:])
     except ek.EndoikError as exc:
         row.update(status="refused", verdict="refused", note=f"{type(exc).__name__}: {exc}")
     except Exception as exc:
         row.update(status="crash", verdict="crash", note=f"{type(exc).__name__}: {exc}",
                    traceback=traceback.format_exc())
+    finally:
+        signal.setitimer(signal.ITIMER_PROF, 0.0)
     row["cpu_s"] = round(time.process_time() - t0, 4)
     return row
 
