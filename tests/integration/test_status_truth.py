@@ -316,3 +316,43 @@ def test_a_back_off_no_step_can_meet_is_not_infeasibility(inverse, step):
     end, thetas = _unicycle_arcs(res.c, 3, 1.0)
     assert np.linalg.norm(end - yd) <= 1e-4
     assert thetas.max() <= 0.001 + 1e-9 and thetas.min() >= -0.4361681594530988 - 1e-9
+
+
+def test_a_stall_least_squares_escapes_from_the_same_start_is_not_returned():
+    """tools/reliability_campaign.py, seed 0, case 431: the car on a constant control, SRI
+    with kappa = 2 and the adaptive step, stopped at a local minimum of ||e|| (``stalled``)
+    while least squares from the same start reaches the target. It ends ``converged``, and the
+    motion integrated by SciPy's DOP853 (tests/motion.py) ends within tol of the target."""
+    from motion import motion
+
+    pr = ek.Problem(ek.models.get("kinematic-car", wheelbase=0.609),
+                    ek.Basis.legendre(0, T=2.0), q0=[-0.1315, -0.0272, 0.1534, 0.4246],
+                    steps=16)
+    yd = np.array([-1.1321778480928268, 0.7148177740849947, -1.7612211181568465])
+    res = ek.solve(pr, yd, [0.4667, -0.1638], inverse=ek.SRI(kappa=2.0),
+                   step=ek.AdaptiveStep(h0=0.1), tol=1e-6, max_iter=500)
+    assert res.converged, res.message
+    mo = motion(pr, res.c)
+    assert mo.exists and np.linalg.norm(mo.y - yd) <= 1e-6
+
+
+def test_a_constrained_stall_slsqp_escapes_from_the_same_start_is_not_returned():
+    """Case 489: the unicycle on three pieces with tight control bounds and theta >= -0.0217;
+    SRI with kappa = 0.01 and h = 1 ended ``stalled`` where SciPy's SLSQP from the same start
+    under the constraints reaches the target. It ends ``converged``: the arcs in closed form
+    reach the target, the controls and theta within their bounds."""
+    ub = (0.6327997175832762, 0.6717971193520339)
+    pr = ek.Problem(ek.models.get("unicycle"), ek.Basis.piecewise_constant(3, T=1.0), steps=12,
+                    constraints=[ek.ControlBounds((-ub[0], -ub[1]), ub),
+                                 ek.StateBounds("theta", -0.021676852095991822,
+                                                0.20403181235689996)])
+    yd = np.array([0.4308942016127909, 0.0360278200483574, -0.02067685209599182])
+    c0 = [-0.2498456764260825, 0.14194126529006612, -0.05967593194734816, -0.0785769318377566,
+          0.23459998828506273, 0.1204115072102725]
+    res = ek.solve(pr, yd, c0, inverse=ek.SRI(kappa=0.01), step=ek.FixedStep(h=1.0), tol=1e-4,
+                   max_iter=300)
+    assert res.converged, res.message
+    end, thetas = _unicycle_arcs(res.c, 3, 1.0)
+    assert np.linalg.norm(end - yd) <= 1e-4
+    assert thetas.min() >= -0.021676852095991822 - 1e-9 and thetas.max() <= 0.20403181235689996
+    assert np.all(np.abs(res.c[:3]) <= ub[0] + 1e-9) and np.all(np.abs(res.c[3:]) <= ub[1] + 1e-9)

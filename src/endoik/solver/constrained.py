@@ -159,9 +159,48 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
     run.iterate(st.max_iter)
     _settle(run)
     _unblocked(run, cons)
+    _from_start(run, c_start)
     delta, refinements = _verified(run, problem, cons, settings)
     return _result(run, settings, c_start, (time.perf_counter() - t_start, compile_s),
                    (delta, refinements), objective)
+
+
+def _component_rows(bc: Any) -> Any:
+    """``rows(c) -> (g, G)``: per constraint component its largest row and that row's
+    gradient (a vector of fixed length, as SLSQP needs; -1 and no gradient for a component
+    with no row near)."""
+
+    def rows(x: Array) -> tuple[Array, Array]:
+        at = bc.rows(np.asarray(x, dtype=np.float64), 1e12)
+        g, G = np.full(len(bc.labels), -1.0), np.zeros((len(bc.labels), x.shape[0]))
+        for k in range(len(bc.labels)):
+            mine = np.nonzero(at.comp == k)[0]
+            if mine.size:
+                j = mine[int(np.argmax(at.g[mine]))]
+                g[k], G[k] = at.g[j], at.G[j]
+        return g, G
+
+    return rows
+
+
+def _from_start(run: Iteration, c_start: Array) -> None:
+    """``stalled`` speaks of the path the iteration took from this start: where SciPy's SLSQP
+    from the same start under the constraints (:func:`endoik.solver.stationary.settle`)
+    reaches ``tol`` with every constraint holding along the motion, the iteration goes on
+    from its point instead (and is verified as any other)."""
+    from endoik.solver.stationary import settle
+
+    bc, st = run.bc, run.st
+    if run.status != Status.STALLED or not len(bc):
+        return
+    found = settle(run.problem, c_start, run.yd, _component_rows(bc))
+    if found is None or not found[1] <= st.tol or np.any(bc.check(found[0])[0] > st.ctol):
+        return
+    it = run.it
+    run.c = found[0]
+    run.rebase(run.problem, bc)
+    run.it = it + 1
+    run.iterate(st.max_iter)
 
 
 def _settle(run: Iteration) -> None:
@@ -178,19 +217,7 @@ def _settle(run: Iteration) -> None:
     if run.status != Status.STEP_UNDERFLOW or not len(bc) or not np.all(np.isfinite(run.c)):
         return
 
-    def rows(x: Array) -> tuple[Array, Array]:
-        """Per constraint component its largest row and that row's gradient (a vector of
-        fixed length, as SLSQP needs; -1 and no gradient for a component with no row)."""
-        at = bc.rows(np.asarray(x, dtype=np.float64), 1e12)
-        g, G = np.full(len(bc.labels), -1.0), np.zeros((len(bc.labels), x.shape[0]))
-        for k in range(len(bc.labels)):
-            mine = np.nonzero(at.comp == k)[0]
-            if mine.size:
-                j = mine[int(np.argmax(at.g[mine]))]
-                g[k], G[k] = at.g[j], at.G[j]
-        return g, G
-
-    found = settle(run.problem, run.c, run.yd, rows)
+    found = settle(run.problem, run.c, run.yd, _component_rows(bc))
     if found is None or np.any(bc.check(found[0])[0] > st.ctol):
         return
     it = run.it

@@ -19,7 +19,7 @@ from endoik.problem.problem import Problem
 from endoik.solver.messages import Facts, message
 from endoik.solver.options import STALL_SIGMA, loop_options
 from endoik.solver.result import Settings, SolveResult
-from endoik.solver.stationary import descend, escape, examine, polish
+from endoik.solver.stationary import descend, error_norm, escape, examine, polish
 from endoik.solver.verify import Grid, next_grid, recheck
 from endoik.status import RUNNING, Status
 
@@ -146,6 +146,23 @@ class Run:
             self.c[:] = moved[0]
             self.status = None
             self.loop(st.tol)
+
+    def from_start(self, c_start: NDArray[np.float64]) -> None:
+        """A stall at a local minimum speaks of the path the iteration took from this start:
+        where least squares from the same start (:func:`endoik.solver.stationary.polish`)
+        reaches ``tol`` on the grid, the iteration goes on from its point instead (and is
+        verified as any other), so that ``stalled`` is never returned for a target that
+        method reaches from the start."""
+        st = self.st
+        if self.status != Status.STALLED or c_start.shape[0] == 0:
+            return
+        moved = polish(self.problem, c_start, self.target, error_norm(
+            self.problem, c_start, self.target), max_nfev=300)
+        if moved is None or not moved[1] <= st.tol:
+            return
+        self.c[:] = moved[0]
+        self.status = None
+        self.loop(st.tol)
 
     def _evaluate(self) -> None:
         """``e`` and ``y`` of the current ``c`` (after a point found beside the loop)."""

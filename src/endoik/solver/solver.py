@@ -134,5 +134,6 @@ def _iterated(problem: Problem, target: Any, yd: NDArray[np.float64],
     else:
         run.loop(st.tol)
     run.settle()
+    run.from_start(c_start)
     run.verify()
     return timed(finished(run, c_start, compile_s))
