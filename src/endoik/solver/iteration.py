@@ -149,20 +149,23 @@ class Run:
 
     def from_start(self, c_start: NDArray[np.float64]) -> None:
         """A stall at a local minimum speaks of the path the iteration took from this start:
-        where least squares from the same start (:func:`endoik.solver.stationary.polish`)
-        reaches ``tol`` on the grid, the iteration goes on from its point instead (and is
-        verified as any other), so that ``stalled`` is never returned for a target that
-        method reaches from the start."""
+        where least squares (:func:`endoik.solver.stationary.polish`) from the point (a
+        valley too flat for the second-order test) or from the same start reaches ``tol``
+        on the grid, its point is the result, verified as any converged one (a grid too
+        coarse refined and iterated on), so that ``stalled`` is never returned for a target
+        that method reaches."""
         st = self.st
         if self.status != Status.STALLED or c_start.shape[0] == 0:
             return
-        moved = polish(self.problem, c_start, self.target, error_norm(
-            self.problem, c_start, self.target), max_nfev=300)
-        if moved is None or not moved[1] <= st.tol:
-            return
-        self.c[:] = moved[0]
-        self.status = None
-        self.loop(st.tol)
+        for c in (self.c.copy(), c_start):
+            moved = polish(self.problem, c, self.target,
+                           error_norm(self.problem, c, self.target), max_nfev=300)
+            if moved is not None and moved[1] <= st.tol:  # within tol on the grid: verify
+                self.c[:] = moved[0]
+                self.err = self.stats[3] = moved[1]
+                self._evaluate()
+                self.status = Status.CONVERGED
+                return
 
     def _evaluate(self) -> None:
         """``e`` and ``y`` of the current ``c`` (after a point found beside the loop)."""
