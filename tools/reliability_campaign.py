@@ -20,7 +20,8 @@ of the point its start led to); ``underflow_unreached`` / ``underflow_reachable`
 
     nice -n 10 python tools/reliability_campaign.py --solves 10000 --seed 0 --out rel/
     python tools/reliability_campaign.py --summary --out rel/      # the tables
-    python tools/reliability_campaign.py --quick --out /tmp/q       # 100 cases
+    python tools/reliability_campaign.py --quick --out /tmp/q       # 97 cases
+    python tools/reliability_campaign.py --rerun-false --out rel/  # its false verdicts again
 
 Chunks are written atomically to ``--out`` (``chunk-<seed>-<k>.json``) and skipped when
 present, so a run resumes; ``--chunks a:b`` runs only those.
@@ -130,6 +131,21 @@ def load(out: Path, seed: int) -> list[dict[str, Any]]:
     return rows
 
 
+def rerun_false(out: Path, seed: int) -> int:
+    """Each stored case with a false verdict or a timeout, solved and judged again now."""
+    rows = [r for r in load(out, seed) if r.get("verdict") in (*FALSE, "timeout")
+            and r["family"] in FAMILIES]
+    again = []
+    for r in rows:
+        new = {"index": r["index"], "family": r["family"]}
+        new.update(FAMILIES[r["family"]](seed, r["index"], False))
+        again.append(new)
+        print(f"{r['family']} {r['index']}: {r['status']} {r['verdict']} -> {new['status']} "
+              f"{new['verdict']}", flush=True)
+    _write(out / f"rerun-{seed}.json", again)
+    return 1 if any(r.get("verdict") in FALSE for r in again) else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--solves", type=int, default=10_000)
@@ -138,7 +154,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--chunks", default=None, help="a:b, the chunks to run")
     ap.add_argument("--quick", action="store_true", help="one chunk of 100, no robots")
     ap.add_argument("--summary", action="store_true", help="only summarise --out")
+    ap.add_argument("--rerun-false", action="store_true",
+                    help="rerun the false verdicts (and timeouts) stored in --out with this code")
     args = ap.parse_args(argv)
+    if args.rerun_false:
+        return rerun_false(args.out, args.seed)
     args.out.mkdir(parents=True, exist_ok=True)
     n_chunks = 1 if args.quick else -(-args.solves // CHUNK)
     a, b = (0, n_chunks) if args.chunks is None else map(int, args.chunks.split(":"))
