@@ -132,8 +132,8 @@ def load(out: Path, seed: int) -> list[dict[str, Any]]:
 
 
 def rerun_false(out: Path, seed: int) -> int:
-    """Each stored case with a false verdict or a timeout, solved and judged again now."""
-    rows = [r for r in load(out, seed) if r.get("verdict") in (*FALSE, "timeout")
+    """Each stored case with a false verdict, solved and judged again now."""
+    rows = [r for r in load(out, seed) if r.get("verdict") in FALSE
             and r["family"] in FAMILIES]
     again = []
     for r in rows:
@@ -155,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="one chunk of 100, no robots")
     ap.add_argument("--summary", action="store_true", help="only summarise --out")
     ap.add_argument("--rerun-false", action="store_true",
-                    help="rerun the false verdicts (and timeouts) stored in --out with this code")
+                    help="rerun the false verdicts stored in --out with this code")
     args = ap.parse_args(argv)
     if args.rerun_false:
         return rerun_false(args.out, args.seed)
