@@ -78,6 +78,33 @@ def test_a_minimum_on_the_limits_is_a_local_minimum_not_infeasible(arm3r, limite
     assert again.details["restarts"]["returned"] >= 1
 
 
+@pytest.mark.parametrize(("yd", "c0"), [
+    ((0.4786167496265905, 4.179375814150469),
+     (-0.16171064668808444, 0.9822639927288541, -0.729287353734142)),
+    ((-1.992823438027334, 3.523621804130757),
+     (1.020378390300477, -1.1143146250430565, 0.5549593920511504)),
+])
+def test_an_unreachable_target_beside_a_limit_ends_at_its_local_minimum(limited, yd, c0):
+    """Targets beyond the reach 3 (tools/status_campaign.py, seed 1): the pseudo-inverse with
+    the adaptive step, its step shrinking below h_min next to x1 = 1.2 with the last two links
+    almost stretched, ends ``local_minimum`` naming x1 <= 1.2 (it ended ``step_underflow``), at
+    the point SciPy's bounded least squares on the closed form finds: x1 = 1.2, links 2-3
+    stretched toward the target."""
+    from scipy.optimize import least_squares
+
+    res = ek.solve(limited, yd, c0, inverse="pinv", step="adaptive", tol=1e-6,
+                   max_iter=20_000)
+    assert res.status == "local_minimum", res.message
+    assert res.binding == ("JointLimits: x1 <= 1.2",)
+    assert "closest point reached" in res.message
+    ls = least_squares(lambda x: _reach(x) - yd, np.clip(res.c, -1.2 + 1e-9, 1.2 - 1e-9),
+                       bounds=(-1.2, 1.2), method="trf",
+                       xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    np.testing.assert_allclose(res.c, ls.x, atol=1e-6)
+    assert res.final_error == pytest.approx(float(np.linalg.norm(ls.fun)), abs=1e-9)
+    assert np.all(np.abs(res.c) <= 1.2 + 1e-9)  # within ctol
+
+
 def test_restart_starts_are_within_the_limits_and_deterministic(limited):
     starts = ek.restart_starts(limited, None, 50, seed=3)
     assert starts.shape == (50, 3) and np.all(np.abs(starts) <= 1.2)
@@ -252,3 +279,80 @@ def test_certify_reads_the_task_error_of_a_stationary_arm(arm3r):
     assert cert.e0 == pytest.approx(np.hypot(0.02, 0.01))
     assert cert.verdict in ("likely", "not shown") and not cert.holds
     assert cert.to_dict()["verdict"] == cert.verdict
+
+
+def _unicycle_arcs(c: np.ndarray, pieces: int, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """The unicycle under piecewise-constant (v, w), arc by arc in closed form: the end
+    posture and theta at every jump (theta is linear between them)."""
+    v, w = c[:pieces], c[pieces:]
+    tau = T / pieces
+    px = py = th = 0.0
+    thetas = [th]
+    for vi, wi in zip(v, w, strict=True):
+        if abs(wi) < 1e-12:
+            px, py = px + vi * tau * np.cos(th), py + vi * tau * np.sin(th)
+        else:
+            px += vi / wi * (np.sin(th + wi * tau) - np.sin(th))
+            py -= vi / wi * (np.cos(th + wi * tau) - np.cos(th))
+        th += wi * tau
+        thetas.append(th)
+    return np.array([px, py, th]), np.array(thetas)
+
+
+@pytest.mark.parametrize(("inverse", "step"), [
+    (ek.PseudoInverse(), ek.FixedStep(h=0.5)), (ek.SRI(kappa=0.1), ek.AdaptiveStep(h0=1.0))])
+def test_a_back_off_no_step_can_meet_is_not_infeasibility(inverse, step):
+    """tools/reliability_campaign.py, seed 0, case 388: the unicycle on three pieces with
+    theta(t) <= 0.001 while theta(0) = 0. On a piecewise basis the rows' between-sample
+    back-off at t = 0 is as large as L dt / 2 (~1e-3) and no step changes that row, so the
+    linearised rows needed a relaxation for 30 iterations and the solve ended ``infeasible``
+    although ||e|| was 1.7e-10 and the constraint's bound along the motion held. It ends
+    ``converged``; the arcs in closed form reach the target with theta within its bounds."""
+    pr = ek.Problem(ek.models.get("unicycle"), ek.Basis.piecewise_constant(3, T=1.0), steps=78,
+                    constraints=[ek.StateBounds("theta", -0.4361681594530988, 0.001)])
+    yd = np.array([0.2554562819617133, -0.08903972599538569, -0.19759968467446787])
+    res = ek.solve(pr, yd, tol=1e-4, max_iter=300, inverse=inverse, step=step)
+    assert res.converged, res.message
+    end, thetas = _unicycle_arcs(res.c, 3, 1.0)
+    assert np.linalg.norm(end - yd) <= 1e-4
+    assert thetas.max() <= 0.001 + 1e-9 and thetas.min() >= -0.4361681594530988 - 1e-9
+
+
+def test_a_stall_least_squares_escapes_from_the_same_start_is_not_returned():
+    """tools/reliability_campaign.py, seed 0, case 431: the car on a constant control, SRI
+    with kappa = 2 and the adaptive step, stopped at a local minimum of ||e|| (``stalled``)
+    while least squares from the same start reaches the target. It ends ``converged``, and the
+    motion integrated by SciPy's DOP853 (tests/motion.py) ends within tol of the target."""
+    from motion import motion
+
+    pr = ek.Problem(ek.models.get("kinematic-car", wheelbase=0.609),
+                    ek.Basis.legendre(0, T=2.0), q0=[-0.1315, -0.0272, 0.1534, 0.4246],
+                    steps=16)
+    yd = np.array([-1.1321778480928268, 0.7148177740849947, -1.7612211181568465])
+    res = ek.solve(pr, yd, [0.4667, -0.1638], inverse=ek.SRI(kappa=2.0),
+                   step=ek.AdaptiveStep(h0=0.1), tol=1e-6, max_iter=500)
+    assert res.converged, res.message
+    mo = motion(pr, res.c)
+    assert mo.exists and np.linalg.norm(mo.y - yd) <= 1e-6
+
+
+def test_a_constrained_stall_slsqp_escapes_from_the_same_start_is_not_returned():
+    """Case 489: the unicycle on three pieces with tight control bounds and theta >= -0.0217;
+    SRI with kappa = 0.01 and h = 1 ended ``stalled`` where SciPy's SLSQP from the same start
+    under the constraints reaches the target. It ends ``converged``: the arcs in closed form
+    reach the target, the controls and theta within their bounds."""
+    ub = (0.6327997175832762, 0.6717971193520339)
+    pr = ek.Problem(ek.models.get("unicycle"), ek.Basis.piecewise_constant(3, T=1.0), steps=12,
+                    constraints=[ek.ControlBounds((-ub[0], -ub[1]), ub),
+                                 ek.StateBounds("theta", -0.021676852095991822,
+                                                0.20403181235689996)])
+    yd = np.array([0.4308942016127909, 0.0360278200483574, -0.02067685209599182])
+    c0 = [-0.2498456764260825, 0.14194126529006612, -0.05967593194734816, -0.0785769318377566,
+          0.23459998828506273, 0.1204115072102725]
+    res = ek.solve(pr, yd, c0, inverse=ek.SRI(kappa=0.01), step=ek.FixedStep(h=1.0), tol=1e-4,
+                   max_iter=300)
+    assert res.converged, res.message
+    end, thetas = _unicycle_arcs(res.c, 3, 1.0)
+    assert np.linalg.norm(end - yd) <= 1e-4
+    assert thetas.min() >= -0.021676852095991822 - 1e-9 and thetas.max() <= 0.20403181235689996
+    assert np.all(np.abs(res.c[:3]) <= ub[0] + 1e-9) and np.all(np.abs(res.c[3:]) <= ub[1] + 1e-9)

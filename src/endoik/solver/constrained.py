@@ -39,7 +39,12 @@ from endoik.errors import InvalidTypeError
 from endoik.problem.problem import Problem
 from endoik.solver.constrained_iteration import Iteration, summary
 from endoik.solver.constrained_linear import checked, linear_run
-from endoik.solver.constrained_step import ACTIVE_TOL, StepOptions, step_options
+from endoik.solver.constrained_step import (
+    ACTIVE_TOL,
+    StepOptions,
+    kkt_direction,
+    step_options,
+)
 from endoik.solver.messages import Facts, constrained_message
 from endoik.solver.objectives import MinNorm
 from endoik.solver.options import Options, options_of
@@ -160,9 +165,119 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
                            (fast.delta, fast.refinements), None)
     run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
+    _settle(run)
+    _unblocked(run, cons)
+    _from_start(run, c_start)
     delta, refinements = _verified(run, problem, cons, settings)
     return _result(run, settings, c_start, (time.perf_counter() - t_start, compile_s),
                    (delta, refinements), objective)
+
+
+def _component_rows(bc: Any) -> Any:
+    """``rows(c) -> (g, G)``: per constraint component its largest row and that row's
+    gradient (a vector of fixed length, as SLSQP needs; -1 and no gradient for a component
+    with no row near)."""
+
+    def rows(x: Array) -> tuple[Array, Array]:
+        at = bc.rows(np.asarray(x, dtype=np.float64), 1e12)
+        g, G = np.full(len(bc.labels), -1.0), np.zeros((len(bc.labels), x.shape[0]))
+        for k in range(len(bc.labels)):
+            mine = np.nonzero(at.comp == k)[0]
+            if mine.size:
+                j = mine[int(np.argmax(at.g[mine]))]
+                g[k], G[k] = at.g[j], at.G[j]
+        return g, G
+
+    return rows
+
+
+def _from_start(run: Iteration, c_start: Array) -> None:
+    """``stalled`` speaks of the path the iteration took from this start: where SciPy's SLSQP
+    from the same start under the constraints (:func:`endoik.solver.stationary.settle`)
+    reaches ``tol`` with every constraint holding along the motion, the iteration goes on
+    from its point instead (and is verified as any other)."""
+    from endoik.solver.stationary import settle
+
+    bc, st = run.bc, run.st
+    if run.status != Status.STALLED or not len(bc):
+        return
+    found = settle(run.problem, c_start, run.yd, _component_rows(bc))
+    if found is None or not found[1] <= st.tol or np.any(bc.check(found[0])[0] > st.ctol):
+        return
+    it = run.it
+    run.c = found[0]
+    run.rebase(run.problem, bc)
+    run.it = it + 1
+    run.iterate(st.max_iter)
+
+
+def _settle(run: Iteration) -> None:
+    """A step that fell below ``h_min`` short of a KKT point (no slide along the bounds
+    helped, as a near-singular inverse beside a bound can make it): SciPy's SLSQP from there
+    under the constraints (:func:`endoik.solver.stationary.settle`). From a point of smaller
+    ``||e||`` that keeps every constraint, the iteration goes on where it is within tol;
+    otherwise the status says which stationary point it is (``local_minimum`` on the
+    constraints' boundary, with the binding constraints, or ``stalled``), and stays
+    ``step_underflow`` where the point is no KKT point either."""
+    from endoik.solver.stationary import settle
+
+    bc, st = run.bc, run.st
+    if run.status != Status.STEP_UNDERFLOW or not len(bc) or not np.all(np.isfinite(run.c)):
+        return
+
+    found = settle(run.problem, run.c, run.yd, _component_rows(bc))
+    if found is None or np.any(bc.check(found[0])[0] > st.ctol):
+        return
+    it = run.it
+    run.c = found[0]
+    run.rebase(run.problem, bc)
+    run.it = it + 1
+    if run.err <= st.tol:
+        run.iterate(st.max_iter)
+        return
+    run.hist.append(run.err)
+    at = bc.rows(run.c)
+    kkt, _ = kkt_direction(run.J, run.y - run.yd_task, at)
+    near = np.nonzero(at.g > -ACTIVE_TOL)[0]
+    if kkt == "boundary":
+        run.status = Status.LOCAL_MINIMUM
+        run.binding = summary(bc, at.comp[near], at, near)
+        run.why = (f": ||e|| = {run.err:.3g} above tol = {st.tol:g} at a KKT point of "
+                   "||e||^2 on the constraints' boundary (positive multipliers), reached by "
+                   "SciPy's SLSQP where the step fell below h_min, from this start")
+    elif kkt == "interior":
+        run.status = Status.STALLED
+        run.why = (" at a stationary point of ||e|| with no constraint binding (SciPy's "
+                   "SLSQP from where the step fell below h_min)")
+    else:
+        run.status = Status.STEP_UNDERFLOW
+
+
+def _unblocked(run: Iteration, cons: list[Constraint]) -> None:
+    """``infeasible`` from a relaxation the linearised rows needed for ``window`` iterations,
+    where the constraints' own bound along the motion (``BoundConstraints.check``) holds at
+    ``c``: what could not hold is the rows' between-sample back-off, which a piecewise basis
+    makes as large as ``L dt / 2`` and no step changes at a row of no gradient (``t = 0``), not
+    the constraints. ``c`` within tol is then a solution (verified as every converged one is);
+    otherwise, and where a row of no gradient holds but not with its back-off, the iteration
+    goes on with a check grid 4 times finer, whose back-offs are 4 times smaller (twice at
+    most)."""
+    for _ in range(2):
+        st = run.st
+        if run.status != Status.INFEASIBLE or run.slack_run < st.window or \
+                not np.all(np.isfinite(run.c)):
+            return
+        holds = bool(np.all(run.bc.check(run.c)[0] <= st.ctol))
+        if holds and run.err <= st.tol:
+            run.status, run.why, run.binding = Status.CONVERGED, "", []
+            return
+        at = run.bc.rows(run.c, 1.0)
+        fixed = np.all(at.G == 0.0, axis=1) & (at.g <= st.ctol) & (at.g + at.margin > st.ctol)
+        if not (holds or bool(np.any(fixed))):
+            return
+        run.st = replace(st, factor=4 * st.factor)
+        run.rebase(run.problem, bind(run.problem, cons, factor=run.st.factor))
+        run.iterate(run.st.max_iter)
 
 
 def _verified(run: Iteration, problem: Problem, cons: list[Constraint],

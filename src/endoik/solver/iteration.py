@@ -20,7 +20,7 @@ from endoik.problem.problem import Problem
 from endoik.solver.messages import Facts, message
 from endoik.solver.options import STALL_SIGMA, Prepared, loop_options
 from endoik.solver.result import Settings, SolveResult
-from endoik.solver.stationary import descend, escape, examine, polish
+from endoik.solver.stationary import descend, error_norm, escape, examine, polish
 from endoik.solver.verify import Grid, next_grid, recheck
 from endoik.status import RUNNING, Status
 
@@ -183,6 +183,26 @@ class Run:
             self.c[:] = moved[0]
             self.status = None
             self.loop(st.tol)
+
+    def from_start(self, c_start: NDArray[np.float64]) -> None:
+        """A stall at a local minimum speaks of the path the iteration took from this start:
+        where least squares (:func:`endoik.solver.stationary.polish`) from the point (a
+        valley too flat for the second-order test) or from the same start reaches ``tol``
+        on the grid, its point is the result, verified as any converged one (a grid too
+        coarse refined and iterated on), so that ``stalled`` is never returned for a target
+        that method reaches."""
+        st = self.st
+        if self.status != Status.STALLED or c_start.shape[0] == 0:
+            return
+        for c in (self.c.copy(), c_start):
+            moved = polish(self.problem, c, self.target,
+                           error_norm(self.problem, c, self.target), max_nfev=300)
+            if moved is not None and moved[1] <= st.tol:  # within tol on the grid: verify
+                self.c[:] = moved[0]
+                self.err = self.stats[3] = moved[1]
+                self._evaluate()
+                self.status = Status.CONVERGED
+                return
 
     def _evaluate(self) -> None:
         """``e`` and ``y`` of the current ``c`` (after a point found beside the loop)."""

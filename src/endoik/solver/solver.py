@@ -147,5 +147,6 @@ def _iterated(problem: Problem, engine: Engine, target: Any, yd: NDArray[np.floa
     else:
         run.loop(st.tol)
     run.settle()
+    run.from_start(c_start)
     run.verify()
     return finished(run, c_start, compile_s)
