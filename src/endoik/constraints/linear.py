@@ -56,6 +56,7 @@ class LinearRows:
         width = max(pack[6].shape[1], pack[11].shape[1], 1)
         self.G = np.zeros((K, width))
         self.Mg = np.zeros((K, width))
+        self.Gt = np.zeros((K, width))
         self.top = np.zeros(K)
         self.at = np.zeros(K)
         self.warm_k = np.zeros(0, np.int64)
@@ -79,17 +80,41 @@ class LinearRows:
     def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                        NDArray[np.int64],
                                                                        NDArray[np.int64]]:
-        """The QP step from the free minimiser ``dc0`` at the ``c`` last evaluated: its code
-        (``QP_*`` of :mod:`endoik.kernels.qp`), the step, and the active rows (component,
-        sample), which start the next step's QP."""
-        from endoik.kernels.qp import linear_step
+        """The QP step ``min dc'H dc/2 + f'dc`` s.t. ``g(c + dc) + margin(c) <= 0`` over every
+        row, from the free minimiser ``dc0`` at the ``c`` last evaluated: its code (``QP_*``
+        of :mod:`endoik.kernels.qp`), the step, and the active rows (component, sample), which
+        start the next step's QP. The working set starts from the rows active at the last
+        step and those ``dc0`` violates and grows by the rows each solution violates until
+        none is; each QP is solved by DAQP, warm-started from the last one's active rows."""
+        from endoik.kernels.qp import (QP_FAILED, QP_INFEASIBLE, QP_OK, more_rows,
+                                       start_rows, working_rows)
 
-        out = np.empty_like(dc0)
-        ak = np.empty(CAPACITY, np.int64)
-        aj = np.empty(CAPACITY, np.int64)
-        code, na = linear_step(H, f, dc0, c, self.pack, self.b, self.G, self.Mg,
-                               self.warm_k, self.warm_j, out, ak, aj)
-        return int(code), out, ak[:na].copy(), aj[:na].copy()
+        none = np.zeros(0, np.int64)
+        wk = np.empty(CAPACITY, np.int64)
+        wj = np.empty(CAPACITY, np.int64)
+        n_warm = min(self.warm_k.size, CAPACITY)
+        nw, free = start_rows(c, dc0, self.pack, self.b, self.Gt, self.Mg, self.warm_k,
+                              self.warm_j, wk, wj)
+        if nw < 0:
+            return (QP_INFEASIBLE if nw == -1 else QP_FAILED), dc0, none, none
+        if free:
+            return QP_OK, dc0.copy(), none, none
+        sense = np.zeros(CAPACITY, np.int32)
+        sense[:n_warm] = 1
+        for _ in range(50):
+            A, r = working_rows(self.pack, self.b, self.G, self.Mg, wk, wj, nw, c.size)
+            code, x, mu = _qp(H, f, A, r, sense[:nw])
+            if code != QP_OK:
+                return code, dc0, none, none
+            n_new = more_rows(c + x, self.pack, self.b, self.Gt, self.Mg, wk, wj, nw)
+            if n_new < 0:
+                return (QP_INFEASIBLE if n_new == -1 else QP_FAILED), dc0, none, none
+            if n_new == nw:
+                act = mu > 1e-9 * max(1.0, float(np.max(np.abs(mu))))
+                return QP_OK, x, wk[:nw][act].copy(), wj[:nw][act].copy()
+            sense[:nw] = mu > 0.0
+            nw = n_new
+        return QP_FAILED, dc0, none, none
 
     def near(self, gap: float, limit: int = 4000) -> Rows:
         """The rows within ``gap`` of their bound at the ``c`` last evaluated (at most
@@ -112,6 +137,27 @@ class LinearRows:
         kind, ctime, ftime = self.pack[0], self.pack[8], self.pack[18]
         return np.array([ctime[jj] if kind[kk] == 0 else ftime[jj] if kind[kk] == 1
                          else np.nan for kk, jj in zip(k, j, strict=True)])
+
+
+def _qp(H: Array, f: Array, A: Array, r: Array, sense: NDArray[np.int32]
+        ) -> tuple[int, Array, Array]:
+    """``min x'Hx/2 + f'x`` s.t. ``A x <= r`` by DAQP, started from the rows ``sense`` marks
+    active (1) and, where that start fails, from none: the ``QP_*`` code, ``x`` and the
+    multipliers."""
+    import daqp
+
+    from endoik.kernels.qp import QP_FAILED, QP_INFEASIBLE, QP_OK
+
+    lower = np.full(r.size, -1e30)
+    for start in (sense, np.zeros_like(sense)):
+        x, _, flag, info = daqp.solve(H, f, A, r, lower, start.copy(), primal_tol=1e-12)
+        if flag == 1:
+            return QP_OK, np.asarray(x, dtype=np.float64), np.asarray(info["lam"])
+        if flag == -1:
+            return QP_INFEASIBLE, np.zeros(f.size), np.zeros(r.size)
+        if not np.any(sense):
+            break
+    return QP_FAILED, np.zeros(f.size), np.zeros(r.size)
 
 
 def linear_rows(problem: Any, cons: list[Any], factor: int) -> LinearRows | None:

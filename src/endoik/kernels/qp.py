@@ -622,3 +622,50 @@ def near(D, G, gap, rk, rj):
                 rj[cnt] = j
                 cnt += 1
     return cnt
+
+
+@njit(cache=True)
+def start_rows(c, dc0, D, b, Gt, Mg, warm_k, warm_j, wk, wj):
+    """The first working set of the step's QP from its free minimiser ``dc0`` at ``c``: the
+    rows active at the previous step (``warm_k``, ``warm_j``) and the rows ``dc0`` violates
+    (:func:`more_rows`), into ``wk``, ``wj``; ``Gt`` receives the values at ``c + dc0``.
+    Returns the set's size (negative as for :func:`more_rows`) and whether ``dc0`` violates
+    no row (the step is then ``dc0``)."""
+    cap = wk.size
+    nw = 0
+    for q in range(min(warm_k.size, cap)):
+        wk[nw] = warm_k[q]
+        wj[nw] = warm_j[q]
+        nw += 1
+    n_warm = nw
+    wn = _row_norms(D[5])
+    values(c + dc0, D, b, Gt)
+    nw = _violators(D, Gt, Mg, 1e-12, wk, wj, nw, cap, wn)
+    if nw < 0:
+        return nw, False
+    return nw, nw == 0 or (nw == n_warm and _none_violated(D, Gt, Mg, wn))
+
+
+@njit(cache=True)
+def more_rows(x, D, b, Gt, Mg, wk, wj, nw):
+    """The working set ``wk``, ``wj`` (of ``nw``) grown by the rows ``x`` violates by more
+    than 1e-9 relative to their gradient (per run of violated samples its largest, two samples
+    either side and samples at 4, 8, 16, ... from it); ``Gt`` receives the values at ``x``.
+    Returns the new size, -1 for a violated row without gradient, -2 past ``wk.size``."""
+    values(x, D, b, Gt)
+    return _violators(D, Gt, Mg, 1e-9, wk, wj, nw, wk.size, _row_norms(D[5]))
+
+
+@njit(cache=True)
+def working_rows(D, b, G, Mg, wk, wj, nw, s):
+    """The QP's rows ``A dc <= r`` of the working set (``G``, ``Mg`` the values and margins at
+    ``c``), each scaled to a unit gradient."""
+    A = np.empty((nw, s))
+    r = np.empty(nw)
+    row = np.empty(s)
+    for q in range(nw):
+        nrm = gradient(D, wk[q], wj[q], b, s, row)
+        for a in range(s):
+            A[q, a] = row[a] / nrm
+        r[q] = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
+    return A, r
