@@ -31,6 +31,8 @@ __all__ = ["LinearRows", "linear_rows"]
 
 #: The largest working set of the compiled step's QP.
 CAPACITY = 512
+#: The samples per block of the rows' screen (:func:`endoik.kernels.qp.screen`).
+BLOCK = 16
 
 _KEPT: weakref.WeakKeyDictionary[Any, dict[Any, LinearRows | None]] = \
     weakref.WeakKeyDictionary()
@@ -56,7 +58,10 @@ class LinearRows:
         width = max(pack[6].shape[1], pack[11].shape[1], 1)
         self.G = np.zeros((K, width))
         self.Mg = np.zeros((K, width))
-        self.Gt = np.zeros((K, width))
+        self.Bmax = np.zeros((K, -(-width // BLOCK)))
+        self.top_g = -np.inf
+        self._at: Array | None = None
+        self.blocks = self._blocks()
         self.top = np.zeros(K)
         self.at = np.zeros(K)
         self.warm_k = np.zeros(0, np.int64)
@@ -65,17 +70,28 @@ class LinearRows:
     def evaluate(self, c: Array) -> tuple[Array, Array]:
         """The rows' values and margins at ``c`` (kept for :meth:`step`); returns the largest
         value of each component along the motion (a bound between samples) and where."""
-        from endoik.kernels.qp import margins, values
+        from endoik.kernels.qp import block_max, margins, values
 
+        if self._at is not None and np.array_equal(c, self._at):
+            return self.top, self.at  # the same c: its rows are kept
         values(c, self.pack, self.b, self.G)
         margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
+        self.top_g = float(block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax))
+        self._at = c.copy()
         return self.top, self.at
 
     def max_value(self) -> float:
         """The largest row value at the last :meth:`evaluate` (no margin)."""
-        from endoik.kernels.qp import largest
+        return self.top_g
 
-        return float(largest(self.pack, self.G))
+    def _blocks(self) -> tuple[Any, ...]:
+        """The block bounds of :func:`endoik.kernels.qp.screen`: the block maxima (filled by
+        :meth:`evaluate`) and the control and check grids' table deviations per block."""
+        from endoik.kernels.qp import deviations
+
+        Pdev, Pmid = deviations(self.pack[6], BLOCK)
+        Sdev, Smid = deviations(self.pack[11], BLOCK)
+        return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK)
 
     def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                        NDArray[np.int64],
@@ -86,18 +102,18 @@ class LinearRows:
         start the next step's QP. The working set starts from the rows active at the last
         step and those ``dc0`` violates and grows by the rows each solution violates until
         none is; each QP is solved by DAQP, warm-started from the last one's active rows."""
-        from endoik.kernels.qp import (QP_FAILED, QP_INFEASIBLE, QP_OK, more_rows,
-                                       start_rows, working_rows)
+        from endoik.kernels.qp import QP_FAILED, QP_INFEASIBLE, QP_OK, screen, working_rows
 
         none = np.zeros(0, np.int64)
         wk = np.empty(CAPACITY, np.int64)
         wj = np.empty(CAPACITY, np.int64)
         n_warm = min(self.warm_k.size, CAPACITY)
-        nw, free = start_rows(c, dc0, self.pack, self.b, self.Gt, self.Mg, self.warm_k,
-                              self.warm_j, wk, wj)
+        wk[:n_warm], wj[:n_warm] = self.warm_k[:n_warm], self.warm_j[:n_warm]
+        nw, hit = screen(dc0, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-12, wk, wj,
+                         n_warm)
         if nw < 0:
             return (QP_INFEASIBLE if nw == -1 else QP_FAILED), dc0, none, none
-        if free:
+        if hit == 0:
             return QP_OK, dc0.copy(), none, none
         sense = np.zeros(CAPACITY, np.int32)
         sense[:n_warm] = 1
@@ -106,7 +122,8 @@ class LinearRows:
             code, x, mu = _qp(H, f, A, r, sense[:nw])
             if code != QP_OK:
                 return code, dc0, none, none
-            n_new = more_rows(c + x, self.pack, self.b, self.Gt, self.Mg, wk, wj, nw)
+            n_new, _ = screen(x, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-9, wk, wj,
+                              nw)
             if n_new < 0:
                 return (QP_INFEASIBLE if n_new == -1 else QP_FAILED), dc0, none, none
             if n_new == nw:

@@ -624,36 +624,128 @@ def near(D, G, gap, rk, rj):
     return cnt
 
 
+
 @njit(cache=True)
-def start_rows(c, dc0, D, b, Gt, Mg, warm_k, warm_j, wk, wj):
-    """The first working set of the step's QP from its free minimiser ``dc0`` at ``c``: the
-    rows active at the previous step (``warm_k``, ``warm_j``) and the rows ``dc0`` violates
-    (:func:`more_rows`), into ``wk``, ``wj``; ``Gt`` receives the values at ``c + dc0``.
-    Returns the set's size (negative as for :func:`more_rows`) and whether ``dc0`` violates
-    no row (the step is then ``dc0``)."""
+def deviations(T, size):
+    """Per block of ``size`` consecutive samples of the table ``T`` (b, samples): its centre
+    sample and ``max |T[l, j] - T[l, centre]|`` over the block (b, blocks), so that
+    ``T[:, j] . y <= T[:, centre] . y + sum_l |y_l| dev[l]`` for every ``j`` of the block."""
+    bw, n = T.shape
+    nb = (n + size - 1) // size
+    dev = np.zeros((bw, max(nb, 1)))
+    centre = np.zeros(max(nb, 1), np.int64)
+    for B in range(nb):
+        j0 = B * size
+        j1 = min(n, j0 + size)
+        jc = (j0 + j1 - 1) // 2
+        centre[B] = jc
+        for l in range(bw):
+            for j in range(j0, j1):
+                dev[l, B] = max(dev[l, B], abs(T[l, j] - T[l, jc]))
+    return dev, centre
+
+
+@njit(cache=True)
+def block_max(D, G, Mg, size, out):
+    """Per component and block of ``size`` samples the largest ``g + margin`` (into ``out``);
+    returns the largest ``g`` (no margin) over every row, -inf without rows."""
+    n_k = _sizes(D)
+    top = -math.inf
+    for k in range(n_k.size):
+        n = n_k[k]
+        for B in range((n + size - 1) // size):
+            best = -math.inf
+            for j in range(B * size, min(n, (B + 1) * size)):
+                best = max(best, G[k, j] + Mg[k, j])
+                top = max(top, G[k, j])
+            out[k, B] = best
+    return top
+
+
+@njit(cache=True)
+def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
+    """The rows ``g(c) + dg/dc x + margin(c)`` violates by more than ``thr`` relative to
+    their gradient (``G``, ``Mg`` the values and margins at ``c``): per run of such samples of
+    a component its largest, two samples either side and samples at 4, 8, 16, ... from it,
+    appended to the working set ``wk``, ``wj`` (of ``nw``) unless there. A block of samples
+    whose bound (``blocks``: :func:`block_max` at ``c``, the :func:`deviations` of the
+    control and check grids' tables) is not positive holds no such row and is not
+    evaluated. Returns the new size (-1 for a violated row without gradient, -2 past
+    ``wk.size``) and the number of violated rows."""
+    kind, ctrl, sign, W = D[0], D[1], D[2], D[5]
+    Bmax, Pdev, Pmid, Sdev, Smid, size = blocks
+    n_k = _sizes(D)
+    wn = _row_norms(W)
+    m = W.shape[1]
+    y = np.zeros(max(b, 1))
     cap = wk.size
-    nw = 0
-    for q in range(min(warm_k.size, cap)):
-        wk[nw] = warm_k[q]
-        wj[nw] = warm_j[q]
-        nw += 1
-    n_warm = nw
-    wn = _row_norms(D[5])
-    values(c + dc0, D, b, Gt)
-    nw = _violators(D, Gt, Mg, 1e-12, wk, wj, nw, cap, wn)
-    if nw < 0:
-        return nw, False
-    return nw, nw == 0 or (nw == n_warm and _none_violated(D, Gt, Mg, wn))
+    count = 0
+    for k in range(n_k.size):
+        n = n_k[k]
+        if kind[k] == 2:
+            raw = G[k, 0] + Mg[k, 0] + sign[k] * x[ctrl[k]]
+            if raw > thr:
+                count += 1
+                nw = _close(D, k, 0, 0, 1, wk, wj, nw, cap, wn)
+            continue
+        T, dev, mid = (D[6], Pdev, Pmid) if kind[k] == 0 else (D[11], Sdev, Smid)
+        for l in range(b):
+            y[l] = 0.0
+        if kind[k] == 0:
+            for l in range(b):
+                y[l] = sign[k] * x[ctrl[k] * b + l]
+        else:
+            for i in range(m):
+                if W[k, i] != 0.0:
+                    for l in range(b):
+                        y[l] += sign[k] * W[k, i] * x[i * b + l]
+        j_best, j_first, v_best = -1, -1, thr
+        for B in range((n + size - 1) // size):
+            j0, j1, jc = B * size, min(n, (B + 1) * size), mid[B]
+            bound = Bmax[k, B]
+            for l in range(b):
+                bound += T[l, jc] * y[l] + abs(y[l]) * dev[l, B]
+            if not bound > 0.0:
+                if j_best >= 0:
+                    nw = _close(D, k, j_best, j_first, j0, wk, wj, nw, cap, wn)
+                j_best, j_first, v_best = -1, -1, thr
+                continue
+            for j in range(j0, j1):
+                raw = G[k, j] + Mg[k, j]
+                for l in range(b):
+                    raw += T[l, j] * y[l]
+                nrm = _norm_at(D, k, j, wn)
+                v = raw / nrm if nrm > 0.0 else -math.inf
+                if nrm <= 0.0 and raw > thr:
+                    return -1, count + 1
+                if v > thr:
+                    count += 1
+                    if j_first < 0:
+                        j_first = j
+                    if v > v_best:
+                        v_best, j_best = v, j
+                elif j_best >= 0:
+                    nw = _close(D, k, j_best, j_first, j, wk, wj, nw, cap, wn)
+                    j_best, j_first, v_best = -1, -1, thr
+        if j_best >= 0:
+            nw = _close(D, k, j_best, j_first, n, wk, wj, nw, cap, wn)
+        if nw < 0:
+            return nw, count
+    return nw, count
 
 
 @njit(cache=True)
-def more_rows(x, D, b, Gt, Mg, wk, wj, nw):
-    """The working set ``wk``, ``wj`` (of ``nw``) grown by the rows ``x`` violates by more
-    than 1e-9 relative to their gradient (per run of violated samples its largest, two samples
-    either side and samples at 4, 8, 16, ... from it); ``Gt`` receives the values at ``x``.
-    Returns the new size, -1 for a violated row without gradient, -2 past ``wk.size``."""
-    values(x, D, b, Gt)
-    return _violators(D, Gt, Mg, 1e-9, wk, wj, nw, wk.size, _row_norms(D[5]))
+def _close(D, k, j_best, lo, hi, wk, wj, nw, cap, wn):
+    """The run ``[lo, hi)`` of component ``k``, largest at ``j_best``, into the working set:
+    two samples either side of ``j_best`` and samples at 4, 8, 16, ... from it."""
+    for off in range(-2, 3):
+        nw = _add(D, k, j_best + off, lo, hi, wk, wj, nw, cap, wn)
+    step = 4
+    while step < hi - lo:
+        nw = _add(D, k, j_best + step, lo, hi, wk, wj, nw, cap, wn)
+        nw = _add(D, k, j_best - step, lo, hi, wk, wj, nw, cap, wn)
+        step *= 2
+    return nw
 
 
 @njit(cache=True)
