@@ -28,6 +28,7 @@ import endoik as ek
 from endoik.models import planar_arm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 Solver = Callable[[np.ndarray], bool]
 
@@ -114,15 +115,108 @@ def tiago(n: int, block: int) -> None:
     kw: dict[str, Any] = dict(inverse=ek.SRI(1e-3), step=ek.AdaptiveStep(h0=1.0, h_max=1.0),
                               tol=1e-6, max_iter=200)
 
-    def con(t: np.ndarray) -> bool:
-        return ek.solve(pr, t, c0, **kw).status == ek.Status.CONVERGED
+    def con(t: np.ndarray) -> ek.ConstrainedResult:
+        return ek.solve(pr, t, c0, **kw)
 
-    def unc(t: np.ndarray) -> bool:
-        return ek.solve(free, t, c0, **kw).status == ek.Status.CONVERGED
+    def unc(t: np.ndarray) -> ek.Result:
+        return ek.solve(free, t, c0, **kw)
 
-    con(targets[0]), unc(targets[0])
-    report("TIAGo with its limits: constrained vs unconstrained",
-           both_orders(con, unc, targets, block))
+    from orders import compare
+
+    solvers: dict[str, Callable[[np.ndarray], Any]] = {"constrained": con,
+                                                       "unconstrained": unc}
+    try:
+        solvers["IPOPT bounded"] = bounded_ipopt(pr, c0)
+    except ImportError as exc:
+        print(f"IPOPT skipped: {exc}")
+    cmp = compare(solvers, {name: targets for name in solvers}, blocks=(1, block))
+    print(cmp.text("TIAGo with its limits: endoik constrained vs unconstrained vs "
+                   "CasADi + IPOPT with the same bounds (CPU us per solve)"))
+    out = cmp.outputs
+    print("  converged (endoik):", sum(r.status == ek.Status.CONVERGED
+                                       for r in out["constrained"]), "/", n,
+          " local minimum:", sum(r.status == ek.Status.LOCAL_MINIMUM
+                                 for r in out["constrained"]),
+          " unconstrained converged:", sum(r.status == ek.Status.CONVERGED
+                                           for r in out["unconstrained"]), "/", n)
+    if "IPOPT bounded" in out:
+        ok = [r for r in out["IPOPT bounded"] if r["success"]]
+        print("  IPOPT Solve_Succeeded:", len(ok), "/", n, " largest |K(c) - y_d| of those:",
+              f"{max((r['miss'] for r in ok), default=float('nan')):.2e}",
+              " largest bound violation on its grid:",
+              f"{max((r['viol'] for r in ok), default=float('nan')):.2e}")
+
+
+def bounded_ipopt(pr: ek.Problem, c0: np.ndarray) -> Callable[[np.ndarray], dict[str, Any]]:
+    """CasADi + IPOPT on TIAGo's pose problem (``bench_robots.ipopt_solver``'s NLP: ``min ||c -
+    c0||^2`` s.t. the position and Gibbs-vector residual) with the same bounds as endoik's:
+    the velocity bounds on ``u_i(t) = P(t) lambda_i`` and the joint limits on the driven
+    joints ``q_a(t) = q_a(0) + G_a int_0^t u`` (RK4 on the grid ten times finer, which for a
+    constant row of ``G`` is Simpson's rule), both at the 2,001 samples of endoik's check
+    grid; linear rows in ``c``, with CasADi's exact derivatives. The target is the raw
+    12-vector (position, rotation row-major). Raises ImportError without CasADi."""
+    import casadi as ca
+    import sympy as sp
+    from bench_robots import casadi_map
+
+    from endoik.constraints import resolve
+
+    c, y, _ = casadi_map(pr)
+    model, b, m = pr.model, pr.b, pr.m
+    fine = 10 * pr.steps
+    ts = np.linspace(0.0, pr.T, fine + 1)
+    P = pr.basis.values(ts)
+    h = ts[1] - ts[0]
+    simpson = h / 6.0 * (P[:-1] + 4.0 * pr.basis.values(ts[:-1] + 0.5 * h) + P[1:])
+    Sq = np.vstack([np.zeros((1, b)), np.cumsum(simpson, axis=0)])
+    G = sp.Matrix(model.G).subs(model.params)
+    cons = resolve(list(pr.constraints), model)
+    rows: list[Any] = []
+    lo: list[np.ndarray] = []
+    hi: list[np.ndarray] = []
+    lam = [c[i * b:(i + 1) * b] for i in range(m)]
+    for cn in cons:
+        if isinstance(cn, ek.ControlBounds):
+            for i in range(m):
+                rows.append(ca.mtimes(ca.DM(P), lam[i]))
+                lo.append(np.full(ts.size, np.broadcast_to(cn.lower, (m,))[i]))
+                hi.append(np.full(ts.size, np.broadcast_to(cn.upper, (m,))[i]))
+    names = [str(q) for q in model.q]
+    for joint, (lower, upper) in model.limits.items():
+        a = names.index(joint)
+        Ga = np.array([float(G[a, i]) for i in range(m)])
+        rows.append(pr.q0[a] + sum(Ga[i] * ca.mtimes(ca.DM(Sq), lam[i])
+                                   for i in range(m) if Ga[i] != 0.0))
+        lo.append(np.full(ts.size, lower))
+        hi.append(np.full(ts.size, upper))
+    pd = ca.SX.sym("pd", 12)
+    R = ca.reshape(y[3:12], 3, 3).T
+    Rd = ca.reshape(pd[3:12], 3, 3).T
+    M = Rd.T @ R
+    S = M - M.T
+    g = ca.vertcat(y[0:3] - pd[0:3],
+                   ca.vertcat(S[2, 1], S[0, 2], S[1, 0]) / (1.0 + ca.trace(M)), *rows)
+    lbg = np.concatenate([np.zeros(6), *lo])
+    ubg = np.concatenate([np.zeros(6), *hi])
+    nlp = {"x": c, "p": pd, "f": ca.sumsqr(c - ca.DM(c0)), "g": g}
+    opts = {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-12,
+                                           "constr_viol_tol": 1e-10, "max_iter": 500}}
+    solver = ca.nlpsol("tiago_bounded", "ipopt", nlp, opts)
+    K = ca.Function("K", [c], [y])
+    Gf = ca.Function("g", [c], [ca.vertcat(*rows)])
+    for cc in (c0, c0 + 0.3 * np.random.default_rng(1).standard_normal(pr.s)):
+        gap = float(np.max(np.abs(np.asarray(K(cc)).ravel() - pr.kinematics(cc))))
+        assert gap < 1e-9, f"CasADi's K(c) differs from endoik's by {gap:.2e}"
+
+    def run(target: np.ndarray) -> dict[str, Any]:
+        sol = solver(x0=c0, p=target, lbg=lbg, ubg=ubg)
+        cs = np.asarray(sol["x"]).ravel()
+        gv = np.asarray(Gf(cs)).ravel()
+        return {"c": cs, "success": bool(solver.stats()["success"]),
+                "miss": float(np.max(np.abs(np.asarray(K(cs)).ravel() - target))),
+                "viol": float(max(np.max(gv - ubg[6:]), np.max(lbg[6:] - gv)))}
+
+    return run
 
 
 def report(name: str, out: dict[str, Any]) -> None:
@@ -138,8 +232,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--targets", type=int, default=20)
     ap.add_argument("--block", type=int, default=5)
     ap.add_argument("--skip-tiago", action="store_true")
+    ap.add_argument("--skip-arm", action="store_true")
     args = ap.parse_args(argv)
-    arm(args.targets, args.block)
+    if not args.skip_arm:
+        arm(args.targets, args.block)
     if not args.skip_tiago:
         tiago(args.targets, args.block)
     return 0
