@@ -61,22 +61,35 @@ class LinearRows:
         self.Bmax = np.zeros((K, -(-width // BLOCK)))
         self.top_g = -np.inf
         self._at: Array | None = None
+        self.lazy = np.zeros(K, np.bool_)
+        self.want = np.zeros(K, np.bool_)
+        self.exact = True
         self.blocks = self._blocks()
         self.top = np.zeros(K)
         self.at = np.zeros(K)
         self.warm_k = np.zeros(0, np.int64)
         self.warm_j = np.zeros(0, np.int64)
 
-    def evaluate(self, c: Array) -> tuple[Array, Array]:
+    def evaluate(self, c: Array, exact: bool = True) -> tuple[Array, Array]:
         """The rows' values and margins at ``c`` (kept for :meth:`step`); returns the largest
-        value of each component along the motion (a bound between samples) and where."""
-        from endoik.kernels.qp import block_max, margins, values
+        value of each component along the motion (a bound between samples) and where. With
+        ``exact`` False a component that holds by a cheap bound (:func:`endoik.kernels.qp.far`)
+        keeps that bound as its margins and largest value (no place): an upper bound, exact
+        again where a step comes near it."""
+        from endoik.kernels.qp import block_max, far, margins, values
 
-        if self._at is not None and np.array_equal(c, self._at):
+        if self._at is not None and np.array_equal(c, self._at) and (self.exact or not exact):
             return self.top, self.at  # the same c: its rows are kept
         values(c, self.pack, self.b, self.G)
-        margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
-        self.top_g = float(block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax))
+        if exact:
+            margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
+            self.lazy[:] = False
+            self.top_g = float(block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax,
+                                         self.lazy))
+        else:
+            self.top_g = float(far(c, self.pack, self.b, self.G, self.Mg, self.top, self.at,
+                                   self.lazy, self.Bmax, BLOCK))
+        self.exact = exact or not self.lazy.any()
         self._at = c.copy()
         return self.top, self.at
 
@@ -91,7 +104,7 @@ class LinearRows:
 
         Pdev, Pmid = deviations(self.pack[6], BLOCK)
         Sdev, Smid = deviations(self.pack[11], BLOCK)
-        return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK)
+        return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK, self.lazy, self.want)
 
     def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                        NDArray[np.int64],
@@ -102,6 +115,34 @@ class LinearRows:
         start the next step's QP. The working set starts from the rows active at the last
         step and those ``dc0`` violates and grows by the rows each solution violates until
         none is; each QP is solved by DAQP, warm-started from the last one's active rows."""
+        for k in np.unique(self.warm_k):  # the last step's rows: their margins exact
+            self._refine(int(k))
+        while True:
+            code, out, ak, aj = self._step(H, f, dc0, c)
+            if code != -3:
+                return code, out, ak, aj
+            for k in np.flatnonzero(self.want):  # a step near bounded components: exact
+                self._refine(int(k))
+
+    def _refine(self, k: int) -> None:
+        """The margins of component ``k`` computed where :meth:`evaluate` only bounded them."""
+        from endoik.kernels.qp import block_max, margins_where
+
+        if not self.lazy[k]:
+            return
+        skip = np.ones(self.lazy.size, np.bool_)
+        skip[k] = False
+        assert self._at is not None
+        margins_where(self._at, self.pack, self.b, self.G, self.Mg, self.top, self.at, skip)
+        block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax, skip)
+        self.lazy[k] = False
+        self.exact = not self.lazy.any()
+
+    def _step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
+                                                                        NDArray[np.int64],
+                                                                        NDArray[np.int64]]:
+        """:meth:`step` on the rows last evaluated; the code -3 where a step comes near
+        components whose margins are only bounded (marked in :attr:`want`)."""
         from endoik.kernels.qp import QP_FAILED, QP_INFEASIBLE, QP_OK, screen, working_rows
 
         none = np.zeros(0, np.int64)
@@ -111,8 +152,10 @@ class LinearRows:
         wk[:n_warm], wj[:n_warm] = self.warm_k[:n_warm], self.warm_j[:n_warm]
         nw, hit = screen(dc0, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-12, wk, wj,
                          n_warm)
+        if nw == -3:
+            return -3, dc0, none, none
         if nw < 0:
-            return (QP_INFEASIBLE if nw == -1 else QP_FAILED), dc0, none, none
+            return _failed(nw), dc0, none, none
         if hit == 0:
             return QP_OK, dc0.copy(), none, none
         sense = np.zeros(CAPACITY, np.int32)
@@ -124,8 +167,10 @@ class LinearRows:
                 return code, dc0, none, none
             n_new, _ = screen(x, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-9, wk, wj,
                               nw)
+            if n_new == -3:
+                return -3, dc0, none, none
             if n_new < 0:
-                return (QP_INFEASIBLE if n_new == -1 else QP_FAILED), dc0, none, none
+                return _failed(n_new), dc0, none, none
             if n_new == nw:
                 act = mu > 1e-9 * max(1.0, float(np.max(np.abs(mu))))
                 return QP_OK, x, wk[:nw][act].copy(), wj[:nw][act].copy()
@@ -138,6 +183,8 @@ class LinearRows:
         ``limit``), with their gradients, as :class:`~endoik.constraints.Rows`."""
         from endoik.kernels.qp import gradient, near
 
+        if not self.exact and self._at is not None:
+            self.evaluate(self._at)
         rk = np.empty(limit, np.int64)
         rj = np.empty(limit, np.int64)
         cnt = int(near(self.pack, self.G, gap, rk, rj))
@@ -154,6 +201,13 @@ class LinearRows:
         kind, ctime, ftime = self.pack[0], self.pack[8], self.pack[18]
         return np.array([ctime[jj] if kind[kk] == 0 else ftime[jj] if kind[kk] == 1
                          else np.nan for kk, jj in zip(k, j, strict=True)])
+
+
+def _failed(code: int) -> int:
+    """The step's code for a screen's negative size."""
+    from endoik.kernels.qp import QP_FAILED, QP_INFEASIBLE
+
+    return QP_INFEASIBLE if code == -1 else QP_FAILED
 
 
 def _qp(H: Array, f: Array, A: Array, r: Array, sense: NDArray[np.int32]

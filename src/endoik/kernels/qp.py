@@ -324,6 +324,75 @@ def margins(c, D, b, G, Mg, top, at):
     """From the values ``G`` at ``c``: the rows' between-sample margins into ``Mg`` and, per
     component, the bound on its largest value along the motion (``top``) and where (``at``),
     as the families of :mod:`endoik.constraints` compute them."""
+    margins_where(c, D, b, G, Mg, top, at, np.zeros(D[0].size, np.bool_))
+
+
+@njit(cache=True)
+def far(c, D, b, G, Mg, top, at, lazy, Bmax, size):
+    """The components that hold along the motion by a cheap bound (``lazy``, True): their
+    largest values and block maxima (:func:`block_max`) from that bound, their margins left
+    unset (read nowhere: :func:`screen` stops at a block of theirs that may be violated);
+    the others' margins by :func:`margins_where`. A control bound's margin is at most
+    ``1.05 curv dt^2 / 8 + 1e-13`` (:func:`_rise`), a posture bound's at most ``gain ||w|| U
+    dt`` with ``U`` bounded by the largest interval maxima of the basis (:func:`_slopes`,
+    :func:`_posture_check`). Returns the largest ``g`` over every row."""
+    kind, ctrl, d2, W, Phi, dtf = D[0], D[1], D[10], D[5], D[14], D[16]
+    cdt, gain = D[9][0], D[17][0]
+    n_k = _sizes(D)
+    m = W.shape[1]
+    wn = _row_norms(W)
+    pmax = np.zeros(max(b, 1))
+    for l in range(b):
+        for q in range(Phi.shape[1]):
+            pmax[l] = max(pmax[l], abs(Phi[l, q]))
+    dmax = 0.0
+    for q in range(dtf.size):
+        dmax = max(dmax, dtf[q])
+    Ub = 0.0
+    for i in range(m):
+        acc = 0.0
+        for l in range(b):
+            acc += abs(c[i * b + l]) * pmax[l]
+        Ub += acc * acc
+    Ub = math.sqrt(Ub)
+    top_g = -math.inf
+    for k in range(kind.size):
+        lazy[k] = False
+        n = n_k[k]
+        if kind[k] == 2:
+            top_g = max(top_g, G[k, 0])
+            continue
+        if kind[k] == 0:
+            curv = 0.0
+            for l in range(b):
+                curv += abs(c[ctrl[k] * b + l]) * d2[l]
+            rmax = curv * cdt * cdt / 8.0
+            mg, tp = 1.05 * rmax + 1e-13, rmax
+        else:
+            mg = gain * wn[k] * Ub * dmax
+            tp = mg
+        gmax = -math.inf
+        nb = (n + size - 1) // size
+        for B in range(nb):
+            best = -math.inf
+            for j in range(B * size, min(n, (B + 1) * size)):
+                if G[k, j] > best:
+                    best = G[k, j]
+            Bmax[k, B] = best + mg
+            gmax = max(gmax, best)
+        top_g = max(top_g, gmax)
+        if gmax + max(mg, tp) < 0.0:
+            lazy[k] = True
+            top[k] = gmax + tp
+            at[k] = np.nan
+    margins_where(c, D, b, G, Mg, top, at, lazy)
+    block_max(D, G, Mg, size, Bmax, lazy)
+    return top_g
+
+
+@njit(cache=True)
+def margins_where(c, D, b, G, Mg, top, at, skip):
+    """:func:`margins` of the components not marked in ``skip``."""
     kind, ctrl, d2, ctime, ftime, dtf = D[0], D[1], D[10], D[8], D[18], D[16]
     cdt = D[9][0]
     n_k = _sizes(D)
@@ -337,6 +406,8 @@ def margins(c, D, b, G, Mg, top, at):
     u = np.zeros((0, 0))
     for k in range(kind.size):
         n = n_k[k]
+        if skip[k]:
+            continue
         if kind[k] == 0:
             i = ctrl[k]
             curv = 0.0
@@ -646,18 +717,24 @@ def deviations(T, size):
 
 
 @njit(cache=True)
-def block_max(D, G, Mg, size, out):
-    """Per component and block of ``size`` samples the largest ``g + margin`` (into ``out``);
-    returns the largest ``g`` (no margin) over every row, -inf without rows."""
+def block_max(D, G, Mg, size, out, skip):
+    """Per component not marked in ``skip`` and block of ``size`` samples the largest ``g +
+    margin`` (into ``out``); returns the largest ``g`` (no margin) over their rows, -inf
+    without rows."""
     n_k = _sizes(D)
     top = -math.inf
     for k in range(n_k.size):
+        if skip[k]:
+            continue
         n = n_k[k]
         for B in range((n + size - 1) // size):
             best = -math.inf
             for j in range(B * size, min(n, (B + 1) * size)):
-                best = max(best, G[k, j] + Mg[k, j])
-                top = max(top, G[k, j])
+                v = G[k, j] + Mg[k, j]
+                if v > best:
+                    best = v
+                if G[k, j] > top:
+                    top = G[k, j]
             out[k, B] = best
     return top
 
@@ -671,9 +748,11 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
     whose bound (``blocks``: :func:`block_max` at ``c``, the :func:`deviations` of the
     control and check grids' tables) is not positive holds no such row and is not
     evaluated. Returns the new size (-1 for a violated row without gradient, -2 past
-    ``wk.size``) and the number of violated rows."""
+    ``wk.size``, -3 for a block that may hold one in a component ``lazy`` marks, whose margins
+    are only bounded: those components marked in ``want``) and the number of violated rows."""
     kind, ctrl, sign, W = D[0], D[1], D[2], D[5]
-    Bmax, Pdev, Pmid, Sdev, Smid, size = blocks
+    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want = blocks
+    wanted = False
     n_k = _sizes(D)
     wn = _row_norms(W)
     m = W.shape[1]
@@ -682,6 +761,7 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
     count = 0
     for k in range(n_k.size):
         n = n_k[k]
+        want[k] = False
         if kind[k] == 2:
             raw = G[k, 0] + Mg[k, 0] + sign[k] * x[ctrl[k]]
             if raw > thr:
@@ -705,6 +785,9 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
             bound = Bmax[k, B]
             for l in range(b):
                 bound += T[l, jc] * y[l] + abs(y[l]) * dev[l, B]
+            if bound > 0.0 and lazy[k]:
+                want[k] = True
+                break
             if not bound > 0.0:
                 if j_best >= 0:
                     nw = _close(D, k, j_best, j_first, j0, wk, wj, nw, cap, wn)
@@ -727,11 +810,12 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
                 elif j_best >= 0:
                     nw = _close(D, k, j_best, j_first, j, wk, wj, nw, cap, wn)
                     j_best, j_first, v_best = -1, -1, thr
+        wanted = wanted or want[k]
         if j_best >= 0:
             nw = _close(D, k, j_best, j_first, n, wk, wj, nw, cap, wn)
         if nw < 0:
             return nw, count
-    return nw, count
+    return (-3 if wanted else nw), count
 
 
 @njit(cache=True)

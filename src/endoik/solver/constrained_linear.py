@@ -195,7 +195,7 @@ def _iterate(run: LinearRun, lr: LinearRows, tol: float, t0: float) -> bool:
         if not (math.isfinite(err) and np.all(np.isfinite(run.J))):
             return False
         div = divergence_bound(st.div_bound, err) if div is None else div
-        top, _ = lr.evaluate(run.c)
+        top, _ = lr.evaluate(run.c, exact=False)  # an upper bound: exact where it decides
         if err > div or not np.all(np.isfinite(top)):
             return False
         if err <= tol and float(np.max(top, initial=-math.inf)) <= st.ctol:
