@@ -11,32 +11,64 @@ import endoik as ek
 import endoik.solver.constrained as constrained_module
 from endoik.constraints import resolve
 from endoik.constraints.linear import linear_rows
-from endoik.kernels.qp import QP_OK, qp
+from endoik.kernels.qp import QP_OK
 from endoik.models import planar_arm, unicycle_2r
 
 
-def test_qp_equals_daqp_on_random_small_qps() -> None:
-    from qpsolvers import Problem as QProblem
-    from qpsolvers import solve_problem
+def _all_rows(lr: object, s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every row ``A dc <= r`` of the step at the ``c`` last evaluated (unit gradients), with
+    its (component, sample)."""
+    from endoik.kernels.qp import gradient
 
-    rng = np.random.default_rng(5)
-    compared = 0
-    for _ in range(120):
-        s, R = int(rng.integers(2, 12)), int(rng.integers(1, 25))
+    kind, b = lr.pack[0], lr.b
+    A, r, at = [], [], []
+    row = np.zeros(s)
+    for k in range(kind.size):
+        n = lr.pack[6].shape[1] if kind[k] == 0 else lr.pack[11].shape[1] if kind[k] == 1 else 1
+        for j in range(n):
+            nrm = gradient(lr.pack, k, j, b, s, row)
+            if nrm > 0.0:
+                A.append(row / nrm)
+                r.append(-(lr.G[k, j] + lr.Mg[k, j]) / nrm)
+                at.append((k, j))
+    return np.array(A), np.array(r), np.array(at)
+
+
+def test_step_is_the_qp_optimum_over_every_row_by_kkt() -> None:
+    """The working-set step (rows screened block by block, margins bounded where far) meets
+    the KKT conditions of the QP over every row of the check grid: feasible for all, and
+    ``H dc + f = -A_act' mu`` with ``mu >= 0`` on the rows it reports active."""
+    pr, cons = _unicycle()
+    lr = linear_rows(pr, cons, 10)
+    assert lr is not None
+    rng = np.random.default_rng(7)
+    s, checked = pr.s, 0
+    for trial in range(30):
+        c = 0.4 * rng.standard_normal(s)
+        lr.evaluate(c, exact=bool(trial % 2))
         B = rng.standard_normal((s, s))
-        H = B @ B.T + 0.1 * np.eye(s)
-        f = rng.standard_normal(s)
-        A = rng.standard_normal((R, s))
-        x0 = 0.1 * rng.standard_normal(s)
-        b = np.maximum(rng.uniform(-0.5, 1.0, R), A @ x0 + 0.01)  # x0 is feasible
-        ref = solve_problem(QProblem(H, f, A, b), solver="daqp", primal_tol=1e-12)
-        assert ref.found
-        x, mu, code = qp(H, f, A, b, np.zeros(R, np.bool_))
-        assert code == QP_OK
-        np.testing.assert_allclose(x, ref.x, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(mu, ref.z, rtol=0, atol=1e-9)
-        compared += 1
-    assert compared == 120
+        H = B @ B.T + 0.5 * np.eye(s)
+        f = rng.standard_normal(s) * rng.uniform(0.5, 4.0)
+        dc0 = -np.linalg.solve(H, f)
+        lr.warm_k, lr.warm_j = np.zeros(0, np.int64), np.zeros(0, np.int64)
+        code, dc, ak, aj = lr.step(H, f, dc0, c)
+        if code != QP_OK:
+            continue
+        lr.evaluate(c)  # every margin exact for the reference rows
+        A, r, at = _all_rows(lr, s)
+        assert np.max(A @ dc - r) <= 1e-8
+        act = [int(np.flatnonzero((at[:, 0] == k) & (at[:, 1] == j))[0])
+               for k, j in zip(ak, aj, strict=True)]
+        grad = H @ dc + f
+        if act:
+            mu, *_ = np.linalg.lstsq(A[act].T, -grad, rcond=None)
+            assert np.min(mu) >= -1e-8
+            np.testing.assert_allclose(A[act] @ dc, r[act], rtol=0, atol=1e-8)
+            np.testing.assert_allclose(A[act].T @ mu, -grad, rtol=0, atol=1e-7)
+            checked += 1
+        else:
+            np.testing.assert_allclose(dc, dc0, rtol=0, atol=1e-12)
+    assert checked >= 10
 
 
 def _unicycle() -> tuple[ek.Problem, list]:

@@ -1,19 +1,14 @@
-"""Compiled constrained step: eq. (12) minimised under constraints linear in ``c``.
+"""Compiled constrained step: the rows of eq. (12)'s constraints linear in ``c``.
 
 For the constraints that are linear in the unknowns (bounds on static joints, control bounds
 at sample times, bounds on postures whose rate ``G`` row is constant, such as driven arm
 joints), the rows ``g(c) <= 0`` on the check grid are ``g = A c - b`` with a fixed ``A``;
 only the between-sample margins depend on ``c``. This module evaluates those rows and their
-margins from a packed description (:func:`evaluate`, written by
-:mod:`endoik.constraints.linear`) and solves the step's quadratic programme
-
-    min  dc' H dc / 2 + f' dc   s.t.   A_w dc <= r_w
-
-over a working set ``w`` of rows: the rows the free step violates, grown by the rows the
-solution violates until none is (:func:`linear_step`). Each QP is the least-distance
-programme of Lawson and Hanson (``H = L L'``: ``min ||z||`` in ``z = L' dc + L^-1 f``)
-solved by their non-negative least squares (:func:`nnls`), warm-started from the rows
-active at the previous solve.
+margins from a packed description (:func:`values`, :func:`margins`, written by
+:mod:`endoik.constraints.linear`), bounds them cheaply where they are far from binding
+(:func:`far`), finds the rows a trial step violates block by block (:func:`screen`: a block
+of samples whose bound holds is not evaluated) and builds the rows of the step's quadratic
+programme (:func:`working_rows`), solved by DAQP in :mod:`endoik.constraints.linear`.
 
 Packed description ``D`` (a tuple of arrays, in this order), per component ``k`` (``K`` of
 them): ``kind`` (0 control bound, 1 posture bound, 2 static joint), ``ctrl`` (the control of a
@@ -33,138 +28,10 @@ import math
 import numpy as np
 from numba import njit
 
-#: QP outcomes of :func:`qp` and :func:`linear_step`.
+#: Outcomes of the step's QP (:meth:`endoik.constraints.linear.LinearRows.step`).
 QP_OK = 0
 QP_INFEASIBLE = 1
 QP_FAILED = 2
-
-
-@njit(cache=True)
-def nnls(E, f, warm, maxiter, tol):
-    """``min ||E u - f||`` over ``u >= 0`` (Lawson and Hanson), from the passive set
-    ``warm`` (bool per column; its columns whose least-squares values are not positive are
-    dropped first). A column within ``1e-10`` (relative) of the span of the passive ones does
-    not enter (their least-squares problem stays of full rank). Returns ``u`` and whether it
-    converged within ``maxiter`` steps."""
-    n, m = E.shape
-    u = np.zeros(m)
-    passive = warm.copy()
-    Q = np.zeros((n, 0))
-    for _ in range(m + 1):  # the warm start: a passive set with a positive solution
-        if not np.any(passive):
-            break
-        z, Q = _passive_lstsq(E, f, passive)
-        bad = False
-        for j in range(m):
-            if passive[j] and z[j] <= tol:
-                passive[j] = False
-                bad = True
-        if not bad:
-            u[:] = z
-            break
-    if not np.any(passive):
-        Q = np.zeros((n, 0))
-    barred = np.zeros(m, np.bool_)
-    for _ in range(maxiter):
-        w = E.T @ (f - E @ u)
-        j_best = _entering(E, w, passive, barred, tol, Q)
-        if j_best < 0:
-            return u, True
-        passive[j_best] = True
-        barred[:] = False
-        for _inner in range(3 * m + 3):
-            z, Q = _passive_lstsq(E, f, passive)
-            alpha = 2.0
-            for j in range(m):
-                if passive[j] and z[j] <= tol:
-                    a = u[j] / (u[j] - z[j]) if u[j] - z[j] > 0.0 else 0.0
-                    alpha = min(alpha, a)
-            if alpha >= 2.0:
-                u[:] = z
-                break
-            for j in range(m):
-                if passive[j]:
-                    u[j] += alpha * (z[j] - u[j])
-                    if u[j] <= tol:
-                        u[j] = 0.0
-                        passive[j] = False
-    return u, False
-
-
-@njit(cache=True)
-def _entering(E, w, passive, barred, tol, Q):
-    """The column of largest ``w > tol`` outside the passive set that is not (nearly) in the
-    span of the passive columns (``Q`` an orthonormal basis of it; those in it get barred);
-    -1 for none."""
-    m = E.shape[1]
-    while True:
-        j_best = -1
-        w_best = tol
-        for j in range(m):
-            if not passive[j] and not barred[j] and w[j] > w_best:
-                w_best = w[j]
-                j_best = j
-        if j_best < 0 or Q.shape[1] == 0:
-            return j_best
-        col = np.ascontiguousarray(E[:, j_best])
-        res = col - Q @ (Q.T @ col)
-        if math.sqrt(np.sum(res * res)) > 1e-10 * math.sqrt(np.sum(col * col)):
-            return j_best
-        barred[j_best] = True
-
-
-@njit(cache=True)
-def _passive_lstsq(E, f, passive):
-    """The least-squares ``u`` of ``E[:, P] u_P = f`` (zero outside ``P``), by QR, and the
-    orthonormal basis ``Q`` of the passive columns."""
-    n, m = E.shape
-    idx = np.nonzero(passive)[0]
-    sub = np.empty((n, idx.size))
-    for a in range(idx.size):
-        sub[:, a] = E[:, idx[a]]
-    Q, Rm = np.linalg.qr(sub)
-    sol = np.linalg.solve(Rm, Q.T @ f)
-    z = np.zeros(m)
-    for a in range(idx.size):
-        z[idx[a]] = sol[a]
-    return z, np.ascontiguousarray(Q)
-
-
-@njit(cache=True)
-def qp(H, f, A, b, warm):
-    """``min x'Hx/2 + f'x`` s.t. ``A x <= b`` for a positive definite ``H``: the least-distance
-    programme in ``z = L'x + L^-1 f`` (``H = L L'``) by :func:`nnls`. Returns ``x``, the
-    multipliers (R,) and a ``QP_*`` code; ``warm`` (bool, R) the rows to start active."""
-    s = H.shape[0]
-    R = A.shape[0]
-    x = np.zeros(s)
-    mu = np.zeros(R)
-    L = np.linalg.cholesky(0.5 * (H + H.T))
-    ft = np.linalg.solve(L, f)
-    At = np.linalg.solve(L, A.T)  # columns: the rows of A L^-T
-    E = np.zeros((s + 1, R))  # columns: the rows of the least-distance programme
-    scale = np.ones(R)
-    for k in range(R):
-        nk = math.sqrt(np.sum(At[:, k] ** 2))
-        if nk > 0.0:
-            scale[k] = 1.0 / nk
-        hk = -(b[k] + At[:, k] @ ft) * scale[k]
-        for a in range(s):
-            E[a, k] = -At[a, k] * scale[k]
-        E[s, k] = hk
-    rhs = np.zeros(s + 1)
-    rhs[s] = 1.0
-    u, ok = nnls(E, rhs, warm, 20 * (R + s + 1), 1e-14)
-    if not ok:
-        return x, mu, QP_FAILED
-    res = E @ u - rhs
-    if not res[s] < -1e-12:
-        return x, mu, QP_INFEASIBLE
-    w = -res[:s] / res[s]
-    x[:] = np.linalg.solve(L.T, w - ft)
-    for k in range(R):
-        mu[k] = u[k] / (-res[s]) * scale[k]
-    return x, mu, QP_OK
 
 
 @njit(cache=True)
@@ -514,49 +381,6 @@ def _row_norms(W):
 
 
 @njit(cache=True)
-def _violators(D, Gt, Mg, thr, wk, wj, nw, cap, wn):
-    """Per run of consecutive samples of one component whose ``(g + margin) / ||dg/dc||``
-    exceeds ``thr``: its largest, two samples either side of it and samples at 4, 8, 16, ...
-    from it within the run, appended to the working set ``wk``, ``wj`` (of ``nw``) unless
-    there already; returns the new size, -1 for a violated row without gradient, -2 past
-    ``cap``."""
-    n_k = _sizes(D)
-    for k in range(n_k.size):
-        j_best = -1
-        v_best = thr
-        j_first = -1
-        for j in range(n_k[k] + 1):
-            v = -math.inf
-            if j < n_k[k]:
-                nrm = _norm_at(D, k, j, wn)
-                raw = Gt[k, j] + Mg[k, j]
-                if nrm > 0.0:
-                    v = raw / nrm
-                elif raw > thr:
-                    return -1
-            if v > thr:
-                if j_first < 0:
-                    j_first = j
-                if v > v_best:
-                    v_best = v
-                    j_best = j
-            elif j_best >= 0:  # the run [j_first, j) ended
-                for off in range(-2, 3):
-                    nw = _add(D, k, j_best + off, j_first, j, wk, wj, nw, cap, wn)
-                step = 4
-                while step < j - j_first:
-                    nw = _add(D, k, j_best + step, j_first, j, wk, wj, nw, cap, wn)
-                    nw = _add(D, k, j_best - step, j_first, j, wk, wj, nw, cap, wn)
-                    step *= 2
-                if nw < 0:
-                    return nw
-                j_best = -1
-                j_first = -1
-                v_best = thr
-    return nw
-
-
-@njit(cache=True)
 def _add(D, k, jj, lo, hi, wk, wj, nw, cap, wn):
     """Sample ``jj`` of component ``k`` into the working set when in ``[lo, hi)``, with a
     gradient, and not there yet; -2 past ``cap`` (and kept negative)."""
@@ -573,93 +397,10 @@ def _add(D, k, jj, lo, hi, wk, wj, nw, cap, wn):
 
 
 @njit(cache=True)
-def linear_step(H, f, dc0, c, D, b, G, Mg, warm_k, warm_j, out_dc, act_k, act_j):
-    """The step's QP ``min dc'H dc/2 + f'dc`` s.t. ``g(c + dc) + margin(c) <= 0`` over every
-    row (``G`` the values at ``c``, ``Mg`` the margins), from its free minimiser ``dc0``:
-    the rows ``dc0`` violates, and those active at the previous step (``warm_k``,
-    ``warm_j``), then the rows each solution violates, until none is. The step into
-    ``out_dc``, its active rows into ``act_k``, ``act_j``; returns a ``QP_*`` code and the
-    number of active rows."""
-    s = c.size
-    cap = act_k.size
-    wn = _row_norms(D[5])
-    wk = np.empty(cap, np.int64)
-    wj = np.empty(cap, np.int64)
-    Gt = np.empty_like(G)
-    nw = 0
-    for q in range(min(warm_k.size, cap)):
-        wk[nw] = warm_k[q]
-        wj[nw] = warm_j[q]
-        nw += 1
-    n_warm = nw
-    values(c + dc0, D, b, Gt)
-    nw = _violators(D, Gt, Mg, 1e-12, wk, wj, nw, cap, wn)
-    if nw < 0:
-        return QP_INFEASIBLE if nw == -1 else QP_FAILED, 0
-    if nw == 0 or (nw == n_warm and _none_violated(D, Gt, Mg, wn)):
-        out_dc[:] = dc0
-        return QP_OK, 0
-    row = np.empty(s)
-    warm = np.zeros(cap, np.bool_)
-    warm[:n_warm] = True
-    for _ in range(50):
-        A = np.empty((nw, s))
-        r = np.empty(nw)
-        for q in range(nw):
-            nrm = gradient(D, wk[q], wj[q], b, s, row)
-            A[q] = row / nrm
-            r[q] = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
-        x, mu, st = qp(H, f, A, r, warm[:nw])
-        if st != QP_OK:
-            return st, 0
-        values(c + x, D, b, Gt)
-        n_new = _violators(D, Gt, Mg, 1e-9, wk, wj, nw, cap, wn)
-        if n_new < 0:
-            return QP_INFEASIBLE if n_new == -1 else QP_FAILED, 0
-        if n_new == nw:
-            out_dc[:] = x
-            mmax = max(1.0, np.max(np.abs(mu)))
-            na = 0
-            for q in range(nw):
-                if mu[q] > 1e-9 * mmax:
-                    act_k[na] = wk[q]
-                    act_j[na] = wj[q]
-                    na += 1
-            return QP_OK, na
-        for q in range(nw):
-            warm[q] = mu[q] > 0.0
-        nw = n_new
-    return QP_FAILED, 0
-
-
-@njit(cache=True)
-def _none_violated(D, Gt, Mg, wn):
-    """Whether no row exceeds its bound by more than 1e-12 (relative to its gradient)."""
-    n_k = _sizes(D)
-    for k in range(n_k.size):
-        for j in range(n_k[k]):
-            nrm = _norm_at(D, k, j, wn)
-            if Gt[k, j] + Mg[k, j] > 1e-12 * max(nrm, 1e-300):
-                return False
-    return True
-
-
-@njit(cache=True)
-def largest(D, G):
-    """The largest row value in ``G`` (no margin), -inf without rows."""
-    n_k = _sizes(D)
-    out = -math.inf
-    for k in range(n_k.size):
-        for j in range(n_k[k]):
-            out = max(out, G[k, j])
-    return out
-
-
-@njit(cache=True)
 def free_step(J, e, h, kappa, M, Minv, inverse):
     """The free minimiser of (12), ``kappa ||dc||_M^2 + ||J dc + h e||^2`` (``inverse`` 0:
     SRI, 1: the pseudo-inverse, kappa 0; 2: the transpose, ``||dc + h M^-1 J' e||_M^2``),
-    and the QP's ``H``, ``f`` for :func:`linear_step`."""
+    and the QP's ``H``, ``f`` of the step."""
     r = J.shape[0]
     if inverse == 2:
         dc = -h * (Minv @ (J.T @ e))
