@@ -143,7 +143,7 @@ class LinearRows:
                                                                         NDArray[np.int64]]:
         """:meth:`step` on the rows last evaluated; the code -3 where a step comes near
         components whose margins are only bounded (marked in :attr:`want`)."""
-        from endoik.kernels.qp import QP_FAILED, QP_INFEASIBLE, QP_OK, screen, working_rows
+        from endoik.kernels.qp import QP_FAILED, QP_OK, screen, working_rows
 
         none = np.zeros(0, np.int64)
         wk = np.empty(CAPACITY, np.int64)
