@@ -4,9 +4,11 @@ The 3R arm with ``|x_i| <= 1.2`` (endoik's constrained solve, SRI(0.05), adaptiv
 beside a 20-line NumPy clamped damped-least-squares loop and CasADi + IPOPT with the bounds)
 and TIAGo (``ek.Problem(tiago, T=2.0)``: the URDF's joint limits on the driven joints along the
 motion and its velocity limits on the controls; SRI(1e-3), adaptive step h0 = h_max = 1, tol
-1e-6, 200 iterations, as ``examples/tiago.py``) beside the same solve without constraints.
-Each pair is timed back to back (all targets of one solver, then the other's) and interleaved
-(blocks of ``--block`` targets alternating); ``time.process_time`` per solve, the median.
+1e-6, 200 iterations, as ``examples/tiago.py``) beside the same solve without constraints and
+beside CasADi + IPOPT with the same bounds at the check grid's samples (:func:`bounded_ipopt`).
+The arm's pairs are timed back to back (all targets of one solver, then the other's) and
+interleaved (blocks of ``--block`` targets alternating), ``time.process_time`` per solve, the
+median; TIAGo's solvers in every order of :func:`orders.compare`.
 
 Run ``python benchmarks/bench_constrained.py [--targets 20] [--block 5]``.
 """
