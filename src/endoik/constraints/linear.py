@@ -30,6 +30,8 @@ __all__ = ["LinearRows", "linear_rows"]
 
 #: The largest working set of the compiled step's QP.
 CAPACITY = 512
+#: The samples per block of the rows' screen (:func:`endoik.kernels.qp.screen`).
+BLOCK = 16
 
 _KEPT: weakref.WeakKeyDictionary[Any, dict[Any, LinearRows | None]] = \
     weakref.WeakKeyDictionary()
@@ -55,46 +57,133 @@ class LinearRows:
         width = max(pack[6].shape[1], pack[11].shape[1], 1)
         self.G = np.zeros((K, width))
         self.Mg = np.zeros((K, width))
+        self.Bmax = np.zeros((K, -(-width // BLOCK)))
+        self.top_g = -np.inf
+        self._at: Array | None = None
+        self.lazy = np.zeros(K, np.bool_)
+        self.want = np.zeros(K, np.bool_)
+        self.exact = True
+        self.blocks = self._blocks()
         self.top = np.zeros(K)
         self.at = np.zeros(K)
         self.warm_k = np.zeros(0, np.int64)
         self.warm_j = np.zeros(0, np.int64)
 
-    def evaluate(self, c: Array) -> tuple[Array, Array]:
+    def evaluate(self, c: Array, exact: bool = True) -> tuple[Array, Array]:
         """The rows' values and margins at ``c`` (kept for :meth:`step`); returns the largest
-        value of each component along the motion (a bound between samples) and where."""
-        from endoik.kernels.qp import margins, values
+        value of each component along the motion (a bound between samples) and where. With
+        ``exact`` False a component that holds by a cheap bound (:func:`endoik.kernels.qp.far`)
+        keeps that bound as its margins and largest value (no place): an upper bound, exact
+        again where a step comes near it."""
+        from endoik.kernels.qp import block_max, far, margins, values
 
+        if self._at is not None and np.array_equal(c, self._at) and (self.exact or not exact):
+            return self.top, self.at  # the same c: its rows are kept
         values(c, self.pack, self.b, self.G)
-        margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
+        if exact:
+            margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
+            self.lazy[:] = False
+            self.top_g = float(block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax,
+                                         self.lazy))
+        else:
+            self.top_g = float(far(c, self.pack, self.b, self.G, self.Mg, self.top, self.at,
+                                   self.lazy, self.Bmax, BLOCK))
+        self.exact = exact or not self.lazy.any()
+        self._at = c.copy()
         return self.top, self.at
 
     def max_value(self) -> float:
         """The largest row value at the last :meth:`evaluate` (no margin)."""
-        from endoik.kernels.qp import largest
+        return self.top_g
 
-        return float(largest(self.pack, self.G))
+    def _blocks(self) -> tuple[Any, ...]:
+        """The block bounds of :func:`endoik.kernels.qp.screen`: the block maxima (filled by
+        :meth:`evaluate`) and the control and check grids' table deviations per block."""
+        from endoik.kernels.qp import deviations
+
+        Pdev, Pmid = deviations(self.pack[6], BLOCK)
+        Sdev, Smid = deviations(self.pack[11], BLOCK)
+        return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK, self.lazy, self.want)
 
     def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                        NDArray[np.int64],
                                                                        NDArray[np.int64]]:
-        """The QP step from the free minimiser ``dc0`` at the ``c`` last evaluated: its code
-        (``QP_*`` of :mod:`endoik.kernels.qp`), the step, and the active rows (component,
-        sample), which start the next step's QP."""
-        from endoik.kernels.qp import linear_step
+        """The QP step ``min dc'H dc/2 + f'dc`` s.t. ``g(c + dc) + margin(c) <= 0`` over every
+        row, from the free minimiser ``dc0`` at the ``c`` last evaluated: its code (``QP_*``
+        of :mod:`endoik.kernels.qp`), the step, and the active rows (component, sample), which
+        start the next step's QP. The working set starts from the rows active at the last
+        step and those ``dc0`` violates and grows by the rows each solution violates until
+        none is; each QP is solved by DAQP, warm-started from the last one's active rows."""
+        for k in np.unique(self.warm_k):  # the last step's rows: their margins exact
+            self._refine(int(k))
+        while True:
+            code, out, ak, aj = self._step(H, f, dc0, c)
+            if code != -3:
+                return code, out, ak, aj
+            for k in np.flatnonzero(self.want):  # a step near bounded components: exact
+                self._refine(int(k))
 
-        out = np.empty_like(dc0)
-        ak = np.empty(CAPACITY, np.int64)
-        aj = np.empty(CAPACITY, np.int64)
-        code, na = linear_step(H, f, dc0, c, self.pack, self.b, self.G, self.Mg,
-                               self.warm_k, self.warm_j, out, ak, aj)
-        return int(code), out, ak[:na].copy(), aj[:na].copy()
+    def _refine(self, k: int) -> None:
+        """The margins of component ``k`` computed where :meth:`evaluate` only bounded them."""
+        from endoik.kernels.qp import block_max, margins_where
+
+        if not self.lazy[k]:
+            return
+        skip = np.ones(self.lazy.size, np.bool_)
+        skip[k] = False
+        assert self._at is not None
+        margins_where(self._at, self.pack, self.b, self.G, self.Mg, self.top, self.at, skip)
+        block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax, skip)
+        self.lazy[k] = False
+        self.exact = not self.lazy.any()
+
+    def _step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
+                                                                        NDArray[np.int64],
+                                                                        NDArray[np.int64]]:
+        """:meth:`step` on the rows last evaluated; the code -3 where a step comes near
+        components whose margins are only bounded (marked in :attr:`want`)."""
+        from endoik.kernels.qp import QP_FAILED, QP_OK, screen, working_rows
+
+        none = np.zeros(0, np.int64)
+        wk = np.empty(CAPACITY, np.int64)
+        wj = np.empty(CAPACITY, np.int64)
+        n_warm = min(self.warm_k.size, CAPACITY)
+        wk[:n_warm], wj[:n_warm] = self.warm_k[:n_warm], self.warm_j[:n_warm]
+        nw, hit = screen(dc0, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-12, wk, wj,
+                         n_warm)
+        if nw == -3:
+            return -3, dc0, none, none
+        if nw < 0:
+            return _failed(nw), dc0, none, none
+        if hit == 0:
+            return QP_OK, dc0.copy(), none, none
+        sense = np.zeros(CAPACITY, np.int32)
+        sense[:n_warm] = 1
+        for _ in range(50):
+            A, r = working_rows(self.pack, self.b, self.G, self.Mg, wk, wj, nw, c.size)
+            code, x, mu = _qp(H, f, A, r, sense[:nw])
+            if code != QP_OK:
+                return code, dc0, none, none
+            n_new, _ = screen(x, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-9, wk, wj,
+                              nw)
+            if n_new == -3:
+                return -3, dc0, none, none
+            if n_new < 0:
+                return _failed(n_new), dc0, none, none
+            if n_new == nw:
+                act = mu > 1e-9 * max(1.0, float(np.max(np.abs(mu))))
+                return QP_OK, x, wk[:nw][act].copy(), wj[:nw][act].copy()
+            sense[:nw] = mu > 0.0
+            nw = n_new
+        return QP_FAILED, dc0, none, none
 
     def near(self, gap: float, limit: int = 4000) -> Rows:
         """The rows within ``gap`` of their bound at the ``c`` last evaluated (at most
         ``limit``), with their gradients, as :class:`~endoik.constraints.Rows`."""
         from endoik.kernels.qp import gradient, near
 
+        if not self.exact and self._at is not None:
+            self.evaluate(self._at)
         rk = np.empty(limit, np.int64)
         rj = np.empty(limit, np.int64)
         cnt = int(near(self.pack, self.G, gap, rk, rj))
@@ -111,6 +200,34 @@ class LinearRows:
         kind, ctime, ftime = self.pack[0], self.pack[8], self.pack[18]
         return np.array([ctime[jj] if kind[kk] == 0 else ftime[jj] if kind[kk] == 1
                          else np.nan for kk, jj in zip(k, j, strict=True)])
+
+
+def _failed(code: int) -> int:
+    """The step's code for a screen's negative size."""
+    from endoik.kernels.qp import QP_FAILED, QP_INFEASIBLE
+
+    return QP_INFEASIBLE if code == -1 else QP_FAILED
+
+
+def _qp(H: Array, f: Array, A: Array, r: Array, sense: NDArray[np.int32]
+        ) -> tuple[int, Array, Array]:
+    """``min x'Hx/2 + f'x`` s.t. ``A x <= r`` by DAQP, started from the rows ``sense`` marks
+    active (1) and, where that start fails, from none: the ``QP_*`` code, ``x`` and the
+    multipliers."""
+    import daqp
+
+    from endoik.kernels.qp import QP_FAILED, QP_INFEASIBLE, QP_OK
+
+    lower = np.full(r.size, -1e30)
+    for start in (sense, np.zeros_like(sense)):
+        x, _, flag, info = daqp.solve(H, f, A, r, lower, start.copy(), primal_tol=1e-12)
+        if flag == 1:
+            return QP_OK, np.asarray(x, dtype=np.float64), np.asarray(info["lam"])
+        if flag == -1:
+            return QP_INFEASIBLE, np.zeros(f.size), np.zeros(r.size)
+        if not np.any(sense):
+            break
+    return QP_FAILED, np.zeros(f.size), np.zeros(r.size)
 
 
 def linear_rows(problem: Any, cons: list[Any], factor: int) -> LinearRows | None:

@@ -1,19 +1,14 @@
-"""Compiled constrained step: eq. (12) minimised under constraints linear in ``c``.
+"""Compiled constrained step: the rows of eq. (12)'s constraints linear in ``c``.
 
 For the constraints that are linear in the unknowns (bounds on static joints, control bounds
 at sample times, bounds on postures whose rate ``G`` row is constant, such as driven arm
 joints), the rows ``g(c) <= 0`` on the check grid are ``g = A c - b`` with a fixed ``A``;
 only the between-sample margins depend on ``c``. This module evaluates those rows and their
-margins from a packed description (:func:`evaluate`, written by
-:mod:`endoik.constraints.linear`) and solves the step's quadratic programme
-
-    min  dc' H dc / 2 + f' dc   s.t.   A_w dc <= r_w
-
-over a working set ``w`` of rows: the rows the free step violates, grown by the rows the
-solution violates until none is (:func:`linear_step`). Each QP is the least-distance
-programme of Lawson and Hanson (``H = L L'``: ``min ||z||`` in ``z = L' dc + L^-1 f``)
-solved by their non-negative least squares (:func:`nnls`), warm-started from the rows
-active at the previous solve.
+margins from a packed description (:func:`values`, :func:`margins`, written by
+:mod:`endoik.constraints.linear`), bounds them cheaply where they are far from binding
+(:func:`far`), finds the rows a trial step violates block by block (:func:`screen`: a block
+of samples whose bound holds is not evaluated) and builds the rows of the step's quadratic
+programme (:func:`working_rows`), solved by DAQP in :mod:`endoik.constraints.linear`.
 
 Packed description ``D`` (a tuple of arrays, in this order), per component ``k`` (``K`` of
 them): ``kind`` (0 control bound, 1 posture bound, 2 static joint), ``ctrl`` (the control of a
@@ -33,138 +28,10 @@ import math
 import numpy as np
 from numba import njit
 
-#: QP outcomes of :func:`qp` and :func:`linear_step`.
+#: Outcomes of the step's QP (:meth:`endoik.constraints.linear.LinearRows.step`).
 QP_OK = 0
 QP_INFEASIBLE = 1
 QP_FAILED = 2
-
-
-@njit(cache=True)
-def nnls(E, f, warm, maxiter, tol):
-    """``min ||E u - f||`` over ``u >= 0`` (Lawson and Hanson), from the passive set
-    ``warm`` (bool per column; its columns whose least-squares values are not positive are
-    dropped first). A column within ``1e-10`` (relative) of the span of the passive ones does
-    not enter (their least-squares problem stays of full rank). Returns ``u`` and whether it
-    converged within ``maxiter`` steps."""
-    n, m = E.shape
-    u = np.zeros(m)
-    passive = warm.copy()
-    Q = np.zeros((n, 0))
-    for _ in range(m + 1):  # the warm start: a passive set with a positive solution
-        if not np.any(passive):
-            break
-        z, Q = _passive_lstsq(E, f, passive)
-        bad = False
-        for j in range(m):
-            if passive[j] and z[j] <= tol:
-                passive[j] = False
-                bad = True
-        if not bad:
-            u[:] = z
-            break
-    if not np.any(passive):
-        Q = np.zeros((n, 0))
-    barred = np.zeros(m, np.bool_)
-    for _ in range(maxiter):
-        w = E.T @ (f - E @ u)
-        j_best = _entering(E, w, passive, barred, tol, Q)
-        if j_best < 0:
-            return u, True
-        passive[j_best] = True
-        barred[:] = False
-        for _inner in range(3 * m + 3):
-            z, Q = _passive_lstsq(E, f, passive)
-            alpha = 2.0
-            for j in range(m):
-                if passive[j] and z[j] <= tol:
-                    a = u[j] / (u[j] - z[j]) if u[j] - z[j] > 0.0 else 0.0
-                    alpha = min(alpha, a)
-            if alpha >= 2.0:
-                u[:] = z
-                break
-            for j in range(m):
-                if passive[j]:
-                    u[j] += alpha * (z[j] - u[j])
-                    if u[j] <= tol:
-                        u[j] = 0.0
-                        passive[j] = False
-    return u, False
-
-
-@njit(cache=True)
-def _entering(E, w, passive, barred, tol, Q):
-    """The column of largest ``w > tol`` outside the passive set that is not (nearly) in the
-    span of the passive columns (``Q`` an orthonormal basis of it; those in it get barred);
-    -1 for none."""
-    m = E.shape[1]
-    while True:
-        j_best = -1
-        w_best = tol
-        for j in range(m):
-            if not passive[j] and not barred[j] and w[j] > w_best:
-                w_best = w[j]
-                j_best = j
-        if j_best < 0 or Q.shape[1] == 0:
-            return j_best
-        col = np.ascontiguousarray(E[:, j_best])
-        res = col - Q @ (Q.T @ col)
-        if math.sqrt(np.sum(res * res)) > 1e-10 * math.sqrt(np.sum(col * col)):
-            return j_best
-        barred[j_best] = True
-
-
-@njit(cache=True)
-def _passive_lstsq(E, f, passive):
-    """The least-squares ``u`` of ``E[:, P] u_P = f`` (zero outside ``P``), by QR, and the
-    orthonormal basis ``Q`` of the passive columns."""
-    n, m = E.shape
-    idx = np.nonzero(passive)[0]
-    sub = np.empty((n, idx.size))
-    for a in range(idx.size):
-        sub[:, a] = E[:, idx[a]]
-    Q, Rm = np.linalg.qr(sub)
-    sol = np.linalg.solve(Rm, Q.T @ f)
-    z = np.zeros(m)
-    for a in range(idx.size):
-        z[idx[a]] = sol[a]
-    return z, np.ascontiguousarray(Q)
-
-
-@njit(cache=True)
-def qp(H, f, A, b, warm):
-    """``min x'Hx/2 + f'x`` s.t. ``A x <= b`` for a positive definite ``H``: the least-distance
-    programme in ``z = L'x + L^-1 f`` (``H = L L'``) by :func:`nnls`. Returns ``x``, the
-    multipliers (R,) and a ``QP_*`` code; ``warm`` (bool, R) the rows to start active."""
-    s = H.shape[0]
-    R = A.shape[0]
-    x = np.zeros(s)
-    mu = np.zeros(R)
-    L = np.linalg.cholesky(0.5 * (H + H.T))
-    ft = np.linalg.solve(L, f)
-    At = np.linalg.solve(L, A.T)  # columns: the rows of A L^-T
-    E = np.zeros((s + 1, R))  # columns: the rows of the least-distance programme
-    scale = np.ones(R)
-    for k in range(R):
-        nk = math.sqrt(np.sum(At[:, k] ** 2))
-        if nk > 0.0:
-            scale[k] = 1.0 / nk
-        hk = -(b[k] + At[:, k] @ ft) * scale[k]
-        for a in range(s):
-            E[a, k] = -At[a, k] * scale[k]
-        E[s, k] = hk
-    rhs = np.zeros(s + 1)
-    rhs[s] = 1.0
-    u, ok = nnls(E, rhs, warm, 20 * (R + s + 1), 1e-14)
-    if not ok:
-        return x, mu, QP_FAILED
-    res = E @ u - rhs
-    if not res[s] < -1e-12:
-        return x, mu, QP_INFEASIBLE
-    w = -res[:s] / res[s]
-    x[:] = np.linalg.solve(L.T, w - ft)
-    for k in range(R):
-        mu[k] = u[k] / (-res[s]) * scale[k]
-    return x, mu, QP_OK
 
 
 @njit(cache=True)
@@ -292,6 +159,75 @@ def margins(c, D, b, G, Mg, top, at):
     """From the values ``G`` at ``c``: the rows' between-sample margins into ``Mg`` and, per
     component, the bound on its largest value along the motion (``top``) and where (``at``),
     as the families of :mod:`endoik.constraints` compute them."""
+    margins_where(c, D, b, G, Mg, top, at, np.zeros(D[0].size, np.bool_))
+
+
+@njit(cache=True)
+def far(c, D, b, G, Mg, top, at, lazy, Bmax, size):
+    """The components that hold along the motion by a cheap bound (``lazy``, True): their
+    largest values and block maxima (:func:`block_max`) from that bound, their margins left
+    unset (read nowhere: :func:`screen` stops at a block of theirs that may be violated);
+    the others' margins by :func:`margins_where`. A control bound's margin is at most
+    ``1.05 curv dt^2 / 8 + 1e-13`` (:func:`_rise`), a posture bound's at most ``gain ||w|| U
+    dt`` with ``U`` bounded by the largest interval maxima of the basis (:func:`_slopes`,
+    :func:`_posture_check`). Returns the largest ``g`` over every row."""
+    kind, ctrl, d2, W, Phi, dtf = D[0], D[1], D[10], D[5], D[14], D[16]
+    cdt, gain = D[9][0], D[17][0]
+    n_k = _sizes(D)
+    m = W.shape[1]
+    wn = _row_norms(W)
+    pmax = np.zeros(max(b, 1))
+    for l in range(b):
+        for q in range(Phi.shape[1]):
+            pmax[l] = max(pmax[l], abs(Phi[l, q]))
+    dmax = 0.0
+    for q in range(dtf.size):
+        dmax = max(dmax, dtf[q])
+    Ub = 0.0
+    for i in range(m):
+        acc = 0.0
+        for l in range(b):
+            acc += abs(c[i * b + l]) * pmax[l]
+        Ub += acc * acc
+    Ub = math.sqrt(Ub)
+    top_g = -math.inf
+    for k in range(kind.size):
+        lazy[k] = False
+        n = n_k[k]
+        if kind[k] == 2:
+            top_g = max(top_g, G[k, 0])
+            continue
+        if kind[k] == 0:
+            curv = 0.0
+            for l in range(b):
+                curv += abs(c[ctrl[k] * b + l]) * d2[l]
+            rmax = curv * cdt * cdt / 8.0
+            mg, tp = 1.05 * rmax + 1e-13, rmax
+        else:
+            mg = gain * wn[k] * Ub * dmax
+            tp = mg
+        gmax = -math.inf
+        nb = (n + size - 1) // size
+        for B in range(nb):
+            best = -math.inf
+            for j in range(B * size, min(n, (B + 1) * size)):
+                if G[k, j] > best:
+                    best = G[k, j]
+            Bmax[k, B] = best + mg
+            gmax = max(gmax, best)
+        top_g = max(top_g, gmax)
+        if gmax + max(mg, tp) < 0.0:
+            lazy[k] = True
+            top[k] = gmax + tp
+            at[k] = np.nan
+    margins_where(c, D, b, G, Mg, top, at, lazy)
+    block_max(D, G, Mg, size, Bmax, lazy)
+    return top_g
+
+
+@njit(cache=True)
+def margins_where(c, D, b, G, Mg, top, at, skip):
+    """:func:`margins` of the components not marked in ``skip``."""
     kind, ctrl, d2, ctime, ftime, dtf = D[0], D[1], D[10], D[8], D[18], D[16]
     cdt = D[9][0]
     n_k = _sizes(D)
@@ -305,6 +241,8 @@ def margins(c, D, b, G, Mg, top, at):
     u = np.zeros((0, 0))
     for k in range(kind.size):
         n = n_k[k]
+        if skip[k]:
+            continue
         if kind[k] == 0:
             i = ctrl[k]
             curv = 0.0
@@ -411,49 +349,6 @@ def _row_norms(W):
 
 
 @njit(cache=True)
-def _violators(D, Gt, Mg, thr, wk, wj, nw, cap, wn):
-    """Per run of consecutive samples of one component whose ``(g + margin) / ||dg/dc||``
-    exceeds ``thr``: its largest, two samples either side of it and samples at 4, 8, 16, ...
-    from it within the run, appended to the working set ``wk``, ``wj`` (of ``nw``) unless
-    there already; returns the new size, -1 for a violated row without gradient, -2 past
-    ``cap``."""
-    n_k = _sizes(D)
-    for k in range(n_k.size):
-        j_best = -1
-        v_best = thr
-        j_first = -1
-        for j in range(n_k[k] + 1):
-            v = -math.inf
-            if j < n_k[k]:
-                nrm = _norm_at(D, k, j, wn)
-                raw = Gt[k, j] + Mg[k, j]
-                if nrm > 0.0:
-                    v = raw / nrm
-                elif raw > thr:
-                    return -1
-            if v > thr:
-                if j_first < 0:
-                    j_first = j
-                if v > v_best:
-                    v_best = v
-                    j_best = j
-            elif j_best >= 0:  # the run [j_first, j) ended
-                for off in range(-2, 3):
-                    nw = _add(D, k, j_best + off, j_first, j, wk, wj, nw, cap, wn)
-                step = 4
-                while step < j - j_first:
-                    nw = _add(D, k, j_best + step, j_first, j, wk, wj, nw, cap, wn)
-                    nw = _add(D, k, j_best - step, j_first, j, wk, wj, nw, cap, wn)
-                    step *= 2
-                if nw < 0:
-                    return nw
-                j_best = -1
-                j_first = -1
-                v_best = thr
-    return nw
-
-
-@njit(cache=True)
 def _add(D, k, jj, lo, hi, wk, wj, nw, cap, wn):
     """Sample ``jj`` of component ``k`` into the working set when in ``[lo, hi)``, with a
     gradient, and not there yet; -2 past ``cap`` (and kept negative)."""
@@ -470,93 +365,10 @@ def _add(D, k, jj, lo, hi, wk, wj, nw, cap, wn):
 
 
 @njit(cache=True)
-def linear_step(H, f, dc0, c, D, b, G, Mg, warm_k, warm_j, out_dc, act_k, act_j):
-    """The step's QP ``min dc'H dc/2 + f'dc`` s.t. ``g(c + dc) + margin(c) <= 0`` over every
-    row (``G`` the values at ``c``, ``Mg`` the margins), from its free minimiser ``dc0``:
-    the rows ``dc0`` violates, and those active at the previous step (``warm_k``,
-    ``warm_j``), then the rows each solution violates, until none is. The step into
-    ``out_dc``, its active rows into ``act_k``, ``act_j``; returns a ``QP_*`` code and the
-    number of active rows."""
-    s = c.size
-    cap = act_k.size
-    wn = _row_norms(D[5])
-    wk = np.empty(cap, np.int64)
-    wj = np.empty(cap, np.int64)
-    Gt = np.empty_like(G)
-    nw = 0
-    for q in range(min(warm_k.size, cap)):
-        wk[nw] = warm_k[q]
-        wj[nw] = warm_j[q]
-        nw += 1
-    n_warm = nw
-    values(c + dc0, D, b, Gt)
-    nw = _violators(D, Gt, Mg, 1e-12, wk, wj, nw, cap, wn)
-    if nw < 0:
-        return QP_INFEASIBLE if nw == -1 else QP_FAILED, 0
-    if nw == 0 or (nw == n_warm and _none_violated(D, Gt, Mg, wn)):
-        out_dc[:] = dc0
-        return QP_OK, 0
-    row = np.empty(s)
-    warm = np.zeros(cap, np.bool_)
-    warm[:n_warm] = True
-    for _ in range(50):
-        A = np.empty((nw, s))
-        r = np.empty(nw)
-        for q in range(nw):
-            nrm = gradient(D, wk[q], wj[q], b, s, row)
-            A[q] = row / nrm
-            r[q] = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
-        x, mu, st = qp(H, f, A, r, warm[:nw])
-        if st != QP_OK:
-            return st, 0
-        values(c + x, D, b, Gt)
-        n_new = _violators(D, Gt, Mg, 1e-9, wk, wj, nw, cap, wn)
-        if n_new < 0:
-            return QP_INFEASIBLE if n_new == -1 else QP_FAILED, 0
-        if n_new == nw:
-            out_dc[:] = x
-            mmax = max(1.0, np.max(np.abs(mu)))
-            na = 0
-            for q in range(nw):
-                if mu[q] > 1e-9 * mmax:
-                    act_k[na] = wk[q]
-                    act_j[na] = wj[q]
-                    na += 1
-            return QP_OK, na
-        for q in range(nw):
-            warm[q] = mu[q] > 0.0
-        nw = n_new
-    return QP_FAILED, 0
-
-
-@njit(cache=True)
-def _none_violated(D, Gt, Mg, wn):
-    """Whether no row exceeds its bound by more than 1e-12 (relative to its gradient)."""
-    n_k = _sizes(D)
-    for k in range(n_k.size):
-        for j in range(n_k[k]):
-            nrm = _norm_at(D, k, j, wn)
-            if Gt[k, j] + Mg[k, j] > 1e-12 * max(nrm, 1e-300):
-                return False
-    return True
-
-
-@njit(cache=True)
-def largest(D, G):
-    """The largest row value in ``G`` (no margin), -inf without rows."""
-    n_k = _sizes(D)
-    out = -math.inf
-    for k in range(n_k.size):
-        for j in range(n_k[k]):
-            out = max(out, G[k, j])
-    return out
-
-
-@njit(cache=True)
 def free_step(J, e, h, kappa, M, Minv, inverse):
     """The free minimiser of (12), ``kappa ||dc||_M^2 + ||J dc + h e||^2`` (``inverse`` 0:
     SRI, 1: the pseudo-inverse, kappa 0; 2: the transpose, ``||dc + h M^-1 J' e||_M^2``),
-    and the QP's ``H``, ``f`` for :func:`linear_step`."""
+    and the QP's ``H``, ``f`` of the step."""
     r = J.shape[0]
     if inverse == 2:
         dc = -h * (Minv @ (J.T @ e))
@@ -590,3 +402,155 @@ def near(D, G, gap, rk, rj):
                 rj[cnt] = j
                 cnt += 1
     return cnt
+
+
+
+@njit(cache=True)
+def deviations(T, size):
+    """Per block of ``size`` consecutive samples of the table ``T`` (b, samples): its centre
+    sample and ``max |T[l, j] - T[l, centre]|`` over the block (b, blocks), so that
+    ``T[:, j] . y <= T[:, centre] . y + sum_l |y_l| dev[l]`` for every ``j`` of the block."""
+    bw, n = T.shape
+    nb = (n + size - 1) // size
+    dev = np.zeros((bw, max(nb, 1)))
+    centre = np.zeros(max(nb, 1), np.int64)
+    for B in range(nb):
+        j0 = B * size
+        j1 = min(n, j0 + size)
+        jc = (j0 + j1 - 1) // 2
+        centre[B] = jc
+        for l in range(bw):
+            for j in range(j0, j1):
+                dev[l, B] = max(dev[l, B], abs(T[l, j] - T[l, jc]))
+    return dev, centre
+
+
+@njit(cache=True)
+def block_max(D, G, Mg, size, out, skip):
+    """Per component not marked in ``skip`` and block of ``size`` samples the largest ``g +
+    margin`` (into ``out``); returns the largest ``g`` (no margin) over their rows, -inf
+    without rows."""
+    n_k = _sizes(D)
+    top = -math.inf
+    for k in range(n_k.size):
+        if skip[k]:
+            continue
+        n = n_k[k]
+        for B in range((n + size - 1) // size):
+            best = -math.inf
+            for j in range(B * size, min(n, (B + 1) * size)):
+                v = G[k, j] + Mg[k, j]
+                if v > best:
+                    best = v
+                if G[k, j] > top:
+                    top = G[k, j]
+            out[k, B] = best
+    return top
+
+
+@njit(cache=True)
+def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
+    """The rows ``g(c) + dg/dc x + margin(c)`` violates by more than ``thr`` relative to
+    their gradient (``G``, ``Mg`` the values and margins at ``c``): per run of such samples of
+    a component its largest, two samples either side and samples at 4, 8, 16, ... from it,
+    appended to the working set ``wk``, ``wj`` (of ``nw``) unless there. A block of samples
+    whose bound (``blocks``: :func:`block_max` at ``c``, the :func:`deviations` of the
+    control and check grids' tables) is not positive holds no such row and is not
+    evaluated. Returns the new size (-1 for a violated row without gradient, -2 past
+    ``wk.size``, -3 for a block that may hold one in a component ``lazy`` marks, whose margins
+    are only bounded: those components marked in ``want``) and the number of violated rows."""
+    kind, ctrl, sign, W = D[0], D[1], D[2], D[5]
+    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want = blocks
+    wanted = False
+    n_k = _sizes(D)
+    wn = _row_norms(W)
+    m = W.shape[1]
+    y = np.zeros(max(b, 1))
+    cap = wk.size
+    count = 0
+    for k in range(n_k.size):
+        n = n_k[k]
+        want[k] = False
+        if kind[k] == 2:
+            raw = G[k, 0] + Mg[k, 0] + sign[k] * x[ctrl[k]]
+            if raw > thr:
+                count += 1
+                nw = _close(D, k, 0, 0, 1, wk, wj, nw, cap, wn)
+            continue
+        T, dev, mid = (D[6], Pdev, Pmid) if kind[k] == 0 else (D[11], Sdev, Smid)
+        for l in range(b):
+            y[l] = 0.0
+        if kind[k] == 0:
+            for l in range(b):
+                y[l] = sign[k] * x[ctrl[k] * b + l]
+        else:
+            for i in range(m):
+                if W[k, i] != 0.0:
+                    for l in range(b):
+                        y[l] += sign[k] * W[k, i] * x[i * b + l]
+        j_best, j_first, v_best = -1, -1, thr
+        for B in range((n + size - 1) // size):
+            j0, j1, jc = B * size, min(n, (B + 1) * size), mid[B]
+            bound = Bmax[k, B]
+            for l in range(b):
+                bound += T[l, jc] * y[l] + abs(y[l]) * dev[l, B]
+            if bound > 0.0 and lazy[k]:
+                want[k] = True
+                break
+            if not bound > 0.0:
+                if j_best >= 0:
+                    nw = _close(D, k, j_best, j_first, j0, wk, wj, nw, cap, wn)
+                j_best, j_first, v_best = -1, -1, thr
+                continue
+            for j in range(j0, j1):
+                raw = G[k, j] + Mg[k, j]
+                for l in range(b):
+                    raw += T[l, j] * y[l]
+                nrm = _norm_at(D, k, j, wn)
+                v = raw / nrm if nrm > 0.0 else -math.inf
+                if nrm <= 0.0 and raw > thr:
+                    return -1, count + 1
+                if v > thr:
+                    count += 1
+                    if j_first < 0:
+                        j_first = j
+                    if v > v_best:
+                        v_best, j_best = v, j
+                elif j_best >= 0:
+                    nw = _close(D, k, j_best, j_first, j, wk, wj, nw, cap, wn)
+                    j_best, j_first, v_best = -1, -1, thr
+        wanted = wanted or want[k]
+        if j_best >= 0:
+            nw = _close(D, k, j_best, j_first, n, wk, wj, nw, cap, wn)
+        if nw < 0:
+            return nw, count
+    return (-3 if wanted else nw), count
+
+
+@njit(cache=True)
+def _close(D, k, j_best, lo, hi, wk, wj, nw, cap, wn):
+    """The run ``[lo, hi)`` of component ``k``, largest at ``j_best``, into the working set:
+    two samples either side of ``j_best`` and samples at 4, 8, 16, ... from it."""
+    for off in range(-2, 3):
+        nw = _add(D, k, j_best + off, lo, hi, wk, wj, nw, cap, wn)
+    step = 4
+    while step < hi - lo:
+        nw = _add(D, k, j_best + step, lo, hi, wk, wj, nw, cap, wn)
+        nw = _add(D, k, j_best - step, lo, hi, wk, wj, nw, cap, wn)
+        step *= 2
+    return nw
+
+
+@njit(cache=True)
+def working_rows(D, b, G, Mg, wk, wj, nw, s):
+    """The QP's rows ``A dc <= r`` of the working set (``G``, ``Mg`` the values and margins at
+    ``c``), each scaled to a unit gradient."""
+    A = np.empty((nw, s))
+    r = np.empty(nw)
+    row = np.empty(s)
+    for q in range(nw):
+        nrm = gradient(D, wk[q], wj[q], b, s, row)
+        for a in range(s):
+            A[q, a] = row[a] / nrm
+        r[q] = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
+    return A, r
