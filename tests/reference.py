@@ -44,7 +44,8 @@ class ReferenceKernels:
         self._k = _lambdify(qx, model.k)
         self._C = _lambdify(qx, model.C)
         self._D = _lambdify(qx, model.D)
-        self._prm = list(model.param_values)
+        # the symbolic parameters only (a chain model's numbers follow them in param_values)
+        self._prm = list(model.param_values[:len(prm)])
 
     def _phi(self, t: float, side: str) -> NDArray[np.float64]:
         basis = self.problem.basis

@@ -159,10 +159,12 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
         if plain is not None:
             return plain
         fast = linear_run(problem, cons, settings, st, yd, c_start) if lr is not None else None
-        if fast is not None:  # the compiled path: linear constraints, decided there
+        if fast is not None and fast.status == Status.CONVERGED:  # the compiled path
             return _result(fast, settings, c_start,  # type: ignore[arg-type]
                            (time.perf_counter() - t_start, compile_s),
                            (fast.delta, fast.refinements), None)
+        # a local minimum there: the iteration below decides from the same start, where the
+        # stop is settled as every other (SLSQP to the minimum, or from the same start)
     run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
     _settle(run)
@@ -213,7 +215,9 @@ def _from_start(run: Iteration, c_start: Array) -> None:
 
 def _settle(run: Iteration) -> None:
     """A step that fell below ``h_min`` short of a KKT point (no slide along the bounds
-    helped, as a near-singular inverse beside a bound can make it): SciPy's SLSQP from there
+    helped, as a near-singular inverse beside a bound can make it), or a local minimum by the
+    iteration's own test (polished to the minimum where SLSQP goes lower, else kept as it is):
+    SciPy's SLSQP from there
     under the constraints (:func:`endoik.solver.stationary.settle`). From a point of smaller
     ``||e||`` that keeps every constraint, the iteration goes on where it is within tol;
     otherwise the status says which stationary point it is (``local_minimum`` on the
@@ -222,12 +226,20 @@ def _settle(run: Iteration) -> None:
     from endoik.solver.stationary import settle
 
     bc, st = run.bc, run.st
-    if run.status != Status.STEP_UNDERFLOW or not len(bc) or not np.all(np.isfinite(run.c)):
+    if run.status not in (Status.STEP_UNDERFLOW, Status.LOCAL_MINIMUM) or not len(bc) or \
+            not np.all(np.isfinite(run.c)):
         return
 
     found = settle(run.problem, run.c, run.yd, _component_rows(bc))
     if found is None or np.any(bc.check(found[0])[0] > st.ctol):
         return
+    if run.status == Status.LOCAL_MINIMUM:
+        # a minimum found by the iteration's own test: polished where SLSQP goes lower
+        if not found[1] < run.err:
+            return
+        before = (run.c.copy(), run.status, run.why, run.binding)
+    else:
+        before = None
     it = run.it
     run.c = found[0]
     run.rebase(run.problem, bc)
@@ -244,11 +256,15 @@ def _settle(run: Iteration) -> None:
         run.binding = summary(bc, at.comp[near], at, near)
         run.why = (f": ||e|| = {run.err:.3g} above tol = {st.tol:g} at a KKT point of "
                    "||e||^2 on the constraints' boundary (positive multipliers), reached by "
-                   "SciPy's SLSQP where the step fell below h_min, from this start")
+                   "SciPy's SLSQP from where the iteration stopped, from this start")
     elif kkt == "interior":
         run.status = Status.STALLED
         run.why = (" at a stationary point of ||e|| with no constraint binding (SciPy's "
-                   "SLSQP from where the step fell below h_min)")
+                   "SLSQP from where the iteration stopped)")
+    elif before is not None:  # SLSQP's point passes no test: the iteration's minimum stands
+        run.c = before[0]
+        run.rebase(run.problem, bc)
+        run.status, run.why, run.binding = before[1], before[2], before[3]
     else:
         run.status = Status.STEP_UNDERFLOW
 
