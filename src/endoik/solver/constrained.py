@@ -217,8 +217,8 @@ def _settle(run: Iteration) -> None:
     """A step that fell below ``h_min`` short of a KKT point (no slide along the bounds
     helped, as a near-singular inverse beside a bound can make it), or a local minimum by the
     iteration's own test (polished to the minimum where SLSQP goes lower, else kept as it is):
-    SciPy's SLSQP from there
-    under the constraints (:func:`endoik.solver.stationary.settle`). From a point of smaller
+    SciPy's SLSQP from there under the constraints
+    (:func:`endoik.solver.stationary.settle`). From a point of smaller
     ``||e||`` that keeps every constraint, the iteration goes on where it is within tol;
     otherwise the status says which stationary point it is (``local_minimum`` on the
     constraints' boundary, with the binding constraints, or ``stalled``), and stays
