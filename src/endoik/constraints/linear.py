@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from endoik.constraints.base import Array, Rows
+from endoik.constraints.base import Array
 from endoik.constraints.bound import BoundConstraints
 from endoik.constraints.control_bounds import ControlRows
 from endoik.constraints.joint_limits import StaticJoints
@@ -176,24 +176,6 @@ class LinearRows:
             sense[:nw] = mu > 0.0
             nw = n_new
         return QP_FAILED, dc0, none, none
-
-    def near(self, gap: float, limit: int = 4000) -> Rows:
-        """The rows within ``gap`` of their bound at the ``c`` last evaluated (at most
-        ``limit``), with their gradients, as :class:`~endoik.constraints.Rows`."""
-        from endoik.kernels.qp import gradient, near
-
-        if not self.exact and self._at is not None:
-            self.evaluate(self._at)
-        rk = np.empty(limit, np.int64)
-        rj = np.empty(limit, np.int64)
-        cnt = int(near(self.pack, self.G, gap, rk, rj))
-        rk, rj = rk[:cnt], rj[:cnt]
-        s = self.bc.problem.s
-        grads = np.zeros((cnt, s))
-        for q in range(cnt):
-            gradient(self.pack, rk[q], rj[q], self.b, s, grads[q])
-        return Rows(self.G[rk, rj].copy(), grads, self.Mg[rk, rj].copy(), rk,
-                    self.times(rk, rj))
 
     def times(self, k: NDArray[np.int64], j: NDArray[np.int64]) -> Array:
         """The time of each row (component ``k``, sample ``j``; NaN for a static joint)."""

@@ -389,23 +389,6 @@ def free_step(J, e, h, kappa, M, Minv, inverse):
 
 
 @njit(cache=True)
-def near(D, G, gap, rk, rj):
-    """The samples whose value ``G`` is above ``-gap``, with a gradient, into ``rk``, ``rj``
-    (component, sample); returns their number (at most ``rk.size``)."""
-    n_k = _sizes(D)
-    wn = _row_norms(D[5])
-    cnt = 0
-    for k in range(n_k.size):
-        for j in range(n_k[k]):
-            if G[k, j] > -gap and _norm_at(D, k, j, wn) > 0.0 and cnt < rk.size:
-                rk[cnt] = k
-                rj[cnt] = j
-                cnt += 1
-    return cnt
-
-
-
-@njit(cache=True)
 def deviations(T, size):
     """Per block of ``size`` consecutive samples of the table ``T`` (b, samples): its centre
     sample and ``max |T[l, j] - T[l, centre]|`` over the block (b, blocks), so that

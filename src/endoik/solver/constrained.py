@@ -159,12 +159,12 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
         if plain is not None:
             return plain
         fast = linear_run(problem, cons, settings, st, yd, c_start) if lr is not None else None
-        if fast is not None and fast.status == Status.CONVERGED:  # the compiled path
+        if fast is not None:  # the compiled path: a verified converged result
             return _result(fast, settings, c_start,  # type: ignore[arg-type]
                            (time.perf_counter() - t_start, compile_s),
                            (fast.delta, fast.refinements), None)
-        # a local minimum there: the iteration below decides from the same start, where the
-        # stop is settled as every other (SLSQP to the minimum, or from the same start)
+        # any other stop: the iteration below decides from the same start, where the stop
+        # is settled as every other (SLSQP to the minimum, or from the same start)
     run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
     _settle(run)

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from endoik.constraints import Rows
 from endoik.constraints.linear import LinearRows, linear_rows
-from endoik.solver.constrained_step import ACTIVE_TOL, StepOptions, kkt_direction
+from endoik.solver.constrained_step import StepOptions
 from endoik.solver.options import divergence_bound
 from endoik.solver.result import Settings
 from endoik.solver.verify import Grid, discretisation_error, next_grid
@@ -156,9 +156,6 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
             return None
         if not settings.verify:
             return run
-        if run.status != Status.CONVERGED:  # a local minimum: its estimate, no refinement
-            run.delta = discretisation_error(problem, run.c, yd)
-            return run
         err = float(np.linalg.norm(run.y - yd_task))
         delta = discretisation_error(problem, run.c, yd)
         verdict = next_grid(Grid(problem, run.c, yd, err, delta, st.tol, run.refinements,
@@ -207,31 +204,9 @@ def _iterate(run: LinearRun, lr: LinearRows, tol: float, t0: float) -> bool:
             return False
         if len(hist) > st.window and \
                 hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300):
-            return _boundary(run, lr, e, err)
-        if not _advance(run, lr, e, err):  # below h_min: decided only at a boundary KKT point
-            return run.hk < st.h_min and _boundary(run, lr, e, err, underflow=True)
-
-
-def _boundary(run: LinearRun, lr: LinearRows, e: Array, err: float, *,
-              underflow: bool = False) -> bool:
-    """A stall: at a KKT point of ``||e||^2`` on the constraints' boundary (positive
-    multipliers, :func:`~endoik.solver.constrained_step.kkt_direction`) the status
-    ``local_minimum``, as the general path gives it; elsewhere False (the general path, which
-    may move on from there, decides)."""
-    kind, _ = kkt_direction(run.J, e, lr.near(ACTIVE_TOL))
-    if kind != "boundary":
-        return False
-    run.status = Status.LOCAL_MINIMUM
-    if underflow:  # as the general path words a step below h_min there
-        run.why = (f": no step lowers ||e|| = {err:.3g} within the "
-                   "constraints, at a KKT point of ||e||^2 on their "
-                   "boundary (positive multipliers), from this start")
-        return True
-    run.why = (f": ||e|| = {err:.3g} stopped decreasing above tol = "
-               f"{run.st.tol:g} at a KKT point of ||e||^2 on the constraints' "
-               "boundary (positive multipliers: every feasible direction "
-               "that would lower ||e|| is blocked), from this start")
-    return True
+            return False  # a stall: the general path decides and settles it
+        if not _advance(run, lr, e, err):  # no step: the general path decides
+            return False
 
 
 def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
