@@ -1,10 +1,12 @@
 """The motion (1) integrated with error control: Dormand and Prince's embedded pair 8(5,3).
 
-This file is a template, like :mod:`endoik.kernels.engine`:
-:func:`endoik.kernels.source.verify_source` writes it after a model's ``model_stage`` and
-``model_out`` (printed with ``b`` known only at run time) and the basis functions
-``basis_functions(t, phi)`` of a basis made from SymPy expressions, so that Numba compiles one
-integrator per model (and per such basis). It never reads the RK4 grid: the controls
+This module is the integrator, the same for every model: :mod:`endoik.kernels.verify_ode`
+loads its text as one generated module (so that Numba's cache of it is signed like a model's)
+and compiles it once. A model's part is three small compiled functions of its own module
+(:func:`endoik.kernels.verify_ode.model_source`), passed in as first-class functions of the
+types :data:`STAGE`, :data:`OUTPUT` and :data:`BASIS`: ``stage`` (``G(q) u`` and
+``A = df/dq``), ``output`` (``k(q(T), x)`` and ``dk/dq``) and ``basis`` (the functions of a
+basis made from SymPy expressions). The integrator never reads the RK4 grid: the controls
 ``u(t) = P(t) lambda`` are evaluated at the integrator's own stage times, from the basis's
 closed form (Fourier, Legendre, rest-to-rest) or its printed functions; the horizon is
 integrated interval after interval of the basis's ``edges``, so that no step straddles a jump
@@ -22,16 +24,28 @@ Along the integration a bound of the global error of the posture is carried,
 largest logarithmic max-norm of ``A = df/dq`` at the step's stages (the linearised flow of one
 step grows a difference by at most ``exp(h mu)``).
 
-``dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, tols, out)``
-writes, per row ``c`` of ``C``, ``q(T)`` (n), ``y = k(q(T), x)`` (r), ``dk/dq`` at ``q(T)``
-(r n, row-major), the bound ``B``, the accepted steps and a code (0: reached T; 1: a value not
-finite; 2: the step fell below the spacing of times or the steps ran out).
+``dopri_motion(stage, output, basis_fn, C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c,
+tab_e5, tols, out)`` writes, per row ``c`` of ``C``, ``q(T)`` (n), ``y = k(q(T), x)`` (r),
+``dk/dq`` at ``q(T)`` (r n, row-major), the bound ``B``, the accepted steps and a code (0:
+reached T; 1: a value not finite; 2: the step fell below the spacing of times or the steps
+ran out).
 """
 
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+
+_V = types.float64[::1]
+_M = types.float64[:, ::1]
+_I = types.int64
+#: ``stage(q, u, eye, tab, b, prm, dk, n, f)``: ``f = G(q) u`` (n,) and ``dk = A`` (n, n).
+STAGE = types.FunctionType(types.void(_V, _V, _M, _M, _I, _V, _M, _I, _V))
+#: ``output(q, x, S, prm, mb, y, J)``: ``y = k(q, x)`` (r,), ``J = [C S, D]`` (r, mb + p).
+OUTPUT = types.FunctionType(types.void(_V, _V, _M, _V, _I, _V, _M))
+#: ``basis(t, phi)``: the printed basis functions' values into ``phi`` (b,).
+BASIS = types.FunctionType(types.void(types.float64, _V))
+_MOTION = types.void(STAGE, OUTPUT, BASIS, _M, _V, _V, _I, _I, _V, _V, _M, _V, _V, _V, _V, _M)
 
 #: The basis kinds of ``basis[0]`` (see :data:`endoik.problem.basis.KINDS`).
 BASIS_FOURIER = 0
@@ -52,14 +66,13 @@ DOPRI_MAX_STEPS = 200_000
 
 @njit(cache=True)
 def basis_at(kind, order, T, t, phi):
-    """The basis values ``phi_j(t)`` (b,) of the closed-form kinds into ``phi`` (a basis of
-    SymPy expressions through its printed ``basis_functions``).
+    """The basis values ``phi_j(t)`` (b,) of the closed-form kinds into ``phi``.
 
     Parameters
     ----------
     kind : int
         One of the ``BASIS_*`` codes (not :data:`BASIS_PIECEWISE`, whose values are its
-        pieces' indicators).
+        pieces' indicators, nor :data:`BASIS_FUNCTIONS`, whose are the model module's).
     order : int
         The basis's order (harmonics, degree, functions).
     T : float
@@ -88,12 +101,10 @@ def basis_at(kind, order, T, t, phi):
     elif kind == BASIS_REST_SMOOTH:
         for k in range(1, order + 1):
             phi[k - 1] = 1.0 - math.cos(2 * k * math.pi * (t / T))
-    elif kind == BASIS_FUNCTIONS:
-        basis_functions(t, phi)  # noqa: F821 (printed before this template)
 
 
 @njit(cache=True)
-def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out, psi, dpsi):
+def _dopri_field(stage, basis_fn, q, n, t, lam, m, b, basis, piece, prm, ws, out, psi, dpsi):
     """``f = G(q) u(t)`` into ``out`` (n,) and ``-psi A`` into ``dpsi`` (n, n), ``A = df/dq``
     (in ``ws[4]``): the derivatives of the posture and of the inverse propagator."""
     phi, u, tabz, eye, dk = ws[0, 0], ws[1, 0], ws[2], ws[3], ws[4]
@@ -102,6 +113,8 @@ def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out, psi, dpsi):
         for j in range(b):
             phi[j] = 0.0
         phi[piece] = 1.0
+    elif kind == BASIS_FUNCTIONS:
+        basis_fn(t, phi)
     else:
         basis_at(kind, int(basis[1]), basis[2], t, phi)
     for i in range(m):
@@ -109,8 +122,7 @@ def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out, psi, dpsi):
         for j in range(b):
             acc += lam[i * b + j] * phi[j]
         u[i] = acc
-    f = model_stage(q, eye, u, tabz, 0, b, prm, dk, 0, n)  # noqa: F821 (the model's)
-    _vec_store(f, out)  # noqa: F821 (the model's)
+    stage(q, u, eye, tabz, b, prm, dk, n, out)
     for i in range(n):
         for j in range(n):
             acc = 0.0
@@ -120,8 +132,8 @@ def _dopri_field(q, n, t, lam, m, b, basis, piece, prm, ws, out, psi, dpsi):
 
 
 @njit(cache=True)
-def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, tab_e5, tols,
-                 ws, K, psi, dpsi, v, v2):
+def _dopri_piece(stage, basis_fn, y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b,
+                 tab_c, tab_e5, tols, ws, K, psi, dpsi, v, v2):
     """Integrate ``y`` (n,) and the inverse propagator ``psi`` (n, n) in place from ``t0`` to
     ``t1``, adding to ``v`` (n,) the local error estimates carried back to ``t = 0``,
     ``|psi| |l|``, and to ``v2`` the squares of the steps' rounding carried back,
@@ -136,7 +148,8 @@ def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, t
     h = (t1 - t0) / 16.0
     steps = 0
     tries = 0
-    _dopri_field(y, n, t, lam, m, b, basis, piece, prm, ws, K[0], psi, dpsi[0])
+    _dopri_field(stage, basis_fn, y, n, t, lam, m, b, basis, piece, prm, ws, K[0], psi,
+                 dpsi[0])
     while t < t1:
         tries += 1
         if tries > DOPRI_MAX_STEPS:
@@ -162,8 +175,8 @@ def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, t
                     yn[i] = ys[i]
                     for a in range(n):
                         psin[i, a] = psis[i, a]
-            _dopri_field(ys, n, t + (h if s == S else tab_c[s] * h), lam, m, b, basis, piece,
-                         prm, ws, K[s], psis, dpsi[s])
+            _dopri_field(stage, basis_fn, ys, n, t + (h if s == S else tab_c[s] * h), lam, m,
+                         b, basis, piece, prm, ws, K[s], psis, dpsi[s])
         e5n = 0.0
         for i in range(n):
             a5 = 0.0
@@ -201,13 +214,17 @@ def _dopri_piece(y, t0, t1, lam, m, b, basis, piece, prm, tab_a, tab_b, tab_c, t
     return steps, DOPRI_REACHED
 
 
-@njit(cache=True)
-def dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, tols, out):
+@njit(signature_or_function=_MOTION, cache=True)
+def dopri_motion(stage, output, basis_fn, C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c,
+                 tab_e5, tols, out):
     """Every row of ``C`` (P, s) integrated from ``q0`` over ``[0, T]``, interval after
     interval of ``edges`` (the pieces of a piecewise-constant basis, the kinks of others).
 
     Parameters
     ----------
+    stage, output, basis_fn : function
+        The model's compiled functions of the types :data:`STAGE`, :data:`OUTPUT` and
+        :data:`BASIS`.
     C : ndarray, shape (P, s)
         The configurations ``(lambda, x)``.
     q0, prm : ndarray
@@ -242,9 +259,10 @@ def dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, to
     y = np.empty(n)
     yk = np.empty(r)
     J = np.zeros((r, n + C.shape[1] - m * b))
+    x = np.empty(C.shape[1] - m * b)
     for row in range(C.shape[0]):
         lam = C[row, : m * b]
-        x = C[row, m * b:]
+        x[:] = C[row, m * b:]
         y[:] = q0
         psi[:, :] = 0.0
         for i in range(n):
@@ -254,12 +272,12 @@ def dopri_motion(C, q0, prm, m, b, basis, edges, tab_a, tab_b, tab_c, tab_e5, to
         steps, code = 0, DOPRI_REACHED
         for piece in range(pieces):
             done, code = _dopri_piece(
-                y, edges[piece], edges[piece + 1], lam, m, b, basis, piece, prm,
+                stage, basis_fn, y, edges[piece], edges[piece + 1], lam, m, b, basis, piece, prm,
                 tab_a, tab_b, tab_c, tab_e5, tols, ws, K, psi, dpsi, v, v2)
             steps += done
             if code != DOPRI_REACHED:
                 break
-        model_out(y, x, ws[3], prm, n, yk, J)  # noqa: F821 (the model's)
+        output(y, x, ws[3], prm, n, yk, J)
         o = 0
         out[row, o:o + n] = y
         o += n

@@ -41,12 +41,11 @@ else:
 
 __all__ = ["BLOCK_ABOVE", "BLOCK_BYTES", "arm_size", "block_columns", "engine_source",
            "kernel_source", "numpy_errors", "output_functions", "posture_functions", "sizes_source",
-           "slp_vectorised", "stage_functions", "template_digest", "verify_source"]
+           "slp_vectorised", "stage_functions", "template_digest"]
 
 _ENGINE = Path(__file__).with_name("engine.py")
 _TASKS = Path(__file__).with_name("task_engine.py")
 _CHAIN = Path(__file__).with_name("chain.py")
-_DOPRI = Path(__file__).with_name("dopri.py")
 #: Files whose text the generated source depends on beyond the model's expressions: this
 #: module (the printer, CSE, the layout), the engine templates, the model (which derives
 #: ``f``, ``A``, ``C``, ``D``) and the inliner (which writes the helpers into their callers);
@@ -463,38 +462,3 @@ def template_digest() -> str:
         h.update(declared.encode())
         _TEMPLATE_DIGEST, _DECLARED = h.hexdigest(), declared
     return _TEMPLATE_DIGEST
-
-
-def verify_source(model: Model, functions: tuple[sp.Expr, ...] = ()) -> str:
-    """Source of the module of the error-controlled integration of :mod:`endoik.kernels.dopri`
-    for ``model``: ``model_stage`` and ``model_out`` with ``b`` known at run time, the basis
-    functions ``basis_functions(t, phi)`` (``phi[j] = functions[j]``, printed by the model's
-    printer; empty for a basis of closed form) and the integrator.
-
-    Parameters
-    ----------
-    model : Model
-        The model whose ``f``, ``A``, ``k`` and ``C`` are printed.
-    functions : tuple of sympy.Expr
-        The basis functions of ``t`` (a real symbol named ``t``), or none.
-
-    Returns
-    -------
-    str
-        The module's text, its small helpers written into their callers.
-    """
-    printer = _printer()
-    phis = [f"phi[{j}] = {printer.doprint(sp.sympify(f))}" for j, f in enumerate(functions)]
-    helpers = (_emit("_max", "a, b", "max(a, b) as Numba computes it.",
-                     ["return b if b > a else a"])
-               + "\n" + _emit("_min", "a, b", "min(a, b) as Numba computes it.",
-                              ["return b if b < a else a"]))
-    parts = [f"# endoik error-controlled integration for model {model.name!r}: n={model.n} "
-             f"m={model.m} p={model.p} r={model.r}, {len(functions)} printed basis functions",
-             "import math", "", "import numpy as np", "from numba import njit", "", helpers,
-             stage_functions(model, None),
-             _CHAIN.read_text() if getattr(model, "kinematics", None) is not None else "",
-             output_functions(model, None),
-             _emit("basis_functions", "t, phi", "The basis functions phi_j(t) into phi (b,).",
-                   phis), _DOPRI.read_text()]
-    return expand("\n".join(parts))

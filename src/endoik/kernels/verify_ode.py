@@ -1,10 +1,11 @@
-"""The error-controlled integration of a problem's motion: its module, its arguments, its call.
+"""The error-controlled integration of a problem's motion: its modules, its arguments, its call.
 
 The compiled integrator is :mod:`endoik.kernels.dopri` (Dormand and Prince's pair 8(5,3),
-SciPy's DOP853 tableau), generated for the model by
-:func:`endoik.kernels.source.verify_source` and loaded by
-:func:`endoik.kernels.codegen.load_generated`: one module per model, and per basis made from
-SymPy expressions (whose functions are printed into it).
+SciPy's DOP853 tableau), one module for every model, compiled once (:func:`integrator`). A
+model's part is a small module of its own, printed by :func:`model_source` and loaded by
+:func:`endoik.kernels.codegen.load_generated`: one per model, and per basis made from SymPy
+expressions (whose functions are printed into it). The integrator calls its three functions
+as first-class functions, so that a new model compiles only them.
 """
 
 from __future__ import annotations
@@ -22,16 +23,24 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik._lazy import deferred
 from endoik.errors import ModelError
 from endoik.kernels.adapter import compiled
 from endoik.kernels.cache import read_record, record_stem, write_record
 from endoik.kernels.codegen import load_generated, sympy_version
-from endoik.kernels.source import template_digest, verify_source
+from endoik.kernels.inline import expand
+from endoik.kernels.printing import code_printer, emit_function
+from endoik.kernels.source import output_functions, stage_functions, template_digest
 
 if TYPE_CHECKING:
-    from endoik.problem.problem import Problem
+    import sympy as sp
 
-__all__ = ["Integrated", "integrate", "verify_module"]
+    from endoik.problem.model import Model
+    from endoik.problem.problem import Problem
+else:
+    sp = deferred("sympy")
+
+__all__ = ["Integrated", "integrate", "integrator", "model_source", "verify_module"]
 
 Array = NDArray[np.float64]
 
@@ -41,7 +50,38 @@ _KIND_CODES = {"fourier": 0, "legendre": 1, "rest": 2, "rest-smooth": 3, "piecew
 _MODULES: dict[tuple[Any, ...], ModuleType] = {}
 _LOCK = threading.Lock()
 _TEMPLATE = Path(__file__).with_name("dopri.py")
+_CHAIN = Path(__file__).with_name("chain.py")
 _DIGEST: str | None = None
+_CORE: list[ModuleType] = []
+
+#: The model module's entry points, of the types of :mod:`endoik.kernels.dopri` (``STAGE``,
+#: ``OUTPUT``, ``BASIS``), calling the printed ``model_stage``, ``model_out`` and
+#: ``basis_functions``.
+_ENTRIES = '''
+from numba import types
+
+_V = types.float64[::1]
+_M = types.float64[:, ::1]
+_I = types.int64
+
+
+@njit(signature_or_function=types.void(_V, _V, _M, _M, _I, _V, _M, _I, _V), cache=True)
+def dopri_stage(q, u, eye, tab, b, prm, dk, n, f):
+    """f = G(q) u (n,) and dk = A = df/dq (n, n): the stage with dq = eye and tab = 0."""
+    _vec_store(model_stage(q, eye, u, tab, 0, b, prm, dk, 0, n), f)
+
+
+@njit(signature_or_function=types.void(_V, _V, _M, _V, _I, _V, _M), cache=True)
+def dopri_output(q, x, S, prm, mb, y, J):
+    """y = k(q, x) (r,) and J = [C S, D] (r, mb + p)."""
+    model_out(q, x, S, prm, mb, y, J)
+
+
+@njit(signature_or_function=types.void(types.float64, _V), cache=True)
+def dopri_basis(t, phi):
+    """The printed basis functions phi_j(t) into phi (b,)."""
+    basis_functions(t, phi)
+'''
 
 
 @functools.cache
@@ -56,12 +96,69 @@ def _tableau() -> tuple[Array, ...]:
 
 
 def _digest() -> str:
-    """SHA-256 of the integrator's template (the rest of the text is in
-    :func:`endoik.kernels.source.template_digest`)."""
+    """SHA-256 of the integrator's module and of this one, which prints the model's part (the
+    rest of the text is in :func:`endoik.kernels.source.template_digest`)."""
     global _DIGEST
     if _DIGEST is None:
-        _DIGEST = hashlib.sha256(_TEMPLATE.read_bytes()).hexdigest()
+        _DIGEST = hashlib.sha256(_TEMPLATE.read_bytes()
+                                 + Path(__file__).read_bytes()).hexdigest()
     return _DIGEST
+
+
+def integrator() -> ModuleType:
+    """The compiled integrator of :mod:`endoik.kernels.dopri`, the same for every model:
+    loaded from its text as a generated module (Numba's cache of it signed as a model's).
+
+    Returns
+    -------
+    ModuleType
+        The module holding ``dopri_motion``.
+    """
+    with _LOCK:
+        if _CORE:
+            return _CORE[0]
+    key = {"kind": "dopri", "dopri": _digest(), "numba": numba.__version__,
+           "python": sys.version}
+    module = load_generated(key, _TEMPLATE.read_text)
+    with _LOCK:
+        _CORE[:] = [module]
+    return module
+
+
+def model_source(model: Model, functions: tuple[sp.Expr, ...] = ()) -> str:
+    """Source of ``model``'s part of the error-controlled integration: ``model_stage`` and
+    ``model_out`` printed with ``b`` known at run time, the basis functions
+    ``basis_functions(t, phi)`` (``phi[j] = functions[j]``, printed by the model's printer;
+    empty for a basis of closed form) and the entry points ``dopri_stage``, ``dopri_output``
+    and ``dopri_basis`` that :func:`integrator`'s ``dopri_motion`` calls.
+
+    Parameters
+    ----------
+    model : Model
+        The model whose ``f``, ``A``, ``k`` and ``C`` are printed.
+    functions : tuple of sympy.Expr
+        The basis functions of ``t`` (a real symbol named ``t``), or none.
+
+    Returns
+    -------
+    str
+        The module's text, its small helpers written into their callers.
+    """
+    printer = code_printer()
+    phis = [f"phi[{j}] = {printer.doprint(sp.sympify(f))}" for j, f in enumerate(functions)]
+    helpers = (emit_function("_max", "a, b", "max(a, b) as Numba computes it.",
+                             ["return b if b > a else a"])
+               + "\n" + emit_function("_min", "a, b", "min(a, b) as Numba computes it.",
+                                      ["return b if b < a else a"]))
+    parts = [f"# endoik error-controlled integration for model {model.name!r}: n={model.n} "
+             f"m={model.m} p={model.p} r={model.r}, {len(functions)} printed basis functions",
+             "import math", "", "import numpy as np", "from numba import njit", "", helpers,
+             stage_functions(model, None),
+             _CHAIN.read_text() if getattr(model, "kinematics", None) is not None else "",
+             output_functions(model, None),
+             emit_function("basis_functions", "t, phi",
+                           "The basis functions phi_j(t) into phi (b,).", phis), _ENTRIES]
+    return expand("\n".join(parts))
 
 
 def _versions() -> dict[str, Any]:
@@ -81,7 +178,7 @@ def verify_module(problem: Problem) -> ModuleType:
     Returns
     -------
     ModuleType
-        The compiled module holding ``dopri_motion``.
+        The compiled module holding ``dopri_stage``, ``dopri_output`` and ``dopri_basis``.
     """
     basis = problem.basis
     texts = tuple(basis.function_texts) if basis is not None and basis.kind == "functions" \
@@ -98,7 +195,7 @@ def verify_module(problem: Problem) -> ModuleType:
 
         def generate() -> str:
             functions = tuple(basis.functions) if texts and basis is not None else ()
-            return verify_source(model, functions)
+            return model_source(model, functions)
 
         module = load_generated(key, generate)
         with _LOCK:
@@ -199,11 +296,14 @@ def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
     kind = _KIND_CODES[basis.kind]
     spec = np.array([kind, basis.order if kind != 5 else basis.size, basis.T])
     out = np.empty((C.shape[0], n + r + r * n + n + n * n + 2))
-    kernel = verify_module(problem).dopri_motion
+    part = verify_module(problem)
+    kernel = integrator().dopri_motion
     if getattr(kernel, "overloads", None):
         kernel = compiled(kernel)  # the one signature: no matching of the arguments' types
-    args = (np.ascontiguousarray(C, dtype=np.float64), np.asarray(problem.q0, dtype=np.float64),
-            np.asarray(problem.prm, dtype=np.float64), m, b, spec,
+    args = (part.dopri_stage, part.dopri_output, part.dopri_basis,
+            np.ascontiguousarray(C, dtype=np.float64),
+            np.ascontiguousarray(problem.q0, dtype=np.float64),
+            np.ascontiguousarray(problem.prm, dtype=np.float64), m, b, spec,
             _edges(basis), *_tableau(),
             np.array([tol, tol, float(basis.T)]), out)
     kernel(*args)
