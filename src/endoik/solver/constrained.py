@@ -175,19 +175,33 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
                    (delta, refinements), objective)
 
 
+#: The step radius whose rows :func:`_component_rows` gives SLSQP: every row violated or
+#: within reach of a step of this norm (in c) is exact; a component with none is reported
+#: as satisfied (-1, no gradient). SLSQP evaluates the rows again at each point it tries, so
+#: a far row it comes near is seen there; its result is checked on the whole motion anyway.
+SETTLE_RADIUS = 0.1
+
+
 def _component_rows(bc: Any) -> Any:
     """``rows(c) -> (g, G)``: per constraint component its largest row and that row's
     gradient (a vector of fixed length, as SLSQP needs; -1 and no gradient for a component
-    with no row near)."""
+    with no row within reach of a step of norm :data:`SETTLE_RADIUS`), computed once per
+    point (SLSQP asks for the values and the gradients at the same point apart)."""
+    last: list[Any] = [None, None]
 
     def rows(x: Array) -> tuple[Array, Array]:
-        at = bc.rows(np.asarray(x, dtype=np.float64), 1e12)
+        x = np.asarray(x, dtype=np.float64)
+        key = x.tobytes()
+        if last[0] == key:
+            return last[1]
+        at = bc.rows(x, SETTLE_RADIUS)
         g, G = np.full(len(bc.labels), -1.0), np.zeros((len(bc.labels), x.shape[0]))
         for k in range(len(bc.labels)):
             mine = np.nonzero(at.comp == k)[0]
             if mine.size:
                 j = mine[int(np.argmax(at.g[mine]))]
                 g[k], G[k] = at.g[j], at.G[j]
+        last[:] = [key, (g, G)]
         return g, G
 
     return rows
