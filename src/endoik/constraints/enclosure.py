@@ -152,7 +152,15 @@ class Enclosure:
         for sym, e in subs:
             self._subs.append((sym, self._compile(e, known)))
             known.add(sym)
-        self._outs = [self._compile(e, known) for e in reduced]
+        # outputs without a variable are the same on every box: enclosed (and widened) once
+        self._varying = [i for i, e in enumerate(reduced) if e.free_symbols]
+        nodes = [self._compile(e, known) for e in reduced]
+        self._outs = [nodes[i] for i in self._varying]
+        const = [i for i in range(self.size) if i not in set(self._varying)]
+        ends = [nodes[i]({}) for i in const]
+        self._const = (np.array(const, dtype=np.int64), *_widened(
+            np.array([float(a) for a, _ in ends], dtype=np.float64),
+            np.array([float(b) for _, b in ends], dtype=np.float64)))
 
     def _compile(self, e: Any, known: set[Any]) -> Node:
         if e.is_Number or e in (sp.pi, sp.E):
@@ -202,17 +210,27 @@ class Enclosure:
             env[sym] = f(env)
         out_lo = np.empty((K, self.size))
         out_hi = np.empty((K, self.size))
-        for i, f in enumerate(self._outs):
-            a, b = f(env)
-            out_lo[:, i] = np.broadcast_to(np.asarray(a, dtype=np.float64), (K,))
-            out_hi[:, i] = np.broadcast_to(np.asarray(b, dtype=np.float64), (K,))
-        with np.errstate(invalid="ignore"):
-            out_lo = np.where(np.isnan(out_lo), -np.inf,
-                              out_lo - ROUNDING * (1.0 + np.abs(out_lo)))
-            out_hi = np.where(np.isnan(out_hi), np.inf, out_hi + ROUNDING * (1.0 + np.abs(out_hi)))
+        cols, c_lo, c_hi = self._const
+        out_lo[:, cols] = c_lo[None, :]
+        out_hi[:, cols] = c_hi[None, :]
+        if self._varying:
+            v_lo = np.empty((K, len(self._varying)))
+            v_hi = np.empty_like(v_lo)
+            for i, f in enumerate(self._outs):
+                a, b = f(env)
+                v_lo[:, i] = np.broadcast_to(np.asarray(a, dtype=np.float64), (K,))
+                v_hi[:, i] = np.broadcast_to(np.asarray(b, dtype=np.float64), (K,))
+            out_lo[:, self._varying], out_hi[:, self._varying] = _widened(v_lo, v_hi)
         return out_lo, out_hi
 
     def magnitude(self, lo: Array, hi: Array) -> Array:
         """``max |expr|`` over each box (K, len(exprs)), a bound."""
         a, b = self(lo, hi)
         return np.maximum(np.abs(a), np.abs(b))
+
+
+def _widened(lo: Array, hi: Array) -> tuple[Array, Array]:
+    """``[lo, hi]`` widened outwards by :data:`ROUNDING` relative (NaN: unbounded)."""
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isnan(lo), -np.inf, lo - ROUNDING * (1.0 + np.abs(lo))), \
+            np.where(np.isnan(hi), np.inf, hi + ROUNDING * (1.0 + np.abs(hi)))

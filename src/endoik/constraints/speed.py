@@ -392,19 +392,29 @@ class Speed:
         max|u_m|``, and within ``w_e . u_e +- (sum_m |w_e,m| max|u_m(t) - u_m(e)| + sum_m
         width(G_im) max|u_m|)`` from either end ``e``, ``width`` that of ``G``'s enclosure
         over the interval's box (a bound on how far ``w`` moves there)."""
+        lo, hi = self.states_slopes(r, np.array([index]), w[:, None, :], lam)
+        return lo[:, 0], hi[:, 0]
+
+    def states_slopes(self, r: Rates, index: NDArray[np.int64], w: Array, lam: Array
+                      ) -> tuple[Array, Array]:
+        """:meth:`state_slopes` of K states at once: ``index`` (K,) the postures, ``w``
+        (N+1, K, m) each ``sign G_index(q)`` at the samples; bounds (N, K)."""
+        K = index.size
         if w.shape[0] < 2:
-            return np.zeros(0), np.zeros(0)
+            return np.zeros((0, K)), np.zeros((0, K))
         L = lam.reshape(self.m, self.b)
         u = self.P @ L.T
         D = self.Dphi @ np.abs(L).T
+        gabs = np.maximum(np.abs(r.glo[:, index]), np.abs(r.ghi[:, index]))  # (N, K, m)
         with np.errstate(invalid="ignore"):
-            simple = np.einsum("km,km->k", r.gabs[:, index], r.umax)
-            drift = np.einsum("km,km->k", r.ghi[:, index] - r.glo[:, index], r.umax)
+            simple = np.einsum("kim,km->ki", gabs, r.umax)
+            drift = np.einsum("kim,km->ki", r.ghi[:, index] - r.glo[:, index], r.umax)
         simple = np.where(np.isnan(simple), np.inf, simple)
         drift = np.where(np.isnan(drift), np.inf, drift)
-        wu = np.einsum("jm,jm->j", w, u)
-        Va = np.einsum("km,km->k", np.abs(w[:-1]), D) + drift
-        Vb = np.einsum("km,km->k", np.abs(w[1:]), D) + drift
+        wu = np.einsum("jim,jm->ji", w, u)
+        aw = np.abs(w)
+        Va = np.einsum("kim,km->ki", aw[:-1], D) + drift
+        Vb = np.einsum("kim,km->ki", aw[1:], D) + drift
         lo = np.maximum(-simple, np.maximum(wu[:-1] - Va, wu[1:] - Vb))
         hi = np.minimum(simple, np.minimum(wu[:-1] + Va, wu[1:] + Vb))
         return lo, hi

@@ -67,20 +67,46 @@ class MotionFunctions(Family):
 
     def _eval(self, mo: Motion) -> list[tuple[Array, Array, Array, tuple[Array, Array]]]:
         """Per item ``(phi, dphi/dq, dphi/dx, (lo, hi))``, the bounds on ``dphi/dt`` per
-        interval (:meth:`Speed.slopes`)."""
+        interval (:meth:`Speed.slopes`); the states' bounds all at once."""
         key = ("eval", id(self))
         if key in mo.cache:
             return mo.cache[key]
-        out = []
-        for (_, fn), est in zip(self.items, self.estimated, strict=True):
-            phi, dq, dx = fn(mo.q, mo.x)
-            if self.speed is not None and phi.size > 1 and mo.q.shape[1]:
-                L = self._slopes(mo, fn, est, dq)
-            else:
-                L = (np.zeros(max(phi.size - 1, 0)), np.zeros(max(phi.size - 1, 0)))
-            out.append((phi, dq, dx, L))
+        values = [fn(mo.q, mo.x) for _, fn in self.items]
+        N = mo.q.shape[0]
+        flat = (np.zeros(max(N - 1, 0)), np.zeros(max(N - 1, 0)))
+        slopes: list[tuple[Array, Array]] = [flat] * len(self.items)
+        if self.speed is not None and N > 1 and mo.q.shape[1]:
+            states = [k for k, ((_, fn), est) in enumerate(zip(self.items, self.estimated,
+                                                                strict=True))
+                      if not est and hasattr(fn, "state") and not hasattr(fn, "point")]
+            if states:
+                lo, hi = self._states_slopes(mo, [self.items[k][1].state for k in states])
+                for i, k in enumerate(states):
+                    slopes[k] = (lo[:, i], hi[:, i])
+            for k, ((_, fn), est) in enumerate(zip(self.items, self.estimated, strict=True)):
+                if k not in states:
+                    slopes[k] = self._slopes(mo, fn, est, values[k][1])
+        out = [(*val, L) for val, L in zip(values, slopes, strict=True)]
         mo.cache[key] = out
         return out
+
+    def _gq(self, mo: Motion) -> Array:
+        """``G(q_j)`` at the samples (kept with the motion)."""
+        assert self.speed is not None
+        Gq = mo.cache.get("G")
+        if Gq is None:
+            Gq = mo.cache["G"] = self.speed.G(mo.q)
+        return Gq
+
+    def _states_slopes(self, mo: Motion, states: list[tuple[int, float]]
+                       ) -> tuple[Array, Array]:
+        """The bounds on ``dphi/dt`` (N, K) of K states ``phi = sign q_index + const``
+        (:meth:`Speed.states_slopes`)."""
+        assert self.speed is not None
+        index = np.array([i for i, _ in states], dtype=np.int64)
+        sign = np.array([sg for _, sg in states], dtype=np.float64)
+        w = sign[None, :, None] * self._gq(mo)[:, index, :]
+        return self.speed.states_slopes(self._rates(mo), index, w, mo.lam)
 
     def _slopes(self, mo: Motion, fn: Any, est: bool, dq: Array) -> tuple[Array, Array]:
         """The bounds on ``dphi/dt`` per interval for one item (an estimate where ``est``)."""
@@ -90,10 +116,7 @@ class MotionFunctions(Family):
             rates = self._rates(mo)
             L = speed.point_speed(rates, fn.point, mo.x)
             return -L, L
-        Gq = mo.cache.get("G")
-        if Gq is None:
-            Gq = mo.cache["G"] = speed.G(mo.q)
-        w = np.einsum("ja,jam->jm", dq, Gq)
+        w = np.einsum("ja,jam->jm", dq, self._gq(mo))
         if est:
             return speed.slopes(w, mo.lam)
         index, sign = fn.state
