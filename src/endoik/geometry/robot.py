@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik.errors import ModelError
+from endoik.geometry.poses import Poses
 from endoik.geometry.reach import body_gains
 from endoik.geometry.shapes import Box, Cylinder, Mesh, Shape, Sphere
 
@@ -57,123 +58,6 @@ class RobotBody:
     link: str
     frame: int
     shape: Shape
-
-
-@dataclass
-class Poses:
-    """Bodies' poses at N postures, with what the point Jacobians need.
-
-    Parameters
-    ----------
-    R : ndarray, shape (N, B, 3, 3)
-        The bodies' orientations in the world.
-    p : ndarray, shape (N, B, 3)
-        Their positions.
-    base : ndarray, shape (N, 3), or None
-        The platform's point (None without a platform).
-    axes, origins : ndarray, shape (N, p, 3)
-        The joints' world axes and origins.
-    geometry : RobotGeometry
-        The geometry posed.
-    """
-
-    R: Array
-    p: Array
-    base: Array | None
-    axes: Array
-    origins: Array
-    geometry: RobotGeometry
-    _revolute: NDArray[np.bool_] = field(init=False)
-
-    def __post_init__(self) -> None:
-        self._revolute = np.array([kd != "prismatic" for kd in self.geometry.kinds], dtype=bool)
-
-    def point_jacobian(self, j: int, body: int, w: Array) -> tuple[Array, Array]:
-        """``dp/dz`` (3, nz) of the point at world position ``w`` (3,) fixed to ``body`` at
-        sample ``j``, and the body's angular-velocity Jacobian (3, nz)."""
-        geo = self.geometry
-        k = geo.bodies[body].frame
-        nz = geo.nz
-        Jv = np.zeros((3, nz))
-        Jw = np.zeros((3, nz))
-        o = 0
-        if self.base is not None:
-            Jv[0, 0] = 1.0
-            Jv[1, 1] = 1.0
-            r = w - self.base[j]
-            Jv[0, 2], Jv[1, 2] = -r[1], r[0]
-            Jw[2, 2] = 1.0
-            o = 3
-        if k:
-            a = self.axes[j, :k]
-            r = w[None, :] - self.origins[j, :k]
-            cross = a[:, [1, 2, 0]] * r[:, [2, 0, 1]] - a[:, [2, 0, 1]] * r[:, [1, 2, 0]]
-            rev = self._revolute[:k]
-            Jv[:, o:o + k] = np.where(rev[None, :], cross.T, a.T)
-            Jw[:, o:o + k] = np.where(rev[None, :], a.T, 0.0)
-        return Jv, Jw
-
-    def point_jacobians(self, js: NDArray[np.int64], bodies: NDArray[np.int64],
-                        ws: Array) -> Array:
-        """``dp/dz`` (C, 3, nz) of C points at world positions ``ws`` (C, 3), each fixed to
-        ``bodies[c]`` at sample ``js[c]`` (:meth:`point_jacobian`, many at once)."""
-        geo = self.geometry
-        C = js.size
-        Jv = np.zeros((C, 3, geo.nz))
-        o = 0
-        if self.base is not None:
-            Jv[:, 0, 0] = 1.0
-            Jv[:, 1, 1] = 1.0
-            r = ws - self.base[js]
-            Jv[:, 0, 2], Jv[:, 1, 2] = -r[:, 1], r[:, 0]
-            o = 3
-        p = len(geo.joints)
-        if p:
-            frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)[bodies]
-            a = self.axes[js]  # (C, p, 3)
-            r = ws[:, None, :] - self.origins[js]
-            cross = a[..., [1, 2, 0]] * r[..., [2, 0, 1]] - a[..., [2, 0, 1]] * r[..., [1, 2, 0]]
-            active = np.arange(p)[None, :] < frames[:, None]
-            cols = np.where(self._revolute[None, :, None], cross, a) * active[..., None]
-            Jv[:, :, o:] = cols.transpose(0, 2, 1)
-        return Jv
-
-    def speed_gains(self, Gz: Array) -> Array:
-        """Per sample and body, ``||J_v(c) Gz||_F + r ||J_w Gz||_F`` (N, B): a bound on the
-        speed of any point of the body per unit ``||u||``, with ``c`` and ``r`` the body's
-        bounding sphere; ``Gz`` (N, nz, m) is ``dz/dt`` per unit control."""
-        geo = self.geometry
-        N, B = self.p.shape[:2]
-        out = np.zeros((N, B))
-        centres = self.centres()
-        for b in range(B):
-            k = geo.bodies[b].frame
-            c = centres[:, b]
-            lin = np.zeros((N, 3, Gz.shape[2]))
-            ang = np.zeros((N, 3, Gz.shape[2]))
-            o = 0
-            if self.base is not None:
-                r = c - self.base
-                lin[:, 0] += Gz[:, 0]
-                lin[:, 1] += Gz[:, 1]
-                lin[:, 0] += -r[:, 1, None] * Gz[:, 2]
-                lin[:, 1] += r[:, 0, None] * Gz[:, 2]
-                ang[:, 2] += Gz[:, 2]
-                o = 3
-            for i in range(k):
-                a = self.axes[:, i]
-                if geo.kinds[i] == "prismatic":
-                    lin += a[:, :, None] * Gz[:, None, o + i]
-                else:
-                    lin += np.cross(a, c - self.origins[:, i])[:, :, None] * Gz[:, None, o + i]
-                    ang += a[:, :, None] * Gz[:, None, o + i]
-            out[:, b] = np.sqrt(np.einsum("nij,nij->n", lin, lin)) + geo.radii[b] * np.sqrt(
-                np.einsum("nij,nij->n", ang, ang))
-        return out
-
-    def centres(self) -> Array:
-        """The bodies' bounding-sphere centres in the world (N, B, 3) (from the shapes')."""
-        return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.shape_centres)
 
 
 def _rz(th: Array) -> Array:
