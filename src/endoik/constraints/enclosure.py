@@ -223,6 +223,22 @@ class Enclosure:
             out_lo[:, self._varying], out_hi[:, self._varying] = _widened(v_lo, v_hi)
         return out_lo, out_hi
 
+    def constants(self) -> tuple[NDArray[np.bool_], Array, Array]:
+        """Which outputs have no variable (K,), and their enclosures (the same on every box,
+        as :meth:`__call__` gives them; NaN for the others).
+
+        Returns
+        -------
+        tuple of ndarray
+            The mask and the lower and upper bounds, shape (len(exprs),) each.
+        """
+        cols, c_lo, c_hi = self._const
+        mask = np.zeros(self.size, dtype=bool)
+        mask[cols] = True
+        lo, hi = np.full(self.size, np.nan), np.full(self.size, np.nan)
+        lo[cols], hi[cols] = c_lo, c_hi
+        return mask, lo, hi
+
     def magnitude(self, lo: Array, hi: Array) -> Array:
         """``max |expr|`` over each box (K, len(exprs)), a bound."""
         a, b = self(lo, hi)

@@ -317,6 +317,7 @@ class Speed:
             self._enc: Enclosure | None = Enclosure(list(model.q), list(G)) if self.n else None
         except UnsupportedError:
             self._enc = None
+        self._const: tuple[NDArray[np.bool_], Array, Array] | None = None
 
     @property
     def bounded(self) -> bool:
@@ -395,20 +396,43 @@ class Speed:
         lo, hi = self.states_slopes(r, np.array([index]), w[:, None, :], lam)
         return lo[:, 0], hi[:, 0]
 
-    def states_slopes(self, r: Rates, index: NDArray[np.int64], w: Array, lam: Array
+    def constant_rows(self, index: NDArray[np.int64]) -> tuple[Array, Array] | None:
+        """The enclosures (K, m) of the rows ``index`` of ``G`` where every entry of them is
+        constant (the same on every box of :meth:`rates`), else None."""
+        if self._enc is None:
+            return None
+        if self._const is None:
+            mask, lo, hi = self._enc.constants()
+            shape = (self.n, self.m)
+            self._const = (mask.reshape(shape).all(axis=1), lo.reshape(shape),
+                           hi.reshape(shape))
+        rows, lo, hi = self._const
+        return (lo[index], hi[index]) if bool(np.all(rows[index])) else None
+
+    def states_slopes(self, r: Rates | None, index: NDArray[np.int64], w: Array, lam: Array
                       ) -> tuple[Array, Array]:
         """:meth:`state_slopes` of K states at once: ``index`` (K,) the postures, ``w``
-        (N+1, K, m) each ``sign G_index(q)`` at the samples; bounds (N, K)."""
+        (N+1, K, m) each ``sign G_index(q)`` at the samples; bounds (N, K). ``r`` None where
+        the rows ``index`` of ``G`` are constant (:meth:`constant_rows`): the bounds need
+        only the controls' maxima then."""
         K = index.size
         if w.shape[0] < 2:
             return np.zeros((0, K)), np.zeros((0, K))
         L = lam.reshape(self.m, self.b)
         u = self.P @ L.T
         D = self.Dphi @ np.abs(L).T
-        gabs = np.maximum(np.abs(r.glo[:, index]), np.abs(r.ghi[:, index]))  # (N, K, m)
+        if r is None:
+            const = self.constant_rows(index)
+            assert const is not None
+            N = w.shape[0] - 1
+            glo, ghi = (np.broadcast_to(a[None], (N, K, self.m)) for a in const)
+            umax = self.Phi @ np.abs(L).T
+        else:
+            glo, ghi, umax = r.glo[:, index], r.ghi[:, index], r.umax
+        gabs = np.maximum(np.abs(glo), np.abs(ghi))  # (N, K, m)
         with np.errstate(invalid="ignore"):
-            simple = np.einsum("kim,km->ki", gabs, r.umax)
-            drift = np.einsum("kim,km->ki", r.ghi[:, index] - r.glo[:, index], r.umax)
+            simple = np.einsum("kim,km->ki", gabs, umax)
+            drift = np.einsum("kim,km->ki", ghi - glo, umax)
         simple = np.where(np.isnan(simple), np.inf, simple)
         drift = np.where(np.isnan(drift), np.inf, drift)
         wu = np.einsum("jim,jm->ji", w, u)

@@ -102,11 +102,17 @@ class MotionFunctions(Family):
                        ) -> tuple[Array, Array]:
         """The bounds on ``dphi/dt`` (N, K) of K states ``phi = sign q_index + const``
         (:meth:`Speed.states_slopes`)."""
-        assert self.speed is not None
+        speed = self.speed
+        assert speed is not None
         index = np.array([i for i, _ in states], dtype=np.int64)
         sign = np.array([sg for _, sg in states], dtype=np.float64)
+        if speed.constant_rows(index) is not None:
+            # rows of G that are constant (a driven arm joint): no box of postures needed
+            G0 = speed.G(mo.q[:1])[0, index, :]
+            w = np.broadcast_to(sign[None, :, None] * G0[None], (mo.q.shape[0], *G0.shape))
+            return speed.states_slopes(None, index, w, mo.lam)
         w = sign[None, :, None] * self._gq(mo)[:, index, :]
-        return self.speed.states_slopes(self._rates(mo), index, w, mo.lam)
+        return speed.states_slopes(self._rates(mo), index, w, mo.lam)
 
     def _slopes(self, mo: Motion, fn: Any, est: bool, dq: Array) -> tuple[Array, Array]:
         """The bounds on ``dphi/dt`` per interval for one item (an estimate where ``est``)."""
