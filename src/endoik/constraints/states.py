@@ -137,14 +137,23 @@ class MotionFunctions(Family):
             mo.cache[key] = speed.rates(mo.q, mo.lam)
         return mo.cache[key]
 
-    def _full(self, mo: Motion) -> list[tuple[Array, Array, Array, Array]]:
-        """Per item ``(phi, G, margin, ||G||)`` on the whole check grid, kept with ``mo``."""
+    def _full(self, mo: Motion) -> list[tuple[Array, Any, Array, Array]]:
+        """Per item ``(phi, G, margin, ||G||)`` on the whole check grid, kept with ``mo``;
+        ``G(rows)`` gives the gradients of the rows asked for (a state's are ``sign S_j``
+        rows of the sensitivities, made only for the rows kept)."""
         key = id(self)
         if key in mo.cache:
             return mo.cache[key]
         N = mo.t.size
         out = []
-        for phi, dq, dx, L in self._eval(mo):
+        for (_, fn), (phi, dq, dx, L) in zip(self.items, self._eval(mo), strict=True):
+            margin = np.minimum(self.speed.margin(*L), MARGIN_CAP) if self.speed is not None \
+                and L[0].size else np.zeros(N)
+            if mo.S is not None and self.mb and hasattr(fn, "state") and not np.any(dx):
+                index, sign = fn.state
+                out.append((phi, self._state_gradient(mo, index, sign, dx), margin,
+                            self._sensitivity_norms(mo)[:, index]))
+                continue
             G = np.empty((N, self.s))
             if mo.S is not None and self.mb:
                 # only the postures phi depends on (one for a joint limit): the same sum
@@ -153,18 +162,37 @@ class MotionFunctions(Family):
             else:
                 G[:, :self.mb] = 0.0
             G[:, self.mb:] = dx
-            margin = np.minimum(self.speed.margin(*L), MARGIN_CAP) if self.speed is not None \
-                and L[0].size else np.zeros(N)
-            out.append((phi, G, margin, np.sqrt(np.einsum("jc,jc->j", G, G))))
+            out.append((phi, G.__getitem__, margin, np.sqrt(np.einsum("jc,jc->j", G, G))))
         mo.cache[key] = out
         return out
+
+    def _state_gradient(self, mo: Motion, index: int, sign: float, dx: Array) -> Any:
+        """``G(rows)`` of a state ``sign q_index``: ``[sign S_j[index], dphi/dx]``."""
+        S = mo.S
+        assert S is not None
+
+        def rows(keep: NDArray[np.int64]) -> Array:
+            G = np.empty((keep.size, self.s))
+            G[:, :self.mb] = sign * S[keep, index, :]
+            G[:, self.mb:] = dx[keep]
+            return G
+        return rows
+
+    def _sensitivity_norms(self, mo: Motion) -> Array:
+        """``||S_j[i]||`` (N, n), the norm of every posture's sensitivity row (kept)."""
+        key = ("S norms", id(self))
+        if key not in mo.cache:
+            S = mo.S
+            assert S is not None
+            mo.cache[key] = np.sqrt(np.einsum("jic,jic->ji", S, S))
+        return mo.cache[key]
 
     def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
         parts_g, parts_G, parts_m, parts_c, parts_t = [], [], [], [], []
         for k, (phi, G, margin, norm) in enumerate(self._full(mo)):
             keep = np.nonzero(phi + margin > -radius * norm - 1e-12)[0]
             parts_g.append(phi[keep])
-            parts_G.append(G[keep])
+            parts_G.append(G(keep))
             parts_m.append(margin[keep])
             parts_c.append(np.full(keep.size, comp0 + k))
             parts_t.append(mo.t[keep])
