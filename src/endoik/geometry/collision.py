@@ -283,6 +283,7 @@ class _Collisions(Family):
         self.pa = np.array([p[0] for p in self.pairs], dtype=np.int64)
         self.pb = np.array([p[1] for p in self.pairs], dtype=np.int64)
         self.pself = np.array([p[2] for p in self.pairs], dtype=bool)
+        self.pr = np.where(self.pself, self.pb, 0)  # a self pair's other robot body (else 0)
         stride = con.stride if con.stride is not None else factor
         Nf = factor * problem.steps if problem.n else 0
         self.idx = np.unique(np.append(np.arange(0, Nf + 1, stride), Nf))
@@ -330,10 +331,10 @@ class _Collisions(Family):
         poses = self.bound.evaluate(q, mo.x)
         cen = poses.centres()
         rr = geo.radii
-        other_c = np.where(self.pself[None, :, None], cen[:, self.pb if self.pb.size else 0],
+        other_c = np.where(self.pself[None, :, None], cen[:, self.pr],
                            self.wc[np.where(self.pself, 0, self.pb)][None]) if \
             self.pairs else np.zeros((N, 0, 3))
-        other_r = np.where(self.pself, rr[self.pb] if self.pb.size else 0.0,
+        other_r = np.where(self.pself, rr[self.pr],
                            self.wr[np.where(self.pself, 0, self.pb)]) if self.pairs else \
             np.zeros(0)
         lb = np.linalg.norm(cen[:, self.pa] - other_c, axis=2) - rr[self.pa] - other_r \
@@ -373,7 +374,7 @@ class _Collisions(Family):
             st["mb"][:, self.pself] = 0.0
             st["L"][:, self.pself] = 0.0
             if "K" in st:
-                st["K"][:, self.pself] = 0.0
+                st["K"] = (st["K"][0], st["K"][1] & ~self.pself)
         if mo.S is not None:
             Z = np.zeros((N, len(self.bound.zrows), self.s))
             S = mo.S[self.idx] if self.problem.n else None
@@ -384,27 +385,38 @@ class _Collisions(Family):
                     Z[:, r, self.mb + i] = 1.0
             st["Z"] = Z
             gb = poses.speed_gains(Z)
-            st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pb if
-                                                                        self.pb.size else 0],
+            st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pr],
                                                  0.0)
         mo.cache[key] = st
         return st
 
-    def _speeds(self, q: Array, mo: Motion, poses: Any) -> tuple[Array, Array]:
-        """Per interval and pair the gains (N-1, P, m) and the bound on ``|d'|`` (N-1, P)
-        they give with the controls' maxima: the sum of the two bodies' bounds on their
-        points' speeds (:attr:`BoundGeometry.speeds`)."""
+    def _speeds(self, q: Array, mo: Motion, poses: Any
+                ) -> tuple[tuple[Array, NDArray[np.bool_]], Array]:
+        """Per interval the bodies' gains (N-1, B, m) (with the pairs whose gains count,
+        (P,)) and per interval and pair the bound on ``|d'|`` (N-1, P) they give with the
+        controls' maxima: the sum of the two bodies' bounds on their points' speeds
+        (:attr:`BoundGeometry.speeds`)."""
         assert self.speed is not None
-        P, m = len(self.pairs), self.problem.m
+        P, B, m = len(self.pairs), len(self.geo.bodies), self.problem.m
+        live = np.ones(P, dtype=bool)
         rates = self.speed.rates(q, mo.lam)
         if rates is None:
-            return np.zeros((q.shape[0] - 1, P, m)), np.full((q.shape[0] - 1, P), np.inf)
+            return (np.zeros((q.shape[0] - 1, B, m)), live), \
+                np.full((q.shape[0] - 1, P), np.inf)
         K = self.bound.speeds(self.speed, rates, mo.x, poses)  # (N-1, B, m)
-        Kp = K[:, self.pa] + np.where(self.pself[None, :, None], K[:, self.pb if self.pb.size
-                                                                   else 0], 0.0)
         with np.errstate(invalid="ignore"):
-            L = np.einsum("kpm,km->kp", Kp, rates.umax)
-        return Kp, np.where(np.isnan(L), np.inf, L)
+            Kb = np.einsum("kbm,km->kb", K, rates.umax)
+        Kb = np.where(np.isnan(Kb), np.inf, Kb)
+        L = Kb[:, self.pa] + np.where(self.pself[None, :], Kb[:, self.pr], 0.0)
+        return (K, live), L
+
+    def _pair_gains(self, st: dict[str, Any], i: NDArray[np.int64], ks: NDArray[np.int64]
+                    ) -> Array:
+        """The gains (C, m) of the pairs ``ks`` on the intervals ``i``: the sum of their
+        bodies' (0 for a pair whose distance does not change)."""
+        K, live = st["K"]
+        Kp = K[i, self.pa[ks]] + np.where(self.pself[ks, None], K[i, self.pr[ks]], 0.0)
+        return np.where(live[ks, None], Kp, 0.0)
 
     def _margin_gradient(self, st: dict[str, Any], js: NDArray[np.int64],
                          ks: NDArray[np.int64], lam: Array) -> Array:
@@ -414,7 +426,7 @@ class _Collisions(Family):
         assert self.speed is not None
         m, b = self.problem.m, self.problem.b
         i = st["arg"][js, ks]
-        Kp = st["K"][i, ks]  # (C, m)
+        Kp = self._pair_gains(st, i, ks)  # (C, m)
         sign = np.sign(lam.reshape(m, b))
         out = 0.5 * self.speed.dt[i][:, None, None] * Kp[:, :, None] * \
             self.speed.Phi[i][:, None, :] * sign[None]

@@ -125,8 +125,11 @@ def body_gains(geo: RobotGeometry, zrows: list[tuple[str, int]], bounds: tuple[A
     with np.errstate(invalid="ignore"):
         rate = np.einsum("kjm,km->kj", rows, rates.umax)
         coef, rho = _lever_arms(geo, poses, speed.dt, rate, (coef, rho))
-        per = coef[:, :, :, None] * rows[:, :, None, :]  # (N, p, B, m)
-        K = np.sum(np.where(np.isnan(per), 0.0, per), axis=1)
+        if np.all(np.isfinite(coef)) and np.all(np.isfinite(rows)):
+            K = np.matmul(coef.transpose(0, 2, 1), rows)  # (N, B, m)
+        else:  # an unbounded lever arm or rate: a column that no control moves adds nothing
+            per = coef[:, :, :, None] * rows[:, :, None, :]  # (N, p, B, m)
+            K = np.sum(np.where(np.isnan(per), 0.0, per), axis=1)
         if geo.platform:
             turn = rho[:, :, None] * gabs[:, None, 2, :]
             K = K + speed.row_norms(rates, (0, 1))[:, None, :] + \
