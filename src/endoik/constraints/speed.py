@@ -24,6 +24,7 @@ such a structure (a user's) gets :meth:`Speed.slopes`, an estimate: the model's 
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -57,6 +58,21 @@ SUBSAMPLES = 8
 
 
 def derivative_bounds(basis: Any, order: int, samples: int = 20001) -> Array:
+    """``max_t |phi_j^(order)(t)|`` (order 1 or 2) for each basis function (kept per basis:
+    see :func:`_derivative_bounds`)."""
+    key = (basis.kind, basis.size, float(basis.T), basis.function_texts, order, samples)
+    hit = _DERIVATIVES.get(key)
+    if hit is None:
+        if len(_DERIVATIVES) > 64:
+            _DERIVATIVES.clear()
+        hit = _DERIVATIVES[key] = _derivative_bounds(basis, order, samples)
+    return hit.copy()
+
+
+_DERIVATIVES: dict[tuple[Any, ...], Array] = {}
+
+
+def _derivative_bounds(basis: Any, order: int, samples: int) -> Array:
     """``max_t |phi_j^(order)(t)|`` (order 1 or 2) for each basis function.
 
     Exact for Fourier (``(k w)^order``) and Legendre (attained at the ends: ``n(n+1)/2 (2/T)``
@@ -270,6 +286,37 @@ class _PointRate:
         return np.where(np.isnan(K), np.inf, K)
 
 
+@dataclass
+class _ModelParts:
+    """What :class:`Speed` takes from a model alone (made once per model): ``G`` with its
+    parameters, its values at many postures, its interval form (None: none) and the
+    enclosures of its rows' norms made so far."""
+
+    G: Any
+    call: Any
+    enc: Enclosure | None
+    norms: dict[tuple[int, ...], Enclosure]
+
+
+_PARTS: weakref.WeakKeyDictionary[Any, _ModelParts] = weakref.WeakKeyDictionary()
+
+
+def _model_parts(model: Any) -> _ModelParts:
+    """The :class:`_ModelParts` of ``model`` (kept while the model lives)."""
+    parts = _PARTS.get(model)
+    if parts is not None:
+        return parts
+    n = model.n
+    G = sp.Matrix(model.G).subs(model.params) if n else sp.zeros(0, 0)
+    try:
+        enc: Enclosure | None = Enclosure(list(model.q), list(G)) if n else None
+    except UnsupportedError:
+        enc = None
+    parts = _ModelParts(G, _lambdified_stack(list(model.q), list(G)) if n else None, enc, {})
+    _PARTS[model] = parts
+    return parts
+
+
 class Speed:
     """How fast a function of the motion can change between two samples of the check grid.
 
@@ -308,15 +355,11 @@ class Speed:
             self.Dphi = 2.0 * self.Phi
         else:
             self.Dphi = derivative_bounds(basis, 1)[None, :] * self.dt[:, None]
-        G = sp.Matrix(model.G).subs(model.params) if self.n else sp.zeros(0, 0)
-        self._G = _lambdified_stack(list(model.q), list(G)) if self.n else None
-        self._model, self._Gs = model, G
+        parts = _model_parts(model)
+        self._G, self._enc = parts.call, parts.enc
+        self._model, self._Gs = model, parts.G
         self._points: dict[int, tuple[Any, _PointRate]] = {}
-        self._norms: dict[tuple[int, ...], Enclosure] = {}
-        try:
-            self._enc: Enclosure | None = Enclosure(list(model.q), list(G)) if self.n else None
-        except UnsupportedError:
-            self._enc = None
+        self._norms = parts.norms
         self._const: tuple[NDArray[np.bool_], Array, Array] | None = None
 
     @property
