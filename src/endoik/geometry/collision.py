@@ -67,6 +67,9 @@ GJK_TOLERANCE = 1e-10
 #: Pairs within this distance of their margin (bounding spheres) are queried exactly for the
 #: reported values.
 NEAR = 0.05
+#: From this many self-pair entries on, the rows' candidates are culled by the bodies'
+#: relative speed as well (:meth:`Poses.pair_speed_gains`) before coal is queried.
+RELATIVE_AT = 200
 
 
 def robot_geometry(model: Any) -> RobotGeometry | CapsuleGeometry:
@@ -473,6 +476,7 @@ class _Collisions(Family):
         ub = self.margin - st["lb"]
         reach = radius * st["gb"] if math.isfinite(radius) else np.full_like(ub, np.inf)
         js, ks = np.nonzero(ub + st["mb"] > -reach - 1e-12)
+        js, ks = self._relative(st, (js, ks), ub, radius)
         self._fill(st, js, ks)
         phi = self.margin - st["D"][js, ks]
         mb = st["mb"][js, ks]
@@ -492,6 +496,23 @@ class _Collisions(Family):
         ok = phi + mb > -radius * np.linalg.norm(G, axis=1) - 1e-12 if math.isfinite(radius) \
             else np.ones(phi.size, dtype=bool)
         return Rows(phi[ok], G[ok], mb[ok], (comp0 + ks[ok]).astype(np.int64), self.t[js[ok]])
+
+    def _relative(self, st: dict[str, Any], at: tuple[NDArray[np.int64], NDArray[np.int64]],
+                  ub: Array, radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The entries ``at`` less the self pairs that a step of ``radius`` cannot bring
+        within the margin by the bound on the two bodies' relative speed
+        (:meth:`Poses.pair_speed_gains`), where there are enough of them to pay for it."""
+        js, ks = at
+        own = np.flatnonzero(self.pself[ks])
+        poses = st["poses"]
+        if own.size < RELATIVE_AT or not math.isfinite(radius) or \
+                not hasattr(poses, "pair_speed_gains"):
+            return js, ks
+        j, k = js[own], ks[own]
+        gain = poses.pair_speed_gains(st["Z"], j, self.pa[k], self.pb[k])
+        drop = np.zeros(js.size, dtype=bool)
+        drop[own] = ub[j, k] + st["mb"][j, k] <= -radius * gain - 1e-12
+        return js[~drop], ks[~drop]
 
     def values(self, mo: Motion) -> tuple[Array, Array]:
         """Per pair a bound on ``max (margin - d)`` along the motion: coal's distances where

@@ -104,13 +104,54 @@ class Poses:
         speed of any point of the body per unit ``||u||``, with ``c`` and ``r`` the body's
         bounding sphere; ``Gz`` (N, nz, m) is ``dz/dt`` per unit control. The norms are
         taken through the Gram matrix ``Gz Gz'`` (nz, nz) of each sample."""
-        geo = self.geometry
         N, B = self.p.shape[:2]
-        nz = geo.nz
         js = np.repeat(np.arange(N, dtype=np.int64), B)
         bodies = np.tile(np.arange(B, dtype=np.int64), N)
+        W = np.matmul(Gz, Gz.transpose(0, 2, 1))  # (N, nz, nz)
+        cols = np.ones((N * B, self.geometry.nz), dtype=bool)
         Jv = self.point_jacobians(js, bodies, self.centres().reshape(N * B, 3))
-        Jw = np.zeros((N * B, 3, nz))
+        Jw = self._turns(js, bodies, cols)
+        return (_frobenius(Jv, W) + self.geometry.radii[bodies] * _frobenius(Jw, W)).reshape(
+            N, B)
+
+    def pair_speed_gains(self, Gz: Array, js: NDArray[np.int64], first: NDArray[np.int64],
+                         second: NDArray[np.int64]) -> Array:
+        """A bound (C,) on ``||(J_v(w_1) - J_v(w_2)) Gz_j||_F`` over the points ``w_i`` of the
+        bounding spheres of two bodies ``(first, second)`` (C,) of the same robot at samples
+        ``js`` (C,): how fast the two can move relative to each other.
+
+        The platform's translation moves both alike; a rotation that moves both (the
+        heading, a joint before both frames) moves ``w_1 - w_2`` at ``|w_1 - w_2| ||Omega
+        Gz||_F``, ``Omega`` its angular columns and ``|w_1 - w_2| <= ||c_1 - c_2|| + r_1 +
+        r_2``; the joints between the two frames move only the body farther along the
+        chain, at most :meth:`speed_gains` of those joints alone."""
+        geo = self.geometry
+        nz = geo.nz
+        o = 3 if self.base is not None else 0
+        frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)
+        near = np.minimum(frames[first], frames[second])
+        far = np.where(frames[second] >= frames[first], second, first)
+        W = np.matmul(Gz[js], Gz[js].transpose(0, 2, 1))  # (C, nz, nz)
+        k = np.arange(nz)[None, :] - o  # the joint of each column (negative: the platform)
+        common = ((k >= 0) & (k < near[:, None])) | (k == -1)
+        only = (k >= near[:, None]) & (k < frames[far][:, None])
+        c = self.centres()
+        spread = np.linalg.norm(c[js, first] - c[js, second], axis=1) + geo.radii[first] + \
+            geo.radii[second]
+        turns = _row_frobenius(self._turns(js, first, common), W)
+        if not geo.joints:
+            return spread * turns
+        Jv = self.point_jacobians(js, far, c[js, far]) * only[:, None, :]
+        own = _row_frobenius(Jv, W) + geo.radii[far] * _row_frobenius(
+            self._turns(js, far, only), W)
+        return spread * turns + own
+
+    def _turns(self, js: NDArray[np.int64], bodies: NDArray[np.int64],
+               cols: NDArray[np.bool_]) -> Array:
+        """The angular-velocity Jacobians (C, 3, nz) of ``bodies`` at samples ``js``, only
+        the columns ``cols`` (C, nz) kept."""
+        geo = self.geometry
+        Jw = np.zeros((js.size, 3, geo.nz))
         o = 0
         if self.base is not None:
             Jw[:, 2, 2] = 1.0
@@ -120,14 +161,24 @@ class Poses:
             frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)[bodies]
             turns = (np.arange(p)[None, :] < frames[:, None]) & self._revolute[None, :]
             Jw[:, :, o:] = (self.axes[js] * turns[..., None]).transpose(0, 2, 1)
-        W = np.matmul(Gz, Gz.transpose(0, 2, 1))  # (N, nz, nz)
-
-        def frobenius(Jz: Array) -> Array:
-            Jn = Jz.reshape(N, 3 * B, nz)
-            sq = np.einsum("nri,nri->nr", np.matmul(Jn, W), Jn).reshape(N, B, 3).sum(axis=2)
-            return np.sqrt(np.maximum(sq, 0.0))
-        return frobenius(Jv) + geo.radii[None, :] * frobenius(Jw)
+        return Jw * cols[:, None, :]
 
     def centres(self) -> Array:
         """The bodies' bounding-sphere centres in the world (N, B, 3) (from the shapes')."""
         return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.shape_centres)
+
+
+def _frobenius(Jz: Array, W: Array) -> Array:
+    """``||J_c Gz||_F`` (C,) for Jacobians ``J`` (C, 3, nz) at samples grouped N to a row
+    of ``W = Gz Gz'`` (N, nz, nz), C = N K in sample order."""
+    N, nz = W.shape[0], W.shape[1]
+    Jn = Jz.reshape(N, -1, nz)
+    sq = np.einsum("nri,nri->nr", np.matmul(Jn, W), Jn).reshape(N, -1, 3).sum(axis=2)
+    return np.sqrt(np.maximum(sq, 0.0)).ravel()
+
+
+def _row_frobenius(Jz: Array, W: Array) -> Array:
+    """``||J_c Gz_c||_F`` (C,) for Jacobians ``J`` (C, 3, nz) and ``W_c = Gz_c Gz_c'``
+    (C, nz, nz)."""
+    sq = np.einsum("cdi,cdi->c", np.matmul(Jz, W), Jz)
+    return np.sqrt(np.maximum(sq, 0.0))
