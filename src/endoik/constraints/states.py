@@ -10,6 +10,7 @@ so (:data:`ESTIMATE`).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -190,7 +191,8 @@ class MotionFunctions(Family):
     def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
         parts_g, parts_G, parts_m, parts_c, parts_t = [], [], [], [], []
         for k, (phi, G, margin, norm) in enumerate(self._full(mo)):
-            keep = np.nonzero(phi + margin > -radius * norm - 1e-12)[0]
+            reach = radius * norm if math.isfinite(radius) else np.where(norm > 0, np.inf, 0.0)
+            keep = np.nonzero(phi + margin > -reach - 1e-12)[0]
             parts_g.append(phi[keep])
             parts_G.append(G(keep))
             parts_m.append(margin[keep])
