@@ -58,26 +58,11 @@ SUBSAMPLES = 8
 
 
 def derivative_bounds(basis: Any, order: int, samples: int = 20001) -> Array:
-    """``max_t |phi_j^(order)(t)|`` (order 1 or 2) for each basis function (kept per basis:
-    see :func:`_derivative_bounds`)."""
-    key = (basis.kind, basis.size, float(basis.T), basis.function_texts, order, samples)
-    hit = _DERIVATIVES.get(key)
-    if hit is None:
-        if len(_DERIVATIVES) > 64:
-            _DERIVATIVES.clear()
-        hit = _DERIVATIVES[key] = _derivative_bounds(basis, order, samples)
-    return hit.copy()
-
-
-_DERIVATIVES: dict[tuple[Any, ...], Array] = {}
-
-
-def _derivative_bounds(basis: Any, order: int, samples: int) -> Array:
     """``max_t |phi_j^(order)(t)|`` (order 1 or 2) for each basis function.
 
     Exact for Fourier (``(k w)^order``) and Legendre (attained at the ends: ``n(n+1)/2 (2/T)``
     and ``n(n-1)(n+1)(n+2)/8 (2/T)^2``); for other bases the largest of ``samples`` values,
-    raised by 1 %.
+    raised by 1 % (kept per basis).
 
     Parameters
     ----------
@@ -105,8 +90,21 @@ def _derivative_bounds(basis: Any, order: int, samples: int) -> Array:
             return np.array([n * (n + 1) / 2.0 * (2.0 / basis.T) for n in range(b)])
         return np.array([(n - 1) * n * (n + 1) * (n + 2) / 8.0 * (2.0 / basis.T) ** 2
                          for n in range(b)])
+    key = (basis.kind, b, float(basis.T), basis.function_texts, order, samples)
+    if key not in _SAMPLED:
+        if len(_SAMPLED) > 64:
+            _SAMPLED.clear()
+        _SAMPLED[key] = _sampled_bounds(basis, order, samples)
+    return _SAMPLED[key].copy()
+
+
+_SAMPLED: dict[tuple[Any, ...], Array] = {}
+
+
+def _sampled_bounds(basis: Any, order: int, samples: int) -> Array:
+    """:func:`derivative_bounds` of a basis without a closed form, from its samples."""
     t = sp.Symbol("t", real=True)
-    out = np.zeros(b)
+    out = np.zeros(basis.size)
     ts = np.linspace(0.0, basis.T, samples)
     for j, f in enumerate(basis.functions):
         free = f.free_symbols
@@ -288,9 +286,8 @@ class _PointRate:
 
 @dataclass
 class _ModelParts:
-    """What :class:`Speed` takes from a model alone (made once per model): ``G`` with its
-    parameters, its values at many postures, its interval form (None: none) and the
-    enclosures of its rows' norms made so far."""
+    """What :class:`Speed` takes from a model alone: ``G``, its values, its interval form
+    (None: none) and its rows' norms' enclosures."""
 
     G: Any
     call: Any
