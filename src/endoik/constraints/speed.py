@@ -441,12 +441,13 @@ class Speed:
         constant (the same on every box of :meth:`rates`), else None."""
         if self._enc is None:
             return None
-        if self._const is None:
+        const = self._const
+        if const is None:
             mask, lo, hi = self._enc.constants()
             shape = (self.n, self.m)
-            self._const = (mask.reshape(shape).all(axis=1), lo.reshape(shape),
-                           hi.reshape(shape))
-        rows, lo, hi = self._const
+            const = self._const = (np.asarray(mask.reshape(shape).all(axis=1)),
+                                   lo.reshape(shape), hi.reshape(shape))
+        rows, lo, hi = const
         return (lo[index], hi[index]) if bool(np.all(rows[index])) else None
 
     def states_slopes(self, r: Rates | None, index: NDArray[np.int64], w: Array, lam: Array

@@ -87,7 +87,7 @@ class MotionFunctions(Family):
             for k, ((_, fn), est) in enumerate(zip(self.items, self.estimated, strict=True)):
                 if k not in states:
                     slopes[k] = self._slopes(mo, fn, est, values[k][1])
-        out = [(*val, L) for val, L in zip(values, slopes, strict=True)]
+        out = [(phi, dq, dx, L) for (phi, dq, dx), L in zip(values, slopes, strict=True)]
         mo.cache[key] = out
         return out
 
