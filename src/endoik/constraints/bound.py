@@ -117,10 +117,8 @@ class BoundConstraints:
             return Motion(c, lam, x, np.zeros(1), np.zeros((1, 0)), None)
         fine = self.fine
         N = fine.steps
-        qs = np.empty((N + 1, pr.n))
         if sensitivities:
-            Ss = np.empty((N + 1, pr.n, mb))
-            _sensitivities(fine, c, qs, Ss)
+            qs, Ss = fine.engine.trajectory_sensitivities(c)
         else:
             Ss = None
             qs = fine.trajectory(c).q
@@ -165,14 +163,6 @@ class BoundConstraints:
             One per constraint.
         """
         return [con.describe() for con in self.constraints]
-
-
-def _sensitivities(problem: Any, c: Array, qs: Array, Ss: Array) -> None:
-    """``q_k`` and ``S_k = dq_k/dlambda`` at every grid point of ``problem``."""
-    q, S = problem.engine.trajectory_sensitivities(c)
-    qs[...] = q
-    Ss[...] = S
-
 
 
 def bind(problem: Any, constraints: Sequence[Constraint] | None, *,
