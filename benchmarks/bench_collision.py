@@ -17,7 +17,7 @@ clearance on 400 samples below the margin) while its goal clears: the constraint
 motion. They use the robot defaults (the arm driven), so the self pairs are checked at every
 sample too.
 
-Run: python benchmarks/bench_collision.py [--targets 20] [--cases ...] [--out DIR]
+Run: python benchmarks/bench_collision.py [--targets 20] [--cases ...] [--out DIR] [--kappa K ...]
 """
 
 from __future__ import annotations
@@ -168,10 +168,12 @@ def run_case(name: str, targets: int, seed: int = 0) -> dict[str, object]:
         clear = true_clearance(res.problem, res.c, con) if res.status == ek.Status.CONVERGED \
             else None
         rows.append({"target": target[:3, 3].round(4).tolist(), "status": res.status.value,
-                     "iterations": res.iterations, "time_s": wall, "restarted": restarted,
+                     "iterations": res.iterations, "free_iterations": free.iterations,
+                     "time_s": wall, "restarted": restarted,
                      "free_collides": free_clear < 0, "true_clearance": clear,
                      "binding": list(res.binding)})
-        print(f"  {name}: {res.status.value:12s} {res.iterations:4d} it {wall:6.2f} s "
+        print(f"  {name}: {res.status.value:12s} {res.iterations:4d} it (free "
+              f"{free.iterations:4d}) {wall:6.2f} s "
               f"free {'collides' if free_clear < 0 else 'clear   '} "
               f"clearance {clear if clear is None else round(clear, 5)}", flush=True)
     conv = [r for r in rows if r["status"] == "converged"]
@@ -185,14 +187,17 @@ def run_case(name: str, targets: int, seed: int = 0) -> dict[str, object]:
             "rows": rows}
 
 
-def warm_time(repeats: int = 5, active: bool = False) -> dict[str, object]:
+def warm_time(repeats: int = 5, active: bool = False,
+              kappa: float | None = None) -> dict[str, object]:
     """CPU time per solve of the shelf reach, the problem and kernels warm (best and median):
     the static-arm reach between the boards, or (``active``) the driven-arm reach low in the
-    compartment whose free motion hits the middle board."""
+    compartment whose free motion hits the middle board (with ``SRI(kappa)`` where given,
+    else the default inverse)."""
     scene = ek.Scene.load(SCENES / "shelf.toml")
     if active:
         _, pr = driven("tiago", scene)
-        c0, settings, target = None, {}, pose((1.533, -0.036, 0.832))
+        c0, target = None, pose((1.533, -0.036, 0.832))
+        settings = {} if kappa is None else {"inverse": ek.SRI(kappa)}
     else:
         _, pr = problems("tiago", scene)
         c0, settings, target = ek.models.start_configuration(pr), SETTINGS, \
@@ -213,11 +218,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--targets", type=int, default=20)
     ap.add_argument("--cases", nargs="*", default=[*CASES, *ACTIVE])
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--kappa", type=float, nargs="*", default=[],
+                    help="also time the warm active reach with SRI(kappa) for each")
     args = ap.parse_args(argv)
     out: dict[str, object] = {"load": os.getloadavg(), "warm": warm_time(),
                               "warm_active": warm_time(3, active=True)}
     print("warm shelf reach:", out["warm"], flush=True)
     print("warm active shelf reach:", out["warm_active"], flush=True)
+    for k in args.kappa:
+        out[f"warm_active_sri_{k:g}"] = warm_time(3, active=True, kappa=k)
+        print(f"warm active shelf reach, SRI({k:g}):", out[f"warm_active_sri_{k:g}"],
+              flush=True)
     for name in args.cases:
         summary = run_case(name, args.targets)
         out[name] = summary
