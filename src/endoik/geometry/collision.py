@@ -367,6 +367,7 @@ class _Collisions(Family):
             mbs[1:] = np.where(later, half, mbs[1:])
             arg[1:] = np.where(later, np.arange(N - 1)[:, None], arg[1:])
             st["mb"], st["arg"] = mbs, arg
+            st["mgb"] = self._margin_gradient_bound(st)
         else:
             st["L"] = np.zeros((max(N - 1, 0), P))
             st["mb"] = np.zeros((N, P))
@@ -389,7 +390,7 @@ class _Collisions(Family):
             st["Z"] = Z
             gb = poses.speed_gains(Z)
             st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pr],
-                                                 0.0)
+                                                 0.0) + st.get("mgb", 0.0)
         mo.cache[key] = st
         return st
 
@@ -420,6 +421,20 @@ class _Collisions(Family):
         K, live = st["K"]
         Kp = K[i, self.pa[ks]] + np.where(self.pself[ks, None], K[i, self.pr[ks]], 0.0)
         return np.where(live[ks, None], Kp, 0.0)
+
+    def _margin_gradient_bound(self, st: dict[str, Any]) -> Array:
+        """A bound (N, P) on the norm of :meth:`_margin_gradient` of every row: ``dt / 2
+        ||K_pair|| ||Phi||`` on the interval whose bound is the margin (0 where it is
+        capped), with ``||K_pair|| <= ||K_1|| + ||K_2||``."""
+        assert self.speed is not None
+        K, live = st["K"]
+        Kn = np.linalg.norm(K, axis=2)  # (N-1, B)
+        i = st["arg"]
+        Kp = Kn[i, self.pa[None, :]] + np.where(self.pself[None, :], Kn[i, self.pr[None, :]],
+                                                0.0)
+        out = 0.5 * self.speed.dt[i] * np.linalg.norm(self.speed.Phi, axis=1)[i] * Kp
+        ok = np.isfinite(out) & (st["mb"] < MARGIN_CAP) & live[None, :]
+        return np.where(ok, out, 0.0)
 
     def _margin_gradient(self, st: dict[str, Any], js: NDArray[np.int64],
                          ks: NDArray[np.int64], lam: Array) -> Array:
@@ -511,7 +526,8 @@ class _Collisions(Family):
         j, k = js[own], ks[own]
         gain = poses.pair_speed_gains(st["Z"], j, self.pa[k], self.pb[k])
         drop = np.zeros(js.size, dtype=bool)
-        drop[own] = ub[j, k] + st["mb"][j, k] <= -radius * gain - 1e-12
+        drop[own] = ub[j, k] + st["mb"][j, k] <= -radius * (gain + st.get(
+            "mgb", np.zeros_like(ub))[j, k]) - 1e-12
         return js[~drop], ks[~drop]
 
     def values(self, mo: Motion) -> tuple[Array, Array]:

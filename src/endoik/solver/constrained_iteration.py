@@ -192,12 +192,12 @@ class Iteration:
         return False
 
     def _rows_now(self) -> tuple[RowsAt | None, Rows | None]:
-        """The rows violated at ``c`` with their margins (which the checks need), fetched
-        once per iteration (the step fetches those its length could violate, the motion
-        kept); the status set where they are not finite or violated beyond any step's
-        reach."""
+        """The rows a step about as long as the last one could violate (a superset of the
+        violated rows, which the checks need), fetched once per iteration; the status set
+        where they are not finite or violated beyond any step's reach."""
         bc = self.bc
-        rows_for = RowsAt(bc, self.c) if len(bc) else None
+        guess = 4.0 * float(np.linalg.norm(self.last.dc)) if self.last is not None else 0.0
+        rows_for = RowsAt(bc, self.c, guess) if len(bc) else None
         rows = rows_for(0.0) if rows_for is not None else None
         self.rows = rows
         if rows is not None and not np.all(np.isfinite(rows.g)):

@@ -301,8 +301,7 @@ class Stepper:
         name = "free" if mode == "soft" else mode
         if rows_for is None:
             return Step(dc, name, none, 0.0, pred(J, e, dc, h, err), 0.0), None
-        # the rows a step as long as the free one could violate; a longer QP step fetches more
-        radius = float(np.linalg.norm(dc)) + 1e-9
+        radius = 2.0 * float(np.linalg.norm(dc)) + 1e-9
         rows = rows_for(radius)
         if rows.g.size == 0:
             return Step(dc, name, none, 0.0, pred(J, e, dc, h, err), 0.0), rows
