@@ -206,3 +206,16 @@ def test_the_step_over_the_rows_within_reach_is_the_step_over_every_row(
         np.testing.assert_allclose(mine.dc, ref.dc, rtol=0, atol=1e-8 * max(
             1.0, float(np.linalg.norm(ref.dc))))
     assert "qp" in modes  # the rows bind: the QP, not the free step, is compared
+
+
+def test_products_per_sample_match_the_gathered_product() -> None:
+    """``through_samples`` (one product per sample, rows in any order) against the product
+    with ``Z`` gathered per row."""
+    from endoik.geometry.poses import through_samples
+
+    rng = np.random.default_rng(6)
+    nJ, Z = rng.normal(size=(300, 11)), rng.normal(size=(40, 11, 25))
+    js = rng.integers(0, 40, 300)
+    np.testing.assert_allclose(through_samples(nJ, Z, js),
+                               np.einsum("cj,cjs->cs", nJ, Z[js]), rtol=1e-12, atol=1e-12)
+    assert through_samples(nJ[:0], Z, js[:0]).shape == (0, 25)

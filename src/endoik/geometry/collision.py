@@ -49,6 +49,7 @@ from endoik.constraints import (
 )
 from endoik.errors import InvalidInputError, InvalidTypeError, ModelError
 from endoik.geometry.capsules import CapsuleGeometry
+from endoik.geometry.poses import through_samples
 from endoik.geometry.robot import RobotGeometry
 from endoik.geometry.scene import Scene
 from endoik.geometry.shapes import Box
@@ -505,7 +506,7 @@ class _Collisions(Family):
         sel = np.nonzero(self.pself[ks])[0]
         if sel.size:
             J[sel] -= poses.point_jacobians(js[sel], self.pb[ks[sel]], w2[sel])
-        G = _through(np.einsum("ci,cij->cj", nrm, J), st["Z"], js)
+        G = through_samples(np.einsum("ci,cij->cj", nrm, J), st["Z"], js)
         if "K" in st and self.mb:
             G[:, :self.mb] += self._margin_gradient(st, js, ks, mo.lam)
         ok = phi + mb > -radius * np.linalg.norm(G, axis=1) - 1e-12 if math.isfinite(radius) \
@@ -596,20 +597,3 @@ class _Collisions(Family):
             if d < best[0]:
                 best = (d, float(self.t[n]), w1, w2)
         return best
-
-
-def _through(nJ: Array, Z: Array, js: NDArray[np.int64]) -> Array:
-    """``nJ_c Z_(js_c)`` (C, s) for rows ``nJ`` (C, nz) at samples ``js``: one product per
-    sample (the rows grouped by their sample), not a copy of ``Z`` per row."""
-    order = np.argsort(js, kind="stable")
-    sj = js[order]
-    out = np.empty((js.size, Z.shape[2]))
-    if not js.size:
-        return out
-    cuts = np.flatnonzero(np.diff(sj)) + 1
-    starts = np.concatenate([[0], cuts])
-    ends = np.concatenate([cuts, [js.size]])
-    for lo, hi in zip(starts.tolist(), ends.tolist(), strict=True):
-        rows = order[lo:hi]
-        out[rows] = nJ[rows] @ Z[sj[lo]]
-    return out

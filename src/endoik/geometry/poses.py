@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     from endoik.geometry.robot import RobotGeometry
 
-__all__ = ["Poses"]
+__all__ = ["Poses", "through_samples"]
 
 Array = NDArray[np.float64]
 
@@ -182,3 +182,35 @@ def _row_frobenius(Jz: Array, W: Array) -> Array:
     (C, nz, nz)."""
     sq = np.einsum("cdi,cdi->c", np.matmul(Jz, W), Jz)
     return np.sqrt(np.maximum(sq, 0.0))
+
+
+def through_samples(nJ: Array, Z: Array, js: NDArray[np.int64]) -> Array:
+    """``nJ_c Z_(js_c)`` for rows at samples: one product per sample (the rows grouped by
+    their sample), not a copy of ``Z`` per row.
+
+    Parameters
+    ----------
+    nJ : ndarray, shape (C, nz)
+        The rows (a normal times a point Jacobian ``dp/dz``).
+    Z : ndarray, shape (N, nz, s)
+        ``dz/dc`` at the samples.
+    js : ndarray of int, shape (C,)
+        The sample of each row.
+
+    Returns
+    -------
+    ndarray, shape (C, s)
+        The rows through ``dz/dc``.
+    """
+    order = np.argsort(js, kind="stable")
+    sj = js[order]
+    out = np.empty((js.size, Z.shape[2]))
+    if not js.size:
+        return out
+    cuts = np.flatnonzero(np.diff(sj)) + 1
+    starts = np.concatenate([[0], cuts])
+    ends = np.concatenate([cuts, [js.size]])
+    for lo, hi in zip(starts.tolist(), ends.tolist(), strict=True):
+        rows = order[lo:hi]
+        out[rows] = nJ[rows] @ Z[sj[lo]]
+    return out
