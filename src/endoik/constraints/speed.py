@@ -24,6 +24,7 @@ such a structure (a user's) gets :meth:`Speed.slopes`, an estimate: the model's 
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -61,7 +62,7 @@ def derivative_bounds(basis: Any, order: int, samples: int = 20001) -> Array:
 
     Exact for Fourier (``(k w)^order``) and Legendre (attained at the ends: ``n(n+1)/2 (2/T)``
     and ``n(n-1)(n+1)(n+2)/8 (2/T)^2``); for other bases the largest of ``samples`` values,
-    raised by 1 %.
+    raised by 1 % (kept per basis).
 
     Parameters
     ----------
@@ -89,8 +90,21 @@ def derivative_bounds(basis: Any, order: int, samples: int = 20001) -> Array:
             return np.array([n * (n + 1) / 2.0 * (2.0 / basis.T) for n in range(b)])
         return np.array([(n - 1) * n * (n + 1) * (n + 2) / 8.0 * (2.0 / basis.T) ** 2
                          for n in range(b)])
+    key = (basis.kind, b, float(basis.T), basis.function_texts, order, samples)
+    if key not in _SAMPLED:
+        if len(_SAMPLED) > 64:
+            _SAMPLED.clear()
+        _SAMPLED[key] = _sampled_bounds(basis, order, samples)
+    return _SAMPLED[key].copy()
+
+
+_SAMPLED: dict[tuple[Any, ...], Array] = {}
+
+
+def _sampled_bounds(basis: Any, order: int, samples: int) -> Array:
+    """:func:`derivative_bounds` of a basis without a closed form, from its samples."""
     t = sp.Symbol("t", real=True)
-    out = np.zeros(b)
+    out = np.zeros(basis.size)
     ts = np.linspace(0.0, basis.T, samples)
     for j, f in enumerate(basis.functions):
         free = f.free_symbols
@@ -270,6 +284,36 @@ class _PointRate:
         return np.where(np.isnan(K), np.inf, K)
 
 
+@dataclass
+class _ModelParts:
+    """What :class:`Speed` takes from a model alone: ``G``, its values, its interval form
+    (None: none) and its rows' norms' enclosures."""
+
+    G: Any
+    call: Any
+    enc: Enclosure | None
+    norms: dict[tuple[int, ...], Enclosure]
+
+
+_PARTS: weakref.WeakKeyDictionary[Any, _ModelParts] = weakref.WeakKeyDictionary()
+
+
+def _model_parts(model: Any) -> _ModelParts:
+    """The :class:`_ModelParts` of ``model`` (kept while the model lives)."""
+    parts = _PARTS.get(model)
+    if parts is not None:
+        return parts
+    n = model.n
+    G = sp.Matrix(model.G).subs(model.params) if n else sp.zeros(0, 0)
+    try:
+        enc: Enclosure | None = Enclosure(list(model.q), list(G)) if n else None
+    except UnsupportedError:
+        enc = None
+    parts = _ModelParts(G, _lambdified_stack(list(model.q), list(G)) if n else None, enc, {})
+    _PARTS[model] = parts
+    return parts
+
+
 class Speed:
     """How fast a function of the motion can change between two samples of the check grid.
 
@@ -308,15 +352,12 @@ class Speed:
             self.Dphi = 2.0 * self.Phi
         else:
             self.Dphi = derivative_bounds(basis, 1)[None, :] * self.dt[:, None]
-        G = sp.Matrix(model.G).subs(model.params) if self.n else sp.zeros(0, 0)
-        self._G = _lambdified_stack(list(model.q), list(G)) if self.n else None
-        self._model, self._Gs = model, G
+        parts = _model_parts(model)
+        self._G, self._enc = parts.call, parts.enc
+        self._model, self._Gs = model, parts.G
         self._points: dict[int, tuple[Any, _PointRate]] = {}
-        self._norms: dict[tuple[int, ...], Enclosure] = {}
-        try:
-            self._enc: Enclosure | None = Enclosure(list(model.q), list(G)) if self.n else None
-        except UnsupportedError:
-            self._enc = None
+        self._norms = parts.norms
+        self._const: tuple[NDArray[np.bool_], Array, Array] | None = None
 
     @property
     def bounded(self) -> bool:
@@ -392,19 +433,53 @@ class Speed:
         max|u_m|``, and within ``w_e . u_e +- (sum_m |w_e,m| max|u_m(t) - u_m(e)| + sum_m
         width(G_im) max|u_m|)`` from either end ``e``, ``width`` that of ``G``'s enclosure
         over the interval's box (a bound on how far ``w`` moves there)."""
+        lo, hi = self.states_slopes(r, np.array([index]), w[:, None, :], lam)
+        return lo[:, 0], hi[:, 0]
+
+    def constant_rows(self, index: NDArray[np.int64]) -> tuple[Array, Array] | None:
+        """The enclosures (K, m) of the rows ``index`` of ``G`` where every entry of them is
+        constant (the same on every box of :meth:`rates`), else None."""
+        if self._enc is None:
+            return None
+        const = self._const
+        if const is None:
+            mask, lo, hi = self._enc.constants()
+            shape = (self.n, self.m)
+            const = self._const = (np.asarray(mask.reshape(shape).all(axis=1)),
+                                   lo.reshape(shape), hi.reshape(shape))
+        rows, lo, hi = const
+        return (lo[index], hi[index]) if bool(np.all(rows[index])) else None
+
+    def states_slopes(self, r: Rates | None, index: NDArray[np.int64], w: Array, lam: Array
+                      ) -> tuple[Array, Array]:
+        """:meth:`state_slopes` of K states at once: ``index`` (K,) the postures, ``w``
+        (N+1, K, m) each ``sign G_index(q)`` at the samples; bounds (N, K). ``r`` None where
+        the rows ``index`` of ``G`` are constant (:meth:`constant_rows`): the bounds need
+        only the controls' maxima then."""
+        K = index.size
         if w.shape[0] < 2:
-            return np.zeros(0), np.zeros(0)
+            return np.zeros((0, K)), np.zeros((0, K))
         L = lam.reshape(self.m, self.b)
         u = self.P @ L.T
         D = self.Dphi @ np.abs(L).T
+        if r is None:
+            const = self.constant_rows(index)
+            assert const is not None
+            N = w.shape[0] - 1
+            glo, ghi = (np.broadcast_to(a[None], (N, K, self.m)) for a in const)
+            umax = self.Phi @ np.abs(L).T
+        else:
+            glo, ghi, umax = r.glo[:, index], r.ghi[:, index], r.umax
+        gabs = np.maximum(np.abs(glo), np.abs(ghi))  # (N, K, m)
         with np.errstate(invalid="ignore"):
-            simple = np.einsum("km,km->k", r.gabs[:, index], r.umax)
-            drift = np.einsum("km,km->k", r.ghi[:, index] - r.glo[:, index], r.umax)
+            simple = np.einsum("kim,km->ki", gabs, umax)
+            drift = np.einsum("kim,km->ki", ghi - glo, umax)
         simple = np.where(np.isnan(simple), np.inf, simple)
         drift = np.where(np.isnan(drift), np.inf, drift)
-        wu = np.einsum("jm,jm->j", w, u)
-        Va = np.einsum("km,km->k", np.abs(w[:-1]), D) + drift
-        Vb = np.einsum("km,km->k", np.abs(w[1:]), D) + drift
+        wu = np.einsum("jim,jm->ji", w, u)
+        aw = np.abs(w)
+        Va = np.einsum("kim,km->ki", aw[:-1], D) + drift
+        Vb = np.einsum("kim,km->ki", aw[1:], D) + drift
         lo = np.maximum(-simple, np.maximum(wu[:-1] - Va, wu[1:] - Vb))
         hi = np.minimum(simple, np.minimum(wu[:-1] + Va, wu[1:] + Vb))
         return lo, hi

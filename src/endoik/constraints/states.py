@@ -10,6 +10,7 @@ so (:data:`ESTIMATE`).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -67,20 +68,52 @@ class MotionFunctions(Family):
 
     def _eval(self, mo: Motion) -> list[tuple[Array, Array, Array, tuple[Array, Array]]]:
         """Per item ``(phi, dphi/dq, dphi/dx, (lo, hi))``, the bounds on ``dphi/dt`` per
-        interval (:meth:`Speed.slopes`)."""
+        interval (:meth:`Speed.slopes`); the states' bounds all at once."""
         key = ("eval", id(self))
         if key in mo.cache:
             return mo.cache[key]
-        out = []
-        for (_, fn), est in zip(self.items, self.estimated, strict=True):
-            phi, dq, dx = fn(mo.q, mo.x)
-            if self.speed is not None and phi.size > 1 and mo.q.shape[1]:
-                L = self._slopes(mo, fn, est, dq)
-            else:
-                L = (np.zeros(max(phi.size - 1, 0)), np.zeros(max(phi.size - 1, 0)))
-            out.append((phi, dq, dx, L))
+        values = [fn(mo.q, mo.x) for _, fn in self.items]
+        N = mo.q.shape[0]
+        flat = (np.zeros(max(N - 1, 0)), np.zeros(max(N - 1, 0)))
+        slopes: list[tuple[Array, Array]] = [flat] * len(self.items)
+        if self.speed is not None and N > 1 and mo.q.shape[1]:
+            states = [k for k, ((_, fn), est) in enumerate(zip(self.items, self.estimated,
+                                                                strict=True))
+                      if not est and hasattr(fn, "state") and not hasattr(fn, "point")]
+            if states:
+                lo, hi = self._states_slopes(mo, [self.items[k][1].state for k in states])
+                for i, k in enumerate(states):
+                    slopes[k] = (lo[:, i], hi[:, i])
+            for k, ((_, fn), est) in enumerate(zip(self.items, self.estimated, strict=True)):
+                if k not in states:
+                    slopes[k] = self._slopes(mo, fn, est, values[k][1])
+        out = [(phi, dq, dx, L) for (phi, dq, dx), L in zip(values, slopes, strict=True)]
         mo.cache[key] = out
         return out
+
+    def _gq(self, mo: Motion) -> Array:
+        """``G(q_j)`` at the samples (kept with the motion)."""
+        assert self.speed is not None
+        Gq = mo.cache.get("G")
+        if Gq is None:
+            Gq = mo.cache["G"] = self.speed.G(mo.q)
+        return Gq
+
+    def _states_slopes(self, mo: Motion, states: list[tuple[int, float]]
+                       ) -> tuple[Array, Array]:
+        """The bounds on ``dphi/dt`` (N, K) of K states ``phi = sign q_index + const``
+        (:meth:`Speed.states_slopes`)."""
+        speed = self.speed
+        assert speed is not None
+        index = np.array([i for i, _ in states], dtype=np.int64)
+        sign = np.array([sg for _, sg in states], dtype=np.float64)
+        if speed.constant_rows(index) is not None:
+            # rows of G that are constant (a driven arm joint): no box of postures needed
+            G0 = speed.G(mo.q[:1])[0, index, :]
+            w = np.broadcast_to(sign[None, :, None] * G0[None], (mo.q.shape[0], *G0.shape))
+            return speed.states_slopes(None, index, w, mo.lam)
+        w = sign[None, :, None] * self._gq(mo)[:, index, :]
+        return speed.states_slopes(self._rates(mo), index, w, mo.lam)
 
     def _slopes(self, mo: Motion, fn: Any, est: bool, dq: Array) -> tuple[Array, Array]:
         """The bounds on ``dphi/dt`` per interval for one item (an estimate where ``est``)."""
@@ -90,10 +123,7 @@ class MotionFunctions(Family):
             rates = self._rates(mo)
             L = speed.point_speed(rates, fn.point, mo.x)
             return -L, L
-        Gq = mo.cache.get("G")
-        if Gq is None:
-            Gq = mo.cache["G"] = speed.G(mo.q)
-        w = np.einsum("ja,jam->jm", dq, Gq)
+        w = np.einsum("ja,jam->jm", dq, self._gq(mo))
         if est:
             return speed.slopes(w, mo.lam)
         index, sign = fn.state
@@ -108,14 +138,23 @@ class MotionFunctions(Family):
             mo.cache[key] = speed.rates(mo.q, mo.lam)
         return mo.cache[key]
 
-    def _full(self, mo: Motion) -> list[tuple[Array, Array, Array, Array]]:
-        """Per item ``(phi, G, margin, ||G||)`` on the whole check grid, kept with ``mo``."""
+    def _full(self, mo: Motion) -> list[tuple[Array, Any, Array, Array]]:
+        """Per item ``(phi, G, margin, ||G||)`` on the whole check grid, kept with ``mo``;
+        ``G(rows)`` gives the gradients of the rows asked for (a state's are ``sign S_j``
+        rows of the sensitivities, made only for the rows kept)."""
         key = id(self)
         if key in mo.cache:
             return mo.cache[key]
         N = mo.t.size
         out = []
-        for phi, dq, dx, L in self._eval(mo):
+        for (_, fn), (phi, dq, dx, L) in zip(self.items, self._eval(mo), strict=True):
+            margin = np.minimum(self.speed.margin(*L), MARGIN_CAP) if self.speed is not None \
+                and L[0].size else np.zeros(N)
+            if mo.S is not None and self.mb and hasattr(fn, "state") and not np.any(dx):
+                index, sign = fn.state
+                out.append((phi, self._state_gradient(mo, index, sign, dx), margin,
+                            self._sensitivity_norms(mo)[:, index]))
+                continue
             G = np.empty((N, self.s))
             if mo.S is not None and self.mb:
                 # only the postures phi depends on (one for a joint limit): the same sum
@@ -124,18 +163,38 @@ class MotionFunctions(Family):
             else:
                 G[:, :self.mb] = 0.0
             G[:, self.mb:] = dx
-            margin = np.minimum(self.speed.margin(*L), MARGIN_CAP) if self.speed is not None \
-                and L[0].size else np.zeros(N)
-            out.append((phi, G, margin, np.sqrt(np.einsum("jc,jc->j", G, G))))
+            out.append((phi, G.__getitem__, margin, np.sqrt(np.einsum("jc,jc->j", G, G))))
         mo.cache[key] = out
         return out
+
+    def _state_gradient(self, mo: Motion, index: int, sign: float, dx: Array) -> Any:
+        """``G(rows)`` of a state ``sign q_index``: ``[sign S_j[index], dphi/dx]``."""
+        S = mo.S
+        assert S is not None
+
+        def rows(keep: NDArray[np.int64]) -> Array:
+            G = np.empty((keep.size, self.s))
+            G[:, :self.mb] = sign * S[keep, index, :]
+            G[:, self.mb:] = dx[keep]
+            return G
+        return rows
+
+    def _sensitivity_norms(self, mo: Motion) -> Array:
+        """``||S_j[i]||`` (N, n), the norm of every posture's sensitivity row (kept)."""
+        key = ("S norms", id(self))
+        if key not in mo.cache:
+            S = mo.S
+            assert S is not None
+            mo.cache[key] = np.sqrt(np.einsum("jic,jic->ji", S, S))
+        return mo.cache[key]
 
     def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
         parts_g, parts_G, parts_m, parts_c, parts_t = [], [], [], [], []
         for k, (phi, G, margin, norm) in enumerate(self._full(mo)):
-            keep = np.nonzero(phi + margin > -radius * norm - 1e-12)[0]
+            reach = radius * norm if math.isfinite(radius) else np.where(norm > 0, np.inf, 0.0)
+            keep = np.nonzero(phi + margin > -reach - 1e-12)[0]
             parts_g.append(phi[keep])
-            parts_G.append(G[keep])
+            parts_G.append(G(keep))
             parts_m.append(margin[keep])
             parts_c.append(np.full(keep.size, comp0 + k))
             parts_t.append(mo.t[keep])

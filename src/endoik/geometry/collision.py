@@ -49,6 +49,7 @@ from endoik.constraints import (
 )
 from endoik.errors import InvalidInputError, InvalidTypeError, ModelError
 from endoik.geometry.capsules import CapsuleGeometry
+from endoik.geometry.poses import through_samples
 from endoik.geometry.robot import RobotGeometry
 from endoik.geometry.scene import Scene
 from endoik.geometry.shapes import Box
@@ -67,6 +68,9 @@ GJK_TOLERANCE = 1e-10
 #: Pairs within this distance of their margin (bounding spheres) are queried exactly for the
 #: reported values.
 NEAR = 0.05
+#: From this many self-pair entries on, the rows' candidates are culled by the bodies'
+#: relative speed as well (:meth:`Poses.pair_speed_gains`) before coal is queried.
+RELATIVE_AT = 200
 
 
 def robot_geometry(model: Any) -> RobotGeometry | CapsuleGeometry:
@@ -283,6 +287,7 @@ class _Collisions(Family):
         self.pa = np.array([p[0] for p in self.pairs], dtype=np.int64)
         self.pb = np.array([p[1] for p in self.pairs], dtype=np.int64)
         self.pself = np.array([p[2] for p in self.pairs], dtype=bool)
+        self.pr = np.where(self.pself, self.pb, 0)  # a self pair's other robot body (else 0)
         stride = con.stride if con.stride is not None else factor
         Nf = factor * problem.steps if problem.n else 0
         self.idx = np.unique(np.append(np.arange(0, Nf + 1, stride), Nf))
@@ -330,10 +335,10 @@ class _Collisions(Family):
         poses = self.bound.evaluate(q, mo.x)
         cen = poses.centres()
         rr = geo.radii
-        other_c = np.where(self.pself[None, :, None], cen[:, self.pb if self.pb.size else 0],
+        other_c = np.where(self.pself[None, :, None], cen[:, self.pr],
                            self.wc[np.where(self.pself, 0, self.pb)][None]) if \
             self.pairs else np.zeros((N, 0, 3))
-        other_r = np.where(self.pself, rr[self.pb] if self.pb.size else 0.0,
+        other_r = np.where(self.pself, rr[self.pr],
                            self.wr[np.where(self.pself, 0, self.pb)]) if self.pairs else \
             np.zeros(0)
         lb = np.linalg.norm(cen[:, self.pa] - other_c, axis=2) - rr[self.pa] - other_r \
@@ -363,6 +368,7 @@ class _Collisions(Family):
             mbs[1:] = np.where(later, half, mbs[1:])
             arg[1:] = np.where(later, np.arange(N - 1)[:, None], arg[1:])
             st["mb"], st["arg"] = mbs, arg
+            st["mgb"] = self._margin_gradient_bound(st)
         else:
             st["L"] = np.zeros((max(N - 1, 0), P))
             st["mb"] = np.zeros((N, P))
@@ -373,7 +379,7 @@ class _Collisions(Family):
             st["mb"][:, self.pself] = 0.0
             st["L"][:, self.pself] = 0.0
             if "K" in st:
-                st["K"][:, self.pself] = 0.0
+                st["K"] = (st["K"][0], st["K"][1] & ~self.pself)
         if mo.S is not None:
             Z = np.zeros((N, len(self.bound.zrows), self.s))
             S = mo.S[self.idx] if self.problem.n else None
@@ -384,27 +390,52 @@ class _Collisions(Family):
                     Z[:, r, self.mb + i] = 1.0
             st["Z"] = Z
             gb = poses.speed_gains(Z)
-            st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pb if
-                                                                        self.pb.size else 0],
-                                                 0.0)
+            st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pr],
+                                                 0.0) + st.get("mgb", 0.0)
         mo.cache[key] = st
         return st
 
-    def _speeds(self, q: Array, mo: Motion, poses: Any) -> tuple[Array, Array]:
-        """Per interval and pair the gains (N-1, P, m) and the bound on ``|d'|`` (N-1, P)
-        they give with the controls' maxima: the sum of the two bodies' bounds on their
-        points' speeds (:attr:`BoundGeometry.speeds`)."""
+    def _speeds(self, q: Array, mo: Motion, poses: Any
+                ) -> tuple[tuple[Array, NDArray[np.bool_]], Array]:
+        """Per interval the bodies' gains (N-1, B, m) (with the pairs whose gains count,
+        (P,)) and per interval and pair the bound on ``|d'|`` (N-1, P) they give with the
+        controls' maxima: the sum of the two bodies' bounds on their points' speeds
+        (:attr:`BoundGeometry.speeds`)."""
         assert self.speed is not None
-        P, m = len(self.pairs), self.problem.m
+        P, B, m = len(self.pairs), len(self.geo.bodies), self.problem.m
+        live = np.ones(P, dtype=bool)
         rates = self.speed.rates(q, mo.lam)
         if rates is None:
-            return np.zeros((q.shape[0] - 1, P, m)), np.full((q.shape[0] - 1, P), np.inf)
+            return (np.zeros((q.shape[0] - 1, B, m)), live), \
+                np.full((q.shape[0] - 1, P), np.inf)
         K = self.bound.speeds(self.speed, rates, mo.x, poses)  # (N-1, B, m)
-        Kp = K[:, self.pa] + np.where(self.pself[None, :, None], K[:, self.pb if self.pb.size
-                                                                   else 0], 0.0)
         with np.errstate(invalid="ignore"):
-            L = np.einsum("kpm,km->kp", Kp, rates.umax)
-        return Kp, np.where(np.isnan(L), np.inf, L)
+            Kb = np.einsum("kbm,km->kb", K, rates.umax)
+        Kb = np.where(np.isnan(Kb), np.inf, Kb)
+        L = Kb[:, self.pa] + np.where(self.pself[None, :], Kb[:, self.pr], 0.0)
+        return (K, live), L
+
+    def _pair_gains(self, st: dict[str, Any], i: NDArray[np.int64], ks: NDArray[np.int64]
+                    ) -> Array:
+        """The gains (C, m) of the pairs ``ks`` on the intervals ``i``: the sum of their
+        bodies' (0 for a pair whose distance does not change)."""
+        K, live = st["K"]
+        Kp = K[i, self.pa[ks]] + np.where(self.pself[ks, None], K[i, self.pr[ks]], 0.0)
+        return np.where(live[ks, None], Kp, 0.0)
+
+    def _margin_gradient_bound(self, st: dict[str, Any]) -> Array:
+        """A bound (N, P) on the norm of :meth:`_margin_gradient` of every row: ``dt / 2
+        ||K_pair|| ||Phi||`` on the interval whose bound is the margin (0 where it is
+        capped), with ``||K_pair|| <= ||K_1|| + ||K_2||``."""
+        assert self.speed is not None
+        K, live = st["K"]
+        Kn = np.linalg.norm(K, axis=2)  # (N-1, B)
+        i = st["arg"]
+        Kp = Kn[i, self.pa[None, :]] + np.where(self.pself[None, :], Kn[i, self.pr[None, :]],
+                                                0.0)
+        out = 0.5 * self.speed.dt[i] * np.linalg.norm(self.speed.Phi, axis=1)[i] * Kp
+        ok = np.isfinite(out) & (st["mb"] < MARGIN_CAP) & live[None, :]
+        return np.where(ok, out, 0.0)
 
     def _margin_gradient(self, st: dict[str, Any], js: NDArray[np.int64],
                          ks: NDArray[np.int64], lam: Array) -> Array:
@@ -414,7 +445,7 @@ class _Collisions(Family):
         assert self.speed is not None
         m, b = self.problem.m, self.problem.b
         i = st["arg"][js, ks]
-        Kp = st["K"][i, ks]  # (C, m)
+        Kp = self._pair_gains(st, i, ks)  # (C, m)
         sign = np.sign(lam.reshape(m, b))
         out = 0.5 * self.speed.dt[i][:, None, None] * Kp[:, :, None] * \
             self.speed.Phi[i][:, None, :] * sign[None]
@@ -461,6 +492,7 @@ class _Collisions(Family):
         ub = self.margin - st["lb"]
         reach = radius * st["gb"] if math.isfinite(radius) else np.full_like(ub, np.inf)
         js, ks = np.nonzero(ub + st["mb"] > -reach - 1e-12)
+        js, ks = self._relative(st, (js, ks), ub, radius)
         self._fill(st, js, ks)
         phi = self.margin - st["D"][js, ks]
         mb = st["mb"][js, ks]
@@ -474,12 +506,30 @@ class _Collisions(Family):
         sel = np.nonzero(self.pself[ks])[0]
         if sel.size:
             J[sel] -= poses.point_jacobians(js[sel], self.pb[ks[sel]], w2[sel])
-        G = np.einsum("ci,cij,cjs->cs", nrm, J, st["Z"][js])
+        G = through_samples(np.einsum("ci,cij->cj", nrm, J), st["Z"], js)
         if "K" in st and self.mb:
             G[:, :self.mb] += self._margin_gradient(st, js, ks, mo.lam)
         ok = phi + mb > -radius * np.linalg.norm(G, axis=1) - 1e-12 if math.isfinite(radius) \
             else np.ones(phi.size, dtype=bool)
         return Rows(phi[ok], G[ok], mb[ok], (comp0 + ks[ok]).astype(np.int64), self.t[js[ok]])
+
+    def _relative(self, st: dict[str, Any], at: tuple[NDArray[np.int64], NDArray[np.int64]],
+                  ub: Array, radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The entries ``at`` less the self pairs that a step of ``radius`` cannot bring
+        within the margin by the bound on the two bodies' relative speed
+        (:meth:`Poses.pair_speed_gains`), where there are enough of them to pay for it."""
+        js, ks = at
+        own = np.flatnonzero(self.pself[ks])
+        poses = st["poses"]
+        if own.size < RELATIVE_AT or not math.isfinite(radius) or \
+                not hasattr(poses, "pair_speed_gains"):
+            return js, ks
+        j, k = js[own], ks[own]
+        gain = poses.pair_speed_gains(st["Z"], j, self.pa[k], self.pb[k])
+        drop = np.zeros(js.size, dtype=bool)
+        drop[own] = ub[j, k] + st["mb"][j, k] <= -radius * (gain + st.get(
+            "mgb", np.zeros_like(ub))[j, k]) - 1e-12
+        return js[~drop], ks[~drop]
 
     def values(self, mo: Motion) -> tuple[Array, Array]:
         """Per pair a bound on ``max (margin - d)`` along the motion: coal's distances where
