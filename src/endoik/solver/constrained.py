@@ -180,6 +180,10 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
 #: as satisfied (-1, no gradient). SLSQP evaluates the rows again at each point it tries, so
 #: a far row it comes near is seen there; its result is checked on the whole motion anyway.
 SETTLE_RADIUS = 0.1
+#: SLSQP's iterations for polishing a local minimum that the iteration's own test found (a
+#: KKT point already: the polish only looks for a lower one nearby); a step that fell below
+#: ``h_min`` short of a KKT point gets SLSQP's default budget.
+POLISH_ITER = 25
 
 
 def _component_rows(bc: Any) -> Any:
@@ -244,7 +248,8 @@ def _settle(run: Iteration) -> None:
             not np.all(np.isfinite(run.c)):
         return
 
-    found = settle(run.problem, run.c, run.yd, _component_rows(bc))
+    found = settle(run.problem, run.c, run.yd, _component_rows(bc),
+                   max_iter=POLISH_ITER if run.status == Status.LOCAL_MINIMUM else 100)
     if found is None or np.any(bc.check(found[0])[0] > st.ctol):
         return
     if run.status == Status.LOCAL_MINIMUM:
