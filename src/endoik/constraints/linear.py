@@ -92,6 +92,15 @@ class LinearRows:
         self._at = c.copy()
         return self.top, self.at
 
+    def sampled_max(self, c: Array) -> float:
+        """The largest row value at the samples at ``c`` (no margin): exact, and at most the
+        largest value along the motion."""
+        from endoik.kernels.qp import sampled_max, values
+
+        self._at = None  # the rows kept are overwritten
+        values(c, self.pack, self.b, self.G)
+        return float(sampled_max(self.pack, self.G))
+
     def max_value(self) -> float:
         """The largest row value at the last :meth:`evaluate` (no margin)."""
         return self.top_g

@@ -104,6 +104,18 @@ def values(c, D, b, G):
 
 
 @njit(cache=True)
+def sampled_max(D, G):
+    """The largest of the values ``G`` over every component's samples (-inf without rows)."""
+    n_k = _sizes(D)
+    top = -math.inf
+    for k in range(n_k.size):
+        for j in range(n_k[k]):
+            if G[k, j] > top:
+                top = G[k, j]
+    return top
+
+
+@njit(cache=True)
 def _rise(g, n, curv, out):
     """:func:`endoik.constraints.speed.rise` of ``g[:n]`` with one curvature, into ``out``."""
     for j in range(n):

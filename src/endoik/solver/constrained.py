@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -335,15 +335,15 @@ def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: StepOpt
     it whatever its status: where no constraint is near, the constrained solve is the plain
     one. None otherwise (the constrained iteration then runs from the start). ``lr``: the
     constraints' rows when they are linear in ``c`` (their check compiled)."""
-    from endoik.solver.solver import solve
+    from endoik.solver.solver import solve_unless
 
     yd, c_start, t_start, compile_s = at
-    res = solve(problem._unconstrained(), yd, c_start, options=Options(
+    res = solve_unless(problem._unconstrained(), yd, c_start, Options(
         inverse=settings.inverse, step=settings.step, tol=settings.tol,
         max_iter=settings.max_iter, div_bound=settings.div_bound,
         time_limit=settings.time_limit, verify=settings.verify,
-        max_refinements=settings.max_refinements))
-    if not np.all(np.isfinite(res.c)):
+        max_refinements=settings.max_refinements), _broken(lr, st))
+    if res is None or not np.all(np.isfinite(res.c)):
         return None
     if lr is not None and res.problem.steps == problem.steps:  # the compiled check
         pr, bc = problem, checked(lr)
@@ -364,6 +364,20 @@ def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: StepOpt
         return out
     return replace(out, message=f"{res.message}; every constraint holds along the motion, "
                                 f"none within {ACTIVE_TOL:g} of its bound")
+
+
+def _broken(lr: LinearRows | None, st: StepOptions) -> Callable[[Any], bool]:
+    """Whether the plain solve's loop converged to a motion that breaks a constraint at a
+    sample by more than ``max(1e-3, 1e3 tol)`` (``lr``'s values, exact at the samples): its
+    verification moves ``c`` by about ``||J^#|| tol``, so the plain result cannot keep the
+    constraints and is not finished."""
+    gap = st.ctol + max(1e-3, 1e3 * st.tol)
+
+    def broken(run: Any) -> bool:
+        return lr is not None and run.status == Status.CONVERGED and \
+            bool(np.all(np.isfinite(run.c))) and lr.sampled_max(run.c) > gap
+
+    return broken
 
 
 def _result(run: Iteration, settings: Settings, c_start: Array, times: tuple[float, float],

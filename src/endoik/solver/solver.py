@@ -12,6 +12,7 @@ Every solve ends with a verification of the motion (:mod:`endoik.solver.verify`)
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -39,7 +40,7 @@ if TYPE_CHECKING:
 _F64 = np.dtype(np.float64)
 
 __all__ = ["MAX_ITER", "Replay", "discretisation_error", "recheck", "replay", "resolved_estimate",
-           "restart_starts", "solve", "solve_flow", "solve_many"]
+           "restart_starts", "solve", "solve_flow", "solve_many", "solve_unless"]
 
 
 def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | None = None,
@@ -123,13 +124,49 @@ def _solve(problem: Problem, target: Any, c0: Any, opts: Options, prep: Prepared
         from endoik.solver.constrained import constrained
 
         return timed(constrained(problem, yd, c_start, opts, prep.st))
-    return timed(_iterated(problem, engine, target, yd, c_start, prep))
+    out = _iterated(problem, engine, target, yd, c_start, prep)
+    assert out is not None  # nothing rejects it
+    return timed(out)
+
+
+def solve_unless(problem: Problem, target: NDArray[np.float64], c0: NDArray[np.float64],
+                 options: Options, rejects: Callable[[Run], bool]) -> SolveResult | None:
+    """:func:`solve` of a problem without constraints, or None where ``rejects`` the run as
+    the compiled loop left it, before its stop is settled and its motion verified (a caller
+    that would discard the result spares those; a stationary arm's solve is not asked).
+
+    Parameters
+    ----------
+    problem : Problem
+        A problem without constraints.
+    target, c0 : ndarray
+        The checked flat target and start.
+    options : Options
+        The options.
+    rejects : callable
+        ``rejects(run) -> bool`` of the :class:`~endoik.solver.iteration.Run` after the loop.
+
+    Returns
+    -------
+    SolveResult or None
+        ``solve(problem, target, c0, options=options)``, or None where rejected.
+    """
+    before = compile_seconds()
+    prep = prepared(options)
+    engine, r, _s, _plain, arm = small(problem)
+    if not prep.alone or arm:
+        return solve(problem, target, c0, options=options)
+    out = _iterated(problem, engine, target, target_of(problem, target, r),
+                    c0_of(problem, c0), prep, rejects)
+    return None if out is None else with_compiles(out, before)
 
 
 def _iterated(problem: Problem, engine: Engine, target: Any, yd: NDArray[np.float64],
-              c_start: NDArray[np.float64], prep: Prepared) -> SolveResult:
+              c_start: NDArray[np.float64], prep: Prepared,
+              rejects: Callable[[Run], bool] | None = None) -> SolveResult | None:
     """:func:`solve` of a problem without constraints: the compiled loop to the end (chunked
-    under a time limit), the stop settled and the motion verified."""
+    under a time limit), the stop settled and the motion verified (None where ``rejects``
+    the run after the loop)."""
     st, iopt, fopt = prep.st, prep.iopt, prep.fopt
     compile_s = engine.take_load_s()
     if st.time_limit is None and problem._sizes[0] == 0:  # a stationary arm: one loop call
@@ -146,6 +183,8 @@ def _iterated(problem: Problem, engine: Engine, target: Any, yd: NDArray[np.floa
             float(stats[3])
     else:
         run.loop(st.tol)
+    if rejects is not None and rejects(run):
+        return None
     run.settle()
     run.from_start(c_start)
     run.verify()
