@@ -165,3 +165,76 @@ def test_unicycle_motion_keeps_its_bounds_by_scipy(monkeypatch: pytest.MonkeyPat
         assert np.linalg.norm(fast.error) <= 1e-6
         checked += 1
     assert checked >= 1
+
+
+def test_sampled_max_and_a_lazy_evaluation_made_exact() -> None:
+    """``sampled_max`` is the largest of the families' own rows at the samples; an exact
+    evaluation at the ``c`` of a lazy one equals a fresh exact evaluation, bit for bit."""
+    pr, cons = _unicycle()
+    lr = linear_rows(pr, cons, 10)
+    assert lr is not None
+    rng = np.random.default_rng(5)
+    for scale in (0.05, 0.3, 1.0, 3.0):
+        c = scale * rng.standard_normal(pr.s)
+        rows = lr.bc.rows(c, 1e300)  # every row, at the samples
+        assert lr.sampled_max(c) == pytest.approx(float(np.max(rows.g)), abs=1e-12)
+        top, at = (x.copy() for x in lr.evaluate(c))
+        lr.sampled_max(c)  # the kept rows dropped: the next evaluations compute again
+        lr.evaluate(c, exact=False)
+        top2, at2 = lr.evaluate(c)
+        np.testing.assert_array_equal(top2, top)
+        np.testing.assert_array_equal(at2, at)
+
+
+def test_solve_unless_is_solve_or_none() -> None:
+    """``solve_unless``: the plain solve bit for bit where the loop's run is not rejected,
+    None where it is (asked once, after the loop)."""
+    from endoik.solver.options import Options
+    from endoik.solver.solver import solve_unless
+
+    pr, _ = _unicycle()
+    free = pr._unconstrained()
+    yd = pr.target(pr.kinematics(0.5 * np.ones(pr.s)))
+    c0 = np.full(pr.s, 0.1)
+    opts = Options(inverse=ek.SRI(0.05), step=ek.AdaptiveStep(h0=1.0), max_iter=300)
+    asked: list[ek.Status] = []
+    kept = solve_unless(free, yd, c0, opts, lambda run: asked.append(run.status) or False)
+    plain = ek.solve(free, yd, c0, options=opts)
+    assert kept is not None and asked == [ek.Status.CONVERGED]
+    assert kept.status == plain.status and kept.iterations == plain.iterations
+    np.testing.assert_array_equal(kept.c, plain.c)
+    assert kept.discretisation_error == plain.discretisation_error
+    assert solve_unless(free, yd, c0, opts, lambda run: True) is None
+
+
+def test_tiago_with_its_limits_on_the_compiled_path() -> None:
+    """TIAGo's pose task under its joint and velocity limits: the compiled task error is the
+    NumPy formulas' (to rounding), and a target whose plain motion breaks the limits ends
+    converged with every limit holding along the motion by the families' own check and the
+    pose reached by the motion integrated independently (the verification's DOP853)."""
+    from endoik.kernels.qp import task_step
+    from endoik.solver.verify import integrated
+
+    pr = ek.Problem(ek.models.get("tiago"), T=2.0)
+    c0 = pr.default_start()
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        c = c0 + 0.5 * rng.standard_normal(pr.s)
+        yd = pr.target(pr.kinematics(c0 + 0.5 * rng.standard_normal(pr.s)))
+        _, raw, J = pr.engine.forward(c, True)
+        e_ref, Ey = pr.task.error_and_jacobian(raw, yd)
+        e = np.empty(pr.dim)
+        Je = task_step(pr.task.spec, pr.task.weights, raw, yd, J, e)
+        np.testing.assert_allclose(e, e_ref, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(Je, Ey @ J, rtol=0, atol=1e-12)
+    kw = dict(inverse=ek.SRI(1e-3), step=ek.AdaptiveStep(h0=1.0, h_max=1.0), tol=1e-6,
+              max_iter=200)
+    target = pr.kinematics(c0 + 0.5 * rng.standard_normal(pr.s))
+    free = ek.solve(pr._unconstrained(), target, c0, **kw)
+    cons = resolve(list(pr.constraints), pr.model)
+    assert free.converged and np.max(ek.constraints.bind(pr, cons).check(free.c)[0]) > 1e-2
+    res = ek.solve(pr, target, c0, **kw)
+    assert res.status == ek.Status.CONVERGED, res.message
+    assert np.max(ek.constraints.bind(pr, cons).check(res.c)[0]) <= 1e-9
+    err, margin, _ = integrated(pr, res.c[None, :], pr.target(target)[None, :], 1e-6)
+    assert err[0] + margin[0] <= 1e-6

@@ -77,8 +77,11 @@ class LinearRows:
         again where a step comes near it."""
         from endoik.kernels.qp import block_max, far, margins, values
 
-        if self._at is not None and np.array_equal(c, self._at) and (self.exact or not exact):
-            return self.top, self.at  # the same c: its rows are kept
+        if self._at is not None and np.array_equal(c, self._at):
+            if self.exact or not exact:
+                return self.top, self.at  # the same c: its rows are kept
+            self._refine(self.lazy.copy())  # the same c: only the bounded margins
+            return self.top, self.at
         values(c, self.pack, self.b, self.G)
         if exact:
             margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
@@ -123,27 +126,29 @@ class LinearRows:
         start the next step's QP. The working set starts from the rows active at the last
         step and those ``dc0`` violates and grows by the rows each solution violates until
         none is; each QP is solved by DAQP, warm-started from the last one's active rows."""
-        for k in np.unique(self.warm_k):  # the last step's rows: their margins exact
-            self._refine(int(k))
+        if self.warm_k.size:  # the last step's rows: their margins exact
+            mine = np.zeros(self.lazy.size, np.bool_)
+            mine[self.warm_k] = True
+            self._refine(mine)
         while True:
             code, out, ak, aj = self._step(H, f, dc0, c)
             if code != -3:
                 return code, out, ak, aj
-            for k in np.flatnonzero(self.want):  # a step near bounded components: exact
-                self._refine(int(k))
+            self._refine(self.want.copy())  # a step near bounded components: exact
 
-    def _refine(self, k: int) -> None:
-        """The margins of component ``k`` computed where :meth:`evaluate` only bounded them."""
+    def _refine(self, mine: NDArray[np.bool_]) -> None:
+        """The margins of the components ``mine`` marks computed where :meth:`evaluate` only
+        bounded them."""
         from endoik.kernels.qp import block_max, margins_where
 
-        if not self.lazy[k]:
+        mine &= self.lazy
+        if not mine.any():
             return
-        skip = np.ones(self.lazy.size, np.bool_)
-        skip[k] = False
+        skip = ~mine
         assert self._at is not None
         margins_where(self._at, self.pack, self.b, self.G, self.Mg, self.top, self.at, skip)
         block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax, skip)
-        self.lazy[k] = False
+        self.lazy[mine] = False
         self.exact = not self.lazy.any()
 
     def _step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,

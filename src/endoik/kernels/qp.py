@@ -28,6 +28,8 @@ import math
 import numpy as np
 from numba import njit
 
+from endoik.kernels.task_engine import task_error
+
 #: Outcomes of the step's QP (:meth:`endoik.constraints.linear.LinearRows.step`).
 QP_OK = 0
 QP_INFEASIBLE = 1
@@ -101,6 +103,16 @@ def values(c, D, b, G):
                         G[k, j] += wi * v[j]
         else:
             G[k, 0] = sg * (c[ctrl[k]] - bound[k])
+
+
+@njit(cache=True)
+def task_step(spec, weights, y, target, J, e):
+    """The task error ``e`` (dim,) of the raw outputs ``y`` against the flat ``target``
+    (:func:`endoik.kernels.task_engine.task_error`) into ``e``, and its Jacobian in ``c``,
+    ``de/dy J`` (dim, s)."""
+    Ey = np.empty((e.size, y.size))
+    task_error(spec, y, target, weights, e, Ey)
+    return Ey @ J
 
 
 @njit(cache=True)

@@ -172,12 +172,14 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
 
 def _evaluated(problem: Any, c: Array, yd: Array) -> tuple[Array, Array, Array]:
     """``(y, raw, J)`` at ``c``: with a task the task error (target zero) and its Jacobian."""
+    from endoik.kernels.qp import task_step
+
     _, raw, J = problem.engine.forward(c, True)
     task = problem.task
     if task is None or not np.all(np.isfinite(raw)):
         return raw, raw, J
-    e, Ey = task.error_and_jacobian(raw, yd)
-    return e, raw, Ey @ J
+    e = np.empty(problem.dim)
+    return e, raw, task_step(task.spec, task.weights, raw, yd, J, e)
 
 
 def _iterate(run: LinearRun, lr: LinearRows, tol: float, t0: float) -> bool:
