@@ -142,16 +142,23 @@ def _rise(g, n, curv, out):
 
 
 @njit(cache=True)
-def _speed_terms(c, D, b):
+def _speed_terms(c, D, b, skip):
     """Per check interval ``max |u_i|`` (m, N), ``max |u_i(t) - u_i(end)|`` (m, N), and the
-    controls at the samples (m, N+1) (see :class:`endoik.constraints.speed.Speed`)."""
-    W = D[5]
+    controls at the samples (m, N+1) (see :class:`endoik.constraints.speed.Speed`), for the
+    controls in the rate rows of the posture bounds not marked in ``skip`` (the others'
+    rows zero)."""
+    kind, W = D[0], D[5]
     m = W.shape[1]
     absc = np.abs(c)
-    every = np.ones(m, np.bool_)
-    mx = _products(D[14], absc, b, every)
-    Dm = _products(D[15], absc, b, every)
-    u = _products(D[13], c, b, every)
+    need = np.zeros(m, np.bool_)
+    for k in range(kind.size):
+        if kind[k] == 1 and not skip[k]:
+            for i in range(m):
+                if W[k, i] != 0.0:
+                    need[i] = True
+    mx = _products(D[14], absc, b, need)
+    Dm = _products(D[15], absc, b, need)
+    u = _products(D[13], c, b, need)
     return mx, Dm, u
 
 
@@ -282,7 +289,7 @@ def margins_where(c, D, b, G, Mg, top, at, skip):
             top[k] = best
         elif kind[k] == 1:
             if not have_speed:
-                mx, Dm, u = _speed_terms(c, D, b)
+                mx, Dm, u = _speed_terms(c, D, b, skip)
                 have_speed = True
             _slopes(k, D, mx, Dm, u, lo, hi)
             _posture_check(G[k], n, lo, hi, dtf, ftime, Mg[k], top, at, k)
