@@ -110,12 +110,14 @@ class LinearRows:
 
     def _blocks(self) -> tuple[Any, ...]:
         """The block bounds of :func:`endoik.kernels.qp.screen`: the block maxima (filled by
-        :meth:`evaluate`) and the control and check grids' table deviations per block."""
-        from endoik.kernels.qp import deviations
+        :meth:`evaluate`), the control and check grids' table deviations per block and their
+        reach (:func:`endoik.kernels.qp.reach`)."""
+        from endoik.kernels.qp import deviations, reach
 
         Pdev, Pmid = deviations(self.pack[6], BLOCK)
         Sdev, Smid = deviations(self.pack[11], BLOCK)
-        return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK, self.lazy, self.want)
+        return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK, self.lazy, self.want,
+                reach(self.pack[6], Pdev, Pmid), reach(self.pack[11], Sdev, Smid))
 
     def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                        NDArray[np.int64],

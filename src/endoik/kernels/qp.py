@@ -440,6 +440,18 @@ def deviations(T, size):
 
 
 @njit(cache=True)
+def reach(T, dev, centre):
+    """``max_B |T[l, centre_B]| + dev[l, B]`` per basis function ``l`` (b,): with the block
+    maxima's largest, a bound on every block bound of :func:`screen` for one component."""
+    bw = T.shape[0]
+    out = np.zeros(bw)
+    for l in range(bw):
+        for B in range(centre.size):
+            out[l] = max(out[l], abs(T[l, centre[B]]) + dev[l, B])
+    return out
+
+
+@njit(cache=True)
 def block_max(D, G, Mg, size, out, skip):
     """Per component not marked in ``skip`` and block of ``size`` samples the largest ``g +
     margin`` (into ``out``); returns the largest ``g`` (no margin) over their rows, -inf
@@ -470,11 +482,12 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
     appended to the working set ``wk``, ``wj`` (of ``nw``) unless there. A block of samples
     whose bound (``blocks``: :func:`block_max` at ``c``, the :func:`deviations` of the
     control and check grids' tables) is not positive holds no such row and is not
-    evaluated. Returns the new size (-1 for a violated row without gradient, -2 past
+    evaluated, nor a component whose blocks' bounds are all below zero by their
+    :func:`reach`. Returns the new size (-1 for a violated row without gradient, -2 past
     ``wk.size``, -3 for a block that may hold one in a component ``lazy`` marks, whose margins
     are only bounded: those components marked in ``want``) and the number of violated rows."""
     kind, ctrl, sign, W = D[0], D[1], D[2], D[5]
-    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want = blocks
+    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want, Preach, Sreach = blocks
     wanted = False
     n_k = _sizes(D)
     wn = _row_norms(W)
@@ -491,7 +504,8 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
                 count += 1
                 nw = _close(D, k, 0, 0, 1, wk, wj, nw, cap, wn)
             continue
-        T, dev, mid = (D[6], Pdev, Pmid) if kind[k] == 0 else (D[11], Sdev, Smid)
+        T, dev, mid, rch = (D[6], Pdev, Pmid, Preach) if kind[k] == 0 else \
+            (D[11], Sdev, Smid, Sreach)
         for l in range(b):
             y[l] = 0.0
         if kind[k] == 0:
@@ -502,8 +516,19 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
                 if W[k, i] != 0.0:
                     for l in range(b):
                         y[l] += sign[k] * W[k, i] * x[i * b + l]
+        nb = (n + size - 1) // size
+        # every block bound below zero by far more than their rounding: none is evaluated
+        whole = -math.inf
+        for B in range(nb):
+            whole = max(whole, Bmax[k, B])
+        spread = abs(whole)
+        for l in range(b):
+            whole += abs(y[l]) * rch[l]
+            spread += abs(y[l]) * rch[l]
+        if whole < -1e-12 * spread:
+            continue
         j_best, j_first, v_best = -1, -1, thr
-        for B in range((n + size - 1) // size):
+        for B in range(nb):
             j0, j1, jc = B * size, min(n, (B + 1) * size), mid[B]
             bound = Bmax[k, B]
             for l in range(b):
