@@ -267,6 +267,7 @@ def margins_where(c, D, b, G, Mg, top, at, skip):
     hi = np.empty(N)
     r = np.empty(max(G.shape[1], 1))
     have_speed = False
+    prev = -1  # the last posture bound whose slopes lo, hi hold
     mx = np.zeros((0, 0))
     Dm = np.zeros((0, 0))
     u = np.zeros((0, 0))
@@ -291,12 +292,30 @@ def margins_where(c, D, b, G, Mg, top, at, skip):
             if not have_speed:
                 mx, Dm, u = _speed_terms(c, D, b, skip)
                 have_speed = True
-            _slopes(k, D, mx, Dm, u, lo, hi)
+            if prev >= 0 and _mirrored(D, prev, k):  # the other side of the same posture
+                for q in range(N):
+                    lo[q], hi[q] = -hi[q], -lo[q]
+            else:
+                _slopes(k, D, mx, Dm, u, lo, hi)
+            prev = k
             _posture_check(G[k], n, lo, hi, dtf, ftime, Mg[k], top, at, k)
         else:
             Mg[k, 0] = 0.0
             top[k] = G[k, 0]
             at[k] = np.nan
+
+
+@njit(cache=True)
+def _mirrored(D, k0, k):
+    """Whether posture bound ``k`` is ``k0``'s other side (the same rate row, the opposite
+    sign): its slopes are ``k0``'s negated and swapped, exactly."""
+    sign, W = D[2], D[5]
+    if sign[k] != -sign[k0]:
+        return False
+    for i in range(W.shape[1]):
+        if W[k, i] != W[k0, i]:
+            return False
+    return True
 
 
 @njit(cache=True)
