@@ -338,11 +338,8 @@ def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: StepOpt
     from endoik.solver.solver import solve_unless
 
     yd, c_start, t_start, compile_s = at
-    res = solve_unless(problem._unconstrained(), yd, c_start, Options(
-        inverse=settings.inverse, step=settings.step, tol=settings.tol,
-        max_iter=settings.max_iter, div_bound=settings.div_bound,
-        time_limit=settings.time_limit, verify=settings.verify,
-        max_refinements=settings.max_refinements), _broken(lr, st))
+    res = solve_unless(problem._unconstrained(), yd, c_start, _plain_options(settings),
+                       _broken(lr, st))
     if res is None or not np.all(np.isfinite(res.c)):
         return None
     if lr is not None and res.problem.steps == problem.steps:  # the compiled check
@@ -364,6 +361,29 @@ def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: StepOpt
         return out
     return replace(out, message=f"{res.message}; every constraint holds along the motion, "
                                 f"none within {ACTIVE_TOL:g} of its bound")
+
+
+_PLAIN: dict[Settings, Options] = {}
+
+
+def _plain_options(settings: Settings) -> Options:
+    """The options of :func:`endoik.solve` with ``settings``, made once per settings."""
+    try:
+        found = _PLAIN.get(settings)
+    except TypeError:  # unhashable settings: made each time, not kept
+        return _options_of(settings)
+    if found is None:
+        if len(_PLAIN) >= 64:
+            _PLAIN.clear()
+        found = _PLAIN[settings] = _options_of(settings)
+    return found
+
+
+def _options_of(settings: Settings) -> Options:
+    return Options(inverse=settings.inverse, step=settings.step, tol=settings.tol,
+                   max_iter=settings.max_iter, div_bound=settings.div_bound,
+                   time_limit=settings.time_limit, verify=settings.verify,
+                   max_refinements=settings.max_refinements)
 
 
 def _broken(lr: LinearRows | None, st: StepOptions) -> Callable[[Any], bool]:
