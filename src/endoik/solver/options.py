@@ -358,7 +358,7 @@ def options_of(func: str, options: Any, settings: Mapping[str, Any]) -> Options:
     key: tuple[Any, ...] | None = None
     if options is _DEFAULT:  # the common call: one look-up by the keywords, their types too
         values = tuple(settings.values())
-        key = (func, tuple(settings), values, tuple(map(type, values)))
+        key = (func, tuple(settings), values, *map(type, values))
         try:
             found = _DEFAULT_MEMO.get(key)
         except TypeError:  # an unhashable setting: without the memo
