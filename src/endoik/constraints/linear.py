@@ -132,11 +132,7 @@ class LinearRows:
             mine = np.zeros(self.lazy.size, np.bool_)
             mine[self.warm_k] = True
             self._refine(mine)
-        while True:
-            code, out, ak, aj = self._step(H, f, dc0, c)
-            if code != -3:
-                return code, out, ak, aj
-            self._refine(self.want.copy())  # a step near bounded components: exact
+        return self._step(H, f, dc0, c)
 
     def _refine(self, mine: NDArray[np.bool_]) -> None:
         """The margins of the components ``mine`` marks computed where :meth:`evaluate` only
@@ -153,22 +149,34 @@ class LinearRows:
         self.lazy[mine] = False
         self.exact = not self.lazy.any()
 
+    def _screened(self, x: Array, thr: float, wk: NDArray[np.int64], wj: NDArray[np.int64],
+                  nw: int) -> tuple[int, int]:
+        """:func:`endoik.kernels.qp.screen` of ``x`` after the working set's first ``nw``
+        rows; where ``x`` comes near components whose margins are only bounded (marked in
+        :attr:`want`), their margins made exact and ``x`` screened again."""
+        from endoik.kernels.qp import screen
+
+        while True:
+            n_new, hit = screen(x, self.pack, self.b, self.blocks, self.G, self.Mg, thr, wk,
+                                wj, nw)
+            if n_new != -3:
+                return n_new, hit
+            if not (self.want & self.lazy).any():
+                return -2, hit  # nothing left to make exact: no step
+            self._refine(self.want.copy())
+
     def _step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                         NDArray[np.int64],
                                                                         NDArray[np.int64]]:
-        """:meth:`step` on the rows last evaluated; the code -3 where a step comes near
-        components whose margins are only bounded (marked in :attr:`want`)."""
-        from endoik.kernels.qp import QP_FAILED, QP_OK, screen, working_rows
+        """:meth:`step` on the rows last evaluated."""
+        from endoik.kernels.qp import QP_FAILED, QP_OK, working_rows
 
         none = np.zeros(0, np.int64)
         wk = np.empty(CAPACITY, np.int64)
         wj = np.empty(CAPACITY, np.int64)
         n_warm = min(self.warm_k.size, CAPACITY)
         wk[:n_warm], wj[:n_warm] = self.warm_k[:n_warm], self.warm_j[:n_warm]
-        nw, hit = screen(dc0, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-12, wk, wj,
-                         n_warm)
-        if nw == -3:
-            return -3, dc0, none, none
+        nw, hit = self._screened(dc0, 1e-12, wk, wj, n_warm)
         if nw < 0:
             return _failed(nw), dc0, none, none
         if hit == 0:
@@ -180,10 +188,7 @@ class LinearRows:
             code, x, mu = _qp(H, f, A, r, sense[:nw])
             if code != QP_OK:
                 return code, dc0, none, none
-            n_new, _ = screen(x, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-9, wk, wj,
-                              nw)
-            if n_new == -3:
-                return -3, dc0, none, none
+            n_new, _ = self._screened(x, 1e-9, wk, wj, nw)
             if n_new < 0:
                 return _failed(n_new), dc0, none, none
             if n_new == nw:
