@@ -10,7 +10,7 @@ The arm's pairs are timed back to back (all targets of one solver, then the othe
 interleaved (blocks of ``--block`` targets alternating), ``time.process_time`` per solve, the
 median; TIAGo's solvers in every order of :func:`orders.compare`.
 
-Run ``python benchmarks/bench_constrained.py [--targets 20] [--block 5]``.
+Run ``python benchmarks/bench_constrained.py [--targets 20] [--block 5] [--skip-ipopt]``.
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def both_orders(a: Solver, b: Solver, targets: list[np.ndarray], block: int
             "interleaved": (1e3 * med(ia), 1e3 * med(ib)), "success": (oa, ob)}
 
 
-def arm(n: int, block: int) -> None:
+def arm(n: int, block: int, skip_ipopt: bool = False) -> None:
     pr = ek.Problem(planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-1.2, 1.2)])
     rng = np.random.default_rng(0)
     targets = []
@@ -95,6 +95,8 @@ def arm(n: int, block: int) -> None:
     endo(targets[0])
     out = both_orders(endo, dls, targets, block)
     report("3R arm |x| <= 1.2: endoik constrained vs NumPy clamped DLS", out)
+    if skip_ipopt:
+        return
     try:
         from nlp_peer import CasadiNLP
         nlp = CasadiNLP(pr._unconstrained(), [ek.JointLimits(-1.2, 1.2)], ref=c0)
@@ -108,7 +110,7 @@ def arm(n: int, block: int) -> None:
         print(f"IPOPT skipped: {exc}")
 
 
-def tiago(n: int, block: int) -> None:
+def tiago(n: int, block: int, skip_ipopt: bool = False) -> None:
     pr = ek.Problem(ek.models.get("tiago"), T=2.0)
     free = pr._unconstrained()
     c0 = pr.default_start()
@@ -128,7 +130,8 @@ def tiago(n: int, block: int) -> None:
     solvers: dict[str, Callable[[np.ndarray], Any]] = {"constrained": con,
                                                        "unconstrained": unc}
     try:
-        solvers["IPOPT bounded"] = bounded_ipopt(pr, c0)
+        if not skip_ipopt:
+            solvers["IPOPT bounded"] = bounded_ipopt(pr, c0)
     except ImportError as exc:
         print(f"IPOPT skipped: {exc}")
     cmp = compare(solvers, {name: targets for name in solvers}, blocks=(1, block))
@@ -235,11 +238,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--block", type=int, default=5)
     ap.add_argument("--skip-tiago", action="store_true")
     ap.add_argument("--skip-arm", action="store_true")
+    ap.add_argument("--skip-ipopt", action="store_true",
+                    help="time endoik's solves and the NumPy loop only")
     args = ap.parse_args(argv)
     if not args.skip_arm:
-        arm(args.targets, args.block)
+        arm(args.targets, args.block, args.skip_ipopt)
     if not args.skip_tiago:
-        tiago(args.targets, args.block)
+        tiago(args.targets, args.block, args.skip_ipopt)
     return 0
 
 
