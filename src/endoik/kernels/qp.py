@@ -312,7 +312,7 @@ def _mirrored(D, k0, k):
     sign, W = D[2], D[5]
     if sign[k] != -sign[k0]:
         return False
-    for i in range(W.shape[1]):
+    for i in range(W.shape[1]):  # noqa: SIM110 (a loop Numba compiles, no generator)
         if W[k, i] != W[k0, i]:
             return False
     return True
