@@ -77,8 +77,11 @@ class LinearRows:
         again where a step comes near it."""
         from endoik.kernels.qp import block_max, far, margins, values
 
-        if self._at is not None and np.array_equal(c, self._at) and (self.exact or not exact):
-            return self.top, self.at  # the same c: its rows are kept
+        if self._at is not None and np.array_equal(c, self._at):
+            if self.exact or not exact:
+                return self.top, self.at  # the same c: its rows are kept
+            self._refine(self.lazy.copy())  # the same c: only the bounded margins
+            return self.top, self.at
         values(c, self.pack, self.b, self.G)
         if exact:
             margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
@@ -92,18 +95,29 @@ class LinearRows:
         self._at = c.copy()
         return self.top, self.at
 
+    def sampled_max(self, c: Array) -> float:
+        """The largest row value at the samples at ``c`` (no margin): exact, and at most the
+        largest value along the motion."""
+        from endoik.kernels.qp import sampled_max, values
+
+        self._at = None  # the rows kept are overwritten
+        values(c, self.pack, self.b, self.G)
+        return float(sampled_max(self.pack, self.G))
+
     def max_value(self) -> float:
         """The largest row value at the last :meth:`evaluate` (no margin)."""
         return self.top_g
 
     def _blocks(self) -> tuple[Any, ...]:
         """The block bounds of :func:`endoik.kernels.qp.screen`: the block maxima (filled by
-        :meth:`evaluate`) and the control and check grids' table deviations per block."""
-        from endoik.kernels.qp import deviations
+        :meth:`evaluate`), the control and check grids' table deviations per block and their
+        reach (:func:`endoik.kernels.qp.reach`)."""
+        from endoik.kernels.qp import deviations, reach
 
         Pdev, Pmid = deviations(self.pack[6], BLOCK)
         Sdev, Smid = deviations(self.pack[11], BLOCK)
-        return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK, self.lazy, self.want)
+        return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK, self.lazy, self.want,
+                reach(self.pack[6], Pdev, Pmid), reach(self.pack[11], Sdev, Smid))
 
     def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                        NDArray[np.int64],
@@ -114,45 +128,55 @@ class LinearRows:
         start the next step's QP. The working set starts from the rows active at the last
         step and those ``dc0`` violates and grows by the rows each solution violates until
         none is; each QP is solved by DAQP, warm-started from the last one's active rows."""
-        for k in np.unique(self.warm_k):  # the last step's rows: their margins exact
-            self._refine(int(k))
-        while True:
-            code, out, ak, aj = self._step(H, f, dc0, c)
-            if code != -3:
-                return code, out, ak, aj
-            for k in np.flatnonzero(self.want):  # a step near bounded components: exact
-                self._refine(int(k))
+        if self.warm_k.size:  # the last step's rows: their margins exact
+            mine = np.zeros(self.lazy.size, np.bool_)
+            mine[self.warm_k] = True
+            self._refine(mine)
+        return self._step(H, f, dc0, c)
 
-    def _refine(self, k: int) -> None:
-        """The margins of component ``k`` computed where :meth:`evaluate` only bounded them."""
+    def _refine(self, mine: NDArray[np.bool_]) -> None:
+        """The margins of the components ``mine`` marks computed where :meth:`evaluate` only
+        bounded them."""
         from endoik.kernels.qp import block_max, margins_where
 
-        if not self.lazy[k]:
+        mine &= self.lazy
+        if not mine.any():
             return
-        skip = np.ones(self.lazy.size, np.bool_)
-        skip[k] = False
+        skip = ~mine
         assert self._at is not None
         margins_where(self._at, self.pack, self.b, self.G, self.Mg, self.top, self.at, skip)
         block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax, skip)
-        self.lazy[k] = False
+        self.lazy[mine] = False
         self.exact = not self.lazy.any()
+
+    def _screened(self, x: Array, thr: float, wk: NDArray[np.int64], wj: NDArray[np.int64],
+                  nw: int) -> tuple[int, int]:
+        """:func:`endoik.kernels.qp.screen` of ``x`` after the working set's first ``nw``
+        rows; where ``x`` comes near components whose margins are only bounded (marked in
+        :attr:`want`), their margins made exact and ``x`` screened again."""
+        from endoik.kernels.qp import screen
+
+        while True:
+            n_new, hit = screen(x, self.pack, self.b, self.blocks, self.G, self.Mg, thr, wk,
+                                wj, nw)
+            if n_new != -3:
+                return n_new, hit
+            if not (self.want & self.lazy).any():
+                return -2, hit  # nothing left to make exact: no step
+            self._refine(self.want.copy())
 
     def _step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                         NDArray[np.int64],
                                                                         NDArray[np.int64]]:
-        """:meth:`step` on the rows last evaluated; the code -3 where a step comes near
-        components whose margins are only bounded (marked in :attr:`want`)."""
-        from endoik.kernels.qp import QP_FAILED, QP_OK, screen, working_rows
+        """:meth:`step` on the rows last evaluated."""
+        from endoik.kernels.qp import QP_FAILED, QP_OK, working_rows
 
         none = np.zeros(0, np.int64)
         wk = np.empty(CAPACITY, np.int64)
         wj = np.empty(CAPACITY, np.int64)
         n_warm = min(self.warm_k.size, CAPACITY)
         wk[:n_warm], wj[:n_warm] = self.warm_k[:n_warm], self.warm_j[:n_warm]
-        nw, hit = screen(dc0, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-12, wk, wj,
-                         n_warm)
-        if nw == -3:
-            return -3, dc0, none, none
+        nw, hit = self._screened(dc0, 1e-12, wk, wj, n_warm)
         if nw < 0:
             return _failed(nw), dc0, none, none
         if hit == 0:
@@ -164,10 +188,7 @@ class LinearRows:
             code, x, mu = _qp(H, f, A, r, sense[:nw])
             if code != QP_OK:
                 return code, dc0, none, none
-            n_new, _ = screen(x, self.pack, self.b, self.blocks, self.G, self.Mg, 1e-9, wk, wj,
-                              nw)
-            if n_new == -3:
-                return -3, dc0, none, none
+            n_new, _ = self._screened(x, 1e-9, wk, wj, nw)
             if n_new < 0:
                 return _failed(n_new), dc0, none, none
             if n_new == nw:

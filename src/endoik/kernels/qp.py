@@ -28,6 +28,8 @@ import math
 import numpy as np
 from numba import njit
 
+from endoik.kernels.task_engine import task_error
+
 #: Outcomes of the step's QP (:meth:`endoik.constraints.linear.LinearRows.step`).
 QP_OK = 0
 QP_INFEASIBLE = 1
@@ -104,6 +106,28 @@ def values(c, D, b, G):
 
 
 @njit(cache=True)
+def task_step(spec, weights, y, target, J, e):
+    """The task error ``e`` (dim,) of the raw outputs ``y`` against the flat ``target``
+    (:func:`endoik.kernels.task_engine.task_error`) into ``e``, and its Jacobian in ``c``,
+    ``de/dy J`` (dim, s)."""
+    Ey = np.empty((e.size, y.size))
+    task_error(spec, y, target, weights, e, Ey)
+    return Ey @ J
+
+
+@njit(cache=True)
+def sampled_max(D, G):
+    """The largest of the values ``G`` over every component's samples (-inf without rows)."""
+    n_k = _sizes(D)
+    top = -math.inf
+    for k in range(n_k.size):
+        for j in range(n_k[k]):
+            if G[k, j] > top:
+                top = G[k, j]
+    return top
+
+
+@njit(cache=True)
 def _rise(g, n, curv, out):
     """:func:`endoik.constraints.speed.rise` of ``g[:n]`` with one curvature, into ``out``."""
     for j in range(n):
@@ -118,16 +142,23 @@ def _rise(g, n, curv, out):
 
 
 @njit(cache=True)
-def _speed_terms(c, D, b):
+def _speed_terms(c, D, b, skip):
     """Per check interval ``max |u_i|`` (m, N), ``max |u_i(t) - u_i(end)|`` (m, N), and the
-    controls at the samples (m, N+1) (see :class:`endoik.constraints.speed.Speed`)."""
-    W = D[5]
+    controls at the samples (m, N+1) (see :class:`endoik.constraints.speed.Speed`), for the
+    controls in the rate rows of the posture bounds not marked in ``skip`` (the others'
+    rows zero)."""
+    kind, W = D[0], D[5]
     m = W.shape[1]
     absc = np.abs(c)
-    every = np.ones(m, np.bool_)
-    mx = _products(D[14], absc, b, every)
-    Dm = _products(D[15], absc, b, every)
-    u = _products(D[13], c, b, every)
+    need = np.zeros(m, np.bool_)
+    for k in range(kind.size):
+        if kind[k] == 1 and not skip[k]:
+            for i in range(m):
+                if W[k, i] != 0.0:
+                    need[i] = True
+    mx = _products(D[14], absc, b, need)
+    Dm = _products(D[15], absc, b, need)
+    u = _products(D[13], c, b, need)
     return mx, Dm, u
 
 
@@ -236,6 +267,7 @@ def margins_where(c, D, b, G, Mg, top, at, skip):
     hi = np.empty(N)
     r = np.empty(max(G.shape[1], 1))
     have_speed = False
+    prev = -1  # the last posture bound whose slopes lo, hi hold
     mx = np.zeros((0, 0))
     Dm = np.zeros((0, 0))
     u = np.zeros((0, 0))
@@ -258,14 +290,32 @@ def margins_where(c, D, b, G, Mg, top, at, skip):
             top[k] = best
         elif kind[k] == 1:
             if not have_speed:
-                mx, Dm, u = _speed_terms(c, D, b)
+                mx, Dm, u = _speed_terms(c, D, b, skip)
                 have_speed = True
-            _slopes(k, D, mx, Dm, u, lo, hi)
+            if prev >= 0 and _mirrored(D, prev, k):  # the other side of the same posture
+                for q in range(N):
+                    lo[q], hi[q] = -hi[q], -lo[q]
+            else:
+                _slopes(k, D, mx, Dm, u, lo, hi)
+            prev = k
             _posture_check(G[k], n, lo, hi, dtf, ftime, Mg[k], top, at, k)
         else:
             Mg[k, 0] = 0.0
             top[k] = G[k, 0]
             at[k] = np.nan
+
+
+@njit(cache=True)
+def _mirrored(D, k0, k):
+    """Whether posture bound ``k`` is ``k0``'s other side (the same rate row, the opposite
+    sign): its slopes are ``k0``'s negated and swapped, exactly."""
+    sign, W = D[2], D[5]
+    if sign[k] != -sign[k0]:
+        return False
+    for i in range(W.shape[1]):  # noqa: SIM110 (a loop Numba compiles, no generator)
+        if W[k, i] != W[k0, i]:
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -409,6 +459,18 @@ def deviations(T, size):
 
 
 @njit(cache=True)
+def reach(T, dev, centre):
+    """``max_B |T[l, centre_B]| + dev[l, B]`` per basis function ``l`` (b,): with the block
+    maxima's largest, a bound on every block bound of :func:`screen` for one component."""
+    bw = T.shape[0]
+    out = np.zeros(bw)
+    for l in range(bw):
+        for B in range(centre.size):
+            out[l] = max(out[l], abs(T[l, centre[B]]) + dev[l, B])
+    return out
+
+
+@njit(cache=True)
 def block_max(D, G, Mg, size, out, skip):
     """Per component not marked in ``skip`` and block of ``size`` samples the largest ``g +
     margin`` (into ``out``); returns the largest ``g`` (no margin) over their rows, -inf
@@ -439,11 +501,12 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
     appended to the working set ``wk``, ``wj`` (of ``nw``) unless there. A block of samples
     whose bound (``blocks``: :func:`block_max` at ``c``, the :func:`deviations` of the
     control and check grids' tables) is not positive holds no such row and is not
-    evaluated. Returns the new size (-1 for a violated row without gradient, -2 past
+    evaluated, nor a component whose blocks' bounds are all below zero by their
+    :func:`reach`. Returns the new size (-1 for a violated row without gradient, -2 past
     ``wk.size``, -3 for a block that may hold one in a component ``lazy`` marks, whose margins
     are only bounded: those components marked in ``want``) and the number of violated rows."""
     kind, ctrl, sign, W = D[0], D[1], D[2], D[5]
-    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want = blocks
+    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want, Preach, Sreach = blocks
     wanted = False
     n_k = _sizes(D)
     wn = _row_norms(W)
@@ -460,7 +523,8 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
                 count += 1
                 nw = _close(D, k, 0, 0, 1, wk, wj, nw, cap, wn)
             continue
-        T, dev, mid = (D[6], Pdev, Pmid) if kind[k] == 0 else (D[11], Sdev, Smid)
+        T, dev, mid, rch = (D[6], Pdev, Pmid, Preach) if kind[k] == 0 else \
+            (D[11], Sdev, Smid, Sreach)
         for l in range(b):
             y[l] = 0.0
         if kind[k] == 0:
@@ -471,8 +535,19 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
                 if W[k, i] != 0.0:
                     for l in range(b):
                         y[l] += sign[k] * W[k, i] * x[i * b + l]
+        nb = (n + size - 1) // size
+        # every block bound below zero by far more than their rounding: none is evaluated
+        whole = -math.inf
+        for B in range(nb):
+            whole = max(whole, Bmax[k, B])
+        spread = abs(whole)
+        for l in range(b):
+            whole += abs(y[l]) * rch[l]
+            spread += abs(y[l]) * rch[l]
+        if whole < -1e-12 * spread:
+            continue
         j_best, j_first, v_best = -1, -1, thr
-        for B in range((n + size - 1) // size):
+        for B in range(nb):
             j0, j1, jc = B * size, min(n, (B + 1) * size), mid[B]
             bound = Bmax[k, B]
             for l in range(b):
