@@ -81,6 +81,22 @@ def test_the_compiled_pair_agrees_with_scipy(name: str, basis: ek.Basis) -> None
     np.testing.assert_allclose(tight.dkdq[0], fd, atol=1e-6)
 
 
+def test_one_integrator_serves_every_model() -> None:
+    """Two models of other sizes share the one compiled integrator, which keeps a single
+    signature (the models' functions reach it as first-class functions, not as types it is
+    specialised on), while each model has its own part; both integrations agree with SciPy."""
+    from endoik.kernels.verify_ode import integrator, verify_module
+
+    a = ek.Problem(get("unicycle-2r"), ek.Basis.fourier(1, T=1.0), steps=20)
+    b = ek.Problem(get("kinematic-car"), ek.Basis.legendre(2, T=1.0), steps=20)
+    for pr in (a, b):
+        C = np.random.default_rng(5).normal(scale=0.4, size=(1, pr.s))
+        out = integrate(pr, C, 1e-12)
+        np.testing.assert_allclose(out.y[0], motion(pr, C[0]).y, rtol=0, atol=1e-9)
+    assert verify_module(a) is not verify_module(b)
+    assert len(integrator().dopri_motion.signatures) == 1
+
+
 def test_a_motion_through_a_pole_has_no_bound() -> None:
     """``q' = u / q`` from q(0) = 1 with u = -3 ceases to exist at t = 1/6: no finite bound."""
     q1, u1 = sp.symbols("q1 u1")

@@ -117,8 +117,8 @@ def integrator() -> ModuleType:
     with _LOCK:
         if _CORE:
             return _CORE[0]
-    key = {"kind": "dopri", "dopri": _digest(), "numba": numba.__version__,
-           "python": sys.version}
+    key = {"kind": "dopri", "dopri": hashlib.sha256(_TEMPLATE.read_bytes()).hexdigest(),
+           "numba": numba.__version__, "python": sys.version}
     module = load_generated(key, _TEMPLATE.read_text)
     with _LOCK:
         _CORE[:] = [module]
