@@ -1,4 +1,17 @@
-"""URDF texts the tests share."""
+"""Robot descriptions the tests share: URDF texts and a DH table."""
+
+import numpy as np
+
+#: (a, alpha, d, theta, kind) rows: a 6-joint arm with revolute and prismatic joints, offsets
+#: and twists.
+DH_TABLE = [
+    (0.0, np.pi / 2, 0.33, 0.0, "revolute"),
+    (0.42, 0.0, 0.0, -np.pi / 2, "revolute"),
+    (0.05, np.pi / 2, 0.1, 0.3, "prismatic"),
+    (0.0, -np.pi / 2, 0.4, 0.0, "revolute"),
+    (0.0, np.pi / 2, 0.0, 0.2, "revolute"),
+    (0.0, 0.0, 0.08, 0.0, "revolute"),
+]
 
 #: A lift and a swing joint, with position and velocity limits, and a fixed tool frame.
 TWO_LINKS = """<robot name="two">

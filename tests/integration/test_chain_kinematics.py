@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from urdfs import DH_TABLE
 
 import endoik as ek
 from endoik.kernels import codegen
@@ -15,15 +16,6 @@ from endoik.models.robots import TIAGO_URDF, example_robot_data, tiago, ur5_car
 pin = pytest.importorskip("pinocchio")
 
 PANDA_URDF = "panda_description/urdf/panda.urdf"
-#: (a, alpha, d, theta, kind) rows: revolute and prismatic joints, offsets, twists.
-DH_TABLE = [
-    (0.0, np.pi / 2, 0.33, 0.0, "revolute"),
-    (0.42, 0.0, 0.0, -np.pi / 2, "revolute"),
-    (0.05, np.pi / 2, 0.1, 0.3, "prismatic"),
-    (0.0, -np.pi / 2, 0.4, 0.0, "revolute"),
-    (0.0, np.pi / 2, 0.0, 0.2, "revolute"),
-    (0.0, 0.0, 0.08, 0.0, "revolute"),
-]
 
 
 def _snake(p: int, arm: str = "static", link: float = 0.08) -> ek.Model:

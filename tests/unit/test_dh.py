@@ -5,20 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
+from urdfs import DH_TABLE as TABLE
 
 import endoik as ek
 from endoik.models import from_dh
 
 pin = pytest.importorskip("pinocchio")
-
-TABLE = [  # (a, alpha, d, theta, kind): a 6-joint arm with one prismatic row
-    (0.0, np.pi / 2, 0.33, 0.0, "revolute"),
-    (0.42, 0.0, 0.0, -np.pi / 2, "revolute"),
-    (0.05, np.pi / 2, 0.1, 0.3, "prismatic"),
-    (0.0, -np.pi / 2, 0.4, 0.0, "revolute"),
-    (0.0, np.pi / 2, 0.0, 0.2, "revolute"),
-    (0.0, 0.0, 0.08, 0.0, "revolute"),
-]
 
 
 def Rz(t):

@@ -52,7 +52,6 @@ _LOCK = threading.Lock()
 _TEMPLATE = Path(__file__).with_name("dopri.py")
 _CHAIN = Path(__file__).with_name("chain.py")
 _DIGEST: str | None = None
-_CORE: list[ModuleType] = []
 
 #: The model module's entry points, of the types of :mod:`endoik.kernels.dopri` (``STAGE``,
 #: ``OUTPUT``, ``BASIS``), calling the printed ``model_stage``, ``model_out`` and
@@ -105,6 +104,7 @@ def _digest() -> str:
     return _DIGEST
 
 
+@functools.cache
 def integrator() -> ModuleType:
     """The compiled integrator of :mod:`endoik.kernels.dopri`, the same for every model:
     loaded from its text as a generated module (Numba's cache of it signed as a model's).
@@ -114,15 +114,9 @@ def integrator() -> ModuleType:
     ModuleType
         The module holding ``dopri_motion``.
     """
-    with _LOCK:
-        if _CORE:
-            return _CORE[0]
     key = {"kind": "dopri", "dopri": hashlib.sha256(_TEMPLATE.read_bytes()).hexdigest(),
            "numba": numba.__version__, "python": sys.version}
-    module = load_generated(key, _TEMPLATE.read_text)
-    with _LOCK:
-        _CORE[:] = [module]
-    return module
+    return load_generated(key, _TEMPLATE.read_text)
 
 
 def model_source(model: Model, functions: tuple[sp.Expr, ...] = ()) -> str:
