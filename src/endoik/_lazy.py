@@ -9,6 +9,7 @@ read. Type checkers see the real module (``if TYPE_CHECKING: import sympy as sp`
 
 from __future__ import annotations
 
+import gc
 import importlib
 from collections.abc import Callable, Iterator, Mapping
 from types import ModuleType
@@ -32,7 +33,15 @@ class _Deferred:
     def __getattr__(self, attr: str) -> Any:
         module = self._module
         if module is None:
-            module = self._module = importlib.import_module(self._name)
+            # SymPy's import makes several hundred thousand long-lived objects and almost no
+            # garbage: the cyclic collector's passes during it would only traverse them
+            was = gc.isenabled()
+            gc.disable()
+            try:
+                module = self._module = importlib.import_module(self._name)
+            finally:
+                if was:
+                    gc.enable()
         return getattr(module, attr)
 
     def __repr__(self) -> str:

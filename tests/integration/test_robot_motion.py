@@ -121,6 +121,30 @@ def test_a_robot_problem_takes_the_robots_defaults(tiago_model: ek.Model) -> Non
     assert moved.q0[names.index("arm_1_joint")] == pr.q0[names.index("arm_1_joint")]
 
 
+def test_a_robots_solve_takes_the_robots_inverse(tiago_model: ek.Model) -> None:
+    """A robot's solve with no inverse given takes SRI(ROBOT_KAPPA); one given (as an inverse,
+    as the shorthand kappa, or by name) is kept; the paper's models keep
+    the paper's SRI(0.5). On a reachable pose the robot's inverse converges in fewer
+    iterations than SRI(0.5) (the contraction kappa / (kappa + lambda) per step)."""
+    from endoik.solver.options import ROBOT_KAPPA, robot_options
+
+    pr = ek.Problem(tiago_model, ek.Basis.at_rest(3, T=2.0), velocity=False)
+    bench = pytest.importorskip("bench_motions")
+    target = bench.random_poses(tiago_model, 1, seed=3)[0]
+    res = ek.solve(pr, target)
+    assert res.settings.inverse == ek.SRI(ROBOT_KAPPA) and res.converged, res.message
+    paper = ek.solve(pr, target, kappa=0.5)
+    assert paper.settings.inverse == ek.SRI(0.5)
+    assert res.iterations < paper.iterations, (res.iterations, paper.iterations)
+    assert ek.solve(pr, target, inverse=ek.SRI(0.2), max_iter=1).settings.inverse == \
+        ek.SRI(0.2)
+    assert robot_options(ek.Options(inverse="pinv")) == ek.Options(inverse="pinv")
+    assert robot_options(ek.Options(tol=1e-7)) == ek.Options(tol=1e-7,
+                                                             inverse=ek.SRI(ROBOT_KAPPA))
+    chained = ek.Problem(chained_form(3), ek.Basis.fourier(1, T=1.0))
+    assert ek.solve(chained, [1.0, 1.0, 1.0]).settings.inverse == ek.SRI(0.5)
+
+
 def test_start_state_errors_name_the_parameter(tiago_model: ek.Model) -> None:
     with pytest.raises(ek.InvalidInputError, match="State.base"):
         ek.Problem(tiago_model, start=ek.State(base=(1.0, 2.0)))
@@ -221,7 +245,9 @@ def test_a_default_motion_whose_free_plan_breaks_a_limit_is_timed_once(
 
     bench = pytest.importorskip("bench_motions")
     target = pose_from_xyz_rpy([1.2, 0.6, 0.8], [0.0, 0.0, 0.0])
-    res = ek.solve(ek.Problem(tiago_model), target)
+    # the plan of SRI(0.5) lowers the torso below its limit (the robot's own inverse, SRI(1e-3),
+    # plans one within the limits: no constraint binds)
+    res = ek.solve(ek.Problem(tiago_model), target, kappa=0.5)
     assert res.converged, res.message
     assert res.final_error <= res.settings.tol
     assert pytest.approx(res.details["timing"]["T"]) == res.problem.T

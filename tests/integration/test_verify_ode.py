@@ -97,6 +97,20 @@ def test_one_integrator_serves_every_model() -> None:
     assert len(integrator().dopri_motion.signatures) == 1
 
 
+def test_the_integrator_holds_scipys_tableau_exactly() -> None:
+    """The coefficients written into the integrator's text (so that a warm process needs no
+    SciPy) are SciPy's DOP853 coefficients bit for bit."""
+    from scipy.integrate._ivp import dop853_coefficients as d
+
+    from endoik.kernels.verify_ode import integrator
+
+    module = integrator()
+    s = d.N_STAGES
+    for name, ref in (("TABLEAU_A", d.A[:s, :s]), ("TABLEAU_B", d.B), ("TABLEAU_C", d.C[:s]),
+                      ("TABLEAU_E5", d.E5)):
+        np.testing.assert_array_equal(getattr(module, name), ref)
+
+
 def test_a_motion_through_a_pole_has_no_bound() -> None:
     """``q' = u / q`` from q(0) = 1 with u = -3 ceases to exist at t = 1/6: no finite bound."""
     q1, u1 = sp.symbols("q1 u1")

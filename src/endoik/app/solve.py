@@ -47,7 +47,8 @@ Defaults:
           rest-smooth (1 - cos 2 pi k t/T, rates zero at 0 and T too).
   c0      every coefficient and joint 0.1 (the paper's lambda0), s numbers.
   q0      the origin; steps 200; metric coefficients (M = I, the paper's);
-          kappa 0.5; tol 1e-6; max-iter 10000; inverse sri; step adaptive
+          kappa 0.5 (a robot: 1e-3); tol 1e-6; max-iter 10000; inverse sri;
+          step adaptive
           (h alone, e.g. --h 0.1, is the paper's fixed step).
 \b
 Problem file (--problem problem.toml): any option as a top-level key, with
@@ -107,7 +108,7 @@ Examples:
 @click.option("--steps", type=click.IntRange(min=1), help="RK4 time steps on [0, T] [200].")
 @click.option("--metric", type=click.Choice(["coefficients", "L2"]),
               help="Inner product of c: M = I, or the L2 form (3) [coefficients].")
-@click.option("--kappa", type=float, help="Regularisation kappa of the SRI inverse (13) [0.5].")
+@click.option("--kappa", type=float, help="Regularisation kappa of the SRI inverse (13) [0.5; a robot: 1e-3].")
 @click.option("--h", type=float, help="Step size h of iteration (17) [0.1]; alone, the "
               "paper's fixed step.")
 @click.option("--tol", type=float, help="Stop when ||e|| <= tol [1e-6].")

@@ -83,15 +83,31 @@ def dopri_basis(t, phi):
 '''
 
 
+#: The names under which the integrator's text holds DOP853's coefficients.
+_TABLEAU = ("TABLEAU_A", "TABLEAU_B", "TABLEAU_C", "TABLEAU_E5")
+
+
 @functools.cache
 def _tableau() -> tuple[Array, ...]:
     """DOP853's coefficients as SciPy holds them: ``A`` (12, 12), ``B`` (12,), ``C`` (12,),
-    ``E5`` (13,), the difference of the embedded fifth-order solution."""
+    ``E5`` (13,), the difference of the embedded fifth-order solution (read from the
+    integrator's module, which holds them as written by :func:`_integrator_text`)."""
+    module = integrator()
+    return tuple(np.ascontiguousarray(getattr(module, name), dtype=np.float64)
+                 for name in _TABLEAU)
+
+
+def _integrator_text() -> str:
+    """The text of :mod:`endoik.kernels.dopri` with SciPy's DOP853 coefficients appended as
+    exact literals, so that a process that finds the module in the cache needs no SciPy."""
     from scipy.integrate._ivp import dop853_coefficients as d
 
     s = d.N_STAGES
-    return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (
-        d.A[:s, :s], d.B, d.C[:s], d.E5))
+    lines = [_TEMPLATE.read_text(), "", "# DOP853's coefficients, written from SciPy's "
+             "scipy.integrate._ivp.dop853_coefficients"]
+    for name, a in zip(_TABLEAU, (d.A[:s, :s], d.B, d.C[:s], d.E5), strict=True):
+        lines.append(f"{name} = np.array({np.asarray(a, dtype=np.float64).tolist()!r})")
+    return "\n".join(lines) + "\n"
 
 
 def _digest() -> str:
@@ -114,9 +130,11 @@ def integrator() -> ModuleType:
     ModuleType
         The module holding ``dopri_motion``.
     """
+    import scipy
+
     key = {"kind": "dopri", "dopri": hashlib.sha256(_TEMPLATE.read_bytes()).hexdigest(),
-           "numba": numba.__version__, "python": sys.version}
-    return load_generated(key, _TEMPLATE.read_text)
+           "scipy": scipy.__version__, "numba": numba.__version__, "python": sys.version}
+    return load_generated(key, _integrator_text)
 
 
 def model_source(model: Model, functions: tuple[sp.Expr, ...] = ()) -> str:

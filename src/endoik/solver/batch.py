@@ -20,7 +20,7 @@ from endoik.problem.problem import Problem
 from endoik.solver.calls import check_problem, counting_compiles, load, matrix_rows, task_targets
 from endoik.solver.iteration import UNSETTLED
 from endoik.solver.messages import Facts, message
-from endoik.solver.options import Options, loop_options, options_of, unsupported
+from endoik.solver.options import Options, loop_options, options_of, robot_options, unsupported
 from endoik.solver.result import BatchResult, Settings, SolveResult
 from endoik.solver.verify import MAX_VERIFY_STEPS, integrated
 from endoik.status import Status
@@ -89,6 +89,8 @@ def solve_many(problem: Problem, targets: Any, c0s: Any = None, *, options: Opti
     """
     problem = check_problem(problem)
     opts = options_of("endoik.solve_many", options, settings)
+    if problem.model.robot is not None:
+        opts = robot_options(opts)
     unsupported("endoik.solve_many", opts, ("time_limit", "objective", "restarts", "seed"))
     st, record = opts.settings, opts.record
     if getattr(problem, "timing", "fixed") == "auto":

@@ -47,8 +47,9 @@ from endoik.solver.constrained_step import (
 )
 from endoik.solver.messages import Facts, constrained_message
 from endoik.solver.objectives import MinNorm
-from endoik.solver.options import Options, options_of
+from endoik.solver.options import NONLINEAR_KAPPA, Options, options_of, robot_default, robot_options
 from endoik.solver.result import ConstrainedResult, Settings
+from endoik.solver.strategies import SRI
 from endoik.solver.verify import Grid, discretisation_error, next_grid
 from endoik.status import Status
 
@@ -107,6 +108,8 @@ def solve_constrained(problem: Any, target: Any, c0: Any = None, *,
     if not isinstance(problem, Problem):
         raise InvalidTypeError("problem", problem, "an endoik.Problem")
     opts = options_of("endoik.solve_constrained", options, keywords)
+    if problem.model.robot is not None:
+        opts = robot_options(opts)
     if settings is None:
         settings = opts.settings
     elif not isinstance(settings, Settings):
@@ -165,6 +168,13 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
                            (fast.delta, fast.refinements), None)
         # any other stop: the iteration below decides from the same start, where the stop
         # is settled as every other (SLSQP to the minimum, or from the same start)
+    if robot_default(opts):
+        # the iteration on rows linearised from nonlinear constraints (a collision's distances)
+        # holds only over short steps: the paper's kappa bounds the step of the SRI (13),
+        # ||dc|| <= ||e|| / (2 sqrt(kappa)), where the robot's small kappa lets it run past them
+        settings = replace(settings, inverse=SRI(NONLINEAR_KAPPA))
+        st = step_options(settings, ctol=opts.ctol, factor=opts.factor, window=opts.window,
+                          stall_rtol=opts.stall_rtol)
     run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
     _settle(run)

@@ -16,7 +16,7 @@ from endoik.errors import InvalidInputError
 from endoik.problem.problem import Problem
 from endoik.solver.calls import check_problem, counting_compiles, load, start
 from endoik.solver.messages import Facts, message
-from endoik.solver.options import Options, options_of
+from endoik.solver.options import Options, options_of, robot_options
 from endoik.solver.result import FlowSettings, SolveResult, norm
 from endoik.solver.strategies import SRI
 from endoik.solver.verify import discretisation_error
@@ -83,6 +83,8 @@ def solve_flow(problem: Problem, target: Any, c0: Any = None, *, options: Option
         raise InvalidInputError("problem", problem, "a problem without constraints (solve "
                                 "it with endoik.solve; the flow does not keep constraints)")
     opts = options_of("endoik.solve_flow", options, settings)
+    if problem.model.robot is not None:
+        opts = robot_options(opts)
     inv = opts.settings.inverse
     if not isinstance(inv, SRI):
         raise InvalidInputError("inverse", opts.inverse, "SRI(kappa): the flow (16) uses the "

@@ -21,7 +21,7 @@ from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
 from endoik.kernels.adapter import LoopOptions
 from endoik.solver.objectives import MinNorm
 from endoik.solver.result import Settings
-from endoik.solver.strategies import Inverse, StepRule, resolve
+from endoik.solver.strategies import SRI, Inverse, StepRule, resolve
 
 __all__ = [
     "FLOW_METHODS",
@@ -395,6 +395,65 @@ _DEFAULT_MEMO: dict[tuple[Any, ...], Options] = {}
 @lru_cache(maxsize=64)
 def _memo(options: Options, items: Any) -> Options:
     return replace(options, **{k: x for k, _t, x in items})
+
+
+#: The regularisation kappa of the SRI (13) a robot's solve takes when no inverse is given.
+#: The paper's kappa = 0.5 suits its Section 5, whose dexterity matrices have eigenvalues of
+#: order one; a robot's pose task has directions of eigenvalue 1e-2 and below, along which
+#: iteration (17) with kappa = 0.5 contracts the error by only about ``kappa / (kappa +
+#: lambda)`` per step (hundreds of steps, or the iteration limit); the adaptive step keeps
+#: the smaller kappa's longer steps safe.
+ROBOT_KAPPA = 1e-3
+_ROBOT_INVERSE = SRI(ROBOT_KAPPA)
+#: The kappa of a robot's constrained iteration on rows linearised from nonlinear constraints
+#: (:class:`endoik.solver.constrained_iteration.Iteration`) when no inverse is given: the
+#: paper's, whose bound on the step, ``||dc|| <= ||e|| / (2 sqrt(kappa))``, keeps each step
+#: where the linearised rows hold.
+NONLINEAR_KAPPA = 0.5
+
+
+def robot_options(options: Options) -> Options:
+    """The options of a solve of a robot's problem (``Model.robot``): ``SRI(ROBOT_KAPPA)``
+    (eq. (13)) where no inverse is given, the other settings as they are.
+
+    Parameters
+    ----------
+    options : Options
+        The call's options.
+
+    Returns
+    -------
+    Options
+        ``options`` itself where ``inverse``, ``kappa`` or ``rcond`` is given, else the
+        same with ``inverse=SRI(ROBOT_KAPPA)``.
+    """
+    if options.inverse is not None or options.kappa is not None or options.rcond is not None:
+        return options
+    try:
+        return _robot_memo(options)
+    except TypeError:  # an unhashable setting: without the memo
+        return replace(options, inverse=_ROBOT_INVERSE)
+
+
+@lru_cache(maxsize=64)
+def _robot_memo(options: Options) -> Options:
+    return replace(options, inverse=_ROBOT_INVERSE)
+
+
+def robot_default(options: Options) -> bool:
+    """Whether the inverse of ``options`` is the one :func:`robot_options` chose (none was
+    given), not one the caller gave (even an equal one).
+
+    Parameters
+    ----------
+    options : Options
+        The options after :func:`robot_options`.
+
+    Returns
+    -------
+    bool
+    """
+    return options.inverse is _ROBOT_INVERSE
 
 
 def unsupported(func: str, options: Options, names: tuple[str, ...]) -> None:

@@ -24,7 +24,7 @@ from endoik.solver.batch import solve_many
 from endoik.solver.calls import c0_of, check_problem, small, start, target_of, timed, with_compiles
 from endoik.solver.flow import solve_flow
 from endoik.solver.iteration import Run, arm_solve, finished
-from endoik.solver.options import MAX_ITER, Options, Prepared, options_of, prepared
+from endoik.solver.options import MAX_ITER, Options, Prepared, options_of, prepared, robot_options
 from endoik.solver.replay import Replay, replay
 from endoik.solver.restarts import restart_starts, restarted
 from endoik.solver.result import SolveResult
@@ -99,6 +99,8 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | N
     if type(problem) is not Problem:
         problem = check_problem(problem)
     opts = options_of("endoik.solve", options, settings)
+    if problem.model.robot is not None:
+        opts = robot_options(opts)
     prep = prepared(opts)
     if prep.alone:
         engine, r, s, _plain, arm = small(problem)
