@@ -108,7 +108,8 @@ Examples:
 @click.option("--steps", type=click.IntRange(min=1), help="RK4 time steps on [0, T] [200].")
 @click.option("--metric", type=click.Choice(["coefficients", "L2"]),
               help="Inner product of c: M = I, or the L2 form (3) [coefficients].")
-@click.option("--kappa", type=float, help="Regularisation kappa of the SRI inverse (13) [0.5; a robot: 1e-3].")
+@click.option("--kappa", type=float,
+              help="Regularisation kappa of the SRI inverse (13) [0.5; a robot: 1e-3].")
 @click.option("--h", type=float, help="Step size h of iteration (17) [0.1]; alone, the "
               "paper's fixed step.")
 @click.option("--tol", type=float, help="Stop when ||e|| <= tol [1e-6].")
