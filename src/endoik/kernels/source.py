@@ -29,6 +29,7 @@ from endoik.kernels.printing import is_zero as _is_zero
 from endoik.kernels.printing import needed_lines as _needed
 from endoik.kernels.printing import product_text as _product
 from endoik.kernels.printing import tuple_text as _tuple
+from endoik.kernels.step_source import column_step_functions
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -53,7 +54,8 @@ _CHAIN = Path(__file__).with_name("chain.py")
 _TEMPLATES = (Path(__file__), _ENGINE, _TASKS, _CHAIN,
               Path(__file__).parent.parent / "problem" / "model.py",
               Path(__file__).with_name("inline.py"), Path(__file__).with_name("printing.py"),
-              Path(__file__).with_name("chain_source.py"))
+              Path(__file__).with_name("chain_source.py"),
+              Path(__file__).with_name("step_source.py"))
 _TEMPLATE_DIGEST: str | None = None
 _DECLARED = ""
 #: The comment of the engine template whose place the compiled inverses' directions take.
@@ -360,12 +362,13 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         "",
         sizes_source(model, b),
         stage_functions(model, b),
+        column_step_functions(model) if b is None else "",
         _CHAIN.read_text() if chain else "",
         output_functions(model, b),
         "",
         engine_constants(),
         _TASKS.read_text(),
-        engine_source(),
+        engine_source(columns=b is None),
     ]
     return header + expand("\n".join(parts))
 
@@ -373,6 +376,9 @@ def kernel_source(model: Model, b: int | None = None) -> str:
 #: Entry points of the engine written twice: without a task (``use_task = False``) and, under
 #: the name with ``_task``, with one (see the docstring of :mod:`endoik.kernels.engine`).
 _TASK_VARIANTS = ("solve_loop", "recheck")
+#: The engine's call of its staged sensitivity step, in ``_propagate_sens`` and
+#: ``trajectory_sens`` (see :func:`engine_source`).
+_STAGED_CALL = "= _sens_step("
 
 
 def _with_directions(text: str) -> str:
@@ -385,7 +391,7 @@ def _with_directions(text: str) -> str:
     return text[:start + 1] + direction_source().rstrip("\n") + text[end:]
 
 
-def engine_source() -> str:
+def engine_source(columns: bool = False) -> str:
     """The engine template with the task variants of :data:`_TASK_VARIANTS` appended.
 
     Each variant is the text of its function with ``use_task = True`` (Python drops the dead
@@ -393,6 +399,13 @@ def engine_source() -> str:
     The compiled inverses' directions and their dispatch ``_direction``
     (:func:`endoik.kernels.codes.direction_source`) take the place of the template's
     ``@directions`` comment.
+
+    Parameters
+    ----------
+    columns : bool
+        Whether the sensitivity passes step column by column (``model_sens_step`` of
+        :func:`endoik.kernels.step_source.column_step_functions`, for a module that learns
+        the basis size at run time) instead of stage by stage (the engine's ``_sens_step``).
 
     Returns
     -------
@@ -402,10 +415,15 @@ def engine_source() -> str:
     Raises
     ------
     ModelError
-        When the template does not set ``use_task`` once in a variant's function, or holds no
-        ``@directions`` comment.
+        When the template does not set ``use_task`` once in a variant's function, holds no
+        ``@directions`` comment, or does not call ``_sens_step`` in its two sensitivity passes.
     """
     text = _with_directions(_ENGINE.read_text())
+    if columns:
+        if text.count(_STAGED_CALL) != 2:
+            raise ModelError("engine template: _propagate_sens and trajectory_sens must each "
+                             "call _sens_step once")
+        text = text.replace(_STAGED_CALL, "= model_sens_step(")
     extra = []
     for name in _TASK_VARIANTS:
         start = text.rindex("\n@njit(", 0, text.index(f"\ndef {name}(")) + 1
