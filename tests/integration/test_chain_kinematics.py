@@ -166,3 +166,34 @@ def test_a_28_joint_chain_builds_without_symbolic_output_and_reaches_poses() -> 
         tip = model.points_at(traj.q[-1], traj.x)[-1]
         np.testing.assert_allclose(tip, target[:3, 3], rtol=0, atol=1e-5)
     assert "k" not in vars(model)
+
+
+def test_one_chain_module_serves_two_basis_sizes_with_the_specialised_numbers(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A chain model's kernels learn the basis size at run time: TIAGo solves a pose at two
+    basis sizes with one compiled module, and each solve's iterates, errors and Jacobian are
+    those of a module specialised on its basis size (a literal of its code), to 1e-12."""
+    model = tiago(arm="static")
+    target = np.array([[1.0, 0.0, 0.0, 1.2], [0.0, 1.0, 0.0, 0.6], [0.0, 0.0, 1.0, 0.8],
+                       [0.0, 0.0, 0.0, 1.0]])
+
+    def solved(order: int) -> tuple[ek.Problem, ek.SolveResult, np.ndarray]:
+        pr = ek.Problem(model, ek.Basis.fourier(order, T=2.0), steps=40, limits=False,
+                        velocity=False)
+        c0 = ek.models.start_configuration(pr)
+        res = ek.solve(pr, target, c0, inverse=ek.SRI(1e-3),
+                       step=ek.AdaptiveStep(h0=1.0, h_max=1.0), tol=1e-6, max_iter=60)
+        return pr, res, pr.kinematics_and_jacobian(res.c)[1]
+
+    generic = {order: solved(order) for order in (1, 2)}
+    assert generic[1][0].b != generic[2][0].b
+    assert generic[1][0].kernels is generic[2][0].kernels  # one compile for both sizes
+    monkeypatch.setattr(codegen, "CHAIN_ANY_BASIS", False)
+    for order, (pr, res, J) in generic.items():
+        spr, sres, sJ = solved(order)
+        assert spr.kernels is not pr.kernels
+        assert str(res.status) == str(sres.status) == "converged"
+        assert res.iterations == sres.iterations
+        np.testing.assert_allclose(res.c, sres.c, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res.error_norms, sres.error_norms, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(J, sJ, rtol=0, atol=1e-12)

@@ -329,8 +329,8 @@ class Engine:
 
     @property
     def module(self) -> ModuleType:
-        """The compiled kernel module, specialised on the basis size (generated and cached on
-        first use)."""
+        """The compiled kernel module, specialised on the basis size or serving every one (see
+        :func:`~endoik.kernels.codegen.load_kernels`; generated and cached on first use)."""
         if self._module is None:
             t0 = time.perf_counter()
             self._module = load_kernels(self.problem.model, self.problem.b)

@@ -82,9 +82,12 @@ __all__ = [
     "write_record",
 ]
 
-#: Whether the kernels of a model given by a chain's numbers take the basis size at run time
-#: (one compile then serves every basis size; see :func:`load_kernels`).
-CHAIN_ANY_BASIS = False
+#: Whether the kernels of a model given by a chain's numbers take the basis size at run time:
+#: one compile then serves every basis size, moved mount and chain of the model's sizes (see
+#: :func:`load_kernels`). Their sensitivity pass steps column by column
+#: (:mod:`endoik.kernels.step_source`), which needs no literal basis size to be as fast as the
+#: specialised kernels, with the same numbers bit for bit.
+CHAIN_ANY_BASIS = True
 _LOADED: dict[str, ModuleType] = {}
 _BY_MODEL: dict[tuple[str, str, int | None, int, int, bool, str], ModuleType] = {}
 _LOCK = threading.RLock()
@@ -241,13 +244,16 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     b : int, optional
         Basis functions per control the module is specialised on; any ``b`` when None, or
         when the environment sets ``ENDOIK_SPECIALISE=0`` (one compile then serves every
-        basis size, with slower kernels), or for a model given by a chain's numbers
-        (``Model.kinematics``, while :data:`CHAIN_ANY_BASIS`).
+        basis size), or for a model given by a chain's numbers (``Model.kinematics``, while
+        :data:`CHAIN_ANY_BASIS`, the default). A module for any ``b`` steps the sensitivity
+        column by column (:mod:`endoik.kernels.step_source`): the same numbers as the
+        specialised module's, bit for bit.
 
     Returns
     -------
     ModuleType
-        The kernel module (one per model, basis size and block layout in a process).
+        The kernel module (one per model, basis size or any, and block layout in a
+        process).
 
     Raises
     ------

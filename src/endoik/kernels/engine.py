@@ -256,7 +256,9 @@ def _sens_step(q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1):
     like ``S``. Of ``dY``, the stage's sensitivity, only the rows ``model_stage`` reads are
     written (see ``model_dq``). The first stage writes its derivative into ``accS`` itself,
     where the weighted sum of the four starts (the same numbers as a copy of it; without the
-    copy, LLVM packs the paper's chained form's step into about three quarters of the time)."""
+    copy, LLVM packs the paper's chained form's step into about three quarters of the time).
+    A module that learns the basis size at run time calls ``model_sens_step`` in its place
+    (:mod:`endoik.kernels.step_source`: the same arithmetic, column by column)."""
     n = _N
     h2 = 0.5 * ht
     kq = model_stage(q, S, U[k, 0], tab1, k, b, prm, accS, c0, c1)  # the sum starts as k1

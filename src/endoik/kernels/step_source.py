@@ -28,6 +28,8 @@ __all__ = ["column_step_functions"]
 
 #: The four stages: the posture's name, the row of the stage controls, the table of the basis.
 _STAGES = (("q", 0, "p1"), ("Y", 1, "p2"), ("Y", 1, "p2"), ("Y", 2, "p4"))
+#: The arguments of ``model_sens_step``: those of the engine's ``_sens_step``.
+_STEP_ARGS = "q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1"
 
 
 def column_step_functions(model: Model) -> str:
@@ -71,6 +73,10 @@ def column_step_functions(model: Model) -> str:
     doc = (f"G(q) u (n entries), then the {len(bound)} entries of A and G that are not numbers "
            f"(for model_sens_step); n={n}, m={m}.")
     text = [emit_function("model_coefficients", "q, u, prm", doc, coef_body)]
+    if n == 0:  # no platform: no posture and no sensitivity to advance
+        text.append(emit_function("model_sens_step", _STEP_ARGS, "No posture (n=0).",
+                                  ["return q"]))
+        return "\n".join(text)
     body = ["h2 = 0.5 * ht", "h6 = ht / 6.0"]
     coef: list[dict[tuple[str, int, int], str]] = []
     for s, (posture, row, _tab) in enumerate(_STAGES):
@@ -89,9 +95,7 @@ def column_step_functions(model: Model) -> str:
     body.append("return _vec_axpy(q, h6, _vec_axpy(acc, 1.0, kq))")
     doc = (f"One RK4 step of eq. (6) for the posture (returned) and the columns c0:c1 of S "
            f"(in place), each column through the four stages in turn; n={n}, m={m}.")
-    text.append(emit_function(
-        "model_sens_step", "q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1",
-        doc, body))
+    text.append(emit_function("model_sens_step", _STEP_ARGS, doc, body))
     return "\n".join(text)
 
 
