@@ -13,8 +13,11 @@ child, as the case says:
   compiled module.
 - ``snake``: DH snakes of 7 to 28 joints on a unicycle (static joints; ``--driven`` adds the
   driven arm): the model's build CPU and the CPU per iteration warm.
-- ``tiago``: TIAGo's pose solve warm (the settings of ``examples/tiago.py``), the chain's
-  kernels beside kernels printed from SymPy, by turns in one process.
+- ``tiago``: TIAGo's pose solve warm (the settings of ``examples/tiago.py``; ``--driven``
+  adds the driven arm), the chain's kernels (as users get them, for any basis size, and
+  specialised on it) beside kernels printed from SymPy, in one process: passes by turns,
+  then one kind's passes after another's (the specialised chain's first), and the CPU per
+  iteration of each.
 
 Run ``PYTHONPATH=src python benchmarks/bench_arms.py [--driven] [--out FILE]``; it prints one
 line per measurement and the machine's load.
@@ -107,7 +110,7 @@ def child(case: str, arg: str) -> dict[str, Any]:
         per = _iteration_cost(ek, pr, c0, targets)
         return {"build_s": build, "first": str(res.status), "iteration_us": per * 1e6}
     if case == "tiago":
-        return _tiago(ek)
+        return _tiago(ek, arg)
     raise SystemExit(f"unknown case {case!r}")
 
 
@@ -128,28 +131,51 @@ def _iteration_cost(ek: Any, pr: Any, c0: np.ndarray, targets: list[np.ndarray])
     return (long - short) / 1000
 
 
-def _tiago(ek: Any) -> dict[str, Any]:
+#: TIAGo's kernels compared: printed from SymPy (specialised on the basis size, the
+#: reference), the chain's as users get them (any basis size) and the chain's specialised.
+TIAGO_KINDS = ("symbolic", "chain", "chain-specialised")
+
+
+def _tiago(ek: Any, arm: str) -> dict[str, Any]:
+    from endoik.kernels import codegen
     from endoik.models.robots import tiago
 
     runs = {}
-    for kin in ("symbolic", "chain"):
-        pr = ek.Problem(tiago(arm="static", kinematics=kin), ek.Basis.fourier(1, T=2.0),
-                        steps=100, limits=False, velocity=False)
+    for kind in TIAGO_KINDS:
+        codegen.CHAIN_ANY_BASIS = kind == "chain"
+        pr = ek.Problem(tiago(arm=arm, kinematics=kind.split("-")[0]),
+                        ek.Basis.fourier(1, T=2.0), steps=100, limits=False, velocity=False)
         c0 = ek.models.start_configuration(pr)
         targets = [_target(pr, c0, s) for s in range(30)]
         for tg in targets:
             _solve(ek, pr, tg, c0)
-        runs[kin] = (pr, c0, targets)
-    times: dict[str, list[float]] = {k: [] for k in runs}
+        _ = pr.kernels  # loaded now, under this kind's setting
+        runs[kind] = (pr, c0, targets)
+    codegen.CHAIN_ANY_BASIS = True
+    times: dict[str, dict[str, list[float]]] = {"by turns": {k: [] for k in runs},
+                                                "one after another": {k: [] for k in runs}}
+
+    def one_pass(order: str, kind: str) -> None:
+        pr, c0, targets = runs[kind]
+        t = time.process_time()
+        for tg in targets:
+            _solve(ek, pr, tg, c0)
+        times[order][kind].append((time.process_time() - t) / len(targets) * 1e3)
+
     for _ in range(15):
-        for kin, (pr, c0, targets) in runs.items():
-            t = time.process_time()
-            for tg in targets:
-                _solve(ek, pr, tg, c0)
-            times[kin].append((time.process_time() - t) / len(targets) * 1e3)
-    out = {k: {"min_ms": min(v), "median_ms": float(np.median(v))} for k, v in times.items()}
-    out["ratio_median"] = out["chain"]["median_ms"] / out["symbolic"]["median_ms"]
-    out["ratio_min"] = out["chain"]["min_ms"] / out["symbolic"]["min_ms"]
+        for kind in runs:
+            one_pass("by turns", kind)
+    for kind in reversed(TIAGO_KINDS):  # the chain's specialised kernels first
+        for _ in range(15):
+            one_pass("one after another", kind)
+    out: dict[str, Any] = {"arm": arm, "iterations": {
+        k: sum(_solve(ek, pr, tg, c0).iterations for tg in targets)
+        for k, (pr, c0, targets) in runs.items()}}
+    for order, by_kind in times.items():
+        out[order] = {k: {"min_ms": min(v), "median_ms": float(np.median(v))}
+                      for k, v in by_kind.items()}
+    out["iteration_us"] = {k: _iteration_cost(ek, pr, c0, targets[:3]) * 1e6
+                           for k, (pr, c0, targets) in runs.items()}
     return out
 
 
@@ -171,18 +197,31 @@ def main(driven: bool, out_path: str | None, cases: str) -> None:
     if "snake" in cases:
         _snakes(results, driven)
     if "tiago" in cases:
-        with tempfile.TemporaryDirectory() as c:
-            res, _cpu_t = _run("tiago", "", c)
-        results["tiago"] = res
-        print(f"TIAGo warm pose solve: chain {res['chain']['median_ms']:.3f} ms, symbolic "
-              f"{res['symbolic']['median_ms']:.3f} ms (median of 15 passes of 30 targets), "
-              f"ratio {res['ratio_median']:.3f} (of the smallest passes "
-              f"{res['ratio_min']:.3f})")
+        for arm in ("static", "driven") if driven else ("static",):
+            with tempfile.TemporaryDirectory() as c:
+                res, _cpu_t = _run("tiago", arm, c)
+            results[f"tiago-{arm}"] = res
+            _print_tiago(res)
     results["load_after"] = os.getloadavg()
     print(f"load average before {results['load_before']}, after {results['load_after']}")
     if out_path:
         with open(out_path, "w") as fh:
             json.dump(results, fh, indent=1)
+
+
+def _print_tiago(res: dict[str, Any]) -> None:
+    """The lines of a TIAGo measurement: per solve and per iteration, against the symbolic."""
+    print(f"TIAGo ({res['arm']} arm) warm pose solve, 30 targets, medians of 15 passes "
+          f"(iterations {res['iterations']}):")
+    for order in ("by turns", "one after another"):
+        by_kind = res[order]
+        ref = by_kind["symbolic"]
+        print(f"  {order}: " + ", ".join(
+            f"{k} {v['median_ms']:.3f} ms ({v['median_ms'] / ref['median_ms']:.3f}x; of the "
+            f"smallest passes {v['min_ms'] / ref['min_ms']:.3f}x)" for k, v in by_kind.items()))
+    per = res["iteration_us"]
+    print("  per iteration: " + ", ".join(
+        f"{k} {v:.2f} us ({v / per['symbolic']:.3f}x)" for k, v in per.items()), flush=True)
 
 
 def _robots(results: dict[str, Any]) -> None:
@@ -234,7 +273,8 @@ if __name__ == "__main__":
         print(json.dumps(child(sys.argv[2], sys.argv[3])))
     else:
         ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-        ap.add_argument("--driven", action="store_true", help="the driven snakes too")
+        ap.add_argument("--driven", action="store_true",
+                        help="the driven snakes and the driven TIAGo too")
         ap.add_argument("--out", help="write the results as JSON here")
         ap.add_argument("--cases", default="robots,snake,tiago",
                         help="which of robots, snake, tiago (comma-separated)")
