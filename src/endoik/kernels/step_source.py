@@ -7,8 +7,11 @@ a literal those loops are unrolled and vectorised; known only at run time, each 
 few iterations with its set-up and remainder. :func:`column_step_functions` writes the same
 step the other way round: the stage coefficients (``G(q) u`` and the non-zero entries of
 ``A`` and ``G`` at the four stages) once per step, then one loop per control over its columns
-that takes each column through the four stages in registers. Each column's arithmetic is
-that of the staged step, operation for operation, so both give the same numbers bit for bit.
+that takes each column through the four stages in registers, on the rows of the sensitivity
+that its control can move (a driven joint's control moves its joint's row alone; the other
+rows of its columns stay 0). Each column's arithmetic is that of the staged step, operation
+for operation, so both give the same numbers bit for bit while ``A`` is finite (a row left
+out holds the 0 that the staged step computes there as ``A`` times 0).
 """
 
 from __future__ import annotations
@@ -99,31 +102,48 @@ def column_step_functions(model: Model) -> str:
     return "\n".join(text)
 
 
+def _reached(i: int, a_nz: list[tuple[int, int]], g_nz: list[tuple[int, int]]) -> list[int]:
+    """The rows of the sensitivity that control ``i`` can move: those ``G[:, i]`` drives, and
+    every row whose ``A`` entry reads a row so moved (the rest of a column of control ``i``
+    stays 0)."""
+    reach = {a for a, ii in g_nz if ii == i}
+    grown = True
+    while grown:
+        more = {a for a, c in a_nz if c in reach} - reach
+        reach |= more
+        grown = bool(more)
+    return sorted(reach)
+
+
 def _control_loop(n: int, i: int, a_nz: list[tuple[int, int]], g_nz: list[tuple[int, int]],
                   coef: list[dict[tuple[str, int, int], str]]) -> list[str]:
     """Lines of the loop over the columns of control ``i`` within ``c0:c1``: each column's
-    four stages, with the arithmetic of ``model_stage``, ``model_dq`` and ``_sens_step``."""
+    four stages, with the arithmetic of ``model_stage``, ``model_dq`` and ``_sens_step``, on
+    the rows control ``i`` moves (:func:`_reached`); a row it does not move holds 0 from the
+    start of the pass, and is read as the literal 0.0 (what the staged step reads there
+    while ``A`` is finite)."""
+    rows = _reached(i, a_nz, g_nz)
     lo = "c0" if i == 0 else f"_max(c0, {i} * b)"
     lines = [f"for col in range({lo}, _min(c1, {i + 1} * b)):", "    j = col - c0"]
     at = "col" if i == 0 else f"col - {i} * b"
     lines += [f"    p{t} = tab{t}[k, {at}]" for t in (1, 2, 4)]
-    lines += [f"    s{a} = S[{a}, j]" for a in range(n)]
-    read = sorted({c for _a, c in a_nz})  # the rows of the stage's sensitivity A reads
+    lines += [f"    s{a} = S[{a}, j]" for a in rows]
+    read = [c for c in sorted({c for _a, c in a_nz}) if c in rows]  # rows of dY A reads
     for s, (_posture, _row, p) in enumerate(_STAGES):
         src = "s" if s == 0 else "y"  # stage 1 reads S itself, the others dY
-        for a in range(n):
-            terms = [_product(coef[s][("A", a, c)], f"{src}{c}") for c in range(n)
-                     if (a, c) in a_nz]
+        for a in rows:
+            terms = [_product(coef[s][("A", a, c)], f"{src}{c}" if c in rows else "0.0")
+                     for c in range(n) if (a, c) in a_nz]
             value = " + ".join(terms) if terms else "0.0"
             if (a, i) in g_nz:
                 value = f"{value} + {_product(coef[s][('G', a, i)], p)}"
             lines.append(f"    d{s}_{a} = {value}")
         if s == 0:
-            lines += [f"    acc{a} = d0_{a}" for a in range(n)]
+            lines += [f"    acc{a} = d0_{a}" for a in rows]
         elif s < 3:
-            lines += [f"    acc{a} = acc{a} + 2.0 * d{s}_{a}" for a in range(n)]
+            lines += [f"    acc{a} = acc{a} + 2.0 * d{s}_{a}" for a in rows]
         if s < 3:
             w = ("h2", "h2", "ht")[s]
             lines += [f"    y{c} = s{c} + {w} * d{s}_{c}" for c in read]
-    lines += [f"    S[{a}, j] = s{a} + h6 * (acc{a} + d3_{a})" for a in range(n)]
+    lines += [f"    S[{a}, j] = s{a} + h6 * (acc{a} + d3_{a})" for a in rows]
     return lines
