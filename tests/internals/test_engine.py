@@ -193,6 +193,30 @@ def test_column_blocks_give_the_same_numbers(monkeypatch: pytest.MonkeyPatch) ->
         _same_kinematics(blocked, whole, c)
 
 
+def test_column_step_in_blocks_gives_the_staged_numbers(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Kernels that read the basis size at run time step the sensitivity column by column
+    (:mod:`endoik.kernels.step_source`); in blocks of 8 columns (a block holding columns of
+    both controls, the last one padded) they give the kinematics and Jacobian of the
+    specialised kernels' single block, stage by stage, bit for bit."""
+    from endoik.kernels import source
+
+    model = CATALOGUE["unicycle-2r"].factory()
+    basis = ek.Basis.fourier(3, T=1.0)  # m b = 14 columns: 0-6 and 7-13, blocks of 8 and 6
+    monkeypatch.setenv("ENDOIK_SPECIALISE", "1")
+    whole = ek.Problem(model, basis, steps=16)
+    assert whole.kernels._BLK == 14 and whole.kernels._B == 7  # b = 7, a literal
+    monkeypatch.setenv("ENDOIK_SPECIALISE", "0")
+    monkeypatch.setattr(source, "BLOCK_ABOVE", 0)
+    monkeypatch.setattr(source, "BLOCK_BYTES", 32 * model.n * 8)
+    blocked = ek.Problem(model, basis, steps=16)
+    assert blocked.kernels._B == -1 and blocked.kernels._BLOCK_ABOVE == 0
+    assert hasattr(blocked.kernels, "model_sens_step")
+    assert not hasattr(whole.kernels, "model_sens_step")
+    monkeypatch.undo()
+    for c in (np.linspace(-0.6, 0.7, whole.s), np.linspace(0.9, -0.3, whole.s)):
+        _same_kinematics(blocked, whole, c)
+
+
 def _same_kinematics(a: ek.Problem, b: ek.Problem, c: np.ndarray) -> None:
     """Two problems' kinematics and Jacobian (5) at ``c``, bit for bit."""
     for got, want in zip(a.kinematics_and_jacobian(c), b.kinematics_and_jacobian(c),
