@@ -1,5 +1,6 @@
 """SymPy expressions as the text of Numba functions: the printer, CSE and the layout helpers
-that :mod:`endoik.kernels.source` and :mod:`endoik.kernels.chain_source` write kernels with."""
+that :mod:`endoik.kernels.source`, :mod:`endoik.kernels.chain_source` and
+:mod:`endoik.kernels.step_source` write kernels with."""
 
 from __future__ import annotations
 

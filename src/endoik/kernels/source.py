@@ -4,8 +4,10 @@ The generated module holds scalar functions (with common-subexpression eliminati
 ``f = G(q) u``, ``A = df/dq``, ``G``, ``k``, ``C = dk/dq`` and ``D = dk/dx`` (eq. 6): one RK4
 stage of the posture and its sensitivity (``model_stage``, which touches only the symbolically
 non-zero entries of A and G), and the output with the Jacobian (``model_out``, sparse in C),
-followed by the engine of :mod:`endoik.kernels.engine` (:func:`kernel_source`). What else the
-text depends on, the template files and the engine's constants, is summed up by
+followed by the engine of :mod:`endoik.kernels.engine` (:func:`kernel_source`); a module
+that learns the basis size at run time also holds the column-by-column step of
+:mod:`endoik.kernels.step_source`, which its engine calls in place of the staged one. What
+else the text depends on, the template files and the engine's constants, is summed up by
 :func:`template_digest`, a part of the cache's key (:mod:`endoik.kernels.codegen`).
 """
 
