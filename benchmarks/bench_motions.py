@@ -70,7 +70,8 @@ def random_poses(model: ek.Model, count: int, seed: int) -> list[np.ndarray]:
     names = robot.driven_joints(model)
     lo = np.array([model.limits[nm][0] for nm in names])
     hi = np.array([model.limits[nm][1] for nm in names])
-    basis = ek.Basis.at_rest(1, T=1.0)
+    # the pose at q0 does not depend on the basis: the defaults' size shares the solves' kernels
+    basis = ek.Basis.at_rest(robot.DEFAULT_REST_ORDER, T=1.0)
     out = []
     for _ in range(count):
         joints = lo + (hi - lo) * rng.uniform(0.05, 0.95, len(names))

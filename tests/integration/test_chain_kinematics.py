@@ -12,6 +12,7 @@ import endoik as ek
 from endoik.kernels import codegen
 from endoik.models import from_dh, from_urdf
 from endoik.models.robots import TIAGO_URDF, example_robot_data, tiago, ur5_car
+from endoik.problem.robot import DEFAULT_REST_ORDER
 
 pin = pytest.importorskip("pinocchio")
 
@@ -41,11 +42,19 @@ MODELS = {
 }
 
 
-def _problem(model: ek.Model, seed: int) -> ek.Problem:
+#: The models checked at the size of their robot's default rest-to-rest basis, whose chain
+#: kernels the tests of the defaults (the command line, the collision scenes) compile as well;
+#: the others at the Fourier basis of size 3 their other tests use.
+AT_REST = {"tiago-driven"}
+
+
+def _problem(name: str, model: ek.Model, seed: int) -> ek.Problem:
     rng = np.random.default_rng(seed)
     q0 = rng.uniform(-1.0, 1.0, model.n) if model.n else None
-    return ek.Problem(model, ek.Basis.fourier(1, T=1.5) if model.n else None, q0=q0,
-                      steps=40, limits=False, velocity=False)
+    basis = ek.Basis.at_rest(DEFAULT_REST_ORDER, T=1.5) if name in AT_REST else \
+        ek.Basis.fourier(1, T=1.5)
+    return ek.Problem(model, basis if model.n else None, q0=q0, steps=40, limits=False,
+                      velocity=False)
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))
@@ -56,7 +65,7 @@ def test_chain_kernels_match_the_symbolic_kernels(name: str) -> None:
     chain, symbolic = MODELS[name]("chain"), MODELS[name]("symbolic")
     assert chain.kinematics is not None and symbolic.kinematics is None
     assert "k" not in vars(chain)  # no symbolic output was built for the kernels
-    pc, ps = _problem(chain, 7), _problem(symbolic, 7)
+    pc, ps = _problem(name, chain, 7), _problem(name, symbolic, 7)
     rng = np.random.default_rng(11)
     for _ in range(3):
         c = rng.normal(scale=0.6, size=pc.s)

@@ -17,6 +17,7 @@ import endoik as ek
 from endoik.constraints import Speed, bind, resolve
 from endoik.constraints.enclosure import Enclosure, UnsupportedError
 from endoik.geometry import Box, Collision, Scene
+from endoik.problem.robot import DEFAULT_REST_ORDER
 from endoik.solver.constrained_iteration import RowsAt
 from endoik.solver.constrained_step import Stepper, step_options
 
@@ -26,8 +27,8 @@ SHELF = Scene([Box((0.4, 0.8, 0.02), pose={"xyz": (1.1, 0.0, 0.7)}, name="board"
 
 @pytest.fixture(scope="module")
 def driven() -> ek.Problem:
-    """TIAGo with its arm driven (the robot defaults' model), a short Fourier basis."""
-    return ek.Problem(ek.models.get("tiago"), ek.Basis.fourier(1, T=2.0), steps=20,
+    """TIAGo with its arm driven (the robot defaults' model and basis size), few steps."""
+    return ek.Problem(ek.models.get("tiago"), ek.Basis.at_rest(DEFAULT_REST_ORDER, T=2.0), steps=20,
                       constraints=[Collision(SHELF)], velocity=False)
 
 
@@ -163,7 +164,8 @@ def test_joint_limit_rows_have_the_gradients_of_their_definition() -> None:
     """The rows of a driven joint's limits: gradient ``sign S_j[index]`` (the trajectory
     sensitivities), norms from them, at every radius."""
     model = ek.models.get("tiago")
-    pr = ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=20, velocity=False)
+    pr = ek.Problem(model, ek.Basis.at_rest(DEFAULT_REST_ORDER, T=2.0), steps=20,
+                    velocity=False)
     cons = resolve([ek.JointLimits(joints=["arm_2_joint", "torso_lift_joint"],
                                    lower=[-1.0, 0.0], upper=[0.1, 0.35])], model)
     bc = bind(pr, cons, factor=2)

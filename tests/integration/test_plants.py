@@ -13,6 +13,7 @@ from endoik.learning import Learner
 from endoik.learning.learner import run
 from endoik.learning.plants import ModelPlant
 from endoik.models import unicycle_2r, unicycle_3r
+from endoik.problem.robot import DEFAULT_REST_ORDER
 
 pytest.importorskip("mujoco")
 from endoik.learning.mujoco import MujocoPlant
@@ -124,8 +125,10 @@ def test_mujoco_missing_is_a_clear_error(pr, monkeypatch):
 @pytest.fixture(scope="module")
 def tiago_driven() -> ek.Problem:
     """TIAGo with its arm driven (the catalogue's default), the problem shape the suite
-    compiles (Fourier, b = 3, T = 2 s, 100 steps)."""
-    return ek.Problem(ek.models.get("tiago"), ek.Basis.fourier(1, T=2.0), steps=100)
+    compiles (the defaults' rest-to-rest basis, T = 2 s, 100 steps: ``endoik learn run``
+    below)."""
+    return ek.Problem(ek.models.get("tiago"), ek.Basis.at_rest(DEFAULT_REST_ORDER, T=2.0),
+                      steps=100)
 
 
 @pytest.fixture(scope="module")

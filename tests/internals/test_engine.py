@@ -14,15 +14,21 @@ from reference import ReferenceKernels
 import endoik as ek
 from endoik.kernels.codegen import kernel_source, output_functions, stage_functions
 from endoik.models import CATALOGUE
+from endoik.problem.robot import DEFAULT_REST_ORDER
 from endoik.solver.options import prepared
 
 
-def _problem(name: str, *, size: int = 3, steps: int = 40) -> ek.Problem:
+def _problem(name: str, *, steps: int = 40) -> ek.Problem:
     model = CATALOGUE[name].factory()
     if model.n == 0:
         return ek.Problem(model)
-    return ek.Problem(model, ek.Basis.fourier((size - 1) // 2, T=2.0), steps=steps,
-                      q0=np.linspace(0.1, 0.3, model.n))
+    q0 = np.linspace(0.1, 0.3, model.n)
+    if model.robot is not None:
+        # a robot at the size of its default rest-to-rest basis, whose kernels the tests of
+        # its defaults (the command line, the collision scenes) compile as well
+        return ek.Problem(model, ek.Basis.at_rest(DEFAULT_REST_ORDER, T=2.0), steps=steps,
+                          q0=q0)
+    return ek.Problem(model, ek.Basis.fourier(1, T=2.0), steps=steps, q0=q0)
 
 
 @pytest.mark.parametrize("name", sorted(CATALOGUE))

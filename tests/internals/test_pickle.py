@@ -29,7 +29,7 @@ def _problems() -> dict[str, ek.Problem]:
             get("unicycle-2r"), ek.Basis.fourier(1, T=2.0), steps=50, metric="L2",
             R=[[2.0, 0.5], [0.5, 1.0]], W=np.diag([1.0, 3.0])),
         "kinematic car, piecewise constant": ek.Problem(
-            get("kinematic-car"), ek.Basis.piecewise_constant(4, T=2.0), steps=40),
+            get("kinematic-car"), ek.Basis.piecewise_constant(3, T=2.0), steps=40),
         "planar 3R arm": ek.Problem(planar_arm([1, 1, 1])),
     }
 
