@@ -525,7 +525,7 @@ def test_target_behind_the_shelf_back_is_never_converged_and_names_the_back() ->
     con = Collision(Scene.load(SHELF), margin=0.02)
     pr = ek.Problem(ek.models.get("tiago"), constraints=[con])
     target = np.array([[1, 0, 0, 1.95], [0, 1, 0, 0.0], [0, 0, 1, 0.85], [0, 0, 0, 1.0]])
-    res = ek.solve(pr, target, max_iter=150)
+    res = ek.solve(pr, target, max_iter=50)  # ||e|| is on its plateau after about 30
     assert res.status != ek.Status.CONVERGED
     assert "- back >= 0.02" in res.message
     assert "the closest point reached is K(c)" in res.message

@@ -318,13 +318,17 @@ def test_a_back_off_no_step_can_meet_is_not_infeasibility(inverse, step):
     assert thetas.max() <= 0.001 + 1e-9 and thetas.min() >= -0.4361681594530988 - 1e-9
 
 
-def test_a_stall_least_squares_escapes_from_the_same_start_is_not_returned():
+def test_a_stall_least_squares_escapes_from_the_same_start_is_not_returned(
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """tools/reliability_campaign.py, seed 0, case 431: the car on a constant control, SRI
     with kappa = 2 and the adaptive step, stopped at a local minimum of ||e|| (``stalled``)
     while least squares from the same start reaches the target. It ends ``converged``, and the
-    motion integrated by SciPy's DOP853 (tests/motion.py) ends within tol of the target."""
+    motion integrated by SciPy's DOP853 (tests/motion.py) ends within tol of the target. The
+    kernels are the campaign's own (it runs with ``ENDOIK_SPECIALISE=0``), which the campaign
+    tests compile too."""
     from motion import motion
 
+    monkeypatch.setenv("ENDOIK_SPECIALISE", "0")
     pr = ek.Problem(ek.models.get("kinematic-car", wheelbase=0.609),
                     ek.Basis.legendre(0, T=2.0), q0=[-0.1315, -0.0272, 0.1534, 0.4246],
                     steps=16)
