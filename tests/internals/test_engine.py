@@ -120,7 +120,7 @@ def test_stage_sensitivity_only_on_the_rows_A_reads() -> None:
         body = body[: body.index("@njit")]
         written = sorted(int(a) for a in re.findall(r"dY\[(\d+), j\] =", body))
         assert written == rows and model.n == n, (name, written)
-        pr = ek.Problem(model, ek.Basis.fourier(2, T=1.5), steps=30)
+        pr = ek.Problem(model, ek.Basis.fourier(1, T=1.5), steps=30)  # the models' usual b
         c = np.random.default_rng(4).uniform(-1, 1, pr.s)
         y, J = pr.kinematics_and_jacobian(c)
         yr, Jr = ReferenceKernels(pr).kinematics_and_jacobian(c)
@@ -131,9 +131,10 @@ def test_stage_sensitivity_only_on_the_rows_A_reads() -> None:
 
 
 def test_larger_basis_and_piecewise_constant() -> None:
-    """Wider bases and a piecewise-constant basis (jumps on the grid) against the reference."""
+    """Wider bases and a piecewise-constant basis (jumps on the grid) against the reference
+    (at the sizes of the other tests of this model, 7 and 3: no module of its own)."""
     model = CATALOGUE["unicycle-2r"].factory()
-    for basis in (ek.Basis.legendre(5, T=1.5), ek.Basis.piecewise_constant(4, T=2.0)):
+    for basis in (ek.Basis.legendre(6, T=1.5), ek.Basis.piecewise_constant(3, T=2.0)):
         pr = ek.Problem(model, basis, steps=24)
         c = np.random.default_rng(1).uniform(-1, 1, pr.s)
         y, J = pr.kinematics_and_jacobian(c)
