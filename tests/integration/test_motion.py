@@ -142,7 +142,7 @@ def test_functions_are_the_model_equations() -> None:
 @pytest.mark.parametrize(("name", "basis"), [
     ("unicycle-3r", ek.Basis.legendre(2, T=1.5)),
     ("chained-form", ek.Basis.fourier(1, T=2.0)),
-    ("unicycle-2r", ek.Basis.piecewise_constant(4, T=1.0)),
+    ("unicycle-2r", ek.Basis.piecewise_constant(5, T=1.0)),  # b = 5: test_engine's too
 ])
 def test_agrees_with_the_kernels_on_a_fine_grid(name: str, basis: ek.Basis) -> None:
     """Same conventions (lambda control-major, q0, parameters) as the RK4 map: on 4000 steps
