@@ -349,8 +349,9 @@ def kernel_source(model: Model, b: int | None = None) -> str:
     n, m, r = model.n, model.m, model.r
     p = arm_size(model) if arm_size(model) >= 0 else "any"
     chain = getattr(model, "kinematics", None) is not None
-    # a chain's kernels serve every chain of its sizes: the text names none of them
-    title = "a chain model" if chain else f"model {model.name!r}"
+    # the text names no model: a chain's kernels serve every chain of its sizes, a symbolic
+    # model's every model of the same expressions (a file's copy of a built-in one)
+    title = "a chain model" if chain else "a symbolic model"
     header = (f"# endoik kernels for {title}: n={n} m={m} p={p} r={r} "
               f"b={'any' if b is None else b}\n"
               f"# parameters (prm order): {[str(s) for s in model.param_symbols]}\n"
