@@ -31,10 +31,9 @@ PAPER_ITERATIONS = (185, 176, 155)
 
 @pytest.fixture(scope="module")
 def generic_kernels():
-    """Kernel modules that serve every basis size (``ENDOIK_SPECIALISE=0``), for the modules
-    of tests that draw many basis sizes: one compile per model there, not one per model and
-    size. The rest of the suite runs the kernels as users get them, specialised on the basis
-    size, which also compile faster (a cold solve of the chained form about 0.7x the time)."""
+    """Kernel modules that serve every basis size (``ENDOIK_SPECIALISE=0``, the default), for
+    the modules of tests that draw many basis sizes, whatever the environment running the
+    suite sets: one compile per model there, not one per model and size."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("ENDOIK_SPECIALISE", "0")
         yield

@@ -165,8 +165,9 @@ def test_written_out_kernels_give_the_numbers_of_numba_inlined_ones(
         runs.append((result, y, J, text))
     (a, ya, Ja, text_a), (b, yb, Jb, text_b) = runs
     # two different texts were compiled: one step of RK4 written out, or called
-    assert _calls(text_a, "_propagate_sens").count("_sens_step") == 0
-    assert _calls(text_b, "_propagate_sens").count("_sens_step") == 1
+    steps = {"_sens_step", "model_sens_step"}  # the staged step, or the column step
+    assert not steps & set(_calls(text_a, "_propagate_sens"))
+    assert len(steps & set(_calls(text_b, "_propagate_sens"))) == 1
     assert a.status == b.status == "converged"
     assert a.iterations == b.iterations
     np.testing.assert_array_equal(a.c, b.c)

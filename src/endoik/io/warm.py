@@ -199,7 +199,7 @@ def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any]
     from importlib.metadata import version
 
     return {"options": json.loads(text), "sources": _sources(), "files": files,
-            "specialise": os.environ.get("ENDOIK_SPECIALISE", "1") != "0",
+            "specialise": os.environ.get("ENDOIK_SPECIALISE", "0") != "0",
             "versions": {"python": sys.version, "numpy": np.__version__,
                          "numba": version("numba"), "sympy": codegen.sympy_version()}}
 

@@ -183,7 +183,7 @@ def index_key(model: Model, b: int | None) -> dict[str, Any]:
         the SLP setting, :func:`template_digest` and the SymPy, Numba and Python versions.
     """
     return {"structure": model.structure_digest, "name": _kernel_name(model), "b": b,
-            "specialise": os.environ.get("ENDOIK_SPECIALISE", "1") != "0",
+            "specialise": os.environ.get("ENDOIK_SPECIALISE", "0") != "0",
             "blocks": [text.BLOCK_ABOVE, text.BLOCK_BYTES], "slp": slp_vectorised(),
             "templates": template_digest(), "sympy": sympy_version(),
             "numba": numba.__version__, "python": sys.version}
@@ -242,12 +242,13 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     model : Model
         The model.
     b : int, optional
-        Basis functions per control the module is specialised on; any ``b`` when None, or
-        when the environment sets ``ENDOIK_SPECIALISE=0`` (one compile then serves every
-        basis size), or for a model given by a chain's numbers (``Model.kinematics``, while
-        :data:`CHAIN_ANY_BASIS`, the default). A module for any ``b`` steps the sensitivity
-        column by column (:mod:`endoik.kernels.step_source`): the same numbers as the
-        specialised module's, bit for bit.
+        Basis functions per control the module is specialised on where the environment
+        sets ``ENDOIK_SPECIALISE=1`` (and the model is not given by a chain's numbers,
+        ``Model.kinematics``, while :data:`CHAIN_ANY_BASIS`); by default, and when None,
+        the module serves any ``b`` (one compile for every basis size). A module for any
+        ``b`` steps the sensitivity column by column (:mod:`endoik.kernels.step_source`):
+        the same numbers as the specialised module's, bit for bit, in no more time per
+        iteration (docs/benchmarks.md).
 
     Returns
     -------
@@ -276,7 +277,7 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     """
     if not hasattr(type(model), "structure_digest"):
         raise ModelError(f"load_kernels: expected an endoik.Model, got {type(model).__name__}")
-    if os.environ.get("ENDOIK_SPECIALISE", "1") == "0" or (
+    if os.environ.get("ENDOIK_SPECIALISE", "0") == "0" or (
             CHAIN_ANY_BASIS and getattr(model, "kinematics", None) is not None):
         b = None  # kernels generic in the basis size: one compile serves every basis
     _validate.model_size(model)
