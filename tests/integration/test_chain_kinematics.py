@@ -206,6 +206,7 @@ def test_one_chain_module_serves_two_basis_sizes_with_the_specialised_numbers(
     np.testing.assert_allclose(J2, fd, rtol=0, atol=1e-6)
     pr, res, J = generic[1]
     monkeypatch.setattr(codegen, "CHAIN_ANY_BASIS", False)
+    monkeypatch.setenv("ENDOIK_SPECIALISE", "1")
     spr, sres, sJ = solved(1)
     assert spr.kernels is not pr.kernels
     assert str(res.status) == str(sres.status) == "converged"
