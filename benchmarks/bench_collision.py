@@ -64,11 +64,15 @@ CASES: dict[str, tuple[str, str, object]] = {
 
 #: Cases where the free motion collides and the constraint is active: TIAGo with its arm
 #: driven from the start state (the robot defaults), reaching low in the shelf's compartment,
-#: its free motion swinging the hand through the middle board.
+#: its free motion swinging the hand through the middle board, or reaching the table behind
+#: the doorway, its free motion sweeping the hand through the table (or a wall).
 ACTIVE: dict[str, tuple[str, str, object]] = {
     "tiago-shelf-active": ("tiago", "shelf.toml", lambda r: pose((r.uniform(1.45, 1.55),
                                                                    r.uniform(-0.2, 0.2),
                                                                    r.uniform(0.75, 0.85)))),
+    "tiago-doorway-active": ("tiago", "doorway.toml", lambda r: pose((r.uniform(2.35, 2.5),
+                                                                       r.uniform(-0.3, 0.3),
+                                                                       r.uniform(0.76, 0.9)))),
 }
 
 
