@@ -398,11 +398,11 @@ def _memo(options: Options, items: Any) -> Options:
 
 
 #: The regularisation kappa of the SRI (13) a robot's solve takes when no inverse is given.
-#: The paper's kappa = 0.5 suits its Section 5, whose dexterity matrices have eigenvalues of
-#: order one; a robot's pose task has directions of eigenvalue 1e-2 and below, along which
-#: iteration (17) with kappa = 0.5 contracts the error by only about ``kappa / (kappa +
-#: lambda)`` per step (hundreds of steps, or the iteration limit); the adaptive step keeps
-#: the smaller kappa's longer steps safe.
+#: Along an eigenvector of the dexterity matrix (9) of eigenvalue ``lambda`` a step of
+#: iteration (17) leaves about ``kappa / (kappa + lambda)`` of the error; a robot's pose task
+#: has directions of small ``lambda``, along which the paper's kappa = 0.5 takes hundreds of
+#: steps, or the iteration limit (docs/benchmarks.md, "A robot's default inverse"); the
+#: adaptive step keeps the smaller kappa's longer steps safe.
 ROBOT_KAPPA = 1e-3
 _ROBOT_INVERSE = SRI(ROBOT_KAPPA)
 #: The kappa of a robot's constrained iteration on rows linearised from nonlinear constraints
