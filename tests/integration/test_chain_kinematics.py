@@ -1,11 +1,12 @@
 """Arms as data: a mounted chain's output evaluated from its numbers by one compiled routine,
-checked against the symbolic model's kernels and against Pinocchio; one kernel module shared
-by every chain of the same sizes."""
+checked against the symbolic model (the NumPy reference of tests/reference.py, or its printed
+kernels) and against Pinocchio; one kernel module shared by every chain of the same sizes."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from reference import ReferenceKernels
 from urdfs import DH_TABLE
 
 import endoik as ek
@@ -47,6 +48,12 @@ MODELS = {
 #: the others at the Fourier basis of size 3 their other tests use.
 AT_REST = {"tiago-driven"}
 
+#: The models checked against kernels printed from their SymPy model rather than the NumPy
+#: reference: the car's steering makes entries of 1e6, whose rounding a dense evaluation in
+#: another order moves by 2e-10 of the largest entry, while the printed kernels share the
+#: chain kernels' arithmetic for the platform and agree with them to 1e-12.
+PRINTED = {"ur5-car-static"}
+
 
 def _problem(name: str, model: ek.Model, seed: int) -> ek.Problem:
     rng = np.random.default_rng(seed)
@@ -58,19 +65,22 @@ def _problem(name: str, model: ek.Model, seed: int) -> ek.Problem:
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))
-def test_chain_kernels_match_the_symbolic_kernels(name: str) -> None:
-    """K(c) and the Jacobian (5) J = [C S, D] of the compiled chain equal those of kernels
-    printed from the SymPy model, at random configurations, to 1e-12 relative to the
-    largest entry (the car's steering makes entries of 1e6)."""
+def test_chain_kernels_match_the_symbolic_model(name: str) -> None:
+    """K(c) and the Jacobian (5) J = [C S, D] of the compiled chain equal those of the SymPy
+    model, evaluated by the dense NumPy reference (``tests/reference.py``: ``G``, ``k`` and
+    their derivatives lambdified, RK4 with forward sensitivities; for the models of
+    :data:`PRINTED`, by kernels printed from the SymPy model), at random configurations, to
+    1e-12 relative to the largest entry."""
     chain, symbolic = MODELS[name]("chain"), MODELS[name]("symbolic")
     assert chain.kinematics is not None and symbolic.kinematics is None
     assert "k" not in vars(chain)  # no symbolic output was built for the kernels
     pc, ps = _problem(name, chain, 7), _problem(name, symbolic, 7)
+    ref = ps if name in PRINTED else ReferenceKernels(ps)
     rng = np.random.default_rng(11)
     for _ in range(3):
         c = rng.normal(scale=0.6, size=pc.s)
         yc, Jc = pc.kinematics_and_jacobian(c)
-        ys, Js = ps.kinematics_and_jacobian(c)
+        ys, Js = ref.kinematics_and_jacobian(c)
         np.testing.assert_allclose(yc, ys, rtol=0, atol=1e-12 * max(1.0, np.abs(ys).max()))
         np.testing.assert_allclose(Jc, Js, rtol=0, atol=1e-12 * max(1.0, np.abs(Js).max()))
     assert "k" not in vars(chain)
