@@ -34,10 +34,11 @@ MODELS = {
     "tiago-static": lambda kin: tiago(arm="static", kinematics=kin),
     "tiago-driven": lambda kin: tiago(arm="driven", kinematics=kin),
     "ur5-car-static": lambda kin: ur5_car(arm="static", kinematics=kin),
-    "panda-driven-position": lambda kin: _panda(arm="driven", task="position", kinematics=kin,
-                                                mount=((0.1, 0.0, 0.4), (0.0, 0.0, 0.3))),
-    "dh-stationary": lambda kin: from_dh(DH_TABLE, platform=None, arm="static",
-                                         kinematics=kin),
+    # the README's Panda (the pose task), on a mount of its own
+    "panda-driven": lambda kin: _panda(arm="driven", kinematics=kin,
+                                       mount=((0.1, 0.0, 0.4), (0.0, 0.0, 0.3))),
+    "dh-stationary-position": lambda kin: from_dh(DH_TABLE, platform=None, arm="static",
+                                                  task="position", kinematics=kin),
     "dh-yaw": lambda kin: from_dh(DH_TABLE, platform="unicycle", arm="driven",
                                   task="position+yaw", kinematics=kin),
 }
