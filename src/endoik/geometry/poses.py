@@ -131,7 +131,8 @@ class Poses:
         frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)
         near = np.minimum(frames[first], frames[second])
         far = np.where(frames[second] >= frames[first], second, first)
-        W = np.matmul(Gz[js], Gz[js].transpose(0, 2, 1))  # (C, nz, nz)
+        at, row = np.unique(js, return_inverse=True)  # many rows share a sample
+        W = np.matmul(Gz[at], Gz[at].transpose(0, 2, 1))[row]  # (C, nz, nz)
         k = np.arange(nz)[None, :] - o  # the joint of each column (negative: the platform)
         common = ((k >= 0) & (k < near[:, None])) | (k == -1)
         only = (k >= near[:, None]) & (k < frames[far][:, None])
