@@ -353,7 +353,6 @@ class _Collisions(Family):
             lb[:, ks] = np.maximum(lb[:, ks], np.linalg.norm(out, axis=2) - rr[self.pa[ks]])
         P = len(self.pairs)
         st: dict[str, Any] = {"poses": poses, "lb": lb, "N": N,
-                              "T": [[None] * len(geo.bodies) for _ in range(N)],
                               "D": np.full((N, P), np.nan), "W1": np.zeros((N, P, 3)),
                               "W2": np.zeros((N, P, 3)), "NRM": np.zeros((N, P, 3))}
         # speeds (between-sample margins) and gradient bounds (which pairs a step can reach)
@@ -452,15 +451,6 @@ class _Collisions(Family):
         ok = np.isfinite(out).all(axis=(1, 2)) & (st["mb"][js, ks] < MARGIN_CAP)
         return np.where(ok[:, None], out.reshape(js.size, m * b), 0.0)
 
-    def _body_T(self, st: dict[str, Any], n: int, b: int) -> Any:
-        """coal's transform of robot body ``b`` at sample ``n`` (made once per motion)."""
-        row = st["T"][n]
-        T = row[b]
-        if T is None:
-            poses = st["poses"]
-            T = row[b] = self._T(poses.R[n, b], poses.p[n, b])
-        return T
-
     def _exact(self, st: dict[str, Any], n: int, k: int) -> tuple[float, Array, Array, Array]:
         """coal's distance of pair ``k`` at sample ``n``, the witness points on the robot body
         and the other body, and the unit normal from the first to the second (kept)."""
@@ -468,19 +458,29 @@ class _Collisions(Family):
         return float(st["D"][n, k]), st["W1"][n, k], st["W2"][n, k], st["NRM"][n, k]
 
     def _fill(self, st: dict[str, Any], ns: NDArray[np.int64], ks: NDArray[np.int64]) -> None:
-        """coal's distances at the entries ``(ns, ks)`` not yet computed for this motion."""
+        """coal's distances at the entries ``(ns, ks)`` not yet computed for this motion (the
+        robot bodies' transforms set in place for each query: setting one costs a fifth of
+        making one)."""
         D = st["D"]
         todo = np.nonzero(np.isnan(D[ns, ks]))[0]
         if not todo.size:
             return
         W1, W2, NRM = st["W1"], st["W2"], st["NRM"]
-        res, req, cds, body_T = self.res, self.req, self._functors, self._body_T
+        res, req, cds = self.res, self.req, self._functors
+        R, p = st["poses"].R, st["poses"].p
+        T1, T2 = self._coal.Transform3s(), self._coal.Transform3s()
         world_T, pb, pself = self.world_T, self.pb.tolist(), self.pself.tolist()
         pa = self.pa.tolist()
         for n, k in zip(ns[todo].tolist(), ks[todo].tolist(), strict=True):
-            T2 = body_T(st, n, pb[k]) if pself[k] else world_T[pb[k]]
+            a, b = pa[k], pb[k]
+            T1.setTransform(R[n, a], p[n, a])
+            if pself[k]:
+                T2.setTransform(R[n, b], p[n, b])
+                other = T2
+            else:
+                other = world_T[b]
             res.clear()
-            D[n, k] = cds[k](body_T(st, n, pa[k]), T2, req, res)
+            D[n, k] = cds[k](T1, other, req, res)
             W1[n, k] = res.getNearestPoint1()
             W2[n, k] = res.getNearestPoint2()
             NRM[n, k] = res.normal
