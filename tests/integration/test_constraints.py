@@ -299,3 +299,52 @@ def test_result_saves_the_constraints_account(chained: ek.Problem, tmp_path: obj
     assert all(entry["max"] <= 1e-9 for entry in data["report"])
     assert data["details"]["constraints"] == [{"kind": "control_bounds", "lower": None,
                                                "upper": 0.6}]
+
+
+def test_an_adaptive_kappa_keeps_every_iterate_clear_and_stays_in_its_range() -> None:
+    """Levenberg and Marquardt's kappa (``StepOptions.kappa_min``, a robot's default on
+    nonlinear constraints): unicycle-2r to (2, 0) past a keep-out disc, from SRI(0.05) down to
+    1e-3 with the adaptive step. Every iterate's motion keeps the disc on the check grid
+    (``check`` within ``ctol``; the start keeps it), kappa stays in [1e-3, 0.05], and the
+    solve converges in fewer iterations than with kappa held at 0.05 (39), from the same
+    start; the motion of its end, integrated by SciPy, keeps the disc and reaches the
+    target. (From 0.5 the two end apart: held, converged after 336 iterations; adapted, a
+    local minimum against the disc after 10, docs/constraints.md.)"""
+    from dataclasses import replace
+
+    from endoik.constraints import bind
+    from endoik.solver.constrained_iteration import Iteration
+    from endoik.solver.constrained_step import step_options
+
+    pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50)
+    bc = bind(pr, [Obstacle((0.6, 0.0), 0.3)], factor=10)
+    settings = ek.Options(kappa=0.05, step="adaptive", h=1.0, tol=1e-6, max_iter=400).settings
+    fixed = step_options(settings, ctol=1e-6, factor=10, window=25, stall_rtol=1e-6)
+    adaptive = replace(fixed, kappa_min=1e-3)
+    yd = np.array([2.0, 0.0])
+    c0 = np.full(pr.s, 0.05)
+    assert np.all(bc.check(c0)[0] <= 1e-6)
+
+    class Recorded(Iteration):
+        def _advance(self, *args: object) -> bool:  # type: ignore[override]
+            took = super()._advance(*args)  # type: ignore[arg-type]
+            self.path.append((self.c.copy(), self.st.kappa))
+            return took
+
+    runs = {}
+    for name, st in (("fixed", fixed), ("adaptive", adaptive)):
+        run = Recorded.__new__(Recorded)
+        run.path = []
+        Iteration.__init__(run, pr, bc, None, st, yd, c0)
+        run.iterate(st.max_iter)
+        runs[name] = run
+    ad = runs["adaptive"]
+    assert str(ad.status) == str(runs["fixed"].status) == "converged"
+    assert ad.it < runs["fixed"].it
+    kappas = [k for _, k in ad.path]
+    assert min(kappas) < 0.05 and all(1e-3 <= k <= 0.05 for k in kappas)
+    for c, _ in ad.path:
+        assert np.all(bc.check(c)[0] <= 1e-6)
+    mo = Motion(pr, ad.c)
+    assert np.hypot(mo.q[:, 0] - 0.6, mo.q[:, 1]).min() >= 0.3 - 1e-8
+    assert np.linalg.norm(mo.y_T - yd) <= 2e-6

@@ -47,7 +47,14 @@ from endoik.solver.constrained_step import (
 )
 from endoik.solver.messages import Facts, constrained_message
 from endoik.solver.objectives import MinNorm
-from endoik.solver.options import NONLINEAR_KAPPA, Options, options_of, robot_default, robot_options
+from endoik.solver.options import (
+    NONLINEAR_KAPPA,
+    ROBOT_KAPPA,
+    Options,
+    options_of,
+    robot_default,
+    robot_options,
+)
 from endoik.solver.result import ConstrainedResult, Settings
 from endoik.solver.strategies import SRI
 from endoik.solver.verify import Grid, discretisation_error, next_grid
@@ -170,11 +177,13 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
         # is settled as every other (SLSQP to the minimum, or from the same start)
     if robot_default(opts):
         # the iteration on rows linearised from nonlinear constraints (a collision's distances)
-        # holds only over short steps: the paper's kappa bounds the step of the SRI (13),
-        # ||dc|| <= ||e|| / (2 sqrt(kappa)), where the robot's small kappa lets it run past them
+        # holds only over short steps: it starts from the paper's kappa, which bounds the step
+        # of the SRI (13), ||dc|| <= ||e|| / (2 sqrt(kappa)), and with an adaptive step lowers
+        # it toward the robot's while its trials keep the constraints along their motion
         settings = replace(settings, inverse=SRI(NONLINEAR_KAPPA))
         st = step_options(settings, ctol=opts.ctol, factor=opts.factor, window=opts.window,
                           stall_rtol=opts.stall_rtol)
+        st = replace(st, kappa_min=ROBOT_KAPPA if st.adaptive else None)
     run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
     run.iterate(st.max_iter)
     _settle(run)

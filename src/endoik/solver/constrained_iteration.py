@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -52,6 +53,7 @@ class Iteration:
     def __init__(self, problem: Any, bc: BoundConstraints, obj: BoundMinNorm | None,
                  st: StepOptions, yd: Array, c: Array) -> None:
         self.st, self.obj, self.yd = st, obj, yd
+        self.kappa_max = st.kappa  # the largest kappa of an adaptive one (StepOptions)
         self.c = c.copy()
         self.hk = st.h
         self.hist: list[float] = []
@@ -278,8 +280,16 @@ class Iteration:
     def _advance(self, last: Step, rows_for: RowsAt | None, e: Array, err: float,
                  tol: float) -> bool:
         """Take the step (the adaptive step halves h until ``||e||`` falls); False where no
-        step is taken (the status set)."""
+        step is taken (the status set).
+
+        With ``kappa_min`` (:class:`StepOptions`) kappa adapts as in Levenberg and Marquardt's
+        rule: a trial rejected doubles kappa (up to the settings' kappa) before h is halved,
+        a step taken at its first trial halves it (down to ``kappa_min``); the longer steps
+        of a small kappa leave the region where rows linearised from nonlinear constraints
+        hold, so a trial is then taken only where the constraints, checked along its motion,
+        are violated by no more than the current motion's rows are."""
         st, obj, pr = self.st, self.obj, self.problem
+        first = True
         while True:
             ct = self.c + last.dc
             raw = self.raw
@@ -292,16 +302,21 @@ class Iteration:
             restoring = self.rows is not None and bool(np.any(self.rows.g > 0.0))
             if not st.adaptive or (math.isfinite(errt) and (
                     errt < err or (blocked and (restoring or errt <= err)) or
-                    (obj is not None and errt <= 2.0 * tol))):
+                    (obj is not None and errt <= 2.0 * tol)) and self._keeps(ct)):
                 break
-            self.hk *= st.shrink
+            first = False
             self.raw = raw
-            if self.hk < st.h_min:
-                moved = self._underflow(e, err)
-                if moved is None:
-                    return False
-                ct, yt, Jt = moved
-                break
+            if st.kappa_min is not None and st.kappa < self.kappa_max:
+                self._set_kappa(min(2.0 * st.kappa, self.kappa_max))
+                st = self.st
+            else:
+                self.hk *= st.shrink
+                if self.hk < st.h_min:
+                    moved = self._underflow(e, err)
+                    if moved is None:
+                        return False
+                    ct, yt, Jt = moved
+                    break
             last = self.stepper.step(self.c, self.J, e, self.hk, rows_for)
             self.last = last
             if rows_for is not None:
@@ -310,7 +325,23 @@ class Iteration:
         self.it += 1
         if st.adaptive:
             self.hk = min(self.hk * st.grow, st.h_max)
+        if first and st.kappa_min is not None:
+            self._set_kappa(max(0.5 * st.kappa, st.kappa_min))
         return True
+
+    def _keeps(self, ct: Array) -> bool:
+        """Whether a trial may be taken as far as the constraints go: always with a fixed
+        kappa; with an adaptive one, where the constraints along the trial's motion are
+        violated by no more than ``ctol`` or the current rows' largest violation."""
+        if self.st.kappa_min is None or not len(self.bc):
+            return True
+        now = float(np.max(self.rows.g, initial=0.0)) if self.rows is not None else 0.0
+        vals, _ = self.bc.check(ct)
+        return not np.any(vals > max(self.st.ctol, now))
+
+    def _set_kappa(self, kappa: float) -> None:
+        self.st = replace(self.st, kappa=kappa)
+        self.stepper.st = self.st
 
     def _underflow(self, e: Array, err: float) -> tuple[Array, Array, Array] | None:
         """The step fell below ``h_min``: a slide along the active bounds where ``c`` is no

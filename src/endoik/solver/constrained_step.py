@@ -52,6 +52,10 @@ class StepOptions:
         The stall test's relative decrease.
     time_limit, div_bound : float or None
         The wall-time limit and the divergence bound.
+    kappa_min : float or None
+        Where set, the SRI's kappa adapts between ``kappa_min`` and ``kappa`` by the rule of
+        Levenberg and Marquardt (:meth:`endoik.solver.constrained_iteration.Iteration.
+        _advance`); None keeps ``kappa`` throughout.
     """
 
     inverse: str
@@ -71,6 +75,7 @@ class StepOptions:
     stall_rtol: float
     time_limit: float | None
     div_bound: float | None = None
+    kappa_min: float | None = None
 
 
 def step_options(st: Settings, *, ctol: float, factor: int, window: int,
