@@ -88,6 +88,7 @@ def compiled(kernel: Any) -> Any:
 
 #: The type of a compiled function's entry point (a builtin function).
 _ENTRY = type(len)
+_empty = np.empty
 
 
 @contextlib.contextmanager
@@ -325,6 +326,9 @@ class Engine:
         self._loop_args: tuple | None = None
         #: The problem's whitening, read with the loop's arguments.
         self._white: Whitening | None = None
+        #: ``(arguments, dim, r)``: the loop's arguments once its compiled entry is in them, for
+        #: a problem without whitening (see :meth:`run_loop`).
+        self._quick: tuple | None = None
         self._metric: tuple[NDArray[np.int64], NDArray[np.int64], Array] | None = None
 
     @property
@@ -429,8 +433,36 @@ class Engine:
         if white is not None:
             _back(white, c, given, int(stats[1]) == int(iopt[_IT0]))
         if type(kernel) is not _ENTRY:  # after this first call, the compiled function itself
-            self._loop_args = (compiled(kernel), *args[1:])
+            args = self._loop_args = (compiled(kernel), *args[1:])
+            if white is None and type(args[0]) is _ENTRY:
+                self._quick = (args, self.problem.dim, self.problem.r)
         return code
+
+    def run_loop(self, c0: Array, target: Array, iopt: NDArray[np.int64], fopt: Array,
+                 stats0: Array, length: int
+                 ) -> tuple[int, Array, Array, Array, Array, Array] | None:
+        """:meth:`solve_loop` from a copy of ``c0`` on new buffers: the record of ``||e||`` of
+        ``length``, the statistics copied from ``stats0``, the final error and output.
+
+        Returns
+        -------
+        tuple or None
+            ``(code, c, errors, stats, e, y)``; None, and nothing run, until a call of
+            :meth:`solve_loop` has compiled the loop, for a problem with whitening, and while
+            seconds of loading are not reported (:meth:`take_load_s`): no compile or load
+            is then left to a call that returns a tuple.
+        """
+        quick, args = self._quick, self._loop_args
+        if quick is None or quick[0] is not args or args[-1] is not self._module or \
+                self._unreported:
+            return None
+        entry, pk, ipk, ht, m, b, euclid, ws, _ = args
+        c, errors, stats, e, y = c0.copy(), _empty(length), stats0.copy(), _empty(quick[1]), \
+            _empty(quick[2])
+        code = entry(c, target, pk, ipk, ht, m, b, euclid, iopt, fopt, errors, stats, e, y, ws)
+        if code == _SHORT:
+            _checked(code, "loop")
+        return code, c, errors, stats, e, y
 
     def _arguments(self) -> tuple:
         """The loop kernel and the problem's arguments to it, gathered once (until the

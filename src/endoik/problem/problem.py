@@ -103,12 +103,11 @@ _OPTIONS = frozenset(f.name for f in fields(_Options))
 @dataclass
 class _Beside:
     """What a problem keeps beside its definition: its kernels' adapter (with their workspace),
-    the problem on other grids and without its constraints, what each solve reads of it."""
+    the problem on other grids and without its constraints."""
 
     engine: Engine
     refined: dict[int, Problem] = field(default_factory=dict)
     free: Problem | None = None
-    small: tuple[Engine, int, int, bool, bool] | None = None
 
 
 #: Each live problem's :class:`_Beside`, dropped with the problem: the engine reads the problem
@@ -189,6 +188,10 @@ class Problem:
 
     #: Largest accepted condition number of the metric M.
     MAX_CONDITION = 1e12
+    #: What every solve reads of the problem, gathered once (``endoik.solver.calls.small``)
+    #: into its own attributes, so that a solve reads it without the side table's look-up;
+    #: dropped at every assignment and from the pickled (and copied) state.
+    _small: tuple[Any, ...] | None = None
 
     def __init__(self, model: Model, basis: Basis | None = None,
                  **options: Unpack[ProblemOptions]) -> None:
@@ -271,10 +274,11 @@ class Problem:
                                  "problem.refined(steps) for another grid, or build a new "
                                  "Problem)")
         super().__setattr__(name, value)
+        self.__dict__.pop("_small", None)
         beside = _BESIDE.get(self)
         if beside is not None:
             beside.engine._loop_args = None  # the kernels' arguments are gathered again
-            beside.engine._metric = beside.small = None
+            beside.engine._metric = None
 
     def _beside(self) -> _Beside:
         """The engine and derived problems kept beside this problem (made on first use)."""
@@ -292,7 +296,7 @@ class Problem:
         in this process or another, it loads them again from the kernel cache on first use
         (generating them if the cache does not hold them)."""
         state = dict(self.__dict__)
-        for key in ("_engine", "_refined", "_free"):  # never part of the definition
+        for key in ("_engine", "_refined", "_free", "_small"):  # never part of the definition
             state.pop(key, None)
         return state
 

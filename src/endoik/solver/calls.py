@@ -67,7 +67,7 @@ def check_problem(problem: Any) -> Problem:
     return problem
 
 
-def small(problem: Problem) -> tuple[Engine, int, int, bool, bool]:
+def small(problem: Problem) -> tuple[Engine, int, int, bool, bool, NDArray[np.float64] | None]:
     """What every solve reads of ``problem``, gathered once beside it.
 
     Parameters
@@ -78,18 +78,24 @@ def small(problem: Problem) -> tuple[Engine, int, int, bool, bool]:
     Returns
     -------
     tuple
-        ``(engine, r, s, plain, arm)``: its :class:`~endoik.kernels.adapter.Engine`, the task
-        space's and the configuration's dimensions, whether it is plain (no task, no
+        ``(engine, r, s, plain, arm, start)``: its :class:`~endoik.kernels.adapter.Engine`,
+        the task space's and the configuration's dimensions, whether it is plain (no task, no
         constraints, its horizon fixed), so that a solve's target and start, already float
-        vectors of the right lengths, need no other check and its result no timing, and
-        whether it is a plain stationary arm (``n = 0``: one call of the loop solves it).
+        vectors of the right lengths, need no other check and its result no timing, whether
+        it is a plain stationary arm (``n = 0``: one call of the loop solves it) and, for a
+        plain stationary arm of a model without a robot's defaults (whose options are then
+        the call's own), its default start (read-only), else None.
     """
-    beside = problem._beside()
-    found = beside.small
+    found = problem._small
     if found is None:
         plain = problem.task is None and not problem.constraints and problem.timing != "auto"
-        found = beside.small = (beside.engine, problem.r, problem.s, plain,
-                                plain and problem.n == 0)
+        arm = plain and problem.n == 0
+        c0 = None
+        if arm and problem.model.robot is None:
+            c0 = problem.default_start()
+            c0.setflags(write=False)
+        found = (problem._beside().engine, problem.r, problem.s, plain, arm, c0)
+        problem.__dict__["_small"] = found  # not an assignment: kept until the next one
     return found
 
 

@@ -11,12 +11,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from endoik.kernels.adapter import Engine
+from endoik.kernels.adapter import Engine, compile_seconds
 from endoik.problem.problem import Problem
+from endoik.solver.calls import with_compiles
 from endoik.solver.messages import Facts, message
 from endoik.solver.options import STALL_SIGMA, Prepared, loop_options
 from endoik.solver.result import Settings, SolveResult
@@ -24,7 +26,7 @@ from endoik.solver.stationary import descend, error_norm, escape, examine, polis
 from endoik.solver.verify import Grid, next_grid, recheck
 from endoik.status import RUNNING, Status
 
-__all__ = ["SETTLE_ROUNDS", "UNSETTLED", "Run", "arm_solve", "finished"]
+__all__ = ["SETTLE_ROUNDS", "UNSETTLED", "Run", "arm_quick", "arm_solve", "finished"]
 
 #: How often a stop that is not at a local minimum is followed by an escape and more iterations.
 SETTLE_ROUNDS = 12
@@ -36,6 +38,9 @@ _VERDICT_ONLY = frozenset((Status.SINGULAR, Status.MAX_ITER))
 _CONVERGED = Status.CONVERGED
 #: The loop's codes of the statuses in ``UNSETTLED``.
 _UNSETTLED_CODES = frozenset(status.code for status in UNSETTLED)
+#: The statuses by the loop's codes.
+_BY_CODE = {status.code: status for status in Status if status.code > 0}
+_F64 = np.dtype(np.float64)
 
 
 @dataclass
@@ -300,12 +305,73 @@ def arm_solve(problem: Problem, engine: Engine, yd: NDArray[np.float64],
     NonFiniteError
         The target or the start holds NaN or infinity.
     """
-    st, iopt, fopt, stats0 = prep.st, prep.iopt, prep.fopt, prep.stats0
     t_start = time.perf_counter()
-    c, errors, stats = c_start.copy(), np.empty(st.max_iter + 1), stats0.copy()
+    c, errors, stats = c_start.copy(), np.empty(prep.st.max_iter + 1), prep.stats0.copy()
     sizes = problem._sizes
     e, y = np.empty(sizes[4]), np.empty(sizes[3])
-    code = engine.solve_loop(c, yd, iopt, fopt, errors, stats, e, y)
+    code = engine.solve_loop(c, yd, prep.iopt, prep.fopt, errors, stats, e, y)
+    return _arm_result(problem, (code, c, errors, stats, e, y), yd, c_start, prep.st, t_start,
+                       compile_s)
+
+
+def arm_quick(problem: Problem, small: tuple[Any, ...], target: object, c0: object,
+              prep: Prepared) -> SolveResult | None:
+    """:func:`arm_solve` of a plain stationary arm whose target and start are already float
+    vectors of the right lengths (their finiteness is checked by the loop), its loop compiled
+    and its kernels' loading reported (:meth:`~endoik.kernels.adapter.Engine.run_loop`): no
+    compile is left to count but a settling's, counted; None where any of that does not hold
+    (nothing is run: the full path of the solve then checks and runs it).
+
+    Parameters
+    ----------
+    problem : Problem
+        A plain stationary arm.
+    small : tuple
+        What the solve reads of it (:func:`~endoik.solver.calls.small`), its default start
+        given.
+    target, c0 : object
+        The call's target and start (None: the default start).
+    prep : Prepared
+        The call's settings and the loop's options.
+
+    Returns
+    -------
+    SolveResult or None
+        The result.
+
+    Raises
+    ------
+    NonFiniteError
+        The target or the start holds NaN or infinity.
+    """
+    engine, r, s, _plain, _arm, start = small
+    if not prep.alone or type(target) is not np.ndarray or target.dtype is not _F64 or \
+            target.shape != (r,) or not target.flags.carray:
+        return None
+    if c0 is None:
+        c0 = start.copy()
+    elif type(c0) is not np.ndarray or c0.dtype is not _F64 or c0.shape != (s,) or \
+            not c0.flags.carray:
+        return None
+    st = prep.st
+    t_start = time.perf_counter()
+    ran = engine.run_loop(c0, target, prep.iopt, prep.fopt, prep.stats0, st.max_iter + 1)
+    if ran is None:
+        return None
+    if ran[0] < 0 or ran[0] in _UNSETTLED_CODES:  # checks to raise, or a stop to settle
+        before = compile_seconds()
+        return with_compiles(_arm_result(problem, ran, target, c0, st, t_start, 0.0), before)
+    return _arm_result(problem, ran, target, c0, st, t_start, 0.0)
+
+
+def _arm_result(problem: Problem, ran: tuple[int, NDArray[np.float64], NDArray[np.float64],
+                                             NDArray[np.float64], NDArray[np.float64],
+                                             NDArray[np.float64]],
+                yd: NDArray[np.float64], c_start: NDArray[np.float64], st: Settings,
+                t_start: float, compile_s: float) -> SolveResult:
+    """The result of a stationary arm's loop call ``ran = (code, c, errors, stats, e, y)``
+    (see :func:`arm_solve`)."""
+    code, c, errors, stats, e, y = ran
     if code < 0:  # a target or start that is not finite: the full checks say which
         problem.target(yd)
         problem.config(c_start, "c0")
@@ -317,16 +383,15 @@ def arm_solve(problem: Problem, engine: Engine, yd: NDArray[np.float64],
         run.verify()
         return finished(run, c_start, compile_s)
     _h, its, evals, err, _div, _sigma = stats.tolist()
-    status, it = Status.from_code(code), int(its)
+    status = _BY_CODE[code]
     if status is _CONVERGED and not err <= st.tol:  # as finished, the estimate being 0
         status = Status.MAX_ITER
     return SolveResult._deferred({
-        "status": status, "c": c, "iterations": it, "error": e, "target": yd, "c0": c_start,
-        "settings": st, "time_s": time.perf_counter() - t_start, "evaluations": int(evals),
-        "problem": problem, "discretisation_error": 0.0, "refinements": 0,
-        "_final_error": err, "compile_s": compile_s}, {
-        "error_norms": (_history, errors, it + 1), "details": (_details, stats, math.nan),
-        "message": (_message, status, err, st, stats, 0.0, problem.steps, y, math.nan)})
+        "status": status, "c": c, "iterations": int(its), "error": e, "target": yd,
+        "c0": c_start, "settings": st, "time_s": time.perf_counter() - t_start,
+        "evaluations": int(evals), "problem": problem, "discretisation_error": 0.0,
+        "refinements": 0, "_final_error": err, "compile_s": compile_s},
+        (_loop_field, errors, stats, y, math.nan))
 
 
 def finished(run: Run, c_start: NDArray[np.float64], compile_s: float) -> SolveResult:
@@ -354,34 +419,32 @@ def finished(run: Run, c_start: NDArray[np.float64], compile_s: float) -> SolveR
     if status is _CONVERGED and not (err <= st.tol and (
             not st.verify or err + delta <= st.tol)):
         status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
-    stats, curvature = run.stats, run.curvature
-    it = int(stats[1])
+    stats = run.stats
     return SolveResult._deferred({
-        "status": status, "c": run.c, "iterations": it, "error": run.e, "target": run.target,
-        "c0": c_start, "settings": st, "time_s": time.perf_counter() - run.t_start,
-        "evaluations": int(stats[2]), "problem": problem, "discretisation_error": delta,
-        "refinements": run.refinements, "_final_error": err, "compile_s": compile_s}, {
-        "error_norms": (_history, run.errors, it + 1),
-        "details": (_details, stats, curvature),
-        "message": (_message, status, err, st, stats, delta, problem.steps, run.y, curvature)})
+        "status": status, "c": run.c, "iterations": int(stats[1]), "error": run.e,
+        "target": run.target, "c0": c_start, "settings": st,
+        "time_s": time.perf_counter() - run.t_start, "evaluations": int(stats[2]),
+        "problem": problem, "discretisation_error": delta, "refinements": run.refinements,
+        "_final_error": err, "compile_s": compile_s},
+        (_loop_field, run.errors, stats, run.y, run.curvature))
 
 
-def _history(errors: NDArray[np.float64], length: int) -> NDArray[np.float64]:
-    """A result's ``error_norms``: the first ``length`` of the loop's record, copied."""
-    return errors[:length].copy()
-
-
-def _details(stats: NDArray[np.float64], curvature: float) -> dict[str, float]:
-    """A result's ``details`` from the loop's statistics and the second-order test."""
-    out = {"div_bound": float(stats[4]), "h_final": float(stats[0]),
-           "stationarity": float(stats[5])}
-    if not math.isnan(curvature):
-        out["curvature"] = curvature
-    return out
-
-
-def _message(status: Status, err: float, st: Settings, stats: NDArray[np.float64],
-             delta: float, steps: int, y: NDArray[np.float64], curvature: float) -> str:
-    """A result's ``message`` (:func:`endoik.solver.messages.message` of its facts)."""
-    return message(Facts(status, err, st.tol, int(stats[1]), float(stats[4]), delta, steps,
+def _loop_field(name: str, result: SolveResult, errors: NDArray[np.float64],
+                stats: NDArray[np.float64], y: NDArray[np.float64], curvature: float) -> Any:
+    """A deferred field of ``result`` (see :data:`~endoik.solver.result.DEFERRED`) from the
+    loop's record of ``||e||``, its statistics, the final output and the second-order test's
+    curvature: ``error_norms`` (the record's first ``iterations + 1``, copied), ``details``
+    or ``message`` (:func:`endoik.solver.messages.message` of its facts)."""
+    if name == "error_norms":
+        return errors[:result.iterations + 1].copy()
+    if name == "details":
+        out = {"div_bound": float(stats[4]), "h_final": float(stats[0]),
+               "stationarity": float(stats[5])}
+        if not math.isnan(curvature):
+            out["curvature"] = curvature
+        return out
+    st = result.settings
+    assert isinstance(st, Settings)
+    return message(Facts(result.status, result.final_error, st.tol, int(stats[1]),
+                         float(stats[4]), result.discretisation_error, result.problem.steps,
                          st.inverse, y, float(stats[5]), curvature=curvature))

@@ -18,9 +18,13 @@ if TYPE_CHECKING:
 
     from endoik.problem.problem import Problem, Trajectory
 
-__all__ = ["BatchResult", "ConstrainedResult", "FlowSettings", "Settings", "SolveResult"]
+__all__ = ["DEFERRED", "BatchResult", "ConstrainedResult", "FlowSettings", "Settings",
+           "SolveResult"]
 
 Array = NDArray[np.float64]
+
+#: The fields of a :class:`SolveResult` that a small solve writes when first read.
+DEFERRED = frozenset(("error_norms", "details", "message"))
 
 
 def norm(e: Any) -> float:
@@ -200,31 +204,31 @@ class SolveResult:
     details: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @classmethod
-    def _deferred(cls, fields: dict[str, Any], lazy: dict[str, tuple[Any, ...]]
-                  ) -> SolveResult:
+    def _deferred(cls, fields: dict[str, Any], source: tuple[Any, ...]) -> SolveResult:
         """A result from its ``fields`` (the constructor's, already checked: no copies, no
-        validation) and the fields ``lazy`` maps to a tuple ``(function, *arguments)``, each
-        written by its call when first read (a small solve's result is then built from what
-        the loop left, its message, history and details made only if asked for)."""
+        validation) but those of :data:`DEFERRED`, each written when first read by
+        ``function(name, result, *arguments)`` of ``source = (function, *arguments)`` (a
+        small solve's result is then built from what the loop left, its message, history and
+        details made only if asked for)."""
         self = object.__new__(cls)
-        fields["_lazy"] = lazy
+        fields["_lazy"] = source
         object.__setattr__(self, "__dict__", fields)
         return self
 
     def __getattr__(self, name: str) -> Any:
         # only reached for a field not yet written (see _deferred), which is then written once
-        source = self.__dict__.get("_lazy", {}).get(name)
-        if source is not None:
-            return self.__dict__.setdefault(name, source[0](*source[1:]))
+        source = self.__dict__.get("_lazy")
+        if source is not None and name in DEFERRED:
+            return self.__dict__.setdefault(name, source[0](name, self, *source[1:]))
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def __getstate__(self) -> dict[str, Any]:
         """Every field written (the deferred ones too): the state of a result made by the
         constructor."""
-        lazy = self.__dict__.get("_lazy", {})
         state = {k: val for k, val in self.__dict__.items() if k != "_lazy"}
-        for name in lazy:
-            state[name] = getattr(self, name)
+        if "_lazy" in self.__dict__:
+            for name in DEFERRED:
+                state[name] = getattr(self, name)
         return state
 
     @property

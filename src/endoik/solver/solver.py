@@ -23,8 +23,16 @@ from endoik.problem.problem import Problem
 from endoik.solver.batch import solve_many
 from endoik.solver.calls import c0_of, check_problem, small, start, target_of, timed, with_compiles
 from endoik.solver.flow import solve_flow
-from endoik.solver.iteration import Run, arm_solve, finished
-from endoik.solver.options import MAX_ITER, Options, Prepared, options_of, prepared, robot_options
+from endoik.solver.iteration import Run, arm_quick, arm_solve, finished
+from endoik.solver.options import (
+    MAX_ITER,
+    Options,
+    Prepared,
+    options_of,
+    prepared,
+    prepared_of,
+    robot_options,
+)
 from endoik.solver.replay import Replay, replay
 from endoik.solver.restarts import restart_starts, restarted
 from endoik.solver.result import SolveResult
@@ -95,6 +103,12 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | N
     >>> res.converged, res.final_error <= 1e-6
     (True, True)
     """
+    if type(problem) is Problem and options is None:
+        found = problem._small
+        if found is not None and found[5] is not None:  # a plain stationary arm, seen before
+            out = arm_quick(problem, found, target, c0, prepared_of("endoik.solve", settings))
+            if out is not None:
+                return out
     before = compile_seconds()  # Numba compiles a kernel at its first call, in the solve
     if type(problem) is not Problem:
         problem = check_problem(problem)
@@ -103,7 +117,7 @@ def solve(problem: Problem, target: Any, c0: Any = None, *, options: Options | N
         opts = robot_options(opts)
     prep = prepared(opts)
     if prep.alone:
-        engine, r, s, _plain, arm = small(problem)
+        engine, r, s, _plain, arm, _c0 = small(problem)
         if arm:  # a stationary arm: only the vectors' own checks, one call of the loop
             yd = target if type(target) is np.ndarray and target.dtype is _F64 and \
                 target.shape == (r,) and target.flags.carray else problem.target(target)
@@ -119,7 +133,7 @@ def _solve(problem: Problem, target: Any, c0: Any, opts: Options, prep: Prepared
     """:func:`solve` but for a stationary arm's, without the count of compile seconds."""
     if opts.restarts or opts.seed:
         return restarted(problem, target, c0, opts)
-    engine, r, _s, _plain, _arm = small(problem)
+    engine, r, _s, _plain, _arm, _c0 = small(problem)
     yd = target_of(problem, target, r)
     c_start = c0_of(problem, c0)
     if problem.constraints or opts.objective is not None:
@@ -155,7 +169,7 @@ def solve_unless(problem: Problem, target: NDArray[np.float64], c0: NDArray[np.f
     """
     before = compile_seconds()
     prep = prepared(options)
-    engine, r, _s, _plain, arm = small(problem)
+    engine, r, _s, _plain, arm, _c0 = small(problem)
     if not prep.alone or arm:
         return solve(problem, target, c0, options=options)
     out = _iterated(problem, engine, target, target_of(problem, target, r),
