@@ -41,6 +41,7 @@ _UNSETTLED_CODES = frozenset(status.code for status in UNSETTLED)
 #: The statuses by the loop's codes.
 _BY_CODE = {status.code: status for status in Status if status.code > 0}
 _F64 = np.dtype(np.float64)
+_deferred = SolveResult._deferred
 
 
 @dataclass
@@ -386,12 +387,11 @@ def _arm_result(problem: Problem, ran: tuple[int, NDArray[np.float64], NDArray[n
     status = _BY_CODE[code]
     if status is _CONVERGED and not err <= st.tol:  # as finished, the estimate being 0
         status = Status.MAX_ITER
-    return SolveResult._deferred({
-        "status": status, "c": c, "iterations": int(its), "error": e, "target": yd,
-        "c0": c_start, "settings": st, "time_s": time.perf_counter() - t_start,
-        "evaluations": int(evals), "problem": problem, "discretisation_error": 0.0,
-        "refinements": 0, "_final_error": err, "compile_s": compile_s},
-        (_loop_field, errors, stats, y, math.nan))
+    res = _deferred((status, c, int(its), e, yd, c_start, st, time.perf_counter() - t_start,
+                     int(evals), problem, err, _loop_field, errors, stats, y, math.nan))
+    if compile_s:  # no discretisation estimate, no refinement: those keep their defaults
+        object.__setattr__(res, "compile_s", compile_s)
+    return res
 
 
 def finished(run: Run, c_start: NDArray[np.float64], compile_s: float) -> SolveResult:
@@ -420,13 +420,13 @@ def finished(run: Run, c_start: NDArray[np.float64], compile_s: float) -> SolveR
             not st.verify or err + delta <= st.tol)):
         status = Status.DISCRETISATION if err <= st.tol else Status.MAX_ITER
     stats = run.stats
-    return SolveResult._deferred({
-        "status": status, "c": run.c, "iterations": int(stats[1]), "error": run.e,
-        "target": run.target, "c0": c_start, "settings": st,
-        "time_s": time.perf_counter() - run.t_start, "evaluations": int(stats[2]),
-        "problem": problem, "discretisation_error": delta, "refinements": run.refinements,
-        "_final_error": err, "compile_s": compile_s},
-        (_loop_field, run.errors, stats, run.y, run.curvature))
+    res = _deferred((status, run.c, int(stats[1]), run.e, run.target, c_start, st,
+                     time.perf_counter() - run.t_start, int(stats[2]), problem, err,
+                     _loop_field, run.errors, stats, run.y, run.curvature))
+    for name, value in (("discretisation_error", delta), ("refinements", run.refinements),
+                        ("compile_s", compile_s)):
+        object.__setattr__(res, name, value)
+    return res
 
 
 def _loop_field(name: str, result: SolveResult, errors: NDArray[np.float64],

@@ -18,13 +18,21 @@ if TYPE_CHECKING:
 
     from endoik.problem.problem import Problem, Trajectory
 
-__all__ = ["DEFERRED", "BatchResult", "ConstrainedResult", "FlowSettings", "Settings",
-           "SolveResult"]
+__all__ = ["DEFERRED", "WRITTEN", "BatchResult", "ConstrainedResult", "FlowSettings",
+           "Settings", "SolveResult"]
 
 Array = NDArray[np.float64]
 
-#: The fields of a :class:`SolveResult` that a small solve writes when first read.
+#: The fields of a result made by ``SolveResult._deferred`` written together when one of them
+#: is first read, in the order of its values (``_final_error``: ``final_error``'s value).
+WRITTEN = ("status", "c", "iterations", "error", "target", "c0", "settings", "time_s",
+           "evaluations", "problem", "_final_error")
+_WRITTEN = frozenset(WRITTEN)
+#: Where the function writing the fields of :data:`DEFERRED` lies in the values.
+_SOURCE = len(WRITTEN)
+#: The fields of such a result each written by its own call when first read.
 DEFERRED = frozenset(("error_norms", "details", "message"))
+_new = object.__new__
 
 
 def norm(e: Any) -> float:
@@ -204,32 +212,41 @@ class SolveResult:
     details: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @classmethod
-    def _deferred(cls, fields: dict[str, Any], source: tuple[Any, ...]) -> SolveResult:
-        """A result from its ``fields`` (the constructor's, already checked: no copies, no
-        validation) but those of :data:`DEFERRED`, each written when first read by
-        ``function(name, result, *arguments)`` of ``source = (function, *arguments)`` (a
-        small solve's result is then built from what the loop left, its message, history and
-        details made only if asked for)."""
-        self = object.__new__(cls)
-        fields["_lazy"] = source
-        object.__setattr__(self, "__dict__", fields)
+    def _deferred(cls, lazy: tuple[Any, ...]) -> SolveResult:
+        """A result whose fields are written when first read, from ``lazy``: the values of
+        :data:`WRITTEN` in its order (all written at the first read of any), then
+        ``(function, *arguments)``, which writes each field of :data:`DEFERRED` when first
+        read, as ``function(name, result, *arguments)``. The other fields keep their defaults
+        unless set afterwards (``object.__setattr__``). A small solve's result is then one
+        tuple of what the loop left (no copies, no validation: the values are the
+        constructor's, already checked), its fields, message, history and details made only
+        if asked for."""
+        self = _new(cls)
+        self.__dict__["_lazy"] = lazy
         return self
 
     def __getattr__(self, name: str) -> Any:
         # only reached for a field not yet written (see _deferred), which is then written once
-        source = self.__dict__.get("_lazy")
-        if source is not None and name in DEFERRED:
-            return self.__dict__.setdefault(name, source[0](name, self, *source[1:]))
+        fields = self.__dict__
+        lazy = fields.get("_lazy")
+        if lazy is not None:
+            if name in DEFERRED:
+                value = lazy[_SOURCE](name, self, *lazy[_SOURCE + 1:])
+                return fields.setdefault(name, value)
+            if name in _WRITTEN:
+                for key, value in zip(WRITTEN, lazy, strict=False):
+                    fields.setdefault(key, value)
+                return fields[name]
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def __getstate__(self) -> dict[str, Any]:
         """Every field written (the deferred ones too): the state of a result made by the
         constructor."""
-        state = {k: val for k, val in self.__dict__.items() if k != "_lazy"}
         if "_lazy" in self.__dict__:
-            for name in DEFERRED:
-                state[name] = getattr(self, name)
-        return state
+            for name in (*WRITTEN, *DEFERRED, "discretisation_error", "refinements",
+                         "compile_s"):
+                self.__dict__.setdefault(name, getattr(self, name))
+        return {k: val for k, val in self.__dict__.items() if k != "_lazy"}
 
     @property
     def converged(self) -> bool:
@@ -239,7 +256,7 @@ class SolveResult:
     @property
     def final_error(self) -> float:
         """``||e||`` at the returned ``c`` on the result's RK4 grid."""
-        value = self.__dict__.get("_final_error")
+        value = getattr(self, "_final_error", None)  # a deferred result's: written on read
         return norm(self.error) if value is None else value
 
     @property
