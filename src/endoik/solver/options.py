@@ -589,6 +589,14 @@ def prepared_of(func: str, settings: Mapping[str, Any]) -> Prepared:
     InvalidInputError
         As :func:`options_of`.
     """
+    global _LAST
+    last = _LAST
+    try:  # the keywords of the last call again (equal values of the same types)?
+        if func == last[0] and settings == last[1] and \
+                [*map(type, settings.values())] == last[2]:
+            return last[3]
+    except (TypeError, ValueError):  # a value that does not compare: not the same
+        pass
     values = tuple(settings.values())
     key = (func, tuple(settings), values, *map(type, values))
     try:
@@ -600,11 +608,15 @@ def prepared_of(func: str, settings: Mapping[str, Any]) -> Prepared:
         if len(_PREPARED_MEMO) >= _MEMO_SIZE:
             _PREPARED_MEMO.clear()
         _PREPARED_MEMO[key] = found
+    _LAST = (func, dict(settings), list(map(type, values)), found)
     return found
 
 
 #: :func:`prepared_of` by the key of the default options' memo.
 _PREPARED_MEMO: dict[tuple[Any, ...], Prepared] = {}
+#: The last call of :func:`prepared_of` found in (or added to) the memo: its function, its
+#: keywords, their types and what it returned.
+_LAST: tuple[str, dict[str, Any], list[type], Any] = ("", {}, [], None)
 
 
 def _prepare(options: Options) -> Prepared:
