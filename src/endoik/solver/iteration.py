@@ -41,7 +41,9 @@ _UNSETTLED_CODES = frozenset(status.code for status in UNSETTLED)
 #: The statuses by the loop's codes.
 _BY_CODE = {status.code: status for status in Status if status.code > 0}
 _F64 = np.dtype(np.float64)
+_ARRAY = np.ndarray
 _deferred = SolveResult._deferred
+_clock = time.perf_counter
 
 
 @dataclass
@@ -346,16 +348,16 @@ def arm_quick(problem: Problem, small: tuple[Any, ...], target: object, c0: obje
         The target or the start holds NaN or infinity.
     """
     engine, r, s, _plain, _arm, start = small
-    if not prep.alone or type(target) is not np.ndarray or target.dtype is not _F64 or \
+    if not prep.alone or type(target) is not _ARRAY or target.dtype is not _F64 or \
             target.shape != (r,) or not target.flags.carray:
         return None
     if c0 is None:
         c0 = start.copy()
-    elif type(c0) is not np.ndarray or c0.dtype is not _F64 or c0.shape != (s,) or \
+    elif type(c0) is not _ARRAY or c0.dtype is not _F64 or c0.shape != (s,) or \
             not c0.flags.carray:
         return None
     st = prep.st
-    t_start = time.perf_counter()
+    t_start = _clock()
     ran = engine.run_loop(c0, target, prep.iopt, prep.fopt, prep.stats0, st.max_iter + 1)
     if ran is None:
         return None
@@ -387,7 +389,7 @@ def _arm_result(problem: Problem, ran: tuple[int, NDArray[np.float64], NDArray[n
     status = _BY_CODE[code]
     if status is _CONVERGED and not err <= st.tol:  # as finished, the estimate being 0
         status = Status.MAX_ITER
-    res = _deferred((status, c, int(its), e, yd, c_start, st, time.perf_counter() - t_start,
+    res = _deferred((status, c, int(its), e, yd, c_start, st, _clock() - t_start,
                      int(evals), problem, err, _loop_field, errors, stats, y, math.nan))
     if compile_s:  # no discretisation estimate, no refinement: those keep their defaults
         object.__setattr__(res, "compile_s", compile_s)
