@@ -20,6 +20,7 @@ import endoik as ek
 from endoik.errors import InvalidInputError
 from endoik.kernels import adapter as _adapter
 from endoik.models import planar_arm
+from endoik.solver import calls as _calls
 from endoik.solver import options as _options
 
 _ARM = {"kappa": 0.5, "h": 1.0, "tol": 1e-10, "max_iter": 1000}
@@ -197,17 +198,17 @@ def test_a_warm_solve_refuses_what_a_first_solve_refuses(
 
 
 def test_the_last_keywords_are_told_apart_by_type_and_value() -> None:
-    first = _options.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": 40})
-    assert _options.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": 40}) is first
-    assert _options.prepared_of("endoik.solve", {"max_iter": 40, "kappa": 0.5}).st == first.st
+    first = _calls.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": 40})
+    assert _calls.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": 40}) is first
+    assert _calls.prepared_of("endoik.solve", {"max_iter": 40, "kappa": 0.5}).st == first.st
     with pytest.raises(InvalidInputError, match="max_iter"):
-        _options.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": 40.0})
-    assert _options.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": 40}) is first
+        _calls.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": 40.0})
+    assert _calls.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": 40}) is first
     with pytest.raises(InvalidInputError, match="max_iter"):
-        _options.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": True})
+        _calls.prepared_of("endoik.solve", {"kappa": 0.5, "max_iter": True})
     with pytest.raises(InvalidInputError, match="kappa"):  # compared, then refused
-        _options.prepared_of("endoik.solve", {"kappa": np.array([0.5, 0.5]), "max_iter": 40})
-    other = _options.prepared_of("endoik.solve", {"kappa": 0.25, "max_iter": 40})
+        _calls.prepared_of("endoik.solve", {"kappa": np.array([0.5, 0.5]), "max_iter": 40})
+    other = _calls.prepared_of("endoik.solve", {"kappa": 0.25, "max_iter": 40})
     assert other.st.inverse.kappa == 0.25 and first.st.inverse.kappa == 0.5
     with pytest.raises(TypeError, match="record"):
-        _options.prepared_of("endoik.solve", {"record": True})
+        _calls.prepared_of("endoik.solve", {"record": True})

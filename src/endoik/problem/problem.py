@@ -188,10 +188,7 @@ class Problem:
 
     #: Largest accepted condition number of the metric M.
     MAX_CONDITION = 1e12
-    #: What every solve reads of the problem, gathered once (``endoik.solver.calls.small``)
-    #: into its own attributes, so that a solve reads it without the side table's look-up;
-    #: dropped at every assignment and from the pickled (and copied) state.
-    _small: tuple[Any, ...] | None = None
+    _small: tuple[Any, ...] | None = None  # what solves read of it (solver.calls.small)
 
     def __init__(self, model: Model, basis: Basis | None = None,
                  **options: Unpack[ProblemOptions]) -> None:
@@ -276,9 +273,8 @@ class Problem:
         super().__setattr__(name, value)
         self.__dict__.pop("_small", None)
         beside = _BESIDE.get(self)
-        if beside is not None:
-            beside.engine._loop_args = None  # the kernels' arguments are gathered again
-            beside.engine._metric = None
+        if beside is not None:  # the kernels' arguments are gathered again
+            beside.engine._loop_args = beside.engine._metric = None
 
     def _beside(self) -> _Beside:
         """The engine and derived problems kept beside this problem (made on first use)."""

@@ -4,7 +4,7 @@ its compile seconds counted and, for a problem timed automatically, its motion t
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, TypeVar, cast
 
 import numpy as np
@@ -14,14 +14,18 @@ from endoik import _validate as v
 from endoik.errors import InvalidTypeError, NonFiniteError, ShapeError
 from endoik.kernels.adapter import Engine, compile_seconds
 from endoik.problem.problem import Problem
+from endoik.solver.options import Prepared, options_of, prepared
 from endoik.solver.result import BatchResult, SolveResult
 from endoik.status import Status
 
-__all__ = ["c0_of", "check_problem", "counting_compiles", "load", "matrix_rows", "small",
-           "start", "target_of", "task_targets", "timed", "with_compiles"]
+__all__ = ["MEMO_SIZE", "c0_of", "check_problem", "counting_compiles", "load", "matrix_rows",
+           "prepared_of", "small", "start", "target_of", "task_targets", "timed",
+           "with_compiles"]
 
 _CONVERGED = Status.CONVERGED
 _F64 = np.dtype(np.float64)
+#: How many distinct keyword sets :func:`prepared_of` keeps (it starts again when full).
+MEMO_SIZE = 256
 
 
 def timed(result: SolveResult) -> SolveResult:
@@ -228,6 +232,57 @@ def c0_of(problem: Problem, c0: Any) -> NDArray[np.float64]:
             v.owned(c0):
         return c0
     return start(problem, c0)
+
+
+def prepared_of(func: str, settings: Mapping[str, Any]) -> Prepared:
+    """``prepared(options_of(func, None, settings))`` in one look-up for keywords seen before
+    (by their names, values and types, as the default options' memo).
+
+    Parameters
+    ----------
+    func : str
+        The public function called (a key of :data:`KEYWORDS`).
+    settings : mapping
+        The call's keywords.
+
+    Returns
+    -------
+    Prepared
+        The settings and first loop options of the default options with the keywords.
+
+    Raises
+    ------
+    InvalidInputError
+        As :func:`options_of`.
+    """
+    global _LAST
+    last = _LAST
+    try:  # the keywords of the last call again (equal values of the same types)?
+        if func == last[0] and settings == last[1] and \
+                [*map(type, settings.values())] == last[2]:
+            return last[3]
+    except (TypeError, ValueError):  # a value that does not compare: not the same
+        pass
+    values = tuple(settings.values())
+    key = (func, tuple(settings), values, *map(type, values))
+    try:
+        found = _PREPARED_MEMO.get(key)
+    except TypeError:  # an unhashable setting: without the memo
+        return prepared(options_of(func, None, settings))
+    if found is None:
+        found = prepared(options_of(func, None, settings))
+        if len(_PREPARED_MEMO) >= MEMO_SIZE:
+            _PREPARED_MEMO.clear()
+        _PREPARED_MEMO[key] = found
+    _LAST = (func, dict(settings), list(map(type, values)), found)
+    return found
+
+
+#: :func:`prepared_of` by the key of the default options' memo.
+_PREPARED_MEMO: dict[tuple[Any, ...], Prepared] = {}
+#: The last call of :func:`prepared_of` found in (or added to) the memo: its function, its
+#: keywords, their types and what it returned.
+_LAST: tuple[str, dict[str, Any], list[type], Any] = ("", {}, [], None)
 
 
 def matrix_rows(name: str, value: Any, cols: int, rows: int | None = None

@@ -40,7 +40,6 @@ __all__ = [
     "loop_options",
     "options_of",
     "prepared",
-    "prepared_of",
     "unsupported",
 ]
 
@@ -566,57 +565,6 @@ def prepared(options: Options) -> Prepared:
         done = _prepare(options)
         object.__setattr__(options, "_prepared", done)
     return done
-
-
-def prepared_of(func: str, settings: Mapping[str, Any]) -> Prepared:
-    """``prepared(options_of(func, None, settings))`` in one look-up for keywords seen before
-    (by their names, values and types, as the default options' memo).
-
-    Parameters
-    ----------
-    func : str
-        The public function called (a key of :data:`KEYWORDS`).
-    settings : mapping
-        The call's keywords.
-
-    Returns
-    -------
-    Prepared
-        The settings and first loop options of the default options with the keywords.
-
-    Raises
-    ------
-    InvalidInputError
-        As :func:`options_of`.
-    """
-    global _LAST
-    last = _LAST
-    try:  # the keywords of the last call again (equal values of the same types)?
-        if func == last[0] and settings == last[1] and \
-                [*map(type, settings.values())] == last[2]:
-            return last[3]
-    except (TypeError, ValueError):  # a value that does not compare: not the same
-        pass
-    values = tuple(settings.values())
-    key = (func, tuple(settings), values, *map(type, values))
-    try:
-        found = _PREPARED_MEMO.get(key)
-    except TypeError:  # an unhashable setting: without the memo
-        return prepared(options_of(func, None, settings))
-    if found is None:
-        found = prepared(options_of(func, None, settings))
-        if len(_PREPARED_MEMO) >= _MEMO_SIZE:
-            _PREPARED_MEMO.clear()
-        _PREPARED_MEMO[key] = found
-    _LAST = (func, dict(settings), list(map(type, values)), found)
-    return found
-
-
-#: :func:`prepared_of` by the key of the default options' memo.
-_PREPARED_MEMO: dict[tuple[Any, ...], Prepared] = {}
-#: The last call of :func:`prepared_of` found in (or added to) the memo: its function, its
-#: keywords, their types and what it returned.
-_LAST: tuple[str, dict[str, Any], list[type], Any] = ("", {}, [], None)
 
 
 def _prepare(options: Options) -> Prepared:

@@ -21,7 +21,16 @@ from numpy.typing import NDArray
 from endoik.kernels.adapter import compile_seconds
 from endoik.problem.problem import Problem
 from endoik.solver.batch import solve_many
-from endoik.solver.calls import c0_of, check_problem, small, start, target_of, timed, with_compiles
+from endoik.solver.calls import (
+    c0_of,
+    check_problem,
+    prepared_of,
+    small,
+    start,
+    target_of,
+    timed,
+    with_compiles,
+)
 from endoik.solver.flow import solve_flow
 from endoik.solver.iteration import Run, arm_quick, arm_solve, finished
 from endoik.solver.options import (
@@ -30,7 +39,6 @@ from endoik.solver.options import (
     Prepared,
     options_of,
     prepared,
-    prepared_of,
     robot_options,
 )
 from endoik.solver.replay import Replay, replay
