@@ -236,7 +236,8 @@ def c0_of(problem: Problem, c0: Any) -> NDArray[np.float64]:
 
 def prepared_of(func: str, settings: Mapping[str, Any]) -> Prepared:
     """``prepared(options_of(func, None, settings))`` in one look-up for keywords seen before
-    (by their names, values and types, as the default options' memo).
+    (by their names, values and types, as the default options' memo), and without building
+    the look-up's key for those of the last call (equal as a dict, of the same types).
 
     Parameters
     ----------
