@@ -218,16 +218,18 @@ def test_tiago_plant_refuses_bad_knobs(tiago_static):
 
 def test_cli_learn_run_on_the_tiago_plant(capsys):
     """``endoik learn run tiago``: the robot's defaults (its limits, the constrained step), the
-    problem shape the suite compiles; the measured miss falls trial by trial."""
+    problem shape the suite compiles; the measured miss falls trial by trial, below --tol on
+    the plant at the third trial."""
     from endoik.app.cli import main
 
     with pytest.raises(SystemExit) as info:
         main(["learn", "run", "tiago", "--target", "0.83", "0.21", "0.56", "1.445", "0.62",
               "0.72", "--steps", "100", "-T", "2", "--trials", "3", "--joint-offsets", "0",
               *["0.01"] * 7])
-    assert info.value.code == 1  # not yet within --tol after three trials
+    assert info.value.code == 0  # within --tol (1e-3) on the plant at the third trial
     out = capsys.readouterr().out
     assert out.startswith("tiago-driven:")
+    assert "status: converged: trial 2 measured" in out
     rows = [line.split() for line in out.splitlines() if line.split()[:1] in (["0"], ["1"],
                                                                               ["2"])]
     errs = [float(r[2]) for r in rows]
