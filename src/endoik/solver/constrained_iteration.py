@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from endoik.constraints import BoundConstraints, Rows
 from endoik.solver.constrained_step import (
+    FETCH,
     Step,
     StepOptions,
     Stepper,
@@ -198,7 +199,7 @@ class Iteration:
         violated rows, which the checks need), fetched once per iteration; the status set
         where they are not finite or violated beyond any step's reach."""
         bc = self.bc
-        guess = 4.0 * float(np.linalg.norm(self.last.dc)) if self.last is not None else 0.0
+        guess = FETCH * float(np.linalg.norm(self.last.dc)) if self.last is not None else 0.0
         rows_for = RowsAt(bc, self.c, guess) if len(bc) else None
         rows = rows_for(0.0) if rows_for is not None else None
         self.rows = rows

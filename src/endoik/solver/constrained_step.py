@@ -22,12 +22,17 @@ from endoik.constraints import Rows
 from endoik.solver.objectives import BoundMinNorm
 from endoik.solver.result import Settings
 
-__all__ = ["ACTIVE_TOL", "KKT_TOL", "Step", "StepOptions", "Stepper", "kkt_direction",
+__all__ = ["ACTIVE_TOL", "FETCH", "KKT_TOL", "Step", "StepOptions", "Stepper", "kkt_direction",
            "normalised", "step_options"]
 
 Array = NDArray[np.float64]
 #: A constraint component counts as active (binding) within this distance of its bound.
 ACTIVE_TOL = 1e-4
+#: The rows fetched for a step are those a step of this multiple of its length could violate
+#: (a QP step longer than that fetches again): enough that a QP step a little longer than the
+#: free one needs no second fetch, no farther, since a long step's reach brings every pair
+#: whose distance it could close into the distance queries.
+FETCH = 1.2
 
 
 @dataclass(frozen=True)
@@ -306,7 +311,7 @@ class Stepper:
         name = "free" if mode == "soft" else mode
         if rows_for is None:
             return Step(dc, name, none, 0.0, pred(J, e, dc, h, err), 0.0), None
-        radius = 2.0 * float(np.linalg.norm(dc)) + 1e-9
+        radius = FETCH * float(np.linalg.norm(dc)) + 1e-9
         rows = rows_for(radius)
         if rows.g.size == 0:
             return Step(dc, name, none, 0.0, pred(J, e, dc, h, err), 0.0), rows
@@ -324,7 +329,7 @@ class Stepper:
                 # the rows kept so far cover steps up to ``radius``: fetch those of a longer one
                 keep = {(int(k), float(t)) for k, t in zip(rows.comp[work], rows.t[work],
                                                            strict=True)}
-                radius = 2.0 * step_len
+                radius = FETCH * step_len
                 rows = rows_for(radius)
                 Gn, rhs = normalised(rows)
                 work = np.array([i for i, kt in enumerate(zip(rows.comp.tolist(),
