@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import gc
 import importlib
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from types import ModuleType
-from typing import Any, TypeVar
+from typing import Any, TypeVar, overload
 
 V = TypeVar("V")
 
-__all__ = ["LazyMapping", "deferred"]
+__all__ = ["LazyMapping", "LazySequence", "deferred"]
 
 
 class _Deferred:
@@ -93,3 +93,53 @@ class LazyMapping(Mapping[str, V]):
 
     def __repr__(self) -> str:
         return f"LazyMapping({list(self._keys)})"
+
+
+class LazySequence(Sequence[V]):
+    """A read-only sequence whose length is known at once and whose items are made on first
+    read (by ``build``, once): numbers a result reports but whose solve does not need them.
+    It compares equal to any sequence of the same items and pickles as a tuple."""
+
+    def __init__(self, size: int, build: Callable[[], tuple[V, ...]]) -> None:
+        self._size = size
+        self._build: Callable[[], tuple[V, ...]] | None = build
+        self._items: tuple[V, ...] | None = None
+
+    def _made(self) -> tuple[V, ...]:
+        if self._items is None:
+            assert self._build is not None
+            items = tuple(self._build())
+            if len(items) != self._size:
+                raise RuntimeError(f"LazySequence: built {len(items)} items, declared "
+                                   f"{self._size}")
+            self._items, self._build = items, None
+        return self._items
+
+    @overload
+    def __getitem__(self, index: int) -> V: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> tuple[V, ...]: ...
+
+    def __getitem__(self, index: int | slice) -> V | tuple[V, ...]:
+        return self._made()[index]
+
+    def __len__(self) -> int:
+        return self._size
+
+    def __iter__(self) -> Iterator[V]:
+        return iter(self._made())
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Sequence) or isinstance(other, str):
+            return NotImplemented
+        return self._made() == tuple(other)
+
+    def __hash__(self) -> int:
+        return hash(self._made())
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (tuple, (self._made(),))
+
+    def __repr__(self) -> str:
+        return repr(self._made())

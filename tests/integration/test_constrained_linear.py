@@ -238,3 +238,59 @@ def test_tiago_with_its_limits_on_the_compiled_path() -> None:
     assert np.max(ek.constraints.bind(pr, cons).check(res.c)[0]) <= 1e-9
     err, margin, _ = integrated(pr, res.c[None, :], pr.target(target)[None, :], 1e-6)
     assert err[0] + margin[0] <= 1e-6
+
+
+def test_report_made_when_read_equals_the_families_check() -> None:
+    """On the compiled path the report of a converged TIAGo solve is made when first read:
+    its entries are those of the families' own check at ``c`` (to rounding), what the
+    status and binding read of it (active, violated) is decided at solve time, and it
+    pickles as the tuple it reads as."""
+    import pickle
+
+    from endoik._lazy import LazySequence
+
+    pr = ek.Problem(ek.models.get("tiago"), T=2.0)
+    c0 = pr.default_start()
+    rng = np.random.default_rng(3)
+    kw = dict(inverse=ek.SRI(1e-3), step=ek.AdaptiveStep(h0=1.0, h_max=1.0), tol=1e-6,
+              max_iter=200)
+    cons = resolve(list(pr.constraints), pr.model)
+    bc = ek.constraints.bind(pr, cons)
+    lazy = 0
+    for _ in range(4):
+        target = pr.kinematics(c0 + 0.5 * rng.standard_normal(pr.s))
+        res = ek.solve(pr, target, c0, **kw)
+        if res.status != ek.Status.CONVERGED:
+            continue
+        lazy += isinstance(res.report, LazySequence)
+        ek.solve(pr, pr.kinematics(c0), c0, **kw)  # the kept rows now hold another c
+        vals, ats = bc.check(res.c)
+        assert len(res.report) == len(vals) == len(bc.labels)
+        for entry, v, t, label in zip(res.report, vals, ats, bc.labels, strict=True):
+            assert entry["label"] == label
+            assert entry["max"] == pytest.approx(float(v), abs=1e-12)
+            assert (entry["at"] is None) == (not np.isfinite(t))
+            assert entry["active"] == bool(v > -constrained_module.ACTIVE_TOL)
+        names = {b.split(" (")[0] for b in res.binding}
+        assert names == {e["label"] for e in res.report if e["active"]}
+        again = pickle.loads(pickle.dumps(res.report))
+        assert isinstance(again, tuple) and again == res.report
+    assert lazy >= 1
+
+
+def test_lazy_sequence_builds_once_and_reads_as_a_tuple() -> None:
+    from endoik._lazy import LazySequence
+
+    calls: list[int] = []
+
+    def build() -> tuple[int, ...]:
+        calls.append(1)
+        return (3, 1, 2)
+
+    seq = LazySequence(3, build)
+    assert len(seq) == 3 and not calls
+    assert list(seq) == [3, 1, 2] and seq[1] == 1 and seq[-1] == 2 and seq[:2] == (3, 1)
+    assert seq == (3, 1, 2) and seq == [3, 1, 2] and seq != (3, 1) and repr(seq) == "(3, 1, 2)"
+    assert len(calls) == 1
+    with pytest.raises(RuntimeError, match="declared 4"):
+        list(LazySequence(4, build))

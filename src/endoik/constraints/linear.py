@@ -14,6 +14,7 @@ computed in compiled code.
 
 from __future__ import annotations
 
+import math
 import weakref
 from typing import Any
 
@@ -69,30 +70,32 @@ class LinearRows:
         self.warm_k = np.zeros(0, np.int64)
         self.warm_j = np.zeros(0, np.int64)
 
-    def evaluate(self, c: Array, exact: bool = True) -> tuple[Array, Array]:
+    def evaluate(self, c: Array, exact: bool = True,
+                 floor: float = math.inf) -> tuple[Array, Array]:
         """The rows' values and margins at ``c`` (kept for :meth:`step`); returns the largest
         value of each component along the motion (a bound between samples) and where. With
         ``exact`` False a component that holds by a cheap bound (:func:`endoik.kernels.qp.far`)
-        keeps that bound as its margins and largest value (no place): an upper bound, exact
-        again where a step comes near it."""
+        at most ``floor`` keeps that bound as its margins and largest value (no place; marked
+        in :attr:`lazy`): an upper bound, exact again where a step comes near it."""
         from endoik.kernels.qp import block_max, far, margins, values
 
         if self._at is not None and np.array_equal(c, self._at):
-            if self.exact or not exact:
-                return self.top, self.at  # the same c: its rows are kept
-            self._refine(self.lazy.copy())  # the same c: only the bounded margins
-            return self.top, self.at
-        values(c, self.pack, self.b, self.G)
-        if exact:
-            margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
-            self.lazy[:] = False
-            self.top_g = float(block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax,
-                                         self.lazy))
+            if exact:
+                self._refine(self.lazy.copy())  # the same c: only the bounded margins
         else:
-            self.top_g = float(far(c, self.pack, self.b, self.G, self.Mg, self.top, self.at,
-                                   self.lazy, self.Bmax, BLOCK))
-        self.exact = exact or not self.lazy.any()
-        self._at = c.copy()
+            values(c, self.pack, self.b, self.G)
+            if exact:
+                margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
+                self.lazy[:] = False
+                self.top_g = float(block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax,
+                                             self.lazy))
+            else:
+                self.top_g = float(far(c, self.pack, self.b, self.G, self.Mg, self.top,
+                                       self.at, self.lazy, self.Bmax, BLOCK))
+            self.exact = exact or not self.lazy.any()
+            self._at = c.copy()
+        if not self.exact and floor < math.inf:
+            self._refine(self.lazy & (self.top > floor))
         return self.top, self.at
 
     def sampled_max(self, c: Array) -> float:

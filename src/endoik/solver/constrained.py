@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik._lazy import LazySequence
 from endoik.constraints import Constraint, bind, resolve
 from endoik.constraints.linear import LinearRows, linear_rows
 from endoik.errors import InvalidTypeError
@@ -441,7 +442,7 @@ def _result(run: Iteration, settings: Settings, c_start: Array, times: tuple[flo
     e = run.y - run.yd_task
     err = _norm(e)
     finite = bool(np.all(np.isfinite(c)))
-    vals, ats = bc.check(c) if len(bc) and finite else (np.zeros(0), np.zeros(0))
+    vals, report = _account(bc, c if finite else None)
     rows, last = run.rows, run.last
     active_comps = [] if last is None or rows is None else list(rows.comp[last.active])
     near = [k for k in range(len(vals)) if vals[k] > -ACTIVE_TOL]
@@ -451,10 +452,6 @@ def _result(run: Iteration, settings: Settings, c_start: Array, times: tuple[flo
         binding = summary(bc, sorted(set(active_comps) | set(near)), rows, active_rows)
     elif not binding:  # a solve that stopped short: what was active, or near, at its end
         binding = summary(bc, active_comps or near, rows, active_rows)
-    report = tuple({"label": bc.labels[k], "constraint": bc.owner[k],
-                    "max": float(vals[k]),
-                    "at": None if not math.isfinite(ats[k]) else float(ats[k]),
-                    "active": bool(vals[k] > -ACTIVE_TOL)} for k in range(len(vals)))
     violated = [bc.labels[k] for k in range(len(vals)) if vals[k] > st.ctol]
     msg = constrained_message(Facts(
         status, err=err, tol=st.tol, it=run.it, delta=delta, steps=run.problem.steps,
@@ -471,6 +468,31 @@ def _result(run: Iteration, settings: Settings, c_start: Array, times: tuple[flo
         discretisation_error=float(delta), refinements=refinements, compile_s=compile_s,
         details=details, binding=tuple(binding), report=report,
         objective_value=None if run.obj is None or not finite else run.obj.value(c))
+
+
+def _account(bc: Any, c: Array | None) -> tuple[Array, Sequence[dict[str, Any]]]:
+    """The largest value of each constraint component along the motion of ``c`` (None: not
+    finite, no values) and the result's report of them. On the compiled path a component
+    held below ``-ACTIVE_TOL`` by its cheap bound keeps that bound here (neither active nor
+    violated: what the status and binding read), and the report, whose exact numbers only
+    it reads, is made when first read."""
+    if c is None or not len(bc):
+        return np.zeros(0), ()
+    if not hasattr(bc, "bounds"):
+        vals, ats = bc.check(c)
+        return vals, _report(bc, vals, ats)
+    vals, _, exact = bc.bounds(c, -ACTIVE_TOL)
+    if exact.all():
+        return vals, _report(bc, *bc.check(c))
+    c = c.copy()
+    return vals, LazySequence(len(vals), lambda: _report(bc, *bc.check(c)))
+
+
+def _report(bc: Any, vals: Array, ats: Array) -> tuple[dict[str, Any], ...]:
+    """The report's entry of each component from its largest value ``vals`` and where."""
+    return tuple({"label": bc.labels[k], "constraint": bc.owner[k], "max": float(vals[k]),
+                  "at": None if not math.isfinite(ats[k]) else float(ats[k]),
+                  "active": bool(vals[k] > -ACTIVE_TOL)} for k in range(len(vals)))
 
 
 def _norm(e: Array) -> float:

@@ -55,6 +55,13 @@ class _Checked:
         top, at = self.lr.evaluate(c)
         return top.copy(), at.copy()
 
+    def bounds(self, c: Array, floor: float) -> tuple[Array, Array, NDArray[np.bool_]]:
+        """The largest value of each component along the motion at ``c``, exact where it may
+        exceed ``floor`` and elsewhere a bound at most ``floor``; its place (NaN where only
+        bounded) and which are exact."""
+        top, at = self.lr.evaluate(c, exact=False, floor=floor)
+        return top.copy(), at.copy(), ~self.lr.lazy
+
     def describe(self) -> list[dict[str, Any]]:
         return self.lr.bc.describe()
 

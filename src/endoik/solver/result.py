@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
@@ -306,10 +307,11 @@ class ConstrainedResult(SolveResult):
         Labels of the constraint components active at the returned ``c`` (within
         :data:`~endoik.solver.constrained_step.ACTIVE_TOL`), or of those that stopped the
         solve (status ``infeasible``), with the times where they bind.
-    report : tuple of dict
+    report : sequence of dict
         One entry per constraint component: ``label``, ``constraint`` (index in the list),
         ``max`` (the largest value of ``g`` along the motion; ``<= 0`` holds; for controls a
-        bound valid between samples), ``at`` (its time) and ``active``.
+        bound valid between samples), ``at`` (its time) and ``active``. A tuple, or on the
+        compiled constrained path a sequence whose entries are computed when first read.
     objective_value : float or None
         ``||c - c_ref||_W^2`` at ``c`` for a :class:`~endoik.solver.objectives.MinNorm` objective.
 
@@ -324,7 +326,7 @@ class ConstrainedResult(SolveResult):
     """
 
     binding: tuple[str, ...] = ()
-    report: tuple[dict[str, Any], ...] = field(default=(), compare=False)
+    report: Sequence[dict[str, Any]] = field(default=(), compare=False)
     objective_value: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
