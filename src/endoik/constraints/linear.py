@@ -75,23 +75,24 @@ class LinearRows:
         """The rows' values and margins at ``c`` (kept for :meth:`step`); returns the largest
         value of each component along the motion (a bound between samples) and where. With
         ``exact`` False a component that holds by a cheap bound (:func:`endoik.kernels.qp.far`)
-        at most ``floor`` keeps that bound as its margins and largest value (no place; marked
-        in :attr:`lazy`): an upper bound, exact again where a step comes near it."""
+        at most ``floor`` keeps that bound as its largest value (no place; marked in
+        :attr:`lazy`, its rows' values and margins not computed): an upper bound, exact again
+        where a step comes near it."""
         from endoik.kernels.qp import block_max, far, margins, values
 
         if self._at is not None and np.array_equal(c, self._at):
             if exact:
-                self._refine(self.lazy.copy())  # the same c: only the bounded margins
+                self._refine(self.lazy.copy())  # the same c: only the bounded components
         else:
-            values(c, self.pack, self.b, self.G)
             if exact:
+                values(c, self.pack, self.b, self.G)
                 margins(c, self.pack, self.b, self.G, self.Mg, self.top, self.at)
                 self.lazy[:] = False
                 self.top_g = float(block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax,
                                              self.lazy))
             else:
-                self.top_g = float(far(c, self.pack, self.b, self.G, self.Mg, self.top,
-                                       self.at, self.lazy, self.Bmax, BLOCK))
+                self.top_g = float(far(c, self.pack, self.b, self.blocks, self.G, self.Mg,
+                                       self.top, self.at))
             self.exact = exact or not self.lazy.any()
             self._at = c.copy()
         if not self.exact and floor < math.inf:
@@ -138,15 +139,16 @@ class LinearRows:
         return self._step(H, f, dc0, c)
 
     def _refine(self, mine: NDArray[np.bool_]) -> None:
-        """The margins of the components ``mine`` marks computed where :meth:`evaluate` only
-        bounded them."""
-        from endoik.kernels.qp import block_max, margins_where
+        """The values and margins of the components ``mine`` marks computed where
+        :meth:`evaluate` only bounded them."""
+        from endoik.kernels.qp import block_max, margins_where, values_where
 
         mine &= self.lazy
         if not mine.any():
             return
         skip = ~mine
         assert self._at is not None
+        values_where(self._at, self.pack, self.b, self.G, skip)
         margins_where(self._at, self.pack, self.b, self.G, self.Mg, self.top, self.at, skip)
         block_max(self.pack, self.G, self.Mg, BLOCK, self.Bmax, skip)
         self.lazy[mine] = False

@@ -6,9 +6,10 @@ joints), the rows ``g(c) <= 0`` on the check grid are ``g = A c - b`` with a fix
 only the between-sample margins depend on ``c``. This module evaluates those rows and their
 margins from a packed description (:func:`values`, :func:`margins`, written by
 :mod:`endoik.constraints.linear`), bounds them cheaply where they are far from binding
-(:func:`far`), finds the rows a trial step violates block by block (:func:`screen`: a block
-of samples whose bound holds is not evaluated) and builds the rows of the step's quadratic
-programme (:func:`working_rows`), solved by DAQP in :mod:`endoik.constraints.linear`.
+(:func:`far`: from the blocks' centre samples, without the samples' values), finds the rows
+a trial step violates block by block (:func:`screen`: a block of samples whose bound holds
+is not evaluated) and builds the rows of the step's quadratic programme
+(:func:`working_rows`), solved by DAQP in :mod:`endoik.constraints.linear`.
 
 Packed description ``D`` (a tuple of arrays, in this order), per component ``k`` (``K`` of
 them): ``kind`` (0 control bound, 1 posture bound, 2 static joint), ``ctrl`` (the control of a
@@ -51,13 +52,14 @@ def _sizes(D):
 @njit(cache=True)
 def _products(T, c, b, need):
     """``V[i] = T' lambda_i`` (samples,) for each control ``i`` with ``need[i]`` (``T`` the
-    table (b, samples))."""
+    table (b, samples)); the rows of the others are left unset."""
     m = need.size
     n = T.shape[1]
-    V = np.zeros((m, n))
+    V = np.empty((m, n))
     for i in range(m):
         if need[i]:
             row = V[i]
+            row[:] = 0.0
             for l in range(b):
                 a = c[i * b + l]
                 if a != 0.0:
@@ -70,11 +72,19 @@ def _products(T, c, b, need):
 @njit(cache=True)
 def values(c, D, b, G):
     """The rows' values ``g`` at ``c`` into ``G`` (K, samples): linear in ``c``."""
+    values_where(c, D, b, G, np.zeros(D[0].size, np.bool_))
+
+
+@njit(cache=True)
+def values_where(c, D, b, G, skip):
+    """:func:`values` of the components not marked in ``skip``."""
     kind, ctrl, sign, bound, offset, W = D[0], D[1], D[2], D[3], D[4], D[5]
     m = W.shape[1]
     needc = np.zeros(m, np.bool_)
     needq = np.zeros(m, np.bool_)
     for k in range(kind.size):
+        if skip[k]:
+            continue
         if kind[k] == 0:
             needc[ctrl[k]] = True
         elif kind[k] == 1:
@@ -85,6 +95,8 @@ def values(c, D, b, G):
     Vq = _products(D[11], c, b, needq)
     Kc, Nq = Vc.shape[1], Vq.shape[1]
     for k in range(kind.size):
+        if skip[k]:
+            continue
         sg = sign[k]
         if kind[k] == 0:
             v = Vc[ctrl[k]]
@@ -103,6 +115,34 @@ def values(c, D, b, G):
                         G[k, j] += wi * v[j]
         else:
             G[k, 0] = sg * (c[ctrl[k]] - bound[k])
+
+
+@njit(cache=True)
+def _centres(T, dev, mid, c, b, m):
+    """Per control ``i`` and block of the table ``T`` (b, samples): ``T[:, centre] .
+    lambda_i`` and ``sum_l |lambda_il| dev[l, B]`` (:func:`deviations`), so that every sample
+    ``j`` of the block has ``|T[:, j] . lambda_i - T[:, centre] . lambda_i|`` at most the
+    second."""
+    nb = mid.size
+    val = np.zeros((m, nb))
+    wid = np.zeros((m, nb))
+    if T.shape[1] == 0:
+        return val, wid
+    Tc = np.empty((b, nb))
+    for l in range(b):
+        for B in range(nb):
+            Tc[l, B] = T[l, mid[B]]
+    for i in range(m):
+        vi, wi = val[i], wid[i]
+        for l in range(b):
+            a = c[i * b + l]
+            if a != 0.0:
+                aa = abs(a)
+                tl, dl = Tc[l], dev[l]
+                for B in range(nb):
+                    vi[B] += a * tl[B]
+                    wi[B] += aa * dl[B]
+    return val, wid
 
 
 @njit(cache=True)
@@ -194,15 +234,21 @@ def margins(c, D, b, G, Mg, top, at):
 
 
 @njit(cache=True)
-def far(c, D, b, G, Mg, top, at, lazy, Bmax, size):
-    """The components that hold along the motion by a cheap bound (``lazy``, True): their
-    largest values and block maxima (:func:`block_max`) from that bound, their margins left
+def far(c, D, b, blocks, G, Mg, top, at):
+    """The components that hold along the motion by a cheap bound (``lazy`` of ``blocks``,
+    True): each block's largest value bounded from its centre sample and the table's
+    deviations (:func:`_centres`), without the samples' values, and the margins bounded as
+    well: a control bound's margin is at most ``1.05 curv dt^2 / 8 + 1e-13`` (:func:`_rise`),
+    a posture bound's at most ``gain ||w|| U dt`` with ``U`` bounded by the largest interval
+    maxima of the basis (:func:`_slopes`, :func:`_posture_check`). Their largest values and
+    block maxima (``Bmax`` of ``blocks``) are those bounds, their values and margins left
     unset (read nowhere: :func:`screen` stops at a block of theirs that may be violated);
-    the others' margins by :func:`margins_where`. A control bound's margin is at most
-    ``1.05 curv dt^2 / 8 + 1e-13`` (:func:`_rise`), a posture bound's at most ``gain ||w|| U
-    dt`` with ``U`` bounded by the largest interval maxima of the basis (:func:`_slopes`,
-    :func:`_posture_check`). Returns the largest ``g`` over every row."""
-    kind, ctrl, d2, W, Phi, dtf = D[0], D[1], D[10], D[5], D[14], D[16]
+    the others' values and margins by :func:`values_where` and :func:`margins_where`.
+    Returns the largest ``g`` over every row, a lazy component's its bound (below zero)."""
+    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy = blocks[:7]
+    Preach, Sreach = blocks[8], blocks[9]
+    kind, ctrl, sign, bound, offset = D[0], D[1], D[2], D[3], D[4]
+    d2, W, Phi, dtf = D[10], D[5], D[14], D[16]
     cdt, gain = D[9][0], D[17][0]
     n_k = _sizes(D)
     m = W.shape[1]
@@ -221,39 +267,59 @@ def far(c, D, b, G, Mg, top, at, lazy, Bmax, size):
             acc += abs(c[i * b + l]) * pmax[l]
         Ub += acc * acc
     Ub = math.sqrt(Ub)
+    cv, cw = _centres(D[6], Pdev, Pmid, c, b, m)
+    qv, qw = _centres(D[11], Sdev, Smid, c, b, m)
+    vb = np.empty(Bmax.shape[1])
     top_g = -math.inf
     for k in range(kind.size):
         lazy[k] = False
-        n = n_k[k]
         if kind[k] == 2:
-            top_g = max(top_g, G[k, 0])
             continue
+        sg = sign[k]
+        scale = abs(bound[k]) + abs(offset[k])
         if kind[k] == 0:
+            i = ctrl[k]
             curv = 0.0
             for l in range(b):
-                curv += abs(c[ctrl[k] * b + l]) * d2[l]
+                curv += abs(c[i * b + l]) * d2[l]
+                scale += abs(c[i * b + l]) * Preach[l]
             rmax = curv * cdt * cdt / 8.0
             mg, tp = 1.05 * rmax + 1e-13, rmax
         else:
+            for i in range(m):
+                if W[k, i] != 0.0:
+                    for l in range(b):
+                        scale += abs(W[k, i] * c[i * b + l]) * Sreach[l]
             mg = gain * wn[k] * Ub * dmax
             tp = mg
-        gmax = -math.inf
-        nb = (n + size - 1) // size
+        guard = 1e-12 * scale  # the rounding of the samples' values and of the bound
+        nb = (n_k[k] + size - 1) // size
+        if kind[k] == 0:
+            i = ctrl[k]
+            for B in range(nb):
+                vb[B] = sg * (cv[i, B] - bound[k]) + cw[i, B]
+        else:
+            base = sg * (offset[k] - bound[k])
+            for B in range(nb):
+                vb[B] = base
+            for i in range(m):
+                if W[k, i] != 0.0:
+                    wi, aw = sg * W[k, i], abs(W[k, i])
+                    for B in range(nb):
+                        vb[B] += wi * qv[i, B] + aw * qw[i, B]
+        worst = -math.inf
         for B in range(nb):
-            best = -math.inf
-            for j in range(B * size, min(n, (B + 1) * size)):
-                if G[k, j] > best:
-                    best = G[k, j]
-            Bmax[k, B] = best + mg
-            gmax = max(gmax, best)
-        top_g = max(top_g, gmax)
-        if gmax + max(mg, tp) < 0.0:
+            v = vb[B] + guard
+            Bmax[k, B] = v + mg
+            worst = max(worst, v)
+        if worst + max(mg, tp) < 0.0:
             lazy[k] = True
-            top[k] = gmax + tp
+            top[k] = worst + tp
             at[k] = np.nan
+            top_g = max(top_g, worst)
+    values_where(c, D, b, G, lazy)
     margins_where(c, D, b, G, Mg, top, at, lazy)
-    block_max(D, G, Mg, size, Bmax, lazy)
-    return top_g
+    return max(top_g, block_max(D, G, Mg, size, Bmax, lazy))
 
 
 @njit(cache=True)
