@@ -294,3 +294,51 @@ def test_lazy_sequence_builds_once_and_reads_as_a_tuple() -> None:
     assert len(calls) == 1
     with pytest.raises(RuntimeError, match="declared 4"):
         list(LazySequence(4, build))
+
+
+def test_far_bounds_hold_and_the_step_does_not_depend_on_them() -> None:
+    """A component ``evaluate(exact=False)`` leaves lazy holds by its bound: the bound is below
+    zero and above its exact largest value along the motion, and each of its block bounds is
+    above the exact ``g + margin`` of the block's samples. The step taken on such an
+    evaluation is the step taken on the exact one, bit for bit."""
+    from endoik.constraints.linear import BLOCK
+
+    for pr, cons, scales in (_tiago(), (*_unicycle(), (0.05, 0.3, 1.0))):
+        lr = linear_rows(pr, cons, 10)
+        assert lr is not None
+        rng = np.random.default_rng(11)
+        seen = stepped = 0
+        for scale in scales:
+            c = (pr.default_start() if pr.model.robot is not None else 0.0) + \
+                scale * rng.standard_normal(pr.s)
+            lr.sampled_max(c)  # the kept rows dropped
+            top, _ = lr.evaluate(c, exact=False)
+            lazy, top, Bmax = lr.lazy.copy(), top.copy(), lr.Bmax.copy()
+            B = rng.standard_normal((pr.s, pr.s))
+            H = B @ B.T + 0.5 * np.eye(pr.s)
+            f = 10.0 * scale * rng.standard_normal(pr.s)
+            dc0 = -np.linalg.solve(H, f)
+            lr.warm_k, lr.warm_j = np.zeros(0, np.int64), np.zeros(0, np.int64)
+            first = lr.step(H, f, dc0, c)
+            lr.sampled_max(c)
+            exact, _ = lr.evaluate(c)
+            lr.warm_k, lr.warm_j = np.zeros(0, np.int64), np.zeros(0, np.int64)
+            second = lr.step(H, f, dc0, c)
+            assert first[0] == second[0]
+            stepped += first[0] == QP_OK and first[2].size > 0
+            for a, b in zip(first[1:], second[1:], strict=True):
+                np.testing.assert_array_equal(a, b)
+            sizes = [lr.pack[6].shape[1] if kd == 0 else lr.pack[11].shape[1] if kd == 1
+                     else 1 for kd in lr.pack[0]]
+            for k in np.flatnonzero(lazy):
+                assert exact[k] <= top[k] < 0.0
+                v = lr.G[k, :sizes[k]] + lr.Mg[k, :sizes[k]]
+                for blk in range(-(-sizes[k] // BLOCK)):
+                    assert np.max(v[blk * BLOCK:(blk + 1) * BLOCK]) <= Bmax[k, blk]
+                seen += 1
+        assert seen >= 5 and stepped >= 1
+
+
+def _tiago() -> tuple[ek.Problem, list, tuple[float, ...]]:
+    pr = ek.Problem(ek.models.get("tiago"), T=2.0)
+    return pr, resolve(list(pr.constraints), pr.model), (0.1, 0.3, 0.6)
