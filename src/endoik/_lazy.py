@@ -5,6 +5,8 @@ whose model, basis and kernels come from the cache (see :mod:`endoik.io.warm`) i
 without any symbolic work, so the modules that build models and generate code refer to SymPy through
 :func:`deferred`, a stand-in for the module that imports it when one of its names is first
 read. Type checkers see the real module (``if TYPE_CHECKING: import sympy as sp``).
+:class:`LazyMapping` and :class:`LazySequence` likewise make their values on first read (the
+names of SymPy's functions; the numbers a result reports but its solve does not need).
 """
 
 from __future__ import annotations
