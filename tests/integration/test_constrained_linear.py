@@ -257,11 +257,10 @@ def test_report_made_when_read_equals_the_families_check() -> None:
     cons = resolve(list(pr.constraints), pr.model)
     bc = ek.constraints.bind(pr, cons)
     lazy = 0
-    for _ in range(4):
+    for _ in range(2):  # two targets the compiled path converges (the next two: minima)
         target = pr.kinematics(c0 + 0.5 * rng.standard_normal(pr.s))
         res = ek.solve(pr, target, c0, **kw)
-        if res.status != ek.Status.CONVERGED:
-            continue
+        assert res.status == ek.Status.CONVERGED, res.message
         lazy += isinstance(res.report, LazySequence)
         ek.solve(pr, pr.kinematics(c0), c0, **kw)  # the kept rows now hold another c
         vals, ats = bc.check(res.c)
@@ -275,7 +274,7 @@ def test_report_made_when_read_equals_the_families_check() -> None:
         assert names == {e["label"] for e in res.report if e["active"]}
         again = pickle.loads(pickle.dumps(res.report))
         assert isinstance(again, tuple) and again == res.report
-    assert lazy >= 1
+    assert lazy == 2
 
 
 def test_lazy_sequence_builds_once_and_reads_as_a_tuple() -> None:
