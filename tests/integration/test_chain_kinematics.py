@@ -55,6 +55,9 @@ AT_REST = {"tiago-driven"}
 #: chain kernels' arithmetic for the platform and agree with them to 1e-12.
 PRINTED = {"ur5-car-static"}
 
+#: The driven robots, whose NumPy references take a second or two each: in the full suite only.
+SLOW = {"panda-driven", "tiago-driven"}
+
 
 def _problem(name: str, model: ek.Model, seed: int) -> ek.Problem:
     rng = np.random.default_rng(seed)
@@ -65,7 +68,8 @@ def _problem(name: str, model: ek.Model, seed: int) -> ek.Problem:
                       velocity=False)
 
 
-@pytest.mark.parametrize("name", sorted(MODELS))
+@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow) if name in SLOW
+                                  else name for name in sorted(MODELS)])
 def test_chain_kernels_match_the_symbolic_model(name: str) -> None:
     """K(c) and the Jacobian (5) J = [C S, D] of the compiled chain equal those of the SymPy
     model, evaluated by the dense NumPy reference (``tests/reference.py``: ``G``, ``k`` and

@@ -28,6 +28,7 @@ def test_every_file_is_written(outdir):
         assert (outdir / name).stat().st_size > 0
 
 
+@pytest.mark.slow  # the quick reproduction behind the fixture takes 7 s
 @pytest.mark.parametrize("name", [f for f in reproduce.FILES if f.endswith(".png")])
 def test_figures_are_non_blank_images(outdir, name):
     with Image.open(outdir / name) as im:

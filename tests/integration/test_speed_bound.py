@@ -59,7 +59,8 @@ def case(request: pytest.FixtureRequest) -> tuple[str, ek.Problem, float]:
     return request.param
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.slow),
+                                  pytest.param(2, marks=pytest.mark.slow)])
 def test_speed_bounds_hold_on_dense_samples(case: tuple[str, ek.Problem, float],
                                             seed: int) -> None:
     name, pr, scale = case
