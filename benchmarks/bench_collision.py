@@ -65,7 +65,9 @@ CASES: dict[str, tuple[str, str, object]] = {
 #: Cases where the free motion collides and the constraint is active: TIAGo with its arm
 #: driven from the start state (the robot defaults), reaching low in the shelf's compartment,
 #: its free motion swinging the hand through the middle board, or reaching the table behind
-#: the doorway, its free motion sweeping the hand through the table (or a wall).
+#: the doorway, its free motion sweeping the hand through the table (or a wall); the UR5 on
+#: its car (the robot defaults too) reaching down just above and beyond the box, where few
+#: targets have a free motion that collides and a goal posture clear of the box.
 ACTIVE: dict[str, tuple[str, str, object]] = {
     "tiago-shelf-active": ("tiago", "shelf.toml", lambda r: pose((r.uniform(1.45, 1.55),
                                                                    r.uniform(-0.2, 0.2),
@@ -73,6 +75,9 @@ ACTIVE: dict[str, tuple[str, str, object]] = {
     "tiago-doorway-active": ("tiago", "doorway.toml", lambda r: pose((r.uniform(2.35, 2.5),
                                                                        r.uniform(-0.3, 0.3),
                                                                        r.uniform(0.76, 0.9)))),
+    "ur5-box-active": ("ur5-car", "box.toml", lambda r: pose((r.uniform(2.0, 2.2),
+                                                              r.uniform(-0.2, 0.2),
+                                                              r.uniform(0.4, 0.5)), down=True)),
 }
 
 
