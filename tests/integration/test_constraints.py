@@ -309,7 +309,7 @@ def test_an_adaptive_kappa_keeps_every_iterate_clear_and_stays_in_its_range() ->
     solve converges in fewer iterations than with kappa held at 0.05 (39), from the same
     start; the motion of its end, integrated by SciPy, keeps the disc and reaches the
     target. (From 0.5 the two end apart: held, converged after 336 iterations; adapted, a
-    local minimum against the disc after 10, docs/constraints.md.)"""
+    local minimum against the disc after 10, docs/benchmarks.md.)"""
     from dataclasses import replace
 
     from endoik.constraints import bind
