@@ -50,16 +50,16 @@ def pose(xyz: tuple[float, float, float], down: bool = False) -> np.ndarray:
     return T
 
 
+def within(x: tuple[float, float], y: tuple[float, float], z: tuple[float, float],
+           down: bool = False) -> object:
+    """Targets drawn uniformly in the box ``x`` x ``y`` x ``z`` (:func:`pose` at the point)."""
+    return lambda r: pose((r.uniform(*x), r.uniform(*y), r.uniform(*z)), down=down)
+
+
 CASES: dict[str, tuple[str, str, object]] = {
-    "tiago-shelf": ("tiago", "shelf.toml", lambda r: pose((r.uniform(1.45, 1.55),
-                                                            r.uniform(-0.2, 0.2),
-                                                            r.uniform(0.8, 0.9)))),
-    "tiago-doorway": ("tiago", "doorway.toml", lambda r: pose((r.uniform(2.35, 2.5),
-                                                                r.uniform(-0.3, 0.3),
-                                                                r.uniform(0.82, 0.9)))),
-    "ur5-box": ("ur5-car", "box.toml", lambda r: pose((r.uniform(1.95, 2.15),
-                                                       r.uniform(-0.2, 0.2),
-                                                       r.uniform(0.5, 0.6)), down=True)),
+    "tiago-shelf": ("tiago", "shelf.toml", within((1.45, 1.55), (-0.2, 0.2), (0.8, 0.9))),
+    "tiago-doorway": ("tiago", "doorway.toml", within((2.35, 2.5), (-0.3, 0.3), (0.82, 0.9))),
+    "ur5-box": ("ur5-car", "box.toml", within((1.95, 2.15), (-0.2, 0.2), (0.5, 0.6), down=True)),
 }
 
 #: Cases where the free motion collides and the constraint is active: TIAGo with its arm
@@ -69,15 +69,12 @@ CASES: dict[str, tuple[str, str, object]] = {
 #: its car (the robot defaults too) reaching down just above and beyond the box, where few
 #: targets have a free motion that collides and a goal posture clear of the box.
 ACTIVE: dict[str, tuple[str, str, object]] = {
-    "tiago-shelf-active": ("tiago", "shelf.toml", lambda r: pose((r.uniform(1.45, 1.55),
-                                                                   r.uniform(-0.2, 0.2),
-                                                                   r.uniform(0.75, 0.85)))),
-    "tiago-doorway-active": ("tiago", "doorway.toml", lambda r: pose((r.uniform(2.35, 2.5),
-                                                                       r.uniform(-0.3, 0.3),
-                                                                       r.uniform(0.76, 0.9)))),
-    "ur5-box-active": ("ur5-car", "box.toml", lambda r: pose((r.uniform(2.0, 2.2),
-                                                              r.uniform(-0.2, 0.2),
-                                                              r.uniform(0.4, 0.5)), down=True)),
+    "tiago-shelf-active": ("tiago", "shelf.toml",
+                           within((1.45, 1.55), (-0.2, 0.2), (0.75, 0.85))),
+    "tiago-doorway-active": ("tiago", "doorway.toml",
+                             within((2.35, 2.5), (-0.3, 0.3), (0.76, 0.9))),
+    "ur5-box-active": ("ur5-car", "box.toml",
+                       within((2.0, 2.2), (-0.2, 0.2), (0.4, 0.5), down=True)),
 }
 
 
