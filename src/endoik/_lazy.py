@@ -6,20 +6,25 @@ without any symbolic work, so the modules that build models and generate code re
 :func:`deferred`, a stand-in for the module that imports it when one of its names is first
 read. Type checkers see the real module (``if TYPE_CHECKING: import sympy as sp``).
 :class:`LazyMapping` and :class:`LazySequence` likewise make their values on first read (the
-names of SymPy's functions; the numbers a result reports but its solve does not need).
+names of SymPy's functions; the numbers a result reports but its solve does not need), and
+:func:`import_deferring` imports a module whose top imports a large package it uses only in
+some functions (yourdfpy, which imports trimesh and SciPy's ``spatial`` with it, though
+reading a robot's chain uses neither).
 """
 
 from __future__ import annotations
 
 import gc
 import importlib
+import importlib.util
+import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from types import ModuleType
 from typing import Any, TypeVar, overload
 
 V = TypeVar("V")
 
-__all__ = ["LazyMapping", "LazySequence", "deferred"]
+__all__ = ["LazyMapping", "LazySequence", "deferred", "import_deferring"]
 
 
 class _Deferred:
@@ -59,6 +64,78 @@ def deferred(name: str) -> Any:
     if name not in _DEFERRED:
         _DEFERRED[name] = _Deferred(name)
     return _DEFERRED[name]
+
+
+class _Standin(ModuleType):
+    """The package ``name`` while a module that imports it is imported: its submodules import
+    from the package's own folder (their files, not its ``__init__``), a name read during
+    that import (an annotation) is a placeholder, and a name read afterwards imports the
+    package and rebinds the importing modules' references to it."""
+
+    def __init__(self, name: str, path: list[str]) -> None:
+        super().__init__(name)
+        self.__path__ = path
+        self.__package__ = name
+        self._importing = True
+        self._rebind: list[ModuleType] = []
+
+    def __getattr__(self, attr: str) -> Any:
+        if attr.startswith("__") or attr in ("_importing", "_rebind"):
+            raise AttributeError(attr)
+        if self._importing:  # evaluated at definition time only, never called
+            return type(f"{self.__name__}.{attr}", (), {"__module__": self.__name__})
+        if sys.modules.get(self.__name__) is self:
+            del sys.modules[self.__name__]
+        real = importlib.import_module(self.__name__)
+        for module in self._rebind:
+            for key, value in list(vars(module).items()):
+                if value is self:
+                    setattr(module, key, real)
+        return getattr(real, attr)
+
+
+def import_deferring(name: str, package: str) -> ModuleType:
+    """Import the module ``name`` with the package ``package`` imported only when one of its
+    names is read after the import (at once where ``package`` is imported already, or cannot
+    be found).
+
+    Parameters
+    ----------
+    name : str
+        The module to import.
+    package : str
+        The package its import imports but, in what the caller uses, never calls.
+
+    Returns
+    -------
+    ModuleType
+        The module ``name``.
+
+    Notes
+    -----
+    Annotations that ``name`` reads from ``package`` while it is imported are placeholders
+    (classes named after them, used by nothing at run time); every other use sees the real
+    package, imported then.
+    """
+    spec = None if package in sys.modules or name in sys.modules else \
+        importlib.util.find_spec(package)
+    if spec is None or spec.submodule_search_locations is None:
+        return importlib.import_module(name)
+    standin = _Standin(package, list(spec.submodule_search_locations))
+    before = set(sys.modules)
+    sys.modules[package] = standin
+    try:
+        module = importlib.import_module(name)
+    except BaseException:
+        for key in set(sys.modules) - before:
+            del sys.modules[key]
+        raise
+    finally:
+        standin._importing = False
+    standin._rebind = [sys.modules[key] for key in set(sys.modules) - before
+                       if isinstance(sys.modules[key], ModuleType)
+                       and sys.modules[key] is not standin]
+    return module
 
 
 class LazyMapping(Mapping[str, V]):

@@ -252,3 +252,36 @@ def test_bad_arguments_are_refused(tmp_path: Path) -> None:
         from_urdf(path, tip="tool", mount=scaled)
     with pytest.raises(ek.ChoiceError, match="task"):
         from_urdf(path, tip="tool", task="wrench")
+
+
+def test_a_urdf_is_read_without_importing_trimesh_and_trimesh_works_when_used(tmp_path):
+    """yourdfpy is imported with trimesh deferred: reading a chain imports neither trimesh's
+    ``__init__`` nor SciPy's ``spatial``, the chain equals the one read with trimesh imported,
+    and yourdfpy's own use of trimesh afterwards (its scene graph) gets the real package."""
+    import json
+    import subprocess
+    import sys
+
+    urdf = tmp_path / "synthetic.urdf"
+    urdf.write_text(SYNTHETIC)
+    script = f"""
+import json, sys
+from endoik.models.urdf import load_chain
+chain = load_chain({str(urdf)!r}, tip="tool", base_link="base")
+out = {{"trimesh": "trimesh.base" in sys.modules, "spatial": "scipy.spatial" in sys.modules,
+       "xyz": [list(map(float, j.axis)) for j in chain.joints]}}
+import yourdfpy
+scene = yourdfpy.URDF.load({str(urdf)!r}).scene
+import trimesh
+out["scene"] = isinstance(scene, trimesh.Scene)
+out["rebound"] = yourdfpy.urdf.trimesh is sys.modules["trimesh"]
+print(json.dumps(out))
+"""
+    env = {**__import__("os").environ, "ENDOIK_CACHE_DIR": str(tmp_path / "cache")}
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env=env, check=True)
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["trimesh"] is False and out["spatial"] is False
+    here = load_chain(str(urdf), tip="tool", base_link="base")
+    assert out["xyz"] == [list(map(float, j.axis)) for j in here.joints]
+    assert out["scene"] is True and out["rebound"] is True

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from endoik._lazy import import_deferring
 from endoik.errors import InvalidTypeError, ModelError
 from endoik.models.spatial import JOINT_KINDS, Chain, Joint
 from endoik.problem.model import Model
@@ -69,8 +70,7 @@ def read_urdf(path: Path) -> Any:
     ModelError
         The file cannot be read or parsed, with yourdfpy's messages.
     """
-    import yourdfpy
-
+    yourdfpy = import_deferring("yourdfpy", "trimesh")  # meshes are not loaded
     logger = logging.getLogger("yourdfpy.urdf")
     handler = _Collect()
     logger.addHandler(handler)
