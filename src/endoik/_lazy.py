@@ -80,18 +80,27 @@ class _Standin(ModuleType):
         self._rebind: list[ModuleType] = []
 
     def __getattr__(self, attr: str) -> Any:
-        if attr.startswith("__") or attr in ("_importing", "_rebind"):
+        if attr in ("_importing", "_rebind") or (self._importing and attr.startswith("__")):
             raise AttributeError(attr)
         if self._importing:  # evaluated at definition time only, never called
             return type(f"{self.__name__}.{attr}", (), {"__module__": self.__name__})
-        if sys.modules.get(self.__name__) is self:
-            del sys.modules[self.__name__]
-        real = importlib.import_module(self.__name__)
+        return getattr(self._real(), attr)
+
+    def _real(self) -> ModuleType:
+        """The package, imported now; its submodules imported before are its attributes."""
+        name = self.__name__
+        if sys.modules.get(name) is self:
+            del sys.modules[name]
+        real = importlib.import_module(name)
+        for key, module in list(sys.modules.items()):
+            head, _, child = key.partition(".")
+            if head == name and child and "." not in child and not hasattr(real, child):
+                setattr(real, child, module)
         for module in self._rebind:
             for key, value in list(vars(module).items()):
                 if value is self:
                     setattr(module, key, real)
-        return getattr(real, attr)
+        return real
 
 
 def import_deferring(name: str, package: str) -> ModuleType:

@@ -275,6 +275,7 @@ scene = yourdfpy.URDF.load({str(urdf)!r}).scene
 import trimesh
 out["scene"] = isinstance(scene, trimesh.Scene)
 out["rebound"] = yourdfpy.urdf.trimesh is sys.modules["trimesh"]
+out["children"] = trimesh.typed is sys.modules["trimesh.typed"]
 print(json.dumps(out))
 """
     env = {**__import__("os").environ, "ENDOIK_CACHE_DIR": str(tmp_path / "cache")}
@@ -284,4 +285,4 @@ print(json.dumps(out))
     assert out["trimesh"] is False and out["spatial"] is False
     here = load_chain(str(urdf), tip="tool", base_link="base")
     assert out["xyz"] == [list(map(float, j.axis)) for j in here.joints]
-    assert out["scene"] is True and out["rebound"] is True
+    assert out["scene"] is True and out["rebound"] is True and out["children"] is True
