@@ -78,13 +78,15 @@ class _Standin(ModuleType):
         self.__package__ = name
         self._importing = True
         self._rebind: list[ModuleType] = []
+        self._module: ModuleType | None = None
 
     def __getattr__(self, attr: str) -> Any:
-        if attr in ("_importing", "_rebind") or (self._importing and attr.startswith("__")):
+        if attr in ("_importing", "_rebind", "_module") or (
+                self._importing and attr.startswith("__")):
             raise AttributeError(attr)
         if self._importing:  # evaluated at definition time only, never called
             return type(f"{self.__name__}.{attr}", (), {"__module__": self.__name__})
-        return getattr(self._real(), attr)
+        return getattr(self._module or self._real(), attr)
 
     def _real(self) -> ModuleType:
         """The package, imported now; its submodules imported before are its attributes."""
@@ -100,6 +102,7 @@ class _Standin(ModuleType):
             for key, value in list(vars(module).items()):
                 if value is self:
                     setattr(module, key, real)
+        self._module = real
         return real
 
 
