@@ -41,7 +41,8 @@ def _state(pr: ek.Problem, seed: int) -> tuple[object, dict, np.ndarray]:
 
 
 def _loop_speed_gains(poses: object, Gz: np.ndarray) -> np.ndarray:
-    """The per-body loop of ``||J_v(c) Gz||_F + r ||J_w Gz||_F`` (a reference)."""
+    """The per-body loop of ``||J_v(c) Gz||_2 + r ||J_w Gz||_2`` (a reference: NumPy's
+    spectral norms)."""
     geo = poses.geometry
     N, B = poses.p.shape[:2]
     out = np.zeros((N, B))
@@ -61,8 +62,8 @@ def _loop_speed_gains(poses: object, Gz: np.ndarray) -> np.ndarray:
             else:
                 lin += np.cross(a, c - poses.origins[:, i])[:, :, None] * Gz[:, None, 3 + i]
                 ang += a[:, :, None] * Gz[:, None, 3 + i]
-        out[:, b] = np.linalg.norm(lin, axis=(1, 2)) + geo.radii[b] * np.linalg.norm(
-            ang, axis=(1, 2))
+        out[:, b] = np.linalg.norm(lin, ord=2, axis=(1, 2)) + geo.radii[b] * np.linalg.norm(
+            ang, ord=2, axis=(1, 2))
     return out
 
 
@@ -71,15 +72,18 @@ def test_speed_gains_match_the_per_body_loop(driven: ek.Problem, seed: int) -> N
     _, st, _ = _state(driven, seed)
     mine = st["poses"].speed_gains(st["Z"])
     ref = _loop_speed_gains(st["poses"], st["Z"])
-    np.testing.assert_allclose(mine, ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(mine, ref, rtol=1e-8, atol=1e-12)
+    assert np.all(mine >= ref)  # raised for rounding: a bound
 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_relative_speed_bounds_finite_differences_of_the_poses(driven: ek.Problem,
                                                                seed: int) -> None:
     """For every self pair, points fixed to the two bodies (random points of their bounding
-    spheres) move apart no faster than the bound: ``d(w_1 - w_2)/dz Gz`` by central
-    differences of the bodies' poses (no point Jacobian) against ``pair_speed_gains``."""
+    spheres) move apart, in any direction, no faster than the bound along the columns the
+    two bodies do not share: ``d(w_1 - w_2)/dz Gz`` by central differences of the bodies'
+    poses (no point Jacobian) against ``pair_speed_gains``; and coal's distance of the pair
+    does not change along the shared columns (central differences)."""
     fam, st, c = _state(driven, seed)
     rng = np.random.default_rng(20 + seed)
     own = np.flatnonzero(fam.pself)
@@ -88,8 +92,11 @@ def test_relative_speed_bounds_finite_differences_of_the_poses(driven: ek.Proble
     poses = st["poses"]
     geo = fam.geo
     js = rng.integers(0, q.shape[0], own.size)
-    bound = poses.pair_speed_gains(st["Z"], js, fam.pa[own], fam.pb[own])
+    bound = poses.pair_speed_gains(st["Z"], fam.pa[own], fam.pb[own])[js, np.arange(own.size)]
+    shared = poses.shared_columns(fam.pa[own], fam.pb[own])
+    assert shared[:, :3].all() and not shared.all()
     h = 1e-6
+    still = []  # the distance's rate along shared columns
     for k, (j, a, b) in enumerate(zip(js, fam.pa[own], fam.pb[own], strict=True)):
         # body-fixed points: offsets inside each bounding sphere, in the body's frame
         cen = poses.centres()[j]
@@ -102,13 +109,20 @@ def test_relative_speed_bounds_finite_differences_of_the_poses(driven: ek.Proble
         for i in range(geo.nz):
             dq = np.zeros_like(q[j])
             dq[i] = h
-            w = []
+            w, d = [], []
             for sgn in (1.0, -1.0):
                 pp = fam.bound.evaluate((q[j] + sgn * dq)[None, :], x)
                 w.append(pp.R[0, a] @ offs[0] + pp.p[0, a] - pp.R[0, b] @ offs[1] -
                          pp.p[0, b])
+                if shared[k, i] and k % 8 == 0:
+                    d.append(fam._distance(fam.shapes[a], pp.R[0, a], pp.p[0, a],
+                                           fam.shapes[b], fam._T(pp.R[0, b], pp.p[0, b]))[0])
             Jrel[:, i] = (w[0] - w[1]) / (2 * h)
-        assert np.linalg.norm(Jrel @ st["Z"][j]) <= bound[k] * (1 + 1e-6) + 1e-7
+            if d:
+                still.append(abs(d[0] - d[1]) / (2 * h))
+        Jrel[:, shared[k]] = 0.0
+        assert np.linalg.norm(Jrel @ st["Z"][j], ord=2) <= bound[k] * (1 + 1e-6) + 1e-7
+    assert len(still) > 20 and max(still) <= 1e-6
 
 
 def test_states_slopes_at_once_match_one_at_a_time(driven: ek.Problem) -> None:

@@ -19,10 +19,12 @@ the RK4 grid's times), with
   bounded over the interval by :meth:`Speed.rates`): ``|d'| <= v_1 + v_2``, so
   ``margin - d <= 0`` holds between two samples once it holds at both with ``L dt / 2`` more;
 * with static arm joints the robot moves rigidly with its platform, so a self pair is taken at
-  the first sample only (its distance is the same at every time).
+  the first sample only (its distance is the same at every time); a self pair's gradient is 0
+  along the columns that move both bodies as one (:meth:`Poses.shared_columns`).
 
 Pairs whose bounding spheres are farther apart than any step could close are not queried (their
-bound ``margin - (||c_1 - c_2|| - r_1 - r_2)`` stands in for the distance).
+bound ``margin - (||c_1 - c_2|| - r_1 - r_2)`` stands in for the distance; the step's reach
+from spectral norms, :meth:`Poses.speed_gains`, :meth:`Poses.pair_speed_gains`).
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from endoik.constraints import (
 from endoik.errors import InvalidInputError, InvalidTypeError, ModelError
 from endoik.geometry.capsules import CapsuleGeometry
 from endoik.geometry.poses import through_samples
+from endoik.geometry.queries import PairQueries
 from endoik.geometry.robot import RobotGeometry
 from endoik.geometry.scene import Scene
 from endoik.geometry.shapes import Box
@@ -69,7 +72,7 @@ GJK_TOLERANCE = 1e-10
 #: reported values.
 NEAR = 0.05
 #: From this many self-pair entries on, the rows' candidates are culled by the bodies'
-#: relative speed as well (:meth:`Poses.pair_speed_gains`) before coal is queried.
+#: relative speed (:meth:`Poses.pair_speed_gains`) before coal is queried.
 RELATIVE_AT = 200
 
 
@@ -279,9 +282,8 @@ class _Collisions(Family):
                     self.pairs.append((a, b, True))
                     self.labels.append(f"Collision: {rnames[a]} - {rnames[b]} (self) >= "
                                        f"{number_text(self.margin)}")
-        # one coal distance functor per pair (it keeps the pair's solver set up)
-        self._functors = [coal.ComputeDistance(self.shapes[a], self.shapes[b] if sf else
-                                               self.world[b]) for a, b, sf in self.pairs]
+        self.queries = PairQueries(coal, self.shapes, self.world, self.world_T, self.pairs,
+                                   self.req)
         self._boxes = np.array([k for k, (_, w, sf) in enumerate(self.pairs)
                                 if not sf and is_box[w]], dtype=np.int64)
         self.pa = np.array([p[0] for p in self.pairs], dtype=np.int64)
@@ -458,32 +460,8 @@ class _Collisions(Family):
         return float(st["D"][n, k]), st["W1"][n, k], st["W2"][n, k], st["NRM"][n, k]
 
     def _fill(self, st: dict[str, Any], ns: NDArray[np.int64], ks: NDArray[np.int64]) -> None:
-        """coal's distances at the entries ``(ns, ks)`` not yet computed for this motion (the
-        robot bodies' transforms set in place for each query: setting one costs a fifth of
-        making one)."""
-        D = st["D"]
-        todo = np.nonzero(np.isnan(D[ns, ks]))[0]
-        if not todo.size:
-            return
-        W1, W2, NRM = st["W1"], st["W2"], st["NRM"]
-        res, req, cds = self.res, self.req, self._functors
-        R, p = st["poses"].R, st["poses"].p
-        T1, T2 = self._coal.Transform3s(), self._coal.Transform3s()
-        world_T, pb, pself = self.world_T, self.pb.tolist(), self.pself.tolist()
-        pa = self.pa.tolist()
-        for n, k in zip(ns[todo].tolist(), ks[todo].tolist(), strict=True):
-            a, b = pa[k], pb[k]
-            T1.setTransform(R[n, a], p[n, a])
-            if pself[k]:
-                T2.setTransform(R[n, b], p[n, b])
-                other = T2
-            else:
-                other = world_T[b]
-            res.clear()
-            D[n, k] = cds[k](T1, other, req, res)
-            W1[n, k] = res.getNearestPoint1()
-            W2[n, k] = res.getNearestPoint2()
-            NRM[n, k] = res.normal
+        """coal's distances at the entries ``(ns, ks)`` not yet computed for this motion."""
+        self.queries.fill(st, ns, ks)
 
     def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
         st = self._state(mo)
@@ -506,6 +484,8 @@ class _Collisions(Family):
         sel = np.nonzero(self.pself[ks])[0]
         if sel.size:
             J[sel] -= poses.point_jacobians(js[sel], self.pb[ks[sel]], w2[sel])
+            if hasattr(poses, "shared_columns"):  # they move both bodies as one: d'= 0
+                J[sel] *= ~poses.shared_columns(self.pa[ks[sel]], self.pb[ks[sel]])[:, None]
         G = through_samples(np.einsum("ci,cij->cj", nrm, J), st["Z"], js)
         if "K" in st and self.mb:
             G[:, :self.mb] += self._margin_gradient(st, js, ks, mo.lam)
@@ -517,18 +497,22 @@ class _Collisions(Family):
                   ub: Array, radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """The entries ``at`` less the self pairs that a step of ``radius`` cannot bring
         within the margin by the bound on the two bodies' relative speed
-        (:meth:`Poses.pair_speed_gains`), where there are enough of them to pay for it."""
+        (:meth:`Poses.pair_speed_gains`, at every sample once per motion), where there are
+        enough of them to pay for it."""
         js, ks = at
         own = np.flatnonzero(self.pself[ks])
         poses = st["poses"]
         if own.size < RELATIVE_AT or not math.isfinite(radius) or \
                 not hasattr(poses, "pair_speed_gains"):
             return js, ks
+        if "pg" not in st:
+            st["pg"] = np.zeros_like(ub)
+            st["pg"][:, self.pself] = poses.pair_speed_gains(st["Z"], self.pa[self.pself],
+                                                             self.pb[self.pself])
+            st["pg"] += st.get("mgb", 0.0)
         j, k = js[own], ks[own]
-        gain = poses.pair_speed_gains(st["Z"], j, self.pa[k], self.pb[k])
         drop = np.zeros(js.size, dtype=bool)
-        drop[own] = ub[j, k] + st["mb"][j, k] <= -radius * (gain + st.get(
-            "mgb", np.zeros_like(ub))[j, k]) - 1e-12
+        drop[own] = ub[j, k] + st["mb"][j, k] <= -radius * st["pg"][j, k] - 1e-12
         return js[~drop], ks[~drop]
 
     def values(self, mo: Motion) -> tuple[Array, Array]:
@@ -578,15 +562,7 @@ class _Collisions(Family):
         """
         q = np.asarray(q, dtype=np.float64).reshape(-1, self.problem.n)
         poses = self.bound.evaluate(q, np.asarray(x, dtype=np.float64))
-        N, P = q.shape[0], len(self.pairs)
-        D = np.empty((N, P))
-        req, res = self.req, self.res
-        for n in range(N):
-            own = [self._T(poses.R[n, b], poses.p[n, b]) for b in range(len(self.geo.bodies))]
-            for k, (a, b, sf) in enumerate(self.pairs):
-                res.clear()
-                D[n, k] = self._functors[k](own[a], own[b] if sf else self.world_T[b], req, res)
-        return poses, D
+        return poses, self.queries.every(poses.R, poses.p)
 
     def closest(self, mo: Motion, k: int) -> tuple[float, float, Array, Array]:
         """Pair ``k``'s least distance over the samples: ``(d, t, w1, w2)``."""

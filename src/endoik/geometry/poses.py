@@ -100,10 +100,11 @@ class Poses:
         return Jv
 
     def speed_gains(self, Gz: Array) -> Array:
-        """Per sample and body, ``||J_v(c) Gz||_F + r ||J_w Gz||_F`` (N, B): a bound on the
-        speed of any point of the body per unit ``||u||``, with ``c`` and ``r`` the body's
-        bounding sphere; ``Gz`` (N, nz, m) is ``dz/dt`` per unit control. The norms are
-        taken through the Gram matrix ``Gz Gz'`` (nz, nz) of each sample."""
+        """Per sample and body, ``||J_v(c) Gz||_2 + r ||J_w Gz||_2`` (N, B), spectral norms: a
+        bound on ``||n' J_v(w) Gz||`` for any unit ``n`` and any point ``w`` of the body
+        (``J_v(w) = J_v(c) - [w - c]_x J_w``), with ``c`` and ``r`` the body's bounding
+        sphere; ``Gz`` (N, nz, m) is ``dz/dt`` per unit control. The norms are taken through
+        the Gram matrix ``Gz Gz'`` (nz, nz) of each sample."""
         N, B = self.p.shape[:2]
         js = np.repeat(np.arange(N, dtype=np.int64), B)
         bodies = np.tile(np.arange(B, dtype=np.int64), N)
@@ -111,41 +112,67 @@ class Poses:
         cols = np.ones((N * B, self.geometry.nz), dtype=bool)
         Jv = self.point_jacobians(js, bodies, self.centres().reshape(N * B, 3))
         Jw = self._turns(js, bodies, cols)
-        return (_frobenius(Jv, W) + self.geometry.radii[bodies] * _frobenius(Jw, W)).reshape(
+        return (_spectral(Jv, W) + self.geometry.radii[bodies] * _spectral(Jw, W)).reshape(
             N, B)
 
-    def pair_speed_gains(self, Gz: Array, js: NDArray[np.int64], first: NDArray[np.int64],
+    def pair_speed_gains(self, Gz: Array, first: NDArray[np.int64],
                          second: NDArray[np.int64]) -> Array:
-        """A bound (C,) on ``||(J_v(w_1) - J_v(w_2)) Gz_j||_F`` over the points ``w_i`` of the
-        bounding spheres of two bodies ``(first, second)`` (C,) of the same robot at samples
-        ``js`` (C,): how fast the two can move relative to each other.
+        """A bound (N, C) on ``||(J_v(w_1) - J_v(w_2))_own Gz_j||_2`` over the points ``w_i``
+        of the bounding spheres of two bodies ``(first, second)`` (C,) of the same robot at
+        every sample ``j``, ``_own`` the columns of ``z`` that are not
+        :meth:`shared_columns`: how fast the two can move relative to each other other than
+        as one rigid whole.
 
-        The platform's translation moves both alike; a rotation that moves both (the
-        heading, a joint before both frames) moves ``w_1 - w_2`` at ``|w_1 - w_2| ||Omega
-        Gz||_F``, ``Omega`` its angular columns and ``|w_1 - w_2| <= ||c_1 - c_2|| + r_1 +
-        r_2``; the joints between the two frames move only the body farther along the
-        chain, at most :meth:`speed_gains` of those joints alone."""
+        The shared columns (the platform's, the joints before both frames) move the two
+        bodies as one rigid whole, which leaves their distance unchanged (its derivative
+        along them is 0, :meth:`shared_columns`); the joints between the two frames move only
+        the body farther along the chain, at most :meth:`speed_gains` of those joints alone
+        (spectral norms, as there). The bound depends on the pair only through that body and
+        the nearer frame, so it is evaluated once per such combination."""
         geo = self.geometry
-        nz = geo.nz
+        N, nz = Gz.shape[0], geo.nz
+        if not geo.joints or not first.size:
+            return np.zeros((N, first.size))
         o = 3 if self.base is not None else 0
         frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)
         near = np.minimum(frames[first], frames[second])
         far = np.where(frames[second] >= frames[first], second, first)
-        at, row = np.unique(js, return_inverse=True)  # many rows share a sample
-        W = np.matmul(Gz[at], Gz[at].transpose(0, 2, 1))[row]  # (C, nz, nz)
+        combos, which = np.unique(np.stack([far, near], axis=1), axis=0, return_inverse=True)
+        U = combos.shape[0]
+        js = np.repeat(np.arange(N, dtype=np.int64), U)
+        bodies, nears = np.tile(combos[:, 0], N), np.tile(combos[:, 1], N)
+        W = np.matmul(Gz, Gz.transpose(0, 2, 1))  # (N, nz, nz)
         k = np.arange(nz)[None, :] - o  # the joint of each column (negative: the platform)
-        common = ((k >= 0) & (k < near[:, None])) | (k == -1)
-        only = (k >= near[:, None]) & (k < frames[far][:, None])
-        c = self.centres()
-        spread = np.linalg.norm(c[js, first] - c[js, second], axis=1) + geo.radii[first] + \
-            geo.radii[second]
-        turns = _row_frobenius(self._turns(js, first, common), W)
-        if not geo.joints:
-            return spread * turns
-        Jv = self.point_jacobians(js, far, c[js, far]) * only[:, None, :]
-        own = _row_frobenius(Jv, W) + geo.radii[far] * _row_frobenius(
-            self._turns(js, far, only), W)
-        return spread * turns + own
+        only = (k >= nears[:, None]) & (k < frames[bodies][:, None])
+        Jv = self.point_jacobians(js, bodies, self.centres()[js, bodies]) * only[:, None, :]
+        gains = _spectral(Jv, W) + geo.radii[bodies] * _spectral(
+            self._turns(js, bodies, only), W)
+        return gains.reshape(N, U)[:, which.reshape(-1)]
+
+    def shared_columns(self, first: NDArray[np.int64], second: NDArray[np.int64]
+                       ) -> NDArray[np.bool_]:
+        """The columns (C, nz) of ``z`` that move the bodies ``first`` and ``second`` (C,) as
+        one rigid whole: the platform's ``(x, y, heading)`` and the joints before both
+        bodies' frames. Their distance does not change along them: with the witness points
+        ``w_1 - w_2`` along the normal ``n``, ``n . (omega x (w_1 - w_2)) = 0`` for a common
+        rotation and ``n . (v - v) = 0`` for a common translation.
+
+        Parameters
+        ----------
+        first, second : ndarray of int, shape (C,)
+            The two bodies of each pair.
+
+        Returns
+        -------
+        ndarray of bool, shape (C, nz)
+            True where a column moves both bodies alike.
+        """
+        geo = self.geometry
+        o = 3 if self.base is not None else 0
+        frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)
+        near = np.minimum(frames[first], frames[second])
+        k = np.arange(geo.nz)[None, :] - o
+        return k < near[:, None]
 
     def _turns(self, js: NDArray[np.int64], bodies: NDArray[np.int64],
                cols: NDArray[np.bool_]) -> Array:
@@ -169,20 +196,45 @@ class Poses:
         return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.shape_centres)
 
 
-def _frobenius(Jz: Array, W: Array) -> Array:
-    """``||J_c Gz||_F`` (C,) for Jacobians ``J`` (C, 3, nz) at samples grouped N to a row
-    of ``W = Gz Gz'`` (N, nz, nz), C = N K in sample order."""
+def _spectral(Jz: Array, W: Array) -> Array:
+    """``||J_c Gz||_2`` (C,) for Jacobians ``J`` (C, 3, nz) at samples grouped N to a row of
+    ``W = Gz Gz'`` (N, nz, nz), C = N K in sample order."""
     N, nz = W.shape[0], W.shape[1]
-    Jn = Jz.reshape(N, -1, nz)
-    sq = np.einsum("nri,nri->nr", np.matmul(Jn, W), Jn).reshape(N, -1, 3).sum(axis=2)
-    return np.sqrt(np.maximum(sq, 0.0)).ravel()
+    M = np.matmul(Jz.reshape(N, -1, nz), W).reshape(Jz.shape)
+    return _top(np.matmul(M, Jz.transpose(0, 2, 1)))
 
 
-def _row_frobenius(Jz: Array, W: Array) -> Array:
-    """``||J_c Gz_c||_F`` (C,) for Jacobians ``J`` (C, 3, nz) and ``W_c = Gz_c Gz_c'``
+def _row_spectral(Jz: Array, W: Array) -> Array:
+    """``||J_c Gz_c||_2`` (C,) for Jacobians ``J`` (C, 3, nz) and ``W_c = Gz_c Gz_c'``
     (C, nz, nz)."""
-    sq = np.einsum("cdi,cdi->c", np.matmul(Jz, W), Jz)
-    return np.sqrt(np.maximum(sq, 0.0))
+    return _top(np.matmul(np.matmul(Jz, W), Jz.transpose(0, 2, 1)))
+
+
+#: The allowance on a largest eigenvalue for its rounding, relative to the matrix's trace.
+ROUNDING = 1e-9
+
+
+def _top(gram: Array) -> Array:
+    """The square root of the largest eigenvalue of each symmetric positive semidefinite
+    Gram matrix (C, 3, 3), raised by :data:`ROUNDING` times the trace so that it bounds the
+    norm it stands for (and at most the root of the trace, the Frobenius norm, so raised).
+
+    The eigenvalue is the trigonometric solution of the characteristic cubic (Smith, 1961:
+    ``q + 2 p cos(acos(det(B) / 2) / 3)`` with ``q = tr A / 3``, ``B = (A - q I) / p``),
+    evaluated for all C at once."""
+    a00, a11, a22 = gram[:, 0, 0], gram[:, 1, 1], gram[:, 2, 2]
+    a01, a02, a12 = gram[:, 0, 1], gram[:, 0, 2], gram[:, 1, 2]
+    tr = np.maximum(a00 + a11 + a22, 0.0)
+    q = tr / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 +
+                                                              a12 * a12)) / 6.0)
+    det = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + \
+        a02 * (a01 * a12 - b11 * a02)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.clip(det / (2.0 * p ** 3), -1.0, 1.0)
+    lam = q + 2.0 * p * np.cos(np.arccos(np.where(p > 0, r, 1.0)) / 3.0)
+    return np.sqrt(np.minimum(np.maximum(lam, 0.0) + ROUNDING * tr, (1.0 + ROUNDING) * tr))
 
 
 def through_samples(nJ: Array, Z: Array, js: NDArray[np.int64]) -> Array:
