@@ -74,6 +74,8 @@ NEAR = 0.05
 #: From this many self-pair entries on, the rows' candidates are culled by the bodies'
 #: relative speed (:meth:`Poses.pair_speed_gains`) before coal is queried.
 RELATIVE_AT = 200
+#: How many motions' states a family keeps (the current one and a trial's).
+KEPT = 2
 
 
 def robot_geometry(model: Any) -> RobotGeometry | CapsuleGeometry:
@@ -295,6 +297,7 @@ class _Collisions(Family):
         self.idx = np.unique(np.append(np.arange(0, Nf + 1, stride), Nf))
         self.t = np.linspace(0.0, problem.T, Nf + 1)[self.idx] if problem.n else np.zeros(1)
         self.speed = Speed(problem, self.t) if problem.n else None
+        self._kept: dict[tuple[bytes, bytes], dict[str, Any]] = {}
 
     # --- evaluation ------------------------------------------------------------------------
     def _home_distances(self) -> dict[tuple[int, int], float]:
@@ -324,10 +327,27 @@ class _Collisions(Family):
             np.array(res.normal)
 
     def _state(self, mo: Motion) -> dict[str, Any]:
-        """Poses, bounds and speeds at the collision samples, kept with the motion."""
+        """Poses, bounds and speeds at the collision samples, kept with the motion, and for
+        the last :data:`KEPT` motions with the family (the check of a trial's motion and the
+        rows at it share one: the same ``c`` and postures, their distances queried once);
+        with the sensitivities, ``Z = dz/dc`` and the gradient bounds."""
         key = ("collision", id(self))
         if key in mo.cache:
             return mo.cache[key]
+        at = (mo.c.tobytes(), mo.q.tobytes())
+        st = self._kept.get(at)
+        if st is None:
+            st = self._base(mo)
+            self._kept[at] = st
+            while len(self._kept) > KEPT:
+                self._kept.pop(next(iter(self._kept)))
+        if mo.S is not None and "Z" not in st:
+            self._sensitive(st, mo)
+        mo.cache[key] = st
+        return st
+
+    def _base(self, mo: Motion) -> dict[str, Any]:
+        """The part of :meth:`_state` that the postures alone give."""
         geo = self.geo
         if self.problem.n:
             q = mo.q[self.idx]
@@ -381,20 +401,23 @@ class _Collisions(Family):
             st["L"][:, self.pself] = 0.0
             if "K" in st:
                 st["K"] = (st["K"][0], st["K"][1] & ~self.pself)
-        if mo.S is not None:
-            Z = np.zeros((N, len(self.bound.zrows), self.s))
-            S = mo.S[self.idx] if self.problem.n else None
-            for r, (kind, i) in enumerate(self.bound.zrows):
-                if kind == "q" and S is not None:
-                    Z[:, r, :self.mb] = S[:, i]
-                elif kind == "x":
-                    Z[:, r, self.mb + i] = 1.0
-            st["Z"] = Z
-            gb = poses.speed_gains(Z)
-            st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pr],
-                                                 0.0) + st.get("mgb", 0.0)
-        mo.cache[key] = st
         return st
+
+    def _sensitive(self, st: dict[str, Any], mo: Motion) -> None:
+        """``Z = dz/dc`` (N, nz, s) at the samples and the rows' gradient bounds ``gb``."""
+        assert mo.S is not None
+        N = st["N"]
+        Z = np.zeros((N, len(self.bound.zrows), self.s))
+        S = mo.S[self.idx] if self.problem.n else None
+        for r, (kind, i) in enumerate(self.bound.zrows):
+            if kind == "q" and S is not None:
+                Z[:, r, :self.mb] = S[:, i]
+            elif kind == "x":
+                Z[:, r, self.mb + i] = 1.0
+        st["Z"] = Z
+        gb = st["poses"].speed_gains(Z)
+        st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pr],
+                                             0.0) + st.get("mgb", 0.0)
 
     def _speeds(self, q: Array, mo: Motion, poses: Any
                 ) -> tuple[tuple[Array, NDArray[np.bool_]], Array]:
