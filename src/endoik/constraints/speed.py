@@ -584,16 +584,20 @@ class Speed:
     def peak(self, phi: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
         """Per interval a bound on ``max phi`` (N,) from its end values and slope bounds (the
         lowest point where ``phi_a + hi (t - a)`` meets ``phi_b - lo (b - t)``), and the time
-        of its larger end."""
-        if phi.size < 2:
-            return phi.copy(), self.t[:phi.size].copy()
+        of its larger end; ``phi`` (N, ...) with ``lo``, ``hi`` (N-1, ...) gives it for each
+        column at once."""
+        extra = (1,) * (phi.ndim - 1)
+        t = self.t.reshape(-1, *extra)
+        if phi.shape[0] < 2:
+            return phi.copy(), np.broadcast_to(t[:phi.shape[0]], phi.shape).copy()
+        dt = self.dt.reshape(-1, *extra)
         pa, pb = phi[:-1], phi[1:]
         width = hi - lo
         with np.errstate(invalid="ignore"):
-            sstar = np.clip((pb - pa - lo * self.dt) / np.where(np.isfinite(width) & (width > 0),
-                                                                width, 1.0), 0.0, self.dt)
+            sstar = np.clip((pb - pa - lo * dt) / np.where(np.isfinite(width) & (width > 0),
+                                                           width, 1.0), 0.0, dt)
         top = np.where(width > 0, pa + hi * sstar, np.maximum(pa, pb))
         top = np.maximum(top, np.maximum(pa, pb))
         top = np.where(np.isfinite(width) | (hi <= 0), top, np.inf)
-        at = np.where(pa >= pb, self.t[:-1], self.t[1:])
+        at = np.where(pa >= pb, t[:-1], t[1:])
         return top, at

@@ -552,18 +552,12 @@ class _Collisions(Family):
         phi[js, ks] = self.margin - st["D"][js, ks]
         if self.static and self.pself.any() and phi.shape[0] > 1:
             phi[1:, self.pself] = phi[0, self.pself]
-        out = np.empty(P)
-        at = np.empty(P)
-        for k in range(P):
-            col = phi[:, k]
-            if col.size > 1 and self.speed is not None:
-                L = st["L"][:, k]
-                top, when = self.speed.peak(col, -L, L)
-            else:
-                top, when = col, self.t[:col.size]
-            j = int(np.argmax(top))
-            out[k], at[k] = top[j], when[j]
-        return out, at
+        if phi.shape[0] > 1 and self.speed is not None:
+            top, when = self.speed.peak(phi, -st["L"], st["L"])
+        else:
+            top, when = phi, np.broadcast_to(self.t[:phi.shape[0], None], phi.shape)
+        j = np.argmax(top, axis=0)
+        return top[j, np.arange(P)], when[j, np.arange(P)]
 
     def pair_distances(self, q: Array, x: Array) -> tuple[Any, Array]:
         """coal's signed distance of every pair at the postures ``q`` (N, n) with the joints
