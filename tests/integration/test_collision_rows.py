@@ -125,6 +125,27 @@ def test_relative_speed_bounds_finite_differences_of_the_poses(driven: ek.Proble
     assert len(still) > 20 and max(still) <= 1e-6
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_bounding_volume_gaps_bound_coal_distances(driven: ek.Problem, seed: int) -> None:
+    """The gaps that stand in for far pairs' distances (spheres and coal's local boxes) are
+    at most coal's distance of every pair at every sample, and tighter than the spheres'
+    alone for some."""
+    fam, st, _ = _state(driven, seed)
+    N, P = st["N"], len(fam.pairs)
+    js, ks = np.meshgrid(np.arange(N), np.arange(P), indexing="ij")
+    fam._fill(st, js.ravel(), ks.ravel())
+    apart = st["D"] > 0
+    assert apart.sum() > 0.9 * apart.size
+    assert np.all(st["lb"][apart] <= st["D"][apart] + 1e-12)
+    cen, rr = st["poses"].centres(), fam.geo.radii
+    w = np.where(fam.pself, 0, fam.pb)  # the world body of a world pair
+    spheres = np.linalg.norm(cen[:, fam.pa] - np.where(fam.pself[None, :, None], cen[:, fam.pr],
+                                                      fam.wc[w][None]), axis=2) - \
+        rr[fam.pa] - np.where(fam.pself, rr[fam.pr], fam.wr[w])
+    assert np.all(st["lb"] >= spheres - 1e-12)
+    assert np.mean(st["lb"][:, fam.pself] > spheres[:, fam.pself] + 0.01) > 0.1
+
+
 def test_states_slopes_at_once_match_one_at_a_time(driven: ek.Problem) -> None:
     """Speed.states_slopes of every posture (through the Picard boxes) against state_slopes
     of each, and for the driven joints (constant rows of G) without a box against with."""

@@ -584,13 +584,10 @@ class Speed:
     def peak(self, phi: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
         """Per interval a bound on ``max phi`` (N,) from its end values and slope bounds (the
         lowest point where ``phi_a + hi (t - a)`` meets ``phi_b - lo (b - t)``), and the time
-        of its larger end; ``phi`` (N, ...) with ``lo``, ``hi`` (N-1, ...) gives it for each
-        column at once."""
-        extra = (1,) * (phi.ndim - 1)
-        t = self.t.reshape(-1, *extra)
+        of its larger end; ``phi`` (N, ...), ``lo``, ``hi`` (N-1, ...): each column at once."""
+        t, dt = (x.reshape(-1, *(1,) * (phi.ndim - 1)) for x in (self.t, self.dt))
         if phi.shape[0] < 2:
             return phi.copy(), np.broadcast_to(t[:phi.shape[0]], phi.shape).copy()
-        dt = self.dt.reshape(-1, *extra)
         pa, pb = phi[:-1], phi[1:]
         width = hi - lo
         with np.errstate(invalid="ignore"):

@@ -22,9 +22,9 @@ the RK4 grid's times), with
   the first sample only (its distance is the same at every time); a self pair's gradient is 0
   along the columns that move both bodies as one (:meth:`Poses.shared_columns`).
 
-Pairs whose bounding spheres are farther apart than any step could close are not queried (their
-bound ``margin - (||c_1 - c_2|| - r_1 - r_2)`` stands in for the distance; the step's reach
-from spectral norms, :meth:`Poses.speed_gains`, :meth:`Poses.pair_speed_gains`).
+Pairs whose bounding volumes (:mod:`endoik.geometry.gaps`) are farther apart than any step could
+close are not queried (their gap stands in for the distance; the step's reach from spectral
+norms, :meth:`Poses.speed_gains`, :meth:`Poses.pair_speed_gains`).
 """
 
 from __future__ import annotations
@@ -51,11 +51,11 @@ from endoik.constraints import (
 )
 from endoik.errors import InvalidInputError, InvalidTypeError, ModelError
 from endoik.geometry.capsules import CapsuleGeometry
+from endoik.geometry.gaps import local_boxes, sphere_box_gaps, sphere_gaps
 from endoik.geometry.poses import through_samples
 from endoik.geometry.queries import PairQueries
 from endoik.geometry.robot import RobotGeometry
 from endoik.geometry.scene import Scene
-from endoik.geometry.shapes import Box
 
 if TYPE_CHECKING:
     from endoik.constraints import BoundConstraints
@@ -68,7 +68,7 @@ Array = NDArray[np.float64]
 #: of curved shapes a few 1e-4 off, which the gradient feels).
 GJK_TOLERANCE = 1e-10
 
-#: Pairs within this distance of their margin (bounding spheres) are queried exactly for the
+#: Pairs within this distance of their margin (bounding volumes) are queried exactly for the
 #: reported values.
 NEAR = 0.05
 #: From this many self-pair entries on, the rows' candidates are culled by the bodies'
@@ -246,13 +246,11 @@ class _Collisions(Family):
         self.world_T = [coal.Transform3s(b.pose[:3, :3].copy(), b.pose[:3, 3].copy())
                         for b in scene.bodies]
         self.wc, self.wr = scene.bounding()
-        # world boxes: their frames and half sizes, for a tighter cull than their spheres
+        # the bodies' frames and boxes, for a tighter cull than their spheres
         nb = len(scene.bodies)
-        self._box_R = np.array([b.pose[:3, :3] for b in scene.bodies]).reshape(nb, 3, 3)
-        self._box_p = np.array([b.pose[:3, 3] for b in scene.bodies]).reshape(nb, 3)
-        self._box_h = np.array([0.5 * np.array(b.size) if isinstance(b, Box) else np.zeros(3)
-                                for b in scene.bodies]).reshape(nb, 3)
-        is_box = [isinstance(b, Box) for b in scene.bodies]
+        self._world_frame = (np.array([b.pose[:3, :3] for b in scene.bodies]).reshape(nb, 3, 3),
+                             np.array([b.pose[:3, 3] for b in scene.bodies]).reshape(nb, 3))
+        self._world_box, self._own_box = local_boxes(self.world), local_boxes(self.shapes)
         rnames = geo.names
         links = [b.link for b in geo.bodies]
 
@@ -286,8 +284,6 @@ class _Collisions(Family):
                                        f"{number_text(self.margin)}")
         self.queries = PairQueries(coal, self.shapes, self.world, self.world_T, self.pairs,
                                    self.req)
-        self._boxes = np.array([k for k, (_, w, sf) in enumerate(self.pairs)
-                                if not sf and is_box[w]], dtype=np.int64)
         self.pa = np.array([p[0] for p in self.pairs], dtype=np.int64)
         self.pb = np.array([p[1] for p in self.pairs], dtype=np.int64)
         self.pself = np.array([p[2] for p in self.pairs], dtype=bool)
@@ -348,31 +344,13 @@ class _Collisions(Family):
 
     def _base(self, mo: Motion) -> dict[str, Any]:
         """The part of :meth:`_state` that the postures alone give."""
-        geo = self.geo
         if self.problem.n:
             q = mo.q[self.idx]
         else:
             q = np.zeros((1, 0))
         N = q.shape[0]
         poses = self.bound.evaluate(q, mo.x)
-        cen = poses.centres()
-        rr = geo.radii
-        other_c = np.where(self.pself[None, :, None], cen[:, self.pr],
-                           self.wc[np.where(self.pself, 0, self.pb)][None]) if \
-            self.pairs else np.zeros((N, 0, 3))
-        other_r = np.where(self.pself, rr[self.pr],
-                           self.wr[np.where(self.pself, 0, self.pb)]) if self.pairs else \
-            np.zeros(0)
-        lb = np.linalg.norm(cen[:, self.pa] - other_c, axis=2) - rr[self.pa] - other_r \
-            if self.pairs else np.zeros((N, 0))
-        if self._boxes.size:
-            # a world box: the distance from the robot body's bounding sphere to the box itself
-            ks = self._boxes
-            w = self.pb[ks]
-            local = np.einsum("kji,nkj->nki", self._box_R[w],
-                              cen[:, self.pa[ks]] - self._box_p[w][None])
-            out = np.maximum(np.abs(local) - self._box_h[w][None], 0.0)
-            lb[:, ks] = np.maximum(lb[:, ks], np.linalg.norm(out, axis=2) - rr[self.pa[ks]])
+        lb = self._gaps(poses, poses.centres())
         P = len(self.pairs)
         st: dict[str, Any] = {"poses": poses, "lb": lb, "N": N,
                               "D": np.full((N, P), np.nan), "W1": np.zeros((N, P, 3)),
@@ -402,6 +380,25 @@ class _Collisions(Family):
             if "K" in st:
                 st["K"] = (st["K"][0], st["K"][1] & ~self.pself)
         return st
+
+    def _gaps(self, poses: Any, cen: Array) -> Array:
+        """Lower bounds (N, P) on the pairs' distances (:mod:`endoik.geometry.gaps`): the
+        largest of the bounding spheres' gap and each sphere's gap to the other body's box."""
+        rr, pa, pb = self.geo.radii, self.pa, self.pb
+        own, world = np.flatnonzero(self.pself), np.flatnonzero(~self.pself)
+        lb = np.zeros((cen.shape[0], len(self.pairs)))
+        a, w = pa[world], pb[world]
+        wR, wp = self._world_frame
+        lb[:, world] = np.maximum(sphere_gaps(cen[:, a], rr[a], self.wc[w], self.wr[w]),
+                                  sphere_box_gaps(cen[:, a], rr[a], (wR[w], wp[w]),
+                                                  (self._world_box[0][w], self._world_box[1][w])))
+        a, b = pa[own], pb[own]
+        gaps = [sphere_gaps(cen[:, a], rr[a], cen[:, b], rr[b])]
+        for s, t in ((a, b), (b, a)):
+            gaps.append(sphere_box_gaps(cen[:, s], rr[s], (poses.R[:, t], poses.p[:, t]),
+                                        (self._own_box[0][t], self._own_box[1][t])))
+        lb[:, own] = np.maximum.reduce(gaps)
+        return lb
 
     def _sensitive(self, st: dict[str, Any], mo: Motion) -> None:
         """``Z = dz/dc`` (N, nz, s) at the samples and the rows' gradient bounds ``gb``."""
@@ -540,7 +537,7 @@ class _Collisions(Family):
 
     def values(self, mo: Motion) -> tuple[Array, Array]:
         """Per pair a bound on ``max (margin - d)`` along the motion: coal's distances where
-        the bounding spheres come within :data:`NEAR` of the margin (their bound elsewhere),
+        the bounding volumes come within :data:`NEAR` of the margin (their gap elsewhere),
         raised between samples by the speeds."""
         st = self._state(mo)
         P = len(self.pairs)
