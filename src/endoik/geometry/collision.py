@@ -51,7 +51,7 @@ from endoik.constraints import (
 )
 from endoik.errors import InvalidInputError, InvalidTypeError, ModelError
 from endoik.geometry.capsules import CapsuleGeometry
-from endoik.geometry.gaps import local_boxes, sphere_box_gaps, sphere_gaps
+from endoik.geometry.gaps import local_boxes, own_box_gaps, sphere_gaps, world_box_gaps
 from endoik.geometry.poses import through_samples
 from endoik.geometry.queries import PairQueries
 from endoik.geometry.robot import RobotGeometry
@@ -383,21 +383,20 @@ class _Collisions(Family):
 
     def _gaps(self, poses: Any, cen: Array) -> Array:
         """Lower bounds (N, P) on the pairs' distances (:mod:`endoik.geometry.gaps`): the
-        largest of the bounding spheres' gap and each sphere's gap to the other body's box."""
+        larger of the bounding spheres' gap and a sphere's gap to a box: the robot body's to
+        the world body's, the smaller robot body's to the larger one's."""
         rr, pa, pb = self.geo.radii, self.pa, self.pb
         own, world = np.flatnonzero(self.pself), np.flatnonzero(~self.pself)
         lb = np.zeros((cen.shape[0], len(self.pairs)))
         a, w = pa[world], pb[world]
-        wR, wp = self._world_frame
         lb[:, world] = np.maximum(sphere_gaps(cen[:, a], rr[a], self.wc[w], self.wr[w]),
-                                  sphere_box_gaps(cen[:, a], rr[a], (wR[w], wp[w]),
-                                                  (self._world_box[0][w], self._world_box[1][w])))
+                                  world_box_gaps(cen, rr, self._world_frame, self._world_box,
+                                                 (a, w)))
         a, b = pa[own], pb[own]
-        gaps = [sphere_gaps(cen[:, a], rr[a], cen[:, b], rr[b])]
-        for s, t in ((a, b), (b, a)):
-            gaps.append(sphere_box_gaps(cen[:, s], rr[s], (poses.R[:, t], poses.p[:, t]),
-                                        (self._own_box[0][t], self._own_box[1][t])))
-        lb[:, own] = np.maximum.reduce(gaps)
+        big = rr[b] > rr[a]  # the smaller body's sphere to the larger one's box
+        lb[:, own] = np.maximum(sphere_gaps(cen[:, a], rr[a], cen[:, b], rr[b]), own_box_gaps(
+            (poses.R, poses.p), cen, rr, self._own_box, (np.where(big, a, b),
+                                                         np.where(big, b, a))))
         return lb
 
     def _sensitive(self, st: dict[str, Any], mo: Motion) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["local_boxes", "sphere_box_gaps", "sphere_gaps"]
+__all__ = ["local_boxes", "own_box_gaps", "sphere_gaps", "world_box_gaps"]
 
 Array = NDArray[np.float64]
 
@@ -57,33 +57,75 @@ def sphere_gaps(c1: Array, r1: Array, c2: Array, r2: Array) -> Array:
     ndarray
         The gaps.
     """
-    return np.linalg.norm(c1 - c2, axis=-1) - r1 - r2
+    d = c1 - c2
+    return np.sqrt(np.einsum("...i,...i->...", d, d)) - r1 - r2
 
 
-def sphere_box_gaps(c: Array, r: Array, frame: tuple[Array, Array], box: tuple[Array, Array]
-                    ) -> Array:
-    """The distance from spheres (centres ``c`` (..., 3), radii ``r`` (...)) to boxes, less
-    nothing: ``||max(|R'(c - p) - b| - h, 0)|| - r`` with the boxes' frames ``(R, p)`` (...,
-    3, 3), (..., 3) and their local centres and half sizes ``(b, h)`` (..., 3), broadcast.
+def world_box_gaps(c: Array, r: Array, frames: tuple[Array, Array], boxes: tuple[Array, Array],
+                   pairs: tuple[NDArray[np.int64], NDArray[np.int64]]) -> Array:
+    """The distance (N, K) from the bounding spheres of robot bodies to the boxes of world
+    bodies, ``||max(|R'(c - p) - b| - h, 0)|| - r`` (at most ``-r`` where a centre lies in
+    the box), for the pairs ``(robot body, world body)``.
 
     Parameters
     ----------
-    c : ndarray, shape (..., 3)
-        The spheres' centres.
-    r : ndarray, shape (...)
+    c : ndarray, shape (N, B, 3)
+        The robot bodies' sphere centres at N samples.
+    r : ndarray, shape (B,)
         Their radii.
-    frame : (ndarray, ndarray)
-        The boxes' frames in the world.
-    box : (ndarray, ndarray)
-        The boxes' centres and half sizes in their frames.
+    frames : (ndarray, ndarray)
+        The world bodies' orientations (W, 3, 3) and positions (W, 3).
+    boxes : (ndarray, ndarray)
+        Their boxes' centres and half sizes (W, 3) in their frames.
+    pairs : (ndarray, ndarray)
+        The robot body and the world body of each pair (K,).
 
     Returns
     -------
-    ndarray
-        The gaps (at most ``-r`` where a centre lies in its box).
+    ndarray, shape (N, K)
+        The gaps.
     """
-    R, p = frame
-    centre, half = box
-    local = np.einsum("...ji,...j->...i", R, c - p) - centre
+    R, p = frames
+    a, w = pairs
+    offset = np.einsum("wji,wj->wi", R, p) + boxes[0]  # R' p + b per world body
+    local = np.tensordot(c, R, axes=([2], [1]))[:, a, w] - offset[w]  # (c' R)_i = (R' c)_i
+    return _outside(local, boxes[1][w]) - r[a]
+
+
+def own_box_gaps(poses: tuple[Array, Array], c: Array, r: Array, boxes: tuple[Array, Array],
+                 pairs: tuple[NDArray[np.int64], NDArray[np.int64]]) -> Array:
+    """For pairs ``(s, t)`` of robot bodies, the distance (N, K) from the bounding sphere of
+    ``s`` to the box of ``t`` (as :func:`world_box_gaps`, the boxes posed with the bodies).
+
+    Parameters
+    ----------
+    poses : (ndarray, ndarray)
+        The bodies' orientations (N, B, 3, 3) and positions (N, B, 3).
+    c : ndarray, shape (N, B, 3)
+        Their sphere centres.
+    r : ndarray, shape (B,)
+        Their radii.
+    boxes : (ndarray, ndarray)
+        Their boxes' centres and half sizes (B, 3) in their frames.
+    pairs : (ndarray, ndarray)
+        The sphere's body and the box's body of each pair (K,).
+
+    Returns
+    -------
+    ndarray, shape (N, K)
+        The gaps.
+    """
+    R, p = poses
+    s, t = pairs
+    d = c[:, s] - p[:, t]
+    Rt = R[:, t]
+    local = d[..., 0, None] * Rt[..., 0, :] + d[..., 1, None] * Rt[..., 1, :] + \
+        d[..., 2, None] * Rt[..., 2, :] - boxes[0][t]  # R' d
+    return _outside(local, boxes[1][t]) - r[s]
+
+
+def _outside(local: Array, half: Array) -> Array:
+    """The distance (...) from points ``local`` (..., 3) to the boxes of half sizes ``half``
+    about the origin (0 inside)."""
     out = np.maximum(np.abs(local) - half, 0.0)
-    return np.linalg.norm(out, axis=-1) - r
+    return np.sqrt(np.einsum("...i,...i->...", out, out))
