@@ -493,6 +493,8 @@ class _Collisions(Family):
         self._fill(st, js, ks)
         phi = self.margin - st["D"][js, ks]
         mb = st["mb"][js, ks]
+        if "pg" in st and math.isfinite(radius):  # the self pairs' tighter reach
+            reach = np.where(self.pself[None, :], radius * st["pg"], reach)
         near = phi + mb > -reach[js, ks] - 1e-12
         js, ks, phi, mb = js[near], ks[near], phi[near], mb[near]
         if not js.size:
