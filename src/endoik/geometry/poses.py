@@ -45,9 +45,11 @@ class Poses:
     origins: Array
     geometry: RobotGeometry
     _revolute: NDArray[np.bool_] = field(init=False)
+    _frames: NDArray[np.int64] = field(init=False)
 
     def __post_init__(self) -> None:
         self._revolute = np.array([kd != "prismatic" for kd in self.geometry.kinds], dtype=bool)
+        self._frames = np.array([b.frame for b in self.geometry.bodies], dtype=np.int64)
 
     def point_jacobian(self, j: int, body: int, w: Array) -> tuple[Array, Array]:
         """``dp/dz`` (3, nz) of the point at world position ``w`` (3,) fixed to ``body`` at
@@ -90,13 +92,13 @@ class Poses:
             o = 3
         p = len(geo.joints)
         if p:
-            frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)[bodies]
             a = self.axes[js]  # (C, p, 3)
             r = ws[:, None, :] - self.origins[js]
-            cross = a[..., [1, 2, 0]] * r[..., [2, 0, 1]] - a[..., [2, 0, 1]] * r[..., [1, 2, 0]]
-            active = np.arange(p)[None, :] < frames[:, None]
-            cols = np.where(self._revolute[None, :, None], cross, a) * active[..., None]
-            Jv[:, :, o:] = cols.transpose(0, 2, 1)
+            active = np.arange(p)[None, :] < self._frames[bodies][:, None]
+            rev, pri = active & self._revolute[None, :], active & ~self._revolute[None, :]
+            for i, (u, v) in enumerate(((1, 2), (2, 0), (0, 1))):  # a x r, component i
+                cross = a[..., u] * r[..., v] - a[..., v] * r[..., u]
+                Jv[:, i, o:] = np.where(rev, cross, np.where(pri, a[..., i], 0.0))
         return Jv
 
     def speed_gains(self, Gz: Array) -> Array:
@@ -134,19 +136,25 @@ class Poses:
         if not geo.joints or not first.size:
             return np.zeros((N, first.size))
         o = 3 if self.base is not None else 0
-        frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)
+        frames = self._frames
         near = np.minimum(frames[first], frames[second])
         far = np.where(frames[second] >= frames[first], second, first)
         combos, which = np.unique(np.stack([far, near], axis=1), axis=0, return_inverse=True)
         U = combos.shape[0]
-        js = np.repeat(np.arange(N, dtype=np.int64), U)
-        bodies, nears = np.tile(combos[:, 0], N), np.tile(combos[:, 1], N)
-        W = np.matmul(Gz, Gz.transpose(0, 2, 1))  # (N, nz, nz)
+        # the Jacobians at the centres of the farther bodies, once per body and sample
+        fars, at = np.unique(combos[:, 0], return_inverse=True)
+        F = fars.size
+        js = np.repeat(np.arange(N, dtype=np.int64), F)
+        bodies = np.tile(fars, N)
+        every = np.ones((N * F, nz), dtype=bool)
+        Jv = self.point_jacobians(js, bodies, self.centres()[js, bodies]).reshape(N, F, 3, nz)
+        Jw = self._turns(js, bodies, every).reshape(N, F, 3, nz)
         k = np.arange(nz)[None, :] - o  # the joint of each column (negative: the platform)
-        only = (k >= nears[:, None]) & (k < frames[bodies][:, None])
-        Jv = self.point_jacobians(js, bodies, self.centres()[js, bodies]) * only[:, None, :]
-        gains = _spectral(Jv, W) + geo.radii[bodies] * _spectral(
-            self._turns(js, bodies, only), W)
+        only = (k >= combos[:, 1, None]) & (k < frames[combos[:, 0]][:, None])  # (U, nz)
+        Jv = (Jv[:, at] * only[None, :, None, :]).reshape(N * U, 3, nz)
+        Jw = (Jw[:, at] * only[None, :, None, :]).reshape(N * U, 3, nz)
+        W = np.matmul(Gz, Gz.transpose(0, 2, 1))  # (N, nz, nz)
+        gains = _spectral(Jv, W) + np.tile(geo.radii[combos[:, 0]], N) * _spectral(Jw, W)
         return gains.reshape(N, U)[:, which.reshape(-1)]
 
     def shared_columns(self, first: NDArray[np.int64], second: NDArray[np.int64]
@@ -198,32 +206,30 @@ class Poses:
 
 def _spectral(Jz: Array, W: Array) -> Array:
     """``||J_c Gz||_2`` (C,) for Jacobians ``J`` (C, 3, nz) at samples grouped N to a row of
-    ``W = Gz Gz'`` (N, nz, nz), C = N K in sample order."""
+    ``W = Gz Gz'`` (N, nz, nz), C = N K in sample order: the largest eigenvalue of ``J W J'``
+    (3, 3), its six entries taken as sums over the columns."""
     N, nz = W.shape[0], W.shape[1]
     M = np.matmul(Jz.reshape(N, -1, nz), W).reshape(Jz.shape)
-    return _top(np.matmul(M, Jz.transpose(0, 2, 1)))
-
-
-def _row_spectral(Jz: Array, W: Array) -> Array:
-    """``||J_c Gz_c||_2`` (C,) for Jacobians ``J`` (C, 3, nz) and ``W_c = Gz_c Gz_c'``
-    (C, nz, nz)."""
-    return _top(np.matmul(np.matmul(Jz, W), Jz.transpose(0, 2, 1)))
+    g = {(a, b): np.einsum("ci,ci->c", M[:, a], Jz[:, b]) for a, b in
+         ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))}
+    return _top(g)
 
 
 #: The allowance on a largest eigenvalue for its rounding, relative to the matrix's trace.
 ROUNDING = 1e-9
 
 
-def _top(gram: Array) -> Array:
+def _top(gram: dict[tuple[int, int], Array]) -> Array:
     """The square root of the largest eigenvalue of each symmetric positive semidefinite
-    Gram matrix (C, 3, 3), raised by :data:`ROUNDING` times the trace so that it bounds the
-    norm it stands for (and at most the root of the trace, the Frobenius norm, so raised).
+    Gram matrix (C of them, given by the entries ``gram[a, b]`` (C,), ``a <= b``), raised by
+    :data:`ROUNDING` times the trace so that it bounds the norm it stands for (and at most
+    the root of the trace, the Frobenius norm, so raised).
 
     The eigenvalue is the trigonometric solution of the characteristic cubic (Smith, 1961:
     ``q + 2 p cos(acos(det(B) / 2) / 3)`` with ``q = tr A / 3``, ``B = (A - q I) / p``),
     evaluated for all C at once."""
-    a00, a11, a22 = gram[:, 0, 0], gram[:, 1, 1], gram[:, 2, 2]
-    a01, a02, a12 = gram[:, 0, 1], gram[:, 0, 2], gram[:, 1, 2]
+    a00, a11, a22 = gram[0, 0], gram[1, 1], gram[2, 2]
+    a01, a02, a12 = gram[0, 1], gram[0, 2], gram[1, 2]
     tr = np.maximum(a00 + a11 + a22, 0.0)
     q = tr / 3.0
     b00, b11, b22 = a00 - q, a11 - q, a22 - q
