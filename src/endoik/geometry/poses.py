@@ -46,6 +46,7 @@ class Poses:
     geometry: RobotGeometry
     _revolute: NDArray[np.bool_] = field(init=False)
     _frames: NDArray[np.int64] = field(init=False)
+    _centres: Array | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         self._revolute = np.array([kd != "prismatic" for kd in self.geometry.kinds], dtype=bool)
@@ -200,8 +201,12 @@ class Poses:
         return Jw * cols[:, None, :]
 
     def centres(self) -> Array:
-        """The bodies' bounding-sphere centres in the world (N, B, 3) (from the shapes')."""
-        return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.shape_centres)
+        """The bodies' bounding-sphere centres in the world (N, B, 3) (from the shapes'),
+        computed once."""
+        if self._centres is None:
+            self._centres = self.p + np.einsum("nbij,bj->nbi", self.R,
+                                               self.geometry.shape_centres)
+        return self._centres
 
 
 def _spectral(Jz: Array, W: Array) -> Array:
