@@ -117,10 +117,10 @@ def own_box_gaps(poses: tuple[Array, Array], c: Array, r: Array, boxes: tuple[Ar
     """
     R, p = poses
     s, t = pairs
-    d = c[:, s] - p[:, t]
-    Rt = R[:, t]
-    local = d[..., 0, None] * Rt[..., 0, :] + d[..., 1, None] * Rt[..., 1, :] + \
-        d[..., 2, None] * Rt[..., 2, :] - boxes[0][t]  # R' d
+    Rt = R.transpose(0, 1, 3, 2)
+    seen = np.matmul(Rt, c.transpose(0, 2, 1)[:, None])  # (N, B, 3, B): R_t' c_s, every t, s
+    offset = np.matmul(Rt, p[..., None])[..., 0] + boxes[0][None]  # (N, B, 3): R_t' p_t + b_t
+    local = seen[:, t, :, s].transpose(1, 0, 2) - offset[:, t]
     return _outside(local, boxes[1][t]) - r[s]
 
 
