@@ -154,7 +154,9 @@ def _lever_arms(geo: RobotGeometry, poses: Poses, dt: Array, rate: Array,
     if p:
         rel = cen[:, None, :, :] - poses.origins[:, :, None, :]  # (N+1, p, B, 3)
         ax = poses.axes[:, :, None, :]
-        dist = np.linalg.norm(np.cross(ax, rel), axis=3) + rr[None, None, :]
+        sq = sum((ax[..., u] * rel[..., v] - ax[..., v] * rel[..., u]) ** 2
+                 for u, v in ((1, 2), (2, 0), (0, 1)))  # |a x r|^2
+        dist = np.sqrt(sq) + rr[None, None, :]
         ends = np.minimum(dist[:-1], dist[1:]) + after * dt[:, None, None]
         lower = np.where(prism[None, :, None], coef, np.minimum(coef, ends))
         coef = np.where(before[None], lower, 0.0)
