@@ -47,6 +47,7 @@ class Poses:
     _revolute: NDArray[np.bool_] = field(init=False)
     _frames: NDArray[np.int64] = field(init=False)
     _centres: Array | None = field(init=False, default=None)
+    _jacobians: tuple[Array, Array] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         self._revolute = np.array([kd != "prismatic" for kd in self.geometry.kinds], dtype=bool)
@@ -109,14 +110,24 @@ class Poses:
         sphere; ``Gz`` (N, nz, m) is ``dz/dt`` per unit control. The norms are taken through
         the Gram matrix ``Gz Gz'`` (nz, nz) of each sample."""
         N, B = self.p.shape[:2]
-        js = np.repeat(np.arange(N, dtype=np.int64), B)
-        bodies = np.tile(np.arange(B, dtype=np.int64), N)
+        nz = self.geometry.nz
         W = np.matmul(Gz, Gz.transpose(0, 2, 1))  # (N, nz, nz)
-        cols = np.ones((N * B, self.geometry.nz), dtype=bool)
-        Jv = self.point_jacobians(js, bodies, self.centres().reshape(N * B, 3))
-        Jw = self._turns(js, bodies, cols)
-        return (_spectral(Jv, W) + self.geometry.radii[bodies] * _spectral(Jw, W)).reshape(
+        Jv, Jw = (J.reshape(N * B, 3, nz) for J in self._centre_jacobians())
+        return (_spectral(Jv, W) + np.tile(self.geometry.radii, N) * _spectral(Jw, W)).reshape(
             N, B)
+
+    def _centre_jacobians(self) -> tuple[Array, Array]:
+        """``dp/dz`` at the bodies' sphere centres and their angular-velocity Jacobians, each
+        (N, B, 3, nz), computed once."""
+        if self._jacobians is None:
+            N, B = self.p.shape[:2]
+            nz = self.geometry.nz
+            js = np.repeat(np.arange(N, dtype=np.int64), B)
+            bodies = np.tile(np.arange(B, dtype=np.int64), N)
+            Jv = self.point_jacobians(js, bodies, self.centres().reshape(N * B, 3))
+            Jw = self._turns(js, bodies, np.ones((N * B, nz), dtype=bool))
+            self._jacobians = (Jv.reshape(N, B, 3, nz), Jw.reshape(N, B, 3, nz))
+        return self._jacobians
 
     def pair_speed_gains(self, Gz: Array, first: NDArray[np.int64],
                          second: NDArray[np.int64]) -> Array:
@@ -142,18 +153,11 @@ class Poses:
         far = np.where(frames[second] >= frames[first], second, first)
         combos, which = np.unique(np.stack([far, near], axis=1), axis=0, return_inverse=True)
         U = combos.shape[0]
-        # the Jacobians at the centres of the farther bodies, once per body and sample
-        fars, at = np.unique(combos[:, 0], return_inverse=True)
-        F = fars.size
-        js = np.repeat(np.arange(N, dtype=np.int64), F)
-        bodies = np.tile(fars, N)
-        every = np.ones((N * F, nz), dtype=bool)
-        Jv = self.point_jacobians(js, bodies, self.centres()[js, bodies]).reshape(N, F, 3, nz)
-        Jw = self._turns(js, bodies, every).reshape(N, F, 3, nz)
+        Jv, Jw = self._centre_jacobians()  # at the farther bodies' centres
         k = np.arange(nz)[None, :] - o  # the joint of each column (negative: the platform)
         only = (k >= combos[:, 1, None]) & (k < frames[combos[:, 0]][:, None])  # (U, nz)
-        Jv = (Jv[:, at] * only[None, :, None, :]).reshape(N * U, 3, nz)
-        Jw = (Jw[:, at] * only[None, :, None, :]).reshape(N * U, 3, nz)
+        Jv = (Jv[:, combos[:, 0]] * only[None, :, None, :]).reshape(N * U, 3, nz)
+        Jw = (Jw[:, combos[:, 0]] * only[None, :, None, :]).reshape(N * U, 3, nz)
         W = np.matmul(Gz, Gz.transpose(0, 2, 1))  # (N, nz, nz)
         gains = _spectral(Jv, W) + np.tile(geo.radii[combos[:, 0]], N) * _spectral(Jw, W)
         return gains.reshape(N, U)[:, which.reshape(-1)]
