@@ -19,10 +19,12 @@ the RK4 grid's times), with
   bounded over the interval by :meth:`Speed.rates`): ``|d'| <= v_1 + v_2``, so
   ``margin - d <= 0`` holds between two samples once it holds at both with ``L dt / 2`` more;
 * with static arm joints the robot moves rigidly with its platform, so a self pair is taken at
-  the first sample only (its distance is the same at every time).
+  the first sample only (its distance is the same at every time); a self pair's gradient is 0
+  along the columns that move both bodies as one (:meth:`Poses.shared_columns`).
 
-Pairs whose bounding spheres are farther apart than any step could close are not queried (their
-bound ``margin - (||c_1 - c_2|| - r_1 - r_2)`` stands in for the distance).
+Pairs whose bounding volumes (:mod:`endoik.geometry.gaps`) are farther apart than any step could
+close are not queried (their gap stands in for the distance; the step's reach from spectral
+norms, :meth:`Poses.speed_gains`, :meth:`Poses.pair_speed_gains`).
 """
 
 from __future__ import annotations
@@ -49,10 +51,11 @@ from endoik.constraints import (
 )
 from endoik.errors import InvalidInputError, InvalidTypeError, ModelError
 from endoik.geometry.capsules import CapsuleGeometry
+from endoik.geometry.gaps import local_boxes, own_box_gaps, sphere_gaps, world_box_gaps
 from endoik.geometry.poses import through_samples
+from endoik.geometry.queries import PairQueries
 from endoik.geometry.robot import RobotGeometry
 from endoik.geometry.scene import Scene
-from endoik.geometry.shapes import Box
 
 if TYPE_CHECKING:
     from endoik.constraints import BoundConstraints
@@ -65,12 +68,14 @@ Array = NDArray[np.float64]
 #: of curved shapes a few 1e-4 off, which the gradient feels).
 GJK_TOLERANCE = 1e-10
 
-#: Pairs within this distance of their margin (bounding spheres) are queried exactly for the
+#: Pairs within this distance of their margin (bounding volumes) are queried exactly for the
 #: reported values.
 NEAR = 0.05
 #: From this many self-pair entries on, the rows' candidates are culled by the bodies'
-#: relative speed as well (:meth:`Poses.pair_speed_gains`) before coal is queried.
+#: relative speed (:meth:`Poses.pair_speed_gains`) before coal is queried.
 RELATIVE_AT = 200
+#: How many motions' states a family keeps (the current one and a trial's).
+KEPT = 2
 
 
 def robot_geometry(model: Any) -> RobotGeometry | CapsuleGeometry:
@@ -241,13 +246,11 @@ class _Collisions(Family):
         self.world_T = [coal.Transform3s(b.pose[:3, :3].copy(), b.pose[:3, 3].copy())
                         for b in scene.bodies]
         self.wc, self.wr = scene.bounding()
-        # world boxes: their frames and half sizes, for a tighter cull than their spheres
+        # the bodies' frames and boxes, for a tighter cull than their spheres
         nb = len(scene.bodies)
-        self._box_R = np.array([b.pose[:3, :3] for b in scene.bodies]).reshape(nb, 3, 3)
-        self._box_p = np.array([b.pose[:3, 3] for b in scene.bodies]).reshape(nb, 3)
-        self._box_h = np.array([0.5 * np.array(b.size) if isinstance(b, Box) else np.zeros(3)
-                                for b in scene.bodies]).reshape(nb, 3)
-        is_box = [isinstance(b, Box) for b in scene.bodies]
+        self._world_frame = (np.array([b.pose[:3, :3] for b in scene.bodies]).reshape(nb, 3, 3),
+                             np.array([b.pose[:3, 3] for b in scene.bodies]).reshape(nb, 3))
+        self._world_box, self._own_box = local_boxes(self.world), local_boxes(self.shapes)
         rnames = geo.names
         links = [b.link for b in geo.bodies]
 
@@ -279,11 +282,8 @@ class _Collisions(Family):
                     self.pairs.append((a, b, True))
                     self.labels.append(f"Collision: {rnames[a]} - {rnames[b]} (self) >= "
                                        f"{number_text(self.margin)}")
-        # one coal distance functor per pair (it keeps the pair's solver set up)
-        self._functors = [coal.ComputeDistance(self.shapes[a], self.shapes[b] if sf else
-                                               self.world[b]) for a, b, sf in self.pairs]
-        self._boxes = np.array([k for k, (_, w, sf) in enumerate(self.pairs)
-                                if not sf and is_box[w]], dtype=np.int64)
+        self.queries = PairQueries(coal, self.shapes, self.world, self.world_T, self.pairs,
+                                   self.req)
         self.pa = np.array([p[0] for p in self.pairs], dtype=np.int64)
         self.pb = np.array([p[1] for p in self.pairs], dtype=np.int64)
         self.pself = np.array([p[2] for p in self.pairs], dtype=bool)
@@ -293,6 +293,7 @@ class _Collisions(Family):
         self.idx = np.unique(np.append(np.arange(0, Nf + 1, stride), Nf))
         self.t = np.linspace(0.0, problem.T, Nf + 1)[self.idx] if problem.n else np.zeros(1)
         self.speed = Speed(problem, self.t) if problem.n else None
+        self._kept: dict[tuple[bytes, bytes], dict[str, Any]] = {}
 
     # --- evaluation ------------------------------------------------------------------------
     def _home_distances(self) -> dict[tuple[int, int], float]:
@@ -322,35 +323,34 @@ class _Collisions(Family):
             np.array(res.normal)
 
     def _state(self, mo: Motion) -> dict[str, Any]:
-        """Poses, bounds and speeds at the collision samples, kept with the motion."""
+        """Poses, bounds and speeds at the collision samples, kept with the motion, and for
+        the last :data:`KEPT` motions with the family (the check of a trial's motion and the
+        rows at it share one: the same ``c`` and postures, their distances queried once);
+        with the sensitivities, ``Z = dz/dc`` and the gradient bounds."""
         key = ("collision", id(self))
         if key in mo.cache:
             return mo.cache[key]
-        geo = self.geo
+        at = (mo.c.tobytes(), mo.q.tobytes())
+        st = self._kept.get(at)
+        if st is None:
+            st = self._base(mo)
+            self._kept[at] = st
+            while len(self._kept) > KEPT:
+                self._kept.pop(next(iter(self._kept)))
+        if mo.S is not None and "Z" not in st:
+            self._sensitive(st, mo)
+        mo.cache[key] = st
+        return st
+
+    def _base(self, mo: Motion) -> dict[str, Any]:
+        """The part of :meth:`_state` that the postures alone give."""
         if self.problem.n:
             q = mo.q[self.idx]
         else:
             q = np.zeros((1, 0))
         N = q.shape[0]
         poses = self.bound.evaluate(q, mo.x)
-        cen = poses.centres()
-        rr = geo.radii
-        other_c = np.where(self.pself[None, :, None], cen[:, self.pr],
-                           self.wc[np.where(self.pself, 0, self.pb)][None]) if \
-            self.pairs else np.zeros((N, 0, 3))
-        other_r = np.where(self.pself, rr[self.pr],
-                           self.wr[np.where(self.pself, 0, self.pb)]) if self.pairs else \
-            np.zeros(0)
-        lb = np.linalg.norm(cen[:, self.pa] - other_c, axis=2) - rr[self.pa] - other_r \
-            if self.pairs else np.zeros((N, 0))
-        if self._boxes.size:
-            # a world box: the distance from the robot body's bounding sphere to the box itself
-            ks = self._boxes
-            w = self.pb[ks]
-            local = np.einsum("kji,nkj->nki", self._box_R[w],
-                              cen[:, self.pa[ks]] - self._box_p[w][None])
-            out = np.maximum(np.abs(local) - self._box_h[w][None], 0.0)
-            lb[:, ks] = np.maximum(lb[:, ks], np.linalg.norm(out, axis=2) - rr[self.pa[ks]])
+        lb = self._gaps(poses, poses.centres())
         P = len(self.pairs)
         st: dict[str, Any] = {"poses": poses, "lb": lb, "N": N,
                               "D": np.full((N, P), np.nan), "W1": np.zeros((N, P, 3)),
@@ -379,20 +379,41 @@ class _Collisions(Family):
             st["L"][:, self.pself] = 0.0
             if "K" in st:
                 st["K"] = (st["K"][0], st["K"][1] & ~self.pself)
-        if mo.S is not None:
-            Z = np.zeros((N, len(self.bound.zrows), self.s))
-            S = mo.S[self.idx] if self.problem.n else None
-            for r, (kind, i) in enumerate(self.bound.zrows):
-                if kind == "q" and S is not None:
-                    Z[:, r, :self.mb] = S[:, i]
-                elif kind == "x":
-                    Z[:, r, self.mb + i] = 1.0
-            st["Z"] = Z
-            gb = poses.speed_gains(Z)
-            st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pr],
-                                                 0.0) + st.get("mgb", 0.0)
-        mo.cache[key] = st
         return st
+
+    def _gaps(self, poses: Any, cen: Array) -> Array:
+        """Lower bounds (N, P) on the pairs' distances (:mod:`endoik.geometry.gaps`): the
+        larger of the bounding spheres' gap and a sphere's gap to a box: the robot body's to
+        the world body's, the smaller robot body's to the larger one's."""
+        rr, pa, pb = self.geo.radii, self.pa, self.pb
+        own, world = np.flatnonzero(self.pself), np.flatnonzero(~self.pself)
+        lb = np.zeros((cen.shape[0], len(self.pairs)))
+        a, w = pa[world], pb[world]
+        lb[:, world] = np.maximum(sphere_gaps(cen[:, a], rr[a], self.wc[w], self.wr[w]),
+                                  world_box_gaps(cen, rr, self._world_frame, self._world_box,
+                                                 (a, w)))
+        a, b = pa[own], pb[own]
+        big = rr[b] > rr[a]  # the smaller body's sphere to the larger one's box
+        lb[:, own] = np.maximum(sphere_gaps(cen[:, a], rr[a], cen[:, b], rr[b]), own_box_gaps(
+            (poses.R, poses.p), cen, rr, self._own_box, (np.where(big, a, b),
+                                                         np.where(big, b, a))))
+        return lb
+
+    def _sensitive(self, st: dict[str, Any], mo: Motion) -> None:
+        """``Z = dz/dc`` (N, nz, s) at the samples and the rows' gradient bounds ``gb``."""
+        assert mo.S is not None
+        N = st["N"]
+        Z = np.zeros((N, len(self.bound.zrows), self.s))
+        S = mo.S[self.idx] if self.problem.n else None
+        for r, (kind, i) in enumerate(self.bound.zrows):
+            if kind == "q" and S is not None:
+                Z[:, r, :self.mb] = S[:, i]
+            elif kind == "x":
+                Z[:, r, self.mb + i] = 1.0
+        st["Z"] = Z
+        gb = st["poses"].speed_gains(Z)
+        st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pr],
+                                             0.0) + st.get("mgb", 0.0)
 
     def _speeds(self, q: Array, mo: Motion, poses: Any
                 ) -> tuple[tuple[Array, NDArray[np.bool_]], Array]:
@@ -458,32 +479,8 @@ class _Collisions(Family):
         return float(st["D"][n, k]), st["W1"][n, k], st["W2"][n, k], st["NRM"][n, k]
 
     def _fill(self, st: dict[str, Any], ns: NDArray[np.int64], ks: NDArray[np.int64]) -> None:
-        """coal's distances at the entries ``(ns, ks)`` not yet computed for this motion (the
-        robot bodies' transforms set in place for each query: setting one costs a fifth of
-        making one)."""
-        D = st["D"]
-        todo = np.nonzero(np.isnan(D[ns, ks]))[0]
-        if not todo.size:
-            return
-        W1, W2, NRM = st["W1"], st["W2"], st["NRM"]
-        res, req, cds = self.res, self.req, self._functors
-        R, p = st["poses"].R, st["poses"].p
-        T1, T2 = self._coal.Transform3s(), self._coal.Transform3s()
-        world_T, pb, pself = self.world_T, self.pb.tolist(), self.pself.tolist()
-        pa = self.pa.tolist()
-        for n, k in zip(ns[todo].tolist(), ks[todo].tolist(), strict=True):
-            a, b = pa[k], pb[k]
-            T1.setTransform(R[n, a], p[n, a])
-            if pself[k]:
-                T2.setTransform(R[n, b], p[n, b])
-                other = T2
-            else:
-                other = world_T[b]
-            res.clear()
-            D[n, k] = cds[k](T1, other, req, res)
-            W1[n, k] = res.getNearestPoint1()
-            W2[n, k] = res.getNearestPoint2()
-            NRM[n, k] = res.normal
+        """coal's distances at the entries ``(ns, ks)`` not yet computed for this motion."""
+        self.queries.fill(st, ns, ks)
 
     def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
         st = self._state(mo)
@@ -496,6 +493,8 @@ class _Collisions(Family):
         self._fill(st, js, ks)
         phi = self.margin - st["D"][js, ks]
         mb = st["mb"][js, ks]
+        if "pg" in st and math.isfinite(radius):  # the self pairs' tighter reach
+            reach = np.where(self.pself[None, :], radius * st["pg"], reach)
         near = phi + mb > -reach[js, ks] - 1e-12
         js, ks, phi, mb = js[near], ks[near], phi[near], mb[near]
         if not js.size:
@@ -506,6 +505,8 @@ class _Collisions(Family):
         sel = np.nonzero(self.pself[ks])[0]
         if sel.size:
             J[sel] -= poses.point_jacobians(js[sel], self.pb[ks[sel]], w2[sel])
+            if hasattr(poses, "shared_columns"):  # they move both bodies as one: d'= 0
+                J[sel] *= ~poses.shared_columns(self.pa[ks[sel]], self.pb[ks[sel]])[:, None]
         G = through_samples(np.einsum("ci,cij->cj", nrm, J), st["Z"], js)
         if "K" in st and self.mb:
             G[:, :self.mb] += self._margin_gradient(st, js, ks, mo.lam)
@@ -517,23 +518,27 @@ class _Collisions(Family):
                   ub: Array, radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         """The entries ``at`` less the self pairs that a step of ``radius`` cannot bring
         within the margin by the bound on the two bodies' relative speed
-        (:meth:`Poses.pair_speed_gains`), where there are enough of them to pay for it."""
+        (:meth:`Poses.pair_speed_gains`, at every sample once per motion), where there are
+        enough of them to pay for it."""
         js, ks = at
         own = np.flatnonzero(self.pself[ks])
         poses = st["poses"]
         if own.size < RELATIVE_AT or not math.isfinite(radius) or \
                 not hasattr(poses, "pair_speed_gains"):
             return js, ks
+        if "pg" not in st:
+            st["pg"] = np.zeros_like(ub)
+            st["pg"][:, self.pself] = poses.pair_speed_gains(st["Z"], self.pa[self.pself],
+                                                             self.pb[self.pself])
+            st["pg"] += st.get("mgb", 0.0)
         j, k = js[own], ks[own]
-        gain = poses.pair_speed_gains(st["Z"], j, self.pa[k], self.pb[k])
         drop = np.zeros(js.size, dtype=bool)
-        drop[own] = ub[j, k] + st["mb"][j, k] <= -radius * (gain + st.get(
-            "mgb", np.zeros_like(ub))[j, k]) - 1e-12
+        drop[own] = ub[j, k] + st["mb"][j, k] <= -radius * st["pg"][j, k] - 1e-12
         return js[~drop], ks[~drop]
 
     def values(self, mo: Motion) -> tuple[Array, Array]:
         """Per pair a bound on ``max (margin - d)`` along the motion: coal's distances where
-        the bounding spheres come within :data:`NEAR` of the margin (their bound elsewhere),
+        the bounding volumes come within :data:`NEAR` of the margin (their gap elsewhere),
         raised between samples by the speeds."""
         st = self._state(mo)
         P = len(self.pairs)
@@ -545,18 +550,12 @@ class _Collisions(Family):
         phi[js, ks] = self.margin - st["D"][js, ks]
         if self.static and self.pself.any() and phi.shape[0] > 1:
             phi[1:, self.pself] = phi[0, self.pself]
-        out = np.empty(P)
-        at = np.empty(P)
-        for k in range(P):
-            col = phi[:, k]
-            if col.size > 1 and self.speed is not None:
-                L = st["L"][:, k]
-                top, when = self.speed.peak(col, -L, L)
-            else:
-                top, when = col, self.t[:col.size]
-            j = int(np.argmax(top))
-            out[k], at[k] = top[j], when[j]
-        return out, at
+        if phi.shape[0] > 1 and self.speed is not None:
+            top, when = self.speed.peak(phi, -st["L"], st["L"])
+        else:
+            top, when = phi, np.broadcast_to(self.t[:phi.shape[0], None], phi.shape)
+        j = np.argmax(top, axis=0)
+        return top[j, np.arange(P)], when[j, np.arange(P)]
 
     def pair_distances(self, q: Array, x: Array) -> tuple[Any, Array]:
         """coal's signed distance of every pair at the postures ``q`` (N, n) with the joints
@@ -578,15 +577,7 @@ class _Collisions(Family):
         """
         q = np.asarray(q, dtype=np.float64).reshape(-1, self.problem.n)
         poses = self.bound.evaluate(q, np.asarray(x, dtype=np.float64))
-        N, P = q.shape[0], len(self.pairs)
-        D = np.empty((N, P))
-        req, res = self.req, self.res
-        for n in range(N):
-            own = [self._T(poses.R[n, b], poses.p[n, b]) for b in range(len(self.geo.bodies))]
-            for k, (a, b, sf) in enumerate(self.pairs):
-                res.clear()
-                D[n, k] = self._functors[k](own[a], own[b] if sf else self.world_T[b], req, res)
-        return poses, D
+        return poses, self.queries.every(poses.R, poses.p)
 
     def closest(self, mo: Motion, k: int) -> tuple[float, float, Array, Array]:
         """Pair ``k``'s least distance over the samples: ``(d, t, w1, w2)``."""

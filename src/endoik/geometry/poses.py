@@ -45,9 +45,13 @@ class Poses:
     origins: Array
     geometry: RobotGeometry
     _revolute: NDArray[np.bool_] = field(init=False)
+    _frames: NDArray[np.int64] = field(init=False)
+    _centres: Array | None = field(init=False, default=None)
+    _jacobians: tuple[Array, Array] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         self._revolute = np.array([kd != "prismatic" for kd in self.geometry.kinds], dtype=bool)
+        self._frames = np.array([b.frame for b in self.geometry.bodies], dtype=np.int64)
 
     def point_jacobian(self, j: int, body: int, w: Array) -> tuple[Array, Array]:
         """``dp/dz`` (3, nz) of the point at world position ``w`` (3,) fixed to ``body`` at
@@ -90,62 +94,98 @@ class Poses:
             o = 3
         p = len(geo.joints)
         if p:
-            frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)[bodies]
             a = self.axes[js]  # (C, p, 3)
             r = ws[:, None, :] - self.origins[js]
-            cross = a[..., [1, 2, 0]] * r[..., [2, 0, 1]] - a[..., [2, 0, 1]] * r[..., [1, 2, 0]]
-            active = np.arange(p)[None, :] < frames[:, None]
-            cols = np.where(self._revolute[None, :, None], cross, a) * active[..., None]
-            Jv[:, :, o:] = cols.transpose(0, 2, 1)
+            active = np.arange(p)[None, :] < self._frames[bodies][:, None]
+            rev, pri = active & self._revolute[None, :], active & ~self._revolute[None, :]
+            for i, (u, v) in enumerate(((1, 2), (2, 0), (0, 1))):  # a x r, component i
+                cross = a[..., u] * r[..., v] - a[..., v] * r[..., u]
+                Jv[:, i, o:] = np.where(rev, cross, np.where(pri, a[..., i], 0.0))
         return Jv
 
     def speed_gains(self, Gz: Array) -> Array:
-        """Per sample and body, ``||J_v(c) Gz||_F + r ||J_w Gz||_F`` (N, B): a bound on the
-        speed of any point of the body per unit ``||u||``, with ``c`` and ``r`` the body's
-        bounding sphere; ``Gz`` (N, nz, m) is ``dz/dt`` per unit control. The norms are
-        taken through the Gram matrix ``Gz Gz'`` (nz, nz) of each sample."""
+        """Per sample and body, ``||J_v(c) Gz||_2 + r ||J_w Gz||_2`` (N, B), spectral norms: a
+        bound on ``||n' J_v(w) Gz||`` for any unit ``n`` and any point ``w`` of the body
+        (``J_v(w) = J_v(c) - [w - c]_x J_w``), with ``c`` and ``r`` the body's bounding
+        sphere; ``Gz`` (N, nz, m) is ``dz/dt`` per unit control. The norms are taken through
+        the Gram matrix ``Gz Gz'`` (nz, nz) of each sample."""
         N, B = self.p.shape[:2]
-        js = np.repeat(np.arange(N, dtype=np.int64), B)
-        bodies = np.tile(np.arange(B, dtype=np.int64), N)
+        nz = self.geometry.nz
         W = np.matmul(Gz, Gz.transpose(0, 2, 1))  # (N, nz, nz)
-        cols = np.ones((N * B, self.geometry.nz), dtype=bool)
-        Jv = self.point_jacobians(js, bodies, self.centres().reshape(N * B, 3))
-        Jw = self._turns(js, bodies, cols)
-        return (_frobenius(Jv, W) + self.geometry.radii[bodies] * _frobenius(Jw, W)).reshape(
+        Jv, Jw = (J.reshape(N * B, 3, nz) for J in self._centre_jacobians())
+        return (_spectral(Jv, W) + np.tile(self.geometry.radii, N) * _spectral(Jw, W)).reshape(
             N, B)
 
-    def pair_speed_gains(self, Gz: Array, js: NDArray[np.int64], first: NDArray[np.int64],
-                         second: NDArray[np.int64]) -> Array:
-        """A bound (C,) on ``||(J_v(w_1) - J_v(w_2)) Gz_j||_F`` over the points ``w_i`` of the
-        bounding spheres of two bodies ``(first, second)`` (C,) of the same robot at samples
-        ``js`` (C,): how fast the two can move relative to each other.
+    def _centre_jacobians(self) -> tuple[Array, Array]:
+        """``dp/dz`` at the bodies' sphere centres and their angular-velocity Jacobians, each
+        (N, B, 3, nz), computed once."""
+        if self._jacobians is None:
+            N, B = self.p.shape[:2]
+            nz = self.geometry.nz
+            js = np.repeat(np.arange(N, dtype=np.int64), B)
+            bodies = np.tile(np.arange(B, dtype=np.int64), N)
+            Jv = self.point_jacobians(js, bodies, self.centres().reshape(N * B, 3))
+            Jw = self._turns(js, bodies, np.ones((N * B, nz), dtype=bool))
+            self._jacobians = (Jv.reshape(N, B, 3, nz), Jw.reshape(N, B, 3, nz))
+        return self._jacobians
 
-        The platform's translation moves both alike; a rotation that moves both (the
-        heading, a joint before both frames) moves ``w_1 - w_2`` at ``|w_1 - w_2| ||Omega
-        Gz||_F``, ``Omega`` its angular columns and ``|w_1 - w_2| <= ||c_1 - c_2|| + r_1 +
-        r_2``; the joints between the two frames move only the body farther along the
-        chain, at most :meth:`speed_gains` of those joints alone."""
+    def pair_speed_gains(self, Gz: Array, first: NDArray[np.int64],
+                         second: NDArray[np.int64]) -> Array:
+        """A bound (N, C) on ``||(J_v(w_1) - J_v(w_2))_own Gz_j||_2`` over the points ``w_i``
+        of the bounding spheres of two bodies ``(first, second)`` (C,) of the same robot at
+        every sample ``j``, ``_own`` the columns of ``z`` that are not
+        :meth:`shared_columns`: how fast the two can move relative to each other other than
+        as one rigid whole.
+
+        The shared columns (the platform's, the joints before both frames) move the two
+        bodies as one rigid whole, which leaves their distance unchanged (its derivative
+        along them is 0, :meth:`shared_columns`); the joints between the two frames move only
+        the body farther along the chain, at most :meth:`speed_gains` of those joints alone
+        (spectral norms, as there). The bound depends on the pair only through that body and
+        the nearer frame, so it is evaluated once per such combination."""
         geo = self.geometry
-        nz = geo.nz
+        N, nz = Gz.shape[0], geo.nz
+        if not geo.joints or not first.size:
+            return np.zeros((N, first.size))
+        o = 3 if self.base is not None else 0
+        frames = self._frames
+        near = np.minimum(frames[first], frames[second])
+        far = np.where(frames[second] >= frames[first], second, first)
+        combos, which = np.unique(np.stack([far, near], axis=1), axis=0, return_inverse=True)
+        U = combos.shape[0]
+        Jv, Jw = self._centre_jacobians()  # at the farther bodies' centres
+        k = np.arange(nz)[None, :] - o  # the joint of each column (negative: the platform)
+        only = (k >= combos[:, 1, None]) & (k < frames[combos[:, 0]][:, None])  # (U, nz)
+        Jv = (Jv[:, combos[:, 0]] * only[None, :, None, :]).reshape(N * U, 3, nz)
+        Jw = (Jw[:, combos[:, 0]] * only[None, :, None, :]).reshape(N * U, 3, nz)
+        W = np.matmul(Gz, Gz.transpose(0, 2, 1))  # (N, nz, nz)
+        gains = _spectral(Jv, W) + np.tile(geo.radii[combos[:, 0]], N) * _spectral(Jw, W)
+        return gains.reshape(N, U)[:, which.reshape(-1)]
+
+    def shared_columns(self, first: NDArray[np.int64], second: NDArray[np.int64]
+                       ) -> NDArray[np.bool_]:
+        """The columns (C, nz) of ``z`` that move the bodies ``first`` and ``second`` (C,) as
+        one rigid whole: the platform's ``(x, y, heading)`` and the joints before both
+        bodies' frames. Their distance does not change along them: with the witness points
+        ``w_1 - w_2`` along the normal ``n``, ``n . (omega x (w_1 - w_2)) = 0`` for a common
+        rotation and ``n . (v - v) = 0`` for a common translation.
+
+        Parameters
+        ----------
+        first, second : ndarray of int, shape (C,)
+            The two bodies of each pair.
+
+        Returns
+        -------
+        ndarray of bool, shape (C, nz)
+            True where a column moves both bodies alike.
+        """
+        geo = self.geometry
         o = 3 if self.base is not None else 0
         frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)
         near = np.minimum(frames[first], frames[second])
-        far = np.where(frames[second] >= frames[first], second, first)
-        at, row = np.unique(js, return_inverse=True)  # many rows share a sample
-        W = np.matmul(Gz[at], Gz[at].transpose(0, 2, 1))[row]  # (C, nz, nz)
-        k = np.arange(nz)[None, :] - o  # the joint of each column (negative: the platform)
-        common = ((k >= 0) & (k < near[:, None])) | (k == -1)
-        only = (k >= near[:, None]) & (k < frames[far][:, None])
-        c = self.centres()
-        spread = np.linalg.norm(c[js, first] - c[js, second], axis=1) + geo.radii[first] + \
-            geo.radii[second]
-        turns = _row_frobenius(self._turns(js, first, common), W)
-        if not geo.joints:
-            return spread * turns
-        Jv = self.point_jacobians(js, far, c[js, far]) * only[:, None, :]
-        own = _row_frobenius(Jv, W) + geo.radii[far] * _row_frobenius(
-            self._turns(js, far, only), W)
-        return spread * turns + own
+        k = np.arange(geo.nz)[None, :] - o
+        return k < near[:, None]
 
     def _turns(self, js: NDArray[np.int64], bodies: NDArray[np.int64],
                cols: NDArray[np.bool_]) -> Array:
@@ -165,24 +205,51 @@ class Poses:
         return Jw * cols[:, None, :]
 
     def centres(self) -> Array:
-        """The bodies' bounding-sphere centres in the world (N, B, 3) (from the shapes')."""
-        return self.p + np.einsum("nbij,bj->nbi", self.R, self.geometry.shape_centres)
+        """The bodies' bounding-sphere centres in the world (N, B, 3) (from the shapes'),
+        computed once."""
+        if self._centres is None:
+            self._centres = self.p + np.einsum("nbij,bj->nbi", self.R,
+                                               self.geometry.shape_centres)
+        return self._centres
 
 
-def _frobenius(Jz: Array, W: Array) -> Array:
-    """``||J_c Gz||_F`` (C,) for Jacobians ``J`` (C, 3, nz) at samples grouped N to a row
-    of ``W = Gz Gz'`` (N, nz, nz), C = N K in sample order."""
+def _spectral(Jz: Array, W: Array) -> Array:
+    """``||J_c Gz||_2`` (C,) for Jacobians ``J`` (C, 3, nz) at samples grouped N to a row of
+    ``W = Gz Gz'`` (N, nz, nz), C = N K in sample order: the largest eigenvalue of ``J W J'``
+    (3, 3), its six entries taken as sums over the columns."""
     N, nz = W.shape[0], W.shape[1]
-    Jn = Jz.reshape(N, -1, nz)
-    sq = np.einsum("nri,nri->nr", np.matmul(Jn, W), Jn).reshape(N, -1, 3).sum(axis=2)
-    return np.sqrt(np.maximum(sq, 0.0)).ravel()
+    M = np.matmul(Jz.reshape(N, -1, nz), W).reshape(Jz.shape)
+    g = {(a, b): np.einsum("ci,ci->c", M[:, a], Jz[:, b]) for a, b in
+         ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))}
+    return _top(g)
 
 
-def _row_frobenius(Jz: Array, W: Array) -> Array:
-    """``||J_c Gz_c||_F`` (C,) for Jacobians ``J`` (C, 3, nz) and ``W_c = Gz_c Gz_c'``
-    (C, nz, nz)."""
-    sq = np.einsum("cdi,cdi->c", np.matmul(Jz, W), Jz)
-    return np.sqrt(np.maximum(sq, 0.0))
+#: The allowance on a largest eigenvalue for its rounding, relative to the matrix's trace.
+ROUNDING = 1e-9
+
+
+def _top(gram: dict[tuple[int, int], Array]) -> Array:
+    """The square root of the largest eigenvalue of each symmetric positive semidefinite
+    Gram matrix (C of them, given by the entries ``gram[a, b]`` (C,), ``a <= b``), raised by
+    :data:`ROUNDING` times the trace so that it bounds the norm it stands for (and at most
+    the root of the trace, the Frobenius norm, so raised).
+
+    The eigenvalue is the trigonometric solution of the characteristic cubic (Smith, 1961:
+    ``q + 2 p cos(acos(det(B) / 2) / 3)`` with ``q = tr A / 3``, ``B = (A - q I) / p``),
+    evaluated for all C at once."""
+    a00, a11, a22 = gram[0, 0], gram[1, 1], gram[2, 2]
+    a01, a02, a12 = gram[0, 1], gram[0, 2], gram[1, 2]
+    tr = np.maximum(a00 + a11 + a22, 0.0)
+    q = tr / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 +
+                                                              a12 * a12)) / 6.0)
+    det = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + \
+        a02 * (a01 * a12 - b11 * a02)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.clip(det / (2.0 * p ** 3), -1.0, 1.0)
+    lam = q + 2.0 * p * np.cos(np.arccos(np.where(p > 0, r, 1.0)) / 3.0)
+    return np.sqrt(np.minimum(np.maximum(lam, 0.0) + ROUNDING * tr, (1.0 + ROUNDING) * tr))
 
 
 def through_samples(nJ: Array, Z: Array, js: NDArray[np.int64]) -> Array:
