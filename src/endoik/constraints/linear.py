@@ -69,6 +69,9 @@ class LinearRows:
         self.at = np.zeros(K)
         self.warm_k = np.zeros(0, np.int64)
         self.warm_j = np.zeros(0, np.int64)
+        # the working set's QP rows (capacity, s), built by :meth:`_step`
+        self._rows = np.empty((CAPACITY, int(pr.s)))
+        self._rhs = np.empty(CAPACITY)
 
     def evaluate(self, c: Array, exact: bool = True,
                  floor: float = math.inf) -> tuple[Array, Array]:
@@ -115,13 +118,15 @@ class LinearRows:
     def _blocks(self) -> tuple[Any, ...]:
         """The block bounds of :func:`endoik.kernels.qp.screen`: the block maxima (filled by
         :meth:`evaluate`), the control and check grids' table deviations per block and their
-        reach (:func:`endoik.kernels.qp.reach`)."""
-        from endoik.kernels.qp import deviations, reach
+        reach (:func:`endoik.kernels.qp.reach`), and what :func:`endoik.kernels.qp.far` reads
+        of the problem alone (:func:`endoik.kernels.qp.constants`)."""
+        from endoik.kernels.qp import constants, deviations, reach
 
         Pdev, Pmid = deviations(self.pack[6], BLOCK)
         Sdev, Smid = deviations(self.pack[11], BLOCK)
         return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK, self.lazy, self.want,
-                reach(self.pack[6], Pdev, Pmid), reach(self.pack[11], Sdev, Smid))
+                reach(self.pack[6], Pdev, Pmid), reach(self.pack[11], Sdev, Smid),
+                *constants(self.pack, self.b))
 
     def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                        NDArray[np.int64],
@@ -188,9 +193,14 @@ class LinearRows:
             return QP_OK, dc0.copy(), none, none
         sense = np.zeros(CAPACITY, np.int32)
         sense[:n_warm] = 1
+        if self._rows.shape[1] != c.size:
+            self._rows = np.empty((CAPACITY, c.size))
+        A, r = self._rows, self._rhs
+        built = 0  # the working set only grows: its rows built so far are kept
         for _ in range(50):
-            A, r = working_rows(self.pack, self.b, self.G, self.Mg, wk, wj, nw, c.size)
-            code, x, mu = _qp(H, f, A, r, sense[:nw])
+            working_rows(self.pack, self.b, self.G, self.Mg, wk, wj, built, nw, A, r)
+            built = nw
+            code, x, mu = _qp(H, f, A[:nw], r[:nw], sense[:nw])
             if code != QP_OK:
                 return code, dc0, none, none
             n_new, _ = self._screened(x, 1e-9, wk, wj, nw)
@@ -206,8 +216,11 @@ class LinearRows:
     def times(self, k: NDArray[np.int64], j: NDArray[np.int64]) -> Array:
         """The time of each row (component ``k``, sample ``j``; NaN for a static joint)."""
         kind, ctime, ftime = self.pack[0], self.pack[8], self.pack[18]
-        return np.array([ctime[jj] if kind[kk] == 0 else ftime[jj] if kind[kk] == 1
-                         else np.nan for kk, jj in zip(k, j, strict=True)])
+        which = kind[k]
+        out = np.full(k.size, np.nan)
+        out[which == 0] = ctime[j[which == 0]]
+        out[which == 1] = ftime[j[which == 1]]
+        return out
 
 
 def _failed(code: int) -> int:

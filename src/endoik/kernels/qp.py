@@ -244,22 +244,15 @@ def far(c, D, b, blocks, G, Mg, top, at):
     block maxima (``Bmax`` of ``blocks``) are those bounds, their values and margins left
     unset (read nowhere: :func:`screen` stops at a block of theirs that may be violated);
     the others' values and margins by :func:`values_where` and :func:`margins_where`.
+    ``blocks`` also holds what these bounds read of the problem alone (:func:`constants`).
     Returns the largest ``g`` over every row, a lazy component's its bound (below zero)."""
     Bmax, Pdev, Pmid, Sdev, Smid, size, lazy = blocks[:7]
-    Preach, Sreach = blocks[8], blocks[9]
+    Preach, Sreach, pmax, wn = blocks[8], blocks[9], blocks[10], blocks[11]
     kind, ctrl, sign, bound, offset = D[0], D[1], D[2], D[3], D[4]
-    d2, W, Phi, dtf = D[10], D[5], D[14], D[16]
-    cdt, gain = D[9][0], D[17][0]
+    d2, W = D[10], D[5]
+    cdt, gain, dmax = D[9][0], D[17][0], blocks[12][0]
     n_k = _sizes(D)
     m = W.shape[1]
-    wn = _row_norms(W)
-    pmax = np.zeros(max(b, 1))
-    for l in range(b):
-        for q in range(Phi.shape[1]):
-            pmax[l] = max(pmax[l], abs(Phi[l, q]))
-    dmax = 0.0
-    for q in range(dtf.size):
-        dmax = max(dmax, dtf[q])
     Ub = 0.0
     for i in range(m):
         acc = 0.0
@@ -320,6 +313,22 @@ def far(c, D, b, blocks, G, Mg, top, at):
     values_where(c, D, b, G, lazy)
     margins_where(c, D, b, G, Mg, top, at, lazy)
     return max(top_g, block_max(D, G, Mg, size, Bmax, lazy))
+
+
+@njit(cache=True)
+def constants(D, b):
+    """What :func:`far` and :func:`screen` read of the packed rows alone, made once per
+    problem: per basis function the largest ``|Phi|`` over the check intervals (b,), the
+    norms of the rows of ``W`` (K,) and the largest check spacing (1,)."""
+    Phi, dtf = D[14], D[16]
+    pmax = np.zeros(max(b, 1))
+    for l in range(b):
+        for q in range(Phi.shape[1]):
+            pmax[l] = max(pmax[l], abs(Phi[l, q]))
+    dmax = 0.0
+    for q in range(dtf.size):
+        dmax = max(dmax, dtf[q])
+    return pmax, _row_norms(D[5]), np.array([dmax])
 
 
 @njit(cache=True)
@@ -572,10 +581,10 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
     ``wk.size``, -3 for a block that may hold one in a component ``lazy`` marks, whose margins
     are only bounded: those components marked in ``want``) and the number of violated rows."""
     kind, ctrl, sign, W = D[0], D[1], D[2], D[5]
-    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want, Preach, Sreach = blocks
+    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want, Preach, Sreach = blocks[:10]
+    wn = blocks[11]
     wanted = False
     n_k = _sizes(D)
-    wn = _row_norms(W)
     m = W.shape[1]
     y = np.zeros(max(b, 1))
     cap = wk.size
@@ -666,15 +675,15 @@ def _close(D, k, j_best, lo, hi, wk, wj, nw, cap, wn):
 
 
 @njit(cache=True)
-def working_rows(D, b, G, Mg, wk, wj, nw, s):
-    """The QP's rows ``A dc <= r`` of the working set (``G``, ``Mg`` the values and margins at
-    ``c``), each scaled to a unit gradient."""
-    A = np.empty((nw, s))
-    r = np.empty(nw)
+def working_rows(D, b, G, Mg, wk, wj, lo, nw, A, r):
+    """The QP's rows ``A dc <= r`` of the working set's entries ``lo`` to ``nw`` (``G``,
+    ``Mg`` the values and margins at ``c``), each scaled to a unit gradient, into rows ``lo``
+    to ``nw`` of ``A`` (capacity, s) and ``r``: a working set that only grows keeps its rows
+    built."""
+    s = A.shape[1]
     row = np.empty(s)
-    for q in range(nw):
+    for q in range(lo, nw):
         nrm = gradient(D, wk[q], wj[q], b, s, row)
         for a in range(s):
             A[q, a] = row[a] / nrm
         r[q] = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
-    return A, r

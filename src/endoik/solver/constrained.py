@@ -169,7 +169,8 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
         plain = _plain(problem, cons, settings, st, (yd, c_start, t_start, compile_s), lr)
         if plain is not None:
             return plain
-        fast = linear_run(problem, cons, settings, st, yd, c_start) if lr is not None else None
+        fast = linear_run(problem, cons, settings, st, yd, c_start, lr) if lr is not None \
+            else None
         if fast is not None:  # the compiled path: a verified converged result
             return _result(fast, settings, c_start,  # type: ignore[arg-type]
                            (time.perf_counter() - t_start, compile_s),

@@ -122,7 +122,7 @@ class LinearRun:
 
 
 def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOptions,
-               yd: Array, c0: Array) -> LinearRun | None:
+               yd: Array, c0: Array, lr: LinearRows | None = None) -> LinearRun | None:
     """The constrained solve on the compiled path, or None where it does not apply or cannot
     decide (see the module's text).
 
@@ -138,6 +138,9 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
         The iteration's numbers.
     yd, c0 : ndarray
         The target and the start.
+    lr : LinearRows, optional
+        The packed rows of ``cons`` (:func:`~endoik.constraints.linear.linear_rows`), where
+        the caller has them.
 
     Returns
     -------
@@ -146,7 +149,8 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
     """
     if not cons:
         return None
-    lr = linear_rows(problem, cons, st.factor)
+    if lr is None:
+        lr = linear_rows(problem, cons, st.factor)
     if lr is None:
         return None
     lr.warm_k, lr.warm_j = np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -161,6 +165,7 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
     while True:
         if not _iterate(run, lr, tol, t0):
             return None
+        _last_rows(run, lr)
         if not settings.verify:
             return run
         err = float(np.linalg.norm(run.y - yd_task))
@@ -196,7 +201,7 @@ def _iterate(run: LinearRun, lr: LinearRows, tol: float, t0: float) -> bool:
     start = len(run.hist)
     while True:
         e = run.y - run.yd_task
-        err = float(np.linalg.norm(e))
+        err = _norm(e)
         run.hist.append(err)
         if not (math.isfinite(err) and np.all(np.isfinite(run.J))):
             return False
@@ -228,15 +233,12 @@ def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
         code, dc, ak, aj = lr.step(H, f, dc0, run.c)
         if code != 0 or not np.all(np.isfinite(dc)):
             return False
-        pred = err - float(np.linalg.norm(e + run.J @ dc / run.hk))
-        pred_free = err - float(np.linalg.norm(e + run.J @ dc0 / run.hk))
-        blocked = pred <= 0.01 * max(pred_free, 0.0)
         ct = run.c + dc
         yt, rawt, Jt = _evaluated(pr, ct, run.yd)
         run.evals += 1
-        errt = float(np.linalg.norm(yt - run.yd_task))
+        errt = _norm(yt - run.yd_task)
         if not st.adaptive or (math.isfinite(errt) and (
-                errt < err or (blocked and (restoring or errt <= err)))):
+                errt < err or (_blocked(run, e, err, dc, dc0) and (restoring or errt <= err)))):
             break
         run.hk *= st.shrink
         if run.hk < st.h_min:
@@ -244,12 +246,33 @@ def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
     run.c, run.y, run.raw, run.J = ct, yt, rawt, Jt
     run.it += 1
     lr.warm_k, lr.warm_j = ak, aj
-    run.rows = Rows(np.zeros(ak.size), np.zeros((ak.size, ct.size)), np.zeros(ak.size), ak,
-                    lr.times(ak, aj))
-    run.last = _Last(np.arange(ak.size))
     if st.adaptive:
         run.hk = min(run.hk * st.grow, st.h_max)
     return True
+
+
+def _norm(x: Array) -> float:
+    """``np.linalg.norm`` of a vector, as it computes it (``sqrt(x . x)``)."""
+    return math.sqrt(float(x.dot(x)))
+
+
+def _blocked(run: LinearRun, e: Array, err: float, dc: Array, dc0: Array) -> bool:
+    """Whether the constraints block the step ``dc``: its predicted decrease of ``||e||``
+    (scaled back to ``h = 1``) at most 1 % of the free step's ``dc0``."""
+    pred = err - _norm(e + run.J @ dc / run.hk)
+    pred_free = err - _norm(e + run.J @ dc0 / run.hk)
+    return pred <= 0.01 * max(pred_free, 0.0)
+
+
+def _last_rows(run: LinearRun, lr: LinearRows) -> None:
+    """The rows active at the last step (``lr.warm_k``, ``lr.warm_j``) as the result reads
+    them, where a step was taken."""
+    if run.it == 0:
+        return
+    ak, aj = lr.warm_k, lr.warm_j
+    run.rows = Rows(np.zeros(ak.size), np.zeros((ak.size, run.c.size)), np.zeros(ak.size), ak,
+                    lr.times(ak, aj))
+    run.last = _Last(np.arange(ak.size))
 
 
 def _free(run: LinearRun, e: Array, h: float) -> tuple[Array, Array, Array]:
