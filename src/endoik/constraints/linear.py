@@ -179,7 +179,7 @@ class LinearRows:
                                                                         NDArray[np.int64],
                                                                         NDArray[np.int64]]:
         """:meth:`step` on the rows last evaluated."""
-        from endoik.kernels.qp import QP_FAILED, QP_OK, working_rows
+        from endoik.kernels.qp import QP_FAILED, QP_OK, ldp_factor
 
         none = np.zeros(0, np.int64)
         wk = np.empty(CAPACITY, np.int64)
@@ -195,12 +195,9 @@ class LinearRows:
         sense[:n_warm] = 1
         if self._rows.shape[1] != c.size:
             self._rows = np.empty((CAPACITY, c.size))
-        A, r = self._rows, self._rhs
-        built = 0  # the working set only grows: its rows built so far are kept
+        qp = _Working(self, H, f, *ldp_factor(H, f))
         for _ in range(50):
-            working_rows(self.pack, self.b, self.G, self.Mg, wk, wj, built, nw, A, r)
-            built = nw
-            code, x, mu = _qp(H, f, A[:nw], r[:nw], sense[:nw])
+            code, x, mu = qp.solve(wk, wj, nw, sense[:nw])
             if code != QP_OK:
                 return code, dc0, none, none
             n_new, _ = self._screened(x, 1e-9, wk, wj, nw)
@@ -221,6 +218,38 @@ class LinearRows:
         out[which == 0] = ctime[j[which == 0]]
         out[which == 1] = ftime[j[which == 1]]
         return out
+
+
+class _Working:
+    """The QPs of one step over its growing working set, their rows built once each: in the
+    least-distance form of :func:`endoik.kernels.qp.ldp_factor` where ``H`` is positive
+    definite (DAQP then solves ``min ||u||^2 / 2``, which spares it factoring ``H`` and
+    transforming every row at each QP), else as they are."""
+
+    def __init__(self, lr: LinearRows, H: Array, f: Array, ok: bool, Li: Array,
+                 v: Array) -> None:
+        self.lr, self.H, self.f, self.ok, self.Li, self.v = lr, H, f, ok, Li, v
+        self.built = 0  # the working set only grows: its rows built so far are kept
+        if ok:
+            s = f.size
+            self.eye, self.zero = np.eye(s), np.zeros(s)
+
+    def solve(self, wk: NDArray[np.int64], wj: NDArray[np.int64], nw: int,
+              sense: NDArray[np.int32]) -> tuple[int, Array, Array]:
+        """The QP over the working set's first ``nw`` rows, started from ``sense``: its code,
+        the step and the multipliers."""
+        from endoik.kernels.qp import QP_OK, ldp_rows, ldp_step, working_rows
+
+        lr = self.lr
+        A, r = lr._rows, lr._rhs
+        if self.ok:
+            ldp_rows(lr.pack, lr.b, lr.G, lr.Mg, wk, wj, self.built, nw, self.Li, self.v, A, r)
+            self.built = nw
+            code, u, mu = _qp(self.eye, self.zero, A[:nw], r[:nw], sense)
+            return code, (ldp_step(self.Li, self.v, u) if code == QP_OK else u), mu
+        working_rows(lr.pack, lr.b, lr.G, lr.Mg, wk, wj, self.built, nw, A, r)
+        self.built = nw
+        return _qp(self.H, self.f, A[:nw], r[:nw], sense)
 
 
 def _failed(code: int) -> int:

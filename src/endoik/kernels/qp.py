@@ -675,6 +675,77 @@ def _close(D, k, j_best, lo, hi, wk, wj, nw, cap, wn):
 
 
 @njit(cache=True)
+def ldp_factor(H, f):
+    """The step's QP ``min x'Hx/2 + f'x`` as a least-distance programme: with ``H = L L'``
+    (Cholesky), ``u = L' x + v`` and ``v = L^-1 f`` it is ``min ||u||^2 / 2`` s.t. ``(A L^-T)
+    u <= r + A L^-T v``, ``x = L^-T (u - v)``, the multipliers the same. Returns whether
+    ``H`` is positive definite, ``L^-1`` (s, s) and ``v``; made once per step, whose QPs share
+    ``H`` and ``f``."""
+    s = H.shape[0]
+    L = np.zeros((s, s))
+    Li = np.zeros((s, s))
+    v = np.zeros(s)
+    for j in range(s):
+        d = H[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False, Li, v
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, s):
+            acc = H[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    for c in range(s):  # L Li = I by forward substitution, column by column
+        Li[c, c] = 1.0 / L[c, c]
+        for i in range(c + 1, s):
+            acc = 0.0
+            for k in range(c, i):
+                acc += L[i, k] * Li[k, c]
+            Li[i, c] = -acc / L[i, i]
+    for i in range(s):
+        acc = 0.0
+        for k in range(i + 1):
+            acc += Li[i, k] * f[k]
+        v[i] = acc
+    return bool(np.all(np.isfinite(Li))), Li, v
+
+
+@njit(cache=True)
+def ldp_rows(D, b, G, Mg, wk, wj, lo, nw, Li, v, B, r):
+    """:func:`working_rows` of the least-distance form (:func:`ldp_factor`): rows ``lo`` to
+    ``nw`` of ``B = A L^-T`` and of ``r + B v``, from each unit row's nonzeros."""
+    s = B.shape[1]
+    row = np.empty(s)
+    for q in range(lo, nw):
+        nrm = gradient(D, wk[q], wj[q], b, s, row)
+        for a in range(s):
+            B[q, a] = 0.0
+        for k in range(s):
+            if row[k] != 0.0:
+                ak = row[k] / nrm
+                for a in range(k, s):
+                    B[q, a] += ak * Li[a, k]
+        acc = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
+        for a in range(s):
+            acc += B[q, a] * v[a]
+        r[q] = acc
+
+
+@njit(cache=True)
+def ldp_step(Li, v, u):
+    """``x = L^-T (u - v)``: the step of a least-distance solution ``u`` (:func:`ldp_factor`)."""
+    s = v.size
+    x = np.zeros(s)
+    for k in range(s):
+        d = u[k] - v[k]
+        for a in range(k + 1):
+            x[a] += Li[k, a] * d
+    return x
+
+
+@njit(cache=True)
 def working_rows(D, b, G, Mg, wk, wj, lo, nw, A, r):
     """The QP's rows ``A dc <= r`` of the working set's entries ``lo`` to ``nw`` (``G``,
     ``Mg`` the values and margins at ``c``), each scaled to a unit gradient, into rows ``lo``
