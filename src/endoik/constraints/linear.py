@@ -269,15 +269,18 @@ def _qp(H: Array, f: Array, A: Array, r: Array, sense: NDArray[np.int32]
     from endoik.kernels.qp import QP_FAILED, QP_INFEASIBLE, QP_OK
 
     lower = np.full(r.size, -1e30)
-    for start in (sense, np.zeros_like(sense)):
+    start = sense
+    for _ in range(2):
         x, _, flag, info = daqp.solve(H, f, A, r, lower, start.copy(), primal_tol=1e-12)
         if flag == 1:
             return QP_OK, np.asarray(x, dtype=np.float64), np.asarray(info["lam"])
         if flag == -1:
             return QP_INFEASIBLE, np.zeros(f.size), np.zeros(r.size)
-        if not np.any(sense):
+        if not sense.any():
             break
+        start = np.zeros_like(sense)
     return QP_FAILED, np.zeros(f.size), np.zeros(r.size)
+
 
 
 def linear_rows(problem: Any, cons: list[Any], factor: int) -> LinearRows | None:

@@ -188,7 +188,7 @@ def _evaluated(problem: Any, c: Array, yd: Array) -> tuple[Array, Array, Array]:
 
     _, raw, J = problem.engine.forward(c, True)
     task = problem.task
-    if task is None or not np.all(np.isfinite(raw)):
+    if task is None or not np.isfinite(raw).all():
         return raw, raw, J
     e = np.empty(problem.dim)
     return e, raw, task_step(task.spec, task.weights, raw, yd, J, e)
@@ -203,11 +203,11 @@ def _iterate(run: LinearRun, lr: LinearRows, tol: float, t0: float) -> bool:
         e = run.y - run.yd_task
         err = _norm(e)
         run.hist.append(err)
-        if not (math.isfinite(err) and np.all(np.isfinite(run.J))):
+        if not (math.isfinite(err) and np.isfinite(run.J).all()):
             return False
         div = divergence_bound(st.div_bound, err) if div is None else div
         top, _ = lr.evaluate(run.c, exact=False)  # an upper bound: exact where it decides
-        if err > div or not np.all(np.isfinite(top)):
+        if err > div or not np.isfinite(top).all():
             return False
         if err <= tol and float(np.max(top, initial=-math.inf)) <= st.ctol:
             run.status = Status.CONVERGED
@@ -231,7 +231,7 @@ def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
     while True:
         dc0, H, f = _free(run, e, run.hk)
         code, dc, ak, aj = lr.step(H, f, dc0, run.c)
-        if code != 0 or not np.all(np.isfinite(dc)):
+        if code != 0 or not np.isfinite(dc).all():
             return False
         ct = run.c + dc
         yt, rawt, Jt = _evaluated(pr, ct, run.yd)
