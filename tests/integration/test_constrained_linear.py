@@ -77,6 +77,57 @@ def _unicycle() -> tuple[ek.Problem, list]:
     return pr, resolve(cons, pr.model)
 
 
+def test_least_distance_form_is_the_qp_by_daqp() -> None:
+    """The step's QP in least-distance form (``H = L L'``, ``u = L' x + L^-1 f``): ``L^-1``
+    whitens ``H``, the rows are ``A L^-T`` and ``r + A L^-T v``, and DAQP's solution of
+    ``min ||u||^2 / 2`` mapped back is DAQP's solution of the QP itself, with the same
+    multipliers; an ``H`` that is not positive definite is refused."""
+    import daqp
+
+    from endoik.kernels.qp import ldp_factor, ldp_rows, ldp_step, working_rows
+
+    pr, cons = _unicycle()
+    lr = linear_rows(pr, cons, 10)
+    assert lr is not None
+    rng = np.random.default_rng(11)
+    s, solved = pr.s, 0
+    for _ in range(12):
+        c = 0.4 * rng.standard_normal(s)
+        lr.evaluate(c)
+        B0 = rng.standard_normal((s, s))
+        H = B0 @ B0.T + 0.3 * np.eye(s)
+        f = 3.0 * rng.standard_normal(s)
+        ok, Li, v = ldp_factor(H, f)
+        assert ok
+        np.testing.assert_allclose(Li @ H @ Li.T, np.eye(s), rtol=0, atol=1e-10)
+        np.testing.assert_allclose(np.linalg.solve(Li, v), f, rtol=0, atol=1e-10)
+        _, _, at = _all_rows(lr, s)
+        pick = rng.choice(len(at), size=min(40, len(at)), replace=False)
+        wk, wj = at[pick, 0].astype(np.int64), at[pick, 1].astype(np.int64)
+        n = wk.size
+        A, r = np.empty((n, s)), np.empty(n)
+        working_rows(lr.pack, lr.b, lr.G, lr.Mg, wk, wj, 0, n, A, r)
+        Bl, rl = np.empty((n, s)), np.empty(n)
+        ldp_rows(lr.pack, lr.b, lr.G, lr.Mg, wk, wj, 0, n, Li, v, Bl, rl)
+        np.testing.assert_allclose(Bl, A @ Li.T, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rl, r + Bl @ v, rtol=0, atol=1e-12)
+        lower = np.full(n, -1e30)
+        x, _, flag, info = daqp.solve(H, f, A, r, lower, np.zeros(n, np.int32),
+                                      primal_tol=1e-12)
+        u, _, flag_u, info_u = daqp.solve(np.eye(s), np.zeros(s), Bl, rl, lower,
+                                          np.zeros(n, np.int32), primal_tol=1e-12)
+        assert flag == flag_u
+        if flag != 1:
+            continue
+        np.testing.assert_allclose(ldp_step(Li, v, np.asarray(u)), x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(info_u["lam"], info["lam"], rtol=0, atol=1e-8)
+        solved += 1
+    assert solved >= 6
+    bad = np.eye(s)
+    bad[0, 0] = -1.0
+    assert not ldp_factor(bad, np.ones(s))[0]
+
+
 def test_packed_rows_equal_the_families() -> None:
     pr, cons = _unicycle()
     lr = linear_rows(pr, cons, 10)
