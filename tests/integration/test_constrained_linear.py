@@ -81,7 +81,8 @@ def test_least_distance_form_is_the_qp_by_daqp() -> None:
     """The step's QP in least-distance form (``H = L L'``, ``u = L' x + L^-1 f``): ``L^-1``
     whitens ``H``, the rows are ``A L^-T`` and ``r + A L^-T v``, and DAQP's solution of
     ``min ||u||^2 / 2`` mapped back is DAQP's solution of the QP itself, with the same
-    multipliers; an ``H`` that is not positive definite is refused."""
+    multipliers; an ``H`` that is not positive definite, or so ill conditioned that the two
+    forms' rounding would differ by more than the QP's own, is refused."""
     import daqp
 
     from endoik.kernels.qp import ldp_factor, ldp_rows, ldp_step, working_rows
@@ -126,6 +127,10 @@ def test_least_distance_form_is_the_qp_by_daqp() -> None:
     bad = np.eye(s)
     bad[0, 0] = -1.0
     assert not ldp_factor(bad, np.ones(s))[0]
+    bad[0, 0] = 1e-8  # cond(H) = 1e8: L's diagonal spread 1e-4, below LDP_SPREAD
+    assert not ldp_factor(bad, np.ones(s))[0]
+    bad[0, 0] = 1e-4
+    assert ldp_factor(bad, np.ones(s))[0]
 
 
 def test_packed_rows_equal_the_families() -> None:

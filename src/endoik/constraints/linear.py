@@ -223,8 +223,8 @@ class LinearRows:
 class _Working:
     """The QPs of one step over its growing working set, their rows built once each: in the
     least-distance form of :func:`endoik.kernels.qp.ldp_factor` where ``H`` is positive
-    definite (DAQP then solves ``min ||u||^2 / 2``, which spares it factoring ``H`` and
-    transforming every row at each QP), else as they are."""
+    definite and well conditioned (DAQP then solves ``min ||u||^2 / 2``, which spares it
+    factoring ``H`` and transforming every row at each QP), else as they are."""
 
     def __init__(self, lr: LinearRows, H: Array, f: Array, ok: bool, Li: Array,
                  v: Array) -> None:

@@ -35,6 +35,9 @@ from endoik.kernels.task_engine import task_error
 QP_OK = 0
 QP_INFEASIBLE = 1
 QP_FAILED = 2
+#: The least diagonal of the Cholesky factor of a step's ``H``, relative to its largest, for
+#: which the step's QPs are solved in least-distance form (:func:`ldp_factor`).
+LDP_SPREAD = 1e-3
 
 
 @njit(cache=True)
@@ -679,8 +682,11 @@ def ldp_factor(H, f):
     """The step's QP ``min x'Hx/2 + f'x`` as a least-distance programme: with ``H = L L'``
     (Cholesky), ``u = L' x + v`` and ``v = L^-1 f`` it is ``min ||u||^2 / 2`` s.t. ``(A L^-T)
     u <= r + A L^-T v``, ``x = L^-T (u - v)``, the multipliers the same. Returns whether
-    ``H`` is positive definite, ``L^-1`` (s, s) and ``v``; made once per step, whose QPs share
-    ``H`` and ``f``."""
+    ``H`` is positive definite and well conditioned (the diagonal of ``L`` within
+    :data:`LDP_SPREAD` of its largest: ``cond(H)`` below about ``LDP_SPREAD^-2``, so that
+    the form's rounding stays that of the QP's own; a near-singular ``H``, as the
+    pseudo-inverse's, keeps the QP as it is), ``L^-1`` (s, s) and ``v``; made once per step,
+    whose QPs share ``H`` and ``f``."""
     s = H.shape[0]
     L = np.zeros((s, s))
     Li = np.zeros((s, s))
@@ -697,6 +703,13 @@ def ldp_factor(H, f):
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
             L[i, j] = acc / L[j, j]
+    top = 0.0
+    low = math.inf
+    for j in range(s):
+        top = max(top, L[j, j])
+        low = min(low, L[j, j])
+    if s and not low >= LDP_SPREAD * top:
+        return False, Li, v
     for c in range(s):  # L Li = I by forward substitution, column by column
         Li[c, c] = 1.0 / L[c, c]
         for i in range(c + 1, s):
