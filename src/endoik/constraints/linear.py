@@ -69,6 +69,9 @@ class LinearRows:
         self.at = np.zeros(K)
         self.warm_k = np.zeros(0, np.int64)
         self.warm_j = np.zeros(0, np.int64)
+        # the working set's QP rows (capacity, s), built by :meth:`_step`
+        self._rows = np.empty((CAPACITY, int(pr.s)))
+        self._rhs = np.empty(CAPACITY)
 
     def evaluate(self, c: Array, exact: bool = True,
                  floor: float = math.inf) -> tuple[Array, Array]:
@@ -115,13 +118,15 @@ class LinearRows:
     def _blocks(self) -> tuple[Any, ...]:
         """The block bounds of :func:`endoik.kernels.qp.screen`: the block maxima (filled by
         :meth:`evaluate`), the control and check grids' table deviations per block and their
-        reach (:func:`endoik.kernels.qp.reach`)."""
-        from endoik.kernels.qp import deviations, reach
+        reach (:func:`endoik.kernels.qp.reach`), and what :func:`endoik.kernels.qp.far` reads
+        of the problem alone (:func:`endoik.kernels.qp.constants`)."""
+        from endoik.kernels.qp import constants, deviations, reach
 
         Pdev, Pmid = deviations(self.pack[6], BLOCK)
         Sdev, Smid = deviations(self.pack[11], BLOCK)
         return (self.Bmax, Pdev, Pmid, Sdev, Smid, BLOCK, self.lazy, self.want,
-                reach(self.pack[6], Pdev, Pmid), reach(self.pack[11], Sdev, Smid))
+                reach(self.pack[6], Pdev, Pmid), reach(self.pack[11], Sdev, Smid),
+                *constants(self.pack, self.b))
 
     def step(self, H: Array, f: Array, dc0: Array, c: Array) -> tuple[int, Array,
                                                                        NDArray[np.int64],
@@ -174,7 +179,7 @@ class LinearRows:
                                                                         NDArray[np.int64],
                                                                         NDArray[np.int64]]:
         """:meth:`step` on the rows last evaluated."""
-        from endoik.kernels.qp import QP_FAILED, QP_OK, working_rows
+        from endoik.kernels.qp import QP_FAILED, QP_OK, ldp_factor
 
         none = np.zeros(0, np.int64)
         wk = np.empty(CAPACITY, np.int64)
@@ -188,9 +193,11 @@ class LinearRows:
             return QP_OK, dc0.copy(), none, none
         sense = np.zeros(CAPACITY, np.int32)
         sense[:n_warm] = 1
+        if self._rows.shape[1] != c.size:
+            self._rows = np.empty((CAPACITY, c.size))
+        qp = _Working(self, H, f, *ldp_factor(H, f))
         for _ in range(50):
-            A, r = working_rows(self.pack, self.b, self.G, self.Mg, wk, wj, nw, c.size)
-            code, x, mu = _qp(H, f, A, r, sense[:nw])
+            code, x, mu = qp.solve(wk, wj, nw, sense[:nw])
             if code != QP_OK:
                 return code, dc0, none, none
             n_new, _ = self._screened(x, 1e-9, wk, wj, nw)
@@ -206,8 +213,43 @@ class LinearRows:
     def times(self, k: NDArray[np.int64], j: NDArray[np.int64]) -> Array:
         """The time of each row (component ``k``, sample ``j``; NaN for a static joint)."""
         kind, ctime, ftime = self.pack[0], self.pack[8], self.pack[18]
-        return np.array([ctime[jj] if kind[kk] == 0 else ftime[jj] if kind[kk] == 1
-                         else np.nan for kk, jj in zip(k, j, strict=True)])
+        which = kind[k]
+        out = np.full(k.size, np.nan)
+        out[which == 0] = ctime[j[which == 0]]
+        out[which == 1] = ftime[j[which == 1]]
+        return out
+
+
+class _Working:
+    """The QPs of one step over its growing working set, their rows built once each: in the
+    least-distance form of :func:`endoik.kernels.qp.ldp_factor` where ``H`` is positive
+    definite and well conditioned (DAQP then solves ``min ||u||^2 / 2``, which spares it
+    factoring ``H`` and transforming every row at each QP), else as they are."""
+
+    def __init__(self, lr: LinearRows, H: Array, f: Array, ok: bool, Li: Array,
+                 v: Array) -> None:
+        self.lr, self.H, self.f, self.ok, self.Li, self.v = lr, H, f, ok, Li, v
+        self.built = 0  # the working set only grows: its rows built so far are kept
+        if ok:
+            s = f.size
+            self.eye, self.zero = np.eye(s), np.zeros(s)
+
+    def solve(self, wk: NDArray[np.int64], wj: NDArray[np.int64], nw: int,
+              sense: NDArray[np.int32]) -> tuple[int, Array, Array]:
+        """The QP over the working set's first ``nw`` rows, started from ``sense``: its code,
+        the step and the multipliers."""
+        from endoik.kernels.qp import QP_OK, ldp_rows, ldp_step, working_rows
+
+        lr = self.lr
+        A, r = lr._rows, lr._rhs
+        if self.ok:
+            ldp_rows(lr.pack, lr.b, lr.G, lr.Mg, wk, wj, self.built, nw, self.Li, self.v, A, r)
+            self.built = nw
+            code, u, mu = _qp(self.eye, self.zero, A[:nw], r[:nw], sense)
+            return code, (ldp_step(self.Li, self.v, u) if code == QP_OK else u), mu
+        working_rows(lr.pack, lr.b, lr.G, lr.Mg, wk, wj, self.built, nw, A, r)
+        self.built = nw
+        return _qp(self.H, self.f, A[:nw], r[:nw], sense)
 
 
 def _failed(code: int) -> int:
@@ -227,15 +269,18 @@ def _qp(H: Array, f: Array, A: Array, r: Array, sense: NDArray[np.int32]
     from endoik.kernels.qp import QP_FAILED, QP_INFEASIBLE, QP_OK
 
     lower = np.full(r.size, -1e30)
-    for start in (sense, np.zeros_like(sense)):
+    start = sense
+    for _ in range(2):
         x, _, flag, info = daqp.solve(H, f, A, r, lower, start.copy(), primal_tol=1e-12)
         if flag == 1:
             return QP_OK, np.asarray(x, dtype=np.float64), np.asarray(info["lam"])
         if flag == -1:
             return QP_INFEASIBLE, np.zeros(f.size), np.zeros(r.size)
-        if not np.any(sense):
+        if not sense.any():
             break
+        start = np.zeros_like(sense)
     return QP_FAILED, np.zeros(f.size), np.zeros(r.size)
+
 
 
 def linear_rows(problem: Any, cons: list[Any], factor: int) -> LinearRows | None:

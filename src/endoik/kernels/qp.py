@@ -35,6 +35,9 @@ from endoik.kernels.task_engine import task_error
 QP_OK = 0
 QP_INFEASIBLE = 1
 QP_FAILED = 2
+#: The least diagonal of the Cholesky factor of a step's ``H``, relative to its largest, for
+#: which the step's QPs are solved in least-distance form (:func:`ldp_factor`).
+LDP_SPREAD = 1e-3
 
 
 @njit(cache=True)
@@ -244,22 +247,15 @@ def far(c, D, b, blocks, G, Mg, top, at):
     block maxima (``Bmax`` of ``blocks``) are those bounds, their values and margins left
     unset (read nowhere: :func:`screen` stops at a block of theirs that may be violated);
     the others' values and margins by :func:`values_where` and :func:`margins_where`.
+    ``blocks`` also holds what these bounds read of the problem alone (:func:`constants`).
     Returns the largest ``g`` over every row, a lazy component's its bound (below zero)."""
     Bmax, Pdev, Pmid, Sdev, Smid, size, lazy = blocks[:7]
-    Preach, Sreach = blocks[8], blocks[9]
+    Preach, Sreach, pmax, wn = blocks[8], blocks[9], blocks[10], blocks[11]
     kind, ctrl, sign, bound, offset = D[0], D[1], D[2], D[3], D[4]
-    d2, W, Phi, dtf = D[10], D[5], D[14], D[16]
-    cdt, gain = D[9][0], D[17][0]
+    d2, W = D[10], D[5]
+    cdt, gain, dmax = D[9][0], D[17][0], blocks[12][0]
     n_k = _sizes(D)
     m = W.shape[1]
-    wn = _row_norms(W)
-    pmax = np.zeros(max(b, 1))
-    for l in range(b):
-        for q in range(Phi.shape[1]):
-            pmax[l] = max(pmax[l], abs(Phi[l, q]))
-    dmax = 0.0
-    for q in range(dtf.size):
-        dmax = max(dmax, dtf[q])
     Ub = 0.0
     for i in range(m):
         acc = 0.0
@@ -320,6 +316,22 @@ def far(c, D, b, blocks, G, Mg, top, at):
     values_where(c, D, b, G, lazy)
     margins_where(c, D, b, G, Mg, top, at, lazy)
     return max(top_g, block_max(D, G, Mg, size, Bmax, lazy))
+
+
+@njit(cache=True)
+def constants(D, b):
+    """What :func:`far` and :func:`screen` read of the packed rows alone, made once per
+    problem: per basis function the largest ``|Phi|`` over the check intervals (b,), the
+    norms of the rows of ``W`` (K,) and the largest check spacing (1,)."""
+    Phi, dtf = D[14], D[16]
+    pmax = np.zeros(max(b, 1))
+    for l in range(b):
+        for q in range(Phi.shape[1]):
+            pmax[l] = max(pmax[l], abs(Phi[l, q]))
+    dmax = 0.0
+    for q in range(dtf.size):
+        dmax = max(dmax, dtf[q])
+    return pmax, _row_norms(D[5]), np.array([dmax])
 
 
 @njit(cache=True)
@@ -572,10 +584,10 @@ def screen(x, D, b, blocks, G, Mg, thr, wk, wj, nw):
     ``wk.size``, -3 for a block that may hold one in a component ``lazy`` marks, whose margins
     are only bounded: those components marked in ``want``) and the number of violated rows."""
     kind, ctrl, sign, W = D[0], D[1], D[2], D[5]
-    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want, Preach, Sreach = blocks
+    Bmax, Pdev, Pmid, Sdev, Smid, size, lazy, want, Preach, Sreach = blocks[:10]
+    wn = blocks[11]
     wanted = False
     n_k = _sizes(D)
-    wn = _row_norms(W)
     m = W.shape[1]
     y = np.zeros(max(b, 1))
     cap = wk.size
@@ -666,15 +678,96 @@ def _close(D, k, j_best, lo, hi, wk, wj, nw, cap, wn):
 
 
 @njit(cache=True)
-def working_rows(D, b, G, Mg, wk, wj, nw, s):
-    """The QP's rows ``A dc <= r`` of the working set (``G``, ``Mg`` the values and margins at
-    ``c``), each scaled to a unit gradient."""
-    A = np.empty((nw, s))
-    r = np.empty(nw)
+def ldp_factor(H, f):
+    """The step's QP ``min x'Hx/2 + f'x`` as a least-distance programme: with ``H = L L'``
+    (Cholesky), ``u = L' x + v`` and ``v = L^-1 f`` it is ``min ||u||^2 / 2`` s.t. ``(A L^-T)
+    u <= r + A L^-T v``, ``x = L^-T (u - v)``, the multipliers the same. Returns whether
+    ``H`` is positive definite and well conditioned (the diagonal of ``L`` within
+    :data:`LDP_SPREAD` of its largest: ``cond(H)`` below about ``LDP_SPREAD^-2``, so that
+    the form's rounding stays that of the QP's own; a near-singular ``H``, as the
+    pseudo-inverse's, keeps the QP as it is), ``L^-1`` (s, s) and ``v``; made once per step,
+    whose QPs share ``H`` and ``f``."""
+    s = H.shape[0]
+    L = np.zeros((s, s))
+    Li = np.zeros((s, s))
+    v = np.zeros(s)
+    for j in range(s):
+        d = H[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False, Li, v
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, s):
+            acc = H[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    top = 0.0
+    low = math.inf
+    for j in range(s):
+        top = max(top, L[j, j])
+        low = min(low, L[j, j])
+    if s and not low >= LDP_SPREAD * top:
+        return False, Li, v
+    for c in range(s):  # L Li = I by forward substitution, column by column
+        Li[c, c] = 1.0 / L[c, c]
+        for i in range(c + 1, s):
+            acc = 0.0
+            for k in range(c, i):
+                acc += L[i, k] * Li[k, c]
+            Li[i, c] = -acc / L[i, i]
+    for i in range(s):
+        acc = 0.0
+        for k in range(i + 1):
+            acc += Li[i, k] * f[k]
+        v[i] = acc
+    return bool(np.all(np.isfinite(Li))), Li, v
+
+
+@njit(cache=True)
+def ldp_rows(D, b, G, Mg, wk, wj, lo, nw, Li, v, B, r):
+    """:func:`working_rows` of the least-distance form (:func:`ldp_factor`): rows ``lo`` to
+    ``nw`` of ``B = A L^-T`` and of ``r + B v``, from each unit row's nonzeros."""
+    s = B.shape[1]
     row = np.empty(s)
-    for q in range(nw):
+    for q in range(lo, nw):
+        nrm = gradient(D, wk[q], wj[q], b, s, row)
+        for a in range(s):
+            B[q, a] = 0.0
+        for k in range(s):
+            if row[k] != 0.0:
+                ak = row[k] / nrm
+                for a in range(k, s):
+                    B[q, a] += ak * Li[a, k]
+        acc = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
+        for a in range(s):
+            acc += B[q, a] * v[a]
+        r[q] = acc
+
+
+@njit(cache=True)
+def ldp_step(Li, v, u):
+    """``x = L^-T (u - v)``: the step of a least-distance solution ``u`` (:func:`ldp_factor`)."""
+    s = v.size
+    x = np.zeros(s)
+    for k in range(s):
+        d = u[k] - v[k]
+        for a in range(k + 1):
+            x[a] += Li[k, a] * d
+    return x
+
+
+@njit(cache=True)
+def working_rows(D, b, G, Mg, wk, wj, lo, nw, A, r):
+    """The QP's rows ``A dc <= r`` of the working set's entries ``lo`` to ``nw`` (``G``,
+    ``Mg`` the values and margins at ``c``), each scaled to a unit gradient, into rows ``lo``
+    to ``nw`` of ``A`` (capacity, s) and ``r``: a working set that only grows keeps its rows
+    built."""
+    s = A.shape[1]
+    row = np.empty(s)
+    for q in range(lo, nw):
         nrm = gradient(D, wk[q], wj[q], b, s, row)
         for a in range(s):
             A[q, a] = row[a] / nrm
         r[q] = -(G[wk[q], wj[q]] + Mg[wk[q], wj[q]]) / nrm
-    return A, r
