@@ -97,6 +97,36 @@ def test_one_integrator_serves_every_model() -> None:
     assert len(integrator().dopri_motion.signatures) == 1
 
 
+def test_the_part_passed_by_address_integrates_as_the_dispatchers(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The model's three functions reach the integrator by their compiled addresses
+    (``entries``): the same motions, bit for bit, as with the dispatchers passed, which is how
+    Numba passes them otherwise; a part whose functions are not compiled once is passed as
+    it is."""
+    import endoik.kernels.verify_ode as vo
+
+    pr = ek.Problem(get("unicycle-2r"), ek.Basis.fourier(2, T=1.0), steps=20)
+    C = np.random.default_rng(9).normal(scale=0.5, size=(3, pr.s))
+    part = vo.verify_module(pr)
+    found = vo.entries(part)
+    assert [type(f).__name__ for f in found] == ["_Entry"] * 3
+    assert vo.entries(part) is found  # looked up once per part
+    by_address = integrate(pr, C, 1e-10)
+    monkeypatch.setattr(vo, "entries", lambda part: (part.dopri_stage, part.dopri_output,
+                                                     part.dopri_basis))
+    by_dispatcher = integrate(pr, C, 1e-10)
+    for name in ("q", "y", "dkdq", "phi", "carried", "steps", "code"):
+        assert np.array_equal(getattr(by_address, name), getattr(by_dispatcher, name),
+                              equal_nan=True), name
+    monkeypatch.undo()
+
+    class Uncompiled:
+        dopri_stage = dopri_output = dopri_basis = staticmethod(lambda *a: None)
+        __name__ = "uncompiled"
+
+    assert vo.entries(Uncompiled()) == (Uncompiled.dopri_stage,) * 3  # type: ignore[arg-type]
+
+
 def test_the_integrator_holds_scipys_tableau_exactly() -> None:
     """The coefficients written into the integrator's text (so that a warm process needs no
     SciPy) are SciPy's DOP853 coefficients bit for bit."""

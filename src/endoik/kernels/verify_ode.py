@@ -178,6 +178,55 @@ def _versions() -> dict[str, Any]:
             "numba": numba.__version__, "python": sys.version}
 
 
+class _Entry(numba.core.types.WrapperAddressProtocol):
+    """A compiled function of a model's part as the integrator's first-class argument, its
+    address looked up once: passed as the dispatcher, Numba looks up the compiled signature
+    and two addresses for each such argument at every call of the integrator."""
+
+    def __init__(self, dispatcher: Any) -> None:
+        (_sig, result), = dispatcher.overloads.items()
+        self._dispatcher = dispatcher  # keeps the compiled code alive
+        self._signature = dispatcher.nopython_signatures[0]
+        self._address = int(result.library.get_pointer_to_function(
+            result.fndesc.llvm_cfunc_wrapper_name))
+
+    def __wrapper_address__(self) -> int:
+        return self._address
+
+    def signature(self) -> Any:
+        return self._signature
+
+
+_ENTRY_CACHE: dict[str, tuple[Any, Any, Any]] = {}
+
+
+def entries(part: ModuleType) -> tuple[Any, Any, Any]:
+    """``dopri_stage``, ``dopri_output`` and ``dopri_basis`` of the module ``part`` (of
+    :func:`verify_module`) as the integrator's arguments: each by its compiled address where
+    it has exactly one compiled signature (the same code, called through its C wrapper),
+    else the dispatcher itself.
+
+    Parameters
+    ----------
+    part : ModuleType
+        The model's integration module.
+
+    Returns
+    -------
+    tuple
+        The three functions.
+    """
+    known = _ENTRY_CACHE.get(part.__name__)
+    if known is not None and known[0]._dispatcher is part.dopri_stage:
+        return known
+    found = tuple(_Entry(f) if len(getattr(f, "overloads", ())) == 1 else f
+                  for f in (part.dopri_stage, part.dopri_output, part.dopri_basis))
+    if all(isinstance(f, _Entry) for f in found):
+        with _LOCK:
+            _ENTRY_CACHE[part.__name__] = found  # type: ignore[assignment]
+    return found  # type: ignore[return-value]
+
+
 def verify_module(problem: Problem) -> ModuleType:
     """The integration module of ``problem``'s model and basis (generated on first use; a
     warm process finds it by its index record, without SymPy).
@@ -312,7 +361,7 @@ def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
     kernel = integrator().dopri_motion
     if getattr(kernel, "overloads", None):
         kernel = compiled(kernel)  # the one signature: no matching of the arguments' types
-    args = (part.dopri_stage, part.dopri_output, part.dopri_basis,
+    args = (*entries(part),
             np.ascontiguousarray(C, dtype=np.float64),
             np.ascontiguousarray(problem.q0, dtype=np.float64),
             np.ascontiguousarray(problem.prm, dtype=np.float64), m, b, spec,
