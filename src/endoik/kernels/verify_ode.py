@@ -327,6 +327,14 @@ class Integrated:
         return np.where((self.code == 0) & np.isfinite(b), b, np.inf)
 
 
+@functools.cache
+def _motion() -> Any:
+    """The integrator's entry point: its one compiled signature (no matching of the
+    arguments' types at each call), else the dispatcher."""
+    kernel = integrator().dopri_motion
+    return compiled(kernel) if getattr(kernel, "overloads", None) else kernel
+
+
 def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
     """Every row of ``C`` (P, s) integrated over ``[0, T]`` with the local error controlled
     to ``rtol = atol = tol`` per unit of time (see :mod:`endoik.kernels.dopri`).
@@ -358,9 +366,7 @@ def integrate(problem: Problem, C: Array, tol: float) -> Integrated:
     spec = np.array([kind, basis.order if kind != 5 else basis.size, basis.T])
     out = np.empty((C.shape[0], n + r + r * n + n + n * n + 2))
     part = verify_module(problem)
-    kernel = integrator().dopri_motion
-    if getattr(kernel, "overloads", None):
-        kernel = compiled(kernel)  # the one signature: no matching of the arguments' types
+    kernel = _motion()
     args = (*entries(part),
             np.ascontiguousarray(C, dtype=np.float64),
             np.ascontiguousarray(problem.q0, dtype=np.float64),
