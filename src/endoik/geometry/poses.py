@@ -180,11 +180,9 @@ class Poses:
         ndarray of bool, shape (C, nz)
             True where a column moves both bodies alike.
         """
-        geo = self.geometry
         o = 3 if self.base is not None else 0
-        frames = np.array([b.frame for b in geo.bodies], dtype=np.int64)
-        near = np.minimum(frames[first], frames[second])
-        k = np.arange(geo.nz)[None, :] - o
+        near = np.minimum(self._frames[first], self._frames[second])
+        k = np.arange(self.geometry.nz)[None, :] - o
         return k < near[:, None]
 
     def _turns(self, js: NDArray[np.int64], bodies: NDArray[np.int64],
