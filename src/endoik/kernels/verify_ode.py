@@ -197,14 +197,11 @@ class _Entry(numba.core.types.WrapperAddressProtocol):
         return self._signature
 
 
-_ENTRY_CACHE: dict[str, tuple[Any, Any, Any]] = {}
-
-
-def entries(part: ModuleType) -> tuple[Any, Any, Any]:
+def entries(part: ModuleType) -> tuple[Any, ...]:
     """``dopri_stage``, ``dopri_output`` and ``dopri_basis`` of the module ``part`` (of
     :func:`verify_module`) as the integrator's arguments: each by its compiled address where
     it has exactly one compiled signature (the same code, called through its C wrapper),
-    else the dispatcher itself.
+    else the dispatcher itself; kept with the module once all three have their address.
 
     Parameters
     ----------
@@ -216,15 +213,13 @@ def entries(part: ModuleType) -> tuple[Any, Any, Any]:
     tuple
         The three functions.
     """
-    known = _ENTRY_CACHE.get(part.__name__)
-    if known is not None and known[0]._dispatcher is part.dopri_stage:
-        return known
-    found = tuple(_Entry(f) if len(getattr(f, "overloads", ())) == 1 else f
-                  for f in (part.dopri_stage, part.dopri_output, part.dopri_basis))
-    if all(isinstance(f, _Entry) for f in found):
-        with _LOCK:
-            _ENTRY_CACHE[part.__name__] = found  # type: ignore[assignment]
-    return found  # type: ignore[return-value]
+    found: tuple[Any, ...] | None = getattr(part, "_entries", None)
+    if found is None:
+        found = tuple(_Entry(f) if len(getattr(f, "overloads", ())) == 1 else f
+                      for f in (part.dopri_stage, part.dopri_output, part.dopri_basis))
+        if all(isinstance(f, _Entry) for f in found):
+            part._entries = found  # type: ignore[attr-defined]
+    return found
 
 
 def verify_module(problem: Problem) -> ModuleType:
