@@ -677,7 +677,8 @@ def _close(D, k, j_best, lo, hi, wk, wj, nw, cap, wn):
     return nw
 
 
-def ldp_factor(H: np.ndarray, f: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray]:
+@njit(cache=True)
+def ldp_factor(H, f):
     """The step's QP ``min x'Hx/2 + f'x`` as a least-distance programme: with ``H = L L'``
     (Cholesky), ``u = L' x + v`` and ``v = L^-1 f`` it is ``min ||u||^2 / 2`` s.t. ``(A L^-T)
     u <= r + A L^-T v``, ``x = L^-T (u - v)``, the multipliers the same. Returns whether
@@ -685,20 +686,43 @@ def ldp_factor(H: np.ndarray, f: np.ndarray) -> tuple[bool, np.ndarray, np.ndarr
     :data:`LDP_SPREAD` of its largest: ``cond(H)`` below about ``LDP_SPREAD^-2``, so that
     the form's rounding stays that of the QP's own; a near-singular ``H``, as the
     pseudo-inverse's, keeps the QP as it is), ``L^-1`` (s, s) and ``v``; made once per step,
-    whose QPs share ``H`` and ``f`` (LAPACK's Cholesky factor and triangular solve)."""
-    from scipy.linalg import solve_triangular
-
+    whose QPs share ``H`` and ``f``."""
     s = H.shape[0]
-    none = np.zeros((s, s)), np.zeros(s)
-    try:
-        L = np.linalg.cholesky(H)
-    except np.linalg.LinAlgError:
-        return False, *none
-    d = np.diag(L)
-    if s and not (np.all(np.isfinite(L)) and d.min() >= LDP_SPREAD * d.max()):
-        return False, *none
-    Li = solve_triangular(L, np.eye(s), lower=True)
-    return bool(np.all(np.isfinite(Li))), Li, Li @ f
+    L = np.zeros((s, s))
+    Li = np.zeros((s, s))
+    v = np.zeros(s)
+    for j in range(s):
+        d = H[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False, Li, v
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, s):
+            acc = H[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    top = 0.0
+    low = math.inf
+    for j in range(s):
+        top = max(top, L[j, j])
+        low = min(low, L[j, j])
+    if s and not low >= LDP_SPREAD * top:
+        return False, Li, v
+    for c in range(s):  # L Li = I by forward substitution, column by column
+        Li[c, c] = 1.0 / L[c, c]
+        for i in range(c + 1, s):
+            acc = 0.0
+            for k in range(c, i):
+                acc += L[i, k] * Li[k, c]
+            Li[i, c] = -acc / L[i, i]
+    for i in range(s):
+        acc = 0.0
+        for k in range(i + 1):
+            acc += Li[i, k] * f[k]
+        v[i] = acc
+    return bool(np.all(np.isfinite(Li))), Li, v
 
 
 @njit(cache=True)
