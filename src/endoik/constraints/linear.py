@@ -282,7 +282,6 @@ def _qp(H: Array, f: Array, A: Array, r: Array, sense: NDArray[np.int32]
     return QP_FAILED, np.zeros(f.size), np.zeros(r.size)
 
 
-
 def linear_rows(problem: Any, cons: list[Any], factor: int) -> LinearRows | None:
     """The packed rows of ``cons`` on ``problem``, or None where one is not linear in ``c``
     (an obstacle, a bound on a posture whose rate depends on the posture); kept per problem.

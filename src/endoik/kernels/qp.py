@@ -686,7 +686,9 @@ def ldp_factor(H, f):
     :data:`LDP_SPREAD` of its largest: ``cond(H)`` below about ``LDP_SPREAD^-2``, so that
     the form's rounding stays that of the QP's own; a near-singular ``H``, as the
     pseudo-inverse's, keeps the QP as it is), ``L^-1`` (s, s) and ``v``; made once per step,
-    whose QPs share ``H`` and ``f``."""
+    whose QPs share ``H`` and ``f``. Written out in compiled code: at a step's sizes (tens
+    of unknowns) a call of LAPACK's through NumPy or SciPy costs many times the factorisation
+    in its own checks."""
     s = H.shape[0]
     L = np.zeros((s, s))
     Li = np.zeros((s, s))
