@@ -60,9 +60,9 @@ SUBSAMPLES = 8
 def derivative_bounds(basis: Any, order: int, samples: int = 20001) -> Array:
     """``max_t |phi_j^(order)(t)|`` (order 1 or 2) for each basis function.
 
-    Exact for Fourier (``(k w)^order``) and Legendre (attained at the ends: ``n(n+1)/2 (2/T)``
-    and ``n(n-1)(n+1)(n+2)/8 (2/T)^2``); for other bases the largest of ``samples`` values,
-    raised by 1 % (kept per basis).
+    Exact for Fourier and the rest-to-rest kinds (``(k w)^order``) and Legendre (attained at
+    the ends: ``n(n+1)/2 (2/T)`` and ``n(n-1)(n+1)(n+2)/8 (2/T)^2``); for other bases the
+    largest of ``samples`` values, raised by 1 % (kept per basis).
 
     Parameters
     ----------
@@ -79,12 +79,10 @@ def derivative_bounds(basis: Any, order: int, samples: int = 20001) -> Array:
         The bound per basis function.
     """
     b = basis.size
-    if basis.kind == "fourier":
-        w = 2 * math.pi / basis.T
-        out = np.zeros(b)
-        for kk in range(1, basis.order + 1):
-            out[2 * kk - 1] = out[2 * kk] = (kk * w) ** order
-        return out
+    if basis.kind in ("fourier", "rest", "rest-smooth"):  # 1, sin and cos of k w t
+        w = (math.pi if basis.kind == "rest" else 2 * math.pi) / basis.T
+        ks = [(j + 1) // 2 for j in range(b)] if basis.kind == "fourier" else range(1, b + 1)
+        return np.array([(kk * w) ** order for kk in ks], dtype=np.float64)
     if basis.kind == "legendre":
         if order == 1:
             return np.array([n * (n + 1) / 2.0 * (2.0 / basis.T) for n in range(b)])

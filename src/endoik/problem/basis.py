@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -14,6 +15,8 @@ from numpy.typing import NDArray
 from endoik import _validate as v
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
 from endoik.expressions import parse_expression
+from endoik.problem.basis_checks import check_continuous, check_no_jump, check_printable
+from endoik.problem.basis_checks import time_symbol as _time
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -36,12 +39,6 @@ MAX_SIZE = 2001
 MAX_DEGREE = 60
 
 
-@lru_cache(maxsize=1)
-def _time() -> sp.Symbol:
-    """The time symbol ``t`` (real) that every basis function is written in."""
-    return sp.Symbol("t", real=True)
-
-
 def _call(R: Callable[[float], Any], t: float) -> Any:
     """``R(t)`` of a user's metric callable; its failure is reported as a bad ``R``."""
     try:
@@ -49,91 +46,6 @@ def _call(R: Callable[[float], Any], t: float) -> Any:
     except Exception as exc:
         raise InvalidInputError("R", R, f"a callable R(t) returning an (m, m) matrix; R({t:g}) "
                                 f"raised {type(exc).__name__}: {exc}") from exc
-
-
-def _check_continuous(i: int, f: sp.Expr, T: float) -> None:
-    """Refuse a basis function with a pole or jump in ``[0, T]`` (found symbolically)."""
-    if f.is_polynomial(_time()):
-        return
-    try:
-        from sympy.calculus.util import continuous_domain
-
-        domain = continuous_domain(f, _time(), sp.Interval(0, sp.Float(T)))
-    except (NotImplementedError, ValueError, TypeError):
-        return  # SymPy cannot decide: the 65-point probe above stands
-    if domain != sp.Interval(0, sp.Float(T)) and not sp.Interval(0, sp.Float(T)).is_subset(
-            domain):
-        gaps = sp.Interval(0, sp.Float(T)) - domain
-        raise ModelError(f"functions[{i}]: {f} is not continuous on [0, {T:g}] "
-                         f"(not defined or not finite at {gaps})")
-
-
-#: SymPy's functions that are continuous wherever they are finite (a pole is found by
-#: :func:`_check_continuous`, a value that is not finite by the probe): a basis function made of
-#: these alone, and of sums, products and powers, cannot jump.
-_CONTINUOUS = ("sin", "cos", "tan", "cot", "sec", "csc", "exp", "log", "sinh", "cosh", "tanh",
-               "coth", "asin", "acos", "atan", "acot", "asinh", "acosh", "atanh", "Abs", "Min",
-               "Max", "erf", "erfc", "gamma", "LambertW")
-
-
-def _may_jump(f: sp.Expr) -> bool:
-    """Whether ``f`` holds a function that can jump where it is finite: any but those of
-    :data:`_CONTINUOUS` (Heaviside, sign, floor, ceiling, frac, Mod, a Piecewise, ``arg``,
-    ``atan2``, ``re`` and ``im`` of a complex value, ...)."""
-    names = {type(a).__name__ for a in f.atoms(sp.Function)}
-    return bool(names - set(_CONTINUOUS)) or f.has(sp.Piecewise)
-
-
-def _check_printable(i: int, f: sp.Expr) -> None:
-    """Refuse a basis function that cannot be written as the compiled code the verification
-    integrates the controls with (SymPy's Python printer, strict), or that is a distribution."""
-    from sympy.printing.pycode import pycode
-
-    if f.has(sp.DiracDelta):
-        raise ModelError(f"functions[{i}]: {f} is a distribution (DiracDelta), not a function; "
-                         "a basis function must be continuous")
-    try:
-        pycode(f, strict=True, fully_qualified_modules=True)
-    except Exception as exc:  # SymPy's printers raise several kinds for what they cannot print
-        raise ModelError(f"functions[{i}]: {f} cannot be compiled ({type(exc).__name__}: "
-                         f"{exc}); write it with elementary functions") from exc
-
-
-def _check_no_jump(i: int, f: sp.Expr, T: float, fn: Callable[[Any], Any]) -> None:
-    """Refuse a basis function that jumps in ``[0, T]`` (Heaviside, sign, floor, ceiling, a
-    step of a Piecewise, ``arg`` of a value crossing the negative reals, ...): where ``f``
-    holds a function that may jump (:func:`_may_jump`) it is sampled on 4097 points, and each
-    of the intervals with the largest changes is bisected to the spacing of floating-point
-    numbers; a change that does not shrink with the interval is a jump."""
-    if not _may_jump(f):
-        return
-
-    def at(x: Any) -> NDArray[np.float64]:
-        with np.errstate(all="ignore"):
-            return np.broadcast_to(np.asarray(fn(x), dtype=np.float64), np.shape(x))
-
-    ts = np.linspace(0.0, T, 4097)
-    vals = at(ts)
-    scale = max(float(np.max(np.abs(vals))), 1e-300)
-    diffs = np.abs(np.diff(vals))
-    for k in np.argsort(diffs)[::-1][:16]:
-        if diffs[k] <= 1e-9 * scale:
-            break
-        lo, hi = float(ts[k]), float(ts[k + 1])
-        flo, fhi = float(at(np.array([lo]))[0]), float(at(np.array([hi]))[0])
-        for _ in range(200):
-            mid = 0.5 * (lo + hi)
-            if not lo < mid < hi:
-                break
-            fm = float(at(np.array([mid]))[0])
-            if abs(fm - flo) >= abs(fhi - fm):
-                hi, fhi = mid, fm
-            else:
-                lo, flo = mid, fm
-        if abs(fhi - flo) > 1e-6 * scale:
-            raise ModelError(f"functions[{i}]: {f} jumps at t = {lo:.6g} in [0, {T:g}] (by "
-                             f"{fhi - flo:.3g}); a basis function must be continuous: use "
-                             "Basis.piecewise_constant for steps, or split the horizon there")
 
 
 def _switches(f: sp.Expr) -> list[sp.Expr]:
@@ -249,6 +161,19 @@ class Printed(Lambdified):
 MIN_T, MAX_T = 1e-100, 1e100
 
 
+def _trig(fn: Any, arg: sp.Expr) -> sp.Expr:
+    """``fn(arg)`` of ``c pi t`` as SymPy evaluates it, without its costly search for a
+    multiple of pi where it finds none: a Float ``c`` that is whole or an exact binary
+    fraction (SymPy makes it a Rational) is evaluated, any other is left as it is."""
+    c = arg.as_coeff_Mul()[0]
+    x = abs(float(c)) if c.is_Float else 0.0
+    f = x % 1.0
+    if f == 0.0 or any((x * 2.0 ** k).is_integer()  # SymPy's power of two and neighbours
+                       for k in range(max(0, -round(math.log2(f)) - 1), -round(math.log2(f)) + 2)):
+        return fn(arg)
+    return fn(arg, evaluate=False)
+
+
 def _horizon(T: float) -> float:
     """Refuse a horizon so small or so large that its frequencies or its time grid are not
     finite (``2 pi / 3e-308`` overflows)."""
@@ -361,7 +286,7 @@ class Basis:
             raise InvalidInputError("functions", functions, "at least one basis function")
         if not _smooth:
             for i, f in enumerate(funcs):
-                _check_printable(i, f)
+                check_printable(i, f)
         numeric = Lambdified(tuple(funcs))
         probe = np.linspace(0.0, T, 65)
         try:
@@ -377,8 +302,8 @@ class Basis:
                                  f"[0, {T:g}] (checked at 65 points)")
         if not _smooth:
             for i, f in enumerate(funcs):
-                _check_continuous(i, f, T)
-                _check_no_jump(i, f, T, sp.lambdify(_time(), f, modules=np))
+                check_continuous(i, f, T)
+                check_no_jump(i, f, T, sp.lambdify(_time(), f, modules=np))
         return cls("functions", T, len(funcs), tuple(funcs), 0, numeric)
 
     @classmethod
@@ -435,9 +360,9 @@ class Basis:
             raise InvalidTypeError("smooth", smooth, "True or False")
         tt = _time() / sp.Float(T)
         if smooth:
-            funcs = [1 - sp.cos(2 * kk * sp.pi * tt) for kk in range(1, order + 1)]
+            funcs = [1 - _trig(sp.cos, 2 * kk * sp.pi * tt) for kk in range(1, order + 1)]
         else:
-            funcs = [sp.sin(kk * sp.pi * tt) for kk in range(1, order + 1)]
+            funcs = [_trig(sp.sin, kk * sp.pi * tt) for kk in range(1, order + 1)]
         b = cls.from_functions(funcs, t=_time(), T=T, _smooth=True)
         return cls("rest-smooth" if smooth else "rest", T, b.size, b.functions, order,
                    b._numeric)

@@ -32,6 +32,8 @@ Array = NDArray[np.float64]
 
 #: Samples of ``[0, T]`` on which the largest ratio is bracketed before it is refined.
 SAMPLES = 4001
+#: Points across the bracket in each round of :func:`_peak`'s refinement.
+REFINE = 33
 
 
 def _limits(problem: Any, value: Any, which: str) -> Array:
@@ -62,23 +64,24 @@ def _limits(problem: Any, value: Any, which: str) -> Array:
 
 def _peak(f: Any, T: float, cols: Array) -> tuple[Array, Array]:
     """Per column of ``f(t)`` (N, m): ``max_t |f(t)|`` on ``[0, T]`` and where, bracketed on
-    :data:`SAMPLES` points and refined by SciPy's bounded scalar minimiser."""
-    from scipy.optimize import minimize_scalar
-
+    :data:`SAMPLES` points and refined for every column at once: :data:`REFINE` points across
+    the bracket about the best point so far, the bracket narrowed 16-fold a round, until its
+    half-width is below ``1e-12 max(T, 1)``."""
     ts = np.linspace(0.0, T, SAMPLES)
     vals = np.abs(f(ts))
     peak = vals.max(axis=0)
     where = ts[vals.argmax(axis=0)]
-    dt = ts[1] - ts[0]
-    for i in np.nonzero(cols)[0]:
-        t0 = float(where[i])
-        lo, hi = max(0.0, t0 - dt), min(T, t0 + dt)
-        if hi > lo:
-            res = minimize_scalar(lambda tt, i=i: -abs(float(f(np.array([tt]))[0, i])),
-                                  bounds=(lo, hi), method="bounded",
-                                  options={"xatol": 1e-12 * max(T, 1.0)})
-            if -res.fun > peak[i]:
-                peak[i], where[i] = -res.fun, res.x
+    idx = np.nonzero(cols)[0]
+    rows = np.arange(idx.size)
+    offsets = np.linspace(-1.0, 1.0, REFINE)
+    half = ts[1] - ts[0]
+    while idx.size and half > 1e-12 * max(T, 1.0):
+        tt = np.clip(where[idx, None] + half * offsets[None, :], 0.0, T)
+        v = np.abs(f(tt.ravel())).reshape(idx.size, REFINE, -1)[rows, :, idx]
+        best = v.argmax(axis=1)
+        up = v[rows, best] > peak[idx]
+        peak[idx[up]], where[idx[up]] = v[rows, best][up], tt[rows, best][up]
+        half /= 16.0
     return peak, where
 
 
