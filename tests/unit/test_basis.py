@@ -84,3 +84,68 @@ def test_bad_basis_input():
         ek.Basis.piecewise_constant(0, T=1.0)
     with pytest.raises(ek.InvalidInputError, match="functions: expected at least one"):
         ek.Basis.from_functions([], t=t, T=1.0)
+
+
+@pytest.mark.parametrize("smooth", [False, True])
+@pytest.mark.parametrize("T", [2.0, 0.37, 5.123456789])
+def test_rest_bases_derivative_bounds_are_the_maxima_of_their_derivatives(smooth, T):
+    """The closed forms (k w)^order against central differences of the basis on a fine grid:
+    never exceeded, and attained to the differences' accuracy."""
+    from endoik.constraints.speed import derivative_bounds
+
+    basis = ek.Basis.at_rest(5, T=T, smooth=smooth)
+    ts = np.linspace(0.0, T, 200_001)
+    h = ts[1] - ts[0]
+    P = basis.values(ts)
+    d1 = (P[2:] - P[:-2]) / (2 * h)
+    d2 = (P[2:] - 2 * P[1:-1] + P[:-2]) / h**2
+    for order, d in ((1, d1), (2, d2)):
+        bound = derivative_bounds(basis, order)
+        peak = np.abs(d).max(axis=0)
+        assert np.all(peak <= bound * (1 + 1e-6))
+        np.testing.assert_allclose(peak, bound, rtol=1e-4)
+
+
+def test_rest_basis_expressions_are_sympys_evaluation_of_each_function():
+    """The rest-to-rest functions built without SymPy's search for a multiple of pi are the
+    expressions SymPy's evaluation gives, for horizons whose pi coefficients SymPy recasts
+    to Rationals (whole numbers, binary fractions) and for others."""
+    t = sp.Symbol("t", real=True)
+    rng = np.random.default_rng(7)
+    horizons = [1.0, 2.0, 0.5, 0.25, 4.0, 8.0, 3.0, 1.5, 0.125, 2 / 3, 0.1,
+                *rng.uniform(0.05, 40, 60)]
+    for T in horizons:
+        for smooth in (False, True):
+            basis = ek.Basis.at_rest(6, T=float(T), smooth=smooth)
+            tt = t / sp.Float(float(T))
+            want = [1 - sp.cos(2 * k * sp.pi * tt) if smooth else sp.sin(k * sp.pi * tt)
+                    for k in range(1, 7)]
+            assert [sp.srepr(f) for f in basis.functions] == [sp.srepr(f) for f in want], T
+
+
+def test_the_timing_peaks_match_a_dense_grid_refined_by_scipy():
+    """max_t |u_i(t)| for every control at once (endoik.solver.timing._peak's refinement)
+    against a grid of 200,001 points refined control by control by SciPy's bounded minimiser."""
+    from scipy.optimize import minimize_scalar
+
+    from endoik.solver.timing import largest_ratio
+
+    rng = np.random.default_rng(3)
+    pr = ek.Problem(ek.models.get("unicycle-2r"), basis=ek.Basis.at_rest(4, T=3.0))
+    for _ in range(5):
+        c = rng.standard_normal(pr.s)
+        got = largest_ratio(pr, c, velocity=1.0)["velocity"]
+        lam = pr.split(c)[0].reshape(pr.m, pr.b).T
+        ts = np.linspace(0.0, pr.T, 200_001)
+        u = np.abs(pr.basis.values(ts) @ lam)
+        for i in range(pr.m):
+            t0 = ts[int(np.argmax(u[:, i]))]
+
+            def neg(s, i=i, lam=lam):
+                return -abs(float((pr.basis.values([s]) @ lam)[0, i]))
+
+            res = minimize_scalar(neg,
+                                  bounds=(max(0.0, t0 - 1e-4), min(pr.T, t0 + 1e-4)),
+                                  method="bounded", options={"xatol": 1e-13})
+            want = max(float(u[:, i].max()), -res.fun)
+            assert got[i] == pytest.approx(want, rel=1e-14, abs=0.0)
