@@ -185,6 +185,39 @@ def test_arm_with_limits_agrees_with_the_general_path(monkeypatch: pytest.Monkey
     assert agreed >= 10
 
 
+def test_an_undecided_compiled_run_is_continued_where_it_stopped(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Targets out of the arm's reach within its limits: the compiled path stops undecided (a
+    stall), the general path goes on from its point, and ends where the general path from the
+    start ends (the same status, one iteration apart at most, c within 1e-8)."""
+    pr = ek.Problem(planar_arm([1, 1, 1]), constraints=[ek.JointLimits(-1.2, 1.2)])
+    rng = np.random.default_rng(0)
+    c0 = np.full(3, 0.1)
+    entered: list[np.ndarray] = []
+    go_on = constrained_module.Iteration.go_on
+
+    def spy(self: object, *args: object) -> None:
+        entered.append(self.c.copy())  # type: ignore[attr-defined]
+        go_on(self, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(constrained_module.Iteration, "go_on", spy)
+    continued = 0
+    for _ in range(12):
+        a = np.cumsum(rng.uniform(-2.5, 2.5, 3))
+        yd = np.array([np.cos(a).sum(), np.sin(a).sum()])
+        before = len(entered)
+        fast, slow = _both(pr, yd, c0, monkeypatch, kappa=0.05,
+                           step=ek.AdaptiveStep(h0=1.0), max_iter=500)
+        assert fast.status == slow.status
+        if len(entered) > before:
+            continued += 1
+            assert not np.array_equal(entered[-1], c0)  # from the compiled run's point
+            assert fast.status == ek.Status.LOCAL_MINIMUM
+            assert abs(fast.iterations - slow.iterations) <= 1
+            np.testing.assert_allclose(fast.c, slow.c, rtol=0, atol=1e-8)
+    assert continued >= 6
+
+
 def planar_arm_point(rng: np.random.Generator) -> np.ndarray:
     """A point of the 3R arm's workspace reached with joints within 1.5 (some need > 1.2)."""
     x = rng.uniform(-1.5, 1.5, 3)

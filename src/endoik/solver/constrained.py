@@ -164,6 +164,7 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
     # the kernels loaded or generated outside the solve's time (also when loaded before)
     compile_s = problem._engine.take_load_s()
     t_start = time.perf_counter()
+    fast = None
     if obj is None:
         lr = linear_rows(problem, cons, st.factor) if cons else None
         plain = _plain(problem, cons, settings, st, (yd, c_start, t_start, compile_s), lr)
@@ -171,12 +172,13 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
             return plain
         fast = linear_run(problem, cons, settings, st, yd, c_start, lr) if lr is not None \
             else None
-        if fast is not None:  # the compiled path: a verified converged result
+        if fast is not None and fast.status == Status.CONVERGED:  # verified, converged
             return _result(fast, settings, c_start,  # type: ignore[arg-type]
                            (time.perf_counter() - t_start, compile_s),
                            (fast.delta, fast.refinements), None)
-        # any other stop: the iteration below decides from the same start, where the stop
-        # is settled as every other (SLSQP to the minimum, or from the same start)
+        # any other stop: the iteration below goes on from where the compiled one stopped
+        # and decides, where the stop is settled as every other (SLSQP to the minimum, or
+        # from the same start)
     if robot_default(opts):
         # the iteration on rows linearised from nonlinear constraints (a collision's distances)
         # holds only over short steps: it starts from the paper's kappa, which bounds the step
@@ -186,7 +188,11 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
         st = step_options(settings, ctol=opts.ctol, factor=opts.factor, window=opts.window,
                           stall_rtol=opts.stall_rtol)
         st = replace(st, kappa_min=ROBOT_KAPPA if st.adaptive else None)
-    run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd, c_start)
+        fast = None  # another iteration: it starts again
+    run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd,
+                    c_start if fast is None else fast.c)
+    if fast is not None:
+        run.go_on(fast.hk, fast.hist[:-1], (fast.it, fast.evals), fast.t0)
     run.iterate(st.max_iter)
     _settle(run)
     _unblocked(run, cons)

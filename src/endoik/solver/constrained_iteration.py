@@ -81,6 +81,18 @@ class Iteration:
         self.start = len(self.hist)
         self.unstick = 0
 
+    def go_on(self, hk: float, hist: list[float], counts: tuple[int, int], t0: float) -> None:
+        """Go on from where another run of this iteration stopped undecided at the current
+        ``c`` (the compiled path of :mod:`endoik.solver.constrained_linear`): its step ``hk``,
+        its errors before this point ``hist`` (the stall test reads them), its iterations and
+        evaluations ``counts`` and its start time ``t0`` (the time limit's); the divergence
+        bound is that of its first error."""
+        self.hk, self.hist = hk, list(hist)
+        self.it, self.evals = counts[0], counts[1] + self.evals
+        self.start, self.t0 = 0, t0
+        if self.hist:
+            self.div_bound = divergence_bound(self.st.div_bound, self.hist[0])
+
     def _slide(self, d: Array, err: float) -> tuple[Array, float] | None:
         """The first ``c + t d`` (``t`` from the minimiser of the linearised ``||e + t J d||``,
         halved up to 40 times) of smaller ``||e||`` that keeps every constraint."""

@@ -5,10 +5,11 @@ static joint limits, control bounds, limits of driven joints), the rows ``A c <=
 are fixed once per problem and each step of eq. (12) under them is the small dense QP of
 :mod:`endoik.kernels.qp` (its working set started from the rows active at the previous
 step). The iteration is that of :mod:`endoik.solver.constrained_iteration` (the same
-step rule, acceptance test, convergence test and verification); it returns the motion only
+step rule, acceptance test, convergence test and verification); its motion is a result only
 when it converged and was verified. A solve it cannot decide (a stall, an infeasible QP, a
 step below ``h_min``, the iteration limit, a grid to refine) is left to the general path,
-which starts again and gives the status.
+which goes on from where this one stopped (its point, step, errors and counts) and gives
+the status.
 """
 
 from __future__ import annotations
@@ -85,8 +86,9 @@ def checked(lr: LinearRows) -> Any:
 
 @dataclass
 class LinearRun:
-    """A converged, verified solve of the compiled constrained path, read as
-    :class:`~endoik.solver.constrained_iteration.Iteration` is read by the result.
+    """A solve of the compiled constrained path: converged and verified (``status``
+    CONVERGED), read as :class:`~endoik.solver.constrained_iteration.Iteration` is read by the
+    result, or stopped undecided (``status`` None), where the general path goes on from it.
 
     Parameters
     ----------
@@ -119,6 +121,7 @@ class LinearRun:
     Minv: Array = field(default_factory=lambda: np.zeros((0, 0)))
     delta: float = 0.0
     refinements: int = 0
+    t0: float = 0.0
 
 
 def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOptions,
@@ -145,7 +148,8 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
     Returns
     -------
     LinearRun or None
-        The converged and verified run.
+        The run: converged and verified, or (``status`` None) where it stopped undecided;
+        None where the path does not apply.
     """
     if not cons:
         return None
@@ -161,10 +165,11 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
     run.M = np.ascontiguousarray(problem.M, dtype=np.float64)
     run.Minv = np.ascontiguousarray(problem.Minv, dtype=np.float64)
     tol = st.tol
-    t0 = time.perf_counter()
+    run.t0 = t0 = time.perf_counter()
     while True:
         if not _iterate(run, lr, tol, t0):
-            return None
+            run.status = None  # undecided (also after a tighter tol's round)
+            return run
         _last_rows(run, lr)
         if not settings.verify:
             return run
@@ -175,10 +180,11 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
                             count_unrefinable=False)
         run.delta = verdict.delta
         run.refinements += verdict.counted
-        if verdict.done:
-            return None if verdict.coarse else run
-        if verdict.steps is not None:
-            return None  # a finer grid: the general path refines
+        if verdict.done and not verdict.coarse:
+            return run
+        if verdict.done or verdict.steps is not None:
+            run.status = None  # a finer grid (or none to be had): the general path decides
+            return run
         tol = verdict.tol
 
 
