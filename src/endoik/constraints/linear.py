@@ -111,6 +111,36 @@ class LinearRows:
         values(c, self.pack, self.b, self.G)
         return float(sampled_max(self.pack, self.G))
 
+    def largest_rows(self, c: Array) -> tuple[Array, Array]:
+        """Per component its largest row value at the samples at ``c`` (no margin) and that
+        row's gradient, as :func:`endoik.solver.stationary.settle` reads the constraints.
+
+        Parameters
+        ----------
+        c : ndarray, shape (s,)
+            The configuration.
+
+        Returns
+        -------
+        g : ndarray, shape (K,)
+            The values.
+        G : ndarray, shape (K, s)
+            Their gradients.
+        """
+        from endoik.kernels.qp import gradient, values
+
+        self._at = None  # the rows kept are overwritten
+        values(c, self.pack, self.b, self.G)
+        kind = self.pack[0]
+        n = np.where(kind == 0, self.pack[6].shape[1], np.where(kind == 1,
+                                                                 self.pack[11].shape[1], 1))
+        g, G = np.empty(kind.size), np.zeros((kind.size, c.size))
+        for k in range(kind.size):
+            j = int(np.argmax(self.G[k, :n[k]]))
+            g[k] = self.G[k, j]
+            gradient(self.pack, k, j, self.b, c.size, G[k])
+        return g, G
+
     def max_value(self) -> float:
         """The largest row value at the last :meth:`evaluate` (no margin)."""
         return self.top_g

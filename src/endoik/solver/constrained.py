@@ -164,7 +164,7 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
     # the kernels loaded or generated outside the solve's time (also when loaded before)
     compile_s = problem._engine.take_load_s()
     t_start = time.perf_counter()
-    fast = None
+    fast, lr = None, None
     if obj is None:
         lr = linear_rows(problem, cons, st.factor) if cons else None
         plain = _plain(problem, cons, settings, st, (yd, c_start, t_start, compile_s), lr)
@@ -194,9 +194,9 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
     if fast is not None:
         run.go_on(fast.hk, fast.hist[:-1], (fast.it, fast.evals), fast.t0)
     run.iterate(st.max_iter)
-    _settle(run)
+    _settle(run, lr)
     _unblocked(run, cons)
-    _from_start(run, c_start)
+    _from_start(run, c_start, lr)
     delta, refinements = _verified(run, problem, cons, settings)
     return _result(run, settings, c_start, (time.perf_counter() - t_start, compile_s),
                    (delta, refinements), objective)
@@ -211,6 +211,26 @@ SETTLE_RADIUS = 0.1
 #: KKT point already: the polish only looks for a lower one nearby); a step that fell below
 #: ``h_min`` short of a KKT point gets SLSQP's default budget.
 POLISH_ITER = 25
+
+
+def _settle_rows(run: Iteration, lr: LinearRows | None) -> Any:
+    """The rows SLSQP reads (see :func:`_component_rows`): where the constraints are linear
+    in ``c`` and the run is on their grid, each component's largest row at the samples and
+    its gradient from the compiled rows (:meth:`LinearRows.largest_rows`, every component
+    exact), computed once per point; else :func:`_component_rows` of the run's bound list."""
+    bc = run.bc
+    if lr is None or run.problem is not lr.bc.problem or bc.factor != lr.bc.factor or \
+            bc.labels != lr.bc.labels:
+        return _component_rows(bc)
+    last: list[Any] = [None, None]
+
+    def rows(x: Array) -> tuple[Array, Array]:
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if last[0] != (key := x.tobytes()):
+            last[:] = [key, lr.largest_rows(x)]
+        return last[1]
+
+    return rows
 
 
 def _component_rows(bc: Any) -> Any:
@@ -238,7 +258,7 @@ def _component_rows(bc: Any) -> Any:
     return rows
 
 
-def _from_start(run: Iteration, c_start: Array) -> None:
+def _from_start(run: Iteration, c_start: Array, lr: LinearRows | None = None) -> None:
     """``stalled`` speaks of the path the iteration took from this start: where SciPy's SLSQP
     from the same start under the constraints (:func:`endoik.solver.stationary.settle`)
     reaches ``tol`` with every constraint holding along the motion, the iteration goes on
@@ -248,7 +268,7 @@ def _from_start(run: Iteration, c_start: Array) -> None:
     bc, st = run.bc, run.st
     if run.status != Status.STALLED or not len(bc):
         return
-    found = settle(run.problem, c_start, run.yd, _component_rows(bc))
+    found = settle(run.problem, c_start, run.yd, _settle_rows(run, lr))
     if found is None or not found[1] <= st.tol or np.any(bc.check(found[0])[0] > st.ctol):
         return
     it = run.it
@@ -258,7 +278,7 @@ def _from_start(run: Iteration, c_start: Array) -> None:
     run.iterate(st.max_iter)
 
 
-def _settle(run: Iteration) -> None:
+def _settle(run: Iteration, lr: LinearRows | None = None) -> None:
     """A step that fell below ``h_min`` short of a KKT point (no slide along the bounds
     helped, as a near-singular inverse beside a bound can make it), or a local minimum by the
     iteration's own test (polished to the minimum where SLSQP goes lower, else kept as it is):
@@ -275,7 +295,7 @@ def _settle(run: Iteration) -> None:
             not np.all(np.isfinite(run.c)):
         return
 
-    found = settle(run.problem, run.c, run.yd, _component_rows(bc),
+    found = settle(run.problem, run.c, run.yd, _settle_rows(run, lr),
                    max_iter=POLISH_ITER if run.status == Status.LOCAL_MINIMUM else 100)
     if found is None or np.any(bc.check(found[0])[0] > st.ctol):
         return
