@@ -24,7 +24,7 @@ from endoik.io import warm
 from endoik.io.config import build_problem, make_basis, parse_number
 from endoik.io.warm import RecordedModel
 from endoik.kernels import codegen
-from endoik.problem.basis import Printed
+from endoik.problem.basis_record import Printed
 
 pytestmark = pytest.mark.usefixtures("generic_kernels")  # the cases vary the basis
 
@@ -127,7 +127,7 @@ def test_a_record_serves_only_its_own_key(monkeypatch: pytest.MonkeyPatch) -> No
     _recalled(opts)
     assert warm.recall({**opts, "steps": 71}, lambda: None) is None
     assert warm.recall({**opts, "T": 6}, lambda: None) is None
-    monkeypatch.setattr(warm, "_sources", lambda: "0" * 64)  # endoik's files changed
+    monkeypatch.setattr(warm, "package_digest", lambda: "0" * 64)  # endoik's files changed
     assert warm.recall(opts, lambda: None) is None
 
 

@@ -12,7 +12,7 @@ options, the text of every file of this package, the model file's bytes (for the
 robots, their URDF file's), and the versions of Python, NumPy, SymPy and Numba.
 :func:`recall` builds the same :class:`~endoik.Problem` from such a record: its model is a
 :class:`RecordedModel`, whose expressions are built the usual way on first use; its basis
-evaluates the very function SymPy printed (:class:`endoik.problem.basis.Printed`).
+evaluates the very function SymPy printed (:class:`endoik.problem.basis_record.Printed`).
 
 A record is written only when the problem rebuilt from it equals the problem built the usual
 way, bit for bit: the basis tables, the metric, the parameters, the start, the grid and the
@@ -38,7 +38,9 @@ import numpy as np
 
 from endoik.errors import ModelError
 from endoik.kernels import codegen
-from endoik.problem.basis import Basis, Lambdified, Printed
+from endoik.kernels.cache import package_digest
+from endoik.problem.basis import Basis, Lambdified
+from endoik.problem.basis_record import Printed
 from endoik.problem.model import Model
 
 __all__ = ["RecordedModel", "recall", "remember"]
@@ -153,19 +155,6 @@ def _unpickled(model: Model) -> Model:
     return model
 
 
-@functools.cache
-def _sources() -> str:
-    """SHA-256 of the name and text of every file of this package (not its caches)."""
-    root = Path(__file__).parent.parent
-    h = hashlib.sha256()
-    for path in sorted(root.rglob("*")):
-        if "__pycache__" in path.parts or not path.is_file():
-            continue
-        data = path.read_bytes()
-        h.update(f"{path.relative_to(root).as_posix()}:{len(data)}:".encode() + data)
-    return h.hexdigest()
-
-
 def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any] | None:
     """Everything a recorded problem depends on, or None when it cannot be recorded (a model
     built by a Python file, constraints, options that are not plain JSON). A TOML model file
@@ -198,7 +187,7 @@ def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any]
             return None
     from importlib.metadata import version
 
-    return {"options": json.loads(text), "sources": _sources(), "files": files,
+    return {"options": json.loads(text), "sources": package_digest(), "files": files,
             "specialise": os.environ.get("ENDOIK_SPECIALISE", "0") != "0",
             "versions": {"python": sys.version, "numpy": np.__version__,
                          "numba": version("numba"), "sympy": codegen.sympy_version()}}
@@ -221,7 +210,7 @@ def _describe(problem: Any) -> dict[str, Any] | None:
                      "order": basis.order, "texts": list(basis.function_texts),
                      "source": None}
         if basis.kind != "piecewise":
-            if type(basis._numeric) is not Lambdified:
+            if type(basis._numeric) not in (Lambdified, Printed):
                 return None
             rec_basis["source"] = basis._numeric.source
     return {"model": {"name": model.name, "description": model.description,

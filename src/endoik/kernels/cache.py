@@ -30,6 +30,7 @@
 from __future__ import annotations
 
 import atexit
+import functools
 import hashlib
 import hmac
 import json
@@ -47,8 +48,8 @@ from endoik._io import read_regular, write_atomic
 from endoik.errors import KernelCacheWarning
 
 __all__ = ["CACHE_FILE_LIMIT", "NUMBA_FOLDER", "UnusableError", "cache_dir", "fallback_folder",
-           "folder_state", "key_file", "private", "read_record", "record_stem", "signed",
-           "verified", "warn_once", "write_private", "write_record", "write_text"]
+           "folder_state", "key_file", "package_digest", "private", "read_record", "record_stem",
+           "signed", "verified", "warn_once", "write_private", "write_record", "write_text"]
 
 #: Most bytes of one file read from the kernel cache (a kernel module, a signed record, a
 #: Numba index or data file); larger files, and files that are not regular, count as absent.
@@ -329,6 +330,26 @@ def fallback_folder() -> Path | None:
 
 
 # --- signed records and the index of entries ---------------------------------------------------
+@functools.cache
+def package_digest() -> str:
+    """SHA-256 of the name and text of every file of this package (not its byte-code caches):
+    part of the key of a record whose content this package's code computed.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+    """
+    root = Path(__file__).parent.parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if "__pycache__" in path.parts or not path.is_file():
+            continue
+        data = path.read_bytes()
+        h.update(f"{path.relative_to(root).as_posix()}:{len(data)}:".encode() + data)
+    return h.hexdigest()
+
+
 def record_stem(kind: str, key: Any) -> str:
     """The name of the record of ``kind`` for ``key``, for :func:`read_record` and
     :func:`write_record`.

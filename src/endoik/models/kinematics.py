@@ -104,12 +104,22 @@ class ChainKinematics:
     def __init__(self, chain: Chain, platform: Model | None, mount: NDArray[np.float64],
                  task: Task, arm: str, joints: list[sp.Symbol]) -> None:
         self.chain = chain
-        self.platform = platform
+        self._platform = platform
         self.mount = np.array(mount, dtype=np.float64)
         self.task = task
         self.arm = arm
-        self.joints = list(joints)
+        self._joints = list(joints)
         self.selection = end_selection(task)
+
+    @property
+    def platform(self) -> Model | None:
+        """The platform's model, or None for a stationary arm."""
+        return self._platform
+
+    @property
+    def joints(self) -> list[sp.Symbol]:
+        """The joints' symbols."""
+        return self._joints
 
     @property
     def r(self) -> int:
@@ -178,7 +188,7 @@ class ChainKinematics:
         -------
         list of str
         """
-        names = ["platform"] if self.platform is not None else []
+        names = ["platform"] if self.n0 else []
         names.append("mount")
         names += [j.link or j.name for j in self.chain.joints]
         names.append(self.chain.tip)
@@ -200,13 +210,13 @@ class ChainKinematics:
         ndarray
             One row per name of :meth:`point_names`.
         """
-        px, py, th = (float(v) for v in pose) if self.platform is not None else (0., 0., 0.)
+        px, py, th = (float(v) for v in pose) if self.n0 else (0., 0., 0.)
         c, s = np.cos(th), np.sin(th)
         P = np.array([[c, -s, 0.0, px], [s, c, 0.0, py], [0.0, 0.0, 1.0, 0.0],
                       [0.0, 0.0, 0.0, 1.0]])
         B = P @ self.mount
         pts: dict[str, NDArray[np.float64]] = {}
-        if self.platform is not None:
+        if self.n0:
             pts["platform"] = P[:3, 3].copy()
         pts["mount"] = B[:3, 3].copy()
         T = B @ self.chain.constants[0]

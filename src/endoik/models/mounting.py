@@ -16,6 +16,8 @@ the problem's ``q0`` (see :func:`start_posture`).
 
 from __future__ import annotations
 
+import functools
+import json
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -24,9 +26,11 @@ from numpy.typing import NDArray
 
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
 from endoik.models.kinematics import ChainKinematics
+from endoik.models.recorded import RecordedKinematics, RecordedMount, same_model
 from endoik.models.spatial import Chain, rpy_matrix, sym_matrix, transform
-from endoik.problem.model import Model
-from endoik.problem.robot import Robot, home
+from endoik.problem.model import Model, SymbolNames
+from endoik.problem.platform import Platform
+from endoik.problem.robot import Robot, driven_joints, home
 from endoik.problem.tasks import Task, validate_pose
 
 if TYPE_CHECKING:
@@ -183,9 +187,26 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
         raise ChoiceError("arm", arm, ARMS)
     if kinematics not in KINEMATICS:
         raise ChoiceError("kinematics", kinematics, KINEMATICS)
-    plat = _platform(platform)
     M = mount_transform(mount)
     tk = _task(task)
+    args = (chain, platform, M, tk, arm, name, description, platform_velocity)
+    key = _record_key(platform, arm, len(chain.joints), tk, name) \
+        if kinematics == "chain" else None
+    if key is not None:
+        found = _recalled(key, *args)
+        if found is not None:
+            return found
+    model, plat = _mounted(*args, kinematics)
+    if key is not None:
+        _remember(key, model, plat, *args)
+    return model
+
+
+def _mounted(chain: Chain, platform: Any, M: Any, tk: Task, arm: str, name: str,
+             description: str, platform_velocity: Any, kinematics: str
+             ) -> tuple[Model, Model | None]:
+    """The model of :func:`mount_chain` built from SymPy expressions, and its platform."""
+    plat = _platform(platform)
     xs, taken = _joint_symbols(chain, plat)
     names = [str(s) for s in xs]
     kin = ChainKinematics(chain, plat, M, tk, arm, xs) if kinematics == "chain" else None
@@ -198,32 +219,157 @@ def mount_chain(chain: Chain, *, platform: Any = "unicycle", mount: Any = None,
               if j.limits is not None}
     q, u, G, x = _system(chain, plat, arm, xs, taken)
     kind = f"on {plat.name}" if plat else "stationary"
-    return Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
-                 name=f"{name}-{arm}" if arm == "driven" else name,
-                 description=f"{description} ({kind}, {arm} arm, task {tk.name})",
-                 points=pts, limits=limits, task=tk,
-                 platform=plat.platform if plat else None, units=_units(chain, plat, arm),
-                 robot=_robot(chain, plat, platform, platform_velocity, arm, u),
-                 kinematics=kin)
+    model = Model(q=q, u=u, x=x, G=G, k=k, params=dict(plat.params) if plat else {},
+                  name=f"{name}-{arm}" if arm == "driven" else name,
+                  description=f"{description} ({kind}, {arm} arm, task {tk.name})",
+                  points=pts, limits=limits, task=tk,
+                  platform=plat.platform if plat else None,
+                  units=_units(chain, dict(plat.units) if plat else {}, arm),
+                  robot=_robot(chain, [str(c) for c in plat.u] if plat else None, platform,
+                               platform_velocity, arm, [str(c) for c in u]),
+                  kinematics=kin)
+    return model, plat
+
+
+# --- a chain on a catalogue platform, recalled from the kernel cache ---------------------------
+#: Version of the record's layout; part of its key.
+_RECORD_FORMAT = 1
+
+
+def _record_key(platform: Any, arm: str, joints: int, tk: Task, name: Any
+                ) -> dict[str, Any] | None:
+    """Everything the record of a chain's model on ``platform`` depends on besides the
+    chain's numbers (the platform, the arm's mode, the number of joints, the task, this
+    package's files and the versions of Python, NumPy and SymPy), or None when such a model
+    is built the usual way only (a platform model of one's own, a name that is refused)."""
+    if not (platform is None or (isinstance(platform, str) and platform in SPATIAL_PLATFORMS)) \
+            or not isinstance(name, str) or not name:
+        return None
+    import sys
+
+    from endoik.kernels.cache import package_digest
+    from endoik.kernels.codegen import sympy_version
+
+    return {"format": _RECORD_FORMAT, "platform": platform, "arm": arm, "joints": joints,
+            "task": tk.describe(), "sources": package_digest(),
+            "versions": {"python": sys.version, "numpy": np.__version__,
+                         "sympy": sympy_version()}}
+
+
+def _part(model: Model, plat: Model | None) -> dict[str, Any]:
+    """What a record holds of the platform's part of ``model`` (computed by the usual build)."""
+    n_par = len(plat.params) if plat else 0
+    descriptor = model.platform
+    return {"name": plat.name if plat else None,
+            "q": [str(s) for s in plat.q] if plat else [],
+            "u": [str(s) for s in plat.u] if plat else [],
+            "units": dict(plat.units) if plat else {},
+            "descriptor": None if descriptor is None else [descriptor.kind,
+                                                          list(descriptor.pose)],
+            "values": model.param_values[:n_par].tolist(),
+            "named": [[k, v] for k, v in model.named_params.items()],
+            "digest": model.structure_digest}
+
+
+def _from_part(part: Any, chain: Chain, platform: Any, M: Any, tk: Task, arm: str,
+               name: str, description: str, platform_velocity: Any) -> Model | None:
+    """The model of a record's platform part and ``chain`` (a
+    :class:`~endoik.models.recorded.RecordedMount`), or None when the part is not well formed;
+    refused input raises as the usual build raises it."""
+    try:
+        q, u = [str(s) for s in part["q"]], [str(s) for s in part["u"]]
+        units = {str(k): str(v) for k, v in dict(part["units"]).items()}
+        named = {str(k): float(v) for k, v in part["named"]}
+        values = np.array([float(v) for v in part["values"]], dtype=np.float64)
+        descriptor = part["descriptor"]
+        plat_desc = None if descriptor is None else Platform(str(descriptor[0]), (
+            str(descriptor[1][0]), str(descriptor[1][1]), str(descriptor[1][2])))
+        digest, plat_name = str(part["digest"]), part["name"]
+    except (KeyError, TypeError, ValueError, IndexError):
+        return None
+    if (plat_name is None) != (platform is None) or len(values) != len(named):
+        return None
+    taken = {*q, *u, *named}
+    joints = _joint_names(chain, taken, str(plat_name or ""))
+    rates = _rate_names(chain, joints, taken) if arm == "driven" else []
+    names = SymbolNames(tuple(q + (joints if arm == "driven" else [])), tuple(u + rates),
+                        () if arm == "driven" else tuple(joints))
+    limits = {nm: (float(j.limits[0]), float(j.limits[1]))
+              for nm, j in zip(joints, chain.joints, strict=True) if j.limits is not None}
+    kind = f"on {plat_name}" if plat_name is not None else "stationary"
+    build = functools.cache(lambda: _mounted(chain, platform, M, tk, arm, name, description,
+                                             platform_velocity, "chain")[0])
+    fields = {"name": f"{name}-{arm}" if arm == "driven" else name,
+              "description": f"{description} ({kind}, {arm} arm, task {tk.name})",
+              "task": tk, "limits": limits, "units": _units(chain, units, arm),
+              "platform": plat_desc,
+              "robot": _robot(chain, u if plat_name is not None else None, platform,
+                              platform_velocity, arm, list(names.u)),
+              "kinematics": RecordedKinematics(chain, M, tk, arm, len(q), build),
+              "structure_digest": digest, "names": names}
+    return RecordedMount(fields, values, named, build)
+
+
+def _recalled(key: dict[str, Any], *args: Any) -> Model | None:
+    """The model of ``args`` (those of :func:`_mounted`) from its record, or None."""
+    from endoik.kernels.cache import read_record, record_stem
+
+    data = read_record(record_stem("mount", key))
+    if not isinstance(data, dict) or data.get("key") != key:
+        return None
+    return _from_part(data.get("part"), *args)
+
+
+def _remember(key: dict[str, Any], model: Model, plat: Model | None, *args: Any) -> bool:
+    """Record the platform's part of ``model``, built the usual way from ``args``, when the
+    model rebuilt from the record (read back as JSON) is the same
+    (:func:`~endoik.models.recorded.same_model`): True when written."""
+    from endoik.kernels.cache import record_stem, write_record
+
+    try:
+        data = json.loads(json.dumps({"key": key, "part": _part(model, plat)},
+                                     allow_nan=False))
+    except (TypeError, ValueError):
+        return False
+    again = _from_part(data["part"], *args)
+    if again is None or not same_model(again, model):
+        return False
+    return write_record(record_stem("mount", key), data)
 
 
 def _joint_symbols(chain: Chain, plat: Model | None) -> tuple[list[sp.Symbol], set[str]]:
     """The joints' symbols, checked to be distinct and not the platform's, and the names the
     platform takes."""
     taken = {str(s) for s in ((*plat.q, *plat.u, *plat.params) if plat else ())}
+    names = _joint_names(chain, taken, plat.name if plat else "")
+    return [sp.Symbol(nm, real=True) for nm in names], taken
+
+
+def _joint_names(chain: Chain, taken: set[str], plat_name: str) -> list[str]:
+    """The joints' names, checked to be distinct and not among the platform's ``taken``."""
     names = [j.name for j in chain.joints]
     if len(set(names)) != len(names):
         raise ModelError(f"{chain.source}: joint names repeat in the chain {names}")
     clash = sorted(set(names) & taken)
     if clash:
         raise ModelError(f"{chain.source}: joint names {clash} are symbols of the platform "
-                         f"{plat.name if plat else ''!r}")
-    return [sp.Symbol(nm, real=True) for nm in names], taken
+                         f"{plat_name!r}")
+    return names
 
 
-def _units(chain: Chain, plat: Model | None, arm: str) -> dict[str, str]:
+def _rate_names(chain: Chain, names: list[str], taken: set[str]) -> list[str]:
+    """The driven joints' rate controls' names, checked not to clash with other symbols."""
+    rates = [f"{nm}_rate" for nm in names]
+    clash = sorted(set(rates) & (taken | set(names)))
+    if clash:
+        raise ModelError(f"{chain.source}: joint-rate symbols {clash} clash with other "
+                         "symbols")
+    return rates
+
+
+def _units(chain: Chain, plat_units: Mapping[str, str], arm: str) -> dict[str, str]:
     """The units of the platform's symbols and of each joint (and its rate)."""
-    units = dict(plat.units) if plat else {}
+    units = dict(plat_units)
     for j in chain.joints:
         units[j.name] = "m" if j.kind == "prismatic" else "rad"
         if arm == "driven":
@@ -290,11 +436,7 @@ def _system(chain: Chain, plat: Model | None, arm: str, xs: list[sp.Symbol], tak
         u = list(plat.u) if plat else []
         return q, u, plat.G if plat else None, xs
     names = [str(s) for s in xs]
-    rates = [sp.Symbol(f"{nm}_rate", real=True) for nm in names]
-    clash = sorted({str(r) for r in rates} & (taken | set(names)))
-    if clash:
-        raise ModelError(f"{chain.source}: joint-rate symbols {clash} clash with other "
-                         "symbols")
+    rates = [sp.Symbol(nm, real=True) for nm in _rate_names(chain, names, taken)]
     q = (list(plat.q) if plat else []) + xs
     u = (list(plat.u) if plat else []) + rates
     n0, m0, p = (plat.n, plat.m, len(xs)) if plat else (0, 0, len(xs))
@@ -305,19 +447,20 @@ def _system(chain: Chain, plat: Model | None, arm: str, xs: list[sp.Symbol], tak
     return q, u, G, []
 
 
-def _robot(chain: Chain, plat: Model | None, platform: Any, platform_velocity: Any, arm: str,
-           controls: list[Any]) -> Robot:
-    """The speed limits of the mounted arm's controls (see :func:`mount_chain`)."""
+def _robot(chain: Chain, plat_u: list[str] | None, platform: Any, platform_velocity: Any,
+           arm: str, controls: list[str]) -> Robot:
+    """The speed limits of the mounted arm's controls (see :func:`mount_chain`): the
+    platform's controls ``plat_u`` (None: no platform) and all ``controls``, by name."""
     if platform_velocity is None:
         declared = PLATFORM_VELOCITY.get(platform, {}) if isinstance(platform, str) else {}
     else:
         declared = platform_velocity
     velocity = dict(Robot(declared).velocity)  # checked
-    names = {str(c) for c in controls}
-    if plat is not None:
-        unknown = sorted(set(velocity) - {str(c) for c in plat.u})
+    names = set(controls)
+    if plat_u is not None:
+        unknown = sorted(set(velocity) - set(plat_u))
         if unknown:
-            raise ChoiceError("platform_velocity", unknown[0], [str(c) for c in plat.u])
+            raise ChoiceError("platform_velocity", unknown[0], list(plat_u))
     elif velocity:
         raise InvalidInputError("platform_velocity", platform_velocity,
                                 "None for a stationary arm (it has no platform)")
@@ -353,14 +496,14 @@ def start_posture(model: Model, platform: Sequence[float] | None = None,
     """
     if not isinstance(model, Model):
         raise InvalidTypeError("model", model, "an endoik.Model")
-    driven = [s for s in model.q if f"{s}_rate" in {str(u) for u in model.u}]
+    driven = driven_joints(model)
     n_plat = model.n - len(driven)
     base = np.zeros(n_plat) if platform is None else np.asarray(platform, dtype=np.float64)
     if base.shape != (n_plat,) or not np.all(np.isfinite(base)):
         raise InvalidInputError("platform", platform, f"{n_plat} finite start values of the "
                                 "platform posture")
     vals = []
-    names = [str(s) for s in driven]
+    names = list(driven)
     if isinstance(joints, Mapping):
         unknown = sorted(set(joints) - set(names))
         if unknown:
@@ -395,5 +538,5 @@ def start_configuration(problem: Any) -> NDArray[np.float64]:
         ``c0`` (s,).
     """
     model = problem.model
-    x = [home(*model.limits.get(str(s), (-np.inf, np.inf))) for s in model.x]
+    x = [home(*model.limits.get(s, (-np.inf, np.inf))) for s in model.names.x]
     return np.concatenate([np.zeros(problem.s - model.p), np.array(x, dtype=np.float64)])

@@ -7,11 +7,13 @@ looked up lazily, only when one of these models is built, and nothing is downloa
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 from pathlib import Path
 from typing import Any
 
 from endoik.errors import ModelError
+from endoik.models.recorded import RecordedMount
 from endoik.models.urdf import from_urdf
 from endoik.problem.model import Model
 
@@ -111,10 +113,13 @@ def ur5_car(platform: Any = "kinematic-car", mount: Any = ((0.5, 0.0, 0.6), (0.0
 
 
 def _renamed(model: Model, name: str, what: str) -> Model:
+    new_name = name if "driven" not in model.name else f"{name}-driven"
+    if isinstance(model, RecordedMount):  # its expressions stay unbuilt until read
+        return model.renamed(new_name, f"{what}: {model.description}",
+                             functools.cache(lambda: _renamed(model.built(), name, what)))
     chain = model.kinematics is not None
     return Model(model.q, model.u, model.x, model.G, None if chain else model.k,
-                 params=model.params,
-                 name=name if "driven" not in model.name else f"{name}-driven",
+                 params=model.params, name=new_name,
                  description=f"{what}: {model.description}",
                  points={} if chain else model.points, kinematics=model.kinematics,
                  limits=model.limits, task=model.task,

@@ -218,32 +218,6 @@ class Lambdified:
         return (Lambdified, (self.functions,))
 
 
-class Printed(Lambdified):
-    """The basis functions evaluated by the NumPy function SymPy printed for them
-    (:attr:`Lambdified.source`), run again from its text in NumPy's namespace, as
-    :func:`sympy.lambdify` runs it: the same function, without SymPy (for a problem rebuilt
-    from the kernel cache, see :mod:`endoik.io.warm`).
-
-    Parameters
-    ----------
-    source : str
-        The text of the NumPy function SymPy printed.
-    """
-
-    def __init__(self, source: str) -> None:
-        namespace = dict(vars(np))
-        exec(compile(source, "<endoik basis>", "exec"), namespace)
-        self.lam = namespace["_lambdifygenerated"]
-        self._source = source
-
-    @property
-    def source(self) -> str:
-        return self._source
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (Printed, (self._source,))
-
-
 #: The horizons a basis takes: within them ``2 pi K / T``, ``t / T`` and the tables stay
 #: finite and normal.
 MIN_T, MAX_T = 1e-100, 1e100
@@ -386,12 +360,17 @@ class Basis:
         """``{1, sin(w t), cos(w t), ..., sin(K w t), cos(K w t)}``, ``w = 2 pi / T``; size 2K+1."""
         order = v.integer("order", order, low=0, high=(MAX_SIZE - 1) // 2)
         T = _horizon(v.real("T", T, low=0.0, low_open=True))
+        from endoik.problem.basis_record import recalled, remembered
+
+        found = recalled("fourier", order, T)
+        if found is not None:
+            return found
         w = 2 * sp.pi / sp.Float(T)
         funcs: list[sp.Expr] = [sp.Integer(1)]
         for kk in range(1, order + 1):
             funcs += [sp.sin(kk * w * _time()), sp.cos(kk * w * _time())]
         b = cls.from_functions(funcs, t=_time(), T=T, _smooth=True)
-        return cls("fourier", T, b.size, b.functions, order, b._numeric)
+        return remembered(cls("fourier", T, b.size, b.functions, order, b._numeric))
 
     @classmethod
     def at_rest(cls, order: int, *, T: float, smooth: bool = False) -> Basis:
@@ -433,14 +412,19 @@ class Basis:
         T = v.real("T", T, low=0.0, low_open=True)
         if not isinstance(smooth, bool):
             raise InvalidTypeError("smooth", smooth, "True or False")
+        from endoik.problem.basis_record import recalled, remembered
+
+        kind = "rest-smooth" if smooth else "rest"
+        found = recalled(kind, order, T)
+        if found is not None:
+            return found
         tt = _time() / sp.Float(T)
         if smooth:
             funcs = [1 - sp.cos(2 * kk * sp.pi * tt) for kk in range(1, order + 1)]
         else:
             funcs = [sp.sin(kk * sp.pi * tt) for kk in range(1, order + 1)]
         b = cls.from_functions(funcs, t=_time(), T=T, _smooth=True)
-        return cls("rest-smooth" if smooth else "rest", T, b.size, b.functions, order,
-                   b._numeric)
+        return remembered(cls(kind, T, b.size, b.functions, order, b._numeric))
 
     @property
     def at_rest_ends(self) -> bool:
@@ -483,9 +467,14 @@ class Basis:
         """Shifted Legendre polynomials ``P_0 .. P_degree`` of ``2t/T - 1``; size degree+1."""
         degree = v.integer("degree", degree, low=0, high=MAX_DEGREE)
         T = _horizon(v.real("T", T, low=0.0, low_open=True))
+        from endoik.problem.basis_record import recalled, remembered
+
+        found = recalled("legendre", degree, T)
+        if found is not None:
+            return found
         funcs = [sp.legendre(kk, 2 * _time() / sp.Float(T) - 1) for kk in range(degree + 1)]
         b = cls.from_functions(funcs, t=_time(), T=T, _smooth=True)
-        return cls("legendre", T, b.size, b.functions, degree, b._numeric)
+        return remembered(cls("legendre", T, b.size, b.functions, degree, b._numeric))
 
     @classmethod
     def piecewise_constant(cls, pieces: int, *, T: float) -> Basis:

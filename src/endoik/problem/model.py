@@ -6,7 +6,7 @@ import hashlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -21,7 +21,21 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["Model"]
+__all__ = ["Model", "SymbolNames"]
+
+
+class SymbolNames(NamedTuple):
+    """The names of a model's postures ``q``, controls ``u`` and arm joints ``x``, in order.
+
+    Parameters
+    ----------
+    q, u, x : tuple of str
+        The names of ``Model.q``, ``Model.u`` and ``Model.x``.
+    """
+
+    q: tuple[str, ...]
+    u: tuple[str, ...]
+    x: tuple[str, ...]
 
 
 def _unevaluated() -> tuple[type, ...]:
@@ -437,6 +451,12 @@ class Model:
     def D(self) -> sp.Matrix:
         """``dk/dx``, eq. (6), shape (r, p)."""
         return self.k.jacobian(self.x) if self.p else sp.zeros(self.r, 0)
+
+    @cached_property
+    def names(self) -> SymbolNames:
+        """The names of ``q``, ``u`` and ``x`` (what reads only names needs no symbols)."""
+        return SymbolNames(tuple(map(str, self.q)), tuple(map(str, self.u)),
+                           tuple(map(str, self.x)))
 
     @property
     def param_symbols(self) -> tuple[sp.Symbol, ...]:

@@ -118,8 +118,9 @@ def driven_joints(model: Any) -> list[str]:
     list of str
         The driven joints' names, in the order of ``q``.
     """
-    rates = {str(u) for u in model.u}
-    return [str(s) for s in model.q if f"{s}_rate" in rates]
+    names = model.names
+    rates = set(names.u)
+    return [s for s in names.q if f"{s}_rate" in rates]
 
 
 @dataclass(frozen=True)
@@ -195,7 +196,7 @@ class State:
         if base.shape != (n_plat,):
             raise InvalidInputError("State.base", None if self.base is None else list(self.base),
                                     f"{n_plat} numbers, the posture of the platform "
-                                    f"({', '.join(str(s) for s in model.q[:n_plat])})")
+                                    f"({', '.join(model.names.q[:n_plat])})")
         if not driven:
             if self.joints is not None and model.p == 0:
                 raise InvalidInputError("State.joints", self.joints,
@@ -205,7 +206,7 @@ class State:
 
     def x0(self, model: Any) -> NDArray[np.float64]:
         """The start of a static arm's joints ``x`` (p,): as given, else their home."""
-        return self.joint_values(model, [str(s) for s in model.x])
+        return self.joint_values(model, list(model.names.x))
 
     def describe(self) -> dict[str, Any]:
         """A JSON-ready description."""
@@ -325,7 +326,7 @@ def _with_robot_bounds(model: Model, constraints: Any, limits: Any, velocity: An
                 raise InvalidInputError("velocity", velocity, "False or None: model "
                                         f"{model.name!r} is not a robot (Model.robot is "
                                         "None), so it has no speed limits")
-            vmax = robot.bounds(model.u)
+            vmax = robot.bounds(model.names.u)
             if np.isfinite(vmax).any():
                 extra.append(ControlBounds(tuple(-vmax), tuple(vmax)))
             elif velocity:
