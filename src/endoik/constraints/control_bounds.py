@@ -142,7 +142,7 @@ class ControlRows(Family):
             self.d2 = derivative_bounds(basis, 2)
         self.P = basis.values(self.t)
         self.Pn = np.linalg.norm(self.P, axis=1)
-        names = [str(u) for u in problem.model.u]
+        names = list(problem.model.names.u)
         self.items: list[tuple[int, float, float]] = []  # (control, sign, bound)
         self.labels = []
         for i in range(self.m):

@@ -162,8 +162,8 @@ class JointLimits(Constraint):
         problem = bound.problem
         model = problem.model
         s, mb = problem.s, problem.m * problem.b
-        qnames = [str(a) for a in model.q]
-        xnames = [str(a) for a in model.x]
+        qnames = list(model.names.q)
+        xnames = list(model.names.x)
         label = type(self).__name__
         con = self.of_model(model)
         names = list(con.joints) if con.joints is not None else xnames

@@ -100,7 +100,7 @@ class StateBounds(Constraint):
         """
         problem = bound.problem
         model = problem.model
-        qnames = [str(a) for a in model.q]
+        qnames = list(model.names.q)
         if isinstance(self.state, str):
             if self.state not in qnames:
                 raise ChoiceError("StateBounds.state", self.state, qnames)

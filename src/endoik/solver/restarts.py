@@ -58,7 +58,7 @@ def restart_starts(problem: Problem, c0: Any, count: int, seed: int = 0
     mb = problem.m * problem.b
     lo = np.full(problem.p, -math.inf)
     hi = np.full(problem.p, math.inf)
-    names = [str(x) for x in problem.model.x]
+    names = list(problem.model.names.x)
     for con in problem.constraints:
         if not isinstance(con, JointLimits):
             continue

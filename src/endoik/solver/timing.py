@@ -38,7 +38,7 @@ def _limits(problem: Any, value: Any, which: str) -> Array:
     """Per control the limit (m,): given as a number, one per control or a mapping of control
     names, else the robot's own (``Model.robot``), ``inf`` where none is known."""
     model = problem.model
-    names = [str(u) for u in model.u]
+    names = list(model.names.u)
     if value is None:
         robot = getattr(model, "robot", None)
         return (robot.bounds(names, which) if robot is not None
@@ -105,7 +105,7 @@ def largest_ratio(problem: Any, c: Any, *, velocity: Any = None, acceleration: A
     c = problem.config(c)
     lam = problem.split(c)[0]
     m = problem.m
-    names = [str(u) for u in problem.model.u]
+    names = list(problem.model.names.u)
     vmax = _limits(problem, velocity, "velocity")
     amax = _limits(problem, acceleration, "acceleration")
     basis = problem.basis
