@@ -1,7 +1,14 @@
-"""endoik: inverse kinematics of mobile manipulators in the endogenous configuration space."""
+"""endoik: inverse kinematics of mobile manipulators in the endogenous configuration space.
+
+The collision geometry (:mod:`endoik.geometry`, ``Collision``, ``Scene``) and the learning
+loop (``Learner``, ``LearnResult``, ``learn``) are imported when first read: a solve uses
+neither.
+"""
+
+from typing import TYPE_CHECKING
 
 from endoik import _startup  # isort: skip  (first: it pauses the collector during the import)
-from endoik import geometry, models
+from endoik import models
 from endoik.constraints import ControlBounds, JointLimits, Obstacle, StateBounds
 from endoik.errors import (
     ChoiceError,
@@ -14,8 +21,6 @@ from endoik.errors import (
     NonFiniteError,
     ShapeError,
 )
-from endoik.geometry import Collision, Scene
-from endoik.learning import Learner, LearnResult, learn
 from endoik.problem import tasks
 from endoik.problem.basis import Basis
 from endoik.problem.model import Model
@@ -32,7 +37,29 @@ from endoik.solver.strategies import SRI, AdaptiveStep, FixedStep, PseudoInverse
 from endoik.solver.timing import retime
 from endoik.status import Status
 
+if TYPE_CHECKING:
+    from endoik import geometry
+    from endoik.geometry import Collision, Scene
+    from endoik.learning import Learner, LearnResult, learn
+
 _startup.resume()
+
+#: Names of the packages a solve does not import, imported when first read.
+_DEFERRED = {"geometry": "endoik.geometry", "Collision": "endoik.geometry",
+             "Scene": "endoik.geometry", "Learner": "endoik.learning",
+             "LearnResult": "endoik.learning", "learn": "endoik.learning"}
+
+
+def __getattr__(name: str) -> object:
+    """The package or name ``name`` of :data:`_DEFERRED`, imported now."""
+    if name not in _DEFERRED:
+        raise AttributeError(f"module 'endoik' has no attribute {name!r}")
+    import importlib
+
+    module = importlib.import_module(_DEFERRED[name])
+    value = module if name == "geometry" else getattr(module, name)
+    globals()[name] = value
+    return value
 
 __version__ = "0.1.0"
 

@@ -1,10 +1,15 @@
-"""Start-up cost: the cyclic garbage collector is paused while :mod:`endoik` is imported.
+"""Start-up cost: the cyclic garbage collector is paused while :mod:`endoik` is imported, and
+what the import left alive is frozen.
 
-Importing SymPy, Numba and NumPy creates about a million long-lived objects and almost no
-garbage, so the collector's passes during the import only traverse them again and again.
-:func:`resume` turns it back on (if it was on); :func:`settle` is for a process that endoik
-owns, the command line: it moves everything alive after start-up out of the collector's
-generations (:func:`gc.freeze`), so that later passes skip it.
+Importing Numba and NumPy creates several hundred thousand long-lived objects and almost no
+garbage, so the collector's passes during the import would only traverse them again and
+again; and with the collector merely paused, its first passes after the import (and the one
+at the interpreter's exit) would traverse them all once more. :func:`resume` therefore moves
+everything alive at the end of the import out of the collector's generations
+(:func:`gc.freeze`; :func:`gc.unfreeze` undoes it) and turns the collector back on (if it was
+on): later passes skip the modules' objects, which live as long as the process anyway.
+:func:`settle` is for a process that endoik owns, the command line: it freezes again after
+the command line's own imports, and only then turns the collector on.
 
 For the ``endoik`` command it also sets ``OPENBLAS_THREAD_TIMEOUT`` (unless set), so that
 OpenBLAS's idle threads sleep rather than spin (their spinning is CPU a warm start does
@@ -47,9 +52,10 @@ if _COMMAND and "numpy" not in sys.modules:
 
 
 def resume() -> None:
-    """Turn the collector back on if it was on before the import (for the ``endoik`` command:
-    at :func:`settle`)."""
+    """Freeze what the import left alive and turn the collector back on if it was on before
+    the import (for the ``endoik`` command: at :func:`settle`)."""
     if _WAS_ENABLED and not _COMMAND:
+        gc.freeze()
         gc.enable()
 
 
