@@ -81,6 +81,8 @@ def test_a_record_that_does_not_match_the_model_is_refused_when_read(own_cache):
     assert isinstance(other, RecordedMount) and other.structure_digest == "0" * 64
     with pytest.raises(ek.ModelError, match="does not match"):
         _ = other.G
+    with pytest.raises(ek.ModelError, match="does not match"):  # through its kinematics too
+        _ = _arm([0.4, 0.1]).kinematics.pose
     data["part"]["q"] = 7
     assert cache.write_record(stem, data)
     assert type(_arm([0.4, 0.1])) is ek.Model  # a record not well formed: built as usual

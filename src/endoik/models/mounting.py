@@ -305,9 +305,11 @@ def _from_part(part: Any, chain: Chain, platform: Any, M: Any, tk: Task, arm: st
               "platform": plat_desc,
               "robot": _robot(chain, u if plat_name is not None else None, platform,
                               platform_velocity, arm, list(names.u)),
-              "kinematics": RecordedKinematics(chain, M, tk, arm, len(q), build),
+              "kinematics": RecordedKinematics(chain, M, tk, arm, len(q),
+                                               lambda: made[0].built()),
               "structure_digest": digest, "names": names}
-    return RecordedMount(fields, values, named, build)
+    made = [RecordedMount(fields, values, named, build)]  # the kinematics build it, checked
+    return made[0]
 
 
 def _recalled(key: dict[str, Any], *args: Any) -> Model | None:

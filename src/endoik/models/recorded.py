@@ -25,11 +25,13 @@ from endoik.models.spatial import Chain
 from endoik.problem.model import Model
 from endoik.problem.tasks import Task
 
-__all__ = ["EAGER", "RecordedKinematics", "RecordedMount", "same_model"]
+__all__ = ["BUILT", "EAGER", "RecordedKinematics", "RecordedMount", "same_model"]
 
-#: What a :class:`RecordedMount` holds from the start (the rest is built on first read).
+#: What a :class:`RecordedMount` holds from the start.
 EAGER = ("name", "description", "task", "limits", "units", "platform", "robot",
          "kinematics", "structure_digest", "names")
+#: What it builds, with the whole model, on first read.
+BUILT = ("q", "u", "x", "G", "k", "params", "points")
 
 
 class RecordedKinematics(ChainKinematics):
@@ -153,9 +155,9 @@ class RecordedMount(Model):
         return model
 
     def __getattr__(self, name: str) -> Any:
-        # only for what the record does not hold: the expressions and what derives from them
-        if name.startswith("__") or name in ("_build", "_built", "_record_values",
-                                             "_record_named"):
+        # only for what the record does not hold: the expressions (what derives from them is
+        # a property of the class, which reads them)
+        if name not in BUILT:
             raise AttributeError(name)
         model = self.built()
         if name in self.__dict__:
