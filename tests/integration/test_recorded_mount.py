@@ -82,3 +82,30 @@ def test_a_second_process_solves_a_cached_chain_without_sympy(tmp_path):
     assert out["sympy after"] is True
     assert out["G"] == str(usual.G) and out["k"] == str(usual.k)
     assert out["functions"] == [str(f) for f in basis.functions]
+
+
+def test_tiago_recalled_solves_with_its_limits_as_built_the_usual_way(tmp_path):
+    """TIAGo (static arm, its joint limits on): the model and basis recalled from the records
+    solve to the same status, iterations and ``c``, bit for bit, as those built the usual
+    way; the constrained solve reads no expression of the recalled model."""
+    from endoik.models.robots import tiago
+
+    tiago(arm="static")  # the records (written after a build the usual way, or there)
+    ek.Basis.fourier(1, T=2.0)
+    recalled = tiago(arm="static")
+    assert isinstance(recalled, RecordedMount)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ENDOIK_CACHE_DIR", str(tmp_path / "no records"))
+        usual, basis = tiago(arm="static"), ek.Basis.fourier(1, T=2.0)
+    assert type(usual) is ek.Model
+    target = np.array([[1.0, 0.0, 0.0, 1.2], [0.0, 1.0, 0.0, 0.6], [0.0, 0.0, 1.0, 0.8],
+                       [0.0, 0.0, 0.0, 1.0]])
+    results = []
+    for model, b in ((usual, basis), (recalled, ek.Basis.fourier(1, T=2.0))):
+        pr = ek.Problem(model, b, steps=100, velocity=False)
+        results.append(_solve(pr, target))
+    assert "G" not in vars(recalled)
+    first, again = results
+    assert first.converged and str(first.status) == str(again.status)
+    assert first.iterations == again.iterations
+    assert np.array_equal(first.c, again.c)
