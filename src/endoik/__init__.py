@@ -5,9 +5,9 @@ loop (``Learner``, ``LearnResult``, ``learn``) are imported when first read: a s
 neither.
 """
 
+from endoik import _startup  # isort: skip  (first: it pauses the collector during the import)
 from typing import TYPE_CHECKING
 
-from endoik import _startup  # isort: skip  (first: it pauses the collector during the import)
 from endoik import models
 from endoik.constraints import ControlBounds, JointLimits, Obstacle, StateBounds
 from endoik.errors import (

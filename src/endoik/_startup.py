@@ -1,7 +1,7 @@
 """Start-up cost: the cyclic garbage collector is paused while :mod:`endoik` is imported, and
 what the import left alive is frozen.
 
-Importing Numba and NumPy creates several hundred thousand long-lived objects and almost no
+Importing Numba and NumPy creates about a hundred thousand long-lived objects and almost no
 garbage, so the collector's passes during the import would only traverse them again and
 again; and with the collector merely paused, its first passes after the import (and the one
 at the interpreter's exit) would traverse them all once more. :func:`resume` therefore moves
