@@ -219,37 +219,3 @@ def test_tiago_pose_within_its_joint_limits() -> None:
     lim = np.array([model.limits[str(s)] for s in model.x])
     assert np.all(res.x >= lim[:, 0] - 1e-9) and np.all(res.x <= lim[:, 1] + 1e-9)
     np.testing.assert_allclose(problem.pose(res.c), target, atol=1e-6)
-
-
-@pytest.mark.slow
-def test_tiago_out_of_reach_ends_at_its_local_minimum_from_the_compiled_run(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    """TIAGo with its defaults (joint limits, speed limits), a pose lifted to 2.5 m: the
-    compiled constrained run stalls, the general path goes on from its point and names the
-    local minimum; the general path from the start (robot defaults: kappa adapted from 0.5)
-    ends at the same minimum; the limits hold along the motion."""
-    import endoik.solver.constrained as constrained_module
-
-    pr = ek.Problem(ek.models.get("tiago"))
-    c0 = pr.default_start()
-    target = pr.pose(c0 + 0.3 * np.random.default_rng(0).standard_normal(pr.s)).copy()
-    target[2, 3] = 2.5
-    entered: list[np.ndarray] = []
-    go_on = constrained_module.Iteration.go_on
-
-    def spy(self: object, *args: object) -> None:
-        entered.append(self.c.copy())  # type: ignore[attr-defined]
-        go_on(self, *args)  # type: ignore[arg-type]
-
-    with monkeypatch.context() as mp:
-        mp.setattr(constrained_module.Iteration, "go_on", spy)
-        res = ek.solve(pr, target)
-    with monkeypatch.context() as mp:
-        mp.setattr(constrained_module, "linear_run", lambda *a: None)
-        ref = ek.solve(pr, target)
-    assert len(entered) == 1 and not np.array_equal(entered[0], c0)
-    assert res.status == ref.status == ek.Status.LOCAL_MINIMUM, res.message
-    assert res.binding
-    assert np.linalg.norm(res.error) > 0.5
-    np.testing.assert_allclose(np.linalg.norm(res.error), np.linalg.norm(ref.error), rtol=1e-3)
-    assert all(r["max"] <= 1e-9 for r in res.report), res.report

@@ -179,12 +179,11 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
         # any other stop: the iteration below goes on from where the compiled one stopped
         # and decides, where the stop is settled as every other (SLSQP to the minimum, or
         # from the same start)
-    if robot_default(opts) and lr is None:
+    if robot_default(opts):
         # the iteration on rows linearised from nonlinear constraints (a collision's distances)
         # holds only over short steps: it starts from the paper's kappa, which bounds the step
         # of the SRI (13), ||dc|| <= ||e|| / (2 sqrt(kappa)), and with an adaptive step lowers
-        # it toward the robot's while its trials keep the constraints along their motion (rows
-        # linear in c hold over any step: the compiled run's iteration goes on)
+        # it toward the robot's while its trials keep the constraints along their motion
         settings = replace(settings, inverse=SRI(NONLINEAR_KAPPA))
         st = step_options(settings, ctol=opts.ctol, factor=opts.factor, window=opts.window,
                           stall_rtol=opts.stall_rtol)
