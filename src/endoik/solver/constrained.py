@@ -173,9 +173,7 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
         fast = linear_run(problem, cons, settings, st, yd, c_start, lr) if lr is not None \
             else None
         if fast is not None and fast.status == Status.CONVERGED:  # verified, converged
-            return _result(fast, settings, c_start,  # type: ignore[arg-type]
-                           (time.perf_counter() - t_start, compile_s),
-                           (fast.delta, fast.refinements), None)
+            return _compiled(fast, settings, c_start, (t_start, compile_s))
         # any other stop: the iteration below goes on from where the compiled one stopped
         # and decides, where the stop is settled as every other (SLSQP to the minimum, or
         # from the same start)
@@ -188,11 +186,15 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
         st = step_options(settings, ctol=opts.ctol, factor=opts.factor, window=opts.window,
                           stall_rtol=opts.stall_rtol)
         st = replace(st, kappa_min=ROBOT_KAPPA if st.adaptive else None)
-        fast = None  # another iteration: it starts again
+        # another iteration: it starts again, on the compiled path where the rows are linear
+        fast = linear_run(problem, cons, settings, st, yd, c_start, lr) if lr is not None \
+            else None
+        if fast is not None and fast.status == Status.CONVERGED:
+            return _compiled(fast, settings, c_start, (t_start, compile_s))
     run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd,
                     c_start if fast is None else fast.c)
     if fast is not None:
-        run.go_on(fast.hk, fast.hist[:-1], (fast.it, fast.evals), fast.t0)
+        run.go_on(fast.hk, fast.hist[:-1], (fast.it, fast.evals), fast.t0, fast.st.kappa)
     run.iterate(st.max_iter)
     _settle(run, lr)
     _unblocked(run, cons)
@@ -200,6 +202,14 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
     delta, refinements = _verified(run, problem, cons, settings)
     return _result(run, settings, c_start, (time.perf_counter() - t_start, compile_s),
                    (delta, refinements), objective)
+
+
+def _compiled(fast: Any, settings: Settings, c_start: Array,
+              times: tuple[float, float]) -> ConstrainedResult:
+    """The result of a converged, verified run of the compiled path (``times``: the solve's
+    start and the kernels' load time)."""
+    return _result(fast, settings, c_start, (time.perf_counter() - times[0], times[1]),
+                   (fast.delta, fast.refinements), None)
 
 
 #: The step radius whose rows :func:`_component_rows` gives SLSQP: every row violated or

@@ -81,12 +81,14 @@ class Iteration:
         self.start = len(self.hist)
         self.unstick = 0
 
-    def go_on(self, hk: float, hist: list[float], counts: tuple[int, int], t0: float) -> None:
+    def go_on(self, hk: float, hist: list[float], counts: tuple[int, int], t0: float,
+              kappa: float) -> None:
         """Go on from where another run of this iteration stopped undecided at the current
         ``c`` (the compiled path of :mod:`endoik.solver.constrained_linear`): its step ``hk``,
         its errors before this point ``hist`` (the stall test reads them), its iterations and
-        evaluations ``counts`` and its start time ``t0`` (the time limit's); the divergence
-        bound is that of its first error."""
+        evaluations ``counts``, its start time ``t0`` (the time limit's) and its ``kappa``
+        (an adapted one's); the divergence bound is that of its first error."""
+        self._set_kappa(kappa)
         self.hk, self.hist = hk, list(hist)
         self.it, self.evals = counts[0], counts[1] + self.evals
         self.start, self.t0 = 0, t0

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -122,6 +122,7 @@ class LinearRun:
     delta: float = 0.0
     refinements: int = 0
     t0: float = 0.0
+    kappa_max: float = 0.0
 
 
 def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOptions,
@@ -161,7 +162,7 @@ def linear_run(problem: Any, cons: list[Any], settings: Settings, st: StepOption
     task = problem.task
     yd_task = np.zeros(problem.dim) if task is not None else yd
     run = LinearRun(problem, st, checked(lr), c0.copy(), *_evaluated(problem, c0, yd),
-                    yd=yd, yd_task=yd_task, hk=st.h, evals=1)
+                    yd=yd, yd_task=yd_task, hk=st.h, evals=1, kappa_max=st.kappa)
     run.M = np.ascontiguousarray(problem.M, dtype=np.float64)
     run.Minv = np.ascontiguousarray(problem.Minv, dtype=np.float64)
     tol = st.tol
@@ -231,9 +232,14 @@ def _iterate(run: LinearRun, lr: LinearRows, tol: float, t0: float) -> bool:
 
 def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
     """One step: the QP step, the adaptive rule halving h until ``||e||`` falls (or the
-    constraints block it); False where no step is found."""
+    constraints block it); False where no step is found. With ``kappa_min`` kappa adapts as
+    in :meth:`endoik.solver.constrained_iteration.Iteration._advance` (doubled before h is
+    halved, halved after a step taken at its first trial), a trial taken only where the
+    constraints along its motion are violated by no more than at ``c``."""
     st, pr = run.st, run.problem
     restoring = lr.max_value() > 0.0
+    now = _violation(lr, run.c) if st.kappa_min is not None else 0.0
+    first = True
     while True:
         dc0, H, f = _free(run, e, run.hk)
         code, dc, ak, aj = lr.step(H, f, dc0, run.c)
@@ -244,17 +250,45 @@ def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
         run.evals += 1
         errt = _norm(yt - run.yd_task)
         if not st.adaptive or (math.isfinite(errt) and (
-                errt < err or (_blocked(run, e, err, dc, dc0) and (restoring or errt <= err)))):
+                errt < err or (_blocked(run, e, err, dc, dc0) and (restoring or errt <= err)))
+                and _keeps(run, lr, ct, now)):
             break
-        run.hk *= st.shrink
-        if run.hk < st.h_min:
-            return False
+        first = False
+        if st.kappa_min is not None and st.kappa < run.kappa_max:
+            run.st = st = replace(st, kappa=min(2.0 * st.kappa, run.kappa_max))
+        else:
+            run.hk *= st.shrink
+            if run.hk < st.h_min:
+                return False
     run.c, run.y, run.raw, run.J = ct, yt, rawt, Jt
     run.it += 1
     lr.warm_k, lr.warm_j = ak, aj
     if st.adaptive:
         run.hk = min(run.hk * st.grow, st.h_max)
+    if first and st.kappa_min is not None:
+        run.st = replace(st, kappa=max(0.5 * st.kappa, st.kappa_min))
     return True
+
+
+def _violation(lr: LinearRows, c: Array) -> float:
+    """The largest row value at the samples at ``c`` and 0 (no margin), the rows at ``c``
+    evaluated again for the step."""
+    now = max(lr.sampled_max(c), 0.0)
+    lr.evaluate(c, exact=False)
+    return now
+
+
+def _keeps(run: LinearRun, lr: LinearRows, ct: Array, now: float) -> bool:
+    """With ``kappa_min``, whether the constraints along the trial ``ct``'s motion are violated
+    by no more than ``ctol`` or ``now`` (else always); the rows at ``c`` evaluated again
+    where the trial is not taken."""
+    if run.st.kappa_min is None:
+        return True
+    top, _ = lr.evaluate(ct)
+    if not np.any(top > max(run.st.ctol, now)):
+        return True
+    lr.evaluate(run.c, exact=False)
+    return False
 
 
 def _norm(x: Array) -> float:
