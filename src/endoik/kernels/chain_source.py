@@ -70,9 +70,13 @@ def chain_output_functions(model: Model, b: int | None = None) -> str:
     off = len(model.param_symbols)
     driven = kin.arm == "driven"
     mb = "mb" if b is None else str(model.m * b)
+    # driven joints with b known at run time: n = n0 + p counted then (endoik.kernels.driven_source)
+    run_time = driven and b is None
+    states, count = (f"{n0} + npj",) * 2 if run_time else (str(max(n, 1)), str(n))
+    cq = f"{r} * ({states})" if run_time else str(r * max(n, 1))
     # one buffer: the joints, the end frame, its derivatives, the chain's own and C
     load = [f"npj = int(prm[{off}])", "ws = chain_space(npj)",
-            f"buf = np.empty(ws + 60 + 13 * npj + {r * max(n, 1)})",
+            f"buf = np.empty(ws + 60 + 13 * npj + {cq})",
             "qj = buf[ws:ws + npj]", "end = buf[ws + npj:ws + npj + 12]",
             "for j in range(npj):",
             f"    qj[j] = q[{n0} + j]" if driven else "    qj[j] = x[j]"]
@@ -83,8 +87,8 @@ def chain_output_functions(model: Model, b: int | None = None) -> str:
     body = [*head, *load, "o = ws + npj + 12", "dpose = buf[o:o + 36].reshape((12, 3))",
             "djoint = buf[o + 36:o + 36 + 12 * npj].reshape((12, npj))",
             f"{call}, True, end, dpose, djoint, buf[:ws])",
-            f"Cq = buf[o + 36 + 12 * npj:o + 36 + 12 * npj + {r * max(n, 1)}]"
-            f".reshape(({r}, {max(n, 1)}))",
+            f"Cq = buf[o + 36 + 12 * npj:o + 36 + 12 * npj + {cq}]"
+            f".reshape(({r}, {states}))",
             f"for i in range({r}):", "    e = _SEL[i]", "    y[i] = end[e]"]
     for a in range(n0):
         terms = [product_text(printer.doprint(reduced[len(pose) + j]), f"dpose[e, {k}]")
@@ -95,10 +99,12 @@ def chain_output_functions(model: Model, b: int | None = None) -> str:
              f"        J[i, {mb} + j] = djoint[e, j]"]
     if n:
         body += [f"for col in range({mb}):", f"    for i in range({r}):", "        acc = 0.0",
-                 f"        for a in range({n}):", "            acc += Cq[i, a] * S[a, col]",
+                 f"        for a in range({count}):",
+                 "            acc += Cq[i, a] * S[a, col]",
                  "        J[i, col] = acc"]
     doc = (f"y = k(q, x) (r,) and J = [C S, D] (r, m b + p), eq. (5), of a chain read from "
-           f"prm[{off}:]; r={r}, n={n} ({n0} of the platform), m b={mb}, "
+           f"prm[{off}:]; r={r}, n={count} ({n0} of the "
+           f"platform), m b={mb}, "
            f"{'driven' if driven else 'static'} joints.")
     sel = f"_SEL = {tuple_text([str(i) for i in kin.selection])}\n\n"
     # called once per evaluation, not written into the loop: they allocate their buffers,

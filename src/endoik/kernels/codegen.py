@@ -44,6 +44,7 @@ from endoik.kernels.cache import (
     write_record,
     write_text,
 )
+from endoik.kernels.driven_source import driven_chain
 from endoik.kernels.source import (
     kernel_source,
     numpy_errors,
@@ -179,14 +180,23 @@ def index_key(model: Model, b: int | None) -> dict[str, Any]:
     Returns
     -------
     dict
-        The model's structure digest and name, ``b``, ``ENDOIK_SPECIALISE``, the block layout,
-        the SLP setting, :func:`template_digest` and the SymPy, Numba and Python versions.
+        The model's structure digest (less the number of a chain's driven joints, which
+        kernels for any ``b`` count at run time) and name, ``b``, ``ENDOIK_SPECIALISE``, the
+        block layout, the SLP setting, :func:`template_digest` and the SymPy, Numba and
+        Python versions.
     """
-    return {"structure": model.structure_digest, "name": _kernel_name(model), "b": b,
+    return {"structure": _structure(model, b), "name": _kernel_name(model), "b": b,
             "specialise": os.environ.get("ENDOIK_SPECIALISE", "0") != "0",
             "blocks": [text.BLOCK_ABOVE, text.BLOCK_BYTES], "slp": slp_vectorised(),
             "templates": template_digest(), "sympy": sympy_version(),
             "numba": numba.__version__, "python": sys.version}
+
+
+def _structure(model: Model, b: int | None) -> str:
+    """The digest of what the kernels of ``model`` for ``b`` are made of: its structure
+    digest, or, for a chain's driven joints counted at run time (``b`` None), the digest of
+    the platform's part alone (``Model.driven_digest``)."""
+    return model.driven_digest if b is None and driven_chain(model) else model.structure_digest
 
 
 def _kernel_name(model: Model) -> str:
@@ -288,7 +298,7 @@ def load_kernels(model: Model, b: int | None = None) -> ModuleType:
     if checked:
         check_tree(f"model {model.name!r}: G and k", _checked_expressions(model))
     # one module per basis size (and block layout, and compiled inverses declared)
-    memo = (model.structure_digest, _kernel_name(model), b, text.BLOCK_ABOVE, text.BLOCK_BYTES,
+    memo = (_structure(model, b), _kernel_name(model), b, text.BLOCK_ABOVE, text.BLOCK_BYTES,
             slp_vectorised(), template_digest())
     with _LOCK:
         if memo in _BY_MODEL:

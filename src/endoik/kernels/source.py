@@ -6,7 +6,9 @@ stage of the posture and its sensitivity (``model_stage``, which touches only th
 non-zero entries of A and G), and the output with the Jacobian (``model_out``, sparse in C),
 followed by the engine of :mod:`endoik.kernels.engine` (:func:`kernel_source`); a module
 that learns the basis size at run time also holds the column-by-column step of
-:mod:`endoik.kernels.step_source`, which its engine calls in place of the staged one. What
+:mod:`endoik.kernels.step_source`, which its engine calls in place of the staged one, and the
+module of a chain's driven joints prints the platform's part alone and reads the number of
+joints at run time (:mod:`endoik.kernels.driven_source`). What
 else the text depends on, the template files and the engine's constants, is summed up by
 :func:`template_digest`, a part of the cache's key (:mod:`endoik.kernels.codegen`).
 """
@@ -23,6 +25,12 @@ import numba
 
 from endoik.errors import ModelError
 from endoik.kernels.codes import direction_source, engine_constants
+from endoik.kernels.driven_source import (
+    driven_chain,
+    driven_engine,
+    joint_functions,
+    platform_part,
+)
 from endoik.kernels.inline import expand
 from endoik.kernels.printing import code_printer as _printer
 from endoik.kernels.printing import common_subexpressions as _cse
@@ -57,7 +65,8 @@ _TEMPLATES = (Path(__file__), _ENGINE, _TASKS, _CHAIN,
               Path(__file__).parent.parent / "problem" / "model.py",
               Path(__file__).with_name("inline.py"), Path(__file__).with_name("printing.py"),
               Path(__file__).with_name("chain_source.py"),
-              Path(__file__).with_name("step_source.py"))
+              Path(__file__).with_name("step_source.py"),
+              Path(__file__).with_name("driven_source.py"))
 _TEMPLATE_DIGEST: str | None = None
 _DECLARED = ""
 #: The comment of the engine template whose place the compiled inverses' directions take.
@@ -287,12 +296,19 @@ def sizes_source(model: Model, b: int | None) -> str:
     str
         Assignments of ``_N, _M, _P, _R``, ``_B``, ``_BLK`` (sensitivity columns per block,
         :func:`block_columns`) and the block sizes of :func:`block_columns` for a module that
-        learns the basis size only at run time.
+        learns the basis size only at run time; for a chain's driven joints there, ``_N`` and
+        ``_M`` are -1 and ``_DN`` is the platform's states less its controls (the engine
+        reads ``n = m + _DN``, :mod:`endoik.kernels.driven_source`).
     """
     n, m, p, r = model.n, model.m, arm_size(model), model.r
     blk = block_columns(n, m * b) if b is not None else -1
+    joints = ""
+    if b is None and driven_chain(model):  # the driven joints counted at run time
+        part = platform_part(model)
+        n, m, joints = -1, -1, f"_DN = {part.n - part.m}\n"
     return (f"_N = {n}\n_M = {m}\n_P = {p}\n_R = {r}\n_B = {-1 if b is None else b}\n"
-            f"_BLK = {blk}\n_BLOCK_ABOVE = {BLOCK_ABOVE}\n_BLOCK_BYTES = {BLOCK_BYTES}\n")
+            f"_BLK = {blk}\n_BLOCK_ABOVE = {BLOCK_ABOVE}\n_BLOCK_BYTES = {BLOCK_BYTES}\n"
+            + joints)
 
 
 def arm_size(model: Model) -> int:
@@ -349,10 +365,13 @@ def kernel_source(model: Model, b: int | None = None) -> str:
     n, m, r = model.n, model.m, model.r
     p = arm_size(model) if arm_size(model) >= 0 else "any"
     chain = getattr(model, "kinematics", None) is not None
+    driven = b is None and driven_chain(model)  # one module for every number of joints
+    printed = platform_part(model) if driven else model
+    sizes = f"n={printed.n}+any m={printed.m}+any" if driven else f"n={n} m={m}"
     # the text names no model: a chain's kernels serve every chain of its sizes, a symbolic
     # model's every model of the same expressions (a file's copy of a built-in one)
     title = "a chain model" if chain else "a symbolic model"
-    header = (f"# endoik kernels for {title}: n={n} m={m} p={p} r={r} "
+    header = (f"# endoik kernels for {title}: {sizes} p={p} r={r} "
               f"b={'any' if b is None else b}\n"
               f"# parameters (prm order): {[str(s) for s in model.param_symbols]}\n"
               f"# LLVM's SLP vectorizer: {'on' if slp_vectorised() else 'off'} (see "
@@ -364,14 +383,15 @@ def kernel_source(model: Model, b: int | None = None) -> str:
         "from numba import njit",
         "",
         sizes_source(model, b),
-        stage_functions(model, b),
-        column_step_functions(model) if b is None else "",
+        stage_functions(printed, b),
+        column_step_functions(printed, driven) if b is None else "",
+        joint_functions(printed.n, printed.m) if driven else "",
         _CHAIN.read_text() if chain else "",
         output_functions(model, b),
         "",
         engine_constants(),
         _TASKS.read_text(),
-        engine_source(columns=b is None),
+        engine_source(columns=b is None, driven=driven),
     ]
     return header + expand("\n".join(parts))
 
@@ -394,7 +414,7 @@ def _with_directions(text: str) -> str:
     return text[:start + 1] + direction_source().rstrip("\n") + text[end:]
 
 
-def engine_source(columns: bool = False) -> str:
+def engine_source(columns: bool = False, driven: bool = False) -> str:
     """The engine template with the task variants of :data:`_TASK_VARIANTS` appended.
 
     Each variant is the text of its function with ``use_task = True`` (Python drops the dead
@@ -409,6 +429,10 @@ def engine_source(columns: bool = False) -> str:
         Whether the sensitivity passes step column by column (``model_sens_step`` of
         :func:`endoik.kernels.step_source.column_step_functions`, for a module that learns
         the basis size at run time) instead of stage by stage (the engine's ``_sens_step``).
+    driven : bool
+        Whether the module serves every number of driven joints of a chain, the number of
+        states and controls read at run time
+        (:func:`endoik.kernels.driven_source.driven_engine`; with ``columns``).
 
     Returns
     -------
@@ -427,6 +451,8 @@ def engine_source(columns: bool = False) -> str:
             raise ModelError("engine template: _propagate_sens and trajectory_sens must each "
                              "call _sens_step once")
         text = text.replace(_STAGED_CALL, "= model_sens_step(")
+        if driven:
+            text = driven_engine(text)
     extra = []
     for name in _TASK_VARIANTS:
         start = text.rindex("\n@njit(", 0, text.index(f"\ndef {name}(")) + 1

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from endoik.kernels.driven_source import joint_column_lines
 from endoik.kernels.printing import code_printer, common_subexpressions, emit_function
 from endoik.kernels.printing import is_zero as _is_zero
 from endoik.kernels.printing import needed_lines as _needed
@@ -35,7 +36,7 @@ _STAGES = (("q", 0, "p1"), ("Y", 1, "p2"), ("Y", 1, "p2"), ("Y", 2, "p4"))
 _STEP_ARGS = "q, S, U, k, tab1, tab2, tab4, b, prm, ht, dY, dk, accS, c0, c1"
 
 
-def column_step_functions(model: Model) -> str:
+def column_step_functions(model: Model, joints: bool = False) -> str:
     """Source of ``model_coefficients`` and ``model_sens_step``: one RK4 step of eq. (6) for
     the posture and the sensitivity columns ``c0:c1``, column by column.
 
@@ -44,6 +45,11 @@ def column_step_functions(model: Model) -> str:
     model : Model
         The model whose ``f``, ``A`` and ``G`` are printed (as
         :func:`endoik.kernels.source.stage_functions` prints them).
+    joints : bool
+        Whether driven joints follow the states and controls of ``model`` (the platform's
+        part of a chain, :func:`endoik.kernels.driven_source.platform_part`): their columns
+        are then stepped by a loop over their number, read from ``S``'s rows
+        (:func:`endoik.kernels.driven_source.joint_column_lines`).
 
     Returns
     -------
@@ -76,9 +82,12 @@ def column_step_functions(model: Model) -> str:
     doc = (f"G(q) u (n entries), then the {len(bound)} entries of A and G that are not numbers "
            f"(for model_sens_step); n={n}, m={m}.")
     text = [emit_function("model_coefficients", "q, u, prm", doc, coef_body)]
-    if n == 0:  # no platform: no posture and no sensitivity to advance
-        text.append(emit_function("model_sens_step", _STEP_ARGS, "No posture (n=0).",
-                                  ["return q"]))
+    tail = joint_column_lines(n, m) if joints else []
+    if n == 0:  # no platform: no posture, and no sensitivity but the joints' to advance
+        body = ["h6 = ht / 6.0", *tail] if joints else []
+        doc = "No platform's posture (n=0): the driven joints." if joints else \
+            "No posture (n=0)."
+        text.append(emit_function("model_sens_step", _STEP_ARGS, doc, [*body, "return q"]))
         return "\n".join(text)
     body = ["h2 = 0.5 * ht", "h6 = ht / 6.0"]
     coef: list[dict[tuple[str, int, int], str]] = []
@@ -95,9 +104,11 @@ def column_step_functions(model: Model) -> str:
                      for k in range(len(entries))})
     for i in sorted({i for _a, i in g_nz}):
         body += _control_loop(n, i, a_nz, g_nz, coef)
+    body += tail
     body.append("return _vec_axpy(q, h6, _vec_axpy(acc, 1.0, kq))")
+    sizes = f"n={n} + p, m={m} + p (p driven joints)" if joints else f"n={n}, m={m}"
     doc = (f"One RK4 step of eq. (6) for the posture (returned) and the columns c0:c1 of S "
-           f"(in place), each column through the four stages in turn; n={n}, m={m}.")
+           f"(in place), each column through the four stages in turn; {sizes}.")
     text.append(emit_function("model_sens_step", _STEP_ARGS, doc, body))
     return "\n".join(text)
 

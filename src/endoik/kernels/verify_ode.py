@@ -28,6 +28,7 @@ from endoik.errors import ModelError
 from endoik.kernels.adapter import compiled
 from endoik.kernels.cache import read_record, record_stem, write_record
 from endoik.kernels.codegen import load_generated, sympy_version
+from endoik.kernels.driven_source import driven_chain, platform_part
 from endoik.kernels.inline import expand
 from endoik.kernels.printing import code_printer, emit_function
 from endoik.kernels.source import output_functions, stage_functions, template_digest
@@ -81,6 +82,17 @@ def dopri_basis(t, phi):
     """The printed basis functions phi_j(t) into phi (b,)."""
     basis_functions(t, phi)
 '''
+
+
+#: ``dopri_stage`` of a chain's driven joints counted at run time: ``model_stage`` of the
+#: platform's part, then the joints' rates and their rows of ``A`` (zero), as the printed
+#: stage of the whole model writes them.
+_DRIVEN_STAGE = ("    _vec_store(model_stage(q, eye, u, tab, 0, b, prm, dk, 0, n), f)\n",
+                 "    _vec_store(model_stage(q, eye, u, tab, 0, b, prm, dk, 0, n), f)\n"
+                 "    for j in range(n - {n0}):\n"
+                 "        f[{n0} + j] = u[{m0} + j]\n"
+                 "        for c in range(n):\n"
+                 "            dk[{n0} + j, c] = 0.0\n")
 
 
 #: The names under which the integrator's text holds DOP853's coefficients.
@@ -158,18 +170,25 @@ def model_source(model: Model, functions: tuple[sp.Expr, ...] = ()) -> str:
     """
     printer = code_printer()
     phis = [f"phi[{j}] = {printer.doprint(sp.sympify(f))}" for j, f in enumerate(functions)]
+    # a chain's driven joints are counted at run time, as by its kernels
+    printed, entries, sizes = model, _ENTRIES, f"n={model.n} m={model.m}"
+    if driven_chain(model):
+        printed = platform_part(model)
+        entries = _ENTRIES.replace(_DRIVEN_STAGE[0], _DRIVEN_STAGE[1].format(
+            n0=printed.n, m0=printed.m))
+        sizes = f"n={printed.n}+any m={printed.m}+any"
     helpers = (emit_function("_max", "a, b", "max(a, b) as Numba computes it.",
                              ["return b if b > a else a"])
                + "\n" + emit_function("_min", "a, b", "min(a, b) as Numba computes it.",
                                       ["return b if b < a else a"]))
-    parts = [f"# endoik error-controlled integration for model {model.name!r}: n={model.n} "
-             f"m={model.m} p={model.p} r={model.r}, {len(functions)} printed basis functions",
+    parts = [f"# endoik error-controlled integration for model {model.name!r}: {sizes} "
+             f"p={model.p} r={model.r}, {len(functions)} printed basis functions",
              "import math", "", "import numpy as np", "from numba import njit", "", helpers,
-             stage_functions(model, None),
+             stage_functions(printed, None),
              _CHAIN.read_text() if getattr(model, "kinematics", None) is not None else "",
              output_functions(model, None),
              emit_function("basis_functions", "t, phi",
-                           "The basis functions phi_j(t) into phi (b,).", phis), _ENTRIES]
+                           "The basis functions phi_j(t) into phi (b,).", phis), entries]
     return expand("\n".join(parts))
 
 
@@ -242,11 +261,12 @@ def verify_module(problem: Problem) -> ModuleType:
     model = problem.model
     # a chain's integration serves every chain of its sizes, as its kernels do
     name = "chain" if getattr(model, "kinematics", None) is not None else model.name
-    memo = (model.structure_digest, name, texts)
+    structure = model.driven_digest if driven_chain(model) else model.structure_digest
+    memo = (structure, name, texts)
     with _LOCK:
         module = _MODULES.get(memo)
     if module is None:
-        key = {"kind": "verify", "structure": model.structure_digest, "name": name,
+        key = {"kind": "verify", "structure": structure, "name": name,
                "functions": list(texts), **_versions()}
 
         def generate() -> str:

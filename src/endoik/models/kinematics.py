@@ -147,11 +147,11 @@ class ChainKinematics:
 
     @cached_property
     def layout(self) -> str:
-        """What the compiled kernels' text depends on: the arm's mode, the number of driven
-        joints (postures; static joints are counted at run time), the task's raw outputs and
-        the platform's pose expressions, never a number of the chain."""
+        """What the compiled kernels' text depends on: the arm's mode, the task's raw outputs
+        and the platform's pose expressions, never a number of the chain nor its number of
+        joints (counted at run time, static or driven)."""
         text = "|".join([
-            "chain", self.arm, str(self.p) if self.arm == "driven" else "any",
+            "chain", self.arm, "any",
             ",".join(map(str, self.selection)),
             sp.srepr(self.pose) if self.platform is not None else "stationary",
         ])

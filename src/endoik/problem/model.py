@@ -488,6 +488,28 @@ class Model:
         ])
         return hashlib.sha256(text.encode()).hexdigest()
 
+    @cached_property
+    def driven_digest(self) -> str:
+        """:attr:`structure_digest` less the number of driven joints, for a model given by
+        :attr:`kinematics` with driven joints (whose kernels count them at run time, see
+        :mod:`endoik.kernels.driven_source`): the platform's part of ``G`` (its ``n0`` rows
+        and ``m0`` columns) with the postures and controls renamed by their place, the
+        parameter symbols, the platform's sizes and the kinematics' layout; for any other
+        model, :attr:`structure_digest` itself."""
+        kin = self.kinematics
+        if kin is None or kin.arm != "driven":
+            return self.structure_digest
+        n0, m0 = kin.n0, self.m - kin.p
+        places = {s: sp.Symbol(f"_{kind}{i}", real=True)
+                  for kind, syms in (("q", self.q[:n0]), ("u", self.u[:m0]))
+                  for i, s in enumerate(syms)}
+        text = "|".join([
+            f"chain driven n0={n0} m0={m0}",
+            ",".join(map(sp.srepr, self.param_symbols)),
+            sp.srepr(self.G[:n0, :m0].xreplace(places)), str(kin.layout),
+        ])
+        return hashlib.sha256(text.encode()).hexdigest()
+
     @property
     def structure_hash(self) -> str:
         """Short hash of the symbolic structure (the first 20 digits of
