@@ -69,9 +69,9 @@ class ReferenceKernels:
         n, mb = pr.n, pr.m * pr.b
         q = pr.q0.astype(np.float64).copy()
         S = np.zeros((n, mb))
-        qs = [q.copy()]
+        qs, Ss = [q.copy()], [S.copy()]
         if n == 0:
-            return q, S, qs
+            return q, S, qs, Ss
         h = pr.ht
         for k in range(pr.steps):
             t = k * h
@@ -83,14 +83,15 @@ class ReferenceKernels:
             S = S + h / 6.0 * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
             if keep:
                 qs.append(q.copy())
-        return q, S, qs
+                Ss.append(S.copy())
+        return q, S, qs, Ss
 
     def kinematics_and_jacobian(self, c: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``K(c)`` (r,), eq. (2), and ``J(c) = [C(T) S(T), D(T)]`` (r, s), eq. (5)."""
         pr = self.problem
         c = pr.config(c)
         lam, x = pr.split(c)
-        q, S, _ = self._integrate(lam, keep=False)
+        q, S, _, _ = self._integrate(lam, keep=False)
         args = [*q, *x, *self._prm]
         y = self._k(*args)[:, 0]
         J = np.hstack([self._C(*args) @ S, self._D(*args)])
@@ -104,7 +105,13 @@ class ReferenceKernels:
         """Platform postures (steps+1, n) and end-effector positions (steps+1, r) on the grid."""
         pr = self.problem
         lam, x = pr.split(c)
-        _, _, qs = self._integrate(lam, keep=True)
+        _, _, qs, _ = self._integrate(lam, keep=True)
         Q = np.array(qs).reshape(len(qs), pr.n)
         Y = np.array([self._k(*qq, *x, *self._prm)[:, 0] for qq in Q])
         return Q, Y
+
+    def trajectory_sensitivities(self, c: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Postures (steps+1, n) and sensitivities ``S_k = dq_k/dlambda`` (steps+1, n, m b)."""
+        lam, _x = self.problem.split(self.problem.config(c))
+        _, _, qs, Ss = self._integrate(lam, keep=True)
+        return np.array(qs), np.array(Ss)

@@ -171,6 +171,44 @@ def test_one_kernel_module_serves_every_chain_of_its_sizes() -> None:
     assert codegen.load_kernels(symbolic, b) is not module
 
 
+def test_one_module_serves_every_number_of_driven_joints() -> None:
+    """Driven joints are counted at run time: snakes of 3 and 5 driven joints on a unicycle
+    load one compiled kernel module (the same file) and one integration module, though their
+    structures differ; with it, ``K(c)``, the Jacobian (5) and the sensitivities along the
+    motion equal those of the SymPy model (the NumPy reference of ``tests/reference.py``) to
+    1e-12 relative to the largest entry, and the two snakes' solves converge."""
+    from endoik.kernels.verify_ode import verify_module
+
+    short, longer = _snake(3, arm="driven"), _snake(5, arm="driven")
+    assert (short.n, short.m, longer.n, longer.m) == (6, 5, 8, 7)
+    assert short.structure_digest != longer.structure_digest
+    assert short.driven_digest == longer.driven_digest
+    problems = [_problem("snake", model, 7) for model in (short, longer)]
+    assert problems[0].kernels is problems[1].kernels
+    assert problems[0].kernels.__file__ == problems[1].kernels.__file__
+    assert verify_module(problems[0]) is verify_module(problems[1])
+    rng = np.random.default_rng(5)
+    for p, pc in zip((3, 5), problems, strict=True):
+        symbolic = from_dh([(0.08, np.pi / 2 if i % 2 == 0 else -np.pi / 2, 0.02, 0.0)
+                            for i in range(p)], platform="unicycle", arm="driven",
+                           kinematics="symbolic")
+        ref = ReferenceKernels(_problem("snake", symbolic, 7))
+        for _ in range(2):
+            c = rng.normal(scale=0.6, size=pc.s)
+            yc, Jc = pc.kinematics_and_jacobian(c)
+            ys, Js = ref.kinematics_and_jacobian(c)
+            np.testing.assert_allclose(yc, ys, rtol=0, atol=1e-12 * max(1.0, np.abs(ys).max()))
+            np.testing.assert_allclose(Jc, Js, rtol=0, atol=1e-12 * max(1.0, np.abs(Js).max()))
+        qc, Sc = pc.engine.trajectory_sensitivities(c)
+        qr, Sr = ref.trajectory_sensitivities(c)
+        np.testing.assert_allclose(qc, qr, rtol=0, atol=1e-12 * max(1.0, np.abs(qr).max()))
+        np.testing.assert_allclose(Sc, Sr, rtol=0, atol=1e-12 * max(1.0, np.abs(Sr).max()))
+        target = pc.pose(rng.normal(scale=0.3, size=pc.s))
+        res = ek.solve(pc, target, ek.models.start_configuration(pc), inverse=ek.SRI(1e-3),
+                       tol=1e-6, max_iter=100)
+        assert res.status == ek.Status.CONVERGED, res.message
+
+
 def test_a_28_joint_chain_builds_without_symbolic_output_and_reaches_poses() -> None:
     """A 28-joint DH snake on a unicycle: the model holds no SymPy output; pose targets (the
     poses of random configurations) are solved to converged, and the tip reached is the one

@@ -98,10 +98,7 @@ def chain_output_functions(model: Model, b: int | None = None) -> str:
              f"        Cq[i, {n0} + j] = djoint[e, j]" if driven else
              f"        J[i, {mb} + j] = djoint[e, j]"]
     if n:
-        body += [f"for col in range({mb}):", f"    for i in range({r}):", "        acc = 0.0",
-                 f"        for a in range({count}):",
-                 "            acc += Cq[i, a] * S[a, col]",
-                 "        J[i, col] = acc"]
+        body += _product_lines(r, count, mb, run_time)
     doc = (f"y = k(q, x) (r,) and J = [C S, D] (r, m b + p), eq. (5), of a chain read from "
            f"prm[{off}:]; r={r}, n={count} ({n0} of the "
            f"platform), m b={mb}, "
@@ -113,3 +110,17 @@ def chain_output_functions(model: Model, b: int | None = None) -> str:
     return (sel + emit_function("model_out", "q, x, S, prm, mb, y, J", doc, body, own) + "\n"
             + emit_function("model_k", "q, x, prm, y", f"y = k(q, x) (r,) of the chain; r={r}.",
                     k_body, own))
+
+
+def _product_lines(r: int, n: str, mb: str, by_rows: bool) -> list[str]:
+    """Lines of ``J[:, :mb] = Cq S`` for ``Cq`` (r, n) and ``S`` (n, mb): each entry the sum
+    of its terms in the order of the states, from 0.0; ``by_rows``, the sums of a row of
+    ``J`` advanced together, state by state (the same arithmetic, over contiguous columns;
+    for ``n`` known at run time)."""
+    if by_rows:
+        return [f"for i in range({r}):", f"    for col in range({mb}):", "        J[i, col] = 0.0",
+                f"    for a in range({n}):", "        w = Cq[i, a]",
+                f"        for col in range({mb}):", "            J[i, col] += w * S[a, col]"]
+    return [f"for col in range({mb}):", f"    for i in range({r}):", "        acc = 0.0",
+            f"        for a in range({n}):", "            acc += Cq[i, a] * S[a, col]",
+            "        J[i, col] = acc"]

@@ -108,12 +108,14 @@ def joint_functions(n0: int, m0: int) -> str:
         f"The joints v1[{n0}:] after RK4 step k from v0[{n0}:] (q_j' = u[{m0} + j]).",
         ["h6 = ht / 6.0", f"for j in range(U.shape[2] - {m0}):", *step,
          f"    v1[{n0} + j] = v0[{n0} + j] + h6 * (acc + 1.0 * U[k, 2, i])"])
+    # step by step, the joints side by side (each joint's sum is a chain of dependent adds)
     every = emit_function(
         "model_joints", "q0, U, N, ht, v",
         f"The joints v[{n0}:] after N steps of RK4 from q0[{n0}:] (q_j' = u[{m0} + j]).",
-        ["h6 = ht / 6.0", f"for j in range(q0.shape[0] - {n0}):", f"    w = q0[{n0} + j]",
-         "    for k in range(N):", *("    " + line for line in step),
-         "        w = w + h6 * (acc + 1.0 * U[k, 2, i])", f"    v[{n0} + j] = w"])
+        ["h6 = ht / 6.0", f"for a in range({n0}, q0.shape[0]):", "    v[a] = q0[a]",
+         "for k in range(N):", f"    for j in range(q0.shape[0] - {n0}):",
+         *("    " + line for line in step),
+         f"        v[{n0} + j] = v[{n0} + j] + h6 * (acc + 1.0 * U[k, 2, i])"])
     return start + "\n" + one + "\n" + every
 
 
@@ -131,17 +133,22 @@ def joint_column_lines(n0: int, m0: int) -> list[str]:
     -------
     list of str
         The lines, unindented.
+
+    Notes
+    -----
+    The step adds to the entry of column ``i b + t`` of joint ``j`` (``i = m0 + j``) the
+    increment ``h/6 (((0 + p1) + 2 (0 + p2)) + 2 (0 + p2) + (0 + p4))`` of the basis values
+    ``p1, p2, p4`` of function ``t`` at the stage times, the same for every joint: it is
+    computed once per function and step, with the operations of the printed loop.
     """
-    lines = [f"for jj in range(S.shape[0] - {n0}):", f"    a = {n0} + jj", f"    i = {m0} + jj",
-             "    for col in range(_max(c0, i * b), _min(c1, (i + 1) * b)):",
-             "        j = col - c0"]
-    lines += [f"        p{t} = tab{t}[k, col - i * b]" for t in (1, 2, 4)]
-    # names of their own: the step's posture sum is ``acc``
-    lines += ["        sj = S[a, j]", "        dj = 0.0 + p1", "        aj = dj",
-              "        dj = 0.0 + p2", "        aj = aj + 2.0 * dj",
-              "        dj = 0.0 + p2", "        aj = aj + 2.0 * dj",
-              "        dj = 0.0 + p4", "        S[a, j] = sj + h6 * (aj + dj)"]
-    return lines
+    return ["for t in range(b):", *(f"    p{t} = tab{t}[k, t]" for t in (1, 2, 4)),
+            "    dj = 0.0 + p1", "    aj = dj",
+            "    dj = 0.0 + p2", "    aj = aj + 2.0 * dj",
+            "    dj = 0.0 + p2", "    aj = aj + 2.0 * dj",
+            "    dj = 0.0 + p4", "    inc = h6 * (aj + dj)",  # the step's sum is ``acc``
+            f"    for jj in range(S.shape[0] - {n0}):", f"        col = ({m0} + jj) * b + t",
+            "        if col >= c0 and col < c1:",
+            f"            S[{n0} + jj, col - c0] = S[{n0} + jj, col - c0] + inc"]
 
 
 #: The engine's text for a module of driven joints, each replacement made exactly as often as
