@@ -100,8 +100,7 @@ def chain_output_functions(model: Model, b: int | None = None) -> str:
     if n:
         body += _product_lines(r, count, mb, run_time)
     doc = (f"y = k(q, x) (r,) and J = [C S, D] (r, m b + p), eq. (5), of a chain read from "
-           f"prm[{off}:]; r={r}, n={count} ({n0} of the "
-           f"platform), m b={mb}, "
+           f"prm[{off}:]; r={r}, n={count} ({n0} of the platform), m b={mb}, "
            f"{'driven' if driven else 'static'} joints.")
     sel = f"_SEL = {tuple_text([str(i) for i in kin.selection])}\n\n"
     # called once per evaluation, not written into the loop: they allocate their buffers,

@@ -145,7 +145,7 @@ def joint_column_lines(n0: int, m0: int) -> list[str]:
             "    dj = 0.0 + p1", "    aj = dj",
             "    dj = 0.0 + p2", "    aj = aj + 2.0 * dj",
             "    dj = 0.0 + p2", "    aj = aj + 2.0 * dj",
-            "    dj = 0.0 + p4", "    inc = h6 * (aj + dj)",  # the step's sum is ``acc``
+            "    dj = 0.0 + p4", "    inc = h6 * (aj + dj)",  # aj: the posture's sum is acc
             f"    for jj in range(S.shape[0] - {n0}):", f"        col = ({m0} + jj) * b + t",
             "        if col >= c0 and col < c1:",
             f"            S[{n0} + jj, col - c0] = S[{n0} + jj, col - c0] + inc"]

@@ -304,8 +304,8 @@ def sizes_source(model: Model, b: int | None) -> str:
     blk = block_columns(n, m * b) if b is not None else -1
     joints = ""
     if b is None and driven_chain(model):  # the driven joints counted at run time
-        part = platform_part(model)
-        n, m, joints = -1, -1, f"_DN = {part.n - part.m}\n"
+        kin = model.kinematics  # n - m: the platform's states less its controls
+        n, m, joints = -1, -1, f"_DN = {kin.n0 - (model.m - kin.p)}\n"
     return (f"_N = {n}\n_M = {m}\n_P = {p}\n_R = {r}\n_B = {-1 if b is None else b}\n"
             f"_BLK = {blk}\n_BLOCK_ABOVE = {BLOCK_ABOVE}\n_BLOCK_BYTES = {BLOCK_BYTES}\n"
             + joints)

@@ -154,7 +154,10 @@ def model_source(model: Model, functions: tuple[sp.Expr, ...] = ()) -> str:
     ``model_out`` printed with ``b`` known at run time, the basis functions
     ``basis_functions(t, phi)`` (``phi[j] = functions[j]``, printed by the model's printer;
     empty for a basis of closed form) and the entry points ``dopri_stage``, ``dopri_output``
-    and ``dopri_basis`` that :func:`integrator`'s ``dopri_motion`` calls.
+    and ``dopri_basis`` that :func:`integrator`'s ``dopri_motion`` calls. For a chain's
+    driven joints, the platform's part is printed and ``dopri_stage`` writes the joints' rates
+    and rows of ``A`` by a loop over their number (as the kernels do, see
+    :mod:`endoik.kernels.driven_source`): one module serves every number of them.
 
     Parameters
     ----------
@@ -167,12 +170,19 @@ def model_source(model: Model, functions: tuple[sp.Expr, ...] = ()) -> str:
     -------
     str
         The module's text, its small helpers written into their callers.
+
+    Raises
+    ------
+    ModelError
+        When the entry points' text does not print ``model_stage``'s result once.
     """
     printer = code_printer()
     phis = [f"phi[{j}] = {printer.doprint(sp.sympify(f))}" for j, f in enumerate(functions)]
     # a chain's driven joints are counted at run time, as by its kernels
     printed, entries, sizes = model, _ENTRIES, f"n={model.n} m={model.m}"
     if driven_chain(model):
+        if _ENTRIES.count(_DRIVEN_STAGE[0]) != 1:
+            raise ModelError("verify_ode: dopri_stage must print model_stage's result once")
         printed = platform_part(model)
         entries = _ENTRIES.replace(_DRIVEN_STAGE[0], _DRIVEN_STAGE[1].format(
             n0=printed.n, m0=printed.m))
