@@ -233,7 +233,7 @@ def _mounted(chain: Chain, platform: Any, M: Any, tk: Task, arm: str, name: str,
 
 # --- a chain on a catalogue platform, recalled from the kernel cache ---------------------------
 #: Version of the record's layout; part of its key.
-_RECORD_FORMAT = 1
+_RECORD_FORMAT = 2
 
 
 def _record_key(platform: Any, arm: str, joints: int, tk: Task, name: Any
@@ -268,7 +268,7 @@ def _part(model: Model, plat: Model | None) -> dict[str, Any]:
                                                           list(descriptor.pose)],
             "values": model.param_values[:n_par].tolist(),
             "named": [[k, v] for k, v in model.named_params.items()],
-            "digest": model.structure_digest}
+            "digest": model.structure_digest, "driven_digest": model.driven_digest}
 
 
 def _from_part(part: Any, chain: Chain, platform: Any, M: Any, tk: Task, arm: str,
@@ -285,6 +285,7 @@ def _from_part(part: Any, chain: Chain, platform: Any, M: Any, tk: Task, arm: st
         plat_desc = None if descriptor is None else Platform(str(descriptor[0]), (
             str(descriptor[1][0]), str(descriptor[1][1]), str(descriptor[1][2])))
         digest, plat_name = str(part["digest"]), part["name"]
+        driven_digest = str(part["driven_digest"])
     except (KeyError, TypeError, ValueError, IndexError):
         return None
     if (plat_name is None) != (platform is None) or len(values) != len(named):
@@ -307,7 +308,7 @@ def _from_part(part: Any, chain: Chain, platform: Any, M: Any, tk: Task, arm: st
                               platform_velocity, arm, list(names.u)),
               "kinematics": RecordedKinematics(chain, M, tk, arm, len(q),
                                                lambda: made[0].built()),
-              "structure_digest": digest, "names": names}
+              "structure_digest": digest, "driven_digest": driven_digest, "names": names}
     made = [RecordedMount(fields, values, named, build)]  # the kinematics build it, checked
     return made[0]
 

@@ -29,7 +29,7 @@ __all__ = ["BUILT", "EAGER", "RecordedKinematics", "RecordedMount", "same_model"
 
 #: What a :class:`RecordedMount` holds from the start.
 EAGER = ("name", "description", "task", "limits", "units", "platform", "robot",
-         "kinematics", "structure_digest", "names")
+         "kinematics", "structure_digest", "driven_digest", "names")
 #: What it builds, with the whole model, on first read.
 BUILT = ("q", "u", "x", "G", "k", "params", "points")
 
@@ -219,7 +219,7 @@ def same_model(a: Model, b: Model) -> bool:
         return False
     return (all(getattr(a, f) == getattr(b, f) for f in (
                 "name", "description", "task", "limits", "units", "platform", "robot",
-                "structure_digest", "names", "n", "m", "p", "r"))
+                "structure_digest", "driven_digest", "names", "n", "m", "p", "r"))
             and np.array_equal(a.param_values, b.param_values)
             and list(a.named_params.items()) == list(b.named_params.items())
             and (ka.arm, ka.selection, ka.n0, ka.p, ka.r) == (kb.arm, kb.selection, kb.n0,
