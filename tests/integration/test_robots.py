@@ -219,3 +219,39 @@ def test_tiago_pose_within_its_joint_limits() -> None:
     lim = np.array([model.limits[str(s)] for s in model.x])
     assert np.all(res.x >= lim[:, 0] - 1e-9) and np.all(res.x <= lim[:, 1] + 1e-9)
     np.testing.assert_allclose(problem.pose(res.c), target, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_tiago_out_of_reach_runs_its_second_iteration_on_the_compiled_path(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """TIAGo with its defaults (joint and speed limits: rows linear in c), a pose lifted to
+    2.5 m: the first compiled run stalls, the second iteration (kappa adapted from the
+    paper's) runs compiled too and the general path names the local minimum from where it
+    stops; the general path alone, from the start, ends at the same minimum after as many
+    iterations; the limits hold along the motion."""
+    import endoik.solver.constrained as constrained_module
+
+    pr = ek.Problem(ek.models.get("tiago"))
+    c0 = pr.default_start()
+    target = pr.pose(c0 + 0.3 * np.random.default_rng(0).standard_normal(pr.s)).copy()
+    target[2, 3] = 2.5
+    runs: list[object] = []
+    real = constrained_module.linear_run
+
+    def spy(*args: object) -> object:
+        runs.append(args[3])  # the iteration's numbers
+        return real(*args)  # type: ignore[arg-type]
+
+    with monkeypatch.context() as mp:
+        mp.setattr(constrained_module, "linear_run", spy)
+        res = ek.solve(pr, target)
+    with monkeypatch.context() as mp:
+        mp.setattr(constrained_module, "linear_run", lambda *a: None)
+        ref = ek.solve(pr, target)
+    assert [st.kappa_min for st in runs] == [None, 1e-3]  # type: ignore[attr-defined]
+    assert runs[1].kappa == 0.5  # type: ignore[attr-defined]
+    assert res.status == ref.status == ek.Status.LOCAL_MINIMUM, res.message
+    assert res.binding and res.iterations == ref.iterations
+    assert np.linalg.norm(res.error) > 0.5
+    np.testing.assert_allclose(np.linalg.norm(res.error), np.linalg.norm(ref.error), rtol=1e-6)
+    assert all(r["max"] <= 1e-9 for r in res.report), res.report
