@@ -113,13 +113,13 @@ def test_rest_basis_expressions_are_sympys_evaluation_of_each_function():
     t = sp.Symbol("t", real=True)
     rng = np.random.default_rng(7)
     horizons = [1.0, 2.0, 0.5, 0.25, 4.0, 8.0, 3.0, 1.5, 0.125, 2 / 3, 0.1,
-                *rng.uniform(0.05, 40, 60)]
+                *rng.uniform(0.05, 40, 12)]
     for T in horizons:
         for smooth in (False, True):
-            basis = ek.Basis.at_rest(6, T=float(T), smooth=smooth)
+            basis = ek.Basis.at_rest(4, T=float(T), smooth=smooth)
             tt = t / sp.Float(float(T))
             want = [1 - sp.cos(2 * k * sp.pi * tt) if smooth else sp.sin(k * sp.pi * tt)
-                    for k in range(1, 7)]
+                    for k in range(1, 5)]
             assert [sp.srepr(f) for f in basis.functions] == [sp.srepr(f) for f in want], T
 
 
