@@ -72,6 +72,7 @@ def test_report_says_the_radii_are_conditional(outdir):
     assert rep["condition"].startswith("conditional on lambda_min(D(c_k)) >= lambda*")
 
 
+@pytest.mark.slow  # in the fast tier its fixture would run a second time on another worker
 def test_map_reports_the_distribution_and_the_slow_runs(outdir):
     mp = json.loads((outdir / "report.json").read_text())["map"]
     assert mp["max_iter"] == math.ceil(reproduce.THETA_CAP / mp["h"]) == 1000
