@@ -152,6 +152,30 @@ def test_packed_rows_equal_the_families() -> None:
             assert abs(lr.G[k, j] - g) <= 1e-12 and abs(lr.Mg[k, j] - mg) <= 1e-12
 
 
+def test_largest_rows_are_the_families_largest_rows_and_their_gradients() -> None:
+    """What SLSQP reads on the compiled path: per component the largest row value at the
+    samples (no margin) and its gradient, against every row of the families; the gradient
+    also against central differences of the row values (the rows are linear in c)."""
+    pr, cons = _unicycle()
+    lr = linear_rows(pr, cons, 10)
+    assert lr is not None
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        c = rng.standard_normal(pr.s)
+        g, G = lr.largest_rows(c)
+        rows = lr.bc.rows(c, 1e300)  # every row
+        d = rng.standard_normal(pr.s) * 1e-3
+        up, down = lr.bc.rows(c + d, 1e300), lr.bc.rows(c - d, 1e300)
+        for k in range(len(lr.bc.labels)):
+            mine = np.nonzero(rows.comp == k)[0]
+            j = mine[int(np.argmax(rows.g[mine]))]
+            assert abs(g[k] - rows.g[j]) <= 1e-12
+            np.testing.assert_allclose(G[k], rows.G[j], rtol=0, atol=1e-12)
+            # the same row (component, time) at c +- d: central differences of a linear row
+            at = [np.nonzero((r.comp == k) & (r.t == rows.t[j]))[0][0] for r in (up, down)]
+            assert abs((up.g[at[0]] - down.g[at[1]]) / 2 - G[k] @ d) <= 1e-12
+
+
 def test_an_obstacle_is_not_linear() -> None:
     cons = [ek.Obstacle((0.6, 0.0), 0.3)]
     pr = ek.Problem(unicycle_2r(), ek.Basis.fourier(1, T=1.0), steps=50, constraints=cons)

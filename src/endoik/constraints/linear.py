@@ -113,7 +113,9 @@ class LinearRows:
 
     def largest_rows(self, c: Array) -> tuple[Array, Array]:
         """Per component its largest row value at the samples at ``c`` (no margin) and that
-        row's gradient, as :func:`endoik.solver.stationary.settle` reads the constraints.
+        row's gradient, as :func:`endoik.solver.stationary.settle` reads the constraints (a
+        posture bound's sample at t = 0 left out, as the families leave it out: no choice of
+        ``c`` moves it).
 
         Parameters
         ----------
@@ -136,7 +138,8 @@ class LinearRows:
                                                                  self.pack[11].shape[1], 1))
         g, G = np.empty(kind.size), np.zeros((kind.size, c.size))
         for k in range(kind.size):
-            j = int(np.argmax(self.G[k, :n[k]]))
+            lo = 1 if kind[k] == 1 and n[k] > 1 else 0  # a posture's t = 0: fixed, no row
+            j = lo + int(np.argmax(self.G[k, lo:n[k]]))
             g[k] = self.G[k, j]
             gradient(self.pack, k, j, self.b, c.size, G[k])
         return g, G
