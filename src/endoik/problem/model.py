@@ -487,7 +487,7 @@ class Model:
         renamed by their place, so that every chain of the same sizes on the same platform
         shares one digest."""
         if self.kinematics is not None:
-            return self._chain_digest()
+            return self._chain_digest(f"chain n={self.n} m={self.m}", self.G, self.q, self.u)
         text = "|".join([
             ",".join(map(sp.srepr, self.q)), ",".join(map(sp.srepr, self.u)),
             ",".join(map(sp.srepr, self.x)), ",".join(map(sp.srepr, self.param_symbols)),
@@ -495,16 +495,15 @@ class Model:
         ])
         return hashlib.sha256(text.encode()).hexdigest()
 
-    def _chain_digest(self) -> str:
-        """:attr:`structure_digest` of a model given by :attr:`kinematics`: ``G`` with the
-        postures and controls renamed by their place, the parameter symbols, the sizes and
-        the kinematics' layout."""
+    def _chain_digest(self, sizes: str, G: Any, q: Sequence[Any], u: Sequence[Any]) -> str:
+        """The digest of a model given by :attr:`kinematics` (:attr:`structure_digest`,
+        :attr:`driven_digest`): ``sizes``, the parameter symbols, ``G`` with the postures
+        ``q`` and controls ``u`` renamed by their place, and the kinematics' layout."""
         places = {s: sp.Symbol(f"_{kind}{i}", real=True)
-                  for kind, syms in (("q", self.q), ("u", self.u)) for i, s in enumerate(syms)}
+                  for kind, syms in (("q", q), ("u", u)) for i, s in enumerate(syms)}
         text = "|".join([
-            f"chain n={self.n} m={self.m}",
-            ",".join(map(sp.srepr, self.param_symbols)),
-            sp.srepr(self.G.xreplace(places)), str(self.kinematics.layout),
+            sizes, ",".join(map(sp.srepr, self.param_symbols)),
+            sp.srepr(G.xreplace(places)), str(self.kinematics.layout),
         ])
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -520,15 +519,8 @@ class Model:
         if kin is None or kin.arm != "driven":
             return self.structure_digest
         n0, m0 = kin.n0, self.m - kin.p
-        places = {s: sp.Symbol(f"_{kind}{i}", real=True)
-                  for kind, syms in (("q", self.q[:n0]), ("u", self.u[:m0]))
-                  for i, s in enumerate(syms)}
-        text = "|".join([
-            f"chain driven n0={n0} m0={m0}",
-            ",".join(map(sp.srepr, self.param_symbols)),
-            sp.srepr(self.G[:n0, :m0].xreplace(places)), str(kin.layout),
-        ])
-        return hashlib.sha256(text.encode()).hexdigest()
+        return self._chain_digest(f"chain driven n0={n0} m0={m0}", self.G[:n0, :m0],
+                                  self.q[:n0], self.u[:m0])
 
     @property
     def structure_hash(self) -> str:
