@@ -238,7 +238,7 @@ def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
     constraints along its motion are violated by no more than at ``c``."""
     st, pr = run.st, run.problem
     restoring = lr.max_value() > 0.0
-    now = _violation(lr, run.c) if st.kappa_min is not None else 0.0
+    now = max(lr.max_value(), 0.0)  # the largest row value at the samples, or 0
     first = True
     while True:
         dc0, H, f = _free(run, e, run.hk)
@@ -268,14 +268,6 @@ def _advance(run: LinearRun, lr: LinearRows, e: Array, err: float) -> bool:
     if first and st.kappa_min is not None:
         run.st = replace(st, kappa=max(0.5 * st.kappa, st.kappa_min))
     return True
-
-
-def _violation(lr: LinearRows, c: Array) -> float:
-    """The largest row value at the samples at ``c`` and 0 (no margin), the rows at ``c``
-    evaluated again for the step."""
-    now = max(lr.sampled_max(c), 0.0)
-    lr.evaluate(c, exact=False)
-    return now
 
 
 def _keeps(run: LinearRun, lr: LinearRows, ct: Array, now: float) -> bool:
