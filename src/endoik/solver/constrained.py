@@ -232,29 +232,15 @@ def _settle_rows(run: Iteration, lr: LinearRows | None) -> Any:
     if lr is None or run.problem is not lr.bc.problem or bc.factor != lr.bc.factor or \
             bc.labels != lr.bc.labels:
         return _component_rows(bc)
-    last: list[Any] = [None, None]
-
-    def rows(x: Array) -> tuple[Array, Array]:
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        if last[0] != (key := x.tobytes()):
-            last[:] = [key, lr.largest_rows(x)]
-        return last[1]
-
-    return rows
+    return _per_point(lr.largest_rows)
 
 
 def _component_rows(bc: Any) -> Any:
     """``rows(c) -> (g, G)``: per constraint component its largest row and that row's
     gradient (a vector of fixed length, as SLSQP needs; -1 and no gradient for a component
     with no row within reach of a step of norm :data:`SETTLE_RADIUS`), computed once per
-    point (SLSQP asks for the values and the gradients at the same point apart)."""
-    last: list[Any] = [None, None]
-
-    def rows(x: Array) -> tuple[Array, Array]:
-        x = np.asarray(x, dtype=np.float64)
-        key = x.tobytes()
-        if last[0] == key:
-            return last[1]
+    point."""
+    def largest(x: Array) -> tuple[Array, Array]:
         at = bc.rows(x, SETTLE_RADIUS)
         g, G = np.full(len(bc.labels), -1.0), np.zeros((len(bc.labels), x.shape[0]))
         for k in range(len(bc.labels)):
@@ -262,8 +248,22 @@ def _component_rows(bc: Any) -> Any:
             if mine.size:
                 j = mine[int(np.argmax(at.g[mine]))]
                 g[k], G[k] = at.g[j], at.G[j]
-        last[:] = [key, (g, G)]
         return g, G
+
+    return _per_point(largest)
+
+
+def _per_point(rows_at: Callable[[Array], tuple[Array, Array]]
+               ) -> Callable[[Array], tuple[Array, Array]]:
+    """``rows_at`` computed once per point: SLSQP asks for the values and the gradients at
+    the same point apart."""
+    last: list[Any] = [None, None]
+
+    def rows(x: Array) -> tuple[Array, Array]:
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if last[0] != (key := x.tobytes()):
+            last[:] = [key, rows_at(x)]
+        return last[1]
 
     return rows
 
