@@ -29,7 +29,6 @@ import functools
 import hashlib
 import json
 import os
-import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -185,12 +184,9 @@ def _key(options: Mapping[str, Any], base: Path | None = None) -> dict[str, Any]
             files[name] = hashlib.sha256(path().read_bytes()).hexdigest()
         except (ModelError, OSError):
             return None
-    from importlib.metadata import version
-
     return {"options": json.loads(text), "sources": package_digest(), "files": files,
             "specialise": os.environ.get("ENDOIK_SPECIALISE", "0") != "0",
-            "versions": {"python": sys.version, "numpy": np.__version__,
-                         "numba": version("numba"), "sympy": codegen.sympy_version()}}
+            "versions": codegen.record_versions(numba_too=True)}
 
 
 def _describe(problem: Any) -> dict[str, Any] | None:

@@ -23,6 +23,7 @@ from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 import numba
+import numpy as np
 
 from endoik import _validate
 from endoik._io import read_regular
@@ -164,6 +165,26 @@ def sympy_version() -> str:
         return importlib.metadata.version("sympy")
     except importlib.metadata.PackageNotFoundError:  # not installed as a distribution
         return str(sp.__version__)
+
+
+def record_versions(*, numba_too: bool = False) -> dict[str, str]:
+    """The versions a record of the kernel cache depends on besides this package's files:
+    Python's, NumPy's and SymPy's (and Numba's).
+
+    Parameters
+    ----------
+    numba_too : bool
+        Whether Numba's version is one of them.
+
+    Returns
+    -------
+    dict
+        Name to version.
+    """
+    out = {"python": sys.version, "numpy": np.__version__, "sympy": sympy_version()}
+    if numba_too:
+        out["numba"] = numba.__version__
+    return out
 
 
 def index_key(model: Model, b: int | None) -> dict[str, Any]:

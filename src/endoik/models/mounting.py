@@ -245,15 +245,11 @@ def _record_key(platform: Any, arm: str, joints: int, tk: Task, name: Any
     if not (platform is None or (isinstance(platform, str) and platform in SPATIAL_PLATFORMS)) \
             or not isinstance(name, str) or not name:
         return None
-    import sys
-
     from endoik.kernels.cache import package_digest
-    from endoik.kernels.codegen import sympy_version
+    from endoik.kernels.codegen import record_versions
 
     return {"format": _RECORD_FORMAT, "platform": platform, "arm": arm, "joints": joints,
-            "task": tk.describe(), "sources": package_digest(),
-            "versions": {"python": sys.version, "numpy": np.__version__,
-                         "sympy": sympy_version()}}
+            "task": tk.describe(), "sources": package_digest(), "versions": record_versions()}
 
 
 def _part(model: Model, plat: Model | None) -> dict[str, Any]:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import json
-import sys
 from collections.abc import Iterator
 from typing import Any
 
@@ -67,12 +66,10 @@ class Printed(Lambdified):
 
 def _key(kind: str, order: int, T: float) -> dict[str, Any]:
     from endoik.kernels.cache import package_digest
-    from endoik.kernels.codegen import sympy_version
+    from endoik.kernels.codegen import record_versions
 
     return {"format": _FORMAT, "kind": kind, "order": order, "T": T,
-            "sources": package_digest(),
-            "versions": {"python": sys.version, "numpy": np.__version__,
-                         "sympy": sympy_version()}}
+            "sources": package_digest(), "versions": record_versions()}
 
 
 def _usual(kind: str, order: int, T: float) -> Basis:
