@@ -401,6 +401,7 @@ def test_the_view_draws_the_scene(tmp_path: Path) -> None:
     assert any(getattr(tr, "name", "") == "scene: post" for tr in fig.data)
 
 
+@pytest.mark.slow  # a TIAGo solve and its page
 def test_the_view_draws_the_robot_bodies_and_the_closest_approach(tmp_path: Path) -> None:
     """A collision-constrained TIAGo solve: the page holds a mesh trace per robot body at each
     frame of the slider and the closest-approach curve with the margin; the curve's values are

@@ -56,6 +56,7 @@ def _solve(pr, target):
                     step=ek.AdaptiveStep(h0=1.0, h_max=1.0), tol=1e-6, max_iter=200)
 
 
+@pytest.mark.slow  # a second process
 def test_a_second_process_solves_a_cached_chain_without_sympy(tmp_path):
     # a chain of the same sizes fills the cache: its kernels, the platform's and the basis's
     # records (written after a build the usual way, or there already)
@@ -109,3 +110,48 @@ def test_tiago_recalled_solves_with_its_limits_as_built_the_usual_way(tmp_path):
     assert first.converged and str(first.status) == str(again.status)
     assert first.iterations == again.iterations
     assert np.array_equal(first.c, again.c)
+
+
+DEFAULTS = """
+import json, sys
+import numpy as np
+import endoik as ek
+from endoik.models import from_dh
+
+model = from_dh({rows!r}, platform="unicycle", arm="driven", mount={mount!r}, name="arm")
+pr = ek.Problem(model)
+res = ek.solve(pr, np.array({target!r}))
+out = {{"sympy": "sympy" in sys.modules, "type": type(model).__name__,
+       "status": str(res.status), "iterations": res.iterations, "c": res.c.tolist(),
+       "T": res.problem.T, "basis": res.problem.basis.kind,
+       "constraints": len(pr.constraints)}}
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.slow  # a second process
+def test_a_second_process_solves_a_cached_chain_with_the_robot_defaults_without_sympy(tmp_path):
+    """With the robot's defaults (its joint and speed limits on, rest to rest, retimed), a
+    recalled chain is bounded and retimed without SymPy: its ``G`` from the record, the new
+    horizon's basis written out; the same numbers as the model built the usual way."""
+    first = from_dh(OTHER, platform="unicycle", arm="driven", name="other")
+    pr = ek.Problem(first)
+    c0 = pr.default_start()
+    assert ek.solve(pr, pr.pose(c0 + 0.2)).converged
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("ENDOIK_CACHE_DIR", str(tmp_path / "no records"))
+        usual = from_dh(ROWS, platform="unicycle", arm="driven", mount=MOUNT, name="arm")
+        pr = ek.Problem(usual)
+        c0 = pr.default_start()
+        target = pr.pose(c0 + 0.3 * np.random.default_rng(3).standard_normal(pr.s))
+        res = ek.solve(pr, target)
+    assert type(usual) is ek.Model and pr.constraints and res.problem.T != pr.T
+    script = DEFAULTS.format(rows=ROWS, mount=MOUNT, target=target.tolist())
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env=dict(os.environ), check=True)
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["type"] == "RecordedMount" and out["sympy"] is False
+    assert out["constraints"] == len(pr.constraints)
+    assert res.converged and out["status"] == str(res.status)
+    assert out["iterations"] == res.iterations and out["c"] == res.c.tolist()
+    assert out["T"] == res.problem.T and out["basis"] == res.problem.basis.kind

@@ -39,6 +39,7 @@ def test_figures_are_non_blank_images(outdir, name):
     assert (px < 128).mean() > 0.005  # something is drawn
 
 
+@pytest.mark.slow  # the quick reproduction behind the fixture takes 5 s
 def test_report_rows(outdir):
     rep = json.loads((outdir / "report.json").read_text())
     assert "M = I" in rep["metric"]
@@ -64,6 +65,7 @@ def test_report_rows(outdir):
     assert "| quantity | paper | computed | agrees |" in md and "fig1.png" in md
 
 
+@pytest.mark.slow  # the same fixture
 def test_report_says_the_radii_are_conditional(outdir):
     rep = json.loads((outdir / "report.json").read_text())
     md = (outdir / "report.md").read_text().lower()

@@ -163,6 +163,55 @@ def test_enclosures_contain_the_values_on_their_boxes() -> None:
         assert np.all(vals >= elo[k]) and np.all(vals <= ehi[k])
 
 
+def test_an_enclosure_rebuilt_from_its_plan_gives_the_same_bounds() -> None:
+    """An enclosure's plan, through JSON, rebuilds it without SymPy: the same bounds, bit for
+    bit, on random boxes (every operation a plan holds); a malformed plan is refused."""
+    import json
+
+    from endoik.constraints.enclosure import UnsupportedError
+
+    a, b = sp.symbols("a b", real=True)
+    exprs = [sp.sin(a) * b + b ** 2, sp.tan(a) / 3, sp.sqrt(b ** 2 + 1) * sp.cos(a - b),
+             sp.exp(a) - sp.atan(b), sp.Abs(a * b) + sp.pi, 1 / (b ** 2 + 1), sp.Integer(2)]
+    enc = Enclosure([a, b], exprs)
+    again = Enclosure.from_plan(json.loads(json.dumps(enc.plan)))
+    rng = np.random.default_rng(5)
+    lo = 3 * rng.normal(size=(200, 2))
+    hi = lo + 4 * rng.random((200, 2)) * rng.integers(0, 2, (200, 1))
+    for x, y in zip(enc(lo, hi), again(lo, hi), strict=True):
+        assert np.array_equal(x, y, equal_nan=True)
+    assert np.array_equal(enc.constants()[1], again.constants()[1], equal_nan=True)
+    for bad in ({"variables": 1, "subs": [], "outs": [["cosh", ["v", 0]]]},
+                {"variables": 1, "subs": [], "outs": [["+"]]}, {"outs": []},
+                {"variables": 1, "subs": [], "outs": [["v", 1]]}):
+        with pytest.raises(UnsupportedError):
+            Enclosure.from_plan(bad)
+
+
+@pytest.mark.parametrize("name", ["unicycle", "kinematic-car", "chained-form", "unicycle-3r"])
+def test_a_models_rates_from_its_record_are_those_from_sympy(name: str) -> None:
+    """What the speed bounds read of ``G`` (its values, enclosure and constant entries), from
+    the record a recalled model carries, is what SymPy's ``G`` gives, bit for bit."""
+    from endoik.constraints.rates import _from_record, _from_sympy, rates_record
+
+    model = ek.models.get(name)
+    record = rates_record(model)
+    assert record is not None
+    usual, again = _from_sympy(model)[0], _from_record(model, record)
+    assert again is not None and again.constants == usual.constants
+    G = sp.Matrix(model.G).subs(model.params)
+    assert usual.constants == [None if e.free_symbols else float(e) for e in G]
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-3, 3, (50, model.n))
+    assert np.array_equal(again.call(50, *q.T), usual.call(50, *q.T))
+    f = sp.lambdify(list(model.q), list(G), "numpy")
+    want = np.array([np.broadcast_to(np.asarray(v, float), (50,)) for v in f(*q.T)]).T
+    assert np.array_equal(usual.call(50, *q.T), want)
+    assert usual.enc is not None and again.enc is not None
+    for x, y in zip(usual.enc(q - 0.5, q + 0.5), again.enc(q - 0.5, q + 0.5), strict=True):
+        assert np.array_equal(x, y)
+
+
 def test_a_user_function_of_the_motion_is_labelled_an_estimate() -> None:
     """A function of the motion without a state's or a point's structure gets the estimate
     of Speed.slopes, and its label says so."""

@@ -149,3 +149,51 @@ def test_the_timing_peaks_match_a_dense_grid_refined_by_scipy():
                                   method="bounded", options={"xatol": 1e-13})
             want = max(float(u[:, i].max()), -res.fun)
             assert got[i] == pytest.approx(want, rel=1e-14, abs=0.0)
+
+
+def test_float_text_is_mpmaths_to_str_of_15_digits():
+    """The coefficients' texts written out are mpmath's ``to_str(from_float(c), 15)`` (what
+    SymPy prints), on doubles of every magnitude and on near-ties at the 15th digit."""
+    from mpmath.libmp import from_float, to_str
+
+    from endoik.problem.basis_record import float_text
+
+    def want(c: float) -> str:
+        text = to_str(from_float(c), 15, strip_zeros=True)
+        if text.startswith("-.0"):
+            text = "-0." + text[3:]
+        elif text.startswith(".0"):
+            text = "0." + text[2:]
+        return text.removeprefix("+")
+
+    rng = np.random.default_rng(11)
+    values = [*np.exp(rng.uniform(-700, 700, 3000)), *rng.uniform(0, 50, 2000),
+              *(k / 7 * 10.0 ** e for k in range(1, 40) for e in range(-7, 17)),
+              0.5, 1.5e-7, 1e-5, 1e-4, 1e15, 999999999999999.5, 123456789012345.5,
+              9.999999999999999e14, 20.0, 12.25, 2.0 ** -30]
+    values += [-v for v in values[:200]]
+    assert [float_text(float(c)) for c in values] == [want(float(c)) for c in values]
+
+
+def test_a_retimed_rest_basis_is_the_one_sympy_builds():
+    """A rest-to-rest basis rescaled to a new horizon (as a retimed motion's) is written out
+    without SymPy: its texts, the function lambdify prints and its values are those of the
+    basis SymPy builds on that horizon, bit for bit; reading its expressions gives SymPy's."""
+    from endoik.problem.basis_record import Printed, unrecorded
+
+    rng = np.random.default_rng(2)
+    horizons = [*rng.uniform(0.05, 60.0, 12), 1.7320508, 2.5, 1e-3, 3e4]
+    printed = 0
+    for T in map(float, horizons):
+        for smooth in (False, True):
+            order = int(rng.integers(1, 9))
+            new = ek.Basis.at_rest(order, T=1.0, smooth=smooth).rescaled(T)
+            with unrecorded():
+                want = ek.Basis.at_rest(order, T=T, smooth=smooth)
+            assert new.function_texts == want.function_texts, T
+            printed += isinstance(new._numeric, Printed)  # a whole coefficient: built by SymPy
+            assert new._numeric.source == want._numeric.source
+            ts = np.linspace(0.0, T, 257)
+            assert np.array_equal(new.values(ts), want.values(ts))
+            assert [sp.srepr(f) for f in new.functions] == [sp.srepr(f) for f in want.functions]
+    assert printed >= 2 * 12  # every random horizon

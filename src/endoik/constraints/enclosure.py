@@ -28,11 +28,11 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["ROUNDING", "Enclosure", "UnsupportedError"]
+__all__ = ["ROUNDING", "UNARY", "Enclosure", "UnsupportedError"]
 
 Array = NDArray[np.float64]
 Interval = tuple[Any, Any]
-Node = Callable[[dict[Any, Interval]], Interval]
+Node = Callable[[list[Interval]], Interval]
 
 #: How much the enclosures are widened, relative to their magnitude, against rounding.
 ROUNDING = 1e-12
@@ -144,70 +144,80 @@ class Enclosure:
     """
 
     def __init__(self, symbols: Sequence[Any], exprs: Sequence[Any]) -> None:
-        self.symbols = tuple(symbols)
-        self.size = len(exprs)
+        index = {s: i for i, s in enumerate(symbols)}
         subs, reduced = sp.cse([sp.sympify(e) for e in exprs]) if exprs else ([], [])
-        self._subs: list[tuple[Any, Node]] = []
-        known = set(self.symbols)
+        steps = []
         for sym, e in subs:
-            self._subs.append((sym, self._compile(e, known)))
-            known.add(sym)
+            steps.append(_planned(e, index))
+            index[sym] = len(index)
+        self._build({"variables": len(symbols), "subs": steps,
+                     "outs": [_planned(e, index) for e in reduced]})
+
+    @classmethod
+    def from_plan(cls, plan: Any) -> Enclosure:
+        """The enclosure of a :attr:`plan` (read back from JSON), built without SymPy.
+
+        Parameters
+        ----------
+        plan : mapping
+            What :attr:`plan` gave.
+
+        Returns
+        -------
+        Enclosure
+
+        Raises
+        ------
+        UnsupportedError
+            A plan that is not well formed.
+
+        Examples
+        --------
+        >>> import numpy as np, sympy as sp
+        >>> th = sp.Symbol("theta")
+        >>> e = Enclosure.from_plan(Enclosure([th], [sp.cos(th)]).plan)
+        >>> float(e(np.array([[-0.5]]), np.array([[0.5]]))[1][0, 0]) >= 1.0
+        True
+        """
+        out = cls.__new__(cls)
+        try:
+            out._build(plan)
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise UnsupportedError(f"not an enclosure's plan: {exc}") from exc
+        return out
+
+    @property
+    def plan(self) -> dict[str, Any]:
+        """The enclosure as nested lists of numbers and operation names (JSON), from which
+        :meth:`from_plan` builds the same enclosure, bit for bit: ``["c", value]``, ``["v",
+        i]`` (the i-th variable, then the common subexpressions in order), ``["+", ...]``,
+        ``["*", ...]``, ``["^", base, exponent]`` and ``[name, argument]`` for the functions
+        of :data:`UNARY`."""
+        return self._plan
+
+    def _build(self, plan: Any) -> None:
+        variables, subs, outs = int(plan["variables"]), list(plan["subs"]), list(plan["outs"])
+        self._plan = {"variables": variables, "subs": subs, "outs": outs}
+        self.variables = variables
+        self.size = len(outs)
+        self._subs = [_node(step, variables + i) for i, step in enumerate(subs)]
         # outputs without a variable are the same on every box: enclosed (and widened) once
-        self._varying = [i for i, e in enumerate(reduced) if e.free_symbols]
-        nodes = [self._compile(e, known) for e in reduced]
+        self._varying = [i for i, step in enumerate(outs) if _varies(step)]
+        nodes = [_node(step, variables + len(subs)) for step in outs]
         self._outs = [nodes[i] for i in self._varying]
         const = [i for i in range(self.size) if i not in set(self._varying)]
-        ends = [nodes[i]({}) for i in const]
+        ends = [nodes[i]([]) for i in const]
         self._const = (np.array(const, dtype=np.int64), *_widened(
             np.array([float(a) for a, _ in ends], dtype=np.float64),
             np.array([float(b) for _, b in ends], dtype=np.float64)))
-
-    def _compile(self, e: Any, known: set[Any]) -> Node:
-        if e.is_Number or e in (sp.pi, sp.E):
-            c = float(e)
-            return lambda env: (c, c)
-        if e.is_Symbol:
-            if e not in known:
-                raise UnsupportedError(f"a free symbol {e} that is not a variable")
-            return lambda env: env[e]
-        args = [self._compile(a, known) for a in e.args]
-        if e.is_Add:
-            def add(env: dict[Any, Interval]) -> Interval:
-                lo, hi = args[0](env)
-                for f in args[1:]:
-                    a, b = f(env)
-                    lo, hi = lo + a, hi + b
-                return lo, hi
-            return add
-        if e.is_Mul:
-            def mul(env: dict[Any, Interval]) -> Interval:
-                out = args[0](env)
-                for f in args[1:]:
-                    out = _mul(out, f(env))
-                return out
-            return mul
-        if e.is_Pow:
-            if not e.exp.is_Number:
-                raise UnsupportedError(f"a power with a variable exponent: {e}")
-            ex = float(e.exp)
-            base = args[0]
-            return lambda env: _pow(base(env), ex)
-        unary = {sp.cos: _cos, sp.sin: lambda a: _cos((a[0] - math.pi / 2, a[1] - math.pi / 2)),
-                 sp.tan: _tan, sp.exp: _monotone(np.exp), sp.atan: _monotone(np.arctan),
-                 sp.Abs: _abs}
-        fn = unary.get(type(e))
-        if fn is None:
-            raise UnsupportedError(f"no interval form of {type(e).__name__}")
-        arg = args[0]
-        return lambda env: fn(arg(env))
 
     def __call__(self, lo: Array, hi: Array) -> tuple[Array, Array]:
         """The enclosures on the boxes ``[lo_k, hi_k]`` (K, len(symbols)): lower and upper
         bounds (K, len(exprs))."""
         K = lo.shape[0]
-        env: dict[Any, Interval] = {s: (lo[:, i], hi[:, i]) for i, s in enumerate(self.symbols)}
-        for sym, f in self._subs:
-            env[sym] = f(env)
+        env: list[Interval] = [(lo[:, i], hi[:, i]) for i in range(self.variables)]
+        for f in self._subs:
+            env.append(f(env))
         out_lo = np.empty((K, self.size))
         out_hi = np.empty((K, self.size))
         cols, c_lo, c_hi = self._const
@@ -243,6 +253,86 @@ class Enclosure:
         """``max |expr|`` over each box (K, len(exprs)), a bound."""
         a, b = self(lo, hi)
         return np.maximum(np.abs(a), np.abs(b))
+
+
+#: The functions of one argument with an interval form, by their names in a plan.
+UNARY: dict[str, Callable[[Interval], Interval]] = {
+    "cos": _cos, "sin": lambda a: _cos((a[0] - math.pi / 2, a[1] - math.pi / 2)),
+    "tan": _tan, "exp": _monotone(np.exp), "atan": _monotone(np.arctan), "abs": _abs}
+
+
+def _planned(e: Any, index: dict[Any, int]) -> list[Any]:
+    """The plan of the SymPy expression ``e`` (see :attr:`Enclosure.plan`), its symbols the
+    variables (and subexpressions) numbered by ``index``."""
+    if e.is_Number or e in (sp.pi, sp.E):
+        return ["c", float(e)]
+    if e.is_Symbol:
+        if e not in index:
+            raise UnsupportedError(f"a free symbol {e} that is not a variable")
+        return ["v", index[e]]
+    args = [_planned(a, index) for a in e.args]
+    if e.is_Add:
+        return ["+", *args]
+    if e.is_Mul:
+        return ["*", *args]
+    if e.is_Pow:
+        if not e.exp.is_Number:
+            raise UnsupportedError(f"a power with a variable exponent: {e}")
+        return ["^", args[0], float(e.exp)]
+    names = {sp.cos: "cos", sp.sin: "sin", sp.tan: "tan", sp.exp: "exp", sp.atan: "atan",
+             sp.Abs: "abs"}
+    name = names.get(type(e))
+    if name is None:
+        raise UnsupportedError(f"no interval form of {type(e).__name__}")
+    return [name, args[0]]
+
+
+def _varies(step: Any) -> bool:
+    """Whether a plan's step reads a variable."""
+    if step[0] == "c":
+        return False
+    if step[0] == "v":
+        return True
+    return any(_varies(a) for a in (step[1:2] if step[0] == "^" else step[1:]))
+
+
+def _node(step: Any, known: int) -> Node:
+    """The interval function of a plan's step, which reads the first ``known`` variables and
+    subexpressions."""
+    op = step[0]
+    if op == "c":
+        c = float(step[1])
+        return lambda env: (c, c)
+    if op == "v":
+        i = int(step[1])
+        if not 0 <= i < known:
+            raise ValueError(f"variable {i} of {known}")
+        return lambda env: env[i]
+    if op == "^":
+        base, ex = _node(step[1], known), float(step[2])
+        return lambda env: _pow(base(env), ex)
+    args = [_node(a, known) for a in step[1:]]
+    if not args:
+        raise ValueError(f"{op!r} without arguments")
+    if op == "+":
+        def add(env: list[Interval]) -> Interval:
+            lo, hi = args[0](env)
+            for f in args[1:]:
+                a, b = f(env)
+                lo, hi = lo + a, hi + b
+            return lo, hi
+        return add
+    if op == "*":
+        def mul(env: list[Interval]) -> Interval:
+            out = args[0](env)
+            for f in args[1:]:
+                out = _mul(out, f(env))
+            return out
+        return mul
+    fn, arg = UNARY[op], args[0]
+    if len(args) != 1:
+        raise ValueError(f"{op!r} of {len(args)} arguments")
+    return lambda env: fn(arg(env))
 
 
 def _widened(lo: Array, hi: Array) -> tuple[Array, Array]:

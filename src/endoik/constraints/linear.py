@@ -406,14 +406,13 @@ def _pack(bc: BoundConstraints) -> tuple[Array, ...] | None:
 
 def _constant_rate(problem: Any, a: int) -> Array | None:
     """Row ``a`` of ``G`` when it does not depend on the posture (else None)."""
-    import sympy as sp
+    from endoik.constraints.rates import model_rates
 
-    model = problem.model
-    G = sp.Matrix(model.G).subs(model.params)
-    row = [G[a, i] for i in range(problem.m)]
-    if any(expr.free_symbols for expr in row):
+    width = problem.model.m  # G is (n, m), its entries row-major
+    row = model_rates(problem.model).constants[a * width:a * width + problem.m]
+    if any(value is None for value in row):
         return None
-    return np.array([float(expr) for expr in row])
+    return np.array(row, dtype=np.float64)
 
 
 def _quadrature(bc: BoundConstraints, postures: Array) -> Array | None:

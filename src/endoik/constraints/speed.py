@@ -24,14 +24,14 @@ such a structure (a user's) gets :meth:`Speed.slopes`, an estimate: the model's 
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from endoik.constraints.enclosure import Enclosure, UnsupportedError
+from endoik.constraints.enclosure import Enclosure
+from endoik.constraints.rates import model_rates
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -197,20 +197,6 @@ def interval_maxima(basis: Any, t: Array) -> Array:
     return out
 
 
-def _lambdified_stack(args: list[Any], exprs: list[Any]) -> Any:
-    """``f(arrays...) -> (N, len(exprs))`` for SymPy ``exprs`` of ``args`` (constants
-    broadcast)."""
-    fn = sp.lambdify(args, exprs, "numpy")
-
-    def call(N: int, *vals: Array) -> Array:
-        res = fn(*vals)
-        out = np.empty((N, len(exprs)))
-        for i, val in enumerate(res):
-            out[:, i] = np.broadcast_to(np.asarray(val, dtype=np.float64), (N,))
-        return out
-    return call
-
-
 @dataclass
 class Rates:
     """Bounds over each interval of a check grid, from the controls and the model
@@ -282,36 +268,6 @@ class _PointRate:
         return np.where(np.isnan(K), np.inf, K)
 
 
-@dataclass
-class _ModelParts:
-    """What :class:`Speed` takes from a model alone: ``G``, its values, its interval form
-    (None: none) and its rows' norms' enclosures."""
-
-    G: Any
-    call: Any
-    enc: Enclosure | None
-    norms: dict[tuple[int, ...], Enclosure]
-
-
-_PARTS: weakref.WeakKeyDictionary[Any, _ModelParts] = weakref.WeakKeyDictionary()
-
-
-def _model_parts(model: Any) -> _ModelParts:
-    """The :class:`_ModelParts` of ``model`` (kept while the model lives)."""
-    parts = _PARTS.get(model)
-    if parts is not None:
-        return parts
-    n = model.n
-    G = sp.Matrix(model.G).subs(model.params) if n else sp.zeros(0, 0)
-    try:
-        enc: Enclosure | None = Enclosure(list(model.q), list(G)) if n else None
-    except UnsupportedError:
-        enc = None
-    parts = _ModelParts(G, _lambdified_stack(list(model.q), list(G)) if n else None, enc, {})
-    _PARTS[model] = parts
-    return parts
-
-
 class Speed:
     """How fast a function of the motion can change between two samples of the check grid.
 
@@ -350,12 +306,19 @@ class Speed:
             self.Dphi = 2.0 * self.Phi
         else:
             self.Dphi = derivative_bounds(basis, 1)[None, :] * self.dt[:, None]
-        parts = _model_parts(model)
-        self._G, self._enc = parts.call, parts.enc
-        self._model, self._Gs = model, parts.G
+        self._rates = model_rates(model) if self.n else None
+        self._G = self._rates.call if self._rates is not None else None
+        self._enc = self._rates.enc if self._rates is not None else None
+        self._model = model
         self._points: dict[int, tuple[Any, _PointRate]] = {}
-        self._norms = parts.norms
+        self._norms: dict[tuple[int, ...], Enclosure] = \
+            self._rates.norms if self._rates is not None else {}
         self._const: tuple[NDArray[np.bool_], Array, Array] | None = None
+
+    @property
+    def _Gs(self) -> Any:
+        """``G`` as a SymPy matrix (for the points' and rows' norms, made on first read)."""
+        return self._rates.G if self._rates is not None else sp.zeros(0, 0)
 
     @property
     def bounded(self) -> bool:

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik.constraints.rates import rates_record
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, ModelError
 from endoik.models.kinematics import ChainKinematics
 from endoik.models.recorded import RecordedKinematics, RecordedMount, same_model
@@ -233,7 +234,7 @@ def _mounted(chain: Chain, platform: Any, M: Any, tk: Task, arm: str, name: str,
 
 # --- a chain on a catalogue platform, recalled from the kernel cache ---------------------------
 #: Version of the record's layout; part of its key.
-_RECORD_FORMAT = 2
+_RECORD_FORMAT = 3
 
 
 def _record_key(platform: Any, arm: str, joints: int, tk: Task, name: Any
@@ -264,7 +265,8 @@ def _part(model: Model, plat: Model | None) -> dict[str, Any]:
                                                           list(descriptor.pose)],
             "values": model.param_values[:n_par].tolist(),
             "named": [[k, v] for k, v in model.named_params.items()],
-            "digest": model.structure_digest, "driven_digest": model.driven_digest}
+            "digest": model.structure_digest, "driven_digest": model.driven_digest,
+            "rates": rates_record(model) if model.n else None}
 
 
 def _from_part(part: Any, chain: Chain, platform: Any, M: Any, tk: Task, arm: str,
@@ -282,6 +284,7 @@ def _from_part(part: Any, chain: Chain, platform: Any, M: Any, tk: Task, arm: st
             str(descriptor[1][0]), str(descriptor[1][1]), str(descriptor[1][2])))
         digest, plat_name = str(part["digest"]), part["name"]
         driven_digest = str(part["driven_digest"])
+        g_record = part["rates"]
     except (KeyError, TypeError, ValueError, IndexError):
         return None
     if (plat_name is None) != (platform is None) or len(values) != len(named):
@@ -305,7 +308,10 @@ def _from_part(part: Any, chain: Chain, platform: Any, M: Any, tk: Task, arm: st
               "kinematics": RecordedKinematics(chain, M, tk, arm, len(q),
                                                lambda: made[0].built()),
               "structure_digest": digest, "driven_digest": driven_digest, "names": names}
-    made = [RecordedMount(fields, values, named, build)]  # the kinematics build it, checked
+    if g_record is not None and not isinstance(g_record, dict):
+        return None
+    # the kinematics build it, checked
+    made = [RecordedMount(fields, values, named, build, g_record)]
     return made[0]
 
 

@@ -94,10 +94,14 @@ class RecordedMount(Model):
         The platform's parameter values by name, in the order of ``params``.
     build : callable
         Builds the model the usual way.
+    rates : dict, optional
+        The record of its ``G`` (:func:`~endoik.constraints.rates.rates_record`), from which
+        the speed bounds are made without SymPy.
     """
 
     def __init__(self, fields: Mapping[str, Any], values: NDArray[np.float64],
-                 named: Mapping[str, float], build: Callable[[], Model]) -> None:
+                 named: Mapping[str, float], build: Callable[[], Model],
+                 rates: Mapping[str, Any] | None = None) -> None:
         set_ = object.__setattr__
         for key in EAGER:
             set_(self, key, fields[key])
@@ -105,6 +109,7 @@ class RecordedMount(Model):
         set_(self, "_record_named", dict(named))
         set_(self, "_build", build)
         set_(self, "_built", None)
+        set_(self, "recorded_rates", None if rates is None else dict(rates))
 
     @property
     def n(self) -> int:
@@ -183,7 +188,8 @@ class RecordedMount(Model):
         """
         fields = {**{key: self.__dict__[key] for key in EAGER}, "name": name,
                   "description": description}
-        return RecordedMount(fields, self._record_values, self._record_named, build)
+        return RecordedMount(fields, self._record_values, self._record_named, build,
+                             self.recorded_rates)
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (_unpickled, (self.built(),))  # pickled as the model itself

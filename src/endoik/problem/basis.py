@@ -135,15 +135,32 @@ class Lambdified:
 MIN_T, MAX_T = 1e-100, 1e100
 
 
+def symbolic_coefficient(c: float) -> bool:
+    """Whether SymPy evaluates ``sin`` or ``cos`` of ``c pi t`` for the Float ``c``: where
+    ``c`` is whole or an exact binary fraction (SymPy makes it a Rational).
+
+    Parameters
+    ----------
+    c : float
+        The coefficient.
+
+    Returns
+    -------
+    bool
+    """
+    x = abs(c)
+    f = x % 1.0
+    return f == 0.0 or any((x * 2.0 ** k).is_integer()  # SymPy's power of two and neighbours
+                           for k in range(max(0, -round(math.log2(f)) - 1),
+                                          -round(math.log2(f)) + 2))
+
+
 def _trig(fn: Any, arg: sp.Expr) -> sp.Expr:
     """``fn(arg)`` of ``c pi t`` as SymPy evaluates it, without its costly search for a
     multiple of pi where it finds none: a Float ``c`` that is whole or an exact binary
-    fraction (SymPy makes it a Rational) is evaluated, any other is left as it is."""
+    fraction (:func:`symbolic_coefficient`) is evaluated, any other is left as it is."""
     c = arg.as_coeff_Mul()[0]
-    x = abs(float(c)) if c.is_Float else 0.0
-    f = x % 1.0
-    if f == 0.0 or any((x * 2.0 ** k).is_integer()  # SymPy's power of two and neighbours
-                       for k in range(max(0, -round(math.log2(f)) - 1), -round(math.log2(f)) + 2)):
+    if not c.is_Float or symbolic_coefficient(float(c)):
         return fn(arg)
     return fn(arg, evaluate=False)
 
@@ -360,9 +377,13 @@ class Basis:
         """The same family on ``[0, T]``: ``phi_j(t T_old / T)``, so that coefficients ``lambda``
         on the old horizon give the controls ``u(t T_old / T)`` on the new one (see
         :func:`endoik.retime`); not recorded in the kernel cache (a horizon per solve)."""
-        from endoik.problem.basis_record import unrecorded
+        from endoik.problem.basis_record import printed_rest, unrecorded
 
         T = v.real("T", T, low=0.0, low_open=True)
+        if self.kind in REST_KINDS:
+            found = printed_rest(self.order, _horizon(T), self.kind == "rest-smooth")
+            if found is not None:
+                return found
         with unrecorded():
             if self.kind == "fourier":
                 return Basis.fourier(self.order, T=T)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import json
+import math
 from collections.abc import Iterator
 from typing import Any
 
@@ -28,7 +29,7 @@ from endoik._lazy import LazySequence
 from endoik.errors import ModelError
 from endoik.problem.basis import Basis, Lambdified
 
-__all__ = ["Printed", "recalled", "remembered", "unrecorded"]
+__all__ = ["Printed", "float_text", "printed_rest", "recalled", "remembered", "unrecorded"]
 
 #: Version of the record's layout; part of its key.
 _FORMAT = 1
@@ -94,24 +95,131 @@ def _rebuilt(data: Any, kind: str, order: int, T: float) -> Basis | None:
         return None
     if len(texts) != size:
         return None
+    return _printed_basis(kind, order, T, source, texts, "the kernel cache's record of it")
 
+
+def _printed_basis(kind: str, order: int, T: float, source: str, texts: tuple[str, ...],
+                   origin: str) -> Basis | None:
+    """The basis of ``kind``, ``order`` and ``T`` evaluated by the printed ``source``, its
+    functions' ``texts`` known, its SymPy expressions built the usual way on first read (and
+    checked against ``texts`` then), or None when ``source`` does not run."""
     def functions() -> tuple[Any, ...]:
         built = _usual(kind, order, T)
         if built.function_texts != texts:
             from endoik.kernels.cache import cache_dir
 
-            raise ModelError(f"basis {kind} of order {order}: the kernel cache's record of it "
-                             "does not match the basis built afresh; remove the cache folder "
-                             f"{cache_dir()}")
+            raise ModelError(f"basis {kind} of order {order}: {origin} does not match the "
+                             f"basis built afresh; remove the cache folder {cache_dir()}")
         return tuple(built.functions)
 
     try:
-        lazy: Any = LazySequence(size, functions)  # a sequence read as the expressions
-        basis = Basis(kind, T, size, lazy, order, Printed(source))
+        lazy: Any = LazySequence(len(texts), functions)  # a sequence read as the expressions
+        basis = Basis(kind, T, len(texts), lazy, order, Printed(source))
     except (SyntaxError, KeyError, ValueError, TypeError):
         return None
     object.__setattr__(basis, "function_texts", texts)
     return basis
+
+
+def float_text(c: float) -> str:
+    """The finite ``c`` as SymPy prints a Float of 53 bits inside an expression: mpmath's
+    ``to_str(from_float(c), 15)``, written out (its import is a third of a warm solve's
+    start-up): 18 decimal digits of the exact binary value, rounded toward zero, then to 15
+    by the 16th (half up), fixed point for decimal exponents in ``(-5, 15)``, trailing
+    zeros stripped.
+
+    Parameters
+    ----------
+    c : float
+        A finite number.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> float_text(2 / 1.7320508), float_text(20.0), float_text(1.5e-7)
+    ('1.15470054342517', '20.0', '1.5e-7')
+    """
+    if c == 0.0:
+        return "0.0"
+    sign = "-" if c < 0 else ""
+    frac, e2 = math.frexp(abs(c))
+    man, exp = int(frac * 2.0 ** 53), e2 - 53
+    zeros = (man & -man).bit_length() - 1  # mpmath keeps the mantissa odd
+    man, exp = man >> zeros, exp + zeros
+    dps = 15
+    fixprec = max(int((dps + 3) * math.log(10, 2)) + 10 - exp - man.bit_length(), 0)
+    fixdps = int(fixprec / math.log(10, 2) + 0.5)
+    offset = exp + fixprec
+    fixed = man << offset if offset >= 0 else man >> -offset
+    digits = str(fixed * 10 ** fixdps >> fixprec)
+    exponent = len(digits) - fixdps - 1
+    if len(digits) > dps and digits[dps] in "56789":
+        digits = digits[:dps]
+        i = dps - 1
+        while i >= 0 and digits[i] == "9":
+            i -= 1
+        if i >= 0:
+            digits = digits[:i] + str(int(digits[i]) + 1) + "0" * (dps - i - 1)
+        else:
+            digits, exponent = "1" + "0" * (dps - 1), exponent + 1
+    else:
+        digits = digits[:dps]
+    split = 1
+    if -5 < exponent < dps:
+        if exponent < 0:
+            digits = "0" * -exponent + digits
+        else:
+            split = exponent + 1
+        exponent = 0
+    text = (digits[:split] + "." + digits[split:]).rstrip("0")
+    if text.endswith("."):
+        text += "0"
+    if exponent == 0:
+        return sign + text
+    return sign + text + ("e+" if exponent > 0 else "e") + str(exponent)
+
+
+def printed_rest(order: int, T: float, smooth: bool) -> Basis | None:
+    """:meth:`~endoik.Basis.at_rest` of ``order`` on ``[0, T]`` without SymPy: the text SymPy
+    prints for it written here, for the horizon of a retimed motion
+    (:meth:`~endoik.Basis.rescaled`), which no record holds; None where SymPy would evaluate
+    a function (a coefficient ``k / T`` or ``2 k / T`` that is whole or a binary fraction),
+    to be built the usual way.
+
+    SymPy makes ``k pi t / T`` the product of the Float ``k * (1 / T)`` (each rounded to 53
+    bits, as IEEE arithmetic rounds), ``pi`` and ``t``; its functions' texts and the function
+    lambdify prints follow from that coefficient's text (:func:`float_text`). The SymPy
+    expressions, when read, are built the usual way and checked against these texts.
+
+    Parameters
+    ----------
+    order : int
+        K >= 1, checked by the caller.
+    T : float
+        The horizon, checked by the caller.
+    smooth : bool
+        The ``1 - cos(2 k pi t / T)`` kind.
+
+    Returns
+    -------
+    Basis or None
+    """
+    from endoik.problem.basis import symbolic_coefficient
+
+    inv = 1.0 / T
+    texts = []
+    for k in range(1, order + 1):
+        c = (2 * k if smooth else k) * inv
+        if symbolic_coefficient(c):
+            return None
+        arg = f"{float_text(c)}*pi*t"
+        texts.append(f"1 - cos({arg})" if smooth else f"sin({arg})")
+    source = "def _lambdifygenerated(t):\n    return [" + ", ".join(texts) + "]\n"
+    return _printed_basis("rest-smooth" if smooth else "rest", order, T, source, tuple(texts),
+                          "the text written for it")
 
 
 def recalled(kind: str, order: int, T: float) -> Basis | None:
