@@ -8,6 +8,9 @@ child, as the case says:
   a unicycle, pose task, empty cache: the process's CPU to its first converged pose.
 - ``panda-after-dh7``: the same, in a cache that a 7-joint DH arm on a unicycle filled (the
   kernels of every 7-joint driven chain on a unicycle, but never Panda).
+- ``panda-defaults-after-dh7``: Panda with the robot's defaults (``ek.Problem(model)``: its
+  joint and speed limits on, rest to rest, timed) in a cache that a 7-joint DH arm with
+  binding joint limits filled with its defaults.
 - ``variants``: in the process of a solved Panda, a moved mount (5 cm), new link lengths
   (a DH arm's), a second basis size: the CPU of each next solve and whether it loaded the same
   compiled module.
@@ -71,6 +74,24 @@ def _dh(ek: Any, p: int, arm: str = "driven", link: float = 0.1) -> Any:
     return ek.models.from_dh(table, platform="unicycle", arm=arm, name=f"dh{p}")
 
 
+def _dh_limited(ek: Any, p: int = 7) -> Any:
+    """A 7-joint DH arm with joint limits of +-0.5 rad and speed limits, driven, on a
+    unicycle: with the robot's defaults its limits bind, so its solve uses every kernel a
+    limited robot's solve does."""
+    rows = [{"a": 0.1, "alpha": np.pi / 2 if i % 2 == 0 else -np.pi / 2, "d": 0.02,
+             "theta": 0.0, "limits": (-0.5, 0.5), "velocity": 1.0} for i in range(p)]
+    return ek.models.from_dh(rows, platform="unicycle", arm="driven", name=f"dh{p}-limited")
+
+
+def _default_pose(ek: Any, model: Any, seed: int, spread: float) -> Any:
+    """The robot's defaults (``ek.Problem(model)``): a solve to a pose of a configuration
+    near its start."""
+    pr = ek.Problem(model)
+    c0 = pr.default_start()
+    rng = np.random.default_rng(seed)
+    return ek.solve(pr, pr.pose(c0 + spread * rng.standard_normal(pr.s)))
+
+
 def _first_pose(ek: Any, model: Any, order: int = 1) -> tuple[Any, Any, Any]:
     pr = ek.Problem(model, ek.Basis.fourier(order, T=2.0), steps=100, limits=False,
                     velocity=False)
@@ -88,6 +109,11 @@ def child(case: str, arg: str) -> dict[str, Any]:
             _panda(ek, kinematics="chain" if case == "panda" else "symbolic")
         _pr, _c0, res = _first_pose(ek, model)
         return {"status": str(res.status), "iterations": res.iterations}
+    if case in ("panda-defaults", "dh7-defaults"):
+        res = _default_pose(ek, _panda(ek) if case == "panda-defaults" else _dh_limited(ek),
+                            1, 0.2 if case == "panda-defaults" else 0.6)
+        return {"status": str(res.status), "iterations": res.iterations,
+                "sympy": "sympy" in sys.modules}
     if case == "variants":
         pr, c0, res = _first_pose(ek, _panda(ek))
         module = codegen.load_kernels(pr.model, pr.b)
@@ -242,6 +268,15 @@ def _robots(results: dict[str, Any]) -> None:
         results["panda-after-dh7"] = {"cpu_s": cpu, **res}
         print(f"Panda, cache filled by a 7-joint DH arm: {cpu:.2f} s CPU to {res['status']}",
               flush=True)
+        with tempfile.TemporaryDirectory() as d:
+            res, cpu = _run("dh7-defaults", "", d)
+            print(f"  a 7-joint DH arm with limits, its defaults, empty cache: {cpu:.2f} s CPU "
+                  f"to {res['status']}", flush=True)
+            res, cpu = _run("panda-defaults", "", d)
+            results["panda-defaults-after-dh7"] = {"cpu_s": cpu, **res}
+            print(f"Panda with its defaults (limits on, rest to rest, timed), cache filled by "
+                  f"that arm: {cpu:.2f} s CPU to {res['status']} (SymPy imported: "
+                  f"{res['sympy']})", flush=True)
         res, cpu = _run("variants", "", a)
         results["variants"] = res
         for label, v in res.items():
