@@ -38,14 +38,30 @@ FORMAT = 1
 PROBES = 64
 
 
-def _stacked(fn: Callable[..., Any], size: int) -> Callable[..., Array]:
-    """``f(N, arrays...) -> (N, size)`` for a function of arrays giving ``size`` values
-    (constants broadcast)."""
-    def call(N: int, *vals: Array) -> Array:
+def _stacked(fn: Callable[..., Any], n: int, constants: list[float | None]
+             ) -> Callable[..., Array]:
+    """``f(N, arrays...) -> (N, size)`` for a function of ``n`` arrays giving ``size`` values,
+    those that ``constants`` marks constant taken once from the function itself (so the same
+    numbers, without a broadcast of each at every call)."""
+    size = len(constants)
+    varying = [i for i, c in enumerate(constants) if c is None]
+
+    def full(N: int, *vals: Array) -> Array:
         res = fn(*vals)
         out = np.empty((N, size))
         for i, val in enumerate(res):
             out[:, i] = np.broadcast_to(np.asarray(val, dtype=np.float64), (N,))
+        return out
+
+    with np.errstate(all="ignore"):
+        base = full(1, *np.zeros((n, 1)))[0]
+
+    def call(N: int, *vals: Array) -> Array:
+        res = fn(*vals)
+        out = np.empty((N, size))
+        out[:] = base
+        for i in varying:
+            out[:, i] = np.broadcast_to(np.asarray(res[i], dtype=np.float64), (N,))
         return out
     return call
 
@@ -127,7 +143,7 @@ def _from_sympy(model: Any) -> tuple[ModelRates, str]:
         enc = None
     fn = sp.lambdify(list(model.q), entries, "numpy")
     constants = [None if e.free_symbols else float(e) for e in entries]
-    rates = ModelRates(model, _stacked(fn, len(entries)), enc, constants)
+    rates = ModelRates(model, _stacked(fn, model.n, constants), enc, constants)
     rates._G = G
     return rates, inspect.getsource(fn)
 
@@ -146,7 +162,7 @@ def _from_record(model: Any, record: Any) -> ModelRates | None:
         return None
     if len(constants) != size or (enc is not None and enc.size != size):
         return None
-    return ModelRates(model, _stacked(fn, size), enc, constants)
+    return ModelRates(model, _stacked(fn, model.n, constants), enc, constants)
 
 
 def rates_record(model: Any) -> dict[str, Any] | None:
