@@ -175,25 +175,55 @@ def test_float_text_is_mpmaths_to_str_of_15_digits():
     assert [float_text(float(c)) for c in values] == [want(float(c)) for c in values]
 
 
-def test_a_retimed_rest_basis_is_the_one_sympy_builds():
-    """A rest-to-rest basis rescaled to a new horizon (as a retimed motion's) is written out
-    without SymPy: its texts, the function lambdify prints and its values are those of the
-    basis SymPy builds on that horizon, bit for bit; reading its expressions gives SymPy's."""
+@pytest.mark.parametrize("kind", ["fourier", "rest", "rest-smooth"])
+def test_a_basis_written_out_is_the_one_sympy_builds(kind):
+    """A Fourier or rest-to-rest basis of a horizon no record holds (a new size, a retimed
+    motion's) is written out without SymPy: its texts, the function lambdify prints, its
+    values and, when read, its expressions are those SymPy builds, bit for bit, on random and
+    chosen horizons (whole coefficients among them); a binary fraction goes to SymPy."""
     from endoik.problem.basis_record import Printed, unrecorded
 
+    def make(order, T):
+        if kind == "fourier":
+            return ek.Basis.fourier(order, T=T)
+        return ek.Basis.at_rest(max(order, 1), T=T, smooth=kind == "rest-smooth")
+
     rng = np.random.default_rng(2)
-    horizons = [*rng.uniform(0.05, 60.0, 12), 1.7320508, 2.5, 1e-3, 3e4]
+    chosen = [2.0, 1.0, 0.5, 2 * np.pi, 1.7320508, 2.5, 1e-3, 3e4, 1 / 3]
+    horizons = [*rng.uniform(0.05, 60.0, 12), *chosen]
     printed = 0
     for T in map(float, horizons):
-        for smooth in (False, True):
-            order = int(rng.integers(1, 9))
-            new = ek.Basis.at_rest(order, T=1.0, smooth=smooth).rescaled(T)
-            with unrecorded():
-                want = ek.Basis.at_rest(order, T=T, smooth=smooth)
-            assert new.function_texts == want.function_texts, T
-            printed += isinstance(new._numeric, Printed)  # a whole coefficient: built by SymPy
-            assert new._numeric.source == want._numeric.source
-            ts = np.linspace(0.0, T, 257)
-            assert np.array_equal(new.values(ts), want.values(ts))
-            assert [sp.srepr(f) for f in new.functions] == [sp.srepr(f) for f in want.functions]
-    assert printed >= 2 * 12  # every random horizon
+        order = int(rng.integers(0, 8))
+        with unrecorded():
+            new = make(order, T)
+            if kind != "fourier":  # a retimed motion's basis: rescaled from another horizon
+                assert new.function_texts == make(order, 1.0).rescaled(T).function_texts
+        with unrecorded(), _symbolic():
+            want = make(order, T)
+        assert not isinstance(want._numeric, Printed)
+        assert new.function_texts == want.function_texts, T
+        printed += isinstance(new._numeric, Printed)
+        assert new._numeric.source == want._numeric.source
+        ts = np.linspace(0.0, T, 257)
+        assert np.array_equal(new.values(ts), want.values(ts))
+        assert [sp.srepr(f) for f in new.functions] == [sp.srepr(f) for f in want.functions]
+    assert printed >= 12 + 4  # every random horizon, and the whole and other chosen ones
+    with unrecorded():
+        assert not isinstance(make(2, 4.0 if kind == "fourier" else 8.0)._numeric, Printed)
+
+
+def _symbolic():
+    """Bases built from SymPy within (the reference the written-out texts are checked
+    against)."""
+    import contextlib
+
+    from endoik.problem import basis_record
+
+    @contextlib.contextmanager
+    def ctx():
+        token = basis_record._SYMBOLIC.set(True)
+        try:
+            yield
+        finally:
+            basis_record._SYMBOLIC.reset(token)
+    return ctx()

@@ -96,9 +96,11 @@ def test_a_recalled_model_refuses_what_the_usual_build_refuses(own_cache):
         from_dh([(0.3, 0.0, 0.0, 0.0), (0.2, 0.0, 0.0, 0.0)], platform_velocity={"z": 1.0})
 
 
-@pytest.mark.parametrize("make", [lambda: ek.Basis.fourier(2, T=1.5),
+# horizons whose coefficients SymPy turns into binary fractions' Rationals: their texts are
+# not written out (basis_record.printed), the basis is built by SymPy and recorded
+@pytest.mark.parametrize("make", [lambda: ek.Basis.fourier(2, T=4.0),
                                   lambda: ek.Basis.legendre(3, T=2.0),
-                                  lambda: ek.Basis.at_rest(3, T=2.0, smooth=True)])
+                                  lambda: ek.Basis.at_rest(3, T=8.0, smooth=True)])
 def test_a_recalled_basis_evaluates_as_the_basis_built_the_usual_way(own_cache, make):
     usual = make()
     assert not isinstance(usual._numeric, Printed)

@@ -302,9 +302,9 @@ class Basis:
         """``{1, sin(w t), cos(w t), ..., sin(K w t), cos(K w t)}``, ``w = 2 pi / T``; size 2K+1."""
         order = v.integer("order", order, low=0, high=(MAX_SIZE - 1) // 2)
         T = _horizon(v.real("T", T, low=0.0, low_open=True))
-        from endoik.problem.basis_record import recalled, remembered
+        from endoik.problem.basis_record import printed, recalled, remembered
 
-        found = recalled("fourier", order, T)
+        found = recalled("fourier", order, T) or printed("fourier", order, T)
         if found is not None:
             return found
         w = 2 * sp.pi / sp.Float(T)
@@ -354,10 +354,10 @@ class Basis:
         T = v.real("T", T, low=0.0, low_open=True)
         if not isinstance(smooth, bool):
             raise InvalidTypeError("smooth", smooth, "True or False")
-        from endoik.problem.basis_record import recalled, remembered
+        from endoik.problem.basis_record import printed, recalled, remembered
 
         kind = "rest-smooth" if smooth else "rest"
-        found = recalled(kind, order, T)
+        found = recalled(kind, order, T) or printed(kind, order, _horizon(T))
         if found is not None:
             return found
         tt = _time() / sp.Float(T)
@@ -377,13 +377,9 @@ class Basis:
         """The same family on ``[0, T]``: ``phi_j(t T_old / T)``, so that coefficients ``lambda``
         on the old horizon give the controls ``u(t T_old / T)`` on the new one (see
         :func:`endoik.retime`); not recorded in the kernel cache (a horizon per solve)."""
-        from endoik.problem.basis_record import printed_rest, unrecorded
+        from endoik.problem.basis_record import unrecorded
 
         T = v.real("T", T, low=0.0, low_open=True)
-        if self.kind in REST_KINDS:
-            found = printed_rest(self.order, _horizon(T), self.kind == "rest-smooth")
-            if found is not None:
-                return found
         with unrecorded():
             if self.kind == "fourier":
                 return Basis.fourier(self.order, T=T)

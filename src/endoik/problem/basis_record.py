@@ -29,7 +29,7 @@ from endoik._lazy import LazySequence
 from endoik.errors import ModelError
 from endoik.problem.basis import Basis, Lambdified
 
-__all__ = ["Printed", "float_text", "printed_rest", "recalled", "remembered", "unrecorded"]
+__all__ = ["Printed", "float_text", "printed", "recalled", "remembered", "unrecorded"]
 
 #: Version of the record's layout; part of its key.
 _FORMAT = 1
@@ -37,6 +37,8 @@ _FORMAT = 1
 PROBE = 1025
 #: Whether the basis being built is built the usual way (the record not consulted).
 _USUAL: contextvars.ContextVar[bool] = contextvars.ContextVar("usual", default=False)
+#: Whether it is built from SymPy (its text not written here either, see :func:`printed`).
+_SYMBOLIC: contextvars.ContextVar[bool] = contextvars.ContextVar("symbolic", default=False)
 
 
 class Printed(Lambdified):
@@ -75,7 +77,7 @@ def _key(kind: str, order: int, T: float) -> dict[str, Any]:
 
 def _usual(kind: str, order: int, T: float) -> Basis:
     """The basis built the usual way (from SymPy), the record not consulted."""
-    token = _USUAL.set(True)
+    token, symbolic = _USUAL.set(True), _SYMBOLIC.set(True)
     try:
         if kind == "fourier":
             return Basis.fourier(order, T=T)
@@ -83,6 +85,7 @@ def _usual(kind: str, order: int, T: float) -> Basis:
             return Basis.legendre(order, T=T)
         return Basis.at_rest(order, T=T, smooth=kind == "rest-smooth")
     finally:
+        _SYMBOLIC.reset(symbolic)
         _USUAL.reset(token)
 
 
@@ -182,44 +185,65 @@ def float_text(c: float) -> str:
     return sign + text + ("e+" if exponent > 0 else "e") + str(exponent)
 
 
-def printed_rest(order: int, T: float, smooth: bool) -> Basis | None:
-    """:meth:`~endoik.Basis.at_rest` of ``order`` on ``[0, T]`` without SymPy: the text SymPy
-    prints for it written here, for the horizon of a retimed motion
-    (:meth:`~endoik.Basis.rescaled`), which no record holds; None where SymPy would evaluate
-    a function (a coefficient ``k / T`` or ``2 k / T`` that is whole or a binary fraction),
-    to be built the usual way.
+def _argument(c: float) -> str | None:
+    """The text SymPy prints for ``c pi t`` inside ``sin`` or ``cos`` (``c`` the Float
+    coefficient), or None where SymPy makes ``c`` a binary fraction's Rational (left to
+    SymPy): a whole ``c`` becomes an Integer (``"pi*t"``, ``"2*pi*t"``), any other is
+    printed as a Float (:func:`float_text`)."""
+    from endoik.problem.basis import symbolic_coefficient
 
-    SymPy makes ``k pi t / T`` the product of the Float ``k * (1 / T)`` (each rounded to 53
-    bits, as IEEE arithmetic rounds), ``pi`` and ``t``; its functions' texts and the function
-    lambdify prints follow from that coefficient's text (:func:`float_text`). The SymPy
-    expressions, when read, are built the usual way and checked against these texts.
+    if c % 1.0 == 0.0:
+        return "pi*t" if c == 1.0 else f"{int(c)}*pi*t"
+    if symbolic_coefficient(c):
+        return None
+    return f"{float_text(c)}*pi*t"
+
+
+def printed(kind: str, order: int, T: float) -> Basis | None:
+    """:meth:`~endoik.Basis.fourier` or :meth:`~endoik.Basis.at_rest` of ``order`` on
+    ``[0, T]`` without SymPy, where no record holds it (a new size or horizon, a retimed
+    motion's): the text SymPy prints for it written here; None for another kind, where the
+    basis is being built the usual way, or where a coefficient is a binary fraction that
+    SymPy turns into a Rational (then it is built the usual way).
+
+    SymPy makes ``2 pi k t / T`` (Fourier) the product of the Float ``k * (2 * (1 / T))``,
+    ``pi`` and ``t``, and ``k pi t / T`` (rest to rest; ``2 k pi t / T`` smooth) that of
+    ``k * (1 / T)`` (``2 k * (1 / T)``), each Float rounded to 53 bits as IEEE arithmetic
+    rounds; the functions' texts and the function lambdify prints follow from the
+    coefficients' texts (:func:`_argument`). The SymPy expressions, when read, are built the
+    usual way and checked against these texts.
 
     Parameters
     ----------
+    kind : str
+        ``"fourier"``, ``"rest"`` or ``"rest-smooth"`` (another: None).
     order : int
-        K >= 1, checked by the caller.
+        The order, checked by the caller.
     T : float
         The horizon, checked by the caller.
-    smooth : bool
-        The ``1 - cos(2 k pi t / T)`` kind.
 
     Returns
     -------
     Basis or None
     """
-    from endoik.problem.basis import symbolic_coefficient
-
+    if _SYMBOLIC.get() or kind not in ("fourier", "rest", "rest-smooth"):
+        return None
     inv = 1.0 / T
-    texts = []
+    texts = ["1"] if kind == "fourier" else []
     for k in range(1, order + 1):
-        c = (2 * k if smooth else k) * inv
-        if symbolic_coefficient(c):
+        if kind == "fourier":
+            c = k * (2.0 * inv)
+        else:
+            c = (2 * k if kind == "rest-smooth" else k) * inv
+        arg = _argument(c)
+        if arg is None:
             return None
-        arg = f"{float_text(c)}*pi*t"
-        texts.append(f"1 - cos({arg})" if smooth else f"sin({arg})")
+        if kind == "fourier":
+            texts += [f"sin({arg})", f"cos({arg})"]
+        else:
+            texts.append(f"1 - cos({arg})" if kind == "rest-smooth" else f"sin({arg})")
     source = "def _lambdifygenerated(t):\n    return [" + ", ".join(texts) + "]\n"
-    return _printed_basis("rest-smooth" if smooth else "rest", order, T, source, tuple(texts),
-                          "the text written for it")
+    return _printed_basis(kind, order, T, source, tuple(texts), "the text written for it")
 
 
 def recalled(kind: str, order: int, T: float) -> Basis | None:
