@@ -198,11 +198,14 @@ def rates_record(model: Any) -> dict[str, Any] | None:
     n = model.n
     mid = rng.uniform(-4.0, 4.0, (PROBES, n))
     half = rng.uniform(0.0, 1.0, (PROBES, n)) * rng.integers(0, 2, (PROBES, 1))
-    with np.errstate(all="ignore"):
-        same = np.array_equal(again.call(PROBES, *mid.T), rates.call(PROBES, *mid.T),
-                              equal_nan=True)
-        if same and rates.enc is not None and again.enc is not None:
-            same = all(np.array_equal(a, b, equal_nan=True) for a, b in zip(
-                again.enc(mid - half, mid + half), rates.enc(mid - half, mid + half),
-                strict=True))
+    try:
+        with np.errstate(all="ignore"):
+            same = np.array_equal(again.call(PROBES, *mid.T), rates.call(PROBES, *mid.T),
+                                  equal_nan=True)
+            if same and rates.enc is not None and again.enc is not None:
+                same = all(np.array_equal(a, b, equal_nan=True) for a, b in zip(
+                    again.enc(mid - half, mid + half), rates.enc(mid - half, mid + half),
+                    strict=True))
+    except (NameError, TypeError, ValueError, ArithmeticError):
+        return None  # the text does not run as printed here: bounded from SymPy
     return record if same else None

@@ -102,17 +102,20 @@ def _rebuilt(data: Any, kind: str, order: int, T: float) -> Basis | None:
 
 
 def _printed_basis(kind: str, order: int, T: float, source: str, texts: tuple[str, ...],
-                   origin: str) -> Basis | None:
+                   origin: str, recorded: bool = True) -> Basis | None:
     """The basis of ``kind``, ``order`` and ``T`` evaluated by the printed ``source``, its
     functions' ``texts`` known, its SymPy expressions built the usual way on first read (and
-    checked against ``texts`` then), or None when ``source`` does not run."""
+    checked against ``texts`` then: ``origin`` says where they came from, ``recorded``
+    whether from the cache), or None when ``source`` does not run."""
     def functions() -> tuple[Any, ...]:
         built = _usual(kind, order, T)
         if built.function_texts != texts:
             from endoik.kernels.cache import cache_dir
 
-            raise ModelError(f"basis {kind} of order {order}: {origin} does not match the "
-                             f"basis built afresh; remove the cache folder {cache_dir()}")
+            fix = f"remove the cache folder {cache_dir()}" if recorded else \
+                "please report it, with the horizon"
+            raise ModelError(f"basis {kind} of order {order} on T = {T!r}: {origin} does not "
+                             f"match the basis built afresh; {fix}")
         return tuple(built.functions)
 
     try:
@@ -126,10 +129,10 @@ def _printed_basis(kind: str, order: int, T: float, source: str, texts: tuple[st
 
 def float_text(c: float) -> str:
     """The finite ``c`` as SymPy prints a Float of 53 bits inside an expression: mpmath's
-    ``to_str(from_float(c), 15)``, written out (its import is a third of a warm solve's
-    start-up): 18 decimal digits of the exact binary value, rounded toward zero, then to 15
-    by the 16th (half up), fixed point for decimal exponents in ``(-5, 15)``, trailing
-    zeros stripped.
+    ``to_str(from_float(c), 15)``, written out so that a process whose models come from the
+    kernel cache imports neither SymPy nor mpmath: 18 decimal digits of the exact binary
+    value, rounded toward zero, then to 15 by the 16th (half up), fixed point for decimal
+    exponents in ``(-5, 15)``, trailing zeros stripped.
 
     Parameters
     ----------
@@ -243,7 +246,8 @@ def printed(kind: str, order: int, T: float) -> Basis | None:
         else:
             texts.append(f"1 - cos({arg})" if kind == "rest-smooth" else f"sin({arg})")
     source = "def _lambdifygenerated(t):\n    return [" + ", ".join(texts) + "]\n"
-    return _printed_basis(kind, order, T, source, tuple(texts), "the text written for it")
+    return _printed_basis(kind, order, T, source, tuple(texts), "the text written for it",
+                          recorded=False)
 
 
 def recalled(kind: str, order: int, T: float) -> Basis | None:
