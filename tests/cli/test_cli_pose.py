@@ -68,6 +68,7 @@ def test_solve_tiago_with_xyz_rpy_json_gives_the_pose_at_T(tmp_path: Path) -> No
                                   data["c"])
 
 
+@pytest.mark.slow  # three TIAGo processes
 def test_the_pose_forms_give_the_same_target(tmp_path: Path) -> None:
     want = pose_from_xyz_rpy(XYZ_RPY[:3], XYZ_RPY[3:])
     forms = {"rows": f"target = {json.dumps(want.tolist())}",

@@ -56,7 +56,7 @@ AT_REST = {"tiago-driven"}
 PRINTED = {"ur5-car-static"}
 
 #: The driven robots, whose NumPy references take a second or two each: in the full suite only.
-SLOW = {"panda-driven", "tiago-driven"}
+SLOW = {"panda-driven", "tiago-driven", "tiago-static"}
 
 
 def _problem(name: str, model: ek.Model, seed: int) -> ek.Problem:

@@ -54,7 +54,9 @@ def _cases() -> list[tuple[str, ek.Problem, float]]:
              1.5)]
 
 
-@pytest.fixture(scope="module", params=_cases(), ids=lambda c: c[0])
+# TIAGo's case in the full suite only (the fast tier keeps the UR5 car's and the arm's)
+@pytest.fixture(scope="module", ids=lambda c: c[0], params=[
+    pytest.param(c, marks=pytest.mark.slow) if c[0] == "tiago" else c for c in _cases()])
 def case(request: pytest.FixtureRequest) -> tuple[str, ek.Problem, float]:
     return request.param
 

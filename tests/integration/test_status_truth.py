@@ -228,6 +228,7 @@ def test_a_basis_the_grid_aliases_is_resolved_before_converged():
 
 
 # --- the documentation's snippets run ------------------------------------------------------
+@pytest.mark.slow  # the page's TIAGo solves
 def test_the_constraints_page_first_snippet_runs(capsys):
     """docs/constraints.md's first example defines what it uses and does what it says."""
     import re

@@ -230,6 +230,7 @@ def test_importing_endoik_imports_no_sympy() -> None:
     assert proc.stdout.strip() == "False"
 
 
+@pytest.mark.slow  # two processes
 def test_a_warm_solve_imports_no_sympy_and_says_the_same(tmp_path: Path) -> None:
     def solve(block: bool) -> subprocess.CompletedProcess:
         code = ((BLOCK_SYMPY if block else "import sys\n")
