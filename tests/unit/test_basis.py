@@ -196,12 +196,11 @@ def test_a_basis_written_out_is_the_one_sympy_builds(kind):
         order = int(rng.integers(0, 8))
         with unrecorded():
             new = make(order, T)
-            if kind != "fourier":  # a retimed motion's basis: rescaled from another horizon
-                assert new.function_texts == make(order, 1.0).rescaled(T).function_texts
+            retimed = make(order, 1.0).rescaled(T)  # a retimed motion's, from another horizon
         with unrecorded(), _symbolic():
             want = make(order, T)
         assert not isinstance(want._numeric, Printed)
-        assert new.function_texts == want.function_texts, T
+        assert new.function_texts == want.function_texts == retimed.function_texts, T
         printed += isinstance(new._numeric, Printed)
         assert new._numeric.source == want._numeric.source
         ts = np.linspace(0.0, T, 257)
