@@ -53,8 +53,11 @@ def _stacked(fn: Callable[..., Any], n: int, constants: list[float | None]
             out[:, i] = np.broadcast_to(np.asarray(val, dtype=np.float64), (N,))
         return out
 
-    with np.errstate(all="ignore"):
-        base = full(1, *np.zeros((n, 1)))[0]
+    try:
+        with np.errstate(all="ignore"):
+            base = full(1, *np.zeros((n, 1)))[0]
+    except (ArithmeticError, ValueError, TypeError):  # not defined at 0: every entry per call
+        base, varying = np.zeros(size), list(range(size))
 
     def call(N: int, *vals: Array) -> Array:
         res = fn(*vals)
