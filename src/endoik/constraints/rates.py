@@ -186,6 +186,7 @@ def rates_record(model: Any) -> dict[str, Any] | None:
     import json
 
     rates, source = _from_sympy(model)
+    _RATES.setdefault(model, rates)  # the model's own bounds need not build them again
     record = {"format": FORMAT, "size": len(rates.constants), "source": source,
               "plan": None if rates.enc is None else rates.enc.plan,
               "constants": rates.constants}
