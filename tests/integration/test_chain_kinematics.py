@@ -4,6 +4,8 @@ kernels) and against Pinocchio; one kernel module shared by every chain of the s
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from reference import ReferenceKernels
@@ -59,6 +61,14 @@ PRINTED = {"ur5-car-static"}
 SLOW = {"panda-driven", "tiago-driven", "tiago-static"}
 
 
+def _same_kinematics(pc: Any, ref: Any, c: np.ndarray) -> None:
+    """``K(c)`` and ``J(c)`` of ``pc`` equal the reference's to 1e-12 of their magnitude."""
+    yc, Jc = pc.kinematics_and_jacobian(c)
+    ys, Js = ref.kinematics_and_jacobian(c)
+    np.testing.assert_allclose(yc, ys, rtol=0, atol=1e-12 * max(1.0, np.abs(ys).max()))
+    np.testing.assert_allclose(Jc, Js, rtol=0, atol=1e-12 * max(1.0, np.abs(Js).max()))
+
+
 def _problem(name: str, model: ek.Model, seed: int) -> ek.Problem:
     rng = np.random.default_rng(seed)
     q0 = rng.uniform(-1.0, 1.0, model.n) if model.n else None
@@ -84,10 +94,7 @@ def test_chain_kernels_match_the_symbolic_model(name: str) -> None:
     rng = np.random.default_rng(11)
     for _ in range(3):
         c = rng.normal(scale=0.6, size=pc.s)
-        yc, Jc = pc.kinematics_and_jacobian(c)
-        ys, Js = ref.kinematics_and_jacobian(c)
-        np.testing.assert_allclose(yc, ys, rtol=0, atol=1e-12 * max(1.0, np.abs(ys).max()))
-        np.testing.assert_allclose(Jc, Js, rtol=0, atol=1e-12 * max(1.0, np.abs(Js).max()))
+        _same_kinematics(pc, ref, c)
     assert "k" not in vars(chain)
 
 
@@ -195,10 +202,7 @@ def test_one_module_serves_every_number_of_driven_joints() -> None:
         ref = ReferenceKernels(_problem("snake", symbolic, 7))
         for _ in range(2):
             c = rng.normal(scale=0.6, size=pc.s)
-            yc, Jc = pc.kinematics_and_jacobian(c)
-            ys, Js = ref.kinematics_and_jacobian(c)
-            np.testing.assert_allclose(yc, ys, rtol=0, atol=1e-12 * max(1.0, np.abs(ys).max()))
-            np.testing.assert_allclose(Jc, Js, rtol=0, atol=1e-12 * max(1.0, np.abs(Js).max()))
+            _same_kinematics(pc, ref, c)
         qc, Sc = pc.engine.trajectory_sensitivities(c)
         qr, Sr = ref.trajectory_sensitivities(c)
         np.testing.assert_allclose(qc, qr, rtol=0, atol=1e-12 * max(1.0, np.abs(qr).max()))
