@@ -15,12 +15,12 @@ computed in compiled code.
 from __future__ import annotations
 
 import math
-import weakref
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik._kept import kept_with
 from endoik.constraints.base import Array
 from endoik.constraints.bound import BoundConstraints
 from endoik.constraints.control_bounds import ControlRows
@@ -34,8 +34,6 @@ CAPACITY = 512
 #: The samples per block of the rows' screen (:func:`endoik.kernels.qp.screen`).
 BLOCK = 16
 
-_KEPT: weakref.WeakKeyDictionary[Any, dict[Any, LinearRows | None]] = \
-    weakref.WeakKeyDictionary()
 
 
 class LinearRows:
@@ -336,7 +334,7 @@ def linear_rows(problem: Any, cons: list[Any], factor: int) -> LinearRows | None
     from endoik.constraints.bound import bind
 
     key = (tuple(repr(cn) for cn in cons), int(factor))
-    kept = _KEPT.setdefault(problem, {})
+    kept = kept_with(problem, "linear rows")
     if key not in kept:
         bc = bind(problem, cons, factor=factor)
         pack = _pack(bc)

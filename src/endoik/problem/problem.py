@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from endoik import _validate as v
+from endoik._kept import KEPT
 from endoik.errors import ChoiceError, ImmutableError, InvalidInputError, InvalidTypeError
 from endoik.kernels.adapter import Engine
 from endoik.problem.basis import Basis
@@ -288,11 +289,10 @@ class Problem:
         return self._beside().engine
 
     def __getstate__(self) -> dict[str, Any]:
-        """The problem without its compiled kernels (a module cannot be pickled): unpickled,
-        in this process or another, it loads them again from the kernel cache on first use
-        (generating them if the cache does not hold them)."""
+        """The problem without its compiled kernels (a module cannot be pickled) and what
+        solves kept with it: unpickled, it loads them again from the kernel cache."""
         state = dict(self.__dict__)
-        for key in ("_engine", "_refined", "_free", "_small"):  # never part of the definition
+        for key in ("_engine", "_refined", "_free", "_small", KEPT):  # not the definition
             state.pop(key, None)
         return state
 

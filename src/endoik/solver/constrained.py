@@ -25,6 +25,7 @@ constraint holds on the check grid (a certified bound between samples for contro
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -33,8 +34,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from endoik._kept import kept_with
 from endoik._lazy import LazySequence
-from endoik.constraints import Constraint, bind, resolve
+from endoik.constraints import BoundConstraints, Constraint, bind, resolve
 from endoik.constraints.linear import LinearRows, linear_rows
 from endoik.errors import InvalidTypeError
 from endoik.problem.problem import Problem
@@ -153,11 +155,12 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
     st = step_options(settings, ctol=opts.ctol, factor=opts.factor, window=opts.window,
                       stall_rtol=opts.stall_rtol)
     objective = opts.objective
+    own = constraints is None
     if constraints is None:
         constraints = tuple(problem.constraints)
     if isinstance(constraints, Constraint):
         constraints = [constraints]
-    cons = resolve(list(constraints), problem.model)
+    cons = _resolved(problem) if own else resolve(list(constraints), problem.model)
     obj = objective.bind(problem) if objective is not None else None
     yd = problem.target(target)
     c_start = problem.default_start() if c0 is None else problem.config(c0, "c0")
@@ -191,7 +194,7 @@ def constrained(problem: Problem, target: Any, c0: Any, opts: Options, settings:
             else None
         if fast is not None and fast.status == Status.CONVERGED:
             return _compiled(fast, settings, c_start, (t_start, compile_s))
-    run = Iteration(problem, bind(problem, cons, factor=st.factor), obj, st, yd,
+    run = Iteration(problem, _bound(problem, cons, st.factor), obj, st, yd,
                     c_start if fast is None else fast.c)
     if fast is not None:
         run.go_on(fast.hk, fast.hist[:-1], (fast.it, fast.evals), fast.t0, fast.st.kappa)
@@ -368,7 +371,7 @@ def _unblocked(run: Iteration, cons: list[Constraint]) -> None:
         if not (holds or bool(np.any(fixed))):
             return
         run.st = replace(st, factor=4 * st.factor)
-        run.rebase(run.problem, bind(run.problem, cons, factor=run.st.factor))
+        run.rebase(run.problem, _bound(run.problem, cons, run.st.factor))
         run.iterate(run.st.max_iter)
 
 
@@ -398,7 +401,7 @@ def _verified(run: Iteration, problem: Problem, cons: list[Constraint],
             run.rebase(pr, run.bc)
         else:
             fine = problem.refined(verdict.steps)
-            run.rebase(fine, bind(fine, cons, factor=st.factor))
+            run.rebase(fine, _bound(fine, cons, st.factor))
         run.iterate(st.max_iter, tol=verdict.tol)
 
 
@@ -422,7 +425,7 @@ def _plain(problem: Any, cons: list[Constraint], settings: Settings, st: StepOpt
         pr, bc = problem, checked(lr)
     else:
         pr = problem.refined(res.problem.steps)
-        bc = bind(pr, cons, factor=st.factor)
+        bc = _bound(pr, cons, st.factor)
     vals, _ats = bc.check(res.c)
     kept = res.status == Status.CONVERGED and bool(np.all(vals <= st.ctol))
     if not (kept or bool(np.all(vals < -ACTIVE_TOL))):
@@ -539,6 +542,26 @@ def _report(bc: Any, vals: Array, ats: Array) -> tuple[dict[str, Any], ...]:
     return tuple({"label": bc.labels[k], "constraint": bc.owner[k], "max": float(vals[k]),
                   "at": None if not math.isfinite(ats[k]) else float(ats[k]),
                   "active": bool(vals[k] > -ACTIVE_TOL)} for k in range(len(vals)))
+
+
+def _resolved(problem: Problem) -> list[Constraint]:
+    """The problem's own constraints resolved on its model (:func:`resolve`), kept: the same
+    list at every solve."""
+    kept = kept_with(problem, "bound constraints")
+    if None not in kept:
+        kept[None] = resolve(list(problem.constraints), problem.model)
+    return kept[None]
+
+
+def _bound(problem: Problem, cons: list[Constraint], factor: int) -> BoundConstraints:
+    """``cons`` bound to ``problem`` on the check grid ``factor`` times finer (:func:`bind`),
+    kept per thread while the same list is asked for (:func:`_resolved`'s at every solve)."""
+    kept = kept_with(problem, "bound constraints")
+    key = (int(factor), threading.get_ident())
+    hit = kept.get(key)
+    if hit is None or hit[0] is not cons:
+        hit = kept[key] = (cons, bind(problem, cons, factor=factor))
+    return hit[1]
 
 
 def _norm(e: Array) -> float:
