@@ -426,6 +426,8 @@ class Speed:
         if r is None:
             const = self.constant_rows(index)
             assert const is not None
+            if w.strides[0] == 0:  # w the same at every sample: (K, m) tables, not (N, K, m)
+                return _constant_slopes(const, w[0], u, D, self.Phi @ np.abs(L).T)
             N = w.shape[0] - 1
             glo, ghi = (np.broadcast_to(a[None], (N, K, self.m)) for a in const)
             umax = self.Phi @ np.abs(L).T
@@ -524,18 +526,20 @@ class Speed:
         return lo, hi
 
     def margin(self, lo: Array, hi: Array) -> Array:
-        """Per sample the back-off ``M`` (N+1,) that keeps ``phi <= 0`` on both intervals
+        """Per sample the back-off ``M`` (N+1, ...) (``lo``, ``hi`` (N, ...): each column at
+        once) that keeps ``phi <= 0`` on both intervals
         beside it when ``phi <= -M`` at their ends: on an interval, ``hi (-lo) dt / (hi -
         lo)`` where ``phi`` may turn (``L dt / 2`` for ``-lo = hi = L``), 0 where it is
         monotone."""
-        out = np.zeros(lo.size + 1)
-        if lo.size == 0:
+        out = np.zeros((lo.shape[0] + 1, *lo.shape[1:]))
+        if lo.shape[0] == 0:
             return out
+        dt = self.dt.reshape(-1, *(1,) * (lo.ndim - 1))
         width = hi - lo
         turn = (lo < 0) & (hi > 0)
         finite = np.isfinite(width)
         with np.errstate(invalid="ignore"):
-            M = np.where(turn, hi * (-lo) * self.dt / np.where(finite & (width > 0), width, 1.0),
+            M = np.where(turn, hi * (-lo) * dt / np.where(finite & (width > 0), width, 1.0),
                          0.0)
         M = np.where(turn & ~finite, np.inf, M)
         out[:-1] = M
@@ -559,3 +563,22 @@ class Speed:
         top = np.where(np.isfinite(width) | (hi <= 0), top, np.inf)
         at = np.where(pa >= pb, t[:-1], t[1:])
         return top, at
+
+
+def _constant_slopes(const: tuple[Array, Array], w0: Array, u: Array, D: Array, umax: Array
+                     ) -> tuple[Array, Array]:
+    """:meth:`Speed.states_slopes` of states whose rows of ``G`` are constant (a driven
+    joint, ``q_j' = u_k``; their enclosures ``const`` (K, m)) and ``w0`` (K, m) the same at
+    every sample: the sums over the controls as products of the (K, m) tables with the
+    controls' (N, m), not sums over the (N, K, m) tables they would be broadcast to."""
+    glo, ghi = const
+    with np.errstate(invalid="ignore"):
+        simple = umax @ np.maximum(np.abs(glo), np.abs(ghi)).T
+        drift = umax @ (ghi - glo).T
+    simple = np.where(np.isnan(simple), np.inf, simple)
+    drift = np.where(np.isnan(drift), np.inf, drift)
+    wu = u @ w0.T
+    V = D @ np.abs(w0).T + drift
+    lo = np.maximum(-simple, np.maximum(wu[:-1] - V, wu[1:] - V))
+    hi = np.minimum(simple, np.minimum(wu[:-1] + V, wu[1:] + V))
+    return lo, hi

@@ -147,9 +147,14 @@ class MotionFunctions(Family):
             return mo.cache[key]
         N = mo.t.size
         out = []
-        for (_, fn), (phi, dq, dx, L) in zip(self.items, self._eval(mo), strict=True):
-            margin = np.minimum(self.speed.margin(*L), MARGIN_CAP) if self.speed is not None \
-                and L[0].size else np.zeros(N)
+        ev = self._eval(mo)
+        if self.speed is not None and ev and ev[0][3][0].size:  # every item's at once
+            margins = np.minimum(self.speed.margin(np.stack([L[0] for *_, L in ev], axis=1),
+                                                   np.stack([L[1] for *_, L in ev], axis=1)),
+                                 MARGIN_CAP).T
+        else:
+            margins = np.zeros((len(ev), N))
+        for (_, fn), (phi, dq, dx, _), margin in zip(self.items, ev, margins, strict=True):
             if mo.S is not None and self.mb and hasattr(fn, "state") and not np.any(dx):
                 index, sign = fn.state
                 out.append((phi, self._state_gradient(mo, index, sign, dx), margin,
@@ -204,16 +209,18 @@ class MotionFunctions(Family):
     def values(self, mo: Motion) -> tuple[Array, Array]:
         """Per item the bound on ``max phi`` along the motion (between samples too) and the
         time of the worst interval's larger end."""
-        out, at = [], []
-        for phi, _, _, L in self._eval(mo):
-            if self.speed is not None and phi.size > 1:
-                top, when = self.speed.peak(phi, *L)
-            else:
-                top, when = phi, mo.t[:phi.size]
-            j = int(np.argmax(top))
-            out.append(top[j])
-            at.append(when[j])
-        return np.array(out), np.array(at)
+        ev = self._eval(mo)
+        if not ev:
+            return np.zeros(0), np.zeros(0)
+        phi = np.stack([e[0] for e in ev], axis=1)  # (N, K): every item's at once
+        if self.speed is not None and phi.shape[0] > 1:
+            top, when = self.speed.peak(phi, np.stack([e[3][0] for e in ev], axis=1),
+                                        np.stack([e[3][1] for e in ev], axis=1))
+        else:
+            top, when = phi, np.broadcast_to(mo.t[:phi.shape[0], None], phi.shape)
+        j = np.argmax(top, axis=0)
+        k = np.arange(phi.shape[1])
+        return top[j, k].copy(), when[j, k].copy()
 
 
 def state_function(index: int, sign: float, bound: float, n: int, p: int) -> Any:
