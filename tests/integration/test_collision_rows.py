@@ -3,7 +3,8 @@ computations: the bodies' speed gains against the per-body loop they replace, th
 bodies' relative speed against finite differences of the bodies' poses, the states' slopes
 all at once (and from constant rows of ``G``) against one at a time through the Picard boxes,
 the enclosures of constant outputs against interval evaluation, the lazily made gradients of
-the joint-limit rows against their definition, and the step's QP over the rows its length
+the joint-limit rows against their definition, the bound of a row's change along a step
+against the rows' gradients, and the step's QP over the rows its length (or each trial step)
 could violate against the QP over every row.
 """
 
@@ -171,6 +172,14 @@ def test_states_slopes_at_once_match_one_at_a_time(driven: ek.Problem) -> None:
     lo_c, hi_c = speed.states_slopes(None, joints, w[:, 3:], lam)
     np.testing.assert_array_equal(lo_c, lo[:, 3:])
     np.testing.assert_array_equal(hi_c, hi[:, 3:])
+    # w the same at every sample (broadcast, as the joint limits give it): the (K, m) tables
+    same = np.broadcast_to(w[:1, 3:], w[:, 3:].shape)
+    assert same.strides[0] == 0
+    lo_b, hi_b = speed.states_slopes(None, joints, same, lam)
+    lo_r, hi_r = speed.states_slopes(None, joints, np.ascontiguousarray(same), lam)
+    np.testing.assert_allclose(lo_b, lo_r, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(hi_b, hi_r, rtol=1e-13, atol=1e-15)
+    assert np.all(lo_b < hi_b)
 
 
 def test_enclosures_of_constant_outputs_are_evaluated_once_as_intervals() -> None:
@@ -220,11 +229,19 @@ def test_joint_limit_rows_have_the_gradients_of_their_definition() -> None:
             np.testing.assert_allclose(fam._full(mo)[k][3], norms, rtol=1e-13, atol=1e-15)
 
 
+def _rows_by_length(bc: object, c: np.ndarray) -> object:
+    """The rows of a step's length only (no fetch along the step)."""
+    at = RowsAt(bc, c)
+    return lambda radius: at(radius)
+
+
+@pytest.mark.parametrize("fetch", ["along", "length"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_the_step_over_the_rows_within_reach_is_the_step_over_every_row(
-        driven: ek.Problem, seed: int) -> None:
-    """The constrained step with the rows its length could violate (fetched as the
-    iteration fetches them) equals the step with every row of every pair at every sample."""
+        driven: ek.Problem, seed: int, fetch: str) -> None:
+    """The constrained step with the rows its length could violate, or those each trial
+    step could violate (fetched as the iteration fetches them), equals the step with every
+    row of every pair at every sample."""
     rng = np.random.default_rng(30 + seed)
     bc = bind(driven, list(driven.constraints), factor=2)
     c = driven.default_start() + 0.2 * rng.normal(size=driven.s)
@@ -236,13 +253,46 @@ def test_the_step_over_the_rows_within_reach_is_the_step_over_every_row(
     every = bc.rows(c)
     modes = []
     for h in (1.0, 0.3):
-        mine = stepper.step(c, J, e, h, RowsAt(bc, c))
+        mine = stepper.step(c, J, e, h, RowsAt(bc, c) if fetch == "along" else
+                            _rows_by_length(bc, c))
         ref = stepper.step(c, J, e, h, lambda radius: every)
         assert mine.mode == ref.mode
         modes.append(mine.mode)
         np.testing.assert_allclose(mine.dc, ref.dc, rtol=0, atol=1e-8 * max(
             1.0, float(np.linalg.norm(ref.dc))))
     assert "qp" in modes  # the rows bind: the QP, not the free step, is compared
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_bound_along_a_step_bounds_every_rows_change_and_keeps_what_it_could_break(
+        driven: ek.Problem, seed: int) -> None:
+    """For random steps ``d``: the bound of ``dg/dc . d`` per entry (the bodies' and pairs'
+    displacement gains, :meth:`Poses.displacement_gains`) is at least ``|G d|`` of every row
+    of every pair at every sample, and the rows fetched along ``d`` hold every row that
+    ``d`` violates to first order and every row within ``floor`` of its bound."""
+    from endoik.solver.constrained_step import normalised
+
+    fam, st, c = _state(driven, seed)
+    bc = bind(driven, list(driven.constraints), factor=2)
+    mo = bc.motion(c)
+    every = fam.rows(mo, 0, np.inf)
+    js = np.searchsorted(fam.t, every.t)
+    assert np.allclose(fam.t[js], every.t) and every.g.size == st["N"] * len(fam.pairs)
+    rng = np.random.default_rng(40 + seed)
+    floor = 1e-4
+    for scale in (0.05, 0.3, 1.0):
+        d = scale * rng.normal(size=driven.s)
+        bound = fam._along(fam._state(mo), d)[js, every.comp]
+        change = np.abs(every.G @ d)
+        assert np.all(change <= bound * (1 + 1e-9) + 1e-12)
+        assert np.mean(change > 0.2 * bound) > 0.05  # not a loose bound everywhere
+        got = fam.rows(mo, 0, scale, along=d, floor=floor)
+        kept = set(zip(got.comp.tolist(), got.t.tolist(), strict=True))
+        Gn, rhs = normalised(every)
+        need = np.flatnonzero((Gn @ d - rhs > 1e-12) | (every.g + every.margin > -floor))
+        assert need.size  # the step breaks rows: the test can fail
+        assert {(int(every.comp[i]), float(every.t[i])) for i in need} <= kept
+        assert got.g.size < every.g.size  # and the others are left out
 
 
 def test_products_per_sample_match_the_gathered_product() -> None:

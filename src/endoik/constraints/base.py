@@ -128,6 +128,9 @@ class Family(ABC):
     """
 
     needs_motion = False
+    #: Whether :meth:`rows` also takes ``along`` and ``floor``: the rows one step ``along``
+    #: could violate, screened by a bound on ``dg/dc . along`` rather than by its length.
+    directional = False
     labels: list[str]
     owner: int
 

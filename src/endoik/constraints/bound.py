@@ -124,21 +124,31 @@ class BoundConstraints:
             qs = fine.trajectory(c).q
         return Motion(c, lam, x, np.linspace(0.0, fine.T, N + 1), qs, Ss)
 
-    def rows(self, c: Array, radius: float = math.inf) -> Rows:
+    def rows(self, c: Array, radius: float = math.inf, along: Array | None = None,
+             floor: float = 0.0) -> Rows:
         """The rows at ``c`` that a step ``dc`` with ``||dc|| <= radius`` could violate (every
-        row for an infinite radius); the motion at ``c`` is computed once and kept."""
+        row for an infinite radius); with ``along``, a family that is
+        :attr:`~endoik.constraints.Family.directional` keeps instead the rows that the step
+        ``along`` itself could violate and those within ``floor`` of their bound. The motion
+        at ``c`` is computed once and kept."""
         key = c.tobytes()
         if self._last is None or self._last[0] != key:
             self._last = (key, self.motion(c))
         mo = self._last[1]
-        parts = [fam.rows(mo, off, radius) for fam, off in zip(self.families, self._offsets,
-                                                              strict=True)]
+        parts = [fam.rows(mo, off, radius, along=along, floor=floor)  # type: ignore[call-arg]
+                 if along is not None and fam.directional else fam.rows(mo, off, radius)
+                 for fam, off in zip(self.families, self._offsets, strict=True)]
         if not parts:
             return empty_rows(self.problem.s)
         return Rows(np.concatenate([p.g for p in parts]), np.vstack([p.G for p in parts]),
                     np.concatenate([p.margin for p in parts]),
                     np.concatenate([p.comp for p in parts]),
                     np.concatenate([p.t for p in parts]))
+
+    @property
+    def directional(self) -> bool:
+        """Whether a family screens its rows along a step (:meth:`rows` with ``along``)."""
+        return any(f.directional for f in self.families)
 
     def check(self, c: Array) -> tuple[Array, Array]:
         """Per component (:attr:`labels`): the largest value of ``g`` along the motion on the

@@ -2,8 +2,8 @@
 (:class:`RobotGeometry`) and the constraint that keeps them apart along the motion
 (:class:`Collision`). Distances come from coal, imported only when a shape is queried."""
 
-from endoik.geometry.capsules import CapsuleGeometry
-from endoik.geometry.collision import Collision, robot_geometry
+from endoik.geometry.capsules import CapsuleGeometry, robot_geometry
+from endoik.geometry.collision import Collision
 from endoik.geometry.robot import RobotBody, RobotGeometry
 from endoik.geometry.scene import Scene
 from endoik.geometry.shapes import Box, Capsule, Cylinder, Mesh, Shape, Sphere, pose_matrix

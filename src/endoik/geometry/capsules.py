@@ -3,6 +3,7 @@
 :class:`CapsuleGeometry` puts a capsule of one radius between consecutive points of
 ``Model.points``; bound to a model it gives the capsules' poses at many postures at once with
 the interface of :class:`~endoik.geometry.robot.Poses` (centres, point Jacobians, speed gains).
+:func:`robot_geometry` chooses a model's bodies: a shipped robot's, else these capsules.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from numpy.typing import NDArray
 from endoik import _validate as v
 from endoik.constraints import PointFunctions
 from endoik.errors import ModelError
-from endoik.geometry.robot import BoundGeometry, RobotBody
+from endoik.geometry.robot import BoundGeometry, RobotBody, RobotGeometry
 from endoik.geometry.shapes import Capsule
 
 if TYPE_CHECKING:
@@ -27,7 +28,7 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["CapsuleGeometry"]
+__all__ = ["CAPSULE_RADIUS", "CapsuleGeometry", "robot_geometry"]
 
 Array = NDArray[np.float64]
 
@@ -82,6 +83,21 @@ class _CapsulePoses:
         va, vb = v[:, self.a], v[:, self.b]
         r = self.geometry.radius
         return np.maximum(va, vb) + r * (va + vb) / np.maximum(self.L, 1e-12)
+
+    def displacement_gains(self, dz: Array, first: NDArray[np.int64] | None = None,
+                           second: NDArray[np.int64] | None = None
+                           ) -> tuple[Array, Array]:
+        """Per sample and capsule, :meth:`speed_gains` for the one change ``dz`` (N, nz) of
+        the coordinates: a bound on how far its points move to first order; per pair of
+        capsules (``first``, ``second``) the sum of the two."""
+        d = np.einsum("nkiz,nz->nki", self.DP, dz)
+        v = np.linalg.norm(d, axis=2)
+        va, vb = v[:, self.a], v[:, self.b]
+        r = self.geometry.radius
+        gain = np.maximum(va, vb) + r * (va + vb) / np.maximum(self.L, 1e-12)
+        if first is None or second is None:
+            return gain, np.zeros((dz.shape[0], 0))
+        return gain, gain[:, first] + gain[:, second]
 
 
 @dataclass
@@ -199,3 +215,39 @@ class CapsuleGeometry:
             return np.maximum(K[:, ends[0]], K[:, ends[1]])
         zrows = [("q", i) for i in range(n)] + [("x", j) for j in range(p)]
         return BoundGeometry(zrows, False, evaluate, (q0, x0), speeds)
+
+
+def robot_geometry(model: Any) -> RobotGeometry | CapsuleGeometry:
+    """The collision geometry of a model: the shipped robots' (:func:`endoik.models.tiago`,
+    :func:`endoik.models.ur5_car` with their default mounts), otherwise capsules of radius
+    :data:`CAPSULE_RADIUS` between consecutive ``Model.points``.
+
+    Parameters
+    ----------
+    model : Model
+        The model.
+
+    Returns
+    -------
+    RobotGeometry or CapsuleGeometry
+        Its bodies.
+
+    Raises
+    ------
+    ModelError
+        A model with neither a shipped geometry nor two ``Model.points``.
+    """
+    name = str(getattr(model, "name", ""))
+    if name.startswith("tiago"):
+        return RobotGeometry.tiago()
+    if name.startswith("ur5-car"):
+        return RobotGeometry.ur5_car()
+    if len(getattr(model, "points", None) or {}) >= 2:
+        return CapsuleGeometry(radius=CAPSULE_RADIUS)
+    raise ModelError(f"collision geometry: model {name!r} has neither a shipped geometry nor "
+                     "two Model.points; pass robot=RobotGeometry.from_urdf(...) or "
+                     "CapsuleGeometry(points=...) to Collision")
+
+
+#: The radius of the capsules along ``Model.points`` for a model without a URDF.
+CAPSULE_RADIUS = 0.05

@@ -49,8 +49,8 @@ from endoik.constraints import (
     empty_rows,
     number_text,
 )
-from endoik.errors import InvalidInputError, InvalidTypeError, ModelError
-from endoik.geometry.capsules import CapsuleGeometry
+from endoik.errors import InvalidInputError, InvalidTypeError
+from endoik.geometry.capsules import CapsuleGeometry, robot_geometry
 from endoik.geometry.gaps import local_boxes, own_box_gaps, sphere_gaps, world_box_gaps
 from endoik.geometry.poses import through_samples
 from endoik.geometry.queries import PairQueries
@@ -60,7 +60,7 @@ from endoik.geometry.scene import Scene
 if TYPE_CHECKING:
     from endoik.constraints import BoundConstraints
 
-__all__ = ["Collision", "robot_geometry"]
+__all__ = ["Collision"]
 
 Array = NDArray[np.float64]
 
@@ -76,42 +76,6 @@ NEAR = 0.05
 RELATIVE_AT = 200
 #: How many motions' states a family keeps (the current one and a trial's).
 KEPT = 2
-
-
-def robot_geometry(model: Any) -> RobotGeometry | CapsuleGeometry:
-    """The collision geometry of a model: the shipped robots' (:func:`endoik.models.tiago`,
-    :func:`endoik.models.ur5_car` with their default mounts), otherwise capsules of radius
-    :data:`CAPSULE_RADIUS` between consecutive ``Model.points``.
-
-    Parameters
-    ----------
-    model : Model
-        The model.
-
-    Returns
-    -------
-    RobotGeometry or CapsuleGeometry
-        Its bodies.
-
-    Raises
-    ------
-    ModelError
-        A model with neither a shipped geometry nor two ``Model.points``.
-    """
-    name = str(getattr(model, "name", ""))
-    if name.startswith("tiago"):
-        return RobotGeometry.tiago()
-    if name.startswith("ur5-car"):
-        return RobotGeometry.ur5_car()
-    if len(getattr(model, "points", None) or {}) >= 2:
-        return CapsuleGeometry(radius=CAPSULE_RADIUS)
-    raise ModelError(f"collision geometry: model {name!r} has neither a shipped geometry nor "
-                     "two Model.points; pass robot=RobotGeometry.from_urdf(...) or "
-                     "CapsuleGeometry(points=...) to Collision")
-
-
-#: The radius of the capsules along ``Model.points`` for a model without a URDF.
-CAPSULE_RADIUS = 0.05
 
 
 @dataclass(frozen=True)
@@ -222,6 +186,7 @@ class _Collisions(Family):
     """Rows ``margin - d_pair(t_j) <= 0`` for every pair of bodies at the collision samples."""
 
     needs_motion = True
+    directional = True
 
     def __init__(self, owner: int, problem: Any, con: Collision, factor: int) -> None:
         import coal
@@ -400,7 +365,7 @@ class _Collisions(Family):
         return lb
 
     def _sensitive(self, st: dict[str, Any], mo: Motion) -> None:
-        """``Z = dz/dc`` (N, nz, s) at the samples and the rows' gradient bounds ``gb``."""
+        """``Z = dz/dc`` (N, nz, s) at the samples."""
         assert mo.S is not None
         N = st["N"]
         Z = np.zeros((N, len(self.bound.zrows), self.s))
@@ -411,9 +376,15 @@ class _Collisions(Family):
             elif kind == "x":
                 Z[:, r, self.mb + i] = 1.0
         st["Z"] = Z
-        gb = st["poses"].speed_gains(Z)
-        st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pr],
-                                             0.0) + st.get("mgb", 0.0)
+
+    def _gradient_bounds(self, st: dict[str, Any]) -> Array:
+        """The rows' gradient bounds ``gb`` (N, P) (kept): the two bodies'
+        :meth:`Poses.speed_gains` through ``Z`` and the margin's gradient bound."""
+        if "gb" not in st:
+            gb = st["poses"].speed_gains(st["Z"])
+            st["gb"] = gb[:, self.pa] + np.where(self.pself[None, :], gb[:, self.pr],
+                                                 0.0) + st.get("mgb", 0.0)
+        return st["gb"]
 
     def _speeds(self, q: Array, mo: Motion, poses: Any
                 ) -> tuple[tuple[Array, NDArray[np.bool_]], Array]:
@@ -482,18 +453,27 @@ class _Collisions(Family):
         """coal's distances at the entries ``(ns, ks)`` not yet computed for this motion."""
         self.queries.fill(st, ns, ks)
 
-    def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
+    def rows(self, mo: Motion, comp0: int, radius: float, along: Array | None = None,
+             floor: float = 0.0) -> Rows:
+        """The rows a step of length ``radius`` could violate; with ``along``, those the step
+        ``along`` could violate and those within ``floor`` of their bound, screened by
+        :meth:`_along` (a bound on ``dg/dc . along`` per entry) before coal is queried."""
         st = self._state(mo)
         if not self.pairs:
             return empty_rows(self.s)
         ub = self.margin - st["lb"]
-        reach = radius * st["gb"] if math.isfinite(radius) else np.full_like(ub, np.inf)
+        if along is not None:
+            reach = self._along(st, along) + floor
+        else:
+            reach = radius * self._gradient_bounds(st) if radius > 0.0 and \
+                math.isfinite(radius) else np.full_like(ub, 0.0 if radius == 0.0 else np.inf)
         js, ks = np.nonzero(ub + st["mb"] > -reach - 1e-12)
-        js, ks = self._relative(st, (js, ks), ub, radius)
+        if along is None:
+            js, ks = self._relative(st, (js, ks), ub, radius)
         self._fill(st, js, ks)
         phi = self.margin - st["D"][js, ks]
         mb = st["mb"][js, ks]
-        if "pg" in st and math.isfinite(radius):  # the self pairs' tighter reach
+        if along is None and "pg" in st and math.isfinite(radius):  # the self pairs' reach
             reach = np.where(self.pself[None, :], radius * st["pg"], reach)
         near = phi + mb > -reach[js, ks] - 1e-12
         js, ks, phi, mb = js[near], ks[near], phi[near], mb[near]
@@ -510,9 +490,24 @@ class _Collisions(Family):
         G = through_samples(np.einsum("ci,cij->cj", nrm, J), st["Z"], js)
         if "K" in st and self.mb:
             G[:, :self.mb] += self._margin_gradient(st, js, ks, mo.lam)
-        ok = phi + mb > -radius * np.linalg.norm(G, axis=1) - 1e-12 if math.isfinite(radius) \
-            else np.ones(phi.size, dtype=bool)
+        if along is not None:
+            ok = (phi + mb + G @ along > -1e-12) | (phi + mb > -floor - 1e-12)
+        elif math.isfinite(radius):
+            ok = phi + mb > -radius * np.linalg.norm(G, axis=1) - 1e-12
+        else:
+            ok = np.ones(phi.size, dtype=bool)
         return Rows(phi[ok], G[ok], mb[ok], (comp0 + ks[ok]).astype(np.int64), self.t[js[ok]])
+
+    def _along(self, st: dict[str, Any], d: Array) -> Array:
+        """A bound (N, P) on ``|dg/dc . d|`` of every entry: ``dz = Z d`` at each sample, the
+        bodies' :meth:`Poses.displacement_gains` (for a self pair the pair's), and the
+        margin's gradient bounded by its norm's bound times ``||d||``."""
+        own = np.flatnonzero(self.pself)
+        gain, pair = st["poses"].displacement_gains(np.matmul(st["Z"], d), self.pa[own],
+                                                    self.pb[own])
+        out = gain[:, self.pa]
+        out[:, own] = pair
+        return out + st.get("mgb", 0.0) * float(np.linalg.norm(d))
 
     def _relative(self, st: dict[str, Any], at: tuple[NDArray[np.int64], NDArray[np.int64]],
                   ub: Array, radius: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -523,7 +518,7 @@ class _Collisions(Family):
         js, ks = at
         own = np.flatnonzero(self.pself[ks])
         poses = st["poses"]
-        if own.size < RELATIVE_AT or not math.isfinite(radius) or \
+        if own.size < RELATIVE_AT or not (0.0 < radius < math.inf) or \
                 not hasattr(poses, "pair_speed_gains"):
             return js, ks
         if "pg" not in st:

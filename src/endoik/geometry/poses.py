@@ -162,6 +162,54 @@ class Poses:
         gains = _spectral(Jv, W) + np.tile(geo.radii[combos[:, 0]], N) * _spectral(Jw, W)
         return gains.reshape(N, U)[:, which.reshape(-1)]
 
+    def displacement_gains(self, dz: Array, first: NDArray[np.int64] | None = None,
+                           second: NDArray[np.int64] | None = None
+                           ) -> tuple[Array, Array]:
+        """Per sample and body, ``||J_v(c) dz||_2 + r ||J_w dz||_2`` (N, B): a bound on
+        ``|n' J_v(w) dz|`` for any unit ``n`` and any point ``w`` of the body's bounding
+        sphere (centre ``c``, radius ``r``; ``J_v(w) = J_v(c) - [w - c]_x J_w``), for the
+        change ``dz`` (N, nz) of the generalised coordinates at each sample: what
+        :meth:`speed_gains` bounds for every direction, for one. With two bodies of the same
+        robot per pair (``first``, ``second``, (C,)), also a bound (N, C) on ``|n' (J_v(w_1)
+        - J_v(w_2))_own dz|``, ``_own`` the columns that are not :meth:`shared_columns`
+        (:meth:`pair_speed_gains` for one change): along them only the body farther along
+        the chain moves, so it is that body's bound for those columns, the joints from the
+        nearer body's frame on (the sums of the columns from each joint on, once).
+
+        Parameters
+        ----------
+        dz : ndarray, shape (N, nz)
+            The change of ``z`` at each sample.
+        first, second : ndarray of int, shape (C,), optional
+            The two bodies of each pair.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            The bodies' bounds (N, B) and the pairs' (N, C) (none without pairs).
+        """
+        Jv, Jw = self._centre_jacobians()
+        # the columns' contributions summed from each column on: (N, B, 3, nz)
+        upper = np.tril(np.ones((dz.shape[1], dz.shape[1])))  # column k' into every k <= k'
+        Sv = (Jv * dz[:, None, None, :]) @ upper
+        Sw = (Jw * dz[:, None, None, :]) @ upper
+        rr = self.geometry.radii
+        gain = np.linalg.norm(Sv[..., 0], axis=2) + rr[None, :] * np.linalg.norm(Sw[..., 0],
+                                                                                  axis=2)
+        if first is None or second is None or not first.size or not self.geometry.joints:
+            return gain, np.zeros((dz.shape[0], 0 if first is None else first.size))
+        o = 3 if self.base is not None else 0
+        frames = self._frames
+        near = np.minimum(frames[first], frames[second])
+        far = np.where(frames[second] >= frames[first], second, first)
+        col = o + near  # the first own column (past the last: no own column, 0)
+        inside = col < dz.shape[1]
+        col = np.minimum(col, dz.shape[1] - 1)
+        pv = np.linalg.norm(Sv.transpose(0, 1, 3, 2)[:, far, col], axis=2)  # (N, C)
+        pw = np.linalg.norm(Sw.transpose(0, 1, 3, 2)[:, far, col], axis=2)
+        pair = np.where(inside[None, :], pv + rr[far][None, :] * pw, 0.0)
+        return gain, pair
+
     def shared_columns(self, first: NDArray[np.int64], second: NDArray[np.int64]
                        ) -> NDArray[np.bool_]:
         """The columns (C, nz) of ``z`` that move the bodies ``first`` and ``second`` (C,) as

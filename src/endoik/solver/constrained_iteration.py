@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from endoik.constraints import BoundConstraints, Rows
 from endoik.solver.constrained_step import (
+    ACTIVE_TOL,
     FETCH,
     Step,
     StepOptions,
@@ -213,7 +214,10 @@ class Iteration:
         violated rows, which the checks need), fetched once per iteration; the status set
         where they are not finite or violated beyond any step's reach."""
         bc = self.bc
-        guess = FETCH * float(np.linalg.norm(self.last.dc)) if self.last is not None else 0.0
+        # a step's rows are fetched along it where a family can (RowsAt.along), else those
+        # of a step about as long as the last one, once
+        guess = FETCH * float(np.linalg.norm(self.last.dc)) if self.last is not None and \
+            not bc.directional else 0.0
         rows_for = RowsAt(bc, self.c, guess) if len(bc) else None
         rows = rows_for(0.0) if rows_for is not None else None
         self.rows = rows
@@ -426,7 +430,9 @@ def summary(bc: BoundConstraints, comps: Sequence[int] | NDArray[np.int64], rows
 
 class RowsAt:
     """``rows_for(radius)`` at one ``c``: the rows of ``bc`` a step of that length could
-    violate, remembering the widest set fetched (``last``).
+    violate, remembering the widest set fetched; ``rows_for.along(dc)`` (where ``bc`` is
+    :attr:`~endoik.constraints.BoundConstraints.directional`) the rows the steps ``dc`` asked
+    for could violate, gathered. ``last`` is the set returned last.
 
     Parameters
     ----------
@@ -442,14 +448,48 @@ class RowsAt:
         self.bc, self.c = bc, c
         self.guess = guess
         self.radius = -1.0
+        self._widest: Rows | None = None
+        self._along: Rows | None = None
+        self._keys: set[tuple[int, float]] = set()
         self.last: Rows | None = None
 
     def __call__(self, radius: float) -> Rows:
         """Rows for steps up to ``radius`` (possibly more: those fetched for a longer one)."""
-        if self.last is None or radius > self.radius:
+        if self._widest is None or radius > self.radius:
             self.radius = max(radius, self.guess)
-            self.last = self.bc.rows(self.c, self.radius)
-        return self.last
+            self._widest = self.bc.rows(self.c, self.radius)
+        self.last = self._widest
+        return self._widest
+
+    def along(self, dc: Array) -> Rows | None:
+        """The rows fetched along the steps asked for so far and along ``dc``: those each
+        step could violate and those within ``ACTIVE_TOL`` of their bound, each row once and
+        the earlier ones first (a working set's indices stay valid), or None where no family
+        screens along a step."""
+        if not self.bc.directional:
+            return None
+        new = self.bc.rows(self.c, FETCH * float(np.linalg.norm(dc)) + 1e-9, along=dc,
+                           floor=ACTIVE_TOL)
+        if self._along is None:
+            self._along, self._keys = new, set(_keys(new))
+        else:
+            fresh = [i for i, key in enumerate(_keys(new)) if key not in self._keys]
+            if fresh:
+                old, sel = self._along, np.array(fresh, dtype=np.int64)
+                self._keys.update(_keys(new, sel))
+                self._along = Rows(np.concatenate([old.g, new.g[sel]]),
+                                   np.vstack([old.G, new.G[sel]]),
+                                   np.concatenate([old.margin, new.margin[sel]]),
+                                   np.concatenate([old.comp, new.comp[sel]]),
+                                   np.concatenate([old.t, new.t[sel]]))
+        self.last = self._along
+        return self._along
+
+
+def _keys(rows: Rows, sel: NDArray[np.int64] | None = None) -> list[tuple[int, float]]:
+    """``(component, time)`` of each row (of ``sel``), a static row's time -1."""
+    comp, t = (rows.comp, rows.t) if sel is None else (rows.comp[sel], rows.t[sel])
+    return list(zip(comp.tolist(), np.where(np.isfinite(t), t, -1.0).tolist(), strict=True))
 
 
 def _norm(e: Array) -> float:

@@ -312,6 +312,10 @@ class Stepper:
         if rows_for is None:
             return Step(dc, name, none, 0.0, pred(J, e, dc, h, err), 0.0), None
         radius = FETCH * float(np.linalg.norm(dc)) + 1e-9
+        along = getattr(rows_for, "along", None)
+        rows = along(dc) if along is not None else None
+        if rows is not None:
+            return self._along(quad, along, rows, local, mode)
         rows = rows_for(radius)
         if rows.g.size == 0:
             return Step(dc, name, none, 0.0, pred(J, e, dc, h, err), 0.0), rows
@@ -342,6 +346,38 @@ class Stepper:
                 active = work[z > 1e-9 * max(1.0, zmax)] if z.size == work.size else none
                 return Step(x, "qp" if mode == "soft" else mode, active, 0.0,
                              pred(J, e, x, h, err), 0.0), rows
+            work = np.union1d(work, extra)
+        return None, rows
+
+    def _along(self, quad: _Quadratic, along: Any, rows: Rows, local: _Local,
+               mode: str) -> tuple[Step | None, Rows | None]:
+        """:meth:`_constrained` with the rows fetched along each step (``along(dc)``, the
+        rows ``rows`` fetched along the free step): the free step if it keeps them, else the
+        QP over a working set grown by the rows each solution violates among those fetched
+        along it, until none is; every row not fetched is kept by the step (the bound that
+        left it out), so the answer is the QP over every row."""
+        dc, H, f, A, b = quad.dc, quad.H, quad.f, quad.A, quad.b
+        J, e, h, err = local.J, local.e, local.h, local.err
+        none = np.zeros(0, np.int64)
+        name = "free" if mode == "soft" else mode
+        Gn, rhs = normalised(rows)
+        viol = Gn @ dc - rhs
+        if not np.any(viol > 1e-12):
+            return Step(dc, name, none, 0.0, pred(J, e, dc, h, err), 0.0), rows
+        radius = FETCH * float(np.linalg.norm(dc)) + 1e-9
+        work = np.nonzero((viol > 1e-12) | (rhs < 1e-9 + 1e-3 * radius))[0]
+        for _ in range(20):
+            x, z = qp(H, f, Gn[work], rhs[work], A, b)
+            if x is None:
+                return None, rows
+            rows = along(x)
+            Gn, rhs = normalised(rows)
+            extra = np.setdiff1d(np.nonzero(Gn @ x - rhs > 1e-9)[0], work)
+            if extra.size == 0:
+                zmax = float(np.max(np.abs(z), initial=0.0))
+                active = work[z > 1e-9 * max(1.0, zmax)] if z.size == work.size else none
+                return Step(x, "qp" if mode == "soft" else mode, active, 0.0,
+                            pred(J, e, x, h, err), 0.0), rows
             work = np.union1d(work, extra)
         return None, rows
 
