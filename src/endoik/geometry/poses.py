@@ -48,6 +48,7 @@ class Poses:
     _frames: NDArray[np.int64] = field(init=False)
     _centres: Array | None = field(init=False, default=None)
     _jacobians: tuple[Array, Array] | None = field(init=False, default=None)
+    _norms: Array | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         self._revolute = np.array([kd != "prismatic" for kd in self.geometry.kinds], dtype=bool)
@@ -174,7 +175,7 @@ class Poses:
         - J_v(w_2))_own dz|``, ``_own`` the columns that are not :meth:`shared_columns`
         (:meth:`pair_speed_gains` for one change): along them only the body farther along
         the chain moves, so it is that body's bound for those columns, the joints from the
-        nearer body's frame on (the sums of the columns from each joint on, once).
+        nearer body's frame on, here summed column by column (:meth:`_column_norms`).
 
         Parameters
         ----------
@@ -189,13 +190,9 @@ class Poses:
             The bodies' bounds (N, B) and the pairs' (N, C) (none without pairs).
         """
         Jv, Jw = self._centre_jacobians()
-        # the columns' contributions summed from each column on: (N, B, 3, nz)
-        upper = np.tril(np.ones((dz.shape[1], dz.shape[1])))  # column k' into every k <= k'
-        Sv = (Jv * dz[:, None, None, :]) @ upper
-        Sw = (Jw * dz[:, None, None, :]) @ upper
         rr = self.geometry.radii
-        gain = np.linalg.norm(Sv[..., 0], axis=2) + rr[None, :] * np.linalg.norm(Sw[..., 0],
-                                                                                  axis=2)
+        gain = np.linalg.norm(np.einsum("nbiz,nz->nbi", Jv, dz), axis=2) + rr[None, :] * \
+            np.linalg.norm(np.einsum("nbiz,nz->nbi", Jw, dz), axis=2)
         if first is None or second is None or not first.size or not self.geometry.joints:
             return gain, np.zeros((dz.shape[0], 0 if first is None else first.size))
         o = 3 if self.base is not None else 0
@@ -203,12 +200,22 @@ class Poses:
         near = np.minimum(frames[first], frames[second])
         far = np.where(frames[second] >= frames[first], second, first)
         col = o + near  # the first own column (past the last: no own column, 0)
+        # by the triangle inequality over the columns: each column's norms times |dz|, summed
+        # from each column on (N, B, nz)
+        per = self._column_norms() * np.abs(dz)[:, None, :]
+        tail = np.cumsum(per[:, :, ::-1], axis=2)[:, :, ::-1]
         inside = col < dz.shape[1]
-        col = np.minimum(col, dz.shape[1] - 1)
-        pv = np.linalg.norm(Sv.transpose(0, 1, 3, 2)[:, far, col], axis=2)  # (N, C)
-        pw = np.linalg.norm(Sw.transpose(0, 1, 3, 2)[:, far, col], axis=2)
-        pair = np.where(inside[None, :], pv + rr[far][None, :] * pw, 0.0)
-        return gain, pair
+        return gain, np.where(inside[None, :], tail[:, far, np.minimum(col, dz.shape[1] - 1)],
+                              0.0)
+
+    def _column_norms(self) -> Array:
+        """Per sample, body and column of ``z``, ``||J_v(c)_k|| + r ||J_w,k||`` (N, B, nz)
+        at the bodies' sphere centres, computed once."""
+        if self._norms is None:
+            Jv, Jw = self._centre_jacobians()
+            self._norms = np.linalg.norm(Jv, axis=2) + self.geometry.radii[None, :, None] * \
+                np.linalg.norm(Jw, axis=2)
+        return self._norms
 
     def shared_columns(self, first: NDArray[np.int64], second: NDArray[np.int64]
                        ) -> NDArray[np.bool_]:
