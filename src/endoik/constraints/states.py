@@ -52,6 +52,7 @@ class MotionFunctions(Family):
     """
 
     needs_motion = True
+    directional = True
 
     def __init__(self, owner: int, s: int, mb: int, items: list[tuple[str, Any]],
                  speed: Speed | None = None) -> None:
@@ -193,11 +194,21 @@ class MotionFunctions(Family):
             mo.cache[key] = np.sqrt(np.einsum("jic,jic->ji", S, S))
         return mo.cache[key]
 
-    def rows(self, mo: Motion, comp0: int, radius: float) -> Rows:
+    def rows(self, mo: Motion, comp0: int, radius: float, along: Array | None = None,
+             floor: float = 0.0) -> Rows:
+        """The rows a step of length ``radius`` could violate; with ``along``, the rows the
+        step ``along`` violates to first order (``g + margin + dg/dc . along > 0``, the
+        gradients' product computed exactly, a state's from its sensitivity row) and those
+        within ``floor`` of their bound."""
         parts_g, parts_G, parts_m, parts_c, parts_t = [], [], [], [], []
         for k, (phi, G, margin, norm) in enumerate(self._full(mo)):
-            reach = radius * norm if math.isfinite(radius) else np.where(norm > 0, np.inf, 0.0)
-            keep = np.nonzero(phi + margin > -reach - 1e-12)[0]
+            if along is not None:
+                keep = np.nonzero((phi + margin + self._change(mo, k, G, along) > -1e-12) |
+                                  (phi + margin > -floor - 1e-12))[0]
+            else:
+                reach = radius * norm if math.isfinite(radius) else \
+                    np.where(norm > 0, np.inf, 0.0)
+                keep = np.nonzero(phi + margin > -reach - 1e-12)[0]
             parts_g.append(phi[keep])
             parts_G.append(G(keep))
             parts_m.append(margin[keep])
@@ -205,6 +216,18 @@ class MotionFunctions(Family):
             parts_t.append(mo.t[keep])
         return Rows(np.concatenate(parts_g), np.vstack(parts_G), np.concatenate(parts_m),
                     np.concatenate(parts_c).astype(np.int64), np.concatenate(parts_t))
+
+    def _change(self, mo: Motion, k: int, G: Any, d: Array) -> Array:
+        """``dg/dc . d`` (N,) of item ``k``'s rows at every sample: a state's ``sign S_j[index]
+        . d`` (its rows' gradients are made only for the rows kept), another's ``G d``."""
+        fn = self.items[k][1]
+        full = getattr(G, "__self__", None)
+        if isinstance(full, np.ndarray):
+            return full @ d
+        index, sign = fn.state
+        S = mo.S
+        assert S is not None
+        return sign * (S[:, index, :] @ d[:self.mb])
 
     def values(self, mo: Motion) -> tuple[Array, Array]:
         """Per item the bound on ``max phi`` along the motion (between samples too) and the
