@@ -206,7 +206,7 @@ def test_enclosures_of_constant_outputs_are_evaluated_once_as_intervals() -> Non
 
 def test_joint_limit_rows_have_the_gradients_of_their_definition() -> None:
     """The rows of a driven joint's limits: gradient ``sign S_j[index]`` (the trajectory
-    sensitivities), norms from them, at every radius."""
+    sensitivities), norms from them, at every radius; and those fetched along a step."""
     model = ek.models.get("tiago")
     pr = ek.Problem(model, ek.Basis.at_rest(DEFAULT_REST_ORDER, T=2.0), steps=20,
                     velocity=False)
@@ -227,6 +227,18 @@ def test_joint_limit_rows_have_the_gradients_of_their_definition() -> None:
                                           sign * mo.S[js, index, :])
             norms = np.linalg.norm(mo.S[:, index, :], axis=1)
             np.testing.assert_allclose(fam._full(mo)[k][3], norms, rtol=1e-13, atol=1e-15)
+    # along a step: every row the step breaks to first order and every row near its bound,
+    # among every row, and fewer than a step of its length could reach
+    every = fam.rows(mo, 0, np.inf)
+    for scale in (0.05, 0.5):
+        d = scale * np.random.default_rng(6).normal(size=pr.s)
+        got = fam.rows(mo, 0, scale, along=d, floor=1e-4)
+        value = every.g + every.margin
+        need = np.flatnonzero((value + every.G @ d > 1e-12) | (value > -1e-4))
+        assert need.size
+        key = set(zip(got.comp.tolist(), got.t.tolist(), strict=True))
+        assert {(int(every.comp[i]), float(every.t[i])) for i in need} <= key
+        assert got.g.size < fam.rows(mo, 0, 1.2 * np.linalg.norm(d)).g.size
 
 
 def _rows_by_length(bc: object, c: np.ndarray) -> object:
