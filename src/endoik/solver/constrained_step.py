@@ -299,6 +299,10 @@ class Stepper:
                 out.pred_free = pred_free
                 return out
         assert rows is not None
+        if getattr(rows_for, "along", None) is not None:
+            # the relaxed step is not known before it is solved: the rows a step of the free
+            # one's length could violate, as without the fetch along a step
+            rows = rows_for(FETCH * float(np.linalg.norm(dc)) + 1e-9)
         return self._elastic(c, J, e, h, rows, err, pred_free)
 
     def _constrained(self, quad: _Quadratic, rows_for: Any, local: _Local,
