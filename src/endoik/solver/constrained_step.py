@@ -346,10 +346,7 @@ class Stepper:
             viol = Gn @ x - rhs
             extra = np.setdiff1d(np.nonzero(viol > 1e-9)[0], work)
             if extra.size == 0 and step_len <= radius:
-                zmax = float(np.max(np.abs(z), initial=0.0))
-                active = work[z > 1e-9 * max(1.0, zmax)] if z.size == work.size else none
-                return Step(x, "qp" if mode == "soft" else mode, active, 0.0,
-                             pred(J, e, x, h, err), 0.0), rows
+                return _qp_step(x, z, work, mode, local), rows
             work = np.union1d(work, extra)
         return None, rows
 
@@ -378,10 +375,7 @@ class Stepper:
             Gn, rhs = normalised(rows)
             extra = np.setdiff1d(np.nonzero(Gn @ x - rhs > 1e-9)[0], work)
             if extra.size == 0:
-                zmax = float(np.max(np.abs(z), initial=0.0))
-                active = work[z > 1e-9 * max(1.0, zmax)] if z.size == work.size else none
-                return Step(x, "qp" if mode == "soft" else mode, active, 0.0,
-                            pred(J, e, x, h, err), 0.0), rows
+                return _qp_step(x, z, work, mode, local), rows
             work = np.union1d(work, extra)
         return None, rows
 
@@ -417,6 +411,15 @@ class Stepper:
         if out.active.size == 0:
             out.active = np.nonzero(Gn @ out.dc - rhs > -1e-9 - t)[0]
         return out
+
+
+def _qp_step(x: Array, z: Array, work: NDArray[np.int64], mode: str, local: _Local) -> Step:
+    """The step ``x`` of the QP over the rows ``work`` with multipliers ``z``: the rows whose
+    multiplier is positive are its active ones."""
+    zmax = float(np.max(np.abs(z), initial=0.0))
+    active = work[z > 1e-9 * max(1.0, zmax)] if z.size == work.size else np.zeros(0, np.int64)
+    return Step(x, "qp" if mode == "soft" else mode, active, 0.0,
+                pred(local.J, local.e, x, local.h, local.err), 0.0)
 
 
 #: A KKT residual ``||J' e + G_a' mu||`` at most this times ``||J|| ||e||`` is stationary.
