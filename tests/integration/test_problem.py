@@ -35,11 +35,21 @@ def fd_jacobian(f, c, eps=1e-6):
 
 
 def test_chained_form_closed_form(chained):
+    """K (2) and J (5) of the RK4 map against section 5.2's closed forms on 20 draws of its
+    own (the module's generator is shared by tests that run in any order), within 1e-8 of
+    the magnitudes of the closed form's terms: the map's own error on 200 steps is below
+    5e-10 of them, and the third output, a difference of such terms, can be near 0 where
+    they are not (a tolerance relative to it failed about one draw in 50)."""
+    rng = np.random.default_rng(20100810)
     for _ in range(20):
-        lam = RNG.uniform(-2, 2, 4)
+        lam = rng.uniform(-2, 2, 4)
+        a1, a2, a3, a4 = np.abs(lam)
+        terms_y = 2 * np.pi * np.array([a1, a3, np.pi * a1 * a3 + a2 * a3 + a1 * a4])
+        terms_J = 2 * np.pi * np.array([[1, 0, 0, 0], [0, 0, 1, 0],
+                                        [np.pi * a3 + a4, a3, np.pi * a1 + a2, a1]])
         y, J = chained.kinematics_and_jacobian(lam)
-        np.testing.assert_allclose(y, chained_K(lam), rtol=1e-8, atol=1e-10)
-        np.testing.assert_allclose(J, chained_J(lam), rtol=1e-8, atol=1e-10)
+        assert np.all(np.abs(y - chained_K(lam)) <= 1e-8 * terms_y + 1e-13)
+        assert np.all(np.abs(J - chained_J(lam)) <= 1e-8 * terms_J + 1e-13)
 
 
 def test_jacobian_is_derivative_of_computed_map(chained):
