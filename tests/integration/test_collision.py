@@ -104,6 +104,9 @@ def test_bad_collision_arguments() -> None:
         Collision(Scene(), ignore=[3])
     with pytest.raises(InvalidInputError, match="Collision.margin"):
         Collision(Scene(), margin=float("nan"))
+    with pytest.raises(InvalidInputError, match=r"Collision.margin.*\[0.0, inf\]"):
+        Collision(Scene(), margin=-0.01)  # a penetration allowed is no collision avoidance
+    assert Collision(Scene(), margin=0).margin == 0.0
     with pytest.raises(InvalidTypeError, match=r"bodies\[0\]"):
         Scene(["box"])  # type: ignore[list-item]
 
@@ -298,6 +301,12 @@ def test_cli_scene_errors_exit_2(tmp_path: Path) -> None:
                                    "1,0,0.8,0,0,0"], prog_name="endoik")
     assert res.exit_code == 2
     assert "margin" in res.output and "--scene" in res.output
+    good = tmp_path / "far.toml"
+    good.write_text("[[scene.box]]\nsize = [0.1, 0.1, 0.1]\npose = { xyz = [3, 3, 0] }\n")
+    res = CliRunner().invoke(cli, ["solve", "tiago", "--scene", str(good), "--margin", "-0.1",
+                                   "--target", "0.6,0.1,0.8,0,0,0"], prog_name="endoik")
+    assert res.exit_code == 2, res.output
+    assert "Collision.margin" in res.output and "[0.0, inf]" in res.output
 
 
 # --- capsules along Model.points ------------------------------------------------------------

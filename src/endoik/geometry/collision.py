@@ -90,7 +90,7 @@ class Collision(Constraint):
         The world (a :class:`~endoik.geometry.Scene` or a TOML file for
         :meth:`Scene.load`).
     margin : float
-        The least signed distance, in metres (default 0.02).
+        The least signed distance, in metres, at least 0 (default 0.02; 0 allows touching).
     self_collision : bool
         Also keep non-adjacent robot bodies apart (pairs closer than ``margin`` at the home
         posture, all joints 0 within their limits, are left out as touching by design).
@@ -127,7 +127,8 @@ class Collision(Constraint):
             raise InvalidTypeError("Collision.scene", self.scene, "an endoik.Scene or the path "
                                    "of a scene TOML file")
         object.__setattr__(self, "scene", scene)
-        object.__setattr__(self, "margin", v.real("Collision.margin", self.margin))
+        # a negative margin would let converged motions pass through the bodies it keeps apart
+        object.__setattr__(self, "margin", v.real("Collision.margin", self.margin, low=0.0))
         if not isinstance(self.self_collision, bool):
             raise InvalidTypeError("Collision.self_collision", self.self_collision, "True or "
                                    "False")
