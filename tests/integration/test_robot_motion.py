@@ -259,6 +259,35 @@ def test_a_default_motion_whose_free_plan_breaks_a_limit_is_timed_once(
     assert checks["ok"] and checks["timed"], checks
 
 
+@pytest.mark.slow
+def test_a_result_that_is_not_converged_is_timed_too(tiago_model: ek.Model) -> None:
+    """A default solve stopped by its iteration limit far from its target: its motion (what
+    is exported, viewed and played) is timed as a converged one's, every control within the
+    robot's speed on the exported table, on the planned motion's path to the same end, the
+    status and the error kept."""
+    from endoik.io.export import to_dataframe
+    from endoik.problem.tasks import pose_from_xyz_rpy
+
+    pr = ek.Problem(tiago_model)
+    res = ek.solve(pr, pose_from_xyz_rpy([9.0, 9.0, 0.8], [0.0, 0.0, 0.0]), max_iter=5)
+    assert res.status == "max_iter" and res.final_error > 0.1
+    info = res.details["timing"]
+    assert info["T_planned"] == pr.T == 1.0 and res.problem.T == info["T"] > 2.0
+    assert info["velocity_ratio"] == pytest.approx(1.0, abs=1e-9)
+    table = to_dataframe(res)
+    limits = tiago_model.robot.bounds(tiago_model.u)
+    ratio = max(float(np.abs(table[name].to_numpy()).max()) / lim
+                for name, lim in zip(["v", "w", *[f"{j}_rate" for j in
+                                      robot.driven_joints(tiago_model)]], limits, strict=True))
+    assert 0.99 <= ratio <= 1.0 + 1e-9
+    # the same path and end: the planned motion is the timed one's controls scaled back
+    planned = res.c.copy()
+    planned[:pr.m * pr.b] *= info["scale"]
+    end = integrate_motion(res.problem, res.c, [res.problem.T])[0]
+    np.testing.assert_allclose(end, integrate_motion(pr, planned, [pr.T])[0], atol=1e-8)
+    np.testing.assert_allclose(res.problem.kinematics(res.c), pr.kinematics(planned), atol=1e-8)
+
+
 def test_the_times_of_a_message_follow_the_timing() -> None:
     from endoik.solver.timing import _times_scaled
 

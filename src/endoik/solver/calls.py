@@ -29,7 +29,10 @@ MEMO_SIZE = 256
 
 
 def timed(result: SolveResult) -> SolveResult:
-    """A converged result of a problem with ``timing == "auto"`` timed to its speed limits.
+    """The result of a problem with ``timing == "auto"`` timed to its speed limits, whatever
+    its status: the motion of a result that is not converged is exported, viewed and played
+    too, and within the robot's speeds only on its timed horizon (the path, the end point and
+    the status are the planned motion's).
 
     Parameters
     ----------
@@ -39,9 +42,11 @@ def timed(result: SolveResult) -> SolveResult:
     Returns
     -------
     SolveResult
-        Timed by :func:`endoik.retime`, or ``result`` itself for any other result.
+        Timed by :func:`endoik.retime`, or ``result`` itself for a problem of a fixed horizon
+        or a result whose ``c`` is not finite (no motion to time).
     """
-    if getattr(result.problem, "timing", "fixed") != "auto" or result.status != _CONVERGED:
+    if getattr(result.problem, "timing", "fixed") != "auto" or not (
+            result.status == _CONVERGED or np.isfinite(result.c).all()):
         return result
     from endoik.solver.timing import retime
 
