@@ -342,18 +342,18 @@ def sweeps() -> list[Case]:
             elif kind == "fifo record":
                 (o / "chunk-00000.parquet").write_bytes(b"PAR1")
                 os.mkfifo(o / "_chunk-00000.json")
-                from endoik.io.sweep import MANIFEST, _manifest_info, load_sweep
+                from endoik.io.sweep import MANIFEST, load_sweep, manifest_info
 
-                (o / MANIFEST).write_text(json.dumps(_manifest_info(load_sweep(d / "s.toml"),
+                (o / MANIFEST).write_text(json.dumps(manifest_info(load_sweep(d / "s.toml"),
                                                                     o)))
             elif kind == "symlink chunk":
                 (o / "chunk-00000.parquet").symlink_to("/dev/zero")
             elif kind == "folder chunk":
                 (o / "chunk-00000.parquet").mkdir()
             elif kind == "chunk beyond":
-                from endoik.io.sweep import MANIFEST, _manifest_info, load_sweep
+                from endoik.io.sweep import MANIFEST, load_sweep, manifest_info
 
-                (o / MANIFEST).write_text(json.dumps(_manifest_info(load_sweep(d / "s.toml"),
+                (o / MANIFEST).write_text(json.dumps(manifest_info(load_sweep(d / "s.toml"),
                                                                     o)))
                 (o / "chunk-00099.parquet").write_bytes(b"PAR1")
             elif kind == "deep manifest":
