@@ -83,6 +83,31 @@ def test_bag_topics_types_counts_and_stamps(mobile: ek.SolveResult, tmp_path: Pa
         np.testing.assert_array_equal(point.velocities, [0.0, 0.0])
 
 
+def test_a_bags_metadata_says_what_the_motion_is(mobile: ek.SolveResult,
+                                                 tmp_path: Path) -> None:
+    """custom_data of metadata.yaml (rosbag2's key-value strings): the status, model, horizon
+    and target of the table's header and the message file; a result that is not converged
+    says so there too."""
+    from ruamel.yaml import YAML  # rosbags' own YAML library
+
+    def custom(path: Path) -> dict[str, object]:
+        info = YAML(typ="safe").load((path / "metadata.yaml").read_text())
+        return dict(info["rosbag2_bagfile_information"]["custom_data"])
+
+    path = export.write_bag(mobile, tmp_path / "plan.bag")
+    with Reader(path) as reader:  # the bag stays readable
+        assert reader.message_count > 0
+    about = custom(path)
+    assert about["endoik.status"] == "converged"  # texts as they are, the rest as JSON
+    assert about["endoik.model"] == mobile.problem.model.name
+    assert json.loads(about["endoik.T"]) == mobile.problem.T
+    assert json.loads(about["endoik.rows"]) == 51
+    assert json.loads(about["endoik.target"]) == list(mobile.target)
+    short = ek.solve(mobile.problem, (3.0, 2.5), max_iter=1)
+    assert short.status == ek.Status.MAX_ITER
+    assert custom(export.write_bag(short, tmp_path / "short.bag"))["endoik.status"] == "max_iter"
+
+
 def test_bag_twists_replay_the_planned_motion(mobile: ek.SolveResult, tmp_path: Path) -> None:
     """The Twist commands integrated in the body frame (as a base controller would) give the
     planned poses on /odom and the unicycle's motion integrated here from u(t)."""

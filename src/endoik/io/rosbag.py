@@ -9,6 +9,7 @@ joint states as ``sensor_msgs/msg/JointState`` on ``/joint_states`` (the samples
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from functools import lru_cache
@@ -19,7 +20,7 @@ import numpy as np
 
 from endoik import _validate as v
 from endoik.errors import InvalidInputError, InvalidTypeError
-from endoik.io.motion import as_result
+from endoik.io.motion import as_result, motion_meta
 from endoik.io.ros import TOPICS, RosPlan, ros_plan
 
 __all__ = ["is_bag", "write_bag"]
@@ -74,6 +75,11 @@ def write_bag(result: Any, path: str | Path, rate: float | None = None, *,
       velocities at every sample: the arm's joints and the platform's postures that are not
       its pose (a car's steering angle ``phi``).
 
+    The bag's ``metadata.yaml`` says what the motion is in its ``custom_data``, as the table's
+    header and the message file do (:func:`~endoik.io.motion.motion_meta` under
+    ``endoik.<key>``: texts as they are, numbers, lists and null as JSON): ``endoik.status``
+    first of all, so that a motion that is not converged is never mistaken for one.
+
     The bag is written in a temporary folder beside ``path`` and renamed onto it, so that no
     half-written bag is left; an existing rosbag2 folder at ``path`` is replaced, anything
     else there is refused.
@@ -116,7 +122,11 @@ def write_bag(result: Any, path: str | Path, rate: float | None = None, *,
     result = as_result(result)
     path, names, t0 = _bag_options(path, start, frame_id, odom_frame, topics)
     plan = ros_plan(result, rate)
-    _BagMessages(_typestore(), t0, frame_id, odom_frame).replace(path, plan, names)
+    bag = _BagMessages(_typestore(), t0, frame_id, odom_frame)
+    # what the table's header and the message file say of the motion (its status above all)
+    bag.about = {f"endoik.{k}": a if isinstance(a, str) else json.dumps(a) for k, a in
+                 motion_meta(result, plan.mo, rate).items()}
+    bag.replace(path, plan, names)
     return path
 
 
@@ -163,6 +173,7 @@ class _BagMessages:
         self.odom_frame = odom_frame
         self.writer: Any = None
         self.conns: dict[str, Any] = {}
+        self.about: dict[str, str] = {}
 
     def stamp(self, n: int) -> Any:
         return self.T["builtin_interfaces/msg/Time"](sec=n // 1_000_000_000,
@@ -212,6 +223,8 @@ class _BagMessages:
         ns = [self.t0 + round(float(t) * 1e9) for t in plan.mo.t]
         with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
             self.writer, self.conns = w, {}
+            for key, text in self.about.items():  # metadata.yaml's custom_data
+                w.set_custom_data(key, text)
             want = [k for k in _KINDS if (k in ("cmd_vel", "odom") and plan.twist is not None)
                     or (k == "joint_trajectory" and plan.arm)
                     or (k == "joint_states" and plan.names)]
