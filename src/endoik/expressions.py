@@ -565,6 +565,9 @@ def parse_number(name: str, value: Any) -> float:
             raise InvalidInputError(name, value, "a number that is 0 or at least "
                                     f"{_TINY:.3g} in magnitude (it underflows)")
         out = number if number != 0.0 else 0.0
+    elif isinstance(value, str) and re.fullmatch(r"\s*[+-]?\s*(nan|inf|infinity)\s*", value,
+                                                 re.IGNORECASE):
+        raise InvalidInputError(name, value, "a finite real number")
     elif isinstance(value, str):
         try:
             out = float(parse_expression(value, {}))

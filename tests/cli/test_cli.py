@@ -183,6 +183,22 @@ def test_solve_not_converged_exit_1() -> None:
     assert "status       max_iter" in res.stdout and "raise `max_iter`" in res.stdout
 
 
+@pytest.mark.parametrize("args", [
+    ("solve", "planar-arm", "--target", "1", "nan"),
+    ("solve", "planar-arm", "--target", "1", "-INF"),
+    ("solve", "planar-arm", "--lengths", "1", "1", "Infinity", "--target", "1", "1"),
+])
+def test_a_non_finite_number_among_several_is_named_by_its_option(args: tuple[str, ...]
+                                                                   ) -> None:
+    """``--target 1 nan``: the option's own check says the number is not finite (exit 2), not
+    that it is an extra argument or an undeclared name."""
+    res = invoke(*args)
+    assert res.exit_code == 2, res.output
+    option = "--lengths" if "--lengths" in args else "--target"
+    assert f"Invalid value for '{option}'" in res.output
+    assert "expected a finite real number" in res.output and "extra argument" not in res.output
+
+
 def test_problem_file_and_override(files: Path) -> None:
     """The problem file names a TOML model relative to itself; the command line wins."""
     res = invoke("solve", "--problem", str(files / "problem.toml"))

@@ -135,6 +135,10 @@ def test_parse_number() -> None:
     for bad in ("x", True, "1/0", [1], "inf", 10**400):
         with pytest.raises(ek.InvalidInputError, match="T"):
             mf.parse_number("T", bad)
+    for text in ("nan", "-inf", " Infinity ", "+NaN"):  # said as such, not an undeclared name
+        with pytest.raises(ek.InvalidInputError, match="finite real number") as info:
+            mf.parse_number("T", text)
+        assert "undeclared" not in str(info.value)
 
 
 @pytest.mark.parametrize("text", ["exp(exp(exp(100)))", "sin(exp(exp(100)))",

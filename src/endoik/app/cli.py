@@ -37,7 +37,9 @@ __all__ = ["EXIT_INTERNAL", "EXIT_INVALID", "EXIT_NOT_CONVERGED", "EXIT_OK", "cl
 # Options that take several numbers: ``--target 2 3 4`` is read as ``--target 2,3,4``.
 _VARIADIC = ("--target", "--c0", "--q0", "--lengths", "--measured", "--start", "--wheel-scale",
              "--joint-offsets")
-_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^[-+]?(pi|\d*\.?\d*\*?pi)$")
+# a number, or a non-finite one (gathered so that the option's own check names it)
+_NUMBER = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^[-+]?(pi|\d*\.?\d*\*?pi)$"
+                     r"|^[-+]?(nan|inf|infinity)$", re.IGNORECASE)
 
 
 def _gather(args: Sequence[str]) -> list[str]:
