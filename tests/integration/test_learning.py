@@ -257,6 +257,55 @@ def test_bad_options(pr, plan):
         learn(pr, "robot", TARGET, plan)
 
 
+def test_a_problem_timed_automatically_is_refused():
+    """A robot's default problem (T='auto') times each solve to a horizon of its own; the
+    learner plays and learns its trials on one, so it asks for a fixed T (no solve is run)."""
+    model = ek.models.get("tiago")
+    with pytest.raises(ek.InvalidInputError, match=r"problem: expected a problem of a fixed "
+                                                   r"horizon.*give it its T"):
+        Learner(ek.Problem(model), np.eye(4))
+
+
+@pytest.mark.slow  # TIAGo's plan, constrained, twice
+def test_cli_learns_a_robot_on_its_timed_horizon(tmp_path, capsys):
+    """``endoik learn start tiago`` without -T: the robot's plan timed to its speed limits,
+    its horizon rounded up to 0.01 s and saved in the history's build options; trial 0's
+    motion, integrated again, ends at the target within the robot's speeds, and ``learn
+    tell`` rebuilds the same problem (before, trial 0 was the timed plan's c played on T = 1,
+    0.26 m off its target)."""
+    from endoik.app.cli import main
+    from endoik.io.export import integrate_motion
+    from endoik.problem import robot
+    from endoik.problem.tasks import pose_from_xyz_rpy
+
+    out = tmp_path / "trials.json"
+    with pytest.raises(SystemExit) as info:
+        main(["learn", "start", "tiago", "--target", "0.6", "0.1", "0.8", "0", "0", "0",
+              "--out", str(out)])
+    assert info.value.code == 1  # running: trial 0 to play
+    build = Learner.saved_options(out)
+    timed = ek.solve(ek.Problem(ek.models.get("tiago")), pose_from_xyz_rpy([0.6, 0.1, 0.8],
+                                                                          [0, 0, 0]))
+    assert build["T"] == pytest.approx(np.ceil(timed.problem.T * 100) / 100, abs=1e-12)
+    lr = Learner.load(out, build_problem(build))
+    pr, c = lr.problem, lr.ask().c
+    assert pr.timing == "fixed" and build["T"] == pr.T
+    q_end = integrate_motion(pr, c, [pr.T])[0]
+    tool = pr.pose(c)  # the model's pose at T from the posture the SciPy motion reaches
+    np.testing.assert_allclose(q_end, pr.trajectory(c).q[-1], atol=1e-7)
+    np.testing.assert_allclose(tool[:3, 3], [0.6, 0.1, 0.8], atol=1e-6)
+    ts = np.linspace(0.0, pr.T, 2001)
+    speeds = np.abs(pr.controls(c, ts)).max(axis=0)
+    assert np.all(speeds <= pr.model.robot.bounds(pr.model.u) * (1 + 1e-9))
+    assert robot.driven_joints(pr.model)  # the driven arm: the joints move along the motion
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as info:
+        main(["learn", "start", "tiago", "--target", "0.6", "0.1", "0.8", "0", "0", "0",
+              "--c0", *["0.1"] * pr.s, "--out", str(tmp_path / "c0.json")])
+    assert info.value.code == 2 and "-T/--horizon" in capsys.readouterr().err
+    assert not (tmp_path / "c0.json").exists()
+
+
 def test_cli_start_tell_status(tmp_path, capsys):
     from endoik.app.cli import main
 

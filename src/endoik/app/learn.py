@@ -10,6 +10,7 @@ input, as the rest of the command line.
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -88,6 +89,29 @@ def _build(model: str, options: dict[str, Any]) -> tuple[Any, dict[str, Any], di
                "max_move": options.get("max_move"), "operator": options["operator"],
                "repeats": options["repeats"], "probe": options.get("probe")}
     return problem, build, learner
+
+
+def _fixed_horizon(problem: Any, build: dict[str, Any], target: Any, c0: Any
+                   ) -> tuple[Any, dict[str, Any]]:
+    """A robot's problem on a fixed horizon for learning: where ``-T`` is not given, the
+    horizon of the model's plan timed to the robot's speed limits, rounded up to 0.01 s (the
+    trials are learned on one horizon, and the history's build options hold it, so that
+    ``learn tell`` rebuilds the same problem); the speed limits then bound the trials."""
+    if problem.timing != "auto":
+        return problem, build
+    from endoik.errors import InvalidInputError
+    from endoik.io.config import build_problem
+    from endoik.solver.solver import solve
+
+    if c0 is not None:
+        raise InvalidInputError("T", None, "a horizon -T with --c0 for a robot (its horizon "
+                                "is otherwise timed from the model's plan)")
+    plan = solve(problem, target)
+    if not plan.converged:
+        raise InvalidInputError("T", None, "a horizon -T: the model's plan, timed to the "
+                                f"robot's speed limits, did not converge ({plan.message})")
+    build = {**build, "T": math.ceil(plan.problem.T * 100.0) / 100.0}
+    return build_problem(build), build
 
 
 def _motion_paths(out: Path, k: int) -> list[Path]:
@@ -172,6 +196,7 @@ def start_cmd(ctx: click.Context, model: str, out: str, quiet: bool, **options: 
         problem, build, kw = _build(model, options)
         target = parse_target(problem, options["target"])
         c0 = None if options.get("c0") is None else options["c0"]
+        problem, build = _fixed_horizon(problem, build, target, c0)
         learner = Learner(problem, target, c0, options=build, **kw)
         _record(learner, out, quiet)
     _exit(learner)
@@ -295,6 +320,7 @@ def run_cmd(ctx: click.Context, model: str, out: str | None, **options: Any) -> 
             check_output("out", out)
         problem, build, kw = _build(model, options)
         target = parse_target(problem, options["target"])
+        problem, build = _fixed_horizon(problem, build, target, options.get("c0"))
         sim = plant.build(problem)
         learner = Learner(problem, target, options.get("c0"), options=build,
                           max_trials=plant.trials, **kw)

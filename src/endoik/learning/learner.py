@@ -91,7 +91,7 @@ class Learner(LearningUpdate):
     Parameters
     ----------
     problem : Problem
-        The model the trials are planned on (the plant is never seen).
+        The model the trials are planned on (the plant is never seen), on a fixed horizon.
     target : array_like
         The target ``y_d`` (a 4x4 pose for a pose task).
     c0 : array_like, optional
@@ -148,7 +148,8 @@ class Learner(LearningUpdate):
     Raises
     ------
     InvalidInputError
-        A parameter out of range, or ``c0`` None and the model's plan did not converge.
+        A parameter out of range, a problem timed automatically (``T='auto'``: give it its
+        ``T``), or ``c0`` None and the model's plan did not converge.
 
     Examples
     --------
@@ -168,6 +169,14 @@ class Learner(LearningUpdate):
                              "Learner.__init__()")
         if not isinstance(problem, Problem):
             raise InvalidTypeError("problem", problem, "an endoik.Problem")
+        if problem.timing == "auto":
+            # a timed solve returns c on a horizon of its own: played on this problem's T = 1
+            # it would be another motion, and every trial is learned on one horizon
+            raise InvalidInputError("problem", problem, "a problem of a fixed horizon (with "
+                                    "T='auto' each solve is timed to a horizon of its own, "
+                                    "while the trials are played and learned on one): give "
+                                    "it its T, such as the timed plan's, "
+                                    "ek.solve(problem, target).problem.T")
         self.problem = problem
         self.yd = problem.target(target)
         self._configure(opts)
