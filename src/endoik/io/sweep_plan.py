@@ -483,12 +483,18 @@ def _problems(cols: Mapping[str, list[Any]], variant_specs: _Specs, popts: Mappi
             over["params"] = params
         opts = dict(popts) | over
         try:
-            problems.append(sweep_problem(opts | {"base": str(base)} if base else opts))
+            pr = sweep_problem(opts | {"base": str(base)} if base else opts)
         except InvalidInputError as exc:
             in_sweep = exc.parameter in over or (exc.parameter.startswith("params")
                                                  and "params" in over)
             raise relabel(exc, _where(source, "sweep" if in_sweep else "problem",
                                       exc.parameter)) from None
+        if pr.timing == "auto":  # refused here, before any folder or worker, not per chunk
+            raise InvalidInputError(_where(source, "problem", "T"), popts.get("T", "auto"),
+                                    "a horizon for a robot's sweep (T = 'auto' times each "
+                                    "motion to a horizon of its own, and the rows of a sweep "
+                                    "are solved together on one): give [problem] T = ...")
+        problems.append(pr)
         variants.append(over)
     return variant, variants, problems
 
