@@ -79,6 +79,57 @@ def test_grid_rows_and_chunks(tmp_path: Path) -> None:
     np.testing.assert_array_equal(sw.targets[4], [-1, 1, -1])
 
 
+ROBOT = """
+[problem]
+model = "tiago"
+steps = 50
+T = 5
+[solver]
+tol = 1e-6
+max_iter = 200
+{solver}
+[sweep]
+kind = "grid"
+chunk = 2
+target = {{ values = [[0.6, 0.1, 0.8, 0, 0, 0], [0.7, 0.0, 0.75, 0, 0, 0]] }}
+{sweep}
+"""
+
+
+def test_a_robots_sweep_takes_the_robots_solver_defaults(tmp_path: Path) -> None:
+    """As ``endoik solve`` takes a robot's problem: kappa 1e-3 and the adaptive step where the
+    file gives neither; what it gives is kept; the paper's models keep 0.5 and the fixed
+    step."""
+    sw = load_sweep(_write(tmp_path, ROBOT.format(solver="", sweep="")))
+    np.testing.assert_array_equal(sw.kappas, [1e-3, 1e-3])
+    assert sw.solver["step"] == "adaptive"
+    given = load_sweep(_write(tmp_path, ROBOT.format(solver='step = "fixed"',
+                                                     sweep="kappa = 0.5"), "given.toml"))
+    np.testing.assert_array_equal(given.kappas, [0.5, 0.5])
+    assert given.solver["step"] == "fixed"
+    pinv = load_sweep(_write(tmp_path, ROBOT.format(solver='inverse = "pinv"', sweep=""),
+                             "pinv.toml"))
+    assert pinv.solver["inverse"] == "pinv" and pinv.solver["step"] == "adaptive"
+    paper = load_sweep(_write(tmp_path, RANDOM.format(seed=1), "paper.toml"))
+    assert "step" not in paper.solver and 1e-3 not in paper.kappas
+
+
+@pytest.mark.slow  # TIAGo's constrained rows
+def test_a_robots_sweep_converges_with_its_defaults(tmp_path: Path) -> None:
+    """Both rows converge in a few iterations (with the paper's 0.5 and fixed step h = 0.1
+    they ended at the 200-iteration limit), each row as endoik.solve gives it."""
+    path = _write(tmp_path, ROBOT.format(solver="", sweep=""))
+    run_sweep(path, tmp_path / "out")
+    df = load_results(tmp_path / "out")
+    assert list(df["status"]) == ["converged", "converged"]
+    assert df["iterations"].max() <= 20
+    sw = load_sweep(path)
+    pr = mf.build_problem({"model": "tiago", "steps": 50, "T": 5})
+    one = ek.solve(pr, sw.targets[0], kappa=1e-3, h=0.1, step="adaptive", tol=1e-6,
+                   max_iter=200)
+    assert one.converged and one.iterations == df["iterations"][0]
+
+
 def test_random_sample_is_seeded(tmp_path: Path) -> None:
     a = load_sweep(_write(tmp_path, RANDOM.format(seed=3), "a.toml"))
     b = load_sweep(_write(tmp_path, RANDOM.format(seed=3), "b.toml"))

@@ -33,7 +33,9 @@ plain value (fixed), ``{ values = [...] }`` (alternatives: a grid axis, or drawn
 among them), ``{ axes = [[...], ...] }`` (a vector's components on a cartesian grid) or
 ``{ low = ..., high = ... }`` (uniform; random only; not for ``basis_size``). ``c0`` may be left
 out (the default start of each problem; it must be left out when ``basis_size`` varies, since
-the length of ``c0`` depends on it), ``kappa`` and ``h`` too (0.5 and 0.1).
+the length of ``c0`` depends on it), ``kappa`` and ``h`` too (0.5 and 0.1; for a robot, as
+``endoik solve`` takes its problem, kappa 1e-3 with the adaptive step where ``[solver]`` gives
+no ``inverse`` or ``step``).
 
 A ``model = "file.py:factory"`` spec **imports and runs that Python file**, in this process
 and on every Dask worker: name only files you trust. TOML model files are data.

@@ -314,6 +314,8 @@ def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
     cols, rows = _columns({**variant_specs, **specs}, head, source)
     variant, variants, problems = _problems(cols, variant_specs, head.problem, rows,
                                             (source, base))
+    if problems[0].model.robot is not None:
+        solver, cols = _robot_defaults(solver, head, cols, rows)
     targets = _targets(cols["target"], problems[0], rows, source)
     c0s = _starts(specs["c0"][0] == "default", cols, problems, variant, source)
     kappas = np.array(cols["kappa"], dtype=np.float64)
@@ -490,10 +492,9 @@ def _problems(cols: Mapping[str, list[Any]], variant_specs: _Specs, popts: Mappi
             raise relabel(exc, _where(source, "sweep" if in_sweep else "problem",
                                       exc.parameter)) from None
         if pr.timing == "auto":  # refused here, before any folder or worker, not per chunk
-            raise InvalidInputError(_where(source, "problem", "T"), popts.get("T", "auto"),
-                                    "a horizon for a robot's sweep (T = 'auto' times each "
-                                    "motion to a horizon of its own, and the rows of a sweep "
-                                    "are solved together on one): give [problem] T = ...")
+            raise InvalidInputError(_where(source, "problem", "T"), popts.get("T", "auto"), (
+                "a horizon for a robot's sweep (T = 'auto' times each motion to a horizon of "
+                "its own, and a sweep's rows are solved on one): give [problem] T = ..."))
         problems.append(pr)
         variants.append(over)
     return variant, variants, problems
@@ -539,6 +540,17 @@ def _starts(default: bool, cols: Mapping[str, list[Any]], problems: list[Problem
                                 f"starts of {problems[0].s} numbers (s = m b + p)")
     c0s[:] = given
     return c0s
+
+
+def _robot_defaults(solver: dict[str, Any], head: _Heading, cols: dict[str, list[Any]],
+                    rows: int) -> tuple[dict[str, Any], dict[str, list[Any]]]:
+    """A robot's rows solved as :func:`endoik.solve` solves its problem: ``ROBOT_KAPPA`` unless
+    ``[sweep] kappa`` or ``[solver] inverse`` is given, the adaptive step unless ``step`` is."""
+    from endoik.solver.options import ROBOT_KAPPA
+
+    if "kappa" not in head.sweep and "inverse" not in head.solver:
+        cols = {**cols, "kappa": [ROBOT_KAPPA] * rows}
+    return (solver if "step" in head.solver else {**solver, "step": "adaptive"}), cols
 
 
 def _check_steps(solver: Mapping[str, Any], sw: Mapping[str, Any],
