@@ -272,7 +272,7 @@ def test_cli_learns_a_robot_on_its_timed_horizon(tmp_path, capsys):
     its horizon rounded up to 0.01 s and saved in the history's build options; trial 0's
     motion, integrated again, ends at the target within the robot's speeds, and ``learn
     tell`` rebuilds the same problem (before, trial 0 was the timed plan's c played on T = 1,
-    0.26 m off its target)."""
+    0.24 m off its target)."""
     from endoik.app.cli import main
     from endoik.io.export import integrate_motion
     from endoik.problem import robot
