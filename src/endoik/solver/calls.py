@@ -16,13 +16,11 @@ from endoik.kernels.adapter import Engine, compile_seconds
 from endoik.problem.problem import Problem
 from endoik.solver.options import Prepared, options_of, prepared
 from endoik.solver.result import BatchResult, SolveResult
-from endoik.status import Status
 
 __all__ = ["MEMO_SIZE", "c0_of", "check_problem", "counting_compiles", "load", "matrix_rows",
            "prepared_of", "small", "start", "target_of", "task_targets", "timed",
            "with_compiles"]
 
-_CONVERGED = Status.CONVERGED
 _F64 = np.dtype(np.float64)
 #: How many distinct keyword sets :func:`prepared_of` keeps (it starts again when full).
 MEMO_SIZE = 256
@@ -45,8 +43,7 @@ def timed(result: SolveResult) -> SolveResult:
         Timed by :func:`endoik.retime`, or ``result`` itself for a problem of a fixed horizon
         or a result whose ``c`` is not finite (no motion to time).
     """
-    if getattr(result.problem, "timing", "fixed") != "auto" or not (
-            result.status == _CONVERGED or np.isfinite(result.c).all()):
+    if getattr(result.problem, "timing", "fixed") != "auto" or not np.isfinite(result.c).all():
         return result
     from endoik.solver.timing import retime
 
