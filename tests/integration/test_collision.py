@@ -306,7 +306,7 @@ def test_cli_scene_errors_exit_2(tmp_path: Path) -> None:
     res = CliRunner().invoke(cli, ["solve", "tiago", "--scene", str(good), "--margin", "-0.1",
                                    "--target", "0.6,0.1,0.8,0,0,0"], prog_name="endoik")
     assert res.exit_code == 2, res.output
-    assert "Collision.margin" in res.output and "[0.0, inf]" in res.output
+    assert "--margin: expected a number in [0.0, inf], got -0.1" in res.output
 
 
 # --- capsules along Model.points ------------------------------------------------------------

@@ -36,7 +36,7 @@ OPTION = {
     "constraint": "--constraint", "constraints": "--constraint", "objective": "--objective",
     "export_rate": "--export-rate", "model.urdf": "--urdf", "model.dh": "--dh",
     "model.tip": "--tip", "model.base_link": "--base-link", "model.platform": "--platform",
-    "model.task": "--task",
+    "model.task": "--task", "margin": "--margin", "Collision.margin": "--margin",
     "seed": "--seed", "samples": "--samples",
 }
 
