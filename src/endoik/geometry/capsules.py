@@ -78,11 +78,14 @@ class _CapsulePoses:
     def speed_gains(self, Gz: Array) -> Array:
         """Per sample and capsule, a bound on its points' speed per unit ``||u||``: the
         faster end's, plus the radius times the turn rate ``(v_a + v_b) / L``."""
-        v = np.sqrt(np.einsum("nkij,nkij->nk", np.einsum("nkiz,nzm->nkim", self.DP, Gz),
-                              np.einsum("nkiz,nzm->nkim", self.DP, Gz)))
+        V = np.einsum("nkiz,nzm->nkim", self.DP, Gz)
+        return self._gains(np.sqrt(np.einsum("nkij,nkij->nk", V, V)))
+
+    def _gains(self, v: Array) -> Array:
+        """Per sample and capsule, from the bounds ``v`` (N, points) on its ends' motion: the
+        faster end's, plus the radius times the turn ``(v_a + v_b) / L``."""
         va, vb = v[:, self.a], v[:, self.b]
-        r = self.geometry.radius
-        return np.maximum(va, vb) + r * (va + vb) / np.maximum(self.L, 1e-12)
+        return np.maximum(va, vb) + self.geometry.radius * (va + vb) / np.maximum(self.L, 1e-12)
 
     def displacement_gains(self, dz: Array, first: NDArray[np.int64] | None = None,
                            second: NDArray[np.int64] | None = None
@@ -90,11 +93,7 @@ class _CapsulePoses:
         """Per sample and capsule, :meth:`speed_gains` for the one change ``dz`` (N, nz) of
         the coordinates: a bound on how far its points move to first order; per pair of
         capsules (``first``, ``second``) the sum of the two."""
-        d = np.einsum("nkiz,nz->nki", self.DP, dz)
-        v = np.linalg.norm(d, axis=2)
-        va, vb = v[:, self.a], v[:, self.b]
-        r = self.geometry.radius
-        gain = np.maximum(va, vb) + r * (va + vb) / np.maximum(self.L, 1e-12)
+        gain = self._gains(np.linalg.norm(np.einsum("nkiz,nz->nki", self.DP, dz), axis=2))
         if first is None or second is None:
             return gain, np.zeros((dz.shape[0], 0))
         return gain, gain[:, first] + gain[:, second]
