@@ -299,7 +299,7 @@ class Stepper:
                 out.pred_free = pred_free
                 return out
         assert rows is not None
-        if getattr(rows_for, "along", None) is not None:
+        if rows_for.bc.directional:
             # the relaxed step is not known before it is solved: the rows a step of the free
             # one's length could violate, as without the fetch along a step
             rows = rows_for(FETCH * float(np.linalg.norm(dc)) + 1e-9)
