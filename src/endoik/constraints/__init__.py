@@ -31,6 +31,7 @@ from endoik.constraints.base import (
     Motion,
     Rows,
     empty_rows,
+    kept_along,
     number_text,
 )
 from endoik.constraints.bound import BoundConstraints, bind, resolve
@@ -88,6 +89,7 @@ __all__ = [
     "constraints_from_dict",
     "empty_rows",
     "interval_maxima",
+    "kept_along",
     "model_limits",
     "number_text",
     "register",

@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from endoik.constraints.bound import BoundConstraints
 
 __all__ = ["KINDS_TEXT", "Constraint", "Family", "Motion", "Rows", "check_ordered",
-           "empty_rows", "number_text", "read_bound", "sized_bound"]
+           "empty_rows", "kept_along", "number_text", "read_bound", "sized_bound"]
 
 Array = NDArray[np.float64]
 
@@ -83,6 +83,33 @@ def empty_rows(s: int) -> Rows:
         Zero rows with gradients of width ``s``.
     """
     return Rows(np.zeros(0), np.zeros((0, s)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0))
+
+
+def kept_along(value: Array, change: Array, floor: float) -> NDArray[np.bool_]:
+    """Which rows a step keeps when the rows are fetched along it (:meth:`Family.rows` with
+    ``along``): those the step violates to first order and those within ``floor`` of their
+    bound.
+
+    Parameters
+    ----------
+    value : ndarray
+        ``g + margin`` of each row at ``c``.
+    change : ndarray
+        ``dg/dc . along`` of each row (or a bound on it).
+    floor : float
+        How near its bound a row is kept whatever the step.
+
+    Returns
+    -------
+    ndarray of bool
+        The rows kept.
+
+    Examples
+    --------
+    >>> kept_along(np.array([-1.0, -1.0, -1e-4]), np.array([2.0, 0.5, 0.0]), 1e-3).tolist()
+    [True, False, True]
+    """
+    return (value + change > -1e-12) | (value > -floor - 1e-12)
 
 
 @dataclass

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from endoik.constraints.base import Family, Motion, Rows
+from endoik.constraints.base import Family, Motion, Rows, kept_along
 from endoik.constraints.speed import Speed
 
 __all__ = ["ESTIMATE", "MARGIN_CAP", "MotionFunctions", "state_function"]
@@ -203,8 +203,8 @@ class MotionFunctions(Family):
         parts_g, parts_G, parts_m, parts_c, parts_t = [], [], [], [], []
         for k, (phi, G, margin, norm) in enumerate(self._full(mo)):
             if along is not None:
-                keep = np.nonzero((phi + margin + self._change(mo, k, G, along) > -1e-12) |
-                                  (phi + margin > -floor - 1e-12))[0]
+                keep = np.nonzero(kept_along(phi + margin, self._change(mo, k, G, along),
+                                             floor))[0]
             else:
                 reach = radius * norm if math.isfinite(radius) else \
                     np.where(norm > 0, np.inf, 0.0)

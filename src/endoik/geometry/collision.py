@@ -47,6 +47,7 @@ from endoik.constraints import (
     Rows,
     Speed,
     empty_rows,
+    kept_along,
     number_text,
 )
 from endoik.errors import InvalidInputError, InvalidTypeError
@@ -492,7 +493,7 @@ class _Collisions(Family):
         if "K" in st and self.mb:
             G[:, :self.mb] += self._margin_gradient(st, js, ks, mo.lam)
         if along is not None:
-            ok = (phi + mb + G @ along > -1e-12) | (phi + mb > -floor - 1e-12)
+            ok = kept_along(phi + mb, G @ along, floor)
         elif math.isfinite(radius):
             ok = phi + mb > -radius * np.linalg.norm(G, axis=1) - 1e-12
         else:
