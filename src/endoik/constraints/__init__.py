@@ -33,6 +33,7 @@ from endoik.constraints.base import (
     empty_rows,
     kept_along,
     number_text,
+    stacked_rows,
 )
 from endoik.constraints.bound import BoundConstraints, bind, resolve
 from endoik.constraints.points import POINTS, PointFunctions
@@ -95,5 +96,6 @@ __all__ = [
     "register",
     "resolve",
     "rise",
+    "stacked_rows",
     "unregister",
 ]

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -35,7 +36,8 @@ if TYPE_CHECKING:
     from endoik.constraints.bound import BoundConstraints
 
 __all__ = ["KINDS_TEXT", "Constraint", "Family", "Motion", "Rows", "check_ordered",
-           "empty_rows", "kept_along", "number_text", "read_bound", "sized_bound"]
+           "empty_rows", "kept_along", "number_text", "read_bound", "sized_bound",
+           "stacked_rows"]
 
 Array = NDArray[np.float64]
 
@@ -83,6 +85,30 @@ def empty_rows(s: int) -> Rows:
         Zero rows with gradients of width ``s``.
     """
     return Rows(np.zeros(0), np.zeros((0, s)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0))
+
+
+def stacked_rows(parts: Sequence[Rows]) -> Rows:
+    """The rows of ``parts`` one after the other, in their order.
+
+    Parameters
+    ----------
+    parts : sequence of Rows
+        One or more sets of rows of the same unknowns.
+
+    Returns
+    -------
+    Rows
+        Every part's rows.
+
+    Examples
+    --------
+    >>> one = Rows(np.ones(1), np.ones((1, 2)), np.zeros(1), np.zeros(1, np.int64), np.zeros(1))
+    >>> stacked_rows([one, one]).G.shape
+    (2, 2)
+    """
+    return Rows(np.concatenate([p.g for p in parts]), np.vstack([p.G for p in parts]),
+                np.concatenate([p.margin for p in parts]),
+                np.concatenate([p.comp for p in parts]), np.concatenate([p.t for p in parts]))
 
 
 def kept_along(value: Array, change: Array, floor: float) -> NDArray[np.bool_]:

@@ -25,6 +25,7 @@ from endoik.constraints.base import (
     Motion,
     Rows,
     empty_rows,
+    stacked_rows,
 )
 from endoik.constraints.speed import Speed
 from endoik.errors import InvalidTypeError
@@ -140,10 +141,7 @@ class BoundConstraints:
                  for fam, off in zip(self.families, self._offsets, strict=True)]
         if not parts:
             return empty_rows(self.problem.s)
-        return Rows(np.concatenate([p.g for p in parts]), np.vstack([p.G for p in parts]),
-                    np.concatenate([p.margin for p in parts]),
-                    np.concatenate([p.comp for p in parts]),
-                    np.concatenate([p.t for p in parts]))
+        return stacked_rows(parts)
 
     @property
     def directional(self) -> bool:

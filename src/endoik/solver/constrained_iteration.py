@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from endoik.constraints import BoundConstraints, Rows
+from endoik.constraints import BoundConstraints, Rows, stacked_rows
 from endoik.solver.constrained_step import (
     ACTIVE_TOL,
     FETCH,
@@ -477,11 +477,9 @@ class RowsAt:
             if fresh:
                 old, sel = self._along, np.array(fresh, dtype=np.int64)
                 self._keys.update(_keys(new, sel))
-                self._along = Rows(np.concatenate([old.g, new.g[sel]]),
-                                   np.vstack([old.G, new.G[sel]]),
-                                   np.concatenate([old.margin, new.margin[sel]]),
-                                   np.concatenate([old.comp, new.comp[sel]]),
-                                   np.concatenate([old.t, new.t[sel]]))
+                self._along = stacked_rows([old, Rows(new.g[sel], new.G[sel],
+                                                      new.margin[sel], new.comp[sel],
+                                                      new.t[sel])])
         self.last = self._along
         return self._along
 
