@@ -6,6 +6,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -19,6 +20,8 @@ from endoik.errors import ChoiceError, InvalidInputError
 from endoik.io import config as mf
 from endoik.io import sweep as sweep_mod
 from endoik.io.sweep import MANIFEST, chunk_ok, load_results, load_sweep, run_sweep
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 pytestmark = pytest.mark.usefixtures("generic_kernels")  # sweeps vary the basis size
 
@@ -123,11 +126,18 @@ def test_a_robots_sweep_converges_with_its_defaults(tmp_path: Path) -> None:
     df = load_results(tmp_path / "out")
     assert list(df["status"]) == ["converged", "converged"]
     assert df["iterations"].max() <= 20
+    import bench_motions  # the motion integrated by SciPy from the SymPy model
+
+    from endoik.problem.tasks import pose_from_xyz_rpy
+
     sw = load_sweep(path)
     pr = mf.build_problem({"model": "tiago", "steps": 50, "T": 5})
-    one = ek.solve(pr, sw.targets[0], kappa=1e-3, h=0.1, step="adaptive", tol=1e-6,
-                   max_iter=200)
-    assert one.converged and one.iterations == df["iterations"][0]
+    for i, xyz in enumerate(([0.6, 0.1, 0.8], [0.7, 0.0, 0.75])):
+        one = ek.solve(pr, sw.targets[i], kappa=1e-3, h=0.1, step="adaptive", tol=1e-6,
+                       max_iter=200)
+        assert one.converged and one.iterations == df["iterations"][i]
+        checks = bench_motions.check_motion(one, pose_from_xyz_rpy(xyz, [0.0, 0.0, 0.0]))
+        assert checks["ok"], checks  # at the target, within the limits, at rest at 0 and T
 
 
 def test_random_sample_is_seeded(tmp_path: Path) -> None:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -284,8 +286,8 @@ def test_cli_learns_a_robot_on_its_timed_horizon(tmp_path, capsys):
               "--out", str(out)])
     assert info.value.code == 1  # running: trial 0 to play
     build = Learner.saved_options(out)
-    timed = ek.solve(ek.Problem(ek.models.get("tiago")), pose_from_xyz_rpy([0.6, 0.1, 0.8],
-                                                                          [0, 0, 0]))
+    target = pose_from_xyz_rpy([0.6, 0.1, 0.8], [0.0, 0.0, 0.0])
+    timed = ek.solve(ek.Problem(ek.models.get("tiago")), target)
     assert build["T"] == pytest.approx(np.ceil(timed.problem.T * 100) / 100, abs=1e-12)
     lr = Learner.load(out, build_problem(build))
     pr, c = lr.problem, lr.ask().c
@@ -298,6 +300,15 @@ def test_cli_learns_a_robot_on_its_timed_horizon(tmp_path, capsys):
     speeds = np.abs(pr.controls(c, ts)).max(axis=0)
     assert np.all(speeds <= pr.model.robot.bounds(pr.model.u) * (1 + 1e-9))
     assert robot.driven_joints(pr.model)  # the driven arm: the joints move along the motion
+    # trial 0 is the plan on this horizon: SciPy's motion from the SymPy model reaches the
+    # pose, within the URDF's limits, from rest to rest
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import bench_motions
+
+    plan = ek.solve(pr, target, tol=lr.plan_tol)
+    assert plan.converged and np.array_equal(plan.c, c)
+    checks = bench_motions.check_motion(plan, target)
+    assert checks["ok"], checks
     capsys.readouterr()
     with pytest.raises(SystemExit) as info:
         main(["learn", "start", "tiago", "--target", "0.6", "0.1", "0.8", "0", "0", "0",
