@@ -111,6 +111,40 @@ def test_bad_collision_arguments() -> None:
         Scene(["box"])  # type: ignore[list-item]
 
 
+def test_a_described_scene_and_collision_read_back_as_a_problem_file_table(
+        tmp_path: Path) -> None:
+    """``Scene.describe`` (a saved result's rerun block) reads back as the same bodies, a mesh
+    by its absolute path; a problem file's ``collision`` table builds the constraint, and a
+    table without its scene, or a body without its kind, is refused naming the place."""
+    trimesh = pytest.importorskip("trimesh")
+    from endoik.constraints import constraints_from_dict
+
+    trimesh.creation.box(extents=(0.2, 0.4, 0.6)).export(tmp_path / "block.stl")
+    (tmp_path / "scene.toml").write_text(
+        SHELF.read_text() + '\n[[scene.mesh]]\npath = "block.stl"\nscale = 2.0\n'
+        'pose = { xyz = [1.0, 0.0, 0.0], rpy = [0.1, 0.2, 0.3] }\n')
+    scene = Scene.load(tmp_path / "scene.toml")
+    again = Scene.from_dict(scene.describe())
+    assert again.describe() == scene.describe() and len(again.bodies) == 6
+    assert again.describe()[-1]["path"] == str((tmp_path / "block.stl").resolve())
+    for a, b in zip(scene.bodies, again.bodies, strict=True):
+        np.testing.assert_array_equal(a.pose, b.pose)
+    con = Collision(scene, margin=0.03, ignore=["back", ("arm_7_link", "top board")], stride=2)
+    table = {k: val for k, val in con.describe().items() if k != "kind"}
+    [back] = constraints_from_dict({"collision": table})
+    assert back.describe() == con.describe()
+    assert (back.margin, back.stride, back.ignore) == (0.03, 2, ("back",
+                                                                   ("arm_7_link", "top board")))
+    [by_file] = constraints_from_dict({"collision": {"scene": str(tmp_path / "scene.toml")}})
+    assert by_file.describe() == Collision(scene).describe()
+    with pytest.raises(InvalidInputError, match=r"constraints\.collision.*with scene"):
+        constraints_from_dict({"collision": {"margin": 0.02}})
+    with pytest.raises(InvalidInputError, match=r"constraints\.collision\.scene\[0\]"):
+        constraints_from_dict({"collision": {"scene": [{"size": [1, 1, 1]}]}})
+    with pytest.raises(InvalidInputError, match=r"scene\[0\]\.box\.size"):
+        constraints_from_dict({"collision": {"scene": [{"kind": "box", "size": [1, 1]}]}})
+
+
 # --- coal against closed forms -------------------------------------------------------------
 def test_coal_sphere_sphere_and_box_point_distances() -> None:
     rng = np.random.default_rng(3)
@@ -307,6 +341,43 @@ def test_cli_scene_errors_exit_2(tmp_path: Path) -> None:
                                    "--target", "0.6,0.1,0.8,0,0,0"], prog_name="endoik")
     assert res.exit_code == 2, res.output
     assert "--margin: expected a number in [0.0, inf], got -0.1" in res.output
+
+
+@pytest.mark.slow  # two TIAGo solves under the shelf's collision rows
+def test_a_scene_solve_reruns_from_its_json_and_a_problem_file_names_its_scene(
+        tmp_path: Path) -> None:
+    """``--scene`` with ``--json``: the rerun block holds the collision (its scene's bodies) and
+    no inverse (the robot's default, whose kappa the solve lowers as it goes), and
+    ``--problem result.json`` gives the same c bit for bit; a problem file's
+    ``[constraints.collision]`` names the scene file relative to itself and solves the same."""
+    import json
+    import shutil
+
+    from click.testing import CliRunner
+
+    from endoik.app.cli import cli
+
+    def run(*args: str) -> dict[str, object]:
+        out = tmp_path / f"r{len(list(tmp_path.glob('r*.json')))}.json"
+        res = CliRunner().invoke(cli, [*args, "--json", str(out), "-q"], prog_name="endoik")
+        assert res.exit_code == 0, res.output
+        return json.loads(out.read_text())
+
+    first = run("solve", "tiago", "--scene", str(SHELF), "--target", "1.5,0,0.85,0,0,0")
+    assert first["status"] == "converged"
+    rerun = first["rerun"]
+    assert "inverse" not in rerun and "kappa" not in rerun
+    assert [b["name"] for b in rerun["constraints"]["collision"][0]["scene"]] == \
+        list(Scene.load(SHELF).names)
+    again = run("solve", "--problem", str(tmp_path / "r0.json"))
+    assert again["c"] == first["c"] and again["rerun"] == rerun
+    (tmp_path / "scenes").mkdir()
+    shutil.copy(SHELF, tmp_path / "scenes" / "shelf.toml")
+    (tmp_path / "problem.toml").write_text(
+        'model = "tiago"\ntarget = [1.5, 0, 0.85, 0, 0, 0]\n\n'
+        '[constraints.collision]\nscene = "scenes/shelf.toml"\nmargin = 0.02\n')
+    by_file = run("solve", "--problem", str(tmp_path / "problem.toml"))
+    assert by_file["c"] == first["c"]
 
 
 # --- capsules along Model.points ------------------------------------------------------------

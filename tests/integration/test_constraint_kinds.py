@@ -116,10 +116,13 @@ def test_a_registered_kind_is_read_from_text_and_tables(half_planes: ConstraintP
 
 
 def test_an_unregistered_kind_is_refused() -> None:
-    """Without the registration the kind is unknown, and the built-in kinds alone are named."""
+    """Without the registration the kind is unknown, and the built-in kinds alone are named
+    (the collision kind once the geometry package, which defines it, is imported)."""
+    import endoik.geometry  # noqa: F401
+
     assert parser_for("half-plane") is None
     with pytest.raises(ChoiceError, match="obstacle") as err:
         constraint_from_text("half-plane normal=0,1")
     assert str(err.value).split(", got")[0] == (
         "constraint: expected one of 'control-bounds', 'joint-limits', 'state-bounds', "
-        "'obstacle'")
+        "'obstacle', 'collision'")

@@ -56,7 +56,8 @@ def is_pose(problem: Any) -> bool:
 def rerun_block(opts: dict[str, Any], result: Any) -> dict[str, Any]:
     """The effective options of a solve, as a problem file would hold them.
 
-    ``basis_size`` is the number of functions per control, as everywhere.
+    ``basis_size`` is the number of functions per control, as everywhere. A robot's inverse,
+    where none was given, is left out, so that the rerun takes the same default.
 
     Parameters
     ----------
@@ -88,10 +89,14 @@ def rerun_block(opts: dict[str, Any], result: Any) -> dict[str, Any]:
     out["max_iter"] = st.max_iter
     if opts.get("restarts"):
         out["restarts"] = int(opts["restarts"])
-    out["inverse"] = st.inverse.name
     out["step"] = st.step.name
-    if st.inverse.name == "sri":
-        out["kappa"] = st.inverse.kappa
+    if pr.model.robot is None or opts.get("inverse") is not None or \
+            opts.get("kappa") is not None:
+        out["inverse"] = st.inverse.name
+        if st.inverse.name == "sri":
+            out["kappa"] = st.inverse.kappa
+    # else a robot's default inverse, left out: the rerun takes the same default, whose kappa
+    # the solve chose (and under a collision's rows lowered as it went, see endoik.solve)
     if pr.constraints:
         out["constraints"] = constraint_table(pr.constraints)
     if opts.get("objective") is not None:

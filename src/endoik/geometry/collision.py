@@ -156,9 +156,12 @@ class Collision(Constraint):
                                                          low=1, high=10_000))
 
     def describe(self) -> dict[str, Any]:
-        return {"kind": self.kind, "margin": self.margin, "self_collision": self.self_collision,
-                "ignore": [list(i) if isinstance(i, tuple) else i for i in self.ignore],
-                "scene": self.scene.describe()}
+        out = {"kind": self.kind, "margin": self.margin, "self_collision": self.self_collision,
+               "ignore": [list(i) if isinstance(i, tuple) else i for i in self.ignore],
+               "scene": self.scene.describe()}
+        if self.stride is not None:
+            out["stride"] = self.stride
+        return out
 
     def families(self, owner: int, bound: BoundConstraints) -> list[Family]:
         """The rows of this constraint on the problem of ``bound`` (see

@@ -120,11 +120,15 @@ class Scene:
         return [b.describe() for b in self.bodies]
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, source: str = "scene",
-                  base: str | os.PathLike[str] | None = None) -> Scene:
-        """A scene from the ``scene`` table of a file (``{"box": [...], "sphere": [...]}``);
+    def from_dict(cls, data: Mapping[str, Any] | Sequence[Mapping[str, Any]], *,
+                  source: str = "scene", base: str | os.PathLike[str] | None = None) -> Scene:
+        """A scene from the ``scene`` table of a file (``{"box": [...], "sphere": [...]}``), or
+        from the list :meth:`describe` writes (each body's table with its ``kind``);
         ``source`` prefixes error messages, ``base`` is the folder mesh paths are relative
         to."""
+        if isinstance(data, Sequence) and not isinstance(data, (str, bytes)):
+            return cls([_described(entry, f"{source}[{i}]", base)
+                        for i, entry in enumerate(data)])
         if not isinstance(data, Mapping):
             raise InvalidTypeError(source, data, "a table of body arrays (box, sphere, "
                                    "cylinder, capsule, mesh)")
@@ -169,6 +173,15 @@ class Scene:
         if unknown:
             raise InvalidInputError(f"{p}", f"key {unknown[0]!r}", "only the scene table")
         return cls.from_dict(data["scene"], source=f"{p}: scene", base=p.parent)
+
+
+def _described(entry: Any, where: str, base: str | os.PathLike[str] | None) -> Shape:
+    """One body of the list :meth:`Scene.describe` writes: its table with its ``kind``."""
+    if not isinstance(entry, Mapping) or entry.get("kind") not in SHAPES:
+        raise InvalidInputError(where, entry, "a body's table with its kind (one of "
+                                + ", ".join(SHAPES) + ")")
+    kind = entry["kind"]
+    return _body(kind, {k: x for k, x in entry.items() if k != "kind"}, f"{where}.{kind}", base)
 
 
 def _body(kind: str, entry: Any, where: str, base: str | os.PathLike[str] | None) -> Shape:

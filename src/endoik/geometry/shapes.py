@@ -126,11 +126,15 @@ class Shape:
     def _world(self, pts: Array) -> Array:
         return pts @ self.pose[:3, :3].T + self.pose[:3, 3]
 
-    def _pose(self) -> dict[str, Any]:
+    def _pose(self) -> dict[str, Any] | list[list[float]]:
+        """The pose as a file gives it: ``{xyz, rpy}`` where that reads back as this pose bit
+        for bit, else the 4x4 matrix (so that a described scene is the same scene)."""
         from scipy.spatial.transform import Rotation
 
-        return {"xyz": self.pose[:3, 3].tolist(),
-                "rpy": Rotation.from_matrix(self.pose[:3, :3]).as_euler("xyz").tolist()}
+        out = {"xyz": self.pose[:3, 3].tolist(),
+               "rpy": Rotation.from_matrix(self.pose[:3, :3]).as_euler("xyz").tolist()}
+        exact = np.array_equal(pose_matrix(out), self.pose)
+        return out if exact else self.pose.tolist()
 
     def moved(self, pose: Array) -> Shape:
         """The same shape with its pose pre-multiplied by ``pose`` (4, 4)."""
@@ -397,7 +401,8 @@ class Mesh(Shape):
         return center, float(np.max(np.linalg.norm(verts - center, axis=1))) * (1 + 1e-9)
 
     def describe(self) -> dict[str, Any]:
-        return {"kind": self.kind, "path": self.path, "scale": list(self.scale),
+        return {"kind": self.kind, "path": str(Path(self.path).resolve()),
+                "scale": list(self.scale),
                 "pose": self._pose(), "name": self.name}
 
 

@@ -90,7 +90,7 @@ PROBLEM_KEYS: dict[str, str] = {
     "restarts": "an integer: more starts within the joint limits where the first does not "
                 "converge",
     "constraints": "a table of constraints along the motion: control_bounds, joint_limits, "
-                   "state_bounds, obstacles (see docs/constraints.md)",
+                   "state_bounds, obstacles, collision (see docs/constraints.md)",
     "objective": "'min-norm' or a table { kind = 'min-norm', ref = [...], weight = ... }",
 }
 #: Keys that describe the problem (what :func:`build_problem` reads).
@@ -141,7 +141,7 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
                             base)
     given = {k: options[k] for k in ("basis", "basis_size", "T", "q0", "steps", "metric")
              if options.get(k) is not None}
-    cons = _constraints(options.get("constraints"), model)
+    cons = _constraints(options.get("constraints"), model, base)
     if model.n == 0:
         for key, val in given.items():
             raise InvalidInputError(key, val, f"nothing: {model.name} is a stationary arm "
@@ -174,14 +174,16 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
     return Problem(model, basis, q0=q0, steps=steps, metric=metric, constraints=cons)
 
 
-def _constraints(value: Any, model: Any) -> list[Any]:
-    """Constraints from a problem file's ``[constraints]`` table or the command line's texts."""
+def _constraints(value: Any, model: Any, base: Path | None = None) -> list[Any]:
+    """Constraints from a problem file's ``[constraints]`` table or the command line's texts
+    (a collision's scene file relative to ``base``)."""
     from endoik import constraints as cn
+    from endoik.geometry import collision_kind  # noqa: F401  (registers the collision kind)
 
     if value is None:
         return []
     if isinstance(value, Mapping):
-        found = cn.constraints_from_dict(value, source="constraints")
+        found = cn.constraints_from_dict(_scene_files(value, base), source="constraints")
     elif isinstance(value, (list, tuple)):
         found = [_constraint_text(t, model) if isinstance(t, str) else t for t in value]
     else:
@@ -194,6 +196,23 @@ def _constraints(value: Any, model: Any) -> list[Any]:
                                     con.describe(), "a constraint with a finite bound (lower= "
                                     "or upper=); as given it constrains nothing")
     return cn.resolve(found, model)
+
+
+def _scene_files(table: Mapping[str, Any], base: Path | None) -> Mapping[str, Any]:
+    """``table`` with each collision's scene file name taken relative to ``base``."""
+    key = next((k for k in table if str(k) in ("collision", "collisions")), None)
+    if base is None or key is None:
+        return table
+    entries = table[key]
+    many = isinstance(entries, (list, tuple))
+
+    def moved(entry: Any) -> Any:
+        scene = entry.get("scene") if isinstance(entry, Mapping) else None
+        if not isinstance(scene, str) or Path(scene).is_absolute():
+            return entry
+        return {**entry, "scene": str(base / scene)}
+
+    return {**table, key: [moved(e) for e in entries] if many else moved(entries)}
 
 
 def _constraint_text(text: str, model: Any) -> Any:
