@@ -349,7 +349,8 @@ def test_a_scene_solve_reruns_from_its_json_and_a_problem_file_names_its_scene(
     """``--scene`` with ``--json``: the rerun block holds the collision (its scene's bodies) and
     no inverse (the robot's default, whose kappa the solve lowers as it goes), and
     ``--problem result.json`` gives the same c bit for bit; a problem file's
-    ``[constraints.collision]`` names the scene file relative to itself and solves the same."""
+    ``[constraints.collision]`` names the scene file relative to itself and solves the same;
+    ``endoik view`` of the saved result draws the robot's bodies and the closest approach."""
     import json
     import shutil
 
@@ -371,6 +372,13 @@ def test_a_scene_solve_reruns_from_its_json_and_a_problem_file_names_its_scene(
         list(Scene.load(SHELF).names)
     again = run("solve", "--problem", str(tmp_path / "r0.json"))
     assert again["c"] == first["c"] and again["rerun"] == rerun
+    # the saved result's view draws the robot's bodies and the closest approach too
+    res = CliRunner().invoke(cli, ["view", str(tmp_path / "r0.json"), "--out",
+                                   str(tmp_path / "v.html"), "-q"], prog_name="endoik")
+    assert res.exit_code == 0, res.output
+    page = (tmp_path / "v.html").read_text()
+    assert "robot: hand_safety_box" in page and "closest approach" in page
+    assert min(first["view"]["robot"]["clearance"]["d"]) >= 0.02 - 1e-9
     (tmp_path / "scenes").mkdir()
     shutil.copy(SHELF, tmp_path / "scenes" / "shelf.toml")
     (tmp_path / "problem.toml").write_text(

@@ -126,6 +126,12 @@ class OutputRequest:
                 data["target_pose"] = result.problem.task.pose_of(result.target).tolist()
                 data["pose"] = result.problem.pose(result.c).tolist()
             data["rerun"] = rerun_block(opts, result)
+            if any(getattr(c, "kind", None) == "collision" for c in result.problem.constraints):
+                from endoik.viz.viewer import scene
+
+                # the robot's collision bodies posed along the motion and the closest approach,
+                # which `endoik view` draws and the trajectory alone cannot give back
+                data["view"] = scene(result)
             Path(out.stage(self.json_path)).write_text(to_json(data) + "\n")
         if self.plot_dir is not None:
             where[:] = ["plot", self.plot_dir]
