@@ -43,6 +43,60 @@ def test_ur5_car_catalogue_entry() -> None:
     np.testing.assert_allclose(np.ravel(mount), [1.0, 2.5, 0.6], atol=1e-12)
 
 
+def test_a_car_robot_bounds_its_steering_angle_at_full_lock() -> None:
+    """A car-like robot's problem bounds the steering angle at the car's full lock
+    (``PLATFORM_POSTURES``) with its joint limits, but for a posture the caller bounds; the
+    paper's kinematic car (not a robot) stays free; the range is checked when declared."""
+    from endoik.models.mounting import PLATFORM_POSTURES
+
+    lock = PLATFORM_POSTURES["kinematic-car"]["phi"]
+    for arm in ("driven", "static"):
+        model = ek.models.get("ur5-car", arm=arm)
+        assert model.robot.postures == {"phi": lock}
+        assert ek.StateBounds("phi", *lock) in ek.Problem(model).constraints
+        own = ek.Problem(model, constraints=[ek.StateBounds(3, -0.3, 0.3)]).constraints
+        assert [c for c in own if isinstance(c, ek.StateBounds)] == [ek.StateBounds(3, -0.3,
+                                                                                     0.3)]
+        assert not any(isinstance(c, ek.StateBounds)
+                       for c in ek.Problem(model, limits=False).constraints)
+    assert ek.models.get("tiago").robot.postures == {}
+    car = ek.models.get("kinematic-car")
+    assert car.robot is None and ek.Problem(car, ek.Basis.fourier(1, T=1.0)).constraints == ()
+    from endoik.problem.robot import Robot
+
+    with pytest.raises(ek.InvalidInputError, match=r"postures\['phi'\].*lower < upper"):
+        Robot(postures={"phi": (0.6, -0.6)})
+
+
+@pytest.mark.slow  # the UR5 car's solve and SciPy's integration of its SymPy model
+def test_a_car_robot_reaches_over_its_steering_limit_only_by_a_motion_within_it() -> None:
+    """The UR5 car to a pose 2 m ahead, gripper pointing down: with the default problem less
+    its steering bound, the plan steers to 2.1 rad, past tan(phi)'s pole, and is no motion
+    (not converged); with the defaults it converges, and on SciPy's DOP853 integration of the
+    SymPy model the pose at T is the target's and |phi(t)| <= 0.6 at 2,001 times."""
+    from motion import motion
+
+    from endoik.geometry import pose_matrix
+
+    model = ek.models.get("ur5-car")
+    target = pose_matrix({"xyz": (2.05, 0.0, 0.55), "rpy": (0.0, 1.5708, 0.0)})
+    free = ek.solve(ek.Problem(model, limits=False, constraints=[ek.JointLimits()]), target)
+    assert free.status != ek.Status.CONVERGED
+    assert np.max(np.abs(free.trajectory.q[:, 3])) > np.pi / 2
+    res = ek.solve(ek.Problem(model), target)
+    assert res.status == ek.Status.CONVERGED, res.message
+    pr = res.problem
+    ref = motion(pr, res.c)
+    assert ref.exists, ref.reason
+    np.testing.assert_allclose(pr.task.pose_of(ref.y), target, atol=1e-5)
+    lam = pr.split(res.c)[0].reshape(pr.m, pr.b)
+    w = list(map(str, model.u)).index("w")
+    t = np.linspace(0.0, pr.T, 2001)
+    phi = solve_ivp(lambda s, _z: pr.basis.values(np.array([s]))[0] @ lam[w], (0.0, pr.T),
+                    [pr.q0[3]], t_eval=t, rtol=1e-12, atol=1e-12).y[0]
+    assert np.max(np.abs(phi)) <= 0.6 + 1e-9
+
+
 def test_missing_robot_data_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
     def missing(name: str):
         raise importlib.metadata.PackageNotFoundError(name)

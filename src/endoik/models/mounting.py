@@ -41,8 +41,9 @@ else:
 
     sp = deferred("sympy")
 
-__all__ = ["ARMS", "KINEMATICS", "PLATFORM_VELOCITY", "SPATIAL_PLATFORMS", "home", "in_world",
-           "mount_chain", "mount_transform", "start_configuration", "start_posture"]
+__all__ = ["ARMS", "KINEMATICS", "PLATFORM_POSTURES", "PLATFORM_VELOCITY", "SPATIAL_PLATFORMS",
+           "home", "in_world", "mount_chain", "mount_transform", "start_configuration",
+           "start_posture"]
 
 ARMS = ("static", "driven")
 #: How a mounted chain's output is evaluated: ``"chain"``, its numbers read by one compiled
@@ -58,6 +59,13 @@ SPATIAL_PLATFORMS = ("unicycle", "kinematic-car")
 PLATFORM_VELOCITY: dict[str, dict[str, float]] = {
     "unicycle": {"v": 1.0, "w": 1.0},
     "kinematic-car": {"v": 1.0, "w": 0.5},
+}
+#: The posture ranges a catalogue platform declares when an arm is mounted on it: the
+#: kinematic car's steering angle ``phi`` (rad) at full lock, 0.6 rad (34 degrees, within a
+#: car's usual 30 to 40), which also keeps ``tan(phi)`` in ``theta' = v tan(phi) / L`` away
+#: from its pole at ``pi/2``.
+PLATFORM_POSTURES: dict[str, dict[str, tuple[float, float]]] = {
+    "kinematic-car": {"phi": (-0.6, 0.6)},
 }
 
 
@@ -455,7 +463,8 @@ def _system(chain: Chain, plat: Model | None, arm: str, xs: list[sp.Symbol], tak
 def _robot(chain: Chain, plat_u: list[str] | None, platform: Any, platform_velocity: Any,
            arm: str, controls: list[str]) -> Robot:
     """The speed limits of the mounted arm's controls (see :func:`mount_chain`): the
-    platform's controls ``plat_u`` (None: no platform) and all ``controls``, by name."""
+    platform's controls ``plat_u`` (None: no platform) and all ``controls``, by name; and a
+    catalogue platform's posture ranges (:data:`PLATFORM_POSTURES`)."""
     if platform_velocity is None:
         declared = PLATFORM_VELOCITY.get(platform, {}) if isinstance(platform, str) else {}
     else:
@@ -473,7 +482,9 @@ def _robot(chain: Chain, plat_u: list[str] | None, platform: Any, platform_veloc
         for j in chain.joints:
             if j.velocity is not None and f"{j.name}_rate" in names:
                 velocity[f"{j.name}_rate"] = float(j.velocity)
-    return Robot(velocity)
+    ranges = PLATFORM_POSTURES.get(platform, {}) if isinstance(platform, str) and \
+        plat_u is not None else {}
+    return Robot(velocity, postures=ranges)
 
 
 def start_posture(model: Model, platform: Sequence[float] | None = None,

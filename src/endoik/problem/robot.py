@@ -53,6 +53,21 @@ def _limits(name: str, value: Any) -> dict[str, float]:
     return out
 
 
+def _ranges(name: str, value: Any) -> dict[str, tuple[float, float]]:
+    if not isinstance(value, Mapping):
+        raise InvalidTypeError(name, value, "a mapping of posture names to (lower, upper)")
+    out: dict[str, tuple[float, float]] = {}
+    for key, pair in value.items():
+        where = f"{name}[{key!r}]"
+        if not isinstance(key, str) or not isinstance(pair, Sequence) or len(pair) != 2:
+            raise InvalidTypeError(where, pair, "(lower, upper) per posture name")
+        lo, hi = (v.real(where, b) for b in pair)
+        if not lo < hi:
+            raise InvalidInputError(where, pair, "lower < upper")
+        out[key] = (lo, hi)
+    return out
+
+
 @dataclass(frozen=True)
 class Robot:
     """The limits of a robot's motion, by control name (``Model.u``).
@@ -65,6 +80,10 @@ class Robot:
         rad/s, as the platform declares them). A control without an entry is not limited.
     acceleration : mapping str -> float
         The largest ``|u_i'|`` of each control, where known (URDF files carry none).
+    postures : mapping str -> (float, float)
+        The range ``(lower, upper)`` of each platform posture its hardware limits, by name
+        (``Model.q``): the kinematic car's steering angle ``phi``. A problem on the robot
+        bounds them along the motion (:class:`~endoik.StateBounds`) with its joint limits.
 
     Examples
     --------
@@ -74,10 +93,12 @@ class Robot:
 
     velocity: Mapping[str, float] = field(default_factory=dict)
     acceleration: Mapping[str, float] = field(default_factory=dict)
+    postures: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "velocity", _limits("velocity", self.velocity))
         object.__setattr__(self, "acceleration", _limits("acceleration", self.acceleration))
+        object.__setattr__(self, "postures", _ranges("postures", self.postures))
 
     def bounds(self, controls: Sequence[Any], which: str = "velocity") -> NDArray[np.float64]:
         """The limit of each of ``controls`` (names or symbols), ``inf`` where none is known."""
@@ -332,5 +353,19 @@ def _with_robot_bounds(model: Model, constraints: Any, limits: Any, velocity: An
             elif velocity:
                 raise InvalidInputError("velocity", velocity, f"False or None: robot "
                                         f"{model.name!r} declares no speed limits")
+        if want_limits and robot is not None:  # the platform's posture ranges (a car's lock)
+            extra += _posture_bounds(model, robot, user)
         constraints = (*user, *extra)
     return constraints
+
+
+def _posture_bounds(model: Model, robot: Robot, user: list[Any]) -> list[Any]:
+    """:class:`~endoik.StateBounds` of the robot's posture ranges, but for a posture that a
+    given state bound names (by name or index)."""
+    from endoik.constraints import StateBounds
+
+    names = list(model.names.q)
+    given = {names[cn.state] if isinstance(cn.state, int) and 0 <= cn.state < len(names)
+             else cn.state for cn in user if isinstance(cn, StateBounds)}
+    return [StateBounds(name, lo, hi) for name, (lo, hi) in robot.postures.items()
+            if name in names and name not in given]
