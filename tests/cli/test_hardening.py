@@ -376,6 +376,25 @@ def test_a_scheduler_that_is_not_dask_is_invalid_input(files: Path, not_dask: st
     assert not (files / "out").exists()
 
 
+def test_a_refused_scheduler_leaves_no_client_or_event_loop_behind(
+        files: Path, not_dask: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A scheduler that cannot be reached leaves no Dask client and no event loop's thread:
+    a client half-built by a failed start, collected later in another event loop's thread
+    (an in-process cluster's, as it starts), blocked that loop past Dask's 10 s."""
+    import gc
+
+    from distributed import Client
+
+    monkeypatch.setattr(sweep_mod, "SCHEDULER_TIMEOUT", "1s")
+    loops = {t.ident for t in threading.enumerate() if t.name == "IO loop"}
+    for address in (not_dask, "tcp://127.0.0.1:9"):
+        with pytest.raises(InvalidInputError, match="reachable Dask scheduler"):
+            sweep_mod.run_sweep(files / "sweep.toml", files / "out", scheduler=address)
+    gc.collect()
+    assert {t.ident for t in threading.enumerate() if t.name == "IO loop"} <= loops
+    assert not [o for o in gc.get_objects() if isinstance(o, Client)]
+
+
 def test_a_chunk_record_nested_deeply_counts_as_missing(files: Path) -> None:
     out = files / "out"
     sweep_mod.run_sweep(files / "sweep.toml", out, chunks=[])

@@ -315,11 +315,43 @@ def _connect(scheduler: str | None, workers: int) -> tuple[Any, Any, int | None,
         raise InvalidInputError("scheduler", scheduler, "a Dask scheduler address such as "
                                 "tcp://host:8786")
     try:
+        # reached first on a connection of its own: a Client whose start fails is left
+        # half-built with its event loop's thread running, and its collection later, in
+        # another event loop's thread, blocks that loop (a next cluster's start)
+        _reach(scheduler)
         return Client(scheduler, timeout=SCHEDULER_TIMEOUT), None, None, scheduler
     except Exception as exc:  # a service that is not Dask answers with anything
         text = " ".join(str(exc).split())[:200]
         raise InvalidInputError("scheduler", scheduler, f"a reachable Dask scheduler "
                                 f"({type(exc).__name__}: {text})") from None
+
+
+def _reach(scheduler: str) -> None:
+    """Connect to ``scheduler`` with Dask's handshake and close again, on a thread and event
+    loop of this call's own (so that it also runs where the caller's loop is running);
+    raises what the connection raised."""
+    import asyncio
+    import threading
+
+    from distributed.comm import connect
+
+    async def probe() -> None:
+        comm = await connect(scheduler, timeout=SCHEDULER_TIMEOUT)
+        await comm.close()
+
+    failure: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            asyncio.run(probe())
+        except BaseException as exc:  # handed to the caller below
+            failure.append(exc)
+
+    thread = threading.Thread(target=run, name="endoik scheduler probe", daemon=True)
+    thread.start()
+    thread.join()
+    if failure:
+        raise failure[0]
 
 
 def run_sweep(path: str | Path | Sweep, out_dir: str | Path, *, scheduler: str | None = None,
