@@ -379,6 +379,17 @@ def test_a_scene_solve_reruns_from_its_json_and_a_problem_file_names_its_scene(
     page = (tmp_path / "v.html").read_text()
     assert "robot: hand_safety_box" in page and "closest approach" in page
     assert min(first["view"]["robot"]["clearance"]["d"]) >= 0.02 - 1e-9
+    # a result saved without its view (result.save) draws the scene from its description; a
+    # body it cannot rebuild (a mesh moved since) is left out with a warning naming it
+    from endoik.viz import viewer
+
+    saved = dict(first)
+    saved.pop("view")
+    [con] = [c for c in saved["details"]["constraints"] if c.get("kind") == "collision"]
+    con["scene"].append({"kind": "mesh", "path": str(tmp_path / "gone.stl"), "name": "gone"})
+    with pytest.warns(UserWarning, match=r"collision\.scene\[5\]\.mesh\.path.*gone\.stl"):
+        sc = viewer.scene_from_dict(saved)
+    assert [b["name"] for b in sc["bodies"]] == list(Scene.load(SHELF).names)
     (tmp_path / "scenes").mkdir()
     shutil.copy(SHELF, tmp_path / "scenes" / "shelf.toml")
     (tmp_path / "problem.toml").write_text(

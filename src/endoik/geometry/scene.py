@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from endoik.errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 from endoik.geometry.shapes import SHAPES, Shape
 
-__all__ = ["Scene"]
+__all__ = ["Scene", "described_body"]
 
 _KEYS = {"box": ("size", "pose", "name"), "sphere": ("radius", "pose", "name"),
          "cylinder": ("radius", "length", "pose", "name"),
@@ -127,7 +127,7 @@ class Scene:
         ``source`` prefixes error messages, ``base`` is the folder mesh paths are relative
         to."""
         if isinstance(data, Sequence) and not isinstance(data, (str, bytes)):
-            return cls([_described(entry, f"{source}[{i}]", base)
+            return cls([described_body(entry, f"{source}[{i}]", base)
                         for i, entry in enumerate(data)])
         if not isinstance(data, Mapping):
             raise InvalidTypeError(source, data, "a table of body arrays (box, sphere, "
@@ -175,8 +175,34 @@ class Scene:
         return cls.from_dict(data["scene"], source=f"{p}: scene", base=p.parent)
 
 
-def _described(entry: Any, where: str, base: str | os.PathLike[str] | None) -> Shape:
-    """One body of the list :meth:`Scene.describe` writes: its table with its ``kind``."""
+def described_body(entry: Any, where: str = "body",
+                   base: str | os.PathLike[str] | None = None) -> Shape:
+    """One body of the list :meth:`Scene.describe` writes: its table with its ``kind``.
+
+    Parameters
+    ----------
+    entry : Mapping
+        The body's table (``kind`` and the kind's keys, as a scene file's table holds them).
+    where : str
+        Its place, which errors name.
+    base : path, optional
+        The folder a mesh's relative path is taken relative to.
+
+    Returns
+    -------
+    Shape
+        The body.
+
+    Raises
+    ------
+    InvalidInputError
+        Not a body's table with its kind, or a key the kind refuses (named by ``where``).
+
+    Examples
+    --------
+    >>> described_body({"kind": "sphere", "radius": 0.1, "name": "ball"}).name
+    'ball'
+    """
     if not isinstance(entry, Mapping) or entry.get("kind") not in SHAPES:
         raise InvalidInputError(where, entry, "a body's table with its kind (one of "
                                 + ", ".join(SHAPES) + ")")

@@ -15,6 +15,7 @@ import html
 import json
 import math
 import textwrap
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -81,7 +82,7 @@ def _bodies(constraints: Any) -> list[dict[str, Any]]:
     """The scene bodies of the :class:`~endoik.Collision` constraints among ``constraints``
     (objects, or their saved descriptions), as named point sets whose convex hulls the page
     draws."""
-    from endoik.geometry.shapes import SHAPES
+    from endoik.geometry.scene import described_body
 
     out: list[dict[str, Any]] = []
     for con in constraints or ():
@@ -90,12 +91,11 @@ def _bodies(constraints: Any) -> list[dict[str, Any]]:
             shapes = list(scene.bodies)
         elif isinstance(con, dict) and con.get("kind") == "collision":
             shapes = []
-            for d in con.get("scene") or ():
-                args = {k: v for k, v in d.items() if k != "kind"}
+            for i, d in enumerate(con.get("scene") or ()):
                 try:
-                    shapes.append(SHAPES[d["kind"]](**args))
-                except (KeyError, TypeError, InvalidInputError):
-                    continue  # a body the saved result cannot rebuild (a moved mesh file)
+                    shapes.append(described_body(d, f"collision.scene[{i}]"))
+                except InvalidInputError as exc:  # a mesh file moved since, say: the rest
+                    warnings.warn(f"the view leaves out a scene body: {exc}", stacklevel=3)
         else:
             continue
         out += [{"name": b.name, "points": _list(b.outline())} for b in shapes]
