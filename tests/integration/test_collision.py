@@ -550,6 +550,7 @@ def test_the_view_draws_the_robot_bodies_and_the_closest_approach(tmp_path: Path
     assert "robot: hand_safety_box" in page and "closest approach" in page
 
 
+@pytest.mark.slow  # a shelf solve and SciPy integration, about 2 s
 def test_driven_arm_shelf_reach_keeps_every_pair_apart_in_the_true_motion() -> None:
     """TIAGo with the robot defaults (the arm's joints driven from its start state by controls,
     the rest-to-rest basis, the URDF's joint limits, timed to its speed limits) reaches between

@@ -9,6 +9,7 @@ import weakref
 from collections.abc import Callable
 
 import numpy as np
+import pytest
 
 import endoik as ek
 from endoik.geometry import Box, Collision, Scene
@@ -33,6 +34,7 @@ def test_a_problem_with_linear_constraints_is_collected() -> None:
     assert _gone_after_solves(lambda: ek.Problem(ek.models.get("tiago")), T)  # joint limits
 
 
+@pytest.mark.slow  # TIAGo shelf solves under the collision rows, about 5 s
 def test_a_problem_with_a_collision_constraint_is_collected() -> None:
     scene = Scene([Box((0.4, 0.8, 0.02), pose={"xyz": (1.1, 0.0, 0.7)}, name="board")])
     T = np.eye(4)
