@@ -133,3 +133,15 @@ def test_a_table_target_for_a_task_without_a_pose_exits_2(tmp_path: Path) -> Non
     path.write_text('model = "chained-form"\ntarget = { xyz = [1, 2, 3] }\n')
     res = invoke("solve", "--problem", str(path))
     assert res.exit_code == 2 and "has none" in res.output, res.output
+
+
+def test_an_export_rate_too_high_names_the_option_and_writes_nothing(tmp_path: Path) -> None:
+    """A rate that would make more samples than a table may hold is refused (exit 2) naming
+    --export-rate, the rate given and the file, and no file is left."""
+    out = tmp_path / "big.csv"
+    res = invoke("solve", "unicycle-2r", "--target", "1", "1.5", "--steps", "40", "--export",
+                 str(out), "--export-rate", "1e9", "-q")
+    assert res.exit_code == 2, res.output
+    assert "--export-rate: expected at most" in res.stderr and "Hz" in res.stderr
+    assert f"for {out}" in res.stderr and "got 1000000000.0" in res.stderr
+    assert not out.exists() and list(tmp_path.iterdir()) == []

@@ -105,7 +105,10 @@ class OutputRequest:
                 self._stage(result, opts, progress, out, where)
                 written = out.commit()
             except InvalidInputError as exc:
-                if exc.parameter in ("path", "folder", "rate", "frames"):
+                if exc.parameter == "rate":  # the rate given, for the file it was given for
+                    raise InvalidInputError("export_rate", exc.value,
+                                            f"{exc.expected}, for {where[1]}") from None
+                if exc.parameter in ("path", "folder", "frames"):
                     raise InvalidInputError(where[0], where[1], exc.expected) from None
                 raise
             except OSError as exc:
