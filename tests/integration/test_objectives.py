@@ -9,6 +9,8 @@ so the minimiser of ``||lambda - r||_W^2`` is the W-projection of ``r`` onto tha
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import sympy as sp
@@ -137,3 +139,28 @@ def test_objective_from_a_problem_file_and_bad_input() -> None:
         MinNorm(ref=[0, 1]).bind(pr)
     with pytest.raises(ShapeError, match="MinNorm.weight"):
         MinNorm(weight=np.eye(3)).bind(pr)
+
+
+@pytest.mark.slow  # TIAGo's min-norm solves with and without the shelf, about 10 s
+def test_an_objective_that_cycles_at_the_target_is_stalled_not_run_to_the_limit() -> None:
+    """TIAGo's minimum-norm reach between the shelf's boards reaches the target within a
+    hundred iterations, then the hand's collision rows change from step to step and the
+    minimum-norm step stays near 2e-4 (MinNorm.tol 1e-6): it ends ``stalled`` with the
+    target reached, saying its least norm is not shown, within a few hundred iterations
+    (it ran the 10,000 of the iteration limit, 4 minutes). The same reach without the shelf
+    converges: the rule does not stop an objective's iteration that converges."""
+    from endoik.geometry import Collision, Scene, pose_matrix
+
+    shelf = Scene.load(Path(__file__).resolve().parents[2] / "examples" / "scenes" /
+                       "shelf.toml")
+    target = pose_matrix({"xyz": (1.5, 0.0, 0.85), "rpy": (0.0, 0.0, 0.0)})
+    model = ek.models.get("tiago")
+    res = ek.solve(ek.Problem(model, constraints=[Collision(shelf)]), target,
+                   objective=MinNorm())
+    assert res.status == ek.Status.STALLED, res.message
+    assert res.iterations < 1000 and res.final_error <= 1e-6
+    assert "objective's optimality test is not met" in res.message
+    assert "its least norm is not shown" in res.message
+    free = ek.solve(ek.Problem(model), target, objective=MinNorm())
+    assert free.status == ek.Status.CONVERGED, free.message
+    assert free.objective_value < res.objective_value  # the shelf's rows do bind

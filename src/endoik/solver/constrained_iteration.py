@@ -68,6 +68,7 @@ class Iteration:
         self.last: Step | None = None
         self.t0 = time.perf_counter()
         self.div_bound: float | None = None
+        self.opt_hist: list[tuple[float, float]] = []
         self.rebase(problem, bc)
 
     def rebase(self, problem: Any, bc: BoundConstraints) -> None:
@@ -262,6 +263,9 @@ class Iteration:
             self.why = (f" (the linearised constraints needed a relaxation of "
                         f"{last.slack:.3g} for {self.slack_run} iterations)")
             return "stop"
+        if obj is not None and self._objective_stalled(opt if err <= tol and feasible
+                                                       else math.inf, opt_tol):
+            return "stop"
         self.blocked.append(last.slack > st.ctol or
                             last.pred <= 0.01 * max(last.pred_free, 0.0))
         hist = self.hist[self.start:]
@@ -269,6 +273,32 @@ class Iteration:
                 hist[-st.window - 1] - err <= st.stall_rtol * max(err, 1e-300):
             return self._stall(e, err)
         return "step"
+
+    def _objective_stalled(self, opt: float, opt_tol: float) -> bool:
+        """Whether the objective's iteration cycles at a solution (``opt`` finite: the target
+        reached, the rows kept, a step of the objective's phase): over the last ``2 window``
+        such iterations neither its optimality measure ``opt`` halved nor the objective fell,
+        as where the active rows change from step to step (a collision's, between samples) and
+        the minimum-norm step does not shrink. A converging iteration lowers one of them."""
+        if not math.isfinite(opt) or self.obj is None:
+            self.opt_hist.clear()
+            return False
+        self.opt_hist.append((opt, self.obj.value(self.c)))
+        W = self.st.window
+        if len(self.opt_hist) < 2 * W:
+            return False
+        recent, before = self.opt_hist[-W:], self.opt_hist[-2 * W:-W]
+        least = min(o for o, _ in recent)
+        f_before, f_now = min(f for _, f in before), min(f for _, f in recent)
+        if least <= 0.5 * min(o for o, _ in before) or f_now < f_before - 1e-12 * abs(f_before):
+            return False
+        self.status = Status.STALLED
+        self.why = (f": over {2 * W} iterations at the target the objective's step "
+                    f"||dc||_W / a stayed above {least:.3g} (MinNorm.tol = {opt_tol:g}) and "
+                    f"the objective stopped falling (its least {f_now:.10g}), the active "
+                    "constraints changing from step to step: the motion reaches the target, "
+                    "its least norm is not shown")
+        return True
 
     def _stall(self, e: Array, err: float) -> str:
         """A stall: go on from elsewhere where it is no KKT point (``"again"``), else the

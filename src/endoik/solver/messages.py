@@ -185,6 +185,10 @@ def constrained_message(f: Facts) -> str:
     # where constraints stand in the way, the closest point reached to the target
     closest = "" if f.y is None or not (binding or f.violated) else \
         f"; the closest point reached is K(c) = {np.round(f.y, 6)}"
+    if status == Status.STALLED and err <= tol:  # an objective's iteration at the target
+        return (f"stalled: ||e|| = {err:.3g} <= tol = {tol:g} at iteration {it}, but the "
+                f"objective's optimality test is not met{f.why}{extra}; raise `MinNorm.tol`, "
+                "or start elsewhere")
     if status == Status.STALLED:
         return (f"stalled: ||e|| = {err:.3g} stopped decreasing at iteration {it}{f.why}"
                 f"{extra}{closest}; lower `h`, use step='adaptive' or start elsewhere")
