@@ -143,6 +143,13 @@ def test_a_described_scene_and_collision_read_back_as_a_problem_file_table(
         constraints_from_dict({"collision": {"scene": [{"size": [1, 1, 1]}]}})
     with pytest.raises(InvalidInputError, match=r"scene\[0\]\.box\.size"):
         constraints_from_dict({"collision": {"scene": [{"kind": "box", "size": [1, 1]}]}})
+    # a field's error names its place in the file, not Collision's keyword
+    for table, place in (({"scene": str(SHELF), "margin": -1}, "margin"),
+                         ({"scene": "no/such.toml"}, "scene"),
+                         ({"scene": str(SHELF), "stride": 0}, "stride")):
+        with pytest.raises(InvalidInputError) as info:
+            constraints_from_dict({"collision": table})
+        assert info.value.parameter == f"constraints.collision.{place}"
 
 
 # --- coal against closed forms -------------------------------------------------------------

@@ -14,8 +14,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from endoik.constraints import ConstraintParser, register
-from endoik.errors import InvalidInputError
+from endoik.constraints import Constraint, ConstraintParser, register
+from endoik.errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
 from endoik.geometry.collision import Collision
 from endoik.geometry.scene import Scene
 
@@ -23,7 +23,21 @@ __all__: list[str] = []
 
 
 class _Parser(ConstraintParser):
-    """``scene`` is required; a table or a list of bodies is read as a scene."""
+    """``scene`` is required; a table or a list of bodies is read as a scene; errors of the
+    constraint's fields name them at their place in the file (``constraints.collision.margin``),
+    not as the class's keywords."""
+
+    def table(self, entry: Any, where: str) -> Constraint:
+        try:
+            return super().table(entry, where)
+        except InvalidInputError as exc:
+            name = exc.parameter
+            if name != "scene" and not name.startswith("Collision."):
+                raise
+            cls = type(exc) if type(exc) in (InvalidInputError, InvalidTypeError, ShapeError,
+                                             NonFiniteError) else InvalidInputError
+            raise cls(f"{where}.{name.removeprefix('Collision.')}", exc.value,
+                      exc.expected) from exc
 
     def check(self, fields: dict[str, Any], entry: Any, where: str) -> None:
         scene = fields.get("scene")
