@@ -87,3 +87,24 @@ def test_the_command_lets_openblas_threads_sleep_unless_told_otherwise(
                           timeout=120, check=False, env=env)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.strip().splitlines()[-1]) == expected
+
+
+def test_reading_constraints_loads_the_geometry_only_for_a_collision() -> None:
+    """The constraint kinds of endoik.constraints are read without importing endoik.geometry
+    (its shapes, scenes and coal's bindings), which registers the collision kind when a table
+    or a text names it (or names a kind not registered, so that the message lists it)."""
+    got = fresh(
+        "import json, sys\n"
+        "import endoik as ek\n"
+        "from endoik.io.config import _constraints\n"
+        "m = ek.models.get('unicycle-2r')\n"
+        "_constraints(['control-bounds lower=-1 upper=1'], m)\n"
+        "_constraints({'state_bounds': {'state': 'theta', 'upper': 1}}, m)\n"
+        "before = 'endoik.geometry' in sys.modules\n"
+        "try:\n"
+        "    _constraints(['half-plane normal=0,1'], m)\n"
+        "except ek.InvalidInputError as exc:\n"
+        "    listed = 'collision' in str(exc)\n"
+        "print(json.dumps({'before': before, 'after': 'endoik.geometry' in sys.modules,"
+        " 'listed': listed}))")
+    assert got == {"before": False, "after": True, "listed": True}

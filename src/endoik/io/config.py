@@ -178,10 +178,15 @@ def _constraints(value: Any, model: Any, base: Path | None = None) -> list[Any]:
     """Constraints from a problem file's ``[constraints]`` table or the command line's texts
     (a collision's scene file relative to ``base``)."""
     from endoik import constraints as cn
-    from endoik.geometry import collision_kind  # noqa: F401  (registers the collision kind)
+    from endoik.constraints.registry import parser_for
 
     if value is None:
         return []
+    heads = [str(k) for k in value] if isinstance(value, Mapping) else \
+        [t.split()[0] for t in value if isinstance(t, str) and t.split()] \
+        if isinstance(value, (list, tuple)) else []
+    if any(parser_for(h) is None for h in heads):  # the collision kind, or an unknown one
+        from endoik.geometry import collision_kind  # noqa: F401  (registers it)
     if isinstance(value, Mapping):
         found = cn.constraints_from_dict(_scene_files(value, base), source="constraints")
     elif isinstance(value, (list, tuple)):
