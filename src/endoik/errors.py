@@ -17,6 +17,7 @@ __all__ = [
     "ModelError",
     "NonFiniteError",
     "ShapeError",
+    "relabel",
 ]
 
 
@@ -168,6 +169,36 @@ class ExpressionError(ModelError):
         self.text = text
         self.part = part
         super().__init__(message)
+
+
+def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
+    """A copy of ``exc`` (same class) naming ``parameter`` instead of ``exc.parameter``.
+
+    Parameters
+    ----------
+    exc : InvalidInputError
+        The error.
+    parameter : str
+        The name the copy gives, such as ``"sweep.toml: [solver] h"``.
+
+    Returns
+    -------
+    InvalidInputError
+        The copy, with its message naming ``parameter``.
+
+    Examples
+    --------
+    >>> str(relabel(InvalidInputError("margin", -1, "a number at least 0"), "table.margin"))
+    'table.margin: expected a number at least 0, got -1'
+    """
+    new = type(exc).__new__(type(exc))
+    new.__dict__.update(exc.__dict__)
+    new.parameter = parameter
+    text = str(exc)
+    prefix = f"{exc.parameter}: "
+    new.args = (parameter + ": " + (text[len(prefix):] if text.startswith(prefix) else text),)
+    new.__cause__ = exc.__cause__
+    return new
 
 
 class KernelCacheWarning(UserWarning):

@@ -15,7 +15,7 @@ import os
 from typing import Any
 
 from endoik.constraints import Constraint, ConstraintParser, register
-from endoik.errors import InvalidInputError, InvalidTypeError, NonFiniteError, ShapeError
+from endoik.errors import InvalidInputError, relabel
 from endoik.geometry.collision import Collision
 from endoik.geometry.scene import Scene
 
@@ -23,28 +23,32 @@ __all__: list[str] = []
 
 
 class _Parser(ConstraintParser):
-    """``scene`` is required; a table or a list of bodies is read as a scene; errors of the
-    constraint's fields name them at their place in the file (``constraints.collision.margin``),
-    not as the class's keywords."""
+    """``scene`` is required (a file, a table or a list of bodies, read here as a scene); an
+    error of a field names it at its place in the file (``constraints.collision.margin``),
+    not as the class's keyword."""
 
     def table(self, entry: Any, where: str) -> Constraint:
         try:
             return super().table(entry, where)
         except InvalidInputError as exc:
-            name = exc.parameter
-            if name != "scene" and not name.startswith("Collision."):
+            if not exc.parameter.startswith("Collision."):
                 raise
-            cls = type(exc) if type(exc) in (InvalidInputError, InvalidTypeError, ShapeError,
-                                             NonFiniteError) else InvalidInputError
-            raise cls(f"{where}.{name.removeprefix('Collision.')}", exc.value,
-                      exc.expected) from exc
+            raise relabel(exc, f"{where}.{exc.parameter.removeprefix('Collision.')}") \
+                from None
 
     def check(self, fields: dict[str, Any], entry: Any, where: str) -> None:
         scene = fields.get("scene")
         if scene is None:
             raise InvalidInputError(where, entry, "a table with scene (a scene file, or its "
                                     "bodies)")
-        if not isinstance(scene, (str, os.PathLike)):
+        if isinstance(scene, (str, os.PathLike)):
+            try:
+                fields["scene"] = Scene.load(scene)
+            except InvalidInputError as exc:
+                if exc.parameter != "scene":  # an error inside the file names the file
+                    raise
+                raise relabel(exc, f"{where}.scene") from None
+        else:
             fields["scene"] = Scene.from_dict(scene, source=f"{where}.scene")
 
 

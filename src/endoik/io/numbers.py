@@ -9,35 +9,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from endoik.errors import InvalidInputError, InvalidTypeError
+from endoik.errors import InvalidInputError, InvalidTypeError, relabel
 from endoik.expressions import parse_number
 
 __all__ = ["POSE_FORMS", "numbers", "parse_number", "parse_target", "relabel"]
-
-
-def relabel(exc: InvalidInputError, parameter: str) -> InvalidInputError:
-    """A copy of ``exc`` (same class) naming ``parameter`` instead of ``exc.parameter``.
-
-    Parameters
-    ----------
-    exc : InvalidInputError
-        The error.
-    parameter : str
-        The name the copy gives, such as ``"sweep.toml: [solver] h"``.
-
-    Returns
-    -------
-    InvalidInputError
-        The copy, with its message naming ``parameter``.
-    """
-    new = type(exc).__new__(type(exc))
-    new.__dict__.update(exc.__dict__)
-    new.parameter = parameter
-    text = str(exc)
-    prefix = f"{exc.parameter}: "
-    new.args = (parameter + ": " + (text[len(prefix):] if text.startswith(prefix) else text),)
-    new.__cause__ = exc.__cause__
-    return new
 
 
 def numbers(name: str, value: Any) -> list[float]:
