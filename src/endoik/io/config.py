@@ -205,11 +205,10 @@ def _constraints(value: Any, model: Any, base: Path | None = None) -> list[Any]:
 
 def _scene_files(table: Mapping[str, Any], base: Path | None) -> Mapping[str, Any]:
     """``table`` with each collision's scene file name taken relative to ``base``."""
-    key = next((k for k in table if str(k) in ("collision", "collisions")), None)
-    if base is None or key is None:
+    from endoik.constraints.registry import parser_for
+
+    if base is None:
         return table
-    entries = table[key]
-    many = isinstance(entries, (list, tuple))
 
     def moved(entry: Any) -> Any:
         scene = entry.get("scene") if isinstance(entry, Mapping) else None
@@ -217,7 +216,13 @@ def _scene_files(table: Mapping[str, Any], base: Path | None) -> Mapping[str, An
             return entry
         return {**entry, "scene": str(base / scene)}
 
-    return {**table, key: [moved(e) for e in entries] if many else moved(entries)}
+    out = dict(table)
+    for key, entries in table.items():
+        parser = parser_for(str(key))
+        if parser is not None and parser.key == "collision":
+            out[key] = [moved(e) for e in entries] if isinstance(entries, (list, tuple)) \
+                else moved(entries)
+    return out
 
 
 def _constraint_text(text: str, model: Any) -> Any:
