@@ -122,11 +122,10 @@ def write_bag(result: Any, path: str | Path, rate: float | None = None, *,
     result = as_result(result)
     path, names, t0 = _bag_options(path, start, frame_id, odom_frame, topics)
     plan = ros_plan(result, rate)
-    bag = _BagMessages(_typestore(), t0, frame_id, odom_frame)
     # what the table's header and the message file say of the motion (its status above all)
-    bag.about = {f"endoik.{k}": a if isinstance(a, str) else json.dumps(a) for k, a in
-                 motion_meta(result, plan.mo, rate).items()}
-    bag.replace(path, plan, names)
+    about = {f"endoik.{k}": a if isinstance(a, str) else json.dumps(a) for k, a in
+             motion_meta(result, plan.mo, rate).items()}
+    _BagMessages(_typestore(), t0, frame_id, odom_frame, about).replace(path, plan, names)
     return path
 
 
@@ -163,9 +162,11 @@ _KINDS = {"cmd_vel": "geometry_msgs/msg/Twist", "odom": "nav_msgs/msg/Odometry",
 
 class _BagMessages:
     """The messages of one bag, made from the types of ``typestore``: stamps at ``t0`` plus a
-    sample's time (nanoseconds), headers in the platform's frame or the odometry frame."""
+    sample's time (nanoseconds), headers in the platform's frame or the odometry frame; the
+    texts ``about`` the motion go to its metadata's ``custom_data``."""
 
-    def __init__(self, typestore: Any, t0: int, frame_id: str, odom_frame: str) -> None:
+    def __init__(self, typestore: Any, t0: int, frame_id: str, odom_frame: str,
+                 about: dict[str, str]) -> None:
         self.ts = typestore
         self.T = typestore.types
         self.t0 = t0
@@ -173,7 +174,7 @@ class _BagMessages:
         self.odom_frame = odom_frame
         self.writer: Any = None
         self.conns: dict[str, Any] = {}
-        self.about: dict[str, str] = {}
+        self.about = about
 
     def stamp(self, n: int) -> Any:
         return self.T["builtin_interfaces/msg/Time"](sec=n // 1_000_000_000,
