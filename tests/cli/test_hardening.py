@@ -385,7 +385,7 @@ def test_a_refused_scheduler_leaves_no_client_or_event_loop_behind(
 
     from distributed import Client
 
-    monkeypatch.setattr(sweep_mod, "SCHEDULER_TIMEOUT", "1s")
+    monkeypatch.setattr(sweep_mod, "SCHEDULER_TIMEOUT", "0.3s")
     loops = {t.ident for t in threading.enumerate() if t.name == "IO loop"}
     for address in (not_dask, "tcp://127.0.0.1:9"):
         with pytest.raises(InvalidInputError, match="reachable Dask scheduler"):
