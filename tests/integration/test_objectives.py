@@ -147,7 +147,8 @@ def test_an_objective_that_cycles_at_the_target_is_stalled_not_run_to_the_limit(
     hundred iterations, then the hand's collision rows change from step to step and the
     minimum-norm step stays near 2e-4 (MinNorm.tol 1e-6): it ends ``stalled`` with the
     target reached, saying its least norm is not shown, within a few hundred iterations
-    (it ran the 10,000 of the iteration limit, 4 minutes). The same reach without the shelf
+    (it ran the 10,000 of the iteration limit, 4 minutes), and SciPy's integration of the
+    motion reaches the target. The same reach without the shelf
     converges: the rule does not stop an objective's iteration that converges."""
     from endoik.geometry import Collision, Scene, pose_matrix
 
@@ -161,6 +162,12 @@ def test_an_objective_that_cycles_at_the_target_is_stalled_not_run_to_the_limit(
     assert res.iterations < 1000 and res.final_error <= 1e-6
     assert "objective's optimality test is not met" in res.message
     assert "its least norm is not shown" in res.message
+    # what it says, independently: SciPy's DOP853 on the SymPy model reaches the target
+    from motion import motion
+
+    ref = motion(res.problem, res.c)
+    assert ref.exists, ref.reason
+    np.testing.assert_allclose(res.problem.task.pose_of(ref.y), target, atol=1e-6)
     free = ek.solve(ek.Problem(model), target, objective=MinNorm())
     assert free.status == ek.Status.CONVERGED, free.message
     assert free.objective_value < res.objective_value  # the shelf's rows do bind
