@@ -150,6 +150,33 @@ def test_models_lists_the_catalogue() -> None:
         assert row.split()[1:5] == [str(model.n), str(model.m), str(model.p), str(model.r)]
 
 
+def test_models_shows_a_robots_chain_not_its_expanded_k() -> None:
+    """``endoik models tiago`` lists the chain its pose is evaluated from, each joint with the
+    type and limits that yourdfpy reads from the URDF, and not the expanded symbolic k
+    (thousands of characters); ``--json`` has both."""
+    yourdfpy = pytest.importorskip("yourdfpy")
+    from endoik.models.robots import example_robot_data
+
+    res = invoke("models", "tiago")
+    assert res.exit_code == 0, res.output
+    k_line = next(line for line in res.stdout.splitlines() if line.startswith("k "))
+    assert "arm_tool_link" in k_line and "sin(" not in k_line
+    urdf = yourdfpy.URDF.load(example_robot_data("tiago_description/robots/tiago.urdf"),
+                              build_scene_graph=False, load_meshes=False)
+    listed = {line.split()[0]: line.split()[1:] for line in res.stdout.splitlines()
+              if line.startswith(" " * 13)}
+    assert list(listed) == ["torso_lift_joint", *(f"arm_{i}_joint" for i in range(1, 8))]
+    for name, (kind, low, up, _, velocity) in listed.items():
+        joint = urdf.joint_map[name]
+        assert kind == joint.type
+        assert float(low.strip("[,")) == pytest.approx(joint.limit.lower, rel=1e-5)
+        assert float(up.strip("]")) == pytest.approx(joint.limit.upper, rel=1e-5)
+        assert float(velocity) == joint.limit.velocity
+    info = json.loads(invoke("models", "tiago", "--json").stdout)
+    assert [j["name"] for j in info["chain"]["joints"]] == list(listed)
+    assert len(info["k"]) == 12 and "arm_1_joint" in info["k"][0]
+
+
 def test_models_toml_round_trip(tmp_path: Path) -> None:
     from endoik.io.config import load_model
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 import click
@@ -76,7 +77,20 @@ def models_cmd(ctx: click.Context, name: str | None, as_json: bool, as_toml: boo
             click.echo(f"{'params':12s} {info['params'] or '-'}")
             if info["G"]:
                 click.echo(f"{'G':12s} {info['G']}")
-            click.echo(f"{'k':12s} {info['k']}")
+            chain = _chain_info(model)
+            if chain is None:
+                click.echo(f"{'k':12s} {info['k']}")
+                return
+            click.echo(f"{'k':12s} the {chain['task']} of {chain['tip']} ({model.r} outputs), "
+                       "evaluated from the chain's numbers below (--json also has the "
+                       "symbolic k)")
+            click.echo(f"{'chain':12s} {chain['base']} -> {chain['tip']}, from "
+                       f"{chain['source']}:")
+            width = max(len(j["name"]) for j in chain["joints"])
+            for j in chain["joints"]:
+                click.echo(f"{'':12s} {j['name']:{width}s}  {j['kind']:10s} "
+                           f"{_limits(j['limits']) if j['limits'] else 'continuous':22s} "
+                           f"velocity {_number(j['velocity'])}")
             return
         rows = []
         for key, entry in CATALOGUE.items():
@@ -108,9 +122,6 @@ def _models_urdf(ctx: click.Context, name: str | None, as_toml: bool, as_json: b
             click.echo(json.dumps(info, indent=1))
             return
 
-        def limits(val: Any) -> str:
-            return "-" if val is None else f"[{val[0]:g}, {val[1]:g}]"
-
         click.echo(f"{'robot':12s} {info['robot']} ({info['file']})")
         click.echo(f"{'root link':12s} {info['root']}")
         click.echo("joints:")
@@ -118,9 +129,9 @@ def _models_urdf(ctx: click.Context, name: str | None, as_toml: bool, as_json: b
         click.echo(f"  {'name':{width}s}  {'type':10s} {'limits':22s} {'velocity':9s} "
                    "parent -> child")
         for j in info["joints"]:
-            vel = "-" if j["velocity"] is None else f"{j['velocity']:g}"
+            vel = _number(j["velocity"])
             mimic = f" (mimics {j['mimic']})" if j["mimic"] else ""
-            click.echo(f"  {j['name']:{width}s}  {j['type']:10s} {limits(j['limits']):22s} "
+            click.echo(f"  {j['name']:{width}s}  {j['type']:10s} {_limits(j['limits']):22s} "
                        f"{vel:9s} {j['parent']} -> {j['child']}{mimic}")
         start = base_link or info["root"]
         click.echo(f"tips (links --tip may be, from {start}; moving joints above each):")
@@ -128,7 +139,7 @@ def _models_urdf(ctx: click.Context, name: str | None, as_toml: bool, as_json: b
         if "chain" in info:
             ch = info["chain"]
             click.echo(f"chain {ch['base']} -> {ch['tip']}: "
-                       + ", ".join(f"{j['name']} ({j['kind']}, {limits(j['limits'])})"
+                       + ", ".join(f"{j['name']} ({j['kind']}, {_limits(j['limits'])})"
                                    for j in ch["joints"]))
             click.echo(f"{'solve':12s} endoik solve --urdf {urdf} --tip {ch['tip']}"
                        + (f" --base-link {base_link}" if base_link else "")
@@ -147,4 +158,31 @@ def _model_info(model: Any, summary: str) -> dict[str, Any]:
         "params": {str(s): v for s, v in model.params.items()},
         "G": [[str(e) for e in model.G.row(i)] for i in range(model.n)],
         "k": [str(e) for e in model.k],
+        **({} if (chain := _chain_info(model)) is None else {"chain": chain}),
     }
+
+
+def _chain_info(model: Any) -> dict[str, Any] | None:
+    """The serial chain a model's output is evaluated from (arms as data), or None for a
+    model whose ``k`` is its SymPy expression."""
+    from endoik.models.kinematics import ChainKinematics
+
+    kin = getattr(model, "kinematics", None)
+    if not isinstance(kin, ChainKinematics):
+        return None
+    chain = kin.chain
+    return {
+        "base": chain.base, "tip": chain.tip, "source": Path(chain.source).name,
+        "task": kin.task.name, "mount": [[float(v) for v in row] for row in kin.mount],
+        "joints": [{"name": j.name, "kind": j.kind, "axis": list(j.axis),
+                    "limits": None if j.limits is None else list(j.limits),
+                    "velocity": j.velocity} for j in chain.joints],
+    }
+
+
+def _limits(val: Any) -> str:
+    return "-" if val is None else f"[{val[0]:g}, {val[1]:g}]"
+
+
+def _number(val: float | None) -> str:
+    return "-" if val is None else f"{val:g}"
