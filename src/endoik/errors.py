@@ -114,6 +114,9 @@ class ChoiceError(InvalidInputError):
         The value given.
     choices : iterable of str
         The valid choices.
+    expected : str, optional
+        What the message says was expected, where the bare list of ``choices`` would not
+        tell the user what to give (the default: ``one of`` the choices).
 
     Examples
     --------
@@ -122,9 +125,11 @@ class ChoiceError(InvalidInputError):
     "metric: expected one of 'coefficients', 'L2', got 'L3'"
     """
 
-    def __init__(self, parameter: str, value: Any, choices: Iterable[str]) -> None:
+    def __init__(self, parameter: str, value: Any, choices: Iterable[str],
+                 expected: str | None = None) -> None:
         self.choices = tuple(choices)
-        super().__init__(parameter, value, "one of " + ", ".join(repr(c) for c in self.choices))
+        super().__init__(parameter, value, expected if expected is not None else
+                         "one of " + ", ".join(repr(c) for c in self.choices))
 
 
 class ImmutableError(InvalidInputError, AttributeError):

@@ -98,7 +98,9 @@ def test_learning_on_mujoco_reduces_the_measured_miss():
 
 def test_mujoco_plant_refuses_other_models():
     arm = ek.Problem(ek.models.planar_arm([1, 1]))
-    with pytest.raises(ek.ChoiceError, match="model"):
+    with pytest.raises(ek.ChoiceError, match=r"^model: expected a model the MuJoCo plant is "
+                       r"generated for: unicycle-2r, unicycle-3r or tiago \(its arm driven or "
+                       r"static\), got 'planar-arm-2r'$"):
         MujocoPlant(arm)
 
 

@@ -48,6 +48,14 @@ SUPPORTED = ("unicycle-2r", "unicycle-3r")
 URDF_SUPPORTED = ("tiago-driven", "tiago")
 
 
+def _unsupported(name: str) -> ChoiceError:
+    """The error for a model no plant is generated for, naming the catalogue's models that
+    have one (TIAGo by its catalogue name, whichever its arm's mode)."""
+    return ChoiceError("model", name, SUPPORTED + URDF_SUPPORTED,
+                       expected="a model the MuJoCo plant is generated for: "
+                       + ", ".join(SUPPORTED) + " or tiago (its arm driven or static)")
+
+
 def _mujoco() -> Any:
     try:
         import mujoco
@@ -373,7 +381,7 @@ class MujocoPlant:
             raise InvalidTypeError("problem", problem, "an endoik.Problem")
         name = problem.model.name
         if name not in SUPPORTED + URDF_SUPPORTED:
-            raise ChoiceError("model", name, SUPPORTED + URDF_SUPPORTED)
+            raise _unsupported(name)
         self.urdf = name in URDF_SUPPORTED
         if not self.urdf and problem.task is not None:
             raise InvalidInputError("problem", problem, "a problem with the model's own task "
