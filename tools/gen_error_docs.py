@@ -163,6 +163,14 @@ def counts() -> str:
         "changed sources; tampered, foreign and broken "
         "records; what is never recorded; a record that does not fit its model; pickling; no "
         "SymPy imported by `import endoik` or a warm solve) |",
+        f"| warm-start records (chain models, bases) | "
+        f"{per_file['test_recorded.py'] + per_file['test_recorded_mount.py']} | "
+        "`tests/unit/test_recorded.py` (a record serving another chain of the same sizes on "
+        "both catalogue platforms and on none, driven and static; pickling; a record that "
+        "does not match its model, one not well formed; refused input; three kinds of "
+        "basis), `tests/integration/test_recorded_mount.py` (a second process solves a "
+        "chain's model bit for bit without importing SymPy, then reads its expressions; "
+        "TIAGo with its joint limits, recalled and built afresh, bit for bit) |",
         f"| numerical fault scenarios | {per_file['test_faults.py']} | "
         "`tests/internals/test_faults.py` |",
         f"| edges of outputs, sweep folders, numbers and exit codes | "

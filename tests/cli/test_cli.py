@@ -114,6 +114,14 @@ def make_files(d: Path) -> Path:
     (d / "huge_sweep.toml").write_text(SWEEP.format(solver="", kind="random",
                                                     extra="seed = 1\nsamples = 1000000000000"))
     (d / "deep.toml").write_text("a = " + "[" * 1000 + "]" * 1000 + "\n")
+    base = 'model = "unicycle-2r"\ntarget = [1.2, 0.6]\n'
+    (d / "state_list.toml").write_text(
+        base + '[constraints.state_bounds]\nstate = ["theta"]\nupper = 1\n')
+    (d / "obstacle_3d.toml").write_text(
+        base + "[[constraints.obstacles]]\ncenter = [1, 2]\nradius = 0.2\n"
+        "[[constraints.obstacles]]\ncenter = [1, 2, 3]\nradius = 0.2\n")
+    (d / "bounds_crossed.toml").write_text(
+        base + "[constraints.control_bounds]\nlower = [0, 0]\nupper = [1, -1]\n")
     (d / "constrained_sweep.toml").write_text(SWEEP.format(
         solver="", kind="grid", extra="").replace(
         "steps = 40\n", "steps = 40\n[problem.constraints]\ncontrol_bounds = { lower = -1, "
@@ -432,6 +440,22 @@ INVALID = {
     "sweep out holds other files": (["sweep", "{d}/good_sweep.toml", "--out",
                                      "{d}/foreign_out"], "--out: expected a folder holding "
                                     "only this sweep's files (it holds 'README.txt'"),
+    "constraint field of a file": (["solve", "--problem", "{d}/state_list.toml"],
+                                   "constraints.state_bounds.state (in {d}/state_list.toml): "
+                                   "expected a posture index or a posture symbol's name, got "
+                                   "['theta']"),
+    "constraint length the model fixes": (
+        ["solve", "--problem", "{d}/obstacle_3d.toml"],
+        "constraints.obstacles[1].center (in {d}/obstacle_3d.toml): expected 2 coordinates, "
+        "those of the point 'platform', got 3"),
+    "constraint fields crossed": (["solve", "--problem", "{d}/bounds_crossed.toml"],
+                                  "constraints.control_bounds.lower (in "
+                                  "{d}/bounds_crossed.toml): expected lower <= upper"),
+    "constraint text's length": (["solve", "unicycle-2r", "--target", "1", "1", "--constraint",
+                                  "obstacle center=1,2 radius=0.1", "--constraint",
+                                  "obstacle center=1,2,3 radius=0.1"],
+                                 "center of --constraint 'obstacle center=1,2,3 radius=0.1': "
+                                 "expected 2 coordinates"),
     "radius samples too many": (["radius", "chained-form", "--estimate", "--samples",
                                  "1000000000"], "--samples: expected an integer in [1, 1000000]"),
 }

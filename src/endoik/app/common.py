@@ -111,7 +111,7 @@ def label(parameter: str, sources: dict[str, str]) -> str:
         return parameter
     key = parameter.split(".", 1)[0] if parameter.startswith(("params.", "target.")) \
         else parameter.split("[", 1)[0]
-    src = sources.get(key)
+    src = sources.get(key) or sources.get(key.split(".", 1)[0])
     if src and src != "option":
         return f"{parameter} ({src})"
     if key == "params" and parameter != "params":

@@ -13,7 +13,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from endoik.constraints.base import Constraint
-from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
+from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError, relabel
 
 __all__ = ["CONSTRAINT_KINDS", "ConstraintParser", "constraint_from_text",
            "constraints_from_dict", "parser_for", "parsers", "register", "unregister"]
@@ -101,8 +101,20 @@ class ConstraintParser:
         self.check(norm, entry, where)
         try:
             return self.build(**norm)
+        except InvalidInputError as exc:
+            raise self._at(exc, where) from None
         except TypeError as exc:  # a wrong type that the dataclass itself refused
             raise InvalidTypeError(where, entry, str(exc)) from exc
+
+    def _at(self, exc: InvalidInputError, where: str) -> InvalidInputError:
+        """``exc`` naming the field at its place in the file (``constraints.obstacles[0].center``)
+        where it names the field as the class's keyword (``Obstacle.center``) or bare."""
+        name = exc.parameter
+        _, dot, field = name.partition(".")
+        for candidate in ((field,) if dot else ()) + (name,):
+            if candidate.split("[")[0] in self.fields:
+                return relabel(exc, f"{where}.{candidate}")
+        return exc
 
     def check(self, fields: dict[str, Any], entry: Any, where: str) -> None:
         """Refuse a table that lacks a key the kind requires (none by default).

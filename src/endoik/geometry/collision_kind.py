@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from endoik.constraints import Constraint, ConstraintParser, register
+from endoik.constraints import ConstraintParser, register
 from endoik.errors import InvalidInputError, relabel
 from endoik.geometry.collision import Collision
 from endoik.geometry.scene import Scene
@@ -23,18 +23,7 @@ __all__: list[str] = []
 
 
 class _Parser(ConstraintParser):
-    """``scene`` is required (a file, a table or a list of bodies, read here as a scene); an
-    error of a field names it at its place in the file (``constraints.collision.margin``),
-    not as the class's keyword."""
-
-    def table(self, entry: Any, where: str) -> Constraint:
-        try:
-            return super().table(entry, where)
-        except InvalidInputError as exc:
-            if not exc.parameter.startswith("Collision."):
-                raise
-            raise relabel(exc, f"{where}.{exc.parameter.removeprefix('Collision.')}") \
-                from None
+    """``scene`` is required (a file, a table or a list of bodies, read here as a scene)."""
 
     def check(self, fields: dict[str, Any], entry: Any, where: str) -> None:
         scene = fields.get("scene")

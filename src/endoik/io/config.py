@@ -141,13 +141,13 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
                             base)
     given = {k: options[k] for k in ("basis", "basis_size", "T", "q0", "steps", "metric")
              if options.get(k) is not None}
-    cons = _constraints(options.get("constraints"), model, base)
+    cons, places = _constraints(options.get("constraints"), model, base)
     if model.n == 0:
         for key, val in given.items():
             raise InvalidInputError(key, val, f"nothing: {model.name} is a stationary arm "
                                     "(n = 0) without a platform, so it has no basis, horizon, "
                                     "start posture, RK4 steps or metric to choose")
-        return Problem(model, constraints=cons)
+        return _bound(lambda cs: Problem(model, constraints=cs), cons, places)
     auto = given.get("T") == "auto"
     T = None if "T" not in given or auto else parse_number("T", given["T"])
     steps = v.integer("steps", given.get("steps", 200), low=1, high=v.MAX_STEPS)
@@ -162,8 +162,9 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
         b = basis_size(given.get("basis_size", DEFAULT_REST_ORDER), rest)
         v.check_problem_memory(steps=steps, b=b, model=model, names="steps and basis_size")
         basis = make_basis(rest, b, DEFAULT_HORIZON if T is None else T)
-        return Problem(model, basis, q0=q0, steps=steps, metric=metric, constraints=cons,
-                       T="auto" if T is None else None)
+        return _bound(lambda cs: Problem(model, basis, q0=q0, steps=steps, metric=metric,
+                                         constraints=cs, T="auto" if T is None else None),
+                      cons, places)
     if auto:
         raise InvalidInputError("T", "auto", f"a number: {model.name!r} is not a robot with "
                                 "speed limits to time its motion to, or its basis is not a "
@@ -171,17 +172,20 @@ def build_problem(options: Mapping[str, Any], *, base: Path | None = None) -> An
     kind, b, T = choose_basis(model, entry, given.get("basis"), given.get("basis_size"), T)
     v.check_problem_memory(steps=steps, b=b, model=model, names="steps and basis_size")
     basis = make_basis(kind, b, T)
-    return Problem(model, basis, q0=q0, steps=steps, metric=metric, constraints=cons)
+    return _bound(lambda cs: Problem(model, basis, q0=q0, steps=steps, metric=metric,
+                                     constraints=cs), cons, places)
 
 
-def _constraints(value: Any, model: Any, base: Path | None = None) -> list[Any]:
+def _constraints(value: Any, model: Any, base: Path | None = None
+                 ) -> tuple[list[Any], list[str | None]]:
     """Constraints from a problem file's ``[constraints]`` table or the command line's texts
-    (a collision's scene file relative to ``base``)."""
+    (a collision's scene file relative to ``base``), and the place each was given at (its
+    table, ``constraints.obstacles[1]``, or its text), for the messages of :func:`_bound`."""
     from endoik import constraints as cn
     from endoik.constraints.registry import parser_for
 
     if value is None:
-        return []
+        return [], []
     heads = [str(k) for k in value] if isinstance(value, Mapping) else \
         [t.split()[0] for t in value if isinstance(t, str) and t.split()] \
         if isinstance(value, (list, tuple)) else []
@@ -200,7 +204,69 @@ def _constraints(value: Any, model: Any, base: Path | None = None) -> list[Any]:
             raise InvalidInputError("constraints", text if isinstance(text, str) else
                                     con.describe(), "a constraint with a finite bound (lower= "
                                     "or upper=); as given it constrains nothing")
-    return cn.resolve(found, model)
+    places: list[str | None] = list(_places(value)) if isinstance(value, Mapping) else \
+        [f"--constraint {t!r}" if isinstance(t, str) else None for t in value]
+    if len(places) != len(found):  # a kind whose table gives several: no places
+        places = [None] * len(found)
+    cons: list[Any] = []
+    where: list[str | None] = []
+    for con, place in zip(found, places, strict=True):
+        resolved = cn.resolve([con], model)
+        cons += resolved
+        where += [place] * len(resolved)
+    return cons, where
+
+
+def _places(table: Mapping[str, Any]) -> list[str]:
+    """The place of each constraint of a ``[constraints]`` table, in the order
+    :func:`~endoik.constraints.constraints_from_dict` builds them."""
+    out: list[str] = []
+    for key, val in table.items():
+        if isinstance(val, (list, tuple)) and len(val) != 1:
+            out += [f"constraints.{key}[{i}]" for i in range(len(val))]
+        else:
+            out.append(f"constraints.{key}")
+    return out
+
+
+def _bound(make: Any, cons: list[Any], places: list[str | None]) -> Any:
+    """``make(cons)``, the problem; an error of a constraint's field that only binding finds
+    (a length that is the model's) names the field at the constraint's place
+    (``constraints.obstacles[1].center``), not as the class's keyword (``Obstacle.center``)."""
+    try:
+        return make(cons)
+    except InvalidInputError as exc:
+        placed = _placed(exc, make, cons, places)
+        if placed is exc:
+            raise
+        raise placed from None
+
+
+def _placed(exc: InvalidInputError, make: Any, cons: list[Any],
+            places: list[str | None]) -> InvalidInputError:
+    from endoik.constraints import bind
+
+    cls, dot, field = exc.parameter.partition(".")
+    if not dot:
+        return exc
+    suspects = [i for i, con in enumerate(cons)
+                if type(con).__name__ == cls and places[i] is not None]
+    if len(suspects) > 1:  # which of them: each bound alone to the problem without them
+        bare = make([con for i, con in enumerate(cons) if i not in suspects])
+
+        def fails(con: Any) -> bool:
+            try:
+                bind(bare, [con])
+            except InvalidInputError as err:
+                return str(err) == str(exc)
+            return False
+
+        suspects = [i for i in suspects if fails(cons[i])]
+    if len(suspects) != 1:
+        return exc
+    place = str(places[suspects[0]])
+    return relabel(exc, f"{field} of {place}" if place.startswith("--") else
+                   f"{place}.{field}")
 
 
 def _scene_files(table: Mapping[str, Any], base: Path | None) -> Mapping[str, Any]:
