@@ -17,6 +17,7 @@ from cli_runner import invoke
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
+import endoik as ek
 from endoik.models import from_dh
 from endoik.models.robots import example_robot_data
 from endoik.models.robotspec import load_dh, robot_from_spec
@@ -125,6 +126,26 @@ def test_dh_table_file_is_the_table_of_from_dh(tmp_path: Path) -> None:
     assert res.exit_code == 2 and "joint[0].a" in res.output
     res = invoke("solve", "--dh", str(tmp_path / "arm.toml"), "--tip", "x", "--target", "1")
     assert res.exit_code == 2 and "only with --urdf" in res.output
+
+
+@pytest.mark.unit
+def test_a_dh_table_file_declares_joint_speeds(tmp_path: Path) -> None:
+    """A row's ``velocity`` is the joint's top speed, as ``from_dh``'s rows take it (the
+    robot's control bounds and timing); a bad one, or a key no row has, names its row."""
+    (tmp_path / "arm.toml").write_text(DH_TOML.replace('a = 0.5\n', 'a = 0.5\nvelocity = 1.5\n'))
+    table = load_dh(tmp_path / "arm.toml")
+    assert table["rows"][1]["velocity"] == 1.5 and "velocity" not in table["rows"][0]
+    model = robot_from_spec({"dh": "arm.toml", "platform": "unicycle"}, base=tmp_path)
+    assert model.robot.velocity["elbow_rate"] == 1.5 and "shoulder_rate" not in \
+        model.robot.velocity
+    for text, message in (("velocity = -1", r"arm.toml: joint\[0\]\.velocity: expected a "
+                                            r"positive joint speed"),
+                          ("speed = 1", r"arm.toml: joint\[0\]: expected keys among name, "
+                                        r"kind, a, alpha, d, theta, limits, velocity, got "
+                                        r"\"key 'speed'\"")):
+        (tmp_path / "arm.toml").write_text(f"[[joint]]\na = 0.5\n{text}\n")
+        with pytest.raises(ek.InvalidInputError, match=message):
+            load_dh(tmp_path / "arm.toml")
 
 
 def _joint_limits(problem: object) -> list[object]:

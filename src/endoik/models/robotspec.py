@@ -27,6 +27,8 @@ The DH table's TOML format::
     d = 0.333                    # metres
     theta = 0.0                  # radians (the offset of a revolute joint)
     limits = [-2.9, 2.9]         # optional, radians (metres for a prismatic joint)
+    velocity = 2.0               # optional, the largest joint speed (rad/s, m/s): with it the
+                                 # motion is timed to it and the controls bounded by it
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ ROBOT_KEYS = ("urdf", "dh", "tip", "base_link", "platform", "task", "arm", "moun
 PLATFORMS = ("unicycle", "kinematic-car", "car", "none")
 #: Keys of a DH table file and of each of its ``[[joint]]`` rows.
 DH_KEYS = ("name", "convention", "tool", "joint")
-_ROW_KEYS = ("name", "kind", "a", "alpha", "d", "theta", "limits")
+_ROW_KEYS = ("name", "kind", "a", "alpha", "d", "theta", "limits", "velocity")
 
 
 def is_robot_spec(spec: Any) -> bool:
@@ -227,8 +229,7 @@ def load_dh(path: str | os.PathLike[str]) -> dict[str, Any]:
             raise InvalidTypeError(at, row, "a [[joint]] table")
         bad = sorted(set(row) - set(_ROW_KEYS))
         if bad:
-            raise InvalidInputError(f"{at}.{bad[0]}", row[bad[0]], "keys among "
-                                    + ", ".join(_ROW_KEYS))
+            raise InvalidInputError(at, f"key {bad[0]!r}", "keys among " + ", ".join(_ROW_KEYS))
         out: dict[str, Any] = {k: row[k] for k in ("name", "kind") if k in row}
         for k in ("a", "alpha", "d", "theta"):
             if k in row:
@@ -238,6 +239,12 @@ def load_dh(path: str | os.PathLike[str]) -> dict[str, Any]:
             if not isinstance(lim, list) or len(lim) != 2:
                 raise InvalidInputError(f"{at}.limits", lim, "[lower, upper]")
             out["limits"] = [_number(f"{at}.limits", b) for b in lim]
+        if "velocity" in row:
+            out["velocity"] = _number(f"{at}.velocity", row["velocity"])
+            if out["velocity"] <= 0:
+                raise InvalidInputError(f"{at}.velocity", row["velocity"],
+                                        "a positive joint speed (rad/s, or m/s for a "
+                                        "prismatic joint)")
         rows.append(out)
     tool = data.get("tool")
     if tool is not None:
