@@ -346,7 +346,9 @@ def test_cli_start_tell_status(tmp_path, capsys):
     assert "converged" in text and "measured ||e||" in text
     before = out.read_text()
     assert run("learn", "tell", str(out), "--measured", "1.2") == 2
-    assert "measured: expected length 2" in capsys.readouterr().err
+    assert "Error: --measured: expected length 2" in capsys.readouterr().err
+    assert run("learn", "tell", str(out), "--measured", *map(str, y1), "--start", "0") == 2
+    assert "Error: --start: expected length 3" in capsys.readouterr().err
     assert out.read_text() == before
 
 

@@ -37,7 +37,7 @@ OPTION = {
     "export_rate": "--export-rate", "model.urdf": "--urdf", "model.dh": "--dh",
     "model.tip": "--tip", "model.base_link": "--base-link", "model.platform": "--platform",
     "model.task": "--task", "margin": "--margin", "Collision.margin": "--margin",
-    "seed": "--seed", "samples": "--samples",
+    "seed": "--seed", "samples": "--samples", "measured": "--measured", "start": "--start",
 }
 
 _DEBUG_HELP = "Also show the traceback of any error (the exit status stays the same)."

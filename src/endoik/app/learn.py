@@ -34,8 +34,9 @@ The measurement: the end effector at T in the frame of the target (the world
 frame the platform's start posture q0 is given in), from an external sensor
 (motion capture, a laser tracker, a calibrated camera); never from wheel
 odometry, which integrates the very commands whose error is to be learned.
---start gives the platform's measured start posture (n numbers), so the error
-is taken relative to where the robot really started.
+--start gives the measured start posture q (n numbers: the platform's, then a
+driven arm's joints), so the error is taken relative to where the robot really
+started.
 \b
 Examples:
   endoik learn start unicycle-2r --target 1.5 1 -T 8 --out trials.json
@@ -206,7 +207,8 @@ def start_cmd(ctx: click.Context, model: str, out: str, quiet: bool, **options: 
 @click.argument("history", metavar="TRIALS.json", type=click.Path(dir_okay=False, exists=True))
 @click.option("--measured", type=NUMBERS, required=True,
               help="The end effector measured at T (the target's format).")
-@click.option("--start", type=NUMBERS, help="The platform's measured start posture (n).")
+@click.option("--start", type=NUMBERS, help="The measured start posture q (n numbers: the "
+              "platform's, then a driven arm's joints).")
 @click.option("--quiet", "-q", is_flag=True, help="Print nothing.")
 @_debug_option
 @click.pass_context
