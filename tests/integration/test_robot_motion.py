@@ -217,6 +217,50 @@ def test_retime_refuses_what_it_cannot_time(mm: ek.Problem) -> None:
         ek.retime("result", velocity=1.0)
 
 
+@pytest.mark.slow
+def test_a_motion_the_rescaling_cannot_keep_is_solved_again_within_the_speed_limits(
+        tiago_model: ek.Model, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A converged auto-timed solve whose rescaled motion misses ``tol`` (a rounding edge,
+    forced here by a re-check that reports the error above ``tol`` once) is not returned on
+    its planned horizon, whose speeds break the limits: it is solved again on the timed
+    horizon with the speed limits as control bounds. That motion, integrated by SciPy from
+    the SymPy model, reaches the target and keeps every wheel and joint within its limit."""
+    from motion import motion
+
+    from endoik.solver import solver
+
+    pr = ek.Problem(tiago_model)
+    rng = np.random.default_rng(4)
+    target = pr.pose(pr.default_start() + 0.3 * rng.standard_normal(pr.s))
+    plain = ek.solve(pr, target)
+    scale = plain.details["timing"]["scale"]
+    assert plain.converged and scale > 1.0  # the planned horizon is too short for the limits
+    vmax = tiago_model.robot.bounds(tiago_model.u)
+    planned = plain.c.copy()
+    planned[:pr.m * pr.b] *= scale
+    ts = np.linspace(0.0, pr.T, 2001)
+    assert np.any(np.abs(pr.controls(planned, ts)).max(axis=0) > vmax)
+    recheck, calls = solver.recheck, []
+
+    def off_once(problem: ek.Problem, c: np.ndarray, yd: np.ndarray) -> tuple:
+        err, delta, e = recheck(problem, c, yd)
+        calls.append(problem.T)
+        return (err + 1.0, delta, e) if len(calls) == 1 else (err, delta, e)
+
+    monkeypatch.setattr(solver, "recheck", off_once)
+    res = ek.solve(pr, target)
+    monkeypatch.undo()
+    info = res.details["timing"]
+    assert "solved again" in info["note"] and calls[0] == pytest.approx(info["T"])
+    assert res.converged and abs(res.problem.T - plain.problem.T) <= 1e-12 * plain.problem.T
+    assert any(isinstance(cn, ek.ControlBounds) for cn in res.problem.constraints)
+    fine = res.problem
+    speeds = np.abs(fine.controls(res.c, np.linspace(0.0, fine.T, 2001))).max(axis=0)
+    assert np.all(speeds <= vmax * (1 + 1e-9))
+    ref = motion(fine, res.c)
+    assert ref.exists and np.linalg.norm(ref.y - fine.target(target)) <= 1e-5
+
+
 # --- done when: TIAGo with the defaults -------------------------------------------------
 @pytest.mark.slow
 def test_tiago_default_motions_are_executable(tiago_model: ek.Model) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from typing import Any, TypeVar, cast
 
 import numpy as np
@@ -26,16 +27,24 @@ _F64 = np.dtype(np.float64)
 MEMO_SIZE = 256
 
 
-def timed(result: SolveResult) -> SolveResult:
+def timed(result: SolveResult, options: Any = None) -> SolveResult:
     """The result of a problem with ``timing == "auto"`` timed to its speed limits, whatever
     its status: the motion of a result that is not converged is exported, viewed and played
     too, and within the robot's speeds only on its timed horizon (the path, the end point and
     the status are the planned motion's).
 
+    A converged motion that the rescaling cannot keep within ``tol`` (its error on the timed
+    horizon above ``tol`` by rounding) is not returned untimed, with speeds its horizon does
+    not keep within the limits: it is solved again from the rescaled ``c`` on the timed
+    horizon with the speed limits as control bounds, and that solve's status stands.
+
     Parameters
     ----------
     result : SolveResult
         A solve's result.
+    options : Options, optional
+        The solve's options, for that second solve (without them the result is returned as
+        :func:`endoik.retime` left it).
 
     Returns
     -------
@@ -47,7 +56,31 @@ def timed(result: SolveResult) -> SolveResult:
         return result
     from endoik.solver.timing import retime
 
-    return retime(result)
+    out = retime(result)
+    info = out.details["timing"]
+    if not (result.converged and options is not None and out.problem is result.problem
+            and info["T"] != result.problem.T):
+        return out
+    return _solved_on(result, info, options)
+
+
+def _solved_on(result: SolveResult, info: Mapping[str, Any], options: Any) -> SolveResult:
+    """The solve of :func:`timed`'s second attempt: on the horizon ``info["T"]``, from the
+    rescaled ``c``, the speed limits bounding the controls."""
+    from endoik.solver.solver import solve
+
+    pr = result.problem
+    assert pr.basis is not None  # a timed problem has a motion
+    fixed = Problem(pr.model, pr.basis.rescaled(info["T"]),
+                    q0=pr.q0 if pr.start is None else None, start=pr.start, steps=pr.steps,
+                    metric=pr.metric, R=pr.R, W=pr.W, constraints=pr.constraints,
+                    task=pr.task, limits=False, velocity=True)
+    c = result.c.copy()
+    c[:pr.m * pr.b] /= info["scale"]
+    again = solve(fixed, result.target, c, options=options)
+    note = (f"{info.get('note', 'not retimed')}; solved again on T = {info['T']:g} with the "
+            "speed limits as control bounds")
+    return replace(again, details={**again.details, "timing": {**info, "note": note}})
 
 
 def check_problem(problem: Any) -> Problem:

@@ -147,10 +147,10 @@ def _solve(problem: Problem, target: Any, c0: Any, opts: Options, prep: Prepared
     if problem.constraints or opts.objective is not None:
         from endoik.solver.constrained import constrained
 
-        return timed(constrained(problem, yd, c_start, opts, prep.st))
+        return timed(constrained(problem, yd, c_start, opts, prep.st), opts)
     out = _iterated(problem, engine, target, yd, c_start, prep)
     assert out is not None  # nothing rejects it
-    return timed(out)
+    return timed(out, opts)
 
 
 def solve_unless(problem: Problem, target: NDArray[np.float64], c0: NDArray[np.float64],
