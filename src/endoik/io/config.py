@@ -244,6 +244,8 @@ def _bound(make: Any, cons: list[Any], places: list[str | None]) -> Any:
 
 def _placed(exc: InvalidInputError, make: Any, cons: list[Any],
             places: list[str | None]) -> InvalidInputError:
+    """``exc`` relabelled at the place of the one constraint of the class it names whose
+    binding raises it, or ``exc`` itself where no single one does."""
     from endoik.constraints import bind
 
     cls, dot, field = exc.parameter.partition(".")
