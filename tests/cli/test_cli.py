@@ -499,6 +499,7 @@ def test_invalid_input_exit_2(case: str, invalid_runs: dict, files: Path) -> Non
     assert res.stdout == ""
 
 
+@pytest.mark.slow
 def test_no_code_runs_from_a_model_file(invalid_runs: dict, files: Path) -> None:
     assert invalid_runs["toml code"].returncode == 2
     assert "not allowed" in invalid_runs["toml code"].stderr

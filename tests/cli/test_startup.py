@@ -72,6 +72,7 @@ def test_collector_stays_off_when_it_was_off() -> None:
     assert got == [False, False]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("argv0", "preset", "expected"), [
     ("/usr/bin/endoik", None, "4"), ("/usr/bin/endoik", "9", "9"), ("script.py", None, None)])
 def test_the_command_lets_openblas_threads_sleep_unless_told_otherwise(
@@ -89,6 +90,7 @@ def test_the_command_lets_openblas_threads_sleep_unless_told_otherwise(
     assert json.loads(proc.stdout.strip().splitlines()[-1]) == expected
 
 
+@pytest.mark.slow
 def test_reading_constraints_loads_the_geometry_only_for_a_collision() -> None:
     """The constraint kinds of endoik.constraints are read without importing endoik.geometry
     (its shapes, scenes and coal's bindings), which registers the collision kind when a table

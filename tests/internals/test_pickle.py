@@ -109,6 +109,7 @@ def test_a_model_pickles_after_its_points_were_made_numeric() -> None:
     np.testing.assert_array_equal(copy.points_at(q, x), points)
 
 
+@pytest.mark.slow
 def test_problems_solve_in_worker_processes_as_here() -> None:
     """A fresh interpreter (spawn) unpickles the problem, loads its kernels from the cache and
     solves; the results come back pickled and equal the solves in this process."""

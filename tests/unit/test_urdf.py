@@ -254,6 +254,7 @@ def test_bad_arguments_are_refused(tmp_path: Path) -> None:
         from_urdf(path, tip="tool", task="wrench")
 
 
+@pytest.mark.slow
 def test_a_urdf_is_read_without_importing_trimesh_and_trimesh_works_when_used(tmp_path):
     """yourdfpy is imported with trimesh deferred: reading a chain imports neither trimesh's
     ``__init__`` nor SciPy's ``spatial``, the chain equals the one read with trimesh imported,
