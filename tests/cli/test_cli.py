@@ -454,8 +454,8 @@ INVALID = {
     "constraint text's length": (["solve", "unicycle-2r", "--target", "1", "1", "--constraint",
                                   "obstacle center=1,2 radius=0.1", "--constraint",
                                   "obstacle center=1,2,3 radius=0.1"],
-                                 "center of --constraint 'obstacle center=1,2,3 radius=0.1': "
-                                 "expected 2 coordinates"),
+                                 "center of the constraint 'obstacle center=1,2,3 "
+                                 "radius=0.1': expected 2 coordinates"),
     "radius samples too many": (["radius", "chained-form", "--estimate", "--samples",
                                  "1000000000"], "--samples: expected an integer in [1, 1000000]"),
 }

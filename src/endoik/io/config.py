@@ -180,7 +180,8 @@ def _constraints(value: Any, model: Any, base: Path | None = None
                  ) -> tuple[list[Any], list[str | None]]:
     """Constraints from a problem file's ``[constraints]`` table or the command line's texts
     (a collision's scene file relative to ``base``), and the place each was given at (its
-    table, ``constraints.obstacles[1]``, or its text), for the messages of :func:`_bound`."""
+    table, ``constraints.obstacles[1]``, or its text, from a file's list or the command
+    line), for the messages of :func:`_bound`."""
     from endoik import constraints as cn
     from endoik.constraints.registry import parser_for
 
@@ -205,7 +206,7 @@ def _constraints(value: Any, model: Any, base: Path | None = None
                                     con.describe(), "a constraint with a finite bound (lower= "
                                     "or upper=); as given it constrains nothing")
     places: list[str | None] = list(_places(value)) if isinstance(value, Mapping) else \
-        [f"--constraint {t!r}" if isinstance(t, str) else None for t in value]
+        [f"the constraint {t!r}" if isinstance(t, str) else None for t in value]
     if len(places) != len(found):  # a kind whose table gives several: no places
         places = [None] * len(found)
     cons: list[Any] = []
@@ -267,7 +268,7 @@ def _placed(exc: InvalidInputError, make: Any, cons: list[Any],
     if len(suspects) != 1:
         return exc
     place = str(places[suspects[0]])
-    return relabel(exc, f"{field} of {place}" if place.startswith("--") else
+    return relabel(exc, f"{field} of {place}" if place.startswith("the ") else
                    f"{place}.{field}")
 
 
