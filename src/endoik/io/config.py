@@ -254,17 +254,21 @@ def _placed(exc: InvalidInputError, make: Any, cons: list[Any],
         return exc
     suspects = [i for i, con in enumerate(cons)
                 if type(con).__name__ == cls and places[i] is not None]
-    if len(suspects) > 1:  # which of them: each bound alone to the problem without them
+    if not suspects:
+        return exc
+    try:  # which of them raises it: each bound alone to the problem without them
         bare = make([con for i, con in enumerate(cons) if i not in suspects])
+    except InvalidInputError:
+        return exc  # the problem fails without them too (a default constraint of a robot)
 
-        def fails(con: Any) -> bool:
-            try:
-                bind(bare, [con])
-            except InvalidInputError as err:
-                return str(err) == str(exc)
-            return False
+    def fails(con: Any) -> bool:
+        try:
+            bind(bare, [con])
+        except InvalidInputError as err:
+            return str(err) == str(exc)
+        return False
 
-        suspects = [i for i in suspects if fails(cons[i])]
+    suspects = [i for i in suspects if fails(cons[i])]
     if len(suspects) != 1:
         return exc
     place = str(places[suspects[0]])
