@@ -304,8 +304,9 @@ def sweeps() -> list[Case]:
         ("kind", SWEEP.replace('"grid"', '"Grid"')),
         ("chunk zero", SWEEP.replace("chunk = 1", "chunk = 0")),
         ("chunk huge", SWEEP.replace("chunk = 1", "chunk = 100000000000")),
-        ("constraints", SWEEP.replace("steps = 40", "steps = 40\n[problem.constraints]\n"
-                                      "control_bounds = { lower = -1, upper = 1 }")),
+        ("constraints crossed", SWEEP.replace("steps = 40", "steps = 40\n"
+                                              "[problem.constraints]\n"
+                                              "control_bounds = { lower = 1, upper = -1 }")),
         ("max-iter twice", SWEEP.replace("max_iter = 50", "max_iter = 50\nmax-iter = 60")),
         ("params twice", SWEEP.replace('"chained-form"', '"unicycle-2r"').replace(
             "steps = 40", "steps = 40\nparams = { l1 = 1.0 }").replace(

@@ -124,8 +124,8 @@ def make_files(d: Path) -> Path:
         base + "[constraints.control_bounds]\nlower = [0, 0]\nupper = [1, -1]\n")
     (d / "constrained_sweep.toml").write_text(SWEEP.format(
         solver="", kind="grid", extra="").replace(
-        "steps = 40\n", "steps = 40\n[problem.constraints]\ncontrol_bounds = { lower = -1, "
-        "upper = 1 }\n"))
+        "steps = 40\n", "steps = 40\n[problem.constraints]\ncontrol_bounds = { lower = 1, "
+        "upper = -1 }\n"))
     (d / "robot_sweep.toml").write_text(SWEEP.format(solver="", kind="grid", extra="").replace(
         '"chained-form"', '"ur5-car"').replace("[1, 1, 1], [-1, 1, -1]", "[1, 0, 0.5, 0, 0, 0]"))
     (d / "foreign_out").mkdir()
@@ -432,8 +432,9 @@ INVALID = {
                        "RuntimeError: no robot today"),
     "problem nested too deeply": (["solve", "--problem", "{d}/deep.toml"],
                                   "--problem: expected valid TOML that can be read"),
-    "sweep with constraints": (["sweep", "{d}/constrained_sweep.toml", "--out", "{d}/o2"],
-                               "[problem] constraints: expected no constraints in a sweep"),
+    "sweep constraint field": (["sweep", "{d}/constrained_sweep.toml", "--out", "{d}/o2"],
+                               "constrained_sweep.toml: [problem] "
+                               "constraints.control_bounds.lower: expected lower <= upper"),
     "sweep of a robot timed automatically": (
         ["sweep", "{d}/robot_sweep.toml", "--out", "{d}/o3"],
         "robot_sweep.toml: [problem] T: expected a horizon for a robot's sweep"),

@@ -432,12 +432,12 @@ def test_debug_keeps_exit_3_for_a_defect(files: Path, monkeypatch: pytest.Monkey
 
 
 # --- 9. sweep checks up front; worker and disk failures in one line -----------------------------
-def test_a_sweep_with_constraints_is_refused_before_a_cluster(files: Path) -> None:
+def test_a_sweep_with_a_bad_constraint_is_refused_before_a_cluster(files: Path) -> None:
     (files / "c.toml").write_text(SWEEP.replace(
-        "steps = 40\n", "steps = 40\n[problem.constraints]\ncontrol_bounds = { lower = -1, "
-        "upper = 1 }\n"))
+        "steps = 40\n", "steps = 40\n[problem.constraints]\ncontrol_bounds = { lower = 1, "
+        "upper = -1 }\n"))
     res = invoke("sweep", "c.toml", "--out", "o")
-    refused(res, "c.toml: [problem] constraints: expected no constraints in a sweep")
+    refused(res, "c.toml: [problem] constraints.control_bounds.lower: expected lower <= upper")
     assert "--problem option" not in res.stderr and not (files / "o").exists()
 
 

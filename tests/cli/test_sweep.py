@@ -170,6 +170,56 @@ def test_serial_rows_equal_single_solves(tmp_path: Path) -> None:
     assert (frame["status"] == "converged").all()
 
 
+def test_a_sweep_with_constraints_solves_each_row_as_solve_does(tmp_path: Path) -> None:
+    """A ``[problem.constraints]`` table is the problem's constraints: each row is what
+    endoik.solve gives for its inputs (status, iterations, ``c`` bit for bit), its motion
+    within the bound along the whole motion where the row converged; the bound is part of
+    the sweep's digest."""
+    text = GRID.replace("steps = 40\n", "steps = 40\n[problem.constraints]\n"
+                        "control_bounds = { lower = -0.6, upper = 0.6 }\n")
+    sw = load_sweep(_write(tmp_path, text))
+    pr = sw.problem()
+    assert pr.constraints == (ek.ControlBounds(-0.6, 0.6),)
+    frame = sw.solve_serial()
+    for i in range(sw.rows):
+        one = ek.solve(pr, sw.targets[i], sw.c0s[i], kappa=sw.kappas[i], h=sw.hs[i],
+                       tol=1e-6, max_iter=400, step="adaptive")
+        row = frame.iloc[i]
+        assert row["status"] == one.status and row["iterations"] == one.iterations
+        np.testing.assert_array_equal(row[[f"c_{j}" for j in range(4)]].to_numpy(float), one.c)
+    converged = frame[frame["status"] == "converged"]
+    assert len(converged) >= 6
+    ts = np.linspace(0.0, pr.T, 4001)
+    for _, row in converged.iterrows():
+        u = pr.controls(row[[f"c_{j}" for j in range(4)]].to_numpy(float), ts)
+        assert np.abs(u).max() <= 0.6 + 1e-9
+    free = load_sweep(_write(tmp_path, GRID, "free.toml")).solve_serial()
+    assert (free["status"] == "converged").all()
+    assert any(np.abs(pr.controls(r[[f"c_{j}" for j in range(4)]].to_numpy(float), ts)).max()
+               > 0.6 for _, r in free.iterrows())  # the bound binds on some rows
+    other = load_sweep(_write(tmp_path, text.replace("0.6", "0.7"), "other.toml"))
+    assert other.digest != sw.digest
+
+
+def test_an_edited_scene_file_is_a_new_sweep(tmp_path: Path) -> None:
+    """A collision's scene file is part of a sweep's digest, as its model file is: after the
+    box moves, results of the old scene are not mixed with the new, and the sweep's problem
+    (kept per process for its workers) is built again from the edited file."""
+    scene = tmp_path / "box.toml"
+    scene.write_text('[[scene.box]]\nname = "box"\nsize = [0.3, 0.6, 0.35]\n'
+                     "pose = { xyz = [2.05, 0.0, 0.175] }\n")
+    path = _write(tmp_path, ROBOT.format(solver="", sweep="").replace(
+        "T = 5\n", 'T = 5\n[problem.constraints.collision]\nscene = "box.toml"\n'))
+    before = load_sweep(path)
+    assert any(con.kind == "collision" for con in before.problem().constraints)
+    scene.write_text(scene.read_text().replace("2.05", "2.15"))
+    after = load_sweep(path)
+    assert after.digest != before.digest
+    # and the problem is built again from the edited file, not recalled from the old one
+    [con] = [c for c in after.problem().constraints if c.kind == "collision"]
+    assert con.describe()["scene"][0]["pose"]["xyz"][0] == 2.15
+
+
 @pytest.fixture(scope="module")
 def scheduler() -> Iterator[str]:
     """A Dask cluster in this process (threads, no worker processes to start)."""

@@ -64,6 +64,7 @@ __all__ = [
     "platform_basis",
     "relabel",
     "resolve_model",
+    "scene_sources",
 ]
 
 #: Keys of a problem file, with the kind of value each takes.
@@ -183,15 +184,10 @@ def _constraints(value: Any, model: Any, base: Path | None = None
     table, ``constraints.obstacles[1]``, or its text, from a file's list or the command
     line), for the messages of :func:`_bound`."""
     from endoik import constraints as cn
-    from endoik.constraints.registry import parser_for
 
     if value is None:
         return [], []
-    heads = [str(k) for k in value] if isinstance(value, Mapping) else \
-        [t.split()[0] for t in value if isinstance(t, str) and t.split()] \
-        if isinstance(value, (list, tuple)) else []
-    if any(parser_for(h) is None for h in heads):  # the collision kind, or an unknown one
-        from endoik.geometry import collision_kind  # noqa: F401  (registers it)
+    _register(value)
     if isinstance(value, Mapping):
         found = cn.constraints_from_dict(_scene_files(value, base), source="constraints")
     elif isinstance(value, (list, tuple)):
@@ -274,6 +270,63 @@ def _placed(exc: InvalidInputError, make: Any, cons: list[Any],
     place = str(places[suspects[0]])
     return relabel(exc, f"{field} of {place}" if place.startswith("the ") else
                    f"{place}.{field}")
+
+
+def _heads(value: Any) -> list[str]:
+    """The kinds a ``[constraints]`` table or a list of constraint texts names."""
+    if isinstance(value, Mapping):
+        return [str(k) for k in value]
+    if isinstance(value, (list, tuple)):
+        return [t.split()[0] for t in value if isinstance(t, str) and t.split()]
+    return []
+
+
+def _register(value: Any) -> None:
+    """Register the collision kind where ``value`` names a kind not registered (the collision
+    kind, or an unknown one, which the error then lists among the kinds): reading other
+    constraints does not import :mod:`endoik.geometry`."""
+    from endoik.constraints.registry import parser_for
+
+    if any(parser_for(h) is None for h in _heads(value)):
+        from endoik.geometry import collision_kind  # noqa: F401  (registers it)
+
+
+def scene_sources(constraints: Any, base: Path | None = None) -> list[Path]:
+    """The scene files a problem's collision constraints read, relative names taken relative
+    to ``base``: what a sweep's digest holds beside its model's files.
+
+    Parameters
+    ----------
+    constraints : Mapping, list of str or None
+        A problem file's ``[constraints]`` table or constraint texts (``scene=FILE``).
+    base : Path, optional
+        The folder of the problem or sweep file.
+
+    Returns
+    -------
+    list of Path
+        The scene files named, in the order given.
+
+    Examples
+    --------
+    >>> scene_sources({"collision": {"scene": "shelf.toml"}}, Path("/robots"))
+    [PosixPath('/robots/shelf.toml')]
+    """
+    from endoik.constraints.registry import parser_for
+
+    _register(constraints)
+    named: list[str] = []
+    if isinstance(constraints, Mapping):
+        for key, entries in _scene_files(constraints, base).items():
+            parser = parser_for(str(key))
+            if parser is not None and parser.key == "collision":
+                for entry in entries if isinstance(entries, (list, tuple)) else [entries]:
+                    if isinstance(entry, Mapping) and isinstance(entry.get("scene"), str):
+                        named.append(entry["scene"])
+    elif isinstance(constraints, (list, tuple)):
+        named = [p.partition("=")[2] for t in constraints if isinstance(t, str)
+                 for p in t.split()[1:] if p.startswith("scene=")]
+    return [Path(n) for n in named]
 
 
 def _scene_files(table: Mapping[str, Any], base: Path | None) -> Mapping[str, Any]:

@@ -26,7 +26,7 @@ from endoik import _validate as v
 from endoik._io import read_regular
 from endoik.errors import ChoiceError, InvalidInputError, InvalidTypeError
 from endoik.expressions import parse_number
-from endoik.io.config import BUILD_KEYS, build_problem
+from endoik.io.config import BUILD_KEYS, build_problem, scene_sources
 from endoik.io.modelspec import model_sources
 from endoik.io.numbers import parse_target, relabel
 from endoik.io.solverkeys import check_solver
@@ -322,7 +322,7 @@ def sweep_from_dict(data: Mapping[str, Any], *, source: str = "sweep",
     hs = np.array(cols["h"], dtype=np.float64)
     _check_steps(solver, sw, {"kappa": kappas, "h": hs}, source)
     popts = head.problem
-    digest_files = {str(p): _file_digest(p) for p in model_sources(popts["model"], base)}
+    digest_files = {str(p): _file_digest(p) for p in _sources(popts, base)}
     canon = json.dumps({"problem": popts, "solver": solver, "chunk": head.chunk,
                         "variants": variants, "model_files": digest_files,
                         "rows": [targets.tolist(), np.nan_to_num(c0s, nan=1e308).tolist(),
@@ -360,11 +360,6 @@ def _heading(data: Mapping[str, Any], source: str) -> _Heading:
     if "model" not in popts:
         raise InvalidInputError(_where(source, "problem", "model"), None,
                                 "a model name, file.toml or file.py:factory")
-    if popts.get("constraints") is not None:
-        raise InvalidInputError(_where(source, "problem", "constraints"), "a [constraints] "
-                                "table", "no constraints in a sweep (its rows are solved by "
-                                "endoik.solve_many, which takes problems without constraints; "
-                                "solve a constrained problem with endoik solve --problem)")
     solver = _table(data, "solver", SOLVER_KEYS, source)
     sw = _table(data, "sweep", SWEEP_KEYS, source)
     kind = sw.get("kind", "grid")
@@ -567,6 +562,12 @@ def _check_steps(solver: Mapping[str, Any], sw: Mapping[str, Any],
                 raise relabel(exc, _where(source, "sweep", exc.parameter)) from None
 
 
+def _sources(popts: Mapping[str, Any], base: Path | None) -> list[Path]:
+    """The files a sweep's problem options read: the model's and the collision scenes'."""
+    return [*model_sources(popts["model"], base),
+            *scene_sources(popts.get("constraints"), base)]
+
+
 def _file_digest(path: Path) -> str:
     try:
         return hashlib.sha256(path.read_bytes()).hexdigest()
@@ -590,11 +591,13 @@ def sweep_problem(opts: Mapping[str, Any]) -> Problem:
     Problem
         The problem (the same object for the same options).
     """
-    key = json.dumps(dict(opts), sort_keys=True, default=str)
-    if key in _PROBLEMS:
-        return _PROBLEMS[key]
     opts = dict(opts)
     base = Path(opts.pop("base")) if "base" in opts else None
+    # the files the options read are part of the key: an edited model or scene is a new problem
+    files = {str(p): _file_digest(p) for p in _sources(opts, base)}
+    key = json.dumps([opts, str(base), files], sort_keys=True, default=str)
+    if key in _PROBLEMS:
+        return _PROBLEMS[key]
     pr = build_problem(opts, base=base)
     _PROBLEMS[key] = pr
     return pr
