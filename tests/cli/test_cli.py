@@ -126,8 +126,6 @@ def make_files(d: Path) -> Path:
         solver="", kind="grid", extra="").replace(
         "steps = 40\n", "steps = 40\n[problem.constraints]\ncontrol_bounds = { lower = 1, "
         "upper = -1 }\n"))
-    (d / "robot_sweep.toml").write_text(SWEEP.format(solver="", kind="grid", extra="").replace(
-        '"chained-form"', '"ur5-car"').replace("[1, 1, 1], [-1, 1, -1]", "[1, 0, 0.5, 0, 0, 0]"))
     (d / "foreign_out").mkdir()
     (d / "foreign_out" / "README.txt").write_text("my notes\n")
     (d / "corrupt_out").mkdir()
@@ -435,9 +433,6 @@ INVALID = {
     "sweep constraint field": (["sweep", "{d}/constrained_sweep.toml", "--out", "{d}/o2"],
                                "constrained_sweep.toml: [problem] "
                                "constraints.control_bounds.lower: expected lower <= upper"),
-    "sweep of a robot timed automatically": (
-        ["sweep", "{d}/robot_sweep.toml", "--out", "{d}/o3"],
-        "robot_sweep.toml: [problem] T: expected a horizon for a robot's sweep"),
     "sweep out holds other files": (["sweep", "{d}/good_sweep.toml", "--out",
                                      "{d}/foreign_out"], "--out: expected a folder holding "
                                     "only this sweep's files (it holds 'README.txt'"),

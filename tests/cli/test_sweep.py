@@ -140,6 +140,35 @@ def test_a_robots_sweep_converges_with_its_defaults(tmp_path: Path) -> None:
         assert checks["ok"], checks  # at the target, within the limits, at rest at 0 and T
 
 
+@pytest.mark.slow  # TIAGo's timed rows
+def test_a_robots_sweep_without_a_horizon_times_each_row_as_solve_does(tmp_path: Path) -> None:
+    """Without ``T`` a robot's sweep takes its defaults, timed: each row is endoik.solve of
+    the robot's problem (status, iterations and ``c`` bit for bit), its motion on the
+    horizon its own speed limits give, in the column ``T``; the motion reaches the target
+    within the URDF's limits, at rest at 0 and T, on SciPy's integration of the model."""
+    import bench_motions
+
+    from endoik.problem.tasks import pose_from_xyz_rpy
+
+    path = _write(tmp_path, ROBOT.format(solver="", sweep="").replace("T = 5\n", ""))
+    sw = load_sweep(path)
+    assert sw.problem().timing == "auto"
+    frame = sw.solve_serial()
+    pr = mf.build_problem({"model": "tiago", "steps": 50})
+    horizons = []
+    for i, xyz in enumerate(([0.6, 0.1, 0.8], [0.7, 0.0, 0.75])):
+        one = ek.solve(pr, sw.targets[i])
+        row = frame.iloc[i]
+        assert one.converged and row["status"] == "converged"
+        assert row["iterations"] == one.iterations and row["T"] == one.problem.T
+        np.testing.assert_array_equal(row[[f"c_{j}" for j in range(pr.s)]].to_numpy(float),
+                                      one.c)
+        checks = bench_motions.check_motion(one, pose_from_xyz_rpy(xyz, [0.0, 0.0, 0.0]))
+        assert checks["ok"], checks
+        horizons.append(row["T"])
+    assert horizons[0] != horizons[1]  # each row timed to a horizon of its own
+
+
 def test_random_sample_is_seeded(tmp_path: Path) -> None:
     a = load_sweep(_write(tmp_path, RANDOM.format(seed=3), "a.toml"))
     b = load_sweep(_write(tmp_path, RANDOM.format(seed=3), "b.toml"))
@@ -167,7 +196,7 @@ def test_serial_rows_equal_single_solves(tmp_path: Path) -> None:
         assert row["status"] == one.status and row["iterations"] == one.iterations
         assert row["final_error"] == one.final_error
         np.testing.assert_array_equal(row[[f"c_{j}" for j in range(4)]].to_numpy(float), one.c)
-    assert (frame["status"] == "converged").all()
+    assert (frame["status"] == "converged").all() and (frame["T"] == pr.T).all()
 
 
 def test_a_sweep_with_constraints_solves_each_row_as_solve_does(tmp_path: Path) -> None:

@@ -6,7 +6,7 @@ expressions such as ``"2*pi"``, read by :func:`endoik.expressions.parse_number`,
 
     [problem]                       # as in a problem file (see endoik.io.config.build_problem):
     model = "chained-form"          # model, basis, basis_size, T, steps, q0, metric, params,
-    steps = 200                     # lengths
+    steps = 200                     # lengths, and a [problem.constraints] table
 
     [solver]                        # fixed settings of iteration (17): tol, max_iter,
     tol = 1e-6                      # inverse, step, h_max, grow, shrink, h_min, rcond,
@@ -43,11 +43,15 @@ and on every Dask worker: name only files you trust. TOML model files are data.
 Everything is checked before a cluster starts (every problem is built, every solver setting
 checked as :func:`endoik.solve` checks it, the output folder tested), so a refused sweep
 leaves nothing behind. Rows are split into chunks; each chunk runs
-:func:`endoik.solve_many` (one call for each distinct problem, ``kappa`` and ``h``) on a Dask
-worker and is written atomically to ``OUT/chunk-NNNNN.parquet`` with a record
-``OUT/_chunk-NNNNN.json`` (its row count and SHA-256). ``OUT/_sweep.json`` holds the sweep's
-digest, which covers the sweep file's tables and the contents of the model file it names, so
-a changed sweep or an edited model is refused rather than mixed in. A rerun skips the chunks
+:func:`endoik.solve_many` (one call for each distinct problem, ``kappa`` and ``h``; a
+constrained problem's rows one by one, as ``solve`` solves them) on a Dask worker and is
+written atomically to ``OUT/chunk-NNNNN.parquet`` with a record ``OUT/_chunk-NNNNN.json``
+(its row count and SHA-256). A robot's problem without ``T`` is timed as ``endoik solve``
+times it: each row by :func:`endoik.solve`, its motion on a horizon of its own, which the
+column ``T`` holds (every row's horizon, whatever the problem). ``OUT/_sweep.json`` holds the
+sweep's digest, which covers the sweep file's tables and the contents of the model file and
+the collision scene files it names, so a changed sweep or an edited model is refused rather
+than mixed in. A rerun skips the chunks
 whose record verifies and redoes the others (a truncated chunk is redone). The folder is a
 Parquet dataset as it is: ``pandas.read_parquet(OUT)`` and ``dask.dataframe.read_parquet(OUT)``
 read the chunks and skip the ``_`` records.
@@ -79,6 +83,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
 from endoik._io import FolderLock, Progress, jsonable, write_atomic
 from endoik.errors import InvalidInputError
@@ -106,7 +111,7 @@ from endoik.io.sweep_plan import (
     sweep_from_dict,
 )
 from endoik.problem.problem import Problem
-from endoik.solver.solver import solve_many
+from endoik.solver.solver import solve, solve_many
 
 __all__ = [
     "CHUNK_LIMIT",
@@ -216,7 +221,8 @@ def _solver_kwargs(solver: Mapping[str, Any], kappa: float, h: float) -> dict[st
 
 def solve_chunk(sweep: Sweep, index: int, problem: Problem | None = None) -> pd.DataFrame:
     """Solve the rows of chunk ``index`` with :func:`~endoik.solve_many` (one call for each
-    distinct problem, ``kappa`` and ``h``) and return one table row per sweep row.
+    distinct problem, ``kappa`` and ``h``; a problem timed automatically row by row with
+    :func:`~endoik.solve`) and return one table row per sweep row.
     ``problem`` may be given for a sweep of one problem (it is then used as is).
 
     Parameters
@@ -231,8 +237,8 @@ def solve_chunk(sweep: Sweep, index: int, problem: Problem | None = None) -> pd.
     Returns
     -------
     pandas.DataFrame
-        One row per sweep row: its inputs, status, iterations, evaluations, final error and
-        coefficients.
+        One row per sweep row: its inputs, status, iterations, evaluations, final error, the
+        horizon ``T`` of its motion and its coefficients.
     """
     rows = np.arange(sweep.chunk_rows(index).start, sweep.chunk_rows(index).stop)
     variant = sweep.row_variants()[rows]
@@ -242,11 +248,16 @@ def solve_chunk(sweep: Sweep, index: int, problem: Problem | None = None) -> pd.
     evals = np.zeros(P, dtype=np.int64)
     err = np.zeros(P)
     C = np.full((P, s_max), np.nan)
+    horizon = np.full(P, np.nan)
     keys = np.c_[variant, sweep.kappas[rows], sweep.hs[rows]]
     for var, kap, h in dict.fromkeys(map(tuple, keys.tolist())):
         j = int(var)
         pr = problem if problem is not None and len(sweep.variants) <= 1 else sweep.problem(j)
         sel = np.flatnonzero((variant == j) & (keys[:, 1] == kap) & (keys[:, 2] == h))
+        if pr.timing == "auto":  # each motion timed to a horizon of its own, as solve times it
+            _solve_timed(pr, sweep, rows[sel], _solver_kwargs(sweep.solver, kap, h),
+                         (sel, status, its, evals, err, C, horizon))
+            continue
         res = solve_many(pr, sweep.targets[rows[sel]], sweep.c0s[rows[sel], : pr.s],
                          **_solver_kwargs(sweep.solver, kap, h))
         status[sel] = np.asarray(res.status).astype(str)
@@ -254,6 +265,7 @@ def solve_chunk(sweep: Sweep, index: int, problem: Problem | None = None) -> pd.
         evals[sel] = getattr(res, "evaluations", res.iterations)
         err[sel] = res.final_error
         C[np.ix_(sel, np.arange(pr.s))] = res.c
+        horizon[sel] = pr.T
     r = sweep.targets.shape[1]
     cols: dict[str, Any] = {"row": rows.astype(np.int64),
                             "chunk": np.full(P, index, dtype=np.int64)}
@@ -266,9 +278,23 @@ def solve_chunk(sweep: Sweep, index: int, problem: Problem | None = None) -> pd.
                               else sweep.variants[int(j)]["params"][key.split(".", 1)[1]]
                               for j in variant])
     cols |= {"status": status.astype(str), "iterations": its, "evaluations": evals,
-             "final_error": err}
+             "final_error": err, "T": horizon}
     cols |= {f"c_{j}": C[:, j] for j in range(s_max)}
     return pd.DataFrame(cols)
+
+
+def _solve_timed(pr: Problem, sweep: Sweep, rows: NDArray[np.int64], kw: dict[str, Any],
+                 out: tuple[Any, ...]) -> None:
+    """The rows ``rows`` of a problem timed automatically (a robot's default, ``T = 'auto'``),
+    each by :func:`~endoik.solve` (its motion timed to the robot's speed limits, so each row
+    has a horizon of its own, written in the column ``T``), into the chunk's arrays ``out``
+    (at the chunk's positions ``out[0]``)."""
+    sel, status, its, evals, err, C, horizon = out
+    for at, row in zip(sel, rows, strict=True):
+        res = solve(pr, sweep.targets[row], sweep.c0s[row, : pr.s], **kw)
+        status[at], its[at], evals[at] = str(res.status), res.iterations, res.evaluations
+        err[at], horizon[at] = res.final_error, res.problem.T
+        C[at, : pr.s] = res.c
 
 
 def _run_chunk(sweep: Sweep, index: int, out_dir: str, threads: int | None

@@ -486,10 +486,6 @@ def _problems(cols: Mapping[str, list[Any]], variant_specs: _Specs, popts: Mappi
                                                  and "params" in over)
             raise relabel(exc, _where(source, "sweep" if in_sweep else "problem",
                                       exc.parameter)) from None
-        if pr.timing == "auto":  # refused here, before any folder or worker, not per chunk
-            raise InvalidInputError(_where(source, "problem", "T"), popts.get("T", "auto"), (
-                "a horizon for a robot's sweep (T = 'auto' times each motion to a horizon of "
-                "its own, and a sweep's rows are solved on one): give [problem] T = ..."))
         problems.append(pr)
         variants.append(over)
     return variant, variants, problems
