@@ -320,3 +320,53 @@ def test_radius_command_refuses_unknown_models():
     res = _radius_cli("frobnicate")
     assert res.exit_code == 2
     assert "MODEL: expected one of" in res.stderr
+
+
+# --- the curvature of many rows ---------------------------------------------------------------
+def _sphere_maximum(H: np.ndarray, starts: int = 60) -> float:
+    """``max ||H[v, v]||`` over unit ``v`` by SciPy's SLSQP from seeded random starts: an
+    optimiser of its own, on ``v`` (the estimator climbs over ``w``)."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(7)
+    best = 0.0
+    for _ in range(starts):
+        v0 = rng.standard_normal(H.shape[1])
+        res = minimize(lambda v: -np.linalg.norm(np.einsum("i,kij,j->k", v, H, v)), v0,
+                       method="SLSQP", constraints=[{"type": "eq", "fun": lambda v: v @ v - 1}],
+                       options={"ftol": 1e-14, "maxiter": 500})
+        v = res.x / np.linalg.norm(res.x)
+        best = max(best, float(np.linalg.norm(np.einsum("i,kij,j->k", v, H, v))))
+    return best
+
+
+def test_the_curvature_of_many_rows_against_a_closed_form_and_another_optimiser():
+    """More than three rows (a pose task's twelve): ``H_k = a_k E`` gives ``||a|| rho(E)``
+    exactly; for random symmetric ``H`` the climbed value is what SLSQP on the sphere finds
+    from 60 starts, never above it by more than rounding (a value the maximum attains)."""
+    from endoik.convergence.estimators import curvature_of
+
+    rng = np.random.default_rng(3)
+    E = rng.standard_normal((9, 9))
+    E = E + E.T
+    a = rng.standard_normal(12)
+    H = a[:, None, None] * E[None]
+    want = np.linalg.norm(a) * np.abs(np.linalg.eigvalsh(E)).max()
+    for fine in (False, True):
+        assert curvature_of(H, None, fine) == pytest.approx(want, rel=1e-12)
+    for seed in range(3):
+        G = np.random.default_rng(seed).standard_normal((6, 10, 10))
+        G = G + G.transpose(0, 2, 1)
+        other = _sphere_maximum(G)
+        got = curvature_of(G, None, True)
+        assert got <= other * (1 + 1e-9) and got >= other * (1 - 1e-6), (got, other)
+
+
+@pytest.mark.slow
+def test_radius_of_a_robot_is_sampled_without_refinement_and_ends():
+    """TIAGo's 40 coefficients: the constants are the sampled extrema (0 refined), so the
+    command ends in seconds (its refinements had run past ten minutes)."""
+    res = _radius_cli("tiago", "--samples", "20")
+    assert res.exit_code == 0, res.output
+    assert "sampled maximum of 20 samples, 0 refined" in res.output
+    assert "sampled minimum of 20 samples, 0 refined" in res.output

@@ -9,12 +9,21 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["radius_estimates", "radius_problem"]
+__all__ = ["REFINED_UP_TO", "radius_estimates", "radius_problem"]
+
+#: The most coefficients ``s`` for which the best samples are refined by SLSQP (the
+#: estimators' defaults). Beyond it the estimates are the sampled extrema alone
+#: (``refined`` 0 in the report): each refinement's gradient takes ``s + 1`` evaluations of
+#: the constant, and at TIAGo's 40 coefficients the refinements of omega ran for more than
+#: ten minutes.
+REFINED_UP_TO = 16
 
 
 def radius_estimates(problem: Any, spec: str, c0: Any, ball: float, *, h: float, kappa: float,
                      samples: int, seed: int) -> dict[str, Any]:
-    """Sampled lambda* and omega (curvature) over a ball, and the radii (19) they give.
+    """Sampled lambda* and omega (curvature) over a ball, and the radii (19) they give (the
+    best samples refined, as the estimators do by default, for a problem of at most
+    :data:`REFINED_UP_TO` coefficients).
 
     Parameters
     ----------
@@ -51,8 +60,10 @@ def radius_estimates(problem: Any, spec: str, c0: Any, ball: float, *, h: float,
     ball = v.real("ball", ball, low=0.0, high=v.MAX_MAGNITUDE, low_open=True)
     start = problem.default_start() if c0 is None else problem.config(c0, "c0")
     region = cv.Region.ball(start, ball)
-    om = cv.estimate_omega(problem, region, method="curvature", samples=samples, seed=seed)
-    lam = cv.estimate_lambda_star(problem, region, samples=samples, seed=seed)
+    few: dict[str, int] = {} if problem.s <= REFINED_UP_TO else {"refine": 0}
+    om = cv.estimate_omega(problem, region, method="curvature", samples=samples, seed=seed,
+                           **few)
+    lam = cv.estimate_lambda_star(problem, region, samples=samples, seed=seed, **few)
     out: dict[str, Any] = {"model": spec, "s": problem.s, "r": problem.r, "h": h,
                            "kappa": kappa, "metric": problem.metric, "region": region.description,
                            "omega": om.to_dict(), "lambda_star": lam.to_dict()}

@@ -205,7 +205,8 @@ def inverse_sqrt(M: Array) -> Array:
 
 
 def _directions(r: int) -> Array:
-    """A fixed, quasi-uniform set of unit vectors of R^r (one of each pair +-w)."""
+    """A fixed set of unit vectors of R^r (one of each pair +-w): quasi-uniform for r = 2 and
+    3; for more, the axes and 4 r seeded random directions, the starts of :func:`_climbed`."""
     if r == 2:
         a = np.linspace(0.0, math.pi, 181)[:-1]
         return np.stack([np.cos(a), np.sin(a)], axis=1)
@@ -215,15 +216,19 @@ def _directions(r: int) -> Array:
         phi = math.pi * (1 + 5**0.5) * k
         rr = np.sqrt(1 - z**2)
         return np.stack([rr * np.cos(phi), rr * np.sin(phi), z], axis=1)
-    W = np.random.default_rng(12345).normal(size=(400 * r, r))
+    W = np.random.default_rng(12345).normal(size=(4 * r, r))  # starts of _climbed
     return np.vstack([np.eye(r), W / np.linalg.norm(W, axis=1, keepdims=True)])
 
 
 def curvature_of(H: Array, Mih: Array | None, fine: bool = True) -> float:
     """``max ||H[v, v]||`` over ``||v||_M = 1`` = ``max_{|w|=1} rho(sum_k w_k H_k)``.
 
-    The maximum over ``w`` is taken on a fixed set of directions, then (``fine``) refined by
-    Nelder-Mead from the best one.
+    For up to three rows the maximum over ``w`` is taken on a fixed set of directions, then
+    (``fine``) refined by Nelder-Mead from the best one. For more rows (a pose task's twelve)
+    a fixed set of directions cannot cover the sphere at a cost a sampled estimate can pay
+    (it took 0.3-0.5 s at TIAGo's twelve rows and 40 coefficients), so the best few of a
+    small fixed set are climbed by alternating maximisation instead (:func:`_climbed`), which
+    raises the value at every step and ends at a stationary point: a local maximum.
 
     Parameters
     ----------
@@ -232,12 +237,13 @@ def curvature_of(H: Array, Mih: Array | None, fine: bool = True) -> float:
     Mih : ndarray or None
         ``M^(-1/2)`` of the metric, or None for the Euclidean one.
     fine : bool
-        Refine the best direction by Nelder-Mead.
+        Refine the best direction (Nelder-Mead; for more than three rows, climb from more
+        starts).
 
     Returns
     -------
     float
-        The curvature.
+        The curvature: a value the maximum attains at some ``w``, so never above it.
     """
     if Mih is not None:
         H = np.einsum("ab,kbc,cd->kad", Mih, H, Mih)
@@ -248,6 +254,9 @@ def curvature_of(H: Array, Mih: Array | None, fine: bool = True) -> float:
     ev = np.linalg.eigvalsh(np.tensordot(W, H, axes=1))
     vals = np.abs(ev).max(axis=1)
     best = float(vals.max())
+    if r > 3:
+        starts = np.argsort(vals)[::-1][: 8 if fine else 3]
+        return max(best, *(_climbed(H, W[i]) for i in starts))
     if not fine:
         return best
 
@@ -258,6 +267,25 @@ def curvature_of(H: Array, Mih: Array | None, fine: bool = True) -> float:
     res = minimize(lambda w: -rho(w), W[int(np.argmax(vals))], method="Nelder-Mead",
                    options={"xatol": 1e-10, "fatol": 1e-13, "maxiter": 600})
     return max(best, -float(res.fun))
+
+
+def _climbed(H: Array, w: Array, iterations: int = 100) -> float:
+    """``max |w' H[v, v]|`` climbed from the unit ``w`` by alternating maximisation: ``v`` the
+    unit eigenvector of ``sum_k w_k H_k`` of the largest ``|eigenvalue|`` (the best ``v`` for
+    this ``w``: the value ``rho``), then ``w = H[v, v] / ||H[v, v]||`` (the best ``w`` for this
+    ``v``: the value ``||H[v, v]||``, which the next ``rho`` is at least). The values rise at
+    every step; the climb ends when they stop rising."""
+    best = 0.0
+    for _ in range(iterations):
+        ev, V = np.linalg.eigh(np.tensordot(w, H, axes=1))
+        i = int(np.argmax(np.abs(ev)))
+        q = np.einsum("i,kij,j->k", V[:, i], H, V[:, i])
+        nq = float(np.linalg.norm(q))
+        value = max(float(abs(ev[i])), nq)
+        if nq == 0.0 or value <= best * (1.0 + 1e-14):
+            return max(best, value)
+        best, w = value, q / nq
+    return best
 
 
 def delta_at(problem: Problem, c: ArrayLike) -> float:
