@@ -292,8 +292,9 @@ def _register(value: Any) -> None:
 
 
 def scene_sources(constraints: Any, base: Path | None = None) -> list[Path]:
-    """The scene files a problem's collision constraints read, relative names taken relative
-    to ``base``: what a sweep's digest holds beside its model's files.
+    """The scene files a problem's collision constraints read (a table's relative names taken
+    relative to ``base``, as the table is read; a text's as given): what a sweep's digest
+    holds beside its model's files.
 
     Parameters
     ----------
