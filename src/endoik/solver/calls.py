@@ -68,15 +68,9 @@ def _solved_on(result: SolveResult, info: Mapping[str, Any], options: Any) -> So
     """The solve of :func:`timed`'s second attempt: on the horizon ``info["T"]``, from the
     rescaled ``c``, the speed limits bounding the controls."""
     from endoik.solver.solver import solve
+    from endoik.solver.timing import rescaled
 
-    pr = result.problem
-    assert pr.basis is not None  # a timed problem has a motion
-    fixed = Problem(pr.model, pr.basis.rescaled(info["T"]),
-                    q0=pr.q0 if pr.start is None else None, start=pr.start, steps=pr.steps,
-                    metric=pr.metric, R=pr.R, W=pr.W, constraints=pr.constraints,
-                    task=pr.task, limits=False, velocity=True)
-    c = result.c.copy()
-    c[:pr.m * pr.b] /= info["scale"]
+    fixed, c = rescaled(result.problem, result.c, info["scale"], velocity=True)
     again = solve(fixed, result.target, c, options=options)
     note = (f"{info.get('note', 'not retimed')}; solved again on T = {info['T']:g} with the "
             "speed limits as control bounds")

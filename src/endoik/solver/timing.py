@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from endoik.errors import InvalidInputError, InvalidTypeError
 
-__all__ = ["largest_ratio", "retime", "time_scale"]
+__all__ = ["largest_ratio", "rescaled", "retime", "time_scale"]
 
 Array = NDArray[np.float64]
 
@@ -186,7 +186,6 @@ def retime(result: Any, *, velocity: Any = None, acceleration: Any = None) -> An
     >>> res = ek.retime(ek.solve(problem, target), velocity={"v": 0.5})  # doctest: +SKIP
     >>> res.details["timing"]["T"]  # doctest: +SKIP
     """
-    from endoik.problem.problem import Problem
     from endoik.solver.result import SolveResult
     from endoik.solver.solver import recheck
 
@@ -207,13 +206,7 @@ def retime(result: Any, *, velocity: Any = None, acceleration: Any = None) -> An
         info.update(scale=1.0, T=pr.T, note="the motion does not move: nothing to time")
         return replace(result, details={**result.details, "timing": info})
     T_new = s * pr.T
-    new = Problem(pr.model, pr.basis.rescaled(T_new), q0=pr.q0 if pr.start is None else None,
-                  start=pr.start, steps=pr.steps, metric=pr.metric, R=pr.R, W=pr.W,
-                  constraints=pr.constraints, task=pr.task, limits=False, velocity=False)
-    new._engine._module = pr._engine.module  # the same kernels: only the tables differ
-    mb = pr.m * pr.b
-    c = result.c.copy()
-    c[:mb] /= s
+    new, c = rescaled(pr, result.c, s)
     err, delta, e = recheck(new, c, result.target)
     after = largest_ratio(new, c, velocity=vmax, acceleration=amax)
     info.update(scale=s, T=T_new, velocity_ratio=after["velocity_max"],
@@ -230,6 +223,39 @@ def retime(result: Any, *, velocity: Any = None, acceleration: Any = None) -> An
                                 for r in result.report)
     return replace(result, c=c, error=e, problem=new, discretisation_error=delta,
                    details={**result.details, "timing": info}, **timed)
+
+
+def rescaled(pr: Any, c: Array, s: float, *, velocity: bool = False) -> tuple[Any, Array]:
+    """The problem ``pr`` on the horizon ``s T`` and the coefficients of the same path on it
+    (the controls ``u(t / s) / s``): its constraints kept, the speed limits as control bounds
+    only with ``velocity``; the same kernels (only the basis tables differ).
+
+    Parameters
+    ----------
+    pr : Problem
+        A problem with a basis of functions of ``t / T``.
+    c : ndarray
+        Its coefficients.
+    s : float
+        The scale of the horizon (positive).
+    velocity : bool
+        Bound the controls by the robot's speed limits.
+
+    Returns
+    -------
+    tuple
+        The problem and the coefficients.
+    """
+    from endoik.problem.problem import Problem
+
+    new = Problem(pr.model, pr.basis.rescaled(s * pr.T),
+                  q0=pr.q0 if pr.start is None else None, start=pr.start, steps=pr.steps,
+                  metric=pr.metric, R=pr.R, W=pr.W, constraints=pr.constraints, task=pr.task,
+                  limits=False, velocity=velocity)
+    new._engine._module = pr._engine.module
+    out = np.array(c, dtype=np.float64)
+    out[:pr.m * pr.b] /= s
+    return new, out
 
 
 _AT = re.compile(r"\(at t = ([^)]+)\)|\(at t in \[([^,\]]+), ([^\]]+)\]\)")
