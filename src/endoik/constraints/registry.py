@@ -66,8 +66,27 @@ class ConstraintParser:
             One constraint per table.
         """
         entries = value if isinstance(value, (list, tuple)) else [value]
-        return [self.table(entry, where if len(entries) == 1 else f"{where}[{i}]")
-                for i, entry in enumerate(entries)]
+        return [self.table(entry, at)
+                for entry, at in zip(entries, self.places(value, where), strict=True)]
+
+    def places(self, value: Any, where: str) -> list[str]:
+        """The place of each table of one problem-file value, as messages name it: ``where``
+        for a single table, ``where[i]`` for each of several.
+
+        Parameters
+        ----------
+        value : object
+            The value under this kind's key.
+        where : str
+            Its place in the file.
+
+        Returns
+        -------
+        list of str
+            One place per table.
+        """
+        n = len(value) if isinstance(value, (list, tuple)) else 1
+        return [where] if n == 1 else [f"{where}[{i}]" for i in range(n)]
 
     def table(self, entry: Any, where: str) -> Constraint:
         """One constraint from one table of fields.

@@ -215,14 +215,16 @@ def _constraints(value: Any, model: Any, base: Path | None = None
 
 
 def _places(table: Mapping[str, Any]) -> list[str]:
-    """The place of each constraint of a ``[constraints]`` table, in the order
+    """The place of each constraint of a ``[constraints]`` table (read already, so every key
+    is a registered kind's), in the order
     :func:`~endoik.constraints.constraints_from_dict` builds them."""
+    from endoik.constraints.registry import parser_for
+
     out: list[str] = []
     for key, val in table.items():
-        if isinstance(val, (list, tuple)) and len(val) != 1:
-            out += [f"constraints.{key}[{i}]" for i in range(len(val))]
-        else:
-            out.append(f"constraints.{key}")
+        parser = parser_for(str(key))
+        assert parser is not None  # constraints_from_dict refused any other key
+        out += parser.places(val, f"constraints.{key}")
     return out
 
 
