@@ -77,7 +77,7 @@ def models_cmd(ctx: click.Context, name: str | None, as_json: bool, as_toml: boo
             click.echo(f"{'params':12s} {info['params'] or '-'}")
             if info["G"]:
                 click.echo(f"{'G':12s} {info['G']}")
-            chain = _chain_info(model)
+            chain = info.get("chain")
             if chain is None:
                 click.echo(f"{'k':12s} {info['k']}")
                 return
